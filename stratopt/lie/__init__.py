@@ -1,0 +1,1 @@
+"""Free Lie algebra layer (placeholder, filled below)."""
