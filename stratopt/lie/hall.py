@@ -113,7 +113,8 @@ class HallBasis:
 
     Notes
     -----
-    Structure constants ``[B_i, B_j] = sum_l c_ijl B_l`` (integers) are computed by the classical Hall
+    Structure constants ``[B_i, B_j] = sum_l c_ijl B_l`` (integers) are computed by the classical
+    Hall
     rewriting, memoised, and truncated: terms of degree ``> k`` are dropped (the free nilpotent Lie
     algebra of step ``k``).
     """
@@ -131,7 +132,7 @@ class HallBasis:
             HallElement(index=i, degree=1, left=None, right=None, letter=i, name=str(i + 1))
             for i in range(m)
         ]
-        ranges: dict[int, range] = {1: range(0, m)}
+        ranges: dict[int, range] = {1: range(m)}
         pair_index: dict[tuple[int, int], int] = {}
         for d in range(2, k + 1):
             start = len(elements)
@@ -178,7 +179,7 @@ class HallBasis:
         return self._ranges.get(d, range(0))
 
     def index_of(self, left: int, right: int) -> int | None:
-        """Index of the Hall element ``[B_left, B_right]``, or ``None`` if it is not in the basis."""
+        """Index of the Hall element ``[B_left, B_right]``, or ``None`` if not in the basis."""
         return self._pair_index.get((left, right))
 
     def index_of_name(self, name: str) -> int:

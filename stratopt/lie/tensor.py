@@ -2,10 +2,12 @@
 
 An element is ``a = sum_{d=0}^{k} a_d`` with ``a_d`` in ``(R^m)^{(x) d}``, stored as a flat array of
 length ``m**d``; the word ``i_1 i_2 ... i_d`` (0-based letters) sits at the flat index
-``i_1 m^{d-1} + ... + i_d`` (first letter most significant). Level 0 is a scalar (array of shape (1,)).
+``i_1 m^{d-1} + ... + i_d`` (first letter most significant). Level 0 is a scalar (array of shape
+(1,)).
 
 The product is the concatenation product truncated above degree ``k``:
-``(ab)_n = sum_{p+q=n} a_p (x) b_q``. The letter ``X_i`` is represented by ``e_i``, the bracket by the
+``(ab)_n = sum_{p+q=n} a_p (x) b_q``. The letter ``X_i`` is represented by ``e_i``, the bracket by
+the
 commutator ``[a, b] = ab - ba`` and the Hall element ``[A, B]`` by ``E(A)E(B) - E(B)E(A)``.
 """
 
@@ -245,7 +247,7 @@ class TensorAlgebra:
             )
 
     def hall_expansion(self, basis: HallBasis) -> list[TruncatedTensor]:
-        """``E(B_i)`` for every Hall element: ``E(X_a) = e_a``, ``E([A,B]) = E(A)E(B) - E(B)E(A)``."""
+        """``E(B_i)`` for every Hall element: ``E(X_a) = e_a``, ``E([A,B]) = [E(A), E(B)]``."""
         self._check_basis(basis)
         key = (basis.m, basis.k)
         cached = self._expansion_cache.get(key)
