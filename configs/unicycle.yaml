@@ -1,0 +1,8 @@
+# Unicycle parallel parking: one metre sideways at the same heading. Not nilpotent: LS iterates
+# from the reached point; the error per iteration is in the report.
+name: unicycle
+problem: ../problems/unicycle.yaml
+start: {x: 0, y: 0, th: 0}
+waypoints:
+  - {x: 0, y: 1, th: 0}
+planner: {order: 3, tolerance: 1.0e-9, max_iterations: 20}

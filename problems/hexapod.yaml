@@ -1,0 +1,55 @@
+# Hexapod with two tripod leg groups (MATH.md section 6; the paper's section 4).
+# State q = (x, y, th, phi1, phi2, h1, h2): body position and heading, the swing angles and the
+# heights of the two leg groups; l is the moment arm of a group about the body's centre.
+# With alpha = 1 when group 1 is on the ground (h1 = 0) and beta likewise for group 2:
+#   x' = cos(th) (alpha u1 + beta u2),  y' = sin(th) (alpha u1 + beta u2)
+#   th' = l alpha u1 - l beta u2,  phi1' = u1,  phi2' = u2,  h1' = u3,  h2' = u4
+# f1 = (cos th, sin th, l, 1, 0, 0, 0), f2 = (cos th, sin th, -l, 0, 1, 0, 0).
+# Each stratum below writes these equations with alpha and beta fixed; heights can change only in
+# the strata where that group is in the air (the lift fields are the moving-off fields).
+name: hexapod
+description: Hexapod robot, two tripod leg groups (Bikfalvi et al.)
+parameters: {l: 0.5}
+states: [x, y, th, phi1, phi2, h1, h2]
+inputs: [u1, u2, u3, u4]
+contacts:
+  c1: {level: h1, label: "tripod 1 on the ground"}
+  c2: {level: h2, label: "tripod 2 on the ground"}
+strata:
+  S12:
+    description: both tripods on the ground
+    contacts: [c1, c2]
+    dynamics:
+      x: cos(th)*(u1 + u2)
+      y: sin(th)*(u1 + u2)
+      th: l*u1 - l*u2
+      phi1: u1
+      phi2: u2
+  S1:
+    description: tripod 1 on the ground, tripod 2 in the air
+    contacts: [c1]
+    dynamics:
+      x: cos(th)*u1
+      y: sin(th)*u1
+      th: l*u1
+      phi1: u1
+      phi2: u2
+      h2: u4
+  S2:
+    description: tripod 2 on the ground, tripod 1 in the air
+    contacts: [c2]
+    dynamics:
+      x: cos(th)*u2
+      y: sin(th)*u2
+      th: -l*u2
+      phi1: u1
+      phi2: u2
+      h1: u3
+  S0:
+    description: both tripods in the air
+    contacts: []
+    dynamics:
+      phi1: u1
+      phi2: u2
+      h1: u3
+      h2: u4

@@ -1,0 +1,235 @@
+"""The ``solve`` pipeline: run config -> model -> LS on the bottom stratified system -> gait ->
+multi-point path -> time scaling -> independent re-simulation -> plan and output files.
+
+This module only wires the layers together; each step's mathematics lives in its own module.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stratopt.errors import ModelError, StratoptError
+from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.planning.gait import GaitExecutor, GaitOptions
+from stratopt.planning.ls import LafferriereSussmann
+from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
+from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
+
+RESIMULATION_AGREEMENT = 1e-9
+"""Largest allowed gap between the planner's reached points and the independent re-simulation."""
+
+
+@dataclass
+class SolveOutcome:
+    """Everything a solve produced: the plan, the path details and the re-simulation."""
+
+    plan: Plan
+    path: PathResult
+    system: StratifiedSystem
+    simulation: HybridSimulation
+    bottom: str
+    generator_names: list[str]
+    elements: list[str]
+    warnings: list[str] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.plan.status == "converged"
+
+
+def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
+    """Stratified system of a loaded problem, validated; returns it with its warnings."""
+    system = stratified_system_from_spec(problem_spec)
+    warnings = list(getattr(problem_spec, "warnings", ())) + system.validate()
+    return system, sorted(set(warnings), key=warnings.index)
+
+
+def _replay(system: StratifiedSystem, executor: GaitExecutor):
+    def replay(x: np.ndarray, segments: list[Segment]) -> np.ndarray:
+        for s in segments:
+            x = executor.flows[s.stratum](x, np.array(s.u), s.duration)
+        return x
+
+    del system
+    return replay
+
+
+def solve_run(
+    run,
+    output_dir: Path,
+    *,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> SolveOutcome:
+    """Plan the run described by a loaded :class:`stratopt.config.RunSpec`."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    system, warnings = build_system(run.problem)
+    x0 = np.asarray(run.start, dtype=float)
+    bottom = system.bottom_stratum(x0)
+    bottom_system, generators = system.bottom_system(bottom)
+    for k, wp in enumerate(run.waypoints):
+        b = system.bottom_stratum(np.asarray(wp.state, dtype=float))
+        if b != bottom:
+            line = f":{wp.line}" if getattr(wp, "line", None) else ""
+            raise ModelError(
+                f"{run.path}{line}: waypoints[{k}]: the point lies on stratum {b}, but the path "
+                f"is planned on the bottom stratum {bottom} of the start"
+            )
+
+    def space(x: np.ndarray) -> np.ndarray:
+        return system.tangent_space(bottom, x)
+
+    opts = run.planner
+    planner = LafferriereSussmann(bottom_system, opts.order, opts.elements, space)
+    elements = [planner.basis[i].name for i in planner.elements_at(x0)]
+    executor = GaitExecutor(
+        system, bottom, generators, GaitOptions(run.gait.lift_height, run.gait.lift_duration)
+    )
+    timings["setup"] = time.perf_counter() - t0
+
+    def solve(x_from: np.ndarray, goal: np.ndarray):
+        return planner.solve(x_from, goal, executor, opts.tolerance, opts.max_iterations)
+
+    seg = run.segmenter
+    rule = StepRule(
+        step_rule=seg.step_rule,
+        initial_distance=seg.initial_distance,
+        distance_correction=seg.distance_correction,
+        bisection=getattr(seg, "bisection", True),
+        max_insertions=seg.max_insertions,
+    )
+    targets = [(np.asarray(w.state, dtype=float), w.t) for w in run.waypoints]
+    t1 = time.perf_counter()
+    path = follow_path(
+        x0,
+        targets,
+        solve,
+        _replay(system, executor),
+        rule,
+        progress=(lambda i, n: progress("waypoints", i, n)) if progress else None,
+    )
+    timings["planning"] = time.perf_counter() - t1
+    segments = path.segments
+    if run.timing.mode == "prescribed":
+        segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
+
+    t2 = time.perf_counter()
+    sim = HybridSimulator(system).run(x0, segments)
+    timings["resimulation"] = time.perf_counter() - t2
+    gap = max(
+        (float(np.max(np.abs(sim.boundary_states[p.segment_end] - p.reached))) for p in path.points),
+        default=0.0,
+    )
+    status = path.status
+    message = path.message
+    if sim.violations:
+        status = "invalid"
+        message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
+    if gap > RESIMULATION_AGREEMENT:
+        message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
+    problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
+    plan = Plan(
+        name=run.name,
+        problem=problem_rel,
+        state_names=list(system.state_names),
+        input_names=list(system.input_names),
+        x0=[float(v) for v in x0],
+        segments=segments,
+        waypoints=[
+            PlanWaypoint(
+                [float(v) for v in p.desired], p.t, p.kind, p.described_index, p.segment_end
+            )
+            for p in path.points
+        ],
+        reached=[[float(v) for v in p.reached] for p in path.points],
+        errors=[float(p.error) for p in path.points],
+        status=status,
+        message=message,
+        info={
+            "bottom_stratum": bottom,
+            "generators": [g.name for g in generators],
+            "order": opts.order,
+            "extended_system": elements,
+            "step_rule": rule.step_rule,
+            "distance_correction": rule.distance_correction,
+            "timing": run.timing.mode,
+            "iterations": [len(p.iteration_errors) - 1 for p in path.points],
+            "iteration_errors": [p.iteration_errors for p in path.points],
+            "critical_distance": [p.critical_distance for p in path.points],
+            "resimulation_gap": gap,
+            "switches": _count_switches(segments),
+        },
+    )
+    return SolveOutcome(
+        plan, path, system, sim, bottom, [g.name for g in generators], elements, warnings, timings
+    )
+
+
+def _count_switches(segments: list[Segment]) -> int:
+    return sum(1 for a, b in zip(segments[:-1], segments[1:], strict=False) if a.stratum != b.stratum)
+
+
+def trajectory_csv(outcome: SolveOutcome) -> str:
+    """Time-stamped samples of the re-simulated trajectory with stratum and inputs."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    plan = outcome.plan
+    w.writerow(["t", "segment", "stratum", *plan.state_names, *plan.input_names])
+    for k, ((ts, ys), seg) in enumerate(zip(outcome.simulation.samples, plan.segments, strict=True)):
+        for t, y in zip(ts, ys, strict=True):
+            w.writerow([f"{t:.12g}", k, seg.stratum, *(f"{v:.12g}" for v in y), *seg.u])
+    return buf.getvalue()
+
+
+def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
+    """Write plan.json, trajectory.csv, path.png (and gait.png for stratified problems) atomically."""
+    from stratopt.report.plots import plot_gait, plot_path
+    from stratopt.report.summary import run_report
+
+    directory = Path(directory)
+    plan = outcome.plan
+    with atomic_directory(directory) as tmp:
+        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
+        write_text_atomic(tmp / "trajectory.csv", trajectory_csv(outcome))
+        pts = outcome.path.points
+        axes = (0, 1) if len(plan.state_names) > 1 else (0, 0)
+        plot_path(
+            tmp / "path.png",
+            outcome.simulation.samples,
+            np.array(plan.x0),
+            [p.desired for p in pts],
+            [p.reached for p in pts],
+            [p.kind for p in pts],
+            axes,
+            plan.state_names,
+            f"{plan.name}: {plan.status}",
+        )
+        if outcome.system.contacts:
+            plot_gait(
+                tmp / "gait.png",
+                outcome.simulation.times,
+                [s.stratum for s in plan.segments],
+                {n: st.contacts for n, st in outcome.system.strata.items()},
+                list(outcome.system.contacts),
+                {c: (v.label or c) for c, v in outcome.system.contacts.items()},
+                plan.name,
+            )
+        write_text_atomic(tmp / "report.md", run_report(outcome))
+    return directory
+
+
+def ensure_finite(values, what: str) -> None:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise StratoptError(f"{what}: contains NaN or infinite values")

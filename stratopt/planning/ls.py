@@ -1,0 +1,223 @@
+"""The Lafferriere-Sussmann planner (MATH.md section 4; the paper's section 2).
+
+One LS step from x toward a goal q:
+
+1. choose P. Hall elements ``B_i`` whose real fields span the required space at x (R^n, or the
+   tangent space of the bottom stratum) -- the *extended system* ``x' = sum_i v_i B_i(x)``;
+2. fictitious inputs along the straight line ``gamma(t) = x + t (q - x)``, ``t in [0, 1]``:
+   ``v(t) = B(gamma(t))^+ gamma'(t)`` (pseudo-inverse; the chosen fields are independent);
+3. integrate the formal ODE ``h' = M(h)^-1 v`` in backward P. Hall coordinates to ``h(1)``;
+4. synthesise a word of generator flows whose backward coordinates equal ``h(1)`` in the free
+   nilpotent group ``G_k^m`` (exact);
+5. apply the word to the real system (the caller's *executor*; for stratified systems this inserts
+   the moving-off flows).
+
+For a system nilpotent of step <= k one step is exact; otherwise the step is repeated from the reached
+point until the error is under the tolerance (:meth:`LafferriereSussmann.solve`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from stratopt.errors import NotControllableError, NumericalError
+from stratopt.lie import FormalODE, synthesize_word
+from stratopt.simulate import Segment
+from stratopt.systems.driftless import DriftlessSystem, numerical_rank
+
+DIVERGENCE_FACTOR = 1e3
+"""An iteration whose error exceeds this multiple of the initial error stops the iteration."""
+
+Word = list[tuple[int, float]]
+
+
+@dataclass
+class Execution:
+    """What an executor did with a word: the physical segments and the state reached."""
+
+    segments: list[Segment]
+    final: np.ndarray
+
+
+class Executor(Protocol):
+    """Runs a word of generator flows on the real (possibly stratified) system."""
+
+    def execute(self, x: np.ndarray, word: Word) -> Execution: ...
+
+
+@dataclass
+class LSStep:
+    """One LS step: the extended system used, the Hall coordinates and the word."""
+
+    elements: list[int]
+    h: np.ndarray
+    word: Word
+    ode_nodes: int
+    ode_error: float
+
+
+@dataclass
+class LSResult:
+    """Result of iterating LS steps toward one goal.
+
+    ``status`` is ``"converged"``, ``"max_iterations"`` or ``"diverged"``; ``errors[0]`` is the
+    initial distance and ``errors[i]`` the distance after iteration i. On failure the segments are
+    cut back to the iteration with the smallest error (``best_iteration``).
+    """
+
+    status: str
+    message: str
+    final: np.ndarray
+    segments: list[Segment]
+    errors: list[float]
+    steps: list[LSStep] = field(default_factory=list)
+    best_iteration: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+
+class LafferriereSussmann:
+    """LS planner on a driftless system with P. Hall coordinates of order ``order``.
+
+    Parameters
+    ----------
+    system : DriftlessSystem
+        The generators (for a stratified problem: the bottom stratified system).
+    order : int
+        Order k of the free nilpotent approximation.
+    elements : sequence of str, optional
+        Hall element names (``"[1,2]"``) forming the extended system; chosen at each point if None.
+    required_space : callable x -> ndarray (n, r), optional
+        Orthonormal basis of the space to span at x (the bottom stratum's tangent space); R^n if None.
+    """
+
+    def __init__(
+        self,
+        system: DriftlessSystem,
+        order: int,
+        elements: Sequence[str] | None = None,
+        required_space: Callable[[np.ndarray], np.ndarray] | None = None,
+    ):
+        if order < 1:
+            raise ValueError(f"order must be >= 1, got {order}")
+        self.system = system
+        self.order = order
+        self.basis = system.hall_basis(order)
+        self.ode = FormalODE(self.basis, "backward")
+        self.required_space = required_space
+        self._fixed: list[int] | None = None
+        if elements is not None:
+            try:
+                self._fixed = [self.basis.index_of_name(e) for e in elements]
+            except ValueError as exc:
+                raise NotControllableError(
+                    f"planner.elements: {exc}; the basis of order {order} has "
+                    f"{', '.join(self.basis.names())}",
+                    0,
+                    0,
+                    [],
+                ) from exc
+        self.system.bracket_fields(order)
+
+    def elements_at(self, x: np.ndarray) -> list[int]:
+        """Indices of the Hall elements of the extended system used at x."""
+        space = self.required_space(x) if self.required_space else None
+        if self._fixed is None:
+            return self.system.choose_elements(x, self.order, space)
+        values = self.system.evaluate_fields(x, self.order, self._fixed)
+        required = self.system.n if space is None else space.shape[1]
+        rank = numerical_rank(values)
+        if rank < required:
+            raise NotControllableError(
+                f"the configured elements {[self.basis[i].name for i in self._fixed]} span rank "
+                f"{rank} of {required} at x = {np.round(x, 6).tolist()}",
+                rank,
+                required,
+                [],
+            )
+        return self._fixed
+
+    def step(self, x: np.ndarray, goal: np.ndarray) -> LSStep:
+        """Hall coordinates and word of one LS step from x toward ``goal``."""
+        x = np.asarray(x, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        idx = self.elements_at(x)
+        fmat = self.system.field_matrix_function(self.order, idx)
+        delta = goal - x
+        n, r, s = self.system.n, len(idx), len(self.basis)
+        mapped: dict[int, object] = {}
+
+        def v_of_t(ts: np.ndarray) -> np.ndarray:
+            ts = np.asarray(ts, dtype=float)
+            count = ts.size
+            if count not in mapped:
+                mapped[count] = fmat.map(count)
+            pts = x[:, None] + delta[:, None] * ts[None, :]
+            mats = np.array(mapped[count](pts)).reshape(n, count, r).transpose(1, 0, 2)
+            coeffs = np.linalg.pinv(mats) @ delta
+            v = np.zeros((s, count))
+            v[idx, :] = coeffs.T
+            return v
+
+        sol = self.ode.integrate(v_of_t, 1.0)
+        if not np.all(np.isfinite(sol.h_final)):
+            raise NumericalError("the formal ODE gave non-finite Hall coordinates")
+        word = synthesize_word(self.basis, sol.h_final)
+        return LSStep(idx, sol.h_final, word, sol.nodes, sol.error_estimate)
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        goal: np.ndarray,
+        executor: Executor,
+        tolerance: float,
+        max_iterations: int,
+        *,
+        distance: Callable[[np.ndarray, np.ndarray], float] | None = None,
+        progress: Callable[[int, float], None] | None = None,
+    ) -> LSResult:
+        """Iterate LS steps from ``x0`` until ``distance(x, goal) <= tolerance``."""
+        dist = distance or (lambda a, b: float(np.linalg.norm(a - b)))
+        x = np.asarray(x0, dtype=float).copy()
+        goal = np.asarray(goal, dtype=float)
+        errors = [dist(x, goal)]
+        per_iteration: list[list[Segment]] = []
+        steps: list[LSStep] = []
+        states = [x.copy()]
+        status = "max_iterations"
+        for it in range(max_iterations):
+            if errors[-1] <= tolerance:
+                status = "converged"
+                break
+            step = self.step(x, goal)
+            exe = executor.execute(x, step.word)
+            x = exe.final
+            steps.append(step)
+            per_iteration.append(exe.segments)
+            states.append(x.copy())
+            errors.append(dist(x, goal))
+            if progress:
+                progress(it + 1, errors[-1])
+            if errors[-1] > DIVERGENCE_FACTOR * max(errors[0], tolerance):
+                status = "diverged"
+                break
+        else:
+            if errors[-1] <= tolerance:
+                status = "converged"
+        best = int(np.argmin(errors))
+        if status == "converged":
+            best = len(errors) - 1
+            message = f"reached the goal to {errors[-1]:.3g} in {len(steps)} LS iteration(s)"
+        else:
+            message = (
+                f"{status.replace('_', ' ')}: best error {errors[best]:.3g} after iteration {best} "
+                f"of {len(steps)} (tolerance {tolerance:.3g})"
+            )
+        segments = [seg for segs in per_iteration[:best] for seg in segs]
+        return LSResult(status, message, states[best], segments, errors, steps, best)

@@ -1,0 +1,86 @@
+"""Figures of plans (matplotlib, headless Agg backend).
+
+* :func:`plot_path`: the reference point's path in two chosen coordinates, with the described points
+  ("o"), the reached points ("+") and the inserted points ("*"), as in the paper's Figs. 2-5;
+* :func:`plot_gait`: which contacts hold over time (one row per contact), the gait diagram.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_path(
+    path: Path,
+    samples: Sequence[tuple[np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    desired: Sequence[np.ndarray],
+    reached: Sequence[np.ndarray],
+    kinds: Sequence[str],
+    axes: tuple[int, int],
+    state_names: Sequence[str],
+    title: str,
+) -> None:
+    """Save the path figure to ``path`` (PNG)."""
+    i, j = axes
+    fig, ax = plt.subplots(figsize=(7, 5.5), dpi=110)
+    xs = np.concatenate([ys[:, i] for _, ys in samples]) if samples else np.array([x0[i]])
+    ys_ = np.concatenate([ys[:, j] for _, ys in samples]) if samples else np.array([x0[j]])
+    ax.plot(xs, ys_, "-", color="tab:blue", lw=1.0, label="reference point")
+    ax.plot([x0[i]], [x0[j]], "s", color="k", ms=6, label="start")
+    d = [p for p, k in zip(desired, kinds, strict=True) if k == "described"]
+    ins = [p for p, k in zip(desired, kinds, strict=True) if k != "described"]
+    r = [p for p, k in zip(reached, kinds, strict=True) if k == "described"]
+    if d:
+        ax.plot([p[i] for p in d], [p[j] for p in d], "o", mfc="none", mec="tab:red", ms=9,
+                label="described points (o)")
+    if r:
+        ax.plot([p[i] for p in r], [p[j] for p in r], "+", color="k", ms=10,
+                label="reached points (+)")
+    if ins:
+        ax.plot([p[i] for p in ins], [p[j] for p in ins], "*", color="tab:green", ms=8,
+                label="inserted points (*)")
+    ax.set_xlabel(state_names[i])
+    ax.set_ylabel(state_names[j])
+    ax.set_title(title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_gait(
+    path: Path,
+    times: np.ndarray,
+    strata: Sequence[str],
+    contacts_of: dict[str, frozenset[str]],
+    contact_names: Sequence[str],
+    contact_labels: dict[str, str],
+    title: str,
+) -> None:
+    """Save the gait diagram: a bar where each contact holds, segment by segment."""
+    fig, ax = plt.subplots(figsize=(9, 0.6 + 0.5 * len(contact_names)), dpi=110)
+    for row, c in enumerate(contact_names):
+        spans = [
+            (t0, t1 - t0)
+            for t0, t1, s in zip(times[:-1], times[1:], strata, strict=True)
+            if c in contacts_of[s] and t1 > t0
+        ]
+        ax.broken_barh(spans, (row - 0.35, 0.7), color="tab:brown")
+    ax.set_yticks(range(len(contact_names)))
+    ax.set_yticklabels([contact_labels.get(c, c) for c in contact_names])
+    ax.set_xlabel("time")
+    ax.set_title(title + " (bars: on the ground / in contact)")
+    ax.set_xlim(0, times[-1] if len(times) else 1)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

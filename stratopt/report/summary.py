@@ -1,0 +1,40 @@
+"""Markdown summary of one run (``report.md``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def run_report(outcome) -> str:
+    """A short report: model, extended system, per-point errors and iterations."""
+    plan = outcome.plan
+    lines = [f"# {plan.name}", "", f"Status: **{plan.status}** - {plan.message}", ""]
+    lines += [
+        f"- problem: `{plan.problem}`",
+        f"- bottom stratum: `{outcome.bottom}`; generators: "
+        + ", ".join(f"`{i + 1} = {g}`" for i, g in enumerate(outcome.generator_names)),
+        f"- extended system at the start (P. Hall elements): {', '.join(outcome.elements)}",
+        f"- segments: {len(plan.segments)}, total duration {plan.duration:.6g}, "
+        f"stratum switches {plan.info.get('switches', 0)}",
+        f"- independent re-simulation (DOP853, rtol 1e-12) vs planner: max gap "
+        f"{plan.info.get('resimulation_gap', float('nan')):.3g}",
+        "",
+        "| # | kind | error | LS iterations | error per iteration |",
+        "|---|---|---|---|---|",
+    ]
+    for k, (w, e, it) in enumerate(
+        zip(plan.waypoints, plan.errors, plan.info.get("iteration_errors", []), strict=False)
+    ):
+        seq = ", ".join(f"{v:.2e}" for v in it)
+        lines.append(f"| {k + 1} | {w.kind} | {e:.3e} | {len(it) - 1} | {seq} |")
+    described = [e for w, e in zip(plan.waypoints, plan.errors, strict=True) if w.kind == "described"]
+    if described:
+        lines += [
+            "",
+            f"Described points: mean error {float(np.mean(described)):.3e}, "
+            f"max {float(np.max(described)):.3e}.",
+        ]
+    if outcome.warnings:
+        lines += ["", "Warnings:", *[f"- {w}" for w in outcome.warnings]]
+    lines += ["", "Figures: `path.png`" + (", `gait.png`" if outcome.system.contacts else ""), ""]
+    return "\n".join(lines)

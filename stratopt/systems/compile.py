@@ -1,0 +1,149 @@
+"""Turning SymPy expressions into compiled numeric functions.
+
+Two independent back ends are kept on purpose:
+
+* :func:`to_casadi` walks the SymPy tree and builds CasADi SX (used by the planner, the compiled
+  flows and, later, the NLP refinement);
+* :func:`to_numpy` uses :func:`sympy.lambdify` with NumPy (used by the independent re-simulation,
+  so a bug in one back end cannot hide in a check made with the same back end).
+
+Only expressions built by stratopt itself reach these functions (user text is parsed by
+:mod:`stratopt.expr` first), so ``lambdify`` never sees user strings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+_UNARY = {
+    sp.sin: ca.sin,
+    sp.cos: ca.cos,
+    sp.tan: ca.tan,
+    sp.exp: ca.exp,
+    sp.log: ca.log,
+    sp.asin: ca.asin,
+    sp.acos: ca.acos,
+    sp.atan: ca.atan,
+    sp.sinh: ca.sinh,
+    sp.cosh: ca.cosh,
+    sp.tanh: ca.tanh,
+    sp.Abs: ca.fabs,
+    sp.sec: lambda a: 1 / ca.cos(a),
+    sp.csc: lambda a: 1 / ca.sin(a),
+    sp.cot: lambda a: 1 / ca.tan(a),
+    sp.sign: ca.sign,
+}
+
+
+def to_casadi(expr: sp.Expr, symbol_map: Mapping[sp.Symbol, ca.SX]) -> ca.SX:
+    """Build the CasADi SX expression of a SymPy expression.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        Expression in the symbols of ``symbol_map`` (parameters already substituted).
+    symbol_map : mapping
+        SymPy symbol -> CasADi SX scalar.
+    """
+    cache: dict[sp.Basic, ca.SX] = {}
+
+    def walk(e: sp.Basic) -> ca.SX:
+        if e in cache:
+            return cache[e]
+        if e.is_Symbol:
+            if e not in symbol_map:
+                raise ValueError(f"symbol {e} has no CasADi counterpart")
+            out = symbol_map[e]
+        elif e.is_Number or e in (sp.pi, sp.E):
+            out = ca.SX(float(e))
+        elif e.is_Add:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = out + walk(a)
+        elif e.is_Mul:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = out * walk(a)
+        elif e.is_Pow:
+            base, expo = e.args
+            if expo.is_Integer:
+                p = int(expo)
+                b = walk(base)
+                out = ca.constpow(b, p) if p >= 0 else 1 / ca.constpow(b, -p)
+            elif expo == sp.Rational(1, 2):
+                out = ca.sqrt(walk(base))
+            else:
+                out = ca.power(walk(base), walk(expo))
+        elif e.func in _UNARY:
+            out = _UNARY[e.func](walk(e.args[0]))
+        elif e.func == sp.atan2:
+            out = ca.atan2(walk(e.args[0]), walk(e.args[1]))
+        elif isinstance(e, sp.Piecewise):
+            out = walk(e.args[-1][0])
+            for value, cond in reversed(e.args[:-1]):
+                out = ca.if_else(_condition(cond, walk), walk(value), out)
+        else:
+            raise ValueError(f"cannot compile expression node {e.func.__name__} in {expr}")
+        cache[e] = out
+        return out
+
+    return walk(sp.sympify(expr))
+
+
+def _condition(cond: sp.Basic, walk: Callable[[sp.Basic], ca.SX]) -> ca.SX:
+    if cond is sp.true:
+        return ca.SX(1)
+    ops = {
+        sp.StrictLessThan: lambda a, b: a < b,
+        sp.LessThan: lambda a, b: a <= b,
+        sp.StrictGreaterThan: lambda a, b: a > b,
+        sp.GreaterThan: lambda a, b: a >= b,
+    }
+    for kind, op in ops.items():
+        if isinstance(cond, kind):
+            return op(walk(cond.args[0]), walk(cond.args[1]))
+    raise ValueError(f"cannot compile condition {cond}")
+
+
+def casadi_function(
+    name: str,
+    inputs: Sequence[Sequence[sp.Symbol]],
+    outputs: Sequence[sp.Matrix],
+    input_names: Sequence[str],
+    output_names: Sequence[str],
+) -> ca.Function:
+    """Compile SymPy matrices into one CasADi function of symbol vectors.
+
+    ``inputs`` is a list of symbol groups (for example states, then inputs); each becomes a dense
+    column argument. ``outputs`` are SymPy matrices, returned with their shapes.
+    """
+    groups = [ca.SX.sym(n, len(g)) for n, g in zip(input_names, inputs, strict=True)]
+    symbol_map: dict[sp.Symbol, ca.SX] = {}
+    for group, syms in zip(groups, inputs, strict=True):
+        for i, s in enumerate(syms):
+            symbol_map[s] = group[i]
+    outs = []
+    for mat in outputs:
+        mat = sp.Matrix(mat)
+        rows = [
+            [to_casadi(mat[i, j], symbol_map) for j in range(mat.shape[1])]
+            for i in range(mat.shape[0])
+        ]
+        outs.append(ca.blockcat(rows) if rows and rows[0] else ca.SX(*mat.shape))
+    return ca.Function(name, groups, outs, list(input_names), list(output_names))
+
+
+def to_numpy(
+    exprs: sp.Matrix, symbols: Sequence[sp.Symbol]
+) -> Callable[..., np.ndarray]:
+    """NumPy function ``f(*values) -> ndarray`` of a SymPy matrix (independent of CasADi)."""
+    f = sp.lambdify(list(symbols), sp.Matrix(exprs), modules="numpy", cse=True)
+
+    def call(*values: float) -> np.ndarray:
+        return np.asarray(f(*values), dtype=float)
+
+    return call

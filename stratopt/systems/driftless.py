@@ -1,0 +1,309 @@
+"""Driftless control systems ``x' = sum_i u_i g_i(x)`` with symbolic fields.
+
+The fields are kept with their parameters symbolic (for printing: ``[f1, f2] = 2 l (...)``) and
+substituted for all numerics. Brackets of the real fields are computed for every element of a P. Hall
+basis, following the element's tree, with the sign of MATH.md: ``[f, g] = Dg f - Df g``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from stratopt.errors import NotControllableError
+from stratopt.lie import HallBasis
+from stratopt.systems.compile import casadi_function
+from stratopt.systems.fields import format_as_derivation, is_zero_field, lie_bracket
+
+RANK_TOLERANCE = 1e-8
+"""Relative singular-value threshold used by every numerical rank decision."""
+
+
+@dataclass(frozen=True)
+class LarcReport:
+    """Result of the Lie algebra rank condition test at a point.
+
+    Attributes
+    ----------
+    point : ndarray
+        The point x0.
+    required : int
+        Rank that must be reached (``n``, or the dimension of a stratum's tangent space).
+    ranks : list of int
+        ``ranks[k-1]`` is the rank of all brackets of degree <= k at x0.
+    spanning_order : int or None
+        First order at which the rank equals ``required``; None if it never does.
+    missing : list of str
+        When the rank is short: directions (unit vectors in state coordinates) not reached.
+    """
+
+    point: np.ndarray
+    required: int
+    ranks: list[int]
+    spanning_order: int | None
+    missing: list[str] = field(default_factory=list)
+
+    @property
+    def controllable(self) -> bool:
+        return self.spanning_order is not None
+
+
+def numerical_rank(matrix: np.ndarray, tol: float = RANK_TOLERANCE) -> int:
+    """Rank by singular values relative to the largest (and absolute for tiny matrices)."""
+    if matrix.size == 0:
+        return 0
+    s = np.linalg.svd(matrix, compute_uv=False)
+    if s[0] == 0:
+        return 0
+    return int(np.sum(s > tol * max(1.0, s[0])))
+
+
+def describe_directions(vectors: np.ndarray, names: Sequence[str]) -> list[str]:
+    """Write the columns of ``vectors`` as ``0.707*d/dx - 0.707*d/dth`` strings."""
+    out = []
+    for col in vectors.T:
+        col = col / np.max(np.abs(col))
+        terms = [
+            f"{c:+.4g}*d/d{n}" for c, n in zip(col, names, strict=True) if abs(c) > 1e-9
+        ]
+        out.append(" ".join(terms).lstrip("+"))
+    return out
+
+
+def complement_directions(span: np.ndarray, required_space: np.ndarray | None = None) -> np.ndarray:
+    """Orthonormal basis of the part of ``required_space`` (columns; default R^n) not in ``span``."""
+    n = span.shape[0]
+    space = np.eye(n) if required_space is None else required_space
+    if span.size:
+        u, s, _ = np.linalg.svd(span, full_matrices=True)
+        r = int(np.sum(s > RANK_TOLERANCE * max(1.0, s[0] if s.size else 1.0)))
+        range_basis = u[:, :r]
+        residual = space - range_basis @ (range_basis.T @ space)
+    else:
+        residual = space
+    u, s, _ = np.linalg.svd(residual, full_matrices=False)
+    keep = s > RANK_TOLERANCE * max(1.0, np.max(s) if s.size else 1.0)
+    return u[:, keep]
+
+
+class DriftlessSystem:
+    """A driftless system ``x' = sum_i u_i g_i(x)`` given by symbolic fields.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        State coordinates x.
+    fields : sequence of sympy.Matrix
+        Column vectors g_i(x), possibly containing parameter symbols.
+    field_names : sequence of str
+        Names of the generators, used in reports.
+    parameters : mapping sympy.Symbol -> float
+        Values substituted for numerics.
+    name : str
+        Name used for compiled CasADi functions.
+    """
+
+    def __init__(
+        self,
+        states: Sequence[sp.Symbol],
+        fields: Sequence[sp.Matrix],
+        field_names: Sequence[str] | None = None,
+        parameters: Mapping[sp.Symbol, float] | None = None,
+        name: str = "system",
+    ):
+        self.states = tuple(states)
+        self.fields = tuple(sp.Matrix(f) for f in fields)
+        if not self.fields:
+            raise ValueError(f"{name}: a driftless system needs at least one field")
+        for f in self.fields:
+            if f.shape != (len(self.states), 1):
+                raise ValueError(
+                    f"{name}: field of shape {f.shape}, expected ({len(self.states)}, 1)"
+                )
+        self.field_names = tuple(field_names or [f"g{i + 1}" for i in range(len(self.fields))])
+        self.parameters = dict(parameters or {})
+        self.name = name
+        self._brackets: list[sp.Matrix] = []
+        self._bracket_basis: HallBasis | None = None
+        self._compiled: dict[tuple[int, ...], ca.Function] = {}
+
+    @property
+    def n(self) -> int:
+        """Dimension of the state."""
+        return len(self.states)
+
+    @property
+    def m(self) -> int:
+        """Number of generators (inputs)."""
+        return len(self.fields)
+
+    def substituted(self, f: sp.Matrix) -> sp.Matrix:
+        """``f`` with parameter values substituted."""
+        return f.subs(self.parameters) if self.parameters else f
+
+    # ------------------------------------------------------------------ brackets
+    def hall_basis(self, order: int) -> HallBasis:
+        """P. Hall basis on this system's generators up to degree ``order`` (cached)."""
+        if self._bracket_basis is None or self._bracket_basis.k < order:
+            # Bases of increasing order share their prefix (degree-compatible order), so the
+            # brackets computed so far stay valid.
+            self._bracket_basis = HallBasis(self.m, order)
+        return self._bracket_basis
+
+    def bracket_fields(self, order: int) -> list[sp.Matrix]:
+        """Real vector fields of every P. Hall element up to degree ``order``.
+
+        Element ``[B_l, B_r]`` gets ``[F_l, F_r] = DF_r F_l - DF_l F_r``; the list is indexed like the
+        basis returned by :meth:`hall_basis`. Parameters stay symbolic.
+        """
+        basis = self.hall_basis(order)
+        wanted = [e for e in basis.elements if e.degree <= order]
+        for el in wanted[len(self._brackets) :]:
+            if el.letter is not None:
+                self._brackets.append(self.fields[el.letter])
+            else:
+                self._brackets.append(
+                    lie_bracket(self._brackets[el.left], self._brackets[el.right], self.states)
+                )
+        return self._brackets[: len(wanted)]
+
+    def field_matrix_function(self, order: int, indices: Sequence[int]) -> ca.Function:
+        """Compiled ``x -> [F_i(x) for i in indices]`` (an ``n x len(indices)`` matrix)."""
+        key = (order, *indices)
+        if key not in self._compiled:
+            fields = self.bracket_fields(order)
+            mat = sp.Matrix.hstack(*[self.substituted(fields[i]) for i in indices])
+            self._compiled[key] = casadi_function(
+                f"{self.name}_fields_{abs(hash(key)) % 10**8}",
+                [self.states],
+                [mat],
+                ["x"],
+                ["F"],
+            )
+        return self._compiled[key]
+
+    def evaluate_fields(self, x: np.ndarray, order: int, indices: Sequence[int]) -> np.ndarray:
+        """Numerical matrix of the fields ``indices`` at x."""
+        return np.array(self.field_matrix_function(order, indices)(x)).reshape(
+            self.n, len(indices), order="F"
+        )
+
+    # ------------------------------------------------------------------ rank tests
+    def larc(
+        self,
+        x0: np.ndarray,
+        max_order: int,
+        required_space: np.ndarray | None = None,
+    ) -> LarcReport:
+        """Lie algebra rank condition at ``x0`` up to ``max_order``.
+
+        ``required_space`` (columns) is the space that must be spanned (default R^n; for a stratum its
+        tangent space). Reports the rank per order, the first spanning order, and otherwise the
+        directions never reached.
+        """
+        x0 = np.asarray(x0, dtype=float)
+        required = self.n if required_space is None else required_space.shape[1]
+        ranks: list[int] = []
+        spanning: int | None = None
+        mat = np.zeros((self.n, 0))
+        for k in range(1, max_order + 1):
+            basis = self.hall_basis(max_order)
+            idx = list(basis.indices_of_degree(k))
+            mat = np.hstack([mat, self.evaluate_fields(x0, max_order, idx)])
+            rank = numerical_rank(mat)
+            ranks.append(rank)
+            if rank >= required and spanning is None:
+                spanning = k
+                break
+        missing: list[str] = []
+        if spanning is None:
+            missing = describe_directions(
+                complement_directions(mat, required_space), [str(s) for s in self.states]
+            )
+        return LarcReport(x0, required, ranks, spanning, missing)
+
+    def require_controllable(
+        self, x0: np.ndarray, max_order: int, required_space: np.ndarray | None = None
+    ) -> LarcReport:
+        """Like :meth:`larc`, raising :class:`NotControllableError` when the rank is short."""
+        rep = self.larc(x0, max_order, required_space)
+        if not rep.controllable:
+            raise NotControllableError(
+                f"{self.name}: brackets up to order {max_order} reach rank {rep.ranks[-1]} "
+                f"of {rep.required} at x0 = {np.round(x0, 6).tolist()}; "
+                f"missing directions: {'; '.join(rep.missing)}",
+                rank=rep.ranks[-1],
+                required=rep.required,
+                missing=rep.missing,
+            )
+        return rep
+
+    def nilpotency_step(self, max_order: int) -> int | None:
+        """Smallest k <= ``max_order`` with every bracket of degree k+1 identically zero.
+
+        All brackets of degree > k+1 lie in the ideal generated by those of degree k+1, so this is the
+        step of nilpotency of the system's Lie algebra. None if no such k <= ``max_order``.
+        """
+        fields = self.bracket_fields(max_order + 1)
+        basis = self.hall_basis(max_order + 1)
+        subs = self.parameters
+        for k in range(1, max_order + 1):
+            if all(
+                is_zero_field(fields[i], self.states, subs) for i in basis.indices_of_degree(k + 1)
+            ):
+                return k
+        return None
+
+    def choose_elements(
+        self,
+        x: np.ndarray,
+        order: int,
+        required_space: np.ndarray | None = None,
+    ) -> list[int]:
+        """Hall elements (in basis order) whose fields at x are independent and span the space.
+
+        Greedy: walk the basis by degree, keep an element when it raises the rank, stop when the
+        rank equals the dimension of ``required_space`` (default ``n``). Raises
+        :class:`NotControllableError` when the basis up to ``order`` does not span.
+        """
+        basis = self.hall_basis(order)
+        required = self.n if required_space is None else required_space.shape[1]
+        all_idx = list(range(len(basis)))
+        values = self.evaluate_fields(np.asarray(x, dtype=float), order, all_idx)
+        chosen: list[int] = []
+        current = np.zeros((self.n, 0))
+        for i in all_idx:
+            trial = np.hstack([current, values[:, i : i + 1]])
+            if numerical_rank(trial) > current.shape[1]:
+                chosen.append(i)
+                current = trial
+                if len(chosen) == required:
+                    return chosen
+        rep = self.larc(x, order, required_space)
+        raise NotControllableError(
+            f"{self.name}: the P. Hall brackets up to order {order} span rank {current.shape[1]} "
+            f"of {required} at x = {np.round(np.asarray(x, dtype=float), 6).tolist()}; "
+            f"missing directions: {'; '.join(rep.missing)}",
+            rank=current.shape[1],
+            required=required,
+            missing=rep.missing,
+        )
+
+    def describe(self, order: int) -> list[tuple[str, str]]:
+        """``(Hall name, field as a derivation)`` for every element up to ``order``."""
+        basis = self.hall_basis(order)
+        fields = self.bracket_fields(order)
+        return [
+            (basis.elements[i].name, format_as_derivation(fields[i], self.states))
+            for i in range(len(fields))
+        ]
+
+    @cached_property
+    def generators_function(self) -> ca.Function:
+        """Compiled ``x -> [g_1(x) ... g_m(x)]``."""
+        return self.field_matrix_function(1, list(range(self.m)))

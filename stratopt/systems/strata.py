@@ -1,0 +1,412 @@
+"""Stratified systems: contacts, strata, moving-on / moving-off fields, the bottom stratified system.
+
+Notation (MATH.md section 5, the paper's section 3). A contact ``c`` holds where its level function
+``phi_c(x) = 0`` (and ``phi_c >= 0`` when it does not hold: the level is a signed distance). A stratum
+``S_I`` is the set where the contacts ``I`` hold; on it ``x' = f_I(x, u) = sum_j g_{I,j}(x) u_j``.
+``S_I`` is *below* ``S_J`` (``S_I ⊂ S_J``) when ``J ⊂ I``. The *bottom stratum* of x is the
+lowest-dimensional declared stratum containing x.
+
+A field ``g`` of a stratum is *moving-off* when it changes some contact distance (``dphi_c(g) != 0``
+for a contact ``c``), otherwise *moving-on*: it keeps the system in its stratum and in the strata
+below it that it belongs to.
+
+The *bottom stratified system* at a bottom stratum B collects, restricted to B, the moving-on fields of
+every stratum above B (including B): each distinct restricted field is one generator, with the list of
+(stratum, input) pairs that realise it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import combinations
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from stratopt.errors import ModelError
+from stratopt.systems.compile import casadi_function, to_numpy
+from stratopt.systems.driftless import DriftlessSystem
+from stratopt.systems.fields import is_zero_field
+
+CONTACT_TOLERANCE = 1e-9
+"""|phi_c(x)| below which contact c is taken to hold."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A contact: holds where ``level(x) == 0``; ``level > 0`` means separated."""
+
+    name: str
+    level: sp.Expr
+    label: str | None = None
+    surface: str | None = None
+
+
+@dataclass
+class Stratum:
+    """A stratum ``S_I`` with its driftless dynamics ``x' = sum_j g_j(x) u_j``.
+
+    Attributes
+    ----------
+    name : str
+    contacts : frozenset of str
+        The contacts that hold on this stratum.
+    dynamics : sympy.Matrix
+        ``f_I(x, u)``, an ``n x 1`` column in states, inputs and parameters.
+    input_fields : list of sympy.Matrix
+        ``g_j = df/du_j`` for every physical input j (zero for inputs that do not act here).
+    line : int or None
+        Line of its definition in the problem file, for messages.
+    """
+
+    name: str
+    contacts: frozenset[str]
+    dynamics: sp.Matrix
+    input_fields: list[sp.Matrix]
+    line: int | None = None
+    description: str | None = None
+
+    def active_inputs(self) -> list[int]:
+        return [j for j, g in enumerate(self.input_fields) if any(c != 0 for c in g)]
+
+
+@dataclass(frozen=True)
+class Realisation:
+    """How a bottom-system generator is run: on ``stratum`` with input ``input_index`` at ``scale``."""
+
+    stratum: str
+    input_index: int
+    scale: float = 1.0
+
+
+@dataclass
+class BottomGenerator:
+    """A generator of the bottom stratified system (a restricted moving-on field)."""
+
+    name: str
+    field: sp.Matrix
+    realisations: list[Realisation] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class MovingOff:
+    """A moving-off field: input ``input_index`` of ``stratum`` changes the distance of ``contact``."""
+
+    stratum: str
+    input_index: int
+    contact: str
+    rate: sp.Expr
+
+
+class StratifiedSystem:
+    """A stratified system built from symbolic contacts and strata.
+
+    Parameters
+    ----------
+    states, inputs : sequences of sympy.Symbol
+    contacts : mapping name -> Contact
+    strata : mapping name -> Stratum
+    parameters : mapping sympy.Symbol -> float
+    name : str
+    source : str or None
+        The problem file, named in error messages.
+    """
+
+    def __init__(
+        self,
+        states: Sequence[sp.Symbol],
+        inputs: Sequence[sp.Symbol],
+        contacts: Mapping[str, Contact],
+        strata: Mapping[str, Stratum],
+        parameters: Mapping[sp.Symbol, float] | None = None,
+        name: str = "system",
+        source: str | None = None,
+    ):
+        self.states = tuple(states)
+        self.inputs = tuple(inputs)
+        self.contacts = dict(contacts)
+        self.strata = dict(strata)
+        self.parameters = dict(parameters or {})
+        self.name = name
+        self.source = source
+        if not self.strata:
+            raise ModelError(f"{self._where(None)}no strata declared")
+
+    # ------------------------------------------------------------------ helpers
+    def _where(self, line: int | None) -> str:
+        src = self.source or self.name
+        return f"{src}:{line}: " if line else f"{src}: "
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(str(s) for s in self.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(str(u) for u in self.inputs)
+
+    @property
+    def n(self) -> int:
+        return len(self.states)
+
+    def substituted(self, expr):
+        return expr.subs(self.parameters) if self.parameters else expr
+
+    def level_gradient(self, contact: str) -> sp.Matrix:
+        """Row vector ``dphi_c``."""
+        return sp.Matrix([self.contacts[contact].level]).jacobian(sp.Matrix(self.states))
+
+    def restriction(self, contact_names: Sequence[str]) -> dict[sp.Symbol, sp.Expr]:
+        """Substitution that puts a point on the stratum of ``contact_names``.
+
+        Each level function linear in some state is solved for it (``h1 = 0`` gives ``h1 -> 0``).
+        Contacts whose level is not linear in any free state are left alone (checked numerically).
+        """
+        subs: dict[sp.Symbol, sp.Expr] = {}
+        for c in sorted(contact_names):
+            level = self.contacts[c].level.subs(subs)
+            for s in self.states:
+                if s in subs or not level.has(s):
+                    continue
+                if sp.diff(level, s, 2) == 0 and sp.diff(level, s) != 0:
+                    subs[s] = sp.solve(sp.Eq(level, 0), s)[0]
+                    break
+        return subs
+
+    # ------------------------------------------------------------------ structure
+    def is_below(self, lower: str, upper: str) -> bool:
+        """True when stratum ``lower`` is a proper substratum of ``upper`` (more contacts)."""
+        return self.strata[upper].contacts < self.strata[lower].contacts
+
+    def strata_above(self, bottom: str) -> list[str]:
+        """Strata containing ``bottom`` (itself first, then by decreasing number of contacts)."""
+        b = self.strata[bottom].contacts
+        above = [s for s, st in self.strata.items() if st.contacts <= b]
+        return sorted(above, key=lambda s: (-len(self.strata[s].contacts), s))
+
+    def stratum_of_contacts(self, contacts: frozenset[str]) -> str | None:
+        for name, st in self.strata.items():
+            if st.contacts == contacts:
+                return name
+        return None
+
+    @cached_property
+    def _level_function(self) -> ca.Function:
+        names = list(self.contacts)
+        if not names:
+            return ca.Function("levels", [ca.SX.sym("x", self.n)], [ca.SX(0, 1)])
+        exprs = sp.Matrix([self.substituted(self.contacts[c].level) for c in names])
+        return casadi_function(f"{self.name}_levels", [self.states], [exprs], ["x"], ["phi"])
+
+    @cached_property
+    def levels_numpy(self):
+        """Independent NumPy evaluation of the level functions (used by the re-simulation)."""
+        names = list(self.contacts)
+        exprs = sp.Matrix([self.substituted(self.contacts[c].level) for c in names] or [0])
+        return to_numpy(exprs, self.states)
+
+    def levels(self, x: np.ndarray) -> dict[str, float]:
+        """``{contact: phi_c(x)}``."""
+        if not self.contacts:
+            return {}
+        vals = np.array(self._level_function(np.asarray(x, dtype=float))).ravel()
+        return dict(zip(self.contacts, vals, strict=True))
+
+    def contacts_at(self, x: np.ndarray, tol: float = CONTACT_TOLERANCE) -> frozenset[str]:
+        return frozenset(c for c, v in self.levels(x).items() if abs(v) <= tol)
+
+    def bottom_stratum(self, x: np.ndarray, tol: float = CONTACT_TOLERANCE) -> str:
+        """Lowest-dimensional declared stratum containing x.
+
+        That is the declared stratum with the largest contact set among those whose contacts all hold
+        at x. Raises ModelError if no declared stratum contains x.
+        """
+        holding = self.contacts_at(x, tol)
+        candidates = [s for s, st in self.strata.items() if st.contacts <= holding]
+        if not candidates:
+            raise ModelError(
+                f"{self._where(None)}no declared stratum contains x = "
+                f"{np.round(np.asarray(x, dtype=float), 6).tolist()} (contacts holding: "
+                f"{sorted(holding) or 'none'})"
+            )
+        return max(candidates, key=lambda s: (len(self.strata[s].contacts), s))
+
+    # ------------------------------------------------------------------ fields
+    def moving_off(self, stratum: str) -> list[MovingOff]:
+        """Moving-off fields of a stratum: inputs that change the distance of a free contact."""
+        st = self.strata[stratum]
+        out = []
+        for j, g in enumerate(st.input_fields):
+            for c in self.contacts:
+                rate = sp.simplify((self.level_gradient(c) * g)[0])
+                if rate != 0 and c not in st.contacts:
+                    out.append(MovingOff(stratum, j, c, rate))
+        return out
+
+    def moving_on(self, stratum: str) -> list[int]:
+        """Inputs of a stratum whose fields are nonzero and keep every contact distance."""
+        off = {mo.input_index for mo in self.moving_off(stratum)}
+        return [j for j in self.strata[stratum].active_inputs() if j not in off]
+
+    def validate(self) -> list[str]:
+        """Check the model; raise ModelError on inconsistencies, return warnings.
+
+        Errors: a stratum whose dynamics leave its own level set (``dphi_c f_I != 0`` on ``S_I`` for a
+        contact ``c`` in ``I``). Warnings: a contact no stratum uses, an input that acts nowhere.
+        """
+        warnings: list[str] = []
+        for name, st in self.strata.items():
+            subs = self.restriction(sorted(st.contacts))
+            for c in sorted(st.contacts):
+                grad = self.level_gradient(c)
+                for j, g in enumerate(st.input_fields):
+                    rate = (grad * g)[0].subs(subs)
+                    if not is_zero_field(sp.Matrix([rate]), self.states, self.parameters):
+                        raise ModelError(
+                            f"{self._where(st.line)}strata.{name}.dynamics: input "
+                            f"{self.inputs[j]} changes the level of contact {c} "
+                            f"(dphi_{c}/dt = {sp.simplify(rate)} * {self.inputs[j]}), so the "
+                            f"dynamics leave the stratum; a field that breaks contact {c} belongs "
+                            f"to a stratum without {c}"
+                        )
+        used = set().union(*(st.contacts for st in self.strata.values()))
+        for c in self.contacts:
+            if c not in used:
+                warnings.append(f"{self._where(None)}contacts.{c}: contact is used by no stratum")
+        for j, u in enumerate(self.inputs):
+            if not any(j in st.active_inputs() for st in self.strata.values()):
+                warnings.append(f"{self._where(None)}inputs.{u}: input acts in no stratum")
+        return warnings
+
+    # ------------------------------------------------------------------ bottom system
+    def bottom_generators(self, bottom: str) -> list[BottomGenerator]:
+        """Generators of the bottom stratified system at stratum ``bottom``.
+
+        Every moving-on field of every stratum above ``bottom`` (itself included), restricted to
+        ``bottom``; fields equal up to sign are merged into one generator with several realisations.
+        """
+        subs = self.restriction(sorted(self.strata[bottom].contacts))
+        gens: list[BottomGenerator] = []
+        for sname in self.strata_above(bottom):
+            st = self.strata[sname]
+            for j in self.moving_on(sname):
+                g = st.input_fields[j].subs(subs).applyfunc(sp.expand)
+                if is_zero_field(g, self.states, self.parameters):
+                    continue
+                for gen in gens:
+                    if is_zero_field(gen.field - g, self.states, self.parameters):
+                        gen.realisations.append(Realisation(sname, j, 1.0))
+                        break
+                    if is_zero_field(gen.field + g, self.states, self.parameters):
+                        gen.realisations.append(Realisation(sname, j, -1.0))
+                        break
+                else:
+                    gens.append(
+                        BottomGenerator(
+                            f"{sname}:{self.inputs[j]}", g, [Realisation(sname, j, 1.0)]
+                        )
+                    )
+        return gens
+
+    def bottom_system(self, bottom: str) -> tuple[DriftlessSystem, list[BottomGenerator]]:
+        """The bottom stratified system as a :class:`DriftlessSystem`, with its generators."""
+        gens = self.bottom_generators(bottom)
+        if not gens:
+            raise ModelError(f"{self._where(None)}stratum {bottom}: no moving-on field acts there")
+        system = DriftlessSystem(
+            self.states,
+            [g.field for g in gens],
+            [g.name for g in gens],
+            self.parameters,
+            name=f"{self.name}_{bottom}",
+        )
+        return system, gens
+
+    def stratum_system(self, stratum: str) -> DriftlessSystem:
+        """The driftless system of one stratum's own nonzero fields (moving-off ones included)."""
+        st = self.strata[stratum]
+        active = st.active_inputs()
+        return DriftlessSystem(
+            self.states,
+            [st.input_fields[j] for j in active],
+            [f"{stratum}:{self.inputs[j]}" for j in active],
+            self.parameters,
+            name=f"{self.name}_{stratum}_own",
+        )
+
+    def tangent_space(self, stratum: str, x: np.ndarray) -> np.ndarray:
+        """Orthonormal basis (columns) of the tangent space of a stratum at x: ``ker dphi_I``."""
+        cs = sorted(self.strata[stratum].contacts)
+        if not cs:
+            return np.eye(self.n)
+        grads = sp.Matrix.vstack(*[self.substituted(self.level_gradient(c)) for c in cs])
+        g = np.array(
+            sp.lambdify(list(self.states), grads, modules="numpy")(*np.asarray(x, dtype=float)),
+            dtype=float,
+        )
+        _, s, vt = np.linalg.svd(g)
+        r = int(np.sum(s > 1e-12))
+        return vt[r:].T
+
+    # ------------------------------------------------------------------ nested sequences
+    def nested_sequences(self, bottom: str) -> list[list[str]]:
+        """All maximal chains ``bottom = S_p ⊂ ... ⊂ S_0`` of declared strata, bottom first."""
+        chains: list[list[str]] = []
+
+        def extend(chain: list[str]) -> None:
+            last = chain[-1]
+            ups = [
+                s
+                for s in self.strata
+                if self.strata[s].contacts < self.strata[last].contacts
+                and not any(
+                    self.strata[s].contacts < self.strata[t].contacts < self.strata[last].contacts
+                    for t in self.strata
+                )
+            ]
+            if not ups:
+                chains.append(chain)
+            for s in sorted(ups):
+                extend([*chain, s])
+
+        extend([bottom])
+        return chains
+
+    def contact_pairs(self) -> list[tuple[str, str]]:
+        return list(combinations(self.contacts, 2))
+
+
+def stratified_system_from_spec(spec) -> StratifiedSystem:
+    """Build a :class:`StratifiedSystem` from a loaded :class:`stratopt.config.ProblemSpec`."""
+    x = sp.Matrix(spec.states)
+    u = list(spec.inputs)
+    contacts = {
+        name: Contact(name, c.level, getattr(c, "label", None), getattr(c, "surface", None))
+        for name, c in spec.contacts.items()
+    }
+    strata = {}
+    for name, st in spec.strata.items():
+        f = sp.Matrix(list(st.dynamics))
+        fields = [f.diff(uj).applyfunc(sp.expand) for uj in u]
+        strata[name] = Stratum(
+            name,
+            frozenset(st.contacts),
+            f,
+            fields,
+            getattr(st, "line", None),
+            getattr(st, "description", None),
+        )
+    params = dict(zip(spec.parameter_symbols, [spec.parameters[str(p)] for p in spec.parameter_symbols], strict=True))
+    del x
+    return StratifiedSystem(
+        spec.states,
+        spec.inputs,
+        contacts,
+        strata,
+        params,
+        name=spec.name,
+        source=str(spec.path) if spec.path else spec.name,
+    )
