@@ -1,8 +1,7 @@
-"""Free Lie algebra layer: P. Hall basis, truncated tensor algebra, Hall coordinates, formal ODE,
-words.
+"""Free Lie algebra layer: Hall basis, tensor algebra, Hall coordinates, formal ODE, words.
 
-Conventions are those of ``MATH.md`` sections 1-4: the bracket is the commutator ``[P, Q] = PQ -
-QP``;
+Conventions are those of ``MATH.md`` sections 1-4: the bracket is the commutator
+``[P, Q] = PQ - QP``;
 ``e^A e^B`` means "A first"; backward coordinates ``S = e^{h_s B_s} ... e^{h_1 B_1}``, forward
 ``S = e^{h_1 B_1} ... e^{h_s B_s}``; the Hall basis is ordered as iisignature's ``'H'`` basis.
 Indices are 0-based in code, letters in names are 1-based. This layer knows nothing about robots.

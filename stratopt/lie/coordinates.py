@@ -7,8 +7,7 @@ Conventions (``/work/shared/MATH.md`` section 1); ``e^A e^B`` means "flow A firs
 * first kind:             ``S = exp(sum_i c_i B_i)`` (log-signature in the Hall basis).
 
 A word is a sequence of ``(letter, duration)`` pairs in time order (0-based letter, signed
-duration);
-its group element is ``prod_j exp(t_j X_{a_j})`` from left to right.
+duration); its group element is ``prod_j exp(t_j X_{a_j})`` from left to right.
 """
 
 from __future__ import annotations
@@ -87,9 +86,8 @@ def backward_from_group(algebra: TensorAlgebra, basis: HallBasis, S: TruncatedTe
     """Backward coordinates ``h`` with ``S = e^{h_s B_s} ... e^{h_1 B_1}``, peeled degree by degree.
 
     With ``R_1 = S`` and ``Q_d = prod_{deg B_i = d, i descending} e^{h_i B_i}``, degree-``d``
-    elements
-    are central modulo higher degrees, so the degree-``d`` Hall coefficients of ``log R_d`` are the
-    ``h_i`` of degree ``d``; then ``R_{d+1} = R_d Q_d^{-1}``.
+    elements are central modulo higher degrees, so the degree-``d`` Hall coefficients of ``log R_d``
+    are the ``h_i`` of degree ``d``; then ``R_{d+1} = R_d Q_d^{-1}``.
     """
     E = algebra.hall_expansion(basis)
     h = np.zeros(len(basis))
@@ -179,9 +177,8 @@ def sussmann_factorisation(basis: HallBasis) -> list[tuple[int, int, int] | None
 def backward_coordinates_of_word(basis: HallBasis, word: Word) -> np.ndarray:
     """Exact backward Hall coordinates of a piecewise-constant word (no tensor algebra).
 
-    Sussmann's product expansion (``MATH.md`` section 3): with only real inputs, for
-    ``H = ad_K^n(H')`` with ``n`` maximal, ``h_H' = (h_K^n / n!) h_{H'}'``; during a segment of
-    letter
+    Sussmann's product expansion (``MATH.md`` section 3): with only real inputs, for ``H =
+    ad_K^n(H')`` with ``n`` maximal, ``h_H' = (h_K^n / n!) h_{H'}'``; during a segment of letter
     ``a`` only ``h_a' = 1`` among the letters. Each ``h_i`` is integrated as an exact polynomial in
     the time ``tau`` of the segment (from 0 to its signed duration), in index order.
     """

@@ -10,8 +10,7 @@ Forward kind (``S = e^{h_1 B_1} ... e^{h_s B_s}``)::
     S^-1 S' = sum_j h_j' Ad(e^{-h_s B_s}) ... Ad(e^{-h_{j+1} B_{j+1}}) B_j,
 
 innermost ``j + 1`` first. Column ``j`` of ``M(h)`` is that vector in the Hall basis; ``M`` is unit
-lower
-triangular and polynomial in ``h``, and ``M(h) h' = v`` gives ``h' = M(h)^-1 v`` by forward
+lower triangular and polynomial in ``h``, and ``M(h) h' = v`` gives ``h' = M(h)^-1 v`` by forward
 substitution. Entry ``M_lj`` is weighted-homogeneous of degree ``deg B_l - deg B_j`` in ``h``
 (``h_i`` has weight ``deg B_i``), so ``h_l'`` depends only on the ``h_i`` of strictly lower degree;
 hence ``k`` Picard sweeps solve the ODE exactly on any collocation grid.
@@ -74,8 +73,7 @@ class _NumpyRHS:
     """Vectorised evaluator of ``h_i' = sum_j sum_mu c_{ij mu} h^mu v_j`` over columns.
 
     Monomials ``h^mu`` are built level by level (total degree) as ``h^parent * h_var``; the terms
-    are
-    gathered, weighted and summed per row with ``numpy.add.reduceat`` (rows sorted).
+    are gathered, weighted and summed per row with ``numpy.add.reduceat`` (rows sorted).
     """
 
     def __init__(self, N: list[dict[int, Poly]], s: int, rows: range | None = None) -> None:

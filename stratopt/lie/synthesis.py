@@ -2,20 +2,17 @@
 
 Construction (``MATH.md`` section 4), degree by degree: keep a word ``W`` (segments in time order);
 for ``d = 1 .. k`` the residual ``R = group(W)^-1 * target`` has first-kind Hall coordinates
-vanishing
-below degree ``d``; for each degree-``d`` element ``B_i`` with coefficient ``c != 0`` append a word
-realising ``exp(c B_i + higher)``:
+vanishing below degree ``d``; for each degree-``d`` element ``B_i`` with coefficient ``c != 0``
+append a word realising ``exp(c B_i + higher)``:
 
 * a generator ``X_a``: the single segment ``(a, c)``;
-* ``[B', B'']`` of degree ``d``: the group commutator ``g h g^-1 h^-1`` of words ``g`` for
-  ``exp(a' B' + ...)`` and ``h`` for ``exp(a'' B'' + ...)`` with ``a' = |c|^(deg'/d)`` and
-  ``a'' = |c|^(deg''/d)`` (BCH, X first: ``log(e^X e^Y e^-X e^-Y) = [X, Y] + ...``); for ``c < 0``
-  the
-  roles of ``g`` and ``h`` are swapped.
+* ``[B', B'']`` of degree ``d``: the group commutator ``g h g^-1 h^-1`` of words ``g`` for ``exp(a'
+  B' + ...)`` and ``h`` for ``exp(a'' B'' + ...)`` with ``a' = |c|^(deg'/d)`` and ``a'' =
+  |c|^(deg''/d)`` (BCH, X first: ``log(e^X e^Y e^-X e^-Y) = [X, Y] + ...``); for ``c < 0`` the roles
+  of ``g`` and ``h`` are swapped.
 
 Degree-``d`` terms are central modulo higher degrees, so each degree is cleared in turn and nothing
-is
-left after degree ``k``.
+is left after degree ``k``.
 """
 
 from __future__ import annotations
@@ -47,8 +44,8 @@ def merge_word(word: Sequence[Segment]) -> list[Segment]:
     """Merge adjacent segments of the same letter and drop (near) zero-length ones.
 
     ``exp(s X) exp(t X) = exp((s + t) X)``, so merging does not change the group element; segments
-    with
-    ``|t| <=`` :data:`ZERO_DURATION_TOL` are dropped, after which new neighbours are merged again.
+    with ``|t| <=`` :data:`ZERO_DURATION_TOL` are dropped, after which new neighbours are merged
+    again.
     """
     out: list[list] = []
     for a, t in word:

@@ -2,13 +2,12 @@
 
 An element is ``a = sum_{d=0}^{k} a_d`` with ``a_d`` in ``(R^m)^{(x) d}``, stored as a flat array of
 length ``m**d``; the word ``i_1 i_2 ... i_d`` (0-based letters) sits at the flat index
-``i_1 m^{d-1} + ... + i_d`` (first letter most significant). Level 0 is a scalar (array of shape
-(1,)).
+``i_1 m^{d-1} + ... + i_d`` (first letter most significant). Level 0 is a scalar (array of
+shape (1,)).
 
 The product is the concatenation product truncated above degree ``k``:
 ``(ab)_n = sum_{p+q=n} a_p (x) b_q``. The letter ``X_i`` is represented by ``e_i``, the bracket by
-the
-commutator ``[a, b] = ab - ba`` and the Hall element ``[A, B]`` by ``E(A)E(B) - E(B)E(A)``.
+the commutator ``[a, b] = ab - ba`` and the Hall element ``[A, B]`` by ``E(A)E(B) - E(B)E(A)``.
 """
 
 from __future__ import annotations
