@@ -1,0 +1,87 @@
+"""Brackets of real fields, rank tests and nilpotency detection on the bundled problems."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from stratopt.config import load_problem
+from stratopt.pipeline import build_system
+from stratopt.systems.fields import is_zero_field, lie_bracket
+
+from .conftest import PROBLEMS
+
+
+def smooth_system(name: str):
+    system, _ = build_system(load_problem(PROBLEMS / f"{name}.yaml"))
+    bottom, _ = system.bottom_system("S0")
+    return system, bottom
+
+
+@pytest.mark.parametrize(
+    ("problem", "step"),
+    [("brockett", 2), ("chained4", 3), ("chained5", 4), ("unicycle", None), ("kinematic_car", None)],
+)
+def test_nilpotency_step(problem, step):
+    _, sys_ = smooth_system(problem)
+    assert sys_.nilpotency_step(5) == step
+
+
+@pytest.mark.parametrize(
+    ("problem", "order"),
+    [("brockett", 2), ("chained4", 3), ("chained5", 4), ("unicycle", 2), ("kinematic_car", 3)],
+)
+def test_larc_spanning_order(problem, order):
+    _, sys_ = smooth_system(problem)
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-0.3, 0.3, sys_.n)
+    rep = sys_.larc(x, 5)
+    assert rep.spanning_order == order
+    assert rep.ranks[-1] == sys_.n
+
+
+def test_brockett_bracket_matches_math_md():
+    system, sys_ = smooth_system("brockett")
+    fields = sys_.bracket_fields(2)
+    assert sp.simplify(fields[2] - sp.Matrix([0, 0, 2])) == sp.zeros(3, 1)
+
+
+def test_chained4_not_free():
+    _, sys_ = smooth_system("chained4")
+    basis = sys_.hall_basis(3)
+    fields = sys_.bracket_fields(3)
+    i = basis.index_of_name("[2,[1,2]]")
+    assert is_zero_field(fields[i], sys_.states)
+    j = basis.index_of_name("[1,[1,2]]")
+    assert not is_zero_field(fields[j], sys_.states)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_bracket_sign_is_operator_commutator(seed):
+    """[f,g] applied to a function equals f(g(phi)) - g(f(phi)) (MATH.md convention)."""
+    x, y = sp.symbols("x y", real=True)
+    rng = np.random.default_rng(seed)
+    a, b, c = (int(v) for v in rng.integers(1, 4, 3))
+    f = sp.Matrix([sp.sin(y) * a, x**b])
+    g = sp.Matrix([y * c, sp.cos(x)])
+    phi = x**2 * y + sp.exp(y)
+
+    def apply(field, fn):
+        return field[0] * sp.diff(fn, x) + field[1] * sp.diff(fn, y)
+
+    br = lie_bracket(f, g, [x, y])
+    lhs = apply(br, phi)
+    rhs = apply(f, apply(g, phi)) - apply(g, apply(f, phi))
+    assert sp.simplify(lhs - rhs) == 0
+
+
+def test_missing_directions_reported():
+    x, y, z, u = sp.symbols("x y z u", real=True)
+    from stratopt.systems.driftless import DriftlessSystem
+
+    sys_ = DriftlessSystem([x, y, z], [sp.Matrix([1, 0, 0]), sp.Matrix([0, 1, 0])], name="flat")
+    rep = sys_.larc(np.zeros(3), 4)
+    assert not rep.controllable
+    assert rep.ranks == [2, 2, 2, 2]
+    assert rep.missing == ["1*d/dz"]
