@@ -1,0 +1,326 @@
+"""Pydantic schemas of problem files and run configs (structure and types only).
+
+Semantic checks that need the problem (names in expressions, states in waypoints, linearity in
+the inputs, ...) are done when the specs are built, in :mod:`stratopt.config.problem` and
+:mod:`stratopt.config.run`, where the positions of the YAML entries are at hand.
+
+Numeric option values may be written as constant expressions (``"pi/2"``, ``"l/2"``, or ``"1e-9"``,
+which YAML 1.1 reads as a string); they are evaluated by :func:`stratopt.expr.parse_constant` with
+the parameters passed in the validation context under ``"parameters"``.
+"""
+
+from __future__ import annotations
+
+import keyword
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictStr,
+    ValidationInfo,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS, ExpressionError, parse_constant
+
+__all__ = [
+    "DEFAULT_LIFT_DURATION",
+    "DEFAULT_LIFT_HEIGHT",
+    "DEFAULT_MAX_INSERTIONS",
+    "DEFAULT_MAX_ITERATIONS",
+    "DEFAULT_ORDER",
+    "DEFAULT_TOLERANCE",
+    "MAX_ORDER",
+    "ContactModel",
+    "GaitOptions",
+    "OutputOptions",
+    "PlannerOptions",
+    "ProblemModel",
+    "RefineOptions",
+    "RunModel",
+    "SegmenterOptions",
+    "StratumModel",
+    "TimingOptions",
+    "is_identifier",
+]
+
+MIN_ORDER = 1
+MAX_ORDER = 8
+DEFAULT_ORDER = 3
+DEFAULT_TOLERANCE = 1.0e-9
+DEFAULT_MAX_ITERATIONS = 20
+DEFAULT_MAX_INSERTIONS = 64
+DEFAULT_LIFT_HEIGHT = 0.05
+DEFAULT_LIFT_DURATION = 0.1
+DEFAULT_INTERVALS_PER_SEGMENT = 10
+
+_NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
+_IDENTIFIER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+_ELEMENT_TOKEN = re.compile(r"\s*(\d+|\[|\]|,)")
+RESERVED_NAMES = frozenset(ALLOWED_FUNCTIONS) | frozenset(CONSTANTS)
+
+
+def is_identifier(name: object) -> bool:
+    """True if ``name`` can be used for a state, input, parameter, contact or stratum."""
+    return (
+        isinstance(name, str)
+        and _IDENTIFIER_PATTERN.fullmatch(name) is not None
+        and not keyword.iskeyword(name)
+    )
+
+
+def _identifier(value: Any) -> Any:
+    if not isinstance(value, str):
+        raise PydanticCustomError("identifier", "expected a name, got {value!r}", {"value": value})
+    if not is_identifier(value):
+        raise PydanticCustomError(
+            "identifier",
+            "{value!r} is not a valid name (a letter, then letters, digits or _)",
+            {"value": value},
+        )
+    return value
+
+
+def _run_name(value: Any) -> Any:
+    if not isinstance(value, str) or _NAME_PATTERN.fullmatch(value) is None:
+        raise PydanticCustomError(
+            "name", "expected a name of letters, digits, _ and -, got {value!r}", {"value": value}
+        )
+    return value
+
+
+def _scalar(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise PydanticCustomError(
+            "scalar",
+            "expected a number or an expression string, got {kind}",
+            {"kind": "a boolean" if isinstance(value, bool) else type(value).__name__},
+        )
+    return value
+
+
+def _constant(value: Any, info: ValidationInfo) -> Any:
+    value = _scalar(value)
+    if isinstance(value, str):
+        parameters = (info.context or {}).get("parameters") or {}
+        try:
+            return parse_constant(value, parameters=parameters)
+        except ExpressionError as exc:
+            raise PydanticCustomError(
+                "constant",
+                "invalid constant {text!r}: {reason}",
+                {"text": value, "reason": exc.reason},
+            ) from None
+    return float(value)
+
+
+def _element(value: Any) -> Any:
+    """Normalise a Hall element name such as ``"[1, [1, 2]]"`` to ``"[1,[1,2]]"``."""
+    if not isinstance(value, (str, int)) or isinstance(value, bool):
+        raise PydanticCustomError("element", "expected a Hall element name like '[1,2]'", {})
+    text = str(value).strip()
+    tokens: list[str] = []
+    position = 0
+    while position < len(text):
+        match = _ELEMENT_TOKEN.match(text, position)
+        if match is None:
+            raise PydanticCustomError(
+                "element",
+                "invalid Hall element {value!r}; expected e.g. '[1,[1,2]]'",
+                {"value": value},
+            )
+        tokens.append(match.group(1))
+        position = match.end()
+
+    def parse(index: int) -> int:
+        if index < len(tokens) and tokens[index].isdigit():
+            if int(tokens[index]) < 1:
+                raise ValueError
+            return index + 1
+        if index >= len(tokens) or tokens[index] != "[":
+            raise ValueError
+        index = parse(index + 1)
+        if index >= len(tokens) or tokens[index] != ",":
+            raise ValueError
+        index = parse(index + 1)
+        if index >= len(tokens) or tokens[index] != "]":
+            raise ValueError
+        return index + 1
+
+    try:
+        end = parse(0)
+    except (ValueError, RecursionError):
+        end = -1
+    if end != len(tokens):
+        raise PydanticCustomError(
+            "element",
+            "invalid Hall element {value!r}; expected e.g. '[1,[1,2]]' (inputs numbered from 1)",
+            {"value": value},
+        )
+    return "".join(tokens)
+
+
+Identifier = Annotated[str, BeforeValidator(_identifier)]
+RunName = Annotated[str, BeforeValidator(_run_name)]
+#: A number or an expression string, kept as written (evaluated when the spec is built).
+ScalarValue = Annotated[Any, BeforeValidator(_scalar)]
+#: A float that may be written as a constant expression.
+ConstFloat = Annotated[float, BeforeValidator(_constant)]
+PositiveFloat = Annotated[float, BeforeValidator(_constant), Field(gt=0.0)]
+HallElement = Annotated[str, BeforeValidator(_element)]
+
+
+class StrictModel(BaseModel):
+    """Base of all schemas: frozen, unknown keys rejected with the list of allowed ones."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @classmethod
+    def _coerce(cls, data: Any) -> Any:
+        """Hook to accept a shorthand form before validation."""
+        return data
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        data = cls._coerce(data)
+        if data is None:
+            return {}
+        if isinstance(data, dict):
+            allowed = list(cls.model_fields)
+            for key in data:
+                if key not in cls.model_fields:
+                    raise PydanticCustomError(
+                        "unknown_key",
+                        "unknown key {key!r}; allowed keys: {allowed}",
+                        {"key": key, "allowed": ", ".join(allowed)},
+                    )
+        elif not isinstance(data, BaseModel):
+            raise PydanticCustomError(
+                "mapping",
+                "expected a mapping with keys {allowed}, got {kind}",
+                {"allowed": ", ".join(cls.model_fields), "kind": type(data).__name__},
+            )
+        return data
+
+
+# -- problem files ------------------------------------------------------------------------------
+
+
+class ContactModel(StrictModel):
+    """A contact: its level function (the contact holds where it is 0), label and surface."""
+
+    level: ScalarValue
+    label: StrictStr | None = None
+    surface: StrictStr | None = None
+
+    @classmethod
+    def _coerce(cls, data: Any) -> Any:
+        if isinstance(data, (str, int, float)) and not isinstance(data, bool):
+            return {"level": data}
+        return data
+
+
+class StratumModel(StrictModel):
+    """A stratum: the contacts that hold on it and its dynamics (state -> rate)."""
+
+    contacts: list[Identifier] = Field(default_factory=list)
+    dynamics: dict[str, ScalarValue]
+    description: StrictStr | None = None
+
+
+class ProblemModel(StrictModel):
+    """A problem file (``problems/*.yaml``)."""
+
+    name: RunName
+    description: StrictStr | None = None
+    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    states: list[Identifier] = Field(min_length=1)
+    inputs: list[Identifier] = Field(min_length=1)
+    contacts: dict[Identifier, ContactModel] = Field(default_factory=dict)
+    strata: dict[Identifier, StratumModel] | None = None
+    dynamics: dict[str, ScalarValue] | None = None
+    limits: dict[str, Any] = Field(default_factory=dict)
+
+
+# -- run configs --------------------------------------------------------------------------------
+
+
+class PlannerOptions(StrictModel):
+    """Options of the Lafferriere-Sussmann planner.
+
+    Attributes
+    ----------
+    order : int
+        Nilpotency order k of the truncation, 1..8.
+    tolerance : float
+        Stop when the end-point error is below it.
+    max_iterations : int
+        Passes of the planner from the reached point.
+    elements : tuple of str or None
+        Hall elements (``"[1,2]"``, inputs numbered from 1) forced into the extended system.
+    """
+
+    order: Annotated[int, Field(strict=True, ge=MIN_ORDER, le=MAX_ORDER)] = DEFAULT_ORDER
+    tolerance: PositiveFloat = DEFAULT_TOLERANCE
+    max_iterations: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_MAX_ITERATIONS
+    elements: tuple[HallElement, ...] | None = None
+
+
+class SegmenterOptions(StrictModel):
+    """Options of the multi-point segmenter (critical distance, step-length rule)."""
+
+    step_rule: StrictBool = False
+    initial_distance: PositiveFloat | None = None
+    distance_correction: StrictBool = True
+    max_insertions: Annotated[int, Field(strict=True, ge=0)] = DEFAULT_MAX_INSERTIONS
+
+
+class GaitOptions(StrictModel):
+    """Options of gait synthesis: height and duration of the moving-off (lift) flows."""
+
+    lift_height: PositiveFloat = DEFAULT_LIFT_HEIGHT
+    lift_duration: PositiveFloat = DEFAULT_LIFT_DURATION
+
+
+class RefineOptions(StrictModel):
+    """Options of the CasADi refinement (fixed stratum sequence, exact end points)."""
+
+    enabled: StrictBool = True
+    intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
+
+
+class TimingOptions(StrictModel):
+    """Time scaling: ``computed`` (from the plan, or TOPPRA) or ``prescribed`` (waypoint t)."""
+
+    mode: Literal["computed", "prescribed"] = "computed"
+
+
+class OutputOptions(StrictModel):
+    """Where results go; ``None`` means ``results/<name>`` relative to the working directory."""
+
+    directory: Path | None = None
+
+
+class RunModel(StrictModel):
+    """A run config (``configs/*.yaml``); start and waypoints are checked against the problem."""
+
+    name: RunName
+    description: StrictStr | None = None
+    problem: StrictStr
+    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    start: Any = Field(...)
+    waypoints: list[Any] = Field(min_length=1)
+    planner: PlannerOptions = Field(default_factory=PlannerOptions)
+    segmenter: SegmenterOptions = Field(default_factory=SegmenterOptions)
+    gait: GaitOptions = Field(default_factory=GaitOptions)
+    refine: RefineOptions = Field(default_factory=RefineOptions)
+    timing: TimingOptions = Field(default_factory=TimingOptions)
+    output: OutputOptions = Field(default_factory=OutputOptions)

@@ -1,0 +1,338 @@
+"""Load YAML into plain Python data while remembering where every key and item was written.
+
+The file is composed with :class:`yaml.SafeLoader` into a node tree, which is then converted by
+hand: mappings to ``dict`` (keys always ``str``, as written), sequences to ``list`` and scalars
+through the safe constructors. For every mapping entry and sequence item, the position of its key
+and of its value, and the style of a scalar value (plain or quoted), are recorded under the path of
+keys and indices that leads to it, e.g. ``("strata", "S1", "dynamics", "x")``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from stratopt.config.errors import ConfigError, ErrorDetail
+from stratopt.expr import SourceLocation
+
+__all__ = [
+    "MAX_NODES",
+    "Mark",
+    "NodeInfo",
+    "PathKey",
+    "PositionedDocument",
+    "format_path",
+    "load_yaml",
+]
+
+#: Largest number of nodes built from one document (guards against alias bombs).
+MAX_NODES = 200_000
+_QUOTED_STYLES = frozenset({"'", '"'})
+_BLOCK_STYLES = frozenset({"|", ">"})
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+PathKey = tuple[str | int, ...]
+ModelT = TypeVar("ModelT", bound=BaseModel)
+_SHOWN_INPUT_LENGTH = 60
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A 1-based (line, column) position."""
+
+    line: int
+    column: int
+
+    @classmethod
+    def from_yaml(cls, mark: yaml.Mark) -> Mark:
+        """Convert a 0-based PyYAML mark."""
+        return cls(mark.line + 1, mark.column + 1)
+
+
+@dataclass(frozen=True)
+class NodeInfo:
+    """Where a mapping entry or sequence item was written.
+
+    Attributes
+    ----------
+    key : Mark
+        Position of the key (of the item itself for sequence items).
+    value : Mark
+        Position where the value starts.
+    style : str or None
+        Scalar style of the value: None (plain), ``"'"``, ``'"'``, ``"|"``, ``">"``; None for
+        mappings and sequences.
+    """
+
+    key: Mark
+    value: Mark
+    style: str | None = None
+
+
+def format_path(path: Sequence[str | int]) -> str:
+    """Dotted field name of a path: ``("waypoints", 2, "t")`` -> ``"waypoints[2].t"``."""
+    text = ""
+    for part in path:
+        if isinstance(part, int):
+            text += f"[{part}]"
+        else:
+            text += f".{part}" if text else str(part)
+    return text
+
+
+class PositionedDocument:
+    """Plain data of a YAML document together with the positions of its entries.
+
+    Parameters
+    ----------
+    file : str
+        File name as shown in messages.
+    data : Any
+        The converted document.
+    positions : dict[PathKey, NodeInfo]
+        Positions by path; the root is under ``()``.
+    """
+
+    def __init__(self, file: str, data: Any, positions: dict[PathKey, NodeInfo]) -> None:
+        self.file = file
+        self.data = data
+        self.positions = positions
+
+    def info(self, path: Sequence[str | int]) -> NodeInfo | None:
+        """Position of ``path`` or of its longest recorded prefix."""
+        key = tuple(path)
+        while key not in self.positions and key:
+            key = key[:-1]
+        return self.positions.get(key)
+
+    def line(self, path: Sequence[str | int]) -> int | None:
+        """Line of the key of ``path`` (or of the closest enclosing entry)."""
+        info = self.info(path)
+        return None if info is None else info.key.line
+
+    def error(self, path: Sequence[str | int], reason: str, **kwargs: Any) -> ConfigError:
+        """A :class:`ConfigError` at the key of ``path``."""
+        return ConfigError(
+            reason, file=self.file, line=self.line(path), field=format_path(path) or None, **kwargs
+        )
+
+    def location(self, path: Sequence[str | int]) -> SourceLocation:
+        """Where the text of the scalar at ``path`` starts, for expression parsing.
+
+        The column points at the first character of the text (after the opening quote of a
+        quoted scalar); it is None for block scalars, whose text starts on a later line.
+        """
+        field = format_path(path) or None
+        key = tuple(path)
+        info = self.positions.get(key)
+        if info is None:
+            return SourceLocation(self.file, self.line(path), None, field)
+        if info.style in _BLOCK_STYLES:
+            return SourceLocation(self.file, info.value.line + 1, None, field)
+        offset = 1 if info.style in _QUOTED_STYLES else 0
+        return SourceLocation(self.file, info.value.line, info.value.column + offset, field)
+
+    def validate(self, model: type[ModelT], context: dict[str, Any] | None = None) -> ModelT:
+        """Validate the data against a pydantic model, mapping its errors to file lines.
+
+        Raises
+        ------
+        ConfigError
+            For the first error, with the others listed in ``details``.
+        """
+        try:
+            return model.model_validate(self.data, context=context)
+        except ValidationError as exc:
+            errors = [self._describe(error) for error in exc.errors()]
+        first, rest = errors[0], errors[1:]
+        raise ConfigError(
+            first[2],
+            file=self.file,
+            line=first[0],
+            field=first[1],
+            details=[ErrorDetail(line, field, reason) for line, field, reason in rest],
+        )
+
+    def _describe(self, error: Any) -> tuple[int | None, str | None, str]:
+        path: list[str | int] = []
+        current = self.data
+        for part in error["loc"]:
+            if (
+                isinstance(current, dict)
+                and isinstance(part, str)
+                and part in current
+                or (
+                    isinstance(current, list) and isinstance(part, int) and 0 <= part < len(current)
+                )
+            ):
+                current = current[part]
+            else:
+                continue
+            path.append(part)
+        kind = error["type"]
+        ctx = error.get("ctx") or {}
+        message = str(error["msg"])
+        field_path = list(path)
+        if kind == "missing":
+            missing = error["loc"][-1]
+            field_path.append(missing)
+            message = f"missing required key {missing!r}"
+        elif kind == "unknown_key":
+            path.append(ctx["key"])
+            field_path = list(path)
+        else:
+            message = message.removeprefix("Value error, ")
+            value = error.get("input")
+            if isinstance(value, (str, int, float)) and len(repr(value)) <= _SHOWN_INPUT_LENGTH:
+                message += f" (got {value!r})"
+        return self.line(path), format_path(field_path) or None, message
+
+
+class _Converter:
+    """Convert a composed node tree into plain data, recording positions."""
+
+    def __init__(self, loader: yaml.SafeLoader, file: str) -> None:
+        self.loader = loader
+        self.file = file
+        self.positions: dict[PathKey, NodeInfo] = {}
+        self.count = 0
+
+    def fail(self, mark: yaml.Mark, path: PathKey, reason: str) -> ConfigError:
+        return ConfigError(
+            reason,
+            file=self.file,
+            line=mark.line + 1,
+            column=mark.column + 1,
+            field=format_path(path) or None,
+        )
+
+    def convert(self, node: yaml.Node, path: PathKey) -> Any:
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise self.fail(node.start_mark, path, f"document has more than {MAX_NODES} nodes")
+        if isinstance(node, yaml.MappingNode):
+            return self.mapping(node, path)
+        if isinstance(node, yaml.SequenceNode):
+            return self.sequence(node, path)
+        try:
+            return self.loader.construct_object(node, deep=True)
+        except yaml.YAMLError as exc:
+            raise self.fail(node.start_mark, path, f"invalid value: {exc}") from None
+
+    def record(self, path: PathKey, key: yaml.Node, value: yaml.Node) -> None:
+        style = value.style if isinstance(value, yaml.ScalarNode) else None
+        self.positions[path] = NodeInfo(
+            Mark.from_yaml(key.start_mark), Mark.from_yaml(value.start_mark), style
+        )
+
+    def mapping(self, node: yaml.MappingNode, path: PathKey) -> dict[str, Any]:
+        result: dict[str, Any] = {}
+        first_line: dict[str, int] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise self.fail(key_node.start_mark, path, "mapping keys must be plain names")
+            if key_node.tag == _MERGE_TAG:
+                raise self.fail(key_node.start_mark, path, "merge keys (<<) are not supported")
+            key = str(key_node.value)
+            here = key_node.start_mark.line + 1
+            if key in result:
+                raise self.fail(
+                    key_node.start_mark,
+                    (*path, key),
+                    f"duplicate key {key!r} (first given on line {first_line[key]})",
+                )
+            first_line[key] = here
+            child = (*path, key)
+            self.record(child, key_node, value_node)
+            result[key] = self.convert(value_node, child)
+        return result
+
+    def sequence(self, node: yaml.SequenceNode, path: PathKey) -> list[Any]:
+        items: list[Any] = []
+        for index, item in enumerate(node.value):
+            child = (*path, index)
+            self.record(child, item, item)
+            items.append(self.convert(item, child))
+        return items
+
+
+def _yaml_hint(problem: str) -> str:
+    if "\\t" in problem or "\t" in problem:
+        return " (use spaces for indentation, not tabs)"
+    if "block end" in problem or "mapping values are not allowed" in problem:
+        return " (check the indentation and the ':' after each key)"
+    if "flow" in problem or "expected ',' or ']'" in problem or "expected ',' or '}'" in problem:
+        return " (check for an unclosed bracket or a missing comma)"
+    return ""
+
+
+def load_yaml(path: str | Path, *, display_name: str | None = None) -> PositionedDocument:
+    """Read a YAML file into a :class:`PositionedDocument`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    display_name : str, optional
+        Name of the file in messages (default ``str(path)``).
+
+    Returns
+    -------
+    PositionedDocument
+        Data (a mapping at the top level) and positions.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not valid YAML (with the line and column of the problem),
+        has duplicate keys, or is not a mapping at the top level.
+    """
+    file = display_name if display_name is not None else str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"file not found: {path}", file=file) from None
+    except IsADirectoryError:
+        raise ConfigError(f"is a directory, expected a YAML file: {path}", file=file) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"file is not UTF-8 text: {exc.reason}", file=file) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read file: {exc.strerror}", file=file) from None
+    loader = yaml.SafeLoader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            raise ConfigError("file is empty; expected a YAML mapping", file=file, line=1)
+        converter = _Converter(loader, file)
+        converter.positions[()] = NodeInfo(
+            Mark.from_yaml(root.start_mark), Mark.from_yaml(root.start_mark)
+        )
+        data = converter.convert(root, ())
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        problem = exc.problem or "invalid YAML"
+        reason = f"invalid YAML: {problem}"
+        if exc.context:
+            context_line = f" line {exc.context_mark.line + 1}" if exc.context_mark else ""
+            reason += f" ({exc.context}{context_line})"
+        reason += _yaml_hint(problem)
+        line = mark.line + 1 if mark is not None else None
+        column = mark.column + 1 if mark is not None else None
+        raise ConfigError(reason, file=file, line=line, column=column) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"invalid YAML: {exc}", file=file) from None
+    finally:
+        loader.dispose()
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise ConfigError(
+            f"expected a mapping (key: value lines) at the top level, got {kind}",
+            file=file,
+            line=1,
+        )
+    return PositionedDocument(file, data, converter.positions)
