@@ -69,6 +69,8 @@ MAX_EXPONENT = 16
 MAX_EXPRESSION_LENGTH = 2000
 #: Deepest accepted nesting of the syntax tree.
 MAX_DEPTH = 100
+#: Similarity (difflib ratio) above which an unknown name gets a "did you mean" suggestion.
+SUGGESTION_CUTOFF = 0.5
 #: Relative size of an imaginary part below which a constant counts as real (rounding).
 IMAGINARY_TOLERANCE = 1e-12
 #: Largest number of bits of an exact integer built by ``**`` of two numbers.
@@ -263,7 +265,9 @@ class _Builder:
     def unknown_name_message(self, ident: str) -> str:
         allowed = sorted(set(self.names) | set(CONSTANTS))
         message = f"unknown name {ident!r}"
-        close = difflib.get_close_matches(ident, allowed + sorted(ALLOWED_FUNCTIONS), n=1)
+        close = difflib.get_close_matches(
+            ident, allowed + sorted(ALLOWED_FUNCTIONS), n=1, cutoff=SUGGESTION_CUTOFF
+        )
         if close:
             message += f" (did you mean {close[0]!r}?)"
         shown = ", ".join(allowed) if allowed else "(none)"
@@ -331,7 +335,9 @@ class _Builder:
             if ident in self.names or ident in CONSTANTS:
                 raise self.error(func, f"{ident!r} is not a function")
             message = f"unknown function {ident!r}"
-            close = difflib.get_close_matches(ident, sorted(ALLOWED_FUNCTIONS), n=1)
+            close = difflib.get_close_matches(
+                ident, sorted(ALLOWED_FUNCTIONS), n=1, cutoff=SUGGESTION_CUTOFF
+            )
             if close:
                 message += f" (did you mean {close[0]!r}?)"
             raise self.error(func, f"{message}; allowed functions: {_functions()}")
