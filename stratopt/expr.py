@@ -70,7 +70,9 @@ MAX_EXPRESSION_LENGTH = 2000
 #: Deepest accepted nesting of the syntax tree.
 MAX_DEPTH = 100
 #: Similarity (difflib ratio) above which an unknown name gets a "did you mean" suggestion.
-SUGGESTION_CUTOFF = 0.5
+SUGGESTION_CUTOFF = 0.6
+#: Shortest shared prefix that makes a name a suggestion for another (``th`` for ``theta``).
+MIN_PREFIX = 2
 #: Relative size of an imaginary part below which a constant counts as real (rounding).
 IMAGINARY_TOLERANCE = 1e-12
 #: Largest number of bits of an exact integer built by ``**`` of two numbers.
@@ -265,11 +267,9 @@ class _Builder:
     def unknown_name_message(self, ident: str) -> str:
         allowed = sorted(set(self.names) | set(CONSTANTS))
         message = f"unknown name {ident!r}"
-        close = difflib.get_close_matches(
-            ident, allowed + sorted(ALLOWED_FUNCTIONS), n=1, cutoff=SUGGESTION_CUTOFF
-        )
-        if close:
-            message += f" (did you mean {close[0]!r}?)"
+        suggestion = _suggest(ident, allowed)
+        if suggestion is not None:
+            message += f" (did you mean {suggestion!r}?)"
         shown = ", ".join(allowed) if allowed else "(none)"
         return f"{message}; allowed names: {shown}"
 
@@ -335,11 +335,9 @@ class _Builder:
             if ident in self.names or ident in CONSTANTS:
                 raise self.error(func, f"{ident!r} is not a function")
             message = f"unknown function {ident!r}"
-            close = difflib.get_close_matches(
-                ident, sorted(ALLOWED_FUNCTIONS), n=1, cutoff=SUGGESTION_CUTOFF
-            )
-            if close:
-                message += f" (did you mean {close[0]!r}?)"
+            suggestion = _suggest(ident, sorted(ALLOWED_FUNCTIONS))
+            if suggestion is not None:
+                message += f" (did you mean {suggestion!r}?)"
             raise self.error(func, f"{message}; allowed functions: {_functions()}")
         if node.keywords:
             raise self.error(node.keywords[0], f"{ident}() takes no keyword arguments")
@@ -351,6 +349,16 @@ class _Builder:
             )
         args = [self.build(arg, depth + 1) for arg in node.args]
         return ALLOWED_FUNCTIONS[ident](*args)
+
+
+def _suggest(ident: str, candidates: list[str]) -> str | None:
+    """Closest candidate to a misspelt name (difflib, then a shared prefix), or None."""
+    close = difflib.get_close_matches(ident, candidates, n=1, cutoff=SUGGESTION_CUTOFF)
+    if close:
+        return close[0]
+    prefixed = [c for c in candidates if len(c) >= MIN_PREFIX and ident.startswith(c)]
+    prefixed += [c for c in candidates if len(ident) >= MIN_PREFIX and c.startswith(ident)]
+    return max(prefixed, key=len) if prefixed else None
 
 
 def _functions() -> str:

@@ -78,11 +78,11 @@ def is_identifier(name: object) -> bool:
 
 def _identifier(value: Any) -> Any:
     if not isinstance(value, str):
-        raise PydanticCustomError("identifier", "expected a name, got {value!r}", {"value": value})
+        raise PydanticCustomError("identifier", "expected a name, got '{value}'", {"value": value})
     if not is_identifier(value):
         raise PydanticCustomError(
             "identifier",
-            "{value!r} is not a valid name (a letter, then letters, digits or _)",
+            "'{value}' is not a valid name (a letter, then letters, digits or _)",
             {"value": value},
         )
     return value
@@ -91,7 +91,7 @@ def _identifier(value: Any) -> Any:
 def _run_name(value: Any) -> Any:
     if not isinstance(value, str) or _NAME_PATTERN.fullmatch(value) is None:
         raise PydanticCustomError(
-            "name", "expected a name of letters, digits, _ and -, got {value!r}", {"value": value}
+            "name", "expected a name of letters, digits, _ and -, got '{value}'", {"value": value}
         )
     return value
 
@@ -115,7 +115,7 @@ def _constant(value: Any, info: ValidationInfo) -> Any:
         except ExpressionError as exc:
             raise PydanticCustomError(
                 "constant",
-                "invalid constant {text!r}: {reason}",
+                "invalid constant '{text}': {reason}",
                 {"text": value, "reason": exc.reason},
             ) from None
     return float(value)
@@ -133,7 +133,7 @@ def _element(value: Any) -> Any:
         if match is None:
             raise PydanticCustomError(
                 "element",
-                "invalid Hall element {value!r}; expected e.g. '[1,[1,2]]'",
+                "invalid Hall element '{value}'; expected e.g. '[1,[1,2]]'",
                 {"value": value},
             )
         tokens.append(match.group(1))
@@ -161,7 +161,7 @@ def _element(value: Any) -> Any:
     if end != len(tokens):
         raise PydanticCustomError(
             "element",
-            "invalid Hall element {value!r}; expected e.g. '[1,[1,2]]' (inputs numbered from 1)",
+            "invalid Hall element '{value}'; expected e.g. '[1,[1,2]]' (inputs numbered from 1)",
             {"value": value},
         )
     return "".join(tokens)
@@ -199,7 +199,7 @@ class StrictModel(BaseModel):
                 if key not in cls.model_fields:
                     raise PydanticCustomError(
                         "unknown_key",
-                        "unknown key {key!r}; allowed keys: {allowed}",
+                        "unknown key '{key}'; allowed keys: {allowed}",
                         {"key": key, "allowed": ", ".join(allowed)},
                     )
         elif not isinstance(data, BaseModel):

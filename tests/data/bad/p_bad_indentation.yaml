@@ -1,0 +1,6 @@
+name: p
+states: [x, y]
+inputs: [v]
+dynamics:
+  x: v
+ y: v

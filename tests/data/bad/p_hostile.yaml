@@ -1,0 +1,5 @@
+name: p
+states: [x]
+inputs: [v]
+dynamics:
+  x: __import__("os").system("true")

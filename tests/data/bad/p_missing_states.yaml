@@ -1,0 +1,3 @@
+name: p
+inputs: [v]
+dynamics: {x: v}

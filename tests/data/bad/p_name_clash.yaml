@@ -1,0 +1,4 @@
+name: p
+states: [x, v]
+inputs: [v]
+dynamics: {x: v}

@@ -1,0 +1,3 @@
+name: p
+states: [x]
+inputs: [v]

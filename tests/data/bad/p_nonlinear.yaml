@@ -1,0 +1,6 @@
+name: p
+states: [x, y]
+inputs: [v, w]
+dynamics:
+  x: v
+  y: v*w

@@ -1,0 +1,4 @@
+name: p
+states: [x, sin]
+inputs: [v]
+dynamics: {x: v}

@@ -1,0 +1,4 @@
+name: p
+states: [x, y
+inputs: [v]
+dynamics: {x: v}

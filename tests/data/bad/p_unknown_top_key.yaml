@@ -1,0 +1,5 @@
+name: p
+states: [x]
+inputs: [v]
+dynamic:
+  x: v

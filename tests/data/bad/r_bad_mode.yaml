@@ -1,0 +1,6 @@
+name: r
+problem: base_problem.yaml
+start: [0, 0, 0]
+waypoints:
+  - {x: 1}
+timing: {mode: fast}

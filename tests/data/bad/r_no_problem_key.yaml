@@ -1,0 +1,4 @@
+name: r
+start: [0, 0, 0]
+waypoints:
+  - {x: 1}

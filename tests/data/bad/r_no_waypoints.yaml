@@ -1,0 +1,4 @@
+name: r
+problem: base_problem.yaml
+start: [0, 0, 0]
+waypoints: []

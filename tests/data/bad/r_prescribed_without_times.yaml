@@ -1,0 +1,7 @@
+name: r
+problem: base_problem.yaml
+start: [0, 0, 0]
+waypoints:
+  - {x: 1, t: 2.0}
+  - {x: 2}
+timing: {mode: prescribed}
