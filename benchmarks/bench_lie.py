@@ -15,10 +15,12 @@ import sympy
 
 from stratopt.lie import FormalODE, HallBasis, TensorAlgebra, synthesize_word
 
-SIZES = [(2, k) for k in range(2, 7)] + [(3, k) for k in range(2, 5)] + [(4, 2), (4, 3)]
+SIZES = [(2, k) for k in range(2, 7)] + [(3, k) for k in range(2, 5)] + [(4, 2), (4, 3), (6, 2)]
 #: synthesize_word is only timed where the word stays short enough to be useful.
 SYNTH_MAX_SIZE = 40
 REPEATS = 20
+#: synthesize_word is timed as the best of this many calls (after one warm-up call).
+SYNTH_REPEATS = 50
 T_FINAL = 1.0
 
 
@@ -69,9 +71,9 @@ def main() -> None:
                 lambda basis=basis, h=h, algebra=algebra: synthesize_word(
                     basis, h, algebra=algebra
                 ),
-                repeats=3,
+                repeats=SYNTH_REPEATS,
             )
-            syn = f"{t_syn * 1e3:9.1f} {len(word):8d}"
+            syn = f"{t_syn * 1e3:9.2f} {len(word):8d}"
         else:
             syn = f"{'-':>9} {'-':>8}"
         print(
