@@ -17,5 +17,5 @@ waypoints:
   - {x: 3.0000, y: -0.6000, th: 0.0000, t: 24.0}
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
 segmenter: {step_rule: true, initial_distance: 0.4, distance_correction: true}
-gait: {lift_height: 0.05, lift_duration: 0.1}
+gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
 timing: {mode: prescribed}

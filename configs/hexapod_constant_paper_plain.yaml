@@ -15,7 +15,7 @@ waypoints:
   - {x: 2.5000, y: -0.4243, th: 0.0000, t: 20.0}
   - {x: 2.7500, y: -0.5543, th: 0.0000, t: 22.0}
   - {x: 3.0000, y: -0.6000, th: 0.0000, t: 24.0}
-planner: {order: 2, tolerance: 1.0e-9, max_iterations: 1}
-segmenter: {step_rule: false, distance_correction: false}
-gait: {lift_height: 0.05, lift_duration: 0.1}
+planner: {order: 2, tolerance: 1.0e-2, max_iterations: 1}   # one pass; points are met approximately, as in the paper
+segmenter: {step_rule: false, distance_correction: false, bisection: false}
+gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
 timing: {mode: prescribed}

@@ -1,7 +1,7 @@
 # Hexapod along a curved path, tangent orientation (Fig. 3); step-length rule, distance correction and LS iterated to 1e-9 (stratopt's default). Times prescribed every 2 s.
 name: hexapod_tangent
 problem: ../problems/hexapod.yaml
-start: {x: 0, y: 0, th: 0, phi1: 0, phi2: 0, h1: 0, h2: 0}
+start: {x: 0, y: 0, th: 0.7558, phi1: 0, phi2: 0, h1: 0, h2: 0}   # heading tangent to the path
 waypoints:
   - {x: 0.2500, y: 0.2296, th: 0.7164, t: 2.0}
   - {x: 0.5000, y: 0.4243, th: 0.5878, t: 4.0}
@@ -17,5 +17,5 @@ waypoints:
   - {x: 3.0000, y: -0.6000, th: -0.0000, t: 24.0}
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
 segmenter: {step_rule: true, initial_distance: 0.4, distance_correction: true}
-gait: {lift_height: 0.05, lift_duration: 0.1}
+gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
 timing: {mode: prescribed}

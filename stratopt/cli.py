@@ -34,8 +34,8 @@ app = typer.Typer(
     help="Stratified motion planning with Lie brackets and P. Hall coordinates.",
     pretty_exceptions_enable=False,
 )
-console = Console(highlight=False)
-err_console = Console(stderr=True, highlight=False)
+console = Console(highlight=False, soft_wrap=True)
+err_console = Console(stderr=True, highlight=False, soft_wrap=True)
 
 
 def _fail(message: str, code: int) -> None:
@@ -57,7 +57,7 @@ def _guard(fn):
             _fail(str(exc), EXIT_BAD_INPUT)
         except KeyboardInterrupt:
             _fail("interrupted; no output was written", EXIT_INTERNAL)
-        except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+        except Exception as exc:
             _fail(f"internal error: {type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
     wrapper.__name__ = fn.__name__
@@ -91,44 +91,69 @@ def _parse_point(text: str | None, names: tuple[str, ...]) -> np.ndarray:
 @app.command()
 @_guard
 def solve(
-    config: Annotated[Path, typer.Argument(help="Run config YAML (see configs/).")],
+    configs: Annotated[list[Path], typer.Argument(help="Run config YAML file(s) (see configs/).")],
     output: Annotated[
-        Path | None, typer.Option("--output", "-o", help="Output directory (default results/<name>).")
+        Path | None,
+        typer.Option(
+            "--output", "-o", help="Output directory (default results/<name>; one config)."
+        ),
+    ] = None,
+    summary: Annotated[
+        Path | None,
+        typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
 ) -> None:
-    """Plan a run and write plan.json, trajectory.csv, path.png and report.md.
+    """Plan runs and write plan.json, trajectory.csv, path.png and report.md for each.
 
     Example: stratopt solve configs/unicycle.yaml
+    Example: stratopt solve configs/hexapod_*.yaml --summary results/hexapod_summary.md
     """
     from stratopt.config import load_run
+    from stratopt.io import write_text_atomic
     from stratopt.pipeline import solve_run, write_outputs
+    from stratopt.report.summary import summary_table
 
-    run = load_run(config)
-    out_dir = Path(output) if output else Path(run.output.directory or Path("results") / run.name)
-    outcome = solve_run(run, out_dir)
-    write_outputs(outcome, out_dir)
-    plan = outcome.plan
-    if not quiet:
-        for w in outcome.warnings:
-            err_console.print(f"warning: {w}", markup=False)
-        table = Table(title=f"{plan.name}: {plan.status}")
-        for col in ("#", "kind", "error", "LS iterations"):
-            table.add_column(col)
-        for k, (w, e, it) in enumerate(
-            zip(plan.waypoints, plan.errors, plan.info["iterations"], strict=True)
-        ):
-            if w.kind == "described" or len(plan.waypoints) <= 40:
-                table.add_row(str(k + 1), w.kind, f"{e:.3e}", str(it))
-        console.print(table)
-        console.print(plan.message, markup=False)
-        console.print(
-            f"{len(plan.segments)} segments, duration {plan.duration:.6g}, "
-            f"re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
-            markup=False,
+    if output is not None and len(configs) > 1:
+        raise StratoptError("--output takes one config; without it each run writes results/<name>")
+    runs = [load_run(c) for c in configs]  # all configs are validated before any run starts
+    outcomes = []
+    for run in runs:
+        out_dir = (
+            Path(output) if output else Path(run.output.directory or Path("results") / run.name)
         )
-    if plan.status != "converged":
+        outcome = solve_run(run, out_dir)
+        write_outputs(outcome, out_dir)
+        outcomes.append(outcome)
+        if not quiet:
+            _print_outcome(outcome, out_dir)
+    if summary is not None:
+        write_text_atomic(summary, summary_table(outcomes))
+        if not quiet:
+            console.print(f"wrote {summary}", markup=False)
+    if any(o.plan.status != "converged" for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+def _print_outcome(outcome, out_dir: Path) -> None:
+    plan = outcome.plan
+    for w in outcome.warnings:
+        err_console.print(f"warning: {w}", markup=False)
+    table = Table(title=f"{plan.name}: {plan.status}")
+    for col in ("#", "kind", "error", "LS iterations"):
+        table.add_column(col)
+    for k, (w, e, it) in enumerate(
+        zip(plan.waypoints, plan.errors, plan.info["iterations"], strict=True)
+    ):
+        if w.kind == "described" or len(plan.waypoints) <= 40:
+            table.add_row(str(k + 1), w.kind, f"{e:.3e}", str(it))
+    console.print(table)
+    console.print(plan.message, markup=False)
+    console.print(
+        f"{len(plan.segments)} segments, duration {plan.duration:.6g}, "
+        f"re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
+        markup=False,
+    )
 
 
 @app.command()
@@ -168,8 +193,11 @@ def check(
         offs = {mo.input_index: mo for mo in system.moving_off(name)}
         for j in st.active_inputs():
             kind = f"moving-off ({offs[j].contact})" if j in offs else "moving-on"
-            out(f"  {system.inputs[j]}: {format_as_derivation(st.input_fields[j], system.states)}"
-                f"   [{kind}]", markup=False)
+            out(
+                f"  {system.inputs[j]}: {format_as_derivation(st.input_fields[j], system.states)}"
+                f"   [{kind}]",
+                markup=False,
+            )
     out("")
     bottom = system.bottom_stratum(x0)
     bsys, gens = system.bottom_system(bottom)
@@ -177,10 +205,11 @@ def check(
     out("bottom stratified system (generators and the strata realising them):")
     for i, g in enumerate(gens):
         where = ", ".join(f"{r.stratum}:{system.inputs[r.input_index]}" for r in g.realisations)
-        out(f"  {i + 1} = {format_as_derivation(g.field, system.states)}   on {where}",
-            markup=False)
+        out(
+            f"  {i + 1} = {format_as_derivation(g.field, system.states)}   on {where}", markup=False
+        )
     out("")
-    out(f"[bold]P. Hall brackets up to order {order}[/bold] ([f,g] = Dg f - Df g):")
+    out(f"[bold]P. Hall brackets up to order {order}[/bold] (\\[f,g] = Dg f - Df g):")
     fields = bsys.bracket_fields(order)
     basis = bsys.hall_basis(order)
     zero = []
@@ -195,17 +224,25 @@ def check(
         out(f"  identically zero: {', '.join(zero)}", markup=False)
     space = system.tangent_space(bottom, x0)
     larc = bsys.larc(x0, order, space)
-    out(f"rank of the bracket distribution on {bottom} by order: {larc.ranks} "
-        f"(required {larc.required})")
+    out(
+        f"rank of the bracket distribution on {bottom} by order: {larc.ranks} "
+        f"(required {larc.required})"
+    )
     if larc.controllable:
         chosen = bsys.choose_elements(x0, order, space)
-        out(f"extended system (LS): {', '.join(basis[i].name for i in chosen)}  "
-            f"(spans at order {larc.spanning_order})", markup=False)
+        out(
+            f"extended system (LS): {', '.join(basis[i].name for i in chosen)}  "
+            f"(spans at order {larc.spanning_order})",
+            markup=False,
+        )
     else:
         out(f"NOT spanning up to order {order}; missing: {'; '.join(larc.missing)}", markup=False)
     step = bsys.nilpotency_step(order)
-    out("nilpotent of step " + str(step) if step else f"not nilpotent up to order {order}"
-        " (LS iterates)")
+    out(
+        "nilpotent of step " + str(step)
+        if step
+        else f"not nilpotent up to order {order} (LS iterates)"
+    )
     if system.contacts:
         out("")
         rep = theorem1(system, x0, max(order, 2))
@@ -283,6 +320,6 @@ def main() -> None:
         app()
     except SystemExit:
         raise
-    except BaseException as exc:  # noqa: BLE001
+    except BaseException as exc:
         err_console.print(f"error: {exc}", markup=False)
         sys.exit(EXIT_INTERNAL)

@@ -91,10 +91,15 @@ def solve_run(
         return system.tangent_space(bottom, x)
 
     opts = run.planner
-    planner = LafferriereSussmann(bottom_system, opts.order, opts.elements, space)
+    planner = LafferriereSussmann(
+        bottom_system, opts.order, opts.elements, space, reduce_kernel=opts.reduce_kernel
+    )
     elements = [planner.basis[i].name for i in planner.elements_at(x0)]
     executor = GaitExecutor(
-        system, bottom, generators, GaitOptions(run.gait.lift_height, run.gait.lift_duration)
+        system,
+        bottom,
+        generators,
+        GaitOptions(run.gait.lift_height, run.gait.lift_duration, tuple(run.gait.avoid_strata)),
     )
     timings["setup"] = time.perf_counter() - t0
 
@@ -105,8 +110,9 @@ def solve_run(
     rule = StepRule(
         step_rule=seg.step_rule,
         initial_distance=seg.initial_distance,
+        min_distance=seg.min_distance,
         distance_correction=seg.distance_correction,
-        bisection=getattr(seg, "bisection", True),
+        bisection=seg.bisection,
         max_insertions=seg.max_insertions,
     )
     targets = [(np.asarray(w.state, dtype=float), w.t) for w in run.waypoints]
@@ -128,7 +134,10 @@ def solve_run(
     sim = HybridSimulator(system).run(x0, segments)
     timings["resimulation"] = time.perf_counter() - t2
     gap = max(
-        (float(np.max(np.abs(sim.boundary_states[p.segment_end] - p.reached))) for p in path.points),
+        (
+            float(np.max(np.abs(sim.boundary_states[p.segment_end] - p.reached)))
+            for p in path.points
+        ),
         default=0.0,
     )
     status = path.status
@@ -177,7 +186,9 @@ def solve_run(
 
 
 def _count_switches(segments: list[Segment]) -> int:
-    return sum(1 for a, b in zip(segments[:-1], segments[1:], strict=False) if a.stratum != b.stratum)
+    return sum(
+        1 for a, b in zip(segments[:-1], segments[1:], strict=False) if a.stratum != b.stratum
+    )
 
 
 def trajectory_csv(outcome: SolveOutcome) -> str:
@@ -186,7 +197,9 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
     w = csv.writer(buf, lineterminator="\n")
     plan = outcome.plan
     w.writerow(["t", "segment", "stratum", *plan.state_names, *plan.input_names])
-    for k, ((ts, ys), seg) in enumerate(zip(outcome.simulation.samples, plan.segments, strict=True)):
+    for k, ((ts, ys), seg) in enumerate(
+        zip(outcome.simulation.samples, plan.segments, strict=True)
+    ):
         for t, y in zip(ts, ys, strict=True):
             w.writerow([f"{t:.12g}", k, seg.stratum, *(f"{v:.12g}" for v in y), *seg.u])
     return buf.getvalue()

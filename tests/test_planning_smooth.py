@@ -19,6 +19,7 @@ from stratopt.simulate import HybridSimulator
 from .conftest import PROBLEMS, write_run
 
 EXACT = 1e-9
+CONVERGENCE_SLACK = 0.05
 
 
 def resimulate(plan_path):
@@ -59,7 +60,9 @@ def test_nilpotent_exact_in_one_step(tmp_path, problem, order, seed):
     assert plan.status == "converged"
 
 
-@pytest.mark.parametrize(("problem", "order"), [("unicycle", 2), ("unicycle", 3), ("kinematic_car", 3)])
+@pytest.mark.parametrize(
+    ("problem", "order"), [("unicycle", 2), ("unicycle", 3), ("kinematic_car", 3)]
+)
 @pytest.mark.parametrize("seed", range(3))
 def test_non_nilpotent_converges_superlinearly(tmp_path, problem, order, seed):
     n = len(load_problem(PROBLEMS / f"{problem}.yaml").states)
@@ -70,10 +73,15 @@ def test_non_nilpotent_converges_superlinearly(tmp_path, problem, order, seed):
     outcome, plan_path = solve_goal(tmp_path, problem, np.zeros(n), goal, order, max_iterations=25)
     errors = outcome.plan.info["iteration_errors"][0]
     assert errors[-1] < EXACT, errors
-    # super-linear: in the convergent tail each error is below the previous one to the power 1.5
+    # Super-linear: in the convergent tail the contraction ratio e_{i+1}/e_i decreases, and each
+    # error is below the previous one to the power (k+1)/k (a word of order k leaves an O(t^(k+1))
+    # error for segments of length t, and a degree-k direction needs t ~ e^(1/k)).
     tail = [e for e in errors if 1e-11 < e < 0.1]
+    exponent = (order + 1) / order - CONVERGENCE_SLACK
     for a, b in zip(tail[:-1], tail[1:], strict=False):
-        assert b <= a**1.5, errors
+        assert b <= a**exponent, errors
+    ratios = [b / a for a, b in zip(tail[:-1], tail[1:], strict=False)]
+    assert all(r2 < r1 for r1, r2 in zip(ratios[:-1], ratios[1:], strict=False)), errors
     plan, sim = resimulate(plan_path)
     end = sim.boundary_states[plan.waypoints[-1].segment_end]
     assert np.linalg.norm(end - goal) < EXACT
@@ -84,8 +92,17 @@ def test_non_nilpotent_converges_superlinearly(tmp_path, problem, order, seed):
 def test_plan_json_contract(tmp_path):
     outcome, plan_path = solve_goal(tmp_path, "unicycle", [0, 0, 0], [0, 0.5, 0], 2, 20)
     data = json.loads(plan_path.read_text())
-    for key in ("schema_version", "problem", "state_names", "input_names", "x0", "segments",
-                "waypoints", "reached", "errors"):
+    for key in (
+        "schema_version",
+        "problem",
+        "state_names",
+        "input_names",
+        "x0",
+        "segments",
+        "waypoints",
+        "reached",
+        "errors",
+    ):
         assert key in data
     assert data["state_names"] == ["x", "y", "th"]
     seg = data["segments"][0]

@@ -21,7 +21,13 @@ def smooth_system(name: str):
 
 @pytest.mark.parametrize(
     ("problem", "step"),
-    [("brockett", 2), ("chained4", 3), ("chained5", 4), ("unicycle", None), ("kinematic_car", None)],
+    [
+        ("brockett", 2),
+        ("chained4", 3),
+        ("chained5", 4),
+        ("unicycle", None),
+        ("kinematic_car", None),
+    ],
 )
 def test_nilpotency_step(problem, step):
     _, sys_ = smooth_system(problem)

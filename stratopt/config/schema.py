@@ -266,20 +266,32 @@ class PlannerOptions(StrictModel):
         Passes of the planner from the reached point.
     elements : tuple of str or None
         Hall elements (``"[1,2]"``, inputs numbered from 1) forced into the extended system.
+    reduce_kernel : bool
+        Synthesise words modulo brackets whose real fields vanish identically (fewer segments,
+        same exactness).
     """
 
     order: Annotated[int, Field(strict=True, ge=MIN_ORDER, le=MAX_ORDER)] = DEFAULT_ORDER
     tolerance: PositiveFloat = DEFAULT_TOLERANCE
     max_iterations: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_MAX_ITERATIONS
     elements: tuple[HallElement, ...] | None = None
+    reduce_kernel: StrictBool = True
 
 
 class SegmenterOptions(StrictModel):
-    """Options of the multi-point segmenter (critical distance, step-length rule)."""
+    """Options of the multi-point segmenter (critical distance, step-length rule).
+
+    ``min_distance`` is the floor of the step-length rule's D (default ``initial_distance / 8``):
+    the paper's rule halves D at every segment longer than D, which without a floor drives D to 0
+    on paths whose points are farther apart than D_1. ``bisection`` splits a sub-segment whose LS
+    iteration fails and retries it (stratopt's addition; off reproduces the paper).
+    """
 
     step_rule: StrictBool = False
     initial_distance: PositiveFloat | None = None
+    min_distance: PositiveFloat | None = None
     distance_correction: StrictBool = True
+    bisection: StrictBool = True
     max_insertions: Annotated[int, Field(strict=True, ge=0)] = DEFAULT_MAX_INSERTIONS
 
 
@@ -288,6 +300,7 @@ class GaitOptions(StrictModel):
 
     lift_height: PositiveFloat = DEFAULT_LIFT_HEIGHT
     lift_duration: PositiveFloat = DEFAULT_LIFT_DURATION
+    avoid_strata: tuple[str, ...] = ()
 
 
 class RefineOptions(StrictModel):

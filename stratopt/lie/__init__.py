@@ -22,7 +22,14 @@ from .coordinates import (
 )
 from .formal_ode import FormalODE, FormalODESolution
 from .hall import HallBasis, HallElement, witt_dimension
-from .synthesis import merge_word, realise_element, synthesize_word, word_inverse
+from .synthesis import (
+    KernelReducer,
+    merge_word,
+    realise_element,
+    reducer_from_kernel,
+    synthesize_word,
+    word_inverse,
+)
 from .tensor import TensorAlgebra, TruncatedTensor, hall_expansion_exact
 
 __all__ = [
@@ -30,6 +37,7 @@ __all__ = [
     "FormalODESolution",
     "HallBasis",
     "HallElement",
+    "KernelReducer",
     "TensorAlgebra",
     "TruncatedTensor",
     "backward_coordinates_of_word",
@@ -46,6 +54,7 @@ __all__ = [
     "hall_expansion_exact",
     "merge_word",
     "realise_element",
+    "reducer_from_kernel",
     "synthesize_word",
     "witt_dimension",
     "word_inverse",

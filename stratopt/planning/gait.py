@@ -38,10 +38,12 @@ CONTACT_PREFERENCE = 1e-3
 
 @dataclass(frozen=True)
 class GaitOptions:
-    """Lift height (in the level function's units) and duration of every lift or lowering flow."""
+    """Lift height (in the level function's units) and duration of every lift or lowering flow,
+    and strata the gait must not use (for example a legged robot with every leg in the air)."""
 
     lift_height: float = 0.05
     lift_duration: float = 0.1
+    avoid_strata: tuple[str, ...] = ()
 
 
 class GaitExecutor:
@@ -70,7 +72,10 @@ class GaitExecutor:
         self.options = options or GaitOptions()
         self.flows = {
             name: StratumFlow(
-                f"{system.name}_{name}", system.states, system.inputs, system.substituted(st.dynamics)
+                f"{system.name}_{name}",
+                system.states,
+                system.inputs,
+                system.substituted(st.dynamics),
             )
             for name, st in system.strata.items()
         }
@@ -82,7 +87,14 @@ class GaitExecutor:
             key: sp.lambdify(list(system.states), system.substituted(mo.rate), modules="numpy")
             for key, mo in self._moving_off.items()
         }
-        self.stratum_names = list(system.strata)
+        unknown = [s for s in self.options.avoid_strata if s not in system.strata]
+        if unknown:
+            raise ModelError(
+                f"gait.avoid_strata: unknown strata {unknown}; the problem has {list(system.strata)}"
+            )
+        if bottom in self.options.avoid_strata:
+            raise ModelError(f"gait.avoid_strata: cannot avoid the bottom stratum {bottom}")
+        self.stratum_names = [s for s in system.strata if s not in self.options.avoid_strata]
 
     # ------------------------------------------------------------------ assignment
     def _cost(self, a: str, b: str) -> float:
@@ -100,7 +112,8 @@ class GaitExecutor:
             return CONTACT_PREFERENCE * (ncontacts - len(self.system.strata[s].contacts))
 
         allowed = [
-            {r.stratum for r in self.generators[letter].realisations} for letter, _ in word
+            {r.stratum for r in self.generators[letter].realisations} & set(names)
+            for letter, _ in word
         ]
         inf = float("inf")
         cost = {
@@ -157,10 +170,10 @@ class GaitExecutor:
 
     def _stratum(self, contacts: frozenset[str]) -> str:
         name = self.system.stratum_of_contacts(contacts)
-        if name is None:
+        if name is None or name in self.options.avoid_strata:
             raise ModelError(
                 f"the gait needs a stratum with contacts {sorted(contacts) or 'none'}, which the "
-                f"problem does not declare"
+                f"problem does not declare (or gait.avoid_strata excludes)"
             )
         return name
 

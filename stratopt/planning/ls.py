@@ -26,6 +26,7 @@ import numpy as np
 
 from stratopt.errors import NotControllableError, NumericalError
 from stratopt.lie import FormalODE, synthesize_word
+from stratopt.lie.synthesis import reducer_from_kernel
 from stratopt.simulate import Segment
 from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
@@ -95,6 +96,10 @@ class LafferriereSussmann:
         Hall element names (``"[1,2]"``) forming the extended system; chosen at each point if None.
     required_space : callable x -> ndarray (n, r), optional
         Orthonormal basis of the space to span at x (the bottom stratum's tangent space); R^n if None.
+    reduce_kernel : bool
+        Synthesise words modulo the brackets whose real fields vanish identically (the graded part
+        of the kernel of the free Lie algebra onto the system's fields). Exactness is unchanged;
+        commutators of commuting fields (wasted motion) are skipped.
     """
 
     def __init__(
@@ -103,6 +108,7 @@ class LafferriereSussmann:
         order: int,
         elements: Sequence[str] | None = None,
         required_space: Callable[[np.ndarray], np.ndarray] | None = None,
+        reduce_kernel: bool = True,
     ):
         if order < 1:
             raise ValueError(f"order must be >= 1, got {order}")
@@ -124,6 +130,11 @@ class LafferriereSussmann:
                     [],
                 ) from exc
         self.system.bracket_fields(order)
+        self._reduce = (
+            reducer_from_kernel(self.basis, system.kernel_bases(order))
+            if reduce_kernel and reducer_from_kernel
+            else None
+        )
 
     def elements_at(self, x: np.ndarray) -> list[int]:
         """Indices of the Hall elements of the extended system used at x."""
@@ -168,7 +179,7 @@ class LafferriereSussmann:
         sol = self.ode.integrate(v_of_t, 1.0)
         if not np.all(np.isfinite(sol.h_final)):
             raise NumericalError("the formal ODE gave non-finite Hall coordinates")
-        word = synthesize_word(self.basis, sol.h_final)
+        word = synthesize_word(self.basis, sol.h_final, reduce=self._reduce)
         return LSStep(idx, sol.h_final, word, sol.nodes, sol.error_estimate)
 
     def solve(

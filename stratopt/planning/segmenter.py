@@ -7,7 +7,10 @@ planner runs LS (:class:`~stratopt.planning.ls.LafferriereSussmann`) from the cu
 * **step-length rule** (``step_rule``) with initial distance ``D_1``: before planning toward ``q_i``,
   if ``|q_i - p_i| > D_{i-1}`` then ``D_i = D_{i-1}/2`` and points are inserted on the segment
   ``p_i q_i`` so that consecutive points are at most ``D_i`` apart (the paper's "*"); if
-  ``|q_i - p_i| < D_{i-1}/2`` then ``D_i = 2 D_{i-1}``; otherwise ``D_i = D_{i-1}``.
+  ``|q_i - p_i| < D_{i-1}/2`` then ``D_i = 2 D_{i-1}``; otherwise ``D_i = D_{i-1}``. stratopt adds a
+  floor ``D_min`` (default ``D_1/8``): read literally, the rule halves D at every described segment
+  longer than D and never doubles it back on paths whose points are farther apart than D, so D
+  would shrink to 0 (seen here: 8000 inserted points on a 12-point path).
 * **distance correction** (``distance_correction``): every sub-segment is planned from the point
   actually reached (the paper's "+"), not from the previous described point. Without it the words are
   planned from the described points and executed one after the other, so errors accumulate (the
@@ -31,6 +34,9 @@ import numpy as np
 from stratopt.planning.ls import LSResult
 from stratopt.simulate import Segment
 
+MIN_DISTANCE_FRACTION = 8.0
+"""Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION``."""
+
 
 @dataclass(frozen=True)
 class StepRule:
@@ -38,6 +44,7 @@ class StepRule:
 
     step_rule: bool = False
     initial_distance: float | None = None
+    min_distance: float | None = None
     distance_correction: bool = True
     bisection: bool = True
     max_insertions: int = 64
@@ -104,6 +111,7 @@ def follow_path(
     x = np.asarray(x0, dtype=float).copy()
     planned_from = x.copy()
     D = rule.initial_distance if rule.step_rule else None
+    D_min = rule.min_distance or (D / MIN_DISTANCE_FRACTION if D else None)
     points: list[PathPoint] = []
     segments: list[Segment] = []
     insertions = 0
@@ -115,7 +123,7 @@ def follow_path(
         subgoals: list[tuple[np.ndarray, str]] = []
         if D is not None and D > 0:
             if dist > D:
-                D = D / 2
+                D = max(D / 2, D_min)
                 pieces = max(1, math.ceil(dist / D))
                 for k in range(1, pieces):
                     subgoals.append((start + (goal - start) * k / pieces, "inserted"))

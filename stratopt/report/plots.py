@@ -13,8 +13,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def plot_path(
@@ -39,14 +39,29 @@ def plot_path(
     ins = [p for p, k in zip(desired, kinds, strict=True) if k != "described"]
     r = [p for p, k in zip(reached, kinds, strict=True) if k == "described"]
     if d:
-        ax.plot([p[i] for p in d], [p[j] for p in d], "o", mfc="none", mec="tab:red", ms=9,
-                label="described points (o)")
+        ax.plot(
+            [p[i] for p in d],
+            [p[j] for p in d],
+            "o",
+            mfc="none",
+            mec="tab:red",
+            ms=9,
+            label="described points (o)",
+        )
     if r:
-        ax.plot([p[i] for p in r], [p[j] for p in r], "+", color="k", ms=10,
-                label="reached points (+)")
+        ax.plot(
+            [p[i] for p in r], [p[j] for p in r], "+", color="k", ms=10, label="reached points (+)"
+        )
     if ins:
-        ax.plot([p[i] for p in ins], [p[j] for p in ins], "*", color="tab:green", ms=8,
-                label="inserted points (*)")
+        ax.plot(
+            [p[i] for p in ins],
+            [p[j] for p in ins],
+            "*",
+            color="tab:green",
+            ms=5,
+            label="inserted points (*)",
+            zorder=1,
+        )
     ax.set_xlabel(state_names[i])
     ax.set_ylabel(state_names[j])
     ax.set_title(title)

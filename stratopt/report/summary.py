@@ -27,7 +27,9 @@ def run_report(outcome) -> str:
     ):
         seq = ", ".join(f"{v:.2e}" for v in it)
         lines.append(f"| {k + 1} | {w.kind} | {e:.3e} | {len(it) - 1} | {seq} |")
-    described = [e for w, e in zip(plan.waypoints, plan.errors, strict=True) if w.kind == "described"]
+    described = [
+        e for w, e in zip(plan.waypoints, plan.errors, strict=True) if w.kind == "described"
+    ]
     if described:
         lines += [
             "",
@@ -38,3 +40,33 @@ def run_report(outcome) -> str:
         lines += ["", "Warnings:", *[f"- {w}" for w in outcome.warnings]]
     lines += ["", "Figures: `path.png`" + (", `gait.png`" if outcome.system.contacts else ""), ""]
     return "\n".join(lines)
+
+
+def summary_table(outcomes) -> str:
+    """Markdown table over several runs: errors at the described points, sizes, times."""
+    lines = [
+        "# Runs",
+        "",
+        "Errors are Euclidean distances between the described point and the state reached there,",
+        "from the planner; every plan was re-simulated independently (DOP853, rtol 1e-12), and the",
+        "last column is the largest gap between the two.",
+        "",
+        "| run | status | step rule | distance correction | LS iterations max | described | inserted "
+        "| mean error | max error | segments | switches | duration | planning s | re-sim gap |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for o in outcomes:
+        plan = o.plan
+        described = [
+            e for w, e in zip(plan.waypoints, plan.errors, strict=True) if w.kind == "described"
+        ]
+        inserted = sum(1 for w in plan.waypoints if w.kind != "described")
+        lines.append(
+            f"| {plan.name} | {plan.status} | {plan.info['step_rule']} | "
+            f"{plan.info['distance_correction']} | {max(plan.info['iterations'], default=0)} | "
+            f"{len(described)} | {inserted} | {float(np.mean(described)):.3e} | "
+            f"{float(np.max(described)):.3e} | {len(plan.segments)} | {plan.info['switches']} | "
+            f"{plan.duration:.4g} | {o.timings.get('planning', float('nan')):.2f} | "
+            f"{plan.info['resimulation_gap']:.1e} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -52,7 +52,9 @@ class Theorem1Report:
         return self.required - (self.chain[-1].cumulative_rank if self.chain else 0)
 
 
-def stratum_closure(system: StratifiedSystem, stratum: str, x0: np.ndarray, max_order: int) -> np.ndarray:
+def stratum_closure(
+    system: StratifiedSystem, stratum: str, x0: np.ndarray, max_order: int
+) -> np.ndarray:
     """Columns spanning ``closure(Delta_S)(x0)``: brackets of S's own fields up to ``max_order``."""
     own = system.stratum_system(stratum)
     fields = own.bracket_fields(max_order)
@@ -105,7 +107,11 @@ def assumption1(system: StratifiedSystem, bottom: str) -> list[BracketViolation]
         st = system.strata[sname]
         offs = system.moving_off(sname)
         off_inputs = {mo.input_index for mo in offs}
-        others = [(f"{sname}:{system.inputs[j]}", st.input_fields[j]) for j in st.active_inputs() if j not in off_inputs]
+        others = [
+            (f"{sname}:{system.inputs[j]}", st.input_fields[j])
+            for j in st.active_inputs()
+            if j not in off_inputs
+        ]
         others += [(f"bottom {g.name}", g.field) for g in generators]
         for mo in offs:
             g_off = st.input_fields[mo.input_index]
@@ -113,6 +119,8 @@ def assumption1(system: StratifiedSystem, bottom: str) -> list[BracketViolation]
                 br = lie_bracket(g_off, g, system.states)
                 if not is_zero_field(br, system.states, system.parameters):
                     violations.append(
-                        BracketViolation(f"{sname}:{system.inputs[mo.input_index]}", name, simplify_field(br))
+                        BracketViolation(
+                            f"{sname}:{system.inputs[mo.input_index]}", name, simplify_field(br)
+                        )
                     )
     return violations

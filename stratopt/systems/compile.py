@@ -137,9 +137,7 @@ def casadi_function(
     return ca.Function(name, groups, outs, list(input_names), list(output_names))
 
 
-def to_numpy(
-    exprs: sp.Matrix, symbols: Sequence[sp.Symbol]
-) -> Callable[..., np.ndarray]:
+def to_numpy(exprs: sp.Matrix, symbols: Sequence[sp.Symbol]) -> Callable[..., np.ndarray]:
     """NumPy function ``f(*values) -> ndarray`` of a SymPy matrix (independent of CasADi)."""
     f = sp.lambdify(list(symbols), sp.Matrix(exprs), modules="numpy", cse=True)
 

@@ -22,6 +22,11 @@ from stratopt.systems.fields import format_as_derivation, is_zero_field, lie_bra
 
 RANK_TOLERANCE = 1e-8
 """Relative singular-value threshold used by every numerical rank decision."""
+KERNEL_SAMPLE_POINTS = 6
+"""Random points (beyond the minimum) at which fields are sampled to find their linear relations."""
+KERNEL_SAMPLE_RADIUS = 0.6
+"""Half-width of the box around the origin from which those points are drawn."""
+_KERNEL_SEED = 7
 
 
 @dataclass(frozen=True)
@@ -68,9 +73,7 @@ def describe_directions(vectors: np.ndarray, names: Sequence[str]) -> list[str]:
     out = []
     for col in vectors.T:
         col = col / np.max(np.abs(col))
-        terms = [
-            f"{c:+.4g}*d/d{n}" for c, n in zip(col, names, strict=True) if abs(c) > 1e-9
-        ]
+        terms = [f"{c:+.4g}*d/d{n}" for c, n in zip(col, names, strict=True) if abs(c) > 1e-9]
         out.append(" ".join(terms).lstrip("+"))
     return out
 
@@ -293,6 +296,35 @@ class DriftlessSystem:
             required=required,
             missing=rep.missing,
         )
+
+    def kernel_bases(self, order: int) -> dict[int, np.ndarray]:
+        """Per degree d, a basis of ``K ∩ L_d``: combinations of degree-d Hall elements whose real
+        fields vanish identically.
+
+        ``K`` is the kernel of the Lie algebra homomorphism from the free Lie algebra onto the
+        system's fields, so ``⊕_d (K ∩ L_d)`` is a graded ideal; synthesising words modulo it keeps
+        LS exact while skipping commutators of fields that commute (wasted motion). The relations are
+        found numerically: the degree-d fields are sampled at random points and the null space of
+        the stacked samples is taken (a relation that holds at generic points holds identically for
+        analytic fields).
+        """
+        basis = self.hall_basis(order)
+        self.bracket_fields(order)
+        rng = np.random.default_rng(_KERNEL_SEED)
+        out: dict[int, np.ndarray] = {}
+        for d in range(1, order + 1):
+            idx = list(basis.indices_of_degree(d))
+            points = len(idx) // max(1, self.n) + KERNEL_SAMPLE_POINTS
+            rows = []
+            for _ in range(points):
+                x = rng.uniform(-KERNEL_SAMPLE_RADIUS, KERNEL_SAMPLE_RADIUS, self.n)
+                rows.append(self.evaluate_fields(x, order, idx))
+            stacked = np.vstack(rows)
+            scale = max(1.0, float(np.max(np.abs(stacked)))) if stacked.size else 1.0
+            _, s, vt = np.linalg.svd(stacked, full_matrices=True)
+            rank = int(np.sum(s > RANK_TOLERANCE * scale))
+            out[d] = vt[rank:].T
+        return out
 
     def describe(self, order: int) -> list[tuple[str, str]]:
         """``(Hall name, field as a derivation)`` for every element up to ``order``."""

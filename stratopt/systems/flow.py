@@ -54,10 +54,14 @@ class StratumFlow:
         k2 = self.rhs(x + h / 2 * k1, u)
         k3 = self.rhs(x + h / 2 * k2, u)
         k4 = self.rhs(x + h * k3, u)
-        step = ca.Function(f"{name}_rk4", [x, ca.vertcat(u, h)], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        step = ca.Function(
+            f"{name}_rk4", [x, ca.vertcat(u, h)], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)]
+        )
         block = step.fold(RK4_SUBSTEPS)
         uh = ca.SX.sym("uh", m + 1)
-        self._block = ca.Function(f"{name}_block", [x, uh], [block(x, ca.repmat(uh, 1, RK4_SUBSTEPS))])
+        self._block = ca.Function(
+            f"{name}_block", [x, uh], [block(x, ca.repmat(uh, 1, RK4_SUBSTEPS))]
+        )
         self.n, self.m = n, m
 
     def __call__(self, x0: np.ndarray, u: np.ndarray, duration: float) -> np.ndarray:

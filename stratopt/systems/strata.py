@@ -399,7 +399,13 @@ def stratified_system_from_spec(spec) -> StratifiedSystem:
             getattr(st, "line", None),
             getattr(st, "description", None),
         )
-    params = dict(zip(spec.parameter_symbols, [spec.parameters[str(p)] for p in spec.parameter_symbols], strict=True))
+    params = dict(
+        zip(
+            spec.parameter_symbols,
+            [spec.parameters[str(p)] for p in spec.parameter_symbols],
+            strict=True,
+        )
+    )
     del x
     return StratifiedSystem(
         spec.states,
