@@ -33,6 +33,8 @@ from stratopt.systems.fields import is_zero_field
 
 CONTACT_TOLERANCE = 1e-9
 """|phi_c(x)| below which contact c is taken to hold."""
+TANGENT_RANK_TOLERANCE = 1e-12
+"""Relative singular value below which level-function gradients count as dependent."""
 
 
 @dataclass(frozen=True)
@@ -337,18 +339,28 @@ class StratifiedSystem:
             name=f"{self.name}_{stratum}_own",
         )
 
+    def _gradient_function(self, stratum: str) -> ca.Function | None:
+        """Compiled ``x -> dphi_I(x)`` (rows: the stratum's contacts, sorted), cached."""
+        cache = self.__dict__.setdefault("_gradient_cache", {})
+        if stratum not in cache:
+            cs = sorted(self.strata[stratum].contacts)
+            if not cs:
+                cache[stratum] = None
+            else:
+                grads = sp.Matrix.vstack(*[self.substituted(self.level_gradient(c)) for c in cs])
+                cache[stratum] = casadi_function(
+                    f"{self.name}_{stratum}_dphi", [self.states], [grads], ["x"], ["dphi"]
+                )
+        return cache[stratum]
+
     def tangent_space(self, stratum: str, x: np.ndarray) -> np.ndarray:
         """Orthonormal basis (columns) of the tangent space of a stratum at x: ``ker dphi_I``."""
-        cs = sorted(self.strata[stratum].contacts)
-        if not cs:
+        fn = self._gradient_function(stratum)
+        if fn is None:
             return np.eye(self.n)
-        grads = sp.Matrix.vstack(*[self.substituted(self.level_gradient(c)) for c in cs])
-        g = np.array(
-            sp.lambdify(list(self.states), grads, modules="numpy")(*np.asarray(x, dtype=float)),
-            dtype=float,
-        )
+        g = np.array(fn(np.asarray(x, dtype=float)), dtype=float)
         _, s, vt = np.linalg.svd(g)
-        r = int(np.sum(s > 1e-12))
+        r = int(np.sum(s > TANGENT_RANK_TOLERANCE * max(1.0, s[0])))
         return vt[r:].T
 
     # ------------------------------------------------------------------ nested sequences
