@@ -59,37 +59,42 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for name in CONFIGS:
-        run = load_run(ROOT / "configs" / f"{name}.yaml")
-        t0 = time.perf_counter()
-        system = stratified_system_from_spec(run.problem)
-        x0 = np.asarray(run.start, dtype=float)
-        bottom = system.bottom_stratum(x0)
-        bsys, gens = system.bottom_system(bottom)
-        planner = LafferriereSussmann(
-            bsys, run.planner.order, run.planner.elements, lambda x: system.tangent_space(bottom, x)
-        )
-        executor = GaitExecutor(
-            system, bottom, gens, GaitOptions(avoid_strata=tuple(run.gait.avoid_strata))
-        )
-        goal = np.asarray(run.waypoints[0].state, dtype=float)
-        step = planner.step(x0, goal)
-        executor.execute(x0, step.word)
-        setup = time.perf_counter() - t0
-        step_ms = median_ms(lambda: planner.step(x0, goal))
-        exe_ms = median_ms(lambda: executor.execute(x0, step.word), 20)
-        res = None
+        print(bench_config(name))
 
-        def solve():
-            nonlocal res
-            res = planner.solve(
-                x0, goal, executor, run.planner.tolerance, run.planner.max_iterations
-            )
 
-        solve_ms = median_ms(solve, 10)
-        print(
-            f"{name:<18}{bsys.m:>3}{planner.order:>3}{len(planner.basis):>5}{setup:>9.2f}"
-            f"{step_ms:>12.2f}{exe_ms:>12.2f}{len(step.word):>10}{solve_ms:>10.1f}{len(res.steps):>7}"
+def bench_config(name: str) -> str:
+    """One table row: setup, LS step, execution and whole-solve times of a config's first goal."""
+    run = load_run(ROOT / "configs" / f"{name}.yaml")
+    t0 = time.perf_counter()
+    system = stratified_system_from_spec(run.problem)
+    x0 = np.asarray(run.start, dtype=float)
+    bottom = system.bottom_stratum(x0)
+    bsys, gens = system.bottom_system(bottom)
+    planner = LafferriereSussmann(
+        bsys, run.planner.order, run.planner.elements, lambda x: system.tangent_space(bottom, x)
+    )
+    executor = GaitExecutor(
+        system, bottom, gens, GaitOptions(avoid_strata=tuple(run.gait.avoid_strata))
+    )
+    goal = np.asarray(run.waypoints[0].state, dtype=float)
+    step = planner.step(x0, goal)
+    executor.execute(x0, step.word)
+    setup = time.perf_counter() - t0
+    step_ms = median_ms(lambda: planner.step(x0, goal))
+    exe_ms = median_ms(lambda: executor.execute(x0, step.word), 20)
+    results = []
+
+    def solve() -> None:
+        results.append(
+            planner.solve(x0, goal, executor, run.planner.tolerance, run.planner.max_iterations)
         )
+
+    solve_ms = median_ms(solve, 10)
+    return (
+        f"{name:<18}{bsys.m:>3}{planner.order:>3}{len(planner.basis):>5}{setup:>9.2f}"
+        f"{step_ms:>12.2f}{exe_ms:>12.2f}{len(step.word):>10}{solve_ms:>10.1f}"
+        f"{len(results[-1].steps):>7}"
+    )
 
 
 if __name__ == "__main__":

@@ -172,6 +172,7 @@ def check(
     from stratopt.config import load_problem
     from stratopt.pipeline import build_system
     from stratopt.systems.analysis import assumption1, theorem1
+    from stratopt.systems.driftless import numerical_rank
     from stratopt.systems.fields import format_as_derivation, is_zero_field
 
     if order < 1:
@@ -235,6 +236,17 @@ def check(
             f"(spans at order {larc.spanning_order})",
             markup=False,
         )
+        values = bsys.evaluate_fields(x0, order, chosen)
+        gens = [i for i in chosen if basis[i].degree == 1]
+        rank_gens = numerical_rank(values[:, : len(gens)])
+        out(f"  the generators span {rank_gens} of {larc.required} directions at x0", markup=False)
+        for pos, i in enumerate(chosen[len(gens) :], start=len(gens)):
+            r_before = numerical_rank(values[:, :pos])
+            out(
+                f"  added {basis[i].name}: rank {r_before} -> {r_before + 1} "
+                f"(the first P. Hall bracket, in basis order, outside the span so far)",
+                markup=False,
+            )
     else:
         out(f"NOT spanning up to order {order}; missing: {'; '.join(larc.missing)}", markup=False)
     step = bsys.nilpotency_step(order)

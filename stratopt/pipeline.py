@@ -51,8 +51,11 @@ class SolveOutcome:
 def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
     """Stratified system of a loaded problem, validated; returns it with its warnings."""
     system = stratified_system_from_spec(problem_spec)
-    warnings = list(getattr(problem_spec, "warnings", ())) + system.validate()
-    return system, sorted(set(warnings), key=warnings.index)
+    model_warnings = system.validate()  # raises on inconsistent strata
+    # The loader reports unused contacts and inputs with their lines; the model's own warnings
+    # (the same facts without lines) are used only for specs built without the loader.
+    spec_warnings = list(getattr(problem_spec, "warnings", ()))
+    return system, spec_warnings if spec_warnings else model_warnings
 
 
 def _replay(system: StratifiedSystem, executor: GaitExecutor):

@@ -99,7 +99,7 @@ def test_run_writes_nothing_on_failure(tmp_path):
     bad = write_run(tmp_path, "unicycle", [0, 0, 0], [[0, 0.2, 0]], name="second")
     run = load_run(bad)
 
-    class Boom(RuntimeError):
+    class WriteInterruptedError(RuntimeError):
         pass
 
     import stratopt.pipeline as pipeline
@@ -107,11 +107,11 @@ def test_run_writes_nothing_on_failure(tmp_path):
     original = pipeline.trajectory_csv
 
     def failing(outcome):
-        raise Boom("interrupted while writing")
+        raise WriteInterruptedError("interrupted while writing")
 
     pipeline.trajectory_csv = failing
     try:
-        with pytest.raises(Boom):
+        with pytest.raises(WriteInterruptedError):
             write_outputs(solve_run(run, out_dir), out_dir)
     finally:
         pipeline.trajectory_csv = original
