@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stratopt.errors import ModelError, StratoptError
+from stratopt.errors import ModelError
 from stratopt.io import atomic_directory, dumps_json, write_text_atomic
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
@@ -58,13 +58,14 @@ def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
     return system, spec_warnings if spec_warnings else model_warnings
 
 
-def _replay(system: StratifiedSystem, executor: GaitExecutor):
+def _replay(executor: GaitExecutor):
+    """Re-run physical segments from another start with the planner's compiled flows."""
+
     def replay(x: np.ndarray, segments: list[Segment]) -> np.ndarray:
         for s in segments:
             x = executor.flows[s.stratum](x, np.array(s.u), s.duration)
         return x
 
-    del system
     return replay
 
 
@@ -124,7 +125,7 @@ def solve_run(
         x0,
         targets,
         solve,
-        _replay(system, executor),
+        _replay(executor),
         rule,
         progress=(lambda i, n: progress("waypoints", i, n)) if progress else None,
     )
@@ -243,9 +244,3 @@ def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
             )
         write_text_atomic(tmp / "report.md", run_report(outcome))
     return directory
-
-
-def ensure_finite(values, what: str) -> None:
-    arr = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise StratoptError(f"{what}: contains NaN or infinite values")

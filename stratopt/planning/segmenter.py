@@ -131,7 +131,6 @@ def follow_path(
                 D = 2 * D
         subgoals.append((goal, "described"))
         queue = list(subgoals)
-        seg_from = start.copy()
         while queue:
             sub, kind = queue.pop(0)
             plan_from = x if rule.distance_correction else planned_from
@@ -172,7 +171,6 @@ def follow_path(
                     critical_distance=D,
                 )
             )
-        del seg_from
         if progress:
             progress(i + 1, len(targets))
     status = "converged" if not failures else "partial"

@@ -393,7 +393,6 @@ class StratifiedSystem:
 
 def stratified_system_from_spec(spec) -> StratifiedSystem:
     """Build a :class:`StratifiedSystem` from a loaded :class:`stratopt.config.ProblemSpec`."""
-    x = sp.Matrix(spec.states)
     u = list(spec.inputs)
     contacts = {
         name: Contact(name, c.level, getattr(c, "label", None), getattr(c, "surface", None))
@@ -418,7 +417,6 @@ def stratified_system_from_spec(spec) -> StratifiedSystem:
             strict=True,
         )
     )
-    del x
     return StratifiedSystem(
         spec.states,
         spec.inputs,
