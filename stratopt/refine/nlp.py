@@ -1,0 +1,349 @@
+"""The multiple-shooting NLP of a refinement, built once per structure and solved by IPOPT.
+
+For a stratum sequence ``S_0 .. S_{K-1}`` with N intervals per segment and RK4 substeps ``M_k``:
+
+Decision variables ``z`` (segment by segment, then the durations when they are free)
+    ``U_{k,j} in R^{m_k}`` (the inputs acting on ``S_k``; the others are 0 there) for
+    j = 0..N-1, and the node states ``X_{kN+j} in R^n`` for j = 1..N.
+
+Parameters ``p``
+    ``x0``; the goals ``g_i`` (full states); the fixed durations ``T_k``; the reference
+    ``z_ref`` (the warm start); the weights ``w_e``, ``w_r``.
+
+NLP::
+
+    min_z   w_e * sum_{k,j} |U_{k,j}|^2 (T_k / N)  +  w_r * ||z - z_ref||^2
+    s.t.    X_{kN+j+1} = Phi_{S_k}^{M_k}(X_{kN+j}, U_{k,j}, T_k / N)   (continuity, X_0 = x0)
+            X_{e_i N}[c_i] = g_i[c_i]                                   (end points)
+            phi_c(X_node) = 0                       (contact events / held contacts)
+            phi_c(X_node) >= 0  or  >= clearance    (free contacts; air-phase midpoints)
+            -u_max <= U <= u_max                    (optional)
+            lo T_k^warm <= T_k <= hi T_k^warm       (free durations only)
+
+``Phi^M(x, u, dt)`` is M classical RK4 steps of ``h = dt / M`` of the stratum's driftless
+dynamics ``f_S(x, u)``, built as CasADi SX from the same SymPy model the planner uses
+(:func:`stratopt.systems.compile.to_casadi`). IPOPT (MUMPS) solves it through ``nlpsol``; the
+goals, ``x0``, durations, reference and weights are parameters, so one solver serves every request
+with the same structure (:func:`get_nlp` caches it per system).
+"""
+
+from __future__ import annotations
+
+import time
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from stratopt.refine.options import RefinementOptions
+from stratopt.refine.problem import ShootingStructure
+from stratopt.simulate import Segment
+from stratopt.systems.compile import to_casadi
+from stratopt.systems.strata import StratifiedSystem
+
+IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""IPOPT return statuses that count as converged (the re-simulation then decides)."""
+
+
+@dataclass
+class NLPSolution:
+    """Raw outcome of one IPOPT call."""
+
+    z: np.ndarray
+    ipopt_status: str
+    ipopt_success: bool
+    iterations: int
+    objective: float
+    solve_time: float
+
+
+def rk4_interval(system: StratifiedSystem, stratum: str, substeps: int) -> ca.Function:
+    """``Phi(x, u_active, dt)``: ``substeps`` RK4 steps of ``h = dt / substeps`` on ``stratum``.
+
+    ``x_{i+1} = x_i + h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = f(x_i)``, ``k2 = f(x_i + h/2 k1)``,
+    ``k3 = f(x_i + h/2 k2)``, ``k4 = f(x_i + h k3)`` and u constant over the interval.
+    """
+    st = system.strata[stratum]
+    active = st.active_inputs()
+    n = system.n
+    x = ca.SX.sym("x", n)
+    u = ca.SX.sym("u", len(active))
+    dt = ca.SX.sym("dt")
+    xs = ca.SX.sym("xs", n)
+    symbol_map: dict[sp.Symbol, ca.SX] = {s: xs[i] for i, s in enumerate(system.states)}
+    for j, uj in enumerate(system.inputs):
+        symbol_map[uj] = u[active.index(j)] if j in active else ca.SX(0)
+    f_expr = system.substituted(st.dynamics)
+    f = ca.Function(
+        "f", [xs, u], [ca.vertcat(*[to_casadi(f_expr[i], symbol_map) for i in range(n)])]
+    )
+    h = dt / substeps
+    y = x
+    for _ in range(substeps):
+        k1 = f(y, u)
+        k2 = f(y + h / 2 * k1, u)
+        k3 = f(y + h / 2 * k2, u)
+        k4 = f(y + h * k3, u)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"Phi_{stratum}_{substeps}", [x, u, dt], [y], ["x", "u", "dt"], ["x_next"])
+
+
+class ShootingNLP:
+    """A built refinement NLP and its IPOPT solver (see the module docstring).
+
+    Parameters
+    ----------
+    system : StratifiedSystem
+    structure : ShootingStructure
+    options : RefinementOptions
+        Only the structural options are used here; numbers come with each call.
+    """
+
+    def __init__(
+        self, system: StratifiedSystem, structure: ShootingStructure, options: RefinementOptions
+    ):
+        t0 = time.perf_counter()
+        self.system = system
+        self.structure = structure
+        n, N, K = system.n, structure.intervals, structure.n_segments
+        self.n = n
+        # ---------------------------------------------------------------- layout of z
+        offset = 0
+        self.u_index: list[np.ndarray] = []
+        self.x_index = np.full((K * N + 1, n), -1, dtype=int)
+        for k, s in enumerate(structure.strata):
+            m_k = len(structure.active[s])
+            self.u_index.append(offset + np.arange(N * m_k).reshape(N, m_k))
+            offset += N * m_k
+            self.x_index[k * N + 1 : (k + 1) * N + 1] = offset + np.arange(N * n).reshape(N, n)
+            offset += N * n
+        self.t_index = offset + np.arange(K) if structure.free_durations else None
+        offset += K if structure.free_durations else 0
+        self.n_variables = offset
+        G = len(structure.goals)
+        self.n_parameters = n + G * n + K + self.n_variables + 2
+        # ---------------------------------------------------------------- symbols
+        z = ca.SX.sym("z", self.n_variables)
+        p = ca.SX.sym("p", self.n_parameters)
+        x0 = p[:n]
+        goals = p[n : n + G * n]
+        T_par = p[n + G * n : n + G * n + K]
+        z_ref = p[n + G * n + K : n + G * n + K + self.n_variables]
+        w_e, w_r = p[-2], p[-1]
+        T = z[self.t_index.tolist()] if structure.free_durations else T_par
+
+        def node(i: int) -> ca.SX:
+            return x0 if i == 0 else z[self.x_index[i].tolist()]
+
+        phis: dict[tuple[str, int], ca.Function] = {}
+        g: list[ca.SX] = []
+        kinds: list[str] = []
+        effort = 0
+        for k, s in enumerate(structure.strata):
+            M = structure.substeps[k]
+            if (s, M) not in phis:
+                phis[(s, M)] = rk4_interval(system, s, M)
+            phi = phis[(s, M)]
+            dt = T[k] / N
+            for j in range(N):
+                uk = z[self.u_index[k][j].tolist()] if self.u_index[k].size else ca.SX(0, 1)
+                x_next = phi(node(k * N + j), uk, dt)
+                g.append(node(k * N + j + 1) - x_next)
+                kinds += ["eq"] * n
+                if self.u_index[k].size:
+                    effort = effort + ca.sumsqr(uk) * dt
+        for i, goal in enumerate(structure.goals):
+            comps = list(goal.components)
+            g.append(node(goal.node)[comps] - goals[i * n : (i + 1) * n][comps])
+            kinds += ["eq"] * len(comps)
+        contacts = list(system.contacts)
+        if contacts:
+            xs = ca.SX.sym("x", n)
+            smap = {s: xs[i] for i, s in enumerate(system.states)}
+            levels = {
+                c: ca.Function(
+                    f"phi_{c}",
+                    [xs],
+                    [to_casadi(system.substituted(system.contacts[c].level), smap)],
+                )
+                for c in contacts
+            }
+            for row in structure.rows:
+                g.append(levels[row.contact](node(row.node)))
+                kinds.append("clearance" if row.clearance else row.kind)
+        self.kinds = np.array(kinds)
+        self.n_constraints = len(kinds)
+        objective = w_e * effort + w_r * ca.sumsqr(z - z_ref)
+        nlp = {"x": z, "p": p, "f": objective, "g": ca.vertcat(*g)}
+        self.effort_function = ca.Function("effort", [z, p], [effort])
+        ipopt = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.linear_solver": "mumps",
+            "ipopt.tol": options.tolerance,
+            "ipopt.constr_viol_tol": options.constraint_tolerance,
+            "ipopt.max_iter": options.max_iterations,
+            "ipopt.max_wall_time": options.max_wall_time,
+            "error_on_fail": False,
+        }
+        self.solver = ca.nlpsol("refine", "ipopt", nlp, ipopt)
+        self._phis = phis
+        self.build_time = time.perf_counter() - t0
+
+    # -------------------------------------------------------------------- numbers in and out
+    def parameters(
+        self,
+        x0: np.ndarray,
+        goals: Sequence[np.ndarray],
+        durations: np.ndarray,
+        z_ref: np.ndarray,
+        effort_weight: float,
+        warm_weight: float,
+    ) -> np.ndarray:
+        """Pack ``p = (x0, g_1..g_G, T, z_ref, w_e, w_r)``."""
+        return np.concatenate(
+            [
+                np.asarray(x0, dtype=float),
+                *[np.asarray(gl, dtype=float) for gl in goals],
+                np.asarray(durations, dtype=float),
+                np.asarray(z_ref, dtype=float),
+                [float(effort_weight), float(warm_weight)],
+            ]
+        )
+
+    def bounds(
+        self, durations: np.ndarray, options: RefinementOptions
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``lbx, ubx, lbg, ubg`` for the call-time options."""
+        lbx = np.full(self.n_variables, -np.inf)
+        ubx = np.full(self.n_variables, np.inf)
+        if options.input_bound is not None:
+            for idx in self.u_index:
+                lbx[idx.ravel()] = -options.input_bound
+                ubx[idx.ravel()] = options.input_bound
+        if self.t_index is not None:
+            lo, hi = options.duration_bounds
+            lbx[self.t_index] = lo * np.asarray(durations)
+            ubx[self.t_index] = hi * np.asarray(durations)
+        lbg = np.zeros(self.n_constraints)
+        ubg = np.zeros(self.n_constraints)
+        free = (self.kinds == "free") | (self.kinds == "clearance")
+        ubg[free] = np.inf
+        if options.lift_clearance is not None:
+            lbg[self.kinds == "clearance"] = options.lift_clearance
+        return lbx, ubx, lbg, ubg
+
+    def pack(
+        self, inputs: Sequence[np.ndarray], states: np.ndarray, durations: np.ndarray
+    ) -> np.ndarray:
+        """``z`` from inputs per segment (N x m full), node states (KN+1 x n) and durations."""
+        z = np.zeros(self.n_variables)
+        for k, s in enumerate(self.structure.strata):
+            act = list(self.structure.active[s])
+            z[self.u_index[k].ravel()] = np.asarray(inputs[k])[:, act].ravel()
+        z[self.x_index[1:].ravel()] = np.asarray(states)[1:].ravel()
+        if self.t_index is not None:
+            z[self.t_index] = durations
+        return z
+
+    def unpack(
+        self, z: np.ndarray, durations: np.ndarray
+    ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+        """Inverse of :meth:`pack`: (inputs per segment N x m full, node states, durations)."""
+        m, N = len(self.system.inputs), self.structure.intervals
+        inputs = []
+        for k, s in enumerate(self.structure.strata):
+            u = np.zeros((N, m))
+            u[:, list(self.structure.active[s])] = z[self.u_index[k]]
+            inputs.append(u)
+        states = np.vstack([np.full(self.n, np.nan), z[self.x_index[1:]]])
+        T = z[self.t_index] if self.t_index is not None else np.asarray(durations, dtype=float)
+        return inputs, states, np.asarray(T, dtype=float)
+
+    def rollout(
+        self, x0: np.ndarray, inputs: Sequence[np.ndarray], durations: np.ndarray
+    ) -> np.ndarray:
+        """Node states from ``x0`` under the NLP's own RK4 (the warm start's states)."""
+        N = self.structure.intervals
+        out = [np.asarray(x0, dtype=float)]
+        x = out[0]
+        for k, s in enumerate(self.structure.strata):
+            phi = self._phis[(s, self.structure.substeps[k])]
+            act = list(self.structure.active[s])
+            for j in range(N):
+                x = np.asarray(phi(x, np.asarray(inputs[k][j])[act], durations[k] / N)).ravel()
+                out.append(x)
+        return np.array(out)
+
+    def segments(
+        self, z: np.ndarray, durations: np.ndarray, labels: Sequence[str]
+    ) -> list[Segment]:
+        """The refined plan: one :class:`Segment` per shooting interval."""
+        inputs, _, T = self.unpack(z, durations)
+        N = self.structure.intervals
+        return [
+            Segment(s, float(T[k] / N), tuple(float(v) for v in inputs[k][j]), labels[k])
+            for k, s in enumerate(self.structure.strata)
+            for j in range(N)
+        ]
+
+    def solve(
+        self,
+        z0: np.ndarray,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+    ) -> NLPSolution:
+        """One IPOPT call; never raises for a solver failure."""
+        t0 = time.perf_counter()
+        try:
+            sol = self.solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:  # evaluation errors (NaN in the model) end here
+            return NLPSolution(
+                np.asarray(z0, dtype=float),
+                f"Error: {exc}".splitlines()[0],
+                False,
+                0,
+                float("nan"),
+                time.perf_counter() - t0,
+            )
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        return NLPSolution(
+            np.asarray(sol["x"], dtype=float).ravel(),
+            status,
+            status in IPOPT_SUCCESS,
+            int(stats.get("iter_count", 0)),
+            float(sol["f"]),
+            elapsed,
+        )
+
+
+_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ShootingNLP]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def get_nlp(
+    system: StratifiedSystem, structure: ShootingStructure, options: RefinementOptions
+) -> tuple[ShootingNLP, bool]:
+    """The built NLP for ``structure`` (cached per system); returns it and whether it was cached."""
+    per_system = _CACHE.setdefault(system, {})
+    key = structure.key(options)
+    if key in per_system:
+        return per_system[key], True
+    nlp = ShootingNLP(system, structure, options)
+    per_system[key] = nlp
+    return nlp, False
+
+
+def clear_cache() -> None:
+    """Forget every built solver."""
+    _CACHE.clear()

@@ -1,0 +1,308 @@
+"""The shape of a refinement problem: a fixed stratum sequence cut into shooting intervals.
+
+A plan of K segments ``(S_k, T_k, u_k)`` becomes K * N shooting intervals (N =
+``intervals_per_segment``). Nodes are numbered globally: node ``kN + j`` (j = 0..N) is the state
+after j intervals of segment k, so the end of segment k is the start of segment k + 1 and a
+waypoint reached after ``segment_end = e`` segments sits at node ``eN``. Node 0 is the start
+``x0`` (a parameter, not a variable).
+
+Which constraints the stratum sequence needs (and which it must *not* repeat, since repeated
+equality constraints make the constraint Jacobian rank deficient and IPOPT's restoration phase
+struggles):
+
+* **contact events**: for every contact c made at the switch into segment k
+  (``c in C_k \\ C_{k-1}``), ``phi_c(X_{kN}) = 0``;
+* **held contacts**: when ``phi_c`` is affine in x and its rate ``dphi_c . f_{S_k}(x, u)``
+  vanishes identically, RK4 keeps ``phi_c`` constant exactly (every stage derivative has zero
+  rate), so nothing more is imposed; otherwise ``phi_c(X_{kN+j}) = 0`` for j = 1..N;
+* **free contacts**: ``phi_c(X_{kN+j}) >= 0`` for c not in ``C_k`` at j = 1..N-1, and at j = N
+  unless c is made at the next switch (there the event equality holds instead);
+* **lift clearance** (optional): ``phi_c >= clearance`` at the middle node of every air phase of c
+  (a maximal run of segments with c free, between segments where c holds);
+* **end points**: ``X_{e_i N} = g_i`` for the constrained waypoints, *except* the components a
+  contact constraint already fixes at that node (a contact whose level is ``s - const`` for a
+  state s fixes s; the goal must agree, which is checked before solving).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import sympy as sp
+
+from stratopt.refine.options import CONTACT_CHECK_TOLERANCE, RefineInputError, RefinementOptions
+from stratopt.simulate import Segment
+from stratopt.systems.strata import StratifiedSystem
+
+
+class WaypointLike(Protocol):
+    """What the refinement reads from a waypoint (``stratopt.planning.plan.PlanWaypoint``)."""
+
+    state: Sequence[float]
+    kind: str
+    segment_end: int
+
+
+@dataclass(frozen=True)
+class GoalConstraint:
+    """Equality ``X[node, components] = goal[components]`` for one constrained waypoint."""
+
+    waypoint: int
+    node: int
+    components: tuple[int, ...]
+    fixed: tuple[tuple[int, str, float], ...]
+    """(state index, contact, value the contact forces on it) for the dropped components."""
+
+
+@dataclass(frozen=True)
+class LevelRow:
+    """A level-function constraint ``phi_contact(X[node])`` with its kind.
+
+    ``kind`` is "event" or "held" (equality 0) or "free" (``>= 0``, or ``>= clearance`` when
+    ``clearance`` is true).
+    """
+
+    node: int
+    contact: str
+    kind: str
+    clearance: bool = False
+
+
+@dataclass(frozen=True)
+class ShootingStructure:
+    """Everything about a refinement NLP that does not depend on numbers.
+
+    Attributes
+    ----------
+    strata : tuple of str
+        ``S_k`` per segment.
+    active : dict stratum -> tuple of int
+        Inputs that act on each stratum (the others are fixed to 0 there, so not variables).
+    substeps : tuple of int
+        RK4 substeps ``M_k`` per interval of segment k.
+    intervals : int
+        N.
+    goals : tuple of GoalConstraint
+    rows : tuple of LevelRow
+    free_durations : bool
+    """
+
+    strata: tuple[str, ...]
+    active: dict[str, tuple[int, ...]]
+    substeps: tuple[int, ...]
+    intervals: int
+    goals: tuple[GoalConstraint, ...]
+    rows: tuple[LevelRow, ...]
+    free_durations: bool
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.strata)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.n_segments * self.intervals + 1
+
+    def key(self, options: RefinementOptions) -> tuple:
+        """Cache key of the built solver."""
+        return (
+            self.strata,
+            self.substeps,
+            self.intervals,
+            self.goals,
+            self.rows,
+            self.free_durations,
+            options.structural_key(),
+        )
+
+
+def _preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> bool:
+    """True when RK4 on ``stratum`` keeps ``phi_contact`` constant exactly.
+
+    That holds when the level is affine in the state and ``dphi . f(x, u)`` vanishes identically.
+    """
+    level = system.substituted(system.contacts[contact].level)
+    x = sp.Matrix(system.states)
+    grad = sp.Matrix([level]).jacobian(x)
+    if any(sp.simplify(g.diff(s)) != 0 for g in grad for s in system.states):
+        return False
+    rate = sp.simplify((grad * system.substituted(system.strata[stratum].dynamics))[0])
+    return rate == 0
+
+
+def _fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float] | None:
+    """``(i, v)`` when ``phi_contact = 0`` means exactly ``x_i = v``; else None."""
+    level = sp.expand(system.substituted(system.contacts[contact].level))
+    present = [i for i, s in enumerate(system.states) if level.has(s)]
+    if len(present) != 1:
+        return None
+    s = system.states[present[0]]
+    slope = sp.diff(level, s)
+    if slope.free_symbols or sp.diff(level, s, 2) != 0 or slope == 0:
+        return None
+    value = -level.subs(s, 0) / slope
+    if value.free_symbols:
+        return None
+    return present[0], float(value)
+
+
+def substeps_for(durations: Sequence[float], options: RefinementOptions) -> tuple[int, ...]:
+    """RK4 substeps per interval: ``2^ceil(log2(T_max / (N h_max)))``, clipped."""
+    n = options.intervals_per_segment
+    hi = options.duration_bounds[1] if options.durations == "free" else 1.0
+    out = []
+    for T in durations:
+        need = max(1, int(np.ceil(T * hi / (n * options.max_step) - 1e-12)))
+        m = 1 << int(np.ceil(np.log2(need)))
+        out.append(int(min(max(m, options.min_substeps), options.max_substeps)))
+    return tuple(out)
+
+
+def validate_request(
+    system: StratifiedSystem,
+    segments: Sequence[Segment],
+    x0: Sequence[float],
+    waypoints: Sequence[WaypointLike],
+) -> None:
+    """Raise :class:`RefineInputError` for requests that cannot describe a refinement."""
+    n, m = system.n, len(system.inputs)
+    if len(segments) == 0:
+        raise RefineInputError("refine: the plan has no segments")
+    if len(x0) != n:
+        raise RefineInputError(f"refine: x0 has {len(x0)} values, expected {n} (states)")
+    if not np.all(np.isfinite(np.asarray(x0, dtype=float))):
+        raise RefineInputError("refine: x0 contains NaN or infinite values")
+    for k, seg in enumerate(segments):
+        if seg.stratum not in system.strata:
+            raise RefineInputError(
+                f"refine: segments[{k}].stratum {seg.stratum!r} is not a stratum of "
+                f"{system.name} (strata: {', '.join(system.strata)})"
+            )
+        if len(seg.u) != m:
+            raise RefineInputError(
+                f"refine: segments[{k}].u has {len(seg.u)} values, expected {m} (inputs)"
+            )
+        if not np.isfinite(seg.duration) or seg.duration < 0:
+            raise RefineInputError(
+                f"refine: segments[{k}].duration = {seg.duration!r}; expected a finite number >= 0"
+            )
+        if not np.all(np.isfinite(np.asarray(seg.u, dtype=float))):
+            raise RefineInputError(f"refine: segments[{k}].u contains NaN or infinite values")
+    described = [w for w in waypoints if w.kind == "described"]
+    if not described:
+        raise RefineInputError("refine: no described waypoint to meet")
+    for i, w in enumerate(waypoints):
+        if len(w.state) != n:
+            raise RefineInputError(
+                f"refine: waypoints[{i}].state has {len(w.state)} values, expected {n}"
+            )
+        if not 1 <= int(w.segment_end) <= len(segments):
+            raise RefineInputError(
+                f"refine: waypoints[{i}].segment_end = {w.segment_end}; expected 1..{len(segments)}"
+                " (the number of segments executed when the point is reached)"
+            )
+    first = system.strata[segments[0].stratum].contacts
+    levels = system.levels(np.asarray(x0, dtype=float))
+    for c in sorted(first):
+        if abs(levels[c]) > CONTACT_CHECK_TOLERANCE:
+            raise RefineInputError(
+                f"refine: the first segment runs on {segments[0].stratum}, where contact {c} "
+                f"holds, but phi_{c}(x0) = {levels[c]:.3g}"
+            )
+
+
+def build_structure(
+    system: StratifiedSystem,
+    segments: Sequence[Segment],
+    waypoints: Sequence[WaypointLike],
+    options: RefinementOptions,
+) -> ShootingStructure:
+    """Derive the :class:`ShootingStructure` of a plan (see the module docstring)."""
+    N = options.intervals_per_segment
+    strata = tuple(s.stratum for s in segments)
+    K = len(strata)
+    C = [system.strata[s].contacts for s in strata]
+    active = {s: tuple(system.strata[s].active_inputs()) for s in set(strata)}
+    preserved = {
+        (s, c): _preserved_exactly(system, s, c)
+        for s in set(strata)
+        for c in system.strata[s].contacts
+    }
+    rows: list[LevelRow] = []
+    enforced_at: dict[int, set[str]] = {}
+
+    def add(node: int, contact: str, kind: str) -> None:
+        rows.append(LevelRow(node, contact, kind))
+        if kind != "free":
+            enforced_at.setdefault(node, set()).add(contact)
+
+    for k in range(K):
+        base = k * N
+        new = C[k] - C[k - 1] if k > 0 else frozenset()
+        for c in sorted(new):
+            add(base, c, "event")
+        for c in sorted(C[k]):
+            if preserved[(strata[k], c)]:
+                for j in range(1, N + 1):
+                    enforced_at.setdefault(base + j, set()).add(c)
+            else:
+                for j in range(1, N + 1):
+                    add(base + j, c, "held")
+        for c in sorted(set(system.contacts) - C[k]):
+            made_next = k + 1 < K and c in C[k + 1]
+            for j in range(1, N + (0 if made_next else 1)):
+                add(base + j, c, "free")
+    if options.lift_clearance is not None:
+        rows = _mark_clearance(rows, C, system, N)
+
+    constrained = [i for i, w in enumerate(waypoints) if w.kind == "described"]
+    if options.endpoints == "final":
+        constrained = constrained[-1:]
+    goals = []
+    for i in constrained:
+        node = int(waypoints[i].segment_end) * N
+        fixed = []
+        for c in sorted(enforced_at.get(node, ())):
+            fc = _fixed_component(system, c)
+            if fc is not None:
+                fixed.append((fc[0], c, fc[1]))
+        dropped = {f[0] for f in fixed}
+        comps = tuple(j for j in range(system.n) if j not in dropped)
+        goals.append(GoalConstraint(i, node, comps, tuple(fixed)))
+    return ShootingStructure(
+        strata=strata,
+        active=active,
+        substeps=substeps_for([s.duration for s in segments], options),
+        intervals=N,
+        goals=tuple(goals),
+        rows=tuple(rows),
+        free_durations=options.durations == "free",
+    )
+
+
+def _mark_clearance(
+    rows: list[LevelRow], C: list[frozenset[str]], system: StratifiedSystem, N: int
+) -> list[LevelRow]:
+    """Flag the free row at the middle node of every air phase (c free between two holds)."""
+    K = len(C)
+    index = {(r.node, r.contact): i for i, r in enumerate(rows) if r.kind == "free"}
+    out = list(rows)
+    for c in system.contacts:
+        k = 0
+        while k < K:
+            if c in C[k]:
+                k += 1
+                continue
+            start = k
+            while k < K and c not in C[k]:
+                k += 1
+            if start == 0 or k == K:
+                continue
+            nodes = [n for n in range(start * N + 1, k * N) if (n, c) in index]
+            if nodes:
+                i = index[(nodes[len(nodes) // 2], c)]
+                out[i] = LevelRow(out[i].node, c, "free", clearance=True)
+    return out

@@ -1,0 +1,389 @@
+"""``refine``: LS plan -> exact end points on the same stratum sequence, verified independently.
+
+Steps of :func:`refine`:
+
+1. check the request and derive the :class:`~stratopt.refine.problem.ShootingStructure`;
+2. get (or build) the :class:`~stratopt.refine.nlp.ShootingNLP` for that structure;
+3. the warm start ``z_warm``: the LS inputs on every interval and the node states they give under
+   the NLP's RK4 (so the continuity constraints hold there exactly); it is also the reference of
+   the closeness term, whatever the initial guess;
+4. the initial guess: ``warm`` (``z_warm``), or a cold start on the same NLP: ``zeros``
+   (``z = 0``), ``linear`` (states interpolated linearly in time from ``x0`` through the goals,
+   inputs 0), ``noise`` (``z ~ N(0, sigma^2)``, seeded); free durations start at the LS durations;
+5. IPOPT;
+6. the refined plan is re-simulated by :class:`~stratopt.simulate.HybridSimulator` (SciPy DOP853,
+   rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4); success means IPOPT converged,
+   every constrained point is met to ``residual_tolerance`` and the hybrid checks pass.
+
+On failure the LS plan is kept as ``segments`` (the NLP's last iterate is in
+``refined_segments``); solver failures never raise.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stratopt.errors import StratoptError
+from stratopt.refine.nlp import ShootingNLP, get_nlp
+from stratopt.refine.options import (
+    CONTACT_CHECK_TOLERANCE,
+    INITIAL_GUESSES,
+    RefineInputError,
+    RefinementOptions,
+)
+from stratopt.refine.problem import WaypointLike, build_structure, validate_request
+from stratopt.simulate import HybridSimulator, Segment
+from stratopt.systems.strata import StratifiedSystem
+
+STATUS_CONVERGED = "converged"
+STATUS_FAILED = "failed"
+
+
+@dataclass
+class RefineResult:
+    """Outcome of :func:`refine` (scipy style: ``status``, ``message``, ``success``).
+
+    Attributes
+    ----------
+    status : {"converged", "failed"}
+    message : str
+    success : bool
+    segments : list of Segment
+        The refined plan (N short segments per LS segment) on success, the LS plan otherwise.
+    refined_segments : list of Segment or None
+        The NLP's final iterate as a plan (also on failure, for inspection; None if not solved).
+    initial : str
+        The initial guess used.
+    ipopt_status : str
+    iterations : int
+    objective : float
+        ``w_e E + w_r ||z - z_warm||^2`` at the solution.
+    effort : float
+        ``E = sum |u|^2 dt`` of the returned ``segments``.
+    wall_time, build_time, solve_time, verify_time : float
+        Seconds: the whole call, building the NLP (0 when cached), IPOPT, re-simulations.
+    cached : bool
+        The solver came from the cache.
+    residual_before, residual_after : float
+        Largest Euclidean re-simulated error at the constrained points, LS plan and refined plan.
+    residuals_before, residuals_after : list of float
+        The same per constrained point.
+    same_stratum_sequence : bool
+        The refined plan visits the strata of the LS plan in the same order.
+    violations : list of str
+        Hybrid-check failures of the refined plan's re-simulation.
+    n_variables, n_constraints : int
+        NLP size.
+    waypoints : list of int
+        Indices (into the given waypoints) of the constrained points.
+    """
+
+    status: str
+    message: str
+    success: bool
+    segments: list[Segment]
+    refined_segments: list[Segment] | None
+    initial: str
+    ipopt_status: str
+    iterations: int
+    objective: float
+    effort: float
+    wall_time: float
+    build_time: float
+    solve_time: float
+    verify_time: float
+    cached: bool
+    residual_before: float
+    residual_after: float
+    residuals_before: list[float] = field(default_factory=list)
+    residuals_after: list[float] = field(default_factory=list)
+    same_stratum_sequence: bool = True
+    violations: list[str] = field(default_factory=list)
+    n_variables: int = 0
+    n_constraints: int = 0
+    waypoints: list[int] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """JSON-ready summary (everything but the segments)."""
+        return {
+            "status": self.status,
+            "message": self.message,
+            "success": self.success,
+            "initial": self.initial,
+            "ipopt_status": self.ipopt_status,
+            "iterations": self.iterations,
+            "objective": self.objective,
+            "effort": self.effort,
+            "wall_time": self.wall_time,
+            "build_time": self.build_time,
+            "solve_time": self.solve_time,
+            "verify_time": self.verify_time,
+            "cached": self.cached,
+            "residual_before": self.residual_before,
+            "residual_after": self.residual_after,
+            "residuals_before": self.residuals_before,
+            "residuals_after": self.residuals_after,
+            "same_stratum_sequence": self.same_stratum_sequence,
+            "violations": self.violations,
+            "n_variables": self.n_variables,
+            "n_constraints": self.n_constraints,
+            "n_segments": len(self.segments),
+            "waypoints": self.waypoints,
+        }
+
+
+def effort(segments: Sequence[Segment]) -> float:
+    """Control effort ``sum_k |u_k|^2 T_k`` of a plan."""
+    return float(sum(float(np.dot(s.u, s.u)) * s.duration for s in segments))
+
+
+def stratum_sequence(segments: Sequence[Segment]) -> list[str]:
+    """Strata in visiting order, consecutive repeats merged."""
+    out: list[str] = []
+    for s in segments:
+        if not out or out[-1] != s.stratum:
+            out.append(s.stratum)
+    return out
+
+
+def initial_guess(
+    nlp: ShootingNLP,
+    kind: str,
+    z_warm: np.ndarray,
+    x0: np.ndarray,
+    goals: Sequence[np.ndarray],
+    goal_nodes: Sequence[int],
+    durations: np.ndarray,
+    noise_scale: float,
+    seed: int | None,
+) -> np.ndarray:
+    """Initial guess ``kind`` on ``nlp`` (see the module docstring)."""
+    if kind == "warm":
+        return z_warm.copy()
+    m = len(nlp.system.inputs)
+    N, K = nlp.structure.intervals, nlp.structure.n_segments
+    zero_inputs = [np.zeros((N, m)) for _ in range(K)]
+    if kind == "zeros":
+        return nlp.pack(zero_inputs, np.zeros((K * N + 1, nlp.n)), durations)
+    if kind == "linear":
+        t_nodes = np.concatenate([[0.0], np.cumsum(np.repeat(np.asarray(durations) / N, N))])
+        t_knots = np.concatenate([[0.0], t_nodes[list(goal_nodes)]])
+        x_knots = np.vstack([x0, *goals])
+        order = np.argsort(t_knots, kind="stable")
+        states = np.column_stack(
+            [np.interp(t_nodes, t_knots[order], x_knots[order, i]) for i in range(nlp.n)]
+        )
+        return nlp.pack(zero_inputs, states, durations)
+    if kind == "noise":
+        rng = np.random.default_rng(seed)
+        z = noise_scale * rng.standard_normal(nlp.n_variables)
+        if nlp.t_index is not None:
+            z[nlp.t_index] = durations
+        return z
+    raise RefineInputError(f"refine: initial = {kind!r}; expected one of {INITIAL_GUESSES}")
+
+
+def _residuals(boundary: np.ndarray, nodes: Sequence[int], goals: Sequence[np.ndarray]):
+    return [float(np.linalg.norm(boundary[i] - g)) for i, g in zip(nodes, goals, strict=True)]
+
+
+def refine(
+    plan_segments: Sequence[Segment],
+    system: StratifiedSystem,
+    x0: Sequence[float],
+    waypoints: Sequence[WaypointLike],
+    options: RefinementOptions | None = None,
+    *,
+    initial: str = "warm",
+    seed: int | None = 0,
+    goals: Sequence[Sequence[float]] | None = None,
+) -> RefineResult:
+    """Refine an LS plan so that it meets its described points exactly, same stratum sequence.
+
+    Parameters
+    ----------
+    plan_segments : sequence of Segment
+        The LS plan: warm start, stratum sequence and (fixed or reference) durations.
+    system : StratifiedSystem
+    x0 : sequence of float
+    waypoints : sequence of PlanWaypoint-like
+        ``state``, ``kind`` and ``segment_end``; the ``described`` ones are met (all, or the last
+        one with ``endpoints="final"``).
+    options : RefinementOptions, optional
+    initial : {"warm", "zeros", "linear", "noise"}
+        Initial guess; the cold starts run on the same NLP (same reference ``z_warm``).
+    seed : int or None
+        Seed of the 'noise' guess.
+    goals : sequence of states, optional
+        Override the constrained points' states (one solver, many goals): one per constrained
+        waypoint, in order.
+
+    Returns
+    -------
+    RefineResult
+
+    Raises
+    ------
+    RefineInputError
+        Malformed requests only (lengths, unknown strata, options, a first stratum whose contacts
+        do not hold at x0). Solver and verification failures give ``status == "failed"``.
+
+    Notes
+    -----
+    The NLP is written out in :mod:`stratopt.refine.nlp`, its constraints in
+    :mod:`stratopt.refine.problem`.
+    """
+    t_start = time.perf_counter()
+    options = options or RefinementOptions()
+    if initial not in INITIAL_GUESSES:
+        raise RefineInputError(f"refine: initial = {initial!r}; expected one of {INITIAL_GUESSES}")
+    plan_segments = list(plan_segments)
+    validate_request(system, plan_segments, x0, waypoints)
+    x0 = np.asarray(x0, dtype=float)
+    structure = build_structure(system, plan_segments, waypoints, options)
+    constrained = [g.waypoint for g in structure.goals]
+    if goals is None:
+        goal_states = [np.asarray(waypoints[i].state, dtype=float) for i in constrained]
+    else:
+        if len(goals) != len(constrained):
+            raise RefineInputError(
+                f"refine: {len(goals)} goals given for {len(constrained)} constrained waypoints"
+            )
+        goal_states = [np.asarray(g, dtype=float) for g in goals]
+        for i, g in enumerate(goal_states):
+            if g.shape != (system.n,) or not np.all(np.isfinite(g)):
+                raise RefineInputError(f"refine: goals[{i}] must be {system.n} finite values")
+    nlp, cached = get_nlp(system, structure, options)
+    build_time = 0.0 if cached else nlp.build_time
+    durations = np.array([s.duration for s in plan_segments])
+    labels = [s.label for s in plan_segments]
+    sizes = {"n_variables": nlp.n_variables, "n_constraints": nlp.n_constraints}
+
+    simulator = HybridSimulator(system)
+    t_v = time.perf_counter()
+    ls_sim = simulator.run(x0, plan_segments)
+    verify_time = time.perf_counter() - t_v
+    before = _residuals(
+        ls_sim.boundary_states, [int(waypoints[i].segment_end) for i in constrained], goal_states
+    )
+
+    def result(status: str, message: str, **kw) -> RefineResult:
+        segs = kw.pop("segments", plan_segments)
+        return RefineResult(
+            status=status,
+            message=message,
+            success=status == STATUS_CONVERGED,
+            segments=list(segs),
+            refined_segments=kw.pop("refined_segments", None),
+            initial=initial,
+            ipopt_status=kw.pop("ipopt_status", "not_run"),
+            iterations=kw.pop("iterations", 0),
+            objective=kw.pop("objective", float("nan")),
+            effort=effort(segs),
+            wall_time=time.perf_counter() - t_start,
+            build_time=build_time,
+            solve_time=kw.pop("solve_time", 0.0),
+            verify_time=kw.pop("verify_time", verify_time),
+            cached=cached,
+            residual_before=max(before),
+            residual_after=kw.pop("residual_after", max(before)),
+            residuals_before=before,
+            residuals_after=kw.pop("residuals_after", before),
+            same_stratum_sequence=kw.pop("same_stratum_sequence", True),
+            violations=kw.pop("violations", []),
+            waypoints=constrained,
+            **sizes,
+        )
+
+    # goals that contradict a contact constraint at their node: infeasible before any solve
+    for goal, g in zip(structure.goals, goal_states, strict=True):
+        for comp, contact, value in goal.fixed:
+            if abs(g[comp] - value) > CONTACT_CHECK_TOLERANCE:
+                return result(
+                    STATUS_FAILED,
+                    f"infeasible: waypoint {goal.waypoint} asks {system.state_names[comp]} = "
+                    f"{g[comp]:.6g}, but contact {contact} holds there "
+                    f"({system.state_names[comp]} = {value:.6g}); LS plan kept",
+                    ipopt_status="Infeasible_Goal",
+                )
+
+    N = options.intervals_per_segment
+    warm_inputs = [np.tile(np.asarray(s.u, dtype=float), (N, 1)) for s in plan_segments]
+    warm_states = nlp.rollout(x0, warm_inputs, durations)
+    z_warm = nlp.pack(warm_inputs, warm_states, durations)
+    z0 = initial_guess(
+        nlp,
+        initial,
+        z_warm,
+        x0,
+        goal_states,
+        [g.node for g in structure.goals],
+        durations,
+        options.noise_scale,
+        seed,
+    )
+    p = nlp.parameters(
+        x0, goal_states, durations, z_warm, options.effort_weight, options.warm_weight
+    )
+    lbx, ubx, lbg, ubg = nlp.bounds(durations, options)
+    sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg)
+    solved = {
+        "ipopt_status": sol.ipopt_status,
+        "iterations": sol.iterations,
+        "objective": sol.objective,
+        "solve_time": sol.solve_time,
+    }
+    if not np.all(np.isfinite(sol.z)):
+        return result(
+            STATUS_FAILED,
+            f"IPOPT ended with {sol.ipopt_status} and non-finite values; LS plan kept",
+            **solved,
+        )
+    refined = nlp.segments(sol.z, durations, labels)
+    t_v = time.perf_counter()
+    try:
+        sim = simulator.run(x0, refined)
+    except (StratoptError, ValueError, OverflowError) as exc:
+        return result(
+            STATUS_FAILED,
+            f"IPOPT ended with {sol.ipopt_status}; re-simulating its iterate failed ({exc}); "
+            "LS plan kept",
+            refined_segments=refined,
+            **solved,
+        )
+    verify_time += time.perf_counter() - t_v
+    after = _residuals(sim.boundary_states, [g.node for g in structure.goals], goal_states)
+    same = stratum_sequence(refined) == stratum_sequence(plan_segments)
+    checks = {
+        "refined_segments": refined,
+        "residual_after": max(after),
+        "residuals_after": after,
+        "same_stratum_sequence": same,
+        "violations": list(sim.violations),
+        "verify_time": verify_time,
+    }
+    problems = []
+    if not sol.ipopt_success:
+        problems.append(f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations)")
+    if max(after) > options.residual_tolerance:
+        problems.append(
+            f"re-simulated end-point error {max(after):.3g} exceeds {options.residual_tolerance:g}"
+        )
+    if sim.violations:
+        problems.append(f"hybrid checks failed: {'; '.join(sim.violations[:3])}")
+    if not same:
+        problems.append("the stratum sequence changed")
+    if problems:
+        return result(STATUS_FAILED, "; ".join(problems) + "; LS plan kept", **solved, **checks)
+    return result(
+        STATUS_CONVERGED,
+        f"IPOPT {sol.ipopt_status} in {sol.iterations} iterations; re-simulated end-point error "
+        f"{max(before):.3g} -> {max(after):.3g}",
+        segments=refined,
+        **solved,
+        **checks,
+    )
