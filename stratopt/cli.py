@@ -57,7 +57,7 @@ def _guard(fn):
             _fail(str(exc), EXIT_BAD_INPUT)
         except KeyboardInterrupt:
             _fail("interrupted; no output was written", EXIT_INTERNAL)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
             _fail(f"internal error: {type(exc).__name__}: {exc}", EXIT_INTERNAL)
 
     wrapper.__name__ = fn.__name__
@@ -332,6 +332,6 @@ def main() -> None:
         app()
     except SystemExit:
         raise
-    except BaseException as exc:
+    except BaseException as exc:  # noqa: BLE001 - last line of defence
         err_console.print(f"error: {exc}", markup=False)
         sys.exit(EXIT_INTERNAL)
