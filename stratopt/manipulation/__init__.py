@@ -1,0 +1,60 @@
+"""Finger relocation on non-smooth objects (the paper's section 5; MATH.md section 7).
+
+* :mod:`~stratopt.manipulation.model`: multi-surface strata ``S_I^A`` from fingers x surfaces,
+  no-slip contact dynamics, obstacles, limits, palm and manipulation variables;
+* :mod:`~stratopt.manipulation.loader`: problem files with a ``manipulation:`` section and runs;
+* :mod:`~stratopt.manipulation.palm`: step 1, palm motion by LS in forward P. Hall coordinates;
+* :mod:`~stratopt.manipulation.planner`: steps 1-6 with every decision recorded;
+* :mod:`~stratopt.manipulation.check`: independent hybrid re-simulation and the manipulation checks;
+* :mod:`~stratopt.manipulation.demo`: ``python -m stratopt.manipulation.demo stair``.
+"""
+
+from stratopt.manipulation.loader import (
+    RelocationOptions,
+    RelocationRun,
+    load_manipulation_problem,
+    load_relocation_run,
+)
+from stratopt.manipulation.model import (
+    Finger,
+    Limit,
+    ManipulationModel,
+    Obstacle,
+    Surface,
+    contact_label,
+    display_label,
+    stratum_label,
+)
+from stratopt.manipulation.palm import ForwardHallLS, PalmPlanner, PalmResult
+from stratopt.manipulation.planner import (
+    ContactPoint,
+    Decision,
+    RelocationError,
+    RelocationPlanner,
+    RelocationResult,
+    SurfaceEstimate,
+)
+
+__all__ = [
+    "ContactPoint",
+    "Decision",
+    "Finger",
+    "ForwardHallLS",
+    "Limit",
+    "ManipulationModel",
+    "Obstacle",
+    "PalmPlanner",
+    "PalmResult",
+    "RelocationError",
+    "RelocationOptions",
+    "RelocationPlanner",
+    "RelocationResult",
+    "RelocationRun",
+    "Surface",
+    "SurfaceEstimate",
+    "contact_label",
+    "display_label",
+    "load_manipulation_problem",
+    "load_relocation_run",
+    "stratum_label",
+]

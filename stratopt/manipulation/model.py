@@ -1,0 +1,423 @@
+"""Multi-surface stratified models for finger relocation (MATH.md section 7; docs/relocation.md).
+
+A manipulation model declares
+
+* the *free* kinematics ``x' = F(x, u)`` (every finger in the air),
+* fingers ``i`` with a tip position ``p_i(x) = (X_i(x), Z_i(x))`` in the world (side view) and the
+  inputs that move the finger relative to the palm,
+* smooth surfaces ``a`` with a level function ``lambda_a(X, Z)`` (0 on the surface, > 0 above it)
+  and a domain ``D_a = {(X, Z): d_{a,k}(X, Z) >= 0 for all k}`` (where on the terrain the surface
+  exists),
+* obstacles ``O = {(X, Z): o_k(X, Z) >= 0 for all k}`` (the terrain's own material),
+* limits ``g(x) >= 0`` (reach, leg length, finger collision),
+* the palm variables (foliation ``P_0``) and the manipulation variables (foliation ``S_0``).
+
+From it the contacts ``c_{i,a}`` (finger i on surface a, level ``phi_{i,a}(x) = lambda_a(p_i(x))``)
+and the strata ``S_I^A`` (fingers ``I`` in contact with surfaces ``A = (a_i)_{i in I}``) are
+enumerated. On ``S_I^A`` every finger in contact keeps its tip fixed in the world (no slip):
+``dp_i/dx F(x, u) = 0`` for ``i in I``, solved for finger i's own inputs (the tip Jacobian with
+respect to them must be invertible). For the stair of RELOCATION.md (model A) this gives
+``b' + s_i' = 0``, ``z_i' = 0``, i.e. ``s_i' = -u_b``.
+
+Two stratified systems are built from the same strata:
+
+* the *planning system*: contact levels ``phi_{i,a}`` are the smooth levels (the surfaces'
+  smooth extensions), so brackets, tangent spaces and moving-off fields are those of smooth
+  manifolds;
+* the *check system*: contact levels are domain-aware, ``phi~_{i,a} = phi_{i,a}`` inside ``D_a``
+  and ``sqrt(phi_{i,a}^2 + sum_k min(0, d_{a,k})^2)`` outside it (positive: the surface does not
+  exist there). The hybrid re-simulation on it rejects contacts made outside a surface's domain and
+  does not mistake a tip below the extension of a surface outside its domain for a penetration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import combinations, product
+
+import numpy as np
+import sympy as sp
+
+from stratopt.errors import ModelError
+from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+
+TIP_X = sp.Symbol("X", real=True)
+"""World horizontal coordinate of a tip, usable in surface, domain and obstacle expressions."""
+TIP_Z = sp.Symbol("Z", real=True)
+"""World height of a tip."""
+JACOBIAN_TOLERANCE = 1e-12
+"""Smallest |det| of a finger's tip Jacobian (w.r.t. its inputs) accepted for the no-slip solve."""
+
+
+@dataclass(frozen=True)
+class Finger:
+    """A finger: tip ``(X(x), Z(x))`` in the world and the inputs that move it on the palm."""
+
+    name: str
+    tip: tuple[sp.Expr, sp.Expr]
+    inputs: tuple[sp.Symbol, ...]
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A smooth surface piece: ``level(X, Z) = 0`` on it, ``> 0`` above; domain ``d_k >= 0``."""
+
+    name: str
+    level: sp.Expr
+    domain: tuple[sp.Expr, ...] = ()
+    label: str = ""
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """Material the tips may not enter: ``{(X, Z): inside_k(X, Z) >= 0 for every k}`` (convex)."""
+
+    name: str
+    inside: tuple[sp.Expr, ...]
+    label: str = ""
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class Limit:
+    """A constraint ``expr(x) >= 0`` of kind ``reach``, ``length``, ``collision`` or ``other``."""
+
+    name: str
+    expr: sp.Expr
+    kind: str = "other"
+    line: int | None = None
+
+
+LIMIT_KINDS = ("reach", "length", "collision", "other")
+
+
+def stratum_label(assignment: Mapping[str, str]) -> str:
+    """Identifier of ``S_I^A``: ``S12_11`` for fingers 1, 2 on surface 1, ``S1_2`` for finger 1 on
+    surface 2 alone (letters, digits and single underscores, so that it can name compiled
+    functions; with a multi-character name the parts are joined by ``x``)."""
+    fingers = sorted(assignment)
+    short = all(len(f) == 1 for f in fingers) and all(len(assignment[f]) == 1 for f in fingers)
+    sep = "" if short else "x"
+    sub = sep.join(fingers) or "0"
+    sup = sep.join(assignment[f] for f in fingers)
+    return f"S{sub}_{sup}" if sup else f"S{sub}"
+
+
+def display_label(stratum: str) -> str:
+    """The paper's notation of a stratum identifier: ``S12_11 -> S_12^{11}``."""
+    head, _, sup = stratum.partition("_")
+    return f"S_{head[1:]}^{{{sup}}}" if sup else f"S_{head[1:]}"
+
+
+def contact_label(finger: str, surface: str) -> str:
+    """Contact name ``f<i>@s<a>``: finger i on surface a."""
+    return f"f{finger}@s{surface}"
+
+
+@dataclass
+class ManipulationModel:
+    """A stratified manipulation model on multi-surface strata (module docstring).
+
+    Parameters
+    ----------
+    name : str
+    states, inputs : sequences of sympy.Symbol
+    free_dynamics : sympy.Matrix
+        ``F(x, u)``, the kinematics with every finger free (n x 1).
+    parameters : mapping sympy.Symbol -> float
+    fingers, surfaces, obstacles : sequences
+    limits : sequence of Limit
+    palm, manipulation : sequences of sympy.Symbol
+        The palm variables (``P_0``) and the manipulation variables (``S_0``); together the states.
+    min_contacts : int
+        Strata with fewer fingers in contact are not generated (a body with no finger down falls).
+    source : str or None
+        The problem file, for messages.
+    """
+
+    name: str
+    states: tuple[sp.Symbol, ...]
+    inputs: tuple[sp.Symbol, ...]
+    free_dynamics: sp.Matrix
+    parameters: dict[sp.Symbol, float]
+    fingers: tuple[Finger, ...]
+    surfaces: tuple[Surface, ...]
+    obstacles: tuple[Obstacle, ...] = ()
+    limits: tuple[Limit, ...] = ()
+    palm: tuple[sp.Symbol, ...] = ()
+    manipulation: tuple[sp.Symbol, ...] = ()
+    palm_roles: dict[str, sp.Symbol] = field(default_factory=dict)
+    min_contacts: int = 1
+    source: str | None = None
+    description: str = ""
+    _strata_cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        where = f"{self.source or self.name}: "
+        if self.free_dynamics.shape != (len(self.states), 1):
+            raise ModelError(f"{where}free dynamics must have one rate per state")
+        if not self.fingers:
+            raise ModelError(f"{where}manipulation.fingers: at least one finger is needed")
+        if not self.surfaces:
+            raise ModelError(f"{where}manipulation.surfaces: at least one surface is needed")
+        if not 0 <= self.min_contacts <= len(self.fingers):
+            raise ModelError(
+                f"{where}manipulation.min_contacts must be between 0 and {len(self.fingers)}"
+            )
+        if self.palm and set(self.palm) & set(self.manipulation):
+            raise ModelError(f"{where}a variable is both a palm and a manipulation variable")
+        if self.palm and set(self.palm) | set(self.manipulation) != set(self.states):
+            missing = set(self.states) - set(self.palm) - set(self.manipulation)
+            raise ModelError(
+                f"{where}palm and manipulation variables must cover the states; missing "
+                f"{sorted(map(str, missing))}"
+            )
+
+    # ------------------------------------------------------------------ names
+    @property
+    def finger_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fingers)
+
+    @property
+    def surface_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.surfaces)
+
+    def finger(self, name: str) -> Finger:
+        for f in self.fingers:
+            if f.name == name:
+                return f
+        raise ModelError(f"unknown finger {name!r}; the model has {list(self.finger_names)}")
+
+    def surface(self, name: str) -> Surface:
+        for s in self.surfaces:
+            if s.name == name:
+                return s
+        raise ModelError(f"unknown surface {name!r}; the model has {list(self.surface_names)}")
+
+    def input_index(self, symbol: sp.Symbol) -> int:
+        return self.inputs.index(symbol)
+
+    def state_index(self, symbol: sp.Symbol) -> int:
+        return self.states.index(symbol)
+
+    # ------------------------------------------------------------------ strata
+    def assignments(self) -> list[dict[str, str]]:
+        """Every ``{finger: surface}`` of ``S_I^A`` with ``|I| >= min_contacts``, bottom first."""
+        out: list[dict[str, str]] = []
+        names = self.finger_names
+        for size in range(len(names), self.min_contacts - 1, -1):
+            for subset in combinations(names, size):
+                for surfs in product(self.surface_names, repeat=size):
+                    out.append(dict(zip(subset, surfs, strict=True)))
+        return out
+
+    def contact_level(self, finger: str, surface: str) -> sp.Expr:
+        """``phi_{i,a}(x) = lambda_a(X_i(x), Z_i(x))``."""
+        f, s = self.finger(finger), self.surface(surface)
+        return s.level.subs({TIP_X: f.tip[0], TIP_Z: f.tip[1]}, simultaneous=True)
+
+    def contact_level_checked(self, finger: str, surface: str) -> sp.Expr:
+        """Domain-aware level ``phi~_{i,a}`` (module docstring)."""
+        f, s = self.finger(finger), self.surface(surface)
+        subs = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
+        level = s.level.subs(subs, simultaneous=True)
+        if not s.domain:
+            return level
+        domain = [d.subs(subs, simultaneous=True) for d in s.domain]
+        outside = sp.sqrt(
+            level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain)
+        )
+        inside = sp.And(*[d >= 0 for d in domain])
+        return sp.Piecewise((level, inside), (outside, True))
+
+    def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
+        """``f_{I}(x, u)``: the free kinematics with the no-slip constraint of every finger in I.
+
+        For each finger i in contact, ``d/dt p_i = (dp_i/dx) F(x, u) = 0`` is solved for finger i's
+        own inputs and substituted; the result does not contain those inputs.
+        """
+        key = tuple(sorted(assignment))
+        if key in self._strata_cache:
+            return self._strata_cache[key]
+        x = sp.Matrix(self.states)
+        F = self.free_dynamics
+        subs: dict[sp.Symbol, sp.Expr] = {}
+        for fname in key:
+            f = self.finger(fname)
+            J = sp.Matrix([f.tip[0], f.tip[1]]).jacobian(x)
+            tip_rate = (J * F).subs(subs)
+            unknowns = list(f.inputs)
+            A = tip_rate.jacobian(sp.Matrix(unknowns))
+            if A.shape[0] != A.shape[1]:
+                raise ModelError(
+                    f"{self.source or self.name}: finger {fname} has {len(unknowns)} inputs for a "
+                    f"2-dimensional tip: the no-slip constraint needs exactly two"
+                )
+            det = sp.simplify(A.det().subs(self.parameters))
+            if det.is_number and abs(float(det)) < JACOBIAN_TOLERANCE:
+                raise ModelError(
+                    f"{self.source or self.name}: finger {fname}: the tip velocity does not depend "
+                    f"invertibly on the finger's inputs {[str(u) for u in unknowns]}, so the "
+                    f"no-slip constraint cannot be solved for them"
+                )
+            sol = sp.solve(list(tip_rate), unknowns, dict=True)
+            if len(sol) != 1:
+                raise ModelError(
+                    f"{self.source or self.name}: finger {fname}: no unique no-slip solution"
+                )
+            subs.update({k: sp.simplify(v) for k, v in sol[0].items()})
+        dyn = F.subs(subs).applyfunc(sp.expand)
+        self._strata_cache[key] = dyn
+        return dyn
+
+    def _build(self, checked: bool) -> StratifiedSystem:
+        contacts: dict[str, Contact] = {}
+        for f in self.finger_names:
+            for s in self.surface_names:
+                name = contact_label(f, s)
+                level = (
+                    self.contact_level_checked(f, s) if checked else self.contact_level(f, s)
+                )
+                contacts[name] = Contact(
+                    name, level, f"finger {f} on {self.surface(s).label or s}", s
+                )
+        strata: dict[str, Stratum] = {}
+        u = list(self.inputs)
+        for assignment in self.assignments():
+            name = stratum_label(assignment)
+            dyn = self.stratum_dynamics(assignment)
+            fields = [dyn.diff(uj).applyfunc(sp.expand) for uj in u]
+            desc = (
+                ", ".join(
+                    f"finger {f} on {self.surface(a).label or a}" for f, a in assignment.items()
+                )
+                or "all fingers free"
+            )
+            strata[name] = Stratum(
+                name,
+                frozenset(contact_label(f, a) for f, a in assignment.items()),
+                dyn,
+                fields,
+                None,
+                desc,
+            )
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @cached_property
+    def system(self) -> StratifiedSystem:
+        """The planning stratified system (smooth contact levels), validated."""
+        sys_ = self._build(checked=False)
+        sys_.validate()
+        return sys_
+
+    @cached_property
+    def check_system(self) -> StratifiedSystem:
+        """The same strata with domain-aware contact levels, for the hybrid re-simulation."""
+        return self._build(checked=True)
+
+    def stratum_name(self, assignment: Mapping[str, str]) -> str:
+        name = stratum_label(assignment)
+        if name not in self.system.strata:
+            raise ModelError(
+                f"stratum {name} is not generated (min_contacts = {self.min_contacts})"
+            )
+        return name
+
+    def assignment_of(self, stratum: str) -> dict[str, str]:
+        """``{finger: surface}`` of a generated stratum."""
+        for a in self.assignments():
+            if stratum_label(a) == stratum:
+                return a
+        raise ModelError(f"unknown stratum {stratum!r}")
+
+    # ------------------------------------------------------------------ numerics
+    def _lambdify(self, exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]):
+        mat = sp.Matrix([sp.sympify(e).subs(self.parameters) for e in exprs] or [0])
+        f = sp.lambdify(list(args), mat, modules="numpy")
+
+        def call(*values: float) -> np.ndarray:
+            return np.asarray(f(*values), dtype=float).ravel()
+
+        return call
+
+    @cached_property
+    def _tips_fn(self):
+        return self._lambdify([e for f in self.fingers for e in f.tip], self.states)
+
+    def tips(self, x: np.ndarray) -> np.ndarray:
+        """Tip positions, shape ``(fingers, 2)``: ``(X_i, Z_i)``."""
+        return self._tips_fn(*np.asarray(x, dtype=float)).reshape(len(self.fingers), 2)
+
+    def tip(self, x: np.ndarray, finger: str) -> np.ndarray:
+        return self.tips(x)[self.finger_names.index(finger)]
+
+    @cached_property
+    def _limits_fn(self):
+        return self._lambdify([lim.expr for lim in self.limits], self.states)
+
+    def limit_values(self, x: np.ndarray) -> dict[str, float]:
+        """``{limit: g(x)}``; a limit is respected when its value is ``>= 0``."""
+        if not self.limits:
+            return {}
+        vals = self._limits_fn(*np.asarray(x, dtype=float))
+        return {lim.name: float(v) for lim, v in zip(self.limits, vals, strict=True)}
+
+    @cached_property
+    def _obstacle_fns(self):
+        out = []
+        for ob in self.obstacles:
+            exprs = [sp.sympify(e).subs(self.parameters) for e in ob.inside]
+            norms = [sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2) for e in exprs]
+            out.append(self._lambdify([e / n for e, n in zip(exprs, norms, strict=True)], (TIP_X, TIP_Z)))
+        return out
+
+    def clearance(self, point: Sequence[float]) -> float:
+        """Signed clearance of a tip point to the obstacles.
+
+        For a convex obstacle ``{o_k >= 0}`` with normalised ``o^_k = o_k / |grad o_k|``, the
+        clearance is ``max_k (-o^_k)``: negative inside (minus the penetration depth), the
+        Euclidean distance outside in front of a face, and a lower bound of it near corners (a
+        conservative value). The clearance to several obstacles is the minimum.
+        """
+        if not self.obstacles:
+            return float("inf")
+        X, Z = float(point[0]), float(point[1])
+        return float(min(np.max(-fn(X, Z)) for fn in self._obstacle_fns))
+
+    @cached_property
+    def _surface_fns(self):
+        return {
+            s.name: (
+                self._lambdify([s.level], (TIP_X, TIP_Z)),
+                self._lambdify(list(s.domain), (TIP_X, TIP_Z)) if s.domain else None,
+            )
+            for s in self.surfaces
+        }
+
+    def surface_level(self, surface: str, point: Sequence[float]) -> float:
+        return float(self._surface_fns[surface][0](float(point[0]), float(point[1]))[0])
+
+    def domain_margin(self, surface: str, point: Sequence[float]) -> float:
+        """``min_k d_{a,k}(p)``: >= 0 when the point lies in the surface's domain."""
+        fn = self._surface_fns[surface][1]
+        if fn is None:
+            return float("inf")
+        return float(np.min(fn(float(point[0]), float(point[1]))))
+
+    def parameter(self, name: str) -> float:
+        for sym, v in self.parameters.items():
+            if str(sym) == name:
+                return float(v)
+        raise ModelError(f"unknown parameter {name!r}")

@@ -1,0 +1,939 @@
+"""The finger-relocation algorithm of the paper's section 5 (steps 1-6) on multi-surface strata.
+
+State of the algorithm: the current state x on a bottom stratum ``S_I^A`` (every finger in contact),
+the plan so far (segments ``{stratum, duration, u}``), the contact points sensed, and the decisions.
+
+1. **Palm** (:class:`~stratopt.manipulation.palm.PalmPlanner`): with every finger in contact the
+   palm moves forward (role ``travel``) as far as the reach limits allow with ``reach_margin``, and
+   its height (role ``height``) returns to ``nominal_leg`` above the lowest contact, clipped to the
+   length limits; forward-Hall LS on the palm system, LARC checked.
+2. **Scan** (finger gaiting on the finger's own surface): scan points every ``scan_spacing`` ahead
+   of each finger (leading finger first), within reach, not crossing another finger and not past an
+   estimated edge. Each is reached by LS on the bottom stratified system (the finger's own reach
+   field of the stratum where it is free, plus the bottom stratum's fields) and run as a gait by
+   :class:`~stratopt.planning.gait.GaitExecutor` (lift ``gait_lift``, move, lower). Every segment
+   is run as a *guarded* motion: if a free tip would enter an obstacle, the segment stops at the
+   touch (the riser was hit at ``X_hit``); the finger then slides up along the obstacle until the
+   point just ahead of it is free (the top edge, height ``Z_top``), backs off by ``edge_margin``
+   and is lowered back onto its surface. Estimates: each surface's height from its contact points
+   (mean and spread of ``Z``), the edge from the riser hit (bracketed by the last valid contact).
+3. **Relocation** of finger f onto surface a through the common higher stratum ``S_{I-f}``: the
+   target is any point of the target bottom stratum: the first tip position ``X`` on surface a
+   (``edge_margin`` past the estimated edge) whose state satisfies every limit with margin.
+   The direct motion is LS on the common stratum's own fields (required space: their span).
+4. **Loop** to step 1 until every finger is on its goal surface (at most ``max_loops``).
+5. **Obstacles and collisions**: a planned motion is simulated and sampled; if a tip would enter an
+   obstacle the motion is replaced by smaller steps (lift to ``max(heights) + clearance``, reach,
+   lower); if the lift would violate a length limit the body is raised first within the limits
+   (move another part first); if no target point keeps the fingers apart (collision limit) the other
+   finger is moved ahead first on its own surface (alternation); if the target is out of reach the
+   palm is moved first.
+6. **Stop**: status ``"converged"`` when the goal strata are reached, otherwise the reason.
+
+Every decision is a :class:`Decision` in the result (step number, kind, message, data).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import sympy as sp
+from scipy.optimize import brentq
+
+from stratopt.errors import ModelError, StratoptError
+from stratopt.manipulation.loader import RelocationOptions
+from stratopt.manipulation.model import ManipulationModel, display_label
+from stratopt.manipulation.palm import PalmPlanner
+from stratopt.planning.gait import GaitExecutor, GaitOptions
+from stratopt.planning.ls import Execution, LafferriereSussmann, Word
+from stratopt.simulate import Segment
+from stratopt.systems.driftless import numerical_rank
+from stratopt.systems.flow import StratumFlow
+
+GUARD_SAMPLES = 48
+"""Samples per segment of the guarded-motion and obstacle checks."""
+PENETRATION_TOLERANCE = 1e-9
+"""A clearance below minus this is a penetration."""
+PROBE_DEPTH = 1e-3
+"""Distance ahead of a tip at which the obstacle face is sensed while sliding along it."""
+TARGET_STEP = 0.01
+"""Resolution of the search for a valid target point on a surface."""
+LIMIT_TOLERANCE = 1e-9
+"""A limit value below minus this is a violation."""
+CONTACT_NEWTON_STEPS = 4
+"""Newton corrections of a landing duration so that the contact level is exactly zero."""
+PROBE_MAX_HEIGHT = 10.0
+"""Largest height a finger slides up along an obstacle while probing it."""
+MAX_PALM_TRAVEL = 10.0
+"""Longest palm advance step 1 considers (model units)."""
+NILPOTENCY_PROBE = 3
+"""Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
+ALTERNATION_LIMIT = 3
+"""Alternating moves of another finger allowed for one relocation."""
+
+
+class RelocationError(StratoptError):
+    """The relocation planner cannot continue (the message says which step and why)."""
+
+
+@dataclass
+class Decision:
+    """One decision of the algorithm: paper step (1-6), kind, message and its data."""
+
+    step: int
+    kind: str
+    message: str
+    finger: str | None = None
+    stratum: str | None = None
+    segment_end: int = 0
+    data: dict = field(default_factory=dict)
+
+
+@dataclass
+class ContactPoint:
+    """A sensed contact: ``kind`` is ``surface`` (a contact made on ``surface``), ``obstacle_hit``
+    (a tip touched an obstacle face) or ``obstacle_top`` (the top edge of that face)."""
+
+    finger: str
+    kind: str
+    point: tuple[float, float]
+    surface: str | None = None
+    obstacle: str | None = None
+
+
+@dataclass
+class SurfaceEstimate:
+    """Height of a surface estimated from its contact points, and its estimated edge."""
+
+    surface: str
+    height: float | None
+    spread: float | None
+    points: int
+    edge: float | None = None
+    edge_bracket: tuple[float, float] | None = None
+
+
+@dataclass
+class RelocationResult:
+    """Result of the relocation algorithm.
+
+    ``status`` is ``"converged"`` (every finger on its goal surface) or ``"failed"``.
+    """
+
+    status: str
+    message: str
+    x0: np.ndarray
+    final: np.ndarray
+    segments: list[Segment]
+    decisions: list[Decision]
+    contacts: list[ContactPoint]
+    estimates: dict[str, SurfaceEstimate]
+    bottom_sequence: list[str]
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+    def decisions_of_step(self, step: int) -> list[Decision]:
+        return [d for d in self.decisions if d.step == step]
+
+    def kinds(self) -> list[str]:
+        return [d.kind for d in self.decisions]
+
+    def to_dict(self) -> dict:
+        return {
+            "status": self.status,
+            "message": self.message,
+            "decisions": [asdict(d) for d in self.decisions],
+            "contacts": [asdict(c) for c in self.contacts],
+            "estimates": {k: asdict(v) for k, v in self.estimates.items()},
+            "bottom_sequence": self.bottom_sequence,
+        }
+
+
+class _WordExecutor:
+    """Runs a word of one stratum's own fields (letters = its active inputs) on that stratum."""
+
+    def __init__(self, flow: StratumFlow, stratum: str, inputs: Sequence[int], m: int) -> None:
+        self.flow, self.stratum, self.inputs, self.m = flow, stratum, list(inputs), m
+
+    def execute(self, x: np.ndarray, word: Word) -> Execution:
+        segs = []
+        for letter, t in word:
+            if abs(t) == 0:
+                continue
+            u = np.zeros(self.m)
+            u[self.inputs[letter]] = float(np.sign(t))
+            seg = Segment(self.stratum, abs(float(t)), tuple(float(v) for v in u), "relocation")
+            x = self.flow(x, u, seg.duration)
+            segs.append(seg)
+        return Execution(segs, x)
+
+
+class RelocationPlanner:
+    """The section-5 algorithm on a :class:`ManipulationModel` (module docstring).
+
+    Parameters
+    ----------
+    model : ManipulationModel
+    options : RelocationOptions
+    direction : float
+        +1 when the fingers travel towards +X, -1 otherwise.
+    """
+
+    def __init__(
+        self,
+        model: ManipulationModel,
+        options: RelocationOptions | None = None,
+        direction: float = 1.0,
+    ) -> None:
+        self.model = model
+        self.system = model.system
+        self.opt = options or RelocationOptions()
+        self.dir = float(direction)
+        for role in ("travel", "height"):
+            if role not in model.palm_roles:
+                raise ModelError(
+                    f"{model.source or model.name}: manipulation.palm_roles.{role} is required by "
+                    f"the relocation planner"
+                )
+        self.flows = {
+            n: StratumFlow(
+                f"{self.system.name}_{n}_rflow",
+                self.system.states,
+                self.system.inputs,
+                self.system.substituted(st.dynamics),
+            )
+            for n, st in self.system.strata.items()
+        }
+        self._bottom_cache: dict[str, tuple] = {}
+        self._palm_cache: dict[str, PalmPlanner] = {}
+        self._ls_cache: dict[str, tuple] = {}
+        self._tip_rate_cache: dict[tuple[str, str], object] = {}
+
+    # ================================================================== bookkeeping
+    def _reset(self, x0: np.ndarray) -> None:
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.segments: list[Segment] = []
+        self.decisions: list[Decision] = []
+        self.contacts: list[ContactPoint] = []
+        # surface -> (edge X, bracket, side): side "end" when the surface stops at the edge in the
+        # travel direction, "start" when it begins there
+        self.edges: dict[str, tuple[float, tuple[float, float], str]] = {}
+        self.last_valid: dict[str, float] = {}
+
+    def _decide(self, step: int, kind: str, message: str, finger=None, **data) -> Decision:
+        stratum = self.segments[-1].stratum if self.segments else self._stratum_here()
+        d = Decision(step, kind, message, finger, stratum, len(self.segments), data)
+        self.decisions.append(d)
+        return d
+
+    def _stratum_here(self) -> str | None:
+        try:
+            return self.model.check_system.bottom_stratum(self.x)
+        except ModelError:
+            return None
+
+    def assignment(self) -> dict[str, str]:
+        """``{finger: surface}`` at the current state (domain-aware contacts)."""
+        return self.model.assignment_of(self.model.check_system.bottom_stratum(self.x))
+
+    def _run(self, segments: Sequence[Segment]) -> None:
+        for seg in segments:
+            self.x = self.flows[seg.stratum](self.x, np.array(seg.u), seg.duration)
+            self.segments.append(seg)
+
+    def _record_contact(self, finger: str, surface: str) -> None:
+        """Record a contact made by ``finger`` on ``surface``; mark the contact event in the plan
+        by a zero-duration segment on the bottom stratum reached (so that the re-simulation checks
+        the switch)."""
+        bottom = self.model.check_system.bottom_stratum(self.x)
+        if self.segments and self.segments[-1].stratum != bottom:
+            self.segments.append(
+                Segment(bottom, 0.0, (0.0,) * len(self.system.inputs), f"contact f{finger}")
+            )
+        p = self.model.tip(self.x, finger)
+        self.contacts.append(ContactPoint(finger, "surface", (float(p[0]), float(p[1])), surface))
+        self.last_valid[surface] = float(p[0])
+
+    # ================================================================== geometry helpers
+    def _free_fingers(self, stratum: str) -> list[str]:
+        held = set(self.model.assignment_of(stratum))
+        return [f for f in self.model.finger_names if f not in held]
+
+    def _samples(self, x: np.ndarray, segments: Sequence[Segment]) -> list[tuple[str, np.ndarray]]:
+        out = []
+        for seg in segments:
+            u = np.array(seg.u)
+            dt = seg.duration / GUARD_SAMPLES
+            out.append((seg.stratum, x.copy()))
+            for _ in range(GUARD_SAMPLES):
+                x = self.flows[seg.stratum](x, u, dt)
+                out.append((seg.stratum, x.copy()))
+        return out
+
+    def min_clearance(self, x: np.ndarray, segments: Sequence[Segment]) -> float:
+        """Smallest obstacle clearance of the free tips along a planned motion (sampled)."""
+        best = float("inf")
+        for stratum, y in self._samples(x, segments):
+            for f in self._free_fingers(stratum):
+                best = min(best, self.model.clearance(self.model.tip(y, f)))
+        return best
+
+    def violated_limits(self, x: np.ndarray, segments: Sequence[Segment]) -> dict[str, float]:
+        """``{limit: worst value}`` of the limits violated along a planned motion (sampled)."""
+        worst: dict[str, float] = {}
+        pts = [y for _, y in self._samples(x, segments)] if segments else [x]
+        for y in pts:
+            for name, v in self.model.limit_values(y).items():
+                if v < -LIMIT_TOLERANCE:
+                    worst[name] = min(worst.get(name, 0.0), v)
+        return worst
+
+    def _limit_kind(self, name: str) -> str:
+        return next(lim.kind for lim in self.model.limits if lim.name == name)
+
+    def _guard(self, x: np.ndarray, seg: Segment) -> tuple[Segment, str | None]:
+        """Run ``seg`` as a guarded motion: stop when a free tip touches an obstacle.
+
+        Returns the (possibly shortened) segment and the finger that touched, or None.
+        """
+        free = self._free_fingers(seg.stratum)
+        if not free or seg.duration == 0 or not self.model.obstacles:
+            return seg, None
+        u = np.array(seg.u)
+        flow = self.flows[seg.stratum]
+
+        def clearance(t: float, f: str) -> float:
+            return self.model.clearance(self.model.tip(flow(x, u, t), f))
+
+        ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
+        for f in free:
+            vals = [clearance(t, f) for t in ts]
+            for k in range(1, len(ts)):
+                if vals[k] < -PENETRATION_TOLERANCE:
+                    if vals[k - 1] <= 0:
+                        t_hit = ts[k - 1]
+                    else:
+                        t_hit = brentq(lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=1e-14)
+                    return Segment(seg.stratum, float(t_hit), seg.u, seg.label + " (stopped at touch)"), f
+        return seg, None
+
+    def _tip_fields(self, x: np.ndarray, stratum: str, finger: str) -> tuple[np.ndarray, list[int]]:
+        """``(2 x k)`` tip rates ``(dp_i/dx) g_j(x)`` of the finger's own inputs j on ``stratum``."""
+        key = (stratum, finger)
+        f = self.model.finger(finger)
+        idx = [self.model.input_index(u) for u in f.inputs]
+        if key not in self._tip_rate_cache:
+            st = self.system.strata[stratum]
+            J = sp.Matrix(list(f.tip)).jacobian(sp.Matrix(self.system.states))
+            rates = sp.Matrix.hstack(*[J * st.input_fields[j] for j in idx])
+            self._tip_rate_cache[key] = sp.lambdify(
+                list(self.system.states), self.system.substituted(rates), modules="numpy"
+            )
+        return np.asarray(self._tip_rate_cache[key](*x), dtype=float).reshape(2, len(idx)), idx
+
+    def _goal_for_tip(self, x: np.ndarray, stratum: str, finger: str, target) -> np.ndarray:
+        """State with the finger's tip at ``target`` (its own inputs only; exact for kinematics
+        linear in those inputs)."""
+        J, idx = self._tip_fields(x, stratum, finger)
+        delta = np.linalg.solve(J, np.asarray(target, dtype=float) - self.model.tip(x, finger))
+        y = x.copy()
+        for a, j in zip(delta, idx, strict=True):
+            u = np.zeros(len(self.system.inputs))
+            u[j] = np.sign(a)
+            y = self.flows[stratum](y, u, abs(a))
+        return y
+
+    # ================================================================== estimates
+    def estimates(self) -> dict[str, SurfaceEstimate]:
+        """Surface heights from the contact points; edges from the obstacle hits."""
+        out = {}
+        for s in self.model.surface_names:
+            zs = [c.point[1] for c in self.contacts if c.surface == s]
+            edge = self.edges.get(s)
+            out[s] = SurfaceEstimate(
+                s,
+                float(np.mean(zs)) if zs else None,
+                float(np.ptp(zs)) if zs else None,
+                len(zs),
+                edge[0] if edge else None,
+                edge[1] if edge else None,
+            )
+        return out
+
+    def _surface_height(self, surface: str) -> float | None:
+        return self.estimates()[surface].height
+
+    # ================================================================== step 1
+    def _palm_planner(self, stratum: str) -> PalmPlanner:
+        if stratum not in self._palm_cache:
+            self._palm_cache[stratum] = PalmPlanner(
+                self.system, stratum, self.model.palm, self.opt.palm_order
+            )
+        return self._palm_cache[stratum]
+
+    def _palm_line(self, role: str, t: float) -> np.ndarray:
+        """State after moving the palm variable of ``role`` by ``t`` with every tip fixed."""
+        stratum = self.model.check_system.bottom_stratum(self.x)
+        var = self.model.palm_roles[role]
+        st = self.system.strata[stratum]
+        i = self.model.state_index(var)
+        j = next(j for j in st.active_inputs() if st.input_fields[j][i] != 0)
+        rate = float(self.system.substituted(st.input_fields[j][i]))
+        u = np.zeros(len(self.system.inputs))
+        u[j] = np.sign(t / rate)
+        return self.flows[stratum](self.x, u, abs(t / rate))
+
+    def _max_palm_move(
+        self, role: str, sign: float, limit: float, kinds: Sequence[str], margin: float
+    ) -> float:
+        """Largest ``t`` in ``[0, limit]`` (palm ``role`` moved by ``sign t``) keeping the limits of
+        ``kinds`` at least at ``margin`` (bisection; 0 if already at the margin)."""
+
+        def ok(t: float) -> bool:
+            vals = self.model.limit_values(self._palm_line(role, sign * t))
+            return all(
+                v >= margin - 1e-12 for k, v in vals.items() if self._limit_kind(k) in kinds
+            )
+
+        if ok(limit):
+            return limit
+        if not ok(0.0):
+            return 0.0
+        lo, hi = 0.0, limit
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        return lo
+
+    def palm_move(self, palm_goal: np.ndarray, reason: str, step: int = 1) -> bool:
+        stratum = self.model.check_system.bottom_stratum(self.x)
+        planner = self._palm_planner(stratum)
+        p0 = self.x[planner.palm_indices].copy()
+        if np.allclose(p0, palm_goal, atol=1e-12):
+            self._decide(step, "palm_skip", f"palm already at {np.round(p0, 4).tolist()}")
+            return True
+        res = planner.plan(self.x, palm_goal, self.opt.tolerance)
+        if not res.success:
+            self._decide(step, "palm_failed", res.message, reachable=res.reachable, missing=res.missing)
+            return False
+        viol = self.violated_limits(self.x, res.segments)
+        if viol:
+            self._decide(step, "palm_failed", f"palm motion violates limits {viol}")
+            return False
+        self._run(res.segments)
+        self._decide(
+            step,
+            "palm",
+            f"{reason}: palm {np.round(p0, 4).tolist()} -> {np.round(palm_goal, 4).tolist()} on "
+            f"{display_label(stratum)} ({res.message}; LARC ranks {res.ranks})",
+            forward_coordinates=res.forward_coordinates,
+            elements=res.elements,
+        )
+        return True
+
+    def step1(self) -> bool:
+        """Palm forward as far as the reach limits allow; height back to nominal."""
+        travel = self._max_palm_move(
+            "travel", self.dir, MAX_PALM_TRAVEL, ("reach",), self.opt.reach_margin
+        )
+        tips = self.model.tips(self.x)
+        planner = self._palm_planner(self.model.check_system.bottom_stratum(self.x))
+        goal = self.x[planner.palm_indices].copy()
+        ti = self.model.palm.index(self.model.palm_roles["travel"])
+        hi = self.model.palm.index(self.model.palm_roles["height"])
+        goal[ti] += self.dir * travel
+        c_nominal = float(np.min(tips[:, 1])) + self.opt.nominal_leg
+        dc = c_nominal - goal[hi]
+        if dc != 0:
+            # keep room for a gait lift of every finger
+            allowed = self._max_palm_move(
+                "height", np.sign(dc), abs(dc), ("length",), self.opt.leg_margin + self.opt.gait_lift
+            )
+            goal[hi] += np.sign(dc) * allowed
+        return self.palm_move(goal, "advance the palm (trailing reach limit) and nominal height")
+
+    # ================================================================== step 2
+    def _bottom(self, bottom: str):
+        if bottom not in self._bottom_cache:
+            dsys, gens = self.system.bottom_system(bottom)
+            ex = GaitExecutor(
+                self.system, bottom, gens, GaitOptions(self.opt.gait_lift, 0.1, ())
+            )
+            self._bottom_cache[bottom] = (dsys, gens, ex, {})
+        return self._bottom_cache[bottom]
+
+    def _gait_planner(self, bottom: str, finger: str) -> LafferriereSussmann:
+        dsys, gens, _, lss = self._bottom(bottom)
+        if finger not in lss:
+            # the bottom stratum's fields and every finger's own fields (from the strata where it
+            # is free): moving one finger then needs only its own field, lifted by the gait
+            own = {
+                self.model.input_index(u) for fg in self.model.fingers for u in fg.inputs
+            }
+            keep = [
+                i
+                for i, g in enumerate(gens)
+                if any(r.stratum == bottom or r.input_index in own for r in g.realisations)
+            ]
+            x = self.x
+            space = self.system.tangent_space(bottom, x)
+            vals = dsys.evaluate_fields(x, 1, keep)
+            elements = [str(i + 1) for i in keep] if numerical_rank(vals) >= space.shape[1] else None
+            lss[finger] = LafferriereSussmann(
+                dsys,
+                1,
+                elements=elements,
+                required_space=lambda y, b=bottom: self.system.tangent_space(b, y),
+                # the generators are linearly dependent (w2 = S1:u_b - S12:u_b); the kernel
+                # reduction would trade the finger's own field for a body swing
+                reduce_kernel=False,
+            )
+        return lss[finger]
+
+    def gait(self, finger: str, X_target: float) -> str | None:
+        """Move ``finger`` on its own surface to ``X_target`` (LS on the bottom stratified system,
+        gait with lift/lower). Returns the obstacle-touching finger if a guarded segment stopped."""
+        bottom = self.model.check_system.bottom_stratum(self.x)
+        surface = self.model.assignment_of(bottom)[finger]
+        tip = self.model.tip(self.x, finger)
+        free = self.model.stratum_name(
+            {f: a for f, a in self.model.assignment_of(bottom).items() if f != finger}
+        )
+        goal = self._goal_for_tip(self.x, free, finger, (X_target, tip[1]))
+        ls = self._gait_planner(bottom, finger)
+        _, _, ex, _ = self._bottom(bottom)
+        res = ls.solve(self.x, goal, ex, self.opt.tolerance, 4)
+        if not res.success:
+            raise RelocationError(f"step 2: gait of finger {finger} failed: {res.message}")
+        viol = self.violated_limits(self.x, res.segments)
+        if viol:
+            raise RelocationError(f"step 2: gait of finger {finger} violates limits {viol}")
+        for seg in res.segments:
+            short, hit = self._guard(self.x, seg)
+            self._run([short])
+            if hit is not None:
+                return hit
+        self._record_contact(finger, surface)
+        return None
+
+    def _probe_obstacle(self, finger: str, surface: str) -> None:
+        """Slide up along the touched face until the point ahead is free; back off; lower."""
+        stratum = self.segments[-1].stratum
+        hit = self.model.tip(self.x, finger)
+        self.contacts.append(ContactPoint(finger, "obstacle_hit", (float(hit[0]), float(hit[1]))))
+        J, idx = self._tip_fields(self.x, stratum, finger)
+        up = np.linalg.solve(J, np.array([0.0, 1.0]))
+        u = np.zeros(len(self.system.inputs))
+        for a, j in zip(up, idx, strict=True):
+            u[j] = a
+        flow = self.flows[stratum]
+        x0 = self.x.copy()
+
+        def ahead(t: float) -> float:
+            p = self.model.tip(flow(x0, u, t), finger)
+            return self.model.clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
+
+        t_hi = 0.05
+        while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:
+            t_hi *= 2
+        t_top = brentq(ahead, 0.0, t_hi, xtol=1e-14)
+        self._run(
+            [
+                Segment(
+                    stratum,
+                    float(t_top),
+                    tuple(float(v) for v in u),
+                    "probe: slide up the obstacle face",
+                )
+            ]
+        )
+        top = self.model.tip(self.x, finger)
+        self.contacts.append(ContactPoint(finger, "obstacle_top", (float(top[0]), float(top[1]))))
+        beyond = (top[0] + self.dir * PROBE_DEPTH, top[1])
+        top_surface = next(
+            (
+                s
+                for s in self.model.surface_names
+                if self.model.domain_margin(s, beyond) >= 0
+                and abs(self.model.surface_level(s, beyond)) < 1e-6
+            ),
+            None,
+        )
+        bracket = (self.last_valid.get(surface, float(hit[0])), float(hit[0]))
+        self.edges[surface] = (float(hit[0]), bracket, "end")
+        if top_surface is not None:
+            self.edges[top_surface] = (float(hit[0]), bracket, "start")
+            self.contacts.append(
+                ContactPoint(finger, "surface", (float(top[0]), float(top[1])), top_surface)
+            )
+        self._decide(
+            2,
+            "obstacle_found",
+            f"finger {finger} touched an obstacle face at X = {hit[0]:.4f}, Z = {hit[1]:.4f}; slid "
+            f"up to its top edge at Z = {top[1]:.4f}"
+            + (f" (surface {top_surface} begins there)" if top_surface else "")
+            + f"; the edge of surface {surface} lies in [{bracket[0]:.4f}, {bracket[1]:.4f}]",
+            finger,
+            edge=float(hit[0]),
+            top=float(top[1]),
+            top_surface=top_surface,
+        )
+        back = self._goal_for_tip(
+            self.x, stratum, finger, (top[0] - self.dir * self.opt.edge_margin, top[1])
+        )
+        self._ls_move(stratum, back, "probe: back off from the edge")
+        self._land(stratum, finger, surface, "probe: lower back onto the surface")
+
+    def step2(self, goal: dict[str, str]) -> None:
+        """Scan every finger on its own surface (leading finger first)."""
+        order = sorted(
+            self.model.finger_names, key=lambda f: -self.dir * self.model.tip(self.x, f)[0]
+        )
+        for finger in order:
+            surface = self.assignment()[finger]
+            visited = []
+            for k in range(self.opt.scan_points):
+                X = self.model.tip(self.x, finger)[0] + self.dir * self.opt.scan_spacing
+                reason = self._scan_blocked(finger, surface, X)
+                if reason:
+                    self._decide(2, "scan_stop", f"finger {finger}: scan point X = {X:.4f} {reason}", finger)
+                    break
+                hit = self.gait(finger, X)
+                if hit is not None:
+                    self._probe_obstacle(finger, surface)
+                    break
+                visited.append(round(float(X), 6))
+                del k
+            if visited:
+                self._decide(
+                    2,
+                    "scan",
+                    f"finger {finger} scanned surface {surface} at X = {visited}",
+                    finger,
+                    points=visited,
+                )
+        if goal:
+            est = self.estimates()
+            self._decide(
+                2,
+                "estimate",
+                "; ".join(
+                    f"surface {s}: height {e.height:.6f} from {e.points} contact(s)"
+                    + (f", edge at X = {e.edge:.6f}" if e.edge is not None else "")
+                    for s, e in est.items()
+                    if e.height is not None
+                ),
+            )
+
+    def _scan_blocked(self, finger: str, surface: str, X: float) -> str | None:
+        edge = self.edges.get(surface)
+        if edge is not None and edge[2] == "end" and self.dir * (X - edge[0]) > -self.opt.edge_margin:
+            return f"is beyond the estimated edge of surface {surface} (X = {edge[0]:.4f})"
+        tip = self.model.tip(self.x, finger)
+        bottom = self.model.check_system.bottom_stratum(self.x)
+        free = self.model.stratum_name(
+            {f: a for f, a in self.model.assignment_of(bottom).items() if f != finger}
+        )
+        y = self._goal_for_tip(self.x, free, finger, (X, tip[1]))
+        bad = {
+            k: v
+            for k, v in self.model.limit_values(y).items()
+            if v < self.opt.reach_margin - 1e-12 and self._limit_kind(k) in ("reach", "collision")
+        }
+        if bad:
+            return f"is outside the reach or collision limits {sorted(bad)}"
+        return None
+
+    # ================================================================== steps 3 and 5
+    def _ls_move(self, stratum: str, goal: np.ndarray, label: str, commit: bool = True):
+        """LS on a stratum's own fields from the current state to ``goal``; returns segments."""
+        if stratum not in self._ls_cache:
+            dsys = self.system.stratum_system(stratum)
+            active = self.system.strata[stratum].active_inputs()
+
+            def span(y, d=dsys):
+                vals = d.evaluate_fields(y, 1, list(range(d.m)))
+                u, _, _ = np.linalg.svd(vals, full_matrices=False)
+                return u[:, : numerical_rank(vals)]
+
+            # nilpotency on a separate copy: DriftlessSystem.hall_basis returns its cached basis of
+            # higher order, which a lower-order LS on the same object cannot index
+            order = self.system.stratum_system(stratum).nilpotency_step(NILPOTENCY_PROBE) or 2
+            ls = LafferriereSussmann(dsys, order, required_space=span)
+            ex = _WordExecutor(self.flows[stratum], stratum, active, len(self.system.inputs))
+            self._ls_cache[stratum] = (ls, ex)
+        ls, ex = self._ls_cache[stratum]
+        res = ls.solve(self.x, goal, ex, self.opt.tolerance, 6)
+        if not res.success:
+            raise RelocationError(f"LS on {display_label(stratum)} failed: {res.message}")
+        segs = [Segment(s.stratum, s.duration, s.u, label) for s in res.segments]
+        if commit:
+            self._run(segs)
+        return segs
+
+    def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
+        """Lower the finger onto ``surface`` (contact level exactly 0, Newton on the duration)."""
+        J, idx = self._tip_fields(self.x, stratum, finger)
+        down = np.linalg.solve(J, np.array([0.0, -1.0]))
+        u = np.zeros(len(self.system.inputs))
+        for a, j in zip(down, idx, strict=True):
+            u[j] = a
+        level = self.model.surface_level(surface, self.model.tip(self.x, finger))
+        if level < 0:
+            raise RelocationError(f"finger {finger} is below surface {surface} before landing")
+        t = level
+        flow = self.flows[stratum]
+        for _ in range(CONTACT_NEWTON_STEPS):
+            lv = self.model.surface_level(surface, self.model.tip(flow(self.x, u, t), finger))
+            t += lv
+        seg = Segment(stratum, float(t), tuple(float(v) for v in u), label)
+        short, hit = self._guard(self.x, seg)
+        if hit is not None and short.duration < t - 1e-9:
+            raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
+        self._run([seg])
+        if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
+            raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
+        self._record_contact(finger, surface)
+
+    def _target_point(self, finger: str, surface: str, common: str):
+        """First point of ``surface`` (past its estimated edge) where every limit holds with margin.
+
+        Returns ``(X, Z, None)`` or ``(None, None, failing_kinds)``.
+        """
+        est = self.estimates()[surface]
+        if est.edge is None or est.height is None:
+            return None, None, {"unknown": "surface not estimated yet"}
+        Z = est.height
+        X = est.edge + self.dir * self.opt.edge_margin
+        failing: dict[str, float] = {}
+        for _ in range(int(2.0 / TARGET_STEP)):
+            y = self._goal_for_tip(self.x, common, finger, (X, Z))
+            vals = self.model.limit_values(y)
+            bad = {k: v for k, v in vals.items() if v < self.opt.leg_margin - 1e-12}
+            if not bad:
+                return X, Z, None
+            if not failing:
+                failing = bad
+            if any(self._limit_kind(k) == "reach" and v < 0 for k, v in bad.items()) and all(
+                self._limit_kind(k) == "reach" for k in bad
+            ):
+                pass
+            X += self.dir * TARGET_STEP
+        return None, None, failing
+
+    def _raise_for(self, finger: str, z_over: float, step: int) -> bool:
+        """Step 5, move another part first: raise the body so the finger can lift to ``z_over``."""
+        stratum = self.model.check_system.bottom_stratum(self.x)
+        common = self.model.stratum_name(
+            {f: a for f, a in self.model.assignment_of(stratum).items() if f != finger}
+        )
+        tip = self.model.tip(self.x, finger)
+        y = self._goal_for_tip(self.x, common, finger, (tip[0], z_over))
+        vals = self.model.limit_values(y)
+        short = {
+            k: v
+            for k, v in vals.items()
+            if self._limit_kind(k) == "length" and v < self.opt.leg_margin - 1e-12
+        }
+        if not short:
+            return True
+        need = max(self.opt.leg_margin - v for v in short.values())
+        planner = self._palm_planner(stratum)
+        hi = self.model.palm.index(self.model.palm_roles["height"])
+        goal = self.x[planner.palm_indices].copy()
+        goal[hi] += need
+        check = self._palm_line("height", need)
+        bad = {
+            k: v
+            for k, v in self.model.limit_values(check).items()
+            if v < -LIMIT_TOLERANCE and self._limit_kind(k) == "length"
+        }
+        if bad:
+            self._decide(
+                5,
+                "raise_impossible",
+                f"finger {finger} cannot lift to Z = {z_over:.4f}: raising the body by {need:.4f} "
+                f"violates {sorted(bad)}",
+                finger,
+            )
+            return False
+        self._decide(
+            5,
+            "move_other_part_first",
+            f"lifting finger {finger} to Z = {z_over:.4f} violates {sorted(short)} at the "
+            f"current body height: raise the body by {need:.4f} first (all length limits hold)",
+            finger,
+            raise_by=need,
+        )
+        return self.palm_move(goal, "raise the body for the relocation", step=5)
+
+    def relocate(self, finger: str, surface: str, goal: dict[str, str]) -> bool:
+        """Steps 3 and 5 for one finger; True when it stands on ``surface``."""
+        for attempt in range(ALTERNATION_LIMIT + 1):
+            here = self.assignment()
+            bottom = self.model.stratum_name(here)
+            common = self.model.stratum_name({f: a for f, a in here.items() if f != finger})
+            target_bottom = self.model.stratum_name({**here, finger: surface})
+            X, Z, failing = self._target_point(finger, surface, common)
+            if X is not None:
+                break
+            kinds = {self._limit_kind(k) if k in self.model.limit_values(self.x) else k for k in failing}
+            if "collision" in kinds and attempt < ALTERNATION_LIMIT:
+                other = self._blocking_finger(finger)
+                self._decide(
+                    5,
+                    "collision_alternate",
+                    f"no point of {display_label(target_bottom)} keeps finger {finger} clear of "
+                    f"finger {other} ({sorted(failing)}): alternate, move finger {other} ahead on its "
+                    f"own surface first",
+                    finger,
+                    other=other,
+                )
+                tip_o = self.model.tip(self.x, other)
+                edge = self.estimates()[surface].edge or tip_o[0]
+                need = edge + self.dir * (self.opt.edge_margin + self.opt.scan_spacing)
+                X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
+                if self.gait(other, X_o) is not None:
+                    raise RelocationError(f"finger {other} hit an obstacle while making room")
+                continue
+            if "reach" in kinds and attempt < ALTERNATION_LIMIT:
+                self._decide(5, "move_palm_first", f"target out of reach ({sorted(failing)}): move the palm first", finger)
+                if not self.step1():
+                    return False
+                continue
+            self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
+            return False
+        self._decide(
+            3,
+            "target",
+            f"relocate finger {finger} from {display_label(bottom)} through {display_label(common)} "
+            f"to {display_label(target_bottom)}: target point X = {X:.4f} on surface {surface} "
+            f"(any point of the target bottom stratum: the first one past the estimated edge with "
+            f"every limit satisfied)",
+            finger,
+            target=[X, Z],
+            common=common,
+        )
+        tip = self.model.tip(self.x, finger)
+        z_here = float(tip[1])
+        z_over = max(z_here, Z) + self.opt.clearance
+        if not self._raise_for(finger, z_over, 5):
+            return False
+        goal_x = self._goal_for_tip(self.x, common, finger, (X, Z))
+        direct = self._ls_move(common, goal_x, "relocation (direct)", commit=False)
+        clear = self.min_clearance(self.x, direct)
+        viol = self.violated_limits(self.x, direct)
+        if clear >= -PENETRATION_TOLERANCE and not viol:
+            self._decide(3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger)
+            self._run(direct[:-1] if direct else [])
+            self._land(common, finger, surface, "relocation: lower onto the target")
+        else:
+            self._decide(
+                5,
+                "obstacle_smaller_steps",
+                f"the direct relocation (LS on {display_label(common)}, {len(direct)} segment(s)) "
+                f"cuts the obstacle (min clearance {clear:.4f} < 0)"
+                + (f" and violates {sorted(viol)}" if viol else "")
+                + f": smaller steps: lift to Z = {z_over:.4f} (height to overstep + clearance "
+                f"{self.opt.clearance}), reach X = {X:.4f}, lower",
+                finger,
+                direct_clearance=clear,
+                overstep=z_over,
+            )
+            via = [(tip[0], z_over, "relocation: lift"), (X, z_over, "relocation: reach")]
+            for px, pz, label in via:
+                g = self._goal_for_tip(self.x, common, finger, (px, pz))
+                segs = self._ls_move(common, g, label, commit=False)
+                c = self.min_clearance(self.x, segs)
+                v = self.violated_limits(self.x, segs)
+                if c < -PENETRATION_TOLERANCE or v:
+                    self._decide(5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger)
+                    return False
+                self._run(segs)
+            self._land(common, finger, surface, "relocation: lower onto the target")
+        self._decide(
+            3,
+            "relocated",
+            f"finger {finger} on surface {surface}: now on {display_label(self.model.check_system.bottom_stratum(self.x))}",
+            finger,
+        )
+        return True
+
+    def _blocking_finger(self, finger: str) -> str:
+        tip = self.model.tip(self.x, finger)
+        others = [f for f in self.model.finger_names if f != finger]
+        ahead = [f for f in others if self.dir * (self.model.tip(self.x, f)[0] - tip[0]) > 0]
+        pool = ahead or others
+        return min(pool, key=lambda f: abs(self.model.tip(self.x, f)[0] - tip[0]))
+
+    # ================================================================== the loop
+    def run(
+        self,
+        x0: np.ndarray,
+        goal: dict[str, str],
+        order: Sequence[str] | None = None,
+        *,
+        scan: bool = True,
+    ) -> RelocationResult:
+        """Steps 1-6 from ``x0`` until every finger stands on its ``goal`` surface."""
+        self._reset(x0)
+        order = list(order or goal)
+        try:
+            start = self.model.check_system.bottom_stratum(self.x)
+        except ModelError as exc:
+            raise RelocationError(f"the start state is on no generated stratum: {exc}") from exc
+        here = self.model.assignment_of(start)
+        if set(here) != set(self.model.finger_names):
+            raise RelocationError(
+                f"the start state is on {display_label(start)}: every finger must be in contact"
+            )
+        for f, s in here.items():
+            self._record_contact(f, s)
+        status, message = "failed", "loop limit reached"
+        try:
+            for loop in range(self.opt.max_loops):
+                here = self.assignment()
+                todo = [f for f in order if here[f] != goal[f]]
+                if not todo:
+                    status, message = "converged", "every finger stands on its goal surface"
+                    break
+                self._decide(4, "loop", f"iteration {loop + 1}: fingers {todo} still to relocate")
+                if not self.step1():
+                    message = "step 1 failed"
+                    break
+                if scan:
+                    self.step2(goal)
+                finger = todo[0]
+                if not self.relocate(finger, goal[finger], goal):
+                    message = f"relocation of finger {finger} failed"
+                    break
+            else:
+                here = self.assignment()
+                if all(here[f] == goal[f] for f in goal):
+                    status, message = "converged", "every finger stands on its goal surface"
+            if status == "converged":
+                self.step1()
+        except RelocationError as exc:
+            status, message = "failed", str(exc)
+        self._decide(6, "stop", f"{status}: {message}")
+        bottoms = [start]
+        for seg in self.segments:
+            if set(self.model.assignment_of(seg.stratum)) == set(self.model.finger_names) and (
+                bottoms[-1] != seg.stratum
+            ):
+                bottoms.append(seg.stratum)
+        return RelocationResult(
+            status,
+            message,
+            np.asarray(x0, dtype=float).copy(),
+            self.x.copy(),
+            list(self.segments),
+            list(self.decisions),
+            list(self.contacts),
+            self.estimates(),
+            bottoms,
+        )
