@@ -16,7 +16,8 @@ Steps of :func:`refine`:
    every constrained point is met to ``residual_tolerance`` and the hybrid checks pass.
 
 On failure the LS plan is kept as ``segments`` (the NLP's last iterate is in
-``refined_segments``); solver failures never raise.
+``refined_segments``; when IPOPT itself fails it is not re-simulated and ``residual_after`` is
+NaN); solver failures never raise.
 """
 
 from __future__ import annotations
@@ -344,6 +345,17 @@ def refine(
             **solved,
         )
     refined = nlp.segments(sol.z, durations, labels)
+    if not sol.ipopt_success:
+        # the iterate is not a plan; re-simulating a diverged iterate can take very long (stiff)
+        return result(
+            STATUS_FAILED,
+            f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations); "
+            "LS plan kept",
+            refined_segments=refined,
+            residual_after=float("nan"),
+            residuals_after=[float("nan")] * len(before),
+            **solved,
+        )
     t_v = time.perf_counter()
     try:
         sim = simulator.run(x0, refined)
@@ -367,8 +379,6 @@ def refine(
         "verify_time": verify_time,
     }
     problems = []
-    if not sol.ipopt_success:
-        problems.append(f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations)")
     if max(after) > options.residual_tolerance:
         problems.append(
             f"re-simulated end-point error {max(after):.3g} exceeds {options.residual_tolerance:g}"
