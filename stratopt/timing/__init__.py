@@ -1,0 +1,53 @@
+"""Timing under actuator limits: retime a plan's segments (TOPPRA or the exact closed form).
+
+Every segment of a driftless plan is a straight line in input-integral space, run rest to rest;
+:func:`retime` finds its time law under :class:`Limits` (``time_optimal``, ``duration``,
+``prescribed``), :meth:`RetimingResult.sample` gives time-stamped inputs and integrated states, and
+:func:`compare_uniform_scaling` compares against scaling the plan's own timing. The back end is
+swappable (:class:`RetimingBackend`); :class:`ToppraBackend` is the default, with
+:class:`ClosedFormBackend` as its documented fallback.
+"""
+
+from stratopt.timing.backends import (
+    BackendResult,
+    ClosedFormBackend,
+    RetimingBackend,
+    ToppraBackend,
+)
+from stratopt.timing.compare import ScalingComparison, compare_uniform_scaling
+from stratopt.timing.errors import (
+    InfeasibleDurationError,
+    LimitsError,
+    TimingError,
+    UnboundedSegmentError,
+)
+from stratopt.timing.geometry import LineProblem, PathBound, line_problems
+from stratopt.timing.limits import Limits
+from stratopt.timing.profiles import PathProfile, minimum_time, time_optimal_profile
+from stratopt.timing.retime import MODES, RetimingResult, SegmentTiming, retime
+from stratopt.timing.trajectory import TimedTrajectory
+
+__all__ = [
+    "MODES",
+    "BackendResult",
+    "ClosedFormBackend",
+    "InfeasibleDurationError",
+    "LimitsError",
+    "LineProblem",
+    "Limits",
+    "PathBound",
+    "PathProfile",
+    "RetimingBackend",
+    "RetimingResult",
+    "ScalingComparison",
+    "SegmentTiming",
+    "TimedTrajectory",
+    "TimingError",
+    "ToppraBackend",
+    "UnboundedSegmentError",
+    "compare_uniform_scaling",
+    "line_problems",
+    "minimum_time",
+    "retime",
+    "time_optimal_profile",
+]

@@ -1,0 +1,93 @@
+"""Time-optimal retiming against uniform scaling of the plan's own timing.
+
+Two uniform scalings, both multiplying every planned duration by one common factor ``k`` (the
+plan's relative timing is kept; ``|u|`` is divided by ``k``):
+
+* ``uniform_velocity``: the smallest ``k`` with which every *velocity* limit holds on the plan's
+  constant-speed segments, ``k_v = max over segments and velocity limits of c_b |u| / vmax_b``
+  (``c_b`` the limit's coefficient, :mod:`stratopt.timing.geometry`). Its speed still jumps at every
+  segment end, so it meets no acceleration limit; it is the paper's time scaling made to respect
+  the velocity limits.
+* ``uniform_feasible``: the smallest ``k`` with which every segment can be run rest to rest within
+  its scaled duration under *all* limits, ``k_f = max_i T*_i / T_i`` over moving segments
+  (``T*_i`` the closed-form minimum, :func:`stratopt.timing.profiles.minimum_time`); each segment is
+  then its time-optimal profile stretched to ``k_f T_i``. This is the fair comparison: the same
+  limits, the plan's relative timing.
+
+The time-optimal total ``sum_i T*_i`` is never above ``k_f sum_i T_i``, and rest segments (``u = 0``)
+count in the uniform totals (they scale with the plan's clock) but not in the time-optimal one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from stratopt.simulate import Segment
+from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing.backends import RetimingBackend
+from stratopt.timing.limits import Limits
+from stratopt.timing.retime import retime
+
+
+@dataclass(frozen=True)
+class ScalingComparison:
+    """Totals in seconds; ``factor_*`` are the common duration factors ``k`` (module docstring);
+    ``factor_feasible_segment`` is the segment that sets ``k_f`` (short segments dominate: their
+    planned time ``T = L / |u|`` is linear in ``L`` but ``T* = 2 sqrt(L / A)`` is not)."""
+
+    segments: int
+    moving_segments: int
+    planned: float
+    time_optimal: float
+    uniform_velocity: float | None
+    factor_velocity: float | None
+    uniform_feasible: float
+    factor_feasible: float
+    factor_feasible_segment: int | None
+    retiming_seconds: float
+    fallbacks: int
+
+    @property
+    def speedup(self) -> float:
+        """``uniform_feasible / time_optimal``."""
+        return self.uniform_feasible / self.time_optimal if self.time_optimal > 0 else math.nan
+
+
+def compare_uniform_scaling(
+    segments: Sequence[Segment],
+    system: StratifiedSystem,
+    limits: Limits,
+    *,
+    backend: RetimingBackend | None = None,
+    x0: Sequence[float] | None = None,
+) -> ScalingComparison:
+    """Totals of time-optimal retiming and of the two uniform scalings (module docstring)."""
+    t0 = time.perf_counter()
+    result = retime(segments, system, limits, "time_optimal", backend=backend, x0=x0)
+    elapsed = time.perf_counter() - t0
+    moving = [p for p in result.problems if p.moving]
+    velocity_ratios = [
+        b.coefficient * p.planned_speed / b.bound for p in moving for b in p.bounds if b.is_velocity
+    ]
+    k_v = max(velocity_ratios) if velocity_ratios else None
+    ratios = [
+        (r.minimum_duration / r.planned_duration, r.index) for r in result.rows if r.length > 0
+    ]
+    k_f, worst = max(ratios) if ratios else (0.0, None)
+    planned = result.planned_duration
+    return ScalingComparison(
+        segments=len(result.problems),
+        moving_segments=len(moving),
+        planned=planned,
+        time_optimal=result.total_duration,
+        uniform_velocity=None if k_v is None else k_v * planned,
+        factor_velocity=k_v,
+        uniform_feasible=k_f * planned,
+        factor_feasible=k_f,
+        factor_feasible_segment=worst,
+        retiming_seconds=elapsed,
+        fallbacks=len(result.fallbacks),
+    )

@@ -1,0 +1,239 @@
+"""The geometric path of a plan segment and the bounds the limits put on its path speed.
+
+A segment runs constant inputs ``u`` on a stratum with driftless dynamics
+``x' = G(x) u = sum_j g_j(x) u_j`` for a duration ``T``. Write ``|u|`` for the Euclidean norm,
+``u_hat = u / |u|`` and ``L = |u| T``. With the *arc* ``sigma = integral |u| dt`` the state obeys
+``dx/dsigma = G(x) u_hat``: the geometric path ``x(sigma)``, ``sigma in [0, L]``, does not depend on
+how fast it is run. Any time law ``sigma(t)`` with ``sigma(0) = 0`` and ``sigma(T') = L`` gives the
+same path and the same end state when the physical input is
+
+    u(t) = u_hat * sigma'(t),    du/dt = u_hat * sigma''(t).
+
+Limits then become bounds on the path speed and acceleration, per segment:
+
+* input velocity ``|u_j| <= vmax_j``:          ``sigma' <= vmax_j / |u_hat_j|``;
+* input acceleration ``|du_j/dt| <= amax_j``:   ``|sigma''| <= amax_j / |u_hat_j|``;
+* state rate ``|x_i'| = |G_i(x) u_hat| sigma' <= vmax_i``: ``sigma' <= vmax_i / c_i`` with
+  ``c_i = max over the segment of |G_i(x(sigma)) u_hat|``. When ``G_i`` does not depend on x (an
+  actuated coordinate such as the hexapod's swing angle, ``phi1' = u1``) ``c_i`` is exact; otherwise
+  it is the maximum over ``STATE_RATE_SAMPLES`` points of the original plan's re-simulated segment
+  (a sampled, not a certified, maximum);
+* state acceleration ``x_i'' = (d/dsigma G_i u_hat) sigma'^2 + G_i u_hat sigma''``: linear in
+  ``sigma''`` only when the rate coefficient is constant along the segment, so such bounds are
+  accepted only there (otherwise :class:`LimitsError` names the segment and the state).
+
+So each segment is the scalar problem "move a distance L with ``0 <= sigma' <= V`` and
+``|sigma''| <= A``", ``V = min_k vmax_k / c_k`` and ``A = min_k amax_k / c_k`` over the bounds that
+act on it. Rest segments (``u = 0``) and zero-length segments (``T = 0``) have ``L = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from stratopt.simulate import HybridSimulator, Segment
+from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing.errors import LimitsError
+from stratopt.timing.limits import Limits
+
+STATE_RATE_SAMPLES = 33
+"""Points per segment at which a state-dependent rate coefficient ``|G_i(x) u_hat|`` is sampled."""
+CONSTANT_RATE_RTOL = 1e-12
+"""Relative spread below which a sampled rate coefficient counts as constant along the segment."""
+
+
+@dataclass(frozen=True)
+class PathBound:
+    """One limit acting on one segment: ``coefficient * |sigma^(order)| <= bound``.
+
+    Attributes
+    ----------
+    kind : {"velocity", "acceleration", "state_velocity", "state_acceleration"}
+    name : str
+        The input or state it bounds.
+    coefficient : float
+        ``|u_hat_j|`` for an input, ``max |G_i(x) u_hat|`` for a state rate (positive).
+    bound : float
+        The declared limit.
+    """
+
+    kind: str
+    name: str
+    coefficient: float
+    bound: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind} {self.name}"
+
+    @property
+    def path_bound(self) -> float:
+        """The bound on ``sigma'`` (velocity kinds) or ``|sigma''|`` (acceleration kinds)."""
+        return self.bound / self.coefficient
+
+    @property
+    def is_velocity(self) -> bool:
+        return self.kind in ("velocity", "state_velocity")
+
+
+@dataclass(frozen=True)
+class LineProblem:
+    """The timing problem of one segment: a distance ``L`` under ``sigma' <= V``, ``|sigma''| <= A``.
+
+    Attributes
+    ----------
+    index : int
+        Position of the segment in the plan.
+    segment : Segment
+    length : float
+        ``L = |u| T`` (0 for rest and zero-length segments).
+    direction : ndarray (m,)
+        ``u_hat = u / |u|`` (zeros when ``u = 0``).
+    bounds : tuple of PathBound
+        The limits with a nonzero coefficient on this segment.
+    """
+
+    index: int
+    segment: Segment
+    length: float
+    direction: np.ndarray
+    bounds: tuple[PathBound, ...]
+
+    @property
+    def moving(self) -> bool:
+        return self.length > 0.0
+
+    @property
+    def name(self) -> str:
+        seg = self.segment
+        label = f" {seg.label!r}" if seg.label else ""
+        return f"segment {self.index}{label} on {seg.stratum}"
+
+    def _tightest(self, velocity: bool) -> PathBound | None:
+        cands = [b for b in self.bounds if b.is_velocity == velocity]
+        return min(cands, key=lambda b: b.path_bound) if cands else None
+
+    @property
+    def velocity_bound(self) -> PathBound | None:
+        """The velocity limit that gives ``V`` (None when no velocity limit acts)."""
+        return self._tightest(True)
+
+    @property
+    def acceleration_bound(self) -> PathBound | None:
+        """The acceleration limit that gives ``A`` (None when none acts)."""
+        return self._tightest(False)
+
+    @property
+    def vmax(self) -> float:
+        """``V = min_k vmax_k / c_k`` (inf when unbounded)."""
+        b = self.velocity_bound
+        return math.inf if b is None else b.path_bound
+
+    @property
+    def amax(self) -> float:
+        """``A = min_k amax_k / c_k`` (inf when unbounded)."""
+        b = self.acceleration_bound
+        return math.inf if b is None else b.path_bound
+
+    @property
+    def planned_speed(self) -> float:
+        """``|u|`` of the plan (the constant path speed of the prescribed timing)."""
+        return float(np.linalg.norm(self.segment.u))
+
+
+def _rate_rows(
+    system: StratifiedSystem, stratum: str, names: Sequence[str]
+) -> dict[str, np.ndarray | Callable[..., np.ndarray]]:
+    """Per state: the constant row ``G_i`` (array) or a NumPy function ``x -> G_i(x)``."""
+    dyn = system.substituted(system.strata[stratum].dynamics)
+    G = sp.Matrix(dyn).jacobian(sp.Matrix(system.inputs))
+    index = {s: i for i, s in enumerate(system.state_names)}
+    out: dict[str, np.ndarray | Callable[..., np.ndarray]] = {}
+    for name in names:
+        row = G.row(index[name])
+        if row.free_symbols & set(system.states):
+            fn = sp.lambdify(list(system.states), row, modules="numpy")
+            out[name] = lambda x, fn=fn: np.asarray(fn(*x), dtype=float).ravel()
+        else:
+            out[name] = np.array([float(v) for v in row], dtype=float)
+    return out
+
+
+def line_problems(
+    segments: Sequence[Segment],
+    system: StratifiedSystem,
+    limits: Limits,
+    x0: Sequence[float] | None = None,
+) -> list[LineProblem]:
+    """Build the :class:`LineProblem` of every segment (module docstring for the math).
+
+    ``x0`` is needed only when a state limit acts on a state whose rate depends on the state; the
+    original plan is then re-simulated (:class:`HybridSimulator`) to sample ``G_i(x) u_hat``.
+    """
+    limits.check_names(system.input_names, system.state_names)
+    m = len(system.inputs)
+    state_names = sorted(set(limits.state_velocity) | set(limits.state_acceleration))
+    rows = {s: _rate_rows(system, s, state_names) for s in system.strata} if state_names else {}
+    needs_states = any(callable(r) for per in rows.values() for r in per.values())
+    samples: list[np.ndarray] = []
+    if needs_states:
+        if x0 is None:
+            raise LimitsError(
+                f"{limits.source}: a state limit acts on a state whose rate depends on the state "
+                f"({', '.join(state_names)}); pass the start state x0 to sample it along the plan"
+            )
+        sim = HybridSimulator(system).run(
+            x0, segments, check=False, samples_per_segment=STATE_RATE_SAMPLES
+        )
+        samples = [ys for _, ys in sim.samples]
+    inputs = system.input_names
+    out: list[LineProblem] = []
+    for i, seg in enumerate(segments):
+        if seg.stratum not in system.strata:
+            raise LimitsError(f"segment {i}: unknown stratum {seg.stratum!r}")
+        u = np.asarray(seg.u, dtype=float)
+        if u.shape != (m,):
+            raise LimitsError(f"segment {i}: u has {u.size} values, expected {m}")
+        speed = float(np.linalg.norm(u))
+        length = speed * float(seg.duration)
+        if not (length > 0.0):
+            out.append(LineProblem(i, seg, 0.0, np.zeros(m), ()))
+            continue
+        direction = u / speed
+        bounds: list[PathBound] = []
+        for kind in ("velocity", "acceleration"):
+            for name, bound in getattr(limits, kind).items():
+                c = abs(float(direction[inputs.index(name)]))
+                if c > 0.0:
+                    bounds.append(PathBound(kind, name, c, bound))
+        for name in state_names:
+            row = rows[seg.stratum][name]
+            if callable(row):
+                values = np.array([row(x) @ direction for x in samples[i]])
+                c = float(np.max(np.abs(values)))
+                constant = float(np.ptp(values)) <= CONSTANT_RATE_RTOL * max(1.0, c)
+            else:
+                c = abs(float(row @ direction))
+                constant = True
+            if not c > 0.0:
+                continue
+            if name in limits.state_velocity:
+                bounds.append(PathBound("state_velocity", name, c, limits.state_velocity[name]))
+            if name in limits.state_acceleration:
+                if not constant:
+                    raise LimitsError(
+                        f"{limits.source}.state_acceleration.{name}: on segment {i} "
+                        f"({seg.stratum}) the rate of {name} is not a constant combination of "
+                        f"the inputs, so its acceleration is not linear in the path acceleration; "
+                        f"bound the inputs that drive {name} instead"
+                    )
+                bounds.append(
+                    PathBound("state_acceleration", name, c, limits.state_acceleration[name])
+                )
+        out.append(LineProblem(i, seg, length, direction, tuple(bounds)))
+    return out

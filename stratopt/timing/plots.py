@@ -1,0 +1,78 @@
+"""Plots of a retimed trajectory against its limits (matplotlib, Agg back end).
+
+One row per limited quantity (inputs first, then state rates): velocity on the left, acceleration
+on the right, each with its bound as dashed lines at ``+-bound``. Accelerations are piecewise
+constant, drawn as steps.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from stratopt.timing.limits import Limits
+from stratopt.timing.trajectory import TimedTrajectory
+
+ROW_HEIGHT = 1.9
+FIGURE_WIDTH = 10.0
+LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 0.9}
+
+
+def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``(name, velocity samples, acceleration samples)`` of the quantities to show."""
+    out = []
+    names = [u for u in traj.input_names if u in limits.velocity or u in limits.acceleration]
+    if not names:
+        names = [u for j, u in enumerate(traj.input_names) if np.any(traj.u[:, j])]
+    for u in names:
+        j = traj.input_names.index(u)
+        out.append((u, traj.u[:, j], traj.du[:, j]))
+    if traj.xdot is not None and traj.xddot is not None:
+        for x in traj.state_names:
+            if x in limits.state_velocity or x in limits.state_acceleration:
+                i = traj.state_names.index(x)
+                out.append((f"{x}'", traj.xdot[:, i], traj.xddot[:, i]))
+    return out
+
+
+def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = "") -> Path:
+    """Write a PNG of velocities and accelerations over time against their limits."""
+    rows = _quantities(traj, limits)
+    fig, axes = plt.subplots(
+        max(1, len(rows)),
+        2,
+        figsize=(FIGURE_WIDTH, ROW_HEIGHT * max(1, len(rows)) + 0.8),
+        sharex=True,
+        squeeze=False,
+    )
+    for r, (name, vel, acc) in enumerate(rows):
+        base = name.rstrip("'")
+        is_state = name.endswith("'")
+        vb = (limits.state_velocity if is_state else limits.velocity).get(base)
+        ab = (limits.state_acceleration if is_state else limits.acceleration).get(base)
+        ax_v, ax_a = axes[r]
+        ax_v.plot(traj.t, vel, linewidth=0.8)
+        ax_a.step(traj.t, acc, where="post", linewidth=0.8)
+        for ax, bound in ((ax_v, vb), (ax_a, ab)):
+            if bound is not None:
+                ax.axhline(bound, **LIMIT_STYLE)
+                ax.axhline(-bound, **LIMIT_STYLE)
+        ax_v.set_ylabel(name if not is_state else f"d{base}/dt")
+        ax_v.grid(alpha=0.3)
+        ax_a.grid(alpha=0.3)
+    axes[0][0].set_title("velocity (limit dashed)")
+    axes[0][1].set_title("acceleration (limit dashed)")
+    axes[-1][0].set_xlabel("t [s]")
+    axes[-1][1].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

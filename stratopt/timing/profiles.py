@@ -1,0 +1,226 @@
+"""Time laws ``sigma(t)`` of one segment: piecewise constant path acceleration, and the closed form
+of the time-optimal rest-to-rest motion on a line.
+
+A :class:`PathProfile` has pieces ``k = 0..K-1`` on ``[t_k, t_{k+1}]`` with
+
+    sigma''(t) = a_k,   sigma'(t) = v_k + a_k (t - t_k),   sigma(t) = s_k + v_k (t - t_k) + a_k (t - t_k)^2 / 2.
+
+This is the form of TOPPRA's ``ParametrizeConstAccel`` (constant ``sigma''`` between gridpoints), of
+the closed-form bang-bang profile, and of the plan's own constant-speed timing (one piece with
+``a_0 = 0``, whose speed jumps from 0 to ``|u|`` at the segment's start and back at its end).
+
+Closed form (rest to rest, ``sigma' <= V``, ``|sigma''| <= A``): accelerate at ``A``, cruise at
+``V`` if it is reached, decelerate at ``A``. With ``L`` the distance,
+
+* triangle when ``L <= V^2 / A``: peak speed ``sqrt(L A)``, minimum time ``T* = 2 sqrt(L / A)``;
+* trapezoid otherwise: ``T* = L / V + V / A`` (acceleration phases ``V / A``, cruise
+  ``L / V - V / A``);
+* ``A = inf`` (no acceleration limit): ``T* = L / V`` at constant speed ``V``, with velocity jumps
+  at both ends (infinite acceleration, allowed since nothing bounds it);
+* ``V = inf``: the triangle.
+
+Time stretching by ``k >= 1`` (``t -> k t``) keeps the path and scales ``sigma'`` by ``1/k`` and
+``sigma''`` by ``1/k^2``, so a profile that meets the limits still meets them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+SHAPE_TRIANGLE = "triangle"
+SHAPE_TRAPEZOID = "trapezoid"
+SHAPE_CRUISE = "cruise"
+"""Constant speed with velocity jumps at the ends (no acceleration limit, or the plan's timing)."""
+SHAPE_REST = "rest"
+"""Nothing moves (``u = 0`` or zero duration): the segment passes through in zero time, or dwells."""
+
+
+@dataclass(frozen=True)
+class PathProfile:
+    """A piecewise-constant-acceleration time law ``sigma(t)`` on ``[0, duration]``.
+
+    Attributes
+    ----------
+    times : ndarray (K+1,)
+        Breakpoints ``t_0 = 0 < ... < t_K = duration``.
+    sigma0, speed0, accel : ndarray (K,)
+        ``s_k``, ``v_k`` and ``a_k`` of each piece (module docstring).
+    """
+
+    times: np.ndarray
+    sigma0: np.ndarray
+    speed0: np.ndarray
+    accel: np.ndarray
+
+    @classmethod
+    def rest(cls, duration: float = 0.0) -> PathProfile:
+        """Standing still for ``duration`` (zero pieces when the duration is 0)."""
+        if duration > 0:
+            z = np.zeros(1)
+            return cls(np.array([0.0, float(duration)]), z, z.copy(), z.copy())
+        return cls(np.zeros(1), np.zeros(0), np.zeros(0), np.zeros(0))
+
+    @classmethod
+    def from_gridpoints(cls, sigma: np.ndarray, speed: np.ndarray) -> PathProfile:
+        """The constant-acceleration profile through ``(sigma_i, sigma'_i)`` (ParametrizeConstAccel).
+
+        Between gridpoints ``a_i = (v_{i+1}^2 - v_i^2) / (2 (sigma_{i+1} - sigma_i))`` and
+        ``dt_i = 2 (sigma_{i+1} - sigma_i) / (v_i + v_{i+1})``.
+        """
+        sigma = np.asarray(sigma, dtype=float)
+        speed = np.asarray(speed, dtype=float)
+        ds = np.diff(sigma)
+        dt = 2.0 * ds / (speed[:-1] + speed[1:])
+        accel = (speed[1:] ** 2 - speed[:-1] ** 2) / (2.0 * ds)
+        times = np.concatenate([[0.0], np.cumsum(dt)])
+        return cls(times, sigma[:-1].copy(), speed[:-1].copy(), accel)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    @property
+    def pieces(self) -> int:
+        return int(self.accel.size)
+
+    @property
+    def length(self) -> float:
+        """``sigma(duration)``."""
+        if not self.pieces:
+            return 0.0
+        dt = self.times[-1] - self.times[-2]
+        return float(self.sigma0[-1] + self.speed0[-1] * dt + 0.5 * self.accel[-1] * dt**2)
+
+    @property
+    def speeds_at_breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
+        """Speeds just after each ``t_k`` (k < K) and just before each ``t_{k+1}``."""
+        return self.speed0, self.speed0 + self.accel * np.diff(self.times)
+
+    @property
+    def peak_speed(self) -> float:
+        if not self.pieces:
+            return 0.0
+        start, end = self.speeds_at_breakpoints
+        return float(max(np.max(np.abs(start)), np.max(np.abs(end))))
+
+    @property
+    def peak_accel(self) -> float:
+        return float(np.max(np.abs(self.accel))) if self.pieces else 0.0
+
+    @property
+    def jumps(self) -> bool:
+        """True when the speed is discontinuous (at the ends, which must be at rest, or inside)."""
+        if not self.pieces:
+            return False
+        start, end = self.speeds_at_breakpoints
+        inner = np.abs(start[1:] - end[:-1])
+        scale = max(self.peak_speed, 1.0)
+        return bool(
+            abs(start[0]) > 0.0
+            or abs(end[-1]) > 1e-12 * scale
+            or (inner.size and np.max(inner) > 1e-12 * scale)
+        )
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``sigma(t), sigma'(t), sigma''(t)``; at a breakpoint, the piece that starts there."""
+        t = np.asarray(t, dtype=float)
+        if not self.pieces:
+            z = np.zeros_like(t)
+            return z, z.copy(), z.copy()
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.pieces - 1)
+        tau = t - self.times[k]
+        a = self.accel[k]
+        v = self.speed0[k] + a * tau
+        s = self.sigma0[k] + self.speed0[k] * tau + 0.5 * a * tau**2
+        return s, v, a
+
+    def merged(self, rtol: float) -> PathProfile:
+        """Merge consecutive pieces whose accelerations agree within ``rtol * max |a|``.
+
+        A merged piece keeps the first piece's start (time, arc, speed) and takes the constant
+        acceleration that reaches the last piece's end speed at its end time, so the speed stays
+        continuous and the breakpoints that remain are unchanged.
+        """
+        if self.pieces < 2:
+            return self
+        scale = max(self.peak_accel, 1e-300)
+        _, end_speed = self.speeds_at_breakpoints
+        starts = [0]
+        for k in range(1, self.pieces):
+            if abs(self.accel[k] - self.accel[starts[-1]]) > rtol * scale:
+                starts.append(k)
+        if len(starts) == self.pieces:
+            return self
+        idx = np.array(starts)
+        ends = np.append(idx[1:], self.pieces)
+        times = np.append(self.times[idx], self.times[-1])
+        accel = (end_speed[ends - 1] - self.speed0[idx]) / np.diff(times)
+        return PathProfile(times, self.sigma0[idx].copy(), self.speed0[idx].copy(), accel)
+
+    def stretched(self, factor: float) -> PathProfile:
+        """The same path run ``factor`` times slower: ``t -> factor t``."""
+        return PathProfile(
+            self.times * factor, self.sigma0.copy(), self.speed0 / factor, self.accel / factor**2
+        )
+
+
+def minimum_time(length: float, vmax: float, amax: float) -> float:
+    """``T*`` of the rest-to-rest motion over ``length`` (module docstring)."""
+    if length <= 0:
+        return 0.0
+    if math.isinf(amax):
+        return length / vmax
+    if math.isinf(vmax) or length <= vmax**2 / amax:
+        return 2.0 * math.sqrt(length / amax)
+    return length / vmax + vmax / amax
+
+
+def profile_shape(length: float, vmax: float, amax: float) -> str:
+    """Which closed-form shape is time-optimal: triangle, trapezoid, cruise or rest."""
+    if length <= 0:
+        return SHAPE_REST
+    if math.isinf(amax):
+        return SHAPE_CRUISE
+    if math.isinf(vmax) or length <= vmax**2 / amax:
+        return SHAPE_TRIANGLE
+    return SHAPE_TRAPEZOID
+
+
+def time_optimal_profile(length: float, vmax: float, amax: float) -> PathProfile:
+    """The closed-form time-optimal :class:`PathProfile` (module docstring).
+
+    Raises
+    ------
+    ValueError
+        When ``length > 0`` and both bounds are infinite (the callers name the segment first).
+    """
+    if length <= 0:
+        return PathProfile.rest()
+    if math.isinf(vmax) and math.isinf(amax):
+        raise ValueError("a moving segment needs a finite velocity or acceleration bound")
+    shape = profile_shape(length, vmax, amax)
+    if shape == SHAPE_CRUISE:
+        return PathProfile(
+            np.array([0.0, length / vmax]), np.zeros(1), np.array([vmax]), np.zeros(1)
+        )
+    if shape == SHAPE_TRIANGLE:
+        t1 = math.sqrt(length / amax)
+        peak = amax * t1
+        return PathProfile(
+            np.array([0.0, t1, 2.0 * t1]),
+            np.array([0.0, 0.5 * length]),
+            np.array([0.0, peak]),
+            np.array([amax, -amax]),
+        )
+    ta = vmax / amax
+    da = 0.5 * vmax * ta
+    tc = (length - 2.0 * da) / vmax
+    return PathProfile(
+        np.array([0.0, ta, ta + tc, 2.0 * ta + tc]),
+        np.array([0.0, da, length - da]),
+        np.array([0.0, vmax, vmax]),
+        np.array([amax, 0.0, -amax]),
+    )

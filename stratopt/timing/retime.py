@@ -1,0 +1,553 @@
+"""Retiming a plan under actuator limits: time-optimal, a desired duration, or the plan's own timing.
+
+Each segment's geometric path is a straight line in input-integral space (``u(t) = u_hat
+sigma'(t)``, see :mod:`stratopt.timing.geometry`), and every segment starts and ends at rest
+(``sigma' = 0``):
+
+* at a stratum switch a contact is made or broken, which happens at rest;
+* inside one stratum, consecutive segments run different input directions ``u_hat``, so the
+  input ``u = u_hat sigma'`` would jump at the corner unless ``sigma' = 0`` there; a jump needs
+  infinite input acceleration, which any acceleration limit forbids.
+
+So the segments are timed independently, each rest to rest, and the time-optimal total is the sum
+of the per-segment minima. (Consecutive segments with the same stratum and the same direction
+could be merged into one line and run without stopping; plans rarely contain them and this module
+does not merge.)
+
+Modes
+-----
+``time_optimal``
+    Per segment, the fastest rest-to-rest profile (TOPPRA, or the closed form as fallback).
+``duration``
+    A desired total ``D`` (or per-waypoint durations): exact time stretching of the time-optimal
+    profile by one common factor ``k = D / T_min >= 1`` (``t -> k t`` scales path velocities by
+    ``1/k`` and accelerations by ``1/k^2``, so the limits still hold and the path is unchanged).
+    ``D < T_min`` raises :class:`InfeasibleDurationError` stating ``T_min``; there is no silent
+    fallback to the fastest profile.
+``prescribed``
+    The plan's own timing (constant ``|u|`` on each segment, the paper's time scaling), checked
+    against the limits. Its speed jumps from 0 to ``|u|`` and back at every segment end, so its
+    input acceleration is unbounded (a Dirac at each corner): every declared acceleration limit on
+    an input that moves is reported violated with an infinite relative violation. Velocity limits
+    are checked exactly (``c_k |u| / vmax_k``). Use ``time_optimal`` or ``duration`` to meet
+    acceleration limits.
+
+Rest segments (``u = 0``) and zero-length segments (``T = 0``) have nothing to time: they take no
+time in the ``time_optimal`` and ``duration`` modes (a dwell is not needed by any limit; the path is
+the same) and keep their planned duration in ``prescribed`` mode.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from stratopt.simulate import Segment
+from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing.backends import RetimingBackend, ToppraBackend
+from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
+from stratopt.timing.geometry import LineProblem, line_problems
+from stratopt.timing.limits import Limits
+from stratopt.timing.profiles import (
+    SHAPE_CRUISE,
+    SHAPE_REST,
+    SHAPE_TRAPEZOID,
+    SHAPE_TRIANGLE,
+    PathProfile,
+    minimum_time,
+    profile_shape,
+)
+from stratopt.timing.trajectory import TimedTrajectory, sample_trajectory
+
+Mode = Literal["time_optimal", "duration", "prescribed"]
+MODES: tuple[str, ...] = ("time_optimal", "duration", "prescribed")
+STATUS_SUCCESS = "success"
+STATUS_VIOLATES = "violates_limits"
+DURATION_RTOL = 1e-12
+"""A desired duration this close (relatively) below the minimum counts as the minimum."""
+LIMIT_RTOL = 1e-9
+"""Relative excess over a limit that counts as a violation in the reported status."""
+BACKEND_NONE = "none (rest)"
+BACKEND_PRESCRIBED = "plan (prescribed)"
+
+
+@dataclass(frozen=True)
+class SegmentTiming:
+    """One row of the timing table.
+
+    Attributes
+    ----------
+    index, stratum, label : the segment
+    length : float
+        Arc ``L = |u| T`` of the plan.
+    planned_duration, duration : float
+        Duration in the plan and after retiming.
+    minimum_duration : float or None
+        Closed-form time-optimal duration ``T*`` (None when no limit bounds the segment).
+    shape : str
+        ``triangle`` (acceleration limit only active), ``trapezoid`` (acceleration, then velocity
+        limit), ``cruise`` (constant speed), ``rest``.
+    active_limits : tuple of str
+        The limits the profile reaches (``"velocity u1"``, ``"acceleration u1"``); empty when the
+        profile is stretched below them; in prescribed mode, those reached or exceeded.
+    stretch : float
+        ``duration / minimum_duration`` (1 for time-optimal).
+    backend : str
+        Who produced the profile (``toppra``, ``closed_form (fallback: ...)``, ...).
+    """
+
+    index: int
+    stratum: str
+    label: str
+    length: float
+    planned_duration: float
+    duration: float
+    minimum_duration: float | None
+    shape: str
+    active_limits: tuple[str, ...]
+    stretch: float
+    backend: str
+
+
+@dataclass
+class RetimingResult:
+    """Result of :func:`retime` (``status`` and ``message`` in the manner of ``solve_ivp``).
+
+    Attributes
+    ----------
+    status : {"success", "violates_limits"}
+    message : str
+    mode : str
+    problems : list of LineProblem
+        Per segment: arc length, direction and the limits acting on it.
+    profiles : list of PathProfile
+        Per segment: the time law ``sigma(t)`` on ``[0, duration]``.
+    rows : list of SegmentTiming
+    utilisation : dict
+        ``max_t |q| / bound`` per declared limit (``"velocity u1"``), from the profiles.
+    violations : dict
+        ``max(0, utilisation - 1)`` per limit (``inf`` for an acceleration limit in prescribed mode).
+    minimum_duration : float or None
+        Time-optimal total (None when a moving segment is unbounded, in prescribed mode).
+    """
+
+    status: str
+    message: str
+    mode: str
+    problems: list[LineProblem]
+    profiles: list[PathProfile]
+    rows: list[SegmentTiming]
+    utilisation: dict[str, float]
+    violations: dict[str, float]
+    minimum_duration: float | None
+    limits: Limits
+    backend: str
+    system: StratifiedSystem = field(repr=False)
+    x0: np.ndarray | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.status == STATUS_SUCCESS
+
+    @property
+    def segments(self) -> list[Segment]:
+        return [p.segment for p in self.problems]
+
+    @property
+    def segments_profiles(self) -> list[tuple[Segment, np.ndarray, PathProfile]]:
+        """``(segment, u_hat, profile)``: the physical input is ``u_hat * sigma'(t)``."""
+        return [
+            (p.segment, p.direction, f) for p, f in zip(self.problems, self.profiles, strict=True)
+        ]
+
+    @property
+    def durations(self) -> np.ndarray:
+        return np.array([f.duration for f in self.profiles])
+
+    @property
+    def total_duration(self) -> float:
+        return float(np.sum(self.durations))
+
+    @property
+    def planned_duration(self) -> float:
+        return float(sum(p.segment.duration for p in self.problems))
+
+    @property
+    def boundary_times(self) -> np.ndarray:
+        """Times of the segment boundaries, ``(S+1,)``."""
+        return np.concatenate([[0.0], np.cumsum(self.durations)])
+
+    @property
+    def backend_used(self) -> list[str]:
+        return [r.backend for r in self.rows]
+
+    @property
+    def fallbacks(self) -> list[int]:
+        """Indices of the segments whose TOPPRA solve fell back to another back end."""
+        return [r.index for r in self.rows if "fallback" in r.backend]
+
+    def sample(
+        self,
+        dt: float | None = None,
+        n_per_segment: int | None = None,
+        *,
+        states: bool = True,
+        x0: Sequence[float] | None = None,
+    ) -> TimedTrajectory:
+        """Time-stamped samples (every profile breakpoint included) of inputs, input derivatives
+        and, when ``states`` (needs ``x0`` here or in :func:`retime`), integrated states."""
+        start = x0 if x0 is not None else self.x0
+        if states and start is None:
+            raise TimingError("sample(states=True) needs the start state x0 (here or in retime)")
+        return sample_trajectory(
+            self.system,
+            [p.segment.stratum for p in self.problems],
+            [p.direction for p in self.problems],
+            self.profiles,
+            dt=dt,
+            n_per_segment=n_per_segment,
+            x0=start if states else None,
+        )
+
+    def table_markdown(self, max_rows: int | None = None) -> str:
+        """The timing table (per segment: duration, active limit, back end) as Markdown."""
+        lines = [
+            "| # | stratum | label | arc | planned [s] | retimed [s] | shape | active limit | backend |",
+            "|---:|---|---|---:|---:|---:|---|---|---|",
+        ]
+        rows = self.rows if max_rows is None else self.rows[:max_rows]
+        for r in rows:
+            lines.append(
+                f"| {r.index} | {r.stratum} | {r.label} | {r.length:.4g} | "
+                f"{r.planned_duration:.4g} | {r.duration:.4g} | {r.shape} | "
+                f"{', '.join(r.active_limits) or '-'} | {r.backend} |"
+            )
+        if max_rows is not None and len(self.rows) > max_rows:
+            lines.append(f"| ... | {len(self.rows) - max_rows} more segments | | | | | | | |")
+        return "\n".join(lines)
+
+    def summary(self) -> dict:
+        """JSON-ready summary (for plan.json ``info`` or a timing.json)."""
+        return {
+            "mode": self.mode,
+            "status": self.status,
+            "message": self.message,
+            "backend": self.backend,
+            "total_duration": self.total_duration,
+            "minimum_duration": self.minimum_duration,
+            "planned_duration": self.planned_duration,
+            "limits": self.limits.to_dict(),
+            "utilisation": self.utilisation,
+            "violations": {k: (None if math.isinf(v) else v) for k, v in self.violations.items()},
+            "fallbacks": self.fallbacks,
+            "segments": [
+                {
+                    "index": r.index,
+                    "duration": r.duration,
+                    "minimum_duration": r.minimum_duration,
+                    "shape": r.shape,
+                    "active_limits": list(r.active_limits),
+                    "backend": r.backend,
+                }
+                for r in self.rows
+            ],
+        }
+
+
+def _unbounded(problem: LineProblem, system: StratifiedSystem) -> UnboundedSegmentError:
+    moving = [n for n, c in zip(system.input_names, problem.direction, strict=True) if c != 0]
+    return UnboundedSegmentError(
+        f"{problem.name}: no declared limit bounds this segment (it moves "
+        f"{', '.join(moving)}), so its fastest timing would take no time; declare a velocity or "
+        f"acceleration limit on {' or '.join(moving)}"
+    )
+
+
+def _active(problem: LineProblem, shape: str) -> tuple[str, ...]:
+    vb, ab = problem.velocity_bound, problem.acceleration_bound
+    if shape == SHAPE_TRIANGLE and ab is not None:
+        return (ab.label,)
+    if shape == SHAPE_TRAPEZOID and ab is not None and vb is not None:
+        return (ab.label, vb.label)
+    if shape == SHAPE_CRUISE and vb is not None:
+        return (vb.label,)
+    return ()
+
+
+def _utilisation(
+    problems: Sequence[LineProblem], profiles: Sequence[PathProfile], limits: Limits
+) -> dict[str, float]:
+    """``max |q| / bound`` per declared limit from the profiles' peak speed and acceleration."""
+    out: dict[str, float] = {}
+    for kind in ("velocity", "acceleration", "state_velocity", "state_acceleration"):
+        for name in getattr(limits, kind):
+            out[f"{kind} {name}"] = 0.0
+    for p, f in zip(problems, profiles, strict=True):
+        for b in p.bounds:
+            if b.is_velocity:
+                value = b.coefficient * f.peak_speed / b.bound
+            elif f.jumps:
+                value = math.inf
+            else:
+                value = b.coefficient * f.peak_accel / b.bound
+            out[b.label] = max(out[b.label], value)
+    return out
+
+
+def _groups(
+    n: int, waypoint_durations: Sequence[tuple[int, float]]
+) -> list[tuple[int, int, float, int]]:
+    """``(start, end, duration, waypoint)`` for ``segments[start:end]`` of each waypoint."""
+    out = []
+    start = 0
+    for k, item in enumerate(waypoint_durations):
+        try:
+            end, dur = int(item[0]), float(item[1])
+        except (TypeError, ValueError, IndexError) as exc:
+            raise TimingError(
+                f"waypoint_durations[{k}] = {item!r}: expected (segment_end, duration)"
+            ) from exc
+        if not (start <= end <= n):
+            raise TimingError(
+                f"waypoint_durations[{k}]: segment_end {end} must lie in [{start}, {n}] (after "
+                f"the previous waypoint, within the plan's {n} segments)"
+            )
+        out.append((start, end, dur, k))
+        start = end
+    return out
+
+
+def _check_duration(value: float, what: str) -> float:
+    if not (math.isfinite(value) and value >= 0):
+        raise TimingError(f"{what} = {value!r}: expected a finite duration >= 0 s")
+    return value
+
+
+def retime(
+    segments: Sequence[Segment],
+    system: StratifiedSystem,
+    limits: Limits,
+    mode: Mode = "time_optimal",
+    *,
+    duration: float | None = None,
+    waypoint_durations: Sequence[tuple[int, float]] | None = None,
+    backend: RetimingBackend | None = None,
+    x0: Sequence[float] | None = None,
+) -> RetimingResult:
+    """Retime a plan's segments under ``limits`` (module docstring for the modes and the math).
+
+    Parameters
+    ----------
+    segments : sequence of Segment
+        The plan, constant inputs per segment.
+    system : StratifiedSystem
+    limits : Limits
+    mode : {"time_optimal", "duration", "prescribed"}
+    duration : float, optional
+        ``duration`` mode: the desired total in seconds.
+    waypoint_durations : sequence of (segment_end, duration), optional
+        ``duration`` mode: the segments ``segments[previous_end:segment_end]`` (the plan's
+        ``waypoints[k].segment_end``) take ``duration`` seconds, each group stretched by its own
+        factor; segments after the last group stay time-optimal.
+    backend : RetimingBackend, optional
+        Default :class:`ToppraBackend` (with the closed-form fallback).
+    x0 : sequence of float, optional
+        Start state: needed for state limits whose rate depends on the state, and kept for
+        :meth:`RetimingResult.sample`.
+
+    Returns
+    -------
+    RetimingResult
+
+    Raises
+    ------
+    InfeasibleDurationError
+        A desired (total or waypoint) duration below the minimum; the message states the minimum.
+    UnboundedSegmentError
+        ``time_optimal`` / ``duration``: a moving segment that no limit bounds.
+    LimitsError, TimingError
+        Unknown names, malformed arguments.
+    """
+    if mode not in MODES:
+        raise TimingError(f"timing mode {mode!r}: expected one of {', '.join(MODES)}")
+    if mode != "duration" and (duration is not None or waypoint_durations is not None):
+        raise TimingError(f"mode {mode!r} takes no duration; use mode 'duration'")
+    if mode == "duration" and (duration is None) == (waypoint_durations is None):
+        raise TimingError("mode 'duration' needs exactly one of duration= or waypoint_durations=")
+    backend = backend or ToppraBackend()
+    problems = line_problems(segments, system, limits, x0)
+    n = len(problems)
+    t_star: list[float | None] = [
+        None
+        if p.moving and not p.bounds
+        else minimum_time(p.length, p.vmax, p.amax)
+        if p.moving
+        else 0.0
+        for p in problems
+    ]
+    minimum_total = None if any(t is None for t in t_star) else float(sum(t_star))
+
+    if mode == "prescribed":
+        profiles = [
+            PathProfile(
+                np.array([0.0, p.segment.duration]),
+                np.zeros(1),
+                np.array([p.planned_speed]),
+                np.zeros(1),
+            )
+            if p.moving
+            else PathProfile.rest(p.segment.duration)
+            for p in problems
+        ]
+        util = _utilisation(problems, profiles, limits)
+        rows = []
+        for p, f, ts in zip(problems, profiles, t_star, strict=True):
+            reached = tuple(
+                b.label
+                for b in p.bounds
+                if not b.is_velocity
+                or b.coefficient * p.planned_speed >= b.bound * (1 - LIMIT_RTOL)
+            )
+            rows.append(
+                SegmentTiming(
+                    p.index,
+                    p.segment.stratum,
+                    p.segment.label,
+                    p.length,
+                    p.segment.duration,
+                    f.duration,
+                    ts,
+                    SHAPE_CRUISE if p.moving else SHAPE_REST,
+                    reached,
+                    (f.duration / ts) if ts else 1.0,
+                    BACKEND_PRESCRIBED,
+                )
+            )
+        return _finish(
+            mode, problems, profiles, rows, util, minimum_total, limits, "plan", system, x0
+        )
+
+    results = []
+    for p in problems:
+        if not p.moving:
+            results.append(None)
+            continue
+        if not p.bounds:
+            raise _unbounded(p, system)
+        results.append(backend.time_optimal(p))
+    base = [r.profile if r is not None else PathProfile.rest() for r in results]
+    minimum_total = float(sum(f.duration for f in base))
+    factors = np.ones(n)
+    if mode == "duration":
+        if duration is not None:
+            groups = [(0, n, _check_duration(float(duration), "duration"), -1)]
+        else:
+            groups = _groups(n, waypoint_durations or ())
+        for start, end, wanted, k in groups:
+            if k >= 0:
+                _check_duration(wanted, f"waypoint_durations[{k}]")
+            t_min = float(sum(f.duration for f in base[start:end]))
+            where = "the plan" if k < 0 else f"waypoint {k} (segments {start}..{end - 1})"
+            if wanted < t_min * (1.0 - DURATION_RTOL):
+                raise InfeasibleDurationError(
+                    f"desired duration {wanted:.9g} s for {where} is shorter than the minimum "
+                    f"feasible duration {t_min:.9g} s under the limits (time-optimal retiming); "
+                    f"ask for at least {t_min:.9g} s",
+                    wanted,
+                    t_min,
+                )
+            if t_min == 0.0:
+                if wanted > 0.0:
+                    raise TimingError(
+                        f"{where}: nothing moves, so there is no motion to stretch to "
+                        f"{wanted:.9g} s"
+                    )
+                continue
+            factors[start:end] = max(1.0, wanted / t_min)
+    profiles = [f.stretched(k) if k != 1.0 else f for f, k in zip(base, factors, strict=True)]
+    util = _utilisation(problems, profiles, limits)
+    rows = []
+    for p, r, f, k, ts in zip(problems, results, profiles, factors, t_star, strict=True):
+        shape = profile_shape(p.length, p.vmax, p.amax) if p.moving else SHAPE_REST
+        rows.append(
+            SegmentTiming(
+                p.index,
+                p.segment.stratum,
+                p.segment.label,
+                p.length,
+                p.segment.duration,
+                f.duration,
+                ts,
+                shape,
+                _active(p, shape) if k == 1.0 else (),
+                float(k),
+                r.backend if r is not None else BACKEND_NONE,
+            )
+        )
+    return _finish(
+        mode, problems, profiles, rows, util, minimum_total, limits, backend.describe(), system, x0
+    )
+
+
+def _finish(
+    mode: str,
+    problems: list[LineProblem],
+    profiles: list[PathProfile],
+    rows: list[SegmentTiming],
+    util: dict[str, float],
+    minimum_total: float | None,
+    limits: Limits,
+    backend: str,
+    system: StratifiedSystem,
+    x0: Sequence[float] | None,
+) -> RetimingResult:
+    violations = {k: max(0.0, v - 1.0) for k, v in util.items()}
+    bad = {k: v for k, v in violations.items() if v > LIMIT_RTOL}
+    total = float(sum(f.duration for f in profiles))
+    planned = float(sum(p.segment.duration for p in problems))
+    moving = sum(1 for p in problems if p.moving)
+    head = (
+        f"{mode} timing of {len(problems)} segments ({moving} moving, "
+        f"{len(problems) - moving} rest or zero-length): {total:.6g} s (plan {planned:.6g} s"
+    )
+    if minimum_total is not None:
+        head += f", time-optimal {minimum_total:.6g} s"
+    head += ")"
+    fallbacks = [r.index for r in rows if "fallback" in r.backend]
+    if fallbacks:
+        shown = ", ".join(map(str, fallbacks[:10])) + (" ..." if len(fallbacks) > 10 else "")
+        head += f"; {len(fallbacks)} segment(s) fell back to the closed form: {shown}"
+    if bad:
+        parts = [
+            f"{k} {'unbounded (velocity jumps at the segment ends)' if math.isinf(v) else f'exceeded by {100 * v:.3g} %'}"
+            for k, v in sorted(bad.items())
+        ]
+        message = f"{head}; violates limits: {'; '.join(parts)}"
+        if mode == "prescribed" and any(math.isinf(v) for v in bad.values()):
+            message += (
+                "; the plan's constant-speed timing jumps in velocity at every segment end, so "
+                "acceleration limits need mode time_optimal or duration"
+            )
+        status = STATUS_VIOLATES
+    else:
+        message = f"{head}; every limit holds"
+        status = STATUS_SUCCESS
+    return RetimingResult(
+        status,
+        message,
+        mode,
+        problems,
+        profiles,
+        rows,
+        util,
+        violations,
+        minimum_total,
+        limits,
+        backend,
+        system,
+        None if x0 is None else np.asarray(x0, dtype=float),
+    )
