@@ -10,6 +10,11 @@
 name: hexapod
 description: Hexapod robot, two tripod leg groups (Bikfalvi et al.)
 parameters: {l: 0.5}
+# Actuator limits (used by timing modes time_optimal, duration, and checked in prescribed):
+# leg swing rates u1, u2 in rad/s and rad/s^2, lift rates u3, u4 in m/s and m/s^2.
+limits:
+  velocity: {u1: 1.0, u2: 1.0, u3: 0.5, u4: 0.5}
+  acceleration: {u1: 4.0, u2: 4.0, u3: 2.0, u4: 2.0}
 states: [x, y, th, phi1, phi2, h1, h2]
 inputs: [u1, u2, u3, u4]
 contacts:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -32,6 +33,21 @@ def write_text_atomic(path: Path, text: str) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def finite_or_none(data: Any) -> Any:
+    """Copy of nested data with non-finite floats replaced by None (JSON has no inf or NaN).
+
+    Used for reports whose infinities mean "unbounded" or "undefined" (for example an acceleration
+    at a velocity jump); plans themselves must stay finite and are written without it.
+    """
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_or_none(v) for v in data]
+    return data
 
 
 def dumps_json(data: Any) -> str:

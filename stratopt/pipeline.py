@@ -17,14 +17,19 @@ from pathlib import Path
 import numpy as np
 
 from stratopt.errors import ModelError
-from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
 from stratopt.planning.plan import Plan, PlanWaypoint
 from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
 from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
+from stratopt.timing import Limits, RetimingResult, retime
 
+SAMPLES_PER_RETIMED_SEGMENT = 12
+"""Samples per segment in timed_trajectory.csv and timing.png."""
+REPORT_TIMING_ROWS = 40
+"""Segments listed in the report's timing table (the rest are in timing.json)."""
 RESIMULATION_AGREEMENT = 1e-9
 """Largest allowed gap between the planner's reached points and the independent re-simulation."""
 
@@ -42,6 +47,7 @@ class SolveOutcome:
     elements: list[str]
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    retiming: RetimingResult | None = None
 
     @property
     def success(self) -> bool:
@@ -133,6 +139,7 @@ def solve_run(
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
+    timing = _retime(run, system, segments, path, x0, timings)
 
     t2 = time.perf_counter()
     sim = HybridSimulator(system).run(x0, segments)
@@ -182,11 +189,62 @@ def solve_run(
             "critical_distance": [p.critical_distance for p in path.points],
             "resimulation_gap": gap,
             "switches": _count_switches(segments),
+            **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
         },
     )
     return SolveOutcome(
-        plan, path, system, sim, bottom, [g.name for g in generators], elements, warnings, timings
+        plan,
+        path,
+        system,
+        sim,
+        bottom,
+        [g.name for g in generators],
+        elements,
+        warnings,
+        timings,
+        timing,
     )
+
+
+def problem_limits(run) -> Limits | None:
+    """The problem's actuator limits (``limits:`` section), or None when it declares none."""
+    data = run.problem.limits
+    if not data:
+        return None
+    return Limits.from_mapping(data, source=f"{run.problem.path}: limits")
+
+
+def _retime(run, system, segments, path, x0, timings) -> RetimingResult | None:
+    """Retiming under the problem's limits (TOPPRA), per the run's ``timing`` options."""
+    mode = run.timing.mode
+    limits = problem_limits(run)
+    if mode in ("time_optimal", "duration") and limits is None:
+        raise ModelError(
+            f"{run.path}: timing.mode {mode!r} needs actuator limits: add a 'limits:' section "
+            f"(velocity/acceleration per input) to {run.problem.path}"
+        )
+    if limits is None or mode == "computed":
+        return None
+    t0 = time.perf_counter()
+    waypoint_durations = None
+    if mode == "duration" and run.timing.per_waypoint:
+        waypoint_durations = []
+        previous = 0.0
+        for p in path.points:
+            if p.kind == "described":
+                waypoint_durations.append((p.segment_end, p.t - previous))
+                previous = p.t
+    result = retime(
+        segments,
+        system,
+        limits,
+        "prescribed" if mode == "prescribed" else mode,
+        duration=run.timing.duration if waypoint_durations is None else None,
+        waypoint_durations=waypoint_durations,
+        x0=x0,
+    )
+    timings["retiming"] = time.perf_counter() - t0
+    return result
 
 
 def _count_switches(segments: list[Segment]) -> int:
@@ -242,5 +300,61 @@ def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
                 {c: (v.label or c) for c, v in outcome.system.contacts.items()},
                 plan.name,
             )
-        write_text_atomic(tmp / "report.md", run_report(outcome))
+        extra = ""
+        if outcome.retiming is not None:
+            extra = _write_retiming(outcome, tmp)
+        write_text_atomic(tmp / "report.md", run_report(outcome) + extra)
     return directory
+
+
+def path_gap(outcome: SolveOutcome, traj) -> float:
+    """Max |x_retimed - x_plan| over the waypoints (the geometric path must be unchanged)."""
+    sim = outcome.simulation.boundary_states
+    return max(
+        (
+            float(np.max(np.abs(traj.boundary_states[w.segment_end] - sim[w.segment_end])))
+            for w in outcome.plan.waypoints
+        ),
+        default=0.0,
+    )
+
+
+def _write_retiming(outcome: SolveOutcome, tmp: Path) -> str:
+    """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section."""
+    from stratopt.timing.compare import compare_uniform_scaling
+    from stratopt.timing.plots import plot_limits
+
+    timing = outcome.retiming
+    plan = outcome.plan
+    x0 = np.array(plan.x0)
+    traj = timing.sample(n_per_segment=SAMPLES_PER_RETIMED_SEGMENT, x0=x0)
+    write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
+    write_text_atomic(tmp / "timing.json", dumps_json(finite_or_none(timing.summary())))
+    plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)
+    violation = traj.max_relative_violation(timing.limits)
+    lines = [
+        "",
+        "## Timing under actuator limits",
+        "",
+        f"Mode `{timing.mode}`: {timing.status} - {timing.message}",
+        "",
+        f"- total duration {timing.total_duration:.6g} s (planned {timing.planned_duration:.6g} s); "
+        f"largest relative limit violation at dense samples: {max(violation.values(), default=0.0):.2e}",
+        f"- largest state difference at the waypoints between the retimed trajectory and the "
+        f"independent re-simulation of the plan: {path_gap(outcome, traj):.2e}",
+    ]
+    if timing.mode != "prescribed":
+        cmp = compare_uniform_scaling(plan.segments, outcome.system, timing.limits, x0=x0)
+        uniform_v = "n/a" if cmp.uniform_velocity is None else f"{cmp.uniform_velocity:.6g}"
+        lines += [
+            "",
+            "| timing | total duration s |",
+            "|---|---|",
+            f"| planned (LS, unit inputs or prescribed) | {cmp.planned:.6g} |",
+            f"| time-optimal retiming (rest at every segment end) | {cmp.time_optimal:.6g} |",
+            f"| uniform scaling meeting the velocity limits (acceleration unbounded at corners) "
+            f"| {uniform_v} |",
+            f"| uniform scaling meeting every limit, rest to rest | {cmp.uniform_feasible:.6g} |",
+        ]
+    lines += ["", timing.table_markdown(max_rows=REPORT_TIMING_ROWS), ""]
+    return "\n".join(lines)

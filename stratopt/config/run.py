@@ -259,12 +259,14 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     names = problem.state_names
     start = _start(doc, model.start, names, parameters)
     waypoints = _waypoints(doc, model.waypoints, start, names, parameters)
-    if model.timing.mode == "prescribed":
+    needs_times = model.timing.mode == "prescribed" or model.timing.per_waypoint
+    if needs_times:
+        what = "prescribed" if model.timing.mode == "prescribed" else "duration (per_waypoint)"
         for index, waypoint in enumerate(waypoints):
             if waypoint.t is None:
                 raise doc.error(
                     ("waypoints", index),
-                    f"timing mode 'prescribed' needs t on every waypoint; "
+                    f"timing mode {what!r} needs t on every waypoint; "
                     f"{format_path(('waypoints', index))} has none",
                 )
     return RunSpec(

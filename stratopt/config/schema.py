@@ -311,9 +311,28 @@ class RefineOptions(StrictModel):
 
 
 class TimingOptions(StrictModel):
-    """Time scaling: ``computed`` (from the plan, or TOPPRA) or ``prescribed`` (waypoint t)."""
+    """Timing of the plan.
 
-    mode: Literal["computed", "prescribed"] = "computed"
+    ``computed``: the durations LS computed (unit inputs). ``prescribed``: the paper's time
+    scaling to the waypoints' ``t`` (checked against the problem's ``limits`` when it declares
+    them). ``time_optimal``: the fastest motion on the same path under the limits (TOPPRA, rest at
+    every segment end). ``duration``: that motion stretched exactly to ``duration`` seconds in all,
+    or, with ``per_waypoint: true``, to the waypoints' ``t``; a duration below the minimum is an
+    error naming the minimum.
+    """
+
+    mode: Literal["computed", "prescribed", "time_optimal", "duration"] = "computed"
+    duration: PositiveFloat | None = None
+    per_waypoint: StrictBool = False
+    samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = 25
+
+    @model_validator(mode="after")
+    def _duration_fields(self) -> TimingOptions:
+        if self.mode != "duration" and (self.duration is not None or self.per_waypoint):
+            raise ValueError("duration and per_waypoint apply only to mode 'duration'")
+        if self.mode == "duration" and (self.duration is None) == (not self.per_waypoint):
+            raise ValueError("mode 'duration' needs exactly one of duration or per_waypoint: true")
+        return self
 
 
 class OutputOptions(StrictModel):

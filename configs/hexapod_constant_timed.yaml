@@ -1,0 +1,21 @@
+# Time-optimal retiming (TOPPRA) of the Fig. 2 plan under the actuator limits of problems/hexapod.yaml; step-length rule, distance correction and LS iterated to 1e-9 (stratopt's default). Times prescribed every 2 s.
+name: hexapod_constant_timed
+problem: ../problems/hexapod.yaml
+start: {x: 0, y: 0, th: 0, phi1: 0, phi2: 0, h1: 0, h2: 0}
+waypoints:
+  - {x: 0.2500, y: 0.2296, th: 0.0000, t: 2.0}
+  - {x: 0.5000, y: 0.4243, th: 0.0000, t: 4.0}
+  - {x: 0.7500, y: 0.5543, th: 0.0000, t: 6.0}
+  - {x: 1.0000, y: 0.6000, th: 0.0000, t: 8.0}
+  - {x: 1.2500, y: 0.5543, th: 0.0000, t: 10.0}
+  - {x: 1.5000, y: 0.4243, th: 0.0000, t: 12.0}
+  - {x: 1.7500, y: 0.2296, th: 0.0000, t: 14.0}
+  - {x: 2.0000, y: 0.0000, th: 0.0000, t: 16.0}
+  - {x: 2.2500, y: -0.2296, th: 0.0000, t: 18.0}
+  - {x: 2.5000, y: -0.4243, th: 0.0000, t: 20.0}
+  - {x: 2.7500, y: -0.5543, th: 0.0000, t: 22.0}
+  - {x: 3.0000, y: -0.6000, th: 0.0000, t: 24.0}
+planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
+segmenter: {step_rule: true, initial_distance: 0.4, distance_correction: true}
+gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
+timing: {mode: time_optimal}

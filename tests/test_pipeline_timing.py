@@ -1,0 +1,50 @@
+"""Retiming inside `solve`: the timed configs keep their path and respect every limit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stratopt.config import load_run
+from stratopt.errors import StratoptError
+from stratopt.pipeline import path_gap, solve_run, write_outputs
+
+from .conftest import CONFIGS, write_run
+
+LIMIT_SLACK = 1e-6
+PATH_TOLERANCE = 1e-9
+
+
+@pytest.mark.parametrize("config", ["hexapod_constant_timed", "unicycle_timed"])
+def test_timed_configs_keep_path_and_limits(tmp_path, config):
+    run = load_run(CONFIGS / f"{config}.yaml")
+    out = solve_run(run, tmp_path / "o")
+    timing = out.retiming
+    assert timing is not None and timing.status == "success", timing.message
+    traj = timing.sample(n_per_segment=20, x0=np.array(out.plan.x0))
+    violation = traj.max_relative_violation(timing.limits)
+    assert max(violation.values()) <= LIMIT_SLACK
+    assert path_gap(out, traj) < PATH_TOLERANCE
+    if run.timing.mode == "duration":
+        assert timing.total_duration == pytest.approx(run.timing.duration, rel=1e-12)
+    else:
+        assert timing.total_duration >= timing.minimum_duration * (1 - 1e-12)
+    write_outputs(out, tmp_path / "o")
+    for name in ("timed_trajectory.csv", "timing.png", "timing.json"):
+        assert (tmp_path / "o" / name).exists()
+
+
+def test_duration_below_minimum_names_the_minimum(tmp_path):
+    cfg = write_run(
+        tmp_path, "unicycle", [0, 0, 0], [[0, 0.5, 0]], timing={"mode": "duration", "duration": 0.5}
+    )
+    with pytest.raises(StratoptError, match="minimum"):
+        solve_run(load_run(cfg), tmp_path / "o")
+
+
+def test_time_optimal_without_limits_is_a_clear_error(tmp_path):
+    cfg = write_run(
+        tmp_path, "brockett", [0, 0, 0], [[0.1, 0, 0.1]], timing={"mode": "time_optimal"}
+    )
+    with pytest.raises(StratoptError, match="needs actuator limits"):
+        solve_run(load_run(cfg), tmp_path / "o")
