@@ -154,7 +154,9 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
         if not str(p).isidentifier() or p in RESERVED_NAMES:
             raise doc.error(("parameters", p), f"invalid parameter name {p!r}")
         try:
-            params[p] = parse_constant(v, parameters=params, location=doc.location(("parameters", p)))
+            params[p] = parse_constant(
+                v, parameters=params, location=doc.location(("parameters", p))
+            )
         except ExpressionError as exc:
             raise ConfigError.from_expression(exc) from None
     clash = (set(states) & set(inputs)) | (set(params) & (set(states) | set(inputs)))
@@ -176,8 +178,6 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
         for n in states
     ]
     for n, r in zip(states, rates, strict=True):
-        if any(s in r.free_symbols for s in su.values()) and sp.diff(r, *su.values()) != 0:
-            pass
         nonlinear = [u for u in su.values() if sp.diff(r, u, 2) != 0]
         if nonlinear:
             raise doc.error(("dynamics", n), "the kinematics must be linear in the inputs")
@@ -204,7 +204,9 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
     roles: dict[str, sp.Symbol] = {}
     for role, var in roles_raw.items():
         if role not in PALM_ROLES:
-            raise doc.error((*mp, "palm_roles", role), f"unknown role; expected one of {PALM_ROLES}")
+            raise doc.error(
+                (*mp, "palm_roles", role), f"unknown role; expected one of {PALM_ROLES}"
+            )
         if var not in sx or sx[var] not in palm:
             raise doc.error((*mp, "palm_roles", role), f"{var!r} is not a palm variable")
         roles[role] = sx[var]
@@ -231,7 +233,9 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
         spth = (*mp, "surfaces", sname)
         if not isinstance(sd, dict):
             raise doc.error(spth, "expected a mapping with level, domain and label")
-        level = _expr(doc, _require(doc, sd, "level", spth, (str, int, float)), (*spth, "level"), tip_syms)
+        level = _expr(
+            doc, _require(doc, sd, "level", spth, (str, int, float)), (*spth, "level"), tip_syms
+        )
         dom = sd.get("domain", []) or []
         if not isinstance(dom, list):
             raise doc.error((*spth, "domain"), "expected a list of expressions (each >= 0)")
@@ -246,7 +250,11 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
         inside = _require(doc, od, "inside", op, list)
         exprs = tuple(_expr(doc, e, (*op, "inside", i), tip_syms) for i, e in enumerate(inside))
         for i, e in enumerate(exprs):
-            if sp.diff(e, TIP_X, 2) != 0 or sp.diff(e, TIP_Z, 2) != 0 or sp.diff(e, TIP_X, TIP_Z) != 0:
+            if (
+                sp.diff(e, TIP_X, 2) != 0
+                or sp.diff(e, TIP_Z, 2) != 0
+                or sp.diff(e, TIP_X, TIP_Z) != 0
+            ):
                 raise doc.error((*op, "inside", i), "obstacle inequalities must be linear in X, Z")
             if sp.diff(e, TIP_X) == 0 and sp.diff(e, TIP_Z) == 0:
                 raise doc.error((*op, "inside", i), "obstacle inequality does not depend on X or Z")

@@ -47,6 +47,9 @@ TIP_X = sp.Symbol("X", real=True)
 """World horizontal coordinate of a tip, usable in surface, domain and obstacle expressions."""
 TIP_Z = sp.Symbol("Z", real=True)
 """World height of a tip."""
+DOMAIN_BOUNDARY_TOLERANCE = 1e-7
+"""A tip counts as inside a surface's domain (for the domain-aware levels) only this far inside:
+a tip touching an obstacle face exactly at a domain boundary is not on that surface."""
 JACOBIAN_TOLERANCE = 1e-12
 """Smallest |det| of a finger's tip Jacobian (w.r.t. its inputs) accepted for the no-slip solve."""
 
@@ -108,9 +111,9 @@ def stratum_label(assignment: Mapping[str, str]) -> str:
 
 
 def display_label(stratum: str) -> str:
-    """The paper's notation of a stratum identifier: ``S12_11 -> S_12^{11}``."""
+    """The paper's notation of a stratum identifier (LaTeX): ``S12_11 -> S_{12}^{11}``."""
     head, _, sup = stratum.partition("_")
-    return f"S_{head[1:]}^{{{sup}}}" if sup else f"S_{head[1:]}"
+    return f"S_{{{head[1:]}}}^{{{sup}}}" if sup else f"S_{{{head[1:]}}}"
 
 
 def contact_label(finger: str, surface: str) -> str:
@@ -228,10 +231,8 @@ class ManipulationModel:
         if not s.domain:
             return level
         domain = [d.subs(subs, simultaneous=True) for d in s.domain]
-        outside = sp.sqrt(
-            level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain)
-        )
-        inside = sp.And(*[d >= 0 for d in domain])
+        outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain))
+        inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in domain])
         return sp.Piecewise((level, inside), (outside, True))
 
     def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
@@ -279,9 +280,7 @@ class ManipulationModel:
         for f in self.finger_names:
             for s in self.surface_names:
                 name = contact_label(f, s)
-                level = (
-                    self.contact_level_checked(f, s) if checked else self.contact_level(f, s)
-                )
+                level = self.contact_level_checked(f, s) if checked else self.contact_level(f, s)
                 contacts[name] = Contact(
                     name, level, f"finger {f} on {self.surface(s).label or s}", s
                 )
@@ -380,7 +379,9 @@ class ManipulationModel:
         for ob in self.obstacles:
             exprs = [sp.sympify(e).subs(self.parameters) for e in ob.inside]
             norms = [sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2) for e in exprs]
-            out.append(self._lambdify([e / n for e, n in zip(exprs, norms, strict=True)], (TIP_X, TIP_Z)))
+            out.append(
+                self._lambdify([e / n for e, n in zip(exprs, norms, strict=True)], (TIP_X, TIP_Z))
+            )
         return out
 
     def clearance(self, point: Sequence[float]) -> float:

@@ -129,9 +129,7 @@ class PalmPlanner:
         P. Hall order.
     """
 
-    def __init__(
-        self, system: StratifiedSystem, stratum: str, palm, order: int = 2
-    ) -> None:
+    def __init__(self, system: StratifiedSystem, stratum: str, palm, order: int = 2) -> None:
         self.system = system
         self.stratum = stratum
         self.palm = tuple(palm)

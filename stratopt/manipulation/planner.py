@@ -60,6 +60,8 @@ PROBE_DEPTH = 1e-3
 """Distance ahead of a tip at which the obstacle face is sensed while sliding along it."""
 TARGET_STEP = 0.01
 """Resolution of the search for a valid target point on a surface."""
+TARGET_SEARCH_LENGTH = 2.0
+"""Length of surface searched past the estimated edge for a valid target point."""
 LIMIT_TOLERANCE = 1e-9
 """A limit value below minus this is a violation."""
 CONTACT_NEWTON_STEPS = 4
@@ -318,7 +320,9 @@ class RelocationPlanner:
                         t_hit = ts[k - 1]
                     else:
                         t_hit = brentq(lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=1e-14)
-                    return Segment(seg.stratum, float(t_hit), seg.u, seg.label + " (stopped at touch)"), f
+                    return Segment(
+                        seg.stratum, float(t_hit), seg.u, seg.label + " (stopped at touch)"
+                    ), f
         return seg, None
 
     def _tip_fields(self, x: np.ndarray, stratum: str, finger: str) -> tuple[np.ndarray, list[int]]:
@@ -395,9 +399,7 @@ class RelocationPlanner:
 
         def ok(t: float) -> bool:
             vals = self.model.limit_values(self._palm_line(role, sign * t))
-            return all(
-                v >= margin - 1e-12 for k, v in vals.items() if self._limit_kind(k) in kinds
-            )
+            return all(v >= margin - 1e-12 for k, v in vals.items() if self._limit_kind(k) in kinds)
 
         if ok(limit):
             return limit
@@ -418,7 +420,9 @@ class RelocationPlanner:
             return True
         res = planner.plan(self.x, palm_goal, self.opt.tolerance)
         if not res.success:
-            self._decide(step, "palm_failed", res.message, reachable=res.reachable, missing=res.missing)
+            self._decide(
+                step, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
+            )
             return False
         viol = self.violated_limits(self.x, res.segments)
         if viol:
@@ -451,7 +455,11 @@ class RelocationPlanner:
         if dc != 0:
             # keep room for a gait lift of every finger
             allowed = self._max_palm_move(
-                "height", np.sign(dc), abs(dc), ("length",), self.opt.leg_margin + self.opt.gait_lift
+                "height",
+                np.sign(dc),
+                abs(dc),
+                ("length",),
+                self.opt.leg_margin + self.opt.gait_lift,
             )
             goal[hi] += np.sign(dc) * allowed
         return self.palm_move(goal, "advance the palm (trailing reach limit) and nominal height")
@@ -460,9 +468,7 @@ class RelocationPlanner:
     def _bottom(self, bottom: str):
         if bottom not in self._bottom_cache:
             dsys, gens = self.system.bottom_system(bottom)
-            ex = GaitExecutor(
-                self.system, bottom, gens, GaitOptions(self.opt.gait_lift, 0.1, ())
-            )
+            ex = GaitExecutor(self.system, bottom, gens, GaitOptions(self.opt.gait_lift, 0.1, ()))
             self._bottom_cache[bottom] = (dsys, gens, ex, {})
         return self._bottom_cache[bottom]
 
@@ -471,9 +477,7 @@ class RelocationPlanner:
         if finger not in lss:
             # the bottom stratum's fields and every finger's own fields (from the strata where it
             # is free): moving one finger then needs only its own field, lifted by the gait
-            own = {
-                self.model.input_index(u) for fg in self.model.fingers for u in fg.inputs
-            }
+            own = {self.model.input_index(u) for fg in self.model.fingers for u in fg.inputs}
             keep = [
                 i
                 for i, g in enumerate(gens)
@@ -482,7 +486,9 @@ class RelocationPlanner:
             x = self.x
             space = self.system.tangent_space(bottom, x)
             vals = dsys.evaluate_fields(x, 1, keep)
-            elements = [str(i + 1) for i in keep] if numerical_rank(vals) >= space.shape[1] else None
+            elements = (
+                [str(i + 1) for i in keep] if numerical_rank(vals) >= space.shape[1] else None
+            )
             lss[finger] = LafferriereSussmann(
                 dsys,
                 1,
@@ -596,18 +602,19 @@ class RelocationPlanner:
         for finger in order:
             surface = self.assignment()[finger]
             visited = []
-            for k in range(self.opt.scan_points):
+            for _ in range(self.opt.scan_points):
                 X = self.model.tip(self.x, finger)[0] + self.dir * self.opt.scan_spacing
                 reason = self._scan_blocked(finger, surface, X)
                 if reason:
-                    self._decide(2, "scan_stop", f"finger {finger}: scan point X = {X:.4f} {reason}", finger)
+                    self._decide(
+                        2, "scan_stop", f"finger {finger}: scan point X = {X:.4f} {reason}", finger
+                    )
                     break
                 hit = self.gait(finger, X)
                 if hit is not None:
                     self._probe_obstacle(finger, surface)
                     break
                 visited.append(round(float(X), 6))
-                del k
             if visited:
                 self._decide(
                     2,
@@ -631,7 +638,11 @@ class RelocationPlanner:
 
     def _scan_blocked(self, finger: str, surface: str, X: float) -> str | None:
         edge = self.edges.get(surface)
-        if edge is not None and edge[2] == "end" and self.dir * (X - edge[0]) > -self.opt.edge_margin:
+        if (
+            edge is not None
+            and edge[2] == "end"
+            and self.dir * (X - edge[0]) > -self.opt.edge_margin
+        ):
             return f"is beyond the estimated edge of surface {surface} (X = {edge[0]:.4f})"
         tip = self.model.tip(self.x, finger)
         bottom = self.model.check_system.bottom_stratum(self.x)
@@ -710,7 +721,8 @@ class RelocationPlanner:
         Z = est.height
         X = est.edge + self.dir * self.opt.edge_margin
         failing: dict[str, float] = {}
-        for _ in range(int(2.0 / TARGET_STEP)):
+        previous: dict[str, float] = {}
+        for _ in range(int(TARGET_SEARCH_LENGTH / TARGET_STEP)):
             y = self._goal_for_tip(self.x, common, finger, (X, Z))
             vals = self.model.limit_values(y)
             bad = {k: v for k, v in vals.items() if v < self.opt.leg_margin - 1e-12}
@@ -718,10 +730,15 @@ class RelocationPlanner:
                 return X, Z, None
             if not failing:
                 failing = bad
-            if any(self._limit_kind(k) == "reach" and v < 0 for k, v in bad.items()) and all(
-                self._limit_kind(k) == "reach" for k in bad
+            if (
+                all(self._limit_kind(k) == "reach" for k in bad)
+                and set(bad) == set(previous)
+                and all(bad[k] < previous[k] for k in bad)
             ):
-                pass
+                # only reach limits fail and they get worse further on: out of reach
+                failing = bad
+                break
+            previous = bad
             X += self.dir * TARGET_STEP
         return None, None, failing
 
@@ -781,7 +798,9 @@ class RelocationPlanner:
             X, Z, failing = self._target_point(finger, surface, common)
             if X is not None:
                 break
-            kinds = {self._limit_kind(k) if k in self.model.limit_values(self.x) else k for k in failing}
+            kinds = {
+                self._limit_kind(k) if k in self.model.limit_values(self.x) else k for k in failing
+            }
             if "collision" in kinds and attempt < ALTERNATION_LIMIT:
                 other = self._blocking_finger(finger)
                 self._decide(
@@ -801,7 +820,12 @@ class RelocationPlanner:
                     raise RelocationError(f"finger {other} hit an obstacle while making room")
                 continue
             if "reach" in kinds and attempt < ALTERNATION_LIMIT:
-                self._decide(5, "move_palm_first", f"target out of reach ({sorted(failing)}): move the palm first", finger)
+                self._decide(
+                    5,
+                    "move_palm_first",
+                    f"target out of reach ({sorted(failing)}): move the palm first",
+                    finger,
+                )
                 if not self.step1():
                     return False
                 continue
@@ -828,7 +852,9 @@ class RelocationPlanner:
         clear = self.min_clearance(self.x, direct)
         viol = self.violated_limits(self.x, direct)
         if clear >= -PENETRATION_TOLERANCE and not viol:
-            self._decide(3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger)
+            self._decide(
+                3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger
+            )
             self._run(direct[:-1] if direct else [])
             self._land(common, finger, surface, "relocation: lower onto the target")
         else:
@@ -851,7 +877,9 @@ class RelocationPlanner:
                 c = self.min_clearance(self.x, segs)
                 v = self.violated_limits(self.x, segs)
                 if c < -PENETRATION_TOLERANCE or v:
-                    self._decide(5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger)
+                    self._decide(
+                        5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger
+                    )
                     return False
                 self._run(segs)
             self._land(common, finger, surface, "relocation: lower onto the target")
