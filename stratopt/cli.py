@@ -116,7 +116,22 @@ def solve(
 
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
-    runs = [load_run(c) for c in configs]  # all configs are validated before any run starts
+    from stratopt.config.kind import is_relocation_run
+
+    relocation = [c for c in configs if is_relocation_run(c)]
+    runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
+    failed = False
+    for cfg in relocation:
+        from stratopt.manipulation.demo import run_relocation
+
+        rel = run_relocation(cfg, Path(output) if output else None)
+        failed |= not rel.success
+        if not quiet:
+            console.print(
+                f"{rel.result.status}: {rel.result.message}; {rel.check.message}; "
+                f"wrote {rel.output}",
+                markup=False,
+            )
     outcomes = []
     for run in runs:
         out_dir = (
@@ -127,11 +142,11 @@ def solve(
         outcomes.append(outcome)
         if not quiet:
             _print_outcome(outcome, out_dir)
-    if summary is not None:
+    if summary is not None and outcomes:
         write_text_atomic(summary, summary_table(outcomes))
         if not quiet:
             console.print(f"wrote {summary}", markup=False)
-    if any(o.plan.status != "converged" for o in outcomes):
+    if failed or any(o.plan.status != "converged" for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
@@ -294,14 +309,13 @@ def simulate(
 
     Example: stratopt simulate results/unicycle/plan.json
     """
-    from stratopt.config import load_problem
-    from stratopt.pipeline import build_system
+    from stratopt.pipeline import load_system
     from stratopt.planning.plan import Plan
     from stratopt.simulate import HybridSimulator
 
     plan = Plan.load(plan_file)
     problem_path = problem or (plan_file.parent / plan.problem)
-    system, _ = build_system(load_problem(problem_path))
+    system, _ = load_system(problem_path)
     if list(system.state_names) != plan.state_names or list(system.input_names) != plan.input_names:
         raise StratoptError(f"{plan_file}: state or input names differ from {problem_path}")
     sim = HybridSimulator(system).run(plan.x0, plan.segments)

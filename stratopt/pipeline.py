@@ -64,6 +64,22 @@ def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
     return system, spec_warnings if spec_warnings else model_warnings
 
 
+def load_system(problem_path: Path) -> tuple[StratifiedSystem, list[str]]:
+    """The system of any problem file: a stratified problem, or a manipulation problem.
+
+    For a manipulation problem (``manipulation:`` section) this is the model's checking system,
+    whose contacts count only inside their surfaces' domains (what re-simulation must use).
+    """
+    from stratopt.config import load_problem
+    from stratopt.config.kind import is_manipulation_problem
+
+    if is_manipulation_problem(problem_path):
+        from stratopt.manipulation.loader import load_manipulation_problem
+
+        return load_manipulation_problem(problem_path).check_system, []
+    return build_system(load_problem(problem_path))
+
+
 def _replay(executor: GaitExecutor):
     """Re-run physical segments from another start with the planner's compiled flows."""
 

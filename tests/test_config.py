@@ -17,6 +17,7 @@ from stratopt.config import (
     load_run,
     load_yaml,
 )
+from stratopt.config.kind import is_manipulation_problem, is_relocation_run
 
 BAD = Path(__file__).parent / "data" / "bad"
 
@@ -148,8 +149,12 @@ strata:
     assert "spare" in input_warning
 
 
+REPO = Path(__file__).parents[1]
+
+
 @pytest.mark.parametrize(
-    "name", sorted(p.name for p in (Path(__file__).parents[1] / "problems").glob("*.yaml"))
+    "name",
+    sorted(p.name for p in (REPO / "problems").glob("*.yaml") if not is_manipulation_problem(p)),
 )
 def test_repository_problems_load(name: str) -> None:
     spec = load_problem(Path(__file__).parents[1] / "problems" / name)
@@ -209,7 +214,8 @@ output: {directory: out/here}
 
 
 @pytest.mark.parametrize(
-    "name", sorted(p.name for p in (Path(__file__).parents[1] / "configs").glob("*.yaml"))
+    "name",
+    sorted(p.name for p in (REPO / "configs").glob("*.yaml") if not is_relocation_run(p)),
 )
 def test_repository_configs_load(name: str) -> None:
     run = load_run(Path(__file__).parents[1] / "configs" / name)
@@ -284,7 +290,7 @@ RUN_ERRORS = [
     ("r_unknown_option_key", 8, "planner.ordr", "allowed keys: order, tolerance"),
     ("r_unknown_top_key", 6, "planer", "unknown key 'planer'"),
     ("r_bad_order", 6, "planner.order", "less than or equal to 8"),
-    ("r_bad_mode", 6, "timing.mode", "'computed' or 'prescribed'"),
+    ("r_bad_mode", 6, "timing.mode", "'computed', 'prescribed', 'time_optimal' or 'duration'"),
     ("r_no_waypoints", 4, "waypoints", "at least 1 item"),
     ("r_bad_value", 5, "waypoints[0].y", "unknown name 'm'"),
 ]

@@ -124,13 +124,12 @@ def test_run_writes_nothing_on_failure(tmp_path):
 )
 def test_committed_results_resimulate(plan_path):
     """Every plan in results/ re-simulated from plan.json matches its reached points to 1e-9."""
-    from stratopt.config import load_problem
-    from stratopt.pipeline import build_system
+    from stratopt.pipeline import load_system
     from stratopt.planning.plan import Plan
     from stratopt.simulate import HybridSimulator
 
     plan = Plan.load(plan_path)
-    system, _ = build_system(load_problem(plan_path.parent / plan.problem))
+    system, _ = load_system(plan_path.parent / plan.problem)
     sim = HybridSimulator(system).run(plan.x0, plan.segments)
     assert sim.violations == []
     for w, r in zip(plan.waypoints, plan.reached, strict=True):

@@ -91,3 +91,15 @@ def test_missing_directions_reported():
     assert not rep.controllable
     assert rep.ranks == [2, 2, 2, 2]
     assert rep.missing == ["1*d/dz"]
+
+
+def test_lower_order_planner_after_higher_order_analysis():
+    """A planner of order 2 on a system already analysed to order 4 uses a basis of order 2."""
+    from stratopt.planning.ls import LafferriereSussmann
+
+    _, sys_ = smooth_system("unicycle")
+    sys_.nilpotency_step(3)
+    planner = LafferriereSussmann(sys_, 2)
+    assert planner.basis.k == 2
+    step = planner.step(np.zeros(3), np.array([0.0, 0.3, 0.0]))
+    assert step.elements == [0, 1, 2]

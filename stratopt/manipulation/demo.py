@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,16 +181,21 @@ def run_demo(name: str, output: Path | None = None) -> DemoOutcome:
     """Plan, re-simulate and write the demo ``name`` (see :data:`DEMOS`)."""
     if name not in DEMOS:
         raise StratoptError(f"unknown demo {name!r}; demos are {sorted(DEMOS)}")
-    run = load_relocation_run(DEMOS[name])
+    return run_relocation(DEMOS[name], output or DEFAULT_OUTPUT[name])
+
+
+def run_relocation(config: Path, output: Path | None = None) -> DemoOutcome:
+    """Plan, re-simulate and write a finger-relocation run config (``stratopt solve`` uses it)."""
+    run = load_relocation_run(config)
     planner = RelocationPlanner(run.model, run.options, run.direction)
     result = planner.run(run.start, run.goal, run.relocation_order)
     check = check_plan(run.model, run.start, result.segments)
-    out = Path(output) if output else DEFAULT_OUTPUT[name]
+    out = Path(output) if output else Path("results") / run.name
     overstep = next(
         (d.data.get("overstep") for d in result.decisions if "overstep" in d.data), None
     )
     with atomic_directory(out) as tmp:
-        problem_rel = str(Path("../../problems") / run.problem_path.name)
+        problem_rel = os.path.relpath(run.problem_path, out.resolve())
         plan = _plan(run, result, check, problem_rel)
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_side_view(

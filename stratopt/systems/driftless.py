@@ -132,7 +132,7 @@ class DriftlessSystem:
         self.parameters = dict(parameters or {})
         self.name = name
         self._brackets: list[sp.Matrix] = []
-        self._bracket_basis: HallBasis | None = None
+        self._bases: dict[int, HallBasis] = {}
         self._compiled: dict[tuple[int, ...], ca.Function] = {}
 
     @property
@@ -151,12 +151,14 @@ class DriftlessSystem:
 
     # ------------------------------------------------------------------ brackets
     def hall_basis(self, order: int) -> HallBasis:
-        """P. Hall basis on this system's generators up to degree ``order`` (cached)."""
-        if self._bracket_basis is None or self._bracket_basis.k < order:
-            # Bases of increasing order share their prefix (degree-compatible order), so the
-            # brackets computed so far stay valid.
-            self._bracket_basis = HallBasis(self.m, order)
-        return self._bracket_basis
+        """P. Hall basis on this system's generators of exactly degree <= ``order`` (cached).
+
+        Bases of increasing order share their prefix (degree-compatible order), so the bracket
+        fields computed for one order serve every lower order.
+        """
+        if order not in self._bases:
+            self._bases[order] = HallBasis(self.m, order)
+        return self._bases[order]
 
     def bracket_fields(self, order: int) -> list[sp.Matrix]:
         """Real vector fields of every P. Hall element up to degree ``order``.
@@ -164,8 +166,7 @@ class DriftlessSystem:
         Element ``[B_l, B_r]`` gets ``[F_l, F_r] = DF_r F_l - DF_l F_r``; the list is indexed like the
         basis returned by :meth:`hall_basis`. Parameters stay symbolic.
         """
-        basis = self.hall_basis(order)
-        wanted = [e for e in basis.elements if e.degree <= order]
+        wanted = self.hall_basis(order).elements
         for el in wanted[len(self._brackets) :]:
             if el.letter is not None:
                 self._brackets.append(self.fields[el.letter])
@@ -306,13 +307,16 @@ class DriftlessSystem:
         LS exact while skipping commutators of fields that commute (wasted motion). The relations are
         found numerically: the degree-d fields are sampled at random points and the null space of
         the stacked samples is taken (a relation that holds at generic points holds identically for
-        analytic fields).
+        analytic fields). Degree 1 is left out on purpose: linear relations among the generators
+        themselves (one generator the difference of two others) would let the reducer swap a
+        generator for others realised on different strata, a longer gait for the same motion;
+        ``⊕_{d >= 2} (K ∩ L_d)`` is still an ideal.
         """
         basis = self.hall_basis(order)
         self.bracket_fields(order)
         rng = np.random.default_rng(_KERNEL_SEED)
-        out: dict[int, np.ndarray] = {}
-        for d in range(1, order + 1):
+        out: dict[int, np.ndarray] = {1: np.zeros((len(basis.indices_of_degree(1)), 0))}
+        for d in range(2, order + 1):
             idx = list(basis.indices_of_degree(d))
             points = len(idx) // max(1, self.n) + KERNEL_SAMPLE_POINTS
             rows = []

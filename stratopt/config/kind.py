@@ -1,0 +1,36 @@
+"""Which loader a YAML file needs: the stratified-problem schema or the manipulation schema.
+
+A problem file with a top-level ``manipulation:`` section describes fingers, surfaces and obstacles
+(:mod:`stratopt.manipulation.loader`); every other problem uses :func:`stratopt.config.load_problem`.
+Unreadable files are reported by the real loaders, so these peeks never raise.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+MANIPULATION_KEY = "manipulation"
+
+
+def _peek(path: Path) -> dict | None:
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def is_manipulation_problem(path: str | Path) -> bool:
+    """True when the problem file has a top-level ``manipulation:`` section."""
+    data = _peek(Path(path))
+    return bool(data) and MANIPULATION_KEY in data
+
+
+def is_relocation_run(path: str | Path) -> bool:
+    """True when a run config names a manipulation problem (a finger-relocation run)."""
+    data = _peek(Path(path))
+    if not data or not isinstance(data.get("problem"), str):
+        return False
+    return is_manipulation_problem(Path(path).parent / data["problem"])
