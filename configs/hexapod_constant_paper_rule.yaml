@@ -1,4 +1,4 @@
-# Hexapod, constant orientation, as the paper's improved method (Fig. 5): step-length rule with D1 = 0.4 and distance correction, one LS pass per sub-segment.
+# Hexapod, constant orientation, as the paper's improved method (Fig. 5): step-length rule with D1 = 0.25 and distance correction, one LS pass per sub-segment.
 name: hexapod_constant_paper_rule
 problem: ../problems/hexapod.yaml
 start: {x: 0, y: 0, th: 0, phi1: 0, phi2: 0, h1: 0, h2: 0}

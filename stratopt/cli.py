@@ -20,12 +20,13 @@ from rich.table import Table
 
 from stratopt.errors import (
     EXIT_BAD_INPUT,
+    EXIT_CHECK_FAILED,
     EXIT_INTERNAL,
     EXIT_NOT_CONVERGED,
+    EXIT_REFINE_FAILED,
     StratoptError,
 )
 
-EXIT_CHECK_FAILED = 5
 RESIMULATION_TOLERANCE = 1e-9
 
 app = typer.Typer(
@@ -146,8 +147,10 @@ def solve(
         write_text_atomic(summary, summary_table(outcomes))
         if not quiet:
             console.print(f"wrote {summary}", markup=False)
-    if failed or any(o.plan.status != "converged" for o in outcomes):
+    if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
+    if any(o.plan.status == "refine_failed" for o in outcomes):
+        raise typer.Exit(EXIT_REFINE_FAILED)
 
 
 def _print_outcome(outcome, out_dir: Path) -> None:

@@ -22,6 +22,7 @@ from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
 from stratopt.planning.plan import Plan, PlanWaypoint
 from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
+from stratopt.refine import RefinementOptions, RefineResult, refine
 from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
@@ -48,6 +49,7 @@ class SolveOutcome:
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     retiming: RetimingResult | None = None
+    refinement: RefineResult | None = None
 
     @property
     def success(self) -> bool:
@@ -155,20 +157,57 @@ def solve_run(
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
-    timing = _retime(run, system, segments, path, x0, timings)
+
+    waypoints = [
+        PlanWaypoint([float(v) for v in p.desired], p.t, p.kind, p.described_index, p.segment_end)
+        for p in path.points
+    ]
+    refinement = None
+    if run.refine.enabled:
+        refinement = _refine(run, system, segments, x0, waypoints, timings)
+        if refinement.success:
+            segments = refinement.segments
+            per = run.refine.intervals_per_segment
+            for w in waypoints:
+                w.segment_end *= per
 
     t2 = time.perf_counter()
     sim = HybridSimulator(system).run(x0, segments)
     timings["resimulation"] = time.perf_counter() - t2
-    gap = max(
-        (
-            float(np.max(np.abs(sim.boundary_states[p.segment_end] - p.reached)))
-            for p in path.points
-        ),
-        default=0.0,
-    )
+    if refinement is not None and refinement.success:
+        reached = [sim.boundary_states[w.segment_end] for w in waypoints]
+        gap = 0.0  # the refined plan's reached points are the independent re-simulation's
+    else:
+        reached = [p.reached for p in path.points]
+        gap = max(
+            (
+                float(np.max(np.abs(sim.boundary_states[w.segment_end] - r)))
+                for w, r in zip(waypoints, reached, strict=True)
+            ),
+            default=0.0,
+        )
+    errors = [
+        float(np.linalg.norm(np.asarray(r) - np.array(w.state)))
+        for w, r in zip(waypoints, reached, strict=True)
+    ]
     status = path.status
     message = path.message
+    if refinement is not None:
+        if refinement.success:
+            described = [e for w, e in zip(waypoints, errors, strict=True) if w.kind == "described"]
+            status = (
+                "converged"
+                if max(described, default=0.0) <= run.refine.residual_tolerance
+                else "partial"
+            )
+            message += (
+                f"; refined (CasADi/IPOPT, {refinement.iterations} iterations): max error at the "
+                f"described points {refinement.residual_before:.3g} -> {max(described, default=0.0):.3g}"
+            )
+        else:
+            status = "refine_failed"
+            message += f"; refinement failed, LS plan kept: {refinement.message}"
+    timing = _retime(run, system, segments, waypoints, x0, timings)
     if sim.violations:
         status = "invalid"
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
@@ -182,14 +221,9 @@ def solve_run(
         input_names=list(system.input_names),
         x0=[float(v) for v in x0],
         segments=segments,
-        waypoints=[
-            PlanWaypoint(
-                [float(v) for v in p.desired], p.t, p.kind, p.described_index, p.segment_end
-            )
-            for p in path.points
-        ],
-        reached=[[float(v) for v in p.reached] for p in path.points],
-        errors=[float(p.error) for p in path.points],
+        waypoints=waypoints,
+        reached=[[float(v) for v in r] for r in reached],
+        errors=errors,
         status=status,
         message=message,
         info={
@@ -206,6 +240,7 @@ def solve_run(
             "resimulation_gap": gap,
             "switches": _count_switches(segments),
             **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
+            **({"refine": finite_or_none(refinement.summary())} if refinement is not None else {}),
         },
     )
     return SolveOutcome(
@@ -219,7 +254,32 @@ def solve_run(
         warnings,
         timings,
         timing,
+        refinement,
     )
+
+
+def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
+    """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan)."""
+    opts = run.refine
+    if opts.durations == "free" and run.timing.mode == "prescribed":
+        raise ModelError(
+            f"{run.path}: refine.durations 'free' would break the prescribed times; use "
+            f"durations: fixed with timing.mode prescribed"
+        )
+    fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
+    fields["duration_bounds"] = tuple(fields["duration_bounds"])
+    t0 = time.perf_counter()
+    result = refine(
+        segments,
+        system,
+        x0,
+        waypoints,
+        RefinementOptions(**fields),
+        initial=opts.initial,
+        seed=opts.seed,
+    )
+    timings["refinement"] = time.perf_counter() - t0
+    return result
 
 
 def problem_limits(run) -> Limits | None:
@@ -230,7 +290,7 @@ def problem_limits(run) -> Limits | None:
     return Limits.from_mapping(data, source=f"{run.problem.path}: limits")
 
 
-def _retime(run, system, segments, path, x0, timings) -> RetimingResult | None:
+def _retime(run, system, segments, waypoints, x0, timings) -> RetimingResult | None:
     """Retiming under the problem's limits (TOPPRA), per the run's ``timing`` options."""
     mode = run.timing.mode
     limits = problem_limits(run)
@@ -246,7 +306,7 @@ def _retime(run, system, segments, path, x0, timings) -> RetimingResult | None:
     if mode == "duration" and run.timing.per_waypoint:
         waypoint_durations = []
         previous = 0.0
-        for p in path.points:
+        for p in waypoints:
             if p.kind == "described":
                 waypoint_durations.append((p.segment_end, p.t - previous))
                 previous = p.t

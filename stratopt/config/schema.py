@@ -59,7 +59,7 @@ DEFAULT_MAX_ITERATIONS = 20
 DEFAULT_MAX_INSERTIONS = 64
 DEFAULT_LIFT_HEIGHT = 0.05
 DEFAULT_LIFT_DURATION = 0.1
-DEFAULT_INTERVALS_PER_SEGMENT = 10
+DEFAULT_INTERVALS_PER_SEGMENT = 2
 
 _NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 _IDENTIFIER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -174,6 +174,7 @@ ScalarValue = Annotated[Any, BeforeValidator(_scalar)]
 #: A float that may be written as a constant expression.
 ConstFloat = Annotated[float, BeforeValidator(_constant)]
 PositiveFloat = Annotated[float, BeforeValidator(_constant), Field(gt=0.0)]
+NonNegativeFloat = Annotated[float, BeforeValidator(_constant), Field(ge=0.0)]
 HallElement = Annotated[str, BeforeValidator(_element)]
 
 
@@ -304,10 +305,27 @@ class GaitOptions(StrictModel):
 
 
 class RefineOptions(StrictModel):
-    """Options of the CasADi refinement (fixed stratum sequence, exact end points)."""
+    """Options of the CasADi refinement (fixed stratum sequence, exact end points).
 
-    enabled: StrictBool = True
+    Off by default: LS iterated to its tolerance already meets the points; refinement is what
+    makes one-pass (paper-style) plans exact. The fields mirror
+    :class:`stratopt.refine.RefinementOptions`, which documents the NLP.
+    """
+
+    enabled: StrictBool = False
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
+    max_step: PositiveFloat = 1e-2
+    durations: Literal["fixed", "free"] = "fixed"
+    duration_bounds: tuple[NonNegativeFloat, PositiveFloat] = (0.5, 2.0)
+    endpoints: Literal["described", "final"] = "described"
+    lift_clearance: NonNegativeFloat | None = None
+    input_bound: PositiveFloat | None = None
+    effort_weight: NonNegativeFloat = 1e-6
+    warm_weight: NonNegativeFloat = 1.0
+    residual_tolerance: PositiveFloat = 1e-9
+    max_iterations: Annotated[int, Field(strict=True, ge=1)] = 500
+    initial: Literal["warm", "zeros", "linear", "noise"] = "warm"
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
 
 
 class TimingOptions(StrictModel):

@@ -1,0 +1,67 @@
+"""Refinement inside `solve`: exact described points on the warm start's stratum sequence."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from stratopt.config import load_run
+from stratopt.pipeline import solve_run
+from stratopt.refine import stratum_sequence
+
+from .conftest import ROOT, write_run
+
+EXACT = 1e-9
+
+
+def test_paper_style_hexapod_path_becomes_exact(tmp_path):
+    goals = [[0.25, 0.23, 0.0, 0, 0, 0, 0], [0.5, 0.42, 0.0, 0, 0, 0, 0]]
+    common = {
+        "planner": {"order": 2, "tolerance": 1e-2, "max_iterations": 1},
+        "segmenter": {"distance_correction": False, "bisection": False},
+        "gait": {"avoid_strata": ["S0"]},
+    }
+    ls = solve_run(
+        load_run(write_run(tmp_path, "hexapod", np.zeros(7), goals, **common)), tmp_path / "a"
+    )
+    cfg = write_run(tmp_path, "hexapod", np.zeros(7), goals, refine={"enabled": True}, **common)
+    out = solve_run(load_run(cfg), tmp_path / "b")
+    assert max(ls.plan.errors) > 1e-6  # the one-pass plan misses its points
+    assert out.plan.status == "converged", out.plan.message
+    assert max(out.plan.errors) < EXACT  # from the independent re-simulation
+    assert out.simulation.violations == []
+    assert stratum_sequence(out.plan.segments) == stratum_sequence(ls.plan.segments)
+    assert out.plan.info["refine"]["same_stratum_sequence"] is True
+
+
+def test_infeasible_refinement_keeps_ls_plan_and_exits_6(tmp_path):
+    cfg = write_run(
+        tmp_path,
+        "brockett",
+        [0, 0, 0],
+        [[0.4, -0.3, 0.5]],
+        planner={"order": 2, "tolerance": 1e-9, "max_iterations": 2},
+        refine={
+            "enabled": True,
+            "durations": "free",
+            "duration_bounds": [0.05, 0.1],
+            "input_bound": 1.0,
+        },
+    )
+    out_dir = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "stratopt", "solve", str(cfg), "-o", str(out_dir)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
+    assert proc.returncode == 6, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    plan = json.loads((out_dir / "plan.json").read_text())
+    assert plan["status"] == "refine_failed"
+    assert plan["info"]["refine"]["status"] == "failed"
+    assert plan["errors"][-1] < EXACT  # the LS plan, which meets the point, is kept
