@@ -9,6 +9,7 @@ Every error a user can cause is printed on one line and ends with a non-zero exi
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -341,6 +342,47 @@ def simulate(
         err_console.print(f"hybrid check: {v}", markup=False)
     if sim.violations or max(gaps, default=0.0) > tolerance:
         raise typer.Exit(EXIT_CHECK_FAILED)
+
+
+@app.command()
+@_guard
+def compare(
+    config: Annotated[Path, typer.Argument(help="Run config with a compare: section.")],
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
+    ] = None,
+    goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """Solve a seeded batch of goals with every method side by side; write report.md and a PNG.
+
+    Example: stratopt compare configs/compare/unicycle.yaml
+    """
+    from stratopt.compare.report import plot, write_report
+    from stratopt.compare.runner import run_comparison
+    from stratopt.config import load_run
+    from stratopt.io import atomic_directory, write_text_atomic
+    from stratopt.pipeline import build_system
+
+    run = load_run(config)
+    if goals is not None:
+        if goals < 1:
+            raise StratoptError(f"--goals must be >= 1, got {goals}")
+        run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
+    system, _ = build_system(run.problem)
+    out_dir = Path(output) if output else Path("results") / "compare" / run.name
+
+    def progress(i: int, n: int) -> None:
+        if not quiet:
+            err_console.print(f"goal {i}/{n}", markup=False)
+
+    cmp = run_comparison(run, system, progress)
+    with atomic_directory(out_dir) as tmp:
+        text = write_report(cmp, tmp)
+        plot(cmp, tmp / "comparison.png")
+        write_text_atomic(tmp / "report.md", text)
+    if not quiet:
+        console.print(text, markup=False)
 
 
 def main() -> None:

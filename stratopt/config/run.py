@@ -15,6 +15,7 @@ from typing import Any
 from stratopt.config.errors import ConfigError
 from stratopt.config.problem import ProblemSpec, load_problem
 from stratopt.config.schema import (
+    CompareOptions,
     GaitOptions,
     OutputOptions,
     PlannerOptions,
@@ -83,6 +84,7 @@ class RunSpec:
     timing: TimingOptions
     output: OutputOptions
     refine: RefineOptions = RefineOptions()
+    compare: CompareOptions = CompareOptions()
     description: str | None = None
 
     @property
@@ -283,6 +285,7 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
         timing=model.timing,
         output=model.output,
         refine=model.refine,
+        compare=model.compare,
         description=model.description,
     )
 

@@ -359,6 +359,25 @@ class OutputOptions(StrictModel):
     directory: Path | None = None
 
 
+class CompareOptions(StrictModel):
+    """Options of ``stratopt compare``: a seeded batch of goals around the run's first waypoint.
+
+    Each goal is the first waypoint plus a uniform perturbation of half-width ``radius`` in the
+    directions tangent to the bottom stratum. ``objective`` of the NLP shared by the warm and the
+    cold starts: ``effort`` (control effort plus ``regularisation`` times the squared distance to
+    the LS plan) or ``closeness`` (the refinement's default: smallest correction of the LS plan).
+    """
+
+    goals: Annotated[int, Field(strict=True, ge=1)] = 50
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    radius: PositiveFloat = 0.5
+    initial_distance: PositiveFloat = 0.25
+    objective: Literal["effort", "closeness"] = "effort"
+    regularisation: NonNegativeFloat = 1e-3
+    peer: Literal["none", "flatsys_car", "ocp_unicycle"] = "none"
+    peer_duration: PositiveFloat = 5.0
+
+
 class RunModel(StrictModel):
     """A run config (``configs/*.yaml``); start and waypoints are checked against the problem."""
 
@@ -372,5 +391,6 @@ class RunModel(StrictModel):
     segmenter: SegmenterOptions = Field(default_factory=SegmenterOptions)
     gait: GaitOptions = Field(default_factory=GaitOptions)
     refine: RefineOptions = Field(default_factory=RefineOptions)
+    compare: CompareOptions = Field(default_factory=CompareOptions)
     timing: TimingOptions = Field(default_factory=TimingOptions)
     output: OutputOptions = Field(default_factory=OutputOptions)
