@@ -21,8 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stratopt.config import load_run  # noqa: E402
-from stratopt.planning.gait import GaitExecutor, GaitOptions  # noqa: E402
-from stratopt.planning.ls import LafferriereSussmann  # noqa: E402
+from stratopt.pipeline import build_planner  # noqa: E402
 from stratopt.systems.strata import stratified_system_from_spec  # noqa: E402
 
 CONFIGS = [
@@ -68,14 +67,8 @@ def bench_config(name: str) -> str:
     t0 = time.perf_counter()
     system = stratified_system_from_spec(run.problem)
     x0 = np.asarray(run.start, dtype=float)
-    bottom = system.bottom_stratum(x0)
-    bsys, gens = system.bottom_system(bottom)
-    planner = LafferriereSussmann(
-        bsys, run.planner.order, run.planner.elements, lambda x: system.tangent_space(bottom, x)
-    )
-    executor = GaitExecutor(
-        system, bottom, gens, GaitOptions(avoid_strata=tuple(run.gait.avoid_strata))
-    )
+    setup = build_planner(run, system)
+    planner, executor, bsys = setup.planner, setup.executor, setup.planner.system
     goal = np.asarray(run.waypoints[0].state, dtype=float)
     step = planner.step(x0, goal)
     executor.execute(x0, step.word)

@@ -93,6 +93,39 @@ def _replay(executor: GaitExecutor):
     return replay
 
 
+@dataclass
+class PlannerSetup:
+    """The planning objects of a run: bottom stratum, its generators, the LS planner, the gait."""
+
+    bottom: str
+    generators: list
+    planner: LafferriereSussmann
+    executor: GaitExecutor
+
+
+def build_planner(run, system: StratifiedSystem) -> PlannerSetup:
+    """LS planner on the bottom stratified system at the run's start, and its gait executor."""
+    x0 = np.asarray(run.start, dtype=float)
+    bottom = system.bottom_stratum(x0)
+    bottom_system, generators = system.bottom_system(bottom)
+
+    def space(x: np.ndarray) -> np.ndarray:
+        return system.tangent_space(bottom, x)
+
+    opts = run.planner
+    planner = LafferriereSussmann(
+        bottom_system, opts.order, opts.elements, space, reduce_kernel=opts.reduce_kernel
+    )
+    gait = run.gait
+    executor = GaitExecutor(
+        system,
+        bottom,
+        generators,
+        GaitOptions(gait.lift_height, gait.lift_duration, tuple(gait.avoid_strata)),
+    )
+    return PlannerSetup(bottom, generators, planner, executor)
+
+
 def solve_run(
     run,
     output_dir: Path,
@@ -104,8 +137,13 @@ def solve_run(
     t0 = time.perf_counter()
     system, warnings = build_system(run.problem)
     x0 = np.asarray(run.start, dtype=float)
-    bottom = system.bottom_stratum(x0)
-    bottom_system, generators = system.bottom_system(bottom)
+    setup = build_planner(run, system)
+    bottom, generators, planner, executor = (
+        setup.bottom,
+        setup.generators,
+        setup.planner,
+        setup.executor,
+    )
     for k, wp in enumerate(run.waypoints):
         b = system.bottom_stratum(np.asarray(wp.state, dtype=float))
         if b != bottom:
@@ -114,21 +152,8 @@ def solve_run(
                 f"{run.path}{line}: waypoints[{k}]: the point lies on stratum {b}, but the path "
                 f"is planned on the bottom stratum {bottom} of the start"
             )
-
-    def space(x: np.ndarray) -> np.ndarray:
-        return system.tangent_space(bottom, x)
-
     opts = run.planner
-    planner = LafferriereSussmann(
-        bottom_system, opts.order, opts.elements, space, reduce_kernel=opts.reduce_kernel
-    )
     elements = [planner.basis[i].name for i in planner.elements_at(x0)]
-    executor = GaitExecutor(
-        system,
-        bottom,
-        generators,
-        GaitOptions(run.gait.lift_height, run.gait.lift_duration, tuple(run.gait.avoid_strata)),
-    )
     timings["setup"] = time.perf_counter() - t0
 
     def solve(x_from: np.ndarray, goal: np.ndarray):

@@ -26,8 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stratopt.planning.gait import GaitExecutor, GaitOptions
-from stratopt.planning.ls import LafferriereSussmann
 from stratopt.planning.plan import PlanWaypoint
 from stratopt.planning.segmenter import StepRule, follow_path
 from stratopt.refine import RefinementOptions, effort, refine
@@ -111,21 +109,10 @@ def run_comparison(
     """Solve every seeded goal with every variant (module docstring)."""
     opts = run.compare
     x0 = np.asarray(run.start, dtype=float)
-    bottom = system.bottom_stratum(x0)
-    bsys, gens = system.bottom_system(bottom)
-    planner = LafferriereSussmann(
-        bsys,
-        run.planner.order,
-        run.planner.elements,
-        lambda x: system.tangent_space(bottom, x),
-        reduce_kernel=run.planner.reduce_kernel,
-    )
-    executor = GaitExecutor(
-        system,
-        bottom,
-        gens,
-        GaitOptions(run.gait.lift_height, run.gait.lift_duration, tuple(run.gait.avoid_strata)),
-    )
+    from stratopt.pipeline import build_planner
+
+    setup = build_planner(run, system)
+    bottom, planner, executor = setup.bottom, setup.planner, setup.executor
     sim = HybridSimulator(system)
     tol = run.planner.tolerance
     if opts.objective == "effort":
