@@ -114,6 +114,15 @@ def targets(cmp: Comparison) -> list[str]:
         lines.append("  Goals where a cold start found a better optimum (warm, best cold):")
         for k, wo, bo in worse[:20]:
             lines.append(f"  - goal {k}: {wo if wo is None else f'{wo:.6g}'} vs {bo:.6g}")
+    peers = [r for r in cmp.results if r.variant.startswith("peer:")]
+    if peers:
+        claimed = sum(bool(r.reported_success) for r in peers)
+        errs = [r.error for r in peers if np.isfinite(r.error)]
+        lines.append(
+            f"- Peer `{peers[0].variant[5:]}` reports success on {claimed}/{len(peers)} goals; "
+            f"its re-simulated end-point error has median {np.median(errs) if errs else float('nan'):.2e} "
+            f"(success here needs {SUCCESS_ERROR:g}: a discretised peer is judged by the true model)."
+        )
     for c in COLD_STARTS:
         rs = cmp.of(f"cold_{c}")
         fails = [r for r in rs if not r.success]

@@ -64,6 +64,7 @@ class VariantResult:
     objective: float | None = None
     status: str = ""
     solve_time: float | None = None
+    reported_success: bool | None = None
 
 
 @dataclass
