@@ -1,0 +1,46 @@
+"""Determinism and atomic outputs: same config, same bytes; a killed run leaves results intact."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from .conftest import CONFIGS, ROOT
+
+KILL_AFTER = [0.8, 1.6, 2.4, 3.2]
+"""Seconds after start at which a run is killed (import, planning, writing phases)."""
+
+
+def solve(config: str, out, *, wait: bool = True):
+    cmd = [sys.executable, "-m", "stratopt", "solve", str(CONFIGS / config), "-o", str(out), "-q"]
+    if wait:
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_same_config_gives_byte_identical_plan(tmp_path):
+    out = tmp_path / "out"
+    assert solve("hexapod_tangent.yaml", out).returncode == 0
+    first = (out / "plan.json").read_bytes()
+    assert solve("hexapod_tangent.yaml", out).returncode == 0
+    assert (out / "plan.json").read_bytes() == first
+
+
+@pytest.mark.parametrize("delay", KILL_AFTER)
+def test_killed_run_leaves_previous_results_intact(tmp_path, delay):
+    out = tmp_path / "out"
+    assert solve("hexapod_constant.yaml", out).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = solve("hexapod_constant.yaml", out, wait=False)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    after = {p.name: p.read_bytes() for p in out.iterdir()}
+    # the directory is the old one or, had the run finished, an identical new one: never a mix
+    assert after.keys() == before.keys()
+    assert after["plan.json"] == before["plan.json"]
+    assert after["trajectory.csv"] == before["trajectory.csv"]
