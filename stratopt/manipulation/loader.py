@@ -37,7 +37,10 @@ from stratopt.manipulation.model import (
     Obstacle,
     Surface,
 )
+from stratopt.manipulation.regrasp import REGRASP_KIND, RegraspModel, load_regrasp_section
 
+STAIR_KIND = "surfaces"
+"""``manipulation.kind`` of the general multi-surface model (the default; model A)."""
 PALM_ROLES = ("travel", "height")
 """Roles a palm variable can have: moving the palm along the travel direction, or up and down."""
 RESERVED_NAMES = ("X", "Z")
@@ -132,8 +135,12 @@ def _expr(doc: PositionedDocument, text: Any, path: tuple, symbols: Mapping[str,
         raise ConfigError.from_expression(exc) from None
 
 
-def load_manipulation_problem(path: str | Path) -> ManipulationModel:
+def load_manipulation_problem(path: str | Path) -> ManipulationModel | RegraspModel:
     """Load a problem file with a ``manipulation:`` section into a :class:`ManipulationModel`.
+
+    ``manipulation.kind`` selects the model: ``surfaces`` (the default, model A: fingers, surfaces,
+    obstacles and limits declared in the file) or ``regrasp`` (model B,
+    :func:`stratopt.manipulation.regrasp.load_regrasp_section`).
 
     Raises
     ------
@@ -144,6 +151,16 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel:
     doc = load_yaml(path)
     data = doc.data
     name = str(data.get("name", path.stem))
+    man_section = data.get("manipulation") if isinstance(data, dict) else None
+    if isinstance(man_section, dict) and "kind" in man_section:
+        kind = man_section["kind"]
+        if kind == REGRASP_KIND:
+            return load_regrasp_section(doc, path, name, str(data.get("description", "")))
+        if kind != STAIR_KIND:
+            raise doc.error(
+                ("manipulation", "kind"),
+                f"unknown model kind {kind!r}; expected {STAIR_KIND} or {REGRASP_KIND}",
+            )
     states = _names(doc, data, "states")
     inputs = _names(doc, data, "inputs")
     raw_params = data.get("parameters", {}) or {}

@@ -1,0 +1,548 @@
+"""Model B of RELOCATION.md: regrasp of a rectangle across an edge, top view, palm on a carrier.
+
+State (palm variables ``P_0`` first, then the manipulation variables ``S_0``, all in the palm frame)::
+
+    x = (x_p, y_p, th_p,  x_o, y_o, th_o,  x_1, y_1, h_1,  x_2, y_2, h_2)
+
+* ``(x_p, y_p, th_p)``: the palm frame in the world, carried like a unicycle,
+  ``x_p' = cos(th_p) v``, ``y_p' = sin(th_p) v``, ``th_p' = w`` (inputs ``v``, ``w``; a carrier
+  declared with ``carrier_inputs: [v]`` has no ``w`` and fails the rank condition);
+* ``(x_o, y_o, th_o)``: the pose of the object, a rectangle with half sides ``(A, B)``, in the palm
+  frame; object twist inputs ``(v_x, v_y, omega)`` act only while both fingers hold it;
+* ``p_i = (x_i, y_i)``: finger tip i in the palm plane, ``h_i``: its height above the object's top
+  (``h_i < 0``: the tip is beside the object, which is then an obstacle in the plane; the tip may
+  pass over the object only with ``h_i >= clearance``); free-finger inputs ``(u_ix, u_iy, u_ih)``.
+
+Faces (object frame, outward normals ``n_a``, counter-clockwise tangents ``t_a``, offsets ``d_a``,
+half lengths ``L_a``): face 1 ``x = A`` (``n = (1, 0)``), face 2 ``y = B`` (``n = (0, 1)``), face 3
+``x = -A`` (``n = (-1, 0)``), face 4 ``y = -B`` (``n = (0, -1)``); ``t_a = J n_a`` with ``J`` the
+rotation by +90 degrees, ``d_{1,3} = L_{2,4} = A``, ``d_{2,4} = L_{1,3} = B``. Corner ``ab`` joins
+face a to the next face b counter-clockwise (``12 = (A, B)``, ``23 = (-A, B)``, ...).
+
+Contact of finger i with face a, with ``r_i = p_i - o`` and ``R = R(th_o)``:
+
+* level ``phi_{i,a} = (R n_a) . r_i - d_a`` (0 on the face's plane, > 0 in front of it);
+* domain ``D_a``: ``L_a - m - s >= 0``, ``L_a - m + s >= 0`` with ``s = (R t_a) . r_i`` (the
+  projection lies inside the face, at least the corner margin ``m`` from the corners),
+  ``-h_i >= 0`` (the tip is down beside the object) and ``(R n_a) . r_i >= 0`` (the tip is on the
+  face's side of the object: the level is the distance to this face, not to the opposite one).
+
+The *check system* uses the domain-aware levels of :mod:`stratopt.manipulation.model`
+(``phi~ = sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside ``D_a``), so a contact counts only on a valid
+face point and a lowered tip inside a face's strip of the footprint is a penetration.
+
+Strata (``S_I^A``; every finger set with at least one contact):
+
+* ``S_12^{ab}`` (both fingers in contact): the contact points are fixed in the object frame (no
+  slip) and the object moves rigidly with them: ``x_o' = v_x``, ``y_o' = v_y``, ``th_o' = omega``,
+  ``x_i' = v_x - omega (y_i - y_o)``, ``y_i' = v_y + omega (x_i - x_o)``, ``h_i' = 0``; the carrier
+  moves the palm (``v``, ``w``).
+* ``S_1^a`` (finger 2 free): the object rests on the palm (quasi-static, held by palm friction;
+  the carrier stands still while the grasp is not a force-closure grasp): ``o' = 0``,
+  ``th_o' = 0``, ``p_1' = 0``, ``h_1' = 0``, and ``x_2' = u_2x``, ``y_2' = u_2y``, ``h_2' = u_2h``.
+* ``S_2^b`` (finger 1 free): symmetric.
+
+Force closure of two point contacts with friction coefficient ``mu`` in the plane (Nguyen): with
+``c_1, c_2`` the contact points and ``n^in_i`` the inward normals, the grasp is in force closure
+iff the segment ``c_1 c_2`` lies strictly inside both friction cones (half angle ``atan(mu)``):
+``margin = atan(mu) - max(angle(c_2 - c_1, n^in_1), angle(c_1 - c_2, n^in_2)) > 0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from stratopt.config import ConfigError
+from stratopt.config.yaml_positions import PositionedDocument
+from stratopt.errors import ModelError
+from stratopt.expr import ExpressionError, parse_constant
+from stratopt.manipulation.model import (
+    DOMAIN_BOUNDARY_TOLERANCE,
+    contact_label,
+    stratum_label,
+)
+from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+
+REGRASP_KIND = "regrasp"
+"""Value of ``manipulation.kind`` that selects this model."""
+FACES = ("1", "2", "3", "4")
+FACE_NORMALS = {"1": (1.0, 0.0), "2": (0.0, 1.0), "3": (-1.0, 0.0), "4": (0.0, -1.0)}
+"""Outward unit normals in the object frame."""
+FINGERS = ("1", "2")
+PALM_STATES = ("x_p", "y_p", "th_p")
+OBJECT_STATES = ("x_o", "y_o", "th_o")
+FINGER_STATES = {"1": ("x_1", "y_1", "h_1"), "2": ("x_2", "y_2", "h_2")}
+CARRIER_INPUTS = ("v", "w")
+TWIST_INPUTS = ("v_x", "v_y", "omega")
+FINGER_INPUTS = {"1": ("u_1x", "u_1y", "u_1h"), "2": ("u_2x", "u_2y", "u_2h")}
+REQUIRED_PARAMETERS = ("A", "B", "mu", "clearance", "corner_margin", "finger_gap", "reach")
+"""Parameters a regrasp problem must declare (see :class:`RegraspModel`)."""
+POSITIVE_PARAMETERS = ("A", "B", "clearance", "finger_gap", "reach")
+NONNEGATIVE_PARAMETERS = ("mu", "corner_margin")
+
+
+def rotation(theta: float) -> np.ndarray:
+    """``R(theta)``, the rotation of the plane by ``theta``."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def next_face(face: str) -> str:
+    """The face after ``face`` counter-clockwise (1 -> 2 -> 3 -> 4 -> 1)."""
+    return FACES[(FACES.index(face) + 1) % len(FACES)]
+
+
+def previous_face(face: str) -> str:
+    return FACES[(FACES.index(face) - 1) % len(FACES)]
+
+
+def corner_name(a: str, b: str) -> str:
+    """Name of the corner between adjacent faces ``a`` and ``b`` (counter-clockwise order)."""
+    if b == next_face(a):
+        return a + b
+    if a == next_face(b):
+        return b + a
+    raise ModelError(f"faces {a} and {b} are not adjacent")
+
+
+def angle_between(u: np.ndarray, v: np.ndarray) -> float:
+    """Unsigned angle in ``[0, pi]`` between two non-zero plane vectors."""
+    cross = u[0] * v[1] - u[1] * v[0]
+    return float(abs(np.arctan2(cross, float(np.dot(u, v)))))
+
+
+def force_closure_margin(
+    c1: Sequence[float],
+    n1_in: Sequence[float],
+    c2: Sequence[float],
+    n2_in: Sequence[float],
+    mu: float,
+) -> float:
+    """Force-closure margin of two frictional point contacts in the plane (radians).
+
+    ``margin = atan(mu) - max(angle(c2 - c1, n1_in), angle(c1 - c2, n2_in))``: positive iff the
+    segment between the contact points lies strictly inside both friction cones (half angle
+    ``atan(mu)`` about the inward normals ``n_i_in``), which for two contacts in the plane is
+    equivalent to force closure (Nguyen 1988). Coincident points give ``-pi``.
+    """
+    c1, c2 = np.asarray(c1, dtype=float), np.asarray(c2, dtype=float)
+    d = c2 - c1
+    if float(np.linalg.norm(d)) == 0.0:
+        return -float(np.pi)
+    a1 = angle_between(d, np.asarray(n1_in, dtype=float))
+    a2 = angle_between(-d, np.asarray(n2_in, dtype=float))
+    return float(np.arctan(mu) - max(a1, a2))
+
+
+@dataclass(frozen=True)
+class RegraspGeometry:
+    """True geometry and contact parameters of model B (lengths in the problem's units).
+
+    Attributes
+    ----------
+    A, B : float
+        Half sides of the rectangle along the object's x and y axes.
+    mu : float
+        Coulomb friction coefficient of the finger contacts (cone half angle ``atan(mu)``).
+    clearance : float
+        Height above the object's top from which a lifted tip may pass over the object.
+    corner_margin : float
+        A contact is valid only this far from the face's corners.
+    finger_gap : float
+        Fingers never come closer than this: ``|p_1 - p_2| >= finger_gap``.
+    reach : float
+        Tips stay within this radius of the palm origin: ``|p_i| <= reach``.
+    """
+
+    A: float
+    B: float
+    mu: float
+    clearance: float
+    corner_margin: float
+    finger_gap: float
+    reach: float
+
+    def offset(self, face: str) -> float:
+        """``d_a``: distance of face a's plane from the object's centre."""
+        return self.A if face in ("1", "3") else self.B
+
+    def half_length(self, face: str) -> float:
+        """``L_a``: half length of face a."""
+        return self.B if face in ("1", "3") else self.A
+
+    def corner(self, name: str) -> np.ndarray:
+        """Corner ``ab`` in the object frame."""
+        signs = {"12": (1, 1), "23": (-1, 1), "34": (-1, -1), "41": (1, -1)}[name]
+        return np.array([signs[0] * self.A, signs[1] * self.B])
+
+
+def normal(face: str) -> np.ndarray:
+    """Outward normal ``n_a`` of face a in the object frame."""
+    return np.array(FACE_NORMALS[face])
+
+
+def tangent(face: str) -> np.ndarray:
+    """Counter-clockwise tangent ``t_a = J n_a`` of face a in the object frame."""
+    n = normal(face)
+    return np.array([-n[1], n[0]])
+
+
+def rectangle_signed_distance(q: np.ndarray, A: float, B: float) -> float:
+    """Signed distance of an object-frame point to the rectangle ``|x| <= A, |y| <= B``.
+
+    Outside: the Euclidean distance; inside: minus the distance to the nearest face.
+    """
+    dx, dy = abs(float(q[0])) - A, abs(float(q[1])) - B
+    outside = float(np.hypot(max(dx, 0.0), max(dy, 0.0)))
+    return outside + min(max(dx, dy), 0.0)
+
+
+@dataclass
+class RegraspModel:
+    """Model B (module docstring): symbolic strata for planning and re-simulation, numerics.
+
+    Parameters
+    ----------
+    geometry : RegraspGeometry
+        The true object and contact parameters.
+    carrier_inputs : sequence of str
+        ``("v", "w")`` for the unicycle carrier, ``("v",)`` for a carrier that cannot turn.
+    name, source, description : str
+    """
+
+    geometry: RegraspGeometry
+    carrier_inputs: tuple[str, ...] = CARRIER_INPUTS
+    name: str = "regrasp"
+    source: str | None = None
+    description: str = ""
+    parameters: dict[sp.Symbol, float] = field(default_factory=dict)
+
+    kind = REGRASP_KIND
+
+    def __post_init__(self) -> None:
+        bad = [c for c in self.carrier_inputs if c not in CARRIER_INPUTS]
+        if bad or "v" not in self.carrier_inputs:
+            raise ModelError(
+                f"{self.source or self.name}: carrier_inputs must be [v] or [v, w], got "
+                f"{list(self.carrier_inputs)}"
+            )
+        self.sym = {
+            n: sp.Symbol(n, real=True)
+            for n in (*PALM_STATES, *OBJECT_STATES, *FINGER_STATES["1"], *FINGER_STATES["2"])
+        }
+        names = [*self.carrier_inputs, *TWIST_INPUTS, *FINGER_INPUTS["1"], *FINGER_INPUTS["2"]]
+        self.usym = {n: sp.Symbol(n, real=True) for n in names}
+
+    # ------------------------------------------------------------------ names
+    @property
+    def states(self) -> tuple[sp.Symbol, ...]:
+        return tuple(self.sym.values())
+
+    @property
+    def inputs(self) -> tuple[sp.Symbol, ...]:
+        return tuple(self.usym.values())
+
+    @property
+    def state_names(self) -> list[str]:
+        return list(self.sym)
+
+    @property
+    def input_names(self) -> list[str]:
+        return list(self.usym)
+
+    @property
+    def palm(self) -> tuple[sp.Symbol, ...]:
+        return tuple(self.sym[n] for n in PALM_STATES)
+
+    @property
+    def manipulation(self) -> tuple[sp.Symbol, ...]:
+        return tuple(s for n, s in self.sym.items() if n not in PALM_STATES)
+
+    @property
+    def finger_names(self) -> tuple[str, ...]:
+        return FINGERS
+
+    @property
+    def surface_names(self) -> tuple[str, ...]:
+        return FACES
+
+    def state_index(self, name: str) -> int:
+        return self.state_names.index(name)
+
+    def input_index(self, name: str) -> int:
+        return self.input_names.index(name)
+
+    # ------------------------------------------------------------------ strata
+    def assignments(self) -> list[dict[str, str]]:
+        """Every ``{finger: face}`` with at least one finger in contact, bottom strata first."""
+        out = [dict(zip(FINGERS, faces, strict=True)) for faces in product(FACES, repeat=2)]
+        out += [{f: a} for f in FINGERS for a in FACES]
+        return out
+
+    def assignment_of(self, stratum: str) -> dict[str, str]:
+        for a in self.assignments():
+            if stratum_label(a) == stratum:
+                return a
+        raise ModelError(f"unknown stratum {stratum!r}")
+
+    def stratum_name(self, assignment: Mapping[str, str]) -> str:
+        return stratum_label(assignment)
+
+    def _relative(self, finger: str) -> tuple[sp.Expr, sp.Expr]:
+        xs, ys, _ = (self.sym[n] for n in FINGER_STATES[finger])
+        return xs - self.sym["x_o"], ys - self.sym["y_o"]
+
+    def _face_terms(self, finger: str, face: str) -> tuple[sp.Expr, sp.Expr]:
+        """``((R n_a) . r_i, (R t_a) . r_i)`` symbolically."""
+        th = self.sym["th_o"]
+        c, s = sp.cos(th), sp.sin(th)
+        n0 = normal(face)
+        t0 = tangent(face)
+        n = (c * n0[0] - s * n0[1], s * n0[0] + c * n0[1])
+        t = (c * t0[0] - s * t0[1], s * t0[0] + c * t0[1])
+        rx, ry = self._relative(finger)
+        return n[0] * rx + n[1] * ry, t[0] * rx + t[1] * ry
+
+    def contact_level(self, finger: str, face: str) -> sp.Expr:
+        """``phi_{i,a} = (R n_a) . r_i - d_a``."""
+        nr, _ = self._face_terms(finger, face)
+        return nr - sp.Float(self.geometry.offset(face))
+
+    def domain(self, finger: str, face: str) -> list[sp.Expr]:
+        """The domain inequalities ``d_k >= 0`` of contact ``(i, a)`` (module docstring)."""
+        g = self.geometry
+        nr, s = self._face_terms(finger, face)
+        lm = sp.Float(g.half_length(face) - g.corner_margin)
+        h = self.sym[FINGER_STATES[finger][2]]
+        return [lm - s, lm + s, -h, nr]
+
+    def contact_level_checked(self, finger: str, face: str) -> sp.Expr:
+        """Domain-aware level ``phi~_{i,a}`` (as in :mod:`stratopt.manipulation.model`)."""
+        level = self.contact_level(finger, face)
+        dom = self.domain(finger, face)
+        outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in dom))
+        inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in dom])
+        return sp.Piecewise((level, inside), (outside, True))
+
+    def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
+        """``f_I(x, u)`` of the stratum (module docstring)."""
+        X, U = self.sym, self.usym
+        zero = sp.Integer(0)
+        rates = dict.fromkeys(self.sym, zero)
+        both = len(assignment) == len(FINGERS)
+        if both:
+            v = U["v"]
+            rates["x_p"] = sp.cos(X["th_p"]) * v
+            rates["y_p"] = sp.sin(X["th_p"]) * v
+            if "w" in U:
+                rates["th_p"] = U["w"]
+            vx, vy, om = U["v_x"], U["v_y"], U["omega"]
+            rates["x_o"], rates["y_o"], rates["th_o"] = vx, vy, om
+            for f in FINGERS:
+                xs, ys, _ = FINGER_STATES[f]
+                rates[xs] = vx - om * (X[ys] - X["y_o"])
+                rates[ys] = vy + om * (X[xs] - X["x_o"])
+        else:
+            for f in FINGERS:
+                if f not in assignment:
+                    for sname, uname in zip(FINGER_STATES[f], FINGER_INPUTS[f], strict=True):
+                        rates[sname] = U[uname]
+        return sp.Matrix([rates[n] for n in self.sym])
+
+    def _build(self, checked: bool) -> StratifiedSystem:
+        contacts = {}
+        for f in FINGERS:
+            for a in FACES:
+                name = contact_label(f, a)
+                level = self.contact_level_checked(f, a) if checked else self.contact_level(f, a)
+                contacts[name] = Contact(name, level, f"finger {f} on face {a}", a)
+        strata = {}
+        for assignment in self.assignments():
+            name = stratum_label(assignment)
+            dyn = self.stratum_dynamics(assignment)
+            fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
+            desc = ", ".join(f"finger {f} on face {a}" for f, a in assignment.items())
+            strata[name] = Stratum(
+                name,
+                frozenset(contact_label(f, a) for f, a in assignment.items()),
+                dyn,
+                fields,
+                None,
+                desc,
+            )
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @cached_property
+    def system(self) -> StratifiedSystem:
+        """The planning system (smooth levels), validated: every stratum keeps its contacts.
+
+        :meth:`StratifiedSystem.validate` restricts to a stratum by solving its levels for states,
+        which is singular for these trigonometric levels, so the invariant it checks,
+        ``dphi_c f_I = 0`` for every contact c of ``S_I``, is verified symbolically here.
+        """
+        system = self._build(checked=False)
+        x = sp.Matrix(self.states)
+        for name, st in system.strata.items():
+            for c in sorted(st.contacts):
+                rate = sp.simplify((sp.Matrix([system.contacts[c].level]).jacobian(x) * st.dynamics)[0])
+                if rate != 0:
+                    raise ModelError(
+                        f"{self.source or self.name}: stratum {name} leaves contact {c} "
+                        f"(dphi/dt = {rate})"
+                    )
+        return system
+
+    @cached_property
+    def check_system(self) -> StratifiedSystem:
+        """The same strata with domain-aware levels, for :class:`~stratopt.simulate.HybridSimulator`."""
+        return self._build(checked=True)
+
+    # ------------------------------------------------------------------ numerics
+    def object_pose(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        i = self.state_index("x_o")
+        return np.array([x[i], x[i + 1]]), float(x[i + 2])
+
+    def tip(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """Tip position ``p_i`` in the palm frame."""
+        i = self.state_index(FINGER_STATES[finger][0])
+        return np.array([x[i], x[i + 1]])
+
+    def height(self, x: np.ndarray, finger: str) -> float:
+        return float(x[self.state_index(FINGER_STATES[finger][2])])
+
+    def to_object(self, x: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Palm-frame point in the object frame: ``R(th_o)^T (p - o)``."""
+        o, th = self.object_pose(x)
+        return rotation(th).T @ (np.asarray(point, dtype=float) - o)
+
+    def to_palm(self, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Object-frame point in the palm frame: ``o + R(th_o) q``."""
+        o, th = self.object_pose(x)
+        return o + rotation(th) @ np.asarray(q, dtype=float)
+
+    def direction_to_palm(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+        _, th = self.object_pose(x)
+        return rotation(th) @ np.asarray(d, dtype=float)
+
+    def planar_distance(self, x: np.ndarray, point: np.ndarray) -> float:
+        """Signed planar distance of a palm-frame point to the object's footprint."""
+        g = self.geometry
+        return rectangle_signed_distance(self.to_object(x, point), g.A, g.B)
+
+    def clearance(self, x: np.ndarray, finger: str) -> float:
+        """Clearance of tip i to the object: ``max(planar distance, h_i)``.
+
+        The tip is outside the material when it is outside the footprint or above the top, so the
+        clearance is negative exactly when it penetrates; it is 0 at a touch.
+        """
+        return max(self.planar_distance(x, self.tip(x, finger)), self.height(x, finger))
+
+    def face_level(self, x: np.ndarray, finger: str, face: str) -> float:
+        """``phi_{i,a}(x)``."""
+        q = self.to_object(x, self.tip(x, finger))
+        return float(normal(face) @ q - self.geometry.offset(face))
+
+    def on_face(self, x: np.ndarray, finger: str, face: str, tol: float = 1e-9) -> bool:
+        """True when finger i touches face a at a valid point (level 0, inside the domain)."""
+        g = self.geometry
+        q = self.to_object(x, self.tip(x, finger))
+        s = float(tangent(face) @ q)
+        return (
+            abs(self.face_level(x, finger, face)) <= tol
+            and abs(s) <= g.half_length(face) - g.corner_margin
+            and self.height(x, finger) < 0
+        )
+
+    def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
+        """Force-closure margin of the current two-finger grasp (true normals)."""
+        if len(assignment) != len(FINGERS):
+            return -float(np.pi)
+        _, th = self.object_pose(x)
+        pts = [self.tip(x, f) for f in FINGERS]
+        ns = [-(rotation(th) @ normal(assignment[f])) for f in FINGERS]
+        return force_closure_margin(pts[0], ns[0], pts[1], ns[1], self.geometry.mu)
+
+    def limit_values(self, x: np.ndarray) -> dict[str, float]:
+        """``no_collision = |p_1 - p_2| - finger_gap`` and ``reach_i = reach - |p_i|`` (>= 0)."""
+        g = self.geometry
+        p1, p2 = self.tip(x, "1"), self.tip(x, "2")
+        return {
+            "no_collision": float(np.linalg.norm(p1 - p2) - g.finger_gap),
+            "reach_1": float(g.reach - np.linalg.norm(p1)),
+            "reach_2": float(g.reach - np.linalg.norm(p2)),
+        }
+
+
+def load_regrasp_section(
+    doc: PositionedDocument, path: Path, name: str, description: str
+) -> RegraspModel:
+    """Build a :class:`RegraspModel` from a problem file whose ``manipulation.kind`` is regrasp.
+
+    The file declares ``parameters`` (:data:`REQUIRED_PARAMETERS`, validated: ``A, B, clearance,
+    finger_gap, reach > 0``, ``mu, corner_margin >= 0``, ``corner_margin < min(A, B)``) and
+    ``manipulation: {kind: regrasp, carrier_inputs: [v, w]}``; states, inputs and strata are
+    those of the module docstring. Errors name the file, the line and the field.
+    """
+    data = doc.data
+    raw = data.get("parameters", {}) or {}
+    if not isinstance(raw, dict):
+        raise doc.error(("parameters",), "expected a mapping name: value")
+    params: dict[str, float] = {}
+    for p, v in raw.items():
+        try:
+            params[str(p)] = parse_constant(
+                v, parameters=params, location=doc.location(("parameters", p))
+            )
+        except ExpressionError as exc:
+            raise ConfigError.from_expression(exc) from None
+    for p in REQUIRED_PARAMETERS:
+        if p not in params:
+            raise doc.error(("parameters",), f"missing parameter {p!r} (regrasp model)")
+    for p in POSITIVE_PARAMETERS:
+        if not params[p] > 0:
+            raise doc.error(("parameters", p), f"{p} must be positive, got {params[p]}")
+    for p in NONNEGATIVE_PARAMETERS:
+        if not params[p] >= 0:
+            raise doc.error(
+                ("parameters", p),
+                f"{p} must be non-negative, got {params[p]}"
+                + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
+            )
+    if params["corner_margin"] >= min(params["A"], params["B"]):
+        raise doc.error(("parameters", "corner_margin"), "corner_margin must be below min(A, B)")
+    man = data["manipulation"]
+    ci = man.get("carrier_inputs", list(CARRIER_INPUTS))
+    if not isinstance(ci, list) or any(c not in CARRIER_INPUTS for c in ci) or "v" not in ci:
+        raise doc.error(
+            ("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}"
+        )
+    unknown = sorted(set(man) - {"kind", "carrier_inputs"})
+    if unknown:
+        raise doc.error(
+            ("manipulation", unknown[0]),
+            "unknown key for a regrasp model; expected kind, carrier_inputs",
+        )
+    geometry = RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS})
+    return RegraspModel(
+        geometry,
+        tuple(c for c in CARRIER_INPUTS if c in ci),
+        name,
+        str(path),
+        description,
+        {sp.Symbol(k, real=True): v for k, v in params.items()},
+    )

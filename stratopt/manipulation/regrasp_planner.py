@@ -1,0 +1,1047 @@
+"""The section 5 algorithm on model B (regrasp across an edge), its run files and its checks.
+
+Steps (every decision is a :class:`~stratopt.manipulation.planner.Decision` in the result):
+
+1. **palm** (``S_12^{ab}``, object held in force closure): :class:`PalmPlanner` (LS in forward P.
+   Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
+   ``min_force_closure_margin`` (``palm_refused``) and ``not_controllable`` (with the reachable
+   directions) when the carrier fails the LARC. An optional in-hand ``object_twist`` follows
+   (``manipulate``: the contact points stay fixed in the object frame).
+2. **scan**: each finger gaits on its own face (retract by ``gait_lift``, slide, guarded approach
+   along the estimated inward normal) through ``scan_points`` points towards the corner it will
+   cross, then bisects the corner by ``corner_probes`` guarded probes (a touch or a miss), and
+   returns to its grasp point. Each face's line is fitted to its contact points (total least
+   squares), the corner is the fitted line's point at the bracket's middle; once both faces of a
+   corner are fitted the corner is their intersection (``estimate``).
+3. **relocate** the finger across the estimated corner onto the adjacent face through the common
+   stratum (the other finger alone in contact, the object resting on the palm). The target is any
+   valid point of the target bottom stratum: ``target_margin`` past the corner (``target``);
+   when the final grasp would not be a force-closure grasp the target is repaired by choosing
+   the point of the face with the largest estimated margin (``force_closure_repair``).
+4. **loop**: scan the new face, then the next finger of ``relocation_order``.
+5. **obstacle / collision**: the direct motion is checked against the estimated object (a lowered
+   tip must keep ``standoff / 2`` from it) and the other finger (``finger_gap +
+   collision_margin``): ``obstacle_go_around`` (retract, pass the corner's diagonal, approach) or
+   ``obstacle_lift_over`` (lift to ``clearance + lift_margin``, pass over the object, lower);
+   ``collision_alternate``: the other finger gaits away on its own face first.
+6. **stop**: ``converged`` when every finger is on its goal face and the final grasp is in
+   force closure.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stratopt.config import ConfigError
+from stratopt.config.yaml_positions import load_yaml
+from stratopt.errors import StratoptError
+from stratopt.expr import ExpressionError, parse_constant
+from stratopt.manipulation.model import stratum_label
+from stratopt.manipulation.palm import PalmPlanner
+from stratopt.manipulation.planner import Decision
+from stratopt.manipulation.regrasp import (
+    FACES,
+    FINGER_INPUTS,
+    FINGERS,
+    PALM_STATES,
+    RegraspModel,
+    corner_name,
+    force_closure_margin,
+    next_face,
+    normal,
+    previous_face,
+    rectangle_signed_distance,
+    rotation,
+    tangent,
+)
+from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+
+DWELL = 0.1
+"""Duration of the zero-input segment that marks a contact made (a stratum switch)."""
+PATH_SAMPLES = 60
+"""Samples per straight motion when a path is checked against the object and the other finger."""
+REPAIR_CANDIDATES = 401
+"""Candidate contact points on a face when a force-closure target is repaired."""
+CHECK_SAMPLES = 24
+"""Samples per segment in the re-simulation checks."""
+NO_SLIP_TOLERANCE = 1e-9
+CLEARANCE_TOLERANCE = 1e-9
+OBSTACLE_STRATEGIES = ("around", "over")
+MAX_PROBE_EXTENSIONS = 5
+"""How often the first corner probe is moved further out when it still touches the face."""
+
+
+class RegraspError(StratoptError):
+    """The regrasp planner cannot run (for example an inconsistent start state)."""
+
+
+@dataclass
+class RegraspOptions:
+    """Options of the regrasp planner (lengths in the model's units, angles in radians).
+
+    Attributes
+    ----------
+    grip_depth : float
+        Height of a lowered tip below the object's top (``h_i = -grip_depth``).
+    gait_lift : float
+        Retraction from the face during a gait step (step 2).
+    standoff : float
+        Distance in front of a face from which a guarded approach starts (step 3).
+    probe_depth : float
+        How far past the expected face a guarded approach goes before it counts as a miss.
+    scan_spacing, scan_points : float, int
+        Spacing and number of scan points per face (step 2).
+    corner_probes : int
+        Bisection probes that locate a corner along a face.
+    probe_beyond : float
+        The first corner probe is this far past the believed corner (it must miss).
+    target_margin : float
+        Distance of the relocation target from the estimated corner along the new face.
+    collision_margin : float
+        Extra distance kept above ``finger_gap`` in planned motions.
+    lift_margin : float
+        Height above ``clearance`` when a tip passes over the object.
+    min_force_closure_margin : float
+        Smallest estimated margin accepted for a held grasp (rad).
+    obstacle_strategy : str
+        Step-5 strategy tried first when the direct relocation cuts the object: around or over.
+    speed : float
+        Speed of a free tip.
+    palm_order : int
+        P. Hall order of the palm planner.
+    tolerance : float
+        LS tolerance of the palm planner.
+    """
+
+    grip_depth: float = 0.01
+    gait_lift: float = 0.01
+    standoff: float = 0.012
+    probe_depth: float = 0.01
+    scan_spacing: float = 0.012
+    scan_points: int = 2
+    corner_probes: int = 8
+    probe_beyond: float = 0.015
+    target_margin: float = 0.014
+    collision_margin: float = 0.005
+    lift_margin: float = 0.01
+    min_force_closure_margin: float = 0.05
+    obstacle_strategy: str = "around"
+    speed: float = 0.05
+    palm_order: int = 2
+    tolerance: float = 1e-9
+
+
+@dataclass
+class RegraspRun:
+    """A loaded regrasp run (configs/regrasp*.yaml)."""
+
+    name: str
+    model: RegraspModel
+    problem_path: Path
+    start: np.ndarray
+    start_faces: dict[str, str]
+    goal: dict[str, str]
+    relocation_order: list[str]
+    palm_goal: np.ndarray | None
+    final_palm_goal: np.ndarray | None
+    object_twist: tuple[float, float, float, float] | None
+    belief: tuple[float, float]
+    options: RegraspOptions = field(default_factory=RegraspOptions)
+    path: Path | None = None
+
+
+@dataclass
+class FaceEstimate:
+    """Fitted line of a face (object frame): ``n . q = offset``, from ``points`` contacts."""
+
+    face: str
+    normal: list[float]
+    offset: float
+    points: int
+    residual: float
+
+
+@dataclass
+class RegraspResult:
+    """Result of the regrasp planner: ``status`` converged, not_controllable or failed."""
+
+    status: str
+    message: str
+    segments: list[Segment]
+    decisions: list[Decision]
+    final: np.ndarray
+    final_faces: dict[str, str]
+    contacts: list[dict] = field(default_factory=list)
+    faces: dict[str, FaceEstimate] = field(default_factory=dict)
+    corners: dict[str, dict] = field(default_factory=dict)
+    bottom_sequence: list[str] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+    def to_dict(self) -> dict:
+        return {
+            "status": self.status,
+            "message": self.message,
+            "decisions": [asdict(d) for d in self.decisions],
+            "contacts": self.contacts,
+            "faces": {k: asdict(v) for k, v in self.faces.items()},
+            "corners": self.corners,
+            "final_faces": self.final_faces,
+            "bottom_sequence": self.bottom_sequence,
+        }
+
+
+# ---------------------------------------------------------------------- run files
+def _state_vector(doc, data, key, names, required=True) -> np.ndarray | None:
+    if key not in data:
+        if required:
+            raise doc.error((), f"missing required field {key!r}")
+        return None
+    raw = data[key]
+    if not isinstance(raw, dict):
+        raise doc.error((key,), "expected a mapping state: value")
+    unknown = [k for k in raw if k not in names]
+    if unknown:
+        raise doc.error((key, unknown[0]), f"unknown state; expected {names}")
+    missing = [n for n in names if n not in raw]
+    if missing:
+        raise doc.error((key,), f"missing {missing}")
+    try:
+        return np.array([parse_constant(raw[n], location=doc.location((key, n))) for n in names])
+    except ExpressionError as exc:
+        raise ConfigError.from_expression(exc) from None
+
+
+def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RegraspRun:
+    """Load a regrasp run file: ``problem``, ``start``, ``start_faces``, ``goal``,
+    ``relocation_order``, ``palm_goal``, ``final_palm_goal``, ``object_twist``, ``belief`` and
+    ``options`` (:class:`RegraspOptions`). Errors name the file, the line and the field."""
+    from stratopt.manipulation.loader import load_manipulation_problem
+
+    path = Path(path)
+    doc = load_yaml(path)
+    data = doc.data
+    if not isinstance(data.get("problem"), str):
+        raise doc.error(("problem",), "expected the problem file (a path relative to this file)")
+    problem_path = (path.parent / data["problem"]).resolve()
+    if model is None:
+        loaded = load_manipulation_problem(problem_path)
+        if not isinstance(loaded, RegraspModel):
+            raise doc.error(("problem",), "the problem is not a regrasp model")
+        model = loaded
+    x0 = _state_vector(doc, data, "start", model.state_names)
+
+    def faces(key: str) -> dict[str, str]:
+        raw = data.get(key)
+        if not isinstance(raw, dict) or set(map(str, raw)) != set(FINGERS):
+            raise doc.error((key,), f"expected a face for each finger {list(FINGERS)}")
+        out = {}
+        for f, a in raw.items():
+            if str(a) not in FACES:
+                raise doc.error((key, f), f"unknown face {a!r}; faces are {list(FACES)}")
+            out[str(f)] = str(a)
+        return out
+
+    start_faces, goal = faces("start_faces"), faces("goal")
+    order = [str(f) for f in data.get("relocation_order", list(FINGERS))]
+    for i, f in enumerate(order):
+        if f not in FINGERS:
+            raise doc.error(("relocation_order", i), f"unknown finger {f!r}")
+    palm_names = list(PALM_STATES)
+    palm_goal = _state_vector(doc, data, "palm_goal", palm_names, required=False)
+    final_palm = _state_vector(doc, data, "final_palm_goal", palm_names, required=False)
+    twist = None
+    if "object_twist" in data:
+        tw = data["object_twist"]
+        keys = ("v_x", "v_y", "omega", "duration")
+        if not isinstance(tw, dict) or set(tw) != set(keys):
+            raise doc.error(("object_twist",), f"expected exactly the keys {list(keys)}")
+        try:
+            vals = [parse_constant(tw[k], location=doc.location(("object_twist", k))) for k in keys]
+        except ExpressionError as exc:
+            raise ConfigError.from_expression(exc) from None
+        if vals[3] < 0:
+            raise doc.error(("object_twist", "duration"), "expected a non-negative duration")
+        twist = tuple(vals)
+    g = model.geometry
+    belief_raw = data.get("belief", {"A": g.A, "B": g.B})
+    if not isinstance(belief_raw, dict) or set(belief_raw) != {"A", "B"}:
+        raise doc.error(("belief",), "expected {A: .., B: ..} (the believed half sides)")
+    belief = []
+    for k in ("A", "B"):
+        v = belief_raw[k]
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or v <= 0:
+            raise doc.error(("belief", k), f"expected a positive number, got {v!r}")
+        belief.append(float(v))
+    opts = RegraspOptions()
+    raw = data.get("options", {}) or {}
+    if not isinstance(raw, dict):
+        raise doc.error(("options",), "expected a mapping")
+    for k, v in raw.items():
+        if not hasattr(opts, k):
+            raise doc.error(("options", k), f"unknown option; options are {list(vars(opts))}")
+        default = getattr(opts, k)
+        if isinstance(default, str):
+            if v not in OBSTACLE_STRATEGIES:
+                raise doc.error(("options", k), f"expected one of {OBSTACLE_STRATEGIES}")
+            setattr(opts, k, v)
+            continue
+        if isinstance(default, int) and not isinstance(v, int):
+            raise doc.error(("options", k), f"expected an integer, got {v!r}")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
+            raise doc.error(("options", k), f"expected a non-negative number, got {v!r}")
+        setattr(opts, k, type(default)(v))
+    if opts.speed <= 0:
+        raise doc.error(("options", "speed"), "expected a positive speed")
+    for f in FINGERS:
+        if not model.on_face(x0, f, start_faces[f], tol=1e-9):
+            raise doc.error(
+                ("start",),
+                f"finger {f} is not on a valid point of face {start_faces[f]} (level "
+                f"{model.face_level(x0, f, start_faces[f]):.3g}, h must be < 0, the projection "
+                f"at least corner_margin from the corners)",
+            )
+    return RegraspRun(
+        str(data.get("name", path.stem)),
+        model,
+        problem_path,
+        x0,
+        start_faces,
+        goal,
+        order,
+        palm_goal,
+        final_palm,
+        twist,
+        (belief[0], belief[1]),
+        opts,
+        path,
+    )
+
+
+# ---------------------------------------------------------------------- planner
+def _fit_line(points: np.ndarray, reference_normal: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Total least squares line ``n . q = offset`` through ``points`` (k x 2, k >= 2).
+
+    ``n`` is the unit eigenvector of the smallest eigenvalue of the scatter matrix, oriented like
+    ``reference_normal``; the residual is the RMS distance of the points to the line.
+    """
+    c = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - c)
+    n = vt[-1]
+    if n @ reference_normal < 0:
+        n = -n
+    offset = float(n @ c)
+    residual = float(np.sqrt(np.mean((points @ n - offset) ** 2)))
+    return n, offset, residual
+
+
+class _Failed(Exception):
+    """Internal: a step could not be completed; the planner records it and stops."""
+
+
+class RegraspPlanner:
+    """Plans model B's regrasp (module docstring) on a :class:`RegraspModel`."""
+
+    def __init__(self, run: RegraspRun) -> None:
+        self.run = run
+        self.model = run.model
+        self.opts = run.options
+        self.geometry = run.model.geometry
+
+    # --------------------------------------------------------------- bookkeeping
+    def _decide(self, step: int, kind: str, message: str, finger=None, **data) -> None:
+        self.decisions.append(
+            Decision(step, kind, message, finger, self._stratum(), len(self.segments), data)
+        )
+
+    def _stratum(self) -> str:
+        return stratum_label(self.faces)
+
+    def _append(self, seg: Segment, x_new: np.ndarray) -> None:
+        self.segments.append(seg)
+        self.x = x_new
+        bottom = self._stratum() if len(self.faces) == len(FINGERS) else None
+        if bottom and (not self.bottom or self.bottom[-1] != bottom):
+            self.bottom.append(bottom)
+
+    def _q(self, finger: str) -> np.ndarray:
+        return self.model.to_object(self.x, self.model.tip(self.x, finger))
+
+    def _move(self, finger: str, q_target: np.ndarray, h_target: float, label: str) -> None:
+        """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
+        ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
+        if finger in self.faces:
+            raise _Failed(f"finger {finger} is in contact; release it first")
+        m = self.model
+        p0, h0 = m.tip(self.x, finger), m.height(self.x, finger)
+        p1 = m.to_palm(self.x, q_target)
+        dist = max(float(np.linalg.norm(p1 - p0)), abs(h_target - h0))
+        if dist == 0.0:
+            return
+        T = dist / self.opts.speed
+        u = np.zeros(len(m.inputs))
+        rates = ((p1 - p0) / T).tolist() + [(h_target - h0) / T]
+        for name, r in zip(FINGER_INPUTS[finger], rates, strict=True):
+            u[m.input_index(name)] = r
+        x = self.x.copy()
+        ix = m.state_index(f"x_{finger}")
+        x[ix : ix + 2] = p1
+        x[ix + 2] = h_target
+        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+
+    def _release(self, finger: str) -> None:
+        self.faces.pop(finger, None)
+
+    def _dwell(self, label: str) -> None:
+        self._append(
+            Segment(self._stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
+        )
+
+    def _grasp_label(self) -> str:
+        if len(self.faces) == len(FINGERS) and self._estimated_margin() > 0:
+            return "held: grasp in force closure"
+        return "contact: object rests on the palm"
+
+    def _estimated_normal(self, face: str) -> np.ndarray:
+        est = self.face_est.get(face)
+        return np.array(est.normal) if est else normal(face)
+
+    def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
+        faces = dict(faces or self.faces)
+        if len(faces) != len(FINGERS):
+            return -float(np.pi)
+        qs = q or {f: self._q(f) for f in FINGERS}
+        ns = {f: -self._estimated_normal(faces[f]) for f in FINGERS}
+        return force_closure_margin(qs["1"], ns["1"], qs["2"], ns["2"], self.geometry.mu)
+
+    # --------------------------------------------------------------- sensing
+    def _approach(self, finger: str, face: str, q_start: np.ndarray, n_est: np.ndarray, label):
+        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object).
+
+        Returns ``("contact", q)`` (a valid contact: the finger is now on ``face``), ``("touch",
+        q)`` (touched the object where no valid contact exists) or ``("miss", q)``.
+        """
+        g = self.geometry
+        depth = self.opts.standoff + self.opts.probe_depth
+        # the true face along the ray q(t) = q_start - n_est t, t in [0, depth]
+        hit_t, hit_face = None, None
+        for a in FACES:
+            n = normal(a)
+            rate = float(n @ n_est)
+            if rate <= 1e-12:
+                continue
+            t = (float(n @ q_start) - g.offset(a)) / rate
+            if 0 <= t <= depth:
+                q = q_start - n_est * t
+                if abs(float(tangent(a) @ q)) <= g.half_length(a) + 1e-12 and (
+                    hit_t is None or t < hit_t
+                ):
+                    hit_t, hit_face = t, a
+        h = -self.opts.grip_depth
+        if hit_t is None:
+            self._move(finger, q_start - n_est * depth, h, label + " (miss)")
+            return "miss", self._q(finger)
+        self._move(finger, q_start - n_est * hit_t, h, label)
+        q = self._q(finger)
+        if hit_face == face and self.model.on_face(self.x, finger, face, tol=1e-9):
+            self.faces[finger] = face
+            self.faces = dict(sorted(self.faces.items()))
+            self.contacts.append(
+                {"finger": finger, "face": face, "point": q.tolist(), "kind": "contact"}
+            )
+            self._dwell(self._grasp_label())
+            return "contact", q
+        self.contacts.append(
+            {"finger": finger, "face": hit_face, "point": q.tolist(), "kind": "touch"}
+        )
+        return "touch", q
+
+    def _fit(self, face: str) -> None:
+        pts = np.array(
+            [c["point"] for c in self.contacts if c["face"] == face and c["kind"] == "contact"]
+        )
+        if len(pts) < 2:
+            return
+        n, off, res = _fit_line(pts, normal(face))
+        self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
+
+    def _corner_from_lines(self, name: str) -> np.ndarray | None:
+        a, b = name[0], name[1]
+        if a not in self.face_est or b not in self.face_est:
+            return None
+        ea, eb = self.face_est[a], self.face_est[b]
+        M = np.array([ea.normal, eb.normal])
+        return np.linalg.solve(M, np.array([ea.offset, eb.offset]))
+
+    def _corner_estimate(self, name: str) -> np.ndarray:
+        q = self._corner_from_lines(name)
+        if q is not None:
+            self.corners.setdefault(name, {})
+            self.corners[name].update({"estimate": q.tolist(), "method": "line intersection"})
+            return q
+        return np.array(self.corners[name]["estimate"])
+
+    # --------------------------------------------------------------- step 2
+    def _gait_to(self, finger: str, face: str, s: float, label: str) -> str:
+        """Lift-and-place gait of ``finger`` on ``face`` to tangential coordinate ``s``."""
+        n = self._estimated_normal(face)
+        t = np.array([-n[1], n[0]])
+        q0 = self._q(finger)
+        off = self._face_offset(face)
+        self._release(finger)
+        q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
+        self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
+        q_slide = n * (off + self.opts.gait_lift) + t * s
+        self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
+        # the approach starts at the gait's lift distance; extend it to the standoff geometry
+        return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
+
+    def _face_offset(self, face: str) -> float:
+        est = self.face_est.get(face)
+        if est:
+            return est.offset
+        pts = [c["point"] for c in self.contacts if c["face"] == face and c["kind"] == "contact"]
+        n = normal(face)
+        return float(np.mean([n @ np.array(p) for p in pts]))
+
+    def _scan(self, finger: str, face: str, towards: str, step: int = 2) -> None:
+        """Step 2 on ``face`` towards the corner with face ``towards``; back to the grasp point."""
+        bA, bB = self.run.belief
+        sigma = 1.0 if towards == next_face(face) else -1.0
+        L_belief = bB if face in ("1", "3") else bA
+        q_home = self._q(finger)
+        n = normal(face)
+        t = tangent(face)
+        s_home = float(t @ q_home)
+        s_last = s_home
+        placed = 0
+        for k in range(1, self.opts.scan_points + 1):
+            s = s_home + sigma * k * self.opts.scan_spacing
+            if abs(s) > L_belief - self.geometry.corner_margin - self.opts.scan_spacing / 2:
+                self._decide(step, "scan_stop", f"scan point s = {s:.4f} too close to the "
+                             f"believed corner; scanning stops", finger, face=face)
+                break
+            outcome = self._gait_to(finger, face, s, f"scan {face}")
+            if outcome != "contact":
+                self._decide(step, "scan_stop", f"scan point s = {s:.4f}: {outcome}", finger)
+                break
+            placed += 1
+            s_last = s
+        self._fit(face)
+        cname = corner_name(face, towards)
+        lo, hi = s_last, sigma * (L_belief + self.opts.probe_beyond)
+        probes = []
+        for _ in range(MAX_PROBE_EXTENSIONS):
+            outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
+            probes.append([hi, outcome])
+            if outcome == "miss":
+                break
+            lo, hi = hi, hi + sigma * self.opts.probe_beyond
+        else:
+            raise _Failed(f"corner {cname} not found past the believed face length")
+        for _ in range(self.opts.corner_probes):
+            mid = 0.5 * (lo + hi)
+            outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
+            probes.append([mid, outcome])
+            if outcome == "miss":
+                hi = mid
+            else:
+                lo = mid
+        s_corner = 0.5 * (lo + hi)
+        est = self.face_est.get(face)
+        ne = np.array(est.normal) if est else n
+        off = est.offset if est else self._face_offset(face)
+        te = np.array([-ne[1], ne[0]])
+        q_corner = ne * off + te * s_corner
+        self.corners[cname] = {
+            "estimate": q_corner.tolist(),
+            "bisection": q_corner.tolist(),
+            "method": f"bisection along face {face} ({len(probes)} probes, bracket "
+            f"{abs(hi - lo):.2e})",
+            "bracket": [min(lo, hi), max(lo, hi)],
+        }
+        # back to the grasp point
+        outcome = self._gait_to(finger, face, s_home, f"scan {face}: return")
+        if outcome != "contact":
+            raise _Failed(f"finger {finger} could not return to its grasp point on face {face}")
+        e = self.face_est.get(face)
+        self._decide(
+            step,
+            "scan",
+            f"finger {finger} scanned face {face}: {placed} gait points, corner {cname} bisected "
+            f"by {len(probes)} probes (bracket {abs(hi - lo):.2e}); line "
+            + (f"n = ({e.normal[0]:.6f}, {e.normal[1]:.6f}), offset {e.offset:.6f}" if e else
+               "not fitted (fewer than 2 contacts)")
+            + "; back at the grasp point",
+            finger,
+            face=face,
+            corner=cname,
+            probes=probes,
+            margin=self._estimated_margin(),
+        )
+
+    # --------------------------------------------------------------- step 3 and 5
+    def _believed_rectangle(self) -> tuple[float, float]:
+        bA, bB = self.run.belief
+        A = np.mean([self.face_est[a].offset for a in ("1", "3") if a in self.face_est] or [bA])
+        B = np.mean([self.face_est[a].offset for a in ("2", "4") if a in self.face_est] or [bB])
+        return float(A), float(B)
+
+    def _path_problems(self, finger: str, path: list[tuple[np.ndarray, float]]) -> list[str]:
+        """Check a polyline of (object-frame point, height) against the estimated object and the
+        other finger; returns the reasons it fails (empty when it is fine)."""
+        A, B = self._believed_rectangle()
+        other = next(f for f in FINGERS if f != finger)
+        q_other = self._q(other)
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        out = []
+        def clear_at(q, h):
+            return max(rectangle_signed_distance(q, A, B), h)
+
+        for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
+            # a segment that starts or ends at the object (a retraction, an approach) only must
+            # not penetrate; any other segment keeps half the standoff distance
+            touching = min(clear_at(qa, ha), clear_at(qb, hb)) < self.opts.standoff / 2
+            need = -CLEARANCE_TOLERANCE if touching else self.opts.standoff / 2
+            for s in np.linspace(0.0, 1.0, PATH_SAMPLES):
+                q = qa + s * (qb - qa)
+                h = ha + s * (hb - ha)
+                clear = clear_at(q, h)
+                if clear < need:
+                    out.append(f"cuts the object (clearance {clear:.4f} at {np.round(q, 4)})")
+                    break
+                if np.linalg.norm(q - q_other) < gap:
+                    out.append(
+                        f"collides with finger {other} (distance "
+                        f"{np.linalg.norm(q - q_other):.4f} < {gap:.4f})"
+                    )
+                    break
+        return list(dict.fromkeys(out))
+
+    def _choose_target(self, finger: str, a: str, b: str) -> np.ndarray:
+        """Step 3 target on face b: ``target_margin`` past the corner, repaired for force closure
+        when the other finger is on the face opposite b (the final grasp must hold)."""
+        cname = corner_name(a, b)
+        corner = self._corner_estimate(cname)
+        n_a = self._estimated_normal(a)
+        bA, bB = self._believed_rectangle()
+        length = 2 * (bA if b in ("2", "4") else bB)
+        naive = corner - n_a * self.opts.target_margin
+        other = next(f for f in FINGERS if f != finger)
+        q_other = self._q(other)
+        faces_after = {**self.faces, finger: b}
+        opposite = len(faces_after) == 2 and faces_after[other] == next_face(next_face(b))
+        margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
+        self._decide(
+            3,
+            "target",
+            f"target on face {b}: {self.opts.target_margin} past the estimated corner {cname} "
+            f"at {np.round(naive, 5).tolist()} (object frame); estimated force-closure margin "
+            f"with finger {other} on face {faces_after[other]}: {np.degrees(margin):.2f} deg",
+            finger,
+            target=naive.tolist(),
+            margin=margin,
+        )
+        if not opposite or margin >= self.opts.min_force_closure_margin:
+            return naive
+        taus = np.linspace(self.opts.target_margin, length - self.opts.target_margin,
+                           REPAIR_CANDIDATES)
+        cands = [corner - n_a * tau for tau in taus]
+        margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
+        k = int(np.argmax(margins))
+        if margins[k] < self.opts.min_force_closure_margin:
+            raise _Failed(
+                f"no point of face {b} gives a force-closure grasp with finger {other} "
+                f"(best {np.degrees(margins[k]):.2f} deg)"
+            )
+        self._decide(
+            3,
+            "force_closure_repair",
+            f"the target {np.round(naive, 4).tolist()} would lose force closure (margin "
+            f"{np.degrees(margin):.2f} deg < {np.degrees(self.opts.min_force_closure_margin):.2f}"
+            f"): repaired by choosing the point of face {b} with the largest margin, "
+            f"{np.round(cands[k], 5).tolist()} ({np.degrees(margins[k]):.2f} deg)",
+            finger,
+            rejected=naive.tolist(),
+            rejected_margin=margin,
+            target=cands[k].tolist(),
+            margin=margins[k],
+        )
+        return cands[k]
+
+    def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
+        """Step 5 (collision): the other finger gaits away on its own face first."""
+        other = next(f for f in FINGERS if f != finger)
+        face = self.faces[other]
+        t = tangent(face)
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        q = self._q(other)
+        s0 = float(t @ q)
+        sign = -np.sign(float(t @ (target - q))) or 1.0
+        bA, bB = self._believed_rectangle()
+        L = (bB if face in ("1", "3") else bA) - self.geometry.corner_margin
+        self._decide(
+            5,
+            "collision_alternate",
+            f"relocating finger {finger} {'; '.join(problems)}: finger {other} is moved away "
+            f"on face {face} first (alternation)",
+            other,
+            problems=problems,
+        )
+        s = s0
+        while np.linalg.norm(self._q(other) - target) < gap:
+            s += sign * self.opts.scan_spacing
+            if abs(s) > L - self.opts.scan_spacing / 2:
+                raise _Failed(f"finger {other} cannot move far enough from the target on face {face}")
+            if self._gait_to(other, face, s, f"alternate {face}") != "contact":
+                raise _Failed(f"finger {other} lost its face during the alternation")
+
+    def _relocate(self, finger: str, a: str, b: str) -> None:
+        """Step 3 (with step 5) from face a across their corner onto face b."""
+        target = self._choose_target(finger, a, b)
+        n_a = self._estimated_normal(a)
+        n_b = np.array([-n_a[1], n_a[0]]) if b == next_face(a) else np.array([n_a[1], -n_a[0]])
+        standoff = target + n_b * self.opts.standoff
+        other = next(f for f in FINGERS if f != finger)
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        if np.linalg.norm(target - self._q(other)) < gap or np.linalg.norm(
+            standoff - self._q(other)
+        ) < gap:
+            self._alternate(finger, target, [f"would end within {gap:.4f} of finger {other}"])
+        h = -self.opts.grip_depth
+        q0 = self._q(finger)
+        direct = [(q0, h), (standoff, h)]
+        problems = self._path_problems(finger, direct)
+        if any("collides" in p for p in problems):
+            self._alternate(finger, target, problems)
+            problems = self._path_problems(finger, direct)
+        path, how = direct, "relocation (direct)"
+        if problems:
+            corner = self._corner_estimate(corner_name(a, b))
+            lift = self.geometry.clearance + self.opts.lift_margin
+            routes = {
+                "around": [
+                    (q0, h),
+                    (q0 + n_a * self.opts.standoff, h),
+                    (corner + (n_a + n_b) * self.opts.standoff, h),
+                    (standoff, h),
+                ],
+                "over": [(q0, h), (q0, lift), (standoff, lift), (standoff, h)],
+            }
+            kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
+            first = self.opts.obstacle_strategy
+            order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
+            for k in order:
+                reasons = self._path_problems(finger, routes[k])
+                if not reasons:
+                    path, how = routes[k], f"relocation: {k}"
+                    self._decide(
+                        5,
+                        kinds[k],
+                        f"the direct relocation of finger {finger} {'; '.join(problems)}: "
+                        + (
+                            "it goes around the corner at the standoff distance"
+                            if k == "around"
+                            else f"it is lifted to h = {lift:.3f} (clearance "
+                            f"{self.geometry.clearance}) and passes over the object"
+                        ),
+                        finger,
+                        rejected=problems,
+                        route=[[*q.tolist(), hh] for q, hh in routes[k]],
+                    )
+                    break
+                self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
+            else:
+                raise _Failed(f"no collision-free relocation of finger {finger} onto face {b}")
+        self._release(finger)
+        for q, hh in path[1:]:
+            self._move(finger, q, hh, how)
+        outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
+        if outcome != "contact":
+            raise _Failed(f"finger {finger} found no valid contact on face {b} ({outcome})")
+        margin_true = self.model.grasp_margin(self.x, self.faces)
+        adjacent = self.faces[other] in (next_face(b), previous_face(b))
+        self._decide(
+            3,
+            "relocated",
+            f"finger {finger} relocated from face {a} across corner {corner_name(a, b)} onto "
+            f"face {b} at {np.round(q, 5).tolist()} via {how}; "
+            + (
+                f"fingers on adjacent faces {self.faces[other]} and {b}: not a force-closure "
+                f"grasp (margin {np.degrees(margin_true):.2f} deg), the object rests on the palm"
+                if adjacent
+                else f"force-closure margin {np.degrees(margin_true):.2f} deg"
+            ),
+            finger,
+            margin=margin_true,
+            adjacent=adjacent,
+        )
+
+    def _scan_new_face(self, finger: str, face: str, came_from: str) -> None:
+        """Step 4: a gait step into the new face and back, then the lines and corners."""
+        q_home = self._q(finger)
+        t = tangent(face)
+        s_home = float(t @ q_home)
+        into = -1.0 if came_from == next_face(face) else 1.0
+        for k in range(1, self.opts.scan_points + 1):
+            if self._gait_to(finger, face, s_home + into * k * self.opts.scan_spacing,
+                             f"scan {face}") != "contact":
+                break
+        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
+            raise _Failed(f"finger {finger} could not return to its point on face {face}")
+        self._fit(face)
+        for cname in list(self.corners):
+            self._corner_estimate(cname)
+        for a in FACES:
+            b = next_face(a)
+            q = self._corner_from_lines(a + b)
+            if q is not None and a + b not in self.corners:
+                self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
+        e = self.face_est.get(face)
+        self._decide(
+            4,
+            "estimate",
+            f"face {face} scanned by finger {finger}: "
+            + (f"offset {e.offset:.6f} from {e.points} contacts" if e else "not fitted")
+            + f"; corners estimated: {sorted(self.corners)}",
+            finger,
+            face=face,
+        )
+
+    # --------------------------------------------------------------- step 1
+    def _palm(self, goal: np.ndarray, what: str) -> bool:
+        margin = self.model.grasp_margin(self.x, self.faces)
+        if len(self.faces) != 2 or self._estimated_margin() < self.opts.min_force_closure_margin:
+            self._decide(1, "palm_refused", f"{what}: the grasp is not in force closure "
+                         f"(margin {np.degrees(margin):.2f} deg); the carrier does not move")
+            return False
+        planner = PalmPlanner(self.model.system, self._stratum(), self.model.palm,
+                              self.opts.palm_order)
+        res = planner.plan(self.x, goal, self.opts.tolerance)
+        if not res.success:
+            self._decide(1, "palm_failed", res.message, reachable=res.reachable,
+                         missing=res.missing)
+            self.palm_result = res
+            return False
+        for seg in res.segments:
+            self.segments.append(Segment(seg.stratum, seg.duration, seg.u, "held: palm"))
+        self.x = res.final
+        err = float(np.max(np.abs(res.final[:3] - goal)))
+        self._decide(
+            1,
+            "palm",
+            f"{what}: palm to {np.round(goal, 4).tolist()} by forward-Hall LS (order "
+            f"{self.opts.palm_order}, Hall elements {res.elements}) in {len(res.segments)} "
+            f"segments, error {err:.2e}; object held in force closure (margin "
+            f"{np.degrees(margin):.2f} deg)",
+            forward_coordinates=res.forward_coordinates,
+            elements=res.elements,
+            error=err,
+        )
+        return True
+
+    def _twist(self, vx: float, vy: float, om: float, T: float) -> None:
+        """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (exact flow)."""
+        m = self.model
+        u = np.zeros(len(m.inputs))
+        for n, v in zip(("v_x", "v_y", "omega"), (vx, vy, om), strict=True):
+            u[m.input_index(n)] = v
+        x = self.x.copy()
+        o, th = m.object_pose(x)
+        o1 = o + np.array([vx, vy]) * T
+        R = rotation(om * T)
+        for f in FINGERS:
+            i = m.state_index(f"x_{f}")
+            x[i : i + 2] = o1 + R @ (x[i : i + 2] - o)
+        io = m.state_index("x_o")
+        x[io : io + 2] = o1
+        x[io + 2] = th + om * T
+        label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
+        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self._decide(
+            1,
+            "manipulate",
+            f"in-hand object twist (v_x, v_y, omega) = ({vx}, {vy}, {om}) for {T}: the contact "
+            f"points stay fixed in the object frame (no slip)",
+        )
+
+    # --------------------------------------------------------------- driver
+    def plan(self) -> RegraspResult:
+        run = self.run
+        self.x = run.start.copy()
+        self.faces = dict(sorted(run.start_faces.items()))
+        self.segments: list[Segment] = []
+        self.decisions: list[Decision] = []
+        self.contacts: list[dict] = []
+        self.face_est: dict[str, FaceEstimate] = {}
+        self.corners: dict[str, dict] = {}
+        self.bottom: list[str] = [self._stratum()]
+        self.palm_result = None
+        for f in FINGERS:
+            self.contacts.append(
+                {"finger": f, "face": self.faces[f], "point": self._q(f).tolist(),
+                 "kind": "contact"}
+            )
+        margin0 = self.model.grasp_margin(self.x, self.faces)
+        self._decide(0, "start", f"start on {self._stratum()}: force-closure margin "
+                     f"{np.degrees(margin0):.2f} deg (atan(mu) = "
+                     f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)", margin=margin0)
+        status, message = "converged", ""
+        try:
+            if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
+                status = (
+                    "not_controllable"
+                    if self.palm_result is not None
+                    and self.palm_result.status == "not_controllable"
+                    else "failed"
+                )
+                raise _Failed(self.decisions[-1].message)
+            if run.object_twist is not None:
+                self._twist(*run.object_twist)
+            # step 2: each finger scans its own face towards the corner it will cross
+            for f in run.relocation_order:
+                a, b = self.faces[f], run.goal[f]
+                if a != b:
+                    self._scan(f, a, b)
+            for f in run.relocation_order:
+                a, b = self.faces[f], run.goal[f]
+                if a == b:
+                    continue
+                if b not in (next_face(a), previous_face(a)):
+                    raise _Failed(f"finger {f}: faces {a} and {b} are not adjacent; plan a "
+                                  f"sequence of relocations")
+                self._relocate(f, a, b)
+                self._scan_new_face(f, b, a)
+                self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
+            margin = self.model.grasp_margin(self.x, self.faces)
+            if self.faces != dict(sorted(run.goal.items())):
+                raise _Failed(f"ended on {self._stratum()}, not on the goal faces")
+            if margin <= 0:
+                raise _Failed(f"the final grasp is not in force closure ({np.degrees(margin):.2f})")
+            if run.final_palm_goal is not None and not self._palm(run.final_palm_goal, "step 1"):
+                raise _Failed(self.decisions[-1].message)
+            message = (
+                f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
+                f"(margin {np.degrees(margin):.2f} deg)"
+            )
+        except _Failed as exc:
+            if status == "converged":
+                status = "failed"
+            message = str(exc)
+        self._decide(6, "stop", f"{status}: {message}")
+        return RegraspResult(
+            status,
+            message,
+            self.segments,
+            self.decisions,
+            self.x.copy(),
+            dict(self.faces),
+            self.contacts,
+            self.face_est,
+            self.corners,
+            self.bottom,
+        )
+
+
+# ---------------------------------------------------------------------- checks
+@dataclass
+class RegraspCheck:
+    """Re-simulation checks of a regrasp plan; ``status`` ok or violations."""
+
+    status: str
+    message: str
+    simulation: HybridSimulation
+    max_slip: float
+    min_clearance: float
+    min_transfer_clearance: float
+    min_over_height: float | None
+    worst_limit: tuple[str, float]
+    min_held_margin: float
+    held_samples: int
+    resting_margins: list[float]
+    margins: list[tuple[float, float, bool]]
+    violations: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def check_regrasp_plan(model: RegraspModel, x0: np.ndarray, segments: list[Segment]) -> RegraspCheck:
+    """Re-simulate with DOP853 on the check system and check, on every sample:
+
+    * **no slip**: a finger in contact keeps its object-frame contact point (drift <= 1e-9);
+    * **obstacle**: ``clearance = max(planar distance, h_i) >= -1e-9`` for both tips; reported
+      also over the relocation transfers, with the smallest height while over the footprint;
+    * **limits**: ``|p_1 - p_2| >= finger_gap``, ``|p_i| <= reach``;
+    * **force closure**: on every segment labelled ``held`` the margin (true normals) is > 0;
+      the margins of two-contact segments that only rest the object are reported.
+    """
+    sim = HybridSimulator(model.check_system).run(x0, segments, samples_per_segment=CHECK_SAMPLES)
+    violations = list(sim.violations)
+    anchors: dict[str, np.ndarray] = {}
+    max_slip, min_clear, min_transfer = 0.0, float("inf"), float("inf")
+    min_over: float | None = None
+    worst = ("", float("inf"))
+    min_held, held, resting = float("inf"), 0, []
+    margins = []
+    for i, (seg, (ts, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
+        faces = model.assignment_of(seg.stratum)
+        for f in list(anchors):
+            if f not in faces:
+                del anchors[f]
+        for t, y in zip(ts, ys, strict=True):
+            for f in FINGERS:
+                c = model.clearance(y, f)
+                min_clear = min(min_clear, c)
+                if c < -CLEARANCE_TOLERANCE:
+                    violations.append(f"segment {i}: finger {f} penetrates the object ({c:.3g})")
+                if f in faces:
+                    q = model.to_object(y, model.tip(y, f))
+                    anchors.setdefault(f, q)
+                    max_slip = max(max_slip, float(np.max(np.abs(q - anchors[f]))))
+                elif seg.label.startswith("relocation") and not seg.label.endswith("approach"):
+                    min_transfer = min(min_transfer, c)
+                    if model.planar_distance(y, model.tip(y, f)) < 0:
+                        hh = model.height(y, f)
+                        min_over = hh if min_over is None else min(min_over, hh)
+            for name, v in model.limit_values(y).items():
+                if v < worst[1]:
+                    worst = (name, v)
+                if v < -CLEARANCE_TOLERANCE:
+                    violations.append(f"segment {i}: limit {name} = {v:.3g} < 0")
+            if len(faces) == 2:
+                m = model.grasp_margin(y, faces)
+                is_held = seg.label.startswith("held")
+                margins.append((float(t), m, is_held))
+                if is_held:
+                    held += 1
+                    min_held = min(min_held, m)
+                    if m <= 0:
+                        violations.append(
+                            f"segment {i} ({seg.stratum}, {seg.label}): the plan says the object "
+                            f"is held but the grasp is not in force closure (margin {m:.3g})"
+                        )
+                else:
+                    resting.append(m)
+    if max_slip > NO_SLIP_TOLERANCE:
+        violations.append(f"a finger in contact slipped by {max_slip:.3g}")
+    violations = list(dict.fromkeys(violations))
+    status = "ok" if not violations else "violations"
+    msg = (
+        f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "
+        f"clearance {min_clear:.3g}, force-closure margin where held >= "
+        f"{np.degrees(min_held):.2f} deg"
+        if not violations
+        else f"{len(violations)} violation(s); first: {violations[0]}"
+    )
+    return RegraspCheck(
+        status, msg, sim, max_slip, min_clear, min_transfer, min_over, worst, min_held, held,
+        resting, margins, violations,
+    )
