@@ -1,0 +1,134 @@
+"""Benchmark of the sweep engine: throughput (cases per second) with 1 and 2 workers.
+
+Run ``python benchmarks/bench_sweep.py [--cases N]``. The batch is N seeded unicycle goals
+(``configs/unicycle.yaml``, LS order 2, each case: build, solve, re-simulate, write plan.json,
+trajectory.csv, path.png and report.md). It runs on the local process pool with 1 and 2 workers
+and on a Dask ``LocalCluster`` (processes, one thread each) with 1 and 2 workers; every worker
+keeps BLAS/OpenMP to one thread (no oversubscription on two cores).
+
+Columns: ``cold s`` is the first sweep of the executor (fork server or Dask workers importing the
+pipeline, the cluster already running); ``wall s`` the mean over ``--repeats`` later sweeps of the
+batch into fresh output directories, from which ``cases/s`` and the ``speedup`` over 1 worker of
+the same executor are computed. Target: 2 workers at least 1.6 times the throughput of 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import platform
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from importlib.metadata import version
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stratopt.sweep import run_sweep  # noqa: E402
+
+DEFAULT_CASES = 16
+DEFAULT_REPEATS = 2
+WORKER_COUNTS = (1, 2)
+TARGET_SPEEDUP = 1.6
+WARMUP_CASES = 2
+GOAL_RADIUS = 0.5
+GOAL_SEED = 7
+BASE = ROOT / "configs" / "unicycle.yaml"
+
+
+def write_sweep(directory: Path, name: str, cases: int) -> Path:
+    """A sweep of ``cases`` seeded unicycle goals."""
+    path = directory / f"{name}.yaml"
+    path.write_text(
+        f"name: {name}\nbase: {BASE}\nparameters:\n  planner.order: [2]\n"
+        f"goals: {{count: {cases}, seed: {GOAL_SEED}, radius: {GOAL_RADIUS}, waypoint: 0, "
+        f"states: [x, y, th]}}\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+def timed(path: Path, output: Path, **kwargs) -> float:
+    """Wall time of one sweep into a fresh output directory (fails loudly if a case failed)."""
+    shutil.rmtree(output, ignore_errors=True)
+    t0 = time.perf_counter()
+    result = run_sweep(path, output=output, **kwargs)
+    wall = time.perf_counter() - t0
+    if result.status != "ok" or result.skipped:
+        raise SystemExit(f"benchmark sweep did not run cleanly: {result.message}")
+    return wall
+
+
+def measure(work: Path, cases: int, repeats: int, label: str, **kwargs) -> tuple[float, float]:
+    """(cold wall, mean warm wall) of the batch on one executor."""
+    warm_path = write_sweep(work, f"warm_{label}", WARMUP_CASES)
+    cold = timed(warm_path, work / f"out_warm_{label}", **kwargs)
+    path = write_sweep(work, f"bench_{label}", cases)
+    walls = [timed(path, work / f"out_{label}_{k}", **kwargs) for k in range(repeats)]
+    return cold, statistics.mean(walls)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=DEFAULT_CASES)
+    parser.add_argument("--repeats", type=int, default=DEFAULT_REPEATS)
+    args = parser.parse_args()
+
+    import distributed
+
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(
+        f"machine: {platform.machine()} {platform.processor() or ''}, {platform.system()}, "
+        f"{os.cpu_count()} CPUs, load average {load}; python {platform.python_version()}"
+    )
+    print(
+        "versions: "
+        + ", ".join(
+            f"{p} {version(p)}" for p in ("stratopt", "numpy", "scipy", "dask", "distributed")
+        )
+    )
+    print(f"batch: {args.cases} unicycle goals (order 2), {args.repeats} timed sweeps each\n")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        work = Path(tmp)
+        for n in WORKER_COUNTS:
+            cold, wall = measure(work, args.cases, args.repeats, f"pool{n}", workers=n)
+            rows.append(("process pool", n, cold, wall))
+        for n in WORKER_COUNTS:
+            with distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            ) as cluster:
+                cold, wall = measure(
+                    work, args.cases, args.repeats, f"dask{n}", scheduler=cluster.scheduler_address
+                )
+            rows.append(("dask LocalCluster", n, cold, wall))
+
+    print("| executor | workers | cases | cold s | wall s | cases/s | speedup |")
+    print("|---|---|---|---|---|---|---|")
+    single: dict[str, float] = {}
+    verdicts = []
+    for executor, n, cold, wall in rows:
+        rate = args.cases / wall
+        single.setdefault(executor, rate)
+        speedup = rate / single[executor]
+        print(
+            f"| {executor} | {n} | {args.cases} | {cold:.2f} | {wall:.2f} | {rate:.2f} | "
+            f"{speedup:.2f}x |"
+        )
+        if n == max(WORKER_COUNTS):
+            ok = speedup >= TARGET_SPEEDUP
+            verdicts.append(f"{executor}: {speedup:.2f}x ({'meets' if ok else 'below'} target)")
+    print(f"\n2 workers vs 1 (target >= {TARGET_SPEEDUP}x): " + "; ".join(verdicts))
+
+
+if __name__ == "__main__":
+    main()

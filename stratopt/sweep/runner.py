@@ -1,0 +1,453 @@
+"""Run a sweep: skip finished cases, run the others on a process pool or on Dask, merge the table.
+
+Layout of the output directory::
+
+    <output>/cases/<case_id>/   plan.json, trajectory.csv, path.png, report.md, ... (as `solve`),
+                                config.yaml (the case's run config) and row.json (its summary)
+    <output>/table.md           the merged table (sorted by the swept values)
+    <output>/table.csv
+
+Every case directory is written atomically when its case finishes (:func:`stratopt.io.atomic_directory`)
+and the tables are rewritten atomically after every finished case, so an interrupted sweep keeps
+every finished result. A case is skipped on a re-run when its directory holds ``plan.json`` and a
+``row.json`` of the same run config (cases that raised are tried again).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import os
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from stratopt.errors import (
+    EXIT_INTERNAL,
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    StratoptError,
+)
+from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.sweep.case import (
+    THREAD_VARIABLES,
+    WORKER_MODULES,
+    CaseResult,
+    CaseRow,
+    CaseTask,
+    error_row,
+    prepare_worker,
+    run_case,
+    single_threaded,
+)
+from stratopt.sweep.spec import SweepCase, SweepSpec, load_sweep
+from stratopt.sweep.table import sort_rows, table_csv, table_markdown
+
+__all__ = [
+    "CASES_DIRECTORY",
+    "CONFIG_FILE",
+    "PLAN_FILE",
+    "ROW_FILE",
+    "STATUS_FAILED",
+    "STATUS_INTERRUPTED",
+    "STATUS_OK",
+    "TABLE_CSV",
+    "TABLE_MARKDOWN",
+    "Progress",
+    "SweepResult",
+    "execute_sweep",
+    "run_sweep",
+]
+
+CASES_DIRECTORY = "cases"
+PLAN_FILE = "plan.json"
+ROW_FILE = "row.json"
+CONFIG_FILE = "config.yaml"
+TABLE_MARKDOWN = "table.md"
+TABLE_CSV = "table.csv"
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+STATUS_INTERRUPTED = "interrupted"
+#: Start method of the local pool: workers fork from a single-threaded server that imported the
+#: pipeline once (no fork of a possibly threaded parent, no import per worker); ``spawn`` where
+#: there is no fork server.
+START_METHOD = "forkserver"
+FALLBACK_START_METHOD = "spawn"
+#: Modules the fork server imports before it forks workers.
+PRELOAD_MODULES = ("stratopt.sweep.case", *WORKER_MODULES)
+_DASK_KEY_PREFIX = "stratopt-sweep"
+
+#: ``progress(done, total, row)``: called after each case finished in this run; ``done`` counts
+#: the skipped cases too.
+Progress = Callable[[int, int, CaseRow], None]
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    status : str
+        ``ok`` (every case converged), ``failed`` (some case did not converge or raised) or
+        ``interrupted`` (a worker process died; re-run to complete the sweep).
+    message : str
+        One line for the user.
+    rows : list of CaseRow
+        Every case with a result, sorted like the table.
+    table_path : Path
+        ``table.md`` (``table.csv`` beside it).
+    skipped, ran, failed : int
+        Cases reused from an earlier run, cases run now, and rows that did not converge.
+    output : Path
+        The sweep's output directory.
+    pending : int
+        Cases without a result (non-zero only when interrupted).
+    """
+
+    status: str
+    message: str
+    rows: list[CaseRow]
+    table_path: Path
+    skipped: int
+    ran: int
+    failed: int
+    output: Path = field(default_factory=Path)
+    pending: int = 0
+
+    @property
+    def csv_path(self) -> Path:
+        """``table.csv`` beside ``table.md``."""
+        return self.table_path.with_name(TABLE_CSV)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every case converged, 4 when some case failed, 1 when interrupted."""
+        return {STATUS_OK: EXIT_OK, STATUS_FAILED: EXIT_NOT_CONVERGED}.get(
+            self.status, EXIT_INTERNAL
+        )
+
+
+def _finished_row(case_dir: Path, case: SweepCase) -> CaseRow | None:
+    """The saved row of a finished case, or None if the case must (re-)run."""
+    row_path, plan_path = case_dir / ROW_FILE, case_dir / PLAN_FILE
+    if not (row_path.is_file() and plan_path.is_file()):
+        return None
+    try:
+        row = CaseRow.from_dict(json.loads(row_path.read_text(encoding="utf-8")))
+        json.loads(plan_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, StratoptError):
+        return None
+    if row.case_id != case.case_id or row.config_hash != case.config_hash or row.raised:
+        return None
+    row.parameters = dict(case.parameters)
+    return row
+
+
+def _previous_row(case_dir: Path, case: SweepCase) -> CaseRow | None:
+    """The saved row of a case that raised last time (shown until the case runs again)."""
+    try:
+        row = CaseRow.from_dict(json.loads((case_dir / ROW_FILE).read_text(encoding="utf-8")))
+    except (OSError, ValueError, StratoptError):
+        return None
+    if row.case_id != case.case_id or row.config_hash != case.config_hash:
+        return None
+    return row
+
+
+def _case_config(case: SweepCase, base_path: Path, case_dir: Path) -> str:
+    """The case's run config as YAML (``problem`` relative to the case directory, or absolute)."""
+    data = dict(case.data)
+    problem = data.get("problem")
+    if isinstance(problem, str):
+        absolute = os.path.normpath(base_path.parent / problem)
+        shared = os.path.commonpath([absolute, os.path.normpath(case_dir)])
+        related = shared != os.path.dirname(shared)  # more in common than the file-system root
+        data["problem"] = os.path.relpath(absolute, case_dir) if related else absolute
+    header = f"# Case {case.case_id}: " + ", ".join(f"{k}={v}" for k, v in case.parameters.items())
+    return header + "\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+
+
+class _Recorder:
+    """Writes finished cases and the merged table; keeps the rows."""
+
+    def __init__(self, spec: SweepSpec, output: Path, progress: Progress | None) -> None:
+        self.spec = spec
+        self.output = output
+        self.progress = progress
+        self.rows: dict[str, CaseRow] = {}
+        self.ran = 0
+        self.skipped = 0
+        self.base_path = spec.base_path.resolve()
+
+    def case_dir(self, case: SweepCase) -> Path:
+        return self.output / CASES_DIRECTORY / case.case_id
+
+    def record(self, case: SweepCase, result: CaseResult, *, notify: bool = True) -> None:
+        """Write the case directory atomically, rewrite the tables, report progress."""
+        directory = self.case_dir(case)
+        with atomic_directory(directory) as tmp:
+            for name, content in result.files.items():
+                target = tmp / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(content)
+            write_text_atomic(tmp / CONFIG_FILE, _case_config(case, self.base_path, directory))
+            write_text_atomic(tmp / ROW_FILE, dumps_json(result.row.to_dict()))
+        self.rows[case.case_id] = result.row
+        self.ran += 1
+        self.write_tables()
+        if notify and self.progress is not None:
+            self.progress(self.skipped + self.ran, len(self.spec.cases), result.row)
+
+    def write_tables(self) -> None:
+        rows = list(self.rows.values())
+        columns = self.spec.columns
+        converged = sum(1 for r in rows if r.converged)
+        header = [
+            f"Sweep `{self.spec.path}` over base `{self.spec.base_path}` ({self.spec.mode}, "
+            f"{len(self.spec.cases)} cases): {len(rows)} with results, {converged} converged.",
+            "Errors are Euclidean distances at the described points; each case's files are in "
+            f"`{CASES_DIRECTORY}/<case>/`.",
+        ]
+        write_text_atomic(
+            self.output / TABLE_MARKDOWN,
+            table_markdown(rows, columns, title=f"Sweep {self.spec.name}", header=header),
+        )
+        write_text_atomic(self.output / TABLE_CSV, table_csv(rows, columns))
+
+
+@contextlib.contextmanager
+def _thread_environment() -> Iterator[None]:
+    """Set the single-thread variables (where unset) while worker processes are started."""
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    single_threaded()
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _harvest(futures: dict[Any, CaseTask], recorder: _Recorder, done: set[str]) -> None:
+    """Record results that finished but were not consumed yet (after an interruption)."""
+    for future, task in futures.items():
+        if task.case.case_id in done or not future.done() or future.cancelled():
+            continue
+        with contextlib.suppress(Exception):
+            if future.exception() is None:
+                recorder.record(task.case, future.result(), notify=False)
+                done.add(task.case.case_id)
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    if START_METHOD not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context(FALLBACK_START_METHOD)
+    context = multiprocessing.get_context(START_METHOD)
+    context.set_forkserver_preload(list(PRELOAD_MODULES))
+    return context
+
+
+def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str | None:
+    """Run on a local process pool; returns a message when the pool broke."""
+    context = _pool_context()
+    done: set[str] = set()
+    with (
+        _thread_environment(),
+        ProcessPoolExecutor(workers, mp_context=context, initializer=prepare_worker) as pool,
+    ):
+        futures: dict[Future[CaseResult], CaseTask] = {pool.submit(run_case, t): t for t in tasks}
+        try:
+            for future in as_completed(futures):
+                task = futures[future]
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    _harvest(futures, recorder, done)
+                    return f"a worker process died ({exc})"
+                except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+                    result = CaseResult(error_row(task.case, exc))
+                done.add(task.case.case_id)
+                recorder.record(task.case, result)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+            _harvest(futures, recorder, done)
+            raise
+    return None
+
+
+def _run_dask(tasks: list[CaseTask], recorder: _Recorder, scheduler: str) -> str | None:
+    """Run on a Dask distributed cluster (``distributed.Client(scheduler)``)."""
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise StratoptError(
+            "--scheduler needs Dask distributed: pip install dask distributed"
+        ) from None
+    token = uuid.uuid4().hex[:8]
+    done: set[str] = set()
+    try:
+        client = Client(scheduler)
+    except OSError as exc:
+        raise StratoptError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
+    with client:
+        # One thread and the pipeline imported on every worker before the first case.
+        with contextlib.suppress(Exception):
+            client.run(prepare_worker)
+        futures = {
+            client.submit(
+                run_case, t, key=f"{_DASK_KEY_PREFIX}-{t.case.case_id}-{token}", pure=False
+            ): t
+            for t in tasks
+        }
+        try:
+            for future in dask_completed(list(futures)):
+                task = futures[future]
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: a row, not a crash
+                    result = CaseResult(error_row(task.case, exc))
+                done.add(task.case.case_id)
+                recorder.record(task.case, result)
+        except BaseException:
+            pending = [f for f, t in futures.items() if t.case.case_id not in done]
+            with contextlib.suppress(Exception):
+                client.cancel([f for f in pending if not f.done()])
+            for future, task in futures.items():
+                if task.case.case_id in done or future.status != "finished":
+                    continue
+                with contextlib.suppress(Exception):
+                    recorder.record(task.case, future.result(timeout=1), notify=False)
+                    done.add(task.case.case_id)
+            raise
+    return None
+
+
+def execute_sweep(
+    spec: SweepSpec,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    output: Path | None = None,
+    progress: Progress | None = None,
+) -> SweepResult:
+    """Run a loaded sweep (see :func:`run_sweep`)."""
+    if workers is not None and workers < 1:
+        raise StratoptError(f"workers must be >= 1, got {workers}")
+    out = Path(output if output is not None else spec.output).absolute()
+    recorder = _Recorder(spec, out, progress)
+    tasks: list[CaseTask] = []
+    for case in spec.cases:
+        directory = recorder.case_dir(case)
+        row = _finished_row(directory, case)
+        if row is not None:
+            recorder.rows[case.case_id] = row
+            recorder.skipped += 1
+            continue
+        previous = _previous_row(directory, case)
+        if previous is not None:
+            recorder.rows[case.case_id] = previous
+        tasks.append(
+            CaseTask(
+                case=case,
+                sweep_path=str(spec.path),
+                base_path=str(recorder.base_path),
+                base_positions=spec.base_positions,
+                case_dir=str(directory),
+            )
+        )
+    recorder.write_tables()
+    broken: str | None = None
+    t0 = time.perf_counter()
+    if tasks and scheduler is not None:
+        broken = _run_dask(tasks, recorder, scheduler)
+        where = f"Dask scheduler {scheduler}"
+    elif tasks:
+        count = workers or spec.workers or os.cpu_count() or 1
+        count = max(1, min(count, len(tasks)))
+        broken = _run_pool(tasks, recorder, count)
+        where = f"{count} local worker process(es)"
+    else:
+        where = "nothing to run"
+    wall = time.perf_counter() - t0
+    rows = sort_rows(list(recorder.rows.values()), spec.columns)
+    failed = sum(1 for r in rows if not r.converged)
+    pending = len(spec.cases) - recorder.skipped - recorder.ran
+    if broken is not None:
+        status = STATUS_INTERRUPTED
+    else:
+        status = STATUS_OK if failed == 0 else STATUS_FAILED
+    message = (
+        f"sweep {spec.name}: {len(spec.cases)} cases, {recorder.ran} run ({where}, {wall:.1f} s), "
+        f"{recorder.skipped} skipped (finished earlier), {failed} not converged"
+    )
+    if broken is not None:
+        message += f"; interrupted: {broken}; {pending} case(s) left, re-run to complete"
+    message += f"; table {out / TABLE_MARKDOWN}"
+    return SweepResult(
+        status=status,
+        message=message,
+        rows=rows,
+        table_path=out / TABLE_MARKDOWN,
+        skipped=recorder.skipped,
+        ran=recorder.ran,
+        failed=failed,
+        output=out,
+        pending=pending,
+    )
+
+
+def run_sweep(
+    path: Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    output: Path | None = None,
+) -> SweepResult:
+    """Load a sweep file and run its cases (the ``stratopt sweep`` command).
+
+    Parameters
+    ----------
+    path : Path
+        The sweep YAML file (:mod:`stratopt.sweep.spec`).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:8786``); the cases run on its
+        workers, which must import stratopt and read the base config and problem at the same
+        paths. Without it the cases run on a local process pool.
+    workers : int, optional
+        Size of the local pool (default: the sweep file's ``workers``, else the CPU count; never
+        more than the cases to run). Ignored with ``scheduler``.
+    progress : callable, optional
+        ``progress(done, total, row)`` after each case finished in this run.
+    output : Path, optional
+        Output directory instead of the sweep file's ``output``.
+
+    Returns
+    -------
+    SweepResult
+        Status, message, rows, table path and counts; every case that failed is a row.
+
+    Raises
+    ------
+    ConfigError
+        If the sweep file, its base config or a parameter path is invalid (file, line, field).
+    StratoptError
+        If the Dask scheduler cannot be reached.
+    """
+    return execute_sweep(
+        load_sweep(path), scheduler=scheduler, workers=workers, output=output, progress=progress
+    )
