@@ -28,9 +28,17 @@ from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
 from stratopt.planning.plan import Plan, PlanWaypoint
 
 ROOT = Path(__file__).resolve().parents[2]
-DEMOS = {"stair": ROOT / "configs" / "stair_climb.yaml"}
+DEMOS = {
+    "stair": ROOT / "configs" / "stair_climb.yaml",
+    "regrasp": ROOT / "configs" / "regrasp.yaml",
+    "regrasp_collision": ROOT / "configs" / "regrasp_collision.yaml",
+}
 """Demo name -> run config."""
-DEFAULT_OUTPUT = {"stair": ROOT / "results" / "stair_climb"}
+DEFAULT_OUTPUT = {
+    "stair": ROOT / "results" / "stair_climb",
+    "regrasp": ROOT / "results" / "regrasp",
+    "regrasp_collision": ROOT / "results" / "regrasp_collision",
+}
 TRUTH_PARAMETERS = {"stair": {"height_1": None, "height_2": "H", "edge": "x_s"}}
 """Parameters of the true geometry the estimates are compared with."""
 
@@ -184,8 +192,30 @@ def run_demo(name: str, output: Path | None = None) -> DemoOutcome:
     return run_relocation(DEMOS[name], output or DEFAULT_OUTPUT[name])
 
 
-def run_relocation(config: Path, output: Path | None = None) -> DemoOutcome:
-    """Plan, re-simulate and write a finger-relocation run config (``stratopt solve`` uses it)."""
+def _is_regrasp_run(config: Path) -> bool:
+    """True when the run's problem is a model-B regrasp problem (``manipulation.kind: regrasp``)."""
+    import yaml
+
+    from stratopt.manipulation.regrasp import REGRASP_KIND
+
+    try:
+        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
+        prob = yaml.safe_load((Path(config).parent / data["problem"]).read_text(encoding="utf-8"))
+        return prob["manipulation"].get("kind") == REGRASP_KIND
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return False  # the stair loader reports unreadable files with their lines
+
+
+def run_relocation(config: Path, output: Path | None = None):
+    """Plan, re-simulate and write a finger-relocation run config (``stratopt solve`` uses it).
+
+    A regrasp run (model B) goes to :func:`stratopt.manipulation.regrasp_demo.run_regrasp`; its
+    outcome has the same ``result``, ``check``, ``output`` and ``success``.
+    """
+    if _is_regrasp_run(config):
+        from stratopt.manipulation.regrasp_demo import run_regrasp
+
+        return run_regrasp(config, output)
     run = load_relocation_run(config)
     planner = RelocationPlanner(run.model, run.options, run.direction)
     result = planner.run(run.start, run.goal, run.relocation_order)

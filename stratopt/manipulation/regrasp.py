@@ -399,7 +399,9 @@ class RegraspModel:
         x = sp.Matrix(self.states)
         for name, st in system.strata.items():
             for c in sorted(st.contacts):
-                rate = sp.simplify((sp.Matrix([system.contacts[c].level]).jacobian(x) * st.dynamics)[0])
+                rate = sp.simplify(
+                    (sp.Matrix([system.contacts[c].level]).jacobian(x) * st.dynamics)[0]
+                )
                 if rate != 0:
                     raise ModelError(
                         f"{self.source or self.name}: stratum {name} leaves contact {c} "
@@ -528,9 +530,7 @@ def load_regrasp_section(
     man = data["manipulation"]
     ci = man.get("carrier_inputs", list(CARRIER_INPUTS))
     if not isinstance(ci, list) or any(c not in CARRIER_INPUTS for c in ci) or "v" not in ci:
-        raise doc.error(
-            ("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}"
-        )
+        raise doc.error(("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}")
     unknown = sorted(set(man) - {"kind", "carrier_inputs"})
     if unknown:
         raise doc.error(

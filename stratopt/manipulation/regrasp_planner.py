@@ -71,6 +71,9 @@ CHECK_SAMPLES = 24
 NO_SLIP_TOLERANCE = 1e-9
 CLEARANCE_TOLERANCE = 1e-9
 OBSTACLE_STRATEGIES = ("around", "over")
+TRANSFER_EXCLUDED = ("approach", "lift-off")
+"""Relocation segments that start or end at a face (clearance 0 by design), not counted in the
+reported transfer clearance."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 
@@ -341,7 +344,7 @@ def _fit_line(points: np.ndarray, reference_normal: np.ndarray) -> tuple[np.ndar
     return n, offset, residual
 
 
-class _Failed(Exception):
+class _StepFailedError(Exception):
     """Internal: a step could not be completed; the planner records it and stops."""
 
 
@@ -377,7 +380,7 @@ class RegraspPlanner:
         """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
         ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
         if finger in self.faces:
-            raise _Failed(f"finger {finger} is in contact; release it first")
+            raise _StepFailedError(f"finger {finger} is in contact; release it first")
         m = self.model
         p0, h0 = m.tip(self.x, finger), m.height(self.x, finger)
         p1 = m.to_palm(self.x, q_target)
@@ -524,8 +527,13 @@ class RegraspPlanner:
         for k in range(1, self.opts.scan_points + 1):
             s = s_home + sigma * k * self.opts.scan_spacing
             if abs(s) > L_belief - self.geometry.corner_margin - self.opts.scan_spacing / 2:
-                self._decide(step, "scan_stop", f"scan point s = {s:.4f} too close to the "
-                             f"believed corner; scanning stops", finger, face=face)
+                self._decide(
+                    step,
+                    "scan_stop",
+                    f"scan point s = {s:.4f} too close to the believed corner; scanning stops",
+                    finger,
+                    face=face,
+                )
                 break
             outcome = self._gait_to(finger, face, s, f"scan {face}")
             if outcome != "contact":
@@ -544,7 +552,7 @@ class RegraspPlanner:
                 break
             lo, hi = hi, hi + sigma * self.opts.probe_beyond
         else:
-            raise _Failed(f"corner {cname} not found past the believed face length")
+            raise _StepFailedError(f"corner {cname} not found past the believed face length")
         for _ in range(self.opts.corner_probes):
             mid = 0.5 * (lo + hi)
             outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
@@ -569,15 +577,20 @@ class RegraspPlanner:
         # back to the grasp point
         outcome = self._gait_to(finger, face, s_home, f"scan {face}: return")
         if outcome != "contact":
-            raise _Failed(f"finger {finger} could not return to its grasp point on face {face}")
+            raise _StepFailedError(
+                f"finger {finger} could not return to its grasp point on face {face}"
+            )
         e = self.face_est.get(face)
         self._decide(
             step,
             "scan",
             f"finger {finger} scanned face {face}: {placed} gait points, corner {cname} bisected "
             f"by {len(probes)} probes (bracket {abs(hi - lo):.2e}); line "
-            + (f"n = ({e.normal[0]:.6f}, {e.normal[1]:.6f}), offset {e.offset:.6f}" if e else
-               "not fitted (fewer than 2 contacts)")
+            + (
+                f"n = ({e.normal[0]:.6f}, {e.normal[1]:.6f}), offset {e.offset:.6f}"
+                if e
+                else "not fitted (fewer than 2 contacts)"
+            )
             + "; back at the grasp point",
             finger,
             face=face,
@@ -601,6 +614,7 @@ class RegraspPlanner:
         q_other = self._q(other)
         gap = self.geometry.finger_gap + self.opts.collision_margin
         out = []
+
         def clear_at(q, h):
             return max(rectangle_signed_distance(q, A, B), h)
 
@@ -650,13 +664,14 @@ class RegraspPlanner:
         )
         if not opposite or margin >= self.opts.min_force_closure_margin:
             return naive
-        taus = np.linspace(self.opts.target_margin, length - self.opts.target_margin,
-                           REPAIR_CANDIDATES)
+        taus = np.linspace(
+            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
+        )
         cands = [corner - n_a * tau for tau in taus]
         margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
-            raise _Failed(
+            raise _StepFailedError(
                 f"no point of face {b} gives a force-closure grasp with finger {other} "
                 f"(best {np.degrees(margins[k]):.2f} deg)"
             )
@@ -698,9 +713,11 @@ class RegraspPlanner:
         while np.linalg.norm(self._q(other) - target) < gap:
             s += sign * self.opts.scan_spacing
             if abs(s) > L - self.opts.scan_spacing / 2:
-                raise _Failed(f"finger {other} cannot move far enough from the target on face {face}")
+                raise _StepFailedError(
+                    f"finger {other} cannot move far enough from the target on face {face}"
+                )
             if self._gait_to(other, face, s, f"alternate {face}") != "contact":
-                raise _Failed(f"finger {other} lost its face during the alternation")
+                raise _StepFailedError(f"finger {other} lost its face during the alternation")
 
     def _relocate(self, finger: str, a: str, b: str) -> None:
         """Step 3 (with step 5) from face a across their corner onto face b."""
@@ -710,9 +727,10 @@ class RegraspPlanner:
         standoff = target + n_b * self.opts.standoff
         other = next(f for f in FINGERS if f != finger)
         gap = self.geometry.finger_gap + self.opts.collision_margin
-        if np.linalg.norm(target - self._q(other)) < gap or np.linalg.norm(
-            standoff - self._q(other)
-        ) < gap:
+        if (
+            np.linalg.norm(target - self._q(other)) < gap
+            or np.linalg.norm(standoff - self._q(other)) < gap
+        ):
             self._alternate(finger, target, [f"would end within {gap:.4f} of finger {other}"])
         h = -self.opts.grip_depth
         q0 = self._q(finger)
@@ -758,13 +776,17 @@ class RegraspPlanner:
                     break
                 self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
             else:
-                raise _Failed(f"no collision-free relocation of finger {finger} onto face {b}")
+                raise _StepFailedError(
+                    f"no collision-free relocation of finger {finger} onto face {b}"
+                )
         self._release(finger)
-        for q, hh in path[1:]:
-            self._move(finger, q, hh, how)
+        for k, (q, hh) in enumerate(path[1:]):
+            self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
         outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
         if outcome != "contact":
-            raise _Failed(f"finger {finger} found no valid contact on face {b} ({outcome})")
+            raise _StepFailedError(
+                f"finger {finger} found no valid contact on face {b} ({outcome})"
+            )
         margin_true = self.model.grasp_margin(self.x, self.faces)
         adjacent = self.faces[other] in (next_face(b), previous_face(b))
         self._decide(
@@ -790,11 +812,15 @@ class RegraspPlanner:
         s_home = float(t @ q_home)
         into = -1.0 if came_from == next_face(face) else 1.0
         for k in range(1, self.opts.scan_points + 1):
-            if self._gait_to(finger, face, s_home + into * k * self.opts.scan_spacing,
-                             f"scan {face}") != "contact":
+            if (
+                self._gait_to(
+                    finger, face, s_home + into * k * self.opts.scan_spacing, f"scan {face}"
+                )
+                != "contact"
+            ):
                 break
         if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise _Failed(f"finger {finger} could not return to its point on face {face}")
+            raise _StepFailedError(f"finger {finger} could not return to its point on face {face}")
         self._fit(face)
         for cname in list(self.corners):
             self._corner_estimate(cname)
@@ -818,15 +844,21 @@ class RegraspPlanner:
     def _palm(self, goal: np.ndarray, what: str) -> bool:
         margin = self.model.grasp_margin(self.x, self.faces)
         if len(self.faces) != 2 or self._estimated_margin() < self.opts.min_force_closure_margin:
-            self._decide(1, "palm_refused", f"{what}: the grasp is not in force closure "
-                         f"(margin {np.degrees(margin):.2f} deg); the carrier does not move")
+            self._decide(
+                1,
+                "palm_refused",
+                f"{what}: the grasp is not in force closure "
+                f"(margin {np.degrees(margin):.2f} deg); the carrier does not move",
+            )
             return False
-        planner = PalmPlanner(self.model.system, self._stratum(), self.model.palm,
-                              self.opts.palm_order)
+        planner = PalmPlanner(
+            self.model.system, self._stratum(), self.model.palm, self.opts.palm_order
+        )
         res = planner.plan(self.x, goal, self.opts.tolerance)
         if not res.success:
-            self._decide(1, "palm_failed", res.message, reachable=res.reachable,
-                         missing=res.missing)
+            self._decide(
+                1, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
+            )
             self.palm_result = res
             return False
         for seg in res.segments:
@@ -885,13 +917,22 @@ class RegraspPlanner:
         self.palm_result = None
         for f in FINGERS:
             self.contacts.append(
-                {"finger": f, "face": self.faces[f], "point": self._q(f).tolist(),
-                 "kind": "contact"}
+                {
+                    "finger": f,
+                    "face": self.faces[f],
+                    "point": self._q(f).tolist(),
+                    "kind": "contact",
+                }
             )
         margin0 = self.model.grasp_margin(self.x, self.faces)
-        self._decide(0, "start", f"start on {self._stratum()}: force-closure margin "
-                     f"{np.degrees(margin0):.2f} deg (atan(mu) = "
-                     f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)", margin=margin0)
+        self._decide(
+            0,
+            "start",
+            f"start on {self._stratum()}: force-closure margin "
+            f"{np.degrees(margin0):.2f} deg (atan(mu) = "
+            f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
+            margin=margin0,
+        )
         status, message = "converged", ""
         try:
             if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
@@ -901,7 +942,7 @@ class RegraspPlanner:
                     and self.palm_result.status == "not_controllable"
                     else "failed"
                 )
-                raise _Failed(self.decisions[-1].message)
+                raise _StepFailedError(self.decisions[-1].message)
             if run.object_twist is not None:
                 self._twist(*run.object_twist)
             # step 2: each finger scans its own face towards the corner it will cross
@@ -914,23 +955,27 @@ class RegraspPlanner:
                 if a == b:
                     continue
                 if b not in (next_face(a), previous_face(a)):
-                    raise _Failed(f"finger {f}: faces {a} and {b} are not adjacent; plan a "
-                                  f"sequence of relocations")
+                    raise _StepFailedError(
+                        f"finger {f}: faces {a} and {b} are not adjacent; plan a "
+                        f"sequence of relocations"
+                    )
                 self._relocate(f, a, b)
                 self._scan_new_face(f, b, a)
                 self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
             margin = self.model.grasp_margin(self.x, self.faces)
             if self.faces != dict(sorted(run.goal.items())):
-                raise _Failed(f"ended on {self._stratum()}, not on the goal faces")
+                raise _StepFailedError(f"ended on {self._stratum()}, not on the goal faces")
             if margin <= 0:
-                raise _Failed(f"the final grasp is not in force closure ({np.degrees(margin):.2f})")
+                raise _StepFailedError(
+                    f"the final grasp is not in force closure ({np.degrees(margin):.2f})"
+                )
             if run.final_palm_goal is not None and not self._palm(run.final_palm_goal, "step 1"):
-                raise _Failed(self.decisions[-1].message)
+                raise _StepFailedError(self.decisions[-1].message)
             message = (
                 f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
                 f"(margin {np.degrees(margin):.2f} deg)"
             )
-        except _Failed as exc:
+        except _StepFailedError as exc:
             if status == "converged":
                 status = "failed"
             message = str(exc)
@@ -973,7 +1018,9 @@ class RegraspCheck:
         return self.status == "ok"
 
 
-def check_regrasp_plan(model: RegraspModel, x0: np.ndarray, segments: list[Segment]) -> RegraspCheck:
+def check_regrasp_plan(
+    model: RegraspModel, x0: np.ndarray, segments: list[Segment]
+) -> RegraspCheck:
     """Re-simulate with DOP853 on the check system and check, on every sample:
 
     * **no slip**: a finger in contact keeps its object-frame contact point (drift <= 1e-9);
@@ -1006,9 +1053,11 @@ def check_regrasp_plan(model: RegraspModel, x0: np.ndarray, segments: list[Segme
                     q = model.to_object(y, model.tip(y, f))
                     anchors.setdefault(f, q)
                     max_slip = max(max_slip, float(np.max(np.abs(q - anchors[f]))))
-                elif seg.label.startswith("relocation") and not seg.label.endswith("approach"):
+                elif seg.label.startswith("relocation") and not seg.label.endswith(
+                    TRANSFER_EXCLUDED
+                ):
                     min_transfer = min(min_transfer, c)
-                    if model.planar_distance(y, model.tip(y, f)) < 0:
+                    if model.planar_distance(y, model.tip(y, f)) < -CLEARANCE_TOLERANCE:
                         hh = model.height(y, f)
                         min_over = hh if min_over is None else min(min_over, hh)
             for name, v in model.limit_values(y).items():
@@ -1042,6 +1091,17 @@ def check_regrasp_plan(model: RegraspModel, x0: np.ndarray, segments: list[Segme
         else f"{len(violations)} violation(s); first: {violations[0]}"
     )
     return RegraspCheck(
-        status, msg, sim, max_slip, min_clear, min_transfer, min_over, worst, min_held, held,
-        resting, margins, violations,
+        status,
+        msg,
+        sim,
+        max_slip,
+        min_clear,
+        min_transfer,
+        min_over,
+        worst,
+        min_held,
+        held,
+        resting,
+        margins,
+        violations,
     )

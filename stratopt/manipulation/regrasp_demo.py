@@ -1,0 +1,347 @@
+"""Outputs of a regrasp run (model B): plan.json, top view, strata, GIF animation and report.md.
+
+:func:`run_regrasp` is what ``stratopt solve configs/regrasp*.yaml`` calls through
+:func:`stratopt.manipulation.demo.run_relocation`. Figures use matplotlib's Agg backend and the
+animation ``matplotlib.animation.PillowWriter`` (no ffmpeg).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
+
+from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
+from stratopt.manipulation.model import display_label
+from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
+from stratopt.manipulation.regrasp_planner import (
+    RegraspCheck,
+    RegraspPlanner,
+    RegraspResult,
+    RegraspRun,
+    check_regrasp_plan,
+    load_regrasp_run,
+)
+from stratopt.planning.plan import Plan, PlanWaypoint
+
+FIGURE_DPI = 130
+GIF_FRAMES = 120
+GIF_FPS = 12
+FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
+WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
+
+
+@dataclass
+class RegraspOutcome:
+    """A regrasp run: loaded run, planner result, re-simulation checks and output directory."""
+
+    run: RegraspRun
+    result: RegraspResult
+    check: RegraspCheck
+    output: Path
+
+    @property
+    def success(self) -> bool:
+        return self.result.success and self.check.ok
+
+
+def _rectangle(model, x) -> np.ndarray:
+    g = model.geometry
+    corners = np.array([[g.A, g.B], [-g.A, g.B], [-g.A, -g.B], [g.A, -g.B], [g.A, g.B]])
+    return np.array([model.to_palm(x, c) for c in corners])
+
+
+def _all_samples(check: RegraspCheck) -> np.ndarray:
+    return np.vstack([ys for _, ys in check.simulation.samples])
+
+
+def plot_top_view(path: Path, run: RegraspRun, check: RegraspCheck, title: str) -> None:
+    """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
+    m = run.model
+    ys = _all_samples(check)
+    fig, ax = plt.subplots(figsize=(7, 6), dpi=FIGURE_DPI)
+    for x, style, lab in (
+        (run.start, ":", "object at the start"),
+        (ys[-1], "-", "object at the end"),
+    ):
+        r = _rectangle(m, x)
+        ax.plot(r[:, 0], r[:, 1], style, color="k", lw=1.2, label=lab)
+    xe = ys[-1]
+    g = m.geometry
+    for a in FACES:
+        mid = m.to_palm(xe, normal(a) * g.offset(a) + normal(a) * 0.008)
+        ax.text(*mid, a, fontsize=9, ha="center", va="center", color="0.3")
+    for f in FINGERS:
+        i = m.state_index(f"x_{f}")
+        lifted = ys[:, i + 2] > 0
+        ax.plot(ys[:, i], ys[:, i + 1], "-", color=FINGER_COLOURS[f], lw=0.8, label=f"tip {f}")
+        ax.plot(ys[lifted, i], ys[lifted, i + 1], ".", color=FINGER_COLOURS[f], ms=2)
+        ax.plot(*run.start[i : i + 2], "o", color=FINGER_COLOURS[f], mfc="white")
+        ax.plot(*xe[i : i + 2], "o", color=FINGER_COLOURS[f])
+    ax.set_aspect("equal")
+    ax.set_xlabel("palm x")
+    ax.set_ylabel("palm y")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_margin(path: Path, check: RegraspCheck) -> None:
+    """Force-closure margin along the two-contact parts of the trajectory (held vs resting)."""
+    fig, ax = plt.subplots(figsize=(8, 3), dpi=FIGURE_DPI)
+    t = np.array([m[0] for m in check.margins])
+    v = np.degrees([m[1] for m in check.margins])
+    held = np.array([m[2] for m in check.margins])
+    ax.plot(t[held], v[held], ".", ms=2, color="tab:green", label="held (force closure claimed)")
+    ax.plot(t[~held], v[~held], ".", ms=2, color="tab:orange", label="object rests on the palm")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("t")
+    ax.set_ylabel("force-closure margin (deg)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
+    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers."""
+    m = run.model
+    ys = _all_samples(check)
+    idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
+    world = []
+    for k in idx:
+        x = ys[k]
+        R = rotation(x[2])
+        p = x[:2]
+        world.append(
+            (
+                p,
+                R,
+                np.array([p + R @ c for c in _rectangle(m, x)]),
+                {f: p + R @ m.tip(x, f) for f in FINGERS},
+                {f: m.height(x, f) > 0 for f in FINGERS},
+            )
+        )
+    allpts = np.vstack([w[2] for w in world] + [w[0][None] for w in world])
+    lo, hi = allpts.min(axis=0) - 0.08, allpts.max(axis=0) + 0.08
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=90)
+
+    def draw(j: int) -> None:
+        ax.clear()
+        p, R, rect, tips, lifted = world[j]
+        ax.plot(rect[:, 0], rect[:, 1], "-k", lw=1.5)
+        ax.fill(rect[:, 0], rect[:, 1], color="0.85")
+        for e, c in ((R @ [0.04, 0], "tab:gray"), (R @ [0, 0.04], "tab:gray")):
+            ax.annotate("", p + e, p, arrowprops={"arrowstyle": "->", "color": c})
+        ax.plot(*p, "s", color="tab:gray", ms=5)
+        for f in FINGERS:
+            ax.plot(
+                *tips[f],
+                "o",
+                color=FINGER_COLOURS[f],
+                mfc="white" if lifted[f] else FINGER_COLOURS[f],
+                ms=8,
+            )
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_title(f"regrasp (world top view), frame {j + 1}/{len(world)}", fontsize=9)
+
+    anim = FuncAnimation(fig, draw, frames=len(world))
+    anim.save(str(path), writer=PillowWriter(fps=GIF_FPS))
+    plt.close(fig)
+
+
+def _truth_corner(run: RegraspRun, name: str) -> np.ndarray:
+    return run.model.geometry.corner(name)
+
+
+def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path) -> str:
+    g = run.model.geometry
+    reps = [d for d in res.decisions if d.step == 5]
+    lines = [
+        f"# {run.name}: regrasp across an edge (RELOCATION.md model B, paper section 5)",
+        "",
+        f"Problem `{run.problem_path.name}`, run `{config.name}`. Status **{res.status}**: "
+        f"{res.message}. Re-simulation: **{chk.status}** ({chk.message}).",
+        "",
+        f"Reproduce: `stratopt solve configs/{config.name}`; check: "
+        f"`stratopt simulate results/{run.name}/plan.json`.",
+        "",
+        f"Object: rectangle A = {g.A}, B = {g.B}; mu = {g.mu} (cone half angle "
+        f"{np.degrees(np.arctan(g.mu)):.2f} deg); corner margin {g.corner_margin}; finger gap "
+        f"{g.finger_gap}; pass-over clearance {g.clearance}. Planner belief A = "
+        f"{run.belief[0]}, B = {run.belief[1]}. The object pose in the palm frame is tracked "
+        "from the planned twists; its geometry is estimated from the contacts.",
+        "",
+        "## Strata",
+        "",
+        "Bottom strata visited: "
+        + " -> ".join(f"${display_label(s)}$" for s in res.bottom_sequence)
+        + ".",
+        "",
+        "Sequence (consecutive segments merged): "
+        + " -> ".join(display_label(s) for s, _ in strata_runs(res.segments))
+        + ".",
+        "",
+        f"{len(res.segments)} segments, total duration "
+        f"{sum(s.duration for s in res.segments):.3f}.",
+        "",
+        "While the fingers are on adjacent faces (e.g. $S_{12}^{12}$) the grasp is not in force "
+        "closure (for mu < 1 two contacts on perpendicular faces never are): the object rests on "
+        "the palm (quasi-static) and the carrier does not move.",
+        "",
+        "## Decisions",
+        "",
+        "| # | step | kind | stratum | decision |",
+        "|---|---|---|---|---|",
+    ]
+    for i, d in enumerate(res.decisions):
+        lines.append(
+            f"| {i + 1} | {d.step} | {d.kind} | {display_label(d.stratum) if d.stratum else ''} "
+            f"| {d.message.replace('|', '/')} |"
+        )
+    lines += [
+        "",
+        f"Step-5 decisions: {', '.join(d.kind for d in reps) or 'none'}.",
+        "",
+        "## Estimates vs the true geometry (object frame)",
+        "",
+        "| quantity | estimate | truth | error | from |",
+        "|---|---|---|---|---|",
+    ]
+    for a, e in sorted(res.faces.items()):
+        n_true = normal(a)
+        ang = float(np.degrees(np.arccos(np.clip(np.dot(e.normal, n_true), -1, 1))))
+        lines.append(
+            f"| face {a} offset d_{a} | {e.offset:.9f} | {g.offset(a):.9f} | "
+            f"{abs(e.offset - g.offset(a)):.2e} | line fit to {e.points} contacts (normal error "
+            f"{ang:.1e} deg, residual {e.residual:.1e}) |"
+        )
+    for c, e in sorted(res.corners.items()):
+        truth = _truth_corner(run, c)
+        if "bisection" in e:
+            b = np.array(e["bisection"])
+            lines.append(
+                f"| corner {c} (bisection) | {np.round(b, 6).tolist()} | {truth.tolist()} | "
+                f"{np.linalg.norm(b - truth):.2e} | guarded probes along the face, bracket "
+                f"{e['bracket'][1] - e['bracket'][0]:.1e} |"
+            )
+        q = np.array(e["estimate"])
+        lines.append(
+            f"| corner {c} ({e['method'].split(' (')[0]}) | {np.round(q, 6).tolist()} | "
+            f"{truth.tolist()} | {np.linalg.norm(q - truth):.2e} | {e['method']} |"
+        )
+    held_min = np.degrees(chk.min_held_margin)
+    rest = np.degrees(max(chk.resting_margins)) if chk.resting_margins else float("nan")
+    lines += [
+        "",
+        "## Contact mechanics and re-simulation (SciPy DOP853, domain-aware contacts)",
+        "",
+        f"- no slip: largest drift of a contact point in the object frame {chk.max_slip:.2e} "
+        "(tolerance 1e-9)",
+        f"- force closure wherever the plan says the object is held ({chk.held_samples} "
+        f"samples): min margin **{held_min:.3f} deg** (> 0)",
+        f"- two-contact samples where the object only rests on the palm: largest margin "
+        f"{rest:.2f} deg (not force closure)",
+        "- repairs: "
+        + (
+            "; ".join(d.message for d in res.decisions if d.kind == "force_closure_repair")
+            or "none"
+        ),
+        f"- obstacle never penetrated: min clearance over all samples {chk.min_clearance:.2e} "
+        "(0 at the designed touches)",
+        f"- min clearance during the relocation transfers: {chk.min_transfer_clearance:.5f}"
+        + (
+            f"; min height while over the object {chk.min_over_height:.5f} (clearance "
+            f"{g.clearance})"
+            if chk.min_over_height is not None
+            else ""
+        ),
+        f"- limits: worst {chk.worst_limit[0]} = {chk.worst_limit[1]:.5f} (>= 0)",
+        f"- hybrid checks (contacts only on valid face points, switches are contact events): "
+        f"{'ok' if not chk.simulation.violations else chk.simulation.violations[:3]}",
+        f"- end-state gap planner vs re-simulation: "
+        f"{float(np.max(np.abs(chk.simulation.final - res.final))):.2e}",
+        "",
+        "Figures: `top_view.png`, `strata.png`, `margin.png`, `regrasp.gif` (world frame).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: str) -> Plan:
+    sim = chk.simulation
+    waypoints, reached = [], []
+    for i, d in enumerate(x for x in res.decisions if x.kind in WAYPOINT_KINDS):
+        k = min(d.segment_end, len(sim.boundary_states) - 1)
+        waypoints.append(PlanWaypoint(sim.boundary_states[k].tolist(), None, d.kind, i, k))
+        reached.append(sim.boundary_states[k].tolist())
+    return Plan(
+        name=run.name,
+        problem=problem_rel,
+        state_names=run.model.state_names,
+        input_names=run.model.input_names,
+        x0=run.start.tolist(),
+        segments=res.segments,
+        waypoints=waypoints,
+        reached=reached,
+        errors=[0.0] * len(waypoints),
+        status=res.status,
+        message=res.message,
+        info={
+            "algorithm": "finger relocation, regrasp across an edge (paper section 5, steps 1-6)",
+            "check": {
+                "status": chk.status,
+                "max_slip": chk.max_slip,
+                "min_clearance": chk.min_clearance,
+                "min_transfer_clearance": chk.min_transfer_clearance,
+                "min_over_height": chk.min_over_height,
+                "min_held_force_closure_margin": chk.min_held_margin,
+                "worst_limit": list(chk.worst_limit),
+                "violations": chk.violations,
+            },
+            **res.to_dict(),
+        },
+    )
+
+
+def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
+    """Plan, re-simulate and write a regrasp run (module docstring)."""
+    config = Path(config)
+    run = load_regrasp_run(config)
+    res = RegraspPlanner(run).plan()
+    chk = check_regrasp_plan(run.model, run.start, res.segments)
+    out = Path(output) if output else Path("results") / run.name
+    with atomic_directory(out) as tmp:
+        problem_rel = os.path.relpath(run.problem_path, out.resolve())
+        write_text_atomic(
+            tmp / "plan.json", dumps_json(_plan(run, res, chk, problem_rel).to_dict())
+        )
+        plot_top_view(
+            tmp / "top_view.png",
+            run,
+            chk,
+            f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)",
+        )
+        plot_strata_sequence(
+            tmp / "strata.png", run.model, res.segments, f"{run.name}: strata sequence"
+        )
+        plot_margin(tmp / "margin.png", chk)
+        animate(tmp / "regrasp.gif", run, chk)
+        write_text_atomic(tmp / "report.md", _report(run, res, chk, config))
+    return RegraspOutcome(run, res, chk, out)
+
+
+__all__ = ["RegraspOutcome", "run_regrasp"]
