@@ -9,7 +9,9 @@ keeps BLAS/OpenMP to one thread (no oversubscription on two cores).
 Columns: ``cold s`` is the first sweep of the executor (fork server or Dask workers importing the
 pipeline, the cluster already running); ``wall s`` the mean over ``--repeats`` later sweeps of the
 batch into fresh output directories, from which ``cases/s`` and the ``speedup`` over 1 worker of
-the same executor are computed. Target: 2 workers at least 1.6 times the throughput of 1.
+the same executor are computed; ``case s`` is the mean wall time of one case on its worker (if it
+grows with the workers, the cores are shared with other processes: compare the load average).
+Target: 2 workers at least 1.6 times the throughput of 1.
 """
 
 from __future__ import annotations
@@ -53,24 +55,30 @@ def write_sweep(directory: Path, name: str, cases: int) -> Path:
     return path
 
 
-def timed(path: Path, output: Path, **kwargs) -> float:
-    """Wall time of one sweep into a fresh output directory (fails loudly if a case failed)."""
+def timed(path: Path, output: Path, **kwargs) -> tuple[float, float]:
+    """(sweep wall time, mean case wall time on its worker) of one sweep into a fresh directory."""
     shutil.rmtree(output, ignore_errors=True)
     t0 = time.perf_counter()
     result = run_sweep(path, output=output, **kwargs)
     wall = time.perf_counter() - t0
     if result.status != "ok" or result.skipped:
         raise SystemExit(f"benchmark sweep did not run cleanly: {result.message}")
-    return wall
+    return wall, statistics.mean(r.wall_s for r in result.rows)
 
 
-def measure(work: Path, cases: int, repeats: int, label: str, **kwargs) -> tuple[float, float]:
-    """(cold wall, mean warm wall) of the batch on one executor."""
+def measure(
+    work: Path, cases: int, repeats: int, label: str, **kwargs
+) -> tuple[float, float, float]:
+    """(cold wall, mean warm wall, mean case time) of the batch on one executor."""
     warm_path = write_sweep(work, f"warm_{label}", WARMUP_CASES)
-    cold = timed(warm_path, work / f"out_warm_{label}", **kwargs)
+    cold, _ = timed(warm_path, work / f"out_warm_{label}", **kwargs)
     path = write_sweep(work, f"bench_{label}", cases)
-    walls = [timed(path, work / f"out_{label}_{k}", **kwargs) for k in range(repeats)]
-    return cold, statistics.mean(walls)
+    runs = [timed(path, work / f"out_{label}_{k}", **kwargs) for k in range(repeats)]
+    return (
+        cold,
+        statistics.mean(w for w, _ in runs),
+        statistics.mean(c for _, c in runs),
+    )
 
 
 def main() -> None:
@@ -97,8 +105,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         work = Path(tmp)
         for n in WORKER_COUNTS:
-            cold, wall = measure(work, args.cases, args.repeats, f"pool{n}", workers=n)
-            rows.append(("process pool", n, cold, wall))
+            rows.append(
+                ("process pool", n, *measure(work, args.cases, args.repeats, f"pool{n}", workers=n))
+            )
         for n in WORKER_COUNTS:
             with distributed.LocalCluster(
                 n_workers=n,
@@ -107,27 +116,29 @@ def main() -> None:
                 dashboard_address=None,
                 silence_logs=logging.ERROR,
             ) as cluster:
-                cold, wall = measure(
+                timing = measure(
                     work, args.cases, args.repeats, f"dask{n}", scheduler=cluster.scheduler_address
                 )
-            rows.append(("dask LocalCluster", n, cold, wall))
+            rows.append(("dask LocalCluster", n, *timing))
 
-    print("| executor | workers | cases | cold s | wall s | cases/s | speedup |")
-    print("|---|---|---|---|---|---|---|")
+    print("| executor | workers | cases | cold s | wall s | case s | cases/s | speedup |")
+    print("|---|---|---|---|---|---|---|---|")
     single: dict[str, float] = {}
     verdicts = []
-    for executor, n, cold, wall in rows:
+    for executor, n, cold, wall, case in rows:
         rate = args.cases / wall
         single.setdefault(executor, rate)
         speedup = rate / single[executor]
         print(
-            f"| {executor} | {n} | {args.cases} | {cold:.2f} | {wall:.2f} | {rate:.2f} | "
+            f"| {executor} | {n} | {args.cases} | {cold:.2f} | {wall:.2f} | {case:.3f} | {rate:.2f} | "
             f"{speedup:.2f}x |"
         )
         if n == max(WORKER_COUNTS):
             ok = speedup >= TARGET_SPEEDUP
             verdicts.append(f"{executor}: {speedup:.2f}x ({'meets' if ok else 'below'} target)")
     print(f"\n2 workers vs 1 (target >= {TARGET_SPEEDUP}x): " + "; ".join(verdicts))
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(f"load average after: {load} (other processes compete for the cores when it exceeds 2)")
 
 
 if __name__ == "__main__":

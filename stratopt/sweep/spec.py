@@ -27,6 +27,7 @@ import hashlib
 import itertools
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -57,6 +58,7 @@ __all__ = [
     "SweepCase",
     "SweepModel",
     "SweepSpec",
+    "build_case_run",
     "case_id_of",
     "load_sweep",
     "parse_parameter_path",
@@ -78,6 +80,8 @@ _TIME_KEY = "t"
 _RESERVED_KEYS = frozenset({"name", "output"})
 _SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
 _INDEX = re.compile(r"\[(\d+)\]")
+#: Builds the error of one parameter path from a reason.
+_Fail = Callable[[str], ConfigError]
 
 
 class GoalsModel(StrictModel):
@@ -280,13 +284,13 @@ class _PathResolver:
             raise fail(f"{top!r} takes a single value; it has no sub-fields")
         return tuple(path)
 
-    def _fail(self, key: str, sweep_path: PathKey):
+    def _fail(self, key: str, sweep_path: PathKey) -> _Fail:
         def fail(reason: str) -> ConfigError:
             return self.sweep.error(sweep_path, f"parameter path {key!r}: {reason}")
 
         return fail
 
-    def _parameter(self, path: list[str | int], fail) -> PathKey:
+    def _parameter(self, path: list[str | int], fail: _Fail) -> PathKey:
         names = list(self.base.problem.parameters)
         if len(path) != 2 or not isinstance(path[1], str):
             raise fail(
@@ -301,7 +305,7 @@ class _PathResolver:
         return tuple(path)
 
     def _state_path(
-        self, path: list[str | int], depth: int, node: Any, fail, *, allow_time: bool
+        self, path: list[str | int], depth: int, node: Any, fail: _Fail, *, allow_time: bool
     ) -> PathKey:
         """Resolve ``path[depth]`` (a state name or index) inside a state written at ``node``."""
         names = self.base.state_names
@@ -323,7 +327,7 @@ class _PathResolver:
             raise fail(f"unknown state {key!r}; expected one of: {', '.join(allowed)}")
         return tuple(path)
 
-    def _waypoint(self, path: list[str | int], fail) -> PathKey:
+    def _waypoint(self, path: list[str | int], fail: _Fail) -> PathKey:
         waypoints = self.base_data.get("waypoints")
         if len(path) == 1:
             return tuple(path)
@@ -340,7 +344,7 @@ class _PathResolver:
             )
         return self._state_path(path, 2, waypoints[index], fail, allow_time=True)
 
-    def _existing(self, path: list[str | int], fail) -> None:
+    def _existing(self, path: list[str | int], fail: _Fail) -> None:
         node: Any = self.base_data
         for depth, part in enumerate(path):
             ok = (isinstance(node, dict) and isinstance(part, str) and part in node) or (
