@@ -226,4 +226,6 @@ def _peer(opts, k: int, x0: np.ndarray, goal: np.ndarray, system) -> VariantResu
         0,
         None,
         pr.message,
+        None,
+        pr.reported_success,
     )
