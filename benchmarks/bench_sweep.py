@@ -25,6 +25,7 @@ import statistics
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from importlib.metadata import version
 from pathlib import Path
 
@@ -41,6 +42,30 @@ WARMUP_CASES = 2
 GOAL_RADIUS = 0.5
 GOAL_SEED = 7
 BASE = ROOT / "configs" / "unicycle.yaml"
+#: Iterations of the pure-Python loop that measures how many cores are free right now.
+BURN_ITERATIONS = 5_000_000
+BURN_TASKS = 4
+
+
+def burn(iterations: int) -> float:
+    """A CPU-bound task of pure Python (no imports, no I/O); returns its wall time."""
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(iterations):
+        total += i * i
+    return time.perf_counter() - t0
+
+
+def machine_parallelism() -> float:
+    """Throughput of a 2-process pool over a 1-process pool on ``burn`` (2.0 on two free cores)."""
+    walls = []
+    for n in WORKER_COUNTS:
+        with ProcessPoolExecutor(n) as pool:
+            list(pool.map(burn, [1] * n))
+            t0 = time.perf_counter()
+            list(pool.map(burn, [BURN_ITERATIONS] * BURN_TASKS))
+            walls.append(time.perf_counter() - t0)
+    return walls[0] / walls[-1]
 
 
 def write_sweep(directory: Path, name: str, cases: int) -> Path:
@@ -100,7 +125,11 @@ def main() -> None:
             f"{p} {version(p)}" for p in ("stratopt", "numpy", "scipy", "dask", "distributed")
         )
     )
-    print(f"batch: {args.cases} unicycle goals (order 2), {args.repeats} timed sweeps each\n")
+    print(f"batch: {args.cases} unicycle goals (order 2), {args.repeats} timed sweeps each")
+    print(
+        f"free cores now: a pure-Python CPU loop runs {machine_parallelism():.2f}x faster on 2 "
+        f"processes than on 1 (2.00 on an idle two-core machine)\n"
+    )
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         work = Path(tmp)
