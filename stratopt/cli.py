@@ -385,6 +385,41 @@ def compare(
         console.print(text, markup=False)
 
 
+@app.command()
+@_guard
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="Sweep YAML (see configs/sweeps/).")],
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Dask scheduler address (tcp://host:8786); local processes if absent."),
+    ] = None,
+    workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """Run every case of a parameter sweep (resumable: finished cases are skipped).
+
+    Example: stratopt sweep configs/sweeps/unicycle_order_goals.yaml --workers 2
+    """
+    from stratopt.sweep import run_sweep
+
+    if workers is not None and workers < 1:
+        raise StratoptError(f"--workers must be >= 1, got {workers}")
+
+    def progress(done: int, total: int, row) -> None:
+        if not quiet:
+            err_console.print(f"case {done}/{total}: {row.case_id} {row.status}", markup=False)
+
+    result = run_sweep(
+        sweep_file, scheduler=scheduler, workers=workers, progress=progress, output=output
+    )
+    if not quiet:
+        console.print(result.message, markup=False)
+        console.print(f"table: {result.table_path}", markup=False)
+    if result.status != "ok":
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
 def main() -> None:
     """Console entry point."""
     try:
