@@ -416,8 +416,8 @@ def sweep(
     if not quiet:
         console.print(result.message, markup=False)
         console.print(f"table: {result.table_path}", markup=False)
-    if result.status != "ok":
-        raise typer.Exit(EXIT_NOT_CONVERGED)
+    if result.exit_code:
+        raise typer.Exit(result.exit_code)
 
 
 def main() -> None:
