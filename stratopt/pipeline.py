@@ -30,6 +30,8 @@ from stratopt.timing import Limits, RetimingResult, retime
 SAMPLES_PER_RETIMED_SEGMENT = 12
 """Samples per segment in timed_trajectory.csv and timing.png."""
 REPORT_TIMING_ROWS = 40
+MAX_CSV_ROWS = 6000
+"""Rows aimed at in trajectory.csv / timed_trajectory.csv (samples per segment shrink, min 2)."""
 """Segments listed in the report's timing table (the rest are in timing.json)."""
 RESIMULATION_AGREEMENT = 1e-9
 """Largest allowed gap between the planner's reached points and the independent re-simulation."""
@@ -360,10 +362,11 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
     w = csv.writer(buf, lineterminator="\n")
     plan = outcome.plan
     w.writerow(["t", "segment", "stratum", *plan.state_names, *plan.input_names])
-    for k, ((ts, ys), seg) in enumerate(
-        zip(outcome.simulation.samples, plan.segments, strict=True)
-    ):
-        for t, y in zip(ts, ys, strict=True):
+    per_segment = max(2, MAX_CSV_ROWS // max(1, len(plan.segments)))
+    samples = zip(outcome.simulation.samples, plan.segments, strict=True)
+    for k, ((ts, ys), seg) in enumerate(samples):
+        keep = np.unique(np.linspace(0, len(ts) - 1, min(len(ts), per_segment)).round().astype(int))
+        for t, y in zip(ts[keep], ys[keep], strict=True):
             w.writerow([f"{t:.12g}", k, seg.stratum, *(f"{v:.12g}" for v in y), *seg.u])
     return buf.getvalue()
 
@@ -428,8 +431,13 @@ def _write_retiming(outcome: SolveOutcome, tmp: Path) -> str:
     timing = outcome.retiming
     plan = outcome.plan
     x0 = np.array(plan.x0)
-    traj = timing.sample(n_per_segment=SAMPLES_PER_RETIMED_SEGMENT, x0=x0)
-    write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
+    per_segment = max(
+        2, min(SAMPLES_PER_RETIMED_SEGMENT, MAX_CSV_ROWS // max(1, len(plan.segments)))
+    )
+    traj = timing.sample(n_per_segment=per_segment, x0=x0)
+    if timing.mode != "prescribed":
+        # in prescribed mode the timing is the plan's own (trajectory.csv); only the check is new
+        write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
     write_text_atomic(tmp / "timing.json", dumps_json(finite_or_none(timing.summary())))
     plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)
     violation = traj.max_relative_violation(timing.limits)

@@ -88,7 +88,9 @@ def test_solve_bad_run(tmp_path, fixture, fragments):
 
 
 def test_solve_not_controllable(tmp_path):
-    proc = run_cli("solve", str(DATA / "models" / "not_controllable_run.yaml"), "-o", str(tmp_path / "o"))
+    proc = run_cli(
+        "solve", str(DATA / "models" / "not_controllable_run.yaml"), "-o", str(tmp_path / "o")
+    )
     assert_clean_error(proc, 3, "rank 1 of 2", "missing directions")
 
 
