@@ -16,6 +16,7 @@ import ast
 import cmath
 import difflib
 import math
+import warnings
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, replace
 from types import MappingProxyType
@@ -509,7 +510,10 @@ def _parse(
     source, lead = prepared
     builder = _Builder(source, names, exponent_names, location, lead)
     try:
-        tree = ast.parse(source, mode="eval")
+        with warnings.catch_warnings():
+            # Python warns (and will later refuse) on text like "1if" or "2x": treat it as an error
+            warnings.simplefilter("error", SyntaxWarning)
+            tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
         offset = exc.offset - 1 if exc.offset is not None and exc.offset >= 1 else len(source)
         raise ExpressionError(

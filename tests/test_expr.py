@@ -232,3 +232,10 @@ def test_parse_constant_rejects(text: str, fragment: str) -> None:
     with pytest.raises(ExpressionError) as info:
         parse_constant(text, parameters={"l": 1e6}, location=LOC)
     assert fragment in str(info.value)
+
+
+@pytest.mark.parametrize("text", ["2x", "1if", "0x1g"])
+def test_python_syntax_warnings_are_rejections(text):
+    """Text on which Python only warns ('invalid decimal literal') is rejected, not accepted."""
+    with pytest.raises(ExpressionError, match="invalid syntax"):
+        parse_expression(text, {"x": sympy.Symbol("x")})
