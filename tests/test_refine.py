@@ -176,7 +176,10 @@ def test_cold_starts_on_the_same_nlp(plans):
     noise = refine(segs, system, x0, wps, initial="noise", seed=3)
     assert warm.status == noise.status == "converged", noise.message
     assert (warm.n_variables, warm.n_constraints) == (noise.n_variables, noise.n_constraints)
-    assert noise.cached
+    # the cold starts share one solver (IPOPT defaults); the warm start has its own, with
+    # warm-start barrier settings, on the same NLP
+    linear = refine(segs, system, x0, wps, initial="linear")
+    assert linear.cached and not noise.cached
     # the effort objective alone (no closeness): the classic hard OCP from a cold start
     effort_only = RefinementOptions(effort_weight=1.0, warm_weight=0.0)
     warm_e = refine(segs, system, x0, wps, effort_only)

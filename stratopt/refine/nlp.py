@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from stratopt.refine.options import RefinementOptions
+from stratopt.refine.options import WARM_BARRIER_MU_INIT, WARM_BARRIER_PUSH, RefinementOptions
 from stratopt.refine.problem import ShootingStructure
 from stratopt.simulate import Segment
 from stratopt.systems.compile import to_casadi
@@ -190,6 +190,12 @@ class ShootingNLP:
             "ipopt.max_wall_time": options.max_wall_time,
             "error_on_fail": False,
         }
+        if options.warm_barrier:
+            # warm-start barrier settings (used only for initial="warm", see refine()): a small
+            # initial barrier parameter and no push of the guess into the interior
+            ipopt["ipopt.mu_init"] = WARM_BARRIER_MU_INIT
+            for name in ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac"):
+                ipopt[f"ipopt.{name}"] = WARM_BARRIER_PUSH
         self.solver = ca.nlpsol("refine", "ipopt", nlp, ipopt)
         self._phis = phis
         self.build_time = time.perf_counter() - t0

@@ -258,7 +258,9 @@ def refine(
         for i, g in enumerate(goal_states):
             if g.shape != (system.n,) or not np.all(np.isfinite(g)):
                 raise RefineInputError(f"refine: goals[{i}] must be {system.n} finite values")
-    nlp, cached = get_nlp(system, structure, options)
+    # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults
+    solver_options = options.replace(warm_barrier=options.warm_barrier and initial == "warm")
+    nlp, cached = get_nlp(system, structure, solver_options)
     build_time = 0.0 if cached else nlp.build_time
     durations = np.array([s.duration for s in plan_segments])
     labels = [s.label for s in plan_segments]
