@@ -28,7 +28,7 @@ import numpy as np
 
 from stratopt.planning.plan import PlanWaypoint
 from stratopt.planning.segmenter import StepRule, follow_path
-from stratopt.refine import RefinementOptions, effort, refine
+from stratopt.refine import RefinementOptions, clear_cache, effort, refine
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem
 
@@ -182,6 +182,9 @@ def run_comparison(
             results.append(_refined(f"cold_{c}", k, cold, extra))
         if opts.peer != "none":
             results.append(_peer(opts, k, x0, goal, system))
+        # each goal has its own NLP structure: free its solvers (a 50-goal car run was killed for
+        # memory with the cache kept)
+        clear_cache()
         if progress:
             progress(k + 1, len(goals))
     return Comparison(
