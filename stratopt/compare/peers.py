@@ -47,6 +47,20 @@ class PeerResult:
     iterations: int | None
     message: str
 
+    @classmethod
+    def raised(cls, name: str, started: float, exc: Exception) -> PeerResult:
+        """The result of a peer that raised: a failure with the exception as its message."""
+        return cls(
+            name,
+            False,
+            float("inf"),
+            False,
+            float("nan"),
+            time.perf_counter() - started,
+            None,
+            f"failed: {exc}",
+        )
+
 
 def _import_control():
     try:
@@ -115,16 +129,7 @@ def car_flatsys(x0: np.ndarray, goal: np.ndarray, l: float, T: float) -> PeerRes
             basis=basis,
         )
     except Exception as exc:  # noqa: BLE001 - any peer failure is a result, not a crash
-        return PeerResult(
-            "flatsys.point_to_point",
-            False,
-            float("inf"),
-            False,
-            float("nan"),
-            time.perf_counter() - t0,
-            None,
-            f"failed: {exc}",
-        )
+        return PeerResult.raised("flatsys.point_to_point", t0, exc)
     wall = time.perf_counter() - t0
     ts = np.linspace(0, T, 400)
     _, us = traj.eval(ts)
@@ -183,16 +188,7 @@ def unicycle_ocp(x0: np.ndarray, goal: np.ndarray, T: float, seed: int = 0) -> P
             print_summary=False,
         )
     except Exception as exc:  # noqa: BLE001
-        return PeerResult(
-            "optimal.solve_ocp",
-            False,
-            float("inf"),
-            False,
-            float("nan"),
-            time.perf_counter() - t0,
-            None,
-            f"failed: {exc}",
-        )
+        return PeerResult.raised("optimal.solve_ocp", t0, exc)
     wall = time.perf_counter() - t0
     us = np.asarray(res.inputs)
 
