@@ -103,3 +103,49 @@ def test_lower_order_planner_after_higher_order_analysis():
     assert planner.basis.k == 2
     step = planner.step(np.zeros(3), np.array([0.0, 0.3, 0.0]))
     assert step.elements == [0, 1, 2]
+
+
+def _rotating_grasp(break_contact: bool = False):
+    """Two fingers on the opposite faces x = +-A of a rotating object (trigonometric levels).
+
+    Solving the first level for ``x_o`` leaves the second with a ``y_o`` coefficient
+    ``cos(th) tan(th) - sin(th)`` that is identically zero but not structurally zero: the old
+    restriction divided by it (``zoo``) and ``validate`` crashed in the numeric zero test.
+    """
+    from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+
+    xo, yo, th, x1, y1, x2, y2 = sp.symbols("x_o y_o th x_1 y_1 x_2 y_2", real=True)
+    vx, vy, om = sp.symbols("v_x v_y omega", real=True)
+    half = sp.Rational(1, 20)
+    c, s = sp.cos(th), sp.sin(th)
+    levels = {
+        "f1": c * (x1 - xo) + s * (y1 - yo) - half,
+        "f2": -c * (x2 - xo) - s * (y2 - yo) - half,
+    }
+    rigid = [vx, vy, om, vx - om * (y1 - yo), vy + om * (x1 - xo), vx - om * (y2 - yo)]
+    rigid.append(vy + om * (x2 - xo) + (vx if break_contact else 0))
+    dyn = sp.Matrix(rigid)
+    inputs = (vx, vy, om)
+    stratum = Stratum("S12", frozenset(levels), dyn, [dyn.diff(u) for u in inputs])
+    contacts = {k: Contact(k, v) for k, v in levels.items()}
+    return StratifiedSystem((xo, yo, th, x1, y1, x2, y2), inputs, contacts, {"S12": stratum})
+
+
+def test_validate_trigonometric_levels():
+    """Regression: validate on trig contact levels (a sympy division by zero before the fix)."""
+    system = _rotating_grasp()
+    subs = system.restriction(["f1", "f2"])
+    assert subs and not any(v.has(sp.zoo) or v.has(sp.nan) for v in subs.values())
+    # the restriction is explicit (no solved state on a right-hand side) and puts x on S12
+    assert not any(v.has(k) for k in subs for v in subs.values())
+    for c in ("f1", "f2"):
+        assert sp.simplify(system.contacts[c].level.subs(subs)) == 0
+    assert system.validate() == []
+
+
+def test_validate_trigonometric_levels_rejects_leaving_field():
+    """The same system with a field that moves finger 2 off its face is still rejected."""
+    from stratopt.errors import ModelError
+
+    with pytest.raises(ModelError, match="changes the level of contact f2"):
+        _rotating_grasp(break_contact=True).validate()

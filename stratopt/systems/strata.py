@@ -35,6 +35,8 @@ CONTACT_TOLERANCE = 1e-9
 """|phi_c(x)| below which contact c is taken to hold."""
 TANGENT_RANK_TOLERANCE = 1e-12
 """Relative singular value below which level-function gradients count as dependent."""
+_NON_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
+"""Values a solved restriction must not contain (a division by an identically zero coefficient)."""
 
 
 @dataclass(frozen=True)
@@ -164,8 +166,14 @@ class StratifiedSystem:
     def restriction(self, contact_names: Sequence[str]) -> dict[sp.Symbol, sp.Expr]:
         """Substitution that puts a point on the stratum of ``contact_names``.
 
-        Each level function linear in some state is solved for it (``h1 = 0`` gives ``h1 -> 0``).
-        Contacts whose level is not linear in any free state are left alone (checked numerically).
+        Each level function ``phi = a(x) s + b(x)`` linear in some state ``s`` (``a`` free of ``s``)
+        is solved for it, ``s -> -b/a`` (``h1 = 0`` gives ``h1 -> 0``). The coefficient ``a`` is
+        simplified first: after earlier substitutions it can vanish identically without being
+        structurally zero (trigonometric levels such as ``cos(th) (x - x_o) + sin(th) (y - y_o)``
+        give ``a = cos(th) tan(th) - sin(th)``), and solving for such a state divides by zero.
+        A solution that is not finite (``zoo``, ``nan``) is never used. Earlier values are updated
+        with each new one, so no value contains a solved state. Contacts whose level is not linear
+        in any free state are left alone (checked numerically).
         """
         subs: dict[sp.Symbol, sp.Expr] = {}
         for c in sorted(contact_names):
@@ -173,9 +181,18 @@ class StratifiedSystem:
             for s in self.states:
                 if s in subs or not level.has(s):
                     continue
-                if sp.diff(level, s, 2) == 0 and sp.diff(level, s) != 0:
-                    subs[s] = sp.solve(sp.Eq(level, 0), s)[0]
-                    break
+                if sp.diff(level, s, 2) != 0:
+                    continue
+                coefficient = sp.simplify(sp.diff(level, s))
+                if coefficient == 0:
+                    continue
+                value = -level.subs(s, 0) / coefficient
+                if any(value.has(bad) for bad in _NON_FINITE):
+                    continue
+                # keep the substitution explicit: earlier values may contain the state just solved
+                subs = {k: v.subs(s, value) for k, v in subs.items()}
+                subs[s] = value
+                break
         return subs
 
     # ------------------------------------------------------------------ structure
