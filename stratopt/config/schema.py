@@ -181,7 +181,7 @@ HallElement = Annotated[str, BeforeValidator(_element)]
 class StrictModel(BaseModel):
     """Base of all schemas: frozen, unknown keys rejected with the list of allowed ones."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
     @classmethod
     def _coerce(cls, data: Any) -> Any:
@@ -219,8 +219,11 @@ class ContactModel(StrictModel):
     """A contact: its level function (the contact holds where it is 0), label and surface."""
 
     level: ScalarValue
+    """Level function phi(x) of the states and parameters; the contact holds where it is 0 (a bare expression is shorthand for {level: ...})."""
     label: StrictStr | None = None
+    """Human-readable name shown in reports and figures."""
     surface: StrictStr | None = None
+    """Surface the contact is made with (informative)."""
 
     @classmethod
     def _coerce(cls, data: Any) -> Any:
@@ -233,22 +236,34 @@ class StratumModel(StrictModel):
     """A stratum: the contacts that hold on it and its dynamics (state -> rate)."""
 
     contacts: list[Identifier] = Field(default_factory=list)
+    """Names of the contacts that hold on this stratum (none: every contact broken)."""
     dynamics: dict[str, ScalarValue]
+    """Rate of each state as an expression in states, inputs and parameters, linear in the inputs without drift; states left out have rate 0."""
     description: StrictStr | None = None
+    """Human-readable description shown by check and in reports."""
 
 
 class ProblemModel(StrictModel):
     """A problem file (``problems/*.yaml``)."""
 
     name: RunName
+    """Name of the problem (letters, digits, _ and -)."""
     description: StrictStr | None = None
+    """One-line description shown by check and in reports."""
     parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    """Named constants (numbers or expressions of earlier parameters); a run config can override them."""
     states: list[Identifier] = Field(min_length=1)
+    """State names, in the order of every state vector."""
     inputs: list[Identifier] = Field(min_length=1)
+    """Input names (the physical controls), in the order of every input vector."""
     contacts: dict[Identifier, ContactModel] = Field(default_factory=dict)
+    """Contacts by name, each with its level function (see contacts: below)."""
     strata: dict[Identifier, StratumModel] | None = None
+    """Stratified problem: strata by name with their contacts and dynamics (see strata: below); give either strata or dynamics."""
     dynamics: dict[str, ScalarValue] | None = None
+    """Smooth problem: the rate of each state (one stratum S0, no contacts); give either dynamics or strata."""
     limits: dict[str, Any] = Field(default_factory=dict)
+    """Actuator limits for timing (sections velocity, acceleration, state_velocity, state_acceleration; see limits: below)."""
 
 
 # -- run configs --------------------------------------------------------------------------------
@@ -273,10 +288,15 @@ class PlannerOptions(StrictModel):
     """
 
     order: Annotated[int, Field(strict=True, ge=MIN_ORDER, le=MAX_ORDER)] = DEFAULT_ORDER
+    """Nilpotency order k of the truncation (the largest bracket degree LS uses)."""
     tolerance: PositiveFloat = DEFAULT_TOLERANCE
+    """LS stops when the end-point error (Euclidean) is below it."""
     max_iterations: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_MAX_ITERATIONS
+    """Passes of LS from the reached point (1: one pass, as in the paper)."""
     elements: tuple[HallElement, ...] | None = None
+    """Hall elements (e.g. '[1,2]', generators numbered from 1) forced into the extended system; by default brackets are added in basis order until the fields span."""
     reduce_kernel: StrictBool = True
+    """Synthesise words modulo brackets whose real fields vanish identically (fewer segments, same exactness)."""
 
 
 class SegmenterOptions(StrictModel):
@@ -289,19 +309,28 @@ class SegmenterOptions(StrictModel):
     """
 
     step_rule: StrictBool = False
+    """The paper's step-length rule: halve D and insert points where |q_i - p_i| > D, double D where it is below D/2."""
     initial_distance: PositiveFloat | None = None
+    """D_1 of the step-length rule (the rule acts only when it is given)."""
     min_distance: PositiveFloat | None = None
+    """Floor of D (default initial_distance / 8)."""
     distance_correction: StrictBool = True
+    """Plan every sub-segment from the point actually reached, not from the previous described point (off: errors accumulate, the paper's Fig. 4)."""
     bisection: StrictBool = True
+    """Split a sub-segment whose LS iteration fails at its midpoint and retry (stratopt's addition; off reproduces the paper)."""
     max_insertions: Annotated[int, Field(strict=True, ge=0)] = DEFAULT_MAX_INSERTIONS
+    """Largest number of points bisection may insert on the whole path."""
 
 
 class GaitOptions(StrictModel):
     """Options of gait synthesis: height and duration of the moving-off (lift) flows."""
 
     lift_height: PositiveFloat = DEFAULT_LIFT_HEIGHT
+    """Height to which a moving-off flow lifts a contact before the flows of a higher stratum."""
     lift_duration: PositiveFloat = DEFAULT_LIFT_DURATION
+    """Duration of one lift (and of the matching lowering)."""
     avoid_strata: tuple[str, ...] = ()
+    """Strata the gait never uses (e.g. S0 for a hexapod that keeps one tripod down); the bottom stratum cannot be avoided."""
 
 
 class RefineOptions(StrictModel):
@@ -313,19 +342,33 @@ class RefineOptions(StrictModel):
     """
 
     enabled: StrictBool = False
+    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
+    """Intervals of constant inputs each plan segment is split into."""
     max_step: PositiveFloat = 1e-2
+    """Largest RK4 step of the multiple-shooting integrator."""
     durations: Literal["fixed", "free"] = "fixed"
+    """fixed: the LS durations; free: durations are decision variables within duration_bounds."""
     duration_bounds: tuple[NonNegativeFloat, PositiveFloat] = (0.5, 2.0)
+    """[lo, hi]: free durations stay within lo*T_k and hi*T_k of the LS durations T_k."""
     endpoints: Literal["described", "final"] = "described"
+    """described: meet every described point exactly; final: only the last one."""
     lift_clearance: NonNegativeFloat | None = None
+    """If given, every lifted contact clears at least this level at the middle of its air phase."""
     input_bound: PositiveFloat | None = None
+    """If given, |u_j| <= input_bound for every acting input."""
     effort_weight: NonNegativeFloat = 1e-6
+    """Weight of the control effort sum |u|^2 dt in the objective (a tie-breaker)."""
     warm_weight: NonNegativeFloat = 1.0
+    """Weight of the distance to the LS plan ||z - z_warm||^2 in the objective."""
     residual_tolerance: PositiveFloat = 1e-9
+    """Largest end-point error of the independent re-simulation for a successful refinement."""
     max_iterations: Annotated[int, Field(strict=True, ge=1)] = 500
+    """IPOPT iteration limit."""
     initial: Literal["warm", "zeros", "linear", "noise"] = "warm"
+    """Initial guess: warm (the LS plan), or a cold start: zeros, linear (states interpolated), noise (seeded)."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    """Seed of the noise initial guess."""
 
 
 class TimingOptions(StrictModel):
@@ -340,9 +383,13 @@ class TimingOptions(StrictModel):
     """
 
     mode: Literal["computed", "prescribed", "time_optimal", "duration"] = "computed"
+    """computed, prescribed, time_optimal or duration (see above)."""
     duration: PositiveFloat | None = None
+    """Total duration of mode duration."""
     per_waypoint: StrictBool = False
+    """Mode duration: stretch the motion to the waypoints' t instead of one total duration."""
     samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = 25
+    """Samples per plan segment requested for timed output (at least 2)."""
 
     @model_validator(mode="after")
     def _duration_fields(self) -> TimingOptions:
@@ -357,6 +404,7 @@ class OutputOptions(StrictModel):
     """Where results go; ``None`` means ``results/<name>`` relative to the working directory."""
 
     directory: Path | None = None
+    """Output directory (default results/<name>, relative to the working directory; stratopt solve -o overrides it)."""
 
 
 class CompareOptions(StrictModel):
@@ -369,28 +417,49 @@ class CompareOptions(StrictModel):
     """
 
     goals: Annotated[int, Field(strict=True, ge=1)] = 50
+    """Number of seeded goals."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    """Seed of the goal generator."""
     radius: PositiveFloat = 0.5
+    """Half-width of the uniform perturbation of the first waypoint."""
     initial_distance: PositiveFloat = 0.25
+    """D_1 of the step-length-rule variant."""
     objective: Literal["effort", "closeness"] = "effort"
+    """Objective of the NLP of the warm and cold starts: effort or closeness."""
     regularisation: NonNegativeFloat = 1e-3
+    """Weight of the squared distance to the LS plan in the effort objective."""
     peer: Literal["none", "flatsys_car", "ocp_unicycle"] = "none"
+    """python-control peer solved on the same goals: none, flatsys_car (differential flatness, kinematic car) or ocp_unicycle (optimal control, unicycle)."""
     peer_duration: PositiveFloat = 5.0
+    """Duration of the peer's trajectories."""
 
 
 class RunModel(StrictModel):
     """A run config (``configs/*.yaml``); start and waypoints are checked against the problem."""
 
     name: RunName
+    """Name of the run (letters, digits, _ and -); results go to results/<name>."""
     description: StrictStr | None = None
+    """One-line description shown in the report."""
     problem: StrictStr
+    """The problem file, a path relative to this config file."""
     parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    """Overrides of the problem's parameters (parameters defined from them are re-evaluated)."""
     start: Any = Field(...)
+    """The start state: a mapping of every state to a number, or a list in state order."""
     waypoints: list[Any] = Field(min_length=1)
+    """Described points in order: a mapping of some states (the others keep the previous point's values) and an optional t (desired time, increasing), or a list of every state."""
     planner: PlannerOptions = Field(default_factory=PlannerOptions)
+    """Options of the LS planner."""
     segmenter: SegmenterOptions = Field(default_factory=SegmenterOptions)
+    """Options of the multi-point segmenter."""
     gait: GaitOptions = Field(default_factory=GaitOptions)
+    """Options of gait synthesis."""
     refine: RefineOptions = Field(default_factory=RefineOptions)
+    """Options of the CasADi refinement."""
     compare: CompareOptions = Field(default_factory=CompareOptions)
+    """Options of stratopt compare."""
     timing: TimingOptions = Field(default_factory=TimingOptions)
+    """Timing of the plan (time scaling, TOPPRA retiming)."""
     output: OutputOptions = Field(default_factory=OutputOptions)
+    """Where the results go."""

@@ -1,0 +1,728 @@
+"""The YAML reference: Markdown tables of every field, generated from the schemas themselves.
+
+The documentation's reference page (``docs/`` is built with mkdocs, whose hook
+``docs/hooks.py`` calls :func:`render_reference` at every build) is never written by hand, so it
+cannot drift from the code:
+
+* run configs and problem files: the pydantic models of :mod:`stratopt.config.schema` are walked
+  field by field (type, default, constraint from the field's metadata; description from the field's
+  docstring, which pydantic stores as ``FieldInfo.description``, or from a ``#:`` comment above it);
+* the ``limits:`` section of a problem: :data:`stratopt.timing.limits.LIMIT_KINDS`;
+* finger-relocation problems and runs, whose loaders are written by hand
+  (:mod:`stratopt.manipulation.loader`, :mod:`stratopt.manipulation.regrasp_planner`): their keys
+  are listed here (:data:`MANIPULATION_FIELDS`, :data:`RELOCATION_RUN_FIELDS`, ...), the planner
+  options come from the dataclasses (defaults) and their numpy-style docstrings (descriptions), and
+  ``tests/test_docs.py`` checks that every key listed is read by the loader and every key used by
+  a bundled file is listed.
+
+:func:`render_cli` renders a click (typer) command group as Markdown; the hook passes it the
+``stratopt`` command, so the CLI page follows the commands and options as they are defined.
+
+``python -m stratopt.config.reference`` prints the YAML reference.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import json
+import re
+import sys
+import textwrap
+import types
+import typing
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import annotated_types
+from pydantic import BaseModel, BeforeValidator
+from pydantic.fields import FieldInfo
+
+from stratopt.config import schema
+
+__all__ = [
+    "MANIPULATION_FIELDS",
+    "REGRASP_RUN_FIELDS",
+    "RELOCATION_RUN_FIELDS",
+    "FieldRow",
+    "dataclass_rows",
+    "markdown_docstring",
+    "model_rows",
+    "numpy_attributes",
+    "render_cli",
+    "render_reference",
+    "source_strings",
+    "undocumented_fields",
+]
+
+NO_DESCRIPTION = "(no description)"
+"""Text shown for a field without a docstring (:func:`undocumented_fields` lists them)."""
+
+#: What the validators of :mod:`stratopt.config.schema` accept, by validator function name.
+_VALIDATED_TYPES = {
+    "_constant": "number",
+    "_scalar": "number or expression",
+    "_identifier": "name",
+    "_run_name": "name",
+    "_element": "Hall element",
+}
+
+
+@dataclass(frozen=True)
+class FieldRow:
+    """One row of a reference table."""
+
+    name: str
+    type: str
+    default: str
+    constraint: str
+    description: str
+
+
+# -- docstrings ---------------------------------------------------------------------------------
+
+
+def markdown_docstring(text: str | None) -> str:
+    """A reST/numpy docstring as Markdown: Sphinx roles become code, ``Attributes`` sections go.
+
+    Double-backtick literals are already Markdown code spans; ``:mod:`x``` and ``:class:`~a.B```
+    become ```x``` and ```B```. Numpy sections (``Attributes``, ``Parameters``, ...) are dropped:
+    their content is rendered as tables.
+    """
+    if not text:
+        return ""
+    text = inspect.cleandoc(text)
+    text = re.sub(r"\n(Attributes|Parameters|Raises|Returns)\n-+\n.*", "", text, flags=re.S)
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", lambda m: f"`{m.group(1).split('.')[-1]}`", text)
+    return text.strip()
+
+
+def _one_line(text: str | None) -> str:
+    """Docstring text as one table cell (paragraphs joined, pipes escaped)."""
+    text = markdown_docstring(text)
+    return " ".join(text.split()).replace("|", "\\|")
+
+
+def numpy_attributes(doc: str | None) -> dict[str, str]:
+    """Descriptions per name from the ``Attributes`` section of a numpy-style docstring.
+
+    ``a, b : float`` documents both ``a`` and ``b`` with the same text.
+    """
+    if not doc:
+        return {}
+    lines = inspect.cleandoc(doc).splitlines()
+    out: dict[str, str] = {}
+    try:
+        start = next(i for i, line in enumerate(lines) if line.strip() == "Attributes") + 2
+    except StopIteration:
+        return out
+    names: list[str] = []
+    body: list[str] = []
+
+    def flush() -> None:
+        for name in names:
+            out[name] = " ".join(" ".join(body).split())
+
+    for line in lines[start:]:
+        if line and not line.startswith(" "):
+            if re.fullmatch(r"[A-Z][a-z]+", line.strip()):
+                break  # the next section
+            flush()
+            names = [n.strip() for n in line.split(":")[0].split(",")]
+            body = []
+        else:
+            body.append(line.strip())
+    flush()
+    return out
+
+
+def _comment_descriptions(model: type[BaseModel]) -> dict[str, str]:
+    """``#: text`` comments directly above the fields of ``model`` (Sphinx's attribute comments)."""
+    try:
+        source, first = inspect.getsourcelines(model)
+    except (OSError, TypeError):
+        return {}
+    out: dict[str, str] = {}
+    pending: list[str] = []
+    for line in source:
+        stripped = line.strip()
+        if stripped.startswith("#:"):
+            pending.append(stripped[2:].strip())
+            continue
+        match = re.match(r"([A-Za-z_][A-Za-z0-9_]*)\s*:", stripped)
+        if match and pending:
+            out[match.group(1)] = " ".join(pending)
+        pending = []
+    return out
+
+
+# -- types, defaults and constraints ------------------------------------------------------------
+
+
+def _constraint_text(metadata: Iterable[Any]) -> list[str]:
+    parts: list[str] = []
+    for item in metadata:
+        if isinstance(item, annotated_types.Gt):
+            parts.append(f"> {item.gt:g}")
+        elif isinstance(item, annotated_types.Ge):
+            parts.append(f">= {item.ge:g}")
+        elif isinstance(item, annotated_types.Lt):
+            parts.append(f"< {item.lt:g}")
+        elif isinstance(item, annotated_types.Le):
+            parts.append(f"<= {item.le:g}")
+        elif isinstance(item, annotated_types.MinLen):
+            parts.append(f"at least {item.min_length} item{'s' if item.min_length > 1 else ''}")
+        elif isinstance(item, annotated_types.MaxLen):
+            parts.append(f"at most {item.max_length} items")
+    return parts
+
+
+def _flat_metadata(metadata: Iterable[Any]) -> list[Any]:
+    out: list[Any] = []
+    for item in metadata:
+        if isinstance(item, FieldInfo):
+            out.extend(_flat_metadata(item.metadata))
+        else:
+            out.append(item)
+    return out
+
+
+def _validated_name(metadata: Iterable[Any]) -> str | None:
+    for item in metadata:
+        if isinstance(item, BeforeValidator):
+            name = getattr(item.func, "__name__", "")
+            if name in _VALIDATED_TYPES:
+                return _VALIDATED_TYPES[name]
+    return None
+
+
+def _section_anchor(model: type[BaseModel]) -> str:
+    return model.__name__.lower()
+
+
+def _type_text(annotation: Any, metadata: Sequence[Any] = ()) -> str:
+    """A readable YAML type for an annotation (nested constraints written inline)."""
+    metadata = _flat_metadata(metadata)
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        base, *extra = typing.get_args(annotation)
+        inner = _flat_metadata(extra)
+        text = _type_text(base, inner)
+        bounds = _constraint_text(inner)
+        return f"{text} {' '.join(bounds)}" if bounds else text
+    validated = _validated_name(metadata)
+    if validated is not None:
+        return validated
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        text = " or ".join(_type_text(a) for a in args)
+        return f"{text} or null" if len(args) < len(typing.get_args(annotation)) else text
+    if origin is Literal:
+        return " \\| ".join(f"`{v}`" for v in typing.get_args(annotation))
+    if origin in (list, tuple):
+        args = typing.get_args(annotation)
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            return "[" + ", ".join(_type_text(a) for a in args) + "]"
+        return f"list of {_type_text(args[0])}" if args else "list"
+    if origin is dict:
+        key, value = typing.get_args(annotation)
+        return f"mapping {_type_text(key)} → {_type_text(value)}"
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return f"mapping ([{annotation.__name__}](#{_section_anchor(annotation)}))"
+    simple = {bool: "boolean", int: "integer", float: "number", str: "string", Path: "path"}
+    if annotation in simple:
+        return simple[annotation]
+    if annotation is Any:
+        return "any"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, BaseModel):
+        return "(defaults below)"
+    if isinstance(value, Path):
+        value = str(value)
+    if isinstance(value, tuple):
+        value = list(value)
+    return f"`{json.dumps(value)}`"
+
+
+# -- rows ---------------------------------------------------------------------------------------
+
+
+def model_rows(model: type[BaseModel]) -> list[FieldRow]:
+    """Reference rows of the fields of a pydantic model, in declaration order."""
+    comments = _comment_descriptions(model)
+    attributes = numpy_attributes(model.__doc__)
+    rows = []
+    for name, info in model.model_fields.items():
+        if info.is_required():
+            default = "required"
+        elif info.default_factory is not None:
+            default = _yaml_value(info.default_factory())
+        else:
+            default = _yaml_value(info.default)
+        constraints = _constraint_text(_flat_metadata(info.metadata))
+        if typing.get_origin(info.annotation) is Literal:
+            constraints.append("one of the values")
+        description = info.description or comments.get(name) or attributes.get(name)
+        rows.append(
+            FieldRow(
+                name=name,
+                type=_type_text(info.annotation, info.metadata),
+                default=default,
+                constraint=", ".join(constraints),
+                description=_one_line(description) or NO_DESCRIPTION,
+            )
+        )
+    return rows
+
+
+def dataclass_rows(cls: type) -> list[FieldRow]:
+    """Reference rows of a dataclass of options (defaults from the fields, text from the docs)."""
+    attributes = numpy_attributes(cls.__doc__)
+    names = {int: "integer", float: "number", str: "string", bool: "boolean"}
+    rows = []
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else None
+        kind = names.get(type(default), str(f.type))
+        constraint = ">= 0" if kind in ("integer", "number") else ""
+        rows.append(
+            FieldRow(
+                f.name,
+                kind,
+                _yaml_value(default),
+                constraint,
+                _one_line(attributes.get(f.name)) or NO_DESCRIPTION,
+            )
+        )
+    return rows
+
+
+def _nested_models(model: type[BaseModel]) -> Iterator[type[BaseModel]]:
+    """Models used as the types of ``model``'s fields, and theirs (depth first, no repeats)."""
+    seen: set[type] = set()
+
+    def walk(annotation: Any) -> Iterator[type[BaseModel]]:
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            if annotation not in seen:
+                seen.add(annotation)
+                yield annotation
+                for info in annotation.model_fields.values():
+                    yield from walk(info.annotation)
+            return
+        for arg in typing.get_args(annotation):
+            yield from walk(arg)
+
+    for info in model.model_fields.values():
+        yield from walk(info.annotation)
+
+
+def undocumented_fields() -> list[str]:
+    """``Model.field`` for every schema field that has no description (should be empty)."""
+    missing = []
+    for top in (schema.RunModel, schema.ProblemModel):
+        for model in (top, *_nested_models(top)):
+            for row in model_rows(model):
+                if row.description == NO_DESCRIPTION:
+                    missing.append(f"{model.__name__}.{row.name}")
+    return missing
+
+
+# -- hand-written loaders: their keys -----------------------------------------------------------
+
+#: Keys of the ``manipulation:`` section of a multi-surface problem (model A), read by
+#: :func:`stratopt.manipulation.loader.load_manipulation_problem`: (key, type, default, meaning).
+MANIPULATION_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    (
+        "kind",
+        "`surfaces` \\| `regrasp`",
+        "`surfaces`",
+        "the model: multi-surface (model A, these keys) or the regrasp model B (keys below)",
+    ),
+    ("palm", "list of state names", "`[]`", "palm variables (the foliation P_0)"),
+    (
+        "manipulation_variables",
+        "list of state names",
+        "`[]`",
+        "manipulation variables (the foliation S_0); with `palm` they make up the states",
+    ),
+    (
+        "palm_roles",
+        "mapping `travel` \\| `height` → palm variable",
+        "`{}`",
+        "the palm variable that moves along the terrain (`travel`) and the one that moves up and down (`height`)",
+    ),
+    (
+        "min_contacts",
+        "integer",
+        "`1`",
+        "strata with fewer fingers in contact are not generated (a body with no finger down falls)",
+    ),
+    (
+        "fingers",
+        "mapping finger → {tip, inputs}",
+        "required",
+        "per finger: `tip: {X: expr, Z: expr}`, the world position of the tip as a function of the states and parameters, and `inputs`, the inputs that move the finger on the palm",
+    ),
+    (
+        "surfaces",
+        "mapping surface → {level, domain, label}",
+        "required",
+        "per surface: `level` (an expression in the tip coordinates `X`, `Z`: 0 on the surface, > 0 above it), `domain` (list of expressions `d_k(X, Z) >= 0` where the surface exists), `label`",
+    ),
+    (
+        "obstacles",
+        "mapping obstacle → {inside, label}",
+        "`{}`",
+        "a convex piece of material: `inside` is a list of linear `o_k(X, Z) >= 0` that all hold inside it",
+    ),
+    (
+        "limits",
+        "mapping limit → {expr, kind}",
+        "`{}`",
+        "`expr(x) >= 0` must hold along the plan; `kind` is reach, length, collision or other",
+    ),
+)
+
+#: Keys of the ``manipulation:`` section of a regrasp problem (model B, ``kind: regrasp``).
+REGRASP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    (
+        "kind",
+        "`regrasp`",
+        "required",
+        "selects model B: a rectangle regrasped across its edges by two fingers, palm on a carrier",
+    ),
+    (
+        "carrier_inputs",
+        "`[v]` \\| `[v, w]`",
+        "`[v, w]`",
+        "inputs of the unicycle carrier that moves the palm (without `w` the palm cannot turn and the rank condition fails)",
+    ),
+)
+
+#: Top-level keys of a relocation run (a config whose problem is a model A manipulation problem),
+#: read by :func:`stratopt.manipulation.loader.load_relocation_run`.
+RELOCATION_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
+    ("problem", "path", "required", "the manipulation problem file, relative to this file"),
+    ("start", "mapping state → number", "required", "the start state (every state)"),
+    (
+        "goal",
+        "mapping finger → surface",
+        "required",
+        "the final bottom stratum: the surface of each finger",
+    ),
+    (
+        "relocation_order",
+        "list of fingers",
+        "the fingers of `goal`",
+        "order in which the fingers are relocated",
+    ),
+    ("direction", "`1` \\| `-1`", "`1`", "direction of travel along X"),
+    ("options", "mapping", "`{}`", "planner options ([RelocationOptions](#relocationoptions))"),
+)
+
+#: Top-level keys of a regrasp run, read by
+#: :func:`stratopt.manipulation.regrasp_planner.load_regrasp_run`.
+REGRASP_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
+    ("problem", "path", "required", "the regrasp problem file, relative to this file"),
+    (
+        "start",
+        "mapping state → number",
+        "required",
+        "the start state (palm, object pose, tips and heights)",
+    ),
+    (
+        "start_faces",
+        "mapping finger → face",
+        "required",
+        "the face (1..4) each finger touches at the start",
+    ),
+    ("goal", "mapping finger → face", "required", "the face each finger ends on"),
+    (
+        "relocation_order",
+        "list of fingers",
+        '`["1", "2"]`',
+        "order in which the fingers are relocated",
+    ),
+    (
+        "palm_goal",
+        "mapping x_p, y_p, th_p → number",
+        "none",
+        "palm motion with the object held (step 1)",
+    ),
+    (
+        "object_twist",
+        "mapping v_x, v_y, omega, duration",
+        "none",
+        "an in-hand motion of the object (twist held for `duration`)",
+    ),
+    (
+        "final_palm_goal",
+        "mapping x_p, y_p, th_p → number",
+        "none",
+        "palm motion after the relocations",
+    ),
+    (
+        "belief",
+        "mapping A, B → number > 0",
+        "the true half sides",
+        "the half sides the planner believes (the scans correct them)",
+    ),
+    ("options", "mapping", "`{}`", "planner options ([RegraspOptions](#regraspoptions))"),
+)
+
+
+# -- Markdown -----------------------------------------------------------------------------------
+
+
+def _table(rows: Iterable[FieldRow]) -> list[str]:
+    out = ["| field | type | default | constraint | description |", "|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| `{r.name}` | {r.type} | {r.default} | {r.constraint} | {r.description} |")
+    return out
+
+
+def _key_table(rows: Iterable[tuple[str, str, str, str]]) -> list[str]:
+    out = ["| field | type | default | description |", "|---|---|---|---|"]
+    for key, kind, default, text in rows:
+        out.append(f"| `{key}` | {kind} | {default} | {text} |")
+    return out
+
+
+def _model_section(model: type[BaseModel], heading: str, key: str | None) -> list[str]:
+    title = f"`{key}:`" if key else model.__name__
+    out = [f"{heading} {title} {{#{_section_anchor(model)}}}", ""]
+    doc = markdown_docstring(model.__doc__)
+    if doc:
+        out += [doc, ""]
+    return [*out, *_table(model_rows(model)), ""]
+
+
+def _section_keys(top: type[BaseModel]) -> dict[type[BaseModel], str]:
+    """The YAML key under which each nested model appears (first use)."""
+    keys: dict[type[BaseModel], str] = {}
+    for model in (top, *_nested_models(top)):
+        for name, info in model.model_fields.items():
+            for candidate in (info.annotation, *typing.get_args(info.annotation)):
+                for inner in (candidate, *typing.get_args(candidate)):
+                    if isinstance(inner, type) and issubclass(inner, BaseModel):
+                        keys.setdefault(inner, name if model is top else f"{name}.<name>")
+    return keys
+
+
+def render_reference() -> str:
+    """The Markdown page of every YAML field of problem files and run configs."""
+    from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS
+    from stratopt.manipulation.loader import RelocationOptions
+    from stratopt.manipulation.regrasp import REQUIRED_PARAMETERS
+    from stratopt.manipulation.regrasp_planner import RegraspOptions
+    from stratopt.timing import limits as limits_module
+
+    lines = [
+        "# YAML reference",
+        "",
+        "<!-- Generated by stratopt.config.reference.render_reference at every docs build. -->",
+        "",
+        "This page is generated from the schemas when the documentation is built "
+        "(`stratopt/config/schema.py`, the limits of `stratopt/timing/limits.py`, the option "
+        "dataclasses of `stratopt/manipulation`), so it lists exactly the fields the loaders "
+        "accept. Print it in a terminal with `python -m stratopt.config.reference`.",
+        "",
+        "Conventions of every table:",
+        "",
+        "- unknown keys are errors that list the allowed keys; every error names the file, the "
+        "line and the field;",
+        "- **number**: a YAML number or a constant expression string (`pi/2`, `2*l`, `1e-9`; YAML "
+        "1.1 reads `1e-9` as a string), evaluated with the problem's parameters;",
+        "- **name**: a letter, then letters, digits or `_` (run and problem names may also "
+        "contain `-`); names of functions and constants are reserved;",
+        "- **expression**: a formula in the declared names, numbers, `+ - * / **` and the "
+        "functions "
+        + ", ".join(f"`{f}`" for f in sorted(ALLOWED_FUNCTIONS))
+        + "; constants "
+        + ", ".join(f"`{c}`" for c in sorted(CONSTANTS))
+        + ". Expressions are parsed by a whitelist, never evaluated as Python;",
+        "- **Hall element**: a bracket of generator numbers such as `[1,[1,2]]` (generators "
+        "numbered from 1 in the order `stratopt check` prints);",
+        "- **null**: YAML `null` or `~` (or the key left out).",
+        "",
+        "## Problem files (`problems/*.yaml`)",
+        "",
+    ]
+    keys = _section_keys(schema.ProblemModel)
+    lines += _model_section(schema.ProblemModel, "###", None)
+    for model in _nested_models(schema.ProblemModel):
+        lines += _model_section(model, "###", keys.get(model))
+    lines += [
+        "### `limits:` {#limits}",
+        "",
+        markdown_docstring(limits_module.__doc__),
+        "",
+        "| section | bounds | names |",
+        "|---|---|---|",
+    ]
+    for kind in limits_module.LIMIT_KINDS:
+        names = "states" if kind.startswith("state_") else "inputs"
+        bound = "acceleration" if kind.endswith("acceleration") else "velocity"
+        lines.append(f"| `{kind}` | {bound} bound per {names[:-1]} (> 0, finite) | {names} |")
+    lines += [
+        "",
+        "## Run configs (`configs/*.yaml`)",
+        "",
+    ]
+    keys = _section_keys(schema.RunModel)
+    lines += _model_section(schema.RunModel, "###", None)
+    for model in _nested_models(schema.RunModel):
+        lines += _model_section(model, "###", keys.get(model))
+
+    from stratopt.manipulation import loader
+
+    lines += [
+        "## Finger relocation (problems with a `manipulation:` section)",
+        "",
+        markdown_docstring(loader.__doc__),
+        "",
+        "The models and the algorithm are described in [Finger relocation](relocation.md).",
+        "",
+        "### `manipulation:` of a multi-surface problem (model A) {#manipulation}",
+        "",
+        "The file also declares `parameters`, `states`, `inputs` and `dynamics` (the free "
+        "kinematics: every finger in the air), as a problem file does; the names `X` and `Z` are "
+        "reserved for the tip coordinates.",
+        "",
+        *_key_table(MANIPULATION_FIELDS),
+        "",
+        "### `manipulation:` of a regrasp problem (model B) {#regrasp}",
+        "",
+        "States, inputs and strata are generated; the file declares the parameters "
+        + ", ".join(f"`{p}`" for p in REQUIRED_PARAMETERS)
+        + " (half sides, friction coefficient, clearance over the object, corner margin, "
+        "finger gap, reach).",
+        "",
+        *_key_table(REGRASP_FIELDS),
+        "",
+        "### Relocation runs (model A) {#relocation-runs}",
+        "",
+        *_key_table(RELOCATION_RUN_FIELDS),
+        "",
+        "#### `options:` {#relocationoptions}",
+        "",
+        markdown_docstring(RelocationOptions.__doc__),
+        "",
+        *_table(dataclass_rows(RelocationOptions)),
+        "",
+        "### Regrasp runs (model B) {#regrasp-runs}",
+        "",
+        *_key_table(REGRASP_RUN_FIELDS),
+        "",
+        "#### `options:` {#regraspoptions}",
+        "",
+        markdown_docstring(RegraspOptions.__doc__),
+        "",
+        *_table(dataclass_rows(RegraspOptions)),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# -- the command line ---------------------------------------------------------------------------
+
+
+def _param_row(param: Any) -> str:
+    """One table row of a click parameter (argument or option)."""
+    import click
+
+    if isinstance(param, click.Argument):
+        name = f"`{param.human_readable_name}`"
+        if param.nargs != 1:
+            name += " (one or more)" if param.required else " (any number)"
+        kind = "argument"
+    else:
+        name = ", ".join(f"`{o}`" for o in (*param.opts, *param.secondary_opts))
+        kind = "flag" if param.is_flag else "option"
+    type_name = param.type.name if not getattr(param, "is_flag", False) else "boolean"
+    default = param.default
+    if callable(default) or default in (None, (), []) or param.required:
+        default_text = "required" if param.required else ""
+    else:
+        default_text = f"`{default}`"
+    help_text = " ".join((getattr(param, "help", None) or "").split()).replace("|", "\\|")
+    return f"| {name} | {kind} | {type_name} | {default_text} | {help_text} |"
+
+
+def render_cli(group: Any, program: str = "stratopt") -> str:
+    """The Markdown page of a click command group: usage, help, examples and options per command.
+
+    ``group`` is a :class:`click.Group` (``typer.main.get_command(app)`` for a typer app).
+    Lines of a command's docstring that start with ``Example:`` become a code block.
+    """
+    import click
+
+    ctx = click.Context(group, info_name=program)
+    lines = [
+        f"# `{program}` command line",
+        "",
+        "<!-- Generated from the click commands of stratopt.cli at every docs build. -->",
+        "",
+        "This page is generated from the command definitions (`stratopt/cli.py`) when the "
+        "documentation is built. `stratopt COMMAND --help` prints the same in a terminal.",
+        "",
+    ]
+    if group.help:
+        lines += [textwrap.dedent(group.help).strip(), ""]
+    names = group.list_commands(ctx)
+    lines += ["| command | what it does |", "|---|---|"]
+    for name in names:
+        command = group.get_command(ctx, name)
+        short = command.get_short_help_str(limit=200).replace("|", "\\|")
+        lines.append(f"| [`{program} {name}`](#{program}-{name}) | {short} |")
+    lines.append("")
+    for name in names:
+        command = group.get_command(ctx, name)
+        sub = click.Context(command, info_name=f"{program} {name}", parent=None)
+        pieces = " ".join(command.collect_usage_pieces(sub))
+        text = inspect.cleandoc(command.help or "")
+        examples = [
+            ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("Example:")
+        ]
+        body = "\n".join(ln for ln in text.splitlines() if not ln.startswith("Example:")).strip()
+        lines += [f"## `{program} {name}` {{#{program}-{name}}}", "", "```text"]
+        lines += [f"{program} {name} {pieces}".rstrip(), "```", ""]
+        if body:
+            lines += [body, ""]
+        if examples:
+            lines += ["Examples:", "", "```bash", *examples, "```", ""]
+        params = [p for p in command.get_params(sub) if not getattr(p, "hidden", False)]
+        if params:
+            lines += [
+                "| name | kind | type | default | help |",
+                "|---|---|---|---|---|",
+                *(_param_row(p) for p in params),
+                "",
+            ]
+    return "\n".join(lines)
+
+
+def source_strings(module: types.ModuleType) -> set[str]:
+    """Every string literal in a module's source (used by the tests to check loader keys)."""
+    tree = ast.parse(inspect.getsource(module))
+    return {
+        n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m stratopt.config.reference``: print the YAML reference page."""
+    del argv
+    sys.stdout.write(render_reference() + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
