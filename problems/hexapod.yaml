@@ -58,3 +58,27 @@ strata:
       phi2: u2
       h1: u3
       h2: u4
+# How to draw the robot from above (animation.gif, `stratopt animate`): body polygon and leg
+# attachment points in the body frame (x forward, y left), pose from the states. A tripod's legs are
+# drawn on the ground where its contact holds and lifted (dashed) elsewhere; each leg swings with
+# its group's angle (on the ground, the body advances as the legs sweep back).
+drawing:
+  pose: {x: x, y: y, heading: th}
+  body: [[0.32, 0.1], [0.2, 0.16], [-0.2, 0.16], [-0.32, 0.1], [-0.32, -0.1], [-0.2, -0.16], [0.2, -0.16], [0.32, -0.1]]
+  leg_groups:
+    - name: tripod 1
+      contact: c1
+      length: 0.22
+      color: tab:blue
+      legs:
+        - {attach: [0.25, 0.13], angle: pi/3 + phi1}        # front left
+        - {attach: [0.0, -0.16], angle: -pi/2 - phi1}       # middle right
+        - {attach: [-0.25, 0.13], angle: 2*pi/3 + phi1}     # rear left
+    - name: tripod 2
+      contact: c2
+      length: 0.22
+      color: tab:orange
+      legs:
+        - {attach: [0.25, -0.13], angle: -pi/3 - phi2}      # front right
+        - {attach: [0.0, 0.16], angle: pi/2 + phi2}         # middle left
+        - {attach: [-0.25, -0.13], angle: -2*pi/3 - phi2}   # rear right

@@ -97,3 +97,30 @@ strata:
       h1: w1
       h2: w2
       h3: w3
+# How to draw the robot from above (animation.gif, `stratopt animate`): each leg pair is drawn on the
+# ground where its contact holds and lifted (dashed) elsewhere, swinging with its pair's angle.
+drawing:
+  pose: {x: x, y: y, heading: th}
+  body: [[0.45, 0.1], [0.35, 0.16], [-0.35, 0.16], [-0.45, 0.1], [-0.45, -0.1], [-0.35, -0.16], [0.35, -0.16], [0.45, -0.1]]
+  leg_groups:
+    - name: front pair
+      contact: g1
+      length: 0.22
+      color: tab:blue
+      legs:
+        - {attach: [l, 0.14], angle: pi/3 + phi1}
+        - {attach: [l, -0.14], angle: -pi/3 - phi1}
+    - name: middle pair
+      contact: g2
+      length: 0.22
+      color: tab:green
+      legs:
+        - {attach: [0, 0.16], angle: pi/2 + phi2}
+        - {attach: [0, -0.16], angle: -pi/2 - phi2}
+    - name: rear pair
+      contact: g3
+      length: 0.22
+      color: tab:orange
+      legs:
+        - {attach: [-l, 0.14], angle: 2*pi/3 + phi3}
+        - {attach: [-l, -0.14], angle: -2*pi/3 - phi3}

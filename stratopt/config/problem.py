@@ -16,6 +16,7 @@ from typing import Any
 
 import sympy
 
+from stratopt.config.drawing import DrawingSpec, build_drawing
 from stratopt.config.errors import ConfigError
 from stratopt.config.schema import RESERVED_NAMES, ProblemModel
 from stratopt.config.yaml_positions import PositionedDocument, format_path, load_yaml
@@ -83,6 +84,8 @@ class ProblemSpec:
         ``"file:line: field: message"`` for suspicious but legal content.
     parameter_sources : dict[str, str | int | float]
         Parameter values as written, so that overriding one re-evaluates those defined from it.
+    drawing : DrawingSpec or None
+        The optional ``drawing:`` section (top view for animations, :mod:`stratopt.config.drawing`).
     """
 
     name: str
@@ -97,6 +100,7 @@ class ProblemSpec:
     limits: dict[str, Any] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     parameter_sources: dict[str, str | int | float] = field(default_factory=dict)
+    drawing: DrawingSpec | None = None
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -380,6 +384,7 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
         limits=dict(model.limits),
         warnings=tuple(warnings),
         parameter_sources=dict(model.parameters),
+        drawing=build_drawing(doc, states, parameter_symbols, parameters, tuple(contacts)),
     )
 
 

@@ -2,11 +2,30 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
-def run_report(outcome) -> str:
-    """A short report: model, extended system, per-point errors and iterations."""
+def run_report(outcome, figures: Sequence[str] | None = None) -> str:
+    """The run's report: status, per-point errors and iterations, the model's equations, the P.
+    Hall elements and brackets used, the formal ODE, the gait, the timing and the figures.
+
+    Parameters
+    ----------
+    outcome : stratopt.pipeline.SolveOutcome
+    figures : sequence of str, optional
+        Figure files in the run directory to embed (default ``path.png``, and ``gait.png`` for
+        stratified problems).
+    """
+    from stratopt.report.model import (
+        arrival_table,
+        brackets_markdown,
+        formal_ode_markdown,
+        gait_markdown,
+        model_markdown,
+    )
+
     plan = outcome.plan
     lines = [f"# {plan.name}", "", f"Status: **{plan.status}** - {plan.message}", ""]
     lines += [
@@ -38,7 +57,20 @@ def run_report(outcome) -> str:
         ]
     if outcome.warnings:
         lines += ["", "Warnings:", *[f"- {w}" for w in outcome.warnings]]
-    lines += ["", "Figures: `path.png`" + (", `gait.png`" if outcome.system.contacts else ""), ""]
+    lines.append("")
+    contacts_of = {n: st.contacts for n, st in outcome.system.strata.items()}
+    lines += model_markdown(outcome.system)
+    lines += brackets_markdown(outcome)
+    lines += formal_ode_markdown(outcome)
+    if outcome.system.contacts:
+        lines += gait_markdown(plan, contacts_of)
+    if outcome.retiming is None:
+        lines += arrival_table(plan, outcome.simulation.times)
+    if figures is None:
+        figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
+    lines += ["## Figures", ""]
+    for name in figures:
+        lines += [f"![{name}]({name})", ""]
     return "\n".join(lines)
 
 

@@ -1,0 +1,88 @@
+"""``report.html``: a self-contained HTML rendering of a run's ``report.md``.
+
+Markdown is converted with markdown-it-py (CommonMark plus tables); every image whose file lies in
+the run directory (``path.png``, ``gait.png``, ``animation.gif``, ...) is embedded as a ``data:`` URI,
+so the HTML file can be moved or mailed alone. The file is written atomically.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+from markdown_it import MarkdownIt
+
+from stratopt.io import write_text_atomic
+
+__all__ = ["markdown_to_html", "write_html_report"]
+
+MIME_TYPES = {
+    ".png": "image/png",
+    ".gif": "image/gif",
+    ".svg": "image/svg+xml",
+    ".jpg": "image/jpeg",
+}
+MAX_EMBEDDED_BYTES = 8_000_000
+"""Images larger than this are linked instead of embedded."""
+STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
+       line-height: 1.45; color: #222; }
+table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.9rem; }
+th, td { border: 1px solid #ccc; padding: 0.2rem 0.5rem; }
+th { background: #f2f2f2; }
+code, pre { font-family: ui-monospace, monospace; font-size: 0.88rem; }
+pre { background: #f7f7f7; padding: 0.6rem; overflow-x: auto; }
+img { max-width: 100%; }
+"""
+
+
+def _data_uri(path: Path) -> str | None:
+    mime = MIME_TYPES.get(path.suffix.lower())
+    if mime is None or not path.is_file() or path.stat().st_size > MAX_EMBEDDED_BYTES:
+        return None
+    return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def markdown_to_html(text: str, directory: Path | None = None, title: str = "report") -> str:
+    """A standalone HTML page of Markdown ``text``.
+
+    Parameters
+    ----------
+    text : str
+        The Markdown.
+    directory : Path, optional
+        Where relative image paths are resolved; images found there are embedded.
+    title : str
+        The page title.
+    """
+    md = MarkdownIt("commonmark", {"html": False}).enable("table")
+    tokens = md.parse(text)
+    for token in tokens:
+        for child in token.children or ():
+            if child.type != "image" or directory is None:
+                continue
+            src = str(child.attrGet("src") or "")
+            if not src or "://" in src or src.startswith(("data:", "/")):
+                continue
+            uri = _data_uri(Path(directory) / src)
+            if uri is not None:
+                child.attrSet("src", uri)
+    body = md.renderer.render(tokens, md.options, {})
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>{html.escape(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
+        f"{body}</body>\n</html>\n"
+    )
+
+
+def write_html_report(markdown_path: Path, html_path: Path | None = None) -> Path:
+    """Convert ``report.md`` (images resolved next to it) into ``report.html``, atomically."""
+    markdown_path = Path(markdown_path)
+    target = Path(html_path) if html_path is not None else markdown_path.with_suffix(".html")
+    text = markdown_path.read_text(encoding="utf-8")
+    first = text.lstrip().splitlines()[0] if text.strip() else "report"
+    write_text_atomic(
+        target, markdown_to_html(text, markdown_path.parent, first.lstrip("# ").strip())
+    )
+    return target
