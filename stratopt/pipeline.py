@@ -23,6 +23,15 @@ from stratopt.planning.ls import LafferriereSussmann
 from stratopt.planning.plan import Plan, PlanWaypoint
 from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
 from stratopt.refine import RefinementOptions, RefineResult, refine
+from stratopt.report.progress import (
+    STEP_ITERATIONS,
+    STEP_REFINEMENT,
+    STEP_RESIMULATION,
+    STEP_RETIMING,
+    STEP_SETUP,
+    step_done,
+    step_started,
+)
 from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
@@ -52,6 +61,8 @@ class SolveOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     retiming: RetimingResult | None = None
     refinement: RefineResult | None = None
+    drawing: object | None = None
+    """The problem's ``drawing:`` section (:class:`stratopt.config.drawing.DrawingSpec`)."""
 
     @property
     def success(self) -> bool:
@@ -134,9 +145,14 @@ def solve_run(
     *,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> SolveOutcome:
-    """Plan the run described by a loaded :class:`stratopt.config.RunSpec`."""
+    """Plan the run described by a loaded :class:`stratopt.config.RunSpec`.
+
+    ``progress(step, done, total)`` (:mod:`stratopt.report.progress`) is told about the symbolic
+    setup, the waypoints, the LS iterations, the refinement, the retiming and the re-simulation.
+    """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
+    step_started(progress, STEP_SETUP)
     system, warnings = build_system(run.problem)
     x0 = np.asarray(run.start, dtype=float)
     setup = build_planner(run, system)
@@ -157,9 +173,19 @@ def solve_run(
     opts = run.planner
     elements = [planner.basis[i].name for i in planner.elements_at(x0)]
     timings["setup"] = time.perf_counter() - t0
+    step_done(progress, STEP_SETUP)
 
     def solve(x_from: np.ndarray, goal: np.ndarray):
-        return planner.solve(x_from, goal, executor, opts.tolerance, opts.max_iterations)
+        return planner.solve(
+            x_from,
+            goal,
+            executor,
+            opts.tolerance,
+            opts.max_iterations,
+            progress=(lambda it, _e: progress(STEP_ITERATIONS, it, opts.max_iterations))
+            if progress
+            else None,
+        )
 
     seg = run.segmenter
     rule = StepRule(
@@ -181,6 +207,7 @@ def solve_run(
         progress=(lambda i, n: progress("waypoints", i, n)) if progress else None,
     )
     timings["planning"] = time.perf_counter() - t1
+    step_done(progress, STEP_ITERATIONS, opts.max_iterations)
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
@@ -191,7 +218,9 @@ def solve_run(
     ]
     refinement = None
     if run.refine.enabled:
+        step_started(progress, STEP_REFINEMENT)
         refinement = _refine(run, system, segments, x0, waypoints, timings)
+        step_done(progress, STEP_REFINEMENT)
         if refinement.success:
             segments = refinement.segments
             per = run.refine.intervals_per_segment
@@ -199,7 +228,9 @@ def solve_run(
                 w.segment_end *= per
 
     t2 = time.perf_counter()
+    step_started(progress, STEP_RESIMULATION)
     sim = HybridSimulator(system).run(x0, segments)
+    step_done(progress, STEP_RESIMULATION)
     timings["resimulation"] = time.perf_counter() - t2
     if refinement is not None and refinement.success:
         reached = [sim.boundary_states[w.segment_end] for w in waypoints]
@@ -234,7 +265,9 @@ def solve_run(
         else:
             status = "refine_failed"
             message += f"; refinement failed, LS plan kept: {refinement.message}"
+    step_started(progress, STEP_RETIMING)
     timing = _retime(run, system, segments, waypoints, x0, timings)
+    step_done(progress, STEP_RETIMING)
     if sim.violations:
         status = "invalid"
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
@@ -282,6 +315,7 @@ def solve_run(
         timings,
         timing,
         refinement,
+        drawing=getattr(run.problem, "drawing", None),
     )
 
 
@@ -372,7 +406,9 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
 
 
 def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
-    """Write plan.json, trajectory.csv, path.png (and gait.png for stratified problems) atomically."""
+    """Write plan.json, trajectory.csv, path.png (and gait.png for stratified problems), report.md,
+    report.html and, when the problem has a ``drawing:`` section, animation.gif, atomically."""
+    from stratopt.report.html import write_html_report
     from stratopt.report.plots import plot_gait, plot_path
     from stratopt.report.summary import run_report
 
@@ -407,7 +443,16 @@ def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
         extra = ""
         if outcome.retiming is not None:
             extra = _write_retiming(outcome, tmp)
-        write_text_atomic(tmp / "report.md", run_report(outcome) + extra)
+        figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
+        if outcome.retiming is not None:
+            figures.append("timing.png")
+        if outcome.drawing is not None:
+            from stratopt.report.animate import animate_outcome
+
+            animate_outcome(outcome, tmp / "animation.gif")
+            figures.append("animation.gif")
+        write_text_atomic(tmp / "report.md", run_report(outcome, figures) + extra)
+        write_html_report(tmp / "report.md")
     return directory
 
 
