@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stratopt.cache import attach_model, persist_model
 from stratopt.errors import ModelError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -70,8 +71,13 @@ class SolveOutcome:
 
 
 def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
-    """Stratified system of a loaded problem, validated; returns it with its warnings."""
+    """Stratified system of a loaded problem, validated; returns it with its warnings.
+
+    Its symbolic artefacts (bottom systems, brackets, formal ODEs, compiled functions) are loaded
+    from the disk cache when present (:mod:`stratopt.cache`); :func:`solve_run` stores new ones.
+    """
     system = stratified_system_from_spec(problem_spec)
+    attach_model(system)
     model_warnings = system.validate()  # raises on inconsistent strata
     # The loader reports unused contacts and inputs with their lines; the model's own warnings
     # (the same facts without lines) are used only for specs built without the loader.
@@ -208,6 +214,7 @@ def solve_run(
     )
     timings["planning"] = time.perf_counter() - t1
     step_done(progress, STEP_ITERATIONS, opts.max_iterations)
+    persist_model(system)
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))

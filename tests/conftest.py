@@ -11,6 +11,15 @@ PROBLEMS = ROOT / "problems"
 CONFIGS = ROOT / "configs"
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _private_stratopt_cache(tmp_path_factory):
+    """Every test (and every process it starts) uses a private stratopt cache, never the user's."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv("STRATOPT_CACHE_DIR", str(tmp_path_factory.mktemp("stratopt-cache")))
+    yield
+    patch.undo()
+
+
 @pytest.fixture
 def problems_dir() -> Path:
     return PROBLEMS

@@ -70,14 +70,8 @@ class GaitExecutor:
         self.bottom = bottom
         self.generators = generators
         self.options = options or GaitOptions()
-        self.flows = {
-            name: StratumFlow(
-                f"{system.name}_{name}",
-                system.states,
-                system.inputs,
-                system.substituted(st.dynamics),
-            )
-            for name, st in system.strata.items()
+        self.flows: dict[str, StratumFlow] = {
+            name: system.stratum_flow(name) for name in system.strata
         }
         self._moving_off: dict[tuple[str, str], MovingOff] = {}
         for name in system.strata:

@@ -115,7 +115,7 @@ class LafferriereSussmann:
         self.system = system
         self.order = order
         self.basis = system.hall_basis(order)
-        self.ode = FormalODE(self.basis, "backward")
+        self.ode: FormalODE = system.formal_ode(order, "backward")
         self.required_space = required_space
         self._fixed: list[int] | None = None
         if elements is not None:

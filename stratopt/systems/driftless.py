@@ -15,8 +15,9 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from stratopt.cache import note_build
 from stratopt.errors import NotControllableError
-from stratopt.lie import HallBasis
+from stratopt.lie import FormalODE, HallBasis
 from stratopt.systems.compile import casadi_function
 from stratopt.systems.fields import format_as_derivation, is_zero_field, lie_bracket
 
@@ -134,6 +135,8 @@ class DriftlessSystem:
         self._brackets: list[sp.Matrix] = []
         self._bases: dict[int, HallBasis] = {}
         self._compiled: dict[tuple[int, ...], ca.Function] = {}
+        self._kernels: dict[int, dict[int, np.ndarray]] = {}
+        self._odes: dict[tuple[int, str], FormalODE] = {}
 
     @property
     def n(self) -> int:
@@ -157,8 +160,17 @@ class DriftlessSystem:
         fields computed for one order serve every lower order.
         """
         if order not in self._bases:
+            note_build("hall_basis")
             self._bases[order] = HallBasis(self.m, order)
         return self._bases[order]
+
+    def formal_ode(self, order: int, kind: str = "backward") -> FormalODE:
+        """The formal ODE ``h' = M(h)^-1 v`` of :meth:`hall_basis` (``order``), built once."""
+        key = (order, kind)
+        if key not in self._odes:
+            note_build("formal_ode")
+            self._odes[key] = FormalODE(self.hall_basis(order), kind)
+        return self._odes[key]
 
     def bracket_fields(self, order: int) -> list[sp.Matrix]:
         """Real vector fields of every P. Hall element up to degree ``order``.
@@ -168,6 +180,7 @@ class DriftlessSystem:
         """
         wanted = self.hall_basis(order).elements
         for el in wanted[len(self._brackets) :]:
+            note_build("bracket_field")
             if el.letter is not None:
                 self._brackets.append(self.fields[el.letter])
             else:
@@ -180,6 +193,7 @@ class DriftlessSystem:
         """Compiled ``x -> [F_i(x) for i in indices]`` (an ``n x len(indices)`` matrix)."""
         key = (order, *indices)
         if key not in self._compiled:
+            note_build("casadi_function")
             fields = self.bracket_fields(order)
             mat = sp.Matrix.hstack(*[self.substituted(fields[i]) for i in indices])
             self._compiled[key] = casadi_function(
@@ -312,6 +326,9 @@ class DriftlessSystem:
         generator for others realised on different strata, a longer gait for the same motion;
         ``⊕_{d >= 2} (K ∩ L_d)`` is still an ideal.
         """
+        if order in self._kernels:
+            return {d: k.copy() for d, k in self._kernels[order].items()}
+        note_build("kernel_basis")
         basis = self.hall_basis(order)
         self.bracket_fields(order)
         rng = np.random.default_rng(_KERNEL_SEED)
@@ -328,6 +345,7 @@ class DriftlessSystem:
             _, s, vt = np.linalg.svd(stacked, full_matrices=True)
             rank = int(np.sum(s > RANK_TOLERANCE * scale))
             out[d] = vt[rank:].T
+        self._kernels[order] = {d: k.copy() for d, k in out.items()}
         return out
 
     def describe(self, order: int) -> list[tuple[str, str]]:

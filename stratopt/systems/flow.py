@@ -45,11 +45,20 @@ class StratumFlow:
         n, m = len(states), len(inputs)
         x = ca.SX.sym("x", n)
         u = ca.SX.sym("u", m)
-        h = ca.SX.sym("h")
         smap = {s: x[i] for i, s in enumerate(states)}
         smap.update({s: u[i] for i, s in enumerate(inputs)})
         f = ca.vertcat(*[to_casadi(dynamics[i], smap) for i in range(n)]) if n else ca.SX(0, 1)
+        self.name = name
+        self.n, self.m = n, m
         self.rhs = ca.Function(f"{name}_rhs", [x, u], [f])
+        self._build_block()
+
+    def _build_block(self) -> None:
+        """The RK4 block ``(x, [u; h]) -> x(RK4_SUBSTEPS h)`` from :attr:`rhs` (CasADi only)."""
+        name, n, m = self.name, self.n, self.m
+        x = ca.SX.sym("x", n)
+        u = ca.SX.sym("u", m)
+        h = ca.SX.sym("h")
         k1 = self.rhs(x, u)
         k2 = self.rhs(x + h / 2 * k1, u)
         k3 = self.rhs(x + h / 2 * k2, u)
@@ -62,7 +71,15 @@ class StratumFlow:
         self._block = ca.Function(
             f"{name}_block", [x, uh], [block(x, ca.repmat(uh, 1, RK4_SUBSTEPS))]
         )
-        self.n, self.m = n, m
+
+    def __getstate__(self) -> dict:
+        # The block inlines RK4_SUBSTEPS steps (megabytes serialised, slower to load than to
+        # rebuild): pickle the right-hand side only and rebuild the block from it.
+        return {"name": self.name, "n": self.n, "m": self.m, "rhs": self.rhs}
+
+    def __setstate__(self, state: dict) -> None:
+        self.name, self.n, self.m, self.rhs = state["name"], state["n"], state["m"], state["rhs"]
+        self._build_block()
 
     def __call__(self, x0: np.ndarray, u: np.ndarray, duration: float) -> np.ndarray:
         """State after running constant ``u`` for ``duration`` (>= 0) from ``x0``."""

@@ -26,15 +26,27 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from stratopt.cache import note_build
 from stratopt.errors import ModelError
 from stratopt.systems.compile import casadi_function, to_numpy
 from stratopt.systems.driftless import DriftlessSystem
 from stratopt.systems.fields import is_zero_field
+from stratopt.systems.flow import StratumFlow
 
 CONTACT_TOLERANCE = 1e-9
 """|phi_c(x)| below which contact c is taken to hold."""
 TANGENT_RANK_TOLERANCE = 1e-12
 """Relative singular value below which level-function gradients count as dependent."""
+SYMBOLIC_MEMOS = (
+    "moving_off",
+    "bottom_generators",
+    "bottom_system",
+    "gradient",
+    "flow",
+    "validate",
+    "levels",
+)
+"""Memo tables of a :class:`StratifiedSystem` saved by :meth:`StratifiedSystem.symbolic_state`."""
 _NON_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
 """Values a solved restriction must not contain (a division by an identically zero coefficient)."""
 
@@ -159,6 +171,70 @@ class StratifiedSystem:
     def substituted(self, expr):
         return expr.subs(self.parameters) if self.parameters else expr
 
+    # ------------------------------------------------------------------ symbolic memos and cache
+    def _memo(self, table: str) -> dict:
+        """Memo table ``table`` (one of :data:`SYMBOLIC_MEMOS`), created on first use."""
+        memos = self.__dict__.setdefault("_symbolic_memos", {})
+        return memos.setdefault(table, {})
+
+    def fingerprint(self) -> str:
+        """Canonical text of everything the symbolic artefacts depend on.
+
+        SymPy ``srepr`` (exact, with assumptions) of the states, inputs, contact levels and every
+        stratum's dynamics, the parameter values (``repr`` of the floats, exact), the contact labels
+        and surfaces, the name and the source (both appear in compiled-function names and messages).
+        Two systems with the same fingerprint build identical artefacts.
+        """
+        parts = [
+            f"class={type(self).__module__}.{type(self).__qualname__}",
+            f"name={self.name!r}",
+            f"source={self.source!r}",
+            f"states={sp.srepr(self.states)}",
+            f"inputs={sp.srepr(self.inputs)}",
+        ]
+        for sym, value in sorted(self.parameters.items(), key=lambda kv: sp.srepr(kv[0])):
+            parts.append(f"parameter {sp.srepr(sym)}={float(value)!r}")
+        for name, c in self.contacts.items():
+            parts.append(
+                f"contact {name!r} level={sp.srepr(c.level)} label={c.label!r} "
+                f"surface={c.surface!r}"
+            )
+        for name, st in self.strata.items():
+            parts.append(
+                f"stratum {name!r} contacts={sorted(st.contacts)!r} "
+                f"dynamics={sp.srepr(st.dynamics)}"
+            )
+        return "\n".join(parts)
+
+    def symbolic_state(self) -> dict:
+        """Picklable copy of the memo tables (bottom systems with their brackets, Hall bases,
+        formal ODEs, kernel bases and compiled CasADi functions; moving-off fields; flows)."""
+        memos = self.__dict__.get("_symbolic_memos", {})
+        return {table: dict(memos.get(table, {})) for table in SYMBOLIC_MEMOS}
+
+    def load_symbolic_state(self, state: dict) -> None:
+        """Fill the memo tables from :meth:`symbolic_state` of a system with the same fingerprint.
+
+        Entries already built in this process are kept (they are equal by construction).
+        """
+        for table in SYMBOLIC_MEMOS:
+            memo = self._memo(table)
+            for key, value in state.get(table, {}).items():
+                memo.setdefault(key, value)
+
+    def stratum_flow(self, stratum: str) -> StratumFlow:
+        """Compiled RK4 flow of a stratum's dynamics (parameters substituted), built once."""
+        memo = self._memo("flow")
+        if stratum not in memo:
+            note_build("flow")
+            memo[stratum] = StratumFlow(
+                f"{self.name}_{stratum}",
+                self.states,
+                self.inputs,
+                self.substituted(self.strata[stratum].dynamics),
+            )
+        return memo[stratum]
+
     def level_gradient(self, contact: str) -> sp.Matrix:
         """Row vector ``dphi_c``."""
         return sp.Matrix([self.contacts[contact].level]).jacobian(sp.Matrix(self.states))
@@ -212,13 +288,21 @@ class StratifiedSystem:
                 return name
         return None
 
-    @cached_property
+    @property
     def _level_function(self) -> ca.Function:
-        names = list(self.contacts)
-        if not names:
-            return ca.Function("levels", [ca.SX.sym("x", self.n)], [ca.SX(0, 1)])
-        exprs = sp.Matrix([self.substituted(self.contacts[c].level) for c in names])
-        return casadi_function(f"{self.name}_levels", [self.states], [exprs], ["x"], ["phi"])
+        """Compiled ``x -> phi(x)`` (the contacts' levels, in declaration order), built once."""
+        memo = self._memo("levels")
+        if "phi" not in memo:
+            note_build("levels")
+            names = list(self.contacts)
+            if not names:
+                memo["phi"] = ca.Function("levels", [ca.SX.sym("x", self.n)], [ca.SX(0, 1)])
+            else:
+                exprs = sp.Matrix([self.substituted(self.contacts[c].level) for c in names])
+                memo["phi"] = casadi_function(
+                    f"{self.name}_levels", [self.states], [exprs], ["x"], ["phi"]
+                )
+        return memo["phi"]
 
     @cached_property
     def levels_numpy(self):
@@ -256,6 +340,13 @@ class StratifiedSystem:
     # ------------------------------------------------------------------ fields
     def moving_off(self, stratum: str) -> list[MovingOff]:
         """Moving-off fields of a stratum: inputs that change the distance of a free contact."""
+        memo = self._memo("moving_off")
+        if stratum not in memo:
+            note_build("moving_off")
+            memo[stratum] = self._moving_off(stratum)
+        return list(memo[stratum])
+
+    def _moving_off(self, stratum: str) -> list[MovingOff]:
         st = self.strata[stratum]
         out = []
         for j, g in enumerate(st.input_fields):
@@ -275,7 +366,15 @@ class StratifiedSystem:
 
         Errors: a stratum whose dynamics leave its own level set (``dphi_c f_I != 0`` on ``S_I`` for a
         contact ``c`` in ``I``). Warnings: a contact no stratum uses, an input that acts nowhere.
+        Only a successful validation is memoised (an inconsistent model raises every time).
         """
+        memo = self._memo("validate")
+        if "warnings" not in memo:
+            note_build("validate")
+            memo["warnings"] = self._validate()
+        return list(memo["warnings"])
+
+    def _validate(self) -> list[str]:
         warnings: list[str] = []
         for name, st in self.strata.items():
             subs = self.restriction(sorted(st.contacts))
@@ -307,6 +406,13 @@ class StratifiedSystem:
         Every moving-on field of every stratum above ``bottom`` (itself included), restricted to
         ``bottom``; fields equal up to sign are merged into one generator with several realisations.
         """
+        memo = self._memo("bottom_generators")
+        if bottom not in memo:
+            note_build("bottom_generators")
+            memo[bottom] = self._bottom_generators(bottom)
+        return list(memo[bottom])
+
+    def _bottom_generators(self, bottom: str) -> list[BottomGenerator]:
         subs = self.restriction(sorted(self.strata[bottom].contacts))
         gens: list[BottomGenerator] = []
         for sname in self.strata_above(bottom):
@@ -331,7 +437,17 @@ class StratifiedSystem:
         return gens
 
     def bottom_system(self, bottom: str) -> tuple[DriftlessSystem, list[BottomGenerator]]:
-        """The bottom stratified system as a :class:`DriftlessSystem`, with its generators."""
+        """The bottom stratified system as a :class:`DriftlessSystem`, with its generators.
+
+        Built once per bottom stratum: the same object (with its memoised brackets, Hall bases,
+        formal ODEs and compiled functions) is returned on every call.
+        """
+        memo = self._memo("bottom_system")
+        if bottom not in memo:
+            memo[bottom] = self._bottom_system(bottom)
+        return memo[bottom], self.bottom_generators(bottom)
+
+    def _bottom_system(self, bottom: str) -> DriftlessSystem:
         gens = self.bottom_generators(bottom)
         if not gens:
             raise ModelError(f"{self._where(None)}stratum {bottom}: no moving-on field acts there")
@@ -342,7 +458,7 @@ class StratifiedSystem:
             self.parameters,
             name=f"{self.name}_{bottom}",
         )
-        return system, gens
+        return system
 
     def stratum_system(self, stratum: str) -> DriftlessSystem:
         """The driftless system of one stratum's own nonzero fields (moving-off ones included)."""
@@ -358,8 +474,9 @@ class StratifiedSystem:
 
     def _gradient_function(self, stratum: str) -> ca.Function | None:
         """Compiled ``x -> dphi_I(x)`` (rows: the stratum's contacts, sorted), cached."""
-        cache = self.__dict__.setdefault("_gradient_cache", {})
+        cache = self._memo("gradient")
         if stratum not in cache:
+            note_build("gradient")
             cs = sorted(self.strata[stratum].contacts)
             if not cs:
                 cache[stratum] = None
