@@ -17,6 +17,16 @@ parameters:
   corner_margin: 0.008 # contacts at least this far from a corner
   finger_gap: 0.04     # |p_1 - p_2| >= finger_gap (fingers never collide)
   reach: 0.2           # |p_i| <= reach (tips within reach of the palm origin)
+limits:                # actuator limits for timing (stratopt.timing): |u| <= velocity, |du/dt| <= acceleration
+  velocity: {v: 0.1, w: 0.5, v_x: 0.05, v_y: 0.05, omega: 0.5,
+             u_1x: 0.08, u_1y: 0.08, u_1h: 0.05, u_2x: 0.08, u_2y: 0.08, u_2h: 0.05}
+  acceleration: {v: 0.5, w: 2.0, v_x: 0.5, v_y: 0.5, omega: 2.0,
+                 u_1x: 0.5, u_1y: 0.5, u_1h: 0.5, u_2x: 0.5, u_2y: 0.5, u_2h: 0.5}
 manipulation:
   kind: regrasp
   carrier_inputs: [v, w]
+  load:                      # quasi-static contact forces (docs/relocation.md, contact forces)
+    weight: 1.0              # W: the object's weight, carried by the palm (uniform pressure)
+    palm_friction: 0.3       # mu_p between object and palm: loads an in-hand twist
+    min_normal_force: 0.5    # f_min: grip preload of a finger in a held grasp
+    external_wrench: [0.0, 0.1, 0.0]   # (f_x, f_y, tau) in the object frame, always acting

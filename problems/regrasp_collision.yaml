@@ -20,3 +20,8 @@ parameters:
 manipulation:
   kind: regrasp
   carrier_inputs: [v, w]
+  load:                      # quasi-static contact forces (docs/relocation.md, contact forces)
+    weight: 1.0              # W: the object's weight, carried by the palm (uniform pressure)
+    palm_friction: 0.3       # mu_p between object and palm: loads an in-hand twist
+    min_normal_force: 0.5    # f_min: grip preload of a finger in a held grasp
+    external_wrench: [0.0, 0.0, 0.0]   # (f_x, f_y, tau) in the object frame, always acting

@@ -25,6 +25,7 @@ from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, 
 from stratopt.manipulation.loader import RelocationRun, load_relocation_run
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
+from stratopt.manipulation.postprocess import postprocess_relocation
 from stratopt.planning.plan import Plan, PlanWaypoint
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,6 +69,17 @@ def _truth(run: RelocationRun) -> dict[str, dict[str, float]]:
     with contextlib.suppress(StratoptError):
         out["edge"] = {"X": m.parameter("x_s")}
     return out
+
+
+def _true_normal(run: RelocationRun, surface: str) -> np.ndarray:
+    """Unit gradient of the surface's level in ``(X, Z)`` (the upward normal of a plane)."""
+    import sympy as sp
+
+    from stratopt.manipulation.model import TIP_X, TIP_Z
+
+    level = run.model.surface(surface).level.subs(run.model.parameters)
+    g = np.array([float(sp.diff(level, v).subs({TIP_X: 0, TIP_Z: 0})) for v in (TIP_X, TIP_Z)])
+    return g / np.linalg.norm(g)
 
 
 def _plan(run: RelocationRun, result: RelocationResult, check: PlanCheck, problem_rel: str) -> Plan:
@@ -155,6 +167,15 @@ def _report(run: RelocationRun, result: RelocationResult, check: PlanCheck) -> s
                 f"{true_h:.9f} | {abs(e.height - true_h):.2e} | {e.points} contact points "
                 f"(spread {e.spread:.1e}) |"
             )
+    for s, e in result.estimates.items():
+        if e.normal is not None:
+            true_n = _true_normal(run, s)
+            err = float(np.degrees(np.arccos(np.clip(np.dot(e.normal, true_n), -1.0, 1.0))))
+            lines.append(
+                f"| plane normal of surface {s} | {np.round(e.normal, 9).tolist()} | "
+                f"{np.round(true_n, 9).tolist()} | {err:.2e} deg | total-least-squares line "
+                f"through the {e.points} contacts (RMS residual {e.line_residual:.1e}) |"
+            )
     edges = {e.edge for e in result.estimates.values() if e.edge is not None}
     if edges and "edge" in truth:
         e = next(v for v in result.estimates.values() if v.edge is not None)
@@ -227,6 +248,15 @@ def run_relocation(config: Path, output: Path | None = None):
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
         plan = _plan(run, result, check, problem_rel)
+        post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
+            run.path,
+            run.model,
+            plan,
+            check,
+            lambda segments: check_plan(run.model, run.start, segments),
+            tmp,
+            problem_path=run.problem_path,
+        )
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_side_view(
             tmp / "side_view.png",
@@ -238,7 +268,7 @@ def run_relocation(config: Path, output: Path | None = None):
         plot_strata_sequence(
             tmp / "strata.png", run.model, result.segments, "Strata sequence (cf. Fig. 6)"
         )
-        write_text_atomic(tmp / "report.md", _report(run, result, check))
+        write_text_atomic(tmp / "report.md", _report(run, result, check) + post.report)
     return DemoOutcome(run, result, check, out)
 
 

@@ -72,6 +72,8 @@ MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
+MIN_LINE_POINTS = 2
+"""Contacts needed to fit a surface's line (its plane normal in the side view)."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
 
@@ -115,6 +117,12 @@ class SurfaceEstimate:
     points: int
     edge: float | None = None
     edge_bracket: tuple[float, float] | None = None
+    normal: tuple[float, float] | None = None
+    """Upward unit normal of the line fitted to the contact points ``(X, Z)`` (total least squares:
+    the singular vector of the smallest singular value of the centred points); None below
+    :data:`MIN_LINE_POINTS` contacts."""
+    line_residual: float | None = None
+    """RMS distance of the contact points to the fitted line."""
 
 
 @dataclass
@@ -353,18 +361,29 @@ class RelocationPlanner:
 
     # ================================================================== estimates
     def estimates(self) -> dict[str, SurfaceEstimate]:
-        """Surface heights from the contact points; edges from the obstacle hits."""
+        """Surface heights from the contact points; edges from the obstacle hits; the surface's
+        plane normal from a total-least-squares line through its contact points."""
         out = {}
         for s in self.model.surface_names:
-            zs = [c.point[1] for c in self.contacts if c.surface == s]
+            pts = np.array([c.point for c in self.contacts if c.surface == s]).reshape(-1, 2)
+            zs = pts[:, 1]
             edge = self.edges.get(s)
+            normal, residual = None, None
+            if len(pts) >= MIN_LINE_POINTS and np.ptp(pts[:, 0]) > 0:
+                centred = pts - pts.mean(axis=0)
+                _, _, vt = np.linalg.svd(centred)
+                n = vt[-1] if vt[-1][1] >= 0 else -vt[-1]
+                normal = (float(n[0]), float(n[1]))
+                residual = float(np.sqrt(np.mean((centred @ n) ** 2)))
             out[s] = SurfaceEstimate(
                 s,
-                float(np.mean(zs)) if zs else None,
-                float(np.ptp(zs)) if zs else None,
+                float(np.mean(zs)) if len(zs) else None,
+                float(np.ptp(zs)) if len(zs) else None,
                 len(zs),
                 edge[0] if edge else None,
                 edge[1] if edge else None,
+                normal,
+                residual,
             )
         return out
 

@@ -63,6 +63,11 @@ from stratopt.config import ConfigError
 from stratopt.config.yaml_positions import PositionedDocument
 from stratopt.errors import ModelError
 from stratopt.expr import ExpressionError, parse_constant
+from stratopt.manipulation.forces import (
+    ContactForces,
+    min_norm_contact_forces,
+    palm_friction_wrench,
+)
 from stratopt.manipulation.model import (
     DOMAIN_BOUNDARY_TOLERANCE,
     contact_label,
@@ -183,6 +188,32 @@ class RegraspGeometry:
         return np.array([signs[0] * self.A, signs[1] * self.B])
 
 
+@dataclass(frozen=True)
+class RegraspLoad:
+    """Load model of the quasi-static contact forces (:mod:`stratopt.manipulation.forces`).
+
+    Attributes
+    ----------
+    weight : float
+        ``W``: the object's weight, carried by the palm (uniform pressure ``W / (4 A B)``).
+    palm_friction : float
+        ``mu_p``: Coulomb coefficient between the object and the palm (loads an in-hand twist).
+    min_normal_force : float
+        ``f_min``: grip preload, the smallest normal force of a finger in a held grasp.
+    external_wrench : tuple of 3 floats
+        ``w_ext = (f_x, f_y, tau)`` in the object frame (moment about its centre), always acting.
+    """
+
+    weight: float = 1.0
+    palm_friction: float = 0.3
+    min_normal_force: float = 0.5
+    external_wrench: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+LOAD_KEYS = ("weight", "palm_friction", "min_normal_force", "external_wrench")
+"""Keys of ``manipulation.load`` in a regrasp problem file."""
+
+
 def normal(face: str) -> np.ndarray:
     """Outward normal ``n_a`` of face a in the object frame."""
     return np.array(FACE_NORMALS[face])
@@ -215,6 +246,8 @@ class RegraspModel:
     carrier_inputs : sequence of str
         ``("v", "w")`` for the unicycle carrier, ``("v",)`` for a carrier that cannot turn.
     name, source, description : str
+    load : RegraspLoad
+        The load model of the contact forces (``manipulation.load`` in the problem file).
     """
 
     geometry: RegraspGeometry
@@ -223,6 +256,7 @@ class RegraspModel:
     source: str | None = None
     description: str = ""
     parameters: dict[sp.Symbol, float] = field(default_factory=dict)
+    load: RegraspLoad = field(default_factory=RegraspLoad)
 
     kind = REGRASP_KIND
 
@@ -479,6 +513,35 @@ class RegraspModel:
         ns = [-(rotation(th) @ normal(assignment[f])) for f in FINGERS]
         return force_closure_margin(pts[0], ns[0], pts[1], ns[1], self.geometry.mu)
 
+    def contact_forces(
+        self,
+        x: np.ndarray,
+        assignment: Mapping[str, str],
+        twist: Sequence[float] = (0.0, 0.0, 0.0),
+        inward_normals: Mapping[str, np.ndarray] | None = None,
+    ) -> ContactForces:
+        """Quasi-static forces of the two contacts at ``x`` (:mod:`stratopt.manipulation.forces`).
+
+        The load is the palm friction of the object sliding with ``twist`` (``(v_x, v_y, omega)``
+        relative to the palm; zero at rest) plus the external wrench of :class:`RegraspLoad`
+        (object frame, rotated into the palm frame). ``inward_normals`` (palm frame) default to
+        the true ones, ``-R(th_o) n_a``.
+        """
+        if set(assignment) != set(FINGERS):
+            raise ModelError("contact forces need both fingers in contact")
+        o, th = self.object_pose(x)
+        R = rotation(th)
+        pts = np.array([self.tip(x, f) for f in FINGERS])
+        if inward_normals is None:
+            ns = np.array([-(R @ normal(assignment[f])) for f in FINGERS])
+        else:
+            ns = np.array([np.asarray(inward_normals[f], dtype=float) for f in FINGERS])
+        ld, g = self.load, self.geometry
+        w = palm_friction_wrench(o, th, (g.A, g.B), twist, ld.palm_friction, ld.weight)
+        ext = np.asarray(ld.external_wrench, dtype=float)
+        w = w + np.array([*(R @ ext[:2]), ext[2]])
+        return min_norm_contact_forces(pts, ns, g.mu, w, ld.min_normal_force, o)
+
     def limit_values(self, x: np.ndarray) -> dict[str, float]:
         """``no_collision = |p_1 - p_2| - finger_gap`` and ``reach_i = reach - |p_i|`` (>= 0)."""
         g = self.geometry
@@ -531,11 +594,11 @@ def load_regrasp_section(
     ci = man.get("carrier_inputs", list(CARRIER_INPUTS))
     if not isinstance(ci, list) or any(c not in CARRIER_INPUTS for c in ci) or "v" not in ci:
         raise doc.error(("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}")
-    unknown = sorted(set(man) - {"kind", "carrier_inputs"})
+    unknown = sorted(set(man) - {"kind", "carrier_inputs", "load"})
     if unknown:
         raise doc.error(
             ("manipulation", unknown[0]),
-            "unknown key for a regrasp model; expected kind, carrier_inputs",
+            "unknown key for a regrasp model; expected kind, carrier_inputs, load",
         )
     geometry = RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS})
     return RegraspModel(
@@ -545,4 +608,36 @@ def load_regrasp_section(
         str(path),
         description,
         {sp.Symbol(k, real=True): v for k, v in params.items()},
+        _load_section(doc, man.get("load")),
     )
+
+
+def _load_section(doc: PositionedDocument, raw) -> RegraspLoad:
+    """``manipulation.load`` (optional): :class:`RegraspLoad`, validated with file and line."""
+    if raw is None:
+        return RegraspLoad()
+    lp = ("manipulation", "load")
+    if not isinstance(raw, dict):
+        raise doc.error(lp, f"expected a mapping with keys {list(LOAD_KEYS)}")
+    unknown = sorted(set(raw) - set(LOAD_KEYS))
+    if unknown:
+        raise doc.error((*lp, unknown[0]), f"unknown key; expected {list(LOAD_KEYS)}")
+    values: dict = {}
+    for key in LOAD_KEYS[:3]:
+        if key in raw:
+            v = raw[key]
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= 0:
+                raise doc.error((*lp, key), f"expected a non-negative number, got {v!r}")
+            values[key] = float(v)
+    if "external_wrench" in raw:
+        w = raw["external_wrench"]
+        if (
+            not isinstance(w, list)
+            or len(w) != 3
+            or any(not isinstance(c, (int, float)) or isinstance(c, bool) for c in w)
+        ):
+            raise doc.error(
+                (*lp, "external_wrench"), f"expected [f_x, f_y, tau] (three numbers), got {w!r}"
+            )
+        values["external_wrench"] = tuple(float(c) for c in w)
+    return RegraspLoad(**values)

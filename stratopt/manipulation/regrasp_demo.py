@@ -22,6 +22,13 @@ from stratopt.io import atomic_directory, dumps_json, write_text_atomic
 from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
+from stratopt.manipulation.regrasp_estimate import (
+    CONTACT_SIGMA,
+    POSE_NAMES,
+    force_normal_check,
+    pose_errors,
+    pose_truth,
+)
 from stratopt.manipulation.regrasp_planner import (
     RegraspCheck,
     RegraspPlanner,
@@ -182,8 +189,9 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
         f"Object: rectangle A = {g.A}, B = {g.B}; mu = {g.mu} (cone half angle "
         f"{np.degrees(np.arctan(g.mu)):.2f} deg); corner margin {g.corner_margin}; finger gap "
         f"{g.finger_gap}; pass-over clearance {g.clearance}. Planner belief A = "
-        f"{run.belief[0]}, B = {run.belief[1]}. The object pose in the palm frame is tracked "
-        "from the planned twists; its geometry is estimated from the contacts.",
+        f"{run.belief[0]}, B = {run.belief[1]}. The planner tracks the object pose from the "
+        "planned twists; the scan estimates the geometry (face lines, corners) and, from the "
+        "palm-frame contacts, the pose and the half sides (below).",
         "",
         "## Strata",
         "",
@@ -243,6 +251,7 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
             f"| corner {c} ({e['method'].split(' (')[0]}) | {np.round(q, 6).tolist()} | "
             f"{truth.tolist()} | {np.linalg.norm(q - truth):.2e} | {e['method']} |"
         )
+    lines += _estimate_lines(run, res, chk)
     held_min = np.degrees(chk.min_held_margin)
     rest = np.degrees(max(chk.resting_margins)) if chk.resting_margins else float("nan")
     lines += [
@@ -281,6 +290,114 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
     return "\n".join(lines)
 
 
+def _estimates(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> dict:
+    """Pose estimate vs truth and the force-based normal cross-check (plan.json and report)."""
+    truth = pose_truth(run.model, res.final)
+    fitted = {a: e.normal for a, e in res.faces.items()}
+    return {
+        "pose_truth": truth,
+        "pose_errors": pose_errors(res.pose, truth) if res.pose else None,
+        "force_normals": force_normal_check(
+            chk.forces.get("face_forces", {}), fitted, run.model.geometry.mu
+        ),
+    }
+
+
+def _fmt(v: float | None, spec: str = ".3e") -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def _estimate_lines(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> list[str]:
+    est = _estimates(run, res, chk)
+    lines = [
+        "",
+        "## Object pose estimate (palm frame, from the contacts and corners of the last epoch)",
+        "",
+    ]
+    if res.pose is None:
+        lines.append("No contact data.")
+    else:
+        lines += [
+            f"{res.pose.message}; weighted RMS residual {res.pose.rms:.2e} (contact sigma "
+            f"{CONTACT_SIGMA:g}, corners uniform in their bracket).",
+            "",
+            "| quantity | estimate | truth | error |",
+            "|---|---|---|---|",
+        ]
+        for n in POSE_NAMES:
+            v = res.pose.values[n]
+            lines.append(
+                f"| {n} | {_fmt(v, '.9f')} | {est['pose_truth'][n]:.9f} | "
+                f"{_fmt(est['pose_errors'][n])} |"
+            )
+        lines.append("")
+        lines.append(
+            f"Planner belief before the scan: A = {run.belief[0]}, B = {run.belief[1]} (errors "
+            f"{abs(run.belief[0] - run.model.geometry.A):.3f}, "
+            f"{abs(run.belief[1] - run.model.geometry.B):.3f})."
+        )
+    F = chk.forces
+    ld = F.get("load", {})
+    lines += [
+        "",
+        "## Quasi-static contact forces where the object is held",
+        "",
+        f"Load: palm friction mu_p = {ld.get('palm_friction')} under the weight W = "
+        f"{ld.get('weight')} (uniform pressure; loads the in-hand twist), external wrench "
+        f"{ld.get('external_wrench')} (object frame); grip preload f_min = "
+        f"{ld.get('min_normal_force')}. Forces: minimum-norm solution of G f = -w inside the "
+        "friction cones (docs/relocation.md).",
+        "",
+        f"- {F.get('samples', 0)} held samples; infeasible: {F.get('infeasible', 0)}",
+        f"- largest friction-cone utilisation |f_t| / (mu f_n): **{F.get('max_utilisation', 0):.4f}**"
+        " (< 1: no slip)",
+        f"- normal forces >= {_fmt(F.get('min_normal_force'), '.4f')}, largest force "
+        f"{F.get('max_force', 0):.4f}",
+        "",
+        "| segments | label | f_1 (palm frame) | f_2 | utilisation |",
+        "|---|---|---|---|---|",
+    ]
+    groups: list[list[dict]] = []
+    for r in F.get("segments", []):
+        if (
+            groups
+            and groups[-1][-1]["label"] == r["label"]
+            and np.allclose(groups[-1][-1]["forces"], r["forces"], atol=1e-9)
+        ):
+            groups[-1].append(r)
+        else:
+            groups.append([r])
+    for g in groups:
+        r = g[0]
+        seg = f"{r['segment']}" + (f"-{g[-1]['segment']}" if len(g) > 1 else "")
+        lines.append(
+            f"| {seg} | {r['label']} | {np.round(r['forces'][0], 4).tolist()} | "
+            f"{np.round(r['forces'][1], 4).tolist()} | "
+            f"{max(x.get('max_utilisation', 0.0) for x in g):.4f} |"
+        )
+    lines += [
+        "",
+        "## Face normals: fitted lines cross-checked against the contact forces (object frame)",
+        "",
+        "A force transmitted without slip lies within atan(mu) of the inward normal: the normals "
+        "compatible with every sensed force of a face form an interval.",
+        "",
+        "| face | forces | compatible inward normals (deg) | force-based estimate | true | "
+        "fitted | fitted consistent |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for a, r in sorted(est["force_normals"].items()):
+        iv = r.get("interval_deg")
+        lines.append(
+            f"| {a} | {r['forces']} | "
+            + (f"[{iv[0]:.2f}, {iv[1]:.2f}]" if iv else "empty")
+            + f" | {_fmt(r.get('estimate_deg'), '.2f')} +- {_fmt(r.get('half_width_deg'), '.2f')}"
+            f" | {r['true_deg']:.2f} | {_fmt(r.get('fitted_deg'), '.4f')} | "
+            f"{'yes' if r.get('consistent_fitted') else 'no'} |"
+        )
+    return lines
+
+
 def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: str) -> Plan:
     sim = chk.simulation
     waypoints, reached = [], []
@@ -311,8 +428,10 @@ def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: s
                 "min_held_force_closure_margin": chk.min_held_margin,
                 "worst_limit": list(chk.worst_limit),
                 "violations": chk.violations,
+                "forces": {k: v for k, v in chk.forces.items() if k != "face_forces"},
             },
             **res.to_dict(),
+            **_estimates(run, res, chk),
         },
     )
 
@@ -326,9 +445,19 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
     out = Path(output) if output else Path("results") / run.name
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
-        write_text_atomic(
-            tmp / "plan.json", dumps_json(_plan(run, res, chk, problem_rel).to_dict())
+        plan = _plan(run, res, chk, problem_rel)
+        from stratopt.manipulation.postprocess import postprocess_relocation
+
+        post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
+            config,
+            run.model,
+            plan,
+            chk,
+            lambda segments: check_regrasp_plan(run.model, run.start, segments),
+            tmp,
+            problem_path=run.problem_path,
         )
+        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_top_view(
             tmp / "top_view.png",
             run,
@@ -340,7 +469,7 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
         )
         plot_margin(tmp / "margin.png", chk)
         animate(tmp / "regrasp.gif", run, chk)
-        write_text_atomic(tmp / "report.md", _report(run, res, chk, config))
+        write_text_atomic(tmp / "report.md", _report(run, res, chk, config) + post.report)
     return RegraspOutcome(run, res, chk, out)
 
 

@@ -58,6 +58,7 @@ from stratopt.manipulation.regrasp import (
     rotation,
     tangent,
 )
+from stratopt.manipulation.regrasp_estimate import PoseEstimate, estimate_pose
 from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 
 DWELL = 0.1
@@ -182,6 +183,7 @@ class RegraspResult:
     faces: dict[str, FaceEstimate] = field(default_factory=dict)
     corners: dict[str, dict] = field(default_factory=dict)
     bottom_sequence: list[str] = field(default_factory=list)
+    pose: PoseEstimate | None = None
 
     @property
     def success(self) -> bool:
@@ -189,6 +191,7 @@ class RegraspResult:
 
     def to_dict(self) -> dict:
         return {
+            "pose_estimate": self.pose.to_dict() if self.pose else None,
             "status": self.status,
             "message": self.message,
             "decisions": [asdict(d) for d in self.decisions],
@@ -455,15 +458,26 @@ class RegraspPlanner:
         if hit_face == face and self.model.on_face(self.x, finger, face, tol=1e-9):
             self.faces[finger] = face
             self.faces = dict(sorted(self.faces.items()))
-            self.contacts.append(
-                {"finger": finger, "face": face, "point": q.tolist(), "kind": "contact"}
-            )
+            self._sense(finger, face, q, "contact")
             self._dwell(self._grasp_label())
             return "contact", q
-        self.contacts.append(
-            {"finger": finger, "face": hit_face, "point": q.tolist(), "kind": "touch"}
-        )
+        self._sense(finger, hit_face, q, "touch")
         return "touch", q
+
+    def _sense(self, finger: str, face: str, q: np.ndarray, kind: str) -> None:
+        """Record a sensed contact: the tracked object-frame point and the palm-frame tip (finger
+        kinematics) with the pose epoch (the object's pose in the palm frame changes only by an
+        in-hand twist)."""
+        self.contacts.append(
+            {
+                "finger": finger,
+                "face": face,
+                "point": q.tolist(),
+                "palm_point": self.model.tip(self.x, finger).tolist(),
+                "epoch": self.epoch,
+                "kind": kind,
+            }
+        )
 
     def _fit(self, face: str) -> None:
         pts = np.array(
@@ -570,6 +584,8 @@ class RegraspPlanner:
         self.corners[cname] = {
             "estimate": q_corner.tolist(),
             "bisection": q_corner.tolist(),
+            "palm": self.model.to_palm(self.x, q_corner).tolist(),
+            "epoch": self.epoch,
             "method": f"bisection along face {face} ({len(probes)} probes, bracket "
             f"{abs(hi - lo):.2e})",
             "bracket": [min(lo, hi), max(lo, hi)],
@@ -830,15 +846,34 @@ class RegraspPlanner:
             if q is not None and a + b not in self.corners:
                 self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
         e = self.face_est.get(face)
+        pose = self._estimate_pose()
         self._decide(
             4,
             "estimate",
             f"face {face} scanned by finger {finger}: "
             + (f"offset {e.offset:.6f} from {e.points} contacts" if e else "not fitted")
-            + f"; corners estimated: {sorted(self.corners)}",
+            + f"; corners estimated: {sorted(self.corners)}; object pose: "
+            + (pose.message if pose else "no data"),
             finger,
             face=face,
+            pose=pose.to_dict() if pose else None,
         )
+
+    def _estimate_pose(self) -> PoseEstimate | None:
+        """Step 4: object pose and half sides from the palm-frame contacts and bisected corners of
+        the current pose epoch (:func:`~stratopt.manipulation.regrasp_estimate.estimate_pose`)."""
+        pts: dict[str, list] = {}
+        for c in self.contacts:
+            if c["kind"] == "contact" and c["epoch"] == self.epoch:
+                pts.setdefault(c["face"], []).append(c["palm_point"])
+        corners = {
+            n: (c["palm"], c["bracket"][1] - c["bracket"][0])
+            for n, c in self.corners.items()
+            if "palm" in c and c["epoch"] == self.epoch
+        }
+        _, th = self.model.object_pose(self.x)  # tracked: orients the fitted normals only
+        self.pose = estimate_pose(pts, corners, th)
+        return self.pose
 
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
@@ -896,6 +931,7 @@ class RegraspPlanner:
         x[io + 2] = th + om * T
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
         self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self.epoch += 1
         self._decide(
             1,
             "manipulate",
@@ -915,15 +951,10 @@ class RegraspPlanner:
         self.corners: dict[str, dict] = {}
         self.bottom: list[str] = [self._stratum()]
         self.palm_result = None
+        self.epoch = 0
+        self.pose: PoseEstimate | None = None
         for f in FINGERS:
-            self.contacts.append(
-                {
-                    "finger": f,
-                    "face": self.faces[f],
-                    "point": self._q(f).tolist(),
-                    "kind": "contact",
-                }
-            )
+            self._sense(f, self.faces[f], self._q(f), "contact")
         margin0 = self.model.grasp_margin(self.x, self.faces)
         self._decide(
             0,
@@ -979,6 +1010,7 @@ class RegraspPlanner:
             if status == "converged":
                 status = "failed"
             message = str(exc)
+        self._estimate_pose()
         self._decide(6, "stop", f"{status}: {message}")
         return RegraspResult(
             status,
@@ -991,6 +1023,7 @@ class RegraspPlanner:
             self.face_est,
             self.corners,
             self.bottom,
+            self.pose,
         )
 
 
@@ -1012,6 +1045,8 @@ class RegraspCheck:
     resting_margins: list[float]
     margins: list[tuple[float, float, bool]]
     violations: list[str] = field(default_factory=list)
+    forces: dict = field(default_factory=dict)
+    """Quasi-static contact forces where held (:func:`held_forces`)."""
 
     @property
     def ok(self) -> bool:
@@ -1081,6 +1116,12 @@ def check_regrasp_plan(
                     resting.append(m)
     if max_slip > NO_SLIP_TOLERANCE:
         violations.append(f"a finger in contact slipped by {max_slip:.3g}")
+    forces = held_forces(model, segments, sim)
+    if forces["infeasible"]:
+        violations.append(
+            f"{forces['infeasible']} held sample(s) where no contact forces inside the friction "
+            f"cones balance the load; first: {forces['first_infeasible']}"
+        )
     violations = list(dict.fromkeys(violations))
     status = "ok" if not violations else "violations"
     msg = (
@@ -1104,4 +1145,81 @@ def check_regrasp_plan(
         resting,
         margins,
         violations,
+        forces,
     )
+
+
+def _segment_twist(model: RegraspModel, seg: Segment) -> tuple[float, float, float]:
+    return tuple(float(seg.u[model.input_index(n)]) for n in ("v_x", "v_y", "omega"))
+
+
+def held_forces(model: RegraspModel, segments: list[Segment], sim: HybridSimulation) -> dict:
+    """Quasi-static contact forces at every re-simulated sample of every ``held`` segment.
+
+    The forces are :meth:`RegraspModel.contact_forces` with the true geometry (what fingertip force
+    sensors would read under the minimum-norm grasp control); the load is the palm friction of the
+    segment's in-hand twist plus the external wrench. Returns the summary (largest friction-cone
+    utilisation, smallest and largest normal force, infeasible samples), one row per held segment
+    (at its middle sample) and, per face, the object-frame force directions of its finger (for
+    :func:`~stratopt.manipulation.forces.normal_interval_from_forces`).
+    """
+    rows, by_face = [], {a: [] for a in FACES}
+    max_util, min_fn, max_f, infeasible, first = 0.0, float("inf"), 0.0, 0, None
+    samples = 0
+    for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
+        if not seg.label.startswith("held"):
+            continue
+        faces = model.assignment_of(seg.stratum)
+        twist = _segment_twist(model, seg)
+        seg_util = 0.0
+        for k, y in enumerate(ys):
+            cf = model.contact_forces(y, faces, twist)
+            samples += 1
+            if not cf.feasible:
+                infeasible += 1
+                first = first or f"segment {i} ({seg.label}): {cf.message}"
+                continue
+            seg_util = max(seg_util, cf.max_utilisation)
+            max_util = max(max_util, cf.max_utilisation)
+            min_fn = min(min_fn, float(np.min(cf.normal)))
+            max_f = max(max_f, float(np.max(np.linalg.norm(cf.forces, axis=1))))
+            _, th = model.object_pose(y)
+            for f, F in zip(FINGERS, cf.forces, strict=True):
+                by_face[faces[f]].append((rotation(th).T @ F).tolist())
+            if k == len(ys) // 2:
+                rows.append(
+                    {
+                        "segment": i,
+                        "label": seg.label,
+                        "stratum": seg.stratum,
+                        "twist": list(twist),
+                        "forces": cf.forces.tolist(),
+                        "normal": cf.normal.tolist(),
+                        "tangential": cf.tangential.tolist(),
+                        "utilisation": cf.utilisation.tolist(),
+                        # JSON has no infinity: an unbounded side is null
+                        "squeeze_interval": (
+                            [float(v) if np.isfinite(v) else None for v in cf.squeeze]
+                            if cf.squeeze
+                            else None
+                        ),
+                    }
+                )
+        if rows and rows[-1]["segment"] == i:
+            rows[-1]["max_utilisation"] = seg_util
+    return {
+        "load": {
+            "weight": model.load.weight,
+            "palm_friction": model.load.palm_friction,
+            "min_normal_force": model.load.min_normal_force,
+            "external_wrench": list(model.load.external_wrench),
+        },
+        "samples": samples,
+        "max_utilisation": max_util,
+        "min_normal_force": min_fn if samples > infeasible else None,
+        "max_force": max_f,
+        "infeasible": infeasible,
+        "first_infeasible": first,
+        "segments": rows,
+        "face_forces": {a: v for a, v in by_face.items() if v},
+    }
