@@ -475,18 +475,28 @@ def path_gap(outcome: SolveOutcome, traj) -> float:
     )
 
 
-def _write_retiming(outcome: SolveOutcome, tmp: Path) -> str:
-    """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section."""
+def retimed_samples(outcome: SolveOutcome):
+    """The retimed trajectory sampled as in timed_trajectory.csv (states integrated from x0)."""
+    plan = outcome.plan
+    per_segment = max(
+        2, min(SAMPLES_PER_RETIMED_SEGMENT, MAX_CSV_ROWS // max(1, len(plan.segments)))
+    )
+    return outcome.retiming.sample(n_per_segment=per_segment, x0=np.array(plan.x0))
+
+
+def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
+    """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section.
+
+    ``traj``: the samples of :func:`retimed_samples`, when the caller already has them.
+    """
     from stratopt.timing.compare import compare_uniform_scaling
     from stratopt.timing.plots import plot_limits
 
     timing = outcome.retiming
     plan = outcome.plan
     x0 = np.array(plan.x0)
-    per_segment = max(
-        2, min(SAMPLES_PER_RETIMED_SEGMENT, MAX_CSV_ROWS // max(1, len(plan.segments)))
-    )
-    traj = timing.sample(n_per_segment=per_segment, x0=x0)
+    if traj is None:
+        traj = retimed_samples(outcome)
     if timing.mode != "prescribed":
         # in prescribed mode the timing is the plan's own (trajectory.csv); only the check is new
         write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
