@@ -1,18 +1,31 @@
 """The ``stratopt`` command line.
 
-``stratopt solve CONFIG``     plan a run: writes results/<name>/plan.json, trajectory.csv, path.png, report.md
+``stratopt solve CONFIG``     plan a run: writes results/<name>/plan.json, trajectory.csv, figures,
+                              report.md, report.html (and animation.gif with a ``drawing:`` section)
 ``stratopt check PROBLEM``    print the model, its fields, brackets, ranks, Theorem 1 and Assumption 1
 ``stratopt simulate PLAN``    re-simulate a plan with an independent integrator, print the end-point error
+``stratopt retime PLAN``      retime a plan under the problem's actuator limits (TOPPRA)
+``stratopt animate PLAN``     GIF of a plan (the robot from above with a ``drawing:`` section)
+``stratopt compare CONFIG``   a seeded batch of goals solved by every method side by side
+``stratopt sweep SWEEP``      a parameter sweep on local processes or Dask
 
-Every error a user can cause is printed on one line and ends with a non-zero exit code (README).
+Every command takes ``--quiet`` (print nothing but errors) and ``--json`` (one JSON object on stdout:
+``command``, ``status``, ``exit_code``, ``error``, ``outputs`` and the command's key numbers under
+``summary``; human output is suppressed). Every error a user can cause is printed on one line on
+stderr and ends with the exit code of the README (0-6). Progress bars (rich) are drawn on stderr
+only when it is a terminal and neither ``--quiet`` nor ``--json`` is given.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
+import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -23,12 +36,28 @@ from stratopt.errors import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
     EXIT_INTERNAL,
+    EXIT_NOT_CONTROLLABLE,
     EXIT_NOT_CONVERGED,
+    EXIT_OK,
     EXIT_REFINE_FAILED,
     StratoptError,
 )
 
 RESIMULATION_TOLERANCE = 1e-9
+RETIME_PATH_TOLERANCE = 1e-6
+"""Largest state difference at the segment ends between a retimed trajectory and the plan."""
+STATUS_OF_CODE = {
+    EXIT_OK: "ok",
+    EXIT_INTERNAL: "internal_error",
+    EXIT_BAD_INPUT: "bad_input",
+    EXIT_NOT_CONTROLLABLE: "not_controllable",
+    EXIT_NOT_CONVERGED: "not_converged",
+    EXIT_CHECK_FAILED: "check_failed",
+    EXIT_REFINE_FAILED: "refine_failed",
+}
+"""The ``status`` field of ``--json`` output for each exit code (README, exit codes)."""
+BATCH_STEPS = ("goal", "case")
+"""Progress steps printed as plain lines when bars are off (long batches stay visible in logs)."""
 
 app = typer.Typer(
     add_completion=False,
@@ -39,28 +68,139 @@ app = typer.Typer(
 console = Console(highlight=False, soft_wrap=True)
 err_console = Console(stderr=True, highlight=False, soft_wrap=True)
 
+QuietOption = Annotated[
+    bool, typer.Option("--quiet", "-q", help="Print nothing but errors (no progress bars).")
+]
+JsonOption = Annotated[
+    bool,
+    typer.Option(
+        "--json",
+        help="Print one JSON object on stdout (status, exit_code, error, outputs, summary) and "
+        "nothing else.",
+    ),
+]
 
-def _fail(message: str, code: int) -> None:
-    err_console.print(f"error: {message}", markup=False, soft_wrap=True)
-    raise typer.Exit(code)
+
+@dataclasses.dataclass
+class Invocation:
+    """What the running command reports in ``--json`` mode, and its output switches."""
+
+    command: str
+    json: bool = False
+    quiet: bool = False
+    outputs: list[str] = dataclasses.field(default_factory=list)
+    summary: dict[str, Any] = dataclasses.field(default_factory=dict)
+    emitted: bool = False
+
+    def output(self, path: Path | str) -> None:
+        """Record a file or directory the command wrote."""
+        self.outputs.append(str(path))
+
+    def progress(self):
+        """The progress reporter of this command (bars on a terminal, lines for batches)."""
+        from stratopt.report.progress_rich import RichProgress
+
+        silent = self.quiet or self.json
+        return RichProgress(
+            err_console,
+            enabled=err_console.is_terminal and not silent,
+            line_steps=BATCH_STEPS,
+            lines=not silent,
+        )
+
+    def say(self, *args: Any, **kwargs: Any) -> None:
+        """Human output on stdout (nothing with --quiet or --json)."""
+        if not (self.quiet or self.json):
+            console.print(*args, **kwargs)
+
+    def warn(self, message: str) -> None:
+        """A warning on stderr (nothing with --quiet)."""
+        if not self.quiet:
+            err_console.print(f"warning: {message}", markup=False)
+
+
+_current = Invocation("stratopt")
+
+
+def current() -> Invocation:
+    """The invocation of the running command."""
+    return _current
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(active: bool) -> Iterator[None]:
+    """In --json mode, send everything written to file descriptor 1 (C libraries such as IPOPT
+    included) to stderr, so that stdout holds the JSON object only."""
+    if not active:
+        yield
+        return
+    try:
+        fd = sys.stdout.fileno()
+        err = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # an in-process runner without real fds
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    os.dup2(err, fd)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _emit(inv: Invocation, code: int, error: str | None) -> None:
+    """Write the --json object on stdout."""
+    from stratopt.io import finite_or_none
+
+    data = {
+        "command": inv.command,
+        "status": STATUS_OF_CODE.get(code, "error"),
+        "exit_code": code,
+        "error": error,
+        "outputs": inv.outputs,
+        "summary": finite_or_none(inv.summary),
+    }
+    sys.stdout.write(json.dumps(data, sort_keys=True, default=str) + "\n")
+    sys.stdout.flush()
+    inv.emitted = True
 
 
 def _guard(fn):
-    """Run a command body, turning every exception into one line and an exit code."""
+    """Run a command body: every exception becomes one line on stderr and an exit code; in --json
+    mode the outcome is one JSON object on stdout."""
 
     def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except typer.Exit:
-            raise
-        except StratoptError as exc:
-            _fail(str(exc), exc.exit_code)
-        except _config_error_type() as exc:
-            _fail(str(exc), EXIT_BAD_INPUT)
-        except KeyboardInterrupt:
-            _fail("interrupted; no output was written", EXIT_INTERNAL)
-        except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
-            _fail(f"internal error: {type(exc).__name__}: {exc}", EXIT_INTERNAL)
+        global _current
+        inv = Invocation(
+            fn.__name__.rstrip("_"),
+            json=bool(kwargs.get("json_output", False)),
+            quiet=bool(kwargs.get("quiet", False)),
+        )
+        _current = inv
+        code, error = EXIT_OK, None
+        with _stdout_to_stderr(inv.json):
+            try:
+                fn(*args, **kwargs)
+            except typer.Exit as exc:
+                code = exc.exit_code
+            except StratoptError as exc:
+                code, error = exc.exit_code, str(exc)
+            except _config_error_type() as exc:
+                code, error = EXIT_BAD_INPUT, str(exc)
+            except KeyboardInterrupt:
+                code, error = EXIT_INTERNAL, "interrupted; no output was written"
+            except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+                code, error = EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
+        if error is not None:
+            err_console.print(f"error: {error}", markup=False, soft_wrap=True)
+        if inv.json:
+            _emit(inv, code, error)
+        if code != EXIT_OK:
+            raise typer.Exit(code)
 
     wrapper.__name__ = fn.__name__
     wrapper.__doc__ = fn.__doc__
@@ -90,7 +230,14 @@ def _parse_point(text: str | None, names: tuple[str, ...]) -> np.ndarray:
     return x
 
 
-@app.command()
+def _described_errors(plan) -> list[float]:
+    return [e for w, e in zip(plan.waypoints, plan.errors, strict=True) if w.kind == "described"]
+
+
+@app.command(
+    epilog="Example: stratopt solve configs/unicycle.yaml -o /tmp/unicycle --json\n\n"
+    "Example: stratopt solve configs/hexapod_*.yaml --summary results/hexapod_summary.md"
+)
 @_guard
 def solve(
     configs: Annotated[list[Path], typer.Argument(help="Run config YAML file(s) (see configs/).")],
@@ -104,60 +251,110 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
 ) -> None:
-    """Plan runs and write plan.json, trajectory.csv, path.png and report.md for each.
+    """Plan runs and write their plans, figures and reports.
 
-    Example: stratopt solve configs/unicycle.yaml
-    Example: stratopt solve configs/hexapod_*.yaml --summary results/hexapod_summary.md
+    Each run writes plan.json, trajectory.csv, path.png (gait.png for stratified problems),
+    report.md and report.html, and animation.gif when its problem has a drawing: section.
     """
     from stratopt.config import load_run
+    from stratopt.config.kind import is_relocation_run
     from stratopt.io import write_text_atomic
     from stratopt.pipeline import solve_run, write_outputs
+    from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
 
+    inv = current()
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
-    from stratopt.config.kind import is_relocation_run
-
     relocation = [c for c in configs if is_relocation_run(c)]
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     failed = False
+    records: list[dict[str, Any]] = []
     for cfg in relocation:
         from stratopt.manipulation.demo import run_relocation
 
         rel = run_relocation(cfg, Path(output) if output else None)
         failed |= not rel.success
-        if not quiet:
-            console.print(
-                f"{rel.result.status}: {rel.result.message}; {rel.check.message}; "
-                f"wrote {rel.output}",
-                markup=False,
-            )
-    outcomes = []
-    for run in runs:
-        out_dir = (
-            Path(output) if output else Path(run.output.directory or Path("results") / run.name)
+        inv.output(rel.output)
+        records.append(
+            {
+                "config": str(cfg),
+                "output": str(rel.output),
+                "status": rel.result.status,
+                "success": bool(rel.success),
+                "message": rel.result.message,
+                "check": rel.check.message,
+            }
         )
-        outcome = solve_run(run, out_dir)
-        write_outputs(outcome, out_dir)
-        outcomes.append(outcome)
-        if not quiet:
-            _print_outcome(outcome, out_dir)
+        inv.say(
+            f"{rel.result.status}: {rel.result.message}; {rel.check.message}; wrote {rel.output}",
+            markup=False,
+        )
+    outcomes = []
+    with inv.progress() as progress:
+        for run in runs:
+            out_dir = (
+                Path(output) if output else Path(run.output.directory or Path("results") / run.name)
+            )
+            outcome = solve_run(run, out_dir, progress=progress)
+            step_started(progress, "writing outputs")
+            write_outputs(outcome, out_dir)
+            step_done(progress, "writing outputs")
+            outcomes.append(outcome)
+            inv.output(out_dir)
+            records.append(_solve_record(run, outcome, out_dir))
+            if not (inv.quiet or inv.json):
+                with progress.paused():
+                    _print_outcome(outcome, out_dir)
     if summary is not None and outcomes:
         write_text_atomic(summary, summary_table(outcomes))
-        if not quiet:
-            console.print(f"wrote {summary}", markup=False)
+        inv.output(summary)
+        inv.say(f"wrote {summary}", markup=False)
+    inv.summary["runs"] = records
     if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if any(o.plan.status == "refine_failed" for o in outcomes):
         raise typer.Exit(EXIT_REFINE_FAILED)
 
 
+def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
+    """Key numbers of one solved run for --json."""
+    plan = outcome.plan
+    described = _described_errors(plan)
+    record: dict[str, Any] = {
+        "config": str(run.path),
+        "name": plan.name,
+        "output": str(out_dir),
+        "status": plan.status,
+        "message": plan.message,
+        "described_points": len(described),
+        "inserted_points": sum(1 for w in plan.waypoints if w.kind != "described"),
+        "max_error": max(described, default=0.0),
+        "mean_error": float(np.mean(described)) if described else 0.0,
+        "segments": len(plan.segments),
+        "switches": plan.info.get("switches", 0),
+        "duration": plan.duration,
+        "resimulation_gap": plan.info.get("resimulation_gap"),
+        "timings": dict(outcome.timings),
+        "warnings": list(outcome.warnings),
+    }
+    if outcome.retiming is not None:
+        record["retiming"] = {
+            "mode": outcome.retiming.mode,
+            "status": outcome.retiming.status,
+            "total_duration": outcome.retiming.total_duration,
+            "minimum_duration": outcome.retiming.minimum_duration,
+        }
+    return record
+
+
 def _print_outcome(outcome, out_dir: Path) -> None:
     plan = outcome.plan
     for w in outcome.warnings:
-        err_console.print(f"warning: {w}", markup=False)
+        current().warn(w)
     table = Table(title=f"{plan.name}: {plan.status}")
     for col in ("#", "kind", "error", "LS iterations"):
         table.add_column(col)
@@ -175,7 +372,10 @@ def _print_outcome(outcome, out_dir: Path) -> None:
     )
 
 
-@app.command()
+@app.command(
+    epilog="Example: stratopt check problems/hexapod.yaml\n\n"
+    "Example: stratopt check problems/unicycle.yaml -k 2 --at th=0.3 --json"
+)
 @_guard
 def check(
     problem: Annotated[Path, typer.Argument(help="Problem YAML (see problems/).")],
@@ -183,25 +383,47 @@ def check(
     at: Annotated[
         str | None, typer.Option("--at", help="Point, e.g. 'th=0.3,x=1' (other states 0).")
     ] = None,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
 ) -> None:
-    """Print states, fields, strata, brackets, ranks, Theorem 1 and Assumption 1.
+    """Print the model, brackets, ranks, Theorem 1 and Assumption 1.
 
-    Example: stratopt check problems/hexapod.yaml
+    Writes nothing; the exit code is 3 when the system is not controllable.
     """
     from stratopt.config import load_problem
     from stratopt.pipeline import build_system
+    from stratopt.report.progress import STEP_SETUP, step_done, step_started
     from stratopt.systems.analysis import assumption1, theorem1
     from stratopt.systems.driftless import numerical_rank
     from stratopt.systems.fields import format_as_derivation, is_zero_field
 
+    inv = current()
     if order < 1:
         raise StratoptError(f"--order must be >= 1, got {order}")
     spec = load_problem(problem)
-    system, warnings = build_system(spec)
+    with inv.progress() as progress:
+        step_started(progress, STEP_SETUP)
+        system, warnings = build_system(spec)
+        x0 = _parse_point(at, system.state_names)
+        bottom = system.bottom_stratum(x0)
+        bsys, gens = system.bottom_system(bottom)
+        fields = bsys.bracket_fields(order)
+        step_done(progress, STEP_SETUP)
     for w in warnings:
-        err_console.print(f"warning: {w}", markup=False)
-    x0 = _parse_point(at, system.state_names)
-    out = console.print
+        inv.warn(w)
+    out = inv.say
+    summary = inv.summary
+    summary.update(
+        {
+            "problem": str(problem),
+            "name": system.name,
+            "states": list(system.state_names),
+            "inputs": list(system.input_names),
+            "order": order,
+            "x0": x0.tolist(),
+            "bottom_stratum": bottom,
+        }
+    )
     out(f"[bold]{system.name}[/bold]  ({problem})")
     out(f"states: {', '.join(system.state_names)}   inputs: {', '.join(system.input_names)}")
     if system.parameters:
@@ -219,47 +441,54 @@ def check(
                 markup=False,
             )
     out("")
-    bottom = system.bottom_stratum(x0)
-    bsys, gens = system.bottom_system(bottom)
     out(f"[bold]bottom stratum at x0[/bold]: {bottom}   x0 = {x0.tolist()}")
     out("bottom stratified system (generators and the strata realising them):")
+    summary["generators"] = {}
     for i, g in enumerate(gens):
         where = ", ".join(f"{r.stratum}:{system.inputs[r.input_index]}" for r in g.realisations)
-        out(
-            f"  {i + 1} = {format_as_derivation(g.field, system.states)}   on {where}", markup=False
-        )
+        text = format_as_derivation(g.field, system.states)
+        summary["generators"][str(i + 1)] = text
+        out(f"  {i + 1} = {text}   on {where}", markup=False)
     out("")
     out(f"[bold]P. Hall brackets up to order {order}[/bold] (\\[f,g] = Dg f - Df g):")
-    fields = bsys.bracket_fields(order)
     basis = bsys.hall_basis(order)
     zero = []
+    summary["brackets"] = {}
     for i, f in enumerate(fields):
         if basis[i].degree == 1:
             continue
         if is_zero_field(f, system.states, system.parameters):
             zero.append(basis[i].name)
         else:
-            out(f"  {basis[i].name} = {format_as_derivation(f, system.states)}", markup=False)
+            text = format_as_derivation(f, system.states)
+            summary["brackets"][basis[i].name] = text
+            out(f"  {basis[i].name} = {text}", markup=False)
     if zero:
         out(f"  identically zero: {', '.join(zero)}", markup=False)
+    summary["zero_brackets"] = zero
     space = system.tangent_space(bottom, x0)
     larc = bsys.larc(x0, order, space)
+    summary.update(
+        {"ranks": list(larc.ranks), "required_rank": larc.required, "spans": larc.controllable}
+    )
     out(
         f"rank of the bracket distribution on {bottom} by order: {larc.ranks} "
         f"(required {larc.required})"
     )
     if larc.controllable:
         chosen = bsys.choose_elements(x0, order, space)
+        summary["extended_system"] = [basis[i].name for i in chosen]
+        summary["spanning_order"] = larc.spanning_order
         out(
             f"extended system (LS): {', '.join(basis[i].name for i in chosen)}  "
             f"(spans at order {larc.spanning_order})",
             markup=False,
         )
         values = bsys.evaluate_fields(x0, order, chosen)
-        gens = [i for i in chosen if basis[i].degree == 1]
-        rank_gens = numerical_rank(values[:, : len(gens)])
+        gens_idx = [i for i in chosen if basis[i].degree == 1]
+        rank_gens = numerical_rank(values[:, : len(gens_idx)])
         out(f"  the generators span {rank_gens} of {larc.required} directions at x0", markup=False)
-        for pos, i in enumerate(chosen[len(gens) :], start=len(gens)):
+        for pos, i in enumerate(chosen[len(gens_idx) :], start=len(gens_idx)):
             r_before = numerical_rank(values[:, :pos])
             out(
                 f"  added {basis[i].name}: rank {r_before} -> {r_before + 1} "
@@ -267,8 +496,10 @@ def check(
                 markup=False,
             )
     else:
+        summary["missing"] = list(larc.missing)
         out(f"NOT spanning up to order {order}; missing: {'; '.join(larc.missing)}", markup=False)
     step = bsys.nilpotency_step(order)
+    summary["nilpotent_step"] = step
     out(
         "nilpotent of step " + str(step)
         if step
@@ -292,37 +523,78 @@ def check(
                 out(f"  [{v.moving_off}, {v.other}] = {list(v.bracket)}", markup=False)
         else:
             out("[bold]Assumption 1[/bold] holds: every moving-off field commutes with the others")
+        summary["theorem1"] = {
+            "chain": [c.stratum for c in rep.chain],
+            "cumulative_ranks": [c.cumulative_rank for c in rep.chain],
+            "required": rep.required,
+            "holds": bool(rep.controllable),
+            "deficit": rep.deficit,
+            "missing": list(rep.missing),
+        }
+        summary["assumption1"] = {
+            "holds": not viol,
+            "violations": [f"[{v.moving_off}, {v.other}]" for v in viol],
+        }
+        summary["controllable"] = bool(rep.controllable)
         if not rep.controllable:
-            raise typer.Exit(3)
-    elif not larc.controllable:
-        raise typer.Exit(3)
+            raise typer.Exit(EXIT_NOT_CONTROLLABLE)
+    else:
+        summary["controllable"] = bool(larc.controllable)
+        if not larc.controllable:
+            raise typer.Exit(EXIT_NOT_CONTROLLABLE)
 
 
-@app.command()
-@_guard
-def simulate(
-    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
-    problem: Annotated[
-        Path | None, typer.Option("--problem", help="Problem YAML (default: the plan's own).")
-    ] = None,
-    tolerance: Annotated[float, typer.Option(help="Allowed gap to the plan's reached points.")] = (
-        RESIMULATION_TOLERANCE
-    ),
-) -> None:
-    """Re-simulate a plan with SciPy DOP853 (rtol 1e-12) and the hybrid checks.
-
-    Example: stratopt simulate results/unicycle/plan.json
-    """
-    from stratopt.pipeline import load_system
+def _load_plan_and_system(plan_file: Path, problem: Path | None):
+    """The plan, its problem file, the problem spec (None for manipulation problems), the system."""
+    from stratopt.config import load_problem
+    from stratopt.config.kind import is_manipulation_problem
+    from stratopt.pipeline import build_system, load_system
     from stratopt.planning.plan import Plan
-    from stratopt.simulate import HybridSimulator
 
     plan = Plan.load(plan_file)
     problem_path = problem or (plan_file.parent / plan.problem)
-    system, _ = load_system(problem_path)
+    if is_manipulation_problem(problem_path):
+        spec = None
+        system, _ = load_system(problem_path)
+    else:
+        spec = load_problem(problem_path)
+        system, _ = build_system(spec)
     if list(system.state_names) != plan.state_names or list(system.input_names) != plan.input_names:
         raise StratoptError(f"{plan_file}: state or input names differ from {problem_path}")
-    sim = HybridSimulator(system).run(plan.x0, plan.segments)
+    return plan, problem_path, spec, system
+
+
+ProblemOption = Annotated[
+    Path | None,
+    typer.Option("--problem", help="Problem YAML (default: the plan's own, relative to it)."),
+]
+
+
+@app.command(epilog="Example: stratopt simulate results/unicycle/plan.json --json")
+@_guard
+def simulate(
+    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    problem: ProblemOption = None,
+    tolerance: Annotated[float, typer.Option(help="Allowed gap to the plan's reached points.")] = (
+        RESIMULATION_TOLERANCE
+    ),
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
+) -> None:
+    """Re-simulate a plan independently (DOP853) with the hybrid checks.
+
+    SciPy DOP853 at rtol 1e-12; writes nothing; the exit code is 5 when the re-simulation
+    disagrees with the plan or a hybrid check fails.
+    """
+    from stratopt.report.progress import STEP_RESIMULATION, step_done, step_started
+    from stratopt.simulate import HybridSimulator
+
+    inv = current()
+    plan, _, _, system = _load_plan_and_system(plan_file, problem)
+    with inv.progress() as progress:
+        step_started(progress, STEP_RESIMULATION)
+        sim = HybridSimulator(system).run(plan.x0, plan.segments)
+        step_done(progress, STEP_RESIMULATION)
     gaps = [
         float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.array(r))))
         for w, r in zip(plan.waypoints, plan.reached, strict=True)
@@ -332,19 +604,234 @@ def simulate(
         for w in plan.waypoints
     ]
     end_error = errors[-1] if errors else 0.0
-    console.print(
+    inv.summary.update(
+        {
+            "plan": str(plan_file),
+            "name": plan.name,
+            "segments": len(plan.segments),
+            "end_point_error": end_error,
+            "max_waypoint_error": max(errors, default=0.0),
+            "max_gap": max(gaps, default=0.0),
+            "tolerance": tolerance,
+            "hybrid_violations": list(sim.violations),
+        }
+    )
+    inv.say(
         f"{plan.name}: {len(plan.segments)} segments; end-point error {end_error:.3e}; "
         f"max error at waypoints {max(errors, default=0):.3e}; "
         f"max gap to the plan's reached points {max(gaps, default=0):.3e}",
         markup=False,
     )
-    for v in sim.violations[:10]:
-        err_console.print(f"hybrid check: {v}", markup=False)
+    if not inv.quiet:
+        for v in sim.violations[:10]:
+            err_console.print(f"hybrid check: {v}", markup=False)
     if sim.violations or max(gaps, default=0.0) > tolerance:
         raise typer.Exit(EXIT_CHECK_FAILED)
 
 
-@app.command()
+@dataclasses.dataclass
+class _RetimedPlan:
+    """What the pipeline's timing writer reads from a solve outcome, for an existing plan."""
+
+    plan: Any
+    system: Any
+    simulation: Any
+    retiming: Any
+
+
+@app.command(
+    epilog="Example: stratopt retime results/hexapod_constant/plan.json --mode time_optimal "
+    "-o /tmp/hexapod_fast\n\n"
+    "Example: stratopt retime results/hexapod_constant/plan.json --mode duration --duration 120"
+)
+@_guard
+def retime(
+    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    mode: Annotated[
+        str,
+        typer.Option(
+            "--mode",
+            help="time_optimal (fastest under the limits), duration (stretched to --duration) "
+            "or prescribed (check the plan's own timing).",
+        ),
+    ] = "time_optimal",
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Total duration in s (mode duration).")
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="Output directory (default results/<name>_<mode>)."),
+    ] = None,
+    problem: ProblemOption = None,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
+) -> None:
+    """Retime a plan under its problem's actuator limits (TOPPRA).
+
+    The limits come from the problem's limits: section; the path is unchanged (every segment is
+    run rest to rest). Writes timing.json, timing.png, timed_trajectory.csv (not in prescribed
+    mode), report.md and report.html; the exit code is 5 when the timing violates a limit or
+    leaves the path.
+    """
+    from stratopt.io import atomic_directory, write_text_atomic
+    from stratopt.pipeline import _write_retiming, path_gap, retimed_samples
+    from stratopt.report.html import write_html_report
+    from stratopt.report.progress import (
+        STEP_RESIMULATION,
+        STEP_RETIMING,
+        step_done,
+        step_started,
+    )
+    from stratopt.simulate import HybridSimulator
+    from stratopt.timing import MODES, Limits
+    from stratopt.timing import retime as retime_segments
+
+    inv = current()
+    if mode not in MODES:
+        raise StratoptError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
+    if mode == "duration" and duration is None:
+        raise StratoptError("--mode duration needs --duration T (seconds)")
+    if mode != "duration" and duration is not None:
+        raise StratoptError(f"--duration applies only to --mode duration, not {mode!r}")
+    plan, problem_path, spec, system = _load_plan_and_system(plan_file, problem)
+    if spec is None or not spec.limits:
+        raise StratoptError(
+            f"{problem_path}: no 'limits:' section (velocity/acceleration per input); retiming "
+            f"needs actuator limits"
+        )
+    limits = Limits.from_mapping(spec.limits, source=f"{problem_path}: limits")
+    out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
+    x0 = np.asarray(plan.x0, dtype=float)
+    with inv.progress() as progress:
+        step_started(progress, STEP_RETIMING)
+        result = retime_segments(
+            plan.segments,
+            system,
+            limits,
+            mode,
+            duration=duration,
+            x0=plan.x0,  # type: ignore[arg-type]
+        )
+        step_done(progress, STEP_RETIMING)
+        step_started(progress, STEP_RESIMULATION)
+        sim = HybridSimulator(system).run(x0, plan.segments)
+        retimed = _RetimedPlan(plan, system, sim, result)
+        traj = retimed_samples(retimed)
+        step_done(progress, STEP_RESIMULATION)
+    gap = path_gap(retimed, traj)
+    violation = max(traj.max_relative_violation(limits).values(), default=0.0)
+    with atomic_directory(out_dir) as tmp:
+        section = _write_retiming(retimed, tmp, traj)
+        head = [
+            f"# {plan.name}: retimed ({mode})",
+            "",
+            f"Plan `{plan_file}` ({len(plan.segments)} segments, planned duration "
+            f"{plan.duration:.6g} s), problem `{problem_path}`; retimed with `stratopt retime`.",
+            "",
+            "![timing.png](timing.png)",
+            "",
+        ]
+        write_text_atomic(tmp / "report.md", "\n".join(head) + section)
+        write_html_report(tmp / "report.md")
+    inv.output(out_dir)
+    inv.summary.update(
+        {
+            "plan": str(plan_file),
+            "name": plan.name,
+            "mode": mode,
+            "timing_status": result.status,
+            "message": result.message,
+            "planned_duration": result.planned_duration,
+            "total_duration": result.total_duration,
+            "minimum_duration": result.minimum_duration,
+            "path_gap": gap,
+            "max_relative_violation": violation,
+            "fallbacks": result.fallbacks,
+        }
+    )
+    inv.say(result.message, markup=False)
+    inv.say(
+        f"duration {result.total_duration:.6g} s (planned {result.planned_duration:.6g} s); "
+        f"largest state difference to the plan at the segment ends {gap:.2e}; wrote {out_dir}",
+        markup=False,
+    )
+    if gap > RETIME_PATH_TOLERANCE or not result.success:
+        raise typer.Exit(EXIT_CHECK_FAILED)
+
+
+@app.command(
+    epilog="Example: stratopt animate results/hexapod_constant/plan.json -o /tmp/hexapod.gif "
+    "--fps 10"
+)
+@_guard
+def animate(
+    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    output: Annotated[
+        Path | None,
+        typer.Option("--output", "-o", help="GIF file (default animation.gif next to the plan)."),
+    ] = None,
+    fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 10,
+    frames: Annotated[int, typer.Option("--frames", help="Number of frames.")] = 80,
+    problem: ProblemOption = None,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
+) -> None:
+    """Write a GIF animation of a plan.
+
+    The robot is drawn from above when its problem has a drawing: section (legs on the ground
+    solid, lifted dashed); otherwise the reference point moves along its path.
+    """
+    from stratopt.report.animate import MAX_FPS, MAX_FRAMES, animate_run
+    from stratopt.report.progress import step_done, step_started
+    from stratopt.simulate import HybridSimulator
+
+    inv = current()
+    if not (1 <= fps <= MAX_FPS):
+        raise StratoptError(f"--fps must be in 1..{MAX_FPS}, got {fps}")
+    if not (1 <= frames <= MAX_FRAMES):
+        raise StratoptError(f"--frames must be in 1..{MAX_FRAMES}, got {frames}")
+    target = Path(output) if output else plan_file.parent / "animation.gif"
+    if target.suffix.lower() != ".gif":
+        raise StratoptError(f"--output {target}: expected a .gif file")
+    plan, _, spec, system = _load_plan_and_system(plan_file, problem)
+    if not plan.segments:
+        raise StratoptError(f"{plan_file}: the plan has no segments to animate")
+    with inv.progress() as progress:
+        step_started(progress, "animation")
+        sim = HybridSimulator(system).run(plan.x0, plan.segments)
+        info = animate_run(
+            target,
+            sim.times,
+            sim.samples,
+            [s.stratum for s in plan.segments],
+            {n: st.contacts for n, st in system.strata.items()},
+            plan.state_names,
+            f"{plan.name}: {plan.status}",
+            drawing=None if spec is None else spec.drawing,
+            parameters=system.parameters,
+            frames=frames,
+            fps=fps,
+        )
+        step_done(progress, "animation")
+    inv.output(info.path)
+    inv.summary.update(
+        {
+            "plan": str(plan_file),
+            "name": plan.name,
+            "frames": info.frames,
+            "fps": info.fps,
+            "bytes": info.bytes,
+            "duration": plan.duration,
+            "drawing": spec is not None and spec.drawing is not None,
+        }
+    )
+    inv.say(
+        f"wrote {info.path}: {info.frames} frames at {info.fps} fps, {info.bytes / 1e6:.2f} MB",
+        markup=False,
+    )
+
+
+@app.command(epilog="Example: stratopt compare configs/compare/unicycle.yaml --goals 5 -o /tmp/cmp")
 @_guard
 def compare(
     config: Annotated[Path, typer.Argument(help="Run config with a compare: section.")],
@@ -352,40 +839,66 @@ def compare(
         Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
     ] = None,
     goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
 ) -> None:
-    """Solve a seeded batch of goals with every method side by side; write report.md and a PNG.
+    """Solve a seeded batch of goals with every method side by side.
 
-    Example: stratopt compare configs/compare/unicycle.yaml
+    Writes report.md, report.html and comparison.png.
     """
     from stratopt.compare.report import plot, write_report
     from stratopt.compare.runner import run_comparison
     from stratopt.config import load_run
     from stratopt.io import atomic_directory, write_text_atomic
     from stratopt.pipeline import build_system
+    from stratopt.report.html import write_html_report
+    from stratopt.report.progress import STEP_SETUP, step_done, step_started
 
+    inv = current()
     run = load_run(config)
     if goals is not None:
         if goals < 1:
             raise StratoptError(f"--goals must be >= 1, got {goals}")
         run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
-    system, _ = build_system(run.problem)
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
-
-    def progress(i: int, n: int) -> None:
-        if not quiet:
-            err_console.print(f"goal {i}/{n}", markup=False)
-
-    cmp = run_comparison(run, system, progress)
+    with inv.progress() as progress:
+        step_started(progress, STEP_SETUP)
+        system, _ = build_system(run.problem)
+        step_done(progress, STEP_SETUP)
+        cmp = run_comparison(run, system, lambda i, n: progress("goal", i, n))
     with atomic_directory(out_dir) as tmp:
         text = write_report(cmp, tmp)
         plot(cmp, tmp / "comparison.png")
         write_text_atomic(tmp / "report.md", text)
-    if not quiet:
-        console.print(text, markup=False)
+        write_html_report(tmp / "report.md")
+    inv.output(out_dir)
+    variants: dict[str, dict[str, Any]] = {}
+    for r in cmp.results:
+        v = variants.setdefault(r.variant, {"goals": 0, "successes": 0, "errors": []})
+        v["goals"] += 1
+        v["successes"] += int(bool(r.success))
+        v["errors"].append(r.error)
+    inv.summary.update(
+        {
+            "name": cmp.name,
+            "goals": len(cmp.goals),
+            "variants": {
+                k: {
+                    "goals": v["goals"],
+                    "successes": v["successes"],
+                    "max_error": float(np.nanmax(v["errors"])) if v["errors"] else None,
+                }
+                for k, v in variants.items()
+            },
+        }
+    )
+    inv.say(text, markup=False)
 
 
-@app.command()
+@app.command(
+    epilog="Example: stratopt sweep configs/sweeps/unicycle_order_goals.yaml --workers 2 "
+    "-o /tmp/sweep"
+)
 @_guard
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="Sweep YAML (see configs/sweeps/).")],
@@ -395,27 +908,42 @@ def sweep(
     ] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
 ) -> None:
-    """Run every case of a parameter sweep (resumable: finished cases are skipped).
+    """Run every case of a parameter sweep (resumable).
 
-    Example: stratopt sweep configs/sweeps/unicycle_order_goals.yaml --workers 2
+    Finished cases are skipped; every case is written atomically; one merged table.md and
+    table.csv.
     """
     from stratopt.sweep import run_sweep
 
+    inv = current()
     if workers is not None and workers < 1:
         raise StratoptError(f"--workers must be >= 1, got {workers}")
+    with inv.progress() as progress:
 
-    def progress(done: int, total: int, row) -> None:
-        if not quiet:
-            err_console.print(f"case {done}/{total}: {row.case_id} {row.status}", markup=False)
+        def report(done: int, total: int, row) -> None:
+            progress("case", done, total)
 
-    result = run_sweep(
-        sweep_file, scheduler=scheduler, workers=workers, progress=progress, output=output
+        result = run_sweep(
+            sweep_file, scheduler=scheduler, workers=workers, progress=report, output=output
+        )
+    inv.output(result.table_path)
+    inv.summary.update(
+        {
+            "status": result.status,
+            "message": result.message,
+            "output": str(result.output),
+            "cases": len(result.rows) + result.pending,
+            "ran": result.ran,
+            "skipped": result.skipped,
+            "failed": result.failed,
+            "pending": result.pending,
+        }
     )
-    if not quiet:
-        console.print(result.message, markup=False)
-        console.print(f"table: {result.table_path}", markup=False)
+    inv.say(result.message, markup=False)
+    inv.say(f"table: {result.table_path}", markup=False)
     if result.exit_code:
         raise typer.Exit(result.exit_code)
 
@@ -424,7 +952,12 @@ def main() -> None:
     """Console entry point."""
     try:
         app()
-    except SystemExit:
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else EXIT_INTERNAL if exc.code else EXIT_OK
+        if code == EXIT_BAD_INPUT and "--json" in sys.argv[1:] and not _current.emitted:
+            # a usage error (unknown option, missing argument) found before the command ran
+            _current.command = next((a for a in sys.argv[1:] if not a.startswith("-")), "stratopt")
+            _emit(_current, code, "usage error (see stderr)")
         raise
     except BaseException as exc:  # noqa: BLE001 - last line of defence
         err_console.print(f"error: {exc}", markup=False)

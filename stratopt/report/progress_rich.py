@@ -9,6 +9,8 @@ so that logs of long batches still show where they are.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from types import TracebackType
 
 from rich.console import Console
@@ -86,6 +88,19 @@ class RichProgress:
             self._progress.stop()
             self._progress = None
         self._tasks.clear()
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        """Hide the bars while the caller prints to stdout (a live display on stderr would
+        interleave with it), then show them again."""
+        if self._progress is None:
+            yield
+            return
+        self._progress.stop()
+        try:
+            yield
+        finally:
+            self._progress.start()
 
     def __call__(self, step: str, done: int, total: int) -> None:
         """Update the bar of ``step`` (created at its first call); never raises."""
