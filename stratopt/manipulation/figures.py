@@ -131,13 +131,14 @@ def plot_strata_sequence(
         )
     ax.axhline(0.5, ls=":", color="tab:red", lw=0.8)
     ax.text(-0.5, 0.55, "lifted fingers overstep the obstacle", fontsize=7, color="tab:red")
-    ax.set_yticks(range(nf))
+    levels = max(nf, max(ys, default=0) + 1)
+    ax.set_yticks(range(levels))
     ax.set_yticklabels(
-        ["bottom strata (all fingers down)"] + [f"{k} finger(s) free" for k in range(1, nf)]
+        ["bottom strata (all fingers down)"] + [f"{k} finger(s) free" for k in range(1, levels)]
     )
     ax.set_xticks([])
     ax.set_xlim(-1, len(runs))
-    ax.set_ylim(-0.6, nf - 0.4)
+    ax.set_ylim(-0.6, levels - 0.4)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path)

@@ -41,6 +41,8 @@ Strata (``S_I^A``; every finger set with at least one contact):
   the carrier stands still while the grasp is not a force-closure grasp): ``o' = 0``,
   ``th_o' = 0``, ``p_1' = 0``, ``h_1' = 0``, and ``x_2' = u_2x``, ``y_2' = u_2y``, ``h_2' = u_2h``.
 * ``S_2^b`` (finger 1 free): symmetric.
+* ``S_0`` (no finger in contact; the simultaneous relocation of step 5): the object rests on the
+  palm, both fingers move freely, the carrier stands still.
 
 Force closure of two point contacts with friction coefficient ``mu`` in the plane (Nguyen): with
 ``c_1, c_2`` the contact points and ``n^in_i`` the inward normals, the grasp is in force closure
@@ -315,9 +317,10 @@ class RegraspModel:
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
-        """Every ``{finger: face}`` with at least one finger in contact, bottom strata first."""
+        """Every ``{finger: face}``, bottom strata first, and ``{}`` (``S_0``, no contact)."""
         out = [dict(zip(FINGERS, faces, strict=True)) for faces in product(FACES, repeat=2)]
         out += [{f: a} for f in FINGERS for a in FACES]
+        out.append({})  # S_0: both fingers free, the object resting on the palm
         return out
 
     def assignment_of(self, stratum: str) -> dict[str, str]:
@@ -402,7 +405,10 @@ class RegraspModel:
             name = stratum_label(assignment)
             dyn = self.stratum_dynamics(assignment)
             fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
-            desc = ", ".join(f"finger {f} on face {a}" for f, a in assignment.items())
+            desc = (
+                ", ".join(f"finger {f} on face {a}" for f, a in assignment.items())
+                or "no finger in contact: the object rests on the palm"
+            )
             strata[name] = Stratum(
                 name,
                 frozenset(contact_label(f, a) for f, a in assignment.items()),

@@ -72,6 +72,17 @@ CHECK_SAMPLES = 24
 NO_SLIP_TOLERANCE = 1e-9
 CLEARANCE_TOLERANCE = 1e-9
 OBSTACLE_STRATEGIES = ("around", "over")
+COLLISION_STRATEGIES = ("alternate", "simultaneous", "auto")
+"""Step 5 (finger collision): the other finger gaits away on its own face first (alternate), both
+fingers relocate at once through ``S_0`` (simultaneous), or simultaneous when the blocking finger
+must be relocated too and alternate otherwise, each falling back to the other (auto)."""
+STRING_OPTIONS = {
+    "obstacle_strategy": OBSTACLE_STRATEGIES,
+    "collision_strategy": COLLISION_STRATEGIES,
+}
+"""Options of :class:`RegraspOptions` that take one of a fixed set of words."""
+MAX_SCHEDULE_DELAY = 3
+"""Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 TRANSFER_EXCLUDED = ("approach", "lift-off")
 """Relocation segments that start or end at a face (clearance 0 by design), not counted in the
 reported transfer clearance."""
@@ -113,6 +124,9 @@ class RegraspOptions:
         Smallest estimated margin accepted for a held grasp (rad).
     obstacle_strategy : str
         Step-5 strategy tried first when the direct relocation cuts the object: around or over.
+    collision_strategy : str
+        Step-5 strategy when a relocation would bring the fingers within ``finger_gap +
+        collision_margin``: alternate, simultaneous or auto (:data:`COLLISION_STRATEGIES`).
     speed : float
         Speed of a free tip.
     palm_order : int
@@ -134,6 +148,7 @@ class RegraspOptions:
     lift_margin: float = 0.01
     min_force_closure_margin: float = 0.05
     obstacle_strategy: str = "around"
+    collision_strategy: str = "alternate"
     speed: float = 0.05
     palm_order: int = 2
     tolerance: float = 1e-9
@@ -294,8 +309,8 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Reg
             raise doc.error(("options", k), f"unknown option; options are {list(vars(opts))}")
         default = getattr(opts, k)
         if isinstance(default, str):
-            if v not in OBSTACLE_STRATEGIES:
-                raise doc.error(("options", k), f"expected one of {OBSTACLE_STRATEGIES}")
+            if v not in STRING_OPTIONS[k]:
+                raise doc.error(("options", k), f"expected one of {STRING_OPTIONS[k]}, got {v!r}")
             setattr(opts, k, v)
             continue
         if isinstance(default, int) and not isinstance(v, int):
@@ -331,6 +346,16 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Reg
 
 
 # ---------------------------------------------------------------------- planner
+def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
+    """Corners of the rectangle with half sides ``(A, B)`` in the object frame, by name."""
+    return {
+        "12": np.array([A, B]),
+        "23": np.array([-A, B]),
+        "34": np.array([-A, -B]),
+        "41": np.array([A, -B]),
+    }
+
+
 def _fit_line(points: np.ndarray, reference_normal: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Total least squares line ``n . q = offset`` through ``points`` (k x 2, k >= 2).
 
@@ -622,13 +647,16 @@ class RegraspPlanner:
         B = np.mean([self.face_est[a].offset for a in ("2", "4") if a in self.face_est] or [bB])
         return float(A), float(B)
 
-    def _path_problems(self, finger: str, path: list[tuple[np.ndarray, float]]) -> list[str]:
-        """Check a polyline of (object-frame point, height) against the estimated object and the
-        other finger; returns the reasons it fails (empty when it is fine)."""
+    def _path_problems(
+        self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
+    ) -> list[str]:
+        """Check a polyline of (object-frame point, height) against the estimated object and, with
+        ``other_fixed``, the other finger at its current point; returns the reasons it fails
+        (empty when it is fine)."""
         A, B = self._believed_rectangle()
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self.geometry.finger_gap + self.opts.collision_margin if other_fixed else -1.0
         out = []
 
         def clear_at(q, h):
@@ -717,94 +745,106 @@ class RegraspPlanner:
         sign = -np.sign(float(t @ (target - q))) or 1.0
         bA, bB = self._believed_rectangle()
         L = (bB if face in ("1", "3") else bA) - self.geometry.corner_margin
+        # plan the gait points first (estimated face line), so that a failure leaves no motion
+        n_est = self._estimated_normal(face)
+        t_est = np.array([-n_est[1], n_est[0]])
+        off = self._face_offset(face)
+        q_finger = self._q(finger)
+        points, s = [], s0
+        q_s = self._q(other)
+        while np.linalg.norm(q_s - target) < gap:
+            s += sign * self.opts.scan_spacing
+            if abs(s) > L - self.opts.scan_spacing / 2:
+                raise _StepFailedError(
+                    f"alternate: finger {other} cannot move far enough from finger {finger}'s "
+                    f"target on face {face} (the face ends at |s| = {L:.4f}; the target needs "
+                    f"{gap:.4f} of clearance)"
+                )
+            q_s = n_est * off + t_est * s
+            if np.linalg.norm(q_s - q_finger) < gap:
+                raise _StepFailedError(
+                    f"alternate: moving finger {other} away along face {face} brings it within "
+                    f"{np.linalg.norm(q_s - q_finger):.4f} < {gap:.4f} of finger {finger}"
+                )
+            points.append(s)
         self._decide(
             5,
             "collision_alternate",
             f"relocating finger {finger} {'; '.join(problems)}: finger {other} is moved away "
-            f"on face {face} first (alternation)",
+            f"on face {face} first (alternation, {len(points)} gait step(s))",
             other,
             problems=problems,
         )
-        s = s0
-        while np.linalg.norm(self._q(other) - target) < gap:
-            s += sign * self.opts.scan_spacing
-            if abs(s) > L - self.opts.scan_spacing / 2:
-                raise _StepFailedError(
-                    f"finger {other} cannot move far enough from the target on face {face}"
-                )
+        for s in points:
             if self._gait_to(other, face, s, f"alternate {face}") != "contact":
                 raise _StepFailedError(f"finger {other} lost its face during the alternation")
 
-    def _relocate(self, finger: str, a: str, b: str) -> None:
-        """Step 3 (with step 5) from face a across their corner onto face b."""
-        target = self._choose_target(finger, a, b)
+    def _side_normal(self, a: str, b: str) -> np.ndarray:
+        """Estimated outward normal of face b from face a's fitted normal (adjacent faces)."""
         n_a = self._estimated_normal(a)
-        n_b = np.array([-n_a[1], n_a[0]]) if b == next_face(a) else np.array([n_a[1], -n_a[0]])
+        return np.array([-n_a[1], n_a[0]]) if b == next_face(a) else np.array([n_a[1], -n_a[0]])
+
+    def _route(
+        self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
+    ) -> tuple[list[tuple[np.ndarray, float]], str, np.ndarray, np.ndarray]:
+        """Step 3/5 route of ``finger`` from its point on face a to the standoff point of
+        ``target`` on face b: direct, or (when the direct motion cuts the estimated object) around
+        the corner or over the object (``obstacle_strategy`` first); decisions recorded.
+
+        Returns the polyline ``[(q, h), ...]``, its label, the standoff point and face b's normal.
+        """
+        n_a = self._estimated_normal(a)
+        n_b = self._side_normal(a, b)
         standoff = target + n_b * self.opts.standoff
-        other = next(f for f in FINGERS if f != finger)
-        gap = self.geometry.finger_gap + self.opts.collision_margin
-        if (
-            np.linalg.norm(target - self._q(other)) < gap
-            or np.linalg.norm(standoff - self._q(other)) < gap
-        ):
-            self._alternate(finger, target, [f"would end within {gap:.4f} of finger {other}"])
         h = -self.opts.grip_depth
         q0 = self._q(finger)
         direct = [(q0, h), (standoff, h)]
-        problems = self._path_problems(finger, direct)
-        if any("collides" in p for p in problems):
-            self._alternate(finger, target, problems)
-            problems = self._path_problems(finger, direct)
-        path, how = direct, "relocation (direct)"
-        if problems:
-            corner = self._corner_estimate(corner_name(a, b))
-            lift = self.geometry.clearance + self.opts.lift_margin
-            routes = {
-                "around": [
-                    (q0, h),
-                    (q0 + n_a * self.opts.standoff, h),
-                    (corner + (n_a + n_b) * self.opts.standoff, h),
-                    (standoff, h),
-                ],
-                "over": [(q0, h), (q0, lift), (standoff, lift), (standoff, h)],
-            }
-            kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
-            first = self.opts.obstacle_strategy
-            order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
-            for k in order:
-                reasons = self._path_problems(finger, routes[k])
-                if not reasons:
-                    path, how = routes[k], f"relocation: {k}"
-                    self._decide(
-                        5,
-                        kinds[k],
-                        f"the direct relocation of finger {finger} {'; '.join(problems)}: "
-                        + (
-                            "it goes around the corner at the standoff distance"
-                            if k == "around"
-                            else f"it is lifted to h = {lift:.3f} (clearance "
-                            f"{self.geometry.clearance}) and passes over the object"
-                        ),
-                        finger,
-                        rejected=problems,
-                        route=[[*q.tolist(), hh] for q, hh in routes[k]],
-                    )
-                    break
-                self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
-            else:
-                raise _StepFailedError(
-                    f"no collision-free relocation of finger {finger} onto face {b}"
+        problems = self._path_problems(finger, direct, other_fixed)
+        if not problems:
+            return direct, "relocation (direct)", standoff, n_b
+        corner = self._corner_estimate(corner_name(a, b))
+        lift = self.geometry.clearance + self.opts.lift_margin
+        routes = {
+            "around": [
+                (q0, h),
+                (q0 + n_a * self.opts.standoff, h),
+                (corner + (n_a + n_b) * self.opts.standoff, h),
+                (standoff, h),
+            ],
+            "over": [(q0, h), (q0, lift), (standoff, lift), (standoff, h)],
+        }
+        kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
+        first = self.opts.obstacle_strategy
+        order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
+        for k in order:
+            reasons = self._path_problems(finger, routes[k], other_fixed)
+            if not reasons:
+                self._decide(
+                    5,
+                    kinds[k],
+                    f"the direct relocation of finger {finger} {'; '.join(problems)}: "
+                    + (
+                        "it goes around the corner at the standoff distance"
+                        if k == "around"
+                        else f"it is lifted to h = {lift:.3f} (clearance "
+                        f"{self.geometry.clearance}) and passes over the object"
+                    ),
+                    finger,
+                    rejected=problems,
+                    route=[[*q.tolist(), hh] for q, hh in routes[k]],
                 )
-        self._release(finger)
-        for k, (q, hh) in enumerate(path[1:]):
-            self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
-        outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
-        if outcome != "contact":
-            raise _StepFailedError(
-                f"finger {finger} found no valid contact on face {b} ({outcome})"
-            )
+                return routes[k], f"relocation: {k}", standoff, n_b
+            self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
+        raise _StepFailedError(
+            f"no route of finger {finger} onto face {b}: the direct motion {'; '.join(problems)} "
+            f"and neither going around corner {corner_name(a, b)} nor lifting over the object "
+            f"is free"
+        )
+
+    def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
+        other = next(f for f in FINGERS if f != finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = self.faces[other] in (next_face(b), previous_face(b))
+        adjacent = other in self.faces and self.faces[other] in (next_face(b), previous_face(b))
         self._decide(
             3,
             "relocated",
@@ -815,11 +855,326 @@ class RegraspPlanner:
                 f"grasp (margin {np.degrees(margin_true):.2f} deg), the object rests on the palm"
                 if adjacent
                 else f"force-closure margin {np.degrees(margin_true):.2f} deg"
+                if other in self.faces
+                else f"finger {other} still in the air"
             ),
             finger,
             margin=margin_true,
             adjacent=adjacent,
         )
+
+    def _relocate(self, finger: str, a: str, b: str) -> bool:
+        """Step 3 (with step 5) from face a across their corner onto face b.
+
+        Returns True when a simultaneous relocation (step 5) moved both fingers and scanned their
+        new faces; False when only ``finger`` moved (its new face still to scan).
+        """
+        target = self._choose_target(finger, a, b)
+        n_b = self._side_normal(a, b)
+        standoff = target + n_b * self.opts.standoff
+        other = next(f for f in FINGERS if f != finger)
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        if (
+            np.linalg.norm(target - self._q(other)) < gap
+            or np.linalg.norm(standoff - self._q(other)) < gap
+        ):
+            problems = [f"would end within {gap:.4f} of finger {other}"]
+            if self._resolve_collision(finger, target, problems):
+                return True
+        h = -self.opts.grip_depth
+        direct = [(self._q(finger), h), (standoff, h)]
+        problems = [p for p in self._path_problems(finger, direct) if "collides" in p]
+        if problems and self._resolve_collision(finger, target, problems):
+            return True
+        path, how, standoff, n_b = self._route(finger, a, b, target)
+        self._release(finger)
+        for k, (q, hh) in enumerate(path[1:]):
+            self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
+        outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
+        if outcome != "contact":
+            raise _StepFailedError(
+                f"finger {finger} found no valid contact on face {b} ({outcome})"
+            )
+        self._relocated(finger, a, b, q, how)
+        return False
+
+    # --------------------------------------------------------------- step 5: finger collision
+    def _pending(self, finger: str) -> str | None:
+        """The face ``finger`` relocates to next (adjacent to its face), or None."""
+        a, b = self.faces.get(finger), self.run.goal[finger]
+        if a is None or a == b:
+            return None
+        return b if b in (next_face(a), previous_face(a)) else None
+
+    def _resolve_collision(self, finger: str, target: np.ndarray, problems: list[str]) -> bool:
+        """Step 5, finger collision, by ``collision_strategy`` (:data:`COLLISION_STRATEGIES`).
+
+        Returns True when a simultaneous relocation completed the relocation of both fingers,
+        False when the other finger was moved away (alternation) and ``finger`` is still to move.
+        Raises when no strategy works, naming what blocked each.
+        """
+        other = next(f for f in FINGERS if f != finger)
+        strategy = self.opts.collision_strategy
+        if strategy == "alternate":
+            self._alternate(finger, target, problems)
+            return False
+        pending = self._pending(other)
+        why_not = (
+            None
+            if pending is not None
+            else f"simultaneous: finger {other} has no relocation to an adjacent face (goal "
+            f"face {self.run.goal[other]}, now on {self.faces[other]})"
+        )
+        if strategy == "simultaneous":
+            if why_not:
+                raise _StepFailedError(
+                    f"relocating finger {finger} {'; '.join(problems)}; {why_not}"
+                )
+            self._simultaneous(finger, other, problems)
+            return True
+        # auto: simultaneous when the blocking finger must relocate too, else alternate
+        attempts = []
+        order = ["simultaneous", "alternate"] if why_not is None else ["alternate"]
+        if why_not:
+            attempts.append(why_not)
+        for k in order:
+            try:
+                if k == "simultaneous":
+                    self._simultaneous(finger, other, problems)
+                    return True
+                self._alternate(finger, target, problems)
+                return False
+            except _StepFailedError as exc:
+                attempts.append(str(exc))
+                self._decide(5, f"collision_{k}_failed", str(exc), finger)
+        raise _StepFailedError(
+            f"no step-5 strategy resolves the collision of finger {finger} with finger {other} "
+            f"({'; '.join(problems)}): " + "; ".join(attempts)
+        )
+
+    def _simultaneous_targets(self, first: str, second: str) -> tuple[dict[str, np.ndarray], float]:
+        """Targets of a simultaneous relocation: ``first`` ``target_margin`` past its corner,
+        ``second`` the point of its face that keeps the gap and, when the goal faces are opposite,
+        gives the largest estimated force-closure margin (otherwise the nearest to its corner)."""
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        b = {f: self.run.goal[f] for f in (first, second)}
+        a = {f: self.faces[f] for f in (first, second)}
+        t1 = (
+            self._corner_estimate(corner_name(a[first], b[first]))
+            - self._estimated_normal(a[first]) * self.opts.target_margin
+        )
+        corner2 = self._corner_estimate(corner_name(a[second], b[second]))
+        n2 = self._estimated_normal(a[second])
+        bA, bB = self._believed_rectangle()
+        length = 2 * (bA if b[second] in ("2", "4") else bB)
+        taus = np.linspace(
+            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
+        )
+        opposite = b[first] == next_face(next_face(b[second]))
+        faces_after = {first: b[first], second: b[second]}
+        best, best_score = None, -np.inf
+        for tau in taus:
+            c = corner2 - n2 * tau
+            if np.linalg.norm(c - t1) < gap:
+                continue
+            score = (
+                self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -tau
+            )
+            if score > best_score:
+                best, best_score = c, score
+        if best is None:
+            raise _StepFailedError(
+                f"simultaneous: no point of face {b[second]} keeps finger {second} "
+                f"{gap:.4f} from finger {first}'s target on face {b[first]}"
+            )
+        margin = self._estimated_margin(faces_after, {first: t1, second: best})
+        if opposite and margin < self.opts.min_force_closure_margin:
+            raise _StepFailedError(
+                f"simultaneous: the best target pair on faces {b[first]}, {b[second]} has "
+                f"estimated margin {np.degrees(margin):.2f} deg < "
+                f"{np.degrees(self.opts.min_force_closure_margin):.2f}"
+            )
+        return {first: t1, second: best}, margin
+
+    @staticmethod
+    def _segment_min_distance(p0, p1, q0, q1) -> float:
+        """Smallest ``|p(s) - q(s)|`` for ``s`` in [0, 1] of two synchronous straight motions."""
+        r0, dr = (
+            np.asarray(p0) - np.asarray(q0),
+            (np.asarray(p1) - np.asarray(q1)) - (np.asarray(p0) - np.asarray(q0)),
+        )
+        den = float(dr @ dr)
+        s = 0.0 if den == 0.0 else float(np.clip(-(r0 @ dr) / den, 0.0, 1.0))
+        return float(np.linalg.norm(r0 + s * dr))
+
+    def _schedule(
+        self, routes: dict[str, list], order: tuple[str, str], approach: dict[str, np.ndarray]
+    ) -> tuple[list[dict[str, tuple[np.ndarray, float]]], int, float]:
+        """Synchronous legs of a simultaneous relocation keeping the fingers apart.
+
+        ``first`` lifts off alone, then ``second``; the remaining waypoints are run together leg by
+        leg (the shorter route waits at its end), ``second`` delayed by 0 to
+        :data:`MAX_SCHEDULE_DELAY` legs; then ``first`` approaches its target, then ``second``.
+        The distance of two synchronous straight motions is minimised exactly. Returns the legs
+        (each ``{finger: (q, h)}`` of the fingers that move), the delay and the minimum distance.
+        """
+        first, second = order
+        gap = self.geometry.finger_gap + self.opts.collision_margin
+        worst = np.inf
+        for delay in range(MAX_SCHEDULE_DELAY + 1):
+            r1 = routes[first][1:]
+            r2 = [routes[second][1]] * delay + routes[second][1:]
+            n = max(len(r1), len(r2))
+            r1 = r1 + [r1[-1]] * (n - len(r1))
+            r2 = r2 + [r2[-1]] * (n - len(r2))
+            legs = [{first: routes[first][1]}, {second: routes[second][1]}]
+            legs += [{first: r1[k], second: r2[k]} for k in range(1, n)]
+            legs += [
+                {first: (approach[first], -self.opts.grip_depth)},
+                {second: (approach[second], -self.opts.grip_depth)},
+            ]
+            pos = {first: routes[first][0][0], second: routes[second][0][0]}
+            dmin = np.inf
+            for leg in legs:
+                new = {f: leg[f][0] if f in leg else pos[f] for f in pos}
+                dmin = min(
+                    dmin,
+                    self._segment_min_distance(pos[first], new[first], pos[second], new[second]),
+                )
+                pos = new
+            worst = dmin if delay == 0 else worst
+            if dmin >= gap:
+                return legs, delay, dmin
+        raise _StepFailedError(
+            f"simultaneous: every schedule of fingers {first} and {second} (delays 0 to "
+            f"{MAX_SCHEDULE_DELAY}) brings them within {worst:.4f} < {gap:.4f}"
+        )
+
+    def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
+        """Synchronous straight motions of the free fingers in ``targets`` (object at rest)."""
+        m = self.model
+        starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
+        ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
+        dist = max(
+            max(float(np.linalg.norm(ends[f][0] - starts[f][0])), abs(ends[f][1] - starts[f][1]))
+            for f in targets
+        )
+        if dist == 0.0:
+            return
+        T = dist / self.opts.speed
+        u = np.zeros(len(m.inputs))
+        x = self.x.copy()
+        for f in targets:
+            if f in self.faces:
+                raise _StepFailedError(f"finger {f} is in contact; release it first")
+            rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
+            for name, r in zip(FINGER_INPUTS[f], rates, strict=True):
+                u[m.input_index(name)] = r
+            ix = m.state_index(f"x_{f}")
+            x[ix : ix + 2] = ends[f][0]
+            x[ix + 2] = ends[f][1]
+        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+
+    def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
+        """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
+        contact, the object resting on the palm), keeping ``finger_gap + collision_margin``.
+
+        Everything is planned (targets, routes, schedule) before any motion, so a failure leaves
+        the plan unchanged. Then both new faces are scanned (step 4).
+        """
+        a = {f: self.faces[f] for f in (first, second)}
+        b = {f: self.run.goal[f] for f in (first, second)}
+        for f in (first, second):
+            if b[f] not in (next_face(a[f]), previous_face(a[f])):
+                raise _StepFailedError(
+                    f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
+                    f"face {b[f]}"
+                )
+        targets, margin = self._simultaneous_targets(first, second)
+        routes, hows, standoffs, normals = {}, {}, {}, {}
+        n_decisions = len(self.decisions)
+        try:
+            for f in (first, second):
+                routes[f], hows[f], standoffs[f], normals[f] = self._route(
+                    f, a[f], b[f], targets[f], other_fixed=False
+                )
+            legs, delay, dmin = self._schedule(routes, (first, second), standoffs)
+        except _StepFailedError:
+            del self.decisions[n_decisions:]
+            raise
+        self._decide(
+            5,
+            "collision_simultaneous",
+            f"relocating finger {first} {'; '.join(problems)}: fingers {first} and {second} are "
+            f"relocated simultaneously (faces {a[first]} -> {b[first]} and {a[second]} -> "
+            f"{b[second]}) through S_0, the object resting on the palm; {len(legs)} legs, finger "
+            f"{second} delayed by {delay} leg(s), min finger distance {dmin:.4f} >= "
+            f"{self.geometry.finger_gap + self.opts.collision_margin:.4f}; estimated final "
+            f"margin {np.degrees(margin):.2f} deg",
+            first,
+            other=second,
+            problems=problems,
+            targets={f: t.tolist() for f, t in targets.items()},
+            routes={f: [[*q.tolist(), hh] for q, hh in r] for f, r in routes.items()},
+            delay=delay,
+            min_distance=dmin,
+        )
+        moves = legs[:-2]
+        for k, leg in enumerate(moves):
+            for f in leg:
+                self._release(f)
+            label = "relocation: simultaneous" + (": lift-off" if k < 2 else "")
+            self._move_both(leg, label)
+        points = {}
+        for f in (first, second):
+            outcome, q = self._approach(
+                f, b[f], standoffs[f], normals[f], "relocation: simultaneous approach"
+            )
+            if outcome != "contact":
+                raise _StepFailedError(
+                    f"finger {f} found no valid contact on face {b[f]} ({outcome})"
+                )
+            points[f] = q
+        for f in (first, second):
+            self._relocated(f, a[f], b[f], points[f], f"simultaneous {hows[f]}")
+        for f in (first, second):
+            self._scan_new_face(f, b[f], a[f])
+        self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
+
+    def _chain(self, finger: str) -> list[str]:
+        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; for the opposite face the
+        sequence of relocations ``[a, m, b]`` through the intermediate face m (either neighbour
+        of a) whose two corners lie farther from the other finger (decision
+        ``relocation_sequence``)."""
+        a, b = self.faces[finger], self.run.goal[finger]
+        if a == b:
+            return [a]
+        if b in (next_face(a), previous_face(a)):
+            return [a, b]
+        other = next(f for f in FINGERS if f != finger)
+        q_other = self._q(other)
+        bA, bB = self.run.belief
+        believed = _believed_corners(bA, bB)
+        scores = {}
+        for m in (next_face(a), previous_face(a)):
+            scores[m] = min(
+                float(np.linalg.norm(believed[corner_name(a, m)] - q_other)),
+                float(np.linalg.norm(believed[corner_name(m, b)] - q_other)),
+            )
+        m = max(scores, key=lambda k: scores[k])
+        self._decide(
+            5,
+            "relocation_sequence",
+            f"finger {finger}: goal face {b} is opposite face {a} (no common corner): a sequence "
+            f"of relocations {a} -> {m} -> {b} across corners {corner_name(a, m)} and "
+            f"{corner_name(m, b)} (the corners of face {m} keep "
+            f"{scores[m]:.4f} from finger {other}; via face "
+            f"{[k for k in scores if k != m][0]}: {min(scores.values()):.4f})",
+            finger,
+            sequence=[a, m, b],
+            distances=scores,
+        )
+        return [a, m, b]
 
     def _scan_new_face(self, finger: str, face: str, came_from: str) -> None:
         """Step 4: a gait step into the new face and back, then the lines and corners."""
@@ -976,23 +1331,26 @@ class RegraspPlanner:
                 raise _StepFailedError(self.decisions[-1].message)
             if run.object_twist is not None:
                 self._twist(*run.object_twist)
+            # step 5 (obstacle): a goal face not adjacent to the finger's face is reached by a
+            # sequence of relocations across the corners of an intermediate face
+            chains = {f: self._chain(f) for f in run.relocation_order}
             # step 2: each finger scans its own face towards the corner it will cross
             for f in run.relocation_order:
-                a, b = self.faces[f], run.goal[f]
-                if a != b:
-                    self._scan(f, a, b)
+                if len(chains[f]) > 1:
+                    self._scan(f, chains[f][0], chains[f][1])
             for f in run.relocation_order:
-                a, b = self.faces[f], run.goal[f]
-                if a == b:
-                    continue
-                if b not in (next_face(a), previous_face(a)):
-                    raise _StepFailedError(
-                        f"finger {f}: faces {a} and {b} are not adjacent; plan a "
-                        f"sequence of relocations"
-                    )
-                self._relocate(f, a, b)
-                self._scan_new_face(f, b, a)
-                self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
+                chain = chains[f]
+                if self.faces[f] == chain[-1]:
+                    continue  # already relocated (simultaneously with the other finger)
+                for k in range(1, len(chain)):
+                    a, b = chain[k - 1], chain[k]
+                    if self._relocate(f, a, b):
+                        break
+                    if k < len(chain) - 1:
+                        self._scan(f, b, chain[k + 1], step=4)
+                    else:
+                        self._scan_new_face(f, b, a)
+                    self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
             margin = self.model.grasp_margin(self.x, self.faces)
             if self.faces != dict(sorted(run.goal.items())):
                 raise _StepFailedError(f"ended on {self._stratum()}, not on the goal faces")
