@@ -264,8 +264,8 @@ class ProblemModel(StrictModel):
     """Smooth problem: the rate of each state (one stratum S0, no contacts); give either dynamics or strata."""
     limits: dict[str, Any] = Field(default_factory=dict)
     """Actuator limits for timing (sections velocity, acceleration, state_velocity, state_acceleration; see limits: below)."""
-    #: How to draw the robot from above (validated by :mod:`stratopt.config.drawing`).
     drawing: dict[str, Any] | None = None
+    """How to draw the robot from above for animations (pose, body polygon, leg groups; validated by stratopt.config.drawing.DrawingModel)."""
 
 
 # -- run configs --------------------------------------------------------------------------------
