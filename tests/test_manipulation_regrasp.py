@@ -8,9 +8,21 @@ import numpy as np
 import pytest
 
 from stratopt.config import ConfigError
+from stratopt.manipulation.forces import (
+    min_norm_contact_forces,
+    normal_interval_from_forces,
+    palm_friction_wrench,
+)
 from stratopt.manipulation.loader import load_manipulation_problem
 from stratopt.manipulation.palm import PalmPlanner
-from stratopt.manipulation.regrasp import RegraspModel, force_closure_margin
+from stratopt.manipulation.regrasp import FACES, RegraspModel, force_closure_margin
+from stratopt.manipulation.regrasp_estimate import (
+    POSE_NAMES,
+    estimate_pose,
+    force_normal_check,
+    pose_errors,
+    pose_truth,
+)
 from stratopt.manipulation.regrasp_planner import (
     RegraspPlanner,
     check_regrasp_plan,
@@ -134,3 +146,279 @@ def test_bad_mu_reports_file_and_line(tmp_path):
         load_manipulation_problem(p)
     msg = str(exc.value)
     assert f"bad.yaml:{line}" in msg and "mu" in msg and "non-negative" in msg
+
+
+# ---------------------------------------------------------------------- step 4: forces, pose
+def _opposite_grasp(A=0.05):
+    return np.array([[A, 0.0], [-A, 0.0]]), np.array([[-1.0, 0.0], [1.0, 0.0]])
+
+
+def test_min_norm_forces_unloaded_grasp_is_the_preload():
+    pts, ns = _opposite_grasp()
+    cf = min_norm_contact_forces(pts, ns, 0.5, [0, 0, 0], 0.5, [0, 0])
+    assert cf.feasible
+    assert np.allclose(cf.forces, [[-0.5, 0.0], [0.5, 0.0]], atol=1e-12)
+    assert np.allclose(cf.utilisation, 0.0) and cf.squeeze[0] == pytest.approx(0.5)
+
+
+def test_min_norm_forces_torque_load_closed_form():
+    """A torque tau about the centre is balanced by tangential forces tau / (2A) on x = +-A."""
+    pts, ns = _opposite_grasp(0.05)
+    tau, f_min, mu = 0.01, 0.5, 0.5
+    cf = min_norm_contact_forces(pts, ns, mu, [0, 0, tau], f_min, [0, 0])
+    assert cf.feasible and cf.residual < 1e-12
+    assert np.allclose(np.abs(cf.tangential), tau / 0.1, atol=1e-12)
+    assert np.allclose(cf.normal, f_min, atol=1e-12)
+    assert cf.max_utilisation == pytest.approx(tau / 0.1 / (mu * f_min))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_min_norm_forces_match_an_independent_qp(seed):
+    """The exact 1-D solution agrees with SLSQP on the full 4-variable QP (random loads)."""
+    from scipy.optimize import minimize
+
+    from stratopt.manipulation.forces import grasp_matrix
+
+    rng = np.random.default_rng(seed)
+    pts = np.array([[0.05, rng.uniform(-0.02, 0.02)], [-0.05, rng.uniform(-0.02, 0.02)]])
+    ns = np.array([[-1.0, 0.0], [1.0, 0.0]])
+    w = rng.uniform(-0.05, 0.05, 3)
+    mu, f_min = 0.6, 0.4
+    cf = min_norm_contact_forces(pts, ns, mu, w, f_min, [0, 0])
+    G = grasp_matrix(pts, [0, 0])
+    cons = [{"type": "eq", "fun": lambda f: G @ f + w}]
+    for i in range(2):
+        n, t = ns[i], np.array([-ns[i][1], ns[i][0]])
+        sl = slice(2 * i, 2 * i + 2)
+        cons += [
+            {"type": "ineq", "fun": lambda f, n=n, sl=sl: n @ f[sl] - f_min},
+            {"type": "ineq", "fun": lambda f, n=n, t=t, sl=sl: mu * n @ f[sl] - t @ f[sl]},
+            {"type": "ineq", "fun": lambda f, n=n, t=t, sl=sl: mu * n @ f[sl] + t @ f[sl]},
+        ]
+    ref = minimize(lambda f: f @ f, np.array([-1.0, 0, 1.0, 0]), constraints=cons, tol=1e-14)
+    assert ref.success and cf.feasible
+    assert np.allclose(cf.forces.ravel(), ref.x, atol=1e-6)
+
+
+def test_adjacent_faces_cannot_balance_with_preload():
+    pts = np.array([[0.05, 0.0], [0.0, 0.035]])
+    ns = np.array([[-1.0, 0.0], [0.0, -1.0]])
+    cf = min_norm_contact_forces(pts, ns, 0.5, [0, 0, 0], 0.5, [0, 0])
+    assert not cf.feasible and "friction cone" in cf.message
+
+
+def test_palm_friction_wrench_translation_and_rotation():
+    """Translation: f = -mu_p W v/|v|, no torque; rotation: tau = -mu_p W/(4AB) int |r| dA."""
+    from scipy.integrate import dblquad
+
+    A, B, mu_p, W = 0.05, 0.035, 0.3, 2.0
+    w = palm_friction_wrench([0, 0], 0.4, (A, B), [0.3, -0.4, 0.0], mu_p, W)
+    assert np.allclose(w[:2], -mu_p * W * np.array([0.6, -0.8]), atol=1e-12)
+    assert abs(w[2]) < 1e-12
+    w = palm_friction_wrench([0, 0], 0.0, (A, B), [0.0, 0.0, 0.2], mu_p, W, grid=200)
+    integral, _ = dblquad(lambda y, x: np.hypot(x, y), -A, A, -B, B)
+    assert np.allclose(w[:2], 0.0, atol=1e-12)
+    assert w[2] == pytest.approx(-mu_p * W / (4 * A * B) * integral, rel=1e-4)
+
+
+def test_normal_interval_from_forces():
+    iv = normal_interval_from_forces([[1.0, 0.0], [1.0, 0.2]], 0.5)
+    half = np.arctan(0.5)
+    assert iv == pytest.approx((np.arctan2(0.2, 1.0) - half, half))
+    assert normal_interval_from_forces([[1.0, 0.0], [0.0, 1.0]], 0.5) is None
+
+
+def test_pose_estimate_exact_points_and_unobservable():
+    from stratopt.manipulation.regrasp import rotation
+
+    A, B, th, o = 0.05, 0.035, 0.3, np.array([0.08, -0.02])
+    R = rotation(th)
+    pts = {
+        "1": [o + R @ [A, y] for y in (-0.01, 0.0, 0.02)],
+        "2": [o + R @ [x, B] for x in (-0.02, 0.01)],
+        "3": [o + R @ [-A, y] for y in (-0.02, 0.01)],
+        "4": [o + R @ [x, -B] for x in (0.0, 0.03)],
+    }
+    est = estimate_pose(pts, {}, th + 0.05)
+    assert est.unobservable == []
+    for name, truth in zip(POSE_NAMES, (*o, th, A, B), strict=True):
+        assert abs(est.values[name] - truth) < 1e-9
+    only = estimate_pose({"1": pts["1"], "3": pts["3"]}, {}, th)
+    assert {"B"} <= set(only.unobservable) and only.values["B"] is None
+    assert only.values["A"] == pytest.approx(A, abs=1e-9)
+
+
+def test_demo_estimates_pose_and_forces(demo):
+    run, res, chk = demo
+    truth = pose_truth(run.model, res.final)
+    errors = pose_errors(res.pose, truth)
+    assert res.pose.unobservable == []
+    assert max(errors[n] for n in ("x_o", "y_o", "A", "B")) < 1e-5
+    assert errors["th_o"] < 1e-4
+    F = chk.forces
+    assert F["samples"] > 0 and F["infeasible"] == 0
+    assert 0 < F["max_utilisation"] < 1
+    assert F["min_normal_force"] >= run.model.load.min_normal_force - 1e-9
+    fitted = {a: e.normal for a, e in res.faces.items()}
+    check = force_normal_check(F["face_forces"], fitted, run.model.geometry.mu)
+    assert set(check) == set(FACES)
+    assert all(r["consistent_fitted"] and r["consistent_true"] for r in check.values())
+
+
+def test_load_section_error_reports_line(tmp_path):
+    text = (ROOT / "problems" / "regrasp.yaml").read_text()
+    text = text.replace("palm_friction: 0.3", "palm_friction: -1")
+    p = tmp_path / "bad_load.yaml"
+    p.write_text(text)
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "palm_friction:" in s)
+    with pytest.raises(ConfigError) as exc:
+        load_manipulation_problem(p)
+    assert f"bad_load.yaml:{line}" in str(exc.value) and "palm_friction" in str(exc.value)
+
+
+# ---------------------------------------------------------------------- step 5 branches
+SEQUENCE_PROBLEM = """name: regrasp_sequence
+parameters: {A: 0.05, B: 0.06, mu: 0.5, clearance: 0.02, corner_margin: 0.008,
+             finger_gap: 0.04, reach: 0.2}
+manipulation: {kind: regrasp, carrier_inputs: [v, w]}
+"""
+SEQUENCE_RUN = """name: regrasp_sequence
+problem: problem.yaml
+start: {x_p: 0.0, y_p: 0.0, th_p: 0.0, x_o: 0.08, y_o: 0.0, th_o: 0.0,
+        x_1: 0.13, y_1: -0.03, h_1: -0.01, x_2: 0.13, y_2: 0.03, h_2: -0.01}
+start_faces: {"1": "1", "2": "1"}
+goal: {"1": "1", "2": "3"}
+relocation_order: ["2"]
+belief: {A: 0.05, B: 0.06}
+options: {scan_spacing: 0.01, scan_points: 1, corner_probes: 6}
+"""
+BLOCKED_PROBLEM = """name: regrasp_blocked
+parameters: {A: 0.05, B: 0.02, mu: 0.5, clearance: 0.02, corner_margin: 0.008,
+             finger_gap: 0.088, reach: 0.2}
+manipulation: {kind: regrasp, carrier_inputs: [v, w]}
+"""
+BLOCKED_RUN = """name: regrasp_blocked
+problem: problem.yaml
+start: {x_p: 0.0, y_p: 0.0, th_p: 0.0, x_o: 0.06, y_o: 0.0, th_o: 0.0,
+        x_1: 0.11, y_1: 0.01, h_1: -0.01, x_2: 0.01, y_2: 0.01, h_2: -0.01}
+start_faces: {"1": "1", "2": "3"}
+goal: {"1": "4", "2": "2"}
+relocation_order: ["2", "1"]
+belief: {A: 0.05, B: 0.02}
+options: {scan_spacing: 0.004, scan_points: 1, corner_probes: 6, obstacle_strategy: over,
+          collision_strategy: STRATEGY}
+"""
+"""Face 1 is 0.04 long and the gap 0.088: finger 1 cannot make room for finger 2's target on face
+2 (alternate), and no point of face 4 keeps the gap from that target (simultaneous)."""
+
+
+def _write_run(tmp_path, problem: str, run: str):
+    (tmp_path / "problem.yaml").write_text(problem)
+    path = tmp_path / "run.yaml"
+    path.write_text(run)
+    return path
+
+
+@pytest.fixture(scope="module")
+def simultaneous():
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml")
+    res = RegraspPlanner(run).plan()
+    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
+
+
+def test_simultaneous_relocation(simultaneous):
+    run, res, chk = simultaneous
+    assert res.success, res.message
+    assert chk.ok, chk.violations
+    kinds = [d.kind for d in res.decisions]
+    assert "collision_simultaneous" in kinds and "collision_alternate" not in kinds
+    d = next(d for d in res.decisions if d.kind == "collision_simultaneous")
+    gap = run.model.geometry.finger_gap + run.options.collision_margin
+    assert d.data["min_distance"] >= gap
+    assert kinds.index("collision_simultaneous") < kinds.index("relocated")
+    # both fingers free at once: the no-contact stratum S_0, with both fingers' inputs moving
+    both = [s for s in res.segments if s.stratum == "S0" and s.label.startswith("relocation")]
+    u1 = [run.model.input_index(n) for n in ("u_1x", "u_1y", "u_1h")]
+    u2 = [run.model.input_index(n) for n in ("u_2x", "u_2y", "u_2h")]
+    assert any(any(s.u[i] != 0 for i in u1) and any(s.u[i] != 0 for i in u2) for s in both)
+    assert chk.worst_limit[1] >= 0 and chk.min_held_margin > 0
+    assert res.final_faces == {"1": "4", "2": "2"}
+
+
+def test_auto_prefers_simultaneous_when_both_fingers_relocate(simultaneous):
+    run0, _, _ = simultaneous
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
+    run.options.collision_strategy = "auto"
+    res = RegraspPlanner(run).plan()
+    assert res.success, res.message
+    assert "collision_simultaneous" in [d.kind for d in res.decisions]
+
+
+def test_auto_falls_back_to_alternate(simultaneous, monkeypatch):
+    from stratopt.manipulation import regrasp_planner as rp
+
+    def blocked(self, first, second, problems):
+        raise rp._StepFailedError("simultaneous: blocked for the test")
+
+    monkeypatch.setattr(rp.RegraspPlanner, "_simultaneous", blocked)
+    run0, _, _ = simultaneous
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
+    run.options.collision_strategy = "auto"
+    res = RegraspPlanner(run).plan()
+    assert res.success, res.message
+    kinds = [d.kind for d in res.decisions]
+    assert kinds.index("collision_simultaneous_failed") < kinds.index("collision_alternate")
+
+
+def test_sequence_of_relocations(tmp_path):
+    run = load_regrasp_run(_write_run(tmp_path, SEQUENCE_PROBLEM, SEQUENCE_RUN))
+    res = RegraspPlanner(run).plan()
+    assert res.success, res.message
+    seq = next(d for d in res.decisions if d.kind == "relocation_sequence")
+    assert seq.data["sequence"] == ["1", "2", "3"]
+    relocated = [d for d in res.decisions if d.kind == "relocated"]
+    assert [d.finger for d in relocated] == ["2", "2"]
+    assert res.final_faces == {"1": "1", "2": "3"}
+    assert res.bottom_sequence == ["S12_11", "S12_12", "S12_13"]
+    assert run.model.grasp_margin(res.final, res.final_faces) > 0.4
+    chk = check_regrasp_plan(run.model, run.start, res.segments)
+    assert chk.ok, chk.violations
+    assert chk.min_transfer_clearance > 0 and chk.worst_limit[1] >= 0
+
+
+@pytest.mark.parametrize(
+    ("strategy", "expected"),
+    [
+        ("auto", ["simultaneous: no point of face 4", "alternate: finger 1 cannot move"]),
+        ("alternate", ["alternate: finger 1 cannot move far enough along face 1"]),
+        ("simultaneous", ["simultaneous: no point of face 4 keeps finger 1"]),
+    ],
+)
+def test_no_collision_strategy_works(tmp_path, strategy, expected):
+    run = load_regrasp_run(
+        _write_run(tmp_path, BLOCKED_PROBLEM, BLOCKED_RUN.replace("STRATEGY", strategy))
+    )
+    res = RegraspPlanner(run).plan()
+    assert res.status == "failed"
+    for text in expected:
+        assert text in res.message
+    assert res.decisions[-1].kind == "stop" and res.decisions[-1].message.startswith("failed")
+    assert "relocated" not in [d.kind for d in res.decisions]
+
+
+def test_simultaneous_needs_the_other_finger_to_relocate(tmp_path):
+    text = BLOCKED_RUN.replace("STRATEGY", "simultaneous").replace(
+        'goal: {"1": "4", "2": "2"}', 'goal: {"1": "1", "2": "2"}'
+    )
+    res = RegraspPlanner(load_regrasp_run(_write_run(tmp_path, BLOCKED_PROBLEM, text))).plan()
+    assert res.status == "failed" and "finger 1 has no relocation" in res.message
+
+
+def test_collision_strategy_option_validated(tmp_path):
+    text = BLOCKED_RUN.replace("STRATEGY", "sideways")
+    path = _write_run(tmp_path, BLOCKED_PROBLEM, text)
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "collision_strategy" in s)
+    with pytest.raises(ConfigError) as exc:
+        load_regrasp_run(path)
+    msg = str(exc.value)
+    assert f"run.yaml:{line}" in msg and "collision_strategy" in msg and "simultaneous" in msg

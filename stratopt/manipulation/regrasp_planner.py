@@ -756,8 +756,8 @@ class RegraspPlanner:
             s += sign * self.opts.scan_spacing
             if abs(s) > L - self.opts.scan_spacing / 2:
                 raise _StepFailedError(
-                    f"alternate: finger {other} cannot move far enough from finger {finger}'s "
-                    f"target on face {face} (the face ends at |s| = {L:.4f}; the target needs "
+                    f"alternate: finger {other} cannot move far enough along face {face} from "
+                    f"finger {finger}'s target (the face ends at |s| = {L:.4f}; the target needs "
                     f"{gap:.4f} of clearance)"
                 )
             q_s = n_est * off + t_est * s
