@@ -64,6 +64,7 @@ __all__ = [
     "builds_total",
     "note_build",
     "persist_model",
+    "source_digest",
     "versions",
 ]
 
@@ -157,6 +158,16 @@ def versions() -> dict[str, str]:
     out["stratopt-code"] = _code_hash()
     out["format"] = str(FORMAT_VERSION)
     return out
+
+
+def source_digest(*files: Path) -> str:
+    """SHA-256 of source files outside :data:`CODE_PACKAGES` that an artefact depends on (put it
+    in the payload, so that editing them invalidates the entry)."""
+    h = hashlib.sha256()
+    for f in files:
+        h.update(Path(f).read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
 
 
 def cache_key(kind: str, payload: str) -> str:

@@ -16,6 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+PATH_MARGINS = {"left": 0.11, "right": 0.97, "bottom": 0.09, "top": 0.93}
+"""Fixed subplot margins of the path figure (short axis labels; ``tight_layout`` would draw the
+figure once more only to find about these values)."""
+
 
 def plot_path(
     path: Path,
@@ -68,7 +72,7 @@ def plot_path(
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
+    fig.subplots_adjust(**PATH_MARGINS)
     fig.savefig(path)
     plt.close(fig)
 

@@ -59,9 +59,14 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         lines += ["", "Warnings:", *[f"- {w}" for w in outcome.warnings]]
     lines.append("")
     contacts_of = {n: st.contacts for n, st in outcome.system.strata.items()}
-    lines += model_markdown(outcome.system)
-    lines += brackets_markdown(outcome)
-    lines += formal_ode_markdown(outcome)
+    lines += _cached_symbolic_sections(
+        outcome,
+        lambda: [
+            *model_markdown(outcome.system),
+            *brackets_markdown(outcome),
+            *formal_ode_markdown(outcome),
+        ],
+    )
     if outcome.system.contacts:
         lines += gait_markdown(plan, contacts_of)
     if outcome.retiming is None:
@@ -72,6 +77,29 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
     for name in figures:
         lines += [f"![{name}]({name})", ""]
     return "\n".join(lines)
+
+
+def _cached_symbolic_sections(outcome, build) -> list[str]:
+    """The model, bracket and formal-ODE sections (SymPy simplification and printing), from the
+    disk cache when the same model, bottom stratum, order and elements were reported before."""
+    from pathlib import Path
+
+    from stratopt import cache
+    from stratopt.report import model
+
+    fingerprint = getattr(outcome.system, "fingerprint", None)
+    if fingerprint is None:
+        return build()
+    payload = "\n".join(
+        [
+            fingerprint(),
+            repr([getattr(st, "description", None) for st in outcome.system.strata.values()]),
+            f"bottom={outcome.bottom!r} order={outcome.plan.info.get('order')!r}",
+            f"elements={list(outcome.elements)!r} generators={list(outcome.generator_names)!r}",
+            cache.source_digest(Path(model.__file__), Path(__file__)),
+        ]
+    )
+    return list(cache.cached("report_sections", payload, build))
 
 
 def summary_table(outcomes) -> str:
