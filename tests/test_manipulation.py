@@ -271,3 +271,38 @@ def test_palm_motion_keeps_tips_fixed(run):
     assert res.success
     assert np.allclose(res.final[:2], [0.6, 0.45], atol=1e-10)
     assert np.allclose(run.model.tips(res.final), run.model.tips(run.start), atol=1e-12)
+
+
+def test_surface_plane_normals(demo):
+    """Step 4: each surface's plane normal from a line fit through its contacts (both (0, 1))."""
+    _, result, _ = demo
+    for s in ("1", "2"):
+        e = result.estimates[s]
+        assert e.normal is not None and e.points >= 2
+        assert np.allclose(e.normal, (0.0, 1.0), atol=1e-9)
+        assert e.line_residual < 1e-9
+
+
+def _short_legs_run(tmp_path, l_max: float):
+    """The stair run with a shorter maximal leg length ``l_max`` (problem and run in tmp_path)."""
+    data = yaml.safe_load(PROBLEM.read_text())
+    data["parameters"]["l_max"] = l_max
+    (tmp_path / "stair.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    cfg = yaml.safe_load(CONFIG.read_text())
+    cfg["problem"] = "stair.yaml"
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def test_step5_failure_when_the_body_cannot_rise(tmp_path):
+    """Step 5 failure branch: lifting finger 2 over the riser (Z = H + clearance = 0.30) needs the
+    body at c >= 0.44, but finger 1 on the ground allows c - z_1 <= l_max = 0.43: no strategy
+    works and the plan stops with a message naming the violated limits."""
+    run = load_relocation_run(_short_legs_run(tmp_path, 0.43))
+    planner = RelocationPlanner(run.model, run.options, run.direction)
+    res = planner.run(run.start, run.goal, run.relocation_order)
+    assert res.status == "failed"
+    assert "raise_impossible" in res.message and "length_1_max" in res.message
+    assert res.kinds()[-2:] == ["raise_impossible", "stop"]
+    assert res.decisions[-1].message.startswith("failed")

@@ -956,7 +956,14 @@ class RelocationPlanner:
                     self.step2(goal)
                 finger = todo[0]
                 if not self.relocate(finger, goal[finger], goal):
-                    message = f"relocation of finger {finger} failed"
+                    # name what blocked: the last step-3/5 decision (raise_impossible,
+                    # smaller_step_failed, relocation_failed, palm_failed)
+                    blocked = next(
+                        (d for d in reversed(self.decisions) if d.step in (1, 3, 5)), None
+                    )
+                    message = f"relocation of finger {finger} failed" + (
+                        f" ({blocked.kind}: {blocked.message})" if blocked else ""
+                    )
                     break
             else:
                 here = self.assignment()
