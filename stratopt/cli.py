@@ -251,6 +251,14 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
+    no_cache: Annotated[
+        bool,
+        typer.Option(
+            "--no-cache",
+            help="Build every symbolic artefact, read and write no disk cache "
+            "(as STRATOPT_NO_CACHE=1).",
+        ),
+    ] = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -267,6 +275,8 @@ def solve(
     from stratopt.report.summary import summary_table
 
     inv = current()
+    if no_cache:
+        os.environ["STRATOPT_NO_CACHE"] = "1"
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     relocation = [c for c in configs if is_relocation_run(c)]
@@ -946,6 +956,46 @@ def sweep(
     inv.say(f"table: {result.table_path}", markup=False)
     if result.exit_code:
         raise typer.Exit(result.exit_code)
+
+
+@app.command(
+    name="cache",
+    epilog="Example: stratopt cache info\n\nExample: stratopt cache clear --json",
+)
+@_guard
+def cache_(
+    action: Annotated[
+        str, typer.Argument(help="info (where the cache is, what it holds) or clear.")
+    ] = "info",
+    quiet: QuietOption = False,
+    json_output: JsonOption = False,
+) -> None:
+    """Show or clear the disk cache of symbolic artefacts.
+
+    solve keeps the Hall bases, formal ODEs, bracket fields and compiled functions of each model
+    in $STRATOPT_CACHE_DIR (default ~/.cache/stratopt), keyed by the model and the versions.
+    """
+    from stratopt import cache
+
+    inv = current()
+    if action not in ("info", "clear"):
+        raise StratoptError(f"cache: unknown action {action!r}; expected info or clear")
+    if action == "clear":
+        removed = cache.clear_cache()
+        inv.summary.update({"directory": str(cache.cache_dir()), "removed": removed})
+        inv.say(f"removed {removed} entries from {cache.cache_dir()}", markup=False)
+        return
+    info = cache.cache_info()
+    inv.summary.update(
+        {
+            "directory": str(info.directory),
+            "enabled": info.enabled,
+            "entries": info.entries,
+            "bytes": info.bytes,
+        }
+    )
+    for line in info.lines():
+        inv.say(line, markup=False)
 
 
 def main() -> None:

@@ -230,3 +230,31 @@ def test_cli_cold_and_warm_plan_json_byte_identical(cache_dir, tmp_path):
     warm = _cli_solve(HEXAPOD, tmp_path / "warm", env)
     assert warm == cold
     assert _model_entries(cache_dir)[0].stat().st_mtime_ns == mtime, "warm run rewrote the entry"
+
+
+def _cli(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "stratopt", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+
+
+def test_cli_no_cache_flag_and_cache_command(cache_dir, tmp_path):
+    import json
+
+    env = {**os.environ, cache.CACHE_DIR_ENV: str(cache_dir)}
+    proc = _cli(["solve", str(UNICYCLE), "-o", str(tmp_path / "a"), "-q", "--no-cache"], env)
+    assert proc.returncode == 0, proc.stderr
+    assert not _model_entries(cache_dir), "--no-cache wrote an entry"
+    proc = _cli(["solve", str(UNICYCLE), "-o", str(tmp_path / "b"), "-q"], env)
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(_cli(["cache", "info", "--json"], env).stdout)
+    assert info["summary"]["directory"] == str(cache_dir)
+    assert info["summary"]["entries"][cache.MODEL_KIND] == 1
+    cleared = json.loads(_cli(["cache", "clear", "--json"], env).stdout)
+    assert cleared["summary"]["removed"] >= 1 and not _model_entries(cache_dir)
+    bad = _cli(["cache", "bogus"], env)
+    assert bad.returncode != 0 and "expected info or clear" in bad.stderr
