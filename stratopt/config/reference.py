@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import importlib
 import inspect
 import json
 import re
 import sys
-import textwrap
 import types
 import typing
 from collections.abc import Iterable, Iterator, Sequence
@@ -51,7 +51,11 @@ __all__ = [
     "dataclass_rows",
     "markdown_docstring",
     "model_rows",
+    "nested_models",
+    "manipulation_keys",
     "numpy_attributes",
+    "read_rows",
+    "cli_help",
     "render_cli",
     "render_reference",
     "source_strings",
@@ -60,6 +64,13 @@ __all__ = [
 
 NO_DESCRIPTION = "(no description)"
 """Text shown for a field without a docstring (:func:`undocumented_fields` lists them)."""
+
+#: Sections of a problem file that the schema keeps free-form (``dict``) and another module
+#: validates with a model of its own: (field, "module:Model"). A module that is not importable
+#: is left out of the page.
+SEPARATE_SECTIONS: tuple[tuple[str, str], ...] = (
+    ("drawing", "stratopt.config.drawing:DrawingModel"),
+)
 
 #: What the validators of :mod:`stratopt.config.schema` accept, by validator function name.
 _VALIDATED_TYPES = {
@@ -302,7 +313,7 @@ def dataclass_rows(cls: type) -> list[FieldRow]:
     return rows
 
 
-def _nested_models(model: type[BaseModel]) -> Iterator[type[BaseModel]]:
+def nested_models(model: type[BaseModel]) -> Iterator[type[BaseModel]]:
     """Models used as the types of ``model``'s fields, and theirs (depth first, no repeats)."""
     seen: set[type] = set()
 
@@ -325,7 +336,7 @@ def undocumented_fields() -> list[str]:
     """``Model.field`` for every schema field that has no description (should be empty)."""
     missing = []
     for top in (schema.RunModel, schema.ProblemModel):
-        for model in (top, *_nested_models(top)):
+        for model in (top, *nested_models(top)):
             for row in model_rows(model):
                 if row.description == NO_DESCRIPTION:
                     missing.append(f"{model.__name__}.{row.name}")
@@ -402,6 +413,12 @@ REGRASP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
         "`[v, w]`",
         "inputs of the unicycle carrier that moves the palm (without `w` the palm cannot turn and the rank condition fails)",
     ),
+    (
+        "load",
+        "mapping `weight`, `palm_friction`, `min_normal_force`, `external_wrench`",
+        "`{weight: 1.0, palm_friction: 0.3, min_normal_force: 0.5, external_wrench: [0, 0, 0]}`",
+        "the quasi-static contact-force model: the object's weight carried by the palm, the palm's friction coefficient, the grip preload of a finger in a held grasp, and a constant wrench `[f_x, f_y, tau]` in the object frame",
+    ),
 )
 
 #: Top-level keys of a relocation run (a config whose problem is a model A manipulation problem),
@@ -424,6 +441,18 @@ RELOCATION_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ),
     ("direction", "`1` \\| `-1`", "`1`", "direction of travel along X"),
     ("options", "mapping", "`{}`", "planner options ([RelocationOptions](#relocationoptions))"),
+    (
+        "refine",
+        "mapping",
+        "off",
+        "CasADi refinement of the relocation plan on its stratum sequence: the keys of [refine:](#refineoptions) (`initial` and `seed` are not used)",
+    ),
+    (
+        "timing",
+        "mapping",
+        "`computed`",
+        "timing of the relocation plan: the keys of [timing:](#timingoptions) under the problem's [limits:](#limits); `per_waypoint` is not available (relocation phases carry no times)",
+    ),
 )
 
 #: Top-level keys of a regrasp run, read by
@@ -475,6 +504,18 @@ REGRASP_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
         "the half sides the planner believes (the scans correct them)",
     ),
     ("options", "mapping", "`{}`", "planner options ([RegraspOptions](#regraspoptions))"),
+    (
+        "refine",
+        "mapping",
+        "off",
+        "CasADi refinement of the relocation plan on its stratum sequence: the keys of [refine:](#refineoptions) (`initial` and `seed` are not used)",
+    ),
+    (
+        "timing",
+        "mapping",
+        "`computed`",
+        "timing of the relocation plan: the keys of [timing:](#timingoptions) under the problem's [limits:](#limits); `per_waypoint` is not available (relocation phases carry no times)",
+    ),
 )
 
 
@@ -488,15 +529,42 @@ def _table(rows: Iterable[FieldRow]) -> list[str]:
     return out
 
 
+def manipulation_keys() -> set[str]:
+    """Every string literal in the sources of the :mod:`stratopt.manipulation` package.
+
+    The files are parsed, not imported, so a module being edited cannot break the page.
+    """
+    import stratopt
+
+    strings: set[str] = set()
+    for path in sorted((Path(stratopt.__file__).parent / "manipulation").glob("*.py")):
+        try:
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+        except SyntaxError:
+            continue
+        strings |= {
+            n.value
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Constant) and isinstance(n.value, str)
+        }
+    return strings
+
+
+def read_rows(rows: Iterable[tuple[str, str, str, str]]) -> list[tuple[str, str, str, str]]:
+    """The rows whose key the manipulation loaders read (a key they stopped reading drops out)."""
+    known = manipulation_keys()
+    return [row for row in rows if row[0] in known]
+
+
 def _key_table(rows: Iterable[tuple[str, str, str, str]]) -> list[str]:
     out = ["| field | type | default | description |", "|---|---|---|---|"]
-    for key, kind, default, text in rows:
+    for key, kind, default, text in read_rows(rows):
         out.append(f"| `{key}` | {kind} | {default} | {text} |")
     return out
 
 
 def _model_section(model: type[BaseModel], heading: str, key: str | None) -> list[str]:
-    title = f"`{key}:`" if key else model.__name__
+    title = f"`{key}:`" if key else "Top-level keys"
     out = [f"{heading} {title} {{#{_section_anchor(model)}}}", ""]
     doc = markdown_docstring(model.__doc__)
     if doc:
@@ -504,15 +572,30 @@ def _model_section(model: type[BaseModel], heading: str, key: str | None) -> lis
     return [*out, *_table(model_rows(model)), ""]
 
 
-def _section_keys(top: type[BaseModel]) -> dict[type[BaseModel], str]:
-    """The YAML key under which each nested model appears (first use)."""
+def _section_keys(top: type[BaseModel], prefix: str = "") -> dict[type[BaseModel], str]:
+    """The YAML path under which each nested model appears first (``a.<name>``, ``a[].b``)."""
     keys: dict[type[BaseModel], str] = {}
-    for model in (top, *_nested_models(top)):
-        for name, info in model.model_fields.items():
-            for candidate in (info.annotation, *typing.get_args(info.annotation)):
-                for inner in (candidate, *typing.get_args(candidate)):
-                    if isinstance(inner, type) and issubclass(inner, BaseModel):
-                        keys.setdefault(inner, name if model is top else f"{name}.<name>")
+
+    def walk(annotation: Any, path: str) -> None:
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            if annotation not in keys:
+                keys[annotation] = path
+                for name, info in annotation.model_fields.items():
+                    walk(info.annotation, f"{path}.{name}")
+            return
+        origin = typing.get_origin(annotation)
+        args = typing.get_args(annotation)
+        if origin is dict:
+            walk(args[1], f"{path}.<name>")
+        elif origin in (list, tuple):
+            for arg in args:
+                walk(arg, f"{path}[]")
+        else:
+            for arg in args:
+                walk(arg, path)
+
+    for name, info in top.model_fields.items():
+        walk(info.annotation, f"{prefix}{name}")
     return keys
 
 
@@ -557,8 +640,18 @@ def render_reference() -> str:
     ]
     keys = _section_keys(schema.ProblemModel)
     lines += _model_section(schema.ProblemModel, "###", None)
-    for model in _nested_models(schema.ProblemModel):
+    for model in nested_models(schema.ProblemModel):
         lines += _model_section(model, "###", keys.get(model))
+    for field_name, target in SEPARATE_SECTIONS:
+        module_name, _, class_name = target.partition(":")
+        try:
+            section = getattr(importlib.import_module(module_name), class_name)
+        except (ImportError, AttributeError):
+            continue
+        lines += _model_section(section, "###", field_name)
+        nested = _section_keys(section, prefix=f"{field_name}.")
+        for model in nested_models(section):
+            lines += _model_section(model, "####", nested.get(model))
     lines += [
         "### `limits:` {#limits}",
         "",
@@ -578,7 +671,7 @@ def render_reference() -> str:
     ]
     keys = _section_keys(schema.RunModel)
     lines += _model_section(schema.RunModel, "###", None)
-    for model in _nested_models(schema.RunModel):
+    for model in nested_models(schema.RunModel):
         lines += _model_section(model, "###", keys.get(model))
 
     from stratopt.manipulation import loader
@@ -593,7 +686,8 @@ def render_reference() -> str:
         "### `manipulation:` of a multi-surface problem (model A) {#manipulation}",
         "",
         "The file also declares `parameters`, `states`, `inputs` and `dynamics` (the free "
-        "kinematics: every finger in the air), as a problem file does; the names `X` and `Z` are "
+        "kinematics: every finger in the air), as a problem file does, and optionally the actuator "
+        "[limits:](#limits) used for timing; the names `X` and `Z` are "
         "reserved for the tip coordinates.",
         "",
         *_key_table(MANIPULATION_FIELDS),
@@ -633,79 +727,103 @@ def render_reference() -> str:
 
 # -- the command line ---------------------------------------------------------------------------
 
+#: Runs in a fresh interpreter (typer reads ``TYPER_USE_RICH`` when it is imported): prints, as
+#: JSON, the plain ``--help`` text of the program and of each command, with each command's
+#: docstring (for its ``Example:`` lines).
+_HELP_SCRIPT = """
+import contextlib, importlib, io, json, sys
+import typer
+app = getattr(importlib.import_module(sys.argv[1]), sys.argv[2])
+program = sys.argv[3]
+group = typer.main.get_command(app)
 
-def _param_row(param: Any) -> str:
-    """One table row of a click parameter (argument or option)."""
-    import click
+def help_text(args):
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        try:
+            group.main(args=[*args, "--help"], prog_name=program, standalone_mode=False)
+        except SystemExit:
+            pass
+    return buffer.getvalue()
 
-    if isinstance(param, click.Argument):
-        name = f"`{param.human_readable_name}`"
-        if param.nargs != 1:
-            name += " (one or more)" if param.required else " (any number)"
-        kind = "argument"
-    else:
-        name = ", ".join(f"`{o}`" for o in (*param.opts, *param.secondary_opts))
-        kind = "flag" if param.is_flag else "option"
-    type_name = param.type.name if not getattr(param, "is_flag", False) else "boolean"
-    default = param.default
-    if callable(default) or default in (None, (), []) or param.required:
-        default_text = "required" if param.required else ""
-    else:
-        default_text = f"`{default}`"
-    help_text = " ".join((getattr(param, "help", None) or "").split()).replace("|", "\\|")
-    return f"| {name} | {kind} | {type_name} | {default_text} | {help_text} |"
+commands = []
+for name, command in group.commands.items():
+    if getattr(command, "hidden", False):
+        continue
+    commands.append({
+        "name": name,
+        "short": command.get_short_help_str(limit=300),
+        "doc": command.help or "",
+        "help": help_text([name]),
+    })
+json.dump({"help": help_text([]), "commands": commands}, sys.stdout)
+"""
 
 
-def render_cli(group: Any, program: str = "stratopt") -> str:
-    """The Markdown page of a click command group: usage, help, examples and options per command.
+def cli_help(
+    module: str = "stratopt.cli", attribute: str = "app", program: str = "stratopt"
+) -> dict[str, Any]:
+    """The ``--help`` output of a typer program and of each of its commands.
 
-    ``group`` is a :class:`click.Group` (``typer.main.get_command(app)`` for a typer app).
-    Lines of a command's docstring that start with ``Example:`` become a code block.
+    Runs a fresh interpreter with ``TYPER_USE_RICH=0`` and ``COLUMNS=100`` (plain, stable text).
+
+    Returns
+    -------
+    dict
+        ``{"help": str, "commands": [{"name", "short", "doc", "help"}, ...]}`` in command order.
     """
-    import click
+    import os
+    import subprocess
 
-    ctx = click.Context(group, info_name=program)
+    env = {**os.environ, "TYPER_USE_RICH": "0", "COLUMNS": "100", "NO_COLOR": "1"}
+    env.pop("FORCE_COLOR", None)
+    done = subprocess.run(
+        [sys.executable, "-c", _HELP_SCRIPT, module, attribute, program],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise RuntimeError(f"{program} --help failed: {done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout)
+
+
+def render_cli(data: dict[str, Any], program: str = "stratopt") -> str:
+    """The Markdown page of a command line from :func:`cli_help` output.
+
+    Per command: its one-line summary, the ``--help`` text verbatim, and its docstring's
+    ``Example:`` lines as a shell block.
+    """
     lines = [
         f"# `{program}` command line",
         "",
-        "<!-- Generated from the click commands of stratopt.cli at every docs build. -->",
+        "<!-- Generated from the --help output of stratopt.cli at every docs build. -->",
         "",
-        "This page is generated from the command definitions (`stratopt/cli.py`) when the "
-        "documentation is built. `stratopt COMMAND --help` prints the same in a terminal.",
+        "This page is generated when the documentation is built, from the `--help` output of "
+        f"each command, so it lists the commands and options exactly as `{program}` defines "
+        "them. Exit codes are listed on the [home page](index.md#exit-codes).",
         "",
+        "| command | what it does |",
+        "|---|---|",
     ]
-    if group.help:
-        lines += [textwrap.dedent(group.help).strip(), ""]
-    names = group.list_commands(ctx)
-    lines += ["| command | what it does |", "|---|---|"]
-    for name in names:
-        command = group.get_command(ctx, name)
-        short = command.get_short_help_str(limit=200).replace("|", "\\|")
-        lines.append(f"| [`{program} {name}`](#{program}-{name}) | {short} |")
-    lines.append("")
-    for name in names:
-        command = group.get_command(ctx, name)
-        sub = click.Context(command, info_name=f"{program} {name}", parent=None)
-        pieces = " ".join(command.collect_usage_pieces(sub))
-        text = inspect.cleandoc(command.help or "")
+    for c in data["commands"]:
+        short = " ".join(c["short"].split()).replace("|", "\\|")
+        lines.append(f"| [`{program} {c['name']}`](#{program}-{c['name']}) | {short} |")
+    lines += ["", "```text", f"$ {program} --help", data["help"].rstrip(), "```", ""]
+    for c in data["commands"]:
+        doc = inspect.cleandoc(c["doc"])
         examples = [
-            ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("Example:")
+            ln.split(":", 1)[1].strip() for ln in doc.splitlines() if ln.startswith("Example")
         ]
-        body = "\n".join(ln for ln in text.splitlines() if not ln.startswith("Example:")).strip()
-        lines += [f"## `{program} {name}` {{#{program}-{name}}}", "", "```text"]
-        lines += [f"{program} {name} {pieces}".rstrip(), "```", ""]
-        if body:
-            lines += [body, ""]
+        lines += [f"## `{program} {c['name']}` {{#{program}-{c['name']}}}", ""]
+        first = doc.split("\n\n")[0].strip()
+        if first:
+            lines += [" ".join(first.split()), ""]
         if examples:
-            lines += ["Examples:", "", "```bash", *examples, "```", ""]
-        params = [p for p in command.get_params(sub) if not getattr(p, "hidden", False)]
-        if params:
-            lines += [
-                "| name | kind | type | default | help |",
-                "|---|---|---|---|---|",
-                *(_param_row(p) for p in params),
-                "",
-            ]
+            lines += ["```bash", *examples, "```", ""]
+        lines += ["```text", f"$ {program} {c['name']} --help", c["help"].rstrip(), "```", ""]
     return "\n".join(lines)
 
 

@@ -1,0 +1,213 @@
+"""The documentation: it builds strictly, its reference covers the schemas, its tutorial runs.
+
+* ``mkdocs build --strict`` (mkdocs of the running interpreter) into a temporary directory: broken
+  links, missing anchors, missing result figures and pages left out of the nav all fail;
+* every field of the run-config and problem schemas has a description, and the keys of the
+  hand-written relocation loaders that the reference lists are the keys they read;
+* the YAML blocks of ``docs/tutorial.md`` marked ``<!-- file: ... -->`` are the example files, and
+  every command in its ``bash`` blocks runs (exit 0) from a copy of the examples; the lines of a
+  ``text`` block marked ``<!-- output -->`` appear in the output of the commands before it.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from stratopt.config import reference, schema
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+TUTORIAL = DOCS / "tutorial.md"
+_BLOCK = re.compile(r"(?:<!-- (?P<tag>[^>]*?) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
+
+
+def _blocks(path: Path) -> list[tuple[str, str, str]]:
+    """(tag, language, body) of every fenced block of a Markdown file, in order."""
+    text = path.read_text(encoding="utf-8")
+    return [(m["tag"] or "", m["lang"], m["body"]) for m in _BLOCK.finditer(text)]
+
+
+def test_docs_build_strict(tmp_path: Path) -> None:
+    site = tmp_path / "site"
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml")]
+        + ["-d", str(site)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, f"mkdocs build --strict failed:\n{done.stderr[-5000:]}"
+    for page in ("tutorial", "mathematics", "reference", "cli", "relocation", "gallery"):
+        assert (site / page / "index.html").is_file(), page
+    ref = (site / "reference" / "index.html").read_text(encoding="utf-8")
+    for name in ("max_iterations", "lift_height", "samples_per_segment", "state_velocity"):
+        assert name in ref
+    cli = (site / "cli" / "index.html").read_text(encoding="utf-8")
+    assert "stratopt solve" in cli and "--output" in cli
+    assert (site / "results" / "hexapod_constant" / "path.png").is_file()
+    assert (site / "examples" / "tutorial_walker.yaml").is_file()
+    assert not (site / "hooks.py").exists()
+
+
+def test_every_schema_field_has_a_description() -> None:
+    missing = reference.undocumented_fields()
+    assert not missing, (
+        "fields without a description (write a docstring under the field in "
+        f"stratopt/config/schema.py): {', '.join(missing)}"
+    )
+
+
+def test_reference_lists_every_field() -> None:
+    page = reference.render_reference()
+    models = [schema.RunModel, schema.ProblemModel]
+    models += [m for top in models[:2] for m in reference.nested_models(top)]
+    for model in models:
+        for name in model.model_fields:
+            assert f"| `{name}` |" in page, f"{model.__name__}.{name}"
+    from stratopt.timing.limits import LIMIT_KINDS
+
+    for kind in LIMIT_KINDS:
+        assert f"| `{kind}` |" in page
+
+
+def test_reference_rows_carry_types_defaults_and_constraints() -> None:
+    rows = {r.name: r for r in reference.model_rows(schema.PlannerOptions)}
+    assert rows["order"].default == f"`{schema.DEFAULT_ORDER}`"
+    assert rows["order"].constraint == f">= 1, <= {schema.MAX_ORDER}"
+    assert rows["tolerance"].type == "number" and rows["tolerance"].constraint == "> 0"
+    assert rows["elements"].type == "list of Hall element or null"
+    refine = {r.name: r for r in reference.model_rows(schema.RefineOptions)}
+    assert refine["duration_bounds"].type == "[number >= 0, number > 0]"
+    assert refine["initial"].type.startswith("`warm` \\| `zeros`")
+    run = {r.name: r for r in reference.model_rows(schema.RunModel)}
+    assert run["name"].default == "required"
+    assert "PlannerOptions" in run["planner"].type
+
+
+def _manipulation_files() -> list[Path]:
+    return [
+        p
+        for p in sorted((ROOT / "problems").glob("*.yaml"))
+        if "manipulation" in (yaml.safe_load(p.read_text(encoding="utf-8")) or {})
+    ]
+
+
+def _documented(rows) -> set[str]:
+    return {key for key, *_ in reference.read_rows(rows)}
+
+
+def test_manipulation_keys_match_the_loaders() -> None:
+    """Every key of a bundled manipulation section is on the page (and read by a loader)."""
+    from stratopt.manipulation import regrasp
+
+    files = _manipulation_files()
+    assert files
+    for path in files:
+        section = yaml.safe_load(path.read_text(encoding="utf-8"))["manipulation"]
+        is_b = section.get("kind") == regrasp.REGRASP_KIND
+        rows = reference.REGRASP_FIELDS if is_b else reference.MANIPULATION_FIELDS
+        unknown = set(section) - _documented(rows)
+        assert not unknown, (
+            f"{path.name}: manipulation keys missing from the YAML reference: {sorted(unknown)} "
+            f"(add them to {'REGRASP_FIELDS' if is_b else 'MANIPULATION_FIELDS'} in "
+            "stratopt/config/reference.py)"
+        )
+
+
+def test_relocation_run_keys_match_the_loaders() -> None:
+    """Every top-level key of a bundled relocation or regrasp run is on the page."""
+    from stratopt.config.kind import is_relocation_run
+
+    runs = [p for p in sorted((ROOT / "configs").glob("*.yaml")) if is_relocation_run(p)]
+    assert runs
+    for path in runs:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        name = "REGRASP_RUN_FIELDS" if "start_faces" in data else "RELOCATION_RUN_FIELDS"
+        unknown = set(data) - _documented(getattr(reference, name))
+        assert not unknown, (
+            f"{path.name}: run keys missing from the YAML reference: {sorted(unknown)} "
+            f"(add them to {name} in stratopt/config/reference.py)"
+        )
+
+
+def test_cli_page_follows_the_commands() -> None:
+    data = reference.cli_help()
+    names = [c["name"] for c in data["commands"]]
+    assert {"solve", "check", "simulate"} <= set(names)
+    page = reference.render_cli(data)
+    for c in data["commands"]:
+        assert f"## `stratopt {c['name']}`" in page
+        assert c["help"].strip().splitlines()[0] in page  # the usage line
+
+
+def test_tutorial_yaml_blocks_are_the_example_files() -> None:
+    tagged = [(t, body) for t, lang, body in _blocks(TUTORIAL) if t.startswith("file:")]
+    assert len(tagged) == 3
+    for tag, body in tagged:
+        path = DOCS / tag.split(":", 1)[1].strip()
+        assert path.read_text(encoding="utf-8") == body, (
+            f"{path.relative_to(ROOT)} differs from its block in docs/tutorial.md"
+        )
+
+
+def _tutorial_steps() -> list[tuple[list[str], list[str]]]:
+    """(commands of a bash block, lines of the output excerpts after it) for each bash block."""
+    steps: list[tuple[list[str], list[str]]] = []
+    for tag, lang, body in _blocks(TUTORIAL):
+        if lang == "bash":
+            steps.append(([ln for ln in body.splitlines() if ln.strip()], []))
+        elif tag == "output":
+            steps[-1][1].extend(ln.strip() for ln in body.splitlines() if ln.strip())
+    return steps
+
+
+def test_tutorial_has_its_steps() -> None:
+    steps = _tutorial_steps()
+    assert [len(commands) for commands, _ in steps] == [1, 2, 1]
+    assert steps[0][1], "the check excerpt"
+
+
+@pytest.mark.parametrize("step", range(len(_tutorial_steps())))
+def test_tutorial_commands_run(step: int, tmp_path: Path) -> None:
+    """Each bash block of the tutorial runs (exit 0) from a copy of docs/examples, in order."""
+    commands, excerpt = _tutorial_steps()[step]
+    shutil.copytree(DOCS / "examples", tmp_path / "docs" / "examples")
+    output = ""
+    for line in commands:
+        args = shlex.split(line)
+        assert args[0] == "stratopt", f"tutorial command not run by the test: {line}"
+        done = subprocess.run(
+            [sys.executable, "-m", "stratopt", *args[1:]],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+        assert done.returncode == 0, f"{line}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+        output += done.stdout
+    for expected in excerpt:
+        assert expected in output, f"tutorial excerpt not in the output of {commands}: {expected}"
+    run = tmp_path / "results" / "tutorial_walk_refined"
+    if any("tutorial_walk_refined" in c for c in commands):
+        for name in ("plan.json", "report.md", "timing.png", "timed_trajectory.csv"):
+            assert (run / name).is_file(), name
+        report = (run / "report.md").read_text(encoding="utf-8")
+        assert "refined (CasADi/IPOPT" in report and "time_optimal" in report
+
+
+@pytest.mark.parametrize("page", ["index.md", "tutorial.md", "mathematics.md", "gallery.md"])
+def test_pages_have_no_placeholders(page: str) -> None:
+    text = (DOCS / page).read_text(encoding="utf-8")
+    assert not re.search(r"\b(TODO|TBD|FIXME|lorem)\b", text, re.I)
+    assert len(text.splitlines()) > 20
