@@ -4,9 +4,10 @@
   (:func:`stratopt.config.reference.render_reference`) and from the ``stratopt`` command
   (:func:`stratopt.config.reference.render_cli`), so they cannot drift from the code;
 * the figures of the committed results (``results/**/*.png``, ``*.gif``) are added to the site
-  under ``results/`` without being copied into ``docs/``; pages link them as ``../results/...``
-  (which also works when the Markdown is read in the repository) and the link is rewritten to the
-  site's ``results/...``; a link to a missing file fails ``mkdocs build --strict``;
+  under ``results/`` without being copied into ``docs/``, and so is every other repository file
+  that a top-level page links as ``../path`` (a config, a problem file); such links also work
+  when the Markdown is read in the repository, and are rewritten to the site's copy; a link to a
+  missing file fails ``mkdocs build --strict``;
 * ``<!-- include results/SUMMARY.md table -->`` in a page is replaced by the table of
   ``results/SUMMARY.md``, and ``<!-- other result figures -->`` by every result figure the page
   does not show otherwise (so a figure added to ``results/`` appears in the gallery).
@@ -26,7 +27,8 @@ RESULTS = ROOT / "results"
 FIGURE_SUFFIXES = (".png", ".gif", ".svg")
 SUMMARY_MARKER = "<!-- include results/SUMMARY.md table -->"
 OTHERS_MARKER = "<!-- other result figures -->"
-_RESULTS_LINK = re.compile(r"(\]\(|src=\")\.\./results/")
+_UP_LINK = re.compile(r"(\]\(|src=\")\.\./([^)\"#\s]+)")
+DOCS = Path(__file__).resolve().parent
 
 
 def generated_pages() -> dict[str, str]:
@@ -52,13 +54,24 @@ def summary_table() -> str:
     return "\n".join(line for line in lines if line.startswith("|"))
 
 
+def linked_repository_files() -> list[Path]:
+    """Files outside ``docs/`` that the top-level pages link as ``../path`` (not Markdown pages)."""
+    found: set[Path] = set()
+    for page in DOCS.glob("*.md"):
+        for _, target in _UP_LINK.findall(page.read_text(encoding="utf-8")):
+            path = ROOT / target
+            if path.is_file() and path.suffix != ".md" and DOCS not in path.parents:
+                found.add(path.relative_to(ROOT))
+    return sorted(found)
+
+
 def on_files(files: Files, config: MkDocsConfig) -> Files:
-    """Add the generated pages and the result figures to the site's files."""
+    """Add the generated pages, the result figures and the linked repository files."""
     for uri, content in generated_pages().items():
         if files.get_file_from_path(uri) is not None:
             raise RuntimeError(f"docs/{uri} is generated at build time; remove the file")
         files.append(File.generated(config, uri, content=content))
-    for path in result_figures():
+    for path in sorted({*result_figures(), *linked_repository_files()}):
         files.append(
             File(
                 path.as_posix(),
@@ -71,9 +84,16 @@ def on_files(files: Files, config: MkDocsConfig) -> Files:
 
 
 def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Files) -> str:
-    """Point ``../results/`` links at the site's copy; include the summary table."""
+    """Point ``../path`` links at the site's copies; include the summary table."""
     if "/" not in page.file.src_uri:  # a page at the top of docs/
-        markdown = _RESULTS_LINK.sub(r"\1results/", markdown)
+
+        def local(match: re.Match[str]) -> str:
+            target = match.group(2)
+            if files.get_file_from_path(target) is None:
+                return match.group(0)  # left as written: strict mode reports it
+            return f"{match.group(1)}{target}"
+
+        markdown = _UP_LINK.sub(local, markdown)
     if SUMMARY_MARKER in markdown:
         markdown = markdown.replace(SUMMARY_MARKER, summary_table())
     if OTHERS_MARKER in markdown:

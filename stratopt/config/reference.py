@@ -112,9 +112,13 @@ def markdown_docstring(text: str | None) -> str:
 
 
 def _one_line(text: str | None) -> str:
-    """Docstring text as one table cell (paragraphs joined, pipes escaped)."""
-    text = markdown_docstring(text)
-    return " ".join(text.split()).replace("|", "\\|")
+    """Docstring text as one table cell: paragraphs joined, pipes escaped, and ``<``, ``>``
+    outside code spans written as entities (``results/<name>`` is not an HTML tag)."""
+    text = " ".join(markdown_docstring(text).split()).replace("|", "\\|")
+    parts = re.split(r"(`+[^`]*`+)", text)
+    return "".join(
+        p if p.startswith("`") else p.replace("<", "&lt;").replace(">", "&gt;") for p in parts
+    )
 
 
 def numpy_attributes(doc: str | None) -> dict[str, str]:
