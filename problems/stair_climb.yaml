@@ -17,6 +17,9 @@ parameters:
   l_min: 0.12    # length limits c - z_i
   l_max: 0.5
   gap: 0.15      # fingers never cross: s_1 < s_2 - gap
+limits:          # actuator limits for timing (stratopt.timing): |u| <= velocity, |du/dt| <= acceleration
+  velocity: {u_b: 0.5, u_c: 0.3, w1: 0.8, v1: 0.5, w2: 0.8, v2: 0.5}
+  acceleration: {u_b: 2.0, u_c: 2.0, w1: 4.0, v1: 4.0, w2: 4.0, v2: 4.0}
 states: [b, c, s1, z1, s2, z2]
 inputs: [u_b, u_c, w1, v1, w2, v2]
 dynamics:

@@ -8,7 +8,8 @@ Decision variables ``z`` (segment by segment, then the durations when they are f
 
 Parameters ``p``
     ``x0``; the goals ``g_i`` (full states); the fixed durations ``T_k``; the reference
-    ``z_ref`` (the warm start); the weights ``w_e``, ``w_r``.
+    ``z_ref`` (the warm start); the piece selection ``sigma`` of the path rows (one-hot per row,
+    chosen at the warm start); the weights ``w_e``, ``w_r``.
 
 NLP::
 
@@ -17,6 +18,7 @@ NLP::
             X_{e_i N}[c_i] = g_i[c_i]                                   (end points)
             phi_c(X_node) = 0                       (contact events / held contacts)
             phi_c(X_node) >= 0  or  >= clearance    (free contacts; air-phase midpoints)
+            sum_k sigma_{r,k} q_{c,k}(X_node) >= lower_c   (path rows r of constraint c)
             -u_max <= U <= u_max                    (optional)
             lo T_k^warm <= T_k <= hi T_k^warm       (free durations only)
 
@@ -38,7 +40,12 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from stratopt.refine.options import WARM_BARRIER_MU_INIT, WARM_BARRIER_PUSH, RefinementOptions
+from stratopt.refine.options import (
+    DEPENDENT_ROW_RTOL,
+    WARM_BARRIER_MU_INIT,
+    WARM_BARRIER_PUSH,
+    RefinementOptions,
+)
 from stratopt.refine.problem import ShootingStructure
 from stratopt.simulate import Segment
 from stratopt.systems.compile import to_casadi
@@ -124,7 +131,9 @@ class ShootingNLP:
         offset += K if structure.free_durations else 0
         self.n_variables = offset
         G = len(structure.goals)
-        self.n_parameters = n + G * n + K + self.n_variables + 2
+        self.piece_counts = [len(c.pieces) for c in structure.path_constraints]
+        self.n_selection = sum(self.piece_counts[r.constraint] for r in structure.path_rows)
+        self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + 2
         # ---------------------------------------------------------------- symbols
         z = ca.SX.sym("z", self.n_variables)
         p = ca.SX.sym("p", self.n_parameters)
@@ -132,6 +141,8 @@ class ShootingNLP:
         goals = p[n : n + G * n]
         T_par = p[n + G * n : n + G * n + K]
         z_ref = p[n + G * n + K : n + G * n + K + self.n_variables]
+        sel_start = n + G * n + K + self.n_variables
+        selection = p[sel_start : sel_start + self.n_selection]
         w_e, w_r = p[-2], p[-1]
         T = z[self.t_index.tolist()] if structure.free_durations else T_par
 
@@ -158,26 +169,48 @@ class ShootingNLP:
         for i, goal in enumerate(structure.goals):
             comps = list(goal.components)
             g.append(node(goal.node)[comps] - goals[i * n : (i + 1) * n][comps])
-            kinds += ["eq"] * len(comps)
+            kinds += ["goal"] * len(comps)
         contacts = list(system.contacts)
         if contacts:
             xs = ca.SX.sym("x", n)
             smap = {s: xs[i] for i, s in enumerate(system.states)}
             levels = {
-                c: ca.Function(
-                    f"phi_{c}",
+                c: ca.Function(  # indexed names: contact names may hold characters like '@'
+                    f"phi_{i}",
                     [xs],
                     [to_casadi(system.substituted(system.contacts[c].level), smap)],
                 )
-                for c in contacts
+                for i, c in enumerate(contacts)
             }
             for row in structure.rows:
                 g.append(levels[row.contact](node(row.node)))
                 kinds.append("clearance" if row.clearance else row.kind)
+        xs = ca.SX.sym("x", n)
+        smap = {s: xs[i] for i, s in enumerate(system.states)}
+        self.piece_functions = [
+            ca.Function(
+                f"path_{ci}",
+                [xs],
+                [ca.vertcat(*[to_casadi(system.substituted(q), smap) for q in c.pieces])],
+            )
+            for ci, c in enumerate(structure.path_constraints)
+        ]
+        path_lower = []
+        offset_sel = 0
+        for row in structure.path_rows:
+            q = self.piece_counts[row.constraint]
+            pieces = self.piece_functions[row.constraint](node(row.node))
+            g.append(ca.dot(selection[offset_sel : offset_sel + q], pieces))
+            kinds.append("path")
+            path_lower.append(structure.path_constraints[row.constraint].lower)
+            offset_sel += q
+        self.path_lower = np.array(path_lower, dtype=float)
         self.kinds = np.array(kinds)
         self.n_constraints = len(kinds)
         objective = w_e * effort + w_r * ca.sumsqr(z - z_ref)
         nlp = {"x": z, "p": p, "f": objective, "g": ca.vertcat(*g)}
+        self._symbols = (z, p, nlp["g"])
+        self._jacobian: ca.Function | None = None
         self.effort_function = ca.Function("effort", [z, p], [effort])
         ipopt = {
             "ipopt.print_level": 0,
@@ -209,17 +242,86 @@ class ShootingNLP:
         z_ref: np.ndarray,
         effort_weight: float,
         warm_weight: float,
+        selection: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Pack ``p = (x0, g_1..g_G, T, z_ref, w_e, w_r)``."""
+        """Pack ``p = (x0, g_1..g_G, T, z_ref, sigma, w_e, w_r)``.
+
+        ``selection`` is the one-hot piece choice of the path rows (:meth:`select_pieces`);
+        required when the structure has path rows.
+        """
+        if selection is None:
+            if self.n_selection:
+                raise ValueError("parameters(): the path rows need a piece selection")
+            selection = np.zeros(0)
         return np.concatenate(
             [
                 np.asarray(x0, dtype=float),
                 *[np.asarray(gl, dtype=float) for gl in goals],
                 np.asarray(durations, dtype=float),
                 np.asarray(z_ref, dtype=float),
+                np.asarray(selection, dtype=float),
                 [float(effort_weight), float(warm_weight)],
             ]
         )
+
+    def select_pieces(self, states: np.ndarray) -> np.ndarray:
+        """One-hot ``sigma``: per path row, the piece that is largest at the node ``states``.
+
+        ``states`` are the node states (KN+1 x n) of the warm start.
+        """
+        out = []
+        for row in self.structure.path_rows:
+            values = np.asarray(
+                self.piece_functions[row.constraint](states[row.node]), dtype=float
+            ).ravel()
+            hot = np.zeros(values.size)
+            hot[int(np.argmax(values))] = 1.0
+            out.append(hot)
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def path_values(self, states: np.ndarray) -> np.ndarray:
+        """``max_k q_k(X_node)`` per path row at the node ``states`` (the constraint's value)."""
+        return np.array(
+            [
+                float(np.max(np.asarray(self.piece_functions[r.constraint](states[r.node]))))
+                for r in self.structure.path_rows
+            ]
+        )
+
+    def dependent_goal_rows(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Mask of the goal rows linearly dependent on the earlier equality rows at ``z``.
+
+        Equality rows are taken in the order continuity, contact equalities (events and held
+        contacts), goals; row j is dependent when the norm of its part orthogonal to the rows
+        before it (``|R_jj|`` of the unpivoted QR of the transposed Jacobian) is at most
+        ``DEPENDENT_ROW_RTOL`` times the largest such norm.
+        """
+        from scipy.linalg import qr
+
+        if self._jacobian is None:
+            zs, ps, gs = self._symbols
+            self._jacobian = ca.Function("jac_g", [zs, ps], [ca.jacobian(gs, zs)])
+        J = np.asarray(ca.DM(self._jacobian(z, p)).full(), dtype=float)
+        order = np.concatenate(
+            [
+                np.flatnonzero(self.kinds == "eq"),
+                np.flatnonzero((self.kinds == "event") | (self.kinds == "held")),
+                np.flatnonzero(self.kinds == "goal"),
+            ]
+        )
+        mask = np.zeros(self.n_constraints, dtype=bool)
+        if order.size == 0:
+            return mask
+        R = qr(J[order].T, mode="r")[0]
+        diag = np.zeros(order.size)  # rows beyond the number of variables are dependent
+        d = np.abs(np.diag(R))
+        diag[: d.size] = d
+        scale = float(np.max(diag)) if diag.size else 0.0
+        dependent = diag <= DEPENDENT_ROW_RTOL * scale
+        for row, dep in zip(order, dependent, strict=True):
+            if dep and self.kinds[row] == "goal":
+                mask[row] = True
+        return mask
 
     def bounds(
         self, durations: np.ndarray, options: RefinementOptions
@@ -237,8 +339,9 @@ class ShootingNLP:
             ubx[self.t_index] = hi * np.asarray(durations)
         lbg = np.zeros(self.n_constraints)
         ubg = np.zeros(self.n_constraints)
-        free = (self.kinds == "free") | (self.kinds == "clearance")
+        free = (self.kinds == "free") | (self.kinds == "clearance") | (self.kinds == "path")
         ubg[free] = np.inf
+        lbg[self.kinds == "path"] = self.path_lower
         if options.lift_clearance is not None:
             lbg[self.kinds == "clearance"] = options.lift_clearance
         return lbx, ubx, lbg, ubg

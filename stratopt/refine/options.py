@@ -46,6 +46,9 @@ WARM_BARRIER_PUSH = 1e-8
 """IPOPT bound and slack push/frac for a warm start (keep the guess instead of pushing it inward)."""
 DEFAULT_IPOPT_TOL = 1e-10
 DEFAULT_CONSTRAINT_TOLERANCE = 1e-12
+DEPENDENT_ROW_RTOL = 1e-10
+"""An equality row whose component orthogonal to the earlier rows is below this fraction of the
+largest one counts as linearly dependent (``relax_dependent_goals``)."""
 CONTACT_CHECK_TOLERANCE = 1e-9
 """|phi_c| above which a point is not on a contact's level set (inputs and goals are checked)."""
 
@@ -87,6 +90,20 @@ class RefinementOptions:
         Weights of the objective ``effort_weight * sum |u|^2 dt + warm_weight * ||z - z_warm||^2``.
     noise_scale : float
         Standard deviation of the 'noise' initial guess.
+    free_contact_rows : bool
+        Impose ``phi_c >= 0`` at the nodes where contact c is free (default). Turn it off when the
+        levels are smooth extensions of surfaces that exist only on a domain (multi-surface
+        manipulation: ``z_1 - H >= 0`` would forbid a free tip above the ground) and state the
+        non-penetration as path constraints instead (:class:`~stratopt.refine.PathConstraint`).
+    relax_dependent_goals : bool
+        Before solving, find the end-point rows that are linearly dependent, at the warm start,
+        on the continuity rows, the contact equalities and the earlier end-point rows (unpivoted
+        QR of the transposed equality Jacobian, in that order: ``|R_jj| <=
+        DEPENDENT_ROW_RTOL * max |R|``), and leave them unbounded (IPOPT gives them a free
+        slack, so the Jacobian keeps full row rank). Such rows appear when end points are
+        imposed at both ends of a phase whose strata conserve a quantity (no slip keeps a tip in
+        contact fixed): the earlier point already fixes it. The re-simulation still checks every
+        component of every end point.
     warm_barrier : bool
         For ``initial="warm"``, IPOPT's warm-start barrier settings (``mu_init`` =
         WARM_BARRIER_MU_INIT, bound and slack push/frac = WARM_BARRIER_PUSH) in a solver of their
@@ -117,6 +134,8 @@ class RefinementOptions:
     tolerance: float = DEFAULT_IPOPT_TOL
     constraint_tolerance: float = DEFAULT_CONSTRAINT_TOLERANCE
     warm_barrier: bool = True
+    free_contact_rows: bool = True
+    relax_dependent_goals: bool = False
 
     def __post_init__(self) -> None:
         def bad(name: str, expected: str) -> RefineInputError:
@@ -137,6 +156,9 @@ class RefinementOptions:
         for name in ("effort_weight", "warm_weight", "noise_scale"):
             if not _finite(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a finite number >= 0")
+        for name in ("warm_barrier", "free_contact_rows", "relax_dependent_goals"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad(name, "true or false")
         if self.durations not in ("fixed", "free"):
             raise bad("durations", "'fixed' or 'free'")
         if self.endpoints not in ("described", "final"):
@@ -166,6 +188,7 @@ class RefinementOptions:
             self.tolerance,
             self.constraint_tolerance,
             self.warm_barrier,
+            self.free_contact_rows,
         )
 
     def replace(self, **changes) -> RefinementOptions:

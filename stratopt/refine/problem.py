@@ -21,7 +21,16 @@ struggles):
   (a maximal run of segments with c free, between segments where c holds);
 * **end points**: ``X_{e_i N} = g_i`` for the constrained waypoints, *except* the components a
   contact constraint already fixes at that node (a contact whose level is ``s - const`` for a
-  state s fixes s; the goal must agree, which is checked before solving).
+  state s fixes s; the goal must agree, which is checked before solving);
+* **path constraints** (optional, :class:`PathConstraint`): ``max_k q_k(X_node) >= lower`` at
+  the nodes ``kN + j`` (j = 1..N) of the segments it applies to, for example an obstacle
+  clearance (outside a convex obstacle ``{o_k >= 0}`` means ``max_k (-o_k) >= 0``) or a limit
+  ``g(x) >= 0`` (one piece). The maximum of several pieces is a disjunction; the NLP imposes the
+  piece that is largest at the warm start, ``q_{k*}(X_node) >= lower``, which implies the
+  constraint (a conservative, smooth restriction, like fixing the stratum sequence). Nodes with
+  an end point are skipped (the state is fixed there), and so is the last node of a segment when
+  the constraint does not apply on the next one (a finger landing: the contact equality holds
+  there), and segments of zero duration (their nodes repeat their start).
 """
 
 from __future__ import annotations
@@ -72,6 +81,35 @@ class LevelRow:
 
 
 @dataclass(frozen=True)
+class PathConstraint:
+    """``max_k pieces[k](x) >= lower`` on the nodes of ``segments`` (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Shown in messages (``"clearance finger 2 / stair"``).
+    pieces : tuple of sympy expressions
+        Smooth functions of the states (and the system's parameters).
+    segments : frozenset of int or None
+        Indices of the plan segments it applies to; None means all of them.
+    lower : float
+    """
+
+    name: str
+    pieces: tuple[sp.Expr, ...]
+    segments: frozenset[int] | None = None
+    lower: float = 0.0
+
+
+@dataclass(frozen=True)
+class PathRow:
+    """Path constraint ``constraint`` (an index) imposed at ``node``."""
+
+    node: int
+    constraint: int
+
+
+@dataclass(frozen=True)
 class ShootingStructure:
     """Everything about a refinement NLP that does not depend on numbers.
 
@@ -97,6 +135,8 @@ class ShootingStructure:
     goals: tuple[GoalConstraint, ...]
     rows: tuple[LevelRow, ...]
     free_durations: bool
+    path_rows: tuple[PathRow, ...] = ()
+    path_constraints: tuple[PathConstraint, ...] = ()
 
     @property
     def n_segments(self) -> int:
@@ -115,6 +155,8 @@ class ShootingStructure:
             self.goals,
             self.rows,
             self.free_durations,
+            self.path_rows,
+            tuple((c.pieces, c.lower) for c in self.path_constraints),
             options.structural_key(),
         )
 
@@ -214,11 +256,63 @@ def validate_request(
             )
 
 
+def validate_path_constraints(
+    system: StratifiedSystem, constraints: Sequence[PathConstraint], n_segments: int
+) -> None:
+    """Raise :class:`RefineInputError` for path constraints the NLP cannot impose."""
+    known = set(system.states) | set(system.parameters)
+    for i, c in enumerate(constraints):
+        if not isinstance(c, PathConstraint):
+            raise RefineInputError(f"refine: path_constraints[{i}] is not a PathConstraint")
+        if not c.pieces:
+            raise RefineInputError(f"refine: path constraint {c.name!r} has no pieces")
+        for q in c.pieces:
+            extra = sp.sympify(q).free_symbols - known
+            if extra:
+                raise RefineInputError(
+                    f"refine: path constraint {c.name!r} uses {sorted(map(str, extra))}, which "
+                    f"are neither states nor parameters of {system.name}"
+                )
+        if not np.isfinite(c.lower):
+            raise RefineInputError(f"refine: path constraint {c.name!r}: lower must be finite")
+        bad = sorted(k for k in (c.segments or ()) if not 0 <= k < n_segments)
+        if bad:
+            raise RefineInputError(
+                f"refine: path constraint {c.name!r} names segments {bad[:5]} outside "
+                f"0..{n_segments - 1}"
+            )
+
+
+def _path_rows(
+    constraints: Sequence[PathConstraint],
+    durations: Sequence[float],
+    goal_nodes: set[int],
+    N: int,
+) -> tuple[PathRow, ...]:
+    """Nodes of every path constraint (module docstring)."""
+    K = len(durations)
+    rows = []
+    for ci, c in enumerate(constraints):
+        where = set(range(K)) if c.segments is None else set(c.segments)
+        for k in sorted(where):
+            if durations[k] <= 0:
+                continue
+            for j in range(1, N + 1):
+                node = k * N + j
+                if j == N and k + 1 < K and (k + 1) not in where:
+                    continue
+                if node in goal_nodes:
+                    continue
+                rows.append(PathRow(node, ci))
+    return tuple(rows)
+
+
 def build_structure(
     system: StratifiedSystem,
     segments: Sequence[Segment],
     waypoints: Sequence[WaypointLike],
     options: RefinementOptions,
+    path_constraints: Sequence[PathConstraint] = (),
 ) -> ShootingStructure:
     """Derive the :class:`ShootingStructure` of a plan (see the module docstring)."""
     N = options.intervals_per_segment
@@ -251,6 +345,8 @@ def build_structure(
             else:
                 for j in range(1, N + 1):
                     add(base + j, c, "held")
+        if not options.free_contact_rows:
+            continue
         for c in sorted(set(system.contacts) - C[k]):
             made_next = k + 1 < K and c in C[k + 1]
             for j in range(1, N + (0 if made_next else 1)):
@@ -272,6 +368,8 @@ def build_structure(
         dropped = {f[0] for f in fixed}
         comps = tuple(j for j in range(system.n) if j not in dropped)
         goals.append(GoalConstraint(i, node, comps, tuple(fixed)))
+    durations = [s.duration for s in segments]
+    path_rows = _path_rows(path_constraints, durations, {g.node for g in goals}, N)
     return ShootingStructure(
         strata=strata,
         active=active,
@@ -280,6 +378,8 @@ def build_structure(
         goals=tuple(goals),
         rows=tuple(rows),
         free_durations=options.durations == "free",
+        path_rows=path_rows,
+        path_constraints=tuple(path_constraints),
     )
 
 

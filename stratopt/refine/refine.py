@@ -12,8 +12,13 @@ Steps of :func:`refine`:
    inputs 0), ``noise`` (``z ~ N(0, sigma^2)``, seeded); free durations start at the LS durations;
 5. IPOPT;
 6. the refined plan is re-simulated by :class:`~stratopt.simulate.HybridSimulator` (SciPy DOP853,
-   rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4); success means IPOPT converged,
-   every constrained point is met to ``residual_tolerance`` and the hybrid checks pass.
+   rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4) on ``verify_system`` (default
+   ``system``; a manipulation model passes its domain-aware check system); success means IPOPT
+   converged, every constrained point is met to ``residual_tolerance`` and the hybrid checks pass.
+
+Optional generalisations: ``path_constraints`` (:class:`~stratopt.refine.problem.PathConstraint`,
+e.g. obstacle clearances and limits of a manipulation model; the piece of each row is chosen at
+the warm start), ``options.free_contact_rows`` and ``options.relax_dependent_goals``.
 
 On failure the LS plan is kept as ``segments`` (the NLP's last iterate is in
 ``refined_segments``; when IPOPT itself fails it is not re-simulated and ``residual_after`` is
@@ -36,7 +41,13 @@ from stratopt.refine.options import (
     RefineInputError,
     RefinementOptions,
 )
-from stratopt.refine.problem import WaypointLike, build_structure, validate_request
+from stratopt.refine.problem import (
+    PathConstraint,
+    WaypointLike,
+    build_structure,
+    validate_path_constraints,
+    validate_request,
+)
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem
 
@@ -81,6 +92,12 @@ class RefineResult:
         NLP size.
     waypoints : list of int
         Indices (into the given waypoints) of the constrained points.
+    path_rows : int
+        Path-constraint rows of the NLP.
+    path_min_warm : float or None
+        Smallest path-constraint value ``max_k q_k - lower`` at the warm start's nodes.
+    relaxed_goal_components : int
+        End-point rows left unbounded because they were dependent (``relax_dependent_goals``).
     """
 
     status: str
@@ -107,6 +124,9 @@ class RefineResult:
     n_variables: int = 0
     n_constraints: int = 0
     waypoints: list[int] = field(default_factory=list)
+    path_rows: int = 0
+    path_min_warm: float | None = None
+    relaxed_goal_components: int = 0
 
     def summary(self) -> dict:
         """JSON-ready summary (everything but the segments)."""
@@ -134,6 +154,9 @@ class RefineResult:
             "n_constraints": self.n_constraints,
             "n_segments": len(self.segments),
             "waypoints": self.waypoints,
+            "path_rows": self.path_rows,
+            "path_min_warm": self.path_min_warm,
+            "relaxed_goal_components": self.relaxed_goal_components,
         }
 
 
@@ -202,6 +225,8 @@ def refine(
     initial: str = "warm",
     seed: int | None = 0,
     goals: Sequence[Sequence[float]] | None = None,
+    path_constraints: Sequence[PathConstraint] = (),
+    verify_system: StratifiedSystem | None = None,
 ) -> RefineResult:
     """Refine an LS plan so that it meets its described points exactly, same stratum sequence.
 
@@ -222,6 +247,12 @@ def refine(
     goals : sequence of states, optional
         Override the constrained points' states (one solver, many goals): one per constrained
         waypoint, in order.
+    path_constraints : sequence of PathConstraint, optional
+        ``max_k q_k(x) >= lower`` on the nodes of given segments (module docstring of
+        :mod:`stratopt.refine.problem`).
+    verify_system : StratifiedSystem, optional
+        The system of the independent re-simulation (same states, inputs and strata as
+        ``system``; default ``system``).
 
     Returns
     -------
@@ -244,8 +275,19 @@ def refine(
         raise RefineInputError(f"refine: initial = {initial!r}; expected one of {INITIAL_GUESSES}")
     plan_segments = list(plan_segments)
     validate_request(system, plan_segments, x0, waypoints)
+    path_constraints = tuple(path_constraints)
+    validate_path_constraints(system, path_constraints, len(plan_segments))
+    if verify_system is not None and (
+        verify_system.state_names != system.state_names
+        or verify_system.input_names != system.input_names
+        or set(verify_system.strata) != set(system.strata)
+    ):
+        raise RefineInputError(
+            f"refine: verify_system {verify_system.name} must have the states, inputs and strata "
+            f"of {system.name}"
+        )
     x0 = np.asarray(x0, dtype=float)
-    structure = build_structure(system, plan_segments, waypoints, options)
+    structure = build_structure(system, plan_segments, waypoints, options, path_constraints)
     constrained = [g.waypoint for g in structure.goals]
     if goals is None:
         goal_states = [np.asarray(waypoints[i].state, dtype=float) for i in constrained]
@@ -264,9 +306,13 @@ def refine(
     build_time = 0.0 if cached else nlp.build_time
     durations = np.array([s.duration for s in plan_segments])
     labels = [s.label for s in plan_segments]
-    sizes = {"n_variables": nlp.n_variables, "n_constraints": nlp.n_constraints}
+    sizes = {
+        "n_variables": nlp.n_variables,
+        "n_constraints": nlp.n_constraints,
+        "path_rows": len(structure.path_rows),
+    }
 
-    simulator = HybridSimulator(system)
+    simulator = HybridSimulator(verify_system or system)
     t_v = time.perf_counter()
     ls_sim = simulator.run(x0, plan_segments)
     verify_time = time.perf_counter() - t_v
@@ -299,6 +345,8 @@ def refine(
             same_stratum_sequence=kw.pop("same_stratum_sequence", True),
             violations=kw.pop("violations", []),
             waypoints=constrained,
+            relaxed_goal_components=kw.pop("relaxed_goal_components", 0),
+            path_min_warm=kw.pop("path_min_warm", None),
             **sizes,
         )
 
@@ -329,16 +377,27 @@ def refine(
         options.noise_scale,
         seed,
     )
+    selection = nlp.select_pieces(warm_states)
     p = nlp.parameters(
-        x0, goal_states, durations, z_warm, options.effort_weight, options.warm_weight
+        x0, goal_states, durations, z_warm, options.effort_weight, options.warm_weight, selection
     )
     lbx, ubx, lbg, ubg = nlp.bounds(durations, options)
+    relaxed = 0
+    if options.relax_dependent_goals:
+        dependent = nlp.dependent_goal_rows(z_warm, p)
+        lbg[dependent], ubg[dependent] = -np.inf, np.inf
+        relaxed = int(np.count_nonzero(dependent))
+    path_min = None
+    if structure.path_rows:
+        path_min = float(np.min(nlp.path_values(warm_states) - nlp.path_lower))
     sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg)
     solved = {
         "ipopt_status": sol.ipopt_status,
         "iterations": sol.iterations,
         "objective": sol.objective,
         "solve_time": sol.solve_time,
+        "relaxed_goal_components": relaxed,
+        "path_min_warm": path_min,
     }
     if not np.all(np.isfinite(sol.z)):
         return result(

@@ -23,11 +23,13 @@ from stratopt.timing.errors import (
 )
 from stratopt.timing.geometry import LineProblem, PathBound, line_problems
 from stratopt.timing.limits import Limits
+from stratopt.timing.merge import MERGE_DIRECTION_TOLERANCE, merge_collinear
 from stratopt.timing.profiles import PathProfile, minimum_time, time_optimal_profile
 from stratopt.timing.retime import MODES, RetimingResult, SegmentTiming, retime
 from stratopt.timing.trajectory import TimedTrajectory
 
 __all__ = [
+    "MERGE_DIRECTION_TOLERANCE",
     "MODES",
     "BackendResult",
     "ClosedFormBackend",
@@ -47,6 +49,7 @@ __all__ = [
     "UnboundedSegmentError",
     "compare_uniform_scaling",
     "line_problems",
+    "merge_collinear",
     "minimum_time",
     "retime",
     "time_optimal_profile",

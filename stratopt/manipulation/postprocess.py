@@ -1,0 +1,601 @@
+"""Refinement (CasADi) and timing (TOPPRA) of finger-relocation plans (issue 6, build item 5).
+
+A relocation plan (stair, model A; regrasp, models B) goes through the same machinery as the
+plans of ``stratopt solve``: :func:`stratopt.refine.refine` and :func:`stratopt.timing.retime`,
+enabled by the run file's ``refine:`` and ``timing:`` sections (the schema of
+:class:`stratopt.config.schema.RefineOptions` and :class:`~stratopt.config.schema.TimingOptions`)
+and the problem file's actuator ``limits:`` section.
+
+Refinement
+----------
+*End points.* The plan's phases end at every stratum switch (a contact made or broken: the
+landings of a gait at each scan point, the relocations), at every obstacle touch of a free tip
+(guarded stops and probes: clearance 0 at a segment boundary), at every decision of the planner
+(palm goal reached, scan done, relocated, stop) and at the final pose. These
+boundaries, merged where zero-duration segments join them (the same state), are the constrained
+waypoints; their states are the points the planner designed, i.e. the plan integrated by the
+planner's own integrator (:class:`stratopt.systems.flow.StratumFlow`, RK4 on the planning
+system).
+
+*NLP* (:mod:`stratopt.refine.nlp`, multiple shooting, N intervals per segment, stratum sequence
+fixed, warm start and reference the relocation plan):
+
+    min   w_e sum |U|^2 dt + w_r ||z - z_plan||^2
+    s.t.  RK4 continuity on each segment's stratum (no slip is built into the stratum dynamics)
+          X_{e N} = g_e                          every phase end point e (exactly)
+          phi_c(X_{kN}) = 0                      every contact made at a switch
+          max_k q_k(X_node) >= 0                 obstacle clearance of every free tip
+          g_l(X_node) >= 0                       the model's limits (reach, length, no crossing)
+
+Clearance pieces: model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
+the tip (outside means ``max_k q_k >= 0``); model B, ``q_a = phi_{i,a}`` for the four faces and
+``q_5 = h_i`` (outside the footprint or above the top). Limits of model B in squared form:
+``|p_1 - p_2|^2 - gap^2 >= 0``, ``reach^2 - |p_i|^2 >= 0``. The free-contact rows ``phi >= 0`` of
+the refinement are off (the smooth levels extend each surface beyond its domain, so they would
+forbid a free tip below the extension; the obstacles state non-penetration), and end-point rows
+made dependent by conserved quantities (a tip in contact stays fixed between two end points) are
+left unbounded (``relax_dependent_goals``).
+
+*Verification.* :func:`refine` re-simulates the refined plan with DOP853 on the model's
+domain-aware check system (end points to ``residual_tolerance``, hybrid checks); then the
+manipulation checks (:func:`stratopt.manipulation.check.check_plan` or
+:func:`stratopt.manipulation.regrasp_planner.check_regrasp_plan`: no slip, clearance, limits,
+force closure) run on it. Any failure keeps the relocation plan, sets the plan's status to
+``refine_failed`` and says why; there is no silent fallback.
+
+Timing
+------
+:func:`stratopt.timing.retime` on the (refined, or kept) plan under the problem's ``limits:``,
+mode ``time_optimal``, ``duration`` (total) or ``prescribed`` (the plan's own timing checked);
+the timed trajectory is sampled densely, the limits are checked on the samples, and the path gap
+(largest state difference at every segment boundary between the timed trajectory and the
+re-simulated plan) is reported. Outputs: ``refinement.json``, ``timing.json``,
+``timed_trajectory.csv``, ``timing.png`` and the report sections "Refinement" and "Timing".
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import sympy as sp
+from pydantic import BaseModel, ConfigDict, Field
+
+from stratopt.config import ConfigError
+from stratopt.config.schema import RefineOptions, TimingOptions
+from stratopt.config.yaml_positions import load_yaml
+from stratopt.io import dumps_json, finite_or_none, write_text_atomic
+from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.refine import PathConstraint, RefinementOptions, RefineResult, refine
+from stratopt.simulate import HybridSimulation, Segment
+from stratopt.systems.flow import StratumFlow
+from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing import Limits, LimitsError, RetimingResult, merge_collinear, retime
+
+STATUS_REFINE_FAILED = "refine_failed"
+"""Plan status when a requested refinement failed (the relocation plan is kept)."""
+WAYPOINT_KIND = "described"
+"""Kind of the constrained phase end points (what :func:`stratopt.refine.refine` meets)."""
+TIMED_SAMPLES_PER_SEGMENT = 12
+"""Samples per segment of the timed trajectory (limits are checked on them)."""
+MAX_TIMED_ROWS = 6000
+"""Rows aimed at in timed_trajectory.csv (samples per segment shrink, minimum 2)."""
+REPORT_TIMING_ROWS = 30
+"""Segments listed in the report's timing table (all are in timing.json)."""
+REPORT_ENDPOINT_ROWS = 12
+"""End points listed in the report (all are in refinement.json)."""
+TOUCH_TOLERANCE = 1e-9
+"""A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
+CLEARANCE_PREFIX = "clearance"
+"""Name prefix of the obstacle-clearance path constraints."""
+
+
+class CheckLike(Protocol):
+    """What the manipulation checks return (PlanCheck, RegraspCheck)."""
+
+    status: str
+    message: str
+    simulation: HybridSimulation
+    min_clearance: float
+
+    @property
+    def ok(self) -> bool: ...
+
+
+Recheck = Callable[[list[Segment]], CheckLike]
+
+
+class _Sections(BaseModel):
+    """The ``refine:`` and ``timing:`` sections of a relocation run file (other keys ignored)."""
+
+    model_config = ConfigDict(extra="ignore")
+    refine: RefineOptions = Field(default_factory=RefineOptions)
+    timing: TimingOptions = Field(default_factory=TimingOptions)
+
+
+@dataclass(frozen=True)
+class PostprocessConfig:
+    """What a relocation run asks for after planning."""
+
+    refine: RefineOptions
+    timing: TimingOptions
+    limits: Limits | None
+    run_path: Path | None = None
+
+    @property
+    def enabled(self) -> bool:
+        return self.refine.enabled or self.timing.mode != "computed"
+
+
+@dataclass
+class PostprocessResult:
+    """Outcome of :func:`postprocess_relocation` (``report`` is Markdown for report.md)."""
+
+    config: PostprocessConfig
+    status: str
+    message: str
+    segments: list[Segment]
+    refinement: RefineResult | None = None
+    refined_check: CheckLike | None = None
+    retiming: RetimingResult | None = None
+    end_points: list[int] = field(default_factory=list)
+    timing_checks: dict[str, Any] = field(default_factory=dict)
+    times: dict[str, float] = field(default_factory=dict)
+    report: str = ""
+
+
+# ---------------------------------------------------------------------------------------- config
+def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
+    """Read ``refine:``/``timing:`` from the run file and ``limits:`` from the problem file.
+
+    Raises
+    ------
+    ConfigError
+        Malformed sections (file, line and field named), a timing mode that needs limits when the
+        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
+    """
+    run_path, problem_path = Path(run_path), Path(problem_path)
+    doc = load_yaml(run_path)
+    sections = doc.validate(_Sections)
+    if sections.timing.per_waypoint:
+        raise doc.error(
+            ("timing", "per_waypoint"),
+            "a relocation plan has no waypoint times; use timing.duration (a total) instead",
+        )
+    problem = load_yaml(problem_path)
+    raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
+    limits = None
+    if raw:
+        try:
+            limits = Limits.from_mapping(raw, source=f"{problem_path}: limits")
+        except LimitsError as exc:
+            raise problem.error(("limits",), str(exc)) from None
+    if sections.timing.mode in ("time_optimal", "duration") and limits is None:
+        raise doc.error(
+            ("timing", "mode"),
+            f"timing.mode {sections.timing.mode!r} needs actuator limits: add a 'limits:' "
+            f"section (velocity/acceleration per input) to {problem_path}",
+        )
+    return PostprocessConfig(sections.refine, sections.timing, limits, run_path)
+
+
+def refinement_options(opts: RefineOptions) -> RefinementOptions:
+    """The NLP options of a ``refine:`` section for a relocation plan (module docstring)."""
+    fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
+    fields["duration_bounds"] = tuple(fields["duration_bounds"])
+    return RefinementOptions(**fields, free_contact_rows=False, relax_dependent_goals=True)
+
+
+# ---------------------------------------------------------------------------------- end points
+def phase_ends(segments: Sequence[Segment], decision_ends: Sequence[int] = ()) -> list[int]:
+    """Segment counts after which a phase ends (module docstring), one per distinct state.
+
+    Boundary e is the state after e segments; boundaries joined by zero-duration segments are
+    the same state and are represented once (by the last of them).
+    """
+    K = len(segments)
+    ends = {K} | {e for e in decision_ends if 1 <= int(e) <= K}
+    ends |= {k for k in range(1, K) if segments[k].stratum != segments[k - 1].stratum}
+    out = set()
+    for e in ends:
+        r = int(e)
+        while r < K and segments[r].duration == 0:
+            r += 1
+        out.add(r)
+    return sorted(out)
+
+
+def obstacle_touches(
+    system: StratifiedSystem,
+    constraints: Sequence[PathConstraint],
+    states: np.ndarray,
+    tolerance: float = TOUCH_TOLERANCE,
+) -> list[int]:
+    """Boundaries where a free tip touches an obstacle (guarded stops, probes): clearance ~ 0.
+
+    Boundary e counts when a clearance constraint that applies to segment e-1 or e has
+    ``|max_k q_k(x_e)| <= tolerance`` there. Landings on a surface are not counted (the tip is in
+    contact after them, where the clearance constraints do not apply).
+    """
+    x = list(system.states)
+    K = len(states) - 1
+    out = []
+    for c in constraints:
+        if not c.name.startswith(CLEARANCE_PREFIX):
+            continue
+        f = sp.lambdify(x, sp.Matrix([system.substituted(q) for q in c.pieces]), "numpy")
+        where = set(range(K)) if c.segments is None else set(c.segments)
+        for e in range(1, K):
+            if (e - 1) in where and e in where:
+                value = float(np.max(np.asarray(f(*states[e]), dtype=float)))
+                if abs(value) <= tolerance:
+                    out.append(e)
+    return sorted(set(out))
+
+
+def designed_states(
+    system: StratifiedSystem, x0: Sequence[float], segments: Sequence[Segment]
+) -> np.ndarray:
+    """Boundary states of the plan under the planner's own integrator (``StratumFlow``)."""
+    flows: dict[str, StratumFlow] = {}
+    x = np.asarray(x0, dtype=float)
+    out = [x.copy()]
+    for s in segments:
+        if s.stratum not in flows:
+            flows[s.stratum] = StratumFlow(
+                f"{system.name}_{s.stratum}_pp",
+                system.states,
+                system.inputs,
+                system.substituted(system.strata[s.stratum].dynamics),
+            )
+        x = flows[s.stratum](x, np.asarray(s.u, dtype=float), s.duration)
+        out.append(x.copy())
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------- path constraints
+def _free_segments(model, segments: Sequence[Segment], finger: str) -> frozenset[int]:
+    return frozenset(
+        k for k, s in enumerate(segments) if finger not in model.assignment_of(s.stratum)
+    )
+
+
+def manipulation_constraints(model, segments: Sequence[Segment]) -> list[PathConstraint]:
+    """Obstacle clearance of the free tips and the model's limits (module docstring)."""
+    from stratopt.manipulation.model import TIP_X, TIP_Z, ManipulationModel
+    from stratopt.manipulation.regrasp import FACES, FINGER_STATES, RegraspModel
+
+    out: list[PathConstraint] = []
+    if isinstance(model, ManipulationModel):
+        for f in model.fingers:
+            free = _free_segments(model, segments, f.name)
+            if not free:
+                continue
+            tip = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
+            for ob in model.obstacles:
+                pieces = []
+                for e in ob.inside:
+                    norm = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
+                    pieces.append(sp.expand((-e / norm).subs(tip, simultaneous=True)))
+                name = f"{CLEARANCE_PREFIX} finger {f.name} / {ob.name}"
+                out.append(PathConstraint(name, tuple(pieces), free))
+        out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in model.limits]
+        return out
+    if isinstance(model, RegraspModel):
+        sym = dict(zip(model.state_names, model.states, strict=True))
+        g = model.geometry
+        tips = {}
+        for f, (xs, ys, hs) in FINGER_STATES.items():
+            tips[f] = (sym[xs], sym[ys])
+            free = _free_segments(model, segments, f)
+            if free:
+                pieces = (*(model.contact_level(f, a) for a in FACES), sym[hs])
+                out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
+        (x1, y1), (x2, y2) = tips["1"], tips["2"]
+        out.append(
+            PathConstraint(
+                "limit no_collision (squared)",
+                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
+            )
+        )
+        for f, (x, y) in tips.items():
+            out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
+        return out
+    raise ConfigError(f"postprocess: unsupported manipulation model {type(model).__name__}")
+
+
+# ------------------------------------------------------------------------------------ pipeline
+def _decision_ends(plan: Plan) -> list[int]:
+    return [int(d["segment_end"]) for d in plan.info.get("decisions", []) if "segment_end" in d]
+
+
+def refine_relocation(
+    model,
+    x0: Sequence[float],
+    segments: Sequence[Segment],
+    opts: RefineOptions,
+    recheck: Recheck,
+    decision_ends: Sequence[int] = (),
+) -> tuple[RefineResult, CheckLike | None, list[int], str]:
+    """Refine a relocation plan; returns (result, check of the refined plan, ends, failure).
+
+    ``failure`` is "" on success, else why the relocation plan is kept.
+    """
+    system = model.system
+    states = designed_states(system, x0, segments)
+    constraints = manipulation_constraints(model, segments)
+    touches = obstacle_touches(system, constraints, states)
+    ends = phase_ends(segments, [*decision_ends, *touches])
+    waypoints = [
+        PlanWaypoint(states[e].tolist(), None, WAYPOINT_KIND, i, e) for i, e in enumerate(ends)
+    ]
+    result = refine(
+        segments,
+        system,
+        x0,
+        waypoints,
+        refinement_options(opts),
+        initial=opts.initial,
+        seed=opts.seed,
+        path_constraints=constraints,
+        verify_system=model.check_system,
+    )
+    if not result.success:
+        return result, None, ends, result.message
+    check = recheck(list(result.segments))
+    if not check.ok:
+        return result, check, ends, f"manipulation checks of the refined plan: {check.message}"
+    return result, check, ends, ""
+
+
+def postprocess_relocation(
+    config_path: str | Path | None,
+    model,
+    plan: Plan,
+    check: CheckLike,
+    recheck: Recheck,
+    directory: Path,
+    *,
+    config: PostprocessConfig | None = None,
+    problem_path: str | Path | None = None,
+) -> PostprocessResult:
+    """Refine and retime a relocation ``plan`` as its run file asks; update it; write files.
+
+    Parameters
+    ----------
+    config_path : path or None
+        The run file (its ``refine:`` and ``timing:`` sections); None: nothing is asked.
+    model : ManipulationModel or RegraspModel
+    plan : Plan
+        The relocation plan as the demo writes it (``info.decisions`` give the decision ends).
+        Updated in place: refined segments, waypoint ``segment_end`` scaled by N, reached states
+        and errors from the refined re-simulation, ``info.refine`` / ``info.retiming``; status
+        ``refine_failed`` when the refinement fails.
+    check : the manipulation check of ``plan`` (its simulation is the reference path)
+    recheck : segments -> check
+        The manipulation checks, run on the refined plan.
+    directory : Path
+        Where refinement.json, timing.json, timed_trajectory.csv and timing.png go.
+    config : PostprocessConfig, optional
+        Overrides the run file (tests).
+    problem_path : path, optional
+        The problem file (default ``model.source``).
+    """
+    if config is None:
+        if config_path is None:
+            config = PostprocessConfig(RefineOptions(), TimingOptions(), None)
+        else:
+            config = load_postprocess_config(config_path, problem_path or model.source)
+    out = PostprocessResult(config, plan.status, "", list(plan.segments))
+    if not config.enabled:
+        return out
+    directory = Path(directory)
+    x0 = np.asarray(plan.x0, dtype=float)
+    sections = []
+    sim = check.simulation
+    if config.refine.enabled:
+        t0 = time.perf_counter()
+        res, rchk, ends, failure = refine_relocation(
+            model, x0, plan.segments, config.refine, recheck, _decision_ends(plan)
+        )
+        out.times["refinement"] = time.perf_counter() - t0
+        out.refinement, out.refined_check, out.end_points = res, rchk, ends
+        per = config.refine.intervals_per_segment
+        if not failure:
+            plan.segments = list(res.segments)
+            sim = rchk.simulation
+            for w in plan.waypoints:
+                w.segment_end *= per
+            plan.reached = [sim.boundary_states[w.segment_end].tolist() for w in plan.waypoints]
+            plan.errors = [
+                float(np.linalg.norm(np.asarray(r) - np.asarray(w.state)))
+                for r, w in zip(plan.reached, plan.waypoints, strict=True)
+            ]
+            plan.message += (
+                f"; refined (CasADi/IPOPT {res.ipopt_status}, {res.iterations} iterations): max "
+                f"end-point error {res.residual_before:.3g} -> {res.residual_after:.3g}"
+            )
+            out.message = res.message
+        else:
+            plan.status = STATUS_REFINE_FAILED
+            plan.message += f"; refinement failed, relocation plan kept: {failure}"
+            out.message = failure
+        out.status = plan.status
+        out.segments = list(plan.segments)
+        summary = finite_or_none(
+            {
+                **res.summary(),
+                "failure": failure or None,
+                "kept_relocation_plan": bool(failure),
+                "phase_ends": ends,
+                "refined_check": None
+                if rchk is None
+                else {"status": rchk.status, "message": rchk.message},
+            }
+        )
+        plan.info["refine"] = summary
+        write_text_atomic(directory / "refinement.json", dumps_json(summary))
+        sections.append(_refine_section(res, rchk, ends, failure, check, config.refine))
+    if config.timing.mode != "computed" and config.limits is not None:
+        t0 = time.perf_counter()
+        if config.timing.mode == "prescribed":  # the plan's own timing, segment by segment
+            lines, boundaries = list(plan.segments), list(range(len(plan.segments) + 1))
+        else:
+            lines, boundaries = merge_collinear(plan.segments)
+        timing = _retime(model.system, lines, config, x0)
+        out.times["retiming"] = time.perf_counter() - t0
+        out.retiming = timing
+        per_segment = max(
+            2, min(TIMED_SAMPLES_PER_SEGMENT, MAX_TIMED_ROWS // max(1, len(plan.segments)))
+        )
+        t0 = time.perf_counter()
+        traj = timing.sample(n_per_segment=per_segment, x0=x0)
+        out.times["sampling"] = time.perf_counter() - t0
+        violation = traj.max_relative_violation(timing.limits)
+        gap = float(np.max(np.abs(traj.boundary_states - sim.boundary_states[boundaries])))
+        out.timing_checks = {
+            "max_relative_violation_dense": max(violation.values(), default=0.0),
+            "violations_dense": violation,
+            "path_gap": gap,
+            "samples": int(traj.t.size),
+            "plan_segments": len(plan.segments),
+            "timed_lines": len(lines),
+        }
+        summary = finite_or_none({**timing.summary(), **out.timing_checks})
+        plan.info["retiming"] = summary
+        write_text_atomic(directory / "timing.json", dumps_json(summary))
+        if timing.mode != "prescribed":
+            write_text_atomic(directory / "timed_trajectory.csv", traj.to_csv())
+        from stratopt.timing.plots import plot_limits
+
+        plot_limits(directory / "timing.png", traj, timing.limits, plan.name)
+        sections.append(_timing_section(timing, out.timing_checks, lines, model.system, x0))
+    out.report = "\n".join(sections)
+    return out
+
+
+def _retime(
+    system: StratifiedSystem, segments: list[Segment], config: PostprocessConfig, x0: np.ndarray
+) -> RetimingResult:
+    mode = config.timing.mode
+    return retime(
+        segments,
+        system,
+        config.limits,
+        mode,
+        duration=config.timing.duration if mode == "duration" else None,
+        x0=x0,
+    )
+
+
+# ------------------------------------------------------------------------------------- reports
+def _fmt(v: float | None, spec: str = ".3g") -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def _refine_section(
+    res: RefineResult,
+    rchk: CheckLike | None,
+    ends: list[int],
+    failure: str,
+    check: CheckLike,
+    opts: RefineOptions,
+) -> str:
+    status = "converged" if not failure else STATUS_REFINE_FAILED
+    lines = [
+        "",
+        "## Refinement",
+        "",
+        f"CasADi multiple shooting ({opts.intervals_per_segment} intervals per segment, RK4, "
+        f"max step {opts.max_step}), stratum sequence fixed, the relocation plan as warm start; "
+        f"IPOPT (MUMPS). Status **{status}**: "
+        + (res.message if not failure else f"{failure}; the relocation plan is kept")
+        + ".",
+        "",
+        f"- end points met: {len(ends)} phase ends (every contact made or broken, scan and probe "
+        f"points, palm goals, relocations, final pose)",
+        f"- max end-point error (Euclidean, re-simulated with DOP853 on the check system): "
+        f"before {_fmt(res.residual_before)}, after {_fmt(res.residual_after)}",
+        f"- IPOPT: {res.ipopt_status}, {res.iterations} iterations; NLP {res.n_variables} "
+        f"variables, {res.n_constraints} constraints ({res.path_rows} clearance/limit rows, "
+        f"{res.relaxed_goal_components} dependent end-point rows relaxed)",
+        f"- times: build {res.build_time:.2f} s{' (cached)' if res.cached else ''}, solve "
+        f"{res.solve_time:.2f} s, verification {res.verify_time:.2f} s",
+        f"- same stratum sequence: {'yes' if res.same_stratum_sequence else 'no'}; smallest "
+        f"clearance/limit value at the warm start's nodes {_fmt(res.path_min_warm, '.3e')}",
+        f"- min clearance over all samples: relocation plan {check.min_clearance:.3e}"
+        + (f", refined plan {rchk.min_clearance:.3e}" if rchk is not None else "")
+        + (f" (manipulation checks: {rchk.status})" if rchk is not None else ""),
+        "",
+    ]
+    if res.residuals_before:
+        shown = list(zip(ends, res.residuals_before, res.residuals_after, strict=False))
+        lines += ["| phase end (segments) | error before | error after |", "|---:|---:|---:|"]
+        for e, b, a in shown[:REPORT_ENDPOINT_ROWS]:
+            lines.append(f"| {e} | {_fmt(b)} | {_fmt(a)} |")
+        if len(shown) > REPORT_ENDPOINT_ROWS:
+            lines.append(f"| ... | {len(shown) - REPORT_ENDPOINT_ROWS} more in refinement.json | |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _timing_section(
+    timing: RetimingResult,
+    checks: Mapping[str, Any],
+    lines_: list[Segment],
+    system: StratifiedSystem,
+    x0: np.ndarray,
+) -> str:
+    lines = [
+        "",
+        "## Timing",
+        "",
+        f"Mode `{timing.mode}` under the problem's limits ({timing.backend}): {timing.status} - "
+        f"{timing.message}.",
+        "",
+        f"- total duration {timing.total_duration:.6g} s; the relocation plan's nominal timing "
+        f"{timing.planned_duration:.6g} s",
+        f"- {checks['plan_segments']} plan segments timed as {checks['timed_lines']} lines "
+        f"(consecutive segments on one stratum with the same input direction merged: they need "
+        f"not stop between them: `stratopt.timing.merge_collinear`)",
+        f"- largest relative limit violation at {checks['samples']} dense samples: "
+        f"{checks['max_relative_violation_dense']:.2e}",
+        f"- path gap (largest state difference at every segment boundary between the timed "
+        f"trajectory and the re-simulated plan): {checks['path_gap']:.2e}",
+    ]
+    if timing.mode != "prescribed":
+        from stratopt.timing.compare import compare_uniform_scaling
+
+        cmp = compare_uniform_scaling(lines_, system, timing.limits, x0=x0)
+        uniform_v = "n/a" if cmp.uniform_velocity is None else f"{cmp.uniform_velocity:.6g}"
+        lines += [
+            "",
+            "| timing | total duration s |",
+            "|---|---|",
+            f"| nominal (the relocation planner's) | {cmp.planned:.6g} |",
+            f"| time-optimal retiming (rest at every segment end) | {cmp.time_optimal:.6g} |",
+            f"| uniform scaling meeting the velocity limits | {uniform_v} |",
+            f"| uniform scaling meeting every limit, rest to rest | {cmp.uniform_feasible:.6g} |",
+        ]
+    lines += ["", timing.table_markdown(max_rows=REPORT_TIMING_ROWS), ""]
+    return "\n".join(lines)
+
+
+__all__ = [
+    "STATUS_REFINE_FAILED",
+    "PostprocessConfig",
+    "PostprocessResult",
+    "designed_states",
+    "load_postprocess_config",
+    "manipulation_constraints",
+    "obstacle_touches",
+    "phase_ends",
+    "postprocess_relocation",
+    "refine_relocation",
+    "refinement_options",
+]
