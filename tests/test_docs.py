@@ -211,3 +211,29 @@ def test_pages_have_no_placeholders(page: str) -> None:
     text = (DOCS / page).read_text(encoding="utf-8")
     assert not re.search(r"\b(TODO|TBD|FIXME|lorem)\b", text, re.I)
     assert len(text.splitlines()) > 20
+
+
+def _hooks():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("stratopt_docs_hooks", DOCS / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_hooks_serve_results_and_linked_files_without_copies() -> None:
+    hooks = _hooks()
+    figures = [p.as_posix() for p in hooks.result_figures()]
+    assert "results/hexapod_constant/path.png" in figures
+    assert "results/regrasp/regrasp.gif" in figures
+    linked = [p.as_posix() for p in hooks.linked_repository_files()]
+    assert "problems/hexapod.yaml" in linked and "configs/hexapod_constant.yaml" in linked
+    assert not any(p.startswith("docs/") or p.endswith(".md") for p in linked)
+    assert not list(DOCS.rglob("*.png")) and not list(DOCS.rglob("*.gif"))  # nothing duplicated
+    shown = "![a](results/hexapod_constant/path.png)"
+    others = hooks.other_figures(shown)
+    assert "results/hexapod_constant/path.png" not in others
+    assert "results/hexapod_constant/gait.png" in others
+    table = hooks.summary_table()
+    assert table.startswith("| run |") and "hexapod_constant" in table
