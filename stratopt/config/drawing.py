@@ -133,6 +133,21 @@ class DrawingSpec:
     states: tuple[sympy.Symbol, ...]
     line: int | None = None
 
+    def _values(
+        self, x: Sequence[float], parameters: Mapping[sympy.Symbol, float]
+    ) -> dict[sympy.Symbol, float]:
+        values = dict(parameters)
+        values.update({s: float(v) for s, v in zip(self.states, x, strict=True)})
+        return values
+
+    def pose_at(
+        self, x: Sequence[float], parameters: Mapping[sympy.Symbol, float]
+    ) -> tuple[float, float, float]:
+        """The body frame ``(px, py, heading)`` at state ``x``."""
+        values = self._values(x, parameters)
+        px, py, th = (float(evaluate_numeric(e, values).real) for e in self.pose)
+        return px, py, th
+
     def frame(self, x: Sequence[float], parameters: Mapping[sympy.Symbol, float]) -> dict[str, Any]:
         """World-frame geometry at state ``x``.
 
@@ -144,8 +159,7 @@ class DrawingSpec:
         """
         import math
 
-        values = dict(parameters)
-        values.update({s: float(v) for s, v in zip(self.states, x, strict=True)})
+        values = self._values(x, parameters)
 
         def num(e: sympy.Expr) -> float:
             return float(evaluate_numeric(e, values).real)

@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib.animation import PillowWriter
 from matplotlib.patches import Polygon
 from matplotlib.ticker import MaxNLocator
+from PIL import Image
 
 __all__ = [
     "DEFAULT_FPS",
@@ -51,7 +52,11 @@ DEFAULT_LEG_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:pur
 LIFTED_ALPHA = 0.45
 FOOT_SIZE = 5.0
 GENERIC_MARGIN_FRACTION = 0.08
-PATH_SAMPLES = 400
+PALETTE_COLORS = 96
+"""Colours of the GIF's single palette."""
+PALETTE_SAMPLE_FRAMES = 6
+"""Frames the palette is built from (spread over the animation)."""
+PATH_SAMPLES = 300
 """Samples of the dense trajectory drawn as the body frame's path."""
 
 
@@ -111,17 +116,63 @@ def sample_states(
     return out, idx
 
 
-def _write_gif(path: Path, fig, draw_frame, frames: int, fps: int) -> int:
-    """Grab ``frames`` frames into a temporary GIF next to ``path`` and move it into place."""
+class _BlittingPillowWriter(PillowWriter):
+    """matplotlib's PillowWriter, grabbing the canvas as it was last blitted.
+
+    ``PillowWriter.grab_frame`` re-renders the whole figure (axes, ticks, text) for every frame;
+    here the static part is rendered once and each frame only redraws the moving artists
+    (:func:`_write_gif`), which is several times faster for the same pixels.
+    """
+
+    def grab_frame(self, **savefig_kwargs) -> None:
+        canvas = self.fig.canvas
+        width, height = canvas.get_width_height()
+        image = Image.frombuffer("RGBA", (width, height), bytes(canvas.buffer_rgba()), "raw")
+        self._frames.append(image.convert("RGB"))
+
+    def finish(self) -> None:
+        """Save with one palette for all frames (built from a few of them), so that Pillow maps
+        each frame to it instead of running a median cut per frame."""
+        frames = self._frames
+        picks = frames[:: max(1, len(frames) // PALETTE_SAMPLE_FRAMES)][:PALETTE_SAMPLE_FRAMES]
+        width, height = picks[0].size
+        montage = Image.new("RGB", (width, height * len(picks)))
+        for k, im in enumerate(picks):
+            montage.paste(im, (0, k * height))
+        palette = montage.quantize(colors=PALETTE_COLORS, method=Image.Quantize.MEDIANCUT)
+        indexed = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in frames]
+        indexed[0].save(
+            self.outfile,
+            save_all=True,
+            append_images=indexed[1:],
+            duration=int(1000 / self.fps),
+            loop=0,
+        )
+
+
+def _write_gif(path: Path, fig, draw_frame, artists: Sequence, frames: int, fps: int) -> int:
+    """Grab ``frames`` frames into a temporary GIF next to ``path`` and move it into place.
+
+    The static part of the figure is rendered once; each frame restores it and draws the
+    ``artists`` that ``draw_frame(f)`` updated.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.gif")
     os.close(fd)
     try:
-        writer = PillowWriter(fps=fps)
+        for artist in artists:
+            artist.set_animated(True)
+        canvas = fig.canvas
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+        writer = _BlittingPillowWriter(fps=fps)
         with writer.saving(fig, tmp, DPI):
             for f in range(frames):
                 draw_frame(f)
+                canvas.restore_region(background)
+                for artist in artists:
+                    fig.draw_artist(artist)
                 writer.grab_frame()
         os.replace(tmp, path)
     except BaseException:
@@ -201,16 +252,18 @@ def animate_run(
         label.set_text(f"t = {times[f]:7.3f} s   stratum {stratum}")
 
     if drawing is None:
-        draw = _generic(ax, dense, states, state_names, title)
+        draw, artists = _generic(ax, dense, states, state_names, title)
     else:
-        draw = _robot(ax, drawing, parameters or {}, dense, states, seg, strata, contacts_of, title)
+        draw, artists = _robot(
+            ax, drawing, parameters or {}, dense, states, seg, strata, contacts_of, title
+        )
 
     def draw_frame(f: int) -> None:
         draw(f)
         stamp(f)
 
     fig.tight_layout()
-    size = _write_gif(Path(path), fig, draw_frame, frames, fps)
+    size = _write_gif(Path(path), fig, draw_frame, [*artists, label, progress_line], frames, fps)
     return AnimationInfo(Path(path), frames, fps, size)
 
 
@@ -237,7 +290,7 @@ def _generic(ax, dense: np.ndarray, states: np.ndarray, names: Sequence[str], ti
         trail.set_data(states[: f + 1, i], states[: f + 1, j])
         point.set_data([states[f, i]], [states[f, j]])
 
-    return draw
+    return draw, [trail, point]
 
 
 def _robot(ax, drawing, parameters, dense, states, seg, strata, contacts_of, title: str):
@@ -245,7 +298,7 @@ def _robot(ax, drawing, parameters, dense, states, seg, strata, contacts_of, tit
     geometry = [drawing.frame(x, parameters) for x in states]
     margin = float(drawing.margin.subs(dict(parameters)))
     stride = max(1, len(dense) // PATH_SAMPLES)
-    pose_path = np.array([drawing.frame(x, parameters)["pose"][:2] for x in dense[::stride]])
+    pose_path = np.array([drawing.pose_at(x, parameters)[:2] for x in dense[::stride]])
     pts = [p for g in geometry for p in g["body"]]
     pts += [p for g in geometry for group in g["legs"] for pair in group for p in pair]
     pts += [tuple(g["pose"][:2]) for g in geometry]
@@ -293,7 +346,8 @@ def _robot(ax, drawing, parameters, dense, states, seg, strata, contacts_of, tit
                 foot.set_markerfacecolor(color if down else "white")
                 foot.set_alpha(1.0 if down else LIFTED_ALPHA)
 
-    return draw
+    moving = [trail, body, *(a for _, _, artists in legs for pair in artists for a in pair)]
+    return draw, moving
 
 
 def animate_outcome(
