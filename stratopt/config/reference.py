@@ -18,7 +18,7 @@ cannot drift from the code:
 :func:`render_cli` renders a click (typer) command group as Markdown; the hook passes it the
 ``stratopt`` command, so the CLI page follows the commands and options as they are defined.
 
-``python -m stratopt.config.reference`` prints the YAML reference.
+``python -m stratopt.config.reference`` prints the YAML reference (``--cli``: the CLI page).
 """
 
 from __future__ import annotations
@@ -840,9 +840,17 @@ def source_strings(module: types.ModuleType) -> set[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m stratopt.config.reference``: print the YAML reference page."""
-    del argv
-    sys.stdout.write(render_reference() + "\n")
+    """``python -m stratopt.config.reference [--cli]``: print the YAML reference (or CLI) page."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m stratopt.config.reference",
+        description="Print a generated documentation page (Markdown) to stdout.",
+    )
+    parser.add_argument("--cli", action="store_true", help="the command-line page instead")
+    args = parser.parse_args(argv)
+    page = render_cli(cli_help()) if args.cli else render_reference()
+    sys.stdout.write(page + "\n")
     return 0
 
 
