@@ -60,35 +60,50 @@ class PoseModel(StrictModel):
     """The body frame in the plane: position ``(x, y)`` and ``heading`` (radians), expressions."""
 
     x: ScalarValue
+    """World x of the body frame's origin: an expression of the states and parameters."""
     y: ScalarValue
+    """World y of the body frame's origin: an expression of the states and parameters."""
     heading: ScalarValue = 0
+    """Heading of the body frame in radians (the body x axis), an expression of the states."""
 
 
 class LegModel(StrictModel):
     """One leg: attachment point ``[bx, by]`` in the body frame and its direction ``angle``."""
 
     attach: tuple[ScalarValue, ScalarValue]
+    """Hip position [bx, by] in the body frame (x forward, y left); parameter expressions."""
     angle: ScalarValue
+    """Direction of the leg in the body frame, radians; an expression of the states and parameters."""
     length: ScalarValue | None = None
+    """Length of this leg (default: the group's length)."""
 
 
 class LegGroupModel(StrictModel):
     """Legs that move together and follow one contact (on the ground where it holds)."""
 
     name: StrictStr | None = None
+    """Name shown in the animation's key (default: the contact's name)."""
     contact: Identifier | None = None
+    """The contact the group follows: on the ground where it holds, drawn lifted elsewhere (none: always on the ground)."""
     length: ScalarValue = 0.2
+    """Leg length (a parameter expression, > 0)."""
     color: StrictStr | None = None
+    """A matplotlib colour (default: one of the tab colours)."""
     legs: list[LegModel] = Field(min_length=1)
+    """The legs of the group."""
 
 
 class DrawingModel(StrictModel):
     """The ``drawing:`` section: pose, body polygon (body frame), leg groups and view margin."""
 
     pose: PoseModel
+    """Which states give the body frame in the plane."""
     body: list[tuple[ScalarValue, ScalarValue]] = Field(default_factory=list)
+    """Body polygon, at least 3 points [bx, by] in the body frame (empty: no body drawn)."""
     leg_groups: list[LegGroupModel] = Field(default_factory=list)
+    """Groups of legs, each following one contact."""
     margin: ScalarValue = DEFAULT_MARGIN
+    """Space around the robot's whole motion in the view, in length units (>= 0)."""
 
 
 class _Section(StrictModel):
