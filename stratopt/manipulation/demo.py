@@ -82,6 +82,11 @@ def _true_normal(run: RelocationRun, surface: str) -> np.ndarray:
     return g / np.linalg.norm(g)
 
 
+def _finite(v: float) -> float | None:
+    """``v``, or None when it is not finite (JSON has no infinity; an empty minimum is inf)."""
+    return float(v) if np.isfinite(v) else None
+
+
 def _plan(run: RelocationRun, result: RelocationResult, check: PlanCheck, problem_rel: str) -> Plan:
     sim = check.simulation
     stages = [d for d in result.decisions if d.kind in ("relocated", "palm", "stop")]
@@ -108,9 +113,10 @@ def _plan(run: RelocationRun, result: RelocationResult, check: PlanCheck, proble
             "check": {
                 "status": check.status,
                 "max_slip": check.max_slip,
-                "min_clearance": check.min_clearance,
-                "min_relocation_clearance": check.min_relocation_clearance,
-                "worst_limit": list(check.worst_limit),
+                "min_clearance": _finite(check.min_clearance),
+                # no relocation transfer (a plan that stops before one): null, not infinity
+                "min_relocation_clearance": _finite(check.min_relocation_clearance),
+                "worst_limit": [check.worst_limit[0], _finite(check.worst_limit[1])],
                 "violations": check.violations,
             },
             **result.to_dict(),

@@ -431,9 +431,10 @@ class RegraspModel:
     def system(self) -> StratifiedSystem:
         """The planning system (smooth levels), validated: every stratum keeps its contacts.
 
-        :meth:`StratifiedSystem.validate` restricts to a stratum by solving its levels for states,
-        which is singular for these trigonometric levels, so the invariant it checks,
-        ``dphi_c f_I = 0`` for every contact c of ``S_I``, is verified symbolically here.
+        The invariant of :meth:`StratifiedSystem.validate`, ``dphi_c f_I = 0`` for every contact c
+        of ``S_I``, holds identically here (not only on the stratum), so it is verified
+        symbolically without restricting to the stratum (cheaper than ``validate``, which since the
+        restriction fix for trigonometric levels also passes on this model; tests/test_systems.py).
         """
         system = self._build(checked=False)
         x = sp.Matrix(self.states)

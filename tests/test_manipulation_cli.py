@@ -1,0 +1,163 @@
+"""The regrasp demos through the command line (``python -m stratopt``), as a user runs them.
+
+``stratopt solve configs/regrasp*.yaml -o DIR`` plans, re-simulates and writes the outputs;
+``stratopt simulate DIR/plan.json`` re-simulates the written plan independently. The tests check
+the exit codes, the printed check line (clearance, force-closure margin) and the fields of
+``plan.json`` and ``report.md`` (estimates, forces, step-5 decisions).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from stratopt.errors import EXIT_NOT_CONVERGED
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT = 900
+"""Seconds allowed for one command (the demos take about a minute on a loaded machine)."""
+POSE_TOLERANCE = 1e-4
+CLEARANCE_TOLERANCE = 1e-9
+
+
+def _stratopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "stratopt", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+        check=False,
+    )
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    """``stratopt solve`` of the regrasp demo (b) and of the simultaneous-relocation demo."""
+    out = {}
+    for name in ("regrasp", "regrasp_simultaneous"):
+        directory = tmp_path_factory.mktemp("cli") / name
+        proc = _stratopt("solve", f"configs/{name}.yaml", "-o", str(directory))
+        out[name] = (proc, directory)
+    return out
+
+
+@pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
+def test_solve_exit_code_and_check_line(solved, name):
+    proc, directory = solved[name]
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    line = proc.stdout.strip().splitlines()[-1]
+    assert line.startswith("converged:")
+    assert "min clearance" in line and "force-closure margin where held" in line
+    for f in ("plan.json", "report.md", "top_view.png", "strata.png", "margin.png", "regrasp.gif"):
+        assert (directory / f).is_file(), f
+
+
+@pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
+def test_plan_json_fields(solved, name):
+    _, directory = solved[name]
+    plan = json.loads((directory / "plan.json").read_text())
+    info = plan["info"]
+    check = info["check"]
+    assert plan["status"] == "converged" and check["status"] == "ok"
+    assert check["min_clearance"] >= -CLEARANCE_TOLERANCE
+    assert check["min_held_force_closure_margin"] > 0
+    forces = check["forces"]
+    assert forces["infeasible"] == 0 and 0 < forces["max_utilisation"] < 1
+    assert forces["min_normal_force"] >= forces["load"]["min_normal_force"] - 1e-9
+    pose = info["pose_estimate"]
+    assert pose["unobservable"] == []
+    assert all(v is not None and v < POSE_TOLERANCE for v in info["pose_errors"].values())
+    normals = info["force_normals"]
+    assert normals and all(r["consistent_true"] for r in normals.values())
+    # faces with a fitted line (two contacts or more): the fitted normal agrees with the forces
+    assert all(r["consistent_fitted"] for r in normals.values() if "fitted_deg" in r)
+    kinds = [d["kind"] for d in info["decisions"]]
+    expected = "collision_simultaneous" if name == "regrasp_simultaneous" else "obstacle_go_around"
+    assert expected in kinds and kinds[-1] == "stop"
+
+
+def test_report_has_the_estimates_and_forces(solved):
+    _, directory = solved["regrasp"]
+    report = (directory / "report.md").read_text()
+    for text in (
+        "## Object pose estimate",
+        "| x_o |",
+        "| th_o |",
+        "friction-cone utilisation",
+        "## Face normals: fitted lines cross-checked against the contact forces",
+        "min clearance over all samples",
+        "min margin",
+    ):
+        assert text in report, text
+
+
+@pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
+def test_simulate_written_plan(solved, name):
+    _, directory = solved[name]
+    proc = _stratopt("simulate", str(directory / "plan.json"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "end-point error" in proc.stdout and "Traceback" not in proc.stderr
+
+
+BLOCKED_PROBLEM = """name: regrasp_blocked
+parameters: {A: 0.05, B: 0.02, mu: 0.5, clearance: 0.02, corner_margin: 0.008,
+             finger_gap: 0.088, reach: 0.2}
+manipulation: {kind: regrasp, carrier_inputs: [v, w]}
+"""
+BLOCKED_RUN = """name: regrasp_blocked
+problem: problem.yaml
+start: {x_p: 0.0, y_p: 0.0, th_p: 0.0, x_o: 0.06, y_o: 0.0, th_o: 0.0,
+        x_1: 0.11, y_1: 0.01, h_1: -0.01, x_2: 0.01, y_2: 0.01, h_2: -0.01}
+start_faces: {"1": "1", "2": "3"}
+goal: {"1": "4", "2": "2"}
+relocation_order: ["2", "1"]
+belief: {A: 0.05, B: 0.02}
+options: {scan_spacing: 0.004, scan_points: 1, corner_probes: 6, collision_strategy: auto}
+"""
+
+
+def test_blocked_regrasp_exits_nonzero_without_traceback(tmp_path):
+    """No step-5 strategy resolves the finger collision: a clear message and exit code != 0."""
+    (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
+    (tmp_path / "run.yaml").write_text(BLOCKED_RUN)
+    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    assert proc.returncode == EXIT_NOT_CONVERGED
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert "no step-5 strategy resolves the collision of finger 2" in proc.stdout
+    assert "alternate:" in proc.stdout and "simultaneous:" in proc.stdout
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert plan["status"] == "failed"
+
+
+def test_bad_collision_strategy_is_a_config_error(tmp_path):
+    (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
+    (tmp_path / "run.yaml").write_text(BLOCKED_RUN.replace("auto", "sideways"))
+    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    assert "run.yaml:" in proc.stderr and "collision_strategy" in proc.stderr
+
+
+def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
+    """Stair with short legs (l_max = 0.43): the body cannot rise for the relocation over the
+    riser; the message names the blocking decision and limits, plan.json is still written."""
+    import yaml
+
+    data = yaml.safe_load((ROOT / "problems" / "stair_climb.yaml").read_text())
+    data["parameters"]["l_max"] = 0.43
+    (tmp_path / "stair.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    cfg = yaml.safe_load((ROOT / "configs" / "stair_climb.yaml").read_text())
+    cfg["problem"] = "stair.yaml"
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    assert proc.returncode == EXIT_NOT_CONVERGED, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert "raise_impossible" in proc.stdout and "length_1_max" in proc.stdout
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert plan["status"] == "failed" and plan["info"]["check"]["min_relocation_clearance"] is None
