@@ -237,3 +237,22 @@ def test_hooks_serve_results_and_linked_files_without_copies() -> None:
     assert "results/hexapod_constant/gait.png" in others
     table = hooks.summary_table()
     assert table.startswith("| run |") and "hexapod_constant" in table
+
+
+def test_tutorial_error_message_is_the_real_one(tmp_path: Path) -> None:
+    """The tutorial's example of a mistake: its edit applied to the problem gives that message."""
+    (tag, body) = next((t, b) for t, lang, b in _blocks(TUTORIAL) if t.startswith("error:"))
+    old, new = re.fullmatch(r'error: replace "(.+)" by "(.+)"', tag).groups()
+    text = (DOCS / "examples" / "tutorial_walker.yaml").read_text(encoding="utf-8")
+    assert text.count(f"  {old}\n") == 1
+    (tmp_path / "tutorial_walker.yaml").write_text(text.replace(f"  {old}\n", f"  {new}\n"))
+    done = subprocess.run(
+        [sys.executable, "-m", "stratopt", "check", "tutorial_walker.yaml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip() == body.strip()
