@@ -152,6 +152,7 @@ class ShootingNLP:
         phis: dict[tuple[str, int], ca.Function] = {}
         g: list[ca.SX] = []
         kinds: list[str] = []
+        row_nodes: list[int] = []  # the node each constraint row belongs to
         effort = 0
         for k, s in enumerate(structure.strata):
             M = structure.substeps[k]
@@ -164,12 +165,14 @@ class ShootingNLP:
                 x_next = phi(node(k * N + j), uk, dt)
                 g.append(node(k * N + j + 1) - x_next)
                 kinds += ["eq"] * n
+                row_nodes += [k * N + j + 1] * n
                 if self.u_index[k].size:
                     effort = effort + ca.sumsqr(uk) * dt
         for i, goal in enumerate(structure.goals):
             comps = list(goal.components)
             g.append(node(goal.node)[comps] - goals[i * n : (i + 1) * n][comps])
             kinds += ["goal"] * len(comps)
+            row_nodes += [goal.node] * len(comps)
         contacts = list(system.contacts)
         if contacts:
             xs = ca.SX.sym("x", n)
@@ -185,6 +188,7 @@ class ShootingNLP:
             for row in structure.rows:
                 g.append(levels[row.contact](node(row.node)))
                 kinds.append("clearance" if row.clearance else row.kind)
+                row_nodes.append(row.node)
         xs = ca.SX.sym("x", n)
         smap = {s: xs[i] for i, s in enumerate(system.states)}
         self.piece_functions = [
@@ -202,10 +206,12 @@ class ShootingNLP:
             pieces = self.piece_functions[row.constraint](node(row.node))
             g.append(ca.dot(selection[offset_sel : offset_sel + q], pieces))
             kinds.append("path")
+            row_nodes.append(row.node)
             path_lower.append(structure.path_constraints[row.constraint].lower)
             offset_sel += q
         self.path_lower = np.array(path_lower, dtype=float)
         self.kinds = np.array(kinds)
+        self.row_nodes = np.array(row_nodes, dtype=int)
         self.n_constraints = len(kinds)
         objective = w_e * effort + w_r * ca.sumsqr(z - z_ref)
         nlp = {"x": z, "p": p, "f": objective, "g": ca.vertcat(*g)}
@@ -294,24 +300,50 @@ class ShootingNLP:
         Equality rows are taken in the order continuity, contact equalities (events and held
         contacts), goals; row j is dependent when the norm of its part orthogonal to the rows
         before it (``|R_jj|`` of the unpivoted QR of the transposed Jacobian) is at most
-        ``DEPENDENT_ROW_RTOL`` times the largest such norm.
+        ``DEPENDENT_ROW_RTOL`` times the largest such norm of its block.
+
+        The test runs block by block between consecutive goal nodes ``a < b``: the previous goal
+        (or ``x0``) fixes ``X_a``, so a goal row at ``b`` depends on the earlier rows exactly when
+        it depends on the continuity and contact rows of the nodes in ``(a, b]`` with ``X_a``
+        held fixed. (Small dense QRs instead of one of the whole NLP.)
         """
         from scipy.linalg import qr
 
         if self._jacobian is None:
             zs, ps, gs = self._symbols
             self._jacobian = ca.Function("jac_g", [zs, ps], [ca.jacobian(gs, zs)])
-        J = np.asarray(ca.DM(self._jacobian(z, p)).full(), dtype=float)
-        order = np.concatenate(
-            [
-                np.flatnonzero(self.kinds == "eq"),
-                np.flatnonzero((self.kinds == "event") | (self.kinds == "held")),
-                np.flatnonzero(self.kinds == "goal"),
-            ]
-        )
+        J = ca.DM(self._jacobian(z, p)).sparse().tocsr()
         mask = np.zeros(self.n_constraints, dtype=bool)
-        if order.size == 0:
+        goal_rows = np.flatnonzero(self.kinds == "goal")
+        if goal_rows.size == 0:
             return mask
+        level = (self.kinds == "event") | (self.kinds == "held")
+        cont = self.kinds == "eq"
+        previous = 0
+        for b in sorted(set(self.row_nodes[goal_rows].tolist())):
+            inside = (self.row_nodes > previous) & (self.row_nodes <= b)
+            order = np.concatenate(
+                [
+                    np.flatnonzero(cont & inside),
+                    np.flatnonzero(level & inside),
+                    goal_rows[self.row_nodes[goal_rows] == b],
+                ]
+            )
+            block = J[order]
+            fixed = set(self.x_index[previous].tolist()) if previous > 0 else set()
+            cols = [c for c in np.unique(block.indices) if c not in fixed]
+            A = block[:, cols].toarray()
+            R = qr(A.T, mode="r")[0]
+            diag = np.zeros(order.size)  # rows beyond the number of columns are dependent
+            d = np.abs(np.diag(R))
+            diag[: d.size] = d
+            scale = float(np.max(diag)) if diag.size else 0.0
+            dependent = diag <= DEPENDENT_ROW_RTOL * scale
+            for row, dep in zip(order, dependent, strict=True):
+                if dep and self.kinds[row] == "goal":
+                    mask[row] = True
+            previous = b
+        return mask
         R = qr(J[order].T, mode="r")[0]
         diag = np.zeros(order.size)  # rows beyond the number of variables are dependent
         d = np.abs(np.diag(R))
