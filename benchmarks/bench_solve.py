@@ -249,6 +249,9 @@ def main() -> None:
             )
         sweep_ratio = None
         if not args.skip_sweep:
+            import bench_sweep
+
+            free = bench_sweep.machine_parallelism()
             rows = sweep_throughput(args.sweep_cases, work)
             print(f"\nsweep ({args.sweep_cases} unicycle goals, local process pool)\n")
             print("| workers | cases/s | case s | speedup |")
@@ -256,6 +259,10 @@ def main() -> None:
             for n, rate, case in rows:
                 print(f"| {n} | {rate:.2f} | {case:.3f} | {rate / rows[0][1]:.2f}x |")
             sweep_ratio = rows[-1][1] / rows[0][1]
+            print(
+                f"\nfree cores at the time: a pure-Python CPU loop ran {free:.2f}x faster on 2 "
+                f"processes than on 1 (2.00 on an idle two-core machine; bench_sweep)"
+            )
 
     print("\ntargets:")
     for config, ratio in ratios.items():

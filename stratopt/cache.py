@@ -153,7 +153,11 @@ def _code_hash() -> str:
 @cache
 def versions() -> dict[str, str]:
     """Versions that are part of every key: Python, stratopt, NumPy, SymPy, CasADi, the code."""
-    out = {"python": platform.python_version(), "implementation": sys.implementation.name}
+    out = {
+        "python": platform.python_version(),
+        "implementation": sys.implementation.name,
+        "machine": platform.machine(),
+    }
     out.update({d: _distribution_version(d) for d in VERSIONED_DISTRIBUTIONS})
     out["stratopt-code"] = _code_hash()
     out["format"] = str(FORMAT_VERSION)

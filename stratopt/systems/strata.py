@@ -535,7 +535,9 @@ def stratified_system_from_spec(spec) -> StratifiedSystem:
     strata = {}
     for name, st in spec.strata.items():
         f = sp.Matrix(list(st.dynamics))
-        fields = [f.diff(uj).applyfunc(sp.expand) for uj in u]
+        # element by element: Matrix.diff would import SymPy's array-expression machinery
+        # (sympy.tensor.array.expressions, sympy.combinatorics), about 0.3 s of every run
+        fields = [f.applyfunc(lambda e, uj=uj: sp.expand(sp.diff(e, uj))) for uj in u]
         strata[name] = Stratum(
             name,
             frozenset(st.contacts),
