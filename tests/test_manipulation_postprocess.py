@@ -263,6 +263,10 @@ def test_config_sections_and_their_errors(tmp_path):
     with pytest.raises(ConfigError, match="no waypoint times"):
         load_postprocess_config(bad, PROBLEM)
     data["timing"] = {"mode": "time_optimal"}
+    data["refine"] = {"enabled": True, "lift_clearance": 0.1}
+    bad.write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.raises(ConfigError, match="does not apply to relocation plans"):
+        load_postprocess_config(bad, PROBLEM)
     data["refine"] = {"enabled": True, "intervals_per_segment": 0}
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError) as err:

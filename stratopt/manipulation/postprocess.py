@@ -71,7 +71,13 @@ from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import load_yaml
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.plan import Plan, PlanWaypoint
-from stratopt.refine import PathConstraint, RefinementOptions, RefineResult, refine
+from stratopt.refine import (
+    PathConstraint,
+    RefineInputError,
+    RefinementOptions,
+    RefineResult,
+    refine,
+)
 from stratopt.simulate import HybridSimulation, Segment
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
@@ -91,6 +97,10 @@ REPORT_ENDPOINT_ROWS = 12
 """End points listed in the report (all are in refinement.json)."""
 TOUCH_TOLERANCE = 1e-9
 """A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
+LIFT_CLEARANCE_MESSAGE = (
+    "does not apply to relocation plans: their lifts are designed by the planner and the "
+    "obstacle clearance of every free tip is imposed instead"
+)
 CLEARANCE_PREFIX = "clearance"
 """Name prefix of the obstacle-clearance path constraints."""
 
@@ -167,6 +177,8 @@ def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> P
             ("timing", "per_waypoint"),
             "a relocation plan has no waypoint times; use timing.duration (a total) instead",
         )
+    if sections.refine.lift_clearance is not None:
+        raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
     problem = load_yaml(problem_path)
     raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
     limits = None
@@ -185,7 +197,15 @@ def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> P
 
 
 def refinement_options(opts: RefineOptions) -> RefinementOptions:
-    """The NLP options of a ``refine:`` section for a relocation plan (module docstring)."""
+    """The NLP options of a ``refine:`` section for a relocation plan (module docstring).
+
+    Raises
+    ------
+    RefineInputError
+        ``lift_clearance`` is set (see :data:`LIFT_CLEARANCE_MESSAGE`).
+    """
+    if opts.lift_clearance is not None:
+        raise RefineInputError(f"refine.lift_clearance: {LIFT_CLEARANCE_MESSAGE}")
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
     return RefinementOptions(**fields, free_contact_rows=False, relax_dependent_goals=True)
