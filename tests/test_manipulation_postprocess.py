@@ -280,3 +280,12 @@ def test_config_sections_and_their_errors(tmp_path):
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError, match="needs actuator limits"):
         load_postprocess_config(bad, bare)
+
+
+def test_dependent_rows_ignore_nearly_dependent_rows_in_the_basis():
+    from stratopt.refine.nlp import dependent_rows
+
+    e1, e2 = np.eye(3)[0], np.eye(3)[1]
+    A = np.array([e1, 2 * e1 + 1e-13 * e2, e2, e1 + e2])
+    # row 1 is e1 up to rounding (dependent); row 2 (e2) must stay independent, row 3 dependent
+    assert dependent_rows(A, 1e-10).tolist() == [False, True, False, True]

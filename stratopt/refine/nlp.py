@@ -98,6 +98,29 @@ def rk4_interval(system: StratifiedSystem, stratum: str, substeps: int) -> ca.Fu
     return ca.Function(f"Phi_{stratum}_{substeps}", [x, u, dt], [y], ["x", "u", "dt"], ["x_next"])
 
 
+def dependent_rows(A: np.ndarray, rtol: float) -> np.ndarray:
+    """Rows of ``A`` (in order) that are linearly dependent on the independent rows before them.
+
+    Gram-Schmidt with reorthogonalisation: row j is dependent when the norm of its part
+    orthogonal to the *independent* earlier rows is at most ``rtol`` times the largest row norm.
+    Dependent rows do not enter the basis, so a nearly dependent row (a held contact whose level
+    RK4 conserves only to rounding) cannot make a later, genuine row look dependent.
+    """
+    A = np.asarray(A, dtype=float)
+    scale = float(np.max(np.linalg.norm(A, axis=1))) if A.size else 0.0
+    basis = np.zeros((0, A.shape[1]))
+    out = np.zeros(A.shape[0], dtype=bool)
+    for j, row in enumerate(A):
+        r = row - basis.T @ (basis @ row)
+        r = r - basis.T @ (basis @ r)
+        norm = float(np.linalg.norm(r))
+        if norm <= rtol * scale:
+            out[j] = True
+        else:
+            basis = np.vstack([basis, r / norm])
+    return out
+
+
 class ShootingNLP:
     """A built refinement NLP and its IPOPT solver (see the module docstring).
 
@@ -298,17 +321,13 @@ class ShootingNLP:
         """Mask of the goal rows linearly dependent on the earlier equality rows at ``z``.
 
         Equality rows are taken in the order continuity, contact equalities (events and held
-        contacts), goals; row j is dependent when the norm of its part orthogonal to the rows
-        before it (``|R_jj|`` of the unpivoted QR of the transposed Jacobian) is at most
-        ``DEPENDENT_ROW_RTOL`` times the largest such norm of its block.
+        contacts), goals; :func:`dependent_rows` decides (Gram-Schmidt in that order).
 
         The test runs block by block between consecutive goal nodes ``a < b``: the previous goal
         (or ``x0``) fixes ``X_a``, so a goal row at ``b`` depends on the earlier rows exactly when
         it depends on the continuity and contact rows of the nodes in ``(a, b]`` with ``X_a``
-        held fixed. (Small dense QRs instead of one of the whole NLP.)
+        held fixed. (Small dense blocks instead of the whole NLP.)
         """
-        from scipy.linalg import qr
-
         if self._jacobian is None:
             zs, ps, gs = self._symbols
             self._jacobian = ca.Function("jac_g", [zs, ps], [ca.jacobian(gs, zs)])
@@ -332,27 +351,11 @@ class ShootingNLP:
             block = J[order]
             fixed = set(self.x_index[previous].tolist()) if previous > 0 else set()
             cols = [c for c in np.unique(block.indices) if c not in fixed]
-            A = block[:, cols].toarray()
-            R = qr(A.T, mode="r")[0]
-            diag = np.zeros(order.size)  # rows beyond the number of columns are dependent
-            d = np.abs(np.diag(R))
-            diag[: d.size] = d
-            scale = float(np.max(diag)) if diag.size else 0.0
-            dependent = diag <= DEPENDENT_ROW_RTOL * scale
+            dependent = dependent_rows(block[:, cols].toarray(), DEPENDENT_ROW_RTOL)
             for row, dep in zip(order, dependent, strict=True):
                 if dep and self.kinds[row] == "goal":
                     mask[row] = True
             previous = b
-        return mask
-        R = qr(J[order].T, mode="r")[0]
-        diag = np.zeros(order.size)  # rows beyond the number of variables are dependent
-        d = np.abs(np.diag(R))
-        diag[: d.size] = d
-        scale = float(np.max(diag)) if diag.size else 0.0
-        dependent = diag <= DEPENDENT_ROW_RTOL * scale
-        for row, dep in zip(order, dependent, strict=True):
-            if dep and self.kinds[row] == "goal":
-                mask[row] = True
         return mask
 
     def bounds(
