@@ -1,6 +1,7 @@
-# Regrasp across an edge (demo b, configs/regrasp.yaml) retimed time-optimally under the problem's
-# `limits:` section (issue 6, item 5; stratopt.manipulation.postprocess). The plan is the same as
-# demo b; timing.json, timed_trajectory.csv and timing.png are added, with a Timing report section.
+# Regrasp across an edge (demo b, configs/regrasp.yaml) refined by CasADi and retimed time-optimally
+# under the problem's `limits:` section (issue 6, item 5; stratopt.manipulation.postprocess). The
+# planner's plan is demo b's; refinement.json, timing.json, timed_trajectory.csv and timing.png are
+# added, with the report sections Refinement and Timing.
 # stratopt solve configs/regrasp_timed.yaml   (writes results/regrasp_timed/)
 name: regrasp_timed
 problem: ../problems/regrasp.yaml
@@ -30,5 +31,10 @@ options:
   speed: 0.05
   palm_order: 2
   tolerance: 1.0e-9
+refine:
+  enabled: true
+  intervals_per_segment: 1           # one shooting interval per plan segment (156 segments)
+  max_step: 0.05                     # RK4 step; the carrier and the object twist are nonlinear
+  effort_weight: 0.0                 # pure smallest correction of the plan
 timing:
   mode: time_optimal                 # TOPPRA under the velocity/acceleration limits
