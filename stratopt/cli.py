@@ -282,12 +282,14 @@ def solve(
     relocation = [c for c in configs if is_relocation_run(c)]
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     failed = False
+    relocation_refine_failed = False
     records: list[dict[str, Any]] = []
     for cfg in relocation:
         from stratopt.manipulation.demo import run_relocation
 
         rel = run_relocation(cfg, Path(output) if output else None)
         failed |= not rel.success
+        relocation_refine_failed |= rel.refine_failed
         inv.output(rel.output)
         records.append(
             {
@@ -295,6 +297,7 @@ def solve(
                 "output": str(rel.output),
                 "status": rel.result.status,
                 "success": bool(rel.success),
+                "refine_failed": bool(rel.refine_failed),
                 "message": rel.result.message,
                 "check": rel.check.message,
             }
@@ -326,7 +329,7 @@ def solve(
     inv.summary["runs"] = records
     if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
-    if any(o.plan.status == "refine_failed" for o in outcomes):
+    if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):
         raise typer.Exit(EXIT_REFINE_FAILED)
 
 

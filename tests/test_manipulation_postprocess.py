@@ -289,3 +289,23 @@ def test_dependent_rows_ignore_nearly_dependent_rows_in_the_basis():
     A = np.array([e1, 2 * e1 + 1e-13 * e2, e2, e1 + e2])
     # row 1 is e1 up to rounding (dependent); row 2 (e2) must stay independent, row 3 dependent
     assert dependent_rows(A, 1e-10).tolist() == [False, True, False, True]
+
+
+def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
+    """`stratopt solve` on a relocation run whose refinement failed exits 6 (as ordinary runs do),
+    with the plan written and ``refine_failed`` in the --json record."""
+    from types import SimpleNamespace
+
+    from typer.testing import CliRunner
+
+    import stratopt.manipulation.demo as demo
+    from stratopt.cli import app
+
+    result = SimpleNamespace(success=True, status="converged", message="planned")
+    check = SimpleNamespace(ok=True, message="re-simulation ok")
+    outcome = demo.DemoOutcome(None, result, check, tmp_path, refine_failed=True)
+    monkeypatch.setattr(demo, "run_relocation", lambda cfg, out=None: outcome)
+    res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
+    assert res.exit_code == 6, res.output
+    record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]
+    assert record["refine_failed"] is True and record["success"] is True

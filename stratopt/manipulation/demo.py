@@ -25,7 +25,7 @@ from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, 
 from stratopt.manipulation.loader import RelocationRun, load_relocation_run
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
-from stratopt.manipulation.postprocess import postprocess_relocation
+from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.planning.plan import Plan, PlanWaypoint
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,6 +52,8 @@ class DemoOutcome:
     result: RelocationResult
     check: PlanCheck
     output: Path
+    refine_failed: bool = False
+    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
 
     @property
     def success(self) -> bool:
@@ -275,7 +277,7 @@ def run_relocation(config: Path, output: Path | None = None):
             tmp / "strata.png", run.model, result.segments, "Strata sequence (cf. Fig. 6)"
         )
         write_text_atomic(tmp / "report.md", _report(run, result, check) + post.report)
-    return DemoOutcome(run, result, check, out)
+    return DemoOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -54,6 +54,8 @@ class RegraspOutcome:
     result: RegraspResult
     check: RegraspCheck
     output: Path
+    refine_failed: bool = False
+    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
 
     @property
     def success(self) -> bool:
@@ -452,7 +454,7 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
         plan = _plan(run, res, chk, problem_rel)
-        from stratopt.manipulation.postprocess import postprocess_relocation
+        from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 
         post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
             config,
@@ -476,7 +478,7 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
         plot_margin(tmp / "margin.png", chk)
         animate(tmp / "regrasp.gif", run, chk)
         write_text_atomic(tmp / "report.md", _report(run, res, chk, config) + post.report)
-    return RegraspOutcome(run, res, chk, out)
+    return RegraspOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
 
 __all__ = ["RegraspOutcome", "run_regrasp"]
