@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,6 +11,23 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 CONFIGS = ROOT / "configs"
+CLI_TIMEOUT = 900
+"""Seconds allowed for one command run by a test (the relocation demos take about a minute)."""
+
+
+def run_cli(
+    *args: str, cwd: Path | None = None, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run ``python -m stratopt ARGS`` in a subprocess (from the repository root by default)."""
+    return subprocess.run(
+        [sys.executable, "-m", "stratopt", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd or ROOT,
+        env=env,
+        timeout=CLI_TIMEOUT,
+        check=False,
+    )
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,20 +12,10 @@ from PIL import Image
 
 from stratopt.report.animate import frame_times, sample_states
 
-from .conftest import ROOT, write_run
+from .conftest import ROOT, run_cli, write_run
 
 RESULTS = ROOT / "results"
 MAX_GIF_BYTES = 2_000_000
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stratopt", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
 
 
 def gif_frames(path: Path) -> int:

@@ -25,7 +25,7 @@ from stratopt.config import load_run
 from stratopt.io import dumps_json
 from stratopt.pipeline import build_system, solve_run
 
-from .conftest import CONFIGS, ROOT
+from .conftest import CONFIGS, ROOT, run_cli
 
 HEXAPOD = CONFIGS / "hexapod_constant.yaml"
 UNICYCLE = CONFIGS / "unicycle.yaml"
@@ -232,29 +232,19 @@ def test_cli_cold_and_warm_plan_json_byte_identical(cache_dir, tmp_path):
     assert _model_entries(cache_dir)[0].stat().st_mtime_ns == mtime, "warm run rewrote the entry"
 
 
-def _cli(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stratopt", *args],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-
-
 def test_cli_no_cache_flag_and_cache_command(cache_dir, tmp_path):
     import json
 
     env = {**os.environ, cache.CACHE_DIR_ENV: str(cache_dir)}
-    proc = _cli(["solve", str(UNICYCLE), "-o", str(tmp_path / "a"), "-q", "--no-cache"], env)
+    proc = run_cli("solve", str(UNICYCLE), "-o", str(tmp_path / "a"), "-q", "--no-cache", env=env)
     assert proc.returncode == 0, proc.stderr
     assert not _model_entries(cache_dir), "--no-cache wrote an entry"
-    proc = _cli(["solve", str(UNICYCLE), "-o", str(tmp_path / "b"), "-q"], env)
+    proc = run_cli("solve", str(UNICYCLE), "-o", str(tmp_path / "b"), "-q", env=env)
     assert proc.returncode == 0, proc.stderr
-    info = json.loads(_cli(["cache", "info", "--json"], env).stdout)
+    info = json.loads(run_cli("cache", "info", "--json", env=env).stdout)
     assert info["summary"]["directory"] == str(cache_dir)
     assert info["summary"]["entries"][cache.MODEL_KIND] == 1
-    cleared = json.loads(_cli(["cache", "clear", "--json"], env).stdout)
+    cleared = json.loads(run_cli("cache", "clear", "--json", env=env).stdout)
     assert cleared["summary"]["removed"] >= 1 and not _model_entries(cache_dir)
-    bad = _cli(["cache", "bogus"], env)
+    bad = run_cli("cache", "bogus", env=env)
     assert bad.returncode != 0 and "expected info or clear" in bad.stderr

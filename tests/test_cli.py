@@ -4,24 +4,13 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from .conftest import CONFIGS, PROBLEMS, ROOT
+from .conftest import CONFIGS, PROBLEMS, run_cli
 
 DATA = Path(__file__).parent / "data"
-
-
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stratopt", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd or ROOT,
-        timeout=600,
-    )
 
 
 def assert_clean_error(proc: subprocess.CompletedProcess, code: int, *fragments: str) -> None:

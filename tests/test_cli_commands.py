@@ -6,13 +6,12 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from .conftest import CONFIGS, PROBLEMS, ROOT
+from .conftest import CONFIGS, PROBLEMS, ROOT, run_cli
 
 DATA = Path(__file__).parent / "data"
 RESULTS = ROOT / "results"
@@ -20,16 +19,6 @@ COMMANDS = ("solve", "check", "compare", "simulate", "retime", "animate", "sweep
 JSON_FIELDS = {"command", "status", "exit_code", "error", "outputs", "summary"}
 LIMIT_RTOL = 1e-9
 PATH_TOLERANCE = 1e-6
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stratopt", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
 
 
 def json_of(proc: subprocess.CompletedProcess) -> dict:

@@ -9,30 +9,17 @@ the exit codes, the printed check line (clearance, force-closure margin) and the
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from stratopt.errors import EXIT_NOT_CONVERGED
 
+from .conftest import run_cli
+
 ROOT = Path(__file__).resolve().parents[1]
-TIMEOUT = 900
-"""Seconds allowed for one command (the demos take about a minute on a loaded machine)."""
 POSE_TOLERANCE = 1e-4
 CLEARANCE_TOLERANCE = 1e-9
-
-
-def _stratopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stratopt", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT,
-        check=False,
-    )
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +28,7 @@ def solved(tmp_path_factory):
     out = {}
     for name in ("regrasp", "regrasp_simultaneous"):
         directory = tmp_path_factory.mktemp("cli") / name
-        proc = _stratopt("solve", f"configs/{name}.yaml", "-o", str(directory))
+        proc = run_cli("solve", f"configs/{name}.yaml", "-o", str(directory))
         out[name] = (proc, directory)
     return out
 
@@ -100,7 +87,7 @@ def test_report_has_the_estimates_and_forces(solved):
 @pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
 def test_simulate_written_plan(solved, name):
     _, directory = solved[name]
-    proc = _stratopt("simulate", str(directory / "plan.json"))
+    proc = run_cli("simulate", str(directory / "plan.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "end-point error" in proc.stdout and "Traceback" not in proc.stderr
 
@@ -126,7 +113,7 @@ def test_blocked_regrasp_exits_nonzero_without_traceback(tmp_path):
     """No step-5 strategy resolves the finger collision: a clear message and exit code != 0."""
     (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
     (tmp_path / "run.yaml").write_text(BLOCKED_RUN)
-    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode == EXIT_NOT_CONVERGED
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "no step-5 strategy resolves the collision of finger 2" in proc.stdout
@@ -138,7 +125,7 @@ def test_blocked_regrasp_exits_nonzero_without_traceback(tmp_path):
 def test_bad_collision_strategy_is_a_config_error(tmp_path):
     (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
     (tmp_path / "run.yaml").write_text(BLOCKED_RUN.replace("auto", "sideways"))
-    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr
     assert "run.yaml:" in proc.stderr and "collision_strategy" in proc.stderr
@@ -155,7 +142,7 @@ def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
     cfg = yaml.safe_load((ROOT / "configs" / "stair_climb.yaml").read_text())
     cfg["problem"] = "stair.yaml"
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    proc = _stratopt("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode == EXIT_NOT_CONVERGED, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "raise_impossible" in proc.stdout and "length_1_max" in proc.stdout
