@@ -17,6 +17,21 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+FILE_MODE = 0o666
+DIRECTORY_MODE = 0o777
+"""Modes of a plain ``open`` / ``mkdir`` before the umask (temporary files start private)."""
+
+
+def published_mode(directory: bool = False) -> int:
+    """The mode a plain ``open`` (or ``mkdir``) would give under the process umask.
+
+    :mod:`tempfile` creates files 0600 and directories 0700; outputs moved into place get this
+    mode instead, so that results are as readable as any file the user writes.
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    return (DIRECTORY_MODE if directory else FILE_MODE) & ~mask
+
 
 def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and :func:`os.replace`."""
@@ -24,6 +39,7 @@ def write_text_atomic(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, published_mode())
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
@@ -66,6 +82,7 @@ def atomic_directory(target: Path) -> Iterator[Path]:
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"))
     try:
+        os.chmod(tmp, published_mode(directory=True))
         yield tmp
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -41,7 +41,15 @@ def test_solve_exit_code_and_check_line(solved, name):
     line = proc.stdout.strip().splitlines()[-1]
     assert line.startswith("converged:")
     assert "min clearance" in line and "force-closure margin where held" in line
-    for f in ("plan.json", "report.md", "top_view.png", "strata.png", "margin.png", "regrasp.gif"):
+    for f in (
+        "plan.json",
+        "report.md",
+        "report.html",
+        "top_view.png",
+        "strata.png",
+        "margin.png",
+        "regrasp.gif",
+    ):
         assert (directory / f).is_file(), f
 
 

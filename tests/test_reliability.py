@@ -44,3 +44,20 @@ def test_killed_run_leaves_previous_results_intact(tmp_path, delay):
     assert after.keys() == before.keys()
     assert after["plan.json"] == before["plan.json"]
     assert after["trajectory.csv"] == before["trajectory.csv"]
+
+
+def test_outputs_get_the_umask_mode_not_tempfile_privacy(tmp_path):
+    """Atomic outputs are as readable as a plain open() would make them (tempfile makes 0600)."""
+    import os
+    import stat
+
+    from stratopt.io import atomic_directory, write_text_atomic
+
+    old = os.umask(0o022)
+    try:
+        with atomic_directory(tmp_path / "run") as tmp:
+            write_text_atomic(tmp / "report.md", "x\n")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "run").stat().st_mode) == 0o755
+    assert stat.S_IMODE((tmp_path / "run" / "report.md").stat().st_mode) == 0o644

@@ -27,6 +27,8 @@ from matplotlib.patches import Polygon
 from matplotlib.ticker import MaxNLocator
 from PIL import Image
 
+from stratopt.io import published_mode
+
 __all__ = [
     "DEFAULT_FPS",
     "DEFAULT_FRAMES",
@@ -174,6 +176,7 @@ def _write_gif(path: Path, fig, draw_frame, artists: Sequence, frames: int, fps:
                 for artist in artists:
                     fig.draw_artist(artist)
                 writer.grab_frame()
+        os.chmod(tmp, published_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
