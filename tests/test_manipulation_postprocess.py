@@ -303,9 +303,11 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
 
     result = SimpleNamespace(success=True, status="converged", message="planned")
     check = SimpleNamespace(ok=True, message="re-simulation ok")
+    (tmp_path / "report.md").write_text("# stair_climb\n\nrefinement failed\n")
     outcome = demo.DemoOutcome(None, result, check, tmp_path, refine_failed=True)
     monkeypatch.setattr(demo, "run_relocation", lambda cfg, out=None: outcome)
     res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
     assert res.exit_code == 6, res.output
     record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]
     assert record["refine_failed"] is True and record["success"] is True
+    assert (tmp_path / "report.html").is_file()
