@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from stratopt.cache import attach_model, persist_model
+from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -37,7 +38,8 @@ from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
 
-SAMPLES_PER_RETIMED_SEGMENT = 12
+SAMPLES_PER_RETIMED_SEGMENT = TIMED_SAMPLES_PER_SEGMENT
+"""Samples per segment of timed_trajectory.csv when no run config says (``timing.samples_per_segment``)."""
 """Samples per segment in timed_trajectory.csv and timing.png."""
 REPORT_TIMING_ROWS = 40
 MAX_CSV_ROWS = 6000
@@ -64,6 +66,8 @@ class SolveOutcome:
     refinement: RefineResult | None = None
     drawing: object | None = None
     """The problem's ``drawing:`` section (:class:`stratopt.config.drawing.DrawingSpec`)."""
+    samples_per_segment: int = SAMPLES_PER_RETIMED_SEGMENT
+    """Samples per segment asked for the timed output (``timing.samples_per_segment``)."""
 
     @property
     def success(self) -> bool:
@@ -323,6 +327,7 @@ def solve_run(
         timing,
         refinement,
         drawing=getattr(run.problem, "drawing", None),
+        samples_per_segment=run.timing.samples_per_segment,
     )
 
 
@@ -476,10 +481,14 @@ def path_gap(outcome: SolveOutcome, traj) -> float:
 
 
 def retimed_samples(outcome: SolveOutcome):
-    """The retimed trajectory sampled as in timed_trajectory.csv (states integrated from x0)."""
+    """The retimed trajectory sampled as in timed_trajectory.csv (states integrated from x0).
+
+    ``outcome.samples_per_segment`` samples per segment, fewer when the file would pass
+    :data:`MAX_CSV_ROWS` rows (at least 2: the segment's ends).
+    """
     plan = outcome.plan
     per_segment = max(
-        2, min(SAMPLES_PER_RETIMED_SEGMENT, MAX_CSV_ROWS // max(1, len(plan.segments)))
+        2, min(outcome.samples_per_segment, MAX_CSV_ROWS // max(1, len(plan.segments)))
     )
     return outcome.retiming.sample(n_per_segment=per_segment, x0=np.array(plan.x0))
 

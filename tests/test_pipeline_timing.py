@@ -48,3 +48,22 @@ def test_time_optimal_without_limits_is_a_clear_error(tmp_path):
     )
     with pytest.raises(StratoptError, match="needs actuator limits"):
         solve_run(load_run(cfg), tmp_path / "o")
+
+
+def test_samples_per_segment_sets_the_timed_csv_density(tmp_path):
+    """timing.samples_per_segment samples per segment (plus the profiles' breakpoints)."""
+    rows = {}
+    for samples in (2, 5):
+        cfg = write_run(
+            tmp_path,
+            "unicycle",
+            [0, 0, 0],
+            [[0, 0.5, 0]],
+            timing={"mode": "time_optimal", "samples_per_segment": samples},
+        )
+        out = solve_run(load_run(cfg), tmp_path / f"o{samples}")
+        write_outputs(out, tmp_path / f"o{samples}")
+        csv_text = (tmp_path / f"o{samples}" / "timed_trajectory.csv").read_text()
+        rows[samples] = len(csv_text.strip().splitlines()) - 1
+        assert rows[samples] >= samples * len(out.plan.segments)
+    assert rows[5] - rows[2] == 3 * len(out.plan.segments)  # the breakpoints are the same

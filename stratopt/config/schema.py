@@ -178,6 +178,10 @@ NonNegativeFloat = Annotated[float, BeforeValidator(_constant), Field(ge=0.0)]
 HallElement = Annotated[str, BeforeValidator(_element)]
 
 
+TIMED_SAMPLES_PER_SEGMENT = 12
+"""Default samples per plan segment of timed_trajectory.csv."""
+
+
 class StrictModel(BaseModel):
     """Base of all schemas: frozen, unknown keys rejected with the list of allowed ones."""
 
@@ -390,8 +394,9 @@ class TimingOptions(StrictModel):
     """Total duration of mode duration."""
     per_waypoint: StrictBool = False
     """Mode duration: stretch the motion to the waypoints' t instead of one total duration."""
-    samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = 25
-    """Samples per plan segment requested for timed output (at least 2)."""
+    samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = TIMED_SAMPLES_PER_SEGMENT
+    """Samples per plan segment in timed_trajectory.csv (at least 2; fewer when the file would
+    pass 6000 rows)."""
 
     @model_validator(mode="after")
     def _duration_fields(self) -> TimingOptions:
