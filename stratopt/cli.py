@@ -581,6 +581,23 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
     return plan, problem_path, spec, system
 
 
+def _manipulation_check(problem_path: Path, plan):
+    """The finger-relocation checks of a plan (no slip, obstacle clearance, limits, force closure
+    where held), re-simulated from the plan file alone with the problem's own model."""
+    from stratopt.manipulation.loader import load_manipulation_problem
+    from stratopt.manipulation.regrasp import RegraspModel
+
+    model = load_manipulation_problem(problem_path)
+    x0 = np.array(plan.x0, dtype=float)
+    if isinstance(model, RegraspModel):
+        from stratopt.manipulation.regrasp_planner import check_regrasp_plan
+
+        return check_regrasp_plan(model, x0, list(plan.segments))
+    from stratopt.manipulation.check import check_plan
+
+    return check_plan(model, x0, list(plan.segments))
+
+
 ProblemOption = Annotated[
     Path | None,
     typer.Option("--problem", help="Problem YAML (default: the plan's own, relative to it)."),
@@ -601,16 +618,19 @@ def simulate(
     """Re-simulate a plan independently (DOP853) with the hybrid checks.
 
     SciPy DOP853 at rtol 1e-12; writes nothing; the exit code is 5 when the re-simulation
-    disagrees with the plan or a hybrid check fails.
+    disagrees with the plan or a hybrid check fails. For a finger-relocation plan the
+    manipulation checks run too (no slip, minimum obstacle clearance, limits, force-closure
+    margin wherever the plan says the object is held).
     """
     from stratopt.report.progress import STEP_RESIMULATION, step_done, step_started
     from stratopt.simulate import HybridSimulator
 
     inv = current()
-    plan, _, _, system = _load_plan_and_system(plan_file, problem)
+    plan, problem_path, spec, system = _load_plan_and_system(plan_file, problem)
     with inv.progress() as progress:
         step_started(progress, STEP_RESIMULATION)
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
+        manipulation = _manipulation_check(problem_path, plan) if spec is None else None
         step_done(progress, STEP_RESIMULATION)
     gaps = [
         float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.array(r))))
@@ -639,10 +659,17 @@ def simulate(
         f"max gap to the plan's reached points {max(gaps, default=0):.3e}",
         markup=False,
     )
+    if manipulation is not None:
+        inv.summary["manipulation_check"] = {
+            "ok": bool(manipulation.ok),
+            "message": manipulation.message,
+        }
+        inv.say(f"{plan.name}: {manipulation.message}", markup=False)
     if not inv.quiet:
         for v in sim.violations[:10]:
             err_console.print(f"hybrid check: {v}", markup=False)
-    if sim.violations or max(gaps, default=0.0) > tolerance:
+    manipulation_failed = manipulation is not None and not manipulation.ok
+    if sim.violations or manipulation_failed or max(gaps, default=0.0) > tolerance:
         raise typer.Exit(EXIT_CHECK_FAILED)
 
 

@@ -156,3 +156,25 @@ def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
     assert "raise_impossible" in proc.stdout and "length_1_max" in proc.stdout
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
     assert plan["status"] == "failed" and plan["info"]["check"]["min_relocation_clearance"] is None
+
+
+def test_simulate_runs_the_manipulation_checks_on_a_committed_plan(tmp_path):
+    """`stratopt simulate` of a relocation plan re-runs no slip, clearance, limits and closure;
+    a plan that drives the palm past a finger's reach fails them (exit 5, named limit)."""
+    plan_file = ROOT / "results" / "stair_climb" / "plan.json"
+    good = run_cli("simulate", str(plan_file), "--json")
+    assert good.returncode == 0, good.stdout + good.stderr
+    check = json.loads(good.stdout)["summary"]["manipulation_check"]
+    assert check["ok"] is True and "min clearance" in check["message"]
+
+    data = json.loads(plan_file.read_text())
+    first = data["segments"][0]
+    assert first["label"] == "palm"
+    first["u"] = [50 * v for v in first["u"]]  # the palm runs 50x too far with both tips fixed
+    bad_file = tmp_path / "plan.json"
+    bad_file.write_text(json.dumps(data))
+    problem = ROOT / "problems" / "stair_climb.yaml"
+    bad = run_cli("simulate", str(bad_file), "--problem", str(problem), "--json")
+    assert bad.returncode == 5 and "Traceback" not in bad.stderr
+    check = json.loads(bad.stdout)["summary"]["manipulation_check"]
+    assert check["ok"] is False and "reach_1_min" in check["message"]
