@@ -681,6 +681,8 @@ class _RetimedPlan:
     system: Any
     simulation: Any
     retiming: Any
+    samples_per_segment: int
+    """Samples per segment of timed_trajectory.csv (the pipeline's default for a plan file)."""
 
 
 @app.command(
@@ -718,7 +720,12 @@ def retime(
     leaves the path.
     """
     from stratopt.io import atomic_directory, write_text_atomic
-    from stratopt.pipeline import _write_retiming, path_gap, retimed_samples
+    from stratopt.pipeline import (
+        SAMPLES_PER_RETIMED_SEGMENT,
+        _write_retiming,
+        path_gap,
+        retimed_samples,
+    )
     from stratopt.report.html import write_html_report
     from stratopt.report.progress import (
         STEP_RESIMULATION,
@@ -759,7 +766,7 @@ def retime(
         step_done(progress, STEP_RETIMING)
         step_started(progress, STEP_RESIMULATION)
         sim = HybridSimulator(system).run(x0, plan.segments)
-        retimed = _RetimedPlan(plan, system, sim, result)
+        retimed = _RetimedPlan(plan, system, sim, result, SAMPLES_PER_RETIMED_SEGMENT)
         traj = retimed_samples(retimed)
         step_done(progress, STEP_RESIMULATION)
     gap = path_gap(retimed, traj)
