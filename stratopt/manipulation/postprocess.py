@@ -87,8 +87,6 @@ STATUS_REFINE_FAILED = "refine_failed"
 """Plan status when a requested refinement failed (the relocation plan is kept)."""
 WAYPOINT_KIND = "described"
 """Kind of the constrained phase end points (what :func:`stratopt.refine.refine` meets)."""
-TIMED_SAMPLES_PER_SEGMENT = 12
-"""Samples per segment of the timed trajectory (limits are checked on them)."""
 MAX_TIMED_ROWS = 6000
 """Rows aimed at in timed_trajectory.csv (samples per segment shrink, minimum 2)."""
 REPORT_TIMING_ROWS = 30
@@ -471,7 +469,8 @@ def postprocess_relocation(
         out.times["retiming"] = time.perf_counter() - t0
         out.retiming = timing
         per_segment = max(
-            2, min(TIMED_SAMPLES_PER_SEGMENT, MAX_TIMED_ROWS // max(1, len(plan.segments)))
+            2,
+            min(config.timing.samples_per_segment, MAX_TIMED_ROWS // max(1, len(plan.segments))),
         )
         t0 = time.perf_counter()
         traj = timing.sample(n_per_segment=per_segment, x0=x0)
