@@ -42,7 +42,6 @@ DEFAULT_CONFIGS = ("configs/hexapod_constant.yaml", "configs/unicycle.yaml")
 REFINED_CONFIG = "configs/hexapod_constant_refined.yaml"
 LS_CONFIG = "configs/hexapod_constant.yaml"
 DEFAULT_REPEATS = 3
-DEFAULT_SWEEP_CASES = 8
 SWEEP_REPEATS = 1
 LS_STEP_REPEATS = 20
 TARGET_WARM_SPEEDUP = 5.0
@@ -196,10 +195,13 @@ def sweep_throughput(cases: int, work: Path) -> list[tuple[int, float, float]]:
 
 
 def main() -> None:
+    import bench_sweep
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=DEFAULT_REPEATS)
     parser.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS))
-    parser.add_argument("--sweep-cases", type=int, default=DEFAULT_SWEEP_CASES)
+    # the same batch as bench_sweep: with fewer cases process start-up weighs on the 2-worker row
+    parser.add_argument("--sweep-cases", type=int, default=bench_sweep.DEFAULT_CASES)
     parser.add_argument("--skip-sweep", action="store_true", help="Leave out the sweep rows.")
     parser.add_argument("--skip-refine", action="store_true", help="Leave out the refinement row.")
     args = parser.parse_args()
