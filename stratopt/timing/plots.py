@@ -21,6 +21,14 @@ from stratopt.timing.trajectory import TimedTrajectory
 ROW_HEIGHT = 1.9
 FIGURE_WIDTH = 10.0
 LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 0.9}
+TOP_MARGIN = 0.75
+"""Inches above the first row (figure title and column titles)."""
+BOTTOM_MARGIN = 0.5
+"""Inches below the last row (tick labels and the time axis label)."""
+SIDE_MARGINS = (0.08, 0.985)
+"""Left and right edges of the axes grid as figure fractions (room for the y labels)."""
+SPACING = {"wspace": 0.22, "hspace": 0.18}
+"""Gaps between the axes (rows share the time axis, so only the last row has tick labels)."""
 
 
 def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -43,12 +51,17 @@ def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.nda
 def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = "") -> Path:
     """Write a PNG of velocities and accelerations over time against their limits."""
     rows = _quantities(traj, limits)
+    height = ROW_HEIGHT * max(1, len(rows)) + TOP_MARGIN + BOTTOM_MARGIN
     fig, axes = plt.subplots(
-        max(1, len(rows)),
-        2,
-        figsize=(FIGURE_WIDTH, ROW_HEIGHT * max(1, len(rows)) + 0.8),
-        sharex=True,
-        squeeze=False,
+        max(1, len(rows)), 2, figsize=(FIGURE_WIDTH, height), sharex=True, squeeze=False
+    )
+    # fixed margins instead of tight_layout, which draws the whole figure once more to measure it
+    fig.subplots_adjust(
+        left=SIDE_MARGINS[0],
+        right=SIDE_MARGINS[1],
+        top=1 - TOP_MARGIN / height,
+        bottom=BOTTOM_MARGIN / height,
+        **SPACING,
     )
     for r, (name, vel, acc) in enumerate(rows):
         base = name.rstrip("'")
@@ -71,7 +84,6 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
     axes[-1][1].set_xlabel("t [s]")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
