@@ -311,7 +311,11 @@ def solve_run(
             "resimulation_gap": gap,
             "switches": _count_switches(segments),
             **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
-            **({"refine": finite_or_none(refinement.summary())} if refinement is not None else {}),
+            **(
+                {"refine": finite_or_none(refinement.summary(include_times=False))}
+                if refinement is not None
+                else {}
+            ),
         },
     )
     return SolveOutcome(

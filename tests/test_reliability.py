@@ -61,3 +61,17 @@ def test_outputs_get_the_umask_mode_not_tempfile_privacy(tmp_path):
         os.umask(old)
     assert stat.S_IMODE((tmp_path / "run").stat().st_mode) == 0o755
     assert stat.S_IMODE((tmp_path / "run" / "report.md").stat().st_mode) == 0o644
+
+
+def test_refined_plan_is_byte_identical_too(tmp_path):
+    """A refined run's plan.json carries the IPOPT summary but no wall-clock times."""
+    from .conftest import run_cli, write_run
+
+    cfg = write_run(tmp_path, "unicycle", [0, 0, 0], [[0.3, 0.2, 0.1]], refine={"enabled": True})
+    plans = []
+    for name in ("a", "b"):
+        proc = run_cli("solve", str(cfg), "-o", str(tmp_path / name), "-q")
+        assert proc.returncode == 0, proc.stderr
+        plans.append((tmp_path / name / "plan.json").read_bytes())
+    assert plans[0] == plans[1]
+    assert b'"ipopt_status"' in plans[0] and b'"build_time"' not in plans[0]

@@ -72,6 +72,7 @@ from stratopt.config.yaml_positions import load_yaml
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.plan import Plan, PlanWaypoint
 from stratopt.refine import (
+    WALL_CLOCK_KEYS,
     PathConstraint,
     RefineInputError,
     RefinementOptions,
@@ -456,7 +457,9 @@ def postprocess_relocation(
                 else {"status": rchk.status, "message": rchk.message},
             }
         )
-        plan.info["refine"] = summary
+        # plan.json stays byte-identical between identical runs: the wall-clock times go to
+        # refinement.json and the report only
+        plan.info["refine"] = {k: v for k, v in summary.items() if k not in WALL_CLOCK_KEYS}
         write_text_atomic(directory / "refinement.json", dumps_json(summary))
         sections.append(_refine_section(res, rchk, ends, failure, check, config.refine))
     if config.timing.mode != "computed" and config.limits is not None:

@@ -13,10 +13,17 @@ is documented in :mod:`stratopt.refine.nlp`, its constraints in :mod:`stratopt.r
 from stratopt.refine.nlp import ShootingNLP, clear_cache, get_nlp, rk4_interval
 from stratopt.refine.options import INITIAL_GUESSES, RefineInputError, RefinementOptions
 from stratopt.refine.problem import PathConstraint, PathRow, ShootingStructure, build_structure
-from stratopt.refine.refine import RefineResult, effort, refine, stratum_sequence
+from stratopt.refine.refine import (
+    WALL_CLOCK_KEYS,
+    RefineResult,
+    effort,
+    refine,
+    stratum_sequence,
+)
 
 __all__ = [
     "INITIAL_GUESSES",
+    "WALL_CLOCK_KEYS",
     "PathConstraint",
     "PathRow",
     "RefineInputError",

@@ -55,6 +55,10 @@ STATUS_CONVERGED = "converged"
 STATUS_FAILED = "failed"
 
 
+WALL_CLOCK_KEYS = ("wall_time", "build_time", "solve_time", "verify_time")
+"""Summary fields that are wall-clock measurements (they differ between identical runs)."""
+
+
 @dataclass
 class RefineResult:
     """Outcome of :func:`refine` (scipy style: ``status``, ``message``, ``success``).
@@ -128,9 +132,13 @@ class RefineResult:
     path_min_warm: float | None = None
     relaxed_goal_components: int = 0
 
-    def summary(self) -> dict:
-        """JSON-ready summary (everything but the segments)."""
-        return {
+    def summary(self, include_times: bool = True) -> dict:
+        """JSON-ready summary (everything but the segments).
+
+        ``include_times=False`` leaves out the wall-clock times (``*_time``), so that a plan.json
+        carrying the summary is byte-identical from run to run.
+        """
+        out = {
             "status": self.status,
             "message": self.message,
             "success": self.success,
@@ -158,6 +166,10 @@ class RefineResult:
             "path_min_warm": self.path_min_warm,
             "relaxed_goal_components": self.relaxed_goal_components,
         }
+        if not include_times:
+            for key in WALL_CLOCK_KEYS:
+                del out[key]
+        return out
 
 
 def effort(segments: Sequence[Segment]) -> float:
