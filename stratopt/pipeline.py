@@ -529,16 +529,11 @@ def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
     ]
     if timing.mode != "prescribed":
         cmp = compare_uniform_scaling(plan.segments, outcome.system, timing.limits, x0=x0)
-        uniform_v = "n/a" if cmp.uniform_velocity is None else f"{cmp.uniform_velocity:.6g}"
         lines += [
             "",
-            "| timing | total duration s |",
-            "|---|---|",
-            f"| planned (LS, unit inputs or prescribed) | {cmp.planned:.6g} |",
-            f"| time-optimal retiming (rest at every segment end) | {cmp.time_optimal:.6g} |",
-            f"| uniform scaling meeting the velocity limits (acceleration unbounded at corners) "
-            f"| {uniform_v} |",
-            f"| uniform scaling meeting every limit, rest to rest | {cmp.uniform_feasible:.6g} |",
+            *cmp.table_markdown(
+                "planned (LS, unit inputs or prescribed)", "acceleration unbounded at corners"
+            ),
         ]
     lines += ["", timing.table_markdown(max_rows=REPORT_TIMING_ROWS), ""]
     return "\n".join(lines)

@@ -594,16 +594,7 @@ def _timing_section(
         from stratopt.timing.compare import compare_uniform_scaling
 
         cmp = compare_uniform_scaling(lines_, system, timing.limits, x0=x0)
-        uniform_v = "n/a" if cmp.uniform_velocity is None else f"{cmp.uniform_velocity:.6g}"
-        lines += [
-            "",
-            "| timing | total duration s |",
-            "|---|---|",
-            f"| nominal (the relocation planner's) | {cmp.planned:.6g} |",
-            f"| time-optimal retiming (rest at every segment end) | {cmp.time_optimal:.6g} |",
-            f"| uniform scaling meeting the velocity limits | {uniform_v} |",
-            f"| uniform scaling meeting every limit, rest to rest | {cmp.uniform_feasible:.6g} |",
-        ]
+        lines += ["", *cmp.table_markdown("nominal (the relocation planner's)")]
     lines += ["", timing.table_markdown(max_rows=REPORT_TIMING_ROWS), ""]
     return "\n".join(lines)
 

@@ -55,6 +55,23 @@ class ScalingComparison:
         """``uniform_feasible / time_optimal``."""
         return self.uniform_feasible / self.time_optimal if self.time_optimal > 0 else math.nan
 
+    def table_markdown(self, planned_label: str, velocity_note: str = "") -> list[str]:
+        """The report's table of total durations: planned, time-optimal, the two uniform scalings.
+
+        ``planned_label`` names the planner's own timing; ``velocity_note`` qualifies the
+        velocity-only scaling (for example that accelerations are unbounded at its corners).
+        """
+        uniform_v = "n/a" if self.uniform_velocity is None else f"{self.uniform_velocity:.6g}"
+        note = f" ({velocity_note})" if velocity_note else ""
+        return [
+            "| timing | total duration s |",
+            "|---|---|",
+            f"| {planned_label} | {self.planned:.6g} |",
+            f"| time-optimal retiming (rest at every segment end) | {self.time_optimal:.6g} |",
+            f"| uniform scaling meeting the velocity limits{note} | {uniform_v} |",
+            f"| uniform scaling meeting every limit, rest to rest | {self.uniform_feasible:.6g} |",
+        ]
+
 
 def compare_uniform_scaling(
     segments: Sequence[Segment],
