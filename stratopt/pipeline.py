@@ -240,7 +240,11 @@ def solve_run(
 
     t2 = time.perf_counter()
     step_started(progress, STEP_RESIMULATION)
-    sim = HybridSimulator(system).run(x0, segments)
+    if refinement is not None and refinement.simulation is not None:
+        # refine() re-simulated exactly these segments on this system (DOP853, no verify_system)
+        sim = refinement.simulation
+    else:
+        sim = HybridSimulator(system).run(x0, segments)
     step_done(progress, STEP_RESIMULATION)
     timings["resimulation"] = time.perf_counter() - t2
     if refinement is not None and refinement.success:

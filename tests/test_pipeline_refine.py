@@ -11,6 +11,7 @@ import numpy as np
 from stratopt.config import load_run
 from stratopt.pipeline import solve_run
 from stratopt.refine import stratum_sequence
+from stratopt.simulate import HybridSimulator
 
 from .conftest import ROOT, write_run
 
@@ -35,6 +36,10 @@ def test_paper_style_hexapod_path_becomes_exact(tmp_path):
     assert out.simulation.violations == []
     assert stratum_sequence(out.plan.segments) == stratum_sequence(ls.plan.segments)
     assert out.plan.info["refine"]["same_stratum_sequence"] is True
+    # solve reuses refine's verification re-simulation; it is the DOP853 run of the final plan
+    assert out.simulation is out.refinement.simulation
+    fresh = HybridSimulator(out.system).run(np.zeros(7), out.plan.segments)
+    np.testing.assert_allclose(out.simulation.boundary_states, fresh.boundary_states, atol=1e-12)
 
 
 def test_infeasible_refinement_keeps_ls_plan_and_exits_6(tmp_path):

@@ -48,7 +48,7 @@ from stratopt.refine.problem import (
     validate_path_constraints,
     validate_request,
 )
-from stratopt.simulate import HybridSimulator, Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
 from stratopt.systems.strata import StratifiedSystem
 
 STATUS_CONVERGED = "converged"
@@ -102,6 +102,11 @@ class RefineResult:
         Smallest path-constraint value ``max_k q_k - lower`` at the warm start's nodes.
     relaxed_goal_components : int
         End-point rows left unbounded because they were dependent (``relax_dependent_goals``).
+    simulation : HybridSimulation or None
+        The independent re-simulation (DOP853 on ``verify_system``, or ``system`` when none is
+        given) of the returned ``segments``: the refined plan on success, the LS plan otherwise
+        (None when the LS plan was not re-simulated). A caller that re-simulates the same
+        segments on the same system can use it instead; it is not part of :meth:`summary`.
     """
 
     status: str
@@ -131,6 +136,7 @@ class RefineResult:
     path_rows: int = 0
     path_min_warm: float | None = None
     relaxed_goal_components: int = 0
+    simulation: HybridSimulation | None = field(default=None, repr=False, compare=False)
 
     def summary(self, include_times: bool = True) -> dict:
         """JSON-ready summary (everything but the segments).
@@ -359,6 +365,7 @@ def refine(
             waypoints=constrained,
             relaxed_goal_components=kw.pop("relaxed_goal_components", 0),
             path_min_warm=kw.pop("path_min_warm", None),
+            simulation=kw.pop("simulation", ls_sim if segs is plan_segments else None),
             **sizes,
         )
 
@@ -467,6 +474,7 @@ def refine(
         f"IPOPT {sol.ipopt_status} in {sol.iterations} iterations; re-simulated end-point error "
         f"{max(before):.3g} -> {max(after):.3g}",
         segments=refined,
+        simulation=sim,
         **solved,
         **checks,
     )
