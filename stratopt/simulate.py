@@ -81,11 +81,30 @@ class HybridSimulator:
             for name, st in system.strata.items()
         }
         self._contact_names = list(system.contacts)
+        # one NumPy function per level, so that a level evaluates on a whole batch of samples
+        self._level_functions = [
+            sp.lambdify(
+                list(system.states), system.substituted(system.contacts[c].level), modules="numpy"
+            )
+            for c in self._contact_names
+        ]
+        self._holding = {
+            name: np.array([c in st.contacts for c in self._contact_names], dtype=bool)
+            for name, st in system.strata.items()
+        }
 
     def _levels(self, x: np.ndarray) -> np.ndarray:
-        if not self._contact_names:
-            return np.zeros(0)
-        return np.asarray(self.system.levels_numpy(*x), dtype=float).ravel()
+        return self._levels_batch(np.asarray(x, dtype=float).reshape(1, -1))[:, 0]
+
+    def _levels_batch(self, xs: np.ndarray) -> np.ndarray:
+        """``phi_c(x_s)`` for the samples ``xs`` (S x n): an array (contacts x S)."""
+        columns = xs.T
+        return np.array(
+            [
+                np.broadcast_to(np.asarray(f(*columns), dtype=float), (xs.shape[0],))
+                for f in self._level_functions
+            ]
+        ).reshape(len(self._level_functions), xs.shape[0])
 
     def run(
         self,
@@ -137,23 +156,33 @@ class HybridSimulator:
             if not np.all(np.isfinite(x)):
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
             if check:
-                for y in samples[-1][1]:
-                    violations += self._check_stratum(i, seg.stratum, y, tol)
+                violations += self._check_stratum(i, seg.stratum, samples[-1][1], tol)
             t += seg.duration
             states.append(x.copy())
             times.append(t)
             previous = seg.stratum
         return HybridSimulation(np.array(states), np.array(times), samples, violations)
 
-    def _check_stratum(self, i: int, stratum: str, x: np.ndarray, tol: float) -> list[str]:
+    def _check_stratum(self, i: int, stratum: str, xs: np.ndarray, tol: float) -> list[str]:
+        """Violations at the samples ``xs`` (S x n, in time order) of segment ``i``.
+
+        A held contact needs ``|phi_c| <= tol``, a free one ``phi_c >= -tol``, at every sample.
+        """
+        if not self._contact_names:
+            return []
+        levels = self._levels_batch(np.atleast_2d(xs))
+        holding = self._holding[stratum]
+        bad = np.where(holding[:, None], np.abs(levels) > tol, levels < -tol)
         out = []
-        levels = self._levels(x)
-        holding = self.system.strata[stratum].contacts
-        for c, v in zip(self._contact_names, levels, strict=True):
-            if c in holding and abs(v) > tol:
-                out.append(f"segment {i} ({stratum}): contact {c} should hold but phi = {v:.3g}")
-            elif c not in holding and v < -tol:
-                out.append(f"segment {i} ({stratum}): contact {c} penetrates, phi = {v:.3g}")
+        for s in np.flatnonzero(bad.any(axis=0)):  # samples in time order, contacts in order
+            for k in np.flatnonzero(bad[:, s]):
+                c, v = self._contact_names[k], levels[k, s]
+                if holding[k]:
+                    out.append(
+                        f"segment {i} ({stratum}): contact {c} should hold but phi = {v:.3g}"
+                    )
+                else:
+                    out.append(f"segment {i} ({stratum}): contact {c} penetrates, phi = {v:.3g}")
         return out
 
     def _check_switch(
