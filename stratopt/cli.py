@@ -25,12 +25,10 @@ import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import numpy as np
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from stratopt.errors import (
     EXIT_BAD_INPUT,
@@ -42,6 +40,12 @@ from stratopt.errors import (
     EXIT_REFINE_FAILED,
     StratoptError,
 )
+
+if TYPE_CHECKING:
+    import numpy as np
+
+# NumPy, SymPy, CasADi, SciPy and the stratopt layers are imported inside the commands that use
+# them, so that --help, ``cache info`` and usage errors start without them.
 
 RESIMULATION_TOLERANCE = 1e-9
 RETIME_PATH_TOLERANCE = 1e-6
@@ -70,6 +74,14 @@ err_console = Console(stderr=True, highlight=False, soft_wrap=True)
 
 QuietOption = Annotated[
     bool, typer.Option("--quiet", "-q", help="Print nothing but errors (no progress bars).")
+]
+NoCacheOption = Annotated[
+    bool,
+    typer.Option(
+        "--no-cache",
+        help="Build every symbolic artefact, read and write no disk cache "
+        "(as STRATOPT_NO_CACHE=1).",
+    ),
 ]
 JsonOption = Annotated[
     bool,
@@ -152,6 +164,26 @@ def _stdout_to_stderr(active: bool) -> Iterator[None]:
         os.close(saved)
 
 
+@contextlib.contextmanager
+def _no_cache(active: bool) -> Iterator[None]:
+    """With --no-cache: ``STRATOPT_NO_CACHE=1`` while the command runs (the processes it starts
+    inherit it), the previous value restored afterwards."""
+    if not active:
+        yield
+        return
+    from stratopt.cache import NO_CACHE_ENV
+
+    saved = os.environ.get(NO_CACHE_ENV)
+    os.environ[NO_CACHE_ENV] = "1"
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(NO_CACHE_ENV, None)
+        else:
+            os.environ[NO_CACHE_ENV] = saved
+
+
 def _emit(inv: Invocation, code: int, error: str | None) -> None:
     """Write the --json object on stdout."""
     from stratopt.io import finite_or_none
@@ -182,7 +214,7 @@ def _guard(fn):
         )
         _current = inv
         code, error = EXIT_OK, None
-        with _stdout_to_stderr(inv.json):
+        with _stdout_to_stderr(inv.json), _no_cache(bool(kwargs.get("no_cache", False))):
             try:
                 fn(*args, **kwargs)
             except typer.Exit as exc:
@@ -215,7 +247,9 @@ def _config_error_type():
 
 
 def _parse_point(text: str | None, names: tuple[str, ...]) -> np.ndarray:
-    from stratopt.expr import parse_constant
+    import numpy as np
+
+    from stratopt.expr import ExpressionError, parse_constant
 
     x = np.zeros(len(names))
     if not text:
@@ -226,7 +260,10 @@ def _parse_point(text: str | None, names: tuple[str, ...]) -> np.ndarray:
         key, value = (s.strip() for s in item.split("=", 1))
         if key not in names:
             raise StratoptError(f"--at: unknown state {key!r}; states are {', '.join(names)}")
-        x[names.index(key)] = parse_constant(value)
+        try:
+            x[names.index(key)] = parse_constant(value)
+        except ExpressionError as exc:
+            raise StratoptError(f"--at: {key}={value}: {exc}") from exc
     return x
 
 
@@ -251,14 +288,7 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
-    no_cache: Annotated[
-        bool,
-        typer.Option(
-            "--no-cache",
-            help="Build every symbolic artefact, read and write no disk cache "
-            "(as STRATOPT_NO_CACHE=1).",
-        ),
-    ] = False,
+    no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -275,8 +305,6 @@ def solve(
     from stratopt.report.summary import summary_table
 
     inv = current()
-    if no_cache:
-        os.environ["STRATOPT_NO_CACHE"] = "1"
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     relocation = [c for c in configs if is_relocation_run(c)]
@@ -339,6 +367,8 @@ def solve(
 
 def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
     """Key numbers of one solved run for --json."""
+    import numpy as np
+
     plan = outcome.plan
     described = _described_errors(plan)
     record: dict[str, Any] = {
@@ -369,6 +399,8 @@ def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
 
 
 def _print_outcome(outcome, out_dir: Path) -> None:
+    from rich.table import Table
+
     plan = outcome.plan
     for w in outcome.warnings:
         current().warn(w)
@@ -400,6 +432,7 @@ def check(
     at: Annotated[
         str | None, typer.Option("--at", help="Point, e.g. 'th=0.3,x=1' (other states 0).")
     ] = None,
+    no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -407,27 +440,45 @@ def check(
 
     Writes nothing; the exit code is 3 when the system is not controllable.
     """
+    from stratopt.cache import persist_model
     from stratopt.config import load_problem
-    from stratopt.pipeline import build_system
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
-    from stratopt.systems.analysis import assumption1, theorem1
-    from stratopt.systems.driftless import numerical_rank
-    from stratopt.systems.fields import format_as_derivation, is_zero_field
+    from stratopt.systems.analysis import describe_bottom, describe_strata
+    from stratopt.systems.strata import cached_system_from_spec
 
     inv = current()
     if order < 1:
         raise StratoptError(f"--order must be >= 1, got {order}")
     spec = load_problem(problem)
-    with inv.progress() as progress:
-        step_started(progress, STEP_SETUP)
-        system, warnings = build_system(spec)
-        x0 = _parse_point(at, system.state_names)
-        bottom = system.bottom_stratum(x0)
-        bsys, gens = system.bottom_system(bottom)
-        fields = bsys.bracket_fields(order)
-        step_done(progress, STEP_SETUP)
+    system = None
+    try:
+        with inv.progress() as progress:
+            step_started(progress, STEP_SETUP)
+            system, warnings = cached_system_from_spec(spec)
+            x0 = _parse_point(at, system.state_names)
+            bottom = system.bottom_stratum(x0)
+            strata_text = describe_strata(system)
+            bottom_text = describe_bottom(system, bottom, order)
+            step_done(progress, STEP_SETUP)
+        _print_check(problem, system, warnings, x0, bottom, order, strata_text, bottom_text)
+    finally:
+        if system is not None:
+            # what was built (brackets, zero tests, closures, compiled functions) is kept, also
+            # when the system is not controllable
+            persist_model(system)
+
+
+def _print_check(problem, system, warnings, x0, bottom, order, strata_text, bottom_text) -> None:
+    """Print (and record for --json) what ``stratopt check`` found; raise the exit code 3 when
+    the system is not controllable. The symbolic parts come from ``strata_text`` and
+    ``bottom_text`` (:func:`stratopt.systems.analysis.describe_strata`, ``describe_bottom``)."""
+    from stratopt.systems.analysis import assumption1, theorem1
+    from stratopt.systems.driftless import numerical_rank
+
+    inv = current()
     for w in warnings:
         inv.warn(w)
+    bsys, gens = system.bottom_system(bottom)
     out = inv.say
     summary = inv.summary
     summary.update(
@@ -450,36 +501,25 @@ def check(
         contacts = ", ".join(sorted(st.contacts)) or "none"
         out(f"[bold]stratum {name}[/bold] (contacts: {contacts})")
         offs = {mo.input_index: mo for mo in system.moving_off(name)}
-        for j in st.active_inputs():
+        for j, text in strata_text[name].items():
             kind = f"moving-off ({offs[j].contact})" if j in offs else "moving-on"
-            out(
-                f"  {system.inputs[j]}: {format_as_derivation(st.input_fields[j], system.states)}"
-                f"   [{kind}]",
-                markup=False,
-            )
+            out(f"  {system.inputs[j]}: {text}   [{kind}]", markup=False)
     out("")
     out(f"[bold]bottom stratum at x0[/bold]: {bottom}   x0 = {x0.tolist()}")
     out("bottom stratified system (generators and the strata realising them):")
     summary["generators"] = {}
-    for i, g in enumerate(gens):
+    for i, (g, text) in enumerate(zip(gens, bottom_text.generators, strict=True)):
         where = ", ".join(f"{r.stratum}:{system.inputs[r.input_index]}" for r in g.realisations)
-        text = format_as_derivation(g.field, system.states)
         summary["generators"][str(i + 1)] = text
         out(f"  {i + 1} = {text}   on {where}", markup=False)
     out("")
     out(f"[bold]P. Hall brackets up to order {order}[/bold] (\\[f,g] = Dg f - Df g):")
     basis = bsys.hall_basis(order)
-    zero = []
     summary["brackets"] = {}
-    for i, f in enumerate(fields):
-        if basis[i].degree == 1:
-            continue
-        if is_zero_field(f, system.states, system.parameters):
-            zero.append(basis[i].name)
-        else:
-            text = format_as_derivation(f, system.states)
-            summary["brackets"][basis[i].name] = text
-            out(f"  {basis[i].name} = {text}", markup=False)
+    for name, text in bottom_text.brackets:
+        summary["brackets"][name] = text
+        out(f"  {name} = {text}", markup=False)
+    zero = list(bottom_text.zero)
     if zero:
         out(f"  identically zero: {', '.join(zero)}", markup=False)
     summary["zero_brackets"] = zero
@@ -515,7 +555,7 @@ def check(
     else:
         summary["missing"] = list(larc.missing)
         out(f"NOT spanning up to order {order}; missing: {'; '.join(larc.missing)}", markup=False)
-    step = bsys.nilpotency_step(order)
+    step = bottom_text.nilpotent_step
     summary["nilpotent_step"] = step
     out(
         "nilpotent of step " + str(step)
@@ -584,6 +624,8 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
 def _manipulation_check(problem_path: Path, plan):
     """The finger-relocation checks of a plan (no slip, obstacle clearance, limits, force closure
     where held), re-simulated from the plan file alone with the problem's own model."""
+    import numpy as np
+
     from stratopt.manipulation.loader import load_manipulation_problem
     from stratopt.manipulation.regrasp import RegraspModel
 
@@ -622,6 +664,8 @@ def simulate(
     manipulation checks run too (no slip, minimum obstacle clearance, limits, force-closure
     margin wherever the plan says the object is held).
     """
+    import numpy as np
+
     from stratopt.report.progress import STEP_RESIMULATION, step_done, step_started
     from stratopt.simulate import HybridSimulator
 
@@ -719,6 +763,8 @@ def retime(
     mode), report.md and report.html; the exit code is 5 when the timing violates a limit or
     leaves the path.
     """
+    import numpy as np
+
     from stratopt.io import atomic_directory, write_text_atomic
     from stratopt.pipeline import (
         SAMPLES_PER_RETIMED_SEGMENT,
@@ -897,6 +943,8 @@ def compare(
 
     Writes report.md, report.html and comparison.png.
     """
+    import numpy as np
+
     from stratopt.compare.report import plot, write_report
     from stratopt.compare.runner import run_comparison
     from stratopt.config import load_run

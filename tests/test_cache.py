@@ -1,6 +1,7 @@
 """The on-disk cache of symbolic artefacts (stratopt.cache): hits skip the symbolic build, keys
 follow the model, options and versions, corrupted entries are rebuilt with a warning, concurrent
-writers are safe, and a warm solve writes the same plan.json byte for byte as a cold one.
+writers are safe, and a warm solve writes the same plan.json byte for byte as a cold one; a warm
+``stratopt check`` builds nothing and prints the same bytes as a cold one.
 
 Builds are counted with :data:`stratopt.cache.BUILD_COUNTS` (never with timings). Every test runs
 with its own cache directory (``STRATOPT_CACHE_DIR``); conftest keeps the suite off the user's.
@@ -29,6 +30,9 @@ from .conftest import CONFIGS, ROOT, run_cli
 
 HEXAPOD = CONFIGS / "hexapod_constant.yaml"
 UNICYCLE = CONFIGS / "unicycle.yaml"
+HEXAPOD_PROBLEM = ROOT / "problems" / "hexapod.yaml"
+NOT_CONTROLLABLE = Path(__file__).parent / "data" / "models" / "hexapod_no_air.yaml"
+"""A hexapod without the air stratum: ``stratopt check`` exits 3 (Theorem 1 fails)."""
 CONCURRENT_WRITERS = 2
 WRITES_PER_WORKER = 25
 PAYLOAD_FLOATS = 20_000
@@ -248,3 +252,80 @@ def test_cli_no_cache_flag_and_cache_command(cache_dir, tmp_path):
     assert cleared["summary"]["removed"] >= 1 and not _model_entries(cache_dir)
     bad = run_cli("cache", "bogus", env=env)
     assert bad.returncode != 0 and "expected info or clear" in bad.stderr
+
+
+def _check(problem: Path, *options: str) -> tuple[int, str]:
+    """Exit code and stdout of ``stratopt check PROBLEM OPTIONS`` run in this process (the problem
+    is loaded afresh: new system objects with empty memos, so only the disk cache can help)."""
+    from typer.testing import CliRunner
+
+    from stratopt.cli import app
+
+    result = CliRunner().invoke(app, ["check", str(problem), *options])
+    return result.exit_code, result.stdout
+
+
+@pytest.mark.parametrize(
+    ("problem", "code"),
+    [(HEXAPOD_PROBLEM, 0), (NOT_CONTROLLABLE, 3)],
+    ids=["hexapod", "not_controllable"],
+)
+def test_warm_check_builds_nothing_and_prints_the_same(cache_dir, problem, code):
+    cold = _check(problem)
+    assert cold[0] == code, cold[1]
+    built = dict(cache.BUILD_COUNTS)
+    for kind in ("bracket_field", "casadi_function", "descriptions", "closure_system"):
+        assert built.get(kind, 0) > 0, f"a cold check built no {kind}"
+    assert len(_model_entries(cache_dir)) == 1, "the check's artefacts were not stored"
+    cache.BUILD_COUNTS.clear()
+    warm = _check(problem)
+    assert dict(cache.BUILD_COUNTS) == {}, "a warm check built symbolic artefacts"
+    assert cache.HIT_COUNTS[cache.MODEL_KIND] == 1
+    assert warm == cold
+
+
+def test_check_new_order_extends_the_entry_and_reuses_the_model(cache_dir):
+    _check(HEXAPOD_PROBLEM, "-k", "2")
+    cache.BUILD_COUNTS.clear()
+    _check(HEXAPOD_PROBLEM, "-k", "3")
+    assert cache.BUILD_COUNTS["bracket_field"] > 0, "order 3 needs brackets of degree 3"
+    for kind in ("validate", "bottom_generators", "moving_off", "assumption1"):
+        assert kind not in cache.BUILD_COUNTS, f"{kind} does not depend on the order"
+    cache.BUILD_COUNTS.clear()
+    _check(HEXAPOD_PROBLEM, "-k", "3")
+    _check(HEXAPOD_PROBLEM, "-k", "2")
+    assert dict(cache.BUILD_COUNTS) == {}
+    assert len(_model_entries(cache_dir)) == 1
+
+
+def test_check_no_cache_builds_everything_and_reads_nothing(cache_dir):
+    code, bypassed = _check(HEXAPOD_PROBLEM, "--no-cache")
+    assert code == 0, bypassed
+    n = cache.builds_total()
+    assert n > 0 and not cache_dir.exists(), "--no-cache wrote an entry"
+    assert cache.NO_CACHE_ENV not in os.environ, "--no-cache outlived the command"
+    assert _check(HEXAPOD_PROBLEM) == (0, bypassed)
+    (entry,) = _model_entries(cache_dir)
+    mtime = entry.stat().st_mtime_ns
+    cache.BUILD_COUNTS.clear()
+    assert _check(HEXAPOD_PROBLEM, "--no-cache") == (0, bypassed)
+    assert cache.builds_total() == n, "--no-cache read the populated cache"
+    assert entry.stat().st_mtime_ns == mtime, "--no-cache rewrote the entry"
+
+
+def test_cli_check_cold_and_warm_byte_identical(cache_dir):
+    """Fresh processes: --no-cache (writes nothing), an empty cache, then the populated one; the
+    same stdout and stderr bytes, human and --json."""
+    env = {**os.environ, cache.CACHE_DIR_ENV: str(cache_dir)}
+    bypassed = run_cli("check", str(HEXAPOD_PROBLEM), "--json", "--no-cache", env=env)
+    assert bypassed.returncode == 0, bypassed.stderr
+    assert not _model_entries(cache_dir), "--no-cache wrote an entry"
+    cold = run_cli("check", str(HEXAPOD_PROBLEM), env=env)
+    assert cold.returncode == 0, cold.stderr
+    (entry,) = _model_entries(cache_dir)
+    mtime = entry.stat().st_mtime_ns
+    warm = run_cli("check", str(HEXAPOD_PROBLEM), env=env)
+    assert (warm.returncode, warm.stdout, warm.stderr) == (0, cold.stdout, cold.stderr)
+    warm_json = run_cli("check", str(HEXAPOD_PROBLEM), "--json", env=env)
+    assert warm_json.stdout == bypassed.stdout
+    assert entry.stat().st_mtime_ns == mtime, "a warm check rewrote the entry"

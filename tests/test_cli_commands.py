@@ -162,6 +162,12 @@ def test_json_solve_success_lists_outputs(tmp_path):
             "missing directions",
         ),
         (["check", str(DATA / "models" / "hexapod_no_air.yaml")], 3, "not_controllable", None),
+        (
+            ["check", str(PROBLEMS / "unicycle.yaml"), "--at", "th=omega"],
+            2,
+            "bad_input",
+            "--at: th=omega: unknown name 'omega'",
+        ),
         (["simulate", str(RESULTS / "unicycle" / "plan.json"), "--bogus"], 2, "bad_input", None),
         (["animate", str(RESULTS / "unicycle" / "plan.json"), "--fps", "0"], 2, "bad_input", "fps"),
     ],

@@ -8,6 +8,11 @@ records the cumulative rank after each stratum.
 
 Assumption 1: moving-off fields commute with the other fields, so flows on higher strata can be moved
 down to the bottom stratum. Checked by computing those brackets symbolically.
+
+The symbolic work of these tests and of the descriptions ``stratopt check`` prints (simplified
+fields, zero tests, the nilpotency step) depends on the model and the order only: it is kept in the
+system's memo tables (:meth:`StratifiedSystem.memoised`), so it is saved with the model in the disk
+cache, and only the numerical rank decisions at the point are made afresh.
 """
 
 from __future__ import annotations
@@ -22,7 +27,12 @@ from stratopt.systems.driftless import (
     describe_directions,
     numerical_rank,
 )
-from stratopt.systems.fields import is_zero_field, lie_bracket, simplify_field
+from stratopt.systems.fields import (
+    format_as_derivation,
+    is_zero_field,
+    lie_bracket,
+    simplify_field,
+)
 from stratopt.systems.strata import StratifiedSystem
 
 
@@ -56,7 +66,7 @@ def stratum_closure(
     system: StratifiedSystem, stratum: str, x0: np.ndarray, max_order: int
 ) -> np.ndarray:
     """Columns spanning ``closure(Delta_S)(x0)``: brackets of S's own fields up to ``max_order``."""
-    own = system.stratum_system(stratum)
+    own = system.closure_system(stratum)
     fields = own.bracket_fields(max_order)
     return own.evaluate_fields(x0, max_order, list(range(len(fields))))
 
@@ -100,7 +110,12 @@ def assumption1(system: StratifiedSystem, bottom: str) -> list[BracketViolation]
     """Brackets of moving-off fields with the other fields of their stratum and the bottom system.
 
     Returns the pairs whose bracket is not identically zero (empty list: Assumption 1 holds).
+    Computed once per bottom stratum (memo table ``assumption1``).
     """
+    return list(system.memoised("assumption1", bottom, lambda: _assumption1(system, bottom)))
+
+
+def _assumption1(system: StratifiedSystem, bottom: str) -> list[BracketViolation]:
     generators = system.bottom_generators(bottom)
     violations = []
     for sname in system.strata_above(bottom):
@@ -124,3 +139,74 @@ def assumption1(system: StratifiedSystem, bottom: str) -> list[BracketViolation]
                         )
                     )
     return violations
+
+
+@dataclass(frozen=True)
+class BottomDescription:
+    """The bottom stratified system at a stratum, as ``stratopt check`` prints it.
+
+    Attributes
+    ----------
+    generators : tuple of str
+        Each generator's field as a derivation (``cos(th)*d/dx + ...``), simplified.
+    brackets : tuple of (str, str)
+        ``(Hall name, field as a derivation)`` of every P. Hall element of degree 2 to the order
+        whose field is not identically zero, in basis order.
+    zero : tuple of str
+        Hall names of the elements of degree 2 to the order whose fields vanish identically.
+    nilpotent_step : int or None
+        :meth:`~stratopt.systems.driftless.DriftlessSystem.nilpotency_step` up to the order.
+    """
+
+    generators: tuple[str, ...]
+    brackets: tuple[tuple[str, str], ...]
+    zero: tuple[str, ...]
+    nilpotent_step: int | None
+
+
+def describe_strata(system: StratifiedSystem) -> dict[str, dict[int, str]]:
+    """Every stratum's active input fields as derivations: ``{stratum: {input index: text}}``.
+
+    Built once per model (memo table ``descriptions``).
+    """
+
+    def build() -> dict[str, dict[int, str]]:
+        return {
+            name: {
+                j: format_as_derivation(st.input_fields[j], system.states)
+                for j in st.active_inputs()
+            }
+            for name, st in system.strata.items()
+        }
+
+    return system.memoised("descriptions", ("strata",), build)
+
+
+def describe_bottom(system: StratifiedSystem, bottom: str, order: int) -> BottomDescription:
+    """The bottom stratified system at ``bottom`` with its P. Hall brackets up to ``order``.
+
+    Built once per bottom stratum and order (memo table ``descriptions``); the brackets themselves
+    are those of :meth:`StratifiedSystem.bottom_system` (memoised there).
+    """
+
+    def build() -> BottomDescription:
+        bsys, gens = system.bottom_system(bottom)
+        basis = bsys.hall_basis(order)
+        fields = bsys.bracket_fields(order)
+        brackets: list[tuple[str, str]] = []
+        zero: list[str] = []
+        for element, f in zip(basis.elements, fields, strict=True):
+            if element.degree == 1:
+                continue
+            if is_zero_field(f, system.states, system.parameters):
+                zero.append(element.name)
+            else:
+                brackets.append((element.name, format_as_derivation(f, system.states)))
+        return BottomDescription(
+            tuple(format_as_derivation(g.field, system.states) for g in gens),
+            tuple(brackets),
+            tuple(zero),
+            bsys.nilpotency_step(order),
+        )
+
+    return system.memoised("descriptions", ("bottom", bottom, order), build)

@@ -17,16 +17,17 @@ every stratum above B (including B): each distinct restricted field is one gener
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import combinations
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from stratopt.cache import note_build
+from stratopt.cache import attach_model, note_build
 from stratopt.errors import ModelError
 from stratopt.systems.compile import casadi_function, to_numpy
 from stratopt.systems.driftless import DriftlessSystem
@@ -45,8 +46,12 @@ SYMBOLIC_MEMOS = (
     "flow",
     "validate",
     "levels",
+    "closure_system",
+    "assumption1",
+    "descriptions",
 )
 """Memo tables of a :class:`StratifiedSystem` saved by :meth:`StratifiedSystem.symbolic_state`."""
+T = TypeVar("T")
 _NON_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
 """Values a solved restriction must not contain (a division by an identically zero coefficient)."""
 
@@ -176,6 +181,30 @@ class StratifiedSystem:
         """Memo table ``table`` (one of :data:`SYMBOLIC_MEMOS`), created on first use."""
         memos = self.__dict__.setdefault("_symbolic_memos", {})
         return memos.setdefault(table, {})
+
+    def memoised(self, table: str, key: Hashable, build: Callable[[], T]) -> T:
+        """The value of ``key`` in memo table ``table`` (one of :data:`SYMBOLIC_MEMOS`), built once.
+
+        Parameters
+        ----------
+        table : str
+            The memo table; a build is counted under this kind (:func:`stratopt.cache.note_build`),
+            so that :func:`stratopt.cache.persist_model` stores the new entry.
+        key : hashable
+            What the value depends on besides the model (a stratum, an order, ...).
+        build : callable
+            Builds the value (deterministic, picklable) when the table has none for ``key``.
+
+        Returns
+        -------
+        object
+            The memoised value (the same object on every call).
+        """
+        memo = self._memo(table)
+        if key not in memo:
+            note_build(table)
+            memo[key] = build()
+        return memo[key]
 
     def fingerprint(self) -> str:
         """Canonical text of everything the symbolic artefacts depend on.
@@ -461,7 +490,10 @@ class StratifiedSystem:
         return system
 
     def stratum_system(self, stratum: str) -> DriftlessSystem:
-        """The driftless system of one stratum's own nonzero fields (moving-off ones included)."""
+        """The driftless system of one stratum's own nonzero fields (moving-off ones included).
+
+        A new object on every call (see :meth:`closure_system` for the memoised one).
+        """
         st = self.strata[stratum]
         active = st.active_inputs()
         return DriftlessSystem(
@@ -471,6 +503,14 @@ class StratifiedSystem:
             self.parameters,
             name=f"{self.name}_{stratum}_own",
         )
+
+    def closure_system(self, stratum: str) -> DriftlessSystem:
+        """:meth:`stratum_system` of ``stratum``, built once and kept in the symbolic state.
+
+        Its brackets and compiled functions (the closure of the stratum's distribution, used by
+        the Theorem 1 test) are saved with the model by :func:`stratopt.cache.persist_model`.
+        """
+        return self.memoised("closure_system", stratum, lambda: self.stratum_system(stratum))
 
     def _gradient_function(self, stratum: str) -> ca.Function | None:
         """Compiled ``x -> dphi_I(x)`` (rows: the stratum's contacts, sorted), cached."""
@@ -523,6 +563,37 @@ class StratifiedSystem:
 
     def contact_pairs(self) -> list[tuple[str, str]]:
         return list(combinations(self.contacts, 2))
+
+
+def cached_system_from_spec(spec) -> tuple[StratifiedSystem, list[str]]:
+    """The validated system of a loaded problem, its symbolic state loaded from the disk cache.
+
+    What :func:`stratopt.pipeline.build_system` does, without importing the planning layers
+    (``stratopt check`` needs none of them).
+
+    Parameters
+    ----------
+    spec : stratopt.config.ProblemSpec
+        The loaded problem.
+
+    Returns
+    -------
+    system : StratifiedSystem
+        The system, attached to the cache (:func:`stratopt.cache.attach_model`): store what it
+        builds with :func:`stratopt.cache.persist_model`.
+    warnings : list of str
+        The loader's warnings (with lines), else the model's own.
+
+    Raises
+    ------
+    ModelError
+        When a stratum's dynamics leave its own level set.
+    """
+    system = stratified_system_from_spec(spec)
+    attach_model(system)
+    model_warnings = system.validate()
+    spec_warnings = list(getattr(spec, "warnings", ()))
+    return system, spec_warnings if spec_warnings else model_warnings
 
 
 def stratified_system_from_spec(spec) -> StratifiedSystem:
