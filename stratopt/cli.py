@@ -438,7 +438,8 @@ def check(
 ) -> None:
     """Print the model, brackets, ranks, Theorem 1 and Assumption 1.
 
-    Writes nothing; the exit code is 3 when the system is not controllable.
+    Writes no files but the disk cache of the model's symbolic work.
+    The exit code is 3 when the system is not controllable.
     """
     from stratopt.cache import persist_model
     from stratopt.config import load_problem
@@ -1061,8 +1062,9 @@ def cache_(
 ) -> None:
     """Show or clear the disk cache of symbolic artefacts.
 
-    solve keeps the Hall bases, formal ODEs, bracket fields and compiled functions of each model
-    in $STRATOPT_CACHE_DIR (default ~/.cache/stratopt), keyed by the model and the versions.
+    solve and check keep each model's Hall bases, formal ODEs, brackets and
+    compiled functions in $STRATOPT_CACHE_DIR (default ~/.cache/stratopt),
+    keyed by the model and the versions.
     """
     from stratopt import cache
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stratopt.cache import attach_model, persist_model
+from stratopt.cache import persist_model
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
@@ -35,7 +35,7 @@ from stratopt.report.progress import (
     step_started,
 )
 from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
-from stratopt.systems.strata import StratifiedSystem, stratified_system_from_spec
+from stratopt.systems.strata import StratifiedSystem, cached_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
 
 SAMPLES_PER_RETIMED_SEGMENT = TIMED_SAMPLES_PER_SEGMENT
@@ -80,13 +80,7 @@ def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
     Its symbolic artefacts (bottom systems, brackets, formal ODEs, compiled functions) are loaded
     from the disk cache when present (:mod:`stratopt.cache`); :func:`solve_run` stores new ones.
     """
-    system = stratified_system_from_spec(problem_spec)
-    attach_model(system)
-    model_warnings = system.validate()  # raises on inconsistent strata
-    # The loader reports unused contacts and inputs with their lines; the model's own warnings
-    # (the same facts without lines) are used only for specs built without the loader.
-    spec_warnings = list(getattr(problem_spec, "warnings", ()))
-    return system, spec_warnings if spec_warnings else model_warnings
+    return cached_system_from_spec(problem_spec)
 
 
 def load_system(problem_path: Path) -> tuple[StratifiedSystem, list[str]]:
