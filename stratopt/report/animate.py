@@ -17,12 +17,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.animation import PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg, get_hinting_flag
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+from matplotlib.font_manager import findfont, get_font
+from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 from matplotlib.ticker import MaxNLocator
 from PIL import Image
@@ -60,6 +60,8 @@ PALETTE_SAMPLE_FRAMES = 6
 """Frames the palette is built from (spread over the animation)."""
 PATH_SAMPLES = 300
 """Samples of the dense trajectory drawn as the body frame's path."""
+SUBPIXELS = 64.0
+"""FreeType's 26.6 fixed point: units per pixel of bitmap offsets and descents."""
 
 
 @dataclass(frozen=True)
@@ -118,45 +120,141 @@ def sample_states(
     return out, idx
 
 
-class _BlittingPillowWriter(PillowWriter):
-    """matplotlib's PillowWriter, grabbing the canvas as it was last blitted.
+class _Stamp:
+    """The per-frame text, drawn into the frame's pixels from cached FreeType glyph bitmaps.
 
-    ``PillowWriter.grab_frame`` re-renders the whole figure (axes, ticks, text) for every frame;
-    here the static part is rendered once and each frame only redraws the moving artists
-    (:func:`_write_gif`), which is several times faster for the same pixels.
+    matplotlib renders a text glyph by glyph, loading each glyph every time, which for this one
+    line cost more than all the moving artists together. Here each character is rasterised once
+    (:meth:`matplotlib.ft2font.FT2Font.draw_glyphs_to_bitmap` after a space, so that the bitmap
+    starts at a known pen position) with the font, size and hinting that ``text`` (a hidden artist
+    giving the layout) has, and a line is composed from those bitmaps at the pen positions of the
+    characters: the bitmap FreeType would draw for the whole line (the hinted advances are whole
+    pixels), placed where matplotlib <= 3.10 placed it.
     """
 
-    def grab_frame(self, **savefig_kwargs) -> None:
-        canvas = self.fig.canvas
-        width, height = canvas.get_width_height()
-        image = Image.frombuffer("RGBA", (width, height), bytes(canvas.buffer_rgba()), "raw")
-        self._frames.append(image.convert("RGB"))
+    def __init__(self, text, renderer) -> None:
+        self.prop = text.get_fontproperties()
+        self.renderer = renderer
+        self.font = get_font(findfont(self.prop))
+        self.color = np.array(to_rgb(text.get_color()))
+        self.left, self.top = text.get_transform().transform(text.get_position())
+        self.height = renderer.height
+        _, self.lp_height, self.lp_descent = self._metrics("lp")
+        self.rise: dict[str, float] = {}
+        self.glyphs: dict[str, tuple[np.ndarray, float, float, float]] = {}
 
-    def finish(self) -> None:
-        """Save with one palette for all frames (built from a few of them), so that Pillow maps
-        each frame to it instead of running a median cut per frame."""
-        frames = self._frames
-        picks = frames[:: max(1, len(frames) // PALETTE_SAMPLE_FRAMES)][:PALETTE_SAMPLE_FRAMES]
-        width, height = picks[0].size
-        montage = Image.new("RGB", (width, height * len(picks)))
-        for k, im in enumerate(picks):
-            montage.paste(im, (0, k * height))
-        palette = montage.quantize(colors=PALETTE_COLORS, method=Image.Quantize.MEDIANCUT)
-        indexed = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in frames]
-        indexed[0].save(
-            self.outfile,
-            save_all=True,
-            append_images=indexed[1:],
-            duration=int(1000 / self.fps),
-            loop=0,
-        )
+    def _metrics(self, s: str) -> tuple[float, float, float]:
+        return self.renderer.get_text_width_height_descent(s, self.prop, ismath=False)
+
+    def baseline_offset(self, key: str, sample: str) -> float:
+        """Distance from the top of the text box to the baseline for lines like ``sample``
+        (matplotlib's layout: the line's height and descent, at least those of ``"lp"``)."""
+        if key not in self.rise:
+            _, h, d = self._metrics(sample)
+            self.rise[key] = max(h, self.lp_height) - max(d, self.lp_descent)
+        return self.rise[key]
+
+    def _glyph(self, ch: str) -> tuple[np.ndarray, float, float, float]:
+        """Bitmap of ``" " + ch + " "``, rows below the baseline, pen of ``ch`` in the bitmap and
+        the advance of ``ch`` (pixels)."""
+        if ch not in self.glyphs:
+            font = self.font
+            font.clear()
+            font.set_size(self.prop.get_size_in_points(), self.renderer.dpi)
+            pens = font.set_text(f" {ch} ", 0.0, flags=get_hinting_flag())
+            font.draw_glyphs_to_bitmap(antialiased=True)
+            self.glyphs[ch] = (
+                font.get_image().copy(),
+                font.get_descent() / SUBPIXELS,
+                pens[1][0] / SUBPIXELS,
+                (pens[2][0] - pens[1][0]) / SUBPIXELS,
+            )
+        return self.glyphs[ch]
+
+    def paint(self, rgba: np.ndarray, s: str, rise: float) -> None:
+        """Draw ``s`` into ``rgba`` (H, W, 4 uint8), ``rise`` below the anchor (``baseline_offset``)."""
+        baseline = self.height - (self.top - rise)  # rows downwards
+        origin = round(self.left)
+        placed = []
+        pen = 0.0
+        for ch in s:
+            image, descent, lead, advance = self._glyph(ch)
+            if image.any():  # not a space
+                bottom = round(baseline + descent) + 1
+                placed.append((image, origin + round(pen - lead), bottom - image.shape[0]))
+            pen += advance
+        if not placed:
+            return
+        x0 = max(0, min(x for _, x, _ in placed))
+        y0 = max(0, min(y for _, _, y in placed))
+        x1 = min(rgba.shape[1], max(x + im.shape[1] for im, x, _ in placed))
+        y1 = min(rgba.shape[0], max(y + im.shape[0] for im, _, y in placed))
+        if x1 <= x0 or y1 <= y0:
+            return
+        coverage = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+        for image, x, y in placed:
+            c0, r0 = max(x, x0), max(y, y0)
+            c1, r1 = min(x + image.shape[1], x1), min(y + image.shape[0], y1)
+            if c1 > c0 and r1 > r0:
+                part = coverage[r0 - y0 : r1 - y0, c0 - x0 : c1 - x0]
+                np.maximum(part, image[r0 - y : r1 - y, c0 - x : c1 - x], out=part)
+        alpha = coverage[:, :, None] / 255.0
+        region = rgba[y0:y1, x0:x1, :3]
+        region[:] = np.rint(region * (1.0 - alpha) + 255.0 * self.color * alpha).astype(np.uint8)
 
 
-def _write_gif(path: Path, fig, draw_frame, artists: Sequence, frames: int, fps: int) -> int:
-    """Grab ``frames`` frames into a temporary GIF next to ``path`` and move it into place.
+def _palette(frames: Sequence[Image.Image]) -> Image.Image:
+    """One palette (a "P" image) for all frames, from ``frames`` side by side.
+
+    Pillow's fast octree is several times faster than its median cut here and maps the frames
+    closer to their colours (antialiased edges between few distinct colours).
+    """
+    width, height = frames[0].size
+    montage = Image.new("RGB", (width, height * len(frames)))
+    for k, im in enumerate(frames):
+        montage.paste(im, (0, k * height))
+    return montage.quantize(colors=PALETTE_COLORS, method=Image.Quantize.FASTOCTREE)
+
+
+def _save_gif(path: str, indexed: Sequence[np.ndarray], palette: Sequence[int], fps: int) -> None:
+    """Write frames of palette indices as a looping GIF.
+
+    Pixels equal to the previous frame's become the transparent index (one past the palette), so
+    a frame stores only what changed; Pillow then crops each frame to the changed box. Doing this
+    here, rather than with Pillow's ``optimize``, spares it a palette optimisation and RGBA
+    comparison per frame, for the same pixels and about the same size.
+    """
+    transparent = len(palette) // 3
+    colors = [*palette, 0, 0, 0]
+    images = []
+    previous = None
+    for idx in indexed:
+        shown = idx if previous is None else np.where(idx == previous, transparent, idx)
+        im = Image.fromarray(shown.astype(np.uint8))
+        im.putpalette(colors)
+        images.append(im)
+        previous = idx
+    images[0].save(
+        path,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=int(1000 / fps),
+        loop=0,
+        transparency=transparent,
+        optimize=False,
+    )
+
+
+def _write_gif(
+    path: Path, fig, draw_frame, artists: Sequence, frames: int, fps: int, stamp=None
+) -> int:
+    """Render ``frames`` frames into a temporary GIF next to ``path`` and move it into place.
 
     The static part of the figure is rendered once; each frame restores it and draws the
-    ``artists`` that ``draw_frame(f)`` updated.
+    ``artists`` that ``draw_frame(f)`` updated, then ``stamp(f, rgba)`` paints into the pixels.
+    A few frames spread over the animation are rendered first to build the single palette, to
+    which every frame is mapped as soon as it is rendered (only palette indices are kept).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -168,22 +266,33 @@ def _write_gif(path: Path, fig, draw_frame, artists: Sequence, frames: int, fps:
         canvas = fig.canvas
         canvas.draw()
         background = canvas.copy_from_bbox(fig.bbox)
-        writer = _BlittingPillowWriter(fps=fps)
-        with writer.saving(fig, tmp, DPI):
-            for f in range(frames):
-                draw_frame(f)
-                canvas.restore_region(background)
-                for artist in artists:
-                    fig.draw_artist(artist)
-                writer.grab_frame()
+        width, height = canvas.get_width_height()
+
+        def render(f: int) -> Image.Image:
+            draw_frame(f)
+            canvas.restore_region(background)
+            for artist in artists:
+                fig.draw_artist(artist)
+            buffer = canvas.buffer_rgba()
+            if stamp is not None:
+                stamp(f, np.asarray(buffer))
+            return Image.frombuffer("RGBA", (width, height), buffer, "raw", "RGBA", 0, 1).convert(
+                "RGB"
+            )
+
+        step = max(1, frames // PALETTE_SAMPLE_FRAMES)
+        palette = _palette([render(f) for f in range(0, frames, step)[:PALETTE_SAMPLE_FRAMES]])
+        indexed = [
+            np.asarray(render(f).quantize(palette=palette, dither=Image.Dither.NONE))
+            for f in range(frames)
+        ]
+        _save_gif(tmp, indexed, palette.getpalette(), fps)
         os.chmod(tmp, published_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    finally:
-        plt.close(fig)
     return path.stat().st_size
 
 
@@ -235,24 +344,26 @@ def animate_run(
     times = frame_times(duration, frames)
     states, seg = sample_states(times, boundary_times, samples)
     dense = np.concatenate([ys for _, ys in samples])
-    fig, ax = plt.subplots(figsize=FIGURE_SIZE, dpi=DPI)
+    fig = Figure(figsize=FIGURE_SIZE, dpi=DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     ax.set_aspect("equal")
     ax.grid(True, alpha=0.25)
     ax.xaxis.set_major_locator(MaxNLocator(TICKS))
     ax.yaxis.set_major_locator(MaxNLocator(TICKS))
     ax.tick_params(labelsize=7)
     progress_line = fig.add_artist(
-        plt.Line2D([0.0, 0.0], [0.004, 0.004], transform=fig.transFigure, color="k", lw=3)
+        Line2D([0.0, 0.0], [0.004, 0.004], transform=fig.transFigure, color="k", lw=3)
     )
+    # laid out by matplotlib, drawn by _Stamp (never rendered itself)
     label = ax.text(
         0.01, 0.99, "", transform=ax.transAxes, va="top", fontsize=8, family="monospace"
     )
+    label.set_visible(False)
+    texts = [f"t = {times[f]:7.3f} s   stratum {strata[int(seg[f])]}" for f in range(frames)]
 
-    def stamp(f: int) -> None:
-        frac = (f + 1) / frames
-        progress_line.set_xdata([0.0, frac])
-        stratum = strata[int(seg[f])]
-        label.set_text(f"t = {times[f]:7.3f} s   stratum {stratum}")
+    def progress(f: int) -> None:
+        progress_line.set_xdata([0.0, (f + 1) / frames])
 
     if drawing is None:
         draw, artists = _generic(ax, dense, states, state_names, title)
@@ -263,10 +374,22 @@ def animate_run(
 
     def draw_frame(f: int) -> None:
         draw(f)
-        stamp(f)
+        progress(f)
 
     fig.tight_layout()
-    size = _write_gif(Path(path), fig, draw_frame, [*artists, label, progress_line], frames, fps)
+    stamp = None
+
+    def paint(f: int, rgba: np.ndarray) -> None:
+        nonlocal stamp
+        if stamp is None:  # the layout is final once the background is drawn
+            stamp = _Stamp(label, fig.canvas.get_renderer())
+        stratum = strata[int(seg[f])]
+        rise = stamp.baseline_offset(stratum, f"t = {0.0:7.3f} s   stratum {stratum}")
+        stamp.paint(rgba, texts[f], rise)
+
+    size = _write_gif(
+        Path(path), fig, draw_frame, [*artists, progress_line], frames, fps, stamp=paint
+    )
     return AnimationInfo(Path(path), frames, fps, size)
 
 
@@ -322,14 +445,13 @@ def _robot(ax, drawing, parameters, dense, states, seg, strata, contacts_of, tit
     legs = []
     for g, group in enumerate(drawing.groups):
         color = group.color or DEFAULT_LEG_COLORS[g % len(DEFAULT_LEG_COLORS)]
-        artists = []
-        for _ in group.legs:
-            (line,) = ax.plot([], [], "-", color=color, lw=2.0, zorder=4)
-            (foot,) = ax.plot([], [], "o", color=color, ms=FOOT_SIZE, zorder=5)
-            artists.append((line, foot))
-        legs.append((group, color, artists))
+        # one artist for all legs of a group (they are on the ground or lifted together): the
+        # segments are separated by NaNs, each drawn (caps, dashes) as a line of its own
+        (line,) = ax.plot([], [], "-", color=color, lw=2.0, zorder=4)
+        (feet,) = ax.plot([], [], "o", color=color, ms=FOOT_SIZE, zorder=5)
+        legs.append((group, color, line, feet))
     # a legend is costly to redraw at every frame; one line of text says the same
-    key = ", ".join(f"{c.split(':')[-1]}: {g.name}" for g, c, _ in legs)
+    key = ", ".join(f"{c.split(':')[-1]}: {g.name}" for g, c, _, _ in legs)
     ax.set_title(title + (f"\n{key}; dashed: lifted" if key else ""), fontsize=8)
     poses = np.array([g["pose"][:2] for g in geometry])
 
@@ -339,17 +461,19 @@ def _robot(ax, drawing, parameters, dense, states, seg, strata, contacts_of, tit
         if drawing.body:
             body.set_xy(np.array(geo["body"]))
         holding = contacts_of.get(strata[int(seg[f])], frozenset())
-        for (group, color, artists), pairs in zip(legs, geo["legs"], strict=True):
+        for (group, color, line, feet), pairs in zip(legs, geo["legs"], strict=True):
             down = group.contact is None or group.contact in holding
-            for (line, foot), (hip, tip) in zip(artists, pairs, strict=True):
-                line.set_data([hip[0], tip[0]], [hip[1], tip[1]])
-                line.set_linestyle("-" if down else "--")
-                line.set_alpha(1.0 if down else LIFTED_ALPHA)
-                foot.set_data([tip[0]], [tip[1]])
-                foot.set_markerfacecolor(color if down else "white")
-                foot.set_alpha(1.0 if down else LIFTED_ALPHA)
+            xs = [v for hip, tip in pairs for v in (hip[0], tip[0], np.nan)]
+            ys = [v for hip, tip in pairs for v in (hip[1], tip[1], np.nan)]
+            line.set_data(xs, ys)
+            line.set_linestyle("-" if down else "--")
+            line.set_alpha(1.0 if down else LIFTED_ALPHA)
+            feet.set_data([tip[0] for _, tip in pairs], [tip[1] for _, tip in pairs])
+            feet.set_markerfacecolor(color if down else "white")
+            feet.set_alpha(1.0 if down else LIFTED_ALPHA)
 
-    moving = [trail, body, *(a for _, _, artists in legs for pair in artists for a in pair)]
+    # all legs below all feet, as their z-orders say
+    moving = [trail, body, *(a[2] for a in legs), *(a[3] for a in legs)]
     return draw, moving
 
 

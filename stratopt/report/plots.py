@@ -1,4 +1,4 @@
-"""Figures of plans (matplotlib, headless Agg backend).
+"""Figures of plans (matplotlib's Agg canvas, without pyplot and its global figure state).
 
 * :func:`plot_path`: the reference point's path in two chosen coordinates, with the described points
   ("o"), the reached points ("+") and the inserted points ("*"), as in the paper's Figs. 2-5;
@@ -10,12 +10,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
+DPI = 110
+PATH_FIGURE_SIZE = (7.0, 5.5)
+"""Inches."""
+GAIT_FIGURE_WIDTH = 9.0
+GAIT_ROW_HEIGHT = 0.5
+GAIT_EXTRA_HEIGHT = 0.6
+"""Inches: the gait figure is ``GAIT_EXTRA_HEIGHT + GAIT_ROW_HEIGHT * contacts`` high."""
 PATH_MARGINS = {"left": 0.11, "right": 0.97, "bottom": 0.09, "top": 0.93}
 """Fixed subplot margins of the path figure (short axis labels; ``tight_layout`` would draw the
 figure once more only to find about these values)."""
@@ -34,7 +39,9 @@ def plot_path(
 ) -> None:
     """Save the path figure to ``path`` (PNG)."""
     i, j = axes
-    fig, ax = plt.subplots(figsize=(7, 5.5), dpi=110)
+    fig = Figure(figsize=PATH_FIGURE_SIZE, dpi=DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     xs = np.concatenate([ys[:, i] for _, ys in samples]) if samples else np.array([x0[i]])
     ys_ = np.concatenate([ys[:, j] for _, ys in samples]) if samples else np.array([x0[j]])
     ax.plot(xs, ys_, "-", color="tab:blue", lw=1.0, label="reference point")
@@ -74,7 +81,6 @@ def plot_path(
     ax.legend(loc="best", fontsize=8)
     fig.subplots_adjust(**PATH_MARGINS)
     fig.savefig(path)
-    plt.close(fig)
 
 
 def plot_gait(
@@ -87,7 +93,10 @@ def plot_gait(
     title: str,
 ) -> None:
     """Save the gait diagram: a bar where each contact holds, segment by segment."""
-    fig, ax = plt.subplots(figsize=(9, 0.6 + 0.5 * len(contact_names)), dpi=110)
+    height = GAIT_EXTRA_HEIGHT + GAIT_ROW_HEIGHT * len(contact_names)
+    fig = Figure(figsize=(GAIT_FIGURE_WIDTH, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     for row, c in enumerate(contact_names):
         spans = [
             (t0, t1 - t0)
@@ -102,4 +111,3 @@ def plot_gait(
     ax.set_xlim(0, times[-1] if len(times) else 1)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator
 
 from stratopt.timing.limits import Limits
 from stratopt.timing.trajectory import TimedTrajectory
@@ -29,6 +28,10 @@ SIDE_MARGINS = (0.08, 0.985)
 """Left and right edges of the axes grid as figure fractions (room for the y labels)."""
 SPACING = {"wspace": 0.22, "hspace": 0.18}
 """Gaps between the axes (rows share the time axis, so only the last row has tick labels)."""
+DPI = 110
+VISIBLE_TICK_RTOL = 1e-9
+"""Relative slack when keeping the ticks inside an axis' view (matplotlib draws those within
+1e-10 of it), see :func:`_only_visible_ticks`."""
 
 
 def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -48,13 +51,28 @@ def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.nda
     return out
 
 
+def _only_visible_ticks(axis) -> None:
+    """Fix ``axis``' major ticks to those its locator places inside the current view.
+
+    The default locator also returns a tick beyond each end of the view; matplotlib builds a tick
+    (two lines, a grid line and two labels) for each, then does not draw it: a quarter of the
+    ticks of the eight axes of a four-row figure. The labels do not change: the formatter looks
+    only at the visible ticks for the offset and the order of magnitude, and the decimals follow
+    from the ticks' spacing, which is the same.
+    """
+    lo, hi = sorted(axis.get_view_interval())
+    slack = VISIBLE_TICK_RTOL * (hi - lo)
+    locs = [v for v in axis.get_majorticklocs() if lo - slack <= v <= hi + slack]
+    axis.set_major_locator(FixedLocator(locs))
+
+
 def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = "") -> Path:
     """Write a PNG of velocities and accelerations over time against their limits."""
     rows = _quantities(traj, limits)
     height = ROW_HEIGHT * max(1, len(rows)) + TOP_MARGIN + BOTTOM_MARGIN
-    fig, axes = plt.subplots(
-        max(1, len(rows)), 2, figsize=(FIGURE_WIDTH, height), sharex=True, squeeze=False
-    )
+    fig = Figure(figsize=(FIGURE_WIDTH, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(max(1, len(rows)), 2, sharex=True, squeeze=False)
     # fixed margins instead of tight_layout, which draws the whole figure once more to measure it
     fig.subplots_adjust(
         left=SIDE_MARGINS[0],
@@ -78,6 +96,10 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
         ax_v.set_ylabel(name if not is_state else f"d{base}/dt")
         ax_v.grid(alpha=0.3)
         ax_a.grid(alpha=0.3)
+    # the data are all in: the views are final (the rows share one time axis, so one x locator)
+    for ax in axes.flat:
+        _only_visible_ticks(ax.yaxis)
+    _only_visible_ticks(axes[0][0].xaxis)
     axes[0][0].set_title("velocity (limit dashed)")
     axes[0][1].set_title("acceleration (limit dashed)")
     axes[-1][0].set_xlabel("t [s]")
@@ -85,6 +107,5 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
     if title:
         fig.suptitle(title)
     path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path)
     return path

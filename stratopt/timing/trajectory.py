@@ -3,26 +3,36 @@
 On segment ``i`` (direction ``u_hat_i``, profile ``sigma_i(t)``) the physical input is
 ``u(t) = u_hat_i sigma_i'(t)`` and its derivative ``u_hat_i sigma_i''(t)``. The states come from
 integrating ``x' = G_I(x) u(t)`` in time with this time-varying input (SciPy DOP853,
-``rtol = atol = 1e-12``), piece by piece for profiles with few pieces (so the integrator never
-steps across a kink of ``u``), over the whole segment otherwise. Since the path depends only on the
-arc, the states at the segment ends equal the original plan's; the tests check this against the
-independent re-simulation of the original constant-input segments.
+``rtol = atol = 1e-12``, samples from its dense output), piece by piece for profiles with few
+pieces (so the integrator never steps across a kink of ``u``), over the whole segment otherwise.
+Since the path depends only on the arc, the states at the segment ends equal the original plan's;
+the tests check this against the independent re-simulation of the original constant-input
+segments.
+
+The integrator is driven step by step (:class:`scipy.integrate.DOP853`) rather than through
+``solve_ivp``, whose set-up per call cost more than the integration of a short segment; the steps
+and the samples are those ``solve_ivp(..., method="DOP853", t_eval=...)`` gives. A segment whose
+rate ``G_I(x) u_hat_i = c`` does not depend on the state (a stratum's input columns that are
+constant, e.g. joints that only turn) has the exact solution ``x(t) = x(0) + c int_0^t sigma'``,
+the integral taken piece by piece from the pieces' speeds and accelerations (not from the
+profile's own arc values); it is used instead of the integrator.
 """
 
 from __future__ import annotations
 
+import bisect
 import csv
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 from stratopt.errors import NumericalError
-from stratopt.systems.strata import StratifiedSystem
+from stratopt.systems.strata import StratifiedSystem, Stratum
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import PathProfile
 
@@ -136,10 +146,15 @@ def sample_trajectory(
     rhs = None
     if x0 is not None:
         args = list(system.states) + list(system.inputs)
+        # a flat list of the components (not a column Matrix), so that the same function
+        # evaluates one state (floats) or many at once (arrays; constant components broadcast)
         rhs = {
-            name: sp.lambdify(args, system.substituted(st.dynamics), modules="numpy", cse=True)
+            name: sp.lambdify(
+                args, list(system.substituted(st.dynamics)), modules="numpy", cse=True
+            )
             for name, st in system.strata.items()
         }
+        constant = {name: _constant_columns(system, st) for name, st in system.strata.items()}
         x = np.asarray(x0, dtype=float).copy()
         boundary = [x.copy()]
     ts, segs, us, dus, xs = [], [], [], [], []
@@ -152,7 +167,11 @@ def sample_trajectory(
         us.append(np.outer(v, d))
         dus.append(np.outer(a, d))
         if rhs is not None:
-            xs_i = _integrate(rhs[stratum], x, d, prof, tl, i)
+            rate = _constant_rate(constant[stratum], d)
+            if rate is None:
+                xs_i = _integrate(rhs[stratum], x, d, prof, tl, i)
+            else:
+                xs_i = x + np.outer(_arc(prof, tl), rate)
             x = xs_i[-1].copy()
             boundary.append(x.copy())
             xs.append(xs_i)
@@ -164,22 +183,95 @@ def sample_trajectory(
     X = Xdot = Xddot = B = None
     if rhs is not None:
         X = np.vstack(xs) if xs else np.zeros((0, system.n))
-        Xdot = np.array(
-            [
-                np.asarray(rhs[strata[k]](*X[r], *u[r]), dtype=float).ravel()
-                for r, k in enumerate(seg)
-            ]
-        ).reshape(X.shape)
-        Xddot = np.array(
-            [
-                np.asarray(rhs[strata[k]](*X[r], *du[r]), dtype=float).ravel()
-                for r, k in enumerate(seg)
-            ]
-        ).reshape(X.shape)
+        Xdot = _rates(rhs, strata, seg, X, u)
+        Xddot = _rates(rhs, strata, seg, X, du)
         B = np.array(boundary)
     return TimedTrajectory(
         t, seg, list(strata), u, du, X, Xdot, Xddot, B, system.input_names, system.state_names
     )
+
+
+def _constant_columns(system: StratifiedSystem, stratum: Stratum) -> dict[int, np.ndarray]:
+    """The input fields ``g_j`` of a stratum (``x' = sum_j g_j(x) u_j``) that are constant.
+
+    Empty unless the dynamics are linear in the inputs without drift (no field depends on an
+    input, zero at ``u = 0``), the form the closed-form solution needs; problem files are checked
+    to be so, this does not rely on it.
+    """
+    inputs = list(system.inputs)
+    fields = [sp.Matrix(system.substituted(g)) for g in stratum.input_fields]
+    if any(g.free_symbols & set(inputs) for g in fields):
+        return {}
+    drift = sp.Matrix(system.substituted(stratum.dynamics)).subs(dict.fromkeys(inputs, 0))
+    if not drift.is_zero_matrix:
+        return {}
+    return {
+        j: np.array([float(v) for v in g], dtype=float)
+        for j, g in enumerate(fields)
+        if not g.free_symbols
+    }
+
+
+def _constant_rate(columns: dict[int, np.ndarray], d: np.ndarray) -> np.ndarray | None:
+    """``G(x) d`` when it does not depend on ``x`` (``d`` moves some inputs, all with constant
+    columns), else None."""
+    moved = np.flatnonzero(d).tolist()
+    if not moved or not all(j in columns for j in moved):
+        return None
+    rate = columns[moved[0]] * d[moved[0]]
+    for j in moved[1:]:
+        rate = rate + columns[j] * d[j]
+    return rate
+
+
+def _arc(prof: PathProfile, tl: np.ndarray) -> np.ndarray:
+    """``int_0^t sigma'`` at the local times ``tl``, from the pieces' speeds and accelerations
+    (the piece starting at a breakpoint, as :meth:`PathProfile.evaluate`)."""
+    if not prof.pieces:
+        return np.zeros(tl.size)
+    span = np.diff(prof.times)
+    start = np.concatenate([[0.0], np.cumsum(prof.speed0 * span + 0.5 * prof.accel * span**2)])
+    k = np.clip(np.searchsorted(prof.times, tl, side="right") - 1, 0, prof.pieces - 1)
+    tau = tl - prof.times[k]
+    return start[k] + prof.speed0[k] * tau + 0.5 * prof.accel[k] * tau**2
+
+
+def _rates(
+    rhs: dict[str, Callable], strata: Sequence[str], seg: np.ndarray, X: np.ndarray, U: np.ndarray
+) -> np.ndarray:
+    """``G(x_r) u_r`` for every sample ``r`` (the stratum of its segment), one call per stratum."""
+    out = np.empty_like(X)
+    names = np.array(list(strata), dtype=object)[seg] if seg.size else np.zeros(0, dtype=object)
+    for name in dict.fromkeys(names.tolist()):
+        rows = np.nonzero(names == name)[0]
+        values = rhs[name](*X[rows].T, *U[rows].T)
+        for j, v in enumerate(values):
+            out[rows, j] = np.broadcast_to(np.asarray(v, dtype=float), rows.shape)
+    return out
+
+
+def _piece_speed(t0: float, v0: float, a0: float) -> Callable[[float], float]:
+    """``sigma'(t)`` on one piece."""
+
+    def speed(t: float) -> float:
+        return v0 + a0 * (t - t0)
+
+    return speed
+
+
+def _profile_speed(prof: PathProfile) -> Callable[[float], float]:
+    """``sigma'(t)`` over the whole profile (the piece starting at a breakpoint, as
+    :meth:`PathProfile.evaluate`, with the same arithmetic on floats)."""
+    times = prof.times.tolist()
+    speed0 = prof.speed0.tolist()
+    accel = prof.accel.tolist()
+    last = prof.pieces - 1
+
+    def speed(t: float) -> float:
+        k = min(max(bisect.bisect_right(times, t) - 1, 0), last)
+        return speed0[k] + accel[k] * (t - times[k])
+
+    return speed
 
 
 def _integrate(
@@ -191,43 +283,49 @@ def _integrate(
         out[:] = x
         return out
     if prof.pieces <= PIECEWISE_INTEGRATION_PIECES:
-        chunks = list(zip(prof.times[:-1], prof.times[1:], range(prof.pieces), strict=True))
+        chunks = [
+            (t0, t1, _piece_speed(t0, v0, a0))
+            for t0, t1, v0, a0 in zip(
+                prof.times[:-1].tolist(),
+                prof.times[1:].tolist(),
+                prof.speed0.tolist(),
+                prof.accel.tolist(),
+                strict=True,
+            )
+        ]
     else:
-        chunks = [(0.0, prof.duration, -1)]
+        chunks = [(0.0, prof.duration, _profile_speed(prof))]
+    direction = d.tolist()
     y = x.copy()
     out[0] = y
-    for t0, t1, k in chunks:
-        if k >= 0:
-            v0, a0 = prof.speed0[k], prof.accel[k]
-
-            def speed(t: float, t0=t0, v0=v0, a0=a0) -> float:
-                return v0 + a0 * (t - t0)
-        else:
-
-            def speed(t: float) -> float:
-                return float(prof.evaluate(np.array([t]))[1][0])
+    for t0, t1, speed in chunks:
 
         def rhs(t: float, z: np.ndarray, speed=speed) -> np.ndarray:
-            return np.asarray(f(*z, *(d * speed(t))), dtype=float).ravel()
+            s = speed(t)
+            return np.array(f(*z.tolist(), *[c * s for c in direction]), dtype=float)
 
         sel = np.nonzero((tl >= t0) & (tl <= t1))[0]
-        sol = solve_ivp(
-            rhs,
-            (t0, t1),
-            y,
-            method="DOP853",
-            rtol=INTEGRATION_RTOL,
-            atol=INTEGRATION_ATOL,
-            t_eval=tl[sel] if sel.size else None,
-            dense_output=False,
-        )
-        if not sol.success:
-            raise NumericalError(
-                f"segment {i}: integrating the retimed inputs failed: {sol.message}"
-            )
-        if sel.size:
-            out[sel] = sol.y.T
         if sel.size == 0 or tl[sel[-1]] != t1:
             raise NumericalError(f"segment {i}: breakpoint {t1} is not sampled")
-        y = sol.y[:, -1].copy()
+        out[sel] = _dop853_samples(rhs, t0, t1, y, tl[sel], i)
+        y = out[sel[-1]].copy()
+    return out
+
+
+def _dop853_samples(
+    rhs: Callable, t0: float, t1: float, y0: np.ndarray, t_eval: np.ndarray, i: int
+) -> np.ndarray:
+    """States at ``t_eval`` (sorted, in ``[t0, t1]``) from ``y0`` at ``t0``: DOP853 steps as
+    ``solve_ivp`` takes them, each sample from the dense output of the step that reaches it."""
+    solver = DOP853(rhs, t0, y0, t1, rtol=INTEGRATION_RTOL, atol=INTEGRATION_ATOL)
+    out = np.empty((t_eval.size, y0.size))
+    done = 0
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise NumericalError(f"segment {i}: integrating the retimed inputs failed: {message}")
+        reached = int(np.searchsorted(t_eval, solver.t, side="right"))
+        if reached > done:
+            out[done:reached] = solver.dense_output()(t_eval[done:reached]).T
+            done = reached
     return out
