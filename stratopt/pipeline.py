@@ -526,7 +526,13 @@ def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
         f"independent re-simulation of the plan: {path_gap(outcome, traj):.2e}",
     ]
     if timing.mode != "prescribed":
-        cmp = compare_uniform_scaling(plan.segments, outcome.system, timing.limits, x0=x0)
+        cmp = compare_uniform_scaling(
+            plan.segments,
+            outcome.system,
+            timing.limits,
+            x0=x0,
+            time_optimal=timing if timing.mode == "time_optimal" else None,
+        )
         lines += [
             "",
             *cmp.table_markdown(

@@ -348,6 +348,14 @@ def test_uniform_scaling_comparison(plans, problem):
     pre = retime(scaled, system, Limits(velocity=limits.velocity), "prescribed")
     assert pre.success, pre.message
     assert max(pre.utilisation.values()) == pytest.approx(1.0, rel=1e-12)
+    # an existing time-optimal retiming of the same segments is reused, with the same totals
+    optimal = retime(segs, system, limits, "time_optimal", backend=ClosedFormBackend(), x0=x0)
+    reused = compare_uniform_scaling(segs, system, limits, x0=x0, time_optimal=optimal)
+    assert math.isnan(reused.retiming_seconds)
+    for name in ("time_optimal", "uniform_feasible", "factor_feasible", "planned"):
+        assert getattr(reused, name) == getattr(cmp, name)
+    with pytest.raises(ValueError, match="same"):
+        compare_uniform_scaling(segs[:-1], system, limits, x0=x0, time_optimal=optimal)
 
 
 @pytest.mark.parametrize(

@@ -593,7 +593,13 @@ def _timing_section(
     if timing.mode != "prescribed":
         from stratopt.timing.compare import compare_uniform_scaling
 
-        cmp = compare_uniform_scaling(lines_, system, timing.limits, x0=x0)
+        cmp = compare_uniform_scaling(
+            lines_,
+            system,
+            timing.limits,
+            x0=x0,
+            time_optimal=timing if timing.mode == "time_optimal" else None,
+        )
         lines += ["", *cmp.table_markdown("nominal (the relocation planner's)")]
     lines += ["", timing.table_markdown(max_rows=REPORT_TIMING_ROWS), ""]
     return "\n".join(lines)

@@ -29,7 +29,7 @@ from stratopt.simulate import Segment
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import RetimingBackend
 from stratopt.timing.limits import Limits
-from stratopt.timing.retime import retime
+from stratopt.timing.retime import RetimingResult, retime
 
 
 @dataclass(frozen=True)
@@ -80,11 +80,26 @@ def compare_uniform_scaling(
     *,
     backend: RetimingBackend | None = None,
     x0: Sequence[float] | None = None,
+    time_optimal: RetimingResult | None = None,
 ) -> ScalingComparison:
-    """Totals of time-optimal retiming and of the two uniform scalings (module docstring)."""
-    t0 = time.perf_counter()
-    result = retime(segments, system, limits, "time_optimal", backend=backend, x0=x0)
-    elapsed = time.perf_counter() - t0
+    """Totals of time-optimal retiming and of the two uniform scalings (module docstring).
+
+    ``time_optimal``: a time-optimal retiming of these same ``segments`` under these ``limits``
+    that the caller already has (a run with ``timing.mode: time_optimal``); it is used instead of
+    computing it again (``retiming_seconds`` is then NaN: this call did not time it).
+    """
+    if time_optimal is not None:
+        if time_optimal.mode != "time_optimal" or len(time_optimal.problems) != len(segments):
+            raise ValueError(
+                "compare_uniform_scaling: time_optimal must be a time-optimal retiming of the "
+                f"same {len(segments)} segments (got mode {time_optimal.mode!r}, "
+                f"{len(time_optimal.problems)} segments)"
+            )
+        result, elapsed = time_optimal, math.nan
+    else:
+        t0 = time.perf_counter()
+        result = retime(segments, system, limits, "time_optimal", backend=backend, x0=x0)
+        elapsed = time.perf_counter() - t0
     moving = [p for p in result.problems if p.moving]
     velocity_ratios = [
         b.coefficient * p.planned_speed / b.bound for p in moving for b in p.bounds if b.is_velocity
