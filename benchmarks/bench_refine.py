@@ -1,9 +1,12 @@
 """Benchmark of the CasADi refinement: NLP size, build and solve times, warm vs cold starts.
 
-Run: ``python benchmarks/bench_refine.py [--full]`` (``--full`` adds the whole 1320-segment
-hexapod plan of configs/hexapod_constant_paper_rule.yaml). Two objectives on the same NLP:
-``closeness`` (the default: effort 1e-6, closeness to the LS plan 1) and ``effort`` (effort 1,
-closeness 0: the plain minimum-effort OCP, where the initial guess matters most).
+Run: ``python benchmarks/bench_refine.py [--full] [--graph sx]`` (``--full`` adds the whole
+1320-segment hexapod plan of configs/hexapod_constant_paper_rule.yaml; ``--graph`` picks the NLP
+builder of :mod:`stratopt.refine.nlp`: ``blocks``, the default, or the inlined SX reference). Two
+objectives on the same NLP: ``closeness`` (the default: effort 1e-6, closeness to the LS plan 1)
+and ``effort`` (effort 1, closeness 0: the plain minimum-effort OCP, where the initial guess
+matters most). ``build s`` is the longest NLP build (graph and ``nlpsol``) among a row's runs
+(0 when all its solvers were cached).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 from stratopt.config import load_run  # noqa: E402
 from stratopt.pipeline import solve_run  # noqa: E402
 from stratopt.refine import RefinementOptions, refine  # noqa: E402
+from stratopt.refine import nlp as refine_nlp  # noqa: E402
 
 CASES = [
     ("unicycle", "unicycle", None),
@@ -57,7 +61,11 @@ def _cell(res) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--full", action="store_true", help="add the 1320-segment hexapod plan")
+    parser.add_argument(
+        "--graph", choices=refine_nlp.GRAPHS, default=refine_nlp.GRAPH, help="NLP builder"
+    )
     args = parser.parse_args()
+    refine_nlp.GRAPH = args.graph
     import casadi
     import numpy
     import scipy
@@ -72,7 +80,8 @@ def main() -> None:
     print(
         f"options: intervals_per_segment {defaults.intervals_per_segment}, max RK4 step "
         f"{defaults.max_step:g}, tol {defaults.tolerance:g}, constr_viol_tol "
-        f"{defaults.constraint_tolerance:g}, max_iter {defaults.max_iterations}, seed {SEED}"
+        f"{defaults.constraint_tolerance:g}, max_iter {defaults.max_iterations}, seed {SEED}, "
+        f"graph {args.graph}"
     )
     header = (
         "| problem | objective | segments | variables | constraints | LS s | build s | "

@@ -27,6 +27,28 @@ dynamics ``f_S(x, u)``, built as CasADi SX from the same SymPy model the planner
 (:func:`stratopt.systems.compile.to_casadi`). IPOPT (MUMPS) solves it through ``nlpsol``; the
 goals, ``x0``, durations, reference and weights are parameters, so one solver serves every request
 with the same structure (:func:`get_nlp` caches it per system).
+
+How the graph is built (``graph="blocks"``, the default)
+    The rows of g fall into *blocks*, each computed by one small SX function of a few local
+    inputs, ``r_t = F_b(v_t, q_t)`` for the instances t of block b: ``v_t`` are entries of
+    ``w = (z, p)`` (differentiated; entries of p, such as ``x0`` in the first interval, get no
+    derivative) and ``q_t`` entries of p. One block per ``(S_k, M_k)`` for the continuity rows
+    (``v = (X_i, U_i, X_{i+1}[, T_k])``, ``r = X_{i+1} - Phi(X_i, U_i, T_k / N)``), one for the
+    end-point rows (``r = X_node[c] - g_i[c]``), one per contact for the level rows
+    (``r = phi_c(X_node)``) and one per path constraint (``r = sigma_r . q_c(X_node)``). The NLP
+    is an MX graph with one call of ``F_b.map(count)`` per block and one index vector that puts
+    the rows in the order of :attr:`ShootingNLP.kinds`: a few dozen nodes however long the plan.
+    IPOPT gets exact derivatives assembled from each block's own SX derivatives, mapped the same
+    way (``jac_g`` and ``hess_lag`` of ``nlpsol``): the Jacobian from ``dF_b/dv`` (every row of g
+    belongs to one instance), the Hessian of the Lagrangian ``lam_f f + lam_g^T g`` from
+    ``d^2 (lam_g[rows_t]^T F_b) / dv^2`` (summed where instances share a variable, such as a node
+    state) plus ``lam_f`` times the Hessian of the objective (CasADi's AD of its small MX
+    expression). Leaving the derivatives to ``nlpsol``'s AD of the mapped graph works too, but
+    its forward and adjoint sweeps through the maps (symbolic seeds, no simplification) made each
+    IPOPT iteration 2.5 to 4 times slower. ``graph="sx"`` is the reference: the same NLP in SX
+    with every interval's RK4 inlined, differentiated by ``nlpsol``; its build grows with the plan
+    (6.8 s against 0.25 s for the 2640 intervals of configs/hexapod_constant_refined.yaml) for
+    the same IPOPT iterations and about the same solve time.
 """
 
 from __future__ import annotations
@@ -51,6 +73,13 @@ from stratopt.simulate import Segment
 from stratopt.systems.compile import to_casadi
 from stratopt.systems.strata import StratifiedSystem
 
+GRAPHS = ("blocks", "sx")
+"""The builders of the NLP graph (see the module docstring)."""
+GRAPH = "blocks"
+"""The builder :class:`ShootingNLP` uses unless told otherwise."""
+MAP_PARALLELIZATION = "serial"
+"""How a mapped block function evaluates its instances (``Function.map``): one after another."""
+
 IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 """IPOPT return statuses that count as converged (the re-simulation then decides)."""
 
@@ -67,34 +96,44 @@ class NLPSolution:
     solve_time: float
 
 
-def rk4_interval(system: StratifiedSystem, stratum: str, substeps: int) -> ca.Function:
-    """``Phi(x, u_active, dt)``: ``substeps`` RK4 steps of ``h = dt / substeps`` on ``stratum``.
-
-    ``x_{i+1} = x_i + h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = f(x_i)``, ``k2 = f(x_i + h/2 k1)``,
-    ``k3 = f(x_i + h/2 k2)``, ``k4 = f(x_i + h k3)`` and u constant over the interval.
-    """
+def stratum_rhs(system: StratifiedSystem, stratum: str) -> ca.Function:
+    """``f_S(x, u_active)``: the stratum's dynamics as an SX function of the acting inputs."""
     st = system.strata[stratum]
     active = st.active_inputs()
     n = system.n
-    x = ca.SX.sym("x", n)
-    u = ca.SX.sym("u", len(active))
-    dt = ca.SX.sym("dt")
     xs = ca.SX.sym("xs", n)
+    u = ca.SX.sym("u", len(active))
     symbol_map: dict[sp.Symbol, ca.SX] = {s: xs[i] for i, s in enumerate(system.states)}
     for j, uj in enumerate(system.inputs):
         symbol_map[uj] = u[active.index(j)] if j in active else ca.SX(0)
     f_expr = system.substituted(st.dynamics)
-    f = ca.Function(
+    return ca.Function(
         "f", [xs, u], [ca.vertcat(*[to_casadi(f_expr[i], symbol_map) for i in range(n)])]
     )
+
+
+def rk4_interval(
+    system: StratifiedSystem, stratum: str, substeps: int, rhs: ca.Function | None = None
+) -> ca.Function:
+    """``Phi(x, u_active, dt)``: ``substeps`` RK4 steps of ``h = dt / substeps`` on ``stratum``.
+
+    ``x_{i+1} = x_i + h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = f(x_i)``, ``k2 = f(x_i + h/2 k1)``,
+    ``k3 = f(x_i + h/2 k2)``, ``k4 = f(x_i + h k3)`` and u constant over the interval.
+    ``rhs`` is :func:`stratum_rhs` of the stratum when already built.
+    """
+    f = stratum_rhs(system, stratum) if rhs is None else rhs
+    n, m = f.size1_in(0), f.size1_in(1)
+    y, u, h = ca.SX.sym("y", n), ca.SX.sym("u", m), ca.SX.sym("h")
+    k1 = f(y, u)
+    k2 = f(y + h / 2 * k1, u)
+    k3 = f(y + h / 2 * k2, u)
+    k4 = f(y + h * k3, u)
+    step = ca.Function("rk4_step", [y, u, h], [y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    x, dt = ca.SX.sym("x", n), ca.SX.sym("dt")
     h = dt / substeps
     y = x
     for _ in range(substeps):
-        k1 = f(y, u)
-        k2 = f(y + h / 2 * k1, u)
-        k3 = f(y + h / 2 * k2, u)
-        k4 = f(y + h * k3, u)
-        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        y = step(y, u, h)  # inlined: Phi is one flat SX graph
     return ca.Function(f"Phi_{stratum}_{substeps}", [x, u, dt], [y], ["x", "u", "dt"], ["x_next"])
 
 
@@ -121,6 +160,36 @@ def dependent_rows(A: np.ndarray, rtol: float) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class _Block:
+    """Rows of g computed by one SX function: ``r_t = F(v_t, q_t)`` for the instances t.
+
+    Attributes
+    ----------
+    name : str
+    v, q, r : SX
+        Local inputs (differentiated), local parameters and the rows, column vectors.
+    v_index : (count, len(v)) int array
+        ``v_t = w[v_index[t]]`` with ``w = (z, p)``: entries >= n_variables are parameters.
+    q_index : (count, len(q)) int array
+        ``q_t = p[q_index[t]]``.
+    rows : (count, len(r)) int array
+        The rows of g that ``r_t`` gives.
+    """
+
+    name: str
+    v: ca.SX
+    q: ca.SX
+    r: ca.SX
+    v_index: np.ndarray
+    q_index: np.ndarray
+    rows: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return self.rows.shape[0]
+
+
 class ShootingNLP:
     """A built refinement NLP and its IPOPT solver (see the module docstring).
 
@@ -130,14 +199,24 @@ class ShootingNLP:
     structure : ShootingStructure
     options : RefinementOptions
         Only the structural options are used here; numbers come with each call.
+    graph : {"blocks", "sx"} or None
+        How the graph is built (module docstring); None means :data:`GRAPH`.
     """
 
     def __init__(
-        self, system: StratifiedSystem, structure: ShootingStructure, options: RefinementOptions
+        self,
+        system: StratifiedSystem,
+        structure: ShootingStructure,
+        options: RefinementOptions,
+        graph: str | None = None,
     ):
         t0 = time.perf_counter()
+        graph = GRAPH if graph is None else graph
+        if graph not in GRAPHS:
+            raise ValueError(f"ShootingNLP: graph {graph!r}; expected one of {GRAPHS}")
         self.system = system
         self.structure = structure
+        self.graph = graph
         n, N, K = system.n, structure.intervals, structure.n_segments
         self.n = n
         # ---------------------------------------------------------------- layout of z
@@ -157,63 +236,26 @@ class ShootingNLP:
         self.piece_counts = [len(c.pieces) for c in structure.path_constraints]
         self.n_selection = sum(self.piece_counts[r.constraint] for r in structure.path_rows)
         self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + 2
-        # ---------------------------------------------------------------- symbols
-        z = ca.SX.sym("z", self.n_variables)
-        p = ca.SX.sym("p", self.n_parameters)
-        x0 = p[:n]
-        goals = p[n : n + G * n]
-        T_par = p[n + G * n : n + G * n + K]
-        z_ref = p[n + G * n + K : n + G * n + K + self.n_variables]
-        sel_start = n + G * n + K + self.n_variables
-        selection = p[sel_start : sel_start + self.n_selection]
-        w_e, w_r = p[-2], p[-1]
-        T = z[self.t_index.tolist()] if structure.free_durations else T_par
-
-        def node(i: int) -> ca.SX:
-            return x0 if i == 0 else z[self.x_index[i].tolist()]
-
-        phis: dict[tuple[str, int], ca.Function] = {}
-        g: list[ca.SX] = []
-        kinds: list[str] = []
-        row_nodes: list[int] = []  # the node each constraint row belongs to
-        effort = 0
+        # ---------------------------------------------------------------- layout of p
+        self._goal_start = n
+        self._duration_start = n + G * n
+        self._ref_start = self._duration_start + K
+        self._selection_start = self._ref_start + self.n_variables
+        # ---------------------------------------------------------------- small SX functions
+        rhs = {s: stratum_rhs(system, s) for s in dict.fromkeys(structure.strata)}
+        self._phis: dict[tuple[str, int], ca.Function] = {}
         for k, s in enumerate(structure.strata):
-            M = structure.substeps[k]
-            if (s, M) not in phis:
-                phis[(s, M)] = rk4_interval(system, s, M)
-            phi = phis[(s, M)]
-            dt = T[k] / N
-            for j in range(N):
-                uk = z[self.u_index[k][j].tolist()] if self.u_index[k].size else ca.SX(0, 1)
-                x_next = phi(node(k * N + j), uk, dt)
-                g.append(node(k * N + j + 1) - x_next)
-                kinds += ["eq"] * n
-                row_nodes += [k * N + j + 1] * n
-                if self.u_index[k].size:
-                    effort = effort + ca.sumsqr(uk) * dt
-        for i, goal in enumerate(structure.goals):
-            comps = list(goal.components)
-            g.append(node(goal.node)[comps] - goals[i * n : (i + 1) * n][comps])
-            kinds += ["goal"] * len(comps)
-            row_nodes += [goal.node] * len(comps)
-        contacts = list(system.contacts)
-        if contacts:
-            xs = ca.SX.sym("x", n)
-            smap = {s: xs[i] for i, s in enumerate(system.states)}
-            levels = {
-                c: ca.Function(  # indexed names: contact names may hold characters like '@'
-                    f"phi_{i}",
-                    [xs],
-                    [to_casadi(system.substituted(system.contacts[c].level), smap)],
-                )
-                for i, c in enumerate(contacts)
-            }
-            for row in structure.rows:
-                g.append(levels[row.contact](node(row.node)))
-                kinds.append("clearance" if row.clearance else row.kind)
-                row_nodes.append(row.node)
+            key = (s, structure.substeps[k])
+            if key not in self._phis:
+                self._phis[key] = rk4_interval(system, s, key[1], rhs[s])
         xs = ca.SX.sym("x", n)
         smap = {s: xs[i] for i, s in enumerate(system.states)}
+        self._levels = {
+            c: ca.Function(  # indexed names: contact names may hold characters like '@'
+                f"phi_{i}", [xs], [to_casadi(system.substituted(system.contacts[c].level), smap)]
+            )
+            for i, c in enumerate(system.contacts)
+        }
         self.piece_functions = [
             ca.Function(
                 f"path_{ci}",
@@ -222,25 +264,27 @@ class ShootingNLP:
             )
             for ci, c in enumerate(structure.path_constraints)
         ]
-        path_lower = []
-        offset_sel = 0
+        # ---------------------------------------------------------------- rows of g
+        kinds: list[str] = ["eq"] * (K * N * n)
+        row_nodes: list[int] = np.repeat(np.arange(1, K * N + 1), n).tolist()
+        for goal in structure.goals:
+            kinds += ["goal"] * len(goal.components)
+            row_nodes += [goal.node] * len(goal.components)
+        if system.contacts:
+            for row in structure.rows:
+                kinds.append("clearance" if row.clearance else row.kind)
+                row_nodes.append(row.node)
         for row in structure.path_rows:
-            q = self.piece_counts[row.constraint]
-            pieces = self.piece_functions[row.constraint](node(row.node))
-            g.append(ca.dot(selection[offset_sel : offset_sel + q], pieces))
             kinds.append("path")
             row_nodes.append(row.node)
-            path_lower.append(structure.path_constraints[row.constraint].lower)
-            offset_sel += q
-        self.path_lower = np.array(path_lower, dtype=float)
+        self.path_lower = np.array(
+            [structure.path_constraints[r.constraint].lower for r in structure.path_rows],
+            dtype=float,
+        )
         self.kinds = np.array(kinds)
         self.row_nodes = np.array(row_nodes, dtype=int)
         self.n_constraints = len(kinds)
-        objective = w_e * effort + w_r * ca.sumsqr(z - z_ref)
-        nlp = {"x": z, "p": p, "f": objective, "g": ca.vertcat(*g)}
-        self._symbols = (z, p, nlp["g"])
-        self._jacobian: ca.Function | None = None
-        self.effort_function = ca.Function("effort", [z, p], [effort])
+        # ---------------------------------------------------------------- graph and solver
         ipopt = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -258,9 +302,270 @@ class ShootingNLP:
             ipopt["ipopt.mu_init"] = WARM_BARRIER_MU_INIT
             for name in ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac"):
                 ipopt[f"ipopt.{name}"] = WARM_BARRIER_PUSH
-        self.solver = ca.nlpsol("refine", "ipopt", nlp, ipopt)
-        self._phis = phis
+        if graph == "blocks":
+            z, p, objective, g, effort = self._graph_blocks()
+            ipopt["jac_g"] = self._jac_g
+            ipopt["hess_lag"] = self._hess_lag
+        else:
+            z, p, objective, g, effort = self._graph_sx()
+        if g.shape[0] != self.n_constraints:  # the row layout above and the graph must agree
+            raise AssertionError(f"g has {g.shape[0]} rows, expected {self.n_constraints}")
+        self.effort_function = ca.Function("effort", [z, p], [effort])
+        self.solver = ca.nlpsol("refine", "ipopt", {"x": z, "p": p, "f": objective, "g": g}, ipopt)
         self.build_time = time.perf_counter() - t0
+
+    # -------------------------------------------------------------------- the graphs
+    def _objective(self, z, p, effort):
+        """``w_e * effort + w_r * ||z - z_ref||^2``."""
+        z_ref = p[self._ref_start : self._ref_start + self.n_variables]
+        return p[-2] * effort + p[-1] * ca.sumsqr(z - z_ref)
+
+    def _durations(self, z, p):
+        """``T``: the duration variables of z when free, else the parameters."""
+        if self.t_index is not None:
+            return z[self.t_index.tolist()]
+        return p[self._duration_start : self._duration_start + self.structure.n_segments]
+
+    def _graph_sx(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+        """``(z, p, f, g, effort)`` in SX, every interval's RK4 inlined (the reference build)."""
+        st, n, N = self.structure, self.n, self.structure.intervals
+        z = ca.SX.sym("z", self.n_variables)
+        p = ca.SX.sym("p", self.n_parameters)
+        x0 = p[:n]
+        T = self._durations(z, p)
+        selection = p[self._selection_start : self._selection_start + self.n_selection]
+
+        def node(i: int) -> ca.SX:
+            return x0 if i == 0 else z[self.x_index[i].tolist()]
+
+        g: list[ca.SX] = []
+        effort = ca.SX(0)
+        for k, s in enumerate(st.strata):
+            phi = self._phis[(s, st.substeps[k])]
+            dt = T[k] / N
+            for j in range(N):
+                uk = z[self.u_index[k][j].tolist()] if self.u_index[k].size else ca.SX(0, 1)
+                g.append(node(k * N + j + 1) - phi(node(k * N + j), uk, dt))
+                if self.u_index[k].size:
+                    effort = effort + ca.sumsqr(uk) * dt
+        for i, goal in enumerate(st.goals):
+            comps = list(goal.components)
+            goal_ix = self._goal_start + i * n + np.array(comps, dtype=int)
+            g.append(node(goal.node)[comps] - p[goal_ix.tolist()])
+        if self.system.contacts:
+            g += [self._levels[row.contact](node(row.node)) for row in st.rows]
+        offset_sel = 0
+        for row in st.path_rows:
+            q = self.piece_counts[row.constraint]
+            pieces = self.piece_functions[row.constraint](node(row.node))
+            g.append(ca.dot(selection[offset_sel : offset_sel + q], pieces))
+            offset_sel += q
+        return z, p, self._objective(z, p, effort), ca.vertcat(*g), effort
+
+    def _blocks(self) -> list[_Block]:
+        """The blocks of rows of g (module docstring), every row of g in exactly one."""
+        st, n, N, nz = self.structure, self.n, self.structure.intervals, self.n_variables
+        # node i's state is w[node_index[i]], w = (z, p); node 0 is x0 = p[:n]
+        node_index = self.x_index.copy()
+        node_index[0] = nz + np.arange(n)
+        free = self.t_index is not None
+        none = ca.SX(0, 1)
+        blocks: list[_Block] = []
+        # continuity: X_{i+1} - Phi(X_i, U_i, T_k / N) for the intervals i = kN + j of a group
+        intervals: dict[tuple[str, int], list[int]] = {key: [] for key in self._phis}
+        for k, s in enumerate(st.strata):
+            intervals[(s, st.substeps[k])] += range(k * N, (k + 1) * N)
+        for (s, M), members in intervals.items():
+            i = np.array(members)
+            k, j = i // N, i % N
+            m = len(st.active[s])
+            x, u, x_next, T = (ca.SX.sym(a, b) for a, b in (("x", n), ("u", m), ("y", n), ("T", 1)))
+            u_index = np.array([self.u_index[a][b] for a, b in zip(k, j, strict=True)])
+            v_index = [node_index[i], u_index.reshape(i.size, m), node_index[i + 1]]
+            if free:
+                v, q = ca.vertcat(x, u, x_next, T), none
+                v_index.append(self.t_index[k][:, None])
+                q_index = np.zeros((i.size, 0), dtype=int)
+            else:
+                v, q = ca.vertcat(x, u, x_next), T
+                q_index = (self._duration_start + k)[:, None]
+            blocks.append(
+                _Block(
+                    f"continuity_{s}_{M}",
+                    v,
+                    q,
+                    x_next - self._phis[(s, M)](x, u, T / N),
+                    np.hstack(v_index),
+                    q_index,
+                    i[:, None] * n + np.arange(n),
+                )
+            )
+        row = len(st.strata) * N * n
+        # end points X_{e_i N}[c] - g_i[c], one instance per row
+        state_ix, goal_ix = [], []
+        for gi, goal in enumerate(st.goals):
+            comps = np.array(goal.components, dtype=int)
+            state_ix.append(node_index[goal.node][comps])
+            goal_ix.append(self._goal_start + gi * n + comps)
+        if state_ix:
+            state_col = np.concatenate(state_ix)[:, None]
+            x, target = ca.SX.sym("x"), ca.SX.sym("g")
+            rows = row + np.arange(state_col.shape[0])[:, None]
+            blocks.append(
+                _Block(
+                    "goals",
+                    x,
+                    target,
+                    x - target,
+                    state_col,
+                    np.concatenate(goal_ix)[:, None],
+                    rows,
+                )
+            )
+            row += state_col.shape[0]
+        # contact levels phi_c(X_node), one block per contact
+        xs = ca.SX.sym("x", n)
+        if self.system.contacts:
+            contact_rows: dict[str, list[int]] = {}
+            for r, lr in enumerate(st.rows):
+                contact_rows.setdefault(lr.contact, []).append(r)
+            for c, members in contact_rows.items():
+                nodes = np.array([st.rows[r].node for r in members])
+                blocks.append(
+                    _Block(
+                        f"level_{list(self.system.contacts).index(c)}",
+                        xs,
+                        none,
+                        self._levels[c](xs),
+                        node_index[nodes],
+                        np.zeros((nodes.size, 0), dtype=int),
+                        row + np.array(members)[:, None],
+                    )
+                )
+            row += len(st.rows)
+        # path rows sigma_r . q_c(X_node), one block per path constraint
+        offsets = np.cumsum([0] + [self.piece_counts[pr.constraint] for pr in st.path_rows])
+        constraint_rows: dict[int, list[int]] = {}
+        for r, pr in enumerate(st.path_rows):
+            constraint_rows.setdefault(pr.constraint, []).append(r)
+        for ci, members in constraint_rows.items():
+            r = np.array(members)
+            nodes = np.array([st.path_rows[a].node for a in members])
+            sigma = ca.SX.sym("sigma", self.piece_counts[ci])
+            blocks.append(
+                _Block(
+                    f"path_{ci}",
+                    xs,
+                    sigma,
+                    ca.dot(sigma, self.piece_functions[ci](xs)),
+                    node_index[nodes],
+                    self._selection_start + offsets[r][:, None] + np.arange(sigma.numel()),
+                    row + r[:, None],
+                )
+            )
+        return blocks
+
+    def _graph_blocks(self) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
+        """``(z, p, f, g, effort)`` in MX from the mapped blocks; sets ``_jac_g`` and ``_hess_lag``.
+
+        ``g = g_blocks[order]``. The Jacobian ``dg/dz`` holds, for every instance t of a block,
+        the nonzeros of ``dF/dv (v_t, q_t)`` at ``(rows[t][a], v_index[t][b])``; the Hessian of
+        the Lagrangian is ``lam_f d^2 f/dz^2 + sum_t d^2 (lam_g[rows[t]]^T F)/dv^2 (v_t, q_t)``,
+        the latter scattered to ``(v_index[t][a], v_index[t][b])`` and summed where instances
+        share a variable. Columns of parameters (``v_index >= n_variables``) are dropped.
+        """
+        n_z, N = self.n_variables, self.structure.intervals
+        z = ca.MX.sym("z", n_z)
+        p = ca.MX.sym("p", self.n_parameters)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self.n_constraints)
+        w = ca.vertcat(z, p)
+        order = np.full(self.n_constraints, -1, dtype=int)  # row of g -> row of the blocks' rows
+        values: list[ca.MX] = []
+        jac_values: list[ca.MX] = []
+        jac_nz: list[ca.MX] = []
+        hess_nz: list[ca.MX] = []
+        jac_entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # row, col, position
+        hess_entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        done_rows = done_jac = done_hess = 0
+        for b in self._blocks():
+            _check_distinct(b, n_z)
+            V, Q = _columns(w, b.v_index), _columns(p, b.q_index)
+            t = np.arange(b.count)[:, None]
+            order[b.rows.ravel()] = done_rows + np.arange(b.rows.size)
+            done_rows += b.rows.size
+            values.append(ca.vec(_mapped(ca.Function(b.name, [b.v, b.q], [b.r]), b.count)(V, Q)))
+            # Jacobian: dF/dv of every instance
+            J = ca.jacobian(b.r, b.v)
+            jr, jc = (np.array(a, dtype=int) for a in J.sparsity().get_triplet())
+            jac = ca.Function(f"{b.name}_jac", [b.v, b.q], [b.r, _nonzeros(J)])
+            R, JNZ = _mapped(jac, b.count)(V, Q)
+            jac_values.append(ca.vec(R))
+            jac_nz.append(ca.vec(JNZ))
+            rows, cols = b.rows[:, jr], b.v_index[:, jc]
+            keep = cols < n_z
+            position = done_jac + t * jr.size + np.arange(jr.size)
+            jac_entries.append((rows[keep], cols[keep], position[keep]))
+            done_jac += b.count * jr.size
+            # Hessian of lam^T F (upper triangle in v)
+            lam = ca.SX.sym("lam", b.r.numel())
+            H = ca.triu(ca.hessian(ca.dot(lam, b.r), b.v)[0])
+            if H.nnz() == 0:
+                continue
+            hr, hc = (np.array(a, dtype=int) for a in H.sparsity().get_triplet())
+            hess = ca.Function(f"{b.name}_hess", [b.v, b.q, lam], [_nonzeros(H)])
+            hess_nz.append(ca.vec(_mapped(hess, b.count)(V, Q, _columns(lam_g, b.rows))))
+            a, c = b.v_index[:, hr], b.v_index[:, hc]
+            keep = (a < n_z) & (c < n_z)
+            position = done_hess + t * hr.size + np.arange(hr.size)
+            hess_entries.append((np.minimum(a, c)[keep], np.maximum(a, c)[keep], position[keep]))
+            done_hess += b.count * hr.size
+        if np.any(order < 0):
+            raise AssertionError("ShootingNLP: rows of g in no block")
+        g = ca.vertcat(*values)[order.tolist()]
+        # objective: w_e * sum_{k,j} |U_{k,j}|^2 T_k / N + w_r * ||z - z_ref||^2
+        T = self._durations(z, p)
+        u_all = np.concatenate([idx.ravel() for idx in self.u_index])
+        if u_all.size:
+            u_segment = np.concatenate([np.full(idx.size, k) for k, idx in enumerate(self.u_index)])
+            u = z[u_all.tolist()]
+            effort = ca.dot(u * u, T[u_segment.tolist()]) / N
+        else:
+            effort = ca.MX(0)
+        objective = self._objective(z, p, effort)
+        # the constraint Jacobian: every nonzero from exactly one instance
+        rows, cols, position = (np.concatenate(e) for e in zip(*jac_entries, strict=True))
+        key = cols * self.n_constraints + rows
+        if np.unique(key).size != key.size:
+            raise AssertionError("ShootingNLP: a Jacobian entry from two instances")
+        ccs = np.argsort(key, kind="stable")
+        jac_sparsity = _sparsity(self.n_constraints, n_z, rows[ccs], cols[ccs])
+        J = ca.MX(jac_sparsity, ca.vertcat(*jac_nz)[position[ccs].tolist()])
+        self._jac_g = ca.Function(
+            "nlp_jac_g",
+            [z, p],
+            [ca.vertcat(*jac_values)[order.tolist()], J],
+            ["x", "p"],
+            ["g", "jac_g_x"],
+        )
+        # the Hessian of the Lagrangian (upper triangle): shared entries summed by S
+        hessian = lam_f * ca.triu(ca.hessian(objective, z)[0])
+        if hess_entries:
+            rows, cols, position = (np.concatenate(e) for e in zip(*hess_entries, strict=True))
+            unique, slot = np.unique(cols * n_z + rows, return_inverse=True)
+            S = ca.DM(
+                ca.Sparsity.triplet(unique.size, done_hess, slot.tolist(), position.tolist()), 1.0
+            )
+            hess_sparsity = _sparsity(n_z, n_z, unique % n_z, unique // n_z)
+            hessian = hessian + ca.MX(hess_sparsity, ca.mtimes(S, ca.vertcat(*hess_nz)))
+        self._hess_lag = ca.Function(
+            "nlp_hess_l",
+            [z, p, lam_f, lam_g],
+            [hessian],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
+        return z, p, objective, g, effort
 
     # -------------------------------------------------------------------- numbers in and out
     def parameters(
@@ -328,10 +633,8 @@ class ShootingNLP:
         it depends on the continuity and contact rows of the nodes in ``(a, b]`` with ``X_a``
         held fixed. (Small dense blocks instead of the whole NLP.)
         """
-        if self._jacobian is None:
-            zs, ps, gs = self._symbols
-            self._jacobian = ca.Function("jac_g", [zs, ps], [ca.jacobian(gs, zs)])
-        J = ca.DM(self._jacobian(z, p)).sparse().tocsr()
+        jac_g = self.solver.get_function("nlp_jac_g")  # the Jacobian IPOPT uses
+        J = ca.DM(jac_g(x=z, p=p)["jac_g_x"]).sparse().tocsr()
         mask = np.zeros(self.n_constraints, dtype=bool)
         goal_rows = np.flatnonzero(self.kinds == "goal")
         if goal_rows.size == 0:
@@ -468,6 +771,37 @@ class ShootingNLP:
             float(sol["f"]),
             elapsed,
         )
+
+
+def _mapped(f: ca.Function, count: int) -> ca.Function:
+    """``f`` evaluated on ``count`` columns at once."""
+    return f.map(count, MAP_PARALLELIZATION)
+
+
+def _nonzeros(A: ca.SX) -> ca.SX:
+    """The structural nonzeros of ``A`` as a column (column-major order)."""
+    return A.nz[:] if A.nnz() else ca.SX(0, 1)
+
+
+def _sparsity(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> ca.Sparsity:
+    """The pattern with nonzeros at ``(rows, cols)``, given in column-major order."""
+    colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n_cols))])
+    return ca.Sparsity(n_rows, n_cols, colind.tolist(), np.asarray(rows).tolist())
+
+
+def _check_distinct(block: _Block, n_variables: int) -> None:
+    """Every instance's local inputs are distinct entries of z (the scatter relies on it)."""
+    s = np.sort(block.v_index, axis=1)
+    if np.any((np.diff(s, axis=1) == 0) & (s[:, 1:] < n_variables)):
+        raise AssertionError(f"ShootingNLP: block {block.name} uses a variable twice")
+
+
+def _columns(v: ca.MX, index: np.ndarray) -> ca.MX:
+    """The matrix with column ``j`` equal to ``v[index[j]]`` (``index`` is count x size)."""
+    count, size = index.shape
+    if index.size == 0:
+        return ca.MX(size, count)
+    return ca.reshape(v[index.ravel().tolist()], size, count)
 
 
 _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ShootingNLP]] = (
