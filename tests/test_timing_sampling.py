@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from stratopt.config import load_problem
 from stratopt.pipeline import build_system
-from stratopt.simulate import HybridSimulator, Segment
+from stratopt.simulate import HybridSimulator, Segment, dop853_samples
 from stratopt.timing import ClosedFormBackend, Limits, ToppraBackend, retime
 from stratopt.timing.trajectory import (
     INTEGRATION_ATOL,
@@ -20,7 +20,6 @@ from stratopt.timing.trajectory import (
     PIECEWISE_INTEGRATION_PIECES,
     _constant_columns,
     _constant_rate,
-    _dop853_samples,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,7 +169,9 @@ def test_driver_takes_the_steps_of_solve_ivp():
 
     y0 = np.array([0.1, 0.2, 0.3])
     t_eval = np.linspace(0.0, 2.5, 11)
-    ours = _dop853_samples(rhs, 0.0, 2.5, y0, t_eval, 0)
+    ours = dop853_samples(
+        rhs, 0.0, 2.5, y0, t_eval, rtol=INTEGRATION_RTOL, atol=INTEGRATION_ATOL, context="test"
+    )
     sol = solve_ivp(
         rhs,
         (0.0, 2.5),

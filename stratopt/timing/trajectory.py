@@ -9,7 +9,7 @@ Since the path depends only on the arc, the states at the segment ends equal the
 the tests check this against the independent re-simulation of the original constant-input
 segments.
 
-The integrator is driven step by step (:class:`scipy.integrate.DOP853`) rather than through
+The integrator is driven step by step (:func:`stratopt.simulate.dop853_samples`) rather than through
 ``solve_ivp``, whose set-up per call cost more than the integration of a short segment; the steps
 and the samples are those ``solve_ivp(..., method="DOP853", t_eval=...)`` gives. A segment whose
 rate ``G_I(x) u_hat_i = c`` does not depend on the state (a stratum's input columns that are
@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import DOP853
 
 from stratopt.errors import NumericalError
+from stratopt.simulate import dop853_samples
 from stratopt.systems.strata import StratifiedSystem, Stratum
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import PathProfile
@@ -307,25 +307,15 @@ def _integrate(
         sel = np.nonzero((tl >= t0) & (tl <= t1))[0]
         if sel.size == 0 or tl[sel[-1]] != t1:
             raise NumericalError(f"segment {i}: breakpoint {t1} is not sampled")
-        out[sel] = _dop853_samples(rhs, t0, t1, y, tl[sel], i)
+        out[sel] = dop853_samples(
+            rhs,
+            t0,
+            t1,
+            y,
+            tl[sel],
+            rtol=INTEGRATION_RTOL,
+            atol=INTEGRATION_ATOL,
+            context=f"segment {i}: integrating the retimed inputs failed",
+        )
         y = out[sel[-1]].copy()
-    return out
-
-
-def _dop853_samples(
-    rhs: Callable, t0: float, t1: float, y0: np.ndarray, t_eval: np.ndarray, i: int
-) -> np.ndarray:
-    """States at ``t_eval`` (sorted, in ``[t0, t1]``) from ``y0`` at ``t0``: DOP853 steps as
-    ``solve_ivp`` takes them, each sample from the dense output of the step that reaches it."""
-    solver = DOP853(rhs, t0, y0, t1, rtol=INTEGRATION_RTOL, atol=INTEGRATION_ATOL)
-    out = np.empty((t_eval.size, y0.size))
-    done = 0
-    while solver.status == "running":
-        message = solver.step()
-        if solver.status == "failed":
-            raise NumericalError(f"segment {i}: integrating the retimed inputs failed: {message}")
-        reached = int(np.searchsorted(t_eval, solver.t, side="right"))
-        if reached > done:
-            out[done:reached] = solver.dense_output()(t_eval[done:reached]).T
-            done = reached
     return out
