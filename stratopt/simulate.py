@@ -19,7 +19,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import sympy as sp
 from scipy.integrate import DOP853
 
 from stratopt.errors import NumericalError
@@ -114,19 +113,8 @@ class HybridSimulator:
 
     def __init__(self, system: StratifiedSystem):
         self.system = system
-        args = list(system.states) + list(system.inputs)
-        self._rhs = {
-            name: sp.lambdify(args, system.substituted(st.dynamics), modules="numpy", cse=True)
-            for name, st in system.strata.items()
-        }
+        self._rhs = system.dynamics_numpy
         self._contact_names = list(system.contacts)
-        # one NumPy function per level, so that a level evaluates on a whole batch of samples
-        self._level_functions = [
-            sp.lambdify(
-                list(system.states), system.substituted(system.contacts[c].level), modules="numpy"
-            )
-            for c in self._contact_names
-        ]
         self._holding = {
             name: np.array([c in st.contacts for c in self._contact_names], dtype=bool)
             for name, st in system.strata.items()
@@ -137,13 +125,11 @@ class HybridSimulator:
 
     def _levels_batch(self, xs: np.ndarray) -> np.ndarray:
         """``phi_c(x_s)`` for the samples ``xs`` (S x n): an array (contacts x S)."""
-        columns = xs.T
-        return np.array(
-            [
-                np.broadcast_to(np.asarray(f(*columns), dtype=float), (xs.shape[0],))
-                for f in self._level_functions
-            ]
-        ).reshape(len(self._level_functions), xs.shape[0])
+        out = np.empty((len(self._contact_names), xs.shape[0]))
+        if self._contact_names:
+            for k, v in enumerate(self.system.levels_numpy(*xs.T)):
+                out[k] = v  # broadcasts a level that does not depend on the states
+        return out
 
     def run(
         self,

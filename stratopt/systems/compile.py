@@ -16,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 
 import casadi as ca
-import numpy as np
 import sympy as sp
 
 _UNARY = {
@@ -137,11 +136,11 @@ def casadi_function(
     return ca.Function(name, groups, outs, list(input_names), list(output_names))
 
 
-def to_numpy(exprs: sp.Matrix, symbols: Sequence[sp.Symbol]) -> Callable[..., np.ndarray]:
-    """NumPy function ``f(*values) -> ndarray`` of a SymPy matrix (independent of CasADi)."""
-    f = sp.lambdify(list(symbols), sp.Matrix(exprs), modules="numpy", cse=True)
+def to_numpy(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> Callable[..., list]:
+    """NumPy function ``f(*values) -> [e_1, ..., e_k]`` of SymPy expressions (independent of CasADi).
 
-    def call(*values: float) -> np.ndarray:
-        return np.asarray(f(*values), dtype=float)
-
-    return call
+    The values are floats (one point: the components are floats) or arrays of samples (the
+    components are arrays, except those that do not depend on the values, which stay scalars:
+    the caller broadcasts them).
+    """
+    return sp.lambdify(list(symbols), list(exprs), modules="numpy", cse=True)

@@ -334,11 +334,26 @@ class StratifiedSystem:
         return memo["phi"]
 
     @cached_property
-    def levels_numpy(self):
-        """Independent NumPy evaluation of the level functions (used by the re-simulation)."""
-        names = list(self.contacts)
-        exprs = sp.Matrix([self.substituted(self.contacts[c].level) for c in names] or [0])
-        return to_numpy(exprs, self.states)
+    def levels_numpy(self) -> Callable[..., list]:
+        """``phi(*x) -> [phi_c, ...]`` (declaration order) in NumPy, independent of CasADi.
+
+        Built once per system (:func:`stratopt.systems.compile.to_numpy`); used by the
+        re-simulation, on one state or on arrays of samples.
+        """
+        return to_numpy([self.substituted(c.level) for c in self.contacts.values()], self.states)
+
+    @cached_property
+    def dynamics_numpy(self) -> dict[str, Callable[..., list]]:
+        """Per stratum ``f_S(*x, *u) -> [x'_1, ..., x'_n]`` in NumPy, independent of CasADi.
+
+        Built once per system (:func:`stratopt.systems.compile.to_numpy`); used by the
+        re-simulation and the timing check, on one state or on arrays of samples.
+        """
+        args = [*self.states, *self.inputs]
+        return {
+            name: to_numpy(list(self.substituted(st.dynamics)), args)
+            for name, st in self.strata.items()
+        }
 
     def levels(self, x: np.ndarray) -> dict[str, float]:
         """``{contact: phi_c(x)}``."""

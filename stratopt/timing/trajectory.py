@@ -145,15 +145,8 @@ def sample_trajectory(
         raise ValueError(f"n_per_segment = {n_per_segment}: expected at least 2")
     rhs = None
     if x0 is not None:
-        args = list(system.states) + list(system.inputs)
-        # a flat list of the components (not a column Matrix), so that the same function
-        # evaluates one state (floats) or many at once (arrays; constant components broadcast)
-        rhs = {
-            name: sp.lambdify(
-                args, list(system.substituted(st.dynamics)), modules="numpy", cse=True
-            )
-            for name, st in system.strata.items()
-        }
+        # one state (floats) or many samples at once (arrays; constant components broadcast)
+        rhs = system.dynamics_numpy
         constant = {name: _constant_columns(system, st) for name, st in system.strata.items()}
         x = np.asarray(x0, dtype=float).copy()
         boundary = [x.copy()]
