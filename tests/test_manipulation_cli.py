@@ -16,6 +16,7 @@ import pytest
 from stratopt.errors import EXIT_NOT_CONVERGED
 
 from .conftest import run_cli
+from .test_manipulation_regrasp import BLOCKED_PROBLEM
 
 ROOT = Path(__file__).resolve().parents[1]
 POSE_TOLERANCE = 1e-4
@@ -100,11 +101,6 @@ def test_simulate_written_plan(solved, name):
     assert "end-point error" in proc.stdout and "Traceback" not in proc.stderr
 
 
-BLOCKED_PROBLEM = """name: regrasp_blocked
-parameters: {A: 0.05, B: 0.02, mu: 0.5, clearance: 0.02, corner_margin: 0.008,
-             finger_gap: 0.088, reach: 0.2}
-manipulation: {kind: regrasp, carrier_inputs: [v, w]}
-"""
 BLOCKED_RUN = """name: regrasp_blocked
 problem: problem.yaml
 start: {x_p: 0.0, y_p: 0.0, th_p: 0.0, x_o: 0.06, y_o: 0.0, th_o: 0.0,

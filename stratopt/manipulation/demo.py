@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from stratopt.errors import StratoptError
-from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, strata_runs
 from stratopt.manipulation.loader import RelocationRun, load_relocation_run
@@ -84,11 +84,6 @@ def _true_normal(run: RelocationRun, surface: str) -> np.ndarray:
     return g / np.linalg.norm(g)
 
 
-def _finite(v: float) -> float | None:
-    """``v``, or None when it is not finite (JSON has no infinity; an empty minimum is inf)."""
-    return float(v) if np.isfinite(v) else None
-
-
 def _plan(run: RelocationRun, result: RelocationResult, check: PlanCheck, problem_rel: str) -> Plan:
     sim = check.simulation
     stages = [d for d in result.decisions if d.kind in ("relocated", "palm", "stop")]
@@ -115,10 +110,10 @@ def _plan(run: RelocationRun, result: RelocationResult, check: PlanCheck, proble
             "check": {
                 "status": check.status,
                 "max_slip": check.max_slip,
-                "min_clearance": _finite(check.min_clearance),
+                "min_clearance": finite_or_none(check.min_clearance),
                 # no relocation transfer (a plan that stops before one): null, not infinity
-                "min_relocation_clearance": _finite(check.min_relocation_clearance),
-                "worst_limit": [check.worst_limit[0], _finite(check.worst_limit[1])],
+                "min_relocation_clearance": finite_or_none(check.min_relocation_clearance),
+                "worst_limit": [check.worst_limit[0], finite_or_none(check.worst_limit[1])],
                 "violations": check.violations,
             },
             **result.to_dict(),

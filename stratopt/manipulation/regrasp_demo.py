@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
-from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
@@ -400,11 +400,6 @@ def _estimate_lines(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> l
     return lines
 
 
-def _finite(v: float | None) -> float | None:
-    """``v``, or None when it is not finite (JSON has no infinity; an empty minimum is inf)."""
-    return None if v is None or not np.isfinite(v) else float(v)
-
-
 def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: str) -> Plan:
     sim = chk.simulation
     waypoints, reached = [], []
@@ -429,12 +424,12 @@ def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: s
             "check": {
                 "status": chk.status,
                 "max_slip": chk.max_slip,
-                "min_clearance": _finite(chk.min_clearance),
-                "min_transfer_clearance": _finite(chk.min_transfer_clearance),
+                "min_clearance": finite_or_none(chk.min_clearance),
+                "min_transfer_clearance": finite_or_none(chk.min_transfer_clearance),
                 "min_over_height": chk.min_over_height,
                 # no held sample (a plan that fails before any grasp): null, not infinity
-                "min_held_force_closure_margin": _finite(chk.min_held_margin),
-                "worst_limit": [chk.worst_limit[0], _finite(chk.worst_limit[1])],
+                "min_held_force_closure_margin": finite_or_none(chk.min_held_margin),
+                "worst_limit": [chk.worst_limit[0], finite_or_none(chk.worst_limit[1])],
                 "violations": chk.violations,
                 "forces": {k: v for k, v in chk.forces.items() if k != "face_forces"},
             },
