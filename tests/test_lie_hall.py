@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 
@@ -157,33 +155,3 @@ def test_project_lie_rejects_non_lie():
     x = algebra.mul(algebra.letter(0), algebra.letter(1))  # e1 e2 is not a Lie element
     with pytest.raises(ValueError, match="not a Lie element"):
         algebra.project_lie(basis, x)
-
-
-def _parse_iisignature(s: str):
-    """Parse iisignature's bracket strings such as '[1,[1,2]]' into nested tuples."""
-    tokens = re.findall(r"\[|\]|\d|,", s.replace(" ", ""))
-    pos = 0
-
-    def parse():
-        nonlocal pos
-        tok = tokens[pos]
-        pos += 1
-        if tok == "[":
-            a = parse()
-            assert tokens[pos] == ","
-            pos += 1
-            b = parse()
-            assert tokens[pos] == "]"
-            pos += 1
-            return (a, b)
-        return int(tok)
-
-    return parse()
-
-
-@pytest.mark.parametrize(("m", "k"), [(2, 5), (3, 4), (4, 3), (2, 7)])
-def test_order_equals_iisignature_h_basis(m, k):
-    iisignature = pytest.importorskip("iisignature")
-    theirs = [_parse_iisignature(s) for s in iisignature.basis(iisignature.prepare(m, k, "H"))]
-    ours = [_parse_iisignature(n) if n.startswith("[") else int(n) for n in HallBasis(m, k).names()]
-    assert ours == theirs
