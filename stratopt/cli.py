@@ -1090,7 +1090,9 @@ def cache_(
 
 
 def main() -> None:
-    """Console entry point."""
+    """Console entry point (also callable more than once in one process: each call starts afresh)."""
+    global _current
+    _current = Invocation("stratopt")
     try:
         app()
     except SystemExit as exc:

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -15,10 +19,14 @@ CLI_TIMEOUT = 900
 """Seconds allowed for one command run by a test (the relocation demos take about a minute)."""
 
 
-def run_cli(
+def run_cli_subprocess(
     *args: str, cwd: Path | None = None, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess:
-    """Run ``python -m stratopt ARGS`` in a subprocess (from the repository root by default)."""
+    """Run ``python -m stratopt ARGS`` in a subprocess (from the repository root by default).
+
+    For the end-to-end tests that need a process of their own: the disk cache across processes,
+    progress on a terminal, signals, start-up without heavy imports.
+    """
     return subprocess.run(
         [sys.executable, "-m", "stratopt", *args],
         capture_output=True,
@@ -28,6 +36,52 @@ def run_cli(
         timeout=CLI_TIMEOUT,
         check=False,
     )
+
+
+@contextlib.contextmanager
+def _process_state(cwd: Path, env: dict[str, str] | None) -> Iterator[None]:
+    """Working directory, environment and ``sys.argv`` as a subprocess would have them; restored."""
+    saved_cwd, saved_env, saved_argv = os.getcwd(), dict(os.environ), list(sys.argv)
+    try:
+        os.chdir(cwd)
+        if env is not None:
+            os.environ.clear()
+            os.environ.update(env)
+        yield
+    finally:
+        os.chdir(saved_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+        sys.argv[:] = saved_argv
+
+
+def run_cli(
+    *args: str, cwd: Path | None = None, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run the command line ``stratopt ARGS`` in this process, as ``python -m stratopt`` would.
+
+    The same entry point (:func:`stratopt.cli.main`) with ``sys.argv``, the working directory
+    (the repository root by default) and the environment set as for a subprocess, standard output
+    and error captured as text and the exit code taken from its ``SystemExit``. It skips the
+    interpreter start and the imports (about 1.5 s a command); :func:`run_cli_subprocess` keeps a
+    process of its own where a test needs one.
+    """
+    from stratopt import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    argv = ["stratopt", *args]
+    code = 0
+    with (
+        _process_state(cwd or ROOT, env),
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+    ):
+        sys.argv[:] = argv
+        try:
+            cli.main()
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (1 if exc.code else 0)
+    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -26,7 +26,8 @@ from stratopt.config import load_run
 from stratopt.io import dumps_json
 from stratopt.pipeline import build_system, solve_run
 
-from .conftest import CONFIGS, ROOT, run_cli
+from .conftest import CONFIGS, ROOT
+from .conftest import run_cli_subprocess as run_cli
 
 HEXAPOD = CONFIGS / "hexapod_constant.yaml"
 UNICYCLE = CONFIGS / "unicycle.yaml"

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
 from stratopt.config import ConfigError, load_problem
 
-from .conftest import PROBLEMS, ROOT
+from .conftest import PROBLEMS, run_cli
 
 HEXAPOD = (PROBLEMS / "hexapod.yaml").read_text()
 
@@ -109,13 +106,7 @@ def test_body_needs_three_points(tmp_path):
 def test_bad_drawing_on_the_command_line(tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text(HEXAPOD.replace("angle: -pi/2 - phi1}", "angle: -pi/2 - psi1}"))
-    proc = subprocess.run(
-        [sys.executable, "-m", "stratopt", "check", str(path)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
+    proc = run_cli("check", str(path))
     assert proc.returncode == 2
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
     assert len(errors) == 1 and "Traceback" not in proc.stderr

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,7 +10,7 @@ import pytest
 from stratopt.config import load_run
 from stratopt.pipeline import solve_run, write_outputs
 
-from .conftest import CONFIGS, ROOT, write_run
+from .conftest import CONFIGS, ROOT, run_cli, write_run
 
 RESULTS = ROOT / "results"
 EXACT = 1e-9
@@ -75,13 +73,7 @@ def test_unreachable_point_reports_best_error_and_partial_plan(tmp_path):
         segmenter={"bisection": False},
     )
     out_dir = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "stratopt", "solve", str(cfg), "-o", str(out_dir)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
+    proc = run_cli("solve", str(cfg), "-o", str(out_dir))
     assert proc.returncode == 4, proc.stderr
     assert "Traceback" not in proc.stderr
     plan = json.loads((out_dir / "plan.json").read_text())

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 
@@ -13,7 +11,7 @@ from stratopt.pipeline import solve_run
 from stratopt.refine import stratum_sequence
 from stratopt.simulate import HybridSimulator
 
-from .conftest import ROOT, write_run
+from .conftest import run_cli, write_run
 
 EXACT = 1e-9
 
@@ -57,13 +55,7 @@ def test_infeasible_refinement_keeps_ls_plan_and_exits_6(tmp_path):
         },
     )
     out_dir = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "stratopt", "solve", str(cfg), "-o", str(out_dir)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
+    proc = run_cli("solve", str(cfg), "-o", str(out_dir))
     assert proc.returncode == 6, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr
     plan = json.loads((out_dir / "plan.json").read_text())

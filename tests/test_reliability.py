@@ -23,10 +23,15 @@ def solve(config: str, out, *, wait: bool = True):
 
 
 def test_same_config_gives_byte_identical_plan(tmp_path):
+    """One solve in a process of its own, one in the test's process: the same bytes (no dependence
+    on hash seeds, import order or state left by earlier runs in a long-lived process)."""
+    from .conftest import run_cli
+
     out = tmp_path / "out"
     assert solve("hexapod_tangent.yaml", out).returncode == 0
     first = (out / "plan.json").read_bytes()
-    assert solve("hexapod_tangent.yaml", out).returncode == 0
+    proc = run_cli("solve", str(CONFIGS / "hexapod_tangent.yaml"), "-o", str(out), "-q")
+    assert proc.returncode == 0, proc.stderr
     assert (out / "plan.json").read_bytes() == first
 
 
