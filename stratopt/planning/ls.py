@@ -59,13 +59,16 @@ class LSStep:
     word: Word
     ode_nodes: int
     ode_error: float
+    ode_converged: bool = True
+    """Whether the formal ODE's error estimate met its tolerance (:class:`FormalODESolution`)."""
 
 
 @dataclass
 class LSResult:
     """Result of iterating LS steps toward one goal.
 
-    ``status`` is ``"converged"``, ``"max_iterations"`` or ``"diverged"``; ``errors[0]`` is the
+    ``status`` is ``"converged"``, ``"max_iterations"``, ``"diverged"`` or ``"ode_not_converged"``
+    (a step's formal ODE missed its tolerance; that step is not executed); ``errors[0]`` is the
     initial distance and ``errors[i]`` the distance after iteration i. On failure the segments are
     cut back to the iteration with the smallest error (``best_iteration``).
     """
@@ -131,9 +134,7 @@ class LafferriereSussmann:
                 ) from exc
         self.system.bracket_fields(order)
         self._reduce = (
-            reducer_from_kernel(self.basis, system.kernel_bases(order))
-            if reduce_kernel and reducer_from_kernel
-            else None
+            reducer_from_kernel(self.basis, system.kernel_bases(order)) if reduce_kernel else None
         )
 
     def elements_at(self, x: np.ndarray) -> list[int]:
@@ -180,7 +181,7 @@ class LafferriereSussmann:
         if not np.all(np.isfinite(sol.h_final)):
             raise NumericalError("the formal ODE gave non-finite Hall coordinates")
         word = synthesize_word(self.basis, sol.h_final, reduce=self._reduce)
-        return LSStep(idx, sol.h_final, word, sol.nodes, sol.error_estimate)
+        return LSStep(idx, sol.h_final, word, sol.nodes, sol.error_estimate, sol.converged)
 
     def solve(
         self,
@@ -207,6 +208,13 @@ class LafferriereSussmann:
                 status = "converged"
                 break
             step = self.step(x, goal)
+            if not step.ode_converged:
+                # LS feeds the formal ODE smooth inputs, so this means the inputs v(t) are not
+                # smooth on the segment (the fields lose rank between x and the goal): the Hall
+                # coordinates are unreliable and the step is not executed.
+                status = "ode_not_converged"
+                steps.append(step)
+                break
             exe = executor.execute(x, step.word)
             x = exe.final
             steps.append(step)
@@ -225,6 +233,13 @@ class LafferriereSussmann:
         if status == "converged":
             best = len(errors) - 1
             message = f"reached the goal to {errors[-1]:.3g} in {len(steps)} LS iteration(s)"
+        elif status == "ode_not_converged":
+            message = (
+                f"the formal ODE did not converge on LS step {len(steps)} (error estimate "
+                f"{steps[-1].ode_error:.3g} at {steps[-1].ode_nodes} nodes): the fields lose rank "
+                f"or vary too fast between x = {np.round(x, 6).tolist()} and the goal; best error "
+                f"{errors[best]:.3g} after iteration {best} (tolerance {tolerance:.3g})"
+            )
         else:
             message = (
                 f"{status.replace('_', ' ')}: best error {errors[best]:.3g} after iteration {best} "
