@@ -18,4 +18,4 @@ waypoints:
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
 segmenter: {step_rule: true, initial_distance: 0.4, distance_correction: true}
 gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
-timing: {mode: prescribed}
+timing: {mode: prescribed, allow_violations: true}   # the paper's timing: its speed jumps break the acceleration limits (printed; report, timing.png)

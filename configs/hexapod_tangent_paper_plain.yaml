@@ -18,4 +18,4 @@ waypoints:
 planner: {order: 2, tolerance: 1.0e-2, max_iterations: 1}   # one pass; points are met approximately, as in the paper
 segmenter: {step_rule: false, distance_correction: false, bisection: false}
 gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}   # one tripod always on the ground
-timing: {mode: prescribed}
+timing: {mode: prescribed, allow_violations: true}   # the paper's timing: its speed jumps break the acceleration limits (printed; report, timing.png)

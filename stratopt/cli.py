@@ -47,6 +47,13 @@ if TYPE_CHECKING:
 # NumPy, SymPy, CasADi, SciPy and the stratopt layers are imported inside the commands that use
 # them, so that --help, ``cache info`` and usage errors start without them.
 
+
+class LimitsViolatedError(StratoptError):
+    """A solve's timing violates the problem's actuator limits and the run does not accept it."""
+
+    exit_code = EXIT_CHECK_FAILED
+
+
 RESIMULATION_TOLERANCE = 1e-9
 RETIME_PATH_TOLERANCE = 1e-6
 """Largest state difference at the segment ends between a retimed trajectory and the plan."""
@@ -288,6 +295,15 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
+    allow_violations: Annotated[
+        bool,
+        typer.Option(
+            "--allow-violations",
+            help="Accept a timing that violates the problem's actuator limits (as "
+            "timing.allow_violations: true): the violation is still printed, the exit code is 0 "
+            "instead of 5.",
+        ),
+    ] = False,
     no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
@@ -296,6 +312,9 @@ def solve(
 
     Each run writes plan.json, trajectory.csv, path.png (gait.png for stratified problems),
     report.md and report.html, and animation.gif when its problem has a drawing: section.
+    A run whose timing violates the problem's limits (timing: mode prescribed with acceleration
+    limits always does) is printed as a warning and ends in exit code 5, unless the config sets
+    timing.allow_violations: true or --allow-violations is given.
     """
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
@@ -339,21 +358,28 @@ def solve(
             markup=False,
         )
     outcomes = []
+    violating: list[str] = []
     with inv.progress() as progress:
         for run in runs:
             out_dir = (
                 Path(output) if output else Path(run.output.directory or Path("results") / run.name)
             )
             outcome = solve_run(run, out_dir, progress=progress)
+            outcome.allow_violations |= allow_violations
             step_started(progress, "writing outputs")
             write_outputs(outcome, out_dir)
             step_done(progress, "writing outputs")
             outcomes.append(outcome)
             inv.output(out_dir)
             records.append(_solve_record(run, outcome, out_dir))
-            if not (inv.quiet or inv.json):
-                with progress.paused():
+            verdict = outcome.limits_verdict()
+            with progress.paused():
+                if not (inv.quiet or inv.json):
                     _print_outcome(outcome, out_dir)
+                if verdict.verdict == "violated":
+                    inv.warn(verdict.message)
+                if verdict.fails:
+                    violating.append(outcome.plan.name)
     if summary is not None and outcomes:
         write_text_atomic(summary, summary_table(outcomes))
         inv.output(summary)
@@ -363,6 +389,13 @@ def solve(
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):
         raise typer.Exit(EXIT_REFINE_FAILED)
+    if violating:
+        raise LimitsViolatedError(
+            f"{len(violating)} run(s) violate their actuator limits ({', '.join(violating)}); "
+            f"the plans are written; set timing.allow_violations: true in the config or pass "
+            f"--allow-violations to accept the timing, or use timing.mode time_optimal or "
+            f"duration to meet the limits"
+        )
 
 
 def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
@@ -387,6 +420,7 @@ def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
         "resimulation_gap": plan.info.get("resimulation_gap"),
         "timings": dict(outcome.timings),
         "warnings": list(outcome.warnings),
+        "limits": outcome.limits_verdict().to_dict(),
     }
     if outcome.retiming is not None:
         record["retiming"] = {

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import os
 import time
 from collections.abc import Callable
@@ -18,7 +19,7 @@ import numpy as np
 
 from stratopt.cache import persist_model
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
-from stratopt.errors import ModelError
+from stratopt.errors import ModelError, NumericalError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
@@ -68,10 +69,125 @@ class SolveOutcome:
     """The problem's ``drawing:`` section (:class:`stratopt.config.drawing.DrawingSpec`)."""
     samples_per_segment: int = SAMPLES_PER_RETIMED_SEGMENT
     """Samples per segment asked for the timed output (``timing.samples_per_segment``)."""
+    allow_violations: bool = False
+    """The run accepts a timing that violates the problem's limits (``timing.allow_violations``)."""
+    short_segments: int = 0
+    """Segments of the final plan shorter than ``gait.min_segment_duration`` (time scaling can
+    shorten letters the gait kept; reported as a warning)."""
 
     @property
     def success(self) -> bool:
         return self.plan.status == "converged"
+
+    def limits_verdict(self, allow: bool = False) -> LimitsVerdict:
+        """Whether the plan's timing holds the problem's limits (:class:`LimitsVerdict`);
+        ``allow`` accepts a violation as ``timing.allow_violations`` does (``--allow-violations``)."""
+        return limits_verdict(self, allow)
+
+
+VERDICT_HOLDS = "holds"
+VERDICT_VIOLATED = "violated"
+VERDICT_NOT_CHECKED = "not_checked"
+
+
+@dataclass(frozen=True)
+class LimitsVerdict:
+    """The check of a solve's timing against the problem's actuator limits.
+
+    Attributes
+    ----------
+    verdict : {"holds", "violated", "not_checked"}
+        ``not_checked`` when the problem declares no limits or the timing mode is ``computed``.
+    accepted : bool
+        A violation is accepted (``timing.allow_violations`` or ``--allow-violations``): the solve
+        warns and exits 0 instead of exit code 5.
+    message : str
+        One line for the console: what is violated, by how much, and what meets the limits.
+    violations : dict
+        Relative excess ``max |q| / bound - 1`` of each violated limit (``"acceleration u1"``),
+        ``None`` when unbounded (an impulse at a velocity jump).
+    """
+
+    verdict: str
+    accepted: bool
+    message: str
+    violations: dict[str, float | None]
+
+    @property
+    def fails(self) -> bool:
+        """A violation that is not accepted: the solve exits with code 5."""
+        return self.verdict == VERDICT_VIOLATED and not self.accepted
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "verdict": self.verdict,
+            "accepted": self.accepted,
+            "message": self.message,
+            "violations": dict(self.violations),
+        }
+
+
+def _group_names(names: list[str]) -> str:
+    """``["acceleration u1", "acceleration u2"]`` -> ``"acceleration u1, u2"``."""
+    kinds: dict[str, list[str]] = {}
+    for label in names:
+        kind, _, name = label.rpartition(" ")
+        kinds.setdefault(kind, []).append(name)
+    return "; ".join(f"{kind} {', '.join(items)}" for kind, items in kinds.items())
+
+
+def limits_verdict(outcome: SolveOutcome, allow: bool = False) -> LimitsVerdict:
+    """The check of ``outcome``'s timing against its limits (:class:`LimitsVerdict`).
+
+    A limit is violated when its relative excess passes :data:`stratopt.timing.retime.LIMIT_RTOL`
+    (the retiming's own status, ``violates_limits``); an acceleration limit is unbounded where the
+    velocity jumps (the plan's constant-speed timing, at every segment end).
+    """
+    from stratopt.timing.retime import LIMIT_RTOL
+
+    name = outcome.plan.name
+    timing = outcome.retiming
+    accepted = allow or outcome.allow_violations
+    if timing is None:
+        return LimitsVerdict(
+            VERDICT_NOT_CHECKED,
+            accepted,
+            f"{name}: timing not checked (no limits declared, or timing.mode computed)",
+            {},
+        )
+    bad = {k: v for k, v in timing.violations.items() if v > LIMIT_RTOL}
+    if timing.success and not bad:
+        return LimitsVerdict(
+            VERDICT_HOLDS, accepted, f"{name}: {timing.mode} timing holds every limit", {}
+        )
+    unbounded = sorted(k for k, v in bad.items() if math.isinf(v))
+    parts = []
+    if unbounded:
+        parts.append(f"{_group_names(unbounded)} unbounded (velocity jumps at the segment ends)")
+    by_excess: dict[str, list[str]] = {}
+    for k, v in sorted(bad.items()):
+        if not math.isinf(v):
+            by_excess.setdefault(f"{100 * v:.3g} %", []).append(k)
+    parts += [f"{_group_names(ks)} exceeded by {pct}" for pct, ks in by_excess.items()]
+    if not parts:  # the retiming failed without a measured excess: its message says why
+        parts.append(timing.message)
+    message = f"{name}: the {timing.mode} timing violates the actuator limits: {'; '.join(parts)}"
+    if timing.minimum_duration is not None:
+        message += (
+            f"; the same path takes {timing.minimum_duration:.6g} s within them "
+            f"(timing.mode time_optimal, or duration)"
+        )
+    message += (
+        "; accepted (timing.allow_violations)"
+        if accepted
+        else "; not accepted (timing.allow_violations: true or --allow-violations accepts it)"
+    )
+    return LimitsVerdict(
+        VERDICT_VIOLATED,
+        accepted,
+        message,
+        {k: (None if math.isinf(v) else float(v)) for k, v in sorted(bad.items())},
+    )
 
 
 def build_system(problem_spec) -> tuple[StratifiedSystem, list[str]]:
@@ -138,7 +254,12 @@ def build_planner(run, system: StratifiedSystem) -> PlannerSetup:
         system,
         bottom,
         generators,
-        GaitOptions(gait.lift_height, gait.lift_duration, tuple(gait.avoid_strata)),
+        GaitOptions(
+            gait.lift_height,
+            gait.lift_duration,
+            tuple(gait.avoid_strata),
+            gait.min_segment_duration,
+        ),
     )
     return PlannerSetup(bottom, generators, planner, executor)
 
@@ -158,6 +279,7 @@ def solve_run(
     t0 = time.perf_counter()
     step_started(progress, STEP_SETUP)
     system, warnings = build_system(run.problem)
+    warnings = list(warnings)  # this run's own list (the system's may be shared by a cache)
     x0 = np.asarray(run.start, dtype=float)
     setup = build_planner(run, system)
     bottom, generators, planner, executor = (
@@ -216,6 +338,14 @@ def solve_run(
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
+    threshold = run.gait.min_segment_duration
+    short = [s.duration for s in segments if s.duration < threshold]
+    if short:
+        warnings.append(
+            f"{len(short)} segment(s) of the plan are shorter than gait.min_segment_duration = "
+            f"{threshold:.3g} s (shortest {min(short):.3g} s): the time scaling shortened letters "
+            f"the gait kept"
+        )
 
     waypoints = [
         PlanWaypoint([float(v) for v in p.desired], p.t, p.kind, p.described_index, p.segment_end)
@@ -330,6 +460,8 @@ def solve_run(
         refinement,
         drawing=getattr(run.problem, "drawing", None),
         samples_per_segment=run.timing.samples_per_segment,
+        allow_violations=run.timing.allow_violations,
+        short_segments=len(short),
     )
 
 
@@ -405,17 +537,38 @@ def _count_switches(segments: list[Segment]) -> int:
 
 
 def trajectory_csv(outcome: SolveOutcome) -> str:
-    """Time-stamped samples of the re-simulated trajectory with stratum and inputs."""
+    """Time-stamped samples of the re-simulated trajectory with segment, stratum and inputs.
+
+    Columns ``t, segment, stratum, <states>, <inputs>``, one row per instant (times strictly
+    increase, :func:`stratopt.timing.trajectory.one_row_per_instant`): at a switch the row is that
+    of the segment starting there, whose constant inputs hold from that instant on (the states are
+    continuous); the last row is the end of the last segment, with its inputs.
+    """
+    from stratopt.timing.trajectory import format_time, one_row_per_instant
+
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     plan = outcome.plan
     w.writerow(["t", "segment", "stratum", *plan.state_names, *plan.input_names])
     per_segment = max(2, MAX_CSV_ROWS // max(1, len(plan.segments)))
-    samples = zip(outcome.simulation.samples, plan.segments, strict=True)
-    for k, ((ts, ys), seg) in enumerate(samples):
+    times: list[np.ndarray] = []
+    states: list[np.ndarray] = []
+    owners: list[np.ndarray] = []
+    for k, (ts, ys) in enumerate(outcome.simulation.samples):
         keep = np.unique(np.linspace(0, len(ts) - 1, min(len(ts), per_segment)).round().astype(int))
-        for t, y in zip(ts[keep], ys[keep], strict=True):
-            w.writerow([f"{t:.12g}", k, seg.stratum, *(f"{v:.12g}" for v in y), *seg.u])
+        times.append(ts[keep])
+        states.append(ys[keep])
+        owners.append(np.full(keep.size, k))
+    if len(times) != len(plan.segments):
+        raise NumericalError(
+            f"the re-simulation has {len(times)} sampled segments, the plan {len(plan.segments)}"
+        )
+    t = np.concatenate(times) if times else np.zeros(0)
+    x = np.vstack(states) if states else np.zeros((0, len(plan.state_names)))
+    seg = np.concatenate(owners) if owners else np.zeros(0, dtype=int)
+    for r in one_row_per_instant(t):
+        s = plan.segments[int(seg[r])]
+        w.writerow([format_time(t[r]), int(seg[r]), s.stratum, *(f"{v:.12g}" for v in x[r]), *s.u])
     return buf.getvalue()
 
 
@@ -495,6 +648,15 @@ def retimed_samples(outcome: SolveOutcome):
     return outcome.retiming.sample(n_per_segment=per_segment, x0=np.array(plan.x0))
 
 
+def _worst(violation: dict[str, float]) -> str:
+    """The largest relative violation as the report prints it (an impulse is "unbounded")."""
+    worst = max(violation.values(), default=0.0)
+    if math.isinf(worst):
+        unbounded = sorted(k for k, v in violation.items() if math.isinf(v))
+        return f"unbounded ({_group_names(unbounded)}: velocity jumps, marked in timing.png)"
+    return f"{worst:.2e}"
+
+
 def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
     """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section.
 
@@ -521,7 +683,7 @@ def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
         f"Mode `{timing.mode}`: {timing.status} - {timing.message}",
         "",
         f"- total duration {timing.total_duration:.6g} s (planned {timing.planned_duration:.6g} s); "
-        f"largest relative limit violation at dense samples: {max(violation.values(), default=0.0):.2e}",
+        f"largest relative limit violation at dense samples: {_worst(violation)}",
         f"- largest state difference at the waypoints between the retimed trajectory and the "
         f"independent re-simulation of the plan: {path_gap(outcome, traj):.2e}",
     ]

@@ -33,6 +33,7 @@ from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS, ExpressionError, parse_c
 __all__ = [
     "DEFAULT_LIFT_DURATION",
     "DEFAULT_LIFT_HEIGHT",
+    "DEFAULT_MIN_SEGMENT_DURATION",
     "DEFAULT_MAX_INSERTIONS",
     "DEFAULT_MAX_ITERATIONS",
     "DEFAULT_ORDER",
@@ -59,6 +60,9 @@ DEFAULT_MAX_ITERATIONS = 20
 DEFAULT_MAX_INSERTIONS = 64
 DEFAULT_LIFT_HEIGHT = 0.05
 DEFAULT_LIFT_DURATION = 0.1
+DEFAULT_MIN_SEGMENT_DURATION = 1e-9
+"""Shortest motion segment (s) the gait runs (``gait.min_segment_duration``): below the planner's
+default tolerance, so dropping one moves the end point by less than that at unit speed."""
 DEFAULT_INTERVALS_PER_SEGMENT = 2
 
 _NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
@@ -337,6 +341,8 @@ class GaitOptions(StrictModel):
     """Duration of one lift (and of the matching lowering)."""
     avoid_strata: tuple[str, ...] = ()
     """Strata the gait never uses (e.g. S0 for a hexapod that keeps one tripod down); the bottom stratum cannot be avoided."""
+    min_segment_duration: NonNegativeFloat = DEFAULT_MIN_SEGMENT_DURATION
+    """Shortest motion segment (s, in the computed timing) the gait runs: shorter letters of an LS word are dropped and neighbouring letters of one generator merged before the strata are assigned, so no contact is lifted for a motion that does not happen (0 runs every letter)."""
 
 
 class RefineOptions(StrictModel):
@@ -397,6 +403,8 @@ class TimingOptions(StrictModel):
     samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = TIMED_SAMPLES_PER_SEGMENT
     """Samples per plan segment in timed_trajectory.csv (at least 2; fewer when the file would
     pass 6000 rows)."""
+    allow_violations: StrictBool = False
+    """Accept a timing that violates the problem's limits (mode prescribed with acceleration limits always does: its speed jumps at every segment end): solve still prints the violation, and exits 0 instead of 5."""
 
     @model_validator(mode="after")
     def _duration_fields(self) -> TimingOptions:

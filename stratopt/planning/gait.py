@@ -10,13 +10,23 @@ real system (MATH.md section 5, the paper's Fig. 1):
   made are lowered (the moving-off field of the current stratum run backwards until the level is 0),
   then the contacts to be broken are lifted to ``lift_height`` in ``lift_duration``;
 * every segment is integrated with its stratum's dynamics, so the reached state is that of the true
-  hybrid model.
+  hybrid model;
+* letters shorter than ``min_segment_duration`` (run configs: ``gait.min_segment_duration``, default
+  :data:`stratopt.config.schema.DEFAULT_MIN_SEGMENT_DURATION` = 1e-9 s) are dropped
+  *before* the strata are assigned, and neighbouring letters of one generator are merged
+  (``exp(a X) exp(b X) = exp((a + b) X)``, exact), so no segment of negligible length is run and no
+  contact is lifted and lowered around a motion that does not happen. Dropping a letter of duration
+  ``|t|`` moves the end point by at most ``|t| max |X|``; the executed segments are what is
+  integrated, so the reached state (and LS's error, measured after execution) stay exact. The last
+  LS iterations of a converged plan typically carry letters of 1e-14 s: rounding noise in the Hall
+  coordinates of directions that need no motion.
 
 For a smooth problem (one stratum, no contacts) this reduces to running each generator's input.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,11 +49,13 @@ CONTACT_PREFERENCE = 1e-3
 @dataclass(frozen=True)
 class GaitOptions:
     """Lift height (in the level function's units) and duration of every lift or lowering flow,
-    and strata the gait must not use (for example a legged robot with every leg in the air)."""
+    strata the gait must not use (for example a legged robot with every leg in the air), and the
+    shortest letter it runs (``min_segment_duration``, s; 0 runs every letter, as written)."""
 
     lift_height: float = 0.05
     lift_duration: float = 0.1
     avoid_strata: tuple[str, ...] = ()
+    min_segment_duration: float = 0.0
 
 
 class GaitExecutor:
@@ -88,6 +100,11 @@ class GaitExecutor:
             )
         if bottom in self.options.avoid_strata:
             raise ModelError(f"gait.avoid_strata: cannot avoid the bottom stratum {bottom}")
+        threshold = self.options.min_segment_duration
+        if not (math.isfinite(threshold) and threshold >= 0.0):
+            raise ModelError(
+                f"gait.min_segment_duration = {threshold!r}: expected a finite duration >= 0 s"
+            )
         self.stratum_names = [s for s in system.strata if s not in self.options.avoid_strata]
 
     # ------------------------------------------------------------------ assignment
@@ -203,9 +220,28 @@ class GaitExecutor:
             x_end = self.flows[stratum](x, self._input(mo, u), dur)
         return self._run(x, Segment(stratum, dur, self._input(mo, u), f"lower {contact}"), out)
 
+    def prune(self, word: Word) -> Word:
+        """``word`` without letters shorter than ``options.min_segment_duration``, neighbouring
+        letters of one generator merged (their durations added; a merged letter that is too short
+        is dropped in turn, and its neighbours may merge)."""
+        threshold = self.options.min_segment_duration
+        out: Word = []
+        for letter, t in word:
+            if abs(t) < threshold:
+                continue
+            while out and out[-1][0] == letter:
+                t += out.pop()[1]
+            if abs(t) >= threshold and t != 0.0:
+                out.append((letter, t))
+        return out
+
     def execute(self, x: np.ndarray, word: Word) -> Execution:
-        """Run ``word`` from x (on the bottom stratum) and come back to the bottom stratum."""
+        """Run ``word`` from x (on the bottom stratum) and come back to the bottom stratum.
+
+        The word is first :meth:`pruned <prune>`; the segments returned are those run.
+        """
         x = np.asarray(x, dtype=float).copy()
+        word = self.prune(word)
         strata = self.assign_strata(word)
         out: list[Segment] = []
         current = self.system.strata[self.bottom].contacts

@@ -65,7 +65,9 @@ class LSStep:
 class LSResult:
     """Result of iterating LS steps toward one goal.
 
-    ``status`` is ``"converged"``, ``"max_iterations"`` or ``"diverged"``; ``errors[0]`` is the
+    ``status`` is ``"converged"``, ``"max_iterations"``, ``"diverged"`` or ``"stalled"`` (a step
+    whose word the executor ran as no segment at all, e.g. every letter shorter than the gait's
+    ``min_segment_duration``: the next step would be the same); ``errors[0]`` is the
     initial distance and ``errors[i]`` the distance after iteration i. On failure the segments are
     cut back to the iteration with the smallest error (``best_iteration``).
     """
@@ -208,6 +210,9 @@ class LafferriereSussmann:
                 break
             step = self.step(x, goal)
             exe = executor.execute(x, step.word)
+            if not exe.segments:
+                status = "stalled"
+                break
             x = exe.final
             steps.append(step)
             per_iteration.append(exe.segments)
@@ -230,5 +235,7 @@ class LafferriereSussmann:
                 f"{status.replace('_', ' ')}: best error {errors[best]:.3g} after iteration {best} "
                 f"of {len(steps)} (tolerance {tolerance:.3g})"
             )
+            if status == "stalled":
+                message += "; the next LS word has no letter the gait runs (all too short)"
         segments = [seg for segs in per_iteration[:best] for seg in segs]
         return LSResult(status, message, states[best], segments, errors, steps, best)

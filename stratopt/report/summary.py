@@ -37,6 +37,7 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         f"stratum switches {plan.info.get('switches', 0)}",
         f"- independent re-simulation (DOP853, rtol 1e-12) vs planner: max gap "
         f"{plan.info.get('resimulation_gap', float('nan')):.3g}",
+        *_limits_line(outcome),
         "",
         "| # | kind | error | LS iterations | error per iteration |",
         "|---|---|---|---|---|",
@@ -77,6 +78,16 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
     for name in figures:
         lines += [f"![{name}]({name})", ""]
     return "\n".join(lines)
+
+
+def _limits_line(outcome) -> list[str]:
+    """The verdict of the timing against the problem's limits, when they were checked."""
+    verdict = outcome.limits_verdict()
+    if verdict.verdict == "not_checked":
+        return []
+    if verdict.verdict == "holds":
+        return ["- actuator limits: every limit holds (section Timing under actuator limits)"]
+    return [f"- actuator limits: **violated**: {verdict.message}"]
 
 
 def _cached_symbolic_sections(outcome, build) -> list[str]:

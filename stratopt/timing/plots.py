@@ -2,11 +2,16 @@
 
 One row per limited quantity (inputs first, then state rates): velocity on the left, acceleration
 on the right, each with its bound as dashed lines at ``+-bound``. Accelerations are piecewise
-constant, drawn as steps.
+constant, drawn as steps. Where the velocity jumps (a segment of the plan's own constant-speed
+timing starts or ends; :func:`stratopt.timing.trajectory.velocity_jumps`) the acceleration is an
+impulse, unbounded: its data carry ``+-inf`` there (:func:`limit_rows`), the step line is broken
+and a vertical line spanning the axis marks each impulse, with the count in the axis, as the
+report calls that limit "unbounded".
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +20,11 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator
 
 from stratopt.timing.limits import Limits
-from stratopt.timing.trajectory import TimedTrajectory
+from stratopt.timing.trajectory import (
+    TimedTrajectory,
+    acceleration_with_impulses,
+    velocity_jumps,
+)
 
 ROW_HEIGHT = 1.9
 FIGURE_WIDTH = 10.0
@@ -29,26 +38,86 @@ SIDE_MARGINS = (0.08, 0.985)
 SPACING = {"wspace": 0.22, "hspace": 0.18}
 """Gaps between the axes (rows share the time axis, so only the last row has tick labels)."""
 DPI = 110
+IMPULSE_STYLE = {"colors": "tab:purple", "linewidth": 0.7, "alpha": 0.45}
+"""Vertical lines marking the unbounded (impulsive) accelerations at velocity jumps."""
+IMPULSE_LABEL_POSITION = (0.01, 0.96)
+"""Where, in axes fractions, the count of impulses is written (top left)."""
+IMPULSE_LABEL_BOX = {"facecolor": "white", "edgecolor": "none", "alpha": 0.85, "pad": 1.5}
 VISIBLE_TICK_RTOL = 1e-9
 """Relative slack when keeping the ticks inside an axis' view (matplotlib draws those within
 1e-10 of it), see :func:`_only_visible_ticks`."""
 
 
-def _quantities(traj: TimedTrajectory, limits: Limits) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """``(name, velocity samples, acceleration samples)`` of the quantities to show."""
-    out = []
+@dataclass(frozen=True)
+class LimitRow:
+    """The data of one row of the figure.
+
+    Attributes
+    ----------
+    name : str
+        The input (``u1``) or the state rate (``phi1'``).
+    t, velocity : ndarray (N,)
+        Sample times (non-decreasing; a boundary twice) and velocities.
+    acceleration : ndarray (N,)
+        Sampled accelerations, ``+-inf`` at the samples of a velocity jump
+        (:func:`stratopt.timing.trajectory.acceleration_with_impulses`).
+    jump_times, jump_sizes : ndarray (J,)
+        The velocity jumps (impulses of the acceleration) and ``v(t+) - v(t-)``.
+    velocity_bound, acceleration_bound : float or None
+        The limits drawn dashed (None: unbounded).
+    """
+
+    name: str
+    t: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jump_times: np.ndarray
+    jump_sizes: np.ndarray
+    velocity_bound: float | None
+    acceleration_bound: float | None
+
+
+def limit_rows(traj: TimedTrajectory, limits: Limits) -> list[LimitRow]:
+    """The rows :func:`plot_limits` draws: the limited inputs (every moving input when none is
+    limited), then the state rates with a state limit."""
+    series = []
     names = [u for u in traj.input_names if u in limits.velocity or u in limits.acceleration]
     if not names:
         names = [u for j, u in enumerate(traj.input_names) if np.any(traj.u[:, j])]
     for u in names:
         j = traj.input_names.index(u)
-        out.append((u, traj.u[:, j], traj.du[:, j]))
+        series.append(
+            (u, traj.u[:, j], traj.du[:, j], limits.velocity.get(u), limits.acceleration.get(u))
+        )
     if traj.xdot is not None and traj.xddot is not None:
         for x in traj.state_names:
             if x in limits.state_velocity or x in limits.state_acceleration:
                 i = traj.state_names.index(x)
-                out.append((f"{x}'", traj.xdot[:, i], traj.xddot[:, i]))
-    return out
+                series.append(
+                    (
+                        f"{x}'",
+                        traj.xdot[:, i],
+                        traj.xddot[:, i],
+                        limits.state_velocity.get(x),
+                        limits.state_acceleration.get(x),
+                    )
+                )
+    rows = []
+    for name, vel, acc, vb, ab in series:
+        times, sizes = velocity_jumps(traj.t, vel)
+        rows.append(
+            LimitRow(
+                name,
+                traj.t,
+                vel,
+                acceleration_with_impulses(traj.t, vel, acc),
+                times,
+                sizes,
+                vb,
+                ab,
+            )
+        )
+    return rows
 
 
 def _only_visible_ticks(axis) -> None:
@@ -68,7 +137,7 @@ def _only_visible_ticks(axis) -> None:
 
 def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = "") -> Path:
     """Write a PNG of velocities and accelerations over time against their limits."""
-    rows = _quantities(traj, limits)
+    rows = limit_rows(traj, limits)
     height = ROW_HEIGHT * max(1, len(rows)) + TOP_MARGIN + BOTTOM_MARGIN
     fig = Figure(figsize=(FIGURE_WIDTH, height), dpi=DPI)
     FigureCanvasAgg(fig)
@@ -81,19 +150,29 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
         bottom=BOTTOM_MARGIN / height,
         **SPACING,
     )
-    for r, (name, vel, acc) in enumerate(rows):
-        base = name.rstrip("'")
-        is_state = name.endswith("'")
-        vb = (limits.state_velocity if is_state else limits.velocity).get(base)
-        ab = (limits.state_acceleration if is_state else limits.acceleration).get(base)
+    any_impulse = False
+    for r, row in enumerate(rows):
         ax_v, ax_a = axes[r]
-        ax_v.plot(traj.t, vel, linewidth=0.8)
-        ax_a.step(traj.t, acc, where="post", linewidth=0.8)
-        for ax, bound in ((ax_v, vb), (ax_a, ab)):
+        ax_v.plot(row.t, row.velocity, linewidth=0.8)
+        finite = np.where(np.isfinite(row.acceleration), row.acceleration, np.nan)
+        ax_a.step(row.t, finite, where="post", linewidth=0.8)
+        for ax, bound in ((ax_v, row.velocity_bound), (ax_a, row.acceleration_bound)):
             if bound is not None:
                 ax.axhline(bound, **LIMIT_STYLE)
                 ax.axhline(-bound, **LIMIT_STYLE)
-        ax_v.set_ylabel(name if not is_state else f"d{base}/dt")
+        if row.jump_times.size:
+            any_impulse = True
+            ax_a.vlines(row.jump_times, 0, 1, transform=ax_a.get_xaxis_transform(), **IMPULSE_STYLE)
+            ax_a.text(
+                *IMPULSE_LABEL_POSITION,
+                f"unbounded: impulses at {row.jump_times.size} velocity jumps",
+                transform=ax_a.transAxes,
+                fontsize="small",
+                verticalalignment="top",
+                color=IMPULSE_STYLE["colors"],
+                bbox=IMPULSE_LABEL_BOX,
+            )
+        ax_v.set_ylabel(row.name if not row.name.endswith("'") else f"d{row.name[:-1]}/dt")
         ax_v.grid(alpha=0.3)
         ax_a.grid(alpha=0.3)
     # the data are all in: the views are final (the rows share one time axis, so one x locator)
@@ -101,7 +180,11 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
         _only_visible_ticks(ax.yaxis)
     _only_visible_ticks(axes[0][0].xaxis)
     axes[0][0].set_title("velocity (limit dashed)")
-    axes[0][1].set_title("acceleration (limit dashed)")
+    axes[0][1].set_title(
+        "acceleration (limit dashed; impulses: vertical lines)"
+        if any_impulse
+        else "acceleration (limit dashed)"
+    )
     axes[-1][0].set_xlabel("t [s]")
     axes[-1][1].set_xlabel("t [s]")
     if title:

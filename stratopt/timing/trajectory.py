@@ -41,6 +41,10 @@ INTEGRATION_ATOL = 1e-12
 PIECEWISE_INTEGRATION_PIECES = 8
 """Profiles with at most this many pieces are integrated piece by piece."""
 DEFAULT_SAMPLES_PER_SEGMENT = 9
+VELOCITY_JUMP_RTOL = 1e-9
+"""A velocity (input or state rate) that changes by more than this fraction of its largest
+magnitude (at least 1) from one sample to the next at the same instant, or differs so from rest at
+the trajectory's ends, jumps there: its acceleration is a Dirac impulse, unbounded."""
 
 
 @dataclass
@@ -51,7 +55,8 @@ class TimedTrajectory:
     ----------
     t : ndarray (N,)
         Times (non-decreasing; a segment boundary appears at the end of one segment and at the
-        start of the next, and every profile breakpoint is sampled).
+        start of the next, and every profile breakpoint is sampled; :meth:`to_csv` writes one row
+        per instant).
     segment : ndarray (N,) of int
         Segment of each sample.
     u, du : ndarray (N, m)
@@ -78,22 +83,30 @@ class TimedTrajectory:
     state_names: tuple[str, ...]
 
     def utilisation(self, limits: Limits) -> dict[str, float]:
-        """``max_t |q(t)| / bound`` for every declared limit (1 means the limit is reached)."""
+        """``max_t |q(t)| / bound`` for every declared limit (1 means the limit is reached).
+
+        An acceleration limit whose velocity jumps somewhere (:func:`velocity_jumps`; the
+        trajectory starts and ends at rest) has utilisation ``inf``: the acceleration there is an
+        impulse, not one of the sampled (finite) values.
+        """
         out: dict[str, float] = {}
         cols = {
             "velocity": (self.u, self.input_names),
             "acceleration": (self.du, self.input_names),
             "state_velocity": (self.xdot, self.state_names),
+            "state_acceleration": (self.xddot, self.state_names),
         }
+        rates = {"acceleration": self.u, "state_acceleration": self.xdot}
         for kind, (data, names) in cols.items():
             for name, bound in getattr(limits, kind).items():
                 if data is None:
                     continue
-                out[f"{kind} {name}"] = float(np.max(np.abs(data[:, names.index(name)]))) / bound
-        if self.xddot is not None:
-            for name, bound in limits.state_acceleration.items():
-                j = self.state_names.index(name)
-                out[f"state_acceleration {name}"] = float(np.max(np.abs(self.xddot[:, j]))) / bound
+                j = names.index(name)
+                rate = rates.get(kind)
+                if rate is not None and velocity_jumps(self.t, rate[:, j])[0].size:
+                    out[f"{kind} {name}"] = math.inf
+                    continue
+                out[f"{kind} {name}"] = float(np.max(np.abs(data[:, j]))) / bound
         return out
 
     def max_relative_violation(self, limits: Limits) -> dict[str, float]:
@@ -101,7 +114,13 @@ class TimedTrajectory:
         return {k: max(0.0, v - 1.0) for k, v in self.utilisation(limits).items()}
 
     def to_csv(self) -> str:
-        """CSV: ``t, segment, stratum, <states>, <inputs>, d<input>/dt``."""
+        """CSV: ``t, segment, stratum, <states>, <inputs>, d<input>/dt``, one row per instant.
+
+        Times strictly increase (:func:`one_row_per_instant`): at a segment boundary the row is
+        that of the segment starting there (its inputs and input derivatives; the states are
+        continuous), so a switch shows as a change of ``segment``/``stratum`` from one row to the
+        next; the last row is the end of the last segment.
+        """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         states = list(self.state_names) if self.x is not None else []
@@ -109,13 +128,88 @@ class TimedTrajectory:
             ["t", "segment", "stratum", *states, *self.input_names]
             + [f"d{u}/dt" for u in self.input_names]
         )
-        for k in range(self.t.size):
-            row = [f"{self.t[k]:.12g}", int(self.segment[k]), self.strata[int(self.segment[k])]]
+        for k in one_row_per_instant(self.t):
+            row = [format_time(self.t[k]), int(self.segment[k]), self.strata[int(self.segment[k])]]
             if self.x is not None:
                 row += [f"{v:.12g}" for v in self.x[k]]
             row += [f"{v:.12g}" for v in self.u[k]] + [f"{v:.12g}" for v in self.du[k]]
             w.writerow(row)
         return buf.getvalue()
+
+
+def _jumps(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(k, change)``: the jumps of the sampled velocity, ``change = v[k] - v[k - 1]`` with rest
+    before the first sample (``k = 0``) and after the last (``k = N``); see :func:`velocity_jumps`."""
+    if t.size == 0:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    tol = VELOCITY_JUMP_RTOL * max(1.0, float(np.max(np.abs(v))))
+    change = np.diff(np.concatenate([[0.0], v, [0.0]]))
+    same = np.concatenate([[True], t[1:] == t[:-1], [True]])
+    hit = np.flatnonzero(same & (np.abs(change) > tol))
+    return hit, change[hit]
+
+
+def velocity_jumps(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Instants where the sampled velocity ``v(t)`` jumps, and the jumps ``v(t+) - v(t-)``.
+
+    A jump is a pair of consecutive samples at the same instant (a segment boundary) whose values
+    differ, or a nonzero value at the first or last sample (the motion starts and ends at rest),
+    by more than :data:`VELOCITY_JUMP_RTOL` times ``max(1, max |v|)``. The acceleration at a jump
+    is ``(v(t+) - v(t-)) delta(t)``: unbounded.
+    """
+    t = np.asarray(t, dtype=float)
+    hit, change = _jumps(t, np.asarray(v, dtype=float))
+    return np.concatenate([t, t[-1:]])[hit], change
+
+
+def acceleration_with_impulses(t: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The sampled accelerations ``a`` with ``+-inf`` at the samples of each velocity jump.
+
+    At a jump between samples ``k - 1`` and ``k`` (same instant) both get the jump's sign times
+    infinity; a jump from rest at the start marks the first sample, one to rest at the end the
+    last (:func:`velocity_jumps`). Everywhere else the values are those of ``a``.
+    """
+    t = np.asarray(t, dtype=float)
+    out = np.array(a, dtype=float, copy=True)
+    hit, change = _jumps(t, np.asarray(v, dtype=float))
+    for k, c in zip(hit.tolist(), change.tolist(), strict=True):
+        for r in (k - 1, k):
+            if 0 <= r < t.size:
+                out[r] = math.copysign(math.inf, c)
+    return out
+
+
+def one_row_per_instant(t: np.ndarray) -> np.ndarray:
+    """Indices of the samples written when a sampled trajectory has one row per instant.
+
+    Samples come in time order, a segment boundary twice (the end of one segment, the start of
+    the next; a zero-length segment once more); of each run of equal times the *last* is kept,
+    the sample of the segment that runs from that instant on. The times at the kept indices
+    strictly increase.
+
+    Raises
+    ------
+    NumericalError
+        When the times decrease somewhere (the samples are not in time order).
+    """
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return np.zeros(0, dtype=int)
+    step = np.diff(t)
+    if np.any(step < 0):
+        k = int(np.flatnonzero(step < 0)[0])
+        raise NumericalError(
+            f"trajectory samples out of time order: t[{k + 1}] = {t[k + 1]!r} < t[{k}] = {t[k]!r}"
+        )
+    keep = np.ones(t.size, dtype=bool)
+    keep[:-1] = step > 0
+    return np.flatnonzero(keep)
+
+
+def format_time(t: float) -> str:
+    """A time stamp as the shortest decimal that reads back as the same float, so that distinct
+    instants never print alike (a fixed number of digits would merge instants 1e-9 s apart)."""
+    return repr(float(t))
 
 
 def _local_times(profile: PathProfile, dt: float | None, n: int | None) -> np.ndarray:
