@@ -395,5 +395,8 @@ def test_plot_and_csv(retimed, tmp_path):
     assert png.stat().st_size > 10_000
     csv = traj.to_csv().splitlines()
     assert csv[0] == "t,segment,stratum,x,y,th,v,w,dv/dt,dw/dt"
-    assert len(csv) == traj.t.size + 1
+    # one row per instant: a segment boundary (sampled twice) is written once
+    assert len(csv) == np.unique(traj.t).size + 1 < traj.t.size + 1
+    times = [float(row.split(",")[0]) for row in csv[1:]]
+    assert all(b > a for a, b in zip(times, times[1:], strict=False))
     assert "| # | stratum |" in res.table_markdown(5)
