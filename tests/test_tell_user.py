@@ -148,7 +148,8 @@ def test_prune_drops_short_letters_and_merges_neighbours(hexapod):
     assert executor.prune(word) == [(0, 1.5), (2, -0.25)]
     assert executor.prune([(0, 1e-10), (1, -1e-10)]) == []
     keep_all = GaitExecutor(system, hexapod.bottom, generators, GaitOptions())
-    assert keep_all.prune([(0, 1e-14), (1, 1.0)]) == [(0, 1e-14), (1, 1.0)]
+    as_written = [(0, 1e-14), (1, 1.0), (1, 0.5), (0, 0.0)]
+    assert keep_all.prune(as_written) == as_written  # threshold 0: the word as written
     with pytest.raises(Exception, match="min_segment_duration"):
         GaitExecutor(system, hexapod.bottom, generators, GaitOptions(min_segment_duration=-1.0))
 

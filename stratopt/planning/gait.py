@@ -223,15 +223,18 @@ class GaitExecutor:
     def prune(self, word: Word) -> Word:
         """``word`` without letters shorter than ``options.min_segment_duration``, neighbouring
         letters of one generator merged (their durations added; a merged letter that is too short
-        is dropped in turn, and its neighbours may merge)."""
+        is dropped in turn, and its neighbours may merge). A threshold of 0 returns the word as
+        written (no merging either)."""
         threshold = self.options.min_segment_duration
+        if threshold == 0.0:
+            return list(word)
         out: Word = []
         for letter, t in word:
             if abs(t) < threshold:
                 continue
             while out and out[-1][0] == letter:
                 t += out.pop()[1]
-            if abs(t) >= threshold and t != 0.0:
+            if abs(t) >= threshold:
                 out.append((letter, t))
         return out
 
