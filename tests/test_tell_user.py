@@ -154,6 +154,26 @@ def test_prune_drops_short_letters_and_merges_neighbours(hexapod):
         GaitExecutor(system, hexapod.bottom, generators, GaitOptions(min_segment_duration=-1.0))
 
 
+def test_ls_stalls_when_the_gait_runs_nothing(hexapod):
+    """A word whose letters are all below the threshold runs nothing: LS stops at once with
+    status "stalled" (the next step would be the same) instead of repeating it."""
+    from stratopt.pipeline import build_planner
+
+    setup = build_planner(load_run(CONFIGS / "hexapod_constant.yaml"), hexapod.system)
+    executor = GaitExecutor(
+        hexapod.system,
+        setup.bottom,
+        setup.generators,
+        GaitOptions(avoid_strata=("S0",), min_segment_duration=10.0),
+    )
+    x0 = np.zeros(len(hexapod.plan.state_names))
+    goal = x0.copy()
+    goal[0] = 0.01
+    res = setup.planner.solve(x0, goal, executor, 1e-9, 5)
+    assert res.status == "stalled" and not res.success
+    assert res.segments == [] and len(res.errors) == 1 and "too short" in res.message
+
+
 # ----------------------------------------------------------------------------- trajectory files
 
 

@@ -66,8 +66,8 @@ class LSResult:
     """Result of iterating LS steps toward one goal.
 
     ``status`` is ``"converged"``, ``"max_iterations"``, ``"diverged"`` or ``"stalled"`` (a step
-    whose word the executor ran as no segment at all, e.g. every letter shorter than the gait's
-    ``min_segment_duration``: the next step would be the same); ``errors[0]`` is the
+    whose word the executor ran as no segment and no motion at all, e.g. every letter shorter than
+    the gait's ``min_segment_duration``: the next step would be the same); ``errors[0]`` is the
     initial distance and ``errors[i]`` the distance after iteration i. On failure the segments are
     cut back to the iteration with the smallest error (``best_iteration``).
     """
@@ -210,8 +210,8 @@ class LafferriereSussmann:
                 break
             step = self.step(x, goal)
             exe = executor.execute(x, step.word)
-            if not exe.segments:
-                status = "stalled"
+            if not exe.segments and np.array_equal(exe.final, x):
+                status = "stalled"  # nothing ran: the next step would be this one again
                 break
             x = exe.final
             steps.append(step)
