@@ -83,6 +83,14 @@ NoCacheOption = Annotated[
         "(as STRATOPT_NO_CACHE=1).",
     ),
 ]
+ForceOption = Annotated[
+    bool,
+    typer.Option(
+        "--force",
+        help="Write into a non-empty output directory that holds no stratopt results (no "
+        ".stratopt-results marker); its other files are kept.",
+    ),
+]
 JsonOption = Annotated[
     bool,
     typer.Option(
@@ -184,6 +192,15 @@ def _no_cache(active: bool) -> Iterator[None]:
             os.environ[NO_CACHE_ENV] = saved
 
 
+@contextlib.contextmanager
+def _output_policy(command: str, force: bool) -> Iterator[None]:
+    """The output policy of the command (``--force``; the marker records the command)."""
+    from stratopt.io import output_policy
+
+    with output_policy(force=force, command=f"stratopt {command}"):
+        yield
+
+
 def _emit(inv: Invocation, code: int, error: str | None) -> None:
     """Write the --json object on stdout."""
     from stratopt.io import finite_or_none
@@ -214,7 +231,11 @@ def _guard(fn):
         )
         _current = inv
         code, error = EXIT_OK, None
-        with _stdout_to_stderr(inv.json), _no_cache(bool(kwargs.get("no_cache", False))):
+        with (
+            _stdout_to_stderr(inv.json),
+            _no_cache(bool(kwargs.get("no_cache", False))),
+            _output_policy(inv.command, bool(kwargs.get("force", False))),
+        ):
             try:
                 fn(*args, **kwargs)
             except typer.Exit as exc:
@@ -288,6 +309,7 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
+    force: ForceOption = False,
     no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
@@ -299,7 +321,7 @@ def solve(
     """
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
-    from stratopt.io import write_text_atomic
+    from stratopt.io import check_output_directory, protect_inputs, write_text_atomic
     from stratopt.pipeline import solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
@@ -309,6 +331,11 @@ def solve(
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     relocation = [c for c in configs if is_relocation_run(c)]
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
+    protect_inputs(*configs, *(r.problem_path for r in runs))
+    for run in runs:  # refused before any run, not after the solve
+        check_output_directory(_solve_directory(run, output))
+    if output is not None:
+        check_output_directory(output)
     failed = False
     relocation_refine_failed = False
     records: list[dict[str, Any]] = []
@@ -316,10 +343,6 @@ def solve(
         from stratopt.manipulation.demo import run_relocation
 
         rel = run_relocation(cfg, Path(output) if output else None)
-        from stratopt.report.html import write_html_report
-
-        # the relocation layer writes report.md; the HTML twin is the report layer's (own atomic write)
-        write_html_report(Path(rel.output) / "report.md")
         failed |= not rel.success
         relocation_refine_failed |= rel.refine_failed
         inv.output(rel.output)
@@ -341,9 +364,7 @@ def solve(
     outcomes = []
     with inv.progress() as progress:
         for run in runs:
-            out_dir = (
-                Path(output) if output else Path(run.output.directory or Path("results") / run.name)
-            )
+            out_dir = _solve_directory(run, output)
             outcome = solve_run(run, out_dir, progress=progress)
             step_started(progress, "writing outputs")
             write_outputs(outcome, out_dir)
@@ -363,6 +384,12 @@ def solve(
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):
         raise typer.Exit(EXIT_REFINE_FAILED)
+
+
+def _solve_directory(run, output: Path | None) -> Path:
+    """Output directory of a solved run: ``-o``, else the config's ``output.directory``, else
+    results/<name>."""
+    return Path(output) if output else Path(run.output.directory or Path("results") / run.name)
 
 
 def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
@@ -754,6 +781,7 @@ def retime(
         typer.Option("--output", "-o", help="Output directory (default results/<name>_<mode>)."),
     ] = None,
     problem: ProblemOption = None,
+    force: ForceOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -766,7 +794,12 @@ def retime(
     """
     import numpy as np
 
-    from stratopt.io import atomic_directory, write_text_atomic
+    from stratopt.io import (
+        atomic_directory,
+        check_output_directory,
+        protect_inputs,
+        write_text_atomic,
+    )
     from stratopt.pipeline import (
         SAMPLES_PER_RETIMED_SEGMENT,
         _write_retiming,
@@ -799,6 +832,8 @@ def retime(
         )
     limits = Limits.from_mapping(spec.limits, source=f"{problem_path}: limits")
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
+    protect_inputs(plan_file, problem_path)  # kept when -o is the plan's own directory
+    check_output_directory(out_dir)
     x0 = np.asarray(plan.x0, dtype=float)
     with inv.progress() as progress:
         step_started(progress, STEP_RETIMING)
@@ -937,6 +972,7 @@ def compare(
         Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
     ] = None,
     goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
+    force: ForceOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -949,7 +985,12 @@ def compare(
     from stratopt.compare.report import plot, write_report
     from stratopt.compare.runner import run_comparison
     from stratopt.config import load_run
-    from stratopt.io import atomic_directory, write_text_atomic
+    from stratopt.io import (
+        atomic_directory,
+        check_output_directory,
+        protect_inputs,
+        write_text_atomic,
+    )
     from stratopt.pipeline import build_system
     from stratopt.report.html import write_html_report
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
@@ -961,6 +1002,8 @@ def compare(
             raise StratoptError(f"--goals must be >= 1, got {goals}")
         run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
+    protect_inputs(config, run.problem_path)
+    check_output_directory(out_dir)
     with inv.progress() as progress:
         step_started(progress, STEP_SETUP)
         system, _ = build_system(run.problem)
@@ -1008,6 +1051,7 @@ def sweep(
     ] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
+    force: ForceOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:

@@ -272,6 +272,9 @@ def run_relocation(config: Path, output: Path | None = None):
             tmp / "strata.png", run.model, result.segments, "Strata sequence (cf. Fig. 6)"
         )
         write_text_atomic(tmp / "report.md", _report(run, result, check) + post.report)
+        from stratopt.report.html import write_html_report
+
+        write_html_report(tmp / "report.md")  # inside the result set (and its marker)
     return DemoOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)
 
 

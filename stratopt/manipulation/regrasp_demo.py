@@ -473,6 +473,9 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
         plot_margin(tmp / "margin.png", chk)
         animate(tmp / "regrasp.gif", run, chk)
         write_text_atomic(tmp / "report.md", _report(run, res, chk, config) + post.report)
+        from stratopt.report.html import write_html_report
+
+        write_html_report(tmp / "report.md")  # inside the result set (and its marker)
     return RegraspOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
 

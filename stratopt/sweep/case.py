@@ -9,9 +9,11 @@ worker-local temporary directory and returned, so the client writes every case d
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import tempfile
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -82,6 +84,29 @@ def prepare_worker() -> None:
     single_threaded()
     for name in WORKER_MODULES:
         importlib.import_module(name)
+
+
+ORPHAN_EXIT = 70
+"""Exit status of a worker that ends itself because its sweep process died."""
+
+
+def start_worker(parent_watch: Any) -> None:
+    """Initializer of a local pool worker: end with the sweep process, then :func:`prepare_worker`.
+
+    ``parent_watch`` is the read end of a pipe whose only write end the sweep process holds; a
+    daemon thread blocks on it and, at EOF (the sweep process exited or was killed, SIGKILL
+    included), ends this worker at once (:func:`os._exit`), whatever case it runs. Workers are
+    forked by a fork server, so the death of the sweep process is not a parent death for them.
+    """
+
+    def watch() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            while True:
+                parent_watch.recv_bytes()
+        os._exit(ORPHAN_EXIT)
+
+    threading.Thread(target=watch, name="stratopt-sweep-watch", daemon=True).start()
+    prepare_worker()
 
 
 @dataclass

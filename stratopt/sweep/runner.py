@@ -19,6 +19,8 @@ import contextlib
 import json
 import multiprocessing
 import os
+import signal
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -36,7 +38,7 @@ from stratopt.errors import (
     EXIT_OK,
     StratoptError,
 )
-from stratopt.io import atomic_directory, dumps_json, write_text_atomic
+from stratopt.io import atomic_directory, claim_directory, dumps_json, write_text_atomic
 from stratopt.sweep.case import (
     THREAD_VARIABLES,
     WORKER_MODULES,
@@ -47,6 +49,7 @@ from stratopt.sweep.case import (
     prepare_worker,
     run_case,
     single_threaded,
+    start_worker,
 )
 from stratopt.sweep.spec import SweepCase, SweepSpec, load_sweep
 from stratopt.sweep.table import sort_rows, table_csv, table_markdown
@@ -84,6 +87,10 @@ FALLBACK_START_METHOD = "spawn"
 #: Modules the fork server imports before it forks workers.
 PRELOAD_MODULES = ("stratopt.sweep.case", *WORKER_MODULES)
 _DASK_KEY_PREFIX = "stratopt-sweep"
+#: What a sweep writes in its output directory (listed in its ``.stratopt-results`` marker).
+SWEEP_ENTRIES = ("cases", "table.md", "table.csv")
+WORKER_STOP_TIMEOUT = 2.0
+"""Seconds a terminated worker is given to exit before it is killed."""
 
 #: ``progress(done, total, row)``: called after each case finished in this run; ``done`` counts
 #: the skipped cases too.
@@ -194,7 +201,8 @@ class _Recorder:
     def record(self, case: SweepCase, result: CaseResult, *, notify: bool = True) -> None:
         """Write the case directory atomically, rewrite the tables, report progress."""
         directory = self.case_dir(case)
-        with atomic_directory(directory) as tmp:
+        # the sweep directory is claimed (marked, locked), so its case directories are its own
+        with atomic_directory(directory, force=True) as tmp:
             for name, content in result.files.items():
                 target = tmp / name
                 target.parent.mkdir(parents=True, exist_ok=True)
@@ -258,13 +266,63 @@ def _pool_context() -> multiprocessing.context.BaseContext:
     return context
 
 
+class SweepTerminated(KeyboardInterrupt):
+    """SIGTERM reached the sweep process: the pool is stopped like on Ctrl-C."""
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """In the main thread, SIGTERM raises :class:`SweepTerminated` (when no handler is set)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield  # somebody else handles SIGTERM
+        return
+
+    def terminate(signum: int, frame: object) -> None:
+        raise SweepTerminated("terminated (SIGTERM)")
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes (running cases are abandoned), kill stragglers."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    deadline = time.monotonic() + WORKER_STOP_TIMEOUT
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+
+
 def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str | None:
-    """Run on a local process pool; returns a message when the pool broke."""
+    """Run on a local process pool; returns a message when the pool broke.
+
+    Every worker holds the read end of a pipe whose only writer is this process and ends itself
+    when it reads EOF (:func:`stratopt.sweep.case.start_worker`): killed with SIGKILL or SIGTERM,
+    the sweep leaves no worker (and so no fork server) behind. SIGTERM and Ctrl-C first record
+    the cases that finished, then terminate the workers.
+    """
     context = _pool_context()
     done: set[str] = set()
+    watch_read, watch_write = context.Pipe(duplex=False)
     with (
+        contextlib.closing(watch_write),
+        contextlib.closing(watch_read),
+        _sigterm_raises(),
         _thread_environment(),
-        ProcessPoolExecutor(workers, mp_context=context, initializer=prepare_worker) as pool,
+        ProcessPoolExecutor(
+            workers, mp_context=context, initializer=start_worker, initargs=(watch_read,)
+        ) as pool,
     ):
         futures: dict[Future[CaseResult], CaseTask] = {pool.submit(run_case, t): t for t in tasks}
         try:
@@ -282,8 +340,9 @@ def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str |
         except BaseException:
             for future in futures:
                 future.cancel()
-            pool.shutdown(wait=True, cancel_futures=True)
             _harvest(futures, recorder, done)
+            _stop_workers(pool)
+            pool.shutdown(wait=False, cancel_futures=True)
             raise
     return None
 
@@ -344,10 +403,27 @@ def execute_sweep(
     output: Path | None = None,
     progress: Progress | None = None,
 ) -> SweepResult:
-    """Run a loaded sweep (see :func:`run_sweep`)."""
+    """Run a loaded sweep (see :func:`run_sweep`) in its claimed output directory.
+
+    The directory is created, marked and locked for the whole sweep
+    (:func:`stratopt.io.claim_directory`): a non-empty directory without a stratopt marker is
+    refused unless the policy's ``force`` (``--force``), and a second sweep into it fails.
+    """
     if workers is not None and workers < 1:
         raise StratoptError(f"workers must be >= 1, got {workers}")
     out = Path(output if output is not None else spec.output).absolute()
+    with claim_directory(out, SWEEP_ENTRIES):
+        return _execute_claimed(spec, out, scheduler, workers, progress)
+
+
+def _execute_claimed(
+    spec: SweepSpec,
+    out: Path,
+    scheduler: str | None,
+    workers: int | None,
+    progress: Progress | None,
+) -> SweepResult:
+    """The body of :func:`execute_sweep` once ``out`` is claimed."""
     recorder = _Recorder(spec, out, progress)
     tasks: list[CaseTask] = []
     for case in spec.cases:
