@@ -33,6 +33,7 @@ import hashlib
 import os
 import pickle
 import platform
+import re
 import sys
 import tempfile
 import warnings
@@ -79,6 +80,12 @@ FORMAT_VERSION = 1
 MAGIC = b"STRATOPT-CACHE"
 """First bytes of every entry file."""
 ENTRY_SUFFIX = ".pkl"
+CACHE_MARKER = ".stratopt-cache"
+"""File at the cache root that says stratopt's cache lives there (written with the first entry)."""
+ENTRY_NAME = re.compile(r"[0-9a-f]{64}" + re.escape(ENTRY_SUFFIX))
+"""Name of an entry file: the hex SHA-256 key and :data:`ENTRY_SUFFIX`."""
+TEMPORARY_NAME = re.compile(r"\.[0-9a-f]{64}" + re.escape(ENTRY_SUFFIX) + r"\.[A-Za-z0-9_]+\.tmp")
+"""Name of an entry being written (``.<key>.pkl.<random>.tmp``, :func:`store_entry`)."""
 PICKLE_PROTOCOL = 5
 CODE_PACKAGES = ("lie", "systems")
 """Subpackages of stratopt whose source is part of every key (they build the artefacts)."""
@@ -232,6 +239,7 @@ def store_entry(kind: str, key: str, value: Any, directory: Path | None = None) 
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        _mark(path.parent.parent)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as fh:
             fh.write(_header(key, body))
@@ -248,6 +256,24 @@ def store_entry(kind: str, key: str, value: Any, directory: Path | None = None) 
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
     return path
+
+
+def _mark(directory: Path) -> None:
+    """Write :data:`CACHE_MARKER` into the cache root if it is missing."""
+    marker = directory / CACHE_MARKER
+    if not marker.is_file():
+        marker.write_text(f"stratopt cache, entry format {FORMAT_VERSION}\n", encoding="utf-8")
+
+
+def _is_entry(path: Path) -> bool:
+    """True for a regular file named like an entry that starts with :data:`MAGIC`."""
+    if not ENTRY_NAME.fullmatch(path.name) or path.is_symlink() or not path.is_file():
+        return False
+    try:
+        with path.open("rb") as fh:
+            return fh.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
 
 
 def cached(kind: str, payload: str, build: Callable[[], T]) -> T:
@@ -303,20 +329,31 @@ def cache_info(directory: Path | None = None) -> CacheInfo:
 
 
 def clear_cache(directory: Path | None = None) -> int:
-    """Delete every entry (and stale temporary file); returns the number of entries removed."""
+    """Delete the entries the cache wrote; returns the number of entries removed.
+
+    Only files of the cache's own naming scheme are touched: ``<kind>/<64 hex>.pkl`` files that
+    start with :data:`MAGIC`, and ``<kind>/.<64 hex>.pkl.<random>.tmp`` files left by an
+    interrupted write. A kind folder is removed only when this call emptied it. Whatever else the
+    directory holds (a mis-set ``STRATOPT_CACHE_DIR`` pointing at a user folder, say) stays.
+    """
     directory = directory or cache_dir()
     removed = 0
     if not directory.is_dir():
         return 0
-    for f in directory.glob("*/*"):
-        if f.is_file() and (f.suffix == ENTRY_SUFFIX or f.name.endswith(".tmp")):
-            with contextlib.suppress(FileNotFoundError):
-                f.unlink()
-                removed += f.suffix == ENTRY_SUFFIX
-    for d in directory.iterdir():
-        if d.is_dir():
+    for folder in sorted(directory.iterdir()):
+        if folder.is_symlink() or not folder.is_dir():
+            continue
+        touched = False
+        for f in sorted(folder.iterdir()):
+            entry = _is_entry(f)
+            if entry or (TEMPORARY_NAME.fullmatch(f.name) and f.is_file() and not f.is_symlink()):
+                with contextlib.suppress(FileNotFoundError):
+                    f.unlink()
+                    removed += entry
+                    touched = True
+        if touched:
             with contextlib.suppress(OSError):
-                d.rmdir()
+                folder.rmdir()  # only when empty now
     return removed
 
 
