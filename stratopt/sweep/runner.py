@@ -338,11 +338,12 @@ def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str |
                 done.add(task.case.case_id)
                 recorder.record(task.case, result)
         except BaseException:
-            for future in futures:
-                future.cancel()
+            # no future.cancel(): Python 3.11's pool then fails on the cancelled futures when it
+            # finds the terminated workers (InvalidStateError in its thread); the terminated
+            # workers run nothing more, and the pool marks every pending case broken
             _harvest(futures, recorder, done)
             _stop_workers(pool)
-            pool.shutdown(wait=False, cancel_futures=True)
+            pool.shutdown(wait=False)
             raise
     return None
 
