@@ -3,13 +3,13 @@
 Usage (from the repository root; about 15-25 minutes on two busy cores)::
 
     python benchmarks/fault_suite.py                  # 24 seeded random kills + every stage
-    python benchmarks/fault_suite.py --random 4 --no-stages   # a quick look
+    python benchmarks/fault_suite.py --random 4 --groups random,fresh   # a quick look
 
 Every case starts from a target directory holding a complete *old* result set (a solve of
 ``configs/unicycle.yaml``) plus user files (``thesis.tex``, ``sub/notes.txt``), runs a command
 whose *new* result set differs (the same config with another goal), and kills it
 
-* at seeded random times in ``[0, 1.1 x]`` the measured duration of the run, with SIGKILL and
+* at seeded random times in ``[0, 1.1 x]`` the duration of the latest complete run, with SIGKILL and
   SIGTERM alternately, and
 * at every named stage of the write (``STRATOPT_FAULT_INJECT=<stage>:<SIGNAL>``, see
   :mod:`stratopt.io`), around each rename of the commit, with both signals;
@@ -59,6 +59,9 @@ STAGES = (
 RETIME_STAGES = ("journal", "install-2", "committed")
 SIGNALS = (signal.SIGKILL, signal.SIGTERM)
 RUN_TIMEOUT = 600
+LAST_DURATION = [0.0]
+"""Duration of the latest complete run: random kill times follow the machine's current load."""
+GROUPS = ("random", "stages", "fresh", "retime")
 MARKER = ".stratopt-results"
 JOURNAL = ".stratopt-journal.json"
 USER_FILES = {"thesis.tex": b"\\section{Results}\n", "sub/notes.txt": b"do not delete\n"}
@@ -170,12 +173,15 @@ def kill_case(
         proc.wait(timeout=RUN_TIMEOUT)
         when = f"{delay:.2f} s" + (" (done)" if finished else "")
     after = classify(target, sets, volatile)
-    intact = users_intact(target) or after == "absent"
+    fresh = group.startswith("fresh")  # no user files: the target did not exist
+    intact = fresh or users_intact(target)
     env.pop("STRATOPT_FAULT_INJECT", None)
+    t0 = time.perf_counter()
     code = run(cmd, env)
+    LAST_DURATION[0] = time.perf_counter() - t0
     nxt = classify(target, sets, volatile) if code == 0 else f"exit {code}"
     left = leftovers(target)
-    intact = intact and (users_intact(target) or group.startswith("fresh"))
+    intact = intact and (fresh or users_intact(target))
     if expect_input is not None:
         intact = intact and expect_input[0].read_bytes() == expect_input[1]
     ok = after in allowed and nxt == "new" and left == 0 and intact
@@ -194,9 +200,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument("--random", type=int, default=RANDOM_KILLS, help="random kill points")
-    parser.add_argument("--no-stages", action="store_true", help="skip the named stages")
-    parser.add_argument("--no-retime", action="store_true", help="skip the retime group")
+    parser.add_argument(
+        "--groups", default=",".join(GROUPS), help=f"comma-separated subset of {','.join(GROUPS)}"
+    )
     args = parser.parse_args(argv)
+    groups = set(args.groups.split(","))
+    if not groups <= set(GROUPS):
+        parser.error(f"--groups: unknown {sorted(groups - set(GROUPS))}")
     rng = random.Random(args.seed)
     work = Path(tempfile.mkdtemp(prefix="stratopt-faults-"))
     cases: list[Case] = []
@@ -227,16 +237,17 @@ def main(argv: list[str] | None = None) -> int:
             plant_user_files(target)
 
         solve_new = stratopt("solve", str(new_cfg), "-o", str(target))
-        for k in range(args.random):
+        LAST_DURATION[0] = duration
+        for k in range(args.random if "random" in groups else 0):
             signum = SIGNALS[k % len(SIGNALS)]
-            delay = rng.uniform(0.0, LATE_FACTOR * duration)
+            delay = rng.uniform(0.0, LATE_FACTOR * LAST_DURATION[0])
             cases.append(
                 kill_case(
                     "solve", solve_new, target, reset_solve, sets, volatile, signum, delay=delay
                 )
             )
             print(_row(cases[-1]), flush=True)
-        if not args.no_stages:
+        if "stages" in groups:
             for stage in STAGES:
                 for signum in SIGNALS:
                     cases.append(
@@ -252,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
                         )
                     )
                     print(_row(cases[-1]), flush=True)
+        if "fresh" in groups:
 
             def reset_fresh() -> None:
                 shutil.rmtree(target.parent, ignore_errors=True)
@@ -272,8 +284,8 @@ def main(argv: list[str] | None = None) -> int:
                     )
                 )
                 print(_row(cases[-1]), flush=True)
-        if not args.no_retime:
-            cases += retime_group(work, ref, rng, args)
+        if "retime" in groups:
+            cases += retime_group(work, ref, rng)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print()
@@ -283,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if failed else 0
 
 
-def retime_group(work: Path, ref: Path, rng: random.Random, args) -> list[Case]:
+def retime_group(work: Path, ref: Path, rng: random.Random) -> list[Case]:
     """``retime PLAN -o DIR`` (old: time_optimal, new: duration 100 s), and into the plan's dir."""
     plan = ref / "old" / "plan.json"
     base = ["retime", str(plan), "--problem", str(PROBLEM)]
@@ -305,9 +317,12 @@ def retime_group(work: Path, ref: Path, rng: random.Random, args) -> list[Case]:
 
     cmd = stratopt(*base, *new_args, "-o", str(target))
     points: list[tuple[str | None, float | None]] = [(s, None) for s in RETIME_STAGES]
-    points += [(None, rng.uniform(0.0, LATE_FACTOR * duration)) for _ in range(4)]
+    points += [(None, None) for _ in range(4)]
+    LAST_DURATION[0] = duration
     for k, (stage, delay) in enumerate(points):
         signum = SIGNALS[k % len(SIGNALS)]
+        if stage is None:
+            delay = rng.uniform(0.0, LATE_FACTOR * LAST_DURATION[0])
         out.append(
             kill_case("retime", cmd, target, reset, sets, set(), signum, stage=stage, delay=delay)
         )
@@ -315,20 +330,6 @@ def retime_group(work: Path, ref: Path, rng: random.Random, args) -> list[Case]:
     # retime R/plan.json -o R: the plan it reads must survive every kill
     own = work / "rt_own" / "R"
     plan_bytes = plan.read_bytes()
-    own_new = ref / "rt_own_new"
-    shutil.copytree(ref / "old", own_new)
-    own_set, _ = reference(
-        stratopt(
-            "retime",
-            str(own_new / "plan.json"),
-            "--problem",
-            str(PROBLEM),
-            *new_args,
-            "-o",
-            str(own_new),
-        ),
-        own_new,
-    )
 
     def reset_own() -> None:
         shutil.rmtree(own.parent, ignore_errors=True)
@@ -339,6 +340,9 @@ def retime_group(work: Path, ref: Path, rng: random.Random, args) -> list[Case]:
     own_cmd = stratopt(
         "retime", str(own / "plan.json"), "--problem", str(PROBLEM), *new_args, "-o", str(own)
     )
+    # the reference new set is written at the same path (report.md names the plan's path)
+    reset_own()
+    own_set, _ = reference(own_cmd, own)
     for k, stage in enumerate(RETIME_STAGES):
         out.append(
             kill_case(
