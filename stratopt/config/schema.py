@@ -36,6 +36,8 @@ __all__ = [
     "DEFAULT_MIN_SEGMENT_DURATION",
     "DEFAULT_MAX_INSERTIONS",
     "DEFAULT_MAX_ITERATIONS",
+    "DEFAULT_MIN_DISTANCE_FRACTION",
+    "DEFAULT_RULE_FACTOR",
     "DEFAULT_ORDER",
     "DEFAULT_TOLERANCE",
     "MAX_ORDER",
@@ -58,6 +60,10 @@ DEFAULT_ORDER = 3
 DEFAULT_TOLERANCE = 1.0e-9
 DEFAULT_MAX_ITERATIONS = 20
 DEFAULT_MAX_INSERTIONS = 64
+DEFAULT_MIN_DISTANCE_FRACTION = 8.0
+"""Default floor of the step-length rule: ``min_distance = initial_distance / 8``."""
+DEFAULT_RULE_FACTOR = 2.0
+"""The paper's halving and doubling factor of the step-length rule."""
 DEFAULT_LIFT_HEIGHT = 0.05
 DEFAULT_LIFT_DURATION = 0.1
 DEFAULT_MIN_SEGMENT_DURATION = 1e-9
@@ -312,24 +318,51 @@ class PlannerOptions(StrictModel):
 class SegmenterOptions(StrictModel):
     """Options of the multi-point segmenter (critical distance, step-length rule).
 
-    ``min_distance`` is the floor of the step-length rule's D (default ``initial_distance / 8``):
-    the paper's rule halves D at every segment longer than D, which without a floor drives D to 0
-    on paths whose points are farther apart than D_1. ``bisection`` splits a sub-segment whose LS
-    iteration fails and retries it (stratopt's addition; off reproduces the paper).
+    The step-length rule (:class:`stratopt.planning.segmenter.StepRule` states it in full), before
+    each described point ``q_i`` with ``d_i = |q_i - p_i|``: if ``d_i > D_{i-1}`` then
+    ``D_i = max(D_{i-1} / shrink_factor, min_distance)`` and points are inserted so that consecutive
+    points are at most ``D_i`` apart; if ``d_i < D_{i-1} / grow_factor`` then
+    ``D_i = min(grow_factor D_{i-1}, max_distance)``; otherwise ``D_i = D_{i-1}``. The paper's rule is
+    factors 2 with no floor and no ceiling: without the floor D shrinks to 0 on paths whose points
+    are farther apart than D_1, and without the ceiling a run of close points doubles D without
+    bound. The rule has no error threshold. ``bisection`` splits a sub-segment whose LS iteration
+    fails and retries it (stratopt's addition; off reproduces the paper).
     """
 
     step_rule: StrictBool = False
     """The paper's step-length rule: halve D and insert points where |q_i - p_i| > D, double D where it is below D/2."""
     initial_distance: PositiveFloat | None = None
-    """D_1 of the step-length rule (the rule acts only when it is given)."""
+    """D_1 of the step-length rule (the rule acts only when it is given), in the problem's state units."""
     min_distance: PositiveFloat | None = None
-    """Floor of D (default initial_distance / 8)."""
+    """Floor D_min of D (default initial_distance / 8)."""
+    max_distance: PositiveFloat | None = None
+    """Ceiling D_max of D when it doubles back (default initial_distance: the paper 'restores' D)."""
+    shrink_factor: Annotated[float, BeforeValidator(_constant), Field(gt=1.0)] = DEFAULT_RULE_FACTOR
+    """Factor by which D is divided where |q_i - p_i| > D (the paper's halving: 2)."""
+    grow_factor: Annotated[float, BeforeValidator(_constant), Field(gt=1.0)] = DEFAULT_RULE_FACTOR
+    """Factor by which D is multiplied where |q_i - p_i| < D / grow_factor (the paper's doubling: 2)."""
     distance_correction: StrictBool = True
     """Plan every sub-segment from the point actually reached, not from the previous described point (off: errors accumulate, the paper's Fig. 4)."""
     bisection: StrictBool = True
     """Split a sub-segment whose LS iteration fails at its midpoint and retry (stratopt's addition; off reproduces the paper)."""
     max_insertions: Annotated[int, Field(strict=True, ge=0)] = DEFAULT_MAX_INSERTIONS
     """Largest number of points bisection may insert on the whole path."""
+
+    @model_validator(mode="after")
+    def _floor_below_ceiling(self) -> SegmenterOptions:
+        d1 = self.initial_distance
+        floor = (
+            self.min_distance
+            if self.min_distance is not None
+            else (None if d1 is None else d1 / DEFAULT_MIN_DISTANCE_FRACTION)
+        )
+        ceiling = self.max_distance if self.max_distance is not None else d1
+        if floor is not None and ceiling is not None and floor > ceiling:
+            raise ValueError(
+                f"the floor of D ({floor:g}, min_distance) is above its ceiling ({ceiling:g}, "
+                f"max_distance or initial_distance)"
+            )
+        return self
 
 
 class GaitOptions(StrictModel):

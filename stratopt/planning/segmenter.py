@@ -4,13 +4,11 @@ The path is a list of *described points* ``q_1, q_2, ...`` (the paper's "o"). Be
 planner runs LS (:class:`~stratopt.planning.ls.LafferriereSussmann`) from the current point
 ``p_i``. Options (the paper's section 4):
 
-* **step-length rule** (``step_rule``) with initial distance ``D_1``: before planning toward ``q_i``,
-  if ``|q_i - p_i| > D_{i-1}`` then ``D_i = D_{i-1}/2`` and points are inserted on the segment
-  ``p_i q_i`` so that consecutive points are at most ``D_i`` apart (the paper's "*"); if
-  ``|q_i - p_i| < D_{i-1}/2`` then ``D_i = 2 D_{i-1}``; otherwise ``D_i = D_{i-1}``. stratopt adds a
-  floor ``D_min`` (default ``D_1/8``): read literally, the rule halves D at every described segment
-  longer than D and never doubles it back on paths whose points are farther apart than D, so D
-  would shrink to 0 (seen here: 8000 inserted points on a 12-point path).
+* **step-length rule** (``step_rule``), the paper's rule with stratopt's floor and ceiling, stated
+  in full on :class:`StepRule` and applied by :func:`next_distance`: before planning toward the
+  described point ``q_i`` from ``p_i``, D halves and points are inserted on the segment ``p_i q_i``
+  (the paper's "*") where ``|q_i - p_i| > D_{i-1}``, and D doubles back where
+  ``|q_i - p_i| < D_{i-1}/2``.
 * **distance correction** (``distance_correction``): every sub-segment is planned from the point
   actually reached (the paper's "+"), not from the previous described point. Without it the words are
   planned from the described points and executed one after the other, so errors accumulate (the
@@ -31,23 +29,139 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stratopt.config.schema import DEFAULT_MIN_DISTANCE_FRACTION, DEFAULT_RULE_FACTOR
 from stratopt.planning.ls import LSResult
 from stratopt.simulate import Segment
 
-MIN_DISTANCE_FRACTION = 8.0
-"""Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION``."""
+MIN_DISTANCE_FRACTION = DEFAULT_MIN_DISTANCE_FRACTION
+"""Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION`` (8)."""
+RULE_FACTOR = DEFAULT_RULE_FACTOR
+"""The paper's halving and doubling factor of the step-length rule (``D/2``, ``2 D``)."""
+BRANCH_HALVE = "halve"
+BRANCH_DOUBLE = "double"
+BRANCH_KEEP = "keep"
 
 
 @dataclass(frozen=True)
 class StepRule:
-    """Options of the multi-point segmenter."""
+    r"""Options of the multi-point segmenter: the step-length rule, distance correction, bisection.
+
+    The step-length rule (the paper's section 4; active when ``step_rule`` and ``initial_distance``
+    are set) keeps an estimate D of LS's critical distance. Before the described point ``q_i`` is
+    planned from the current point ``p_i`` (``p_i = q_{i-1}``, or the point reached there with
+    distance correction), with ``d_i = |q_i - p_i|`` (Euclidean, all states):
+
+    * ``d_i > D_{i-1}``: ``D_i = max(D_{i-1} / shrink_factor, D_min)`` and ``ceil(d_i / D_i) - 1``
+      equally spaced points are inserted on the segment ``p_i q_i``, so consecutive points are at
+      most ``D_i`` apart (branch ``"halve"``);
+    * ``d_i < D_{i-1} / grow_factor``: ``D_i = min(grow_factor * D_{i-1}, D_max)`` (``"double"``);
+    * otherwise ``D_i = D_{i-1}`` (``"keep"``).
+
+    The paper's rule is ``shrink_factor = grow_factor = 2``, no floor and no ceiling. It looks at
+    distances only: there is no error threshold (LS's own ``planner.tolerance`` decides whether a
+    sub-segment converged, and the rule never sees it).
+
+    Parameters
+    ----------
+    step_rule : bool
+        Apply the rule (the paper's "improvement").
+    initial_distance : float, optional
+        ``D_1 > 0``, the first estimate of the critical distance. It has no default: it is a length
+        in the problem's state units (the committed hexapod runs use 0.25, justified by
+        ``results/sweeps/step_rule_hexapod``).
+    min_distance : float, optional
+        Floor ``D_min``, default ``D_1 / MIN_DISTANCE_FRACTION`` (``D_1 / 8``). Read literally, the
+        rule halves D at every described segment longer than D, and on a path whose points are all
+        farther apart than ``D_1`` nothing ever doubles it back, so D would shrink to 0 (8000
+        inserted points were seen on a 12-point path before the floor).
+    max_distance : float, optional
+        Ceiling ``D_max``, default ``D_1``: the paper "restores" D by doubling, read here as never
+        above where it started. Without it a run of close points doubles D without bound, and the
+        next far described point is planned in one jump longer than any D that ever converged
+        (``tests/test_section4_claims.py`` shows that failure).
+    shrink_factor, grow_factor : float
+        The halving and doubling factors, both ``RULE_FACTOR = 2`` (the paper's), each ``> 1``.
+    distance_correction : bool
+        Plan every sub-segment from the point actually reached (the paper's "+"); off, words planned
+        from the described points are executed one after the other and errors accumulate.
+    bisection : bool
+        stratopt's addition: split a sub-segment whose LS iteration fails at its midpoint and retry.
+    max_insertions : int
+        Largest number of points bisection may insert on the whole path.
+    """
 
     step_rule: bool = False
     initial_distance: float | None = None
     min_distance: float | None = None
+    max_distance: float | None = None
+    shrink_factor: float = RULE_FACTOR
+    grow_factor: float = RULE_FACTOR
     distance_correction: bool = True
     bisection: bool = True
     max_insertions: int = 64
+
+    def __post_init__(self) -> None:
+        for name in ("shrink_factor", "grow_factor"):
+            if not getattr(self, name) > 1:
+                raise ValueError(f"StepRule.{name} must be > 1, got {getattr(self, name)}")
+        for name in ("initial_distance", "min_distance", "max_distance"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"StepRule.{name} must be > 0, got {value}")
+        low, high = self.floor, self.ceiling
+        if low is not None and high is not None and low > high:
+            raise ValueError(
+                f"StepRule: the floor D_min = {low} is above the ceiling D_max = {high}"
+            )
+
+    @property
+    def active(self) -> bool:
+        """Whether the rule acts (``step_rule`` and a ``D_1``)."""
+        return self.step_rule and self.initial_distance is not None
+
+    @property
+    def floor(self) -> float | None:
+        """``D_min``: ``min_distance``, or ``D_1 / MIN_DISTANCE_FRACTION``."""
+        if self.min_distance is not None:
+            return self.min_distance
+        return (
+            None if self.initial_distance is None else self.initial_distance / MIN_DISTANCE_FRACTION
+        )
+
+    @property
+    def ceiling(self) -> float | None:
+        """``D_max``: ``max_distance``, or ``D_1``."""
+        return self.max_distance if self.max_distance is not None else self.initial_distance
+
+
+def next_distance(D: float, dist: float, rule: StepRule) -> tuple[float, int, str]:
+    """One application of the step-length rule (:class:`StepRule`).
+
+    Parameters
+    ----------
+    D : float
+        ``D_{i-1}``.
+    dist : float
+        ``d_i = |q_i - p_i|``.
+
+    Returns
+    -------
+    D_i : float
+    pieces : int
+        Number of sub-segments of ``p_i q_i`` (1: no point inserted; ``ceil(d_i / D_i)`` after a
+        halving).
+    branch : str
+        ``"halve"``, ``"double"`` or ``"keep"``.
+    """
+    floor, ceiling = rule.floor, rule.ceiling
+    if floor is None or ceiling is None:
+        raise ValueError("next_distance: the step-length rule needs initial_distance")
+    if dist > D:
+        D = max(D / rule.shrink_factor, floor)
+        return D, max(1, math.ceil(dist / D)), BRANCH_HALVE
+    if dist < D / rule.grow_factor:
+        return min(rule.grow_factor * D, ceiling), 1, BRANCH_DOUBLE
+    return D, 1, BRANCH_KEEP
 
 
 @dataclass
@@ -66,6 +180,9 @@ class PathPoint:
     iteration_errors: list[float] = field(default_factory=list)
     elements: list[int] = field(default_factory=list)
     critical_distance: float | None = None
+    """D of the step-length rule when this point was planned (None without the rule)."""
+    rule_branch: str = ""
+    """The rule's branch at this point's described segment (:func:`next_distance`), or ""."""
 
 
 @dataclass
@@ -110,8 +227,7 @@ def follow_path(
     """
     x = np.asarray(x0, dtype=float).copy()
     planned_from = x.copy()
-    D = rule.initial_distance if rule.step_rule else None
-    D_min = rule.min_distance or (D / MIN_DISTANCE_FRACTION if D else None)
+    D = rule.initial_distance if rule.active else None
     points: list[PathPoint] = []
     segments: list[Segment] = []
     insertions = 0
@@ -121,14 +237,11 @@ def follow_path(
         start = x if rule.distance_correction else planned_from
         dist = _distance(goal, start)
         subgoals: list[tuple[np.ndarray, str]] = []
-        if D is not None and D > 0:
-            if dist > D:
-                D = max(D / 2, D_min)
-                pieces = max(1, math.ceil(dist / D))
-                for k in range(1, pieces):
-                    subgoals.append((start + (goal - start) * k / pieces, "inserted"))
-            elif dist < D / 2:
-                D = 2 * D
+        branch = ""
+        if D is not None:
+            D, pieces, branch = next_distance(D, dist, rule)
+            for k in range(1, pieces):
+                subgoals.append((start + (goal - start) * k / pieces, "inserted"))
         subgoals.append((goal, "described"))
         queue = list(subgoals)
         while queue:
@@ -169,6 +282,7 @@ def follow_path(
                     iteration_errors=list(res.errors),
                     elements=list(res.steps[0].elements) if res.steps else [],
                     critical_distance=D,
+                    rule_branch=branch,
                 )
             )
         if progress:
