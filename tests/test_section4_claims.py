@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from stratopt.config import load_run
+from stratopt.pipeline import solve_run
 from stratopt.planning.segmenter import (
     BRANCH_DOUBLE,
     BRANCH_HALVE,
@@ -21,7 +22,6 @@ from stratopt.planning.segmenter import (
     StepRule,
     next_distance,
 )
-from stratopt.pipeline import solve_run
 
 from .conftest import write_run
 
