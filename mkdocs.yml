@@ -40,3 +40,4 @@ nav:
   - Command line: cli.md
   - Finger relocation: relocation.md
   - Gallery: gallery.md
+  - Section 4 claims: section4.md
