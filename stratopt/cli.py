@@ -607,7 +607,7 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
     from stratopt.config import load_problem
     from stratopt.config.kind import is_manipulation_problem
     from stratopt.pipeline import build_system, load_system
-    from stratopt.planning.plan import Plan
+    from stratopt.plan import Plan
 
     plan = Plan.load(plan_file)
     problem_path = problem or (plan_file.parent / plan.problem)

@@ -20,9 +20,9 @@ from stratopt.cache import persist_model
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
+from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
-from stratopt.planning.plan import Plan, PlanWaypoint
 from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
 from stratopt.refine import RefinementOptions, RefineResult, refine
 from stratopt.report.progress import (
@@ -34,7 +34,7 @@ from stratopt.report.progress import (
     step_done,
     step_started,
 )
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 from stratopt.systems.strata import StratifiedSystem, cached_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
 

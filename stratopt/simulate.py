@@ -22,6 +22,7 @@ import numpy as np
 from scipy.integrate import DOP853
 
 from stratopt.errors import NumericalError
+from stratopt.plan import Segment
 from stratopt.systems.strata import StratifiedSystem
 
 RESIMULATION_RTOL = 1e-12
@@ -67,16 +68,6 @@ def dop853_samples(
             out[done:reached] = solver.dense_output()(t_eval[done:reached]).T
             done = reached
     return out
-
-
-@dataclass(frozen=True)
-class Segment:
-    """Constant physical inputs ``u`` on ``stratum`` for ``duration``."""
-
-    stratum: str
-    duration: float
-    u: tuple[float, ...]
-    label: str = ""
 
 
 @dataclass

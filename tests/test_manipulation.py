@@ -12,7 +12,6 @@ import yaml
 
 from stratopt.config import ConfigError
 from stratopt.manipulation import (
-    ForwardHallLS,
     PalmPlanner,
     RelocationPlanner,
     display_label,
@@ -20,6 +19,7 @@ from stratopt.manipulation import (
     load_relocation_run,
 )
 from stratopt.manipulation.check import check_plan
+from stratopt.planning.ls import ForwardHallLS
 from stratopt.systems.driftless import DriftlessSystem
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -125,7 +125,7 @@ def test_run_writes_nothing_on_failure(tmp_path):
 def test_committed_results_resimulate(plan_path):
     """Every plan in results/ re-simulated from plan.json matches its reached points to 1e-9."""
     from stratopt.pipeline import load_system
-    from stratopt.planning.plan import Plan
+    from stratopt.plan import Plan
     from stratopt.simulate import HybridSimulator
 
     plan = Plan.load(plan_path)

@@ -13,7 +13,7 @@ import pytest
 
 from stratopt.config import load_problem, load_run
 from stratopt.pipeline import build_system, solve_run, write_outputs
-from stratopt.planning.plan import Plan
+from stratopt.plan import Plan
 from stratopt.simulate import HybridSimulator
 
 from .conftest import PROBLEMS, write_run

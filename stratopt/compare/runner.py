@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stratopt.planning.plan import PlanWaypoint
+from stratopt.plan import PlanWaypoint, Segment
 from stratopt.planning.segmenter import StepRule, follow_path
 from stratopt.refine import RefinementOptions, clear_cache, effort, refine
-from stratopt.simulate import HybridSimulator, Segment
+from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 
 SUCCESS_ERROR = 1e-9

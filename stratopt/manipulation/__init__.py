@@ -25,7 +25,7 @@ from stratopt.manipulation.model import (
     display_label,
     stratum_label,
 )
-from stratopt.manipulation.palm import ForwardHallLS, PalmPlanner, PalmResult
+from stratopt.manipulation.palm import PalmPlanner, PalmResult
 from stratopt.manipulation.planner import (
     ContactPoint,
     Decision,
@@ -39,7 +39,6 @@ __all__ = [
     "ContactPoint",
     "Decision",
     "Finger",
-    "ForwardHallLS",
     "Limit",
     "ManipulationModel",
     "Obstacle",

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stratopt.manipulation.model import ManipulationModel
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 
 CHECK_SAMPLES = 40
 """Samples per segment of the re-simulation."""

@@ -26,7 +26,7 @@ from stratopt.manipulation.loader import RelocationRun, load_relocation_run
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
 from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
-from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.plan import Plan, PlanWaypoint
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMOS = {

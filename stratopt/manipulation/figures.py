@@ -12,7 +12,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from stratopt.manipulation.model import ManipulationModel, display_label
-from stratopt.simulate import HybridSimulation, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation
 
 FINGER_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
 FIGURE_DPI = 120

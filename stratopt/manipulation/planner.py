@@ -46,9 +46,9 @@ from stratopt.errors import ModelError, StratoptError
 from stratopt.manipulation.loader import RelocationOptions
 from stratopt.manipulation.model import ManipulationModel, display_label
 from stratopt.manipulation.palm import PalmPlanner
+from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import Execution, LafferriereSussmann, Word
-from stratopt.simulate import Segment
 from stratopt.systems.driftless import numerical_rank
 from stratopt.systems.flow import StratumFlow
 

@@ -70,7 +70,7 @@ from stratopt.config import ConfigError
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import load_yaml
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
-from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.refine import (
     WALL_CLOCK_KEYS,
     PathConstraint,
@@ -79,7 +79,7 @@ from stratopt.refine import (
     RefineResult,
     refine,
 )
-from stratopt.simulate import HybridSimulation, Segment
+from stratopt.simulate import HybridSimulation
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import Limits, LimitsError, RetimingResult, merge_collinear, retime

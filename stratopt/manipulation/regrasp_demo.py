@@ -37,7 +37,7 @@ from stratopt.manipulation.regrasp_planner import (
     check_regrasp_plan,
     load_regrasp_run,
 )
-from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.plan import Plan, PlanWaypoint
 
 FIGURE_DPI = 130
 GIF_FRAMES = 120

@@ -59,7 +59,8 @@ from stratopt.manipulation.regrasp import (
     tangent,
 )
 from stratopt.manipulation.regrasp_estimate import PoseEstimate, estimate_pose
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 
 DWELL = 0.1
 """Duration of the zero-input segment that marks a contact made (a stratum switch)."""

@@ -23,8 +23,8 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
+from stratopt.plan import Segment
 from stratopt.planning.ls import Execution, Word
-from stratopt.simulate import Segment
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import BottomGenerator, MovingOff, StratifiedSystem
 

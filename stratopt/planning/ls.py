@@ -14,6 +14,10 @@ One LS step from x toward a goal q:
 
 For a system nilpotent of step <= k one step is exact; otherwise the step is repeated from the reached
 point until the error is under the tolerance (:meth:`LafferriereSussmann.solve`).
+
+:class:`ForwardHallLS` is the same planner with step 3 in FORWARD P. Hall coordinates
+(``S = e^{h~_1 B_1} ... e^{h~_s B_s}``, the paper's section 5, step 1: the palm motion of finger
+relocation).
 """
 
 from __future__ import annotations
@@ -25,9 +29,16 @@ from typing import Protocol
 import numpy as np
 
 from stratopt.errors import NotControllableError, NumericalError
-from stratopt.lie import FormalODE, synthesize_word
+from stratopt.lie import (
+    FormalODE,
+    TensorAlgebra,
+    backward_from_group,
+    group_from_forward,
+    synthesize_word,
+)
+from stratopt.lie.formal_ode import FormalODESolution
 from stratopt.lie.synthesis import reducer_from_kernel
-from stratopt.simulate import Segment
+from stratopt.plan import Segment
 from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
 DIVERGENCE_FACTOR = 1e3
@@ -232,3 +243,44 @@ class LafferriereSussmann:
             )
         segments = [seg for segs in per_iteration[:best] for seg in segs]
         return LSResult(status, message, states[best], segments, errors, steps, best)
+
+
+class _ForwardCoordinatesODE:
+    """The formal ODE in forward P. Hall coordinates, returning backward coordinates of ``S(T)``.
+
+    ``integrate`` solves ``h~' = M~(h~)^-1 v`` (forward kind) and converts
+    ``S = e^{h~_1 B_1} ... e^{h~_s B_s}`` to the backward coordinates LS synthesises a word from;
+    the forward coordinates of the last call are kept in ``last_forward``.
+    """
+
+    def __init__(self, basis) -> None:
+        self.basis = basis
+        self.forward = FormalODE(basis, "forward")
+        self.algebra = TensorAlgebra(basis.m, basis.k)
+        self.last_forward: np.ndarray | None = None
+
+    def integrate(self, v_of_t, T: float = 1.0, **kwargs) -> FormalODESolution:
+        sol = self.forward.integrate(v_of_t, T, **kwargs)
+        self.last_forward = sol.h_final.copy()
+        group = group_from_forward(self.algebra, self.basis, sol.h_final)
+        h_back = backward_from_group(self.algebra, self.basis, group)
+        return FormalODESolution(h_back, sol.nodes, sol.error_estimate, sol.converged)
+
+
+class ForwardHallLS(LafferriereSussmann):
+    """Lafferriere-Sussmann with the formal ODE solved in forward P. Hall coordinates.
+
+    Identical to :class:`~stratopt.planning.ls.LafferriereSussmann` except for step 3: the
+    coordinates of the second kind are the forward ones, ``S = e^{h~_1 B_1} ... e^{h~_s B_s}``;
+    ``forward_coordinates[i]`` holds ``h~(1)`` of LS iteration i.
+    """
+
+    def __init__(self, system: DriftlessSystem, order: int, **kwargs) -> None:
+        super().__init__(system, order, **kwargs)
+        self.ode = _ForwardCoordinatesODE(self.basis)
+        self.forward_coordinates: list[np.ndarray] = []
+
+    def step(self, x, goal):
+        out = super().step(x, goal)
+        self.forward_coordinates.append(self.ode.last_forward.copy())
+        return out

@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stratopt.plan import Segment
 from stratopt.planning.ls import LSResult
-from stratopt.simulate import Segment
 
 MIN_DISTANCE_FRACTION = 8.0
 """Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION``."""

@@ -62,6 +62,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from stratopt.plan import Segment
 from stratopt.refine.options import (
     DEPENDENT_ROW_RTOL,
     WARM_BARRIER_MU_INIT,
@@ -69,7 +70,6 @@ from stratopt.refine.options import (
     RefinementOptions,
 )
 from stratopt.refine.problem import ShootingStructure
-from stratopt.simulate import Segment
 from stratopt.systems.compile import to_casadi
 from stratopt.systems.strata import StratifiedSystem
 

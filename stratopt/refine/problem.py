@@ -42,13 +42,13 @@ from typing import Protocol
 import numpy as np
 import sympy as sp
 
+from stratopt.plan import Segment
 from stratopt.refine.options import CONTACT_CHECK_TOLERANCE, RefineInputError, RefinementOptions
-from stratopt.simulate import Segment
 from stratopt.systems.strata import StratifiedSystem
 
 
 class WaypointLike(Protocol):
-    """What the refinement reads from a waypoint (``stratopt.planning.plan.PlanWaypoint``)."""
+    """What the refinement reads from a waypoint (``stratopt.plan.PlanWaypoint``)."""
 
     state: Sequence[float]
     kind: str

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stratopt.errors import StratoptError
+from stratopt.plan import Segment
 from stratopt.refine.nlp import ShootingNLP, get_nlp
 from stratopt.refine.options import (
     CONTACT_CHECK_TOLERANCE,
@@ -48,7 +49,7 @@ from stratopt.refine.problem import (
     validate_path_constraints,
     validate_request,
 )
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 
 STATUS_CONVERGED = "converged"

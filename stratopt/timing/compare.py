@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from stratopt.simulate import Segment
+from stratopt.plan import Segment
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import RetimingBackend
 from stratopt.timing.limits import Limits

@@ -36,7 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from stratopt.simulate import HybridSimulator, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.errors import LimitsError
 from stratopt.timing.limits import Limits

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stratopt.simulate import Segment
+from stratopt.plan import Segment
 from stratopt.timing.errors import TimingError
 
 MERGE_DIRECTION_TOLERANCE = 1e-9

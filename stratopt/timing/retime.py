@@ -46,7 +46,7 @@ from typing import Literal
 
 import numpy as np
 
-from stratopt.simulate import Segment
+from stratopt.plan import Segment
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import RetimingBackend, ToppraBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError

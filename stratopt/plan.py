@@ -1,4 +1,7 @@
-"""The plan: the contract between stratopt and whatever executes or checks its motions.
+"""The plan contract: segments, waypoints and plans, what ``plan.json`` holds.
+
+This module sits at the bottom of the layers above ``systems``: simulation, planning, refinement,
+timing, manipulation, the pipeline and the CLI read and write plans through it.
 
 ``plan.json`` (DESIGN.md) holds, at least: ``schema_version``; ``problem`` (the problem file, relative
 to the plan's directory); ``state_names``; ``input_names``; ``x0``; ``segments`` in time order, each
@@ -16,13 +19,26 @@ from pathlib import Path
 from typing import Any
 
 from stratopt.errors import StratoptError
-from stratopt.simulate import Segment
 
 SCHEMA_VERSION = 1
 
 
+@dataclass(frozen=True)
+class Segment:
+    """Constant physical inputs ``u`` on ``stratum`` for ``duration``."""
+
+    stratum: str
+    duration: float
+    u: tuple[float, ...]
+    label: str = ""
+
+
 @dataclass
 class PlanWaypoint:
+    """A waypoint of a plan: the desired ``state`` at time ``t`` (None: free), its ``kind``
+    (``described`` or ``inserted`` by the segmenter), the index of the described point it
+    belongs to and ``segment_end``, the number of segments after which it is reached."""
+
     state: list[float]
     t: float | None
     kind: str
