@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("manipulation",),
     ("config",),
     ("report",),
-    ("pipeline", "compare", "sweep"),
+    ("pipeline", "relocation", "compare", "sweep"),
     ("cli", "__main__"),
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""

@@ -313,7 +313,7 @@ def solve(
     relocation_refine_failed = False
     records: list[dict[str, Any]] = []
     for cfg in relocation:
-        from stratopt.manipulation.demo import run_relocation
+        from stratopt.relocation import run_relocation
 
         rel = run_relocation(cfg, Path(output) if output else None)
         from stratopt.report.html import write_html_report
@@ -627,7 +627,7 @@ def _manipulation_check(problem_path: Path, plan):
     where held), re-simulated from the plan file alone with the problem's own model."""
     import numpy as np
 
-    from stratopt.manipulation.loader import load_manipulation_problem
+    from stratopt.config.relocation import load_manipulation_problem
     from stratopt.manipulation.regrasp import RegraspModel
 
     model = load_manipulation_problem(problem_path)

@@ -93,7 +93,7 @@ def load_system(problem_path: Path) -> tuple[StratifiedSystem, list[str]]:
     from stratopt.config.kind import is_manipulation_problem
 
     if is_manipulation_problem(problem_path):
-        from stratopt.manipulation.loader import load_manipulation_problem
+        from stratopt.config.relocation import load_manipulation_problem
 
         return load_manipulation_problem(problem_path).check_system, []
     return build_system(load_problem(problem_path))

@@ -11,12 +11,11 @@ import sympy as sp
 import yaml
 
 from stratopt.config import ConfigError
+from stratopt.config.relocation import load_manipulation_problem, load_relocation_run
 from stratopt.manipulation import (
     PalmPlanner,
     RelocationPlanner,
     display_label,
-    load_manipulation_problem,
-    load_relocation_run,
 )
 from stratopt.manipulation.check import check_plan
 from stratopt.planning.ls import ForwardHallLS

@@ -11,20 +11,20 @@ import sympy as sp
 import yaml
 
 from stratopt.config import ConfigError
+from stratopt.config.relocation import load_postprocess_config, load_relocation_run
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.manipulation import RelocationPlanner, load_relocation_run
+from stratopt.manipulation import RelocationPlanner
 from stratopt.manipulation.check import check_plan
-from stratopt.manipulation.demo import _plan
-from stratopt.manipulation.postprocess import (
+from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
+from stratopt.relocation.postprocess import (
     STATUS_REFINE_FAILED,
     PostprocessConfig,
     designed_states,
-    load_postprocess_config,
     manipulation_constraints,
     phase_ends,
     postprocess_relocation,
 )
-from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
+from stratopt.relocation.stair import _plan
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.timing import MERGE_DIRECTION_TOLERANCE, Limits, merge_collinear
 
@@ -298,14 +298,15 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
 
     from typer.testing import CliRunner
 
-    import stratopt.manipulation.demo as demo
+    import stratopt.relocation as relocation
     from stratopt.cli import app
+    from stratopt.relocation.stair import StairOutcome
 
     result = SimpleNamespace(success=True, status="converged", message="planned")
     check = SimpleNamespace(ok=True, message="re-simulation ok")
     (tmp_path / "report.md").write_text("# stair_climb\n\nrefinement failed\n")
-    outcome = demo.DemoOutcome(None, result, check, tmp_path, refine_failed=True)
-    monkeypatch.setattr(demo, "run_relocation", lambda cfg, out=None: outcome)
+    outcome = StairOutcome(None, result, check, tmp_path, refine_failed=True)
+    monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None: outcome)
     res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
     assert res.exit_code == 6, res.output
     record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]

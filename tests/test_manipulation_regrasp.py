@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from stratopt.config import ConfigError
+from stratopt.config.relocation import load_manipulation_problem, load_regrasp_run
 from stratopt.manipulation.forces import (
     min_norm_contact_forces,
     normal_interval_from_forces,
     palm_friction_wrench,
 )
-from stratopt.manipulation.loader import load_manipulation_problem
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import FACES, RegraspModel, force_closure_margin
 from stratopt.manipulation.regrasp_estimate import (
@@ -26,7 +26,6 @@ from stratopt.manipulation.regrasp_estimate import (
 from stratopt.manipulation.regrasp_planner import (
     RegraspPlanner,
     check_regrasp_plan,
-    load_regrasp_run,
 )
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,7 +1,7 @@
 """Which loader a YAML file needs: the stratified-problem schema or the manipulation schema.
 
 A problem file with a top-level ``manipulation:`` section describes fingers, surfaces and obstacles
-(:mod:`stratopt.manipulation.loader`); every other problem uses :func:`stratopt.config.load_problem`.
+(:mod:`stratopt.config.relocation`); every other problem uses :func:`stratopt.config.load_problem`.
 Unreadable files are reported by the real loaders, so these peeks never raise.
 """
 
@@ -12,6 +12,8 @@ from pathlib import Path
 import yaml
 
 MANIPULATION_KEY = "manipulation"
+DEFAULT_MANIPULATION_KIND = "surfaces"
+"""``manipulation.kind`` when the problem does not say (model A, the multi-surface model)."""
 
 
 def _peek(path: Path) -> dict | None:
@@ -34,3 +36,16 @@ def is_relocation_run(path: str | Path) -> bool:
     if not data or not isinstance(data.get("problem"), str):
         return False
     return is_manipulation_problem(Path(path).parent / data["problem"])
+
+
+def manipulation_kind(path: str | Path) -> str | None:
+    """The model kind (``manipulation.kind``, default ``surfaces``) of a relocation run's problem;
+    None when ``path`` is not a relocation run (or its files cannot be read: the loaders report
+    those with their lines)."""
+    data = _peek(Path(path))
+    if not data or not isinstance(data.get("problem"), str):
+        return None
+    problem = _peek(Path(path).parent / data["problem"])
+    if not problem or not isinstance(problem.get(MANIPULATION_KEY), dict):
+        return None
+    return str(problem[MANIPULATION_KEY].get("kind", DEFAULT_MANIPULATION_KIND))

@@ -9,7 +9,7 @@ cannot drift from the code:
   docstring, which pydantic stores as ``FieldInfo.description``, or from a ``#:`` comment above it);
 * the ``limits:`` section of a problem: :data:`stratopt.timing.limits.LIMIT_KINDS`;
 * finger-relocation problems and runs, whose loaders are written by hand
-  (:mod:`stratopt.manipulation.loader`, :mod:`stratopt.manipulation.regrasp_planner`): their keys
+  (:mod:`stratopt.config.relocation`): their keys
   are listed here (:data:`MANIPULATION_FIELDS`, :data:`RELOCATION_RUN_FIELDS`, ...), the planner
   options come from the dataclasses (defaults) and their numpy-style docstrings (descriptions), and
   ``tests/test_docs.py`` checks that every key listed is read by the loader and every key used by
@@ -350,7 +350,7 @@ def undocumented_fields() -> list[str]:
 # -- hand-written loaders: their keys -----------------------------------------------------------
 
 #: Keys of the ``manipulation:`` section of a multi-surface problem (model A), read by
-#: :func:`stratopt.manipulation.loader.load_manipulation_problem`: (key, type, default, meaning).
+#: :func:`stratopt.config.relocation.load_manipulation_problem`: (key, type, default, meaning).
 MANIPULATION_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     (
         "kind",
@@ -426,7 +426,7 @@ REGRASP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
 )
 
 #: Top-level keys of a relocation run (a config whose problem is a model A manipulation problem),
-#: read by :func:`stratopt.manipulation.loader.load_relocation_run`.
+#: read by :func:`stratopt.config.relocation.load_relocation_run`.
 RELOCATION_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
     ("problem", "path", "required", "the manipulation problem file, relative to this file"),
@@ -460,7 +460,7 @@ RELOCATION_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
 )
 
 #: Top-level keys of a regrasp run, read by
-#: :func:`stratopt.manipulation.regrasp_planner.load_regrasp_run`.
+#: :func:`stratopt.config.relocation.load_regrasp_run`.
 REGRASP_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
     ("problem", "path", "required", "the regrasp problem file, relative to this file"),
@@ -534,14 +534,16 @@ def _table(rows: Iterable[FieldRow]) -> list[str]:
 
 
 def manipulation_keys() -> set[str]:
-    """Every string literal in the sources of the :mod:`stratopt.manipulation` package.
+    """Every string literal in the sources of the :mod:`stratopt.manipulation` package and of its
+    loaders (:mod:`stratopt.config.relocation`).
 
     The files are parsed, not imported, so a module being edited cannot break the page.
     """
     import stratopt
 
+    root = Path(stratopt.__file__).parent
     strings: set[str] = set()
-    for path in sorted((Path(stratopt.__file__).parent / "manipulation").glob("*.py")):
+    for path in [*sorted((root / "manipulation").glob("*.py")), root / "config" / "relocation.py"]:
         try:
             tree = ast.parse(path.read_text(encoding="utf-8"))
         except SyntaxError:
@@ -606,7 +608,7 @@ def _section_keys(top: type[BaseModel], prefix: str = "") -> dict[type[BaseModel
 def render_reference() -> str:
     """The Markdown page of every YAML field of problem files and run configs."""
     from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS
-    from stratopt.manipulation.loader import RelocationOptions
+    from stratopt.manipulation.planner import RelocationOptions
     from stratopt.manipulation.regrasp import REQUIRED_PARAMETERS
     from stratopt.manipulation.regrasp_planner import RegraspOptions
     from stratopt.timing import limits as limits_module
@@ -678,7 +680,7 @@ def render_reference() -> str:
     for model in nested_models(schema.RunModel):
         lines += _model_section(model, "###", keys.get(model))
 
-    from stratopt.manipulation import loader
+    from stratopt.config import relocation as loader
 
     lines += [
         "## Finger relocation (problems with a `manipulation:` section)",

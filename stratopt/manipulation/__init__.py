@@ -2,19 +2,14 @@
 
 * :mod:`~stratopt.manipulation.model`: multi-surface strata ``S_I^A`` from fingers x surfaces,
   no-slip contact dynamics, obstacles, limits, palm and manipulation variables;
-* :mod:`~stratopt.manipulation.loader`: problem files with a ``manipulation:`` section and runs;
 * :mod:`~stratopt.manipulation.palm`: step 1, palm motion by LS in forward P. Hall coordinates;
 * :mod:`~stratopt.manipulation.planner`: steps 1-6 with every decision recorded;
 * :mod:`~stratopt.manipulation.check`: independent hybrid re-simulation and the manipulation checks;
-* :mod:`~stratopt.manipulation.demo`: ``python -m stratopt.manipulation.demo stair``.
+
+This layer reads no file: the problem files and runs are loaded by :mod:`stratopt.config.relocation`
+and the runs are written by :mod:`stratopt.relocation`.
 """
 
-from stratopt.manipulation.loader import (
-    RelocationOptions,
-    RelocationRun,
-    load_manipulation_problem,
-    load_relocation_run,
-)
 from stratopt.manipulation.model import (
     Finger,
     Limit,
@@ -30,6 +25,7 @@ from stratopt.manipulation.planner import (
     ContactPoint,
     Decision,
     RelocationError,
+    RelocationOptions,
     RelocationPlanner,
     RelocationResult,
     SurfaceEstimate,
@@ -48,12 +44,9 @@ __all__ = [
     "RelocationOptions",
     "RelocationPlanner",
     "RelocationResult",
-    "RelocationRun",
     "Surface",
     "SurfaceEstimate",
     "contact_label",
     "display_label",
-    "load_manipulation_problem",
-    "load_relocation_run",
     "stratum_label",
 ]

@@ -43,7 +43,6 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, StratoptError
-from stratopt.manipulation.loader import RelocationOptions
 from stratopt.manipulation.model import ManipulationModel, display_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
@@ -76,6 +75,47 @@ MIN_LINE_POINTS = 2
 """Contacts needed to fit a surface's line (its plane normal in the side view)."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
+
+
+@dataclass
+class RelocationOptions:
+    """Options of the relocation planner (lengths in the model's units).
+
+    Attributes
+    ----------
+    clearance : float
+        Height kept above an obstacle when a relocation oversteps it (H + clearance).
+    gait_lift : float
+        Lift height of a finger gait on its own surface (step 2).
+    edge_margin : float
+        Distance kept between a contact and an estimated edge of its surface.
+    reach_margin, leg_margin : float
+        Distances kept from the reach and length limits.
+    nominal_leg : float
+        Body height above the lowest contact that step 1 goes back to.
+    scan_spacing : float
+        Distance between successive scan points of a finger (step 2).
+    scan_points : int
+        Scan points per finger and loop iteration.
+    max_loops : int
+        Step 4 loop limit.
+    palm_order : int
+        P. Hall order of the palm planner (step 1).
+    tolerance : float
+        LS tolerance.
+    """
+
+    clearance: float = 0.05
+    gait_lift: float = 0.04
+    edge_margin: float = 0.08
+    reach_margin: float = 0.05
+    leg_margin: float = 0.02
+    nominal_leg: float = 0.40
+    scan_spacing: float = 0.15
+    scan_points: int = 3
+    max_loops: int = 4
+    palm_order: int = 2
+    tolerance: float = 1e-10
 
 
 class RelocationError(StratoptError):

@@ -56,15 +56,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import product
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
-from stratopt.config import ConfigError
-from stratopt.config.yaml_positions import PositionedDocument
 from stratopt.errors import ModelError
-from stratopt.expr import ExpressionError, parse_constant
 from stratopt.manipulation.forces import (
     ContactForces,
     min_norm_contact_forces,
@@ -558,93 +554,3 @@ class RegraspModel:
             "reach_1": float(g.reach - np.linalg.norm(p1)),
             "reach_2": float(g.reach - np.linalg.norm(p2)),
         }
-
-
-def load_regrasp_section(
-    doc: PositionedDocument, path: Path, name: str, description: str
-) -> RegraspModel:
-    """Build a :class:`RegraspModel` from a problem file whose ``manipulation.kind`` is regrasp.
-
-    The file declares ``parameters`` (:data:`REQUIRED_PARAMETERS`, validated: ``A, B, clearance,
-    finger_gap, reach > 0``, ``mu, corner_margin >= 0``, ``corner_margin < min(A, B)``) and
-    ``manipulation: {kind: regrasp, carrier_inputs: [v, w]}``; states, inputs and strata are
-    those of the module docstring. Errors name the file, the line and the field.
-    """
-    data = doc.data
-    raw = data.get("parameters", {}) or {}
-    if not isinstance(raw, dict):
-        raise doc.error(("parameters",), "expected a mapping name: value")
-    params: dict[str, float] = {}
-    for p, v in raw.items():
-        try:
-            params[str(p)] = parse_constant(
-                v, parameters=params, location=doc.location(("parameters", p))
-            )
-        except ExpressionError as exc:
-            raise ConfigError.from_expression(exc) from None
-    for p in REQUIRED_PARAMETERS:
-        if p not in params:
-            raise doc.error(("parameters",), f"missing parameter {p!r} (regrasp model)")
-    for p in POSITIVE_PARAMETERS:
-        if not params[p] > 0:
-            raise doc.error(("parameters", p), f"{p} must be positive, got {params[p]}")
-    for p in NONNEGATIVE_PARAMETERS:
-        if not params[p] >= 0:
-            raise doc.error(
-                ("parameters", p),
-                f"{p} must be non-negative, got {params[p]}"
-                + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
-            )
-    if params["corner_margin"] >= min(params["A"], params["B"]):
-        raise doc.error(("parameters", "corner_margin"), "corner_margin must be below min(A, B)")
-    man = data["manipulation"]
-    ci = man.get("carrier_inputs", list(CARRIER_INPUTS))
-    if not isinstance(ci, list) or any(c not in CARRIER_INPUTS for c in ci) or "v" not in ci:
-        raise doc.error(("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}")
-    unknown = sorted(set(man) - {"kind", "carrier_inputs", "load"})
-    if unknown:
-        raise doc.error(
-            ("manipulation", unknown[0]),
-            "unknown key for a regrasp model; expected kind, carrier_inputs, load",
-        )
-    geometry = RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS})
-    return RegraspModel(
-        geometry,
-        tuple(c for c in CARRIER_INPUTS if c in ci),
-        name,
-        str(path),
-        description,
-        {sp.Symbol(k, real=True): v for k, v in params.items()},
-        _load_section(doc, man.get("load")),
-    )
-
-
-def _load_section(doc: PositionedDocument, raw) -> RegraspLoad:
-    """``manipulation.load`` (optional): :class:`RegraspLoad`, validated with file and line."""
-    if raw is None:
-        return RegraspLoad()
-    lp = ("manipulation", "load")
-    if not isinstance(raw, dict):
-        raise doc.error(lp, f"expected a mapping with keys {list(LOAD_KEYS)}")
-    unknown = sorted(set(raw) - set(LOAD_KEYS))
-    if unknown:
-        raise doc.error((*lp, unknown[0]), f"unknown key; expected {list(LOAD_KEYS)}")
-    values: dict = {}
-    for key in LOAD_KEYS[:3]:
-        if key in raw:
-            v = raw[key]
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= 0:
-                raise doc.error((*lp, key), f"expected a non-negative number, got {v!r}")
-            values[key] = float(v)
-    if "external_wrench" in raw:
-        w = raw["external_wrench"]
-        if (
-            not isinstance(w, list)
-            or len(w) != 3
-            or any(not isinstance(c, (int, float)) or isinstance(c, bool) for c in w)
-        ):
-            raise doc.error(
-                (*lp, "external_wrench"), f"expected [f_x, f_y, tau] (three numbers), got {w!r}"
-            )
-        values["external_wrench"] = tuple(float(c) for c in w)
-    return RegraspLoad(**values)

@@ -36,10 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stratopt.config import ConfigError
-from stratopt.config.yaml_positions import load_yaml
 from stratopt.errors import StratoptError
-from stratopt.expr import ExpressionError, parse_constant
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.planner import Decision
@@ -47,7 +44,6 @@ from stratopt.manipulation.regrasp import (
     FACES,
     FINGER_INPUTS,
     FINGERS,
-    PALM_STATES,
     RegraspModel,
     corner_name,
     force_closure_margin,
@@ -217,133 +213,6 @@ class RegraspResult:
             "final_faces": self.final_faces,
             "bottom_sequence": self.bottom_sequence,
         }
-
-
-# ---------------------------------------------------------------------- run files
-def _state_vector(doc, data, key, names, required=True) -> np.ndarray | None:
-    if key not in data:
-        if required:
-            raise doc.error((), f"missing required field {key!r}")
-        return None
-    raw = data[key]
-    if not isinstance(raw, dict):
-        raise doc.error((key,), "expected a mapping state: value")
-    unknown = [k for k in raw if k not in names]
-    if unknown:
-        raise doc.error((key, unknown[0]), f"unknown state; expected {names}")
-    missing = [n for n in names if n not in raw]
-    if missing:
-        raise doc.error((key,), f"missing {missing}")
-    try:
-        return np.array([parse_constant(raw[n], location=doc.location((key, n))) for n in names])
-    except ExpressionError as exc:
-        raise ConfigError.from_expression(exc) from None
-
-
-def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RegraspRun:
-    """Load a regrasp run file: ``problem``, ``start``, ``start_faces``, ``goal``,
-    ``relocation_order``, ``palm_goal``, ``final_palm_goal``, ``object_twist``, ``belief`` and
-    ``options`` (:class:`RegraspOptions`). Errors name the file, the line and the field."""
-    from stratopt.manipulation.loader import load_manipulation_problem
-
-    path = Path(path)
-    doc = load_yaml(path)
-    data = doc.data
-    if not isinstance(data.get("problem"), str):
-        raise doc.error(("problem",), "expected the problem file (a path relative to this file)")
-    problem_path = (path.parent / data["problem"]).resolve()
-    if model is None:
-        loaded = load_manipulation_problem(problem_path)
-        if not isinstance(loaded, RegraspModel):
-            raise doc.error(("problem",), "the problem is not a regrasp model")
-        model = loaded
-    x0 = _state_vector(doc, data, "start", model.state_names)
-
-    def faces(key: str) -> dict[str, str]:
-        raw = data.get(key)
-        if not isinstance(raw, dict) or set(map(str, raw)) != set(FINGERS):
-            raise doc.error((key,), f"expected a face for each finger {list(FINGERS)}")
-        out = {}
-        for f, a in raw.items():
-            if str(a) not in FACES:
-                raise doc.error((key, f), f"unknown face {a!r}; faces are {list(FACES)}")
-            out[str(f)] = str(a)
-        return out
-
-    start_faces, goal = faces("start_faces"), faces("goal")
-    order = [str(f) for f in data.get("relocation_order", list(FINGERS))]
-    for i, f in enumerate(order):
-        if f not in FINGERS:
-            raise doc.error(("relocation_order", i), f"unknown finger {f!r}")
-    palm_names = list(PALM_STATES)
-    palm_goal = _state_vector(doc, data, "palm_goal", palm_names, required=False)
-    final_palm = _state_vector(doc, data, "final_palm_goal", palm_names, required=False)
-    twist = None
-    if "object_twist" in data:
-        tw = data["object_twist"]
-        keys = ("v_x", "v_y", "omega", "duration")
-        if not isinstance(tw, dict) or set(tw) != set(keys):
-            raise doc.error(("object_twist",), f"expected exactly the keys {list(keys)}")
-        try:
-            vals = [parse_constant(tw[k], location=doc.location(("object_twist", k))) for k in keys]
-        except ExpressionError as exc:
-            raise ConfigError.from_expression(exc) from None
-        if vals[3] < 0:
-            raise doc.error(("object_twist", "duration"), "expected a non-negative duration")
-        twist = tuple(vals)
-    g = model.geometry
-    belief_raw = data.get("belief", {"A": g.A, "B": g.B})
-    if not isinstance(belief_raw, dict) or set(belief_raw) != {"A", "B"}:
-        raise doc.error(("belief",), "expected {A: .., B: ..} (the believed half sides)")
-    belief = []
-    for k in ("A", "B"):
-        v = belief_raw[k]
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or v <= 0:
-            raise doc.error(("belief", k), f"expected a positive number, got {v!r}")
-        belief.append(float(v))
-    opts = RegraspOptions()
-    raw = data.get("options", {}) or {}
-    if not isinstance(raw, dict):
-        raise doc.error(("options",), "expected a mapping")
-    for k, v in raw.items():
-        if not hasattr(opts, k):
-            raise doc.error(("options", k), f"unknown option; options are {list(vars(opts))}")
-        default = getattr(opts, k)
-        if isinstance(default, str):
-            if v not in STRING_OPTIONS[k]:
-                raise doc.error(("options", k), f"expected one of {STRING_OPTIONS[k]}, got {v!r}")
-            setattr(opts, k, v)
-            continue
-        if isinstance(default, int) and not isinstance(v, int):
-            raise doc.error(("options", k), f"expected an integer, got {v!r}")
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
-            raise doc.error(("options", k), f"expected a non-negative number, got {v!r}")
-        setattr(opts, k, type(default)(v))
-    if opts.speed <= 0:
-        raise doc.error(("options", "speed"), "expected a positive speed")
-    for f in FINGERS:
-        if not model.on_face(x0, f, start_faces[f], tol=1e-9):
-            raise doc.error(
-                ("start",),
-                f"finger {f} is not on a valid point of face {start_faces[f]} (level "
-                f"{model.face_level(x0, f, start_faces[f]):.3g}, h must be < 0, the projection "
-                f"at least corner_margin from the corners)",
-            )
-    return RegraspRun(
-        str(data.get("name", path.stem)),
-        model,
-        problem_path,
-        x0,
-        start_faces,
-        goal,
-        order,
-        palm_goal,
-        final_palm,
-        twist,
-        (belief[0], belief[1]),
-        opts,
-        path,
-    )
 
 
 # ---------------------------------------------------------------------- planner

@@ -1,51 +1,37 @@
-"""Relocation demos: ``python -m stratopt.manipulation.demo stair [-o DIR]``.
+"""Outputs of a multi-surface relocation run (model A): ``stratopt solve configs/stair_climb.yaml``.
 
-``stair`` (issue 6, demo a) plans ``configs/stair_climb.yaml``: both fingers start on the ground and
-end on the stair. It writes ``plan.json`` (the plan contract: segments ``{stratum, duration, u}``),
+:func:`run_stair` (issue 6, demo a) plans a run such as ``configs/stair_climb.yaml`` (both fingers
+start on the ground and end on the stair). It writes ``plan.json`` (the plan contract: segments ``{stratum, duration, u}``),
 ``side_view.png`` (terrain, tips' and body's paths), ``strata.png`` (the strata sequence as in the
 paper's Fig. 6) and ``report.md`` (every decision, the surface estimates against the true
-geometry, the re-simulation checks). :func:`run_demo` is the function a CLI command can call.
+geometry, the re-simulation checks).
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from stratopt.config.relocation import RelocationRun, load_relocation_run
 from stratopt.errors import StratoptError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, strata_runs
-from stratopt.manipulation.loader import RelocationRun, load_relocation_run
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
-from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.plan import Plan, PlanWaypoint
+from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 
-ROOT = Path(__file__).resolve().parents[2]
-DEMOS = {
-    "stair": ROOT / "configs" / "stair_climb.yaml",
-    "regrasp": ROOT / "configs" / "regrasp.yaml",
-    "regrasp_collision": ROOT / "configs" / "regrasp_collision.yaml",
-}
-"""Demo name -> run config."""
-DEFAULT_OUTPUT = {
-    "stair": ROOT / "results" / "stair_climb",
-    "regrasp": ROOT / "results" / "regrasp",
-    "regrasp_collision": ROOT / "results" / "regrasp_collision",
-}
 TRUTH_PARAMETERS = {"stair": {"height_1": None, "height_2": "H", "edge": "x_s"}}
 """Parameters of the true geometry the estimates are compared with."""
 
 
 @dataclass
-class DemoOutcome:
+class StairOutcome:
     """A demo run: the loaded run, the planner's result, the re-simulation and the output dir."""
 
     run: RelocationRun
@@ -129,7 +115,7 @@ def _report(run: RelocationRun, result: RelocationResult, check: PlanCheck) -> s
         f"Problem `{run.problem_path.name}`, run `{run.path.name if run.path else run.name}`. "
         f"Status **{result.status}**: {result.message}.",
         "",
-        "Reproduce: `python -m stratopt.manipulation.demo stair`.",
+        f"Reproduce: `stratopt solve configs/{run.path.name if run.path else run.name + '.yaml'}`.",
         "",
         "## Strata",
         "",
@@ -209,37 +195,8 @@ def _report(run: RelocationRun, result: RelocationResult, check: PlanCheck) -> s
     return "\n".join(lines)
 
 
-def run_demo(name: str, output: Path | None = None) -> DemoOutcome:
-    """Plan, re-simulate and write the demo ``name`` (see :data:`DEMOS`)."""
-    if name not in DEMOS:
-        raise StratoptError(f"unknown demo {name!r}; demos are {sorted(DEMOS)}")
-    return run_relocation(DEMOS[name], output or DEFAULT_OUTPUT[name])
-
-
-def _is_regrasp_run(config: Path) -> bool:
-    """True when the run's problem is a model-B regrasp problem (``manipulation.kind: regrasp``)."""
-    import yaml
-
-    from stratopt.manipulation.regrasp import REGRASP_KIND
-
-    try:
-        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
-        prob = yaml.safe_load((Path(config).parent / data["problem"]).read_text(encoding="utf-8"))
-        return prob["manipulation"].get("kind") == REGRASP_KIND
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
-        return False  # the stair loader reports unreadable files with their lines
-
-
-def run_relocation(config: Path, output: Path | None = None):
-    """Plan, re-simulate and write a finger-relocation run config (``stratopt solve`` uses it).
-
-    A regrasp run (model B) goes to :func:`stratopt.manipulation.regrasp_demo.run_regrasp`; its
-    outcome has the same ``result``, ``check``, ``output`` and ``success``.
-    """
-    if _is_regrasp_run(config):
-        from stratopt.manipulation.regrasp_demo import run_regrasp
-
-        return run_regrasp(config, output)
+def run_stair(config: Path, output: Path | None = None) -> StairOutcome:
+    """Plan, re-simulate and write a multi-surface relocation run (module docstring)."""
     run = load_relocation_run(config)
     planner = RelocationPlanner(run.model, run.options, run.direction)
     result = planner.run(run.start, run.goal, run.relocation_order)
@@ -272,25 +229,4 @@ def run_relocation(config: Path, output: Path | None = None):
             tmp / "strata.png", run.model, result.segments, "Strata sequence (cf. Fig. 6)"
         )
         write_text_atomic(tmp / "report.md", _report(run, result, check) + post.report)
-    return DemoOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stratopt.manipulation.demo")
-    parser.add_argument("demo", choices=sorted(DEMOS))
-    parser.add_argument("-o", "--output", type=Path, default=None)
-    args = parser.parse_args(argv)
-    try:
-        outcome = run_demo(args.demo, args.output)
-    except StratoptError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return exc.exit_code
-    sys.stdout.write(
-        f"{outcome.result.status}: {outcome.result.message}; {outcome.check.message}; "
-        f"wrote {outcome.output}\n"
-    )
-    return 0 if outcome.success else 4
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return StairOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)

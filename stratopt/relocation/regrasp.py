@@ -1,7 +1,7 @@
 """Outputs of a regrasp run (model B): plan.json, top view, strata, GIF animation and report.md.
 
 :func:`run_regrasp` is what ``stratopt solve configs/regrasp*.yaml`` calls through
-:func:`stratopt.manipulation.demo.run_relocation`. Figures use matplotlib's Agg backend and the
+:func:`stratopt.relocation.run_relocation`. Figures use matplotlib's Agg backend and the
 animation ``matplotlib.animation.PillowWriter`` (no ffmpeg).
 """
 
@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
+from stratopt.config.relocation import load_regrasp_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
@@ -35,9 +36,9 @@ from stratopt.manipulation.regrasp_planner import (
     RegraspResult,
     RegraspRun,
     check_regrasp_plan,
-    load_regrasp_run,
 )
 from stratopt.plan import Plan, PlanWaypoint
+from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 
 FIGURE_DPI = 130
 GIF_FRAMES = 120
@@ -449,8 +450,6 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
         plan = _plan(run, res, chk, problem_rel)
-        from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
-
         post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
             config,
             run.model,

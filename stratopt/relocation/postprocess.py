@@ -64,11 +64,14 @@ from typing import Any, Protocol
 
 import numpy as np
 import sympy as sp
-from pydantic import BaseModel, ConfigDict, Field
 
 from stratopt.config import ConfigError
+from stratopt.config.relocation import (
+    LIFT_CLEARANCE_MESSAGE,
+    PostprocessConfig,
+    load_postprocess_config,
+)
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.config.yaml_positions import load_yaml
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.refine import (
@@ -82,7 +85,7 @@ from stratopt.refine import (
 from stratopt.simulate import HybridSimulation
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
-from stratopt.timing import Limits, LimitsError, RetimingResult, merge_collinear, retime
+from stratopt.timing import RetimingResult, merge_collinear, retime
 
 STATUS_REFINE_FAILED = "refine_failed"
 """Plan status when a requested refinement failed (the relocation plan is kept)."""
@@ -96,10 +99,6 @@ REPORT_ENDPOINT_ROWS = 12
 """End points listed in the report (all are in refinement.json)."""
 TOUCH_TOLERANCE = 1e-9
 """A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
-LIFT_CLEARANCE_MESSAGE = (
-    "does not apply to relocation plans: their lifts are designed by the planner and the "
-    "obstacle clearance of every free tip is imposed instead"
-)
 CLEARANCE_PREFIX = "clearance"
 """Name prefix of the obstacle-clearance path constraints."""
 
@@ -119,28 +118,6 @@ class CheckLike(Protocol):
 Recheck = Callable[[list[Segment]], CheckLike]
 
 
-class _Sections(BaseModel):
-    """The ``refine:`` and ``timing:`` sections of a relocation run file (other keys ignored)."""
-
-    model_config = ConfigDict(extra="ignore")
-    refine: RefineOptions = Field(default_factory=RefineOptions)
-    timing: TimingOptions = Field(default_factory=TimingOptions)
-
-
-@dataclass(frozen=True)
-class PostprocessConfig:
-    """What a relocation run asks for after planning."""
-
-    refine: RefineOptions
-    timing: TimingOptions
-    limits: Limits | None
-    run_path: Path | None = None
-
-    @property
-    def enabled(self) -> bool:
-        return self.refine.enabled or self.timing.mode != "computed"
-
-
 @dataclass
 class PostprocessResult:
     """Outcome of :func:`postprocess_relocation` (``report`` is Markdown for report.md)."""
@@ -156,43 +133,6 @@ class PostprocessResult:
     timing_checks: dict[str, Any] = field(default_factory=dict)
     times: dict[str, float] = field(default_factory=dict)
     report: str = ""
-
-
-# ---------------------------------------------------------------------------------------- config
-def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
-    """Read ``refine:``/``timing:`` from the run file and ``limits:`` from the problem file.
-
-    Raises
-    ------
-    ConfigError
-        Malformed sections (file, line and field named), a timing mode that needs limits when the
-        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
-    """
-    run_path, problem_path = Path(run_path), Path(problem_path)
-    doc = load_yaml(run_path)
-    sections = doc.validate(_Sections)
-    if sections.timing.per_waypoint:
-        raise doc.error(
-            ("timing", "per_waypoint"),
-            "a relocation plan has no waypoint times; use timing.duration (a total) instead",
-        )
-    if sections.refine.lift_clearance is not None:
-        raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
-    problem = load_yaml(problem_path)
-    raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
-    limits = None
-    if raw:
-        try:
-            limits = Limits.from_mapping(raw, source=f"{problem_path}: limits")
-        except LimitsError as exc:
-            raise problem.error(("limits",), str(exc)) from None
-    if sections.timing.mode in ("time_optimal", "duration") and limits is None:
-        raise doc.error(
-            ("timing", "mode"),
-            f"timing.mode {sections.timing.mode!r} needs actuator limits: add a 'limits:' "
-            f"section (velocity/acceleration per input) to {problem_path}",
-        )
-    return PostprocessConfig(sections.refine, sections.timing, limits, run_path)
 
 
 def refinement_options(opts: RefineOptions) -> RefinementOptions:
