@@ -315,11 +315,8 @@ def solve(
     for cfg in relocation:
         from stratopt.relocation import run_relocation
 
-        rel = run_relocation(cfg, Path(output) if output else None)
-        from stratopt.report.html import write_html_report
-
-        # the relocation layer writes report.md; the HTML twin is the report layer's (own atomic write)
-        write_html_report(Path(rel.output) / "report.md")
+        with inv.progress() as progress:
+            rel = run_relocation(cfg, Path(output) if output else None, progress)
         failed |= not rel.success
         relocation_refine_failed |= rel.refine_failed
         inv.output(rel.output)

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+pytest_plugins = ["tests.manipulation_fixtures"]
+"""Session fixtures of the finger-relocation demos (each solved once per test run)."""
+
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 CONFIGS = ROOT / "configs"

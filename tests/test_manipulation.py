@@ -21,9 +21,12 @@ from stratopt.manipulation.check import check_plan
 from stratopt.planning.ls import ForwardHallLS
 from stratopt.systems.driftless import DriftlessSystem
 
+from .manipulation_fixtures import STAIR_GROUP
+
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEM = ROOT / "problems" / "stair_climb.yaml"
 CONFIG = ROOT / "configs" / "stair_climb.yaml"
+pytestmark = pytest.mark.xdist_group(STAIR_GROUP)
 ESTIMATE_TOLERANCE = 1e-6
 NO_SLIP = 1e-9
 
@@ -34,10 +37,10 @@ def run():
 
 
 @pytest.fixture(scope="module")
-def demo(run):
-    planner = RelocationPlanner(run.model, run.options, run.direction)
-    result = planner.run(run.start, run.goal, run.relocation_order)
-    return planner, result, check_plan(run.model, run.start, result.segments)
+def demo(run, stair_demo):
+    """The stair demo (solved once per test run by ``stratopt solve``): planner, result, check."""
+    _, result, check = stair_demo.triple
+    return RelocationPlanner(run.model, run.options, run.direction), result, check
 
 
 # ---------------------------------------------------------------------- strata enumeration
@@ -305,3 +308,29 @@ def test_step5_failure_when_the_body_cannot_rise(tmp_path):
     assert "raise_impossible" in res.message and "length_1_max" in res.message
     assert res.kinds()[-2:] == ["raise_impossible", "stop"]
     assert res.decisions[-1].message.startswith("failed")
+
+
+# ---------------------------------------------------------------------- outputs (issue 13)
+def test_report_html_embeds_the_figures(stair_demo):
+    """report.md links every figure the run wrote; report.html embeds them as data URIs."""
+    report = (stair_demo.directory / "report.md").read_text()
+    assert "![side view](side_view.png)" in report and "![strata sequence](strata.png)" in report
+    html = (stair_demo.directory / "report.html").read_text()
+    assert html.count('src="data:image/png;base64,') == 2
+    assert 'src="side_view.png"' not in html
+
+
+def test_solve_reports_progress(stair_demo):
+    """The relocation solve tells the progress callback about setup, every decision (a spinner:
+    total 0, counting up), the end of planning and the re-simulation."""
+    from stratopt.manipulation.planner import PROGRESS_STEP
+    from stratopt.report.progress import STEP_RESIMULATION, STEP_SETUP
+
+    calls = stair_demo.progress
+    steps = [step for step, _, _ in calls]
+    assert steps[:2] == [STEP_SETUP, STEP_SETUP]
+    decisions = [done for step, done, total in calls if step == PROGRESS_STEP and total == 0]
+    n = len(stair_demo.outcome.result.decisions)
+    assert decisions == list(range(1, n + 1))
+    assert (PROGRESS_STEP, n, n) in calls
+    assert calls[-2:] == [(STEP_RESIMULATION, 0, 0), (STEP_RESIMULATION, 1, 1)]

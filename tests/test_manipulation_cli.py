@@ -1,9 +1,14 @@
-"""The regrasp demos through the command line (``python -m stratopt``), as a user runs them.
+"""The regrasp demos through the command line (``stratopt``), as a user runs them.
 
 ``stratopt solve configs/regrasp*.yaml -o DIR`` plans, re-simulates and writes the outputs;
 ``stratopt simulate DIR/plan.json`` re-simulates the written plan independently. The tests check
 the exit codes, the printed check line (clearance, force-closure margin) and the fields of
 ``plan.json`` and ``report.md`` (estimates, forces, step-5 decisions).
+
+The commands run in process (:func:`~tests.manipulation_fixtures.invoke_cli`), and the demos are
+the session's (solved once per test run by the same ``stratopt solve``); one test,
+:func:`test_stair_failure_exits_nonzero_without_traceback`, runs a real ``python -m stratopt``
+subprocess end to end.
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ import pytest
 from stratopt.errors import EXIT_NOT_CONVERGED
 
 from .conftest import run_cli
+from .manipulation_fixtures import REGRASP_GROUP, invoke_cli
 from .test_manipulation_regrasp import BLOCKED_PROBLEM
+
+pytestmark = pytest.mark.xdist_group(REGRASP_GROUP)
 
 ROOT = Path(__file__).resolve().parents[1]
 POSE_TOLERANCE = 1e-4
@@ -24,14 +32,15 @@ CLEARANCE_TOLERANCE = 1e-9
 
 
 @pytest.fixture(scope="module")
-def solved(tmp_path_factory):
+def solved(regrasp_demo, regrasp_simultaneous_demo):
     """``stratopt solve`` of the regrasp demo (b) and of the simultaneous-relocation demo."""
-    out = {}
-    for name in ("regrasp", "regrasp_simultaneous"):
-        directory = tmp_path_factory.mktemp("cli") / name
-        proc = run_cli("solve", f"configs/{name}.yaml", "-o", str(directory))
-        out[name] = (proc, directory)
-    return out
+    return {
+        "regrasp": (regrasp_demo.cli, regrasp_demo.directory),
+        "regrasp_simultaneous": (
+            regrasp_simultaneous_demo.cli,
+            regrasp_simultaneous_demo.directory,
+        ),
+    }
 
 
 @pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
@@ -96,7 +105,7 @@ def test_report_has_the_estimates_and_forces(solved):
 @pytest.mark.parametrize("name", ["regrasp", "regrasp_simultaneous"])
 def test_simulate_written_plan(solved, name):
     _, directory = solved[name]
-    proc = run_cli("simulate", str(directory / "plan.json"))
+    proc = invoke_cli("simulate", str(directory / "plan.json"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "end-point error" in proc.stdout and "Traceback" not in proc.stderr
 
@@ -117,7 +126,7 @@ def test_blocked_regrasp_exits_nonzero_without_traceback(tmp_path):
     """No step-5 strategy resolves the finger collision: a clear message and exit code != 0."""
     (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
     (tmp_path / "run.yaml").write_text(BLOCKED_RUN)
-    proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    proc = invoke_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode == EXIT_NOT_CONVERGED
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "no step-5 strategy resolves the collision of finger 2" in proc.stdout
@@ -129,7 +138,7 @@ def test_blocked_regrasp_exits_nonzero_without_traceback(tmp_path):
 def test_bad_collision_strategy_is_a_config_error(tmp_path):
     (tmp_path / "problem.yaml").write_text(BLOCKED_PROBLEM)
     (tmp_path / "run.yaml").write_text(BLOCKED_RUN.replace("auto", "sideways"))
-    proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
+    proc = invoke_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr
     assert "run.yaml:" in proc.stderr and "collision_strategy" in proc.stderr
@@ -137,7 +146,10 @@ def test_bad_collision_strategy_is_a_config_error(tmp_path):
 
 def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
     """Stair with short legs (l_max = 0.43): the body cannot rise for the relocation over the
-    riser; the message names the blocking decision and limits, plan.json is still written."""
+    riser; the message names the blocking decision and limits, plan.json is still written.
+
+    The one real subprocess (``python -m stratopt solve``) of the relocation tests: the exit code
+    and the streams as a shell sees them."""
     import yaml
 
     data = yaml.safe_load((ROOT / "problems" / "stair_climb.yaml").read_text())
@@ -158,7 +170,7 @@ def test_simulate_runs_the_manipulation_checks_on_a_committed_plan(tmp_path):
     """`stratopt simulate` of a relocation plan re-runs no slip, clearance, limits and closure;
     a plan that drives the palm past a finger's reach fails them (exit 5, named limit)."""
     plan_file = ROOT / "results" / "stair_climb" / "plan.json"
-    good = run_cli("simulate", str(plan_file), "--json")
+    good = invoke_cli("simulate", str(plan_file), "--json")
     assert good.returncode == 0, good.stdout + good.stderr
     check = json.loads(good.stdout)["summary"]["manipulation_check"]
     assert check["ok"] is True and "min clearance" in check["message"]
@@ -170,7 +182,7 @@ def test_simulate_runs_the_manipulation_checks_on_a_committed_plan(tmp_path):
     bad_file = tmp_path / "plan.json"
     bad_file.write_text(json.dumps(data))
     problem = ROOT / "problems" / "stair_climb.yaml"
-    bad = run_cli("simulate", str(bad_file), "--problem", str(problem), "--json")
+    bad = invoke_cli("simulate", str(bad_file), "--problem", str(problem), "--json")
     assert bad.returncode == 5 and "Traceback" not in bad.stderr
     check = json.loads(bad.stdout)["summary"]["manipulation_check"]
     assert check["ok"] is False and "reach_1_min" in check["message"]

@@ -11,16 +11,14 @@ import sympy as sp
 import yaml
 
 from stratopt.config import ConfigError
-from stratopt.config.relocation import load_postprocess_config, load_relocation_run
+from stratopt.config.relocation import load_postprocess_config
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.manipulation import RelocationPlanner
 from stratopt.manipulation.check import check_plan
 from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
 from stratopt.relocation.postprocess import (
     STATUS_REFINE_FAILED,
     PostprocessConfig,
     designed_states,
-    manipulation_constraints,
     phase_ends,
     postprocess_relocation,
 )
@@ -28,6 +26,9 @@ from stratopt.relocation.stair import _plan
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.timing import MERGE_DIRECTION_TOLERANCE, Limits, merge_collinear
 
+from .manipulation_fixtures import STAIR_GROUP
+
+pytestmark = pytest.mark.xdist_group(STAIR_GROUP)
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "stair_climb.yaml"
 REFINED_CONFIG = ROOT / "configs" / "stair_climb_refined.yaml"
@@ -43,12 +44,9 @@ FAST = {"intervals_per_segment": 2, "max_step": 0.5, "effort_weight": 0.0}
 
 
 @pytest.fixture(scope="module")
-def stair():
-    run = load_relocation_run(CONFIG)
-    result = RelocationPlanner(run.model, run.options, run.direction).run(
-        run.start, run.goal, run.relocation_order
-    )
-    return run, result, check_plan(run.model, run.start, result.segments)
+def stair(stair_demo):
+    """(run, result, check) of the stair demo, solved once per test run."""
+    return stair_demo.triple
 
 
 def _fresh_plan(stair):
@@ -70,6 +68,7 @@ def refined(stair, tmp_path_factory):
     run, _, check = stair
     plan = _fresh_plan(stair)
     out = tmp_path_factory.mktemp("stair_refined")
+    calls: list[tuple[str, int, int]] = []
     post = postprocess_relocation(
         None,
         run.model,
@@ -78,14 +77,28 @@ def refined(stair, tmp_path_factory):
         lambda s: check_plan(run.model, run.start, s),
         out,
         config=_config({"enabled": True, **FAST}, {"mode": "time_optimal"}),
+        progress=lambda *call: calls.append(call),
     )
-    return plan, post, out
+    return plan, post, out, calls
+
+
+def test_refinement_and_retiming_report_progress(refined):
+    """Refinement and retiming of a relocation plan tell the progress callback (issue 13)."""
+    from stratopt.report.progress import STEP_REFINEMENT, STEP_RETIMING
+
+    calls = refined[3]
+    assert calls == [
+        (STEP_REFINEMENT, 0, 0),
+        (STEP_REFINEMENT, 1, 1),
+        (STEP_RETIMING, 0, 0),
+        (STEP_RETIMING, 1, 1),
+    ]
 
 
 # ------------------------------------------------------------------------------ refinement
 def test_refined_stair_meets_every_end_point_on_the_same_strata(stair, refined):
     run, result, _ = stair
-    plan, post, _ = refined
+    plan, post, _, _calls = refined
     res = post.refinement
     assert post.status == "converged" and res.success, post.message
     assert res.residual_after <= END_POINT_TOLERANCE
@@ -102,7 +115,7 @@ def test_refined_stair_meets_every_end_point_on_the_same_strata(stair, refined):
 
 
 def test_refined_stair_keeps_clearance_no_slip_and_limits(refined):
-    _, post, _ = refined
+    _, post, _, _calls = refined
     chk = post.refined_check
     assert chk.ok, chk.message
     assert chk.min_clearance >= -CLEARANCE_TOLERANCE
@@ -114,7 +127,7 @@ def test_refined_stair_keeps_clearance_no_slip_and_limits(refined):
 
 def test_refined_plan_and_files_written(stair, refined):
     _, result, _ = stair
-    plan, post, out = refined
+    plan, post, out, _calls = refined
     per = FAST["intervals_per_segment"]
     assert len(plan.segments) == per * len(result.segments)
     assert plan.waypoints[-1].segment_end == len(plan.segments)
@@ -130,7 +143,7 @@ def test_refined_plan_and_files_written(stair, refined):
 # ---------------------------------------------------------------------------------- timing
 def test_retimed_plan_respects_limits_at_dense_samples_and_keeps_the_path(stair, refined):
     run, _, _ = stair
-    plan, post, _ = refined
+    plan, post, _, _calls = refined
     timing = post.retiming
     assert timing.success, timing.message
     traj = timing.sample(n_per_segment=DENSE_SAMPLES, x0=run.start)
@@ -218,7 +231,7 @@ def test_phase_ends_merge_zero_duration_joins():
 
 def test_clearance_constraints_are_outside_the_obstacles(stair):
     run, result, _ = stair
-    cons = manipulation_constraints(run.model, result.segments)
+    cons = run.model.path_constraints(result.segments)
     clear = [c for c in cons if c.name.startswith("clearance")]
     assert len(clear) == 4 and all(c.segments for c in clear)
     b, c, s1, z1, s2, z2 = run.model.states
@@ -306,7 +319,7 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
     check = SimpleNamespace(ok=True, message="re-simulation ok")
     (tmp_path / "report.md").write_text("# stair_climb\n\nrefinement failed\n")
     outcome = StairOutcome(None, result, check, tmp_path, refine_failed=True)
-    monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None: outcome)
+    monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None, progress=None: outcome)
     res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
     assert res.exit_code == 6, res.output
     record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]

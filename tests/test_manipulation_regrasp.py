@@ -28,23 +28,24 @@ from stratopt.manipulation.regrasp_planner import (
     check_regrasp_plan,
 )
 
+from .manipulation_fixtures import REGRASP_GROUP
+
+pytestmark = pytest.mark.xdist_group(REGRASP_GROUP)
 ROOT = Path(__file__).resolve().parents[1]
 ESTIMATE_TOLERANCE = 1e-4
 """Bisected corners are within the bracket (about 3e-5); fitted lines are exact to rounding."""
 
 
 @pytest.fixture(scope="module")
-def demo():
-    run = load_regrasp_run(ROOT / "configs" / "regrasp.yaml")
-    res = RegraspPlanner(run).plan()
-    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
+def demo(regrasp_demo):
+    """(run, result, check) of configs/regrasp.yaml, solved once per test run."""
+    return regrasp_demo.triple
 
 
 @pytest.fixture(scope="module")
-def collision():
-    run = load_regrasp_run(ROOT / "configs" / "regrasp_collision.yaml")
-    res = RegraspPlanner(run).plan()
-    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
+def collision(regrasp_collision_demo):
+    """(run, result, check) of configs/regrasp_collision.yaml, solved once per test run."""
+    return regrasp_collision_demo.triple
 
 
 def test_palm_planner_reaches_sideways_pose(demo):
@@ -319,10 +320,9 @@ def _write_run(tmp_path, problem: str, run: str):
 
 
 @pytest.fixture(scope="module")
-def simultaneous():
-    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml")
-    res = RegraspPlanner(run).plan()
-    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
+def simultaneous(regrasp_simultaneous_demo):
+    """(run, result, check) of configs/regrasp_simultaneous.yaml, solved once per test run."""
+    return regrasp_simultaneous_demo.triple
 
 
 def test_simultaneous_relocation(simultaneous):
@@ -421,3 +421,9 @@ def test_collision_strategy_option_validated(tmp_path):
         load_regrasp_run(path)
     msg = str(exc.value)
     assert f"run.yaml:{line}" in msg and "collision_strategy" in msg and "simultaneous" in msg
+
+
+def test_regrasp_report_html_embeds_the_figures_and_the_animation(regrasp_demo):
+    html = (regrasp_demo.directory / "report.html").read_text()
+    assert html.count('src="data:image/png;base64,') == 3
+    assert html.count('src="data:image/gif;base64,') == 1

@@ -75,7 +75,7 @@ def check_plan(model: ManipulationModel, x0: np.ndarray, segments: list[Segment]
         for y in ys:
             tips = model.tips(y)
             for k, f in enumerate(model.finger_names):
-                c = model.clearance(tips[k])
+                c = model.point_clearance(tips[k])
                 min_clear = min(min_clear, c)
                 if c < -CLEARANCE_TOLERANCE:
                     violations.append(

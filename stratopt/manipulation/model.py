@@ -41,6 +41,9 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
+from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
+from stratopt.plan import Segment
+from stratopt.refine import PathConstraint
 from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
 
 TIP_X = sp.Symbol("X", real=True)
@@ -50,6 +53,8 @@ TIP_Z = sp.Symbol("Z", real=True)
 DOMAIN_BOUNDARY_TOLERANCE = 1e-7
 """A tip counts as inside a surface's domain (for the domain-aware levels) only this far inside:
 a tip touching an obstacle face exactly at a domain boundary is not on that surface."""
+CLEARANCE_PREFIX = "clearance"
+"""Name prefix of the obstacle-clearance path constraints (:meth:`RelocationModel.path_constraints`)."""
 JACOBIAN_TOLERANCE = 1e-12
 """Smallest |det| of a finger's tip Jacobian (w.r.t. its inputs) accepted for the no-slip solve."""
 
@@ -122,8 +127,10 @@ def contact_label(finger: str, surface: str) -> str:
 
 
 @dataclass
-class ManipulationModel:
-    """A stratified manipulation model on multi-surface strata (module docstring).
+class ManipulationModel(RelocationModel):
+    """A stratified manipulation model on multi-surface strata (module docstring): a
+    :class:`~stratopt.manipulation.contract.RelocationModel` whose fingers stand on a terrain
+    (the contact point that must not slip is the tip in the world).
 
     Parameters
     ----------
@@ -200,12 +207,6 @@ class ManipulationModel:
             if s.name == name:
                 return s
         raise ModelError(f"unknown surface {name!r}; the model has {list(self.surface_names)}")
-
-    def input_index(self, symbol: sp.Symbol) -> int:
-        return self.inputs.index(symbol)
-
-    def state_index(self, symbol: sp.Symbol) -> int:
-        return self.states.index(symbol)
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
@@ -384,8 +385,46 @@ class ManipulationModel:
             )
         return out
 
-    def clearance(self, point: Sequence[float]) -> float:
-        """Signed clearance of a tip point to the obstacles.
+    def clearance(self, x: np.ndarray, finger: str) -> float:
+        """Signed clearance of the tip of ``finger`` to the obstacles (:meth:`point_clearance`)."""
+        return self.point_clearance(self.tip(x, finger))
+
+    def contact_point(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """The tip in the world: where a finger standing on the terrain must stay."""
+        return self.tip(x, finger)
+
+    def on_surface(
+        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
+    ) -> bool:
+        """``|lambda_a(p_i)| <= tol`` and ``p_i`` in the domain of surface a (to ``tol``)."""
+        p = self.tip(x, finger)
+        return abs(self.surface_level(surface, p)) <= tol and self.domain_margin(surface, p) >= -tol
+
+    def path_constraints(self, segments: Sequence[Segment]) -> list[PathConstraint]:
+        """Obstacle clearance of every free tip and the limits (refinement rows).
+
+        For an obstacle ``{o_k >= 0}`` (convex) the clearance pieces are
+        ``q_k = -o_k / |grad o_k|`` at the tip (outside means ``max_k q_k >= 0``), on the
+        segments where the finger is free; every limit ``g(x) >= 0`` holds on every segment.
+        """
+        out: list[PathConstraint] = []
+        for f in self.fingers:
+            free = free_segments(self, segments, f.name)
+            if not free:
+                continue
+            tip = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
+            for ob in self.obstacles:
+                pieces = []
+                for e in ob.inside:
+                    norm = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
+                    pieces.append(sp.expand((-e / norm).subs(tip, simultaneous=True)))
+                name = f"{CLEARANCE_PREFIX} finger {f.name} / {ob.name}"
+                out.append(PathConstraint(name, tuple(pieces), free))
+        out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in self.limits]
+        return out
+
+    def point_clearance(self, point: Sequence[float]) -> float:
+        """Signed clearance of a point to the obstacles.
 
         For a convex obstacle ``{o_k >= 0}`` with normalised ``o^_k = o_k / |grad o_k|``, the
         clearance is ``max_k (-o^_k)``: negative inside (minus the penetration depth), the

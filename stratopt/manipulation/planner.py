@@ -35,7 +35,7 @@ Every decision is a :class:`Decision` in the result (step number, kind, message,
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -116,6 +116,13 @@ class RelocationOptions:
     max_loops: int = 4
     palm_order: int = 2
     tolerance: float = 1e-10
+
+
+PROGRESS_STEP = "relocation decisions"
+"""The progress step of a relocation planner: ``progress(PROGRESS_STEP, n, 0)`` after its n-th
+decision (a spinner: the number of decisions is not known in advance)."""
+ProgressCallback = Callable[[str, int, int], None]
+"""``progress(step, done, total)`` (the protocol of :mod:`stratopt.report.progress`)."""
 
 
 class RelocationError(StratoptError):
@@ -238,7 +245,9 @@ class RelocationPlanner:
         model: ManipulationModel,
         options: RelocationOptions | None = None,
         direction: float = 1.0,
+        progress: ProgressCallback | None = None,
     ) -> None:
+        self.progress = progress
         self.model = model
         self.system = model.system
         self.opt = options or RelocationOptions()
@@ -278,6 +287,8 @@ class RelocationPlanner:
         stratum = self.segments[-1].stratum if self.segments else self._stratum_here()
         d = Decision(step, kind, message, finger, stratum, len(self.segments), data)
         self.decisions.append(d)
+        if self.progress is not None:
+            self.progress(PROGRESS_STEP, len(self.decisions), 0)
         return d
 
     def _stratum_here(self) -> str | None:
@@ -329,7 +340,7 @@ class RelocationPlanner:
         best = float("inf")
         for stratum, y in self._samples(x, segments):
             for f in self._free_fingers(stratum):
-                best = min(best, self.model.clearance(self.model.tip(y, f)))
+                best = min(best, self.model.clearance(y, f))
         return best
 
     def violated_limits(self, x: np.ndarray, segments: Sequence[Segment]) -> dict[str, float]:
@@ -357,7 +368,7 @@ class RelocationPlanner:
         flow = self.flows[seg.stratum]
 
         def clearance(t: float, f: str) -> float:
-            return self.model.clearance(self.model.tip(flow(x, u, t), f))
+            return self.model.clearance(flow(x, u, t), f)
 
         ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
         for f in free:
@@ -600,7 +611,7 @@ class RelocationPlanner:
 
         def ahead(t: float) -> float:
             p = self.model.tip(flow(x0, u, t), finger)
-            return self.model.clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
+            return self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
 
         t_hi = 0.05
         while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:

@@ -61,16 +61,20 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
+from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
 from stratopt.manipulation.forces import (
     ContactForces,
     min_norm_contact_forces,
     palm_friction_wrench,
 )
 from stratopt.manipulation.model import (
+    CLEARANCE_PREFIX,
     DOMAIN_BOUNDARY_TOLERANCE,
     contact_label,
     stratum_label,
 )
+from stratopt.plan import Segment
+from stratopt.refine import PathConstraint
 from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
 
 REGRASP_KIND = "regrasp"
@@ -234,7 +238,7 @@ def rectangle_signed_distance(q: np.ndarray, A: float, B: float) -> float:
 
 
 @dataclass
-class RegraspModel:
+class RegraspModel(RelocationModel):
     """Model B (module docstring): symbolic strata for planning and re-simulation, numerics.
 
     Parameters
@@ -304,12 +308,6 @@ class RegraspModel:
     @property
     def surface_names(self) -> tuple[str, ...]:
         return FACES
-
-    def state_index(self, name: str) -> int:
-        return self.state_names.index(name)
-
-    def input_index(self, name: str) -> int:
-        return self.input_names.index(name)
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
@@ -506,6 +504,49 @@ class RegraspModel:
             and abs(s) <= g.half_length(face) - g.corner_margin
             and self.height(x, finger) < 0
         )
+
+    def contact_point(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """The tip in the object frame: where a finger holding the object must stay."""
+        return self.to_object(x, self.tip(x, finger))
+
+    def on_surface(
+        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
+    ) -> bool:
+        """:meth:`on_face`."""
+        return self.on_face(x, finger, surface, tol)
+
+    def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
+        """``force_closure_margin`` (:meth:`grasp_margin`) where both fingers hold the object."""
+        if len(assignment) != len(FINGERS):
+            return {}
+        return {"force_closure_margin": self.grasp_margin(x, assignment)}
+
+    def path_constraints(self, segments: Sequence[Segment]) -> list[PathConstraint]:
+        """Clearance of every free tip and the limits in squared form (refinement rows).
+
+        Clearance of tip i: ``max(phi_{i,1}, ..., phi_{i,4}, h_i) >= 0`` (outside the footprint
+        or above the top) on the segments where it is free; limits ``|p_1 - p_2|^2 - gap^2 >= 0``
+        and ``reach^2 - |p_i|^2 >= 0`` on every segment.
+        """
+        g = self.geometry
+        out: list[PathConstraint] = []
+        tips = {}
+        for f, (xs, ys, hs) in FINGER_STATES.items():
+            tips[f] = (self.sym[xs], self.sym[ys])
+            free = free_segments(self, segments, f)
+            if free:
+                pieces = (*(self.contact_level(f, a) for a in FACES), self.sym[hs])
+                out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
+        (x1, y1), (x2, y2) = tips["1"], tips["2"]
+        out.append(
+            PathConstraint(
+                "limit no_collision (squared)",
+                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
+            )
+        )
+        for f, (x, y) in tips.items():
+            out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
+        return out
 
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the current two-finger grasp (true normals)."""

@@ -39,7 +39,7 @@ import numpy as np
 from stratopt.errors import StratoptError
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
-from stratopt.manipulation.planner import Decision
+from stratopt.manipulation.planner import PROGRESS_STEP, Decision, ProgressCallback
 from stratopt.manipulation.regrasp import (
     FACES,
     FINGER_INPUTS,
@@ -249,7 +249,8 @@ class _StepFailedError(Exception):
 class RegraspPlanner:
     """Plans model B's regrasp (module docstring) on a :class:`RegraspModel`."""
 
-    def __init__(self, run: RegraspRun) -> None:
+    def __init__(self, run: RegraspRun, progress: ProgressCallback | None = None) -> None:
+        self.progress = progress
         self.run = run
         self.model = run.model
         self.opts = run.options
@@ -260,6 +261,8 @@ class RegraspPlanner:
         self.decisions.append(
             Decision(step, kind, message, finger, self._stratum(), len(self.segments), data)
         )
+        if self.progress is not None:
+            self.progress(PROGRESS_STEP, len(self.decisions), 0)
 
     def _stratum(self) -> str:
         return stratum_label(self.faces)

@@ -13,18 +13,22 @@ from pathlib import Path
 
 from stratopt.config.kind import manipulation_kind
 from stratopt.manipulation.regrasp import REGRASP_KIND
+from stratopt.report.progress import ProgressCallback
 
 
-def run_relocation(config: Path, output: Path | None = None):
+def run_relocation(
+    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
+):
     """Plan, re-simulate and write the finger-relocation run ``config`` into ``output``
-    (default ``results/<name>``)."""
+    (default ``results/<name>``): plan.json, the figures, report.md and report.html (figures
+    embedded). ``progress(step, done, total)`` is told about each stage."""
     if manipulation_kind(config) == REGRASP_KIND:
         from stratopt.relocation.regrasp import run_regrasp
 
-        return run_regrasp(config, output)
+        return run_regrasp(config, output, progress)
     from stratopt.relocation.stair import run_stair
 
-    return run_stair(config, output)
+    return run_stair(config, output, progress)
 
 
 __all__ = ["run_relocation"]

@@ -27,7 +27,8 @@ fixed, warm start and reference the relocation plan):
           max_k q_k(X_node) >= 0                 obstacle clearance of every free tip
           g_l(X_node) >= 0                       the model's limits (reach, length, no crossing)
 
-Clearance pieces: model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
+Clearance pieces (each model's ``path_constraints``, item 12 of
+:mod:`stratopt.manipulation.contract`): model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
 the tip (outside means ``max_k q_k >= 0``); model B, ``q_a = phi_{i,a}`` for the four faces and
 ``q_5 = h_i`` (outside the footprint or above the top). Limits of model B in squared form:
 ``|p_1 - p_2|^2 - gap^2 >= 0``, ``reach^2 - |p_i|^2 >= 0``. The free-contact rows ``phi >= 0`` of
@@ -65,7 +66,6 @@ from typing import Any, Protocol
 import numpy as np
 import sympy as sp
 
-from stratopt.config import ConfigError
 from stratopt.config.relocation import (
     LIFT_CLEARANCE_MESSAGE,
     PostprocessConfig,
@@ -73,6 +73,7 @@ from stratopt.config.relocation import (
 )
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
+from stratopt.manipulation.model import CLEARANCE_PREFIX
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.refine import (
     WALL_CLOCK_KEYS,
@@ -81,6 +82,13 @@ from stratopt.refine import (
     RefinementOptions,
     RefineResult,
     refine,
+)
+from stratopt.report.progress import (
+    STEP_REFINEMENT,
+    STEP_RETIMING,
+    ProgressCallback,
+    step_done,
+    step_started,
 )
 from stratopt.simulate import HybridSimulation
 from stratopt.systems.flow import StratumFlow
@@ -99,8 +107,6 @@ REPORT_ENDPOINT_ROWS = 12
 """End points listed in the report (all are in refinement.json)."""
 TOUCH_TOLERANCE = 1e-9
 """A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
-CLEARANCE_PREFIX = "clearance"
-"""Name prefix of the obstacle-clearance path constraints."""
 
 
 class CheckLike(Protocol):
@@ -217,57 +223,6 @@ def designed_states(
     return np.array(out)
 
 
-# ---------------------------------------------------------------------------- path constraints
-def _free_segments(model, segments: Sequence[Segment], finger: str) -> frozenset[int]:
-    return frozenset(
-        k for k, s in enumerate(segments) if finger not in model.assignment_of(s.stratum)
-    )
-
-
-def manipulation_constraints(model, segments: Sequence[Segment]) -> list[PathConstraint]:
-    """Obstacle clearance of the free tips and the model's limits (module docstring)."""
-    from stratopt.manipulation.model import TIP_X, TIP_Z, ManipulationModel
-    from stratopt.manipulation.regrasp import FACES, FINGER_STATES, RegraspModel
-
-    out: list[PathConstraint] = []
-    if isinstance(model, ManipulationModel):
-        for f in model.fingers:
-            free = _free_segments(model, segments, f.name)
-            if not free:
-                continue
-            tip = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
-            for ob in model.obstacles:
-                pieces = []
-                for e in ob.inside:
-                    norm = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
-                    pieces.append(sp.expand((-e / norm).subs(tip, simultaneous=True)))
-                name = f"{CLEARANCE_PREFIX} finger {f.name} / {ob.name}"
-                out.append(PathConstraint(name, tuple(pieces), free))
-        out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in model.limits]
-        return out
-    if isinstance(model, RegraspModel):
-        sym = dict(zip(model.state_names, model.states, strict=True))
-        g = model.geometry
-        tips = {}
-        for f, (xs, ys, hs) in FINGER_STATES.items():
-            tips[f] = (sym[xs], sym[ys])
-            free = _free_segments(model, segments, f)
-            if free:
-                pieces = (*(model.contact_level(f, a) for a in FACES), sym[hs])
-                out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
-        (x1, y1), (x2, y2) = tips["1"], tips["2"]
-        out.append(
-            PathConstraint(
-                "limit no_collision (squared)",
-                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
-            )
-        )
-        for f, (x, y) in tips.items():
-            out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
-        return out
-    raise ConfigError(f"postprocess: unsupported manipulation model {type(model).__name__}")
-
-
 # ------------------------------------------------------------------------------------ pipeline
 def _decision_ends(plan: Plan) -> list[int]:
     return [int(d["segment_end"]) for d in plan.info.get("decisions", []) if "segment_end" in d]
@@ -287,7 +242,7 @@ def refine_relocation(
     """
     system = model.system
     states = designed_states(system, x0, segments)
-    constraints = manipulation_constraints(model, segments)
+    constraints = model.path_constraints(segments)
     touches = obstacle_touches(system, constraints, states)
     ends = phase_ends(segments, [*decision_ends, *touches])
     waypoints = [
@@ -322,6 +277,7 @@ def postprocess_relocation(
     *,
     config: PostprocessConfig | None = None,
     problem_path: str | Path | None = None,
+    progress: ProgressCallback | None = None,
 ) -> PostprocessResult:
     """Refine and retime a relocation ``plan`` as its run file asks; update it; write files.
 
@@ -344,6 +300,8 @@ def postprocess_relocation(
         Overrides the run file (tests).
     problem_path : path, optional
         The problem file (default ``model.source``).
+    progress : ``progress(step, done, total)``, optional
+        Told about the refinement and the retiming (:mod:`stratopt.report.progress`).
     """
     if config is None:
         if config_path is None:
@@ -359,9 +317,11 @@ def postprocess_relocation(
     sim = check.simulation
     if config.refine.enabled:
         t0 = time.perf_counter()
+        step_started(progress, STEP_REFINEMENT)
         res, rchk, ends, failure = refine_relocation(
             model, x0, plan.segments, config.refine, recheck, _decision_ends(plan)
         )
+        step_done(progress, STEP_REFINEMENT)
         out.times["refinement"] = time.perf_counter() - t0
         out.refinement, out.refined_check, out.end_points = res, rchk, ends
         per = config.refine.intervals_per_segment
@@ -408,7 +368,9 @@ def postprocess_relocation(
             lines, boundaries = list(plan.segments), list(range(len(plan.segments) + 1))
         else:
             lines, boundaries = merge_collinear(plan.segments)
+        step_started(progress, STEP_RETIMING)
         timing = _retime(model.system, lines, config, x0)
+        step_done(progress, STEP_RETIMING)
         out.times["retiming"] = time.perf_counter() - t0
         out.retiming = timing
         per_segment = max(
@@ -551,7 +513,6 @@ __all__ = [
     "PostprocessResult",
     "designed_states",
     "load_postprocess_config",
-    "manipulation_constraints",
     "obstacle_touches",
     "phase_ends",
     "postprocess_relocation",

@@ -22,6 +22,7 @@ from stratopt.config.relocation import load_regrasp_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
+from stratopt.manipulation.planner import PROGRESS_STEP
 from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
 from stratopt.manipulation.regrasp_estimate import (
     CONTACT_SIGMA,
@@ -39,6 +40,14 @@ from stratopt.manipulation.regrasp_planner import (
 )
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.report.html import figure_section, write_html_report
+from stratopt.report.progress import (
+    STEP_RESIMULATION,
+    STEP_SETUP,
+    ProgressCallback,
+    step_done,
+    step_started,
+)
 
 FIGURE_DPI = 130
 GIF_FRAMES = 120
@@ -287,8 +296,6 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
         f"- end-state gap planner vs re-simulation: "
         f"{float(np.max(np.abs(chk.simulation.final - res.final))):.2e}",
         "",
-        "Figures: `top_view.png`, `strata.png`, `margin.png`, `regrasp.gif` (world frame).",
-        "",
     ]
     return "\n".join(lines)
 
@@ -440,12 +447,21 @@ def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: s
     )
 
 
-def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
-    """Plan, re-simulate and write a regrasp run (module docstring)."""
+def run_regrasp(
+    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
+) -> RegraspOutcome:
+    """Plan, re-simulate and write a regrasp run (module docstring); ``progress(step, done,
+    total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
     config = Path(config)
+    step_started(progress, STEP_SETUP)
     run = load_regrasp_run(config)
-    res = RegraspPlanner(run).plan()
+    run.model.system  # noqa: B018 - the symbolic setup (strata, compiled fields) happens here
+    step_done(progress, STEP_SETUP)
+    res = RegraspPlanner(run, progress).plan()
+    step_done(progress, PROGRESS_STEP, len(res.decisions))
+    step_started(progress, STEP_RESIMULATION)
     chk = check_regrasp_plan(run.model, run.start, res.segments)
+    step_done(progress, STEP_RESIMULATION)
     out = Path(output) if output else Path("results") / run.name
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
@@ -458,6 +474,7 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
             lambda segments: check_regrasp_plan(run.model, run.start, segments),
             tmp,
             problem_path=run.problem_path,
+            progress=progress,
         )
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_top_view(
@@ -471,7 +488,15 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
         )
         plot_margin(tmp / "margin.png", chk)
         animate(tmp / "regrasp.gif", run, chk)
-        write_text_atomic(tmp / "report.md", _report(run, res, chk, config) + post.report)
+        figures = [
+            ("top_view.png", "palm-frame top view"),
+            ("strata.png", "strata sequence"),
+            ("margin.png", "force-closure margin"),
+            ("regrasp.gif", "animation (world frame)"),
+        ]
+        report = _report(run, res, chk, config) + post.report + figure_section(tmp, figures)
+        write_text_atomic(tmp / "report.md", report)
+        write_html_report(tmp / "report.md")
     return RegraspOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
 

@@ -22,9 +22,17 @@ from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
-from stratopt.manipulation.planner import RelocationPlanner, RelocationResult
+from stratopt.manipulation.planner import PROGRESS_STEP, RelocationPlanner, RelocationResult
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.report.html import figure_section, write_html_report
+from stratopt.report.progress import (
+    STEP_RESIMULATION,
+    STEP_SETUP,
+    ProgressCallback,
+    step_done,
+    step_started,
+)
 
 TRUTH_PARAMETERS = {"stair": {"height_1": None, "height_2": "H", "edge": "x_s"}}
 """Parameters of the true geometry the estimates are compared with."""
@@ -189,18 +197,25 @@ def _report(run: RelocationRun, result: RelocationResult, check: PlanCheck) -> s
         f"- end-state gap planner vs re-simulation: "
         f"{float(np.max(np.abs(check.simulation.final - result.final))):.2e}",
         "",
-        "Figures: `side_view.png` (terrain, tips and body), `strata.png` (Fig. 6 style).",
-        "",
     ]
     return "\n".join(lines)
 
 
-def run_stair(config: Path, output: Path | None = None) -> StairOutcome:
-    """Plan, re-simulate and write a multi-surface relocation run (module docstring)."""
+def run_stair(
+    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
+) -> StairOutcome:
+    """Plan, re-simulate and write a multi-surface relocation run (module docstring);
+    ``progress(step, done, total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
+    step_started(progress, STEP_SETUP)
     run = load_relocation_run(config)
-    planner = RelocationPlanner(run.model, run.options, run.direction)
+    run.model.system  # noqa: B018 - the symbolic setup (strata, compiled fields) happens here
+    step_done(progress, STEP_SETUP)
+    planner = RelocationPlanner(run.model, run.options, run.direction, progress)
     result = planner.run(run.start, run.goal, run.relocation_order)
+    step_done(progress, PROGRESS_STEP, len(result.decisions))
+    step_started(progress, STEP_RESIMULATION)
     check = check_plan(run.model, run.start, result.segments)
+    step_done(progress, STEP_RESIMULATION)
     out = Path(output) if output else Path("results") / run.name
     overstep = next(
         (d.data.get("overstep") for d in result.decisions if "overstep" in d.data), None
@@ -216,6 +231,7 @@ def run_stair(config: Path, output: Path | None = None) -> StairOutcome:
             lambda segments: check_plan(run.model, run.start, segments),
             tmp,
             problem_path=run.problem_path,
+            progress=progress,
         )
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_side_view(
@@ -228,5 +244,8 @@ def run_stair(config: Path, output: Path | None = None) -> StairOutcome:
         plot_strata_sequence(
             tmp / "strata.png", run.model, result.segments, "Strata sequence (cf. Fig. 6)"
         )
-        write_text_atomic(tmp / "report.md", _report(run, result, check) + post.report)
+        figures = [("side_view.png", "side view"), ("strata.png", "strata sequence")]
+        report = _report(run, result, check) + post.report + figure_section(tmp, figures)
+        write_text_atomic(tmp / "report.md", report)
+        write_html_report(tmp / "report.md")
     return StairOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import base64
 import html
+from collections.abc import Sequence
 from pathlib import Path
 
 from markdown_it import MarkdownIt
 
 from stratopt.io import write_text_atomic
 
-__all__ = ["markdown_to_html", "write_html_report"]
+__all__ = ["figure_section", "markdown_to_html", "write_html_report"]
 
 MIME_TYPES = {
     ".png": "image/png",
@@ -23,6 +24,8 @@ MIME_TYPES = {
     ".svg": "image/svg+xml",
     ".jpg": "image/jpeg",
 }
+TIMING_FIGURE = "timing.png"
+"""The figure of a retimed run (velocities and accelerations against the limits)."""
 MAX_EMBEDDED_BYTES = 8_000_000
 """Images larger than this are linked instead of embedded."""
 STYLE = """
@@ -74,6 +77,20 @@ def markdown_to_html(text: str, directory: Path | None = None, title: str = "rep
         f"<title>{html.escape(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
         f"{body}</body>\n</html>\n"
     )
+
+
+def figure_section(directory: Path, figures: Sequence[tuple[str, str]]) -> str:
+    """A Markdown ``## Figures`` section: one image per ``(file, caption)`` that exists in
+    ``directory`` (a figure a run did not write is left out), plus ``timing.png`` when the run
+    was retimed; :func:`write_html_report` embeds them in ``report.html``."""
+    names = [*figures, (TIMING_FIGURE, "timing under the actuator limits")]
+    present = [(name, caption) for name, caption in names if (Path(directory) / name).is_file()]
+    if not present:
+        return ""
+    lines = ["", "## Figures", ""]
+    for name, caption in present:
+        lines += [f"![{caption}]({name})", ""]
+    return "\n".join(lines)
 
 
 def write_html_report(markdown_path: Path, html_path: Path | None = None) -> Path:

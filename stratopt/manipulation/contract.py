@@ -1,0 +1,158 @@
+"""The contract of a finger-relocation model (the paper's section 5; MATH.md section 7).
+
+A relocation model is what the section-5 algorithm, its re-simulation checks, the refinement of
+its plans and the reports need to know about an object or a terrain and the fingers that touch
+it. In the manner of SciPy's ``OdeSolver``, an implementation of :class:`RelocationModel`
+provides, with exactly these signatures:
+
+1. **States and inputs**: ``states`` and ``inputs`` (tuples of ``sympy.Symbol``), their
+   ``state_names`` and ``input_names``; ``state_index(name)`` and ``input_index(name)`` take a
+   NAME (a ``str``) and are provided here.
+2. **Palm and manipulation variables**: ``palm`` (the foliation ``P_0``, moved by step 1 with every
+   finger in contact) and ``manipulation`` (``S_0``); together they are the states.
+3. **Fingers**: ``finger_names`` (a tuple of ``str``).
+4. **Surfaces or faces**: ``surface_names``, the surfaces a finger can stand on (terrain surfaces,
+   object faces).
+5. **Strata** ``S_I^A``: ``assignments()``, every generated ``{finger: surface}`` (fingers ``I``
+   in contact with surfaces ``A``), bottom strata (all fingers in contact) first;
+   ``stratum_name(assignment)`` and ``assignment_of(stratum)`` map an assignment to its label
+   (``S12_11``: fingers 1 and 2 on surface 1) and back.
+6. **The system**: ``system``, the :class:`~stratopt.systems.strata.StratifiedSystem` the planner
+   plans on (smooth contact levels), and ``check_system``, the same strata with domain-aware
+   levels for the hybrid re-simulation (a contact counts only on a valid surface point).
+7. **Finger tip**: ``tip(x, finger)``, the tip's position in the model's planning frame.
+8. **The contact point that must not slip**: ``contact_point(x, finger)``, the tip expressed in
+   the frame where a finger in contact must stay fixed (the world for a terrain, the object frame
+   for a held object); the no-slip check compares it over a segment.
+9. **Clearance**: ``clearance(x, finger)``, the signed distance of the finger's tip to the
+   material (the terrain's obstacles, the object): negative inside, 0 at a touch.
+10. **Limits**: ``limit_values(x)``, ``{name: g(x)}`` with ``g(x) >= 0`` where allowed (reach,
+    leg length, finger collision).
+11. **On-surface test**: ``on_surface(x, finger, surface, tol)``, True when the finger touches the
+    surface at a valid point (level 0 to ``tol``, inside the surface's domain).
+12. **Path constraints for refinement**: ``path_constraints(segments)``, the
+    :class:`~stratopt.refine.PathConstraint` rows (obstacle clearance of every free tip, the
+    limits) that the CasADi refinement of a plan with these segments must keep.
+13. **Model-specific checks**: ``model_checks(x, assignment)``, named values that must be
+    positive where they apply (the force-closure margin of a held two-finger grasp); ``{}`` when
+    the model has none.
+
+:meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from stratopt.plan import Segment
+from stratopt.refine import PathConstraint
+from stratopt.systems.strata import StratifiedSystem
+
+ON_SURFACE_TOLERANCE = 1e-9
+"""Default level tolerance of :meth:`RelocationModel.on_surface`."""
+
+
+class RelocationModel(ABC):
+    """A finger-relocation model: the numbered list of the module docstring.
+
+    Items 1-4 and 6 are attributes or properties of the implementation (``states``, ``inputs``,
+    ``state_names``, ``input_names``, ``palm``, ``manipulation``, ``finger_names``,
+    ``surface_names``, ``system``, ``check_system``); the methods below are the rest.
+    """
+
+    name: str
+    source: str | None
+    states: tuple[sp.Symbol, ...]
+    inputs: tuple[sp.Symbol, ...]
+    palm: tuple[sp.Symbol, ...]
+    manipulation: tuple[sp.Symbol, ...]
+    finger_names: tuple[str, ...]
+    surface_names: tuple[str, ...]
+    system: StratifiedSystem
+    check_system: StratifiedSystem
+
+    # ------------------------------------------------------------------ 1. names
+    @property
+    def state_names(self) -> list[str]:
+        """Names of the states, in order."""
+        return [str(s) for s in self.states]
+
+    @property
+    def input_names(self) -> list[str]:
+        """Names of the inputs, in order."""
+        return [str(u) for u in self.inputs]
+
+    def state_index(self, name: str) -> int:
+        """Position of the state called ``name``."""
+        return self.state_names.index(str(name))
+
+    def input_index(self, name: str) -> int:
+        """Position of the input called ``name``."""
+        return self.input_names.index(str(name))
+
+    # ------------------------------------------------------------------ 5. strata
+    @abstractmethod
+    def assignments(self) -> list[dict[str, str]]:
+        """Every generated ``{finger: surface}`` of ``S_I^A``, bottom strata first."""
+
+    @abstractmethod
+    def stratum_name(self, assignment: Mapping[str, str]) -> str:
+        """The label of the stratum of ``assignment``."""
+
+    @abstractmethod
+    def assignment_of(self, stratum: str) -> dict[str, str]:
+        """``{finger: surface}`` of the stratum labelled ``stratum``."""
+
+    def held_fingers(self, stratum: str) -> list[str]:
+        """The fingers in contact on ``stratum``."""
+        return list(self.assignment_of(stratum))
+
+    def free_fingers(self, stratum: str) -> list[str]:
+        """The fingers not in contact on ``stratum``."""
+        held = self.assignment_of(stratum)
+        return [f for f in self.finger_names if f not in held]
+
+    # ------------------------------------------------------------------ 7-13. geometry
+    @abstractmethod
+    def tip(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """The tip of ``finger`` at state ``x``, in the planning frame."""
+
+    @abstractmethod
+    def contact_point(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """The tip in the frame where a finger in contact must stay fixed (no slip)."""
+
+    @abstractmethod
+    def clearance(self, x: np.ndarray, finger: str) -> float:
+        """Signed distance of the tip of ``finger`` to the material (< 0 inside)."""
+
+    @abstractmethod
+    def limit_values(self, x: np.ndarray) -> dict[str, float]:
+        """``{limit: g(x)}``; a limit holds when its value is ``>= 0``."""
+
+    @abstractmethod
+    def on_surface(
+        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
+    ) -> bool:
+        """True when ``finger`` touches ``surface`` at a valid point (level within ``tol``)."""
+
+    @abstractmethod
+    def path_constraints(self, segments: Sequence[Segment]) -> list[PathConstraint]:
+        """The refinement's path constraints of a plan made of ``segments``."""
+
+    def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
+        """Named model-specific values that must be positive where they apply (none here)."""
+        return {}
+
+
+def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: str) -> frozenset:
+    """Indices of the segments on which ``finger`` is free (where its clearance applies)."""
+    return frozenset(
+        k for k, s in enumerate(segments) if finger not in model.assignment_of(s.stratum)
+    )
+
+
+__all__ = ["ON_SURFACE_TOLERANCE", "RelocationModel", "free_segments"]
