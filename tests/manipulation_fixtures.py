@@ -23,7 +23,7 @@ CONFIGS = ROOT / "configs"
 STAIR_GROUP = "stair"
 """xdist group of the tests that share the stair demo."""
 REGRASP_GROUP = "regrasp"
-"""xdist group of the tests that share the regrasp demos (regrasp, collision, simultaneous)."""
+"""xdist group of the tests that share the regrasp demos (regrasp, simultaneous)."""
 
 
 @dataclass
@@ -111,12 +111,6 @@ def stair_demo(_private_stratopt_cache, tmp_path_factory) -> SolvedDemo:
 def regrasp_demo(_private_stratopt_cache, tmp_path_factory) -> SolvedDemo:
     """``configs/regrasp.yaml`` solved once."""
     return _solved("regrasp", tmp_path_factory)
-
-
-@pytest.fixture(scope="session")
-def regrasp_collision_demo(_private_stratopt_cache, tmp_path_factory) -> SolvedDemo:
-    """``configs/regrasp_collision.yaml`` solved once."""
-    return _solved("regrasp_collision", tmp_path_factory)
 
 
 @pytest.fixture(scope="session")

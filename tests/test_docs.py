@@ -2,8 +2,8 @@
 
 * ``mkdocs build --strict`` (mkdocs of the running interpreter) into a temporary directory: broken
   links, missing anchors, missing result figures and pages left out of the nav all fail;
-* every field of the run-config and problem schemas has a description, and the keys of the
-  hand-written relocation loaders that the reference lists are the keys they read;
+* every field of the run-config, problem and relocation schemas has a description and is on the
+  page, and the bundled relocation files validate against their schemas;
 * the YAML blocks of ``docs/tutorial.md`` marked ``<!-- file: ... -->`` are the example files, and
   every command in its ``bash`` blocks runs (exit 0) from a copy of the examples; the lines of a
   ``text`` block marked ``<!-- output -->`` appear in the output of the commands before it.
@@ -19,7 +19,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 from stratopt.config import reference, schema
 
@@ -94,50 +93,39 @@ def test_reference_rows_carry_types_defaults_and_constraints() -> None:
     assert "PlannerOptions" in run["planner"].type
 
 
-def _manipulation_files() -> list[Path]:
-    return [
-        p
-        for p in sorted((ROOT / "problems").glob("*.yaml"))
-        if "manipulation" in (yaml.safe_load(p.read_text(encoding="utf-8")) or {})
-    ]
+def _relocation_models():
+    from stratopt.config import relocation_schema
+
+    tops = [getattr(relocation_schema, top) for _, top in reference.RELOCATION_SECTIONS]
+    return tops, [m for top in tops for m in (top, *reference.nested_models(top))]
 
 
-def _documented(rows) -> set[str]:
-    return {key for key, *_ in reference.read_rows(rows)}
+def test_reference_lists_every_relocation_field() -> None:
+    """The relocation problems and runs are pydantic schemas: every field is on the page."""
+    page = reference.render_reference()
+    _, models = _relocation_models()
+    for model in models:
+        for name in model.model_fields:
+            assert f"| `{name}` |" in page, f"{model.__name__}.{name}"
+    assert "{#relocationoptions}" in page and "{#regraspoptions}" in page
 
 
-def test_manipulation_keys_match_the_loaders() -> None:
-    """Every key of a bundled manipulation section is on the page (and read by a loader)."""
-    from stratopt.manipulation import regrasp
+def test_bundled_relocation_files_validate_against_the_schemas() -> None:
+    """Every bundled manipulation problem and relocation run is an instance of its schema."""
+    from stratopt.config import relocation_schema as rs
+    from stratopt.config.kind import is_manipulation_problem, is_relocation_run
+    from stratopt.config.yaml_positions import load_yaml
 
-    files = _manipulation_files()
-    assert files
-    for path in files:
-        section = yaml.safe_load(path.read_text(encoding="utf-8"))["manipulation"]
-        is_b = section.get("kind") == regrasp.REGRASP_KIND
-        rows = reference.REGRASP_FIELDS if is_b else reference.MANIPULATION_FIELDS
-        unknown = set(section) - _documented(rows)
-        assert not unknown, (
-            f"{path.name}: manipulation keys missing from the YAML reference: {sorted(unknown)} "
-            f"(add them to {'REGRASP_FIELDS' if is_b else 'MANIPULATION_FIELDS'} in "
-            "stratopt/config/reference.py)"
-        )
-
-
-def test_relocation_run_keys_match_the_loaders() -> None:
-    """Every top-level key of a bundled relocation or regrasp run is on the page."""
-    from stratopt.config.kind import is_relocation_run
-
+    problems = [p for p in sorted((ROOT / "problems").glob("*.yaml")) if is_manipulation_problem(p)]
     runs = [p for p in sorted((ROOT / "configs").glob("*.yaml")) if is_relocation_run(p)]
-    assert runs
+    assert problems and runs
+    for path in problems:
+        doc = load_yaml(path)
+        regrasp = doc.data["manipulation"].get("kind") == rs.REGRASP_KIND
+        doc.validate(rs.RegraspProblemModel if regrasp else rs.SurfacesProblemModel)
     for path in runs:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        name = "REGRASP_RUN_FIELDS" if "start_faces" in data else "RELOCATION_RUN_FIELDS"
-        unknown = set(data) - _documented(getattr(reference, name))
-        assert not unknown, (
-            f"{path.name}: run keys missing from the YAML reference: {sorted(unknown)} "
-            f"(add them to {name} in stratopt/config/reference.py)"
-        )
+        doc = load_yaml(path)
+        doc.validate(rs.RegraspRunModel if "start_faces" in doc.data else rs.RelocationRunModel)
 
 
 def test_cli_page_follows_the_commands() -> None:

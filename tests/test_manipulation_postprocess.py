@@ -324,4 +324,4 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
     assert res.exit_code == 6, res.output
     record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]
     assert record["refine_failed"] is True and record["success"] is True
-    assert (tmp_path / "report.html").is_file()
+    # report.html is the relocation writer's (with its figures; test_report_html_embeds_the_figures)

@@ -43,9 +43,11 @@ def demo(regrasp_demo):
 
 
 @pytest.fixture(scope="module")
-def collision(regrasp_collision_demo):
-    """(run, result, check) of configs/regrasp_collision.yaml, solved once per test run."""
-    return regrasp_collision_demo.triple
+def collision():
+    """(run, result, check) of configs/regrasp_collision.yaml (planned here only: no figures)."""
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_collision.yaml")
+    res = RegraspPlanner(run).plan()
+    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
 
 
 def test_palm_planner_reaches_sideways_pose(demo):

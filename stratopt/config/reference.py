@@ -8,12 +8,9 @@ cannot drift from the code:
   field by field (type, default, constraint from the field's metadata; description from the field's
   docstring, which pydantic stores as ``FieldInfo.description``, or from a ``#:`` comment above it);
 * the ``limits:`` section of a problem: :data:`stratopt.timing.limits.LIMIT_KINDS`;
-* finger-relocation problems and runs, whose loaders are written by hand
-  (:mod:`stratopt.config.relocation`): their keys
-  are listed here (:data:`MANIPULATION_FIELDS`, :data:`RELOCATION_RUN_FIELDS`, ...), the planner
-  options come from the dataclasses (defaults) and their numpy-style docstrings (descriptions), and
-  ``tests/test_docs.py`` checks that every key listed is read by the loader and every key used by
-  a bundled file is listed.
+* finger-relocation problems and runs: the models of :mod:`stratopt.config.relocation_schema`
+  (:data:`RELOCATION_SECTIONS`), walked in the same way; their ``options:`` are generated from the
+  planners' option dataclasses (defaults, and descriptions from the numpy-style docstrings).
 
 :func:`render_cli` renders a click (typer) command group as Markdown; the hook passes it the
 ``stratopt`` command, so the CLI page follows the commands and options as they are defined.
@@ -24,7 +21,6 @@ cannot drift from the code:
 from __future__ import annotations
 
 import ast
-import dataclasses
 import importlib
 import inspect
 import json
@@ -44,17 +40,12 @@ from pydantic.fields import FieldInfo
 from stratopt.config import schema
 
 __all__ = [
-    "MANIPULATION_FIELDS",
-    "REGRASP_RUN_FIELDS",
-    "RELOCATION_RUN_FIELDS",
+    "RELOCATION_SECTIONS",
     "FieldRow",
-    "dataclass_rows",
     "markdown_docstring",
     "model_rows",
     "nested_models",
-    "manipulation_keys",
     "numpy_attributes",
-    "read_rows",
     "cli_help",
     "render_cli",
     "render_reference",
@@ -70,6 +61,14 @@ NO_DESCRIPTION = "(no description)"
 #: is left out of the page.
 SEPARATE_SECTIONS: tuple[tuple[str, str], ...] = (
     ("drawing", "stratopt.config.drawing:DrawingModel"),
+)
+
+#: The relocation schemas of :mod:`stratopt.config.relocation_schema` on the page: (title, model).
+RELOCATION_SECTIONS: tuple[tuple[str, str], ...] = (
+    ("Multi-surface problems (model A)", "SurfacesProblemModel"),
+    ("Regrasp problems (model B)", "RegraspProblemModel"),
+    ("Relocation runs (model A)", "RelocationRunModel"),
+    ("Regrasp runs (model B)", "RegraspRunModel"),
 )
 
 #: What the validators of :mod:`stratopt.config.schema` accept, by validator function name.
@@ -296,27 +295,6 @@ def model_rows(model: type[BaseModel]) -> list[FieldRow]:
     return rows
 
 
-def dataclass_rows(cls: type) -> list[FieldRow]:
-    """Reference rows of a dataclass of options (defaults from the fields, text from the docs)."""
-    attributes = numpy_attributes(cls.__doc__)
-    names = {int: "integer", float: "number", str: "string", bool: "boolean"}
-    rows = []
-    for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else None
-        kind = names.get(type(default), str(f.type))
-        constraint = ">= 0" if kind in ("integer", "number") else ""
-        rows.append(
-            FieldRow(
-                f.name,
-                kind,
-                _yaml_value(default),
-                constraint,
-                _one_line(attributes.get(f.name)) or NO_DESCRIPTION,
-            )
-        )
-    return rows
-
-
 def nested_models(model: type[BaseModel]) -> Iterator[type[BaseModel]]:
     """Models used as the types of ``model``'s fields, and theirs (depth first, no repeats)."""
     seen: set[type] = set()
@@ -338,8 +316,11 @@ def nested_models(model: type[BaseModel]) -> Iterator[type[BaseModel]]:
 
 def undocumented_fields() -> list[str]:
     """``Model.field`` for every schema field that has no description (should be empty)."""
+    from stratopt.config import relocation_schema
+
     missing = []
-    for top in (schema.RunModel, schema.ProblemModel):
+    relocation = [getattr(relocation_schema, top) for _, top in RELOCATION_SECTIONS]
+    for top in (schema.RunModel, schema.ProblemModel, *relocation):
         for model in (top, *nested_models(top)):
             for row in model_rows(model):
                 if row.description == NO_DESCRIPTION:
@@ -347,225 +328,10 @@ def undocumented_fields() -> list[str]:
     return missing
 
 
-# -- hand-written loaders: their keys -----------------------------------------------------------
-
-#: Keys of the ``manipulation:`` section of a multi-surface problem (model A), read by
-#: :func:`stratopt.config.relocation.load_manipulation_problem`: (key, type, default, meaning).
-MANIPULATION_FIELDS: tuple[tuple[str, str, str, str], ...] = (
-    (
-        "kind",
-        "`surfaces` \\| `regrasp`",
-        "`surfaces`",
-        "the model: multi-surface (model A, these keys) or the regrasp model B (keys below)",
-    ),
-    ("palm", "list of state names", "`[]`", "palm variables (the foliation P_0)"),
-    (
-        "manipulation_variables",
-        "list of state names",
-        "`[]`",
-        "manipulation variables (the foliation S_0); with `palm` they make up the states",
-    ),
-    (
-        "palm_roles",
-        "mapping `travel` \\| `height` → palm variable",
-        "`{}`",
-        "the palm variable that moves along the terrain (`travel`) and the one that moves up and down (`height`)",
-    ),
-    (
-        "min_contacts",
-        "integer",
-        "`1`",
-        "strata with fewer fingers in contact are not generated (a body with no finger down falls)",
-    ),
-    (
-        "fingers",
-        "mapping finger → {tip, inputs}",
-        "required",
-        "per finger: `tip: {X: expr, Z: expr}`, the world position of the tip as a function of the states and parameters, and `inputs`, the inputs that move the finger on the palm",
-    ),
-    (
-        "surfaces",
-        "mapping surface → {level, domain, label}",
-        "required",
-        "per surface: `level` (an expression in the tip coordinates `X`, `Z`: 0 on the surface, > 0 above it), `domain` (list of expressions `d_k(X, Z) >= 0` where the surface exists), `label`",
-    ),
-    (
-        "obstacles",
-        "mapping obstacle → {inside, label}",
-        "`{}`",
-        "a convex piece of material: `inside` is a list of linear `o_k(X, Z) >= 0` that all hold inside it",
-    ),
-    (
-        "limits",
-        "mapping limit → {expr, kind}",
-        "`{}`",
-        "`expr(x) >= 0` must hold along the plan; `kind` is reach, length, collision or other",
-    ),
-)
-
-#: Keys of the ``manipulation:`` section of a regrasp problem (model B, ``kind: regrasp``).
-REGRASP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
-    (
-        "kind",
-        "`regrasp`",
-        "required",
-        "selects model B: a rectangle regrasped across its edges by two fingers, palm on a carrier",
-    ),
-    (
-        "carrier_inputs",
-        "`[v]` \\| `[v, w]`",
-        "`[v, w]`",
-        "inputs of the unicycle carrier that moves the palm (without `w` the palm cannot turn and the rank condition fails)",
-    ),
-    (
-        "load",
-        "mapping `weight`, `palm_friction`, `min_normal_force`, `external_wrench`",
-        "`{weight: 1.0, palm_friction: 0.3, min_normal_force: 0.5, external_wrench: [0, 0, 0]}`",
-        "the quasi-static contact-force model: the object's weight carried by the palm, the palm's friction coefficient, the grip preload of a finger in a held grasp, and a constant wrench `[f_x, f_y, tau]` in the object frame",
-    ),
-)
-
-#: Top-level keys of a relocation run (a config whose problem is a model A manipulation problem),
-#: read by :func:`stratopt.config.relocation.load_relocation_run`.
-RELOCATION_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
-    ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
-    ("problem", "path", "required", "the manipulation problem file, relative to this file"),
-    ("start", "mapping state → number", "required", "the start state (every state)"),
-    (
-        "goal",
-        "mapping finger → surface",
-        "required",
-        "the final bottom stratum: the surface of each finger",
-    ),
-    (
-        "relocation_order",
-        "list of fingers",
-        "the fingers of `goal`",
-        "order in which the fingers are relocated",
-    ),
-    ("direction", "`1` \\| `-1`", "`1`", "direction of travel along X"),
-    ("options", "mapping", "`{}`", "planner options ([RelocationOptions](#relocationoptions))"),
-    (
-        "refine",
-        "mapping",
-        "off",
-        "CasADi refinement of the relocation plan on its stratum sequence: the keys of [refine:](#refineoptions) (`initial` and `seed` are not used)",
-    ),
-    (
-        "timing",
-        "mapping",
-        "`computed`",
-        "timing of the relocation plan: the keys of [timing:](#timingoptions) under the problem's [limits:](#limits); `per_waypoint` is not available (relocation phases carry no times)",
-    ),
-)
-
-#: Top-level keys of a regrasp run, read by
-#: :func:`stratopt.config.relocation.load_regrasp_run`.
-REGRASP_RUN_FIELDS: tuple[tuple[str, str, str, str], ...] = (
-    ("name", "name", "the file name", "name of the run (output directory `results/<name>`)"),
-    ("problem", "path", "required", "the regrasp problem file, relative to this file"),
-    (
-        "start",
-        "mapping state → number",
-        "required",
-        "the start state (palm, object pose, tips and heights)",
-    ),
-    (
-        "start_faces",
-        "mapping finger → face",
-        "required",
-        "the face (1..4) each finger touches at the start",
-    ),
-    ("goal", "mapping finger → face", "required", "the face each finger ends on"),
-    (
-        "relocation_order",
-        "list of fingers",
-        '`["1", "2"]`',
-        "order in which the fingers are relocated",
-    ),
-    (
-        "palm_goal",
-        "mapping x_p, y_p, th_p → number",
-        "none",
-        "palm motion with the object held (step 1)",
-    ),
-    (
-        "object_twist",
-        "mapping v_x, v_y, omega, duration",
-        "none",
-        "an in-hand motion of the object (twist held for `duration`)",
-    ),
-    (
-        "final_palm_goal",
-        "mapping x_p, y_p, th_p → number",
-        "none",
-        "palm motion after the relocations",
-    ),
-    (
-        "belief",
-        "mapping A, B → number > 0",
-        "the true half sides",
-        "the half sides the planner believes (the scans correct them)",
-    ),
-    ("options", "mapping", "`{}`", "planner options ([RegraspOptions](#regraspoptions))"),
-    (
-        "refine",
-        "mapping",
-        "off",
-        "CasADi refinement of the relocation plan on its stratum sequence: the keys of [refine:](#refineoptions) (`initial` and `seed` are not used)",
-    ),
-    (
-        "timing",
-        "mapping",
-        "`computed`",
-        "timing of the relocation plan: the keys of [timing:](#timingoptions) under the problem's [limits:](#limits); `per_waypoint` is not available (relocation phases carry no times)",
-    ),
-)
-
-
-# -- Markdown -----------------------------------------------------------------------------------
-
-
 def _table(rows: Iterable[FieldRow]) -> list[str]:
     out = ["| field | type | default | constraint | description |", "|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| `{r.name}` | {r.type} | {r.default} | {r.constraint} | {r.description} |")
-    return out
-
-
-def manipulation_keys() -> set[str]:
-    """Every string literal in the sources of the :mod:`stratopt.manipulation` package and of its
-    loaders (:mod:`stratopt.config.relocation`).
-
-    The files are parsed, not imported, so a module being edited cannot break the page.
-    """
-    import stratopt
-
-    root = Path(stratopt.__file__).parent
-    strings: set[str] = set()
-    for path in [*sorted((root / "manipulation").glob("*.py")), root / "config" / "relocation.py"]:
-        try:
-            tree = ast.parse(path.read_text(encoding="utf-8"))
-        except SyntaxError:
-            continue
-        strings |= {
-            n.value
-            for n in ast.walk(tree)
-            if isinstance(n, ast.Constant) and isinstance(n.value, str)
-        }
-    return strings
-
-
-def read_rows(rows: Iterable[tuple[str, str, str, str]]) -> list[tuple[str, str, str, str]]:
-    """The rows whose key the manipulation loaders read (a key they stopped reading drops out)."""
-    known = manipulation_keys()
-    return [row for row in rows if row[0] in known]
-
-
-def _key_table(rows: Iterable[tuple[str, str, str, str]]) -> list[str]:
-    out = ["| field | type | default | description |", "|---|---|---|---|"]
-    for key, kind, default, text in read_rows(rows):
-        out.append(f"| `{key}` | {kind} | {default} | {text} |")
     return out
 
 
@@ -608,9 +374,6 @@ def _section_keys(top: type[BaseModel], prefix: str = "") -> dict[type[BaseModel
 def render_reference() -> str:
     """The Markdown page of every YAML field of problem files and run configs."""
     from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS
-    from stratopt.manipulation.planner import RelocationOptions
-    from stratopt.manipulation.regrasp import REQUIRED_PARAMETERS
-    from stratopt.manipulation.regrasp_planner import RegraspOptions
     from stratopt.timing import limits as limits_module
 
     lines = [
@@ -619,8 +382,8 @@ def render_reference() -> str:
         "<!-- Generated by stratopt.config.reference.render_reference at every docs build. -->",
         "",
         "This page is generated from the schemas when the documentation is built "
-        "(`stratopt/config/schema.py`, the limits of `stratopt/timing/limits.py`, the option "
-        "dataclasses of `stratopt/manipulation`), so it lists exactly the fields the loaders "
+        "(`stratopt/config/schema.py`, `stratopt/config/relocation_schema.py`, the limits of "
+        "`stratopt/timing/limits.py`), so it lists exactly the fields the loaders "
         "accept. Print it in a terminal with `python -m stratopt.config.reference`.",
         "",
         "Conventions of every table:",
@@ -681,6 +444,7 @@ def render_reference() -> str:
         lines += _model_section(model, "###", keys.get(model))
 
     from stratopt.config import relocation as loader
+    from stratopt.config import relocation_schema as rs
 
     lines += [
         "## Finger relocation (problems with a `manipulation:` section)",
@@ -689,45 +453,16 @@ def render_reference() -> str:
         "",
         "The models and the algorithm are described in [Finger relocation](relocation.md).",
         "",
-        "### `manipulation:` of a multi-surface problem (model A) {#manipulation}",
-        "",
-        "The file also declares `parameters`, `states`, `inputs` and `dynamics` (the free "
-        "kinematics: every finger in the air), as a problem file does, and optionally the actuator "
-        "[limits:](#limits) used for timing; the names `X` and `Z` are "
-        "reserved for the tip coordinates.",
-        "",
-        *_key_table(MANIPULATION_FIELDS),
-        "",
-        "### `manipulation:` of a regrasp problem (model B) {#regrasp}",
-        "",
-        "States, inputs and strata are generated; the file declares the parameters "
-        + ", ".join(f"`{p}`" for p in REQUIRED_PARAMETERS)
-        + " (half sides, friction coefficient, clearance over the object, corner margin, "
-        "finger gap, reach).",
-        "",
-        *_key_table(REGRASP_FIELDS),
-        "",
-        "### Relocation runs (model A) {#relocation-runs}",
-        "",
-        *_key_table(RELOCATION_RUN_FIELDS),
-        "",
-        "#### `options:` {#relocationoptions}",
-        "",
-        markdown_docstring(RelocationOptions.__doc__),
-        "",
-        *_table(dataclass_rows(RelocationOptions)),
-        "",
-        "### Regrasp runs (model B) {#regrasp-runs}",
-        "",
-        *_key_table(REGRASP_RUN_FIELDS),
-        "",
-        "#### `options:` {#regraspoptions}",
-        "",
-        markdown_docstring(RegraspOptions.__doc__),
-        "",
-        *_table(dataclass_rows(RegraspOptions)),
-        "",
     ]
+    shown = {schema.RunModel, schema.ProblemModel, *nested_models(schema.RunModel)}
+    shown |= set(nested_models(schema.ProblemModel))
+    for title, top in RELOCATION_SECTIONS:
+        lines += [f"### {title}", ""]
+        keys = _section_keys(getattr(rs, top))
+        for model in (getattr(rs, top), *nested_models(getattr(rs, top))):
+            if model not in shown:
+                shown.add(model)
+                lines += _model_section(model, "####", keys.get(model))
     return "\n".join(lines)
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -168,6 +169,8 @@ class RegraspRun:
     belief: tuple[float, float]
     options: RegraspOptions = field(default_factory=RegraspOptions)
     path: Path | None = None
+    postprocess: Any = None
+    """The run's ``refine:``/``timing:`` request (:class:`stratopt.config.relocation.PostprocessConfig`)."""
 
 
 @dataclass

@@ -473,6 +473,7 @@ def run_regrasp(
             chk,
             lambda segments: check_regrasp_plan(run.model, run.start, segments),
             tmp,
+            config=run.postprocess,
             problem_path=run.problem_path,
             progress=progress,
         )

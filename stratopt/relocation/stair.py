@@ -230,6 +230,7 @@ def run_stair(
             check,
             lambda segments: check_plan(run.model, run.start, segments),
             tmp,
+            config=run.postprocess,
             problem_path=run.problem_path,
             progress=progress,
         )

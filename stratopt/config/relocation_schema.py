@@ -1,0 +1,327 @@
+"""Pydantic schemas of finger-relocation problem files and runs (structure and types only).
+
+As for ordinary problems and runs (:mod:`stratopt.config.schema`), the schemas check the keys and
+the types, and :meth:`stratopt.config.yaml_positions.PositionedDocument.validate` turns every
+error into a :class:`~stratopt.config.ConfigError` naming the file, the line and the field; the
+checks that need the model (names of states, fingers and surfaces, expressions) are made when
+the models are built (:mod:`stratopt.config.relocation`). The YAML reference page is generated
+from these models.
+
+* :class:`SurfacesProblemModel`: a multi-surface problem (model A, ``manipulation.kind:
+  surfaces``, the default), with :class:`SurfacesSection`;
+* :class:`RegraspProblemModel`: a regrasp problem (model B, ``manipulation.kind: regrasp``);
+* :class:`RelocationRunModel` and :class:`RegraspRunModel`: the runs of either model, whose
+  ``options:`` are generated from the planners' option dataclasses
+  (:class:`~stratopt.manipulation.planner.RelocationOptions`,
+  :class:`~stratopt.manipulation.regrasp_planner.RegraspOptions`) by :func:`options_model`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
+from pydantic_core import PydanticCustomError
+
+from stratopt.config.schema import (
+    ConstFloat,
+    Identifier,
+    NonNegativeFloat,
+    PositiveFloat,
+    RefineOptions,
+    RunName,
+    ScalarValue,
+    StrictModel,
+    TimingOptions,
+)
+from stratopt.manipulation.model import LIMIT_KINDS
+from stratopt.manipulation.planner import RelocationOptions
+from stratopt.manipulation.regrasp import CARRIER_INPUTS, REGRASP_KIND, RegraspLoad
+from stratopt.manipulation.regrasp_planner import STRING_OPTIONS, RegraspOptions
+
+SURFACES_KIND = "surfaces"
+"""``manipulation.kind`` of the multi-surface model (model A, the default)."""
+NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
+PalmRole = Literal["travel", "height"]
+"""Roles of a palm variable: moving along the terrain, or up and down."""
+
+
+def _label(value: Any) -> Any:
+    """Finger, surface and face names: strings, or integers written without quotes."""
+    if isinstance(value, bool) or not isinstance(value, (str, int)):
+        raise PydanticCustomError("label", "expected a name, got '{value}'", {"value": value})
+    return str(value)
+
+
+Label = Annotated[str, BeforeValidator(_label)]
+"""A finger, surface or face name (``"1"`` or ``1``)."""
+
+
+# -- model A: multi-surface problems ------------------------------------------------------------
+class TipModel(StrictModel):
+    """World position of a finger tip as expressions of the states and parameters."""
+
+    X: ScalarValue
+    """Horizontal coordinate of the tip."""
+    Z: ScalarValue
+    """Height of the tip."""
+
+
+class FingerModel(StrictModel):
+    """A finger: its tip and the inputs that move it on the palm."""
+
+    tip: TipModel
+    """The tip `{X: expr, Z: expr}` (world frame)."""
+    inputs: list[Identifier] = Field(min_length=1)
+    """The inputs that move the finger relative to the palm (two: the no-slip solve needs them)."""
+
+
+class SurfaceModel(StrictModel):
+    """A surface a finger can stand on."""
+
+    level: ScalarValue
+    """Expression in the tip coordinates `X`, `Z`: 0 on the surface, > 0 above it."""
+    domain: list[ScalarValue] = Field(default_factory=list)
+    """Expressions `d_k(X, Z) >= 0` where the surface exists (empty: everywhere)."""
+    label: StrictStr | None = None
+    """Name shown in reports (default: the surface's key)."""
+
+
+class ObstacleModel(StrictModel):
+    """A convex piece of material (the terrain's own)."""
+
+    inside: list[ScalarValue] = Field(min_length=1)
+    """Linear expressions `o_k(X, Z) >= 0` that all hold inside the obstacle."""
+    label: StrictStr | None = None
+    """Name shown in reports (default: the obstacle's key)."""
+
+
+class LimitModel(StrictModel):
+    """A limit `expr(x) >= 0` that must hold along the plan."""
+
+    expr: ScalarValue
+    """Expression of the states and parameters, >= 0 where allowed."""
+    kind: Literal[LIMIT_KINDS] = "other"  # type: ignore[valid-type]
+    """What the limit is (reach, length, collision or other): step 1 keeps margins by kind."""
+
+
+class SurfacesSection(StrictModel):
+    """The `manipulation:` section of a multi-surface problem (model A)."""
+
+    kind: Literal["surfaces"] = SURFACES_KIND
+    """The model: multi-surface (model A, these keys) or `regrasp` (model B, below)."""
+    palm: list[Identifier] = Field(default_factory=list)
+    """Palm variables (the foliation P_0)."""
+    manipulation_variables: list[Identifier] = Field(default_factory=list)
+    """Manipulation variables (the foliation S_0); with `palm` they make up the states."""
+    palm_roles: dict[PalmRole, Identifier] = Field(default_factory=dict)
+    """The palm variable that moves along the terrain (`travel`) and the one that moves up and down (`height`)."""
+    min_contacts: NonNegativeInt = 1
+    """Strata with fewer fingers in contact are not generated (a body with no finger down falls)."""
+    fingers: dict[Label, FingerModel] = Field(min_length=1)
+    """Fingers by name."""
+    surfaces: dict[Label, SurfaceModel] = Field(min_length=1)
+    """Surfaces by name."""
+    obstacles: dict[Label, ObstacleModel] = Field(default_factory=dict)
+    """Obstacles by name."""
+    limits: dict[Identifier, LimitModel] = Field(default_factory=dict)
+    """Limits by name."""
+
+
+class SurfacesProblemModel(StrictModel):
+    """A multi-surface finger-relocation problem (model A; the names `X` and `Z` are reserved for
+    the tip coordinates)."""
+
+    name: RunName | None = None
+    """Name of the problem (default: the file name)."""
+    description: StrictStr = ""
+    """One-line description shown in reports."""
+    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    """Named constants (numbers or expressions of earlier parameters)."""
+    states: list[Identifier] = Field(min_length=1)
+    """State names, in the order of every state vector."""
+    inputs: list[Identifier] = Field(min_length=1)
+    """Input names, in the order of every input vector."""
+    dynamics: dict[Identifier, ScalarValue]
+    """The free kinematics (every finger in the air): the rate of each state, linear in the inputs."""
+    limits: dict[str, Any] = Field(default_factory=dict)
+    """Actuator limits for timing (see limits: above)."""
+    manipulation: SurfacesSection
+    """Fingers, surfaces, obstacles and limits (see below)."""
+
+
+# -- model B: regrasp problems ------------------------------------------------------------------
+_LOAD = RegraspLoad()
+
+
+class LoadModel(StrictModel):
+    """The quasi-static contact-force model of a regrasp problem."""
+
+    weight: NonNegativeFloat = _LOAD.weight
+    """The object's weight, carried by the palm."""
+    palm_friction: NonNegativeFloat = _LOAD.palm_friction
+    """Friction coefficient between the object and the palm."""
+    min_normal_force: NonNegativeFloat = _LOAD.min_normal_force
+    """Grip preload of a finger in a held grasp."""
+    external_wrench: tuple[ConstFloat, ConstFloat, ConstFloat] = _LOAD.external_wrench
+    """A constant wrench `[f_x, f_y, tau]` in the object frame."""
+
+
+class RegraspSection(StrictModel):
+    """The `manipulation:` section of a regrasp problem (model B)."""
+
+    kind: Literal["regrasp"]
+    """Selects model B: a rectangle regrasped across its edges by two fingers, palm on a carrier."""
+    carrier_inputs: list[Literal[CARRIER_INPUTS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(CARRIER_INPUTS), min_length=1
+    )
+    """Inputs of the unicycle carrier, `[v]` or `[v, w]` (without `w` the rank condition fails)."""
+    load: LoadModel = Field(default_factory=LoadModel)
+    """The contact-force model."""
+
+
+class RegraspProblemModel(StrictModel):
+    """A regrasp problem (model B): states, inputs and strata are generated; the parameters
+    `A, B, mu, clearance, corner_margin, finger_gap, reach` are required."""
+
+    name: RunName | None = None
+    """Name of the problem (default: the file name)."""
+    description: StrictStr = ""
+    """One-line description shown in reports."""
+    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    """Half sides, friction coefficient, clearance over the object, corner margin, finger gap, reach."""
+    limits: dict[str, Any] = Field(default_factory=dict)
+    """Actuator limits for timing (see limits: above)."""
+    manipulation: RegraspSection
+    """The model's section (see below)."""
+
+
+# -- runs ---------------------------------------------------------------------------------------
+def options_model(cls: type, overrides: dict[str, Any] | None = None) -> type[BaseModel]:
+    """A strict pydantic model of the options dataclass ``cls``: a float option is a
+    non-negative number (or constant expression), an int option a non-negative integer, a str
+    option one of :data:`~stratopt.manipulation.regrasp_planner.STRING_OPTIONS`; the defaults
+    are the dataclass's and the descriptions its numpy ``Attributes`` (``overrides`` replaces
+    the type of the fields it names)."""
+    overrides = overrides or {}
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = f.default
+        if f.name in overrides:
+            kind: Any = overrides[f.name]
+        elif isinstance(default, str):
+            kind = Literal[STRING_OPTIONS[f.name]]  # type: ignore[valid-type]
+        elif isinstance(default, int) and not isinstance(default, bool):
+            kind = NonNegativeInt
+        else:
+            kind = NonNegativeFloat
+        fields[f.name] = (kind, default)
+    model = create_model(cls.__name__, __base__=StrictModel, **fields)
+    model.__doc__ = cls.__doc__
+    return model
+
+
+RelocationOptionsModel = options_model(RelocationOptions)
+"""`options:` of a relocation run (model A)."""
+RegraspOptionsModel = options_model(RegraspOptions, {"speed": PositiveFloat})
+"""`options:` of a regrasp run (model B)."""
+
+
+class RelocationRunModel(StrictModel):
+    """A relocation run (a config whose problem is a model A manipulation problem)."""
+
+    name: RunName | None = None
+    """Name of the run (output directory `results/<name>`; default: the file name)."""
+    problem: StrictStr
+    """The manipulation problem file, relative to this file."""
+    start: dict[Identifier, ScalarValue]
+    """The start state (every state)."""
+    goal: dict[Label, Label]
+    """The final bottom stratum: the surface of each finger."""
+    relocation_order: list[Label] | None = None
+    """Order in which the fingers are relocated (default: the fingers of `goal`)."""
+    direction: Literal[1, -1] = 1
+    """Direction of travel along X."""
+    options: RelocationOptionsModel = Field(default_factory=RelocationOptionsModel)  # type: ignore[valid-type]
+    """Planner options (see options: below)."""
+    refine: RefineOptions = Field(default_factory=RefineOptions)
+    """CasADi refinement of the relocation plan on its stratum sequence: the keys of refine: (`initial` and `seed` are not used, `lift_clearance` must stay unset)."""
+    timing: TimingOptions = Field(default_factory=TimingOptions)
+    """Timing of the relocation plan under the problem's limits: the keys of timing: (`per_waypoint` is not available: relocation phases carry no times)."""
+
+
+class ObjectTwistModel(StrictModel):
+    """A constant in-hand twist of the held object."""
+
+    v_x: ConstFloat
+    """Object velocity along the palm's x axis."""
+    v_y: ConstFloat
+    """Object velocity along the palm's y axis."""
+    omega: ConstFloat
+    """Object angular velocity."""
+    duration: NonNegativeFloat
+    """How long the twist acts."""
+
+
+class BeliefModel(StrictModel):
+    """The believed half sides of the object (the planner's prior)."""
+
+    A: PositiveFloat
+    """Believed half side along the object's x axis."""
+    B: PositiveFloat
+    """Believed half side along y."""
+
+
+class RegraspRunModel(StrictModel):
+    """A regrasp run (a config whose problem is a model B regrasp problem)."""
+
+    name: RunName | None = None
+    """Name of the run (output directory `results/<name>`; default: the file name)."""
+    problem: StrictStr
+    """The regrasp problem file, relative to this file."""
+    start: dict[Identifier, ScalarValue]
+    """The start state (palm, object pose, tips and heights)."""
+    start_faces: dict[Label, Label]
+    """The face (1..4) each finger touches at the start."""
+    goal: dict[Label, Label]
+    """The face each finger ends on."""
+    relocation_order: list[Label] | None = None
+    """Order in which the fingers are relocated (default: 1, 2)."""
+    palm_goal: dict[Identifier, ScalarValue] | None = None
+    """Palm pose `{x_p, y_p, th_p}` reached in step 1 with the object held."""
+    final_palm_goal: dict[Identifier, ScalarValue] | None = None
+    """Palm pose reached after the regrasp."""
+    object_twist: ObjectTwistModel | None = None
+    """An in-hand twist of the object after the first palm motion."""
+    belief: BeliefModel | None = None
+    """The believed half sides (default: the true ones)."""
+    options: RegraspOptionsModel = Field(default_factory=RegraspOptionsModel)  # type: ignore[valid-type]
+    """Planner options (see options: below)."""
+    refine: RefineOptions = Field(default_factory=RefineOptions)
+    """As for relocation runs."""
+    timing: TimingOptions = Field(default_factory=TimingOptions)
+    """As for relocation runs."""
+
+
+__all__ = [
+    "SURFACES_KIND",
+    "REGRASP_KIND",
+    "BeliefModel",
+    "FingerModel",
+    "LimitModel",
+    "LoadModel",
+    "ObjectTwistModel",
+    "ObstacleModel",
+    "RegraspOptionsModel",
+    "RegraspProblemModel",
+    "RegraspRunModel",
+    "RegraspSection",
+    "RelocationOptionsModel",
+    "RelocationRunModel",
+    "SurfaceModel",
+    "SurfacesProblemModel",
+    "SurfacesSection",
+    "TipModel",
+    "options_model",
+]
