@@ -1,8 +1,8 @@
 """Outputs of a regrasp run (model B): plan.json, top view, strata, GIF animation and report.md.
 
 :func:`run_regrasp` is what ``stratopt solve configs/regrasp*.yaml`` calls through
-:func:`stratopt.relocation.run_relocation`. Figures use matplotlib's Agg backend and the
-animation ``matplotlib.animation.PillowWriter`` (no ffmpeg).
+:func:`stratopt.relocation.run_relocation`. Figures use matplotlib's Agg backend; the
+animation is drawn by :func:`stratopt.report.animate.write_animation` (Pillow, no ffmpeg).
 """
 
 from __future__ import annotations
@@ -16,7 +16,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon as MplPolygon
 
 from stratopt.config.relocation import load_regrasp_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
@@ -40,6 +42,7 @@ from stratopt.manipulation.regrasp_planner import (
 )
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.report.animate import write_animation
 from stratopt.report.html import figure_section, write_html_report
 from stratopt.report.progress import (
     STEP_RESIMULATION,
@@ -52,6 +55,11 @@ from stratopt.report.progress import (
 FIGURE_DPI = 130
 GIF_FRAMES = 120
 GIF_FPS = 12
+GIF_DPI = 90
+GIF_MARGIN = 0.08
+"""World-frame margin around the object's and the palm's path in the animation."""
+GIF_AXIS = 0.04
+"""Length of the palm frame's axes drawn in the animation."""
 FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
 WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
 
@@ -134,7 +142,11 @@ def plot_margin(path: Path, check: RegraspCheck) -> None:
 
 
 def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
-    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers."""
+    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers.
+
+    Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
+    object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
+    """
     m = run.model
     ys = _all_samples(check)
     idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
@@ -153,33 +165,35 @@ def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
             )
         )
     allpts = np.vstack([w[2] for w in world] + [w[0][None] for w in world])
-    lo, hi = allpts.min(axis=0) - 0.08, allpts.max(axis=0) + 0.08
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=90)
+    lo, hi = allpts.min(axis=0) - GIF_MARGIN, allpts.max(axis=0) + GIF_MARGIN
+    fig = Figure(figsize=(6, 6), dpi=GIF_DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    (outline,) = ax.plot([], [], "-k", lw=1.5)
+    fill = ax.add_patch(MplPolygon(np.zeros((4, 2)), closed=True, color="0.85"))
+    frame_axes = [ax.plot([], [], "-", color="tab:gray", lw=1.2)[0] for _ in range(2)]
+    (palm,) = ax.plot([], [], "s", color="tab:gray", ms=5)
+    tips = {f: ax.plot([], [], "o", color=FINGER_COLOURS[f], ms=8)[0] for f in FINGERS}
+    title = ax.set_title("", fontsize=9)
+    fig.tight_layout()
 
     def draw(j: int) -> None:
-        ax.clear()
-        p, R, rect, tips, lifted = world[j]
-        ax.plot(rect[:, 0], rect[:, 1], "-k", lw=1.5)
-        ax.fill(rect[:, 0], rect[:, 1], color="0.85")
-        for e, c in ((R @ [0.04, 0], "tab:gray"), (R @ [0, 0.04], "tab:gray")):
-            ax.annotate("", p + e, p, arrowprops={"arrowstyle": "->", "color": c})
-        ax.plot(*p, "s", color="tab:gray", ms=5)
+        p, R, rect, tip, lifted = world[j]
+        outline.set_data(rect[:, 0], rect[:, 1])
+        fill.set_xy(rect)
+        for line, e in zip(frame_axes, (R @ [GIF_AXIS, 0], R @ [0, GIF_AXIS]), strict=True):
+            line.set_data([p[0], p[0] + e[0]], [p[1], p[1] + e[1]])
+        palm.set_data([p[0]], [p[1]])
         for f in FINGERS:
-            ax.plot(
-                *tips[f],
-                "o",
-                color=FINGER_COLOURS[f],
-                mfc="white" if lifted[f] else FINGER_COLOURS[f],
-                ms=8,
-            )
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.set_title(f"regrasp (world top view), frame {j + 1}/{len(world)}", fontsize=9)
+            tips[f].set_data([tip[f][0]], [tip[f][1]])
+            tips[f].set_markerfacecolor("white" if lifted[f] else FINGER_COLOURS[f])
+        title.set_text(f"regrasp (world top view), frame {j + 1}/{len(world)}")
 
-    anim = FuncAnimation(fig, draw, frames=len(world))
-    anim.save(str(path), writer=PillowWriter(fps=GIF_FPS))
-    plt.close(fig)
+    artists = [fill, outline, *frame_axes, palm, *tips.values(), title]
+    write_animation(path, fig, draw, artists, len(world), GIF_FPS)
 
 
 def _truth_corner(run: RegraspRun, name: str) -> np.ndarray:

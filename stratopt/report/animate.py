@@ -38,6 +38,7 @@ __all__ = [
     "animate_run",
     "frame_times",
     "sample_states",
+    "write_animation",
 ]
 
 DEFAULT_FRAMES = 80
@@ -496,3 +497,17 @@ def animate_outcome(
         frames=frames,
         fps=fps,
     )
+
+
+def write_animation(
+    path: Path, fig, draw_frame, artists: Sequence, frames: int, fps: int
+) -> AnimationInfo:
+    """A GIF of ``frames`` frames of an Agg figure whose ``artists`` ``draw_frame(f)`` updates.
+
+    The rest of the figure is drawn once (the background), each frame redraws only the
+    ``artists`` over it; one palette for all frames; written atomically (as :func:`animate_run`).
+    """
+    if not (1 <= frames <= MAX_FRAMES):
+        raise ValueError(f"frames must be in 1..{MAX_FRAMES}, got {frames}")
+    size = _write_gif(Path(path), fig, draw_frame, artists, frames, fps)
+    return AnimationInfo(Path(path), frames, fps, size)
