@@ -313,12 +313,12 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
 
     import stratopt.relocation as relocation
     from stratopt.cli import app
-    from stratopt.relocation.stair import StairOutcome
+    from stratopt.relocation.outcome import RelocationOutcome
 
     result = SimpleNamespace(success=True, status="converged", message="planned")
     check = SimpleNamespace(ok=True, message="re-simulation ok")
     (tmp_path / "report.md").write_text("# stair_climb\n\nrefinement failed\n")
-    outcome = StairOutcome(None, result, check, tmp_path, refine_failed=True)
+    outcome = RelocationOutcome(None, result, check, tmp_path, refine_failed=True)
     monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None, progress=None: outcome)
     res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
     assert res.exit_code == 6, res.output

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from stratopt.errors import StratoptError
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.planner import PROGRESS_STEP, Decision, ProgressCallback
@@ -86,10 +85,6 @@ TRANSFER_EXCLUDED = ("approach", "lift-off")
 reported transfer clearance."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
-
-
-class RegraspError(StratoptError):
-    """The regrasp planner cannot run (for example an inconsistent start state)."""
 
 
 @dataclass

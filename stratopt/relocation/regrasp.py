@@ -8,7 +8,6 @@ animation is drawn by :func:`stratopt.report.animate.write_animation` (Pillow, n
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -41,6 +40,7 @@ from stratopt.manipulation.regrasp_planner import (
     check_regrasp_plan,
 )
 from stratopt.plan import Plan, PlanWaypoint
+from stratopt.relocation.outcome import RelocationOutcome
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.report.animate import write_animation
 from stratopt.report.html import figure_section, write_html_report
@@ -62,22 +62,6 @@ GIF_AXIS = 0.04
 """Length of the palm frame's axes drawn in the animation."""
 FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
 WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
-
-
-@dataclass
-class RegraspOutcome:
-    """A regrasp run: loaded run, planner result, re-simulation checks and output directory."""
-
-    run: RegraspRun
-    result: RegraspResult
-    check: RegraspCheck
-    output: Path
-    refine_failed: bool = False
-    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
-
-    @property
-    def success(self) -> bool:
-        return self.result.success and self.check.ok
 
 
 def _rectangle(model, x) -> np.ndarray:
@@ -463,7 +447,7 @@ def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: s
 
 def run_regrasp(
     config: Path, output: Path | None = None, progress: ProgressCallback | None = None
-) -> RegraspOutcome:
+) -> RelocationOutcome:
     """Plan, re-simulate and write a regrasp run (module docstring); ``progress(step, done,
     total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
     config = Path(config)
@@ -512,7 +496,7 @@ def run_regrasp(
         report = _report(run, res, chk, config) + post.report + figure_section(tmp, figures)
         write_text_atomic(tmp / "report.md", report)
         write_html_report(tmp / "report.md")
-    return RegraspOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
+    return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
 
-__all__ = ["RegraspOutcome", "run_regrasp"]
+__all__ = ["run_regrasp"]

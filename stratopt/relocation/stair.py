@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +23,7 @@ from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence, 
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.planner import PROGRESS_STEP, RelocationPlanner, RelocationResult
 from stratopt.plan import Plan, PlanWaypoint
+from stratopt.relocation.outcome import RelocationOutcome
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.report.html import figure_section, write_html_report
 from stratopt.report.progress import (
@@ -36,22 +36,6 @@ from stratopt.report.progress import (
 
 TRUTH_PARAMETERS = {"stair": {"height_1": None, "height_2": "H", "edge": "x_s"}}
 """Parameters of the true geometry the estimates are compared with."""
-
-
-@dataclass
-class StairOutcome:
-    """A demo run: the loaded run, the planner's result, the re-simulation and the output dir."""
-
-    run: RelocationRun
-    result: RelocationResult
-    check: PlanCheck
-    output: Path
-    refine_failed: bool = False
-    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
-
-    @property
-    def success(self) -> bool:
-        return self.result.success and self.check.ok
 
 
 def _truth(run: RelocationRun) -> dict[str, dict[str, float]]:
@@ -203,7 +187,7 @@ def _report(run: RelocationRun, result: RelocationResult, check: PlanCheck) -> s
 
 def run_stair(
     config: Path, output: Path | None = None, progress: ProgressCallback | None = None
-) -> StairOutcome:
+) -> RelocationOutcome:
     """Plan, re-simulate and write a multi-surface relocation run (module docstring);
     ``progress(step, done, total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
     step_started(progress, STEP_SETUP)
@@ -249,4 +233,4 @@ def run_stair(
         report = _report(run, result, check) + post.report + figure_section(tmp, figures)
         write_text_atomic(tmp / "report.md", report)
         write_html_report(tmp / "report.md")
-    return StairOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)
+    return RelocationOutcome(run, result, check, out, post.status == STATUS_REFINE_FAILED)
