@@ -140,3 +140,12 @@ def test_error_grows_along_a_long_path_only_without_correction(tmp_path, correct
     else:
         assert np.all(np.diff(errors) > 0)
         assert errors[-1] > 0.5 * steps * errors[0]  # about linear: the step errors add up
+
+
+def test_rule_defaults_agree_between_planning_and_config():
+    """The segmenter and the config schema each hold the rule's defaults (no upward import)."""
+    from stratopt.config import schema
+    from stratopt.planning import segmenter
+
+    assert segmenter.MIN_DISTANCE_FRACTION == schema.DEFAULT_MIN_DISTANCE_FRACTION
+    assert segmenter.RULE_FACTOR == schema.DEFAULT_RULE_FACTOR

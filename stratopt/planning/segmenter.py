@@ -29,14 +29,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stratopt.config.schema import DEFAULT_MIN_DISTANCE_FRACTION, DEFAULT_RULE_FACTOR
+from stratopt.plan import Segment
 from stratopt.planning.ls import LSResult
-from stratopt.simulate import Segment
 
-MIN_DISTANCE_FRACTION = DEFAULT_MIN_DISTANCE_FRACTION
-"""Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION`` (8)."""
-RULE_FACTOR = DEFAULT_RULE_FACTOR
-"""The paper's halving and doubling factor of the step-length rule (``D/2``, ``2 D``)."""
+MIN_DISTANCE_FRACTION = 8.0
+"""Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION``.
+
+The config schema's ``DEFAULT_MIN_DISTANCE_FRACTION`` is the same number (the planning layer
+imports nothing from ``config``; ``tests/test_section4_claims.py`` checks that they agree)."""
+RULE_FACTOR = 2.0
+"""The paper's halving and doubling factor of the step-length rule (``D/2``, ``2 D``); equal to
+the config schema's ``DEFAULT_RULE_FACTOR`` (checked by the tests)."""
 BRANCH_HALVE = "halve"
 BRANCH_DOUBLE = "double"
 BRANCH_KEEP = "keep"

@@ -1,0 +1,476 @@
+"""Loading finger-relocation problems and runs into the models of :mod:`stratopt.manipulation`.
+
+The files are validated by the pydantic schemas of :mod:`stratopt.config.relocation_schema`
+(keys and types; every error names the file, the line and the field, as for ordinary runs); this
+module makes the checks that need the declared names (states, inputs, fingers, surfaces, faces)
+and parses the expressions with the whitelist of :func:`stratopt.expr.parse_expression` (surface,
+domain and obstacle expressions in the tip coordinates ``X``, ``Z`` and the parameters). Each run
+file is read once: its ``refine:`` and ``timing:`` sections are part of the loaded run
+(``postprocess``).
+
+* :func:`load_manipulation_problem`: a problem with a ``manipulation:`` section, model A
+  (``kind: surfaces``, the default) or model B (``kind: regrasp``); the strata ``S_I^A`` are not
+  written in the file: the models enumerate them;
+* :func:`load_relocation_run` (model A) and :func:`load_regrasp_run` (model B).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from pydantic import BaseModel, ConfigDict, Field
+
+from stratopt.config.errors import ConfigError
+from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
+from stratopt.config.relocation_schema import (
+    RegraspProblemModel,
+    RegraspRunModel,
+    RelocationRunModel,
+    SurfacesProblemModel,
+)
+from stratopt.config.schema import RefineOptions, TimingOptions
+from stratopt.config.yaml_positions import PathKey, PositionedDocument, load_yaml
+from stratopt.expr import ExpressionError, parse_constant, parse_expression
+from stratopt.manipulation.model import (
+    TIP_X,
+    TIP_Z,
+    Finger,
+    Limit,
+    ManipulationModel,
+    Obstacle,
+    Surface,
+)
+from stratopt.manipulation.planner import RelocationOptions
+from stratopt.manipulation.regrasp import (
+    CARRIER_INPUTS,
+    FACES,
+    FINGERS,
+    NONNEGATIVE_PARAMETERS,
+    PALM_STATES,
+    POSITIVE_PARAMETERS,
+    REGRASP_KIND,
+    REQUIRED_PARAMETERS,
+    RegraspGeometry,
+    RegraspLoad,
+    RegraspModel,
+)
+from stratopt.manipulation.regrasp_planner import RegraspOptions, RegraspRun
+from stratopt.timing import Limits, LimitsError
+
+STAIR_KIND = DEFAULT_MANIPULATION_KIND
+"""``manipulation.kind`` of the general multi-surface model (the default; model A)."""
+RESERVED_NAMES = ("X", "Z")
+"""Tip coordinates; no state, input or parameter may use these names."""
+LIFT_CLEARANCE_MESSAGE = (
+    "does not apply to relocation plans: their lifts are designed by the planner and the "
+    "obstacle clearance of every free tip is imposed instead"
+)
+START_FACE_TOLERANCE = 1e-9
+"""Level tolerance of the start contacts of a regrasp run."""
+
+
+@dataclass(frozen=True)
+class PostprocessConfig:
+    """What a relocation run asks for after planning (its ``refine:`` and ``timing:`` sections
+    and the problem's actuator ``limits:``)."""
+
+    refine: RefineOptions
+    timing: TimingOptions
+    limits: Limits | None
+    run_path: Path | None = None
+
+    @property
+    def enabled(self) -> bool:
+        return self.refine.enabled or self.timing.mode != "computed"
+
+
+@dataclass
+class RelocationRun:
+    """A loaded relocation run (model A)."""
+
+    name: str
+    model: ManipulationModel
+    problem_path: Path
+    start: np.ndarray
+    goal: dict[str, str]
+    relocation_order: list[str]
+    direction: float
+    options: RelocationOptions = field(default_factory=RelocationOptions)
+    path: Path | None = None
+    postprocess: PostprocessConfig | None = None
+
+
+# ---------------------------------------------------------------------- helpers
+def _expr(doc: PositionedDocument, text: Any, path: PathKey, symbols: Mapping[str, sp.Symbol]):
+    try:
+        return parse_expression(text, symbols, location=doc.location(path))
+    except ExpressionError as exc:
+        raise ConfigError.from_expression(exc) from None
+
+
+def _constant(doc: PositionedDocument, text: Any, path: PathKey, params=None) -> float:
+    try:
+        return parse_constant(text, parameters=params or {}, location=doc.location(path))
+    except ExpressionError as exc:
+        raise ConfigError.from_expression(exc) from None
+
+
+def _parameters(doc: PositionedDocument, raw: Mapping[str, Any], reserved=()) -> dict[str, float]:
+    params: dict[str, float] = {}
+    for p, v in raw.items():
+        if p in reserved:
+            raise doc.error(("parameters", p), f"{p!r} is reserved for the tip coordinates")
+        params[p] = _constant(doc, v, ("parameters", p), params)
+    return params
+
+
+def _declared(doc: PositionedDocument, names: Sequence[str], key: str) -> list[str]:
+    for i, n in enumerate(names):
+        if n in RESERVED_NAMES:
+            raise doc.error((key, i), f"{n!r} is reserved for the tip coordinates")
+        if n in names[:i]:
+            raise doc.error((key, i), f"duplicate name {n!r}")
+    return list(names)
+
+
+def _state_vector(
+    doc: PositionedDocument, raw: Mapping[str, Any], key: str, names: Sequence[str]
+) -> np.ndarray:
+    unknown = [k for k in raw if k not in names]
+    if unknown:
+        raise doc.error((key, unknown[0]), f"unknown state; states are {list(names)}")
+    missing = [n for n in names if n not in raw]
+    if missing:
+        raise doc.error((key,), f"missing states {missing}")
+    return np.array([_constant(doc, raw[n], (key, n)) for n in names])
+
+
+def _problem_path(doc: PositionedDocument, path: Path, problem: str) -> Path:
+    return (path.parent / problem).resolve()
+
+
+def _postprocess_config(
+    doc: PositionedDocument,
+    refine: RefineOptions,
+    timing: TimingOptions,
+    problem_path: Path,
+) -> PostprocessConfig:
+    """The ``refine:``/``timing:`` sections of a run (already validated) and the problem's
+    ``limits:`` (module docstring of :mod:`stratopt.relocation.postprocess`)."""
+    if timing.per_waypoint:
+        raise doc.error(
+            ("timing", "per_waypoint"),
+            "a relocation plan has no waypoint times; use timing.duration (a total) instead",
+        )
+    if refine.lift_clearance is not None:
+        raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
+    problem = load_yaml(problem_path)
+    raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
+    limits = None
+    if raw:
+        try:
+            limits = Limits.from_mapping(raw, source=f"{problem_path}: limits")
+        except LimitsError as exc:
+            raise problem.error(("limits",), str(exc)) from None
+    if timing.mode in ("time_optimal", "duration") and limits is None:
+        raise doc.error(
+            ("timing", "mode"),
+            f"timing.mode {timing.mode!r} needs actuator limits: add a 'limits:' "
+            f"section (velocity/acceleration per input) to {problem_path}",
+        )
+    return PostprocessConfig(refine, timing, limits, doc.file)
+
+
+class _Sections(BaseModel):
+    """The ``refine:`` and ``timing:`` sections of a run file (other keys ignored)."""
+
+    model_config = ConfigDict(extra="ignore")
+    refine: RefineOptions = Field(default_factory=RefineOptions)
+    timing: TimingOptions = Field(default_factory=TimingOptions)
+
+
+def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
+    """Read ``refine:``/``timing:`` from a run file and ``limits:`` from the problem file (the
+    run loaders do this with the file they read; this reads the two files alone).
+
+    Raises
+    ------
+    ConfigError
+        Malformed sections (file, line and field named), a timing mode that needs limits when the
+        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
+    """
+    doc = load_yaml(Path(run_path))
+    sections = doc.validate(_Sections)
+    return _postprocess_config(doc, sections.refine, sections.timing, Path(problem_path))
+
+
+# ---------------------------------------------------------------------- problems
+def _kind(data: Any) -> Any:
+    section = data.get(MANIPULATION_KEY) if isinstance(data, dict) else None
+    return section.get("kind", STAIR_KIND) if isinstance(section, dict) else STAIR_KIND
+
+
+def load_manipulation_problem(path: str | Path) -> ManipulationModel | RegraspModel:
+    """Load a problem file with a ``manipulation:`` section (module docstring).
+
+    Raises
+    ------
+    ConfigError
+        For any malformed or inconsistent entry (file, line and field named).
+    """
+    path = Path(path)
+    doc = load_yaml(path)
+    kind = _kind(doc.data)
+    if kind == REGRASP_KIND:
+        return _regrasp_problem(doc, path)
+    if kind != STAIR_KIND:
+        raise doc.error(
+            (MANIPULATION_KEY, "kind"),
+            f"unknown model kind {kind!r}; expected {STAIR_KIND} or {REGRASP_KIND}",
+        )
+    return _surfaces_problem(doc, path)
+
+
+def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
+    """Model A from a validated :class:`SurfacesProblemModel`."""
+    spec = doc.validate(SurfacesProblemModel)
+    states = _declared(doc, spec.states, "states")
+    inputs = _declared(doc, spec.inputs, "inputs")
+    params = _parameters(doc, spec.parameters, RESERVED_NAMES)
+    clash = (set(states) & set(inputs)) | (set(params) & (set(states) | set(inputs)))
+    if clash:
+        raise doc.error(("states",), f"names declared twice: {sorted(clash)}")
+    sx = {n: sp.Symbol(n, real=True) for n in states}
+    su = {n: sp.Symbol(n, real=True) for n in inputs}
+    sp_ = {n: sp.Symbol(n, real=True) for n in params}
+    state_param = {**sx, **sp_}
+    tip_syms = {"X": TIP_X, "Z": TIP_Z, **sp_}
+
+    for k in spec.dynamics:
+        if k not in sx:
+            raise doc.error(("dynamics", k), f"unknown state {k!r}; states are {states}")
+    rates = [
+        _expr(doc, spec.dynamics[n], ("dynamics", n), {**sx, **su, **sp_})
+        if n in spec.dynamics
+        else sp.Integer(0)
+        for n in states
+    ]
+    for n, r in zip(states, rates, strict=True):
+        if any(sp.diff(r, u, 2) != 0 for u in su.values()):
+            raise doc.error(("dynamics", n), "the kinematics must be linear in the inputs")
+
+    man, mp = spec.manipulation, (MANIPULATION_KEY,)
+
+    def state_symbols(key: str, names: Sequence[str]) -> tuple[sp.Symbol, ...]:
+        for i, n in enumerate(names):
+            if n not in sx:
+                raise doc.error((*mp, key, i), f"unknown state {n!r}; states are {states}")
+        return tuple(sx[n] for n in names)
+
+    palm = state_symbols("palm", man.palm)
+    manip = state_symbols("manipulation_variables", man.manipulation_variables)
+    roles: dict[str, sp.Symbol] = {}
+    for role, var in man.palm_roles.items():
+        if var not in sx or sx[var] not in palm:
+            raise doc.error((*mp, "palm_roles", role), f"{var!r} is not a palm variable")
+        roles[role] = sx[var]
+
+    fingers = []
+    for name, fd in man.fingers.items():
+        fp = (*mp, "fingers", name)
+        tip = tuple(_expr(doc, getattr(fd.tip, c), (*fp, "tip", c), state_param) for c in "XZ")
+        for i, u in enumerate(fd.inputs):
+            if u not in su:
+                raise doc.error((*fp, "inputs", i), f"unknown input {u!r}; inputs are {inputs}")
+        fingers.append(Finger(name, tip, tuple(su[u] for u in fd.inputs), doc.line(fp)))
+
+    surfaces = []
+    for name, sd in man.surfaces.items():
+        spth = (*mp, "surfaces", name)
+        level = _expr(doc, sd.level, (*spth, "level"), tip_syms)
+        domain = tuple(
+            _expr(doc, d, (*spth, "domain", i), tip_syms) for i, d in enumerate(sd.domain)
+        )
+        surfaces.append(Surface(name, level, domain, sd.label or name, doc.line(spth)))
+
+    obstacles = []
+    for name, od in man.obstacles.items():
+        op = (*mp, "obstacles", name)
+        exprs = tuple(_expr(doc, e, (*op, "inside", i), tip_syms) for i, e in enumerate(od.inside))
+        for i, e in enumerate(exprs):
+            if any(
+                sp.diff(e, a, b) != 0 for a, b in ((TIP_X, TIP_X), (TIP_Z, TIP_Z), (TIP_X, TIP_Z))
+            ):
+                raise doc.error((*op, "inside", i), "obstacle inequalities must be linear in X, Z")
+            if sp.diff(e, TIP_X) == 0 and sp.diff(e, TIP_Z) == 0:
+                raise doc.error((*op, "inside", i), "obstacle inequality does not depend on X or Z")
+        obstacles.append(Obstacle(name, exprs, od.label or name, doc.line(op)))
+
+    limits = [
+        Limit(
+            name,
+            _expr(doc, ld.expr, (*mp, "limits", name, "expr"), state_param),
+            ld.kind,
+            doc.line((*mp, "limits", name)),
+        )
+        for name, ld in man.limits.items()
+    ]
+    return ManipulationModel(
+        name=spec.name or path.stem,
+        states=tuple(sx.values()),
+        inputs=tuple(su.values()),
+        free_dynamics=sp.Matrix(rates),
+        parameters={sp_[k]: v for k, v in params.items()},
+        fingers=tuple(fingers),
+        surfaces=tuple(surfaces),
+        obstacles=tuple(obstacles),
+        limits=tuple(limits),
+        palm=palm,
+        manipulation=manip,
+        palm_roles=roles,
+        min_contacts=man.min_contacts,
+        source=str(path),
+        description=spec.description,
+    )
+
+
+def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
+    """Model B from a validated :class:`RegraspProblemModel`: the parameters
+    :data:`~stratopt.manipulation.regrasp.REQUIRED_PARAMETERS` (``A, B, clearance, finger_gap,
+    reach > 0``, ``mu, corner_margin >= 0``, ``corner_margin < min(A, B)``)."""
+    spec = doc.validate(RegraspProblemModel)
+    params = _parameters(doc, spec.parameters)
+    for p in REQUIRED_PARAMETERS:
+        if p not in params:
+            raise doc.error(("parameters",), f"missing parameter {p!r} (regrasp model)")
+    for p in POSITIVE_PARAMETERS:
+        if not params[p] > 0:
+            raise doc.error(("parameters", p), f"{p} must be positive, got {params[p]}")
+    for p in NONNEGATIVE_PARAMETERS:
+        if not params[p] >= 0:
+            raise doc.error(
+                ("parameters", p),
+                f"{p} must be non-negative, got {params[p]}"
+                + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
+            )
+    if params["corner_margin"] >= min(params["A"], params["B"]):
+        raise doc.error(("parameters", "corner_margin"), "corner_margin must be below min(A, B)")
+    carrier = spec.manipulation.carrier_inputs
+    if "v" not in carrier:
+        raise doc.error(
+            (MANIPULATION_KEY, "carrier_inputs"), f"expected [v] or [v, w], got {carrier}"
+        )
+    load = spec.manipulation.load
+    return RegraspModel(
+        RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS}),
+        tuple(c for c in CARRIER_INPUTS if c in carrier),
+        spec.name or path.stem,
+        str(path),
+        spec.description,
+        {sp.Symbol(k, real=True): v for k, v in params.items()},
+        RegraspLoad(load.weight, load.palm_friction, load.min_normal_force, load.external_wrench),
+    )
+
+
+# ---------------------------------------------------------------------- runs
+def _model_of(doc: PositionedDocument, problem_path: Path, kind: type):
+    model = load_manipulation_problem(problem_path)
+    if not isinstance(model, kind):
+        what = "a regrasp model" if kind is RegraspModel else "a multi-surface model"
+        raise doc.error(("problem",), f"the problem is not {what}")
+    return model
+
+
+def load_relocation_run(path: str | Path) -> RelocationRun:
+    """Load a relocation run file (model A; the problem path is relative to it)."""
+    path = Path(path)
+    doc = load_yaml(path)
+    spec = doc.validate(RelocationRunModel)
+    problem_path = _problem_path(doc, path, spec.problem)
+    model = _model_of(doc, problem_path, ManipulationModel)
+    x0 = _state_vector(doc, spec.start, "start", [str(s) for s in model.states])
+    for f, s in spec.goal.items():
+        if f not in model.finger_names:
+            raise doc.error(("goal", f), f"unknown finger; fingers are {list(model.finger_names)}")
+        if s not in model.surface_names:
+            raise doc.error(
+                ("goal", f), f"unknown surface {s!r}; surfaces are {list(model.surface_names)}"
+            )
+    order = list(spec.goal) if spec.relocation_order is None else list(spec.relocation_order)
+    for i, f in enumerate(order):
+        if f not in spec.goal:
+            raise doc.error(("relocation_order", i), f"finger {f!r} has no goal surface")
+    return RelocationRun(
+        spec.name or path.stem,
+        model,
+        problem_path,
+        x0,
+        dict(spec.goal),
+        order,
+        float(spec.direction),
+        RelocationOptions(**spec.options.model_dump()),
+        path,
+        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+    )
+
+
+def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RegraspRun:
+    """Load a regrasp run file (model B; ``model``: the problem's model when already loaded)."""
+    path = Path(path)
+    doc = load_yaml(path)
+    spec = doc.validate(RegraspRunModel)
+    problem_path = _problem_path(doc, path, spec.problem)
+    if model is None:
+        model = _model_of(doc, problem_path, RegraspModel)
+    x0 = _state_vector(doc, spec.start, "start", model.state_names)
+
+    def faces(key: str, raw: Mapping[str, str]) -> dict[str, str]:
+        if set(raw) != set(FINGERS):
+            raise doc.error((key,), f"expected a face for each finger {list(FINGERS)}")
+        for f, a in raw.items():
+            if a not in FACES:
+                raise doc.error((key, f), f"unknown face {a!r}; faces are {list(FACES)}")
+        return dict(raw)
+
+    start_faces, goal = faces("start_faces", spec.start_faces), faces("goal", spec.goal)
+    order = list(FINGERS) if spec.relocation_order is None else list(spec.relocation_order)
+    for i, f in enumerate(order):
+        if f not in FINGERS:
+            raise doc.error(("relocation_order", i), f"unknown finger {f!r}")
+
+    def palm_pose(key: str, raw) -> np.ndarray | None:
+        return None if raw is None else _state_vector(doc, raw, key, list(PALM_STATES))
+
+    tw = spec.object_twist
+    twist = None if tw is None else (tw.v_x, tw.v_y, tw.omega, tw.duration)
+    g = model.geometry
+    belief = (g.A, g.B) if spec.belief is None else (spec.belief.A, spec.belief.B)
+    for f in FINGERS:
+        if not model.on_face(x0, f, start_faces[f], tol=START_FACE_TOLERANCE):
+            raise doc.error(
+                ("start",),
+                f"finger {f} is not on a valid point of face {start_faces[f]} (level "
+                f"{model.face_level(x0, f, start_faces[f]):.3g}, h must be < 0, the projection "
+                f"at least corner_margin from the corners)",
+            )
+    return RegraspRun(
+        spec.name or path.stem,
+        model,
+        problem_path,
+        x0,
+        start_faces,
+        goal,
+        order,
+        palm_pose("palm_goal", spec.palm_goal),
+        palm_pose("final_palm_goal", spec.final_palm_goal),
+        twist,
+        belief,
+        RegraspOptions(**spec.options.model_dump()),
+        path,
+        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+    )
