@@ -264,30 +264,80 @@ def build_planner(run, system: StratifiedSystem) -> PlannerSetup:
     return PlannerSetup(bottom, generators, planner, executor)
 
 
+@dataclass
+class CompiledModel:
+    """The model of a run, built once and reused by every solve of the same run.
+
+    Attributes
+    ----------
+    system : StratifiedSystem
+        The validated stratified system (problem with the run's parameter overrides).
+    warnings : list of str
+        The loader's or the model's warnings (copied into each solve's own list).
+    setup : PlannerSetup
+        LS planner on the bottom stratified system of the run's start, and its gait executor.
+    """
+
+    system: StratifiedSystem
+    warnings: list[str]
+    setup: PlannerSetup
+
+
+def compile_run(run) -> CompiledModel:
+    """Build the model of ``run`` once: system, LS planner and gait executor (:class:`CompiledModel`).
+
+    Every later :func:`solve_run` given ``model=`` reuses it; the planner and the executor only
+    depend on the problem, the planner and gait options and the bottom stratum of ``run.start``.
+    """
+    system, warnings = build_system(run.problem)
+    return CompiledModel(system, list(warnings), build_planner(run, system))
+
+
+def _step_rule(run) -> StepRule:
+    """The segmenter's step rule of a run (``segmenter:`` section)."""
+    seg = run.segmenter
+    return StepRule(
+        step_rule=seg.step_rule,
+        initial_distance=seg.initial_distance,
+        min_distance=seg.min_distance,
+        distance_correction=seg.distance_correction,
+        bisection=seg.bisection,
+        max_insertions=seg.max_insertions,
+    )
+
+
 def solve_run(
     run,
-    output_dir: Path,
+    output_dir: Path | None = None,
     *,
     progress: Callable[[str, int, int], None] | None = None,
+    model: CompiledModel | None = None,
 ) -> SolveOutcome:
     """Plan the run described by a loaded :class:`stratopt.config.RunSpec`.
 
     ``progress(step, done, total)`` (:mod:`stratopt.report.progress`) is told about the symbolic
     setup, the waypoints, the LS iterations, the refinement, the retiming and the re-simulation.
+    ``model`` (:func:`compile_run` of a run with the same problem and planner/gait options) is
+    reused instead of being built again; its bottom stratum must be that of ``run.start``.
+    ``output_dir`` only sets the plan's ``problem`` path (relative to it; absolute when None):
+    nothing is written here (:func:`write_outputs` writes).
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     step_started(progress, STEP_SETUP)
-    system, warnings = build_system(run.problem)
-    warnings = list(warnings)  # this run's own list (the system's may be shared by a cache)
+    if model is None:
+        model = compile_run(run)
+    system = model.system
+    warnings = list(model.warnings)  # this run's own list (the system's may be shared by a cache)
     x0 = np.asarray(run.start, dtype=float)
-    setup = build_planner(run, system)
-    bottom, generators, planner, executor = (
-        setup.bottom,
-        setup.generators,
-        setup.planner,
-        setup.executor,
-    )
+    setup = model.setup
+    bottom, planner, executor = setup.bottom, setup.planner, setup.executor
+    start_bottom = system.bottom_stratum(x0)
+    if start_bottom != bottom:
+        raise ModelError(
+            f"{run.path}: the start lies on stratum {start_bottom}, but the planner was built on "
+            f"the bottom stratum {bottom}"
+        )
     for k, wp in enumerate(run.waypoints):
         b = system.bottom_stratum(np.asarray(wp.state, dtype=float))
         if b != bottom:
@@ -313,15 +363,7 @@ def solve_run(
             else None,
         )
 
-    seg = run.segmenter
-    rule = StepRule(
-        step_rule=seg.step_rule,
-        initial_distance=seg.initial_distance,
-        min_distance=seg.min_distance,
-        distance_correction=seg.distance_correction,
-        bisection=seg.bisection,
-        max_insertions=seg.max_insertions,
-    )
+    rule = _step_rule(run)
     targets = [(np.asarray(w.state, dtype=float), w.t) for w in run.waypoints]
     t1 = time.perf_counter()
     path = follow_path(
@@ -335,6 +377,30 @@ def solve_run(
     timings["planning"] = time.perf_counter() - t1
     step_done(progress, STEP_ITERATIONS, opts.max_iterations)
     persist_model(system)
+    return finish_solve(
+        run, model, path, elements, warnings, timings, output_dir, progress=progress
+    )
+
+
+def finish_solve(
+    run,
+    model: CompiledModel,
+    path: PathResult,
+    elements: list[str],
+    warnings: list[str],
+    timings: dict[str, float],
+    output_dir: Path | None = None,
+    *,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> SolveOutcome:
+    """Everything after the LS path of :func:`solve_run`: time scaling, refinement, independent
+    re-simulation, retiming and the :class:`Plan` (what ``PlanResult.refine`` reruns on the same
+    path with other options)."""
+    system = model.system
+    bottom, generators = model.setup.bottom, model.setup.generators
+    x0 = np.asarray(run.start, dtype=float)
+    opts = run.planner
+    rule = _step_rule(run)
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
@@ -412,7 +478,11 @@ def solve_run(
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
     if gap > RESIMULATION_AGREEMENT:
         message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
-    problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
+    problem_rel = (
+        str(Path(run.problem_path).resolve())
+        if output_dir is None
+        else os.path.relpath(run.problem_path, Path(output_dir).resolve())
+    )
     plan = Plan(
         name=run.name,
         problem=problem_rel,
