@@ -9,7 +9,36 @@ The layers, bottom to top (a module never imports from a layer above it):
 ``stratopt.simulate``    hybrid simulation of plans
 ``stratopt.config``      YAML schemas and loading with file/line in every error
 ``stratopt.report``      plots and tables
+``stratopt.api``         the Python API (the names below)
 ``stratopt.cli``         the ``stratopt`` command
+
+The Python API (:mod:`stratopt.api`, docs/python_api.md)::
+
+    import stratopt
+    planner = stratopt.Planner(stratopt.load_run("configs/unicycle.yaml"))
+    plan = planner.plan([0.0, 1.0, 0.0])     # goal after goal, nothing rebuilt
+    print(plan.status, plan.errors, plan.simulate().gap)
+    plan.save("/tmp/unicycle")
+
+The names are imported on first use, so ``import stratopt`` (and the command line) stays light.
 """
 
+from typing import Any
+
 __version__ = "0.1.0"
+
+__all__ = ["Planner", "PlanResult", "SimulationCheck", "__version__", "load_problem", "load_run"]
+_API = frozenset(__all__) - {"__version__"}
+
+
+def __getattr__(name: str) -> Any:
+    """The API names, imported from :mod:`stratopt.api` on first use."""
+    if name in _API:
+        from stratopt import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'stratopt' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -47,6 +47,8 @@ MAX_CSV_ROWS = 6000
 """Rows aimed at in trajectory.csv / timed_trajectory.csv (samples per segment shrink, min 2)."""
 """Segments listed in the report's timing table (the rest are in timing.json)."""
 RESIMULATION_AGREEMENT = 1e-9
+IN_MEMORY_PROBLEM = "<in-memory problem>"
+"""The plan's ``problem`` of a problem that has no file (built from a dict in the Python API)."""
 """Largest allowed gap between the planner's reached points and the independent re-simulation."""
 
 
@@ -478,11 +480,12 @@ def finish_solve(
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
     if gap > RESIMULATION_AGREEMENT:
         message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
-    problem_rel = (
-        str(Path(run.problem_path).resolve())
-        if output_dir is None
-        else os.path.relpath(run.problem_path, Path(output_dir).resolve())
-    )
+    if run.problem_path is None:  # a problem built in memory (stratopt.load_problem of a dict)
+        problem_rel = IN_MEMORY_PROBLEM
+    elif output_dir is None:
+        problem_rel = str(Path(run.problem_path).resolve())
+    else:
+        problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
     plan = Plan(
         name=run.name,
         problem=problem_rel,

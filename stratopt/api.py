@@ -1,0 +1,781 @@
+"""The Python API: load a model once, plan goal after goal, check, refine, retime and save plans.
+
+The face exported by :mod:`stratopt` (``stratopt.load_problem``, ``stratopt.load_run``,
+``stratopt.Planner``, ``stratopt.PlanResult``, ``stratopt.SimulationCheck``). It is a thin layer
+over the ``solve`` pipeline (:mod:`stratopt.pipeline`): the command line and this module run the
+same functions, so a :meth:`Planner.plan` of a run's own waypoints gives the plan ``stratopt solve``
+writes, byte for byte, and :meth:`PlanResult.save` writes the files the command writes.
+
+What :class:`Planner` builds once (:func:`stratopt.pipeline.compile_run`): the stratified system
+(symbolic brackets and compiled dynamics, from the disk cache when present), the
+Lafferriere-Sussmann planner on the bottom stratified system of the start (P. Hall basis, formal
+ODE of the chosen order) and the gait executor (compiled flows of every stratum). Every
+:meth:`Planner.plan` then only runs LS iterations, the multi-point segmenter, the time scaling, the
+optional refinement, the retiming and the independent re-simulation.
+
+Example
+-------
+>>> import stratopt
+>>> planner = stratopt.Planner(stratopt.load_run("configs/unicycle.yaml"))
+>>> plan = planner.plan([0.0, 1.0, 0.0])          # x, y, th
+>>> plan.status, float(plan.errors.max()) < 1e-9
+('converged', True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stratopt.config.problem import ProblemSpec, build_problem
+from stratopt.config.problem import load_problem as _load_problem_file
+from stratopt.config.run import RunSpec, WaypointSpec
+from stratopt.config.run import load_run as _load_run_file
+from stratopt.config.schema import (
+    GaitOptions,
+    OutputOptions,
+    PlannerOptions,
+    RefineOptions,
+    SegmenterOptions,
+    TimingOptions,
+)
+from stratopt.config.yaml_positions import PositionedDocument
+from stratopt.errors import StratoptError
+from stratopt.expr import ExpressionError
+from stratopt.pipeline import (
+    RESIMULATION_AGREEMENT,
+    CompiledModel,
+    SolveOutcome,
+    compile_run,
+    finish_solve,
+    problem_limits,
+    solve_run,
+    write_outputs,
+)
+from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+
+__all__ = ["Planner", "PlanResult", "SimulationCheck", "load_problem", "load_run"]
+
+API_WRITER = "stratopt Python API"
+"""The writer recorded in the output marker of :meth:`PlanResult.save`."""
+DICT_SOURCE = "<dict>"
+"""File name shown in the errors of a problem given as a dict."""
+_TIME_KEY = "t"
+_SECTIONS: dict[str, type] = {
+    "planner": PlannerOptions,
+    "segmenter": SegmenterOptions,
+    "gait": GaitOptions,
+    "refine": RefineOptions,
+    "timing": TimingOptions,
+}
+
+
+def load_problem(
+    source: str | os.PathLike[str] | Mapping[str, Any],
+    parameters: Mapping[str, float] | None = None,
+) -> ProblemSpec:
+    """Load and check a problem: a YAML file (``problems/*.yaml``) or the same content as a dict.
+
+    Parameters
+    ----------
+    source : str, path-like or mapping
+        The problem file, or a mapping with the file's keys (``states``, ``inputs``, ``dynamics``
+        or ``strata``/``contacts``, ``parameters``, ``limits``...). Expressions are strings parsed
+        by stratopt's safe parser (never ``eval``).
+    parameters : mapping of str to float, optional
+        Parameter values replacing the problem's (``{"l": 0.3}``); parameters defined by
+        expressions of overridden ones are re-evaluated.
+
+    Returns
+    -------
+    ProblemSpec
+        The problem, expressions over real symbols, the parameter values applied.
+
+    Raises
+    ------
+    StratoptError
+        A :class:`stratopt.config.ConfigError` naming the file (``<dict>`` for a mapping), the line
+        and the field of the first problem; an unknown or non-finite parameter.
+    """
+    if isinstance(source, Mapping):
+        problem = build_problem(PositionedDocument(DICT_SOURCE, dict(source), {}), path=None)
+    elif isinstance(source, (str, os.PathLike)):
+        problem = _load_problem_file(source)
+    else:
+        raise StratoptError(
+            f"load_problem: expected a path or a mapping, got {type(source).__name__}"
+        )
+    if parameters:
+        return _with_parameters(problem, parameters)
+    return problem
+
+
+def _with_parameters(problem: ProblemSpec, parameters: Mapping[str, float]) -> ProblemSpec:
+    unknown = [name for name in parameters if name not in problem.parameters]
+    if unknown:
+        known = ", ".join(problem.parameters) or "(none)"
+        raise StratoptError(
+            f"unknown parameter(s) {', '.join(map(repr, unknown))}; the problem's parameters "
+            f"are: {known}"
+        )
+    for name, value in parameters.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise StratoptError(f"parameter {name!r}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise StratoptError(f"parameter {name!r}: expected a finite number, got {value!r}")
+    try:
+        return problem.with_parameters(parameters)
+    except ExpressionError as exc:
+        raise StratoptError(f"cannot re-evaluate the problem's parameters: {exc}") from None
+
+
+def load_run(path: str | os.PathLike[str]) -> RunSpec:
+    """Load and check a run config (``configs/*.yaml``) and the problem it names.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The YAML file.
+
+    Returns
+    -------
+    RunSpec
+        The run: problem (with the config's ``parameters:`` overrides), start, waypoints and the
+        options of every stage; :class:`Planner` takes it.
+
+    Raises
+    ------
+    StratoptError
+        A :class:`stratopt.config.ConfigError` naming the file, line and field.
+    """
+    return _load_run_file(Path(path))
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationCheck:
+    """The independent re-simulation of a plan (:meth:`PlanResult.simulate`).
+
+    Attributes
+    ----------
+    gap : float
+        :math:`\\max_k \\|x_\\mathrm{sim}(t_k) - x_\\mathrm{plan}(t_k)\\|_\\infty` over the waypoints
+        :math:`k`, between the re-simulated states and the plan's reached states.
+    errors : ndarray (K,)
+        :math:`\\|x_\\mathrm{sim}(t_k) - x^\\ast_k\\|_2`: distance of the re-simulated state to each
+        desired waypoint :math:`x^\\ast_k`.
+    violations : list of str
+        Failed hybrid checks (a contact off its level set, a switch between non-adjacent strata).
+    tolerance : float
+        The largest gap accepted by :attr:`ok`.
+    simulation : HybridSimulation
+        Boundary states, times and samples of every segment.
+    """
+
+    gap: float
+    errors: np.ndarray
+    violations: list[str]
+    tolerance: float
+    simulation: HybridSimulation
+
+    @property
+    def ok(self) -> bool:
+        """No hybrid violation and ``gap <= tolerance`` (``stratopt simulate`` exits 0)."""
+        return not self.violations and self.gap <= self.tolerance
+
+
+class PlanResult:
+    """A plan and how it was found: what :meth:`Planner.plan` returns.
+
+    Like SciPy's ``OptimizeResult``: read :attr:`status`, :attr:`message` and :attr:`errors`
+    before using :attr:`segments`. The plan is a sequence of segments, each a stratum held for a
+    ``duration`` with constant inputs ``u`` (in :attr:`input_names` order); simulating them from
+    :attr:`x0` with the problem's dynamics reaches :attr:`states` at the waypoints.
+
+    Attributes
+    ----------
+    plan : stratopt.planning.plan.Plan
+        The plan as written to plan.json.
+    outcome : stratopt.pipeline.SolveOutcome
+        Everything the solve produced (path details, re-simulation, retiming, refinement).
+    wall_time : float
+        Seconds :meth:`Planner.plan` (or :meth:`refine`, :meth:`retime`) took, checks included.
+    """
+
+    def __init__(
+        self, outcome: SolveOutcome, planner: Planner, run: RunSpec, wall_time: float
+    ) -> None:
+        self.outcome = outcome
+        self.plan = outcome.plan
+        self.wall_time = float(wall_time)
+        self._planner = planner
+        self._run = run
+
+    def __repr__(self) -> str:
+        return (
+            f"PlanResult(name={self.plan.name!r}, status={self.status!r}, "
+            f"segments={len(self.segments)}, max_error={self.max_error:.3g}, "
+            f"duration={self.duration:.6g})"
+        )
+
+    @property
+    def status(self) -> str:
+        """``converged``, ``partial``, ``not_converged``, ``refine_failed`` or ``invalid``."""
+        return self.plan.status
+
+    @property
+    def success(self) -> bool:
+        """The plan converged (every waypoint within the tolerance, hybrid checks passed)."""
+        return self.plan.status == "converged"
+
+    @property
+    def message(self) -> str:
+        """What happened, in one line (as printed by ``stratopt solve``)."""
+        return self.plan.message
+
+    @property
+    def segments(self) -> list[Segment]:
+        """The segments ``(stratum, duration, u, label)`` in time order."""
+        return list(self.plan.segments)
+
+    @property
+    def waypoints(self) -> list:
+        """The waypoints of the path: desired state, time, ``kind`` (``described`` for the goals
+        given, ``inserted`` for the segmenter's) and ``segment_end`` (index into
+        :attr:`boundary_states` of the state where it is reached)."""
+        return list(self.plan.waypoints)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Desired states :math:`x^\\ast_k` of the waypoints, shape (K, n)."""
+        return np.array([w.state for w in self.plan.waypoints], dtype=float)
+
+    @property
+    def states(self) -> np.ndarray:
+        """Reached states :math:`x(t_k)` at the waypoints, shape (K, n)."""
+        return np.array(self.plan.reached, dtype=float)
+
+    @property
+    def errors(self) -> np.ndarray:
+        """:math:`\\|x(t_k) - x^\\ast_k\\|_2` at every waypoint, shape (K,)."""
+        return np.array(self.plan.errors, dtype=float)
+
+    @property
+    def described_errors(self) -> np.ndarray:
+        """:attr:`errors` at the goals given (the ``described`` waypoints) only."""
+        return np.array(
+            [
+                e
+                for w, e in zip(self.plan.waypoints, self.plan.errors, strict=True)
+                if w.kind == "described"
+            ],
+            dtype=float,
+        )
+
+    @property
+    def max_error(self) -> float:
+        """The largest of :attr:`described_errors` (0 for no waypoint)."""
+        errors = self.described_errors
+        return float(errors.max()) if errors.size else 0.0
+
+    @property
+    def boundary_states(self) -> np.ndarray:
+        """States at the start and at the end of every segment (independent re-simulation),
+        shape (N+1, n)."""
+        return np.array(self.outcome.simulation.boundary_states, dtype=float)
+
+    @property
+    def x0(self) -> np.ndarray:
+        """The start state."""
+        return np.array(self.plan.x0, dtype=float)
+
+    @property
+    def duration(self) -> float:
+        """Total duration :math:`\\sum_i \\tau_i` of the segments (before any retiming)."""
+        return self.plan.duration
+
+    @property
+    def state_names(self) -> list[str]:
+        return list(self.plan.state_names)
+
+    @property
+    def input_names(self) -> list[str]:
+        return list(self.plan.input_names)
+
+    @property
+    def warnings(self) -> list[str]:
+        """Warnings of the model and of this solve (as ``stratopt solve`` prints them)."""
+        return list(self.outcome.warnings)
+
+    @property
+    def timing(self):
+        """The retiming under the problem's limits (:class:`stratopt.timing.RetimingResult`), or
+        None (no limits declared, or ``timing.mode computed``)."""
+        return self.outcome.retiming
+
+    def simulate(self, tolerance: float = RESIMULATION_AGREEMENT) -> SimulationCheck:
+        """Re-simulate the plan independently (SciPy DOP853, rtol 1e-12) with the hybrid checks.
+
+        What ``stratopt simulate`` does: the segments are integrated from :attr:`x0` with the
+        problem's dynamics (not the planner's compiled flows) and the states at the segment ends
+        compared with the plan's reached states.
+
+        Parameters
+        ----------
+        tolerance : float, optional
+            Largest gap accepted by :attr:`SimulationCheck.ok` (default 1e-9).
+
+        Returns
+        -------
+        SimulationCheck
+        """
+        _positive("tolerance", tolerance)
+        sim = self._planner.simulator.run(self.plan.x0, self.plan.segments)
+        gaps = [
+            float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.asarray(r))))
+            for w, r in zip(self.plan.waypoints, self.plan.reached, strict=True)
+        ]
+        errors = np.array(
+            [
+                float(np.linalg.norm(sim.boundary_states[w.segment_end] - np.asarray(w.state)))
+                for w in self.plan.waypoints
+            ]
+        )
+        return SimulationCheck(
+            max(gaps, default=0.0), errors, list(sim.violations), float(tolerance), sim
+        )
+
+    def refine(self, **options: Any) -> PlanResult:
+        """Refine this plan with CasADi/IPOPT on its own stratum sequence (warm start: the plan).
+
+        The LS path of this result is kept (no LS iteration is rerun); the refinement, the
+        re-simulation and the retiming run as ``refine: {enabled: true, ...}`` in the run config
+        would run them: a config solved without refinement and then refined here gives the plan
+        of the same config with ``refine.enabled: true``.
+
+        Parameters
+        ----------
+        **options
+            Fields of the config's ``refine:`` section (``intervals_per_segment=2``,
+            ``residual_tolerance=...``); the others keep the run's values.
+
+        Returns
+        -------
+        PlanResult
+            A new result; this one is unchanged. Its :attr:`status` is ``refine_failed`` when
+            IPOPT failed (the LS plan is kept).
+        """
+        t0 = time.perf_counter()
+        section = _section(self._run, "refine", {"enabled": True, **options})
+        run = dataclasses.replace(self._run, refine=section)
+        o = self.outcome
+        timings = {k: v for k, v in o.timings.items() if k in ("setup", "planning")}
+        model = self._planner.model
+        outcome = finish_solve(run, model, o.path, list(o.elements), list(model.warnings), timings)
+        outcome.allow_violations = o.allow_violations
+        return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
+
+    def retime(self, mode: str = "time_optimal", duration: float | None = None) -> PlanResult:
+        """Retime the plan under the problem's actuator limits (TOPPRA), the path unchanged.
+
+        What ``stratopt retime`` does: every segment is run rest to rest along the same path
+        :math:`x(s)`; ``time_optimal`` is the fastest timing with
+        :math:`|u_j| \\le v_j^{\\max}`, :math:`|\\dot u_j| \\le a_j^{\\max}`; ``duration``
+        stretches it to ``duration`` seconds in all; ``prescribed`` checks the plan's own timing.
+
+        Parameters
+        ----------
+        mode : {"time_optimal", "duration", "prescribed"}
+        duration : float, optional
+            Total duration in seconds, for (and only for) ``mode="duration"``.
+
+        Returns
+        -------
+        PlanResult
+            The same plan with its :attr:`timing` replaced; :meth:`save` writes its
+            timed_trajectory.csv, timing.json and timing.png.
+
+        Raises
+        ------
+        StratoptError
+            Unknown mode, a duration given or missing, or a problem without ``limits:``.
+        """
+        from stratopt.timing import MODES
+        from stratopt.timing import retime as retime_segments
+
+        if mode not in MODES:
+            raise StratoptError(f"retime: mode {mode!r}: expected one of {', '.join(MODES)}")
+        if mode == "duration":
+            if duration is None:
+                raise StratoptError("retime: mode 'duration' needs duration=T (seconds)")
+            _positive("duration", duration)
+        elif duration is not None:
+            raise StratoptError(f"retime: duration applies only to mode 'duration', not {mode!r}")
+        limits = problem_limits(self._run)
+        if limits is None:
+            raise StratoptError(
+                f"{self._run.problem_path}: no 'limits:' section (velocity/acceleration per "
+                f"input); retiming needs actuator limits"
+            )
+        t0 = time.perf_counter()
+        result = retime_segments(
+            self.plan.segments,
+            self._planner.system,
+            limits,
+            mode,
+            duration=duration,
+            x0=self.x0,
+        )
+        from stratopt.io import finite_or_none
+
+        info = {**self.plan.info, "retiming": finite_or_none(result.summary())}
+        plan = dataclasses.replace(self.plan, info=info)
+        outcome = dataclasses.replace(self.outcome, plan=plan, retiming=result)
+        return PlanResult(outcome, self._planner, self._run, time.perf_counter() - t0)
+
+    def save(self, directory: str | os.PathLike[str], *, force: bool = False) -> Path:
+        """Write the files ``stratopt solve`` writes, atomically, into ``directory``.
+
+        plan.json, trajectory.csv, path.png (gait.png for stratified problems), report.md,
+        report.html, the timing files when the plan was retimed, animation.gif when the problem
+        has a ``drawing:`` section. The plan's ``problem`` path is written relative to
+        ``directory`` (as the command writes it). The directory's previous content is replaced
+        only if stratopt wrote it (its marker file), or with ``force=True``.
+
+        Returns
+        -------
+        Path
+            ``directory``.
+
+        Raises
+        ------
+        stratopt.io.OutputRefusedError
+            ``directory`` holds files stratopt did not write, and not ``force``.
+        """
+        from stratopt.io import check_output_directory, output_policy
+
+        target = Path(directory)
+        problem = self._run.problem_path
+        rel = (
+            os.path.relpath(problem, target.resolve()) if problem is not None else self.plan.problem
+        )
+        outcome = dataclasses.replace(
+            self.outcome, plan=dataclasses.replace(self.plan, problem=rel)
+        )
+        inputs = [p for p in (self._run.path, problem) if p is not None]
+        with output_policy(force=force, command=API_WRITER, inputs=inputs):
+            check_output_directory(target)
+            return write_outputs(outcome, target)
+
+
+def _positive(name: str, value: Any) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not value > 0
+        or not (math.isfinite(value))
+    ):
+        raise StratoptError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _section(run: RunSpec, name: str, update: Mapping[str, Any]):
+    """The run's ``name`` section with the fields of ``update`` replaced, validated."""
+    from pydantic import ValidationError
+
+    cls = _SECTIONS[name]
+    current = getattr(run, name)
+    try:
+        return cls.model_validate(
+            {**current.model_dump(), **dict(update)},
+            context={"parameters": dict(run.problem.parameters)},
+        )
+    except ValidationError as exc:
+        details = "; ".join(
+            f"{name}.{'.'.join(map(str, e['loc']))}: {e['msg']}"
+            if e["loc"]
+            else f"{name}: {e['msg']}"
+            for e in exc.errors()
+        )
+        raise StratoptError(f"invalid {name} options: {details}") from None
+
+
+class Planner:
+    """A compiled model that plans goal after goal without rebuilding anything.
+
+    Built once from a run (:func:`load_run`) or a problem (:func:`load_problem`, then ``start``
+    is required): the stratified system, the Lafferriere-Sussmann planner on the bottom
+    stratified system of the start, the gait executor and the independent simulator. Each
+    :meth:`plan` solves
+
+    .. math:: \\dot x = \\sum_i g_i(x)\\, u_i, \\quad x(0) = x_0, \\quad x(t_k) = x^\\ast_k
+
+    through the goals :math:`x^\\ast_k` with the run's options, exactly as ``stratopt solve``.
+
+    Parameters
+    ----------
+    source : RunSpec, ProblemSpec, str or path-like
+        A loaded run, a loaded problem, or the path of a run config.
+    start : array-like or mapping, optional
+        The start state (default: the run's). Required for a problem. Every later plan must start
+        on the same bottom stratum (the planner is built on it).
+    name : str, optional
+        Name of the plans (default: the run's, or the problem's).
+    planner, segmenter, gait, refine, timing : mapping, optional
+        Fields replacing those of the run's sections (the keys of the YAML reference), e.g.
+        ``timing={"mode": "computed"}``, ``planner={"tolerance": 1e-6}``.
+
+    Attributes
+    ----------
+    run : RunSpec
+        The run the planner was built for (the options in force).
+    model : stratopt.pipeline.CompiledModel
+        System, warnings, LS planner and gait executor.
+    simulator : HybridSimulator
+        The independent DOP853 simulator of :meth:`PlanResult.simulate`.
+    build_time : float
+        Seconds the model took to build (or to load from the cache).
+    """
+
+    def __init__(
+        self,
+        source: RunSpec | ProblemSpec | str | os.PathLike[str],
+        *,
+        start: Sequence[float] | Mapping[str, float] | np.ndarray | None = None,
+        name: str | None = None,
+        **options: Mapping[str, Any],
+    ) -> None:
+        if isinstance(source, (str, os.PathLike)):
+            source = load_run(source)
+        if isinstance(source, ProblemSpec):
+            if start is None:
+                raise StratoptError("Planner(problem): give start= (the start state)")
+            run = _run_of_problem(source, name)
+        elif isinstance(source, RunSpec):
+            run = source if name is None else dataclasses.replace(source, name=name)
+        else:
+            raise StratoptError(
+                f"Planner: expected a run (load_run), a problem (load_problem) or a path, got "
+                f"{type(source).__name__}"
+            )
+        unknown = sorted(set(options) - set(_SECTIONS))
+        if unknown:
+            raise StratoptError(
+                f"Planner: unknown option(s) {', '.join(unknown)}; expected "
+                f"{', '.join(_SECTIONS)} (each a mapping of that section's fields)"
+            )
+        updates = {}
+        for key, update in options.items():
+            if not isinstance(update, Mapping):
+                raise StratoptError(
+                    f"Planner: {key}= must be a mapping of fields, got {type(update).__name__}"
+                )
+            updates[key] = _section(run, key, update)
+        run = dataclasses.replace(run, **updates)
+        if start is not None:
+            x0 = _state(run, start, np.asarray(run.start, dtype=float), "start")
+            run = dataclasses.replace(run, start=tuple(float(v) for v in x0))
+        t0 = time.perf_counter()
+        self.run: RunSpec = run
+        self.model: CompiledModel = compile_run(run)
+        self.simulator = HybridSimulator(self.model.system)
+        self.build_time = time.perf_counter() - t0
+
+    def __repr__(self) -> str:
+        return (
+            f"Planner(name={self.run.name!r}, states={list(self.state_names)}, "
+            f"bottom={self.model.setup.bottom!r})"
+        )
+
+    @property
+    def system(self):
+        """The stratified system (:class:`stratopt.systems.strata.StratifiedSystem`)."""
+        return self.model.system
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The states, the order of every state vector."""
+        return tuple(self.model.system.state_names)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(self.model.system.input_names)
+
+    @property
+    def start(self) -> np.ndarray:
+        """The default start state."""
+        return np.asarray(self.run.start, dtype=float)
+
+    def plan(
+        self,
+        goal: Any = None,
+        start: Sequence[float] | Mapping[str, float] | np.ndarray | None = None,
+        times: float | Sequence[float] | None = None,
+    ) -> PlanResult:
+        """Plan from ``start`` through ``goal`` (one state, or several in order).
+
+        Parameters
+        ----------
+        goal : array-like, mapping or sequence of them, optional
+            One goal: ``n`` numbers in :attr:`state_names` order, or a mapping of some states to
+            values (the others keep the previous goal's, the first the start's; ``"t"`` is its
+            time). Several goals: a sequence of those, or a (K, n) array. Default: the run's own
+            waypoints (the plan ``stratopt solve`` writes).
+        start : array-like or mapping, optional
+            The start state (default :attr:`start`; a mapping replaces some of its states). It
+            must lie on the bottom stratum the planner was built on.
+        times : float or sequence of float, optional
+            The time of each goal (strictly increasing, > 0): required by ``timing.mode
+            prescribed`` and ``duration`` with ``per_waypoint``.
+
+        Returns
+        -------
+        PlanResult
+            Check :attr:`PlanResult.status`; a plan that did not converge is returned, not raised.
+
+        Raises
+        ------
+        StratoptError
+            A goal with the wrong number of values, an unknown state name, a NaN or infinite
+            value, times missing or not increasing, or a point on another bottom stratum.
+        """
+        t0 = time.perf_counter()
+        run = self.run
+        x0 = (
+            self.start
+            if start is None
+            else _state(run, start, np.asarray(run.start, dtype=float), "start")
+        )
+        if goal is None:
+            if times is not None:
+                raise StratoptError("plan: times= needs goals (the run's waypoints have theirs)")
+            waypoints = run.waypoints
+        else:
+            waypoints = _waypoints(run, goal, times, x0)
+        run = dataclasses.replace(run, start=tuple(float(v) for v in x0), waypoints=waypoints)
+        outcome = solve_run(run, None, model=self.model)
+        return PlanResult(outcome, self, run, time.perf_counter() - t0)
+
+
+def _run_of_problem(problem: ProblemSpec, name: str | None) -> RunSpec:
+    """A run of ``problem`` with every option at its default (the start is set by the caller)."""
+    path = getattr(problem, "path", None)
+    n = len(problem.state_names)
+    return RunSpec(
+        name=name or getattr(problem, "name", None) or "plan",
+        path=Path(path) if path is not None else Path(DICT_SOURCE),
+        problem_path=Path(path) if path is not None else None,
+        problem_ref=str(path) if path is not None else DICT_SOURCE,
+        problem=problem,
+        start=(0.0,) * n,
+        waypoints=(WaypointSpec((0.0,) * n),),
+        planner=PlannerOptions(),
+        segmenter=SegmenterOptions(),
+        gait=GaitOptions(),
+        timing=TimingOptions(),
+        output=OutputOptions(),
+    )
+
+
+def _state(run: RunSpec, value: Any, previous: np.ndarray, what: str) -> np.ndarray:
+    """A full state from ``n`` numbers or a mapping of some states (the others from
+    ``previous``); every value finite."""
+    names = tuple(run.problem.state_names)
+    if isinstance(value, Mapping):
+        x = previous.astype(float).copy()
+        for key, v in value.items():
+            if key == _TIME_KEY:
+                continue
+            if key not in names:
+                raise StratoptError(
+                    f"{what}: unknown state {key!r}; the states are {', '.join(names)}"
+                )
+            x[names.index(key)] = _finite(v, f"{what}[{key!r}]")
+        return x
+    try:
+        x = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise StratoptError(
+            f"{what}: expected {len(names)} numbers ({', '.join(names)}) or a mapping of states, "
+            f"got {value!r}"
+        ) from None
+    if x.shape != (len(names),):
+        raise StratoptError(
+            f"{what}: expected {len(names)} values ({', '.join(names)}), got shape "
+            f"{x.shape if x.ndim != 1 else x.size}"
+        )
+    bad = [n for n, v in zip(names, x, strict=True) if not math.isfinite(v)]
+    if bad:
+        raise StratoptError(f"{what}: non-finite value of {', '.join(bad)}: {x.tolist()}")
+    return x
+
+
+def _finite(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise StratoptError(f"{what}: expected a number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise StratoptError(f"{what}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _is_single(goal: Any) -> bool:
+    """One goal (a mapping or a flat sequence of numbers), not a sequence of goals."""
+    if isinstance(goal, Mapping):
+        return True
+    if isinstance(goal, np.ndarray):
+        return goal.ndim <= 1
+    if isinstance(goal, Sequence) and not isinstance(goal, str):
+        return not any(
+            isinstance(g, (Mapping, Sequence, np.ndarray)) and not isinstance(g, str) for g in goal
+        )
+    return True
+
+
+def _waypoints(
+    run: RunSpec, goal: Any, times: float | Sequence[float] | None, x0: np.ndarray
+) -> tuple[WaypointSpec, ...]:
+    goals = [goal] if _is_single(goal) else list(goal)
+    if not goals:
+        raise StratoptError("plan: no goal given")
+    if times is None:
+        stamps: list[float | None] = [None] * len(goals)
+    elif isinstance(times, (int, float, np.floating, np.integer)) and not isinstance(times, bool):
+        stamps = [float(times)]
+    else:
+        stamps = [float(t) for t in np.asarray(times, dtype=float).ravel()]
+    if len(stamps) != len(goals):
+        raise StratoptError(f"plan: {len(stamps)} time(s) for {len(goals)} goal(s)")
+    result = []
+    previous = x0
+    last: float | None = None
+    for k, (g, t) in enumerate(zip(goals, stamps, strict=True)):
+        what = "goal" if len(goals) == 1 else f"goal[{k}]"
+        if isinstance(g, Mapping) and _TIME_KEY in g:
+            if t is not None:
+                raise StratoptError(f"{what}: time given both as 't' and in times=")
+            t = _finite(g[_TIME_KEY], f"{what}['t']")
+        x = _state(run, g, previous, what)
+        given = tuple(n for n in run.problem.state_names if not isinstance(g, Mapping) or n in g)
+        if t is not None:
+            if not math.isfinite(t) or t <= 0:
+                raise StratoptError(f"{what}: time must be finite and > 0, got {t!r}")
+            if last is not None and t <= last:
+                raise StratoptError(
+                    f"{what}: times must be strictly increasing: t = {t:g} is not after {last:g}"
+                )
+            last = t
+        result.append(WaypointSpec(tuple(float(v) for v in x), t, given))
+        previous = x
+    needs = run.timing.mode == "prescribed" or run.timing.per_waypoint
+    if needs and any(w.t is None for w in result):
+        what = "prescribed" if run.timing.mode == "prescribed" else "duration (per_waypoint)"
+        raise StratoptError(
+            f"plan: timing mode {what!r} needs a time for every goal: pass times=[...] (or 't' "
+            f"in each mapping), or build the Planner with timing={{'mode': 'computed'}}"
+        )
+    return tuple(result)
