@@ -209,8 +209,9 @@ def test_problem_from_a_dict_with_parameters() -> None:
         stratopt.load_problem(UNICYCLE_PROBLEM, parameters={"r": float("nan")})
     with pytest.raises(StratoptError, match="give start="):
         stratopt.Planner(problem)
-    with pytest.raises(StratoptError, match="<dict>"):
-        stratopt.load_problem({**UNICYCLE_PROBLEM, "dynamics": {"x": "cos(th)*v"}})
+    bad = {**UNICYCLE_PROBLEM, "dynamics": {"x": "cos(q)*v", "y": "0", "th": "w"}}
+    with pytest.raises(StratoptError, match=r"<dict>: dynamics.x: unknown name 'q'"):
+        stratopt.load_problem(bad)
 
 
 def test_the_face_is_lazy_and_documented() -> None:
