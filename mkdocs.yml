@@ -38,5 +38,6 @@ nav:
   - Mathematics: mathematics.md
   - YAML reference: reference.md
   - Command line: cli.md
+  - Python API: python_api.md
   - Finger relocation: relocation.md
   - Gallery: gallery.md

@@ -230,3 +230,26 @@ def test_the_face_is_lazy_and_documented() -> None:
         assert obj.__doc__ and "Parameters" in obj.__doc__ or "Attributes" in obj.__doc__, name
     with pytest.raises(AttributeError):
         stratopt.no_such_name  # noqa: B018
+
+
+def _python_blocks(text: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_docs_page_quotes_the_examples_as_they_are() -> None:
+    """The narrated blocks of docs/python_api.md are lines of the example files (no drift)."""
+    page = (ROOT / "docs" / "python_api.md").read_text(encoding="utf-8")
+    sections = {
+        "unicycle_api.py": page.split("## Example: the unicycle")[1].split("## Example:")[0],
+        "hexapod_api.py": page.split("## Example: replanning the hexapod")[1].split("## ")[0],
+    }
+    for name, section in sections.items():
+        source = (EXAMPLES / name).read_text(encoding="utf-8").splitlines()
+        blocks = _python_blocks(section)
+        assert blocks, name
+        for block in blocks:
+            for line in block.splitlines():
+                if line.strip():
+                    assert line in source, (name, line)
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "docs/python_api.md" in readme and "stratopt.Planner(" in readme
