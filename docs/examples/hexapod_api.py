@@ -15,8 +15,10 @@ ROOT = Path(__file__).resolve().parents[2]  # the repository: configs/ and probl
 #    planner once; this is the expensive part (symbolic brackets, compiled flows; cached on disk).
 t0 = time.perf_counter()
 planner = stratopt.Planner(stratopt.load_run(ROOT / "configs" / "hexapod_constant.yaml"))
-print(f"model built in {time.perf_counter() - t0:.2f} s "
-      f"(planning on stratum {planner.model.setup.bottom})")
+print(
+    f"model built in {time.perf_counter() - t0:.2f} s "
+    f"(planning on stratum {planner.model.setup.bottom})"
+)
 
 # 2. Replan: five goals for the body (x, y; the orientation and the legs keep the start's), each
 #    reached at t = 2 s. The timing mode is prescribed, so each goal needs its time.
@@ -24,6 +26,8 @@ goals = [(0.25, 0.23), (0.30, -0.10), (-0.20, 0.15), (0.10, 0.30), (0.35, 0.05)]
 for x, y in goals:
     plan = planner.plan({"x": x, "y": y}, times=[2.0])
     check = plan.simulate()  # the independent DOP853 re-simulation, as `stratopt simulate`
-    print(f"goal x={x:+.2f} y={y:+.2f}: {plan.status}, max error {plan.max_error:.2e}, "
-          f"errors {[f'{e:.1e}' for e in plan.errors]}, re-simulation gap {check.gap:.1e}, "
-          f"{len(plan.segments)} segments, wall time {plan.wall_time:.2f} s")
+    print(
+        f"goal x={x:+.2f} y={y:+.2f}: {plan.status}, max error {plan.max_error:.2e}, "
+        f"errors {[f'{e:.1e}' for e in plan.errors]}, re-simulation gap {check.gap:.1e}, "
+        f"{len(plan.segments)} segments, wall time {plan.wall_time:.2f} s"
+    )

@@ -24,8 +24,10 @@ goals = [[0.0, 1.0, 0.0], [0.5, 0.5, 0.3], {"y": -0.5}]
 for goal in goals:
     plan = planner.plan(goal)
     # 3. Like scipy's OptimizeResult: status, message and the error at every goal.
-    print(f"goal {goal}: {plan.status}, errors {plan.errors.tolist()}, "
-          f"{len(plan.segments)} segments, {plan.wall_time:.2f} s")
+    print(
+        f"goal {goal}: {plan.status}, errors {plan.errors.tolist()}, "
+        f"{len(plan.segments)} segments, {plan.wall_time:.2f} s"
+    )
     # 4. The independent check: DOP853 re-simulation of the segments with the problem's dynamics.
     check = plan.simulate()
     print(f"  re-simulation gap {check.gap:.2e}, hybrid violations {len(check.violations)}")
