@@ -747,7 +747,9 @@ def _waypoints(
     elif isinstance(times, (int, float, np.floating, np.integer)) and not isinstance(times, bool):
         stamps = [float(times)]
     else:
-        stamps = [float(t) for t in np.asarray(times, dtype=float).ravel()]
+        if isinstance(times, (str, Mapping)) or not isinstance(times, (Sequence, np.ndarray)):
+            raise StratoptError(f"plan: times= expected a number or a sequence, got {times!r}")
+        stamps = [None if t is None else _finite(t, "plan: times") for t in times]
     if len(stamps) != len(goals):
         raise StratoptError(f"plan: {len(stamps)} time(s) for {len(goals)} goal(s)")
     result = []

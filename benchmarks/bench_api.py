@@ -1,0 +1,194 @@
+"""Benchmark of the Python API against the command line: a long-lived process replanning.
+
+Run ``python benchmarks/bench_api.py [--goals N] [--seed S] [--configs A.yaml B.yaml]``.
+
+For each config (default ``hexapod_constant`` and ``hexapod_constant_refined``), in one run on the
+same machine:
+
+* **cold CLI solve**: wall time of ``python -m stratopt solve CONFIG -o TMP`` in a fresh process
+  (interpreter start, imports, config, model from the disk cache as it is, planning, re-simulation,
+  every output written: plan.json, CSVs, figures, report, animation);
+* **in-process first solve**: in this process, ``stratopt.Planner(stratopt.load_run(CONFIG))``
+  (the model built or loaded from the cache once) plus ``planner.plan()`` of the config's own
+  waypoints (the first import of the API is timed separately);
+* **in-process re-solves**: ``planner.plan(goals, times=...)`` of ``--goals`` new paths, each the
+  config's described waypoints with ``x, y`` moved by a seeded normal offset (standard deviation
+  :data:`GOAL_SIGMA` m), the same times. Every plan is verified: ``plan()`` itself re-simulates the
+  plan independently (SciPy DOP853 on the problem's dynamics, hybrid checks) as the CLI does; the
+  column ``+simulate`` adds a second, explicit :meth:`PlanResult.simulate` and the check that its
+  gap is within 1e-9 and no hybrid check failed. No file is written by a re-solve.
+
+The speed-up is the cold CLI time divided by the median re-solve time (verification included).
+The in-process first solve's plan.json is checked byte-identical to the CLI's. Timings on a shared
+machine are noisy: the load average is printed before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+DEFAULT_CONFIGS = ("configs/hexapod_constant.yaml", "configs/hexapod_constant_refined.yaml")
+DEFAULT_GOALS = 10
+DEFAULT_SEED = 16
+GOAL_SIGMA = 0.02
+"""Standard deviation (m) of the seeded offsets of x and y of every described waypoint."""
+VERIFY_TOLERANCE = 1e-9
+TARGETS = {"hexapod_constant": 25.0, "hexapod_constant_refined": 10.0}
+"""Issue 16's targets: re-solve at least this many times faster than the cold CLI solve."""
+PACKAGES = ("stratopt", "numpy", "scipy", "sympy", "casadi", "toppra", "matplotlib")
+
+
+def _version(name: str) -> str:
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "not installed"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def load_average() -> str:
+    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def cli_solve(config: str, out: Path) -> float:
+    """Wall time of ``stratopt solve`` in a fresh process (this worktree's stratopt)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
+    elapsed = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{config}: stratopt solve exited {proc.returncode}: {proc.stderr}")
+    return elapsed
+
+
+def new_goals(run, rng) -> tuple[list[list[float]], list[float]]:
+    """The run's waypoints with x and y moved by N(0, GOAL_SIGMA), and their times."""
+    names = list(run.state_names)
+    ix, iy = names.index("x"), names.index("y")
+    goals, times = [], []
+    for w in run.waypoints:
+        state = list(w.state)
+        state[ix] += float(rng.normal(0.0, GOAL_SIGMA))
+        state[iy] += float(rng.normal(0.0, GOAL_SIGMA))
+        goals.append(state)
+        times.append(w.t)
+    return goals, times
+
+
+def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
+    import numpy as np
+
+    import stratopt
+
+    name = Path(config).stem
+    cli_dir = tmp / f"{name}_cli"
+    cold = cli_solve(config, cli_dir)
+    t0 = time.perf_counter()
+    run = stratopt.load_run(ROOT / config)
+    planner = stratopt.Planner(run)
+    build = time.perf_counter() - t0
+    first = planner.plan()
+    first_total = time.perf_counter() - t0
+    api_dir = first.save(tmp / f"{name}_api")
+    identical = (api_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
+    rng = np.random.default_rng(seed)
+    plan_times, total_times, errors, statuses = [], [], [], []
+    for _ in range(n_goals):
+        goals, times = new_goals(run, rng)
+        t1 = time.perf_counter()
+        plan = planner.plan(goals, times=times)
+        t2 = time.perf_counter()
+        check = plan.simulate(VERIFY_TOLERANCE)
+        t3 = time.perf_counter()
+        if not check.ok:
+            raise SystemExit(
+                f"{name}: a re-solve failed its check: gap {check.gap:.3g}, {check.violations[:3]}"
+            )
+        plan_times.append(t2 - t1)
+        total_times.append(t3 - t1)
+        errors.append(plan.max_error)
+        statuses.append(plan.status)
+    return {
+        "name": name,
+        "cold": cold,
+        "build": build,
+        "first": first_total,
+        "first_plan": first.wall_time,
+        "identical": identical,
+        "resolve_median": statistics.median(plan_times),
+        "resolve_range": (min(plan_times), max(plan_times)),
+        "verified_median": statistics.median(total_times),
+        "max_error": max(errors),
+        "statuses": sorted(set(statuses)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS))
+    parser.add_argument("--goals", type=int, default=DEFAULT_GOALS)
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    args = parser.parse_args(argv)
+    print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs, {platform.platform()}")
+    print(
+        f"python {platform.python_version()}; " + ", ".join(f"{p} {_version(p)}" for p in PACKAGES)
+    )
+    print(f"load average before: {load_average()} (a shared machine: timings are noisy)")
+    t0 = time.perf_counter()
+    import stratopt.api  # noqa: F401  (the in-process imports, once)
+
+    print(f"in-process import of stratopt.api: {time.perf_counter() - t0:.2f} s")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_api_") as tmp:
+        for config in args.configs:
+            rows.append(bench(config, args.goals, args.seed, Path(tmp)))
+    print()
+    print(f"{args.goals} re-solves per config (seed {args.seed}, x/y offsets sigma {GOAL_SIGMA} m)")
+    print()
+    print(
+        "| config | cold CLI solve (s) | in-process first solve (s) [model build] | "
+        "re-solve median (s) [min-max] | re-solve +simulate median (s) | speed-up cold/re-solve "
+        "(+simulate) | target | max error | status | plan.json API == CLI |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        lo, hi = r["resolve_range"]
+        speed = r["cold"] / r["resolve_median"]
+        speed_v = r["cold"] / r["verified_median"]
+        target = TARGETS.get(r["name"])
+        print(
+            f"| {r['name']} | {r['cold']:.2f} | {r['first']:.2f} [{r['build']:.2f}] | "
+            f"{r['resolve_median']:.3f} [{lo:.3f}-{hi:.3f}] | {r['verified_median']:.3f} | "
+            f"{speed:.1f} ({speed_v:.1f}) | {'-' if target is None else f'>= {target:g}'} | "
+            f"{r['max_error']:.2e} | {', '.join(r['statuses'])} | "
+            f"{'yes' if r['identical'] else 'NO'} |"
+        )
+    print()
+    print(f"load average after: {load_average()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
