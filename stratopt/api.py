@@ -439,14 +439,18 @@ class PlanResult:
         outcome = dataclasses.replace(self.outcome, plan=plan, retiming=result)
         return PlanResult(outcome, self._planner, self._run, time.perf_counter() - t0)
 
-    def save(self, directory: str | os.PathLike[str], *, force: bool = False) -> Path:
+    def save(
+        self, directory: str | os.PathLike[str], *, outputs: str = "all", force: bool = False
+    ) -> Path:
         """Write the files ``stratopt solve`` writes, atomically, into ``directory``.
 
         plan.json, trajectory.csv, path.png (gait.png for stratified problems), report.md,
         report.html, the timing files when the plan was retimed, animation.gif when the problem
         has a ``drawing:`` section. The plan's ``problem`` path is written relative to
         ``directory`` (as the command writes it). The directory's previous content is replaced
-        only if stratopt wrote it (its marker file), or with ``force=True``.
+        only if stratopt wrote it (its marker file), or with ``force=True``. ``outputs`` is
+        ``plan`` (the plan files only), ``report`` (no animation) or ``all``, as ``solve
+        --outputs``; the plan files are committed first in every case.
 
         Returns
         -------
@@ -471,7 +475,7 @@ class PlanResult:
         inputs = [p for p in (self._run.path, problem) if p is not None]
         with output_policy(force=force, command=API_WRITER, inputs=inputs):
             check_output_directory(target)
-            return write_outputs(outcome, target)
+            return write_outputs(outcome, target, outputs)
 
 
 def _positive(name: str, value: Any) -> None:

@@ -325,6 +325,15 @@ def solve(
             "instead of 5.",
         ),
     ] = False,
+    outputs: Annotated[
+        str,
+        typer.Option(
+            "--outputs",
+            help="What to write: plan (plan.json, trajectory.csv and the timing files), report "
+            "(those, the figures and the report) or all (those and animation.gif). The plan "
+            "files are written first in every case.",
+        ),
+    ] = "all",
     force: ForceOption = False,
     no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
@@ -333,22 +342,30 @@ def solve(
     """Plan runs and write their plans, figures and reports.
 
     Each run writes plan.json, trajectory.csv, path.png (gait.png for stratified problems),
-    report.md and report.html, and animation.gif when its problem has a drawing: section.
-    A run whose timing violates the problem's limits (timing: mode prescribed with acceleration
+    report.md and report.html, and animation.gif when its problem has a drawing: section;
+    plan.json and trajectory.csv are committed first, as soon as they are known (--outputs plan
+    writes only them). A run whose timing violates the problem's limits (timing: mode prescribed with acceleration
     limits always does) is printed as a warning and ends in exit code 5, unless the config sets
     timing.allow_violations: true or --allow-violations is given.
     """
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
     from stratopt.io import check_output_directory, protect_inputs, write_text_atomic
-    from stratopt.pipeline import solve_run, write_outputs
+    from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
 
     inv = current()
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
+    if outputs not in OUTPUT_LEVELS:
+        raise StratoptError(f"--outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
     relocation = [c for c in configs if is_relocation_run(c)]
+    if relocation and outputs != OUTPUT_ALL:
+        raise StratoptError(
+            f"--outputs {outputs} applies to stratified runs; the finger-relocation run(s) "
+            f"{', '.join(map(str, relocation))} write all their outputs"
+        )
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     protect_inputs(*configs, *(r.problem_path for r in runs))
     for run in runs:  # refused before any run, not after the solve
@@ -388,7 +405,7 @@ def solve(
             outcome = solve_run(run, out_dir, progress=progress)
             outcome.allow_violations |= allow_violations
             step_started(progress, "writing outputs")
-            write_outputs(outcome, out_dir)
+            write_outputs(outcome, out_dir, outputs)
             step_done(progress, "writing outputs")
             outcomes.append(outcome)
             inv.output(out_dir)

@@ -645,18 +645,61 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
     return buf.getvalue()
 
 
-def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
-    """Write plan.json, trajectory.csv, path.png (and gait.png for stratified problems), report.md,
-    report.html and, when the problem has a ``drawing:`` section, animation.gif, atomically."""
+OUTPUT_PLAN = "plan"
+OUTPUT_REPORT = "report"
+OUTPUT_ALL = "all"
+OUTPUT_LEVELS = (OUTPUT_PLAN, OUTPUT_REPORT, OUTPUT_ALL)
+"""What :func:`write_outputs` writes (``solve --outputs``): ``plan`` the plan files only
+(plan.json, trajectory.csv, and timed_trajectory.csv, timing.json when retimed); ``report`` those,
+the figures and the report; ``all`` those and animation.gif (when the problem has a drawing)."""
+
+
+def write_outputs(outcome: SolveOutcome, directory: Path, outputs: str = OUTPUT_ALL) -> Path:
+    """Write the outputs of a solve into ``directory``, the plan first, each set atomically.
+
+    The plan files (plan.json, trajectory.csv; timed_trajectory.csv and timing.json when the plan
+    was retimed) are committed first, as soon as they are known: a reader of ``directory`` finds
+    the new plan while the figures are drawn, and never a report of another plan (the previous
+    run's figures and report are removed with that first commit). Unless ``outputs`` is ``plan``,
+    a second commit then installs the same plan files (the same bytes), path.png (and gait.png for
+    stratified problems), timing.png, report.md, report.html and, for ``all`` when the problem has
+    a ``drawing:`` section, animation.gif.
+
+    Raises
+    ------
+    StratoptError
+        ``outputs`` is not one of :data:`OUTPUT_LEVELS`.
+    """
+    from stratopt.errors import StratoptError
+
+    if outputs not in OUTPUT_LEVELS:
+        raise StratoptError(f"outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
+    directory = Path(directory)
+    plan = outcome.plan
+    plan_text = dumps_json(plan.to_dict())
+    csv_text = trajectory_csv(outcome)
+    traj = retimed_samples(outcome) if outcome.retiming is not None else None
+
+    def write_plan(tmp: Path, timing: bool) -> None:
+        write_text_atomic(tmp / "plan.json", plan_text)
+        write_text_atomic(tmp / "trajectory.csv", csv_text)
+        if timing and outcome.retiming is not None:
+            if outcome.retiming.mode != "prescribed":  # as _write_retiming
+                write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
+            write_text_atomic(
+                tmp / "timing.json", dumps_json(finite_or_none(outcome.retiming.summary()))
+            )
+
+    with atomic_directory(directory) as tmp:
+        write_plan(tmp, timing=True)
+    if outputs == OUTPUT_PLAN:
+        return directory
     from stratopt.report.html import write_html_report
     from stratopt.report.plots import plot_gait, plot_path
     from stratopt.report.summary import run_report
 
-    directory = Path(directory)
-    plan = outcome.plan
     with atomic_directory(directory) as tmp:
-        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
-        write_text_atomic(tmp / "trajectory.csv", trajectory_csv(outcome))
+        write_plan(tmp, timing=False)  # _write_retiming writes the timing files
         pts = outcome.path.points
         axes = (0, 1) if len(plan.state_names) > 1 else (0, 0)
         plot_path(
@@ -682,11 +725,11 @@ def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
             )
         extra = ""
         if outcome.retiming is not None:
-            extra = _write_retiming(outcome, tmp)
+            extra = _write_retiming(outcome, tmp, traj)
         figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
         if outcome.retiming is not None:
             figures.append("timing.png")
-        if outcome.drawing is not None:
+        if outcome.drawing is not None and outputs == OUTPUT_ALL:
             from stratopt.report.animate import animate_outcome
 
             animate_outcome(outcome, tmp / "animation.gif")

@@ -227,7 +227,7 @@ def test_the_face_is_lazy_and_documented() -> None:
     assert proc.stdout.strip() == "False"  # `import stratopt` (the CLI's start) stays light
     for name in ("load_problem", "load_run", "Planner", "PlanResult", "SimulationCheck"):
         obj = getattr(stratopt, name)
-        assert obj.__doc__ and "Parameters" in obj.__doc__ or "Attributes" in obj.__doc__, name
+        assert obj.__doc__ and ("Parameters" in obj.__doc__ or "Attributes" in obj.__doc__), name
     with pytest.raises(AttributeError):
         stratopt.no_such_name  # noqa: B018
 
