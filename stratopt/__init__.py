@@ -27,7 +27,15 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = ["Planner", "PlanResult", "SimulationCheck", "__version__", "load_problem", "load_run"]
+__all__ = [
+    "PlanResult",
+    "Planner",
+    "SampledTrajectory",
+    "SimulationCheck",
+    "__version__",
+    "load_problem",
+    "load_run",
+]
 _API = frozenset(__all__) - {"__version__"}
 
 

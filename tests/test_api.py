@@ -253,3 +253,35 @@ def test_docs_page_quotes_the_examples_as_they_are() -> None:
                     assert line in source, (name, line)
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert "docs/python_api.md" in readme and "stratopt.Planner(" in readme
+
+
+def test_sample_at_a_rate_lies_on_the_resimulated_plan(unicycle) -> None:
+    from scipy.integrate import solve_ivp
+
+    plan = unicycle.plan([0.0, 1.0, 0.0])
+    rate = 20.0
+    traj = plan.sample(rate)
+    n = traj.t.size
+    assert np.all(np.diff(traj.t) > 0)
+    assert traj.t[-1] == pytest.approx(plan.duration, abs=1e-12)
+    np.testing.assert_array_equal(traj.t[:-1], np.arange(n - 1) / rate)
+    np.testing.assert_allclose(traj.states[-1], plan.boundary_states[-1], atol=1e-12)
+    for k in (n // 3, n // 2, n - 2):  # an independent integration from the segment's start
+        i = int(traj.segment[k])
+        seg = plan.segments[i]
+        t_start = float(plan.outcome.simulation.times[i])
+        v, w = seg.u
+
+        def rhs(_t, y, v=v, w=w):
+            return [np.cos(y[2]) * v, np.sin(y[2]) * v, w]
+
+        ref = solve_ivp(
+            rhs, (0.0, traj.t[k] - t_start), plan.boundary_states[i], rtol=1e-12, atol=1e-12
+        ).y[:, -1]
+        np.testing.assert_allclose(traj.states[k], ref, atol=1e-9)
+        np.testing.assert_array_equal(traj.inputs[k], seg.u)
+        assert traj.stratum[k] == seg.stratum
+    rows = traj.to_csv().splitlines()
+    assert rows[0] == "t,segment,stratum,x,y,th,v,w" and len(rows) == n + 1
+    with pytest.raises(StratoptError, match="rate must be a finite number > 0"):
+        plan.sample(0.0)
