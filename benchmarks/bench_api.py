@@ -71,10 +71,11 @@ def load_average() -> str:
     return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def cli_solve(config: str, out: Path) -> float:
+def cli_solve(config: str, out: Path, *extra: str) -> float:
     """Wall time of ``stratopt solve`` in a fresh process (this worktree's stratopt)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
+    cmd += list(extra)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - t0
@@ -105,6 +106,11 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
     name = Path(config).stem
     cli_dir = tmp / f"{name}_cli"
     cold = cli_solve(config, cli_dir)
+    plan_dir = tmp / f"{name}_plan_only"
+    plan_only = cli_solve(config, plan_dir, "--outputs", "plan")
+    plan_only_identical = (plan_dir / "plan.json").read_bytes() == (
+        cli_dir / "plan.json"
+    ).read_bytes()
     t0 = time.perf_counter()
     run = stratopt.load_run(ROOT / config)
     planner = stratopt.Planner(run)
@@ -115,6 +121,7 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
     identical = (api_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
     rng = np.random.default_rng(seed)
     plan_times, total_times, errors, statuses = [], [], [], []
+    phases: dict[str, list[float]] = {}
     for _ in range(n_goals):
         goals, times = new_goals(run, rng)
         t1 = time.perf_counter()
@@ -130,6 +137,8 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
         total_times.append(t3 - t1)
         errors.append(plan.max_error)
         statuses.append(plan.status)
+        for key, value in plan.outcome.timings.items():
+            phases.setdefault(key, []).append(value)
     return {
         "name": name,
         "cold": cold,
@@ -142,6 +151,9 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
         "verified_median": statistics.median(total_times),
         "max_error": max(errors),
         "statuses": sorted(set(statuses)),
+        "plan_only": plan_only,
+        "plan_only_identical": plan_only_identical,
+        "phases": {k: statistics.median(v) for k, v in phases.items()},
     }
 
 
@@ -184,6 +196,22 @@ def main(argv: list[str] | None = None) -> int:
             f"{speed:.1f} ({speed_v:.1f}) | {'-' if target is None else f'>= {target:g}'} | "
             f"{r['max_error']:.2e} | {', '.join(r['statuses'])} | "
             f"{'yes' if r['identical'] else 'NO'} |"
+        )
+    print()
+    print("Re-solve phases (median s; the pipeline's own timings, plan() minus these is the API's")
+    print("goal checks and the plan assembly):")
+    for r in rows:
+        parts = ", ".join(f"{k} {v:.3f}" for k, v in r["phases"].items())
+        print(f"- {r['name']}: {parts}")
+    print()
+    print(
+        "| config | cold CLI solve (s) | cold CLI --outputs plan (s) | ratio | plan.json identical |"
+    )
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['name']} | {r['cold']:.2f} | {r['plan_only']:.2f} | "
+            f"{r['plan_only'] / r['cold']:.2f} | {'yes' if r['plan_only_identical'] else 'NO'} |"
         )
     print()
     print(f"load average after: {load_average()}")
