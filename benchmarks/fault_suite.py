@@ -15,7 +15,8 @@ whose *new* result set differs (the same config with another goal), and kills it
   :mod:`stratopt.io`), around each rename of the commit, with both signals;
 
 then runs the command again. Columns of the table: ``after kill`` is what the target holds right
-after the kill (``old``, ``new``, ``journal``: a committed journal that the next run completes,
+after the kill (``old``, ``new``, ``plan``: the new plan files alone, which a solve commits
+before its figures and report, ``journal``: a committed journal that the next run completes,
 ``absent`` for a target that did not exist, anything else is a failure), ``next run`` what it
 holds after the next run (must be ``new``), ``leftovers`` the staging, trash and journal files
 left beside or in the target after the next run (must be 0), ``user files`` whether the user's
@@ -102,8 +103,14 @@ def digest(directory: Path) -> dict[str, str]:
     return {n: hashlib.sha256((directory / n).read_bytes()).hexdigest() for n in sorted(files)}
 
 
+PLAN_FILES = ("plan.json", "trajectory.csv", "timed_trajectory.csv", "timing.json")
+"""The plan files ``solve`` commits before its figures and report (issue 16, the plan first)."""
+SOLVE_ALLOWED = ("old", "new", "plan", "journal")
+"""What a killed solve may leave: the old set, the new one, the new plan files alone, a journal."""
+
+
 def classify(target: Path, sets: dict[str, dict[str, str]], volatile: set[str]) -> str:
-    """``old`` / ``new`` (complete), ``journal``, ``absent`` or ``BROKEN``."""
+    """``old`` / ``new`` / ``plan`` (complete), ``journal``, ``absent`` or ``BROKEN``."""
     if not target.exists():
         return "absent"
     if (target / JOURNAL).exists():
@@ -226,7 +233,9 @@ def main(argv: list[str] | None = None) -> int:
         new_set, duration = reference(
             stratopt("solve", str(new_cfg), "-o", str(ref / "new")), ref / "new"
         )
-        sets = {"old": old_set, "new": new_set}
+        # the plan first: a solve commits the new plan files before its figures and report
+        plan_set = {n: h for n, h in new_set.items() if n in PLAN_FILES}
+        sets = {"old": old_set, "new": new_set, "plan": plan_set}
         target = work / "case" / "out"
         print(f"solve: {duration:.1f} s per run; volatile files: {sorted(volatile) or 'none'}")
 
@@ -243,7 +252,15 @@ def main(argv: list[str] | None = None) -> int:
             delay = rng.uniform(0.0, LATE_FACTOR * LAST_DURATION[0])
             cases.append(
                 kill_case(
-                    "solve", solve_new, target, reset_solve, sets, volatile, signum, delay=delay
+                    "solve",
+                    solve_new,
+                    target,
+                    reset_solve,
+                    sets,
+                    volatile,
+                    signum,
+                    delay=delay,
+                    allowed=SOLVE_ALLOWED,
                 )
             )
             print(_row(cases[-1]), flush=True)
@@ -260,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
                             volatile,
                             signum,
                             stage=stage,
+                            allowed=SOLVE_ALLOWED,
                         )
                     )
                     print(_row(cases[-1]), flush=True)
@@ -280,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
                         volatile,
                         signal.SIGKILL,
                         stage=stage,
-                        allowed=("absent", "new"),
+                        allowed=("absent", "plan", "new"),
                     )
                 )
                 print(_row(cases[-1]), flush=True)
