@@ -41,3 +41,4 @@ nav:
   - Python API: python_api.md
   - Finger relocation: relocation.md
   - Gallery: gallery.md
+  - Section 4 claims: section4.md

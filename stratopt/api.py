@@ -59,7 +59,8 @@ from stratopt.pipeline import (
     solve_run,
     write_outputs,
 )
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 
 __all__ = [
     "PlanResult",
@@ -256,7 +257,7 @@ class PlanResult:
 
     Attributes
     ----------
-    plan : stratopt.planning.plan.Plan
+    plan : stratopt.plan.Plan
         The plan as written to plan.json.
     outcome : stratopt.pipeline.SolveOutcome
         Everything the solve produced (path details, re-simulation, retiming, refinement).

@@ -376,9 +376,10 @@ def solve(
     relocation_refine_failed = False
     records: list[dict[str, Any]] = []
     for cfg in relocation:
-        from stratopt.manipulation.demo import run_relocation
+        from stratopt.relocation import run_relocation
 
-        rel = run_relocation(cfg, Path(output) if output else None)
+        with inv.progress() as progress:
+            rel = run_relocation(cfg, Path(output) if output else None, progress)
         failed |= not rel.success
         relocation_refine_failed |= rel.refine_failed
         inv.output(rel.output)
@@ -685,7 +686,7 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
     from stratopt.config import load_problem
     from stratopt.config.kind import is_manipulation_problem
     from stratopt.pipeline import build_system, load_system
-    from stratopt.planning.plan import Plan
+    from stratopt.plan import Plan
 
     plan = Plan.load(plan_file)
     problem_path = problem or (plan_file.parent / plan.problem)
@@ -705,7 +706,7 @@ def _manipulation_check(problem_path: Path, plan):
     where held), re-simulated from the plan file alone with the problem's own model."""
     import numpy as np
 
-    from stratopt.manipulation.loader import load_manipulation_problem
+    from stratopt.config.relocation import load_manipulation_problem
     from stratopt.manipulation.regrasp import RegraspModel
 
     model = load_manipulation_problem(problem_path)

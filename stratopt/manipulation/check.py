@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stratopt.manipulation.model import ManipulationModel
-from stratopt.simulate import HybridSimulation, HybridSimulator, Segment
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation, HybridSimulator
 
 CHECK_SAMPLES = 40
 """Samples per segment of the re-simulation."""
@@ -74,7 +75,7 @@ def check_plan(model: ManipulationModel, x0: np.ndarray, segments: list[Segment]
         for y in ys:
             tips = model.tips(y)
             for k, f in enumerate(model.finger_names):
-                c = model.clearance(tips[k])
+                c = model.point_clearance(tips[k])
                 min_clear = min(min_clear, c)
                 if c < -CLEARANCE_TOLERANCE:
                     violations.append(

@@ -35,7 +35,7 @@ Every decision is a :class:`Decision` in the result (step number, kind, message,
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -43,12 +43,11 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, StratoptError
-from stratopt.manipulation.loader import RelocationOptions
 from stratopt.manipulation.model import ManipulationModel, display_label
 from stratopt.manipulation.palm import PalmPlanner
+from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import Execution, LafferriereSussmann, Word
-from stratopt.simulate import Segment
 from stratopt.systems.driftless import numerical_rank
 from stratopt.systems.flow import StratumFlow
 
@@ -76,6 +75,54 @@ MIN_LINE_POINTS = 2
 """Contacts needed to fit a surface's line (its plane normal in the side view)."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
+
+
+@dataclass
+class RelocationOptions:
+    """Options of the relocation planner (lengths in the model's units).
+
+    Attributes
+    ----------
+    clearance : float
+        Height kept above an obstacle when a relocation oversteps it (H + clearance).
+    gait_lift : float
+        Lift height of a finger gait on its own surface (step 2).
+    edge_margin : float
+        Distance kept between a contact and an estimated edge of its surface.
+    reach_margin, leg_margin : float
+        Distances kept from the reach and length limits.
+    nominal_leg : float
+        Body height above the lowest contact that step 1 goes back to.
+    scan_spacing : float
+        Distance between successive scan points of a finger (step 2).
+    scan_points : int
+        Scan points per finger and loop iteration.
+    max_loops : int
+        Step 4 loop limit.
+    palm_order : int
+        P. Hall order of the palm planner (step 1).
+    tolerance : float
+        LS tolerance.
+    """
+
+    clearance: float = 0.05
+    gait_lift: float = 0.04
+    edge_margin: float = 0.08
+    reach_margin: float = 0.05
+    leg_margin: float = 0.02
+    nominal_leg: float = 0.40
+    scan_spacing: float = 0.15
+    scan_points: int = 3
+    max_loops: int = 4
+    palm_order: int = 2
+    tolerance: float = 1e-10
+
+
+PROGRESS_STEP = "relocation decisions"
+"""The progress step of a relocation planner: ``progress(PROGRESS_STEP, n, 0)`` after its n-th
+decision (a spinner: the number of decisions is not known in advance)."""
+ProgressCallback = Callable[[str, int, int], None]
+"""``progress(step, done, total)`` (the protocol of :mod:`stratopt.report.progress`)."""
 
 
 class RelocationError(StratoptError):
@@ -198,7 +245,9 @@ class RelocationPlanner:
         model: ManipulationModel,
         options: RelocationOptions | None = None,
         direction: float = 1.0,
+        progress: ProgressCallback | None = None,
     ) -> None:
+        self.progress = progress
         self.model = model
         self.system = model.system
         self.opt = options or RelocationOptions()
@@ -238,6 +287,8 @@ class RelocationPlanner:
         stratum = self.segments[-1].stratum if self.segments else self._stratum_here()
         d = Decision(step, kind, message, finger, stratum, len(self.segments), data)
         self.decisions.append(d)
+        if self.progress is not None:
+            self.progress(PROGRESS_STEP, len(self.decisions), 0)
         return d
 
     def _stratum_here(self) -> str | None:
@@ -289,7 +340,7 @@ class RelocationPlanner:
         best = float("inf")
         for stratum, y in self._samples(x, segments):
             for f in self._free_fingers(stratum):
-                best = min(best, self.model.clearance(self.model.tip(y, f)))
+                best = min(best, self.model.clearance(y, f))
         return best
 
     def violated_limits(self, x: np.ndarray, segments: Sequence[Segment]) -> dict[str, float]:
@@ -317,7 +368,7 @@ class RelocationPlanner:
         flow = self.flows[seg.stratum]
 
         def clearance(t: float, f: str) -> float:
-            return self.model.clearance(self.model.tip(flow(x, u, t), f))
+            return self.model.clearance(flow(x, u, t), f)
 
         ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
         for f in free:
@@ -560,7 +611,7 @@ class RelocationPlanner:
 
         def ahead(t: float) -> float:
             p = self.model.tip(flow(x0, u, t), finger)
-            return self.model.clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
+            return self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
 
         t_hi = 0.05
         while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:

@@ -56,25 +56,25 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import product
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
-from stratopt.config import ConfigError
-from stratopt.config.yaml_positions import PositionedDocument
 from stratopt.errors import ModelError
-from stratopt.expr import ExpressionError, parse_constant
+from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
 from stratopt.manipulation.forces import (
     ContactForces,
     min_norm_contact_forces,
     palm_friction_wrench,
 )
 from stratopt.manipulation.model import (
+    CLEARANCE_PREFIX,
     DOMAIN_BOUNDARY_TOLERANCE,
     contact_label,
     stratum_label,
 )
+from stratopt.plan import Segment
+from stratopt.refine import PathConstraint
 from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
 
 REGRASP_KIND = "regrasp"
@@ -238,7 +238,7 @@ def rectangle_signed_distance(q: np.ndarray, A: float, B: float) -> float:
 
 
 @dataclass
-class RegraspModel:
+class RegraspModel(RelocationModel):
     """Model B (module docstring): symbolic strata for planning and re-simulation, numerics.
 
     Parameters
@@ -308,12 +308,6 @@ class RegraspModel:
     @property
     def surface_names(self) -> tuple[str, ...]:
         return FACES
-
-    def state_index(self, name: str) -> int:
-        return self.state_names.index(name)
-
-    def input_index(self, name: str) -> int:
-        return self.input_names.index(name)
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
@@ -511,6 +505,49 @@ class RegraspModel:
             and self.height(x, finger) < 0
         )
 
+    def contact_point(self, x: np.ndarray, finger: str) -> np.ndarray:
+        """The tip in the object frame: where a finger holding the object must stay."""
+        return self.to_object(x, self.tip(x, finger))
+
+    def on_surface(
+        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
+    ) -> bool:
+        """:meth:`on_face`."""
+        return self.on_face(x, finger, surface, tol)
+
+    def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
+        """``force_closure_margin`` (:meth:`grasp_margin`) where both fingers hold the object."""
+        if len(assignment) != len(FINGERS):
+            return {}
+        return {"force_closure_margin": self.grasp_margin(x, assignment)}
+
+    def path_constraints(self, segments: Sequence[Segment]) -> list[PathConstraint]:
+        """Clearance of every free tip and the limits in squared form (refinement rows).
+
+        Clearance of tip i: ``max(phi_{i,1}, ..., phi_{i,4}, h_i) >= 0`` (outside the footprint
+        or above the top) on the segments where it is free; limits ``|p_1 - p_2|^2 - gap^2 >= 0``
+        and ``reach^2 - |p_i|^2 >= 0`` on every segment.
+        """
+        g = self.geometry
+        out: list[PathConstraint] = []
+        tips = {}
+        for f, (xs, ys, hs) in FINGER_STATES.items():
+            tips[f] = (self.sym[xs], self.sym[ys])
+            free = free_segments(self, segments, f)
+            if free:
+                pieces = (*(self.contact_level(f, a) for a in FACES), self.sym[hs])
+                out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
+        (x1, y1), (x2, y2) = tips["1"], tips["2"]
+        out.append(
+            PathConstraint(
+                "limit no_collision (squared)",
+                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
+            )
+        )
+        for f, (x, y) in tips.items():
+            out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
+        return out
+
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the current two-finger grasp (true normals)."""
         if len(assignment) != len(FINGERS):
@@ -558,93 +595,3 @@ class RegraspModel:
             "reach_1": float(g.reach - np.linalg.norm(p1)),
             "reach_2": float(g.reach - np.linalg.norm(p2)),
         }
-
-
-def load_regrasp_section(
-    doc: PositionedDocument, path: Path, name: str, description: str
-) -> RegraspModel:
-    """Build a :class:`RegraspModel` from a problem file whose ``manipulation.kind`` is regrasp.
-
-    The file declares ``parameters`` (:data:`REQUIRED_PARAMETERS`, validated: ``A, B, clearance,
-    finger_gap, reach > 0``, ``mu, corner_margin >= 0``, ``corner_margin < min(A, B)``) and
-    ``manipulation: {kind: regrasp, carrier_inputs: [v, w]}``; states, inputs and strata are
-    those of the module docstring. Errors name the file, the line and the field.
-    """
-    data = doc.data
-    raw = data.get("parameters", {}) or {}
-    if not isinstance(raw, dict):
-        raise doc.error(("parameters",), "expected a mapping name: value")
-    params: dict[str, float] = {}
-    for p, v in raw.items():
-        try:
-            params[str(p)] = parse_constant(
-                v, parameters=params, location=doc.location(("parameters", p))
-            )
-        except ExpressionError as exc:
-            raise ConfigError.from_expression(exc) from None
-    for p in REQUIRED_PARAMETERS:
-        if p not in params:
-            raise doc.error(("parameters",), f"missing parameter {p!r} (regrasp model)")
-    for p in POSITIVE_PARAMETERS:
-        if not params[p] > 0:
-            raise doc.error(("parameters", p), f"{p} must be positive, got {params[p]}")
-    for p in NONNEGATIVE_PARAMETERS:
-        if not params[p] >= 0:
-            raise doc.error(
-                ("parameters", p),
-                f"{p} must be non-negative, got {params[p]}"
-                + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
-            )
-    if params["corner_margin"] >= min(params["A"], params["B"]):
-        raise doc.error(("parameters", "corner_margin"), "corner_margin must be below min(A, B)")
-    man = data["manipulation"]
-    ci = man.get("carrier_inputs", list(CARRIER_INPUTS))
-    if not isinstance(ci, list) or any(c not in CARRIER_INPUTS for c in ci) or "v" not in ci:
-        raise doc.error(("manipulation", "carrier_inputs"), f"expected [v] or [v, w], got {ci!r}")
-    unknown = sorted(set(man) - {"kind", "carrier_inputs", "load"})
-    if unknown:
-        raise doc.error(
-            ("manipulation", unknown[0]),
-            "unknown key for a regrasp model; expected kind, carrier_inputs, load",
-        )
-    geometry = RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS})
-    return RegraspModel(
-        geometry,
-        tuple(c for c in CARRIER_INPUTS if c in ci),
-        name,
-        str(path),
-        description,
-        {sp.Symbol(k, real=True): v for k, v in params.items()},
-        _load_section(doc, man.get("load")),
-    )
-
-
-def _load_section(doc: PositionedDocument, raw) -> RegraspLoad:
-    """``manipulation.load`` (optional): :class:`RegraspLoad`, validated with file and line."""
-    if raw is None:
-        return RegraspLoad()
-    lp = ("manipulation", "load")
-    if not isinstance(raw, dict):
-        raise doc.error(lp, f"expected a mapping with keys {list(LOAD_KEYS)}")
-    unknown = sorted(set(raw) - set(LOAD_KEYS))
-    if unknown:
-        raise doc.error((*lp, unknown[0]), f"unknown key; expected {list(LOAD_KEYS)}")
-    values: dict = {}
-    for key in LOAD_KEYS[:3]:
-        if key in raw:
-            v = raw[key]
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= 0:
-                raise doc.error((*lp, key), f"expected a non-negative number, got {v!r}")
-            values[key] = float(v)
-    if "external_wrench" in raw:
-        w = raw["external_wrench"]
-        if (
-            not isinstance(w, list)
-            or len(w) != 3
-            or any(not isinstance(c, (int, float)) or isinstance(c, bool) for c in w)
-        ):
-            raise doc.error(
-                (*lp, "external_wrench"), f"expected [f_x, f_y, tau] (three numbers), got {w!r}"
-            )
-        values["external_wrench"] = tuple(float(c) for c in w)
-    return RegraspLoad(**values)

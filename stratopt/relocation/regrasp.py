@@ -1,14 +1,13 @@
 """Outputs of a regrasp run (model B): plan.json, top view, strata, GIF animation and report.md.
 
 :func:`run_regrasp` is what ``stratopt solve configs/regrasp*.yaml`` calls through
-:func:`stratopt.manipulation.demo.run_relocation`. Figures use matplotlib's Agg backend and the
-animation ``matplotlib.animation.PillowWriter`` (no ffmpeg).
+:func:`stratopt.relocation.run_relocation`. Figures use matplotlib's Agg backend; the
+animation is drawn by :func:`stratopt.report.animate.write_animation` (Pillow, no ffmpeg).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -16,11 +15,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon as MplPolygon
 
+from stratopt.config.relocation import load_regrasp_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
 from stratopt.manipulation.model import display_label
+from stratopt.manipulation.planner import PROGRESS_STEP
 from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
 from stratopt.manipulation.regrasp_estimate import (
     CONTACT_SIGMA,
@@ -35,31 +38,30 @@ from stratopt.manipulation.regrasp_planner import (
     RegraspResult,
     RegraspRun,
     check_regrasp_plan,
-    load_regrasp_run,
 )
-from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.plan import Plan, PlanWaypoint
+from stratopt.relocation.outcome import RelocationOutcome
+from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.report.animate import write_animation
+from stratopt.report.html import figure_section, write_html_report
+from stratopt.report.progress import (
+    STEP_RESIMULATION,
+    STEP_SETUP,
+    ProgressCallback,
+    step_done,
+    step_started,
+)
 
 FIGURE_DPI = 130
 GIF_FRAMES = 120
 GIF_FPS = 12
+GIF_DPI = 90
+GIF_MARGIN = 0.08
+"""World-frame margin around the object's and the palm's path in the animation."""
+GIF_AXIS = 0.04
+"""Length of the palm frame's axes drawn in the animation."""
 FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
 WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
-
-
-@dataclass
-class RegraspOutcome:
-    """A regrasp run: loaded run, planner result, re-simulation checks and output directory."""
-
-    run: RegraspRun
-    result: RegraspResult
-    check: RegraspCheck
-    output: Path
-    refine_failed: bool = False
-    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
-
-    @property
-    def success(self) -> bool:
-        return self.result.success and self.check.ok
 
 
 def _rectangle(model, x) -> np.ndarray:
@@ -124,7 +126,11 @@ def plot_margin(path: Path, check: RegraspCheck) -> None:
 
 
 def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
-    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers."""
+    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers.
+
+    Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
+    object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
+    """
     m = run.model
     ys = _all_samples(check)
     idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
@@ -143,33 +149,35 @@ def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
             )
         )
     allpts = np.vstack([w[2] for w in world] + [w[0][None] for w in world])
-    lo, hi = allpts.min(axis=0) - 0.08, allpts.max(axis=0) + 0.08
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=90)
+    lo, hi = allpts.min(axis=0) - GIF_MARGIN, allpts.max(axis=0) + GIF_MARGIN
+    fig = Figure(figsize=(6, 6), dpi=GIF_DPI)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    (outline,) = ax.plot([], [], "-k", lw=1.5)
+    fill = ax.add_patch(MplPolygon(np.zeros((4, 2)), closed=True, color="0.85"))
+    frame_axes = [ax.plot([], [], "-", color="tab:gray", lw=1.2)[0] for _ in range(2)]
+    (palm,) = ax.plot([], [], "s", color="tab:gray", ms=5)
+    tips = {f: ax.plot([], [], "o", color=FINGER_COLOURS[f], ms=8)[0] for f in FINGERS}
+    title = ax.set_title("", fontsize=9)
+    fig.tight_layout()
 
     def draw(j: int) -> None:
-        ax.clear()
-        p, R, rect, tips, lifted = world[j]
-        ax.plot(rect[:, 0], rect[:, 1], "-k", lw=1.5)
-        ax.fill(rect[:, 0], rect[:, 1], color="0.85")
-        for e, c in ((R @ [0.04, 0], "tab:gray"), (R @ [0, 0.04], "tab:gray")):
-            ax.annotate("", p + e, p, arrowprops={"arrowstyle": "->", "color": c})
-        ax.plot(*p, "s", color="tab:gray", ms=5)
+        p, R, rect, tip, lifted = world[j]
+        outline.set_data(rect[:, 0], rect[:, 1])
+        fill.set_xy(rect)
+        for line, e in zip(frame_axes, (R @ [GIF_AXIS, 0], R @ [0, GIF_AXIS]), strict=True):
+            line.set_data([p[0], p[0] + e[0]], [p[1], p[1] + e[1]])
+        palm.set_data([p[0]], [p[1]])
         for f in FINGERS:
-            ax.plot(
-                *tips[f],
-                "o",
-                color=FINGER_COLOURS[f],
-                mfc="white" if lifted[f] else FINGER_COLOURS[f],
-                ms=8,
-            )
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.set_title(f"regrasp (world top view), frame {j + 1}/{len(world)}", fontsize=9)
+            tips[f].set_data([tip[f][0]], [tip[f][1]])
+            tips[f].set_markerfacecolor("white" if lifted[f] else FINGER_COLOURS[f])
+        title.set_text(f"regrasp (world top view), frame {j + 1}/{len(world)}")
 
-    anim = FuncAnimation(fig, draw, frames=len(world))
-    anim.save(str(path), writer=PillowWriter(fps=GIF_FPS))
-    plt.close(fig)
+    artists = [fill, outline, *frame_axes, palm, *tips.values(), title]
+    write_animation(path, fig, draw, artists, len(world), GIF_FPS)
 
 
 def _truth_corner(run: RegraspRun, name: str) -> np.ndarray:
@@ -285,8 +293,6 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
         f"{'ok' if not chk.simulation.violations else chk.simulation.violations[:3]}",
         f"- end-state gap planner vs re-simulation: "
         f"{float(np.max(np.abs(chk.simulation.final - res.final))):.2e}",
-        "",
-        "Figures: `top_view.png`, `strata.png`, `margin.png`, `regrasp.gif` (world frame).",
         "",
     ]
     return "\n".join(lines)
@@ -439,18 +445,25 @@ def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: s
     )
 
 
-def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
-    """Plan, re-simulate and write a regrasp run (module docstring)."""
+def run_regrasp(
+    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
+) -> RelocationOutcome:
+    """Plan, re-simulate and write a regrasp run (module docstring); ``progress(step, done,
+    total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
     config = Path(config)
+    step_started(progress, STEP_SETUP)
     run = load_regrasp_run(config)
-    res = RegraspPlanner(run).plan()
+    run.model.system  # noqa: B018 - the symbolic setup (strata, compiled fields) happens here
+    step_done(progress, STEP_SETUP)
+    res = RegraspPlanner(run, progress).plan()
+    step_done(progress, PROGRESS_STEP, len(res.decisions))
+    step_started(progress, STEP_RESIMULATION)
     chk = check_regrasp_plan(run.model, run.start, res.segments)
+    step_done(progress, STEP_RESIMULATION)
     out = Path(output) if output else Path("results") / run.name
     with atomic_directory(out) as tmp:
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
         plan = _plan(run, res, chk, problem_rel)
-        from stratopt.manipulation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
-
         post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
             config,
             run.model,
@@ -458,7 +471,9 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
             chk,
             lambda segments: check_regrasp_plan(run.model, run.start, segments),
             tmp,
+            config=run.postprocess,
             problem_path=run.problem_path,
+            progress=progress,
         )
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         plot_top_view(
@@ -472,11 +487,16 @@ def run_regrasp(config: Path, output: Path | None = None) -> RegraspOutcome:
         )
         plot_margin(tmp / "margin.png", chk)
         animate(tmp / "regrasp.gif", run, chk)
-        write_text_atomic(tmp / "report.md", _report(run, res, chk, config) + post.report)
-        from stratopt.report.html import write_html_report
+        figures = [
+            ("top_view.png", "palm-frame top view"),
+            ("strata.png", "strata sequence"),
+            ("margin.png", "force-closure margin"),
+            ("regrasp.gif", "animation (world frame)"),
+        ]
+        report = _report(run, res, chk, config) + post.report + figure_section(tmp, figures)
+        write_text_atomic(tmp / "report.md", report)
+        write_html_report(tmp / "report.md")
+    return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
-        write_html_report(tmp / "report.md")  # inside the result set (and its marker)
-    return RegraspOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
-
-__all__ = ["RegraspOutcome", "run_regrasp"]
+__all__ = ["run_regrasp"]

@@ -27,7 +27,8 @@ fixed, warm start and reference the relocation plan):
           max_k q_k(X_node) >= 0                 obstacle clearance of every free tip
           g_l(X_node) >= 0                       the model's limits (reach, length, no crossing)
 
-Clearance pieces: model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
+Clearance pieces (each model's ``path_constraints``, item 12 of
+:mod:`stratopt.manipulation.contract`): model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
 the tip (outside means ``max_k q_k >= 0``); model B, ``q_a = phi_{i,a}`` for the four faces and
 ``q_5 = h_i`` (outside the footprint or above the top). Limits of model B in squared form:
 ``|p_1 - p_2|^2 - gap^2 >= 0``, ``reach^2 - |p_i|^2 >= 0``. The free-contact rows ``phi >= 0`` of
@@ -64,13 +65,16 @@ from typing import Any, Protocol
 
 import numpy as np
 import sympy as sp
-from pydantic import BaseModel, ConfigDict, Field
 
-from stratopt.config import ConfigError
+from stratopt.config.relocation import (
+    LIFT_CLEARANCE_MESSAGE,
+    PostprocessConfig,
+    load_postprocess_config,
+)
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.config.yaml_positions import load_yaml
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
-from stratopt.planning.plan import Plan, PlanWaypoint
+from stratopt.manipulation.model import CLEARANCE_PREFIX
+from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.refine import (
     WALL_CLOCK_KEYS,
     PathConstraint,
@@ -79,10 +83,17 @@ from stratopt.refine import (
     RefineResult,
     refine,
 )
-from stratopt.simulate import HybridSimulation, Segment
+from stratopt.report.progress import (
+    STEP_REFINEMENT,
+    STEP_RETIMING,
+    ProgressCallback,
+    step_done,
+    step_started,
+)
+from stratopt.simulate import HybridSimulation
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
-from stratopt.timing import Limits, LimitsError, RetimingResult, merge_collinear, retime
+from stratopt.timing import RetimingResult, merge_collinear, retime
 
 STATUS_REFINE_FAILED = "refine_failed"
 """Plan status when a requested refinement failed (the relocation plan is kept)."""
@@ -96,12 +107,6 @@ REPORT_ENDPOINT_ROWS = 12
 """End points listed in the report (all are in refinement.json)."""
 TOUCH_TOLERANCE = 1e-9
 """A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
-LIFT_CLEARANCE_MESSAGE = (
-    "does not apply to relocation plans: their lifts are designed by the planner and the "
-    "obstacle clearance of every free tip is imposed instead"
-)
-CLEARANCE_PREFIX = "clearance"
-"""Name prefix of the obstacle-clearance path constraints."""
 
 
 class CheckLike(Protocol):
@@ -119,28 +124,6 @@ class CheckLike(Protocol):
 Recheck = Callable[[list[Segment]], CheckLike]
 
 
-class _Sections(BaseModel):
-    """The ``refine:`` and ``timing:`` sections of a relocation run file (other keys ignored)."""
-
-    model_config = ConfigDict(extra="ignore")
-    refine: RefineOptions = Field(default_factory=RefineOptions)
-    timing: TimingOptions = Field(default_factory=TimingOptions)
-
-
-@dataclass(frozen=True)
-class PostprocessConfig:
-    """What a relocation run asks for after planning."""
-
-    refine: RefineOptions
-    timing: TimingOptions
-    limits: Limits | None
-    run_path: Path | None = None
-
-    @property
-    def enabled(self) -> bool:
-        return self.refine.enabled or self.timing.mode != "computed"
-
-
 @dataclass
 class PostprocessResult:
     """Outcome of :func:`postprocess_relocation` (``report`` is Markdown for report.md)."""
@@ -156,43 +139,6 @@ class PostprocessResult:
     timing_checks: dict[str, Any] = field(default_factory=dict)
     times: dict[str, float] = field(default_factory=dict)
     report: str = ""
-
-
-# ---------------------------------------------------------------------------------------- config
-def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
-    """Read ``refine:``/``timing:`` from the run file and ``limits:`` from the problem file.
-
-    Raises
-    ------
-    ConfigError
-        Malformed sections (file, line and field named), a timing mode that needs limits when the
-        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
-    """
-    run_path, problem_path = Path(run_path), Path(problem_path)
-    doc = load_yaml(run_path)
-    sections = doc.validate(_Sections)
-    if sections.timing.per_waypoint:
-        raise doc.error(
-            ("timing", "per_waypoint"),
-            "a relocation plan has no waypoint times; use timing.duration (a total) instead",
-        )
-    if sections.refine.lift_clearance is not None:
-        raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
-    problem = load_yaml(problem_path)
-    raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
-    limits = None
-    if raw:
-        try:
-            limits = Limits.from_mapping(raw, source=f"{problem_path}: limits")
-        except LimitsError as exc:
-            raise problem.error(("limits",), str(exc)) from None
-    if sections.timing.mode in ("time_optimal", "duration") and limits is None:
-        raise doc.error(
-            ("timing", "mode"),
-            f"timing.mode {sections.timing.mode!r} needs actuator limits: add a 'limits:' "
-            f"section (velocity/acceleration per input) to {problem_path}",
-        )
-    return PostprocessConfig(sections.refine, sections.timing, limits, run_path)
 
 
 def refinement_options(opts: RefineOptions) -> RefinementOptions:
@@ -277,57 +223,6 @@ def designed_states(
     return np.array(out)
 
 
-# ---------------------------------------------------------------------------- path constraints
-def _free_segments(model, segments: Sequence[Segment], finger: str) -> frozenset[int]:
-    return frozenset(
-        k for k, s in enumerate(segments) if finger not in model.assignment_of(s.stratum)
-    )
-
-
-def manipulation_constraints(model, segments: Sequence[Segment]) -> list[PathConstraint]:
-    """Obstacle clearance of the free tips and the model's limits (module docstring)."""
-    from stratopt.manipulation.model import TIP_X, TIP_Z, ManipulationModel
-    from stratopt.manipulation.regrasp import FACES, FINGER_STATES, RegraspModel
-
-    out: list[PathConstraint] = []
-    if isinstance(model, ManipulationModel):
-        for f in model.fingers:
-            free = _free_segments(model, segments, f.name)
-            if not free:
-                continue
-            tip = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
-            for ob in model.obstacles:
-                pieces = []
-                for e in ob.inside:
-                    norm = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
-                    pieces.append(sp.expand((-e / norm).subs(tip, simultaneous=True)))
-                name = f"{CLEARANCE_PREFIX} finger {f.name} / {ob.name}"
-                out.append(PathConstraint(name, tuple(pieces), free))
-        out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in model.limits]
-        return out
-    if isinstance(model, RegraspModel):
-        sym = dict(zip(model.state_names, model.states, strict=True))
-        g = model.geometry
-        tips = {}
-        for f, (xs, ys, hs) in FINGER_STATES.items():
-            tips[f] = (sym[xs], sym[ys])
-            free = _free_segments(model, segments, f)
-            if free:
-                pieces = (*(model.contact_level(f, a) for a in FACES), sym[hs])
-                out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
-        (x1, y1), (x2, y2) = tips["1"], tips["2"]
-        out.append(
-            PathConstraint(
-                "limit no_collision (squared)",
-                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
-            )
-        )
-        for f, (x, y) in tips.items():
-            out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
-        return out
-    raise ConfigError(f"postprocess: unsupported manipulation model {type(model).__name__}")
-
-
 # ------------------------------------------------------------------------------------ pipeline
 def _decision_ends(plan: Plan) -> list[int]:
     return [int(d["segment_end"]) for d in plan.info.get("decisions", []) if "segment_end" in d]
@@ -347,7 +242,7 @@ def refine_relocation(
     """
     system = model.system
     states = designed_states(system, x0, segments)
-    constraints = manipulation_constraints(model, segments)
+    constraints = model.path_constraints(segments)
     touches = obstacle_touches(system, constraints, states)
     ends = phase_ends(segments, [*decision_ends, *touches])
     waypoints = [
@@ -382,6 +277,7 @@ def postprocess_relocation(
     *,
     config: PostprocessConfig | None = None,
     problem_path: str | Path | None = None,
+    progress: ProgressCallback | None = None,
 ) -> PostprocessResult:
     """Refine and retime a relocation ``plan`` as its run file asks; update it; write files.
 
@@ -404,6 +300,8 @@ def postprocess_relocation(
         Overrides the run file (tests).
     problem_path : path, optional
         The problem file (default ``model.source``).
+    progress : ``progress(step, done, total)``, optional
+        Told about the refinement and the retiming (:mod:`stratopt.report.progress`).
     """
     if config is None:
         if config_path is None:
@@ -419,9 +317,11 @@ def postprocess_relocation(
     sim = check.simulation
     if config.refine.enabled:
         t0 = time.perf_counter()
+        step_started(progress, STEP_REFINEMENT)
         res, rchk, ends, failure = refine_relocation(
             model, x0, plan.segments, config.refine, recheck, _decision_ends(plan)
         )
+        step_done(progress, STEP_REFINEMENT)
         out.times["refinement"] = time.perf_counter() - t0
         out.refinement, out.refined_check, out.end_points = res, rchk, ends
         per = config.refine.intervals_per_segment
@@ -468,7 +368,9 @@ def postprocess_relocation(
             lines, boundaries = list(plan.segments), list(range(len(plan.segments) + 1))
         else:
             lines, boundaries = merge_collinear(plan.segments)
+        step_started(progress, STEP_RETIMING)
         timing = _retime(model.system, lines, config, x0)
+        step_done(progress, STEP_RETIMING)
         out.times["retiming"] = time.perf_counter() - t0
         out.retiming = timing
         per_segment = max(
@@ -611,7 +513,6 @@ __all__ = [
     "PostprocessResult",
     "designed_states",
     "load_postprocess_config",
-    "manipulation_constraints",
     "obstacle_touches",
     "phase_ends",
     "postprocess_relocation",
