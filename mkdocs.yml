@@ -38,6 +38,7 @@ nav:
   - Mathematics: mathematics.md
   - YAML reference: reference.md
   - Command line: cli.md
+  - Python API: python_api.md
   - Finger relocation: relocation.md
   - Gallery: gallery.md
   - Section 4 claims: section4.md

@@ -36,6 +36,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("config",),
     ("report",),
     ("pipeline", "relocation", "compare", "sweep"),
+    ("api",),
     ("cli", "__main__"),
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""
@@ -47,6 +48,10 @@ BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)
 """This script (it imports nothing of stratopt)."""
+ROOT_FACE = ("api",)
+"""The packages whose names the root re-exports on first use (``stratopt.Planner``: a PEP 562
+module ``__getattr__`` in ``stratopt/__init__.py``). Not an arrow of the root: nothing is imported
+when ``stratopt`` is, only when one of the names is read; every other import of the root counts."""
 
 
 def _rank() -> dict[str, int]:
@@ -108,6 +113,8 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
         for name in _imports(path, module):
             target = package_of(name)
             if target is not None and target != source and target not in EXCLUDED:
+                if source == "__init__" and target in ROOT_FACE:
+                    continue
                 targets.add(target)
     return graph
 

@@ -47,6 +47,8 @@ MAX_CSV_ROWS = 6000
 """Rows aimed at in trajectory.csv / timed_trajectory.csv (samples per segment shrink, min 2)."""
 """Segments listed in the report's timing table (the rest are in timing.json)."""
 RESIMULATION_AGREEMENT = 1e-9
+IN_MEMORY_PROBLEM = "<in-memory problem>"
+"""The plan's ``problem`` of a problem that has no file (built from a dict in the Python API)."""
 """Largest allowed gap between the planner's reached points and the independent re-simulation."""
 
 
@@ -264,30 +266,83 @@ def build_planner(run, system: StratifiedSystem) -> PlannerSetup:
     return PlannerSetup(bottom, generators, planner, executor)
 
 
+@dataclass
+class CompiledModel:
+    """The model of a run, built once and reused by every solve of the same run.
+
+    Attributes
+    ----------
+    system : StratifiedSystem
+        The validated stratified system (problem with the run's parameter overrides).
+    warnings : list of str
+        The loader's or the model's warnings (copied into each solve's own list).
+    setup : PlannerSetup
+        LS planner on the bottom stratified system of the run's start, and its gait executor.
+    """
+
+    system: StratifiedSystem
+    warnings: list[str]
+    setup: PlannerSetup
+
+
+def compile_run(run) -> CompiledModel:
+    """Build the model of ``run`` once: system, LS planner and gait executor (:class:`CompiledModel`).
+
+    Every later :func:`solve_run` given ``model=`` reuses it; the planner and the executor only
+    depend on the problem, the planner and gait options and the bottom stratum of ``run.start``.
+    """
+    system, warnings = build_system(run.problem)
+    return CompiledModel(system, list(warnings), build_planner(run, system))
+
+
+def _step_rule(run) -> StepRule:
+    """The segmenter's step rule of a run (``segmenter:`` section)."""
+    seg = run.segmenter
+    return StepRule(
+        step_rule=seg.step_rule,
+        initial_distance=seg.initial_distance,
+        min_distance=seg.min_distance,
+        max_distance=seg.max_distance,
+        shrink_factor=seg.shrink_factor,
+        grow_factor=seg.grow_factor,
+        distance_correction=seg.distance_correction,
+        bisection=seg.bisection,
+        max_insertions=seg.max_insertions,
+    )
+
+
 def solve_run(
     run,
-    output_dir: Path,
+    output_dir: Path | None = None,
     *,
     progress: Callable[[str, int, int], None] | None = None,
+    model: CompiledModel | None = None,
 ) -> SolveOutcome:
     """Plan the run described by a loaded :class:`stratopt.config.RunSpec`.
 
     ``progress(step, done, total)`` (:mod:`stratopt.report.progress`) is told about the symbolic
     setup, the waypoints, the LS iterations, the refinement, the retiming and the re-simulation.
+    ``model`` (:func:`compile_run` of a run with the same problem and planner/gait options) is
+    reused instead of being built again; its bottom stratum must be that of ``run.start``.
+    ``output_dir`` only sets the plan's ``problem`` path (relative to it; absolute when None):
+    nothing is written here (:func:`write_outputs` writes).
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     step_started(progress, STEP_SETUP)
-    system, warnings = build_system(run.problem)
-    warnings = list(warnings)  # this run's own list (the system's may be shared by a cache)
+    if model is None:
+        model = compile_run(run)
+    system = model.system
+    warnings = list(model.warnings)  # this run's own list (the system's may be shared by a cache)
     x0 = np.asarray(run.start, dtype=float)
-    setup = build_planner(run, system)
-    bottom, generators, planner, executor = (
-        setup.bottom,
-        setup.generators,
-        setup.planner,
-        setup.executor,
-    )
+    setup = model.setup
+    bottom, planner, executor = setup.bottom, setup.planner, setup.executor
+    start_bottom = system.bottom_stratum(x0)
+    if start_bottom != bottom:
+        raise ModelError(
+            f"{run.path}: the start lies on stratum {start_bottom}, but the planner was built on "
+            f"the bottom stratum {bottom}"
+        )
     for k, wp in enumerate(run.waypoints):
         b = system.bottom_stratum(np.asarray(wp.state, dtype=float))
         if b != bottom:
@@ -313,18 +368,7 @@ def solve_run(
             else None,
         )
 
-    seg = run.segmenter
-    rule = StepRule(
-        step_rule=seg.step_rule,
-        initial_distance=seg.initial_distance,
-        min_distance=seg.min_distance,
-        max_distance=seg.max_distance,
-        shrink_factor=seg.shrink_factor,
-        grow_factor=seg.grow_factor,
-        distance_correction=seg.distance_correction,
-        bisection=seg.bisection,
-        max_insertions=seg.max_insertions,
-    )
+    rule = _step_rule(run)
     targets = [(np.asarray(w.state, dtype=float), w.t) for w in run.waypoints]
     t1 = time.perf_counter()
     path = follow_path(
@@ -338,6 +382,30 @@ def solve_run(
     timings["planning"] = time.perf_counter() - t1
     step_done(progress, STEP_ITERATIONS, opts.max_iterations)
     persist_model(system)
+    return finish_solve(
+        run, model, path, elements, warnings, timings, output_dir, progress=progress
+    )
+
+
+def finish_solve(
+    run,
+    model: CompiledModel,
+    path: PathResult,
+    elements: list[str],
+    warnings: list[str],
+    timings: dict[str, float],
+    output_dir: Path | None = None,
+    *,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> SolveOutcome:
+    """Everything after the LS path of :func:`solve_run`: time scaling, refinement, independent
+    re-simulation, retiming and the :class:`Plan` (what ``PlanResult.refine`` reruns on the same
+    path with other options)."""
+    system = model.system
+    bottom, generators = model.setup.bottom, model.setup.generators
+    x0 = np.asarray(run.start, dtype=float)
+    opts = run.planner
+    rule = _step_rule(run)
     segments = path.segments
     if run.timing.mode == "prescribed":
         segments = scale_times(path.points, segments, x0, bottom, len(system.inputs))
@@ -415,7 +483,12 @@ def solve_run(
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
     if gap > RESIMULATION_AGREEMENT:
         message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
-    problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
+    if run.problem_path is None:  # a problem built in memory (stratopt.load_problem of a dict)
+        problem_rel = IN_MEMORY_PROBLEM
+    elif output_dir is None:
+        problem_rel = str(Path(run.problem_path).resolve())
+    else:
+        problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
     plan = Plan(
         name=run.name,
         problem=problem_rel,
@@ -576,18 +649,61 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
     return buf.getvalue()
 
 
-def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
-    """Write plan.json, trajectory.csv, path.png (and gait.png for stratified problems), report.md,
-    report.html and, when the problem has a ``drawing:`` section, animation.gif, atomically."""
+OUTPUT_PLAN = "plan"
+OUTPUT_REPORT = "report"
+OUTPUT_ALL = "all"
+OUTPUT_LEVELS = (OUTPUT_PLAN, OUTPUT_REPORT, OUTPUT_ALL)
+"""What :func:`write_outputs` writes (``solve --outputs``): ``plan`` the plan files only
+(plan.json, trajectory.csv, and timed_trajectory.csv, timing.json when retimed); ``report`` those,
+the figures and the report; ``all`` those and animation.gif (when the problem has a drawing)."""
+
+
+def write_outputs(outcome: SolveOutcome, directory: Path, outputs: str = OUTPUT_ALL) -> Path:
+    """Write the outputs of a solve into ``directory``, the plan first, each set atomically.
+
+    The plan files (plan.json, trajectory.csv; timed_trajectory.csv and timing.json when the plan
+    was retimed) are committed first, as soon as they are known: a reader of ``directory`` finds
+    the new plan while the figures are drawn, and never a report of another plan (the previous
+    run's figures and report are removed with that first commit). Unless ``outputs`` is ``plan``,
+    a second commit then installs the same plan files (the same bytes), path.png (and gait.png for
+    stratified problems), timing.png, report.md, report.html and, for ``all`` when the problem has
+    a ``drawing:`` section, animation.gif.
+
+    Raises
+    ------
+    StratoptError
+        ``outputs`` is not one of :data:`OUTPUT_LEVELS`.
+    """
+    from stratopt.errors import StratoptError
+
+    if outputs not in OUTPUT_LEVELS:
+        raise StratoptError(f"outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
+    directory = Path(directory)
+    plan = outcome.plan
+    plan_text = dumps_json(plan.to_dict())
+    csv_text = trajectory_csv(outcome)
+    traj = retimed_samples(outcome) if outcome.retiming is not None else None
+
+    def write_plan(tmp: Path, timing: bool) -> None:
+        write_text_atomic(tmp / "plan.json", plan_text)
+        write_text_atomic(tmp / "trajectory.csv", csv_text)
+        if timing and outcome.retiming is not None:
+            if outcome.retiming.mode != "prescribed":  # as _write_retiming
+                write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
+            write_text_atomic(
+                tmp / "timing.json", dumps_json(finite_or_none(outcome.retiming.summary()))
+            )
+
+    with atomic_directory(directory) as tmp:
+        write_plan(tmp, timing=True)
+    if outputs == OUTPUT_PLAN:
+        return directory
     from stratopt.report.html import write_html_report
     from stratopt.report.plots import plot_gait, plot_path
     from stratopt.report.summary import run_report
 
-    directory = Path(directory)
-    plan = outcome.plan
     with atomic_directory(directory) as tmp:
-        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
-        write_text_atomic(tmp / "trajectory.csv", trajectory_csv(outcome))
+        write_plan(tmp, timing=False)  # _write_retiming writes the timing files
         pts = outcome.path.points
         axes = (0, 1) if len(plan.state_names) > 1 else (0, 0)
         plot_path(
@@ -613,11 +729,11 @@ def write_outputs(outcome: SolveOutcome, directory: Path) -> Path:
             )
         extra = ""
         if outcome.retiming is not None:
-            extra = _write_retiming(outcome, tmp)
+            extra = _write_retiming(outcome, tmp, traj)
         figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
         if outcome.retiming is not None:
             figures.append("timing.png")
-        if outcome.drawing is not None:
+        if outcome.drawing is not None and outputs == OUTPUT_ALL:
             from stratopt.report.animate import animate_outcome
 
             animate_outcome(outcome, tmp / "animation.gif")

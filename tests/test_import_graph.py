@@ -39,3 +39,11 @@ def test_the_package_docstring_lists_the_layers_in_order() -> None:
     assert listed and all(name in rank for name in listed)
     assert [rank[name] for name in listed] == sorted(rank[name] for name in listed)
     assert {names[0] for names in graph.LAYERS} <= set(listed) | {"__main__"}
+
+
+def test_the_root_face_is_the_api_only() -> None:
+    """The root's lazy re-export of the Python API (stratopt.Planner) is its one exempt import."""
+    assert graph.ROOT_FACE == ("api",)
+    g = graph.import_graph()
+    assert g["__init__"] == set()
+    assert "pipeline" in g["api"] and "api" not in g["pipeline"]
