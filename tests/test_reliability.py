@@ -35,10 +35,21 @@ def test_same_config_gives_byte_identical_plan(tmp_path):
     assert (out / "plan.json").read_bytes() == first
 
 
-@pytest.mark.parametrize("delay", KILL_AFTER)
-def test_killed_run_leaves_previous_results_intact(tmp_path, delay):
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def solved_once(tmp_path_factory):
+    """One complete result set of hexapod_constant, copied into each killed-run test's target."""
+    out = tmp_path_factory.mktemp("reference") / "out"
     assert solve("hexapod_constant.yaml", out).returncode == 0
+    return out
+
+
+@pytest.mark.xdist_group("killed_run")
+@pytest.mark.parametrize("delay", KILL_AFTER)
+def test_killed_run_leaves_previous_results_intact(tmp_path, delay, solved_once):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(solved_once, out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     proc = solve("hexapod_constant.yaml", out, wait=False)
     time.sleep(delay)
