@@ -21,6 +21,7 @@ from stratopt.config.errors import ConfigError
 from stratopt.config.schema import RESERVED_NAMES, ProblemModel
 from stratopt.config.yaml_positions import PositionedDocument, format_path, load_yaml
 from stratopt.expr import ExpressionError, parse_constant, parse_expression
+from stratopt.systems.fields import simplify_bounded, vanishes_numerically, within_simplify_budget
 
 __all__ = [
     "SMOOTH_STRATUM",
@@ -171,6 +172,8 @@ def _is_zero(expr: sympy.Expr) -> bool:
     expanded = sympy.expand(expr)
     if expanded == 0:
         return True
+    if not within_simplify_budget(expanded):
+        return vanishes_numerically(expanded, sorted(expanded.free_symbols, key=str))
     return bool(sympy.simplify(expanded) == 0)
 
 
@@ -237,14 +240,14 @@ def _check_driftless(
             if not _is_zero(second):
                 raise doc.error(
                     path,
-                    f"not linear in the inputs: d^2/d{u}d{v} of {expr} is {sympy.simplify(second)}"
+                    f"not linear in the inputs: d^2/d{u}d{v} of {expr} is {simplify_bounded(second)}"
                     " (each rate must be a sum of terms g(x)*u with one input each)",
                 )
     drift = expr.subs(dict.fromkeys(inputs, 0))
     if not _is_zero(drift):
         raise doc.error(
             path,
-            f"has drift: {sympy.simplify(drift)} is nonzero when all inputs are zero "
+            f"has drift: {simplify_bounded(drift)} is nonzero when all inputs are zero "
             "(systems must be driftless)",
         )
 

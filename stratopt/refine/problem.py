@@ -44,6 +44,7 @@ import sympy as sp
 
 from stratopt.refine.options import CONTACT_CHECK_TOLERANCE, RefineInputError, RefinementOptions
 from stratopt.simulate import Segment
+from stratopt.systems.fields import simplify_bounded
 from stratopt.systems.strata import StratifiedSystem
 
 
@@ -169,9 +170,9 @@ def _preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> 
     level = system.substituted(system.contacts[contact].level)
     x = sp.Matrix(system.states)
     grad = sp.Matrix([level]).jacobian(x)
-    if any(sp.simplify(g.diff(s)) != 0 for g in grad for s in system.states):
+    if any(simplify_bounded(g.diff(s)) != 0 for g in grad for s in system.states):
         return False
-    rate = sp.simplify((grad * system.substituted(system.strata[stratum].dynamics))[0])
+    rate = simplify_bounded((grad * system.substituted(system.strata[stratum].dynamics))[0])
     return rate == 0
 
 

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import sympy as sp
 
-from stratopt.systems.fields import format_as_derivation, simplify_field
+from stratopt.systems.fields import format_as_derivation, simplify_bounded, simplify_field
 
 __all__ = ["formal_ode_markdown", "gait_markdown", "model_markdown", "brackets_markdown"]
 
@@ -50,7 +50,7 @@ def model_markdown(system) -> list[str]:
         desc = f" - {stratum.description}" if getattr(stratum, "description", None) else ""
         lines += [f"Stratum `{name}` (contacts: {contacts}){desc}:", "", "```"]
         for state, rate in zip(system.state_names, stratum.dynamics, strict=True):
-            value = sp.simplify(rate)
+            value = simplify_bounded(rate)
             if value != 0:
                 lines.append(f"{state}' = {sp.sstr(value)}")
         zero = [s for s, r in zip(system.state_names, stratum.dynamics, strict=True) if r == 0]

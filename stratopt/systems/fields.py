@@ -16,6 +16,30 @@ ZERO_TEST_POINTS = 4
 ZERO_TEST_TOLERANCE = 1e-10
 """Absolute size under which a numerically evaluated component counts as zero."""
 _ZERO_TEST_SEED = 20261213
+SIMPLIFY_MAX_OPS = 24
+"""Largest operation count (:func:`sympy.count_ops`) of an expression that is simplified
+symbolically. SymPy's ``simplify`` grows much faster than the expression: measured on the
+2-core machine, a bracket of ``w*sin(sin(sin(x)))`` with 39 operations takes 3.6 s, with 74
+operations 8.4 s and with 125 operations 48 s. The bundled problems stay under 20 operations
+(the kinematic car at order 5), so their simplified forms are unchanged by the budget. A larger
+expression is kept in the expanded form it already has (:func:`lie_bracket` expands), and its zero
+test is numerical (:data:`IDENTITY_TEST_POINTS`)."""
+SIMPLIFY_MAX_FUNCTION_DEPTH = 2
+"""Deepest nesting of functions (``sin(cos(x))`` is 2) in an expression that is simplified
+symbolically: the trigonometric passes of ``simplify`` grow with the nesting (``w*sin(x)`` nested
+8 deep has 9 operations and takes 2.1 s, and a bracket of it 8 s per component). The bundled
+problems nest at most 1 deep."""
+SIMPLIFY_MAX_NODES = 400
+"""Largest expression tree (nodes) of an expression that is simplified symbolically; the walk of
+:func:`within_simplify_budget` stops there, before counting operations."""
+IDENTITY_TEST_POINTS = 32
+"""Random points at which an expression over :data:`SIMPLIFY_MAX_OPS` must vanish (relative to
+its scale, :data:`IDENTITY_TEST_TOLERANCE`) to count as identically zero. An analytic function that
+is not identically zero vanishes only on a set of measure zero, so a nonzero one passes with
+probability zero; the points are seeded, so the decision is deterministic."""
+IDENTITY_TEST_TOLERANCE = 1e-9
+"""Relative size (to the largest term evaluated) under which a value counts as zero in the
+numerical identity test."""
 
 
 def lie_bracket(f: sp.Matrix, g: sp.Matrix, states: Sequence[sp.Symbol]) -> sp.Matrix:
@@ -25,9 +49,63 @@ def lie_bracket(f: sp.Matrix, g: sp.Matrix, states: Sequence[sp.Symbol]) -> sp.M
     return out.applyfunc(sp.expand)
 
 
+def within_simplify_budget(expr: sp.Expr) -> bool:
+    """True when ``expr`` is cheap to simplify: at most :data:`SIMPLIFY_MAX_NODES` nodes, functions
+    nested at most :data:`SIMPLIFY_MAX_FUNCTION_DEPTH` deep and at most :data:`SIMPLIFY_MAX_OPS`
+    operations. The walk stops at the first limit exceeded, so the test itself is bounded."""
+    nodes = 0
+    stack: list[tuple[sp.Basic, int]] = [(expr, 0)]
+    while stack:
+        node, depth = stack.pop()
+        nodes += 1
+        if nodes > SIMPLIFY_MAX_NODES:
+            return False
+        if isinstance(node, sp.Function):
+            depth += 1
+            if depth > SIMPLIFY_MAX_FUNCTION_DEPTH:
+                return False
+        stack.extend((arg, depth) for arg in node.args)
+    return bool(sp.count_ops(expr) <= SIMPLIFY_MAX_OPS)
+
+
+def simplify_bounded(expr: sp.Expr) -> sp.Expr:
+    """:func:`sympy.simplify` of ``expr`` when it is within :data:`SIMPLIFY_MAX_OPS` operations;
+    otherwise ``expr`` unchanged (its work would be unbounded; see the constant)."""
+    if expr == 0 or not within_simplify_budget(expr):
+        return expr
+    return sp.simplify(expr)
+
+
 def simplify_field(f: sp.Matrix) -> sp.Matrix:
-    """Simplify every component (trigonometric identities included), for printing and zero tests."""
-    return f.applyfunc(lambda e: sp.factor(sp.trigsimp(sp.simplify(e))) if e != 0 else e)
+    """Simplify every component (trigonometric identities included), for printing and zero tests.
+
+    Components over :data:`SIMPLIFY_MAX_OPS` operations are kept as they are (bounded work).
+    """
+    return f.applyfunc(
+        lambda e: (
+            sp.factor(sp.trigsimp(sp.simplify(e))) if e != 0 and within_simplify_budget(e) else e
+        )
+    )
+
+
+def vanishes_numerically(expr: sp.Expr, states: Sequence[sp.Symbol]) -> bool:
+    """The numerical identity test of an expression too large to simplify: zero (relative to the
+    size of its terms) at :data:`IDENTITY_TEST_POINTS` seeded random points where it is finite."""
+    rng = np.random.default_rng(_ZERO_TEST_SEED + 1)
+    terms = sp.Add.make_args(sp.expand(expr))
+    func = sp.lambdify(list(states), list(terms), modules="numpy")
+    finite = 0
+    for _ in range(IDENTITY_TEST_POINTS):
+        point = rng.uniform(-0.7, 0.7, size=len(states))
+        with np.errstate(all="ignore"):
+            values = np.asarray(func(*point), dtype=complex)
+        if not np.all(np.isfinite(values)):
+            continue
+        finite += 1
+        scale = max(1.0, float(np.max(np.abs(values))))
+        if abs(values.sum()) > IDENTITY_TEST_TOLERANCE * scale:
+            return False
+    return finite > 0
 
 
 def is_zero_field(
@@ -38,7 +116,9 @@ def is_zero_field(
     """Decide whether ``f`` vanishes identically.
 
     The field is first evaluated at a few random points (a nonzero value proves it nonzero); if it
-    vanishes there, the decision is confirmed symbolically with :func:`sympy.simplify`.
+    vanishes there, the decision is confirmed symbolically with :func:`sympy.simplify` when a
+    component is within :data:`SIMPLIFY_MAX_OPS` operations, and by the numerical identity test at
+    :data:`IDENTITY_TEST_POINTS` points otherwise (bounded work).
     """
     subs = dict(substitutions or {})
     fs = f.subs(subs) if subs else f
@@ -52,7 +132,10 @@ def is_zero_field(
             value = np.asarray(func(*point), dtype=float)
         if np.all(np.isfinite(value)) and np.max(np.abs(value)) > ZERO_TEST_TOLERANCE:
             return False
-    return all(sp.simplify(c) == 0 for c in fs)
+    return all(
+        sp.simplify(c) == 0 if within_simplify_budget(c) else vanishes_numerically(c, states)
+        for c in fs
+    )
 
 
 def format_field(f: sp.Matrix, states: Sequence[sp.Symbol]) -> str:

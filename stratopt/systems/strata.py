@@ -31,7 +31,7 @@ from stratopt.cache import attach_model, note_build
 from stratopt.errors import ModelError
 from stratopt.systems.compile import casadi_function, to_numpy
 from stratopt.systems.driftless import DriftlessSystem
-from stratopt.systems.fields import is_zero_field
+from stratopt.systems.fields import is_zero_field, simplify_bounded, within_simplify_budget
 from stratopt.systems.flow import StratumFlow
 
 CONTACT_TOLERANCE = 1e-9
@@ -288,7 +288,7 @@ class StratifiedSystem:
                     continue
                 if sp.diff(level, s, 2) != 0:
                     continue
-                coefficient = sp.simplify(sp.diff(level, s))
+                coefficient = simplify_bounded(sp.diff(level, s))
                 if coefficient == 0:
                     continue
                 value = -level.subs(s, 0) / coefficient
@@ -395,7 +395,13 @@ class StratifiedSystem:
         out = []
         for j, g in enumerate(st.input_fields):
             for c in self.contacts:
-                rate = sp.simplify((self.level_gradient(c) * g)[0])
+                rate = simplify_bounded((self.level_gradient(c) * g)[0])
+                if (
+                    rate != 0
+                    and not within_simplify_budget(rate)
+                    and is_zero_field(sp.Matrix([rate]), self.states, self.parameters)
+                ):
+                    rate = sp.Integer(0)
                 if rate != 0 and c not in st.contacts:
                     out.append(MovingOff(stratum, j, c, rate))
         return out
@@ -430,7 +436,7 @@ class StratifiedSystem:
                         raise ModelError(
                             f"{self._where(st.line)}strata.{name}.dynamics: input "
                             f"{self.inputs[j]} changes the level of contact {c} "
-                            f"(dphi_{c}/dt = {sp.simplify(rate)} * {self.inputs[j]}), so the "
+                            f"(dphi_{c}/dt = {simplify_bounded(rate)} * {self.inputs[j]}), so the "
                             f"dynamics leave the stratum; a field that breaks contact {c} belongs "
                             f"to a stratum without {c}"
                         )
