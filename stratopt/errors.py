@@ -51,3 +51,11 @@ class NumericalError(StratoptError):
     """A NaN or infinite value appeared, or an integrator failed."""
 
     exit_code = EXIT_INTERNAL
+
+
+class LimitError(StratoptError):
+    """An input asks for more work than a named limit allows (file size, segment duration, block
+    count, sweep size, bracket order, expression size, ``--max-time``); the message names the
+    limit and the value that exceeded it."""
+
+    exit_code = EXIT_BAD_INPUT

@@ -68,7 +68,9 @@ CONSTANTS: Mapping[str, sympy.Expr] = MappingProxyType({"pi": sympy.pi})
 MAX_EXPONENT = 16
 #: Longest accepted expression text, in characters.
 MAX_EXPRESSION_LENGTH = 2000
-#: Deepest accepted nesting of the syntax tree.
+#: Deepest accepted nesting of the syntax tree. A chain of ``+``/``-`` (or of ``*``/``/``) counts as
+#: one level, however many terms it has: ``x + y + z`` is as deep as ``x + y``; parentheses, calls,
+#: powers and a change of operator class nest.
 MAX_DEPTH = 100
 #: Similarity (difflib ratio) above which an unknown name gets a "did you mean" suggestion.
 SUGGESTION_CUTOFF = 0.6
@@ -283,14 +285,28 @@ class _Builder:
         raise self.error(node, f"operator {symbol!r} is not allowed")
 
     def binop(self, node: ast.BinOp, depth: int) -> sympy.Expr:
+        # Python parses ``a + b + c`` as ``(a + b) + c``: walk such a left-leaning chain of one
+        # operator class iteratively, so that a flat sum is one level deep (and no recursion).
+        kind = _chain_class(node.op)
+        chain = [node]
+        while kind is not None:
+            left = chain[-1].left
+            if not (isinstance(left, ast.BinOp) and _chain_class(left.op) == kind):
+                break
+            chain.append(left)
+        result = self.build(chain[-1].left, depth + 1)
+        for link in reversed(chain):
+            result = self.combine(link, result, self.build(link.right, depth + 1))
+        return result
+
+    def combine(self, node: ast.BinOp, left: sympy.Expr, right: sympy.Expr) -> sympy.Expr:
+        """``left op right`` for the operator of ``node`` (whose operands are built)."""
         op = node.op
         if isinstance(op, ast.BitXor):
             raise self.error(node, "'^' is not a power here; use ** for powers (x**2)")
         if not isinstance(op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow)):
             symbol = _OPERATOR_NAMES.get(type(op), type(op).__name__)
             raise self.error(node, f"operator {symbol!r} is not allowed; use + - * / **")
-        left = self.build(node.left, depth + 1)
-        right = self.build(node.right, depth + 1)
         if isinstance(op, ast.Add):
             return left + right
         if isinstance(op, ast.Sub):
@@ -350,6 +366,16 @@ class _Builder:
             )
         args = [self.build(arg, depth + 1) for arg in node.args]
         return ALLOWED_FUNCTIONS[ident](*args)
+
+
+def _chain_class(op: ast.operator) -> str | None:
+    """``"sum"`` for ``+``/``-``, ``"product"`` for ``*``/``/``, None for any other operator (a
+    chain of one class counts as one nesting level)."""
+    if isinstance(op, (ast.Add, ast.Sub)):
+        return "sum"
+    if isinstance(op, (ast.Mult, ast.Div)):
+        return "product"
+    return None
 
 
 def _suggest(ident: str, candidates: list[str]) -> str | None:

@@ -32,6 +32,12 @@ from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
 DIVERGENCE_FACTOR = 1e3
 """An iteration whose error exceeds this multiple of the initial error stops the iteration."""
+MAX_SEGMENT_DURATION = 100.0
+"""Longest generator flow (seconds at unit input) one LS step may run. The bundled plans' longest
+segment is 3.5 s; a word letter of 1e12 s (a waypoint at x = 1e12) or 8e4 s (the pseudo-inverse
+near a rank drop on the line to the goal) would keep the planner's RK4 integrator busy for hours
+(0.5 ms per 0.5 s block), so such a step is not executed: the iteration stops as diverged, and the
+segmenter may bisect the sub-segment (``planner.bisection``)."""
 
 Word = list[tuple[int, float]]
 
@@ -202,11 +208,21 @@ class LafferriereSussmann:
         steps: list[LSStep] = []
         states = [x.copy()]
         status = "max_iterations"
+        reason = ""
         for it in range(max_iterations):
             if errors[-1] <= tolerance:
                 status = "converged"
                 break
             step = self.step(x, goal)
+            longest = max((abs(t) for _, t in step.word), default=0.0)
+            if not longest <= MAX_SEGMENT_DURATION:  # also NaN
+                status = "diverged"
+                reason = (
+                    f"LS step {it + 1} would run a segment of {longest:.3g} s (limit "
+                    f"{MAX_SEGMENT_DURATION:g} s: the goal is too far for one step or the fields "
+                    f"nearly lose rank on the line to it); "
+                )
+                break
             exe = executor.execute(x, step.word)
             x = exe.final
             steps.append(step)
@@ -226,7 +242,7 @@ class LafferriereSussmann:
             best = len(errors) - 1
             message = f"reached the goal to {errors[-1]:.3g} in {len(steps)} LS iteration(s)"
         else:
-            message = (
+            message = reason + (
                 f"{status.replace('_', ' ')}: best error {errors[best]:.3g} after iteration {best} "
                 f"of {len(steps)} (tolerance {tolerance:.3g})"
             )

@@ -15,13 +15,17 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from stratopt.errors import NumericalError
+from stratopt.errors import LimitError, NumericalError
 from stratopt.systems.compile import to_casadi
 
 RK4_SUBSTEPS = 256
 """RK4 steps per block."""
 MAX_BLOCK_DURATION = 0.5
 """Longest duration integrated by one block (longer segments use several blocks)."""
+MAX_FLOW_BLOCKS = 20_000
+"""Most blocks one flow may run (a segment of 1e4 s; about 10 s of work at 0.5 ms per block).
+The planner's own steps stay far below it (:data:`stratopt.planning.ls.MAX_SEGMENT_DURATION`);
+a longer segment comes from an input and is refused (:class:`~stratopt.errors.LimitError`)."""
 
 
 class StratumFlow:
@@ -83,11 +87,17 @@ class StratumFlow:
 
     def __call__(self, x0: np.ndarray, u: np.ndarray, duration: float) -> np.ndarray:
         """State after running constant ``u`` for ``duration`` (>= 0) from ``x0``."""
-        if duration < 0:
-            raise ValueError(f"negative segment duration {duration}")
+        if not duration >= 0:  # negative or NaN
+            raise ValueError(f"invalid segment duration {duration}")
         x = np.asarray(x0, dtype=float)
         if duration == 0:
             return x.copy()
+        if not duration <= MAX_FLOW_BLOCKS * MAX_BLOCK_DURATION:
+            raise LimitError(
+                f"a segment of {duration:.6g} s on {self.name} is longer than the integrator's "
+                f"limit of {MAX_FLOW_BLOCKS * MAX_BLOCK_DURATION:g} s ({MAX_FLOW_BLOCKS} blocks of "
+                f"{MAX_BLOCK_DURATION:g} s)"
+            )
         blocks = max(1, math.ceil(duration / MAX_BLOCK_DURATION))
         h = duration / (blocks * RK4_SUBSTEPS)
         uh = np.concatenate([np.asarray(u, dtype=float), [h]])
