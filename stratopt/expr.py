@@ -30,6 +30,7 @@ __all__ = [
     "MAX_EXPONENT",
     "MAX_EXPRESSION_LENGTH",
     "MAX_INTEGER_BITS",
+    "MAX_NUMBER_MAGNITUDE",
     "ExpressionError",
     "evaluate_numeric",
     "SourceLocation",
@@ -78,6 +79,9 @@ SUGGESTION_CUTOFF = 0.6
 MIN_PREFIX = 2
 #: Relative size of an imaginary part below which a constant counts as real (rounding).
 IMAGINARY_TOLERANCE = 1e-12
+#: Largest magnitude of a number in a (non-constant) expression: fields and their brackets
+#: multiply such numbers, and the rank tests square them (1e308 overflows).
+MAX_NUMBER_MAGNITUDE = 1e100
 #: Largest number of bits of an exact integer built by ``**`` of two numbers.
 MAX_INTEGER_BITS = 4096
 
@@ -501,6 +505,8 @@ def _prepare(text: str | int | float, location: SourceLocation) -> tuple[str, in
     if isinstance(text, bool):
         raise ExpressionError(f"expected a number or an expression, got {text!r}", location)
     if isinstance(text, int):
+        if text.bit_length() > MAX_INTEGER_BITS:
+            raise ExpressionError("integer is too large", location)
         return sympy.Integer(text)
     if isinstance(text, float):
         if not math.isfinite(text):
@@ -588,7 +594,21 @@ def parse_expression(
         On anything outside the whitelist, with the column of the offending node.
     """
     loc = location if location is not None else SourceLocation()
-    return _parse(text, dict(symbols), exponent_symbols, loc)
+    expr = _parse(text, dict(symbols), exponent_symbols, loc)
+    if expr.has(sympy.I):
+        raise ExpressionError(
+            "expression has an imaginary part (e.g. sqrt or log of a negative number); "
+            "expressions must be real",
+            loc,
+        )
+    for number in expr.atoms(sympy.Number):
+        if abs(number) > MAX_NUMBER_MAGNITUDE:
+            raise ExpressionError(
+                f"number {sympy.Float(number, 3)} is larger than {MAX_NUMBER_MAGNITUDE:g} "
+                "in magnitude (its products would overflow)",
+                loc,
+            )
+    return expr
 
 
 def parse_constant(

@@ -12,6 +12,7 @@ the parameters passed in the validation context under ``"parameters"``.
 from __future__ import annotations
 
 import keyword
+import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -59,6 +60,8 @@ DEFAULT_MAX_ITERATIONS = 20
 DEFAULT_MAX_INSERTIONS = 64
 DEFAULT_LIFT_HEIGHT = 0.05
 DEFAULT_LIFT_DURATION = 0.1
+MAX_LIFT_DURATION = 100.0
+"""Longest lift (seconds): as long as the longest LS segment (planning.ls.MAX_SEGMENT_DURATION)."""
 DEFAULT_INTERVALS_PER_SEGMENT = 2
 
 _NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
@@ -118,7 +121,15 @@ def _constant(value: Any, info: ValidationInfo) -> Any:
                 "invalid constant '{text}': {reason}",
                 {"text": value, "reason": exc.reason},
             ) from None
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        raise PydanticCustomError(
+            "finite", "number too large (beyond the float range, about 1.8e308)", {}
+        ) from None
+    if not math.isfinite(number):
+        raise PydanticCustomError("finite", "expected a finite number", {})
+    return number
 
 
 def _element(value: Any) -> Any:
@@ -185,7 +196,9 @@ TIMED_SAMPLES_PER_SEGMENT = 12
 class StrictModel(BaseModel):
     """Base of all schemas: frozen, unknown keys rejected with the list of allowed ones."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, use_attribute_docstrings=True, allow_inf_nan=False
+    )
 
     @classmethod
     def _coerce(cls, data: Any) -> Any:
@@ -333,7 +346,7 @@ class GaitOptions(StrictModel):
 
     lift_height: PositiveFloat = DEFAULT_LIFT_HEIGHT
     """Height to which a moving-off flow lifts a contact before the flows of a higher stratum."""
-    lift_duration: PositiveFloat = DEFAULT_LIFT_DURATION
+    lift_duration: Annotated[PositiveFloat, Field(le=MAX_LIFT_DURATION)] = DEFAULT_LIFT_DURATION
     """Duration of one lift (and of the matching lowering)."""
     avoid_strata: tuple[str, ...] = ()
     """Strata the gait never uses (e.g. S0 for a hexapod that keeps one tripod down); the bottom stratum cannot be avoided."""

@@ -177,6 +177,9 @@ class LafferriereSussmann:
                 mapped[count] = fmat.map(count)
             pts = x[:, None] + delta[:, None] * ts[None, :]
             mats = np.array(mapped[count](pts)).reshape(n, count, r).transpose(1, 0, 2)
+            if not np.all(np.isfinite(mats)):
+                bad = int(np.nonzero(~np.all(np.isfinite(mats), axis=(1, 2)))[0][0])
+                self.system.check_values(mats[bad], pts[:, bad], self.order, idx)
             coeffs = np.linalg.pinv(mats) @ delta
             v = np.zeros((s, count))
             v[idx, :] = coeffs.T

@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.cache import note_build
-from stratopt.errors import NotControllableError
+from stratopt.errors import ModelError, NotControllableError
 from stratopt.lie import FormalODE, HallBasis
 from stratopt.systems.compile import casadi_function
 from stratopt.systems.fields import format_as_derivation, is_zero_field, lie_bracket
@@ -28,6 +28,10 @@ KERNEL_SAMPLE_POINTS = 6
 KERNEL_SAMPLE_RADIUS = 0.6
 """Half-width of the box around the origin from which those points are drawn."""
 _KERNEL_SEED = 7
+MAX_FIELD_MAGNITUDE = 1e150
+"""Largest component of a field value the rank tests accept: the singular value decomposition
+squares its entries, so larger ones overflow (``1e308*w``); such values, and non-finite ones (a
+division by a state that is 0 there), are refused with the fields and the point named."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,11 @@ def numerical_rank(matrix: np.ndarray, tol: float = RANK_TOLERANCE) -> int:
     """Rank by singular values relative to the largest (and absolute for tiny matrices)."""
     if matrix.size == 0:
         return 0
+    if not np.all(np.isfinite(matrix)) or np.max(np.abs(matrix)) > MAX_FIELD_MAGNITUDE:
+        raise ModelError(
+            f"field values are not finite or exceed {MAX_FIELD_MAGNITUDE:g} (the dynamics are "
+            "singular or too large at this point)"
+        )
     s = np.linalg.svd(matrix, compute_uv=False)
     if s[0] == 0:
         return 0
@@ -206,9 +215,37 @@ class DriftlessSystem:
         return self._compiled[key]
 
     def evaluate_fields(self, x: np.ndarray, order: int, indices: Sequence[int]) -> np.ndarray:
-        """Numerical matrix of the fields ``indices`` at x."""
-        return np.array(self.field_matrix_function(order, indices)(x)).reshape(
+        """Numerical matrix of the fields ``indices`` at x.
+
+        Raises
+        ------
+        ModelError
+            If a value is not finite or exceeds :data:`MAX_FIELD_MAGNITUDE` (the fields and the
+            point are named).
+        """
+        values = np.array(self.field_matrix_function(order, indices)(x)).reshape(
             self.n, len(indices), order="F"
+        )
+        self.check_values(values, x, order, indices)
+        return values
+
+    def check_values(
+        self, values: np.ndarray, x: np.ndarray, order: int, indices: Sequence[int]
+    ) -> None:
+        """Raise :class:`~stratopt.errors.ModelError` naming the fields ``indices`` (columns of
+        ``values``) whose values at x are not finite or exceed :data:`MAX_FIELD_MAGNITUDE`."""
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(values) | (np.abs(values) > MAX_FIELD_MAGNITUDE)
+        if not bad.any():
+            return
+        basis = self.hall_basis(order)
+        names = [basis[indices[j]].name for j in sorted(set(np.nonzero(bad)[1].tolist()))]
+        point = ", ".join(f"{s} = {v:.6g}" for s, v in zip(self.states, np.ravel(x), strict=True))
+        raise ModelError(
+            f"{self.name}: the field(s) {', '.join(names)} are not finite or exceed "
+            f"{MAX_FIELD_MAGNITUDE:g} at {point} (the dynamics are singular there, e.g. a "
+            "division by a state that is 0, or their values are too large); choose another "
+            "point or rewrite the dynamics"
         )
 
     # ------------------------------------------------------------------ rank tests
