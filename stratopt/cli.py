@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -38,6 +39,7 @@ from stratopt.errors import (
     EXIT_NOT_CONVERGED,
     EXIT_OK,
     EXIT_REFINE_FAILED,
+    LimitError,
     StratoptError,
 )
 
@@ -238,6 +240,27 @@ def _guard(fn):
     wrapper.__doc__ = fn.__doc__
     wrapper.__wrapped__ = fn
     return wrapper
+
+
+def _finite(value: float | None) -> float | None:
+    """Option callback: NaN and infinities are usage errors (exit 2)."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"must be a finite number, got {value}")
+    return value
+
+
+def _finite_nonnegative(value: float | None) -> float | None:
+    """Option callback: a finite number >= 0."""
+    if _finite(value) is not None and value < 0:
+        raise typer.BadParameter(f"must be >= 0, got {value}")
+    return value
+
+
+def _finite_positive(value: float | None) -> float | None:
+    """Option callback: a finite number > 0."""
+    if _finite(value) is not None and value <= 0:
+        raise typer.BadParameter(f"must be > 0, got {value}")
+    return value
 
 
 def _config_error_type():
@@ -443,13 +466,17 @@ def check(
     """
     from stratopt.cache import persist_model
     from stratopt.config import load_problem
+    from stratopt.config.schema import MAX_ORDER, MIN_ORDER
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
     from stratopt.systems.analysis import describe_bottom, describe_strata
     from stratopt.systems.strata import cached_system_from_spec
 
     inv = current()
-    if order < 1:
-        raise StratoptError(f"--order must be >= 1, got {order}")
+    if not MIN_ORDER <= order <= MAX_ORDER:
+        raise LimitError(
+            f"--order must be in {MIN_ORDER}..{MAX_ORDER} (as planner.order), got {order}: the "
+            f"P. Hall basis grows exponentially with the order"
+        )
     spec = load_problem(problem)
     system = None
     try:
@@ -619,6 +646,12 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
         system, _ = build_system(spec)
     if list(system.state_names) != plan.state_names or list(system.input_names) != plan.input_names:
         raise StratoptError(f"{plan_file}: state or input names differ from {problem_path}")
+    for i, seg in enumerate(plan.segments):
+        if seg.stratum not in system.strata:
+            raise StratoptError(
+                f"{plan_file}: segments[{i}].stratum: unknown stratum {seg.stratum!r}; "
+                f"{problem_path} has {', '.join(system.strata)}"
+            )
     return plan, problem_path, spec, system
 
 
@@ -652,9 +685,12 @@ ProblemOption = Annotated[
 def simulate(
     plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
     problem: ProblemOption = None,
-    tolerance: Annotated[float, typer.Option(help="Allowed gap to the plan's reached points.")] = (
-        RESIMULATION_TOLERANCE
-    ),
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            help="Allowed gap to the plan's reached points.", callback=_finite_nonnegative
+        ),
+    ] = RESIMULATION_TOLERANCE,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -747,7 +783,10 @@ def retime(
         ),
     ] = "time_optimal",
     duration: Annotated[
-        float | None, typer.Option("--duration", help="Total duration in s (mode duration).")
+        float | None,
+        typer.Option(
+            "--duration", help="Total duration in s (mode duration).", callback=_finite_positive
+        ),
     ] = None,
     output: Annotated[
         Path | None,

@@ -2,24 +2,26 @@
 
 A problem file with a top-level ``manipulation:`` section describes fingers, surfaces and obstacles
 (:mod:`stratopt.manipulation.loader`); every other problem uses :func:`stratopt.config.load_problem`.
-Unreadable files are reported by the real loaders, so these peeks never raise.
+Unreadable files are reported by the real loaders, so these peeks never raise; they read through
+the same bounded loader (:func:`stratopt.config.yaml_positions.load_yaml`: size, regular files,
+aliases, nesting), so a peek cannot hang or fail where the loader would report an error.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
+from stratopt.config.errors import ConfigError
+from stratopt.config.yaml_positions import load_yaml
 
 MANIPULATION_KEY = "manipulation"
 
 
 def _peek(path: Path) -> dict | None:
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return load_yaml(path).data
+    except ConfigError:
         return None
-    return data if isinstance(data, dict) else None
 
 
 def is_manipulation_problem(path: str | Path) -> bool:

@@ -252,7 +252,7 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     if not isinstance(ref, str) or not ref.strip():
         raise doc.error(("problem",), "expected the path of a problem file")
     problem_path = Path(os.path.normpath(path.parent / ref))
-    if not problem_path.is_file():
+    if not problem_path.exists():
         raise doc.error(("problem",), f"problem file not found: {problem_path}")
     problem = load_problem(problem_path)
     problem, parameters = _overrides(doc, problem)

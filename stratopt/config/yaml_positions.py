@@ -19,8 +19,10 @@ from pydantic import BaseModel, ValidationError
 
 from stratopt.config.errors import ConfigError, ErrorDetail
 from stratopt.expr import SourceLocation
+from stratopt.inputs import MAX_YAML_BYTES, InputFileError, read_input_text
 
 __all__ = [
+    "MAX_DEPTH",
     "MAX_NODES",
     "Mark",
     "NodeInfo",
@@ -32,6 +34,8 @@ __all__ = [
 
 #: Largest number of nodes built from one document (guards against alias bombs).
 MAX_NODES = 200_000
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and sequences (the bundled files nest at most 5 deep)."""
 _QUOTED_STYLES = frozenset({"'", '"'})
 _BLOCK_STYLES = frozenset({"|", ">"})
 _MERGE_TAG = "tag:yaml.org,2002:merge"
@@ -201,6 +205,8 @@ class _Converter:
         self.file = file
         self.positions: dict[PathKey, NodeInfo] = {}
         self.count = 0
+        self.open_nodes: set[int] = set()
+        """Ids of the collections being converted (an alias to one of them is a cycle)."""
 
     def fail(self, mark: yaml.Mark, path: PathKey, reason: str) -> ConfigError:
         return ConfigError(
@@ -215,14 +221,28 @@ class _Converter:
         self.count += 1
         if self.count > MAX_NODES:
             raise self.fail(node.start_mark, path, f"document has more than {MAX_NODES} nodes")
-        if isinstance(node, yaml.MappingNode):
-            return self.mapping(node, path)
-        if isinstance(node, yaml.SequenceNode):
-            return self.sequence(node, path)
+        if len(path) > MAX_DEPTH:
+            raise self.fail(node.start_mark, path, f"document is nested more than {MAX_DEPTH} deep")
+        if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+            if id(node) in self.open_nodes:
+                raise self.fail(
+                    node.start_mark, path, "recursive alias (an anchor used inside itself)"
+                )
+            self.open_nodes.add(id(node))
+            try:
+                if isinstance(node, yaml.MappingNode):
+                    return self.mapping(node, path)
+                return self.sequence(node, path)
+            finally:
+                self.open_nodes.discard(id(node))
         try:
             return self.loader.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             raise self.fail(node.start_mark, path, f"invalid value: {exc}") from None
+        except ValueError:  # an integer with more digits than Python converts (4300)
+            raise self.fail(
+                node.start_mark, path, f"invalid value: a number of {len(node.value)} characters"
+            ) from None
 
     def record(self, path: PathKey, key: yaml.Node, value: yaml.Node) -> None:
         style = value.style if isinstance(value, yaml.ScalarNode) else None
@@ -294,18 +314,21 @@ def load_yaml(path: str | Path, *, display_name: str | None = None) -> Positione
     """
     file = display_name if display_name is not None else str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"file not found: {path}", file=file) from None
-    except IsADirectoryError:
-        raise ConfigError(f"is a directory, expected a YAML file: {path}", file=file) from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"file is not UTF-8 text: {exc.reason}", file=file) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read file: {exc.strerror}", file=file) from None
+        text = read_input_text(path, MAX_YAML_BYTES, "YAML file")
+    except InputFileError as exc:
+        raise ConfigError(exc.reason, file=file) from None
     loader = yaml.SafeLoader(text)
     try:
-        root = loader.get_single_node()
+        try:
+            root = loader.get_single_node()
+        except RecursionError:
+            mark = loader.get_mark()
+            raise ConfigError(
+                "YAML is nested too deeply (the parser's recursion limit)",
+                file=file,
+                line=mark.line + 1,
+                column=mark.column + 1,
+            ) from None
         if root is None:
             raise ConfigError("file is empty; expected a YAML mapping", file=file, line=1)
         converter = _Converter(loader, file)

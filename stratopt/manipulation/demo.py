@@ -218,15 +218,14 @@ def run_demo(name: str, output: Path | None = None) -> DemoOutcome:
 
 def _is_regrasp_run(config: Path) -> bool:
     """True when the run's problem is a model-B regrasp problem (``manipulation.kind: regrasp``)."""
-    import yaml
-
+    from stratopt.config import ConfigError, load_yaml
     from stratopt.manipulation.regrasp import REGRASP_KIND
 
     try:
-        data = yaml.safe_load(Path(config).read_text(encoding="utf-8"))
-        prob = yaml.safe_load((Path(config).parent / data["problem"]).read_text(encoding="utf-8"))
+        data = load_yaml(config).data
+        prob = load_yaml(Path(config).parent / data["problem"]).data
         return prob["manipulation"].get("kind") == REGRASP_KIND
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+    except (ConfigError, KeyError, TypeError, AttributeError):
         return False  # the stair loader reports unreadable files with their lines
 
 

@@ -11,14 +11,24 @@ with the problem's dynamics from ``x0`` reproduces ``reached``.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from stratopt.errors import StratoptError
+from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
 from stratopt.simulate import Segment
 
 SCHEMA_VERSION = 1
+MAX_PLAN_SEGMENTS = 100_000
+"""Most segments a plan file may have (the largest committed plan has 3144)."""
+MAX_PLAN_SEGMENT_DURATION = 1e4
+"""Longest segment of a plan file in seconds (the planner's integrator limit,
+:data:`stratopt.systems.flow.MAX_FLOW_BLOCKS` blocks); an infinite one would hang the
+re-simulation."""
+MAX_PLAN_INPUT = 1e6
+"""Largest input magnitude of a plan file (the committed plans stay under 6)."""
 
 
 @dataclass
@@ -83,70 +93,176 @@ class Plan:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "plan") -> Plan:
-        try:
-            version = data["schema_version"]
-            if version != SCHEMA_VERSION:
-                raise StratoptError(
-                    f"{source}: schema_version {version} is not supported (expected "
-                    f"{SCHEMA_VERSION})"
-                )
-            n, m = len(data["state_names"]), len(data["input_names"])
-            segments = []
-            for i, s in enumerate(data["segments"]):
-                if len(s["u"]) != m:
-                    raise StratoptError(
-                        f"{source}: segments[{i}].u has {len(s['u'])} values, expected {m}"
-                    )
-                if float(s["duration"]) < 0:
-                    raise StratoptError(f"{source}: segments[{i}].duration is negative")
-                segments.append(
-                    Segment(
-                        str(s["stratum"]),
-                        float(s["duration"]),
-                        tuple(float(v) for v in s["u"]),
-                        str(s.get("label", "")),
-                    )
-                )
-            if len(data["x0"]) != n:
-                raise StratoptError(f"{source}: x0 has {len(data['x0'])} values, expected {n}")
-            waypoints = [
-                PlanWaypoint(
-                    [float(v) for v in w["state"]],
-                    None if w.get("t") is None else float(w["t"]),
-                    str(w.get("kind", "described")),
-                    int(w.get("described_index", i)),
-                    int(w["segment_end"]),
-                )
-                for i, w in enumerate(data["waypoints"])
-            ]
-            return cls(
-                name=str(data["name"]),
-                problem=str(data["problem"]),
-                state_names=list(data["state_names"]),
-                input_names=list(data["input_names"]),
-                x0=[float(v) for v in data["x0"]],
-                segments=segments,
-                waypoints=waypoints,
-                reached=[[float(v) for v in r] for r in data["reached"]],
-                errors=[float(e) for e in data["errors"]],
-                status=str(data.get("status", "")),
-                message=str(data.get("message", "")),
-                info=dict(data.get("info", {})),
+        """A plan from its JSON object, every field checked.
+
+        Raises
+        ------
+        StratoptError
+            Naming ``source`` and the field (``segments[3].duration``) when a field is missing,
+            has the wrong type or length, is not finite, or is out of range: durations in
+            ``[0, MAX_PLAN_SEGMENT_DURATION]``, ``|u| <= MAX_PLAN_INPUT``, at most
+            :data:`MAX_PLAN_SEGMENTS` segments, ``segment_end`` in ``0..len(segments)``, one entry
+            of ``reached`` and ``errors`` per waypoint.
+        """
+        check = _Checker(source)
+        root = check.mapping(data, "")
+        version = check.get(root, "schema_version", "")
+        if version != SCHEMA_VERSION:
+            raise StratoptError(
+                f"{source}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})"
             )
-        except KeyError as exc:
-            raise StratoptError(f"{source}: missing field {exc.args[0]!r}") from exc
-        except (TypeError, ValueError) as exc:
-            raise StratoptError(f"{source}: malformed plan: {exc}") from exc
+        state_names = check.names(check.get(root, "state_names", ""), "state_names")
+        input_names = check.names(check.get(root, "input_names", ""), "input_names")
+        n, m = len(state_names), len(input_names)
+        raw_segments = check.sequence(check.get(root, "segments", ""), "segments")
+        if len(raw_segments) > MAX_PLAN_SEGMENTS:
+            raise StratoptError(
+                f"{source}: segments: {len(raw_segments)} segments, more than the limit of "
+                f"{MAX_PLAN_SEGMENTS}"
+            )
+        segments = []
+        for i, raw in enumerate(raw_segments):
+            where = f"segments[{i}]"
+            seg = check.mapping(raw, where)
+            duration = check.number(check.get(seg, "duration", where), f"{where}.duration")
+            if not 0 <= duration <= MAX_PLAN_SEGMENT_DURATION:
+                raise StratoptError(
+                    f"{source}: {where}.duration: {duration!r} is outside [0, "
+                    f"{MAX_PLAN_SEGMENT_DURATION:g}] s"
+                )
+            u = check.vector(check.get(seg, "u", where), f"{where}.u", m)
+            if any(abs(v) > MAX_PLAN_INPUT for v in u):
+                raise StratoptError(
+                    f"{source}: {where}.u: an input exceeds {MAX_PLAN_INPUT:g} in magnitude"
+                )
+            stratum = check.get(seg, "stratum", where)
+            if not isinstance(stratum, str):
+                raise StratoptError(f"{source}: {where}.stratum: expected a stratum name")
+            label = seg.get("label", "")
+            segments.append(Segment(stratum, duration, tuple(u), str(label)))
+        x0 = check.vector(check.get(root, "x0", ""), "x0", n)
+        raw_waypoints = check.sequence(check.get(root, "waypoints", ""), "waypoints")
+        waypoints = []
+        for i, raw in enumerate(raw_waypoints):
+            where = f"waypoints[{i}]"
+            w = check.mapping(raw, where)
+            t = w.get("t")
+            end = check.integer(check.get(w, "segment_end", where), f"{where}.segment_end")
+            if not 0 <= end <= len(segments):
+                raise StratoptError(
+                    f"{source}: {where}.segment_end: {end} is outside 0..{len(segments)} (the "
+                    "number of segments)"
+                )
+            waypoints.append(
+                PlanWaypoint(
+                    check.vector(check.get(w, "state", where), f"{where}.state", n),
+                    None if t is None else check.number(t, f"{where}.t"),
+                    str(w.get("kind", "described")),
+                    check.integer(w.get("described_index", i), f"{where}.described_index"),
+                    end,
+                )
+            )
+        count = len(waypoints)
+        reached = check.sequence(check.get(root, "reached", ""), "reached", count)
+        errors = check.sequence(check.get(root, "errors", ""), "errors", count)
+        info = root.get("info", {})
+        if not isinstance(info, dict):
+            raise StratoptError(f"{source}: info: expected a JSON object")
+        return cls(
+            name=str(check.get(root, "name", "")),
+            problem=check.text(check.get(root, "problem", ""), "problem"),
+            state_names=state_names,
+            input_names=input_names,
+            x0=x0,
+            segments=segments,
+            waypoints=waypoints,
+            reached=[check.vector(r, f"reached[{i}]", n) for i, r in enumerate(reached)],
+            errors=[check.number(e, f"errors[{i}]") for i, e in enumerate(errors)],
+            status=str(root.get("status", "")),
+            message=str(root.get("message", "")),
+            info=dict(info),
+        )
 
     @classmethod
     def load(cls, path: Path) -> Plan:
+        """Read and check a plan.json (at most :data:`stratopt.inputs.MAX_JSON_BYTES`; JSON's
+        ``NaN`` and ``Infinity`` are refused)."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError as exc:
-            raise StratoptError(f"{path}: no such plan file") from exc
+            text = read_input_text(path, MAX_JSON_BYTES, "plan file (plan.json)")
+        except InputFileError as exc:
+            if exc.reason == "file not found":
+                raise StratoptError(f"{path}: no such plan file") from None
+            raise
+        try:
+            data = json.loads(text, parse_constant=_refuse_constant)
         except json.JSONDecodeError as exc:
             raise StratoptError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg}") from exc
+        except (ValueError, RecursionError) as exc:
+            raise StratoptError(f"{path}: invalid JSON: {exc}") from None
         if not isinstance(data, dict):
             raise StratoptError(f"{path}: a plan is a JSON object")
         return cls.from_dict(data, str(path))
+
+
+def _refuse_constant(name: str) -> float:
+    """``json.loads`` hook for ``NaN``, ``Infinity`` and ``-Infinity``: refuse them."""
+    raise ValueError(f"{name} is not a finite number")
+
+
+class _Checker:
+    """Type, length and finiteness checks of a plan's JSON fields, errors naming the field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, reason: str) -> StratoptError:
+        return StratoptError(
+            f"{self.source}: {where}: {reason}" if where else f"{self.source}: {reason}"
+        )
+
+    def mapping(self, value: Any, where: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(where, "expected a JSON object")
+        return value
+
+    def get(self, data: dict[str, Any], key: str, where: str) -> Any:
+        if key not in data:
+            raise self.fail(where, f"missing field {key!r}")
+        return data[key]
+
+    def sequence(self, value: Any, where: str, length: int | None = None) -> list[Any]:
+        if not isinstance(value, list):
+            raise self.fail(where, "expected a list")
+        if length is not None and len(value) != length:
+            raise self.fail(where, f"has {len(value)} entries, expected {length}")
+        return value
+
+    def text(self, value: Any, where: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(where, "expected a string")
+        return value
+
+    def names(self, value: Any, where: str) -> list[str]:
+        items = self.sequence(value, where)
+        return [self.text(v, f"{where}[{i}]") for i, v in enumerate(items)]
+
+    def number(self, value: Any, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(where, f"expected a number, got {type(value).__name__}")
+        try:
+            number = float(value)
+        except OverflowError:
+            raise self.fail(where, "number is too large") from None
+        if not math.isfinite(number):
+            raise self.fail(where, "number is not finite")
+        return number
+
+    def integer(self, value: Any, where: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(where, f"expected an integer, got {type(value).__name__}")
+        return value
+
+    def vector(self, value: Any, where: str, length: int) -> list[float]:
+        items = self.sequence(value, where, length)
+        return [self.number(v, f"{where}[{i}]") for i, v in enumerate(items)]
