@@ -52,8 +52,7 @@ def check_path_length(path: str | os.PathLike, what: str = "path") -> None:
     if longest > _name_max():
         raise InputFileError(
             text[:60] + "...",
-            f"{what} has a component of {longest} bytes, more than the file system's "
-            f"{_name_max()}",
+            f"{what} has a component of {longest} bytes, more than the file system's {_name_max()}",
         )
 
 

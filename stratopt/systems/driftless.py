@@ -16,10 +16,16 @@ import numpy as np
 import sympy as sp
 
 from stratopt.cache import note_build
-from stratopt.errors import ModelError, NotControllableError
+from stratopt.errors import LimitError, ModelError, NotControllableError
 from stratopt.lie import FormalODE, HallBasis
 from stratopt.systems.compile import casadi_function
-from stratopt.systems.fields import format_as_derivation, is_zero_field, lie_bracket
+from stratopt.systems.fields import (
+    MAX_BRACKET_NODES,
+    count_nodes,
+    format_as_derivation,
+    is_zero_field,
+    lie_bracket,
+)
 
 RANK_TOLERANCE = 1e-8
 """Relative singular-value threshold used by every numerical rank decision."""
@@ -193,9 +199,17 @@ class DriftlessSystem:
             if el.letter is not None:
                 self._brackets.append(self.fields[el.letter])
             else:
-                self._brackets.append(
-                    lie_bracket(self._brackets[el.left], self._brackets[el.right], self.states)
+                bracket = lie_bracket(
+                    self._brackets[el.left], self._brackets[el.right], self.states
                 )
+                largest = max(count_nodes(c, MAX_BRACKET_NODES) for c in bracket)
+                if largest > MAX_BRACKET_NODES:
+                    raise LimitError(
+                        f"{self.name}: the bracket {el.name} (degree {el.degree}) has more than "
+                        f"{MAX_BRACKET_NODES} nodes in a component (the limit of symbolic work); "
+                        f"use a lower order than {order} or simpler dynamics"
+                    )
+                self._brackets.append(bracket)
         return self._brackets[: len(wanted)]
 
     def field_matrix_function(self, order: int, indices: Sequence[int]) -> ca.Function:

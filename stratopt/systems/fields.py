@@ -24,6 +24,12 @@ operations 8.4 s and with 125 operations 48 s. The bundled problems stay under 2
 (the kinematic car at order 5), so their simplified forms are unchanged by the budget. A larger
 expression is kept in the expanded form it already has (:func:`lie_bracket` expands), and its zero
 test is numerical (:data:`IDENTITY_TEST_POINTS`)."""
+MAX_BRACKET_NODES = 4000
+"""Largest expression tree (nodes) of one component of a bracket field. Brackets of nested
+functions grow geometrically with the order (``w*sin(x)`` nested 8 deep: 457 nodes at order 3,
+2193 at order 4, 9423 at order 5 and 31291 at order 6, which took 22 s to build and much more to
+compile); the bundled problems stay under 40 nodes up to order 6. A larger bracket is refused
+(:class:`~stratopt.errors.LimitError`) with its name and the order."""
 SIMPLIFY_MAX_FUNCTION_DEPTH = 2
 """Deepest nesting of functions (``sin(cos(x))`` is 2) in an expression that is simplified
 symbolically: the trigonometric passes of ``simplify`` grow with the nesting (``w*sin(x)`` nested
@@ -47,6 +53,18 @@ def lie_bracket(f: sp.Matrix, g: sp.Matrix, states: Sequence[sp.Symbol]) -> sp.M
     x = sp.Matrix(states)
     out = g.jacobian(x) * f - f.jacobian(x) * g
     return out.applyfunc(sp.expand)
+
+
+def count_nodes(expr: sp.Basic, limit: int) -> int:
+    """Nodes of the expression tree of ``expr``, counted up to ``limit + 1`` (the walk stops
+    there, so the count is bounded work)."""
+    nodes = 0
+    stack: list[sp.Basic] = [expr]
+    while stack and nodes <= limit:
+        node = stack.pop()
+        nodes += 1
+        stack.extend(node.args)
+    return nodes
 
 
 def within_simplify_budget(expr: sp.Expr) -> bool:
