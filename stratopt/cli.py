@@ -35,10 +35,14 @@ from stratopt.errors import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
     EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_NOT_CONTROLLABLE,
     EXIT_NOT_CONVERGED,
     EXIT_OK,
     EXIT_REFINE_FAILED,
+    EXIT_TERMINATED,
+    EXIT_TIME_LIMIT,
+    Interrupted,
     LimitError,
     StratoptError,
 )
@@ -60,6 +64,9 @@ STATUS_OF_CODE = {
     EXIT_NOT_CONVERGED: "not_converged",
     EXIT_CHECK_FAILED: "check_failed",
     EXIT_REFINE_FAILED: "refine_failed",
+    EXIT_TIME_LIMIT: "time_limit",
+    EXIT_INTERRUPTED: "interrupted",
+    EXIT_TERMINATED: "terminated",
 }
 """The ``status`` field of ``--json`` output for each exit code (README, exit codes)."""
 BATCH_STEPS = ("goal", "case")
@@ -83,6 +90,16 @@ NoCacheOption = Annotated[
         "--no-cache",
         help="Build every symbolic artefact, read and write no disk cache "
         "(as STRATOPT_NO_CACHE=1).",
+    ),
+]
+MaxTimeOption = Annotated[
+    float | None,
+    typer.Option(
+        "--max-time",
+        metavar="SECONDS",
+        help="Stop after this many seconds of wall time (exit code 7); runs that finished keep "
+        "their outputs, the interrupted one writes nothing.",
+        callback=lambda value: _finite_positive(value),
     ),
 ]
 JsonOption = Annotated[
@@ -186,6 +203,53 @@ def _no_cache(active: bool) -> Iterator[None]:
             os.environ[NO_CACHE_ENV] = saved
 
 
+SHOWN_PATH_LENGTH = 200
+"""Longest path shown in a file system error (an over-long path is cut)."""
+STOPPED_NOTE = "outputs of finished runs are kept; the interrupted one wrote nothing"
+
+
+@contextlib.contextmanager
+def _stop_signals(max_time: float | None) -> Iterator[None]:
+    """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
+    with exit code 143), and with ``--max-time`` a SIGALRM after ``max_time`` seconds stops it
+    with exit code 7. The first stop disarms both, so that cleanup (temporary directories, child
+    processes) is not interrupted again; the previous handlers are restored afterwards. Signals
+    are only handled in the main thread (elsewhere this does nothing)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def disarm() -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if max_time is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+
+    def on_term(signum, frame) -> None:
+        disarm()
+        raise Interrupted(f"terminated (SIGTERM); {STOPPED_NOTE}", EXIT_TERMINATED)
+
+    def on_alarm(signum, frame) -> None:
+        disarm()
+        raise Interrupted(
+            f"time limit of {max_time:g} s exceeded (--max-time); {STOPPED_NOTE}", EXIT_TIME_LIMIT
+        )
+
+    old_term = signal.signal(signal.SIGTERM, on_term)
+    old_alarm = signal.signal(signal.SIGALRM, on_alarm) if max_time is not None else None
+    if max_time is not None:
+        signal.setitimer(signal.ITIMER_REAL, max_time)
+    try:
+        yield
+    finally:
+        if max_time is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old_alarm)
+        signal.signal(signal.SIGTERM, old_term)
+
+
 def _emit(inv: Invocation, code: int, error: str | None) -> None:
     """Write the --json object on stdout."""
     from stratopt.io import finite_or_none
@@ -218,15 +282,27 @@ def _guard(fn):
         code, error = EXIT_OK, None
         with _stdout_to_stderr(inv.json), _no_cache(bool(kwargs.get("no_cache", False))):
             try:
-                fn(*args, **kwargs)
+                with _stop_signals(kwargs.get("max_time")):
+                    fn(*args, **kwargs)
             except typer.Exit as exc:
                 code = exc.exit_code
             except StratoptError as exc:
                 code, error = exc.exit_code, str(exc)
             except _config_error_type() as exc:
                 code, error = EXIT_BAD_INPUT, str(exc)
+            except Interrupted as exc:
+                code, error = exc.exit_code, str(exc)
             except KeyboardInterrupt:
-                code, error = EXIT_INTERNAL, "interrupted; no output was written"
+                code, error = EXIT_INTERRUPTED, f"interrupted (SIGINT); {STOPPED_NOTE}"
+            except OSError as exc:  # the file system refused (full, read-only, name too long)
+                name = str(exc.filename or "")
+                where = (
+                    f": {name[:SHOWN_PATH_LENGTH]}{'...' if len(name) > SHOWN_PATH_LENGTH else ''}"
+                )
+                code, error = (
+                    EXIT_BAD_INPUT,
+                    f"file system error: {exc.strerror or exc}{where if name else ''}",
+                )
             except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
                 code, error = EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
         if error is not None:
@@ -311,6 +387,7 @@ def solve(
         Path | None,
         typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
     ] = None,
+    max_time: MaxTimeOption = None,
     no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
@@ -976,6 +1053,7 @@ def compare(
         Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
     ] = None,
     goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
+    max_time: MaxTimeOption = None,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -1047,6 +1125,7 @@ def sweep(
     ] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
+    max_time: MaxTimeOption = None,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -1056,10 +1135,11 @@ def sweep(
     table.csv.
     """
     from stratopt.sweep import run_sweep
+    from stratopt.sweep.spec import MAX_SWEEP_WORKERS
 
     inv = current()
-    if workers is not None and workers < 1:
-        raise StratoptError(f"--workers must be >= 1, got {workers}")
+    if workers is not None and not 1 <= workers <= MAX_SWEEP_WORKERS:
+        raise StratoptError(f"--workers must be in 1..{MAX_SWEEP_WORKERS}, got {workers}")
     with inv.progress() as progress:
 
         def report(done: int, total: int, row) -> None:

@@ -13,6 +13,12 @@ EXIT_NOT_CONTROLLABLE = 3
 EXIT_NOT_CONVERGED = 4
 EXIT_CHECK_FAILED = 5
 EXIT_REFINE_FAILED = 6
+EXIT_TIME_LIMIT = 7
+"""``--max-time`` was exceeded: the command stopped; runs that had finished keep their outputs."""
+EXIT_INTERRUPTED = 130
+"""Stopped by SIGINT (Ctrl-C): 128 + the signal number, as a shell reports it."""
+EXIT_TERMINATED = 143
+"""Stopped by SIGTERM: 128 + the signal number; handled like SIGINT (clean exit, no traceback)."""
 
 
 class StratoptError(Exception):
@@ -59,3 +65,16 @@ class LimitError(StratoptError):
     limit and the value that exceeded it."""
 
     exit_code = EXIT_BAD_INPUT
+
+
+class Interrupted(BaseException):
+    """A stop request delivered by a signal (SIGTERM) or the ``--max-time`` alarm.
+
+    Derives from :class:`BaseException`, like :class:`KeyboardInterrupt`, so that no ``except
+    Exception`` on the way up (a sweep case, a fallback) swallows it; the CLI turns it into its
+    ``exit_code`` and a one-line message.
+    """
+
+    def __init__(self, message: str, exit_code: int) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code

@@ -301,7 +301,7 @@ def _run_dask(tasks: list[CaseTask], recorder: _Recorder, scheduler: str) -> str
     done: set[str] = set()
     try:
         client = Client(scheduler)
-    except OSError as exc:
+    except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address at all
         raise StratoptError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
     with client:
         # One thread and the pipeline imported on every worker before the first case.

@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
+import math
 import os
 import re
 from collections.abc import Callable
@@ -52,6 +53,8 @@ __all__ = [
     "DEFAULT_SWEEPS_DIRECTORY",
     "GOAL_COLUMN",
     "GOAL_DECIMALS",
+    "MAX_SWEEP_CASES",
+    "MAX_SWEEP_WORKERS",
     "PROBLEM_PARAMETERS_ALIAS",
     "GoalsModel",
     "OverrideSource",
@@ -70,6 +73,11 @@ DEFAULT_SWEEPS_DIRECTORY = Path("results") / "sweeps"
 CASE_ID_LENGTH = 12
 #: Decimals kept of generated goal coordinates (stable ids, readable tables).
 GOAL_DECIMALS = 6
+#: Most cases one sweep may expand to (the bundled sweeps have 8 to 24): each case is a solve,
+#: and the expansion itself holds every case's config in memory.
+MAX_SWEEP_CASES = 10_000
+#: Most local worker processes (``workers:``, ``--workers``).
+MAX_SWEEP_WORKERS = 256
 #: Column of the goal index in the table.
 GOAL_COLUMN = "goal"
 #: ``problem_parameters.<name>`` is written ``parameters.<name>`` in a run config.
@@ -101,7 +109,7 @@ class GoalsModel(StrictModel):
         States perturbed (the others keep the base waypoint's values).
     """
 
-    count: Annotated[int, Field(strict=True, ge=1)]
+    count: Annotated[int, Field(strict=True, ge=1, le=MAX_SWEEP_CASES)]
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     radius: PositiveFloat
     waypoint: Annotated[int, Field(strict=True, ge=0)] = 0
@@ -120,7 +128,7 @@ class SweepModel(StrictModel):
     )
     goals: GoalsModel | None = None
     output: Path | None = None
-    workers: Annotated[int, Field(strict=True, ge=1)] | None = None
+    workers: Annotated[int, Field(strict=True, ge=1, le=MAX_SWEEP_WORKERS)] | None = None
 
 
 @dataclass(frozen=True)
@@ -460,6 +468,14 @@ def _goal_axis(
 def _combine(doc: PositionedDocument, mode: str, axes: list[_Axis]) -> list[tuple[int, ...]]:
     sizes = [len(a.values) for a in axes]
     if mode == "grid":
+        total = math.prod(sizes)
+        if total > MAX_SWEEP_CASES:
+            listing = " x ".join(str(n) for n in sizes)
+            raise doc.error(
+                ("parameters",),
+                f"the grid has {listing} = {total} cases, more than the limit of "
+                f"{MAX_SWEEP_CASES}; sweep fewer values or split the sweep",
+            )
         return list(itertools.product(*(range(n) for n in sizes)))
     if len(set(sizes)) > 1:
         listing = ", ".join(f"{a.columns[0]}: {n}" for a, n in zip(axes, sizes, strict=True))
