@@ -339,6 +339,16 @@ def _finite_positive(value: float | None) -> float | None:
     return value
 
 
+def _check_outputs(*groups: list[Path]) -> None:
+    """Check every output directory before any work starts
+    (:func:`stratopt.inputs.check_output_directory`: writable, not full, path not too long)."""
+    from stratopt.inputs import check_output_directory
+
+    for group in groups:
+        for path in group:
+            check_output_directory(path)
+
+
 def _config_error_type():
     from stratopt.config import ConfigError
 
@@ -409,6 +419,13 @@ def solve(
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     relocation = [c for c in configs if is_relocation_run(c)]
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
+    _check_outputs(
+        [Path(output)] if output is not None else [],
+        [Path(run.output.directory or Path("results") / run.name) for run in runs]
+        if output is None
+        else [],
+        [summary.parent] if summary is not None else [],
+    )
     failed = False
     relocation_refine_failed = False
     records: list[dict[str, Any]] = []
@@ -915,6 +932,7 @@ def retime(
         )
     limits = Limits.from_mapping(spec.limits, source=f"{problem_path}: limits")
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
+    _check_outputs([out_dir])
     x0 = np.asarray(plan.x0, dtype=float)
     with inv.progress() as progress:
         step_started(progress, STEP_RETIMING)
@@ -1010,6 +1028,7 @@ def animate(
     plan, _, spec, system = _load_plan_and_system(plan_file, problem)
     if not plan.segments:
         raise StratoptError(f"{plan_file}: the plan has no segments to animate")
+    _check_outputs([target.parent])
     with inv.progress() as progress:
         step_started(progress, "animation")
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
@@ -1078,6 +1097,7 @@ def compare(
             raise StratoptError(f"--goals must be >= 1, got {goals}")
         run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
+    _check_outputs([out_dir])
     with inv.progress() as progress:
         step_started(progress, STEP_SETUP)
         system, _ = build_system(run.problem)
@@ -1140,6 +1160,8 @@ def sweep(
     inv = current()
     if workers is not None and not 1 <= workers <= MAX_SWEEP_WORKERS:
         raise StratoptError(f"--workers must be in 1..{MAX_SWEEP_WORKERS}, got {workers}")
+    if output is not None:
+        _check_outputs([Path(output)])
     with inv.progress() as progress:
 
         def report(done: int, total: int, row) -> None:

@@ -1,4 +1,5 @@
-"""Bounded reading of the files a user hands to stratopt (YAML configs and problems, plan.json).
+"""Bounded reading of the files a user hands to stratopt (YAML configs and problems, plan.json),
+and the check that an output directory can be written before any work starts.
 
 Every read goes through :func:`read_input_text`: only regular files (a device such as
 ``/dev/zero``, a FIFO or a socket would be read until memory runs out, or block forever), at most
@@ -9,7 +10,9 @@ limit was hit; callers turn them into their own error types (exit code 2).
 from __future__ import annotations
 
 import os
+import shutil
 import stat
+import tempfile
 from pathlib import Path
 
 from stratopt.errors import StratoptError
@@ -114,3 +117,52 @@ def read_input_text(path: str | os.PathLike, limit: int, kind: str = "file") -> 
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputFileError(path, f"file is not UTF-8 text: {exc.reason}") from None
+
+
+MIN_FREE_OUTPUT_BYTES = 16 << 20
+"""Free space an output directory's file system must have before a run starts (16 MiB; the
+largest committed results directory is 4.5 MB)."""
+PROBE_BYTES = 4096
+"""Bytes written (and removed) by the writability probe of an output directory."""
+
+
+def check_output_directory(path: str | os.PathLike, what: str = "output directory") -> None:
+    """Raise :class:`InputFileError` unless results can be written under ``path``, before any
+    work starts (a read-only or full disk was found only after the whole solve ran).
+
+    The path must be short enough (:func:`check_path_length`), must not be an existing
+    non-directory, and its nearest existing ancestor must be a directory where a probe file of
+    :data:`PROBE_BYTES` can be written and removed, on a file system with at least
+    :data:`MIN_FREE_OUTPUT_BYTES` free.
+    """
+    check_path_length(path, what)
+    target = Path(os.path.abspath(path))
+    if target.exists() and not target.is_dir():
+        raise InputFileError(path, f"{what} exists and is not a directory")
+    ancestor = target
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputFileError(path, f"{what}: {ancestor} is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".stratopt-probe-", dir=ancestor)
+    except OSError as exc:
+        raise InputFileError(
+            path, f"{what} cannot be created in {ancestor}: {exc.strerror}"
+        ) from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(b"\0" * PROBE_BYTES)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise InputFileError(path, f"{what}: cannot write in {ancestor}: {exc.strerror}") from None
+    finally:
+        Path(probe).unlink(missing_ok=True)
+    free = shutil.disk_usage(ancestor).free
+    if free < MIN_FREE_OUTPUT_BYTES:
+        raise InputFileError(
+            path,
+            f"{what}: only {free} bytes free on the file system of {ancestor} (at least "
+            f"{MIN_FREE_OUTPUT_BYTES} needed)",
+        )
