@@ -572,6 +572,11 @@ def check(
             f"P. Hall basis grows exponentially with the order"
         )
     spec = load_problem(problem)
+    if spec.limits:
+        from stratopt.timing.limits import Limits
+
+        limits = Limits.from_mapping(spec.limits, source=f"{problem}: limits")
+        limits.check_names(spec.input_names, spec.state_names)
     system = None
     try:
         with inv.progress() as progress:

@@ -1,0 +1,419 @@
+"""Bounded work and the documented exit code of every bad input (issue 13, Build items 2 and 3).
+
+Each case runs the command in process (typer's CliRunner), checks its exit code, that it printed
+one ``error:`` line and no traceback, and that it finished within :data:`CASE_SECONDS`. The inputs
+are those a hostile or careless user tried: small files that made stratopt work for minutes or read
+until memory ran out, and inputs that ended in exit 1 ("internal error") instead of exit 2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from stratopt.cli import app
+from stratopt.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    EXIT_TIME_LIMIT,
+)
+
+from .conftest import CONFIGS, PROBLEMS, ROOT
+
+CASE_SECONDS = 10.0
+"""Every case must finish within this wall time (the issue's bound)."""
+
+UNICYCLE_TEMPLATE = """name: {name}
+states: [x, y, th]
+inputs: [v, w]
+dynamics:
+  x: cos(th)*v
+  y: sin(th)*v
+  th: "{th}"
+"""
+
+
+def invoke(*args: str) -> tuple[int, str, str, float]:
+    """Run ``stratopt ARGS`` in process: exit code, stdout, stderr and wall time."""
+    start = time.perf_counter()
+    result = CliRunner().invoke(app, [str(a) for a in args])
+    elapsed = time.perf_counter() - start
+    return result.exit_code, result.stdout, result.stderr, elapsed
+
+
+def expect(code: int, *args: str, fragments: tuple[str, ...] = ()) -> str:
+    """Run a case; assert its exit code, one clean error line (when failing), no traceback, the
+    fragments in stderr and the time bound. Returns stderr."""
+    got, out, err, elapsed = invoke(*args)
+    assert got == code, (got, out[-500:], err[-1500:])
+    assert "Traceback" not in out + err
+    assert "internal error" not in err
+    if code not in (EXIT_OK, EXIT_NOT_CONVERGED):  # a non-converged solve prints its table
+        assert len([ln for ln in err.splitlines() if ln.startswith("error:")]) == 1, err
+    for fragment in fragments:
+        assert fragment in err, (fragment, err)
+    assert elapsed < CASE_SECONDS, elapsed
+    return err
+
+
+def problem_file(tmp_path: Path, th: str, name: str = "bad") -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(UNICYCLE_TEMPLATE.format(name=name, th=th), encoding="utf-8")
+    return path
+
+
+def run_file(tmp_path: Path, problem: Path | str, start, goal, **sections) -> Path:
+    data = {"name": "bad_run", "problem": str(problem), "start": start, "waypoints": [goal]}
+    data.update(sections)
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+# -- bounded symbolic work -------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_nested_sine_check_is_bounded(tmp_path):
+    """``w*sin^8(x)`` made check run > 120 s (simplify of every bracket); now it prints the
+    brackets in their expanded form within the time bound."""
+    path = problem_file(tmp_path, "w*sin(sin(sin(sin(sin(sin(sin(sin(x))))))))")
+    got, out, err, elapsed = invoke("check", path)
+    assert got == EXIT_OK, err
+    assert "extended system (LS): 1, [1,2], [1,[1,2]]" in out
+    assert elapsed < CASE_SECONDS
+
+
+@pytest.mark.slow
+def test_bracket_size_limit_names_the_bracket(tmp_path):
+    path = problem_file(tmp_path, "w*sin(sin(sin(sin(sin(sin(sin(sin(x))))))))")
+    expect(EXIT_BAD_INPUT, "check", path, "-k", "8", fragments=("nodes", "[1,[1,[1,[1,2]]]]"))
+
+
+def test_check_order_is_capped():
+    expect(EXIT_BAD_INPUT, "check", PROBLEMS / "unicycle.yaml", "-k", "50", fragments=("1..8",))
+
+
+def test_flat_sum_of_101_terms_is_not_deep_nesting(tmp_path):
+    path = problem_file(tmp_path, "w*(" + "+".join(["x"] * 101) + ")")
+    got, out, err, _ = invoke("check", path)
+    assert got == EXIT_OK, err
+    assert "101*x" in out
+
+
+# -- bounded planning --------------------------------------------------------------------------
+
+NO_BISECTION = {"segmenter": {"bisection": False}, "planner": {"max_iterations": 3}}
+
+
+@pytest.mark.slow
+def test_far_waypoint_stops_at_the_segment_limit(tmp_path):
+    """A waypoint at x = 1e12 looped for minutes over ceil(duration / block) RK4 blocks."""
+    cfg = run_file(tmp_path, PROBLEMS / "unicycle.yaml", [0, 0, 0], [1e12, 0, 0], **NO_BISECTION)
+    expect(EXIT_NOT_CONVERGED, "solve", cfg, "-o", tmp_path / "out", "-q")
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert "limit 100 s" in plan["message"]
+    assert plan["status"] == "partial"
+
+
+def test_rank_drop_on_the_path_stops_at_the_segment_limit(tmp_path):
+    """``th' = x w`` loses rank at x = 0: the pseudo-inverse asks for segments of 1e4-1e5 s."""
+    problem = problem_file(tmp_path, "x*w")
+    cfg = run_file(tmp_path, problem, [1, 0, 0], [-1, 0.1, 0], **NO_BISECTION)
+    expect(EXIT_NOT_CONVERGED, "solve", cfg, "-o", tmp_path / "out", "-q")
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert "limit 100 s" in plan["message"]
+
+
+def test_lift_duration_is_capped(tmp_path):
+    cfg = run_file(
+        tmp_path, PROBLEMS / "unicycle.yaml", [0, 0, 0], [0, 1, 0], gait={"lift_duration": 1e12}
+    )
+    expect(EXIT_BAD_INPUT, "solve", cfg, "-o", tmp_path / "out", fragments=("gait.lift_duration",))
+
+
+# -- degenerate and complex dynamics -----------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("th", "fragment"),
+    [
+        ("w/x", "not finite"),  # singular at the check point x = 0
+        ("sqrt(-1)*w", "imaginary part"),
+        ("1e308*w", "larger than 1e+100"),
+        ("log(-2)*w", "imaginary part"),
+    ],
+)
+def test_degenerate_dynamics_are_bad_input(tmp_path, th, fragment):
+    expect(EXIT_BAD_INPUT, "check", problem_file(tmp_path, th), fragments=(fragment,))
+
+
+def test_singular_start_in_solve_is_bad_input(tmp_path):
+    problem = problem_file(tmp_path, "w/x")
+    cfg = run_file(tmp_path, problem, [0, 0, 0], [0, 1, 0])
+    expect(EXIT_BAD_INPUT, "solve", cfg, "-o", tmp_path / "out", fragments=("x = 0",))
+
+
+# -- files: size, kind, YAML structure ---------------------------------------------------------
+
+
+def test_device_as_problem_is_refused(tmp_path):
+    """``problem: /dev/zero`` read until memory ran out (through the run-kind peek)."""
+    cfg = run_file(tmp_path, "/dev/zero", [0, 0, 0], [1, 0, 0])
+    expect(EXIT_BAD_INPUT, "solve", cfg, "-o", tmp_path / "o", fragments=("not a regular file",))
+    expect(EXIT_BAD_INPUT, "check", "/dev/zero", fragments=("not a regular file",))
+
+
+def test_oversized_yaml_is_refused(tmp_path):
+    from stratopt.inputs import MAX_YAML_BYTES
+
+    path = problem_file(tmp_path, "w")
+    path.write_text(path.read_text() + "#" * MAX_YAML_BYTES + "\n")
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("larger than the limit",))
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("a: &a [*a]\n", "recursive alias"),
+        ("name: deep\nstates: " + "[" * 1500 + "]" * 1500 + "\n", "nested too deeply"),
+        ("name: deep\nstates: " + "[" * 70 + "]" * 70 + "\n", "nested more than 64"),
+        ("name: big\nstates: [x]\ninputs: [v]\nparameters: {a: " + "9" * 5000 + "}\n", "a:"),
+    ],
+)
+def test_hostile_yaml_structure(tmp_path, text, fragment):
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    err = expect(EXIT_BAD_INPUT, "check", path, fragments=(fragment,))
+    assert "p.yaml:" in err  # file and line
+
+
+def test_huge_integer_through_the_run_kind_peek(tmp_path):
+    path = tmp_path / "run.yaml"
+    path.write_text("name: x\nproblem: " + "9" * 100_000 + "\n")
+    expect(EXIT_BAD_INPUT, "solve", path, "-o", tmp_path / "o", fragments=("run.yaml:2",))
+
+
+# -- plan files ----------------------------------------------------------------------------------
+
+
+def plan_file(tmp_path: Path, edit) -> Path:
+    data = json.loads((ROOT / "results" / "unicycle" / "plan.json").read_text())
+    data["problem"] = str(PROBLEMS / "unicycle.yaml")
+    edit(data)
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))  # json writes NaN and Infinity as such
+    return path
+
+
+def _set(path: list, value):
+    def edit(data):
+        node = data
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragment"),
+    [
+        (_set(["segments", 0, "duration"], math.inf), "Infinity"),
+        (_set(["segments", 0, "duration"], math.nan), "NaN"),
+        (_set(["segments", 0, "duration"], 1e12), "segments[0].duration"),
+        (_set(["x0", 0], math.nan), "NaN"),
+        (_set(["segments", 1, "u"], [1.0]), "segments[1].u"),
+        (_set(["waypoints", 0, "segment_end"], 10**6), "segment_end"),
+        (_set(["reached"], []), "reached"),
+        (_set(["segments", 2, "stratum"], "S9"), "unknown stratum 'S9'"),
+        (_set(["segments", 2, "duration"], True), "segments[2].duration"),
+    ],
+)
+@pytest.mark.parametrize("command", ["simulate", "retime", "animate"])
+def test_malformed_plan(tmp_path, edit, fragment, command):
+    """An infinite duration hung simulate; NaN durations passed retime and animate."""
+    plan = plan_file(tmp_path, edit)
+    extra = {"retime": ["-o", tmp_path / "r"], "animate": ["-o", tmp_path / "a.gif"]}
+    expect(EXIT_BAD_INPUT, command, plan, *extra.get(command, []), fragments=(fragment,))
+
+
+# -- numeric options -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [".inf", ".nan", "-.inf", "1e400"])
+def test_non_finite_config_numbers(tmp_path, value):
+    """``planner.tolerance: .inf`` was accepted and "converged" with 0 segments."""
+    cfg = run_file(tmp_path, PROBLEMS / "unicycle.yaml", [0, 0, 0], [0, 1, 0])
+    cfg.write_text(cfg.read_text() + f"planner: {{tolerance: {value}}}\n")
+    expect(EXIT_BAD_INPUT, "solve", cfg, "-o", tmp_path / "o", fragments=("planner.tolerance",))
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["simulate", "PLAN", "--tolerance", "nan"],
+        ["simulate", "PLAN", "--tolerance", "inf"],
+        ["simulate", "PLAN", "--tolerance", "-1"],
+        ["retime", "PLAN", "--mode", "duration", "--duration", "inf"],
+        ["retime", "PLAN", "--mode", "duration", "--duration", "nan"],
+        ["solve", str(CONFIGS / "unicycle.yaml"), "--max-time", "nan"],
+        ["solve", str(CONFIGS / "unicycle.yaml"), "--max-time", "0"],
+    ],
+)
+def test_non_finite_cli_numbers(args):
+    plan = ROOT / "results" / "unicycle" / "plan.json"
+    args = [str(plan) if a == "PLAN" else a for a in args]
+    got, _, err, _ = invoke(*args)
+    assert got == EXIT_BAD_INPUT, err
+    assert "Invalid value" in err
+
+
+def test_check_validates_limits(tmp_path):
+    path = problem_file(tmp_path, "w")
+    text = path.read_text() + "limits:\n  velocity: {v: 1, zz: 2}\n"
+    path.write_text(text)
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("limits.velocity.zz",))
+    path.write_text(text.replace("{v: 1, zz: 2}", "{v: -1}"))
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("positive and finite",))
+    path.write_text(text.replace("velocity", "speed"))
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("unknown section",))
+
+
+# -- outputs and addresses -----------------------------------------------------------------------
+
+
+def test_unwritable_output_is_found_before_the_solve(tmp_path):
+    started = time.perf_counter()
+    expect(
+        EXIT_BAD_INPUT,
+        "solve",
+        CONFIGS / "hexapod_constant.yaml",
+        "-o",
+        "/sys/stratopt-out",
+        fragments=("cannot be created",),
+    )
+    assert time.perf_counter() - started < 3.0  # the 5 s hexapod solve did not run
+
+
+def test_full_disk_is_found_before_the_solve(tmp_path, monkeypatch):
+    from stratopt import inputs
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(inputs.shutil, "disk_usage", lambda p: usage._replace(free=1000))
+    expect(
+        EXIT_BAD_INPUT,
+        "solve",
+        CONFIGS / "unicycle.yaml",
+        "-o",
+        tmp_path / "o",
+        fragments=("bytes free",),
+    )
+
+
+@pytest.mark.parametrize(
+    "name", ["a" * 300, "/".join(["abcdefgh"] * 600)], ids=["component", "total"]
+)
+def test_over_long_output_path(tmp_path, name):
+    expect(EXIT_BAD_INPUT, "solve", CONFIGS / "unicycle.yaml", "-o", tmp_path / name)
+
+
+def test_output_that_is_a_file(tmp_path):
+    target = tmp_path / "file"
+    target.write_text("mine\n")
+    expect(EXIT_BAD_INPUT, "solve", CONFIGS / "unicycle.yaml", "-o", target)
+    assert target.read_text() == "mine\n"
+
+
+# -- sweeps --------------------------------------------------------------------------------------
+
+
+def sweep_file(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "sweep.yaml"
+    path.write_text(f"name: big\nbase: {CONFIGS / 'unicycle.yaml'}\n{body}")
+    return path
+
+
+def test_sweep_of_1e8_goals_is_refused(tmp_path):
+    path = sweep_file(tmp_path, "goals: {count: 100000000, seed: 1, radius: 0.5, states: [x, y]}\n")
+    expect(EXIT_BAD_INPUT, "sweep", path, "-o", tmp_path / "o", fragments=("goals.count",))
+
+
+def test_sweep_grid_size_is_capped(tmp_path):
+    values = ", ".join(f"{0.001 * i:.3f}" for i in range(1, 102))
+    body = f"parameters:\n  waypoints[0].x: [{values}]\n  waypoints[0].th: [{values}]\n"
+    expect(
+        EXIT_BAD_INPUT,
+        "sweep",
+        sweep_file(tmp_path, body),
+        "-o",
+        tmp_path / "o",
+        fragments=("101 x 101 = 10201 cases",),
+    )
+
+
+def test_bad_scheduler_address(tmp_path):
+    pytest.importorskip("distributed")
+    path = sweep_file(tmp_path, "parameters:\n  planner.order: [2]\n")
+    expect(
+        EXIT_BAD_INPUT,
+        "sweep",
+        path,
+        "-o",
+        tmp_path / "o",
+        "--scheduler",
+        "garbage",
+        fragments=("cannot connect to the Dask scheduler",),
+    )
+
+
+# -- time limit and signals ------------------------------------------------------------------------
+
+
+def test_max_time_stops_a_solve(tmp_path):
+    out = tmp_path / "out"
+    err = expect(
+        EXIT_TIME_LIMIT,
+        "solve",
+        CONFIGS / "hexapod_constant.yaml",
+        "-o",
+        out,
+        "--max-time",
+        "0.5",
+        fragments=("--max-time",),
+    )
+    assert "0.5 s" in err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_sigterm_stops_like_sigint(tmp_path):
+    """SIGTERM: exit 143, one line, no traceback, nothing half-written (a subprocess)."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "stratopt", "solve", str(CONFIGS / "hexapod_constant.yaml")]
+        + ["-o", str(out)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # imports done, planning under way
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == EXIT_TERMINATED, err
+    assert "Traceback" not in err
+    assert "terminated (SIGTERM)" in err
+    assert not out.exists()
