@@ -12,7 +12,7 @@
 Every command takes ``--quiet`` (print nothing but errors) and ``--json`` (one JSON object on stdout:
 ``command``, ``status``, ``exit_code``, ``error``, ``outputs`` and the command's key numbers under
 ``summary``; human output is suppressed). Every error a user can cause is printed on one line on
-stderr and ends with the exit code of the README (0-6). Progress bars (rich) are drawn on stderr
+stderr and ends with the exit code of the README (0-7, 130, 143). Progress bars (rich) are drawn on stderr
 only when it is a terminal and neither ``--quiet`` nor ``--json`` is given.
 """
 

@@ -369,7 +369,31 @@ class _Builder:
                 node, f"{ident}() takes {arity} argument{plural}, got {len(node.args)}"
             )
         args = [self.build(arg, depth + 1) for arg in node.args]
-        return ALLOWED_FUNCTIONS[ident](*args)
+        for arg, arg_node in zip(args, node.args, strict=True):
+            # SymPy evaluates a function of a number at once (and later ones of exact constants),
+            # with the precision the size needs: sin(exp(1e308)) reduces an argument of 1e308
+            # digits and never returns. Constant arguments are evaluated here in floating point.
+            if arg.free_symbols:
+                continue
+            try:
+                size = abs(evaluate_numeric(arg, {}))
+            except ExpressionError as exc:
+                raise self.error(arg_node, f"argument of {ident}(): {exc.reason}") from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise self.error(
+                    arg_node, f"argument of {ident}() is larger than {MAX_NUMBER_MAGNITUDE:g}"
+                )
+        value = ALLOWED_FUNCTIONS[ident](*args)
+        if not value.free_symbols:
+            try:
+                size = abs(evaluate_numeric(value, {}))
+            except ExpressionError as exc:
+                raise self.error(node, f"value of {ident}(): {exc.reason}") from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise self.error(
+                    node, f"value of {ident}() is larger than {MAX_NUMBER_MAGNITUDE:g}"
+                )
+        return value
 
 
 def _chain_class(op: ast.operator) -> str | None:

@@ -88,7 +88,7 @@ def test_all_functions_callable() -> None:
         (f"x**{MAX_EXPONENT + 1}", "exponent"),
         ("x**(y**99)", "exponent"),
         ("x**y", "exponent"),
-        ("x**exp(exp(exp(100)))", "exponent"),
+        ("x**exp(exp(exp(100)))", "value of exp(): value is not finite"),  # overflows first
         ("nan", "unknown name 'nan'"),
         ("inf", "unknown name 'inf'"),
         ("1e999", "not finite"),
