@@ -45,22 +45,36 @@ NUMBERS = ("1", "2", "0.5", "pi", "-1") * 3 + ("0", "1e-9", "1e3", "1e308", "1e-
 """Leaves of the grammar: ordinary numbers three times as often as extreme ones."""
 
 
-def _expressions(variables: tuple[str, ...]) -> st.SearchStrategy[str]:
+TAME_NUMBERS = ("1", "2", "0.5", "pi", "l")
+TAME_FUNCTIONS = ("sin", "cos", "exp", "atan", "tanh")
+
+
+def _expressions(
+    variables: tuple[str, ...],
+    numbers: tuple[str, ...] = NUMBERS + ("l",),
+    functions: tuple[str, ...] = FUNCTIONS,
+    max_leaves: int = 10,
+) -> st.SearchStrategy[str]:
     """Expression text from a grammar (parenthesised, so any tree is well formed)."""
-    leaves = st.sampled_from(variables + NUMBERS + ("l",))
+    leaves = st.sampled_from(variables + numbers)
 
     def extend(children: st.SearchStrategy[str]) -> st.SearchStrategy[str]:
         binary = st.tuples(children, st.sampled_from(["+", "-", "*", "/", "**"]), children).map(
             lambda t: f"({t[0]} {t[1]} {t[2]})"
         )
-        call = st.tuples(st.sampled_from(FUNCTIONS), children).map(lambda t: f"{t[0]}({t[1]})")
+        call = st.tuples(st.sampled_from(functions), children).map(lambda t: f"{t[0]}({t[1]})")
         return st.one_of(binary, call)
 
-    return st.recursive(leaves, extend, max_leaves=10)
+    return st.recursive(leaves, extend, max_leaves=max_leaves)
 
 
-state_expressions = _expressions(STATES)
-"""Coefficients g(x) of a rate."""
+state_expressions = st.one_of(
+    _expressions(STATES, TAME_NUMBERS, TAME_FUNCTIONS, max_leaves=5),
+    _expressions(STATES, TAME_NUMBERS, TAME_FUNCTIONS, max_leaves=5),
+    _expressions(STATES),
+)
+"""Coefficients g(x) of a rate: two thirds from a tame grammar (models that load and solve), one
+third from the full one (extreme numbers, every function)."""
 
 
 @st.composite
@@ -105,7 +119,7 @@ def problem_documents(draw) -> str:
             }
         }
     text = yaml.safe_dump(doc, sort_keys=False, width=10_000)
-    mutation = draw(st.integers(0, 15))
+    mutation = draw(st.integers(0, 20))
     if mutation == 0:  # a key replaced by an arbitrary scalar
         key = draw(st.sampled_from(list(doc)))
         text = text.replace(f"{key}:", f"{key}: {draw(yaml_scalars)}\n_old_{key}:", 1)

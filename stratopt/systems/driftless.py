@@ -202,6 +202,12 @@ class DriftlessSystem:
                 bracket = lie_bracket(
                     self._brackets[el.left], self._brackets[el.right], self.states
                 )
+                if bracket.has(sp.DiracDelta, sp.Derivative, sp.Subs):
+                    raise ModelError(
+                        f"{self.name}: the bracket {el.name} is not a smooth field (its "
+                        "derivative has DiracDelta or an unevaluated derivative): the dynamics "
+                        "must be differentiable; abs, sign and powers of |x| are not at 0"
+                    )
                 largest = max(count_nodes(c, MAX_BRACKET_NODES) for c in bracket)
                 if largest > MAX_BRACKET_NODES:
                     raise LimitError(
