@@ -252,7 +252,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     start = time.perf_counter()
     tally = fuzz(args.examples, args.seed, args.case_seconds)
-    print(f"{tally.examples} examples, {tally.commands} commands in {time.perf_counter() - start:.0f} s")
+    print(
+        f"{tally.examples} examples, {tally.commands} commands in {time.perf_counter() - start:.0f} s"
+    )
     print("exit codes:", dict(sorted(tally.codes.items())))
     print("slowest examples:")
     for seconds, label in tally.slowest:

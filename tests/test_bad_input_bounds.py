@@ -99,7 +99,7 @@ def test_nested_sine_check_is_bounded(tmp_path):
 @pytest.mark.slow
 def test_bracket_size_limit_names_the_bracket(tmp_path):
     path = problem_file(tmp_path, "w*sin(sin(sin(sin(sin(sin(sin(sin(x))))))))")
-    expect(EXIT_BAD_INPUT, "check", path, "-k", "8", fragments=("nodes", "[1,[1,[1,[1,2]]]]"))
+    expect(EXIT_BAD_INPUT, "check", path, "-k", "8", fragments=("nodes", "limit of symbolic work"))
 
 
 def test_check_order_is_capped():

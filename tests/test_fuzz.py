@@ -7,8 +7,11 @@ Nothing else may escape (no other exception type, no traceback reaching the user
 
 from __future__ import annotations
 
+import importlib.util
 import string
+from pathlib import Path
 
+import pytest
 import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -20,6 +23,8 @@ SYMBOLS = {n: sp.Symbol(n, real=True) for n in ("x", "y", "th", "u", "l")}
 ALPHABET = string.ascii_letters + string.digits + " +-*/().,_[]{}'\"^%<>=!@#$&|~:;\\\n\t"
 FUZZ_CASES = 2000
 YAML_CASES = 600
+CLI_FUZZ_CASES = 200
+"""Examples of the in-process CLI fuzzer (benchmarks/fuzz_inputs.py runs 5000)."""
 
 tokens = st.sampled_from(
     [
@@ -125,3 +130,25 @@ def test_yaml_loaders_never_escape_on_random_documents(tmp_path_factory, text):
             loader(path)
         except ConfigError as exc:
             assert str(path) in str(exc)
+
+
+def _cli_fuzzer():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "fuzz_inputs.py"
+    spec = importlib.util.spec_from_file_location("fuzz_inputs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_cli_fuzz_has_no_internal_error_and_no_slow_case():
+    """check / solve / simulate on hypothesis-generated problem files and run configs (YAML
+    structure and expressions), in process: never exit 1, never a traceback, every example under
+    10 s; the codes show that valid models were solved too, not only rejected."""
+    fuzzer = _cli_fuzzer()
+    tally = fuzzer.fuzz(CLI_FUZZ_CASES, seed_value=0)
+    assert tally.failures == []
+    assert tally.examples == CLI_FUZZ_CASES
+    assert 1 not in tally.codes
+    assert tally.codes[0] > 0 and tally.codes[2] > 0
+    assert max(seconds for seconds, _ in tally.slowest) < fuzzer.CASE_SECONDS

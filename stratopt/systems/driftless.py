@@ -21,6 +21,7 @@ from stratopt.lie import FormalODE, HallBasis
 from stratopt.systems.compile import casadi_function
 from stratopt.systems.fields import (
     MAX_BRACKET_NODES,
+    MAX_BRACKET_WORK,
     count_nodes,
     format_as_derivation,
     is_zero_field,
@@ -199,9 +200,17 @@ class DriftlessSystem:
             if el.letter is not None:
                 self._brackets.append(self.fields[el.letter])
             else:
-                bracket = lie_bracket(
-                    self._brackets[el.left], self._brackets[el.right], self.states
+                left, right = self._brackets[el.left], self._brackets[el.right]
+                work = sum(count_nodes(c, MAX_BRACKET_WORK) for c in left) * sum(
+                    count_nodes(c, MAX_BRACKET_WORK) for c in right
                 )
+                if work > MAX_BRACKET_WORK:
+                    raise LimitError(
+                        f"{self.name}: the bracket {el.name} (degree {el.degree}) would multiply "
+                        f"fields of {work} nodes (more than {MAX_BRACKET_WORK}, the limit of "
+                        f"symbolic work); use a lower order than {order} or simpler dynamics"
+                    )
+                bracket = lie_bracket(left, right, self.states)
                 if bracket.has(sp.DiracDelta, sp.Derivative, sp.Subs):
                     raise ModelError(
                         f"{self.name}: the bracket {el.name} is not a smooth field (its "

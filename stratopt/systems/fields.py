@@ -30,6 +30,11 @@ functions grow geometrically with the order (``w*sin(x)`` nested 8 deep: 457 nod
 2193 at order 4, 9423 at order 5 and 31291 at order 6, which took 22 s to build and much more to
 compile); the bundled problems stay under 40 nodes up to order 6. A larger bracket is refused
 (:class:`~stratopt.errors.LimitError`) with its name and the order."""
+MAX_BRACKET_WORK = 10_000
+"""Largest product of the sizes (nodes over all components) of the two fields of a bracket, checked
+before it is built: ``Dg f - Df g`` multiplies every derivative of one by the other, so the
+product predicts the work (``w*sin(x)`` nested 8 deep: 423 at degree 3, 4113 at degree 4, 19737
+at degree 5, whose build took 3.5 s and is refused); the bundled problems stay under 400."""
 SIMPLIFY_MAX_FUNCTION_DEPTH = 2
 """Deepest nesting of functions (``sin(cos(x))`` is 2) in an expression that is simplified
 symbolically: the trigonometric passes of ``simplify`` grow with the nesting (``w*sin(x)`` nested
