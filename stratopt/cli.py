@@ -212,8 +212,10 @@ STOPPED_NOTE = "outputs of finished runs are kept; the interrupted one wrote not
 def _stop_signals(max_time: float | None) -> Iterator[None]:
     """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
     with exit code 143), and with ``--max-time`` a SIGALRM after ``max_time`` seconds stops it
-    with exit code 7. The first stop disarms both, so that cleanup (temporary directories, child
-    processes) is not interrupted again; the previous handlers are restored afterwards. Signals
+    with exit code 7. The first stop cancels the alarm and restores the default action of SIGTERM,
+    so that cleanup (temporary directories, child processes) runs once and a second SIGTERM ends
+    the process at once; the previous handlers are restored afterwards. Python runs the handlers
+    between bytecodes, so a stop waits for a running C call (an IPOPT solve) to return. Signals
     are only handled in the main thread (elsewhere this does nothing)."""
     import signal
     import threading
@@ -223,7 +225,7 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
         return
 
     def disarm() -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
         if max_time is not None:
             signal.setitimer(signal.ITIMER_REAL, 0)
 
