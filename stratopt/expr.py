@@ -34,6 +34,7 @@ __all__ = [
     "ExpressionError",
     "evaluate_numeric",
     "SourceLocation",
+    "check_constant_arguments",
     "parse_constant",
     "parse_expression",
 ]
@@ -633,6 +634,47 @@ def parse_expression(
                 loc,
             )
     return expr
+
+
+def check_constant_arguments(
+    expr: sympy.Expr,
+    values: Mapping[str, float],
+    location: SourceLocation | None = None,
+) -> None:
+    """Check the arguments of the functions in ``expr`` that depend on parameters only.
+
+    Each such argument is evaluated in floating point with the parameter ``values``
+    (:func:`evaluate_numeric`) and must be finite and at most :data:`MAX_NUMBER_MAGNITUDE` in
+    magnitude: SymPy evaluates a function of a number when the values are substituted, with the
+    precision the size needs, so ``sin(exp(l))`` with ``l = 1e300`` would never return.
+
+    Raises
+    ------
+    ExpressionError
+        Naming the function, at ``location``.
+    """
+    loc = location if location is not None else SourceLocation()
+    known = {s for s in expr.free_symbols if s.name in values}
+    numbers = {s: float(values[s.name]) for s in known}
+    for node in sympy.preorder_traversal(expr):
+        if not isinstance(node, sympy.Function):
+            continue
+        for arg in node.args:
+            if not arg.free_symbols or not arg.free_symbols <= known:
+                continue
+            name = type(node).__name__
+            try:
+                size = abs(evaluate_numeric(arg, numbers))
+            except ExpressionError as exc:
+                raise ExpressionError(
+                    f"argument of {name}() with the parameter values: {exc.reason}", loc
+                ) from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise ExpressionError(
+                    f"argument of {name}() is {size:.3g} with the parameter values, larger than "
+                    f"{MAX_NUMBER_MAGNITUDE:g}",
+                    loc,
+                )
 
 
 def parse_constant(

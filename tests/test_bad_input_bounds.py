@@ -160,6 +160,13 @@ def test_degenerate_dynamics_are_bad_input(tmp_path, th, fragment):
     expect(EXIT_BAD_INPUT, "check", problem_file(tmp_path, th), fragments=(fragment,))
 
 
+def test_function_of_a_huge_parameter_is_refused(tmp_path):
+    """``sin(exp(l))`` with ``l = 1e300`` hung in SymPy when the value was substituted (fuzzer)."""
+    path = problem_file(tmp_path, "sin(exp(l))*w")
+    path.write_text(path.read_text().replace("dynamics:", "parameters: {l: 1e300}\ndynamics:"))
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("dynamics.th", "argument of exp()"))
+
+
 def test_singular_start_in_solve_is_bad_input(tmp_path):
     problem = problem_file(tmp_path, "w/x")
     cfg = run_file(tmp_path, problem, [0, 0, 0], [0, 1, 0])

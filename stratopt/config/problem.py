@@ -20,7 +20,12 @@ from stratopt.config.drawing import DrawingSpec, build_drawing
 from stratopt.config.errors import ConfigError
 from stratopt.config.schema import RESERVED_NAMES, ProblemModel
 from stratopt.config.yaml_positions import PositionedDocument, format_path, load_yaml
-from stratopt.expr import ExpressionError, parse_constant, parse_expression
+from stratopt.expr import (
+    ExpressionError,
+    check_constant_arguments,
+    parse_constant,
+    parse_expression,
+)
 from stratopt.systems.fields import simplify_bounded, vanishes_numerically, within_simplify_budget
 
 __all__ = [
@@ -157,6 +162,11 @@ class ProblemSpec:
                 values[name] = parse_constant(source, parameters=values)
             else:
                 values[name] = float(source)
+        for contact in self.contacts.values():
+            check_constant_arguments(contact.level, values)
+        for stratum in self.strata.values():
+            for rate in stratum.dynamics:
+                check_constant_arguments(rate, values)
         return replace(self, parameters=values)
 
 
@@ -218,11 +228,15 @@ def _parse(
     text: str | int | float,
     symbols: Mapping[str, sympy.Symbol],
     parameter_names: Sequence[str],
+    values: Mapping[str, float] | None = None,
 ) -> sympy.Expr:
     try:
-        return parse_expression(
+        expr = parse_expression(
             text, symbols, location=doc.location(path), exponent_symbols=parameter_names
         )
+        if values:
+            check_constant_arguments(expr, values, doc.location(path))
+        return expr
     except ExpressionError as exc:
         raise ConfigError.from_expression(exc) from None
 
@@ -260,6 +274,7 @@ def _dynamics(
     inputs: Sequence[sympy.Symbol],
     symbols: Mapping[str, sympy.Symbol],
     parameter_names: Sequence[str],
+    values: Mapping[str, float] | None = None,
 ) -> tuple[sympy.Expr, ...]:
     index = {s.name: i for i, s in enumerate(states)}
     result: list[sympy.Expr] = [sympy.Integer(0)] * len(states)
@@ -271,7 +286,7 @@ def _dynamics(
                 f"unknown state {state!r} in dynamics; states are: "
                 + ", ".join(s.name for s in states),
             )
-        expr = _parse(doc, path, text, symbols, parameter_names)
+        expr = _parse(doc, path, text, symbols, parameter_names, values)
         _check_driftless(doc, path, expr, inputs)
         result[index[state]] = expr
     return tuple(result)
@@ -310,7 +325,7 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
     for name, contact in model.contacts.items():
         cpath = ("contacts", name)
         level_path = (*cpath, "level") if ("contacts", name, "level") in doc.positions else cpath
-        level = _parse(doc, level_path, contact.level, state_symbols, parameter_names)
+        level = _parse(doc, level_path, contact.level, state_symbols, parameter_names, parameters)
         if not (level.free_symbols & set(states)):
             raise doc.error(level_path, f"level of contact {name!r} does not depend on the states")
         contacts[name] = ContactSpec(name, level, contact.label, contact.surface, doc.line(cpath))
@@ -318,7 +333,14 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
     strata: dict[str, StratumSpec] = {}
     if model.dynamics is not None:
         rates = _dynamics(
-            doc, ("dynamics",), model.dynamics, states, inputs, all_symbols, parameter_names
+            doc,
+            ("dynamics",),
+            model.dynamics,
+            states,
+            inputs,
+            all_symbols,
+            parameter_names,
+            parameters,
         )
         strata[SMOOTH_STRATUM] = StratumSpec(SMOOTH_STRATUM, (), rates, doc.line(("dynamics",)))
     else:
@@ -352,6 +374,7 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
                 inputs,
                 all_symbols,
                 parameter_names,
+                parameters,
             )
             strata[name] = StratumSpec(
                 name, tuple(stratum.contacts), rates, doc.line(spath), stratum.description
