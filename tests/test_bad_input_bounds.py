@@ -164,7 +164,9 @@ def test_function_of_a_huge_parameter_is_refused(tmp_path):
     """``sin(exp(l))`` with ``l = 1e300`` hung in SymPy when the value was substituted (fuzzer)."""
     path = problem_file(tmp_path, "sin(exp(l))*w")
     path.write_text(path.read_text().replace("dynamics:", "parameters: {l: 1e300}\ndynamics:"))
-    expect(EXIT_BAD_INPUT, "check", path, fragments=("dynamics.th", "argument of sin()", "not finite"))
+    expect(
+        EXIT_BAD_INPUT, "check", path, fragments=("dynamics.th", "argument of sin()", "not finite")
+    )
 
 
 def test_singular_start_in_solve_is_bad_input(tmp_path):
