@@ -346,7 +346,16 @@ class _Builder:
                     raise self.error(node, "power is too large")
             if base == sympy.S.Zero and exponent.is_negative:
                 raise self.error(node, "division by zero (0 to a negative power)")
-        return base**exponent
+        value = base**exponent
+        if not value.free_symbols and not exponent.is_integer:
+            # (-1)**tanh(1) stays unevaluated and is complex: evaluate constant powers
+            try:
+                number = evaluate_numeric(value, {})
+            except ExpressionError as exc:
+                raise self.error(node, exc.reason) from None
+            if abs(number.imag) > IMAGINARY_TOLERANCE * max(1.0, abs(number.real)):
+                raise self.error(node, "power is not real (a negative base to a fractional power)")
+        return value
 
     def call(self, node: ast.Call, depth: int) -> sympy.Expr:
         func = node.func
@@ -656,6 +665,20 @@ def check_constant_arguments(
     loc = location if location is not None else SourceLocation()
     known = {s for s in expr.free_symbols if s.name in values}
     numbers = {s: float(values[s.name]) for s in known}
+    stack: list[sympy.Basic] = [expr]
+    while stack:  # the largest subexpressions in parameters only: finite and real
+        node = stack.pop()
+        if node.free_symbols and node.free_symbols <= known:
+            try:
+                value = evaluate_numeric(node, numbers)
+            except ExpressionError as exc:
+                raise ExpressionError(
+                    f"{node} with the parameter values: {exc.reason}", loc
+                ) from None
+            if abs(value.imag) > IMAGINARY_TOLERANCE * max(1.0, abs(value.real)):
+                raise ExpressionError(f"{node} is not real with the parameter values", loc)
+            continue
+        stack.extend(node.args)
     for node in sympy.preorder_traversal(expr):
         if not isinstance(node, sympy.Function):
             continue

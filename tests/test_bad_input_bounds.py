@@ -197,7 +197,7 @@ def test_oversized_yaml_is_refused(tmp_path):
     ("text", "fragment"),
     [
         ("a: &a [*a]\n", "recursive alias"),
-        ("name: deep\nstates: " + "[" * 1500 + "]" * 1500 + "\n", "nested too deeply"),
+        ("name: deep\nstates: " + "[" * 1500 + "]" * 1500 + "\n", "nested more than 64"),
         ("name: deep\nstates: " + "[" * 70 + "]" * 70 + "\n", "nested more than 64"),
         ("name: big\nstates: [x]\ninputs: [v]\nparameters: {a: " + "9" * 5000 + "}\n", "a:"),
     ],

@@ -281,6 +281,40 @@ class _Converter:
         return items
 
 
+def _check_flow_depth(text: str, file: str) -> None:
+    """Refuse flow collections (``[...]``, ``{...}``) nested more than :data:`MAX_DEPTH` deep
+    before PyYAML parses them: its parser takes seconds on a few thousand nested brackets and ends
+    in its recursion limit. A linear scan; quoted strings and comments are skipped (roughly: the
+    scan only needs to be conservative about a depth far beyond any real file)."""
+    depth = 0
+    line = 1
+    quote = ""
+    comment = False
+    for char in text:
+        if char == "\n":
+            line += 1
+            comment = False
+            continue
+        if comment:
+            continue
+        if quote:
+            if char == quote:
+                quote = ""
+            continue
+        if char in "'\"":
+            quote = char
+        elif char == "#":
+            comment = True
+        elif char in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ConfigError(
+                    f"YAML is nested more than {MAX_DEPTH} deep", file=file, line=line
+                )
+        elif char in "]}":
+            depth = max(0, depth - 1)
+
+
 def _yaml_hint(problem: str) -> str:
     if "\\t" in problem or "\t" in problem:
         return " (use spaces for indentation, not tabs)"
@@ -317,6 +351,7 @@ def load_yaml(path: str | Path, *, display_name: str | None = None) -> Positione
         text = read_input_text(path, MAX_YAML_BYTES, "YAML file")
     except InputFileError as exc:
         raise ConfigError(exc.reason, file=file) from None
+    _check_flow_depth(text, file)
     loader = yaml.SafeLoader(text)
     try:
         try:

@@ -216,7 +216,12 @@ class LafferriereSussmann:
             if errors[-1] <= tolerance:
                 status = "converged"
                 break
-            step = self.step(x, goal)
+            try:
+                step = self.step(x, goal)
+            except NumericalError as exc:  # overflow on the line to a far goal
+                status = "diverged"
+                reason = f"LS step {it + 1}: {exc}; "
+                break
             longest = max((abs(t) for _, t in step.word), default=0.0)
             if not longest <= MAX_SEGMENT_DURATION:  # also NaN
                 status = "diverged"
