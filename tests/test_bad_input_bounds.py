@@ -165,7 +165,10 @@ def test_function_of_a_huge_parameter_is_refused(tmp_path):
     path = problem_file(tmp_path, "sin(exp(l))*w")
     path.write_text(path.read_text().replace("dynamics:", "parameters: {l: 1e300}\ndynamics:"))
     expect(
-        EXIT_BAD_INPUT, "check", path, fragments=("dynamics.th", "argument of sin()", "not finite")
+        EXIT_BAD_INPUT,
+        "check",
+        path,
+        fragments=("dynamics.th", "sin(exp(l)) with the parameter values", "not finite"),
     )
 
 
