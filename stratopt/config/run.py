@@ -25,7 +25,7 @@ from stratopt.config.schema import (
     TimingOptions,
 )
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, format_path, load_yaml
-from stratopt.expr import ExpressionError, parse_constant
+from stratopt.expr import MAX_NUMBER_MAGNITUDE, ExpressionError, parse_constant
 
 __all__ = ["DEFAULT_RESULTS_DIRECTORY", "RunSpec", "WaypointSpec", "build_run", "load_run"]
 
@@ -112,9 +112,16 @@ def _number(
         kind = "a boolean" if isinstance(raw, bool) else type(raw).__name__
         raise doc.error(path, f"expected a number or a constant expression, got {kind}")
     try:
-        return parse_constant(raw, parameters=parameters, location=doc.location(path))
+        value = parse_constant(raw, parameters=parameters, location=doc.location(path))
     except ExpressionError as exc:
         raise ConfigError.from_expression(exc) from None
+    if abs(value) > MAX_NUMBER_MAGNITUDE:
+        raise doc.error(
+            path,
+            f"{value:.3g} is larger than {MAX_NUMBER_MAGNITUDE:g} in magnitude (distances to it "
+            "would overflow)",
+        )
+    return value
 
 
 def _state_list(
