@@ -17,7 +17,7 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 ``stratopt.api``           the Python API (the names below), over ``stratopt.pipeline``
 ``stratopt.cli``           the ``stratopt`` command
 
-Beside the layers: ``stratopt.errors``, ``stratopt.io`` and ``stratopt.cache`` (they import nothing
+Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs`` and ``stratopt.cache`` (they import nothing
 above ``systems``).
 
 The Python API (:mod:`stratopt.api`, docs/python_api.md)::

@@ -41,9 +41,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""
 
-BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "cache")
+BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache")
 """Packages beside the layers: the package root (its version and this list), exception types,
-atomic writes and the disk cache."""
+atomic writes, bounded reading of input files and the disk cache."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)

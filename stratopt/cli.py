@@ -12,7 +12,7 @@
 Every command takes ``--quiet`` (print nothing but errors) and ``--json`` (one JSON object on stdout:
 ``command``, ``status``, ``exit_code``, ``error``, ``outputs`` and the command's key numbers under
 ``summary``; human output is suppressed). Every error a user can cause is printed on one line on
-stderr and ends with the exit code of the README (0-6). Progress bars (rich) are drawn on stderr
+stderr and ends with the exit code of the README (0-7, 130, 143). Progress bars (rich) are drawn on stderr
 only when it is a terminal and neither ``--quiet`` nor ``--json`` is given.
 """
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -34,10 +35,15 @@ from stratopt.errors import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
     EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_NOT_CONTROLLABLE,
     EXIT_NOT_CONVERGED,
     EXIT_OK,
     EXIT_REFINE_FAILED,
+    EXIT_TERMINATED,
+    EXIT_TIME_LIMIT,
+    Interrupted,
+    LimitError,
     StratoptError,
 )
 
@@ -65,6 +71,9 @@ STATUS_OF_CODE = {
     EXIT_NOT_CONVERGED: "not_converged",
     EXIT_CHECK_FAILED: "check_failed",
     EXIT_REFINE_FAILED: "refine_failed",
+    EXIT_TIME_LIMIT: "time_limit",
+    EXIT_INTERRUPTED: "interrupted",
+    EXIT_TERMINATED: "terminated",
 }
 """The ``status`` field of ``--json`` output for each exit code (README, exit codes)."""
 BATCH_STEPS = ("goal", "case")
@@ -96,6 +105,16 @@ ForceOption = Annotated[
         "--force",
         help="Write into a non-empty output directory that holds no stratopt results (no "
         ".stratopt-results marker); its other files are kept.",
+    ),
+]
+MaxTimeOption = Annotated[
+    float | None,
+    typer.Option(
+        "--max-time",
+        metavar="SECONDS",
+        help="Stop after this many seconds of wall time (exit code 7); runs that finished keep "
+        "their outputs, the interrupted one writes nothing.",
+        callback=lambda value: _finite_positive(value),
     ),
 ]
 JsonOption = Annotated[
@@ -208,6 +227,55 @@ def _output_policy(command: str, force: bool) -> Iterator[None]:
         yield
 
 
+SHOWN_PATH_LENGTH = 200
+"""Longest path shown in a file system error (an over-long path is cut)."""
+STOPPED_NOTE = "outputs of finished runs are kept; the interrupted one wrote nothing"
+
+
+@contextlib.contextmanager
+def _stop_signals(max_time: float | None) -> Iterator[None]:
+    """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
+    with exit code 143), and with ``--max-time`` a SIGALRM after ``max_time`` seconds stops it
+    with exit code 7. The first stop cancels the alarm and restores the default action of SIGTERM,
+    so that cleanup (temporary directories, child processes) runs once and a second SIGTERM ends
+    the process at once; the previous handlers are restored afterwards. Python runs the handlers
+    between bytecodes, so a stop waits for a running C call (an IPOPT solve) to return. Signals
+    are only handled in the main thread (elsewhere this does nothing)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def disarm() -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
+        if max_time is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+
+    def on_term(signum, frame) -> None:
+        disarm()
+        raise Interrupted(f"terminated (SIGTERM); {STOPPED_NOTE}", EXIT_TERMINATED)
+
+    def on_alarm(signum, frame) -> None:
+        disarm()
+        raise Interrupted(
+            f"time limit of {max_time:g} s exceeded (--max-time); {STOPPED_NOTE}", EXIT_TIME_LIMIT
+        )
+
+    old_term = signal.signal(signal.SIGTERM, on_term)
+    old_alarm = signal.signal(signal.SIGALRM, on_alarm) if max_time is not None else None
+    if max_time is not None:
+        signal.setitimer(signal.ITIMER_REAL, max_time)
+    try:
+        yield
+    finally:
+        if max_time is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old_alarm)
+        signal.signal(signal.SIGTERM, old_term)
+
+
 def _emit(inv: Invocation, code: int, error: str | None) -> None:
     """Write the --json object on stdout."""
     from stratopt.io import finite_or_none
@@ -244,15 +312,27 @@ def _guard(fn):
             _output_policy(inv.command, bool(kwargs.get("force", False))),
         ):
             try:
-                fn(*args, **kwargs)
+                with _stop_signals(kwargs.get("max_time")):
+                    fn(*args, **kwargs)
             except typer.Exit as exc:
                 code = exc.exit_code
             except StratoptError as exc:
                 code, error = exc.exit_code, str(exc)
             except _config_error_type() as exc:
                 code, error = EXIT_BAD_INPUT, str(exc)
+            except Interrupted as exc:
+                code, error = exc.exit_code, str(exc)
             except KeyboardInterrupt:
-                code, error = EXIT_INTERNAL, "interrupted; no output was written"
+                code, error = EXIT_INTERRUPTED, f"interrupted (SIGINT); {STOPPED_NOTE}"
+            except OSError as exc:  # the file system refused (full, read-only, name too long)
+                name = str(exc.filename or "")
+                where = (
+                    f": {name[:SHOWN_PATH_LENGTH]}{'...' if len(name) > SHOWN_PATH_LENGTH else ''}"
+                )
+                code, error = (
+                    EXIT_BAD_INPUT,
+                    f"file system error: {exc.strerror or exc}{where if name else ''}",
+                )
             except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
                 code, error = EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
         if error is not None:
@@ -266,6 +346,37 @@ def _guard(fn):
     wrapper.__doc__ = fn.__doc__
     wrapper.__wrapped__ = fn
     return wrapper
+
+
+def _finite(value: float | None) -> float | None:
+    """Option callback: NaN and infinities are usage errors (exit 2)."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"must be a finite number, got {value}")
+    return value
+
+
+def _finite_nonnegative(value: float | None) -> float | None:
+    """Option callback: a finite number >= 0."""
+    if _finite(value) is not None and value < 0:
+        raise typer.BadParameter(f"must be >= 0, got {value}")
+    return value
+
+
+def _finite_positive(value: float | None) -> float | None:
+    """Option callback: a finite number > 0."""
+    if _finite(value) is not None and value <= 0:
+        raise typer.BadParameter(f"must be > 0, got {value}")
+    return value
+
+
+def _check_outputs(*groups: list[Path]) -> None:
+    """Check every output directory before any work starts
+    (:func:`stratopt.inputs.check_output_directory`: writable, not full, path not too long)."""
+    from stratopt.inputs import check_output_directory
+
+    for group in groups:
+        for path in group:
+            check_output_directory(path)
 
 
 def _config_error_type():
@@ -335,6 +446,7 @@ def solve(
         ),
     ] = "all",
     force: ForceOption = False,
+    max_time: MaxTimeOption = None,
     no_cache: NoCacheOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
@@ -372,6 +484,11 @@ def solve(
         check_output_directory(_solve_directory(run, output))
     if output is not None:
         check_output_directory(output)
+    _check_outputs(
+        [_solve_directory(run, output) for run in runs],
+        [Path(output)] if output is not None else [],
+        [summary.parent] if summary is not None else [],
+    )
     failed = False
     relocation_refine_failed = False
     records: list[dict[str, Any]] = []
@@ -522,14 +639,23 @@ def check(
     """
     from stratopt.cache import persist_model
     from stratopt.config import load_problem
+    from stratopt.config.schema import MAX_ORDER, MIN_ORDER
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
     from stratopt.systems.analysis import describe_bottom, describe_strata
     from stratopt.systems.strata import cached_system_from_spec
 
     inv = current()
-    if order < 1:
-        raise StratoptError(f"--order must be >= 1, got {order}")
+    if not MIN_ORDER <= order <= MAX_ORDER:
+        raise LimitError(
+            f"--order must be in {MIN_ORDER}..{MAX_ORDER} (as planner.order), got {order}: the "
+            f"P. Hall basis grows exponentially with the order"
+        )
     spec = load_problem(problem)
+    if spec.limits:
+        from stratopt.timing.limits import Limits
+
+        limits = Limits.from_mapping(spec.limits, source=f"{problem}: limits")
+        limits.check_names(spec.input_names, spec.state_names)
     system = None
     try:
         with inv.progress() as progress:
@@ -698,6 +824,12 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
         system, _ = build_system(spec)
     if list(system.state_names) != plan.state_names or list(system.input_names) != plan.input_names:
         raise StratoptError(f"{plan_file}: state or input names differ from {problem_path}")
+    for i, seg in enumerate(plan.segments):
+        if seg.stratum not in system.strata:
+            raise StratoptError(
+                f"{plan_file}: segments[{i}].stratum: unknown stratum {seg.stratum!r}; "
+                f"{problem_path} has {', '.join(system.strata)}"
+            )
     return plan, problem_path, spec, system
 
 
@@ -731,9 +863,12 @@ ProblemOption = Annotated[
 def simulate(
     plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
     problem: ProblemOption = None,
-    tolerance: Annotated[float, typer.Option(help="Allowed gap to the plan's reached points.")] = (
-        RESIMULATION_TOLERANCE
-    ),
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            help="Allowed gap to the plan's reached points.", callback=_finite_nonnegative
+        ),
+    ] = RESIMULATION_TOLERANCE,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -826,7 +961,10 @@ def retime(
         ),
     ] = "time_optimal",
     duration: Annotated[
-        float | None, typer.Option("--duration", help="Total duration in s (mode duration).")
+        float | None,
+        typer.Option(
+            "--duration", help="Total duration in s (mode duration).", callback=_finite_positive
+        ),
     ] = None,
     output: Annotated[
         Path | None,
@@ -886,6 +1024,7 @@ def retime(
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
     protect_inputs(plan_file, problem_path)  # kept when -o is the plan's own directory
     check_output_directory(out_dir)
+    _check_outputs([out_dir])
     x0 = np.asarray(plan.x0, dtype=float)
     with inv.progress() as progress:
         step_started(progress, STEP_RETIMING)
@@ -981,6 +1120,7 @@ def animate(
     plan, _, spec, system = _load_plan_and_system(plan_file, problem)
     if not plan.segments:
         raise StratoptError(f"{plan_file}: the plan has no segments to animate")
+    _check_outputs([target.parent])
     with inv.progress() as progress:
         step_started(progress, "animation")
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
@@ -1025,6 +1165,7 @@ def compare(
     ] = None,
     goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
     force: ForceOption = False,
+    max_time: MaxTimeOption = None,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -1056,6 +1197,7 @@ def compare(
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
     protect_inputs(config, run.problem_path)
     check_output_directory(out_dir)
+    _check_outputs([out_dir])
     with inv.progress() as progress:
         step_started(progress, STEP_SETUP)
         system, _ = build_system(run.problem)
@@ -1104,6 +1246,7 @@ def sweep(
     workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
     force: ForceOption = False,
+    max_time: MaxTimeOption = None,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -1113,10 +1256,13 @@ def sweep(
     table.csv.
     """
     from stratopt.sweep import run_sweep
+    from stratopt.sweep.spec import MAX_SWEEP_WORKERS
 
     inv = current()
-    if workers is not None and workers < 1:
-        raise StratoptError(f"--workers must be >= 1, got {workers}")
+    if workers is not None and not 1 <= workers <= MAX_SWEEP_WORKERS:
+        raise StratoptError(f"--workers must be in 1..{MAX_SWEEP_WORKERS}, got {workers}")
+    if output is not None:
+        _check_outputs([Path(output)])
     with inv.progress() as progress:
 
         def report(done: int, total: int, row) -> None:

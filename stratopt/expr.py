@@ -30,9 +30,11 @@ __all__ = [
     "MAX_EXPONENT",
     "MAX_EXPRESSION_LENGTH",
     "MAX_INTEGER_BITS",
+    "MAX_NUMBER_MAGNITUDE",
     "ExpressionError",
     "evaluate_numeric",
     "SourceLocation",
+    "check_constant_arguments",
     "parse_constant",
     "parse_expression",
 ]
@@ -68,7 +70,9 @@ CONSTANTS: Mapping[str, sympy.Expr] = MappingProxyType({"pi": sympy.pi})
 MAX_EXPONENT = 16
 #: Longest accepted expression text, in characters.
 MAX_EXPRESSION_LENGTH = 2000
-#: Deepest accepted nesting of the syntax tree.
+#: Deepest accepted nesting of the syntax tree. A chain of ``+``/``-`` (or of ``*``/``/``) counts as
+#: one level, however many terms it has: ``x + y + z`` is as deep as ``x + y``; parentheses, calls,
+#: powers and a change of operator class nest.
 MAX_DEPTH = 100
 #: Similarity (difflib ratio) above which an unknown name gets a "did you mean" suggestion.
 SUGGESTION_CUTOFF = 0.6
@@ -76,6 +80,9 @@ SUGGESTION_CUTOFF = 0.6
 MIN_PREFIX = 2
 #: Relative size of an imaginary part below which a constant counts as real (rounding).
 IMAGINARY_TOLERANCE = 1e-12
+#: Largest magnitude of a number in a (non-constant) expression: fields and their brackets
+#: multiply such numbers, and the rank tests square them (1e308 overflows).
+MAX_NUMBER_MAGNITUDE = 1e100
 #: Largest number of bits of an exact integer built by ``**`` of two numbers.
 MAX_INTEGER_BITS = 4096
 
@@ -283,14 +290,28 @@ class _Builder:
         raise self.error(node, f"operator {symbol!r} is not allowed")
 
     def binop(self, node: ast.BinOp, depth: int) -> sympy.Expr:
+        # Python parses ``a + b + c`` as ``(a + b) + c``: walk such a left-leaning chain of one
+        # operator class iteratively, so that a flat sum is one level deep (and no recursion).
+        kind = _chain_class(node.op)
+        chain = [node]
+        while kind is not None:
+            left = chain[-1].left
+            if not (isinstance(left, ast.BinOp) and _chain_class(left.op) == kind):
+                break
+            chain.append(left)
+        result = self.build(chain[-1].left, depth + 1)
+        for link in reversed(chain):
+            result = self.combine(link, result, self.build(link.right, depth + 1))
+        return result
+
+    def combine(self, node: ast.BinOp, left: sympy.Expr, right: sympy.Expr) -> sympy.Expr:
+        """``left op right`` for the operator of ``node`` (whose operands are built)."""
         op = node.op
         if isinstance(op, ast.BitXor):
             raise self.error(node, "'^' is not a power here; use ** for powers (x**2)")
         if not isinstance(op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow)):
             symbol = _OPERATOR_NAMES.get(type(op), type(op).__name__)
             raise self.error(node, f"operator {symbol!r} is not allowed; use + - * / **")
-        left = self.build(node.left, depth + 1)
-        right = self.build(node.right, depth + 1)
         if isinstance(op, ast.Add):
             return left + right
         if isinstance(op, ast.Sub):
@@ -325,7 +346,16 @@ class _Builder:
                     raise self.error(node, "power is too large")
             if base == sympy.S.Zero and exponent.is_negative:
                 raise self.error(node, "division by zero (0 to a negative power)")
-        return base**exponent
+        value = base**exponent
+        if not value.free_symbols and not exponent.is_integer:
+            # (-1)**tanh(1) stays unevaluated and is complex: evaluate constant powers
+            try:
+                number = evaluate_numeric(value, {})
+            except ExpressionError as exc:
+                raise self.error(node, exc.reason) from None
+            if abs(number.imag) > IMAGINARY_TOLERANCE * max(1.0, abs(number.real)):
+                raise self.error(node, "power is not real (a negative base to a fractional power)")
+        return value
 
     def call(self, node: ast.Call, depth: int) -> sympy.Expr:
         func = node.func
@@ -349,7 +379,41 @@ class _Builder:
                 node, f"{ident}() takes {arity} argument{plural}, got {len(node.args)}"
             )
         args = [self.build(arg, depth + 1) for arg in node.args]
-        return ALLOWED_FUNCTIONS[ident](*args)
+        for arg, arg_node in zip(args, node.args, strict=True):
+            # SymPy evaluates a function of a number at once (and later ones of exact constants),
+            # with the precision the size needs: sin(exp(1e308)) reduces an argument of 1e308
+            # digits and never returns. Constant arguments are evaluated here in floating point.
+            if arg.free_symbols:
+                continue
+            try:
+                size = abs(evaluate_numeric(arg, {}))
+            except ExpressionError as exc:
+                raise self.error(arg_node, f"argument of {ident}(): {exc.reason}") from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise self.error(
+                    arg_node, f"argument of {ident}() is larger than {MAX_NUMBER_MAGNITUDE:g}"
+                )
+        value = ALLOWED_FUNCTIONS[ident](*args)
+        if not value.free_symbols:
+            try:
+                size = abs(evaluate_numeric(value, {}))
+            except ExpressionError as exc:
+                raise self.error(node, f"value of {ident}(): {exc.reason}") from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise self.error(
+                    node, f"value of {ident}() is larger than {MAX_NUMBER_MAGNITUDE:g}"
+                )
+        return value
+
+
+def _chain_class(op: ast.operator) -> str | None:
+    """``"sum"`` for ``+``/``-``, ``"product"`` for ``*``/``/``, None for any other operator (a
+    chain of one class counts as one nesting level)."""
+    if isinstance(op, (ast.Add, ast.Sub)):
+        return "sum"
+    if isinstance(op, (ast.Mult, ast.Div)):
+        return "product"
+    return None
 
 
 def _suggest(ident: str, candidates: list[str]) -> str | None:
@@ -475,6 +539,8 @@ def _prepare(text: str | int | float, location: SourceLocation) -> tuple[str, in
     if isinstance(text, bool):
         raise ExpressionError(f"expected a number or an expression, got {text!r}", location)
     if isinstance(text, int):
+        if text.bit_length() > MAX_INTEGER_BITS:
+            raise ExpressionError("integer is too large", location)
         return sympy.Integer(text)
     if isinstance(text, float):
         if not math.isfinite(text):
@@ -562,7 +628,76 @@ def parse_expression(
         On anything outside the whitelist, with the column of the offending node.
     """
     loc = location if location is not None else SourceLocation()
-    return _parse(text, dict(symbols), exponent_symbols, loc)
+    expr = _parse(text, dict(symbols), exponent_symbols, loc)
+    if expr.has(sympy.I):
+        raise ExpressionError(
+            "expression has an imaginary part (e.g. sqrt or log of a negative number); "
+            "expressions must be real",
+            loc,
+        )
+    for number in expr.atoms(sympy.Number):
+        if abs(number) > MAX_NUMBER_MAGNITUDE:
+            raise ExpressionError(
+                f"number {sympy.Float(number, 3)} is larger than {MAX_NUMBER_MAGNITUDE:g} "
+                "in magnitude (its products would overflow)",
+                loc,
+            )
+    return expr
+
+
+def check_constant_arguments(
+    expr: sympy.Expr,
+    values: Mapping[str, float],
+    location: SourceLocation | None = None,
+) -> None:
+    """Check the arguments of the functions in ``expr`` that depend on parameters only.
+
+    Each such argument is evaluated in floating point with the parameter ``values``
+    (:func:`evaluate_numeric`) and must be finite and at most :data:`MAX_NUMBER_MAGNITUDE` in
+    magnitude: SymPy evaluates a function of a number when the values are substituted, with the
+    precision the size needs, so ``sin(exp(l))`` with ``l = 1e300`` would never return.
+
+    Raises
+    ------
+    ExpressionError
+        Naming the function, at ``location``.
+    """
+    loc = location if location is not None else SourceLocation()
+    known = {s for s in expr.free_symbols if s.name in values}
+    numbers = {s: float(values[s.name]) for s in known}
+    stack: list[sympy.Basic] = [expr]
+    while stack:  # the largest subexpressions in parameters only: finite and real
+        node = stack.pop()
+        if node.free_symbols and node.free_symbols <= known:
+            try:
+                value = evaluate_numeric(node, numbers)
+            except ExpressionError as exc:
+                raise ExpressionError(
+                    f"{node} with the parameter values: {exc.reason}", loc
+                ) from None
+            if abs(value.imag) > IMAGINARY_TOLERANCE * max(1.0, abs(value.real)):
+                raise ExpressionError(f"{node} is not real with the parameter values", loc)
+            continue
+        stack.extend(node.args)
+    for node in sympy.preorder_traversal(expr):
+        if not isinstance(node, sympy.Function):
+            continue
+        for arg in node.args:
+            if not arg.free_symbols or not arg.free_symbols <= known:
+                continue
+            name = type(node).__name__
+            try:
+                size = abs(evaluate_numeric(arg, numbers))
+            except ExpressionError as exc:
+                raise ExpressionError(
+                    f"argument of {name}() with the parameter values: {exc.reason}", loc
+                ) from None
+            if size > MAX_NUMBER_MAGNITUDE:
+                raise ExpressionError(
+                    f"argument of {name}() is {size:.3g} with the parameter values, larger than "
+                    f"{MAX_NUMBER_MAGNITUDE:g}",
+                    loc,
+                )
 
 
 def parse_constant(

@@ -168,7 +168,7 @@ def test_surface_estimates(run, demo):
 
 def test_plan_cutting_riser_is_rejected(run):
     """The checker must fail: a finger dragged through the riser at Z = 0.04."""
-    from stratopt.simulate import Segment
+    from stratopt.plan import Segment
 
     m = run.model
     x0 = run.start.copy()

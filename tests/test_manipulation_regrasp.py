@@ -98,7 +98,7 @@ def test_force_closure_where_held_and_adjacent_faces_not(demo):
 
 def test_plan_claiming_held_without_force_closure_is_rejected(demo):
     run, res, _ = demo
-    from stratopt.simulate import Segment
+    from stratopt.plan import Segment
 
     k = next(i for i, s in enumerate(res.segments) if s.stratum == "S12_12")
     bad = [*res.segments[: k + 1]]

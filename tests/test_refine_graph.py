@@ -18,8 +18,8 @@ import pytest
 import sympy as sp
 
 from stratopt.config import load_problem
+from stratopt.plan import Segment
 from stratopt.refine import PathConstraint, RefinementOptions, ShootingNLP, build_structure
-from stratopt.simulate import Segment
 from stratopt.systems.strata import cached_system_from_spec
 
 TOY = """\

@@ -25,7 +25,7 @@ from stratopt.config.schema import (
     TimingOptions,
 )
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, format_path, load_yaml
-from stratopt.expr import ExpressionError, parse_constant
+from stratopt.expr import MAX_NUMBER_MAGNITUDE, ExpressionError, parse_constant
 
 __all__ = ["DEFAULT_RESULTS_DIRECTORY", "RunSpec", "WaypointSpec", "build_run", "load_run"]
 
@@ -112,9 +112,16 @@ def _number(
         kind = "a boolean" if isinstance(raw, bool) else type(raw).__name__
         raise doc.error(path, f"expected a number or a constant expression, got {kind}")
     try:
-        return parse_constant(raw, parameters=parameters, location=doc.location(path))
+        value = parse_constant(raw, parameters=parameters, location=doc.location(path))
     except ExpressionError as exc:
         raise ConfigError.from_expression(exc) from None
+    if abs(value) > MAX_NUMBER_MAGNITUDE:
+        raise doc.error(
+            path,
+            f"{value:.3g} is larger than {MAX_NUMBER_MAGNITUDE:g} in magnitude (distances to it "
+            "would overflow)",
+        )
+    return value
 
 
 def _state_list(
@@ -252,7 +259,7 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     if not isinstance(ref, str) or not ref.strip():
         raise doc.error(("problem",), "expected the path of a problem file")
     problem_path = Path(os.path.normpath(path.parent / ref))
-    if not problem_path.is_file():
+    if not problem_path.exists():
         raise doc.error(("problem",), f"problem file not found: {problem_path}")
     problem = load_problem(problem_path)
     problem, parameters = _overrides(doc, problem)

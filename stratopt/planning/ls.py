@@ -43,6 +43,12 @@ from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
 DIVERGENCE_FACTOR = 1e3
 """An iteration whose error exceeds this multiple of the initial error stops the iteration."""
+MAX_SEGMENT_DURATION = 100.0
+"""Longest generator flow (seconds at unit input) one LS step may run. The bundled plans' longest
+segment is 3.5 s; a word letter of 1e12 s (a waypoint at x = 1e12) or 8e4 s (the pseudo-inverse
+near a rank drop on the line to the goal) would keep the planner's RK4 integrator busy for hours
+(0.5 ms per 0.5 s block), so such a step is not executed: the iteration stops as diverged, and the
+segmenter may bisect the sub-segment (``planner.bisection``)."""
 
 Word = list[tuple[int, float]]
 
@@ -185,6 +191,9 @@ class LafferriereSussmann:
                 mapped[count] = fmat.map(count)
             pts = x[:, None] + delta[:, None] * ts[None, :]
             mats = np.array(mapped[count](pts)).reshape(n, count, r).transpose(1, 0, 2)
+            if not np.all(np.isfinite(mats)):
+                bad = int(np.nonzero(~np.all(np.isfinite(mats), axis=(1, 2)))[0][0])
+                self.system.check_values(mats[bad], pts[:, bad], self.order, idx)
             coeffs = np.linalg.pinv(mats) @ delta
             v = np.zeros((s, count))
             v[idx, :] = coeffs.T
@@ -216,17 +225,32 @@ class LafferriereSussmann:
         steps: list[LSStep] = []
         states = [x.copy()]
         status = "max_iterations"
+        reason = ""
         for it in range(max_iterations):
             if errors[-1] <= tolerance:
                 status = "converged"
                 break
-            step = self.step(x, goal)
+            try:
+                step = self.step(x, goal)
+            except NumericalError as exc:  # overflow on the line to a far goal
+                status = "diverged"
+                reason = f"LS step {it + 1}: {exc}; "
+                break
             if not step.ode_converged:
                 # LS feeds the formal ODE smooth inputs, so this means the inputs v(t) are not
                 # smooth on the segment (the fields lose rank between x and the goal): the Hall
                 # coordinates are unreliable and the step is not executed.
                 status = "ode_not_converged"
                 steps.append(step)
+                break
+            longest = max((abs(t) for _, t in step.word), default=0.0)
+            if not longest <= MAX_SEGMENT_DURATION:  # also NaN
+                status = "diverged"
+                reason = (
+                    f"LS step {it + 1} would run a segment of {longest:.3g} s (limit "
+                    f"{MAX_SEGMENT_DURATION:g} s: the goal is too far for one step or the fields "
+                    f"nearly lose rank on the line to it); "
+                )
                 break
             exe = executor.execute(x, step.word)
             if not exe.segments and np.array_equal(exe.final, x):
@@ -257,7 +281,7 @@ class LafferriereSussmann:
                 f"{errors[best]:.3g} after iteration {best} (tolerance {tolerance:.3g})"
             )
         else:
-            message = (
+            message = reason + (
                 f"{status.replace('_', ' ')}: best error {errors[best]:.3g} after iteration {best} "
                 f"of {len(steps)} (tolerance {tolerance:.3g})"
             )
