@@ -137,6 +137,25 @@ def test_rank_drop_on_the_path_stops_at_the_segment_limit(tmp_path):
     assert "limit 100 s" in plan["message"]
 
 
+def test_waypoint_beyond_1e100_is_refused(tmp_path):
+    """A waypoint at 1e308 overflowed the distance to it (inf in plan.json: exit 1, fuzzer)."""
+    cfg = run_file(tmp_path, PROBLEMS / "unicycle.yaml", [0, 0, 0], [1e308, 0, 0])
+    expect(EXIT_BAD_INPUT, "solve", cfg, "-o", tmp_path / "o", fragments=("waypoints[0][0]",))
+
+
+def test_parameter_division_by_zero_and_complex_power(tmp_path):
+    """``2/l`` with ``l = 0`` and ``(-1)**tanh(1)`` ended in exit 1 (fuzzer)."""
+    path = problem_file(tmp_path, "(2/l)*w")
+    path.write_text(path.read_text().replace("dynamics:", "parameters: {l: 0}\ndynamics:"))
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("1/l", "not finite"))
+    expect(
+        EXIT_BAD_INPUT,
+        "check",
+        problem_file(tmp_path, "((1 - 2) ** tanh(1))*w"),
+        fragments=("not real",),
+    )
+
+
 def test_lift_duration_is_capped(tmp_path):
     cfg = run_file(
         tmp_path, PROBLEMS / "unicycle.yaml", [0, 0, 0], [0, 1, 0], gait={"lift_duration": 1e12}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import string
+import sys
 from pathlib import Path
 
 import pytest
@@ -136,6 +137,7 @@ def _cli_fuzzer():
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "fuzz_inputs.py"
     spec = importlib.util.spec_from_file_location("fuzz_inputs", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
