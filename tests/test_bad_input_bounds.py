@@ -129,12 +129,16 @@ def test_far_waypoint_stops_at_the_segment_limit(tmp_path):
 
 
 def test_rank_drop_on_the_path_stops_at_the_segment_limit(tmp_path):
-    """``th' = x w`` loses rank at x = 0: the pseudo-inverse asks for segments of 1e4-1e5 s."""
+    """``th' = x w`` loses rank at x = 0: the pseudo-inverse asks for segments of 1e4-1e5 s.
+
+    Two guards stop it, whichever sees it first: the formal ODE, whose inputs are unbounded on the
+    line through x = 0, misses its tolerance (the step is not executed), or the step's word would
+    run a segment longer than the limit of 100 s."""
     problem = problem_file(tmp_path, "x*w")
     cfg = run_file(tmp_path, problem, [1, 0, 0], [-1, 0.1, 0], **NO_BISECTION)
     expect(EXIT_NOT_CONVERGED, "solve", cfg, "-o", tmp_path / "out", "-q")
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
-    assert "limit 100 s" in plan["message"]
+    assert "limit 100 s" in plan["message"] or "formal ODE did not converge" in plan["message"]
 
 
 def test_waypoint_beyond_1e100_is_refused(tmp_path):
