@@ -620,6 +620,20 @@ def _write_new(target: Path, command: str) -> Iterator[Path]:
         os.close(fd)
 
 
+def _claim(fd: int, target: Path, real: Path, force: bool) -> dict[str, Any] | None:
+    """Take an existing results directory for writing: lock it (``fd`` is open on ``real``),
+    complete an interrupted commit from its journal, remove dead staging and trash directories,
+    and refuse it when it is non-empty and unmarked (unless ``force``). Returns its marker."""
+    _lock(fd, target)
+    journal = _read_journal(real)
+    if journal is not None:
+        _roll_forward(real, journal)
+    _remove_leftovers(real.parent, real.name, real, keep=None)
+    marker = read_marker(real)
+    _refuse_unmarked(target, _listing(real), marker, force)
+    return marker
+
+
 @contextlib.contextmanager
 def _write_existing(
     target: Path, force: bool, protected: tuple[str, ...], command: str
@@ -629,13 +643,7 @@ def _write_existing(
     fd = os.open(real, os.O_RDONLY | os.O_DIRECTORY)
     stage_fd: int | None = None
     try:
-        _lock(fd, target)
-        journal = _read_journal(real)
-        if journal is not None:
-            _roll_forward(real, journal)
-        _remove_leftovers(real.parent, real.name, real, keep=None)
-        marker = read_marker(real)
-        _refuse_unmarked(target, _listing(real), marker, force)
+        marker = _claim(fd, target, real, force)
         if real.name and _same_device_writable(real.parent, real):
             where = "parent"
             stage, stage_fd = _make_stage(real.parent, f".{real.name}{SIBLING_TAG}")
@@ -730,13 +738,7 @@ def claim_directory(
     real = Path(os.path.realpath(target))
     fd = os.open(real, os.O_RDONLY | os.O_DIRECTORY)
     try:
-        _lock(fd, target)
-        journal = _read_journal(real)
-        if journal is not None:
-            _roll_forward(real, journal)
-        _remove_leftovers(real.parent, real.name, real, keep=None)
-        marker = read_marker(real)
-        _refuse_unmarked(target, _listing(real), marker, force)
+        marker = _claim(fd, target, real, force)
         owned = marker["files"] if marker is not None else []
         write_text_atomic(
             real / MARKER_NAME, _marker_text([*owned, *files], command or policy.command)
