@@ -232,6 +232,40 @@ SHOWN_PATH_LENGTH = 200
 STOPPED_NOTE = "outputs of finished runs are kept; the interrupted one wrote nothing"
 
 
+def _stopped_note() -> str:
+    """What a stopped command leaves behind: the directories it had committed are complete (a
+    plan-first solve stopped while drawing keeps its plan files), nothing else was written."""
+    from stratopt.io import current_policy
+
+    committed = list(dict.fromkeys(current_policy().committed))
+    if not committed:
+        return STOPPED_NOTE
+    shown = ", ".join(committed[:3]) + (
+        f" and {len(committed) - 3} more" if len(committed) > 3 else ""
+    )
+    return (
+        f"directories committed before the stop are complete and kept ({shown}; a solve commits "
+        "its plan files before its figures); nothing is half-written"
+    )
+
+
+IMPORT_POLL_INTERVAL = 0.05
+"""Seconds between checks whether an import that held back a stop has finished."""
+
+
+def _inside_import(frame) -> bool:
+    """True if ``frame`` or a caller runs in the import machinery.
+
+    An exception raised by a signal handler while an extension module initialises (NumPy,
+    CasADi) leaves that module half-built: Python reports "ImportError: initialization failed"
+    and may abort at exit. A stop that arrives there is held back until the import is done."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 @contextlib.contextmanager
 def _stop_signals(max_time: float | None) -> Iterator[None]:
     """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
@@ -239,8 +273,10 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
     with exit code 7. The first stop cancels the alarm and restores the default action of SIGTERM,
     so that cleanup (temporary directories, child processes) runs once and a second SIGTERM ends
     the process at once; the previous handlers are restored afterwards. Python runs the handlers
-    between bytecodes, so a stop waits for a running C call (an IPOPT solve) to return. Signals
-    are only handled in the main thread (elsewhere this does nothing)."""
+    between bytecodes, so a stop waits for a running C call (an IPOPT solve) to return, and a
+    stop that arrives during an import is held back until the import is done (polled every
+    :data:`IMPORT_POLL_INTERVAL` seconds with the real-time timer). Signals are only handled in
+    the main thread (elsewhere this does nothing)."""
     import signal
     import threading
 
@@ -248,31 +284,45 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
         yield
         return
 
+    held: list[Interrupted] = []
+
     def disarm() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
-        if max_time is not None:
-            signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.setitimer(signal.ITIMER_REAL, 0)
+
+    def stop(frame, exc: Interrupted) -> None:
+        if _inside_import(frame):
+            if not held:
+                held.append(exc)
+            signal.setitimer(signal.ITIMER_REAL, IMPORT_POLL_INTERVAL)
+            return
+        disarm()
+        raise held[0] if held else exc
 
     def on_term(signum, frame) -> None:
-        disarm()
-        raise Interrupted(f"terminated (SIGTERM); {STOPPED_NOTE}", EXIT_TERMINATED)
+        stop(frame, Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
 
     def on_alarm(signum, frame) -> None:
-        disarm()
-        raise Interrupted(
-            f"time limit of {max_time:g} s exceeded (--max-time); {STOPPED_NOTE}", EXIT_TIME_LIMIT
+        if held:  # a held-back stop: try again now
+            stop(frame, held[0])
+            return
+        stop(
+            frame,
+            Interrupted(
+                f"time limit of {max_time:g} s exceeded (--max-time)",
+                EXIT_TIME_LIMIT,
+            ),
         )
 
     old_term = signal.signal(signal.SIGTERM, on_term)
-    old_alarm = signal.signal(signal.SIGALRM, on_alarm) if max_time is not None else None
+    old_alarm = signal.signal(signal.SIGALRM, on_alarm)
     if max_time is not None:
         signal.setitimer(signal.ITIMER_REAL, max_time)
     try:
         yield
     finally:
-        if max_time is not None:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, old_alarm)
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old_alarm)
         signal.signal(signal.SIGTERM, old_term)
 
 
@@ -321,9 +371,9 @@ def _guard(fn):
             except _config_error_type() as exc:
                 code, error = EXIT_BAD_INPUT, str(exc)
             except Interrupted as exc:
-                code, error = exc.exit_code, str(exc)
+                code, error = exc.exit_code, f"{exc}; {_stopped_note()}"
             except KeyboardInterrupt:
-                code, error = EXIT_INTERRUPTED, f"interrupted (SIGINT); {STOPPED_NOTE}"
+                code, error = EXIT_INTERRUPTED, f"interrupted (SIGINT); {_stopped_note()}"
             except OSError as exc:  # the file system refused (full, read-only, name too long)
                 name = str(exc.filename or "")
                 where = (

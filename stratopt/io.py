@@ -166,11 +166,15 @@ class OutputPolicy:
         Recorded in the marker.
     inputs : tuple of str
         Real paths of the files the command read; never removed or overwritten.
+    committed : list of str
+        The directories committed so far under this policy, in order (a stopped command names
+        them: a plan-first solve stopped while drawing its figures keeps its plan files).
     """
 
     force: bool = False
     command: str = WRITER
     inputs: tuple[str, ...] = ()
+    committed: list[str] = dataclasses.field(default_factory=list)
 
 
 _POLICY: contextvars.ContextVar[OutputPolicy | None] = contextvars.ContextVar(
@@ -584,6 +588,7 @@ def atomic_directory(
         writer = _write_new(target, command)
     with writer as stage:
         yield stage
+    policy.committed.append(str(target))
 
 
 @contextlib.contextmanager

@@ -433,9 +433,40 @@ def test_max_time_stops_a_solve(tmp_path):
     assert not out.exists()
 
 
+def test_stop_during_an_import_is_held_back(tmp_path, monkeypatch):
+    """A SIGTERM that arrives while a module is being imported does not break the import: the
+    module finishes initialising, then the command stops with exit code 143 (CI once saw
+    "ImportError: initialization failed" and an abort when the stop hit NumPy's import)."""
+    from stratopt.cli import _stop_signals
+    from stratopt.errors import Interrupted
+
+    module = tmp_path / "stratopt_slow_import_probe.py"
+    module.write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "time.sleep(0.2)  # the handler runs here, inside the import\n"
+        "COMPLETE = True\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop(module.stem, None)
+    with pytest.raises(Interrupted) as stop, _stop_signals(None):
+        import stratopt_slow_import_probe
+
+        assert stratopt_slow_import_probe.COMPLETE
+        time.sleep(5.0)  # the held-back stop is delivered here
+    assert stop.value.exit_code == EXIT_TERMINATED
+    assert sys.modules[module.stem].COMPLETE
+    sys.modules.pop(module.stem, None)
+
+
 @pytest.mark.slow
-def test_sigterm_stops_like_sigint(tmp_path):
-    """SIGTERM: exit 143, one line, no traceback, nothing half-written (a subprocess)."""
+@pytest.mark.parametrize("delay", [1.0, 3.0], ids=lambda d: f"after_{d}s")
+def test_sigterm_stops_like_sigint(tmp_path, delay):
+    """SIGTERM: exit 143, one line, no traceback, nothing half-written (a subprocess).
+
+    The stop lands in the imports or in planning (nothing written) or, on a fast machine, after
+    the plan-first commit while the figures are drawn: then the directory is complete at the
+    plan level (its marker lists exactly the files present) and the message names it."""
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "stratopt", "solve", str(CONFIGS / "hexapod_constant.yaml")]
@@ -445,10 +476,18 @@ def test_sigterm_stops_like_sigint(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(3.0)  # imports done, planning under way
+    time.sleep(delay)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
+    if proc.returncode == 0:
+        pytest.skip("the solve finished before the signal")
     assert proc.returncode == EXIT_TERMINATED, err
     assert "Traceback" not in err
     assert "terminated (SIGTERM)" in err
-    assert not out.exists()
+    if out.exists():
+        marker = json.loads((out / ".stratopt-results").read_text())
+        assert sorted(marker["files"]) == sorted(p.name for p in out.iterdir() if p.name[0] != ".")
+        assert "plan.json" in marker["files"]
+        assert str(out) in err and "complete and kept" in err
+    else:
+        assert "wrote nothing" in err
