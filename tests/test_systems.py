@@ -149,3 +149,34 @@ def test_validate_trigonometric_levels_rejects_leaving_field():
 
     with pytest.raises(ModelError, match="changes the level of contact f2"):
         _rotating_grasp(break_contact=True).validate()
+
+
+_X, _Y = sp.symbols("x y")
+_CONDITIONS = {
+    "and": sp.And(_X > -0.5, _X < 0.5),
+    "and_of_three": sp.And(_X >= -1, _X <= 1, _Y > 0),
+    "or": sp.Or(_X < -0.5, _Y >= 0.25),
+    "not_and": sp.Not(sp.And(_X > 0, _Y > 0)),
+    "nested": sp.Or(sp.And(_X > 0, _Y < 0), sp.And(_X < 0, _Y > 0)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_CONDITIONS))
+def test_compiled_conditions_agree_between_back_ends(name):
+    """A Piecewise whose condition combines inequalities (a surface domain with several bounds)
+    compiles to CasADi and gives the same values as the independent NumPy back end on seeded
+    points, including points on the bounds."""
+    import casadi as ca
+
+    from stratopt.systems.compile import to_casadi, to_numpy
+
+    expr = sp.Piecewise((_X**2 + _Y, _CONDITIONS[name]), (-_Y, True))
+    xs, ys = ca.SX.sym("x"), ca.SX.sym("y")
+    f_ca = ca.Function("f", [xs, ys], [to_casadi(expr, {_X: xs, _Y: ys})])
+    f_np = to_numpy([expr], [_X, _Y])
+    rng = np.random.default_rng(7)
+    points = list(rng.uniform(-1.5, 1.5, size=(200, 2))) + [
+        (a, b) for a in (-1.0, -0.5, 0.0, 0.5, 1.0) for b in (-0.25, 0.0, 0.25)
+    ]
+    for a, b in points:
+        assert float(f_ca(a, b)) == pytest.approx(float(f_np(a, b)[0]), abs=1e-15)

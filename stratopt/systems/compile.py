@@ -13,6 +13,7 @@ Only expressions built by stratopt itself reach these functions (user text is pa
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 
 import casadi as ca
@@ -94,8 +95,21 @@ def to_casadi(expr: sp.Expr, symbol_map: Mapping[sp.Symbol, ca.SX]) -> ca.SX:
 
 
 def _condition(cond: sp.Basic, walk: Callable[[sp.Basic], ca.SX]) -> ca.SX:
+    """A Piecewise condition as a CasADi 0/1 expression: comparisons (<, <=, >, >=), ``true``,
+    ``false`` and any nesting of ``And``, ``Or`` and ``Not`` (a surface whose domain has
+    several inequalities, such as a bounded step, gives an ``And``)."""
     if cond is sp.true:
         return ca.SX(1)
+    if cond is sp.false:
+        return ca.SX(0)
+    if isinstance(cond, sp.And):
+        parts = [_condition(c, walk) for c in cond.args]
+        return functools.reduce(ca.logic_and, parts)
+    if isinstance(cond, sp.Or):
+        parts = [_condition(c, walk) for c in cond.args]
+        return functools.reduce(ca.logic_or, parts)
+    if isinstance(cond, sp.Not):
+        return ca.logic_not(_condition(cond.args[0], walk))
     ops = {
         sp.StrictLessThan: lambda a, b: a < b,
         sp.LessThan: lambda a, b: a <= b,
