@@ -839,17 +839,10 @@ def _manipulation_check(problem_path: Path, plan):
     import numpy as np
 
     from stratopt.config.relocation import load_manipulation_problem
-    from stratopt.manipulation.regrasp import RegraspModel
-
-    model = load_manipulation_problem(problem_path)
-    x0 = np.array(plan.x0, dtype=float)
-    if isinstance(model, RegraspModel):
-        from stratopt.manipulation.regrasp_planner import check_regrasp_plan
-
-        return check_regrasp_plan(model, x0, list(plan.segments))
     from stratopt.manipulation.check import check_plan
 
-    return check_plan(model, x0, list(plan.segments))
+    model = load_manipulation_problem(problem_path)
+    return check_plan(model, np.array(plan.x0, dtype=float), list(plan.segments))
 
 
 ProblemOption = Annotated[

@@ -11,7 +11,8 @@ file is read once: its ``refine:`` and ``timing:`` sections are part of the load
 * :func:`load_manipulation_problem`: a problem with a ``manipulation:`` section, model A
   (``kind: surfaces``, the default) or model B (``kind: regrasp``); the strata ``S_I^A`` are not
   written in the file: the models enumerate them;
-* :func:`load_relocation_run` (model A) and :func:`load_regrasp_run` (model B).
+* :func:`load_relocation_run` (model A) and :func:`load_regrasp_run` (model B);
+  :func:`load_run` chooses between them by the problem's kind (the one kind dispatch of a run).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import sympy as sp
 from pydantic import BaseModel, ConfigDict, Field
 
 from stratopt.config.errors import ConfigError
-from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
+from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY, manipulation_kind
 from stratopt.config.relocation_schema import (
     RegraspProblemModel,
     RegraspRunModel,
@@ -474,3 +475,10 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Reg
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem_path),
     )
+
+
+def load_run(path: str | Path) -> RelocationRun | RegraspRun:
+    """Load a relocation run of either model, by its problem's ``manipulation.kind``."""
+    if manipulation_kind(path) == REGRASP_KIND:
+        return load_regrasp_run(path)
+    return load_relocation_run(path)

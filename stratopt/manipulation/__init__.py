@@ -3,13 +3,25 @@
 * :mod:`~stratopt.manipulation.model`: multi-surface strata ``S_I^A`` from fingers x surfaces,
   no-slip contact dynamics, obstacles, limits, palm and manipulation variables;
 * :mod:`~stratopt.manipulation.palm`: step 1, palm motion by LS in forward P. Hall coordinates;
-* :mod:`~stratopt.manipulation.planner`: steps 1-6 with every decision recorded;
+* :mod:`~stratopt.manipulation.contract`: what a relocation model provides (with the driver's hooks);
+* :mod:`~stratopt.manipulation.driver`: the one driver of steps 1-6, every decision recorded;
+* :mod:`~stratopt.manipulation.planner` and :mod:`~stratopt.manipulation.regrasp_planner`: the
+  hooks of model A (surfaces) and model B (regrasp);
 * :mod:`~stratopt.manipulation.check`: independent hybrid re-simulation and the manipulation checks;
+* :mod:`~stratopt.manipulation.estimate`: the line fit and the pose estimate;
 
 This layer reads no file: the problem files and runs are loaded by :mod:`stratopt.config.relocation`
 and the runs are written by :mod:`stratopt.relocation`.
 """
 
+from stratopt.manipulation.driver import (
+    ContactPoint,
+    Decision,
+    RelocationDriver,
+    RelocationError,
+    RelocationResult,
+    RelocationSteps,
+)
 from stratopt.manipulation.model import (
     Finger,
     Limit,
@@ -21,15 +33,7 @@ from stratopt.manipulation.model import (
     stratum_label,
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
-from stratopt.manipulation.planner import (
-    ContactPoint,
-    Decision,
-    RelocationError,
-    RelocationOptions,
-    RelocationPlanner,
-    RelocationResult,
-    SurfaceEstimate,
-)
+from stratopt.manipulation.planner import RelocationOptions, SurfaceEstimate
 
 __all__ = [
     "ContactPoint",
@@ -41,9 +45,10 @@ __all__ = [
     "PalmPlanner",
     "PalmResult",
     "RelocationError",
+    "RelocationDriver",
     "RelocationOptions",
-    "RelocationPlanner",
     "RelocationResult",
+    "RelocationSteps",
     "Surface",
     "SurfaceEstimate",
     "contact_label",

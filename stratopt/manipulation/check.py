@@ -1,45 +1,51 @@
-"""Independent re-simulation of a relocation plan and the manipulation checks.
+"""Independent re-simulation of a relocation plan and the manipulation checks, over the contract.
 
-The plan is re-simulated by :class:`stratopt.simulate.HybridSimulator` (SciPy DOP853) on the model's
-*check system*, whose contact levels are domain-aware (a contact can only hold inside its surface's
-domain), so its hybrid checks (contacts of each stratum hold, free contacts do not penetrate, every
-switch is a contact event) also establish that contacts are made only on valid surface points.
-On the samples of that simulation this module adds:
+The plan is re-simulated by :class:`stratopt.simulate.HybridSimulator` (SciPy DOP853) on the
+model's *check system*, whose contact levels are domain-aware (a contact can only hold inside its
+surface's domain), so its hybrid checks (contacts of each stratum hold, free contacts do not
+penetrate, every switch is a contact event) also establish that contacts are made only on valid
+surface points. On the ``model.check_samples`` samples per segment of that simulation this module
+adds, for any :class:`~stratopt.manipulation.contract.RelocationModel`:
 
-* **no slip**: while finger i stays in contact, its tip ``p_i(x)`` is constant (largest drift);
-* **obstacles**: the clearance of every tip (``min_k -o^_k``, see
-  :meth:`ManipulationModel.clearance`) is never below ``-tolerance``; the smallest clearance of the
-  free tips during the relocation transfer (the reach over the obstacle) is reported separately from touches by design
-  (landing on a surface, probing an obstacle face);
-* **limits**: every limit ``g(x) >= 0`` (reach, length, no crossing) at every sample.
+* **no slip**: while finger i stays in contact, its contact point ``model.contact_point(x, i)``
+  (the world for a terrain, the object frame for a held object) is constant (largest drift);
+* **obstacles**: ``model.clearance(x, i) >= -tolerance`` for every tip; the smallest clearance of
+  the free tips on the transfer segments (``model.transfer_segment(label)``) is reported apart
+  from the touches by design (landings, probes, approaches);
+* **limits**: every ``model.limit_values(x) >= 0`` (reach, length, no crossing);
+* **model checks**: every ``model.model_checks(x, assignment)`` value is > 0 on the segments
+  whose label says the object is ``held`` (force closure); on the other samples where it applies
+  (the object resting on the palm) it is only reported;
+* **model extras**: ``model.check_extras(segments, simulation)`` when the model has it (the
+  quasi-static contact forces of model B); its ``violations`` join the check's.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from stratopt.manipulation.model import ManipulationModel
+from stratopt.manipulation.contract import RelocationModel
 from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation, HybridSimulator
 
-CHECK_SAMPLES = 40
-"""Samples per segment of the re-simulation."""
 NO_SLIP_TOLERANCE = 1e-9
-"""Largest allowed drift of a tip in contact."""
+"""Largest allowed drift of a contact point in contact."""
 CLEARANCE_TOLERANCE = 1e-9
-"""A clearance below minus this is a penetration."""
-RELOCATION_LABELS = ("relocation: reach", "relocation (direct)")
-"""Segment labels whose clearance is the reported relocation clearance: the transfer over the
-obstacle (a lift starts on a surface, where the clearance is 0 by definition)."""
+"""A clearance or limit below minus this is a violation."""
+HELD_PREFIX = "held"
+"""Label prefix of the segments on which the model checks must be positive."""
 
 
 @dataclass
 class PlanCheck:
-    """Result of re-simulating a relocation plan.
+    """Result of re-simulating a relocation plan (module docstring).
 
-    ``status`` is ``"ok"`` or ``"violations"``; ``violations`` lists every failed check.
+    ``status`` is ``"ok"`` or ``"violations"``; ``violations`` lists every failed check;
+    ``margins`` holds ``(t, value, held)`` of the first model check on every sample where it
+    applies; ``extras`` the model's extra results.
     """
 
     status: str
@@ -47,63 +53,109 @@ class PlanCheck:
     simulation: HybridSimulation
     max_slip: float
     min_clearance: float
-    min_relocation_clearance: float
+    min_transfer_clearance: float
     worst_limit: tuple[str, float]
     invalid_contacts: list[str] = field(default_factory=list)
     violations: list[str] = field(default_factory=list)
+    min_held_margin: float = float("inf")
+    held_samples: int = 0
+    resting_margins: list[float] = field(default_factory=list)
+    margins: list[tuple[float, float, bool]] = field(default_factory=list)
+    extras: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
+    @property
+    def min_relocation_clearance(self) -> float:
+        """The smallest clearance on the transfer segments (model A's name)."""
+        return self.min_transfer_clearance
 
-def check_plan(model: ManipulationModel, x0: np.ndarray, segments: list[Segment]) -> PlanCheck:
+    @property
+    def forces(self) -> dict:
+        """The quasi-static contact forces where held (model B), else ``{}``."""
+        return self.extras.get("forces", {})
+
+    @property
+    def min_over_height(self) -> float | None:
+        """The smallest height of a free tip over the object's footprint (model B)."""
+        return self.extras.get("min_over_height")
+
+
+def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segment]) -> PlanCheck:
     """Re-simulate ``segments`` from ``x0`` and run every manipulation check (module docstring)."""
-    system = model.check_system
-    sim = HybridSimulator(system).run(x0, segments, samples_per_segment=CHECK_SAMPLES)
+    segments = list(segments)
+    sim = HybridSimulator(model.check_system).run(
+        x0, segments, samples_per_segment=model.check_samples
+    )
     violations = list(sim.violations)
-    max_slip = 0.0
-    min_clear = float("inf")
-    min_reloc = float("inf")
+    max_slip, min_clear, min_transfer = 0.0, float("inf"), float("inf")
     worst = ("", float("inf"))
+    out = PlanCheck("ok", "", sim, 0.0, 0.0, 0.0, worst)
     anchors: dict[str, np.ndarray] = {}
-    for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
+    for i, (seg, (ts, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
         assignment = model.assignment_of(seg.stratum)
         for f in list(anchors):
             if f not in assignment:
                 del anchors[f]
-        for y in ys:
-            tips = model.tips(y)
-            for k, f in enumerate(model.finger_names):
-                c = model.point_clearance(tips[k])
+        held = seg.label.startswith(HELD_PREFIX)
+        for t, y in zip(ts, ys, strict=True):
+            for f in model.finger_names:
+                c = model.clearance(y, f)
                 min_clear = min(min_clear, c)
                 if c < -CLEARANCE_TOLERANCE:
                     violations.append(
-                        f"segment {i} ({seg.stratum}): finger {f} penetrates an obstacle "
+                        f"segment {i} ({seg.stratum}): finger {f} penetrates the material "
                         f"(clearance {c:.3g})"
                     )
                 if f in assignment:
-                    if f not in anchors:
-                        anchors[f] = tips[k].copy()
-                    max_slip = max(max_slip, float(np.max(np.abs(tips[k] - anchors[f]))))
-                elif seg.label in RELOCATION_LABELS:
-                    min_reloc = min(min_reloc, c)
+                    q = model.contact_point(y, f)
+                    anchors.setdefault(f, q)
+                    max_slip = max(max_slip, float(np.max(np.abs(q - anchors[f]))))
+                elif model.transfer_segment(seg.label):
+                    min_transfer = min(min_transfer, c)
             for name, v in model.limit_values(y).items():
                 if v < worst[1]:
                     worst = (name, v)
                 if v < -CLEARANCE_TOLERANCE:
                     violations.append(f"segment {i} ({seg.stratum}): limit {name} = {v:.3g} < 0")
+            for name, m in model.model_checks(y, assignment).items():
+                out.margins.append((float(t), m, held))
+                if not held:
+                    out.resting_margins.append(m)
+                    continue
+                out.held_samples += 1
+                out.min_held_margin = min(out.min_held_margin, m)
+                if m <= 0:
+                    violations.append(
+                        f"segment {i} ({seg.stratum}, {seg.label}): the plan says the object is "
+                        f"held but {name} = {m:.3g} <= 0"
+                    )
     if max_slip > NO_SLIP_TOLERANCE:
-        violations.append(f"a tip in contact slipped by {max_slip:.3g}")
-    invalid = [v for v in sim.violations if "should hold" in v or "not a contact event" in v]
-    # deduplicate while keeping order
-    violations = list(dict.fromkeys(violations))
-    status = "ok" if not violations else "violations"
-    msg = (
-        f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min clearance "
-        f"{min_clear:.4g} (relocation flows {min_reloc:.4g}), worst limit {worst[0]} = "
-        f"{worst[1]:.4g}"
-        if not violations
-        else f"{len(violations)} violation(s); first: {violations[0]}"
+        violations.append(f"a finger in contact slipped by {max_slip:.3g}")
+    extras = getattr(model, "check_extras", None)
+    if extras is not None:
+        out.extras = extras(segments, sim)
+        violations += out.extras.pop("violations", [])
+    out.invalid_contacts = [
+        v for v in sim.violations if "should hold" in v or "not a contact event" in v
+    ]
+    out.violations = list(dict.fromkeys(violations))
+    out.status = "ok" if not out.violations else "violations"
+    out.max_slip, out.min_clearance, out.min_transfer_clearance = max_slip, min_clear, min_transfer
+    out.worst_limit = worst
+    held_text = (
+        f", model checks where held >= {out.min_held_margin:.4g}" if out.held_samples else ""
     )
-    return PlanCheck(status, msg, sim, max_slip, min_clear, min_reloc, worst, invalid, violations)
+    out.message = (
+        f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "
+        f"clearance {min_clear:.4g} (transfers {min_transfer:.4g}), worst limit {worst[0]} = "
+        f"{worst[1]:.4g}{held_text}"
+        if not out.violations
+        else f"{len(out.violations)} violation(s); first: {out.violations[0]}"
+    )
+    return out
+
+
+__all__ = ["PlanCheck", "check_plan"]

@@ -37,6 +37,28 @@ provides, with exactly these signatures:
     positive where they apply (the force-closure margin of a held two-finger grasp); ``{}`` when
     the model has none.
 
+14. **The driver's hooks**: ``relocation_steps(driver)``, the model's
+    :class:`~stratopt.manipulation.driver.RelocationSteps` for one run of the one driver
+    (:class:`~stratopt.manipulation.driver.RelocationDriver`, steps 1-6). The driver owns the
+    loop, the decisions, the plan, the guarded motion and the contact record; the hooks say what
+    differs between models, each with a default (``RelocationSteps``):
+
+    a. ``stratum()``: the stratum a decision is recorded on;
+    b. ``assignment()``: ``{finger: surface}`` now (how contacts are tracked);
+    c. ``start()``: check the start and record its contacts (step 0);
+    d. ``todo()``: the fingers still to relocate, in relocation order (step 4);
+    e. ``loop_message(k, todo)``: the words of the return to step 1 (step 4);
+    f. ``palm(k)``: how the palm moves with every finger in contact (step 1);
+    g. ``scan(k, todo)``: how a finger scans its own surface and a touch is sensed, how an
+       obstacle is probed, and the surface estimation (step 2);
+    h. ``relocate(k, finger)``: how a free finger moves to the target surface, with the step-5
+       strategies (obstacle, collision) (step 3); the one hook without a default;
+    i. ``finish()``: the final palm motion and checks when converged (step 6);
+    j. ``conclude()`` and ``estimates()``: the final estimates, JSON-ready, for plan.json.
+15. **Checks of the re-simulation**: ``check_samples`` (samples per segment) and
+    ``transfer_segment(label)``, True for the segments of a relocation transfer whose clearance
+    is reported (:func:`~stratopt.manipulation.check.check_plan`).
+
 :meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
 """
 
@@ -44,6 +66,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
@@ -51,6 +74,9 @@ import sympy as sp
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
 from stratopt.systems.strata import StratifiedSystem
+
+if TYPE_CHECKING:
+    from stratopt.manipulation.driver import RelocationDriver, RelocationSteps
 
 ON_SURFACE_TOLERANCE = 1e-9
 """Default level tolerance of :meth:`RelocationModel.on_surface`."""
@@ -146,6 +172,18 @@ class RelocationModel(ABC):
     def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
         """Named model-specific values that must be positive where they apply (none here)."""
         return {}
+
+    # ------------------------------------------------------------------ 14-15. driver, checks
+    @abstractmethod
+    def relocation_steps(self, driver: RelocationDriver) -> RelocationSteps:
+        """The model's hooks of the driver for one run."""
+
+    check_samples: int = 40
+    """Samples per segment of the re-simulation checks."""
+
+    def transfer_segment(self, label: str) -> bool:
+        """True for a relocation transfer segment (its clearance is reported)."""
+        return label.startswith("relocation")
 
 
 def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: str) -> frozenset:

@@ -423,6 +423,19 @@ class ManipulationModel(RelocationModel):
         out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in self.limits]
         return out
 
+    check_samples = 40
+    """Samples per segment of the re-simulation checks."""
+
+    def transfer_segment(self, label: str) -> bool:
+        """The transfer over the obstacle (a lift starts on a surface: clearance 0 there)."""
+        return label in ("relocation: reach", "relocation (direct)")
+
+    def relocation_steps(self, driver):
+        """The section-5 hooks of a multi-surface model (:class:`~stratopt.manipulation.planner.SurfaceSteps`)."""
+        from stratopt.manipulation.planner import SurfaceSteps
+
+        return SurfaceSteps(driver)
+
     def point_clearance(self, point: Sequence[float]) -> float:
         """Signed clearance of a point to the obstacles.
 

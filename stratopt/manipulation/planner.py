@@ -35,15 +35,23 @@ Every decision is a :class:`Decision` in the result (step number, kind, message,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import sympy as sp
 from scipy.optimize import brentq
 
-from stratopt.errors import ModelError, StratoptError
-from stratopt.manipulation.model import ManipulationModel, display_label
+from stratopt.errors import ModelError
+from stratopt.manipulation.driver import (
+    LIMIT_TOLERANCE,
+    PENETRATION_TOLERANCE,
+    RelocationDriver,
+    RelocationError,
+    RelocationSteps,
+)
+from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
+from stratopt.manipulation.model import display_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -51,18 +59,12 @@ from stratopt.planning.ls import Execution, LafferriereSussmann, Word
 from stratopt.systems.driftless import numerical_rank
 from stratopt.systems.flow import StratumFlow
 
-GUARD_SAMPLES = 48
-"""Samples per segment of the guarded-motion and obstacle checks."""
-PENETRATION_TOLERANCE = 1e-9
-"""A clearance below minus this is a penetration."""
 PROBE_DEPTH = 1e-3
 """Distance ahead of a tip at which the obstacle face is sensed while sliding along it."""
 TARGET_STEP = 0.01
 """Resolution of the search for a valid target point on a surface."""
 TARGET_SEARCH_LENGTH = 2.0
 """Length of surface searched past the estimated edge for a valid target point."""
-LIMIT_TOLERANCE = 1e-9
-"""A limit value below minus this is a violation."""
 CONTACT_NEWTON_STEPS = 4
 """Newton corrections of a landing duration so that the contact level is exactly zero."""
 PROBE_MAX_HEIGHT = 10.0
@@ -71,10 +73,10 @@ MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
-MIN_LINE_POINTS = 2
-"""Contacts needed to fit a surface's line (its plane normal in the side view)."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
+UP = np.array([0.0, 1.0])
+"""Orientation of a fitted surface normal (upward in the side view)."""
 
 
 @dataclass
@@ -118,42 +120,6 @@ class RelocationOptions:
     tolerance: float = 1e-10
 
 
-PROGRESS_STEP = "relocation decisions"
-"""The progress step of a relocation planner: ``progress(PROGRESS_STEP, n, 0)`` after its n-th
-decision (a spinner: the number of decisions is not known in advance)."""
-ProgressCallback = Callable[[str, int, int], None]
-"""``progress(step, done, total)`` (the protocol of :mod:`stratopt.report.progress`)."""
-
-
-class RelocationError(StratoptError):
-    """The relocation planner cannot continue (the message says which step and why)."""
-
-
-@dataclass
-class Decision:
-    """One decision of the algorithm: paper step (1-6), kind, message and its data."""
-
-    step: int
-    kind: str
-    message: str
-    finger: str | None = None
-    stratum: str | None = None
-    segment_end: int = 0
-    data: dict = field(default_factory=dict)
-
-
-@dataclass
-class ContactPoint:
-    """A sensed contact: ``kind`` is ``surface`` (a contact made on ``surface``), ``obstacle_hit``
-    (a tip touched an obstacle face) or ``obstacle_top`` (the top edge of that face)."""
-
-    finger: str
-    kind: str
-    point: tuple[float, float]
-    surface: str | None = None
-    obstacle: str | None = None
-
-
 @dataclass
 class SurfaceEstimate:
     """Height of a surface estimated from its contact points, and its estimated edge."""
@@ -170,44 +136,6 @@ class SurfaceEstimate:
     :data:`MIN_LINE_POINTS` contacts."""
     line_residual: float | None = None
     """RMS distance of the contact points to the fitted line."""
-
-
-@dataclass
-class RelocationResult:
-    """Result of the relocation algorithm.
-
-    ``status`` is ``"converged"`` (every finger on its goal surface) or ``"failed"``.
-    """
-
-    status: str
-    message: str
-    x0: np.ndarray
-    final: np.ndarray
-    segments: list[Segment]
-    decisions: list[Decision]
-    contacts: list[ContactPoint]
-    estimates: dict[str, SurfaceEstimate]
-    bottom_sequence: list[str]
-
-    @property
-    def success(self) -> bool:
-        return self.status == "converged"
-
-    def decisions_of_step(self, step: int) -> list[Decision]:
-        return [d for d in self.decisions if d.step == step]
-
-    def kinds(self) -> list[str]:
-        return [d.kind for d in self.decisions]
-
-    def to_dict(self) -> dict:
-        return {
-            "status": self.status,
-            "message": self.message,
-            "decisions": [asdict(d) for d in self.decisions],
-            "contacts": [asdict(c) for c in self.contacts],
-            "estimates": {k: asdict(v) for k, v in self.estimates.items()},
-            "bottom_sequence": self.bottom_sequence,
-        }
 
 
 class _WordExecutor:
@@ -229,82 +157,30 @@ class _WordExecutor:
         return Execution(segs, x)
 
 
-class RelocationPlanner:
-    """The section-5 algorithm on a :class:`ManipulationModel` (module docstring).
+class SurfaceSteps(RelocationSteps):
+    """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
-    Parameters
-    ----------
-    model : ManipulationModel
-    options : RelocationOptions
-    direction : float
-        +1 when the fingers travel towards +X, -1 otherwise.
-    """
-
-    def __init__(
-        self,
-        model: ManipulationModel,
-        options: RelocationOptions | None = None,
-        direction: float = 1.0,
-        progress: ProgressCallback | None = None,
-    ) -> None:
-        self.progress = progress
-        self.model = model
+    def __init__(self, driver: RelocationDriver, scan: bool = True) -> None:
+        super().__init__(driver)
+        model = self.model
         self.system = model.system
-        self.opt = options or RelocationOptions()
-        self.dir = float(direction)
+        self.opt = self.task.options
+        self.dir = float(self.task.direction)
+        self.scan_enabled = scan
         for role in ("travel", "height"):
             if role not in model.palm_roles:
                 raise ModelError(
                     f"{model.source or model.name}: manipulation.palm_roles.{role} is required by "
                     f"the relocation planner"
                 )
-        self.flows = {
-            n: StratumFlow(
-                f"{self.system.name}_{n}_rflow",
-                self.system.states,
-                self.system.inputs,
-                self.system.substituted(st.dynamics),
-            )
-            for n, st in self.system.strata.items()
-        }
         self._bottom_cache: dict[str, tuple] = {}
         self._palm_cache: dict[str, PalmPlanner] = {}
         self._ls_cache: dict[str, tuple] = {}
         self._tip_rate_cache: dict[tuple[str, str], object] = {}
-
-    # ================================================================== bookkeeping
-    def _reset(self, x0: np.ndarray) -> None:
-        self.x = np.asarray(x0, dtype=float).copy()
-        self.segments: list[Segment] = []
-        self.decisions: list[Decision] = []
-        self.contacts: list[ContactPoint] = []
         # surface -> (edge X, bracket, side): side "end" when the surface stops at the edge in the
         # travel direction, "start" when it begins there
         self.edges: dict[str, tuple[float, tuple[float, float], str]] = {}
         self.last_valid: dict[str, float] = {}
-
-    def _decide(self, step: int, kind: str, message: str, finger=None, **data) -> Decision:
-        stratum = self.segments[-1].stratum if self.segments else self._stratum_here()
-        d = Decision(step, kind, message, finger, stratum, len(self.segments), data)
-        self.decisions.append(d)
-        if self.progress is not None:
-            self.progress(PROGRESS_STEP, len(self.decisions), 0)
-        return d
-
-    def _stratum_here(self) -> str | None:
-        try:
-            return self.model.check_system.bottom_stratum(self.x)
-        except ModelError:
-            return None
-
-    def assignment(self) -> dict[str, str]:
-        """``{finger: surface}`` at the current state (domain-aware contacts)."""
-        return self.model.assignment_of(self.model.check_system.bottom_stratum(self.x))
-
-    def _run(self, segments: Sequence[Segment]) -> None:
-        for seg in segments:
-            self.x = self.flows[seg.stratum](self.x, np.array(seg.u), seg.duration)
-            self.segments.append(seg)
 
     def _record_contact(self, finger: str, surface: str) -> None:
         """Record a contact made by ``finger`` on ``surface``; mark the contact event in the plan
@@ -316,73 +192,12 @@ class RelocationPlanner:
                 Segment(bottom, 0.0, (0.0,) * len(self.system.inputs), f"contact f{finger}")
             )
         p = self.model.tip(self.x, finger)
-        self.contacts.append(ContactPoint(finger, "surface", (float(p[0]), float(p[1])), surface))
+        self.drv.record_contact(finger, "surface", p, surface)
         self.last_valid[surface] = float(p[0])
 
     # ================================================================== geometry helpers
-    def _free_fingers(self, stratum: str) -> list[str]:
-        held = set(self.model.assignment_of(stratum))
-        return [f for f in self.model.finger_names if f not in held]
-
-    def _samples(self, x: np.ndarray, segments: Sequence[Segment]) -> list[tuple[str, np.ndarray]]:
-        out = []
-        for seg in segments:
-            u = np.array(seg.u)
-            dt = seg.duration / GUARD_SAMPLES
-            out.append((seg.stratum, x.copy()))
-            for _ in range(GUARD_SAMPLES):
-                x = self.flows[seg.stratum](x, u, dt)
-                out.append((seg.stratum, x.copy()))
-        return out
-
-    def min_clearance(self, x: np.ndarray, segments: Sequence[Segment]) -> float:
-        """Smallest obstacle clearance of the free tips along a planned motion (sampled)."""
-        best = float("inf")
-        for stratum, y in self._samples(x, segments):
-            for f in self._free_fingers(stratum):
-                best = min(best, self.model.clearance(y, f))
-        return best
-
-    def violated_limits(self, x: np.ndarray, segments: Sequence[Segment]) -> dict[str, float]:
-        """``{limit: worst value}`` of the limits violated along a planned motion (sampled)."""
-        worst: dict[str, float] = {}
-        pts = [y for _, y in self._samples(x, segments)] if segments else [x]
-        for y in pts:
-            for name, v in self.model.limit_values(y).items():
-                if v < -LIMIT_TOLERANCE:
-                    worst[name] = min(worst.get(name, 0.0), v)
-        return worst
-
     def _limit_kind(self, name: str) -> str:
         return next(lim.kind for lim in self.model.limits if lim.name == name)
-
-    def _guard(self, x: np.ndarray, seg: Segment) -> tuple[Segment, str | None]:
-        """Run ``seg`` as a guarded motion: stop when a free tip touches an obstacle.
-
-        Returns the (possibly shortened) segment and the finger that touched, or None.
-        """
-        free = self._free_fingers(seg.stratum)
-        if not free or seg.duration == 0 or not self.model.obstacles:
-            return seg, None
-        u = np.array(seg.u)
-        flow = self.flows[seg.stratum]
-
-        def clearance(t: float, f: str) -> float:
-            return self.model.clearance(flow(x, u, t), f)
-
-        ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
-        for f in free:
-            vals = [clearance(t, f) for t in ts]
-            for k in range(1, len(ts)):
-                if vals[k] < -PENETRATION_TOLERANCE:
-                    if vals[k - 1] <= 0:
-                        t_hit = ts[k - 1]
-                    else:
-                        t_hit = brentq(lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=1e-14)
-                    return Segment(
-                        seg.stratum, float(t_hit), seg.u, seg.label + " (stopped at touch)"
-                    ), f
-        return seg, None
 
     def _tip_fields(self, x: np.ndarray, stratum: str, finger: str) -> tuple[np.ndarray, list[int]]:
         """``(2 x k)`` tip rates ``(dp_i/dx) g_j(x)`` of the finger's own inputs j on ``stratum``."""
@@ -407,11 +222,11 @@ class RelocationPlanner:
         for a, j in zip(delta, idx, strict=True):
             u = np.zeros(len(self.system.inputs))
             u[j] = np.sign(a)
-            y = self.flows[stratum](y, u, abs(a))
+            y = self.drv.flow(stratum)(y, u, abs(a))
         return y
 
     # ================================================================== estimates
-    def estimates(self) -> dict[str, SurfaceEstimate]:
+    def surface_estimates(self) -> dict[str, SurfaceEstimate]:
         """Surface heights from the contact points; edges from the obstacle hits; the surface's
         plane normal from a total-least-squares line through its contact points."""
         out = {}
@@ -421,11 +236,8 @@ class RelocationPlanner:
             edge = self.edges.get(s)
             normal, residual = None, None
             if len(pts) >= MIN_LINE_POINTS and np.ptp(pts[:, 0]) > 0:
-                centred = pts - pts.mean(axis=0)
-                _, _, vt = np.linalg.svd(centred)
-                n = vt[-1] if vt[-1][1] >= 0 else -vt[-1]
+                n, _, residual = fit_line(pts, UP)
                 normal = (float(n[0]), float(n[1]))
-                residual = float(np.sqrt(np.mean((centred @ n) ** 2)))
             out[s] = SurfaceEstimate(
                 s,
                 float(np.mean(zs)) if len(zs) else None,
@@ -439,7 +251,7 @@ class RelocationPlanner:
         return out
 
     def _surface_height(self, surface: str) -> float | None:
-        return self.estimates()[surface].height
+        return self.surface_estimates()[surface].height
 
     # ================================================================== step 1
     def _palm_planner(self, stratum: str) -> PalmPlanner:
@@ -459,7 +271,7 @@ class RelocationPlanner:
         rate = float(self.system.substituted(st.input_fields[j][i]))
         u = np.zeros(len(self.system.inputs))
         u[j] = np.sign(t / rate)
-        return self.flows[stratum](self.x, u, abs(t / rate))
+        return self.drv.flow(stratum)(self.x, u, abs(t / rate))
 
     def _max_palm_move(
         self, role: str, sign: float, limit: float, kinds: Sequence[str], margin: float
@@ -494,7 +306,7 @@ class RelocationPlanner:
                 step, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
             )
             return False
-        viol = self.violated_limits(self.x, res.segments)
+        viol = self.drv.violated_limits(self.x, res.segments)
         if viol:
             self._decide(step, "palm_failed", f"palm motion violates limits {viol}")
             return False
@@ -585,11 +397,11 @@ class RelocationPlanner:
         res = ls.solve(self.x, goal, ex, self.opt.tolerance, 4)
         if not res.success:
             raise RelocationError(f"step 2: gait of finger {finger} failed: {res.message}")
-        viol = self.violated_limits(self.x, res.segments)
+        viol = self.drv.violated_limits(self.x, res.segments)
         if viol:
             raise RelocationError(f"step 2: gait of finger {finger} violates limits {viol}")
         for seg in res.segments:
-            short, hit = self._guard(self.x, seg)
+            short, hit = self.drv.guard(self.x, seg)
             self._run([short])
             if hit is not None:
                 return hit
@@ -600,13 +412,13 @@ class RelocationPlanner:
         """Slide up along the touched face until the point ahead is free; back off; lower."""
         stratum = self.segments[-1].stratum
         hit = self.model.tip(self.x, finger)
-        self.contacts.append(ContactPoint(finger, "obstacle_hit", (float(hit[0]), float(hit[1]))))
+        self.drv.record_contact(finger, "obstacle_hit", hit)
         J, idx = self._tip_fields(self.x, stratum, finger)
         up = np.linalg.solve(J, np.array([0.0, 1.0]))
         u = np.zeros(len(self.system.inputs))
         for a, j in zip(up, idx, strict=True):
             u[j] = a
-        flow = self.flows[stratum]
+        flow = self.drv.flow(stratum)
         x0 = self.x.copy()
 
         def ahead(t: float) -> float:
@@ -628,7 +440,7 @@ class RelocationPlanner:
             ]
         )
         top = self.model.tip(self.x, finger)
-        self.contacts.append(ContactPoint(finger, "obstacle_top", (float(top[0]), float(top[1]))))
+        self.drv.record_contact(finger, "obstacle_top", top)
         beyond = (top[0] + self.dir * PROBE_DEPTH, top[1])
         top_surface = next(
             (
@@ -643,9 +455,7 @@ class RelocationPlanner:
         self.edges[surface] = (float(hit[0]), bracket, "end")
         if top_surface is not None:
             self.edges[top_surface] = (float(hit[0]), bracket, "start")
-            self.contacts.append(
-                ContactPoint(finger, "surface", (float(top[0]), float(top[1])), top_surface)
-            )
+            self.drv.record_contact(finger, "surface", top, top_surface)
         self._decide(
             2,
             "obstacle_found",
@@ -694,7 +504,7 @@ class RelocationPlanner:
                     points=visited,
                 )
         if goal:
-            est = self.estimates()
+            est = self.surface_estimates()
             self._decide(
                 2,
                 "estimate",
@@ -745,7 +555,7 @@ class RelocationPlanner:
             # higher order, which a lower-order LS on the same object cannot index
             order = self.system.stratum_system(stratum).nilpotency_step(NILPOTENCY_PROBE) or 2
             ls = LafferriereSussmann(dsys, order, required_space=span)
-            ex = _WordExecutor(self.flows[stratum], stratum, active, len(self.system.inputs))
+            ex = _WordExecutor(self.drv.flow(stratum), stratum, active, len(self.system.inputs))
             self._ls_cache[stratum] = (ls, ex)
         ls, ex = self._ls_cache[stratum]
         res = ls.solve(self.x, goal, ex, self.opt.tolerance, 6)
@@ -767,12 +577,12 @@ class RelocationPlanner:
         if level < 0:
             raise RelocationError(f"finger {finger} is below surface {surface} before landing")
         t = level
-        flow = self.flows[stratum]
+        flow = self.drv.flow(stratum)
         for _ in range(CONTACT_NEWTON_STEPS):
             lv = self.model.surface_level(surface, self.model.tip(flow(self.x, u, t), finger))
             t += lv
         seg = Segment(stratum, float(t), tuple(float(v) for v in u), label)
-        short, hit = self._guard(self.x, seg)
+        short, hit = self.drv.guard(self.x, seg)
         if hit is not None and short.duration < t - 1e-9:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
         self._run([seg])
@@ -785,7 +595,7 @@ class RelocationPlanner:
 
         Returns ``(X, Z, None)`` or ``(None, None, failing_kinds)``.
         """
-        est = self.estimates()[surface]
+        est = self.surface_estimates()[surface]
         if est.edge is None or est.height is None:
             return None, None, {"unknown": "surface not estimated yet"}
         Z = est.height
@@ -858,7 +668,7 @@ class RelocationPlanner:
         )
         return self.palm_move(goal, "raise the body for the relocation", step=5)
 
-    def relocate(self, finger: str, surface: str, goal: dict[str, str]) -> bool:
+    def _relocate(self, finger: str, surface: str) -> bool:
         """Steps 3 and 5 for one finger; True when it stands on ``surface``."""
         for attempt in range(ALTERNATION_LIMIT + 1):
             here = self.assignment()
@@ -883,7 +693,7 @@ class RelocationPlanner:
                     other=other,
                 )
                 tip_o = self.model.tip(self.x, other)
-                edge = self.estimates()[surface].edge or tip_o[0]
+                edge = self.surface_estimates()[surface].edge or tip_o[0]
                 need = edge + self.dir * (self.opt.edge_margin + self.opt.scan_spacing)
                 X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
                 if self.gait(other, X_o) is not None:
@@ -919,8 +729,8 @@ class RelocationPlanner:
             return False
         goal_x = self._goal_for_tip(self.x, common, finger, (X, Z))
         direct = self._ls_move(common, goal_x, "relocation (direct)", commit=False)
-        clear = self.min_clearance(self.x, direct)
-        viol = self.violated_limits(self.x, direct)
+        clear = self.drv.min_clearance(self.x, direct)
+        viol = self.drv.violated_limits(self.x, direct)
         if clear >= -PENETRATION_TOLERANCE and not viol:
             self._decide(
                 3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger
@@ -944,8 +754,8 @@ class RelocationPlanner:
             for px, pz, label in via:
                 g = self._goal_for_tip(self.x, common, finger, (px, pz))
                 segs = self._ls_move(common, g, label, commit=False)
-                c = self.min_clearance(self.x, segs)
-                v = self.violated_limits(self.x, segs)
+                c = self.drv.min_clearance(self.x, segs)
+                v = self.drv.violated_limits(self.x, segs)
                 if c < -PENETRATION_TOLERANCE or v:
                     self._decide(
                         5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger
@@ -968,77 +778,32 @@ class RelocationPlanner:
         pool = ahead or others
         return min(pool, key=lambda f: abs(self.model.tip(self.x, f)[0] - tip[0]))
 
-    # ================================================================== the loop
-    def run(
-        self,
-        x0: np.ndarray,
-        goal: dict[str, str],
-        order: Sequence[str] | None = None,
-        *,
-        scan: bool = True,
-    ) -> RelocationResult:
-        """Steps 1-6 from ``x0`` until every finger stands on its ``goal`` surface."""
-        self._reset(x0)
-        order = list(order or goal)
-        try:
-            start = self.model.check_system.bottom_stratum(self.x)
-        except ModelError as exc:
-            raise RelocationError(f"the start state is on no generated stratum: {exc}") from exc
-        here = self.model.assignment_of(start)
-        if set(here) != set(self.model.finger_names):
+    # ================================================================== the driver's hooks
+    def palm(self, k: int) -> None:
+        """Step 1: the palm forward as far as the reach limits allow, the height back to nominal."""
+        if not self.step1():
+            raise RelocationError("step 1 failed")
+
+    def scan(self, k: int, todo: list[str]) -> None:
+        """Step 2 (unless the driver was asked not to scan)."""
+        if self.scan_enabled:
+            self.step2(self.task.goal)
+
+    def relocate(self, k: int, finger: str) -> None:
+        """Steps 3 and 5 for ``finger``; a failure names what blocked it."""
+        if not self._relocate(finger, self.task.goal[finger]):
+            # the last step-3/5 decision (raise_impossible, smaller_step_failed,
+            # relocation_failed, palm_failed)
+            blocked = next((d for d in reversed(self.decisions) if d.step in (1, 3, 5)), None)
             raise RelocationError(
-                f"the start state is on {display_label(start)}: every finger must be in contact"
+                f"relocation of finger {finger} failed"
+                + (f" ({blocked.kind}: {blocked.message})" if blocked else "")
             )
-        for f, s in here.items():
-            self._record_contact(f, s)
-        status, message = "failed", "loop limit reached"
-        try:
-            for loop in range(self.opt.max_loops):
-                here = self.assignment()
-                todo = [f for f in order if here[f] != goal[f]]
-                if not todo:
-                    status, message = "converged", "every finger stands on its goal surface"
-                    break
-                self._decide(4, "loop", f"iteration {loop + 1}: fingers {todo} still to relocate")
-                if not self.step1():
-                    message = "step 1 failed"
-                    break
-                if scan:
-                    self.step2(goal)
-                finger = todo[0]
-                if not self.relocate(finger, goal[finger], goal):
-                    # name what blocked: the last step-3/5 decision (raise_impossible,
-                    # smaller_step_failed, relocation_failed, palm_failed)
-                    blocked = next(
-                        (d for d in reversed(self.decisions) if d.step in (1, 3, 5)), None
-                    )
-                    message = f"relocation of finger {finger} failed" + (
-                        f" ({blocked.kind}: {blocked.message})" if blocked else ""
-                    )
-                    break
-            else:
-                here = self.assignment()
-                if all(here[f] == goal[f] for f in goal):
-                    status, message = "converged", "every finger stands on its goal surface"
-            if status == "converged":
-                self.step1()
-        except RelocationError as exc:
-            status, message = "failed", str(exc)
-        self._decide(6, "stop", f"{status}: {message}")
-        bottoms = [start]
-        for seg in self.segments:
-            if set(self.model.assignment_of(seg.stratum)) == set(self.model.finger_names) and (
-                bottoms[-1] != seg.stratum
-            ):
-                bottoms.append(seg.stratum)
-        return RelocationResult(
-            status,
-            message,
-            np.asarray(x0, dtype=float).copy(),
-            self.x.copy(),
-            list(self.segments),
-            list(self.decisions),
-            list(self.contacts),
-            self.estimates(),
-            bottoms,
-        )
+
+    def finish(self) -> str:
+        """Step 1 once more on the goal strata."""
+        self.step1()
+        return super().finish()
+
+    def estimates(self) -> dict:
+        return {"estimates": {k: asdict(v) for k, v in self.surface_estimates().items()}}

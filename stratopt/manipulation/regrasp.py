@@ -75,6 +75,7 @@ from stratopt.manipulation.model import (
 )
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
+from stratopt.simulate import HybridSimulation
 from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
 
 REGRASP_KIND = "regrasp"
@@ -92,6 +93,8 @@ FINGER_INPUTS = {"1": ("u_1x", "u_1y", "u_1h"), "2": ("u_2x", "u_2y", "u_2h")}
 REQUIRED_PARAMETERS = ("A", "B", "mu", "clearance", "corner_margin", "finger_gap", "reach")
 """Parameters a regrasp problem must declare (see :class:`RegraspModel`)."""
 POSITIVE_PARAMETERS = ("A", "B", "clearance", "finger_gap", "reach")
+OVER_TOLERANCE = 1e-9
+"""A free tip this far inside the footprint is over the object."""
 NONNEGATIVE_PARAMETERS = ("mu", "corner_margin")
 
 
@@ -548,6 +551,42 @@ class RegraspModel(RelocationModel):
             out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
         return out
 
+    check_samples = 24
+    """Samples per segment of the re-simulation checks."""
+
+    def transfer_segment(self, label: str) -> bool:
+        """A relocation segment that neither starts nor ends at a face (clearance 0 by design)."""
+        return label.startswith("relocation") and not label.endswith(("approach", "lift-off"))
+
+    def check_extras(self, segments: Sequence[Segment], sim: HybridSimulation) -> dict:
+        """The quasi-static contact forces where held (:func:`held_forces`) and the smallest
+        height of a free tip over the object's footprint on the transfers; ``violations``: the
+        held samples where no forces inside the friction cones balance the load."""
+        min_over = None
+        for seg, (_, ys) in zip(segments, sim.samples, strict=True):
+            free = self.free_fingers(seg.stratum)
+            if not free or not self.transfer_segment(seg.label):
+                continue
+            for y in ys:
+                for f in free:
+                    if self.planar_distance(y, self.tip(y, f)) < -OVER_TOLERANCE:
+                        h = self.height(y, f)
+                        min_over = h if min_over is None else min(min_over, h)
+        forces = held_forces(self, segments, sim)
+        violations = []
+        if forces["infeasible"]:
+            violations.append(
+                f"{forces['infeasible']} held sample(s) where no contact forces inside the "
+                f"friction cones balance the load; first: {forces['first_infeasible']}"
+            )
+        return {"forces": forces, "min_over_height": min_over, "violations": violations}
+
+    def relocation_steps(self, driver):
+        """Model B's hooks (:class:`~stratopt.manipulation.regrasp_planner.RegraspSteps`)."""
+        from stratopt.manipulation.regrasp_planner import RegraspSteps
+
+        return RegraspSteps(driver)
+
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the current two-finger grasp (true normals)."""
         if len(assignment) != len(FINGERS):
@@ -595,3 +634,75 @@ class RegraspModel(RelocationModel):
             "reach_1": float(g.reach - np.linalg.norm(p1)),
             "reach_2": float(g.reach - np.linalg.norm(p2)),
         }
+
+
+def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSimulation) -> dict:
+    """Quasi-static contact forces at every re-simulated sample of every ``held`` segment.
+
+    The forces are :meth:`RegraspModel.contact_forces` with the true geometry (what fingertip force
+    sensors would read under the minimum-norm grasp control); the load is the palm friction of the
+    segment's in-hand twist plus the external wrench. Returns the summary (largest friction-cone
+    utilisation, smallest and largest normal force, infeasible samples), one row per held segment
+    (at its middle sample) and, per face, the object-frame force directions of its finger (for
+    :func:`~stratopt.manipulation.forces.normal_interval_from_forces`).
+    """
+    rows, by_face = [], {a: [] for a in FACES}
+    max_util, min_fn, max_f, infeasible, first = 0.0, float("inf"), 0.0, 0, None
+    samples = 0
+    for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
+        if not seg.label.startswith("held"):
+            continue
+        faces = model.assignment_of(seg.stratum)
+        twist = tuple(float(seg.u[model.input_index(n)]) for n in TWIST_INPUTS)
+        seg_util = 0.0
+        for k, y in enumerate(ys):
+            cf = model.contact_forces(y, faces, twist)
+            samples += 1
+            if not cf.feasible:
+                infeasible += 1
+                first = first or f"segment {i} ({seg.label}): {cf.message}"
+                continue
+            seg_util = max(seg_util, cf.max_utilisation)
+            max_util = max(max_util, cf.max_utilisation)
+            min_fn = min(min_fn, float(np.min(cf.normal)))
+            max_f = max(max_f, float(np.max(np.linalg.norm(cf.forces, axis=1))))
+            _, th = model.object_pose(y)
+            for f, F in zip(FINGERS, cf.forces, strict=True):
+                by_face[faces[f]].append((rotation(th).T @ F).tolist())
+            if k == len(ys) // 2:
+                rows.append(
+                    {
+                        "segment": i,
+                        "label": seg.label,
+                        "stratum": seg.stratum,
+                        "twist": list(twist),
+                        "forces": cf.forces.tolist(),
+                        "normal": cf.normal.tolist(),
+                        "tangential": cf.tangential.tolist(),
+                        "utilisation": cf.utilisation.tolist(),
+                        # JSON has no infinity: an unbounded side is null
+                        "squeeze_interval": (
+                            [float(v) if np.isfinite(v) else None for v in cf.squeeze]
+                            if cf.squeeze
+                            else None
+                        ),
+                    }
+                )
+        if rows and rows[-1]["segment"] == i:
+            rows[-1]["max_utilisation"] = seg_util
+    return {
+        "load": {
+            "weight": model.load.weight,
+            "palm_friction": model.load.palm_friction,
+            "min_normal_force": model.load.min_normal_force,
+            "external_wrench": list(model.load.external_wrench),
+        },
+        "samples": samples,
+        "max_utilisation": max_util,
+        "min_normal_force": min_fn if samples > infeasible else None,
+        "max_force": max_f,
+        "infeasible": infeasible,
+        "first_infeasible": first,
+        "segments": rows,
+        "face_forces": {a: v for a, v in by_face.items() if v},
+    }

@@ -37,9 +37,10 @@ from typing import Any
 
 import numpy as np
 
+from stratopt.manipulation.driver import RelocationDriver, RelocationError, RelocationSteps
+from stratopt.manipulation.estimate import PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
-from stratopt.manipulation.planner import PROGRESS_STEP, Decision, ProgressCallback
 from stratopt.manipulation.regrasp import (
     FACES,
     FINGER_INPUTS,
@@ -54,9 +55,7 @@ from stratopt.manipulation.regrasp import (
     rotation,
     tangent,
 )
-from stratopt.manipulation.regrasp_estimate import PoseEstimate, estimate_pose
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator
 
 DWELL = 0.1
 """Duration of the zero-input segment that marks a contact made (a stratum switch)."""
@@ -64,10 +63,8 @@ PATH_SAMPLES = 60
 """Samples per straight motion when a path is checked against the object and the other finger."""
 REPAIR_CANDIDATES = 401
 """Candidate contact points on a face when a force-closure target is repaired."""
-CHECK_SAMPLES = 24
-"""Samples per segment in the re-simulation checks."""
-NO_SLIP_TOLERANCE = 1e-9
 CLEARANCE_TOLERANCE = 1e-9
+"""A planned path point this far inside the object cuts it."""
 OBSTACLE_STRATEGIES = ("around", "over")
 COLLISION_STRATEGIES = ("alternate", "simultaneous", "auto")
 """Step 5 (finger collision): the other finger gaits away on its own face first (alternate), both
@@ -80,9 +77,6 @@ STRING_OPTIONS = {
 """Options of :class:`RegraspOptions` that take one of a fixed set of words."""
 MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
-TRANSFER_EXCLUDED = ("approach", "lift-off")
-"""Relocation segments that start or end at a face (clearance 0 by design), not counted in the
-reported transfer clearance."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 
@@ -179,40 +173,6 @@ class FaceEstimate:
     residual: float
 
 
-@dataclass
-class RegraspResult:
-    """Result of the regrasp planner: ``status`` converged, not_controllable or failed."""
-
-    status: str
-    message: str
-    segments: list[Segment]
-    decisions: list[Decision]
-    final: np.ndarray
-    final_faces: dict[str, str]
-    contacts: list[dict] = field(default_factory=list)
-    faces: dict[str, FaceEstimate] = field(default_factory=dict)
-    corners: dict[str, dict] = field(default_factory=dict)
-    bottom_sequence: list[str] = field(default_factory=list)
-    pose: PoseEstimate | None = None
-
-    @property
-    def success(self) -> bool:
-        return self.status == "converged"
-
-    def to_dict(self) -> dict:
-        return {
-            "pose_estimate": self.pose.to_dict() if self.pose else None,
-            "status": self.status,
-            "message": self.message,
-            "decisions": [asdict(d) for d in self.decisions],
-            "contacts": self.contacts,
-            "faces": {k: asdict(v) for k, v in self.faces.items()},
-            "corners": self.corners,
-            "final_faces": self.final_faces,
-            "bottom_sequence": self.bottom_sequence,
-        }
-
-
 # ---------------------------------------------------------------------- planner
 def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
     """Corners of the rectangle with half sides ``(A, B)`` in the object frame, by name."""
@@ -224,53 +184,34 @@ def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
     }
 
 
-def _fit_line(points: np.ndarray, reference_normal: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Total least squares line ``n . q = offset`` through ``points`` (k x 2, k >= 2).
+class RegraspSteps(RelocationSteps):
+    """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 
-    ``n`` is the unit eigenvector of the smallest eigenvalue of the scatter matrix, oriented like
-    ``reference_normal``; the residual is the RMS distance of the points to the line.
-    """
-    c = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - c)
-    n = vt[-1]
-    if n @ reference_normal < 0:
-        n = -n
-    offset = float(n @ c)
-    residual = float(np.sqrt(np.mean((points @ n - offset) ** 2)))
-    return n, offset, residual
-
-
-class _StepFailedError(Exception):
-    """Internal: a step could not be completed; the planner records it and stops."""
-
-
-class RegraspPlanner:
-    """Plans model B's regrasp (module docstring) on a :class:`RegraspModel`."""
-
-    def __init__(self, run: RegraspRun, progress: ProgressCallback | None = None) -> None:
-        self.progress = progress
-        self.run = run
-        self.model = run.model
-        self.opts = run.options
-        self.geometry = run.model.geometry
+    def __init__(self, driver: RelocationDriver) -> None:
+        super().__init__(driver)
+        self.run = self.task
+        self.opts = self.run.options
+        self.geometry = self.model.geometry
+        self.max_loops = len(FINGERS) * len(FACES)
+        self.faces = dict(sorted(self.run.start_faces.items()))
+        self.face_est: dict[str, FaceEstimate] = {}
+        self.corners: dict[str, dict] = {}
+        self.chains: dict[str, list[str]] = {}
+        self.palm_result = None
+        self.epoch = 0
+        self.pose: PoseEstimate | None = None
 
     # --------------------------------------------------------------- bookkeeping
-    def _decide(self, step: int, kind: str, message: str, finger=None, **data) -> None:
-        self.decisions.append(
-            Decision(step, kind, message, finger, self._stratum(), len(self.segments), data)
-        )
-        if self.progress is not None:
-            self.progress(PROGRESS_STEP, len(self.decisions), 0)
-
-    def _stratum(self) -> str:
+    def stratum(self) -> str:
         return stratum_label(self.faces)
 
+    _stratum = stratum
+
+    def assignment(self) -> dict[str, str]:
+        return dict(self.faces)
+
     def _append(self, seg: Segment, x_new: np.ndarray) -> None:
-        self.segments.append(seg)
-        self.x = x_new
-        bottom = self._stratum() if len(self.faces) == len(FINGERS) else None
-        if bottom and (not self.bottom or self.bottom[-1] != bottom):
-            self.bottom.append(bottom)
+        self.drv.append(seg, x_new)
 
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
@@ -279,7 +220,7 @@ class RegraspPlanner:
         """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
         ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
         if finger in self.faces:
-            raise _StepFailedError(f"finger {finger} is in contact; release it first")
+            raise RelocationError(f"finger {finger} is in contact; release it first")
         m = self.model
         p0, h0 = m.tip(self.x, finger), m.height(self.x, finger)
         p1 = m.to_palm(self.x, q_target)
@@ -364,24 +305,16 @@ class RegraspPlanner:
         """Record a sensed contact: the tracked object-frame point and the palm-frame tip (finger
         kinematics) with the pose epoch (the object's pose in the palm frame changes only by an
         in-hand twist)."""
-        self.contacts.append(
-            {
-                "finger": finger,
-                "face": face,
-                "point": q.tolist(),
-                "palm_point": self.model.tip(self.x, finger).tolist(),
-                "epoch": self.epoch,
-                "kind": kind,
-            }
-        )
+        palm_point = self.model.tip(self.x, finger).tolist()
+        self.drv.record_contact(finger, kind, q, face, palm_point=palm_point, epoch=self.epoch)
 
     def _fit(self, face: str) -> None:
         pts = np.array(
-            [c["point"] for c in self.contacts if c["face"] == face and c["kind"] == "contact"]
+            [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
         )
         if len(pts) < 2:
             return
-        n, off, res = _fit_line(pts, normal(face))
+        n, off, res = fit_line(pts, normal(face))
         self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
 
     def _corner_from_lines(self, name: str) -> np.ndarray | None:
@@ -419,7 +352,7 @@ class RegraspPlanner:
         est = self.face_est.get(face)
         if est:
             return est.offset
-        pts = [c["point"] for c in self.contacts if c["face"] == face and c["kind"] == "contact"]
+        pts = [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
         n = normal(face)
         return float(np.mean([n @ np.array(p) for p in pts]))
 
@@ -462,7 +395,7 @@ class RegraspPlanner:
                 break
             lo, hi = hi, hi + sigma * self.opts.probe_beyond
         else:
-            raise _StepFailedError(f"corner {cname} not found past the believed face length")
+            raise RelocationError(f"corner {cname} not found past the believed face length")
         for _ in range(self.opts.corner_probes):
             mid = 0.5 * (lo + hi)
             outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
@@ -489,7 +422,7 @@ class RegraspPlanner:
         # back to the grasp point
         outcome = self._gait_to(finger, face, s_home, f"scan {face}: return")
         if outcome != "contact":
-            raise _StepFailedError(
+            raise RelocationError(
                 f"finger {finger} could not return to its grasp point on face {face}"
             )
         e = self.face_est.get(face)
@@ -586,7 +519,7 @@ class RegraspPlanner:
         margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
-            raise _StepFailedError(
+            raise RelocationError(
                 f"no point of face {b} gives a force-closure grasp with finger {other} "
                 f"(best {np.degrees(margins[k]):.2f} deg)"
             )
@@ -626,14 +559,14 @@ class RegraspPlanner:
         while np.linalg.norm(q_s - target) < gap:
             s += sign * self.opts.scan_spacing
             if abs(s) > L - self.opts.scan_spacing / 2:
-                raise _StepFailedError(
+                raise RelocationError(
                     f"alternate: finger {other} cannot move far enough along face {face} from "
                     f"finger {finger}'s target (the face ends at |s| = {L:.4f}; the target needs "
                     f"{gap:.4f} of clearance)"
                 )
             q_s = n_est * off + t_est * s
             if np.linalg.norm(q_s - q_finger) < gap:
-                raise _StepFailedError(
+                raise RelocationError(
                     f"alternate: moving finger {other} away along face {face} brings it within "
                     f"{np.linalg.norm(q_s - q_finger):.4f} < {gap:.4f} of finger {finger}"
                 )
@@ -648,7 +581,7 @@ class RegraspPlanner:
         )
         for s in points:
             if self._gait_to(other, face, s, f"alternate {face}") != "contact":
-                raise _StepFailedError(f"finger {other} lost its face during the alternation")
+                raise RelocationError(f"finger {other} lost its face during the alternation")
 
     def _side_normal(self, a: str, b: str) -> np.ndarray:
         """Estimated outward normal of face b from face a's fitted normal (adjacent faces)."""
@@ -706,7 +639,7 @@ class RegraspPlanner:
                 )
                 return routes[k], f"relocation: {k}", standoff, n_b
             self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
-        raise _StepFailedError(
+        raise RelocationError(
             f"no route of finger {finger} onto face {b}: the direct motion {'; '.join(problems)} "
             f"and neither going around corner {corner_name(a, b)} nor lifting over the object "
             f"is free"
@@ -763,7 +696,7 @@ class RegraspPlanner:
             self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
         outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
         if outcome != "contact":
-            raise _StepFailedError(
+            raise RelocationError(
                 f"finger {finger} found no valid contact on face {b} ({outcome})"
             )
         self._relocated(finger, a, b, q, how)
@@ -798,7 +731,7 @@ class RegraspPlanner:
         )
         if strategy == "simultaneous":
             if why_not:
-                raise _StepFailedError(
+                raise RelocationError(
                     f"relocating finger {finger} {'; '.join(problems)}; {why_not}"
                 )
             self._simultaneous(finger, other, problems)
@@ -815,10 +748,10 @@ class RegraspPlanner:
                     return True
                 self._alternate(finger, target, problems)
                 return False
-            except _StepFailedError as exc:
+            except RelocationError as exc:
                 attempts.append(str(exc))
                 self._decide(5, f"collision_{k}_failed", str(exc), finger)
-        raise _StepFailedError(
+        raise RelocationError(
             f"no step-5 strategy resolves the collision of finger {finger} with finger {other} "
             f"({'; '.join(problems)}): " + "; ".join(attempts)
         )
@@ -854,13 +787,13 @@ class RegraspPlanner:
             if score > best_score:
                 best, best_score = c, score
         if best is None:
-            raise _StepFailedError(
+            raise RelocationError(
                 f"simultaneous: no point of face {b[second]} keeps finger {second} "
                 f"{gap:.4f} from finger {first}'s target on face {b[first]}"
             )
         margin = self._estimated_margin(faces_after, {first: t1, second: best})
         if opposite and margin < self.opts.min_force_closure_margin:
-            raise _StepFailedError(
+            raise RelocationError(
                 f"simultaneous: the best target pair on faces {b[first]}, {b[second]} has "
                 f"estimated margin {np.degrees(margin):.2f} deg < "
                 f"{np.degrees(self.opts.min_force_closure_margin):.2f}"
@@ -916,7 +849,7 @@ class RegraspPlanner:
             worst = dmin if delay == 0 else worst
             if dmin >= gap:
                 return legs, delay, dmin
-        raise _StepFailedError(
+        raise RelocationError(
             f"simultaneous: every schedule of fingers {first} and {second} (delays 0 to "
             f"{MAX_SCHEDULE_DELAY}) brings them within {worst:.4f} < {gap:.4f}"
         )
@@ -937,7 +870,7 @@ class RegraspPlanner:
         x = self.x.copy()
         for f in targets:
             if f in self.faces:
-                raise _StepFailedError(f"finger {f} is in contact; release it first")
+                raise RelocationError(f"finger {f} is in contact; release it first")
             rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
             for name, r in zip(FINGER_INPUTS[f], rates, strict=True):
                 u[m.input_index(name)] = r
@@ -957,7 +890,7 @@ class RegraspPlanner:
         b = {f: self.run.goal[f] for f in (first, second)}
         for f in (first, second):
             if b[f] not in (next_face(a[f]), previous_face(a[f])):
-                raise _StepFailedError(
+                raise RelocationError(
                     f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
                     f"face {b[f]}"
                 )
@@ -970,7 +903,7 @@ class RegraspPlanner:
                     f, a[f], b[f], targets[f], other_fixed=False
                 )
             legs, delay, dmin = self._schedule(routes, (first, second), standoffs)
-        except _StepFailedError:
+        except RelocationError:
             del self.decisions[n_decisions:]
             raise
         self._decide(
@@ -1002,7 +935,7 @@ class RegraspPlanner:
                 f, b[f], standoffs[f], normals[f], "relocation: simultaneous approach"
             )
             if outcome != "contact":
-                raise _StepFailedError(
+                raise RelocationError(
                     f"finger {f} found no valid contact on face {b[f]} ({outcome})"
                 )
             points[f] = q
@@ -1010,7 +943,6 @@ class RegraspPlanner:
             self._relocated(f, a[f], b[f], points[f], f"simultaneous {hows[f]}")
         for f in (first, second):
             self._scan_new_face(f, b[f], a[f])
-        self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
 
     def _chain(self, finger: str) -> list[str]:
         """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; for the opposite face the
@@ -1062,7 +994,7 @@ class RegraspPlanner:
             ):
                 break
         if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise _StepFailedError(f"finger {finger} could not return to its point on face {face}")
+            raise RelocationError(f"finger {finger} could not return to its point on face {face}")
         self._fit(face)
         for cname in list(self.corners):
             self._corner_estimate(cname)
@@ -1090,8 +1022,8 @@ class RegraspPlanner:
         the current pose epoch (:func:`~stratopt.manipulation.regrasp_estimate.estimate_pose`)."""
         pts: dict[str, list] = {}
         for c in self.contacts:
-            if c["kind"] == "contact" and c["epoch"] == self.epoch:
-                pts.setdefault(c["face"], []).append(c["palm_point"])
+            if c.kind == "contact" and c.epoch == self.epoch:
+                pts.setdefault(c.surface, []).append(c.palm_point)
         corners = {
             n: (c["palm"], c["bracket"][1] - c["bracket"][0])
             for n, c in self.corners.items()
@@ -1165,20 +1097,8 @@ class RegraspPlanner:
             f"points stay fixed in the object frame (no slip)",
         )
 
-    # --------------------------------------------------------------- driver
-    def plan(self) -> RegraspResult:
-        run = self.run
-        self.x = run.start.copy()
-        self.faces = dict(sorted(run.start_faces.items()))
-        self.segments: list[Segment] = []
-        self.decisions: list[Decision] = []
-        self.contacts: list[dict] = []
-        self.face_est: dict[str, FaceEstimate] = {}
-        self.corners: dict[str, dict] = {}
-        self.bottom: list[str] = [self._stratum()]
-        self.palm_result = None
-        self.epoch = 0
-        self.pose: PoseEstimate | None = None
+    # --------------------------------------------------------------- the driver's hooks
+    def start(self) -> str:
         for f in FINGERS:
             self._sense(f, self.faces[f], self._q(f), "contact")
         margin0 = self.model.grasp_margin(self.x, self.faces)
@@ -1190,265 +1110,70 @@ class RegraspPlanner:
             f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
             margin=margin0,
         )
-        status, message = "converged", ""
-        try:
-            if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
-                status = (
-                    "not_controllable"
-                    if self.palm_result is not None
-                    and self.palm_result.status == "not_controllable"
-                    else "failed"
-                )
-                raise _StepFailedError(self.decisions[-1].message)
-            if run.object_twist is not None:
-                self._twist(*run.object_twist)
-            # step 5 (obstacle): a goal face not adjacent to the finger's face is reached by a
-            # sequence of relocations across the corners of an intermediate face
-            chains = {f: self._chain(f) for f in run.relocation_order}
-            # step 2: each finger scans its own face towards the corner it will cross
-            for f in run.relocation_order:
-                if len(chains[f]) > 1:
-                    self._scan(f, chains[f][0], chains[f][1])
-            for f in run.relocation_order:
-                chain = chains[f]
-                if self.faces[f] == chain[-1]:
-                    continue  # already relocated (simultaneously with the other finger)
-                for k in range(1, len(chain)):
-                    a, b = chain[k - 1], chain[k]
-                    if self._relocate(f, a, b):
-                        break
-                    if k < len(chain) - 1:
-                        self._scan(f, b, chain[k + 1], step=4)
-                    else:
-                        self._scan_new_face(f, b, a)
-                    self._decide(4, "loop", f"back to step 1 with {self._stratum()}")
-            margin = self.model.grasp_margin(self.x, self.faces)
-            if self.faces != dict(sorted(run.goal.items())):
-                raise _StepFailedError(f"ended on {self._stratum()}, not on the goal faces")
-            if margin <= 0:
-                raise _StepFailedError(
-                    f"the final grasp is not in force closure ({np.degrees(margin):.2f})"
-                )
-            if run.final_palm_goal is not None and not self._palm(run.final_palm_goal, "step 1"):
-                raise _StepFailedError(self.decisions[-1].message)
-            message = (
-                f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
-                f"(margin {np.degrees(margin):.2f} deg)"
-            )
-        except _StepFailedError as exc:
-            if status == "converged":
-                status = "failed"
-            message = str(exc)
+        return self._stratum()
+
+    def todo(self) -> list[str]:
+        return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
+
+    def loop_message(self, k: int, todo: list[str]) -> str | None:
+        return f"back to step 1 with {self._stratum()}" if k else None
+
+    def palm(self, k: int) -> None:
+        """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist."""
+        if k:
+            return
+        run = self.run
+        if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
+            res = self.palm_result
+            status = "not_controllable" if res is not None and res.status == "not_controllable" else "failed"
+            raise RelocationError(self.decisions[-1].message, status)
+        if run.object_twist is not None:
+            self._twist(*run.object_twist)
+
+    def scan(self, k: int, todo: list[str]) -> None:
+        """Step 2 (first iteration): each finger scans its own face towards the corner it will
+        cross; step 5 (obstacle): a goal face opposite the finger's face is reached by a sequence
+        of relocations across the corners of an intermediate face."""
+        if k:
+            return
+        self.chains = {f: self._chain(f) for f in self.order}
+        for f in self.order:
+            if len(self.chains[f]) > 1:
+                self._scan(f, self.chains[f][0], self.chains[f][1])
+
+    def relocate(self, k: int, finger: str) -> None:
+        """Step 3 across the next corner of the finger's chain, then step 4's scan of the face."""
+        chain = self.chains[finger]
+        i = chain.index(self.faces[finger])
+        a, b = chain[i], chain[i + 1]
+        if self._relocate(finger, a, b):
+            return
+        if i + 2 < len(chain):
+            self._scan(finger, b, chain[i + 2], step=4)
+        else:
+            self._scan_new_face(finger, b, a)
+
+    def finish(self) -> str:
+        margin = self.model.grasp_margin(self.x, self.faces)
+        if self.faces != dict(sorted(self.run.goal.items())):
+            raise RelocationError(f"ended on {self._stratum()}, not on the goal faces")
+        if margin <= 0:
+            raise RelocationError(f"the final grasp is not in force closure ({np.degrees(margin):.2f})")
+        goal = self.run.final_palm_goal
+        if goal is not None and not self._palm(goal, "step 1"):
+            raise RelocationError(self.decisions[-1].message)
+        return (
+            f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
+            f"(margin {np.degrees(margin):.2f} deg)"
+        )
+
+    def conclude(self) -> None:
         self._estimate_pose()
-        self._decide(6, "stop", f"{status}: {message}")
-        return RegraspResult(
-            status,
-            message,
-            self.segments,
-            self.decisions,
-            self.x.copy(),
-            dict(self.faces),
-            self.contacts,
-            self.face_est,
-            self.corners,
-            self.bottom,
-            self.pose,
-        )
 
-
-# ---------------------------------------------------------------------- checks
-@dataclass
-class RegraspCheck:
-    """Re-simulation checks of a regrasp plan; ``status`` ok or violations."""
-
-    status: str
-    message: str
-    simulation: HybridSimulation
-    max_slip: float
-    min_clearance: float
-    min_transfer_clearance: float
-    min_over_height: float | None
-    worst_limit: tuple[str, float]
-    min_held_margin: float
-    held_samples: int
-    resting_margins: list[float]
-    margins: list[tuple[float, float, bool]]
-    violations: list[str] = field(default_factory=list)
-    forces: dict = field(default_factory=dict)
-    """Quasi-static contact forces where held (:func:`held_forces`)."""
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-
-def check_regrasp_plan(
-    model: RegraspModel, x0: np.ndarray, segments: list[Segment]
-) -> RegraspCheck:
-    """Re-simulate with DOP853 on the check system and check, on every sample:
-
-    * **no slip**: a finger in contact keeps its object-frame contact point (drift <= 1e-9);
-    * **obstacle**: ``clearance = max(planar distance, h_i) >= -1e-9`` for both tips; reported
-      also over the relocation transfers, with the smallest height while over the footprint;
-    * **limits**: ``|p_1 - p_2| >= finger_gap``, ``|p_i| <= reach``;
-    * **force closure**: on every segment labelled ``held`` the margin (true normals) is > 0;
-      the margins of two-contact segments that only rest the object are reported.
-    """
-    sim = HybridSimulator(model.check_system).run(x0, segments, samples_per_segment=CHECK_SAMPLES)
-    violations = list(sim.violations)
-    anchors: dict[str, np.ndarray] = {}
-    max_slip, min_clear, min_transfer = 0.0, float("inf"), float("inf")
-    min_over: float | None = None
-    worst = ("", float("inf"))
-    min_held, held, resting = float("inf"), 0, []
-    margins = []
-    for i, (seg, (ts, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
-        faces = model.assignment_of(seg.stratum)
-        for f in list(anchors):
-            if f not in faces:
-                del anchors[f]
-        for t, y in zip(ts, ys, strict=True):
-            for f in FINGERS:
-                c = model.clearance(y, f)
-                min_clear = min(min_clear, c)
-                if c < -CLEARANCE_TOLERANCE:
-                    violations.append(f"segment {i}: finger {f} penetrates the object ({c:.3g})")
-                if f in faces:
-                    q = model.to_object(y, model.tip(y, f))
-                    anchors.setdefault(f, q)
-                    max_slip = max(max_slip, float(np.max(np.abs(q - anchors[f]))))
-                elif seg.label.startswith("relocation") and not seg.label.endswith(
-                    TRANSFER_EXCLUDED
-                ):
-                    min_transfer = min(min_transfer, c)
-                    if model.planar_distance(y, model.tip(y, f)) < -CLEARANCE_TOLERANCE:
-                        hh = model.height(y, f)
-                        min_over = hh if min_over is None else min(min_over, hh)
-            for name, v in model.limit_values(y).items():
-                if v < worst[1]:
-                    worst = (name, v)
-                if v < -CLEARANCE_TOLERANCE:
-                    violations.append(f"segment {i}: limit {name} = {v:.3g} < 0")
-            if len(faces) == 2:
-                m = model.grasp_margin(y, faces)
-                is_held = seg.label.startswith("held")
-                margins.append((float(t), m, is_held))
-                if is_held:
-                    held += 1
-                    min_held = min(min_held, m)
-                    if m <= 0:
-                        violations.append(
-                            f"segment {i} ({seg.stratum}, {seg.label}): the plan says the object "
-                            f"is held but the grasp is not in force closure (margin {m:.3g})"
-                        )
-                else:
-                    resting.append(m)
-    if max_slip > NO_SLIP_TOLERANCE:
-        violations.append(f"a finger in contact slipped by {max_slip:.3g}")
-    forces = held_forces(model, segments, sim)
-    if forces["infeasible"]:
-        violations.append(
-            f"{forces['infeasible']} held sample(s) where no contact forces inside the friction "
-            f"cones balance the load; first: {forces['first_infeasible']}"
-        )
-    violations = list(dict.fromkeys(violations))
-    status = "ok" if not violations else "violations"
-    msg = (
-        f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "
-        f"clearance {min_clear:.3g}, force-closure margin where held >= "
-        f"{np.degrees(min_held):.2f} deg"
-        if not violations
-        else f"{len(violations)} violation(s); first: {violations[0]}"
-    )
-    return RegraspCheck(
-        status,
-        msg,
-        sim,
-        max_slip,
-        min_clear,
-        min_transfer,
-        min_over,
-        worst,
-        min_held,
-        held,
-        resting,
-        margins,
-        violations,
-        forces,
-    )
-
-
-def _segment_twist(model: RegraspModel, seg: Segment) -> tuple[float, float, float]:
-    return tuple(float(seg.u[model.input_index(n)]) for n in ("v_x", "v_y", "omega"))
-
-
-def held_forces(model: RegraspModel, segments: list[Segment], sim: HybridSimulation) -> dict:
-    """Quasi-static contact forces at every re-simulated sample of every ``held`` segment.
-
-    The forces are :meth:`RegraspModel.contact_forces` with the true geometry (what fingertip force
-    sensors would read under the minimum-norm grasp control); the load is the palm friction of the
-    segment's in-hand twist plus the external wrench. Returns the summary (largest friction-cone
-    utilisation, smallest and largest normal force, infeasible samples), one row per held segment
-    (at its middle sample) and, per face, the object-frame force directions of its finger (for
-    :func:`~stratopt.manipulation.forces.normal_interval_from_forces`).
-    """
-    rows, by_face = [], {a: [] for a in FACES}
-    max_util, min_fn, max_f, infeasible, first = 0.0, float("inf"), 0.0, 0, None
-    samples = 0
-    for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
-        if not seg.label.startswith("held"):
-            continue
-        faces = model.assignment_of(seg.stratum)
-        twist = _segment_twist(model, seg)
-        seg_util = 0.0
-        for k, y in enumerate(ys):
-            cf = model.contact_forces(y, faces, twist)
-            samples += 1
-            if not cf.feasible:
-                infeasible += 1
-                first = first or f"segment {i} ({seg.label}): {cf.message}"
-                continue
-            seg_util = max(seg_util, cf.max_utilisation)
-            max_util = max(max_util, cf.max_utilisation)
-            min_fn = min(min_fn, float(np.min(cf.normal)))
-            max_f = max(max_f, float(np.max(np.linalg.norm(cf.forces, axis=1))))
-            _, th = model.object_pose(y)
-            for f, F in zip(FINGERS, cf.forces, strict=True):
-                by_face[faces[f]].append((rotation(th).T @ F).tolist())
-            if k == len(ys) // 2:
-                rows.append(
-                    {
-                        "segment": i,
-                        "label": seg.label,
-                        "stratum": seg.stratum,
-                        "twist": list(twist),
-                        "forces": cf.forces.tolist(),
-                        "normal": cf.normal.tolist(),
-                        "tangential": cf.tangential.tolist(),
-                        "utilisation": cf.utilisation.tolist(),
-                        # JSON has no infinity: an unbounded side is null
-                        "squeeze_interval": (
-                            [float(v) if np.isfinite(v) else None for v in cf.squeeze]
-                            if cf.squeeze
-                            else None
-                        ),
-                    }
-                )
-        if rows and rows[-1]["segment"] == i:
-            rows[-1]["max_utilisation"] = seg_util
-    return {
-        "load": {
-            "weight": model.load.weight,
-            "palm_friction": model.load.palm_friction,
-            "min_normal_force": model.load.min_normal_force,
-            "external_wrench": list(model.load.external_wrench),
-        },
-        "samples": samples,
-        "max_utilisation": max_util,
-        "min_normal_force": min_fn if samples > infeasible else None,
-        "max_force": max_f,
-        "infeasible": infeasible,
-        "first_infeasible": first,
-        "segments": rows,
-        "face_forces": {a: v for a, v in by_face.items() if v},
-    }
+    def estimates(self) -> dict:
+        return {
+            "pose_estimate": self.pose.to_dict() if self.pose else None,
+            "faces": {k: asdict(v) for k, v in self.face_est.items()},
+            "corners": self.corners,
+            "final_faces": dict(self.faces),
+        }

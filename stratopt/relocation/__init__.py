@@ -1,34 +1,203 @@
 """Finger-relocation runs: load, plan, re-simulate, refine and retime, write (orchestration layer).
 
 :func:`run_relocation` is what ``stratopt solve`` calls for a run whose problem has a
-``manipulation:`` section; the model kind of the problem (:func:`stratopt.config.kind.manipulation_kind`)
-chooses the writer: :func:`stratopt.relocation.stair.run_stair` (model A, multi-surface) or
-:func:`stratopt.relocation.regrasp.run_regrasp` (model B). Both return a :class:`RelocationOutcome`.
+``manipulation:`` section, whatever the model: the run is loaded
+(:func:`stratopt.config.relocation.load_run`, the one kind dispatch), planned by the one driver
+(:class:`~stratopt.manipulation.driver.RelocationDriver`), re-simulated by the one check
+(:func:`~stratopt.manipulation.check.check_plan`), refined and retimed as the run asks
+(:mod:`stratopt.relocation.postprocess`) and written: plan.json, the figures, report.md and
+report.html (figures embedded). The model-specific parts of the report and the figures come from
+the model's writer (:mod:`stratopt.relocation.stair` for model A, :mod:`stratopt.relocation.regrasp`
+for model B), which provides ``TITLE``, ``ALGORITHM``, ``intro``, ``sections``, ``check_lines``,
+``info`` and ``figures``.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-from stratopt.config.kind import manipulation_kind
+import numpy as np
+
+from stratopt.config.relocation import load_run
+from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
+from stratopt.manipulation.check import PlanCheck, check_plan
+from stratopt.manipulation.driver import PROGRESS_STEP, RelocationDriver, RelocationResult
+from stratopt.manipulation.figures import strata_runs
+from stratopt.manipulation.model import display_label
 from stratopt.manipulation.regrasp import REGRASP_KIND
+from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.outcome import RelocationOutcome
-from stratopt.report.progress import ProgressCallback
+from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.report.html import figure_section, write_html_report
+from stratopt.report.progress import (
+    STEP_RESIMULATION,
+    STEP_SETUP,
+    ProgressCallback,
+    step_done,
+    step_started,
+)
+
+WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
+"""Decisions whose states are the plan's waypoints."""
+
+
+def _writer(model) -> ModuleType:
+    if getattr(model, "kind", None) == REGRASP_KIND:
+        from stratopt.relocation import regrasp
+
+        return regrasp
+    from stratopt.relocation import stair
+
+    return stair
+
+
+def check_info(chk: PlanCheck) -> dict[str, Any]:
+    """The re-simulation checks as plan.json's ``info.check`` (no infinity: null)."""
+    out = {
+        "status": chk.status,
+        "max_slip": chk.max_slip,
+        "min_clearance": finite_or_none(chk.min_clearance),
+        # no relocation transfer (a plan that stops before one): null, not infinity
+        "min_transfer_clearance": finite_or_none(chk.min_transfer_clearance),
+        "worst_limit": [chk.worst_limit[0], finite_or_none(chk.worst_limit[1])],
+        "violations": chk.violations,
+    }
+    if chk.margins:
+        # no held sample (a plan that fails before any grasp): null, not infinity
+        out["min_held_force_closure_margin"] = finite_or_none(chk.min_held_margin)
+    if chk.extras:
+        out["min_over_height"] = chk.min_over_height
+        out["forces"] = {k: v for k, v in chk.forces.items() if k != "face_forces"}
+    return out
+
+
+def build_plan(run, res: RelocationResult, chk: PlanCheck, problem_rel: str, info: dict) -> Plan:
+    """The plan contract of a relocation: its segments, the re-simulated states of the
+    :data:`WAYPOINT_KINDS` decisions as waypoints, the decisions and estimates in ``info``."""
+    sim = chk.simulation
+    waypoints, reached = [], []
+    for i, d in enumerate(x for x in res.decisions if x.kind in WAYPOINT_KINDS):
+        k = min(d.segment_end, len(sim.boundary_states) - 1)
+        waypoints.append(PlanWaypoint(sim.boundary_states[k].tolist(), None, d.kind, i, k))
+        reached.append(sim.boundary_states[k].tolist())
+    return Plan(
+        name=run.name,
+        problem=problem_rel,
+        state_names=run.model.state_names,
+        input_names=run.model.input_names,
+        x0=run.start.tolist(),
+        segments=res.segments,
+        waypoints=waypoints,
+        reached=reached,
+        errors=[0.0] * len(waypoints),
+        status=res.status,
+        message=res.message,
+        info={"check": check_info(chk), **res.to_dict(), **info},
+    )
+
+
+def report(run, res: RelocationResult, chk: PlanCheck, writer: ModuleType) -> str:
+    """report.md before the refinement and timing sections: status, strata, decisions, the
+    model's sections and the re-simulation checks."""
+    config = run.path.name if run.path else f"{run.name}.yaml"
+    lines = [
+        f"# {run.name}: {writer.TITLE}",
+        "",
+        f"Problem `{run.problem_path.name}`, run `{config}`. Status **{res.status}**: "
+        f"{res.message}. Re-simulation: **{chk.status}** ({chk.message}).",
+        "",
+        f"Reproduce: `stratopt solve configs/{config}`; check: "
+        f"`stratopt simulate results/{run.name}/plan.json`.",
+        "",
+        *writer.intro(run, res, chk),
+        "## Strata",
+        "",
+        "Bottom strata visited: "
+        + " -> ".join(f"${display_label(s)}$" for s in res.bottom_sequence)
+        + ".",
+        "",
+        "Full sequence (consecutive segments on one stratum merged): "
+        + " -> ".join(display_label(s) for s, _ in strata_runs(res.segments))
+        + ".",
+        "",
+        f"{len(res.segments)} segments, total duration "
+        f"{sum(s.duration for s in res.segments):.4f}.",
+        "",
+        "## Decisions",
+        "",
+        "| # | step | kind | stratum | decision |",
+        "|---|---|---|---|---|",
+    ]
+    for i, d in enumerate(res.decisions):
+        lines.append(
+            f"| {i + 1} | {d.step} | {d.kind} | {display_label(d.stratum) if d.stratum else ''} "
+            f"| {d.message.replace('|', '/')} |"
+        )
+    step5 = [d.kind for d in res.decisions if d.step == 5]
+    lines += ["", f"Step-5 decisions: {', '.join(step5) or 'none'}.", ""]
+    lines += writer.sections(run, res, chk)
+    lines += [
+        "",
+        "## Independent re-simulation (SciPy DOP853, domain-aware contacts)",
+        "",
+        f"- status: **{chk.status}** ({chk.message})",
+        f"- no slip: largest drift of a contact point in its frame {chk.max_slip:.2e} "
+        "(tolerance 1e-9)",
+        f"- material never penetrated: min clearance over all samples {chk.min_clearance:.3e} "
+        "(0 at the designed touches: landings, probes, approaches)",
+        *writer.check_lines(run, res, chk),
+        f"- limits: worst margin {chk.worst_limit[0]} = {chk.worst_limit[1]:.6f} (>= 0)",
+        "- hybrid checks (contacts only on valid surface points, switches are contact events): "
+        + ("ok" if not chk.simulation.violations else str(chk.simulation.violations[:3])),
+        f"- end-state gap planner vs re-simulation: "
+        f"{float(np.max(np.abs(chk.simulation.final - res.final))):.2e}",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def run_relocation(
     config: Path, output: Path | None = None, progress: ProgressCallback | None = None
 ) -> RelocationOutcome:
     """Plan, re-simulate and write the finger-relocation run ``config`` into ``output``
-    (default ``results/<name>``): plan.json, the figures, report.md and report.html (figures
-    embedded). ``progress(step, done, total)`` is told about each stage."""
-    if manipulation_kind(config) == REGRASP_KIND:
-        from stratopt.relocation.regrasp import run_regrasp
+    (default ``results/<name>``; module docstring). ``progress(step, done, total)`` is told
+    about each stage (:mod:`stratopt.report.progress`)."""
+    step_started(progress, STEP_SETUP)
+    run = load_run(Path(config))
+    model = run.model
+    model.system  # noqa: B018 - the symbolic setup (strata, compiled fields) happens here
+    step_done(progress, STEP_SETUP)
+    res = RelocationDriver(model, run, progress).plan()
+    step_done(progress, PROGRESS_STEP, len(res.decisions))
+    step_started(progress, STEP_RESIMULATION)
+    chk = check_plan(model, run.start, res.segments)
+    step_done(progress, STEP_RESIMULATION)
+    writer = _writer(model)
+    out = Path(output) if output else Path("results") / run.name
+    with atomic_directory(out) as tmp:
+        problem_rel = os.path.relpath(run.problem_path, out.resolve())
+        info = {"algorithm": writer.ALGORITHM, **writer.info(run, res, chk)}
+        plan = build_plan(run, res, chk, problem_rel, info)
+        post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
+            run.path,
+            model,
+            plan,
+            chk,
+            lambda segments: check_plan(model, run.start, segments),
+            tmp,
+            config=run.postprocess,
+            problem_path=run.problem_path,
+            progress=progress,
+        )
+        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
+        figures = writer.figures(tmp, run, res, chk)
+        text = report(run, res, chk, writer) + post.report + figure_section(tmp, figures)
+        write_text_atomic(tmp / "report.md", text)
+        write_html_report(tmp / "report.md")
+    return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
-        return run_regrasp(config, output, progress)
-    from stratopt.relocation.stair import run_stair
 
-    return run_stair(config, output, progress)
-
-
-__all__ = ["RelocationOutcome", "run_relocation"]
+__all__ = ["RelocationOutcome", "build_plan", "check_info", "report", "run_relocation"]

@@ -1,13 +1,14 @@
-"""Outputs of a regrasp run (model B): plan.json, top view, strata, GIF animation and report.md.
+"""Model B's part of a relocation run's outputs (regrasp, ``configs/regrasp*.yaml``).
 
-:func:`run_regrasp` is what ``stratopt solve configs/regrasp*.yaml`` calls through
-:func:`stratopt.relocation.run_relocation`. Figures use matplotlib's Agg backend; the
-animation is drawn by :func:`stratopt.report.animate.write_animation` (Pillow, no ffmpeg).
+The one writer (:func:`stratopt.relocation.run_relocation`) adds what is specific to a regrasp:
+the object and belief, the estimates against the true geometry, the pose estimate, the contact
+forces and the force-based normals, the force-closure lines of the checks, and the figures
+(top view, strata, margin, GIF). Figures use matplotlib's Agg backend; the animation is drawn by
+:func:`stratopt.report.animate.write_animation` (Pillow, no ffmpeg).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -19,38 +20,20 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon as MplPolygon
 
-from stratopt.config.relocation import load_regrasp_run
-from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
-from stratopt.manipulation.figures import plot_strata_sequence, strata_runs
-from stratopt.manipulation.model import display_label
-from stratopt.manipulation.planner import PROGRESS_STEP
-from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
-from stratopt.manipulation.regrasp_estimate import (
+from stratopt.manipulation.check import PlanCheck
+from stratopt.manipulation.driver import RelocationResult
+from stratopt.manipulation.estimate import (
     CONTACT_SIGMA,
     POSE_NAMES,
+    PoseEstimate,
     force_normal_check,
     pose_errors,
     pose_truth,
 )
-from stratopt.manipulation.regrasp_planner import (
-    RegraspCheck,
-    RegraspPlanner,
-    RegraspResult,
-    RegraspRun,
-    check_regrasp_plan,
-)
-from stratopt.plan import Plan, PlanWaypoint
-from stratopt.relocation.outcome import RelocationOutcome
-from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.manipulation.figures import plot_strata_sequence
+from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
+from stratopt.manipulation.regrasp_planner import RegraspRun
 from stratopt.report.animate import write_animation
-from stratopt.report.html import figure_section, write_html_report
-from stratopt.report.progress import (
-    STEP_RESIMULATION,
-    STEP_SETUP,
-    ProgressCallback,
-    step_done,
-    step_started,
-)
 
 FIGURE_DPI = 130
 GIF_FRAMES = 120
@@ -61,7 +44,8 @@ GIF_MARGIN = 0.08
 GIF_AXIS = 0.04
 """Length of the palm frame's axes drawn in the animation."""
 FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
-WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
+TITLE = "regrasp across an edge (RELOCATION.md model B, paper section 5)"
+ALGORITHM = "finger relocation, regrasp across an edge (paper section 5, steps 1-6)"
 
 
 def _rectangle(model, x) -> np.ndarray:
@@ -70,11 +54,11 @@ def _rectangle(model, x) -> np.ndarray:
     return np.array([model.to_palm(x, c) for c in corners])
 
 
-def _all_samples(check: RegraspCheck) -> np.ndarray:
+def _all_samples(check: PlanCheck) -> np.ndarray:
     return np.vstack([ys for _, ys in check.simulation.samples])
 
 
-def plot_top_view(path: Path, run: RegraspRun, check: RegraspCheck, title: str) -> None:
+def plot_top_view(path: Path, run: RegraspRun, check: PlanCheck, title: str) -> None:
     """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
     m = run.model
     ys = _all_samples(check)
@@ -108,7 +92,7 @@ def plot_top_view(path: Path, run: RegraspRun, check: RegraspCheck, title: str) 
     plt.close(fig)
 
 
-def plot_margin(path: Path, check: RegraspCheck) -> None:
+def plot_margin(path: Path, check: PlanCheck) -> None:
     """Force-closure margin along the two-contact parts of the trajectory (held vs resting)."""
     fig, ax = plt.subplots(figsize=(8, 3), dpi=FIGURE_DPI)
     t = np.array([m[0] for m in check.margins])
@@ -125,7 +109,7 @@ def plot_margin(path: Path, check: RegraspCheck) -> None:
     plt.close(fig)
 
 
-def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
+def animate(path: Path, run: RegraspRun, check: PlanCheck) -> None:
     """GIF of the world-frame top view: carrier palm frame, object, faces and fingers.
 
     Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
@@ -180,75 +164,68 @@ def animate(path: Path, run: RegraspRun, check: RegraspCheck) -> None:
     write_animation(path, fig, draw, artists, len(world), GIF_FPS)
 
 
-def _truth_corner(run: RegraspRun, name: str) -> np.ndarray:
-    return run.model.geometry.corner(name)
+def _pose(res: RelocationResult) -> PoseEstimate | None:
+    p = res.estimates.get("pose_estimate")
+    return PoseEstimate(**p) if p else None
 
 
-def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path) -> str:
+def intro(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+    """The object, the belief and what the planner tracks and estimates."""
     g = run.model.geometry
-    reps = [d for d in res.decisions if d.step == 5]
-    lines = [
-        f"# {run.name}: regrasp across an edge (RELOCATION.md model B, paper section 5)",
-        "",
-        f"Problem `{run.problem_path.name}`, run `{config.name}`. Status **{res.status}**: "
-        f"{res.message}. Re-simulation: **{chk.status}** ({chk.message}).",
-        "",
-        f"Reproduce: `stratopt solve configs/{config.name}`; check: "
-        f"`stratopt simulate results/{run.name}/plan.json`.",
-        "",
+    return [
         f"Object: rectangle A = {g.A}, B = {g.B}; mu = {g.mu} (cone half angle "
         f"{np.degrees(np.arctan(g.mu)):.2f} deg); corner margin {g.corner_margin}; finger gap "
         f"{g.finger_gap}; pass-over clearance {g.clearance}. Planner belief A = "
         f"{run.belief[0]}, B = {run.belief[1]}. The planner tracks the object pose from the "
         "planned twists; the scan estimates the geometry (face lines, corners) and, from the "
-        "palm-frame contacts, the pose and the half sides (below).",
+        "palm-frame contacts, the pose and the half sides (below). While the fingers are on "
+        "adjacent faces (e.g. $S_{12}^{12}$) the grasp is not in force closure (for mu < 1 two "
+        "contacts on perpendicular faces never are): the object rests on the palm "
+        "(quasi-static) and the carrier does not move.",
         "",
-        "## Strata",
-        "",
-        "Bottom strata visited: "
-        + " -> ".join(f"${display_label(s)}$" for s in res.bottom_sequence)
-        + ".",
-        "",
-        "Sequence (consecutive segments merged): "
-        + " -> ".join(display_label(s) for s, _ in strata_runs(res.segments))
-        + ".",
-        "",
-        f"{len(res.segments)} segments, total duration "
-        f"{sum(s.duration for s in res.segments):.3f}.",
-        "",
-        "While the fingers are on adjacent faces (e.g. $S_{12}^{12}$) the grasp is not in force "
-        "closure (for mu < 1 two contacts on perpendicular faces never are): the object rests on "
-        "the palm (quasi-static) and the carrier does not move.",
-        "",
-        "## Decisions",
-        "",
-        "| # | step | kind | stratum | decision |",
-        "|---|---|---|---|---|",
     ]
-    for i, d in enumerate(res.decisions):
-        lines.append(
-            f"| {i + 1} | {d.step} | {d.kind} | {display_label(d.stratum) if d.stratum else ''} "
-            f"| {d.message.replace('|', '/')} |"
-        )
-    lines += [
-        "",
-        f"Step-5 decisions: {', '.join(d.kind for d in reps) or 'none'}.",
-        "",
+
+
+def check_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+    """Force closure where held, resting margins, repairs and the transfer clearances."""
+    held_min = np.degrees(chk.min_held_margin)
+    rest = np.degrees(max(chk.resting_margins)) if chk.resting_margins else float("nan")
+    repairs = [d.message for d in res.decisions if d.kind == "force_closure_repair"]
+    over = chk.min_over_height
+    return [
+        f"- force closure wherever the plan says the object is held ({chk.held_samples} "
+        f"samples): min margin **{held_min:.3f} deg** (> 0)",
+        f"- two-contact samples where the object only rests on the palm: largest margin "
+        f"{rest:.2f} deg (not force closure)",
+        "- repairs: " + ("; ".join(repairs) or "none"),
+        f"- min clearance during the relocation transfers: {chk.min_transfer_clearance:.5f}"
+        + (
+            f"; min height while over the object {over:.5f} (clearance "
+            f"{run.model.geometry.clearance})"
+            if over is not None
+            else ""
+        ),
+    ]
+
+
+def sections(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+    """Estimates against the true geometry, the pose, the forces and the normals."""
+    g = run.model.geometry
+    lines = [
         "## Estimates vs the true geometry (object frame)",
         "",
         "| quantity | estimate | truth | error | from |",
         "|---|---|---|---|---|",
     ]
-    for a, e in sorted(res.faces.items()):
-        n_true = normal(a)
-        ang = float(np.degrees(np.arccos(np.clip(np.dot(e.normal, n_true), -1, 1))))
+    for a, e in sorted(res.estimates["faces"].items()):
+        ang = float(np.degrees(np.arccos(np.clip(np.dot(e["normal"], normal(a)), -1, 1))))
         lines.append(
-            f"| face {a} offset d_{a} | {e.offset:.9f} | {g.offset(a):.9f} | "
-            f"{abs(e.offset - g.offset(a)):.2e} | line fit to {e.points} contacts (normal error "
-            f"{ang:.1e} deg, residual {e.residual:.1e}) |"
+            f"| face {a} offset d_{a} | {e['offset']:.9f} | {g.offset(a):.9f} | "
+            f"{abs(e['offset'] - g.offset(a)):.2e} | line fit to {e['points']} contacts (normal "
+            f"error {ang:.1e} deg, residual {e['residual']:.1e}) |"
         )
-    for c, e in sorted(res.corners.items()):
-        truth = _truth_corner(run, c)
+    for c, e in sorted(res.estimates["corners"].items()):
+        truth = g.corner(c)
         if "bisection" in e:
             b = np.array(e["bisection"])
             lines.append(
@@ -261,50 +238,17 @@ def _report(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, config: Path
             f"| corner {c} ({e['method'].split(' (')[0]}) | {np.round(q, 6).tolist()} | "
             f"{truth.tolist()} | {np.linalg.norm(q - truth):.2e} | {e['method']} |"
         )
-    lines += _estimate_lines(run, res, chk)
-    held_min = np.degrees(chk.min_held_margin)
-    rest = np.degrees(max(chk.resting_margins)) if chk.resting_margins else float("nan")
-    lines += [
-        "",
-        "## Contact mechanics and re-simulation (SciPy DOP853, domain-aware contacts)",
-        "",
-        f"- no slip: largest drift of a contact point in the object frame {chk.max_slip:.2e} "
-        "(tolerance 1e-9)",
-        f"- force closure wherever the plan says the object is held ({chk.held_samples} "
-        f"samples): min margin **{held_min:.3f} deg** (> 0)",
-        f"- two-contact samples where the object only rests on the palm: largest margin "
-        f"{rest:.2f} deg (not force closure)",
-        "- repairs: "
-        + (
-            "; ".join(d.message for d in res.decisions if d.kind == "force_closure_repair")
-            or "none"
-        ),
-        f"- obstacle never penetrated: min clearance over all samples {chk.min_clearance:.2e} "
-        "(0 at the designed touches)",
-        f"- min clearance during the relocation transfers: {chk.min_transfer_clearance:.5f}"
-        + (
-            f"; min height while over the object {chk.min_over_height:.5f} (clearance "
-            f"{g.clearance})"
-            if chk.min_over_height is not None
-            else ""
-        ),
-        f"- limits: worst {chk.worst_limit[0]} = {chk.worst_limit[1]:.5f} (>= 0)",
-        f"- hybrid checks (contacts only on valid face points, switches are contact events): "
-        f"{'ok' if not chk.simulation.violations else chk.simulation.violations[:3]}",
-        f"- end-state gap planner vs re-simulation: "
-        f"{float(np.max(np.abs(chk.simulation.final - res.final))):.2e}",
-        "",
-    ]
-    return "\n".join(lines)
+    return lines + _estimate_lines(run, res, chk)
 
 
-def _estimates(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> dict:
+def info(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> dict:
     """Pose estimate vs truth and the force-based normal cross-check (plan.json and report)."""
     truth = pose_truth(run.model, res.final)
-    fitted = {a: e.normal for a, e in res.faces.items()}
+    fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
+    pose = _pose(res)
     return {
         "pose_truth": truth,
-        "pose_errors": pose_errors(res.pose, truth) if res.pose else None,
+        "pose_errors": pose_errors(pose, truth) if pose else None,
         "force_normals": force_normal_check(
             chk.forces.get("face_forces", {}), fitted, run.model.geometry.mu
         ),
@@ -315,25 +259,26 @@ def _fmt(v: float | None, spec: str = ".3e") -> str:
     return "n/a" if v is None else format(v, spec)
 
 
-def _estimate_lines(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> list[str]:
-    est = _estimates(run, res, chk)
+def _estimate_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+    est = info(run, res, chk)
+    pose = _pose(res)
     lines = [
         "",
         "## Object pose estimate (palm frame, from the contacts and corners of the last epoch)",
         "",
     ]
-    if res.pose is None:
+    if pose is None:
         lines.append("No contact data.")
     else:
         lines += [
-            f"{res.pose.message}; weighted RMS residual {res.pose.rms:.2e} (contact sigma "
+            f"{pose.message}; weighted RMS residual {pose.rms:.2e} (contact sigma "
             f"{CONTACT_SIGMA:g}, corners uniform in their bracket).",
             "",
             "| quantity | estimate | truth | error |",
             "|---|---|---|---|",
         ]
         for n in POSE_NAMES:
-            v = res.pose.values[n]
+            v = pose.values[n]
             lines.append(
                 f"| {n} | {_fmt(v, '.9f')} | {est['pose_truth'][n]:.9f} | "
                 f"{_fmt(est['pose_errors'][n])} |"
@@ -406,97 +351,17 @@ def _estimate_lines(run: RegraspRun, res: RegraspResult, chk: RegraspCheck) -> l
     return lines
 
 
-def _plan(run: RegraspRun, res: RegraspResult, chk: RegraspCheck, problem_rel: str) -> Plan:
-    sim = chk.simulation
-    waypoints, reached = [], []
-    for i, d in enumerate(x for x in res.decisions if x.kind in WAYPOINT_KINDS):
-        k = min(d.segment_end, len(sim.boundary_states) - 1)
-        waypoints.append(PlanWaypoint(sim.boundary_states[k].tolist(), None, d.kind, i, k))
-        reached.append(sim.boundary_states[k].tolist())
-    return Plan(
-        name=run.name,
-        problem=problem_rel,
-        state_names=run.model.state_names,
-        input_names=run.model.input_names,
-        x0=run.start.tolist(),
-        segments=res.segments,
-        waypoints=waypoints,
-        reached=reached,
-        errors=[0.0] * len(waypoints),
-        status=res.status,
-        message=res.message,
-        info={
-            "algorithm": "finger relocation, regrasp across an edge (paper section 5, steps 1-6)",
-            "check": {
-                "status": chk.status,
-                "max_slip": chk.max_slip,
-                "min_clearance": finite_or_none(chk.min_clearance),
-                "min_transfer_clearance": finite_or_none(chk.min_transfer_clearance),
-                "min_over_height": chk.min_over_height,
-                # no held sample (a plan that fails before any grasp): null, not infinity
-                "min_held_force_closure_margin": finite_or_none(chk.min_held_margin),
-                "worst_limit": [chk.worst_limit[0], finite_or_none(chk.worst_limit[1])],
-                "violations": chk.violations,
-                "forces": {k: v for k, v in chk.forces.items() if k != "face_forces"},
-            },
-            **res.to_dict(),
-            **_estimates(run, res, chk),
-        },
-    )
-
-
-def run_regrasp(
-    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
-) -> RelocationOutcome:
-    """Plan, re-simulate and write a regrasp run (module docstring); ``progress(step, done,
-    total)`` is told about each stage (:mod:`stratopt.report.progress`)."""
-    config = Path(config)
-    step_started(progress, STEP_SETUP)
-    run = load_regrasp_run(config)
-    run.model.system  # noqa: B018 - the symbolic setup (strata, compiled fields) happens here
-    step_done(progress, STEP_SETUP)
-    res = RegraspPlanner(run, progress).plan()
-    step_done(progress, PROGRESS_STEP, len(res.decisions))
-    step_started(progress, STEP_RESIMULATION)
-    chk = check_regrasp_plan(run.model, run.start, res.segments)
-    step_done(progress, STEP_RESIMULATION)
-    out = Path(output) if output else Path("results") / run.name
-    with atomic_directory(out) as tmp:
-        problem_rel = os.path.relpath(run.problem_path, out.resolve())
-        plan = _plan(run, res, chk, problem_rel)
-        post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
-            config,
-            run.model,
-            plan,
-            chk,
-            lambda segments: check_regrasp_plan(run.model, run.start, segments),
-            tmp,
-            config=run.postprocess,
-            problem_path=run.problem_path,
-            progress=progress,
-        )
-        write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
-        plot_top_view(
-            tmp / "top_view.png",
-            run,
-            chk,
-            f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)",
-        )
-        plot_strata_sequence(
-            tmp / "strata.png", run.model, res.segments, f"{run.name}: strata sequence"
-        )
-        plot_margin(tmp / "margin.png", chk)
-        animate(tmp / "regrasp.gif", run, chk)
-        figures = [
-            ("top_view.png", "palm-frame top view"),
-            ("strata.png", "strata sequence"),
-            ("margin.png", "force-closure margin"),
-            ("regrasp.gif", "animation (world frame)"),
-        ]
-        report = _report(run, res, chk, config) + post.report + figure_section(tmp, figures)
-        write_text_atomic(tmp / "report.md", report)
-        write_html_report(tmp / "report.md")
-    return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
-
-
-__all__ = ["run_regrasp"]
+def figures(tmp: Path, run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list:
+    """top_view.png, strata.png, margin.png and regrasp.gif."""
+    title = f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)"
+    plot_top_view(tmp / "top_view.png", run, chk, title)
+    title = f"{run.name}: strata sequence"
+    plot_strata_sequence(tmp / "strata.png", run.model, res.segments, title)
+    plot_margin(tmp / "margin.png", chk)
+    animate(tmp / "regrasp.gif", run, chk)
+    return [
+        ("top_view.png", "palm-frame top view"),
+        ("strata.png", "strata sequence"),
+        ("margin.png", "force-closure margin"),
+        ("regrasp.gif", "animation (world frame)"),
+    ]

@@ -1,4 +1,9 @@
-"""Estimation of the object's pose and size from the scan (model B, step 4; docs/relocation.md).
+"""Estimation from the sensed contacts (step 2 and 4 of the paper's section 5; docs/relocation.md).
+
+One line fit for every model (:func:`fit_line`: a surface's plane normal in the side view of
+model A, a face's line in the object frame of model B, a face's palm-frame line for the pose).
+
+Model B's object pose and size from the scan:
 
 The sensed data are palm-frame quantities (finger kinematics): the contact points ``p`` made on
 face ``a`` while the object had one pose in the palm frame (one *epoch*: the pose changes only by
@@ -59,10 +64,26 @@ class PoseEstimate:
         return asdict(self)
 
 
-def _palm_line(points: np.ndarray) -> np.ndarray:
+MIN_LINE_POINTS = 2
+"""Contacts needed to fit a line."""
+
+
+def fit_line(points: np.ndarray, reference_normal: Sequence[float]) -> tuple[np.ndarray, float, float]:
+    """Total least squares line ``n . q = offset`` through ``points`` (k x 2, k >= 2).
+
+    ``n`` is the right singular vector of the smallest singular value of the centred points (the
+    unit eigenvector of the smallest eigenvalue of their scatter matrix), oriented so that
+    ``n . reference_normal >= 0``; the residual is the RMS distance of the points to the line.
+    """
+    points = np.asarray(points, dtype=float)
     c = points.mean(axis=0)
     _, _, vt = np.linalg.svd(points - c)
-    return vt[-1]
+    n = vt[-1]
+    if n @ np.asarray(reference_normal, dtype=float) < 0:
+        n = -n
+    offset = float(n @ c)
+    residual = float(np.sqrt(np.mean((points @ n - offset) ** 2)))
+    return n, offset, residual
 
 
 def _offset_row(face: str) -> tuple[float, float]:
@@ -94,9 +115,7 @@ def estimate_pose(
     for a, P in pts.items():
         if len(P) < 2:
             continue
-        nP = _palm_line(P)
-        if nP @ (rotation(theta_prior) @ normal(a)) < 0:
-            nP = -nP
+        nP, _, _ = fit_line(P, rotation(theta_prior) @ normal(a))
         phi = np.arctan2(nP[1], nP[0]) - np.arctan2(*normal(a)[::-1])
         num += (len(P) - 1) * np.exp(1j * phi)
     th0 = float(np.angle(num)) if abs(num) > 0 else theta_prior

@@ -1,0 +1,405 @@
+"""The one driver of the paper's section-5 algorithm (steps 1-6) over the relocation contract.
+
+:class:`RelocationDriver` runs the loop on any :class:`~stratopt.manipulation.contract.RelocationModel`;
+what differs between models (how step 1 moves the palm, how a finger scans its own surface and
+senses a touch, how a free finger moves and an obstacle is probed, how the surfaces are
+estimated) is the model's :class:`~stratopt.manipulation.contract.RelocationSteps` (items 14-21
+of the contract). With ``steps`` the model's hooks and ``k = 0, 1, ...``:
+
+0. ``steps.start()``: every finger in contact at the start; the start contacts are recorded.
+4. ``todo = steps.todo()``, the fingers not on their goal surfaces in relocation order; the
+   return to step 1 is the decision ``loop`` (``steps.loop_message(k, todo)``); ``todo`` empty:
+   converged. ``k = steps.max_loops`` with ``todo`` not empty: the loop limit.
+1. ``steps.palm(k)``: the palm moves with every finger in contact (foliation ``P_0``).
+2. ``steps.scan(k, todo)``: finger gaiting on each finger's own surface, the estimates.
+3. ``steps.relocate(k, todo[0])``: the relocation through the common higher stratum, with the
+   step-5 strategies (obstacle, collision) of the model.
+6. ``steps.finish()`` when converged (final palm motion, final checks), ``steps.conclude()``
+   (final estimates), the decision ``stop``.
+
+A step that cannot continue raises :class:`RelocationError` (its ``status``, default
+``"failed"``, is the result's). Every decision is a :class:`Decision`; a segment appended by
+:meth:`RelocationDriver.run` is integrated by the stratum's :class:`StratumFlow` (RK4 on the
+planning system), one appended by :meth:`RelocationDriver.append` comes with its exact end state.
+The driver also gives every model the guarded motion (:meth:`RelocationDriver.guard`: a segment
+stops where a free tip touches the material, found by Brent's method on the clearance) and the
+sampled clearance and limit checks of a planned motion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from stratopt.errors import ModelError, StratoptError
+from stratopt.manipulation.contract import RelocationModel
+from stratopt.plan import Segment
+from stratopt.systems.flow import StratumFlow
+
+GUARD_SAMPLES = 48
+"""Samples per segment of the guarded-motion and obstacle checks."""
+PENETRATION_TOLERANCE = 1e-9
+"""A clearance below minus this is a penetration."""
+LIMIT_TOLERANCE = 1e-9
+"""A limit value below minus this is a violation."""
+ROOT_TOLERANCE = 1e-14
+"""Time tolerance of the touch found by Brent's method."""
+PROGRESS_STEP = "relocation decisions"
+"""The progress step of the driver: ``progress(PROGRESS_STEP, n, 0)`` after its n-th decision
+(a spinner: the number of decisions is not known in advance)."""
+ProgressCallback = Callable[[str, int, int], None]
+"""``progress(step, done, total)`` (the protocol of :mod:`stratopt.report.progress`)."""
+
+
+class RelocationError(StratoptError):
+    """A step of the relocation cannot continue (the message says which and why).
+
+    ``status`` is the result's status: ``"failed"``, or ``"not_controllable"`` when the palm
+    system fails the rank condition.
+    """
+
+    def __init__(self, message: str, status: str = "failed") -> None:
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass
+class Decision:
+    """One decision of the algorithm: paper step (0-6), kind, message and its data."""
+
+    step: int
+    kind: str
+    message: str
+    finger: str | None = None
+    stratum: str | None = None
+    segment_end: int = 0
+    data: dict = field(default_factory=dict)
+
+
+@dataclass
+class ContactPoint:
+    """A sensed contact of ``finger`` at ``point`` (the frame where contacts stay fixed).
+
+    ``kind`` says what was sensed: a contact on ``surface`` (``surface`` or ``contact``), a
+    touch of the material where no valid contact exists (``touch``, ``obstacle_hit``) or the top
+    edge of an obstacle face (``obstacle_top``); ``palm_point`` is the tip in the palm frame and
+    ``epoch`` counts the in-hand motions of a held object before the contact (model B).
+    """
+
+    finger: str
+    kind: str
+    point: list[float]
+    surface: str | None = None
+    obstacle: str | None = None
+    palm_point: list[float] | None = None
+    epoch: int = 0
+
+
+@dataclass
+class RelocationResult:
+    """Result of the driver: ``status`` is ``converged``, ``failed`` or ``not_controllable``.
+
+    ``estimates`` holds the model's estimates by name (``steps.estimates()``: surface heights
+    and edges, face lines, corners, the object pose) as JSON-ready values.
+    """
+
+    status: str
+    message: str
+    x0: np.ndarray
+    final: np.ndarray
+    segments: list[Segment]
+    decisions: list[Decision]
+    contacts: list[ContactPoint]
+    bottom_sequence: list[str]
+    estimates: dict[str, Any] = field(default_factory=dict)
+    final_assignment: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+    def decisions_of_step(self, step: int) -> list[Decision]:
+        return [d for d in self.decisions if d.step == step]
+
+    def kinds(self) -> list[str]:
+        return [d.kind for d in self.decisions]
+
+    def to_dict(self) -> dict:
+        return {
+            "status": self.status,
+            "message": self.message,
+            "decisions": [asdict(d) for d in self.decisions],
+            "contacts": [asdict(c) for c in self.contacts],
+            "bottom_sequence": self.bottom_sequence,
+            "final_assignment": self.final_assignment,
+            **self.estimates,
+        }
+
+
+class RelocationDriver:
+    """Steps 1-6 on ``model`` (module docstring); ``run`` is the loaded run the hooks read
+    (start, goal, relocation order, options and the model-specific settings)."""
+
+    def __init__(
+        self, model: RelocationModel, run: Any, progress: ProgressCallback | None = None
+    ) -> None:
+        self.model, self.task, self.progress = model, run, progress
+        self.system = model.system
+        self.m = len(model.inputs)
+        self.flows: dict[str, StratumFlow] = {}
+        self.x = np.asarray(run.start, dtype=float).copy()
+        self.segments: list[Segment] = []
+        self.decisions: list[Decision] = []
+        self.contacts: list[ContactPoint] = []
+        self.steps = model.relocation_steps(self)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def decide(self, step: int, kind: str, message: str, finger=None, **data) -> Decision:
+        """Record a decision (at the current stratum and segment count)."""
+        d = Decision(
+            step, kind, message, finger, self.steps.stratum(), len(self.segments), dict(data)
+        )
+        self.decisions.append(d)
+        if self.progress is not None:
+            self.progress(PROGRESS_STEP, len(self.decisions), 0)
+        return d
+
+    def flow(self, stratum: str) -> StratumFlow:
+        """The RK4 flow of ``stratum`` on the planning system (compiled once)."""
+        if stratum not in self.flows:
+            st = self.system.strata[stratum]
+            self.flows[stratum] = StratumFlow(
+                f"{self.system.name}_{stratum}_rflow",
+                self.system.states,
+                self.system.inputs,
+                self.system.substituted(st.dynamics),
+            )
+        return self.flows[stratum]
+
+    def run(self, segments: Sequence[Segment]) -> None:
+        """Append ``segments``, integrating each on its stratum."""
+        for seg in segments:
+            self.x = self.flow(seg.stratum)(self.x, np.array(seg.u), seg.duration)
+            self.segments.append(seg)
+
+    def append(self, seg: Segment, x_new: np.ndarray) -> None:
+        """Append ``seg`` whose exact end state is ``x_new``."""
+        self.segments.append(seg)
+        self.x = x_new
+
+    def record_contact(self, finger: str, kind: str, point, surface=None, **extra) -> None:
+        """Record a sensed contact (:class:`ContactPoint`)."""
+        pt = [float(v) for v in point]
+        self.contacts.append(ContactPoint(finger, kind, pt, surface, **extra))
+
+    # ------------------------------------------------------------------ guarded motion
+    def guard(self, x: np.ndarray, seg: Segment) -> tuple[Segment, str | None]:
+        """Run ``seg`` from ``x`` as a guarded motion: it stops where a free tip touches the
+        material (the clearance crosses 0, bracketed on :data:`GUARD_SAMPLES` samples and found
+        by Brent's method). Returns the (possibly shortened) segment and the finger, or None."""
+        free = self.model.free_fingers(seg.stratum)
+        if not free or seg.duration == 0:
+            return seg, None
+        u, flow = np.array(seg.u), self.flow(seg.stratum)
+
+        def clearance(t: float, f: str) -> float:
+            return self.model.clearance(flow(x, u, t), f)
+
+        ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
+        for f in free:
+            vals = [clearance(t, f) for t in ts]
+            for k in range(1, len(ts)):
+                if vals[k] < -PENETRATION_TOLERANCE:
+                    t_hit = (
+                        ts[k - 1]
+                        if vals[k - 1] <= 0
+                        else brentq(lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=ROOT_TOLERANCE)
+                    )
+                    label = seg.label + " (stopped at touch)"
+                    return Segment(seg.stratum, float(t_hit), seg.u, label), f
+        return seg, None
+
+    def samples(self, x: np.ndarray, segments: Sequence[Segment]) -> list[tuple[str, np.ndarray]]:
+        """``(stratum, state)`` at :data:`GUARD_SAMPLES` + 1 points of every segment."""
+        out = []
+        for seg in segments:
+            u, dt = np.array(seg.u), seg.duration / GUARD_SAMPLES
+            out.append((seg.stratum, x.copy()))
+            for _ in range(GUARD_SAMPLES):
+                x = self.flow(seg.stratum)(x, u, dt)
+                out.append((seg.stratum, x.copy()))
+        return out
+
+    def min_clearance(self, x: np.ndarray, segments: Sequence[Segment]) -> float:
+        """Smallest clearance of the free tips along a planned motion (sampled)."""
+        best = float("inf")
+        for stratum, y in self.samples(x, segments):
+            for f in self.model.free_fingers(stratum):
+                best = min(best, self.model.clearance(y, f))
+        return best
+
+    def violated_limits(self, x: np.ndarray, segments: Sequence[Segment]) -> dict[str, float]:
+        """``{limit: worst value}`` of the limits violated along a planned motion (sampled)."""
+        worst: dict[str, float] = {}
+        for y in [y for _, y in self.samples(x, segments)] if segments else [x]:
+            for name, v in self.model.limit_values(y).items():
+                if v < -LIMIT_TOLERANCE:
+                    worst[name] = min(worst.get(name, 0.0), v)
+        return worst
+
+    # ------------------------------------------------------------------ the loop
+    def plan(self) -> RelocationResult:
+        """Steps 1-6 (module docstring)."""
+        steps, x0 = self.steps, self.x.copy()
+        self.start: str | None = None
+        status, message = "failed", "loop limit reached"
+        try:
+            self.start = steps.start()
+            k = 0
+            while True:
+                todo = steps.todo()
+                if todo and k == steps.max_loops:
+                    break
+                loop_message = steps.loop_message(k, todo)
+                if loop_message:
+                    self.decide(4, "loop", loop_message)
+                if not todo:
+                    status, message = "converged", steps.finish()
+                    break
+                steps.palm(k)
+                steps.scan(k, todo)
+                steps.relocate(k, todo[0])
+                k += 1
+        except RelocationError as exc:
+            status, message = exc.status, str(exc)
+        steps.conclude()
+        self.decide(6, "stop", f"{status}: {message}")
+        bottoms = [self.start] if self.start else []
+        for seg in self.segments:
+            if len(self.model.assignment_of(seg.stratum)) == len(self.model.finger_names) and (
+                not bottoms or bottoms[-1] != seg.stratum
+            ):
+                bottoms.append(seg.stratum)
+        return RelocationResult(
+            status,
+            message,
+            x0,
+            self.x.copy(),
+            list(self.segments),
+            list(self.decisions),
+            list(self.contacts),
+            bottoms,
+            steps.estimates(),
+            steps.assignment(),
+        )
+
+
+class RelocationSteps:
+    """A model's hooks of the driver (items 14-21 of :mod:`~stratopt.manipulation.contract`).
+
+    The defaults suit a model whose fingers stand on surfaces: the start and the current
+    assignment from the domain-aware bottom stratum, the fingers still to relocate in the run's
+    ``relocation_order`` (default: the goal's), no palm step, no scan, no estimates. A subclass
+    provides at least :meth:`relocate`. ``x``, ``segments``, ``decisions`` and ``contacts`` are
+    the driver's.
+    """
+
+    max_loops = 4
+    """Step-4 loop limit (a model with ``options.max_loops`` uses it)."""
+
+    def __init__(self, driver: RelocationDriver) -> None:
+        self.drv, self.model, self.task = driver, driver.model, driver.task
+        self.max_loops = int(getattr(getattr(self.task, "options", None), "max_loops", self.max_loops))
+        order = getattr(self.task, "relocation_order", None)
+        self.order = list(order or self.task.goal)
+
+    x = property(lambda self: self.drv.x, lambda self, v: setattr(self.drv, "x", v))
+    segments = property(lambda self: self.drv.segments)
+    decisions = property(lambda self: self.drv.decisions)
+    contacts = property(lambda self: self.drv.contacts)
+
+    def _decide(self, step: int, kind: str, message: str, finger=None, **data) -> Decision:
+        return self.drv.decide(step, kind, message, finger, **data)
+
+    def _run(self, segments: Sequence[Segment]) -> None:
+        self.drv.run(segments)
+
+    # ------------------------------------------------------------------ hooks
+    def stratum(self) -> str | None:
+        """14. The stratum a decision is recorded on: the last segment's, else the current one."""
+        if self.segments:
+            return self.segments[-1].stratum
+        try:
+            return self.model.check_system.bottom_stratum(self.x)
+        except ModelError:
+            return None
+
+    def assignment(self) -> dict[str, str]:
+        """15. ``{finger: surface}`` now (domain-aware contacts)."""
+        return self.model.assignment_of(self.model.check_system.bottom_stratum(self.x))
+
+    def start(self) -> str:
+        """16. Check the start (every finger in contact), record its contacts; the start stratum."""
+        start = start_stratum(self.model, self.x)
+        for f, s in self.model.assignment_of(start).items():
+            self.drv.record_contact(f, "surface", self.model.contact_point(self.x, f), s)
+        return start
+
+    def todo(self) -> list[str]:
+        """17. The fingers of the relocation order not on their goal surfaces."""
+        here = self.assignment()
+        return [f for f in self.order if here.get(f) != self.task.goal[f]]
+
+    def loop_message(self, k: int, todo: list[str]) -> str | None:
+        """18. The step-4 decision opening iteration ``k`` (None: no decision)."""
+        return f"iteration {k + 1}: fingers {todo} still to relocate" if todo else None
+
+    def palm(self, k: int) -> None:
+        """19. Step 1 of iteration ``k``: the palm motion with every finger in contact."""
+
+    def scan(self, k: int, todo: list[str]) -> None:
+        """20. Step 2 of iteration ``k``: scanning, touch sensing and the estimates."""
+
+    def relocate(self, k: int, finger: str) -> None:
+        """21. Steps 3 and 5: relocate ``finger`` (towards its goal surface)."""
+        raise NotImplementedError
+
+    def finish(self) -> str:
+        """22. Step 6 when converged (final palm motion, final checks): the result's message."""
+        return "every finger stands on its goal surface"
+
+    def conclude(self) -> None:
+        """23. After the loop, converged or not: final estimates."""
+
+    def estimates(self) -> dict[str, Any]:
+        """24. The model's estimates by name, JSON-ready (``RelocationResult.estimates``)."""
+        return {}
+
+
+def start_stratum(model: RelocationModel, x: np.ndarray) -> str:
+    """The bottom stratum of a start state (domain-aware contacts); every finger in contact."""
+    try:
+        start = model.check_system.bottom_stratum(x)
+    except ModelError as exc:
+        raise RelocationError(f"the start state is on no generated stratum: {exc}") from exc
+    if len(model.assignment_of(start)) != len(model.finger_names):
+        raise RelocationError(f"the start state is on {start}: every finger must be in contact")
+    return start
+
+
+__all__ = [
+    "GUARD_SAMPLES",
+    "PROGRESS_STEP",
+    "ContactPoint",
+    "Decision",
+    "ProgressCallback",
+    "RelocationDriver",
+    "RelocationError",
+    "RelocationResult",
+    "RelocationSteps",
+    "start_stratum",
+]
