@@ -12,11 +12,7 @@ import yaml
 
 from stratopt.config import ConfigError
 from stratopt.config.relocation import load_manipulation_problem, load_relocation_run
-from stratopt.manipulation import (
-    PalmPlanner,
-    RelocationPlanner,
-    display_label,
-)
+from stratopt.manipulation import PalmPlanner, RelocationDriver, display_label
 from stratopt.manipulation.check import check_plan
 from stratopt.planning.ls import ForwardHallLS
 from stratopt.systems.driftless import DriftlessSystem
@@ -40,7 +36,7 @@ def run():
 def demo(run, stair_demo):
     """The stair demo (solved once per test run by ``stratopt solve``): planner, result, check."""
     _, result, check = stair_demo.triple
-    return RelocationPlanner(run.model, run.options, run.direction), result, check
+    return None, result, check
 
 
 # ---------------------------------------------------------------------- strata enumeration
@@ -126,7 +122,7 @@ def test_resimulation_no_slip_clearance_limits(demo):
     assert check.ok, check.violations[:5]
     assert check.max_slip < NO_SLIP
     assert check.min_clearance >= -1e-9
-    assert check.min_relocation_clearance > 0.04
+    assert check.min_transfer_clearance > 0.04
     assert check.worst_limit[1] >= 0
     assert np.max(np.abs(check.simulation.final - result.final)) < 1e-9
 
@@ -158,11 +154,11 @@ def test_step5_body_rises_before_finger1(demo):
 
 def test_surface_estimates(run, demo):
     _, result, _ = demo
-    est = result.estimates
-    assert abs(est["1"].height - 0.0) < ESTIMATE_TOLERANCE
-    assert abs(est["2"].height - run.model.parameter("H")) < ESTIMATE_TOLERANCE
-    assert abs(est["1"].edge - run.model.parameter("x_s")) < ESTIMATE_TOLERANCE
-    lo, hi = est["1"].edge_bracket
+    est = result.estimates["estimates"]
+    assert abs(est["1"]["height"] - 0.0) < ESTIMATE_TOLERANCE
+    assert abs(est["2"]["height"] - run.model.parameter("H")) < ESTIMATE_TOLERANCE
+    assert abs(est["1"]["edge"] - run.model.parameter("x_s")) < ESTIMATE_TOLERANCE
+    lo, hi = est["1"]["edge_bracket"]
     assert lo < run.model.parameter("x_s") <= hi + ESTIMATE_TOLERANCE
 
 
@@ -186,17 +182,17 @@ def test_collision_handled_by_alternation(run):
     """Without scanning, finger 2 stays at the first target point on the stair; finger 1's target
     would cross it, so the planner moves finger 2 ahead first (alternation)."""
     # the fingers are forced to cross: no scans after the first loop
-    planner2 = RelocationPlanner(run.model, run.options, run.direction)
+    driver = RelocationDriver(run.model, run)
     calls = {"n": 0}
-    original = planner2.step2
+    original = driver.steps.step2
 
     def scan_once(goal):
         calls["n"] += 1
         if calls["n"] == 1:
             original(goal)
 
-    planner2.step2 = scan_once
-    res2 = planner2.run(run.start, run.goal, run.relocation_order)
+    driver.steps.step2 = scan_once
+    res2 = driver.plan()
     assert res2.success, res2.message
     alt = [d for d in res2.decisions if d.kind == "collision_alternate"]
     assert alt and alt[0].finger == "1" and alt[0].data["other"] == "2"
@@ -279,10 +275,10 @@ def test_surface_plane_normals(demo):
     """Step 4: each surface's plane normal from a line fit through its contacts (both (0, 1))."""
     _, result, _ = demo
     for s in ("1", "2"):
-        e = result.estimates[s]
-        assert e.normal is not None and e.points >= 2
-        assert np.allclose(e.normal, (0.0, 1.0), atol=1e-9)
-        assert e.line_residual < 1e-9
+        e = result.estimates["estimates"][s]
+        assert e["normal"] is not None and e["points"] >= 2
+        assert np.allclose(e["normal"], (0.0, 1.0), atol=1e-9)
+        assert e["line_residual"] < 1e-9
 
 
 def _short_legs_run(tmp_path, l_max: float):
@@ -302,8 +298,7 @@ def test_step5_failure_when_the_body_cannot_rise(tmp_path):
     body at c >= 0.44, but finger 1 on the ground allows c - z_1 <= l_max = 0.43: no strategy
     works and the plan stops with a message naming the violated limits."""
     run = load_relocation_run(_short_legs_run(tmp_path, 0.43))
-    planner = RelocationPlanner(run.model, run.options, run.direction)
-    res = planner.run(run.start, run.goal, run.relocation_order)
+    res = RelocationDriver(run.model, run).plan()
     assert res.status == "failed"
     assert "raise_impossible" in res.message and "length_1_max" in res.message
     assert res.kinds()[-2:] == ["raise_impossible", "stop"]
@@ -323,7 +318,7 @@ def test_report_html_embeds_the_figures(stair_demo):
 def test_solve_reports_progress(stair_demo):
     """The relocation solve tells the progress callback about setup, every decision (a spinner:
     total 0, counting up), the end of planning and the re-simulation."""
-    from stratopt.manipulation.planner import PROGRESS_STEP
+    from stratopt.manipulation.driver import PROGRESS_STEP
     from stratopt.report.progress import STEP_RESIMULATION, STEP_SETUP
 
     calls = stair_demo.progress

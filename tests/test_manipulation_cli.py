@@ -50,7 +50,7 @@ def test_solve_exit_code_and_check_line(solved, name):
     assert "Traceback" not in proc.stderr
     line = proc.stdout.strip().splitlines()[-1]
     assert line.startswith("converged:")
-    assert "min clearance" in line and "force-closure margin where held" in line
+    assert "min clearance" in line and "force_closure_margin where held" in line
     for f in (
         "plan.json",
         "report.md",
@@ -163,7 +163,7 @@ def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
     assert "Traceback" not in proc.stdout + proc.stderr
     assert "raise_impossible" in proc.stdout and "length_1_max" in proc.stdout
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
-    assert plan["status"] == "failed" and plan["info"]["check"]["min_relocation_clearance"] is None
+    assert plan["status"] == "failed" and plan["info"]["check"]["min_transfer_clearance"] is None
 
 
 def test_simulate_runs_the_manipulation_checks_on_a_committed_plan(tmp_path):

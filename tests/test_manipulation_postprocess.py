@@ -15,6 +15,7 @@ from stratopt.config.relocation import load_postprocess_config
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.manipulation.check import check_plan
 from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
+from stratopt.relocation import build_plan
 from stratopt.relocation.postprocess import (
     STATUS_REFINE_FAILED,
     PostprocessConfig,
@@ -22,7 +23,6 @@ from stratopt.relocation.postprocess import (
     phase_ends,
     postprocess_relocation,
 )
-from stratopt.relocation.stair import _plan
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.timing import MERGE_DIRECTION_TOLERANCE, Limits, merge_collinear
 
@@ -51,7 +51,7 @@ def stair(stair_demo):
 
 def _fresh_plan(stair):
     run, result, check = stair
-    return _plan(run, result, check, "../problems/stair_climb.yaml")
+    return build_plan(run, result, check, "../problems/stair_climb.yaml", {})
 
 
 def _config(refine: dict | None = None, timing: dict | None = None) -> PostprocessConfig:
@@ -119,7 +119,7 @@ def test_refined_stair_keeps_clearance_no_slip_and_limits(refined):
     chk = post.refined_check
     assert chk.ok, chk.message
     assert chk.min_clearance >= -CLEARANCE_TOLERANCE
-    assert chk.min_relocation_clearance > 0.0  # the transfers over the riser stay clear
+    assert chk.min_transfer_clearance > 0.0  # the transfers over the riser stay clear
     assert chk.max_slip <= 1e-9
     assert chk.worst_limit[1] >= 0.0
     assert post.refinement.path_rows > 0 and post.refinement.relaxed_goal_components > 0

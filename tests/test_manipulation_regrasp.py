@@ -9,6 +9,16 @@ import pytest
 
 from stratopt.config import ConfigError
 from stratopt.config.relocation import load_manipulation_problem, load_regrasp_run
+from stratopt.manipulation.check import check_plan
+from stratopt.manipulation.driver import plan_relocation
+from stratopt.manipulation.estimate import (
+    POSE_NAMES,
+    PoseEstimate,
+    estimate_pose,
+    force_normal_check,
+    pose_errors,
+    pose_truth,
+)
 from stratopt.manipulation.forces import (
     min_norm_contact_forces,
     normal_interval_from_forces,
@@ -16,17 +26,6 @@ from stratopt.manipulation.forces import (
 )
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import FACES, RegraspModel, force_closure_margin
-from stratopt.manipulation.regrasp_estimate import (
-    POSE_NAMES,
-    estimate_pose,
-    force_normal_check,
-    pose_errors,
-    pose_truth,
-)
-from stratopt.manipulation.regrasp_planner import (
-    RegraspPlanner,
-    check_regrasp_plan,
-)
 
 from .manipulation_fixtures import REGRASP_GROUP
 
@@ -46,8 +45,8 @@ def demo(regrasp_demo):
 def collision():
     """(run, result, check) of configs/regrasp_collision.yaml (planned here only: no figures)."""
     run = load_regrasp_run(ROOT / "configs" / "regrasp_collision.yaml")
-    res = RegraspPlanner(run).plan()
-    return run, res, check_regrasp_plan(run.model, run.start, res.segments)
+    res = plan_relocation(run)
+    return run, res, check_plan(run.model, run.start, res.segments)
 
 
 def test_palm_planner_reaches_sideways_pose(demo):
@@ -103,15 +102,15 @@ def test_plan_claiming_held_without_force_closure_is_rejected(demo):
     k = next(i for i, s in enumerate(res.segments) if s.stratum == "S12_12")
     bad = [*res.segments[: k + 1]]
     bad[-1] = Segment(bad[-1].stratum, bad[-1].duration, bad[-1].u, "held: grasp")
-    chk = check_regrasp_plan(run.model, run.start, bad)
-    assert not chk.ok and any("not in force closure" in v for v in chk.violations)
+    chk = check_plan(run.model, run.start, bad)
+    assert not chk.ok and any("held but force_closure_margin" in v for v in chk.violations)
 
 
 def test_demo_ends_on_faces_2_and_4_in_force_closure(demo):
     run, res, _ = demo
     assert res.success, res.message
-    assert res.final_faces == {"1": "4", "2": "2"}
-    assert run.model.grasp_margin(res.final, res.final_faces) > 0.4
+    assert res.final_assignment == {"1": "4", "2": "2"}
+    assert run.model.grasp_margin(res.final, res.final_assignment) > 0.4
     assert res.bottom_sequence == ["S12_13", "S12_12", "S12_42"]
     kinds = [d.kind for d in res.decisions]
     assert "force_closure_repair" in kinds and "obstacle_go_around" in kinds
@@ -120,10 +119,11 @@ def test_demo_ends_on_faces_2_and_4_in_force_closure(demo):
 def test_estimates_close_to_truth(demo):
     run, res, _ = demo
     g = run.model.geometry
-    for a, e in res.faces.items():
-        assert abs(e.offset - g.offset(a)) < ESTIMATE_TOLERANCE
-    assert set(res.corners) == {"12", "23", "34", "41"}
-    for c, e in res.corners.items():
+    for a, e in res.estimates["faces"].items():
+        assert abs(e["offset"] - g.offset(a)) < ESTIMATE_TOLERANCE
+    corners = res.estimates["corners"]
+    assert set(corners) == {"12", "23", "34", "41"}
+    for c, e in corners.items():
         assert np.linalg.norm(np.array(e["estimate"]) - g.corner(c)) < ESTIMATE_TOLERANCE
         if "bisection" in e:
             assert np.linalg.norm(np.array(e["bisection"]) - g.corner(c)) < ESTIMATE_TOLERANCE
@@ -253,15 +253,16 @@ def test_pose_estimate_exact_points_and_unobservable():
 def test_demo_estimates_pose_and_forces(demo):
     run, res, chk = demo
     truth = pose_truth(run.model, res.final)
-    errors = pose_errors(res.pose, truth)
-    assert res.pose.unobservable == []
+    pose = PoseEstimate(**res.estimates["pose_estimate"])
+    errors = pose_errors(pose, truth)
+    assert pose.unobservable == []
     assert max(errors[n] for n in ("x_o", "y_o", "A", "B")) < 1e-5
     assert errors["th_o"] < 1e-4
     F = chk.forces
     assert F["samples"] > 0 and F["infeasible"] == 0
     assert 0 < F["max_utilisation"] < 1
     assert F["min_normal_force"] >= run.model.load.min_normal_force - 1e-9
-    fitted = {a: e.normal for a, e in res.faces.items()}
+    fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
     check = force_normal_check(F["face_forces"], fitted, run.model.geometry.mu)
     assert set(check) == set(FACES)
     assert all(r["consistent_fitted"] and r["consistent_true"] for r in check.values())
@@ -343,14 +344,14 @@ def test_simultaneous_relocation(simultaneous):
     u2 = [run.model.input_index(n) for n in ("u_2x", "u_2y", "u_2h")]
     assert any(any(s.u[i] != 0 for i in u1) and any(s.u[i] != 0 for i in u2) for s in both)
     assert chk.worst_limit[1] >= 0 and chk.min_held_margin > 0
-    assert res.final_faces == {"1": "4", "2": "2"}
+    assert res.final_assignment == {"1": "4", "2": "2"}
 
 
 def test_auto_prefers_simultaneous_when_both_fingers_relocate(simultaneous):
     run0, _, _ = simultaneous
     run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
     run.options.collision_strategy = "auto"
-    res = RegraspPlanner(run).plan()
+    res = plan_relocation(run)
     assert res.success, res.message
     assert "collision_simultaneous" in [d.kind for d in res.decisions]
 
@@ -359,13 +360,13 @@ def test_auto_falls_back_to_alternate(simultaneous, monkeypatch):
     from stratopt.manipulation import regrasp_planner as rp
 
     def blocked(self, first, second, problems):
-        raise rp._StepFailedError("simultaneous: blocked for the test")
+        raise rp.RelocationError("simultaneous: blocked for the test")
 
-    monkeypatch.setattr(rp.RegraspPlanner, "_simultaneous", blocked)
+    monkeypatch.setattr(rp.RegraspSteps, "_simultaneous", blocked)
     run0, _, _ = simultaneous
     run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
     run.options.collision_strategy = "auto"
-    res = RegraspPlanner(run).plan()
+    res = plan_relocation(run)
     assert res.success, res.message
     kinds = [d.kind for d in res.decisions]
     assert kinds.index("collision_simultaneous_failed") < kinds.index("collision_alternate")
@@ -373,16 +374,16 @@ def test_auto_falls_back_to_alternate(simultaneous, monkeypatch):
 
 def test_sequence_of_relocations(tmp_path):
     run = load_regrasp_run(_write_run(tmp_path, SEQUENCE_PROBLEM, SEQUENCE_RUN))
-    res = RegraspPlanner(run).plan()
+    res = plan_relocation(run)
     assert res.success, res.message
     seq = next(d for d in res.decisions if d.kind == "relocation_sequence")
     assert seq.data["sequence"] == ["1", "2", "3"]
     relocated = [d for d in res.decisions if d.kind == "relocated"]
     assert [d.finger for d in relocated] == ["2", "2"]
-    assert res.final_faces == {"1": "1", "2": "3"}
+    assert res.final_assignment == {"1": "1", "2": "3"}
     assert res.bottom_sequence == ["S12_11", "S12_12", "S12_13"]
-    assert run.model.grasp_margin(res.final, res.final_faces) > 0.4
-    chk = check_regrasp_plan(run.model, run.start, res.segments)
+    assert run.model.grasp_margin(res.final, res.final_assignment) > 0.4
+    chk = check_plan(run.model, run.start, res.segments)
     assert chk.ok, chk.violations
     assert chk.min_transfer_clearance > 0 and chk.worst_limit[1] >= 0
 
@@ -399,7 +400,7 @@ def test_no_collision_strategy_works(tmp_path, strategy, expected):
     run = load_regrasp_run(
         _write_run(tmp_path, BLOCKED_PROBLEM, BLOCKED_RUN.replace("STRATEGY", strategy))
     )
-    res = RegraspPlanner(run).plan()
+    res = plan_relocation(run)
     assert res.status == "failed"
     for text in expected:
         assert text in res.message
@@ -411,7 +412,7 @@ def test_simultaneous_needs_the_other_finger_to_relocate(tmp_path):
     text = BLOCKED_RUN.replace("STRATEGY", "simultaneous").replace(
         'goal: {"1": "4", "2": "2"}', 'goal: {"1": "1", "2": "2"}'
     )
-    res = RegraspPlanner(load_regrasp_run(_write_run(tmp_path, BLOCKED_PROBLEM, text))).plan()
+    res = plan_relocation(load_regrasp_run(_write_run(tmp_path, BLOCKED_PROBLEM, text)))
     assert res.status == "failed" and "finger 1 has no relocation" in res.message
 
 

@@ -15,8 +15,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 TOLERANCE = 1e-12
 """Largest accepted absolute difference of a number."""
 
@@ -47,8 +45,10 @@ def _numbers(a, b, path: str, out: list[tuple[str, float]]) -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         a, b = _renamed(a), _renamed(b)
         if set(a) != set(b):
-            NOTES.add(f"{_generic(path)}: keys only new {sorted(set(a) - set(b))}, only old "
-                      f"{sorted(set(b) - set(a))}")
+            NOTES.add(
+                f"{_generic(path)}: keys only new {sorted(set(a) - set(b))}, only old "
+                f"{sorted(set(b) - set(a))}"
+            )
         bad = []
         for k in sorted(set(a) & set(b)):
             bad += _numbers(a[k], b[k], f"{path}.{k}", out)

@@ -94,6 +94,7 @@ def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segmen
     worst = ("", float("inf"))
     out = PlanCheck("ok", "", sim, 0.0, 0.0, 0.0, worst)
     anchors: dict[str, np.ndarray] = {}
+    held_names: set[str] = set()
     for i, (seg, (ts, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
         assignment = model.assignment_of(seg.stratum)
         for f in list(anchors):
@@ -126,6 +127,7 @@ def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segmen
                     out.resting_margins.append(m)
                     continue
                 out.held_samples += 1
+                held_names.add(name)
                 out.min_held_margin = min(out.min_held_margin, m)
                 if m <= 0:
                     violations.append(
@@ -146,7 +148,9 @@ def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segmen
     out.max_slip, out.min_clearance, out.min_transfer_clearance = max_slip, min_clear, min_transfer
     out.worst_limit = worst
     held_text = (
-        f", model checks where held >= {out.min_held_margin:.4g}" if out.held_samples else ""
+        f", {' and '.join(sorted(held_names))} where held >= {out.min_held_margin:.4g}"
+        if out.held_samples
+        else ""
     )
     out.message = (
         f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "

@@ -217,7 +217,9 @@ class RelocationDriver:
                     t_hit = (
                         ts[k - 1]
                         if vals[k - 1] <= 0
-                        else brentq(lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=ROOT_TOLERANCE)
+                        else brentq(
+                            lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=ROOT_TOLERANCE
+                        )
                     )
                     label = seg.label + " (stopped at touch)"
                     return Segment(seg.stratum, float(t_hit), seg.u, label), f
@@ -313,7 +315,9 @@ class RelocationSteps:
 
     def __init__(self, driver: RelocationDriver) -> None:
         self.drv, self.model, self.task = driver, driver.model, driver.task
-        self.max_loops = int(getattr(getattr(self.task, "options", None), "max_loops", self.max_loops))
+        self.max_loops = int(
+            getattr(getattr(self.task, "options", None), "max_loops", self.max_loops)
+        )
         order = getattr(self.task, "relocation_order", None)
         self.order = list(order or self.task.goal)
 
@@ -380,6 +384,11 @@ class RelocationSteps:
         return {}
 
 
+def plan_relocation(run: Any, progress: ProgressCallback | None = None) -> RelocationResult:
+    """Steps 1-6 of ``run`` (a loaded run: its ``model``, start, goal, order and options)."""
+    return RelocationDriver(run.model, run, progress).plan()
+
+
 def start_stratum(model: RelocationModel, x: np.ndarray) -> str:
     """The bottom stratum of a start state (domain-aware contacts); every finger in contact."""
     try:
@@ -401,5 +410,6 @@ __all__ = [
     "RelocationError",
     "RelocationResult",
     "RelocationSteps",
+    "plan_relocation",
     "start_stratum",
 ]

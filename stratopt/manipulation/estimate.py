@@ -68,7 +68,9 @@ MIN_LINE_POINTS = 2
 """Contacts needed to fit a line."""
 
 
-def fit_line(points: np.ndarray, reference_normal: Sequence[float]) -> tuple[np.ndarray, float, float]:
+def fit_line(
+    points: np.ndarray, reference_normal: Sequence[float]
+) -> tuple[np.ndarray, float, float]:
     """Total least squares line ``n . q = offset`` through ``points`` (k x 2, k >= 2).
 
     ``n`` is the right singular vector of the smallest singular value of the centred points (the

@@ -696,9 +696,7 @@ class RegraspSteps(RelocationSteps):
             self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
         outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
         if outcome != "contact":
-            raise RelocationError(
-                f"finger {finger} found no valid contact on face {b} ({outcome})"
-            )
+            raise RelocationError(f"finger {finger} found no valid contact on face {b} ({outcome})")
         self._relocated(finger, a, b, q, how)
         return False
 
@@ -1125,7 +1123,11 @@ class RegraspSteps(RelocationSteps):
         run = self.run
         if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
             res = self.palm_result
-            status = "not_controllable" if res is not None and res.status == "not_controllable" else "failed"
+            status = (
+                "not_controllable"
+                if res is not None and res.status == "not_controllable"
+                else "failed"
+            )
             raise RelocationError(self.decisions[-1].message, status)
         if run.object_twist is not None:
             self._twist(*run.object_twist)
@@ -1158,7 +1160,9 @@ class RegraspSteps(RelocationSteps):
         if self.faces != dict(sorted(self.run.goal.items())):
             raise RelocationError(f"ended on {self._stratum()}, not on the goal faces")
         if margin <= 0:
-            raise RelocationError(f"the final grasp is not in force closure ({np.degrees(margin):.2f})")
+            raise RelocationError(
+                f"the final grasp is not in force closure ({np.degrees(margin):.2f})"
+            )
         goal = self.run.final_palm_goal
         if goal is not None and not self._palm(goal, "step 1"):
             raise RelocationError(self.decisions[-1].message)
