@@ -71,15 +71,53 @@ from typing import TYPE_CHECKING
 import numpy as np
 import sympy as sp
 
+from stratopt.errors import ModelError
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
-from stratopt.systems.strata import StratifiedSystem
+from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
 
 if TYPE_CHECKING:
     from stratopt.manipulation.driver import RelocationDriver, RelocationSteps
 
 ON_SURFACE_TOLERANCE = 1e-9
 """Default level tolerance of :meth:`RelocationModel.on_surface`."""
+DOMAIN_BOUNDARY_TOLERANCE = 1e-7
+"""A tip counts as inside a surface's domain (for the domain-aware levels) only this far inside:
+a tip touching an obstacle face exactly at a domain boundary is not on that surface."""
+
+
+def stratum_label(assignment: Mapping[str, str]) -> str:
+    """Identifier of ``S_I^A``: ``S12_11`` for fingers 1, 2 on surface 1, ``S1_2`` for finger 1 on
+    surface 2 alone (letters, digits and single underscores, so that it can name compiled
+    functions; with a multi-character name the parts are joined by ``x``)."""
+    fingers = sorted(assignment)
+    short = all(len(f) == 1 for f in fingers) and all(len(assignment[f]) == 1 for f in fingers)
+    sep = "" if short else "x"
+    sub = sep.join(fingers) or "0"
+    sup = sep.join(assignment[f] for f in fingers)
+    return f"S{sub}_{sup}" if sup else f"S{sub}"
+
+
+def display_label(stratum: str) -> str:
+    """The paper's notation of a stratum identifier (LaTeX): ``S12_11 -> S_{12}^{11}``."""
+    head, _, sup = stratum.partition("_")
+    return f"S_{{{head[1:]}}}^{{{sup}}}" if sup else f"S_{{{head[1:]}}}"
+
+
+def contact_label(finger: str, surface: str) -> str:
+    """Contact name ``f<i>@s<a>``: finger i on surface a."""
+    return f"f{finger}@s{surface}"
+
+
+def domain_aware_level(level: sp.Expr, domain: Sequence[sp.Expr]) -> sp.Expr:
+    """``phi~ = phi`` inside the domain ``{d_k >= 0}`` (by :data:`DOMAIN_BOUNDARY_TOLERANCE`),
+    ``sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside it (positive: the surface does not exist
+    there); ``phi`` itself without a domain."""
+    if not domain:
+        return level
+    outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain))
+    inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in domain])
+    return sp.Piecewise((level, inside), (outside, True))
 
 
 class RelocationModel(ABC):
@@ -98,6 +136,7 @@ class RelocationModel(ABC):
     manipulation: tuple[sp.Symbol, ...]
     finger_names: tuple[str, ...]
     surface_names: tuple[str, ...]
+    parameters: dict
     system: StratifiedSystem
     check_system: StratifiedSystem
 
@@ -125,13 +164,19 @@ class RelocationModel(ABC):
     def assignments(self) -> list[dict[str, str]]:
         """Every generated ``{finger: surface}`` of ``S_I^A``, bottom strata first."""
 
-    @abstractmethod
     def stratum_name(self, assignment: Mapping[str, str]) -> str:
-        """The label of the stratum of ``assignment``."""
+        """The label of the stratum of ``assignment`` (:func:`stratum_label`), if generated."""
+        name = stratum_label(assignment)
+        if name not in self.system.strata:
+            raise ModelError(f"stratum {name} is not generated ({self.source or self.name})")
+        return name
 
-    @abstractmethod
     def assignment_of(self, stratum: str) -> dict[str, str]:
         """``{finger: surface}`` of the stratum labelled ``stratum``."""
+        for a in self.assignments():
+            if stratum_label(a) == stratum:
+                return a
+        raise ModelError(f"unknown stratum {stratum!r}")
 
     def held_fingers(self, stratum: str) -> list[str]:
         """The fingers in contact on ``stratum``."""
@@ -141,6 +186,59 @@ class RelocationModel(ABC):
         """The fingers not in contact on ``stratum``."""
         held = self.assignment_of(stratum)
         return [f for f in self.finger_names if f not in held]
+
+    # ------------------------------------------------------------------ 6. the system
+    free_description = "all fingers free"
+    """Description of the stratum with no finger in contact."""
+
+    def surface_label(self, surface: str) -> str:
+        """How a surface is named in descriptions."""
+        return surface
+
+    def domain(self, finger: str, surface: str) -> list[sp.Expr]:
+        """The domain ``d_k(x) >= 0`` of contact (finger, surface); none by default."""
+        return []
+
+    def build_system(self, checked: bool) -> StratifiedSystem:
+        """The strata ``S_I^A`` of :meth:`assignments` with the contacts of every finger and
+        surface (the one strata builder): the smooth levels ``contact_level(f, a)`` for planning,
+        the domain-aware levels (:func:`domain_aware_level` with :meth:`domain`) for the check;
+        the dynamics ``stratum_dynamics(assignment)`` and their input fields."""
+        contacts: dict[str, Contact] = {}
+        for f in self.finger_names:
+            for a in self.surface_names:
+                level = self.contact_level(f, a)
+                if checked:
+                    level = domain_aware_level(level, self.domain(f, a))
+                name = contact_label(f, a)
+                contacts[name] = Contact(name, level, f"finger {f} on {self.surface_label(a)}", a)
+        strata: dict[str, Stratum] = {}
+        for assignment in self.assignments():
+            name = stratum_label(assignment)
+            dyn = self.stratum_dynamics(assignment)
+            fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
+            desc = ", ".join(
+                f"finger {f} on {self.surface_label(a)}" for f, a in assignment.items()
+            )
+            held = frozenset(contact_label(f, a) for f, a in assignment.items())
+            strata[name] = Stratum(name, held, dyn, fields, None, desc or self.free_description)
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @abstractmethod
+    def contact_level(self, finger: str, surface: str) -> sp.Expr:
+        """``phi_{i,a}(x)``: 0 on the surface, > 0 in front of it (its smooth extension)."""
+
+    @abstractmethod
+    def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
+        """``f_I(x, u)`` on the stratum of ``assignment`` (no slip of the fingers in contact)."""
 
     # ------------------------------------------------------------------ 7-13. geometry
     @abstractmethod
@@ -193,4 +291,13 @@ def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: s
     )
 
 
-__all__ = ["ON_SURFACE_TOLERANCE", "RelocationModel", "free_segments"]
+__all__ = [
+    "DOMAIN_BOUNDARY_TOLERANCE",
+    "ON_SURFACE_TOLERANCE",
+    "RelocationModel",
+    "contact_label",
+    "display_label",
+    "domain_aware_level",
+    "free_segments",
+    "stratum_label",
+]

@@ -41,18 +41,22 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
-from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
+from stratopt.manipulation.contract import (
+    ON_SURFACE_TOLERANCE,
+    RelocationModel,
+    contact_label,
+    display_label,
+    free_segments,
+    stratum_label,
+)
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
-from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+from stratopt.systems.strata import StratifiedSystem
 
 TIP_X = sp.Symbol("X", real=True)
 """World horizontal coordinate of a tip, usable in surface, domain and obstacle expressions."""
 TIP_Z = sp.Symbol("Z", real=True)
 """World height of a tip."""
-DOMAIN_BOUNDARY_TOLERANCE = 1e-7
-"""A tip counts as inside a surface's domain (for the domain-aware levels) only this far inside:
-a tip touching an obstacle face exactly at a domain boundary is not on that surface."""
 CLEARANCE_PREFIX = "clearance"
 """Name prefix of the obstacle-clearance path constraints (:meth:`RelocationModel.path_constraints`)."""
 JACOBIAN_TOLERANCE = 1e-12
@@ -101,29 +105,6 @@ class Limit:
 
 
 LIMIT_KINDS = ("reach", "length", "collision", "other")
-
-
-def stratum_label(assignment: Mapping[str, str]) -> str:
-    """Identifier of ``S_I^A``: ``S12_11`` for fingers 1, 2 on surface 1, ``S1_2`` for finger 1 on
-    surface 2 alone (letters, digits and single underscores, so that it can name compiled
-    functions; with a multi-character name the parts are joined by ``x``)."""
-    fingers = sorted(assignment)
-    short = all(len(f) == 1 for f in fingers) and all(len(assignment[f]) == 1 for f in fingers)
-    sep = "" if short else "x"
-    sub = sep.join(fingers) or "0"
-    sup = sep.join(assignment[f] for f in fingers)
-    return f"S{sub}_{sup}" if sup else f"S{sub}"
-
-
-def display_label(stratum: str) -> str:
-    """The paper's notation of a stratum identifier (LaTeX): ``S12_11 -> S_{12}^{11}``."""
-    head, _, sup = stratum.partition("_")
-    return f"S_{{{head[1:]}}}^{{{sup}}}" if sup else f"S_{{{head[1:]}}}"
-
-
-def contact_label(finger: str, surface: str) -> str:
-    """Contact name ``f<i>@s<a>``: finger i on surface a."""
-    return f"f{finger}@s{surface}"
 
 
 @dataclass
@@ -224,17 +205,13 @@ class ManipulationModel(RelocationModel):
         f, s = self.finger(finger), self.surface(surface)
         return s.level.subs({TIP_X: f.tip[0], TIP_Z: f.tip[1]}, simultaneous=True)
 
-    def contact_level_checked(self, finger: str, surface: str) -> sp.Expr:
-        """Domain-aware level ``phi~_{i,a}`` (module docstring)."""
+    def domain(self, finger: str, surface: str) -> list[sp.Expr]:
+        """The domain ``d_{a,k}(p_i(x)) >= 0`` of surface a at finger i's tip."""
         f, s = self.finger(finger), self.surface(surface)
-        subs = {TIP_X: f.tip[0], TIP_Z: f.tip[1]}
-        level = s.level.subs(subs, simultaneous=True)
-        if not s.domain:
-            return level
-        domain = [d.subs(subs, simultaneous=True) for d in s.domain]
-        outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain))
-        inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in domain])
-        return sp.Piecewise((level, inside), (outside, True))
+        return [d.subs({TIP_X: f.tip[0], TIP_Z: f.tip[1]}, simultaneous=True) for d in s.domain]
+
+    def surface_label(self, surface: str) -> str:
+        return self.surface(surface).label or surface
 
     def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
         """``f_{I}(x, u)``: the free kinematics with the no-slip constraint of every finger in I.
@@ -276,71 +253,17 @@ class ManipulationModel(RelocationModel):
         self._strata_cache[key] = dyn
         return dyn
 
-    def _build(self, checked: bool) -> StratifiedSystem:
-        contacts: dict[str, Contact] = {}
-        for f in self.finger_names:
-            for s in self.surface_names:
-                name = contact_label(f, s)
-                level = self.contact_level_checked(f, s) if checked else self.contact_level(f, s)
-                contacts[name] = Contact(
-                    name, level, f"finger {f} on {self.surface(s).label or s}", s
-                )
-        strata: dict[str, Stratum] = {}
-        u = list(self.inputs)
-        for assignment in self.assignments():
-            name = stratum_label(assignment)
-            dyn = self.stratum_dynamics(assignment)
-            fields = [dyn.diff(uj).applyfunc(sp.expand) for uj in u]
-            desc = (
-                ", ".join(
-                    f"finger {f} on {self.surface(a).label or a}" for f, a in assignment.items()
-                )
-                or "all fingers free"
-            )
-            strata[name] = Stratum(
-                name,
-                frozenset(contact_label(f, a) for f, a in assignment.items()),
-                dyn,
-                fields,
-                None,
-                desc,
-            )
-        return StratifiedSystem(
-            self.states,
-            self.inputs,
-            contacts,
-            strata,
-            self.parameters,
-            name=self.name + ("_check" if checked else ""),
-            source=self.source,
-        )
-
     @cached_property
     def system(self) -> StratifiedSystem:
         """The planning stratified system (smooth contact levels), validated."""
-        sys_ = self._build(checked=False)
+        sys_ = self.build_system(checked=False)
         sys_.validate()
         return sys_
 
     @cached_property
     def check_system(self) -> StratifiedSystem:
         """The same strata with domain-aware contact levels, for the hybrid re-simulation."""
-        return self._build(checked=True)
-
-    def stratum_name(self, assignment: Mapping[str, str]) -> str:
-        name = stratum_label(assignment)
-        if name not in self.system.strata:
-            raise ModelError(
-                f"stratum {name} is not generated (min_contacts = {self.min_contacts})"
-            )
-        return name
-
-    def assignment_of(self, stratum: str) -> dict[str, str]:
-        """``{finger: surface}`` of a generated stratum."""
-        for a in self.assignments():
-            if stratum_label(a) == stratum:
-                return a
-        raise ModelError(f"unknown stratum {stratum!r}")
+        return self.build_system(checked=True)
 
     # ------------------------------------------------------------------ numerics
     def _lambdify(self, exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]):
@@ -474,3 +397,18 @@ class ManipulationModel(RelocationModel):
             if str(sym) == name:
                 return float(v)
         raise ModelError(f"unknown parameter {name!r}")
+
+
+__all__ = [
+    "CLEARANCE_PREFIX",
+    "TIP_X",
+    "TIP_Z",
+    "Finger",
+    "Limit",
+    "ManipulationModel",
+    "Obstacle",
+    "Surface",
+    "contact_label",
+    "display_label",
+    "stratum_label",
+]

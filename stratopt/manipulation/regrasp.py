@@ -67,16 +67,11 @@ from stratopt.manipulation.forces import (
     min_norm_contact_forces,
     palm_friction_wrench,
 )
-from stratopt.manipulation.model import (
-    CLEARANCE_PREFIX,
-    DOMAIN_BOUNDARY_TOLERANCE,
-    contact_label,
-    stratum_label,
-)
+from stratopt.manipulation.model import CLEARANCE_PREFIX
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
 from stratopt.simulate import HybridSimulation
-from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+from stratopt.systems.strata import StratifiedSystem
 
 REGRASP_KIND = "regrasp"
 """Value of ``manipulation.kind`` that selects this model."""
@@ -320,15 +315,6 @@ class RegraspModel(RelocationModel):
         out.append({})  # S_0: both fingers free, the object resting on the palm
         return out
 
-    def assignment_of(self, stratum: str) -> dict[str, str]:
-        for a in self.assignments():
-            if stratum_label(a) == stratum:
-                return a
-        raise ModelError(f"unknown stratum {stratum!r}")
-
-    def stratum_name(self, assignment: Mapping[str, str]) -> str:
-        return stratum_label(assignment)
-
     def _relative(self, finger: str) -> tuple[sp.Expr, sp.Expr]:
         xs, ys, _ = (self.sym[n] for n in FINGER_STATES[finger])
         return xs - self.sym["x_o"], ys - self.sym["y_o"]
@@ -357,14 +343,6 @@ class RegraspModel(RelocationModel):
         h = self.sym[FINGER_STATES[finger][2]]
         return [lm - s, lm + s, -h, nr]
 
-    def contact_level_checked(self, finger: str, face: str) -> sp.Expr:
-        """Domain-aware level ``phi~_{i,a}`` (as in :mod:`stratopt.manipulation.model`)."""
-        level = self.contact_level(finger, face)
-        dom = self.domain(finger, face)
-        outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in dom))
-        inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in dom])
-        return sp.Piecewise((level, inside), (outside, True))
-
     def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
         """``f_I(x, u)`` of the stratum (module docstring)."""
         X, U = self.sym, self.usym
@@ -390,39 +368,10 @@ class RegraspModel(RelocationModel):
                         rates[sname] = U[uname]
         return sp.Matrix([rates[n] for n in self.sym])
 
-    def _build(self, checked: bool) -> StratifiedSystem:
-        contacts = {}
-        for f in FINGERS:
-            for a in FACES:
-                name = contact_label(f, a)
-                level = self.contact_level_checked(f, a) if checked else self.contact_level(f, a)
-                contacts[name] = Contact(name, level, f"finger {f} on face {a}", a)
-        strata = {}
-        for assignment in self.assignments():
-            name = stratum_label(assignment)
-            dyn = self.stratum_dynamics(assignment)
-            fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
-            desc = (
-                ", ".join(f"finger {f} on face {a}" for f, a in assignment.items())
-                or "no finger in contact: the object rests on the palm"
-            )
-            strata[name] = Stratum(
-                name,
-                frozenset(contact_label(f, a) for f, a in assignment.items()),
-                dyn,
-                fields,
-                None,
-                desc,
-            )
-        return StratifiedSystem(
-            self.states,
-            self.inputs,
-            contacts,
-            strata,
-            self.parameters,
-            name=self.name + ("_check" if checked else ""),
-            source=self.source,
-        )
+    free_description = "no finger in contact: the object rests on the palm"
+
+    def surface_label(self, surface: str) -> str:
+        return f"face {surface}"
 
     @cached_property
     def system(self) -> StratifiedSystem:
@@ -433,7 +382,7 @@ class RegraspModel(RelocationModel):
         symbolically without restricting to the stratum (cheaper than ``validate``, which since the
         restriction fix for trigonometric levels also passes on this model; tests/test_systems.py).
         """
-        system = self._build(checked=False)
+        system = self.build_system(checked=False)
         x = sp.Matrix(self.states)
         for name, st in system.strata.items():
             for c in sorted(st.contacts):
@@ -450,7 +399,7 @@ class RegraspModel(RelocationModel):
     @cached_property
     def check_system(self) -> StratifiedSystem:
         """The same strata with domain-aware levels, for :class:`~stratopt.simulate.HybridSimulator`."""
-        return self._build(checked=True)
+        return self.build_system(checked=True)
 
     # ------------------------------------------------------------------ numerics
     def object_pose(self, x: np.ndarray) -> tuple[np.ndarray, float]:
