@@ -13,7 +13,6 @@ import yaml
 from stratopt.config import ConfigError
 from stratopt.config.relocation import load_postprocess_config
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.manipulation.check import check_plan
 from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
 from stratopt.relocation import build_plan
 from stratopt.relocation.postprocess import (
@@ -74,7 +73,6 @@ def refined(stair, tmp_path_factory):
         run.model,
         plan,
         check,
-        lambda s: check_plan(run.model, run.start, s),
         out,
         config=_config({"enabled": True, **FAST}, {"mode": "time_optimal"}),
         progress=lambda *call: calls.append(call),
@@ -196,7 +194,6 @@ def test_infeasible_refinement_fails_and_keeps_the_relocation_plan(stair, tmp_pa
         run.model,
         plan,
         check,
-        lambda s: check_plan(run.model, run.start, s),
         tmp_path,
         config=_config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 15}),
     )
@@ -212,7 +209,7 @@ def test_nothing_asked_changes_nothing(stair, tmp_path):
     run, _, check = stair
     plan = _fresh_plan(stair)
     before = plan.to_dict()
-    post = postprocess_relocation(CONFIG, run.model, plan, check, lambda s: check, tmp_path)
+    post = postprocess_relocation(CONFIG, run.model, plan, check, tmp_path)
     assert post.report == "" and plan.to_dict() == before and not list(tmp_path.iterdir())
 
 

@@ -357,7 +357,7 @@ def test_auto_prefers_simultaneous_when_both_fingers_relocate(simultaneous):
 
 
 def test_auto_falls_back_to_alternate(simultaneous, monkeypatch):
-    from stratopt.manipulation import regrasp_planner as rp
+    from stratopt.manipulation import regrasp_steps as rp
 
     def blocked(self, first, second, problems):
         raise rp.RelocationError("simultaneous: blocked for the test")

@@ -21,7 +21,11 @@ TOLERANCE = 1e-12
 
 NOTES: set[str] = set()
 """Representation changes (keys added, removed or renamed), reported apart from the plan."""
-RENAMED = {"face": "surface", "min_relocation_clearance": "min_transfer_clearance"}
+RENAMED = {
+    "face": "surface",
+    "min_relocation_clearance": "min_transfer_clearance",
+    "final_faces": "final_assignment",
+}
 """Keys renamed by the one driver / one check (old name: new name)."""
 
 

@@ -46,7 +46,6 @@ from stratopt.manipulation.model import (
     Obstacle,
     Surface,
 )
-from stratopt.manipulation.planner import RelocationOptions
 from stratopt.manipulation.regrasp import (
     CARRIER_INPUTS,
     FACES,
@@ -60,7 +59,8 @@ from stratopt.manipulation.regrasp import (
     RegraspLoad,
     RegraspModel,
 )
-from stratopt.manipulation.regrasp_planner import RegraspOptions, RegraspRun
+from stratopt.manipulation.regrasp_steps import RegraspOptions
+from stratopt.manipulation.surface_steps import RelocationOptions
 from stratopt.timing import Limits, LimitsError
 
 STAIR_KIND = DEFAULT_MANIPULATION_KIND
@@ -92,18 +92,28 @@ class PostprocessConfig:
 
 @dataclass
 class RelocationRun:
-    """A loaded relocation run (model A)."""
+    """A loaded relocation run of either model: what the driver and its hooks read.
+
+    ``direction`` is model A's direction of travel; ``start_faces``, ``palm_goal``,
+    ``final_palm_goal``, ``object_twist`` (``(v_x, v_y, omega, duration)``) and ``belief`` (the
+    believed half sides) are model B's.
+    """
 
     name: str
-    model: ManipulationModel
+    model: ManipulationModel | RegraspModel
     problem_path: Path
     start: np.ndarray
     goal: dict[str, str]
     relocation_order: list[str]
-    direction: float
-    options: RelocationOptions = field(default_factory=RelocationOptions)
+    options: RelocationOptions | RegraspOptions
     path: Path | None = None
     postprocess: PostprocessConfig | None = None
+    direction: float = 1.0
+    start_faces: dict[str, str] = field(default_factory=dict)
+    palm_goal: np.ndarray | None = None
+    final_palm_goal: np.ndarray | None = None
+    object_twist: tuple[float, float, float, float] | None = None
+    belief: tuple[float, float] | None = None
 
 
 # ---------------------------------------------------------------------- helpers
@@ -413,14 +423,14 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
         x0,
         dict(spec.goal),
         order,
-        float(spec.direction),
         RelocationOptions(**spec.options.model_dump()),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        direction=float(spec.direction),
     )
 
 
-def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RegraspRun:
+def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RelocationRun:
     """Load a regrasp run file (model B; ``model``: the problem's model when already loaded)."""
     path = Path(path)
     doc = load_yaml(path)
@@ -459,25 +469,25 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Reg
                 f"{model.face_level(x0, f, start_faces[f]):.3g}, h must be < 0, the projection "
                 f"at least corner_margin from the corners)",
             )
-    return RegraspRun(
+    return RelocationRun(
         spec.name or path.stem,
         model,
         problem_path,
         x0,
-        start_faces,
         goal,
         order,
-        palm_pose("palm_goal", spec.palm_goal),
-        palm_pose("final_palm_goal", spec.final_palm_goal),
-        twist,
-        belief,
         RegraspOptions(**spec.options.model_dump()),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        start_faces=start_faces,
+        palm_goal=palm_pose("palm_goal", spec.palm_goal),
+        final_palm_goal=palm_pose("final_palm_goal", spec.final_palm_goal),
+        object_twist=twist,
+        belief=belief,
     )
 
 
-def load_run(path: str | Path) -> RelocationRun | RegraspRun:
+def load_run(path: str | Path) -> RelocationRun:
     """Load a relocation run of either model, by its problem's ``manipulation.kind``."""
     if manipulation_kind(path) == REGRASP_KIND:
         return load_regrasp_run(path)

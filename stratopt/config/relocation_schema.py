@@ -12,8 +12,8 @@ from these models.
 * :class:`RegraspProblemModel`: a regrasp problem (model B, ``manipulation.kind: regrasp``);
 * :class:`RelocationRunModel` and :class:`RegraspRunModel`: the runs of either model, whose
   ``options:`` are generated from the planners' option dataclasses
-  (:class:`~stratopt.manipulation.planner.RelocationOptions`,
-  :class:`~stratopt.manipulation.regrasp_planner.RegraspOptions`) by :func:`options_model`.
+  (:class:`~stratopt.manipulation.surface_steps.RelocationOptions`,
+  :class:`~stratopt.manipulation.regrasp_steps.RegraspOptions`) by :func:`options_model`.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from stratopt.config.schema import (
     TimingOptions,
 )
 from stratopt.manipulation.model import LIMIT_KINDS
-from stratopt.manipulation.planner import RelocationOptions
 from stratopt.manipulation.regrasp import CARRIER_INPUTS, REGRASP_KIND, RegraspLoad
-from stratopt.manipulation.regrasp_planner import STRING_OPTIONS, RegraspOptions
+from stratopt.manipulation.regrasp_steps import STRING_OPTIONS, RegraspOptions
+from stratopt.manipulation.surface_steps import RelocationOptions
 
 SURFACES_KIND = "surfaces"
 """``manipulation.kind`` of the multi-surface model (model A, the default)."""
@@ -201,7 +201,7 @@ class RegraspProblemModel(StrictModel):
 def options_model(cls: type, overrides: dict[str, Any] | None = None) -> type[BaseModel]:
     """A strict pydantic model of the options dataclass ``cls``: a float option is a
     non-negative number (or constant expression), an int option a non-negative integer, a str
-    option one of :data:`~stratopt.manipulation.regrasp_planner.STRING_OPTIONS`; the defaults
+    option one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`; the defaults
     are the dataclass's and the descriptions its numpy ``Attributes`` (``overrides`` replaces
     the type of the fields it names)."""
     overrides = overrides or {}

@@ -5,7 +5,7 @@
 * :mod:`~stratopt.manipulation.palm`: step 1, palm motion by LS in forward P. Hall coordinates;
 * :mod:`~stratopt.manipulation.contract`: what a relocation model provides (with the driver's hooks);
 * :mod:`~stratopt.manipulation.driver`: the one driver of steps 1-6, every decision recorded;
-* :mod:`~stratopt.manipulation.planner` and :mod:`~stratopt.manipulation.regrasp_planner`: the
+* :mod:`~stratopt.manipulation.surface_steps` and :mod:`~stratopt.manipulation.regrasp_steps`: the
   hooks of model A (surfaces) and model B (regrasp);
 * :mod:`~stratopt.manipulation.check`: independent hybrid re-simulation and the manipulation checks;
 * :mod:`~stratopt.manipulation.estimate`: the line fit and the pose estimate;
@@ -33,7 +33,7 @@ from stratopt.manipulation.model import (
     stratum_label,
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
-from stratopt.manipulation.planner import RelocationOptions, SurfaceEstimate
+from stratopt.manipulation.surface_steps import RelocationOptions, SurfaceEstimate
 
 __all__ = [
     "ContactPoint",

@@ -68,11 +68,6 @@ class PlanCheck:
         return self.status == "ok"
 
     @property
-    def min_relocation_clearance(self) -> float:
-        """The smallest clearance on the transfer segments (model A's name)."""
-        return self.min_transfer_clearance
-
-    @property
     def forces(self) -> dict:
         """The quasi-static contact forces where held (model B), else ``{}``."""
         return self.extras.get("forces", {})

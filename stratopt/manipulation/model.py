@@ -354,8 +354,8 @@ class ManipulationModel(RelocationModel):
         return label in ("relocation: reach", "relocation (direct)")
 
     def relocation_steps(self, driver):
-        """The section-5 hooks of a multi-surface model (:class:`~stratopt.manipulation.planner.SurfaceSteps`)."""
-        from stratopt.manipulation.planner import SurfaceSteps
+        """The section-5 hooks of a multi-surface model (:class:`~stratopt.manipulation.surface_steps.SurfaceSteps`)."""
+        from stratopt.manipulation.surface_steps import SurfaceSteps
 
         return SurfaceSteps(driver)
 

@@ -531,8 +531,8 @@ class RegraspModel(RelocationModel):
         return {"forces": forces, "min_over_height": min_over, "violations": violations}
 
     def relocation_steps(self, driver):
-        """Model B's hooks (:class:`~stratopt.manipulation.regrasp_planner.RegraspSteps`)."""
-        from stratopt.manipulation.regrasp_planner import RegraspSteps
+        """Model B's hooks (:class:`~stratopt.manipulation.regrasp_steps.RegraspSteps`)."""
+        from stratopt.manipulation.regrasp_steps import RegraspSteps
 
         return RegraspSteps(driver)
 

@@ -186,7 +186,6 @@ def run_relocation(
             model,
             plan,
             chk,
-            lambda segments: check_plan(model, run.start, segments),
             tmp,
             config=run.postprocess,
             problem_path=run.problem_path,

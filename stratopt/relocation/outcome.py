@@ -12,9 +12,8 @@ class RelocationOutcome:
     """A written relocation run: the loaded ``run``, the planner's ``result``, the re-simulation
     ``check`` of its plan and the ``output`` directory.
 
-    ``result`` has ``success``, ``status`` and ``message``; ``check`` has ``ok`` and ``message``
-    (:class:`~stratopt.manipulation.check.PlanCheck` or
-    :class:`~stratopt.manipulation.regrasp_planner.RegraspCheck`).
+    ``result`` is the driver's :class:`~stratopt.manipulation.driver.RelocationResult`, ``check``
+    the :class:`~stratopt.manipulation.check.PlanCheck` of its plan.
     """
 
     run: Any

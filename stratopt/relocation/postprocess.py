@@ -39,9 +39,8 @@ left unbounded (``relax_dependent_goals``).
 
 *Verification.* :func:`refine` re-simulates the refined plan with DOP853 on the model's
 domain-aware check system (end points to ``residual_tolerance``, hybrid checks); then the
-manipulation checks (:func:`stratopt.manipulation.check.check_plan` or
-:func:`stratopt.manipulation.regrasp_planner.check_regrasp_plan`: no slip, clearance, limits,
-force closure) run on it. Any failure keeps the relocation plan, sets the plan's status to
+manipulation checks (:func:`stratopt.manipulation.check.check_plan`, the one check over the
+contract: no slip, clearance, limits, force closure where held) run on it. Any failure keeps the relocation plan, sets the plan's status to
 ``refine_failed`` and says why; there is no silent fallback.
 
 Timing
@@ -58,10 +57,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -73,6 +72,7 @@ from stratopt.config.relocation import (
 )
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
+from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.model import CLEARANCE_PREFIX
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.refine import (
@@ -90,7 +90,6 @@ from stratopt.report.progress import (
     step_done,
     step_started,
 )
-from stratopt.simulate import HybridSimulation
 from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import RetimingResult, merge_collinear, retime
@@ -109,21 +108,6 @@ TOUCH_TOLERANCE = 1e-9
 """A free tip this close to an obstacle at a segment boundary touches it (a phase end)."""
 
 
-class CheckLike(Protocol):
-    """What the manipulation checks return (PlanCheck, RegraspCheck)."""
-
-    status: str
-    message: str
-    simulation: HybridSimulation
-    min_clearance: float
-
-    @property
-    def ok(self) -> bool: ...
-
-
-Recheck = Callable[[list[Segment]], CheckLike]
-
-
 @dataclass
 class PostprocessResult:
     """Outcome of :func:`postprocess_relocation` (``report`` is Markdown for report.md)."""
@@ -133,7 +117,7 @@ class PostprocessResult:
     message: str
     segments: list[Segment]
     refinement: RefineResult | None = None
-    refined_check: CheckLike | None = None
+    refined_check: PlanCheck | None = None
     retiming: RetimingResult | None = None
     end_points: list[int] = field(default_factory=list)
     timing_checks: dict[str, Any] = field(default_factory=dict)
@@ -233,9 +217,8 @@ def refine_relocation(
     x0: Sequence[float],
     segments: Sequence[Segment],
     opts: RefineOptions,
-    recheck: Recheck,
     decision_ends: Sequence[int] = (),
-) -> tuple[RefineResult, CheckLike | None, list[int], str]:
+) -> tuple[RefineResult, PlanCheck | None, list[int], str]:
     """Refine a relocation plan; returns (result, check of the refined plan, ends, failure).
 
     ``failure`` is "" on success, else why the relocation plan is kept.
@@ -261,7 +244,7 @@ def refine_relocation(
     )
     if not result.success:
         return result, None, ends, result.message
-    check = recheck(list(result.segments))
+    check = check_plan(model, np.asarray(x0, dtype=float), result.segments)
     if not check.ok:
         return result, check, ends, f"manipulation checks of the refined plan: {check.message}"
     return result, check, ends, ""
@@ -271,8 +254,7 @@ def postprocess_relocation(
     config_path: str | Path | None,
     model,
     plan: Plan,
-    check: CheckLike,
-    recheck: Recheck,
+    check: PlanCheck,
     directory: Path,
     *,
     config: PostprocessConfig | None = None,
@@ -292,8 +274,6 @@ def postprocess_relocation(
         and errors from the refined re-simulation, ``info.refine`` / ``info.retiming``; status
         ``refine_failed`` when the refinement fails.
     check : the manipulation check of ``plan`` (its simulation is the reference path)
-    recheck : segments -> check
-        The manipulation checks, run on the refined plan.
     directory : Path
         Where refinement.json, timing.json, timed_trajectory.csv and timing.png go.
     config : PostprocessConfig, optional
@@ -319,7 +299,7 @@ def postprocess_relocation(
         t0 = time.perf_counter()
         step_started(progress, STEP_REFINEMENT)
         res, rchk, ends, failure = refine_relocation(
-            model, x0, plan.segments, config.refine, recheck, _decision_ends(plan)
+            model, x0, plan.segments, config.refine, _decision_ends(plan)
         )
         step_done(progress, STEP_REFINEMENT)
         out.times["refinement"] = time.perf_counter() - t0
@@ -424,10 +404,10 @@ def _fmt(v: float | None, spec: str = ".3g") -> str:
 
 def _refine_section(
     res: RefineResult,
-    rchk: CheckLike | None,
+    rchk: PlanCheck | None,
     ends: list[int],
     failure: str,
-    check: CheckLike,
+    check: PlanCheck,
     opts: RefineOptions,
 ) -> str:
     status = "converged" if not failure else STATUS_REFINE_FAILED

@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon as MplPolygon
 
+from stratopt.config.relocation import RelocationRun
 from stratopt.manipulation.check import PlanCheck
 from stratopt.manipulation.driver import RelocationResult
 from stratopt.manipulation.estimate import (
@@ -32,7 +33,6 @@ from stratopt.manipulation.estimate import (
 )
 from stratopt.manipulation.figures import plot_strata_sequence
 from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
-from stratopt.manipulation.regrasp_planner import RegraspRun
 from stratopt.report.animate import write_animation
 
 FIGURE_DPI = 130
@@ -58,7 +58,7 @@ def _all_samples(check: PlanCheck) -> np.ndarray:
     return np.vstack([ys for _, ys in check.simulation.samples])
 
 
-def plot_top_view(path: Path, run: RegraspRun, check: PlanCheck, title: str) -> None:
+def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) -> None:
     """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
     m = run.model
     ys = _all_samples(check)
@@ -109,7 +109,7 @@ def plot_margin(path: Path, check: PlanCheck) -> None:
     plt.close(fig)
 
 
-def animate(path: Path, run: RegraspRun, check: PlanCheck) -> None:
+def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
     """GIF of the world-frame top view: carrier palm frame, object, faces and fingers.
 
     Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
@@ -169,7 +169,7 @@ def _pose(res: RelocationResult) -> PoseEstimate | None:
     return PoseEstimate(**p) if p else None
 
 
-def intro(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+def intro(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """The object, the belief and what the planner tracks and estimates."""
     g = run.model.geometry
     return [
@@ -186,7 +186,7 @@ def intro(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     ]
 
 
-def check_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+def check_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """Force closure where held, resting margins, repairs and the transfer clearances."""
     held_min = np.degrees(chk.min_held_margin)
     rest = np.degrees(max(chk.resting_margins)) if chk.resting_margins else float("nan")
@@ -208,7 +208,7 @@ def check_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[
     ]
 
 
-def sections(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """Estimates against the true geometry, the pose, the forces and the normals."""
     g = run.model.geometry
     lines = [
@@ -241,7 +241,7 @@ def sections(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str
     return lines + _estimate_lines(run, res, chk)
 
 
-def info(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> dict:
+def info(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> dict:
     """Pose estimate vs truth and the force-based normal cross-check (plan.json and report)."""
     truth = pose_truth(run.model, res.final)
     fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
@@ -259,7 +259,7 @@ def _fmt(v: float | None, spec: str = ".3e") -> str:
     return "n/a" if v is None else format(v, spec)
 
 
-def _estimate_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
+def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     est = info(run, res, chk)
     pose = _pose(res)
     lines = [
@@ -351,7 +351,7 @@ def _estimate_lines(run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> l
     return lines
 
 
-def figures(tmp: Path, run: RegraspRun, res: RelocationResult, chk: PlanCheck) -> list:
+def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
     """top_view.png, strata.png, margin.png and regrasp.gif."""
     title = f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)"
     plot_top_view(tmp / "top_view.png", run, chk, title)

@@ -1,6 +1,6 @@
 """The section 5 algorithm on model B (regrasp across an edge), its run files and its checks.
 
-Steps (every decision is a :class:`~stratopt.manipulation.planner.Decision` in the result):
+Steps (every decision is a :class:`~stratopt.manipulation.surface_steps.Decision` in the result):
 
 1. **palm** (``S_12^{ab}``, object held in force closure): :class:`PalmPlanner` (LS in forward P.
    Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
@@ -31,9 +31,7 @@ Steps (every decision is a :class:`~stratopt.manipulation.planner.Decision` in t
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -45,7 +43,6 @@ from stratopt.manipulation.regrasp import (
     FACES,
     FINGER_INPUTS,
     FINGERS,
-    RegraspModel,
     corner_name,
     force_closure_margin,
     next_face,
@@ -142,27 +139,6 @@ class RegraspOptions:
 
 
 @dataclass
-class RegraspRun:
-    """A loaded regrasp run (configs/regrasp*.yaml)."""
-
-    name: str
-    model: RegraspModel
-    problem_path: Path
-    start: np.ndarray
-    start_faces: dict[str, str]
-    goal: dict[str, str]
-    relocation_order: list[str]
-    palm_goal: np.ndarray | None
-    final_palm_goal: np.ndarray | None
-    object_twist: tuple[float, float, float, float] | None
-    belief: tuple[float, float]
-    options: RegraspOptions = field(default_factory=RegraspOptions)
-    path: Path | None = None
-    postprocess: Any = None
-    """The run's ``refine:``/``timing:`` request (:class:`stratopt.config.relocation.PostprocessConfig`)."""
-
-
-@dataclass
 class FaceEstimate:
     """Fitted line of a face (object frame): ``n . q = offset``, from ``points`` contacts."""
 
@@ -219,24 +195,7 @@ class RegraspSteps(RelocationSteps):
     def _move(self, finger: str, q_target: np.ndarray, h_target: float, label: str) -> None:
         """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
         ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
-        if finger in self.faces:
-            raise RelocationError(f"finger {finger} is in contact; release it first")
-        m = self.model
-        p0, h0 = m.tip(self.x, finger), m.height(self.x, finger)
-        p1 = m.to_palm(self.x, q_target)
-        dist = max(float(np.linalg.norm(p1 - p0)), abs(h_target - h0))
-        if dist == 0.0:
-            return
-        T = dist / self.opts.speed
-        u = np.zeros(len(m.inputs))
-        rates = ((p1 - p0) / T).tolist() + [(h_target - h0) / T]
-        for name, r in zip(FINGER_INPUTS[finger], rates, strict=True):
-            u[m.input_index(name)] = r
-        x = self.x.copy()
-        ix = m.state_index(f"x_{finger}")
-        x[ix : ix + 2] = p1
-        x[ix + 2] = h_target
-        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self._move_both({finger: (q_target, h_target)}, label)
 
     def _release(self, finger: str) -> None:
         self.faces.pop(finger, None)
@@ -853,7 +812,8 @@ class RegraspSteps(RelocationSteps):
         )
 
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
-        """Synchronous straight motions of the free fingers in ``targets`` (object at rest)."""
+        """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
+        their object-frame points and heights, at the speed of the farthest (exact linear flow)."""
         m = self.model
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
         ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
@@ -1179,5 +1139,4 @@ class RegraspSteps(RelocationSteps):
             "pose_estimate": self.pose.to_dict() if self.pose else None,
             "faces": {k: asdict(v) for k, v in self.face_est.items()},
             "corners": self.corners,
-            "final_faces": dict(self.faces),
         }
