@@ -29,7 +29,7 @@ LIFT, GAP, REACH = 0.05, 0.05, 1.0  # lift height, smallest finger distance, lar
 class TableModel(RelocationModel):
     """Items 1-14 of the contract for the flat table (module docstring)."""
 
-    name, source, parameters = "table", None, {}
+    name, kind, source, parameters = "table", "table", None, {}
     finger_names, surface_names = FINGERS, FACES
 
     def __init__(self) -> None:

@@ -1,8 +1,11 @@
 """Compare relocation plans written now against the committed ``results/<name>/plan.json``.
 
-Usage: ``python tools/compare_relocation_plans.py OUT_DIR name [name ...]`` where
-``OUT_DIR/<name>/plan.json`` was written by ``stratopt solve configs/<name>.yaml -o OUT_DIR/<name>``
-(or with ``--solve``: the script runs :func:`stratopt.relocation.run_relocation` itself).
+Usage: ``python tools/compare_relocation_plans.py OUT_DIR name [name ...] [--solve]
+[--reference DIR]`` where ``OUT_DIR/<name>/plan.json`` was written by ``stratopt solve
+configs/<name>.yaml -o OUT_DIR/<name>`` (with ``--solve`` the script runs
+:func:`stratopt.relocation.run_relocation` itself); the reference is ``DIR/<name>/plan.json``
+(default ``results``). Wall-clock times (``info.refine``/``info.retiming`` keys ending in
+``_time`` or named ``times``) are not compared.
 
 Compared: the stratum sequence and labels of the segments, the decisions (step, kind, finger,
 stratum, segment end, message), the bottom-stratum sequence, the status, and the numbers (segment
@@ -29,6 +32,11 @@ RENAMED = {
 """Keys renamed by the one driver / one check (old name: new name)."""
 
 
+def _wall_clock(path: str) -> bool:
+    leaf = path.rsplit(".", 1)[-1]
+    return leaf.endswith("_time") or ".times" in path or leaf in ("seconds", "wall_clock")
+
+
 def _renamed(d: dict) -> dict:
     return {RENAMED.get(k, k): v for k, v in d.items()}
 
@@ -44,7 +52,8 @@ def _numbers(a, b, path: str, out: list[tuple[str, float]]) -> list[str]:
     if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None or isinstance(a, str):
         return [] if a == b else [f"{path}: {a!r} != {b!r}"]
     if isinstance(a, int | float) and isinstance(b, int | float):
-        out.append((path, abs(float(a) - float(b))))
+        if not _wall_clock(path):
+            out.append((path, abs(float(a) - float(b))))
         return []
     if isinstance(a, dict) and isinstance(b, dict):
         a, b = _renamed(a), _renamed(b)
@@ -100,6 +109,11 @@ def compare(new: dict, old: dict) -> tuple[list[str], float, str]:
 def main(argv: list[str]) -> int:
     solve = "--solve" in argv
     args = [a for a in argv if a != "--solve"]
+    reference = Path("results")
+    if "--reference" in args:
+        i = args.index("--reference")
+        reference = Path(args[i + 1])
+        del args[i : i + 2]
     out_dir, names = Path(args[0]), args[1:]
     failed = 0
     for name in names:
@@ -109,7 +123,7 @@ def main(argv: list[str]) -> int:
 
             run_relocation(Path("configs") / f"{name}.yaml", target)
         new = json.loads((target / "plan.json").read_text())
-        old = json.loads((Path("results") / name / "plan.json").read_text())
+        old = json.loads((reference / name / "plan.json").read_text())
         bad, worst, where = compare(new, old)
         # the timing and refinement summaries hold wall-clock times
         numeric_ok = worst <= TOLERANCE

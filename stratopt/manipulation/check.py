@@ -16,8 +16,8 @@ adds, for any :class:`~stratopt.manipulation.contract.RelocationModel`:
 * **model checks**: every ``model.model_checks(x, assignment)`` value is > 0 on the segments
   whose label says the object is ``held`` (force closure); on the other samples where it applies
   (the object resting on the palm) it is only reported;
-* **model extras**: ``model.check_extras(segments, simulation)`` when the model has it (the
-  quasi-static contact forces of model B); its ``violations`` join the check's.
+* **model extras**: ``model.check_extras(segments, simulation)`` (the quasi-static contact
+  forces of model B; none for model A); its ``violations`` join the check's.
 """
 
 from __future__ import annotations
@@ -131,10 +131,8 @@ def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segmen
                     )
     if max_slip > NO_SLIP_TOLERANCE:
         violations.append(f"a finger in contact slipped by {max_slip:.3g}")
-    extras = getattr(model, "check_extras", None)
-    if extras is not None:
-        out.extras = extras(segments, sim)
-        violations += out.extras.pop("violations", [])
+    out.extras = model.check_extras(segments, sim)
+    violations += out.extras.pop("violations", [])
     out.invalid_contacts = [
         v for v in sim.violations if "should hold" in v or "not a contact event" in v
     ]

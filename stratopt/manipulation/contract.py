@@ -55,9 +55,12 @@ provides, with exactly these signatures:
        strategies (obstacle, collision) (step 3); the one hook without a default;
     i. ``finish()``: the final palm motion and checks when converged (step 6);
     j. ``conclude()`` and ``estimates()``: the final estimates, JSON-ready, for plan.json.
-15. **Checks of the re-simulation**: ``check_samples`` (samples per segment) and
+15. **Checks of the re-simulation**: ``check_samples`` (samples per segment),
     ``transfer_segment(label)``, True for the segments of a relocation transfer whose clearance
-    is reported (:func:`~stratopt.manipulation.check.check_plan`).
+    is reported, and ``check_extras(segments, simulation)``, the model's extra results of the
+    re-simulated plan (``{}``; a ``violations`` list joins the check's) for
+    :func:`~stratopt.manipulation.check.check_plan`.
+16. **Kind**: ``kind``, the problem file's ``manipulation.kind`` (the report's writer).
 
 :meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
 """
@@ -66,7 +69,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -129,6 +132,7 @@ class RelocationModel(ABC):
     """
 
     name: str
+    kind: str
     source: str | None
     states: tuple[sp.Symbol, ...]
     inputs: tuple[sp.Symbol, ...]
@@ -282,6 +286,10 @@ class RelocationModel(ABC):
     def transfer_segment(self, label: str) -> bool:
         """True for a relocation transfer segment (its clearance is reported)."""
         return label.startswith("relocation")
+
+    def check_extras(self, segments: Sequence[Segment], simulation: Any) -> dict:
+        """The model's extra results of a re-simulated plan (none here)."""
+        return {}
 
 
 def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: str) -> frozenset:

@@ -3,8 +3,8 @@
 :class:`RelocationDriver` runs the loop on any :class:`~stratopt.manipulation.contract.RelocationModel`;
 what differs between models (how step 1 moves the palm, how a finger scans its own surface and
 senses a touch, how a free finger moves and an obstacle is probed, how the surfaces are
-estimated) is the model's :class:`~stratopt.manipulation.contract.RelocationSteps` (items 14-21
-of the contract). With ``steps`` the model's hooks and ``k = 0, 1, ...``:
+estimated) is the model's :class:`RelocationSteps` (item 14 of
+:mod:`~stratopt.manipulation.contract`). With ``steps`` the model's hooks and ``k = 0, 1, ...``:
 
 0. ``steps.start()``: every finger in contact at the start; the start contacts are recorded.
 4. ``todo = steps.todo()``, the fingers not on their goal surfaces in relocation order; the
@@ -301,7 +301,7 @@ class RelocationDriver:
 
 
 class RelocationSteps:
-    """A model's hooks of the driver (items 14-21 of :mod:`~stratopt.manipulation.contract`).
+    """A model's hooks of the driver (item 14 of :mod:`~stratopt.manipulation.contract`).
 
     The defaults suit a model whose fingers stand on surfaces: the start and the current
     assignment from the domain-aware bottom stratum, the fingers still to relocate in the run's
@@ -334,7 +334,7 @@ class RelocationSteps:
 
     # ------------------------------------------------------------------ hooks
     def stratum(self) -> str | None:
-        """14. The stratum a decision is recorded on: the last segment's, else the current one."""
+        """14a. The stratum a decision is recorded on: the last segment's, else the current one."""
         if self.segments:
             return self.segments[-1].stratum
         try:
@@ -343,44 +343,44 @@ class RelocationSteps:
             return None
 
     def assignment(self) -> dict[str, str]:
-        """15. ``{finger: surface}`` now (domain-aware contacts)."""
+        """14b. ``{finger: surface}`` now (domain-aware contacts)."""
         return self.model.assignment_of(self.model.check_system.bottom_stratum(self.x))
 
     def start(self) -> str:
-        """16. Check the start (every finger in contact), record its contacts; the start stratum."""
+        """14c. Check the start (every finger in contact), record its contacts; the start stratum."""
         start = start_stratum(self.model, self.x)
         for f, s in self.model.assignment_of(start).items():
             self.drv.record_contact(f, "surface", self.model.contact_point(self.x, f), s)
         return start
 
     def todo(self) -> list[str]:
-        """17. The fingers of the relocation order not on their goal surfaces."""
+        """14d. The fingers of the relocation order not on their goal surfaces."""
         here = self.assignment()
         return [f for f in self.order if here.get(f) != self.task.goal[f]]
 
     def loop_message(self, k: int, todo: list[str]) -> str | None:
-        """18. The step-4 decision opening iteration ``k`` (None: no decision)."""
+        """14e. The step-4 decision opening iteration ``k`` (None: no decision)."""
         return f"iteration {k + 1}: fingers {todo} still to relocate" if todo else None
 
     def palm(self, k: int) -> None:
-        """19. Step 1 of iteration ``k``: the palm motion with every finger in contact."""
+        """14f. Step 1 of iteration ``k``: the palm motion with every finger in contact."""
 
     def scan(self, k: int, todo: list[str]) -> None:
-        """20. Step 2 of iteration ``k``: scanning, touch sensing and the estimates."""
+        """14g. Step 2 of iteration ``k``: scanning, touch sensing and the estimates."""
 
     def relocate(self, k: int, finger: str) -> None:
-        """21. Steps 3 and 5: relocate ``finger`` (towards its goal surface)."""
+        """14h. Steps 3 and 5: relocate ``finger`` (towards its goal surface)."""
         raise NotImplementedError
 
     def finish(self) -> str:
-        """22. Step 6 when converged (final palm motion, final checks): the result's message."""
+        """14i. Step 6 when converged (final palm motion, final checks): the result's message."""
         return "every finger stands on its goal surface"
 
     def conclude(self) -> None:
-        """23. After the loop, converged or not: final estimates."""
+        """14j. After the loop, converged or not: final estimates."""
 
     def estimates(self) -> dict[str, Any]:
-        """24. The model's estimates by name, JSON-ready (``RelocationResult.estimates``)."""
+        """14j. The model's estimates by name, JSON-ready (``RelocationResult.estimates``)."""
         return {}
 
 

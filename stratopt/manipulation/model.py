@@ -346,6 +346,8 @@ class ManipulationModel(RelocationModel):
         out += [PathConstraint(f"limit {lim.name}", (lim.expr,)) for lim in self.limits]
         return out
 
+    kind = "surfaces"
+    """``manipulation.kind`` of the multi-surface model (the default kind)."""
     check_samples = 40
     """Samples per segment of the re-simulation checks."""
 

@@ -45,13 +45,10 @@ WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
 
 
 def _writer(model) -> ModuleType:
-    if getattr(model, "kind", None) == REGRASP_KIND:
-        from stratopt.relocation import regrasp
+    """The model-specific part of the outputs, by the model's kind."""
+    from stratopt.relocation import regrasp, stair
 
-        return regrasp
-    from stratopt.relocation import stair
-
-    return stair
+    return regrasp if model.kind == REGRASP_KIND else stair
 
 
 def check_info(chk: PlanCheck) -> dict[str, Any]:
