@@ -1,6 +1,7 @@
-"""The section 5 algorithm on model B (regrasp across an edge), its run files and its checks.
+"""Model B's hooks of the one driver (:class:`RegraspSteps`): the regrasp across an edge.
 
-Steps (every decision is a :class:`~stratopt.manipulation.surface_steps.Decision` in the result):
+The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
+every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do each step:
 
 1. **palm** (``S_12^{ab}``, object held in force closure): :class:`PalmPlanner` (LS in forward P.
    Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
@@ -80,7 +81,7 @@ MAX_PROBE_EXTENSIONS = 5
 
 @dataclass
 class RegraspOptions:
-    """Options of the regrasp planner (lengths in the model's units, angles in radians).
+    """Options of model B's hooks (lengths in the model's units, angles in radians).
 
     Attributes
     ----------
@@ -149,7 +150,7 @@ class FaceEstimate:
     residual: float
 
 
-# ---------------------------------------------------------------------- planner
+# ---------------------------------------------------------------------- hooks
 def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
     """Corners of the rectangle with half sides ``(A, B)`` in the object frame, by name."""
     return {

@@ -1,7 +1,9 @@
-"""The finger-relocation algorithm of the paper's section 5 (steps 1-6) on multi-surface strata.
+"""Model A's hooks of the one driver (:class:`SurfaceSteps`): steps 1-6 on multi-surface strata.
 
-State of the algorithm: the current state x on a bottom stratum ``S_I^A`` (every finger in contact),
-the plan so far (segments ``{stratum, duration, u}``), the contact points sensed, and the decisions.
+The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) holds the state of the
+algorithm (the current state x on a bottom stratum ``S_I^A``, the plan so far, the contacts
+sensed, the decisions) and runs the loop; these hooks say how a model whose fingers stand on
+surfaces does each step:
 
 1. **Palm** (:class:`~stratopt.manipulation.palm.PalmPlanner`): with every finger in contact the
    palm moves forward (role ``travel``) as far as the reach limits allow with ``reach_margin``, and
@@ -30,7 +32,7 @@ the plan so far (segments ``{stratum, duration, u}``), the contact points sensed
    palm is moved first.
 6. **Stop**: status ``"converged"`` when the goal strata are reached, otherwise the reason.
 
-Every decision is a :class:`Decision` in the result (step number, kind, message, data).
+Every decision is a :class:`~stratopt.manipulation.driver.Decision` in the result.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ UP = np.array([0.0, 1.0])
 
 @dataclass
 class RelocationOptions:
-    """Options of the relocation planner (lengths in the model's units).
+    """Options of model A's hooks (lengths in the model's units).
 
     Attributes
     ----------
@@ -171,7 +173,7 @@ class SurfaceSteps(RelocationSteps):
             if role not in model.palm_roles:
                 raise ModelError(
                     f"{model.source or model.name}: manipulation.palm_roles.{role} is required by "
-                    f"the relocation planner"
+                    f"the relocation hooks"
                 )
         self._bottom_cache: dict[str, tuple] = {}
         self._palm_cache: dict[str, PalmPlanner] = {}
