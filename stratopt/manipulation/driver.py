@@ -122,9 +122,6 @@ class RelocationResult:
     def success(self) -> bool:
         return self.status == "converged"
 
-    def decisions_of_step(self, step: int) -> list[Decision]:
-        return [d for d in self.decisions if d.step == step]
-
     def kinds(self) -> list[str]:
         return [d.kind for d in self.decisions]
 

@@ -88,10 +88,6 @@ def fit_line(
     return n, offset, residual
 
 
-def _offset_row(face: str) -> tuple[float, float]:
-    return (1.0, 0.0) if face in ("1", "3") else (0.0, 1.0)
-
-
 def estimate_pose(
     points: Mapping[str, Sequence[Sequence[float]]],
     corners: Mapping[str, tuple[Sequence[float], float]],

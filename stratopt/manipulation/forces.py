@@ -87,10 +87,6 @@ class ContactForces:
         return float(np.max(self.utilisation)) if self.feasible else float("inf")
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
 def grasp_matrix(points: np.ndarray, about: Sequence[float]) -> np.ndarray:
     """``G`` (3 x 2k): force and moment about ``about`` of unit forces at ``points`` (k x 2)."""
     pts = np.asarray(points, dtype=float)

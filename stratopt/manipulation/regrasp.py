@@ -424,10 +424,6 @@ class RegraspModel(RelocationModel):
         o, th = self.object_pose(x)
         return o + rotation(th) @ np.asarray(q, dtype=float)
 
-    def direction_to_palm(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
-        _, th = self.object_pose(x)
-        return rotation(th) @ np.asarray(d, dtype=float)
-
     def planar_distance(self, x: np.ndarray, point: np.ndarray) -> float:
         """Signed planar distance of a palm-frame point to the object's footprint."""
         g = self.geometry

@@ -252,9 +252,6 @@ class SurfaceSteps(RelocationSteps):
             )
         return out
 
-    def _surface_height(self, surface: str) -> float | None:
-        return self.surface_estimates()[surface].height
-
     # ================================================================== step 1
     def _palm_planner(self, stratum: str) -> PalmPlanner:
         if stratum not in self._palm_cache:
