@@ -13,8 +13,8 @@ import yaml
 from stratopt.config import ConfigError
 from stratopt.config.relocation import load_postprocess_config
 from stratopt.config.schema import RefineOptions, TimingOptions
-from stratopt.manipulation.check import check_plan
 from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
+from stratopt.relocation import build_plan
 from stratopt.relocation.postprocess import (
     STATUS_REFINE_FAILED,
     PostprocessConfig,
@@ -22,7 +22,6 @@ from stratopt.relocation.postprocess import (
     phase_ends,
     postprocess_relocation,
 )
-from stratopt.relocation.stair import _plan
 from stratopt.simulate import HybridSimulator, Segment
 from stratopt.timing import MERGE_DIRECTION_TOLERANCE, Limits, merge_collinear
 
@@ -51,7 +50,7 @@ def stair(stair_demo):
 
 def _fresh_plan(stair):
     run, result, check = stair
-    return _plan(run, result, check, "../problems/stair_climb.yaml")
+    return build_plan(run, result, check, "../problems/stair_climb.yaml", {})
 
 
 def _config(refine: dict | None = None, timing: dict | None = None) -> PostprocessConfig:
@@ -74,7 +73,6 @@ def refined(stair, tmp_path_factory):
         run.model,
         plan,
         check,
-        lambda s: check_plan(run.model, run.start, s),
         out,
         config=_config({"enabled": True, **FAST}, {"mode": "time_optimal"}),
         progress=lambda *call: calls.append(call),
@@ -119,7 +117,7 @@ def test_refined_stair_keeps_clearance_no_slip_and_limits(refined):
     chk = post.refined_check
     assert chk.ok, chk.message
     assert chk.min_clearance >= -CLEARANCE_TOLERANCE
-    assert chk.min_relocation_clearance > 0.0  # the transfers over the riser stay clear
+    assert chk.min_transfer_clearance > 0.0  # the transfers over the riser stay clear
     assert chk.max_slip <= 1e-9
     assert chk.worst_limit[1] >= 0.0
     assert post.refinement.path_rows > 0 and post.refinement.relaxed_goal_components > 0
@@ -196,7 +194,6 @@ def test_infeasible_refinement_fails_and_keeps_the_relocation_plan(stair, tmp_pa
         run.model,
         plan,
         check,
-        lambda s: check_plan(run.model, run.start, s),
         tmp_path,
         config=_config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 15}),
     )
@@ -212,7 +209,7 @@ def test_nothing_asked_changes_nothing(stair, tmp_path):
     run, _, check = stair
     plan = _fresh_plan(stair)
     before = plan.to_dict()
-    post = postprocess_relocation(CONFIG, run.model, plan, check, lambda s: check, tmp_path)
+    post = postprocess_relocation(CONFIG, run.model, plan, check, tmp_path)
     assert post.report == "" and plan.to_dict() == before and not list(tmp_path.iterdir())
 
 

@@ -37,6 +37,31 @@ provides, with exactly these signatures:
     positive where they apply (the force-closure margin of a held two-finger grasp); ``{}`` when
     the model has none.
 
+14. **The driver's hooks**: ``relocation_steps(driver)``, the model's
+    :class:`~stratopt.manipulation.driver.RelocationSteps` for one run of the one driver
+    (:class:`~stratopt.manipulation.driver.RelocationDriver`, steps 1-6). The driver owns the
+    loop, the decisions, the plan, the guarded motion and the contact record; the hooks say what
+    differs between models, each with a default (``RelocationSteps``):
+
+    a. ``stratum()``: the stratum a decision is recorded on;
+    b. ``assignment()``: ``{finger: surface}`` now (how contacts are tracked);
+    c. ``start()``: check the start and record its contacts (step 0);
+    d. ``todo()``: the fingers still to relocate, in relocation order (step 4);
+    e. ``loop_message(k, todo)``: the words of the return to step 1 (step 4);
+    f. ``palm(k)``: how the palm moves with every finger in contact (step 1);
+    g. ``scan(k, todo)``: how a finger scans its own surface and a touch is sensed, how an
+       obstacle is probed, and the surface estimation (step 2);
+    h. ``relocate(k, finger)``: how a free finger moves to the target surface, with the step-5
+       strategies (obstacle, collision) (step 3); the one hook without a default;
+    i. ``finish()``: the final palm motion and checks when converged (step 6);
+    j. ``conclude()`` and ``estimates()``: the final estimates, JSON-ready, for plan.json.
+15. **Checks of the re-simulation**: ``check_samples`` (samples per segment),
+    ``transfer_segment(label)``, True for the segments of a relocation transfer whose clearance
+    is reported, and ``check_extras(segments, simulation)``, the model's extra results of the
+    re-simulated plan (``{}``; a ``violations`` list joins the check's) for
+    :func:`~stratopt.manipulation.check.check_plan`.
+16. **Kind**: ``kind``, the problem file's ``manipulation.kind`` (the report's writer).
+
 :meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
 """
 
@@ -44,16 +69,58 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
 
+from stratopt.errors import ModelError
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
-from stratopt.systems.strata import StratifiedSystem
+from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+
+if TYPE_CHECKING:
+    from stratopt.manipulation.driver import RelocationDriver, RelocationSteps
 
 ON_SURFACE_TOLERANCE = 1e-9
 """Default level tolerance of :meth:`RelocationModel.on_surface`."""
+DOMAIN_BOUNDARY_TOLERANCE = 1e-7
+"""A tip counts as inside a surface's domain (for the domain-aware levels) only this far inside:
+a tip touching an obstacle face exactly at a domain boundary is not on that surface."""
+
+
+def stratum_label(assignment: Mapping[str, str]) -> str:
+    """Identifier of ``S_I^A``: ``S12_11`` for fingers 1, 2 on surface 1, ``S1_2`` for finger 1 on
+    surface 2 alone (letters, digits and single underscores, so that it can name compiled
+    functions; with a multi-character name the parts are joined by ``x``)."""
+    fingers = sorted(assignment)
+    short = all(len(f) == 1 for f in fingers) and all(len(assignment[f]) == 1 for f in fingers)
+    sep = "" if short else "x"
+    sub = sep.join(fingers) or "0"
+    sup = sep.join(assignment[f] for f in fingers)
+    return f"S{sub}_{sup}" if sup else f"S{sub}"
+
+
+def display_label(stratum: str) -> str:
+    """The paper's notation of a stratum identifier (LaTeX): ``S12_11 -> S_{12}^{11}``."""
+    head, _, sup = stratum.partition("_")
+    return f"S_{{{head[1:]}}}^{{{sup}}}" if sup else f"S_{{{head[1:]}}}"
+
+
+def contact_label(finger: str, surface: str) -> str:
+    """Contact name ``f<i>@s<a>``: finger i on surface a."""
+    return f"f{finger}@s{surface}"
+
+
+def domain_aware_level(level: sp.Expr, domain: Sequence[sp.Expr]) -> sp.Expr:
+    """``phi~ = phi`` inside the domain ``{d_k >= 0}`` (by :data:`DOMAIN_BOUNDARY_TOLERANCE`),
+    ``sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside it (positive: the surface does not exist
+    there); ``phi`` itself without a domain."""
+    if not domain:
+        return level
+    outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain))
+    inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in domain])
+    return sp.Piecewise((level, inside), (outside, True))
 
 
 class RelocationModel(ABC):
@@ -65,6 +132,7 @@ class RelocationModel(ABC):
     """
 
     name: str
+    kind: str
     source: str | None
     states: tuple[sp.Symbol, ...]
     inputs: tuple[sp.Symbol, ...]
@@ -72,6 +140,7 @@ class RelocationModel(ABC):
     manipulation: tuple[sp.Symbol, ...]
     finger_names: tuple[str, ...]
     surface_names: tuple[str, ...]
+    parameters: dict
     system: StratifiedSystem
     check_system: StratifiedSystem
 
@@ -99,13 +168,19 @@ class RelocationModel(ABC):
     def assignments(self) -> list[dict[str, str]]:
         """Every generated ``{finger: surface}`` of ``S_I^A``, bottom strata first."""
 
-    @abstractmethod
     def stratum_name(self, assignment: Mapping[str, str]) -> str:
-        """The label of the stratum of ``assignment``."""
+        """The label of the stratum of ``assignment`` (:func:`stratum_label`), if generated."""
+        name = stratum_label(assignment)
+        if name not in self.system.strata:
+            raise ModelError(f"stratum {name} is not generated ({self.source or self.name})")
+        return name
 
-    @abstractmethod
     def assignment_of(self, stratum: str) -> dict[str, str]:
         """``{finger: surface}`` of the stratum labelled ``stratum``."""
+        for a in self.assignments():
+            if stratum_label(a) == stratum:
+                return a
+        raise ModelError(f"unknown stratum {stratum!r}")
 
     def held_fingers(self, stratum: str) -> list[str]:
         """The fingers in contact on ``stratum``."""
@@ -115,6 +190,59 @@ class RelocationModel(ABC):
         """The fingers not in contact on ``stratum``."""
         held = self.assignment_of(stratum)
         return [f for f in self.finger_names if f not in held]
+
+    # ------------------------------------------------------------------ 6. the system
+    free_description = "all fingers free"
+    """Description of the stratum with no finger in contact."""
+
+    def surface_label(self, surface: str) -> str:
+        """How a surface is named in descriptions."""
+        return surface
+
+    def domain(self, finger: str, surface: str) -> list[sp.Expr]:
+        """The domain ``d_k(x) >= 0`` of contact (finger, surface); none by default."""
+        return []
+
+    def build_system(self, checked: bool) -> StratifiedSystem:
+        """The strata ``S_I^A`` of :meth:`assignments` with the contacts of every finger and
+        surface (the one strata builder): the smooth levels ``contact_level(f, a)`` for planning,
+        the domain-aware levels (:func:`domain_aware_level` with :meth:`domain`) for the check;
+        the dynamics ``stratum_dynamics(assignment)`` and their input fields."""
+        contacts: dict[str, Contact] = {}
+        for f in self.finger_names:
+            for a in self.surface_names:
+                level = self.contact_level(f, a)
+                if checked:
+                    level = domain_aware_level(level, self.domain(f, a))
+                name = contact_label(f, a)
+                contacts[name] = Contact(name, level, f"finger {f} on {self.surface_label(a)}", a)
+        strata: dict[str, Stratum] = {}
+        for assignment in self.assignments():
+            name = stratum_label(assignment)
+            dyn = self.stratum_dynamics(assignment)
+            fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
+            desc = ", ".join(
+                f"finger {f} on {self.surface_label(a)}" for f, a in assignment.items()
+            )
+            held = frozenset(contact_label(f, a) for f, a in assignment.items())
+            strata[name] = Stratum(name, held, dyn, fields, None, desc or self.free_description)
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @abstractmethod
+    def contact_level(self, finger: str, surface: str) -> sp.Expr:
+        """``phi_{i,a}(x)``: 0 on the surface, > 0 in front of it (its smooth extension)."""
+
+    @abstractmethod
+    def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
+        """``f_I(x, u)`` on the stratum of ``assignment`` (no slip of the fingers in contact)."""
 
     # ------------------------------------------------------------------ 7-13. geometry
     @abstractmethod
@@ -147,6 +275,22 @@ class RelocationModel(ABC):
         """Named model-specific values that must be positive where they apply (none here)."""
         return {}
 
+    # ------------------------------------------------------------------ 14-15. driver, checks
+    @abstractmethod
+    def relocation_steps(self, driver: RelocationDriver) -> RelocationSteps:
+        """The model's hooks of the driver for one run."""
+
+    check_samples: int = 40
+    """Samples per segment of the re-simulation checks."""
+
+    def transfer_segment(self, label: str) -> bool:
+        """True for a relocation transfer segment (its clearance is reported)."""
+        return label.startswith("relocation")
+
+    def check_extras(self, segments: Sequence[Segment], simulation: Any) -> dict:
+        """The model's extra results of a re-simulated plan (none here)."""
+        return {}
+
 
 def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: str) -> frozenset:
     """Indices of the segments on which ``finger`` is free (where its clearance applies)."""
@@ -155,4 +299,13 @@ def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: s
     )
 
 
-__all__ = ["ON_SURFACE_TOLERANCE", "RelocationModel", "free_segments"]
+__all__ = [
+    "DOMAIN_BOUNDARY_TOLERANCE",
+    "ON_SURFACE_TOLERANCE",
+    "RelocationModel",
+    "contact_label",
+    "display_label",
+    "domain_aware_level",
+    "free_segments",
+    "stratum_label",
+]

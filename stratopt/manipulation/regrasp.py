@@ -67,15 +67,11 @@ from stratopt.manipulation.forces import (
     min_norm_contact_forces,
     palm_friction_wrench,
 )
-from stratopt.manipulation.model import (
-    CLEARANCE_PREFIX,
-    DOMAIN_BOUNDARY_TOLERANCE,
-    contact_label,
-    stratum_label,
-)
+from stratopt.manipulation.model import CLEARANCE_PREFIX
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
-from stratopt.systems.strata import Contact, StratifiedSystem, Stratum
+from stratopt.simulate import HybridSimulation
+from stratopt.systems.strata import StratifiedSystem
 
 REGRASP_KIND = "regrasp"
 """Value of ``manipulation.kind`` that selects this model."""
@@ -92,6 +88,8 @@ FINGER_INPUTS = {"1": ("u_1x", "u_1y", "u_1h"), "2": ("u_2x", "u_2y", "u_2h")}
 REQUIRED_PARAMETERS = ("A", "B", "mu", "clearance", "corner_margin", "finger_gap", "reach")
 """Parameters a regrasp problem must declare (see :class:`RegraspModel`)."""
 POSITIVE_PARAMETERS = ("A", "B", "clearance", "finger_gap", "reach")
+OVER_TOLERANCE = 1e-9
+"""A free tip this far inside the footprint is over the object."""
 NONNEGATIVE_PARAMETERS = ("mu", "corner_margin")
 
 
@@ -317,15 +315,6 @@ class RegraspModel(RelocationModel):
         out.append({})  # S_0: both fingers free, the object resting on the palm
         return out
 
-    def assignment_of(self, stratum: str) -> dict[str, str]:
-        for a in self.assignments():
-            if stratum_label(a) == stratum:
-                return a
-        raise ModelError(f"unknown stratum {stratum!r}")
-
-    def stratum_name(self, assignment: Mapping[str, str]) -> str:
-        return stratum_label(assignment)
-
     def _relative(self, finger: str) -> tuple[sp.Expr, sp.Expr]:
         xs, ys, _ = (self.sym[n] for n in FINGER_STATES[finger])
         return xs - self.sym["x_o"], ys - self.sym["y_o"]
@@ -354,14 +343,6 @@ class RegraspModel(RelocationModel):
         h = self.sym[FINGER_STATES[finger][2]]
         return [lm - s, lm + s, -h, nr]
 
-    def contact_level_checked(self, finger: str, face: str) -> sp.Expr:
-        """Domain-aware level ``phi~_{i,a}`` (as in :mod:`stratopt.manipulation.model`)."""
-        level = self.contact_level(finger, face)
-        dom = self.domain(finger, face)
-        outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in dom))
-        inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in dom])
-        return sp.Piecewise((level, inside), (outside, True))
-
     def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
         """``f_I(x, u)`` of the stratum (module docstring)."""
         X, U = self.sym, self.usym
@@ -387,39 +368,10 @@ class RegraspModel(RelocationModel):
                         rates[sname] = U[uname]
         return sp.Matrix([rates[n] for n in self.sym])
 
-    def _build(self, checked: bool) -> StratifiedSystem:
-        contacts = {}
-        for f in FINGERS:
-            for a in FACES:
-                name = contact_label(f, a)
-                level = self.contact_level_checked(f, a) if checked else self.contact_level(f, a)
-                contacts[name] = Contact(name, level, f"finger {f} on face {a}", a)
-        strata = {}
-        for assignment in self.assignments():
-            name = stratum_label(assignment)
-            dyn = self.stratum_dynamics(assignment)
-            fields = [dyn.diff(u).applyfunc(sp.expand) for u in self.inputs]
-            desc = (
-                ", ".join(f"finger {f} on face {a}" for f, a in assignment.items())
-                or "no finger in contact: the object rests on the palm"
-            )
-            strata[name] = Stratum(
-                name,
-                frozenset(contact_label(f, a) for f, a in assignment.items()),
-                dyn,
-                fields,
-                None,
-                desc,
-            )
-        return StratifiedSystem(
-            self.states,
-            self.inputs,
-            contacts,
-            strata,
-            self.parameters,
-            name=self.name + ("_check" if checked else ""),
-            source=self.source,
-        )
+    free_description = "no finger in contact: the object rests on the palm"
+
+    def surface_label(self, surface: str) -> str:
+        return f"face {surface}"
 
     @cached_property
     def system(self) -> StratifiedSystem:
@@ -430,7 +382,7 @@ class RegraspModel(RelocationModel):
         symbolically without restricting to the stratum (cheaper than ``validate``, which since the
         restriction fix for trigonometric levels also passes on this model; tests/test_systems.py).
         """
-        system = self._build(checked=False)
+        system = self.build_system(checked=False)
         x = sp.Matrix(self.states)
         for name, st in system.strata.items():
             for c in sorted(st.contacts):
@@ -447,7 +399,7 @@ class RegraspModel(RelocationModel):
     @cached_property
     def check_system(self) -> StratifiedSystem:
         """The same strata with domain-aware levels, for :class:`~stratopt.simulate.HybridSimulator`."""
-        return self._build(checked=True)
+        return self.build_system(checked=True)
 
     # ------------------------------------------------------------------ numerics
     def object_pose(self, x: np.ndarray) -> tuple[np.ndarray, float]:
@@ -471,10 +423,6 @@ class RegraspModel(RelocationModel):
         """Object-frame point in the palm frame: ``o + R(th_o) q``."""
         o, th = self.object_pose(x)
         return o + rotation(th) @ np.asarray(q, dtype=float)
-
-    def direction_to_palm(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
-        _, th = self.object_pose(x)
-        return rotation(th) @ np.asarray(d, dtype=float)
 
     def planar_distance(self, x: np.ndarray, point: np.ndarray) -> float:
         """Signed planar distance of a palm-frame point to the object's footprint."""
@@ -548,6 +496,42 @@ class RegraspModel(RelocationModel):
             out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
         return out
 
+    check_samples = 24
+    """Samples per segment of the re-simulation checks."""
+
+    def transfer_segment(self, label: str) -> bool:
+        """A relocation segment that neither starts nor ends at a face (clearance 0 by design)."""
+        return label.startswith("relocation") and not label.endswith(("approach", "lift-off"))
+
+    def check_extras(self, segments: Sequence[Segment], sim: HybridSimulation) -> dict:
+        """The quasi-static contact forces where held (:func:`held_forces`) and the smallest
+        height of a free tip over the object's footprint on the transfers; ``violations``: the
+        held samples where no forces inside the friction cones balance the load."""
+        min_over = None
+        for seg, (_, ys) in zip(segments, sim.samples, strict=True):
+            free = self.free_fingers(seg.stratum)
+            if not free or not self.transfer_segment(seg.label):
+                continue
+            for y in ys:
+                for f in free:
+                    if self.planar_distance(y, self.tip(y, f)) < -OVER_TOLERANCE:
+                        h = self.height(y, f)
+                        min_over = h if min_over is None else min(min_over, h)
+        forces = held_forces(self, segments, sim)
+        violations = []
+        if forces["infeasible"]:
+            violations.append(
+                f"{forces['infeasible']} held sample(s) where no contact forces inside the "
+                f"friction cones balance the load; first: {forces['first_infeasible']}"
+            )
+        return {"forces": forces, "min_over_height": min_over, "violations": violations}
+
+    def relocation_steps(self, driver):
+        """Model B's hooks (:class:`~stratopt.manipulation.regrasp_steps.RegraspSteps`)."""
+        from stratopt.manipulation.regrasp_steps import RegraspSteps
+
+        return RegraspSteps(driver)
+
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the current two-finger grasp (true normals)."""
         if len(assignment) != len(FINGERS):
@@ -595,3 +579,75 @@ class RegraspModel(RelocationModel):
             "reach_1": float(g.reach - np.linalg.norm(p1)),
             "reach_2": float(g.reach - np.linalg.norm(p2)),
         }
+
+
+def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSimulation) -> dict:
+    """Quasi-static contact forces at every re-simulated sample of every ``held`` segment.
+
+    The forces are :meth:`RegraspModel.contact_forces` with the true geometry (what fingertip force
+    sensors would read under the minimum-norm grasp control); the load is the palm friction of the
+    segment's in-hand twist plus the external wrench. Returns the summary (largest friction-cone
+    utilisation, smallest and largest normal force, infeasible samples), one row per held segment
+    (at its middle sample) and, per face, the object-frame force directions of its finger (for
+    :func:`~stratopt.manipulation.forces.normal_interval_from_forces`).
+    """
+    rows, by_face = [], {a: [] for a in FACES}
+    max_util, min_fn, max_f, infeasible, first = 0.0, float("inf"), 0.0, 0, None
+    samples = 0
+    for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):
+        if not seg.label.startswith("held"):
+            continue
+        faces = model.assignment_of(seg.stratum)
+        twist = tuple(float(seg.u[model.input_index(n)]) for n in TWIST_INPUTS)
+        seg_util = 0.0
+        for k, y in enumerate(ys):
+            cf = model.contact_forces(y, faces, twist)
+            samples += 1
+            if not cf.feasible:
+                infeasible += 1
+                first = first or f"segment {i} ({seg.label}): {cf.message}"
+                continue
+            seg_util = max(seg_util, cf.max_utilisation)
+            max_util = max(max_util, cf.max_utilisation)
+            min_fn = min(min_fn, float(np.min(cf.normal)))
+            max_f = max(max_f, float(np.max(np.linalg.norm(cf.forces, axis=1))))
+            _, th = model.object_pose(y)
+            for f, F in zip(FINGERS, cf.forces, strict=True):
+                by_face[faces[f]].append((rotation(th).T @ F).tolist())
+            if k == len(ys) // 2:
+                rows.append(
+                    {
+                        "segment": i,
+                        "label": seg.label,
+                        "stratum": seg.stratum,
+                        "twist": list(twist),
+                        "forces": cf.forces.tolist(),
+                        "normal": cf.normal.tolist(),
+                        "tangential": cf.tangential.tolist(),
+                        "utilisation": cf.utilisation.tolist(),
+                        # JSON has no infinity: an unbounded side is null
+                        "squeeze_interval": (
+                            [float(v) if np.isfinite(v) else None for v in cf.squeeze]
+                            if cf.squeeze
+                            else None
+                        ),
+                    }
+                )
+        if rows and rows[-1]["segment"] == i:
+            rows[-1]["max_utilisation"] = seg_util
+    return {
+        "load": {
+            "weight": model.load.weight,
+            "palm_friction": model.load.palm_friction,
+            "min_normal_force": model.load.min_normal_force,
+            "external_wrench": list(model.load.external_wrench),
+        },
+        "samples": samples,
+        "max_utilisation": max_util,
+        "min_normal_force": min_fn if samples > infeasible else None,
+        "max_force": max_f,
+        "infeasible": infeasible,
+        "first_infeasible": first,
+        "segments": rows,
+        "face_forces": {a: v for a, v in by_face.items() if v},
+    }
