@@ -36,6 +36,7 @@ from stratopt.config.relocation_schema import (
 )
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, load_yaml
+from stratopt.errors import ModelError
 from stratopt.expr import ExpressionError, parse_constant, parse_expression
 from stratopt.manipulation.model import (
     TIP_X,
@@ -45,6 +46,7 @@ from stratopt.manipulation.model import (
     ManipulationModel,
     Obstacle,
     Surface,
+    terrain_from_profile,
 )
 from stratopt.manipulation.regrasp import (
     CARRIER_INPUTS,
@@ -300,7 +302,25 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
                 raise doc.error((*fp, "inputs", i), f"unknown input {u!r}; inputs are {inputs}")
         fingers.append(Finger(name, tip, tuple(su[u] for u in fd.inputs), doc.line(fp)))
 
-    surfaces = []
+    if (man.terrain is None) == (not man.surfaces):
+        raise doc.error(
+            (*mp,),
+            "give the surfaces either as `surfaces:` or as a `terrain:` profile (one of them)",
+        )
+    surfaces, obstacles = [], []
+    if man.terrain is not None:
+        tp = (*mp, "terrain", "profile")
+        vertices = [
+            tuple(_expr(doc, c, (*tp, i, j), sp_) for j, c in enumerate(v))
+            for i, v in enumerate(man.terrain.profile)
+        ]
+        try:
+            derived = terrain_from_profile(
+                vertices, {sp_[k]: v for k, v in params.items()}, man.terrain.labels
+            )
+        except ModelError as exc:
+            raise doc.error(tp, str(exc)) from None
+        surfaces, obstacles = list(derived[0]), list(derived[1])
     for name, sd in man.surfaces.items():
         spth = (*mp, "surfaces", name)
         level = _expr(doc, sd.level, (*spth, "level"), tip_syms)
@@ -309,7 +329,6 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
         )
         surfaces.append(Surface(name, level, domain, sd.label or name, doc.line(spth)))
 
-    obstacles = []
     for name, od in man.obstacles.items():
         op = (*mp, "obstacles", name)
         exprs = tuple(_expr(doc, e, (*op, "inside", i), tip_syms) for i, e in enumerate(od.inside))

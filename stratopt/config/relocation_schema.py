@@ -106,6 +106,21 @@ class LimitModel(StrictModel):
     """What the limit is (reach, length, collision or other): step 1 keeps margins by kind."""
 
 
+class TerrainModel(StrictModel):
+    """A piecewise-linear terrain profile (side view): the surfaces and the obstacles are derived.
+
+    The vertices ``(X_0, Z_0), ..., (X_n, Z_n)`` (``X`` non-decreasing) make segments; a segment
+    with ``X_{k+1} > X_k`` is a surface (named ``1, 2, ...`` in order, level: the signed distance
+    above its line, domain: ``X_k <= X <= X_{k+1}``, the first and the last unbounded outwards),
+    a segment with ``X_{k+1} = X_k`` a riser (no surface); the material below every surface is an
+    obstacle (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
+
+    profile: list[tuple[ScalarValue, ScalarValue]] = Field(min_length=2)
+    """The vertices `[X, Z]` (numbers or expressions of the parameters), X non-decreasing."""
+    labels: list[StrictStr] = Field(default_factory=list)
+    """Names shown in reports, one per surface (default: `surface 1`, ...)."""
+
+
 class SurfacesSection(StrictModel):
     """The `manipulation:` section of a multi-surface problem (model A)."""
 
@@ -121,8 +136,10 @@ class SurfacesSection(StrictModel):
     """Strata with fewer fingers in contact are not generated (a body with no finger down falls)."""
     fingers: dict[Label, FingerModel] = Field(min_length=1)
     """Fingers by name."""
-    surfaces: dict[Label, SurfaceModel] = Field(min_length=1)
-    """Surfaces by name."""
+    surfaces: dict[Label, SurfaceModel] = Field(default_factory=dict)
+    """Surfaces by name (or a `terrain:` profile; one of the two)."""
+    terrain: TerrainModel | None = None
+    """A piecewise-linear profile from which the surfaces and obstacles are derived (in place of `surfaces:`; explicit `obstacles:` are added to the derived ones)."""
     obstacles: dict[Label, ObstacleModel] = Field(default_factory=dict)
     """Obstacles by name."""
     limits: dict[Identifier, LimitModel] = Field(default_factory=dict)

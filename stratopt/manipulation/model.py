@@ -107,6 +107,71 @@ class Limit:
 LIMIT_KINDS = ("reach", "length", "collision", "other")
 
 
+def terrain_from_profile(
+    vertices: Sequence[tuple[sp.Expr, sp.Expr]],
+    parameters: Mapping[sp.Symbol, float],
+    labels: Sequence[str] = (),
+) -> tuple[tuple[Surface, ...], tuple[Obstacle, ...]]:
+    """Surfaces and obstacles of a piecewise-linear terrain profile (side view).
+
+    The vertices ``v_k = (X_k, Z_k)``, ``k = 0..n``, with ``X_{k+1} >= X_k`` (expressions of the
+    parameters), make the segments ``[v_k, v_{k+1}]``. A segment with ``X_{k+1} > X_k`` is a
+    surface, named ``1, 2, ...`` in order: with slope ``m = (Z_{k+1} - Z_k) / (X_{k+1} - X_k)``
+    its level is the signed distance above its line,
+    ``lambda(X, Z) = (Z - Z_k - m (X - X_k)) / sqrt(1 + m^2)`` (``Z - Z_k`` when horizontal),
+    and its domain ``X - X_k >= 0``, ``X_{k+1} - X >= 0`` (the first surface unbounded to the
+    left, the last to the right: the terrain goes on). A segment with ``X_{k+1} = X_k`` is a
+    riser (a step up or down): no surface. The material below each surface is a convex obstacle
+    ``{X - X_k >= 0, X_{k+1} - X >= 0, -lambda >= 0}`` (the same unbounded sides), so a riser is
+    the side face of the higher neighbour's obstacle.
+
+    Raises
+    ------
+    ModelError
+        Fewer than two vertices, an ``X`` that decreases, or no surface (every segment vertical).
+    """
+    if len(vertices) < 2:
+        raise ModelError("terrain.profile needs at least two vertices")
+    num = [
+        (float(sp.sympify(x).subs(parameters)), float(sp.sympify(z).subs(parameters)))
+        for x, z in vertices
+    ]
+    pieces = []
+    for k in range(len(vertices) - 1):
+        if num[k + 1][0] < num[k][0]:
+            raise ModelError(
+                f"terrain.profile: X decreases from vertex {k} ({num[k][0]}) to vertex {k + 1} "
+                f"({num[k + 1][0]}); the vertices must be ordered along X"
+            )
+        if num[k + 1][0] > num[k][0]:
+            pieces.append(k)
+    if not pieces:
+        raise ModelError("terrain.profile: every segment is vertical, there is no surface")
+    if labels and len(labels) != len(pieces):
+        raise ModelError(
+            f"terrain.labels: {len(labels)} labels for {len(pieces)} surfaces of the profile"
+        )
+    surfaces, obstacles = [], []
+    for i, k in enumerate(pieces):
+        x0, z0 = (sp.sympify(v) for v in vertices[k])
+        x1, z1 = (sp.sympify(v) for v in vertices[k + 1])
+        slope = sp.simplify((z1 - z0) / (x1 - x0))
+        if num[k + 1][1] == num[k][1]:
+            level = TIP_Z - z0
+        else:
+            level = (TIP_Z - z0 - slope * (TIP_X - x0)) / sp.sqrt(1 + slope**2)
+        bounds = []
+        if i > 0:
+            bounds.append(TIP_X - x0)
+        if i < len(pieces) - 1:
+            bounds.append(x1 - TIP_X)
+        name = str(i + 1)
+        label = labels[i] if labels else f"surface {name}"
+        surfaces.append(Surface(name, level, tuple(bounds), label))
+        obstacles.append(Obstacle(f"below_{name}", (*bounds, -level), f"material below {label}"))
+    return tuple(surfaces), tuple(obstacles)
+
+
 @dataclass
 class ManipulationModel(RelocationModel):
     """A stratified manipulation model on multi-surface strata (module docstring): a
@@ -403,6 +468,7 @@ class ManipulationModel(RelocationModel):
 
 __all__ = [
     "CLEARANCE_PREFIX",
+    "terrain_from_profile",
     "TIP_X",
     "TIP_Z",
     "Finger",
