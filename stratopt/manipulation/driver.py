@@ -255,7 +255,7 @@ class RelocationDriver:
         """Steps 1-6 (module docstring)."""
         steps, x0 = self.steps, self.x.copy()
         self.start: str | None = None
-        status, message = "failed", "loop limit reached"
+        status, message = "failed", f"loop limit reached (max_loops = {steps.max_loops})"
         try:
             self.start = steps.start()
             k = 0

@@ -48,6 +48,7 @@ from stratopt.errors import ModelError
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     PENETRATION_TOLERANCE,
+    ROOT_TOLERANCE,
     RelocationDriver,
     RelocationError,
     RelocationSteps,
@@ -71,10 +72,18 @@ CONTACT_NEWTON_STEPS = 4
 """Newton corrections of a landing duration so that the contact level is exactly zero."""
 PROBE_MAX_HEIGHT = 10.0
 """Largest height a finger slides up along an obstacle while probing it."""
+PROBE_FIRST_HEIGHT = 0.05
+"""First bracket of the slide's duration (doubled until the top is passed)."""
+PROBE_LABEL = "probe: slide up the obstacle face"
+"""Label of the slide up a touched face."""
 MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
+HEIGHT_STEP = 0.01
+"""Resolution of the body height change searched for a target point (step 5, length limit)."""
+MAX_HEIGHT_CHANGE = 0.5
+"""Largest body height change searched for a target point."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
 UP = np.array([0.0, 1.0])
@@ -179,9 +188,11 @@ class SurfaceSteps(RelocationSteps):
         self._palm_cache: dict[str, PalmPlanner] = {}
         self._ls_cache: dict[str, tuple] = {}
         self._tip_rate_cache: dict[tuple[str, str], object] = {}
-        # surface -> (edge X, bracket, side): side "end" when the surface stops at the edge in the
-        # travel direction, "start" when it begins there
-        self.edges: dict[str, tuple[float, tuple[float, float], str]] = {}
+        # (surface, side) -> (edge X, bracket): side "end" where the surface stops in the travel
+        # direction, "start" where it begins
+        self.edges: dict[tuple[str, str], tuple[float, tuple[float, float]]] = {}
+        # surface -> the surface found beginning at its end edge (step 2's probe): the route
+        self.next_surface: dict[str, str] = {}
         self.last_valid: dict[str, float] = {}
 
     def _record_contact(self, finger: str, surface: str) -> None:
@@ -235,7 +246,7 @@ class SurfaceSteps(RelocationSteps):
         for s in self.model.surface_names:
             pts = np.array([c.point for c in self.contacts if c.surface == s]).reshape(-1, 2)
             zs = pts[:, 1]
-            edge = self.edges.get(s)
+            edge = self.edges.get((s, "end")) or self.edges.get((s, "start"))
             normal, residual = None, None
             if len(pts) >= MIN_LINE_POINTS and np.ptp(pts[:, 0]) > 0:
                 n, _, residual = fit_line(pts, UP)
@@ -260,9 +271,13 @@ class SurfaceSteps(RelocationSteps):
             )
         return self._palm_cache[stratum]
 
-    def _palm_line(self, role: str, t: float) -> np.ndarray:
-        """State after moving the palm variable of ``role`` by ``t`` with every tip fixed."""
-        stratum = self.model.check_system.bottom_stratum(self.x)
+    def _palm_line(
+        self, role: str, t: float, x: np.ndarray | None = None, stratum: str | None = None
+    ) -> np.ndarray:
+        """State after moving the palm variable of ``role`` by ``t`` from ``x`` (default: the
+        current state) with the tips in contact on ``stratum`` (default: every tip) fixed."""
+        x = self.x if x is None else x
+        stratum = stratum or self.model.check_system.bottom_stratum(x)
         var = self.model.palm_roles[role]
         st = self.system.strata[stratum]
         i = self.model.state_index(var)
@@ -270,7 +285,7 @@ class SurfaceSteps(RelocationSteps):
         rate = float(self.system.substituted(st.input_fields[j][i]))
         u = np.zeros(len(self.system.inputs))
         u[j] = np.sign(t / rate)
-        return self.drv.flow(stratum)(self.x, u, abs(t / rate))
+        return self.drv.flow(stratum)(x, u, abs(t / rate))
 
     def _max_palm_move(
         self, role: str, sign: float, limit: float, kinds: Sequence[str], margin: float
@@ -407,11 +422,9 @@ class SurfaceSteps(RelocationSteps):
         self._record_contact(finger, surface)
         return None
 
-    def _probe_obstacle(self, finger: str, surface: str) -> None:
-        """Slide up along the touched face until the point ahead is free; back off; lower."""
-        stratum = self.segments[-1].stratum
-        hit = self.model.tip(self.x, finger)
-        self.drv.record_contact(finger, "obstacle_hit", hit)
+    def _slide_up(self, stratum: str, finger: str) -> Segment:
+        """The slide of the free ``finger`` up the touched face (tip velocity ``(0, 1)``) to the
+        height where the point :data:`PROBE_DEPTH` ahead is free (Brent's method)."""
         J, idx = self._tip_fields(self.x, stratum, finger)
         up = np.linalg.solve(J, np.array([0.0, 1.0]))
         u = np.zeros(len(self.system.inputs))
@@ -424,20 +437,67 @@ class SurfaceSteps(RelocationSteps):
             p = self.model.tip(flow(x0, u, t), finger)
             return self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
 
-        t_hi = 0.05
+        t_hi = PROBE_FIRST_HEIGHT
         while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:
             t_hi *= 2
-        t_top = brentq(ahead, 0.0, t_hi, xtol=1e-14)
-        self._run(
-            [
-                Segment(
-                    stratum,
-                    float(t_top),
-                    tuple(float(v) for v in u),
-                    "probe: slide up the obstacle face",
+        if ahead(t_hi) < 0:
+            raise RelocationError(
+                f"finger {finger}: the obstacle face at X = {self.model.tip(x0, finger)[0]:.4f} "
+                f"rises more than {PROBE_MAX_HEIGHT} (a wall): not supported"
+            )
+        t_top = brentq(ahead, 0.0, t_hi, xtol=ROOT_TOLERANCE)
+        return Segment(stratum, float(t_top), tuple(float(v) for v in u), PROBE_LABEL)
+
+    def _raise_free(
+        self, stratum: str, finger: str, slide: Segment, viol: dict[str, float]
+    ) -> None:
+        """Step 5 while probing (move another part first): the slide up the face would break the
+        length limits ``viol``; raise the body on ``stratum`` (the probing finger free, its tip
+        kept) by the largest shortfall plus ``leg_margin``, if every limit then holds along the
+        raise and the slide; otherwise stop with the reason."""
+        need = max(-v for v in viol.values()) + self.opt.leg_margin
+        kinds = {self._limit_kind(k) for k in viol}
+        tip = self.model.tip(self.x, finger)
+        goal = self.x.copy()
+        goal[self.model.state_index(str(self.model.palm_roles["height"]))] += need
+        goal = self._goal_for_tip(goal, stratum, finger, tip)
+        if kinds == {"length"}:
+            segs = self._ls_move(stratum, goal, "probe: raise the body", commit=False)
+            y = self.drv.samples(self.x, segs)[-1][1] if segs else self.x
+            after = self.drv.violated_limits(self.x, segs)
+            if not after:
+                x_keep = self.x
+                self.x = y
+                after = self.drv.violated_limits(y, [self._slide_up(stratum, finger)])
+                self.x = x_keep
+            if not after:
+                self._decide(
+                    5,
+                    "move_other_part_first",
+                    f"finger {finger}: sliding up the obstacle face violates {sorted(viol)}: raise "
+                    f"the body by {need:.4f} first",
+                    finger,
+                    raise_by=need,
                 )
-            ]
+                self._run(segs)
+                return
+        raise RelocationError(
+            f"finger {finger}: the obstacle face at X = {tip[0]:.4f} rises higher than the finger "
+            f"reaches (sliding up to its top violates {sorted(viol)}, and raising the body does "
+            "not help): the riser is out of reach"
         )
+
+    def _probe_obstacle(self, finger: str, surface: str) -> None:
+        """Slide up along the touched face until the point ahead is free; back off; lower."""
+        stratum = self.segments[-1].stratum
+        hit = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_hit", hit)
+        slide = self._slide_up(stratum, finger)
+        viol = self.drv.violated_limits(self.x, [slide])
+        if viol:
+            self._raise_free(stratum, finger, slide, viol)
+            slide = self._slide_up(stratum, finger)
+        self._run([slide])
         top = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "obstacle_top", top)
         beyond = (top[0] + self.dir * PROBE_DEPTH, top[1])
@@ -451,9 +511,10 @@ class SurfaceSteps(RelocationSteps):
             None,
         )
         bracket = (self.last_valid.get(surface, float(hit[0])), float(hit[0]))
-        self.edges[surface] = (float(hit[0]), bracket, "end")
+        self.edges[(surface, "end")] = (float(hit[0]), bracket)
         if top_surface is not None:
-            self.edges[top_surface] = (float(hit[0]), bracket, "start")
+            self.edges[(top_surface, "start")] = (float(hit[0]), bracket)
+            self.next_surface[surface] = top_surface
             self.drv.record_contact(finger, "surface", top, top_surface)
         self._decide(
             2,
@@ -516,12 +577,8 @@ class SurfaceSteps(RelocationSteps):
             )
 
     def _scan_blocked(self, finger: str, surface: str, X: float) -> str | None:
-        edge = self.edges.get(surface)
-        if (
-            edge is not None
-            and edge[2] == "end"
-            and self.dir * (X - edge[0]) > -self.opt.edge_margin
-        ):
+        edge = self.edges.get((surface, "end"))
+        if edge is not None and self.dir * (X - edge[0]) > -self.opt.edge_margin:
             return f"is beyond the estimated edge of surface {surface} (X = {edge[0]:.4f})"
         tip = self.model.tip(self.x, finger)
         bottom = self.model.check_system.bottom_stratum(self.x)
@@ -589,20 +646,27 @@ class SurfaceSteps(RelocationSteps):
             raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
         self._record_contact(finger, surface)
 
-    def _target_point(self, finger: str, surface: str, common: str):
-        """First point of ``surface`` (past its estimated edge) where every limit holds with margin.
+    def _target_point(self, finger: str, surface: str, common: str, x: np.ndarray | None = None):
+        """First point of ``surface`` (past its estimated start edge, ``edge_margin`` before its
+        estimated end edge if known) where every limit holds with margin, from state ``x``
+        (default: the current state).
 
         Returns ``(X, Z, None)`` or ``(None, None, failing_kinds)``.
         """
+        x = self.x if x is None else x
         est = self.surface_estimates()[surface]
-        if est.edge is None or est.height is None:
+        start = self.edges.get((surface, "start"))
+        if start is None or est.height is None:
             return None, None, {"unknown": "surface not estimated yet"}
+        end = self.edges.get((surface, "end"))
         Z = est.height
-        X = est.edge + self.dir * self.opt.edge_margin
+        X = start[0] + self.dir * self.opt.edge_margin
         failing: dict[str, float] = {}
         previous: dict[str, float] = {}
         for _ in range(int(TARGET_SEARCH_LENGTH / TARGET_STEP)):
-            y = self._goal_for_tip(self.x, common, finger, (X, Z))
+            if end is not None and self.dir * (X - end[0]) > -self.opt.edge_margin:
+                break
+            y = self._goal_for_tip(x, common, finger, (X, Z))
             vals = self.model.limit_values(y)
             bad = {k: v for k, v in vals.items() if v < self.opt.leg_margin - 1e-12}
             if not bad:
@@ -667,6 +731,49 @@ class SurfaceSteps(RelocationSteps):
         )
         return self.palm_move(goal, "raise the body for the relocation", step=5)
 
+    def _height_for_target(
+        self, finger: str, surface: str, common: str, failing: dict[str, float]
+    ) -> bool:
+        """Step 5 for a length limit at the target: raise or lower the body (every finger in
+        contact) by the smallest ``dc`` on a grid of :data:`HEIGHT_STEP` (``|dc| <=``
+        :data:`MAX_HEIGHT_CHANGE`) after which the length limits of the fingers in contact hold
+        with ``leg_margin`` and a target point of ``surface`` exists; True when the body moved."""
+        steps = np.arange(HEIGHT_STEP, MAX_HEIGHT_CHANGE + HEIGHT_STEP / 2, HEIGHT_STEP)
+        for dc in (v for a in steps for v in (a, -a)):
+            y = self._palm_line("height", dc)
+            held = {
+                k: v
+                for k, v in self.model.limit_values(y).items()
+                if v < self.opt.leg_margin - LIMIT_TOLERANCE
+            }
+            if held:
+                continue
+            X, _, _ = self._target_point(finger, surface, common, y)
+            if X is None:
+                continue
+            planner = self._palm_planner(self.model.check_system.bottom_stratum(self.x))
+            self._decide(
+                5,
+                "move_other_part_first",
+                f"no target point of surface {surface} keeps the length limits "
+                f"{sorted(failing)} at the current body height: "
+                f"{'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} first (target "
+                f"X = {X:.4f} then valid)",
+                finger,
+                height_change=float(dc),
+            )
+            return self.palm_move(
+                y[planner.palm_indices], "move the body height for the target", step=5
+            )
+        self._decide(
+            5,
+            "height_impossible",
+            f"no body height within +-{MAX_HEIGHT_CHANGE} gives a target point of surface "
+            f"{surface} keeping the length limits {sorted(failing)}",
+            finger,
+        )
+        return False
+
     def _relocate(self, finger: str, surface: str) -> bool:
         """Steps 3 and 5 for one finger; True when it stands on ``surface``."""
         for attempt in range(ALTERNATION_LIMIT + 1):
@@ -697,6 +804,12 @@ class SurfaceSteps(RelocationSteps):
                 X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
                 if self.gait(other, X_o) is not None:
                     raise RelocationError(f"finger {other} hit an obstacle while making room")
+                continue
+            if (
+                kinds <= {"length"}
+                and attempt < ALTERNATION_LIMIT
+                and self._height_for_target(finger, surface, common, failing)
+            ):
                 continue
             if "reach" in kinds and attempt < ALTERNATION_LIMIT:
                 self._decide(
@@ -788,9 +901,51 @@ class SurfaceSteps(RelocationSteps):
         if self.scan_enabled:
             self.step2(self.task.goal)
 
+    def _rank(self, surface: str) -> int:
+        """Position of ``surface`` on the sensed route (0 for a surface no probe led to)."""
+        back = {b: a for a, b in self.next_surface.items()}
+        n = 0
+        while surface in back and n <= len(self.model.surface_names):
+            surface, n = back[surface], n + 1
+        return n
+
+    def todo(self) -> list[str]:
+        """14d. The fingers not on their goal surfaces, the one furthest behind on the sensed
+        route first (a finger climbs one surface at a time and never leaves the others more than
+        one surface behind), in relocation order among equals."""
+        here = self.assignment()
+        todo = super().todo()
+        return sorted(todo, key=lambda f: (self._rank(here[f]), todo.index(f)))
+
+    def _estimated(self, surface: str) -> bool:
+        return (surface, "start") in self.edges and any(c.surface == surface for c in self.contacts)
+
+    def next_target(self, finger: str) -> str | None:
+        """The surface ``finger`` climbs to next: the one the probe found beginning at the end of
+        its current surface, else its goal surface if already estimated; None when not known yet
+        (step 4: not enough information)."""
+        here = self.assignment()[finger]
+        nxt = self.next_surface.get(here)
+        if nxt is not None:
+            return nxt
+        goal = self.task.goal[finger]
+        return goal if self._estimated(goal) else None
+
     def relocate(self, k: int, finger: str) -> None:
-        """Steps 3 and 5 for ``finger``; a failure names what blocked it."""
-        if not self._relocate(finger, self.task.goal[finger]):
+        """Steps 3 and 5 for ``finger`` towards its next surface; a failure names what blocked
+        it; with the next surface not sensed yet, step 4: back to step 1 and scan again."""
+        target = self.next_target(finger)
+        if target is None:
+            self._decide(
+                4,
+                "need_information",
+                f"finger {finger}: no surface to climb to has been sensed yet (the scans did not "
+                f"reach the end of surface {self.assignment()[finger]}): move the body (step 1) "
+                "and scan again",
+                finger,
+            )
+            return
+        if not self._relocate(finger, target):
             # the last step-3/5 decision (raise_impossible, smaller_step_failed,
             # relocation_failed, palm_failed)
             blocked = next((d for d in reversed(self.decisions) if d.step in (1, 3, 5)), None)
