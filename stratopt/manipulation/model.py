@@ -459,6 +459,15 @@ class ManipulationModel(RelocationModel):
             return float("inf")
         return float(np.min(fn(float(point[0]), float(point[1]))))
 
+    def surface_height(self, surface: str) -> float | None:
+        """Height ``h`` of a horizontal surface (level ``k (Z - h)`` with a constant ``k > 0``);
+        None for any other surface (a slope)."""
+        level = sp.sympify(self.surface(surface).level).subs(self.parameters)
+        a, b = sp.diff(level, TIP_X), sp.diff(level, TIP_Z)
+        if a != 0 or b.free_symbols or not b.is_number or not b > 0:
+            return None
+        return float(-level.subs({TIP_X: 0, TIP_Z: 0}) / b)
+
     def parameter(self, name: str) -> float:
         for sym, v in self.parameters.items():
             if str(sym) == name:

@@ -52,6 +52,7 @@ from stratopt.manipulation.driver import (
     RelocationDriver,
     RelocationError,
     RelocationSteps,
+    start_stratum,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
 from stratopt.manipulation.model import display_label
@@ -80,6 +81,12 @@ MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
+ROUTE_LENGTH = 10.0
+"""Length of terrain ahead of a finger searched for its goal surface by the up-front checks."""
+ROUTE_PROBE = 1e-6
+"""Height above a surface point at which the up-front checks test that it is not covered."""
+REFUSED = "refused"
+"""Status of a run refused before any motion (the reason in its message; exit code 4)."""
 HEIGHT_STEP = 0.01
 """Resolution of the body height change searched for a target point (step 5, length limit)."""
 MAX_HEIGHT_CHANGE = 0.5
@@ -194,6 +201,18 @@ class SurfaceSteps(RelocationSteps):
         # surface -> the surface found beginning at its end edge (step 2's probe): the route
         self.next_surface: dict[str, str] = {}
         self.last_valid: dict[str, float] = {}
+
+    def _run(self, segments: Sequence[Segment]) -> None:
+        """Append ``segments`` after checking them as planned (step 5): a motion that would break
+        a limit is never written; the run stops with the reason instead."""
+        viol = self.drv.violated_limits(self.x, segments) if segments else {}
+        if viol:
+            labels = sorted({s.label for s in segments})
+            raise RelocationError(
+                f"the planned motion {labels} would violate the limits "
+                f"{ {k: round(v, 6) for k, v in viol.items()} }; stopped before writing it"
+            )
+        self.drv.run(segments)
 
     def _record_contact(self, finger: str, surface: str) -> None:
         """Record a contact made by ``finger`` on ``surface``; mark the contact event in the plan
@@ -900,6 +919,104 @@ class SurfaceSteps(RelocationSteps):
         """Step 2 (unless the driver was asked not to scan)."""
         if self.scan_enabled:
             self.step2(self.task.goal)
+
+    # ================================================================== step 0: refuse early
+    def start(self) -> str:
+        """14c. The start (every finger in contact), then the up-front checks of the declared
+        terrain (:meth:`refuse_early`) before any motion is planned."""
+        start = super().start()
+        self.refuse_early()
+        return start
+
+    def route(self, finger: str) -> list[tuple[str, float, float]]:
+        """The surfaces met ahead of ``finger`` up to its goal surface, from the declared terrain:
+        ``(surface, height, X where it is first met)``; at each ``X`` (every :data:`TARGET_STEP`
+        in the direction of travel) the highest horizontal surface whose domain holds ``(X, h)``
+        and which no obstacle covers. Raises a refusal (status :data:`REFUSED`) where no such
+        surface exists or the goal surface is not met within :data:`ROUTE_LENGTH`."""
+        heights = {s: self.model.surface_height(s) for s in self.model.surface_names}
+        x0 = float(self.model.tip(self.x, finger)[0])
+        goal = self.task.goal[finger]
+        route: list[tuple[str, float, float]] = []
+        for i in range(int(ROUTE_LENGTH / TARGET_STEP) + 1):
+            X = x0 + self.dir * i * TARGET_STEP
+            exposed = [
+                (h, s)
+                for s, h in heights.items()
+                if h is not None
+                and self.model.domain_margin(s, (X, h)) >= 0
+                and self.model.point_clearance((X, h + ROUTE_PROBE)) >= 0
+            ]
+            if not exposed:
+                raise RelocationError(
+                    f"not supported: at X = {X:.4f}, ahead of finger {finger}, there is no "
+                    "horizontal surface to stand on (a gap, a slope, or an obstacle that is not a "
+                    "surface such as a bump on the surface); model A's planner climbs horizontal "
+                    "steps",
+                    REFUSED,
+                )
+            h, s = max(exposed)
+            if not route or route[-1][0] != s:
+                route.append((s, h, X))
+            if s == goal:
+                return route
+        raise RelocationError(
+            f"goal surface {goal} of finger {finger} is not met within {ROUTE_LENGTH} ahead "
+            f"(direction {self.dir:+.0f})",
+            REFUSED,
+        )
+
+    def refuse_early(self) -> None:
+        """Step 0: refuse, before any motion, a run the planner cannot do (status
+        :data:`REFUSED`, exit code 4): a step down or a flat joint of two surfaces on a finger's
+        route (:meth:`route`), and a rise that no body height lets a finger overstep with
+        ``clearance`` while the others stand below (:meth:`_climbable`)."""
+        for finger in self.order:
+            route = self.route(finger)
+            for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
+                if hb < ha:
+                    raise RelocationError(
+                        f"not supported: finger {finger}'s route steps down from surface {a} "
+                        f"(Z = {ha:.4f}) to surface {b} (Z = {hb:.4f}) at X = {X:.4f}; model A's "
+                        "planner climbs (it relocates a finger onto a higher surface only)",
+                        REFUSED,
+                    )
+                if hb == ha:
+                    raise RelocationError(
+                        f"not supported: surfaces {a} and {b} meet at the same height "
+                        f"(Z = {ha:.4f}, X = {X:.4f}) on finger {finger}'s route: no riser to "
+                        "sense; declare them as one surface",
+                        REFUSED,
+                    )
+                if not self._climbable(finger, hb - ha):
+                    raise RelocationError(
+                        f"surface {b} (Z = {hb:.4f}) is out of reach of every posture: lifting "
+                        f"finger {finger} {hb - ha:.4f} + clearance {self.opt.clearance} above "
+                        f"surface {a} with the other fingers on it breaks the length limits at "
+                        f"every body height within +-{MAX_HEIGHT_CHANGE}",
+                        REFUSED,
+                    )
+
+    def _climbable(self, finger: str, rise: float) -> bool:
+        """True when some body height (a grid of :data:`HEIGHT_STEP`) keeps the length limits with
+        ``finger`` lifted ``rise + clearance`` above the start posture and the other fingers where
+        they stand: the lifted finger's with ``leg_margin``, the others' at 0 (step 5's rule)."""
+        here = self.model.assignment_of(start_stratum(self.model, self.x))
+        common = self.model.stratum_name({f: a for f, a in here.items() if f != finger})
+        tip = self.model.tip(self.x, finger)
+        steps = np.arange(0.0, MAX_HEIGHT_CHANGE + HEIGHT_STEP / 2, HEIGHT_STEP)
+        for dc in (v for a in steps for v in (a, -a)):
+            y0 = self._palm_line("height", dc, self.x, common)
+            y = self._goal_for_tip(y0, common, finger, (tip[0], tip[1] + rise + self.opt.clearance))
+            before, vals = self.model.limit_values(y0), self.model.limit_values(y)
+            # the lifted finger's limits (those its tip moves) keep leg_margin, as step 5 does
+            if all(
+                v >= (self.opt.leg_margin if v != before[k] else 0.0) - LIMIT_TOLERANCE
+                for k, v in vals.items()
+                if self._limit_kind(k) == "length"
+            ):
+                return True
+        return False
 
     def _rank(self, surface: str) -> int:
         """Position of ``surface`` on the sensed route (0 for a surface no probe led to)."""
