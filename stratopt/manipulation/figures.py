@@ -28,7 +28,12 @@ def plot_side_view(
     title: str,
 ) -> None:
     """Terrain (surfaces, obstacles), tip paths ``(X_i, Z_i)`` and the palm path, side view."""
-    xs = np.concatenate([ys for _, ys in simulation.samples])
+    # a plan refused before any motion has no samples: its start state alone
+    xs = (
+        np.concatenate([ys for _, ys in simulation.samples])
+        if simulation.samples
+        else np.atleast_2d(simulation.boundary_states)
+    )
     tips = np.array([model.tips(y) for y in xs])
     X_all = tips[:, :, 0].ravel()
     lo, hi = float(X_all.min()) - 0.2, float(X_all.max()) + 0.2

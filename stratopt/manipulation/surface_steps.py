@@ -87,6 +87,8 @@ ROUTE_PROBE = 1e-6
 """Height above a surface point at which the up-front checks test that it is not covered."""
 REFUSED = "refused"
 """Status of a run refused before any motion (the reason in its message; exit code 4)."""
+MARGIN_TOLERANCE = 1e-12
+"""Tolerance of a margin kept from a limit by the palm moves of step 1."""
 HEIGHT_STEP = 0.01
 """Resolution of the body height change searched for a target point (step 5, length limit)."""
 MAX_HEIGHT_CHANGE = 0.5
@@ -310,16 +312,20 @@ class SurfaceSteps(RelocationSteps):
         self, role: str, sign: float, limit: float, kinds: Sequence[str], margin: float
     ) -> float:
         """Largest ``t`` in ``[0, limit]`` (palm ``role`` moved by ``sign t``) keeping the limits of
-        ``kinds`` at least at ``margin`` (bisection; 0 if already at the margin)."""
+        ``kinds`` at least at ``margin``, or, for a limit already below ``margin`` (a target
+        placed with the smaller ``leg_margin``), at least at its present value (bisection)."""
+        base = self.model.limit_values(self.x)
 
         def ok(t: float) -> bool:
             vals = self.model.limit_values(self._palm_line(role, sign * t))
-            return all(v >= margin - 1e-12 for k, v in vals.items() if self._limit_kind(k) in kinds)
+            return all(
+                v >= min(margin, base[k]) - MARGIN_TOLERANCE
+                for k, v in vals.items()
+                if self._limit_kind(k) in kinds
+            )
 
         if ok(limit):
             return limit
-        if not ok(0.0):
-            return 0.0
         lo, hi = 0.0, limit
         for _ in range(50):
             mid = 0.5 * (lo + hi)
@@ -467,44 +473,41 @@ class SurfaceSteps(RelocationSteps):
         t_top = brentq(ahead, 0.0, t_hi, xtol=ROOT_TOLERANCE)
         return Segment(stratum, float(t_top), tuple(float(v) for v in u), PROBE_LABEL)
 
-    def _raise_free(
-        self, stratum: str, finger: str, slide: Segment, viol: dict[str, float]
-    ) -> None:
+    def _raise_free(self, stratum: str, finger: str, viol: dict[str, float]) -> bool:
         """Step 5 while probing (move another part first): the slide up the face would break the
         length limits ``viol``; raise the body on ``stratum`` (the probing finger free, its tip
-        kept) by the largest shortfall plus ``leg_margin``, if every limit then holds along the
-        raise and the slide; otherwise stop with the reason."""
-        need = max(-v for v in viol.values()) + self.opt.leg_margin
-        kinds = {self._limit_kind(k) for k in viol}
+        kept) by the largest shortfall plus ``leg_margin`` (or half of it, or none), the first
+        for which every limit holds along the raise and the slide. False when none does."""
+        if {self._limit_kind(k) for k in viol} != {"length"}:
+            return False
         tip = self.model.tip(self.x, finger)
-        goal = self.x.copy()
-        goal[self.model.state_index(str(self.model.palm_roles["height"]))] += need
-        goal = self._goal_for_tip(goal, stratum, finger, tip)
-        if kinds == {"length"}:
+        hi = self.model.state_index(str(self.model.palm_roles["height"]))
+        shortfall = max(-v for v in viol.values())
+        for extra in (self.opt.leg_margin, self.opt.leg_margin / 2, LIMIT_TOLERANCE):
+            need = shortfall + extra
+            goal = self.x.copy()
+            goal[hi] += need
+            goal = self._goal_for_tip(goal, stratum, finger, tip)
             segs = self._ls_move(stratum, goal, "probe: raise the body", commit=False)
-            y = self.drv.samples(self.x, segs)[-1][1] if segs else self.x
-            after = self.drv.violated_limits(self.x, segs)
-            if not after:
-                x_keep = self.x
-                self.x = y
-                after = self.drv.violated_limits(y, [self._slide_up(stratum, finger)])
-                self.x = x_keep
-            if not after:
-                self._decide(
-                    5,
-                    "move_other_part_first",
-                    f"finger {finger}: sliding up the obstacle face violates {sorted(viol)}: raise "
-                    f"the body by {need:.4f} first",
-                    finger,
-                    raise_by=need,
-                )
-                self._run(segs)
-                return
-        raise RelocationError(
-            f"finger {finger}: the obstacle face at X = {tip[0]:.4f} rises higher than the finger "
-            f"reaches (sliding up to its top violates {sorted(viol)}, and raising the body does "
-            "not help): the riser is out of reach"
-        )
+            if self.drv.violated_limits(self.x, segs):
+                continue
+            x_keep = self.x
+            self.x = self.drv.samples(x_keep, segs)[-1][1] if segs else x_keep
+            after = self.drv.violated_limits(self.x, [self._slide_up(stratum, finger)])
+            self.x = x_keep
+            if after:
+                continue
+            self._decide(
+                5,
+                "move_other_part_first",
+                f"finger {finger}: sliding up the obstacle face violates {sorted(viol)}: raise "
+                f"the body by {need:.4f} first",
+                finger,
+                raise_by=need,
+            )
+            self._run(segs)
+            return True
+        return False
 
     def _probe_obstacle(self, finger: str, surface: str) -> None:
         """Slide up along the touched face until the point ahead is free; back off; lower."""
@@ -514,7 +517,22 @@ class SurfaceSteps(RelocationSteps):
         slide = self._slide_up(stratum, finger)
         viol = self.drv.violated_limits(self.x, [slide])
         if viol:
-            self._raise_free(stratum, finger, slide, viol)
+            if not self._raise_free(stratum, finger, viol):
+                self._decide(
+                    2,
+                    "probe_deferred",
+                    f"finger {finger} touched an obstacle face at X = {hit[0]:.4f}, Z = "
+                    f"{hit[1]:.4f}, but sliding up to its top breaks {sorted(viol)} at every body "
+                    "height the other fingers allow now: back off and probe it again in a later "
+                    "loop (step 4)",
+                    finger,
+                )
+                back = self._goal_for_tip(
+                    self.x, stratum, finger, (hit[0] - self.dir * self.opt.edge_margin, hit[1])
+                )
+                self._ls_move(stratum, back, "probe: back off from the face")
+                self._land(stratum, finger, surface, "probe: lower back onto the surface")
+                return
             slide = self._slide_up(stratum, finger)
         self._run([slide])
         top = self.model.tip(self.x, finger)
@@ -595,6 +613,18 @@ class SurfaceSteps(RelocationSteps):
                 ),
             )
 
+    def _reachable(self, finger: str, X: float) -> float:
+        """The point nearest ``X`` between the finger's tip and ``X`` that its own surface's
+        gait may reach (:meth:`_scan_blocked` is None; bisection to :data:`TARGET_STEP`)."""
+        surface = self.assignment()[finger]
+        if self._scan_blocked(finger, surface, X) is None:
+            return X
+        lo, hi = float(self.model.tip(self.x, finger)[0]), X
+        while abs(hi - lo) > TARGET_STEP / 2:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._scan_blocked(finger, surface, mid) is None else (lo, mid)
+        return lo
+
     def _scan_blocked(self, finger: str, surface: str, X: float) -> str | None:
         edge = self.edges.get((surface, "end"))
         if edge is not None and self.dir * (X - edge[0]) > -self.opt.edge_margin:
@@ -605,10 +635,14 @@ class SurfaceSteps(RelocationSteps):
             {f: a for f, a in self.model.assignment_of(bottom).items() if f != finger}
         )
         y = self._goal_for_tip(self.x, free, finger, (X, tip[1]))
+        # a limit the scan move leaves as it is (another finger's reach) does not block it
+        base = self.model.limit_values(self.x)
         bad = {
             k: v
             for k, v in self.model.limit_values(y).items()
-            if v < self.opt.reach_margin - 1e-12 and self._limit_kind(k) in ("reach", "collision")
+            if v < self.opt.reach_margin - LIMIT_TOLERANCE
+            and v < base[k] - LIMIT_TOLERANCE
+            and self._limit_kind(k) in ("reach", "collision")
         }
         if bad:
             return f"is outside the reach or collision limits {sorted(bad)}"
@@ -818,9 +852,21 @@ class SurfaceSteps(RelocationSteps):
                     other=other,
                 )
                 tip_o = self.model.tip(self.x, other)
-                edge = self.surface_estimates()[surface].edge or tip_o[0]
+                start = self.edges.get((surface, "start"))
+                edge = start[0] if start else tip_o[0]
                 need = edge + self.dir * (self.opt.edge_margin + self.opt.scan_spacing)
                 X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
+                X_o = self._reachable(other, X_o)
+                if abs(X_o - tip_o[0]) < TARGET_STEP:
+                    self._decide(
+                        5,
+                        "move_palm_first",
+                        f"finger {other} cannot move ahead within its reach: move the palm first",
+                        finger,
+                    )
+                    if not self.step1():
+                        return False
+                    continue
                 if self.gait(other, X_o) is not None:
                     raise RelocationError(f"finger {other} hit an obstacle while making room")
                 continue
