@@ -294,15 +294,15 @@ def _short_legs_run(tmp_path, l_max: float):
 
 
 def test_step5_failure_when_the_body_cannot_rise(tmp_path):
-    """Step 5 failure branch: lifting finger 2 over the riser (Z = H + clearance = 0.30) needs the
-    body at c >= 0.44, but finger 1 on the ground allows c - z_1 <= l_max = 0.43: no strategy
-    works and the plan stops with a message naming the violated limits."""
+    """Lifting finger 2 over the riser (Z = H + clearance = 0.30) needs the body at c >= 0.44,
+    but finger 1 on the ground allows c - z_1 <= l_max = 0.43: no body height works, so the run
+    is refused before any motion (issue 15, item 6) with a message naming a blocking limit."""
     run = load_relocation_run(_short_legs_run(tmp_path, 0.43))
     res = RelocationDriver(run.model, run).plan()
-    assert res.status == "failed"
-    assert "raise_impossible" in res.message and "length_1_max" in res.message
-    assert res.kinds()[-2:] == ["raise_impossible", "stop"]
-    assert res.decisions[-1].message.startswith("failed")
+    assert res.status == "refused"
+    assert "out of reach of every posture" in res.message and "length_" in res.message
+    assert not res.segments
+    assert res.kinds()[-1] == "stop" and res.decisions[-1].message.startswith("refused")
 
 
 # ---------------------------------------------------------------------- outputs (issue 13)

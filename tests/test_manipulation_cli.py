@@ -145,8 +145,9 @@ def test_bad_collision_strategy_is_a_config_error(tmp_path):
 
 
 def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
-    """Stair with short legs (l_max = 0.43): the body cannot rise for the relocation over the
-    riser; the message names the blocking decision and limits, plan.json is still written.
+    """Stair with short legs (l_max = 0.43): no body height lets a finger over the riser, so the
+    run is refused before any motion (exit 4); the message names the reason and a blocking limit,
+    plan.json is still written.
 
     The one real subprocess (``python -m stratopt solve``) of the relocation tests: the exit code
     and the streams as a shell sees them."""
@@ -161,9 +162,10 @@ def test_stair_failure_exits_nonzero_without_traceback(tmp_path):
     proc = run_cli("solve", str(tmp_path / "run.yaml"), "-o", str(tmp_path / "out"))
     assert proc.returncode == EXIT_NOT_CONVERGED, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
-    assert "raise_impossible" in proc.stdout and "length_1_max" in proc.stdout
+    assert "out of reach of every posture" in proc.stdout and "length_" in proc.stdout
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
-    assert plan["status"] == "failed" and plan["info"]["check"]["min_transfer_clearance"] is None
+    assert plan["status"] == "refused" and plan["info"]["check"]["min_transfer_clearance"] is None
+    assert plan["segments"] == []
 
 
 def test_simulate_runs_the_manipulation_checks_on_a_committed_plan(tmp_path):

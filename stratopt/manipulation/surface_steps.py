@@ -1034,35 +1034,43 @@ class SurfaceSteps(RelocationSteps):
                         "sense; declare them as one surface",
                         REFUSED,
                     )
-                if not self._climbable(finger, hb - ha):
+                blocking = self._climbable(finger, hb - ha)
+                if blocking:
                     raise RelocationError(
                         f"surface {b} (Z = {hb:.4f}) is out of reach of every posture: lifting "
                         f"finger {finger} {hb - ha:.4f} + clearance {self.opt.clearance} above "
-                        f"surface {a} with the other fingers on it breaks the length limits at "
-                        f"every body height within +-{MAX_HEIGHT_CHANGE}",
+                        f"surface {a} with the other fingers on it breaks the length limits "
+                        f"{blocking} at every body height within +-{MAX_HEIGHT_CHANGE}",
                         REFUSED,
                     )
 
-    def _climbable(self, finger: str, rise: float) -> bool:
-        """True when some body height (a grid of :data:`HEIGHT_STEP`) keeps the length limits with
-        ``finger`` lifted ``rise + clearance`` above the start posture and the other fingers where
-        they stand: the lifted finger's with ``leg_margin``, the others' at 0 (step 5's rule)."""
+    def _climbable(self, finger: str, rise: float) -> list[str]:
+        """The length limits that block ``finger`` lifted ``rise + clearance`` above the start
+        posture, the other fingers where they stand, at every body height of a grid of
+        :data:`HEIGHT_STEP` (the lifted finger's limits with ``leg_margin``, the others' at 0:
+        step 5's rule): those broken at the body height that comes closest; ``[]`` when some
+        body height keeps them all."""
         here = self.model.assignment_of(start_stratum(self.model, self.x))
         common = self.model.stratum_name({f: a for f, a in here.items() if f != finger})
         tip = self.model.tip(self.x, finger)
         steps = np.arange(0.0, MAX_HEIGHT_CHANGE + HEIGHT_STEP / 2, HEIGHT_STEP)
+        best: tuple[float, list[str]] | None = None
         for dc in (v for a in steps for v in (a, -a)):
             y0 = self._palm_line("height", dc, self.x, common)
             y = self._goal_for_tip(y0, common, finger, (tip[0], tip[1] + rise + self.opt.clearance))
             before, vals = self.model.limit_values(y0), self.model.limit_values(y)
             # the lifted finger's limits (those its tip moves) keep leg_margin, as step 5 does
-            if all(
-                v >= (self.opt.leg_margin if v != before[k] else 0.0) - LIMIT_TOLERANCE
+            short = {
+                k: (self.opt.leg_margin if v != before[k] else 0.0) - v
                 for k, v in vals.items()
                 if self._limit_kind(k) == "length"
-            ):
-                return True
-        return False
+            }
+            bad = {k: d for k, d in short.items() if d > LIMIT_TOLERANCE}
+            if not bad:
+                return []
+            if best is None or max(bad.values()) < best[0]:
+                best = (max(bad.values()), sorted(bad))
+        return best[1] if best else []
 
     def _rank(self, surface: str) -> int:
         """Position of ``surface`` on the sensed route (0 for a surface no probe led to)."""
