@@ -196,6 +196,7 @@ class SurfaceSteps(RelocationSteps):
         self._bottom_cache: dict[str, tuple] = {}
         self._palm_cache: dict[str, PalmPlanner] = {}
         self._ls_cache: dict[str, tuple] = {}
+        self._order_cache: dict[tuple[str, ...], int] = {}
         self._tip_rate_cache: dict[tuple[str, str], object] = {}
         # (surface, side) -> (edge X, bracket): side "end" where the surface stops in the travel
         # direction, "start" where it begins
@@ -662,7 +663,12 @@ class SurfaceSteps(RelocationSteps):
 
             # nilpotency on a separate copy: DriftlessSystem.hall_basis returns its cached basis of
             # higher order, which a lower-order LS on the same object cannot index
-            order = self.system.stratum_system(stratum).nilpotency_step(NILPOTENCY_PROBE) or 2
+            # the dynamics of S_I^A depend on the fingers I alone (no slip), so does the order
+            fingers = tuple(sorted(self.model.assignment_of(stratum)))
+            if fingers not in self._order_cache:
+                nil = self.system.stratum_system(stratum).nilpotency_step(NILPOTENCY_PROBE)
+                self._order_cache[fingers] = nil or 2
+            order = self._order_cache[fingers]
             ls = LafferriereSussmann(dsys, order, required_space=span)
             ex = _WordExecutor(self.drv.flow(stratum), stratum, active, len(self.system.inputs))
             self._ls_cache[stratum] = (ls, ex)
