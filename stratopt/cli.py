@@ -591,6 +591,8 @@ def solve(
         inv.output(summary)
         inv.say(f"wrote {summary}", markup=False)
     inv.summary["runs"] = records
+    if any(r.get("status") == "not_controllable" for r in records):
+        raise typer.Exit(EXIT_NOT_CONTROLLABLE)
     if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):

@@ -254,3 +254,21 @@ def test_suite_table_written_atomically(tmp_path):
     table = (tmp_path / "suite" / "table.md").read_text()
     assert "| side | 2 | 1 | 1 | 0 |" in table and "1/1 (100 %)" in table
     assert len((tmp_path / "suite" / "cases.csv").read_text().splitlines()) == 3
+
+
+def test_uncontrollable_body_is_refused_with_exit_3(tmp_path):
+    """A body without a height input: the palm system fails the rank condition; the run stops
+    before any motion, status not_controllable with the reachable directions, exit code 3."""
+    from stratopt.errors import EXIT_NOT_CONTROLLABLE
+
+    problem = yaml.safe_load(PROBLEM.read_text())
+    problem["inputs"].remove("u_c")
+    problem["dynamics"].pop("c")
+    problem["limits"]["velocity"].pop("u_c")
+    problem["limits"]["acceleration"].pop("u_c")
+    path = _write(tmp_path, problem, yaml.safe_load(CONFIG.read_text()))
+    proc = invoke_cli("solve", str(path), "-o", str(tmp_path / "out"))
+    assert proc.returncode == EXIT_NOT_CONTROLLABLE, proc.stdout + proc.stderr
+    assert "not_controllable" in proc.stdout and "reachable directions" in proc.stdout
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert plan["segments"] == []

@@ -44,7 +44,7 @@ import numpy as np
 import sympy as sp
 from scipy.optimize import brentq
 
-from stratopt.errors import ModelError
+from stratopt.errors import ModelError, NotControllableError
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     PENETRATION_TOLERANCE,
@@ -85,6 +85,8 @@ ROUTE_LENGTH = 10.0
 """Length of terrain ahead of a finger searched for its goal surface by the up-front checks."""
 ROUTE_PROBE = 1e-6
 """Height above a surface point at which the up-front checks test that it is not covered."""
+NOT_CONTROLLABLE = "not_controllable"
+"""Status of a run whose palm system fails the rank condition (exit code 3)."""
 REFUSED = "refused"
 """Status of a run refused before any motion (the reason in its message; exit code 4)."""
 MARGIN_TOLERANCE = 1e-12
@@ -1019,10 +1021,12 @@ class SurfaceSteps(RelocationSteps):
         )
 
     def refuse_early(self) -> None:
-        """Step 0: refuse, before any motion, a run the planner cannot do (status
-        :data:`REFUSED`, exit code 4): a step down or a flat joint of two surfaces on a finger's
+        """Step 0: refuse, before any motion, a run the planner cannot do: a palm system that
+        fails the rank condition (status :data:`NOT_CONTROLLABLE`, exit code 3); (status
+        :data:`REFUSED`, exit code 4) a step down or a flat joint of two surfaces on a finger's
         route (:meth:`route`), and a rise that no body height lets a finger overstep with
         ``clearance`` while the others stand below (:meth:`_climbable`)."""
+        self._palm_controllable()
         for finger in self.order:
             route = self.route(finger)
             for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
@@ -1049,6 +1053,20 @@ class SurfaceSteps(RelocationSteps):
                         f"{blocking} at every body height within +-{MAX_HEIGHT_CHANGE}",
                         REFUSED,
                     )
+
+    def _palm_controllable(self) -> None:
+        """Step 1 must be possible: the palm system of the start stratum satisfies the LARC (at
+        the palm order); else the run stops before any motion with status ``not_controllable``
+        (exit code 3) and the reachable and missing directions."""
+        stratum = start_stratum(self.model, self.x)
+        try:
+            planner = self._palm_planner(stratum)
+        except NotControllableError as exc:
+            raise RelocationError(f"not controllable: {exc}", NOT_CONTROLLABLE) from None
+        p0 = self.x[planner.palm_indices]
+        if not planner.palm_system.larc(p0, planner.order).controllable:
+            res = planner.plan(self.x, p0, self.opt.tolerance)
+            raise RelocationError(f"not controllable: {res.message}", NOT_CONTROLLABLE)
 
     def _climbable(self, finger: str, rise: float) -> list[str]:
         """The length limits that block ``finger`` lifted ``rise + clearance`` above the start
