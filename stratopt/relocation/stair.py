@@ -30,8 +30,8 @@ def _truth(run: RelocationRun) -> dict[str, dict[str, float]]:
     m = run.model
     out = {}
     for s in m.surfaces:
-        # horizontal surfaces: level = Z - h
-        out[s.name] = {"height": -m.surface_level(s.name, (0.0, 0.0))}
+        # the height of a horizontal surface; None for a slope
+        out[s.name] = {"height": m.surface_height(s.name)}
     with contextlib.suppress(StratoptError):
         out["edge"] = {"X": m.parameter("x_s")}
     return out
@@ -71,7 +71,7 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
     ]
     for s, e in est.items():
         true_h = truth[s]["height"]
-        if e["height"] is not None:
+        if e["height"] is not None and true_h is not None:
             lines.append(
                 f"| height of surface {s} ({run.model.surface(s).label}) | {e['height']:.9f} | "
                 f"{true_h:.9f} | {abs(e['height'] - true_h):.2e} | {e['points']} contact points "
@@ -100,7 +100,7 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
 def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
     """side_view.png and strata.png."""
     overstep = next((d.data.get("overstep") for d in res.decisions if "overstep" in d.data), None)
-    title = "Two fingers climbing a stair (side view, re-simulated)"
+    title = f"{run.model.description or run.model.name} (side view, re-simulated)"
     plot_side_view(tmp / "side_view.png", run.model, chk.simulation, overstep, title)
     title = "Strata sequence (cf. Fig. 6)"
     plot_strata_sequence(tmp / "strata.png", run.model, res.segments, title)
