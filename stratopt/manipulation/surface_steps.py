@@ -182,13 +182,12 @@ class _WordExecutor:
 class SurfaceSteps(RelocationSteps):
     """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
-    def __init__(self, driver: RelocationDriver, scan: bool = True) -> None:
+    def __init__(self, driver: RelocationDriver) -> None:
         super().__init__(driver)
         model = self.model
         self.system = model.system
         self.opt = self.task.options
         self.dir = float(self.task.direction)
-        self.scan_enabled = scan
         for role in ("travel", "height"):
             if role not in model.palm_roles:
                 raise ModelError(
@@ -970,11 +969,9 @@ class SurfaceSteps(RelocationSteps):
             raise RelocationError("step 1 failed")
 
     def scan(self, k: int, todo: list[str]) -> None:
-        """Step 2 (unless the driver was asked not to scan)."""
-        if self.scan_enabled:
-            self.step2(self.task.goal)
+        """Step 2."""
+        self.step2(self.task.goal)
 
-    # ================================================================== step 0: refuse early
     def start(self) -> str:
         """14c. The start (every finger in contact), then the up-front checks of the declared
         terrain (:meth:`refuse_early`) before any motion is planned."""
