@@ -253,6 +253,7 @@ def test_suite_table_written_atomically(tmp_path):
     write(rows, tmp_path / "suite", 0, 60.0)
     table = (tmp_path / "suite" / "table.md").read_text()
     assert "| side | 2 | 1 | 1 | 0 |" in table and "1/1 (100 %)" in table
+    assert "solve time mean / max" in table
     assert len((tmp_path / "suite" / "cases.csv").read_text().splitlines()) == 3
 
 

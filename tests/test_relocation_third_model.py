@@ -145,5 +145,5 @@ def test_third_model_reaches_its_goal_on_the_one_driver():
 def test_third_model_stops_at_the_loop_limit():
     """A relocation that lands back on the wrong face: the driver stops at its loop limit."""
     res = plan_relocation(_run({"2": -0.2, "1": 0.1}))
-    assert res.status == "failed" and res.message == "loop limit reached"
-    assert res.decisions[-1].message == "failed: loop limit reached"
+    assert res.status == "failed" and res.message.startswith("loop limit reached (max_loops = ")
+    assert res.decisions[-1].message == f"failed: {res.message}"

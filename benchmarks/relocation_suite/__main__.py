@@ -53,6 +53,7 @@ if str(ROOT) not in sys.path:  # `python benchmarks/relocation_suite` as well as
 from benchmarks.relocation_suite.cases import Case  # noqa: E402
 from stratopt.errors import StratoptError  # noqa: E402
 from stratopt.io import atomic_directory, write_text_atomic  # noqa: E402
+from stratopt.report.progress import STEP_RESIMULATION  # noqa: E402
 
 TARGET_SOLVED = 0.9
 """Share of the feasible-by-construction cases that must be solved."""
@@ -80,6 +81,7 @@ CSV_FIELDS = (
     "status",
     "simulate_exit",
     "solve_s",
+    "total_s",
     "segments",
     "message",
 )
@@ -104,6 +106,9 @@ class Row:
     solve_s: float
     segments: int
     message: str
+    total_s: float = 0.0
+    """Wall time of the whole run, outputs (figures, report) included; ``solve_s`` stops when
+    the plan is re-simulated (model setup, planning, check)."""
 
 
 def reason_key(message: str) -> str:
@@ -149,8 +154,14 @@ def run_case(case: Case, model: str, scratch: Path, time_limit: float) -> Row:
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, time_limit)
     t0 = time.perf_counter()
+    checked: list[float] = []
+
+    def progress(step: str, done: int, total: int) -> None:
+        if step == STEP_RESIMULATION and total and done == total and not checked:
+            checked.append(time.perf_counter() - t0)
+
     try:
-        out = run_relocation(d / "run.yaml", d / "out")
+        out = run_relocation(d / "run.yaml", d / "out", progress)
     except CaseTimeoutError:
         row.outcome, row.reason, row.message = "timeout", "time bound", f"> {time_limit} s"
         return row
@@ -164,7 +175,8 @@ def run_case(case: Case, model: str, scratch: Path, time_limit: float) -> Row:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
-        row.solve_s = time.perf_counter() - t0
+        row.total_s = time.perf_counter() - t0
+        row.solve_s = checked[0] if checked else row.total_s
     res = out.result
     row.status, row.message, row.segments = res.status, res.message, len(res.segments)
     row.simulate_exit = simulate_exit(d / "out" / "plan.json")
@@ -182,14 +194,16 @@ def table(rows: list[Row], seed: int, time_limit: float) -> str:
     lines = [
         "# Relocation geometry suite",
         "",
-        f"Seed {seed}; per-case time bound {time_limit:g} s. Regenerate: "
+        f"Seed {seed}; per-case time bound {time_limit:g} s; solve time: model setup, planning "
+        "and re-simulation check; with outputs: plus figures and report. Regenerate: "
         "`python -m benchmarks.relocation_suite`. Cases: `side.py` (model A, random terrain "
         "profiles) and `top.py` (model B) in `benchmarks/relocation_suite/`; feasibility by "
         "construction is stated in their docstrings.",
         "",
         "| model | cases | solved | refused | stopped | crashes | bad input | timeouts | "
-        "plans failing simulate | feasible solved | mean / max time per case (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "plans failing simulate | feasible solved | solve time mean / max (s) | "
+        "with outputs mean / max (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     groups = sorted({r.model for r in rows}) + ["all"]
     for g in groups:
@@ -201,12 +215,14 @@ def table(rows: list[Row], seed: int, time_limit: float) -> str:
         fs = sum(r.outcome == "solved" for r in feas)
         sim_fail = sum(r.simulate_exit not in (None, 0) for r in rs)
         times = [r.solve_s for r in rs]
+        totals = [r.total_s for r in rs]
         lines.append(
             f"| {g} | {len(rs)} | {n['solved']} | {n['refused']} | {n['stopped']} | "
             f"{sum(r.outcome == 'crash' for r in rs)} | {sum(r.outcome == 'bad_input' for r in rs)} "
             f"| {sum(r.outcome == 'timeout' for r in rs)} | {sim_fail} | "
             f"{fs}/{len(feas)} ({100 * fs / max(len(feas), 1):.0f} %) | "
-            f"{sum(times) / len(times):.1f} / {max(times):.1f} |"
+            f"{sum(times) / len(times):.1f} / {max(times):.1f} | "
+            f"{sum(totals) / len(totals):.1f} / {max(totals):.1f} |"
         )
     lines += ["", "## Refused or stopped, by reason", "", "| model | outcome | reason | cases |"]
     lines.append("|---|---|---|---|")
@@ -226,7 +242,9 @@ def write(rows: list[Row], out: Path, seed: int, time_limit: float) -> None:
     w = csv.DictWriter(buf, fieldnames=CSV_FIELDS)
     w.writeheader()
     for r in rows:
-        w.writerow({k: getattr(r, k) if k != "solve_s" else f"{r.solve_s:.3f}" for k in CSV_FIELDS})
+        w.writerow(
+            {k: f"{getattr(r, k):.3f}" if k.endswith("_s") else getattr(r, k) for k in CSV_FIELDS}
+        )
     with atomic_directory(out) as tmp:
         write_text_atomic(tmp / "table.md", table(rows, seed, time_limit))
         write_text_atomic(tmp / "cases.csv", buf.getvalue())

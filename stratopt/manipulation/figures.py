@@ -41,7 +41,7 @@ def plot_side_view(
     grid = np.linspace(lo, hi, 800)
     zs = np.linspace(-0.2, float(tips[:, :, 1].max()) + 0.6, 400)
     GX, GZ = np.meshgrid(grid, zs)
-    solid = np.vectorize(lambda a, b: model.point_clearance((a, b)) < 0)(GX, GZ)
+    solid = model.clearance_grid(GX, GZ) < 0
     ax.contourf(GX, GZ, solid, levels=[0.5, 1.5], colors=["0.85"])
     b_i = model.state_index(model.palm_roles["travel"]) if model.palm_roles else 0
     c_i = model.state_index(model.palm_roles["height"]) if model.palm_roles else 1

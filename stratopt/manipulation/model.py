@@ -440,6 +440,28 @@ class ManipulationModel(RelocationModel):
         return float(min(np.max(-fn(X, Z)) for fn in self._obstacle_fns))
 
     @cached_property
+    def _obstacle_grid_fns(self):
+        """Per obstacle, the normalised pieces ``o_k / |grad o_k|`` as functions of arrays."""
+        out = []
+        for ob in self.obstacles:
+            pieces = []
+            for e in ob.inside:
+                e = sp.sympify(e).subs(self.parameters)
+                n = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
+                pieces.append(sp.lambdify((TIP_X, TIP_Z), e / n, modules="numpy"))
+            out.append(pieces)
+        return out
+
+    def clearance_grid(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """:meth:`point_clearance` at every point of the arrays ``X``, ``Z`` (same shape)."""
+        X, Z = np.asarray(X, dtype=float), np.asarray(Z, dtype=float)
+        best = np.full(X.shape, np.inf)
+        for pieces in self._obstacle_grid_fns:
+            ob = np.max([np.broadcast_to(-fn(X, Z), X.shape) for fn in pieces], axis=0)
+            best = np.minimum(best, ob)
+        return best
+
+    @cached_property
     def _surface_fns(self):
         return {
             s.name: (
