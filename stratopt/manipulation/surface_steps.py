@@ -529,11 +529,7 @@ class SurfaceSteps(RelocationSteps):
                     "loop (step 4)",
                     finger,
                 )
-                back = self._goal_for_tip(
-                    self.x, stratum, finger, (hit[0] - self.dir * self.opt.edge_margin, hit[1])
-                )
-                self._ls_move(stratum, back, "probe: back off from the face")
-                self._land(stratum, finger, surface, "probe: lower back onto the surface")
+                self._back_off(stratum, finger, surface, hit, "probe: back off from the face")
                 return
             slide = self._slide_up(stratum, finger)
         self._run([slide])
@@ -567,10 +563,15 @@ class SurfaceSteps(RelocationSteps):
             top=float(top[1]),
             top_surface=top_surface,
         )
+        self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
+
+    def _back_off(self, stratum: str, finger: str, surface: str, point, label: str) -> None:
+        """Move the free tip ``edge_margin`` back from ``point`` (against the travel direction, at
+        its height) and lower it onto ``surface``."""
         back = self._goal_for_tip(
-            self.x, stratum, finger, (top[0] - self.dir * self.opt.edge_margin, top[1])
+            self.x, stratum, finger, (point[0] - self.dir * self.opt.edge_margin, point[1])
         )
-        self._ls_move(stratum, back, "probe: back off from the edge")
+        self._ls_move(stratum, back, label)
         self._land(stratum, finger, surface, "probe: lower back onto the surface")
 
     def step2(self, goal: dict[str, str]) -> None:
