@@ -273,3 +273,23 @@ def test_uncontrollable_body_is_refused_with_exit_3(tmp_path):
     assert "not_controllable" in proc.stdout and "reachable directions" in proc.stdout
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
     assert plan["segments"] == []
+
+
+@pytest.mark.parametrize(
+    ("message", "key"),
+    [
+        ("not supported: finger 2's route steps down from surface 2", "step down"),
+        (
+            "not supported: at X = 0.9, ahead of finger 2, there is no horizontal surface",
+            "no horizontal surface (gap, slope, bump)",
+        ),
+        (
+            "surface 2 (Z = 0.4) is out of reach of every posture: lifting",
+            "out of reach of every posture",
+        ),
+    ],
+)
+def test_suite_reason_keys(message, key):
+    from benchmarks.relocation_suite.__main__ import reason_key
+
+    assert reason_key(message) == key

@@ -62,7 +62,7 @@ DEFAULT_TIME_LIMIT = 60.0
 DEFAULT_COUNT = 24
 """Cases per generator."""
 REASONS = (
-    ("step down", "step down"),
+    ("steps down", "step down"),
     ("no horizontal surface", "no horizontal surface (gap, slope, bump)"),
     ("out of reach of every posture", "out of reach of every posture"),
     ("same height", "flat joint"),
