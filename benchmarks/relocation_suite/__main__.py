@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     bad = any(r.outcome == "crash" for r in rows) or any(
         r.simulate_exit not in (None, 0) for r in rows
     )
-    return int(bad or (feas and solved < TARGET_SOLVED * len(feas)))
+    return int(bad or (bool(feas) and solved < TARGET_SOLVED * len(feas)))
 
 
 if __name__ == "__main__":
