@@ -60,7 +60,7 @@ from stratopt.pipeline import (
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator
+from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory, sample_plan
 
 __all__ = [
     "PlanResult",
@@ -196,55 +196,6 @@ class SimulationCheck:
     def ok(self) -> bool:
         """No hybrid violation and ``gap <= tolerance`` (``stratopt simulate`` exits 0)."""
         return not self.violations and self.gap <= self.tolerance
-
-
-@dataclasses.dataclass(frozen=True)
-class SampledTrajectory:
-    """A plan sampled at a fixed rate (:meth:`PlanResult.sample`), for a trajectory follower.
-
-    Attributes
-    ----------
-    t : ndarray (S,)
-        Strictly increasing times ``k / rate``, ``k = 0, 1, ...``, up to the plan's duration
-        (included as the last sample when it is not on the grid).
-    states : ndarray (S, n)
-        The states at ``t``, integrated by DOP853 (rtol, atol 1e-12) from each segment's start
-        state of the independent re-simulation.
-    inputs : ndarray (S, m)
-        The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
-        switch; the last segment's at the end).
-    segment : ndarray (S,) of int
-        Index of that segment; ``stratum`` names its stratum.
-    state_names, input_names : list of str
-    """
-
-    t: np.ndarray
-    states: np.ndarray
-    inputs: np.ndarray
-    segment: np.ndarray
-    stratum: list[str]
-    state_names: list[str]
-    input_names: list[str]
-
-    def to_csv(self) -> str:
-        """Columns ``t, segment, stratum, <states>, <inputs>`` as in trajectory.csv."""
-        import csv
-        import io
-
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "segment", "stratum", *self.state_names, *self.input_names])
-        for k in range(self.t.size):
-            w.writerow(
-                [
-                    repr(float(self.t[k])),
-                    int(self.segment[k]),
-                    self.stratum[k],
-                    *(f"{v:.12g}" for v in self.states[k]),
-                    *(f"{v:.12g}" for v in self.inputs[k]),
-                ]
-            )
-        return buf.getvalue()
 
 
 class PlanResult:
@@ -425,55 +376,14 @@ class PlanResult:
         -------
         SampledTrajectory
         """
-        from stratopt.simulate import RESIMULATION_ATOL, RESIMULATION_RTOL, dop853_samples
-
         _positive("rate", rate)
-        segments = self.plan.segments
-        if not segments:
-            raise StratoptError("sample: the plan has no segment")
-        sim = self.outcome.simulation
-        ends = np.asarray(sim.times, dtype=float)  # (N+1,) segment boundary times
-        total = float(ends[-1])
-        grid = np.arange(int(math.floor(total * float(rate))) + 1) / float(rate)  # k / rate
-        grid = grid[grid < total]
-        if grid.size == 0 or total - grid[-1] > 0.0:
-            grid = np.append(grid, total)
-        # the segment in force at t: the last one starting at or before t (zero-length ones skipped)
-        owner = np.clip(np.searchsorted(ends, grid, side="right") - 1, 0, len(segments) - 1)
-        states = np.empty((grid.size, len(self.plan.state_names)))
-        rhs_of = self._planner.system.dynamics_numpy
-        for i in np.unique(owner):
-            seg = segments[int(i)]
-            rows = np.flatnonzero(owner == i)
-            x_start = np.asarray(sim.boundary_states[int(i)], dtype=float)
-            local = grid[rows] - ends[int(i)]
-            rhs = rhs_of[seg.stratum]
-            inputs = list(seg.u)
-
-            def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
-                return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
-
-            if seg.duration > 0 and local[-1] > 0:
-                states[rows] = dop853_samples(
-                    f,
-                    0.0,
-                    float(local[-1]),
-                    x_start,
-                    local,
-                    rtol=RESIMULATION_RTOL,
-                    atol=RESIMULATION_ATOL,
-                    context=f"sample: segment {int(i)}: integrator failed",
-                )
-            else:
-                states[rows] = x_start
-        return SampledTrajectory(
-            t=grid,
-            states=states,
-            inputs=np.array([segments[int(i)].u for i in owner], dtype=float),
-            segment=owner.astype(int),
-            stratum=[segments[int(i)].stratum for i in owner],
-            state_names=list(self.plan.state_names),
-            input_names=list(self.plan.input_names),
+        return sample_plan(
+            self._planner.system,
+            self.plan.segments,
+            self.outcome.simulation,
+            self.plan.state_names,
+            self.plan.input_names,
+            rate,
         )
 
     def refine(self, **options: Any) -> PlanResult:

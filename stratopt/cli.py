@@ -127,6 +127,30 @@ JsonOption = Annotated[
 ]
 
 
+def _print_version(value: bool) -> None:
+    """``--version``: print ``stratopt <version>`` and stop (eager: before any command)."""
+    if value:
+        from stratopt import __version__
+
+        console.print(f"stratopt {__version__}", markup=False)
+        raise typer.Exit(EXIT_OK)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            help="Print stratopt's version and exit.",
+            callback=_print_version,
+            is_eager=True,
+        ),
+    ] = False,
+) -> None:
+    """Stratified motion planning with Lie brackets and P. Hall coordinates."""
+
+
 @dataclasses.dataclass
 class Invocation:
     """What the running command reports in ``--json`` mode, and its output switches."""
@@ -445,6 +469,16 @@ def solve(
             "files are written first in every case.",
         ),
     ] = "all",
+    rate: Annotated[
+        float | None,
+        typer.Option(
+            "--rate",
+            help="Also write sampled_trajectory.csv: the plan sampled every 1/HZ s (strictly "
+            "increasing times, the last one the plan's end), with the plan files.",
+            metavar="HZ",
+            callback=_finite_positive,
+        ),
+    ] = None,
     force: ForceOption = False,
     max_time: MaxTimeOption = None,
     no_cache: NoCacheOption = False,
@@ -473,6 +507,11 @@ def solve(
     if outputs not in OUTPUT_LEVELS:
         raise StratoptError(f"--outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
     relocation = [c for c in configs if is_relocation_run(c)]
+    if relocation and rate is not None:
+        raise StratoptError(
+            f"--rate applies to stratified runs; the finger-relocation run(s) "
+            f"{', '.join(map(str, relocation))} write their own trajectories"
+        )
     if relocation and outputs != OUTPUT_ALL:
         raise StratoptError(
             f"--outputs {outputs} applies to stratified runs; the finger-relocation run(s) "
@@ -523,7 +562,7 @@ def solve(
             outcome = solve_run(run, out_dir, progress=progress)
             outcome.allow_violations |= allow_violations
             step_started(progress, "writing outputs")
-            write_outputs(outcome, out_dir, outputs)
+            write_outputs(outcome, out_dir, outputs, rate=rate)
             step_done(progress, "writing outputs")
             outcomes.append(outcome)
             inv.output(out_dir)
@@ -807,30 +846,139 @@ def _print_check(problem, system, warnings, x0, bottom, order, strata_text, bott
             raise typer.Exit(EXIT_NOT_CONTROLLABLE)
 
 
-def _load_plan_and_system(plan_file: Path, problem: Path | None):
-    """The plan, its problem file, the problem spec (None for manipulation problems), the system."""
+@dataclasses.dataclass
+class _PlanModel:
+    """Which model a plan is re-simulated with, and how it compares with the problem file.
+
+    ``source`` is ``recorded`` (the plan's own ``model``), ``--problem`` (the file given, with the
+    plan's recorded parameter overrides) or ``problem file`` (a schema 1 plan, or one of a problem
+    the record does not cover: the file the plan names). ``file_hash`` is the model hash of the
+    problem file as the run would load it (None when there is no file to compare or no record);
+    ``changed`` is True when it differs from the plan's ``model_hash``.
+    """
+
+    source: str
+    problem_path: Path | None
+    plan_hash: str | None
+    file_hash: str | None = None
+    changed: bool = False
+    notes: list[str] = dataclasses.field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "problem": None if self.problem_path is None else str(self.problem_path),
+            "model_hash": self.plan_hash,
+            "problem_file_hash": self.file_hash,
+            "problem_changed": self.changed,
+        }
+
+    @property
+    def where(self) -> str:
+        """How reports name the model (the file, or the plan's recorded model)."""
+        if self.source == "recorded":
+            return "the plan's recorded model"
+        return str(self.problem_path)
+
+
+def _file_model(path: Path, overrides: dict[str, float]):
+    """The problem file ``path`` as the run loaded it (its recorded parameter overrides applied)."""
     from stratopt.config import load_problem
+
+    spec = load_problem(path)
+    unknown = sorted(set(overrides) - set(spec.parameters))
+    if unknown:
+        raise StratoptError(
+            f"{path}: the plan overrides parameter(s) {', '.join(unknown)}, which the problem "
+            f"does not declare"
+        )
+    return spec.with_parameters(overrides) if overrides else spec
+
+
+def _load_plan_and_system(plan_file: Path, problem: Path | None):
+    """The plan, the problem file used (None: the recorded model), the problem spec (None for
+    manipulation problems), the system and the :class:`_PlanModel` saying which model it is.
+
+    A plan of schema 2 carries its model: it is used unless ``problem`` (``--problem``) is given,
+    and the problem file the plan names, when it still exists, is compared with it (a warning when
+    its model hash differs: the file changed since the plan was written).
+    """
+    from stratopt.config import ConfigError
     from stratopt.config.kind import is_manipulation_problem
-    from stratopt.pipeline import build_system, load_system
+    from stratopt.config.model_record import model_hash, model_record, problem_from_record
+    from stratopt.expr import ExpressionError
+    from stratopt.pipeline import IN_MEMORY_PROBLEM, build_system, load_system
     from stratopt.plan import Plan
 
+    inv = current()
     plan = Plan.load(plan_file)
-    problem_path = problem or (plan_file.parent / plan.problem)
-    if is_manipulation_problem(problem_path):
-        spec = None
-        system, _ = load_system(problem_path)
+    named = (
+        None
+        if plan.problem == IN_MEMORY_PROBLEM
+        else Path(os.path.normpath(plan_file.parent / plan.problem))
+    )
+    recorded = plan.model is not None
+    if problem is not None or not recorded:
+        problem_path = problem or named
+        if problem_path is None:
+            raise StratoptError(
+                f"{plan_file}: the plan records no model and names no problem file; pass --problem"
+            )
+        info = _PlanModel(
+            "--problem" if problem is not None else "problem file", problem_path, plan.model_hash
+        )
+        if is_manipulation_problem(problem_path):
+            spec = None
+            system, _ = load_system(problem_path)
+        else:
+            spec = _file_model(problem_path, plan.problem_parameters)
+            system, _ = build_system(spec)
+            if recorded:
+                info.file_hash = model_hash(model_record(spec))
+                info.changed = info.file_hash != plan.model_hash
+                if info.changed:
+                    info.notes.append(
+                        f"--problem {problem_path}: its model differs from the one recorded in "
+                        f"{plan_file} (model hash {info.file_hash} != {plan.model_hash}); using "
+                        f"{problem_path} as asked"
+                    )
     else:
-        spec = load_problem(problem_path)
+        spec = problem_from_record(plan.model, source=f"{plan_file}: model")
         system, _ = build_system(spec)
+        info = _PlanModel("recorded", None, plan.model_hash)
+        if named is not None and named.exists():
+            try:
+                info.file_hash = model_hash(
+                    model_record(_file_model(named, plan.problem_parameters))
+                )
+            except (ConfigError, StratoptError, ExpressionError) as exc:
+                info.changed = True
+                info.notes.append(
+                    f"{named}: the problem file the plan names no longer loads ({exc}); using the "
+                    f"plan's recorded model"
+                )
+            else:
+                info.changed = info.file_hash != plan.model_hash
+                if info.changed:
+                    info.notes.append(
+                        f"{named} changed since {plan_file} was written (model hash "
+                        f"{info.file_hash} in the file, {plan.model_hash} in the plan); using "
+                        f"the plan's recorded model (pass --problem {named} to use the file)"
+                    )
+        elif named is not None:
+            info.notes.append(f"{named} not found; using the plan's recorded model")
+    for note in info.notes:
+        inv.warn(note)
+    where = info.where
     if list(system.state_names) != plan.state_names or list(system.input_names) != plan.input_names:
-        raise StratoptError(f"{plan_file}: state or input names differ from {problem_path}")
+        raise StratoptError(f"{plan_file}: state or input names differ from {where}")
     for i, seg in enumerate(plan.segments):
         if seg.stratum not in system.strata:
             raise StratoptError(
                 f"{plan_file}: segments[{i}].stratum: unknown stratum {seg.stratum!r}; "
-                f"{problem_path} has {', '.join(system.strata)}"
+                f"{where} has {', '.join(system.strata)}"
             )
-    return plan, problem_path, spec, system
+    return plan, info.problem_path, spec, system, info
 
 
 def _manipulation_check(problem_path: Path, plan):
@@ -885,7 +1033,7 @@ def simulate(
     from stratopt.simulate import HybridSimulator
 
     inv = current()
-    plan, problem_path, spec, system = _load_plan_and_system(plan_file, problem)
+    plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
     with inv.progress() as progress:
         step_started(progress, STEP_RESIMULATION)
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
@@ -910,12 +1058,13 @@ def simulate(
             "max_gap": max(gaps, default=0.0),
             "tolerance": tolerance,
             "hybrid_violations": list(sim.violations),
+            "model": model.to_dict(),
         }
     )
     inv.say(
         f"{plan.name}: {len(plan.segments)} segments; end-point error {end_error:.3e}; "
         f"max error at waypoints {max(errors, default=0):.3e}; "
-        f"max gap to the plan's reached points {max(gaps, default=0):.3e}",
+        f"max gap to the plan's reached points {max(gaps, default=0):.3e} (model: {model.where})",
         markup=False,
     )
     if manipulation is not None:
@@ -1014,15 +1163,16 @@ def retime(
         raise StratoptError("--mode duration needs --duration T (seconds)")
     if mode != "duration" and duration is not None:
         raise StratoptError(f"--duration applies only to --mode duration, not {mode!r}")
-    plan, problem_path, spec, system = _load_plan_and_system(plan_file, problem)
+    plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
     if spec is None or not spec.limits:
         raise StratoptError(
-            f"{problem_path}: no 'limits:' section (velocity/acceleration per input); retiming "
+            f"{model.where}: no 'limits:' section (velocity/acceleration per input); retiming "
             f"needs actuator limits"
         )
-    limits = Limits.from_mapping(spec.limits, source=f"{problem_path}: limits")
+    limits = Limits.from_mapping(spec.limits, source=f"{model.where}: limits")
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
-    protect_inputs(plan_file, problem_path)  # kept when -o is the plan's own directory
+    # kept when -o is the plan's own directory
+    protect_inputs(plan_file, *([problem_path] if problem_path is not None else []))
     check_output_directory(out_dir)
     _check_outputs([out_dir])
     x0 = np.asarray(plan.x0, dtype=float)
@@ -1050,7 +1200,7 @@ def retime(
             f"# {plan.name}: retimed ({mode})",
             "",
             f"Plan `{plan_file}` ({len(plan.segments)} segments, planned duration "
-            f"{plan.duration:.6g} s), problem `{problem_path}`; retimed with `stratopt retime`.",
+            f"{plan.duration:.6g} s), model: {model.where}; retimed with `stratopt retime`.",
             "",
             "![timing.png](timing.png)",
             "",
@@ -1071,6 +1221,7 @@ def retime(
             "path_gap": gap,
             "max_relative_violation": violation,
             "fallbacks": result.fallbacks,
+            "model": model.to_dict(),
         }
     )
     inv.say(result.message, markup=False)
@@ -1117,7 +1268,7 @@ def animate(
     target = Path(output) if output else plan_file.parent / "animation.gif"
     if target.suffix.lower() != ".gif":
         raise StratoptError(f"--output {target}: expected a .gif file")
-    plan, _, spec, system = _load_plan_and_system(plan_file, problem)
+    plan, _, spec, system, model = _load_plan_and_system(plan_file, problem)
     if not plan.segments:
         raise StratoptError(f"{plan_file}: the plan has no segments to animate")
     _check_outputs([target.parent])
@@ -1148,6 +1299,7 @@ def animate(
             "bytes": info.bytes,
             "duration": plan.duration,
             "drawing": spec is not None and spec.drawing is not None,
+            "model": model.to_dict(),
         }
     )
     inv.say(

@@ -14,10 +14,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from stratopt.cache import persist_model
+from stratopt.config.model_record import model_record
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError, NumericalError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
@@ -35,7 +37,7 @@ from stratopt.report.progress import (
     step_done,
     step_started,
 )
-from stratopt.simulate import HybridSimulation, HybridSimulator
+from stratopt.simulate import HybridSimulation, HybridSimulator, sample_plan
 from stratopt.systems.strata import StratifiedSystem, cached_system_from_spec
 from stratopt.timing import Limits, RetimingResult, retime
 
@@ -278,11 +280,14 @@ class CompiledModel:
         The loader's or the model's warnings (copied into each solve's own list).
     setup : PlannerSetup
         LS planner on the bottom stratified system of the run's start, and its gait executor.
+    record : dict
+        The resolved model as plan.json records it (:func:`stratopt.config.model_record.model_record`).
     """
 
     system: StratifiedSystem
     warnings: list[str]
     setup: PlannerSetup
+    record: dict[str, Any]
 
 
 def compile_run(run) -> CompiledModel:
@@ -292,7 +297,9 @@ def compile_run(run) -> CompiledModel:
     depend on the problem, the planner and gait options and the bottom stratum of ``run.start``.
     """
     system, warnings = build_system(run.problem)
-    return CompiledModel(system, list(warnings), build_planner(run, system))
+    return CompiledModel(
+        system, list(warnings), build_planner(run, system), model_record(run.problem)
+    )
 
 
 def _step_rule(run) -> StepRule:
@@ -501,6 +508,8 @@ def finish_solve(
         errors=errors,
         status=status,
         message=message,
+        model=model.record,
+        problem_parameters=dict(run.problem.overrides),
         info={
             "bottom_stratum": bottom,
             "generators": [g.name for g in generators],
@@ -658,7 +667,17 @@ OUTPUT_LEVELS = (OUTPUT_PLAN, OUTPUT_REPORT, OUTPUT_ALL)
 the figures and the report; ``all`` those and animation.gif (when the problem has a drawing)."""
 
 
-def write_outputs(outcome: SolveOutcome, directory: Path, outputs: str = OUTPUT_ALL) -> Path:
+SAMPLED_TRAJECTORY_FILE = "sampled_trajectory.csv"
+"""The plan sampled at a fixed rate (``solve --rate HZ``, :func:`stratopt.simulate.sample_plan`)."""
+
+
+def write_outputs(
+    outcome: SolveOutcome,
+    directory: Path,
+    outputs: str = OUTPUT_ALL,
+    *,
+    rate: float | None = None,
+) -> Path:
     """Write the outputs of a solve into ``directory``, the plan first, each set atomically.
 
     The plan files (plan.json, trajectory.csv; timed_trajectory.csv and timing.json when the plan
@@ -667,12 +686,14 @@ def write_outputs(outcome: SolveOutcome, directory: Path, outputs: str = OUTPUT_
     run's figures and report are removed with that first commit). Unless ``outputs`` is ``plan``,
     a second commit then installs the same plan files (the same bytes), path.png (and gait.png for
     stratified problems), timing.png, report.md, report.html and, for ``all`` when the problem has
-    a ``drawing:`` section, animation.gif.
+    a ``drawing:`` section, animation.gif. With ``rate`` (Hz), the plan files include
+    :data:`SAMPLED_TRAJECTORY_FILE`, the plan sampled at times ``k / rate``
+    (:func:`stratopt.simulate.sample_plan`).
 
     Raises
     ------
     StratoptError
-        ``outputs`` is not one of :data:`OUTPUT_LEVELS`.
+        ``outputs`` is not one of :data:`OUTPUT_LEVELS`, or ``rate`` is not a finite number > 0.
     """
     from stratopt.errors import StratoptError
 
@@ -683,10 +704,22 @@ def write_outputs(outcome: SolveOutcome, directory: Path, outputs: str = OUTPUT_
     plan_text = dumps_json(plan.to_dict())
     csv_text = trajectory_csv(outcome)
     traj = retimed_samples(outcome) if outcome.retiming is not None else None
+    sampled_text = None
+    if rate is not None:
+        sampled_text = sample_plan(
+            outcome.system,
+            plan.segments,
+            outcome.simulation,
+            plan.state_names,
+            plan.input_names,
+            rate,
+        ).to_csv()
 
     def write_plan(tmp: Path, timing: bool) -> None:
         write_text_atomic(tmp / "plan.json", plan_text)
         write_text_atomic(tmp / "trajectory.csv", csv_text)
+        if sampled_text is not None:
+            write_text_atomic(tmp / SAMPLED_TRAJECTORY_FILE, sampled_text)
         if timing and outcome.retiming is not None:
             if outcome.retiming.mode != "prescribed":  # as _write_retiming
                 write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())

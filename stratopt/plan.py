@@ -13,6 +13,7 @@ with the problem's dynamics from ``x0`` reproduces ``reached``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -22,7 +23,11 @@ from typing import Any
 from stratopt.errors import StratoptError
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Schema versions :meth:`Plan.from_dict` reads (1: no recorded model)."""
+HASH_PREFIX = "sha256:"
+"""Prefix of :func:`record_hash` (the algorithm)."""
 MAX_PLAN_SEGMENTS = 100_000
 """Most segments a plan file may have (the largest committed plan has 3144)."""
 MAX_PLAN_SEGMENT_DURATION = 1e4
@@ -72,6 +77,17 @@ class Plan:
     status: str = "converged"
     message: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    model: dict[str, Any] | None = None
+    """The resolved model (:func:`stratopt.config.model_record.model_record`), or None."""
+    problem_parameters: dict[str, float] = field(default_factory=dict)
+    """The parameter overrides of the run (the problem file's values replaced), by name."""
+    schema_version: int = SCHEMA_VERSION
+    """The version read (a plan written here is always :data:`SCHEMA_VERSION`)."""
+
+    @property
+    def model_hash(self) -> str | None:
+        """:func:`record_hash` of :attr:`model` (None without a model)."""
+        return None if self.model is None else record_hash(self.model)
 
     @property
     def duration(self) -> float:
@@ -105,6 +121,9 @@ class Plan:
             "message": self.message,
             "duration": self.duration,
             "info": self.info,
+            "model": self.model,
+            "model_hash": self.model_hash,
+            "problem_parameters": dict(self.problem_parameters),
         }
 
     @classmethod
@@ -123,9 +142,10 @@ class Plan:
         check = _Checker(source)
         root = check.mapping(data, "")
         version = check.get(root, "schema_version", "")
-        if version != SCHEMA_VERSION:
+        if isinstance(version, bool) or version not in READABLE_VERSIONS:
             raise StratoptError(
-                f"{source}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})"
+                f"{source}: schema_version {version!r} is not supported (expected one of "
+                f"{', '.join(map(str, READABLE_VERSIONS))})"
             )
         state_names = check.names(check.get(root, "state_names", ""), "state_names")
         input_names = check.names(check.get(root, "input_names", ""), "input_names")
@@ -184,6 +204,9 @@ class Plan:
         info = root.get("info", {})
         if not isinstance(info, dict):
             raise StratoptError(f"{source}: info: expected a JSON object")
+        model, overrides = None, {}
+        if version >= 2:
+            model, overrides = _recorded_model(check, root)
         return cls(
             name=str(check.get(root, "name", "")),
             problem=check.text(check.get(root, "problem", ""), "problem"),
@@ -197,6 +220,9 @@ class Plan:
             status=str(root.get("status", "")),
             message=str(root.get("message", "")),
             info=dict(info),
+            model=model,
+            problem_parameters=overrides,
+            schema_version=int(version),
         )
 
     @classmethod
@@ -219,6 +245,40 @@ class Plan:
         if not isinstance(data, dict):
             raise StratoptError(f"{path}: a plan is a JSON object")
         return cls.from_dict(data, str(path))
+
+
+def record_hash(data: Any) -> str:
+    """``sha256:<hex>`` of the canonical JSON of ``data`` (sorted keys, compact, ASCII, finite)."""
+    text = json.dumps(
+        data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False
+    )
+    return HASH_PREFIX + hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def _recorded_model(
+    check: _Checker, root: dict[str, Any]
+) -> tuple[dict[str, Any] | None, dict[str, float]]:
+    """``model`` (its ``model_hash`` checked) and ``problem_parameters`` of a version 2 plan."""
+    model = check.get(root, "model", "")
+    stored = check.get(root, "model_hash", "")
+    if model is None:
+        if stored is not None:
+            raise check.fail("model_hash", "given without a model")
+    else:
+        model = check.mapping(model, "model")
+        actual = record_hash(model)
+        if stored != actual:
+            raise check.fail(
+                "model_hash",
+                f"{stored!r} is not the hash of the recorded model ({actual}): the plan's model "
+                "was edited after it was written",
+            )
+    raw = check.mapping(root.get("problem_parameters", {}), "problem_parameters")
+    overrides = {
+        check.text(k, "problem_parameters"): check.number(v, f"problem_parameters.{k}")
+        for k, v in raw.items()
+    }
+    return model, overrides
 
 
 def _refuse_constant(name: str) -> float:

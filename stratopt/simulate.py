@@ -15,13 +15,18 @@ Checks along the way (MATH.md section 5):
 
 from __future__ import annotations
 
+import csv
+import io
+import math
+import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import DOP853
 
-from stratopt.errors import NumericalError
+from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
 from stratopt.systems.strata import StratifiedSystem
 
@@ -30,6 +35,14 @@ RESIMULATION_ATOL = 1e-12
 CHECK_TOLERANCE = 1e-7
 """Tolerance on level functions in the hybrid checks."""
 SAMPLES_PER_SEGMENT = 8
+MAX_SAMPLES = 10_000_000
+"""Most samples :func:`sample_plan` returns (rate times duration): 10^7 rows of states is
+hundreds of MB; a larger request is an error, not a hang."""
+NPZ_DATE = (1980, 1, 1, 0, 0, 0)
+"""Date stamped on every member of a written ``.npz`` (the zip format's earliest), so that the
+same trajectory gives the same bytes."""
+SAMPLE_FORMATS = (".csv", ".npz", ".json")
+"""Suffixes :meth:`SampledTrajectory.write` understands."""
 
 
 def dop853_samples(
@@ -215,3 +228,210 @@ class HybridSimulator:
             for c in sorted(new)
             if abs(levels[c]) > tol
         ]
+
+
+@dataclass(frozen=True)
+class SampledTrajectory:
+    """A plan sampled at a fixed rate (:func:`sample_plan`), for a trajectory follower.
+
+    Attributes
+    ----------
+    rate : float
+        Samples per second.
+    t : ndarray (S,)
+        Strictly increasing times ``k / rate``, ``k = 0, 1, ...``, up to the plan's duration
+        (included as the last sample when it is not on the grid).
+    states : ndarray (S, n)
+        The states at ``t``, integrated by DOP853 (rtol, atol 1e-12) from each segment's start
+        state of the independent re-simulation.
+    inputs : ndarray (S, m)
+        The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
+        switch; the last segment's at the end).
+    segment : ndarray (S,) of int
+        Index of that segment; ``stratum`` names its stratum.
+    state_names, input_names : list of str
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    segment: np.ndarray
+    stratum: list[str]
+    state_names: list[str]
+    input_names: list[str]
+    rate: float = math.nan
+
+    def to_csv(self) -> str:
+        """Columns ``t, segment, stratum, <states>, <inputs>`` as in trajectory.csv."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["t", "segment", "stratum", *self.state_names, *self.input_names])
+        for k in range(self.t.size):
+            w.writerow(
+                [
+                    repr(float(self.t[k])),
+                    int(self.segment[k]),
+                    self.stratum[k],
+                    *(f"{v:.12g}" for v in self.states[k]),
+                    *(f"{v:.12g}" for v in self.inputs[k]),
+                ]
+            )
+        return buf.getvalue()
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON data: ``rate``, ``state_names``, ``input_names`` and, one entry per sample,
+        ``t``, ``segment``, ``stratum``, ``states`` (rows in ``state_names`` order) and
+        ``inputs`` (rows in ``input_names`` order); floats as their shortest round-trip text."""
+        return {
+            "rate": float(self.rate),
+            "state_names": list(self.state_names),
+            "input_names": list(self.input_names),
+            "t": [float(v) for v in self.t],
+            "segment": [int(v) for v in self.segment],
+            "stratum": list(self.stratum),
+            "states": self.states.tolist(),
+            "inputs": self.inputs.tolist(),
+        }
+
+    def to_npz(self) -> bytes:
+        """A NumPy ``.npz`` archive (``np.load`` with ``allow_pickle=False`` reads it): arrays
+        ``t``, ``states``, ``inputs``, ``segment``, ``stratum``, ``state_names``, ``input_names``
+        (Unicode string arrays) and ``rate``; the same trajectory gives the same bytes."""
+        arrays = {
+            "t": np.asarray(self.t, dtype=float),
+            "states": np.asarray(self.states, dtype=float),
+            "inputs": np.asarray(self.inputs, dtype=float),
+            "segment": np.asarray(self.segment, dtype=np.int64),
+            "stratum": np.asarray(self.stratum, dtype=str),
+            "state_names": np.asarray(self.state_names, dtype=str),
+            "input_names": np.asarray(self.input_names, dtype=str),
+            "rate": np.asarray(float(self.rate)),
+        }
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as archive:
+            for name, array in arrays.items():
+                member = io.BytesIO()
+                np.lib.format.write_array(member, array, allow_pickle=False)
+                archive.writestr(
+                    zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE), member.getvalue()
+                )
+        return buf.getvalue()
+
+    def save_csv(self, path: str | Path) -> Path:
+        """Write :meth:`to_csv` to ``path`` atomically; returns the path."""
+        from stratopt.io import write_text_atomic
+
+        write_text_atomic(Path(path), self.to_csv())
+        return Path(path)
+
+    def save_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` as JSON to ``path`` atomically; returns the path."""
+        from stratopt.io import dumps_json, write_text_atomic
+
+        write_text_atomic(Path(path), dumps_json(self.to_dict()))
+        return Path(path)
+
+    def save_npz(self, path: str | Path) -> Path:
+        """Write :meth:`to_npz` to ``path`` atomically; returns the path."""
+        from stratopt.io import write_bytes_atomic
+
+        write_bytes_atomic(Path(path), self.to_npz())
+        return Path(path)
+
+    def write(self, path: str | Path) -> Path:
+        """Write the trajectory in the format of ``path``'s suffix (``.csv``, ``.npz``,
+        ``.json``), atomically.
+
+        Raises
+        ------
+        StratoptError
+            Any other suffix.
+        """
+        target = Path(path)
+        writers = {".csv": self.save_csv, ".npz": self.save_npz, ".json": self.save_json}
+        suffix = target.suffix.lower()
+        if suffix not in writers:
+            raise StratoptError(
+                f"{target}: unknown trajectory format {target.suffix!r}; expected one of "
+                f"{', '.join(SAMPLE_FORMATS)}"
+            )
+        return writers[suffix](target)
+
+
+def sample_plan(
+    system: StratifiedSystem,
+    segments: Sequence[Segment],
+    simulation: HybridSimulation,
+    state_names: Sequence[str],
+    input_names: Sequence[str],
+    rate: float,
+) -> SampledTrajectory:
+    """Sample a plan at ``rate`` Hz: times ``t_k = k / rate`` from 0 to the plan's duration ``T``.
+
+    The segment in force at ``t`` is the last one starting at or before ``t`` (zero-length
+    segments are skipped); its state is integrated (SciPy DOP853, rtol = atol = 1e-12, the
+    re-simulation's tolerances) from that segment's start state in ``simulation`` (the independent
+    re-simulation of the same segments), so the samples lie on the re-simulated trajectory. Time
+    stamps strictly increase; ``T`` is the last sample (appended when not on the grid).
+
+    Raises
+    ------
+    StratoptError
+        ``rate`` not a finite number > 0, no segment, or more than :data:`MAX_SAMPLES` samples.
+    """
+    if (
+        isinstance(rate, bool)
+        or not isinstance(rate, (int, float))
+        or not (math.isfinite(rate) and rate > 0)
+    ):
+        raise StratoptError(f"rate must be a finite number > 0 (Hz), got {rate!r}")
+    if not segments:
+        raise StratoptError("sample: the plan has no segment")
+    ends = np.asarray(simulation.times, dtype=float)  # (N+1,) segment boundary times
+    total = float(ends[-1])
+    count = math.floor(total * float(rate)) + 1
+    if count > MAX_SAMPLES:
+        raise StratoptError(
+            f"sample: {rate:g} Hz over {total:g} s is {count} samples, more than {MAX_SAMPLES}"
+        )
+    grid = np.arange(count) / float(rate)  # k / rate
+    grid = grid[grid < total]
+    if grid.size == 0 or total - grid[-1] > 0.0:
+        grid = np.append(grid, total)
+    owner = np.clip(np.searchsorted(ends, grid, side="right") - 1, 0, len(segments) - 1)
+    states = np.empty((grid.size, len(state_names)))
+    rhs_of = system.dynamics_numpy
+    for i in np.unique(owner):
+        seg = segments[int(i)]
+        rows = np.flatnonzero(owner == i)
+        x_start = np.asarray(simulation.boundary_states[int(i)], dtype=float)
+        local = grid[rows] - ends[int(i)]
+        rhs = rhs_of[seg.stratum]
+        inputs = list(seg.u)
+
+        def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
+            return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
+
+        if seg.duration > 0 and local[-1] > 0:
+            states[rows] = dop853_samples(
+                f,
+                0.0,
+                float(local[-1]),
+                x_start,
+                local,
+                rtol=RESIMULATION_RTOL,
+                atol=RESIMULATION_ATOL,
+                context=f"sample: segment {int(i)}: integrator failed",
+            )
+        else:
+            states[rows] = x_start
+    return SampledTrajectory(
+        t=grid,
+        states=states,
+        inputs=np.array([segments[int(i)].u for i in owner], dtype=float),
+        segment=owner.astype(int),
+        stratum=[segments[int(i)].stratum for i in owner],
+        state_names=list(state_names),
+        input_names=list(input_names),
+        rate=float(rate),
+    )

@@ -92,6 +92,11 @@ class ProblemSpec:
         Parameter values as written, so that overriding one re-evaluates those defined from it.
     drawing : DrawingSpec or None
         The optional ``drawing:`` section (top view for animations, :mod:`stratopt.config.drawing`).
+    drawing_source : dict or None
+        The ``drawing:`` section as written (what a plan records of it).
+    overrides : dict[str, float]
+        The parameter values replaced by :meth:`with_parameters` (a run config's
+        ``parameters:``), by name; empty for the file's own values.
     """
 
     name: str
@@ -107,6 +112,8 @@ class ProblemSpec:
     warnings: tuple[str, ...] = ()
     parameter_sources: dict[str, str | int | float] = field(default_factory=dict)
     drawing: DrawingSpec | None = None
+    drawing_source: dict[str, Any] | None = None
+    overrides: dict[str, float] = field(default_factory=dict)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -167,7 +174,11 @@ class ProblemSpec:
         for stratum in self.strata.values():
             for rate in stratum.dynamics:
                 check_constant_arguments(rate, values)
-        return replace(self, parameters=values)
+        return replace(
+            self,
+            parameters=values,
+            overrides={**self.overrides, **{k: values[k] for k in overrides}},
+        )
 
 
 def _warning(doc: PositionedDocument, path: Sequence[str | int], message: str) -> str:
@@ -411,6 +422,7 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
         warnings=tuple(warnings),
         parameter_sources=dict(model.parameters),
         drawing=build_drawing(doc, states, parameter_symbols, parameters, tuple(contacts)),
+        drawing_source=None if model.drawing is None else dict(model.drawing),
     )
 
 
