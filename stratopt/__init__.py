@@ -38,11 +38,14 @@ __version__ = "0.1.0"
 __all__ = [
     "PlanResult",
     "Planner",
+    "Problem",
     "SampledTrajectory",
     "SimulationCheck",
     "__version__",
     "load_problem",
     "load_run",
+    "problem_from_dict",
+    "problem_from_sympy",
 ]
 _API = frozenset(__all__) - {"__version__"}
 

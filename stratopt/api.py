@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from stratopt.config.problem import ProblemSpec, build_problem
+from stratopt.config.model_record import DICT_SOURCE, problem_from_dict, problem_from_sympy
+from stratopt.config.problem import ProblemSpec
 from stratopt.config.problem import load_problem as _load_problem_file
 from stratopt.config.run import RunSpec, WaypointSpec
 from stratopt.config.run import load_run as _load_run_file
@@ -46,7 +47,6 @@ from stratopt.config.schema import (
     SegmenterOptions,
     TimingOptions,
 )
-from stratopt.config.yaml_positions import PositionedDocument
 from stratopt.errors import StratoptError
 from stratopt.expr import ExpressionError
 from stratopt.pipeline import (
@@ -65,16 +65,21 @@ from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajecto
 __all__ = [
     "PlanResult",
     "Planner",
+    "Problem",
     "SampledTrajectory",
     "SimulationCheck",
     "load_problem",
     "load_run",
+    "problem_from_dict",
+    "problem_from_sympy",
 ]
+
+Problem = ProblemSpec
+"""A loaded problem (:class:`stratopt.config.ProblemSpec`): ``Problem.from_dict(...)``,
+``Problem.from_sympy(...)``, or :func:`load_problem` of a file."""
 
 API_WRITER = "stratopt Python API"
 """The writer recorded in the output marker of :meth:`PlanResult.save`."""
-DICT_SOURCE = "<dict>"
-"""File name shown in the errors of a problem given as a dict."""
 _TIME_KEY = "t"
 _SECTIONS: dict[str, type] = {
     "planner": PlannerOptions,
@@ -113,7 +118,7 @@ def load_problem(
         and the field of the first problem; an unknown or non-finite parameter.
     """
     if isinstance(source, Mapping):
-        problem = build_problem(PositionedDocument(DICT_SOURCE, dict(source), {}), path=None)
+        problem = problem_from_dict(source)
     elif isinstance(source, (str, os.PathLike)):
         problem = _load_problem_file(source)
     else:

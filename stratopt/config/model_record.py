@@ -48,7 +48,12 @@ from stratopt.expr import ExpressionError, parse_expression
 from stratopt.plan import record_hash
 
 __all__ = [
+    "DICT_SOURCE",
     "RECORD_SOURCE",
+    "SYMPY_SOURCE",
+    "expression_source",
+    "problem_from_dict",
+    "problem_from_sympy",
     "expression_text",
     "model_hash",
     "model_record",
@@ -252,3 +257,209 @@ def _plain(value: Any) -> Any:
         f"cannot record a {type(value).__name__} in a plan (expected JSON data)",
         field="limits or drawing",
     )
+
+
+def expression_source(expr: Any, where: str) -> str | int | float:
+    """The text of one expression given in Python: a string as it is, an int or float as it is,
+    a SymPy expression printed in the parser's grammar (:func:`expression_text` without the
+    read-back check, which the problem loader then does by parsing it).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``where`` for anything else (a bool, a list, an object).
+    """
+    if isinstance(expr, bool):
+        raise ConfigError(f"expected an expression, got {expr!r}", file=SYMPY_SOURCE, field=where)
+    if isinstance(expr, (str, int, float)):
+        return expr
+    if isinstance(expr, sympy.Basic):
+        try:
+            return _PRINTER.doprint(expr)
+        except ExpressionError as exc:
+            raise ConfigError(exc.reason, file=SYMPY_SOURCE, field=where) from None
+    raise ConfigError(
+        f"expected a SymPy expression, a string or a number, got {type(expr).__name__}",
+        file=SYMPY_SOURCE,
+        field=where,
+    )
+
+
+SYMPY_SOURCE = "<sympy>"
+"""File name shown in the errors of a problem built by :func:`problem_from_sympy`."""
+DICT_SOURCE = "<dict>"
+"""File name shown in the errors of a problem built by :func:`problem_from_dict`."""
+
+
+def problem_from_dict(data: Mapping[str, Any], source: str = DICT_SOURCE) -> ProblemSpec:
+    """A problem from the content of a problem file as a mapping (``states``, ``inputs``,
+    ``dynamics`` or ``contacts``/``strata``, ``parameters``, ``limits``, ``drawing``).
+
+    The same pydantic schema, safe expression parser and driftless checks as a file; errors name
+    ``source`` and the field (``<dict>: strata.S1.dynamics.x: ...``).
+
+    Raises
+    ------
+    ConfigError
+        For anything a problem file would be refused for.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"expected a mapping, got {type(data).__name__}", file=source)
+    return build_problem(PositionedDocument(source, dict(data), {}), path=None)
+
+
+def _name(item: Any, where: str) -> str:
+    """The name of a state, input, parameter or contact given as a string or a SymPy symbol."""
+    if isinstance(item, str):
+        return item
+    if isinstance(item, sympy.Symbol):
+        return item.name
+    raise ConfigError(
+        f"expected a name or a SymPy symbol, got {item!r}", file=SYMPY_SOURCE, field=where
+    )
+
+
+def _rates(
+    dynamics: Mapping[Any, Any] | Any, states: list[str], where: str
+) -> dict[str, str | int | float]:
+    """State name -> expression text of a mapping (keys names or symbols) or a sequence (a SymPy
+    Matrix too) in state order."""
+    if isinstance(dynamics, Mapping):
+        out = {}
+        for key, rate in dynamics.items():
+            name = _name(key, where)
+            out[name] = expression_source(rate, f"{where}.{name}")
+        return out
+    if isinstance(dynamics, (sympy.MatrixBase, list, tuple)):
+        items = list(dynamics)
+    else:
+        raise ConfigError(
+            f"expected a mapping state -> rate or one rate per state, got "
+            f"{type(dynamics).__name__}",
+            file=SYMPY_SOURCE,
+            field=where,
+        )
+    if len(items) != len(states):
+        raise ConfigError(
+            f"{len(items)} rates for {len(states)} states ({', '.join(states)})",
+            file=SYMPY_SOURCE,
+            field=where,
+        )
+    return {
+        s: expression_source(r, f"{where}.{s}")
+        for s, r in zip(states, items, strict=True)
+        if not (isinstance(r, (int, float, sympy.Basic)) and r == 0)
+    }
+
+
+def problem_from_sympy(
+    name: str,
+    states: Any,
+    inputs: Any,
+    *,
+    dynamics: Mapping[Any, Any] | Any = None,
+    strata: Mapping[str, Mapping[str, Any]] | None = None,
+    contacts: Mapping[Any, Any] | None = None,
+    parameters: Mapping[Any, float] | None = None,
+    limits: Mapping[str, Any] | None = None,
+    description: str | None = None,
+    drawing: Mapping[str, Any] | None = None,
+) -> ProblemSpec:
+    """A problem from SymPy expressions, checked as a problem file is.
+
+    Each expression is printed in the grammar of :mod:`stratopt.expr` and the result built by
+    :func:`problem_from_dict`: the same schema, the same safe parser (a function it does not know
+    is an error naming the field) and the driftless check ``f(x, 0) = 0``,
+    ``d^2 f / du_j du_k = 0``.
+
+    Parameters
+    ----------
+    name : str
+        Name of the problem.
+    states, inputs : sequence of sympy.Symbol or str
+        In vector order.
+    dynamics : mapping or sequence, optional
+        Smooth problem: the rate of each state, a mapping (keys symbols or names; states left out
+        have rate 0) or one expression per state (a list or a SymPy Matrix).
+    strata : mapping, optional
+        Stratified problem: ``{name: {"contacts": [...], "dynamics": ..., "description": ...}}``
+        (``dynamics`` as above). Give ``dynamics`` or ``strata``.
+    contacts : mapping, optional
+        ``{name: level}`` or ``{name: {"level": level, "label": ..., "surface": ...}}``.
+    parameters : mapping, optional
+        Parameter values by symbol or name; the expressions keep them as symbols.
+    limits, drawing : mapping, optional
+        As the ``limits:`` and ``drawing:`` sections of a problem file.
+    description : str, optional
+
+    Returns
+    -------
+    ProblemSpec
+
+    Raises
+    ------
+    ConfigError
+        Naming ``<sympy>`` and the field (``strata.S1.dynamics.x``).
+    """
+    state_names = [_name(s, f"states[{i}]") for i, s in enumerate(_sequence(states, "states"))]
+    input_names = [_name(u, f"inputs[{i}]") for i, u in enumerate(_sequence(inputs, "inputs"))]
+    data: dict[str, Any] = {"name": name, "states": state_names, "inputs": input_names}
+    if description is not None:
+        data["description"] = description
+    if parameters:
+        data["parameters"] = {
+            _name(k, "parameters"): expression_source(v, f"parameters.{_name(k, 'parameters')}")
+            for k, v in parameters.items()
+        }
+    if contacts:
+        table: dict[str, Any] = {}
+        for key, value in contacts.items():
+            cname = _name(key, "contacts")
+            if isinstance(value, Mapping):
+                entry = dict(value)
+                if "level" in entry:
+                    entry["level"] = expression_source(entry["level"], f"contacts.{cname}.level")
+                table[cname] = entry
+            else:
+                table[cname] = {"level": expression_source(value, f"contacts.{cname}.level")}
+        data["contacts"] = table
+    if dynamics is not None:
+        data["dynamics"] = _rates(dynamics, state_names, "dynamics")
+    if strata is not None:
+        if not isinstance(strata, Mapping):
+            raise ConfigError(
+                "expected a mapping name -> stratum", file=SYMPY_SOURCE, field="strata"
+            )
+        table = {}
+        for sname, stratum in strata.items():
+            if not isinstance(stratum, Mapping):
+                raise ConfigError(
+                    "expected a mapping with contacts and dynamics",
+                    file=SYMPY_SOURCE,
+                    field=f"strata.{sname}",
+                )
+            entry = dict(stratum)
+            entry["contacts"] = [
+                _name(c, f"strata.{sname}.contacts") for c in entry.get("contacts", [])
+            ]
+            if "dynamics" in entry:
+                entry["dynamics"] = _rates(
+                    entry["dynamics"], state_names, f"strata.{sname}.dynamics"
+                )
+            table[str(sname)] = entry
+        data["strata"] = table
+    if limits is not None:
+        data["limits"] = dict(limits)
+    if drawing is not None:
+        data["drawing"] = dict(drawing)
+    return problem_from_dict(data, SYMPY_SOURCE)
+
+
+def _sequence(value: Any, where: str) -> list[Any]:
+    if isinstance(value, (str, sympy.Basic)) or not hasattr(value, "__iter__"):
+        raise ConfigError(
+            f"expected a sequence of names or symbols, got {value!r}",
+            file=SYMPY_SOURCE,
+            field=where,
+        )
+    return list(value)

@@ -115,6 +115,24 @@ class ProblemSpec:
     drawing_source: dict[str, Any] | None = None
     overrides: dict[str, float] = field(default_factory=dict)
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ProblemSpec:
+        """A problem from the content of a problem file as a mapping
+        (:func:`stratopt.config.model_record.problem_from_dict`: the same schema and checks,
+        errors naming ``<dict>`` and the field)."""
+        from stratopt.config.model_record import problem_from_dict
+
+        return problem_from_dict(data)
+
+    @classmethod
+    def from_sympy(cls, name: str, states: Any, inputs: Any, **sections: Any) -> ProblemSpec:
+        """A problem from SymPy expressions (:func:`stratopt.config.model_record.problem_from_sympy`,
+        whose keywords ``dynamics``, ``strata``, ``contacts``, ``parameters``, ``limits``,
+        ``description`` and ``drawing`` it takes), checked as a problem file is."""
+        from stratopt.config.model_record import problem_from_sympy
+
+        return problem_from_sympy(name, states, inputs, **sections)
+
     @property
     def state_names(self) -> tuple[str, ...]:
         """Names of the states in order."""
