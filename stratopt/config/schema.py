@@ -427,6 +427,8 @@ class RefineOptions(StrictModel):
     """Initial guess: warm (the LS plan), or a cold start: zeros, linear (states interpolated), noise (seeded)."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     """Seed of the noise initial guess."""
+    mumps_pivot_order: Annotated[int, Field(strict=True, ge=0, le=7)] | None = None
+    """IPOPT's mumps_pivot_order (0 AMD, 2 AMF, 3 SCOTCH, 4 PORD, 5 METIS, 6 QAMD, 7 automatic); by default chosen by the NLP's size (stratopt.refine.options.MUMPS_AMD_MIN_VARIABLES)."""
 
 
 class TimingOptions(StrictModel):

@@ -296,6 +296,9 @@ class ShootingNLP:
             "ipopt.max_wall_time": options.max_wall_time,
             "error_on_fail": False,
         }
+        pivot_order = options.pivot_order(self.n_variables)
+        if pivot_order is not None:
+            ipopt["ipopt.mumps_pivot_order"] = pivot_order
         if options.warm_barrier:
             # warm-start barrier settings (used only for initial="warm", see refine()): a small
             # initial barrier parameter and no push of the guess into the interior

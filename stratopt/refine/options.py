@@ -50,6 +50,17 @@ DEPENDENT_ROW_RTOL = 1e-10
 """An equality row whose component orthogonal to the earlier rows is below this fraction of the
 largest one counts as linearly dependent (``relax_dependent_goals``)."""
 CONTACT_CHECK_TOLERANCE = 1e-9
+MUMPS_PIVOT_ORDERS = range(8)
+"""IPOPT's ``mumps_pivot_order`` values: 0 AMD, 1 user, 2 AMF, 3 SCOTCH, 4 PORD, 5 METIS, 6 QAMD,
+7 automatic (IPOPT's default)."""
+MUMPS_AMD = 0
+"""``mumps_pivot_order`` chosen for large NLPs (approximate minimum degree)."""
+MUMPS_AMD_MIN_VARIABLES = 10_000
+"""NLPs with at least this many variables use :data:`MUMPS_AMD` when ``mumps_pivot_order`` is
+None (smaller ones keep IPOPT's default ordering). Measured (IPOPT time, median of 3, 3 iterations
+each, same objective): the refined hexapod (25080 variables) 0.535 s (default) -> 0.341 s (AMD);
+a 40-waypoint hexapod path (90516 variables) 6.97 s -> 1.23 s; a 1030-variable unicycle and a
+2-waypoint hexapod within noise (tens of ms either way)."""
 """|phi_c| above which a point is not on a contact's level set (inputs and goals are checked)."""
 
 Initial = Literal["warm", "zeros", "linear", "noise"]
@@ -114,6 +125,10 @@ class RefinementOptions:
         this (Euclidean) tolerance and the hybrid checks pass.
     max_iterations, max_wall_time, tolerance, constraint_tolerance
         IPOPT's ``max_iter``, ``max_wall_time``, ``tol`` and ``constr_viol_tol``.
+    mumps_pivot_order : int or None
+        IPOPT's ``mumps_pivot_order`` (the fill-reducing ordering of the KKT factorisation,
+        :data:`MUMPS_PIVOT_ORDERS`); None chooses by size: :data:`MUMPS_AMD` for NLPs of at least
+        :data:`MUMPS_AMD_MIN_VARIABLES` variables, IPOPT's default below.
     """
 
     intervals_per_segment: int = DEFAULT_INTERVALS_PER_SEGMENT
@@ -136,6 +151,7 @@ class RefinementOptions:
     warm_barrier: bool = True
     free_contact_rows: bool = True
     relax_dependent_goals: bool = False
+    mumps_pivot_order: int | None = None
 
     def __post_init__(self) -> None:
         def bad(name: str, expected: str) -> RefineInputError:
@@ -159,6 +175,11 @@ class RefinementOptions:
         for name in ("warm_barrier", "free_contact_rows", "relax_dependent_goals"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "true or false")
+        order = self.mumps_pivot_order
+        if order is not None and (
+            isinstance(order, bool) or not isinstance(order, int) or order not in MUMPS_PIVOT_ORDERS
+        ):
+            raise bad("mumps_pivot_order", "None or an integer 0..7")
         if self.durations not in ("fixed", "free"):
             raise bad("durations", "'fixed' or 'free'")
         if self.endpoints not in ("described", "final"):
@@ -176,6 +197,13 @@ class RefinementOptions:
         ):
             raise bad("input_bound", "None or a finite number > 0")
 
+    def pivot_order(self, n_variables: int) -> int | None:
+        """The ``mumps_pivot_order`` passed to IPOPT for an NLP of ``n_variables`` (None: IPOPT's
+        default)."""
+        if self.mumps_pivot_order is not None:
+            return self.mumps_pivot_order
+        return MUMPS_AMD if n_variables >= MUMPS_AMD_MIN_VARIABLES else None
+
     def structural_key(self) -> tuple:
         """The options that shape the NLP and its solver (part of the solver cache key)."""
         return (
@@ -189,6 +217,7 @@ class RefinementOptions:
             self.constraint_tolerance,
             self.warm_barrier,
             self.free_contact_rows,
+            self.mumps_pivot_order,
         )
 
     def replace(self, **changes) -> RefinementOptions:
