@@ -480,7 +480,12 @@ class PlanResult:
         return PlanResult(outcome, self._planner, self._run, time.perf_counter() - t0)
 
     def save(
-        self, directory: str | os.PathLike[str], *, outputs: str = "all", force: bool = False
+        self,
+        directory: str | os.PathLike[str],
+        *,
+        outputs: str = "all",
+        force: bool = False,
+        rate: float | None = None,
     ) -> Path:
         """Write the files ``stratopt solve`` writes, atomically, into ``directory``.
 
@@ -490,7 +495,8 @@ class PlanResult:
         ``directory`` (as the command writes it). The directory's previous content is replaced
         only if stratopt wrote it (its marker file), or with ``force=True``. ``outputs`` is
         ``plan`` (the plan files only), ``report`` (no animation) or ``all``, as ``solve
-        --outputs``; the plan files are committed first in every case.
+        --outputs``; the plan files are committed first in every case. ``rate`` (Hz) adds
+        sampled_trajectory.csv (:meth:`sample`), as ``solve --rate``.
 
         Returns
         -------
@@ -515,7 +521,7 @@ class PlanResult:
         inputs = [p for p in (self._run.path, problem) if p is not None]
         with output_policy(force=force, command=API_WRITER, inputs=inputs):
             check_output_directory(target)
-            return write_outputs(outcome, target, outputs)
+            return write_outputs(outcome, target, outputs, rate=rate)
 
 
 def _positive(name: str, value: Any) -> None:

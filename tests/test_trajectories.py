@@ -156,3 +156,8 @@ def test_version() -> None:
     assert found is not None
     version = found.group(1)
     assert proc.stdout.strip() == f"stratopt {version}" == f"stratopt {stratopt.__version__}"
+
+
+def test_save_with_a_rate_writes_the_cli_file(unicycle, tmp_path: Path) -> None:
+    out = unicycle.save(tmp_path / "run", outputs="plan", rate=RATE)
+    assert (out / "sampled_trajectory.csv").read_text() == unicycle.sample(RATE).to_csv()
