@@ -260,3 +260,26 @@ def test_a_sweep_over_problem_parameters_writes_plans_that_simulate(tmp_path: Pa
     proc = run_cli("simulate", str(plan_file), "--json")
     assert proc.returncode == 0, proc.stderr
     assert _summary(proc)["max_gap"] <= EXACT
+
+
+def test_a_plan_of_an_in_memory_problem_simulates_from_its_record(tmp_path: Path) -> None:
+    import stratopt
+
+    data = yaml.safe_load((PROBLEMS / "unicycle.yaml").read_text(encoding="utf-8"))
+    problem = stratopt.problem_from_dict(data)
+    plan = stratopt.Planner(problem, start=[0.0, 0.0, 0.0]).plan([0.0, 1.0, 0.0])
+    out = plan.save(tmp_path / "mem", outputs="plan")
+    proc = run_cli("simulate", str(out / "plan.json"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = _summary(proc)
+    assert summary["model"]["source"] == "recorded" and summary["max_gap"] <= EXACT
+    assert "warning" not in proc.stderr
+
+
+def test_load_problem_with_parameters_records_the_override(tmp_path: Path) -> None:
+    import stratopt
+
+    problem = stratopt.load_problem(PROBLEMS / "hexapod.yaml", parameters={"l": OVERRIDDEN_ARM})
+    record = model_record(problem)
+    assert record["parameters"] == [["l", OVERRIDDEN_ARM]]
+    assert problem.overrides == {"l": OVERRIDDEN_ARM}
