@@ -1002,7 +1002,13 @@ def _manipulation_check(problem_path: Path, plan):
 
 ProblemOption = Annotated[
     Path | None,
-    typer.Option("--problem", help="Problem YAML (default: the plan's own, relative to it)."),
+    typer.Option(
+        "--problem",
+        help="Problem YAML to use instead of the model recorded in the plan (with the plan's "
+        "recorded parameter overrides). Default: the recorded model, compared with the problem "
+        "file the plan names (a warning when that file changed); a schema 1 plan, which records "
+        "no model: that file.",
+    ),
 ]
 
 
