@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from stratopt.config.problem import ProblemSpec, build_problem
+from stratopt.config.model_record import DICT_SOURCE, problem_from_dict, problem_from_sympy
+from stratopt.config.problem import ProblemSpec
 from stratopt.config.problem import load_problem as _load_problem_file
 from stratopt.config.run import RunSpec, WaypointSpec
 from stratopt.config.run import load_run as _load_run_file
@@ -46,7 +47,6 @@ from stratopt.config.schema import (
     SegmenterOptions,
     TimingOptions,
 )
-from stratopt.config.yaml_positions import PositionedDocument
 from stratopt.errors import StratoptError
 from stratopt.expr import ExpressionError
 from stratopt.pipeline import (
@@ -60,21 +60,26 @@ from stratopt.pipeline import (
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator
+from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory, sample_plan
 
 __all__ = [
     "PlanResult",
     "Planner",
+    "Problem",
     "SampledTrajectory",
     "SimulationCheck",
     "load_problem",
     "load_run",
+    "problem_from_dict",
+    "problem_from_sympy",
 ]
+
+Problem = ProblemSpec
+"""A loaded problem (:class:`stratopt.config.ProblemSpec`): ``Problem.from_dict(...)``,
+``Problem.from_sympy(...)``, or :func:`load_problem` of a file."""
 
 API_WRITER = "stratopt Python API"
 """The writer recorded in the output marker of :meth:`PlanResult.save`."""
-DICT_SOURCE = "<dict>"
-"""File name shown in the errors of a problem given as a dict."""
 _TIME_KEY = "t"
 _SECTIONS: dict[str, type] = {
     "planner": PlannerOptions,
@@ -113,7 +118,7 @@ def load_problem(
         and the field of the first problem; an unknown or non-finite parameter.
     """
     if isinstance(source, Mapping):
-        problem = build_problem(PositionedDocument(DICT_SOURCE, dict(source), {}), path=None)
+        problem = problem_from_dict(source)
     elif isinstance(source, (str, os.PathLike)):
         problem = _load_problem_file(source)
     else:
@@ -196,55 +201,6 @@ class SimulationCheck:
     def ok(self) -> bool:
         """No hybrid violation and ``gap <= tolerance`` (``stratopt simulate`` exits 0)."""
         return not self.violations and self.gap <= self.tolerance
-
-
-@dataclasses.dataclass(frozen=True)
-class SampledTrajectory:
-    """A plan sampled at a fixed rate (:meth:`PlanResult.sample`), for a trajectory follower.
-
-    Attributes
-    ----------
-    t : ndarray (S,)
-        Strictly increasing times ``k / rate``, ``k = 0, 1, ...``, up to the plan's duration
-        (included as the last sample when it is not on the grid).
-    states : ndarray (S, n)
-        The states at ``t``, integrated by DOP853 (rtol, atol 1e-12) from each segment's start
-        state of the independent re-simulation.
-    inputs : ndarray (S, m)
-        The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
-        switch; the last segment's at the end).
-    segment : ndarray (S,) of int
-        Index of that segment; ``stratum`` names its stratum.
-    state_names, input_names : list of str
-    """
-
-    t: np.ndarray
-    states: np.ndarray
-    inputs: np.ndarray
-    segment: np.ndarray
-    stratum: list[str]
-    state_names: list[str]
-    input_names: list[str]
-
-    def to_csv(self) -> str:
-        """Columns ``t, segment, stratum, <states>, <inputs>`` as in trajectory.csv."""
-        import csv
-        import io
-
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "segment", "stratum", *self.state_names, *self.input_names])
-        for k in range(self.t.size):
-            w.writerow(
-                [
-                    repr(float(self.t[k])),
-                    int(self.segment[k]),
-                    self.stratum[k],
-                    *(f"{v:.12g}" for v in self.states[k]),
-                    *(f"{v:.12g}" for v in self.inputs[k]),
-                ]
-            )
-        return buf.getvalue()
 
 
 class PlanResult:
@@ -425,55 +381,14 @@ class PlanResult:
         -------
         SampledTrajectory
         """
-        from stratopt.simulate import RESIMULATION_ATOL, RESIMULATION_RTOL, dop853_samples
-
         _positive("rate", rate)
-        segments = self.plan.segments
-        if not segments:
-            raise StratoptError("sample: the plan has no segment")
-        sim = self.outcome.simulation
-        ends = np.asarray(sim.times, dtype=float)  # (N+1,) segment boundary times
-        total = float(ends[-1])
-        grid = np.arange(int(math.floor(total * float(rate))) + 1) / float(rate)  # k / rate
-        grid = grid[grid < total]
-        if grid.size == 0 or total - grid[-1] > 0.0:
-            grid = np.append(grid, total)
-        # the segment in force at t: the last one starting at or before t (zero-length ones skipped)
-        owner = np.clip(np.searchsorted(ends, grid, side="right") - 1, 0, len(segments) - 1)
-        states = np.empty((grid.size, len(self.plan.state_names)))
-        rhs_of = self._planner.system.dynamics_numpy
-        for i in np.unique(owner):
-            seg = segments[int(i)]
-            rows = np.flatnonzero(owner == i)
-            x_start = np.asarray(sim.boundary_states[int(i)], dtype=float)
-            local = grid[rows] - ends[int(i)]
-            rhs = rhs_of[seg.stratum]
-            inputs = list(seg.u)
-
-            def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
-                return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
-
-            if seg.duration > 0 and local[-1] > 0:
-                states[rows] = dop853_samples(
-                    f,
-                    0.0,
-                    float(local[-1]),
-                    x_start,
-                    local,
-                    rtol=RESIMULATION_RTOL,
-                    atol=RESIMULATION_ATOL,
-                    context=f"sample: segment {int(i)}: integrator failed",
-                )
-            else:
-                states[rows] = x_start
-        return SampledTrajectory(
-            t=grid,
-            states=states,
-            inputs=np.array([segments[int(i)].u for i in owner], dtype=float),
-            segment=owner.astype(int),
-            stratum=[segments[int(i)].stratum for i in owner],
-            state_names=list(self.plan.state_names),
-            input_names=list(self.plan.input_names),
+        return sample_plan(
+            self._planner.system,
+            self.plan.segments,
+            self.outcome.simulation,
+            self.plan.state_names,
+            self.plan.input_names,
+            rate,
         )
 
     def refine(self, **options: Any) -> PlanResult:
@@ -565,7 +480,12 @@ class PlanResult:
         return PlanResult(outcome, self._planner, self._run, time.perf_counter() - t0)
 
     def save(
-        self, directory: str | os.PathLike[str], *, outputs: str = "all", force: bool = False
+        self,
+        directory: str | os.PathLike[str],
+        *,
+        outputs: str = "all",
+        force: bool = False,
+        rate: float | None = None,
     ) -> Path:
         """Write the files ``stratopt solve`` writes, atomically, into ``directory``.
 
@@ -575,7 +495,8 @@ class PlanResult:
         ``directory`` (as the command writes it). The directory's previous content is replaced
         only if stratopt wrote it (its marker file), or with ``force=True``. ``outputs`` is
         ``plan`` (the plan files only), ``report`` (no animation) or ``all``, as ``solve
-        --outputs``; the plan files are committed first in every case.
+        --outputs``; the plan files are committed first in every case. ``rate`` (Hz) adds
+        sampled_trajectory.csv (:meth:`sample`), as ``solve --rate``.
 
         Returns
         -------
@@ -600,7 +521,7 @@ class PlanResult:
         inputs = [p for p in (self._run.path, problem) if p is not None]
         with output_policy(force=force, command=API_WRITER, inputs=inputs):
             check_output_directory(target)
-            return write_outputs(outcome, target, outputs)
+            return write_outputs(outcome, target, outputs, rate=rate)
 
 
 def _positive(name: str, value: Any) -> None:

@@ -92,6 +92,11 @@ class ProblemSpec:
         Parameter values as written, so that overriding one re-evaluates those defined from it.
     drawing : DrawingSpec or None
         The optional ``drawing:`` section (top view for animations, :mod:`stratopt.config.drawing`).
+    drawing_source : dict or None
+        The ``drawing:`` section as written (what a plan records of it).
+    overrides : dict[str, float]
+        The parameter values replaced by :meth:`with_parameters` (a run config's
+        ``parameters:``), by name; empty for the file's own values.
     """
 
     name: str
@@ -107,6 +112,26 @@ class ProblemSpec:
     warnings: tuple[str, ...] = ()
     parameter_sources: dict[str, str | int | float] = field(default_factory=dict)
     drawing: DrawingSpec | None = None
+    drawing_source: dict[str, Any] | None = None
+    overrides: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ProblemSpec:
+        """A problem from the content of a problem file as a mapping
+        (:func:`stratopt.config.model_record.problem_from_dict`: the same schema and checks,
+        errors naming ``<dict>`` and the field)."""
+        from stratopt.config.model_record import problem_from_dict
+
+        return problem_from_dict(data)
+
+    @classmethod
+    def from_sympy(cls, name: str, states: Any, inputs: Any, **sections: Any) -> ProblemSpec:
+        """A problem from SymPy expressions (:func:`stratopt.config.model_record.problem_from_sympy`,
+        whose keywords ``dynamics``, ``strata``, ``contacts``, ``parameters``, ``limits``,
+        ``description`` and ``drawing`` it takes), checked as a problem file is."""
+        from stratopt.config.model_record import problem_from_sympy
+
+        return problem_from_sympy(name, states, inputs, **sections)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -167,7 +192,11 @@ class ProblemSpec:
         for stratum in self.strata.values():
             for rate in stratum.dynamics:
                 check_constant_arguments(rate, values)
-        return replace(self, parameters=values)
+        return replace(
+            self,
+            parameters=values,
+            overrides={**self.overrides, **{k: values[k] for k in overrides}},
+        )
 
 
 def _warning(doc: PositionedDocument, path: Sequence[str | int], message: str) -> str:
@@ -411,6 +440,7 @@ def build_problem(doc: PositionedDocument, path: Path | None = None) -> ProblemS
         warnings=tuple(warnings),
         parameter_sources=dict(model.parameters),
         drawing=build_drawing(doc, states, parameter_symbols, parameters, tuple(contacts)),
+        drawing_source=None if model.drawing is None else dict(model.drawing),
     )
 
 
