@@ -15,8 +15,11 @@ KILL_AFTER = [0.8, 1.6, 2.4, 3.2]
 """Seconds after start at which a run is killed (import, planning, writing phases)."""
 
 
-def solve(config: str, out, *, wait: bool = True):
+def solve(config: str, out, *options: str, wait: bool = True):
+    """``stratopt solve`` in a process of its own (the plan files only with ``--outputs plan``:
+    the same plan.json bytes as a full run, see tests/test_plan_first.py)."""
     cmd = [sys.executable, "-m", "stratopt", "solve", str(CONFIGS / config), "-o", str(out), "-q"]
+    cmd += list(options)
     if wait:
         return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -28,9 +31,11 @@ def test_same_config_gives_byte_identical_plan(tmp_path):
     from .conftest import run_cli
 
     out = tmp_path / "out"
-    assert solve("hexapod_tangent.yaml", out).returncode == 0
+    assert solve("hexapod_tangent.yaml", out, "--outputs", "plan").returncode == 0
     first = (out / "plan.json").read_bytes()
-    proc = run_cli("solve", str(CONFIGS / "hexapod_tangent.yaml"), "-o", str(out), "-q")
+    proc = run_cli(
+        "solve", str(CONFIGS / "hexapod_tangent.yaml"), "-o", str(out), "-q", "--outputs", "plan"
+    )
     assert proc.returncode == 0, proc.stderr
     assert (out / "plan.json").read_bytes() == first
 
