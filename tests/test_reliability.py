@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -11,6 +12,8 @@ import pytest
 
 from .conftest import CONFIGS, ROOT
 
+PLAN_FILES = {"plan.json", "trajectory.csv", "timed_trajectory.csv", "timing.json"}
+"""What the plan-first commit of a solve installs (stratopt.pipeline.write_outputs)."""
 KILL_AFTER = [0.8, 1.6, 2.4, 3.2]
 """Seconds after start at which a run is killed (import, planning, writing phases)."""
 
@@ -61,8 +64,12 @@ def test_killed_run_leaves_previous_results_intact(tmp_path, delay, solved_once)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     after = {p.name: p.read_bytes() for p in out.iterdir()}
-    # the directory is the old one or, had the run finished, an identical new one: never a mix
-    assert after.keys() == before.keys()
+    # the directory is the old one, or the new plan committed first (the plan files alone, the
+    # old figures gone with that commit), or, had the run finished, an identical new one: never a
+    # mix of two runs, and the marker lists exactly the files present
+    marker = json.loads(after[".stratopt-results"])
+    assert sorted(marker["files"]) == sorted(name for name in after if not name.startswith("."))
+    assert after.keys() == before.keys() or set(marker["files"]) <= PLAN_FILES
     assert after["plan.json"] == before["plan.json"]
     assert after["trajectory.csv"] == before["trajectory.csv"]
 
