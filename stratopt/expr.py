@@ -579,6 +579,9 @@ def _parse(
         with warnings.catch_warnings():
             # Python warns (and will later refuse) on text like "1if" or "2x": treat it as an error
             warnings.simplefilter("error", SyntaxWarning)
+            # ... and on an invalid escape in a string literal ("\)": a DeprecationWarning before
+            # Python 3.12), which no expression may contain anyway
+            warnings.simplefilter("error", DeprecationWarning)
             tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
         offset = exc.offset - 1 if exc.offset is not None and exc.offset >= 1 else len(source)
