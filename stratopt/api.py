@@ -508,7 +508,7 @@ class PlanResult:
         stratopt.io.OutputRefusedError
             ``directory`` holds files stratopt did not write, and not ``force``.
         """
-        from stratopt.io import check_output_directory, output_policy
+        from stratopt.io import check_output_claim, output_policy
 
         target = Path(directory)
         problem = self._run.problem_path
@@ -520,7 +520,7 @@ class PlanResult:
         )
         inputs = [p for p in (self._run.path, problem) if p is not None]
         with output_policy(force=force, command=API_WRITER, inputs=inputs):
-            check_output_directory(target)
+            check_output_claim(target)
             return write_outputs(outcome, target, outputs, rate=rate)
 
 

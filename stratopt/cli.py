@@ -445,12 +445,12 @@ def _finite_positive(value: float | None) -> float | None:
 
 def _check_outputs(*groups: list[Path]) -> None:
     """Check every output directory before any work starts
-    (:func:`stratopt.inputs.check_output_directory`: writable, not full, path not too long)."""
-    from stratopt.inputs import check_output_directory
+    (:func:`stratopt.inputs.check_writable_location`: writable, not full, path not too long)."""
+    from stratopt.inputs import check_writable_location
 
     for group in groups:
         for path in group:
-            check_output_directory(path)
+            check_writable_location(path)
 
 
 def _config_error_type():
@@ -546,7 +546,7 @@ def solve(
     """
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
-    from stratopt.io import check_output_directory, protect_inputs, write_text_atomic
+    from stratopt.io import check_output_claim, protect_inputs, write_text_atomic
     from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
@@ -570,9 +570,9 @@ def solve(
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     protect_inputs(*configs, *(r.problem_path for r in runs))
     for run in runs:  # refused before any run, not after the solve
-        check_output_directory(_solve_directory(run, output))
+        check_output_claim(_solve_directory(run, output))
     if output is not None:
-        check_output_directory(output)
+        check_output_claim(output)
     _check_outputs(
         [_solve_directory(run, output) for run in runs],
         [Path(output)] if output is not None else [],
@@ -1186,7 +1186,7 @@ def retime(
 
     from stratopt.io import (
         atomic_directory,
-        check_output_directory,
+        check_output_claim,
         protect_inputs,
         write_text_atomic,
     )
@@ -1224,7 +1224,7 @@ def retime(
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
     # kept when -o is the plan's own directory
     protect_inputs(plan_file, *([problem_path] if problem_path is not None else []))
-    check_output_directory(out_dir)
+    check_output_claim(out_dir)
     _check_outputs([out_dir])
     x0 = np.asarray(plan.x0, dtype=float)
     with inv.progress() as progress:
@@ -1383,7 +1383,7 @@ def compare(
     from stratopt.config import load_run
     from stratopt.io import (
         atomic_directory,
-        check_output_directory,
+        check_output_claim,
         protect_inputs,
         write_text_atomic,
     )
@@ -1399,7 +1399,7 @@ def compare(
         run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
     protect_inputs(config, run.problem_path)
-    check_output_directory(out_dir)
+    check_output_claim(out_dir)
     _check_outputs([out_dir])
     with inv.progress() as progress:
         step_started(progress, STEP_SETUP)

@@ -126,7 +126,7 @@ PROBE_BYTES = 4096
 """Bytes written (and removed) by the writability probe of an output directory."""
 
 
-def check_output_directory(path: str | os.PathLike, what: str = "output directory") -> None:
+def check_writable_location(path: str | os.PathLike, what: str = "output directory") -> None:
     """Raise :class:`InputFileError` unless results can be written under ``path``, before any
     work starts (a read-only or full disk was found only after the whole solve ran).
 

@@ -524,7 +524,7 @@ def _absolute(target: Path | str) -> Path:
     return target
 
 
-def check_output_directory(target: Path | str, *, force: bool | None = None) -> None:
+def check_output_claim(target: Path | str, *, force: bool | None = None) -> None:
     """Refuse before any work what :func:`atomic_directory` would refuse at the end.
 
     Raises :class:`OutputRefusedError` for a file, or a non-empty directory without the marker (unless
