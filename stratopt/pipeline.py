@@ -7,6 +7,7 @@ This module only wires the layers together; each step's mathematics lives in its
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import os
@@ -303,19 +304,10 @@ def compile_run(run) -> CompiledModel:
 
 
 def _step_rule(run) -> StepRule:
-    """The segmenter's step rule of a run (``segmenter:`` section)."""
+    """The segmenter's step rule of a run: every :class:`StepRule` field from the ``segmenter:``
+    section of the same name (the schema has one field per rule parameter)."""
     seg = run.segmenter
-    return StepRule(
-        step_rule=seg.step_rule,
-        initial_distance=seg.initial_distance,
-        min_distance=seg.min_distance,
-        max_distance=seg.max_distance,
-        shrink_factor=seg.shrink_factor,
-        grow_factor=seg.grow_factor,
-        distance_correction=seg.distance_correction,
-        bisection=seg.bisection,
-        max_insertions=seg.max_insertions,
-    )
+    return StepRule(**{f.name: getattr(seg, f.name) for f in dataclasses.fields(StepRule)})
 
 
 def solve_run(
