@@ -36,6 +36,7 @@ from stratopt.config.relocation_schema import (
 )
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, load_yaml
+from stratopt.errors import ModelError
 from stratopt.expr import ExpressionError, parse_constant, parse_expression
 from stratopt.manipulation.model import (
     TIP_X,
@@ -48,13 +49,14 @@ from stratopt.manipulation.model import (
 )
 from stratopt.manipulation.regrasp import (
     CARRIER_INPUTS,
-    FACES,
     FINGERS,
+    HALF_SIDES,
     NONNEGATIVE_PARAMETERS,
     PALM_STATES,
     POSITIVE_PARAMETERS,
     REGRASP_KIND,
     REQUIRED_PARAMETERS,
+    Polygon,
     RegraspGeometry,
     RegraspLoad,
     RegraspModel,
@@ -96,7 +98,7 @@ class RelocationRun:
 
     ``direction`` is model A's direction of travel; ``start_faces``, ``palm_goal``,
     ``final_palm_goal``, ``object_twist`` (``(v_x, v_y, omega, duration)``) and ``belief`` (the
-    believed half sides) are model B's.
+    believed object) are model B's.
     """
 
     name: str
@@ -113,7 +115,7 @@ class RelocationRun:
     palm_goal: np.ndarray | None = None
     final_palm_goal: np.ndarray | None = None
     object_twist: tuple[float, float, float, float] | None = None
-    belief: tuple[float, float] | None = None
+    belief: Polygon | None = None
 
 
 # ---------------------------------------------------------------------- helpers
@@ -352,15 +354,19 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
 
 def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
     """Model B from a validated :class:`RegraspProblemModel`: the parameters
-    :data:`~stratopt.manipulation.regrasp.REQUIRED_PARAMETERS` (``A, B, clearance, finger_gap,
-    reach > 0``, ``mu, corner_margin >= 0``, ``corner_margin < min(A, B)``)."""
+    :data:`~stratopt.manipulation.regrasp.REQUIRED_PARAMETERS` (``clearance, finger_gap, reach >
+    0``, ``mu, corner_margin >= 0``), the object (``manipulation.vertices``, a strictly convex
+    counter-clockwise polygon, or the rectangle of half sides ``A, B > 0``) and
+    ``corner_margin`` below every face's half length."""
     spec = doc.validate(RegraspProblemModel)
     params = _parameters(doc, spec.parameters)
-    for p in REQUIRED_PARAMETERS:
+    vertices = spec.manipulation.vertices
+    needed = REQUIRED_PARAMETERS + (HALF_SIDES if vertices is None else ())
+    for p in needed:
         if p not in params:
             raise doc.error(("parameters",), f"missing parameter {p!r} (regrasp model)")
     for p in POSITIVE_PARAMETERS:
-        if not params[p] > 0:
+        if p in params and not params[p] > 0:
             raise doc.error(("parameters", p), f"{p} must be positive, got {params[p]}")
     for p in NONNEGATIVE_PARAMETERS:
         if not params[p] >= 0:
@@ -369,8 +375,22 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
                 f"{p} must be non-negative, got {params[p]}"
                 + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
             )
-    if params["corner_margin"] >= min(params["A"], params["B"]):
-        raise doc.error(("parameters", "corner_margin"), "corner_margin must be below min(A, B)")
+    where = ("parameters",) if vertices is None else (MANIPULATION_KEY, "vertices")
+    try:
+        polygon = (
+            Polygon.rectangle(float(params["A"]), float(params["B"]))
+            if vertices is None
+            else Polygon(tuple((float(x), float(y)) for x, y in vertices))
+        )
+    except ModelError as exc:
+        raise doc.error(where, str(exc)) from None
+    shortest = min(polygon.half_length(a) for a in polygon.faces)
+    if params["corner_margin"] >= shortest:
+        raise doc.error(
+            ("parameters", "corner_margin"),
+            f"corner_margin must be below every face's half length ({shortest:.6g}"
+            + (", min(A, B))" if vertices is None else ")"),
+        )
     carrier = spec.manipulation.carrier_inputs
     if "v" not in carrier:
         raise doc.error(
@@ -378,7 +398,7 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
         )
     load = spec.manipulation.load
     return RegraspModel(
-        RegraspGeometry(**{p: float(params[p]) for p in REQUIRED_PARAMETERS}),
+        RegraspGeometry(polygon, **{p: float(params[p]) for p in REQUIRED_PARAMETERS}),
         tuple(c for c in CARRIER_INPUTS if c in carrier),
         spec.name or path.stem,
         str(path),
@@ -430,6 +450,32 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
     )
 
 
+def _belief(doc: PositionedDocument, spec, truth: Polygon) -> Polygon:
+    """The believed object: ``belief.vertices`` (as many as the object's), ``belief.A, B`` (a
+    rectangle, for a rectangular object: four faces), or the true object."""
+    if spec is None:
+        return truth
+    half = (spec.A, spec.B)
+    if spec.vertices is not None and any(v is not None for v in half):
+        raise doc.error(("belief",), "give either vertices or A and B, not both")
+    try:
+        if spec.vertices is not None:
+            belief = Polygon(tuple((float(x), float(y)) for x, y in spec.vertices))
+        elif None in half:
+            raise doc.error(("belief",), "a rectangle belief needs both A and B")
+        else:
+            belief = Polygon.rectangle(float(spec.A), float(spec.B))
+    except ModelError as exc:
+        raise doc.error(("belief",), str(exc)) from None
+    if len(belief.faces) != len(truth.faces):
+        raise doc.error(
+            ("belief",),
+            f"the believed object has {len(belief.faces)} faces, the object {len(truth.faces)} "
+            f"(faces are named by their order: give as many vertices)",
+        )
+    return belief
+
+
 def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RelocationRun:
     """Load a regrasp run file (model B; ``model``: the problem's model when already loaded)."""
     path = Path(path)
@@ -444,8 +490,10 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
         if set(raw) != set(FINGERS):
             raise doc.error((key,), f"expected a face for each finger {list(FINGERS)}")
         for f, a in raw.items():
-            if a not in FACES:
-                raise doc.error((key, f), f"unknown face {a!r}; faces are {list(FACES)}")
+            if a not in model.surface_names:
+                raise doc.error(
+                    (key, f), f"unknown face {a!r}; faces are {list(model.surface_names)}"
+                )
         return dict(raw)
 
     start_faces, goal = faces("start_faces", spec.start_faces), faces("goal", spec.goal)
@@ -459,8 +507,7 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
 
     tw = spec.object_twist
     twist = None if tw is None else (tw.v_x, tw.v_y, tw.omega, tw.duration)
-    g = model.geometry
-    belief = (g.A, g.B) if spec.belief is None else (spec.belief.A, spec.belief.B)
+    belief = _belief(doc, spec.belief, model.geometry.polygon)
     for f in FINGERS:
         if not model.on_face(x0, f, start_faces[f], tol=START_FACE_TOLERANCE):
             raise doc.error(

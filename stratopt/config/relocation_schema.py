@@ -172,18 +172,21 @@ class RegraspSection(StrictModel):
     """The `manipulation:` section of a regrasp problem (model B)."""
 
     kind: Literal["regrasp"]
-    """Selects model B: a rectangle regrasped across its edges by two fingers, palm on a carrier."""
+    """Selects model B: a convex polygon regrasped across its edges by two fingers, palm on a carrier."""
     carrier_inputs: list[Literal[CARRIER_INPUTS]] = Field(  # type: ignore[valid-type]
         default_factory=lambda: list(CARRIER_INPUTS), min_length=1
     )
     """Inputs of the unicycle carrier, `[v]` or `[v, w]` (without `w` the rank condition fails)."""
     load: LoadModel = Field(default_factory=LoadModel)
     """The contact-force model."""
+    vertices: list[tuple[ConstFloat, ConstFloat]] | None = Field(default=None, min_length=3)
+    """The object: a strictly convex polygon, vertices `[x, y]` counter-clockwise in the object frame (3 to 9); face k runs from vertex k to vertex k + 1. Without it the object is the rectangle of half sides `A`, `B` (parameters)."""
 
 
 class RegraspProblemModel(StrictModel):
     """A regrasp problem (model B): states, inputs and strata are generated; the parameters
-    `A, B, mu, clearance, corner_margin, finger_gap, reach` are required."""
+    `mu, clearance, corner_margin, finger_gap, reach` are required, and `A, B` unless
+    `manipulation.vertices` gives the object."""
 
     name: RunName | None = None
     """Name of the problem (default: the file name)."""
@@ -265,12 +268,14 @@ class ObjectTwistModel(StrictModel):
 
 
 class BeliefModel(StrictModel):
-    """The believed half sides of the object (the planner's prior)."""
+    """The believed object (the planner's prior): half sides of a rectangle, or vertices."""
 
-    A: PositiveFloat
-    """Believed half side along the object's x axis."""
-    B: PositiveFloat
-    """Believed half side along y."""
+    A: PositiveFloat | None = None
+    """Believed half side along the object's x axis (a rectangular object)."""
+    B: PositiveFloat | None = None
+    """Believed half side along y (a rectangular object)."""
+    vertices: list[tuple[ConstFloat, ConstFloat]] | None = Field(default=None, min_length=3)
+    """Believed vertices, counter-clockwise, as many as the object's (any object)."""
 
 
 class RegraspRunModel(StrictModel):
@@ -295,7 +300,7 @@ class RegraspRunModel(StrictModel):
     object_twist: ObjectTwistModel | None = None
     """An in-hand twist of the object after the first palm motion."""
     belief: BeliefModel | None = None
-    """The believed half sides (default: the true ones)."""
+    """The believed object (default: the true one)."""
     options: RegraspOptionsModel = Field(default_factory=RegraspOptionsModel)  # type: ignore[valid-type]
     """Planner options (see options: below)."""
     refine: RefineOptions = Field(default_factory=RefineOptions)

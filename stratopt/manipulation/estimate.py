@@ -8,19 +8,28 @@ Model B's object pose and size from the scan:
 The sensed data are palm-frame quantities (finger kinematics): the contact points ``p`` made on
 face ``a`` while the object had one pose in the palm frame (one *epoch*: the pose changes only by
 an in-hand twist), and the corners located by bisection ``c`` (with their bracket ``delta``).
-The object is a rectangle with pose ``(o, th)`` and half sides ``(A, B)``; face ``a`` is the line
-``(R(th) n_a) . (p - o) = d_a(A, B)`` (``d_{1,3} = A``, ``d_{2,4} = B``) and corner ``ab`` is the
-point ``o + R(th) (s_x A, s_y B)``. The estimate minimises the weighted residuals
+The object is a convex polygon (:class:`~stratopt.manipulation.regrasp.Polygon`) with pose
+``(o, th)``, the believed outward normals ``n_a`` (object frame) and unknown offsets ``d_a``; face
+``a`` is the line ``(R(th) n_a) . (p - o) = d_a`` and corner ``ab`` the point
+``o + R(th) K_ab (d_a, d_b)`` with ``K_ab = [n_a; n_b]^-1``. The shape parameters are the
+offsets, tied where the shape has a centre of symmetry (:func:`shape_parameters`): a centrally
+symmetric polygon (the rectangle: ``A = d_1 = d_3``, ``B = d_2 = d_4``; a parallelogram, a
+regular hexagon) has one parameter per pair of opposite faces and the centre ``o`` is its centre
+of symmetry; any other polygon has one offset per face, and then the position ``o`` is not
+determined by contacts (the object frame's origin is a convention the fingers cannot feel):
+it is reported as such, while ``th`` and the offsets along the determined directions are
+estimated. The estimate minimises the weighted residuals
 
     r_point  = ((R(th) n_a) . (p - o) - d_a) / sigma_p,
-    r_corner = (o + R(th) (s_x A, s_y B) - c) / sigma_c,  sigma_c = delta / sqrt(12),
+    r_corner = (o + R(th) K_ab (d_a, d_b) - c) / sigma_c,  sigma_c = delta / sqrt(12),
 
-over ``z = (x_o, y_o, th_o, A, B)`` (``sigma_p`` = :data:`CONTACT_SIGMA`, the assumed resolution
-of a contact point; a corner is uniform in its bracket). The start is closed form: ``th`` is the
-weighted circular mean of ``angle(n^P_a) - angle(n_a)`` over the faces whose palm-frame line is
-fitted by total least squares (two points or more), then ``(o, A, B)`` solve the problem linear in
-them at that ``th``; SciPy's ``least_squares`` refines all five. The quantities the data do not
-determine (a rank-deficient Jacobian, for example one face only) are reported, not estimated.
+over ``z = (x_o, y_o, th_o, shape parameters)`` (``sigma_p`` = :data:`CONTACT_SIGMA`, the assumed
+resolution of a contact point; a corner is uniform in its bracket). The start is closed form:
+``th`` is the weighted circular mean of ``angle(n^P_a) - angle(n_a)`` over the faces whose
+palm-frame line is fitted by total least squares (two points or more), then ``o`` and the shape
+parameters solve the problem linear in them at that ``th``; SciPy's ``least_squares`` refines
+all. The quantities the data do not determine (a rank-deficient Jacobian, for example one face
+only) are reported, not estimated.
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from stratopt.manipulation.forces import angle_in_interval, normal_interval_from_forces
-from stratopt.manipulation.regrasp import FACES, normal, rotation
+from stratopt.manipulation.regrasp import Polygon, rotation
 
 CONTACT_SIGMA = 1e-6
 """Assumed standard deviation of a sensed contact point (model units)."""
@@ -40,8 +49,29 @@ UNIFORM_SIGMA_FACTOR = 1.0 / np.sqrt(12.0)
 """Standard deviation of a uniform distribution over a unit bracket."""
 RANK_TOLERANCE = 1e-9
 """Relative singular value of the weighted Jacobian below which a direction is unobservable."""
-POSE_NAMES = ("x_o", "y_o", "th_o", "A", "B")
-CORNER_SIGNS = {"12": (1, 1), "23": (-1, 1), "34": (-1, -1), "41": (1, -1)}
+POSE_NAMES = ("x_o", "y_o", "th_o")
+"""The pose part of an estimate; the shape parameters follow (:func:`shape_parameters`)."""
+OBSERVABLE_COMPONENT = 1e-6
+"""A weak direction with a component above this leaves that quantity undetermined."""
+
+
+def shape_parameters(polygon: Polygon) -> dict[str, list[str]]:
+    """Shape parameters of the estimate, each with the faces whose offset it is.
+
+    A centrally symmetric polygon: one per pair of opposite faces, named ``A`` (the pair of face
+    1), ``B`` (the next pair) and so on; otherwise one per face, ``d_1`` ... ``d_m``.
+    """
+    if not polygon.centrally_symmetric:
+        return {f"d_{a}": [a] for a in polygon.faces}
+    out: dict[str, list[str]] = {}
+    seen: set[str] = set()
+    for a in polygon.faces:
+        if a in seen:
+            continue
+        pair = [a, polygon.antiparallel(a)[0]]
+        out[chr(ord("A") + len(out))] = sorted(pair, key=polygon.faces.index)
+        seen.update(pair)
+    return out
 
 
 @dataclass
@@ -53,6 +83,7 @@ class PoseEstimate:
     """
 
     values: dict[str, float | None]
+    """The pose (:data:`POSE_NAMES`) and the shape parameters (:func:`shape_parameters`)."""
     observable: list[str]
     unobservable: list[str]
     rms: float
@@ -92,8 +123,9 @@ def estimate_pose(
     points: Mapping[str, Sequence[Sequence[float]]],
     corners: Mapping[str, tuple[Sequence[float], float]],
     theta_prior: float,
+    polygon: Polygon,
 ) -> PoseEstimate | None:
-    """Estimate ``(x_o, y_o, th_o, A, B)`` (module docstring).
+    """Estimate the pose and the shape parameters (module docstring).
 
     Parameters
     ----------
@@ -102,59 +134,73 @@ def estimate_pose(
     theta_prior : float
         Orientation used only to orient the fitted normals (which side is outside) and as the
         start when no face line can be fitted.
+    polygon : Polygon
+        The believed shape: its normals, faces and corners (its offsets are not used).
 
     Returns None when there is no datum at all.
     """
     pts = {a: np.asarray(p, dtype=float) for a, p in points.items() if len(p)}
     if not pts and not corners:
         return None
+    groups = shape_parameters(polygon)
+    names = (*POSE_NAMES, *groups)
+    nz = len(names)
+    column = {a: len(POSE_NAMES) + k for k, fs in enumerate(groups.values()) for a in fs}
+    normal = {a: polygon.normal(a) for a in polygon.faces}
+    inverse = {}
+    for name in corners:
+        a, b = polygon.corner_faces(name)
+        inverse[name] = (np.linalg.inv(np.array([normal[a], normal[b]])), a, b)
     # closed-form start: orientation from the fitted palm-frame lines
     num = 0.0 + 0.0j
     for a, P in pts.items():
         if len(P) < 2:
             continue
-        nP, _, _ = fit_line(P, rotation(theta_prior) @ normal(a))
-        phi = np.arctan2(nP[1], nP[0]) - np.arctan2(*normal(a)[::-1])
+        nP, _, _ = fit_line(P, rotation(theta_prior) @ normal[a])
+        phi = np.arctan2(nP[1], nP[0]) - np.arctan2(*normal[a][::-1])
         num += (len(P) - 1) * np.exp(1j * phi)
     th0 = float(np.angle(num)) if abs(num) > 0 else theta_prior
 
     def residuals(z: np.ndarray) -> np.ndarray:
-        ox, oy, th, A, B = z
+        ox, oy, th = z[:3]
         R = rotation(th)
         o = np.array([ox, oy])
         out = []
         for a, P in pts.items():
-            n = R @ normal(a)
-            d = A if a in ("1", "3") else B
-            out.extend(((P - o) @ n - d) / CONTACT_SIGMA)
+            n = R @ normal[a]
+            out.extend(((P - o) @ n - z[column[a]]) / CONTACT_SIGMA)
         for name, (c, bracket) in corners.items():
-            sx, sy = CORNER_SIGNS[name]
+            K, a, b = inverse[name]
             sigma = max(bracket * UNIFORM_SIGMA_FACTOR, CONTACT_SIGMA)
-            out.extend((o + R @ np.array([sx * A, sy * B]) - np.asarray(c)) / sigma)
+            q = K @ np.array([z[column[a]], z[column[b]]])
+            out.extend((o + R @ q - np.asarray(c)) / sigma)
         return np.array(out)
 
-    # (o, A, B) linear at fixed th: least squares from the residuals' Jacobian at a zero guess
-    z0 = np.array([0.0, 0.0, th0, 0.0, 0.0])
-    lin = [0, 1, 3, 4]
+    # (o, shape) linear at fixed th: least squares from the residuals' Jacobian at a zero guess
+    z0 = np.zeros(nz)
+    z0[2] = th0
+    lin = [k for k in range(nz) if k != 2]
     r0 = residuals(z0)
     J = np.column_stack(
-        [residuals(z0 + np.eye(5)[k]) - r0 for k in lin]
-    )  # exact: the residuals are affine in (o, A, B)
+        [residuals(z0 + np.eye(nz)[k]) - r0 for k in lin]
+    )  # exact: the residuals are affine in (o, shape)
     sol, *_ = np.linalg.lstsq(J, -r0, rcond=None)
     z_start = z0.copy()
     z_start[lin] = sol
-    fit = least_squares(residuals, z_start, method="lm" if len(r0) >= 5 else "trf")
+    fit = least_squares(residuals, z_start, method="lm" if len(r0) >= nz else "trf")
     Jw = fit.jac
     _, s, vt = np.linalg.svd(Jw, full_matrices=True)
-    s_full = np.zeros(5)
+    s_full = np.zeros(nz)
     s_full[: len(s)] = s
     weak = vt[s_full <= RANK_TOLERANCE * max(float(s_full.max()), 1e-300)]
     unobservable = [
-        POSE_NAMES[k] for k in range(5) if weak.size and np.max(np.abs(weak[:, k])) > 1e-6
+        names[k]
+        for k in range(nz)
+        if weak.size and np.max(np.abs(weak[:, k])) > OBSERVABLE_COMPONENT
     ]
-    observable = [n for n in POSE_NAMES if n not in unobservable]
+    observable = [n for n in names if n not in unobservable]
     values: dict[str, float | None] = {
-        n: (float(fit.x[k]) if n in observable else None) for k, n in enumerate(POSE_NAMES)
+        n: (float(fit.x[k]) if n in observable else None) for k, n in enumerate(names)
     }
     if values["th_o"] is not None:
         values["th_o"] = float(np.angle(np.exp(1j * values["th_o"])))
@@ -167,16 +213,17 @@ def estimate_pose(
 
 
 def pose_truth(model, x: np.ndarray) -> dict[str, float]:
-    """The true ``(x_o, y_o, th_o, A, B)`` at the state ``x``."""
+    """The true pose and shape parameters (:func:`shape_parameters`) at the state ``x``."""
     o, th = model.object_pose(x)
-    g = model.geometry
-    return {"x_o": float(o[0]), "y_o": float(o[1]), "th_o": th, "A": g.A, "B": g.B}
+    poly = model.geometry.polygon
+    shape = {k: poly.offset(fs[0]) for k, fs in shape_parameters(poly).items()}
+    return {"x_o": float(o[0]), "y_o": float(o[1]), "th_o": th, **shape}
 
 
 def pose_errors(estimate: PoseEstimate, truth: Mapping[str, float]) -> dict[str, float | None]:
     """``|estimate - truth|`` for each determined quantity (angles wrapped to ``(-pi, pi]``)."""
     out: dict[str, float | None] = {}
-    for n in POSE_NAMES:
+    for n in estimate.values:
         v = estimate.values.get(n)
         if v is None:
             out[n] = None
@@ -191,6 +238,7 @@ def force_normal_check(
     face_forces: Mapping[str, Sequence[Sequence[float]]],
     fitted_normals: Mapping[str, Sequence[float]],
     mu: float,
+    polygon: Polygon,
 ) -> dict[str, dict]:
     """Cross-check of the fitted face normals against the sensed contact forces (object frame).
 
@@ -202,7 +250,7 @@ def force_normal_check(
     out: dict[str, dict] = {}
     for a, forces in face_forces.items():
         interval = normal_interval_from_forces(forces, mu)
-        true_in = -normal(a)
+        true_in = -polygon.normal(a)
         true_angle = float(np.arctan2(true_in[1], true_in[0]))
         row: dict = {"forces": len(forces), "true_deg": float(np.degrees(true_angle))}
         if interval is None:
@@ -231,11 +279,11 @@ def force_normal_check(
 
 __all__ = [
     "CONTACT_SIGMA",
-    "FACES",
     "POSE_NAMES",
     "PoseEstimate",
     "estimate_pose",
     "force_normal_check",
     "pose_errors",
     "pose_truth",
+    "shape_parameters",
 ]

@@ -1,14 +1,15 @@
 """Quasi-static contact forces of point contacts with Coulomb friction in the plane (model B).
 
 **Load model** (top view; docs/relocation.md, "Contact forces"). The object (weight ``W``, a
-rectangle with half sides ``A, B``) lies on the palm with a uniform pressure ``W / (4 A B)``. While
+convex polygon ``O`` of area ``|O|``) lies on the palm with a uniform pressure ``W / |O|``. While
 it slides on the palm with the twist ``(v, omega)`` about its centre ``o`` (the in-hand twist of
 ``S_12^{ab}``), the palm's Coulomb friction (coefficient ``mu_p``) acts on it with
 
-    f_palm   = -mu_p W / (4 A B) int_O  v(r) / |v(r)| dA,
-    tau_palm = -mu_p W / (4 A B) int_O  (r - o) x v(r) / |v(r)| dA,   v(r) = v + omega J (r - o),
+    f_palm   = -mu_p W / |O| int_O  v(r) / |v(r)| dA,
+    tau_palm = -mu_p W / |O| int_O  (r - o) x v(r) / |v(r)| dA,   v(r) = v + omega J (r - o),
 
-evaluated by the midpoint rule on a grid of the footprint; at rest relative to the palm (the palm
+evaluated by the midpoint rule on a grid of the footprint's bounding box (the cells whose
+midpoint lies in ``O``; for a rectangle every cell); at rest relative to the palm (the palm
 motion, with the object fixed in the palm frame) the static palm friction carries no load. A
 constant external wrench ``w_ext`` (object frame) may be added. The finger forces ``f_i`` (on the
 object, at the contact points ``c_i``) balance the load, ``G f + w_palm + w_ext = 0`` with the
@@ -203,7 +204,7 @@ def min_norm_contact_forces(
 def palm_friction_wrench(
     centre: Sequence[float],
     theta: float,
-    half_sides: tuple[float, float],
+    polygon,
     twist: Sequence[float],
     palm_friction: float,
     weight: float,
@@ -211,25 +212,31 @@ def palm_friction_wrench(
 ) -> np.ndarray:
     """Wrench ``(f_x, f_y, tau about the centre)`` of the palm's friction on the sliding object.
 
-    Uniform pressure over the rectangle, Coulomb coefficient ``palm_friction``; ``twist = (v_x,
-    v_y, omega)`` is the object's velocity relative to the palm (module docstring). Zero at rest.
+    Uniform pressure over ``polygon`` (a :class:`~stratopt.manipulation.regrasp.Polygon` in the
+    object frame), Coulomb coefficient ``palm_friction``; ``twist = (v_x, v_y, omega)`` is the
+    object's velocity relative to the palm (module docstring). Zero at rest.
     """
     v = np.asarray(twist[:2], dtype=float)
     omega = float(twist[2])
     if float(np.linalg.norm(v)) == 0.0 and omega == 0.0:
         return np.zeros(3)
-    A, B = half_sides
-    xs = (np.arange(grid) + 0.5) / grid * 2 * A - A
-    ys = (np.arange(grid) + 0.5) / grid * 2 * B - B
+    (x0, y0), (x1, y1) = polygon.bounds
+    wx, wy = x1 - x0, y1 - y0
+    xs = (np.arange(grid) + 0.5) / grid * wx + x0
+    ys = (np.arange(grid) + 0.5) / grid * wy + y0
     QX, QY = np.meshgrid(xs, ys)
+    inside = np.ones(QX.shape, dtype=bool)
+    for a in polygon.faces:
+        n = polygon.normal(a)
+        inside &= n[0] * QX + n[1] * QY - polygon.offset(a) <= 0.0
     c, s = np.cos(theta), np.sin(theta)
     rx, ry = c * QX - s * QY, s * QX + c * QY  # r - o in the palm frame
     vx, vy = v[0] - omega * ry, v[1] + omega * rx
     speed = np.hypot(vx, vy)
-    moving = speed > SLIDING_SPEED_FLOOR
+    moving = (speed > SLIDING_SPEED_FLOOR) & inside
     ex = np.where(moving, vx / np.where(moving, speed, 1.0), 0.0)
     ey = np.where(moving, vy / np.where(moving, speed, 1.0), 0.0)
-    density = palm_friction * weight / (4 * A * B) * (2 * A / grid) * (2 * B / grid)
+    density = palm_friction * weight / polygon.area * (wx / grid) * (wy / grid)
     fx, fy = -density * np.sum(ex), -density * np.sum(ey)
     tau = -density * np.sum(rx * ey - ry * ex)
     return np.array([fx, fy, tau])

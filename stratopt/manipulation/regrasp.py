@@ -75,9 +75,6 @@ from stratopt.systems.strata import StratifiedSystem
 
 REGRASP_KIND = "regrasp"
 """Value of ``manipulation.kind`` that selects this model."""
-FACES = ("1", "2", "3", "4")
-FACE_NORMALS = {"1": (1.0, 0.0), "2": (0.0, 1.0), "3": (-1.0, 0.0), "4": (0.0, -1.0)}
-"""Outward unit normals in the object frame."""
 FINGERS = ("1", "2")
 PALM_STATES = ("x_p", "y_p", "th_p")
 OBJECT_STATES = ("x_o", "y_o", "th_o")
@@ -85,12 +82,21 @@ FINGER_STATES = {"1": ("x_1", "y_1", "h_1"), "2": ("x_2", "y_2", "h_2")}
 CARRIER_INPUTS = ("v", "w")
 TWIST_INPUTS = ("v_x", "v_y", "omega")
 FINGER_INPUTS = {"1": ("u_1x", "u_1y", "u_1h"), "2": ("u_2x", "u_2y", "u_2h")}
-REQUIRED_PARAMETERS = ("A", "B", "mu", "clearance", "corner_margin", "finger_gap", "reach")
-"""Parameters a regrasp problem must declare (see :class:`RegraspModel`)."""
+REQUIRED_PARAMETERS = ("mu", "clearance", "corner_margin", "finger_gap", "reach")
+"""Parameters a regrasp problem must declare besides the object (see :class:`RegraspModel`)."""
+HALF_SIDES = ("A", "B")
+"""Parameters of a rectangular object (half sides) when ``manipulation.vertices`` is not given."""
 POSITIVE_PARAMETERS = ("A", "B", "clearance", "finger_gap", "reach")
 OVER_TOLERANCE = 1e-9
 """A free tip this far inside the footprint is over the object."""
 NONNEGATIVE_PARAMETERS = ("mu", "corner_margin")
+MIN_FACES = 3
+MAX_FACES = 9
+"""Faces are named ``"1"`` ... ``"m"``; with one digit a corner's name ``ab`` is unambiguous."""
+CONVEXITY_TOLERANCE = 1e-12
+"""Smallest accepted turn ``t_k x t_{k+1}`` at a vertex (a strictly convex corner)."""
+ANTIPARALLEL_COSINE = -1.0 + 1e-9
+"""Two faces with ``n_a . n_b`` below this are parallel and opposite."""
 
 
 def rotation(theta: float) -> np.ndarray:
@@ -99,22 +105,205 @@ def rotation(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def next_face(face: str) -> str:
-    """The face after ``face`` counter-clockwise (1 -> 2 -> 3 -> 4 -> 1)."""
-    return FACES[(FACES.index(face) + 1) % len(FACES)]
+@dataclass(frozen=True)
+class Polygon:
+    """A convex polygon, vertices ``v_1 ... v_m`` counter-clockwise in the object frame.
 
+    Face ``k`` (named ``str(k)``) runs from ``v_k`` to ``v_{k+1}`` (indices mod m): unit tangent
+    ``t_k = (v_{k+1} - v_k) / |v_{k+1} - v_k|`` (counter-clockwise), outward normal
+    ``n_k = -J t_k = (t_y, -t_x)`` (``J`` the rotation by +90 degrees, so ``t_k = J n_k``),
+    offset ``d_k = n_k . v_k`` (the face is the line ``n_k . q = d_k``, the polygon
+    ``n_k . q <= d_k`` for every k), tangential interval ``[t_k . v_k, t_k . v_{k+1}]`` of
+    half length ``L_k = |v_{k+1} - v_k| / 2`` and centre ``c_k = t_k . (v_k + v_{k+1}) / 2``.
+    Corner ``ab`` joins face a to the next face b counter-clockwise: the vertex ``v_{k+1}``.
+    The rectangle with half sides ``(A, B)`` is ``(A, -B), (A, B), (-A, B), (-A, -B)``: face 1
+    ``x = A``, face 2 ``y = B``, face 3 ``x = -A``, face 4 ``y = -B``.
+    """
 
-def previous_face(face: str) -> str:
-    return FACES[(FACES.index(face) - 1) % len(FACES)]
+    vertices: tuple[tuple[float, float], ...]
 
+    def __post_init__(self) -> None:
+        m = len(self.vertices)
+        if not MIN_FACES <= m <= MAX_FACES:
+            raise ModelError(
+                f"the object needs {MIN_FACES} to {MAX_FACES} vertices, got {m}"
+            )
+        V = self._v
+        for k in range(m):
+            e0, e1 = V[(k + 1) % m] - V[k], V[(k + 2) % m] - V[(k + 1) % m]
+            if min(np.linalg.norm(e0), np.linalg.norm(e1)) == 0.0:
+                raise ModelError(f"vertices {k + 1} and {(k + 1) % m + 1} coincide")
+            turn = float(e0[0] * e1[1] - e0[1] * e1[0]) / float(
+                np.linalg.norm(e0) * np.linalg.norm(e1)
+            )
+            if turn <= CONVEXITY_TOLERANCE:
+                raise ModelError(
+                    f"the object is not a strictly convex counter-clockwise polygon: the turn "
+                    f"at vertex {(k + 1) % m + 1} is {turn:.3g} (it must be > 0)"
+                )
+        if self.area <= 0.0:
+            raise ModelError("the object's vertices are not counter-clockwise")
 
-def corner_name(a: str, b: str) -> str:
-    """Name of the corner between adjacent faces ``a`` and ``b`` (counter-clockwise order)."""
-    if b == next_face(a):
-        return a + b
-    if a == next_face(b):
-        return b + a
-    raise ModelError(f"faces {a} and {b} are not adjacent")
+    @classmethod
+    def rectangle(cls, A: float, B: float) -> Polygon:
+        """The rectangle ``|x| <= A, |y| <= B`` (faces 1..4 as in the class docstring)."""
+        return cls(((A, -B), (A, B), (-A, B), (-A, -B)))
+
+    @classmethod
+    def from_lines(cls, normals: Sequence[Sequence[float]], offsets: Sequence[float]) -> Polygon:
+        """The polygon ``n_k . q <= d_k``: vertex ``k + 1`` is where lines k and k + 1 meet."""
+        m = len(normals)
+        out = []
+        for k in range(m):
+            M = np.array([normals[k - 1], normals[k]], dtype=float)
+            out.append(tuple(map(float, np.linalg.solve(M, [offsets[k - 1], offsets[k]]))))
+        return cls(tuple(out))
+
+    @cached_property
+    def _v(self) -> np.ndarray:
+        return np.array(self.vertices, dtype=float)
+
+    @cached_property
+    def faces(self) -> tuple[str, ...]:
+        return tuple(str(k + 1) for k in range(len(self.vertices)))
+
+    def _k(self, face: str) -> int:
+        return self.faces.index(face)
+
+    def _ends(self, face: str) -> tuple[np.ndarray, np.ndarray]:
+        k, V = self._k(face), self._v
+        return V[k], V[(k + 1) % len(V)]
+
+    def tangent(self, face: str) -> np.ndarray:
+        """Counter-clockwise unit tangent ``t_a`` of face a."""
+        v0, v1 = self._ends(face)
+        return (v1 - v0) / np.linalg.norm(v1 - v0)
+
+    def normal(self, face: str) -> np.ndarray:
+        """Outward unit normal ``n_a`` of face a."""
+        t = self.tangent(face)
+        return np.array([t[1], -t[0]]) + 0.0  # + 0.0: no negative zeros (angles of -n_a)
+
+    def offset(self, face: str) -> float:
+        """``d_a``: face a is the line ``n_a . q = d_a``."""
+        return float(self.normal(face) @ self._ends(face)[0])
+
+    def half_length(self, face: str) -> float:
+        """``L_a``: half the length of face a."""
+        v0, v1 = self._ends(face)
+        return float(np.linalg.norm(v1 - v0)) / 2
+
+    def centre(self, face: str) -> float:
+        """``c_a``: the tangential coordinate ``t_a . q`` of face a's midpoint."""
+        v0, v1 = self._ends(face)
+        return float(self.tangent(face) @ ((v0 + v1) / 2))
+
+    def interval(self, face: str) -> tuple[float, float]:
+        """``(t_a . v_start, t_a . v_end)``: the tangential coordinates of face a's ends."""
+        t = self.tangent(face)
+        v0, v1 = self._ends(face)
+        return float(t @ v0), float(t @ v1)
+
+    def next_face(self, face: str) -> str:
+        """The face after ``face`` counter-clockwise."""
+        return self.faces[(self._k(face) + 1) % len(self.faces)]
+
+    def previous_face(self, face: str) -> str:
+        return self.faces[(self._k(face) - 1) % len(self.faces)]
+
+    def adjacent(self, a: str, b: str) -> bool:
+        return b in (self.next_face(a), self.previous_face(a))
+
+    def corner_name(self, a: str, b: str) -> str:
+        """Name of the corner between adjacent faces ``a`` and ``b`` (counter-clockwise order)."""
+        if b == self.next_face(a):
+            return a + b
+        if a == self.next_face(b):
+            return b + a
+        raise ModelError(f"faces {a} and {b} are not adjacent")
+
+    def corner_faces(self, name: str) -> tuple[str, str]:
+        """The faces ``(a, b)`` of corner ``ab`` (b follows a counter-clockwise)."""
+        for a in self.faces:
+            if a + self.next_face(a) == name:
+                return a, self.next_face(a)
+        raise ModelError(f"no corner {name!r}")
+
+    def corner(self, name: str) -> np.ndarray:
+        """Corner ``ab``: the end vertex of face a."""
+        return self._ends(self.corner_faces(name)[0])[1].copy()
+
+    @cached_property
+    def corners(self) -> tuple[str, ...]:
+        return tuple(a + self.next_face(a) for a in self.faces)
+
+    def antiparallel(self, face: str) -> list[str]:
+        """The faces parallel and opposite to ``face`` (none, or one, for a convex polygon)."""
+        n = self.normal(face)
+        return [b for b in self.faces if float(self.normal(b) @ n) < ANTIPARALLEL_COSINE]
+
+    @cached_property
+    def centrally_symmetric(self) -> bool:
+        """True when every face has an antiparallel face of the same length."""
+        return all(
+            len(self.antiparallel(a)) == 1
+            and abs(self.half_length(a) - self.half_length(self.antiparallel(a)[0]))
+            <= CONVEXITY_TOLERANCE
+            for a in self.faces
+        )
+
+    @cached_property
+    def area(self) -> float:
+        """Shoelace formula ``(1/2) sum_k v_k x v_{k+1}`` (positive: counter-clockwise)."""
+        V = self._v
+        W = np.roll(V, -1, axis=0)
+        return float(0.5 * np.sum(V[:, 0] * W[:, 1] - W[:, 0] * V[:, 1]))
+
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(min, max)`` corners of the bounding box."""
+        return self._v.min(axis=0), self._v.max(axis=0)
+
+    def levels(self, q: np.ndarray) -> np.ndarray:
+        """``n_a . q - d_a`` for every face (all <= 0 inside)."""
+        return np.array([float(self.normal(a) @ q) - self.offset(a) for a in self.faces])
+
+    def signed_distance(self, q: Sequence[float]) -> float:
+        """Signed distance of an object-frame point to the polygon.
+
+        Inside: ``max_a (n_a . q - d_a)`` (minus the distance to the nearest face's line);
+        outside: the Euclidean distance, the smallest over the faces that see the point (level
+        > 0) of the level where the projection lies on the face and of the distance to the
+        nearer end vertex otherwise.
+        """
+        q = np.asarray(q, dtype=float)
+        lv = self.levels(q)
+        h = float(np.max(lv))
+        if h <= 0.0:
+            return h
+        best = float("inf")
+        for a, level in zip(self.faces, lv, strict=True):
+            if level <= 0.0:
+                continue
+            s = float(self.tangent(a) @ q)
+            lo, hi = self.interval(a)
+            if lo <= s <= hi:
+                best = min(best, float(level))
+            else:
+                v0, v1 = self._ends(a)
+                v = v0 if s < lo else v1
+                best = min(best, float(np.hypot(q[0] - v[0], q[1] - v[1])))
+        return best
+
+    def closed(self) -> np.ndarray:
+        """The vertices with the first repeated at the end (a closed outline for plotting)."""
+        return np.vstack([self._v, self._v[:1]])
+
+    def describe(self) -> str:
+        """One line: the vertices."""
+        return f"{len(self.faces)}-gon " + ", ".join(
+            f"({x:g}, {y:g})" for x, y in self.vertices
+        )
 
 
 def angle_between(u: np.ndarray, v: np.ndarray) -> float:
@@ -152,8 +341,8 @@ class RegraspGeometry:
 
     Attributes
     ----------
-    A, B : float
-        Half sides of the rectangle along the object's x and y axes.
+    polygon : Polygon
+        The object, a convex polygon in the object frame (faces ``"1"`` ... ``"m"``).
     mu : float
         Coulomb friction coefficient of the finger contacts (cone half angle ``atan(mu)``).
     clearance : float
@@ -166,26 +355,28 @@ class RegraspGeometry:
         Tips stay within this radius of the palm origin: ``|p_i| <= reach``.
     """
 
-    A: float
-    B: float
+    polygon: Polygon
     mu: float
     clearance: float
     corner_margin: float
     finger_gap: float
     reach: float
 
+    @property
+    def faces(self) -> tuple[str, ...]:
+        return self.polygon.faces
+
     def offset(self, face: str) -> float:
-        """``d_a``: distance of face a's plane from the object's centre."""
-        return self.A if face in ("1", "3") else self.B
+        """``d_a``: face a is the line ``n_a . q = d_a``."""
+        return self.polygon.offset(face)
 
     def half_length(self, face: str) -> float:
         """``L_a``: half length of face a."""
-        return self.B if face in ("1", "3") else self.A
+        return self.polygon.half_length(face)
 
     def corner(self, name: str) -> np.ndarray:
         """Corner ``ab`` in the object frame."""
-        signs = {"12": (1, 1), "23": (-1, 1), "34": (-1, -1), "41": (1, -1)}[name]
-        return np.array([signs[0] * self.A, signs[1] * self.B])
+        return self.polygon.corner(name)
 
 
 @dataclass(frozen=True)
@@ -212,27 +403,6 @@ class RegraspLoad:
 
 LOAD_KEYS = ("weight", "palm_friction", "min_normal_force", "external_wrench")
 """Keys of ``manipulation.load`` in a regrasp problem file."""
-
-
-def normal(face: str) -> np.ndarray:
-    """Outward normal ``n_a`` of face a in the object frame."""
-    return np.array(FACE_NORMALS[face])
-
-
-def tangent(face: str) -> np.ndarray:
-    """Counter-clockwise tangent ``t_a = J n_a`` of face a in the object frame."""
-    n = normal(face)
-    return np.array([-n[1], n[0]])
-
-
-def rectangle_signed_distance(q: np.ndarray, A: float, B: float) -> float:
-    """Signed distance of an object-frame point to the rectangle ``|x| <= A, |y| <= B``.
-
-    Outside: the Euclidean distance; inside: minus the distance to the nearest face.
-    """
-    dx, dy = abs(float(q[0])) - A, abs(float(q[1])) - B
-    outside = float(np.hypot(max(dx, 0.0), max(dy, 0.0)))
-    return outside + min(max(dx, dy), 0.0)
 
 
 @dataclass
@@ -305,13 +475,14 @@ class RegraspModel(RelocationModel):
 
     @property
     def surface_names(self) -> tuple[str, ...]:
-        return FACES
+        return self.geometry.faces
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
         """Every ``{finger: face}``, bottom strata first, and ``{}`` (``S_0``, no contact)."""
-        out = [dict(zip(FINGERS, faces, strict=True)) for faces in product(FACES, repeat=2)]
-        out += [{f: a} for f in FINGERS for a in FACES]
+        faces = self.geometry.faces
+        out = [dict(zip(FINGERS, pair, strict=True)) for pair in product(faces, repeat=2)]
+        out += [{f: a} for f in FINGERS for a in faces]
         out.append({})  # S_0: both fingers free, the object resting on the palm
         return out
 
@@ -323,8 +494,8 @@ class RegraspModel(RelocationModel):
         """``((R n_a) . r_i, (R t_a) . r_i)`` symbolically."""
         th = self.sym["th_o"]
         c, s = sp.cos(th), sp.sin(th)
-        n0 = normal(face)
-        t0 = tangent(face)
+        n0 = self.geometry.polygon.normal(face)
+        t0 = self.geometry.polygon.tangent(face)
         n = (c * n0[0] - s * n0[1], s * n0[0] + c * n0[1])
         t = (c * t0[0] - s * t0[1], s * t0[0] + c * t0[1])
         rx, ry = self._relative(finger)
@@ -339,6 +510,9 @@ class RegraspModel(RelocationModel):
         """The domain inequalities ``d_k >= 0`` of contact ``(i, a)`` (module docstring)."""
         g = self.geometry
         nr, s = self._face_terms(finger, face)
+        centre = g.polygon.centre(face)
+        if centre != 0.0:
+            s = s - sp.Float(centre)
         lm = sp.Float(g.half_length(face) - g.corner_margin)
         h = self.sym[FINGER_STATES[finger][2]]
         return [lm - s, lm + s, -h, nr]
@@ -427,7 +601,7 @@ class RegraspModel(RelocationModel):
     def planar_distance(self, x: np.ndarray, point: np.ndarray) -> float:
         """Signed planar distance of a palm-frame point to the object's footprint."""
         g = self.geometry
-        return rectangle_signed_distance(self.to_object(x, point), g.A, g.B)
+        return g.polygon.signed_distance(self.to_object(x, point))
 
     def clearance(self, x: np.ndarray, finger: str) -> float:
         """Clearance of tip i to the object: ``max(planar distance, h_i)``.
@@ -440,13 +614,13 @@ class RegraspModel(RelocationModel):
     def face_level(self, x: np.ndarray, finger: str, face: str) -> float:
         """``phi_{i,a}(x)``."""
         q = self.to_object(x, self.tip(x, finger))
-        return float(normal(face) @ q - self.geometry.offset(face))
+        return float(self.geometry.polygon.normal(face) @ q - self.geometry.offset(face))
 
     def on_face(self, x: np.ndarray, finger: str, face: str, tol: float = 1e-9) -> bool:
         """True when finger i touches face a at a valid point (level 0, inside the domain)."""
         g = self.geometry
         q = self.to_object(x, self.tip(x, finger))
-        s = float(tangent(face) @ q)
+        s = float(g.polygon.tangent(face) @ q) - g.polygon.centre(face)
         return (
             abs(self.face_level(x, finger, face)) <= tol
             and abs(s) <= g.half_length(face) - g.corner_margin
@@ -483,7 +657,7 @@ class RegraspModel(RelocationModel):
             tips[f] = (self.sym[xs], self.sym[ys])
             free = free_segments(self, segments, f)
             if free:
-                pieces = (*(self.contact_level(f, a) for a in FACES), self.sym[hs])
+                pieces = (*(self.contact_level(f, a) for a in g.faces), self.sym[hs])
                 out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
         (x1, y1), (x2, y2) = tips["1"], tips["2"]
         out.append(
@@ -538,7 +712,7 @@ class RegraspModel(RelocationModel):
             return -float(np.pi)
         _, th = self.object_pose(x)
         pts = [self.tip(x, f) for f in FINGERS]
-        ns = [-(rotation(th) @ normal(assignment[f])) for f in FINGERS]
+        ns = [-(rotation(th) @ self.geometry.polygon.normal(assignment[f])) for f in FINGERS]
         return force_closure_margin(pts[0], ns[0], pts[1], ns[1], self.geometry.mu)
 
     def contact_forces(
@@ -561,11 +735,11 @@ class RegraspModel(RelocationModel):
         R = rotation(th)
         pts = np.array([self.tip(x, f) for f in FINGERS])
         if inward_normals is None:
-            ns = np.array([-(R @ normal(assignment[f])) for f in FINGERS])
+            ns = np.array([-(R @ self.geometry.polygon.normal(assignment[f])) for f in FINGERS])
         else:
             ns = np.array([np.asarray(inward_normals[f], dtype=float) for f in FINGERS])
         ld, g = self.load, self.geometry
-        w = palm_friction_wrench(o, th, (g.A, g.B), twist, ld.palm_friction, ld.weight)
+        w = palm_friction_wrench(o, th, g.polygon, twist, ld.palm_friction, ld.weight)
         ext = np.asarray(ld.external_wrench, dtype=float)
         w = w + np.array([*(R @ ext[:2]), ext[2]])
         return min_norm_contact_forces(pts, ns, g.mu, w, ld.min_normal_force, o)
@@ -591,7 +765,7 @@ def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSim
     (at its middle sample) and, per face, the object-frame force directions of its finger (for
     :func:`~stratopt.manipulation.forces.normal_interval_from_forces`).
     """
-    rows, by_face = [], {a: [] for a in FACES}
+    rows, by_face = [], {a: [] for a in model.geometry.faces}
     max_util, min_fn, max_f, infeasible, first = 0.0, float("inf"), 0.0, 0, None
     samples = 0
     for i, (seg, (_, ys)) in enumerate(zip(segments, sim.samples, strict=True)):

@@ -41,17 +41,11 @@ from stratopt.manipulation.estimate import PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
-    FACES,
     FINGER_INPUTS,
     FINGERS,
-    corner_name,
+    Polygon,
     force_closure_margin,
-    next_face,
-    normal,
-    previous_face,
-    rectangle_signed_distance,
     rotation,
-    tangent,
 )
 from stratopt.plan import Segment
 
@@ -151,16 +145,6 @@ class FaceEstimate:
 
 
 # ---------------------------------------------------------------------- hooks
-def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
-    """Corners of the rectangle with half sides ``(A, B)`` in the object frame, by name."""
-    return {
-        "12": np.array([A, B]),
-        "23": np.array([-A, B]),
-        "34": np.array([-A, -B]),
-        "41": np.array([A, -B]),
-    }
-
-
 class RegraspSteps(RelocationSteps):
     """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 
@@ -169,7 +153,9 @@ class RegraspSteps(RelocationSteps):
         self.run = self.task
         self.opts = self.run.options
         self.geometry = self.model.geometry
-        self.max_loops = len(FINGERS) * len(FACES)
+        self.belief: Polygon = self.run.belief
+        """The believed object (the planner's prior; faces named as the true object's)."""
+        self.max_loops = len(FINGERS) * len(self.belief.faces)
         self.faces = dict(sorted(self.run.start_faces.items()))
         self.face_est: dict[str, FaceEstimate] = {}
         self.corners: dict[str, dict] = {}
@@ -213,7 +199,7 @@ class RegraspSteps(RelocationSteps):
 
     def _estimated_normal(self, face: str) -> np.ndarray:
         est = self.face_est.get(face)
-        return np.array(est.normal) if est else normal(face)
+        return np.array(est.normal) if est else self.belief.normal(face)
 
     def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
         faces = dict(faces or self.faces)
@@ -234,15 +220,17 @@ class RegraspSteps(RelocationSteps):
         depth = self.opts.standoff + self.opts.probe_depth
         # the true face along the ray q(t) = q_start - n_est t, t in [0, depth]
         hit_t, hit_face = None, None
-        for a in FACES:
-            n = normal(a)
+        poly = g.polygon
+        for a in poly.faces:
+            n = poly.normal(a)
             rate = float(n @ n_est)
             if rate <= 1e-12:
                 continue
             t = (float(n @ q_start) - g.offset(a)) / rate
             if 0 <= t <= depth:
                 q = q_start - n_est * t
-                if abs(float(tangent(a) @ q)) <= g.half_length(a) + 1e-12 and (
+                s = float(poly.tangent(a) @ q) - poly.centre(a)
+                if abs(s) <= g.half_length(a) + 1e-12 and (
                     hit_t is None or t < hit_t
                 ):
                     hit_t, hit_face = t, a
@@ -274,11 +262,11 @@ class RegraspSteps(RelocationSteps):
         )
         if len(pts) < 2:
             return
-        n, off, res = fit_line(pts, normal(face))
+        n, off, res = fit_line(pts, self.belief.normal(face))
         self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
 
     def _corner_from_lines(self, name: str) -> np.ndarray | None:
-        a, b = name[0], name[1]
+        a, b = self.belief.corner_faces(name)
         if a not in self.face_est or b not in self.face_est:
             return None
         ea, eb = self.face_est[a], self.face_est[b]
@@ -313,23 +301,23 @@ class RegraspSteps(RelocationSteps):
         if est:
             return est.offset
         pts = [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
-        n = normal(face)
+        n = self.belief.normal(face)
         return float(np.mean([n @ np.array(p) for p in pts]))
 
     def _scan(self, finger: str, face: str, towards: str, step: int = 2) -> None:
         """Step 2 on ``face`` towards the corner with face ``towards``; back to the grasp point."""
-        bA, bB = self.run.belief
-        sigma = 1.0 if towards == next_face(face) else -1.0
-        L_belief = bB if face in ("1", "3") else bA
+        P = self.belief
+        sigma = 1.0 if towards == P.next_face(face) else -1.0
+        s_end = P.interval(face)[1 if sigma > 0 else 0]
         q_home = self._q(finger)
-        n = normal(face)
-        t = tangent(face)
+        n = P.normal(face)
+        t = P.tangent(face)
         s_home = float(t @ q_home)
         s_last = s_home
         placed = 0
         for k in range(1, self.opts.scan_points + 1):
             s = s_home + sigma * k * self.opts.scan_spacing
-            if abs(s) > L_belief - self.geometry.corner_margin - self.opts.scan_spacing / 2:
+            if sigma * s > sigma * s_end - self.geometry.corner_margin - self.opts.scan_spacing / 2:
                 self._decide(
                     step,
                     "scan_stop",
@@ -345,8 +333,8 @@ class RegraspSteps(RelocationSteps):
             placed += 1
             s_last = s
         self._fit(face)
-        cname = corner_name(face, towards)
-        lo, hi = s_last, sigma * (L_belief + self.opts.probe_beyond)
+        cname = P.corner_name(face, towards)
+        lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
         probes = []
         for _ in range(MAX_PROBE_EXTENSIONS):
             outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
@@ -405,11 +393,21 @@ class RegraspSteps(RelocationSteps):
         )
 
     # --------------------------------------------------------------- step 3 and 5
-    def _believed_rectangle(self) -> tuple[float, float]:
-        bA, bB = self.run.belief
-        A = np.mean([self.face_est[a].offset for a in ("1", "3") if a in self.face_est] or [bA])
-        B = np.mean([self.face_est[a].offset for a in ("2", "4") if a in self.face_est] or [bB])
-        return float(A), float(B)
+    def _believed_polygon(self) -> Polygon:
+        """The planner's object: the prior's half-planes ``n_a . q <= d_a`` with ``d_a`` the fitted
+        offset of a scanned face; a face not scanned keeps its prior offset moved by the offset
+        error of the scanned face opposite it (parallel, when there is one: the prior's size error
+        is taken as symmetric), else the prior offset."""
+        P = self.belief
+        err = {a: self.face_est[a].offset - P.offset(a) for a in P.faces if a in self.face_est}
+        offsets = []
+        for a in P.faces:
+            if a in err:
+                offsets.append(self.face_est[a].offset)
+                continue
+            opposite = [err[b] for b in P.antiparallel(a) if b in err]
+            offsets.append(P.offset(a) + float(np.mean(opposite)) if opposite else P.offset(a))
+        return Polygon.from_lines([P.normal(a) for a in P.faces], offsets)
 
     def _path_problems(
         self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
@@ -417,14 +415,14 @@ class RegraspSteps(RelocationSteps):
         """Check a polyline of (object-frame point, height) against the estimated object and, with
         ``other_fixed``, the other finger at its current point; returns the reasons it fails
         (empty when it is fine)."""
-        A, B = self._believed_rectangle()
+        believed = self._believed_polygon()
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
         gap = self.geometry.finger_gap + self.opts.collision_margin if other_fixed else -1.0
         out = []
 
         def clear_at(q, h):
-            return max(rectangle_signed_distance(q, A, B), h)
+            return max(believed.signed_distance(q), h)
 
         for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
             # a segment that starts or ends at the object (a retraction, an approach) only must
@@ -449,16 +447,15 @@ class RegraspSteps(RelocationSteps):
     def _choose_target(self, finger: str, a: str, b: str) -> np.ndarray:
         """Step 3 target on face b: ``target_margin`` past the corner, repaired for force closure
         when the other finger is on the face opposite b (the final grasp must hold)."""
-        cname = corner_name(a, b)
+        cname = self.belief.corner_name(a, b)
         corner = self._corner_estimate(cname)
-        n_a = self._estimated_normal(a)
-        bA, bB = self._believed_rectangle()
-        length = 2 * (bA if b in ("2", "4") else bB)
-        naive = corner - n_a * self.opts.target_margin
+        along = self._along(a, b)
+        length = 2 * self._believed_polygon().half_length(b)
+        naive = corner + along * self.opts.target_margin
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
         faces_after = {**self.faces, finger: b}
-        opposite = len(faces_after) == 2 and faces_after[other] == next_face(next_face(b))
+        opposite = len(faces_after) == 2 and self._can_close(faces_after[other], b)
         margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
         self._decide(
             3,
@@ -475,7 +472,7 @@ class RegraspSteps(RelocationSteps):
         taus = np.linspace(
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
-        cands = [corner - n_a * tau for tau in taus]
+        cands = [corner + along * tau for tau in taus]
         margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
@@ -502,13 +499,14 @@ class RegraspSteps(RelocationSteps):
         """Step 5 (collision): the other finger gaits away on its own face first."""
         other = next(f for f in FINGERS if f != finger)
         face = self.faces[other]
-        t = tangent(face)
+        t = self.belief.tangent(face)
         gap = self.geometry.finger_gap + self.opts.collision_margin
         q = self._q(other)
         s0 = float(t @ q)
         sign = -np.sign(float(t @ (target - q))) or 1.0
-        bA, bB = self._believed_rectangle()
-        L = (bB if face in ("1", "3") else bA) - self.geometry.corner_margin
+        believed = self._believed_polygon()
+        centre = believed.centre(face)
+        L = believed.half_length(face) - self.geometry.corner_margin
         # plan the gait points first (estimated face line), so that a failure leaves no motion
         n_est = self._estimated_normal(face)
         t_est = np.array([-n_est[1], n_est[0]])
@@ -518,7 +516,7 @@ class RegraspSteps(RelocationSteps):
         q_s = self._q(other)
         while np.linalg.norm(q_s - target) < gap:
             s += sign * self.opts.scan_spacing
-            if abs(s) > L - self.opts.scan_spacing / 2:
+            if abs(s - centre) > L - self.opts.scan_spacing / 2:
                 raise RelocationError(
                     f"alternate: finger {other} cannot move far enough along face {face} from "
                     f"finger {finger}'s target (the face ends at |s| = {L:.4f}; the target needs "
@@ -544,9 +542,26 @@ class RegraspSteps(RelocationSteps):
                 raise RelocationError(f"finger {other} lost its face during the alternation")
 
     def _side_normal(self, a: str, b: str) -> np.ndarray:
-        """Estimated outward normal of face b from face a's fitted normal (adjacent faces)."""
+        """Estimated outward normal of face b: face a's fitted normal turned by the believed angle
+        from ``n_a`` to ``n_b`` (``c = n_a . n_b``, ``s = n_a x n_b``; adjacent faces)."""
         n_a = self._estimated_normal(a)
-        return np.array([-n_a[1], n_a[0]]) if b == next_face(a) else np.array([n_a[1], -n_a[0]])
+        pa, pb = self.belief.normal(a), self.belief.normal(b)
+        c = float(pa @ pb)
+        s = float(pa[0] * pb[1] - pa[1] * pb[0])
+        return np.array([c * n_a[0] - s * n_a[1], s * n_a[0] + c * n_a[1]])
+
+    def _along(self, a: str, b: str) -> np.ndarray:
+        """Unit direction along face b away from its corner with face a (estimated):
+        ``J n_b`` when b follows a counter-clockwise, ``-J n_b`` otherwise."""
+        n_b = self._side_normal(a, b)
+        t_b = np.array([-n_b[1], n_b[0]])
+        return t_b if b == self.belief.next_face(a) else -t_b
+
+    def _can_close(self, a: str, b: str) -> bool:
+        """Fingers on faces a and b may be in force closure: distinct, non-adjacent faces (two
+        contacts on adjacent faces of a convex polygon are not a force-closure grasp for the
+        finger friction of a regrasp; :meth:`goal_closure` checks the goal with the margin)."""
+        return a != b and not self.belief.adjacent(a, b)
 
     def _route(
         self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
@@ -566,7 +581,7 @@ class RegraspSteps(RelocationSteps):
         problems = self._path_problems(finger, direct, other_fixed)
         if not problems:
             return direct, "relocation (direct)", standoff, n_b
-        corner = self._corner_estimate(corner_name(a, b))
+        corner = self._corner_estimate(self.belief.corner_name(a, b))
         lift = self.geometry.clearance + self.opts.lift_margin
         routes = {
             "around": [
@@ -601,18 +616,20 @@ class RegraspSteps(RelocationSteps):
             self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
         raise RelocationError(
             f"no route of finger {finger} onto face {b}: the direct motion {'; '.join(problems)} "
-            f"and neither going around corner {corner_name(a, b)} nor lifting over the object "
+            f"and neither going around corner {self.belief.corner_name(a, b)} nor lifting over "
+            f"the object "
             f"is free"
         )
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         other = next(f for f in FINGERS if f != finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = other in self.faces and self.faces[other] in (next_face(b), previous_face(b))
+        adjacent = other in self.faces and self.belief.adjacent(self.faces[other], b)
         self._decide(
             3,
             "relocated",
-            f"finger {finger} relocated from face {a} across corner {corner_name(a, b)} onto "
+            f"finger {finger} relocated from face {a} across corner "
+            f"{self.belief.corner_name(a, b)} onto "
             f"face {b} at {np.round(q, 5).tolist()} via {how}; "
             + (
                 f"fingers on adjacent faces {self.faces[other]} and {b}: not a force-closure "
@@ -666,7 +683,7 @@ class RegraspSteps(RelocationSteps):
         a, b = self.faces.get(finger), self.run.goal[finger]
         if a is None or a == b:
             return None
-        return b if b in (next_face(a), previous_face(a)) else None
+        return b if self.belief.adjacent(a, b) else None
 
     def _resolve_collision(self, finger: str, target: np.ndarray, problems: list[str]) -> bool:
         """Step 5, finger collision, by ``collision_strategy`` (:data:`COLLISION_STRATEGIES`).
@@ -721,22 +738,22 @@ class RegraspSteps(RelocationSteps):
         gap = self.geometry.finger_gap + self.opts.collision_margin
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
+        P = self.belief
         t1 = (
-            self._corner_estimate(corner_name(a[first], b[first]))
-            - self._estimated_normal(a[first]) * self.opts.target_margin
+            self._corner_estimate(P.corner_name(a[first], b[first]))
+            + self._along(a[first], b[first]) * self.opts.target_margin
         )
-        corner2 = self._corner_estimate(corner_name(a[second], b[second]))
-        n2 = self._estimated_normal(a[second])
-        bA, bB = self._believed_rectangle()
-        length = 2 * (bA if b[second] in ("2", "4") else bB)
+        corner2 = self._corner_estimate(P.corner_name(a[second], b[second]))
+        along2 = self._along(a[second], b[second])
+        length = 2 * self._believed_polygon().half_length(b[second])
         taus = np.linspace(
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
-        opposite = b[first] == next_face(next_face(b[second]))
+        opposite = self._can_close(b[first], b[second])
         faces_after = {first: b[first], second: b[second]}
         best, best_score = None, -np.inf
         for tau in taus:
-            c = corner2 - n2 * tau
+            c = corner2 + along2 * tau
             if np.linalg.norm(c - t1) < gap:
                 continue
             score = (
@@ -848,7 +865,7 @@ class RegraspSteps(RelocationSteps):
         a = {f: self.faces[f] for f in (first, second)}
         b = {f: self.run.goal[f] for f in (first, second)}
         for f in (first, second):
-            if b[f] not in (next_face(a[f]), previous_face(a[f])):
+            if not self.belief.adjacent(a[f], b[f]):
                 raise RelocationError(
                     f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
                     f"face {b[f]}"
@@ -904,46 +921,64 @@ class RegraspSteps(RelocationSteps):
             self._scan_new_face(f, b[f], a[f])
 
     def _chain(self, finger: str) -> list[str]:
-        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; for the opposite face the
-        sequence of relocations ``[a, m, b]`` through the intermediate face m (either neighbour
-        of a) whose two corners lie farther from the other finger (decision
+        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; otherwise the sequence of
+        relocations ``[a, m_1, ..., b]`` around the object, counter-clockwise or clockwise: the
+        one with fewer corners, and on a tie the one whose corners lie farther from the other
+        finger (the smallest distance of its believed corners; decision
         ``relocation_sequence``)."""
+        P = self.belief
         a, b = self.faces[finger], self.run.goal[finger]
         if a == b:
             return [a]
-        if b in (next_face(a), previous_face(a)):
+        if P.adjacent(a, b):
             return [a, b]
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
-        bA, bB = self.run.belief
-        believed = _believed_corners(bA, bB)
-        scores = {}
-        for m in (next_face(a), previous_face(a)):
-            scores[m] = min(
-                float(np.linalg.norm(believed[corner_name(a, m)] - q_other)),
-                float(np.linalg.norm(believed[corner_name(m, b)] - q_other)),
+        paths = {}
+        for step in (P.next_face, P.previous_face):
+            path = [a]
+            while path[-1] != b:
+                path.append(step(path[-1]))
+            paths[path[1]] = path
+        shortest = min(len(p) for p in paths.values())
+        scores = {
+            m: min(
+                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q_other))
+                for u, v in zip(path[:-1], path[1:], strict=True)
             )
+            for m, path in paths.items()
+            if len(path) == shortest
+        }
         m = max(scores, key=lambda k: scores[k])
+        path = paths[m]
+        corners = [P.corner_name(u, v) for u, v in zip(path[:-1], path[1:], strict=True)]
+        via = [k for k in paths if k != m][0]
+        relation = "opposite" if P.antiparallel(a) == [b] else "not adjacent to"
         self._decide(
             5,
             "relocation_sequence",
-            f"finger {finger}: goal face {b} is opposite face {a} (no common corner): a sequence "
-            f"of relocations {a} -> {m} -> {b} across corners {corner_name(a, m)} and "
-            f"{corner_name(m, b)} (the corners of face {m} keep "
-            f"{scores[m]:.4f} from finger {other}; via face "
-            f"{[k for k in scores if k != m][0]}: {min(scores.values()):.4f})",
+            f"finger {finger}: goal face {b} is {relation} face {a} (no common corner): a "
+            f"sequence of relocations {' -> '.join(path)} across corners "
+            f"{', '.join(corners[:-1])} and {corners[-1]} (the corners of face"
+            f"{'s' if len(path) > 3 else ''} {', '.join(path[1:-1])} keep "
+            f"{scores[m]:.4f} from finger {other}; via face {via}: "
+            + (
+                f"{min(scores.values()):.4f})"
+                if via in scores
+                else f"{len(paths[via]) - 1} corners)"
+            ),
             finger,
-            sequence=[a, m, b],
+            sequence=path,
             distances=scores,
         )
-        return [a, m, b]
+        return path
 
     def _scan_new_face(self, finger: str, face: str, came_from: str) -> None:
         """Step 4: a gait step into the new face and back, then the lines and corners."""
         q_home = self._q(finger)
-        t = tangent(face)
+        t = self.belief.tangent(face)
         s_home = float(t @ q_home)
-        into = -1.0 if came_from == next_face(face) else 1.0
+        into = -1.0 if came_from == self.belief.next_face(face) else 1.0
         for k in range(1, self.opts.scan_points + 1):
             if (
                 self._gait_to(
@@ -957,8 +992,8 @@ class RegraspSteps(RelocationSteps):
         self._fit(face)
         for cname in list(self.corners):
             self._corner_estimate(cname)
-        for a in FACES:
-            b = next_face(a)
+        for a in self.belief.faces:
+            b = self.belief.next_face(a)
             q = self._corner_from_lines(a + b)
             if q is not None and a + b not in self.corners:
                 self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
@@ -989,7 +1024,7 @@ class RegraspSteps(RelocationSteps):
             if "palm" in c and c["epoch"] == self.epoch
         }
         _, th = self.model.object_pose(self.x)  # tracked: orients the fitted normals only
-        self.pose = estimate_pose(pts, corners, th)
+        self.pose = estimate_pose(pts, corners, th, self.belief)
         return self.pose
 
     # --------------------------------------------------------------- step 1

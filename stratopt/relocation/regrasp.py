@@ -25,14 +25,13 @@ from stratopt.manipulation.check import PlanCheck
 from stratopt.manipulation.driver import RelocationResult
 from stratopt.manipulation.estimate import (
     CONTACT_SIGMA,
-    POSE_NAMES,
     PoseEstimate,
     force_normal_check,
     pose_errors,
     pose_truth,
 )
 from stratopt.manipulation.figures import plot_strata_sequence
-from stratopt.manipulation.regrasp import FACES, FINGERS, normal, rotation
+from stratopt.manipulation.regrasp import FINGERS, Polygon, rotation
 from stratopt.report.animate import write_animation
 
 FIGURE_DPI = 130
@@ -48,10 +47,22 @@ TITLE = "regrasp across an edge (RELOCATION.md model B, paper section 5)"
 ALGORITHM = "finger relocation, regrasp across an edge (paper section 5, steps 1-6)"
 
 
-def _rectangle(model, x) -> np.ndarray:
-    g = model.geometry
-    corners = np.array([[g.A, g.B], [-g.A, g.B], [-g.A, -g.B], [g.A, -g.B], [g.A, g.B]])
-    return np.array([model.to_palm(x, c) for c in corners])
+FACE_LABEL_OFFSET = 0.008
+"""Distance of a face's label outside the face (model units)."""
+
+
+def _outline(model, x) -> np.ndarray:
+    """The object's closed outline in the palm frame at the state ``x``."""
+    return np.array([model.to_palm(x, c) for c in model.geometry.polygon.closed()])
+
+
+def _shape(poly: Polygon) -> str:
+    """The object in words: a rectangle's half sides, else the polygon's vertices."""
+    if len(poly.faces) == 4 and poly.centrally_symmetric and poly.vertices == Polygon.rectangle(
+        poly.offset("1"), poly.offset("2")
+    ).vertices:
+        return f"rectangle A = {poly.offset('1')}, B = {poly.offset('2')}"
+    return poly.describe()
 
 
 def _all_samples(check: PlanCheck) -> np.ndarray:
@@ -67,12 +78,15 @@ def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) 
         (run.start, ":", "object at the start"),
         (ys[-1], "-", "object at the end"),
     ):
-        r = _rectangle(m, x)
+        r = _outline(m, x)
         ax.plot(r[:, 0], r[:, 1], style, color="k", lw=1.2, label=lab)
     xe = ys[-1]
     g = m.geometry
-    for a in FACES:
-        mid = m.to_palm(xe, normal(a) * g.offset(a) + normal(a) * 0.008)
+    poly = g.polygon
+    for a in poly.faces:
+        v0, v1 = (poly.corner(c) for c in (poly.corner_name(poly.previous_face(a), a),
+                                            poly.corner_name(a, poly.next_face(a))))
+        mid = m.to_palm(xe, (v0 + v1) / 2 + poly.normal(a) * FACE_LABEL_OFFSET)
         ax.text(*mid, a, fontsize=9, ha="center", va="center", color="0.3")
     for f in FINGERS:
         i = m.state_index(f"x_{f}")
@@ -127,7 +141,7 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
             (
                 p,
                 R,
-                np.array([p + R @ c for c in _rectangle(m, x)]),
+                np.array([p + R @ c for c in _outline(m, x)]),
                 {f: p + R @ m.tip(x, f) for f in FINGERS},
                 {f: m.height(x, f) > 0 for f in FINGERS},
             )
@@ -173,14 +187,15 @@ def intro(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str
     """The object, the belief and what the planner tracks and estimates."""
     g = run.model.geometry
     return [
-        f"Object: rectangle A = {g.A}, B = {g.B}; mu = {g.mu} (cone half angle "
+        f"Object: {_shape(g.polygon)}; mu = {g.mu} (cone half angle "
         f"{np.degrees(np.arctan(g.mu)):.2f} deg); corner margin {g.corner_margin}; finger gap "
-        f"{g.finger_gap}; pass-over clearance {g.clearance}. Planner belief A = "
-        f"{run.belief[0]}, B = {run.belief[1]}. The planner tracks the object pose from the "
+        f"{g.finger_gap}; pass-over clearance {g.clearance}. Planner belief: "
+        f"{_shape(run.belief)}. The planner tracks the object pose from the "
         "planned twists; the scan estimates the geometry (face lines, corners) and, from the "
-        "palm-frame contacts, the pose and the half sides (below). While the fingers are on "
-        "adjacent faces (e.g. $S_{12}^{12}$) the grasp is not in force closure (for mu < 1 two "
-        "contacts on perpendicular faces never are): the object rests on the palm "
+        "palm-frame contacts, the pose and the shape parameters (below). While the fingers are "
+        "on adjacent faces (e.g. $S_{12}^{12}$) the grasp is not in force closure (two contacts "
+        "on adjacent faces are not when their normals are more than 2 atan(mu) from opposite): "
+        "the object rests on the palm "
         "(quasi-static) and the carrier does not move.",
         "",
     ]
@@ -218,7 +233,8 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
         "|---|---|---|---|---|",
     ]
     for a, e in sorted(res.estimates["faces"].items()):
-        ang = float(np.degrees(np.arccos(np.clip(np.dot(e["normal"], normal(a)), -1, 1))))
+        n_true = g.polygon.normal(a)
+        ang = float(np.degrees(np.arccos(np.clip(np.dot(e["normal"], n_true), -1, 1))))
         lines.append(
             f"| face {a} offset d_{a} | {e['offset']:.9f} | {g.offset(a):.9f} | "
             f"{abs(e['offset'] - g.offset(a)):.2e} | line fit to {e['points']} contacts (normal "
@@ -244,13 +260,14 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
 def info(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> dict:
     """Pose estimate vs truth and the force-based normal cross-check (plan.json and report)."""
     truth = pose_truth(run.model, res.final)
+    g = run.model.geometry
     fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
     pose = _pose(res)
     return {
         "pose_truth": truth,
         "pose_errors": pose_errors(pose, truth) if pose else None,
         "force_normals": force_normal_check(
-            chk.forces.get("face_forces", {}), fitted, run.model.geometry.mu
+            chk.forces.get("face_forces", {}), fitted, run.model.geometry.mu, g.polygon
         ),
     }
 
@@ -277,17 +294,18 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
             "| quantity | estimate | truth | error |",
             "|---|---|---|---|",
         ]
-        for n in POSE_NAMES:
-            v = pose.values[n]
+        for n, v in pose.values.items():
             lines.append(
                 f"| {n} | {_fmt(v, '.9f')} | {est['pose_truth'][n]:.9f} | "
                 f"{_fmt(est['pose_errors'][n])} |"
             )
         lines.append("")
+        truth, belief = run.model.geometry.polygon, run.belief
+        errors = ", ".join(
+            f"d_{a} {abs(belief.offset(a) - truth.offset(a)):.3f}" for a in truth.faces
+        )
         lines.append(
-            f"Planner belief before the scan: A = {run.belief[0]}, B = {run.belief[1]} (errors "
-            f"{abs(run.belief[0] - run.model.geometry.A):.3f}, "
-            f"{abs(run.belief[1] - run.model.geometry.B):.3f})."
+            f"Planner belief before the scan: {_shape(belief)} (face offset errors {errors})."
         )
     F = chk.forces
     ld = F.get("load", {})
