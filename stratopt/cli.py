@@ -541,6 +541,7 @@ def solve(
     )
     failed = False
     relocation_refine_failed = False
+    relocation_not_controllable = False
     records: list[dict[str, Any]] = []
     for cfg in relocation:
         from stratopt.relocation import run_relocation
@@ -549,6 +550,7 @@ def solve(
             rel = run_relocation(cfg, Path(output) if output else None, progress)
         failed |= not rel.success
         relocation_refine_failed |= rel.refine_failed
+        relocation_not_controllable |= rel.result.status == "not_controllable"
         inv.output(rel.output)
         records.append(
             {
@@ -591,6 +593,8 @@ def solve(
         inv.output(summary)
         inv.say(f"wrote {summary}", markup=False)
     inv.summary["runs"] = records
+    if relocation_not_controllable:  # a relocation whose palm system fails the LARC
+        raise typer.Exit(EXIT_NOT_CONTROLLABLE)
     if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):

@@ -71,6 +71,16 @@ MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
+LIMIT_TOLERANCE = 1e-9
+"""A planned free motion may approach a limit (finger gap, reach) to within this."""
+GOAL_CANDIDATES = 41
+"""Points per goal face in the early force-closure test of the goal faces."""
+REFUSED = "refused"
+"""Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
+
+
+class MotionBlockedError(RelocationError):
+    """A planned free motion would break a limit (finger gap or reach); it was not executed."""
 
 
 @dataclass
@@ -288,10 +298,14 @@ class RegraspSteps(RelocationSteps):
         t = np.array([-n[1], n[0]])
         q0 = self._q(finger)
         off = self._face_offset(face)
-        self._release(finger)
         q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
-        self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
         q_slide = n * (off + self.opts.gait_lift) + t * s
+        q_end = q_slide - n * (self.opts.standoff + self.opts.probe_depth)
+        why = self._path_blocked(finger, [q_ret, q_slide, q_end])
+        if why:
+            raise MotionBlockedError(f"{label}: {why}")
+        self._release(finger)
+        self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
         self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
         # the approach starts at the gait's lift distance; extend it to the standoff geometry
         return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
@@ -326,7 +340,10 @@ class RegraspSteps(RelocationSteps):
                     face=face,
                 )
                 break
-            outcome = self._gait_to(finger, face, s, f"scan {face}")
+            try:
+                outcome = self._gait_to(finger, face, s, f"scan {face}")
+            except MotionBlockedError as exc:
+                outcome = f"not moved ({exc})"
             if outcome != "contact":
                 self._decide(step, "scan_stop", f"scan point s = {s:.4f}: {outcome}", finger)
                 break
@@ -335,23 +352,38 @@ class RegraspSteps(RelocationSteps):
         self._fit(face)
         cname = P.corner_name(face, towards)
         lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
-        probes = []
-        for _ in range(MAX_PROBE_EXTENSIONS):
-            outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
-            probes.append([hi, outcome])
-            if outcome == "miss":
-                break
-            lo, hi = hi, hi + sigma * self.opts.probe_beyond
-        else:
-            raise RelocationError(f"corner {cname} not found past the believed face length")
-        for _ in range(self.opts.corner_probes):
-            mid = 0.5 * (lo + hi)
-            outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
-            probes.append([mid, outcome])
-            if outcome == "miss":
-                hi = mid
+        probes: list = []
+        blocked = None
+        try:
+            for _ in range(MAX_PROBE_EXTENSIONS):
+                outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
+                probes.append([hi, outcome])
+                if outcome == "miss":
+                    break
+                lo, hi = hi, hi + sigma * self.opts.probe_beyond
             else:
-                lo = mid
+                raise RelocationError(f"corner {cname} not found past the believed face length")
+            for _ in range(self.opts.corner_probes):
+                mid = 0.5 * (lo + hi)
+                outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
+                probes.append([mid, outcome])
+                if outcome == "miss":
+                    hi = mid
+                else:
+                    lo = mid
+        except MotionBlockedError as exc:
+            blocked = str(exc)
+        if blocked is not None and not any(o == "miss" for _, o in probes):
+            self._corner_not_probed(finger, face, cname, s_home, blocked, step)
+            return
+        if blocked is not None:
+            self._decide(
+                step,
+                "probe_stop",
+                f"corner {cname}: bisection stops at bracket {abs(hi - lo):.2e}: {blocked}",
+                finger,
+                face=face,
+            )
         s_corner = 0.5 * (lo + hi)
         est = self.face_est.get(face)
         ne = np.array(est.normal) if est else n
@@ -390,6 +422,33 @@ class RegraspSteps(RelocationSteps):
             corner=cname,
             probes=probes,
             margin=self._estimated_margin(),
+        )
+
+    def _corner_not_probed(
+        self, finger: str, face: str, cname: str, s_home: float, why: str, step: int
+    ) -> None:
+        """Step 5 while sensing: the corner probes would break a limit (the other finger is
+        near the corner): the corner is taken from the fitted lines when both faces are fitted,
+        else from the believed object updated by the fits (:meth:`_believed_polygon`); the
+        finger returns to its grasp point."""
+        q = self._corner_from_lines(cname)
+        method = "line intersection"
+        if q is None:
+            q = self._believed_polygon().corner(cname)
+            method = "believed object (not probed)"
+        self.corners[cname] = {"estimate": q.tolist(), "method": method}
+        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
+            raise RelocationError(
+                f"finger {finger} could not return to its grasp point on face {face}"
+            )
+        self._decide(
+            step,
+            "probe_stop",
+            f"corner {cname} not probed: {why}; corner from the {method} at "
+            f"{np.round(q, 5).tolist()}; back at the grasp point",
+            finger,
+            face=face,
+            corner=cname,
         )
 
     # --------------------------------------------------------------- step 3 and 5
@@ -829,10 +888,49 @@ class RegraspSteps(RelocationSteps):
             f"{MAX_SCHEDULE_DELAY}) brings them within {worst:.4f} < {gap:.4f}"
         )
 
+    def _limit_problem(
+        self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
+    ) -> str | None:
+        """Why the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
+        frame, both fingers) would break a limit, or None: the smallest distance of the two tips
+        over the motion (exact for straight synchronous motions) against ``finger_gap``, and
+        ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
+        g = self.geometry
+        d = self._segment_min_distance(starts["1"], ends["1"], starts["2"], ends["2"])
+        if d < g.finger_gap - LIMIT_TOLERANCE:
+            return f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})"
+        for f in FINGERS:
+            r = float(np.linalg.norm(ends[f]))
+            if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
+                return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
+        return None
+
+    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
+        """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
+        object at rest) of ``finger``, the other finger where it is; nothing is executed."""
+        m = self.model
+        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        for q in points:
+            new = {**pos, finger: m.to_palm(self.x, q)}
+            why = self._limit_problem(pos, new)
+            if why:
+                return why
+            pos = new
+        return None
+
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
         """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
-        their object-frame points and heights, at the speed of the farthest (exact linear flow)."""
+        their object-frame points and heights, at the speed of the farthest (exact linear flow).
+
+        Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
+        the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
+        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        why = self._limit_problem(
+            pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
+        )
+        if why:
+            raise MotionBlockedError(f"{label}: {why}")
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
         ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
         dist = max(
@@ -980,12 +1078,14 @@ class RegraspSteps(RelocationSteps):
         s_home = float(t @ q_home)
         into = -1.0 if came_from == self.belief.next_face(face) else 1.0
         for k in range(1, self.opts.scan_points + 1):
-            if (
-                self._gait_to(
+            try:
+                outcome = self._gait_to(
                     finger, face, s_home + into * k * self.opts.scan_spacing, f"scan {face}"
                 )
-                != "contact"
-            ):
+            except MotionBlockedError as exc:
+                self._decide(4, "scan_stop", f"scan of face {face} stops: {exc}", finger)
+                break
+            if outcome != "contact":
                 break
         if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
             raise RelocationError(f"finger {finger} could not return to its point on face {face}")
@@ -1104,7 +1204,66 @@ class RegraspSteps(RelocationSteps):
             f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
             margin=margin0,
         )
+        self._refuse_early()
         return self._stratum()
+
+    def goal_closure(self) -> tuple[float, list[np.ndarray]]:
+        """The best estimated force-closure margin of the goal faces (believed object): the
+        largest :func:`force_closure_margin` over :data:`GOAL_CANDIDATES` points per face (at
+        least ``corner_margin`` from the corners), and the best pair of points."""
+        P, goal = self.belief, self.run.goal
+        pts = {}
+        for f in FINGERS:
+            a = goal[f]
+            lo, hi = P.interval(a)
+            ss = np.linspace(lo + self.geometry.corner_margin, hi - self.geometry.corner_margin,
+                             GOAL_CANDIDATES)
+            pts[f] = [P.normal(a) * P.offset(a) + P.tangent(a) * v for v in ss]
+        n1, n2 = (-P.normal(goal[f]) for f in FINGERS)
+        best, pair = -float(np.pi), []
+        for q1 in pts["1"]:
+            for q2 in pts["2"]:
+                m = force_closure_margin(q1, n1, q2, n2, self.geometry.mu)
+                if m > best:
+                    best, pair = m, [q1, q2]
+        return best, pair
+
+    def _refuse_early(self) -> None:
+        """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp
+        (``refused``) and a carrier that fails the rank condition when the run moves the palm
+        (``not_controllable``, with the reachable directions)."""
+        goal = self.run.goal
+        best, _ = self.goal_closure()
+        need = self.opts.min_force_closure_margin
+        if best < need:
+            a, b = (goal[f] for f in FINGERS)
+            why = (
+                "the same face"
+                if a == b
+                else "adjacent faces"
+                if self.belief.adjacent(a, b)
+                else "faces"
+            )
+            msg = (
+                f"refused before any motion: the goal puts the fingers on {why} {a} and {b}, "
+                f"where no pair of contact points is a force-closure grasp with mu = "
+                f"{self.geometry.mu} (best estimated margin {np.degrees(best):.2f} deg < "
+                f"min_force_closure_margin {np.degrees(need):.2f} deg)"
+            )
+            self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
+            raise RelocationError(msg, REFUSED)
+        if self.run.palm_goal is None and self.run.final_palm_goal is None:
+            return
+        planner = PalmPlanner(
+            self.model.system, self._stratum(), self.model.palm, self.opts.palm_order
+        )
+        res = planner.controllability(self.x)
+        if res is not None:
+            msg = f"refused before any motion: the carrier is not controllable: {res.message}"
+            self._decide(
+                0, "not_controllable", msg, reachable=res.reachable, missing=res.missing
+            )
+            raise RelocationError(msg, "not_controllable")
 
     def todo(self) -> list[str]:
         return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]

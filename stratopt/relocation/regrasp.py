@@ -65,14 +65,16 @@ def _shape(poly: Polygon) -> str:
     return poly.describe()
 
 
-def _all_samples(check: PlanCheck) -> np.ndarray:
-    return np.vstack([ys for _, ys in check.simulation.samples])
+def _all_samples(check: PlanCheck, run: RelocationRun) -> np.ndarray:
+    """Every re-simulated state; the start alone for a plan without motion (refused early)."""
+    parts = [ys for _, ys in check.simulation.samples]
+    return np.vstack(parts) if parts else np.asarray(run.start, dtype=float)[None]
 
 
 def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) -> None:
     """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
     m = run.model
-    ys = _all_samples(check)
+    ys = _all_samples(check, run)
     fig, ax = plt.subplots(figsize=(7, 6), dpi=FIGURE_DPI)
     for x, style, lab in (
         (run.start, ":", "object at the start"),
@@ -130,7 +132,7 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
     object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
     """
     m = run.model
-    ys = _all_samples(check)
+    ys = _all_samples(check, run)
     idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
     world = []
     for k in idx:
@@ -370,7 +372,11 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
 
 
 def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
-    """top_view.png, strata.png, margin.png and regrasp.gif."""
+    """top_view.png, strata.png, margin.png and regrasp.gif (the top view alone when the run
+    was refused before any motion)."""
+    if not res.segments:
+        plot_top_view(tmp / "top_view.png", run, chk, f"{run.name}: the start (no motion)")
+        return [("top_view.png", "palm-frame top view at the start (no motion planned)")]
     title = f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)"
     plot_top_view(tmp / "top_view.png", run, chk, title)
     title = f"{run.name}: strata sequence"
