@@ -125,9 +125,7 @@ class Polygon:
     def __post_init__(self) -> None:
         m = len(self.vertices)
         if not MIN_FACES <= m <= MAX_FACES:
-            raise ModelError(
-                f"the object needs {MIN_FACES} to {MAX_FACES} vertices, got {m}"
-            )
+            raise ModelError(f"the object needs {MIN_FACES} to {MAX_FACES} vertices, got {m}")
         V = self._v
         for k in range(m):
             e0, e1 = V[(k + 1) % m] - V[k], V[(k + 2) % m] - V[(k + 1) % m]
@@ -301,9 +299,7 @@ class Polygon:
 
     def describe(self) -> str:
         """One line: the vertices."""
-        return f"{len(self.faces)}-gon " + ", ".join(
-            f"({x:g}, {y:g})" for x, y in self.vertices
-        )
+        return f"{len(self.faces)}-gon " + ", ".join(f"({x:g}, {y:g})" for x, y in self.vertices)
 
 
 def angle_between(u: np.ndarray, v: np.ndarray) -> float:

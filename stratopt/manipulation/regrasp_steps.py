@@ -173,6 +173,7 @@ class RegraspSteps(RelocationSteps):
         self.palm_result = None
         self.epoch = 0
         self.pose: PoseEstimate | None = None
+        self._closure: dict[tuple[str, str], tuple[float, list[np.ndarray]]] = {}
 
     # --------------------------------------------------------------- bookkeeping
     def stratum(self) -> str:
@@ -240,9 +241,7 @@ class RegraspSteps(RelocationSteps):
             if 0 <= t <= depth:
                 q = q_start - n_est * t
                 s = float(poly.tangent(a) @ q) - poly.centre(a)
-                if abs(s) <= g.half_length(a) + 1e-12 and (
-                    hit_t is None or t < hit_t
-                ):
+                if abs(s) <= g.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
                     hit_t, hit_face = t, a
         h = -self.opts.grip_depth
         if hit_t is None:
@@ -300,15 +299,20 @@ class RegraspSteps(RelocationSteps):
         off = self._face_offset(face)
         q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
         q_slide = n * (off + self.opts.gait_lift) + t * s
-        q_end = q_slide - n * (self.opts.standoff + self.opts.probe_depth)
-        why = self._path_blocked(finger, [q_ret, q_slide, q_end])
+        q_face = q_slide - n * self.opts.gait_lift  # the expected contact (estimated line)
+        why = self._path_blocked(finger, [q_ret, q_slide, q_face])
         if why:
             raise MotionBlockedError(f"{label}: {why}")
         self._release(finger)
-        self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
-        self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
-        # the approach starts at the gait's lift distance; extend it to the standoff geometry
-        return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
+        try:
+            self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
+            self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
+            # the approach starts at the gait's lift distance; extend it to the standoff geometry
+            return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
+        except MotionBlockedError as exc:  # the guarded approach went past the expected face
+            raise RelocationError(
+                f"{exc}; finger {finger} is off its face: the run stops"
+            ) from None
 
     def _face_offset(self, face: str) -> float:
         est = self.face_est.get(face)
@@ -617,10 +621,9 @@ class RegraspSteps(RelocationSteps):
         return t_b if b == self.belief.next_face(a) else -t_b
 
     def _can_close(self, a: str, b: str) -> bool:
-        """Fingers on faces a and b may be in force closure: distinct, non-adjacent faces (two
-        contacts on adjacent faces of a convex polygon are not a force-closure grasp for the
-        finger friction of a regrasp; :meth:`goal_closure` checks the goal with the margin)."""
-        return a != b and not self.belief.adjacent(a, b)
+        """Fingers on faces a and b may be in force closure: some pair of their points is
+        (:meth:`face_closure` > 0; for a rectangle with mu < 1: exactly the opposite faces)."""
+        return a != b and self.face_closure(a, b)[0] > 0
 
     def _route(
         self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
@@ -1207,25 +1210,28 @@ class RegraspSteps(RelocationSteps):
         self._refuse_early()
         return self._stratum()
 
-    def goal_closure(self) -> tuple[float, list[np.ndarray]]:
-        """The best estimated force-closure margin of the goal faces (believed object): the
+    def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
+        """The best force-closure margin of contacts on faces a and b (believed object): the
         largest :func:`force_closure_margin` over :data:`GOAL_CANDIDATES` points per face (at
         least ``corner_margin`` from the corners), and the best pair of points."""
-        P, goal = self.belief, self.run.goal
-        pts = {}
-        for f in FINGERS:
-            a = goal[f]
-            lo, hi = P.interval(a)
-            ss = np.linspace(lo + self.geometry.corner_margin, hi - self.geometry.corner_margin,
-                             GOAL_CANDIDATES)
-            pts[f] = [P.normal(a) * P.offset(a) + P.tangent(a) * v for v in ss]
-        n1, n2 = (-P.normal(goal[f]) for f in FINGERS)
+        key = (a, b)
+        if key in self._closure:
+            return self._closure[key]
+        P = self.belief
+        pts = []
+        for face in (a, b):
+            lo, hi = P.interval(face)
+            cm = self.geometry.corner_margin
+            ss = np.linspace(lo + cm, hi - cm, GOAL_CANDIDATES)
+            pts.append([P.normal(face) * P.offset(face) + P.tangent(face) * v for v in ss])
+        n1, n2 = -P.normal(a), -P.normal(b)
         best, pair = -float(np.pi), []
-        for q1 in pts["1"]:
-            for q2 in pts["2"]:
+        for q1 in pts[0]:
+            for q2 in pts[1]:
                 m = force_closure_margin(q1, n1, q2, n2, self.geometry.mu)
                 if m > best:
                     best, pair = m, [q1, q2]
+        self._closure[key] = (best, pair)
         return best, pair
 
     def _refuse_early(self) -> None:
@@ -1233,7 +1239,7 @@ class RegraspSteps(RelocationSteps):
         (``refused``) and a carrier that fails the rank condition when the run moves the palm
         (``not_controllable``, with the reachable directions)."""
         goal = self.run.goal
-        best, _ = self.goal_closure()
+        best, _ = self.face_closure(*(goal[f] for f in FINGERS))
         need = self.opts.min_force_closure_margin
         if best < need:
             a, b = (goal[f] for f in FINGERS)
@@ -1260,9 +1266,7 @@ class RegraspSteps(RelocationSteps):
         res = planner.controllability(self.x)
         if res is not None:
             msg = f"refused before any motion: the carrier is not controllable: {res.message}"
-            self._decide(
-                0, "not_controllable", msg, reachable=res.reachable, missing=res.missing
-            )
+            self._decide(0, "not_controllable", msg, reachable=res.reachable, missing=res.missing)
             raise RelocationError(msg, "not_controllable")
 
     def todo(self) -> list[str]:

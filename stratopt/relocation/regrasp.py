@@ -58,9 +58,11 @@ def _outline(model, x) -> np.ndarray:
 
 def _shape(poly: Polygon) -> str:
     """The object in words: a rectangle's half sides, else the polygon's vertices."""
-    if len(poly.faces) == 4 and poly.centrally_symmetric and poly.vertices == Polygon.rectangle(
-        poly.offset("1"), poly.offset("2")
-    ).vertices:
+    if (
+        len(poly.faces) == 4
+        and poly.centrally_symmetric
+        and poly.vertices == Polygon.rectangle(poly.offset("1"), poly.offset("2")).vertices
+    ):
         return f"rectangle A = {poly.offset('1')}, B = {poly.offset('2')}"
     return poly.describe()
 
@@ -86,8 +88,13 @@ def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) 
     g = m.geometry
     poly = g.polygon
     for a in poly.faces:
-        v0, v1 = (poly.corner(c) for c in (poly.corner_name(poly.previous_face(a), a),
-                                            poly.corner_name(a, poly.next_face(a))))
+        v0, v1 = (
+            poly.corner(c)
+            for c in (
+                poly.corner_name(poly.previous_face(a), a),
+                poly.corner_name(a, poly.next_face(a)),
+            )
+        )
         mid = m.to_palm(xe, (v0 + v1) / 2 + poly.normal(a) * FACE_LABEL_OFFSET)
         ax.text(*mid, a, fontsize=9, ha="center", va="center", color="0.3")
     for f in FINGERS:

@@ -1,0 +1,207 @@
+"""Top-view cases of the relocation suite: random convex polygons regrasped by two fingers (model B).
+
+``generate_cases(seed, count)`` draws ``count`` cases from ``numpy.random.default_rng(seed)``.
+
+**Object** (object frame, counter-clockwise): ``m`` vertices, ``m`` uniform in
+:data:`VERTEX_RANGE` (4 to 6; a triangle has no two non-adjacent faces, and a two-finger grasp
+on adjacent faces needs an acute corner, which this construction does not draw), at the angles ``2 pi k / m + j_k`` (``j_k`` uniform within
+:data:`ANGLE_JITTER` of the even spacing, so the angles stay ordered) on the ellipse of semi-axes
+``(R, a R)``: size ``R`` uniform in :data:`SIZE_RANGE`, aspect ``a`` uniform in
+:data:`ASPECT_RANGE`; points on an ellipse in angle order form a strictly convex polygon. A draw
+whose shortest face is below :data:`MIN_FACE_LENGTH` (a face must hold a contact, the corner
+margins and a gait step) is drawn again. Friction ``mu`` uniform in :data:`MU_RANGE`. The planner's
+belief is the object scaled by a factor uniform in :data:`BELIEF_SCALE_RANGE`.
+
+**Start and goal**: finger 1 on face ``a``, finger 2 on face ``b`` (not adjacent), at the faces'
+midpoints; the object's centre at :data:`OBJECT_CENTRE` in the palm frame (every vertex within
+``reach``).
+
+**Feasible by construction** (``feasible=True``): each finger's goal face is adjacent to its start
+face (one relocation across one corner each), the start grasp (the midpoints) is in force closure
+with margin at least :data:`CLOSURE_MARGIN` and some pair of points of the goal faces (at least
+``corner_margin`` from the corners) is in force closure with margin at least
+:data:`CLOSURE_MARGIN` (Nguyen's test, :func:`~stratopt.manipulation.regrasp.force_closure_margin`);
+every point of the object lies within ``reach`` of the palm origin. No palm motion is asked for
+(the carrier's bracket motion is covered by the committed demos). A fraction
+:data:`INFEASIBLE_FRACTION` of the cases instead puts the goal on two adjacent faces
+(``feasible=False``): force closure is impossible from the goal alone, so the expected outcome is
+the early refusal (status ``refused``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.relocation_suite.cases import Case
+from stratopt.manipulation.regrasp import Polygon, force_closure_margin
+
+VERTEX_RANGE = (4, 6)
+"""Number of vertices (inclusive)."""
+SIZE_RANGE = (0.035, 0.06)
+"""Semi-axis ``R`` of the ellipse the vertices lie on (model units, metres)."""
+ASPECT_RANGE = (0.7, 1.0)
+"""Ratio of the second semi-axis to ``R``."""
+ANGLE_JITTER = 0.3
+"""Largest vertex-angle jitter as a fraction of half the even spacing ``pi / m``."""
+MIN_FACE_LENGTH = 0.04
+"""Shortest accepted face."""
+MU_RANGE = (0.5, 0.9)
+"""Finger friction coefficient."""
+BELIEF_SCALE_RANGE = (0.97, 1.03)
+"""The believed object is the true one scaled by this factor about the object origin."""
+CLOSURE_MARGIN = 0.15
+"""Force-closure margin (rad) of the start grasp and of the best goal grasp."""
+CLOSURE_SAMPLES = 41
+"""Points per face in the goal's force-closure test."""
+INFEASIBLE_FRACTION = 0.2
+"""Share of cases whose goal faces are adjacent (refused by construction)."""
+OBJECT_CENTRE = (0.1, 0.0)
+"""The object's origin in the palm frame at the start."""
+MAX_DRAWS = 200
+"""Draws per case before the generator gives up (a bug in the ranges, not bad luck)."""
+PARAMETERS = {
+    "clearance": 0.02,
+    "corner_margin": 0.006,
+    "finger_gap": 0.03,
+    "reach": 0.25,
+}
+"""Fixed parameters of every generated problem."""
+OPTIONS = {
+    "scan_spacing": 0.006,
+    "scan_points": 1,
+    "corner_probes": 8,
+    "collision_strategy": "auto",
+    "min_force_closure_margin": 0.05,
+}
+"""Run options of every generated case."""
+GRIP_DEPTH = 0.01
+"""A lowered tip is this far below the object's top."""
+
+
+def _polygon(rng: np.random.Generator) -> Polygon | None:
+    m = int(rng.integers(VERTEX_RANGE[0], VERTEX_RANGE[1] + 1))
+    R = float(rng.uniform(*SIZE_RANGE))
+    aspect = float(rng.uniform(*ASPECT_RANGE))
+    spacing = 2 * np.pi / m
+    angles = spacing * np.arange(m) + rng.uniform(-1, 1, m) * ANGLE_JITTER * spacing / 2
+    verts = tuple((R * float(np.cos(a)), aspect * R * float(np.sin(a))) for a in angles)
+    poly = Polygon(verts)
+    if min(2 * poly.half_length(a) for a in poly.faces) < MIN_FACE_LENGTH:
+        return None
+    return poly
+
+
+def _midpoint(poly: Polygon, a: str) -> np.ndarray:
+    return poly.normal(a) * poly.offset(a) + poly.tangent(a) * poly.centre(a)
+
+
+def _margin(poly: Polygon, a: str, b: str, qa, qb, mu: float) -> float:
+    return force_closure_margin(qa, -poly.normal(a), qb, -poly.normal(b), mu)
+
+
+def best_goal_margin(poly: Polygon, a: str, b: str, mu: float, corner_margin: float) -> float:
+    """The largest force-closure margin of a point pair on faces a and b (sampled)."""
+
+    def points(face: str) -> list[np.ndarray]:
+        lo, hi = poly.interval(face)
+        ss = np.linspace(lo + corner_margin, hi - corner_margin, CLOSURE_SAMPLES)
+        return [poly.normal(face) * poly.offset(face) + poly.tangent(face) * s for s in ss]
+
+    return max(_margin(poly, a, b, p, q, mu) for p in points(a) for q in points(b))
+
+
+def _case(rng: np.random.Generator, index: int, infeasible: bool) -> Case | None:
+    poly = _polygon(rng)
+    if poly is None:
+        return None
+    mu = float(rng.uniform(*MU_RANGE))
+    faces = poly.faces
+    pairs = [
+        (a, b)
+        for a in faces
+        for b in faces
+        if a != b
+        and not poly.adjacent(a, b)
+        and _margin(poly, a, b, _midpoint(poly, a), _midpoint(poly, b), mu) >= CLOSURE_MARGIN
+    ]
+    if not pairs:
+        return None
+    a, b = pairs[int(rng.integers(len(pairs)))]
+    cm = PARAMETERS["corner_margin"]
+    if infeasible:
+        ga = poly.next_face(a)
+        gb = poly.next_face(ga) if poly.next_face(ga) != b else poly.previous_face(ga)
+        if not poly.adjacent(ga, gb):
+            return None
+        why = f"goal faces {ga} and {gb} are adjacent: no force closure (expected: refused)"
+    else:
+        options = [
+            (ga, gb, best_goal_margin(poly, ga, gb, mu, cm))
+            for ga in (poly.next_face(a), poly.previous_face(a))
+            for gb in (poly.next_face(b), poly.previous_face(b))
+            if ga != gb and not poly.adjacent(ga, gb)
+        ]
+        options = [o for o in options if o[2] >= CLOSURE_MARGIN]
+        if not options:
+            return None
+        ga, gb, best = options[int(rng.integers(len(options)))]
+        why = (
+            f"start faces {a}, {b} (midpoint margin >= {CLOSURE_MARGIN} rad), goal faces {ga}, "
+            f"{gb} each adjacent to the start face, best goal margin {best:.3f} rad"
+        )
+    centre = np.array(OBJECT_CENTRE)
+    if max(np.linalg.norm(centre + np.array(v)) for v in poly.vertices) > PARAMETERS["reach"]:
+        return None
+    tips = {"1": centre + _midpoint(poly, a), "2": centre + _midpoint(poly, b)}
+    scale = float(rng.uniform(*BELIEF_SCALE_RANGE))
+    start = {
+        "x_p": 0.0,
+        "y_p": 0.0,
+        "th_p": 0.0,
+        "x_o": float(centre[0]),
+        "y_o": float(centre[1]),
+        "th_o": 0.0,
+    }
+    for f, p in tips.items():
+        start.update({f"x_{f}": float(p[0]), f"y_{f}": float(p[1]), f"h_{f}": -GRIP_DEPTH})
+    name = f"top-{index:03d}"
+    problem = {
+        "name": name,
+        "description": f"generated: {poly.describe()}, mu {mu:.3f}",
+        "parameters": {"mu": mu, **PARAMETERS},
+        "manipulation": {
+            "kind": "regrasp",
+            "carrier_inputs": ["v", "w"],
+            "vertices": [list(v) for v in poly.vertices],
+        },
+    }
+    run = {
+        "name": name,
+        "start": start,
+        "start_faces": {"1": a, "2": b},
+        "goal": {"1": ga, "2": gb},
+        "relocation_order": ["1", "2"],
+        "belief": {"vertices": [[scale * x, scale * y] for x, y in poly.vertices]},
+        "options": dict(OPTIONS),
+    }
+    tags = [f"{len(faces)}-gon"] + (["adjacent_goal"] if infeasible else [])
+    return Case(name, problem, run, not infeasible, why, tags)
+
+
+def generate_cases(seed: int, count: int) -> list[Case]:
+    """``count`` seeded top-view cases (module docstring)."""
+    rng = np.random.default_rng(seed)
+    out: list[Case] = []
+    for i in range(count):
+        infeasible = bool(rng.uniform() < INFEASIBLE_FRACTION)
+        for _ in range(MAX_DRAWS):
+            case = _case(rng, i, infeasible)
+            if case is not None:
+                out.append(case)
+                break
+        else:
+            raise RuntimeError(f"no top-view case drawn in {MAX_DRAWS} draws (case {i})")
+    return out
+
+
+__all__ = ["generate_cases"]
