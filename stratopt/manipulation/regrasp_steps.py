@@ -221,14 +221,24 @@ class RegraspSteps(RelocationSteps):
         return force_closure_margin(qs["1"], ns["1"], qs["2"], ns["2"], self.geometry.mu)
 
     # --------------------------------------------------------------- sensing
-    def _approach(self, finger: str, face: str, q_start: np.ndarray, n_est: np.ndarray, label):
-        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object).
+    def _approach(
+        self,
+        finger: str,
+        face: str,
+        q_start: np.ndarray,
+        n_est: np.ndarray,
+        label: str,
+        depth: float | None = None,
+    ):
+        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object),
+        at most ``depth`` (default ``standoff + probe_depth``).
 
         Returns ``("contact", q)`` (a valid contact: the finger is now on ``face``), ``("touch",
         q)`` (touched the object where no valid contact exists) or ``("miss", q)``.
         """
         g = self.geometry
-        depth = self.opts.standoff + self.opts.probe_depth
+        if depth is None:
+            depth = self.opts.standoff + self.opts.probe_depth
         # the true face along the ray q(t) = q_start - n_est t, t in [0, depth]
         hit_t, hit_face = None, None
         poly = g.polygon
@@ -299,8 +309,13 @@ class RegraspSteps(RelocationSteps):
         off = self._face_offset(face)
         q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
         q_slide = n * (off + self.opts.gait_lift) + t * s
-        q_face = q_slide - n * self.opts.gait_lift  # the expected contact (estimated line)
-        why = self._path_blocked(finger, [q_ret, q_slide, q_face])
+        depth = self._safe_depth(finger, q_slide, n, self.opts.standoff + self.opts.probe_depth)
+        if depth < self.opts.gait_lift:
+            raise MotionBlockedError(
+                f"{label}: the approach would bring finger {finger} within finger_gap "
+                f"{self.geometry.finger_gap} of the other finger before the expected face"
+            )
+        why = self._path_blocked(finger, [q_ret, q_slide, q_slide - n * depth])
         if why:
             raise MotionBlockedError(f"{label}: {why}")
         self._release(finger)
@@ -308,7 +323,7 @@ class RegraspSteps(RelocationSteps):
             self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
             self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
             # the approach starts at the gait's lift distance; extend it to the standoff geometry
-            return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
+            return self._approach(finger, face, q_slide, n, f"{label}: approach", depth)[0]
         except MotionBlockedError as exc:  # the guarded approach went past the expected face
             raise RelocationError(
                 f"{exc}; finger {finger} is off its face: the run stops"
@@ -509,7 +524,8 @@ class RegraspSteps(RelocationSteps):
 
     def _choose_target(self, finger: str, a: str, b: str) -> np.ndarray:
         """Step 3 target on face b: ``target_margin`` past the corner, repaired for force closure
-        when the other finger is on the face opposite b (the final grasp must hold)."""
+        when the other finger is already on its goal face and the two faces admit force closure
+        (the final grasp must hold; an intermediate grasp may rest on the palm)."""
         cname = self.belief.corner_name(a, b)
         corner = self._corner_estimate(cname)
         along = self._along(a, b)
@@ -518,7 +534,11 @@ class RegraspSteps(RelocationSteps):
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
         faces_after = {**self.faces, finger: b}
-        opposite = len(faces_after) == 2 and self._can_close(faces_after[other], b)
+        opposite = (
+            len(faces_after) == 2
+            and faces_after[other] == self.run.goal[other]
+            and self._can_close(faces_after[other], b)
+        )
         margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
         self._decide(
             3,
@@ -907,6 +927,27 @@ class RegraspSteps(RelocationSteps):
             if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
                 return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
         return None
+
+    def _safe_depth(self, finger: str, q: np.ndarray, n: np.ndarray, depth: float) -> float:
+        """How far (at most ``depth``) ``finger`` may go from the object-frame point ``q`` along
+        ``-n`` before it comes within ``finger_gap`` of the other finger (where it is): with
+        ``r = p(q) - p_other`` and the palm-frame direction ``N = R(th_o) n``, the first root of
+        ``|r - N t|^2 = gap^2``, ``t_1 = r.N - sqrt((r.N)^2 - |r|^2 + gap^2)``, when it lies in
+        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there."""
+        m = self.model
+        other = next(f for f in FINGERS if f != finger)
+        _, th = m.object_pose(self.x)
+        r = m.to_palm(self.x, q) - m.tip(self.x, other)
+        N = rotation(th) @ np.asarray(n, dtype=float)
+        gap = self.geometry.finger_gap
+        if float(r @ r) < gap**2:
+            return 0.0
+        rn = float(r @ N)
+        disc = rn**2 - float(r @ r) + gap**2
+        if disc <= 0.0:
+            return depth
+        t1 = rn - float(np.sqrt(disc))
+        return depth if t1 < 0.0 else min(depth, t1 - LIMIT_TOLERANCE)
 
     def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
         """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
@@ -1303,8 +1344,29 @@ class RegraspSteps(RelocationSteps):
                 self._scan(f, self.chains[f][0], self.chains[f][1])
 
     def relocate(self, k: int, finger: str) -> None:
-        """Step 3 across the next corner of the finger's chain, then step 4's scan of the face."""
+        """Step 3 across the next corner of the finger's chain, then step 4's scan of the face.
+
+        Change of relocation order (step 4): when the next face of ``finger`` is the face the
+        other finger holds and the other finger still has to leave it, the other finger's next
+        relocation comes first (decision ``relocation_order``)."""
+        other = next(f for f in FINGERS if f != finger)
         chain = self.chains[finger]
+        nxt = chain[chain.index(self.faces[finger]) + 1]
+        if (
+            other in self.chains
+            and self.faces.get(other) == nxt
+            and self.faces[other] != self.run.goal[other]
+        ):
+            self._decide(
+                4,
+                "relocation_order",
+                f"finger {finger}'s next face {nxt} is held by finger {other}, which has to leave "
+                f"it: finger {other} relocates first",
+                finger,
+                other=other,
+            )
+            finger = other
+            chain = self.chains[finger]
         i = chain.index(self.faces[finger])
         a, b = chain[i], chain[i + 1]
         if self._relocate(finger, a, b):
