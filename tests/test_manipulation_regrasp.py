@@ -25,7 +25,7 @@ from stratopt.manipulation.forces import (
     palm_friction_wrench,
 )
 from stratopt.manipulation.palm import PalmPlanner
-from stratopt.manipulation.regrasp import FACES, RegraspModel, force_closure_margin
+from stratopt.manipulation.regrasp import Polygon, RegraspModel, force_closure_margin
 
 from .manipulation_fixtures import REGRASP_GROUP
 
@@ -214,10 +214,10 @@ def test_palm_friction_wrench_translation_and_rotation():
     from scipy.integrate import dblquad
 
     A, B, mu_p, W = 0.05, 0.035, 0.3, 2.0
-    w = palm_friction_wrench([0, 0], 0.4, (A, B), [0.3, -0.4, 0.0], mu_p, W)
+    w = palm_friction_wrench([0, 0], 0.4, Polygon.rectangle(A, B), [0.3, -0.4, 0.0], mu_p, W)
     assert np.allclose(w[:2], -mu_p * W * np.array([0.6, -0.8]), atol=1e-12)
     assert abs(w[2]) < 1e-12
-    w = palm_friction_wrench([0, 0], 0.0, (A, B), [0.0, 0.0, 0.2], mu_p, W, grid=200)
+    w = palm_friction_wrench([0, 0], 0.0, Polygon.rectangle(A, B), [0.0, 0.0, 0.2], mu_p, W, grid=200)
     integral, _ = dblquad(lambda y, x: np.hypot(x, y), -A, A, -B, B)
     assert np.allclose(w[:2], 0.0, atol=1e-12)
     assert w[2] == pytest.approx(-mu_p * W / (4 * A * B) * integral, rel=1e-4)
@@ -241,11 +241,12 @@ def test_pose_estimate_exact_points_and_unobservable():
         "3": [o + R @ [-A, y] for y in (-0.02, 0.01)],
         "4": [o + R @ [x, -B] for x in (0.0, 0.03)],
     }
-    est = estimate_pose(pts, {}, th + 0.05)
+    rect = Polygon.rectangle(A, B)
+    est = estimate_pose(pts, {}, th + 0.05, rect)
     assert est.unobservable == []
-    for name, truth in zip(POSE_NAMES, (*o, th, A, B), strict=True):
+    for name, truth in zip((*POSE_NAMES, "A", "B"), (*o, th, A, B), strict=True):
         assert abs(est.values[name] - truth) < 1e-9
-    only = estimate_pose({"1": pts["1"], "3": pts["3"]}, {}, th)
+    only = estimate_pose({"1": pts["1"], "3": pts["3"]}, {}, th, rect)
     assert {"B"} <= set(only.unobservable) and only.values["B"] is None
     assert only.values["A"] == pytest.approx(A, abs=1e-9)
 
@@ -263,8 +264,9 @@ def test_demo_estimates_pose_and_forces(demo):
     assert 0 < F["max_utilisation"] < 1
     assert F["min_normal_force"] >= run.model.load.min_normal_force - 1e-9
     fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
-    check = force_normal_check(F["face_forces"], fitted, run.model.geometry.mu)
-    assert set(check) == set(FACES)
+    poly = run.model.geometry.polygon
+    check = force_normal_check(F["face_forces"], fitted, run.model.geometry.mu, poly)
+    assert set(check) == set(poly.faces)
     assert all(r["consistent_fitted"] and r["consistent_true"] for r in check.values())
 
 
@@ -408,12 +410,16 @@ def test_no_collision_strategy_works(tmp_path, strategy, expected):
     assert "relocated" not in [d.kind for d in res.decisions]
 
 
-def test_simultaneous_needs_the_other_finger_to_relocate(tmp_path):
+def test_adjacent_goal_is_refused_before_the_simultaneous_branch(tmp_path):
+    """Finger 1 staying on face 1 and finger 2 going to face 2 (the former test of the
+    simultaneous branch's "finger 1 has no relocation") is a goal on adjacent faces of a
+    rectangle: no force closure is possible, so it is refused before any motion (issue 15)."""
     text = BLOCKED_RUN.replace("STRATEGY", "simultaneous").replace(
         'goal: {"1": "4", "2": "2"}', 'goal: {"1": "1", "2": "2"}'
     )
     res = plan_relocation(load_regrasp_run(_write_run(tmp_path, BLOCKED_PROBLEM, text)))
-    assert res.status == "failed" and "finger 1 has no relocation" in res.message
+    assert res.status == "refused" and "adjacent faces 1 and 2" in res.message
+    assert res.segments == [] and res.decisions[1].kind == "refused"
 
 
 def test_collision_strategy_option_validated(tmp_path):

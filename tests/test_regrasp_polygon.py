@@ -102,7 +102,7 @@ def test_belief_with_another_face_count_is_refused(tmp_path):
 def test_adjacent_goal_is_refused_before_any_motion(tmp_path):
     cfg = _config(tmp_path, "adjacent", goal={"1": "1", "2": "2"})
     res = invoke_cli("solve", str(cfg), "-o", str(tmp_path / "out"))
-    assert res.exit_code == EXIT_NOT_CONVERGED
+    assert res.returncode == EXIT_NOT_CONVERGED
     assert "refused before any motion" in res.stdout and "adjacent faces 1 and 2" in res.stdout
     plan = yaml.safe_load((tmp_path / "out" / "plan.json").read_text())
     assert plan["segments"] == [] and plan["status"] == "refused"
@@ -112,11 +112,11 @@ def test_adjacent_goal_is_refused_before_any_motion(tmp_path):
 def test_one_input_carrier_is_not_controllable_exit_3(tmp_path):
     problem = yaml.safe_load(PROBLEM.read_text())
     problem["manipulation"]["carrier_inputs"] = ["v"]
-    ppath = tmp_path / "one_input.yaml"
+    ppath = tmp_path / "one_input_problem.yaml"
     ppath.write_text(yaml.safe_dump(problem))
     cfg = _config(tmp_path, "one_input", problem=ppath)
     res = invoke_cli("solve", str(cfg), "-o", str(tmp_path / "out"))
-    assert res.exit_code == EXIT_NOT_CONTROLLABLE
+    assert res.returncode == EXIT_NOT_CONTROLLABLE
     assert "not controllable" in res.stdout and "reachable directions" in res.stdout
     assert (tmp_path / "out" / "top_view.png").exists()
 
@@ -130,22 +130,41 @@ def test_swapping_fingers_never_write_a_violating_plan(tmp_path):
     cfg = _config(tmp_path, "swap", goal={"1": "3", "2": "1"})
     rel = run_relocation(cfg, tmp_path / "out")
     assert rel.check.status == "ok", rel.check.violations[:3]
-    assert rel.result.status in ("converged", "failed")
-    if rel.result.status == "failed":
-        assert rel.result.message  # the reason is stated
+    assert rel.result.status == "converged", rel.result.message
+    assert "relocation_order" in rel.result.kinds()
     out = invoke_cli("simulate", str(tmp_path / "out" / "plan.json"))
-    assert out.exit_code == 0, out.stdout
+    assert out.returncode == 0, out.stdout
+
+
+def _solve_case(tmp_path: Path, case):
+    from stratopt.relocation import run_relocation
+
+    (tmp_path / "problem.yaml").write_text(yaml.safe_dump(case.problem))
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({**case.run, "problem": "problem.yaml"}))
+    return run_relocation(tmp_path / "run.yaml", tmp_path / "out")
 
 
 @pytest.mark.xdist_group(REGRASP_GROUP)
-def test_generated_hexagon_solves_and_resimulates_clean(tmp_path):
+@pytest.mark.parametrize("faces", [5, 6])
+def test_generated_polygon_solves_and_resimulates_clean(tmp_path, faces):
+    """The first feasible seeded pentagon and hexagon of the suite's generator (seed 1)."""
     from benchmarks.relocation_suite.top import generate_cases
-    from stratopt.relocation import run_relocation
 
-    case = generate_cases(1, 1)[0]
-    assert case.feasible and len(case.problem["manipulation"]["vertices"]) == 6
-    (tmp_path / "problem.yaml").write_text(yaml.safe_dump(case.problem))
-    (tmp_path / "run.yaml").write_text(yaml.safe_dump({**case.run, "problem": "problem.yaml"}))
-    rel = run_relocation(tmp_path / "run.yaml", tmp_path / "out")
+    case = next(
+        c
+        for c in generate_cases(1, 12)
+        if c.feasible and len(c.problem["manipulation"]["vertices"]) == faces
+    )
+    rel = _solve_case(tmp_path, case)
     assert rel.result.status == "converged", rel.result.message
     assert rel.check.status == "ok"
+    assert rel.result.estimates["pose_estimate"]["values"]["th_o"] is not None
+
+
+@pytest.mark.xdist_group(REGRASP_GROUP)
+def test_generated_adjacent_goal_is_refused(tmp_path):
+    from benchmarks.relocation_suite.top import generate_cases
+
+    case = next(c for c in generate_cases(1, 12) if not c.feasible)
+    rel = _solve_case(tmp_path, case)
+    assert rel.result.status == "refused" and not rel.result.segments
