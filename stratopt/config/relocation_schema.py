@@ -180,7 +180,7 @@ class RegraspSection(StrictModel):
     load: LoadModel = Field(default_factory=LoadModel)
     """The contact-force model."""
     vertices: list[tuple[ConstFloat, ConstFloat]] | None = Field(default=None, min_length=3)
-    """The object: a strictly convex polygon, vertices `[x, y]` counter-clockwise in the object frame (3 to 9); face k runs from vertex k to vertex k + 1. Without it the object is the rectangle of half sides `A`, `B` (parameters)."""
+    """The object: a strictly convex polygon, vertices `[x, y]` counter-clockwise in the object frame around its origin (3 to 9); face k runs from vertex k to vertex k + 1. Without it the object is the rectangle of half sides `A`, `B` (parameters)."""
 
 
 class RegraspProblemModel(StrictModel):

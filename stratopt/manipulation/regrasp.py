@@ -1,4 +1,4 @@
-"""Model B of RELOCATION.md: regrasp of a rectangle across an edge, top view, palm on a carrier.
+"""Model B of RELOCATION.md: regrasp of a convex polygon across its edges, top view, palm on a carrier.
 
 State (palm variables ``P_0`` first, then the manipulation variables ``S_0``, all in the palm frame)::
 
@@ -7,22 +7,23 @@ State (palm variables ``P_0`` first, then the manipulation variables ``S_0``, al
 * ``(x_p, y_p, th_p)``: the palm frame in the world, carried like a unicycle,
   ``x_p' = cos(th_p) v``, ``y_p' = sin(th_p) v``, ``th_p' = w`` (inputs ``v``, ``w``; a carrier
   declared with ``carrier_inputs: [v]`` has no ``w`` and fails the rank condition);
-* ``(x_o, y_o, th_o)``: the pose of the object, a rectangle with half sides ``(A, B)``, in the palm
+* ``(x_o, y_o, th_o)``: the pose of the object, a strictly convex polygon (:class:`Polygon`,
+  ``manipulation.vertices``; the rectangle of half sides ``(A, B)`` by default), in the palm
   frame; object twist inputs ``(v_x, v_y, omega)`` act only while both fingers hold it;
 * ``p_i = (x_i, y_i)``: finger tip i in the palm plane, ``h_i``: its height above the object's top
   (``h_i < 0``: the tip is beside the object, which is then an obstacle in the plane; the tip may
   pass over the object only with ``h_i >= clearance``); free-finger inputs ``(u_ix, u_iy, u_ih)``.
 
-Faces (object frame, outward normals ``n_a``, counter-clockwise tangents ``t_a``, offsets ``d_a``,
-half lengths ``L_a``): face 1 ``x = A`` (``n = (1, 0)``), face 2 ``y = B`` (``n = (0, 1)``), face 3
-``x = -A`` (``n = (-1, 0)``), face 4 ``y = -B`` (``n = (0, -1)``); ``t_a = J n_a`` with ``J`` the
-rotation by +90 degrees, ``d_{1,3} = L_{2,4} = A``, ``d_{2,4} = L_{1,3} = B``. Corner ``ab`` joins
-face a to the next face b counter-clockwise (``12 = (A, B)``, ``23 = (-A, B)``, ...).
+Faces (object frame, :class:`Polygon`): face k from vertex k to vertex k + 1, outward normal
+``n_k``, counter-clockwise tangent ``t_k = J n_k`` (``J`` the rotation by +90 degrees), offset
+``d_k``, half length ``L_k`` and tangential centre ``c_k``; corner ``ab`` joins face a to the next
+face b counter-clockwise. The rectangle: face 1 ``x = A``, 2 ``y = B``, 3 ``x = -A``, 4 ``y = -B``
+(``c_k = 0``).
 
 Contact of finger i with face a, with ``r_i = p_i - o`` and ``R = R(th_o)``:
 
 * level ``phi_{i,a} = (R n_a) . r_i - d_a`` (0 on the face's plane, > 0 in front of it);
-* domain ``D_a``: ``L_a - m - s >= 0``, ``L_a - m + s >= 0`` with ``s = (R t_a) . r_i`` (the
+* domain ``D_a``: ``L_a - m - s >= 0``, ``L_a - m + s >= 0`` with ``s = (R t_a) . r_i - c_a`` (the
   projection lies inside the face, at least the corner margin ``m`` from the corners),
   ``-h_i >= 0`` (the tip is down beside the object) and ``(R n_a) . r_i >= 0`` (the tip is on the
   face's side of the object: the level is the distance to this face, not to the opposite one).
@@ -113,7 +114,7 @@ class Polygon:
     ``t_k = (v_{k+1} - v_k) / |v_{k+1} - v_k|`` (counter-clockwise), outward normal
     ``n_k = -J t_k = (t_y, -t_x)`` (``J`` the rotation by +90 degrees, so ``t_k = J n_k``),
     offset ``d_k = n_k . v_k`` (the face is the line ``n_k . q = d_k``, the polygon
-    ``n_k . q <= d_k`` for every k), tangential interval ``[t_k . v_k, t_k . v_{k+1}]`` of
+    ``n_k . q <= d_k`` for every k; the origin lies inside, ``d_k > 0``), tangential interval ``[t_k . v_k, t_k . v_{k+1}]`` of
     half length ``L_k = |v_{k+1} - v_k| / 2`` and centre ``c_k = t_k . (v_k + v_{k+1}) / 2``.
     Corner ``ab`` joins face a to the next face b counter-clockwise: the vertex ``v_{k+1}``.
     The rectangle with half sides ``(A, B)`` is ``(A, -B), (A, B), (-A, B), (-A, -B)``: face 1
@@ -141,6 +142,12 @@ class Polygon:
                 )
         if self.area <= 0.0:
             raise ModelError("the object's vertices are not counter-clockwise")
+        inside = min(self.offset(a) for a in self.faces)
+        if inside <= 0.0:
+            raise ModelError(
+                f"the object frame's origin must lie inside the object (every face offset d_k > 0; "
+                f"the smallest is {inside:.4g}): the contact domains use the side of the origin"
+            )
 
     @classmethod
     def rectangle(cls, A: float, B: float) -> Polygon:
