@@ -217,7 +217,9 @@ def test_palm_friction_wrench_translation_and_rotation():
     w = palm_friction_wrench([0, 0], 0.4, Polygon.rectangle(A, B), [0.3, -0.4, 0.0], mu_p, W)
     assert np.allclose(w[:2], -mu_p * W * np.array([0.6, -0.8]), atol=1e-12)
     assert abs(w[2]) < 1e-12
-    w = palm_friction_wrench([0, 0], 0.0, Polygon.rectangle(A, B), [0.0, 0.0, 0.2], mu_p, W, grid=200)
+    w = palm_friction_wrench(
+        [0, 0], 0.0, Polygon.rectangle(A, B), [0.0, 0.0, 0.2], mu_p, W, grid=200
+    )
     integral, _ = dblquad(lambda y, x: np.hypot(x, y), -A, A, -B, B)
     assert np.allclose(w[:2], 0.0, atol=1e-12)
     assert w[2] == pytest.approx(-mu_p * W / (4 * A * B) * integral, rel=1e-4)
