@@ -168,3 +168,19 @@ def test_generated_adjacent_goal_is_refused(tmp_path):
     case = next(c for c in generate_cases(1, 12) if not c.feasible)
     rel = _solve_case(tmp_path, case)
     assert rel.result.status == "refused" and not rel.result.segments
+
+
+def test_goal_face_out_of_reach_is_refused_before_any_motion():
+    """No point of the goal face lies within ``reach`` of the palm (the object does not move in
+    the palm during a relocation): refused at step 0 with the nearest distance."""
+    from dataclasses import replace
+
+    from stratopt.config.relocation import load_regrasp_run
+    from stratopt.manipulation.driver import plan_relocation
+
+    run = load_regrasp_run(DEMO)
+    run.object_twist = None
+    run.model.geometry = replace(run.model.geometry, reach=0.04)
+    res = plan_relocation(run)
+    assert res.status == "refused" and "within reach of the palm" in res.message
+    assert res.segments == []

@@ -1251,6 +1251,14 @@ class RegraspSteps(RelocationSteps):
         self._refuse_early()
         return self._stratum()
 
+    def _face_points(self, face: str) -> list[np.ndarray]:
+        """:data:`GOAL_CANDIDATES` points of ``face`` (believed object, object frame) at least
+        ``corner_margin`` from its corners."""
+        P, cm = self.belief, self.geometry.corner_margin
+        lo, hi = P.interval(face)
+        ss = np.linspace(lo + cm, hi - cm, GOAL_CANDIDATES)
+        return [P.normal(face) * P.offset(face) + P.tangent(face) * v for v in ss]
+
     def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
         """The best force-closure margin of contacts on faces a and b (believed object): the
         largest :func:`force_closure_margin` over :data:`GOAL_CANDIDATES` points per face (at
@@ -1259,12 +1267,7 @@ class RegraspSteps(RelocationSteps):
         if key in self._closure:
             return self._closure[key]
         P = self.belief
-        pts = []
-        for face in (a, b):
-            lo, hi = P.interval(face)
-            cm = self.geometry.corner_margin
-            ss = np.linspace(lo + cm, hi - cm, GOAL_CANDIDATES)
-            pts.append([P.normal(face) * P.offset(face) + P.tangent(face) * v for v in ss])
+        pts = [self._face_points(a), self._face_points(b)]
         n1, n2 = -P.normal(a), -P.normal(b)
         best, pair = -float(np.pi), []
         for q1 in pts[0]:
@@ -1276,8 +1279,8 @@ class RegraspSteps(RelocationSteps):
         return best, pair
 
     def _refuse_early(self) -> None:
-        """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp
-        (``refused``) and a carrier that fails the rank condition when the run moves the palm
+        """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp or
+        whose face lies out of reach of the palm at the start (``refused``) and a carrier that fails the rank condition when the run moves the palm
         (``not_controllable``, with the reachable directions)."""
         goal = self.run.goal
         best, _ = self.face_closure(*(goal[f] for f in FINGERS))
@@ -1299,6 +1302,20 @@ class RegraspSteps(RelocationSteps):
             )
             self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
             raise RelocationError(msg, REFUSED)
+        reach = self.geometry.reach
+        for f in FINGERS if self.run.object_twist is None else ():  # a twist moves the object
+            a = goal[f]
+            near = min(
+                float(np.linalg.norm(self.model.to_palm(self.x, q))) for q in self._face_points(a)
+            )
+            if near > reach:
+                msg = (
+                    f"refused before any motion: no point of goal face {a} of finger {f} is "
+                    f"within reach of the palm (nearest {near:.4f} > reach {reach}; the object "
+                    f"does not move in the palm during a relocation)"
+                )
+                self._decide(0, "refused", msg, f, nearest=near)
+                raise RelocationError(msg, REFUSED)
         if self.run.palm_goal is None and self.run.final_palm_goal is None:
             return
         planner = PalmPlanner(
