@@ -146,7 +146,9 @@ def check_plan(model: RelocationModel, x0: np.ndarray, segments: Sequence[Segmen
         else ""
     )
     out.message = (
-        f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "
+        "no motion planned (0 segments): nothing to re-simulate"
+        if not segments
+        else f"re-simulated {len(segments)} segments (DOP853): no slip to {max_slip:.2g}, min "
         f"clearance {min_clear:.4g} (transfers {min_transfer:.4g}), worst limit {worst[0]} = "
         f"{worst[1]:.4g}{held_text}"
         if not out.violations
