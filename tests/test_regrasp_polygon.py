@@ -184,3 +184,26 @@ def test_goal_face_out_of_reach_is_refused_before_any_motion():
     res = plan_relocation(run)
     assert res.status == "refused" and "within reach of the palm" in res.message
     assert res.segments == []
+
+
+def test_pose_estimate_of_a_pentagon_gives_orientation_and_lines():
+    """A polygon without a centre of symmetry: ``th_o`` and the palm-frame line offsets ``e_k``
+    from exact contacts; the position is reported as not determined."""
+    from stratopt.manipulation.estimate import estimate_pose
+    from stratopt.manipulation.regrasp import rotation
+
+    angles = 2 * np.pi * np.arange(5) / 5 + np.array([0.0, 0.1, -0.05, 0.08, 0.02])
+    P = Polygon(tuple((0.05 * np.cos(a), 0.04 * np.sin(a)) for a in angles))
+    th, o = 0.2, np.array([0.1, -0.03])
+    R = rotation(th)
+    pts = {}
+    for a in P.faces:
+        lo, hi = P.interval(a)
+        base = P.normal(a) * P.offset(a)
+        pts[a] = [o + R @ (base + P.tangent(a) * s) for s in np.linspace(lo, hi, 4)[1:3]]
+    est = estimate_pose(pts, {}, th + 0.05, P)
+    assert set(est.unobservable) == {"x_o", "y_o"}
+    assert est.values["th_o"] == pytest.approx(th, abs=1e-9)
+    for a in P.faces:
+        e_true = float((R @ P.normal(a)) @ o) + P.offset(a)
+        assert est.values[f"e_{a}"] == pytest.approx(e_true, abs=1e-9)

@@ -15,10 +15,11 @@ The object is a convex polygon (:class:`~stratopt.manipulation.regrasp.Polygon`)
 offsets, tied where the shape has a centre of symmetry (:func:`shape_parameters`): a centrally
 symmetric polygon (the rectangle: ``A = d_1 = d_3``, ``B = d_2 = d_4``; a parallelogram, a
 regular hexagon) has one parameter per pair of opposite faces and the centre ``o`` is its centre
-of symmetry; any other polygon has one offset per face, and then the position ``o`` is not
-determined by contacts (the object frame's origin is a convention the fingers cannot feel):
-it is reported as such, while ``th`` and the offsets along the determined directions are
-estimated. The estimate minimises the weighted residuals
+of symmetry; any other polygon has one parameter per face, the offset of its line in the
+palm frame ``e_a = (R(th) n_a) . o + d_a``, with ``o`` held at 0: the position of the object
+frame's origin is a convention the fingers cannot feel, so ``x_o, y_o`` are reported as not
+determined while ``th_o`` and the face lines (hence the corners) are estimated. The estimate
+minimises the weighted residuals
 
     r_point  = ((R(th) n_a) . (p - o) - d_a) / sigma_p,
     r_corner = (o + R(th) K_ab (d_a, d_b) - c) / sigma_c,  sigma_c = delta / sqrt(12),
@@ -59,10 +60,12 @@ def shape_parameters(polygon: Polygon) -> dict[str, list[str]]:
     """Shape parameters of the estimate, each with the faces whose offset it is.
 
     A centrally symmetric polygon: one per pair of opposite faces, named ``A`` (the pair of face
-    1), ``B`` (the next pair) and so on; otherwise one per face, ``d_1`` ... ``d_m``.
+    1), ``B`` (the next pair) and so on, the object-frame offsets about the centre of symmetry;
+    otherwise one per face, ``e_1`` ... ``e_m``, the offsets of the faces' lines in the palm frame,
+    ``e_k = (R(th) n_k) . o + d_k`` (the position ``o`` is then not estimated: it is held at 0).
     """
     if not polygon.centrally_symmetric:
-        return {f"d_{a}": [a] for a in polygon.faces}
+        return {f"e_{a}": [a] for a in polygon.faces}
     out: dict[str, list[str]] = {}
     seen: set[str] = set()
     for a in polygon.faces:
@@ -145,6 +148,7 @@ def estimate_pose(
     groups = shape_parameters(polygon)
     names = (*POSE_NAMES, *groups)
     nz = len(names)
+    fixed = [] if polygon.centrally_symmetric else [0, 1]  # o: a convention (module docstring)
     column = {a: len(POSE_NAMES) + k for k, fs in enumerate(groups.values()) for a in fs}
     normal = {a: polygon.normal(a) for a in polygon.faces}
     inverse = {}
@@ -179,7 +183,7 @@ def estimate_pose(
     # (o, shape) linear at fixed th: least squares from the residuals' Jacobian at a zero guess
     z0 = np.zeros(nz)
     z0[2] = th0
-    lin = [k for k in range(nz) if k != 2]
+    lin = [k for k in range(nz) if k != 2 and k not in fixed]
     r0 = residuals(z0)
     J = np.column_stack(
         [residuals(z0 + np.eye(nz)[k]) - r0 for k in lin]
@@ -187,20 +191,29 @@ def estimate_pose(
     sol, *_ = np.linalg.lstsq(J, -r0, rcond=None)
     z_start = z0.copy()
     z_start[lin] = sol
-    fit = least_squares(residuals, z_start, method="lm" if len(r0) >= nz else "trf")
+    free = [k for k in range(nz) if k not in fixed]
+
+    def reduced(y: np.ndarray) -> np.ndarray:
+        z = z_start.copy()
+        z[free] = y
+        return residuals(z)
+
+    fit = least_squares(reduced, z_start[free], method="lm" if len(r0) >= len(free) else "trf")
     Jw = fit.jac
     _, s, vt = np.linalg.svd(Jw, full_matrices=True)
-    s_full = np.zeros(nz)
+    s_full = np.zeros(len(free))
     s_full[: len(s)] = s
     weak = vt[s_full <= RANK_TOLERANCE * max(float(s_full.max()), 1e-300)]
-    unobservable = [
+    unobservable = [names[k] for k in fixed] + [
         names[k]
-        for k in range(nz)
-        if weak.size and np.max(np.abs(weak[:, k])) > OBSERVABLE_COMPONENT
+        for j, k in enumerate(free)
+        if weak.size and np.max(np.abs(weak[:, j])) > OBSERVABLE_COMPONENT
     ]
+    z_fit = z_start.copy()
+    z_fit[free] = fit.x
     observable = [n for n in names if n not in unobservable]
     values: dict[str, float | None] = {
-        n: (float(fit.x[k]) if n in observable else None) for k, n in enumerate(names)
+        n: (float(z_fit[k]) if n in observable else None) for k, n in enumerate(names)
     }
     if values["th_o"] is not None:
         values["th_o"] = float(np.angle(np.exp(1j * values["th_o"])))
@@ -217,6 +230,11 @@ def pose_truth(model, x: np.ndarray) -> dict[str, float]:
     o, th = model.object_pose(x)
     poly = model.geometry.polygon
     shape = {k: poly.offset(fs[0]) for k, fs in shape_parameters(poly).items()}
+    if not poly.centrally_symmetric:  # palm-frame offsets of the lines
+        shape = {
+            f"e_{a}": float((rotation(th) @ poly.normal(a)) @ o) + poly.offset(a)
+            for a in poly.faces
+        }
     return {"x_o": float(o[0]), "y_o": float(o[1]), "th_o": th, **shape}
 
 
