@@ -66,6 +66,8 @@ def test_non_convex_or_clockwise_vertices_are_refused():
         Polygon(((0, 0), (0.05, 0.0), (0.01, 0.01), (0.0, 0.05)))
     with pytest.raises(ModelError, match="convex"):
         Polygon(((0.0, 0.0), (0.0, 0.05), (0.05, 0.0)))
+    with pytest.raises(ModelError, match="origin must lie inside"):
+        Polygon(((0.1, 0.0), (0.2, 0.0), (0.15, 0.05)))
 
 
 def test_triangle_problem_compiles(tmp_path):
@@ -92,7 +94,9 @@ def test_triangle_problem_compiles(tmp_path):
 def test_belief_with_another_face_count_is_refused(tmp_path):
     from stratopt.config.relocation import load_regrasp_run
 
-    cfg = _config(tmp_path, "bad_belief", belief={"vertices": [[0.05, 0], [0, 0.05], [-0.05, 0]]})
+    cfg = _config(
+        tmp_path, "bad_belief", belief={"vertices": [[0.05, -0.03], [0, 0.05], [-0.05, -0.03]]}
+    )
     with pytest.raises(ConfigError, match="3 faces"):
         load_regrasp_run(cfg)
 
