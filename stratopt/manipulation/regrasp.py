@@ -25,8 +25,11 @@ Contact of finger i with face a, with ``r_i = p_i - o`` and ``R = R(th_o)``:
 * level ``phi_{i,a} = (R n_a) . r_i - d_a`` (0 on the face's plane, > 0 in front of it);
 * domain ``D_a``: ``L_a - m - s >= 0``, ``L_a - m + s >= 0`` with ``s = (R t_a) . r_i - c_a`` (the
   projection lies inside the face, at least the corner margin ``m`` from the corners),
-  ``-h_i >= 0`` (the tip is down beside the object) and ``(R n_a) . r_i >= 0`` (the tip is on the
-  face's side of the object: the level is the distance to this face, not to the opposite one).
+  ``-h_i >= 0`` (the tip is down beside the object), ``(R n_a) . r_i >= 0`` (the tip is on the
+  face's side of the object: the level is the distance to this face, not to the opposite one) and
+  ``-phi_{i,b} >= 0`` for the two faces b adjacent to a (the tip is not in front of a neighbour:
+  a tip beside a slanted neighbour face lies in a's strip but outside the object; implied by the
+  tangential bounds for a rectangle).
 
 The *check system* uses the domain-aware levels of :mod:`stratopt.manipulation.model`
 (``phi~ = sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside ``D_a``), so a contact counts only on a valid
@@ -518,7 +521,11 @@ class RegraspModel(RelocationModel):
             s = s - sp.Float(centre)
         lm = sp.Float(g.half_length(face) - g.corner_margin)
         h = self.sym[FINGER_STATES[finger][2]]
-        return [lm - s, lm + s, -h, nr]
+        poly = g.polygon
+        beside = [
+            -self.contact_level(finger, b) for b in (poly.previous_face(face), poly.next_face(face))
+        ]
+        return [lm - s, lm + s, -h, nr, *beside]
 
     def stratum_dynamics(self, assignment: Mapping[str, str]) -> sp.Matrix:
         """``f_I(x, u)`` of the stratum (module docstring)."""
