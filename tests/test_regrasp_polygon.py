@@ -211,3 +211,16 @@ def test_pose_estimate_of_a_pentagon_gives_orientation_and_lines():
     for a in P.faces:
         e_true = float((R @ P.normal(a)) @ o) + P.offset(a)
         assert est.values[f"e_{a}"] == pytest.approx(e_true, abs=1e-9)
+
+
+@pytest.mark.xdist_group(REGRASP_GROUP)
+def test_tip_beside_a_slanted_neighbour_is_no_penetration(tmp_path):
+    """Seed 2's first case (a quadrilateral): scanning face 4, finger 2 passes through face 1's
+    strip outside the object; the contact domains exclude it (it was a penetration of 0.031)."""
+    from benchmarks.relocation_suite.top import generate_cases
+
+    case = generate_cases(2, 1)[0]
+    assert len(case.problem["manipulation"]["vertices"]) == 4 and case.feasible
+    rel = _solve_case(tmp_path, case)
+    assert rel.check.status == "ok", rel.check.violations[:2]
+    assert rel.result.status == "converged", rel.result.message
