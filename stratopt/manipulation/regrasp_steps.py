@@ -706,7 +706,9 @@ class RegraspSteps(RelocationSteps):
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         other = next(f for f in FINGERS if f != finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = other in self.faces and self.belief.adjacent(self.faces[other], b)
+        adjacent = (
+            other in self.faces and self.belief.adjacent(self.faces[other], b) and margin_true <= 0
+        )
         self._decide(
             3,
             "relocated",
