@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from stratopt.errors import ModelError
 from stratopt.manipulation.driver import RelocationDriver, RelocationError, RelocationSteps
 from stratopt.manipulation.estimate import PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
@@ -485,7 +486,13 @@ class RegraspSteps(RelocationSteps):
                 continue
             opposite = [err[b] for b in P.antiparallel(a) if b in err]
             offsets.append(P.offset(a) + float(np.mean(opposite)) if opposite else P.offset(a))
-        return Polygon.from_lines([P.normal(a) for a in P.faces], offsets)
+        try:
+            return Polygon.from_lines([P.normal(a) for a in P.faces], offsets)
+        except (ModelError, np.linalg.LinAlgError) as exc:
+            raise RelocationError(
+                f"the fitted face offsets {np.round(offsets, 5).tolist()} do not bound a convex "
+                f"polygon with the believed normals ({exc}): the belief is too far from the object"
+            ) from None
 
     def _path_problems(
         self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
