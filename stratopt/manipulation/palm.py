@@ -128,18 +128,23 @@ class PalmPlanner:
             system.substituted(st.dynamics),
         )
 
+    def _larc(self, x: np.ndarray):
+        """The LARC report at ``x`` and the reachable directions (order-1 fields' span)."""
+        p0 = x[self.palm_indices]
+        rep = self.palm_system.larc(p0, self.order)
+        names = [str(p) for p in self.palm]
+        fields = self.palm_system.evaluate_fields(p0, 1, list(range(self.palm_system.m)))
+        u, _, _ = np.linalg.svd(fields, full_matrices=False)
+        return rep, describe_directions(u[:, : numerical_rank(fields)], names)
+
     def controllability(self, x: np.ndarray) -> PalmResult | None:
         """The ``not_controllable`` result (reachable and missing directions) when the palm
         system fails the LARC at ``x`` up to the planner's order, else None (no motion)."""
         x = np.asarray(x, dtype=float)
-        p0 = x[self.palm_indices]
-        rep = self.palm_system.larc(p0, self.order)
-        if rep.controllable:
-            return None
-        names = [str(p) for p in self.palm]
-        fields = self.palm_system.evaluate_fields(p0, 1, list(range(self.palm_system.m)))
-        u, _, _ = np.linalg.svd(fields, full_matrices=False)
-        reach = describe_directions(u[:, : numerical_rank(fields)], names)
+        rep, reach = self._larc(x)
+        return None if rep.controllable else self._not_controllable(x, rep, reach)
+
+    def _not_controllable(self, x: np.ndarray, rep, reach: list[str]) -> PalmResult:
         return PalmResult(
             "not_controllable",
             f"palm system on {self.stratum}: brackets up to order {self.order} reach rank "
@@ -155,24 +160,10 @@ class PalmPlanner:
     def plan(self, x: np.ndarray, palm_goal: np.ndarray, tolerance: float = 1e-10) -> PalmResult:
         """Move the palm from ``x`` (full state) to ``palm_goal`` with every finger in contact."""
         x = np.asarray(x, dtype=float)
-        p0 = x[self.palm_indices]
-        rep = self.palm_system.larc(p0, self.order)
-        names = [str(p) for p in self.palm]
-        fields = self.palm_system.evaluate_fields(p0, 1, list(range(self.palm_system.m)))
-        u, s, _ = np.linalg.svd(fields, full_matrices=False)
-        reach = describe_directions(u[:, : numerical_rank(fields)], names)
+        rep, reach = self._larc(x)
         if not rep.controllable:
-            return PalmResult(
-                "not_controllable",
-                f"palm system on {self.stratum}: brackets up to order {self.order} reach rank "
-                f"{rep.ranks[-1]} of {rep.required} (LARC fails); reachable directions: "
-                f"{'; '.join(reach)}; missing: {'; '.join(rep.missing)}",
-                x.copy(),
-                [],
-                rep.ranks,
-                reach,
-                rep.missing,
-            )
+            return self._not_controllable(x, rep, reach)
+        p0 = x[self.palm_indices]
         ls = ForwardHallLS(self.palm_system, self.order)
         exe = _StatefulExecutor(self, x)
         res = ls.solve(p0, np.asarray(palm_goal, dtype=float), exe, tolerance, PALM_MAX_ITERATIONS)
