@@ -180,13 +180,8 @@ class RegraspSteps(RelocationSteps):
     def stratum(self) -> str:
         return stratum_label(self.faces)
 
-    _stratum = stratum
-
     def assignment(self) -> dict[str, str]:
         return dict(self.faces)
-
-    def _append(self, seg: Segment, x_new: np.ndarray) -> None:
-        self.drv.append(seg, x_new)
 
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
@@ -200,8 +195,8 @@ class RegraspSteps(RelocationSteps):
         self.faces.pop(finger, None)
 
     def _dwell(self, label: str) -> None:
-        self._append(
-            Segment(self._stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
+        self.drv.append(
+            Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
         )
 
     def _grasp_label(self) -> str:
@@ -1004,7 +999,7 @@ class RegraspSteps(RelocationSteps):
             ix = m.state_index(f"x_{f}")
             x[ix : ix + 2] = ends[f][0]
             x[ix + 2] = ends[f][1]
-        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
 
     def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
         """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
@@ -1192,7 +1187,7 @@ class RegraspSteps(RelocationSteps):
             )
             return False
         planner = PalmPlanner(
-            self.model.system, self._stratum(), self.model.palm, self.opts.palm_order
+            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
         )
         res = planner.plan(self.x, goal, self.opts.tolerance)
         if not res.success:
@@ -1235,7 +1230,7 @@ class RegraspSteps(RelocationSteps):
         x[io : io + 2] = o1
         x[io + 2] = th + om * T
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
-        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
         self.epoch += 1
         self._decide(
             1,
@@ -1252,13 +1247,13 @@ class RegraspSteps(RelocationSteps):
         self._decide(
             0,
             "start",
-            f"start on {self._stratum()}: force-closure margin "
+            f"start on {self.stratum()}: force-closure margin "
             f"{np.degrees(margin0):.2f} deg (atan(mu) = "
             f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
             margin=margin0,
         )
         self._refuse_early()
-        return self._stratum()
+        return self.stratum()
 
     def _face_points(self, face: str) -> list[np.ndarray]:
         """:data:`GOAL_CANDIDATES` points of ``face`` (believed object, object frame) at least
@@ -1328,7 +1323,7 @@ class RegraspSteps(RelocationSteps):
         if self.run.palm_goal is None and self.run.final_palm_goal is None:
             return
         planner = PalmPlanner(
-            self.model.system, self._stratum(), self.model.palm, self.opts.palm_order
+            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
         )
         res = planner.controllability(self.x)
         if res is not None:
@@ -1340,7 +1335,7 @@ class RegraspSteps(RelocationSteps):
         return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
 
     def loop_message(self, k: int, todo: list[str]) -> str | None:
-        return f"back to step 1 with {self._stratum()}" if k else None
+        return f"back to step 1 with {self.stratum()}" if k else None
 
     def palm(self, k: int) -> None:
         """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist."""
@@ -1405,7 +1400,7 @@ class RegraspSteps(RelocationSteps):
     def finish(self) -> str:
         margin = self.model.grasp_margin(self.x, self.faces)
         if self.faces != dict(sorted(self.run.goal.items())):
-            raise RelocationError(f"ended on {self._stratum()}, not on the goal faces")
+            raise RelocationError(f"ended on {self.stratum()}, not on the goal faces")
         if margin <= 0:
             raise RelocationError(
                 f"the final grasp is not in force closure ({np.degrees(margin):.2f})"
