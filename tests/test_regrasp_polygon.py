@@ -107,7 +107,8 @@ def test_adjacent_goal_is_refused_before_any_motion(tmp_path):
     cfg = _config(tmp_path, "adjacent", goal={"1": "1", "2": "2"})
     res = invoke_cli("solve", str(cfg), "-o", str(tmp_path / "out"))
     assert res.returncode == EXIT_NOT_CONVERGED
-    assert "refused before any motion" in res.stdout and "adjacent faces 1 and 2" in res.stdout
+    assert "refused before any motion: no force closure" in res.stdout
+    assert "adjacent faces 1 and 2" in res.stdout
     plan = yaml.safe_load((tmp_path / "out" / "plan.json").read_text())
     assert plan["segments"] == [] and plan["status"] == "refused"
 
@@ -186,7 +187,7 @@ def test_goal_face_out_of_reach_is_refused_before_any_motion():
     run.object_twist = None
     run.model.geometry = replace(run.model.geometry, reach=0.04)
     res = plan_relocation(run)
-    assert res.status == "refused" and "within reach of the palm" in res.message
+    assert res.status == "refused" and "out of reach of every posture" in res.message
     assert res.segments == []
 
 

@@ -1299,8 +1299,8 @@ class RegraspSteps(RelocationSteps):
                 else "faces"
             )
             msg = (
-                f"refused before any motion: the goal puts the fingers on {why} {a} and {b}, "
-                f"where no pair of contact points is a force-closure grasp with mu = "
+                f"refused before any motion: no force closure at the goal: the fingers on {why} "
+                f"{a} and {b}, where no pair of contact points is a force-closure grasp with mu = "
                 f"{self.geometry.mu} (best estimated margin {np.degrees(best):.2f} deg < "
                 f"min_force_closure_margin {np.degrees(need):.2f} deg)"
             )
@@ -1314,9 +1314,10 @@ class RegraspSteps(RelocationSteps):
             )
             if near > reach:
                 msg = (
-                    f"refused before any motion: no point of goal face {a} of finger {f} is "
-                    f"within reach of the palm (nearest {near:.4f} > reach {reach}; the object "
-                    f"does not move in the palm during a relocation)"
+                    f"refused before any motion: goal face {a} of finger {f} is out of reach of "
+                    f"every posture: no point of it is within reach of the palm (nearest "
+                    f"{near:.4f} > reach {reach}; the object does not move in the palm during a "
+                    f"relocation)"
                 )
                 self._decide(0, "refused", msg, f, nearest=near)
                 raise RelocationError(msg, REFUSED)
