@@ -581,7 +581,8 @@ class RegraspSteps(RelocationSteps):
         return cands[k]
 
     def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
-        """Step 5 (collision): the other finger gaits away on its own face first."""
+        """Step 5 (collision): the other finger gaits away on its own face first, until it keeps
+        ``finger_gap + collision_margin`` from the target and from the direct path to it."""
         other = next(f for f in FINGERS if f != finger)
         face = self.faces[other]
         t = self.belief.tangent(face)
@@ -597,9 +598,19 @@ class RegraspSteps(RelocationSteps):
         t_est = np.array([-n_est[1], n_est[0]])
         off = self._face_offset(face)
         q_finger = self._q(finger)
+        a = self.faces[finger]
+        chain = self.chains[finger]
+        b = chain[chain.index(a) + 1]
+        approach = target + self._side_normal(a, b) * self.opts.standoff
+
+        def blocks(q: np.ndarray) -> bool:
+            """``q`` is within ``gap`` of the target or of the direct path to its standoff."""
+            d = self._segment_min_distance(q_finger, approach, q, q)
+            return bool(np.linalg.norm(q - target) < gap or d < gap)
+
         points, s = [], s0
         q_s = self._q(other)
-        while np.linalg.norm(q_s - target) < gap:
+        while blocks(q_s):
             s += sign * self.opts.scan_spacing
             if abs(s - centre) > L - self.opts.scan_spacing / 2:
                 raise RelocationError(
