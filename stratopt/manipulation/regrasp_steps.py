@@ -36,22 +36,17 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from stratopt.errors import ModelError
 from stratopt.manipulation.driver import RelocationDriver, RelocationError, RelocationSteps
 from stratopt.manipulation.estimate import PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
-    FACES,
     FINGER_INPUTS,
     FINGERS,
-    corner_name,
+    Polygon,
     force_closure_margin,
-    next_face,
-    normal,
-    previous_face,
-    rectangle_signed_distance,
     rotation,
-    tangent,
 )
 from stratopt.plan import Segment
 
@@ -77,6 +72,16 @@ MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
+LIMIT_TOLERANCE = 1e-9
+"""A planned free motion may approach a limit (finger gap, reach) to within this."""
+GOAL_CANDIDATES = 41
+"""Points per goal face in the early force-closure test of the goal faces."""
+REFUSED = "refused"
+"""Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
+
+
+class MotionBlockedError(RelocationError):
+    """A planned free motion would break a limit (finger gap or reach); it was not executed."""
 
 
 @dataclass
@@ -151,16 +156,6 @@ class FaceEstimate:
 
 
 # ---------------------------------------------------------------------- hooks
-def _believed_corners(A: float, B: float) -> dict[str, np.ndarray]:
-    """Corners of the rectangle with half sides ``(A, B)`` in the object frame, by name."""
-    return {
-        "12": np.array([A, B]),
-        "23": np.array([-A, B]),
-        "34": np.array([-A, -B]),
-        "41": np.array([A, -B]),
-    }
-
-
 class RegraspSteps(RelocationSteps):
     """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 
@@ -169,7 +164,9 @@ class RegraspSteps(RelocationSteps):
         self.run = self.task
         self.opts = self.run.options
         self.geometry = self.model.geometry
-        self.max_loops = len(FINGERS) * len(FACES)
+        self.belief: Polygon = self.run.belief
+        """The believed object (the planner's prior; faces named as the true object's)."""
+        self.max_loops = len(FINGERS) * len(self.belief.faces)
         self.faces = dict(sorted(self.run.start_faces.items()))
         self.face_est: dict[str, FaceEstimate] = {}
         self.corners: dict[str, dict] = {}
@@ -177,18 +174,14 @@ class RegraspSteps(RelocationSteps):
         self.palm_result = None
         self.epoch = 0
         self.pose: PoseEstimate | None = None
+        self._closure: dict[tuple[str, str], tuple[float, list[np.ndarray]]] = {}
 
     # --------------------------------------------------------------- bookkeeping
     def stratum(self) -> str:
         return stratum_label(self.faces)
 
-    _stratum = stratum
-
     def assignment(self) -> dict[str, str]:
         return dict(self.faces)
-
-    def _append(self, seg: Segment, x_new: np.ndarray) -> None:
-        self.drv.append(seg, x_new)
 
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
@@ -202,8 +195,8 @@ class RegraspSteps(RelocationSteps):
         self.faces.pop(finger, None)
 
     def _dwell(self, label: str) -> None:
-        self._append(
-            Segment(self._stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
+        self.drv.append(
+            Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
         )
 
     def _grasp_label(self) -> str:
@@ -213,7 +206,7 @@ class RegraspSteps(RelocationSteps):
 
     def _estimated_normal(self, face: str) -> np.ndarray:
         est = self.face_est.get(face)
-        return np.array(est.normal) if est else normal(face)
+        return np.array(est.normal) if est else self.belief.normal(face)
 
     def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
         faces = dict(faces or self.faces)
@@ -224,27 +217,37 @@ class RegraspSteps(RelocationSteps):
         return force_closure_margin(qs["1"], ns["1"], qs["2"], ns["2"], self.geometry.mu)
 
     # --------------------------------------------------------------- sensing
-    def _approach(self, finger: str, face: str, q_start: np.ndarray, n_est: np.ndarray, label):
-        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object).
+    def _approach(
+        self,
+        finger: str,
+        face: str,
+        q_start: np.ndarray,
+        n_est: np.ndarray,
+        label: str,
+        depth: float | None = None,
+    ):
+        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object),
+        at most ``depth`` (default ``standoff + probe_depth``).
 
         Returns ``("contact", q)`` (a valid contact: the finger is now on ``face``), ``("touch",
         q)`` (touched the object where no valid contact exists) or ``("miss", q)``.
         """
         g = self.geometry
-        depth = self.opts.standoff + self.opts.probe_depth
+        if depth is None:
+            depth = self.opts.standoff + self.opts.probe_depth
         # the true face along the ray q(t) = q_start - n_est t, t in [0, depth]
         hit_t, hit_face = None, None
-        for a in FACES:
-            n = normal(a)
+        poly = g.polygon
+        for a in poly.faces:
+            n = poly.normal(a)
             rate = float(n @ n_est)
             if rate <= 1e-12:
                 continue
             t = (float(n @ q_start) - g.offset(a)) / rate
             if 0 <= t <= depth:
                 q = q_start - n_est * t
-                if abs(float(tangent(a) @ q)) <= g.half_length(a) + 1e-12 and (
-                    hit_t is None or t < hit_t
-                ):
+                s = float(poly.tangent(a) @ q) - poly.centre(a)
+                if abs(s) <= g.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
                     hit_t, hit_face = t, a
         h = -self.opts.grip_depth
         if hit_t is None:
@@ -274,11 +277,11 @@ class RegraspSteps(RelocationSteps):
         )
         if len(pts) < 2:
             return
-        n, off, res = fit_line(pts, normal(face))
+        n, off, res = fit_line(pts, self.belief.normal(face))
         self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
 
     def _corner_from_lines(self, name: str) -> np.ndarray | None:
-        a, b = name[0], name[1]
+        a, b = self.belief.corner_faces(name)
         if a not in self.face_est or b not in self.face_est:
             return None
         ea, eb = self.face_est[a], self.face_est[b]
@@ -300,36 +303,50 @@ class RegraspSteps(RelocationSteps):
         t = np.array([-n[1], n[0]])
         q0 = self._q(finger)
         off = self._face_offset(face)
-        self._release(finger)
         q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
-        self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
         q_slide = n * (off + self.opts.gait_lift) + t * s
-        self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
-        # the approach starts at the gait's lift distance; extend it to the standoff geometry
-        return self._approach(finger, face, q_slide, n, f"{label}: approach")[0]
+        depth = self._safe_depth(finger, q_slide, n, self.opts.standoff + self.opts.probe_depth)
+        if depth < self.opts.gait_lift:
+            raise MotionBlockedError(
+                f"{label}: the approach would bring finger {finger} within finger_gap "
+                f"{self.geometry.finger_gap} of the other finger before the expected face"
+            )
+        why = self._path_blocked(finger, [q_ret, q_slide, q_slide - n * depth])
+        if why:
+            raise MotionBlockedError(f"{label}: {why}")
+        self._release(finger)
+        try:
+            self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
+            self._move(finger, q_slide, -self.opts.grip_depth, f"{label}: slide")
+            # the approach starts at the gait's lift distance; extend it to the standoff geometry
+            return self._approach(finger, face, q_slide, n, f"{label}: approach", depth)[0]
+        except MotionBlockedError as exc:  # the guarded approach went past the expected face
+            raise RelocationError(
+                f"{exc}; finger {finger} is off its face: the run stops"
+            ) from None
 
     def _face_offset(self, face: str) -> float:
         est = self.face_est.get(face)
         if est:
             return est.offset
         pts = [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
-        n = normal(face)
+        n = self.belief.normal(face)
         return float(np.mean([n @ np.array(p) for p in pts]))
 
     def _scan(self, finger: str, face: str, towards: str, step: int = 2) -> None:
         """Step 2 on ``face`` towards the corner with face ``towards``; back to the grasp point."""
-        bA, bB = self.run.belief
-        sigma = 1.0 if towards == next_face(face) else -1.0
-        L_belief = bB if face in ("1", "3") else bA
+        P = self.belief
+        sigma = 1.0 if towards == P.next_face(face) else -1.0
+        s_end = P.interval(face)[1 if sigma > 0 else 0]
         q_home = self._q(finger)
-        n = normal(face)
-        t = tangent(face)
+        n = P.normal(face)
+        t = P.tangent(face)
         s_home = float(t @ q_home)
         s_last = s_home
         placed = 0
         for k in range(1, self.opts.scan_points + 1):
             s = s_home + sigma * k * self.opts.scan_spacing
-            if abs(s) > L_belief - self.geometry.corner_margin - self.opts.scan_spacing / 2:
+            if sigma * s > sigma * s_end - self.geometry.corner_margin - self.opts.scan_spacing / 2:
                 self._decide(
                     step,
                     "scan_stop",
@@ -338,32 +355,50 @@ class RegraspSteps(RelocationSteps):
                     face=face,
                 )
                 break
-            outcome = self._gait_to(finger, face, s, f"scan {face}")
+            try:
+                outcome = self._gait_to(finger, face, s, f"scan {face}")
+            except MotionBlockedError as exc:
+                outcome = f"not moved ({exc})"
             if outcome != "contact":
                 self._decide(step, "scan_stop", f"scan point s = {s:.4f}: {outcome}", finger)
                 break
             placed += 1
             s_last = s
         self._fit(face)
-        cname = corner_name(face, towards)
-        lo, hi = s_last, sigma * (L_belief + self.opts.probe_beyond)
-        probes = []
-        for _ in range(MAX_PROBE_EXTENSIONS):
-            outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
-            probes.append([hi, outcome])
-            if outcome == "miss":
-                break
-            lo, hi = hi, hi + sigma * self.opts.probe_beyond
-        else:
-            raise RelocationError(f"corner {cname} not found past the believed face length")
-        for _ in range(self.opts.corner_probes):
-            mid = 0.5 * (lo + hi)
-            outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
-            probes.append([mid, outcome])
-            if outcome == "miss":
-                hi = mid
+        cname = P.corner_name(face, towards)
+        lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
+        probes: list = []
+        blocked = None
+        try:
+            for _ in range(MAX_PROBE_EXTENSIONS):
+                outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
+                probes.append([hi, outcome])
+                if outcome == "miss":
+                    break
+                lo, hi = hi, hi + sigma * self.opts.probe_beyond
             else:
-                lo = mid
+                raise RelocationError(f"corner {cname} not found past the believed face length")
+            for _ in range(self.opts.corner_probes):
+                mid = 0.5 * (lo + hi)
+                outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
+                probes.append([mid, outcome])
+                if outcome == "miss":
+                    hi = mid
+                else:
+                    lo = mid
+        except MotionBlockedError as exc:
+            blocked = str(exc)
+        if blocked is not None and not any(o == "miss" for _, o in probes):
+            self._corner_not_probed(finger, face, cname, s_home, blocked, step)
+            return
+        if blocked is not None:
+            self._decide(
+                step,
+                "probe_stop",
+                f"corner {cname}: bisection stops at bracket {abs(hi - lo):.2e}: {blocked}",
+                finger,
+                face=face,
+            )
         s_corner = 0.5 * (lo + hi)
         est = self.face_est.get(face)
         ne = np.array(est.normal) if est else n
@@ -404,12 +439,55 @@ class RegraspSteps(RelocationSteps):
             margin=self._estimated_margin(),
         )
 
+    def _corner_not_probed(
+        self, finger: str, face: str, cname: str, s_home: float, why: str, step: int
+    ) -> None:
+        """Step 5 while sensing: the corner probes would break a limit (the other finger is
+        near the corner): the corner is taken from the fitted lines when both faces are fitted,
+        else from the believed object updated by the fits (:meth:`_believed_polygon`); the
+        finger returns to its grasp point."""
+        q = self._corner_from_lines(cname)
+        method = "line intersection"
+        if q is None:
+            q = self._believed_polygon().corner(cname)
+            method = "believed object (not probed)"
+        self.corners[cname] = {"estimate": q.tolist(), "method": method}
+        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
+            raise RelocationError(
+                f"finger {finger} could not return to its grasp point on face {face}"
+            )
+        self._decide(
+            step,
+            "probe_stop",
+            f"corner {cname} not probed: {why}; corner from the {method} at "
+            f"{np.round(q, 5).tolist()}; back at the grasp point",
+            finger,
+            face=face,
+            corner=cname,
+        )
+
     # --------------------------------------------------------------- step 3 and 5
-    def _believed_rectangle(self) -> tuple[float, float]:
-        bA, bB = self.run.belief
-        A = np.mean([self.face_est[a].offset for a in ("1", "3") if a in self.face_est] or [bA])
-        B = np.mean([self.face_est[a].offset for a in ("2", "4") if a in self.face_est] or [bB])
-        return float(A), float(B)
+    def _believed_polygon(self) -> Polygon:
+        """The planner's object: the prior's half-planes ``n_a . q <= d_a`` with ``d_a`` the fitted
+        offset of a scanned face; a face not scanned keeps its prior offset moved by the offset
+        error of the scanned face opposite it (parallel, when there is one: the prior's size error
+        is taken as symmetric), else the prior offset."""
+        P = self.belief
+        err = {a: self.face_est[a].offset - P.offset(a) for a in P.faces if a in self.face_est}
+        offsets = []
+        for a in P.faces:
+            if a in err:
+                offsets.append(self.face_est[a].offset)
+                continue
+            opposite = [err[b] for b in P.antiparallel(a) if b in err]
+            offsets.append(P.offset(a) + float(np.mean(opposite)) if opposite else P.offset(a))
+        try:
+            return Polygon.from_lines([P.normal(a) for a in P.faces], offsets)
+        except (ModelError, np.linalg.LinAlgError) as exc:
+            raise RelocationError(
+                f"the fitted face offsets {np.round(offsets, 5).tolist()} do not bound a convex "
+                f"polygon with the believed normals ({exc}): the belief is too far from the object"
+            ) from None
 
     def _path_problems(
         self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
@@ -417,14 +495,14 @@ class RegraspSteps(RelocationSteps):
         """Check a polyline of (object-frame point, height) against the estimated object and, with
         ``other_fixed``, the other finger at its current point; returns the reasons it fails
         (empty when it is fine)."""
-        A, B = self._believed_rectangle()
+        believed = self._believed_polygon()
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
         gap = self.geometry.finger_gap + self.opts.collision_margin if other_fixed else -1.0
         out = []
 
         def clear_at(q, h):
-            return max(rectangle_signed_distance(q, A, B), h)
+            return max(believed.signed_distance(q), h)
 
         for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
             # a segment that starts or ends at the object (a retraction, an approach) only must
@@ -448,17 +526,21 @@ class RegraspSteps(RelocationSteps):
 
     def _choose_target(self, finger: str, a: str, b: str) -> np.ndarray:
         """Step 3 target on face b: ``target_margin`` past the corner, repaired for force closure
-        when the other finger is on the face opposite b (the final grasp must hold)."""
-        cname = corner_name(a, b)
+        when the other finger is already on its goal face and the two faces admit force closure
+        (the final grasp must hold; an intermediate grasp may rest on the palm)."""
+        cname = self.belief.corner_name(a, b)
         corner = self._corner_estimate(cname)
-        n_a = self._estimated_normal(a)
-        bA, bB = self._believed_rectangle()
-        length = 2 * (bA if b in ("2", "4") else bB)
-        naive = corner - n_a * self.opts.target_margin
+        along = self._along(a, b)
+        length = 2 * self._believed_polygon().half_length(b)
+        naive = corner + along * self.opts.target_margin
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
         faces_after = {**self.faces, finger: b}
-        opposite = len(faces_after) == 2 and faces_after[other] == next_face(next_face(b))
+        opposite = (
+            len(faces_after) == 2
+            and faces_after[other] == self.run.goal[other]
+            and self._can_close(faces_after[other], b)
+        )
         margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
         self._decide(
             3,
@@ -475,7 +557,7 @@ class RegraspSteps(RelocationSteps):
         taus = np.linspace(
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
-        cands = [corner - n_a * tau for tau in taus]
+        cands = [corner + along * tau for tau in taus]
         margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
@@ -499,26 +581,38 @@ class RegraspSteps(RelocationSteps):
         return cands[k]
 
     def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
-        """Step 5 (collision): the other finger gaits away on its own face first."""
+        """Step 5 (collision): the other finger gaits away on its own face first, until it keeps
+        ``finger_gap + collision_margin`` from the target and from the direct path to it."""
         other = next(f for f in FINGERS if f != finger)
         face = self.faces[other]
-        t = tangent(face)
+        t = self.belief.tangent(face)
         gap = self.geometry.finger_gap + self.opts.collision_margin
         q = self._q(other)
         s0 = float(t @ q)
         sign = -np.sign(float(t @ (target - q))) or 1.0
-        bA, bB = self._believed_rectangle()
-        L = (bB if face in ("1", "3") else bA) - self.geometry.corner_margin
+        believed = self._believed_polygon()
+        centre = believed.centre(face)
+        L = believed.half_length(face) - self.geometry.corner_margin
         # plan the gait points first (estimated face line), so that a failure leaves no motion
         n_est = self._estimated_normal(face)
         t_est = np.array([-n_est[1], n_est[0]])
         off = self._face_offset(face)
         q_finger = self._q(finger)
+        a = self.faces[finger]
+        chain = self.chains[finger]
+        b = chain[chain.index(a) + 1]
+        approach = target + self._side_normal(a, b) * self.opts.standoff
+
+        def blocks(q: np.ndarray) -> bool:
+            """``q`` is within ``gap`` of the target or of the direct path to its standoff."""
+            d = self._segment_min_distance(q_finger, approach, q, q)
+            return bool(np.linalg.norm(q - target) < gap or d < gap)
+
         points, s = [], s0
         q_s = self._q(other)
-        while np.linalg.norm(q_s - target) < gap:
+        while blocks(q_s):
             s += sign * self.opts.scan_spacing
-            if abs(s) > L - self.opts.scan_spacing / 2:
+            if abs(s - centre) > L - self.opts.scan_spacing / 2:
                 raise RelocationError(
                     f"alternate: finger {other} cannot move far enough along face {face} from "
                     f"finger {finger}'s target (the face ends at |s| = {L:.4f}; the target needs "
@@ -544,9 +638,25 @@ class RegraspSteps(RelocationSteps):
                 raise RelocationError(f"finger {other} lost its face during the alternation")
 
     def _side_normal(self, a: str, b: str) -> np.ndarray:
-        """Estimated outward normal of face b from face a's fitted normal (adjacent faces)."""
+        """Estimated outward normal of face b: face a's fitted normal turned by the believed angle
+        from ``n_a`` to ``n_b`` (``c = n_a . n_b``, ``s = n_a x n_b``; adjacent faces)."""
         n_a = self._estimated_normal(a)
-        return np.array([-n_a[1], n_a[0]]) if b == next_face(a) else np.array([n_a[1], -n_a[0]])
+        pa, pb = self.belief.normal(a), self.belief.normal(b)
+        c = float(pa @ pb)
+        s = float(pa[0] * pb[1] - pa[1] * pb[0])
+        return np.array([c * n_a[0] - s * n_a[1], s * n_a[0] + c * n_a[1]])
+
+    def _along(self, a: str, b: str) -> np.ndarray:
+        """Unit direction along face b away from its corner with face a (estimated):
+        ``J n_b`` when b follows a counter-clockwise, ``-J n_b`` otherwise."""
+        n_b = self._side_normal(a, b)
+        t_b = np.array([-n_b[1], n_b[0]])
+        return t_b if b == self.belief.next_face(a) else -t_b
+
+    def _can_close(self, a: str, b: str) -> bool:
+        """Fingers on faces a and b may be in force closure: some pair of their points is
+        (:meth:`face_closure` > 0; for a rectangle with mu < 1: exactly the opposite faces)."""
+        return a != b and self.face_closure(a, b)[0] > 0
 
     def _route(
         self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
@@ -566,7 +676,7 @@ class RegraspSteps(RelocationSteps):
         problems = self._path_problems(finger, direct, other_fixed)
         if not problems:
             return direct, "relocation (direct)", standoff, n_b
-        corner = self._corner_estimate(corner_name(a, b))
+        corner = self._corner_estimate(self.belief.corner_name(a, b))
         lift = self.geometry.clearance + self.opts.lift_margin
         routes = {
             "around": [
@@ -601,18 +711,22 @@ class RegraspSteps(RelocationSteps):
             self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
         raise RelocationError(
             f"no route of finger {finger} onto face {b}: the direct motion {'; '.join(problems)} "
-            f"and neither going around corner {corner_name(a, b)} nor lifting over the object "
+            f"and neither going around corner {self.belief.corner_name(a, b)} nor lifting over "
+            f"the object "
             f"is free"
         )
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         other = next(f for f in FINGERS if f != finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = other in self.faces and self.faces[other] in (next_face(b), previous_face(b))
+        adjacent = (
+            other in self.faces and self.belief.adjacent(self.faces[other], b) and margin_true <= 0
+        )
         self._decide(
             3,
             "relocated",
-            f"finger {finger} relocated from face {a} across corner {corner_name(a, b)} onto "
+            f"finger {finger} relocated from face {a} across corner "
+            f"{self.belief.corner_name(a, b)} onto "
             f"face {b} at {np.round(q, 5).tolist()} via {how}; "
             + (
                 f"fingers on adjacent faces {self.faces[other]} and {b}: not a force-closure "
@@ -666,7 +780,7 @@ class RegraspSteps(RelocationSteps):
         a, b = self.faces.get(finger), self.run.goal[finger]
         if a is None or a == b:
             return None
-        return b if b in (next_face(a), previous_face(a)) else None
+        return b if self.belief.adjacent(a, b) else None
 
     def _resolve_collision(self, finger: str, target: np.ndarray, problems: list[str]) -> bool:
         """Step 5, finger collision, by ``collision_strategy`` (:data:`COLLISION_STRATEGIES`).
@@ -721,22 +835,22 @@ class RegraspSteps(RelocationSteps):
         gap = self.geometry.finger_gap + self.opts.collision_margin
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
+        P = self.belief
         t1 = (
-            self._corner_estimate(corner_name(a[first], b[first]))
-            - self._estimated_normal(a[first]) * self.opts.target_margin
+            self._corner_estimate(P.corner_name(a[first], b[first]))
+            + self._along(a[first], b[first]) * self.opts.target_margin
         )
-        corner2 = self._corner_estimate(corner_name(a[second], b[second]))
-        n2 = self._estimated_normal(a[second])
-        bA, bB = self._believed_rectangle()
-        length = 2 * (bA if b[second] in ("2", "4") else bB)
+        corner2 = self._corner_estimate(P.corner_name(a[second], b[second]))
+        along2 = self._along(a[second], b[second])
+        length = 2 * self._believed_polygon().half_length(b[second])
         taus = np.linspace(
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
-        opposite = b[first] == next_face(next_face(b[second]))
+        opposite = self._can_close(b[first], b[second])
         faces_after = {first: b[first], second: b[second]}
         best, best_score = None, -np.inf
         for tau in taus:
-            c = corner2 - n2 * tau
+            c = corner2 + along2 * tau
             if np.linalg.norm(c - t1) < gap:
                 continue
             score = (
@@ -812,10 +926,70 @@ class RegraspSteps(RelocationSteps):
             f"{MAX_SCHEDULE_DELAY}) brings them within {worst:.4f} < {gap:.4f}"
         )
 
+    def _limit_problem(
+        self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
+    ) -> str | None:
+        """Why the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
+        frame, both fingers) would break a limit, or None: the smallest distance of the two tips
+        over the motion (exact for straight synchronous motions) against ``finger_gap``, and
+        ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
+        g = self.geometry
+        d = self._segment_min_distance(starts["1"], ends["1"], starts["2"], ends["2"])
+        if d < g.finger_gap - LIMIT_TOLERANCE:
+            return f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})"
+        for f in FINGERS:
+            r = float(np.linalg.norm(ends[f]))
+            if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
+                return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
+        return None
+
+    def _safe_depth(self, finger: str, q: np.ndarray, n: np.ndarray, depth: float) -> float:
+        """How far (at most ``depth``) ``finger`` may go from the object-frame point ``q`` along
+        ``-n`` before it comes within ``finger_gap`` of the other finger (where it is): with
+        ``r = p(q) - p_other`` and the palm-frame direction ``N = R(th_o) n``, the first root of
+        ``|r - N t|^2 = gap^2``, ``t_1 = r.N - sqrt((r.N)^2 - |r|^2 + gap^2)``, when it lies in
+        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there."""
+        m = self.model
+        other = next(f for f in FINGERS if f != finger)
+        _, th = m.object_pose(self.x)
+        r = m.to_palm(self.x, q) - m.tip(self.x, other)
+        N = rotation(th) @ np.asarray(n, dtype=float)
+        gap = self.geometry.finger_gap
+        if float(r @ r) < gap**2:
+            return 0.0
+        rn = float(r @ N)
+        disc = rn**2 - float(r @ r) + gap**2
+        if disc <= 0.0:
+            return depth
+        t1 = rn - float(np.sqrt(disc))
+        return depth if t1 < 0.0 else min(depth, t1 - LIMIT_TOLERANCE)
+
+    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
+        """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
+        object at rest) of ``finger``, the other finger where it is; nothing is executed."""
+        m = self.model
+        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        for q in points:
+            new = {**pos, finger: m.to_palm(self.x, q)}
+            why = self._limit_problem(pos, new)
+            if why:
+                return why
+            pos = new
+        return None
+
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
         """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
-        their object-frame points and heights, at the speed of the farthest (exact linear flow)."""
+        their object-frame points and heights, at the speed of the farthest (exact linear flow).
+
+        Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
+        the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
+        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        why = self._limit_problem(
+            pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
+        )
+        if why:
+            raise MotionBlockedError(f"{label}: {why}")
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
         ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
         dist = max(
@@ -836,7 +1010,7 @@ class RegraspSteps(RelocationSteps):
             ix = m.state_index(f"x_{f}")
             x[ix : ix + 2] = ends[f][0]
             x[ix + 2] = ends[f][1]
-        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
 
     def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
         """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
@@ -848,7 +1022,7 @@ class RegraspSteps(RelocationSteps):
         a = {f: self.faces[f] for f in (first, second)}
         b = {f: self.run.goal[f] for f in (first, second)}
         for f in (first, second):
-            if b[f] not in (next_face(a[f]), previous_face(a[f])):
+            if not self.belief.adjacent(a[f], b[f]):
                 raise RelocationError(
                     f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
                     f"face {b[f]}"
@@ -904,61 +1078,81 @@ class RegraspSteps(RelocationSteps):
             self._scan_new_face(f, b[f], a[f])
 
     def _chain(self, finger: str) -> list[str]:
-        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; for the opposite face the
-        sequence of relocations ``[a, m, b]`` through the intermediate face m (either neighbour
-        of a) whose two corners lie farther from the other finger (decision
+        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; otherwise the sequence of
+        relocations ``[a, m_1, ..., b]`` around the object, counter-clockwise or clockwise: the
+        one with fewer corners, and on a tie the one whose corners lie farther from the other
+        finger (the smallest distance of its believed corners; decision
         ``relocation_sequence``)."""
+        P = self.belief
         a, b = self.faces[finger], self.run.goal[finger]
         if a == b:
             return [a]
-        if b in (next_face(a), previous_face(a)):
+        if P.adjacent(a, b):
             return [a, b]
         other = next(f for f in FINGERS if f != finger)
         q_other = self._q(other)
-        bA, bB = self.run.belief
-        believed = _believed_corners(bA, bB)
-        scores = {}
-        for m in (next_face(a), previous_face(a)):
-            scores[m] = min(
-                float(np.linalg.norm(believed[corner_name(a, m)] - q_other)),
-                float(np.linalg.norm(believed[corner_name(m, b)] - q_other)),
+        paths = {}
+        for step in (P.next_face, P.previous_face):
+            path = [a]
+            while path[-1] != b:
+                path.append(step(path[-1]))
+            paths[path[1]] = path
+        shortest = min(len(p) for p in paths.values())
+        scores = {
+            m: min(
+                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q_other))
+                for u, v in zip(path[:-1], path[1:], strict=True)
             )
+            for m, path in paths.items()
+            if len(path) == shortest
+        }
         m = max(scores, key=lambda k: scores[k])
+        path = paths[m]
+        corners = [P.corner_name(u, v) for u, v in zip(path[:-1], path[1:], strict=True)]
+        via = [k for k in paths if k != m][0]
+        relation = "opposite" if P.antiparallel(a) == [b] else "not adjacent to"
         self._decide(
             5,
             "relocation_sequence",
-            f"finger {finger}: goal face {b} is opposite face {a} (no common corner): a sequence "
-            f"of relocations {a} -> {m} -> {b} across corners {corner_name(a, m)} and "
-            f"{corner_name(m, b)} (the corners of face {m} keep "
-            f"{scores[m]:.4f} from finger {other}; via face "
-            f"{[k for k in scores if k != m][0]}: {min(scores.values()):.4f})",
+            f"finger {finger}: goal face {b} is {relation} face {a} (no common corner): a "
+            f"sequence of relocations {' -> '.join(path)} across corners "
+            f"{', '.join(corners[:-1])} and {corners[-1]} (the corners of face"
+            f"{'s' if len(path) > 3 else ''} {', '.join(path[1:-1])} keep "
+            f"{scores[m]:.4f} from finger {other}; via face {via}: "
+            + (
+                f"{min(scores.values()):.4f})"
+                if via in scores
+                else f"{len(paths[via]) - 1} corners)"
+            ),
             finger,
-            sequence=[a, m, b],
+            sequence=path,
             distances=scores,
         )
-        return [a, m, b]
+        return path
 
     def _scan_new_face(self, finger: str, face: str, came_from: str) -> None:
         """Step 4: a gait step into the new face and back, then the lines and corners."""
         q_home = self._q(finger)
-        t = tangent(face)
+        t = self.belief.tangent(face)
         s_home = float(t @ q_home)
-        into = -1.0 if came_from == next_face(face) else 1.0
+        into = -1.0 if came_from == self.belief.next_face(face) else 1.0
         for k in range(1, self.opts.scan_points + 1):
-            if (
-                self._gait_to(
+            try:
+                outcome = self._gait_to(
                     finger, face, s_home + into * k * self.opts.scan_spacing, f"scan {face}"
                 )
-                != "contact"
-            ):
+            except MotionBlockedError as exc:
+                self._decide(4, "scan_stop", f"scan of face {face} stops: {exc}", finger)
+                break
+            if outcome != "contact":
                 break
         if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
             raise RelocationError(f"finger {finger} could not return to its point on face {face}")
         self._fit(face)
         for cname in list(self.corners):
             self._corner_estimate(cname)
-        for a in FACES:
-            b = next_face(a)
+        for a in self.belief.faces:
+            b = self.belief.next_face(a)
             q = self._corner_from_lines(a + b)
             if q is not None and a + b not in self.corners:
                 self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
@@ -989,7 +1183,7 @@ class RegraspSteps(RelocationSteps):
             if "palm" in c and c["epoch"] == self.epoch
         }
         _, th = self.model.object_pose(self.x)  # tracked: orients the fitted normals only
-        self.pose = estimate_pose(pts, corners, th)
+        self.pose = estimate_pose(pts, corners, th, self.belief)
         return self.pose
 
     # --------------------------------------------------------------- step 1
@@ -1004,7 +1198,7 @@ class RegraspSteps(RelocationSteps):
             )
             return False
         planner = PalmPlanner(
-            self.model.system, self._stratum(), self.model.palm, self.opts.palm_order
+            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
         )
         res = planner.plan(self.x, goal, self.opts.tolerance)
         if not res.success:
@@ -1047,7 +1241,7 @@ class RegraspSteps(RelocationSteps):
         x[io : io + 2] = o1
         x[io + 2] = th + om * T
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
-        self._append(Segment(self._stratum(), T, tuple(map(float, u)), label), x)
+        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
         self.epoch += 1
         self._decide(
             1,
@@ -1064,18 +1258,96 @@ class RegraspSteps(RelocationSteps):
         self._decide(
             0,
             "start",
-            f"start on {self._stratum()}: force-closure margin "
+            f"start on {self.stratum()}: force-closure margin "
             f"{np.degrees(margin0):.2f} deg (atan(mu) = "
             f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
             margin=margin0,
         )
-        return self._stratum()
+        self._refuse_early()
+        return self.stratum()
+
+    def _face_points(self, face: str) -> list[np.ndarray]:
+        """:data:`GOAL_CANDIDATES` points of ``face`` (believed object, object frame) at least
+        ``corner_margin`` from its corners."""
+        P, cm = self.belief, self.geometry.corner_margin
+        lo, hi = P.interval(face)
+        ss = np.linspace(lo + cm, hi - cm, GOAL_CANDIDATES)
+        return [P.normal(face) * P.offset(face) + P.tangent(face) * v for v in ss]
+
+    def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
+        """The best force-closure margin of contacts on faces a and b (believed object): the
+        largest :func:`force_closure_margin` over :data:`GOAL_CANDIDATES` points per face (at
+        least ``corner_margin`` from the corners), and the best pair of points."""
+        key = (a, b)
+        if key in self._closure:
+            return self._closure[key]
+        P = self.belief
+        pts = [self._face_points(a), self._face_points(b)]
+        n1, n2 = -P.normal(a), -P.normal(b)
+        best, pair = -float(np.pi), []
+        for q1 in pts[0]:
+            for q2 in pts[1]:
+                m = force_closure_margin(q1, n1, q2, n2, self.geometry.mu)
+                if m > best:
+                    best, pair = m, [q1, q2]
+        self._closure[key] = (best, pair)
+        return best, pair
+
+    def _refuse_early(self) -> None:
+        """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp or
+        whose face lies out of reach of the palm at the start (``refused``) and a carrier that fails the rank condition when the run moves the palm
+        (``not_controllable``, with the reachable directions)."""
+        goal = self.run.goal
+        best, _ = self.face_closure(*(goal[f] for f in FINGERS))
+        need = self.opts.min_force_closure_margin
+        if best < need:
+            a, b = (goal[f] for f in FINGERS)
+            why = (
+                "the same face"
+                if a == b
+                else "adjacent faces"
+                if self.belief.adjacent(a, b)
+                else "faces"
+            )
+            msg = (
+                f"refused before any motion: no force closure at the goal: the fingers on {why} "
+                f"{a} and {b}, where no pair of contact points is a force-closure grasp with mu = "
+                f"{self.geometry.mu} (best estimated margin {np.degrees(best):.2f} deg < "
+                f"min_force_closure_margin {np.degrees(need):.2f} deg)"
+            )
+            self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
+            raise RelocationError(msg, REFUSED)
+        reach = self.geometry.reach
+        for f in FINGERS if self.run.object_twist is None else ():  # a twist moves the object
+            a = goal[f]
+            near = min(
+                float(np.linalg.norm(self.model.to_palm(self.x, q))) for q in self._face_points(a)
+            )
+            if near > reach:
+                msg = (
+                    f"refused before any motion: goal face {a} of finger {f} is out of reach of "
+                    f"every posture: no point of it is within reach of the palm (nearest "
+                    f"{near:.4f} > reach {reach}; the object does not move in the palm during a "
+                    f"relocation)"
+                )
+                self._decide(0, "refused", msg, f, nearest=near)
+                raise RelocationError(msg, REFUSED)
+        if self.run.palm_goal is None and self.run.final_palm_goal is None:
+            return
+        planner = PalmPlanner(
+            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
+        )
+        res = planner.controllability(self.x)
+        if res is not None:
+            msg = f"refused before any motion: the carrier is not controllable: {res.message}"
+            self._decide(0, "not_controllable", msg, reachable=res.reachable, missing=res.missing)
+            raise RelocationError(msg, "not_controllable")
 
     def todo(self) -> list[str]:
         return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
 
     def loop_message(self, k: int, todo: list[str]) -> str | None:
-        return f"back to step 1 with {self._stratum()}" if k else None
+        return f"back to step 1 with {self.stratum()}" if k else None
 
     def palm(self, k: int) -> None:
         """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist."""
@@ -1105,8 +1377,29 @@ class RegraspSteps(RelocationSteps):
                 self._scan(f, self.chains[f][0], self.chains[f][1])
 
     def relocate(self, k: int, finger: str) -> None:
-        """Step 3 across the next corner of the finger's chain, then step 4's scan of the face."""
+        """Step 3 across the next corner of the finger's chain, then step 4's scan of the face.
+
+        Change of relocation order (step 4): when the next face of ``finger`` is the face the
+        other finger holds and the other finger still has to leave it, the other finger's next
+        relocation comes first (decision ``relocation_order``)."""
+        other = next(f for f in FINGERS if f != finger)
         chain = self.chains[finger]
+        nxt = chain[chain.index(self.faces[finger]) + 1]
+        if (
+            other in self.chains
+            and self.faces.get(other) == nxt
+            and self.faces[other] != self.run.goal[other]
+        ):
+            self._decide(
+                4,
+                "relocation_order",
+                f"finger {finger}'s next face {nxt} is held by finger {other}, which has to leave "
+                f"it: finger {other} relocates first",
+                finger,
+                other=other,
+            )
+            finger = other
+            chain = self.chains[finger]
         i = chain.index(self.faces[finger])
         a, b = chain[i], chain[i + 1]
         if self._relocate(finger, a, b):
@@ -1119,7 +1412,7 @@ class RegraspSteps(RelocationSteps):
     def finish(self) -> str:
         margin = self.model.grasp_margin(self.x, self.faces)
         if self.faces != dict(sorted(self.run.goal.items())):
-            raise RelocationError(f"ended on {self._stratum()}, not on the goal faces")
+            raise RelocationError(f"ended on {self.stratum()}, not on the goal faces")
         if margin <= 0:
             raise RelocationError(
                 f"the final grasp is not in force closure ({np.degrees(margin):.2f})"
