@@ -429,9 +429,8 @@ def finish_solve(
         step_done(progress, STEP_REFINEMENT)
         if refinement.success:
             segments = refinement.segments
-            per = run.refine.intervals_per_segment
-            for w in waypoints:
-                w.segment_end *= per
+            for w, end in zip(waypoints, refinement.segment_ends, strict=True):
+                w.segment_end = end  # refinement splits and may compact the segments
 
     t2 = time.perf_counter()
     step_started(progress, STEP_RESIMULATION)
@@ -552,6 +551,13 @@ def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
         )
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
+    if opts.objective == "time":  # minimum time under the problem's limits
+        limits = problem_limits(run)
+        fields["limits"] = (
+            None
+            if limits is None
+            else {"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)}
+        )
     t0 = time.perf_counter()
     result = refine(
         segments,

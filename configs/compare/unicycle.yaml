@@ -5,5 +5,5 @@ start: {x: 0, y: 0, th: 0}
 waypoints:
   - {x: 0, y: 0.5, th: 0}
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
-refine: {intervals_per_segment: 2}
-compare: {goals: 50, seed: 1, radius: 0.5, initial_distance: 0.25, objective: effort, regularisation: 1.0, peer: ocp_unicycle, peer_duration: 5.0}
+refine: {intervals_per_segment: 4}
+compare: {goals: 50, seed: 1, radius: 0.5, initial_distance: 0.25, objective: effort, peer: ocp_unicycle, peer_duration: 5.0}

@@ -18,11 +18,33 @@ from stratopt.compare.runner import (
     SUCCESS_ERROR,
     Comparison,
 )
+from stratopt.io import write_text_atomic
 
 ITERATION_TARGET = 0.5
 """Target: warm-started median IPOPT iterations at most this fraction of the best cold start's."""
 OBJECTIVE_TARGET = 0.95
 """Target: fraction of goals where the warm start's objective is no worse than the best cold one."""
+GAP_TARGET = 0.02
+"""Target: optimality gap of the warm-started refinement against the dense reference ..."""
+GAP_SHARE = 0.9
+"""... on at least this fraction of the goals."""
+EFFORT_SLACK = 1e-9
+"""Relative slack of "refined effort no worse than ls_iterated's" (rounding of the effort sums)."""
+CSV_NAME = "results.csv"
+"""Per-goal results written beside report.md."""
+CSV_COLUMNS = (
+    "goal",
+    "variant",
+    "objective_value",
+    "gap",
+    "total_time",
+    "segments",
+    "resimulated_error",
+    "iterations",
+    "wall_time",
+    "success",
+    "status",
+)
 
 
 def _variants(cmp: Comparison) -> list[str]:
@@ -37,28 +59,121 @@ def _fmt(v: float) -> str:
     return "inf" if not np.isfinite(v) else f"{v:.2e}"
 
 
+def _med(values) -> str:
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    return f"{np.median(v):.4g}" if v else "-"
+
+
 def table(cmp: Comparison) -> list[str]:
     rows = [
         "| variant | success | max error | median iterations | wall s median [p10, p90] "
-        "| IPOPT solve s median | median effort | median switches |",
-        "|---|---|---|---|---|---|---|---|",
+        "| IPOPT solve s median | median objective | gap median [worst] | median total time "
+        "| median segments | median switches |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for v in _variants(cmp):
         rs = cmp.of(v)
         ok = sum(r.success for r in rs)
         its = [r.iterations for r in rs if r.iterations is not None]
         walls = np.array([r.wall_time for r in rs])
-        eff = [r.effort for r in rs if np.isfinite(r.effort)]
+        eff = [r.value for r in rs if np.isfinite(r.value)]
         solves = [r.solve_time for r in rs if r.solve_time is not None]
         solve_txt = f"{np.median(solves):.3f}" if solves else "-"
         rows.append(
             f"| {v} | {ok}/{len(rs)} ({100 * ok / len(rs):.0f} %) | {_fmt(max(r.error for r in rs))} "
             f"| {np.median(its) if its else float('nan'):.0f} "
             f"| {np.median(walls):.3f} [{np.percentile(walls, 10):.3f}, {np.percentile(walls, 90):.3f}] "
-            f"| {solve_txt} | {np.median(eff) if eff else float('nan'):.3g} "
-            f"| {np.median([r.switches for r in rs]):.0f} |"
+            f"| {solve_txt} | {np.median(eff) if eff else float('nan'):.4g} "
+            f"| {_gap_text(rs)} | {_med([r.total_time for r in rs])} "
+            f"| {_med([r.segments for r in rs])} | {np.median([r.switches for r in rs]):.0f} |"
         )
     return rows
+
+
+def _gap_text(rs) -> str:
+    gaps = [r.gap for r in rs if r.gap is not None]
+    if not gaps:
+        return "-"
+    return f"{100 * np.median(gaps):.2f} % [{100 * max(gaps):.2f} %]"
+
+
+def reference_targets(cmp: Comparison) -> list[str]:
+    """The effort targets against the dense reference and ls_iterated, and the time targets."""
+    lines = []
+    warm = cmp.of("refine_warm")
+    n = len(warm)
+    refs = {r.goal: r for r in cmp.of("reference")}
+    if refs:
+        solved = sum(r.success for r in refs.values())
+        gaps = [r.gap for r in warm if r.gap is not None]
+        within = sum(g <= GAP_TARGET for g in gaps)
+        lines.append(
+            f"- Dense reference ({cmp.reference_intervals} intervals, multistart) found on "
+            f"{solved}/{n} goals."
+        )
+        if gaps:
+            lines.append(
+                f"- Optimality gap of `refine_warm` ({cmp.objective}) against the reference: "
+                f"median {100 * np.median(gaps):.2f} %, worst {100 * max(gaps):.2f} %, within "
+                f"{100 * GAP_TARGET:.0f} % on {within}/{n} goals; target at least "
+                f"{100 * GAP_SHARE:.0f} %: **{'met' if within >= GAP_SHARE * n else 'NOT met'}**."
+            )
+    iterated = {r.goal: r for r in cmp.of("ls_iterated")}
+    worse = [
+        (r.goal, r.value, iterated[r.goal].value)
+        for r in warm
+        if r.goal in iterated
+        and iterated[r.goal].success
+        and not (r.success and r.value <= iterated[r.goal].value * (1 + EFFORT_SLACK))
+    ]
+    lines.append(
+        f"- Refined {cmp.objective} no worse than `ls_iterated`'s on {n - len(worse)}/{n} goals: "
+        f"**{'met' if not worse else 'NOT met'}**"
+        + ("." if not worse else f" (goals {', '.join(str(w[0]) for w in worse[:10])}).")
+    )
+    base = {r.goal: r for r in cmp.of("ls_toppra")}
+    timed = cmp.of("refine_time")
+    if timed:
+        ratios = [r.total_time / base[r.goal].total_time for r in timed if r.goal in base]
+        longer = [r.goal for r, q in zip(timed, ratios, strict=True) if q > 1 + EFFORT_SLACK]
+        kept = sum(r.status.startswith("kept") for r in timed)
+        lines.append(
+            f"- Objective `time`: TOPPRA duration of the time-refined plan over the TOPPRA "
+            f"retiming of the LS plan: median {np.median(ratios):.3f}, best {min(ratios):.3f}, "
+            f"worst {max(ratios):.3f}; no longer on {len(timed) - len(longer)}/{len(timed)} goals: "
+            f"**{'met' if not longer else 'NOT met'}** ({kept} goals kept the LS plan because "
+            "the time NLP did not converge or its plan was not exact)."
+        )
+    return lines
+
+
+def csv_text(cmp: Comparison) -> str:
+    """One row per goal and variant (:data:`CSV_COLUMNS`)."""
+
+    def cell(v) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            return repr(v) if np.isfinite(v) else ("inf" if v > 0 else "nan")
+        return str(v).replace(",", ";").replace("\n", " ")
+
+    out = [",".join(CSV_COLUMNS)]
+    for r in cmp.results:
+        row = (
+            r.goal,
+            r.variant,
+            float(r.value),
+            r.gap,
+            float(r.total_time),
+            r.segments,
+            float(r.error),
+            r.iterations,
+            float(r.wall_time),
+            bool(r.success),
+            r.status,
+        )
+        out.append(",".join(cell(v) for v in row))
+    return "\n".join(out) + "\n"
 
 
 def targets(cmp: Comparison) -> list[str]:
@@ -83,6 +198,14 @@ def targets(cmp: Comparison) -> list[str]:
         f"- Median IPOPT iterations: warm {med_warm:.0f} vs best cold start ({best_name}) "
         f"{best_cold:.0f}; target at most half: **{verdict}** (the warm start's wall time includes "
         f"the LS planning and the NLP build)."
+    )
+    walls = {c: float(np.median([r.wall_time for r in cmp.of(f"cold_{c}")])) for c in COLD_STARTS}
+    fastest = min(walls, key=walls.get)
+    med_wall = float(np.median([r.wall_time for r in warm]))
+    lines.append(
+        f"- Median wall time: warm {med_wall:.3f} s (LS planning and NLP build included) vs the "
+        f"fastest cold start ({fastest}) {walls[fastest]:.3f} s (NLP build included): "
+        f"**{'met' if med_wall <= walls[fastest] else 'NOT met'}**."
     )
     better, worse = 0, []
     for k, w in enumerate(warm):
@@ -137,7 +260,9 @@ def targets(cmp: Comparison) -> list[str]:
 
 
 def write_report(cmp: Comparison, directory: Path) -> str:
-    """Return the report text; the caller writes it (atomically) with the figure."""
+    """Return the report text (the caller writes it, atomically, with the figure); writes the
+    per-goal CSV :data:`CSV_NAME` into ``directory``."""
+    write_text_atomic(Path(directory) / CSV_NAME, csv_text(cmp))
     versions = ", ".join(f"{p} {version(p)}" for p in ("casadi", "numpy", "scipy", "sympy"))
     lines = [
         f"# Comparison: {cmp.name}",
@@ -145,16 +270,25 @@ def write_report(cmp: Comparison, directory: Path) -> str:
         f"{len(cmp.goals)} seeded goals; every result re-simulated with SciPy DOP853 (rtol 1e-12); "
         f"success means a re-simulated end point within {SUCCESS_ERROR:g} of the goal.",
         "",
-        "The cold starts (`cold_*`) solve the same NLP as `refine_warm`: the same stratum sequence "
-        "and segment structure (taken from the LS step-rule plan), the same objective "
-        f"(`{cmp.objective}`), {cmp.intervals_per_segment} piecewise-constant intervals per segment. "
-        "Choosing that sequence, the gait, is what the symbolic planner adds; the peers have none.",
+        f"Objective: `{cmp.objective}` at the LS plan's total time (the warm start is `ls_iterated` "
+        "where it converged, else the step-rule plan). The cold starts (`cold_*`) solve the same "
+        "NLP as `refine_warm`: the same stratum sequence and segment structure, "
+        f"{cmp.intervals_per_segment} piecewise-constant intervals per segment. `reference` is the "
+        f"dense multistart optimum on the same stratum sequence and total time "
+        f"({cmp.reference_intervals} intervals); gap = objective / reference - 1. `ls_toppra` and "
+        "`refine_time` are total times: the TOPPRA time-optimal retiming of the LS plan and of the "
+        "plan refined for objective `time`. Choosing the stratum sequence, the gait, is what the "
+        "symbolic planner adds; the peers have none.",
         "",
         *table(cmp),
         "",
         "## Targets",
         "",
+        *reference_targets(cmp),
         *targets(cmp),
+        *(["", *cmp.notes] if cmp.notes else []),
+        "",
+        f"Per-goal results: [{CSV_NAME}]({CSV_NAME}) ({', '.join(CSV_COLUMNS)}).",
         "",
         f"Machine: {platform.machine()}, {platform.system()}, Python {platform.python_version()}; "
         f"{versions}.",

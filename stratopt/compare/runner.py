@@ -6,12 +6,25 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
 ``ls_step_rule``    the paper's improved method: step-length rule (``D_1``), distance correction,
                     one LS pass per sub-segment;
 ``ls_iterated``     stratopt's default: LS iterated from the reached point to the tolerance;
-``refine_warm``     the step-rule plan refined by CasADi/IPOPT, the LS plan as initial guess (its
-                    wall time includes the LS planning and the NLP build);
+``refine_warm``     the best LS plan (``ls_iterated`` where it converged, else the step-rule plan)
+                    refined by CasADi/IPOPT for ``compare.objective`` at its own total time, that
+                    plan as initial guess (its wall time includes the LS planning and the NLP
+                    build);
 ``cold_zeros``, ``cold_linear``, ``cold_noise``
                     the same NLP (same stratum sequence, same segment structure, same objective)
                     from all-zero, straight-line-state and small-noise initial guesses; the NLP is
                     built once per goal and shared, and its build time is counted in every row;
+``reference``       the dense multistart reference optimum: the same stratum sequence (the visits
+                    of the warm-start plan) and total time on a fine mesh of
+                    ``reference_intervals`` piecewise-constant intervals spread over the visits by
+                    duration, solved from the LS plan and the refined plan sampled on that mesh
+                    and from ``reference_starts`` seeded noise starts; the best exact solution
+                    (re-simulated by DOP853) is kept. Each variant's *optimality gap* is
+                    ``objective / reference - 1``;
+``ls_toppra``, ``refine_time``
+                    (problems with limits, ``time_objective``) the TOPPRA time-optimal retiming of
+                    the LS plan, and of the plan refined for objective ``time`` (one interval per
+                    segment), both retimed by :func:`stratopt.timing.retime`;
 ``peer``            a third-party planner (python-control) where the problem fits one.
 
 The stratum sequence of the cold starts is the warm start's: choosing it (the gait) is what the
@@ -31,6 +44,7 @@ from stratopt.planning.segmenter import StepRule, follow_path
 from stratopt.refine import RefinementOptions, clear_cache, effort, refine
 from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing import Limits, retime
 
 SUCCESS_ERROR = 1e-9
 """A variant succeeds on a goal when its re-simulated end point is this close."""
@@ -45,8 +59,16 @@ VARIANTS = (
     "cold_zeros",
     "cold_linear",
     "cold_noise",
+    "reference",
+    "ls_toppra",
+    "refine_time",
     "peer",
 )
+SAME_TIME_RTOL = 1e-9
+"""Plans whose total times agree to this (relatively) share the reference (and get a gap)."""
+TIME_INTERVALS = 1
+"""Intervals per segment of the time objective (each interval is run rest to rest: one per LS
+segment keeps the stops of the LS plan)."""
 
 
 @dataclass
@@ -65,6 +87,13 @@ class VariantResult:
     status: str = ""
     solve_time: float | None = None
     reported_success: bool | None = None
+    total_time: float = float("nan")
+    """Sum of the segment durations (for ``ls_toppra`` / ``refine_time``: the TOPPRA duration)."""
+    segments: int = 0
+    value: float = float("nan")
+    """The comparison objective's value of the plan (effort, or time for the time rows)."""
+    gap: float | None = None
+    """``value / reference - 1`` (None without a reference)."""
 
 
 @dataclass
@@ -78,6 +107,7 @@ class Comparison:
     peer: str
     intervals_per_segment: int
     notes: list[str] = field(default_factory=list)
+    reference_intervals: int = 0
 
     def of(self, variant: str) -> list[VariantResult]:
         return [r for r in self.results if r.variant == variant]
@@ -102,6 +132,35 @@ def sample_goals(run, system: StratifiedSystem, bottom: str) -> list[np.ndarray]
     return goals
 
 
+def sample_on_mesh(segments: list[Segment], intervals: int, min_per_visit: int) -> list[Segment]:
+    """The plan on a fine mesh of its stratum visits (the reference's structured start).
+
+    Consecutive segments of one stratum form a *visit* of duration ``D_v``; it gets ``M_v =
+    max(min_per_visit, round(intervals * D_v / T))`` equal intervals, each with the plan's input
+    at the interval's midpoint. Visits of zero duration keep one zero-length interval.
+    """
+    T = float(sum(s.duration for s in segments))
+    visits: list[list[Segment]] = []
+    for seg in segments:
+        if visits and visits[-1][0].stratum == seg.stratum:
+            visits[-1].append(seg)
+        else:
+            visits.append([seg])
+    out: list[Segment] = []
+    for visit in visits:
+        D = float(sum(s.duration for s in visit))
+        if D <= 0:
+            out.append(Segment(visit[0].stratum, 0.0, visit[0].u, visit[0].label))
+            continue
+        M = max(min_per_visit, int(round(intervals * D / T)))
+        ends = np.cumsum([s.duration for s in visit])
+        for j in range(M):
+            mid = (j + 0.5) * D / M
+            k = min(int(np.searchsorted(ends, mid, side="right")), len(visit) - 1)
+            out.append(Segment(visit[0].stratum, D / M, visit[k].u, visit[k].label))
+    return out
+
+
 def run_comparison(
     run,
     system: StratifiedSystem,
@@ -110,22 +169,34 @@ def run_comparison(
     """Solve every seeded goal with every variant (module docstring)."""
     opts = run.compare
     x0 = np.asarray(run.start, dtype=float)
-    from stratopt.pipeline import build_planner
+    from stratopt.pipeline import build_planner, problem_limits
 
     setup = build_planner(run, system)
     bottom, planner, executor = setup.bottom, setup.planner, setup.executor
     sim = HybridSimulator(system)
     tol = run.planner.tolerance
-    if opts.objective == "effort":
-        ropts = RefinementOptions(
-            intervals_per_segment=run.refine.intervals_per_segment,
-            effort_weight=1.0,
-            warm_weight=opts.regularisation,
+    ropts = RefinementOptions(
+        intervals_per_segment=run.refine.intervals_per_segment,
+        objective=opts.objective,
+        regularisation=opts.regularisation,
+    )
+    limits: Limits | None = problem_limits(run)
+    topts = None
+    if opts.time_objective and limits is not None:
+        topts = RefinementOptions(
+            intervals_per_segment=TIME_INTERVALS,
+            objective="time",
+            regularisation=opts.regularisation,
+            limits={"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)},
         )
-    else:
-        ropts = RefinementOptions(intervals_per_segment=run.refine.intervals_per_segment)
+    value_of = effort
     goals = sample_goals(run, system, bottom)
     results: list[VariantResult] = []
+    notes: list[str] = []
+    if opts.time_objective and limits is None:
+        notes.append(
+            "The problem declares no limits: the minimum-time rows (objective time) are left out."
+        )
 
     def measure(variant, k, segments, wall, iterations, goal) -> VariantResult:
         end = sim.run(x0, segments, check=False, samples_per_segment=2).final
@@ -139,6 +210,9 @@ def run_comparison(
             wall,
             effort(segments),
             _switches(segments),
+            total_time=float(sum(s.duration for s in segments)),
+            segments=len(segments),
+            value=value_of(segments),
         )
 
     def one_pass(x_from, goal):
@@ -162,34 +236,166 @@ def run_comparison(
             bisection=False,
         )
         path = follow_path(x0, [(goal, None)], one_pass, replay, rule)
-        ls_time = time.perf_counter() - t
+        rule_time = time.perf_counter() - t
         passes = sum(len(p.iteration_errors) - 1 for p in path.points)
-        results.append(measure("ls_step_rule", k, path.segments, ls_time, passes, goal))
+        results.append(measure("ls_step_rule", k, path.segments, rule_time, passes, goal))
 
         t = time.perf_counter()
         res = planner.solve(x0, goal, executor, tol, run.planner.max_iterations)
-        results.append(
-            measure("ls_iterated", k, res.segments, time.perf_counter() - t, len(res.steps), goal)
-        )
+        iter_time = time.perf_counter() - t
+        iterated = measure("ls_iterated", k, res.segments, iter_time, len(res.steps), goal)
+        results.append(iterated)
 
-        waypoints = [PlanWaypoint(list(goal), None, "described", 0, len(path.segments))]
-        warm = refine(path.segments, system, x0, waypoints, ropts, initial="warm")
+        # the warm start: the best LS plan available (iterated where it converged)
+        if iterated.success and res.segments:
+            base, ls_time = list(res.segments), iter_time
+        else:
+            base, ls_time = list(path.segments), rule_time
+        waypoints = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
+        warm = refine(base, system, x0, waypoints, ropts, initial="warm")
         build = warm.build_time
         results.append(_refined("refine_warm", k, warm, ls_time))
         for c in COLD_STARTS:
-            cold = refine(path.segments, system, x0, waypoints, ropts, initial=c, seed=k)
+            cold = refine(base, system, x0, waypoints, ropts, initial=c, seed=k)
             extra = build if cold.cached else 0.0
             results.append(_refined(f"cold_{c}", k, cold, extra))
+        clear_cache()
+        if opts.reference:
+            starts = [base] + ([list(warm.segments)] if warm.success else [])
+            results.append(_reference(k, starts, system, x0, goal, ropts, opts))
+            clear_cache()
+        if topts is not None:
+            results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time)
+            clear_cache()
         if opts.peer != "none":
             results.append(_peer(opts, k, x0, goal, system))
-        # each goal has its own NLP structure: free its solvers (a 50-goal car run was killed for
-        # memory with the cache kept)
-        clear_cache()
         if progress:
             progress(k + 1, len(goals))
-    return Comparison(
+    if opts.reference:
+        _gaps(results)
+    cmp = Comparison(
         run.name, goals, results, opts.objective, opts.peer, run.refine.intervals_per_segment
     )
+    cmp.notes = notes
+    cmp.reference_intervals = opts.reference_intervals if opts.reference else 0
+    return cmp
+
+
+def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
+    """Dense multistart reference on the visits of ``starts[0]`` (module docstring)."""
+    t = time.perf_counter()
+    mesh = [
+        sample_on_mesh(s, opts.reference_intervals, opts.reference_min_per_visit) for s in starts
+    ]
+    dense = ropts.replace(intervals_per_segment=1)
+    best = None
+    iterations = 0
+    guesses = [(m, "warm", 0) for m in mesh]
+    guesses += [(mesh[0], "noise", 1000 * k + i) for i in range(opts.reference_starts)]
+    for segments, initial, seed in guesses:
+        wps = [PlanWaypoint(list(goal), None, "described", 0, len(segments))]
+        res = refine(segments, system, x0, wps, dense, initial=initial, seed=seed)
+        iterations += res.iterations
+        if not (res.success and res.residual_after <= SUCCESS_ERROR):
+            continue
+        if best is None or effort(res.segments) < effort(best.segments):
+            best = res
+    wall = time.perf_counter() - t
+    if best is None:
+        return VariantResult(
+            "reference",
+            k,
+            False,
+            float("inf"),
+            iterations,
+            wall,
+            float("nan"),
+            0,
+            status="no start converged",
+        )
+    return VariantResult(
+        "reference",
+        k,
+        True,
+        float(best.residual_after),
+        iterations,
+        wall,
+        effort(best.segments),
+        _switches(best.segments),
+        best.objective,
+        f"best of {len(guesses)} starts ({best.initial})",
+        best.solve_time,
+        total_time=float(best.total_time),
+        segments=len(best.segments),
+        value=effort(best.segments),
+    )
+
+
+def _time_rows(k, base, system, x0, goal, topts, limits, ls_time) -> list[VariantResult]:
+    """``ls_toppra`` and ``refine_time``: TOPPRA durations of the LS plan and the time-refined one."""
+    t = time.perf_counter()
+    before = retime(base, system, limits, "time_optimal", x0=x0).total_duration
+    wall_before = time.perf_counter() - t
+    end = HybridSimulator(system).run(x0, base, check=False, samples_per_segment=2).final
+    err = float(np.linalg.norm(end - goal))
+    rows = [
+        VariantResult(
+            "ls_toppra",
+            k,
+            err <= SUCCESS_ERROR,
+            err,
+            None,
+            ls_time + wall_before,
+            effort(base),
+            _switches(base),
+            total_time=float(before),
+            segments=len(base),
+            value=float(before),
+        )
+    ]
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
+    t = time.perf_counter()
+    res = refine(base, system, x0, wps, topts, initial="warm")
+    segments = res.segments if res.success else base
+    after = retime(segments, system, limits, "time_optimal", x0=x0).total_duration
+    wall = time.perf_counter() - t
+    err = res.residual_after if res.success else rows[0].error
+    rows.append(
+        VariantResult(
+            "refine_time",
+            k,
+            bool(err <= SUCCESS_ERROR),
+            float(err),
+            res.iterations,
+            ls_time + wall,
+            effort(segments),
+            _switches(segments),
+            res.objective,
+            str(res.ipopt_status) if res.success else f"kept the LS plan: {res.message}",
+            res.solve_time,
+            total_time=float(after),
+            segments=len(segments),
+            value=float(after),
+        )
+    )
+    return rows
+
+
+def _gaps(results: list[VariantResult]) -> None:
+    """``gap = value / reference - 1`` for the rows of a goal at the reference's total time.
+
+    Plans of another total time (the one-pass and step-rule LS plans, the time rows) get none:
+    effort scales with the time of a driftless plan, so their ratio is no optimality gap.
+    """
+    ref = {r.goal: r for r in results if r.variant == "reference" and r.success}
+    for r in results:
+        best = ref.get(r.goal)
+        if best is None or r.variant.startswith("peer") or not np.isfinite(r.value):
+            continue
+        if abs(r.total_time - best.total_time) > SAME_TIME_RTOL * best.total_time:
+            continue
+        if best.value > 0:
+            r.gap = float(r.value / best.value - 1.0)
 
 
 def _refined(variant: str, k: int, res, extra_time: float) -> VariantResult:
@@ -207,6 +413,9 @@ def _refined(variant: str, k: int, res, extra_time: float) -> VariantResult:
         res.objective if res.success else None,
         str(res.ipopt_status),
         res.solve_time,
+        total_time=float(res.total_time),
+        segments=len(res.segments),
+        value=effort(res.segments) if res.success else float("nan"),
     )
 
 
@@ -231,4 +440,5 @@ def _peer(opts, k: int, x0: np.ndarray, goal: np.ndarray, system) -> VariantResu
         pr.message,
         None,
         pr.reported_success,
+        value=pr.effort,
     )

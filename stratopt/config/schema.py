@@ -400,7 +400,17 @@ class RefineOptions(StrictModel):
     """
 
     enabled: StrictBool = False
-    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence."""
+    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence. A refine: section that sets any other key enables refinement unless it says enabled: false (then setting other keys is an error: they would be ignored)."""
+    objective: Literal["closeness", "effort", "time", "smooth"] = "closeness"
+    """What refinement minimises: closeness (smallest correction of the LS plan; effort_weight, warm_weight), effort (integral of |u|^2 at the LS plan's times), time (time-optimal duration under the problem's limits: use timing.mode time_optimal to run it), smooth (effort plus smooth_weight times the input changes)."""
+    regularisation: NonNegativeFloat = 1e-8
+    """Weight of the squared distance to the LS plan in the effort, time and smooth objectives (only picks one of equal optima)."""
+    smooth_weight: NonNegativeFloat = 1.0
+    """Objective smooth: weight of sum |U_{i+1} - U_i|^2 against the effort."""
+    hold_time: StrictBool | None = None
+    """With durations: free, keep the time of every described point (default: true for effort and smooth, false for time and closeness)."""
+    compact: StrictBool | None = None
+    """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
     """Intervals of constant inputs each plan segment is split into."""
     max_step: PositiveFloat = 1e-2
@@ -427,6 +437,22 @@ class RefineOptions(StrictModel):
     """Initial guess: warm (the LS plan), or a cold start: zeros, linear (states interpolated), noise (seeded)."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     """Seed of the noise initial guess."""
+
+    @classmethod
+    def _coerce(cls, data: Any) -> Any:
+        """A section that sets anything enables refinement; ``enabled: false`` with more is an error."""
+        if isinstance(data, dict) and data:
+            others = sorted(k for k in data if k != "enabled")
+            if "enabled" not in data:
+                return {**data, "enabled": True}
+            if data["enabled"] is False and others:
+                raise PydanticCustomError(
+                    "refine_off",
+                    "refine: enabled is false, so {keys} would be ignored; remove them or set "
+                    "enabled: true",
+                    {"keys": ", ".join(others)},
+                )
+        return data
 
 
 class TimingOptions(StrictModel):
@@ -485,10 +511,20 @@ class CompareOptions(StrictModel):
     """Half-width of the uniform perturbation of the first waypoint."""
     initial_distance: PositiveFloat = 0.25
     """D_1 of the step-length-rule variant."""
-    objective: Literal["effort", "closeness"] = "effort"
-    """Objective of the NLP of the warm and cold starts: effort or closeness."""
-    regularisation: NonNegativeFloat = 1e-3
-    """Weight of the squared distance to the LS plan in the effort objective."""
+    objective: Literal["effort", "closeness", "smooth"] = "effort"
+    """Objective of the NLP of the warm and cold starts and of the reference: effort (integral of |u|^2 at the LS plan's total time), closeness or smooth (see refine.objective)."""
+    regularisation: NonNegativeFloat = 1e-8
+    """Weight of the squared distance to the LS plan in the effort and smooth objectives (only picks one of equal optima)."""
+    reference_intervals: Annotated[int, Field(strict=True, ge=1)] = 200
+    """Intervals of the dense reference (spread over the stratum visits by duration, at least reference_min_per_visit each)."""
+    reference_min_per_visit: Annotated[int, Field(strict=True, ge=1)] = 2
+    """Fewest intervals of the reference on one stratum visit."""
+    reference_starts: Annotated[int, Field(strict=True, ge=0)] = 4
+    """Seeded random (noise) starts of the reference, besides its two structured starts (the LS plan and the refined plan, each sampled on the reference mesh)."""
+    reference: StrictBool = True
+    """Compute the dense multistart reference and the optimality gaps."""
+    time_objective: StrictBool = True
+    """Also run objective time (where the problem has limits) against the TOPPRA retiming of the LS plan."""
     peer: Literal["none", "flatsys_car", "ocp_unicycle"] = "none"
     """python-control peer solved on the same goals: none, flatsys_car (differential flatness, kinematic car) or ocp_unicycle (optimal control, unicycle)."""
     peer_duration: PositiveFloat = 5.0

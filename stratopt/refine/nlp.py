@@ -65,6 +65,7 @@ import sympy as sp
 from stratopt.plan import Segment
 from stratopt.refine.options import (
     DEPENDENT_ROW_RTOL,
+    TIME_SPEED_FLOOR,
     WARM_BARRIER_MU_INIT,
     WARM_BARRIER_PUSH,
     RefinementOptions,
@@ -79,6 +80,9 @@ GRAPH = "blocks"
 """The builder :class:`ShootingNLP` uses unless told otherwise."""
 MAP_PARALLELIZATION = "serial"
 """How a mapped block function evaluates its instances (``Function.map``): one after another."""
+
+N_WEIGHTS = 3
+"""Weights at the end of p: ``w_e`` (effort), ``w_r`` (distance to z_ref), ``w_s`` (changes)."""
 
 IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 """IPOPT return statuses that count as converged (the re-simulation then decides)."""
@@ -231,16 +235,24 @@ class ShootingNLP:
             offset += N * n
         self.t_index = offset + np.arange(K) if structure.free_durations else None
         offset += K if structure.free_durations else 0
+        self.timed = structure.objective == "time"
+        self.s_index = self.a_index = None
+        if self.timed:
+            self.s_index = offset + np.arange(K * N)
+            self.a_index = offset + K * N + np.arange(K * N)
+            offset += 2 * K * N
         self.n_variables = offset
         G = len(structure.goals)
+        H = len(structure.held)
         self.piece_counts = [len(c.pieces) for c in structure.path_constraints]
         self.n_selection = sum(self.piece_counts[r.constraint] for r in structure.path_rows)
-        self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + 2
+        self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + H + N_WEIGHTS
         # ---------------------------------------------------------------- layout of p
         self._goal_start = n
         self._duration_start = n + G * n
         self._ref_start = self._duration_start + K
         self._selection_start = self._ref_start + self.n_variables
+        self._held_start = self._selection_start + self.n_selection
         # ---------------------------------------------------------------- small SX functions
         rhs = {s: stratum_rhs(system, s) for s in dict.fromkeys(structure.strata)}
         self._phis: dict[tuple[str, int], ca.Function] = {}
@@ -277,6 +289,13 @@ class ShootingNLP:
         for row in structure.path_rows:
             kinds.append("path")
             row_nodes.append(row.node)
+        for _a, b in structure.held:
+            kinds.append("hold")
+            row_nodes.append(b * N)
+        self._time_rows = self._time_row_layout() if self.timed else []
+        for i, r in self._time_rows:
+            kinds += ["time"] * r
+            row_nodes += [i + 1] * r
         self.path_lower = np.array(
             [structure.path_constraints[r.constraint].lower for r in structure.path_rows],
             dtype=float,
@@ -315,10 +334,60 @@ class ShootingNLP:
         self.build_time = time.perf_counter() - t0
 
     # -------------------------------------------------------------------- the graphs
+    def _time_row_layout(self) -> list[tuple[int, int]]:
+        """``(interval, rows)``: the rows ``s_i -+ w_ij / vmax_j``, ``a_i -+ w_ij / amax_j``."""
+        N, bounds = self.structure.intervals, self.structure.time_bounds
+        out = []
+        for k, s in enumerate(self.structure.strata):
+            act = self.structure.active[s]
+            rows = 2 * sum((bounds[j][0] > 0) + (bounds[j][1] > 0) for j in act)
+            out += [(k * N + j, rows) for j in range(N)]
+        return out
+
+    def _time_rows_sx(self, stratum: str) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+        """``(u, s, a, dt, r)``: the time rows of one interval on ``stratum`` (module docstring)."""
+        act = self.structure.active[stratum]
+        bounds = self.structure.time_bounds
+        u, s, a, dt = ca.SX.sym("u", len(act)), ca.SX.sym("s"), ca.SX.sym("a"), ca.SX.sym("dt")
+        rows = []
+        for i, j in enumerate(act):
+            w = u[i] * dt
+            if bounds[j][0] > 0:
+                rows += [s - w * bounds[j][0], s + w * bounds[j][0]]
+            if bounds[j][1] > 0:
+                rows += [a - w * bounds[j][1], a + w * bounds[j][1]]
+        return u, s, a, dt, ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
     def _objective(self, z, p, effort):
-        """``w_e * effort + w_r * ||z - z_ref||^2``."""
+        """``w_e * effort + w_s * changes + w_r * ||z - z_ref||^2`` (+ the time term).
+
+        ``changes = sum_i |U_{i+1} - U_i|^2`` over consecutive intervals (inputs that do not act
+        count as 0), built only when ``w_s`` can be nonzero (objective smooth); the time term is
+        ``sum_i (s_i + a_i / s_i)`` (objective time).
+        """
         z_ref = p[self._ref_start : self._ref_start + self.n_variables]
-        return p[-2] * effort + p[-1] * ca.sumsqr(z - z_ref)
+        w_e, w_r, w_s = p[-3], p[-2], p[-1]
+        f = w_e * effort + w_r * ca.sumsqr(z - z_ref)
+        if self.structure.objective == "smooth":
+            f = f + w_s * self._changes(z)
+        if self.timed:
+            s_var, a_var = z[self.s_index.tolist()], z[self.a_index.tolist()]
+            f = f + ca.sum1(s_var + a_var / s_var)
+        return f
+
+    def _changes(self, z):
+        """``sum_i |U_{i+1} - U_i|^2`` over consecutive intervals (absent inputs are 0)."""
+        m, N = len(self.system.inputs), self.structure.intervals
+        full = np.full((self.structure.n_segments * N, m), self.n_variables, dtype=int)
+        for k, s in enumerate(self.structure.strata):
+            act = list(self.structure.active[s])
+            if act:
+                full[k * N : (k + 1) * N][:, act] = self.u_index[k]
+        if full.shape[0] < 2:
+            return ca.MX(0) if isinstance(z, ca.MX) else ca.SX(0)
+        zero = ca.MX(1, 1) if isinstance(z, ca.MX) else ca.SX(1, 1)
+        ext = ca.vertcat(z, zero)
+        return ca.sumsqr(ext[full[1:].ravel().tolist()] - ext[full[:-1].ravel().tolist()])
 
     def _durations(self, z, p):
         """``T``: the duration variables of z when free, else the parameters."""
@@ -360,6 +429,16 @@ class ShootingNLP:
             pieces = self.piece_functions[row.constraint](node(row.node))
             g.append(ca.dot(selection[offset_sel : offset_sel + q], pieces))
             offset_sel += q
+        for h, (a, b) in enumerate(st.held):
+            g.append(ca.sum1(T[a:b]) - p[self._held_start + h])
+        if self.timed:
+            for k, s in enumerate(st.strata):
+                u, sv, av, dt, r = self._time_rows_sx(s)
+                rows = ca.Function("time_rows", [u, sv, av, dt], [r])
+                for j in range(N):
+                    i = k * N + j
+                    uk = z[self.u_index[k][j].tolist()] if self.u_index[k].size else ca.SX(0, 1)
+                    g.append(rows(uk, z[int(self.s_index[i])], z[int(self.a_index[i])], T[k] / N))
         return z, p, self._objective(z, p, effort), ca.vertcat(*g), effort
 
     def _blocks(self) -> list[_Block]:
@@ -463,6 +542,62 @@ class ShootingNLP:
                     row + r[:, None],
                 )
             )
+        row += len(st.path_rows)
+        # held times sum_{a <= k < b} T_k - t_h, one block per group (groups differ in size)
+        for h, (a, b) in enumerate(st.held):
+            T, t_h = ca.SX.sym("T", b - a), ca.SX.sym("t")
+            blocks.append(
+                _Block(
+                    f"hold_{h}",
+                    T,
+                    t_h,
+                    ca.sum1(T) - t_h,
+                    self.t_index[a:b][None, :],
+                    np.array([[self._held_start + h]]),
+                    np.array([[row]]),
+                )
+            )
+            row += 1
+        # time rows s_i -+ w_ij / vmax_j, a_i -+ w_ij / amax_j, one block per stratum
+        if self.timed:
+            members: dict[str, list[tuple[int, int, int]]] = {}
+            layout = dict(self._time_rows)
+            start = row
+            for i, r in self._time_rows:
+                k = i // N
+                members.setdefault(st.strata[k], []).append((i, r, start))
+                start += r
+            for s, items in members.items():
+                u, sv, av, dt, r = self._time_rows_sx(s)
+                if r.numel() == 0:
+                    continue
+                i = np.array([it[0] for it in items])
+                k, j = i // N, i % N
+                m = len(st.active[s])
+                u_index = np.array([self.u_index[a][b] for a, b in zip(k, j, strict=True)])
+                v_index = [u_index.reshape(i.size, m), self.s_index[i][:, None]]
+                v_index.append(self.a_index[i][:, None])
+                T = ca.SX.sym("T")
+                if free:
+                    v, q = ca.vertcat(u, sv, av, T), none
+                    v_index.append(self.t_index[k][:, None])
+                    q_index = np.zeros((i.size, 0), dtype=int)
+                else:
+                    v, q = ca.vertcat(u, sv, av), T
+                    q_index = (self._duration_start + k)[:, None]
+                rf = ca.Function("time_rows", [u, sv, av, dt], [r])
+                blocks.append(
+                    _Block(
+                        f"time_{list(dict.fromkeys(st.strata)).index(s)}",
+                        v,
+                        q,
+                        rf(u, sv, av, T / N),
+                        np.hstack(v_index),
+                        q_index,
+                        np.array([it[2] for it in items])[:, None] + np.arange(layout[i[0]]),
+                    )
+                )
+            row = start
         return blocks
 
     def _graph_blocks(self) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
@@ -577,16 +712,20 @@ class ShootingNLP:
         effort_weight: float,
         warm_weight: float,
         selection: np.ndarray | None = None,
+        smooth_weight: float = 0.0,
     ) -> np.ndarray:
-        """Pack ``p = (x0, g_1..g_G, T, z_ref, sigma, w_e, w_r)``.
+        """Pack ``p = (x0, g_1..g_G, T, z_ref, sigma, t_held, w_e, w_r, w_s)``.
 
         ``selection`` is the one-hot piece choice of the path rows (:meth:`select_pieces`);
-        required when the structure has path rows.
+        required when the structure has path rows. ``t_held`` are the sums of ``durations`` over
+        the held groups.
         """
         if selection is None:
             if self.n_selection:
                 raise ValueError("parameters(): the path rows need a piece selection")
             selection = np.zeros(0)
+        T = np.asarray(durations, dtype=float)
+        held = [float(np.sum(T[a:b])) for a, b in self.structure.held]
         return np.concatenate(
             [
                 np.asarray(x0, dtype=float),
@@ -594,7 +733,8 @@ class ShootingNLP:
                 np.asarray(durations, dtype=float),
                 np.asarray(z_ref, dtype=float),
                 np.asarray(selection, dtype=float),
-                [float(effort_weight), float(warm_weight)],
+                held,
+                [float(effort_weight), float(warm_weight), float(smooth_weight)],
             ]
         )
 
@@ -675,9 +815,20 @@ class ShootingNLP:
             lo, hi = options.duration_bounds
             lbx[self.t_index] = lo * np.asarray(durations)
             ubx[self.t_index] = hi * np.asarray(durations)
+            for a, b in self.structure.held:  # no segment longer than its group's held time
+                total = float(np.sum(np.asarray(durations)[a:b]))
+                ubx[self.t_index[a:b]] = np.minimum(ubx[self.t_index[a:b]], total)
+        if self.timed:
+            lbx[self.s_index] = TIME_SPEED_FLOOR
+            lbx[self.a_index] = 0.0
         lbg = np.zeros(self.n_constraints)
         ubg = np.zeros(self.n_constraints)
-        free = (self.kinds == "free") | (self.kinds == "clearance") | (self.kinds == "path")
+        free = (
+            (self.kinds == "free")
+            | (self.kinds == "clearance")
+            | (self.kinds == "path")
+            | (self.kinds == "time")
+        )
         ubg[free] = np.inf
         lbg[self.kinds == "path"] = self.path_lower
         if options.lift_clearance is not None:
@@ -695,7 +846,35 @@ class ShootingNLP:
         z[self.x_index[1:].ravel()] = np.asarray(states)[1:].ravel()
         if self.t_index is not None:
             z[self.t_index] = durations
+        if self.timed:
+            z[self.s_index], z[self.a_index] = self.time_guess(inputs, durations)
         return z
+
+    def time_guess(
+        self, inputs: Sequence[np.ndarray], durations: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(s_i, a_i)`` at given inputs: ``a = max_j |w_j| / amax_j``, ``s = max(b, sqrt a)``.
+
+        ``b = max_j |w_j| / vmax_j`` with ``w = U_i dt_i``: the smallest ``s`` the rows allow and
+        the minimiser of ``s + a / s`` over ``s >= b``, so ``s + a / s`` is the interval's
+        rest-to-rest minimum time (the closed form of :func:`stratopt.timing.minimum_time`).
+        """
+        N, bounds = self.structure.intervals, np.array(self.structure.time_bounds)
+        s_out, a_out = [], []
+        for k in range(self.structure.n_segments):
+            w = np.abs(np.asarray(inputs[k], dtype=float)) * (float(durations[k]) / N)
+            b = np.max(w * bounds[:, 0], axis=1)
+            a = np.max(w * bounds[:, 1], axis=1)
+            s_out.append(np.maximum(np.maximum(b, np.sqrt(a)), TIME_SPEED_FLOOR))
+            a_out.append(a)
+        return np.concatenate(s_out), np.concatenate(a_out)
+
+    def time_of(self, z: np.ndarray) -> float:
+        """``sum_i (s_i + a_i / s_i)`` at ``z`` (the time objective's value, 0 if not timed)."""
+        if not self.timed:
+            return 0.0
+        sv, av = z[self.s_index], z[self.a_index]
+        return float(np.sum(sv + av / sv))
 
     def unpack(
         self, z: np.ndarray, durations: np.ndarray

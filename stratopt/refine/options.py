@@ -55,6 +55,35 @@ CONTACT_CHECK_TOLERANCE = 1e-9
 Initial = Literal["warm", "zeros", "linear", "noise"]
 INITIAL_GUESSES: tuple[str, ...] = ("warm", "zeros", "linear", "noise")
 
+Objective = Literal["closeness", "effort", "time", "smooth"]
+OBJECTIVES: tuple[str, ...] = ("closeness", "effort", "time", "smooth")
+"""The objectives a user names (``RefinementOptions.objective``):
+
+``closeness``  ``effort_weight * E + warm_weight * ||z - z_warm||^2``: the smallest correction of
+               the LS plan (effort a tie-breaker), the default;
+``effort``     ``E = sum_{k,j} |U_{k,j}|^2 dt_{k,j}`` (the integral of ``|u|^2``) at the LS plan's
+               times: with free durations the time of every constrained point is held
+               (``hold_time``), so the effort is that of a plan as long as the LS plan; a
+               ``regularisation`` weight times ``||z - z_warm||^2`` keeps the solution unique;
+``time``       the time-optimal (rest-to-rest per interval, TOPPRA) duration of the plan under the
+               problem's limits, ``sum_i tau(w_i)`` of the input integrals ``w_i = U_i dt_i``
+               (:mod:`stratopt.refine.nlp`), plus ``regularisation * ||z - z_warm||^2``;
+``smooth``     ``E + smooth_weight * sum_i |U_{i+1} - U_i|^2`` (input changes between consecutive
+               intervals penalised) at the held times, plus ``regularisation * ||z - z_warm||^2``.
+"""
+DEFAULT_REGULARISATION = 1e-8
+"""Weight of ``||z - z_warm||^2`` next to the effort, time and smooth objectives: it only picks one
+of several equal optima (it moves an optimum of effort ~1 by about 1e-8 relative)."""
+DEFAULT_SMOOTH_WEIGHT = 1.0
+"""Weight of ``sum |U_{i+1} - U_i|^2`` in the smooth objective (units of effort per input change
+squared): larger values trade effort for fewer and smaller input jumps."""
+TIME_SPEED_FLOOR = 1e-9
+"""Lower bound of the per-interval cruise time ``s_i`` of the time objective (``tau = s + a / s``
+needs ``s > 0``); an interval that does not move ends at this floor."""
+COMPACT_DURATION_FLOOR = 1e-12
+"""Refined intervals shorter than this (seconds) are dropped by compaction (the re-simulation
+then checks that the plan is still exact)."""
+
 
 class RefineInputError(StratoptError):
     """A refinement request is malformed (wrong lengths, unknown strata, bad options).
@@ -86,8 +115,29 @@ class RefinementOptions:
         If set, ``phi_c >= lift_clearance`` at the middle node of every air phase of contact c.
     input_bound : float or None
         If set, ``|u_j| <= input_bound`` for every acting input.
+    objective : {"closeness", "effort", "time", "smooth"}
+        What the NLP minimises (:data:`OBJECTIVES`). ``effort_weight`` and ``warm_weight`` apply to
+        ``closeness`` only; ``regularisation`` to the other three; ``smooth_weight`` to ``smooth``.
     effort_weight, warm_weight : float
-        Weights of the objective ``effort_weight * sum |u|^2 dt + warm_weight * ||z - z_warm||^2``.
+        Weights of the closeness objective ``effort_weight * sum |u|^2 dt + warm_weight * ||z -
+        z_warm||^2``.
+    regularisation : float
+        Weight of ``||z - z_warm||^2`` in the effort, time and smooth objectives.
+    smooth_weight : float
+        Weight of the input changes in the smooth objective.
+    hold_time : bool or None
+        With free durations: hold the time of every constrained point at the warm start's
+        (``sum_{k < e_i} T_k = t_i``), so durations move but the plan is not stretched. None means
+        true for ``effort`` and ``smooth`` (comparable effort), false otherwise (``time`` must
+        shorten the plan; ``closeness`` keeps the old behaviour).
+    compact : bool or None
+        After the solve, drop intervals shorter than COMPACT_DURATION_FLOOR and merge consecutive
+        intervals of one stratum with equal inputs (:func:`stratopt.refine.compact`); the
+        compacted plan is what is re-simulated and returned. None means true except for
+        ``closeness``.
+    limits : mapping or None
+        The problem's limits as ``{"velocity": {input: bound}, "acceleration": {input: bound}}``;
+        required by the ``time`` objective (a missing input is unbounded there).
     noise_scale : float
         Standard deviation of the 'noise' initial guess.
     free_contact_rows : bool
@@ -127,6 +177,12 @@ class RefinementOptions:
     input_bound: float | None = None
     effort_weight: float = DEFAULT_EFFORT_WEIGHT
     warm_weight: float = DEFAULT_WARM_WEIGHT
+    objective: Objective = "closeness"
+    regularisation: float = DEFAULT_REGULARISATION
+    smooth_weight: float = DEFAULT_SMOOTH_WEIGHT
+    hold_time: bool | None = None
+    compact: bool | None = None
+    limits: dict | None = None
     noise_scale: float = DEFAULT_NOISE_SCALE
     residual_tolerance: float = DEFAULT_RESIDUAL_TOLERANCE
     max_iterations: int = DEFAULT_MAX_ITERATIONS
@@ -153,12 +209,31 @@ class RefinementOptions:
         for name in (*positive, "constraint_tolerance"):
             if not _finite(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a finite number > 0")
-        for name in ("effort_weight", "warm_weight", "noise_scale"):
+        for name in (
+            "effort_weight",
+            "warm_weight",
+            "noise_scale",
+            "regularisation",
+            "smooth_weight",
+        ):
             if not _finite(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a finite number >= 0")
         for name in ("warm_barrier", "free_contact_rows", "relax_dependent_goals"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "true or false")
+        if self.objective not in OBJECTIVES:
+            raise bad("objective", f"one of {', '.join(OBJECTIVES)}")
+        for name in ("hold_time", "compact"):
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
+                raise bad(name, "None, true or false")
+        if self.limits is not None:
+            self._check_limits()
+        if self.objective == "time" and not self.time_limits()[0]:
+            raise bad(
+                "limits",
+                "velocity or acceleration limits on at least one input (objective 'time' "
+                "minimises the duration under the problem's limits: add a limits: section)",
+            )
         if self.durations not in ("fixed", "free"):
             raise bad("durations", "'fixed' or 'free'")
         if self.endpoints not in ("described", "final"):
@@ -176,6 +251,41 @@ class RefinementOptions:
         ):
             raise bad("input_bound", "None or a finite number > 0")
 
+    def _check_limits(self) -> None:
+        if not isinstance(self.limits, dict) or set(self.limits) - {"velocity", "acceleration"}:
+            raise RefineInputError(
+                "refine options: limits must map 'velocity' and/or 'acceleration' to {input: bound}"
+            )
+        for kind, values in self.limits.items():
+            for name, v in dict(values or {}).items():
+                if not _finite(v) or float(v) <= 0:
+                    raise RefineInputError(
+                        f"refine options: limits.{kind}.{name} = {v!r}; expected a number > 0"
+                    )
+
+    def time_limits(self) -> tuple[bool, dict[str, float], dict[str, float]]:
+        """(any limit given, velocity bounds, acceleration bounds) by input name."""
+        lim = self.limits or {}
+        vel = {str(k): float(v) for k, v in dict(lim.get("velocity") or {}).items()}
+        acc = {str(k): float(v) for k, v in dict(lim.get("acceleration") or {}).items()}
+        return bool(vel or acc), vel, acc
+
+    @property
+    def holds_time(self) -> bool:
+        """Whether free durations keep the constrained points' times (``hold_time`` resolved)."""
+        if self.durations != "free":
+            return False
+        if self.hold_time is None:
+            return self.objective in ("effort", "smooth")
+        return self.hold_time
+
+    @property
+    def compacts(self) -> bool:
+        """Whether the refined plan is compacted (``compact`` resolved)."""
+        if self.compact is None:
+            return self.objective != "closeness"
+        return self.compact
+
     def structural_key(self) -> tuple:
         """The options that shape the NLP and its solver (part of the solver cache key)."""
         return (
@@ -189,6 +299,14 @@ class RefinementOptions:
             self.constraint_tolerance,
             self.warm_barrier,
             self.free_contact_rows,
+            self.objective,
+            self.holds_time,
+            tuple(
+                sorted(
+                    (k, tuple(sorted(dict(v or {}).items())))
+                    for k, v in (self.limits or {}).items()
+                )
+            ),
         )
 
     def replace(self, **changes) -> RefinementOptions:

@@ -138,6 +138,13 @@ class ShootingStructure:
     free_durations: bool
     path_rows: tuple[PathRow, ...] = ()
     path_constraints: tuple[PathConstraint, ...] = ()
+    held: tuple[tuple[int, int], ...] = ()
+    """Segment ranges ``[a, b)`` whose total duration is held (free durations, ``hold_time``):
+    one per constrained point, from the previous constrained point (or the start)."""
+    objective: str = "closeness"
+    """The objective's name (the time objective adds variables and rows)."""
+    time_bounds: tuple[tuple[float, float], ...] = ()
+    """Per input ``(1 / vmax_j, 1 / amax_j)`` (0 where unbounded) for the time objective."""
 
     @property
     def n_segments(self) -> int:
@@ -158,6 +165,9 @@ class ShootingStructure:
             self.free_durations,
             self.path_rows,
             tuple((c.pieces, c.lower) for c in self.path_constraints),
+            self.held,
+            self.objective,
+            self.time_bounds,
             options.structural_key(),
         )
 
@@ -192,13 +202,22 @@ def _fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float
     return present[0], float(value)
 
 
-def substeps_for(durations: Sequence[float], options: RefinementOptions) -> tuple[int, ...]:
-    """RK4 substeps per interval: ``2^ceil(log2(T_max / (N h_max)))``, clipped."""
+def substeps_for(
+    durations: Sequence[float],
+    options: RefinementOptions,
+    caps: Sequence[float] | None = None,
+) -> tuple[int, ...]:
+    """RK4 substeps per interval: ``2^ceil(log2(T_max / (N h_max)))``, clipped.
+
+    ``T_max = hi T_k`` for free durations (``T_k`` fixed), at most ``caps[k]`` when given (the
+    held time of the segment's group: no segment can last longer).
+    """
     n = options.intervals_per_segment
     hi = options.duration_bounds[1] if options.durations == "free" else 1.0
     out = []
-    for T in durations:
-        need = max(1, int(np.ceil(T * hi / (n * options.max_step) - 1e-12)))
+    for k, T in enumerate(durations):
+        longest = T * hi if caps is None else min(T * hi, caps[k])
+        need = max(1, int(np.ceil(longest / (n * options.max_step) - 1e-12)))
         m = 1 << int(np.ceil(np.log2(need)))
         out.append(int(min(max(m, options.min_substeps), options.max_substeps)))
     return tuple(out)
@@ -371,16 +390,61 @@ def build_structure(
         goals.append(GoalConstraint(i, node, comps, tuple(fixed)))
     durations = [s.duration for s in segments]
     path_rows = _path_rows(path_constraints, durations, {g.node for g in goals}, N)
+    held: list[tuple[int, int]] = []
+    caps = None
+    if options.holds_time:
+        start = 0
+        caps = list(durations)
+        for goal in goals:
+            end = goal.node // N
+            if end > start:
+                held.append((start, end))
+                total = float(sum(durations[start:end]))
+                caps[start:end] = [total] * (end - start)
+            start = end
+    time_bounds: tuple[tuple[float, float], ...] = ()
+    if options.objective == "time":
+        time_bounds = _time_bounds(system, strata, active, options)
     return ShootingStructure(
         strata=strata,
         active=active,
-        substeps=substeps_for([s.duration for s in segments], options),
+        substeps=substeps_for(durations, options, caps),
         intervals=N,
         goals=tuple(goals),
         rows=tuple(rows),
         free_durations=options.durations == "free",
         path_rows=path_rows,
         path_constraints=tuple(path_constraints),
+        held=tuple(held),
+        objective=options.objective,
+        time_bounds=time_bounds,
+    )
+
+
+def _time_bounds(
+    system: StratifiedSystem,
+    strata: Sequence[str],
+    active: dict[str, tuple[int, ...]],
+    options: RefinementOptions,
+) -> tuple[tuple[float, float], ...]:
+    """``(1 / vmax_j, 1 / amax_j)`` per input; every acting input must have a limit."""
+    _, vel, acc = options.time_limits()
+    names = list(system.input_names)
+    unknown = sorted((set(vel) | set(acc)) - set(names))
+    if unknown:
+        raise RefineInputError(
+            f"refine: limits name {unknown}, which are not inputs of {system.name} "
+            f"(inputs: {', '.join(names)})"
+        )
+    acting = sorted({j for s in strata for j in active[s]})
+    free = [names[j] for j in acting if names[j] not in vel and names[j] not in acc]
+    if free:
+        raise RefineInputError(
+            f"refine: objective 'time' needs a velocity or acceleration limit on every acting "
+            f"input; {', '.join(free)} has none (its motion would take no time)"
+        )
+    return tuple(
+        (1.0 / vel[n] if n in vel else 0.0, 1.0 / acc[n] if n in acc else 0.0) for n in names
     )
 
 

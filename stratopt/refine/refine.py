@@ -37,6 +37,7 @@ from stratopt.errors import StratoptError
 from stratopt.plan import Segment
 from stratopt.refine.nlp import ShootingNLP, get_nlp
 from stratopt.refine.options import (
+    COMPACT_DURATION_FLOOR,
     CONTACT_CHECK_TOLERANCE,
     INITIAL_GUESSES,
     RefineInputError,
@@ -51,6 +52,7 @@ from stratopt.refine.problem import (
 )
 from stratopt.simulate import HybridSimulation, HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing.merge import MERGE_DIRECTION_TOLERANCE
 
 STATUS_CONVERGED = "converged"
 STATUS_FAILED = "failed"
@@ -138,6 +140,18 @@ class RefineResult:
     path_min_warm: float | None = None
     relaxed_goal_components: int = 0
     simulation: HybridSimulation | None = field(default=None, repr=False, compare=False)
+    objective_name: str = "closeness"
+    segment_ends: list[int] = field(default_factory=list)
+    """Per given waypoint, the number of returned ``segments`` executed when it is reached."""
+    compacted_from: int = 0
+    """Segments of the refined plan before compaction (0 when not compacted)."""
+    total_time: float = 0.0
+    """``sum T`` of the returned ``segments``."""
+    minimum_time: float | None = None
+    """Time objective: the rest-to-rest time-optimal duration of the returned ``segments`` under
+    the limits (``sum_i tau(w_i)``, what TOPPRA retiming gives); ``minimum_time_before`` the
+    same for the LS plan."""
+    minimum_time_before: float | None = None
 
     def summary(self, include_times: bool = True) -> dict:
         """JSON-ready summary (everything but the segments).
@@ -172,6 +186,12 @@ class RefineResult:
             "path_rows": self.path_rows,
             "path_min_warm": self.path_min_warm,
             "relaxed_goal_components": self.relaxed_goal_components,
+            "objective_name": self.objective_name,
+            "segment_ends": self.segment_ends,
+            "compacted_from": self.compacted_from,
+            "total_time": self.total_time,
+            "minimum_time": self.minimum_time,
+            "minimum_time_before": self.minimum_time_before,
         }
         if not include_times:
             for key in WALL_CLOCK_KEYS:
@@ -182,6 +202,84 @@ class RefineResult:
 def effort(segments: Sequence[Segment]) -> float:
     """Control effort ``sum_k |u_k|^2 T_k`` of a plan."""
     return float(sum(float(np.dot(s.u, s.u)) * s.duration for s in segments))
+
+
+def rest_to_rest_time(
+    segments: Sequence[Segment], input_names: Sequence[str], options: RefinementOptions
+) -> float:
+    """Time-optimal duration of a plan, every segment run rest to rest under the limits.
+
+    A segment of input integral ``w = u T`` takes ``tau = b + a / b`` when ``b^2 >= a`` (trapezoid)
+    and ``2 sqrt(a)`` otherwise (triangle), with ``b = max_j |w_j| / vmax_j`` and ``a = max_j
+    |w_j| / amax_j``: the closed form that TOPPRA reproduces on a line (stratopt.timing).
+    """
+    _, vel, acc = options.time_limits()
+    vinv = np.array([1.0 / vel[n] if n in vel else 0.0 for n in input_names])
+    ainv = np.array([1.0 / acc[n] if n in acc else 0.0 for n in input_names])
+    total = 0.0
+    for seg in segments:
+        w = np.abs(np.asarray(seg.u, dtype=float)) * seg.duration
+        b, a = float(np.max(w * vinv)), float(np.max(w * ainv))
+        if b * b >= a:
+            total += b + (a / b if b > 0 else 0.0)
+        else:
+            total += 2.0 * np.sqrt(a)
+    return float(total)
+
+
+def compact(
+    segments: Sequence[Segment],
+    cuts: Sequence[int],
+    floor: float = COMPACT_DURATION_FLOOR,
+    direction_tolerance: float = MERGE_DIRECTION_TOLERANCE,
+) -> tuple[list[Segment], list[int]]:
+    """Drop segments shorter than ``floor`` and merge runs of one stratum with one input direction.
+
+    Two consecutive segments on one stratum with ``u_b = c u_a`` (``c > 0``, directions within
+    ``direction_tolerance``) follow one path (``dx/dsigma = G(x) u_hat``) and become
+    ``(u_a, T_a + c T_b)``; the exact case ``c = 1`` is the sum of the durations. Nothing is merged
+    across a boundary in ``cuts`` (boundary indices of the input plan that must survive, the
+    waypoints' ``segment_end``).
+
+    Returns
+    -------
+    segments : list of Segment
+    mapping : list of int
+        ``mapping[b]`` is the boundary of the compacted plan at boundary ``b`` of the input plan
+        (so a waypoint's ``segment_end`` e becomes ``mapping[e]``).
+    """
+    keep = {int(c) for c in cuts}
+    out: list[Segment] = []
+    mapping = [0]
+    direction: np.ndarray | None = None
+    speed = 0.0
+    open_run = False  # the last output segment may absorb the next one
+    for k, seg in enumerate(segments):
+        u = np.asarray(seg.u, dtype=float)
+        norm = float(np.linalg.norm(u))
+        if seg.duration < floor:
+            mapping.append(len(out))
+            if (k + 1) in keep:
+                open_run = False
+            continue
+        moving = norm > 0
+        if (
+            open_run
+            and out
+            and seg.stratum == out[-1].stratum
+            and ((not moving and direction is None) or (moving and direction is not None))
+            and (not moving or float(np.linalg.norm(u / norm - direction)) <= direction_tolerance)
+        ):
+            last = out[-1]
+            extra = seg.duration if not moving else norm / speed * seg.duration
+            out[-1] = Segment(last.stratum, last.duration + extra, last.u, last.label)
+        else:
+            out.append(seg)
+            direction = u / norm if moving else None
+            speed = norm
+        open_run = (k + 1) not in keep
+        mapping.append(len(out))
+    return out, mapping
 
 
 def stratum_sequence(segments: Sequence[Segment]) -> list[str]:
@@ -230,8 +328,30 @@ def initial_guess(
     raise RefineInputError(f"refine: initial = {kind!r}; expected one of {INITIAL_GUESSES}")
 
 
+def objective_weights(options: RefinementOptions) -> tuple[float, float, float]:
+    """``(w_e, w_r, w_s)`` of the NLP for the named objective (``RefinementOptions.objective``).
+
+    closeness: ``(effort_weight, warm_weight, 0)``; effort: ``(1, regularisation, 0)``; smooth:
+    ``(1, regularisation, smooth_weight)``; time: ``(0, regularisation, 0)`` (the time term has
+    weight 1).
+    """
+    if options.objective == "closeness":
+        return options.effort_weight, options.warm_weight, 0.0
+    if options.objective == "effort":
+        return 1.0, options.regularisation, 0.0
+    if options.objective == "smooth":
+        return 1.0, options.regularisation, options.smooth_weight
+    return 0.0, options.regularisation, 0.0
+
+
 def _residuals(boundary: np.ndarray, nodes: Sequence[int], goals: Sequence[np.ndarray]):
     return [float(np.linalg.norm(boundary[i] - g)) for i, g in zip(nodes, goals, strict=True)]
+
+
+def _misses(sim, ends, constrained, goal_states, options) -> bool:
+    """The re-simulation misses a constrained point by more than the tolerance."""
+    errs = _residuals(sim.boundary_states, [ends[i] for i in constrained], goal_states)
+    return max(errs) > options.residual_tolerance or bool(sim.violations)
 
 
 def refine(
@@ -319,8 +439,12 @@ def refine(
         for i, g in enumerate(goal_states):
             if g.shape != (system.n,) or not np.all(np.isfinite(g)):
                 raise RefineInputError(f"refine: goals[{i}] must be {system.n} finite values")
-    # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults
-    solver_options = options.replace(warm_barrier=options.warm_barrier and initial == "warm")
+    # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults.
+    # The time objective's warm start sits on its rows (s_i = b_i): IPOPT's default barrier there
+    # (measured on the unicycle: restoration failed with the warm-start settings)
+    solver_options = options.replace(
+        warm_barrier=options.warm_barrier and initial == "warm" and options.objective != "time"
+    )
     nlp, cached = get_nlp(system, structure, solver_options)
     build_time = 0.0 if cached else nlp.build_time
     durations = np.array([s.duration for s in plan_segments])
@@ -367,8 +491,23 @@ def refine(
             relaxed_goal_components=kw.pop("relaxed_goal_components", 0),
             path_min_warm=kw.pop("path_min_warm", None),
             simulation=kw.pop("simulation", ls_sim if segs is plan_segments else None),
+            objective_name=options.objective,
+            segment_ends=(
+                [int(w.segment_end) for w in waypoints]
+                if segs is plan_segments or "segment_ends" not in kw
+                else kw.pop("segment_ends")
+            ),
+            compacted_from=kw.pop("compacted_from", 0) if segs is not plan_segments else 0,
+            total_time=float(sum(sg.duration for sg in segs)),
+            minimum_time=timed(segs),
+            minimum_time_before=timed(plan_segments),
             **sizes,
         )
+
+    def timed(segs) -> float | None:
+        if options.objective != "time":
+            return None
+        return rest_to_rest_time(segs, system.input_names, options)
 
     # goals that contradict a contact constraint at their node: infeasible before any solve
     for goal, g in zip(structure.goals, goal_states, strict=True):
@@ -398,9 +537,8 @@ def refine(
         seed,
     )
     selection = nlp.select_pieces(warm_states)
-    p = nlp.parameters(
-        x0, goal_states, durations, z_warm, options.effort_weight, options.warm_weight, selection
-    )
+    w_e, w_r, w_s = objective_weights(options)
+    p = nlp.parameters(x0, goal_states, durations, z_warm, w_e, w_r, selection, w_s)
     lbx, ubx, lbg, ubg = nlp.bounds(durations, options)
     relaxed = 0
     if options.relax_dependent_goals:
@@ -437,9 +575,22 @@ def refine(
             residuals_after=[float("nan")] * len(before),
             **solved,
         )
+    N_ends = [int(w.segment_end) * N for w in waypoints]
+    same = stratum_sequence(refined) == stratum_sequence(plan_segments)
+    full_plan, full_ends = refined, N_ends
+    compacted_from = 0
+    if options.compacts:
+        compacted, mapping = compact(refined, N_ends)
+        if len(compacted) < len(refined):
+            refined, N_ends = compacted, [mapping[e] for e in N_ends]
+            compacted_from = len(full_plan)
     t_v = time.perf_counter()
     try:
         sim = simulator.run(x0, refined)
+        if compacted_from and _misses(sim, N_ends, constrained, goal_states, options):
+            # compaction moved an end point beyond the tolerance: the full refined plan instead
+            refined, N_ends, compacted_from = full_plan, full_ends, 0
+            sim = simulator.run(x0, refined)
     except (StratoptError, ValueError, OverflowError) as exc:
         return result(
             STATUS_FAILED,
@@ -449,8 +600,7 @@ def refine(
             **solved,
         )
     verify_time += time.perf_counter() - t_v
-    after = _residuals(sim.boundary_states, [g.node for g in structure.goals], goal_states)
-    same = stratum_sequence(refined) == stratum_sequence(plan_segments)
+    after = _residuals(sim.boundary_states, [N_ends[i] for i in constrained], goal_states)
     checks = {
         "refined_segments": refined,
         "residual_after": max(after),
@@ -458,6 +608,8 @@ def refine(
         "same_stratum_sequence": same,
         "violations": list(sim.violations),
         "verify_time": verify_time,
+        "segment_ends": N_ends,
+        "compacted_from": compacted_from,
     }
     problems = []
     if max(after) > options.residual_tolerance:
