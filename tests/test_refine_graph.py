@@ -103,11 +103,12 @@ def _random_point(nlp, seed: int = 0):
     p = SCALE * rng.standard_normal(nlp.n_parameters)
     K = nlp.structure.n_segments
     durations = rng.uniform(*DURATION_RANGE, K)
-    start = nlp.n_parameters - 2 - nlp.n_selection - nlp.n_variables - K
+    held = len(nlp.structure.held)
+    start = nlp.n_parameters - 3 - held - nlp.n_selection - nlp.n_variables - K
     p[start : start + K] = durations
     if nlp.t_index is not None:
         z[nlp.t_index] = rng.uniform(*DURATION_RANGE, K)
-    p[-2:] = (0.7, 1.3)  # w_e, w_r
+    p[-3:] = (0.7, 1.3, 0.0)  # w_e, w_r, w_s
     return z, p, durations
 
 
@@ -143,8 +144,9 @@ def _reference(system, structure, nlp):
         states[0] = p[:n]
         goals = p[n : n + G * n].reshape(G, n)
         z_ref = p[n + G * n + K : n + G * n + K + nlp.n_variables]
-        sigma = p[n + G * n + K + nlp.n_variables : -2]
-        w_e, w_r = p[-2:]
+        # p = (x0, goals, T, z_ref, sigma, held times, w_e, w_r, w_s)
+        sigma = p[n + G * n + K + nlp.n_variables : len(p) - 3 - len(structure.held)]
+        w_e, w_r = p[-3], p[-2]
         g, kinds, effort = [], [], 0.0
         for k, s in enumerate(structure.strata):
             for j in range(N):

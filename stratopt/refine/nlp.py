@@ -335,7 +335,7 @@ class ShootingNLP:
 
     # -------------------------------------------------------------------- the graphs
     def _time_row_layout(self) -> list[tuple[int, int]]:
-        """``(interval, rows)``: the rows ``s_i -+ w_ij / vmax_j``, ``a_i -+ w_ij / amax_j``."""
+        """``(interval, rows)``: the rows ``s_i -+ w_ij / vmax_j``, ``s_i q_i -+ w_ij / amax_j``."""
         N, bounds = self.structure.intervals, self.structure.time_bounds
         out = []
         for k, s in enumerate(self.structure.strata):
@@ -354,8 +354,8 @@ class ShootingNLP:
             w = u[i] * dt
             if bounds[j][0] > 0:
                 rows += [s - w * bounds[j][0], s + w * bounds[j][0]]
-            if bounds[j][1] > 0:
-                rows += [a - w * bounds[j][1], a + w * bounds[j][1]]
+            if bounds[j][1] > 0:  # a is q_i = (acceleration part) / s_i: no division in the NLP
+                rows += [s * a - w * bounds[j][1], s * a + w * bounds[j][1]]
         return u, s, a, dt, ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
     def _objective(self, z, p, effort):
@@ -363,7 +363,7 @@ class ShootingNLP:
 
         ``changes = sum_i |U_{i+1} - U_i|^2`` over consecutive intervals (inputs that do not act
         count as 0), built only when ``w_s`` can be nonzero (objective smooth); the time term is
-        ``sum_i (s_i + a_i / s_i)`` (objective time).
+        ``sum_i (s_i + q_i)`` (objective time; ``q_i`` are the ``a_index`` variables).
         """
         z_ref = p[self._ref_start : self._ref_start + self.n_variables]
         w_e, w_r, w_s = p[-3], p[-2], p[-1]
@@ -371,8 +371,7 @@ class ShootingNLP:
         if self.structure.objective == "smooth":
             f = f + w_s * self._changes(z)
         if self.timed:
-            s_var, a_var = z[self.s_index.tolist()], z[self.a_index.tolist()]
-            f = f + ca.sum1(s_var + a_var / s_var)
+            f = f + ca.sum1(z[self.s_index.tolist()]) + ca.sum1(z[self.a_index.tolist()])
         return f
 
     def _changes(self, z):
@@ -558,7 +557,7 @@ class ShootingNLP:
                 )
             )
             row += 1
-        # time rows s_i -+ w_ij / vmax_j, a_i -+ w_ij / amax_j, one block per stratum
+        # time rows s_i -+ w_ij / vmax_j, s_i q_i -+ w_ij / amax_j, one block per stratum
         if self.timed:
             members: dict[str, list[tuple[int, int, int]]] = {}
             layout = dict(self._time_rows)
@@ -853,11 +852,11 @@ class ShootingNLP:
     def time_guess(
         self, inputs: Sequence[np.ndarray], durations: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(s_i, a_i)`` at given inputs: ``a = max_j |w_j| / amax_j``, ``s = max(b, sqrt a)``.
+        """``(s_i, q_i)`` at given inputs: ``s = max(b, sqrt A)``, ``q = A / s``.
 
-        ``b = max_j |w_j| / vmax_j`` with ``w = U_i dt_i``: the smallest ``s`` the rows allow and
-        the minimiser of ``s + a / s`` over ``s >= b``, so ``s + a / s`` is the interval's
-        rest-to-rest minimum time (the closed form of :func:`stratopt.timing.minimum_time`).
+        ``b = max_j |w_j| / vmax_j`` and ``A = max_j |w_j| / amax_j`` with ``w = U_i dt_i``;
+        ``s`` minimises ``s + A / s`` over ``s >= b``, so ``s + q`` is the interval's rest-to-rest
+        minimum time (the closed form of :func:`stratopt.timing.minimum_time`).
         """
         N, bounds = self.structure.intervals, np.array(self.structure.time_bounds)
         s_out, a_out = [], []
@@ -865,16 +864,16 @@ class ShootingNLP:
             w = np.abs(np.asarray(inputs[k], dtype=float)) * (float(durations[k]) / N)
             b = np.max(w * bounds[:, 0], axis=1)
             a = np.max(w * bounds[:, 1], axis=1)
-            s_out.append(np.maximum(np.maximum(b, np.sqrt(a)), TIME_SPEED_FLOOR))
-            a_out.append(a)
+            sk = np.maximum(np.maximum(b, np.sqrt(a)), TIME_SPEED_FLOOR)
+            s_out.append(sk)
+            a_out.append(a / sk)
         return np.concatenate(s_out), np.concatenate(a_out)
 
     def time_of(self, z: np.ndarray) -> float:
-        """``sum_i (s_i + a_i / s_i)`` at ``z`` (the time objective's value, 0 if not timed)."""
+        """``sum_i (s_i + q_i)`` at ``z`` (the time objective's value, 0 if not timed)."""
         if not self.timed:
             return 0.0
-        sv, av = z[self.s_index], z[self.a_index]
-        return float(np.sum(sv + av / sv))
+        return float(np.sum(z[self.s_index]) + np.sum(z[self.a_index]))
 
     def unpack(
         self, z: np.ndarray, durations: np.ndarray

@@ -360,6 +360,69 @@ def refine(
     x0: Sequence[float],
     waypoints: Sequence[WaypointLike],
     options: RefinementOptions | None = None,
+    **kw,
+) -> RefineResult:
+    """Refine an LS plan so that it meets its described points exactly, same stratum sequence.
+
+    See :func:`refine_once` for the parameters. For objective ``time`` from the warm start, when
+    the time NLP fails from the LS plan (its rows start active and IPOPT's restoration can fail:
+    1 of 5 unicycle goals), the plan is first refined for ``effort`` (same options otherwise) and
+    the time NLP started from that exact, smoother plan; the better of the two outcomes is
+    returned (``message`` says which).
+    """
+    t0 = time.perf_counter()
+    options = options or RefinementOptions()
+    first = refine_once(plan_segments, system, x0, waypoints, options, **kw)
+    if first.success or options.objective != "time" or kw.get("initial", "warm") != "warm":
+        return first
+    smooth = refine_once(
+        plan_segments,
+        system,
+        x0,
+        waypoints,
+        options.replace(objective="effort", compact=False),
+        **kw,
+    )
+    if not smooth.success:
+        return first
+    moved = [_at(w, end) for w, end in zip(waypoints, smooth.segment_ends, strict=True)]
+    second = refine_once(
+        smooth.segments,
+        system,
+        x0,
+        moved,
+        options.replace(intervals_per_segment=1),
+        **kw,
+    )
+    if not second.success:
+        return first
+    second.minimum_time_before = first.minimum_time_before
+    second.residual_before, second.residuals_before = first.residual_before, first.residuals_before
+    second.message += " (time NLP from the effort-refined plan; from the LS plan: " + (
+        first.ipopt_status + ")"
+    )
+    second.iterations += smooth.iterations + first.iterations
+    second.wall_time = time.perf_counter() - t0
+    return second
+
+
+@dataclass
+class _Waypoint:
+    state: Sequence[float]
+    kind: str
+    segment_end: int
+
+
+def _at(w: WaypointLike, end: int) -> _Waypoint:
+    return _Waypoint(w.state, w.kind, int(end))
+
+
+def refine_once(
+    plan_segments: Sequence[Segment],
+    system: StratifiedSystem,
+    x0: Sequence[float],
+    waypoints: Sequence[WaypointLike],
+    options: RefinementOptions | None = None,
     *,
     initial: str = "warm",
     seed: int | None = 0,

@@ -1,0 +1,168 @@
+"""Named refinement objectives (effort, time, smooth), held times, compaction, the refine: switch.
+
+Small seeded unicycle cases (seconds). Every claim about a plan is checked by the independent
+re-simulation (SciPy DOP853), not by the NLP.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stratopt.compare.runner import sample_on_mesh
+from stratopt.config import ConfigError, load_run
+from stratopt.config.schema import RefineOptions
+from stratopt.pipeline import build_planner, build_system
+from stratopt.plan import PlanWaypoint, Segment
+from stratopt.refine import RefineInputError, RefinementOptions, effort, refine, stratum_sequence
+from stratopt.refine.refine import compact, rest_to_rest_time
+from stratopt.simulate import HybridSimulator
+from stratopt.timing import Limits, retime
+from tests.conftest import CONFIGS
+
+TARGET = 1e-9
+LIMITS = {"velocity": {"v": 0.5, "w": 1.0}, "acceleration": {"v": 1.0, "w": 2.0}}
+
+
+@pytest.fixture(scope="module")
+def unicycle():
+    """The unicycle, a sideways goal and its iterated LS plan (exact to 1e-9)."""
+    run = load_run(CONFIGS / "compare" / "unicycle.yaml")
+    system, _ = build_system(run.problem)
+    setup = build_planner(run, system)
+    x0, goal = np.zeros(3), np.array([0.1, 0.4, 0.2])
+    res = setup.planner.solve(x0, goal, setup.executor, 1e-9, 20)
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(res.segments))]
+    return system, x0, goal, list(res.segments), wps
+
+
+def _end_error(system, x0, segments, end, goal):
+    sim = HybridSimulator(system).run(x0, segments)
+    return float(np.linalg.norm(sim.boundary_states[end] - goal)), sim.violations
+
+
+def test_effort_at_the_ls_time_is_exact_and_cheaper(unicycle):
+    system, x0, goal, segs, wps = unicycle
+    res = refine(segs, system, x0, wps, RefinementOptions(objective="effort"))
+    assert res.success, res.message
+    err, violations = _end_error(system, x0, res.segments, res.segment_ends[0], goal)
+    assert err <= TARGET and not violations
+    total = sum(s.duration for s in segs)
+    assert abs(res.total_time - total) <= 1e-9 * total
+    # an LS plan runs unit inputs on one generator at a time: far from the effort optimum
+    assert effort(res.segments) < 0.6 * effort(segs)
+    closeness = refine(segs, system, x0, wps, RefinementOptions())
+    assert effort(res.segments) < effort(closeness.segments)
+
+
+def test_free_durations_hold_the_total_time_and_compaction_stays_exact(unicycle):
+    system, x0, goal, segs, wps = unicycle
+    fixed = refine(segs, system, x0, wps, RefinementOptions(objective="effort"))
+    opts = RefinementOptions(
+        objective="effort", durations="free", duration_bounds=(0.0, 10.0), max_iterations=3000
+    )
+    res = refine(segs, system, x0, wps, opts)
+    assert res.success, res.message
+    total = sum(s.duration for s in segs)
+    assert abs(res.total_time - total) <= 1e-7 * total  # held, not stretched to hi * T
+    assert effort(res.segments) <= effort(fixed.segments) * (1 + 1e-6)
+    err, violations = _end_error(system, x0, res.segments, res.segment_ends[0], goal)
+    assert err <= TARGET and not violations
+    assert res.segment_ends[0] == len(res.segments)
+
+
+def test_time_objective_shortens_the_toppra_time(unicycle):
+    system, x0, goal, segs, wps = unicycle
+    opts = RefinementOptions(objective="time", intervals_per_segment=1, limits=LIMITS)
+    res = refine(segs, system, x0, wps, opts)
+    assert res.success, res.message
+    err, _ = _end_error(system, x0, res.segments, res.segment_ends[0], goal)
+    assert err <= TARGET
+    limits = Limits.from_mapping(LIMITS)
+    before = retime(segs, system, limits, "time_optimal", x0=x0).total_duration
+    after = retime(res.segments, system, limits, "time_optimal", x0=x0).total_duration
+    # the closed form the NLP minimises is TOPPRA's rest-to-rest time
+    assert res.minimum_time_before == pytest.approx(before, rel=1e-3)
+    assert res.minimum_time == pytest.approx(after, rel=1e-3)
+    assert after < 0.9 * before
+
+
+def test_time_objective_needs_limits():
+    with pytest.raises(RefineInputError, match="limits"):
+        RefinementOptions(objective="time")
+
+
+def test_rest_to_rest_time_closed_form():
+    opts = RefinementOptions(objective="time", limits=LIMITS)
+    # v-line of length 1: trapezoid (vmax 0.5, amax 1): 1 / 0.5 + 0.5 / 1 = 2.5
+    assert rest_to_rest_time([Segment("S", 1.0, (1.0, 0.0))], ("v", "w"), opts) == 2.5
+    # w-line of length 0.2: triangle 2 sqrt(0.2 / 2)
+    got = rest_to_rest_time([Segment("S", 0.2, (0.0, 1.0))], ("v", "w"), opts)
+    assert got == pytest.approx(2 * np.sqrt(0.1))
+
+
+def test_smooth_objective_has_smaller_input_changes(unicycle):
+    system, x0, goal, segs, wps = unicycle
+
+    def changes(segments):
+        u = np.array([s.u for s in segments])
+        return float(np.sum(np.diff(u, axis=0) ** 2))
+
+    eff = refine(segs, system, x0, wps, RefinementOptions(objective="effort", compact=False))
+    smo = refine(segs, system, x0, wps, RefinementOptions(objective="smooth", smooth_weight=10.0))
+    assert eff.success and smo.success, (eff.message, smo.message)
+    assert changes(smo.segments) < changes(eff.segments)
+    assert _end_error(system, x0, smo.segments, smo.segment_ends[0], goal)[0] <= TARGET
+
+
+def test_compact_drops_zero_length_and_merges_equal_directions_but_not_across_cuts():
+    a, b = (1.0, 0.0), (0.0, 1.0)
+    plan = [
+        Segment("S1", 1.0, a),
+        Segment("S1", 0.0, b),  # zero length: dropped
+        Segment("S1", 2.0, (2.0, 0.0)),  # same direction as a: merged (duration 2 * 2)
+        Segment("S1", 1.0, b),  # waypoint after this one
+        Segment("S1", 1.0, b),  # same direction, but across the cut
+        Segment("S2", 1.0, b),  # other stratum
+    ]
+    out, mapping = compact(plan, cuts=[4])
+    assert [(s.stratum, s.duration, s.u) for s in out] == [
+        ("S1", 5.0, a),
+        ("S1", 1.0, b),
+        ("S1", 1.0, b),
+        ("S2", 1.0, b),
+    ]
+    assert mapping == [0, 1, 1, 1, 2, 3, 4]
+    assert stratum_sequence(out) == stratum_sequence(plan)
+
+
+def test_sample_on_mesh_keeps_visits_and_time():
+    plan = [
+        Segment("S1", 1.0, (1.0, 0.0)),
+        Segment("S1", 3.0, (0.0, 1.0)),
+        Segment("S2", 0.5, (1.0, 1.0)),
+        Segment("S1", 0.0, (1.0, 0.0)),
+    ]
+    mesh = sample_on_mesh(plan, intervals=45, min_per_visit=2)
+    assert stratum_sequence(mesh) == stratum_sequence(plan)
+    assert sum(s.duration for s in mesh) == pytest.approx(4.5)
+    first = list(mesh[:40])
+    assert len(first) == 40 and first[0].u == (1.0, 0.0) and first[-1].u == (0.0, 1.0)
+
+
+def test_a_refine_section_that_sets_anything_enables_refinement():
+    assert RefineOptions.model_validate({"intervals_per_segment": 8}).enabled
+    assert RefineOptions.model_validate({"objective": "effort"}).objective == "effort"
+    assert not RefineOptions.model_validate({}).enabled
+    assert not RefineOptions.model_validate({"enabled": False}).enabled
+
+
+def test_refine_off_with_other_keys_is_an_error(tmp_path):
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text(
+        f"name: r\nproblem: {CONFIGS.parent / 'problems' / 'unicycle.yaml'}\n"
+        "start: {x: 0, y: 0, th: 0}\nwaypoints:\n  - {x: 0, y: 0.5, th: 0}\n"
+        "refine: {enabled: false, effort_weight: 1.0}\n"
+    )
+    with pytest.raises(ConfigError, match="would be ignored"):
+        load_run(cfg)
