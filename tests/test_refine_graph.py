@@ -256,3 +256,80 @@ def test_mapped_blocks_equal_the_inlined_sx_graph(system, built):
             np.testing.assert_allclose(a.full(), b.full(), rtol=0, atol=VALUE_TOL, err_msg=name)
     for name in ("kinds", "row_nodes", "path_lower"):
         np.testing.assert_array_equal(getattr(nlp, name), getattr(sx, name))
+
+
+NEW_OBJECTIVES = {
+    "effort_held": {"objective": "effort", "durations": "free"},
+    "smooth_held": {"objective": "smooth", "durations": "free"},
+    "time_fixed": {"objective": "time"},
+    "time_free": {"objective": "time", "durations": "free"},
+}
+TOY_LIMITS = {"velocity": {"v": 0.5, "w": 1.0}, "acceleration": {"v": 1.0, "a": 2.0}}
+
+
+@pytest.fixture(scope="module", params=sorted(NEW_OBJECTIVES))
+def built_objective(request, system):
+    """The toy NLP with a named objective (held-time and time rows), blocks and SX graphs."""
+    options = RefinementOptions(
+        max_step=MAX_STEP,
+        lift_clearance=CLEARANCE,
+        limits=TOY_LIMITS,
+        **NEW_OBJECTIVES[request.param],
+    )
+    structure = build_structure(
+        system,
+        [Segment(s, T, (0.1, -0.2, 0.3)) for s, T in PLAN],
+        [Waypoint((0.2,) * 5, "described", 2), Waypoint((0.3,) * 5, "described", len(PLAN))],
+        options,
+    )
+    return (
+        ShootingNLP(system, structure, options),
+        ShootingNLP(system, structure, options, graph="sx"),
+        structure,
+    )
+
+
+def test_named_objectives_blocks_equal_sx_and_fd_hessian(built_objective):
+    nlp, sx, structure = built_objective
+    if structure.objective == "time":
+        assert "time" in set(nlp.kinds)
+    if structure.free_durations and structure.objective != "time":
+        assert list(nlp.kinds).count("hold") == len(structure.held) == 2
+    z, p, _ = _random_point(nlp, seed=6)
+    p[-1] = 0.9  # w_s
+    if nlp.timed:
+        z[nlp.s_index] = np.abs(z[nlp.s_index]) + 0.1
+    lam = np.random.default_rng(7).standard_normal(nlp.n_constraints)
+    for name, args in [
+        ("nlp_f", (z, p)),
+        ("nlp_g", (z, p)),
+        ("nlp_jac_g", (z, p)),
+        ("nlp_hess_l", (z, p, 0.6, lam)),
+    ]:
+        ours = nlp.solver.get_function(name)(*args)
+        ref = sx.solver.get_function(name)(*args)
+        ours, ref = (v if isinstance(v, (list, tuple)) else [v] for v in (ours, ref))
+        for a, b in zip(ours, ref, strict=True):
+            np.testing.assert_allclose(
+                ca.DM(a).full(), ca.DM(b).full(), rtol=0, atol=1e-11, err_msg=name
+            )
+    # the held rows: sum of the group's durations minus its held time
+    g = np.asarray(nlp.solver.get_function("nlp_g")(z, p)).ravel()
+    for r, (a, b) in zip(np.flatnonzero(nlp.kinds == "hold"), structure.held, strict=True):
+        t_h = p[nlp._held_start + list(structure.held).index((a, b))]
+        assert g[r] == pytest.approx(np.sum(z[nlp.t_index[a:b]]) - t_h, abs=1e-14)
+    jac_g = nlp.solver.get_function("nlp_jac_g")
+    grad_f = nlp.solver.get_function("nlp_grad_f")
+
+    def grad_lagrangian(zz):
+        J = ca.DM(jac_g(zz, p)[1]).full()
+        return 0.6 * np.asarray(grad_f(zz, p)[1]).ravel() + J.T @ lam
+
+    upper = ca.DM(nlp.solver.get_function("nlp_hess_l")(z, p, 0.6, lam)).full()
+    H = upper + upper.T - np.diag(np.diag(upper))
+    fd = np.empty_like(H)
+    for j in range(nlp.n_variables):
+        e = np.zeros(nlp.n_variables)
+        e[j] = FD_STEP
+        fd[:, j] = (grad_lagrangian(z + e) - grad_lagrangian(z - e)) / (2 * FD_STEP)
+    np.testing.assert_allclose(H, fd, rtol=0, atol=FD_TOL)
