@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from stratopt.compare.report import targets, write_report
+from stratopt.compare.report import CSV_COLUMNS, CSV_NAME, targets, write_report
 from stratopt.compare.runner import VARIANTS, run_comparison
 from stratopt.config import load_run
 from stratopt.pipeline import build_system
@@ -17,7 +17,8 @@ from .conftest import CONFIGS
 @pytest.mark.parametrize("config", ["unicycle"])
 def test_small_comparison(tmp_path, config):
     run = load_run(CONFIGS / "compare" / f"{config}.yaml")
-    run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": 2}))
+    small = {"goals": 2, "reference_intervals": 40, "reference_starts": 1}
+    run = dataclasses.replace(run, compare=run.compare.model_copy(update=small))
     system, _ = build_system(run.problem)
     cmp = run_comparison(run, system)
     variants = {r.variant for r in cmp.results}
@@ -31,3 +32,16 @@ def test_small_comparison(tmp_path, config):
     text = write_report(cmp, tmp_path)
     assert "same stratum sequence" in text
     assert any("Warm-started refinement meets the end point" in t for t in targets(cmp))
+    # the reference is exact and at the warm start's total time; the gaps are measured
+    for ref, w in zip(cmp.of("reference"), warm, strict=True):
+        assert ref.success and ref.error <= 1e-9
+        assert ref.total_time == pytest.approx(w.total_time, rel=1e-9)
+        assert w.gap is not None and w.gap > -0.05  # a coarser mesh cannot beat it by much
+    assert all(r.gap is None for r in cmp.of("ls_paper"))  # another total time: no gap
+    # minimum time under the unicycle's limits: never longer than the TOPPRA-retimed LS plan
+    base = {r.goal: r.total_time for r in cmp.of("ls_toppra")}
+    assert all(r.total_time <= base[r.goal] * (1 + 1e-9) for r in cmp.of("refine_time"))
+    rows = (tmp_path / CSV_NAME).read_text().splitlines()
+    assert rows[0].split(",") == list(CSV_COLUMNS)
+    assert len(rows) == 1 + len(cmp.results)
+    assert "Optimality gap" in text and "Objective `time`" in text
