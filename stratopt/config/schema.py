@@ -409,6 +409,8 @@ class RefineOptions(StrictModel):
     """Objective smooth: weight of sum |U_{i+1} - U_i|^2 against the effort."""
     hold_time: StrictBool | None = None
     """With durations: free, keep the time of every described point (default: true for effort and smooth, false for time and closeness)."""
+    coarse_mesh: Annotated[int, Field(strict=True, ge=1)] | None = None
+    """Compaction of long plans: re-cut the LS plan into about this many pieces (every stratum switch and waypoint kept, average inputs, the LS states at the cuts as the start of the node states) and refine that instead."""
     compact: StrictBool | None = None
     """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT

@@ -135,6 +135,12 @@ class RefinementOptions:
         intervals of one stratum with equal inputs (:func:`stratopt.refine.compact`); the
         compacted plan is what is re-simulated and returned. None means true except for
         ``closeness``.
+    coarse_mesh : int or None
+        Compaction of long plans: re-cut the plan into about this many pieces at its own
+        boundaries (:func:`stratopt.refine.refine.coarse_plan`, keeping every stratum switch and
+        waypoint), each running the plan's average input, and start the node states at the plan's
+        re-simulated states at the cuts; then refine with ``intervals_per_segment`` intervals per
+        piece. None refines the plan as it is.
     limits : mapping or None
         The problem's limits as ``{"velocity": {input: bound}, "acceleration": {input: bound}}``;
         required by the ``time`` objective (a missing input is unbounded there).
@@ -183,6 +189,7 @@ class RefinementOptions:
     hold_time: bool | None = None
     compact: bool | None = None
     limits: dict | None = None
+    coarse_mesh: int | None = None
     noise_scale: float = DEFAULT_NOISE_SCALE
     residual_tolerance: float = DEFAULT_RESIDUAL_TOLERANCE
     max_iterations: int = DEFAULT_MAX_ITERATIONS
@@ -228,6 +235,12 @@ class RefinementOptions:
                 raise bad(name, "None, true or false")
         if self.limits is not None:
             self._check_limits()
+        if self.coarse_mesh is not None and (
+            isinstance(self.coarse_mesh, bool)
+            or not isinstance(self.coarse_mesh, int)
+            or self.coarse_mesh < 1
+        ):
+            raise bad("coarse_mesh", "None or an integer >= 1")
         if self.objective == "time" and not self.time_limits()[0]:
             raise bad(
                 "limits",

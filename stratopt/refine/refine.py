@@ -282,6 +282,50 @@ def compact(
     return out, mapping
 
 
+def coarse_plan(
+    segments: Sequence[Segment], ends: Sequence[int], intervals: int
+) -> tuple[list[Segment], list[int]]:
+    """The plan re-cut into about ``intervals`` pieces at its own boundaries (compaction's guess).
+
+    Cuts are kept at every stratum switch and every waypoint end; inside each stretch between
+    them of duration ``D`` the cuts are the plan's boundaries nearest to ``max(1, round(intervals
+    D / T))`` equal steps of time. A piece ``[b_j, b_{j+1})`` runs the average input ``sum u_k T_k
+    / sum T_k`` for ``sum T_k`` (the net first-order motion; the bracket motion is lost, which is
+    why the refinement starts its node states at the LS plan's states at the cuts).
+
+    Returns
+    -------
+    segments : list of Segment
+    cuts : list of int
+        The boundaries of the input plan kept, ``0 = cuts[0] < ... < cuts[-1] = len(segments)``.
+    """
+    K = len(segments)
+    T = np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
+    fixed = {0, K} | {int(e) for e in ends}
+    fixed |= {k for k in range(1, K) if segments[k].stratum != segments[k - 1].stratum}
+    fixed_sorted = sorted(fixed)
+    cuts = set(fixed_sorted)
+    total = float(T[-1]) if T[-1] > 0 else 1.0
+    for a, b in zip(fixed_sorted[:-1], fixed_sorted[1:], strict=True):
+        D = float(T[b] - T[a])
+        pieces = max(1, int(round(intervals * D / total)))
+        for j in range(1, pieces):
+            t = T[a] + j * D / pieces
+            k = int(np.clip(np.searchsorted(T, t), a + 1, b - 1)) if b - a > 1 else a
+            if a < k < b:
+                cuts.add(k)
+    cuts_list = sorted(cuts)
+    out = []
+    for a, b in zip(cuts_list[:-1], cuts_list[1:], strict=True):
+        D = float(T[b] - T[a])
+        if D > 0:
+            u = sum(np.asarray(s.u, dtype=float) * s.duration for s in segments[a:b]) / D
+        else:
+            u = np.asarray(segments[a].u, dtype=float)
+        out.append(Segment(segments[a].stratum, D, tuple(float(v) for v in u), segments[a].label))
+    return out, cuts_list
+
+
 def stratum_sequence(segments: Sequence[Segment]) -> list[str]:
     """Strata in visiting order, consecutive repeats merged."""
     out: list[str] = []
@@ -391,7 +435,7 @@ def refine(
         system,
         x0,
         moved,
-        options.replace(intervals_per_segment=1),
+        options.replace(intervals_per_segment=1, coarse_mesh=None),
         **kw,
     )
     if not second.success:
@@ -489,6 +533,18 @@ def refine_once(
             f"of {system.name}"
         )
     x0 = np.asarray(x0, dtype=float)
+    simulator = HybridSimulator(verify_system or system)
+    t_v = time.perf_counter()
+    original, original_ends = plan_segments, [int(w.segment_end) for w in waypoints]
+    ls_sim = simulator.run(x0, original)
+    verify_time = time.perf_counter() - t_v
+    node_guess = None
+    if options.coarse_mesh is not None:
+        if path_constraints:
+            raise RefineInputError("refine: coarse_mesh cannot be combined with path constraints")
+        plan_segments, cuts = coarse_plan(original, original_ends, options.coarse_mesh)
+        waypoints = [_at(w, cuts.index(e)) for w, e in zip(waypoints, original_ends, strict=True)]
+        node_guess = ls_sim.boundary_states[cuts]
     structure = build_structure(system, plan_segments, waypoints, options, path_constraints)
     constrained = [g.waypoint for g in structure.goals]
     if goals is None:
@@ -518,16 +574,12 @@ def refine_once(
         "path_rows": len(structure.path_rows),
     }
 
-    simulator = HybridSimulator(verify_system or system)
-    t_v = time.perf_counter()
-    ls_sim = simulator.run(x0, plan_segments)
-    verify_time = time.perf_counter() - t_v
     before = _residuals(
-        ls_sim.boundary_states, [int(waypoints[i].segment_end) for i in constrained], goal_states
+        ls_sim.boundary_states, [original_ends[i] for i in constrained], goal_states
     )
 
     def result(status: str, message: str, **kw) -> RefineResult:
-        segs = kw.pop("segments", plan_segments)
+        segs = kw.pop("segments", original)
         return RefineResult(
             status=status,
             message=message,
@@ -553,17 +605,17 @@ def refine_once(
             waypoints=constrained,
             relaxed_goal_components=kw.pop("relaxed_goal_components", 0),
             path_min_warm=kw.pop("path_min_warm", None),
-            simulation=kw.pop("simulation", ls_sim if segs is plan_segments else None),
+            simulation=kw.pop("simulation", ls_sim if segs is original else None),
             objective_name=options.objective,
             segment_ends=(
-                [int(w.segment_end) for w in waypoints]
-                if segs is plan_segments or "segment_ends" not in kw
+                list(original_ends)
+                if segs is original or "segment_ends" not in kw
                 else kw.pop("segment_ends")
             ),
-            compacted_from=kw.pop("compacted_from", 0) if segs is not plan_segments else 0,
+            compacted_from=kw.pop("compacted_from", 0) if segs is not original else 0,
             total_time=float(sum(sg.duration for sg in segs)),
             minimum_time=timed(segs),
-            minimum_time_before=timed(plan_segments),
+            minimum_time_before=timed(original),
             **sizes,
         )
 
@@ -586,7 +638,13 @@ def refine_once(
 
     N = options.intervals_per_segment
     warm_inputs = [np.tile(np.asarray(s.u, dtype=float), (N, 1)) for s in plan_segments]
-    warm_states = nlp.rollout(x0, warm_inputs, durations)
+    if node_guess is None:
+        warm_states = nlp.rollout(x0, warm_inputs, durations)
+    else:  # the LS plan's states at the coarse boundaries, linear in between (multiple shooting)
+        frac = np.arange(N)[:, None] / N
+        inner = [a + frac * (b - a) for a, b in zip(node_guess[:-1], node_guess[1:], strict=True)]
+        warm_states = np.vstack([*inner, node_guess[-1:]])
+        warm_states[0] = x0
     z_warm = nlp.pack(warm_inputs, warm_states, durations)
     z0 = initial_guess(
         nlp,
