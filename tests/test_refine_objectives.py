@@ -15,7 +15,7 @@ from stratopt.config.schema import RefineOptions
 from stratopt.pipeline import build_planner, build_system
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.refine import RefineInputError, RefinementOptions, effort, refine, stratum_sequence
-from stratopt.refine.refine import compact, rest_to_rest_time
+from stratopt.refine.refine import coarse_plan, compact, rest_to_rest_time
 from stratopt.simulate import HybridSimulator
 from stratopt.timing import Limits, retime
 from tests.conftest import CONFIGS
@@ -166,3 +166,29 @@ def test_refine_off_with_other_keys_is_an_error(tmp_path):
     )
     with pytest.raises(ConfigError, match="would be ignored"):
         load_run(cfg)
+
+
+def test_coarse_plan_keeps_switches_and_waypoints_and_the_net_inputs():
+    plan = [Segment("S1", 1.0, (1.0, 0.0)), Segment("S1", 1.0, (-1.0, 2.0))] * 4
+    plan += [Segment("S2", 2.0, (0.0, 1.0))]
+    out, cuts = coarse_plan(plan, ends=[4, len(plan)], intervals=2)
+    assert cuts[0] == 0 and cuts[-1] == len(plan) and 4 in cuts and 8 in cuts
+    assert stratum_sequence(out) == ["S1", "S2"]
+    assert sum(s.duration for s in out) == pytest.approx(10.0)
+    # each piece runs the average input of the segments it replaces
+    for piece, (a, b) in zip(out, zip(cuts[:-1], cuts[1:], strict=True), strict=True):
+        w = sum(np.asarray(s.u) * s.duration for s in plan[a:b])
+        np.testing.assert_allclose(np.asarray(piece.u) * piece.duration, w)
+
+
+@pytest.mark.parametrize("objective", ["effort", "time"])
+def test_coarse_mesh_gives_a_short_exact_plan(unicycle, objective):
+    system, x0, goal, segs, wps = unicycle
+    opts = RefinementOptions(
+        objective=objective, coarse_mesh=6, intervals_per_segment=2, limits=LIMITS
+    )
+    res = refine(segs, system, x0, wps, opts)
+    assert res.success, res.message
+    assert len(res.segments) <= 12 < len(segs)
+    err, violations = _end_error(system, x0, res.segments, res.segment_ends[0], goal)
+    assert err <= TARGET and not violations

@@ -227,6 +227,27 @@ def rest_to_rest_time(
     return float(total)
 
 
+def at_minimum_time(
+    segments: Sequence[Segment], input_names: Sequence[str], options: RefinementOptions
+) -> list[Segment]:
+    """Each segment run at the average speed of its time-optimal profile.
+
+    A segment of input integral ``w = u T`` becomes ``(w / tau, tau)`` with ``tau`` its rest-to-rest
+    minimum time (:func:`rest_to_rest_time`): the same path and end state (driftless), inputs
+    within the velocity limits (``tau >= max_j |w_j| / vmax_j``), and a plan whose total duration
+    is the minimum time; segments that do not move get ``tau = 0``.
+    """
+    out = []
+    for seg in segments:
+        tau = rest_to_rest_time([seg], input_names, options)
+        if tau > 0:
+            u = np.asarray(seg.u, dtype=float) * (seg.duration / tau)
+            out.append(Segment(seg.stratum, tau, tuple(float(v) for v in u), seg.label))
+        else:
+            out.append(Segment(seg.stratum, 0.0, seg.u, seg.label))
+    return out
+
+
 def compact(
     segments: Sequence[Segment],
     cuts: Sequence[int],
@@ -452,13 +473,15 @@ def refine(
 
 @dataclass
 class _Waypoint:
+    """A waypoint moved to another boundary (its ``segment_end``)."""
+
     state: Sequence[float]
     kind: str
     segment_end: int
 
 
 def _at(w: WaypointLike, end: int) -> _Waypoint:
-    return _Waypoint(w.state, w.kind, int(end))
+    return _Waypoint(w.state, w.kind, max(int(end), 1))
 
 
 def refine_once(
@@ -542,8 +565,14 @@ def refine_once(
     if options.coarse_mesh is not None:
         if path_constraints:
             raise RefineInputError("refine: coarse_mesh cannot be combined with path constraints")
-        plan_segments, cuts = coarse_plan(original, original_ends, options.coarse_mesh)
-        waypoints = [_at(w, cuts.index(e)) for w, e in zip(waypoints, original_ends, strict=True)]
+        kept = [e for w, e in zip(waypoints, original_ends, strict=True) if w.kind == "described"]
+        plan_segments, cuts = coarse_plan(original, kept, options.coarse_mesh)
+        # described points sit on cuts; other points (inserted by the segmenter) move to the
+        # nearest cut at or before them
+        waypoints = [
+            _at(w, int(np.searchsorted(cuts, e, side="right")) - 1)
+            for w, e in zip(waypoints, original_ends, strict=True)
+        ]
         node_guess = ls_sim.boundary_states[cuts]
     structure = build_structure(system, plan_segments, waypoints, options, path_constraints)
     constrained = [g.waypoint for g in structure.goals]
@@ -685,6 +714,8 @@ def refine_once(
             **solved,
         )
     refined = nlp.segments(sol.z, durations, labels)
+    if options.objective == "time":
+        refined = at_minimum_time(refined, system.input_names, options)
     if not sol.ipopt_success:
         # the iterate is not a plan; re-simulating a diverged iterate can take very long (stiff)
         return result(
