@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from stratopt.compare.runner import sample_on_mesh
-from stratopt.config import ConfigError, load_run
+from stratopt.config import load_run
 from stratopt.config.schema import RefineOptions
-from stratopt.pipeline import build_planner, build_system
+from stratopt.pipeline import build_planner, build_system, solve_run
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.refine import RefineInputError, RefinementOptions, effort, refine, stratum_sequence
 from stratopt.refine.refine import coarse_plan, compact, rest_to_rest_time
@@ -157,15 +157,20 @@ def test_a_refine_section_that_sets_anything_enables_refinement():
     assert not RefineOptions.model_validate({"enabled": False}).enabled
 
 
-def test_refine_off_with_other_keys_is_an_error(tmp_path):
+def test_a_refine_section_without_enabled_refines_the_solve(tmp_path):
     cfg = tmp_path / "run.yaml"
     cfg.write_text(
         f"name: r\nproblem: {CONFIGS.parent / 'problems' / 'unicycle.yaml'}\n"
-        "start: {x: 0, y: 0, th: 0}\nwaypoints:\n  - {x: 0, y: 0.5, th: 0}\n"
-        "refine: {enabled: false, effort_weight: 1.0}\n"
+        "start: {x: 0, y: 0, th: 0}\nwaypoints:\n  - {x: 0, y: 0.3, th: 0}\n"
+        "planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}\n"
+        "refine: {objective: effort}\n"
     )
-    with pytest.raises(ConfigError, match="would be ignored"):
-        load_run(cfg)
+    out = solve_run(load_run(cfg), tmp_path / "out")
+    assert out.refinement is not None and out.refinement.success
+    assert "refined" in out.plan.message
+    assert out.plan.info["refine"]["objective_name"] == "effort"
+    # the waypoint's segment_end points at the end of the refined plan
+    assert out.plan.waypoints[-1].segment_end == len(out.plan.segments)
 
 
 def test_coarse_plan_keeps_switches_and_waypoints_and_the_net_inputs():
@@ -192,3 +197,16 @@ def test_coarse_mesh_gives_a_short_exact_plan(unicycle, objective):
     assert len(res.segments) <= 12 < len(segs)
     err, violations = _end_error(system, x0, res.segments, res.segment_ends[0], goal)
     assert err <= TARGET and not violations
+
+
+def test_python_api_passes_the_objective_through():
+    import stratopt
+
+    run = load_run(CONFIGS / "compare" / "unicycle.yaml")
+    plan = stratopt.Planner(run, refine={"enabled": False}).plan([0.1, 0.4, 0.2])
+    refined = plan.refine(objective="effort")
+    assert refined.status == "converged", refined.plan.message
+    assert refined.outcome.refinement.objective_name == "effort"
+    assert effort(refined.plan.segments) < 0.6 * effort(plan.plan.segments)
+    assert refined.plan.info["refine"]["objective_name"] == "effort"
+    assert refined.simulate().ok

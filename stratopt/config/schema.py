@@ -400,7 +400,7 @@ class RefineOptions(StrictModel):
     """
 
     enabled: StrictBool = False
-    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence. A refine: section that sets any other key enables refinement unless it says enabled: false (then setting other keys is an error: they would be ignored)."""
+    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence. A refine: section that sets any key enables refinement unless it says enabled: false."""
     objective: Literal["closeness", "effort", "time", "smooth"] = "closeness"
     """What refinement minimises: closeness (smallest correction of the LS plan; effort_weight, warm_weight), effort (integral of |u|^2 at the LS plan's times), time (time-optimal duration under the problem's limits: use timing.mode time_optimal to run it), smooth (effort plus smooth_weight times the input changes)."""
     regularisation: NonNegativeFloat = 1e-8
@@ -442,18 +442,9 @@ class RefineOptions(StrictModel):
 
     @classmethod
     def _coerce(cls, data: Any) -> Any:
-        """A section that sets anything enables refinement; ``enabled: false`` with more is an error."""
-        if isinstance(data, dict) and data:
-            others = sorted(k for k in data if k != "enabled")
-            if "enabled" not in data:
-                return {**data, "enabled": True}
-            if data["enabled"] is False and others:
-                raise PydanticCustomError(
-                    "refine_off",
-                    "refine: enabled is false, so {keys} would be ignored; remove them or set "
-                    "enabled: true",
-                    {"keys": ", ".join(others)},
-                )
+        """A section that sets anything enables refinement unless it says ``enabled: false``."""
+        if isinstance(data, dict) and data and "enabled" not in data:
+            return {**data, "enabled": True}
         return data
 
 
