@@ -492,8 +492,11 @@ class CompareOptions(StrictModel):
 
     Each goal is the first waypoint plus a uniform perturbation of half-width ``radius`` in the
     directions tangent to the bottom stratum. ``objective`` of the NLP shared by the warm and the
-    cold starts: ``effort`` (control effort plus ``regularisation`` times the squared distance to
-    the LS plan) or ``closeness`` (the refinement's default: smallest correction of the LS plan).
+    cold starts and the dense reference: ``effort`` (control effort at the LS plan's total time,
+    plus ``regularisation`` times the squared distance to the LS plan), ``smooth`` or
+    ``closeness`` (the refinement's default: smallest correction of the LS plan). The reference
+    (``reference``, ``reference_intervals``, ``reference_starts``) gives every plan's optimality
+    gap; ``time_objective`` adds minimum time against the TOPPRA retiming of the LS plan.
     """
 
     goals: Annotated[int, Field(strict=True, ge=1)] = 50
