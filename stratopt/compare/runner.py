@@ -175,10 +175,14 @@ def run_comparison(
     bottom, planner, executor = setup.bottom, setup.planner, setup.executor
     sim = HybridSimulator(system)
     tol = run.planner.tolerance
+    # the run's refine: section gives the mesh and the physical requirements (a lift clearance:
+    # without one, effort flattens every lift to a few micrometres above the ground)
     ropts = RefinementOptions(
         intervals_per_segment=run.refine.intervals_per_segment,
         objective=opts.objective,
         regularisation=opts.regularisation,
+        lift_clearance=run.refine.lift_clearance,
+        input_bound=run.refine.input_bound,
     )
     limits: Limits | None = problem_limits(run)
     topts = None
@@ -187,6 +191,7 @@ def run_comparison(
             intervals_per_segment=TIME_INTERVALS,
             objective="time",
             regularisation=opts.regularisation,
+            lift_clearance=run.refine.lift_clearance,
             limits={"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)},
         )
     value_of = effort
