@@ -544,11 +544,6 @@ def finish_solve(
 def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
     """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan)."""
     opts = run.refine
-    if opts.durations == "free" and run.timing.mode == "prescribed":
-        raise ModelError(
-            f"{run.path}: refine.durations 'free' would break the prescribed times; use "
-            f"durations: fixed with timing.mode prescribed"
-        )
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
     if opts.objective == "time":  # minimum time under the problem's limits
@@ -558,13 +553,22 @@ def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
             if limits is None
             else {"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)}
         )
+    options = RefinementOptions(**fields)
+    if run.timing.mode == "prescribed" and (
+        (opts.durations == "free" and not options.holds_time) or opts.objective == "time"
+    ):
+        raise ModelError(
+            f"{run.path}: refine.durations 'free' without hold_time, or objective 'time', would "
+            f"break the prescribed times; use durations: fixed (or free with hold_time: true) "
+            f"and objective closeness, effort or smooth with timing.mode prescribed"
+        )
     t0 = time.perf_counter()
     result = refine(
         segments,
         system,
         x0,
         waypoints,
-        RefinementOptions(**fields),
+        options,
         initial=opts.initial,
         seed=opts.seed,
     )

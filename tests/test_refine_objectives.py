@@ -12,6 +12,7 @@ import pytest
 from stratopt.compare.runner import sample_on_mesh
 from stratopt.config import load_run
 from stratopt.config.schema import RefineOptions
+from stratopt.errors import StratoptError
 from stratopt.pipeline import build_planner, build_system, solve_run
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.refine import RefineInputError, RefinementOptions, effort, refine, stratum_sequence
@@ -210,3 +211,29 @@ def test_python_api_passes_the_objective_through():
     assert effort(refined.plan.segments) < 0.6 * effort(plan.plan.segments)
     assert refined.plan.info["refine"]["objective_name"] == "effort"
     assert refined.simulate().ok
+
+
+def test_effort_with_free_durations_keeps_prescribed_times(tmp_path):
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text(
+        f"name: r\nproblem: {CONFIGS.parent / 'problems' / 'unicycle.yaml'}\n"
+        "start: {x: 0, y: 0, th: 0}\nwaypoints:\n"
+        "  - {x: 0.2, y: 0.2, th: 0, t: 6}\n  - {x: 0.2, y: 0.5, th: 0.3, t: 14}\n"
+        "planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}\n"
+        "timing: {mode: prescribed, allow_violations: true}\n"
+        "refine: {objective: effort, durations: free, duration_bounds: [0.0, 10.0]}\n"
+    )
+    out = solve_run(load_run(cfg), tmp_path / "out")
+    assert out.refinement.success, out.refinement.message
+    ends = np.concatenate([[0.0], np.cumsum([s.duration for s in out.plan.segments])])
+    for w in out.plan.waypoints:
+        if w.kind == "described":
+            assert ends[w.segment_end] == pytest.approx(w.t, rel=1e-7)
+    assert max(out.plan.errors) <= TARGET
+    time_cfg = cfg.read_text().replace(
+        "refine: {objective: effort, durations: free, duration_bounds: [0.0, 10.0]}",
+        "refine: {objective: time}",
+    )
+    cfg.write_text(time_cfg)
+    with pytest.raises(StratoptError, match="prescribed times"):
+        solve_run(load_run(cfg), tmp_path / "out2")
