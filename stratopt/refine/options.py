@@ -73,7 +73,8 @@ OBJECTIVES: tuple[str, ...] = ("closeness", "effort", "time", "smooth")
 """
 DEFAULT_REGULARISATION = 1e-8
 """Weight of ``||z - z_warm||^2`` next to the effort, time and smooth objectives: it only picks one
-of several equal optima (it moves an optimum of effort ~1 by about 1e-8 relative)."""
+of several equal optima (its term is about 1e-8 times ``||z - z_warm||^2``, negligible next to
+efforts and times of order 1; the comparisons measure the gap to a reference that has it too)."""
 DEFAULT_SMOOTH_WEIGHT = 1.0
 """Weight of ``sum |U_{i+1} - U_i|^2`` in the smooth objective (units of effort per input change
 squared): larger values trade effort for fewer and smaller input jumps."""
