@@ -198,6 +198,14 @@ def run_comparison(
     goals = sample_goals(run, system, bottom)
     results: list[VariantResult] = []
     notes: list[str] = []
+    # the gap is defined for effort only: effort at one total time does not depend on the mesh,
+    # the input changes of smooth do, and closeness measures the distance to the plan itself
+    with_reference = opts.reference and opts.objective == "effort"
+    if opts.reference and not with_reference:
+        notes.append(
+            f"No dense reference for objective {opts.objective}: its value depends on the mesh "
+            "(smooth) or on the plan refined (closeness), so a gap would not be an optimality gap."
+        )
     if opts.time_objective and limits is None:
         notes.append(
             "The problem declares no limits: the minimum-time rows (objective time) are left out."
@@ -265,7 +273,7 @@ def run_comparison(
             extra = build if cold.cached else 0.0
             results.append(_refined(f"cold_{c}", k, cold, extra))
         clear_cache()
-        if opts.reference:
+        if with_reference:
             starts = [base] + ([list(warm.segments)] if warm.success else [])
             results.append(_reference(k, starts, system, x0, goal, ropts, opts))
             clear_cache()
@@ -276,13 +284,13 @@ def run_comparison(
             results.append(_peer(opts, k, x0, goal, system))
         if progress:
             progress(k + 1, len(goals))
-    if opts.reference:
+    if with_reference:
         _gaps(results)
     cmp = Comparison(
         run.name, goals, results, opts.objective, opts.peer, run.refine.intervals_per_segment
     )
     cmp.notes = notes
-    cmp.reference_intervals = opts.reference_intervals if opts.reference else 0
+    cmp.reference_intervals = opts.reference_intervals if with_reference else 0
     return cmp
 
 
