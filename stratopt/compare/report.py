@@ -118,7 +118,7 @@ def reference_targets(cmp: Comparison) -> list[str]:
                 f"{100 * GAP_TARGET:.0f} % on {within}/{n} goals; target at least "
                 f"{100 * GAP_SHARE:.0f} %: **{'met' if within >= GAP_SHARE * n else 'NOT met'}**."
             )
-    iterated = {r.goal: r for r in cmp.of("ls_iterated")}
+    iterated = {r.goal: r for r in cmp.of("ls_iterated")} if cmp.objective == "effort" else {}
     worse = [
         (r.goal, r.value, iterated[r.goal].value)
         for r in warm
@@ -126,11 +126,12 @@ def reference_targets(cmp: Comparison) -> list[str]:
         and iterated[r.goal].success
         and not (r.success and r.value <= iterated[r.goal].value * (1 + EFFORT_SLACK))
     ]
-    lines.append(
-        f"- Refined {cmp.objective} no worse than `ls_iterated`'s on {n - len(worse)}/{n} goals: "
-        f"**{'met' if not worse else 'NOT met'}**"
-        + ("." if not worse else f" (goals {', '.join(str(w[0]) for w in worse[:10])}).")
-    )
+    if iterated:  # effort: the refined plan against the LS plan it started from
+        lines.append(
+            f"- Refined effort no worse than `ls_iterated`'s on {n - len(worse)}/{n} goals: "
+            f"**{'met' if not worse else 'NOT met'}**"
+            + ("." if not worse else f" (goals {', '.join(str(w[0]) for w in worse[:10])}).")
+        )
     base = {r.goal: r for r in cmp.of("ls_toppra")}
     timed = cmp.of("refine_time")
     if timed:
