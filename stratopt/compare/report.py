@@ -292,9 +292,14 @@ def write_report(cmp: Comparison, directory: Path) -> str:
         f"Objective: `{cmp.objective}` at the LS plan's total time (the warm start is `ls_iterated` "
         "where it converged, else the step-rule plan). The cold starts (`cold_*`) solve the same "
         "NLP as `refine_warm`: the same stratum sequence and segment structure, "
-        f"{cmp.intervals_per_segment} piecewise-constant intervals per segment. `reference` is the "
-        f"dense multistart optimum on the same stratum sequence and total time "
-        f"({cmp.reference_intervals} intervals); gap = objective / reference - 1. `ls_toppra` and "
+        f"{cmp.intervals_per_segment} piecewise-constant intervals per segment. "
+        + (
+            "`reference` is the dense multistart optimum on the same stratum sequence and total "
+            f"time ({cmp.reference_intervals} intervals); gap = objective / reference - 1. "
+            if cmp.reference_intervals
+            else ""
+        )
+        + "`ls_toppra` and "
         "`refine_time` are total times: the TOPPRA time-optimal retiming of the LS plan and of the "
         "plan refined for objective `time`. Choosing the stratum sequence, the gait, is what the "
         "symbolic planner adds; the peers have none.",
