@@ -428,9 +428,8 @@ def finish_solve(
         step_done(progress, STEP_REFINEMENT)
         if refinement.success:
             segments = refinement.segments
-            per = run.refine.intervals_per_segment
-            for w in waypoints:
-                w.segment_end *= per
+            for w, end in zip(waypoints, refinement.segment_ends, strict=True):
+                w.segment_end = end  # refinement splits and may compact the segments
 
     t2 = time.perf_counter()
     step_started(progress, STEP_RESIMULATION)
@@ -546,20 +545,31 @@ def finish_solve(
 def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
     """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan)."""
     opts = run.refine
-    if opts.durations == "free" and run.timing.mode == "prescribed":
-        raise ModelError(
-            f"{run.path}: refine.durations 'free' would break the prescribed times; use "
-            f"durations: fixed with timing.mode prescribed"
-        )
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
+    if opts.objective == "time":  # minimum time under the problem's limits
+        limits = problem_limits(run)
+        fields["limits"] = (
+            None
+            if limits is None
+            else {"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)}
+        )
+    options = RefinementOptions(**fields)
+    if run.timing.mode == "prescribed" and (
+        (opts.durations == "free" and not options.holds_time) or opts.objective == "time"
+    ):
+        raise ModelError(
+            f"{run.path}: refine.durations 'free' without hold_time, or objective 'time', would "
+            f"break the prescribed times; use durations: fixed (or free with hold_time: true) "
+            f"and objective closeness, effort or smooth with timing.mode prescribed"
+        )
     t0 = time.perf_counter()
     result = refine(
         segments,
         system,
         x0,
         waypoints,
-        RefinementOptions(**fields),
+        options,
         initial=opts.initial,
         seed=opts.seed,
     )

@@ -400,7 +400,19 @@ class RefineOptions(StrictModel):
     """
 
     enabled: StrictBool = False
-    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence."""
+    """Refine the LS plan with CasADi/IPOPT on the same stratum sequence. A refine: section that sets any key enables refinement unless it says enabled: false."""
+    objective: Literal["closeness", "effort", "time", "smooth"] = "closeness"
+    """What refinement minimises: closeness (smallest correction of the LS plan; effort_weight, warm_weight), effort (integral of |u|^2 at the LS plan's times), time (time-optimal duration under the problem's limits: use timing.mode time_optimal to run it), smooth (effort plus smooth_weight times the input changes)."""
+    regularisation: NonNegativeFloat = 1e-8
+    """Weight of the squared distance to the LS plan in the effort, time and smooth objectives (only picks one of equal optima)."""
+    smooth_weight: NonNegativeFloat = 1.0
+    """Objective smooth: weight of sum |U_{i+1} - U_i|^2 against the effort."""
+    hold_time: StrictBool | None = None
+    """With durations: free, keep the time of every described point (default: true for effort and smooth, false for time and closeness)."""
+    coarse_mesh: Annotated[int, Field(strict=True, ge=1)] | None = None
+    """Compaction of long plans: re-cut the LS plan into about this many pieces (every stratum switch and waypoint kept, average inputs, the LS states at the cuts as the start of the node states) and refine that instead."""
+    compact: StrictBool | None = None
+    """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
     """Intervals of constant inputs each plan segment is split into."""
     max_step: PositiveFloat = 1e-2
@@ -429,6 +441,13 @@ class RefineOptions(StrictModel):
     """Seed of the noise initial guess."""
     mumps_pivot_order: Annotated[int, Field(strict=True, ge=0, le=7)] | None = None
     """IPOPT's mumps_pivot_order (0 AMD, 2 AMF, 3 SCOTCH, 4 PORD, 5 METIS, 6 QAMD, 7 automatic); by default chosen by the NLP's size (stratopt.refine.options.MUMPS_AMD_MIN_VARIABLES)."""
+
+    @classmethod
+    def _coerce(cls, data: Any) -> Any:
+        """A section that sets anything enables refinement unless it says ``enabled: false``."""
+        if isinstance(data, dict) and data and "enabled" not in data:
+            return {**data, "enabled": True}
+        return data
 
 
 class TimingOptions(StrictModel):
@@ -475,8 +494,11 @@ class CompareOptions(StrictModel):
 
     Each goal is the first waypoint plus a uniform perturbation of half-width ``radius`` in the
     directions tangent to the bottom stratum. ``objective`` of the NLP shared by the warm and the
-    cold starts: ``effort`` (control effort plus ``regularisation`` times the squared distance to
-    the LS plan) or ``closeness`` (the refinement's default: smallest correction of the LS plan).
+    cold starts and the dense reference: ``effort`` (control effort at the LS plan's total time,
+    plus ``regularisation`` times the squared distance to the LS plan), ``smooth`` or
+    ``closeness`` (the refinement's default: smallest correction of the LS plan). The reference
+    (``reference``, ``reference_intervals``, ``reference_starts``) gives every plan's optimality
+    gap; ``time_objective`` adds minimum time against the TOPPRA retiming of the LS plan.
     """
 
     goals: Annotated[int, Field(strict=True, ge=1)] = 50
@@ -487,10 +509,20 @@ class CompareOptions(StrictModel):
     """Half-width of the uniform perturbation of the first waypoint."""
     initial_distance: PositiveFloat = 0.25
     """D_1 of the step-length-rule variant."""
-    objective: Literal["effort", "closeness"] = "effort"
-    """Objective of the NLP of the warm and cold starts: effort or closeness."""
-    regularisation: NonNegativeFloat = 1e-3
-    """Weight of the squared distance to the LS plan in the effort objective."""
+    objective: Literal["effort", "closeness", "smooth"] = "effort"
+    """Objective of the NLP of the warm and cold starts and of the reference: effort (integral of |u|^2 at the LS plan's total time), closeness or smooth (see refine.objective)."""
+    regularisation: NonNegativeFloat = 1e-8
+    """Weight of the squared distance to the LS plan in the effort and smooth objectives (only picks one of equal optima)."""
+    reference_intervals: Annotated[int, Field(strict=True, ge=1)] = 200
+    """Intervals of the dense reference (spread over the stratum visits by duration, at least reference_min_per_visit each)."""
+    reference_min_per_visit: Annotated[int, Field(strict=True, ge=1)] = 2
+    """Fewest intervals of the reference on one stratum visit."""
+    reference_starts: Annotated[int, Field(strict=True, ge=0)] = 4
+    """Seeded random (noise) starts of the reference, besides its two structured starts (the LS plan and the refined plan, each sampled on the reference mesh)."""
+    reference: StrictBool = True
+    """Compute the dense multistart reference and the optimality gaps."""
+    time_objective: StrictBool = True
+    """Also run objective time (where the problem has limits) against the TOPPRA retiming of the LS plan."""
     peer: Literal["none", "flatsys_car", "ocp_unicycle"] = "none"
     """python-control peer solved on the same goals: none, flatsys_car (differential flatness, kinematic car) or ocp_unicycle (optimal control, unicycle)."""
     peer_duration: PositiveFloat = 5.0
