@@ -304,6 +304,8 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
     import signal
     import threading
 
+    from stratopt.errors import clear_requested_stop, request_stop
+
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -321,7 +323,9 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
             signal.setitimer(signal.ITIMER_REAL, IMPORT_POLL_INTERVAL)
             return
         disarm()
-        raise held[0] if held else exc
+        stop_now = held[0] if held else exc
+        request_stop(stop_now)  # raised again where a C library swallowed it
+        raise stop_now
 
     def on_term(signum, frame) -> None:
         stop(frame, Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
@@ -348,6 +352,7 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old_alarm)
         signal.signal(signal.SIGTERM, old_term)
+        clear_requested_stop()
 
 
 def _emit(inv: Invocation, code: int, error: str | None) -> None:

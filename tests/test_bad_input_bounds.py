@@ -491,3 +491,41 @@ def test_sigterm_stops_like_sigint(tmp_path, delay):
         assert str(out) in err and "complete and kept" in err
     else:
         assert "wrote nothing" in err
+
+
+def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatch):
+    """CasADi turns the exception of a signal handler raised during an IPOPT solve into the
+    status NonIpopt_Exception_Thrown and returns normally (measured: the command went on and
+    needed a second SIGTERM). The refinement raises the recorded stop right after the solver
+    returns. The solver here stands in for CasADi: it receives the signal and swallows the
+    stop, then solves."""
+    import os
+
+    from stratopt.api import Planner, load_run
+    from stratopt.cli import _stop_signals
+    from stratopt.errors import Interrupted
+    from stratopt.refine import nlp
+
+    built = nlp.ShootingNLP.__init__
+
+    def build_with_a_swallowing_solver(self, *args, **kwargs):
+        built(self, *args, **kwargs)
+        solve = self.solver
+
+        def swallowing(**kw):
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(1.0)  # the handler raises here
+            except Interrupted:
+                pass  # what CasADi does with it
+            return solve(**kw)
+
+        self.solver = swallowing
+
+    monkeypatch.setattr(nlp.ShootingNLP, "__init__", build_with_a_swallowing_solver)
+    planner = Planner(load_run(CONFIGS / "unicycle.yaml"), refine={"enabled": True})
+    with pytest.raises(Interrupted) as stop, _stop_signals(None):
+        planner.plan()
+        time.sleep(0.5)  # no second chance: the stop must have ended plan() already
+        pytest.fail("the stop was swallowed")
+    assert stop.value.exit_code == EXIT_TERMINATED

@@ -62,6 +62,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from stratopt.errors import raise_requested_stop
 from stratopt.plan import Segment
 from stratopt.refine.options import (
     DEPENDENT_ROW_RTOL,
@@ -932,6 +933,7 @@ class ShootingNLP:
         t0 = time.perf_counter()
         try:
             sol = self.solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            raise_requested_stop()  # CasADi turns a stop during IPOPT into a failed solve
         except RuntimeError as exc:  # evaluation errors (NaN in the model) end here
             return NLPSolution(
                 np.asarray(z0, dtype=float),
