@@ -71,6 +71,7 @@ from stratopt.config.relocation import (
     load_postprocess_config,
 )
 from stratopt.config.schema import RefineOptions, TimingOptions
+from stratopt.errors import ModelError
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.model import CLEARANCE_PREFIX
@@ -212,6 +213,24 @@ def _decision_ends(plan: Plan) -> list[int]:
     return [int(d["segment_end"]) for d in plan.info.get("decisions", []) if "segment_end" in d]
 
 
+def _refined_end(end: int, phase_ends: Sequence[int], result: RefineResult, opts) -> int:
+    """Where a boundary ``end`` of the relocation plan lies in the refined plan.
+
+    The phase ends given to the refinement are mapped by the result's ``segment_ends`` (exact
+    under compaction, which never merges across them); any other boundary is ``end * N`` (N
+    intervals per segment), which holds only when the refined plan was not compacted.
+    """
+    mapped = dict(zip(phase_ends, result.segment_ends, strict=False))
+    if end in mapped:
+        return int(mapped[end])
+    if result.compacted_from:
+        raise ModelError(
+            f"segment boundary {end} of the relocation plan is not a phase end of the refinement, "
+            "and the compacted refined plan has no boundary for it"
+        )
+    return end * opts.intervals_per_segment
+
+
 def refine_relocation(
     model,
     x0: Sequence[float],
@@ -304,12 +323,11 @@ def postprocess_relocation(
         step_done(progress, STEP_REFINEMENT)
         out.times["refinement"] = time.perf_counter() - t0
         out.refinement, out.refined_check, out.end_points = res, rchk, ends
-        per = config.refine.intervals_per_segment
         if not failure:
             plan.segments = list(res.segments)
             sim = rchk.simulation
             for w in plan.waypoints:
-                w.segment_end *= per
+                w.segment_end = _refined_end(w.segment_end, ends, res, config.refine)
             plan.reached = [sim.boundary_states[w.segment_end].tolist() for w in plan.waypoints]
             plan.errors = [
                 float(np.linalg.norm(np.asarray(r) - np.asarray(w.state)))
