@@ -188,9 +188,10 @@ def test_an_edited_record_is_refused(unicycle_copy, tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("name", ["unicycle", "hexapod_constant"])
 def test_committed_schema_1_plans_still_read_and_simulate(name: str) -> None:
-    plan_file = ROOT / "results" / name / "plan.json"
-    if json.loads(plan_file.read_text(encoding="utf-8"))["schema_version"] != 1:
-        pytest.skip(f"results/{name} was regenerated with schema {SCHEMA_VERSION}")
+    """Plans of schema 1 (tests/data/plans_schema_1, as stratopt wrote them before plans recorded
+    their model) read and simulate against their problem file."""
+    plan_file = ROOT / "tests" / "data" / "plans_schema_1" / name / "plan.json"
+    assert json.loads(plan_file.read_text(encoding="utf-8"))["schema_version"] == 1
     plan = Plan.load(plan_file)
     assert plan.schema_version == 1 and plan.model is None and 1 in READABLE_VERSIONS
     proc = run_cli("simulate", str(plan_file), "--json")
