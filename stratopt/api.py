@@ -535,14 +535,16 @@ def _positive(name: str, value: Any) -> None:
 
 
 def _section(run: RunSpec, name: str, update: Mapping[str, Any]):
-    """The run's ``name`` section with the fields of ``update`` replaced, validated."""
+    """The run's ``name`` section with the fields of ``update`` replaced, validated; the fields
+    neither the config nor ``update`` set stay unset (defaults that depend on other choices,
+    such as the lift clearance of a non-closeness objective, still apply)."""
     from pydantic import ValidationError
 
     cls = _SECTIONS[name]
     current = getattr(run, name)
     try:
         return cls.model_validate(
-            {**current.model_dump(), **dict(update)},
+            {**current.model_dump(exclude_unset=True), **dict(update)},  # unset stays unset
             context={"parameters": dict(run.problem.parameters)},
         )
     except ValidationError as exc:

@@ -424,7 +424,7 @@ def finish_solve(
     refinement = None
     if run.refine.enabled:
         step_started(progress, STEP_REFINEMENT)
-        refinement = _refine(run, system, segments, x0, waypoints, timings)
+        refinement = _refine(run, system, segments, x0, waypoints, timings, warnings)
         step_done(progress, STEP_REFINEMENT)
         if refinement.success:
             segments = refinement.segments
@@ -542,11 +542,30 @@ def finish_solve(
     )
 
 
-def _refine(run, system, segments, x0, waypoints, timings) -> RefineResult:
-    """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan)."""
+def _refine(run, system, segments, x0, waypoints, timings, warnings=None) -> RefineResult:
+    """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan).
+
+    An objective other than ``closeness`` on a system with contacts gets, unless the run sets
+    ``refine.lift_clearance`` itself, the gait's lift height as lift clearance: without one the
+    effort optimum keeps every lifted contact a hair above its surface (the hexapod's tripods
+    4e-6 above the ground where the LS gait lifts them 0.05), a plan no legged robot can walk.
+    The choice is reported in ``warnings``; ``lift_clearance: 0`` allows the flat lifts.
+    """
     opts = run.refine
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
+    if (
+        opts.objective != "closeness"
+        and system.contacts
+        and "lift_clearance" not in opts.model_fields_set
+    ):
+        fields["lift_clearance"] = float(run.gait.lift_height)
+        if warnings is not None:
+            warnings.append(
+                f"refine.objective {opts.objective}: lift_clearance set to the gait's lift height "
+                f"{run.gait.lift_height:g} (every lifted contact clears it mid-air); set "
+                "refine.lift_clearance to choose another value, 0 to allow flat lifts"
+            )
     if opts.objective == "time":  # minimum time under the problem's limits
         limits = problem_limits(run)
         fields["limits"] = (

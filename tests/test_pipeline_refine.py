@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from stratopt.config import load_run
 from stratopt.pipeline import solve_run
 from stratopt.refine import stratum_sequence
 from stratopt.simulate import HybridSimulator
 
-from .conftest import run_cli, write_run
+from .conftest import CONFIGS, run_cli, write_run
 
 EXACT = 1e-9
 
@@ -62,3 +63,21 @@ def test_infeasible_refinement_keeps_ls_plan_and_exits_6(tmp_path):
     assert plan["status"] == "refine_failed"
     assert plan["info"]["refine"]["status"] == "failed"
     assert plan["errors"][-1] < EXACT  # the LS plan, which meets the point, is kept
+
+
+@pytest.mark.parametrize("objective", ["effort", "smooth"])
+def test_a_non_closeness_objective_keeps_the_gaits_lift_on_a_legged_robot(objective):
+    """Without a lift clearance the effort optimum keeps lifted contacts a hair above the ground
+    (4e-6 on the hexapod, where the LS gait lifts them 0.05); unless the run sets one, the gait's
+    lift height is used and said, and every air phase's mid node clears it in the re-simulation."""
+    from stratopt.api import Planner, load_run
+
+    planner = Planner(load_run(CONFIGS / "hexapod_constant.yaml"), timing={"mode": "computed"})
+    goal = [0.05, 0.02, 0.0, 0.0, 0.0, 0.0, 0.0]
+    plan = planner.plan(goal).refine(objective=objective)
+    assert plan.success, plan.message
+    assert any("lift_clearance set to the gait's lift height 0.05" in w for w in plan.warnings)
+    heights = plan.boundary_states[:, 5:7]
+    assert heights.max() >= 0.05 - 1e-9  # a tripod is lifted at least as high as the gait lifts it
+    flat = planner.plan(goal).refine(objective=objective, lift_clearance=0.0)
+    assert not any("lift_clearance set" in w for w in flat.warnings)
