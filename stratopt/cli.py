@@ -637,9 +637,7 @@ def solve(
         inv.output(summary)
         inv.say(f"wrote {summary}", markup=False)
     inv.summary["runs"] = records
-    if relocation_not_controllable or any(
-        r.get("status") == "not_controllable" for r in records
-    ):  # a relocation whose palm system fails the LARC
+    if relocation_not_controllable:  # a relocation whose palm system fails the LARC
         raise typer.Exit(EXIT_NOT_CONTROLLABLE)
     if failed or any(o.plan.status not in ("converged", "refine_failed") for o in outcomes):
         raise typer.Exit(EXIT_NOT_CONVERGED)

@@ -542,7 +542,7 @@ def finish_solve(
     )
 
 
-def _refine(run, system, segments, x0, waypoints, timings, warnings=None) -> RefineResult:
+def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) -> RefineResult:
     """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan).
 
     An objective other than ``closeness`` on a system with contacts gets, unless the run sets
@@ -560,12 +560,11 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings=None) -> Ref
         and "lift_clearance" not in opts.model_fields_set
     ):
         fields["lift_clearance"] = float(run.gait.lift_height)
-        if warnings is not None:
-            warnings.append(
-                f"refine.objective {opts.objective}: lift_clearance set to the gait's lift height "
-                f"{run.gait.lift_height:g} (every lifted contact clears it mid-air); set "
-                "refine.lift_clearance to choose another value, 0 to allow flat lifts"
-            )
+        warnings.append(
+            f"refine.objective {opts.objective}: lift_clearance set to the gait's lift height "
+            f"{run.gait.lift_height:g} (every lifted contact clears it mid-air); set "
+            "refine.lift_clearance to choose another value, 0 to allow flat lifts"
+        )
     if opts.objective == "time":  # minimum time under the problem's limits
         limits = problem_limits(run)
         fields["limits"] = (
