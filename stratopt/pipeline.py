@@ -542,24 +542,31 @@ def finish_solve(
     )
 
 
+def lift_clearance(run, system: StratifiedSystem, objective: str) -> float | None:
+    """The lift clearance a refinement of ``run`` with ``objective`` uses.
+
+    ``refine.lift_clearance`` when the run sets it; otherwise, for an objective other than
+    ``closeness`` on a system with contacts, the gait's lift height (without one the effort
+    optimum keeps every lifted contact a hair above its surface: the hexapod's tripods 4e-6
+    above the ground where the LS gait lifts them 0.05, a plan no legged robot can walk);
+    else None. ``lift_clearance: 0`` allows the flat lifts.
+    """
+    if "lift_clearance" in run.refine.model_fields_set or objective == "closeness":
+        return run.refine.lift_clearance
+    return float(run.gait.lift_height) if system.contacts else run.refine.lift_clearance
+
+
 def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) -> RefineResult:
     """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan).
 
-    An objective other than ``closeness`` on a system with contacts gets, unless the run sets
-    ``refine.lift_clearance`` itself, the gait's lift height as lift clearance: without one the
-    effort optimum keeps every lifted contact a hair above its surface (the hexapod's tripods
-    4e-6 above the ground where the LS gait lifts them 0.05), a plan no legged robot can walk.
-    The choice is reported in ``warnings``; ``lift_clearance: 0`` allows the flat lifts.
+    The lift clearance is :func:`lift_clearance`'s; a default chosen there is reported in
+    ``warnings``.
     """
     opts = run.refine
     fields = opts.model_dump(exclude={"enabled", "initial", "seed"})
     fields["duration_bounds"] = tuple(fields["duration_bounds"])
-    if (
-        opts.objective != "closeness"
-        and system.contacts
-        and "lift_clearance" not in opts.model_fields_set
-    ):
-        fields["lift_clearance"] = float(run.gait.lift_height)
+    fields["lift_clearance"] = lift_clearance(run, system, opts.objective)
+    if fields["lift_clearance"] != opts.lift_clearance:
         warnings.append(
             f"refine.objective {opts.objective}: lift_clearance set to the gait's lift height "
             f"{run.gait.lift_height:g} (every lifted contact clears it mid-air); set "

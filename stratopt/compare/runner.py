@@ -169,19 +169,19 @@ def run_comparison(
     """Solve every seeded goal with every variant (module docstring)."""
     opts = run.compare
     x0 = np.asarray(run.start, dtype=float)
-    from stratopt.pipeline import build_planner, problem_limits
+    from stratopt.pipeline import build_planner, lift_clearance, problem_limits
 
     setup = build_planner(run, system)
     bottom, planner, executor = setup.bottom, setup.planner, setup.executor
     sim = HybridSimulator(system)
     tol = run.planner.tolerance
-    # the run's refine: section gives the mesh and the physical requirements (a lift clearance:
-    # without one, effort flattens every lift to a few micrometres above the ground)
+    # the run's refine: section gives the mesh and the physical requirements (a lift clearance,
+    # as solve chooses it: without one, effort flattens every lift to micrometres above ground)
     ropts = RefinementOptions(
         intervals_per_segment=run.refine.intervals_per_segment,
         objective=opts.objective,
         regularisation=opts.regularisation,
-        lift_clearance=run.refine.lift_clearance,
+        lift_clearance=lift_clearance(run, system, opts.objective),
         input_bound=run.refine.input_bound,
     )
     limits: Limits | None = problem_limits(run)
@@ -191,7 +191,7 @@ def run_comparison(
             intervals_per_segment=TIME_INTERVALS,
             objective="time",
             regularisation=opts.regularisation,
-            lift_clearance=run.refine.lift_clearance,
+            lift_clearance=lift_clearance(run, system, "time"),
             limits={"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)},
         )
     value_of = effort

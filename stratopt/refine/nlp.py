@@ -873,12 +873,6 @@ class ShootingNLP:
             a_out.append(a / sk)
         return np.concatenate(s_out), np.concatenate(a_out)
 
-    def time_of(self, z: np.ndarray) -> float:
-        """``sum_i (s_i + q_i)`` at ``z`` (the time objective's value, 0 if not timed)."""
-        if not self.timed:
-            return 0.0
-        return float(np.sum(z[self.s_index]) + np.sum(z[self.a_index]))
-
     def unpack(
         self, z: np.ndarray, durations: np.ndarray
     ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:

@@ -50,6 +50,7 @@ DEPENDENT_ROW_RTOL = 1e-10
 """An equality row whose component orthogonal to the earlier rows is below this fraction of the
 largest one counts as linearly dependent (``relax_dependent_goals``)."""
 CONTACT_CHECK_TOLERANCE = 1e-9
+"""|phi_c| above which a point is not on a contact's level set (inputs and goals are checked)."""
 MUMPS_PIVOT_ORDERS = range(8)
 """IPOPT's ``mumps_pivot_order`` values: 0 AMD, 1 user, 2 AMF, 3 SCOTCH, 4 PORD, 5 METIS, 6 QAMD,
 7 automatic (IPOPT's default)."""
@@ -60,8 +61,9 @@ MUMPS_AMD_MIN_VARIABLES = 10_000
 None (smaller ones keep IPOPT's default ordering). Measured (IPOPT time, median of 3, 3 iterations
 each, same objective): the refined hexapod (25080 variables) 0.535 s (default) -> 0.341 s (AMD);
 a 40-waypoint hexapod path (90516 variables) 6.97 s -> 1.23 s; a 1030-variable unicycle and a
-2-waypoint hexapod within noise (tens of ms either way)."""
-"""|phi_c| above which a point is not on a contact's level set (inputs and goals are checked)."""
+2-waypoint hexapod within noise (tens of ms either way). These are one ad hoc measurement
+(2026-12-17, 2 cores under load, no committed benchmark repeats it): re-measure before moving
+the threshold."""
 
 Initial = Literal["warm", "zeros", "linear", "noise"]
 INITIAL_GUESSES: tuple[str, ...] = ("warm", "zeros", "linear", "noise")
