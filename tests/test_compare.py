@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 
 import pytest
@@ -41,7 +42,9 @@ def test_small_comparison(tmp_path, config):
     # minimum time under the unicycle's limits: never longer than the TOPPRA-retimed LS plan
     base = {r.goal: r.total_time for r in cmp.of("ls_toppra")}
     assert all(r.total_time <= base[r.goal] * (1 + 1e-9) for r in cmp.of("refine_time"))
-    rows = (tmp_path / CSV_NAME).read_text().splitlines()
-    assert rows[0].split(",") == list(CSV_COLUMNS)
+    with open(tmp_path / CSV_NAME, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == list(CSV_COLUMNS)
     assert len(rows) == 1 + len(cmp.results)
+    assert [row[-1] for row in rows[1:]] == [r.status for r in cmp.results]  # texts kept whole
     assert "Optimality gap" in text and "Objective `time`" in text

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import platform
 from importlib.metadata import version
 from pathlib import Path
@@ -163,9 +165,11 @@ def csv_text(cmp: Comparison) -> str:
             return ""
         if isinstance(v, float):
             return repr(v) if np.isfinite(v) else ("inf" if v > 0 else "nan")
-        return str(v).replace(",", ";").replace("\n", " ")
+        return str(v)
 
-    out = [",".join(CSV_COLUMNS)]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")  # quotes a status text with commas
+    writer.writerow(CSV_COLUMNS)
     for r in cmp.results:
         row = (
             r.goal,
@@ -180,8 +184,8 @@ def csv_text(cmp: Comparison) -> str:
             bool(r.success),
             r.status,
         )
-        out.append(",".join(cell(v) for v in row))
-    return "\n".join(out) + "\n"
+        writer.writerow([cell(v) for v in row])
+    return buffer.getvalue()
 
 
 def targets(cmp: Comparison) -> list[str]:
