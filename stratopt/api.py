@@ -381,8 +381,7 @@ class PlanResult:
         -------
         SampledTrajectory
         """
-        _positive("rate", rate)
-        return sample_plan(
+        return sample_plan(  # it checks rate
             self._planner.system,
             self.plan.segments,
             self.outcome.simulation,

@@ -41,7 +41,10 @@ hundreds of MB; a larger request is an error, not a hang."""
 NPZ_DATE = (1980, 1, 1, 0, 0, 0)
 """Date stamped on every member of a written ``.npz`` (the zip format's earliest), so that the
 same trajectory gives the same bytes."""
-SAMPLE_FORMATS = (".csv", ".npz", ".json")
+SAMPLE_WRITERS = {".csv": "save_csv", ".npz": "save_npz", ".json": "save_json"}
+"""The :class:`SampledTrajectory` method that writes each suffix :meth:`~SampledTrajectory.write`
+understands."""
+SAMPLE_FORMATS = tuple(SAMPLE_WRITERS)
 """Suffixes :meth:`SampledTrajectory.write` understands."""
 
 
@@ -348,14 +351,13 @@ class SampledTrajectory:
             Any other suffix.
         """
         target = Path(path)
-        writers = {".csv": self.save_csv, ".npz": self.save_npz, ".json": self.save_json}
         suffix = target.suffix.lower()
-        if suffix not in writers:
+        if suffix not in SAMPLE_WRITERS:
             raise StratoptError(
                 f"{target}: unknown trajectory format {target.suffix!r}; expected one of "
                 f"{', '.join(SAMPLE_FORMATS)}"
             )
-        return writers[suffix](target)
+        return getattr(self, SAMPLE_WRITERS[suffix])(target)
 
 
 def sample_plan(
