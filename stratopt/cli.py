@@ -932,6 +932,14 @@ class _PlanModel:
             "problem_changed": self.changed,
         }
 
+    def compare_with_file(self, file_hash: str, note: str) -> None:
+        """Record the problem file's model hash; ``note`` is kept when it differs from the
+        plan's (the file changed since the plan was written)."""
+        self.file_hash = file_hash
+        self.changed = file_hash != self.plan_hash
+        if self.changed:
+            self.notes.append(note)
+
     @property
     def where(self) -> str:
         """How reports name the model (the file, or the plan's recorded model)."""
@@ -993,23 +1001,20 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
             spec = _file_model(problem_path, plan.problem_parameters)
             system, _ = build_system(spec)
             if recorded:
-                info.file_hash = model_hash(model_record(spec))
-                info.changed = info.file_hash != plan.model_hash
-                if info.changed:
-                    info.notes.append(
-                        f"--problem {problem_path}: its model differs from the one recorded in "
-                        f"{plan_file} (model hash {info.file_hash} != {plan.model_hash}); using "
-                        f"{problem_path} as asked"
-                    )
+                file_hash = model_hash(model_record(spec))
+                info.compare_with_file(
+                    file_hash,
+                    f"--problem {problem_path}: its model differs from the one recorded in "
+                    f"{plan_file} (model hash {file_hash} != {plan.model_hash}); using "
+                    f"{problem_path} as asked",
+                )
     else:
         spec = problem_from_record(plan.model, source=f"{plan_file}: model")
         system, _ = build_system(spec)
         info = _PlanModel("recorded", None, plan.model_hash)
         if named is not None and named.exists():
             try:
-                info.file_hash = model_hash(
-                    model_record(_file_model(named, plan.problem_parameters))
-                )
+                file_hash = model_hash(model_record(_file_model(named, plan.problem_parameters)))
             except (ConfigError, StratoptError, ExpressionError) as exc:
                 info.changed = True
                 info.notes.append(
@@ -1017,13 +1022,12 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
                     f"plan's recorded model"
                 )
             else:
-                info.changed = info.file_hash != plan.model_hash
-                if info.changed:
-                    info.notes.append(
-                        f"{named} changed since {plan_file} was written (model hash "
-                        f"{info.file_hash} in the file, {plan.model_hash} in the plan); using "
-                        f"the plan's recorded model (pass --problem {named} to use the file)"
-                    )
+                info.compare_with_file(
+                    file_hash,
+                    f"{named} changed since {plan_file} was written (model hash {file_hash} in "
+                    f"the file, {plan.model_hash} in the plan); using the plan's recorded model "
+                    f"(pass --problem {named} to use the file)",
+                )
         elif named is not None:
             info.notes.append(f"{named} not found; using the plan's recorded model")
     for note in info.notes:
