@@ -84,7 +84,7 @@ def test_triangle_problem_compiles(tmp_path):
     assert model.surface_names == ("1", "2", "3")
     assert len(model.system.strata) == 16
     x = np.zeros(len(model.states))
-    x[model.state_index("x_1")], x[model.state_index("h_1")] = 0.01, -0.01
+    x[model.state_index("h_1")] = -0.01
     q = model.geometry.polygon
     p = (q.corner("31") + q.corner("12")) / 2
     x[model.state_index("x_1") : model.state_index("x_1") + 2] = p

@@ -7,7 +7,7 @@ Usage, from the repository root (a few minutes on two busy cores)::
     python -m benchmarks.relocation_suite --side 6 --top 0 -o /tmp/suite   # a quick look
 
 The cases come from ``side.py`` (model A, :func:`benchmarks.relocation_suite.side.generate_cases`)
-and, when it exists, ``top.py`` (model B); each is a :class:`~benchmarks.relocation_suite.cases.Case`
+and ``top.py`` (model B); each is a :class:`~benchmarks.relocation_suite.cases.Case`
 whose problem and run are written as YAML into a scratch directory and run in process by
 :func:`stratopt.relocation.run_relocation` (the same path as ``stratopt solve``) under a per-case
 wall-clock bound (``--time-limit``, SIGALRM). Every plan.json written is then re-simulated by
@@ -122,11 +122,11 @@ def reason_key(message: str) -> str:
 
 
 def generators() -> list[tuple[str, object]]:
-    """``(model, module)`` of side.py and, if it exists, top.py."""
-    out = [("side", importlib.import_module("benchmarks.relocation_suite.side"))]
-    if (Path(__file__).parent / "top.py").exists():
-        out.append(("top", importlib.import_module("benchmarks.relocation_suite.top")))
-    return out
+    """``(model, module)`` of side.py and top.py."""
+    return [
+        (model, importlib.import_module(f"benchmarks.relocation_suite.{model}"))
+        for model in ("side", "top")
+    ]
 
 
 def simulate_exit(plan: Path) -> int:

@@ -7,7 +7,7 @@ seeded cases whose geometry is drawn within the generator's documented ranges.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 @dataclass
@@ -38,8 +38,6 @@ class Case:
     run: dict
     feasible: bool
     reason: str
-    tags: list[str] = field(default_factory=list)
-    """Free-form labels of the geometry (``step_up``, ``two_steps``, ``bump``, ...)."""
 
 
 __all__ = ["Case"]

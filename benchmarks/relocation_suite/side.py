@@ -103,7 +103,6 @@ def _case(name: str, rng: np.random.Generator, kind: str | None) -> Case:
     x_s = u("x_s")
     rises = [u("rise") for _ in range(steps)]
     depths = [u("depth") for _ in range(steps - 1)]
-    tags = [f"{steps}_steps"]
     slope = None
     if kind == "too_high":
         rises[int(rng.integers(steps))] = u("too_high")
@@ -144,14 +143,14 @@ def _case(name: str, rng: np.random.Generator, kind: str | None) -> Case:
         if not ok:
             reason = "drawn outside the feasibility rule: " + reason
     else:
-        ok, tags = False, [*tags, kind]
+        ok = False
         if kind == "too_high":
             reason = f"a rise of {max(rises):.3f} > 0.31: out of reach of every posture"
         elif kind == "step_down":
             reason = f"a step down of {rises[0] - rises[1]:.3f} before the goal: not supported"
         else:
             reason = f"a slope rising {slope:.3f} on the route: not supported"
-    return Case(name, problem, run, ok, reason, tags)
+    return Case(name, problem, run, ok, reason)
 
 
 def generate_cases(seed: int, count: int) -> list[Case]:

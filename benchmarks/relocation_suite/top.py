@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.relocation_suite.cases import Case
-from stratopt.manipulation.regrasp import Polygon, force_closure_margin
+from stratopt.manipulation.regrasp import Polygon, best_face_closure, force_closure_margin
 
 VERTEX_RANGE = (4, 6)
 """Number of vertices (inclusive)."""
@@ -92,7 +92,7 @@ def _polygon(rng: np.random.Generator) -> Polygon | None:
 
 
 def _midpoint(poly: Polygon, a: str) -> np.ndarray:
-    return poly.normal(a) * poly.offset(a) + poly.tangent(a) * poly.centre(a)
+    return poly.point(a, poly.centre(a))
 
 
 def _margin(poly: Polygon, a: str, b: str, qa, qb, mu: float) -> float:
@@ -100,14 +100,9 @@ def _margin(poly: Polygon, a: str, b: str, qa, qb, mu: float) -> float:
 
 
 def best_goal_margin(poly: Polygon, a: str, b: str, mu: float, corner_margin: float) -> float:
-    """The largest force-closure margin of a point pair on faces a and b (sampled)."""
-
-    def points(face: str) -> list[np.ndarray]:
-        lo, hi = poly.interval(face)
-        ss = np.linspace(lo + corner_margin, hi - corner_margin, CLOSURE_SAMPLES)
-        return [poly.normal(face) * poly.offset(face) + poly.tangent(face) * s for s in ss]
-
-    return max(_margin(poly, a, b, p, q, mu) for p in points(a) for q in points(b))
+    """The largest force-closure margin of a point pair on faces a and b: the planner's own
+    search (:func:`stratopt.manipulation.regrasp.best_face_closure`), sampled more finely."""
+    return best_face_closure(poly, a, b, mu, corner_margin, CLOSURE_SAMPLES)[0]
 
 
 def _case(rng: np.random.Generator, index: int, infeasible: bool) -> Case | None:
@@ -184,8 +179,7 @@ def _case(rng: np.random.Generator, index: int, infeasible: bool) -> Case | None
         "belief": {"vertices": [[scale * x, scale * y] for x, y in poly.vertices]},
         "options": dict(OPTIONS),
     }
-    tags = [f"{len(faces)}-gon"] + (["adjacent_goal"] if infeasible else [])
-    return Case(name, problem, run, not infeasible, why, tags)
+    return Case(name, problem, run, not infeasible, why)
 
 
 def generate_cases(seed: int, count: int) -> list[Case]:

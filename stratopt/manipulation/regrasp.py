@@ -212,6 +212,15 @@ class Polygon:
         v0, v1 = self._ends(face)
         return float(t @ v0), float(t @ v1)
 
+    def point(self, face: str, s: float) -> np.ndarray:
+        """The point of face a's line at tangential coordinate ``s``: ``n_a d_a + t_a s``."""
+        return self.normal(face) * self.offset(face) + self.tangent(face) * s
+
+    def face_points(self, face: str, margin: float, count: int) -> list[np.ndarray]:
+        """``count`` evenly spaced points of face a at least ``margin`` from its corners."""
+        lo, hi = self.interval(face)
+        return [self.point(face, s) for s in np.linspace(lo + margin, hi - margin, count)]
+
     def next_face(self, face: str) -> str:
         """The face after ``face`` counter-clockwise."""
         return self.faces[(self._k(face) + 1) % len(self.faces)]
@@ -341,6 +350,22 @@ def force_closure_margin(
     return float(np.arctan(mu) - max(a1, a2))
 
 
+def best_face_closure(
+    polygon: Polygon, a: str, b: str, mu: float, corner_margin: float, count: int
+) -> tuple[float, list[np.ndarray]]:
+    """The best two-finger grasp on faces a and b: the largest :func:`force_closure_margin` over
+    ``count`` points per face at least ``corner_margin`` from its corners, and that pair of points
+    (object frame)."""
+    n1, n2 = -polygon.normal(a), -polygon.normal(b)
+    best, pair = -float(np.pi), []
+    for q1 in polygon.face_points(a, corner_margin, count):
+        for q2 in polygon.face_points(b, corner_margin, count):
+            m = force_closure_margin(q1, n1, q2, n2, mu)
+            if m > best:
+                best, pair = m, [q1, q2]
+    return best, pair
+
+
 @dataclass(frozen=True)
 class RegraspGeometry:
     """True geometry and contact parameters of model B (lengths in the problem's units).
@@ -392,7 +417,7 @@ class RegraspLoad:
     Attributes
     ----------
     weight : float
-        ``W``: the object's weight, carried by the palm (uniform pressure ``W / (4 A B)``).
+        ``W``: the object's weight, carried by the palm (uniform pressure ``W / area`` over the polygon).
     palm_friction : float
         ``mu_p``: Coulomb coefficient between the object and the palm (loads an in-hand twist).
     min_normal_force : float

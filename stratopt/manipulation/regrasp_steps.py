@@ -38,13 +38,14 @@ import numpy as np
 
 from stratopt.errors import ModelError
 from stratopt.manipulation.driver import RelocationDriver, RelocationError, RelocationSteps
-from stratopt.manipulation.estimate import PoseEstimate, estimate_pose, fit_line
+from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     FINGER_INPUTS,
     FINGERS,
     Polygon,
+    best_face_closure,
     force_closure_margin,
     rotation,
 )
@@ -275,7 +276,7 @@ class RegraspSteps(RelocationSteps):
         pts = np.array(
             [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
         )
-        if len(pts) < 2:
+        if len(pts) < MIN_LINE_POINTS:
             return
         n, off, res = fit_line(pts, self.belief.normal(face))
         self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
@@ -1266,32 +1267,16 @@ class RegraspSteps(RelocationSteps):
         self._refuse_early()
         return self.stratum()
 
-    def _face_points(self, face: str) -> list[np.ndarray]:
-        """:data:`GOAL_CANDIDATES` points of ``face`` (believed object, object frame) at least
-        ``corner_margin`` from its corners."""
-        P, cm = self.belief, self.geometry.corner_margin
-        lo, hi = P.interval(face)
-        ss = np.linspace(lo + cm, hi - cm, GOAL_CANDIDATES)
-        return [P.normal(face) * P.offset(face) + P.tangent(face) * v for v in ss]
-
     def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
-        """The best force-closure margin of contacts on faces a and b (believed object): the
-        largest :func:`force_closure_margin` over :data:`GOAL_CANDIDATES` points per face (at
-        least ``corner_margin`` from the corners), and the best pair of points."""
+        """The best force-closure margin of contacts on faces a and b (believed object) and the
+        best pair of points: :func:`~stratopt.manipulation.regrasp.best_face_closure` over
+        :data:`GOAL_CANDIDATES` points per face, at least ``corner_margin`` from the corners."""
         key = (a, b)
-        if key in self._closure:
-            return self._closure[key]
-        P = self.belief
-        pts = [self._face_points(a), self._face_points(b)]
-        n1, n2 = -P.normal(a), -P.normal(b)
-        best, pair = -float(np.pi), []
-        for q1 in pts[0]:
-            for q2 in pts[1]:
-                m = force_closure_margin(q1, n1, q2, n2, self.geometry.mu)
-                if m > best:
-                    best, pair = m, [q1, q2]
-        self._closure[key] = (best, pair)
-        return best, pair
+        if key not in self._closure:
+            self._closure[key] = best_face_closure(
+                self.belief, a, b, self.geometry.mu, self.geometry.corner_margin, GOAL_CANDIDATES
+            )
+        return self._closure[key]
 
     def _refuse_early(self) -> None:
         """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp or
@@ -1321,7 +1306,8 @@ class RegraspSteps(RelocationSteps):
         for f in FINGERS if self.run.object_twist is None else ():  # a twist moves the object
             a = goal[f]
             near = min(
-                float(np.linalg.norm(self.model.to_palm(self.x, q))) for q in self._face_points(a)
+                float(np.linalg.norm(self.model.to_palm(self.x, q)))
+                for q in self.belief.face_points(a, self.geometry.corner_margin, GOAL_CANDIDATES)
             )
             if near > reach:
                 msg = (
