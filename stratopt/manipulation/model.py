@@ -363,15 +363,20 @@ class ManipulationModel(RelocationModel):
         return {lim.name: float(v) for lim, v in zip(self.limits, vals, strict=True)}
 
     @cached_property
-    def _obstacle_fns(self):
+    def _obstacle_pieces(self) -> list[list[sp.Expr]]:
+        """Per obstacle ``{o_k >= 0}``, the normalised pieces ``o_k / |grad o_k|`` (parameters
+        substituted) over the tip coordinates: the signed distance to each bounding line."""
         out = []
         for ob in self.obstacles:
             exprs = [sp.sympify(e).subs(self.parameters) for e in ob.inside]
-            norms = [sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2) for e in exprs]
             out.append(
-                self._lambdify([e / n for e, n in zip(exprs, norms, strict=True)], (TIP_X, TIP_Z))
+                [e / sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2) for e in exprs]
             )
         return out
+
+    @cached_property
+    def _obstacle_fns(self):
+        return [self._lambdify(pieces, (TIP_X, TIP_Z)) for pieces in self._obstacle_pieces]
 
     def clearance(self, x: np.ndarray, finger: str) -> float:
         """Signed clearance of the tip of ``finger`` to the obstacles (:meth:`point_clearance`)."""
@@ -441,16 +446,11 @@ class ManipulationModel(RelocationModel):
 
     @cached_property
     def _obstacle_grid_fns(self):
-        """Per obstacle, the normalised pieces ``o_k / |grad o_k|`` as functions of arrays."""
-        out = []
-        for ob in self.obstacles:
-            pieces = []
-            for e in ob.inside:
-                e = sp.sympify(e).subs(self.parameters)
-                n = sp.sqrt(sp.diff(e, TIP_X) ** 2 + sp.diff(e, TIP_Z) ** 2)
-                pieces.append(sp.lambdify((TIP_X, TIP_Z), e / n, modules="numpy"))
-            out.append(pieces)
-        return out
+        """Per obstacle, the :attr:`_obstacle_pieces` as functions of arrays."""
+        return [
+            [sp.lambdify((TIP_X, TIP_Z), e, modules="numpy") for e in pieces]
+            for pieces in self._obstacle_pieces
+        ]
 
     def clearance_grid(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """:meth:`point_clearance` at every point of the arrays ``X``, ``Z`` (same shape)."""
