@@ -20,8 +20,10 @@ the top-level entries stratopt wrote, the command and the version). :func:`atomi
   ``T``, removes the stale own entries and deletes the journal. Every run into ``T`` first rolls
   an interrupted commit forward from its journal and removes dead staging and trash directories.
   A crash (SIGKILL) at any point therefore leaves the complete old set, the complete new set, or a
-  committed journal that the next run into ``T`` completes before anything else; every single
-  file is complete at all times (written, fsynced, then renamed). SIGINT, SIGTERM and SIGHUP
+  committed journal that the next run into ``T`` completes before anything else, and so does
+  every reader of a plan in ``T`` (:func:`complete_interrupted_commit`, called by
+  :meth:`stratopt.plan.Plan.load`): no stratopt command ever reads a mix of the two sets. Every
+  single file is complete at all times (written, fsynced, then renamed). SIGINT, SIGTERM and SIGHUP
   arriving during the commit (in the main thread) are held back until it is done.
 
 ``STRATOPT_FAULT_INJECT=<stage>[:<SIGNAL>]`` (read only here, for the fault suite
@@ -503,6 +505,42 @@ def _roll_forward(real: Path, journal: dict[str, Any]) -> None:
     if trash is not None:
         shutil.rmtree(trash, ignore_errors=True)
     shutil.rmtree(stage, ignore_errors=True)
+
+
+def complete_interrupted_commit(directory: Path | str) -> bool:
+    """Complete an interrupted commit into ``directory`` before anything reads it.
+
+    A results directory holds a journal only between the first and the last rename of a commit
+    (a run killed there, or one still committing). A reader that finds one takes the directory's
+    lock and rolls the commit forward, so that what it reads is the complete new set, never a mix
+    of old and new files; a directory locked by a live run is :class:`OutputLockedError` (exit 2).
+    Returns True when a commit was completed (its staging and trash directories removed as
+    well), False when there was none (the common case: one ``stat``). A directory the reader may not write is :class:`OutputRefusedError`, naming it.
+    """
+    real = Path(os.path.realpath(directory))
+    if not (real / JOURNAL_NAME).exists():
+        return False
+    try:
+        fd = os.open(real, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError as exc:
+        raise OutputRefusedError(f"{directory}: cannot open the results directory: {exc}") from None
+    try:
+        _lock(fd, Path(directory))
+        journal = _read_journal(real)
+        if journal is None:
+            return False
+        try:
+            _roll_forward(real, journal)
+            _remove_leftovers(real.parent, real.name, real, keep=None)
+        except OSError as exc:
+            raise OutputRefusedError(
+                f"{directory}: holds an interrupted stratopt commit that this user cannot complete "
+                f"({exc}); run stratopt into it with write access, or inspect the journal "
+                f"{JOURNAL_NAME}"
+            ) from None
+        return True
+    finally:
+        os.close(fd)
 
 
 def _refuse_unmarked(target: Path, entries: list[str], marker: dict | None, force: bool) -> None:

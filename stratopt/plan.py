@@ -22,6 +22,7 @@ from typing import Any
 
 from stratopt.errors import StratoptError
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
+from stratopt.io import complete_interrupted_commit
 
 SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)
@@ -228,8 +229,11 @@ class Plan:
     @classmethod
     def load(cls, path: Path) -> Plan:
         """Read and check a plan.json (at most :data:`stratopt.inputs.MAX_JSON_BYTES`; JSON's
-        ``NaN`` and ``Infinity`` are refused)."""
+        ``NaN`` and ``Infinity`` are refused). A results directory that holds the journal of an
+        interrupted commit is completed first (:func:`stratopt.io.complete_interrupted_commit`),
+        so the plan read is never one of a half-installed set."""
         path = Path(path)
+        complete_interrupted_commit(path.parent)
         try:
             text = read_input_text(path, MAX_JSON_BYTES, "plan file (plan.json)")
         except InputFileError as exc:

@@ -7,6 +7,7 @@ Each data-loss case of the issue is a test: a victim directory with user files, 
 
 from __future__ import annotations
 
+import fcntl
 import inspect
 import json
 import os
@@ -20,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from stratopt.cli import app
-from stratopt.errors import EXIT_BAD_INPUT, EXIT_OK
+from stratopt.errors import EXIT_BAD_INPUT, EXIT_OK, StratoptError
 from stratopt.io import (
     FAULT_ENV,
     JOURNAL_NAME,
@@ -28,9 +29,11 @@ from stratopt.io import (
     OutputLockedError,
     OutputRefusedError,
     atomic_directory,
+    complete_interrupted_commit,
     read_marker,
     write_text_atomic,
 )
+from stratopt.plan import Plan
 
 from .conftest import CONFIGS, PROBLEMS, ROOT
 
@@ -337,6 +340,39 @@ def test_a_write_killed_at_any_stage_leaves_old_or_new_and_recovers(tmp_path, fa
     assert result_set(target) == "new" and not (target / "old-only.txt").exists()
     assert (target / "user.txt").read_text() == "user file\n" and (target / "user-dir").is_dir()
     assert leftovers(target) == []
+
+
+@pytest.mark.parametrize("fault", ["journal", "install-2", "installed", "removed"])
+def test_a_reader_completes_an_interrupted_commit_before_reading(tmp_path, fault):
+    """Between a commit's journal and its deletion the directory mixes old and new files; a
+    reader (here :meth:`stratopt.plan.Plan.load`, what simulate, retime and animate use) rolls
+    the commit forward first, so the plan it reads belongs to the complete new set."""
+    target = tmp_path / "out"
+    write_set(target, "old")
+    (target / "user.txt").write_text("user file\n")
+    assert killed_write(target, "new", fault) == -signal.SIGKILL
+    assert (target / JOURNAL_NAME).is_file()
+    with pytest.raises(StratoptError, match="invalid JSON"):  # the fake plan is text, not JSON
+        Plan.load(target / "plan.json")
+    assert not (target / JOURNAL_NAME).exists()
+    assert result_set(target) == "new" and not (target / "old-only.txt").exists()
+    assert (target / "user.txt").read_text() == "user file\n" and leftovers(target) == []
+    assert complete_interrupted_commit(target) is False  # nothing left to complete
+
+
+def test_a_reader_does_not_complete_a_commit_still_running(tmp_path):
+    """A journal in a directory whose lock a live run holds is that run's commit in progress:
+    the reader says so (exit 2) instead of reading a mixed set or racing the writer."""
+    target = tmp_path / "out"
+    write_set(target, "old")
+    (target / JOURNAL_NAME).write_text("{}")
+    fd = os.open(target, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(OutputLockedError, match="another stratopt run"):
+            complete_interrupted_commit(target)
+    finally:
+        os.close(fd)
 
 
 @pytest.mark.parametrize("fault", ["staging", "staged", "renamed"])
