@@ -17,7 +17,9 @@ whose *new* result set differs (the same config with another goal), and kills it
 then runs the command again. Columns of the table: ``after kill`` is what the target holds right
 after the kill (``old``, ``new``, ``plan``: the new plan files alone, which a solve commits
 before its figures and report, ``journal``: a committed journal that the next run completes,
-``absent`` for a target that did not exist, anything else is a failure), ``next run`` what it
+``absent`` for a target that did not exist, anything else is a failure), ``after a read`` what
+it holds after ``stratopt simulate`` read its plan, for a journal (the reader completes the commit
+first, so it must be a complete set), ``next run`` what it
 holds after the next run (must be ``new``), ``leftovers`` the staging, trash and journal files
 left beside or in the target after the next run (must be 0), ``user files`` whether the user's
 files were intact after the kill and after the next run. A retime group does the same for
@@ -79,6 +81,7 @@ class Case:
     signal: str
     when: str
     after_kill: str
+    after_read: str
     next_run: str
     leftovers: int
     user_files: bool
@@ -105,6 +108,8 @@ def digest(directory: Path) -> dict[str, str]:
 
 PLAN_FILES = ("plan.json", "trajectory.csv", "timed_trajectory.csv", "timing.json")
 """The plan files ``solve`` commits before its figures and report (issue 16, the plan first)."""
+COMPLETE = ("old", "new", "plan")
+"""Complete result sets (``plan``: the new plan files alone, committed before the figures)."""
 SOLVE_ALLOWED = ("old", "new", "plan", "journal")
 """What a killed solve may leave: the old set, the new one, the new plan files alone, a journal."""
 
@@ -180,6 +185,12 @@ def kill_case(
         proc.wait(timeout=RUN_TIMEOUT)
         when = f"{delay:.2f} s" + (" (done)" if finished else "")
     after = classify(target, sets, volatile)
+    read = "-"
+    if after == "journal" and "plan.json" in sets["new"]:
+        # a reader of the plan completes the interrupted commit before it reads (a retime into
+        # another directory writes no plan there: no stratopt command reads that set)
+        code = run(stratopt("simulate", str(target / "plan.json")), env_without_fault())
+        read = classify(target, sets, volatile) if code == 0 else f"exit {code}"
     fresh = group.startswith("fresh")  # no user files: the target did not exist
     intact = fresh or users_intact(target)
     env.pop("STRATOPT_FAULT_INJECT", None)
@@ -191,8 +202,15 @@ def kill_case(
     intact = intact and (fresh or users_intact(target))
     if expect_input is not None:
         intact = intact and expect_input[0].read_bytes() == expect_input[1]
-    ok = after in allowed and nxt == "new" and left == 0 and intact
-    return Case(group, signal.Signals(signum).name, when, after, nxt, left, intact, ok)
+    read_ok = read == "-" or read in COMPLETE
+    ok = after in allowed and read_ok and nxt == "new" and left == 0 and intact
+    return Case(group, signal.Signals(signum).name, when, after, read, nxt, left, intact, ok)
+
+
+def env_without_fault() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("STRATOPT_FAULT_INJECT", None)
+    return env
 
 
 def reference(cmd: list[str], out: Path) -> tuple[dict[str, str], float]:
@@ -379,7 +397,17 @@ def retime_group(work: Path, ref: Path, rng: random.Random) -> list[Case]:
     return out
 
 
-HEADER = ("case", "signal", "when", "after kill", "next run", "leftovers", "user files", "ok")
+HEADER = (
+    "case",
+    "signal",
+    "when",
+    "after kill",
+    "after a read",
+    "next run",
+    "leftovers",
+    "user files",
+    "ok",
+)
 
 
 def _row(c: Case) -> str:
@@ -388,6 +416,7 @@ def _row(c: Case) -> str:
         c.signal,
         c.when,
         c.after_kill,
+        c.after_read,
         c.next_run,
         str(c.leftovers),
         "intact" if c.user_files else "LOST",
