@@ -37,7 +37,7 @@ Every decision is a :class:`~stratopt.manipulation.driver.Decision` in the resul
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -55,7 +55,7 @@ from stratopt.manipulation.driver import (
     start_stratum,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
-from stratopt.manipulation.model import display_label
+from stratopt.manipulation.model import LIMIT_KINDS, display_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -234,6 +234,11 @@ class SurfaceSteps(RelocationSteps):
     # ================================================================== geometry helpers
     def _limit_kind(self, name: str) -> str:
         return next(lim.kind for lim in self.model.limits if lim.name == name)
+
+    def _free_stratum(self, finger: str) -> str:
+        """The stratum of the current contacts with ``finger`` lifted (the common stratum)."""
+        here = self.model.assignment_of(self.model.check_system.bottom_stratum(self.x))
+        return self.model.stratum_name({f: a for f, a in here.items() if f != finger})
 
     def _tip_fields(self, x: np.ndarray, stratum: str, finger: str) -> tuple[np.ndarray, list[int]]:
         """``(2 x k)`` tip rates ``(dp_i/dx) g_j(x)`` of the finger's own inputs j on ``stratum``."""
@@ -429,9 +434,7 @@ class SurfaceSteps(RelocationSteps):
         bottom = self.model.check_system.bottom_stratum(self.x)
         surface = self.model.assignment_of(bottom)[finger]
         tip = self.model.tip(self.x, finger)
-        free = self.model.stratum_name(
-            {f: a for f, a in self.model.assignment_of(bottom).items() if f != finger}
-        )
+        free = self._free_stratum(finger)
         goal = self._goal_for_tip(self.x, free, finger, (X_target, tip[1]))
         ls = self._gait_planner(bottom, finger)
         _, _, ex, _ = self._bottom(bottom)
@@ -479,37 +482,30 @@ class SurfaceSteps(RelocationSteps):
         """Step 5 while probing (move another part first): the slide up the face would break the
         length limits ``viol``; raise the body on ``stratum`` (the probing finger free, its tip
         kept) by the largest shortfall plus ``leg_margin`` (or half of it, or none), the first
-        for which every limit holds along the raise and the slide. False when none does."""
+        for which every limit holds along the raise and the slide (:meth:`_move_height`)."""
         if {self._limit_kind(k) for k in viol} != {"length"}:
             return False
-        tip = self.model.tip(self.x, finger)
-        hi = self.model.state_index(str(self.model.palm_roles["height"]))
         shortfall = max(-v for v in viol.values())
-        for extra in (self.opt.leg_margin, self.opt.leg_margin / 2, LIMIT_TOLERANCE):
-            need = shortfall + extra
-            goal = self.x.copy()
-            goal[hi] += need
-            goal = self._goal_for_tip(goal, stratum, finger, tip)
-            segs = self._ls_move(stratum, goal, "probe: raise the body", commit=False)
-            if self.drv.violated_limits(self.x, segs):
-                continue
-            x_keep = self.x
-            self.x = self.drv.samples(x_keep, segs)[-1][1] if segs else x_keep
+        extras = (self.opt.leg_margin, self.opt.leg_margin / 2, LIMIT_TOLERANCE)
+
+        def slide_ok(y: np.ndarray) -> bool:
+            x_keep, self.x = self.x, y
             after = self.drv.violated_limits(self.x, [self._slide_up(stratum, finger)])
             self.x = x_keep
-            if after:
-                continue
-            self._decide(
-                5,
-                "move_other_part_first",
+            return not after
+
+        return self._move_height(
+            finger,
+            [shortfall + e for e in extras],
+            slide_ok,
+            lambda dc: (
                 f"finger {finger}: sliding up the obstacle face violates {sorted(viol)}: raise "
-                f"the body by {need:.4f} first",
-                finger,
-                raise_by=need,
-            )
-            self._run(segs)
-            return True
-        return False
+                f"the body by {dc:.4f} first",
+                {"raise_by": dc},
+            ),
+            "probe: raise the body",
+            free=stratum,
+        )
 
     def _probe_obstacle(self, finger: str, surface: str) -> None:
         """Slide up along the touched face until the point ahead is free; back off; lower."""
@@ -633,10 +629,7 @@ class SurfaceSteps(RelocationSteps):
         if edge is not None and self.dir * (X - edge[0]) > -self.opt.edge_margin:
             return f"is beyond the estimated edge of surface {surface} (X = {edge[0]:.4f})"
         tip = self.model.tip(self.x, finger)
-        bottom = self.model.check_system.bottom_stratum(self.x)
-        free = self.model.stratum_name(
-            {f: a for f, a in self.model.assignment_of(bottom).items() if f != finger}
-        )
+        free = self._free_stratum(finger)
         y = self._goal_for_tip(self.x, free, finger, (X, tip[1]))
         # a limit the scan move leaves as it is (another finger's reach) does not block it
         base = self.model.limit_values(self.x)
@@ -746,86 +739,119 @@ class SurfaceSteps(RelocationSteps):
             X += self.dir * TARGET_STEP
         return None, None, failing
 
-    def _raise_for(self, finger: str, z_over: float, step: int) -> bool:
-        """Step 5, move another part first: raise the body so the finger can lift to ``z_over``."""
-        stratum = self.model.check_system.bottom_stratum(self.x)
-        common = self.model.stratum_name(
-            {f: a for f, a in self.model.assignment_of(stratum).items() if f != finger}
-        )
+    def _move_height(
+        self,
+        finger: str,
+        changes: Sequence[float],
+        accept: Callable[[np.ndarray], bool],
+        explain: Callable[[float], tuple[str, dict]],
+        reason: str,
+        free: str | None = None,
+    ) -> bool:
+        """Step 5, move another part first: change the body height (palm role ``height``) by the
+        first ``dc`` of ``changes`` whose end state ``y`` passes ``accept(y)``.
+
+        Without ``free`` every finger stays in contact and the palm planner of step 1 moves the
+        body (:meth:`palm_move`); with ``free`` (the stratum where ``finger`` is in the air) the
+        move is LS on that stratum to the state with the body moved by ``dc`` and the tip of
+        ``finger`` kept, and it must keep every limit. ``explain(dc)`` gives the message and
+        data of the decision ``move_other_part_first``. False when no change is accepted."""
+        tip = self.model.tip(self.x, finger)
+        for dc in changes:
+            if free is None:
+                y, motion = self._palm_line("height", dc), None
+            else:
+                y = self._palm_line("height", dc, self.x, free)
+                motion = self._ls_move(
+                    free, self._goal_for_tip(y, free, finger, tip), reason, False
+                )
+                if self.drv.violated_limits(self.x, motion):
+                    continue
+                y = self.drv.samples(self.x, motion)[-1][1] if motion else self.x
+            if not accept(y):
+                continue
+            message, data = explain(dc)
+            self._decide(5, "move_other_part_first", message, finger, **data)
+            if motion is not None:
+                self._run(motion)
+                return True
+            planner = self._palm_planner(self.model.check_system.bottom_stratum(self.x))
+            goal = self.x[planner.palm_indices].copy()
+            goal[self.model.palm.index(self.model.palm_roles["height"])] += dc
+            return self.palm_move(goal, reason, step=5)
+        return False
+
+    def _short_limits(self, y: np.ndarray, margin: float, kinds=("length",)) -> dict[str, float]:
+        """The limits of ``kinds`` below ``margin`` at state ``y``."""
+        return {
+            k: v
+            for k, v in self.model.limit_values(y).items()
+            if self._limit_kind(k) in kinds and v < margin - LIMIT_TOLERANCE
+        }
+
+    def _raise_for(self, finger: str, z_over: float) -> bool:
+        """Step 5, move another part first: raise the body (every finger in contact) so that the
+        finger can lift to ``z_over`` keeping the length limits with ``leg_margin``."""
+        common = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
         y = self._goal_for_tip(self.x, common, finger, (tip[0], z_over))
-        vals = self.model.limit_values(y)
-        short = {
-            k: v
-            for k, v in vals.items()
-            if self._limit_kind(k) == "length" and v < self.opt.leg_margin - 1e-12
-        }
+        short = self._short_limits(y, self.opt.leg_margin)
         if not short:
             return True
         need = max(self.opt.leg_margin - v for v in short.values())
-        planner = self._palm_planner(stratum)
-        hi = self.model.palm.index(self.model.palm_roles["height"])
-        goal = self.x[planner.palm_indices].copy()
-        goal[hi] += need
-        check = self._palm_line("height", need)
-        bad = {
-            k: v
-            for k, v in self.model.limit_values(check).items()
-            if v < -LIMIT_TOLERANCE and self._limit_kind(k) == "length"
-        }
-        if bad:
-            self._decide(
-                5,
-                "raise_impossible",
-                f"finger {finger} cannot lift to Z = {z_over:.4f}: raising the body by {need:.4f} "
-                f"violates {sorted(bad)}",
-                finger,
-            )
-            return False
+        if self._move_height(
+            finger,
+            [need],
+            lambda y: not self._short_limits(y, 0.0),
+            lambda dc: (
+                f"lifting finger {finger} to Z = {z_over:.4f} violates {sorted(short)} at the "
+                f"current body height: raise the body by {dc:.4f} first (all length limits hold)",
+                {"raise_by": dc},
+            ),
+            "raise the body for the relocation",
+        ):
+            return True
+        bad = self._short_limits(self._palm_line("height", need), 0.0)
         self._decide(
             5,
-            "move_other_part_first",
-            f"lifting finger {finger} to Z = {z_over:.4f} violates {sorted(short)} at the "
-            f"current body height: raise the body by {need:.4f} first (all length limits hold)",
+            "raise_impossible",
+            f"finger {finger} cannot lift to Z = {z_over:.4f}: raising the body by {need:.4f} "
+            f"violates {sorted(bad)}",
             finger,
-            raise_by=need,
         )
-        return self.palm_move(goal, "raise the body for the relocation", step=5)
+        return False
 
     def _height_for_target(
         self, finger: str, surface: str, common: str, failing: dict[str, float]
     ) -> bool:
         """Step 5 for a length limit at the target: raise or lower the body (every finger in
         contact) by the smallest ``dc`` on a grid of :data:`HEIGHT_STEP` (``|dc| <=``
-        :data:`MAX_HEIGHT_CHANGE`) after which the length limits of the fingers in contact hold
+        :data:`MAX_HEIGHT_CHANGE`) after which every limit of the fingers in contact holds
         with ``leg_margin`` and a target point of ``surface`` exists; True when the body moved."""
         steps = np.arange(HEIGHT_STEP, MAX_HEIGHT_CHANGE + HEIGHT_STEP / 2, HEIGHT_STEP)
-        for dc in (v for a in steps for v in (a, -a)):
-            y = self._palm_line("height", dc)
-            held = {
-                k: v
-                for k, v in self.model.limit_values(y).items()
-                if v < self.opt.leg_margin - LIMIT_TOLERANCE
-            }
-            if held:
-                continue
+        found: dict[float, float] = {}
+
+        def target_exists(y: np.ndarray) -> bool:
+            if self._short_limits(y, self.opt.leg_margin, LIMIT_KINDS):
+                return False
             X, _, _ = self._target_point(finger, surface, common, y)
-            if X is None:
-                continue
-            planner = self._palm_planner(self.model.check_system.bottom_stratum(self.x))
-            self._decide(
-                5,
-                "move_other_part_first",
+            found["X"] = X
+            return X is not None
+
+        if self._move_height(
+            finger,
+            [v for a in steps for v in (a, -a)],
+            target_exists,
+            lambda dc: (
                 f"no target point of surface {surface} keeps the length limits "
                 f"{sorted(failing)} at the current body height: "
                 f"{'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} first (target "
-                f"X = {X:.4f} then valid)",
-                finger,
-                height_change=float(dc),
-            )
-            return self.palm_move(
-                y[planner.palm_indices], "move the body height for the target", step=5
-            )
+                f"X = {found['X']:.4f} then valid)",
+                {"height_change": float(dc)},
+            ),
+            "move the body height for the target",
+        ):
+            return True
         self._decide(
             5,
             "height_impossible",
@@ -910,7 +936,7 @@ class SurfaceSteps(RelocationSteps):
         tip = self.model.tip(self.x, finger)
         z_here = float(tip[1])
         z_over = max(z_here, Z) + self.opt.clearance
-        if not self._raise_for(finger, z_over, 5):
+        if not self._raise_for(finger, z_over):
             return False
         goal_x = self._goal_for_tip(self.x, common, finger, (X, Z))
         direct = self._ls_move(common, goal_x, "relocation (direct)", commit=False)
