@@ -254,6 +254,21 @@ class SurfaceSteps(RelocationSteps):
             )
         return np.asarray(self._tip_rate_cache[key](*x), dtype=float).reshape(2, len(idx)), idx
 
+    def _tip_input(self, stratum: str, finger: str, velocity: Sequence[float]) -> np.ndarray:
+        """The input ``u`` moving the free tip of ``finger`` at ``velocity`` in the world on
+        ``stratum`` (its own inputs only: ``u_f = J^-1 v``, ``J`` of :meth:`_tip_fields`)."""
+        J, idx = self._tip_fields(self.x, stratum, finger)
+        u = np.zeros(len(self.system.inputs))
+        u[idx] = np.linalg.solve(J, np.asarray(velocity, dtype=float))
+        return u
+
+    def _tip_segment(self, stratum: str, finger: str, target, label: str) -> Segment:
+        """The straight move of the free tip of ``finger`` to ``target`` at unit speed."""
+        d = np.asarray(target, dtype=float) - self.model.tip(self.x, finger)
+        length = float(np.linalg.norm(d))
+        u = self._tip_input(stratum, finger, d / length)
+        return Segment(stratum, length, tuple(float(v) for v in u), label)
+
     def _goal_for_tip(self, x: np.ndarray, stratum: str, finger: str, target) -> np.ndarray:
         """State with the finger's tip at ``target`` (its own inputs only; exact for kinematics
         linear in those inputs)."""
@@ -454,35 +469,51 @@ class SurfaceSteps(RelocationSteps):
 
     def _slide_up(self, stratum: str, finger: str) -> Segment:
         """The slide of the free ``finger`` up the touched face (tip velocity ``(0, 1)``) to the
-        height where the point :data:`PROBE_DEPTH` ahead is free (Brent's method)."""
-        J, idx = self._tip_fields(self.x, stratum, finger)
-        up = np.linalg.solve(J, np.array([0.0, 1.0]))
-        u = np.zeros(len(self.system.inputs))
-        for a, j in zip(up, idx, strict=True):
-            u[j] = a
+        height where the point :data:`PROBE_DEPTH` ahead is free (:meth:`_slide`)."""
+        return self._slide(
+            stratum,
+            finger,
+            UP,
+            lambda p: self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1])),
+            PROBE_LABEL,
+        )
+
+    def _slide(self, stratum: str, finger: str, velocity, sensed, label: str) -> Segment:
+        """The move of the free tip at unit ``velocity`` until ``sensed(tip)`` (negative at the
+        start) turns 0: the first bracket :data:`PROBE_FIRST_HEIGHT` doubled up to
+        :data:`PROBE_MAX_HEIGHT`, then Brent's method."""
+        u = self._tip_input(stratum, finger, velocity)
         flow = self.drv.flow(stratum)
         x0 = self.x.copy()
 
         def ahead(t: float) -> float:
-            p = self.model.tip(flow(x0, u, t), finger)
-            return self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1]))
+            return sensed(self.model.tip(flow(x0, u, t), finger))
 
         t_hi = PROBE_FIRST_HEIGHT
         while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:
             t_hi *= 2
         if ahead(t_hi) < 0:
             raise RelocationError(
-                f"finger {finger}: the obstacle face at X = {self.model.tip(x0, finger)[0]:.4f} "
-                f"rises more than {PROBE_MAX_HEIGHT} (a wall): not supported"
+                f"finger {finger}: the obstacle at X = {self.model.tip(x0, finger)[0]:.4f} "
+                f"extends more than {PROBE_MAX_HEIGHT} (a wall): not supported"
             )
         t_top = brentq(ahead, 0.0, t_hi, xtol=ROOT_TOLERANCE)
-        return Segment(stratum, float(t_top), tuple(float(v) for v in u), PROBE_LABEL)
+        return Segment(stratum, float(t_top), tuple(float(v) for v in u), label)
 
-    def _raise_free(self, stratum: str, finger: str, viol: dict[str, float]) -> bool:
-        """Step 5 while probing (move another part first): the slide up the face would break the
-        length limits ``viol``; raise the body on ``stratum`` (the probing finger free, its tip
-        kept) by the largest shortfall plus ``leg_margin`` (or half of it, or none), the first
-        for which every limit holds along the raise and the slide (:meth:`_move_height`)."""
+    def _raise_free(
+        self,
+        stratum: str,
+        finger: str,
+        viol: dict[str, float],
+        motion: Callable[[], Segment] | None = None,
+        what: str = "sliding up the obstacle face",
+    ) -> bool:
+        """Step 5 while probing (move another part first): the probe ``motion`` (built from the
+        current state; default the slide up the face) would break the length limits ``viol``;
+        raise the body on ``stratum`` (the probing finger free, its tip kept) by the largest
+        shortfall plus ``leg_margin`` (or half of it, or none), the first for which every limit
+        holds along the raise and the motion (:meth:`_move_height`)."""
+        motion = motion or (lambda: self._slide_up(stratum, finger))
         if {self._limit_kind(k) for k in viol} != {"length"}:
             return False
         shortfall = max(-v for v in viol.values())
@@ -490,7 +521,7 @@ class SurfaceSteps(RelocationSteps):
 
         def slide_ok(y: np.ndarray) -> bool:
             x_keep, self.x = self.x, y
-            after = self.drv.violated_limits(self.x, [self._slide_up(stratum, finger)])
+            after = self.drv.violated_limits(self.x, [motion()])
             self.x = x_keep
             return not after
 
@@ -499,8 +530,8 @@ class SurfaceSteps(RelocationSteps):
             [shortfall + e for e in extras],
             slide_ok,
             lambda dc: (
-                f"finger {finger}: sliding up the obstacle face violates {sorted(viol)}: raise "
-                f"the body by {dc:.4f} first",
+                f"finger {finger}: {what} violates {sorted(viol)}: raise the body by {dc:.4f} "
+                "first",
                 {"raise_by": dc},
             ),
             "probe: raise the body",
@@ -541,6 +572,9 @@ class SurfaceSteps(RelocationSteps):
             ),
             None,
         )
+        if top_surface is None and self.model.domain_margin(surface, beyond) >= 0:
+            self._cross_obstacle(stratum, finger, surface, hit, top)
+            return
         bracket = (self.last_valid.get(surface, float(hit[0])), float(hit[0]))
         self.edges[(surface, "end")] = (float(hit[0]), bracket)
         if top_surface is not None:
@@ -561,14 +595,164 @@ class SurfaceSteps(RelocationSteps):
         )
         self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
 
-    def _back_off(self, stratum: str, finger: str, surface: str, point, label: str) -> None:
-        """Move the free tip ``edge_margin`` back from ``point`` (against the travel direction, at
-        its height) and lower it onto ``surface``."""
+    def _cross_obstacle(self, stratum: str, finger: str, surface: str, hit, top) -> None:
+        """Step 5 for an obstacle met while scanning whose top is not a surface (a bump on
+        ``surface``, which goes on past it): not an edge. The tip, at the top of the touched
+        face, is lifted ``gait_lift`` higher and :data:`PROBE_DEPTH` ahead (the body raised first if a length limit needs it:
+        :meth:`_raise_free`), moved along the travel direction until the point ``gait_lift +``
+        :data:`PROBE_DEPTH` below it is free (the far side, Brent's method), moved ``edge_margin``
+        further and lowered onto ``surface``. Raises when no body height allows the lift."""
+        z = float(top[1]) + self.opt.gait_lift
+        label = "probe: lift over the obstacle"
+        over_top = (float(top[0]) + self.dir * PROBE_DEPTH, z)
+        lift = lambda: self._tip_segment(stratum, finger, over_top, label)  # noqa: E731
+        viol = self.drv.violated_limits(self.x, [lift()])
+        if viol and not self._raise_free(stratum, finger, viol, lift, "lifting over the obstacle"):
+            raise RelocationError(
+                f"finger {finger}: the obstacle on surface {surface} at X = {hit[0]:.4f} (top "
+                f"Z = {top[1]:.4f}) cannot be lifted over: the lift breaks {sorted(viol)} at every "
+                "body height the other fingers allow"
+            )
+        self._run([lift()])
+        depth = self.opt.gait_lift + PROBE_DEPTH
+        over = self._slide(
+            stratum,
+            finger,
+            (self.dir, 0.0),
+            lambda p: self.model.point_clearance((p[0], p[1] - depth)),
+            "probe: move over the obstacle",
+        )
+        if self.drv.guard(self.x, over)[1] is not None:
+            raise RelocationError(f"finger {finger} touched the obstacle moving over it")
+        self._run([over])
+        far = self.model.tip(self.x, finger)
+        self._decide(
+            5,
+            "obstacle_crossed",
+            f"finger {finger}: the obstacle touched at X = {hit[0]:.4f} has its top at Z = "
+            f"{top[1]:.4f}, which is not a surface, and surface {surface} goes on past it (an "
+            f"obstacle, not an edge): lifted over it, its far side at X = {far[0]:.4f}; lowered "
+            f"onto surface {surface} {self.opt.edge_margin} past it",
+            finger,
+            obstacle=[float(hit[0]), float(far[0]), float(top[1])],
+        )
+        self._back_off(stratum, finger, surface, far, "probe: past the obstacle", side=1.0)
+
+    def _back_off(
+        self, stratum: str, finger: str, surface: str, point, label: str, side: float = -1.0
+    ) -> None:
+        """Move the free tip ``edge_margin`` from ``point`` (against the travel direction with
+        ``side = -1``, along it with ``+1``; at its height) and lower it onto ``surface``."""
         back = self._goal_for_tip(
-            self.x, stratum, finger, (point[0] - self.dir * self.opt.edge_margin, point[1])
+            self.x, stratum, finger, (point[0] + side * self.dir * self.opt.edge_margin, point[1])
         )
         self._ls_move(stratum, back, label)
         self._land(stratum, finger, surface, "probe: lower back onto the surface")
+
+    def _drops_at(self, finger: str, surface: str, X: float) -> bool:
+        """True when the scan's lowering at ``X`` would find no contact: the point at the tip's
+        height is in the air (no material: not a riser up, which the gait touches) and outside
+        the domain of ``surface`` (the declared terrain stands in for the touch sensor, as for
+        every landing)."""
+        p = (X, float(self.model.tip(self.x, finger)[1]))
+        return self.model.domain_margin(surface, p) < 0 and self.model.point_clearance(p) > 0
+
+    def _surface_below(self, finger: str) -> str | None:
+        """The surface first met lowering the tip of ``finger`` vertically: the smallest positive
+        level among the surfaces whose domain holds the tip."""
+        p = self.model.tip(self.x, finger)
+        below = [
+            (self.model.surface_level(s, p), s)
+            for s in self.model.surface_names
+            if self.model.domain_margin(s, p) >= 0 and self.model.surface_level(s, p) > 0
+        ]
+        return min(below)[1] if below else None
+
+    def _probe_down(self, finger: str, surface: str, X: float) -> None:
+        """Step 2 at a step down (:meth:`_drops_at`): lift the tip by ``gait_lift``, reach ``X``
+        past the edge, lower it until it touches the surface below (the body lowered first when
+        a length limit would stop it: :meth:`_move_height`), lift it again and move back at that
+        height until it touches the riser (the edge, guarded motion), then stand ``edge_margin``
+        past the riser on the lower surface: the finger has stepped down (its relocation).
+        The lower surface's height comes from that contact."""
+        stratum = self._free_stratum(finger)
+        tip = self.model.tip(self.x, finger)
+        z_lift = float(tip[1]) + self.opt.gait_lift
+        for target, label in (((tip[0], z_lift), "probe: lift"), ((X, z_lift), "probe: reach")):
+            seg = self._tip_segment(stratum, finger, target, label)
+            if self.drv.guard(self.x, seg)[1] is not None:
+                raise RelocationError(f"finger {finger} touched an obstacle reaching past the edge")
+            self._run([seg])
+        lower = self._surface_below(finger)
+        if lower is None:
+            raise RelocationError(
+                f"not supported: no surface below X = {X:.4f} past the end of surface {surface} "
+                "(a gap)",
+                REFUSED,
+            )
+        label = "probe: lower onto the surface below"
+        viol = self._short_limits(
+            self.drv.samples(self.x, [self._landing(stratum, finger, lower, label)])[-1][1],
+            self.opt.leg_margin,
+        )
+        if viol:
+            need = max(self.opt.leg_margin - v for v in viol.values())
+
+            def lands(y: np.ndarray) -> bool:
+                x_keep, self.x = self.x, y
+                seg = self._landing(stratum, finger, lower, label)
+                end = self.drv.samples(y, [seg])[-1][1]
+                self.x = x_keep
+                return not self._short_limits(end, self.opt.leg_margin)
+
+            if not self._move_height(
+                finger,
+                [-need, need],
+                lands,
+                lambda dc: (
+                    f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
+                    f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "
+                    "first",
+                    {"height_change": dc},
+                ),
+                "probe: move the body height",
+                free=stratum,
+            ):
+                raise RelocationError(
+                    f"finger {finger} cannot reach down past the end of surface {surface} at "
+                    f"X = {X:.4f}: lowering it breaks {sorted(viol)} at every body height the "
+                    "other fingers allow"
+                )
+        self._land(stratum, finger, lower, label)
+        low = self.model.tip(self.x, finger)
+        up = (low[0], low[1] + self.opt.gait_lift)
+        self._run([self._tip_segment(stratum, finger, up, "probe: lift")])
+        seg = self._tip_segment(
+            stratum, finger, (self.last_valid[surface], up[1]), "probe: back to the riser"
+        )
+        short, hit = self.drv.guard(self.x, seg)
+        if hit is None:
+            raise RelocationError(f"finger {finger}: no riser found behind X = {X:.4f}")
+        self._run([short])
+        touch = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_hit", touch)
+        bracket = (self.last_valid[surface], float(X))
+        self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(touch[0]), bracket)
+        self.next_surface[surface] = lower
+        z_a, z_b = float(tip[1]), float(low[1])
+        self._decide(
+            2,
+            "step_down_found",
+            f"finger {finger}: no contact at X = {X:.4f} at the height of surface {surface} "
+            f"(Z = {z_a:.4f}): lowered onto surface {lower} at Z = {z_b:.4f} (a step down of "
+            f"{z_a - z_b:.4f}); moved back, touched the riser at X = {touch[0]:.4f} (the edge of "
+            f"surface {surface}); the finger stays on surface {lower} past the riser",
+            finger,
+            edge=float(touch[0]),
+            drop=z_a - z_b,
+            lower_surface=lower,
+        )
+        self._back_off(stratum, finger, lower, touch, "probe: past the riser", side=1.0)
 
     def step2(self, goal: dict[str, str]) -> None:
         """Scan every finger on its own surface (leading finger first)."""
@@ -585,6 +769,9 @@ class SurfaceSteps(RelocationSteps):
                     self._decide(
                         2, "scan_stop", f"finger {finger}: scan point X = {X:.4f} {reason}", finger
                     )
+                    break
+                if self._drops_at(finger, surface, X):
+                    self._probe_down(finger, surface, X)
                     break
                 hit = self.gait(finger, X)
                 if hit is not None:
@@ -676,13 +863,10 @@ class SurfaceSteps(RelocationSteps):
             self._run(segs)
         return segs
 
-    def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
-        """Lower the finger onto ``surface`` (contact level exactly 0, Newton on the duration)."""
-        J, idx = self._tip_fields(self.x, stratum, finger)
-        down = np.linalg.solve(J, np.array([0.0, -1.0]))
-        u = np.zeros(len(self.system.inputs))
-        for a, j in zip(down, idx, strict=True):
-            u[j] = a
+    def _landing(self, stratum: str, finger: str, surface: str, label: str) -> Segment:
+        """The vertical lowering of the free ``finger`` onto ``surface`` (contact level exactly
+        0: Newton on the duration)."""
+        u = self._tip_input(stratum, finger, -UP)
         level = self.model.surface_level(surface, self.model.tip(self.x, finger))
         if level < 0:
             raise RelocationError(f"finger {finger} is below surface {surface} before landing")
@@ -691,7 +875,12 @@ class SurfaceSteps(RelocationSteps):
         for _ in range(CONTACT_NEWTON_STEPS):
             lv = self.model.surface_level(surface, self.model.tip(flow(self.x, u, t), finger))
             t += lv
-        seg = Segment(stratum, float(t), tuple(float(v) for v in u), label)
+        return Segment(stratum, float(t), tuple(float(v) for v in u), label)
+
+    def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
+        """Lower the finger onto ``surface`` (:meth:`_landing`), guarded; record the contact."""
+        seg = self._landing(stratum, finger, surface, label)
+        t = seg.duration
         short, hit = self.drv.guard(self.x, seg)
         if hit is not None and short.duration < t - 1e-9:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
@@ -1025,12 +1214,26 @@ class SurfaceSteps(RelocationSteps):
                 and self.model.domain_margin(s, (X, h)) >= 0
                 and self.model.point_clearance((X, h + ROUTE_PROBE)) >= 0
             ]
+            if not exposed and route and self._bump(finger, route[-1], X):
+                continue
+            slopes = [
+                k
+                for k, h in heights.items()
+                if h is None and self.model.domain_margin(k, (X, 0)) >= 0
+            ]
+            if not exposed and slopes:
+                raise RelocationError(
+                    f"not supported: at X = {X:.4f}, ahead of finger {finger}, surface {slopes[0]} "
+                    "is a slope; model A's planner cannot hold a finger there: its scan moves a "
+                    "tip at its surface's height, and its estimates and target points are heights "
+                    "(a sloped surface would put a scan point in the air or in the material)",
+                    REFUSED,
+                )
             if not exposed:
                 raise RelocationError(
                     f"not supported: at X = {X:.4f}, ahead of finger {finger}, there is no "
-                    "horizontal surface to stand on (a gap, a slope, or an obstacle that is not a "
-                    "surface such as a bump on the surface); model A's planner climbs horizontal "
-                    "steps",
+                    "horizontal surface to stand on (a gap, or an obstacle over no surface); "
+                    "model A's planner steps between horizontal surfaces",
                     REFUSED,
                 )
             h, s = max(exposed)
@@ -1044,23 +1247,42 @@ class SurfaceSteps(RelocationSteps):
             REFUSED,
         )
 
+    def _bump(self, finger: str, here: tuple[str, float, float], X: float) -> bool:
+        """At ``X`` the route's current surface (``here``: surface, height, X) goes on under an
+        obstacle that is not a surface (a bump): True when some body height lets ``finger`` be
+        lifted over its top (found by bisection up to :data:`PROBE_MAX_HEIGHT`) by ``gait_lift``
+        (as :meth:`_cross_obstacle` does), else a refusal naming the blocking limits."""
+        s, h, _ = here
+        if self.model.domain_margin(s, (X, h)) < 0:
+            return False
+        lo, hi = h, h + PROBE_MAX_HEIGHT
+        if self.model.point_clearance((X, hi)) < 0:
+            return False
+        while hi - lo > ROUTE_PROBE:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.model.point_clearance((X, mid)) < 0 else (lo, mid)
+        blocking = self._climbable(finger, hi - h + self.opt.gait_lift)
+        if blocking:
+            raise RelocationError(
+                f"an obstacle on surface {s} at X = {X:.4f} (top Z = {hi:.4f}, not a surface) is "
+                f"out of reach of every posture: lifting finger {finger} {hi - h:.4f} + gait_lift "
+                f"{self.opt.gait_lift} over it breaks the length limits {blocking} at every body "
+                f"height within +-{MAX_HEIGHT_CHANGE}",
+                REFUSED,
+            )
+        return True
+
     def refuse_early(self) -> None:
         """Step 0: refuse, before any motion, a run the planner cannot do: a palm system that
         fails the rank condition (status :data:`NOT_CONTROLLABLE`, exit code 3); (status
-        :data:`REFUSED`, exit code 4) a step down or a flat joint of two surfaces on a finger's
-        route (:meth:`route`), and a rise that no body height lets a finger overstep with
-        ``clearance`` while the others stand below (:meth:`_climbable`)."""
+        :data:`REFUSED`, exit code 4) a flat joint of two surfaces on a finger's route
+        (:meth:`route`), a rise that no body height lets a finger overstep with ``clearance``
+        while the others stand below, and a drop no body height lets it reach down to while
+        the others stand above (:meth:`_climbable`)."""
         self._palm_controllable()
         for finger in self.order:
             route = self.route(finger)
             for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
-                if hb < ha:
-                    raise RelocationError(
-                        f"not supported: finger {finger}'s route steps down from surface {a} "
-                        f"(Z = {ha:.4f}) to surface {b} (Z = {hb:.4f}) at X = {X:.4f}; model A's "
-                        "planner climbs (it relocates a finger onto a higher surface only)",
-                        REFUSED,
-                    )
                 if hb == ha:
                     raise RelocationError(
                         f"not supported: surfaces {a} and {b} meet at the same height "
@@ -1068,12 +1290,18 @@ class SurfaceSteps(RelocationSteps):
                         "sense; declare them as one surface",
                         REFUSED,
                     )
-                blocking = self._climbable(finger, hb - ha)
+                # a rise is overstepped with clearance; a drop is reached down to
+                dz = hb - ha + (self.opt.clearance if hb > ha else 0.0)
+                blocking = self._climbable(finger, dz)
                 if blocking:
+                    how = (
+                        f"lifting finger {finger} {hb - ha:.4f} + clearance {self.opt.clearance}"
+                        if hb > ha
+                        else f"lowering finger {finger} {ha - hb:.4f}"
+                    )
                     raise RelocationError(
-                        f"surface {b} (Z = {hb:.4f}) is out of reach of every posture: lifting "
-                        f"finger {finger} {hb - ha:.4f} + clearance {self.opt.clearance} above "
-                        f"surface {a} with the other fingers on it breaks the length limits "
+                        f"surface {b} (Z = {hb:.4f}) is out of reach of every posture: {how} "
+                        f"from surface {a} with the other fingers on it breaks the length limits "
                         f"{blocking} at every body height within +-{MAX_HEIGHT_CHANGE}",
                         REFUSED,
                     )
@@ -1092,9 +1320,9 @@ class SurfaceSteps(RelocationSteps):
             res = planner.plan(self.x, p0, self.opt.tolerance)
             raise RelocationError(f"not controllable: {res.message}", NOT_CONTROLLABLE)
 
-    def _climbable(self, finger: str, rise: float) -> list[str]:
-        """The length limits that block ``finger`` lifted ``rise + clearance`` above the start
-        posture, the other fingers where they stand, at every body height of a grid of
+    def _climbable(self, finger: str, dz: float) -> list[str]:
+        """The length limits that block ``finger`` moved by ``dz`` in height from the start
+        posture (``rise + clearance`` over a riser up, ``-drop`` down a step), the other fingers where they stand, at every body height of a grid of
         :data:`HEIGHT_STEP` (the lifted finger's limits with ``leg_margin``, the others' at 0:
         step 5's rule): those broken at the body height that comes closest; ``[]`` when some
         body height keeps them all."""
@@ -1105,7 +1333,7 @@ class SurfaceSteps(RelocationSteps):
         best: tuple[float, list[str]] | None = None
         for dc in (v for a in steps for v in (a, -a)):
             y0 = self._palm_line("height", dc, self.x, common)
-            y = self._goal_for_tip(y0, common, finger, (tip[0], tip[1] + rise + self.opt.clearance))
+            y = self._goal_for_tip(y0, common, finger, (tip[0], tip[1] + dz))
             before, vals = self.model.limit_values(y0), self.model.limit_values(y)
             # the lifted finger's limits (those its tip moves) keep leg_margin, as step 5 does
             short = {
@@ -1152,7 +1380,13 @@ class SurfaceSteps(RelocationSteps):
 
     def relocate(self, k: int, finger: str) -> None:
         """Steps 3 and 5 for ``finger`` towards its next surface; a failure names what blocked
-        it; with the next surface not sensed yet, step 4: back to step 1 and scan again."""
+        it; with the next surface not sensed yet, step 4: back to step 1 and scan again. A
+        finger that reached its goal while scanning (a step down) gives its turn to the next."""
+        todo = self.todo()
+        if finger not in todo:
+            if not todo:
+                return
+            finger = todo[0]
         target = self.next_target(finger)
         if target is None:
             self._decide(
