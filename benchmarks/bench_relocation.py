@@ -28,7 +28,7 @@ from stratopt.manipulation.driver import RelocationDriver  # noqa: E402
 
 BUDGET = 15.0
 """Largest accepted solve time of one relocation run (seconds, two cores)."""
-CONFIGS = ("configs/stair_climb.yaml", "configs/stair_two_steps.yaml")
+CONFIGS = ("configs/stair_climb.yaml", "configs/stair_two_steps.yaml", "configs/stair_down.yaml")
 """The benchmarked runs (default)."""
 
 

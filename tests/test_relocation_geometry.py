@@ -16,7 +16,6 @@ import sympy as sp
 import yaml
 
 from stratopt.config.relocation import load_manipulation_problem, load_relocation_run
-from stratopt.errors import EXIT_NOT_CONVERGED
 from stratopt.manipulation import RelocationDriver
 from stratopt.manipulation.check import check_plan
 
@@ -159,9 +158,11 @@ def test_two_step_stair_solves():
 
 
 # ---------------------------------------------------------------------- 4. sensed geometry
-def test_step_down_is_refused_up_front_with_exit_4(tmp_path):
-    """Issue 15: a step down ended with exit 2 "stratum S0 is not generated"; now it is refused
-    before any motion, "not supported", exit 4, and the plan is still written (0 segments)."""
+def test_step_down_is_planned_and_simulates(tmp_path):
+    """Issue 15: a step down walked a finger off the edge (exit 2, "stratum S0 is not
+    generated"); now the scan finds no contact ahead, probes down onto the lower surface (the body
+    lowered first for the leg length), and both fingers end below: solve and simulate exit 0, the
+    report has the riser's row from surface 1's own domain bound."""
     profile = [[0, 0.2], [1.0, 0.2], [1.0, 0.0], [3.0, 0.0]]
     path = _variant(
         tmp_path,
@@ -169,22 +170,74 @@ def test_step_down_is_refused_up_front_with_exit_4(tmp_path):
         start={"z1": 0.2, "z2": 0.2, "c": 0.6},
     )
     proc = invoke_cli("solve", str(path), "-o", str(tmp_path / "out"))
-    assert proc.returncode == EXIT_NOT_CONVERGED, proc.stdout + proc.stderr
-    assert "not supported" in proc.stdout and "steps down" in proc.stdout
-    assert "is not generated" not in proc.stdout + proc.stderr
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
-    assert plan["status"] == "refused" and plan["segments"] == []
+    assert plan["status"] == "converged"
+    kinds = [d["kind"] for d in plan["info"]["decisions"]]
+    assert "step_down_found" in kinds and "move_other_part_first" in kinds
+    sim = invoke_cli("simulate", str(tmp_path / "out" / "plan.json"))
+    assert sim.returncode == 0, sim.stdout + sim.stderr
+    report = (tmp_path / "out" / "report.md").read_text()
+    row = next(r for r in report.splitlines() if r.startswith("| edge of surface 1"))
+    assert float(row.split("|")[3]) == pytest.approx(1.0) and float(row.split("|")[2]) == (
+        pytest.approx(1.0, abs=1e-9)
+    )
 
 
-def test_bump_is_not_taken_for_an_edge(tmp_path):
-    """Issue 15: a bump on the ground taller than the lift was taken for the surface's edge; it is
-    an obstacle that is not a surface, refused before any motion with that reason."""
-    problem_obstacles = yaml.safe_load(PROBLEM.read_text())["manipulation"]["obstacles"]
-    bump = {"label": "bump", "inside": ["X - 0.8", "0.9 - X", "0.08 - Z", "Z"]}
-    path = _variant(tmp_path, manipulation={"obstacles": {**problem_obstacles, "bump": bump}})
+def test_step_down_deeper_than_a_leg_is_refused(tmp_path):
+    """A drop no body height lets a finger reach down to: refused before any motion."""
+    profile = [[0, 0.45], [1.0, 0.45], [1.0, 0.0], [3.0, 0.0]]
+    path = _variant(
+        tmp_path,
+        manipulation={"surfaces": None, "obstacles": None, "terrain": {"profile": profile}},
+        start={"z1": 0.45, "z2": 0.45, "c": 0.85},
+    )
     _, res, _ = _solve(path)
     assert res.status == "refused" and not res.segments
-    assert "obstacle that is not a surface" in res.message and "at X = 0.8" in res.message
+    assert "out of reach of every posture: lowering finger" in res.message
+
+
+BUMP = {"label": "bump", "inside": ["X - 0.8", "0.9 - X", "0.08 - Z", "Z"]}
+
+
+def test_bump_is_lifted_over_not_taken_for_an_edge(tmp_path):
+    """Issue 15: a bump on the ground taller than the lift was taken for the surface's edge; it
+    is an obstacle: each finger slides up its face, is lifted over it and lowered past it on the
+    ground, and the stair's riser (X = 1) is the only edge found."""
+    problem_obstacles = yaml.safe_load(PROBLEM.read_text())["manipulation"]["obstacles"]
+    path = _variant(tmp_path, manipulation={"obstacles": {**problem_obstacles, "bump": BUMP}})
+    _, res, chk = _solve(path)
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    crossed = [d for d in res.decisions if d.kind == "obstacle_crossed"]
+    assert {d.finger for d in crossed} == {"1", "2"}
+    assert crossed[0].data["obstacle"] == pytest.approx([0.8, 0.9, 0.08])
+    edges = [e["edge"] for e in res.estimates["estimates"].values() if e["edge"] is not None]
+    assert edges and all(abs(x - 1.0) < 1e-9 for x in edges)
+
+
+def test_bump_too_tall_to_lift_over_is_refused(tmp_path):
+    """A bump no body height lets a finger be lifted over: refused before any motion."""
+    problem_obstacles = yaml.safe_load(PROBLEM.read_text())["manipulation"]["obstacles"]
+    tall = {**BUMP, "inside": ["X - 0.8", "0.9 - X", "0.36 - Z", "Z"]}
+    path = _variant(tmp_path, manipulation={"obstacles": {**problem_obstacles, "bump": tall}})
+    _, res, _ = _solve(path)
+    assert res.status == "refused" and not res.segments
+    assert "not a surface" in res.message and "out of reach of every posture" in res.message
+
+
+def test_slope_is_refused_with_the_reason(tmp_path):
+    """A sloped segment on the route: refused before any motion, saying why model A cannot hold
+    a finger there."""
+    profile = [[0, 0], [1.0, 0], [1.6, 0.1], [1.6, 0.2], [3.6, 0.2]]
+    path = _variant(
+        tmp_path,
+        manipulation={"surfaces": None, "obstacles": None, "terrain": {"profile": profile}},
+        goal={"1": "3", "2": "3"},
+    )
+    _, res, _ = _solve(path)
+    assert res.status == "refused" and not res.segments
+    assert "surface 2 is a slope" in res.message and "heights" in res.message
 
 
 # ---------------------------------------------------------------------- 5. plans keep their limits
@@ -216,14 +269,29 @@ def test_suite_cases_are_seeded_and_follow_the_rule():
         prof = c.problem["manipulation"]["terrain"]["profile"]
         rises = [q[1] - p[1] for p, q in zip(prof, prof[1:], strict=False) if q[0] == p[0]]
         if c.feasible:
-            assert all(RANGES["rise"][0] <= r <= RANGES["rise"][1] + 1e-9 for r in rises)
+            assert all(
+                RANGES["rise"][0] - 1e-9 <= abs(r) <= RANGES["rise"][1] + 1e-9 for r in rises
+            )
+    # step downs are drawn among the feasible cases (issue 15: planned now)
+    assert any(
+        q[1] < p[1]
+        for c in a
+        if c.feasible
+        for p, q in zip(
+            c.problem["manipulation"]["terrain"]["profile"],
+            c.problem["manipulation"]["terrain"]["profile"][1:],
+            strict=False,
+        )
+    )
 
 
-def test_suite_feasible_case_solves(tmp_path):
-    """A feasible generated case (index 3: one step) is solved and its plan re-simulates."""
+@pytest.mark.parametrize("index", [3, 12])
+def test_suite_feasible_case_solves(tmp_path, index):
+    """Feasible generated cases (index 3: one step up; 12: a step up, then a step down) are
+    solved and their plans re-simulate."""
     from benchmarks.relocation_suite.side import generate_cases
 
-    case = generate_cases(0, 4)[3]
+    case = generate_cases(0, index + 1)[index]
     assert case.feasible
     _, res, chk = _solve(_write(tmp_path, case.problem, case.run))
     assert res.success, res.message
@@ -248,7 +316,7 @@ def test_suite_table_written_atomically(tmp_path):
 
     rows = [
         Row("side-000", "side", True, "rule", "solved", "", "converged", 0, 1.0, 10, ""),
-        Row("side-001", "side", False, "rule", "refused", "step down", "refused", 0, 0.5, 0, "m"),
+        Row("side-001", "side", False, "rule", "refused", "slope", "refused", 0, 0.5, 0, "m"),
     ]
     write(rows, tmp_path / "suite", 0, 60.0)
     table = (tmp_path / "suite" / "table.md").read_text()
@@ -278,10 +346,10 @@ def test_uncontrollable_body_is_refused_with_exit_3(tmp_path):
 @pytest.mark.parametrize(
     ("message", "key"),
     [
-        ("not supported: finger 2's route steps down from surface 2", "step down"),
+        ("not supported: at X = 1.0, ahead of finger 2, surface 2 is a slope", "slope"),
         (
             "not supported: at X = 0.9, ahead of finger 2, there is no horizontal surface",
-            "no horizontal surface (gap, slope, bump)",
+            "no horizontal surface (gap)",
         ),
         (
             "surface 2 (Z = 0.4) is out of reach of every posture: lifting",

@@ -62,8 +62,8 @@ DEFAULT_TIME_LIMIT = 60.0
 DEFAULT_COUNT = 24
 """Cases per generator."""
 REASONS = (
-    ("steps down", "step down"),
-    ("no horizontal surface", "no horizontal surface (gap, slope, bump)"),
+    ("is a slope", "slope"),
+    ("no horizontal surface", "no horizontal surface (gap)"),
     ("out of reach of every posture", "out of reach of every posture"),
     ("same height", "flat joint"),
     ("not controllable", "not controllable"),

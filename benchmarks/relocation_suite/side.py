@@ -6,16 +6,18 @@ finger gap 0.15) on a random piecewise-linear terrain given as a ``terrain.profi
 fingers start on the ground and the goal is the last surface (both fingers). Drawn within
 these ranges (:data:`RANGES`):
 
-* ``steps`` risers up, ``1 <= steps <= 3`` (uniform);
-* the first riser at ``x_s`` in ``[0.7, 1.5]``, every rise ``h`` in ``[0.06, 0.28]``, every
-  step depth in ``[0.5, 0.9]`` (the last surface is unbounded);
+* ``steps`` risers, ``1 <= steps <= 3`` (uniform), each a step up or, with probability
+  :data:`DOWN_SHARE`, a step down;
+* the first riser at ``x_s`` in ``[0.7, 1.5]``, every rise or drop ``|h|`` in ``[0.06, 0.28]``,
+  every step depth in ``[0.5, 0.9]`` (the last surface is unbounded);
 * the start spacing ``s_1`` in ``[-0.35, -0.15]``, ``s_2`` in ``[0.15, 0.35]``, body at
   ``b = 0.35``, ``c = 0.40``;
 * the run: the committed options with ``max_loops = 3 steps + 3``.
 
-**Feasible by construction** (:func:`feasible_rule`): every rise satisfies
-``h + clearance <= l_max - l_min - leg_margin`` (0.31: a finger can be lifted over the riser
-with the other on the lower surface) and every step is at least
+**Feasible by construction** (:func:`feasible_rule`): every rise or drop satisfies
+``|h| + clearance <= l_max - l_min - leg_margin`` (0.31: a finger can be lifted over a riser up
+with the other on the lower surface, and over the edge of a step down and lowered onto the lower
+surface with the other already there) and every step is at least
 ``gap + 2 edge_margin + scan_spacing`` deep (0.46: both fingers fit on it, past the edge
 margins, and the leading finger can scan to the next riser). The drawn ranges satisfy both.
 
@@ -23,7 +25,7 @@ One case in :data:`INFEASIBLE_EVERY` is drawn infeasible instead, cycling throug
 each expected to be refused before any motion with a "not supported" or "out of reach" reason:
 
 * ``too_high``: one rise in ``[0.34, 0.45]`` (above 0.31: no posture oversteps it);
-* ``step_down``: a step up, then a step down of ``[0.06, 0.2]`` before the goal surface;
+* ``too_deep``: one riser is a step down of ``[0.37, 0.45]`` (deeper than a leg reaches);
 * ``slope``: the first step's top is a slope rising ``[0.05, 0.15]`` over its depth.
 """
 
@@ -51,14 +53,16 @@ RANGES = {
     "s1": (-0.35, -0.15),
     "s2": (0.15, 0.35),
     "too_high": (0.34, 0.45),
-    "drop": (0.06, 0.2),
+    "too_deep": (0.37, 0.45),
     "slope_rise": (0.05, 0.15),
 }
 """The drawn ranges (module docstring)."""
 INFEASIBLE_EVERY = 5
 """Every fifth case is drawn infeasible (module docstring)."""
-INFEASIBLE_KINDS = ("too_high", "step_down", "slope")
+INFEASIBLE_KINDS = ("too_high", "too_deep", "slope")
 """The infeasible kinds, in turn."""
+DOWN_SHARE = 0.3
+"""Probability that a drawn riser is a step down."""
 LAST_DEPTH = 2.0
 """Length of the last (unbounded) surface drawn in the profile."""
 LOOPS_PER_STEP = 3
@@ -80,7 +84,7 @@ def feasible_rule(rises: list[float], depths: list[float], problem: dict, run: d
     p, o = problem["parameters"], run["options"]
     high = p["l_max"] - p["l_min"] - o["leg_margin"] - o["clearance"]
     deep = p["gap"] + 2 * o["edge_margin"] + o["scan_spacing"]
-    return all(0 < h <= high for h in rises) and all(d >= deep for d in depths)
+    return all(0 < abs(h) <= high for h in rises) and all(d >= deep for d in depths)
 
 
 def _profile(x_s: float, heights: list[float], depths: list[float]) -> list[list[float]]:
@@ -101,22 +105,19 @@ def _case(name: str, rng: np.random.Generator, kind: str | None) -> Case:
     u = lambda key: float(rng.uniform(*RANGES[key]))  # noqa: E731 - a local shorthand
     steps = int(rng.integers(RANGES["steps"][0], RANGES["steps"][1] + 1))
     x_s = u("x_s")
-    rises = [u("rise") for _ in range(steps)]
+    rises = [u("rise") * (-1.0 if rng.uniform() < DOWN_SHARE else 1.0) for _ in range(steps)]
     depths = [u("depth") for _ in range(steps - 1)]
     slope = None
     if kind == "too_high":
         rises[int(rng.integers(steps))] = u("too_high")
-    elif kind == "step_down":
-        steps = 2
-        rises = [u("rise"), 0.0]
-        rises[1] = rises[0] - min(u("drop"), rises[0] / 2)
-        depths = [u("depth")]
+    elif kind == "too_deep":
+        rises[int(rng.integers(steps))] = -u("too_deep")
     elif kind == "slope":
         steps = max(steps, 2)
         rises = (rises + [u("rise")])[:steps]
         depths = (depths + [u("depth")])[: steps - 1]
         slope = u("slope_rise")
-    heights = list(np.cumsum(rises)) if kind != "step_down" else rises
+    heights = list(np.cumsum(rises))
     profile = _profile(x_s, heights, depths)
     if slope is not None:
         # the top of the first step rises by `slope` over its depth; the next riser starts there
@@ -137,7 +138,7 @@ def _case(name: str, rng: np.random.Generator, kind: str | None) -> Case:
     if kind is None:
         ok = feasible_rule(rises, depths, problem, run)
         reason = (
-            f"{steps} rise(s) {np.round(rises, 3).tolist()} <= 0.31, step depth(s) "
+            f"{steps} rise(s) {np.round(rises, 3).tolist()} with |h| <= 0.31, step depth(s) "
             f"{np.round(depths, 3).tolist()} >= 0.46"
         )
         if not ok:
@@ -146,8 +147,8 @@ def _case(name: str, rng: np.random.Generator, kind: str | None) -> Case:
         ok = False
         if kind == "too_high":
             reason = f"a rise of {max(rises):.3f} > 0.31: out of reach of every posture"
-        elif kind == "step_down":
-            reason = f"a step down of {rises[0] - rises[1]:.3f} before the goal: not supported"
+        elif kind == "too_deep":
+            reason = f"a step down of {-min(rises):.3f} > 0.31: out of reach of every posture"
         else:
             reason = f"a slope rising {slope:.3f} on the route: not supported"
     return Case(name, problem, run, ok, reason)

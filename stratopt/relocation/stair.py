@@ -8,14 +8,12 @@ sequence as in the paper's Fig. 6).
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
 from stratopt.config.relocation import RelocationRun
-from stratopt.errors import StratoptError
 from stratopt.manipulation.check import PlanCheck
 from stratopt.manipulation.driver import RelocationResult
 from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence
@@ -25,16 +23,18 @@ TITLE = "finger relocation (paper section 5)"
 ALGORITHM = "finger relocation (paper section 5, steps 1-6)"
 
 
-def _truth(run: RelocationRun) -> dict[str, dict[str, float]]:
-    """True height (Z where the level vanishes at the domain's interior) and edge per surface."""
+def _true_edge(run: RelocationRun, surface: str, near: float) -> float | None:
+    """The bound of the surface's own domain nearest ``near``: the root ``X`` of each domain
+    inequality ``d(X, Z) = a X + b >= 0`` that bounds ``X`` (``a != 0``, at ``Z = 0``); None when
+    the domain has none."""
     m = run.model
-    out = {}
-    for s in m.surfaces:
-        # the height of a horizontal surface; None for a slope
-        out[s.name] = {"height": m.surface_height(s.name)}
-    with contextlib.suppress(StratoptError):
-        out["edge"] = {"X": m.parameter("x_s")}
-    return out
+    roots = []
+    for d in m.surface(surface).domain:
+        d = sp.sympify(d).subs(m.parameters)
+        a = sp.diff(d, TIP_X)
+        if a.is_number and a != 0:
+            roots.append(float(-d.subs({TIP_X: 0, TIP_Z: 0}) / a))
+    return min(roots, key=lambda v: abs(v - near)) if roots else None
 
 
 def _true_normal(run: RelocationRun, surface: str) -> np.ndarray:
@@ -61,7 +61,6 @@ def check_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> li
 
 def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """The surface estimates against the true geometry."""
-    truth = _truth(run)
     est = res.estimates["estimates"]
     lines = [
         "## Surface estimates vs the true geometry",
@@ -70,7 +69,7 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
         "|---|---|---|---|---|",
     ]
     for s, e in est.items():
-        true_h = truth[s]["height"]
+        true_h = run.model.surface_height(s)  # None for a slope
         if e["height"] is not None and true_h is not None:
             lines.append(
                 f"| height of surface {s} ({run.model.surface(s).label}) | {e['height']:.9f} | "
@@ -86,13 +85,17 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
                 f"{np.round(true_n, 9).tolist()} | {err:.2e} deg | total-least-squares line "
                 f"through the {e['points']} contacts (RMS residual {e['line_residual']:.1e}) |"
             )
-    e = next((v for v in est.values() if v["edge"] is not None), None)
-    if e is not None and "edge" in truth:
+    seen: set[float] = set()
+    for s, e in est.items():
+        true_x = None if e["edge"] is None else _true_edge(run, s, e["edge"])
+        if true_x is None or true_x in seen:
+            continue  # a riser shared by two surfaces has one row
+        seen.add(true_x)
         b = e["edge_bracket"]
         lines.append(
-            f"| stair edge x_s | {e['edge']:.9f} | {truth['edge']['X']:.9f} | "
-            f"{abs(e['edge'] - truth['edge']['X']):.2e} | riser touch; bracket from the last "
-            f"valid contact [{b[0]:.4f}, {b[1]:.4f}] |"
+            f"| edge of surface {s} (riser) | {e['edge']:.9f} | {true_x:.9f} | "
+            f"{abs(e['edge'] - true_x):.2e} | riser touch; bracket from the last valid contact "
+            f"[{b[0]:.4f}, {b[1]:.4f}] |"
         )
     return lines
 
