@@ -19,6 +19,9 @@ surfaces does each step:
    point just ahead of it is free (the top edge, height ``Z_top``), backs off by ``edge_margin``
    and is lowered back onto its surface. Estimates: each surface's height from its contact points
    (mean and spread of ``Z``), the edge from the riser hit (bracketed by the last valid contact).
+   A touched obstacle whose top is not a surface (a bump) is lifted over, not taken for an edge.
+   A scan point whose lowering would find no contact (a step down) is probed downward: the finger
+   is lowered onto the surface below, touches the riser from there (the edge) and stays on it.
 3. **Relocation** of finger f onto surface a through the common higher stratum ``S_{I-f}``: the
    target is any point of the target bottom stratum: the first tip position ``X`` on surface a
    (``edge_margin`` past the estimated edge) whose state satisfies every limit with margin.
@@ -234,6 +237,14 @@ class SurfaceSteps(RelocationSteps):
     # ================================================================== geometry helpers
     def _limit_kind(self, name: str) -> str:
         return next(lim.kind for lim in self.model.limits if lim.name == name)
+
+    def _from(self, y: np.ndarray, make: Callable[[], Segment]) -> Segment:
+        """The motion ``make()`` plans from the current state, planned from ``y`` instead."""
+        x_keep, self.x = self.x, y
+        try:
+            return make()
+        finally:
+            self.x = x_keep
 
     def _free_stratum(self, finger: str) -> str:
         """The stratum of the current contacts with ``finger`` lifted (the common stratum)."""
@@ -519,16 +530,10 @@ class SurfaceSteps(RelocationSteps):
         shortfall = max(-v for v in viol.values())
         extras = (self.opt.leg_margin, self.opt.leg_margin / 2, LIMIT_TOLERANCE)
 
-        def slide_ok(y: np.ndarray) -> bool:
-            x_keep, self.x = self.x, y
-            after = self.drv.violated_limits(self.x, [motion()])
-            self.x = x_keep
-            return not after
-
         return self._move_height(
             finger,
             [shortfall + e for e in extras],
-            slide_ok,
+            lambda y: not self.drv.violated_limits(y, [self._from(y, motion)]),
             lambda dc: (
                 f"finger {finger}: {what} violates {sorted(viol)}: raise the body by {dc:.4f} "
                 "first",
@@ -691,24 +696,18 @@ class SurfaceSteps(RelocationSteps):
                 REFUSED,
             )
         label = "probe: lower onto the surface below"
-        viol = self._short_limits(
-            self.drv.samples(self.x, [self._landing(stratum, finger, lower, label)])[-1][1],
-            self.opt.leg_margin,
-        )
+
+        def short(y: np.ndarray) -> dict[str, float]:
+            seg = self._from(y, lambda: self._landing(stratum, finger, lower, label))
+            return self._short_limits(self.drv.samples(y, [seg])[-1][1], self.opt.leg_margin)
+
+        viol = short(self.x)
         if viol:
             need = max(self.opt.leg_margin - v for v in viol.values())
-
-            def lands(y: np.ndarray) -> bool:
-                x_keep, self.x = self.x, y
-                seg = self._landing(stratum, finger, lower, label)
-                end = self.drv.samples(y, [seg])[-1][1]
-                self.x = x_keep
-                return not self._short_limits(end, self.opt.leg_margin)
-
             if not self._move_height(
                 finger,
                 [-need, need],
-                lands,
+                lambda y: not short(y),
                 lambda dc: (
                     f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
                     f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "
