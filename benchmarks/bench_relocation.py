@@ -1,4 +1,4 @@
-"""Relocation solve times: the committed stair demo and the two-step stair (issue 15).
+"""Relocation solve times: the committed stair demo, the two-step stair and the step down (issue 15).
 
 Usage (from the repository root)::
 
