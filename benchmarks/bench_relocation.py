@@ -1,4 +1,4 @@
-"""Relocation solve times: the committed stair demo and the two-step stair (issue 15).
+"""Relocation solve times: the committed stair demo, the two-step stair and the step down (issue 15).
 
 Usage (from the repository root)::
 
@@ -28,7 +28,7 @@ from stratopt.manipulation.driver import RelocationDriver  # noqa: E402
 
 BUDGET = 15.0
 """Largest accepted solve time of one relocation run (seconds, two cores)."""
-CONFIGS = ("configs/stair_climb.yaml", "configs/stair_two_steps.yaml")
+CONFIGS = ("configs/stair_climb.yaml", "configs/stair_two_steps.yaml", "configs/stair_down.yaml")
 """The benchmarked runs (default)."""
 
 
