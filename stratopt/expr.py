@@ -678,7 +678,7 @@ def check_constant_arguments(
                 raise ExpressionError(
                     f"{node} with the parameter values: {exc.reason}", loc
                 ) from None
-            if abs(value.imag) > IMAGINARY_TOLERANCE * max(1.0, abs(value.real)):
+            if value.imag != 0.0:  # exact: SymPy keeps any imaginary part when it substitutes
                 raise ExpressionError(f"{node} is not real with the parameter values", loc)
             continue
         stack.extend(node.args)

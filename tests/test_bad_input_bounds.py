@@ -96,6 +96,34 @@ def test_nested_sine_check_is_bounded(tmp_path):
     assert elapsed < CASE_SECONDS
 
 
+def test_brackets_of_tanh_and_a_quotient_print_within_the_time_bound(tmp_path):
+    """Found by the 5000-example fuzz run: printing the brackets of ``tanh(1 - x)`` and ``x/y``
+    took 117-130 s (``trigsimp`` rewrites tanh as a circular function and factors every
+    intermediate); the display form now runs trigsimp only on circular, non-hyperbolic results."""
+    path = tmp_path / "fz.yaml"
+    path.write_text(
+        "name: fz\nstates: [x, y, th]\ninputs: [v, w]\ndynamics:\n"
+        "  x: tanh(1 - x)*v + (x / y)*w\n  y: (x / y)*v\n  th: tanh(1)*v\n",
+        encoding="utf-8",
+    )
+    expect(EXIT_BAD_INPUT, "check", path, "-k", "2", fragments=("not finite",))
+    got, out, err, elapsed = invoke("check", path, "-k", "3", "--at", "x=0.5,y=1")
+    assert got == EXIT_OK, err
+    assert "[2,[1,2]] = " in out and elapsed < CASE_SECONDS
+
+
+def test_a_tiny_imaginary_part_of_a_parameter_power_is_refused(tmp_path):
+    """Found by the fuzz run: ``l**1e-9`` with ``l = -1`` is 1 + 3.1e-9 i; the parameter-only
+    check let it pass as real (relative tolerance), and the compiler met ``I`` (exit 1)."""
+    path = tmp_path / "fz.yaml"
+    path.write_text(
+        "name: fz\nstates: [x, y, th]\ninputs: [v, w]\nparameters: {l: -1}\ndynamics:\n"
+        "  x: ((l ** 1e-9) - exp(x))*v\n  y: x*w\n",
+        encoding="utf-8",
+    )
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("dynamics.x", "not real"))
+
+
 @pytest.mark.slow
 def test_bracket_size_limit_names_the_bracket(tmp_path):
     path = problem_file(tmp_path, "w*sin(sin(sin(sin(sin(sin(sin(sin(x))))))))")

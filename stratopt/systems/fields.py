@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import sympy as sp
+from sympy.functions.elementary.hyperbolic import HyperbolicFunction
 
 ZERO_TEST_POINTS = 4
 """Random points at which a field is evaluated before a symbolic zero test."""
@@ -99,16 +100,29 @@ def simplify_bounded(expr: sp.Expr) -> sp.Expr:
     return sp.simplify(expr)
 
 
-def simplify_field(f: sp.Matrix) -> sp.Matrix:
-    """Simplify every component (trigonometric identities included), for printing and zero tests.
+def simplify_component(e: sp.Expr) -> sp.Expr:
+    """``factor(trigsimp(simplify(e)))``, each step only where its work is bounded.
 
-    Components over :data:`SIMPLIFY_MAX_OPS` operations are kept as they are (bounded work).
+    A component over :data:`SIMPLIFY_MAX_OPS` operations is kept as it is. A component with a
+    hyperbolic function gets only :func:`sympy.cancel` (a rational function of its generators,
+    ``tanh(1 - x)`` one of them): ``simplify`` and ``trigsimp`` rewrite hyperbolic functions as
+    circular ones and factor every intermediate over an extension field, which took minutes on a
+    bracket of ``tanh(1 - x)`` and ``x/y``. Otherwise ``trigsimp`` runs only on a result with
+    circular functions, and ``factor`` only on a result still within the budget.
     """
-    return f.applyfunc(
-        lambda e: (
-            sp.factor(sp.trigsimp(sp.simplify(e))) if e != 0 and within_simplify_budget(e) else e
-        )
-    )
+    if e == 0 or not within_simplify_budget(e):
+        return e
+    if e.has(HyperbolicFunction):
+        return sp.cancel(e)
+    out = sp.simplify(e)
+    if out.has(sp.sin, sp.cos, sp.tan) and within_simplify_budget(out):
+        out = sp.trigsimp(out)
+    return sp.factor(out) if within_simplify_budget(out) else out
+
+
+def simplify_field(f: sp.Matrix) -> sp.Matrix:
+    """Simplify every component (:func:`simplify_component`), for printing and zero tests."""
+    return f.applyfunc(simplify_component)
 
 
 def vanishes_numerically(expr: sp.Expr, states: Sequence[sp.Symbol]) -> bool:
@@ -140,7 +154,8 @@ def is_zero_field(
 
     The field is first evaluated at a few random points (a nonzero value proves it nonzero); if it
     vanishes there, the decision is confirmed symbolically with :func:`sympy.simplify` when a
-    component is within :data:`SIMPLIFY_MAX_OPS` operations, and by the numerical identity test at
+    component is within :data:`SIMPLIFY_MAX_OPS` operations and has no hyperbolic function (see
+    :func:`simplify_component`), and by the numerical identity test at
     :data:`IDENTITY_TEST_POINTS` points otherwise (bounded work).
     """
     subs = dict(substitutions or {})
@@ -156,7 +171,9 @@ def is_zero_field(
         if np.all(np.isfinite(value)) and np.max(np.abs(value)) > ZERO_TEST_TOLERANCE:
             return False
     return all(
-        sp.simplify(c) == 0 if within_simplify_budget(c) else vanishes_numerically(c, states)
+        sp.simplify(c) == 0
+        if within_simplify_budget(c) and not c.has(HyperbolicFunction)
+        else vanishes_numerically(c, states)
         for c in fs
     )
 
