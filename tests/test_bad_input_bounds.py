@@ -124,6 +124,20 @@ def test_a_tiny_imaginary_part_of_a_parameter_power_is_refused(tmp_path):
     expect(EXIT_BAD_INPUT, "check", path, fragments=("dynamics.x", "not real"))
 
 
+def test_abs_of_an_input_in_a_large_rate_is_not_linear(tmp_path):
+    """Found by the fuzz run: the linearity test of a rate over the simplify budget is numerical,
+    and the second input derivative of ``abs(v)*(...)`` holds ``DiracDelta``, which NumPy cannot
+    evaluate (exit 1, NameError). A distribution is not a vanishing smooth function: exit 2."""
+    terms = "+".join(f"sin({k}*x)*y" for k in range(1, 14))
+    path = tmp_path / "fz.yaml"
+    path.write_text(
+        f'name: fz\nstates: [x, y, th]\ninputs: [v, w]\ndynamics:\n  x: "abs(v)*({terms})"\n'
+        "  y: v\n  th: w\n",
+        encoding="utf-8",
+    )
+    expect(EXIT_BAD_INPUT, "check", path, fragments=("dynamics.x", "not linear in the inputs"))
+
+
 @pytest.mark.slow
 def test_bracket_size_limit_names_the_bracket(tmp_path):
     path = problem_file(tmp_path, "w*sin(sin(sin(sin(sin(sin(sin(sin(x))))))))")

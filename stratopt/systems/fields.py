@@ -127,7 +127,12 @@ def simplify_field(f: sp.Matrix) -> sp.Matrix:
 
 def vanishes_numerically(expr: sp.Expr, states: Sequence[sp.Symbol]) -> bool:
     """The numerical identity test of an expression too large to simplify: zero (relative to the
-    size of its terms) at :data:`IDENTITY_TEST_POINTS` seeded random points where it is finite."""
+    size of its terms) at :data:`IDENTITY_TEST_POINTS` seeded random points where it is finite.
+
+    An expression with ``DiracDelta`` (the derivative of ``abs``), or an unevaluated derivative,
+    is not a smooth function that vanishes: False (NumPy has no value for it)."""
+    if expr.has(sp.DiracDelta, sp.Derivative, sp.Subs):
+        return False
     rng = np.random.default_rng(_ZERO_TEST_SEED + 1)
     terms = sp.Add.make_args(sp.expand(expr))
     func = sp.lambdify(list(states), list(terms), modules="numpy")
