@@ -107,7 +107,7 @@ def test_reference_lists_every_relocation_field() -> None:
     for model in models:
         for name in model.model_fields:
             assert f"| `{name}` |" in page, f"{model.__name__}.{name}"
-    assert "{#relocationoptions}" in page and "{#regraspoptions}" in page
+    assert "{#relocationoptions}" in page  # one options section for both models
 
 
 def test_bundled_relocation_files_validate_against_the_schemas() -> None:

@@ -107,6 +107,22 @@ CASES = {
         "options.corner_probe",
         "corner_probe: 10",
     ),
+    "run A, option of model B": (
+        STAIR_RUN,
+        load_relocation_run,
+        "  scan_points: 3 ",
+        "  scan_points: 3\n  corner_probes: 4 ",
+        "options.corner_probes",
+        "corner_probes: 4",
+    ),
+    "run B, option of model A": (
+        REGRASP_RUN,
+        load_regrasp_run,
+        "  corner_probes: 10 ",
+        "  corner_probes: 10\n  nominal_leg: 0.4 ",
+        "options.nominal_leg",
+        "nominal_leg: 0.4",
+    ),
     "run B, missing key": (
         REGRASP_RUN,
         load_regrasp_run,
@@ -146,6 +162,13 @@ def test_error_names_file_line_and_field(tmp_path, case):
     lines = path.read_text(encoding="utf-8").splitlines()
     assert err.line is not None and line_text in lines[err.line - 1], str(err)
     assert f"{source.name}:{err.line}" in str(err)
+
+
+def test_option_of_another_model_is_refused(tmp_path):
+    """One options type (issue 14): an option the run's model does not use is named."""
+    path = _broken(tmp_path, STAIR_RUN, "  scan_points: 3 ", "  scan_points: 3\n  speed: 1.0 ")
+    with pytest.raises(ConfigError, match="option 'speed' is not used by a surfaces model"):
+        load_relocation_run(path)
 
 
 def test_regrasp_problem_missing_key(tmp_path):

@@ -38,6 +38,7 @@ from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, load_yaml
 from stratopt.errors import ModelError
 from stratopt.expr import ExpressionError, parse_constant, parse_expression
+from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import (
     TIP_X,
     TIP_Z,
@@ -62,8 +63,8 @@ from stratopt.manipulation.regrasp import (
     RegraspLoad,
     RegraspModel,
 )
-from stratopt.manipulation.regrasp_steps import RegraspOptions
-from stratopt.manipulation.surface_steps import RelocationOptions
+from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS
+from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 from stratopt.timing import Limits, LimitsError
 
 STAIR_KIND = DEFAULT_MANIPULATION_KIND
@@ -108,7 +109,7 @@ class RelocationRun:
     start: np.ndarray
     goal: dict[str, str]
     relocation_order: list[str]
-    options: RelocationOptions | RegraspOptions
+    options: RelocationOptions
     path: Path | None = None
     postprocess: PostprocessConfig | None = None
     direction: float = 1.0
@@ -162,6 +163,17 @@ def _state_vector(
     if missing:
         raise doc.error((key,), f"missing states {missing}")
     return np.array([_constant(doc, raw[n], (key, n)) for n in names])
+
+
+def _options(doc: PositionedDocument, spec: BaseModel, defaults, kind: str) -> RelocationOptions:
+    """The run's ``options:`` over the model's defaults; an option the model does not use is
+    refused (file, line and field named)."""
+    given = spec.model_dump(exclude_none=True)
+    try:
+        return RelocationOptions.for_model(defaults, given, kind)
+    except ModelError as exc:
+        unused = next(k for k in given if k not in defaults)
+        raise doc.error(("options", unused), str(exc)) from None
 
 
 def _problem_path(doc: PositionedDocument, path: Path, problem: str) -> Path:
@@ -461,7 +473,7 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
         x0,
         dict(spec.goal),
         order,
-        RelocationOptions(**spec.options.model_dump()),
+        _options(doc, spec.options, SURFACE_OPTIONS, STAIR_KIND),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem_path),
         direction=float(spec.direction),
@@ -541,7 +553,7 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
         x0,
         goal,
         order,
-        RegraspOptions(**spec.options.model_dump()),
+        _options(doc, spec.options, REGRASP_OPTIONS, REGRASP_KIND),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem_path),
         start_faces=start_faces,

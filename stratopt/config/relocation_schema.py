@@ -11,9 +11,8 @@ from these models.
   surfaces``, the default), with :class:`SurfacesSection`;
 * :class:`RegraspProblemModel`: a regrasp problem (model B, ``manipulation.kind: regrasp``);
 * :class:`RelocationRunModel` and :class:`RegraspRunModel`: the runs of either model, whose
-  ``options:`` are generated from the planners' option dataclasses
-  (:class:`~stratopt.manipulation.surface_steps.RelocationOptions`,
-  :class:`~stratopt.manipulation.regrasp_steps.RegraspOptions`) by :func:`options_model`.
+  ``options:`` are one model (:func:`options_model`) of the one options type
+  :class:`~stratopt.manipulation.contract.RelocationOptions`.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
 from pydantic_core import PydanticCustomError
 
+from stratopt.config.reference import numpy_attributes
 from stratopt.config.schema import (
     ConstFloat,
     Identifier,
@@ -35,10 +35,11 @@ from stratopt.config.schema import (
     StrictModel,
     TimingOptions,
 )
+from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.regrasp import CARRIER_INPUTS, REGRASP_KIND, RegraspLoad
-from stratopt.manipulation.regrasp_steps import STRING_OPTIONS, RegraspOptions
-from stratopt.manipulation.surface_steps import RelocationOptions
+from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS, STRING_OPTIONS
+from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 
 SURFACES_KIND = "surfaces"
 """``manipulation.kind`` of the multi-surface model (model A, the default)."""
@@ -218,34 +219,38 @@ class RegraspProblemModel(StrictModel):
 
 
 # -- runs ---------------------------------------------------------------------------------------
-def options_model(cls: type, overrides: dict[str, Any] | None = None) -> type[BaseModel]:
-    """A strict pydantic model of the options dataclass ``cls``: a float option is a
-    non-negative number (or constant expression), an int option a non-negative integer, a str
-    option one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`; the defaults
-    are the dataclass's and the descriptions its numpy ``Attributes`` (``overrides`` replaces
-    the type of the fields it names)."""
-    overrides = overrides or {}
+def options_model() -> type[BaseModel]:
+    """The one strict pydantic model of a run's ``options:``, from the fields of
+    :class:`~stratopt.manipulation.contract.RelocationOptions`: a float option is a non-negative
+    number (or constant expression; ``speed`` positive), an int option a non-negative integer, a
+    str option one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`. Every field
+    defaults to null, the model's own default (``SURFACE_OPTIONS``, ``REGRASP_OPTIONS``, named in
+    the description); the loader refuses an option the run's model does not use."""
+    attributes = numpy_attributes(RelocationOptions.__doc__)
+    tables = {"model A": SURFACE_OPTIONS, "model B": REGRASP_OPTIONS}
     fields: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        default = f.default
-        if f.name in overrides:
-            kind: Any = overrides[f.name]
-        elif isinstance(default, str):
+    for f in dataclasses.fields(RelocationOptions):
+        kind: Any
+        if f.name in STRING_OPTIONS:
             kind = Literal[STRING_OPTIONS[f.name]]  # type: ignore[valid-type]
-        elif isinstance(default, int) and not isinstance(default, bool):
+        elif f.name == "speed":
+            kind = PositiveFloat
+        elif str(f.type).startswith("int"):
             kind = NonNegativeInt
         else:
             kind = NonNegativeFloat
-        fields[f.name] = (kind, default)
-    model = create_model(cls.__name__, __base__=StrictModel, **fields)
-    model.__doc__ = cls.__doc__
+        defaults = ", ".join(
+            f"{m} `{t[f.name]}`" if f.name in t else f"not used by {m}" for m, t in tables.items()
+        )
+        text = f"{attributes.get(f.name, '')} Default: {defaults}."
+        fields[f.name] = (kind | None, Field(default=None, description=text))
+    model = create_model("RelocationOptions", __base__=StrictModel, **fields)
+    model.__doc__ = "Planner options of a relocation run (either model)."
     return model
 
 
-RelocationOptionsModel = options_model(RelocationOptions)
-"""`options:` of a relocation run (model A)."""
-RegraspOptionsModel = options_model(RegraspOptions, {"speed": PositiveFloat})
-"""`options:` of a regrasp run (model B)."""
+RelocationOptionsModel = options_model()
+"""`options:` of a relocation run (either model; :func:`options_model`)."""
 
 
 class RelocationRunModel(StrictModel):
@@ -318,7 +323,7 @@ class RegraspRunModel(StrictModel):
     """An in-hand twist of the object after the first palm motion."""
     belief: BeliefModel | None = None
     """The believed object (default: the true one)."""
-    options: RegraspOptionsModel = Field(default_factory=RegraspOptionsModel)  # type: ignore[valid-type]
+    options: RelocationOptionsModel = Field(default_factory=RelocationOptionsModel)  # type: ignore[valid-type]
     """Planner options (see options: below)."""
     refine: RefineOptions = Field(default_factory=RefineOptions)
     """As for relocation runs."""
@@ -335,7 +340,6 @@ __all__ = [
     "LoadModel",
     "ObjectTwistModel",
     "ObstacleModel",
-    "RegraspOptionsModel",
     "RegraspProblemModel",
     "RegraspRunModel",
     "RegraspSection",

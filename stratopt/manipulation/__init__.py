@@ -14,6 +14,7 @@ This layer reads no file: the problem files and runs are loaded by :mod:`stratop
 and the runs are written by :mod:`stratopt.relocation`.
 """
 
+from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.driver import (
     ContactPoint,
     Decision,
@@ -33,7 +34,7 @@ from stratopt.manipulation.model import (
     stratum_label,
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
-from stratopt.manipulation.surface_steps import RelocationOptions, SurfaceEstimate
+from stratopt.manipulation.surface_steps import SurfaceEstimate
 
 __all__ = [
     "ContactPoint",

@@ -61,6 +61,10 @@ provides, with exactly these signatures:
     re-simulated plan (``{}``; a ``violations`` list joins the check's) for
     :func:`~stratopt.manipulation.check.check_plan`.
 16. **Kind**: ``kind``, the problem file's ``manipulation.kind`` (the report's writer).
+17. **Options**: the hooks' table of defaults at the model's scale (model A
+    :data:`~stratopt.manipulation.surface_steps.SURFACE_OPTIONS`, model B
+    :data:`~stratopt.manipulation.regrasp_steps.REGRASP_OPTIONS`); a run's ``options:`` are one
+    :class:`RelocationOptions` made by :meth:`RelocationOptions.for_model` from it.
 
 :meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
 """
@@ -69,6 +73,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -121,6 +126,107 @@ def domain_aware_level(level: sp.Expr, domain: Sequence[sp.Expr]) -> sp.Expr:
     outside = sp.sqrt(level**2 + sum(sp.Piecewise((d, d < 0), (0, True)) ** 2 for d in domain))
     inside = sp.And(*[d >= DOMAIN_BOUNDARY_TOLERANCE for d in domain])
     return sp.Piecewise((level, inside), (outside, True))
+
+
+@dataclass
+class RelocationOptions:
+    """Options of a run's hooks, one type for every model (lengths in the model's units, angles
+    in radians). A model uses a subset, with defaults at its scale (item 17 of the module
+    docstring); the options it does not use stay None.
+
+    Attributes
+    ----------
+    clearance : float
+        Height kept above an obstacle when a relocation oversteps it (H + clearance).
+    gait_lift : float
+        Lift height of a finger gait on its own surface, or retraction from the face (step 2).
+    edge_margin : float
+        Distance kept between a contact and an estimated edge of its surface.
+    reach_margin, leg_margin : float
+        Distances kept from the reach and length limits.
+    nominal_leg : float
+        Body height above the lowest contact that step 1 goes back to.
+    scan_spacing : float
+        Distance between successive scan points of a finger (step 2).
+    scan_points : int
+        Scan points per finger (or face) and loop iteration.
+    max_loops : int
+        Step 4 loop limit.
+    grip_depth : float
+        Height of a lowered tip below the object's top (``h_i = -grip_depth``).
+    standoff : float
+        Distance in front of a face from which a guarded approach starts (step 3).
+    probe_depth : float
+        How far past the expected face a guarded approach goes before it counts as a miss.
+    corner_probes : int
+        Bisection probes that locate a corner along a face.
+    probe_beyond : float
+        The first corner probe is this far past the believed corner (it must miss).
+    target_margin : float
+        Distance of the relocation target from the estimated corner along the new face.
+    collision_margin : float
+        Extra distance kept above ``finger_gap`` in planned motions.
+    lift_margin : float
+        Height above ``clearance`` when a tip passes over the object.
+    min_force_closure_margin : float
+        Smallest estimated margin accepted for a held grasp (rad).
+    obstacle_strategy : str
+        Step-5 strategy tried first when the direct relocation cuts the object: around or over.
+    collision_strategy : str
+        Step-5 strategy when a relocation would bring the fingers within ``finger_gap +
+        collision_margin``: alternate, simultaneous or auto.
+    speed : float
+        Speed of a free tip.
+    palm_order : int
+        P. Hall order of the palm planner (step 1).
+    tolerance : float
+        LS tolerance (of the palm planner).
+    """
+
+    clearance: float | None = None
+    gait_lift: float | None = None
+    edge_margin: float | None = None
+    reach_margin: float | None = None
+    leg_margin: float | None = None
+    nominal_leg: float | None = None
+    scan_spacing: float | None = None
+    scan_points: int | None = None
+    max_loops: int | None = None
+    grip_depth: float | None = None
+    standoff: float | None = None
+    probe_depth: float | None = None
+    corner_probes: int | None = None
+    probe_beyond: float | None = None
+    target_margin: float | None = None
+    collision_margin: float | None = None
+    lift_margin: float | None = None
+    min_force_closure_margin: float | None = None
+    obstacle_strategy: str | None = None
+    collision_strategy: str | None = None
+    speed: float | None = None
+    palm_order: int | None = None
+    tolerance: float | None = None
+
+    @classmethod
+    def for_model(
+        cls, defaults: Mapping[str, Any], given: Mapping[str, Any], kind: str
+    ) -> RelocationOptions:
+        """The options of a model of ``kind``: ``given`` over the model's ``defaults``.
+
+        Raises
+        ------
+        ModelError
+            An option the model does not use (not in ``defaults``), named in the message.
+        """
+        known = {f.name for f in fields(cls)}
+        for name in given:
+            if name not in defaults:
+                raise ModelError(
+                    f"option {name!r} is not used by a {kind} model"
+                    + ("" if name in known else " (no such option)")
+                    + f"; its options are {sorted(defaults)}"
+                )
+        return cls(**{**defaults, **given})
 
 
 class RelocationModel(ABC):
@@ -303,6 +409,7 @@ __all__ = [
     "DOMAIN_BOUNDARY_TOLERANCE",
     "ON_SURFACE_TOLERANCE",
     "RelocationModel",
+    "RelocationOptions",
     "contact_label",
     "display_label",
     "domain_aware_level",

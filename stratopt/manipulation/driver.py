@@ -312,9 +312,8 @@ class RelocationSteps:
 
     def __init__(self, driver: RelocationDriver) -> None:
         self.drv, self.model, self.task = driver, driver.model, driver.task
-        self.max_loops = int(
-            getattr(getattr(self.task, "options", None), "max_loops", self.max_loops)
-        )
+        loops = getattr(getattr(self.task, "options", None), "max_loops", None)
+        self.max_loops = self.max_loops if loops is None else int(loops)
         order = getattr(self.task, "relocation_order", None)
         self.order = list(order or self.task.goal)
 

@@ -68,7 +68,7 @@ STRING_OPTIONS = {
     "obstacle_strategy": OBSTACLE_STRATEGIES,
     "collision_strategy": COLLISION_STRATEGIES,
 }
-"""Options of :class:`RegraspOptions` that take one of a fixed set of words."""
+"""Options of model B (:data:`REGRASP_OPTIONS`) that take one of a fixed set of words."""
 MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 MAX_PROBE_EXTENSIONS = 5
@@ -85,64 +85,26 @@ class MotionBlockedError(RelocationError):
     """A planned free motion would break a limit (finger gap or reach); it was not executed."""
 
 
-@dataclass
-class RegraspOptions:
-    """Options of model B's hooks (lengths in the model's units, angles in radians).
-
-    Attributes
-    ----------
-    grip_depth : float
-        Height of a lowered tip below the object's top (``h_i = -grip_depth``).
-    gait_lift : float
-        Retraction from the face during a gait step (step 2).
-    standoff : float
-        Distance in front of a face from which a guarded approach starts (step 3).
-    probe_depth : float
-        How far past the expected face a guarded approach goes before it counts as a miss.
-    scan_spacing, scan_points : float, int
-        Spacing and number of scan points per face (step 2).
-    corner_probes : int
-        Bisection probes that locate a corner along a face.
-    probe_beyond : float
-        The first corner probe is this far past the believed corner (it must miss).
-    target_margin : float
-        Distance of the relocation target from the estimated corner along the new face.
-    collision_margin : float
-        Extra distance kept above ``finger_gap`` in planned motions.
-    lift_margin : float
-        Height above ``clearance`` when a tip passes over the object.
-    min_force_closure_margin : float
-        Smallest estimated margin accepted for a held grasp (rad).
-    obstacle_strategy : str
-        Step-5 strategy tried first when the direct relocation cuts the object: around or over.
-    collision_strategy : str
-        Step-5 strategy when a relocation would bring the fingers within ``finger_gap +
-        collision_margin``: alternate, simultaneous or auto (:data:`COLLISION_STRATEGIES`).
-    speed : float
-        Speed of a free tip.
-    palm_order : int
-        P. Hall order of the palm planner.
-    tolerance : float
-        LS tolerance of the palm planner.
-    """
-
-    grip_depth: float = 0.01
-    gait_lift: float = 0.01
-    standoff: float = 0.012
-    probe_depth: float = 0.01
-    scan_spacing: float = 0.012
-    scan_points: int = 2
-    corner_probes: int = 8
-    probe_beyond: float = 0.015
-    target_margin: float = 0.014
-    collision_margin: float = 0.005
-    lift_margin: float = 0.01
-    min_force_closure_margin: float = 0.05
-    obstacle_strategy: str = "around"
-    collision_strategy: str = "alternate"
-    speed: float = 0.05
-    palm_order: int = 2
-    tolerance: float = 1e-9
+REGRASP_OPTIONS: dict[str, float | int | str] = {
+    "grip_depth": 0.01,
+    "gait_lift": 0.01,
+    "standoff": 0.012,
+    "probe_depth": 0.01,
+    "scan_spacing": 0.012,
+    "scan_points": 2,
+    "corner_probes": 8,
+    "probe_beyond": 0.015,
+    "target_margin": 0.014,
+    "collision_margin": 0.005,
+    "lift_margin": 0.01,
+    "min_force_closure_margin": 0.05,
+    "obstacle_strategy": "around",
+    "collision_strategy": "alternate",
+    "speed": 0.05,
+    "palm_order": 2,
+    "tolerance": 1e-9,
+}
+"""Model B's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
 
 
 @dataclass

@@ -104,45 +104,20 @@ UP = np.array([0.0, 1.0])
 """Orientation of a fitted surface normal (upward in the side view)."""
 
 
-@dataclass
-class RelocationOptions:
-    """Options of model A's hooks (lengths in the model's units).
-
-    Attributes
-    ----------
-    clearance : float
-        Height kept above an obstacle when a relocation oversteps it (H + clearance).
-    gait_lift : float
-        Lift height of a finger gait on its own surface (step 2).
-    edge_margin : float
-        Distance kept between a contact and an estimated edge of its surface.
-    reach_margin, leg_margin : float
-        Distances kept from the reach and length limits.
-    nominal_leg : float
-        Body height above the lowest contact that step 1 goes back to.
-    scan_spacing : float
-        Distance between successive scan points of a finger (step 2).
-    scan_points : int
-        Scan points per finger and loop iteration.
-    max_loops : int
-        Step 4 loop limit.
-    palm_order : int
-        P. Hall order of the palm planner (step 1).
-    tolerance : float
-        LS tolerance.
-    """
-
-    clearance: float = 0.05
-    gait_lift: float = 0.04
-    edge_margin: float = 0.08
-    reach_margin: float = 0.05
-    leg_margin: float = 0.02
-    nominal_leg: float = 0.40
-    scan_spacing: float = 0.15
-    scan_points: int = 3
-    max_loops: int = 4
-    palm_order: int = 2
-    tolerance: float = 1e-10
+SURFACE_OPTIONS: dict[str, float | int] = {
+    "clearance": 0.05,
+    "gait_lift": 0.04,
+    "edge_margin": 0.08,
+    "reach_margin": 0.05,
+    "leg_margin": 0.02,
+    "nominal_leg": 0.40,
+    "scan_spacing": 0.15,
+    "scan_points": 3,
+    "max_loops": 4,
+    "palm_order": 2,
+    "tolerance": 1e-10,
+}
+"""Model A's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
 
 
 @dataclass
