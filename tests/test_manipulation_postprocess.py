@@ -11,7 +11,7 @@ import sympy as sp
 import yaml
 
 from stratopt.config import ConfigError
-from stratopt.config.relocation import load_postprocess_config
+from stratopt.config.relocation import load_relocation_run
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.refine import PathConstraint, RefineInputError, refine, stratum_sequence
 from stratopt.relocation import build_plan
@@ -54,7 +54,7 @@ def _fresh_plan(stair):
 
 
 def _config(refine: dict | None = None, timing: dict | None = None) -> PostprocessConfig:
-    limits = load_postprocess_config(REFINED_CONFIG, PROBLEM).limits
+    limits = load_relocation_run(REFINED_CONFIG).postprocess.limits
     return PostprocessConfig(
         RefineOptions(**refine) if refine is not None else RefineOptions(),
         TimingOptions(**timing) if timing is not None else TimingOptions(),
@@ -69,13 +69,12 @@ def refined(stair, tmp_path_factory):
     out = tmp_path_factory.mktemp("stair_refined")
     calls: list[tuple[str, int, int]] = []
     post = postprocess_relocation(
-        None,
         run.model,
         plan,
         check,
         out,
-        config=_config({"enabled": True, **FAST}, {"mode": "time_optimal"}),
-        progress=lambda *call: calls.append(call),
+        _config({"enabled": True, **FAST}, {"mode": "time_optimal"}),
+        lambda *call: calls.append(call),
     )
     return plan, post, out, calls
 
@@ -190,12 +189,11 @@ def test_infeasible_refinement_fails_and_keeps_the_relocation_plan(stair, tmp_pa
     original = list(plan.segments)
     # inputs bounded far below the plan's speeds with the durations fixed: no end point reachable
     post = postprocess_relocation(
-        None,
         run.model,
         plan,
         check,
         tmp_path,
-        config=_config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 15}),
+        _config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 15}),
     )
     assert post.status == STATUS_REFINE_FAILED == plan.status
     assert plan.segments == original
@@ -209,7 +207,9 @@ def test_nothing_asked_changes_nothing(stair, tmp_path):
     run, _, check = stair
     plan = _fresh_plan(stair)
     before = plan.to_dict()
-    post = postprocess_relocation(CONFIG, run.model, plan, check, tmp_path)
+    post = postprocess_relocation(
+        run.model, plan, check, tmp_path, load_relocation_run(CONFIG).postprocess
+    )
     assert post.report == "" and plan.to_dict() == before and not list(tmp_path.iterdir())
 
 
@@ -262,7 +262,7 @@ def test_path_constraint_errors(stair):
 
 
 def test_config_sections_and_their_errors(tmp_path):
-    cfg = load_postprocess_config(REFINED_CONFIG, PROBLEM)
+    cfg = load_relocation_run(REFINED_CONFIG).postprocess
     assert cfg.refine.enabled and cfg.timing.mode == "time_optimal"
     assert isinstance(cfg.limits, Limits) and "u_b" in cfg.limits.velocity
     data = yaml.safe_load(CONFIG.read_text())
@@ -271,25 +271,26 @@ def test_config_sections_and_their_errors(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError, match="no waypoint times"):
-        load_postprocess_config(bad, PROBLEM)
+        load_relocation_run(bad)
     data["timing"] = {"mode": "time_optimal"}
     data["refine"] = {"enabled": True, "lift_clearance": 0.1}
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError, match="does not apply to relocation plans"):
-        load_postprocess_config(bad, PROBLEM)
+        load_relocation_run(bad)
     data["refine"] = {"enabled": True, "intervals_per_segment": 0}
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError) as err:
-        load_postprocess_config(bad, PROBLEM)
+        load_relocation_run(bad)
     assert err.value.line is not None
     problem = yaml.safe_load(PROBLEM.read_text())
     problem.pop("limits")
     bare = tmp_path / "bare.yaml"
     bare.write_text(yaml.safe_dump(problem, sort_keys=False))
     data.pop("refine")
+    data["problem"] = str(bare)
     bad.write_text(yaml.safe_dump(data, sort_keys=False))
     with pytest.raises(ConfigError, match="needs actuator limits"):
-        load_postprocess_config(bad, bare)
+        load_relocation_run(bad)
 
 
 def test_dependent_rows_ignore_nearly_dependent_rows_in_the_basis():

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel
 
 from stratopt.config.errors import ConfigError
-from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY, manipulation_kind
+from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
 from stratopt.config.relocation_schema import (
     RegraspProblemModel,
     RegraspRunModel,
@@ -176,15 +176,11 @@ def _options(doc: PositionedDocument, spec: BaseModel, defaults, kind: str) -> R
         raise doc.error(("options", unused), str(exc)) from None
 
 
-def _problem_path(doc: PositionedDocument, path: Path, problem: str) -> Path:
-    return (path.parent / problem).resolve()
-
-
 def _postprocess_config(
     doc: PositionedDocument,
     refine: RefineOptions,
     timing: TimingOptions,
-    problem_path: Path,
+    problem: PositionedDocument,
 ) -> PostprocessConfig:
     """The ``refine:``/``timing:`` sections of a run (already validated) and the problem's
     ``limits:`` (module docstring of :mod:`stratopt.relocation.postprocess`)."""
@@ -195,7 +191,7 @@ def _postprocess_config(
         )
     if refine.lift_clearance is not None:
         raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
-    problem = load_yaml(problem_path)
+    problem_path = problem.file
     raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
     limits = None
     if raw:
@@ -212,29 +208,6 @@ def _postprocess_config(
     return PostprocessConfig(refine, timing, limits, doc.file)
 
 
-class _Sections(BaseModel):
-    """The ``refine:`` and ``timing:`` sections of a run file (other keys ignored)."""
-
-    model_config = ConfigDict(extra="ignore")
-    refine: RefineOptions = Field(default_factory=RefineOptions)
-    timing: TimingOptions = Field(default_factory=TimingOptions)
-
-
-def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
-    """Read ``refine:``/``timing:`` from a run file and ``limits:`` from the problem file (the
-    run loaders do this with the file they read; this reads the two files alone).
-
-    Raises
-    ------
-    ConfigError
-        Malformed sections (file, line and field named), a timing mode that needs limits when the
-        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
-    """
-    doc = load_yaml(Path(run_path))
-    sections = doc.validate(_Sections)
-    return _postprocess_config(doc, sections.refine, sections.timing, Path(problem_path))
-
-
 # ---------------------------------------------------------------------- problems
 def _kind(data: Any) -> Any:
     section = data.get(MANIPULATION_KEY) if isinstance(data, dict) else None
@@ -249,17 +222,20 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel | RegraspMo
     ConfigError
         For any malformed or inconsistent entry (file, line and field named).
     """
-    path = Path(path)
-    doc = load_yaml(path)
+    return _problem(load_yaml(Path(path)))
+
+
+def _problem(doc: PositionedDocument) -> ManipulationModel | RegraspModel:
+    """The model of a loaded problem document, by its ``manipulation.kind``."""
     kind = _kind(doc.data)
     if kind == REGRASP_KIND:
-        return _regrasp_problem(doc, path)
+        return _regrasp_problem(doc, Path(doc.file))
     if kind != STAIR_KIND:
         raise doc.error(
             (MANIPULATION_KEY, "kind"),
             f"unknown model kind {kind!r}; expected {STAIR_KIND} or {REGRASP_KIND}",
         )
-    return _surfaces_problem(doc, path)
+    return _surfaces_problem(doc, Path(doc.file))
 
 
 def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
@@ -439,21 +415,32 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
 
 
 # ---------------------------------------------------------------------- runs
-def _model_of(doc: PositionedDocument, problem_path: Path, kind: type):
-    model = load_manipulation_problem(problem_path)
-    if not isinstance(model, kind):
+def _open(path: str | Path, kind: type | None, model=None):
+    """A run file read once and its problem read once: ``(path, doc, spec, problem document,
+    model)``, the schema of the run chosen by the problem's kind (``kind``: the model class the
+    caller needs, None for either; ``model``: the problem's model when already loaded)."""
+    path = Path(path)
+    doc = load_yaml(path)
+    raw = doc.data.get("problem") if isinstance(doc.data, dict) else None
+    problem = None
+    if isinstance(raw, str):  # else the run's schema names the field
+        problem = load_yaml((path.parent / raw).resolve())
+        model = _problem(problem) if model is None else model
+    if kind is not None and model is not None and not isinstance(model, kind):
         what = "a regrasp model" if kind is RegraspModel else "a multi-surface model"
+        doc.validate(RegraspRunModel if kind is RegraspModel else RelocationRunModel)
         raise doc.error(("problem",), f"the problem is not {what}")
-    return model
+    regrasp = kind is RegraspModel or isinstance(model, RegraspModel)
+    spec = doc.validate(RegraspRunModel if regrasp else RelocationRunModel)
+    return path, doc, spec, problem, model
 
 
 def load_relocation_run(path: str | Path) -> RelocationRun:
     """Load a relocation run file (model A; the problem path is relative to it)."""
-    path = Path(path)
-    doc = load_yaml(path)
-    spec = doc.validate(RelocationRunModel)
-    problem_path = _problem_path(doc, path, spec.problem)
-    model = _model_of(doc, problem_path, ManipulationModel)
+    return _relocation_run(*_open(path, ManipulationModel))
+
+
+def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -> RelocationRun:
     x0 = _state_vector(doc, spec.start, "start", [str(s) for s in model.states])
     for f, s in spec.goal.items():
         if f not in model.finger_names:
@@ -469,13 +456,13 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
     return RelocationRun(
         spec.name or path.stem,
         model,
-        problem_path,
+        Path(problem.file),
         x0,
         dict(spec.goal),
         order,
         _options(doc, spec.options, SURFACE_OPTIONS, STAIR_KIND),
         path,
-        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        _postprocess_config(doc, spec.refine, spec.timing, problem),
         direction=float(spec.direction),
     )
 
@@ -508,12 +495,10 @@ def _belief(doc: PositionedDocument, spec, truth: Polygon) -> Polygon:
 
 def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RelocationRun:
     """Load a regrasp run file (model B; ``model``: the problem's model when already loaded)."""
-    path = Path(path)
-    doc = load_yaml(path)
-    spec = doc.validate(RegraspRunModel)
-    problem_path = _problem_path(doc, path, spec.problem)
-    if model is None:
-        model = _model_of(doc, problem_path, RegraspModel)
+    return _regrasp_run(*_open(path, RegraspModel, model))
+
+
+def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> RelocationRun:
     x0 = _state_vector(doc, spec.start, "start", model.state_names)
 
     def faces(key: str, raw: Mapping[str, str]) -> dict[str, str]:
@@ -549,13 +534,13 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
     return RelocationRun(
         spec.name or path.stem,
         model,
-        problem_path,
+        Path(problem.file),
         x0,
         goal,
         order,
         _options(doc, spec.options, REGRASP_OPTIONS, REGRASP_KIND),
         path,
-        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        _postprocess_config(doc, spec.refine, spec.timing, problem),
         start_faces=start_faces,
         palm_goal=palm_pose("palm_goal", spec.palm_goal),
         final_palm_goal=palm_pose("final_palm_goal", spec.final_palm_goal),
@@ -565,7 +550,8 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
 
 
 def load_run(path: str | Path) -> RelocationRun:
-    """Load a relocation run of either model, by its problem's ``manipulation.kind``."""
-    if manipulation_kind(path) == REGRASP_KIND:
-        return load_regrasp_run(path)
-    return load_relocation_run(path)
+    """Load a relocation run of either model, by its problem's ``manipulation.kind`` (each file
+    read once)."""
+    path, doc, spec, problem, model = _open(path, None)
+    build = _regrasp_run if isinstance(model, RegraspModel) else _relocation_run
+    return build(path, doc, spec, problem, model)

@@ -147,7 +147,6 @@ class RelocationDriver:
         self.model, self.task, self.progress = model, run, progress
         self.system = model.system
         self.m = len(model.inputs)
-        self.flows: dict[str, StratumFlow] = {}
         self.x = np.asarray(run.start, dtype=float).copy()
         self.segments: list[Segment] = []
         self.decisions: list[Decision] = []
@@ -167,15 +166,7 @@ class RelocationDriver:
 
     def flow(self, stratum: str) -> StratumFlow:
         """The RK4 flow of ``stratum`` on the planning system (compiled once)."""
-        if stratum not in self.flows:
-            st = self.system.strata[stratum]
-            self.flows[stratum] = StratumFlow(
-                f"{self.system.name}_{stratum}_rflow",
-                self.system.states,
-                self.system.inputs,
-                self.system.substituted(st.dynamics),
-            )
-        return self.flows[stratum]
+        return self.system.stratum_flow(stratum)
 
     def run(self, segments: Sequence[Segment]) -> None:
         """Append ``segments``, integrating each on its stratum."""

@@ -23,7 +23,6 @@ from stratopt.errors import ModelError, NotControllableError
 from stratopt.plan import Segment
 from stratopt.planning.ls import Execution, ForwardHallLS, Word
 from stratopt.systems.driftless import DriftlessSystem, describe_directions, numerical_rank
-from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
 
 PALM_MAX_ITERATIONS = 8
@@ -121,12 +120,7 @@ class PalmPlanner:
             self.palm, fields, names, system.parameters, name=f"{system.name}_{stratum}_palm"
         )
         self.order = order
-        self.flow = StratumFlow(
-            f"{system.name}_{stratum}_palmflow",
-            system.states,
-            system.inputs,
-            system.substituted(st.dynamics),
-        )
+        self.flow = system.stratum_flow(stratum)
 
     def _larc(self, x: np.ndarray):
         """The LARC report at ``x`` and the reachable directions (order-1 fields' span)."""

@@ -1,41 +1,27 @@
 """Model A's hooks of the one driver (:class:`SurfaceSteps`): steps 1-6 on multi-surface strata.
 
-The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) holds the state of the
-algorithm (the current state x on a bottom stratum ``S_I^A``, the plan so far, the contacts
-sensed, the decisions) and runs the loop; these hooks say how a model whose fingers stand on
-surfaces does each step:
+The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
+every :class:`~stratopt.manipulation.driver.Decision`; these hooks do each step for fingers that
+stand on surfaces (the steps, decisions and refusals in full: docs/relocation.md, "The
+algorithm"):
 
-1. **Palm** (:class:`~stratopt.manipulation.palm.PalmPlanner`): with every finger in contact the
-   palm moves forward (role ``travel``) as far as the reach limits allow with ``reach_margin``, and
-   its height (role ``height``) returns to ``nominal_leg`` above the lowest contact, clipped to the
-   length limits; forward-Hall LS on the palm system, LARC checked.
-2. **Scan** (finger gaiting on the finger's own surface): scan points every ``scan_spacing`` ahead
-   of each finger (leading finger first), within reach, not crossing another finger and not past an
-   estimated edge. Each is reached by LS on the bottom stratified system (the finger's own reach
-   field of the stratum where it is free, plus the bottom stratum's fields) and run as a gait by
-   :class:`~stratopt.planning.gait.GaitExecutor` (lift ``gait_lift``, move, lower). Every segment
-   is run as a *guarded* motion: if a free tip would enter an obstacle, the segment stops at the
-   touch (the riser was hit at ``X_hit``); the finger then slides up along the obstacle until the
-   point just ahead of it is free (the top edge, height ``Z_top``), backs off by ``edge_margin``
-   and is lowered back onto its surface. Estimates: each surface's height from its contact points
-   (mean and spread of ``Z``), the edge from the riser hit (bracketed by the last valid contact).
-   A touched obstacle whose top is not a surface (a bump) is lifted over, not taken for an edge.
-   A scan point whose lowering would find no contact (a step down) is probed downward: the finger
-   is lowered onto the surface below, touches the riser from there (the edge) and stays on it.
-3. **Relocation** of finger f onto surface a through the common higher stratum ``S_{I-f}``: the
-   target is any point of the target bottom stratum: the first tip position ``X`` on surface a
-   (``edge_margin`` past the estimated edge) whose state satisfies every limit with margin.
-   The direct motion is LS on the common stratum's own fields (required space: their span).
-4. **Loop** to step 1 until every finger is on its goal surface (at most ``max_loops``).
-5. **Obstacles and collisions**: a planned motion is simulated and sampled; if a tip would enter an
-   obstacle the motion is replaced by smaller steps (lift to ``max(heights) + clearance``, reach,
-   lower); if the lift would violate a length limit the body is raised first within the limits
-   (move another part first); if no target point keeps the fingers apart (collision limit) the other
-   finger is moved ahead first on its own surface (alternation); if the target is out of reach the
-   palm is moved first.
-6. **Stop**: status ``"converged"`` when the goal strata are reached, otherwise the reason.
-
-Every decision is a :class:`~stratopt.manipulation.driver.Decision` in the result.
+1. **Palm**: the palm (role ``travel``) forward as far as the reach limits allow with
+   ``reach_margin``, its height (role ``height``) back to ``nominal_leg`` above the lowest
+   contact within the length limits; forward-Hall LS (:class:`PalmPlanner`), LARC checked.
+2. **Scan**: points every ``scan_spacing`` ahead of each finger, reached by LS on the bottom
+   stratified system and run as a gait (lift ``gait_lift``); every segment is guarded. A riser
+   touched at ``X_hit`` is probed (slide up to the top ``Z_top``, back off ``edge_margin``,
+   lower), a bump is lifted over, a step down is probed downward. Estimates: surface heights
+   (mean and spread of ``Z``), edges (bracketed by the last valid contact), plane normals
+   (:func:`~stratopt.manipulation.estimate.fit_line`).
+3. **Relocation** of finger f onto surface a through ``S_{I-f}``: the target is the first point
+   ``edge_margin`` past the estimated edge where every limit holds with margin; LS on the common
+   stratum's own fields (required space: their span).
+4. **Loop** to step 1 until every finger is on its goal surface (``max_loops``).
+5. **Obstacles and collisions**: a motion cutting an obstacle becomes smaller steps (lift to
+   ``max(heights) + clearance``, reach, lower); the body is raised or lowered first for a length
+   limit; another finger is moved ahead first for a collision limit; the palm for reach.
+6. **Stop**: ``"converged"`` at the goal strata, otherwise the reason.
 """
 
 from __future__ import annotations

@@ -178,16 +178,8 @@ def run_relocation(
         problem_rel = os.path.relpath(run.problem_path, out.resolve())
         info = {"algorithm": writer.ALGORITHM, **writer.info(run, res, chk)}
         plan = build_plan(run, res, chk, problem_rel, info)
-        post = postprocess_relocation(  # the run's refine: and timing: sections (issue 6, item 5)
-            run.path,
-            model,
-            plan,
-            chk,
-            tmp,
-            config=run.postprocess,
-            problem_path=run.problem_path,
-            progress=progress,
-        )
+        # the run's refine: and timing: sections (issue 6, item 5)
+        post = postprocess_relocation(model, plan, chk, tmp, run.postprocess, progress)
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         figures = writer.figures(tmp, run, res, chk)
         text = report(run, res, chk, writer) + post.report + figure_section(tmp, figures)

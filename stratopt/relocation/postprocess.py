@@ -1,56 +1,29 @@
-"""Refinement (CasADi) and timing (TOPPRA) of finger-relocation plans (issue 6, build item 5).
+"""Refinement (CasADi) and timing (TOPPRA) of finger-relocation plans (docs/relocation.md).
 
-A relocation plan (stair, model A; regrasp, models B) goes through the same machinery as the
-plans of ``stratopt solve``: :func:`stratopt.refine.refine` and :func:`stratopt.timing.retime`,
-enabled by the run file's ``refine:`` and ``timing:`` sections (the schema of
-:class:`stratopt.config.schema.RefineOptions` and :class:`~stratopt.config.schema.TimingOptions`)
-and the problem file's actuator ``limits:`` section.
+A relocation plan of any model goes through the machinery of ``stratopt solve``
+(:func:`stratopt.refine.refine`, :func:`stratopt.timing.retime`), as the run's ``refine:`` and
+``timing:`` sections and the problem's ``limits:`` ask.
 
-Refinement
-----------
-*End points.* The plan's phases end at every stratum switch (a contact made or broken: the
-landings of a gait at each scan point, the relocations), at every obstacle touch of a free tip
-(guarded stops and probes: clearance 0 at a segment boundary), at every decision of the planner
-(palm goal reached, scan done, relocated, stop) and at the final pose. These
-boundaries, merged where zero-duration segments join them (the same state), are the constrained
-waypoints; their states are the points the planner designed, i.e. the plan integrated by the
-planner's own integrator (:class:`stratopt.systems.flow.StratumFlow`, RK4 on the planning
-system).
-
-*NLP* (:mod:`stratopt.refine.nlp`, multiple shooting, N intervals per segment, stratum sequence
-fixed, warm start and reference the relocation plan):
+*End points* (:func:`phase_ends`): every stratum switch, every obstacle touch of a free tip
+(:func:`obstacle_touches`), every decision and the final pose, merged across zero-duration
+segments; their states are the plan under the planner's integrator (:func:`designed_states`).
+The NLP (multiple shooting, N intervals per segment, stratum sequence fixed, warm start and
+reference the relocation plan):
 
     min   w_e sum |U|^2 dt + w_r ||z - z_plan||^2
     s.t.  RK4 continuity on each segment's stratum (no slip is built into the stratum dynamics)
           X_{e N} = g_e                          every phase end point e (exactly)
           phi_c(X_{kN}) = 0                      every contact made at a switch
           max_k q_k(X_node) >= 0                 obstacle clearance of every free tip
-          g_l(X_node) >= 0                       the model's limits (reach, length, no crossing)
+          g_l(X_node) >= 0                       the model's limits
 
-Clearance pieces (each model's ``path_constraints``, item 12 of
-:mod:`stratopt.manipulation.contract`): model A, for an obstacle ``{o_k >= 0}`` (convex), ``q_k = -o_k / |grad o_k|`` at
-the tip (outside means ``max_k q_k >= 0``); model B, ``q_a = phi_{i,a}`` for the four faces and
-``q_5 = h_i`` (outside the footprint or above the top). Limits of model B in squared form:
-``|p_1 - p_2|^2 - gap^2 >= 0``, ``reach^2 - |p_i|^2 >= 0``. The free-contact rows ``phi >= 0`` of
-the refinement are off (the smooth levels extend each surface beyond its domain, so they would
-forbid a free tip below the extension; the obstacles state non-penetration), and end-point rows
-made dependent by conserved quantities (a tip in contact stays fixed between two end points) are
-left unbounded (``relax_dependent_goals``).
-
-*Verification.* :func:`refine` re-simulates the refined plan with DOP853 on the model's
-domain-aware check system (end points to ``residual_tolerance``, hybrid checks); then the
-manipulation checks (:func:`stratopt.manipulation.check.check_plan`, the one check over the
-contract: no slip, clearance, limits, force closure where held) run on it. Any failure keeps the relocation plan, sets the plan's status to
-``refine_failed`` and says why; there is no silent fallback.
-
-Timing
-------
-:func:`stratopt.timing.retime` on the (refined, or kept) plan under the problem's ``limits:``,
-mode ``time_optimal``, ``duration`` (total) or ``prescribed`` (the plan's own timing checked);
-the timed trajectory is sampled densely, the limits are checked on the samples, and the path gap
-(largest state difference at every segment boundary between the timed trajectory and the
-re-simulated plan) is reported. Outputs: ``refinement.json``, ``timing.json``,
-``timed_trajectory.csv``, ``timing.png`` and the report sections "Refinement" and "Timing".
+with the clearance pieces and limits of the model's ``path_constraints`` (item 12 of
+:mod:`stratopt.manipulation.contract`); the free-contact rows ``phi >= 0`` are off and end-point
+rows made dependent by conserved quantities are relaxed. The refined plan is re-simulated
+(DOP853, check system) and passes :func:`~stratopt.manipulation.check.check_plan`, else the
+relocation plan is kept with status ``refine_failed``. *Timing*: :func:`stratopt.timing.retime`
+(``time_optimal``, ``duration`` or ``prescribed``) on collinear-merged lines, the limits checked
+at dense samples and the path gap to the re-simulated plan reported.
 """
 
 from __future__ import annotations
@@ -65,11 +38,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from stratopt.config.relocation import (
-    LIFT_CLEARANCE_MESSAGE,
-    PostprocessConfig,
-    load_postprocess_config,
-)
+from stratopt.config.relocation import LIFT_CLEARANCE_MESSAGE, PostprocessConfig
 from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.errors import ModelError
 from stratopt.io import dumps_json, finite_or_none, write_text_atomic
@@ -91,7 +60,6 @@ from stratopt.report.progress import (
     step_done,
     step_started,
 )
-from stratopt.systems.flow import StratumFlow
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import RetimingResult, merge_collinear, retime
 
@@ -192,18 +160,10 @@ def designed_states(
     system: StratifiedSystem, x0: Sequence[float], segments: Sequence[Segment]
 ) -> np.ndarray:
     """Boundary states of the plan under the planner's own integrator (``StratumFlow``)."""
-    flows: dict[str, StratumFlow] = {}
     x = np.asarray(x0, dtype=float)
     out = [x.copy()]
     for s in segments:
-        if s.stratum not in flows:
-            flows[s.stratum] = StratumFlow(
-                f"{system.name}_{s.stratum}_pp",
-                system.states,
-                system.inputs,
-                system.substituted(system.strata[s.stratum].dynamics),
-            )
-        x = flows[s.stratum](x, np.asarray(s.u, dtype=float), s.duration)
+        x = system.stratum_flow(s.stratum)(x, np.asarray(s.u, dtype=float), s.duration)
         out.append(x.copy())
     return np.array(out)
 
@@ -270,23 +230,18 @@ def refine_relocation(
 
 
 def postprocess_relocation(
-    config_path: str | Path | None,
     model,
     plan: Plan,
     check: PlanCheck,
     directory: Path,
-    *,
-    config: PostprocessConfig | None = None,
-    problem_path: str | Path | None = None,
+    config: PostprocessConfig | None,
     progress: ProgressCallback | None = None,
 ) -> PostprocessResult:
-    """Refine and retime a relocation ``plan`` as its run file asks; update it; write files.
+    """Refine and retime a relocation ``plan`` as its run asks; update it; write files.
 
     Parameters
     ----------
-    config_path : path or None
-        The run file (its ``refine:`` and ``timing:`` sections); None: nothing is asked.
-    model : ManipulationModel or RegraspModel
+    model : RelocationModel
     plan : Plan
         The relocation plan as the demo writes it (``info.decisions`` give the decision ends).
         Updated in place: refined segments, waypoint ``segment_end`` scaled by N, reached states
@@ -295,18 +250,13 @@ def postprocess_relocation(
     check : the manipulation check of ``plan`` (its simulation is the reference path)
     directory : Path
         Where refinement.json, timing.json, timed_trajectory.csv and timing.png go.
-    config : PostprocessConfig, optional
-        Overrides the run file (tests).
-    problem_path : path, optional
-        The problem file (default ``model.source``).
+    config : PostprocessConfig or None
+        The loaded run's ``postprocess`` (None: nothing is asked).
     progress : ``progress(step, done, total)``, optional
         Told about the refinement and the retiming (:mod:`stratopt.report.progress`).
     """
     if config is None:
-        if config_path is None:
-            config = PostprocessConfig(RefineOptions(), TimingOptions(), None)
-        else:
-            config = load_postprocess_config(config_path, problem_path or model.source)
+        config = PostprocessConfig(RefineOptions(), TimingOptions(), None)
     out = PostprocessResult(config, plan.status, "", list(plan.segments))
     if not config.enabled:
         return out
@@ -367,7 +317,9 @@ def postprocess_relocation(
         else:
             lines, boundaries = merge_collinear(plan.segments)
         step_started(progress, STEP_RETIMING)
-        timing = _retime(model.system, lines, config, x0)
+        mode = config.timing.mode
+        duration = config.timing.duration if mode == "duration" else None
+        timing = retime(lines, model.system, config.limits, mode, duration=duration, x0=x0)
         step_done(progress, STEP_RETIMING)
         out.times["retiming"] = time.perf_counter() - t0
         out.retiming = timing
@@ -399,20 +351,6 @@ def postprocess_relocation(
         sections.append(_timing_section(timing, out.timing_checks, lines, model.system, x0))
     out.report = "\n".join(sections)
     return out
-
-
-def _retime(
-    system: StratifiedSystem, segments: list[Segment], config: PostprocessConfig, x0: np.ndarray
-) -> RetimingResult:
-    mode = config.timing.mode
-    return retime(
-        segments,
-        system,
-        config.limits,
-        mode,
-        duration=config.timing.duration if mode == "duration" else None,
-        x0=x0,
-    )
 
 
 # ------------------------------------------------------------------------------------- reports
@@ -510,7 +448,6 @@ __all__ = [
     "PostprocessConfig",
     "PostprocessResult",
     "designed_states",
-    "load_postprocess_config",
     "obstacle_touches",
     "phase_ends",
     "postprocess_relocation",
