@@ -28,6 +28,7 @@ from pydantic import BaseModel
 
 from stratopt.config.errors import ConfigError
 from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
+from stratopt.config.problem import _check_names, _parameters
 from stratopt.config.relocation_schema import (
     RegraspProblemModel,
     RegraspRunModel,
@@ -135,22 +136,13 @@ def _constant(doc: PositionedDocument, text: Any, path: PathKey, params=None) ->
         raise ConfigError.from_expression(exc) from None
 
 
-def _parameters(doc: PositionedDocument, raw: Mapping[str, Any], reserved=()) -> dict[str, float]:
-    params: dict[str, float] = {}
-    for p, v in raw.items():
-        if p in reserved:
-            raise doc.error(("parameters", p), f"{p!r} is reserved for the tip coordinates")
-        params[p] = _constant(doc, v, ("parameters", p), params)
-    return params
-
-
-def _declared(doc: PositionedDocument, names: Sequence[str], key: str) -> list[str]:
-    for i, n in enumerate(names):
+def _tip_names(doc: PositionedDocument, spec: SurfacesProblemModel) -> None:
+    """No parameter, state or input is named like a tip coordinate (:data:`RESERVED_NAMES`)."""
+    named = [(("parameters", p), p) for p in spec.parameters]
+    named += [((k, i), n) for k in ("states", "inputs") for i, n in enumerate(getattr(spec, k))]
+    for path, n in named:
         if n in RESERVED_NAMES:
-            raise doc.error((key, i), f"{n!r} is reserved for the tip coordinates")
-        if n in names[:i]:
-            raise doc.error((key, i), f"duplicate name {n!r}")
-    return list(names)
+            raise doc.error(path, f"{n!r} is reserved for the tip coordinates")
 
 
 def _state_vector(
@@ -241,12 +233,9 @@ def _problem(doc: PositionedDocument) -> ManipulationModel | RegraspModel:
 def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
     """Model A from a validated :class:`SurfacesProblemModel`."""
     spec = doc.validate(SurfacesProblemModel)
-    states = _declared(doc, spec.states, "states")
-    inputs = _declared(doc, spec.inputs, "inputs")
-    params = _parameters(doc, spec.parameters, RESERVED_NAMES)
-    clash = (set(states) & set(inputs)) | (set(params) & (set(states) | set(inputs)))
-    if clash:
-        raise doc.error(("states",), f"names declared twice: {sorted(clash)}")
+    _tip_names(doc, spec)
+    _check_names(doc, spec)  # unique across states, inputs and parameters (ordinary problems')
+    states, inputs, params = list(spec.states), list(spec.inputs), _parameters(doc, spec)
     sx = {n: sp.Symbol(n, real=True) for n in states}
     su = {n: sp.Symbol(n, real=True) for n in inputs}
     sp_ = {n: sp.Symbol(n, real=True) for n in params}
@@ -365,7 +354,7 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
     counter-clockwise polygon, or the rectangle of half sides ``A, B > 0``) and
     ``corner_margin`` below every face's half length."""
     spec = doc.validate(RegraspProblemModel)
-    params = _parameters(doc, spec.parameters)
+    params = _parameters(doc, spec)
     vertices = spec.manipulation.vertices
     needed = REQUIRED_PARAMETERS + (HALF_SIDES if vertices is None else ())
     for p in needed:

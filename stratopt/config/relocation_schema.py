@@ -17,7 +17,6 @@ from these models.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
@@ -108,13 +107,9 @@ class LimitModel(StrictModel):
 
 
 class TerrainModel(StrictModel):
-    """A piecewise-linear terrain profile (side view): the surfaces and the obstacles are derived.
-
-    The vertices ``(X_0, Z_0), ..., (X_n, Z_n)`` (``X`` non-decreasing) make segments; a segment
-    with ``X_{k+1} > X_k`` is a surface (named ``1, 2, ...`` in order, level: the signed distance
-    above its line, domain: ``X_k <= X <= X_{k+1}``, the first and the last unbounded outwards),
-    a segment with ``X_{k+1} = X_k`` a riser (no surface); the material below every surface is an
-    obstacle (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
+    """A piecewise-linear terrain profile (side view): each segment with increasing ``X`` a surface
+    (``1, 2, ...``), a vertical one a riser, the material below every surface an obstacle
+    (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
 
     profile: list[tuple[ScalarValue, ScalarValue]] = Field(min_length=2)
     """The vertices `[X, Z]` (numbers or expressions of the parameters), X non-decreasing."""
@@ -220,30 +215,36 @@ class RegraspProblemModel(StrictModel):
 
 # -- runs ---------------------------------------------------------------------------------------
 def options_model() -> type[BaseModel]:
-    """The one strict pydantic model of a run's ``options:``, from the fields of
-    :class:`~stratopt.manipulation.contract.RelocationOptions`: a float option is a non-negative
-    number (or constant expression; ``speed`` positive), an int option a non-negative integer, a
-    str option one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`. Every field
-    defaults to null, the model's own default (``SURFACE_OPTIONS``, ``REGRASP_OPTIONS``, named in
-    the description); the loader refuses an option the run's model does not use."""
+    """The one strict pydantic model of a run's ``options:`` (the options of
+    :class:`~stratopt.manipulation.contract.RelocationOptions`, descriptions from its numpy
+    ``Attributes``): every option of any model's table of defaults (``SURFACE_OPTIONS``,
+    ``REGRASP_OPTIONS``, named in the description), typed by its default: a float a
+    non-negative number or constant expression (``speed`` positive), an int a non-negative
+    integer, a str one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`. Every
+    field defaults to null, the model's own default; the loader refuses an option the run's
+    model does not use."""
     attributes = numpy_attributes(RelocationOptions.__doc__)
     tables = {"model A": SURFACE_OPTIONS, "model B": REGRASP_OPTIONS}
+    undocumented = {n for t in tables.values() for n in t} - set(attributes)
+    if undocumented:
+        raise TypeError(f"options without a description in RelocationOptions: {undocumented}")
     fields: dict[str, Any] = {}
-    for f in dataclasses.fields(RelocationOptions):
+    for name in attributes:
+        default = next(t[name] for t in tables.values() if name in t)
         kind: Any
-        if f.name in STRING_OPTIONS:
-            kind = Literal[STRING_OPTIONS[f.name]]  # type: ignore[valid-type]
-        elif f.name == "speed":
+        if name in STRING_OPTIONS:
+            kind = Literal[STRING_OPTIONS[name]]  # type: ignore[valid-type]
+        elif name == "speed":
             kind = PositiveFloat
-        elif str(f.type).startswith("int"):
+        elif isinstance(default, int):
             kind = NonNegativeInt
         else:
             kind = NonNegativeFloat
         defaults = ", ".join(
-            f"{m} `{t[f.name]}`" if f.name in t else f"not used by {m}" for m, t in tables.items()
+            f"{m} `{t[name]}`" if name in t else f"not used by {m}" for m, t in tables.items()
         )
-        text = f"{attributes.get(f.name, '')} Default: {defaults}."
-        fields[f.name] = (kind | None, Field(default=None, description=text))
+        text = f"{attributes[name]} Default: {defaults}."
+        fields[name] = (kind | None, Field(default=None, description=text))
     model = create_model("RelocationOptions", __base__=StrictModel, **fields)
     model.__doc__ = "Planner options of a relocation run (either model)."
     return model

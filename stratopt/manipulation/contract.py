@@ -73,7 +73,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -128,11 +128,10 @@ def domain_aware_level(level: sp.Expr, domain: Sequence[sp.Expr]) -> sp.Expr:
     return sp.Piecewise((level, inside), (outside, True))
 
 
-@dataclass
-class RelocationOptions:
+class RelocationOptions(SimpleNamespace):
     """Options of a run's hooks, one type for every model (lengths in the model's units, angles
-    in radians). A model uses a subset, with defaults at its scale (item 17 of the module
-    docstring); the options it does not use stay None.
+    in radians): the options of the model's table of defaults (item 17 of the module docstring),
+    attributes of this object; an option the model does not use is not one of them.
 
     Attributes
     ----------
@@ -183,30 +182,6 @@ class RelocationOptions:
         LS tolerance (of the palm planner).
     """
 
-    clearance: float | None = None
-    gait_lift: float | None = None
-    edge_margin: float | None = None
-    reach_margin: float | None = None
-    leg_margin: float | None = None
-    nominal_leg: float | None = None
-    scan_spacing: float | None = None
-    scan_points: int | None = None
-    max_loops: int | None = None
-    grip_depth: float | None = None
-    standoff: float | None = None
-    probe_depth: float | None = None
-    corner_probes: int | None = None
-    probe_beyond: float | None = None
-    target_margin: float | None = None
-    collision_margin: float | None = None
-    lift_margin: float | None = None
-    min_force_closure_margin: float | None = None
-    obstacle_strategy: str | None = None
-    collision_strategy: str | None = None
-    speed: float | None = None
-    palm_order: int | None = None
-    tolerance: float | None = None
-
     @classmethod
     def for_model(
         cls, defaults: Mapping[str, Any], given: Mapping[str, Any], kind: str
@@ -218,13 +193,11 @@ class RelocationOptions:
         ModelError
             An option the model does not use (not in ``defaults``), named in the message.
         """
-        known = {f.name for f in fields(cls)}
         for name in given:
             if name not in defaults:
                 raise ModelError(
-                    f"option {name!r} is not used by a {kind} model"
-                    + ("" if name in known else " (no such option)")
-                    + f"; its options are {sorted(defaults)}"
+                    f"option {name!r} is not used by a {kind} model; its options are "
+                    f"{sorted(defaults)}"
                 )
         return cls(**{**defaults, **given})
 

@@ -1,33 +1,14 @@
-"""Multi-surface stratified models for finger relocation (MATH.md section 7; docs/relocation.md).
+"""Multi-surface stratified models for finger relocation (model A; docs/relocation.md).
 
-A manipulation model declares
-
-* the *free* kinematics ``x' = F(x, u)`` (every finger in the air),
-* fingers ``i`` with a tip position ``p_i(x) = (X_i(x), Z_i(x))`` in the world (side view) and the
-  inputs that move the finger relative to the palm,
-* smooth surfaces ``a`` with a level function ``lambda_a(X, Z)`` (0 on the surface, > 0 above it)
-  and a domain ``D_a = {(X, Z): d_{a,k}(X, Z) >= 0 for all k}`` (where on the terrain the surface
-  exists),
-* obstacles ``O = {(X, Z): o_k(X, Z) >= 0 for all k}`` (the terrain's own material),
-* limits ``g(x) >= 0`` (reach, leg length, finger collision),
-* the palm variables (foliation ``P_0``) and the manipulation variables (foliation ``S_0``).
-
-From it the contacts ``c_{i,a}`` (finger i on surface a, level ``phi_{i,a}(x) = lambda_a(p_i(x))``)
-and the strata ``S_I^A`` (fingers ``I`` in contact with surfaces ``A = (a_i)_{i in I}``) are
-enumerated. On ``S_I^A`` every finger in contact keeps its tip fixed in the world (no slip):
-``dp_i/dx F(x, u) = 0`` for ``i in I``, solved for finger i's own inputs (the tip Jacobian with
-respect to them must be invertible). For the stair of RELOCATION.md (model A) this gives
-``b' + s_i' = 0``, ``z_i' = 0``, i.e. ``s_i' = -u_b``.
-
-Two stratified systems are built from the same strata:
-
-* the *planning system*: contact levels ``phi_{i,a}`` are the smooth levels (the surfaces'
-  smooth extensions), so brackets, tangent spaces and moving-off fields are those of smooth
-  manifolds;
-* the *check system*: contact levels are domain-aware, ``phi~_{i,a} = phi_{i,a}`` inside ``D_a``
-  and ``sqrt(phi_{i,a}^2 + sum_k min(0, d_{a,k})^2)`` outside it (positive: the surface does not
-  exist there). The hybrid re-simulation on it rejects contacts made outside a surface's domain and
-  does not mistake a tip below the extension of a surface outside its domain for a penetration.
+A model declares the free kinematics ``x' = F(x, u)`` (every finger in the air); fingers ``i``
+with a world tip ``p_i(x) = (X_i(x), Z_i(x))`` and the inputs that move them on the palm;
+surfaces ``a`` with a level ``lambda_a(X, Z)`` (0 on it, > 0 above) and a domain
+``D_a = {d_{a,k}(X, Z) >= 0}``; obstacles ``{o_k(X, Z) >= 0}``; limits ``g(x) >= 0``; the palm
+(``P_0``) and manipulation (``S_0``) variables. The contacts ``c_{i,a}`` have the levels
+``phi_{i,a}(x) = lambda_a(p_i(x))``; on ``S_I^A`` every finger in contact keeps its tip fixed,
+``dp_i/dx F(x, u) = 0`` for ``i in I``, solved for finger i's own inputs (for the stair:
+``s_i' = -u_b``). The planning system uses the smooth levels, the check system the domain-aware
+levels (:func:`~stratopt.manipulation.contract.domain_aware_level`).
 """
 
 from __future__ import annotations

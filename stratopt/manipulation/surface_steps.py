@@ -897,14 +897,11 @@ class SurfaceSteps(RelocationSteps):
         reason: str,
         free: str | None = None,
     ) -> bool:
-        """Step 5, move another part first: change the body height (palm role ``height``) by the
-        first ``dc`` of ``changes`` whose end state ``y`` passes ``accept(y)``.
-
-        Without ``free`` every finger stays in contact and the palm planner of step 1 moves the
-        body (:meth:`palm_move`); with ``free`` (the stratum where ``finger`` is in the air) the
-        move is LS on that stratum to the state with the body moved by ``dc`` and the tip of
-        ``finger`` kept, and it must keep every limit. ``explain(dc)`` gives the message and
-        data of the decision ``move_other_part_first``. False when no change is accepted."""
+        """Step 5, move another part first: the body height (palm role ``height``) changed by the
+        first ``dc`` of ``changes`` whose end state ``y`` passes ``accept(y)``: by the palm planner
+        (every finger in contact), or with ``free`` by LS on that stratum keeping the tip of
+        ``finger`` and every limit. ``explain(dc)``: the decision's message and data; False when
+        no change is accepted."""
         tip = self.model.tip(self.x, finger)
         for dc in changes:
             if free is None:
@@ -1087,10 +1084,17 @@ class SurfaceSteps(RelocationSteps):
         z_over = max(z_here, Z) + self.opt.clearance
         if not self._raise_for(finger, z_over):
             return False
-        goal_x = self._goal_for_tip(self.x, common, finger, (X, Z))
-        direct = self._ls_move(common, goal_x, "relocation (direct)", commit=False)
-        clear = self.drv.min_clearance(self.x, direct)
-        viol = self.drv.violated_limits(self.x, direct)
+
+        def move(point, label: str):  # planned from the current state, checked, not run
+            goal = self._goal_for_tip(self.x, common, finger, point)
+            segs = self._ls_move(common, goal, label, commit=False)
+            return (
+                segs,
+                self.drv.min_clearance(self.x, segs),
+                self.drv.violated_limits(self.x, segs),
+            )
+
+        direct, clear, viol = move((X, Z), "relocation (direct)")
         if clear >= -PENETRATION_TOLERANCE and not viol:
             self._decide(
                 3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger
@@ -1112,10 +1116,7 @@ class SurfaceSteps(RelocationSteps):
             )
             via = [(tip[0], z_over, "relocation: lift"), (X, z_over, "relocation: reach")]
             for px, pz, label in via:
-                g = self._goal_for_tip(self.x, common, finger, (px, pz))
-                segs = self._ls_move(common, g, label, commit=False)
-                c = self.drv.min_clearance(self.x, segs)
-                v = self.drv.violated_limits(self.x, segs)
+                segs, c, v = move((px, pz), label)
                 if c < -PENETRATION_TOLERANCE or v:
                     self._decide(
                         5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger
@@ -1324,9 +1325,6 @@ class SurfaceSteps(RelocationSteps):
         todo = super().todo()
         return sorted(todo, key=lambda f: (self._rank(here[f]), todo.index(f)))
 
-    def _estimated(self, surface: str) -> bool:
-        return (surface, "start") in self.edges and any(c.surface == surface for c in self.contacts)
-
     def next_target(self, finger: str) -> str | None:
         """The surface ``finger`` climbs to next: the one the probe found beginning at the end of
         its current surface, else its goal surface if already estimated; None when not known yet
@@ -1336,7 +1334,8 @@ class SurfaceSteps(RelocationSteps):
         if nxt is not None:
             return nxt
         goal = self.task.goal[finger]
-        return goal if self._estimated(goal) else None
+        sensed = (goal, "start") in self.edges and any(c.surface == goal for c in self.contacts)
+        return goal if sensed else None
 
     def relocate(self, k: int, finger: str) -> None:
         """Steps 3 and 5 for ``finger`` towards its next surface; a failure names what blocked
