@@ -1,18 +1,13 @@
 """Loading finger-relocation problems and runs into the models of :mod:`stratopt.manipulation`.
 
 The files are validated by the pydantic schemas of :mod:`stratopt.config.relocation_schema`
-(keys and types; every error names the file, the line and the field, as for ordinary runs); this
-module makes the checks that need the declared names (states, inputs, fingers, surfaces, faces)
-and parses the expressions with the whitelist of :func:`stratopt.expr.parse_expression` (surface,
-domain and obstacle expressions in the tip coordinates ``X``, ``Z`` and the parameters). Each run
-file is read once: its ``refine:`` and ``timing:`` sections are part of the loaded run
-(``postprocess``).
-
-* :func:`load_manipulation_problem`: a problem with a ``manipulation:`` section, model A
-  (``kind: surfaces``, the default) or model B (``kind: regrasp``); the strata ``S_I^A`` are not
-  written in the file: the models enumerate them;
-* :func:`load_relocation_run` (model A) and :func:`load_regrasp_run` (model B);
-  :func:`load_run` chooses between them by the problem's kind (the one kind dispatch of a run).
+(every error names the file, the line and the field); this module makes the checks that need
+the declared names and parses the expressions (:func:`stratopt.expr.parse_expression`; surface,
+domain and obstacle expressions in the tip coordinates ``X``, ``Z`` and the parameters). A run
+and its problem are each read once; the run's ``refine:`` and ``timing:`` sections are part of
+the loaded run (``postprocess``). :func:`load_manipulation_problem` loads model A (``kind:
+surfaces``, the default) or model B (``kind: regrasp``), whose strata ``S_I^A`` the models
+enumerate; :func:`load_run` loads a run of either (the one kind dispatch of a run).
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """Pydantic schemas of finger-relocation problem files and runs (structure and types only).
 
-As for ordinary problems and runs (:mod:`stratopt.config.schema`), the schemas check the keys and
-the types, and :meth:`stratopt.config.yaml_positions.PositionedDocument.validate` turns every
-error into a :class:`~stratopt.config.ConfigError` naming the file, the line and the field; the
-checks that need the model (names of states, fingers and surfaces, expressions) are made when
-the models are built (:mod:`stratopt.config.relocation`). The YAML reference page is generated
-from these models.
-
-* :class:`SurfacesProblemModel`: a multi-surface problem (model A, ``manipulation.kind:
-  surfaces``, the default), with :class:`SurfacesSection`;
-* :class:`RegraspProblemModel`: a regrasp problem (model B, ``manipulation.kind: regrasp``);
-* :class:`RelocationRunModel` and :class:`RegraspRunModel`: the runs of either model, whose
-  ``options:`` are one model (:func:`options_model`) of the one options type
-  :class:`~stratopt.manipulation.contract.RelocationOptions`.
+As for ordinary files (:mod:`stratopt.config.schema`), every error becomes a
+:class:`~stratopt.config.ConfigError` naming the file, the line and the field; the checks that
+need the model are made by :mod:`stratopt.config.relocation`; the YAML reference page is
+generated from these models: :class:`SurfacesProblemModel` (model A), :class:`RegraspProblemModel`
+(model B), :class:`RelocationRunModel` and :class:`RegraspRunModel`, whose ``options:`` are the
+one options model (:func:`options_model`).
 """
 
 from __future__ import annotations

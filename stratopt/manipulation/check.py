@@ -1,23 +1,14 @@
 """Independent re-simulation of a relocation plan and the manipulation checks, over the contract.
 
-The plan is re-simulated by :class:`stratopt.simulate.HybridSimulator` (SciPy DOP853) on the
-model's *check system*, whose contact levels are domain-aware (a contact can only hold inside its
-surface's domain), so its hybrid checks (contacts of each stratum hold, free contacts do not
-penetrate, every switch is a contact event) also establish that contacts are made only on valid
-surface points. On the ``model.check_samples`` samples per segment of that simulation this module
-adds, for any :class:`~stratopt.manipulation.contract.RelocationModel`:
-
-* **no slip**: while finger i stays in contact, its contact point ``model.contact_point(x, i)``
-  (the world for a terrain, the object frame for a held object) is constant (largest drift);
-* **obstacles**: ``model.clearance(x, i) >= -tolerance`` for every tip; the smallest clearance of
-  the free tips on the transfer segments (``model.transfer_segment(label)``) is reported apart
-  from the touches by design (landings, probes, approaches);
-* **limits**: every ``model.limit_values(x) >= 0`` (reach, length, no crossing);
-* **model checks**: every ``model.model_checks(x, assignment)`` value is > 0 on the segments
-  whose label says the object is ``held`` (force closure); on the other samples where it applies
-  (the object resting on the palm) it is only reported;
-* **model extras**: ``model.check_extras(segments, simulation)`` (the quasi-static contact
-  forces of model B; none for model A); its ``violations`` join the check's.
+:class:`stratopt.simulate.HybridSimulator` (DOP853) re-simulates the plan on the model's check
+system (domain-aware levels: its hybrid checks also establish that contacts are made only on
+valid surface points); on its ``model.check_samples`` samples per segment, for any
+:class:`~stratopt.manipulation.contract.RelocationModel`: **no slip** (``contact_point(x, i)``
+constant while finger i is in contact), **obstacles** (``clearance(x, i) >= -tolerance``; the
+free tips' smallest clearance on the transfer segments reported apart), **limits**
+(``limit_values(x) >= 0``), **model checks** (``model_checks(x, assignment) > 0`` on the
+segments labelled ``held``, reported elsewhere) and the model's **extras** (``check_extras``,
+whose ``violations`` join the check's).
 """
 
 from __future__ import annotations

@@ -1,29 +1,16 @@
 """The one driver of the paper's section-5 algorithm (steps 1-6) over the relocation contract.
 
 :class:`RelocationDriver` runs the loop on any :class:`~stratopt.manipulation.contract.RelocationModel`;
-what differs between models (how step 1 moves the palm, how a finger scans its own surface and
-senses a touch, how a free finger moves and an obstacle is probed, how the surfaces are
-estimated) is the model's :class:`RelocationSteps` (item 14 of
-:mod:`~stratopt.manipulation.contract`). With ``steps`` the model's hooks and ``k = 0, 1, ...``:
+what differs between models is the model's :class:`RelocationSteps` (item 14 of
+:mod:`~stratopt.manipulation.contract`): ``start()`` (step 0), then for ``k = 0, 1, ...``:
+``todo()`` and the decision ``loop`` (step 4; empty: converged, ``k = max_loops``: the loop
+limit), ``palm(k)`` (step 1), ``scan(k, todo)`` (step 2), ``relocate(k, todo[0])`` (steps 3
+and 5); ``finish()`` when converged, ``conclude()`` and the decision ``stop`` (step 6).
 
-0. ``steps.start()``: every finger in contact at the start; the start contacts are recorded.
-4. ``todo = steps.todo()``, the fingers not on their goal surfaces in relocation order; the
-   return to step 1 is the decision ``loop`` (``steps.loop_message(k, todo)``); ``todo`` empty:
-   converged. ``k = steps.max_loops`` with ``todo`` not empty: the loop limit.
-1. ``steps.palm(k)``: the palm moves with every finger in contact (foliation ``P_0``).
-2. ``steps.scan(k, todo)``: finger gaiting on each finger's own surface, the estimates.
-3. ``steps.relocate(k, todo[0])``: the relocation through the common higher stratum, with the
-   step-5 strategies (obstacle, collision) of the model.
-6. ``steps.finish()`` when converged (final palm motion, final checks), ``steps.conclude()``
-   (final estimates), the decision ``stop``.
-
-A step that cannot continue raises :class:`RelocationError` (its ``status``, default
-``"failed"``, is the result's). Every decision is a :class:`Decision`; a segment appended by
-:meth:`RelocationDriver.run` is integrated by the stratum's :class:`StratumFlow` (RK4 on the
-planning system), one appended by :meth:`RelocationDriver.append` comes with its exact end state.
-The driver also gives every model the guarded motion (:meth:`RelocationDriver.guard`: a segment
-stops where a free tip touches the material, found by Brent's method on the clearance) and the
-sampled clearance and limit checks of a planned motion.
+A step that cannot continue raises :class:`RelocationError` (its ``status`` is the result's).
+A segment appended by :meth:`RelocationDriver.run` is integrated by the stratum's RK4 flow on the
+planning system; :meth:`RelocationDriver.guard` stops a segment where a free tip touches the
+material (Brent's method on the clearance); planned motions are checked on samples.
 """
 
 from __future__ import annotations

@@ -1,36 +1,20 @@
-"""Estimation from the sensed contacts (step 2 and 4 of the paper's section 5; docs/relocation.md).
+"""Estimation from the sensed contacts (steps 2 and 4 of the paper's section 5).
 
-One line fit for every model (:func:`fit_line`: a surface's plane normal in the side view of
-model A, a face's line in the object frame of model B, a face's palm-frame line for the pose).
-
-Model B's object pose and size from the scan:
-
-The sensed data are palm-frame quantities (finger kinematics): the contact points ``p`` made on
-face ``a`` while the object had one pose in the palm frame (one *epoch*: the pose changes only by
-an in-hand twist), and the corners located by bisection ``c`` (with their bracket ``delta``).
-The object is a convex polygon (:class:`~stratopt.manipulation.regrasp.Polygon`) with pose
-``(o, th)``, the believed outward normals ``n_a`` (object frame) and unknown offsets ``d_a``; face
-``a`` is the line ``(R(th) n_a) . (p - o) = d_a`` and corner ``ab`` the point
-``o + R(th) K_ab (d_a, d_b)`` with ``K_ab = [n_a; n_b]^-1``. The shape parameters are the
-offsets, tied where the shape has a centre of symmetry (:func:`shape_parameters`): a centrally
-symmetric polygon (the rectangle: ``A = d_1 = d_3``, ``B = d_2 = d_4``; a parallelogram, a
-regular hexagon) has one parameter per pair of opposite faces and the centre ``o`` is its centre
-of symmetry; any other polygon has one parameter per face, the offset of its line in the
-palm frame ``e_a = (R(th) n_a) . o + d_a``, with ``o`` held at 0: the position of the object
-frame's origin is a convention the fingers cannot feel, so ``x_o, y_o`` are reported as not
-determined while ``th_o`` and the face lines (hence the corners) are estimated. The estimate
-minimises the weighted residuals
+One line fit for every model (:func:`fit_line`: total least squares). Model B's object pose and
+shape (docs/relocation.md, "Step 4"): from palm-frame contact points ``p`` on face ``a`` within
+one *epoch* (one pose in the palm frame) and bisected corners ``c`` (bracket ``delta``), with
+pose ``(o, th)``, believed normals ``n_a`` and offsets ``d_a`` (tied by
+:func:`shape_parameters`; without a centre of symmetry the palm-frame offsets
+``e_a = (R(th) n_a) . o + d_a`` with ``o = 0``), minimise over ``z = (x_o, y_o, th_o, shape)``
 
     r_point  = ((R(th) n_a) . (p - o) - d_a) / sigma_p,
-    r_corner = (o + R(th) K_ab (d_a, d_b) - c) / sigma_c,  sigma_c = delta / sqrt(12),
+    r_corner = (o + R(th) K_ab (d_a, d_b) - c) / sigma_c,  K_ab = [n_a; n_b]^-1,
+    sigma_c = delta / sqrt(12),
 
-over ``z = (x_o, y_o, th_o, shape parameters)`` (``sigma_p`` = :data:`CONTACT_SIGMA`, the assumed
-resolution of a contact point; a corner is uniform in its bracket). The start is closed form:
-``th`` is the weighted circular mean of ``angle(n^P_a) - angle(n_a)`` over the faces whose
-palm-frame line is fitted by total least squares (two points or more), then ``o`` and the shape
-parameters solve the problem linear in them at that ``th``; SciPy's ``least_squares`` refines
-all. The quantities the data do not determine (a rank-deficient Jacobian, for example one face
-only) are reported, not estimated.
+(``sigma_p`` = :data:`CONTACT_SIGMA`) from a closed-form start (``th``: the weighted circular
+mean of ``angle(n^P_a) - angle(n_a)`` over the fitted palm-frame lines; then ``o`` and the
+shape, linear at that ``th``) by SciPy's ``least_squares``; the directions of a rank-deficient
+weighted Jacobian are reported as not determined.
 """
 
 from __future__ import annotations

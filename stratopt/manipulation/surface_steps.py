@@ -480,11 +480,9 @@ class SurfaceSteps(RelocationSteps):
         motion: Callable[[], Segment] | None = None,
         what: str = "sliding up the obstacle face",
     ) -> bool:
-        """Step 5 while probing (move another part first): the probe ``motion`` (built from the
-        current state; default the slide up the face) would break the length limits ``viol``;
-        raise the body on ``stratum`` (the probing finger free, its tip kept) by the largest
-        shortfall plus ``leg_margin`` (or half of it, or none), the first for which every limit
-        holds along the raise and the motion (:meth:`_move_height`)."""
+        """Step 5 while probing: the probe ``motion`` (default: the slide up the face) breaks the
+        length limits ``viol``; raise the body on ``stratum`` (tip kept) by the largest shortfall
+        plus ``leg_margin`` (or half, or none) if every limit then holds (:meth:`_move_height`)."""
         motion = motion or (lambda: self._slide_up(stratum, finger))
         if {self._limit_kind(k) for k in viol} != {"length"}:
             return False
@@ -562,12 +560,10 @@ class SurfaceSteps(RelocationSteps):
         self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
 
     def _cross_obstacle(self, stratum: str, finger: str, surface: str, hit, top) -> None:
-        """Step 5 for an obstacle met while scanning whose top is not a surface (a bump on
-        ``surface``, which goes on past it): not an edge. The tip, at the top of the touched
-        face, is lifted ``gait_lift`` higher and :data:`PROBE_DEPTH` ahead (the body raised first if a length limit needs it:
-        :meth:`_raise_free`), moved along the travel direction until the point ``gait_lift +``
-        :data:`PROBE_DEPTH` below it is free (the far side, Brent's method), moved ``edge_margin``
-        further and lowered onto ``surface``. Raises when no body height allows the lift."""
+        """Step 5 for a bump (a touched obstacle whose top is not a surface; ``surface`` goes on):
+        lift the tip ``gait_lift`` over the top (:meth:`_raise_free` if needed), move on until
+        the point ``gait_lift +`` :data:`PROBE_DEPTH` below it is free (Brent), ``edge_margin``
+        further, and lower onto ``surface``. Raises when no body height allows the lift."""
         z = float(top[1]) + self.opt.gait_lift
         label = "probe: lift over the obstacle"
         over_top = (float(top[0]) + self.dir * PROBE_DEPTH, z)
@@ -635,12 +631,9 @@ class SurfaceSteps(RelocationSteps):
         return min(below)[1] if below else None
 
     def _probe_down(self, finger: str, surface: str, X: float) -> None:
-        """Step 2 at a step down (:meth:`_drops_at`): lift the tip by ``gait_lift``, reach ``X``
-        past the edge, lower it until it touches the surface below (the body lowered first when
-        a length limit would stop it: :meth:`_move_height`), lift it again and move back at that
-        height until it touches the riser (the edge, guarded motion), then stand ``edge_margin``
-        past the riser on the lower surface: the finger has stepped down (its relocation).
-        The lower surface's height comes from that contact."""
+        """Step 2 at a step down (:meth:`_drops_at`): lift ``gait_lift``, reach ``X``, lower onto
+        the surface below (the body height moved first for a length limit), lift, move back
+        (guarded) to the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
         stratum = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
         z_lift = float(tip[1]) + self.opt.gait_lift
@@ -1234,12 +1227,9 @@ class SurfaceSteps(RelocationSteps):
         return True
 
     def refuse_early(self) -> None:
-        """Step 0: refuse, before any motion, a run the planner cannot do: a palm system that
-        fails the rank condition (status :data:`NOT_CONTROLLABLE`, exit code 3); (status
-        :data:`REFUSED`, exit code 4) a flat joint of two surfaces on a finger's route
-        (:meth:`route`), a rise that no body height lets a finger overstep with ``clearance``
-        while the others stand below, and a drop no body height lets it reach down to while
-        the others stand above (:meth:`_climbable`)."""
+        """Step 0, before any motion: refuse a palm system failing the rank condition (status
+        :data:`NOT_CONTROLLABLE`), a flat joint of two surfaces on a route (:meth:`route`), a
+        rise or a drop no body height makes reachable (:meth:`_climbable`; status :data:`REFUSED`)."""
         self._palm_controllable()
         for finger in self.order:
             route = self.route(finger)
