@@ -38,16 +38,3 @@ def is_relocation_run(path: str | Path) -> bool:
     if not data or not isinstance(data.get("problem"), str):
         return False
     return is_manipulation_problem(Path(path).parent / data["problem"])
-
-
-def manipulation_kind(path: str | Path) -> str | None:
-    """The model kind (``manipulation.kind``, default ``surfaces``) of a relocation run's problem;
-    None when ``path`` is not a relocation run (or its files cannot be read: the loaders report
-    those with their lines)."""
-    data = _peek(Path(path))
-    if not data or not isinstance(data.get("problem"), str):
-        return None
-    problem = _peek(Path(path).parent / data["problem"])
-    if not problem or not isinstance(problem.get(MANIPULATION_KEY), dict):
-        return None
-    return str(problem[MANIPULATION_KEY].get("kind", DEFAULT_MANIPULATION_KIND))
