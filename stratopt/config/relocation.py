@@ -1,18 +1,13 @@
 """Loading finger-relocation problems and runs into the models of :mod:`stratopt.manipulation`.
 
 The files are validated by the pydantic schemas of :mod:`stratopt.config.relocation_schema`
-(keys and types; every error names the file, the line and the field, as for ordinary runs); this
-module makes the checks that need the declared names (states, inputs, fingers, surfaces, faces)
-and parses the expressions with the whitelist of :func:`stratopt.expr.parse_expression` (surface,
-domain and obstacle expressions in the tip coordinates ``X``, ``Z`` and the parameters). Each run
-file is read once: its ``refine:`` and ``timing:`` sections are part of the loaded run
-(``postprocess``).
-
-* :func:`load_manipulation_problem`: a problem with a ``manipulation:`` section, model A
-  (``kind: surfaces``, the default) or model B (``kind: regrasp``); the strata ``S_I^A`` are not
-  written in the file: the models enumerate them;
-* :func:`load_relocation_run` (model A) and :func:`load_regrasp_run` (model B);
-  :func:`load_run` chooses between them by the problem's kind (the one kind dispatch of a run).
+(every error names the file, the line and the field); this module makes the checks that need
+the declared names and parses the expressions (:func:`stratopt.expr.parse_expression`; surface,
+domain and obstacle expressions in the tip coordinates ``X``, ``Z`` and the parameters). A run
+and its problem are each read once; the run's ``refine:`` and ``timing:`` sections are part of
+the loaded run (``postprocess``). :func:`load_manipulation_problem` loads model A (``kind:
+surfaces``, the default) or model B (``kind: regrasp``), whose strata ``S_I^A`` the models
+enumerate; :func:`load_run` loads a run of either (the one kind dispatch of a run).
 """
 
 from __future__ import annotations
@@ -24,10 +19,11 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel
 
 from stratopt.config.errors import ConfigError
-from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY, manipulation_kind
+from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
+from stratopt.config.problem import _check_names, _parameters
 from stratopt.config.relocation_schema import (
     RegraspProblemModel,
     RegraspRunModel,
@@ -38,6 +34,7 @@ from stratopt.config.schema import RefineOptions, TimingOptions
 from stratopt.config.yaml_positions import PathKey, PositionedDocument, load_yaml
 from stratopt.errors import ModelError
 from stratopt.expr import ExpressionError, parse_constant, parse_expression
+from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import (
     TIP_X,
     TIP_Z,
@@ -62,8 +59,8 @@ from stratopt.manipulation.regrasp import (
     RegraspLoad,
     RegraspModel,
 )
-from stratopt.manipulation.regrasp_steps import RegraspOptions
-from stratopt.manipulation.surface_steps import RelocationOptions
+from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS
+from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 from stratopt.timing import Limits, LimitsError
 
 STAIR_KIND = DEFAULT_MANIPULATION_KIND
@@ -108,7 +105,7 @@ class RelocationRun:
     start: np.ndarray
     goal: dict[str, str]
     relocation_order: list[str]
-    options: RelocationOptions | RegraspOptions
+    options: RelocationOptions
     path: Path | None = None
     postprocess: PostprocessConfig | None = None
     direction: float = 1.0
@@ -134,22 +131,13 @@ def _constant(doc: PositionedDocument, text: Any, path: PathKey, params=None) ->
         raise ConfigError.from_expression(exc) from None
 
 
-def _parameters(doc: PositionedDocument, raw: Mapping[str, Any], reserved=()) -> dict[str, float]:
-    params: dict[str, float] = {}
-    for p, v in raw.items():
-        if p in reserved:
-            raise doc.error(("parameters", p), f"{p!r} is reserved for the tip coordinates")
-        params[p] = _constant(doc, v, ("parameters", p), params)
-    return params
-
-
-def _declared(doc: PositionedDocument, names: Sequence[str], key: str) -> list[str]:
-    for i, n in enumerate(names):
+def _tip_names(doc: PositionedDocument, spec: SurfacesProblemModel) -> None:
+    """No parameter, state or input is named like a tip coordinate (:data:`RESERVED_NAMES`)."""
+    named = [(("parameters", p), p) for p in spec.parameters]
+    named += [((k, i), n) for k in ("states", "inputs") for i, n in enumerate(getattr(spec, k))]
+    for path, n in named:
         if n in RESERVED_NAMES:
-            raise doc.error((key, i), f"{n!r} is reserved for the tip coordinates")
-        if n in names[:i]:
-            raise doc.error((key, i), f"duplicate name {n!r}")
-    return list(names)
+            raise doc.error(path, f"{n!r} is reserved for the tip coordinates")
 
 
 def _state_vector(
@@ -164,15 +152,22 @@ def _state_vector(
     return np.array([_constant(doc, raw[n], (key, n)) for n in names])
 
 
-def _problem_path(doc: PositionedDocument, path: Path, problem: str) -> Path:
-    return (path.parent / problem).resolve()
+def _options(doc: PositionedDocument, spec: BaseModel, defaults, kind: str) -> RelocationOptions:
+    """The run's ``options:`` over the model's defaults; an option the model does not use is
+    refused (file, line and field named)."""
+    given = spec.model_dump(exclude_none=True)
+    try:
+        return RelocationOptions.for_model(defaults, given, kind)
+    except ModelError as exc:
+        unused = next(k for k in given if k not in defaults)
+        raise doc.error(("options", unused), str(exc)) from None
 
 
 def _postprocess_config(
     doc: PositionedDocument,
     refine: RefineOptions,
     timing: TimingOptions,
-    problem_path: Path,
+    problem: PositionedDocument,
 ) -> PostprocessConfig:
     """The ``refine:``/``timing:`` sections of a run (already validated) and the problem's
     ``limits:`` (module docstring of :mod:`stratopt.relocation.postprocess`)."""
@@ -183,7 +178,7 @@ def _postprocess_config(
         )
     if refine.lift_clearance is not None:
         raise doc.error(("refine", "lift_clearance"), LIFT_CLEARANCE_MESSAGE)
-    problem = load_yaml(problem_path)
+    problem_path = problem.file
     raw = problem.data.get("limits") if isinstance(problem.data, dict) else None
     limits = None
     if raw:
@@ -200,29 +195,6 @@ def _postprocess_config(
     return PostprocessConfig(refine, timing, limits, doc.file)
 
 
-class _Sections(BaseModel):
-    """The ``refine:`` and ``timing:`` sections of a run file (other keys ignored)."""
-
-    model_config = ConfigDict(extra="ignore")
-    refine: RefineOptions = Field(default_factory=RefineOptions)
-    timing: TimingOptions = Field(default_factory=TimingOptions)
-
-
-def load_postprocess_config(run_path: str | Path, problem_path: str | Path) -> PostprocessConfig:
-    """Read ``refine:``/``timing:`` from a run file and ``limits:`` from the problem file (the
-    run loaders do this with the file they read; this reads the two files alone).
-
-    Raises
-    ------
-    ConfigError
-        Malformed sections (file, line and field named), a timing mode that needs limits when the
-        problem declares none, or ``per_waypoint`` timing (relocation phases carry no times).
-    """
-    doc = load_yaml(Path(run_path))
-    sections = doc.validate(_Sections)
-    return _postprocess_config(doc, sections.refine, sections.timing, Path(problem_path))
-
-
 # ---------------------------------------------------------------------- problems
 def _kind(data: Any) -> Any:
     section = data.get(MANIPULATION_KEY) if isinstance(data, dict) else None
@@ -237,28 +209,28 @@ def load_manipulation_problem(path: str | Path) -> ManipulationModel | RegraspMo
     ConfigError
         For any malformed or inconsistent entry (file, line and field named).
     """
-    path = Path(path)
-    doc = load_yaml(path)
+    return _problem(load_yaml(Path(path)))
+
+
+def _problem(doc: PositionedDocument) -> ManipulationModel | RegraspModel:
+    """The model of a loaded problem document, by its ``manipulation.kind``."""
     kind = _kind(doc.data)
     if kind == REGRASP_KIND:
-        return _regrasp_problem(doc, path)
+        return _regrasp_problem(doc, Path(doc.file))
     if kind != STAIR_KIND:
         raise doc.error(
             (MANIPULATION_KEY, "kind"),
             f"unknown model kind {kind!r}; expected {STAIR_KIND} or {REGRASP_KIND}",
         )
-    return _surfaces_problem(doc, path)
+    return _surfaces_problem(doc, Path(doc.file))
 
 
 def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
     """Model A from a validated :class:`SurfacesProblemModel`."""
     spec = doc.validate(SurfacesProblemModel)
-    states = _declared(doc, spec.states, "states")
-    inputs = _declared(doc, spec.inputs, "inputs")
-    params = _parameters(doc, spec.parameters, RESERVED_NAMES)
-    clash = (set(states) & set(inputs)) | (set(params) & (set(states) | set(inputs)))
-    if clash:
-        raise doc.error(("states",), f"names declared twice: {sorted(clash)}")
+    _tip_names(doc, spec)
+    _check_names(doc, spec)  # unique across states, inputs and parameters (ordinary problems')
+    states, inputs, params = list(spec.states), list(spec.inputs), _parameters(doc, spec)
     sx = {n: sp.Symbol(n, real=True) for n in states}
     su = {n: sp.Symbol(n, real=True) for n in inputs}
     sp_ = {n: sp.Symbol(n, real=True) for n in params}
@@ -377,7 +349,7 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
     counter-clockwise polygon, or the rectangle of half sides ``A, B > 0``) and
     ``corner_margin`` below every face's half length."""
     spec = doc.validate(RegraspProblemModel)
-    params = _parameters(doc, spec.parameters)
+    params = _parameters(doc, spec)
     vertices = spec.manipulation.vertices
     needed = REQUIRED_PARAMETERS + (HALF_SIDES if vertices is None else ())
     for p in needed:
@@ -427,21 +399,32 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
 
 
 # ---------------------------------------------------------------------- runs
-def _model_of(doc: PositionedDocument, problem_path: Path, kind: type):
-    model = load_manipulation_problem(problem_path)
-    if not isinstance(model, kind):
+def _open(path: str | Path, kind: type | None, model=None):
+    """A run file read once and its problem read once: ``(path, doc, spec, problem document,
+    model)``, the schema of the run chosen by the problem's kind (``kind``: the model class the
+    caller needs, None for either; ``model``: the problem's model when already loaded)."""
+    path = Path(path)
+    doc = load_yaml(path)
+    raw = doc.data.get("problem") if isinstance(doc.data, dict) else None
+    problem = None
+    if isinstance(raw, str):  # else the run's schema names the field
+        problem = load_yaml((path.parent / raw).resolve())
+        model = _problem(problem) if model is None else model
+    if kind is not None and model is not None and not isinstance(model, kind):
         what = "a regrasp model" if kind is RegraspModel else "a multi-surface model"
+        doc.validate(RegraspRunModel if kind is RegraspModel else RelocationRunModel)
         raise doc.error(("problem",), f"the problem is not {what}")
-    return model
+    regrasp = kind is RegraspModel or isinstance(model, RegraspModel)
+    spec = doc.validate(RegraspRunModel if regrasp else RelocationRunModel)
+    return path, doc, spec, problem, model
 
 
 def load_relocation_run(path: str | Path) -> RelocationRun:
     """Load a relocation run file (model A; the problem path is relative to it)."""
-    path = Path(path)
-    doc = load_yaml(path)
-    spec = doc.validate(RelocationRunModel)
-    problem_path = _problem_path(doc, path, spec.problem)
-    model = _model_of(doc, problem_path, ManipulationModel)
+    return _relocation_run(*_open(path, ManipulationModel))
+
+
+def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -> RelocationRun:
     x0 = _state_vector(doc, spec.start, "start", [str(s) for s in model.states])
     for f, s in spec.goal.items():
         if f not in model.finger_names:
@@ -457,13 +440,13 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
     return RelocationRun(
         spec.name or path.stem,
         model,
-        problem_path,
+        Path(problem.file),
         x0,
         dict(spec.goal),
         order,
-        RelocationOptions(**spec.options.model_dump()),
+        _options(doc, spec.options, SURFACE_OPTIONS, STAIR_KIND),
         path,
-        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        _postprocess_config(doc, spec.refine, spec.timing, problem),
         direction=float(spec.direction),
     )
 
@@ -496,12 +479,10 @@ def _belief(doc: PositionedDocument, spec, truth: Polygon) -> Polygon:
 
 def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> RelocationRun:
     """Load a regrasp run file (model B; ``model``: the problem's model when already loaded)."""
-    path = Path(path)
-    doc = load_yaml(path)
-    spec = doc.validate(RegraspRunModel)
-    problem_path = _problem_path(doc, path, spec.problem)
-    if model is None:
-        model = _model_of(doc, problem_path, RegraspModel)
+    return _regrasp_run(*_open(path, RegraspModel, model))
+
+
+def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> RelocationRun:
     x0 = _state_vector(doc, spec.start, "start", model.state_names)
 
     def faces(key: str, raw: Mapping[str, str]) -> dict[str, str]:
@@ -537,13 +518,13 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
     return RelocationRun(
         spec.name or path.stem,
         model,
-        problem_path,
+        Path(problem.file),
         x0,
         goal,
         order,
-        RegraspOptions(**spec.options.model_dump()),
+        _options(doc, spec.options, REGRASP_OPTIONS, REGRASP_KIND),
         path,
-        _postprocess_config(doc, spec.refine, spec.timing, problem_path),
+        _postprocess_config(doc, spec.refine, spec.timing, problem),
         start_faces=start_faces,
         palm_goal=palm_pose("palm_goal", spec.palm_goal),
         final_palm_goal=palm_pose("final_palm_goal", spec.final_palm_goal),
@@ -553,7 +534,8 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
 
 
 def load_run(path: str | Path) -> RelocationRun:
-    """Load a relocation run of either model, by its problem's ``manipulation.kind``."""
-    if manipulation_kind(path) == REGRASP_KIND:
-        return load_regrasp_run(path)
-    return load_relocation_run(path)
+    """Load a relocation run of either model, by its problem's ``manipulation.kind`` (each file
+    read once)."""
+    path, doc, spec, problem, model = _open(path, None)
+    build = _regrasp_run if isinstance(model, RegraspModel) else _relocation_run
+    return build(path, doc, spec, problem, model)

@@ -1,29 +1,21 @@
 """Pydantic schemas of finger-relocation problem files and runs (structure and types only).
 
-As for ordinary problems and runs (:mod:`stratopt.config.schema`), the schemas check the keys and
-the types, and :meth:`stratopt.config.yaml_positions.PositionedDocument.validate` turns every
-error into a :class:`~stratopt.config.ConfigError` naming the file, the line and the field; the
-checks that need the model (names of states, fingers and surfaces, expressions) are made when
-the models are built (:mod:`stratopt.config.relocation`). The YAML reference page is generated
-from these models.
-
-* :class:`SurfacesProblemModel`: a multi-surface problem (model A, ``manipulation.kind:
-  surfaces``, the default), with :class:`SurfacesSection`;
-* :class:`RegraspProblemModel`: a regrasp problem (model B, ``manipulation.kind: regrasp``);
-* :class:`RelocationRunModel` and :class:`RegraspRunModel`: the runs of either model, whose
-  ``options:`` are generated from the planners' option dataclasses
-  (:class:`~stratopt.manipulation.surface_steps.RelocationOptions`,
-  :class:`~stratopt.manipulation.regrasp_steps.RegraspOptions`) by :func:`options_model`.
+As for ordinary files (:mod:`stratopt.config.schema`), every error becomes a
+:class:`~stratopt.config.ConfigError` naming the file, the line and the field; the checks that
+need the model are made by :mod:`stratopt.config.relocation`; the YAML reference page is
+generated from these models: :class:`SurfacesProblemModel` (model A), :class:`RegraspProblemModel`
+(model B), :class:`RelocationRunModel` and :class:`RegraspRunModel`, whose ``options:`` are the
+one options model (:func:`options_model`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
 from pydantic_core import PydanticCustomError
 
+from stratopt.config.reference import numpy_attributes
 from stratopt.config.schema import (
     ConstFloat,
     Identifier,
@@ -35,10 +27,11 @@ from stratopt.config.schema import (
     StrictModel,
     TimingOptions,
 )
+from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.regrasp import CARRIER_INPUTS, REGRASP_KIND, RegraspLoad
-from stratopt.manipulation.regrasp_steps import STRING_OPTIONS, RegraspOptions
-from stratopt.manipulation.surface_steps import RelocationOptions
+from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS, STRING_OPTIONS
+from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 
 SURFACES_KIND = "surfaces"
 """``manipulation.kind`` of the multi-surface model (model A, the default)."""
@@ -107,13 +100,9 @@ class LimitModel(StrictModel):
 
 
 class TerrainModel(StrictModel):
-    """A piecewise-linear terrain profile (side view): the surfaces and the obstacles are derived.
-
-    The vertices ``(X_0, Z_0), ..., (X_n, Z_n)`` (``X`` non-decreasing) make segments; a segment
-    with ``X_{k+1} > X_k`` is a surface (named ``1, 2, ...`` in order, level: the signed distance
-    above its line, domain: ``X_k <= X <= X_{k+1}``, the first and the last unbounded outwards),
-    a segment with ``X_{k+1} = X_k`` a riser (no surface); the material below every surface is an
-    obstacle (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
+    """A piecewise-linear terrain profile (side view): each segment with increasing ``X`` a surface
+    (``1, 2, ...``), a vertical one a riser, the material below every surface an obstacle
+    (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
 
     profile: list[tuple[ScalarValue, ScalarValue]] = Field(min_length=2)
     """The vertices `[X, Z]` (numbers or expressions of the parameters), X non-decreasing."""
@@ -218,34 +207,44 @@ class RegraspProblemModel(StrictModel):
 
 
 # -- runs ---------------------------------------------------------------------------------------
-def options_model(cls: type, overrides: dict[str, Any] | None = None) -> type[BaseModel]:
-    """A strict pydantic model of the options dataclass ``cls``: a float option is a
-    non-negative number (or constant expression), an int option a non-negative integer, a str
-    option one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`; the defaults
-    are the dataclass's and the descriptions its numpy ``Attributes`` (``overrides`` replaces
-    the type of the fields it names)."""
-    overrides = overrides or {}
+def options_model() -> type[BaseModel]:
+    """The one strict pydantic model of a run's ``options:`` (the options of
+    :class:`~stratopt.manipulation.contract.RelocationOptions`, descriptions from its numpy
+    ``Attributes``): every option of any model's table of defaults (``SURFACE_OPTIONS``,
+    ``REGRASP_OPTIONS``, named in the description), typed by its default: a float a
+    non-negative number or constant expression (``speed`` positive), an int a non-negative
+    integer, a str one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`. Every
+    field defaults to null, the model's own default; the loader refuses an option the run's
+    model does not use."""
+    attributes = numpy_attributes(RelocationOptions.__doc__)
+    tables = {"model A": SURFACE_OPTIONS, "model B": REGRASP_OPTIONS}
+    undocumented = {n for t in tables.values() for n in t} - set(attributes)
+    if undocumented:
+        raise TypeError(f"options without a description in RelocationOptions: {undocumented}")
     fields: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        default = f.default
-        if f.name in overrides:
-            kind: Any = overrides[f.name]
-        elif isinstance(default, str):
-            kind = Literal[STRING_OPTIONS[f.name]]  # type: ignore[valid-type]
-        elif isinstance(default, int) and not isinstance(default, bool):
+    for name in attributes:
+        default = next(t[name] for t in tables.values() if name in t)
+        kind: Any
+        if name in STRING_OPTIONS:
+            kind = Literal[STRING_OPTIONS[name]]  # type: ignore[valid-type]
+        elif name == "speed":
+            kind = PositiveFloat
+        elif isinstance(default, int):
             kind = NonNegativeInt
         else:
             kind = NonNegativeFloat
-        fields[f.name] = (kind, default)
-    model = create_model(cls.__name__, __base__=StrictModel, **fields)
-    model.__doc__ = cls.__doc__
+        defaults = ", ".join(
+            f"{m} `{t[name]}`" if name in t else f"not used by {m}" for m, t in tables.items()
+        )
+        text = f"{attributes[name]} Default: {defaults}."
+        fields[name] = (kind | None, Field(default=None, description=text))
+    model = create_model("RelocationOptions", __base__=StrictModel, **fields)
+    model.__doc__ = "Planner options of a relocation run (either model)."
     return model
 
 
-RelocationOptionsModel = options_model(RelocationOptions)
-"""`options:` of a relocation run (model A)."""
-RegraspOptionsModel = options_model(RegraspOptions, {"speed": PositiveFloat})
-"""`options:` of a regrasp run (model B)."""
+RelocationOptionsModel = options_model()
+"""`options:` of a relocation run (either model; :func:`options_model`)."""
 
 
 class RelocationRunModel(StrictModel):
@@ -318,7 +317,7 @@ class RegraspRunModel(StrictModel):
     """An in-hand twist of the object after the first palm motion."""
     belief: BeliefModel | None = None
     """The believed object (default: the true one)."""
-    options: RegraspOptionsModel = Field(default_factory=RegraspOptionsModel)  # type: ignore[valid-type]
+    options: RelocationOptionsModel = Field(default_factory=RelocationOptionsModel)  # type: ignore[valid-type]
     """Planner options (see options: below)."""
     refine: RefineOptions = Field(default_factory=RefineOptions)
     """As for relocation runs."""
@@ -335,7 +334,6 @@ __all__ = [
     "LoadModel",
     "ObjectTwistModel",
     "ObstacleModel",
-    "RegraspOptionsModel",
     "RegraspProblemModel",
     "RegraspRunModel",
     "RegraspSection",

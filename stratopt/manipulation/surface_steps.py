@@ -1,41 +1,27 @@
 """Model A's hooks of the one driver (:class:`SurfaceSteps`): steps 1-6 on multi-surface strata.
 
-The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) holds the state of the
-algorithm (the current state x on a bottom stratum ``S_I^A``, the plan so far, the contacts
-sensed, the decisions) and runs the loop; these hooks say how a model whose fingers stand on
-surfaces does each step:
+The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
+every :class:`~stratopt.manipulation.driver.Decision`; these hooks do each step for fingers that
+stand on surfaces (the steps, decisions and refusals in full: docs/relocation.md, "The
+algorithm"):
 
-1. **Palm** (:class:`~stratopt.manipulation.palm.PalmPlanner`): with every finger in contact the
-   palm moves forward (role ``travel``) as far as the reach limits allow with ``reach_margin``, and
-   its height (role ``height``) returns to ``nominal_leg`` above the lowest contact, clipped to the
-   length limits; forward-Hall LS on the palm system, LARC checked.
-2. **Scan** (finger gaiting on the finger's own surface): scan points every ``scan_spacing`` ahead
-   of each finger (leading finger first), within reach, not crossing another finger and not past an
-   estimated edge. Each is reached by LS on the bottom stratified system (the finger's own reach
-   field of the stratum where it is free, plus the bottom stratum's fields) and run as a gait by
-   :class:`~stratopt.planning.gait.GaitExecutor` (lift ``gait_lift``, move, lower). Every segment
-   is run as a *guarded* motion: if a free tip would enter an obstacle, the segment stops at the
-   touch (the riser was hit at ``X_hit``); the finger then slides up along the obstacle until the
-   point just ahead of it is free (the top edge, height ``Z_top``), backs off by ``edge_margin``
-   and is lowered back onto its surface. Estimates: each surface's height from its contact points
-   (mean and spread of ``Z``), the edge from the riser hit (bracketed by the last valid contact).
-   A touched obstacle whose top is not a surface (a bump) is lifted over, not taken for an edge.
-   A scan point whose lowering would find no contact (a step down) is probed downward: the finger
-   is lowered onto the surface below, touches the riser from there (the edge) and stays on it.
-3. **Relocation** of finger f onto surface a through the common higher stratum ``S_{I-f}``: the
-   target is any point of the target bottom stratum: the first tip position ``X`` on surface a
-   (``edge_margin`` past the estimated edge) whose state satisfies every limit with margin.
-   The direct motion is LS on the common stratum's own fields (required space: their span).
-4. **Loop** to step 1 until every finger is on its goal surface (at most ``max_loops``).
-5. **Obstacles and collisions**: a planned motion is simulated and sampled; if a tip would enter an
-   obstacle the motion is replaced by smaller steps (lift to ``max(heights) + clearance``, reach,
-   lower); if the lift would violate a length limit the body is raised first within the limits
-   (move another part first); if no target point keeps the fingers apart (collision limit) the other
-   finger is moved ahead first on its own surface (alternation); if the target is out of reach the
-   palm is moved first.
-6. **Stop**: status ``"converged"`` when the goal strata are reached, otherwise the reason.
-
-Every decision is a :class:`~stratopt.manipulation.driver.Decision` in the result.
+1. **Palm**: the palm (role ``travel``) forward as far as the reach limits allow with
+   ``reach_margin``, its height (role ``height``) back to ``nominal_leg`` above the lowest
+   contact within the length limits; forward-Hall LS (:class:`PalmPlanner`), LARC checked.
+2. **Scan**: points every ``scan_spacing`` ahead of each finger, reached by LS on the bottom
+   stratified system and run as a gait (lift ``gait_lift``); every segment is guarded. A riser
+   touched at ``X_hit`` is probed (slide up to the top ``Z_top``, back off ``edge_margin``,
+   lower), a bump is lifted over, a step down is probed downward. Estimates: surface heights
+   (mean and spread of ``Z``), edges (bracketed by the last valid contact), plane normals
+   (:func:`~stratopt.manipulation.estimate.fit_line`).
+3. **Relocation** of finger f onto surface a through ``S_{I-f}``: the target is the first point
+   ``edge_margin`` past the estimated edge where every limit holds with margin; LS on the common
+   stratum's own fields (required space: their span).
+4. **Loop** to step 1 until every finger is on its goal surface (``max_loops``).
+5. **Obstacles and collisions**: a motion cutting an obstacle becomes smaller steps (lift to
+   ``max(heights) + clearance``, reach, lower); the body is raised or lowered first for a length
+   limit; another finger is moved ahead first for a collision limit; the palm for reach.
+6. **Stop**: ``"converged"`` at the goal strata, otherwise the reason.
 """
 
 from __future__ import annotations
@@ -104,45 +90,20 @@ UP = np.array([0.0, 1.0])
 """Orientation of a fitted surface normal (upward in the side view)."""
 
 
-@dataclass
-class RelocationOptions:
-    """Options of model A's hooks (lengths in the model's units).
-
-    Attributes
-    ----------
-    clearance : float
-        Height kept above an obstacle when a relocation oversteps it (H + clearance).
-    gait_lift : float
-        Lift height of a finger gait on its own surface (step 2).
-    edge_margin : float
-        Distance kept between a contact and an estimated edge of its surface.
-    reach_margin, leg_margin : float
-        Distances kept from the reach and length limits.
-    nominal_leg : float
-        Body height above the lowest contact that step 1 goes back to.
-    scan_spacing : float
-        Distance between successive scan points of a finger (step 2).
-    scan_points : int
-        Scan points per finger and loop iteration.
-    max_loops : int
-        Step 4 loop limit.
-    palm_order : int
-        P. Hall order of the palm planner (step 1).
-    tolerance : float
-        LS tolerance.
-    """
-
-    clearance: float = 0.05
-    gait_lift: float = 0.04
-    edge_margin: float = 0.08
-    reach_margin: float = 0.05
-    leg_margin: float = 0.02
-    nominal_leg: float = 0.40
-    scan_spacing: float = 0.15
-    scan_points: int = 3
-    max_loops: int = 4
-    palm_order: int = 2
-    tolerance: float = 1e-10
+SURFACE_OPTIONS: dict[str, float | int] = {
+    "clearance": 0.05,
+    "gait_lift": 0.04,
+    "edge_margin": 0.08,
+    "reach_margin": 0.05,
+    "leg_margin": 0.02,
+    "nominal_leg": 0.40,
+    "scan_spacing": 0.15,
+    "scan_points": 3,
+    "max_loops": 4,
+    "palm_order": 2,
+    "tolerance": 1e-10,
+}
+"""Model A's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
 
 
 @dataclass
@@ -519,11 +480,9 @@ class SurfaceSteps(RelocationSteps):
         motion: Callable[[], Segment] | None = None,
         what: str = "sliding up the obstacle face",
     ) -> bool:
-        """Step 5 while probing (move another part first): the probe ``motion`` (built from the
-        current state; default the slide up the face) would break the length limits ``viol``;
-        raise the body on ``stratum`` (the probing finger free, its tip kept) by the largest
-        shortfall plus ``leg_margin`` (or half of it, or none), the first for which every limit
-        holds along the raise and the motion (:meth:`_move_height`)."""
+        """Step 5 while probing: the probe ``motion`` (default: the slide up the face) breaks the
+        length limits ``viol``; raise the body on ``stratum`` (tip kept) by the largest shortfall
+        plus ``leg_margin`` (or half, or none) if every limit then holds (:meth:`_move_height`)."""
         motion = motion or (lambda: self._slide_up(stratum, finger))
         if {self._limit_kind(k) for k in viol} != {"length"}:
             return False
@@ -601,12 +560,10 @@ class SurfaceSteps(RelocationSteps):
         self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
 
     def _cross_obstacle(self, stratum: str, finger: str, surface: str, hit, top) -> None:
-        """Step 5 for an obstacle met while scanning whose top is not a surface (a bump on
-        ``surface``, which goes on past it): not an edge. The tip, at the top of the touched
-        face, is lifted ``gait_lift`` higher and :data:`PROBE_DEPTH` ahead (the body raised first if a length limit needs it:
-        :meth:`_raise_free`), moved along the travel direction until the point ``gait_lift +``
-        :data:`PROBE_DEPTH` below it is free (the far side, Brent's method), moved ``edge_margin``
-        further and lowered onto ``surface``. Raises when no body height allows the lift."""
+        """Step 5 for a bump (a touched obstacle whose top is not a surface; ``surface`` goes on):
+        lift the tip ``gait_lift`` over the top (:meth:`_raise_free` if needed), move on until
+        the point ``gait_lift +`` :data:`PROBE_DEPTH` below it is free (Brent), ``edge_margin``
+        further, and lower onto ``surface``. Raises when no body height allows the lift."""
         z = float(top[1]) + self.opt.gait_lift
         label = "probe: lift over the obstacle"
         over_top = (float(top[0]) + self.dir * PROBE_DEPTH, z)
@@ -674,12 +631,9 @@ class SurfaceSteps(RelocationSteps):
         return min(below)[1] if below else None
 
     def _probe_down(self, finger: str, surface: str, X: float) -> None:
-        """Step 2 at a step down (:meth:`_drops_at`): lift the tip by ``gait_lift``, reach ``X``
-        past the edge, lower it until it touches the surface below (the body lowered first when
-        a length limit would stop it: :meth:`_move_height`), lift it again and move back at that
-        height until it touches the riser (the edge, guarded motion), then stand ``edge_margin``
-        past the riser on the lower surface: the finger has stepped down (its relocation).
-        The lower surface's height comes from that contact."""
+        """Step 2 at a step down (:meth:`_drops_at`): lift ``gait_lift``, reach ``X``, lower onto
+        the surface below (the body height moved first for a length limit), lift, move back
+        (guarded) to the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
         stratum = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
         z_lift = float(tip[1]) + self.opt.gait_lift
@@ -936,14 +890,11 @@ class SurfaceSteps(RelocationSteps):
         reason: str,
         free: str | None = None,
     ) -> bool:
-        """Step 5, move another part first: change the body height (palm role ``height``) by the
-        first ``dc`` of ``changes`` whose end state ``y`` passes ``accept(y)``.
-
-        Without ``free`` every finger stays in contact and the palm planner of step 1 moves the
-        body (:meth:`palm_move`); with ``free`` (the stratum where ``finger`` is in the air) the
-        move is LS on that stratum to the state with the body moved by ``dc`` and the tip of
-        ``finger`` kept, and it must keep every limit. ``explain(dc)`` gives the message and
-        data of the decision ``move_other_part_first``. False when no change is accepted."""
+        """Step 5, move another part first: the body height (palm role ``height``) changed by the
+        first ``dc`` of ``changes`` whose end state ``y`` passes ``accept(y)``: by the palm planner
+        (every finger in contact), or with ``free`` by LS on that stratum keeping the tip of
+        ``finger`` and every limit. ``explain(dc)``: the decision's message and data; False when
+        no change is accepted."""
         tip = self.model.tip(self.x, finger)
         for dc in changes:
             if free is None:
@@ -1126,10 +1077,17 @@ class SurfaceSteps(RelocationSteps):
         z_over = max(z_here, Z) + self.opt.clearance
         if not self._raise_for(finger, z_over):
             return False
-        goal_x = self._goal_for_tip(self.x, common, finger, (X, Z))
-        direct = self._ls_move(common, goal_x, "relocation (direct)", commit=False)
-        clear = self.drv.min_clearance(self.x, direct)
-        viol = self.drv.violated_limits(self.x, direct)
+
+        def move(point, label: str):  # planned from the current state, checked, not run
+            goal = self._goal_for_tip(self.x, common, finger, point)
+            segs = self._ls_move(common, goal, label, commit=False)
+            return (
+                segs,
+                self.drv.min_clearance(self.x, segs),
+                self.drv.violated_limits(self.x, segs),
+            )
+
+        direct, clear, viol = move((X, Z), "relocation (direct)")
         if clear >= -PENETRATION_TOLERANCE and not viol:
             self._decide(
                 3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger
@@ -1151,10 +1109,7 @@ class SurfaceSteps(RelocationSteps):
             )
             via = [(tip[0], z_over, "relocation: lift"), (X, z_over, "relocation: reach")]
             for px, pz, label in via:
-                g = self._goal_for_tip(self.x, common, finger, (px, pz))
-                segs = self._ls_move(common, g, label, commit=False)
-                c = self.drv.min_clearance(self.x, segs)
-                v = self.drv.violated_limits(self.x, segs)
+                segs, c, v = move((px, pz), label)
                 if c < -PENETRATION_TOLERANCE or v:
                     self._decide(
                         5, "smaller_step_failed", f"{label}: clearance {c:.4f}, limits {v}", finger
@@ -1272,12 +1227,9 @@ class SurfaceSteps(RelocationSteps):
         return True
 
     def refuse_early(self) -> None:
-        """Step 0: refuse, before any motion, a run the planner cannot do: a palm system that
-        fails the rank condition (status :data:`NOT_CONTROLLABLE`, exit code 3); (status
-        :data:`REFUSED`, exit code 4) a flat joint of two surfaces on a finger's route
-        (:meth:`route`), a rise that no body height lets a finger overstep with ``clearance``
-        while the others stand below, and a drop no body height lets it reach down to while
-        the others stand above (:meth:`_climbable`)."""
+        """Step 0, before any motion: refuse a palm system failing the rank condition (status
+        :data:`NOT_CONTROLLABLE`), a flat joint of two surfaces on a route (:meth:`route`), a
+        rise or a drop no body height makes reachable (:meth:`_climbable`; status :data:`REFUSED`)."""
         self._palm_controllable()
         for finger in self.order:
             route = self.route(finger)
@@ -1363,9 +1315,6 @@ class SurfaceSteps(RelocationSteps):
         todo = super().todo()
         return sorted(todo, key=lambda f: (self._rank(here[f]), todo.index(f)))
 
-    def _estimated(self, surface: str) -> bool:
-        return (surface, "start") in self.edges and any(c.surface == surface for c in self.contacts)
-
     def next_target(self, finger: str) -> str | None:
         """The surface ``finger`` climbs to next: the one the probe found beginning at the end of
         its current surface, else its goal surface if already estimated; None when not known yet
@@ -1375,7 +1324,8 @@ class SurfaceSteps(RelocationSteps):
         if nxt is not None:
             return nxt
         goal = self.task.goal[finger]
-        return goal if self._estimated(goal) else None
+        sensed = (goal, "start") in self.edges and any(c.surface == goal for c in self.contacts)
+        return goal if sensed else None
 
     def relocate(self, k: int, finger: str) -> None:
         """Steps 3 and 5 for ``finger`` towards its next surface; a failure names what blocked
