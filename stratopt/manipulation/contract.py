@@ -151,6 +151,9 @@ class RelocationOptions(SimpleNamespace):
         Scan points per finger (or face) and loop iteration.
     max_loops : int
         Step 4 loop limit.
+    max_slope : float
+        Steepest surface ``|dZ/dX|`` a finger may stand on (model A): the friction coefficient
+        assumed, since a vertical contact force stays in the friction cone iff ``|slope| <= mu``.
     grip_depth : float
         Height of a lowered tip below the object's top (``h_i = -grip_depth``).
     standoff : float

@@ -462,14 +462,36 @@ class ManipulationModel(RelocationModel):
             return float("inf")
         return float(np.min(fn(float(point[0]), float(point[1]))))
 
-    def surface_height(self, surface: str) -> float | None:
-        """Height ``h`` of a horizontal surface (level ``k (Z - h)`` with a constant ``k > 0``);
-        None for any other surface (a slope)."""
+    def surface_line(self, surface: str) -> tuple[float, float] | None:
+        """``(m, h)`` of a straight surface, ``Z = h + m X`` on it (a level ``k (Z - h - m X)``
+        with constants ``k > 0``, ``m``); None for any other surface (curved, or vertical)."""
         level = sp.sympify(self.surface(surface).level).subs(self.parameters)
         a, b = sp.diff(level, TIP_X), sp.diff(level, TIP_Z)
-        if a != 0 or b.free_symbols or not b.is_number or not b > 0:
+        if a.free_symbols or b.free_symbols or not (a.is_number and b.is_number) or not b > 0:
             return None
-        return float(-level.subs({TIP_X: 0, TIP_Z: 0}) / b)
+        return float(-a / b), float(-level.subs({TIP_X: 0, TIP_Z: 0}) / b)
+
+    def surface_z(self, surface: str, X: float) -> float | None:
+        """Height of the straight surface's line at ``X`` (:meth:`surface_line`), or None."""
+        line = self.surface_line(surface)
+        return None if line is None else line[1] + line[0] * float(X)
+
+    def surface_height(self, surface: str) -> float | None:
+        """Height ``h`` of a horizontal surface (:meth:`surface_line` with ``m = 0``); None for
+        any other surface (a slope)."""
+        line = self.surface_line(surface)
+        return None if line is None or line[0] != 0 else line[1]
+
+    @cached_property
+    def _gradient_fns(self):
+        return {
+            s.name: self._lambdify([sp.diff(s.level, TIP_X), sp.diff(s.level, TIP_Z)], (TIP_X, TIP_Z))
+            for s in self.surfaces
+        }
+
+    def level_gradient(self, surface: str, point: Sequence[float]) -> np.ndarray:
+        """``grad lambda_a = (d lambda_a / dX, d lambda_a / dZ)`` at ``point``."""
+        return self._gradient_fns[surface](float(point[0]), float(point[1]))
 
     def parameter(self, name: str) -> float:
         for sym, v in self.parameters.items():

@@ -102,13 +102,15 @@ SURFACE_OPTIONS: dict[str, float | int] = {
     "max_loops": 4,
     "palm_order": 2,
     "tolerance": 1e-10,
+    "max_slope": 0.3,
 }
 """Model A's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
 
 
 @dataclass
 class SurfaceEstimate:
-    """Height of a surface estimated from its contact points, and its estimated edge."""
+    """A surface estimated from its contact points: its line ``Z = height + slope (X - at)``
+    (the mean point and the line's slope), its spread and its estimated edge."""
 
     surface: str
     height: float | None
@@ -122,6 +124,16 @@ class SurfaceEstimate:
     :data:`MIN_LINE_POINTS` contacts."""
     line_residual: float | None = None
     """RMS distance of the contact points to the fitted line."""
+    slope: float | None = None
+    """``dZ/dX`` of the estimated line: from :attr:`normal` (``-n_X / n_Z``), or with a single
+    contact from the normal sensed there (the contact's force direction; the declared level's
+    gradient stands in for the sensor, as the declared terrain does for every touch)."""
+    at: float | None = None
+    """Mean ``X`` of the contact points (the line passes through the mean point)."""
+
+    def z(self, X: float) -> float:
+        """Height of the estimated line at ``X``."""
+        return float(self.height + self.slope * (X - self.at))
 
 
 class _WordExecutor:
@@ -262,10 +274,14 @@ class SurfaceSteps(RelocationSteps):
             pts = np.array([c.point for c in self.contacts if c.surface == s]).reshape(-1, 2)
             zs = pts[:, 1]
             edge = self.edges.get((s, "end")) or self.edges.get((s, "start"))
-            normal, residual = None, None
+            normal, residual, slope = None, None, None
             if len(pts) >= MIN_LINE_POINTS and np.ptp(pts[:, 0]) > 0:
                 n, _, residual = fit_line(pts, UP)
                 normal = (float(n[0]), float(n[1]))
+                slope = -normal[0] / normal[1]
+            elif len(pts):
+                g = self.model.level_gradient(s, pts[-1])
+                slope = float(-g[0] / g[1])
             out[s] = SurfaceEstimate(
                 s,
                 float(np.mean(zs)) if len(zs) else None,
@@ -275,8 +291,18 @@ class SurfaceSteps(RelocationSteps):
                 edge[1] if edge else None,
                 normal,
                 residual,
+                slope,
+                float(np.mean(pts[:, 0])) if len(pts) else None,
             )
         return out
+
+    def _scan_point(self, finger: str, X: float) -> tuple[float, float]:
+        """The scan point at ``X`` on the estimated line of the finger's surface, through its
+        tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a horizontal surface)."""
+        tip = self.model.tip(self.x, finger)
+        est = self.surface_estimates()[self.assignment()[finger]]
+        m = est.slope or 0.0
+        return float(X), float(tip[1] + m * (X - tip[0]))
 
     # ================================================================== step 1
     def _palm_planner(self, stratum: str) -> PalmPlanner:
@@ -420,9 +446,8 @@ class SurfaceSteps(RelocationSteps):
         gait with lift/lower). Returns the obstacle-touching finger if a guarded segment stopped."""
         bottom = self.model.check_system.bottom_stratum(self.x)
         surface = self.model.assignment_of(bottom)[finger]
-        tip = self.model.tip(self.x, finger)
         free = self._free_stratum(finger)
-        goal = self._goal_for_tip(self.x, free, finger, (X_target, tip[1]))
+        goal = self._goal_for_tip(self.x, free, finger, self._scan_point(finger, X_target))
         ls = self._gait_planner(bottom, finger)
         _, _, ex, _ = self._bottom(bottom)
         res = ls.solve(self.x, goal, ex, self.opt.tolerance, 4)
@@ -612,12 +637,29 @@ class SurfaceSteps(RelocationSteps):
         self._land(stratum, finger, surface, "probe: lower back onto the surface")
 
     def _drops_at(self, finger: str, surface: str, X: float) -> bool:
-        """True when the scan's lowering at ``X`` would find no contact: the point at the tip's
-        height is in the air (no material: not a riser up, which the gait touches) and outside
-        the domain of ``surface`` (the declared terrain stands in for the touch sensor, as for
-        every landing)."""
-        p = (X, float(self.model.tip(self.x, finger)[1]))
-        return self.model.domain_margin(surface, p) < 0 and self.model.point_clearance(p) > 0
+        """True when the scan point at ``X`` (:meth:`_scan_point`) leaves ``surface``'s domain
+        and either is in the air (no material: not a riser up, which the gait touches; the
+        lowering would find no contact) or lies past a joint without a riser (:meth:`_kink`)
+        with the surface that holds ``X`` (the declared terrain stands in for the touch sensor,
+        as for every landing): the step down or joint is probed (:meth:`_probe_down`)."""
+        p = self._scan_point(finger, X)
+        if self.model.domain_margin(surface, p) >= 0:
+            return False
+        return self.model.point_clearance(p) > 0 or self._kink_ahead(surface, X) is not None
+
+    def _kink_ahead(self, surface: str, X: float) -> str | None:
+        """The surface whose domain holds ``X`` and which meets ``surface`` without a riser."""
+        return next(
+            (
+                b
+                for b in self.model.surface_names
+                if b != surface
+                and (z := self.model.surface_z(b, X)) is not None
+                and self.model.domain_margin(b, (X, z)) >= 0
+                and self._kink(surface, b)
+            ),
+            None,
+        )
 
     def _surface_below(self, finger: str) -> str | None:
         """The surface first met lowering the tip of ``finger`` vertically: the smallest positive
@@ -631,12 +673,18 @@ class SurfaceSteps(RelocationSteps):
         return min(below)[1] if below else None
 
     def _probe_down(self, finger: str, surface: str, X: float) -> None:
-        """Step 2 at a step down (:meth:`_drops_at`): lift ``gait_lift``, reach ``X``, lower onto
-        the surface below (the body height moved first for a length limit), lift, move back
-        (guarded) to the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
+        """Step 2 at a step down or a joint without a riser (:meth:`_drops_at`): lift
+        ``gait_lift`` (at a joint, ``+ max_slope |X - X_tip|``: no slope on the route is
+        steeper), reach ``X``, lower onto the surface below (the body height moved first for a
+        length limit); at a joint the edge is where the two estimated lines cross
+        (:meth:`_joint`) and the finger stays there; at a step down lift, move back (guarded) to
+        the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
         stratum = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
+        kink = self._kink_ahead(surface, X) is not None
         z_lift = float(tip[1]) + self.opt.gait_lift
+        if kink:
+            z_lift += self.opt.max_slope * abs(X - float(tip[0]))
         for target, label in (((tip[0], z_lift), "probe: lift"), ((X, z_lift), "probe: reach")):
             seg = self._tip_segment(stratum, finger, target, label)
             if self.drv.guard(self.x, seg)[1] is not None:
@@ -677,6 +725,9 @@ class SurfaceSteps(RelocationSteps):
                     "other fingers allow"
                 )
         self._land(stratum, finger, lower, label)
+        if kink:
+            self._joint(finger, surface, lower, X)
+            return
         low = self.model.tip(self.x, finger)
         up = (low[0], low[1] + self.opt.gait_lift)
         self._run([self._tip_segment(stratum, finger, up, "probe: lift")])
@@ -706,6 +757,28 @@ class SurfaceSteps(RelocationSteps):
             lower_surface=lower,
         )
         self._back_off(stratum, finger, lower, touch, "probe: past the riser", side=1.0)
+
+    def _joint(self, finger: str, surface: str, lower: str, X: float) -> None:
+        """The joint of ``surface`` and the next surface ``lower`` (no riser), where ``finger``
+        has just landed at ``X``: the edge of both is the crossing of their estimated lines
+        ``Z = h_a + m_a (X - X_a) = h_b + m_b (X - X_b)``, bracketed by the last valid contact
+        on ``surface`` and ``X``."""
+        est = self.surface_estimates()
+        a, b = est[surface], est[lower]
+        edge = (b.height - a.height + a.slope * a.at - b.slope * b.at) / (a.slope - b.slope)
+        bracket = (self.last_valid[surface], float(X))
+        self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(edge), bracket)
+        self.next_surface[surface] = lower
+        self._decide(
+            2,
+            "joint_found",
+            f"finger {finger}: surface {surface} (slope {a.slope:+.4f}) ends at X = {X:.4f}: "
+            f"lowered onto surface {lower} (slope {b.slope:+.4f}); the estimated lines cross at "
+            f"X = {edge:.4f} (the edge, no riser); the finger stays on surface {lower}",
+            finger,
+            edge=float(edge),
+            lower_surface=lower,
+        )
 
     def step2(self, goal: dict[str, str]) -> None:
         """Scan every finger on its own surface (leading finger first)."""
@@ -768,9 +841,8 @@ class SurfaceSteps(RelocationSteps):
         edge = self.edges.get((surface, "end"))
         if edge is not None and self.dir * (X - edge[0]) > -self.opt.edge_margin:
             return f"is beyond the estimated edge of surface {surface} (X = {edge[0]:.4f})"
-        tip = self.model.tip(self.x, finger)
         free = self._free_stratum(finger)
-        y = self._goal_for_tip(self.x, free, finger, (X, tip[1]))
+        y = self._goal_for_tip(self.x, free, finger, self._scan_point(finger, X))
         # a limit the scan move leaves as it is (another finger's reach) does not block it
         base = self.model.limit_values(self.x)
         bad = {
@@ -818,16 +890,19 @@ class SurfaceSteps(RelocationSteps):
 
     def _landing(self, stratum: str, finger: str, surface: str, label: str) -> Segment:
         """The vertical lowering of the free ``finger`` onto ``surface`` (contact level exactly
-        0: Newton on the duration)."""
+        0: Newton on the duration, ``t += lambda / (d lambda / dZ)``: the level falls at the rate
+        ``d lambda / dZ`` along the unit downward tip velocity, 1 on a horizontal surface and
+        ``1 / sqrt(1 + m^2)`` on a slope ``m``)."""
         u = self._tip_input(stratum, finger, -UP)
-        level = self.model.surface_level(surface, self.model.tip(self.x, finger))
+        p = self.model.tip(self.x, finger)
+        level = self.model.surface_level(surface, p)
         if level < 0:
             raise RelocationError(f"finger {finger} is below surface {surface} before landing")
-        t = level
+        t = level / self.model.level_gradient(surface, p)[1]
         flow = self.drv.flow(stratum)
         for _ in range(CONTACT_NEWTON_STEPS):
-            lv = self.model.surface_level(surface, self.model.tip(flow(self.x, u, t), finger))
-            t += lv
+            p = self.model.tip(flow(self.x, u, t), finger)
+            t += self.model.surface_level(surface, p) / self.model.level_gradient(surface, p)[1]
         return Segment(stratum, float(t), tuple(float(v) for v in u), label)
 
     def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
@@ -855,13 +930,13 @@ class SurfaceSteps(RelocationSteps):
         if start is None or est.height is None:
             return None, None, {"unknown": "surface not estimated yet"}
         end = self.edges.get((surface, "end"))
-        Z = est.height
         X = start[0] + self.dir * self.opt.edge_margin
         failing: dict[str, float] = {}
         previous: dict[str, float] = {}
         for _ in range(int(TARGET_SEARCH_LENGTH / TARGET_STEP)):
             if end is not None and self.dir * (X - end[0]) > -self.opt.edge_margin:
                 break
+            Z = est.z(X)
             y = self._goal_for_tip(x, common, finger, (X, Z))
             vals = self.model.limit_values(y)
             bad = {k: v for k, v in vals.items() if v < self.opt.leg_margin - 1e-12}
@@ -1152,10 +1227,11 @@ class SurfaceSteps(RelocationSteps):
     def route(self, finger: str) -> list[tuple[str, float, float]]:
         """The surfaces met ahead of ``finger`` up to its goal surface, from the declared terrain:
         ``(surface, height, X where it is first met)``; at each ``X`` (every :data:`TARGET_STEP`
-        in the direction of travel) the highest horizontal surface whose domain holds ``(X, h)``
-        and which no obstacle covers. Raises a refusal (status :data:`REFUSED`) where no such
-        surface exists or the goal surface is not met within :data:`ROUTE_LENGTH`."""
-        heights = {s: self.model.surface_height(s) for s in self.model.surface_names}
+        in the direction of travel) the highest straight surface (:meth:`ManipulationModel.surface_z`
+        at ``X``) whose domain holds that point and which no obstacle covers. Raises a refusal
+        (status :data:`REFUSED`) where no such surface exists, where it is steeper than
+        ``max_slope`` (:meth:`_refuse_steep`), or where the goal surface is not met within
+        :data:`ROUTE_LENGTH`."""
         x0 = float(self.model.tip(self.x, finger)[0])
         goal = self.task.goal[finger]
         route: list[tuple[str, float, float]] = []
@@ -1163,35 +1239,23 @@ class SurfaceSteps(RelocationSteps):
             X = x0 + self.dir * i * TARGET_STEP
             exposed = [
                 (h, s)
-                for s, h in heights.items()
-                if h is not None
+                for s in self.model.surface_names
+                if (h := self.model.surface_z(s, X)) is not None
                 and self.model.domain_margin(s, (X, h)) >= 0
                 and self.model.point_clearance((X, h + ROUTE_PROBE)) >= 0
             ]
             if not exposed and route and self._bump(finger, route[-1], X):
                 continue
-            slopes = [
-                k
-                for k, h in heights.items()
-                if h is None and self.model.domain_margin(k, (X, 0)) >= 0
-            ]
-            if not exposed and slopes:
-                raise RelocationError(
-                    f"not supported: at X = {X:.4f}, ahead of finger {finger}, surface {slopes[0]} "
-                    "is a slope; model A's planner cannot hold a finger there: its scan moves a "
-                    "tip at its surface's height, and its estimates and target points are heights "
-                    "(a sloped surface would put a scan point in the air or in the material)",
-                    REFUSED,
-                )
             if not exposed:
                 raise RelocationError(
                     f"not supported: at X = {X:.4f}, ahead of finger {finger}, there is no "
-                    "horizontal surface to stand on (a gap, or an obstacle over no surface); "
-                    "model A's planner steps between horizontal surfaces",
+                    "straight surface to stand on (a gap, or an obstacle over no surface); "
+                    "model A's planner steps between straight surfaces",
                     REFUSED,
                 )
             h, s = max(exposed)
             if not route or route[-1][0] != s:
+                self._refuse_steep(finger, s, X)
                 route.append((s, h, X))
             if s == goal:
                 return route
@@ -1201,12 +1265,42 @@ class SurfaceSteps(RelocationSteps):
             REFUSED,
         )
 
+    def _refuse_steep(self, finger: str, surface: str, X: float) -> None:
+        """Refuse (status :data:`REFUSED`) a surface steeper than ``max_slope``: a finger standing
+        on a slope ``m`` must not slip, and with a vertical load (the body's weight; the palm
+        planner commands no contact force) the contact force is vertical, inside the friction
+        cone iff ``|m| <= mu``; ``max_slope`` is the friction coefficient assumed (docs)."""
+        m = self.model.surface_line(surface)[0]
+        if abs(m) > self.opt.max_slope:
+            raise RelocationError(
+                f"not supported: at X = {X:.4f}, ahead of finger {finger}, surface {surface} is "
+                f"a slope of {m:+.4f} (dZ/dX), steeper than max_slope {self.opt.max_slope}: a "
+                "finger standing on it would slip (no-slip needs the vertical contact force "
+                "inside the friction cone, |slope| <= the friction coefficient, which max_slope "
+                "assumes)",
+                REFUSED,
+            )
+
+    def _kink(self, a: str, b: str) -> bool:
+        """Surfaces ``a`` and ``b`` meet without a riser, at least one of them a slope: their
+        declared lines cross at the bound of ``a``'s domain (the declared terrain stands in for
+        the tactile sensor that tells a sloped contact from a riser face)."""
+        la, lb = self.model.surface_line(a), self.model.surface_line(b)
+        if la is None or lb is None or la[0] == lb[0]:
+            return False
+        X = (lb[1] - la[1]) / (la[0] - lb[0])
+        p = (X, la[1] + la[0] * X)
+        return abs(self.model.domain_margin(a, p)) <= ROUTE_PROBE and (
+            abs(self.model.domain_margin(b, p)) <= ROUTE_PROBE
+        )
+
     def _bump(self, finger: str, here: tuple[str, float, float], X: float) -> bool:
         """At ``X`` the route's current surface (``here``: surface, height, X) goes on under an
         obstacle that is not a surface (a bump): True when some body height lets ``finger`` be
         lifted over its top (found by bisection up to :data:`PROBE_MAX_HEIGHT`) by ``gait_lift``
         (as :meth:`_cross_obstacle` does), else a refusal naming the blocking limits."""
-        s, h, _ = here
+        s, _, _ = here
+        h = self.model.surface_z(s, X)
         if self.model.domain_margin(s, (X, h)) < 0:
             return False
         lo, hi = h, h + PROBE_MAX_HEIGHT
@@ -1234,6 +1328,19 @@ class SurfaceSteps(RelocationSteps):
         for finger in self.order:
             route = self.route(finger)
             for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
+                if self._kink(a, b):
+                    # no riser: the probe lifts by gait_lift + max_slope scan_spacing (a slope)
+                    lift = self.opt.gait_lift + self.opt.max_slope * self.opt.scan_spacing
+                    blocking = self._climbable(finger, lift)
+                    if blocking:
+                        raise RelocationError(
+                            f"surface {b} (met at X = {X:.4f}) is out of reach of every "
+                            f"posture: lifting finger {finger} {lift:.4f} over the joint breaks "
+                            f"the length limits {blocking} at every body height within "
+                            f"+-{MAX_HEIGHT_CHANGE}",
+                            REFUSED,
+                        )
+                    continue
                 if hb == ha:
                     raise RelocationError(
                         f"not supported: surfaces {a} and {b} meet at the same height "
