@@ -408,7 +408,12 @@ class SurfaceSteps(RelocationSteps):
     # ================================================================== step 2
     def _bottom(self, bottom: str):
         if bottom not in self._bottom_cache:
-            dsys, gens = self.system.bottom_system(bottom)
+            # the generators relative to the bottom's contacts (a free tip moved along its
+            # surface changes its distance to a slope's line elsewhere); the system's own bottom
+            # system (memoised with the model) when they are the same
+            strict = [g.name for g in self.system.bottom_generators(bottom)]
+            relative = [g.name for g in self.system.bottom_generators(bottom, True)] != strict
+            dsys, gens = self.system.bottom_system(bottom, relative)
             ex = GaitExecutor(self.system, bottom, gens, GaitOptions(self.opt.gait_lift, 0.1, ()))
             self._bottom_cache[bottom] = (dsys, gens, ex, {})
         return self._bottom_cache[bottom]
@@ -441,13 +446,44 @@ class SurfaceSteps(RelocationSteps):
             )
         return lss[finger]
 
+    def _gait_spans(self, bottom: str) -> bool:
+        """The bottom stratified system's generators span the bottom stratum's tangent space at
+        the current state (order 1, the gait's LS order)."""
+        dsys = self._bottom(bottom)[0]
+        vals = dsys.evaluate_fields(self.x, 1, list(range(dsys.m)))
+        return numerical_rank(vals) >= self.system.tangent_space(bottom, self.x).shape[1]
+
+    def _lift_reach(self, stratum: str, finger: str, X: float, z: float, label: str) -> str | None:
+        """Lift the free tip of ``finger`` to height ``z`` and move it to ``(X, z)``, each move
+        guarded (:meth:`RelocationDriver.guard`) and run: the touching finger, or None."""
+        tip = self.model.tip(self.x, finger)
+        for target, what in (((tip[0], z), "lift"), ((X, z), "reach")):
+            seg = self._tip_segment(stratum, finger, target, f"{label}: {what}")
+            short, hit = self.drv.guard(self.x, seg)
+            self._run([short])
+            if hit is not None:
+                return hit
+        return None
+
     def gait(self, finger: str, X_target: float) -> str | None:
         """Move ``finger`` on its own surface to ``X_target`` (LS on the bottom stratified system,
-        gait with lift/lower). Returns the obstacle-touching finger if a guarded segment stopped."""
+        gait with lift/lower). Returns the obstacle-touching finger if a guarded segment stopped.
+
+        Where the bottom system's generators do not span the bottom's tangent space (a finger on
+        a slope: no single input keeps a sloped contact's level, so its tip has no moving-on
+        field; :meth:`_gait_spans`), the step is lift ``gait_lift`` above the higher end, reach
+        and lower (:meth:`_lift_reach`, :meth:`_land`) on the finger's own fields."""
         bottom = self.model.check_system.bottom_stratum(self.x)
         surface = self.model.assignment_of(bottom)[finger]
         free = self._free_stratum(finger)
-        goal = self._goal_for_tip(self.x, free, finger, self._scan_point(finger, X_target))
+        point = self._scan_point(finger, X_target)
+        if not self._gait_spans(bottom):
+            z = max(float(self.model.tip(self.x, finger)[1]), point[1]) + self.opt.gait_lift
+            hit = self._lift_reach(free, finger, point[0], z, "scan")
+            if hit is None:
+                self._land(free, finger, surface, "scan: lower")
+            return hit
+        goal = self._goal_for_tip(self.x, free, finger, point)
         ls = self._gait_planner(bottom, finger)
         _, _, ex, _ = self._bottom(bottom)
         res = ls.solve(self.x, goal, ex, self.opt.tolerance, 4)
@@ -685,11 +721,8 @@ class SurfaceSteps(RelocationSteps):
         z_lift = float(tip[1]) + self.opt.gait_lift
         if kink:
             z_lift += self.opt.max_slope * abs(X - float(tip[0]))
-        for target, label in (((tip[0], z_lift), "probe: lift"), ((X, z_lift), "probe: reach")):
-            seg = self._tip_segment(stratum, finger, target, label)
-            if self.drv.guard(self.x, seg)[1] is not None:
-                raise RelocationError(f"finger {finger} touched an obstacle reaching past the edge")
-            self._run([seg])
+        if self._lift_reach(stratum, finger, X, z_lift, "probe") is not None:
+            raise RelocationError(f"finger {finger} touched an obstacle reaching past the edge")
         lower = self._surface_below(finger)
         if lower is None:
             raise RelocationError(

@@ -450,24 +450,50 @@ class StratifiedSystem:
         return warnings
 
     # ------------------------------------------------------------------ bottom system
-    def bottom_generators(self, bottom: str) -> list[BottomGenerator]:
+    def bottom_generators(self, bottom: str, relative: bool = False) -> list[BottomGenerator]:
         """Generators of the bottom stratified system at stratum ``bottom``.
 
         Every moving-on field of every stratum above ``bottom`` (itself included), restricted to
         ``bottom``; fields equal up to sign are merged into one generator with several realisations.
+        With ``relative``, a field of a stratum ``S_J`` above ``S_I = bottom`` is moving-on when
+        it keeps the levels of the bottom's own contacts, ``dphi_c g = 0`` on ``S_I`` for
+        ``c in I`` (:meth:`relative_moving_on`): the restricted field is then tangent to
+        ``S_I``; a contact outside ``I`` does not bear on it (a free tip moved along the ground
+        changes its distance to a slope's line elsewhere).
         """
+        key = (bottom, "relative") if relative else bottom
         memo = self._memo("bottom_generators")
-        if bottom not in memo:
+        if key not in memo:
             note_build("bottom_generators")
-            memo[bottom] = self._bottom_generators(bottom)
-        return list(memo[bottom])
+            memo[key] = self._bottom_generators(bottom, relative)
+        return list(memo[key])
 
-    def _bottom_generators(self, bottom: str) -> list[BottomGenerator]:
+    def relative_moving_on(self, stratum: str, bottom: str) -> list[int]:
+        """Inputs of ``stratum`` (above ``bottom``) whose nonzero fields keep the level of every
+        contact of ``bottom`` on ``bottom``; :meth:`moving_on` is the stricter set keeping every
+        contact's level."""
+        subs = self.restriction(sorted(self.strata[bottom].contacts))
+        st = self.strata[stratum]
+        return [
+            j
+            for j in st.active_inputs()
+            if all(
+                is_zero_field(
+                    sp.Matrix([(self.level_gradient(c) * st.input_fields[j])[0].subs(subs)]),
+                    self.states,
+                    self.parameters,
+                )
+                for c in sorted(self.strata[bottom].contacts - st.contacts)
+            )
+        ]
+
+    def _bottom_generators(self, bottom: str, relative: bool = False) -> list[BottomGenerator]:
         subs = self.restriction(sorted(self.strata[bottom].contacts))
         gens: list[BottomGenerator] = []
         for sname in self.strata_above(bottom):
             st = self.strata[sname]
-            for j in self.moving_on(sname):
+            on = self.relative_moving_on(sname, bottom) if relative else self.moving_on(sname)
+            for j in on:
                 g = st.input_fields[j].subs(subs).applyfunc(sp.expand)
                 if is_zero_field(g, self.states, self.parameters):
                     continue
@@ -486,19 +512,23 @@ class StratifiedSystem:
                     )
         return gens
 
-    def bottom_system(self, bottom: str) -> tuple[DriftlessSystem, list[BottomGenerator]]:
-        """The bottom stratified system as a :class:`DriftlessSystem`, with its generators.
+    def bottom_system(
+        self, bottom: str, relative: bool = False
+    ) -> tuple[DriftlessSystem, list[BottomGenerator]]:
+        """The bottom stratified system as a :class:`DriftlessSystem`, with its generators
+        (``relative``: :meth:`bottom_generators`).
 
         Built once per bottom stratum: the same object (with its memoised brackets, Hall bases,
         formal ODEs and compiled functions) is returned on every call.
         """
+        key = (bottom, "relative") if relative else bottom
         memo = self._memo("bottom_system")
-        if bottom not in memo:
-            memo[bottom] = self._bottom_system(bottom)
-        return memo[bottom], self.bottom_generators(bottom)
+        if key not in memo:
+            memo[key] = self._bottom_system(bottom, relative)
+        return memo[key], self.bottom_generators(bottom, relative)
 
-    def _bottom_system(self, bottom: str) -> DriftlessSystem:
-        gens = self.bottom_generators(bottom)
+    def _bottom_system(self, bottom: str, relative: bool = False) -> DriftlessSystem:
+        gens = self.bottom_generators(bottom, relative)
         if not gens:
             raise ModelError(f"{self._where(None)}stratum {bottom}: no moving-on field acts there")
         system = DriftlessSystem(
@@ -506,7 +536,7 @@ class StratifiedSystem:
             [g.field for g in gens],
             [g.name for g in gens],
             self.parameters,
-            name=f"{self.name}_{bottom}",
+            name=f"{self.name}_{bottom}" + ("_relative" if relative else ""),
         )
         return system
 
