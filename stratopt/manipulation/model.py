@@ -465,11 +465,21 @@ class ManipulationModel(RelocationModel):
     def surface_line(self, surface: str) -> tuple[float, float] | None:
         """``(m, h)`` of a straight surface, ``Z = h + m X`` on it (a level ``k (Z - h - m X)``
         with constants ``k > 0``, ``m``); None for any other surface (curved, or vertical)."""
-        level = sp.sympify(self.surface(surface).level).subs(self.parameters)
-        a, b = sp.diff(level, TIP_X), sp.diff(level, TIP_Z)
-        if a.free_symbols or b.free_symbols or not (a.is_number and b.is_number) or not b > 0:
-            return None
-        return float(-a / b), float(-level.subs({TIP_X: 0, TIP_Z: 0}) / b)
+        return self._surface_lines[surface]
+
+    @cached_property
+    def _surface_lines(self) -> dict[str, tuple[float, float] | None]:
+        out: dict[str, tuple[float, float] | None] = {}
+        for s in self.surfaces:
+            level = sp.sympify(s.level).subs(self.parameters)
+            a, b = sp.diff(level, TIP_X), sp.diff(level, TIP_Z)
+            straight = not (a.free_symbols or b.free_symbols) and a.is_number and b.is_number
+            out[s.name] = (
+                (float(-a / b), float(-level.subs({TIP_X: 0, TIP_Z: 0}) / b))
+                if straight and b > 0
+                else None
+            )
+        return out
 
     def surface_z(self, surface: str, X: float) -> float | None:
         """Height of the straight surface's line at ``X`` (:meth:`surface_line`), or None."""

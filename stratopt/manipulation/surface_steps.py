@@ -408,11 +408,9 @@ class SurfaceSteps(RelocationSteps):
     # ================================================================== step 2
     def _bottom(self, bottom: str):
         if bottom not in self._bottom_cache:
-            # the generators relative to the bottom's contacts (a free tip moved along its
-            # surface changes its distance to a slope's line elsewhere); the system's own bottom
-            # system (memoised with the model) when they are the same
-            strict = [g.name for g in self.system.bottom_generators(bottom)]
-            relative = [g.name for g in self.system.bottom_generators(bottom, True)] != strict
+            # with a slope in the terrain, a free tip moved along its own surface changes its
+            # distance to the slope's line: the generators relative to the bottom's contacts
+            relative = any(self._sloped(s) for s in self.model.surface_names)
             dsys, gens = self.system.bottom_system(bottom, relative)
             ex = GaitExecutor(self.system, bottom, gens, GaitOptions(self.opt.gait_lift, 0.1, ()))
             self._bottom_cache[bottom] = (dsys, gens, ex, {})
@@ -446,12 +444,15 @@ class SurfaceSteps(RelocationSteps):
             )
         return lss[finger]
 
+    def _sloped(self, surface: str) -> bool:
+        line = self.model.surface_line(surface)
+        return line is not None and line[0] != 0
+
     def _gait_spans(self, bottom: str) -> bool:
-        """The bottom stratified system's generators span the bottom stratum's tangent space at
-        the current state (order 1, the gait's LS order)."""
-        dsys = self._bottom(bottom)[0]
-        vals = dsys.evaluate_fields(self.x, 1, list(range(dsys.m)))
-        return numerical_rank(vals) >= self.system.tangent_space(bottom, self.x).shape[1]
+        """The bottom stratified system's generators span the bottom stratum's tangent space:
+        not where a finger stands on a slope (its tip's inputs move it along X and Z, and
+        neither alone keeps the level of a sloped contact, so the tip has no moving-on field)."""
+        return not any(self._sloped(a) for a in self.model.assignment_of(bottom).values())
 
     def _lift_reach(self, stratum: str, finger: str, X: float, z: float, label: str) -> str | None:
         """Lift the free tip of ``finger`` to height ``z`` and move it to ``(X, z)``, each move

@@ -474,12 +474,13 @@ class StratifiedSystem:
         contact's level."""
         subs = self.restriction(sorted(self.strata[bottom].contacts))
         st = self.strata[stratum]
+        grads = {c: self.level_gradient(c) for c in self.strata[bottom].contacts - st.contacts}
         return [
             j
             for j in st.active_inputs()
             if all(
                 is_zero_field(
-                    sp.Matrix([(self.level_gradient(c) * st.input_fields[j])[0].subs(subs)]),
+                    sp.Matrix([(grads[c] * st.input_fields[j])[0].subs(subs)]),
                     self.states,
                     self.parameters,
                 )
