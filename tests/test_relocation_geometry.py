@@ -226,18 +226,65 @@ def test_bump_too_tall_to_lift_over_is_refused(tmp_path):
     assert "not a surface" in res.message and "out of reach of every posture" in res.message
 
 
-def test_slope_is_refused_with_the_reason(tmp_path):
-    """A sloped segment on the route: refused before any motion, saying why model A cannot hold
-    a finger there."""
-    profile = [[0, 0], [1.0, 0], [1.6, 0.1], [1.6, 0.2], [3.6, 0.2]]
-    path = _variant(
+def _profile_run(tmp_path, profile, goal, z0=0.0):
+    return _variant(
         tmp_path,
         manipulation={"surfaces": None, "obstacles": None, "terrain": {"profile": profile}},
-        goal={"1": "3", "2": "3"},
+        start={"z1": z0, "z2": z0, "c": z0 + 0.4},
+        goal=goal,
     )
+
+
+@pytest.mark.parametrize(
+    ("profile", "z0", "slope"),
+    [
+        ([[0, 0], [1.0, 0], [1.5, 0.1], [3.5, 0.1]], 0.0, 0.2),  # a ramp up
+        ([[0, 0.15], [1.0, 0.15], [1.5, 0.05], [3.5, 0.05]], 0.15, -0.2),  # a ramp down
+    ],
+)
+def test_ramp_is_climbed_standing_on_the_slope(tmp_path, profile, z0, slope):
+    """Issue 15, slopes: a ramp between two horizontal parts (no riser): each finger lands on
+    the slope (the joint probed, its edge where the estimated lines cross), stands and scans on
+    it, and ends on the far part; the slope's fitted line is the true one and the plan keeps its
+    checks."""
+    _, res, chk = _solve(_profile_run(tmp_path, profile, {"1": "3", "2": "3"}, z0))
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    # each finger stood on the slope (surface 2): S12_ab has finger 1 on a, finger 2 on b
+    assert any(b[4] == "2" for b in res.bottom_sequence if b.startswith("S12_"))
+    assert any(b[5] == "2" for b in res.bottom_sequence if b.startswith("S12_"))
+    joints = [d for d in res.decisions if d.kind == "joint_found"]
+    assert [d.data["edge"] for d in joints][:2] == pytest.approx([1.0, 1.5], abs=1e-9)
+    est = res.estimates["estimates"]["2"]
+    assert est["points"] >= 2 and est["slope"] == pytest.approx(slope, abs=1e-9)
+    on_ramp = [c for c in res.contacts if c.surface == "2"]
+    assert all(abs(c.point[1] - (z0 + slope * (c.point[0] - 1.0))) < 1e-9 for c in on_ramp)
+
+
+def test_too_steep_slope_is_refused_with_the_reason(tmp_path):
+    """A slope steeper than max_slope on the route: refused before any motion (status refused,
+    exit 4), naming the friction cone."""
+    profile = [[0, 0], [1.0, 0], [1.2, 0.1], [3.2, 0.1]]  # dZ/dX = 0.5 > 0.3
+    path = _profile_run(tmp_path, profile, {"1": "3", "2": "3"})
     _, res, _ = _solve(path)
     assert res.status == "refused" and not res.segments
-    assert "surface 2 is a slope" in res.message and "heights" in res.message
+    assert "surface 2 is a slope of +0.5000" in res.message
+    assert "max_slope 0.3" in res.message and "friction cone" in res.message
+    proc = invoke_cli("solve", str(path), "-o", str(tmp_path / "out"))
+    assert proc.returncode == 4, proc.stdout + proc.stderr
+
+
+def test_ramp_demo_solves_and_simulates(tmp_path):
+    """The committed ramp demo (configs/stair_ramp.yaml): solve and simulate exit 0, both
+    fingers stand on each of the two slopes on the way."""
+    out = tmp_path / "out"
+    proc = invoke_cli("solve", str(ROOT / "configs" / "stair_ramp.yaml"), "-o", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["status"] == "converged"
+    assert {"S12_22", "S12_44"} <= set(plan["info"]["bottom_sequence"])
+    sim = invoke_cli("simulate", str(out / "plan.json"))
+    assert sim.returncode == 0, sim.stdout + sim.stderr
 
 
 # ---------------------------------------------------------------------- 5. plans keep their limits
@@ -346,10 +393,14 @@ def test_uncontrollable_body_is_refused_with_exit_3(tmp_path):
 @pytest.mark.parametrize(
     ("message", "key"),
     [
-        ("not supported: at X = 1.0, ahead of finger 2, surface 2 is a slope", "slope"),
         (
-            "not supported: at X = 0.9, ahead of finger 2, there is no horizontal surface",
-            "no horizontal surface (gap)",
+            "not supported: at X = 1.0, ahead of finger 2, surface 2 is a slope of +0.5000 "
+            "(dZ/dX), steeper than max_slope 0.3",
+            "too steep",
+        ),
+        (
+            "not supported: at X = 0.9, ahead of finger 2, there is no straight surface",
+            "no straight surface (gap)",
         ),
         (
             "surface 2 (Z = 0.4) is out of reach of every posture: lifting",

@@ -62,8 +62,8 @@ DEFAULT_TIME_LIMIT = 60.0
 DEFAULT_COUNT = 24
 """Cases per generator."""
 REASONS = (
-    ("is a slope", "slope"),
-    ("no horizontal surface", "no horizontal surface (gap)"),
+    ("steeper than max_slope", "too steep"),
+    ("no straight surface", "no straight surface (gap)"),
     ("out of reach of every posture", "out of reach of every posture"),
     ("same height", "flat joint"),
     ("not controllable", "not controllable"),

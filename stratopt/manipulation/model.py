@@ -495,7 +495,9 @@ class ManipulationModel(RelocationModel):
     @cached_property
     def _gradient_fns(self):
         return {
-            s.name: self._lambdify([sp.diff(s.level, TIP_X), sp.diff(s.level, TIP_Z)], (TIP_X, TIP_Z))
+            s.name: self._lambdify(
+                [sp.diff(s.level, TIP_X), sp.diff(s.level, TIP_Z)], (TIP_X, TIP_Z)
+            )
             for s in self.surfaces
         }
 

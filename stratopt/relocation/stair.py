@@ -86,16 +86,19 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
                 f"through the {e['points']} contacts (RMS residual {e['line_residual']:.1e}) |"
             )
     seen: set[float] = set()
+    joints = {d.data["edge"] for d in res.decisions if d.kind == "joint_found"}
     for s, e in est.items():
         true_x = None if e["edge"] is None else _true_edge(run, s, e["edge"])
         if true_x is None or true_x in seen:
             continue  # a riser shared by two surfaces has one row
         seen.add(true_x)
         b = e["edge_bracket"]
+        joint = e["edge"] in joints
         lines.append(
-            f"| edge of surface {s} (riser) | {e['edge']:.9f} | {true_x:.9f} | "
-            f"{abs(e['edge'] - true_x):.2e} | riser touch; bracket from the last valid contact "
-            f"[{b[0]:.4f}, {b[1]:.4f}] |"
+            f"| edge of surface {s} ({'joint' if joint else 'riser'}) | {e['edge']:.9f} | "
+            f"{true_x:.9f} | {abs(e['edge'] - true_x):.2e} | "
+            + ("crossing of the estimated lines" if joint else "riser touch")
+            + f"; bracket from the last valid contact [{b[0]:.4f}, {b[1]:.4f}] |"
         )
     return lines
 
