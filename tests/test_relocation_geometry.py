@@ -332,10 +332,10 @@ def test_suite_cases_are_seeded_and_follow_the_rule():
     )
 
 
-@pytest.mark.parametrize("index", [3, 12])
+@pytest.mark.parametrize("index", [3, 12, 1])
 def test_suite_feasible_case_solves(tmp_path, index):
-    """Feasible generated cases (index 3: one step up; 12: a step up, then a step down) are
-    solved and their plans re-simulate."""
+    """Feasible generated cases (index 3: one step up; 12: a step up, then a step down; 1: a
+    step up, then a ramp of slope 0.26) are solved and their plans re-simulate."""
     from benchmarks.relocation_suite.side import generate_cases
 
     case = generate_cases(0, index + 1)[index]
@@ -345,16 +345,20 @@ def test_suite_feasible_case_solves(tmp_path, index):
     assert chk.ok, chk.violations[:3]
 
 
-def test_suite_runner_refuses_and_simulates(tmp_path):
-    """The runner on an infeasible generated case (index 4: a rise too high): refused with its
-    reason, the written plan passes `stratopt simulate` (exit 0)."""
+@pytest.mark.parametrize(
+    ("index", "reason"), [(4, "out of reach of every posture"), (14, "too steep")]
+)
+def test_suite_runner_refuses_and_simulates(tmp_path, index, reason):
+    """The runner on an infeasible generated case (index 4: a rise too high; 14: a ramp steeper
+    than max_slope): refused with its reason, the written plan passes `stratopt simulate`
+    (exit 0)."""
     from benchmarks.relocation_suite.__main__ import run_case
     from benchmarks.relocation_suite.side import generate_cases
 
-    case = generate_cases(0, 5)[4]
+    case = generate_cases(0, index + 1)[index]
     row = run_case(case, "side", tmp_path, 120.0)
     assert not case.feasible
-    assert row.outcome == "refused" and row.reason == "out of reach of every posture"
+    assert row.outcome == "refused" and row.reason == reason
     assert row.simulate_exit == 0
 
 
