@@ -276,13 +276,14 @@ def test_too_steep_slope_is_refused_with_the_reason(tmp_path):
 
 def test_ramp_demo_solves_and_simulates(tmp_path):
     """The committed ramp demo (configs/stair_ramp.yaml): solve and simulate exit 0, both
-    fingers stand on each of the two slopes on the way."""
+    fingers stand on each of the two slopes on the way (each finger in turn on the ramp up)."""
     out = tmp_path / "out"
     proc = invoke_cli("solve", str(ROOT / "configs" / "stair_ramp.yaml"), "-o", str(out))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     plan = json.loads((out / "plan.json").read_text())
     assert plan["status"] == "converged"
-    assert {"S12_22", "S12_44"} <= set(plan["info"]["bottom_sequence"])
+    # finger 2 on the ramp up (S12_12), then finger 1 (S12_23); both on the ramp down (S12_44)
+    assert {"S12_12", "S12_23", "S12_44"} <= set(plan["info"]["bottom_sequence"])
     sim = invoke_cli("simulate", str(out / "plan.json"))
     assert sim.returncode == 0, sim.stdout + sim.stderr
 

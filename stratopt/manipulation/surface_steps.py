@@ -11,9 +11,10 @@ algorithm"):
 2. **Scan**: points every ``scan_spacing`` ahead of each finger, reached by LS on the bottom
    stratified system and run as a gait (lift ``gait_lift``); every segment is guarded. A riser
    touched at ``X_hit`` is probed (slide up to the top ``Z_top``, back off ``edge_margin``,
-   lower), a bump is lifted over, a step down is probed downward. Estimates: surface heights
-   (mean and spread of ``Z``), edges (bracketed by the last valid contact), plane normals
-   (:func:`~stratopt.manipulation.estimate.fit_line`).
+   lower), a bump is lifted over, a step down or a joint without a riser is probed downward.
+   The scan points lie on the estimated line of the surface. Estimates: surface lines (mean
+   point, slope from :func:`~stratopt.manipulation.estimate.fit_line` or the sensed normal),
+   edges (bracketed by the last valid contact; at a joint, the crossing of the two lines).
 3. **Relocation** of finger f onto surface a through ``S_{I-f}``: the target is the first point
    ``edge_margin`` past the estimated edge where every limit holds with margin; LS on the common
    stratum's own fields (required space: their span).
@@ -267,8 +268,9 @@ class SurfaceSteps(RelocationSteps):
 
     # ================================================================== estimates
     def surface_estimates(self) -> dict[str, SurfaceEstimate]:
-        """Surface heights from the contact points; edges from the obstacle hits; the surface's
-        plane normal from a total-least-squares line through its contact points."""
+        """Surface lines from the contact points (:class:`SurfaceEstimate`); edges from the
+        obstacle hits and joints; the plane normal from a total-least-squares line through the
+        contact points, or with one contact the normal sensed there."""
         out = {}
         for s in self.model.surface_names:
             pts = np.array([c.point for c in self.contacts if c.surface == s]).reshape(-1, 2)
