@@ -50,7 +50,6 @@ from stratopt.manipulation.model import (
 )
 from stratopt.manipulation.regrasp import (
     CARRIER_INPUTS,
-    FINGERS,
     HALF_SIDES,
     NONNEGATIVE_PARAMETERS,
     PALM_STATES,
@@ -423,6 +422,7 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
         spec.description,
         {sp.Symbol(k, real=True): v for k, v in params.items()},
         RegraspLoad(load.weight, load.palm_friction, load.min_normal_force, load.external_wrench),
+        spec.manipulation.fingers,
     )
 
 
@@ -504,9 +504,11 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
         model = _model_of(doc, problem_path, RegraspModel)
     x0 = _state_vector(doc, spec.start, "start", model.state_names)
 
+    fingers = model.finger_names
+
     def faces(key: str, raw: Mapping[str, str]) -> dict[str, str]:
-        if set(raw) != set(FINGERS):
-            raise doc.error((key,), f"expected a face for each finger {list(FINGERS)}")
+        if set(raw) != set(fingers):
+            raise doc.error((key,), f"expected a face for each finger {list(fingers)}")
         for f, a in raw.items():
             if a not in model.surface_names:
                 raise doc.error(
@@ -515,9 +517,9 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
         return dict(raw)
 
     start_faces, goal = faces("start_faces", spec.start_faces), faces("goal", spec.goal)
-    order = list(FINGERS) if spec.relocation_order is None else list(spec.relocation_order)
+    order = list(fingers) if spec.relocation_order is None else list(spec.relocation_order)
     for i, f in enumerate(order):
-        if f not in FINGERS:
+        if f not in fingers:
             raise doc.error(("relocation_order", i), f"unknown finger {f!r}")
 
     def palm_pose(key: str, raw) -> np.ndarray | None:
@@ -526,7 +528,7 @@ def load_regrasp_run(path: str | Path, model: RegraspModel | None = None) -> Rel
     tw = spec.object_twist
     twist = None if tw is None else (tw.v_x, tw.v_y, tw.omega, tw.duration)
     belief = _belief(doc, spec.belief, model.geometry.polygon)
-    for f in FINGERS:
+    for f in fingers:
         if not model.on_face(x0, f, start_faces[f], tol=START_FACE_TOLERANCE):
             raise doc.error(
                 ("start",),

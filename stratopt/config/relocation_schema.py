@@ -36,7 +36,7 @@ from stratopt.config.schema import (
     TimingOptions,
 )
 from stratopt.manipulation.model import LIMIT_KINDS
-from stratopt.manipulation.regrasp import CARRIER_INPUTS, REGRASP_KIND, RegraspLoad
+from stratopt.manipulation.regrasp import CARRIER_INPUTS, FINGER_COUNTS, REGRASP_KIND, RegraspLoad
 from stratopt.manipulation.regrasp_steps import STRING_OPTIONS, RegraspOptions
 from stratopt.manipulation.surface_steps import RelocationOptions
 
@@ -189,7 +189,9 @@ class RegraspSection(StrictModel):
     """The `manipulation:` section of a regrasp problem (model B)."""
 
     kind: Literal["regrasp"]
-    """Selects model B: a convex polygon regrasped across its edges by two fingers, palm on a carrier."""
+    """Selects model B: a convex polygon regrasped across its edges by two or three fingers, palm on a carrier."""
+    fingers: Literal[FINGER_COUNTS] = 2  # type: ignore[valid-type]
+    """Number of fingers, 2 or 3, named `"1"` ... `"n"` (states `x_i, y_i, h_i`, inputs `u_ix, u_iy, u_ih`). With three, two fingers in force closure may hold the object while the third relocates."""
     carrier_inputs: list[Literal[CARRIER_INPUTS]] = Field(  # type: ignore[valid-type]
         default_factory=lambda: list(CARRIER_INPUTS), min_length=1
     )

@@ -59,7 +59,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from itertools import product
+from itertools import combinations, product
 
 import numpy as np
 import sympy as sp
@@ -79,13 +79,29 @@ from stratopt.systems.strata import StratifiedSystem
 
 REGRASP_KIND = "regrasp"
 """Value of ``manipulation.kind`` that selects this model."""
-FINGERS = ("1", "2")
+FINGER_COUNTS = (2, 3)
+"""Numbers of fingers of model B (``manipulation.fingers``); fingers are named ``"1"`` ... ``"n"``."""
 PALM_STATES = ("x_p", "y_p", "th_p")
 OBJECT_STATES = ("x_o", "y_o", "th_o")
-FINGER_STATES = {"1": ("x_1", "y_1", "h_1"), "2": ("x_2", "y_2", "h_2")}
 CARRIER_INPUTS = ("v", "w")
 TWIST_INPUTS = ("v_x", "v_y", "omega")
-FINGER_INPUTS = {"1": ("u_1x", "u_1y", "u_1h"), "2": ("u_2x", "u_2y", "u_2h")}
+
+
+def finger_states(finger: str) -> tuple[str, str, str]:
+    """``(x_i, y_i, h_i)``: the tip of finger i in the palm plane and its height."""
+    return (f"x_{finger}", f"y_{finger}", f"h_{finger}")
+
+
+def finger_inputs(finger: str) -> tuple[str, str, str]:
+    """``(u_ix, u_iy, u_ih)``: the rates of a free finger i."""
+    return (f"u_{finger}x", f"u_{finger}y", f"u_{finger}h")
+
+
+def grasp_pairs(fingers: Sequence[str]) -> list[tuple[str, str]]:
+    """The pairs ``(i, j)``, ``i < j`` in the given order, of a set of fingers."""
+    return list(combinations(fingers, 2))
+
+
 REQUIRED_PARAMETERS = ("mu", "clearance", "corner_margin", "finger_gap", "reach")
 """Parameters a regrasp problem must declare besides the object (see :class:`RegraspModel`)."""
 HALF_SIDES = ("A", "B")
@@ -350,6 +366,25 @@ def force_closure_margin(
     return float(np.arctan(mu) - max(a1, a2))
 
 
+def grasp_closure_margin(
+    points: Sequence[Sequence[float]], inward_normals: Sequence[Sequence[float]], mu: float
+) -> float:
+    """Force-closure margin of ``k`` frictional point contacts in the plane (radians).
+
+    ``max`` over the pairs ``(i, j)`` of :func:`force_closure_margin` (``-pi`` for fewer than two
+    contacts). A grasp that contains a force-closure pair is in force closure (the other contacts
+    may carry zero force), so a positive value proves force closure; for three contacts it is a
+    sufficient condition only (three contacts can be in force closure with no pair that is).
+    """
+    return max(
+        (
+            force_closure_margin(points[i], inward_normals[i], points[j], inward_normals[j], mu)
+            for i, j in combinations(range(len(points)), 2)
+        ),
+        default=-float(np.pi),
+    )
+
+
 def best_face_closure(
     polygon: Polygon, a: str, b: str, mu: float, corner_margin: float, count: int
 ) -> tuple[float, list[np.ndarray]]:
@@ -449,6 +484,8 @@ class RegraspModel(RelocationModel):
     name, source, description : str
     load : RegraspLoad
         The load model of the contact forces (``manipulation.load`` in the problem file).
+    finger_count : int
+        ``n``, the number of fingers (:data:`FINGER_COUNTS`; ``manipulation.fingers``).
     """
 
     geometry: RegraspGeometry
@@ -458,6 +495,7 @@ class RegraspModel(RelocationModel):
     description: str = ""
     parameters: dict[sp.Symbol, float] = field(default_factory=dict)
     load: RegraspLoad = field(default_factory=RegraspLoad)
+    finger_count: int = 2
 
     kind = REGRASP_KIND
 
@@ -468,11 +506,19 @@ class RegraspModel(RelocationModel):
                 f"{self.source or self.name}: carrier_inputs must be [v] or [v, w], got "
                 f"{list(self.carrier_inputs)}"
             )
-        self.sym = {
-            n: sp.Symbol(n, real=True)
-            for n in (*PALM_STATES, *OBJECT_STATES, *FINGER_STATES["1"], *FINGER_STATES["2"])
-        }
-        names = [*self.carrier_inputs, *TWIST_INPUTS, *FINGER_INPUTS["1"], *FINGER_INPUTS["2"]]
+        if self.finger_count not in FINGER_COUNTS:
+            raise ModelError(
+                f"{self.source or self.name}: model B has {' or '.join(map(str, FINGER_COUNTS))} "
+                f"fingers, got {self.finger_count}"
+            )
+        fingers = self.finger_names
+        tips = [n for f in fingers for n in finger_states(f)]
+        self.sym = {n: sp.Symbol(n, real=True) for n in (*PALM_STATES, *OBJECT_STATES, *tips)}
+        names = [
+            *self.carrier_inputs,
+            *TWIST_INPUTS,
+            *(n for f in fingers for n in finger_inputs(f)),
+        ]
         self.usym = {n: sp.Symbol(n, real=True) for n in names}
 
     # ------------------------------------------------------------------ names
@@ -502,7 +548,8 @@ class RegraspModel(RelocationModel):
 
     @property
     def finger_names(self) -> tuple[str, ...]:
-        return FINGERS
+        """``"1"`` ... ``"n"``."""
+        return tuple(str(k + 1) for k in range(self.finger_count))
 
     @property
     def surface_names(self) -> tuple[str, ...]:
@@ -510,15 +557,19 @@ class RegraspModel(RelocationModel):
 
     # ------------------------------------------------------------------ strata
     def assignments(self) -> list[dict[str, str]]:
-        """Every ``{finger: face}``, bottom strata first, and ``{}`` (``S_0``, no contact)."""
-        faces = self.geometry.faces
-        out = [dict(zip(FINGERS, pair, strict=True)) for pair in product(faces, repeat=2)]
-        out += [{f: a} for f in FINGERS for a in faces]
-        out.append({})  # S_0: both fingers free, the object resting on the palm
-        return out
+        """Every ``{finger: face}`` of every finger set, the most contacts first: the bottom
+        strata (all ``n`` fingers in contact), then ``n - 1`` contacts, ..., ``{}`` (``S_0``, no
+        contact, the object resting on the palm); ``(m + 1)^n`` strata for ``m`` faces."""
+        fingers, faces = self.finger_names, self.geometry.faces
+        return [
+            dict(zip(held, pick, strict=True))
+            for k in range(len(fingers), -1, -1)
+            for held in combinations(fingers, k)
+            for pick in product(faces, repeat=k)
+        ]
 
     def _relative(self, finger: str) -> tuple[sp.Expr, sp.Expr]:
-        xs, ys, _ = (self.sym[n] for n in FINGER_STATES[finger])
+        xs, ys, _ = (self.sym[n] for n in finger_states(finger))
         return xs - self.sym["x_o"], ys - self.sym["y_o"]
 
     def _face_terms(self, finger: str, face: str) -> tuple[sp.Expr, sp.Expr]:
@@ -545,7 +596,7 @@ class RegraspModel(RelocationModel):
         if centre != 0.0:
             s = s - sp.Float(centre)
         lm = sp.Float(g.half_length(face) - g.corner_margin)
-        h = self.sym[FINGER_STATES[finger][2]]
+        h = self.sym[finger_states(finger)[2]]
         poly = g.polygon
         beside = [
             -self.contact_level(finger, b) for b in (poly.previous_face(face), poly.next_face(face))
@@ -557,8 +608,7 @@ class RegraspModel(RelocationModel):
         X, U = self.sym, self.usym
         zero = sp.Integer(0)
         rates = dict.fromkeys(self.sym, zero)
-        both = len(assignment) == len(FINGERS)
-        if both:
+        if len(assignment) == self.finger_count:
             v = U["v"]
             rates["x_p"] = sp.cos(X["th_p"]) * v
             rates["y_p"] = sp.sin(X["th_p"]) * v
@@ -566,14 +616,14 @@ class RegraspModel(RelocationModel):
                 rates["th_p"] = U["w"]
             vx, vy, om = U["v_x"], U["v_y"], U["omega"]
             rates["x_o"], rates["y_o"], rates["th_o"] = vx, vy, om
-            for f in FINGERS:
-                xs, ys, _ = FINGER_STATES[f]
+            for f in self.finger_names:
+                xs, ys, _ = finger_states(f)
                 rates[xs] = vx - om * (X[ys] - X["y_o"])
                 rates[ys] = vy + om * (X[xs] - X["x_o"])
         else:
-            for f in FINGERS:
+            for f in self.finger_names:
                 if f not in assignment:
-                    for sname, uname in zip(FINGER_STATES[f], FINGER_INPUTS[f], strict=True):
+                    for sname, uname in zip(finger_states(f), finger_inputs(f), strict=True):
                         rates[sname] = U[uname]
         return sp.Matrix([rates[n] for n in self.sym])
 
@@ -593,11 +643,14 @@ class RegraspModel(RelocationModel):
         """
         system = self.build_system(checked=False)
         x = sp.Matrix(self.states)
+        gradients = {c: sp.Matrix([k.level]).jacobian(x) for c, k in system.contacts.items()}
+        simplified: dict[sp.Expr, sp.Expr] = {}  # many strata share a rate: simplify it once
         for name, st in system.strata.items():
             for c in sorted(st.contacts):
-                rate = sp.simplify(
-                    (sp.Matrix([system.contacts[c].level]).jacobian(x) * st.dynamics)[0]
-                )
+                raw = (gradients[c] * st.dynamics)[0]
+                if raw not in simplified:
+                    simplified[raw] = sp.simplify(raw)
+                rate = simplified[raw]
                 if rate != 0:
                     raise ModelError(
                         f"{self.source or self.name}: stratum {name} leaves contact {c} "
@@ -617,11 +670,11 @@ class RegraspModel(RelocationModel):
 
     def tip(self, x: np.ndarray, finger: str) -> np.ndarray:
         """Tip position ``p_i`` in the palm frame."""
-        i = self.state_index(FINGER_STATES[finger][0])
+        i = self.state_index(finger_states(finger)[0])
         return np.array([x[i], x[i + 1]])
 
     def height(self, x: np.ndarray, finger: str) -> float:
-        return float(x[self.state_index(FINGER_STATES[finger][2])])
+        return float(x[self.state_index(finger_states(finger)[2])])
 
     def to_object(self, x: np.ndarray, point: np.ndarray) -> np.ndarray:
         """Palm-frame point in the object frame: ``R(th_o)^T (p - o)``."""
@@ -673,34 +726,37 @@ class RegraspModel(RelocationModel):
         return self.on_face(x, finger, surface, tol)
 
     def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
-        """``force_closure_margin`` (:meth:`grasp_margin`) where both fingers hold the object."""
-        if len(assignment) != len(FINGERS):
+        """``force_closure_margin`` (:meth:`grasp_margin`) where two or more fingers are in
+        contact."""
+        if len(assignment) < 2:
             return {}
         return {"force_closure_margin": self.grasp_margin(x, assignment)}
 
     def path_constraints(self, segments: Sequence[Segment]) -> list[PathConstraint]:
         """Clearance of every free tip and the limits in squared form (refinement rows).
 
-        Clearance of tip i: ``max(phi_{i,1}, ..., phi_{i,4}, h_i) >= 0`` (outside the footprint
-        or above the top) on the segments where it is free; limits ``|p_1 - p_2|^2 - gap^2 >= 0``
-        and ``reach^2 - |p_i|^2 >= 0`` on every segment.
+        Clearance of tip i: ``max(phi_{i,1}, ..., phi_{i,m}, h_i) >= 0`` (outside the footprint
+        or above the top) on the segments where it is free; limits ``|p_i - p_j|^2 - gap^2 >= 0``
+        for every pair and ``reach^2 - |p_i|^2 >= 0`` on every segment.
         """
         g = self.geometry
         out: list[PathConstraint] = []
         tips = {}
-        for f, (xs, ys, hs) in FINGER_STATES.items():
+        for f in self.finger_names:
+            xs, ys, hs = finger_states(f)
             tips[f] = (self.sym[xs], self.sym[ys])
             free = free_segments(self, segments, f)
             if free:
                 pieces = (*(self.contact_level(f, a) for a in g.faces), self.sym[hs])
                 out.append(PathConstraint(f"{CLEARANCE_PREFIX} finger {f} / object", pieces, free))
-        (x1, y1), (x2, y2) = tips["1"], tips["2"]
-        out.append(
-            PathConstraint(
-                "limit no_collision (squared)",
-                ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
+        for i, j in grasp_pairs(self.finger_names):
+            (x1, y1), (x2, y2) = tips[i], tips[j]
+            out.append(
+                PathConstraint(
+                    f"limit no_collision {i}-{j} (squared)",
+                    ((x1 - x2) ** 2 + (y1 - y2) ** 2 - g.finger_gap**2,),
+                )
             )
-        )
         for f, (x, y) in tips.items():
             out.append(PathConstraint(f"limit reach_{f} (squared)", (g.reach**2 - x**2 - y**2,)))
         return out
@@ -742,13 +798,13 @@ class RegraspModel(RelocationModel):
         return RegraspSteps(driver)
 
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
-        """Force-closure margin of the current two-finger grasp (true normals)."""
-        if len(assignment) != len(FINGERS):
-            return -float(np.pi)
+        """Force-closure margin of the fingers in contact (:func:`grasp_closure_margin`, true
+        normals; ``-pi`` with fewer than two contacts)."""
         _, th = self.object_pose(x)
-        pts = [self.tip(x, f) for f in FINGERS]
-        ns = [-(rotation(th) @ self.geometry.polygon.normal(assignment[f])) for f in FINGERS]
-        return force_closure_margin(pts[0], ns[0], pts[1], ns[1], self.geometry.mu)
+        held = sorted(assignment)
+        pts = [self.tip(x, f) for f in held]
+        ns = [-(rotation(th) @ self.geometry.polygon.normal(assignment[f])) for f in held]
+        return grasp_closure_margin(pts, ns, self.geometry.mu)
 
     def contact_forces(
         self,
@@ -757,22 +813,24 @@ class RegraspModel(RelocationModel):
         twist: Sequence[float] = (0.0, 0.0, 0.0),
         inward_normals: Mapping[str, np.ndarray] | None = None,
     ) -> ContactForces:
-        """Quasi-static forces of the two contacts at ``x`` (:mod:`stratopt.manipulation.forces`).
+        """Quasi-static forces of the contacts of ``assignment`` (two or more, in finger order) at
+        ``x`` (:mod:`stratopt.manipulation.forces`).
 
         The load is the palm friction of the object sliding with ``twist`` (``(v_x, v_y, omega)``
         relative to the palm; zero at rest) plus the external wrench of :class:`RegraspLoad`
         (object frame, rotated into the palm frame). ``inward_normals`` (palm frame) default to
         the true ones, ``-R(th_o) n_a``.
         """
-        if set(assignment) != set(FINGERS):
-            raise ModelError("contact forces need both fingers in contact")
+        held = sorted(assignment)
+        if len(held) < 2:
+            raise ModelError("contact forces need two or more fingers in contact")
         o, th = self.object_pose(x)
         R = rotation(th)
-        pts = np.array([self.tip(x, f) for f in FINGERS])
+        pts = np.array([self.tip(x, f) for f in held])
         if inward_normals is None:
-            ns = np.array([-(R @ self.geometry.polygon.normal(assignment[f])) for f in FINGERS])
+            ns = np.array([-(R @ self.geometry.polygon.normal(assignment[f])) for f in held])
         else:
-            ns = np.array([np.asarray(inward_normals[f], dtype=float) for f in FINGERS])
+            ns = np.array([np.asarray(inward_normals[f], dtype=float) for f in held])
         ld, g = self.load, self.geometry
         w = palm_friction_wrench(o, th, g.polygon, twist, ld.palm_friction, ld.weight)
         ext = np.asarray(ld.external_wrench, dtype=float)
@@ -780,13 +838,14 @@ class RegraspModel(RelocationModel):
         return min_norm_contact_forces(pts, ns, g.mu, w, ld.min_normal_force, o)
 
     def limit_values(self, x: np.ndarray) -> dict[str, float]:
-        """``no_collision = |p_1 - p_2| - finger_gap`` and ``reach_i = reach - |p_i|`` (>= 0)."""
+        """``no_collision = min_{i<j} |p_i - p_j| - finger_gap`` and ``reach_i = reach - |p_i|``
+        (each >= 0 where allowed)."""
         g = self.geometry
-        p1, p2 = self.tip(x, "1"), self.tip(x, "2")
+        p = {f: self.tip(x, f) for f in self.finger_names}
+        gaps = (float(np.linalg.norm(p[i] - p[j])) for i, j in grasp_pairs(self.finger_names))
         return {
-            "no_collision": float(np.linalg.norm(p1 - p2) - g.finger_gap),
-            "reach_1": float(g.reach - np.linalg.norm(p1)),
-            "reach_2": float(g.reach - np.linalg.norm(p2)),
+            "no_collision": min(gaps) - g.finger_gap,
+            **{f"reach_{f}": float(g.reach - np.linalg.norm(p[f])) for f in self.finger_names},
         }
 
 
@@ -821,7 +880,7 @@ def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSim
             min_fn = min(min_fn, float(np.min(cf.normal)))
             max_f = max(max_f, float(np.max(np.linalg.norm(cf.forces, axis=1))))
             _, th = model.object_pose(y)
-            for f, F in zip(FINGERS, cf.forces, strict=True):
+            for f, F in zip(sorted(faces), cf.forces, strict=True):
                 by_face[faces[f]].append((rotation(th).T @ F).tolist())
             if k == len(ys) // 2:
                 rows.append(
@@ -829,6 +888,7 @@ def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSim
                         "segment": i,
                         "label": seg.label,
                         "stratum": seg.stratum,
+                        "fingers": sorted(faces),
                         "twist": list(twist),
                         "forces": cf.forces.tolist(),
                         "normal": cf.normal.tolist(),

@@ -42,11 +42,11 @@ from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estima
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
-    FINGER_INPUTS,
-    FINGERS,
     Polygon,
     best_face_closure,
-    force_closure_margin,
+    finger_inputs,
+    grasp_closure_margin,
+    grasp_pairs,
     rotation,
 )
 from stratopt.plan import Segment
@@ -79,6 +79,12 @@ GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
 REFUSED = "refused"
 """Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
+
+
+def _and(items) -> str:
+    """``"a"``, ``"a and b"``, ``"a, b and c"``."""
+    items = [str(i) for i in items]
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
 class MotionBlockedError(RelocationError):
@@ -167,7 +173,8 @@ class RegraspSteps(RelocationSteps):
         self.geometry = self.model.geometry
         self.belief: Polygon = self.run.belief
         """The believed object (the planner's prior; faces named as the true object's)."""
-        self.max_loops = len(FINGERS) * len(self.belief.faces)
+        self.fingers = self.model.finger_names
+        self.max_loops = len(self.fingers) * len(self.belief.faces)
         self.faces = dict(sorted(self.run.start_faces.items()))
         self.face_est: dict[str, FaceEstimate] = {}
         self.corners: dict[str, dict] = {}
@@ -183,6 +190,14 @@ class RegraspSteps(RelocationSteps):
 
     def assignment(self) -> dict[str, str]:
         return dict(self.faces)
+
+    def _others(self, finger: str) -> list[str]:
+        """The fingers other than ``finger``."""
+        return [f for f in self.fingers if f != finger]
+
+    def _holders(self, finger: str) -> list[str]:
+        """The other fingers in contact (those that hold the object while ``finger`` moves)."""
+        return [f for f in self._others(finger) if f in self.faces]
 
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
@@ -201,7 +216,7 @@ class RegraspSteps(RelocationSteps):
         )
 
     def _grasp_label(self) -> str:
-        if len(self.faces) == len(FINGERS) and self._estimated_margin() > 0:
+        if self._estimated_margin() > 0:
             return "held: grasp in force closure"
         return "contact: object rests on the palm"
 
@@ -210,12 +225,14 @@ class RegraspSteps(RelocationSteps):
         return np.array(est.normal) if est else self.belief.normal(face)
 
     def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
+        """:func:`~stratopt.manipulation.regrasp.grasp_closure_margin` of the fingers of
+        ``faces`` (default: those in contact) at their points (``q`` overrides some) with the
+        estimated normals; ``-pi`` with fewer than two contacts."""
         faces = dict(faces or self.faces)
-        if len(faces) != len(FINGERS):
-            return -float(np.pi)
-        qs = q or {f: self._q(f) for f in FINGERS}
-        ns = {f: -self._estimated_normal(faces[f]) for f in FINGERS}
-        return force_closure_margin(qs["1"], ns["1"], qs["2"], ns["2"], self.geometry.mu)
+        held = sorted(faces)
+        qs = {**{f: self._q(f) for f in held}, **(q or {})}
+        ns = [-self._estimated_normal(faces[f]) for f in held]
+        return grasp_closure_margin([qs[f] for f in held], ns, self.geometry.mu)
 
     # --------------------------------------------------------------- sensing
     def _approach(
@@ -491,15 +508,14 @@ class RegraspSteps(RelocationSteps):
             ) from None
 
     def _path_problems(
-        self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
+        self, finger: str, path: list[tuple[np.ndarray, float]], moving: tuple[str, ...] = ()
     ) -> list[str]:
-        """Check a polyline of (object-frame point, height) against the estimated object and, with
-        ``other_fixed``, the other finger at its current point; returns the reasons it fails
-        (empty when it is fine)."""
+        """Check a polyline of (object-frame point, height) against the estimated object and the
+        other fingers at their current points (except those ``moving`` with it); returns the
+        reasons it fails (empty when it is fine)."""
         believed = self._believed_polygon()
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
-        gap = self.geometry.finger_gap + self.opts.collision_margin if other_fixed else -1.0
+        fixed = {f: self._q(f) for f in self._others(finger) if f not in moving}
+        gap = self.geometry.finger_gap + self.opts.collision_margin
         out = []
 
         def clear_at(q, h):
@@ -517,11 +533,12 @@ class RegraspSteps(RelocationSteps):
                 if clear < need:
                     out.append(f"cuts the object (clearance {clear:.4f} at {np.round(q, 4)})")
                     break
-                if np.linalg.norm(q - q_other) < gap:
-                    out.append(
-                        f"collides with finger {other} (distance "
-                        f"{np.linalg.norm(q - q_other):.4f} < {gap:.4f})"
-                    )
+                near = [(f, float(np.linalg.norm(q - p))) for f, p in fixed.items()]
+                near = [(f, d) for f, d in near if d < gap]
+                if near:
+                    out += [
+                        f"collides with finger {f} (distance {d:.4f} < {gap:.4f})" for f, d in near
+                    ]
                     break
         return list(dict.fromkeys(out))
 
@@ -534,21 +551,21 @@ class RegraspSteps(RelocationSteps):
         along = self._along(a, b)
         length = 2 * self._believed_polygon().half_length(b)
         naive = corner + along * self.opts.target_margin
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
+        holders = self._holders(finger)
         faces_after = {**self.faces, finger: b}
         opposite = (
-            len(faces_after) == 2
-            and faces_after[other] == self.run.goal[other]
-            and self._can_close(faces_after[other], b)
+            len(faces_after) == len(self.fingers)
+            and all(faces_after[o] == self.run.goal[o] for o in holders)
+            and self._can_close(faces_after.values())
         )
-        margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
+        margin = self._estimated_margin(faces_after, {finger: naive})
+        with_ = _and(f"finger {o} on face {faces_after[o]}" for o in holders)
         self._decide(
             3,
             "target",
             f"target on face {b}: {self.opts.target_margin} past the estimated corner {cname} "
             f"at {np.round(naive, 5).tolist()} (object frame); estimated force-closure margin "
-            f"with finger {other} on face {faces_after[other]}: {np.degrees(margin):.2f} deg",
+            f"with {with_}: {np.degrees(margin):.2f} deg",
             finger,
             target=naive.tolist(),
             margin=margin,
@@ -559,11 +576,12 @@ class RegraspSteps(RelocationSteps):
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
         cands = [corner + along * tau for tau in taus]
-        margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
+        margins = [self._estimated_margin(faces_after, {finger: c}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
             raise RelocationError(
-                f"no point of face {b} gives a force-closure grasp with finger {other} "
+                f"no point of face {b} gives a force-closure grasp with "
+                f"{_and(f'finger {o}' for o in holders)} "
                 f"(best {np.degrees(margins[k]):.2f} deg)"
             )
         self._decide(
@@ -581,10 +599,15 @@ class RegraspSteps(RelocationSteps):
         )
         return cands[k]
 
+    def _blocker(self, finger: str, target: np.ndarray) -> str:
+        """The finger in contact nearest to ``target`` (the one a step-5 strategy moves)."""
+        return min(self._holders(finger), key=lambda f: float(np.linalg.norm(self._q(f) - target)))
+
     def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
-        """Step 5 (collision): the other finger gaits away on its own face first, until it keeps
-        ``finger_gap + collision_margin`` from the target and from the direct path to it."""
-        other = next(f for f in FINGERS if f != finger)
+        """Step 5 (collision): the blocking finger (:meth:`_blocker`) gaits away on its own face
+        first, until it keeps ``finger_gap + collision_margin`` from the target and from the
+        direct path to it, and from every other finger."""
+        other = self._blocker(finger, target)
         face = self.faces[other]
         t = self.belief.tangent(face)
         gap = self.geometry.finger_gap + self.opts.collision_margin
@@ -620,11 +643,13 @@ class RegraspSteps(RelocationSteps):
                     f"{gap:.4f} of clearance)"
                 )
             q_s = n_est * off + t_est * s
-            if np.linalg.norm(q_s - q_finger) < gap:
-                raise RelocationError(
-                    f"alternate: moving finger {other} away along face {face} brings it within "
-                    f"{np.linalg.norm(q_s - q_finger):.4f} < {gap:.4f} of finger {finger}"
-                )
+            for f in self._others(other):
+                d = float(np.linalg.norm(q_s - self._q(f)))
+                if d < gap:
+                    raise RelocationError(
+                        f"alternate: moving finger {other} away along face {face} brings it "
+                        f"within {d:.4f} < {gap:.4f} of finger {f}"
+                    )
             points.append(s)
         self._decide(
             5,
@@ -654,13 +679,14 @@ class RegraspSteps(RelocationSteps):
         t_b = np.array([-n_b[1], n_b[0]])
         return t_b if b == self.belief.next_face(a) else -t_b
 
-    def _can_close(self, a: str, b: str) -> bool:
-        """Fingers on faces a and b may be in force closure: some pair of their points is
-        (:meth:`face_closure` > 0; for a rectangle with mu < 1: exactly the opposite faces)."""
-        return a != b and self.face_closure(a, b)[0] > 0
+    def _can_close(self, faces) -> bool:
+        """Fingers on ``faces`` may be in force closure: some pair of distinct faces has a pair of
+        points that is (:meth:`face_closure` > 0; for a rectangle with mu < 1: two opposite
+        faces)."""
+        return any(a != b and self.face_closure(a, b)[0] > 0 for a, b in grasp_pairs(list(faces)))
 
     def _route(
-        self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
+        self, finger: str, a: str, b: str, target: np.ndarray, moving: tuple[str, ...] = ()
     ) -> tuple[list[tuple[np.ndarray, float]], str, np.ndarray, np.ndarray]:
         """Step 3/5 route of ``finger`` from its point on face a to the standoff point of
         ``target`` on face b: direct, or (when the direct motion cuts the estimated object) around
@@ -674,7 +700,7 @@ class RegraspSteps(RelocationSteps):
         h = -self.opts.grip_depth
         q0 = self._q(finger)
         direct = [(q0, h), (standoff, h)]
-        problems = self._path_problems(finger, direct, other_fixed)
+        problems = self._path_problems(finger, direct, moving)
         if not problems:
             return direct, "relocation (direct)", standoff, n_b
         corner = self._corner_estimate(self.belief.corner_name(a, b))
@@ -692,7 +718,7 @@ class RegraspSteps(RelocationSteps):
         first = self.opts.obstacle_strategy
         order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
         for k in order:
-            reasons = self._path_problems(finger, routes[k], other_fixed)
+            reasons = self._path_problems(finger, routes[k], moving)
             if not reasons:
                 self._decide(
                     5,
@@ -718,11 +744,10 @@ class RegraspSteps(RelocationSteps):
         )
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
-        other = next(f for f in FINGERS if f != finger)
+        holders = self._holders(finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = (
-            other in self.faces and self.belief.adjacent(self.faces[other], b) and margin_true <= 0
-        )
+        adjacent = any(self.belief.adjacent(self.faces[o], b) for o in holders) and margin_true <= 0
+        in_air = [o for o in self._others(finger) if o not in self.faces]
         self._decide(
             3,
             "relocated",
@@ -730,12 +755,13 @@ class RegraspSteps(RelocationSteps):
             f"{self.belief.corner_name(a, b)} onto "
             f"face {b} at {np.round(q, 5).tolist()} via {how}; "
             + (
-                f"fingers on adjacent faces {self.faces[other]} and {b}: not a force-closure "
-                f"grasp (margin {np.degrees(margin_true):.2f} deg), the object rests on the palm"
+                f"fingers on adjacent faces {_and([*(self.faces[o] for o in holders), b])}: not "
+                f"a force-closure grasp (margin {np.degrees(margin_true):.2f} deg), the object "
+                "rests on the palm"
                 if adjacent
                 else f"force-closure margin {np.degrees(margin_true):.2f} deg"
-                if other in self.faces
-                else f"finger {other} still in the air"
+                if holders
+                else f"finger{'s' if len(in_air) > 1 else ''} {_and(in_air)} still in the air"
             ),
             finger,
             margin=margin_true,
@@ -751,13 +777,14 @@ class RegraspSteps(RelocationSteps):
         target = self._choose_target(finger, a, b)
         n_b = self._side_normal(a, b)
         standoff = target + n_b * self.opts.standoff
-        other = next(f for f in FINGERS if f != finger)
         gap = self.geometry.finger_gap + self.opts.collision_margin
-        if (
-            np.linalg.norm(target - self._q(other)) < gap
-            or np.linalg.norm(standoff - self._q(other)) < gap
-        ):
-            problems = [f"would end within {gap:.4f} of finger {other}"]
+        near = [
+            o
+            for o in self._others(finger)
+            if min(np.linalg.norm(target - self._q(o)), np.linalg.norm(standoff - self._q(o))) < gap
+        ]
+        if near:
+            problems = [f"would end within {gap:.4f} of finger {o}" for o in near]
             if self._resolve_collision(finger, target, problems):
                 return True
         h = -self.opts.grip_depth
@@ -790,7 +817,7 @@ class RegraspSteps(RelocationSteps):
         False when the other finger was moved away (alternation) and ``finger`` is still to move.
         Raises when no strategy works, naming what blocked each.
         """
-        other = next(f for f in FINGERS if f != finger)
+        other = self._blocker(finger, target)
         strategy = self.opts.collision_strategy
         if strategy == "alternate":
             self._alternate(finger, target, problems)
@@ -836,6 +863,7 @@ class RegraspSteps(RelocationSteps):
         gap = self.geometry.finger_gap + self.opts.collision_margin
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
+        fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
         P = self.belief
         t1 = (
             self._corner_estimate(P.corner_name(a[first], b[first]))
@@ -847,12 +875,12 @@ class RegraspSteps(RelocationSteps):
         taus = np.linspace(
             self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
         )
-        opposite = self._can_close(b[first], b[second])
-        faces_after = {first: b[first], second: b[second]}
+        faces_after = {**self.faces, **b}
+        opposite = self._can_close(faces_after.values())
         best, best_score = None, -np.inf
         for tau in taus:
             c = corner2 + along2 * tau
-            if np.linalg.norm(c - t1) < gap:
+            if min(np.linalg.norm(c - p) for p in [t1, *fixed]) < gap:
                 continue
             score = (
                 self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -tau
@@ -931,14 +959,17 @@ class RegraspSteps(RelocationSteps):
         self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
     ) -> str | None:
         """Why the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
-        frame, both fingers) would break a limit, or None: the smallest distance of the two tips
-        over the motion (exact for straight synchronous motions) against ``finger_gap``, and
+        frame, every finger) would break a limit, or None: the smallest distance of every pair of
+        tips over the motion (exact for straight synchronous motions) against ``finger_gap``, and
         ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
         g = self.geometry
-        d = self._segment_min_distance(starts["1"], ends["1"], starts["2"], ends["2"])
+        d = min(
+            self._segment_min_distance(starts[i], ends[i], starts[j], ends[j])
+            for i, j in grasp_pairs(self.fingers)
+        )
         if d < g.finger_gap - LIMIT_TOLERANCE:
             return f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})"
-        for f in FINGERS:
+        for f in self.fingers:
             r = float(np.linalg.norm(ends[f]))
             if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
                 return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
@@ -949,27 +980,28 @@ class RegraspSteps(RelocationSteps):
         ``-n`` before it comes within ``finger_gap`` of the other finger (where it is): with
         ``r = p(q) - p_other`` and the palm-frame direction ``N = R(th_o) n``, the first root of
         ``|r - N t|^2 = gap^2``, ``t_1 = r.N - sqrt((r.N)^2 - |r|^2 + gap^2)``, when it lies in
-        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there."""
+        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there. With
+        several other fingers: the smallest such depth."""
         m = self.model
-        other = next(f for f in FINGERS if f != finger)
         _, th = m.object_pose(self.x)
-        r = m.to_palm(self.x, q) - m.tip(self.x, other)
         N = rotation(th) @ np.asarray(n, dtype=float)
         gap = self.geometry.finger_gap
-        if float(r @ r) < gap**2:
-            return 0.0
-        rn = float(r @ N)
-        disc = rn**2 - float(r @ r) + gap**2
-        if disc <= 0.0:
-            return depth
-        t1 = rn - float(np.sqrt(disc))
-        return depth if t1 < 0.0 else min(depth, t1 - LIMIT_TOLERANCE)
+        for other in self._others(finger):
+            r = m.to_palm(self.x, q) - m.tip(self.x, other)
+            if float(r @ r) < gap**2:
+                return 0.0
+            rn = float(r @ N)
+            disc = rn**2 - float(r @ r) + gap**2
+            t1 = rn - float(np.sqrt(disc)) if disc > 0.0 else -1.0
+            if t1 >= 0.0:
+                depth = min(depth, t1 - LIMIT_TOLERANCE)
+        return depth
 
     def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
         """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
         object at rest) of ``finger``, the other finger where it is; nothing is executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        pos = {f: m.tip(self.x, f) for f in self.fingers}
         for q in points:
             new = {**pos, finger: m.to_palm(self.x, q)}
             why = self._limit_problem(pos, new)
@@ -985,7 +1017,7 @@ class RegraspSteps(RelocationSteps):
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        pos = {f: m.tip(self.x, f) for f in self.fingers}
         why = self._limit_problem(
             pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
         )
@@ -1006,7 +1038,7 @@ class RegraspSteps(RelocationSteps):
             if f in self.faces:
                 raise RelocationError(f"finger {f} is in contact; release it first")
             rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
-            for name, r in zip(FINGER_INPUTS[f], rates, strict=True):
+            for name, r in zip(finger_inputs(f), rates, strict=True):
                 u[m.input_index(name)] = r
             ix = m.state_index(f"x_{f}")
             x[ix : ix + 2] = ends[f][0]
@@ -1034,7 +1066,7 @@ class RegraspSteps(RelocationSteps):
         try:
             for f in (first, second):
                 routes[f], hows[f], standoffs[f], normals[f] = self._route(
-                    f, a[f], b[f], targets[f], other_fixed=False
+                    f, a[f], b[f], targets[f], moving=(first, second)
                 )
             legs, delay, dmin = self._schedule(routes, (first, second), standoffs)
         except RelocationError:
@@ -1090,8 +1122,8 @@ class RegraspSteps(RelocationSteps):
             return [a]
         if P.adjacent(a, b):
             return [a, b]
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
+        others = self._others(finger)
+        q_others = [self._q(f) for f in others]
         paths = {}
         for step in (P.next_face, P.previous_face):
             path = [a]
@@ -1101,8 +1133,9 @@ class RegraspSteps(RelocationSteps):
         shortest = min(len(p) for p in paths.values())
         scores = {
             m: min(
-                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q_other))
+                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q))
                 for u, v in zip(path[:-1], path[1:], strict=True)
+                for q in q_others
             )
             for m, path in paths.items()
             if len(path) == shortest
@@ -1119,7 +1152,8 @@ class RegraspSteps(RelocationSteps):
             f"sequence of relocations {' -> '.join(path)} across corners "
             f"{', '.join(corners[:-1])} and {corners[-1]} (the corners of face"
             f"{'s' if len(path) > 3 else ''} {', '.join(path[1:-1])} keep "
-            f"{scores[m]:.4f} from finger {other}; via face {via}: "
+            f"{scores[m]:.4f} from finger{'s' if len(others) > 1 else ''} {_and(others)}; via "
+            f"face {via}: "
             + (
                 f"{min(scores.values()):.4f})"
                 if via in scores
@@ -1190,7 +1224,10 @@ class RegraspSteps(RelocationSteps):
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
         margin = self.model.grasp_margin(self.x, self.faces)
-        if len(self.faces) != 2 or self._estimated_margin() < self.opts.min_force_closure_margin:
+        if (
+            len(self.faces) != len(self.fingers)
+            or self._estimated_margin() < self.opts.min_force_closure_margin
+        ):
             self._decide(
                 1,
                 "palm_refused",
@@ -1235,7 +1272,7 @@ class RegraspSteps(RelocationSteps):
         o, th = m.object_pose(x)
         o1 = o + np.array([vx, vy]) * T
         R = rotation(om * T)
-        for f in FINGERS:
+        for f in self.fingers:
             i = m.state_index(f"x_{f}")
             x[i : i + 2] = o1 + R @ (x[i : i + 2] - o)
         io = m.state_index("x_o")
@@ -1253,7 +1290,7 @@ class RegraspSteps(RelocationSteps):
 
     # --------------------------------------------------------------- the driver's hooks
     def start(self) -> str:
-        for f in FINGERS:
+        for f in self.fingers:
             self._sense(f, self.faces[f], self._q(f), "contact")
         margin0 = self.model.grasp_margin(self.x, self.faces)
         self._decide(
@@ -1283,27 +1320,28 @@ class RegraspSteps(RelocationSteps):
         whose face lies out of reach of the palm at the start (``refused``) and a carrier that fails the rank condition when the run moves the palm
         (``not_controllable``, with the reachable directions)."""
         goal = self.run.goal
-        best, _ = self.face_closure(*(goal[f] for f in FINGERS))
+        gf = [goal[f] for f in self.fingers]
+        pairs = grasp_pairs(gf)
+        best = max(self.face_closure(a, b)[0] for a, b in pairs)
         need = self.opts.min_force_closure_margin
         if best < need:
-            a, b = (goal[f] for f in FINGERS)
             why = (
                 "the same face"
-                if a == b
+                if len(set(gf)) == 1
                 else "adjacent faces"
-                if self.belief.adjacent(a, b)
+                if all(a == b or self.belief.adjacent(a, b) for a, b in pairs)
                 else "faces"
             )
             msg = (
                 f"refused before any motion: no force closure at the goal: the fingers on {why} "
-                f"{a} and {b}, where no pair of contact points is a force-closure grasp with mu = "
+                f"{_and(gf)}, where no pair of contact points is a force-closure grasp with mu = "
                 f"{self.geometry.mu} (best estimated margin {np.degrees(best):.2f} deg < "
                 f"min_force_closure_margin {np.degrees(need):.2f} deg)"
             )
             self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
             raise RelocationError(msg, REFUSED)
         reach = self.geometry.reach
-        for f in FINGERS if self.run.object_twist is None else ():  # a twist moves the object
+        for f in self.fingers if self.run.object_twist is None else ():  # a twist moves the object
             a = goal[f]
             near = min(
                 float(np.linalg.norm(self.model.to_palm(self.x, q)))
@@ -1368,14 +1406,15 @@ class RegraspSteps(RelocationSteps):
         Change of relocation order (step 4): when the next face of ``finger`` is the face the
         other finger holds and the other finger still has to leave it, the other finger's next
         relocation comes first (decision ``relocation_order``)."""
-        other = next(f for f in FINGERS if f != finger)
         chain = self.chains[finger]
         nxt = chain[chain.index(self.faces[finger]) + 1]
-        if (
-            other in self.chains
-            and self.faces.get(other) == nxt
-            and self.faces[other] != self.run.goal[other]
-        ):
+        leaving = [
+            o
+            for o in self._others(finger)
+            if o in self.chains and self.faces.get(o) == nxt and self.faces[o] != self.run.goal[o]
+        ]
+        if leaving:
+            other = leaving[0]
             self._decide(
                 4,
                 "relocation_order",
@@ -1407,7 +1446,7 @@ class RegraspSteps(RelocationSteps):
         if goal is not None and not self._palm(goal, "step 1"):
             raise RelocationError(self.decisions[-1].message)
         return (
-            f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
+            f"fingers on faces {_and(self.faces[f] for f in self.fingers)} in force closure "
             f"(margin {np.degrees(margin):.2f} deg)"
         )
 

@@ -31,10 +31,12 @@ from stratopt.manipulation.estimate import (
     pose_truth,
 )
 from stratopt.manipulation.figures import plot_strata_sequence
-from stratopt.manipulation.regrasp import FINGERS, Polygon, rotation
+from stratopt.manipulation.regrasp import Polygon, rotation
 from stratopt.report.animate import write_animation
 
 FIGURE_DPI = 130
+FINGER_COLOURS = ("tab:blue", "tab:red", "tab:green")
+"""Colours of fingers 1, 2, 3 in the figures."""
 GIF_FRAMES = 120
 GIF_FPS = 12
 GIF_DPI = 90
@@ -42,7 +44,6 @@ GIF_MARGIN = 0.08
 """World-frame margin around the object's and the palm's path in the animation."""
 GIF_AXIS = 0.04
 """Length of the palm frame's axes drawn in the animation."""
-FINGER_COLOURS = {"1": "tab:blue", "2": "tab:red"}
 TITLE = "regrasp across an edge (RELOCATION.md model B, paper section 5)"
 ALGORITHM = "finger relocation, regrasp across an edge (paper section 5, steps 1-6)"
 
@@ -97,13 +98,14 @@ def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) 
         )
         mid = m.to_palm(xe, (v0 + v1) / 2 + poly.normal(a) * FACE_LABEL_OFFSET)
         ax.text(*mid, a, fontsize=9, ha="center", va="center", color="0.3")
-    for f in FINGERS:
+    for k, f in enumerate(m.finger_names):
+        colour = FINGER_COLOURS[k % len(FINGER_COLOURS)]
         i = m.state_index(f"x_{f}")
         lifted = ys[:, i + 2] > 0
-        ax.plot(ys[:, i], ys[:, i + 1], "-", color=FINGER_COLOURS[f], lw=0.8, label=f"tip {f}")
-        ax.plot(ys[lifted, i], ys[lifted, i + 1], ".", color=FINGER_COLOURS[f], ms=2)
-        ax.plot(*run.start[i : i + 2], "o", color=FINGER_COLOURS[f], mfc="white")
-        ax.plot(*xe[i : i + 2], "o", color=FINGER_COLOURS[f])
+        ax.plot(ys[:, i], ys[:, i + 1], "-", color=colour, lw=0.8, label=f"tip {f}")
+        ax.plot(ys[lifted, i], ys[lifted, i + 1], ".", color=colour, ms=2)
+        ax.plot(*run.start[i : i + 2], "o", color=colour, mfc="white")
+        ax.plot(*xe[i : i + 2], "o", color=colour)
     ax.set_aspect("equal")
     ax.set_xlabel("palm x")
     ax.set_ylabel("palm y")
@@ -151,8 +153,8 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
                 p,
                 R,
                 np.array([p + R @ c for c in _outline(m, x)]),
-                {f: p + R @ m.tip(x, f) for f in FINGERS},
-                {f: m.height(x, f) > 0 for f in FINGERS},
+                {f: p + R @ m.tip(x, f) for f in m.finger_names},
+                {f: m.height(x, f) > 0 for f in m.finger_names},
             )
         )
     allpts = np.vstack([w[2] for w in world] + [w[0][None] for w in world])
@@ -167,7 +169,8 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
     fill = ax.add_patch(MplPolygon(np.zeros((4, 2)), closed=True, color="0.85"))
     frame_axes = [ax.plot([], [], "-", color="tab:gray", lw=1.2)[0] for _ in range(2)]
     (palm,) = ax.plot([], [], "s", color="tab:gray", ms=5)
-    tips = {f: ax.plot([], [], "o", color=FINGER_COLOURS[f], ms=8)[0] for f in FINGERS}
+    colours = {f: FINGER_COLOURS[k % len(FINGER_COLOURS)] for k, f in enumerate(m.finger_names)}
+    tips = {f: ax.plot([], [], "o", color=colours[f], ms=8)[0] for f in m.finger_names}
     title = ax.set_title("", fontsize=9)
     fig.tight_layout()
 
@@ -178,9 +181,9 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
         for line, e in zip(frame_axes, (R @ [GIF_AXIS, 0], R @ [0, GIF_AXIS]), strict=True):
             line.set_data([p[0], p[0] + e[0]], [p[1], p[1] + e[1]])
         palm.set_data([p[0]], [p[1]])
-        for f in FINGERS:
+        for f in tips:
             tips[f].set_data([tip[f][0]], [tip[f][1]])
-            tips[f].set_markerfacecolor("white" if lifted[f] else FINGER_COLOURS[f])
+            tips[f].set_markerfacecolor("white" if lifted[f] else colours[f])
         title.set_text(f"regrasp (world top view), frame {j + 1}/{len(world)}")
 
     artists = [fill, outline, *frame_axes, palm, *tips.values(), title]
@@ -317,6 +320,7 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
             f"Planner belief before the scan: {_shape(belief)} (face offset errors {errors})."
         )
     F = chk.forces
+    fingers = run.model.finger_names
     ld = F.get("load", {})
     lines += [
         "",
@@ -334,8 +338,10 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
         f"- normal forces >= {_fmt(F.get('min_normal_force'), '.4f')}, largest force "
         f"{F.get('max_force', 0):.4f}",
         "",
-        "| segments | label | f_1 (palm frame) | f_2 | utilisation |",
-        "|---|---|---|---|---|",
+        "| segments | label | "
+        + " | ".join(f"f_{f}" + (" (palm frame)" if k == 0 else "") for k, f in enumerate(fingers))
+        + " | utilisation |",
+        "|" + "---|" * (len(fingers) + 3),
     ]
     groups: list[list[dict]] = []
     for r in F.get("segments", []):
@@ -350,9 +356,12 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
     for g in groups:
         r = g[0]
         seg = f"{r['segment']}" + (f"-{g[-1]['segment']}" if len(g) > 1 else "")
+        by_finger = dict(zip(r["fingers"], r["forces"], strict=True))
+        cells = [
+            str(np.round(by_finger[f], 4).tolist()) if f in by_finger else "free" for f in fingers
+        ]
         lines.append(
-            f"| {seg} | {r['label']} | {np.round(r['forces'][0], 4).tolist()} | "
-            f"{np.round(r['forces'][1], 4).tolist()} | "
+            f"| {seg} | {r['label']} | {' | '.join(cells)} | "
             f"{max(x.get('max_utilisation', 0.0) for x in g):.4f} |"
         )
     lines += [
