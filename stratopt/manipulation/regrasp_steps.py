@@ -523,9 +523,16 @@ class RegraspSteps(RelocationSteps):
 
         for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
             # a segment that starts or ends at the object (a retraction, an approach) only must
-            # not penetrate; any other segment keeps half the standoff distance
-            touching = min(clear_at(qa, ha), clear_at(qb, hb)) < self.opts.standoff / 2
-            need = -CLEARANCE_TOLERANCE if touching else self.opts.standoff / 2
+            # not penetrate deeper than its end at the object (a sensed contact lies inside the
+            # believed object by the estimate's error: fitted offsets on the believed normals);
+            # any other segment keeps half the standoff distance
+            end = min(clear_at(qa, ha), clear_at(qb, hb))
+            touching = end < self.opts.standoff / 2
+            need = (
+                min(-CLEARANCE_TOLERANCE, end - CLEARANCE_TOLERANCE)
+                if touching
+                else (self.opts.standoff / 2)
+            )
             for s in np.linspace(0.0, 1.0, PATH_SAMPLES):
                 q = qa + s * (qb - qa)
                 h = ha + s * (hb - ha)

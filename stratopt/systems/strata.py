@@ -66,6 +66,24 @@ class Contact:
     surface: str | None = None
 
 
+class OnDemand(Mapping):
+    """A read-only mapping whose value of a key is built by ``builders[key]()`` on first access."""
+
+    def __init__(self, builders: Mapping[str, Callable[[], object]]) -> None:
+        self._builders, self._built = dict(builders), {}
+
+    def __getitem__(self, key: str):
+        if key not in self._built:
+            self._built[key] = self._builders[key]()
+        return self._built[key]
+
+    def __iter__(self):
+        return iter(self._builders)
+
+    def __len__(self) -> int:
+        return len(self._builders)
+
+
 @dataclass
 class Stratum:
     """A stratum ``S_I`` with its driftless dynamics ``x' = sum_j g_j(x) u_j``.
@@ -346,14 +364,17 @@ class StratifiedSystem:
     def dynamics_numpy(self) -> dict[str, Callable[..., list]]:
         """Per stratum ``f_S(*x, *u) -> [x'_1, ..., x'_n]`` in NumPy, independent of CasADi.
 
-        Built once per system (:func:`stratopt.systems.compile.to_numpy`); used by the
-        re-simulation and the timing check, on one state or on arrays of samples.
+        Each stratum is compiled (:func:`stratopt.systems.compile.to_numpy`) on its first use
+        and kept (a plan visits few of the ``(m + 1)^n`` strata of a three-finger regrasp); used
+        by the re-simulation and the timing check, on one state or on arrays of samples.
         """
         args = [*self.states, *self.inputs]
-        return {
-            name: to_numpy(list(self.substituted(st.dynamics)), args)
-            for name, st in self.strata.items()
-        }
+        return OnDemand(
+            {
+                name: (lambda st=st: to_numpy(list(self.substituted(st.dynamics)), args))
+                for name, st in self.strata.items()
+            }
+        )
 
     def levels(self, x: np.ndarray) -> dict[str, float]:
         """``{contact: phi_c(x)}``."""
