@@ -1,4 +1,5 @@
-"""Top-view cases of the relocation suite: random convex polygons regrasped by two fingers (model B).
+"""Top-view cases of the relocation suite: random convex polygons regrasped by two or three fingers
+(model B).
 
 ``generate_cases(seed, count)`` draws ``count`` cases from ``numpy.random.default_rng(seed)``.
 
@@ -26,6 +27,17 @@ every point of the object lies within ``reach`` of the palm origin. No palm moti
 :data:`INFEASIBLE_FRACTION` of the cases instead puts the goal on two adjacent faces
 (``feasible=False``): force closure is impossible from the goal alone, so the expected outcome is
 the early refusal (status ``refused``).
+
+**Three fingers**: the last :data:`THREE_FINGER_SHARE` of the ``count`` cases (rounded down; the
+two-finger cases before them are the same draws as without them) come from their own stream,
+``default_rng([seed, 3])``, with the same object, friction and belief ranges: fingers 1 and 2 on
+two non-adjacent faces ``a, b`` at their midpoints whose grasp is in force closure with margin at
+least :data:`CLOSURE_MARGIN`, finger 3 at the midpoint of a third face ``c``; the goal moves
+finger 3 across one corner onto a face ``g`` adjacent to ``c``, either a free face or one of
+``a, b`` when its half length leaves ``target_margin + finger_gap +`` :data:`GAP_SLACK` between
+the landing point and the midpoint there. Feasible by construction: fingers 1 and 2 hold the
+object in force closure throughout (they do not move) and finger 3 makes one relocation; every
+such case is feasible (no refusals are drawn with three fingers).
 """
 
 from __future__ import annotations
@@ -76,6 +88,12 @@ OPTIONS = {
 """Run options of every generated case."""
 GRIP_DEPTH = 0.01
 """A lowered tip is this far below the object's top."""
+THREE_FINGER_SHARE = 0.25
+"""Share of the cases with three fingers (two hold, the third relocates)."""
+TARGET_MARGIN = 0.014
+"""The planner's default ``target_margin``: the landing point's distance past the corner."""
+GAP_SLACK = 0.01
+"""Extra distance kept between finger 3's landing point and a holding finger on the same face."""
 
 
 def _polygon(rng: np.random.Generator) -> Polygon | None:
@@ -144,10 +162,15 @@ def _case(rng: np.random.Generator, index: int, infeasible: bool) -> Case | None
             f"start faces {a}, {b} (midpoint margin >= {CLOSURE_MARGIN} rad), goal faces {ga}, "
             f"{gb} each adjacent to the start face, best goal margin {best:.3f} rad"
         )
+    return _write(rng, index, poly, mu, {"1": a, "2": b}, {"1": ga, "2": gb}, not infeasible, why)
+
+
+def _write(rng, index, poly, mu, faces, goal, feasible, why) -> Case | None:
+    """The case's problem and run: each finger at the midpoint of its start face."""
     centre = np.array(OBJECT_CENTRE)
     if max(np.linalg.norm(centre + np.array(v)) for v in poly.vertices) > PARAMETERS["reach"]:
         return None
-    tips = {"1": centre + _midpoint(poly, a), "2": centre + _midpoint(poly, b)}
+    tips = {f: centre + _midpoint(poly, a) for f, a in faces.items()}
     scale = float(rng.uniform(*BELIEF_SCALE_RANGE))
     start = {
         "x_p": 0.0,
@@ -160,36 +183,80 @@ def _case(rng: np.random.Generator, index: int, infeasible: bool) -> Case | None
     for f, p in tips.items():
         start.update({f"x_{f}": float(p[0]), f"y_{f}": float(p[1]), f"h_{f}": -GRIP_DEPTH})
     name = f"top-{index:03d}"
+    manipulation = {
+        "kind": "regrasp",
+        "carrier_inputs": ["v", "w"],
+        "vertices": [list(v) for v in poly.vertices],
+    }
+    if len(faces) != 2:
+        manipulation["fingers"] = len(faces)
     problem = {
         "name": name,
         "description": f"generated: {poly.describe()}, mu {mu:.3f}",
         "parameters": {"mu": mu, **PARAMETERS},
-        "manipulation": {
-            "kind": "regrasp",
-            "carrier_inputs": ["v", "w"],
-            "vertices": [list(v) for v in poly.vertices],
-        },
+        "manipulation": manipulation,
     }
     run = {
         "name": name,
         "start": start,
-        "start_faces": {"1": a, "2": b},
-        "goal": {"1": ga, "2": gb},
-        "relocation_order": ["1", "2"],
+        "start_faces": dict(faces),
+        "goal": dict(goal),
+        "relocation_order": [f for f in faces if faces[f] != goal[f]],
         "belief": {"vertices": [[scale * x, scale * y] for x, y in poly.vertices]},
         "options": dict(OPTIONS),
     }
-    return Case(name, problem, run, not infeasible, why)
+    return Case(name, problem, run, feasible, why)
+
+
+def _three_finger_case(rng: np.random.Generator, index: int) -> Case | None:
+    """Fingers 1, 2 hold in force closure, finger 3 relocates across one corner (docstring)."""
+    poly = _polygon(rng)
+    if poly is None:
+        return None
+    mu = float(rng.uniform(*MU_RANGE))
+    faces = poly.faces
+    pairs = [
+        (a, b)
+        for a in faces
+        for b in faces
+        if a < b
+        and not poly.adjacent(a, b)
+        and _margin(poly, a, b, _midpoint(poly, a), _midpoint(poly, b), mu) >= CLOSURE_MARGIN
+    ]
+    if not pairs:
+        return None
+    a, b = pairs[int(rng.integers(len(pairs)))]
+    room = TARGET_MARGIN + PARAMETERS["finger_gap"] + GAP_SLACK
+    moves = [
+        (c, g)
+        for c in faces
+        if c not in (a, b)
+        for g in (poly.next_face(c), poly.previous_face(c))
+        if g not in (a, b) or poly.half_length(g) >= room
+    ]
+    if not moves:
+        return None
+    c, g = moves[int(rng.integers(len(moves)))]
+    why = (
+        f"fingers 1, 2 on faces {a}, {b} (midpoint margin >= {CLOSURE_MARGIN} rad) hold; finger "
+        f"3 from face {c} to the adjacent face {g}"
+    )
+    return _write(
+        rng, index, poly, mu, {"1": a, "2": b, "3": c}, {"1": a, "2": b, "3": g}, True, why
+    )
 
 
 def generate_cases(seed: int, count: int) -> list[Case]:
-    """``count`` seeded top-view cases (module docstring)."""
-    rng = np.random.default_rng(seed)
+    """``count`` seeded top-view cases (module docstring): two-finger cases, then the
+    :data:`THREE_FINGER_SHARE` three-finger cases."""
+    three = int(count * THREE_FINGER_SHARE)
+    rng, rng3 = np.random.default_rng(seed), np.random.default_rng([seed, 3])
     out: list[Case] = []
     for i in range(count):
-        infeasible = bool(rng.uniform() < INFEASIBLE_FRACTION)
+        two = i < count - three
+        infeasible = two and bool(rng.uniform() < INFEASIBLE_FRACTION)
         for _ in range(MAX_DRAWS):
-            case = _case(rng, i, infeasible)
+            case = _case(rng, i, infeasible) if two else _three_finger_case(rng3, i)
             if case is not None:
                 out.append(case)
                 break
