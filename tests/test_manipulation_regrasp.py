@@ -120,13 +120,15 @@ def test_estimates_close_to_truth(demo):
     run, res, _ = demo
     g = run.model.geometry
     for a, e in res.estimates["faces"].items():
-        assert abs(e["offset"] - g.offset(a)) < ESTIMATE_TOLERANCE
+        assert abs(e["offset"] - g.polygon.offset(a)) < ESTIMATE_TOLERANCE
     corners = res.estimates["corners"]
     assert set(corners) == {"12", "23", "34", "41"}
     for c, e in corners.items():
-        assert np.linalg.norm(np.array(e["estimate"]) - g.corner(c)) < ESTIMATE_TOLERANCE
+        assert np.linalg.norm(np.array(e["estimate"]) - g.polygon.corner(c)) < ESTIMATE_TOLERANCE
         if "bisection" in e:
-            assert np.linalg.norm(np.array(e["bisection"]) - g.corner(c)) < ESTIMATE_TOLERANCE
+            assert (
+                np.linalg.norm(np.array(e["bisection"]) - g.polygon.corner(c)) < ESTIMATE_TOLERANCE
+            )
 
 
 def test_collision_case_takes_step5_branch(collision):

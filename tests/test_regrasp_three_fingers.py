@@ -176,3 +176,36 @@ def test_seeded_generated_three_finger_case_solves(tmp_path):
     assert rel.result.status == "converged", rel.result.message
     assert rel.check.status == "ok", rel.check.violations
     assert _closure_everywhere(rel.run.model, rel.result.segments, rel.check) > 0
+
+
+def test_step4_loop_moves_the_object_towards_the_palm_when_a_probe_is_out_of_reach(tmp_path):
+    """The demo with the object 0.05 further from the palm: the probes of corner 51 stop at the
+    reach limit, so step 4 records ``need_information``, step 1 translates the held object towards
+    the palm (in-hand twist, all three fingers holding) and the face is scanned again: the corner
+    is then bisected and the run converges with a clean re-simulation."""
+    run = yaml.safe_load(DEMO.read_text())
+    run["problem"] = str(ROOT / "problems" / "regrasp_three_fingers.yaml")
+    for k in ("x_o", "x_1", "x_2", "x_3"):
+        run["start"][k] += 0.05
+    path = tmp_path / "far.yaml"
+    path.write_text(yaml.safe_dump(run))
+    loaded = load_regrasp_run(path)
+    res = plan_relocation(loaded)
+    assert res.success, res.message
+    kinds = res.kinds()
+    k = kinds.index("need_information")
+    assert kinds[k - 2 : k + 4] == [
+        "probe_stop",
+        "loop",
+        "need_information",
+        "loop",
+        "manipulate",
+        "scan",
+    ]
+    assert "reach" in res.decisions[k - 2].message
+    rescan = res.decisions[k + 3]
+    assert rescan.kind == "scan" and rescan.data["corner"] == "51"
+    assert "bisection" in res.estimates["corners"]["51"]  # probed after the move
+    chk = check_plan(loaded.model, loaded.start, res.segments)
+    assert chk.ok, chk.violations
+    assert _closure_everywhere(loaded.model, res.segments, chk) > 0

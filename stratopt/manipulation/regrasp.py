@@ -432,18 +432,6 @@ class RegraspGeometry:
     def faces(self) -> tuple[str, ...]:
         return self.polygon.faces
 
-    def offset(self, face: str) -> float:
-        """``d_a``: face a is the line ``n_a . q = d_a``."""
-        return self.polygon.offset(face)
-
-    def half_length(self, face: str) -> float:
-        """``L_a``: half length of face a."""
-        return self.polygon.half_length(face)
-
-    def corner(self, name: str) -> np.ndarray:
-        """Corner ``ab`` in the object frame."""
-        return self.polygon.corner(name)
-
 
 @dataclass(frozen=True)
 class RegraspLoad:
@@ -586,7 +574,7 @@ class RegraspModel(RelocationModel):
     def contact_level(self, finger: str, face: str) -> sp.Expr:
         """``phi_{i,a} = (R n_a) . r_i - d_a``."""
         nr, _ = self._face_terms(finger, face)
-        return nr - sp.Float(self.geometry.offset(face))
+        return nr - sp.Float(self.geometry.polygon.offset(face))
 
     def domain(self, finger: str, face: str) -> list[sp.Expr]:
         """The domain inequalities ``d_k >= 0`` of contact ``(i, a)`` (module docstring)."""
@@ -595,7 +583,7 @@ class RegraspModel(RelocationModel):
         centre = g.polygon.centre(face)
         if centre != 0.0:
             s = s - sp.Float(centre)
-        lm = sp.Float(g.half_length(face) - g.corner_margin)
+        lm = sp.Float(g.polygon.half_length(face) - g.corner_margin)
         h = self.sym[finger_states(finger)[2]]
         poly = g.polygon
         beside = [
@@ -702,7 +690,7 @@ class RegraspModel(RelocationModel):
     def face_level(self, x: np.ndarray, finger: str, face: str) -> float:
         """``phi_{i,a}(x)``."""
         q = self.to_object(x, self.tip(x, finger))
-        return float(self.geometry.polygon.normal(face) @ q - self.geometry.offset(face))
+        return float(self.geometry.polygon.normal(face) @ q - self.geometry.polygon.offset(face))
 
     def on_face(self, x: np.ndarray, finger: str, face: str, tol: float = 1e-9) -> bool:
         """True when finger i touches face a at a valid point (level 0, inside the domain)."""
@@ -711,7 +699,7 @@ class RegraspModel(RelocationModel):
         s = float(g.polygon.tangent(face) @ q) - g.polygon.centre(face)
         return (
             abs(self.face_level(x, finger, face)) <= tol
-            and abs(s) <= g.half_length(face) - g.corner_margin
+            and abs(s) <= g.polygon.half_length(face) - g.corner_margin
             and self.height(x, finger) < 0
         )
 

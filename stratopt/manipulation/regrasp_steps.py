@@ -88,7 +88,12 @@ def _and(items) -> str:
 
 
 class MotionBlockedError(RelocationError):
-    """A planned free motion would break a limit (finger gap or reach); it was not executed."""
+    """A planned free motion would break a limit (``limit``: ``finger_gap`` or ``reach``); it was
+    not executed."""
+
+    def __init__(self, message: str, limit: str = "finger_gap") -> None:
+        super().__init__(message)
+        self.limit = limit
 
 
 @dataclass
@@ -125,7 +130,10 @@ class RegraspOptions:
         Step-5 strategy when a relocation would bring the fingers within ``finger_gap +
         collision_margin``: alternate, simultaneous or auto (:data:`COLLISION_STRATEGIES`).
     speed : float
-        Speed of a free tip.
+        Speed of a free tip (and of the object in an in-hand translation, step 4).
+    max_loops : int
+        Iterations of steps 1-4: each relocates a finger across one corner, or returns to step
+        1 for missing information (``need_information``).
     palm_order : int
         P. Hall order of the palm planner.
     tolerance : float
@@ -147,6 +155,7 @@ class RegraspOptions:
     obstacle_strategy: str = "around"
     collision_strategy: str = "alternate"
     speed: float = 0.05
+    max_loops: int = 16
     palm_order: int = 2
     tolerance: float = 1e-9
 
@@ -174,12 +183,16 @@ class RegraspSteps(RelocationSteps):
         self.belief: Polygon = self.run.belief
         """The believed object (the planner's prior; faces named as the true object's)."""
         self.fingers = self.model.finger_names
-        self.max_loops = len(self.fingers) * len(self.belief.faces)
         self.faces = dict(sorted(self.run.start_faces.items()))
         self.face_est: dict[str, FaceEstimate] = {}
         self.corners: dict[str, dict] = {}
         self.chains: dict[str, list[str]] = {}
         self.palm_result = None
+        self.unprobed: dict[str, tuple[str, str, str, np.ndarray]] = {}
+        """Corners whose probes stopped at the reach limit: ``(finger, face, towards, the
+        farthest probe point in the palm frame)`` (step 4: move the object and scan again)."""
+        self.rescan: tuple[str, str, str, np.ndarray] | None = None
+        self.retried: set[str] = set()
         self.epoch = 0
         self.pose: PoseEstimate | None = None
         self._closure: dict[tuple[str, str], tuple[float, list[np.ndarray]]] = {}
@@ -261,11 +274,11 @@ class RegraspSteps(RelocationSteps):
             rate = float(n @ n_est)
             if rate <= 1e-12:
                 continue
-            t = (float(n @ q_start) - g.offset(a)) / rate
+            t = (float(n @ q_start) - poly.offset(a)) / rate
             if 0 <= t <= depth:
                 q = q_start - n_est * t
                 s = float(poly.tangent(a) @ q) - poly.centre(a)
-                if abs(s) <= g.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
+                if abs(s) <= poly.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
                     hit_t, hit_face = t, a
         h = -self.opts.grip_depth
         if hit_t is None:
@@ -331,7 +344,7 @@ class RegraspSteps(RelocationSteps):
             )
         why = self._path_blocked(finger, [q_ret, q_slide, q_slide - n * depth])
         if why:
-            raise MotionBlockedError(f"{label}: {why}")
+            raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         self._release(finger)
         try:
             self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
@@ -406,9 +419,14 @@ class RegraspSteps(RelocationSteps):
                     lo = mid
         except MotionBlockedError as exc:
             blocked = str(exc)
+            if exc.limit == "reach" and not any(o == "miss" for _, o in probes):
+                # step 4 may move the object towards the palm and scan again (:meth:`relocate`)
+                far = self.model.to_palm(self.x, P.point(face, hi) + n * self.opts.gait_lift)
+                self.unprobed[cname] = (finger, face, towards, far)
         if blocked is not None and not any(o == "miss" for _, o in probes):
             self._corner_not_probed(finger, face, cname, s_home, blocked, step)
             return
+        self.unprobed.pop(cname, None)
         if blocked is not None:
             self._decide(
                 step,
@@ -432,12 +450,7 @@ class RegraspSteps(RelocationSteps):
             f"{abs(hi - lo):.2e})",
             "bracket": [min(lo, hi), max(lo, hi)],
         }
-        # back to the grasp point
-        outcome = self._gait_to(finger, face, s_home, f"scan {face}: return")
-        if outcome != "contact":
-            raise RelocationError(
-                f"finger {finger} could not return to its grasp point on face {face}"
-            )
+        self._return(finger, face, s_home)
         e = self.face_est.get(face)
         self._decide(
             step,
@@ -457,6 +470,13 @@ class RegraspSteps(RelocationSteps):
             margin=self._estimated_margin(),
         )
 
+    def _return(self, finger: str, face: str, s_home: float) -> None:
+        """The gait back to the grasp point ``s_home`` on ``face`` after a scan."""
+        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
+            raise RelocationError(
+                f"finger {finger} could not return to its grasp point on face {face}"
+            )
+
     def _corner_not_probed(
         self, finger: str, face: str, cname: str, s_home: float, why: str, step: int
     ) -> None:
@@ -470,10 +490,7 @@ class RegraspSteps(RelocationSteps):
             q = self._believed_polygon().corner(cname)
             method = "believed object (not probed)"
         self.corners[cname] = {"estimate": q.tolist(), "method": method}
-        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise RelocationError(
-                f"finger {finger} could not return to its grasp point on face {face}"
-            )
+        self._return(finger, face, s_home)
         self._decide(
             step,
             "probe_stop",
@@ -964,8 +981,8 @@ class RegraspSteps(RelocationSteps):
 
     def _limit_problem(
         self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
-    ) -> str | None:
-        """Why the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
+    ) -> tuple[str, str] | None:
+        """``(limit, why)`` the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
         frame, every finger) would break a limit, or None: the smallest distance of every pair of
         tips over the motion (exact for straight synchronous motions) against ``finger_gap``, and
         ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
@@ -975,11 +992,17 @@ class RegraspSteps(RelocationSteps):
             for i, j in grasp_pairs(self.fingers)
         )
         if d < g.finger_gap - LIMIT_TOLERANCE:
-            return f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})"
+            return (
+                "finger_gap",
+                f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})",
+            )
         for f in self.fingers:
             r = float(np.linalg.norm(ends[f]))
             if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
-                return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
+                return (
+                    "reach",
+                    f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})",
+                )
         return None
 
     def _safe_depth(self, finger: str, q: np.ndarray, n: np.ndarray, depth: float) -> float:
@@ -1004,7 +1027,7 @@ class RegraspSteps(RelocationSteps):
                 depth = min(depth, t1 - LIMIT_TOLERANCE)
         return depth
 
-    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
+    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> tuple[str, str] | None:
         """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
         object at rest) of ``finger``, the other finger where it is; nothing is executed."""
         m = self.model
@@ -1029,7 +1052,7 @@ class RegraspSteps(RelocationSteps):
             pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
         )
         if why:
-            raise MotionBlockedError(f"{label}: {why}")
+            raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
         ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
         dist = max(
@@ -1188,16 +1211,11 @@ class RegraspSteps(RelocationSteps):
                 break
             if outcome != "contact":
                 break
-        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise RelocationError(f"finger {finger} could not return to its point on face {face}")
+        self._return(finger, face, s_home)
         self._fit(face)
-        for cname in list(self.corners):
-            self._corner_estimate(cname)
-        for a in self.belief.faces:
-            b = self.belief.next_face(a)
-            q = self._corner_from_lines(a + b)
-            if q is not None and a + b not in self.corners:
-                self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
+        for cname in self.belief.corners:  # from the lines where both faces are fitted
+            if cname in self.corners or self._corner_from_lines(cname) is not None:
+                self._corner_estimate(cname)
         e = self.face_est.get(face)
         pose = self._estimate_pose()
         self._decide(
@@ -1268,6 +1286,40 @@ class RegraspSteps(RelocationSteps):
             error=err,
         )
         return True
+
+    def _towards_palm(self, finger: str, face: str, towards: str, far: np.ndarray) -> None:
+        """Step 1 for missing information: translate the held object in the palm (an in-hand
+        twist ``(v_x, v_y, 0)`` at ``speed`` towards the palm origin) by ``|far| - reach +
+        probe_beyond``, so that the probe point ``far`` comes within reach with room for the
+        bisection; only with every finger in contact in force closure and every tip kept within
+        reach (a rigid translation keeps the finger gaps), otherwise ``palm_refused``."""
+        g = self.geometry
+        r = float(np.linalg.norm(far))
+        shift = r - g.reach + self.opts.probe_beyond
+        d = -far / r
+        tips = [self.model.tip(self.x, f) + d * shift for f in self.fingers]
+        worst = max(float(np.linalg.norm(p)) for p in tips)
+        margin = self._estimated_margin()
+        if (
+            len(self.faces) != len(self.fingers)
+            or margin < self.opts.min_force_closure_margin
+            or worst > g.reach
+        ):
+            self._decide(
+                1,
+                "palm_refused",
+                f"the object cannot be moved towards the palm by {shift:.4f}: "
+                + (
+                    f"a tip would end {worst:.4f} from the palm origin (reach {g.reach})"
+                    if worst > g.reach
+                    else f"the grasp is not in force closure (margin {np.degrees(margin):.2f} deg)"
+                )
+                + f"; face {face} is scanned again as it is",
+                finger,
+            )
+            return
+        T = shift / self.opts.speed
+        self._twist(*(d * self.opts.speed), 0.0, T)
 
     def _twist(self, vx: float, vy: float, om: float, T: float) -> None:
         """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (exact flow)."""
@@ -1381,8 +1433,12 @@ class RegraspSteps(RelocationSteps):
         return f"back to step 1 with {self.stratum()}" if k else None
 
     def palm(self, k: int) -> None:
-        """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist."""
+        """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist; after a
+        ``need_information`` decision: the in-hand translation towards the palm
+        (:meth:`_towards_palm`)."""
         if k:
+            if self.rescan is not None:
+                self._towards_palm(*self.rescan)
             return
         run = self.run
         if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
@@ -1399,8 +1455,13 @@ class RegraspSteps(RelocationSteps):
     def scan(self, k: int, todo: list[str]) -> None:
         """Step 2 (first iteration): each finger scans its own face towards the corner it will
         cross; step 5 (obstacle): a goal face opposite the finger's face is reached by a sequence
-        of relocations across the corners of an intermediate face."""
+        of relocations across the corners of an intermediate face. After a ``need_information``
+        decision: the scan of that face again."""
         if k:
+            if self.rescan is not None:
+                finger, face, towards, _ = self.rescan
+                self.rescan = None
+                self._scan(finger, face, towards)
             return
         self.chains = {f: self._chain(f) for f in self.order}
         for f in self.order:
@@ -1434,6 +1495,20 @@ class RegraspSteps(RelocationSteps):
             chain = self.chains[finger]
         i = chain.index(self.faces[finger])
         a, b = chain[i], chain[i + 1]
+        cname = self.belief.corner_name(a, b)
+        if cname in self.unprobed and cname not in self.retried and k + 1 < self.max_loops:
+            self.retried.add(cname)
+            self.rescan = self.unprobed[cname]
+            self._decide(
+                4,
+                "need_information",
+                f"finger {finger}: corner {cname} was not probed (its probes stop at the reach "
+                f"limit {self.geometry.reach}): move the object towards the palm (step 1) and "
+                f"scan face {a} again",
+                finger,
+                corner=cname,
+            )
+            return
         if self._relocate(finger, a, b):
             return
         if i + 2 < len(chain):

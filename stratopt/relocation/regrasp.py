@@ -89,14 +89,7 @@ def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) 
     g = m.geometry
     poly = g.polygon
     for a in poly.faces:
-        v0, v1 = (
-            poly.corner(c)
-            for c in (
-                poly.corner_name(poly.previous_face(a), a),
-                poly.corner_name(a, poly.next_face(a)),
-            )
-        )
-        mid = m.to_palm(xe, (v0 + v1) / 2 + poly.normal(a) * FACE_LABEL_OFFSET)
+        mid = m.to_palm(xe, poly.point(a, poly.centre(a)) + poly.normal(a) * FACE_LABEL_OFFSET)
         ax.text(*mid, a, fontsize=9, ha="center", va="center", color="0.3")
     for k, f in enumerate(m.finger_names):
         colour = FINGER_COLOURS[k % len(FINGER_COLOURS)]
@@ -248,12 +241,12 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
         n_true = g.polygon.normal(a)
         ang = float(np.degrees(np.arccos(np.clip(np.dot(e["normal"], n_true), -1, 1))))
         lines.append(
-            f"| face {a} offset d_{a} | {e['offset']:.9f} | {g.offset(a):.9f} | "
-            f"{abs(e['offset'] - g.offset(a)):.2e} | line fit to {e['points']} contacts (normal "
+            f"| face {a} offset d_{a} | {e['offset']:.9f} | {g.polygon.offset(a):.9f} | "
+            f"{abs(e['offset'] - g.polygon.offset(a)):.2e} | line fit to {e['points']} contacts (normal "
             f"error {ang:.1e} deg, residual {e['residual']:.1e}) |"
         )
     for c, e in sorted(res.estimates["corners"].items()):
-        truth = g.corner(c)
+        truth = g.polygon.corner(c)
         if "bisection" in e:
             b = np.array(e["bisection"])
             lines.append(
