@@ -2,14 +2,17 @@
 
 State (palm variables ``P_0`` first, then the manipulation variables ``S_0``, all in the palm frame)::
 
-    x = (x_p, y_p, th_p,  x_o, y_o, th_o,  x_1, y_1, h_1,  x_2, y_2, h_2)
+    x = (x_p, y_p, th_p,  x_o, y_o, th_o,  x_1, y_1, h_1,  ...,  x_n, y_n, h_n)
+
+with ``n = 2`` or ``3`` fingers (``manipulation.fingers``, :data:`FINGER_COUNTS`), named ``"1"``
+... ``"n"``.
 
 * ``(x_p, y_p, th_p)``: the palm frame in the world, carried like a unicycle,
   ``x_p' = cos(th_p) v``, ``y_p' = sin(th_p) v``, ``th_p' = w`` (inputs ``v``, ``w``; a carrier
   declared with ``carrier_inputs: [v]`` has no ``w`` and fails the rank condition);
 * ``(x_o, y_o, th_o)``: the pose of the object, a strictly convex polygon (:class:`Polygon`,
   ``manipulation.vertices``; the rectangle of half sides ``(A, B)`` by default), in the palm
-  frame; object twist inputs ``(v_x, v_y, omega)`` act only while both fingers hold it;
+  frame; object twist inputs ``(v_x, v_y, omega)`` act only while every finger holds it;
 * ``p_i = (x_i, y_i)``: finger tip i in the palm plane, ``h_i``: its height above the object's top
   (``h_i < 0``: the tip is beside the object, which is then an obstacle in the plane; the tip may
   pass over the object only with ``h_i >= clearance``); free-finger inputs ``(u_ix, u_iy, u_ih)``.
@@ -35,23 +38,25 @@ The *check system* uses the domain-aware levels of :mod:`stratopt.manipulation.m
 (``phi~ = sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside ``D_a``), so a contact counts only on a valid
 face point and a lowered tip inside a face's strip of the footprint is a penetration.
 
-Strata (``S_I^A``; every finger set with at least one contact):
+Strata (``S_I^A``; every finger set ``I``, each finger of ``I`` on any face; ``(m + 1)^n``):
 
-* ``S_12^{ab}`` (both fingers in contact): the contact points are fixed in the object frame (no
-  slip) and the object moves rigidly with them: ``x_o' = v_x``, ``y_o' = v_y``, ``th_o' = omega``,
-  ``x_i' = v_x - omega (y_i - y_o)``, ``y_i' = v_y + omega (x_i - x_o)``, ``h_i' = 0``; the carrier
-  moves the palm (``v``, ``w``).
-* ``S_1^a`` (finger 2 free): the object rests on the palm (quasi-static, held by palm friction;
-  the carrier stands still while the grasp is not a force-closure grasp): ``o' = 0``,
-  ``th_o' = 0``, ``p_1' = 0``, ``h_1' = 0``, and ``x_2' = u_2x``, ``y_2' = u_2y``, ``h_2' = u_2h``.
-* ``S_2^b`` (finger 1 free): symmetric.
-* ``S_0`` (no finger in contact; the simultaneous relocation of step 5): the object rests on the
-  palm, both fingers move freely, the carrier stands still.
+* ``I`` every finger (``S_12^{ab}``, ``S_123^{abc}``): the contact points are fixed in the object
+  frame (no slip) and the object moves rigidly with them: ``x_o' = v_x``, ``y_o' = v_y``,
+  ``th_o' = omega``, ``x_i' = v_x - omega (y_i - y_o)``, ``y_i' = v_y + omega (x_i - x_o)``,
+  ``h_i' = 0``; the carrier moves the palm (``v``, ``w``).
+* ``I`` a proper subset (``S_1^a``; with three fingers ``S_12^{ab}`` etc.): the object is at rest
+  in the palm, ``o' = 0``, ``th_o' = 0``; the fingers of ``I`` stand still, every other finger j
+  moves freely, ``x_j' = u_jx``, ``y_j' = u_jy``, ``h_j' = u_jh``; the carrier stands still. The
+  object is held in force closure when two contacts of ``I`` are a force-closure pair (with three
+  fingers: two hold while the third relocates), and otherwise rests on the palm (quasi-static,
+  held by palm friction); ``S_0`` (no contact) is the simultaneous relocation of step 5.
 
 Force closure of two point contacts with friction coefficient ``mu`` in the plane (Nguyen): with
 ``c_1, c_2`` the contact points and ``n^in_i`` the inward normals, the grasp is in force closure
 iff the segment ``c_1 c_2`` lies strictly inside both friction cones (half angle ``atan(mu)``):
-``margin = atan(mu) - max(angle(c_2 - c_1, n^in_1), angle(c_1 - c_2, n^in_2)) > 0``.
+``margin = atan(mu) - max(angle(c_2 - c_1, n^in_1), angle(c_1 - c_2, n^in_2)) > 0``. With three
+contacts the margin is the best pair's (:func:`grasp_closure_margin`): sufficient for force
+closure, not necessary.
 """
 
 from __future__ import annotations
@@ -416,7 +421,7 @@ class RegraspGeometry:
     corner_margin : float
         A contact is valid only this far from the face's corners.
     finger_gap : float
-        Fingers never come closer than this: ``|p_1 - p_2| >= finger_gap``.
+        Fingers never come closer than this: ``|p_i - p_j| >= finger_gap``.
     reach : float
         Tips stay within this radius of the palm origin: ``|p_i| <= reach``.
     """
@@ -517,14 +522,6 @@ class RegraspModel(RelocationModel):
     @property
     def inputs(self) -> tuple[sp.Symbol, ...]:
         return tuple(self.usym.values())
-
-    @property
-    def state_names(self) -> list[str]:
-        return list(self.sym)
-
-    @property
-    def input_names(self) -> list[str]:
-        return list(self.usym)
 
     @property
     def palm(self) -> tuple[sp.Symbol, ...]:

@@ -3,7 +3,10 @@
 The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
 every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do each step:
 
-1. **palm** (``S_12^{ab}``, object held in force closure): :class:`PalmPlanner` (LS in forward P.
+With two or three fingers: "the other finger" below is every other finger (paths, gaps and
+limits are checked against each; a step-5 strategy moves the nearest one).
+
+1. **palm** (every finger in contact, object held in force closure): :class:`PalmPlanner` (LS in forward P.
    Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
    ``min_force_closure_margin`` (``palm_refused``) and ``not_controllable`` (with the reachable
    directions) when the carrier fails the LARC. An optional in-hand ``object_twist`` follows
@@ -15,11 +18,15 @@ every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do
    squares), the corner is the fitted line's point at the bracket's middle; once both faces of a
    corner are fitted the corner is their intersection (``estimate``).
 3. **relocate** the finger across the estimated corner onto the adjacent face through the common
-   stratum (the other finger alone in contact, the object resting on the palm). The target is any
+   stratum (the other fingers in contact: with two fingers the object rests on the palm, with
+   three the two others may hold it in force closure). The target is any
    valid point of the target bottom stratum: ``target_margin`` past the corner (``target``);
    when the final grasp would not be a force-closure grasp the target is repaired by choosing
    the point of the face with the largest estimated margin (``force_closure_repair``).
-4. **loop**: scan the new face, then the next finger of ``relocation_order``.
+4. **loop**: scan the new face, then the next finger of ``relocation_order``. Missing
+   information: when a corner's probes stopped at the reach limit, ``need_information``; step 1
+   translates the held object towards the palm (an in-hand twist, :meth:`RegraspSteps.palm`) and
+   the face is scanned again, once per corner, at most ``max_loops`` iterations.
 5. **obstacle / collision**: the direct motion is checked against the estimated object (a lowered
    tip must keep ``standoff / 2`` from it) and the other finger (``finger_gap +
    collision_margin``): ``obstacle_go_around`` (retract, pass the corner's diagonal, approach) or
