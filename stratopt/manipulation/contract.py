@@ -69,6 +69,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -216,6 +217,20 @@ class RelocationModel(ABC):
                     level = domain_aware_level(level, self.domain(f, a))
                 name = contact_label(f, a)
                 contacts[name] = Contact(name, level, f"finger {f} on {self.surface_label(a)}", a)
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            self.generated_strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @cached_property
+    def generated_strata(self) -> dict[str, Stratum]:
+        """The strata of :meth:`assignments`, built once for the planning and the check system
+        (their dynamics and input fields do not depend on the levels)."""
         strata: dict[str, Stratum] = {}
         for assignment in self.assignments():
             name = stratum_label(assignment)
@@ -226,15 +241,7 @@ class RelocationModel(ABC):
             )
             held = frozenset(contact_label(f, a) for f, a in assignment.items())
             strata[name] = Stratum(name, held, dyn, fields, None, desc or self.free_description)
-        return StratifiedSystem(
-            self.states,
-            self.inputs,
-            contacts,
-            strata,
-            self.parameters,
-            name=self.name + ("_check" if checked else ""),
-            source=self.source,
-        )
+        return strata
 
     @abstractmethod
     def contact_level(self, finger: str, surface: str) -> sp.Expr:

@@ -524,6 +524,16 @@ class RegraspModel(RelocationModel):
         return tuple(self.usym.values())
 
     @property
+    def state_names(self) -> list[str]:
+        """The names (the symbols' keys, without the contract's ``str`` of every symbol: the
+        checks look states up by name at every sample)."""
+        return list(self.sym)
+
+    @property
+    def input_names(self) -> list[str]:
+        return list(self.usym)
+
+    @property
     def palm(self) -> tuple[sp.Symbol, ...]:
         return tuple(self.sym[n] for n in PALM_STATES)
 
