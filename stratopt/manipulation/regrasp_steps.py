@@ -578,10 +578,8 @@ class RegraspSteps(RelocationSteps):
         when the other finger is already on its goal face and the two faces admit force closure
         (the final grasp must hold; an intermediate grasp may rest on the palm)."""
         cname = self.belief.corner_name(a, b)
-        corner = self._corner_estimate(cname)
-        along = self._along(a, b)
-        length = 2 * self._believed_polygon().half_length(b)
-        naive = corner + along * self.opts.target_margin
+        cands = self._targets_on(a, b)
+        naive = cands[0]
         holders = self._holders(finger)
         faces_after = {**self.faces, finger: b}
         opposite = (
@@ -603,10 +601,6 @@ class RegraspSteps(RelocationSteps):
         )
         if not opposite or margin >= self.opts.min_force_closure_margin:
             return naive
-        taus = np.linspace(
-            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
-        )
-        cands = [corner + along * tau for tau in taus]
         margins = [self._estimated_margin(faces_after, {finger: c}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
@@ -629,6 +623,16 @@ class RegraspSteps(RelocationSteps):
             margin=margins[k],
         )
         return cands[k]
+
+    def _targets_on(self, a: str, b: str) -> list[np.ndarray]:
+        """:data:`REPAIR_CANDIDATES` targets on face b (estimated line), from ``target_margin``
+        past the estimated corner with face a to ``target_margin`` before b's believed end;
+        the first is the default target."""
+        corner = self._corner_estimate(self.belief.corner_name(a, b))
+        along = self._along(a, b)
+        length = 2 * self._believed_polygon().half_length(b)
+        tm = self.opts.target_margin
+        return [corner + along * tau for tau in np.linspace(tm, length - tm, REPAIR_CANDIDATES)]
 
     def _blocker(self, finger: str, target: np.ndarray) -> str:
         """The finger in contact nearest to ``target`` (the one a step-5 strategy moves)."""
@@ -895,27 +899,14 @@ class RegraspSteps(RelocationSteps):
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
         fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
-        P = self.belief
-        t1 = (
-            self._corner_estimate(P.corner_name(a[first], b[first]))
-            + self._along(a[first], b[first]) * self.opts.target_margin
-        )
-        corner2 = self._corner_estimate(P.corner_name(a[second], b[second]))
-        along2 = self._along(a[second], b[second])
-        length = 2 * self._believed_polygon().half_length(b[second])
-        taus = np.linspace(
-            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
-        )
+        t1 = self._targets_on(a[first], b[first])[0]
         faces_after = {**self.faces, **b}
         opposite = self._can_close(faces_after.values())
         best, best_score = None, -np.inf
-        for tau in taus:
-            c = corner2 + along2 * tau
+        for k, c in enumerate(self._targets_on(a[second], b[second])):
             if min(np.linalg.norm(c - p) for p in [t1, *fixed]) < gap:
                 continue
-            score = (
-                self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -tau
-            )
+            score = self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -k
             if score > best_score:
                 best, best_score = c, score
         if best is None:
