@@ -209,3 +209,18 @@ def test_step4_loop_moves_the_object_towards_the_palm_when_a_probe_is_out_of_rea
     chk = check_plan(loaded.model, loaded.start, res.segments)
     assert chk.ok, chk.violations
     assert _closure_everywhere(loaded.model, res.segments, chk) > 0
+
+
+def test_step5_alternate_moves_the_blocking_finger_of_three(tmp_path):
+    """Finger 3's target past corner 12 is within the gap of finger 1 (near that corner): step 5
+    moves finger 1 (the finger nearest to the target, not finger 2) away along face 1 first."""
+    vertices, mu, _, goal, _ = CASES["square"]
+    start = {"1": ("1", 0.03), "2": ("3", -0.02), "3": ("2", 0.0)}
+    run = load_regrasp_run(_write_case(tmp_path, vertices, mu, start, goal))
+    res = plan_relocation(run)
+    assert res.success, res.message
+    alternate = next(d for d in res.decisions if d.kind == "collision_alternate")
+    assert alternate.finger == "1" and "finger 3" in alternate.message
+    chk = check_plan(run.model, run.start, res.segments)
+    assert chk.ok, chk.violations
+    assert chk.worst_limit[1] >= 0
