@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import DOP853
+from scipy.integrate import DOP853, DenseOutput
 
 from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
@@ -58,6 +58,7 @@ def dop853_samples(
     rtol: float,
     atol: float,
     context: str,
+    steps: list[tuple[float, DenseOutput]] | None = None,
 ) -> np.ndarray:
     """States at ``t_eval`` (sorted, in ``[t0, t1]``) of ``y' = rhs(t, y)``, ``y(t0) = y0``.
 
@@ -66,6 +67,11 @@ def dop853_samples(
     and each sample from the dense output of the step that reaches it, so the samples are those
     ``solve_ivp`` returns, without its per-call overhead (which dominates plans of thousands of
     short segments).
+
+    With ``steps`` (a list), the dense output of every step is appended to it as
+    ``(t_new, interpolant)`` (:class:`SegmentFlow` evaluates them); steps that reach no sample
+    then compute their interpolant too. With an empty ``t_eval`` no interpolant is computed
+    unless ``steps`` asks for them (the end state is :func:`dop853_end`'s).
 
     Raises
     ------
@@ -80,10 +86,85 @@ def dop853_samples(
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
         reached = int(np.searchsorted(t_eval, solver.t, side="right"))
-        if reached > done:
-            out[done:reached] = solver.dense_output()(t_eval[done:reached]).T
-            done = reached
+        if reached > done or steps is not None:
+            dense = solver.dense_output()
+            if steps is not None:
+                steps.append((float(solver.t), dense))
+            if reached > done:
+                out[done:reached] = dense(t_eval[done:reached]).T
+                done = reached
     return out
+
+
+def dop853_end(
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    t0: float,
+    t1: float,
+    y0: np.ndarray,
+    *,
+    rtol: float,
+    atol: float,
+    context: str,
+) -> np.ndarray:
+    """The state at ``t1`` of :func:`dop853_samples` (same steps), without any dense output.
+
+    The sample at ``t1`` is the last step's interpolant at its end. SciPy's ``Dop853DenseOutput``
+    evaluates ``y_old + s (F_0 + (1 - s) (F_1 + s (F_2 + ...)))`` with ``s = (t - t_old) / h``
+    and ``F_0 = y_new - y_old``; at the step's end ``s = 1``, the factor ``1 - s`` is zero and
+    the sample is ``y_old + (y_new - y_old)``, computed here from the step's own states: bit for
+    bit the sample, without the interpolant's three extra right-hand-side evaluations (the tests
+    compare the two).
+
+    Raises
+    ------
+    NumericalError
+        When the integrator fails; the message starts with ``context``.
+    """
+    solver = DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise NumericalError(f"{context}: {message}")
+    return solver.y_old + (solver.y - solver.y_old)
+
+
+@dataclass(frozen=True)
+class SegmentFlow:
+    """The re-simulated state along one segment, ``x(tau)`` for ``tau`` in ``[0, T]``.
+
+    The DOP853 interpolants of the segment's steps (:func:`dop853_samples` with ``steps``): a
+    time ``tau`` is evaluated on the first step that reaches it (``tau <= t_new``), the step
+    :func:`dop853_samples` takes its sample from, so ``flow(t_eval)`` equals the samples bit for
+    bit. Times outside ``[0, T]`` are clipped to it. A zero-length segment is constant.
+
+    Attributes
+    ----------
+    start : ndarray (n,)
+        ``x(0)``.
+    duration : float
+        ``T``.
+    ends : ndarray (K,)
+        ``t_new`` of every step (empty for a zero-length segment).
+    steps : tuple of DenseOutput
+    """
+
+    start: np.ndarray
+    duration: float
+    ends: np.ndarray
+    steps: tuple[DenseOutput, ...]
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """States ``(len(tau), n)`` at the local times ``tau``."""
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, self.duration)
+        out = np.empty((tau.size, self.start.size))
+        if not self.steps:
+            out[:] = self.start
+            return out
+        owner = np.minimum(np.searchsorted(self.ends, tau, side="left"), len(self.steps) - 1)
+        for k in np.unique(owner).tolist():
+            rows = np.flatnonzero(owner == k)
+            out[rows] = self.steps[k](tau[rows]).T
+        return out
 
 
 @dataclass
@@ -97,14 +178,19 @@ class HybridSimulation:
     times : ndarray (N+1,)
         Times of those states.
     samples : list of (t, x) arrays per segment
+        Empty for a simulation of the end states only.
     violations : list of str
-        Failed hybrid checks (empty when the plan is valid).
+        Failed hybrid checks (empty when the plan is valid, or not checked).
+    flows : list of SegmentFlow
+        Per segment, the state between its boundaries (the integrator's dense output); empty for
+        a simulation of the end states only.
     """
 
     boundary_states: np.ndarray
     times: np.ndarray
     samples: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     violations: list[str] = field(default_factory=list)
+    flows: list[SegmentFlow] = field(default_factory=list)
 
     @property
     def final(self) -> np.ndarray:
@@ -113,6 +199,19 @@ class HybridSimulation:
     @property
     def ok(self) -> bool:
         return not self.violations
+
+    def states_at(self, segment: int, tau: np.ndarray) -> np.ndarray:
+        """States ``(len(tau), n)`` of segment ``segment`` at the local times ``tau`` (from its
+        start; clipped to ``[0, T]``), from the integrator's dense output (:class:`SegmentFlow`).
+
+        Raises
+        ------
+        NumericalError
+            A simulation of the end states only (no dense output kept).
+        """
+        if not self.flows:
+            raise NumericalError("states_at: this simulation kept the end states only")
+        return self.flows[segment](tau)
 
 
 class HybridSimulator:
@@ -146,13 +245,29 @@ class HybridSimulator:
         check: bool = True,
         samples_per_segment: int = SAMPLES_PER_SEGMENT,
         tol: float = CHECK_TOLERANCE,
+        ends_only: bool = False,
     ) -> HybridSimulation:
-        """Simulate ``segments`` from ``x0``; record boundary states, samples and violations."""
+        """Simulate ``segments`` from ``x0``; record boundary states, samples and violations.
+
+        Every segment is integrated by DOP853 from the previous segment's end state. With
+        ``ends_only`` only the boundary states are kept (the same values bit for bit,
+        :func:`dop853_end`): no samples, no dense output, no checks (``check`` must be False).
+
+        Raises
+        ------
+        NumericalError
+            An unknown stratum, an integrator failure or a non-finite state.
+        ValueError
+            ``ends_only`` with ``check``.
+        """
+        if ends_only and check:
+            raise ValueError("run: ends_only keeps no samples to check; pass check=False")
         x = np.asarray(x0, dtype=float).copy()
         n = x.size
         states = [x.copy()]
         times = [0.0]
         samples: list[tuple[np.ndarray, np.ndarray]] = []
+        flows: list[SegmentFlow] = []
         violations: list[str] = []
         t = 0.0
         previous: str | None = None
@@ -169,8 +284,22 @@ class HybridSimulator:
             def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
                 return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
 
-            if seg.duration > 0:
+            context = f"segment {i}: integrator failed"
+            if ends_only:
+                if seg.duration > 0:
+                    x = dop853_end(
+                        f,
+                        0.0,
+                        seg.duration,
+                        x,
+                        rtol=RESIMULATION_RTOL,
+                        atol=RESIMULATION_ATOL,
+                        context=context,
+                    )
+            elif seg.duration > 0:
                 t_eval = np.linspace(0.0, seg.duration, max(2, samples_per_segment))
+                steps: list[tuple[float, DenseOutput]] = []
+                start = x
                 ys = dop853_samples(
                     f,
                     0.0,
@@ -179,12 +308,22 @@ class HybridSimulator:
                     t_eval,
                     rtol=RESIMULATION_RTOL,
                     atol=RESIMULATION_ATOL,
-                    context=f"segment {i}: integrator failed",
+                    context=context,
+                    steps=steps,
                 )
                 x = ys[-1].copy()
                 samples.append((t + t_eval, ys))
+                flows.append(
+                    SegmentFlow(
+                        start,
+                        float(seg.duration),
+                        np.array([e for e, _ in steps]),
+                        tuple(d for _, d in steps),
+                    )
+                )
             else:
                 samples.append((np.array([t]), x.reshape(1, n)))
+                flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
             if not np.all(np.isfinite(x)):
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
             if check:
@@ -193,7 +332,7 @@ class HybridSimulator:
             states.append(x.copy())
             times.append(t)
             previous = seg.stratum
-        return HybridSimulation(np.array(states), np.array(times), samples, violations)
+        return HybridSimulation(np.array(states), np.array(times), samples, violations, flows)
 
     def _check_stratum(self, i: int, stratum: str, xs: np.ndarray, tol: float) -> list[str]:
         """Violations at the samples ``xs`` (S x n, in time order) of segment ``i``.

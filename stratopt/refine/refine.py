@@ -23,6 +23,12 @@ the warm start), ``options.free_contact_rows`` and ``options.relax_dependent_goa
 On failure the LS plan is kept as ``segments`` (the NLP's last iterate is in
 ``refined_segments``; when IPOPT itself fails it is not re-simulated and ``residual_after`` is
 NaN); solver failures never raise.
+
+Each plan is re-simulated once for what it is used for: the LS plan first for its end states only
+(``residual_before`` and the ``coarse_mesh`` node guess; no dense output, no checks), and with
+samples and hybrid checks only when it is kept (a failed refinement returns that re-simulation as
+``simulation``); the refined plan with samples, checks and dense output, which the pipeline reuses
+as the plan's re-simulation.
 """
 
 from __future__ import annotations
@@ -559,7 +565,9 @@ def refine_once(
     simulator = HybridSimulator(verify_system or system)
     t_v = time.perf_counter()
     original, original_ends = plan_segments, [int(w.segment_end) for w in waypoints]
-    ls_sim = simulator.run(x0, original)
+    # the LS plan's end states (residual_before, coarse_mesh node guess); its samples and hybrid
+    # checks only when it is kept (a failed refinement, fallback_simulation below)
+    ls_sim = simulator.run(x0, original, check=False, ends_only=True)
     verify_time = time.perf_counter() - t_v
     node_guess = None
     if options.coarse_mesh is not None:
@@ -609,6 +617,11 @@ def refine_once(
 
     def result(status: str, message: str, **kw) -> RefineResult:
         segs = kw.pop("segments", original)
+        kept_time = 0.0
+        if "simulation" not in kw:  # the kept LS plan: its checked, sampled re-simulation
+            t_k = time.perf_counter()
+            kw["simulation"] = simulator.run(x0, original) if segs is original else None
+            kept_time = time.perf_counter() - t_k
         return RefineResult(
             status=status,
             message=message,
@@ -623,7 +636,7 @@ def refine_once(
             wall_time=time.perf_counter() - t_start,
             build_time=build_time,
             solve_time=kw.pop("solve_time", 0.0),
-            verify_time=kw.pop("verify_time", verify_time),
+            verify_time=kw.pop("verify_time", verify_time) + kept_time,
             cached=cached,
             residual_before=max(before),
             residual_after=kw.pop("residual_after", max(before)),
@@ -634,7 +647,7 @@ def refine_once(
             waypoints=constrained,
             relaxed_goal_components=kw.pop("relaxed_goal_components", 0),
             path_min_warm=kw.pop("path_min_warm", None),
-            simulation=kw.pop("simulation", ls_sim if segs is original else None),
+            simulation=kw.pop("simulation"),
             objective_name=options.objective,
             segment_ends=(
                 list(original_ends)
