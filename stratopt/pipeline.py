@@ -816,16 +816,20 @@ def path_gap(outcome: SolveOutcome, traj) -> float:
 
 
 def retimed_samples(outcome: SolveOutcome):
-    """The retimed trajectory sampled as in timed_trajectory.csv (states integrated from x0).
+    """The retimed trajectory sampled as in timed_trajectory.csv.
 
     ``outcome.samples_per_segment`` samples per segment, fewer when the file would pass
-    :data:`MAX_CSV_ROWS` rows (at least 2: the segment's ends).
+    :data:`MAX_CSV_ROWS` rows (at least 2: the segment's ends). The states are those of the
+    plan's independent re-simulation (``outcome.simulation``'s dense output) at the retimed arc
+    (:meth:`stratopt.timing.retime.RetimingResult.sample`), not a second integration.
     """
     plan = outcome.plan
     per_segment = max(
         2, min(outcome.samples_per_segment, MAX_CSV_ROWS // max(1, len(plan.segments)))
     )
-    return outcome.retiming.sample(n_per_segment=per_segment, x0=np.array(plan.x0))
+    return outcome.retiming.sample(
+        n_per_segment=per_segment, x0=np.array(plan.x0), simulation=outcome.simulation
+    )
 
 
 def _worst(violation: dict[str, float]) -> str:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.integrate import DOP853, DenseOutput
+from scipy.integrate._ivp.common import select_initial_step
 
 from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
@@ -48,6 +49,78 @@ SAMPLE_FORMATS = tuple(SAMPLE_WRITERS)
 """Suffixes :meth:`SampledTrajectory.write` understands."""
 
 
+class _RestartableDOP853(DOP853):
+    """SciPy's :class:`~scipy.integrate.DOP853`, restarted on a new problem without being built
+    again.
+
+    :meth:`restart` sets the state the constructor sets (time, state, bound, direction, status,
+    the first derivative and the first step from SciPy's own ``select_initial_step`` with the
+    constructor's arguments), keeping the tolerances validated once and the stage arrays; the
+    steps that follow are SciPy's, so the solution is bit for bit that of a new solver (the
+    tests compare the two). The constructor's validation and set-up cost more than a short
+    segment's integration.
+    """
+
+    def restart(
+        self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
+    ) -> None:
+        """Start integrating ``y' = fun(t, y)`` from ``y(t0) = y0`` (``n`` finite floats) to ``t1``."""
+
+        def wrapped(t: float, y: np.ndarray) -> np.ndarray:  # OdeSolver's wrapper of fun
+            return np.asarray(fun(t, y), dtype=float)
+
+        self._fun = self.fun_single = wrapped
+        self.t_old = None
+        self.t = t0
+        self.y = y0
+        self.t_bound = t1
+        self.direction = np.sign(t1 - t0) if t1 != t0 else 1
+        self.status = "running"
+        self.nfev = 0
+        self.y_old = None
+        self.h_previous = None
+        self.f = self.fun(self.t, self.y)
+        self.h_abs = select_initial_step(
+            self.fun,
+            self.t,
+            self.y,
+            t1,
+            self.max_step,
+            self.f,
+            self.direction,
+            self.error_estimator_order,
+            self.rtol,
+            self.atol,
+        )
+
+
+class Dop853Runner:
+    """One DOP853 solver for many integrations with the same state size and tolerances.
+
+    :meth:`start` returns a solver set up for the next integration: a new SciPy ``DOP853`` the
+    first time (or when the state size changes), the same one restarted afterwards
+    (:class:`_RestartableDOP853`, bit for bit a new solver's steps). Not thread-safe: one runner
+    per simulation.
+    """
+
+    def __init__(self, rtol: float, atol: float) -> None:
+        self.rtol = rtol
+        self.atol = atol
+        self._solver: _RestartableDOP853 | None = None
+
+    def start(
+        self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
+    ) -> DOP853:
+        y0 = np.asarray(y0, dtype=float)
+        solver = self._solver
+        if solver is None or solver.n != y0.size or y0.ndim != 1 or t1 == t0:
+            solver = _RestartableDOP853(fun, t0, y0, t1, rtol=self.rtol, atol=self.atol)
+            self._solver = solver
+        else:
+            solver.restart(fun, t0, y0, t1)
+        return solver
+
+
 def dop853_samples(
     rhs: Callable[[float, np.ndarray], np.ndarray],
     t0: float,
@@ -59,6 +132,7 @@ def dop853_samples(
     atol: float,
     context: str,
     steps: list[tuple[float, DenseOutput]] | None = None,
+    runner: Dop853Runner | None = None,
 ) -> np.ndarray:
     """States at ``t_eval`` (sorted, in ``[t0, t1]``) of ``y' = rhs(t, y)``, ``y(t0) = y0``.
 
@@ -71,14 +145,15 @@ def dop853_samples(
     With ``steps`` (a list), the dense output of every step is appended to it as
     ``(t_new, interpolant)`` (:class:`SegmentFlow` evaluates them); steps that reach no sample
     then compute their interpolant too. With an empty ``t_eval`` no interpolant is computed
-    unless ``steps`` asks for them (the end state is :func:`dop853_end`'s).
+    unless ``steps`` asks for them (the end state is :func:`dop853_end`'s). A ``runner`` (with
+    the same tolerances) supplies the solver, restarted instead of built again.
 
     Raises
     ------
     NumericalError
         When the integrator fails; the message starts with ``context``.
     """
-    solver = DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
     out = np.empty((t_eval.size, y0.size))
     done = 0
     while solver.status == "running":
@@ -105,6 +180,7 @@ def dop853_end(
     rtol: float,
     atol: float,
     context: str,
+    runner: Dop853Runner | None = None,
 ) -> np.ndarray:
     """The state at ``t1`` of :func:`dop853_samples` (same steps), without any dense output.
 
@@ -120,12 +196,23 @@ def dop853_end(
     NumericalError
         When the integrator fails; the message starts with ``context``.
     """
-    solver = DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
     return solver.y_old + (solver.y - solver.y_old)
+
+
+def _solver(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float, runner):
+    """A DOP853 solver for one integration: ``runner``'s (restarted) or a new one."""
+    if runner is None:
+        return DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    if runner.rtol != rtol or runner.atol != atol:
+        raise ValueError(
+            f"runner tolerances {runner.rtol:g}, {runner.atol:g} differ from {rtol:g}, {atol:g}"
+        )
+    return runner.start(rhs, t0, y0, t1)
 
 
 @dataclass(frozen=True)
@@ -226,9 +313,6 @@ class HybridSimulator:
             for name, st in system.strata.items()
         }
 
-    def _levels(self, x: np.ndarray) -> np.ndarray:
-        return self._levels_batch(np.asarray(x, dtype=float).reshape(1, -1))[:, 0]
-
     def _levels_batch(self, xs: np.ndarray) -> np.ndarray:
         """``phi_c(x_s)`` for the samples ``xs`` (S x n): an array (contacts x S)."""
         out = np.empty((len(self._contact_names), xs.shape[0]))
@@ -249,9 +333,12 @@ class HybridSimulator:
     ) -> HybridSimulation:
         """Simulate ``segments`` from ``x0``; record boundary states, samples and violations.
 
-        Every segment is integrated by DOP853 from the previous segment's end state. With
-        ``ends_only`` only the boundary states are kept (the same values bit for bit,
-        :func:`dop853_end`): no samples, no dense output, no checks (``check`` must be False).
+        Every segment is integrated by DOP853 from the previous segment's end state (one solver,
+        restarted per segment: :class:`Dop853Runner`). The hybrid checks (module docstring) run
+        on all samples and switches at once after the integration, reported in segment order
+        (the switch into a segment before its samples). With ``ends_only`` only the boundary
+        states are kept (the same values bit for bit, :func:`dop853_end`): no samples, no dense
+        output, no checks (``check`` must be False).
 
         Raises
         ------
@@ -268,18 +355,15 @@ class HybridSimulator:
         times = [0.0]
         samples: list[tuple[np.ndarray, np.ndarray]] = []
         flows: list[SegmentFlow] = []
-        violations: list[str] = []
         t = 0.0
-        previous: str | None = None
+        runner = Dop853Runner(RESIMULATION_RTOL, RESIMULATION_ATOL)
+        count = max(2, samples_per_segment)
+        unit = np.arange(count, dtype=float)
         for i, seg in enumerate(segments):
             if seg.stratum not in self._rhs:
                 raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
-            u = np.asarray(seg.u, dtype=float)
-            if check:
-                violations += self._check_switch(i, previous, seg.stratum, x, tol)
             rhs = self._rhs[seg.stratum]
-
-            inputs = u.tolist()
+            inputs = np.asarray(seg.u, dtype=float).tolist()
 
             def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
                 return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
@@ -295,9 +379,10 @@ class HybridSimulator:
                         rtol=RESIMULATION_RTOL,
                         atol=RESIMULATION_ATOL,
                         context=context,
+                        runner=runner,
                     )
             elif seg.duration > 0:
-                t_eval = np.linspace(0.0, seg.duration, max(2, samples_per_segment))
+                t_eval = _sample_times(float(seg.duration), unit)
                 steps: list[tuple[float, DenseOutput]] = []
                 start = x
                 ys = dop853_samples(
@@ -310,6 +395,7 @@ class HybridSimulator:
                     atol=RESIMULATION_ATOL,
                     context=context,
                     steps=steps,
+                    runner=runner,
                 )
                 x = ys[-1].copy()
                 samples.append((t + t_eval, ys))
@@ -326,24 +412,48 @@ class HybridSimulator:
                 flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
             if not np.all(np.isfinite(x)):
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
-            if check:
-                violations += self._check_stratum(i, seg.stratum, samples[-1][1], tol)
             t += seg.duration
             states.append(x.copy())
             times.append(t)
-            previous = seg.stratum
-        return HybridSimulation(np.array(states), np.array(times), samples, violations, flows)
+        boundary = np.array(states)
+        violations = self._checks(segments, boundary, samples, tol) if check else []
+        return HybridSimulation(boundary, np.array(times), samples, violations, flows)
 
-    def _check_stratum(self, i: int, stratum: str, xs: np.ndarray, tol: float) -> list[str]:
-        """Violations at the samples ``xs`` (S x n, in time order) of segment ``i``.
+    def _checks(
+        self,
+        segments: Sequence[Segment],
+        boundary: np.ndarray,
+        samples: Sequence[tuple[np.ndarray, np.ndarray]],
+        tol: float,
+    ) -> list[str]:
+        """The hybrid checks of a simulated plan, in segment order: the switch into segment ``i``
+        (at ``boundary[i]``), then its samples; the levels of all states in one evaluation."""
+        if not self._contact_names or not segments:
+            return []
+        at_switch = self._levels_batch(boundary)
+        sizes = [xs.shape[0] for _, xs in samples]
+        at_samples = self._levels_batch(np.vstack([xs for _, xs in samples]))
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+        out: list[str] = []
+        previous: str | None = None
+        for i, seg in enumerate(segments):
+            out += self._check_switch(i, previous, seg.stratum, at_switch[:, i], tol)
+            out += self._check_stratum(
+                i, seg.stratum, at_samples[:, offsets[i] : offsets[i + 1]], tol
+            )
+            previous = seg.stratum
+        return out
+
+    def _check_stratum(self, i: int, stratum: str, levels: np.ndarray, tol: float) -> list[str]:
+        """Violations of segment ``i`` at its samples, whose levels are ``levels`` (contacts x S,
+        in time order).
 
         A held contact needs ``|phi_c| <= tol``, a free one ``phi_c >= -tol``, at every sample.
         """
-        if not self._contact_names:
-            return []
-        levels = self._levels_batch(np.atleast_2d(xs))
         holding = self._holding[stratum]
         bad = np.where(holding[:, None], np.abs(levels) > tol, levels < -tol)
+        if not bad.any():
+            return []
         out = []
         for s in np.flatnonzero(bad.any(axis=0)):  # samples in time order, contacts in order
             for k in np.flatnonzero(bad[:, s]):
@@ -357,19 +467,36 @@ class HybridSimulator:
         return out
 
     def _check_switch(
-        self, i: int, previous: str | None, stratum: str, x: np.ndarray, tol: float
+        self, i: int, previous: str | None, stratum: str, levels: np.ndarray, tol: float
     ) -> list[str]:
+        """Violations of the switch into segment ``i``: every contact it makes (all of the first
+        stratum's) needs ``|phi_c| <= tol``; ``levels`` (contacts,) at the switch."""
         if previous is None:
             new = self.system.strata[stratum].contacts
         else:
             new = self.system.strata[stratum].contacts - self.system.strata[previous].contacts
-        levels = dict(zip(self._contact_names, self._levels(x), strict=True))
+        if not new:
+            return []
+        values = dict(zip(self._contact_names, levels.tolist(), strict=True))
         return [
-            f"segment {i}: switch {previous} -> {stratum} makes contact {c} at phi = {levels[c]:.3g}"
+            f"segment {i}: switch {previous} -> {stratum} makes contact {c} at phi = {values[c]:.3g}"
             f" (not a contact event)"
             for c in sorted(new)
-            if abs(levels[c]) > tol
+            if abs(values[c]) > tol
         ]
+
+
+def _sample_times(duration: float, unit: np.ndarray) -> np.ndarray:
+    """``np.linspace(0, duration, len(unit))`` for ``unit = arange(len(unit))``, bit for bit
+    (NumPy's ``arange * step + 0``, the last set to ``duration``), without its per-call
+    overhead; NumPy's own when the step underflows to 0 (its other branch)."""
+    step = duration / (unit.size - 1)
+    if step == 0.0:
+        return np.linspace(0.0, duration, unit.size)
+    out = unit * step
+    out += 0.0
+    out[-1] = duration
+    return out
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ from typing import Literal
 import numpy as np
 
 from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulation
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import RetimingBackend, ToppraBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
@@ -197,12 +198,30 @@ class RetimingResult:
         *,
         states: bool = True,
         x0: Sequence[float] | None = None,
+        simulation: HybridSimulation | None = None,
     ) -> TimedTrajectory:
         """Time-stamped samples (every profile breakpoint included) of inputs, input derivatives
-        and, when ``states`` (needs ``x0`` here or in :func:`retime`), integrated states."""
+        and, when ``states`` (needs ``x0`` here or in :func:`retime`), states.
+
+        The states of a segment are integrated under the retimed inputs, unless ``simulation``
+        is given: the independent re-simulation (:class:`~stratopt.simulate.HybridSimulator`,
+        with its dense output) of the same segments from the same start. Since a segment's path
+        depends only on the arc ``sigma``, its retimed states are then the re-simulated ones at
+        plan time ``sigma(t) / |u|`` (the plan runs the arc at the constant speed ``|u|``): every
+        plan integrated once, not once more per timing.
+
+        Raises
+        ------
+        TimingError
+            ``states`` without a start state; a ``simulation`` of another plan (its segment
+            count or start differ) or without dense output.
+        """
         start = x0 if x0 is not None else self.x0
         if states and start is None:
             raise TimingError("sample(states=True) needs the start state x0 (here or in retime)")
+        paths = None
+        if states and simulation is not None:
+            paths = self._paths(simulation, np.asarray(start, dtype=float))
         return sample_trajectory(
             self.system,
             [p.segment.stratum for p in self.problems],
@@ -211,7 +230,24 @@ class RetimingResult:
             dt=dt,
             n_per_segment=n_per_segment,
             x0=start if states else None,
+            paths=paths,
         )
+
+    def _paths(self, simulation: HybridSimulation, start: np.ndarray) -> list:
+        """Per segment, ``sigma -> x(sigma / |u|)`` from ``simulation``'s dense output."""
+        n = len(self.problems)
+        if len(simulation.flows) != n or not np.array_equal(simulation.boundary_states[0], start):
+            raise TimingError(
+                f"sample: the simulation ({len(simulation.flows)} segments with dense output, "
+                f"start {simulation.boundary_states[0].tolist()}) is not of this plan ({n} "
+                f"segments, start {start.tolist()})"
+            )
+        return [
+            (lambda sigma, i=p.index, speed=p.planned_speed: simulation.states_at(i, sigma / speed))
+            if p.moving
+            else None
+            for p in self.problems
+        ]
 
     def table_markdown(self, max_rows: int | None = None) -> str:
         """The timing table (per segment: duration, active limit, back end) as Markdown."""
@@ -287,13 +323,19 @@ def _utilisation(
         for name in getattr(limits, kind):
             out[f"{kind} {name}"] = 0.0
     for p, f in zip(problems, profiles, strict=True):
+        if not p.bounds:
+            continue
+        # each profile's peaks once (not once per bound: thousands of segments, several bounds)
+        peak_speed = f.peak_speed
+        jumps = any(not b.is_velocity for b in p.bounds) and f.jumps
+        peak_accel = f.peak_accel if not jumps else math.inf
         for b in p.bounds:
             if b.is_velocity:
-                value = b.coefficient * f.peak_speed / b.bound
-            elif f.jumps:
+                value = b.coefficient * peak_speed / b.bound
+            elif jumps:
                 value = math.inf
             else:
-                value = b.coefficient * f.peak_accel / b.bound
+                value = b.coefficient * peak_accel / b.bound
             out[b.label] = max(out[b.label], value)
     return out
 

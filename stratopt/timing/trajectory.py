@@ -229,8 +229,19 @@ def sample_trajectory(
     dt: float | None = None,
     n_per_segment: int | None = None,
     x0: Sequence[float] | None = None,
+    paths: Sequence[Callable[[np.ndarray], np.ndarray]] | None = None,
 ) -> TimedTrajectory:
-    """Sample the retimed inputs (and, given ``x0``, integrate the states); module docstring."""
+    """Sample the retimed inputs (and, given ``x0``, the states); module docstring.
+
+    ``paths`` (one per segment, with ``x0``): the state as a function of the arc,
+    ``x_i(sigma)``, e.g. the independent re-simulation's dense output at ``sigma / |u_i|``
+    (:meth:`RetimingResult.sample` with ``simulation``). The states of a segment whose rate
+    depends on the state are then ``x_i(sigma_i(t))`` instead of a new integration of the
+    retimed inputs: the same path (module docstring of :mod:`stratopt.timing.geometry`), one
+    integration per plan.
+    """
+    if paths is not None and len(paths) != len(profiles):
+        raise ValueError(f"{len(paths)} paths for {len(profiles)} segments")
     if dt is not None and not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt}: expected a positive time step")
     if dt is None and n_per_segment is None:
@@ -248,14 +259,16 @@ def sample_trajectory(
     offset = 0.0
     for i, (stratum, d, prof) in enumerate(zip(strata, directions, profiles, strict=True)):
         tl = _local_times(prof, dt, n_per_segment)
-        _, v, a = prof.evaluate(tl)
+        sigma, v, a = prof.evaluate(tl)
         ts.append(offset + tl)
         segs.append(np.full(tl.size, i))
         us.append(np.outer(v, d))
         dus.append(np.outer(a, d))
         if rhs is not None:
             rate = _constant_rate(constant[stratum], d)
-            if rate is None:
+            if rate is None and paths is not None and prof.duration > 0.0 and np.any(d):
+                xs_i = paths[i](sigma)
+            elif rate is None:
                 xs_i = _integrate(rhs[stratum], x, d, prof, tl, i)
             else:
                 xs_i = x + np.outer(_arc(prof, tl), rate)
