@@ -731,6 +731,11 @@ def write_outputs(
     plan_text = dumps_json(plan.to_dict())
     csv_text = trajectory_csv(outcome)
     traj = retimed_samples(outcome) if outcome.retiming is not None else None
+    timing_text = (
+        dumps_json(finite_or_none(outcome.retiming.summary()))
+        if outcome.retiming is not None
+        else None
+    )
     sampled_text = None
     if rate is not None:
         sampled_text = sample_plan(
@@ -750,9 +755,7 @@ def write_outputs(
         if timing and outcome.retiming is not None:
             if outcome.retiming.mode != "prescribed":  # as _write_retiming
                 write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
-            write_text_atomic(
-                tmp / "timing.json", dumps_json(finite_or_none(outcome.retiming.summary()))
-            )
+            write_text_atomic(tmp / "timing.json", timing_text)
 
     with atomic_directory(directory) as tmp:
         write_plan(tmp, timing=True)
@@ -789,7 +792,7 @@ def write_outputs(
             )
         extra = ""
         if outcome.retiming is not None:
-            extra = _write_retiming(outcome, tmp, traj)
+            extra = _write_retiming(outcome, tmp, traj, timing_text)
         figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
         if outcome.retiming is not None:
             figures.append("timing.png")
@@ -841,10 +844,13 @@ def _worst(violation: dict[str, float]) -> str:
     return f"{worst:.2e}"
 
 
-def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
+def _write_retiming(
+    outcome: SolveOutcome, tmp: Path, traj=None, timing_text: str | None = None
+) -> str:
     """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section.
 
-    ``traj``: the samples of :func:`retimed_samples`, when the caller already has them.
+    ``traj``: the samples of :func:`retimed_samples`, ``timing_text``: timing.json's text, when
+    the caller already has them.
     """
     from stratopt.timing.compare import compare_uniform_scaling
     from stratopt.timing.plots import plot_limits
@@ -857,7 +863,9 @@ def _write_retiming(outcome: SolveOutcome, tmp: Path, traj=None) -> str:
     if timing.mode != "prescribed":
         # in prescribed mode the timing is the plan's own (trajectory.csv); only the check is new
         write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
-    write_text_atomic(tmp / "timing.json", dumps_json(finite_or_none(timing.summary())))
+    if timing_text is None:
+        timing_text = dumps_json(finite_or_none(timing.summary()))
+    write_text_atomic(tmp / "timing.json", timing_text)
     plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)
     violation = traj.max_relative_violation(timing.limits)
     lines = [

@@ -242,7 +242,11 @@ class SegmentFlow:
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """States ``(len(tau), n)`` at the local times ``tau``."""
-        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, self.duration)
+        tau = np.asarray(tau, dtype=float).reshape(-1)
+        if tau.size and (tau.min() < 0.0 or tau.max() > self.duration):
+            tau = np.clip(tau, 0.0, self.duration)
+        if len(self.steps) == 1:
+            return self.steps[0](tau).T
         out = np.empty((tau.size, self.start.size))
         if not self.steps:
             out[:] = self.start
