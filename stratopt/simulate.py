@@ -64,12 +64,12 @@ class _RestartableDOP853(DOP853):
     def restart(
         self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
     ) -> None:
-        """Start integrating ``y' = fun(t, y)`` from ``y(t0) = y0`` (``n`` finite floats) to ``t1``."""
+        """Start integrating ``y' = fun(t, y)`` from ``y(t0) = y0`` (``n`` finite floats) to ``t1``.
 
-        def wrapped(t: float, y: np.ndarray) -> np.ndarray:  # OdeSolver's wrapper of fun
-            return np.asarray(fun(t, y), dtype=float)
-
-        self._fun = self.fun_single = wrapped
+        ``fun`` must return a float ndarray ``(n,)``: it is called as is, without the
+        ``np.asarray(..., dtype=float)`` SciPy wraps a new solver's ``fun`` in (the same values).
+        """
+        self._fun = self.fun_single = fun
         self.t_old = None
         self.t = t0
         self.y = y0
@@ -99,8 +99,9 @@ class Dop853Runner:
 
     :meth:`start` returns a solver set up for the next integration: a new SciPy ``DOP853`` the
     first time (or when the state size changes), the same one restarted afterwards
-    (:class:`_RestartableDOP853`, bit for bit a new solver's steps). Not thread-safe: one runner
-    per simulation.
+    (:class:`_RestartableDOP853`, bit for bit a new solver's steps). ``fun`` must return a float
+    ndarray ``(n,)`` (:meth:`_RestartableDOP853.restart`). Not thread-safe: one runner per
+    simulation.
     """
 
     def __init__(self, rtol: float, atol: float) -> None:
