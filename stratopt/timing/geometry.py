@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
@@ -141,9 +142,10 @@ class LineProblem:
         b = self.acceleration_bound
         return math.inf if b is None else b.path_bound
 
-    @property
+    @cached_property
     def planned_speed(self) -> float:
-        """``|u|`` of the plan (the constant path speed of the prescribed timing)."""
+        """``|u|`` of the plan (the constant path speed of the prescribed timing; computed once,
+        read once per bound and per sample)."""
         return float(np.linalg.norm(self.segment.u))
 
 

@@ -99,15 +99,26 @@ class PathProfile:
         """Speeds just after each ``t_k`` (k < K) and just before each ``t_{k+1}``."""
         return self.speed0, self.speed0 + self.accel * np.diff(self.times)
 
+    def _one_piece_speeds(self) -> tuple[float, float]:
+        """``speeds_at_breakpoints`` of a one-piece profile as floats (the same arithmetic,
+        without NumPy's per-call cost on arrays of one value: plans have thousands of them)."""
+        v0, a0 = float(self.speed0[0]), float(self.accel[0])
+        return v0, v0 + a0 * (float(self.times[1]) - float(self.times[0]))
+
     @property
     def peak_speed(self) -> float:
         if not self.pieces:
             return 0.0
+        if self.pieces == 1:
+            v0, v1 = self._one_piece_speeds()
+            return max(abs(v0), abs(v1))
         start, end = self.speeds_at_breakpoints
         return float(max(np.max(np.abs(start)), np.max(np.abs(end))))
 
     @property
     def peak_accel(self) -> float:
+        if self.pieces == 1:
+            return abs(float(self.accel[0]))
         return float(np.max(np.abs(self.accel))) if self.pieces else 0.0
 
     @property
@@ -115,9 +126,12 @@ class PathProfile:
         """True when the speed is discontinuous (at the ends, which must be at rest, or inside)."""
         if not self.pieces:
             return False
+        scale = max(self.peak_speed, 1.0)
+        if self.pieces == 1:
+            v0, v1 = self._one_piece_speeds()
+            return abs(v0) > 0.0 or abs(v1) > 1e-12 * scale
         start, end = self.speeds_at_breakpoints
         inner = np.abs(start[1:] - end[:-1])
-        scale = max(self.peak_speed, 1.0)
         return bool(
             abs(start[0]) > 0.0
             or abs(end[-1]) > 1e-12 * scale
