@@ -20,7 +20,14 @@ same machine:
 
 The speed-up is the cold CLI time divided by the median re-solve time (verification included).
 The in-process first solve's plan.json is checked byte-identical to the CLI's. Timings on a shared
-machine are noisy: the load average is printed before and after.
+machine are noisy: the load average is printed before and after; ``--repeats N`` takes the median
+of N cold CLI solves.
+
+With ``--baseline DIR`` (another checkout of stratopt, e.g. ``git worktree add /tmp/base main``
+or ``git archive``), its cold CLI solve of the same config file (this tree's, into a sibling
+output directory) is timed in the same run, alternating with this tree's, and its plan.json
+compared byte for byte with this tree's: the "refined CLI solve 1.5 times faster with
+byte-identical plan.json" of issue 16.
 """
 
 from __future__ import annotations
@@ -71,9 +78,10 @@ def load_average() -> str:
     return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def cli_solve(config: str, out: Path, *extra: str) -> float:
-    """Wall time of ``stratopt solve`` in a fresh process (this worktree's stratopt)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+def cli_solve(config: str, out: Path, *extra: str, code: Path = ROOT) -> float:
+    """Wall time of ``stratopt solve`` in a fresh process (the stratopt of ``code``, by default
+    this worktree's), run from this worktree (its config and problem files)."""
+    env = {**os.environ, "PYTHONPATH": str(code)}
     cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
     cmd += list(extra)
     t0 = time.perf_counter()
@@ -98,16 +106,34 @@ def new_goals(run, rng) -> tuple[list[list[float]], list[float]]:
     return goals, times
 
 
-def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
+def bench(
+    config: str,
+    n_goals: int,
+    seed: int,
+    tmp: Path,
+    repeats: int = 1,
+    baseline: Path | None = None,
+) -> dict:
     import numpy as np
 
     import stratopt
 
     name = Path(config).stem
     cli_dir = tmp / f"{name}_cli"
-    cold = cli_solve(config, cli_dir)
+    base_dir = tmp / f"{name}_baseline"  # a sibling: plan.json's relative problem path matches
     plan_dir = tmp / f"{name}_plan_only"
-    plan_only = cli_solve(config, plan_dir, "--outputs", "plan")
+    colds, base_colds, plan_onlys = [], [], []
+    for _ in range(repeats):
+        if baseline is not None:
+            base_colds.append(cli_solve(config, base_dir, code=baseline))
+        colds.append(cli_solve(config, cli_dir))
+        plan_onlys.append(cli_solve(config, plan_dir, "--outputs", "plan"))
+    cold = statistics.median(colds)
+    plan_only = statistics.median(plan_onlys)
+    base_identical = (
+        baseline is not None
+        and (base_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
+    )
     plan_only_identical = (plan_dir / "plan.json").read_bytes() == (
         cli_dir / "plan.json"
     ).read_bytes()
@@ -154,6 +180,9 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
         "plan_only": plan_only,
         "plan_only_identical": plan_only_identical,
         "phases": {k: statistics.median(v) for k, v in phases.items()},
+        "baseline": statistics.median(base_colds) if base_colds else None,
+        "baseline_identical": base_identical,
+        "colds": colds,
     }
 
 
@@ -162,7 +191,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS))
     parser.add_argument("--goals", type=int, default=DEFAULT_GOALS)
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    parser.add_argument("--repeats", type=int, default=1, help="cold CLI solves per config")
+    parser.add_argument(
+        "--baseline", type=Path, default=None, help="another stratopt checkout to time its CLI"
+    )
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    baseline = args.baseline.resolve() if args.baseline is not None else None
+    if baseline is not None and not (baseline / "stratopt" / "__init__.py").is_file():
+        parser.error(f"--baseline {baseline}: not a stratopt checkout (no stratopt/__init__.py)")
     print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs, {platform.platform()}")
     print(
         f"python {platform.python_version()}; " + ", ".join(f"{p} {_version(p)}" for p in PACKAGES)
@@ -175,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_api_") as tmp:
         for config in args.configs:
-            rows.append(bench(config, args.goals, args.seed, Path(tmp)))
+            rows.append(bench(config, args.goals, args.seed, Path(tmp), args.repeats, baseline))
     print()
     print(f"{args.goals} re-solves per config (seed {args.seed}, x/y offsets sigma {GOAL_SIGMA} m)")
     print()
@@ -213,6 +251,20 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['name']} | {r['cold']:.2f} | {r['plan_only']:.2f} | "
             f"{r['plan_only'] / r['cold']:.2f} | {'yes' if r['plan_only_identical'] else 'NO'} |"
         )
+    if baseline is not None:
+        print()
+        print(f"Cold CLI solve against the baseline {baseline} (median of {args.repeats}):")
+        print()
+        print(
+            "| config | baseline cold CLI (s) | this tree cold CLI (s) | speed-up | "
+            "plan.json identical |"
+        )
+        print("|---|---|---|---|---|")
+        for r in rows:
+            print(
+                f"| {r['name']} | {r['baseline']:.2f} | {r['cold']:.2f} | "
+                f"{r['baseline'] / r['cold']:.2f} | {'yes' if r['baseline_identical'] else 'NO'} |"
+            )
     print()
     print(f"load average after: {load_average()}")
     return 0

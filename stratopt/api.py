@@ -367,9 +367,9 @@ class PlanResult:
     def sample(self, rate: float) -> SampledTrajectory:
         """Sample the plan at ``rate`` Hz: times ``k / rate`` from 0 to the plan's duration.
 
-        Each sample is integrated (SciPy DOP853, rtol = atol = 1e-12, the re-simulation's
-        tolerances) within its segment from that segment's start state of the independent
-        re-simulation, so the samples lie on the re-simulated trajectory; time stamps strictly
+        Each sample is the state of the plan's independent re-simulation (SciPy DOP853,
+        rtol = atol = 1e-12) at its time, from the re-simulation's dense output (no new
+        integration), so the samples lie on the re-simulated trajectory; time stamps strictly
         increase and the plan's end is the last sample.
 
         Parameters

@@ -516,8 +516,8 @@ class SampledTrajectory:
         Strictly increasing times ``k / rate``, ``k = 0, 1, ...``, up to the plan's duration
         (included as the last sample when it is not on the grid).
     states : ndarray (S, n)
-        The states at ``t``, integrated by DOP853 (rtol, atol 1e-12) from each segment's start
-        state of the independent re-simulation.
+        The states at ``t`` of the independent re-simulation (DOP853, rtol, atol 1e-12; its dense
+        output, :func:`sample_plan`).
     inputs : ndarray (S, m)
         The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
         switch; the last segment's at the end).
@@ -642,10 +642,14 @@ def sample_plan(
     """Sample a plan at ``rate`` Hz: times ``t_k = k / rate`` from 0 to the plan's duration ``T``.
 
     The segment in force at ``t`` is the last one starting at or before ``t`` (zero-length
-    segments are skipped); its state is integrated (SciPy DOP853, rtol = atol = 1e-12, the
-    re-simulation's tolerances) from that segment's start state in ``simulation`` (the independent
-    re-simulation of the same segments), so the samples lie on the re-simulated trajectory. Time
-    stamps strictly increase; ``T`` is the last sample (appended when not on the grid).
+    segments are skipped); its state is that of ``simulation`` (the independent re-simulation of
+    the same segments) at ``t``: its dense output (:attr:`HybridSimulation.flows`, bit for bit
+    what the integration of the whole segment from its start state gives at ``t``), or, for a
+    simulation
+    without dense output (``ends_only``), a DOP853 integration (rtol = atol = 1e-12, the
+    re-simulation's tolerances) from that segment's start state. Either way the samples lie on
+    the re-simulated trajectory. Time stamps strictly increase; ``T`` is the last sample
+    (appended when not on the grid).
 
     Raises
     ------
@@ -685,7 +689,9 @@ def sample_plan(
         def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
             return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
 
-        if seg.duration > 0 and local[-1] > 0:
+        if simulation.flows:
+            states[rows] = simulation.states_at(int(i), local)
+        elif seg.duration > 0 and local[-1] > 0:
             states[rows] = dop853_samples(
                 f,
                 0.0,

@@ -26,6 +26,7 @@ from stratopt.simulate import (
     _sample_times,
     dop853_end,
     dop853_samples,
+    sample_plan,
 )
 from stratopt.timing import TimingError, retime
 from tests.conftest import CONFIGS
@@ -269,3 +270,26 @@ def test_a_kept_ls_plan_has_its_checked_sampled_simulation(brockett):
     for (ta, ya), (tb, yb) in zip(sim.samples, fresh.samples, strict=True):
         np.testing.assert_array_equal(ta, tb)
         np.testing.assert_array_equal(ya, yb)
+
+
+def test_rate_samples_come_from_the_dense_output(hexapod):
+    """sample_plan reads the re-simulation's dense output: bit for bit an integration of each
+    whole segment at the sample times, and within SAMPLE_AGREEMENT of integrating each segment
+    only up to its last sample (what it does for a simulation of the end states only)."""
+    x0, segs = SEGMENTS["hexapod"]
+    simulator = HybridSimulator(hexapod)
+    sim = simulator.run(x0, segs)
+    names, inputs = hexapod.state_names, hexapod.input_names
+    traj = sample_plan(hexapod, segs, sim, names, inputs, 25.0)
+    ends = simulator.run(x0, segs, check=False, ends_only=True)
+    integrated = sample_plan(hexapod, segs, ends, names, inputs, 25.0)
+    np.testing.assert_array_equal(traj.t, integrated.t)
+    assert np.max(np.abs(traj.states - integrated.states)) <= SAMPLE_AGREEMENT
+    kw = {"rtol": RESIMULATION_RTOL, "atol": RESIMULATION_ATOL, "context": "test"}
+    for i, seg in enumerate(segs):
+        rows = np.flatnonzero(traj.segment == i)
+        local = np.minimum(traj.t[rows] - sim.times[i], seg.duration)  # the end: rounding
+        whole = dop853_samples(
+            _rhs(hexapod, seg), 0.0, seg.duration, sim.boundary_states[i], local, **kw
+        )
+        np.testing.assert_array_equal(traj.states[rows], whole)
