@@ -7,7 +7,10 @@ integrating ``x' = G_I(x) u(t)`` in time with this time-varying input (SciPy DOP
 pieces (so the integrator never steps across a kink of ``u``), over the whole segment otherwise.
 Since the path depends only on the arc, the states at the segment ends equal the original plan's;
 the tests check this against the independent re-simulation of the original constant-input
-segments.
+segments. The same fact lets a caller that has that re-simulation (with its dense output) skip the
+integration: the retimed state is the re-simulated one at plan time ``sigma(t) / |u|``
+(``paths`` of :func:`sample_trajectory`, ``simulation`` of ``RetimingResult.sample``; what
+``solve`` and ``retime`` write), so every plan is integrated once.
 
 The integrator is driven step by step (:func:`stratopt.simulate.dop853_samples`) rather than through
 ``solve_ivp``, whose set-up per call cost more than the integration of a short segment; the steps
