@@ -243,9 +243,7 @@ class SegmentFlow:
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """States ``(len(tau), n)`` at the local times ``tau``."""
-        tau = np.asarray(tau, dtype=float).reshape(-1)
-        if tau.size and (tau.min() < 0.0 or tau.max() > self.duration):
-            tau = np.clip(tau, 0.0, self.duration)
+        tau = np.minimum(np.maximum(np.asarray(tau, dtype=float).reshape(-1), 0.0), self.duration)
         if len(self.steps) == 1:
             return self.steps[0](tau).T
         out = np.empty((tau.size, self.start.size))
@@ -387,7 +385,7 @@ class HybridSimulator:
                         runner=runner,
                     )
             elif seg.duration > 0:
-                t_eval = _sample_times(float(seg.duration), unit)
+                t_eval = uniform_times(float(seg.duration), unit)
                 steps: list[tuple[float, DenseOutput]] = []
                 start = x
                 ys = dop853_samples(
@@ -491,10 +489,11 @@ class HybridSimulator:
         ]
 
 
-def _sample_times(duration: float, unit: np.ndarray) -> np.ndarray:
-    """``np.linspace(0, duration, len(unit))`` for ``unit = arange(len(unit))``, bit for bit
-    (NumPy's ``arange * step + 0``, the last set to ``duration``), without its per-call
-    overhead; NumPy's own when the step underflows to 0 (its other branch)."""
+def uniform_times(duration: float, unit: np.ndarray) -> np.ndarray:
+    """``np.linspace(0, duration, len(unit))`` for ``unit = arange(len(unit))`` (at least two
+    values), bit for bit (NumPy's ``arange * step + 0``, the last set to ``duration``), without
+    its per-call overhead (thousands of segments); NumPy's own when the step underflows to 0
+    (its other branch). With a step > 0 the times strictly increase."""
     step = duration / (unit.size - 1)
     if step == 0.0:
         return np.linspace(0.0, duration, unit.size)

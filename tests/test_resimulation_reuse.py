@@ -23,12 +23,13 @@ from stratopt.simulate import (
     Dop853Runner,
     HybridSimulator,
     Segment,
-    _sample_times,
     dop853_end,
     dop853_samples,
     sample_plan,
+    uniform_times,
 )
 from stratopt.timing import TimingError, retime
+from stratopt.timing.trajectory import _local_times
 from tests.conftest import CONFIGS
 from tests.test_timing_sampling import (
     ACROSS_KINKS_AGREEMENT,
@@ -131,12 +132,12 @@ def test_dense_output_equals_a_new_integration_at_any_time(hexapod):
         np.testing.assert_array_equal(sim.states_at(i, [-1.0, 2 * seg.duration]), fresh[[0, -1]])
 
 
-def test_sample_times_are_linspace_bit_for_bit():
+def testuniform_times_are_linspace_bit_for_bit():
     unit = np.arange(8.0)
     rng = np.random.default_rng(5)
     durations = [*rng.uniform(0.0, 5.0, 2000), *(10.0 ** rng.uniform(-300, 300, 2000)), 5e-324]
     for d in durations:
-        np.testing.assert_array_equal(_sample_times(float(d), unit), np.linspace(0.0, d, 8))
+        np.testing.assert_array_equal(uniform_times(float(d), unit), np.linspace(0.0, d, 8))
 
 
 def _reference_checks(system, x0, segs, sim, tol):
@@ -293,3 +294,18 @@ def test_rate_samples_come_from_the_dense_output(hexapod):
             _rhs(hexapod, seg), 0.0, seg.duration, sim.boundary_states[i], local, **kw
         )
         np.testing.assert_array_equal(traj.states[rows], whole)
+
+
+@pytest.mark.parametrize("mode", ["prescribed", "time_optimal"])
+def test_local_times_are_the_union_of_uniform_times_and_breakpoints(hexapod, mode):
+    """The one-piece shortcut of _local_times returns what np.unique of the union returns."""
+    x0, segs = SEGMENTS["hexapod"]
+    backend = BACKENDS["closed_form"]()
+    res = retime(segs, hexapod, LIMITS["hexapod"], mode, backend=backend, x0=x0)
+    assert any(p.pieces == 1 for p in res.profiles) or mode != "prescribed"
+    for prof in res.profiles:
+        for n in (2, 3, 9, 40):
+            if prof.duration <= 0.0:
+                continue
+            union = np.unique(np.concatenate([np.linspace(0.0, prof.duration, n), prof.times]))
+            np.testing.assert_array_equal(_local_times(prof, None, n), union)

@@ -34,7 +34,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import NumericalError
-from stratopt.simulate import dop853_samples
+from stratopt.simulate import dop853_samples, uniform_times
 from stratopt.systems.strata import StratifiedSystem, Stratum
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import PathProfile
@@ -216,11 +216,17 @@ def format_time(t: float) -> str:
 
 
 def _local_times(profile: PathProfile, dt: float | None, n: int | None) -> np.ndarray:
+    """``count`` uniform times on ``[0, T]`` and the profile's breakpoints, sorted, each once."""
     T = profile.duration
     if T <= 0.0:
         return np.zeros(1)
     count = max(2, math.ceil(T / dt) + 1) if dt is not None else max(2, int(n or 2))
-    return np.unique(np.concatenate([np.linspace(0.0, T, count), profile.times]))
+    uniform = uniform_times(T, np.arange(count, dtype=float))
+    if profile.pieces == 1 and T / (count - 1) > 0.0:
+        # the breakpoints 0 and T are the first and last uniform times, which strictly increase:
+        # the union is the uniform times themselves (what np.unique returns)
+        return uniform
+    return np.unique(np.concatenate([uniform, profile.times]))
 
 
 def sample_trajectory(
