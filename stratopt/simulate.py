@@ -16,6 +16,7 @@ Checks along the way (MATH.md section 5):
 from __future__ import annotations
 
 import csv
+import inspect
 import io
 import math
 import zipfile
@@ -47,6 +48,9 @@ SAMPLE_WRITERS = {".csv": "save_csv", ".npz": "save_npz", ".json": "save_json"}
 understands."""
 SAMPLE_FORMATS = tuple(SAMPLE_WRITERS)
 """Suffixes :meth:`SampledTrajectory.write` understands."""
+
+_INITIAL_STEP_PARAMETERS = frozenset(inspect.signature(select_initial_step).parameters)
+"""The parameters of SciPy's ``select_initial_step`` (its signature changed across versions)."""
 
 
 class _RestartableDOP853(DOP853):
@@ -80,17 +84,21 @@ class _RestartableDOP853(DOP853):
         self.y_old = None
         self.h_previous = None
         self.f = self.fun(self.t, self.y)
+        arguments = {
+            "fun": self.fun,
+            "t0": self.t,
+            "y0": self.y,
+            "t_bound": t1,
+            "max_step": self.max_step,
+            "f0": self.f,
+            "direction": self.direction,
+            "order": self.error_estimator_order,
+            "rtol": self.rtol,
+            "atol": self.atol,
+        }
+        # the constructor's call; SciPy < 1.14 takes neither t_bound nor max_step
         self.h_abs = select_initial_step(
-            self.fun,
-            self.t,
-            self.y,
-            t1,
-            self.max_step,
-            self.f,
-            self.direction,
-            self.error_estimator_order,
-            self.rtol,
-            self.atol,
+            **{k: v for k, v in arguments.items() if k in _INITIAL_STEP_PARAMETERS}
         )
 
 
