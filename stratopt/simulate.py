@@ -96,7 +96,7 @@ class _RestartableDOP853(DOP853):
             "rtol": self.rtol,
             "atol": self.atol,
         }
-        # the constructor's call; SciPy < 1.14 takes neither t_bound nor max_step
+        # the constructor's call; older SciPy releases take neither t_bound nor max_step
         self.h_abs = select_initial_step(
             **{k: v for k, v in arguments.items() if k in _INITIAL_STEP_PARAMETERS}
         )
