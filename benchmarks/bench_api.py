@@ -21,7 +21,9 @@ same machine:
 The speed-up is the cold CLI time divided by the median re-solve time (verification included).
 The in-process first solve's plan.json is checked byte-identical to the CLI's. Timings on a shared
 machine are noisy: the load average is printed before and after; ``--repeats N`` takes the median
-of N cold CLI solves.
+of N cold CLI solves. The CPU times (user + system, of the child process for the CLI, of this
+process for a re-solve) are printed beside the wall times: on a machine shared with other work
+they move much less with its load than the wall times do.
 
 With ``--baseline DIR`` (another checkout of stratopt, e.g. ``git worktree add /tmp/base main``
 or ``git archive``), its cold CLI solve of the same config file (this tree's, into a sibling
@@ -35,6 +37,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -84,12 +87,19 @@ def cli_solve(config: str, out: Path, *extra: str, code: Path = ROOT) -> float:
     env = {**os.environ, "PYTHONPATH": str(code)}
     cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
     cmd += list(extra)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"{config}: stratopt solve exited {proc.returncode}: {proc.stderr}")
+    CHILD_CPU[out] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return elapsed
+
+
+CHILD_CPU: dict[Path, float] = {}
+"""CPU time (user + system, s) of the last ``cli_solve`` into each output directory."""
 
 
 def new_goals(run, rng) -> tuple[list[list[float]], list[float]]:
@@ -123,11 +133,15 @@ def bench(
     base_dir = tmp / f"{name}_baseline"  # a sibling: plan.json's relative problem path matches
     plan_dir = tmp / f"{name}_plan_only"
     colds, base_colds, plan_onlys = [], [], []
+    cold_cpus, base_cpus, plan_only_cpus = [], [], []
     for _ in range(repeats):
         if baseline is not None:
             base_colds.append(cli_solve(config, base_dir, code=baseline))
+            base_cpus.append(CHILD_CPU[base_dir])
         colds.append(cli_solve(config, cli_dir))
+        cold_cpus.append(CHILD_CPU[cli_dir])
         plan_onlys.append(cli_solve(config, plan_dir, "--outputs", "plan"))
+        plan_only_cpus.append(CHILD_CPU[plan_dir])
     cold = statistics.median(colds)
     plan_only = statistics.median(plan_onlys)
     base_identical = (
@@ -146,13 +160,13 @@ def bench(
     api_dir = first.save(tmp / f"{name}_api")
     identical = (api_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
     rng = np.random.default_rng(seed)
-    plan_times, total_times, errors, statuses = [], [], [], []
+    plan_times, total_times, errors, statuses, plan_cpus = [], [], [], [], []
     phases: dict[str, list[float]] = {}
     for _ in range(n_goals):
         goals, times = new_goals(run, rng)
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         plan = planner.plan(goals, times=times)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         check = plan.simulate(VERIFY_TOLERANCE)
         t3 = time.perf_counter()
         if not check.ok:
@@ -160,6 +174,7 @@ def bench(
                 f"{name}: a re-solve failed its check: gap {check.gap:.3g}, {check.violations[:3]}"
             )
         plan_times.append(t2 - t1)
+        plan_cpus.append(c2 - c1)
         total_times.append(t3 - t1)
         errors.append(plan.max_error)
         statuses.append(plan.status)
@@ -183,6 +198,10 @@ def bench(
         "baseline": statistics.median(base_colds) if base_colds else None,
         "baseline_identical": base_identical,
         "colds": colds,
+        "cold_cpu": statistics.median(cold_cpus),
+        "baseline_cpu": statistics.median(base_cpus) if base_cpus else None,
+        "plan_only_cpu": statistics.median(plan_only_cpus),
+        "resolve_cpu": statistics.median(plan_cpus),
     }
 
 
@@ -242,28 +261,43 @@ def main(argv: list[str] | None = None) -> int:
         parts = ", ".join(f"{k} {v:.3f}" for k, v in r["phases"].items())
         print(f"- {r['name']}: {parts}")
     print()
+    print("CPU time (user + system; the cold CLI's child process, the re-solve's in this process):")
+    print()
+    print("| config | cold CLI CPU (s) | re-solve CPU median (s) | speed-up cold/re-solve (CPU) |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['name']} | {r['cold_cpu']:.2f} | {r['resolve_cpu']:.3f} | "
+            f"{r['cold_cpu'] / r['resolve_cpu']:.1f} |"
+        )
+    print()
     print(
-        "| config | cold CLI solve (s) | cold CLI --outputs plan (s) | ratio | plan.json identical |"
+        "| config | cold CLI solve (s) [CPU] | cold CLI --outputs plan (s) [CPU] | ratio [CPU] | "
+        "plan.json identical |"
     )
     print("|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['name']} | {r['cold']:.2f} | {r['plan_only']:.2f} | "
-            f"{r['plan_only'] / r['cold']:.2f} | {'yes' if r['plan_only_identical'] else 'NO'} |"
+            f"| {r['name']} | {r['cold']:.2f} [{r['cold_cpu']:.2f}] | {r['plan_only']:.2f} "
+            f"[{r['plan_only_cpu']:.2f}] | {r['plan_only'] / r['cold']:.2f} "
+            f"[{r['plan_only_cpu'] / r['cold_cpu']:.2f}] | "
+            f"{'yes' if r['plan_only_identical'] else 'NO'} |"
         )
     if baseline is not None:
         print()
         print(f"Cold CLI solve against the baseline {baseline} (median of {args.repeats}):")
         print()
         print(
-            "| config | baseline cold CLI (s) | this tree cold CLI (s) | speed-up | "
-            "plan.json identical |"
+            "| config | baseline cold CLI (s) [CPU] | this tree cold CLI (s) [CPU] | speed-up "
+            "[CPU] | plan.json identical |"
         )
         print("|---|---|---|---|---|")
         for r in rows:
             print(
-                f"| {r['name']} | {r['baseline']:.2f} | {r['cold']:.2f} | "
-                f"{r['baseline'] / r['cold']:.2f} | {'yes' if r['baseline_identical'] else 'NO'} |"
+                f"| {r['name']} | {r['baseline']:.2f} [{r['baseline_cpu']:.2f}] | "
+                f"{r['cold']:.2f} [{r['cold_cpu']:.2f}] | {r['baseline'] / r['cold']:.2f} "
+                f"[{r['baseline_cpu'] / r['cold_cpu']:.2f}] | "
+                f"{'yes' if r['baseline_identical'] else 'NO'} |"
             )
     print()
     print(f"load average after: {load_average()}")
