@@ -82,14 +82,19 @@ def load_average() -> str:
 
 
 def cli_solve(config: str, out: Path, *extra: str, code: Path = ROOT) -> float:
-    """Wall time of ``stratopt solve`` in a fresh process (the stratopt of ``code``, by default
-    this worktree's), run from this worktree (its config and problem files)."""
+    """Wall time of ``stratopt solve`` in a fresh process with the stratopt of ``code`` (by
+    default this worktree's) on this worktree's config (and so problem) file.
+
+    The process runs in ``code``: ``python -m`` puts the working directory first on
+    ``sys.path``, ahead of ``PYTHONPATH``.
+    """
     env = {**os.environ, "PYTHONPATH": str(code)}
-    cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
+    config_path = str((ROOT / config).resolve())
+    cmd = [sys.executable, "-m", "stratopt", "solve", config_path, "-o", str(out), "-q", "--force"]
     cmd += list(extra)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, cwd=code, env=env, capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
