@@ -20,7 +20,16 @@ same machine:
 
 The speed-up is the cold CLI time divided by the median re-solve time (verification included).
 The in-process first solve's plan.json is checked byte-identical to the CLI's. Timings on a shared
-machine are noisy: the load average is printed before and after.
+machine are noisy: the load average is printed before and after; ``--repeats N`` takes the median
+of N cold CLI solves. The CPU times (user + system, of the child process for the CLI, of this
+process for a re-solve) are printed beside the wall times: on a machine shared with other work
+they move much less with its load than the wall times do.
+
+With ``--baseline DIR`` (another checkout of stratopt, e.g. ``git worktree add /tmp/base main``
+or ``git archive``), its cold CLI solve of the same config file (this tree's, into a sibling
+output directory) is timed in the same run, alternating with this tree's, and its plan.json
+compared byte for byte with this tree's: the "refined CLI solve 1.5 times faster with
+byte-identical plan.json" of issue 16.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -71,17 +81,30 @@ def load_average() -> str:
     return ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def cli_solve(config: str, out: Path, *extra: str) -> float:
-    """Wall time of ``stratopt solve`` in a fresh process (this worktree's stratopt)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "stratopt", "solve", config, "-o", str(out), "-q", "--force"]
+def cli_solve(config: str, out: Path, *extra: str, code: Path = ROOT) -> float:
+    """Wall time of ``stratopt solve`` in a fresh process with the stratopt of ``code`` (by
+    default this worktree's) on this worktree's config (and so problem) file.
+
+    The process runs in ``code``: ``python -m`` puts the working directory first on
+    ``sys.path``, ahead of ``PYTHONPATH``.
+    """
+    env = {**os.environ, "PYTHONPATH": str(code)}
+    config_path = str((ROOT / config).resolve())
+    cmd = [sys.executable, "-m", "stratopt", "solve", config_path, "-o", str(out), "-q", "--force"]
     cmd += list(extra)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, cwd=code, env=env, capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"{config}: stratopt solve exited {proc.returncode}: {proc.stderr}")
+    CHILD_CPU[out] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return elapsed
+
+
+CHILD_CPU: dict[Path, float] = {}
+"""CPU time (user + system, s) of the last ``cli_solve`` into each output directory."""
 
 
 def new_goals(run, rng) -> tuple[list[list[float]], list[float]]:
@@ -98,16 +121,38 @@ def new_goals(run, rng) -> tuple[list[list[float]], list[float]]:
     return goals, times
 
 
-def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
+def bench(
+    config: str,
+    n_goals: int,
+    seed: int,
+    tmp: Path,
+    repeats: int = 1,
+    baseline: Path | None = None,
+) -> dict:
     import numpy as np
 
     import stratopt
 
     name = Path(config).stem
     cli_dir = tmp / f"{name}_cli"
-    cold = cli_solve(config, cli_dir)
+    base_dir = tmp / f"{name}_baseline"  # a sibling: plan.json's relative problem path matches
     plan_dir = tmp / f"{name}_plan_only"
-    plan_only = cli_solve(config, plan_dir, "--outputs", "plan")
+    colds, base_colds, plan_onlys = [], [], []
+    cold_cpus, base_cpus, plan_only_cpus = [], [], []
+    for _ in range(repeats):
+        if baseline is not None:
+            base_colds.append(cli_solve(config, base_dir, code=baseline))
+            base_cpus.append(CHILD_CPU[base_dir])
+        colds.append(cli_solve(config, cli_dir))
+        cold_cpus.append(CHILD_CPU[cli_dir])
+        plan_onlys.append(cli_solve(config, plan_dir, "--outputs", "plan"))
+        plan_only_cpus.append(CHILD_CPU[plan_dir])
+    cold = statistics.median(colds)
+    plan_only = statistics.median(plan_onlys)
+    base_identical = (
+        baseline is not None
+        and (base_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
+    )
     plan_only_identical = (plan_dir / "plan.json").read_bytes() == (
         cli_dir / "plan.json"
     ).read_bytes()
@@ -120,13 +165,13 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
     api_dir = first.save(tmp / f"{name}_api")
     identical = (api_dir / "plan.json").read_bytes() == (cli_dir / "plan.json").read_bytes()
     rng = np.random.default_rng(seed)
-    plan_times, total_times, errors, statuses = [], [], [], []
+    plan_times, total_times, errors, statuses, plan_cpus = [], [], [], [], []
     phases: dict[str, list[float]] = {}
     for _ in range(n_goals):
         goals, times = new_goals(run, rng)
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         plan = planner.plan(goals, times=times)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         check = plan.simulate(VERIFY_TOLERANCE)
         t3 = time.perf_counter()
         if not check.ok:
@@ -134,6 +179,7 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
                 f"{name}: a re-solve failed its check: gap {check.gap:.3g}, {check.violations[:3]}"
             )
         plan_times.append(t2 - t1)
+        plan_cpus.append(c2 - c1)
         total_times.append(t3 - t1)
         errors.append(plan.max_error)
         statuses.append(plan.status)
@@ -154,6 +200,13 @@ def bench(config: str, n_goals: int, seed: int, tmp: Path) -> dict:
         "plan_only": plan_only,
         "plan_only_identical": plan_only_identical,
         "phases": {k: statistics.median(v) for k, v in phases.items()},
+        "baseline": statistics.median(base_colds) if base_colds else None,
+        "baseline_identical": base_identical,
+        "colds": colds,
+        "cold_cpu": statistics.median(cold_cpus),
+        "baseline_cpu": statistics.median(base_cpus) if base_cpus else None,
+        "plan_only_cpu": statistics.median(plan_only_cpus),
+        "resolve_cpu": statistics.median(plan_cpus),
     }
 
 
@@ -162,7 +215,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS))
     parser.add_argument("--goals", type=int, default=DEFAULT_GOALS)
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    parser.add_argument("--repeats", type=int, default=1, help="cold CLI solves per config")
+    parser.add_argument(
+        "--baseline", type=Path, default=None, help="another stratopt checkout to time its CLI"
+    )
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    baseline = args.baseline.resolve() if args.baseline is not None else None
+    if baseline is not None and not (baseline / "stratopt" / "__init__.py").is_file():
+        parser.error(f"--baseline {baseline}: not a stratopt checkout (no stratopt/__init__.py)")
     print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs, {platform.platform()}")
     print(
         f"python {platform.python_version()}; " + ", ".join(f"{p} {_version(p)}" for p in PACKAGES)
@@ -175,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_api_") as tmp:
         for config in args.configs:
-            rows.append(bench(config, args.goals, args.seed, Path(tmp)))
+            rows.append(bench(config, args.goals, args.seed, Path(tmp), args.repeats, baseline))
     print()
     print(f"{args.goals} re-solves per config (seed {args.seed}, x/y offsets sigma {GOAL_SIGMA} m)")
     print()
@@ -204,15 +266,44 @@ def main(argv: list[str] | None = None) -> int:
         parts = ", ".join(f"{k} {v:.3f}" for k, v in r["phases"].items())
         print(f"- {r['name']}: {parts}")
     print()
+    print("CPU time (user + system; the cold CLI's child process, the re-solve's in this process):")
+    print()
+    print("| config | cold CLI CPU (s) | re-solve CPU median (s) | speed-up cold/re-solve (CPU) |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['name']} | {r['cold_cpu']:.2f} | {r['resolve_cpu']:.3f} | "
+            f"{r['cold_cpu'] / r['resolve_cpu']:.1f} |"
+        )
+    print()
     print(
-        "| config | cold CLI solve (s) | cold CLI --outputs plan (s) | ratio | plan.json identical |"
+        "| config | cold CLI solve (s) [CPU] | cold CLI --outputs plan (s) [CPU] | ratio [CPU] | "
+        "plan.json identical |"
     )
     print("|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['name']} | {r['cold']:.2f} | {r['plan_only']:.2f} | "
-            f"{r['plan_only'] / r['cold']:.2f} | {'yes' if r['plan_only_identical'] else 'NO'} |"
+            f"| {r['name']} | {r['cold']:.2f} [{r['cold_cpu']:.2f}] | {r['plan_only']:.2f} "
+            f"[{r['plan_only_cpu']:.2f}] | {r['plan_only'] / r['cold']:.2f} "
+            f"[{r['plan_only_cpu'] / r['cold_cpu']:.2f}] | "
+            f"{'yes' if r['plan_only_identical'] else 'NO'} |"
         )
+    if baseline is not None:
+        print()
+        print(f"Cold CLI solve against the baseline {baseline} (median of {args.repeats}):")
+        print()
+        print(
+            "| config | baseline cold CLI (s) [CPU] | this tree cold CLI (s) [CPU] | speed-up "
+            "[CPU] | plan.json identical |"
+        )
+        print("|---|---|---|---|---|")
+        for r in rows:
+            print(
+                f"| {r['name']} | {r['baseline']:.2f} [{r['baseline_cpu']:.2f}] | "
+                f"{r['cold']:.2f} [{r['cold_cpu']:.2f}] | {r['baseline'] / r['cold']:.2f} "
+                f"[{r['baseline_cpu'] / r['cold_cpu']:.2f}] | "
+                f"{'yes' if r['baseline_identical'] else 'NO'} |"
+            )
     print()
     print(f"load average after: {load_average()}")
     return 0
