@@ -24,6 +24,7 @@ from typer.testing import CliRunner
 from stratopt.cli import app
 from stratopt.errors import (
     EXIT_BAD_INPUT,
+    EXIT_NOT_CONTROLLABLE,
     EXIT_NOT_CONVERGED,
     EXIT_OK,
     EXIT_TERMINATED,
@@ -110,6 +111,20 @@ def test_brackets_of_tanh_and_a_quotient_print_within_the_time_bound(tmp_path):
     got, out, err, elapsed = invoke("check", path, "-k", "3", "--at", "x=0.5,y=1")
     assert got == EXIT_OK, err
     assert "[2,[1,2]] = " in out and elapsed < CASE_SECONDS
+
+
+def test_a_float_of_extreme_magnitude_keeps_check_within_the_time_bound(tmp_path):
+    """Found by the fuzz run: ``sin(1e-300)`` is the float 1e-300, which SymPy's factorisation
+    turns into a 300-digit rational: printing the brackets took 8 s of CPU (12 s under load)."""
+    path = tmp_path / "fz.yaml"
+    path.write_text(
+        "name: fz\nstates: [x, y, th]\ninputs: [v, w]\ndynamics:\n"
+        "  x: (exp(x) + atan(x))*v + exp(y)*w\n  y: sin(1e-300)*v\n  th: tanh(pi)*v\n",
+        encoding="utf-8",
+    )
+    got, out, err, elapsed = invoke("check", path, "-k", "2")
+    assert got == EXIT_NOT_CONTROLLABLE, err  # th and y move together: rank 2 of 3
+    assert "[1,2] = " in out and elapsed < CASE_SECONDS
 
 
 def test_a_tiny_imaginary_part_of_a_parameter_power_is_refused(tmp_path):

@@ -41,6 +41,11 @@ SIMPLIFY_MAX_FUNCTION_DEPTH = 2
 symbolically: the trigonometric passes of ``simplify`` grow with the nesting (``w*sin(x)`` nested
 8 deep has 9 operations and takes 2.1 s, and a bracket of it 8 s per component). The bundled
 problems nest at most 1 deep."""
+SIMPLIFY_FLOAT_RANGE = (1e-12, 1e12)
+"""Magnitudes of the floats in an expression that is simplified symbolically. SymPy's polynomial
+algorithms turn a float into an exact rational, so ``sin(1e-300)`` (the float 1e-300) becomes a
+300-digit denominator, and the factorisation of a bracket of ``exp(x) + atan(x)`` and
+``exp(y)`` with it took 8 s (found by the fuzz run); such an expression keeps its expanded form."""
 SIMPLIFY_MAX_NODES = 400
 """Largest expression tree (nodes) of an expression that is simplified symbolically; the walk of
 :func:`within_simplify_budget` stops there, before counting operations."""
@@ -75,14 +80,18 @@ def count_nodes(expr: sp.Basic, limit: int) -> int:
 
 def within_simplify_budget(expr: sp.Expr) -> bool:
     """True when ``expr`` is cheap to simplify: at most :data:`SIMPLIFY_MAX_NODES` nodes, functions
-    nested at most :data:`SIMPLIFY_MAX_FUNCTION_DEPTH` deep and at most :data:`SIMPLIFY_MAX_OPS`
-    operations. The walk stops at the first limit exceeded, so the test itself is bounded."""
+    nested at most :data:`SIMPLIFY_MAX_FUNCTION_DEPTH` deep, at most :data:`SIMPLIFY_MAX_OPS`
+    operations and every float within :data:`SIMPLIFY_FLOAT_RANGE` in magnitude. The walk stops
+    at the first limit exceeded, so the test itself is bounded."""
     nodes = 0
     stack: list[tuple[sp.Basic, int]] = [(expr, 0)]
+    low, high = SIMPLIFY_FLOAT_RANGE
     while stack:
         node, depth = stack.pop()
         nodes += 1
         if nodes > SIMPLIFY_MAX_NODES:
+            return False
+        if node.is_Float and node != 0 and not low <= abs(float(node)) <= high:
             return False
         if isinstance(node, sp.Function):
             depth += 1
