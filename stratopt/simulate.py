@@ -16,6 +16,7 @@ Checks along the way (MATH.md section 5):
 from __future__ import annotations
 
 import csv
+import inspect
 import io
 import math
 import zipfile
@@ -24,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import DOP853
+from scipy.integrate import DOP853, DenseOutput
+from scipy.integrate._ivp.common import select_initial_step
 
 from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
@@ -47,6 +49,86 @@ understands."""
 SAMPLE_FORMATS = tuple(SAMPLE_WRITERS)
 """Suffixes :meth:`SampledTrajectory.write` understands."""
 
+_INITIAL_STEP_PARAMETERS = frozenset(inspect.signature(select_initial_step).parameters)
+"""The parameters of SciPy's ``select_initial_step`` (its signature changed across versions)."""
+
+
+class _RestartableDOP853(DOP853):
+    """SciPy's :class:`~scipy.integrate.DOP853`, restarted on a new problem without being built
+    again.
+
+    :meth:`restart` sets the state the constructor sets (time, state, bound, direction, status,
+    the first derivative and the first step from SciPy's own ``select_initial_step`` with the
+    constructor's arguments), keeping the tolerances validated once and the stage arrays; the
+    steps that follow are SciPy's, so the solution is bit for bit that of a new solver (the
+    tests compare the two). The constructor's validation and set-up cost more than a short
+    segment's integration.
+    """
+
+    def restart(
+        self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
+    ) -> None:
+        """Start integrating ``y' = fun(t, y)`` from ``y(t0) = y0`` (``n`` finite floats) to ``t1``.
+
+        ``fun`` must return a float ndarray ``(n,)``: it is called as is, without the
+        ``np.asarray(..., dtype=float)`` SciPy wraps a new solver's ``fun`` in (the same values).
+        """
+        self._fun = self.fun_single = fun
+        self.t_old = None
+        self.t = t0
+        self.y = y0
+        self.t_bound = t1
+        self.direction = np.sign(t1 - t0) if t1 != t0 else 1
+        self.status = "running"
+        self.nfev = 0
+        self.y_old = None
+        self.h_previous = None
+        self.f = self.fun(self.t, self.y)
+        arguments = {
+            "fun": self.fun,
+            "t0": self.t,
+            "y0": self.y,
+            "t_bound": t1,
+            "max_step": self.max_step,
+            "f0": self.f,
+            "direction": self.direction,
+            "order": self.error_estimator_order,
+            "rtol": self.rtol,
+            "atol": self.atol,
+        }
+        # the constructor's call; older SciPy releases take neither t_bound nor max_step
+        self.h_abs = select_initial_step(
+            **{k: v for k, v in arguments.items() if k in _INITIAL_STEP_PARAMETERS}
+        )
+
+
+class Dop853Runner:
+    """One DOP853 solver for many integrations with the same state size and tolerances.
+
+    :meth:`start` returns a solver set up for the next integration: a new SciPy ``DOP853`` the
+    first time (or when the state size changes), the same one restarted afterwards
+    (:class:`_RestartableDOP853`, bit for bit a new solver's steps). ``fun`` must return a float
+    ndarray ``(n,)`` (:meth:`_RestartableDOP853.restart`). Not thread-safe: one runner per
+    simulation.
+    """
+
+    def __init__(self, rtol: float, atol: float) -> None:
+        self.rtol = rtol
+        self.atol = atol
+        self._solver: _RestartableDOP853 | None = None
+
+    def start(
+        self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
+    ) -> DOP853:
+        y0 = np.asarray(y0, dtype=float)
+        solver = self._solver
+        if solver is None or solver.n != y0.size or y0.ndim != 1 or t1 == t0:
+            solver = _RestartableDOP853(fun, t0, y0, t1, rtol=self.rtol, atol=self.atol)
+            self._solver = solver
+        else:
+            solver.restart(fun, t0, y0, t1)
+        return solver
+
 
 def dop853_samples(
     rhs: Callable[[float, np.ndarray], np.ndarray],
@@ -58,6 +140,8 @@ def dop853_samples(
     rtol: float,
     atol: float,
     context: str,
+    steps: list[tuple[float, DenseOutput]] | None = None,
+    runner: Dop853Runner | None = None,
 ) -> np.ndarray:
     """States at ``t_eval`` (sorted, in ``[t0, t1]``) of ``y' = rhs(t, y)``, ``y(t0) = y0``.
 
@@ -67,12 +151,18 @@ def dop853_samples(
     ``solve_ivp`` returns, without its per-call overhead (which dominates plans of thousands of
     short segments).
 
+    With ``steps`` (a list), the dense output of every step is appended to it as
+    ``(t_new, interpolant)`` (:class:`SegmentFlow` evaluates them); steps that reach no sample
+    then compute their interpolant too. With an empty ``t_eval`` no interpolant is computed
+    unless ``steps`` asks for them (the end state is :func:`dop853_end`'s). A ``runner`` (with
+    the same tolerances) supplies the solver, restarted instead of built again.
+
     Raises
     ------
     NumericalError
         When the integrator fails; the message starts with ``context``.
     """
-    solver = DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
     out = np.empty((t_eval.size, y0.size))
     done = 0
     while solver.status == "running":
@@ -80,10 +170,99 @@ def dop853_samples(
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
         reached = int(np.searchsorted(t_eval, solver.t, side="right"))
-        if reached > done:
-            out[done:reached] = solver.dense_output()(t_eval[done:reached]).T
-            done = reached
+        if reached > done or steps is not None:
+            dense = solver.dense_output()
+            if steps is not None:
+                steps.append((float(solver.t), dense))
+            if reached > done:
+                out[done:reached] = dense(t_eval[done:reached]).T
+                done = reached
     return out
+
+
+def dop853_end(
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    t0: float,
+    t1: float,
+    y0: np.ndarray,
+    *,
+    rtol: float,
+    atol: float,
+    context: str,
+    runner: Dop853Runner | None = None,
+) -> np.ndarray:
+    """The state at ``t1`` of :func:`dop853_samples` (same steps), without any dense output.
+
+    The sample at ``t1`` is the last step's interpolant at its end. SciPy's ``Dop853DenseOutput``
+    evaluates ``y_old + s (F_0 + (1 - s) (F_1 + s (F_2 + ...)))`` with ``s = (t - t_old) / h``
+    and ``F_0 = y_new - y_old``; at the step's end ``s = 1``, the factor ``1 - s`` is zero and
+    the sample is ``y_old + (y_new - y_old)``, computed here from the step's own states: bit for
+    bit the sample, without the interpolant's three extra right-hand-side evaluations (the tests
+    compare the two).
+
+    Raises
+    ------
+    NumericalError
+        When the integrator fails; the message starts with ``context``.
+    """
+    solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise NumericalError(f"{context}: {message}")
+    return solver.y_old + (solver.y - solver.y_old)
+
+
+def _solver(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float, runner):
+    """A DOP853 solver for one integration: ``runner``'s (restarted) or a new one."""
+    if runner is None:
+        return DOP853(rhs, t0, y0, t1, rtol=rtol, atol=atol)
+    if runner.rtol != rtol or runner.atol != atol:
+        raise ValueError(
+            f"runner tolerances {runner.rtol:g}, {runner.atol:g} differ from {rtol:g}, {atol:g}"
+        )
+    return runner.start(rhs, t0, y0, t1)
+
+
+@dataclass(frozen=True)
+class SegmentFlow:
+    """The re-simulated state along one segment, ``x(tau)`` for ``tau`` in ``[0, T]``.
+
+    The DOP853 interpolants of the segment's steps (:func:`dop853_samples` with ``steps``): a
+    time ``tau`` is evaluated on the first step that reaches it (``tau <= t_new``), the step
+    :func:`dop853_samples` takes its sample from, so ``flow(t_eval)`` equals the samples bit for
+    bit. Times outside ``[0, T]`` are clipped to it. A zero-length segment is constant.
+
+    Attributes
+    ----------
+    start : ndarray (n,)
+        ``x(0)``.
+    duration : float
+        ``T``.
+    ends : ndarray (K,)
+        ``t_new`` of every step (empty for a zero-length segment).
+    steps : tuple of DenseOutput
+    """
+
+    start: np.ndarray
+    duration: float
+    ends: np.ndarray
+    steps: tuple[DenseOutput, ...]
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """States ``(len(tau), n)`` at the local times ``tau``."""
+        tau = np.minimum(np.maximum(np.asarray(tau, dtype=float).reshape(-1), 0.0), self.duration)
+        if len(self.steps) == 1:
+            return self.steps[0](tau).T
+        out = np.empty((tau.size, self.start.size))
+        if not self.steps:
+            out[:] = self.start
+            return out
+        owner = np.minimum(np.searchsorted(self.ends, tau, side="left"), len(self.steps) - 1)
+        for k in np.unique(owner).tolist():
+            rows = np.flatnonzero(owner == k)
+            out[rows] = self.steps[k](tau[rows]).T
+        return out
 
 
 @dataclass
@@ -97,14 +276,19 @@ class HybridSimulation:
     times : ndarray (N+1,)
         Times of those states.
     samples : list of (t, x) arrays per segment
+        Empty for a simulation of the end states only.
     violations : list of str
-        Failed hybrid checks (empty when the plan is valid).
+        Failed hybrid checks (empty when the plan is valid, or not checked).
+    flows : list of SegmentFlow
+        Per segment, the state between its boundaries (the integrator's dense output); empty for
+        a simulation of the end states only.
     """
 
     boundary_states: np.ndarray
     times: np.ndarray
     samples: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     violations: list[str] = field(default_factory=list)
+    flows: list[SegmentFlow] = field(default_factory=list)
 
     @property
     def final(self) -> np.ndarray:
@@ -113,6 +297,19 @@ class HybridSimulation:
     @property
     def ok(self) -> bool:
         return not self.violations
+
+    def states_at(self, segment: int, tau: np.ndarray) -> np.ndarray:
+        """States ``(len(tau), n)`` of segment ``segment`` at the local times ``tau`` (from its
+        start; clipped to ``[0, T]``), from the integrator's dense output (:class:`SegmentFlow`).
+
+        Raises
+        ------
+        NumericalError
+            A simulation of the end states only (no dense output kept).
+        """
+        if not self.flows:
+            raise NumericalError("states_at: this simulation kept the end states only")
+        return self.flows[segment](tau)
 
 
 class HybridSimulator:
@@ -126,9 +323,6 @@ class HybridSimulator:
             name: np.array([c in st.contacts for c in self._contact_names], dtype=bool)
             for name, st in system.strata.items()
         }
-
-    def _levels(self, x: np.ndarray) -> np.ndarray:
-        return self._levels_batch(np.asarray(x, dtype=float).reshape(1, -1))[:, 0]
 
     def _levels_batch(self, xs: np.ndarray) -> np.ndarray:
         """``phi_c(x_s)`` for the samples ``xs`` (S x n): an array (contacts x S)."""
@@ -146,31 +340,62 @@ class HybridSimulator:
         check: bool = True,
         samples_per_segment: int = SAMPLES_PER_SEGMENT,
         tol: float = CHECK_TOLERANCE,
+        ends_only: bool = False,
     ) -> HybridSimulation:
-        """Simulate ``segments`` from ``x0``; record boundary states, samples and violations."""
+        """Simulate ``segments`` from ``x0``; record boundary states, samples and violations.
+
+        Every segment is integrated by DOP853 from the previous segment's end state (one solver,
+        restarted per segment: :class:`Dop853Runner`). The hybrid checks (module docstring) run
+        on all samples and switches at once after the integration, reported in segment order
+        (the switch into a segment before its samples). With ``ends_only`` only the boundary
+        states are kept (the same values bit for bit, :func:`dop853_end`): no samples, no dense
+        output, no checks (``check`` must be False).
+
+        Raises
+        ------
+        NumericalError
+            An unknown stratum, an integrator failure or a non-finite state.
+        ValueError
+            ``ends_only`` with ``check``.
+        """
+        if ends_only and check:
+            raise ValueError("run: ends_only keeps no samples to check; pass check=False")
         x = np.asarray(x0, dtype=float).copy()
         n = x.size
         states = [x.copy()]
         times = [0.0]
         samples: list[tuple[np.ndarray, np.ndarray]] = []
-        violations: list[str] = []
+        flows: list[SegmentFlow] = []
         t = 0.0
-        previous: str | None = None
+        runner = Dop853Runner(RESIMULATION_RTOL, RESIMULATION_ATOL)
+        count = max(2, samples_per_segment)
+        unit = np.arange(count, dtype=float)
         for i, seg in enumerate(segments):
             if seg.stratum not in self._rhs:
                 raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
-            u = np.asarray(seg.u, dtype=float)
-            if check:
-                violations += self._check_switch(i, previous, seg.stratum, x, tol)
             rhs = self._rhs[seg.stratum]
-
-            inputs = u.tolist()
+            inputs = np.asarray(seg.u, dtype=float).tolist()
 
             def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
                 return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
 
-            if seg.duration > 0:
-                t_eval = np.linspace(0.0, seg.duration, max(2, samples_per_segment))
+            context = f"segment {i}: integrator failed"
+            if ends_only:
+                if seg.duration > 0:
+                    x = dop853_end(
+                        f,
+                        0.0,
+                        seg.duration,
+                        x,
+                        rtol=RESIMULATION_RTOL,
+                        atol=RESIMULATION_ATOL,
+                        context=context,
+                        runner=runner,
+                    )
+            elif seg.duration > 0:
+                t_eval = uniform_times(float(seg.duration), unit)
+                steps: list[tuple[float, DenseOutput]] = []
+                start = x
                 ys = dop853_samples(
                     f,
                     0.0,
@@ -179,32 +404,67 @@ class HybridSimulator:
                     t_eval,
                     rtol=RESIMULATION_RTOL,
                     atol=RESIMULATION_ATOL,
-                    context=f"segment {i}: integrator failed",
+                    context=context,
+                    steps=steps,
+                    runner=runner,
                 )
                 x = ys[-1].copy()
                 samples.append((t + t_eval, ys))
+                flows.append(
+                    SegmentFlow(
+                        start,
+                        float(seg.duration),
+                        np.array([e for e, _ in steps]),
+                        tuple(d for _, d in steps),
+                    )
+                )
             else:
                 samples.append((np.array([t]), x.reshape(1, n)))
+                flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
             if not np.all(np.isfinite(x)):
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
-            if check:
-                violations += self._check_stratum(i, seg.stratum, samples[-1][1], tol)
             t += seg.duration
             states.append(x.copy())
             times.append(t)
-            previous = seg.stratum
-        return HybridSimulation(np.array(states), np.array(times), samples, violations)
+        boundary = np.array(states)
+        violations = self._checks(segments, boundary, samples, tol) if check else []
+        return HybridSimulation(boundary, np.array(times), samples, violations, flows)
 
-    def _check_stratum(self, i: int, stratum: str, xs: np.ndarray, tol: float) -> list[str]:
-        """Violations at the samples ``xs`` (S x n, in time order) of segment ``i``.
+    def _checks(
+        self,
+        segments: Sequence[Segment],
+        boundary: np.ndarray,
+        samples: Sequence[tuple[np.ndarray, np.ndarray]],
+        tol: float,
+    ) -> list[str]:
+        """The hybrid checks of a simulated plan, in segment order: the switch into segment ``i``
+        (at ``boundary[i]``), then its samples; the levels of all states in one evaluation."""
+        if not self._contact_names or not segments:
+            return []
+        at_switch = self._levels_batch(boundary)
+        sizes = [xs.shape[0] for _, xs in samples]
+        at_samples = self._levels_batch(np.vstack([xs for _, xs in samples]))
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+        out: list[str] = []
+        previous: str | None = None
+        for i, seg in enumerate(segments):
+            out += self._check_switch(i, previous, seg.stratum, at_switch[:, i], tol)
+            out += self._check_stratum(
+                i, seg.stratum, at_samples[:, offsets[i] : offsets[i + 1]], tol
+            )
+            previous = seg.stratum
+        return out
+
+    def _check_stratum(self, i: int, stratum: str, levels: np.ndarray, tol: float) -> list[str]:
+        """Violations of segment ``i`` at its samples, whose levels are ``levels`` (contacts x S,
+        in time order).
 
         A held contact needs ``|phi_c| <= tol``, a free one ``phi_c >= -tol``, at every sample.
         """
-        if not self._contact_names:
-            return []
-        levels = self._levels_batch(np.atleast_2d(xs))
         holding = self._holding[stratum]
         bad = np.where(holding[:, None], np.abs(levels) > tol, levels < -tol)
+        if not bad.any():
+            return []
         out = []
         for s in np.flatnonzero(bad.any(axis=0)):  # samples in time order, contacts in order
             for k in np.flatnonzero(bad[:, s]):
@@ -218,19 +478,37 @@ class HybridSimulator:
         return out
 
     def _check_switch(
-        self, i: int, previous: str | None, stratum: str, x: np.ndarray, tol: float
+        self, i: int, previous: str | None, stratum: str, levels: np.ndarray, tol: float
     ) -> list[str]:
+        """Violations of the switch into segment ``i``: every contact it makes (all of the first
+        stratum's) needs ``|phi_c| <= tol``; ``levels`` (contacts,) at the switch."""
         if previous is None:
             new = self.system.strata[stratum].contacts
         else:
             new = self.system.strata[stratum].contacts - self.system.strata[previous].contacts
-        levels = dict(zip(self._contact_names, self._levels(x), strict=True))
+        if not new:
+            return []
+        values = dict(zip(self._contact_names, levels.tolist(), strict=True))
         return [
-            f"segment {i}: switch {previous} -> {stratum} makes contact {c} at phi = {levels[c]:.3g}"
+            f"segment {i}: switch {previous} -> {stratum} makes contact {c} at phi = {values[c]:.3g}"
             f" (not a contact event)"
             for c in sorted(new)
-            if abs(levels[c]) > tol
+            if abs(values[c]) > tol
         ]
+
+
+def uniform_times(duration: float, unit: np.ndarray) -> np.ndarray:
+    """``np.linspace(0, duration, len(unit))`` for ``unit = arange(len(unit))`` (at least two
+    values), bit for bit (NumPy's ``arange * step + 0``, the last set to ``duration``), without
+    its per-call overhead (thousands of segments); NumPy's own when the step underflows to 0
+    (its other branch). With a step > 0 the times strictly increase."""
+    step = duration / (unit.size - 1)
+    if step == 0.0:
+        return np.linspace(0.0, duration, unit.size)
+    out = unit * step
+    out += 0.0
+    out[-1] = duration
+    return out
 
 
 @dataclass(frozen=True)
@@ -245,8 +523,8 @@ class SampledTrajectory:
         Strictly increasing times ``k / rate``, ``k = 0, 1, ...``, up to the plan's duration
         (included as the last sample when it is not on the grid).
     states : ndarray (S, n)
-        The states at ``t``, integrated by DOP853 (rtol, atol 1e-12) from each segment's start
-        state of the independent re-simulation.
+        The states at ``t`` of the independent re-simulation (DOP853, rtol, atol 1e-12; its dense
+        output, :func:`sample_plan`).
     inputs : ndarray (S, m)
         The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
         switch; the last segment's at the end).
@@ -371,10 +649,14 @@ def sample_plan(
     """Sample a plan at ``rate`` Hz: times ``t_k = k / rate`` from 0 to the plan's duration ``T``.
 
     The segment in force at ``t`` is the last one starting at or before ``t`` (zero-length
-    segments are skipped); its state is integrated (SciPy DOP853, rtol = atol = 1e-12, the
-    re-simulation's tolerances) from that segment's start state in ``simulation`` (the independent
-    re-simulation of the same segments), so the samples lie on the re-simulated trajectory. Time
-    stamps strictly increase; ``T`` is the last sample (appended when not on the grid).
+    segments are skipped); its state is that of ``simulation`` (the independent re-simulation of
+    the same segments) at ``t``: its dense output (:attr:`HybridSimulation.flows`, bit for bit
+    what the integration of the whole segment from its start state gives at ``t``), or, for a
+    simulation
+    without dense output (``ends_only``), a DOP853 integration (rtol = atol = 1e-12, the
+    re-simulation's tolerances) from that segment's start state. Either way the samples lie on
+    the re-simulated trajectory. Time stamps strictly increase; ``T`` is the last sample
+    (appended when not on the grid).
 
     Raises
     ------
@@ -414,7 +696,9 @@ def sample_plan(
         def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
             return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
 
-        if seg.duration > 0 and local[-1] > 0:
+        if simulation.flows:
+            states[rows] = simulation.states_at(int(i), local)
+        elif seg.duration > 0 and local[-1] > 0:
             states[rows] = dop853_samples(
                 f,
                 0.0,

@@ -73,6 +73,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
@@ -150,7 +151,8 @@ class RelocationOptions(SimpleNamespace):
     scan_points : int
         Scan points per finger (or face) and loop iteration.
     max_loops : int
-        Step 4 loop limit.
+        Step 4 loop limit: iterations of steps 1-4 (model B: each relocates a finger across one
+        corner, or returns to step 1 for missing information, ``need_information``).
     max_slope : float
         Steepest surface ``|dZ/dX|`` a finger may stand on (model A): the friction coefficient
         assumed, since a vertical contact force stays in the friction cone iff ``|slope| <= mu``.
@@ -298,6 +300,20 @@ class RelocationModel(ABC):
                     level = domain_aware_level(level, self.domain(f, a))
                 name = contact_label(f, a)
                 contacts[name] = Contact(name, level, f"finger {f} on {self.surface_label(a)}", a)
+        return StratifiedSystem(
+            self.states,
+            self.inputs,
+            contacts,
+            self.generated_strata,
+            self.parameters,
+            name=self.name + ("_check" if checked else ""),
+            source=self.source,
+        )
+
+    @cached_property
+    def generated_strata(self) -> dict[str, Stratum]:
+        """The strata of :meth:`assignments`, built once for the planning and the check system
+        (their dynamics and input fields do not depend on the levels)."""
         strata: dict[str, Stratum] = {}
         for assignment in self.assignments():
             name = stratum_label(assignment)
@@ -308,15 +324,7 @@ class RelocationModel(ABC):
             )
             held = frozenset(contact_label(f, a) for f, a in assignment.items())
             strata[name] = Stratum(name, held, dyn, fields, None, desc or self.free_description)
-        return StratifiedSystem(
-            self.states,
-            self.inputs,
-            contacts,
-            strata,
-            self.parameters,
-            name=self.name + ("_check" if checked else ""),
-            source=self.source,
-        )
+        return strata
 
     @abstractmethod
     def contact_level(self, finger: str, surface: str) -> sp.Expr:

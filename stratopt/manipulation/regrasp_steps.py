@@ -3,7 +3,10 @@
 The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
 every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do each step:
 
-1. **palm** (``S_12^{ab}``, object held in force closure): :class:`PalmPlanner` (LS in forward P.
+With two or three fingers: "the other finger" below is every other finger (paths, gaps and
+limits are checked against each; a step-5 strategy moves the nearest one).
+
+1. **palm** (every finger in contact, object held in force closure): :class:`PalmPlanner` (LS in forward P.
    Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
    ``min_force_closure_margin`` (``palm_refused``) and ``not_controllable`` (with the reachable
    directions) when the carrier fails the LARC. An optional in-hand ``object_twist`` follows
@@ -15,11 +18,15 @@ every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do
    squares), the corner is the fitted line's point at the bracket's middle; once both faces of a
    corner are fitted the corner is their intersection (``estimate``).
 3. **relocate** the finger across the estimated corner onto the adjacent face through the common
-   stratum (the other finger alone in contact, the object resting on the palm). The target is any
+   stratum (the other fingers in contact: with two fingers the object rests on the palm, with
+   three the two others may hold it in force closure). The target is any
    valid point of the target bottom stratum: ``target_margin`` past the corner (``target``);
    when the final grasp would not be a force-closure grasp the target is repaired by choosing
    the point of the face with the largest estimated margin (``force_closure_repair``).
-4. **loop**: scan the new face, then the next finger of ``relocation_order``.
+4. **loop**: scan the new face, then the next finger of ``relocation_order``. Missing
+   information: when a corner's probes stopped at the reach limit, ``need_information``; step 1
+   translates the held object towards the palm (an in-hand twist, :meth:`RegraspSteps.palm`) and
+   the face is scanned again, once per corner, at most ``max_loops`` iterations.
 5. **obstacle / collision**: the direct motion is checked against the estimated object (a lowered
    tip must keep ``standoff / 2`` from it) and the other finger (``finger_gap +
    collision_margin``): ``obstacle_go_around`` (retract, pass the corner's diagonal, approach) or
@@ -42,11 +49,11 @@ from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estima
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
-    FINGER_INPUTS,
-    FINGERS,
     Polygon,
     best_face_closure,
-    force_closure_margin,
+    finger_inputs,
+    grasp_closure_margin,
+    grasp_pairs,
     rotation,
 )
 from stratopt.plan import Segment
@@ -81,8 +88,19 @@ REFUSED = "refused"
 """Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
 
 
+def _and(items) -> str:
+    """``"a"``, ``"a and b"``, ``"a, b and c"``."""
+    items = [str(i) for i in items]
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
 class MotionBlockedError(RelocationError):
-    """A planned free motion would break a limit (finger gap or reach); it was not executed."""
+    """A planned free motion would break a limit (``limit``: ``finger_gap`` or ``reach``); it was
+    not executed."""
+
+    def __init__(self, message: str, limit: str = "finger_gap") -> None:
+        super().__init__(message)
+        self.limit = limit
 
 
 REGRASP_OPTIONS: dict[str, float | int | str] = {
@@ -101,6 +119,7 @@ REGRASP_OPTIONS: dict[str, float | int | str] = {
     "obstacle_strategy": "around",
     "collision_strategy": "alternate",
     "speed": 0.05,
+    "max_loops": 16,
     "palm_order": 2,
     "tolerance": 1e-9,
 }
@@ -129,12 +148,17 @@ class RegraspSteps(RelocationSteps):
         self.geometry = self.model.geometry
         self.belief: Polygon = self.run.belief
         """The believed object (the planner's prior; faces named as the true object's)."""
-        self.max_loops = len(FINGERS) * len(self.belief.faces)
+        self.fingers = self.model.finger_names
         self.faces = dict(sorted(self.run.start_faces.items()))
         self.face_est: dict[str, FaceEstimate] = {}
         self.corners: dict[str, dict] = {}
         self.chains: dict[str, list[str]] = {}
         self.palm_result = None
+        self.unprobed: dict[str, tuple[str, str, str, np.ndarray]] = {}
+        """Corners whose probes stopped at the reach limit: ``(finger, face, towards, the
+        farthest probe point in the palm frame)`` (step 4: move the object and scan again)."""
+        self.rescan: tuple[str, str, str, np.ndarray] | None = None
+        self.retried: set[str] = set()
         self.epoch = 0
         self.pose: PoseEstimate | None = None
         self._closure: dict[tuple[str, str], tuple[float, list[np.ndarray]]] = {}
@@ -145,6 +169,14 @@ class RegraspSteps(RelocationSteps):
 
     def assignment(self) -> dict[str, str]:
         return dict(self.faces)
+
+    def _others(self, finger: str) -> list[str]:
+        """The fingers other than ``finger``."""
+        return [f for f in self.fingers if f != finger]
+
+    def _holders(self, finger: str) -> list[str]:
+        """The other fingers in contact (those that hold the object while ``finger`` moves)."""
+        return [f for f in self._others(finger) if f in self.faces]
 
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
@@ -163,7 +195,7 @@ class RegraspSteps(RelocationSteps):
         )
 
     def _grasp_label(self) -> str:
-        if len(self.faces) == len(FINGERS) and self._estimated_margin() > 0:
+        if self._estimated_margin() > 0:
             return "held: grasp in force closure"
         return "contact: object rests on the palm"
 
@@ -172,12 +204,14 @@ class RegraspSteps(RelocationSteps):
         return np.array(est.normal) if est else self.belief.normal(face)
 
     def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
+        """:func:`~stratopt.manipulation.regrasp.grasp_closure_margin` of the fingers of
+        ``faces`` (default: those in contact) at their points (``q`` overrides some) with the
+        estimated normals; ``-pi`` with fewer than two contacts."""
         faces = dict(faces or self.faces)
-        if len(faces) != len(FINGERS):
-            return -float(np.pi)
-        qs = q or {f: self._q(f) for f in FINGERS}
-        ns = {f: -self._estimated_normal(faces[f]) for f in FINGERS}
-        return force_closure_margin(qs["1"], ns["1"], qs["2"], ns["2"], self.geometry.mu)
+        held = sorted(faces)
+        qs = {**{f: self._q(f) for f in held}, **(q or {})}
+        ns = [-self._estimated_normal(faces[f]) for f in held]
+        return grasp_closure_margin([qs[f] for f in held], ns, self.geometry.mu)
 
     # --------------------------------------------------------------- sensing
     def _approach(
@@ -206,11 +240,11 @@ class RegraspSteps(RelocationSteps):
             rate = float(n @ n_est)
             if rate <= 1e-12:
                 continue
-            t = (float(n @ q_start) - g.offset(a)) / rate
+            t = (float(n @ q_start) - poly.offset(a)) / rate
             if 0 <= t <= depth:
                 q = q_start - n_est * t
                 s = float(poly.tangent(a) @ q) - poly.centre(a)
-                if abs(s) <= g.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
+                if abs(s) <= poly.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
                     hit_t, hit_face = t, a
         h = -self.opts.grip_depth
         if hit_t is None:
@@ -276,7 +310,7 @@ class RegraspSteps(RelocationSteps):
             )
         why = self._path_blocked(finger, [q_ret, q_slide, q_slide - n * depth])
         if why:
-            raise MotionBlockedError(f"{label}: {why}")
+            raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         self._release(finger)
         try:
             self._move(finger, q_ret, -self.opts.grip_depth, f"{label}: retract")
@@ -351,9 +385,14 @@ class RegraspSteps(RelocationSteps):
                     lo = mid
         except MotionBlockedError as exc:
             blocked = str(exc)
+            if exc.limit == "reach" and not any(o == "miss" for _, o in probes):
+                # step 4 may move the object towards the palm and scan again (:meth:`relocate`)
+                far = self.model.to_palm(self.x, P.point(face, hi) + n * self.opts.gait_lift)
+                self.unprobed[cname] = (finger, face, towards, far)
         if blocked is not None and not any(o == "miss" for _, o in probes):
             self._corner_not_probed(finger, face, cname, s_home, blocked, step)
             return
+        self.unprobed.pop(cname, None)
         if blocked is not None:
             self._decide(
                 step,
@@ -377,12 +416,7 @@ class RegraspSteps(RelocationSteps):
             f"{abs(hi - lo):.2e})",
             "bracket": [min(lo, hi), max(lo, hi)],
         }
-        # back to the grasp point
-        outcome = self._gait_to(finger, face, s_home, f"scan {face}: return")
-        if outcome != "contact":
-            raise RelocationError(
-                f"finger {finger} could not return to its grasp point on face {face}"
-            )
+        self._return(finger, face, s_home)
         e = self.face_est.get(face)
         self._decide(
             step,
@@ -402,6 +436,13 @@ class RegraspSteps(RelocationSteps):
             margin=self._estimated_margin(),
         )
 
+    def _return(self, finger: str, face: str, s_home: float) -> None:
+        """The gait back to the grasp point ``s_home`` on ``face`` after a scan."""
+        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
+            raise RelocationError(
+                f"finger {finger} could not return to its grasp point on face {face}"
+            )
+
     def _corner_not_probed(
         self, finger: str, face: str, cname: str, s_home: float, why: str, step: int
     ) -> None:
@@ -415,10 +456,7 @@ class RegraspSteps(RelocationSteps):
             q = self._believed_polygon().corner(cname)
             method = "believed object (not probed)"
         self.corners[cname] = {"estimate": q.tolist(), "method": method}
-        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise RelocationError(
-                f"finger {finger} could not return to its grasp point on face {face}"
-            )
+        self._return(finger, face, s_home)
         self._decide(
             step,
             "probe_stop",
@@ -453,15 +491,14 @@ class RegraspSteps(RelocationSteps):
             ) from None
 
     def _path_problems(
-        self, finger: str, path: list[tuple[np.ndarray, float]], other_fixed: bool = True
+        self, finger: str, path: list[tuple[np.ndarray, float]], moving: tuple[str, ...] = ()
     ) -> list[str]:
-        """Check a polyline of (object-frame point, height) against the estimated object and, with
-        ``other_fixed``, the other finger at its current point; returns the reasons it fails
-        (empty when it is fine)."""
+        """Check a polyline of (object-frame point, height) against the estimated object and the
+        other fingers at their current points (except those ``moving`` with it); returns the
+        reasons it fails (empty when it is fine)."""
         believed = self._believed_polygon()
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
-        gap = self.geometry.finger_gap + self.opts.collision_margin if other_fixed else -1.0
+        fixed = {f: self._q(f) for f in self._others(finger) if f not in moving}
+        gap = self.geometry.finger_gap + self.opts.collision_margin
         out = []
 
         def clear_at(q, h):
@@ -469,9 +506,16 @@ class RegraspSteps(RelocationSteps):
 
         for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
             # a segment that starts or ends at the object (a retraction, an approach) only must
-            # not penetrate; any other segment keeps half the standoff distance
-            touching = min(clear_at(qa, ha), clear_at(qb, hb)) < self.opts.standoff / 2
-            need = -CLEARANCE_TOLERANCE if touching else self.opts.standoff / 2
+            # not penetrate deeper than its end at the object (a sensed contact lies inside the
+            # believed object by the estimate's error: fitted offsets on the believed normals);
+            # any other segment keeps half the standoff distance
+            end = min(clear_at(qa, ha), clear_at(qb, hb))
+            touching = end < self.opts.standoff / 2
+            need = (
+                min(-CLEARANCE_TOLERANCE, end - CLEARANCE_TOLERANCE)
+                if touching
+                else (self.opts.standoff / 2)
+            )
             for s in np.linspace(0.0, 1.0, PATH_SAMPLES):
                 q = qa + s * (qb - qa)
                 h = ha + s * (hb - ha)
@@ -479,11 +523,12 @@ class RegraspSteps(RelocationSteps):
                 if clear < need:
                     out.append(f"cuts the object (clearance {clear:.4f} at {np.round(q, 4)})")
                     break
-                if np.linalg.norm(q - q_other) < gap:
-                    out.append(
-                        f"collides with finger {other} (distance "
-                        f"{np.linalg.norm(q - q_other):.4f} < {gap:.4f})"
-                    )
+                near = [(f, float(np.linalg.norm(q - p))) for f, p in fixed.items()]
+                near = [(f, d) for f, d in near if d < gap]
+                if near:
+                    out += [
+                        f"collides with finger {f} (distance {d:.4f} < {gap:.4f})" for f, d in near
+                    ]
                     break
         return list(dict.fromkeys(out))
 
@@ -492,40 +537,35 @@ class RegraspSteps(RelocationSteps):
         when the other finger is already on its goal face and the two faces admit force closure
         (the final grasp must hold; an intermediate grasp may rest on the palm)."""
         cname = self.belief.corner_name(a, b)
-        corner = self._corner_estimate(cname)
-        along = self._along(a, b)
-        length = 2 * self._believed_polygon().half_length(b)
-        naive = corner + along * self.opts.target_margin
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
+        cands = self._targets_on(a, b)
+        naive = cands[0]
+        holders = self._holders(finger)
         faces_after = {**self.faces, finger: b}
         opposite = (
-            len(faces_after) == 2
-            and faces_after[other] == self.run.goal[other]
-            and self._can_close(faces_after[other], b)
+            len(faces_after) == len(self.fingers)
+            and all(faces_after[o] == self.run.goal[o] for o in holders)
+            and self._can_close(faces_after.values())
         )
-        margin = self._estimated_margin(faces_after, {finger: naive, other: q_other})
+        margin = self._estimated_margin(faces_after, {finger: naive})
+        with_ = _and(f"finger {o} on face {faces_after[o]}" for o in holders)
         self._decide(
             3,
             "target",
             f"target on face {b}: {self.opts.target_margin} past the estimated corner {cname} "
             f"at {np.round(naive, 5).tolist()} (object frame); estimated force-closure margin "
-            f"with finger {other} on face {faces_after[other]}: {np.degrees(margin):.2f} deg",
+            f"with {with_}: {np.degrees(margin):.2f} deg",
             finger,
             target=naive.tolist(),
             margin=margin,
         )
         if not opposite or margin >= self.opts.min_force_closure_margin:
             return naive
-        taus = np.linspace(
-            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
-        )
-        cands = [corner + along * tau for tau in taus]
-        margins = [self._estimated_margin(faces_after, {finger: c, other: q_other}) for c in cands]
+        margins = [self._estimated_margin(faces_after, {finger: c}) for c in cands]
         k = int(np.argmax(margins))
         if margins[k] < self.opts.min_force_closure_margin:
             raise RelocationError(
-                f"no point of face {b} gives a force-closure grasp with finger {other} "
+                f"no point of face {b} gives a force-closure grasp with "
+                f"{_and(f'finger {o}' for o in holders)} "
                 f"(best {np.degrees(margins[k]):.2f} deg)"
             )
         self._decide(
@@ -543,10 +583,25 @@ class RegraspSteps(RelocationSteps):
         )
         return cands[k]
 
+    def _targets_on(self, a: str, b: str) -> list[np.ndarray]:
+        """:data:`REPAIR_CANDIDATES` targets on face b (estimated line), from ``target_margin``
+        past the estimated corner with face a to ``target_margin`` before b's believed end;
+        the first is the default target."""
+        corner = self._corner_estimate(self.belief.corner_name(a, b))
+        along = self._along(a, b)
+        length = 2 * self._believed_polygon().half_length(b)
+        tm = self.opts.target_margin
+        return [corner + along * tau for tau in np.linspace(tm, length - tm, REPAIR_CANDIDATES)]
+
+    def _blocker(self, finger: str, target: np.ndarray) -> str:
+        """The finger in contact nearest to ``target`` (the one a step-5 strategy moves)."""
+        return min(self._holders(finger), key=lambda f: float(np.linalg.norm(self._q(f) - target)))
+
     def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
-        """Step 5 (collision): the other finger gaits away on its own face first, until it keeps
-        ``finger_gap + collision_margin`` from the target and from the direct path to it."""
-        other = next(f for f in FINGERS if f != finger)
+        """Step 5 (collision): the blocking finger (:meth:`_blocker`) gaits away on its own face
+        first, until it keeps ``finger_gap + collision_margin`` from the target and from the
+        direct path to it, and from every other finger."""
+        other = self._blocker(finger, target)
         face = self.faces[other]
         t = self.belief.tangent(face)
         gap = self.geometry.finger_gap + self.opts.collision_margin
@@ -582,11 +637,13 @@ class RegraspSteps(RelocationSteps):
                     f"{gap:.4f} of clearance)"
                 )
             q_s = n_est * off + t_est * s
-            if np.linalg.norm(q_s - q_finger) < gap:
-                raise RelocationError(
-                    f"alternate: moving finger {other} away along face {face} brings it within "
-                    f"{np.linalg.norm(q_s - q_finger):.4f} < {gap:.4f} of finger {finger}"
-                )
+            for f in self._others(other):
+                d = float(np.linalg.norm(q_s - self._q(f)))
+                if d < gap:
+                    raise RelocationError(
+                        f"alternate: moving finger {other} away along face {face} brings it "
+                        f"within {d:.4f} < {gap:.4f} of finger {f}"
+                    )
             points.append(s)
         self._decide(
             5,
@@ -616,13 +673,14 @@ class RegraspSteps(RelocationSteps):
         t_b = np.array([-n_b[1], n_b[0]])
         return t_b if b == self.belief.next_face(a) else -t_b
 
-    def _can_close(self, a: str, b: str) -> bool:
-        """Fingers on faces a and b may be in force closure: some pair of their points is
-        (:meth:`face_closure` > 0; for a rectangle with mu < 1: exactly the opposite faces)."""
-        return a != b and self.face_closure(a, b)[0] > 0
+    def _can_close(self, faces) -> bool:
+        """Fingers on ``faces`` may be in force closure: some pair of distinct faces has a pair of
+        points that is (:meth:`face_closure` > 0; for a rectangle with mu < 1: two opposite
+        faces)."""
+        return any(a != b and self.face_closure(a, b)[0] > 0 for a, b in grasp_pairs(list(faces)))
 
     def _route(
-        self, finger: str, a: str, b: str, target: np.ndarray, other_fixed: bool = True
+        self, finger: str, a: str, b: str, target: np.ndarray, moving: tuple[str, ...] = ()
     ) -> tuple[list[tuple[np.ndarray, float]], str, np.ndarray, np.ndarray]:
         """Step 3/5 route of ``finger`` from its point on face a to the standoff point of
         ``target`` on face b: direct, or (when the direct motion cuts the estimated object) around
@@ -636,7 +694,7 @@ class RegraspSteps(RelocationSteps):
         h = -self.opts.grip_depth
         q0 = self._q(finger)
         direct = [(q0, h), (standoff, h)]
-        problems = self._path_problems(finger, direct, other_fixed)
+        problems = self._path_problems(finger, direct, moving)
         if not problems:
             return direct, "relocation (direct)", standoff, n_b
         corner = self._corner_estimate(self.belief.corner_name(a, b))
@@ -654,7 +712,7 @@ class RegraspSteps(RelocationSteps):
         first = self.opts.obstacle_strategy
         order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
         for k in order:
-            reasons = self._path_problems(finger, routes[k], other_fixed)
+            reasons = self._path_problems(finger, routes[k], moving)
             if not reasons:
                 self._decide(
                     5,
@@ -680,11 +738,10 @@ class RegraspSteps(RelocationSteps):
         )
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
-        other = next(f for f in FINGERS if f != finger)
+        holders = self._holders(finger)
         margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = (
-            other in self.faces and self.belief.adjacent(self.faces[other], b) and margin_true <= 0
-        )
+        adjacent = any(self.belief.adjacent(self.faces[o], b) for o in holders) and margin_true <= 0
+        in_air = [o for o in self._others(finger) if o not in self.faces]
         self._decide(
             3,
             "relocated",
@@ -692,12 +749,13 @@ class RegraspSteps(RelocationSteps):
             f"{self.belief.corner_name(a, b)} onto "
             f"face {b} at {np.round(q, 5).tolist()} via {how}; "
             + (
-                f"fingers on adjacent faces {self.faces[other]} and {b}: not a force-closure "
-                f"grasp (margin {np.degrees(margin_true):.2f} deg), the object rests on the palm"
+                f"fingers on adjacent faces {_and([*(self.faces[o] for o in holders), b])}: not "
+                f"a force-closure grasp (margin {np.degrees(margin_true):.2f} deg), the object "
+                "rests on the palm"
                 if adjacent
                 else f"force-closure margin {np.degrees(margin_true):.2f} deg"
-                if other in self.faces
-                else f"finger {other} still in the air"
+                if holders
+                else f"finger{'s' if len(in_air) > 1 else ''} {_and(in_air)} still in the air"
             ),
             finger,
             margin=margin_true,
@@ -713,13 +771,14 @@ class RegraspSteps(RelocationSteps):
         target = self._choose_target(finger, a, b)
         n_b = self._side_normal(a, b)
         standoff = target + n_b * self.opts.standoff
-        other = next(f for f in FINGERS if f != finger)
         gap = self.geometry.finger_gap + self.opts.collision_margin
-        if (
-            np.linalg.norm(target - self._q(other)) < gap
-            or np.linalg.norm(standoff - self._q(other)) < gap
-        ):
-            problems = [f"would end within {gap:.4f} of finger {other}"]
+        near = [
+            o
+            for o in self._others(finger)
+            if min(np.linalg.norm(target - self._q(o)), np.linalg.norm(standoff - self._q(o))) < gap
+        ]
+        if near:
+            problems = [f"would end within {gap:.4f} of finger {o}" for o in near]
             if self._resolve_collision(finger, target, problems):
                 return True
         h = -self.opts.grip_depth
@@ -752,7 +811,7 @@ class RegraspSteps(RelocationSteps):
         False when the other finger was moved away (alternation) and ``finger`` is still to move.
         Raises when no strategy works, naming what blocked each.
         """
-        other = next(f for f in FINGERS if f != finger)
+        other = self._blocker(finger, target)
         strategy = self.opts.collision_strategy
         if strategy == "alternate":
             self._alternate(finger, target, problems)
@@ -798,27 +857,15 @@ class RegraspSteps(RelocationSteps):
         gap = self.geometry.finger_gap + self.opts.collision_margin
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
-        P = self.belief
-        t1 = (
-            self._corner_estimate(P.corner_name(a[first], b[first]))
-            + self._along(a[first], b[first]) * self.opts.target_margin
-        )
-        corner2 = self._corner_estimate(P.corner_name(a[second], b[second]))
-        along2 = self._along(a[second], b[second])
-        length = 2 * self._believed_polygon().half_length(b[second])
-        taus = np.linspace(
-            self.opts.target_margin, length - self.opts.target_margin, REPAIR_CANDIDATES
-        )
-        opposite = self._can_close(b[first], b[second])
-        faces_after = {first: b[first], second: b[second]}
+        fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
+        t1 = self._targets_on(a[first], b[first])[0]
+        faces_after = {**self.faces, **b}
+        opposite = self._can_close(faces_after.values())
         best, best_score = None, -np.inf
-        for tau in taus:
-            c = corner2 + along2 * tau
-            if np.linalg.norm(c - t1) < gap:
+        for k, c in enumerate(self._targets_on(a[second], b[second])):
+            if min(np.linalg.norm(c - p) for p in [t1, *fixed]) < gap:
                 continue
-            score = (
-                self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -tau
-            )
+            score = self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -k
             if score > best_score:
                 best, best_score = c, score
         if best is None:
@@ -891,19 +938,28 @@ class RegraspSteps(RelocationSteps):
 
     def _limit_problem(
         self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
-    ) -> str | None:
-        """Why the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
-        frame, both fingers) would break a limit, or None: the smallest distance of the two tips
-        over the motion (exact for straight synchronous motions) against ``finger_gap``, and
+    ) -> tuple[str, str] | None:
+        """``(limit, why)`` the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
+        frame, every finger) would break a limit, or None: the smallest distance of every pair of
+        tips over the motion (exact for straight synchronous motions) against ``finger_gap``, and
         ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
         g = self.geometry
-        d = self._segment_min_distance(starts["1"], ends["1"], starts["2"], ends["2"])
+        d = min(
+            self._segment_min_distance(starts[i], ends[i], starts[j], ends[j])
+            for i, j in grasp_pairs(self.fingers)
+        )
         if d < g.finger_gap - LIMIT_TOLERANCE:
-            return f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})"
-        for f in FINGERS:
+            return (
+                "finger_gap",
+                f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})",
+            )
+        for f in self.fingers:
             r = float(np.linalg.norm(ends[f]))
             if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
-                return f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})"
+                return (
+                    "reach",
+                    f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})",
+                )
         return None
 
     def _safe_depth(self, finger: str, q: np.ndarray, n: np.ndarray, depth: float) -> float:
@@ -911,27 +967,28 @@ class RegraspSteps(RelocationSteps):
         ``-n`` before it comes within ``finger_gap`` of the other finger (where it is): with
         ``r = p(q) - p_other`` and the palm-frame direction ``N = R(th_o) n``, the first root of
         ``|r - N t|^2 = gap^2``, ``t_1 = r.N - sqrt((r.N)^2 - |r|^2 + gap^2)``, when it lies in
-        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there."""
+        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there. With
+        several other fingers: the smallest such depth."""
         m = self.model
-        other = next(f for f in FINGERS if f != finger)
         _, th = m.object_pose(self.x)
-        r = m.to_palm(self.x, q) - m.tip(self.x, other)
         N = rotation(th) @ np.asarray(n, dtype=float)
         gap = self.geometry.finger_gap
-        if float(r @ r) < gap**2:
-            return 0.0
-        rn = float(r @ N)
-        disc = rn**2 - float(r @ r) + gap**2
-        if disc <= 0.0:
-            return depth
-        t1 = rn - float(np.sqrt(disc))
-        return depth if t1 < 0.0 else min(depth, t1 - LIMIT_TOLERANCE)
+        for other in self._others(finger):
+            r = m.to_palm(self.x, q) - m.tip(self.x, other)
+            if float(r @ r) < gap**2:
+                return 0.0
+            rn = float(r @ N)
+            disc = rn**2 - float(r @ r) + gap**2
+            t1 = rn - float(np.sqrt(disc)) if disc > 0.0 else -1.0
+            if t1 >= 0.0:
+                depth = min(depth, t1 - LIMIT_TOLERANCE)
+        return depth
 
-    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> str | None:
+    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> tuple[str, str] | None:
         """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
         object at rest) of ``finger``, the other finger where it is; nothing is executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        pos = {f: m.tip(self.x, f) for f in self.fingers}
         for q in points:
             new = {**pos, finger: m.to_palm(self.x, q)}
             why = self._limit_problem(pos, new)
@@ -947,12 +1004,12 @@ class RegraspSteps(RelocationSteps):
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in FINGERS}
+        pos = {f: m.tip(self.x, f) for f in self.fingers}
         why = self._limit_problem(
             pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
         )
         if why:
-            raise MotionBlockedError(f"{label}: {why}")
+            raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
         ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
         dist = max(
@@ -968,7 +1025,7 @@ class RegraspSteps(RelocationSteps):
             if f in self.faces:
                 raise RelocationError(f"finger {f} is in contact; release it first")
             rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
-            for name, r in zip(FINGER_INPUTS[f], rates, strict=True):
+            for name, r in zip(finger_inputs(f), rates, strict=True):
                 u[m.input_index(name)] = r
             ix = m.state_index(f"x_{f}")
             x[ix : ix + 2] = ends[f][0]
@@ -996,7 +1053,7 @@ class RegraspSteps(RelocationSteps):
         try:
             for f in (first, second):
                 routes[f], hows[f], standoffs[f], normals[f] = self._route(
-                    f, a[f], b[f], targets[f], other_fixed=False
+                    f, a[f], b[f], targets[f], moving=(first, second)
                 )
             legs, delay, dmin = self._schedule(routes, (first, second), standoffs)
         except RelocationError:
@@ -1052,8 +1109,8 @@ class RegraspSteps(RelocationSteps):
             return [a]
         if P.adjacent(a, b):
             return [a, b]
-        other = next(f for f in FINGERS if f != finger)
-        q_other = self._q(other)
+        others = self._others(finger)
+        q_others = [self._q(f) for f in others]
         paths = {}
         for step in (P.next_face, P.previous_face):
             path = [a]
@@ -1063,8 +1120,9 @@ class RegraspSteps(RelocationSteps):
         shortest = min(len(p) for p in paths.values())
         scores = {
             m: min(
-                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q_other))
+                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q))
                 for u, v in zip(path[:-1], path[1:], strict=True)
+                for q in q_others
             )
             for m, path in paths.items()
             if len(path) == shortest
@@ -1081,7 +1139,8 @@ class RegraspSteps(RelocationSteps):
             f"sequence of relocations {' -> '.join(path)} across corners "
             f"{', '.join(corners[:-1])} and {corners[-1]} (the corners of face"
             f"{'s' if len(path) > 3 else ''} {', '.join(path[1:-1])} keep "
-            f"{scores[m]:.4f} from finger {other}; via face {via}: "
+            f"{scores[m]:.4f} from finger{'s' if len(others) > 1 else ''} {_and(others)}; via "
+            f"face {via}: "
             + (
                 f"{min(scores.values()):.4f})"
                 if via in scores
@@ -1109,16 +1168,11 @@ class RegraspSteps(RelocationSteps):
                 break
             if outcome != "contact":
                 break
-        if self._gait_to(finger, face, s_home, f"scan {face}: return") != "contact":
-            raise RelocationError(f"finger {finger} could not return to its point on face {face}")
+        self._return(finger, face, s_home)
         self._fit(face)
-        for cname in list(self.corners):
-            self._corner_estimate(cname)
-        for a in self.belief.faces:
-            b = self.belief.next_face(a)
-            q = self._corner_from_lines(a + b)
-            if q is not None and a + b not in self.corners:
-                self.corners[a + b] = {"estimate": q.tolist(), "method": "line intersection"}
+        for cname in self.belief.corners:  # from the lines where both faces are fitted
+            if cname in self.corners or self._corner_from_lines(cname) is not None:
+                self._corner_estimate(cname)
         e = self.face_est.get(face)
         pose = self._estimate_pose()
         self._decide(
@@ -1152,7 +1206,10 @@ class RegraspSteps(RelocationSteps):
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
         margin = self.model.grasp_margin(self.x, self.faces)
-        if len(self.faces) != 2 or self._estimated_margin() < self.opts.min_force_closure_margin:
+        if (
+            len(self.faces) != len(self.fingers)
+            or self._estimated_margin() < self.opts.min_force_closure_margin
+        ):
             self._decide(
                 1,
                 "palm_refused",
@@ -1187,6 +1244,40 @@ class RegraspSteps(RelocationSteps):
         )
         return True
 
+    def _towards_palm(self, finger: str, face: str, towards: str, far: np.ndarray) -> None:
+        """Step 1 for missing information: translate the held object in the palm (an in-hand
+        twist ``(v_x, v_y, 0)`` at ``speed`` towards the palm origin) by ``|far| - reach +
+        probe_beyond``, so that the probe point ``far`` comes within reach with room for the
+        bisection; only with every finger in contact in force closure and every tip kept within
+        reach (a rigid translation keeps the finger gaps), otherwise ``palm_refused``."""
+        g = self.geometry
+        r = float(np.linalg.norm(far))
+        shift = r - g.reach + self.opts.probe_beyond
+        d = -far / r
+        tips = [self.model.tip(self.x, f) + d * shift for f in self.fingers]
+        worst = max(float(np.linalg.norm(p)) for p in tips)
+        margin = self._estimated_margin()
+        if (
+            len(self.faces) != len(self.fingers)
+            or margin < self.opts.min_force_closure_margin
+            or worst > g.reach
+        ):
+            self._decide(
+                1,
+                "palm_refused",
+                f"the object cannot be moved towards the palm by {shift:.4f}: "
+                + (
+                    f"a tip would end {worst:.4f} from the palm origin (reach {g.reach})"
+                    if worst > g.reach
+                    else f"the grasp is not in force closure (margin {np.degrees(margin):.2f} deg)"
+                )
+                + f"; face {face} is scanned again as it is",
+                finger,
+            )
+            return
+        T = shift / self.opts.speed
+        self._twist(*(d * self.opts.speed), 0.0, T)
+
     def _twist(self, vx: float, vy: float, om: float, T: float) -> None:
         """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (exact flow)."""
         m = self.model
@@ -1197,7 +1288,7 @@ class RegraspSteps(RelocationSteps):
         o, th = m.object_pose(x)
         o1 = o + np.array([vx, vy]) * T
         R = rotation(om * T)
-        for f in FINGERS:
+        for f in self.fingers:
             i = m.state_index(f"x_{f}")
             x[i : i + 2] = o1 + R @ (x[i : i + 2] - o)
         io = m.state_index("x_o")
@@ -1215,7 +1306,7 @@ class RegraspSteps(RelocationSteps):
 
     # --------------------------------------------------------------- the driver's hooks
     def start(self) -> str:
-        for f in FINGERS:
+        for f in self.fingers:
             self._sense(f, self.faces[f], self._q(f), "contact")
         margin0 = self.model.grasp_margin(self.x, self.faces)
         self._decide(
@@ -1245,27 +1336,28 @@ class RegraspSteps(RelocationSteps):
         whose face lies out of reach of the palm at the start (``refused``) and a carrier that fails the rank condition when the run moves the palm
         (``not_controllable``, with the reachable directions)."""
         goal = self.run.goal
-        best, _ = self.face_closure(*(goal[f] for f in FINGERS))
+        gf = [goal[f] for f in self.fingers]
+        pairs = grasp_pairs(gf)
+        best = max(self.face_closure(a, b)[0] for a, b in pairs)
         need = self.opts.min_force_closure_margin
         if best < need:
-            a, b = (goal[f] for f in FINGERS)
             why = (
                 "the same face"
-                if a == b
+                if len(set(gf)) == 1
                 else "adjacent faces"
-                if self.belief.adjacent(a, b)
+                if all(a == b or self.belief.adjacent(a, b) for a, b in pairs)
                 else "faces"
             )
             msg = (
                 f"refused before any motion: no force closure at the goal: the fingers on {why} "
-                f"{a} and {b}, where no pair of contact points is a force-closure grasp with mu = "
+                f"{_and(gf)}, where no pair of contact points is a force-closure grasp with mu = "
                 f"{self.geometry.mu} (best estimated margin {np.degrees(best):.2f} deg < "
                 f"min_force_closure_margin {np.degrees(need):.2f} deg)"
             )
             self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
             raise RelocationError(msg, REFUSED)
         reach = self.geometry.reach
-        for f in FINGERS if self.run.object_twist is None else ():  # a twist moves the object
+        for f in self.fingers if self.run.object_twist is None else ():  # a twist moves the object
             a = goal[f]
             near = min(
                 float(np.linalg.norm(self.model.to_palm(self.x, q)))
@@ -1298,8 +1390,12 @@ class RegraspSteps(RelocationSteps):
         return f"back to step 1 with {self.stratum()}" if k else None
 
     def palm(self, k: int) -> None:
-        """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist."""
+        """Step 1 (first iteration): the palm to ``palm_goal``, then the in-hand twist; after a
+        ``need_information`` decision: the in-hand translation towards the palm
+        (:meth:`_towards_palm`)."""
         if k:
+            if self.rescan is not None:
+                self._towards_palm(*self.rescan)
             return
         run = self.run
         if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
@@ -1316,8 +1412,13 @@ class RegraspSteps(RelocationSteps):
     def scan(self, k: int, todo: list[str]) -> None:
         """Step 2 (first iteration): each finger scans its own face towards the corner it will
         cross; step 5 (obstacle): a goal face opposite the finger's face is reached by a sequence
-        of relocations across the corners of an intermediate face."""
+        of relocations across the corners of an intermediate face. After a ``need_information``
+        decision: the scan of that face again."""
         if k:
+            if self.rescan is not None:
+                finger, face, towards, _ = self.rescan
+                self.rescan = None
+                self._scan(finger, face, towards)
             return
         self.chains = {f: self._chain(f) for f in self.order}
         for f in self.order:
@@ -1330,14 +1431,15 @@ class RegraspSteps(RelocationSteps):
         Change of relocation order (step 4): when the next face of ``finger`` is the face the
         other finger holds and the other finger still has to leave it, the other finger's next
         relocation comes first (decision ``relocation_order``)."""
-        other = next(f for f in FINGERS if f != finger)
         chain = self.chains[finger]
         nxt = chain[chain.index(self.faces[finger]) + 1]
-        if (
-            other in self.chains
-            and self.faces.get(other) == nxt
-            and self.faces[other] != self.run.goal[other]
-        ):
+        leaving = [
+            o
+            for o in self._others(finger)
+            if o in self.chains and self.faces.get(o) == nxt and self.faces[o] != self.run.goal[o]
+        ]
+        if leaving:
+            other = leaving[0]
             self._decide(
                 4,
                 "relocation_order",
@@ -1350,6 +1452,20 @@ class RegraspSteps(RelocationSteps):
             chain = self.chains[finger]
         i = chain.index(self.faces[finger])
         a, b = chain[i], chain[i + 1]
+        cname = self.belief.corner_name(a, b)
+        if cname in self.unprobed and cname not in self.retried and k + 1 < self.max_loops:
+            self.retried.add(cname)
+            self.rescan = self.unprobed[cname]
+            self._decide(
+                4,
+                "need_information",
+                f"finger {finger}: corner {cname} was not probed (its probes stop at the reach "
+                f"limit {self.geometry.reach}): move the object towards the palm (step 1) and "
+                f"scan face {a} again",
+                finger,
+                corner=cname,
+            )
+            return
         if self._relocate(finger, a, b):
             return
         if i + 2 < len(chain):
@@ -1369,7 +1485,7 @@ class RegraspSteps(RelocationSteps):
         if goal is not None and not self._palm(goal, "step 1"):
             raise RelocationError(self.decisions[-1].message)
         return (
-            f"fingers on faces {self.faces['1']} and {self.faces['2']} in force closure "
+            f"fingers on faces {_and(self.faces[f] for f in self.fingers)} in force closure "
             f"(margin {np.degrees(margin):.2f} deg)"
         )
 

@@ -7,7 +7,10 @@ integrating ``x' = G_I(x) u(t)`` in time with this time-varying input (SciPy DOP
 pieces (so the integrator never steps across a kink of ``u``), over the whole segment otherwise.
 Since the path depends only on the arc, the states at the segment ends equal the original plan's;
 the tests check this against the independent re-simulation of the original constant-input
-segments.
+segments. The same fact lets a caller that has that re-simulation (with its dense output) skip the
+integration: the retimed state is the re-simulated one at plan time ``sigma(t) / |u|``
+(``paths`` of :func:`sample_trajectory`, ``simulation`` of ``RetimingResult.sample``; what
+``solve`` and ``retime`` write), so every plan is integrated once.
 
 The integrator is driven step by step (:func:`stratopt.simulate.dop853_samples`) rather than through
 ``solve_ivp``, whose set-up per call cost more than the integration of a short segment; the steps
@@ -31,7 +34,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import NumericalError
-from stratopt.simulate import dop853_samples
+from stratopt.simulate import dop853_samples, uniform_times
 from stratopt.systems.strata import StratifiedSystem, Stratum
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import PathProfile
@@ -213,11 +216,17 @@ def format_time(t: float) -> str:
 
 
 def _local_times(profile: PathProfile, dt: float | None, n: int | None) -> np.ndarray:
+    """``count`` uniform times on ``[0, T]`` and the profile's breakpoints, sorted, each once."""
     T = profile.duration
     if T <= 0.0:
         return np.zeros(1)
     count = max(2, math.ceil(T / dt) + 1) if dt is not None else max(2, int(n or 2))
-    return np.unique(np.concatenate([np.linspace(0.0, T, count), profile.times]))
+    uniform = uniform_times(T, np.arange(count, dtype=float))
+    if profile.pieces == 1 and T / (count - 1) > 0.0:
+        # the breakpoints 0 and T are the first and last uniform times, which strictly increase:
+        # the union is the uniform times themselves (what np.unique returns)
+        return uniform
+    return np.unique(np.concatenate([uniform, profile.times]))
 
 
 def sample_trajectory(
@@ -229,8 +238,19 @@ def sample_trajectory(
     dt: float | None = None,
     n_per_segment: int | None = None,
     x0: Sequence[float] | None = None,
+    paths: Sequence[Callable[[np.ndarray], np.ndarray]] | None = None,
 ) -> TimedTrajectory:
-    """Sample the retimed inputs (and, given ``x0``, integrate the states); module docstring."""
+    """Sample the retimed inputs (and, given ``x0``, the states); module docstring.
+
+    ``paths`` (one per segment, with ``x0``): the state as a function of the arc,
+    ``x_i(sigma)``, e.g. the independent re-simulation's dense output at ``sigma / |u_i|``
+    (:meth:`RetimingResult.sample` with ``simulation``). The states of a segment whose rate
+    depends on the state are then ``x_i(sigma_i(t))`` instead of a new integration of the
+    retimed inputs: the same path (module docstring of :mod:`stratopt.timing.geometry`), one
+    integration per plan.
+    """
+    if paths is not None and len(paths) != len(profiles):
+        raise ValueError(f"{len(paths)} paths for {len(profiles)} segments")
     if dt is not None and not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt}: expected a positive time step")
     if dt is None and n_per_segment is None:
@@ -248,14 +268,16 @@ def sample_trajectory(
     offset = 0.0
     for i, (stratum, d, prof) in enumerate(zip(strata, directions, profiles, strict=True)):
         tl = _local_times(prof, dt, n_per_segment)
-        _, v, a = prof.evaluate(tl)
+        sigma, v, a = prof.evaluate(tl)
         ts.append(offset + tl)
         segs.append(np.full(tl.size, i))
         us.append(np.outer(v, d))
         dus.append(np.outer(a, d))
         if rhs is not None:
             rate = _constant_rate(constant[stratum], d)
-            if rate is None:
+            if rate is None and paths is not None and prof.duration > 0.0 and np.any(d):
+                xs_i = paths[i](sigma)
+            elif rate is None:
                 xs_i = _integrate(rhs[stratum], x, d, prof, tl, i)
             else:
                 xs_i = x + np.outer(_arc(prof, tl), rate)
