@@ -261,6 +261,19 @@ def test_ramp_is_climbed_standing_on_the_slope(tmp_path, profile, z0, slope):
     assert all(abs(c.point[1] - (z0 + slope * (c.point[0] - 1.0))) < 1e-9 for c in on_ramp)
 
 
+def test_ramp_then_riser_is_planned(tmp_path):
+    """The profile refused before slopes were planned (a ramp, then a riser up): the fingers
+    stand on the ramp, the riser at its top end is touched and probed from the slope, and both
+    end on the top; the plan keeps its checks."""
+    profile = [[0, 0], [1.0, 0], [1.6, 0.1], [1.6, 0.2], [3.6, 0.2]]
+    _, res, chk = _solve(_profile_run(tmp_path, profile, {"1": "3", "2": "3"}))
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    kinds = [d.kind for d in res.decisions]
+    assert "joint_found" in kinds and "obstacle_found" in kinds
+    assert res.estimates["estimates"]["2"]["edge"] == pytest.approx(1.6, abs=1e-9)
+
+
 def test_too_steep_slope_is_refused_with_the_reason(tmp_path):
     """A slope steeper than max_slope on the route: refused before any motion (status refused,
     exit 4), naming the friction cone."""
