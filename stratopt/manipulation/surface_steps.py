@@ -75,6 +75,9 @@ ROUTE_LENGTH = 10.0
 """Length of terrain ahead of a finger searched for its goal surface by the up-front checks."""
 ROUTE_PROBE = 1e-6
 """Height above a surface point at which the up-front checks test that it is not covered."""
+JOINT_TOLERANCE = 1e-6
+"""Largest distance of two surfaces' line crossing from both domain bounds for a joint without a
+riser (:meth:`SurfaceSteps._kink`)."""
 NOT_CONTROLLABLE = "not_controllable"
 """Status of a run whose palm system fails the rank condition (exit code 3)."""
 REFUSED = "refused"
@@ -1326,8 +1329,8 @@ class SurfaceSteps(RelocationSteps):
             return False
         X = (lb[1] - la[1]) / (la[0] - lb[0])
         p = (X, la[1] + la[0] * X)
-        return abs(self.model.domain_margin(a, p)) <= ROUTE_PROBE and (
-            abs(self.model.domain_margin(b, p)) <= ROUTE_PROBE
+        return abs(self.model.domain_margin(a, p)) <= JOINT_TOLERANCE and (
+            abs(self.model.domain_margin(b, p)) <= JOINT_TOLERANCE
         )
 
     def _bump(self, finger: str, here: tuple[str, float, float], X: float) -> bool:
