@@ -261,6 +261,25 @@ def test_ramp_is_climbed_standing_on_the_slope(tmp_path, profile, z0, slope):
     assert all(abs(c.point[1] - (z0 + slope * (c.point[0] - 1.0))) < 1e-9 for c in on_ramp)
 
 
+def test_bottom_generators_relative_to_the_bottom_contacts(tmp_path):
+    """With a slope in the terrain, finger 2's horizontal field on S1_1 changes its distance to
+    the slope's line (a contact outside the bottom S12_11), so the strict moving-on test drops
+    it; relative to the bottom's own contacts it is a generator (it keeps finger 2 on the
+    ground's level), and the relative set spans the bottom's tangent space."""
+    from stratopt.systems.driftless import numerical_rank
+
+    path = _profile_run(tmp_path, [[0, 0], [1.0, 0], [1.5, 0.1], [3.5, 0.1]], {"1": "3", "2": "3"})
+    run = load_relocation_run(path)
+    system = run.model.system
+    strict = {g.name for g in system.bottom_generators("S12_11")}
+    relative = {g.name for g in system.bottom_generators("S12_11", relative=True)}
+    assert strict < relative and "S1_1:w2" in relative - strict
+    dsys, _ = system.bottom_system("S12_11", relative=True)
+    x = np.array([0.35, 0.4, -0.25, 0.0, 0.25, 0.0])
+    vals = dsys.evaluate_fields(x, 1, list(range(dsys.m)))
+    assert numerical_rank(vals) == system.tangent_space("S12_11", x).shape[1]
+
+
 def test_ramp_then_riser_is_planned(tmp_path):
     """The profile refused before slopes were planned (a ramp, then a riser up): the fingers
     stand on the ramp, the riser at its top end is touched and probed from the slope, and both
