@@ -180,3 +180,25 @@ def test_compiled_conditions_agree_between_back_ends(name):
     ]
     for a, b in points:
         assert float(f_ca(a, b)) == pytest.approx(float(f_np(a, b)[0]), abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    "component",
+    [sp.zoo * sp.Symbol("x"), sp.Function("f")(sp.Symbol("x"))],
+    ids=["complex-infinity", "undefined-function"],
+)
+def test_zero_test_of_a_field_numpy_cannot_evaluate_is_a_model_error(component):
+    """A field NumPy has no value for (found by the fuzzer: exit 1, "Cannot convert expression
+    to float") is a model error (exit 2) naming the field, not an internal error."""
+    from stratopt.errors import ModelError
+
+    x, y = sp.symbols("x y")
+    with pytest.raises(ModelError, match="cannot be evaluated numerically"):
+        is_zero_field(sp.Matrix([component, y]), [x, y])
+
+
+def test_zero_test_skips_points_where_a_field_is_complex():
+    """``sqrt(x) - sqrt(x)`` style fields: points where a component is complex decide nothing."""
+    x, y = sp.symbols("x y")
+    assert not is_zero_field(sp.Matrix([sp.sqrt(x) + 1, 0]), [x, y])
+    assert is_zero_field(sp.Matrix([sp.sqrt(x) * 0, 0]), [x, y])

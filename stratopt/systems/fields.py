@@ -12,6 +12,8 @@ import numpy as np
 import sympy as sp
 from sympy.functions.elementary.hyperbolic import HyperbolicFunction
 
+from stratopt.errors import ModelError
+
 ZERO_TEST_POINTS = 4
 """Random points at which a field is evaluated before a symbolic zero test."""
 ZERO_TEST_TOLERANCE = 1e-10
@@ -134,6 +136,25 @@ def simplify_field(f: sp.Matrix) -> sp.Matrix:
     return f.applyfunc(simplify_component)
 
 
+def _numeric_function(states: Sequence[sp.Symbol], expr, what: str):
+    """``sympy.lambdify`` of ``expr`` (NumPy), or :class:`~stratopt.errors.ModelError` naming
+    ``what`` when NumPy has no value for a node of it (``zoo``, an unevaluated integral, ...)."""
+    try:
+        return sp.lambdify(list(states), expr, modules="numpy")
+    except (KeyError, NameError, TypeError, NotImplementedError) as exc:
+        raise ModelError(f"{what} cannot be evaluated numerically ({exc}): {expr}") from None
+
+
+def _values_at(func, point: np.ndarray, dtype: type, what: str) -> np.ndarray:
+    """``func(*point)`` as a NumPy array of ``dtype``, or :class:`~stratopt.errors.ModelError`
+    when the value is not a number (a SymPy object NumPy could not reduce; found by the fuzzer)."""
+    try:
+        with np.errstate(all="ignore"):
+            return np.asarray(func(*point), dtype=dtype)
+    except (TypeError, ValueError, NameError, ZeroDivisionError, OverflowError) as exc:
+        raise ModelError(f"{what} cannot be evaluated numerically ({exc})") from None
+
+
 def vanishes_numerically(expr: sp.Expr, states: Sequence[sp.Symbol]) -> bool:
     """The numerical identity test of an expression too large to simplify: zero (relative to the
     size of its terms) at :data:`IDENTITY_TEST_POINTS` seeded random points where it is finite.
@@ -144,12 +165,11 @@ def vanishes_numerically(expr: sp.Expr, states: Sequence[sp.Symbol]) -> bool:
         return False
     rng = np.random.default_rng(_ZERO_TEST_SEED + 1)
     terms = sp.Add.make_args(sp.expand(expr))
-    func = sp.lambdify(list(states), list(terms), modules="numpy")
+    func = _numeric_function(states, list(terms), "an expression")
     finite = 0
     for _ in range(IDENTITY_TEST_POINTS):
         point = rng.uniform(-0.7, 0.7, size=len(states))
-        with np.errstate(all="ignore"):
-            values = np.asarray(func(*point), dtype=complex)
+        values = _values_at(func, point, complex, f"the expression {expr}")
         if not np.all(np.isfinite(values)):
             continue
         finite += 1
@@ -177,11 +197,13 @@ def is_zero_field(
     if all(c == 0 for c in fs):
         return True
     rng = np.random.default_rng(_ZERO_TEST_SEED)
-    func = sp.lambdify(list(states), fs, modules="numpy")
+    func = _numeric_function(states, fs, "a field")
     for _ in range(ZERO_TEST_POINTS):
         point = rng.uniform(-0.7, 0.7, size=len(states))
-        with np.errstate(all="ignore"):
-            value = np.asarray(func(*point), dtype=float)
+        value = _values_at(func, point, complex, f"the field {list(fs)}")
+        if np.any(value.imag != 0):  # a complex value: not a real zero there, no decision
+            continue
+        value = value.real
         if np.all(np.isfinite(value)) and np.max(np.abs(value)) > ZERO_TEST_TOLERANCE:
             return False
     return all(
