@@ -573,12 +573,7 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) 
             "refine.lift_clearance to choose another value, 0 to allow flat lifts"
         )
     if opts.objective == "time":  # minimum time under the problem's limits
-        limits = problem_limits(run)
-        fields["limits"] = (
-            None
-            if limits is None
-            else {"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)}
-        )
+        fields["limits"] = problem_limits(run)
     options = RefinementOptions(**fields)
     if run.timing.mode == "prescribed" and (
         (opts.durations == "free" and not options.holds_time) or opts.objective == "time"

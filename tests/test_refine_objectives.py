@@ -102,6 +102,52 @@ def test_rest_to_rest_time_closed_form():
     assert got == pytest.approx(2 * np.sqrt(0.1))
 
 
+def test_one_closed_form_for_the_rest_to_rest_time():
+    """timing.minimum_time, refine.rest_to_rest_time and the time NLP's guess agree."""
+    from stratopt.timing import minimum_time
+    from stratopt.timing.profiles import rest_to_rest_terms
+
+    opts = RefinementOptions(objective="time", limits=LIMITS)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        length, vmax, amax = rng.uniform(0.01, 3.0, 3)
+        # the two shapes written out: trapezoid when length > vmax^2 / amax, else the triangle
+        expected = (
+            length / vmax + vmax / amax
+            if length > vmax**2 / amax
+            else 2.0 * np.sqrt(length / amax)
+        )
+        assert minimum_time(length, vmax, amax) == pytest.approx(expected, rel=1e-13)
+        s, q = rest_to_rest_terms(length / vmax, length / amax)
+        assert float(s + q) == pytest.approx(expected, rel=1e-13)
+        # s minimises s + a / s over s >= b
+        b, a = length / vmax, length / amax
+        grid = np.linspace(b, b + 10.0, 20001)
+        assert float(s + q) <= float(np.min(grid + a / grid)) + 1e-12
+        # the refinement's per-segment time: a v-line of this length
+        seg = Segment("S", length, (1.0, 0.0))
+        lv = LIMITS["velocity"]["v"], LIMITS["acceleration"]["v"]
+        got = rest_to_rest_time([seg], ("v", "w"), opts)
+        assert got == pytest.approx(minimum_time(length, *lv), rel=1e-13)
+    assert minimum_time(1.0, float("inf"), 2.0) == pytest.approx(2.0 * np.sqrt(0.5))
+    assert minimum_time(1.0, 0.5, float("inf")) == pytest.approx(2.0)
+    assert tuple(map(float, rest_to_rest_terms(0.0, 0.0))) == (0.0, 0.0)
+
+
+def test_refinement_limits_are_timing_limits():
+    opts = RefinementOptions(objective="time", limits=LIMITS)
+    assert isinstance(opts.limits, Limits)
+    assert opts.time_limits() == (True, LIMITS["velocity"], LIMITS["acceleration"])
+    same = RefinementOptions(objective="time", limits=Limits.from_mapping(LIMITS))
+    assert same.structural_key() == opts.structural_key()
+    with pytest.raises(RefineInputError, match="positive"):
+        RefinementOptions(limits={"velocity": {"v": -1.0}})
+    with pytest.raises(RefineInputError, match="state rates"):
+        RefinementOptions(limits={"state_velocity": {"x": 1.0}})
+    with pytest.raises(RefineInputError, match="limits"):
+        RefinementOptions(limits=[1.0])
+
+
 def test_smooth_objective_has_smaller_input_changes(unicycle):
     system, x0, goal, segs, wps = unicycle
 

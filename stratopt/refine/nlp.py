@@ -74,6 +74,7 @@ from stratopt.refine.options import (
 from stratopt.refine.problem import ShootingStructure
 from stratopt.systems.compile import to_casadi
 from stratopt.systems.strata import StratifiedSystem
+from stratopt.timing.profiles import rest_to_rest_terms
 
 GRAPHS = ("blocks", "sx")
 """The builders of the NLP graph (see the module docstring)."""
@@ -860,7 +861,8 @@ class ShootingNLP:
 
         ``b = max_j |w_j| / vmax_j`` and ``A = max_j |w_j| / amax_j`` with ``w = U_i dt_i``;
         ``s`` minimises ``s + A / s`` over ``s >= b``, so ``s + q`` is the interval's rest-to-rest
-        minimum time (the closed form of :func:`stratopt.timing.minimum_time`).
+        minimum time (:func:`stratopt.timing.profiles.rest_to_rest_terms`); ``s`` is kept at least
+        ``TIME_SPEED_FLOOR`` (intervals that do not move).
         """
         N, bounds = self.structure.intervals, np.array(self.structure.time_bounds)
         s_out, a_out = [], []
@@ -868,7 +870,7 @@ class ShootingNLP:
             w = np.abs(np.asarray(inputs[k], dtype=float)) * (float(durations[k]) / N)
             b = np.max(w * bounds[:, 0], axis=1)
             a = np.max(w * bounds[:, 1], axis=1)
-            sk = np.maximum(np.maximum(b, np.sqrt(a)), TIME_SPEED_FLOOR)
+            sk = np.maximum(rest_to_rest_terms(b, a)[0], TIME_SPEED_FLOOR)
             s_out.append(sk)
             a_out.append(a / sk)
         return np.concatenate(s_out), np.concatenate(a_out)

@@ -12,10 +12,13 @@ The options split in two kinds:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Literal
 
 from stratopt.errors import StratoptError
+from stratopt.timing.errors import LimitsError
+from stratopt.timing.limits import Limits
 
 DEFAULT_INTERVALS_PER_SEGMENT = 2
 """Piecewise-constant input intervals per plan segment."""
@@ -155,9 +158,11 @@ class RefinementOptions:
         waypoint), each running the plan's average input, and start the node states at the plan's
         re-simulated states at the cuts; then refine with ``intervals_per_segment`` intervals per
         piece. None refines the plan as it is.
-    limits : mapping or None
-        The problem's limits as ``{"velocity": {input: bound}, "acceleration": {input: bound}}``;
-        required by the ``time`` objective (a missing input is unbounded there).
+    limits : Limits or None
+        The problem's input limits (:class:`stratopt.timing.Limits`; a mapping ``{"velocity":
+        {input: bound}, "acceleration": {input: bound}}`` is turned into one); required by the
+        ``time`` objective (a missing input is unbounded there). State limits are refused: the
+        time NLP bounds the inputs only.
     noise_scale : float
         Standard deviation of the 'noise' initial guess.
     free_contact_rows : bool
@@ -206,7 +211,7 @@ class RefinementOptions:
     smooth_weight: float = DEFAULT_SMOOTH_WEIGHT
     hold_time: bool | None = None
     compact: bool | None = None
-    limits: dict | None = None
+    limits: Limits | None = None
     coarse_mesh: int | None = None
     noise_scale: float = DEFAULT_NOISE_SCALE
     residual_tolerance: float = DEFAULT_RESIDUAL_TOLERANCE
@@ -296,22 +301,30 @@ class RefinementOptions:
         return MUMPS_AMD if n_variables >= MUMPS_AMD_MIN_VARIABLES else None
 
     def _check_limits(self) -> None:
-        if not isinstance(self.limits, dict) or set(self.limits) - {"velocity", "acceleration"}:
+        """Store :attr:`limits` as a :class:`Limits` (validated there) with input bounds only."""
+        limits = self.limits
+        if isinstance(limits, Mapping):
+            try:
+                limits = Limits.from_mapping(limits, source="refine options: limits")
+            except LimitsError as exc:
+                raise RefineInputError(str(exc)) from exc
+        if not isinstance(limits, Limits):
             raise RefineInputError(
-                "refine options: limits must map 'velocity' and/or 'acceleration' to {input: bound}"
+                f"refine options: limits = {limits!r}; expected None, a stratopt.timing.Limits or "
+                "a mapping of 'velocity' and/or 'acceleration' to {input: bound}"
             )
-        for kind, values in self.limits.items():
-            for name, v in dict(values or {}).items():
-                if not _finite(v) or float(v) <= 0:
-                    raise RefineInputError(
-                        f"refine options: limits.{kind}.{name} = {v!r}; expected a number > 0"
-                    )
+        if limits.state_velocity or limits.state_acceleration:
+            raise RefineInputError(
+                "refine options: limits on state rates are not supported (the minimum-time "
+                "refinement bounds the inputs only)"
+            )
+        object.__setattr__(self, "limits", limits)
 
     def time_limits(self) -> tuple[bool, dict[str, float], dict[str, float]]:
         """(any limit given, velocity bounds, acceleration bounds) by input name."""
-        lim = self.limits or {}
-        vel = {str(k): float(v) for k, v in dict(lim.get("velocity") or {}).items()}
-        acc = {str(k): float(v) for k, v in dict(lim.get("acceleration") or {}).items()}
+        if self.limits is None:
+            return False, {}, {}
+        vel, acc = dict(self.limits.velocity), dict(self.limits.acceleration)
         return bool(vel or acc), vel, acc
 
     @property
@@ -346,12 +359,7 @@ class RefinementOptions:
             self.mumps_pivot_order,
             self.objective,
             self.holds_time,
-            tuple(
-                sorted(
-                    (k, tuple(sorted(dict(v or {}).items())))
-                    for k, v in (self.limits or {}).items()
-                )
-            ),
+            tuple(tuple(sorted(bounds.items())) for bounds in self.time_limits()[1:]),
         )
 
     def replace(self, **changes) -> RefinementOptions:

@@ -53,6 +53,7 @@ from stratopt.refine.problem import (
 from stratopt.simulate import HybridSimulation, HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.merge import MERGE_DIRECTION_TOLERANCE
+from stratopt.timing.profiles import rest_to_rest_terms
 
 STATUS_CONVERGED = "converged"
 STATUS_FAILED = "failed"
@@ -211,7 +212,8 @@ def rest_to_rest_time(
 
     A segment of input integral ``w = u T`` takes ``tau = b + a / b`` when ``b^2 >= a`` (trapezoid)
     and ``2 sqrt(a)`` otherwise (triangle), with ``b = max_j |w_j| / vmax_j`` and ``a = max_j
-    |w_j| / amax_j``: the closed form that TOPPRA reproduces on a line (stratopt.timing).
+    |w_j| / amax_j``: :func:`stratopt.timing.profiles.rest_to_rest_terms`, the closed form that
+    TOPPRA reproduces on a line.
     """
     _, vel, acc = options.time_limits()
     vinv = np.array([1.0 / vel[n] if n in vel else 0.0 for n in input_names])
@@ -219,11 +221,8 @@ def rest_to_rest_time(
     total = 0.0
     for seg in segments:
         w = np.abs(np.asarray(seg.u, dtype=float)) * seg.duration
-        b, a = float(np.max(w * vinv)), float(np.max(w * ainv))
-        if b * b >= a:
-            total += b + (a / b if b > 0 else 0.0)
-        else:
-            total += 2.0 * np.sqrt(a)
+        s, q = rest_to_rest_terms(float(np.max(w * vinv)), float(np.max(w * ainv)))
+        total += float(s + q)
     return float(total)
 
 

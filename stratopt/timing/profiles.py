@@ -167,15 +167,45 @@ class PathProfile:
         )
 
 
+def rest_to_rest_terms(b, a) -> tuple[np.ndarray, np.ndarray]:
+    """The two terms ``(s*, q*)`` of the rest-to-rest minimum time ``T* = s* + q*``.
+
+    In normalised form a motion has ``b = L / V`` (the time at the speed limit; 0 when ``V =
+    inf``) and ``a = L / A`` (0 when ``A = inf``). Accelerating at the limit to the cruise speed
+    ``L / s`` and back takes ``T(s) = s + a / s`` for a cruise term ``s >= b``, minimal at
+
+        s* = max(b, sqrt(a)):   the trapezoid (``b^2 >= a``: ``T* = b + a / b = L / V + V / A``),
+                                or the triangle (``T* = 2 sqrt(a) = 2 sqrt(L / A)``).
+
+    ``q* = a / s*`` (``q* = s*`` in the triangle, ``0`` when nothing moves). The one closed form of
+    the package: :func:`minimum_time` here, the minimum-time objective of
+    :mod:`stratopt.refine` (its per-segment time and its NLP's initial guess) use it.
+
+    Parameters
+    ----------
+    b, a : float or array_like, >= 0
+        Elementwise.
+
+    Returns
+    -------
+    s, q : ndarray
+    """
+    b, a = np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+    root = np.sqrt(a)
+    triangle = b * b < a
+    s = np.where(triangle, root, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(triangle, root, np.where(s > 0, a / np.where(s > 0, s, 1.0), 0.0))
+    return s, q
+
+
 def minimum_time(length: float, vmax: float, amax: float) -> float:
-    """``T*`` of the rest-to-rest motion over ``length`` (module docstring)."""
+    """``T*`` of the rest-to-rest motion over ``length`` (module docstring; the closed form is
+    :func:`rest_to_rest_terms` with ``b = length / vmax``, ``a = length / amax``)."""
     if length <= 0:
         return 0.0
-    if math.isinf(amax):
-        return length / vmax
-    if math.isinf(vmax) or length <= vmax**2 / amax:
-        return 2.0 * math.sqrt(length / amax)
-    return length / vmax + vmax / amax
+    s, q = rest_to_rest_terms(length / vmax, length / amax)
+    return float(s + q)
 
 
 def profile_shape(length: float, vmax: float, amax: float) -> str:
