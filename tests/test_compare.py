@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from stratopt.compare.report import CSV_COLUMNS, CSV_NAME, targets, write_report
-from stratopt.compare.runner import VARIANTS, run_comparison
+from stratopt.compare.runner import COLD_STARTS, VARIANTS, _start_order, run_comparison
 from stratopt.config import load_run
 from stratopt.pipeline import build_system
 
@@ -33,6 +33,12 @@ def test_small_comparison(tmp_path, config):
     text = write_report(cmp, tmp_path)
     assert "same stratum sequence" in text
     assert any("Warm-started refinement meets the end point" in t for t in targets(cmp))
+    # warm and cold rows are counted from the same start, the goal: the LS planning of the plan
+    # they refine (ls_iterated here) is in every one of them, and each built its own NLP
+    ls = {r.goal: r.wall_time for r in cmp.of("ls_iterated")}
+    for v in ("refine_warm", *(f"cold_{c}" for c in COLD_STARTS)):
+        assert all(r.wall_time > ls[r.goal] for r in cmp.of(v))
+    assert any("both from the goal" in t for t in targets(cmp))
     # the reference is exact and at the warm start's total time; the gaps are measured
     for ref, w in zip(cmp.of("reference"), warm, strict=True):
         assert ref.success and ref.error <= 1e-9
@@ -48,3 +54,9 @@ def test_small_comparison(tmp_path, config):
     assert len(rows) == 1 + len(cmp.results)
     assert [row[-1] for row in rows[1:]] == [r.status for r in cmp.results]  # texts kept whole
     assert "Optimality gap" in text and "Objective `time`" in text
+
+
+def test_start_order_rotates():
+    orders = [_start_order(k) for k in range(1 + len(COLD_STARTS))]
+    assert all(sorted(o) == sorted(["warm", *COLD_STARTS]) for o in orders)
+    assert len({o[0] for o in orders}) == len(orders)  # each start runs first once

@@ -113,9 +113,7 @@ def test_one_closed_form_for_the_rest_to_rest_time():
         length, vmax, amax = rng.uniform(0.01, 3.0, 3)
         # the two shapes written out: trapezoid when length > vmax^2 / amax, else the triangle
         expected = (
-            length / vmax + vmax / amax
-            if length > vmax**2 / amax
-            else 2.0 * np.sqrt(length / amax)
+            length / vmax + vmax / amax if length > vmax**2 / amax else 2.0 * np.sqrt(length / amax)
         )
         assert minimum_time(length, vmax, amax) == pytest.approx(expected, rel=1e-13)
         s, q = rest_to_rest_terms(length / vmax, length / amax)

@@ -150,13 +150,6 @@ def reference_targets(cmp: Comparison) -> list[str]:
     return lines
 
 
-def _base_times(cmp: Comparison) -> dict[int, float]:
-    """Per goal, the wall time of the LS plan the refinement started from (iterated if exact)."""
-    out = {r.goal: r.wall_time for r in cmp.of("ls_step_rule")}
-    out.update({r.goal: r.wall_time for r in cmp.of("ls_iterated") if r.success})
-    return out
-
-
 def csv_text(cmp: Comparison) -> str:
     """One row per goal and variant (:data:`CSV_COLUMNS`)."""
 
@@ -208,27 +201,17 @@ def targets(cmp: Comparison) -> list[str]:
     verdict = "met" if med_warm <= ITERATION_TARGET * best_cold else "NOT met"
     lines.append(
         f"- Median IPOPT iterations: warm {med_warm:.0f} vs best cold start ({best_name}) "
-        f"{best_cold:.0f}; target at most half: **{verdict}** (the warm start's wall time includes "
-        f"the LS planning and the NLP build)."
+        f"{best_cold:.0f}; target at most half: **{verdict}**."
     )
+    # every warm and cold row is counted from the goal (LS planning, NLP build, guess, IPOPT,
+    # re-simulation: stratopt.compare.runner)
     walls = {c: float(np.median([r.wall_time for r in cmp.of(f"cold_{c}")])) for c in COLD_STARTS}
     fastest = min(walls, key=walls.get)
     med_wall = float(np.median([r.wall_time for r in warm]))
-    # the cold starts' NLP (stratum sequence, segments) is the LS plan's: from the same start
-    # (the goal) a cold start also pays the LS planning of the plan the warm start refines
-    ls = _base_times(cmp)
-    same = {
-        c: float(np.median([r.wall_time + ls.get(r.goal, 0.0) for r in cmp.of(f"cold_{c}")]))
-        for c in COLD_STARTS
-    }
-    best_same = min(same, key=same.get)
     lines.append(
-        f"- Median wall time: warm {med_wall:.3f} s (LS planning and NLP build included) vs the "
-        f"fastest cold start ({fastest}) {walls[fastest]:.3f} s (NLP build included, LS planning "
-        f"not): **{'met' if med_wall <= walls[fastest] else 'NOT met'}**; with the LS planning "
-        f"that gives the cold starts their NLP counted for them too (same start, the goal): best "
-        f"cold ({best_same}) {same[best_same]:.3f} s: "
-        f"**{'met' if med_wall <= same[best_same] else 'NOT met'}**."
+        f"- Median wall time: warm {med_wall:.3f} s vs the fastest cold start ({fastest}) "
+        f"{walls[fastest]:.3f} s, both from the goal (LS planning, NLP build, guess, IPOPT and "
+        f"re-simulation): **{'met' if med_wall <= walls[fastest] else 'NOT met'}**."
     )
     better, worse = 0, []
     for k, w in enumerate(warm):

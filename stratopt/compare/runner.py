@@ -8,12 +8,14 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
 ``ls_iterated``     stratopt's default: LS iterated from the reached point to the tolerance;
 ``refine_warm``     the best LS plan (``ls_iterated`` where it converged, else the step-rule plan)
                     refined by CasADi/IPOPT for ``compare.objective`` at its own total time, that
-                    plan as initial guess (its wall time includes the LS planning and the NLP
-                    build);
+                    plan as initial guess;
 ``cold_zeros``, ``cold_linear``, ``cold_noise``
                     the same NLP (same stratum sequence, same segment structure, same objective)
-                    from all-zero, straight-line-state and small-noise initial guesses; the NLP is
-                    built once per goal and shared, and its build time is counted in every row;
+                    from all-zero, straight-line-state and small-noise initial guesses. The wall
+                    time of the warm and of every cold start counts the same things from the same
+                    start, the goal: the LS planning of the plan that gives the NLP its structure
+                    (and the warm start its guess), the NLP build (each start builds its own),
+                    the guess, IPOPT and the re-simulation; their order rotates with the goal;
 ``reference``       the dense multistart reference optimum: the same stratum sequence (the visits
                     of the warm-start plan) and total time on a fine mesh of
                     ``reference_intervals`` piecewise-constant intervals spread over the visits by
@@ -192,7 +194,7 @@ def run_comparison(
             objective="time",
             regularisation=opts.regularisation,
             lift_clearance=lift_clearance(run, system, "time"),
-            limits={"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)},
+            limits=limits,
         )
     value_of = effort
     goals = sample_goals(run, system, bottom)
@@ -265,14 +267,19 @@ def run_comparison(
         else:
             base, ls_time = list(path.segments), rule_time
         waypoints = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
-        warm = refine(base, system, x0, waypoints, ropts, initial="warm")
-        build = warm.build_time
+        # the warm and the cold starts, each counted from the goal: the LS planning that gives
+        # the NLP its structure (and the warm start its guess), then its own refine call with
+        # its own NLP build (the cache is emptied before each), guess, IPOPT and re-simulation;
+        # the order rotates from goal to goal so that no start always runs first
+        rows = {}
+        for initial in _start_order(k):
+            clear_cache()
+            rows[initial] = refine(base, system, x0, waypoints, ropts, initial=initial, seed=k)
+        clear_cache()
+        warm = rows["warm"]
         results.append(_refined("refine_warm", k, warm, ls_time))
         for c in COLD_STARTS:
-            cold = refine(base, system, x0, waypoints, ropts, initial=c, seed=k)
-            extra = build if cold.cached else 0.0
-            results.append(_refined(f"cold_{c}", k, cold, extra))
-        clear_cache()
+            results.append(_refined(f"cold_{c}", k, rows[c], ls_time))
         if with_reference:
             starts = [base] + ([list(warm.segments)] if warm.success else [])
             results.append(_reference(k, starts, system, x0, goal, ropts, opts))
@@ -292,6 +299,13 @@ def run_comparison(
     cmp.notes = notes
     cmp.reference_intervals = opts.reference_intervals if with_reference else 0
     return cmp
+
+
+def _start_order(k: int) -> list[str]:
+    """The warm and cold starts of goal ``k``, rotated by ``k`` (none always runs first)."""
+    starts = ["warm", *COLD_STARTS]
+    shift = k % len(starts)
+    return starts[shift:] + starts[:shift]
 
 
 def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
