@@ -8,9 +8,17 @@ import dataclasses
 import pytest
 
 from stratopt.compare.report import CSV_COLUMNS, CSV_NAME, targets, write_report
-from stratopt.compare.runner import COLD_STARTS, VARIANTS, _start_order, run_comparison
+from stratopt.compare.runner import (
+    COLD_STARTS,
+    VARIANTS,
+    _start_order,
+    run_comparison,
+    state_bound_constraints,
+)
 from stratopt.config import load_run
+from stratopt.errors import ModelError
 from stratopt.pipeline import build_system
+from stratopt.simulate import HybridSimulator
 
 from .conftest import CONFIGS
 
@@ -60,3 +68,34 @@ def test_start_order_rotates():
     orders = [_start_order(k) for k in range(1 + len(COLD_STARTS))]
     assert all(sorted(o) == sorted(["warm", *COLD_STARTS]) for o in orders)
     assert len({o[0] for o in orders}) == len(orders)  # each start runs first once
+
+
+def test_state_bounds_hold_in_the_refinement():
+    """|phi| <= b at the nodes of the car's effort NLP (without it phi runs past pi/2)."""
+    import numpy as np
+
+    from stratopt.plan import PlanWaypoint, Segment
+    from stratopt.refine import RefinementOptions, refine
+
+    run = load_run(CONFIGS / "compare" / "kinematic_car.yaml")
+    system, _ = build_system(run.problem)
+    with pytest.raises(ModelError, match="not a state"):
+        state_bound_constraints(system, {"nope": 1.0})
+    bounds = state_bound_constraints(system, {"phi": 0.3})
+    assert len(bounds) == 2
+    # a plan that steers to phi = 0.5 and back while driving: the bound 0.3 must bend it
+    u1, u2 = list(system.input_names).index("u1"), list(system.input_names).index("u2")
+
+    def seg(v, w, t):
+        u = [0.0, 0.0]
+        u[u1], u[u2] = v, w
+        return Segment(next(iter(system.strata)), t, tuple(u))
+
+    plan = [seg(0.0, 1.0, 0.5), seg(1.0, 0.0, 1.0), seg(0.0, -1.0, 0.5), seg(1.0, 0.0, 1.0)]
+    end = HybridSimulator(system).run(np.zeros(4), plan).final
+    wps = [PlanWaypoint(list(end), None, "described", 0, len(plan))]
+    opts = RefinementOptions(objective="effort", intervals_per_segment=4)
+    res = refine(plan, system, np.zeros(4), wps, opts, path_constraints=bounds)
+    assert res.success
+    phi = np.cumsum([s.u[u2] * s.duration for s in res.segments])
+    assert np.max(np.abs(phi)) <= 0.3 + 1e-8

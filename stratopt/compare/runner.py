@@ -30,7 +30,8 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
 ``peer``            a third-party planner (python-control) where the problem fits one.
 
 The stratum sequence of the cold starts is the warm start's: choosing it (the gait) is what the
-symbolic planner contributes and what the peers lack.
+symbolic planner contributes and what the peers lack. ``compare.state_bounds`` (``|x_i| <= b_i``
+at every shooting node, :func:`state_bound_constraints`) holds in every NLP of the comparison.
 """
 
 from __future__ import annotations
@@ -40,10 +41,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import sympy as sp
 
+from stratopt.errors import ModelError
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.planning.segmenter import StepRule, follow_path
-from stratopt.refine import RefinementOptions, clear_cache, effort, refine
+from stratopt.refine import PathConstraint, RefinementOptions, clear_cache, effort, refine
 from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import Limits, retime
@@ -134,6 +137,33 @@ def sample_goals(run, system: StratifiedSystem, bottom: str) -> list[np.ndarray]
     return goals
 
 
+def state_bound_constraints(
+    system: StratifiedSystem, bounds: dict[str, float]
+) -> tuple[PathConstraint, ...]:
+    """``|x_i| <= b_i`` as two path constraints per state, ``b_i - x_i >= 0`` and ``b_i + x_i >=
+    0``, at every shooting node (between nodes too when ``x_i'`` is an input, as the car's
+    steering ``phi' = u2``: ``x_i`` is then linear on each interval).
+
+    Raises
+    ------
+    ModelError
+        A bound names no state of the system.
+    """
+    names = list(system.state_names)
+    out: list[PathConstraint] = []
+    for name, b in bounds.items():
+        if name not in names:
+            raise ModelError(
+                f"compare.state_bounds: {name!r} is not a state of {system.name} "
+                f"(states: {', '.join(names)})"
+            )
+        x = system.states[names.index(name)]
+        b = sp.Float(float(b))
+        out.append(PathConstraint(f"{name} <= {float(b):g}", (b - x,)))
+        out.append(PathConstraint(f"{name} >= {-float(b):g}", (b + x,)))
+    return tuple(out)
+
+
 def sample_on_mesh(segments: list[Segment], intervals: int, min_per_visit: int) -> list[Segment]:
     """The plan on a fine mesh of its stratum visits (the reference's structured start).
 
@@ -197,6 +227,7 @@ def run_comparison(
             limits=limits,
         )
     value_of = effort
+    bounds = state_bound_constraints(system, dict(opts.state_bounds))
     goals = sample_goals(run, system, bottom)
     results: list[VariantResult] = []
     notes: list[str] = []
@@ -207,6 +238,13 @@ def run_comparison(
         notes.append(
             f"No dense reference for objective {opts.objective}: its value depends on the mesh "
             "(smooth) or on the plan refined (closeness), so a gap would not be an optimality gap."
+        )
+    if bounds:
+        notes.append(
+            "State bounds in every NLP (warm and cold starts, reference, time rows), at every "
+            "shooting node: "
+            + ", ".join(f"|{n}| <= {b:g}" for n, b in opts.state_bounds.items())
+            + "."
         )
     if opts.time_objective and limits is None:
         notes.append(
@@ -274,7 +312,9 @@ def run_comparison(
         rows = {}
         for initial in _start_order(k):
             clear_cache()
-            rows[initial] = refine(base, system, x0, waypoints, ropts, initial=initial, seed=k)
+            rows[initial] = refine(
+                base, system, x0, waypoints, ropts, initial=initial, seed=k, path_constraints=bounds
+            )
         clear_cache()
         warm = rows["warm"]
         results.append(_refined("refine_warm", k, warm, ls_time))
@@ -282,10 +322,10 @@ def run_comparison(
             results.append(_refined(f"cold_{c}", k, rows[c], ls_time))
         if with_reference:
             starts = [base] + ([list(warm.segments)] if warm.success else [])
-            results.append(_reference(k, starts, system, x0, goal, ropts, opts))
+            results.append(_reference(k, starts, system, x0, goal, ropts, opts, bounds))
             clear_cache()
         if topts is not None:
-            results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time)
+            results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds)
             clear_cache()
         if opts.peer != "none":
             results.append(_peer(opts, k, x0, goal, system))
@@ -308,7 +348,7 @@ def _start_order(k: int) -> list[str]:
     return starts[shift:] + starts[:shift]
 
 
-def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
+def _reference(k, starts, system, x0, goal, ropts, opts, bounds=()) -> VariantResult:
     """Dense multistart reference on the visits of ``starts[0]`` (module docstring)."""
     t = time.perf_counter()
     mesh = [
@@ -321,7 +361,9 @@ def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
     guesses += [(mesh[0], "noise", 1000 * k + i) for i in range(opts.reference_starts)]
     for segments, initial, seed in guesses:
         wps = [PlanWaypoint(list(goal), None, "described", 0, len(segments))]
-        res = refine(segments, system, x0, wps, dense, initial=initial, seed=seed)
+        res = refine(
+            segments, system, x0, wps, dense, initial=initial, seed=seed, path_constraints=bounds
+        )
         iterations += res.iterations
         if not (res.success and res.residual_after <= SUCCESS_ERROR):
             continue
@@ -358,7 +400,7 @@ def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
     )
 
 
-def _time_rows(k, base, system, x0, goal, topts, limits, ls_time) -> list[VariantResult]:
+def _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds=()) -> list[VariantResult]:
     """``ls_toppra`` and ``refine_time``: TOPPRA durations of the LS plan and the time-refined one."""
     t = time.perf_counter()
     before = retime(base, system, limits, "time_optimal", x0=x0).total_duration
@@ -382,7 +424,7 @@ def _time_rows(k, base, system, x0, goal, topts, limits, ls_time) -> list[Varian
     ]
     wps = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
     t = time.perf_counter()
-    res = refine(base, system, x0, wps, topts, initial="warm")
+    res = refine(base, system, x0, wps, topts, initial="warm", path_constraints=bounds)
     segments = res.segments if res.success else base
     after = retime(segments, system, limits, "time_optimal", x0=x0).total_duration
     wall = time.perf_counter() - t

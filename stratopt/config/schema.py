@@ -527,6 +527,8 @@ class CompareOptions(StrictModel):
     """python-control peer solved on the same goals: none, flatsys_car (differential flatness, kinematic car) or ocp_unicycle (optimal control, unicycle)."""
     peer_duration: PositiveFloat = 5.0
     """Duration of the peer's trajectories."""
+    state_bounds: dict[Identifier, PositiveFloat] = Field(default_factory=dict)
+    """Bounds |x_i| <= b_i on states, imposed at every shooting node of every NLP of the comparison (warm and cold starts, reference, time rows), e.g. {phi: 1.2} for the car's steering: without it the effort optimum runs into tan(phi) = inf at phi = pi/2, where turning costs no effort."""
 
 
 class RunModel(StrictModel):
