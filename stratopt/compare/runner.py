@@ -8,12 +8,14 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
 ``ls_iterated``     stratopt's default: LS iterated from the reached point to the tolerance;
 ``refine_warm``     the best LS plan (``ls_iterated`` where it converged, else the step-rule plan)
                     refined by CasADi/IPOPT for ``compare.objective`` at its own total time, that
-                    plan as initial guess (its wall time includes the LS planning and the NLP
-                    build);
+                    plan as initial guess;
 ``cold_zeros``, ``cold_linear``, ``cold_noise``
                     the same NLP (same stratum sequence, same segment structure, same objective)
-                    from all-zero, straight-line-state and small-noise initial guesses; the NLP is
-                    built once per goal and shared, and its build time is counted in every row;
+                    from all-zero, straight-line-state and small-noise initial guesses. The wall
+                    time of the warm and of every cold start counts the same things from the same
+                    start, the goal: the LS planning of the plan that gives the NLP its structure
+                    (and the warm start its guess), the NLP build (each start builds its own),
+                    the guess, IPOPT and the re-simulation; their order rotates with the goal;
 ``reference``       the dense multistart reference optimum: the same stratum sequence (the visits
                     of the warm-start plan) and total time on a fine mesh of
                     ``reference_intervals`` piecewise-constant intervals spread over the visits by
@@ -28,7 +30,8 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
 ``peer``            a third-party planner (python-control) where the problem fits one.
 
 The stratum sequence of the cold starts is the warm start's: choosing it (the gait) is what the
-symbolic planner contributes and what the peers lack.
+symbolic planner contributes and what the peers lack. ``compare.state_bounds`` (``|x_i| <= b_i``
+at every shooting node, :func:`state_bound_constraints`) holds in every NLP of the comparison.
 """
 
 from __future__ import annotations
@@ -38,10 +41,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import sympy as sp
 
+from stratopt.errors import ModelError
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.planning.segmenter import StepRule, follow_path
-from stratopt.refine import RefinementOptions, clear_cache, effort, refine
+from stratopt.refine import PathConstraint, RefinementOptions, clear_cache, effort, refine
 from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import Limits, retime
@@ -132,6 +137,33 @@ def sample_goals(run, system: StratifiedSystem, bottom: str) -> list[np.ndarray]
     return goals
 
 
+def state_bound_constraints(
+    system: StratifiedSystem, bounds: dict[str, float]
+) -> tuple[PathConstraint, ...]:
+    """``|x_i| <= b_i`` as two path constraints per state, ``b_i - x_i >= 0`` and ``b_i + x_i >=
+    0``, at every shooting node (between nodes too when ``x_i'`` is an input, as the car's
+    steering ``phi' = u2``: ``x_i`` is then linear on each interval).
+
+    Raises
+    ------
+    ModelError
+        A bound names no state of the system.
+    """
+    names = list(system.state_names)
+    out: list[PathConstraint] = []
+    for name, b in bounds.items():
+        if name not in names:
+            raise ModelError(
+                f"compare.state_bounds: {name!r} is not a state of {system.name} "
+                f"(states: {', '.join(names)})"
+            )
+        x = system.states[names.index(name)]
+        b = sp.Float(float(b))
+        out.append(PathConstraint(f"{name} <= {float(b):g}", (b - x,)))
+        out.append(PathConstraint(f"{name} >= {-float(b):g}", (b + x,)))
+    return tuple(out)
+
+
 def sample_on_mesh(segments: list[Segment], intervals: int, min_per_visit: int) -> list[Segment]:
     """The plan on a fine mesh of its stratum visits (the reference's structured start).
 
@@ -192,9 +224,10 @@ def run_comparison(
             objective="time",
             regularisation=opts.regularisation,
             lift_clearance=lift_clearance(run, system, "time"),
-            limits={"velocity": dict(limits.velocity), "acceleration": dict(limits.acceleration)},
+            limits=limits,
         )
     value_of = effort
+    bounds = state_bound_constraints(system, dict(opts.state_bounds))
     goals = sample_goals(run, system, bottom)
     results: list[VariantResult] = []
     notes: list[str] = []
@@ -205,6 +238,13 @@ def run_comparison(
         notes.append(
             f"No dense reference for objective {opts.objective}: its value depends on the mesh "
             "(smooth) or on the plan refined (closeness), so a gap would not be an optimality gap."
+        )
+    if bounds:
+        notes.append(
+            "State bounds in every NLP (warm and cold starts, reference, time rows), at every "
+            "shooting node: "
+            + ", ".join(f"|{n}| <= {b:g}" for n, b in opts.state_bounds.items())
+            + "."
         )
     if opts.time_objective and limits is None:
         notes.append(
@@ -265,20 +305,27 @@ def run_comparison(
         else:
             base, ls_time = list(path.segments), rule_time
         waypoints = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
-        warm = refine(base, system, x0, waypoints, ropts, initial="warm")
-        build = warm.build_time
+        # the warm and the cold starts, each counted from the goal: the LS planning that gives
+        # the NLP its structure (and the warm start its guess), then its own refine call with
+        # its own NLP build (the cache is emptied before each), guess, IPOPT and re-simulation;
+        # the order rotates from goal to goal so that no start always runs first
+        rows = {}
+        for initial in _start_order(k):
+            clear_cache()
+            rows[initial] = refine(
+                base, system, x0, waypoints, ropts, initial=initial, seed=k, path_constraints=bounds
+            )
+        clear_cache()
+        warm = rows["warm"]
         results.append(_refined("refine_warm", k, warm, ls_time))
         for c in COLD_STARTS:
-            cold = refine(base, system, x0, waypoints, ropts, initial=c, seed=k)
-            extra = build if cold.cached else 0.0
-            results.append(_refined(f"cold_{c}", k, cold, extra))
-        clear_cache()
+            results.append(_refined(f"cold_{c}", k, rows[c], ls_time))
         if with_reference:
             starts = [base] + ([list(warm.segments)] if warm.success else [])
-            results.append(_reference(k, starts, system, x0, goal, ropts, opts))
+            results.append(_reference(k, starts, system, x0, goal, ropts, opts, bounds))
             clear_cache()
         if topts is not None:
-            results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time)
+            results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds)
             clear_cache()
         if opts.peer != "none":
             results.append(_peer(opts, k, x0, goal, system))
@@ -294,7 +341,14 @@ def run_comparison(
     return cmp
 
 
-def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
+def _start_order(k: int) -> list[str]:
+    """The warm and cold starts of goal ``k``, rotated by ``k`` (none always runs first)."""
+    starts = ["warm", *COLD_STARTS]
+    shift = k % len(starts)
+    return starts[shift:] + starts[:shift]
+
+
+def _reference(k, starts, system, x0, goal, ropts, opts, bounds=()) -> VariantResult:
     """Dense multistart reference on the visits of ``starts[0]`` (module docstring)."""
     t = time.perf_counter()
     mesh = [
@@ -307,7 +361,9 @@ def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
     guesses += [(mesh[0], "noise", 1000 * k + i) for i in range(opts.reference_starts)]
     for segments, initial, seed in guesses:
         wps = [PlanWaypoint(list(goal), None, "described", 0, len(segments))]
-        res = refine(segments, system, x0, wps, dense, initial=initial, seed=seed)
+        res = refine(
+            segments, system, x0, wps, dense, initial=initial, seed=seed, path_constraints=bounds
+        )
         iterations += res.iterations
         if not (res.success and res.residual_after <= SUCCESS_ERROR):
             continue
@@ -344,7 +400,7 @@ def _reference(k, starts, system, x0, goal, ropts, opts) -> VariantResult:
     )
 
 
-def _time_rows(k, base, system, x0, goal, topts, limits, ls_time) -> list[VariantResult]:
+def _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds=()) -> list[VariantResult]:
     """``ls_toppra`` and ``refine_time``: TOPPRA durations of the LS plan and the time-refined one."""
     t = time.perf_counter()
     before = retime(base, system, limits, "time_optimal", x0=x0).total_duration
@@ -368,7 +424,7 @@ def _time_rows(k, base, system, x0, goal, topts, limits, ls_time) -> list[Varian
     ]
     wps = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
     t = time.perf_counter()
-    res = refine(base, system, x0, wps, topts, initial="warm")
+    res = refine(base, system, x0, wps, topts, initial="warm", path_constraints=bounds)
     segments = res.segments if res.success else base
     after = retime(segments, system, limits, "time_optimal", x0=x0).total_duration
     wall = time.perf_counter() - t
