@@ -1,4 +1,4 @@
-"""Relocation solve times: the committed stair demo, the two-step stair and the step down (issue 15).
+"""Relocation solve times: every committed relocation demo (models A and B) and the two-step stair (issue 15).
 
 Usage (from the repository root)::
 
@@ -28,8 +28,17 @@ from stratopt.manipulation.driver import RelocationDriver  # noqa: E402
 
 BUDGET = 15.0
 """Largest accepted solve time of one relocation run (seconds, two cores)."""
-CONFIGS = ("configs/stair_climb.yaml", "configs/stair_two_steps.yaml", "configs/stair_down.yaml")
-"""The benchmarked runs (default)."""
+CONFIGS = (
+    "configs/stair_climb.yaml",
+    "configs/stair_two_steps.yaml",
+    "configs/stair_down.yaml",
+    "configs/stair_ramp.yaml",
+    "configs/regrasp.yaml",
+    "configs/regrasp_collision.yaml",
+    "configs/regrasp_simultaneous.yaml",
+    "configs/regrasp_three_fingers.yaml",
+)
+"""The benchmarked runs (default): every committed relocation demo and the two-step stair."""
 
 
 def bench(config: Path) -> tuple[float, float, float, bool]:
