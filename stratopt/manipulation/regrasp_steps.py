@@ -1,39 +1,23 @@
 """Model B's hooks of the one driver (:class:`RegraspSteps`): the regrasp across an edge.
 
-The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records
-every decision (:class:`~stratopt.manipulation.driver.Decision`); these hooks do each step:
+The driver (:class:`~stratopt.manipulation.driver.RelocationDriver`) runs the loop and records the
+decisions; docs/relocation.md ("Hooks") describes each step and decision. With two or three
+fingers, "the other finger" is every other finger (a step-5 strategy moves the nearest one).
 
-With two or three fingers: "the other finger" below is every other finger (paths, gaps and
-limits are checked against each; a step-5 strategy moves the nearest one).
-
-1. **palm** (every finger in contact, object held in force closure): :class:`PalmPlanner` (LS in forward P.
-   Hall coordinates) moves the carrier to ``palm_goal``; refused when the grasp margin is below
-   ``min_force_closure_margin`` (``palm_refused``) and ``not_controllable`` (with the reachable
-   directions) when the carrier fails the LARC. An optional in-hand ``object_twist`` follows
-   (``manipulate``: the contact points stay fixed in the object frame).
-2. **scan**: each finger gaits on its own face (retract by ``gait_lift``, slide, guarded approach
-   along the estimated inward normal) through ``scan_points`` points towards the corner it will
-   cross, then bisects the corner by ``corner_probes`` guarded probes (a touch or a miss), and
-   returns to its grasp point. Each face's line is fitted to its contact points (total least
-   squares), the corner is the fitted line's point at the bracket's middle; once both faces of a
-   corner are fitted the corner is their intersection (``estimate``).
-3. **relocate** the finger across the estimated corner onto the adjacent face through the common
-   stratum (the other fingers in contact: with two fingers the object rests on the palm, with
-   three the two others may hold it in force closure). The target is any
-   valid point of the target bottom stratum: ``target_margin`` past the corner (``target``);
-   when the final grasp would not be a force-closure grasp the target is repaired by choosing
-   the point of the face with the largest estimated margin (``force_closure_repair``).
-4. **loop**: scan the new face, then the next finger of ``relocation_order``. Missing
-   information: when a corner's probes stopped at the reach limit, ``need_information``; step 1
-   translates the held object towards the palm (an in-hand twist, :meth:`RegraspSteps.palm`) and
-   the face is scanned again, once per corner, at most ``max_loops`` iterations.
-5. **obstacle / collision**: the direct motion is checked against the estimated object (a lowered
-   tip must keep ``standoff / 2`` from it) and the other finger (``finger_gap +
-   collision_margin``): ``obstacle_go_around`` (retract, pass the corner's diagonal, approach) or
-   ``obstacle_lift_over`` (lift to ``clearance + lift_margin``, pass over the object, lower);
-   ``collision_alternate``: the other finger gaits away on its own face first.
-6. **stop**: ``converged`` when every finger is on its goal face and the final grasp is in
-   force closure.
+1. **palm**: forward-Hall LS of the carrier to ``palm_goal`` when every finger holds the object in
+   force closure (estimated margin >= ``min_force_closure_margin``); ``manipulate``: an in-hand
+   object twist (contact points fixed in the object frame).
+2. **scan**: lift-and-place gait on the finger's face (retract ``gait_lift``, slide, guarded
+   approach along ``-n_est``), ``corner_probes`` bisection probes of the corner, total least
+   squares lines ``n . q = d``; a corner of two fitted faces is their lines' intersection.
+3. **relocate** across the estimated corner to ``target_margin`` past it on the adjacent face
+   (``force_closure_repair``: the face point of largest estimated margin).
+4. **loop**: scan the new face; ``need_information`` (probes stopped at ``reach``): an in-hand
+   translation towards the palm and a rescan.
+5. **obstacle / collision**: a lowered tip keeps ``standoff / 2`` from the estimated object and
+   ``finger_gap + collision_margin`` from the other fingers (go around / lift over; alternate /
+   simultaneous).
+6. **stop**: every finger on its goal face, the final grasp in force closure.
 """
 
 from __future__ import annotations
@@ -86,6 +70,11 @@ GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
 REFUSED = "refused"
 """Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
+
+
+def _turn(n: np.ndarray) -> np.ndarray:
+    """``J n``: the plane vector ``n`` turned by +90 degrees (a face's tangent from its normal)."""
+    return np.array([-n[1], n[0]])
 
 
 def _and(items) -> str:
@@ -178,6 +167,15 @@ class RegraspSteps(RelocationSteps):
         """The other fingers in contact (those that hold the object while ``finger`` moves)."""
         return [f for f in self._others(finger) if f in self.faces]
 
+    @property
+    def _gap(self) -> float:
+        """``finger_gap + collision_margin``: the distance a planned finger keeps from another."""
+        return self.geometry.finger_gap + self.opts.collision_margin
+
+    def _positions(self) -> dict[str, np.ndarray]:
+        """Every tip ``p_i`` in the palm frame."""
+        return {f: self.model.tip(self.x, f) for f in self.fingers}
+
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
 
@@ -261,6 +259,16 @@ class RegraspSteps(RelocationSteps):
         self._sense(finger, hit_face, q, "touch")
         return "touch", q
 
+    def _land(self, finger: str, face: str, q_start: np.ndarray, n: np.ndarray, label: str):
+        """:meth:`_approach` that must end in a valid contact on ``face`` (the run stops
+        otherwise); returns the contact point."""
+        outcome, q = self._approach(finger, face, q_start, n, label)
+        if outcome != "contact":
+            raise RelocationError(
+                f"finger {finger} found no valid contact on face {face} ({outcome})"
+            )
+        return q
+
     def _sense(self, finger: str, face: str, q: np.ndarray, kind: str) -> None:
         """Record a sensed contact: the tracked object-frame point and the palm-frame tip (finger
         kinematics) with the pose epoch (the object's pose in the palm frame changes only by an
@@ -268,10 +276,12 @@ class RegraspSteps(RelocationSteps):
         palm_point = self.model.tip(self.x, finger).tolist()
         self.drv.record_contact(finger, kind, q, face, palm_point=palm_point, epoch=self.epoch)
 
+    def _face_contacts(self, face: str) -> list:
+        """The object-frame points of the contacts sensed on ``face``."""
+        return [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
+
     def _fit(self, face: str) -> None:
-        pts = np.array(
-            [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
-        )
+        pts = np.array(self._face_contacts(face))
         if len(pts) < MIN_LINE_POINTS:
             return
         n, off, res = fit_line(pts, self.belief.normal(face))
@@ -297,7 +307,7 @@ class RegraspSteps(RelocationSteps):
     def _gait_to(self, finger: str, face: str, s: float, label: str) -> str:
         """Lift-and-place gait of ``finger`` on ``face`` to tangential coordinate ``s``."""
         n = self._estimated_normal(face)
-        t = np.array([-n[1], n[0]])
+        t = _turn(n)
         q0 = self._q(finger)
         off = self._face_offset(face)
         q_ret = q0 + n * (off + self.opts.gait_lift - float(n @ q0))
@@ -326,9 +336,8 @@ class RegraspSteps(RelocationSteps):
         est = self.face_est.get(face)
         if est:
             return est.offset
-        pts = [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
         n = self.belief.normal(face)
-        return float(np.mean([n @ np.array(p) for p in pts]))
+        return float(np.mean([n @ np.array(p) for p in self._face_contacts(face)]))
 
     def _scan(self, finger: str, face: str, towards: str, step: int = 2) -> None:
         """Step 2 on ``face`` towards the corner with face ``towards``; back to the grasp point."""
@@ -402,11 +411,8 @@ class RegraspSteps(RelocationSteps):
                 face=face,
             )
         s_corner = 0.5 * (lo + hi)
-        est = self.face_est.get(face)
-        ne = np.array(est.normal) if est else n
-        off = est.offset if est else self._face_offset(face)
-        te = np.array([-ne[1], ne[0]])
-        q_corner = ne * off + te * s_corner
+        ne = self._estimated_normal(face)
+        q_corner = ne * self._face_offset(face) + _turn(ne) * s_corner
         self.corners[cname] = {
             "estimate": q_corner.tolist(),
             "bisection": q_corner.tolist(),
@@ -498,7 +504,7 @@ class RegraspSteps(RelocationSteps):
         reasons it fails (empty when it is fine)."""
         believed = self._believed_polygon()
         fixed = {f: self._q(f) for f in self._others(finger) if f not in moving}
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self._gap
         out = []
 
         def clear_at(q, h):
@@ -604,7 +610,7 @@ class RegraspSteps(RelocationSteps):
         other = self._blocker(finger, target)
         face = self.faces[other]
         t = self.belief.tangent(face)
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self._gap
         q = self._q(other)
         s0 = float(t @ q)
         sign = -np.sign(float(t @ (target - q))) or 1.0
@@ -613,7 +619,7 @@ class RegraspSteps(RelocationSteps):
         L = believed.half_length(face) - self.geometry.corner_margin
         # plan the gait points first (estimated face line), so that a failure leaves no motion
         n_est = self._estimated_normal(face)
-        t_est = np.array([-n_est[1], n_est[0]])
+        t_est = _turn(n_est)
         off = self._face_offset(face)
         q_finger = self._q(finger)
         a = self.faces[finger]
@@ -670,7 +676,7 @@ class RegraspSteps(RelocationSteps):
         """Unit direction along face b away from its corner with face a (estimated):
         ``J n_b`` when b follows a counter-clockwise, ``-J n_b`` otherwise."""
         n_b = self._side_normal(a, b)
-        t_b = np.array([-n_b[1], n_b[0]])
+        t_b = _turn(n_b)
         return t_b if b == self.belief.next_face(a) else -t_b
 
     def _can_close(self, faces) -> bool:
@@ -771,7 +777,7 @@ class RegraspSteps(RelocationSteps):
         target = self._choose_target(finger, a, b)
         n_b = self._side_normal(a, b)
         standoff = target + n_b * self.opts.standoff
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self._gap
         near = [
             o
             for o in self._others(finger)
@@ -790,9 +796,7 @@ class RegraspSteps(RelocationSteps):
         self._release(finger)
         for k, (q, hh) in enumerate(path[1:]):
             self._move(finger, q, hh, how + (": lift-off" if k == 0 and len(path) > 2 else ""))
-        outcome, q = self._approach(finger, b, standoff, n_b, "relocation: approach")
-        if outcome != "contact":
-            raise RelocationError(f"finger {finger} found no valid contact on face {b} ({outcome})")
+        q = self._land(finger, b, standoff, n_b, "relocation: approach")
         self._relocated(finger, a, b, q, how)
         return False
 
@@ -854,7 +858,7 @@ class RegraspSteps(RelocationSteps):
         """Targets of a simultaneous relocation: ``first`` ``target_margin`` past its corner,
         ``second`` the point of its face that keeps the gap and, when the goal faces are opposite,
         gives the largest estimated force-closure margin (otherwise the nearest to its corner)."""
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self._gap
         b = {f: self.run.goal[f] for f in (first, second)}
         a = {f: self.faces[f] for f in (first, second)}
         fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
@@ -905,7 +909,7 @@ class RegraspSteps(RelocationSteps):
         (each ``{finger: (q, h)}`` of the fingers that move), the delay and the minimum distance.
         """
         first, second = order
-        gap = self.geometry.finger_gap + self.opts.collision_margin
+        gap = self._gap
         worst = np.inf
         for delay in range(MAX_SCHEDULE_DELAY + 1):
             r1 = routes[first][1:]
@@ -988,7 +992,7 @@ class RegraspSteps(RelocationSteps):
         """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
         object at rest) of ``finger``, the other finger where it is; nothing is executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in self.fingers}
+        pos = self._positions()
         for q in points:
             new = {**pos, finger: m.to_palm(self.x, q)}
             why = self._limit_problem(pos, new)
@@ -1004,7 +1008,7 @@ class RegraspSteps(RelocationSteps):
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
-        pos = {f: m.tip(self.x, f) for f in self.fingers}
+        pos = self._positions()
         why = self._limit_problem(
             pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
         )
@@ -1066,7 +1070,7 @@ class RegraspSteps(RelocationSteps):
             f"relocated simultaneously (faces {a[first]} -> {b[first]} and {a[second]} -> "
             f"{b[second]}) through S_0, the object resting on the palm; {len(legs)} legs, finger "
             f"{second} delayed by {delay} leg(s), min finger distance {dmin:.4f} >= "
-            f"{self.geometry.finger_gap + self.opts.collision_margin:.4f}; estimated final "
+            f"{self._gap:.4f}; estimated final "
             f"margin {np.degrees(margin):.2f} deg",
             first,
             other=second,
@@ -1082,16 +1086,10 @@ class RegraspSteps(RelocationSteps):
                 self._release(f)
             label = "relocation: simultaneous" + (": lift-off" if k < 2 else "")
             self._move_both(leg, label)
-        points = {}
-        for f in (first, second):
-            outcome, q = self._approach(
-                f, b[f], standoffs[f], normals[f], "relocation: simultaneous approach"
-            )
-            if outcome != "contact":
-                raise RelocationError(
-                    f"finger {f} found no valid contact on face {b[f]} ({outcome})"
-                )
-            points[f] = q
+        points = {
+            f: self._land(f, b[f], standoffs[f], normals[f], "relocation: simultaneous approach")
+            for f in (first, second)
+        }
         for f in (first, second):
             self._relocated(f, a[f], b[f], points[f], f"simultaneous {hows[f]}")
         for f in (first, second):
@@ -1217,10 +1215,7 @@ class RegraspSteps(RelocationSteps):
                 f"(margin {np.degrees(margin):.2f} deg); the carrier does not move",
             )
             return False
-        planner = PalmPlanner(
-            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
-        )
-        res = planner.plan(self.x, goal, self.opts.tolerance)
+        res = self._palm_planner().plan(self.x, goal, self.opts.tolerance)
         if not res.success:
             self._decide(
                 1, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
@@ -1243,6 +1238,10 @@ class RegraspSteps(RelocationSteps):
             error=err,
         )
         return True
+
+    def _palm_planner(self) -> PalmPlanner:
+        """Forward-Hall LS of the palm on the current (bottom) stratum."""
+        return PalmPlanner(self.model.system, self.stratum(), self.model.palm, self.opts.palm_order)
 
     def _towards_palm(self, finger: str, face: str, towards: str, far: np.ndarray) -> None:
         """Step 1 for missing information: translate the held object in the palm (an in-hand
@@ -1374,10 +1373,7 @@ class RegraspSteps(RelocationSteps):
                 raise RelocationError(msg, REFUSED)
         if self.run.palm_goal is None and self.run.final_palm_goal is None:
             return
-        planner = PalmPlanner(
-            self.model.system, self.stratum(), self.model.palm, self.opts.palm_order
-        )
-        res = planner.controllability(self.x)
+        res = self._palm_planner().controllability(self.x)
         if res is not None:
             msg = f"refused before any motion: the carrier is not controllable: {res.message}"
             self._decide(0, "not_controllable", msg, reachable=res.reachable, missing=res.missing)
