@@ -33,6 +33,10 @@ PENETRATION_TOLERANCE = 1e-9
 """A clearance below minus this is a penetration."""
 LIMIT_TOLERANCE = 1e-9
 """A limit value below minus this is a violation."""
+NOT_CONTROLLABLE = "not_controllable"
+"""Status of a run whose palm system fails the rank condition (exit code 3)."""
+REFUSED = "refused"
+"""Status of a run refused before any motion (the reason in its message; exit code 4)."""
 ROOT_TOLERANCE = 1e-14
 """Time tolerance of the touch found by Brent's method."""
 PROGRESS_STEP = "relocation decisions"

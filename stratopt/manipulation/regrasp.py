@@ -1,62 +1,32 @@
 """Model B of RELOCATION.md: regrasp of a convex polygon across its edges, top view, palm on a carrier.
 
-State (palm variables ``P_0`` first, then the manipulation variables ``S_0``, all in the palm frame)::
+docs/relocation.md ("Kinematic model B") has the prose; the math, all in the palm frame::
 
     x = (x_p, y_p, th_p,  x_o, y_o, th_o,  x_1, y_1, h_1,  ...,  x_n, y_n, h_n)
 
-with ``n = 2`` or ``3`` fingers (``manipulation.fingers``, :data:`FINGER_COUNTS`), named ``"1"``
-... ``"n"``.
+``n = 2`` or ``3`` fingers (:data:`FINGER_COUNTS`) named ``"1"`` ... ``"n"``. The carrier is a
+unicycle, ``x_p' = cos(th_p) v``, ``y_p' = sin(th_p) v``, ``th_p' = w`` (``carrier_inputs: [v]``:
+no ``w``, the rank condition fails); ``(x_o, y_o, th_o)`` is the object's pose (a strictly convex
+:class:`Polygon`, faces ``n_k . q = d_k``, tangent ``t_k = J n_k``, half length ``L_k``, centre
+``c_k``); ``p_i = (x_i, y_i)`` a tip, ``h_i`` its height above the object's top (``h_i < 0``: beside
+it; over it only with ``h_i >= clearance``); inputs ``v, w``, twist ``(v_x, v_y, omega)``, free
+fingers ``(u_ix, u_iy, u_ih)``.
 
-* ``(x_p, y_p, th_p)``: the palm frame in the world, carried like a unicycle,
-  ``x_p' = cos(th_p) v``, ``y_p' = sin(th_p) v``, ``th_p' = w`` (inputs ``v``, ``w``; a carrier
-  declared with ``carrier_inputs: [v]`` has no ``w`` and fails the rank condition);
-* ``(x_o, y_o, th_o)``: the pose of the object, a strictly convex polygon (:class:`Polygon`,
-  ``manipulation.vertices``; the rectangle of half sides ``(A, B)`` by default), in the palm
-  frame; object twist inputs ``(v_x, v_y, omega)`` act only while every finger holds it;
-* ``p_i = (x_i, y_i)``: finger tip i in the palm plane, ``h_i``: its height above the object's top
-  (``h_i < 0``: the tip is beside the object, which is then an obstacle in the plane; the tip may
-  pass over the object only with ``h_i >= clearance``); free-finger inputs ``(u_ix, u_iy, u_ih)``.
+Contact of finger i with face a, ``r_i = p_i - o``, ``R = R(th_o)``: level ``phi_{i,a} = (R n_a) .
+r_i - d_a``; domain ``D_a``: ``L_a - m -+ s >= 0`` with ``s = (R t_a) . r_i - c_a`` (``m`` the corner
+margin), ``-h_i >= 0``, ``(R n_a) . r_i >= 0`` and ``-phi_{i,b} >= 0`` for both neighbours b. The
+check system uses the domain-aware levels ``phi~ = sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside
+``D_a`` (:func:`~stratopt.manipulation.contract.domain_aware_level`).
 
-Faces (object frame, :class:`Polygon`): face k from vertex k to vertex k + 1, outward normal
-``n_k``, counter-clockwise tangent ``t_k = J n_k`` (``J`` the rotation by +90 degrees), offset
-``d_k``, half length ``L_k`` and tangential centre ``c_k``; corner ``ab`` joins face a to the next
-face b counter-clockwise. The rectangle: face 1 ``x = A``, 2 ``y = B``, 3 ``x = -A``, 4 ``y = -B``
-(``c_k = 0``).
+Strata ``S_I^A`` (``(m + 1)^n``): with every finger in contact the contact points are fixed in the
+object frame, ``o' = (v_x, v_y)``, ``th_o' = omega``, ``p_i' = (v_x, v_y) + omega J (p_i - o)``,
+``h_i' = 0``, and the carrier moves; otherwise the object and the carrier are at rest, the fingers
+of ``I`` stand still and every other finger j moves freely, ``(x_j, y_j, h_j)' = (u_jx, u_jy,
+u_jh)`` (``S_0``: no contact, the simultaneous relocation of step 5).
 
-Contact of finger i with face a, with ``r_i = p_i - o`` and ``R = R(th_o)``:
-
-* level ``phi_{i,a} = (R n_a) . r_i - d_a`` (0 on the face's plane, > 0 in front of it);
-* domain ``D_a``: ``L_a - m - s >= 0``, ``L_a - m + s >= 0`` with ``s = (R t_a) . r_i - c_a`` (the
-  projection lies inside the face, at least the corner margin ``m`` from the corners),
-  ``-h_i >= 0`` (the tip is down beside the object), ``(R n_a) . r_i >= 0`` (the tip is on the
-  face's side of the object: the level is the distance to this face, not to the opposite one) and
-  ``-phi_{i,b} >= 0`` for the two faces b adjacent to a (the tip is not in front of a neighbour:
-  a tip beside a slanted neighbour face lies in a's strip but outside the object; implied by the
-  tangential bounds for a rectangle).
-
-The *check system* uses the domain-aware levels of :mod:`stratopt.manipulation.model`
-(``phi~ = sqrt(phi^2 + sum_k min(0, d_k)^2)`` outside ``D_a``), so a contact counts only on a valid
-face point and a lowered tip inside a face's strip of the footprint is a penetration.
-
-Strata (``S_I^A``; every finger set ``I``, each finger of ``I`` on any face; ``(m + 1)^n``):
-
-* ``I`` every finger (``S_12^{ab}``, ``S_123^{abc}``): the contact points are fixed in the object
-  frame (no slip) and the object moves rigidly with them: ``x_o' = v_x``, ``y_o' = v_y``,
-  ``th_o' = omega``, ``x_i' = v_x - omega (y_i - y_o)``, ``y_i' = v_y + omega (x_i - x_o)``,
-  ``h_i' = 0``; the carrier moves the palm (``v``, ``w``).
-* ``I`` a proper subset (``S_1^a``; with three fingers ``S_12^{ab}`` etc.): the object is at rest
-  in the palm, ``o' = 0``, ``th_o' = 0``; the fingers of ``I`` stand still, every other finger j
-  moves freely, ``x_j' = u_jx``, ``y_j' = u_jy``, ``h_j' = u_jh``; the carrier stands still. The
-  object is held in force closure when two contacts of ``I`` are a force-closure pair (with three
-  fingers: two hold while the third relocates), and otherwise rests on the palm (quasi-static,
-  held by palm friction); ``S_0`` (no contact) is the simultaneous relocation of step 5.
-
-Force closure of two point contacts with friction coefficient ``mu`` in the plane (Nguyen): with
-``c_1, c_2`` the contact points and ``n^in_i`` the inward normals, the grasp is in force closure
-iff the segment ``c_1 c_2`` lies strictly inside both friction cones (half angle ``atan(mu)``):
-``margin = atan(mu) - max(angle(c_2 - c_1, n^in_1), angle(c_1 - c_2, n^in_2)) > 0``. With three
-contacts the margin is the best pair's (:func:`grasp_closure_margin`): sufficient for force
-closure, not necessary.
+Force closure of two contacts (Nguyen): ``margin = atan(mu) - max(angle(c_2 - c_1, n^in_1),
+angle(c_1 - c_2, n^in_2)) > 0``; with three contacts the best pair's margin
+(:func:`grasp_closure_margin`, sufficient, not necessary).
 """
 
 from __future__ import annotations
@@ -696,14 +666,13 @@ class RegraspModel(RelocationModel):
 
     def face_level(self, x: np.ndarray, finger: str, face: str) -> float:
         """``phi_{i,a}(x)``."""
-        q = self.to_object(x, self.tip(x, finger))
+        q = self.contact_point(x, finger)
         return float(self.geometry.polygon.normal(face) @ q - self.geometry.polygon.offset(face))
 
     def on_face(self, x: np.ndarray, finger: str, face: str, tol: float = 1e-9) -> bool:
         """True when finger i touches face a at a valid point (level 0, inside the domain)."""
         g = self.geometry
-        q = self.to_object(x, self.tip(x, finger))
-        s = float(g.polygon.tangent(face) @ q) - g.polygon.centre(face)
+        s = float(g.polygon.tangent(face) @ self.contact_point(x, finger)) - g.polygon.centre(face)
         return (
             abs(self.face_level(x, finger, face)) <= tol
             and abs(s) <= g.polygon.half_length(face) - g.corner_margin
@@ -795,11 +764,14 @@ class RegraspModel(RelocationModel):
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the fingers in contact (:func:`grasp_closure_margin`, true
         normals; ``-pi`` with fewer than two contacts)."""
-        _, th = self.object_pose(x)
         held = sorted(assignment)
         pts = [self.tip(x, f) for f in held]
-        ns = [-(rotation(th) @ self.geometry.polygon.normal(assignment[f])) for f in held]
-        return grasp_closure_margin(pts, ns, self.geometry.mu)
+        return grasp_closure_margin(pts, self._inward_normals(x, assignment), self.geometry.mu)
+
+    def _inward_normals(self, x: np.ndarray, assignment: Mapping[str, str]) -> list[np.ndarray]:
+        """The true inward normals ``-R(th_o) n_a`` (palm frame) of the contacts, finger order."""
+        R = rotation(self.object_pose(x)[1])
+        return [-(R @ self.geometry.polygon.normal(assignment[f])) for f in sorted(assignment)]
 
     def contact_forces(
         self,
@@ -822,10 +794,11 @@ class RegraspModel(RelocationModel):
         o, th = self.object_pose(x)
         R = rotation(th)
         pts = np.array([self.tip(x, f) for f in held])
-        if inward_normals is None:
-            ns = np.array([-(R @ self.geometry.polygon.normal(assignment[f])) for f in held])
-        else:
-            ns = np.array([np.asarray(inward_normals[f], dtype=float) for f in held])
+        ns = np.array(
+            self._inward_normals(x, assignment)
+            if inward_normals is None
+            else [np.asarray(inward_normals[f], dtype=float) for f in held]
+        )
         ld, g = self.load, self.geometry
         w = palm_friction_wrench(o, th, g.polygon, twist, ld.palm_friction, ld.weight)
         ext = np.asarray(ld.external_wrench, dtype=float)

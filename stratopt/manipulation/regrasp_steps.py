@@ -28,7 +28,14 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stratopt.errors import ModelError
-from stratopt.manipulation.driver import RelocationDriver, RelocationError, RelocationSteps
+from stratopt.manipulation.driver import (
+    LIMIT_TOLERANCE,
+    NOT_CONTROLLABLE,
+    REFUSED,
+    RelocationDriver,
+    RelocationError,
+    RelocationSteps,
+)
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estimate_pose, fit_line
 from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
@@ -64,12 +71,8 @@ MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
-LIMIT_TOLERANCE = 1e-9
-"""A planned free motion may approach a limit (finger gap, reach) to within this."""
 GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
-REFUSED = "refused"
-"""Status of a run refused before any motion (the goal or the carrier cannot do the task)."""
 
 
 def _turn(n: np.ndarray) -> np.ndarray:
@@ -1376,8 +1379,8 @@ class RegraspSteps(RelocationSteps):
         res = self._palm_planner().controllability(self.x)
         if res is not None:
             msg = f"refused before any motion: the carrier is not controllable: {res.message}"
-            self._decide(0, "not_controllable", msg, reachable=res.reachable, missing=res.missing)
-            raise RelocationError(msg, "not_controllable")
+            self._decide(0, NOT_CONTROLLABLE, msg, reachable=res.reachable, missing=res.missing)
+            raise RelocationError(msg, NOT_CONTROLLABLE)
 
     def todo(self) -> list[str]:
         return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
@@ -1396,11 +1399,8 @@ class RegraspSteps(RelocationSteps):
         run = self.run
         if run.palm_goal is not None and not self._palm(run.palm_goal, "step 1"):
             res = self.palm_result
-            status = (
-                "not_controllable"
-                if res is not None and res.status == "not_controllable"
-                else "failed"
-            )
+            uncontrollable = res is not None and res.status == NOT_CONTROLLABLE
+            status = NOT_CONTROLLABLE if uncontrollable else "failed"
             raise RelocationError(self.decisions[-1].message, status)
         if run.object_twist is not None:
             self._twist(*run.object_twist)

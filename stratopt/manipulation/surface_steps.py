@@ -37,7 +37,9 @@ from scipy.optimize import brentq
 from stratopt.errors import ModelError, NotControllableError
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
+    NOT_CONTROLLABLE,
     PENETRATION_TOLERANCE,
+    REFUSED,
     ROOT_TOLERANCE,
     RelocationDriver,
     RelocationError,
@@ -78,10 +80,6 @@ ROUTE_PROBE = 1e-6
 JOINT_TOLERANCE = 1e-6
 """Largest distance of two surfaces' line crossing from both domain bounds for a joint without a
 riser (:meth:`SurfaceSteps._kink`)."""
-NOT_CONTROLLABLE = "not_controllable"
-"""Status of a run whose palm system fails the rank condition (exit code 3)."""
-REFUSED = "refused"
-"""Status of a run refused before any motion (the reason in its message; exit code 4)."""
 MARGIN_TOLERANCE = 1e-12
 """Tolerance of a margin kept from a limit by the palm moves of step 1."""
 HEIGHT_STEP = 0.01
