@@ -20,6 +20,13 @@ FIGURE_DPI = 120
 ROLE_COLOURS = {"relocation": "tab:red", "probe": "tab:purple", "gait": "tab:blue"}
 
 
+def all_samples(simulation: HybridSimulation) -> np.ndarray:
+    """Every re-simulated state; the start alone for a plan refused before any motion."""
+    if simulation.samples:
+        return np.concatenate([ys for _, ys in simulation.samples])
+    return np.atleast_2d(simulation.boundary_states)
+
+
 def plot_side_view(
     path: Path,
     model: ManipulationModel,
@@ -28,12 +35,7 @@ def plot_side_view(
     title: str,
 ) -> None:
     """Terrain (surfaces, obstacles), tip paths ``(X_i, Z_i)`` and the palm path, side view."""
-    # a plan refused before any motion has no samples: its start state alone
-    xs = (
-        np.concatenate([ys for _, ys in simulation.samples])
-        if simulation.samples
-        else np.atleast_2d(simulation.boundary_states)
-    )
+    xs = all_samples(simulation)
     tips = np.array([model.tips(y) for y in xs])
     X_all = tips[:, :, 0].ravel()
     lo, hi = float(X_all.min()) - 0.2, float(X_all.max()) + 0.2

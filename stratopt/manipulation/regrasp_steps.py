@@ -321,7 +321,7 @@ class RegraspSteps(RelocationSteps):
                 f"{label}: the approach would bring finger {finger} within finger_gap "
                 f"{self.geometry.finger_gap} of the other finger before the expected face"
             )
-        why = self._path_blocked(finger, [q_ret, q_slide, q_slide - n * depth])
+        why = self._path_blocked([{finger: q} for q in (q_ret, q_slide, q_slide - n * depth)])
         if why:
             raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         self._release(finger)
@@ -378,20 +378,21 @@ class RegraspSteps(RelocationSteps):
         lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
         probes: list = []
         blocked = None
+
+        def probe(s: float) -> str:
+            probes.append([s, self._gait_to(finger, face, s, f"probe corner {cname}")])
+            return probes[-1][1]
+
         try:
             for _ in range(MAX_PROBE_EXTENSIONS):
-                outcome = self._gait_to(finger, face, hi, f"probe corner {cname}")
-                probes.append([hi, outcome])
-                if outcome == "miss":
+                if probe(hi) == "miss":
                     break
                 lo, hi = hi, hi + sigma * self.opts.probe_beyond
             else:
                 raise RelocationError(f"corner {cname} not found past the believed face length")
             for _ in range(self.opts.corner_probes):
                 mid = 0.5 * (lo + hi)
-                outcome = self._gait_to(finger, face, mid, f"probe corner {cname}")
-                probes.append([mid, outcome])
-                if outcome == "miss":
+                if probe(mid) == "miss":
                     hi = mid
                 else:
                     lo = mid
@@ -991,13 +992,13 @@ class RegraspSteps(RelocationSteps):
                 depth = min(depth, t1 - LIMIT_TOLERANCE)
         return depth
 
-    def _path_blocked(self, finger: str, points: list[np.ndarray]) -> tuple[str, str] | None:
-        """:meth:`_limit_problem` of the straight legs through ``points`` (object frame, the
-        object at rest) of ``finger``, the other finger where it is; nothing is executed."""
-        m = self.model
+    def _path_blocked(self, legs: list[dict[str, np.ndarray]]) -> tuple[str, str] | None:
+        """:meth:`_limit_problem` of successive synchronous straight legs, each ``{finger:
+        object-frame point}`` (the object at rest; the other fingers where they are); nothing is
+        executed."""
         pos = self._positions()
-        for q in points:
-            new = {**pos, finger: m.to_palm(self.x, q)}
+        for leg in legs:
+            new = {**pos, **{f: self.model.to_palm(self.x, q) for f, q in leg.items()}}
             why = self._limit_problem(pos, new)
             if why:
                 return why
@@ -1011,10 +1012,7 @@ class RegraspSteps(RelocationSteps):
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
         m = self.model
-        pos = self._positions()
-        why = self._limit_problem(
-            pos, {**pos, **{f: m.to_palm(self.x, q) for f, (q, _) in targets.items()}}
-        )
+        why = self._path_blocked([{f: q for f, (q, _) in targets.items()}])
         if why:
             raise MotionBlockedError(f"{label}: {why[1]}", why[0])
         starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
@@ -1207,10 +1205,7 @@ class RegraspSteps(RelocationSteps):
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
         margin = self.model.grasp_margin(self.x, self.faces)
-        if (
-            len(self.faces) != len(self.fingers)
-            or self._estimated_margin() < self.opts.min_force_closure_margin
-        ):
+        if not self._firm():
             self._decide(
                 1,
                 "palm_refused",
@@ -1242,6 +1237,14 @@ class RegraspSteps(RelocationSteps):
         )
         return True
 
+    def _firm(self) -> bool:
+        """Every finger in contact and the estimated margin at least ``min_force_closure_margin``
+        (the object may be moved: by the carrier or in the hand)."""
+        return (
+            len(self.faces) == len(self.fingers)
+            and self._estimated_margin() >= self.opts.min_force_closure_margin
+        )
+
     def _palm_planner(self) -> PalmPlanner:
         """Forward-Hall LS of the palm on the current (bottom) stratum."""
         return PalmPlanner(self.model.system, self.stratum(), self.model.palm, self.opts.palm_order)
@@ -1259,11 +1262,7 @@ class RegraspSteps(RelocationSteps):
         tips = [self.model.tip(self.x, f) + d * shift for f in self.fingers]
         worst = max(float(np.linalg.norm(p)) for p in tips)
         margin = self._estimated_margin()
-        if (
-            len(self.faces) != len(self.fingers)
-            or margin < self.opts.min_force_closure_margin
-            or worst > g.reach
-        ):
+        if not self._firm() or worst > g.reach:
             self._decide(
                 1,
                 "palm_refused",

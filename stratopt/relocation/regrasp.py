@@ -30,7 +30,7 @@ from stratopt.manipulation.estimate import (
     pose_errors,
     pose_truth,
 )
-from stratopt.manipulation.figures import plot_strata_sequence
+from stratopt.manipulation.figures import all_samples, plot_strata_sequence
 from stratopt.manipulation.regrasp import Polygon, rotation
 from stratopt.report.animate import write_animation
 
@@ -68,16 +68,10 @@ def _shape(poly: Polygon) -> str:
     return poly.describe()
 
 
-def _all_samples(check: PlanCheck, run: RelocationRun) -> np.ndarray:
-    """Every re-simulated state; the start alone for a plan without motion (refused early)."""
-    parts = [ys for _, ys in check.simulation.samples]
-    return np.vstack(parts) if parts else np.asarray(run.start, dtype=float)[None]
-
-
 def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) -> None:
     """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
     m = run.model
-    ys = _all_samples(check, run)
+    ys = all_samples(check.simulation)
     fig, ax = plt.subplots(figsize=(7, 6), dpi=FIGURE_DPI)
     for x, style, lab in (
         (run.start, ":", "object at the start"),
@@ -134,7 +128,7 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
     object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
     """
     m = run.model
-    ys = _all_samples(check, run)
+    ys = all_samples(check.simulation)
     idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
     world = []
     for k in idx:
