@@ -341,6 +341,17 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
     )
 
 
+def _polygon(doc: PositionedDocument, where: PathKey, vertices, A, B) -> Polygon:
+    """The polygon of ``vertices`` (strictly convex, counter-clockwise), else the rectangle of
+    half sides ``A, B``; a :class:`ModelError` is reported at ``where`` of the file."""
+    try:
+        if vertices is not None:
+            return Polygon(tuple((float(x), float(y)) for x, y in vertices))
+        return Polygon.rectangle(float(A), float(B))
+    except ModelError as exc:
+        raise doc.error(where, str(exc)) from None
+
+
 def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
     """Model B from a validated :class:`RegraspProblemModel`: the parameters
     :data:`~stratopt.manipulation.regrasp.REQUIRED_PARAMETERS` (``clearance, finger_gap, reach >
@@ -365,14 +376,7 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
                 + (" (a friction coefficient is >= 0)" if p == "mu" else ""),
             )
     where = ("parameters",) if vertices is None else (MANIPULATION_KEY, "vertices")
-    try:
-        polygon = (
-            Polygon.rectangle(float(params["A"]), float(params["B"]))
-            if vertices is None
-            else Polygon(tuple((float(x), float(y)) for x, y in vertices))
-        )
-    except ModelError as exc:
-        raise doc.error(where, str(exc)) from None
+    polygon = _polygon(doc, where, vertices, params.get("A"), params.get("B"))
     shortest = min(polygon.half_length(a) for a in polygon.faces)
     if params["corner_margin"] >= shortest:
         raise doc.error(
@@ -459,15 +463,9 @@ def _belief(doc: PositionedDocument, spec, truth: Polygon) -> Polygon:
     half = (spec.A, spec.B)
     if spec.vertices is not None and any(v is not None for v in half):
         raise doc.error(("belief",), "give either vertices or A and B, not both")
-    try:
-        if spec.vertices is not None:
-            belief = Polygon(tuple((float(x), float(y)) for x, y in spec.vertices))
-        elif None in half:
-            raise doc.error(("belief",), "a rectangle belief needs both A and B")
-        else:
-            belief = Polygon.rectangle(float(spec.A), float(spec.B))
-    except ModelError as exc:
-        raise doc.error(("belief",), str(exc)) from None
+    if spec.vertices is None and None in half:
+        raise doc.error(("belief",), "a rectangle belief needs both A and B")
+    belief = _polygon(doc, ("belief",), spec.vertices, spec.A, spec.B)
     if len(belief.faces) != len(truth.faces):
         raise doc.error(
             ("belief",),
