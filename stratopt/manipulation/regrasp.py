@@ -430,10 +430,6 @@ class RegraspLoad:
     external_wrench: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-LOAD_KEYS = ("weight", "palm_friction", "min_normal_force", "external_wrench")
-"""Keys of ``manipulation.load`` in a regrasp problem file."""
-
-
 @dataclass
 class RegraspModel(RelocationModel):
     """Model B (module docstring): symbolic strata for planning and re-simulation, numerics.
@@ -669,9 +665,12 @@ class RegraspModel(RelocationModel):
         q = self.contact_point(x, finger)
         return float(self.geometry.polygon.normal(face) @ q - self.geometry.polygon.offset(face))
 
-    def on_face(self, x: np.ndarray, finger: str, face: str, tol: float = 1e-9) -> bool:
-        """True when finger i touches face a at a valid point (level 0, inside the domain)."""
-        g = self.geometry
+    def on_surface(
+        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
+    ) -> bool:
+        """True when finger i touches face a at a valid point: ``|phi_{i,a}| <= tol``,
+        ``|s| <= L_a - m`` and ``h_i < 0``."""
+        g, face = self.geometry, surface
         s = float(g.polygon.tangent(face) @ self.contact_point(x, finger)) - g.polygon.centre(face)
         return (
             abs(self.face_level(x, finger, face)) <= tol
@@ -683,11 +682,7 @@ class RegraspModel(RelocationModel):
         """The tip in the object frame: where a finger holding the object must stay."""
         return self.to_object(x, self.tip(x, finger))
 
-    def on_surface(
-        self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
-    ) -> bool:
-        """:meth:`on_face`."""
-        return self.on_face(x, finger, surface, tol)
+    on_face = on_surface
 
     def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
         """``force_closure_margin`` (:meth:`grasp_margin`) where two or more fingers are in
