@@ -858,13 +858,13 @@ class RegraspSteps(RelocationSteps):
             f"({'; '.join(problems)}): " + "; ".join(attempts)
         )
 
-    def _simultaneous_targets(self, first: str, second: str) -> tuple[dict[str, np.ndarray], float]:
+    def _simultaneous_targets(
+        self, first: str, second: str, a: dict[str, str], b: dict[str, str]
+    ) -> tuple[dict[str, np.ndarray], float]:
         """Targets of a simultaneous relocation: ``first`` ``target_margin`` past its corner,
         ``second`` the point of its face that keeps the gap and, when the goal faces are opposite,
         gives the largest estimated force-closure margin (otherwise the nearest to its corner)."""
         gap = self._gap
-        b = {f: self.run.goal[f] for f in (first, second)}
-        a = {f: self.faces[f] for f in (first, second)}
         fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
         t1 = self._targets_on(a[first], b[first])[0]
         faces_after = {**self.faces, **b}
@@ -1052,7 +1052,7 @@ class RegraspSteps(RelocationSteps):
                     f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
                     f"face {b[f]}"
                 )
-        targets, margin = self._simultaneous_targets(first, second)
+        targets, margin = self._simultaneous_targets(first, second, a, b)
         routes, hows, standoffs, normals = {}, {}, {}, {}
         n_decisions = len(self.decisions)
         try:
