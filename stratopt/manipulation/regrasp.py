@@ -595,13 +595,9 @@ class RegraspModel(RelocationModel):
 
     @cached_property
     def system(self) -> StratifiedSystem:
-        """The planning system (smooth levels), validated: every stratum keeps its contacts.
-
-        The invariant of :meth:`StratifiedSystem.validate`, ``dphi_c f_I = 0`` for every contact c
-        of ``S_I``, holds identically here (not only on the stratum), so it is verified
-        symbolically without restricting to the stratum (cheaper than ``validate``, which since the
-        restriction fix for trigonometric levels also passes on this model; tests/test_systems.py).
-        """
+        """The planning system (smooth levels), validated: ``dphi_c f_I = 0`` for every contact c
+        of ``S_I`` holds identically here, so it is simplified symbolically without restricting
+        to the stratum (cheaper than :meth:`StratifiedSystem.validate`, which also passes)."""
         system = self.build_system(checked=False)
         x = sp.Matrix(self.states)
         gradients = {c: sp.Matrix([k.level]).jacobian(x) for c, k in system.contacts.items()}
