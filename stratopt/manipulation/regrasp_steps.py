@@ -821,13 +821,19 @@ class RegraspSteps(RelocationSteps):
         """
         other = self._blocker(finger, target)
         strategy = self.opts.collision_strategy
-        if strategy == "alternate":
+
+        def attempt(k: str) -> bool:
+            if k == "simultaneous":
+                self._simultaneous(finger, other, problems)
+                return True
             self._alternate(finger, target, problems)
             return False
-        pending = self._pending(other)
+
+        if strategy == "alternate":
+            return attempt(strategy)
         why_not = (
             None
-            if pending is not None
+            if self._pending(other) is not None
             else f"simultaneous: finger {other} has no relocation to an adjacent face (goal "
             f"face {self.run.goal[other]}, now on {self.faces[other]})"
         )
@@ -836,20 +842,13 @@ class RegraspSteps(RelocationSteps):
                 raise RelocationError(
                     f"relocating finger {finger} {'; '.join(problems)}; {why_not}"
                 )
-            self._simultaneous(finger, other, problems)
-            return True
+            return attempt(strategy)
         # auto: simultaneous when the blocking finger must relocate too, else alternate
-        attempts = []
+        attempts = [why_not] if why_not else []
         order = ["simultaneous", "alternate"] if why_not is None else ["alternate"]
-        if why_not:
-            attempts.append(why_not)
         for k in order:
             try:
-                if k == "simultaneous":
-                    self._simultaneous(finger, other, problems)
-                    return True
-                self._alternate(finger, target, problems)
-                return False
+                return attempt(k)
             except RelocationError as exc:
                 attempts.append(str(exc))
                 self._decide(5, f"collision_{k}_failed", str(exc), finger)
