@@ -475,11 +475,13 @@ def test_bad_scheduler_address(tmp_path):
 
 
 def test_max_time_stops_a_solve(tmp_path):
+    """The refined hexapod (about 3 s even in a warm process with a warm cache; the plain one can
+    now finish within the 0.5 s bound in a warm test process)."""
     out = tmp_path / "out"
     err = expect(
         EXIT_TIME_LIMIT,
         "solve",
-        CONFIGS / "hexapod_constant.yaml",
+        CONFIGS / "hexapod_constant_refined.yaml",
         "-o",
         out,
         "--max-time",
