@@ -365,10 +365,12 @@ def test_suite_cases_are_seeded_and_follow_the_rule():
     )
 
 
-@pytest.mark.parametrize("index", [3, 12, 1])
+@pytest.mark.parametrize("index", [3, 12, 1, 11])
 def test_suite_feasible_case_solves(tmp_path, index):
     """Feasible generated cases (index 3: one step up; 12: a step up, then a step down; 1: a
-    step up, then a ramp of slope 0.26) are solved and their plans re-simulate."""
+    step up, then a ramp of slope 0.26; 11: two drops, then a ramp of slope 0.298, whose probe
+    lift past the joint needs the body raised first: it stopped on the motion check before)
+    are solved and their plans re-simulate."""
     from benchmarks.relocation_suite.side import generate_cases
 
     case = generate_cases(0, index + 1)[index]

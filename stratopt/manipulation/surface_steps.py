@@ -725,6 +725,11 @@ class SurfaceSteps(RelocationSteps):
         z_lift = float(tip[1]) + self.opt.gait_lift
         if kink:
             z_lift += self.opt.max_slope * abs(X - float(tip[0]))
+        if not self._raise_for(finger, z_lift):  # the lift would shorten the leg past its limit
+            raise RelocationError(
+                f"finger {finger} cannot lift to Z = {z_lift:.4f} to reach past X = {X:.4f}: the "
+                "length limits hold at no body height the other fingers allow"
+            )
         if self._lift_reach(stratum, finger, X, z_lift, "probe") is not None:
             raise RelocationError(f"finger {finger} touched an obstacle reaching past the edge")
         lower = self._surface_below(finger)
