@@ -871,8 +871,9 @@ def _write_retiming(
         "",
         f"- total duration {timing.total_duration:.6g} s (planned {timing.planned_duration:.6g} s); "
         f"largest relative limit violation at dense samples: {_worst(violation)}",
-        f"- largest state difference at the waypoints between the retimed trajectory and the "
-        f"independent re-simulation of the plan: {path_gap(outcome, traj):.2e}",
+        f"- the retimed states are the independent re-simulation's dense output at the retimed "
+        f"arc length s(t) (a retiming keeps the path); largest state difference at the "
+        f"waypoints between the two (the time map's boundaries): {path_gap(outcome, traj):.2e}",
     ]
     if timing.mode != "prescribed":
         cmp = compare_uniform_scaling(
