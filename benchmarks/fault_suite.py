@@ -184,16 +184,16 @@ def kill_case(
             proc.send_signal(signum)
         proc.wait(timeout=RUN_TIMEOUT)
         when = f"{delay:.2f} s" + (" (done)" if finished else "")
+    env.pop("STRATOPT_FAULT_INJECT", None)
     after = classify(target, sets, volatile)
     read = "-"
     if after == "journal" and "plan.json" in sets["new"]:
         # a reader of the plan completes the interrupted commit before it reads (a retime into
         # another directory writes no plan there: no stratopt command reads that set)
-        code = run(stratopt("simulate", str(target / "plan.json")), env_without_fault())
+        code = run(stratopt("simulate", str(target / "plan.json")), env)
         read = classify(target, sets, volatile) if code == 0 else f"exit {code}"
     fresh = group.startswith("fresh")  # no user files: the target did not exist
     intact = fresh or users_intact(target)
-    env.pop("STRATOPT_FAULT_INJECT", None)
     t0 = time.perf_counter()
     code = run(cmd, env)
     LAST_DURATION[0] = time.perf_counter() - t0
@@ -205,12 +205,6 @@ def kill_case(
     read_ok = read == "-" or read in COMPLETE
     ok = after in allowed and read_ok and nxt == "new" and left == 0 and intact
     return Case(group, signal.Signals(signum).name, when, after, read, nxt, left, intact, ok)
-
-
-def env_without_fault() -> dict[str, str]:
-    env = dict(os.environ)
-    env.pop("STRATOPT_FAULT_INJECT", None)
-    return env
 
 
 def reference(cmd: list[str], out: Path) -> tuple[dict[str, str], float]:

@@ -525,20 +525,14 @@ def complete_interrupted_commit(directory: Path | str) -> bool:
     except OSError as exc:
         raise OutputRefusedError(f"{directory}: cannot open the results directory: {exc}") from None
     try:
-        _lock(fd, Path(directory))
-        journal = _read_journal(real)
-        if journal is None:
-            return False
         try:
-            _roll_forward(real, journal)
-            _remove_leftovers(real.parent, real.name, real, keep=None)
+            return _recover(fd, Path(directory), real)
         except OSError as exc:
             raise OutputRefusedError(
                 f"{directory}: holds an interrupted stratopt commit that this user cannot complete "
                 f"({exc}); run stratopt into it with write access, or inspect the journal "
                 f"{JOURNAL_NAME}"
             ) from None
-        return True
     finally:
         os.close(fd)
 
@@ -668,15 +662,22 @@ def _write_new(target: Path, command: str) -> Iterator[Path]:
         os.close(fd)
 
 
-def _claim(fd: int, target: Path, real: Path, force: bool) -> dict[str, Any] | None:
-    """Take an existing results directory for writing: lock it (``fd`` is open on ``real``),
-    complete an interrupted commit from its journal, remove dead staging and trash directories,
-    and refuse it when it is non-empty and unmarked (unless ``force``). Returns its marker."""
+def _recover(fd: int, target: Path, real: Path) -> bool:
+    """Lock ``real`` (``fd`` is open on it), complete an interrupted commit from its journal and
+    remove dead staging and trash directories; True when there was a commit to complete."""
     _lock(fd, target)
     journal = _read_journal(real)
     if journal is not None:
         _roll_forward(real, journal)
     _remove_leftovers(real.parent, real.name, real, keep=None)
+    return journal is not None
+
+
+def _claim(fd: int, target: Path, real: Path, force: bool) -> dict[str, Any] | None:
+    """Take an existing results directory for writing: lock it (``fd`` is open on ``real``),
+    complete an interrupted commit from its journal, remove dead staging and trash directories,
+    and refuse it when it is non-empty and unmarked (unless ``force``). Returns its marker."""
+    _recover(fd, target, real)
     marker = read_marker(real)
     _refuse_unmarked(target, _listing(real), marker, force)
     return marker

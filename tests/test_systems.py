@@ -198,7 +198,15 @@ def test_zero_test_of_a_field_numpy_cannot_evaluate_is_a_model_error(component):
 
 
 def test_zero_test_skips_points_where_a_field_is_complex():
-    """``sqrt(x) - sqrt(x)`` style fields: points where a component is complex decide nothing."""
+    """Points where a component is complex decide nothing: the value is not cast to float (which
+    dropped the imaginary part with a ComplexWarning, or raised TypeError for a list); the
+    symbolic test then decides."""
+    import warnings
+
     x, y = sp.symbols("x y")
-    assert not is_zero_field(sp.Matrix([sp.sqrt(x) + 1, 0]), [x, y])
-    assert is_zero_field(sp.Matrix([sp.sqrt(x) * 0, 0]), [x, y])
+    vanishing = sp.I * (sp.cos(y) ** 2 + sp.sin(y) ** 2 - 1)  # not cancelled on construction
+    assert vanishing != 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert is_zero_field(sp.Matrix([vanishing, 0]), [x, y])
+        assert not is_zero_field(sp.Matrix([sp.I * x + 1, 0]), [x, y])
