@@ -72,7 +72,7 @@ from stratopt.refine.options import (
     RefinementOptions,
 )
 from stratopt.refine.problem import ShootingStructure
-from stratopt.systems.compile import to_casadi
+from stratopt.systems.compile import BufferedFunction, to_casadi
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.profiles import rest_to_rest_terms
 
@@ -896,11 +896,15 @@ class ShootingNLP:
         N = self.structure.intervals
         out = [np.asarray(x0, dtype=float)]
         x = out[0]
+        steps: dict[tuple[str, int], BufferedFunction] = {}
         for k, s in enumerate(self.structure.strata):
-            phi = self._phis[(s, self.structure.substeps[k])]
+            key = (s, self.structure.substeps[k])
+            if key not in steps:
+                steps[key] = BufferedFunction(self._phis[key])
+            phi = steps[key]
             act = list(self.structure.active[s])
             for j in range(N):
-                x = np.asarray(phi(x, np.asarray(inputs[k][j])[act], durations[k] / N)).ravel()
+                x = phi(x, np.asarray(inputs[k][j])[act], durations[k] / N)
                 out.append(x)
         return np.array(out)
 

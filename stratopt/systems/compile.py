@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import casadi as ca
+import numpy as np
 import sympy as sp
 
 _UNARY = {
@@ -158,3 +160,54 @@ def to_numpy(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> Callable
     the caller broadcasts them).
     """
     return sp.lambdify(list(symbols), list(exprs), modules="numpy", cse=True)
+
+
+class BufferedFunction:
+    """Repeated numeric evaluation of a CasADi :class:`~casadi.Function` without call overhead.
+
+    ``f(*args)`` returns the function's first output as a flat float ndarray, bit for bit what
+    ``np.asarray(function(*args)).ravel()`` returns: the evaluation is the same CasADi virtual
+    machine, reached through :meth:`casadi.Function.buffer` (the arguments are copied into fixed
+    arrays the buffer reads, the output is copied out of the array it writes). The Python call
+    of a ``Function`` converts every argument to a ``DM`` and the result back, which costs more
+    than the evaluation of a small function (about 50 microseconds against a few).
+
+    Every input and output must be dense (``nnz == numel``); the arrays are the object's own,
+    so an instance is not thread-safe and cannot be pickled (build one where it is used).
+
+    Raises
+    ------
+    ValueError
+        A sparse input or output.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        for kind, count, nnz, numel in (
+            ("input", function.n_in(), function.nnz_in, function.numel_in),
+            ("output", function.n_out(), function.nnz_out, function.numel_out),
+        ):
+            for i in range(count):
+                if nnz(i) != numel(i):
+                    raise ValueError(
+                        f"BufferedFunction: {kind} {i} of {function.name()} is sparse "
+                        f"({nnz(i)} of {numel(i)} entries)"
+                    )
+        self.function = function
+        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._results = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._buffer, self._evaluate = function.buffer()
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._results):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *args: Any) -> np.ndarray:
+        """The first output at ``args`` (one array-like or float per input, column-major)."""
+        if len(args) != len(self._args):
+            raise ValueError(
+                f"{self.function.name()}: {len(args)} arguments given, {len(self._args)} expected"
+            )
+        for target, value in zip(self._args, args, strict=True):
+            target[:] = np.ravel(value, order="F")
+        self._evaluate()
+        return self._results[0].copy()

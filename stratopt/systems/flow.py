@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import LimitError, NumericalError
-from stratopt.systems.compile import to_casadi
+from stratopt.systems.compile import BufferedFunction, to_casadi
 
 RK4_SUBSTEPS = 256
 """RK4 steps per block."""
@@ -75,6 +75,7 @@ class StratumFlow:
         self._block = ca.Function(
             f"{name}_block", [x, uh], [block(x, ca.repmat(uh, 1, RK4_SUBSTEPS))]
         )
+        self._run_block = BufferedFunction(self._block)
 
     def __getstate__(self) -> dict:
         # The block inlines RK4_SUBSTEPS steps (megabytes serialised, slower to load than to
@@ -102,7 +103,7 @@ class StratumFlow:
         h = duration / (blocks * RK4_SUBSTEPS)
         uh = np.concatenate([np.asarray(u, dtype=float), [h]])
         for _ in range(blocks):
-            x = np.array(self._block(x, uh)).ravel()
+            x = self._run_block(x, uh)
         if not np.all(np.isfinite(x)):
             raise NumericalError(f"non-finite state {x.tolist()} while integrating a segment")
         return x
