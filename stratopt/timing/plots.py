@@ -120,6 +120,21 @@ def limit_rows(traj: TimedTrajectory, limits: Limits) -> list[LimitRow]:
     return rows
 
 
+def impulse_marks(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One polyline of vertical marks spanning an axis at ``times``: ``(x, y)`` with
+    ``x = (t_1, t_1, nan, t_2, t_2, nan, ...)`` and ``y = (0, 1, nan, ...)`` in the axis' x-data,
+    y-axes-fraction transform.
+
+    One path with NaN breaks draws as the separate lines of ``vlines`` do, but is built and
+    rendered once, where a collection makes a path per line (thousands for a refined plan).
+    """
+    times = np.asarray(times, dtype=float)
+    x = np.repeat(times, 3)
+    x[2::3] = np.nan
+    y = np.tile([0.0, 1.0, np.nan], times.size)
+    return x, y
+
+
 def _only_visible_ticks(axis) -> None:
     """Fix ``axis``' major ticks to those its locator places inside the current view.
 
@@ -162,7 +177,13 @@ def plot_limits(path: Path, traj: TimedTrajectory, limits: Limits, title: str = 
                 ax.axhline(-bound, **LIMIT_STYLE)
         if row.jump_times.size:
             any_impulse = True
-            ax_a.vlines(row.jump_times, 0, 1, transform=ax_a.get_xaxis_transform(), **IMPULSE_STYLE)
+            ax_a.plot(
+                *impulse_marks(row.jump_times),
+                transform=ax_a.get_xaxis_transform(),
+                color=IMPULSE_STYLE["colors"],
+                linewidth=IMPULSE_STYLE["linewidth"],
+                alpha=IMPULSE_STYLE["alpha"],
+            )
             ax_a.text(
                 *IMPULSE_LABEL_POSITION,
                 f"unbounded: impulses at {row.jump_times.size} velocity jumps",
