@@ -725,7 +725,12 @@ def write_outputs(
     plan = outcome.plan
     plan_text = dumps_json(plan.to_dict())
     csv_text = trajectory_csv(outcome)
-    traj = retimed_samples(outcome) if outcome.retiming is not None else None
+    # the retimed samples: timed_trajectory.csv (a retiming of its own, not the prescribed one)
+    # and the figures; a plan-only run of a prescribed timing needs none
+    needs_samples = outcome.retiming is not None and (
+        outcome.retiming.mode != "prescribed" or outputs != OUTPUT_PLAN
+    )
+    traj = retimed_samples(outcome) if needs_samples else None
     timing_text = (
         dumps_json(finite_or_none(outcome.retiming.summary()))
         if outcome.retiming is not None
