@@ -113,3 +113,35 @@ def test_bad_drawing_on_the_command_line(tmp_path):
     line = _line_of(path.read_text(), "psi1")
     assert f"{path}:{line}:" in errors[0]
     assert "drawing.leg_groups[0].legs[1].angle" in errors[0]
+
+
+COLOUR_CASES = ["tab:blue", "C3", "k", "#abc", "#abcd", "#a1b2c3", "#a1b2c3d4", "0.5"]
+COLOUR_CASES += ["xkcd:sky blue", "#ab", "#abcde", "tab:bleu", "rouge", ""]
+
+
+@pytest.mark.parametrize("name", COLOUR_CASES)
+def test_the_colour_check_is_matplotlibs(name):
+    from matplotlib.colors import is_color_like
+
+    from stratopt.config.drawing import PLAIN_COLOURS, is_colour
+
+    assert is_colour(name) == bool(is_color_like(name))
+    assert all(is_color_like(c) for c in PLAIN_COLOURS)
+
+
+def test_a_plan_only_solve_does_not_import_matplotlib(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import stratopt.cli as cli; "
+        f"sys.argv = ['stratopt', 'solve', 'configs/hexapod_constant.yaml', '-o', {str(tmp_path)!r}, "
+        "'--outputs', 'plan']\n"
+        "try:\n    cli.main()\nexcept SystemExit as e:\n    assert e.code == 0, e.code\n"
+        "print('matplotlib' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300
+    )
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "plan.json").exists() and not (tmp_path / "path.png").exists()

@@ -24,6 +24,7 @@ error names the file, the line and the field.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -51,6 +52,27 @@ SECTION = "drawing"
 MIN_BODY_VERTICES = 3
 DEFAULT_MARGIN = 0.3
 IMAGINARY_TOLERANCE = 1e-12
+PLAIN_COLOURS = frozenset(
+    [f"tab:{c}" for c in ("blue", "orange", "green", "red", "purple")]
+    + [f"tab:{c}" for c in ("brown", "pink", "gray", "grey", "olive", "cyan")]
+    + [f"C{k}" for k in range(10)]
+    + list("bgrcmykw")
+    + ["black", "white", "red", "green", "blue", "gray", "grey", "orange", "purple", "none"]
+)
+"""Colour names every matplotlib release accepts (the Tableau palette, the colour cycle, the
+single-letter and a few CSS names), recognised without importing matplotlib: a config that uses
+only these and ``#rrggbb``-style hex colours loads without the plotting library (a plan-only run
+never imports it); any other name is checked by ``matplotlib.colors.is_color_like``."""
+HEX_COLOUR = re.compile(r"#(?:[0-9a-fA-F]{3,4}|[0-9a-fA-F]{6}|[0-9a-fA-F]{8})")
+
+
+def is_colour(name: str) -> bool:
+    """True when matplotlib draws ``name`` as a colour (:data:`PLAIN_COLOURS` and hex without it)."""
+    if name in PLAIN_COLOURS or HEX_COLOUR.fullmatch(name):
+        return True
+    from matplotlib.colors import is_color_like
+
+    return bool(is_color_like(name))
 
 
 # -- schema ---------------------------------------------------------------------------------------
@@ -301,14 +323,11 @@ def build_drawing(
                 (*gpath, "contact"),
                 f"unknown contact {group.contact!r}; declared contacts: {declared}",
             )
-        if group.color is not None:
-            from matplotlib.colors import is_color_like
-
-            if not is_color_like(group.color):
-                raise doc.error(
-                    (*gpath, "color"),
-                    f"{group.color!r} is not a matplotlib colour (e.g. 'tab:blue', '#1f77b4')",
-                )
+        if group.color is not None and not is_colour(group.color):
+            raise doc.error(
+                (*gpath, "color"),
+                f"{group.color!r} is not a matplotlib colour (e.g. 'tab:blue', '#1f77b4')",
+            )
         group_length = _positive(
             parse((*gpath, "length"), group.length, param_map, "the leg length"),
             (*gpath, "length"),
