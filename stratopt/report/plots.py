@@ -83,6 +83,29 @@ def plot_path(
     fig.savefig(path)
 
 
+def contact_spans(times: np.ndarray, held: Sequence[bool]) -> list[tuple[float, float]]:
+    """``(start, length)`` of every maximal run of consecutive segments in which a contact holds.
+
+    Segment ``k`` spans ``[times[k], times[k + 1]]``; zero-length segments neither start nor break
+    a run. One bar per run draws the same area as a bar per segment, without a seam between
+    touching bars, and is drawn once (a refined plan has thousands of segments).
+    """
+    spans: list[tuple[float, float]] = []
+    start = end = None
+    for t0, t1, h in zip(times[:-1], times[1:], held, strict=True):
+        if not t1 > t0:
+            continue
+        if h and start is not None and t0 == end:
+            end = t1
+            continue
+        if start is not None:
+            spans.append((start, end - start))
+        start, end = (t0, t1) if h else (None, None)
+    if start is not None:
+        spans.append((start, end - start))
+    return spans
+
+
 def plot_gait(
     path: Path,
     times: np.ndarray,
@@ -98,12 +121,8 @@ def plot_gait(
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     for row, c in enumerate(contact_names):
-        spans = [
-            (t0, t1 - t0)
-            for t0, t1, s in zip(times[:-1], times[1:], strata, strict=True)
-            if c in contacts_of[s] and t1 > t0
-        ]
-        ax.broken_barh(spans, (row - 0.35, 0.7), color="tab:brown")
+        held = [c in contacts_of[s] for s in strata]
+        ax.broken_barh(contact_spans(times, held), (row - 0.35, 0.7), color="tab:brown")
     ax.set_yticks(range(len(contact_names)))
     ax.set_yticklabels([contact_labels.get(c, c) for c in contact_names])
     ax.set_xlabel("time")
