@@ -244,3 +244,30 @@ def test_tutorial_error_message_is_the_real_one(tmp_path: Path) -> None:
     )
     assert done.returncode == 2
     assert done.stderr.strip() == body.strip()
+
+
+class _DocBase(schema.StrictModel):
+    a: int = 1
+    """Base text of a."""
+    b: int = 2
+    """Base text of b."""
+
+
+class _DocChild(_DocBase):
+    b: int = 3
+    """Child text of b."""
+    c: int = 4
+    d: int = 5
+    """Text of d,
+    on two lines."""
+
+
+def test_attribute_docstrings_follow_the_fields_and_their_overrides() -> None:
+    from stratopt.config.reference import attribute_docstrings
+
+    docs = attribute_docstrings(_DocChild)
+    assert docs == {
+        "a": "Base text of a.",
+        "b": "Child text of b.",
+        "d": "Text of d,\non two lines.",
+    }

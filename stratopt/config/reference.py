@@ -6,7 +6,8 @@ cannot drift from the code:
 
 * run configs and problem files: the pydantic models of :mod:`stratopt.config.schema` are walked
   field by field (type, default, constraint from the field's metadata; description from the field's
-  docstring, which pydantic stores as ``FieldInfo.description``, or from a ``#:`` comment above it);
+  docstring (:func:`attribute_docstrings`), an explicit ``Field(description=...)``, or a ``#:``
+  comment above it);
 * the ``limits:`` section of a problem: :data:`stratopt.timing.limits.LIMIT_KINDS`;
 * finger-relocation problems and runs: the models of :mod:`stratopt.config.relocation_schema`
   (:data:`RELOCATION_SECTIONS`), walked in the same way; their ``options:`` are generated from the
@@ -26,6 +27,7 @@ import inspect
 import json
 import re
 import sys
+import textwrap
 import types
 import typing
 from collections.abc import Iterable, Iterator, Sequence
@@ -153,6 +155,37 @@ def numpy_attributes(doc: str | None) -> dict[str, str]:
     return out
 
 
+def attribute_docstrings(model: type[BaseModel]) -> dict[str, str]:
+    """The docstrings written under the fields of ``model`` and of the models it inherits from.
+
+    A string statement right after an annotated field (``name: type = default`` then
+    ``\"\"\"text\"\"\"``) documents that field, as Sphinx and pydantic's
+    ``use_attribute_docstrings`` read it; a field documented in a subclass overrides its base.
+    Read from the source here, for the reference only: building every schema with
+    ``use_attribute_docstrings`` walked the import stack once per model (a tenth of a second of
+    every command's start, for text only the documentation uses).
+    """
+    out: dict[str, str] = {}
+    for cls in reversed(model.__mro__):
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or cls is BaseModel:
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for stmt, after in zip(body, [*body[1:], None], strict=True):
+            if (
+                isinstance(stmt, ast.AnnAssign)
+                and isinstance(stmt.target, ast.Name)
+                and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)
+            ):
+                out[stmt.target.id] = inspect.cleandoc(after.value.value)
+    return out
+
+
 def _comment_descriptions(model: type[BaseModel]) -> dict[str, str]:
     """``#: text`` comments directly above the fields of ``model`` (Sphinx's attribute comments)."""
     try:
@@ -270,6 +303,7 @@ def _yaml_value(value: Any) -> str:
 def model_rows(model: type[BaseModel]) -> list[FieldRow]:
     """Reference rows of the fields of a pydantic model, in declaration order."""
     comments = _comment_descriptions(model)
+    docstrings = attribute_docstrings(model)
     attributes = numpy_attributes(model.__doc__)
     rows = []
     for name, info in model.model_fields.items():
@@ -282,7 +316,9 @@ def model_rows(model: type[BaseModel]) -> list[FieldRow]:
         constraints = _constraint_text(_flat_metadata(info.metadata))
         if typing.get_origin(info.annotation) is Literal:
             constraints.append("one of the values")
-        description = info.description or comments.get(name) or attributes.get(name)
+        description = (
+            info.description or docstrings.get(name) or comments.get(name) or attributes.get(name)
+        )
         rows.append(
             FieldRow(
                 name=name,

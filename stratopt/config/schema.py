@@ -206,9 +206,8 @@ TIMED_SAMPLES_PER_SEGMENT = 12
 class StrictModel(BaseModel):
     """Base of all schemas: frozen, unknown keys rejected with the list of allowed ones."""
 
-    model_config = ConfigDict(
-        extra="forbid", frozen=True, use_attribute_docstrings=True, allow_inf_nan=False
-    )
+    # field docstrings are read for the reference only (config.reference.attribute_docstrings)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     @classmethod
     def _coerce(cls, data: Any) -> Any:
