@@ -41,9 +41,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""
 
-BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache")
+BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache", "_dop853")
 """Packages beside the layers: the package root (its version and this list), exception types,
-atomic writes, bounded reading of input files and the disk cache."""
+atomic writes, bounded reading of input files, the disk cache and SciPy's DOP853 loaded without
+the rest of ``scipy.integrate``."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)

@@ -25,9 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import DOP853, DenseOutput
-from scipy.integrate._ivp.common import select_initial_step
 
+from stratopt._dop853 import DOP853, DenseOutput, select_initial_step
 from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
 from stratopt.systems.strata import StratifiedSystem
