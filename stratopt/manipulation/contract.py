@@ -66,7 +66,7 @@ provides, with exactly these signatures:
     :data:`~stratopt.manipulation.regrasp_steps.REGRASP_OPTIONS`); a run's ``options:`` are one
     :class:`RelocationOptions` made by :meth:`RelocationOptions.for_model` from it.
 
-:meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
+:meth:`RelocationModel.free_fingers` follows from 5.
 """
 
 from __future__ import annotations
@@ -265,10 +265,6 @@ class RelocationModel(ABC):
             if stratum_label(a) == stratum:
                 return a
         raise ModelError(f"unknown stratum {stratum!r}")
-
-    def held_fingers(self, stratum: str) -> list[str]:
-        """The fingers in contact on ``stratum``."""
-        return list(self.assignment_of(stratum))
 
     def free_fingers(self, stratum: str) -> list[str]:
         """The fingers not in contact on ``stratum``."""

@@ -1219,9 +1219,7 @@ class RegraspSteps(RelocationSteps):
             )
             self.palm_result = res
             return False
-        for seg in res.segments:
-            self.segments.append(Segment(seg.stratum, seg.duration, seg.u, "held: palm"))
-        self.x = res.final
+        self._run([Segment(s.stratum, s.duration, s.u, "held: palm") for s in res.segments])
         err = float(np.max(np.abs(res.final[:3] - goal)))
         self._decide(
             1,

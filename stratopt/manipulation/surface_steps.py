@@ -1415,9 +1415,8 @@ class SurfaceSteps(RelocationSteps):
             planner = self._palm_planner(stratum)
         except NotControllableError as exc:
             raise RelocationError(f"not controllable: {exc}", NOT_CONTROLLABLE) from None
-        p0 = self.x[planner.palm_indices]
-        if not planner.palm_system.larc(p0, planner.order).controllable:
-            res = planner.plan(self.x, p0, self.opt.tolerance)
+        res = planner.controllability(self.x)
+        if res is not None:
             raise RelocationError(f"not controllable: {res.message}", NOT_CONTROLLABLE)
 
     def _climbable(self, finger: str, dz: float) -> list[str]:

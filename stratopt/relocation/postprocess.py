@@ -354,7 +354,8 @@ def postprocess_relocation(
 
 
 # ------------------------------------------------------------------------------------- reports
-def _fmt(v: float | None, spec: str = ".3g") -> str:
+def format_value(v: float | None, spec: str = ".3g") -> str:
+    """``v`` formatted by ``spec``; ``n/a`` for None or NaN (a report's missing number)."""
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
@@ -380,14 +381,14 @@ def _refine_section(
         f"- end points met: {len(ends)} phase ends (every contact made or broken, scan and probe "
         f"points, palm goals, relocations, final pose)",
         f"- max end-point error (Euclidean, re-simulated with DOP853 on the check system): "
-        f"before {_fmt(res.residual_before)}, after {_fmt(res.residual_after)}",
+        f"before {format_value(res.residual_before)}, after {format_value(res.residual_after)}",
         f"- IPOPT: {res.ipopt_status}, {res.iterations} iterations; NLP {res.n_variables} "
         f"variables, {res.n_constraints} constraints ({res.path_rows} clearance/limit rows, "
         f"{res.relaxed_goal_components} dependent end-point rows relaxed)",
         f"- times: build {res.build_time:.2f} s{' (cached)' if res.cached else ''}, solve "
         f"{res.solve_time:.2f} s, verification {res.verify_time:.2f} s",
         f"- same stratum sequence: {'yes' if res.same_stratum_sequence else 'no'}; smallest "
-        f"clearance/limit value at the warm start's nodes {_fmt(res.path_min_warm, '.3e')}",
+        f"clearance/limit value at the warm start's nodes {format_value(res.path_min_warm, '.3e')}",
         f"- min clearance over all samples: relocation plan {check.min_clearance:.3e}"
         + (f", refined plan {rchk.min_clearance:.3e}" if rchk is not None else "")
         + (f" (manipulation checks: {rchk.status})" if rchk is not None else ""),
@@ -397,7 +398,7 @@ def _refine_section(
         shown = list(zip(ends, res.residuals_before, res.residuals_after, strict=False))
         lines += ["| phase end (segments) | error before | error after |", "|---:|---:|---:|"]
         for e, b, a in shown[:REPORT_ENDPOINT_ROWS]:
-            lines.append(f"| {e} | {_fmt(b)} | {_fmt(a)} |")
+            lines.append(f"| {e} | {format_value(b)} | {format_value(a)} |")
         if len(shown) > REPORT_ENDPOINT_ROWS:
             lines.append(f"| ... | {len(shown) - REPORT_ENDPOINT_ROWS} more in refinement.json | |")
         lines.append("")
@@ -448,6 +449,7 @@ __all__ = [
     "PostprocessConfig",
     "PostprocessResult",
     "designed_states",
+    "format_value",
     "obstacle_touches",
     "phase_ends",
     "postprocess_relocation",

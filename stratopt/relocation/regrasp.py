@@ -32,6 +32,7 @@ from stratopt.manipulation.estimate import (
 )
 from stratopt.manipulation.figures import all_samples, plot_strata_sequence
 from stratopt.manipulation.regrasp import Polygon, rotation
+from stratopt.relocation.postprocess import format_value as _fmt
 from stratopt.report.animate import write_animation
 
 FIGURE_DPI = 130
@@ -271,10 +272,6 @@ def info(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> dict:
     }
 
 
-def _fmt(v: float | None, spec: str = ".3e") -> str:
-    return "n/a" if v is None else format(v, spec)
-
-
 def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     est = info(run, res, chk)
     pose = _pose(res)
@@ -296,7 +293,7 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
         for n, v in pose.values.items():
             lines.append(
                 f"| {n} | {_fmt(v, '.9f')} | {est['pose_truth'][n]:.9f} | "
-                f"{_fmt(est['pose_errors'][n])} |"
+                f"{_fmt(est['pose_errors'][n], '.3e')} |"
             )
         lines.append("")
         truth, belief = run.model.geometry.polygon, run.belief
