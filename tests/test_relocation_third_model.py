@@ -58,10 +58,6 @@ class TableModel(RelocationModel):
     def system(self):
         return self.build_system(checked=False)
 
-    @cached_property
-    def check_system(self):
-        return self.build_system(checked=True)
-
     def tip(self, x, finger):
         i = self.state_index(f"x_{finger}")
         return np.array(x[i : i + 2], dtype=float)

@@ -226,7 +226,6 @@ class RelocationModel(ABC):
     surface_names: tuple[str, ...]
     parameters: dict
     system: StratifiedSystem
-    check_system: StratifiedSystem
 
     # ------------------------------------------------------------------ 1. names
     @property
@@ -305,6 +304,11 @@ class RelocationModel(ABC):
             name=self.name + ("_check" if checked else ""),
             source=self.source,
         )
+
+    @cached_property
+    def check_system(self) -> StratifiedSystem:
+        """Item 6: the strata with domain-aware contact levels, for the hybrid re-simulation."""
+        return self.build_system(checked=True)
 
     @cached_property
     def generated_strata(self) -> dict[str, Stratum]:

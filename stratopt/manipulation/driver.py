@@ -165,11 +165,6 @@ class RelocationDriver:
             self.x = self.flow(seg.stratum)(self.x, np.array(seg.u), seg.duration)
             self.segments.append(seg)
 
-    def append(self, seg: Segment, x_new: np.ndarray) -> None:
-        """Append ``seg`` whose exact end state is ``x_new``."""
-        self.segments.append(seg)
-        self.x = x_new
-
     def record_contact(self, finger: str, kind: str, point, surface=None, **extra) -> None:
         """Record a sensed contact (:class:`ContactPoint`)."""
         pt = [float(v) for v in point]

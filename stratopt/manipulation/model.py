@@ -306,11 +306,6 @@ class ManipulationModel(RelocationModel):
         sys_.validate()
         return sys_
 
-    @cached_property
-    def check_system(self) -> StratifiedSystem:
-        """The same strata with domain-aware contact levels, for the hybrid re-simulation."""
-        return self.build_system(checked=True)
-
     # ------------------------------------------------------------------ numerics
     def _lambdify(self, exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]):
         mat = sp.Matrix([sp.sympify(e).subs(self.parameters) for e in exprs] or [0])
@@ -399,8 +394,6 @@ class ManipulationModel(RelocationModel):
 
     kind = "surfaces"
     """``manipulation.kind`` of the multi-surface model (the default kind)."""
-    check_samples = 40
-    """Samples per segment of the re-simulation checks."""
 
     def transfer_segment(self, label: str) -> bool:
         """The transfer over the obstacle (a lift starts on a surface: clearance 0 there)."""

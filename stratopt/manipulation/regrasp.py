@@ -615,11 +615,6 @@ class RegraspModel(RelocationModel):
                     )
         return system
 
-    @cached_property
-    def check_system(self) -> StratifiedSystem:
-        """The same strata with domain-aware levels, for :class:`~stratopt.simulate.HybridSimulator`."""
-        return self.build_system(checked=True)
-
     # ------------------------------------------------------------------ numerics
     def object_pose(self, x: np.ndarray) -> tuple[np.ndarray, float]:
         i = self.state_index("x_o")
@@ -665,12 +660,12 @@ class RegraspModel(RelocationModel):
         self, x: np.ndarray, finger: str, surface: str, tol: float = ON_SURFACE_TOLERANCE
     ) -> bool:
         """True when finger i touches face a at a valid point: ``|phi_{i,a}| <= tol``,
-        ``|s| <= L_a - m`` and ``h_i < 0``."""
+        ``|s| <= L_a - m + tol`` and ``h_i < 0``."""
         g, face = self.geometry, surface
         s = float(g.polygon.tangent(face) @ self.contact_point(x, finger)) - g.polygon.centre(face)
         return (
             abs(self.face_level(x, finger, face)) <= tol
-            and abs(s) <= g.polygon.half_length(face) - g.corner_margin
+            and abs(s) <= g.polygon.half_length(face) - g.corner_margin + tol
             and self.height(x, finger) < 0
         )
 

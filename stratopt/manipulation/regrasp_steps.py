@@ -73,6 +73,8 @@ MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
+MIN_MOTION = 1e-12
+"""A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
 
 def _turn(n: np.ndarray) -> np.ndarray:
@@ -184,16 +186,14 @@ class RegraspSteps(RelocationSteps):
 
     def _move(self, finger: str, q_target: np.ndarray, h_target: float, label: str) -> None:
         """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
-        ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
+        ``h_target`` (the other finger in contact, the object at rest)."""
         self._move_both({finger: (q_target, h_target)}, label)
 
     def _release(self, finger: str) -> None:
         self.faces.pop(finger, None)
 
     def _dwell(self, label: str) -> None:
-        self.drv.append(
-            Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
-        )
+        self._run([Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label)])
 
     def _grasp_label(self) -> str:
         if self._estimated_margin() > 0:
@@ -1006,7 +1006,8 @@ class RegraspSteps(RelocationSteps):
 
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
         """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
-        their object-frame points and heights, at the speed of the farthest (exact linear flow).
+        their object-frame points and heights, at the speed of the farthest (the stratum's flow
+        ``p_f' = u_f``; a motion shorter than :data:`MIN_MOTION` is none).
 
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
@@ -1020,21 +1021,17 @@ class RegraspSteps(RelocationSteps):
             max(float(np.linalg.norm(ends[f][0] - starts[f][0])), abs(ends[f][1] - starts[f][1]))
             for f in targets
         )
-        if dist == 0.0:
+        if dist <= MIN_MOTION:
             return
         T = dist / self.opts.speed
         u = np.zeros(len(m.inputs))
-        x = self.x.copy()
         for f in targets:
             if f in self.faces:
                 raise RelocationError(f"finger {f} is in contact; release it first")
             rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
             for name, r in zip(finger_inputs(f), rates, strict=True):
                 u[m.input_index(name)] = r
-            ix = m.state_index(f"x_{f}")
-            x[ix : ix + 2] = ends[f][0]
-            x[ix + 2] = ends[f][1]
-        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
+        self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
 
     def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
         """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
@@ -1277,23 +1274,14 @@ class RegraspSteps(RelocationSteps):
         self._twist(*(d * self.opts.speed), 0.0, T)
 
     def _twist(self, vx: float, vy: float, om: float, T: float) -> None:
-        """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (exact flow)."""
+        """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (the stratum's
+        flow: ``o' = (v_x, v_y)``, ``th_o' = omega``, ``p_i' = (v_x, v_y) + omega J (p_i - o)``)."""
         m = self.model
         u = np.zeros(len(m.inputs))
         for n, v in zip(("v_x", "v_y", "omega"), (vx, vy, om), strict=True):
             u[m.input_index(n)] = v
-        x = self.x.copy()
-        o, th = m.object_pose(x)
-        o1 = o + np.array([vx, vy]) * T
-        R = rotation(om * T)
-        for f in self.fingers:
-            i = m.state_index(f"x_{f}")
-            x[i : i + 2] = o1 + R @ (x[i : i + 2] - o)
-        io = m.state_index("x_o")
-        x[io : io + 2] = o1
-        x[io + 2] = th + om * T
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
-        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
+        self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
         self.epoch += 1
         self._decide(
             1,
