@@ -311,7 +311,7 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
 
     import stratopt.relocation as relocation
     from stratopt.cli import app
-    from stratopt.relocation.outcome import RelocationOutcome
+    from stratopt.relocation import RelocationOutcome
 
     result = SimpleNamespace(success=True, status="converged", message="planned")
     check = SimpleNamespace(ok=True, message="re-simulation ok")

@@ -32,7 +32,7 @@ angle(c_1 - c_2, n^in_2)) > 0``; with three contacts the best pair's margin
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from itertools import combinations, product
 
@@ -859,12 +859,7 @@ def held_forces(model: RegraspModel, segments: Sequence[Segment], sim: HybridSim
         if rows and rows[-1]["segment"] == i:
             rows[-1]["max_utilisation"] = seg_util
     return {
-        "load": {
-            "weight": model.load.weight,
-            "palm_friction": model.load.palm_friction,
-            "min_normal_force": model.load.min_normal_force,
-            "external_wrench": list(model.load.external_wrench),
-        },
+        "load": {**asdict(model.load), "external_wrench": list(model.load.external_wrench)},
         "samples": samples,
         "max_utilisation": max_util,
         "min_normal_force": min_fn if samples > infeasible else None,

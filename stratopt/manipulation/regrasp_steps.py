@@ -177,10 +177,6 @@ class RegraspSteps(RelocationSteps):
         """``finger_gap + collision_margin``: the distance a planned finger keeps from another."""
         return self.geometry.finger_gap + self.opts.collision_margin
 
-    def _positions(self) -> dict[str, np.ndarray]:
-        """Every tip ``p_i`` in the palm frame."""
-        return {f: self.model.tip(self.x, f) for f in self.fingers}
-
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
 
@@ -995,7 +991,7 @@ class RegraspSteps(RelocationSteps):
         """:meth:`_limit_problem` of successive synchronous straight legs, each ``{finger:
         object-frame point}`` (the object at rest; the other fingers where they are); nothing is
         executed."""
-        pos = self._positions()
+        pos = {f: self.model.tip(self.x, f) for f in self.fingers}  # every tip p_i (palm frame)
         for leg in legs:
             new = {**pos, **{f: self.model.to_palm(self.x, q) for f, q in leg.items()}}
             why = self._limit_problem(pos, new)

@@ -15,13 +15,14 @@ for model B), which provides ``TITLE``, ``ALGORITHM``, ``intro``, ``sections``, 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from stratopt.config.relocation import load_run
+from stratopt.config.relocation import RelocationRun, load_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.driver import PROGRESS_STEP, RelocationDriver, RelocationResult
@@ -29,7 +30,6 @@ from stratopt.manipulation.figures import strata_runs
 from stratopt.manipulation.model import display_label
 from stratopt.manipulation.regrasp import REGRASP_KIND
 from stratopt.plan import Plan, PlanWaypoint
-from stratopt.relocation.outcome import RelocationOutcome
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.report.html import figure_section, write_html_report
 from stratopt.report.progress import (
@@ -42,6 +42,23 @@ from stratopt.report.progress import (
 
 WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
 """Decisions whose states are the plan's waypoints."""
+
+
+@dataclass
+class RelocationOutcome:
+    """A written relocation run: the loaded ``run``, the planner's ``result``, the re-simulation
+    ``check`` of its plan and the ``output`` directory."""
+
+    run: RelocationRun
+    result: RelocationResult
+    check: PlanCheck
+    output: Path
+    refine_failed: bool = False
+    """A requested refinement failed; the unrefined plan was written (exit code 6)."""
+
+    @property
+    def success(self) -> bool:
+        return bool(self.result.success and self.check.ok)
 
 
 def _writer(model) -> ModuleType:
