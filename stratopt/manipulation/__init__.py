@@ -14,7 +14,12 @@ This layer reads no file: the problem files and runs are loaded by :mod:`stratop
 and the runs are written by :mod:`stratopt.relocation`.
 """
 
-from stratopt.manipulation.contract import RelocationOptions
+from stratopt.manipulation.contract import (
+    RelocationOptions,
+    contact_label,
+    display_label,
+    stratum_label,
+)
 from stratopt.manipulation.driver import (
     ContactPoint,
     Decision,
@@ -29,9 +34,6 @@ from stratopt.manipulation.model import (
     ManipulationModel,
     Obstacle,
     Surface,
-    contact_label,
-    display_label,
-    stratum_label,
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
 from stratopt.manipulation.surface_steps import SurfaceEstimate

@@ -11,7 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from stratopt.manipulation.model import ManipulationModel, display_label
+from stratopt.manipulation.contract import display_label
+from stratopt.manipulation.model import ManipulationModel
 from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation
 

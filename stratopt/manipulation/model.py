@@ -22,14 +22,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
-from stratopt.manipulation.contract import (
-    ON_SURFACE_TOLERANCE,
-    RelocationModel,
-    contact_label,
-    display_label,
-    free_segments,
-    stratum_label,
-)
+from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
 from stratopt.systems.strata import StratifiedSystem
@@ -515,7 +508,4 @@ __all__ = [
     "ManipulationModel",
     "Obstacle",
     "Surface",
-    "contact_label",
-    "display_label",
-    "stratum_label",
 ]

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stratopt.errors import ModelError
+from stratopt.manipulation.contract import stratum_label
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -37,7 +38,6 @@ from stratopt.manipulation.driver import (
     RelocationSteps,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estimate_pose, fit_line
-from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     Polygon,

@@ -35,6 +35,7 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, NotControllableError
+from stratopt.manipulation.contract import display_label
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -47,7 +48,7 @@ from stratopt.manipulation.driver import (
     start_stratum,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
-from stratopt.manipulation.model import LIMIT_KINDS, display_label
+from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions

@@ -25,9 +25,9 @@ import numpy as np
 from stratopt.config.relocation import RelocationRun, load_run
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
+from stratopt.manipulation.contract import display_label
 from stratopt.manipulation.driver import PROGRESS_STEP, RelocationDriver, RelocationResult
 from stratopt.manipulation.figures import strata_runs
-from stratopt.manipulation.model import display_label
 from stratopt.manipulation.regrasp import REGRASP_KIND
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
