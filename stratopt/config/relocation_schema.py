@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
 from pydantic_core import PydanticCustomError
 
+from stratopt.config.kind import DEFAULT_MANIPULATION_KIND
 from stratopt.config.reference import numpy_attributes
 from stratopt.config.schema import (
     ConstFloat,
@@ -33,8 +34,6 @@ from stratopt.manipulation.regrasp import CARRIER_INPUTS, FINGER_COUNTS, REGRASP
 from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS, STRING_OPTIONS
 from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 
-SURFACES_KIND = "surfaces"
-"""``manipulation.kind`` of the multi-surface model (model A, the default)."""
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
 PalmRole = Literal["travel", "height"]
 """Roles of a palm variable: moving along the terrain, or up and down."""
@@ -113,7 +112,7 @@ class TerrainModel(StrictModel):
 class SurfacesSection(StrictModel):
     """The `manipulation:` section of a multi-surface problem (model A)."""
 
-    kind: Literal["surfaces"] = SURFACES_KIND
+    kind: Literal["surfaces"] = DEFAULT_MANIPULATION_KIND
     """The model: multi-surface (model A, these keys) or `regrasp` (model B, below)."""
     palm: list[Identifier] = Field(default_factory=list)
     """Palm variables (the foliation P_0)."""
@@ -328,7 +327,6 @@ class RegraspRunModel(StrictModel):
 
 
 __all__ = [
-    "SURFACES_KIND",
     "REGRASP_KIND",
     "BeliefModel",
     "FingerModel",
