@@ -1362,9 +1362,6 @@ class RegraspSteps(RelocationSteps):
             self._decide(0, NOT_CONTROLLABLE, msg, reachable=res.reachable, missing=res.missing)
             raise RelocationError(msg, NOT_CONTROLLABLE)
 
-    def todo(self) -> list[str]:
-        return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
-
     def loop_message(self, k: int, todo: list[str]) -> str | None:
         return f"back to step 1 with {self.stratum()}" if k else None
 
