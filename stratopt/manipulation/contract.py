@@ -66,11 +66,12 @@ provides, with exactly these signatures:
     :data:`~stratopt.manipulation.regrasp_steps.REGRASP_OPTIONS`); a run's ``options:`` are one
     :class:`RelocationOptions` made by :meth:`RelocationOptions.for_model` from it.
 
-:meth:`RelocationModel.free_fingers` and :meth:`RelocationModel.held_fingers` follow from 5.
+:meth:`RelocationModel.free_fingers` follows from 5.
 """
 
 from __future__ import annotations
 
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from functools import cached_property
@@ -105,6 +106,14 @@ def stratum_label(assignment: Mapping[str, str]) -> str:
     sub = sep.join(fingers) or "0"
     sup = sep.join(assignment[f] for f in fingers)
     return f"S{sub}_{sup}" if sup else f"S{sub}"
+
+
+def system_name(name: str) -> str:
+    """A model's name as its systems' name, which names their compiled functions (as a stratum
+    label does): runs of other characters than letters and digits become one ``_``, and a name
+    that does not start with a letter gets ``m_`` (``top-001`` -> ``top_001``)."""
+    safe = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
+    return safe if safe[:1].isalpha() else f"m_{safe}"
 
 
 def display_label(stratum: str) -> str:
@@ -226,7 +235,6 @@ class RelocationModel(ABC):
     surface_names: tuple[str, ...]
     parameters: dict
     system: StratifiedSystem
-    check_system: StratifiedSystem
 
     # ------------------------------------------------------------------ 1. names
     @property
@@ -266,10 +274,6 @@ class RelocationModel(ABC):
                 return a
         raise ModelError(f"unknown stratum {stratum!r}")
 
-    def held_fingers(self, stratum: str) -> list[str]:
-        """The fingers in contact on ``stratum``."""
-        return list(self.assignment_of(stratum))
-
     def free_fingers(self, stratum: str) -> list[str]:
         """The fingers not in contact on ``stratum``."""
         held = self.assignment_of(stratum)
@@ -306,9 +310,14 @@ class RelocationModel(ABC):
             contacts,
             self.generated_strata,
             self.parameters,
-            name=self.name + ("_check" if checked else ""),
+            name=system_name(self.name) + ("_check" if checked else ""),
             source=self.source,
         )
+
+    @cached_property
+    def check_system(self) -> StratifiedSystem:
+        """Item 6: the strata with domain-aware contact levels, for the hybrid re-simulation."""
+        return self.build_system(checked=True)
 
     @cached_property
     def generated_strata(self) -> dict[str, Stratum]:

@@ -22,14 +22,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import ModelError
-from stratopt.manipulation.contract import (
-    ON_SURFACE_TOLERANCE,
-    RelocationModel,
-    contact_label,
-    display_label,
-    free_segments,
-    stratum_label,
-)
+from stratopt.manipulation.contract import ON_SURFACE_TOLERANCE, RelocationModel, free_segments
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
 from stratopt.systems.strata import StratifiedSystem
@@ -306,11 +299,6 @@ class ManipulationModel(RelocationModel):
         sys_.validate()
         return sys_
 
-    @cached_property
-    def check_system(self) -> StratifiedSystem:
-        """The same strata with domain-aware contact levels, for the hybrid re-simulation."""
-        return self.build_system(checked=True)
-
     # ------------------------------------------------------------------ numerics
     def _lambdify(self, exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]):
         mat = sp.Matrix([sp.sympify(e).subs(self.parameters) for e in exprs] or [0])
@@ -399,8 +387,6 @@ class ManipulationModel(RelocationModel):
 
     kind = "surfaces"
     """``manipulation.kind`` of the multi-surface model (the default kind)."""
-    check_samples = 40
-    """Samples per segment of the re-simulation checks."""
 
     def transfer_segment(self, label: str) -> bool:
         """The transfer over the obstacle (a lift starts on a surface: clearance 0 there)."""
@@ -522,7 +508,4 @@ __all__ = [
     "ManipulationModel",
     "Obstacle",
     "Surface",
-    "contact_label",
-    "display_label",
-    "stratum_label",
 ]

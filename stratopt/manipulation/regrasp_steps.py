@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stratopt.errors import ModelError
+from stratopt.manipulation.contract import stratum_label
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -37,7 +38,6 @@ from stratopt.manipulation.driver import (
     RelocationSteps,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estimate_pose, fit_line
-from stratopt.manipulation.model import stratum_label
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     Polygon,
@@ -73,6 +73,8 @@ MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
+MIN_MOTION = 1e-12
+"""A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
 
 def _turn(n: np.ndarray) -> np.ndarray:
@@ -175,25 +177,19 @@ class RegraspSteps(RelocationSteps):
         """``finger_gap + collision_margin``: the distance a planned finger keeps from another."""
         return self.geometry.finger_gap + self.opts.collision_margin
 
-    def _positions(self) -> dict[str, np.ndarray]:
-        """Every tip ``p_i`` in the palm frame."""
-        return {f: self.model.tip(self.x, f) for f in self.fingers}
-
     def _q(self, finger: str) -> np.ndarray:
         return self.model.to_object(self.x, self.model.tip(self.x, finger))
 
     def _move(self, finger: str, q_target: np.ndarray, h_target: float, label: str) -> None:
         """Straight free motion of ``finger`` to the object-frame point ``q_target`` at height
-        ``h_target`` (the other finger in contact, the object at rest: exact linear flow)."""
+        ``h_target`` (the other finger in contact, the object at rest)."""
         self._move_both({finger: (q_target, h_target)}, label)
 
     def _release(self, finger: str) -> None:
         self.faces.pop(finger, None)
 
     def _dwell(self, label: str) -> None:
-        self.drv.append(
-            Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label), self.x
-        )
+        self._run([Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label)])
 
     def _grasp_label(self) -> str:
         if self._estimated_margin() > 0:
@@ -995,7 +991,7 @@ class RegraspSteps(RelocationSteps):
         """:meth:`_limit_problem` of successive synchronous straight legs, each ``{finger:
         object-frame point}`` (the object at rest; the other fingers where they are); nothing is
         executed."""
-        pos = self._positions()
+        pos = {f: self.model.tip(self.x, f) for f in self.fingers}  # every tip p_i (palm frame)
         for leg in legs:
             new = {**pos, **{f: self.model.to_palm(self.x, q) for f, q in leg.items()}}
             why = self._limit_problem(pos, new)
@@ -1006,7 +1002,8 @@ class RegraspSteps(RelocationSteps):
 
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
         """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
-        their object-frame points and heights, at the speed of the farthest (exact linear flow).
+        their object-frame points and heights, at the speed of the farthest (the stratum's flow
+        ``p_f' = u_f``; a motion shorter than :data:`MIN_MOTION` is none).
 
         Every motion is checked as it is planned (:meth:`_limit_problem`): one that would break
         the finger gap or the reach raises :class:`MotionBlockedError` and is not executed."""
@@ -1020,21 +1017,17 @@ class RegraspSteps(RelocationSteps):
             max(float(np.linalg.norm(ends[f][0] - starts[f][0])), abs(ends[f][1] - starts[f][1]))
             for f in targets
         )
-        if dist == 0.0:
+        if dist <= MIN_MOTION:
             return
         T = dist / self.opts.speed
         u = np.zeros(len(m.inputs))
-        x = self.x.copy()
         for f in targets:
             if f in self.faces:
                 raise RelocationError(f"finger {f} is in contact; release it first")
             rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
             for name, r in zip(finger_inputs(f), rates, strict=True):
                 u[m.input_index(name)] = r
-            ix = m.state_index(f"x_{f}")
-            x[ix : ix + 2] = ends[f][0]
-            x[ix + 2] = ends[f][1]
-        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
+        self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
 
     def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
         """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
@@ -1219,9 +1212,7 @@ class RegraspSteps(RelocationSteps):
             )
             self.palm_result = res
             return False
-        for seg in res.segments:
-            self.segments.append(Segment(seg.stratum, seg.duration, seg.u, "held: palm"))
-        self.x = res.final
+        self._run([Segment(s.stratum, s.duration, s.u, "held: palm") for s in res.segments])
         err = float(np.max(np.abs(res.final[:3] - goal)))
         self._decide(
             1,
@@ -1279,23 +1270,14 @@ class RegraspSteps(RelocationSteps):
         self._twist(*(d * self.opts.speed), 0.0, T)
 
     def _twist(self, vx: float, vy: float, om: float, T: float) -> None:
-        """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (exact flow)."""
+        """In-hand rigid motion on ``S_12^{ab}`` with a constant object twist (the stratum's
+        flow: ``o' = (v_x, v_y)``, ``th_o' = omega``, ``p_i' = (v_x, v_y) + omega J (p_i - o)``)."""
         m = self.model
         u = np.zeros(len(m.inputs))
         for n, v in zip(("v_x", "v_y", "omega"), (vx, vy, om), strict=True):
             u[m.input_index(n)] = v
-        x = self.x.copy()
-        o, th = m.object_pose(x)
-        o1 = o + np.array([vx, vy]) * T
-        R = rotation(om * T)
-        for f in self.fingers:
-            i = m.state_index(f"x_{f}")
-            x[i : i + 2] = o1 + R @ (x[i : i + 2] - o)
-        io = m.state_index("x_o")
-        x[io : io + 2] = o1
-        x[io + 2] = th + om * T
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
-        self.drv.append(Segment(self.stratum(), T, tuple(map(float, u)), label), x)
+        self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
         self.epoch += 1
         self._decide(
             1,
@@ -1379,9 +1361,6 @@ class RegraspSteps(RelocationSteps):
             msg = f"refused before any motion: the carrier is not controllable: {res.message}"
             self._decide(0, NOT_CONTROLLABLE, msg, reachable=res.reachable, missing=res.missing)
             raise RelocationError(msg, NOT_CONTROLLABLE)
-
-    def todo(self) -> list[str]:
-        return [f for f in self.order if self.faces.get(f) != self.run.goal[f]]
 
     def loop_message(self, k: int, todo: list[str]) -> str | None:
         return f"back to step 1 with {self.stratum()}" if k else None

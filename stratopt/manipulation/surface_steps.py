@@ -35,6 +35,7 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, NotControllableError
+from stratopt.manipulation.contract import display_label
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -47,7 +48,7 @@ from stratopt.manipulation.driver import (
     start_stratum,
 )
 from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
-from stratopt.manipulation.model import LIMIT_KINDS, display_label
+from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -1415,9 +1416,8 @@ class SurfaceSteps(RelocationSteps):
             planner = self._palm_planner(stratum)
         except NotControllableError as exc:
             raise RelocationError(f"not controllable: {exc}", NOT_CONTROLLABLE) from None
-        p0 = self.x[planner.palm_indices]
-        if not planner.palm_system.larc(p0, planner.order).controllable:
-            res = planner.plan(self.x, p0, self.opt.tolerance)
+        res = planner.controllability(self.x)
+        if res is not None:
             raise RelocationError(f"not controllable: {res.message}", NOT_CONTROLLABLE)
 
     def _climbable(self, finger: str, dz: float) -> list[str]:
