@@ -49,3 +49,20 @@ def test_a_sparse_input_and_a_wrong_argument_count_are_refused() -> None:
     buffered = BufferedFunction(ca.Function("f", [a], [2 * a]))
     with pytest.raises(ValueError, match="1 expected"):
         buffered(1.0, 2.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("top-001_S1", "top_001_S1"), ("3d-walker", "m_3d_walker"), ("a..b", "a_b"), ("S12", "S12")],
+)
+def test_names_from_runs_become_casadi_identifiers(text: str, expected: str) -> None:
+    from stratopt.systems.compile import casadi_name
+
+    assert casadi_name(text) == expected
+
+
+def test_a_flow_of_a_hyphenated_system_compiles_and_keeps_its_name() -> None:
+    x, v = sp.symbols("x v")
+    flow = StratumFlow("top-001.v2_S1", [x], [v], sp.Matrix([v]))
+    assert flow.name == "top-001.v2_S1"
+    assert flow(np.array([0.0]), np.array([2.0]), 0.25)[0] == pytest.approx(0.5, abs=1e-15)

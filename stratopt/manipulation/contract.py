@@ -71,7 +71,6 @@ provides, with exactly these signatures:
 
 from __future__ import annotations
 
-import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from functools import cached_property
@@ -106,14 +105,6 @@ def stratum_label(assignment: Mapping[str, str]) -> str:
     sub = sep.join(fingers) or "0"
     sup = sep.join(assignment[f] for f in fingers)
     return f"S{sub}_{sup}" if sup else f"S{sub}"
-
-
-def system_name(name: str) -> str:
-    """A model's name as its systems' name, which names their compiled functions (as a stratum
-    label does): runs of other characters than letters and digits become one ``_``, and a name
-    that does not start with a letter gets ``m_`` (``top-001`` -> ``top_001``)."""
-    safe = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
-    return safe if safe[:1].isalpha() else f"m_{safe}"
 
 
 def display_label(stratum: str) -> str:
@@ -310,7 +301,7 @@ class RelocationModel(ABC):
             contacts,
             self.generated_strata,
             self.parameters,
-            name=system_name(self.name) + ("_check" if checked else ""),
+            name=self.name + ("_check" if checked else ""),
             source=self.source,
         )
 

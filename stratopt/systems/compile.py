@@ -14,6 +14,7 @@ Only expressions built by stratopt itself reach these functions (user text is pa
 from __future__ import annotations
 
 import functools
+import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -149,7 +150,7 @@ def casadi_function(
             for i in range(mat.shape[0])
         ]
         outs.append(ca.blockcat(rows) if rows and rows[0] else ca.SX(*mat.shape))
-    return ca.Function(name, groups, outs, list(input_names), list(output_names))
+    return ca.Function(casadi_name(name), groups, outs, list(input_names), list(output_names))
 
 
 def to_numpy(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> Callable[..., list]:
@@ -160,6 +161,16 @@ def to_numpy(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> Callable
     the caller broadcasts them).
     """
     return sp.lambdify(list(symbols), list(exprs), modules="numpy", cse=True)
+
+
+def casadi_name(text: str) -> str:
+    """``text`` as the name of a CasADi function, which must be an identifier: every run of
+    characters other than letters and digits becomes one ``_``, and ``m_`` is put in front of a
+    name that does not start with a letter (``top-001_S1`` -> ``top_001_S1``, ``3d-walker`` ->
+    ``m_3d_walker``). System and stratum names come from run and problem names, which may hold
+    hyphens and dots."""
+    safe = re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_")
+    return safe if safe[:1].isalpha() else f"m_{safe}"
 
 
 class BufferedFunction:

@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.errors import LimitError, NumericalError
-from stratopt.systems.compile import BufferedFunction, to_casadi
+from stratopt.systems.compile import BufferedFunction, casadi_name, to_casadi
 
 RK4_SUBSTEPS = 256
 """RK4 steps per block."""
@@ -54,12 +54,12 @@ class StratumFlow:
         f = ca.vertcat(*[to_casadi(dynamics[i], smap) for i in range(n)]) if n else ca.SX(0, 1)
         self.name = name
         self.n, self.m = n, m
-        self.rhs = ca.Function(f"{name}_rhs", [x, u], [f])
+        self.rhs = ca.Function(casadi_name(f"{name}_rhs"), [x, u], [f])
         self._build_block()
 
     def _build_block(self) -> None:
         """The RK4 block ``(x, [u; h]) -> x(RK4_SUBSTEPS h)`` from :attr:`rhs` (CasADi only)."""
-        name, n, m = self.name, self.n, self.m
+        name, n, m = casadi_name(self.name), self.n, self.m
         x = ca.SX.sym("x", n)
         u = ca.SX.sym("u", m)
         h = ca.SX.sym("h")
