@@ -82,6 +82,12 @@ def _turn(n: np.ndarray) -> np.ndarray:
     return np.array([-n[1], n[0]])
 
 
+def _fixed(value: float) -> str:
+    """``value`` with 6 decimals, never ``-0.000000`` (a fitted normal's zero component is +-1e-17
+    from one integrator to another)."""
+    return f"{round(float(value), 6) + 0.0:.6f}"
+
+
 def _and(items) -> str:
     """``"a"``, ``"a and b"``, ``"a, b and c"``."""
     items = [str(i) for i in items]
@@ -430,7 +436,7 @@ class RegraspSteps(RelocationSteps):
             f"finger {finger} scanned face {face}: {placed} gait points, corner {cname} bisected "
             f"by {len(probes)} probes (bracket {abs(hi - lo):.2e}); line "
             + (
-                f"n = ({e.normal[0]:.6f}, {e.normal[1]:.6f}), offset {e.offset:.6f}"
+                f"n = ({_fixed(e.normal[0])}, {_fixed(e.normal[1])}), offset {_fixed(e.offset)}"
                 if e
                 else "not fitted (fewer than 2 contacts)"
             )
