@@ -17,9 +17,9 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 ``stratopt.api``           the Python API (the names below), over ``stratopt.pipeline``
 ``stratopt.cli``           the ``stratopt`` command
 
-Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs``, ``stratopt.cache``
-and ``stratopt._dop853`` (SciPy's DOP853 without the rest of ``scipy.integrate``); they import
-nothing above ``systems``.
+Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs``, ``stratopt.cache``,
+``stratopt._dop853`` (SciPy's DOP853 without the rest of ``scipy.integrate``) and
+``stratopt.forked`` (figures drawn in a forked worker); they import nothing above ``systems``.
 
 The Python API (:mod:`stratopt.api`, docs/python_api.md)::
 

@@ -41,10 +41,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""
 
-BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache", "_dop853")
+BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache", "_dop853", "forked")
 """Packages beside the layers: the package root (its version and this list), exception types,
-atomic writes, bounded reading of input files, the disk cache and SciPy's DOP853 loaded without
-the rest of ``scipy.integrate``."""
+atomic writes, bounded reading of input files, the disk cache, SciPy's DOP853 loaded without
+the rest of ``scipy.integrate``, and output work in a forked worker process."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)

@@ -761,47 +761,57 @@ def write_outputs(
         write_plan(tmp, timing=True)
     if outputs == OUTPUT_PLAN:
         return directory
+    from stratopt.forked import ForkedWork
     from stratopt.report.html import write_html_report
     from stratopt.report.plots import plot_gait, plot_path
     from stratopt.report.summary import run_report
+    from stratopt.timing.plots import plot_limits
 
     with atomic_directory(directory) as tmp:
         write_plan(tmp, timing=False)  # _write_retiming writes the timing files
         pts = outcome.path.points
         axes = (0, 1) if len(plan.state_names) > 1 else (0, 0)
-        plot_path(
-            tmp / "path.png",
-            outcome.simulation.samples,
-            np.array(plan.x0),
-            [p.desired for p in pts],
-            [p.reached for p in pts],
-            [p.kind for p in pts],
-            axes,
-            plan.state_names,
-            f"{plan.name}: {plan.status}",
-        )
-        if outcome.system.contacts:
-            plot_gait(
-                tmp / "gait.png",
-                outcome.simulation.times,
-                [s.stratum for s in plan.segments],
-                {n: st.contacts for n, st in outcome.system.strata.items()},
-                list(outcome.system.contacts),
-                {c: (v.label or c) for c, v in outcome.system.contacts.items()},
-                plan.name,
+
+        def draw_beside() -> None:
+            """timing.png and path.png, drawn in a worker process beside the rest (forked)."""
+            if outcome.retiming is not None:
+                plot_limits(tmp / "timing.png", traj, outcome.retiming.limits, plan.name)
+            plot_path(
+                tmp / "path.png",
+                outcome.simulation.samples,
+                np.array(plan.x0),
+                [p.desired for p in pts],
+                [p.reached for p in pts],
+                [p.kind for p in pts],
+                axes,
+                plan.state_names,
+                f"{plan.name}: {plan.status}",
             )
-        extra = ""
-        if outcome.retiming is not None:
-            extra = _write_retiming(outcome, tmp, traj, timing_text)
+
         figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
         if outcome.retiming is not None:
             figures.append("timing.png")
-        if outcome.drawing is not None and outputs == OUTPUT_ALL:
-            from stratopt.report.animate import animate_outcome
+        with ForkedWork(draw_beside, "timing.png and path.png"):
+            if outcome.system.contacts:
+                plot_gait(
+                    tmp / "gait.png",
+                    outcome.simulation.times,
+                    [s.stratum for s in plan.segments],
+                    {n: st.contacts for n, st in outcome.system.strata.items()},
+                    list(outcome.system.contacts),
+                    {c: (v.label or c) for c, v in outcome.system.contacts.items()},
+                    plan.name,
+                )
+            extra = ""
+            if outcome.retiming is not None:
+                extra = _write_retiming(outcome, tmp, traj, timing_text, draw=False)
+            if outcome.drawing is not None and outputs == OUTPUT_ALL:
+                from stratopt.report.animate import animate_outcome
 
-            animate_outcome(outcome, tmp / "animation.gif")
-            figures.append("animation.gif")
-        write_text_atomic(tmp / "report.md", run_report(outcome, figures) + extra)
+                animate_outcome(outcome, tmp / "animation.gif")
+                figures.append("animation.gif")
+            write_text_atomic(tmp / "report.md", run_report(outcome, figures) + extra)
+        # after the worker: the HTML report embeds the figures
         write_html_report(tmp / "report.md")
     return directory
 
@@ -845,12 +855,17 @@ def _worst(violation: dict[str, float]) -> str:
 
 
 def _write_retiming(
-    outcome: SolveOutcome, tmp: Path, traj=None, timing_text: str | None = None
+    outcome: SolveOutcome,
+    tmp: Path,
+    traj=None,
+    timing_text: str | None = None,
+    draw: bool = True,
 ) -> str:
-    """timed_trajectory.csv, timing.png, timing.json; returns the report's timing section.
+    """timed_trajectory.csv, timing.json and (``draw``) timing.png; returns the report's timing
+    section.
 
     ``traj``: the samples of :func:`retimed_samples`, ``timing_text``: timing.json's text, when
-    the caller already has them.
+    the caller already has them; ``draw=False`` when the caller draws timing.png itself.
     """
     from stratopt.timing.compare import compare_uniform_scaling
     from stratopt.timing.plots import plot_limits
@@ -866,7 +881,8 @@ def _write_retiming(
     if timing_text is None:
         timing_text = dumps_json(finite_or_none(timing.summary()))
     write_text_atomic(tmp / "timing.json", timing_text)
-    plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)
+    if draw:
+        plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)
     violation = traj.max_relative_violation(timing.limits)
     lines = [
         "",

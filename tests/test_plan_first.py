@@ -10,6 +10,7 @@ import pytest
 
 import stratopt
 from stratopt import pipeline
+from stratopt.errors import StratoptError
 from stratopt.io import MARKER_NAME
 
 from .conftest import CONFIGS, run_cli
@@ -38,24 +39,34 @@ def test_outputs_plan_writes_the_same_plan_bytes_and_nothing_else(tmp_path: Path
         assert (plan_only / name).read_bytes() == (full / name).read_bytes(), name
 
 
-def test_the_plan_is_committed_before_the_figures(unicycle_plan, tmp_path, monkeypatch) -> None:
-    """A failure while drawing leaves the new plan files, and no report of another plan."""
+@pytest.mark.parametrize("serial", ["1", "0"])
+def test_the_plan_is_committed_before_the_figures(
+    unicycle_plan, tmp_path, monkeypatch, serial
+) -> None:
+    """A failure while drawing leaves the new plan files, and no report of another plan; drawn in
+    this process (serial) or in the forked worker (its error is raised here)."""
+    from stratopt.forked import SERIAL_ENV, forking
+
+    monkeypatch.setenv(SERIAL_ENV, serial)
+    if serial == "0" and not forking():
+        pytest.skip("no forked worker on this platform")
     out = tmp_path / "run"
     unicycle_plan.save(out)  # a previous complete result set
     assert _files(out) >= REPORT_FILES
-    seen: list[set[str]] = []
+    seen = tmp_path / "seen.txt"  # written by the worker too
 
     def failing_plot(*_args, **_kwargs):
-        seen.append(_files(out))
+        seen.write_text(" ".join(sorted(_files(out))))
         raise RuntimeError("the figure failed")
 
     import stratopt.report.plots as plots
 
     monkeypatch.setattr(plots, "plot_path", failing_plot)
     again = stratopt.Planner(stratopt.load_run(CONFIGS / "unicycle.yaml")).plan({"y": 0.5})
-    with pytest.raises(RuntimeError, match="the figure failed"):
+    expected = RuntimeError if serial == "1" else StratoptError
+    with pytest.raises(expected, match="the figure failed"):
         again.save(out)
-    assert seen == [PLAN_FILES]  # while the figures were drawn: the new plan, nothing stale
+    assert seen.read_text() == " ".join(sorted(PLAN_FILES))  # the new plan, nothing stale
     assert _files(out) == PLAN_FILES
     data = json.loads((out / "plan.json").read_text(encoding="utf-8"))
     assert data["waypoints"][-1]["state"] == [0.0, 0.5, 0.0]
