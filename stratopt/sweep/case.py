@@ -71,9 +71,14 @@ _PLAN_STATUS_EXIT = {CONVERGED: EXIT_OK, "refine_failed": EXIT_REFINE_FAILED}
 
 
 def single_threaded() -> None:
-    """Limit BLAS/OpenMP to one thread in this process (keeps values the user set)."""
+    """Limit BLAS/OpenMP to one thread in this process, and draw the figures in it, not in a
+    forked worker (:data:`stratopt.forked.SERIAL_ENV`): the sweep's workers already use the
+    cores. Keeps values the user set."""
+    from stratopt.forked import SERIAL_ENV
+
     for name in THREAD_VARIABLES:
         os.environ.setdefault(name, _SINGLE_THREAD)
+    os.environ.setdefault(SERIAL_ENV, "1")
 
 
 def prepare_worker() -> None:
