@@ -47,6 +47,15 @@ WARM_BARRIER_MU_INIT = 1e-8
 """IPOPT ``mu_init`` for a warm start (the LS plan is close: start near the central path's end)."""
 WARM_BARRIER_PUSH = 1e-8
 """IPOPT bound and slack push/frac for a warm start (keep the guess instead of pushing it inward)."""
+DEFAULT_COARSE_START = 16
+"""Pieces of the coarse pre-solve of a warm effort refinement (``coarse_start``)."""
+COARSE_START_INTERVALS = 8
+"""Intervals per coarse piece in that pre-solve."""
+COARSE_START_STEP_FACTOR = 10.0
+"""The pre-solve's RK4 step is this times ``max_step`` (it only gives a guess)."""
+COARSE_START_MIN_RATIO = 4
+"""The pre-solve runs only when the plan has at least this many segments per coarse piece (a
+plan already about as coarse gains nothing from it and pays a second NLP)."""
 DEFAULT_IPOPT_TOL = 1e-10
 DEFAULT_CONSTRAINT_TOLERANCE = 1e-12
 DEPENDENT_ROW_RTOL = 1e-10
@@ -179,6 +188,16 @@ class RefinementOptions:
         imposed at both ends of a phase whose strata conserve a quantity (no slip keeps a tip in
         contact fixed): the earlier point already fixes it. The re-simulation still checks every
         component of every end point.
+    coarse_start : int or None
+        Warm effort refinements: before the NLP, solve the same problem on the plan's coarse plan
+        of about this many pieces (:func:`stratopt.refine.refine.coarse_start`: each piece runs
+        the plan's average input, a low-pass of the LS plan; node states at the LS plan's states
+        at the cuts; ``COARSE_START_INTERVALS`` intervals per piece, an RK4 step
+        ``COARSE_START_STEP_FACTOR`` times ``max_step``) and start the NLP from that solution's
+        inputs. Only where the plan has at least ``COARSE_START_MIN_RATIO`` segments per coarse
+        piece; None never. The LS plan's bracket motions steer IPOPT into worse local optima of
+        the effort (measured on 50 seeded kinematic-car goals: within 2 % of a dense multistart
+        optimum on 39 from the LS plan, on 47 from the coarse start); its averaged inputs do not.
     warm_barrier : bool
         For ``initial="warm"``, IPOPT's warm-start barrier settings (``mu_init`` =
         WARM_BARRIER_MU_INIT, bound and slack push/frac = WARM_BARRIER_PUSH) in a solver of their
@@ -219,6 +238,7 @@ class RefinementOptions:
     max_wall_time: float = DEFAULT_MAX_WALL_TIME
     tolerance: float = DEFAULT_IPOPT_TOL
     constraint_tolerance: float = DEFAULT_CONSTRAINT_TOLERANCE
+    coarse_start: int | None = DEFAULT_COARSE_START
     warm_barrier: bool = True
     free_contact_rows: bool = True
     relax_dependent_goals: bool = False
@@ -270,6 +290,12 @@ class RefinementOptions:
             or self.coarse_mesh < 1
         ):
             raise bad("coarse_mesh", "None or an integer >= 1")
+        if self.coarse_start is not None and (
+            isinstance(self.coarse_start, bool)
+            or not isinstance(self.coarse_start, int)
+            or self.coarse_start < 1
+        ):
+            raise bad("coarse_start", "None or an integer >= 1")
         if self.objective == "time" and not self.time_limits()[0]:
             raise bad(
                 "limits",
@@ -335,6 +361,16 @@ class RefinementOptions:
         if self.hold_time is None:
             return self.objective in ("effort", "smooth")
         return self.hold_time
+
+    def coarse_start_applies(self, n_segments: int, n_pieces: int) -> bool:
+        """Whether a warm start of a plan of ``n_segments`` segments is first solved on its coarse
+        plan of ``n_pieces`` pieces (``coarse_start``): objective ``effort`` and at least
+        ``COARSE_START_MIN_RATIO`` segments per piece."""
+        return (
+            self.objective == "effort"
+            and self.coarse_start is not None
+            and n_segments >= COARSE_START_MIN_RATIO * n_pieces
+        )
 
     @property
     def compacts(self) -> bool:

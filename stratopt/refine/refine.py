@@ -33,6 +33,7 @@ as the plan's re-simulation.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,6 +44,8 @@ from stratopt.errors import StratoptError
 from stratopt.plan import Segment
 from stratopt.refine.nlp import ShootingNLP, get_nlp
 from stratopt.refine.options import (
+    COARSE_START_INTERVALS,
+    COARSE_START_STEP_FACTOR,
     COMPACT_DURATION_FLOOR,
     CONTACT_CHECK_TOLERANCE,
     INITIAL_GUESSES,
@@ -159,6 +162,13 @@ class RefineResult:
     the limits (``sum_i tau(w_i)``, what TOPPRA retiming gives); ``minimum_time_before`` the
     same for the LS plan."""
     minimum_time_before: float | None = None
+    coarse_start_pieces: int = 0
+    """Pieces of the coarse pre-solve that gave the initial guess (0: none ran,
+    :func:`coarse_start`)."""
+    coarse_start_iterations: int = 0
+    """IPOPT iterations of that pre-solve (included in ``iterations``)."""
+    coarse_start_status: str = ""
+    """IPOPT's status of that pre-solve ("" when none ran)."""
 
     def summary(self, include_times: bool = True) -> dict:
         """JSON-ready summary (everything but the segments).
@@ -199,6 +209,9 @@ class RefineResult:
             "total_time": self.total_time,
             "minimum_time": self.minimum_time,
             "minimum_time_before": self.minimum_time_before,
+            "coarse_start_pieces": self.coarse_start_pieces,
+            "coarse_start_iterations": self.coarse_start_iterations,
+            "coarse_start_status": self.coarse_start_status,
         }
         if not include_times:
             for key in WALL_CLOCK_KEYS:
@@ -350,6 +363,164 @@ def coarse_plan(
             u = np.asarray(segments[a].u, dtype=float)
         out.append(Segment(segments[a].stratum, D, tuple(float(v) for v in u), segments[a].label))
     return out, cuts_list
+
+
+def coarse_path_constraints(
+    constraints: Sequence[PathConstraint], cuts: Sequence[int]
+) -> tuple[PathConstraint, ...]:
+    """Path constraints of a plan moved onto its coarse plan (:func:`coarse_plan`'s ``cuts``).
+
+    Piece ``j`` of the coarse plan runs the segments ``cuts[j] .. cuts[j+1] - 1``; a constraint on
+    the segments ``S`` applies to every piece that runs one of them (``segments=None``, every
+    segment, stays every piece).
+    """
+    out = []
+    for c in constraints:
+        if c.segments is None:
+            out.append(c)
+            continue
+        pieces = frozenset(
+            j
+            for j, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True))
+            if any(k in c.segments for k in range(a, b))
+        )
+        out.append(dataclasses.replace(c, segments=pieces))
+    return tuple(out)
+
+
+def _coarse_request(
+    plan: Sequence[Segment],
+    waypoints: Sequence[WaypointLike],
+    states: np.ndarray,
+    pieces: int,
+    path_constraints: Sequence[PathConstraint],
+) -> tuple[list[Segment], list[WaypointLike], np.ndarray, tuple[PathConstraint, ...]]:
+    """A refinement request moved onto the plan's coarse plan (:func:`coarse_plan`).
+
+    ``states`` are the plan's states at its boundaries (``len(plan) + 1`` rows). Returns the
+    coarse segments, the waypoints at the coarse boundaries (described points sit on cuts; other
+    points, inserted by the segmenter, move to the nearest cut at or before them), the plan's
+    states at the cuts and the path constraints on the coarse pieces.
+    """
+    ends = [int(w.segment_end) for w in waypoints]
+    kept = [e for w, e in zip(waypoints, ends, strict=True) if w.kind == "described"]
+    segments, cuts = coarse_plan(plan, kept, pieces)
+    moved: list[WaypointLike] = [
+        _at(w, int(np.searchsorted(cuts, e, side="right")) - 1)
+        for w, e in zip(waypoints, ends, strict=True)
+    ]
+    return segments, moved, states[cuts], coarse_path_constraints(path_constraints, cuts)
+
+
+def _node_states(boundary: np.ndarray, intervals: int, x0: np.ndarray) -> np.ndarray:
+    """Multiple-shooting node states from states at the segment boundaries, linear in between.
+
+    Node ``kN + j`` gets ``b_k + j / N (b_{k+1} - b_k)``; node 0 is ``x0``.
+    """
+    frac = np.arange(intervals)[:, None] / intervals
+    inner = [a + frac * (b - a) for a, b in zip(boundary[:-1], boundary[1:], strict=True)]
+    out = np.vstack([*inner, boundary[-1:]])
+    out[0] = x0
+    return out
+
+
+def resample_inputs(
+    source: Sequence[Segment], target: Sequence[Segment], intervals: int
+) -> list[np.ndarray]:
+    """The inputs of plan ``source`` on the mesh of ``target`` (``intervals`` per segment).
+
+    Interval ``j`` of segment ``k`` of ``target`` spans ``[t_k + j T_k / N, t_k + (j + 1) T_k /
+    N]``; it gets ``source``'s input at the interval's midpoint (the segment of ``source`` whose
+    time span holds it; the last one past its end). Returns one ``N x m`` array per segment of
+    ``target``.
+    """
+    ends = np.cumsum([s.duration for s in source])
+    inputs = np.array([s.u for s in source], dtype=float)
+    start = np.concatenate([[0.0], np.cumsum([s.duration for s in target])])
+    out = []
+    for k, seg in enumerate(target):
+        mids = start[k] + (np.arange(intervals) + 0.5) * seg.duration / intervals
+        idx = np.minimum(np.searchsorted(ends, mids, side="right"), len(source) - 1)
+        out.append(inputs[idx])
+    return out
+
+
+@dataclass
+class CoarseStart:
+    """Outcome of :func:`coarse_start`: the coarse solution and what it cost.
+
+    ``segments`` is the coarse NLP's solution as a plan (``COARSE_START_INTERVALS`` intervals per
+    coarse piece) and ``inputs`` the same as arrays, or both None when IPOPT did not converge (the
+    LS plan is then the initial guess, and ``status`` says why).
+    """
+
+    pieces: int
+    status: str
+    iterations: int
+    solve_time: float
+    build_time: float
+    segments: list[Segment] | None = None
+    inputs: list[np.ndarray] | None = None
+
+
+def coarse_start(
+    system: StratifiedSystem,
+    plan: Sequence[Segment],
+    waypoints: Sequence[WaypointLike],
+    states: np.ndarray,
+    x0: np.ndarray,
+    goal_states: Sequence[np.ndarray],
+    options: RefinementOptions,
+    path_constraints: Sequence[PathConstraint] = (),
+) -> CoarseStart | None:
+    """Solve the refinement on the plan's coarse plan: the initial guess of the fine NLP.
+
+    The plan is re-cut into about ``options.coarse_start`` pieces (:func:`coarse_plan`: every
+    stratum switch and waypoint kept, each piece running the plan's average input ``sum u_k T_k /
+    sum T_k``, a low-pass of the LS plan that drops its bracket motions), the node states start at
+    the plan's ``states`` at the cuts (linear in between), and the same objective and constraints
+    are solved with ``COARSE_START_INTERVALS`` intervals per piece, fixed durations and an RK4
+    step ``COARSE_START_STEP_FACTOR`` times ``options.max_step`` (a guess needs no more). The
+    fine NLP then starts from this solution's inputs sampled on its own mesh
+    (:func:`resample_inputs`); nothing here is re-simulated.
+
+    Returns None (no pre-solve) unless ``options.coarse_start_applies``: objective ``effort`` and
+    at least ``COARSE_START_MIN_RATIO`` plan segments per coarse piece.
+    """
+    if options.coarse_start is None:
+        return None
+    segments, moved, node_guess, coarse_paths = _coarse_request(
+        plan, waypoints, states, options.coarse_start, path_constraints
+    )
+    if not options.coarse_start_applies(len(plan), len(segments)):
+        return None
+    copts = options.replace(
+        intervals_per_segment=COARSE_START_INTERVALS,
+        max_step=options.max_step * COARSE_START_STEP_FACTOR,
+        durations="fixed",
+        coarse_mesh=None,
+    )
+    structure = build_structure(system, segments, moved, copts, coarse_paths)
+    nlp, cached = get_nlp(system, structure, copts)
+    build_time = 0.0 if cached else nlp.build_time
+    durations = np.array([s.duration for s in segments])
+    N = COARSE_START_INTERVALS
+    warm_inputs = [np.tile(np.asarray(s.u, dtype=float), (N, 1)) for s in segments]
+    warm_states = _node_states(node_guess, N, x0)
+    z_warm = nlp.pack(warm_inputs, warm_states, durations)
+    w_e, w_r, w_s = objective_weights(copts)
+    selection = nlp.select_pieces(warm_states)
+    p = nlp.parameters(x0, goal_states, durations, z_warm, w_e, w_r, selection, w_s)
+    lbx, ubx, lbg, ubg = nlp.bounds(durations, copts)
+    if copts.relax_dependent_goals:
+        dependent = nlp.dependent_goal_rows(z_warm, p)
+        lbg[dependent], ubg[dependent] = -np.inf, np.inf
+    sol = nlp.solve(z_warm, p, lbx, ubx, lbg, ubg)
+    out = CoarseStart(len(segments), sol.ipopt_status, sol.iterations, sol.solve_time, build_time)
+    if sol.ipopt_success and np.all(np.isfinite(sol.z)):
+        out.segments = nlp.segments(sol.z, durations, [s.label for s in segments])
+        out.inputs = nlp.unpack(sol.z, durations)[0]
+    return out
 
 
 def stratum_sequence(segments: Sequence[Segment]) -> list[str]:
@@ -569,18 +740,12 @@ def refine_once(
     ls_sim = simulator.run(x0, original, check=False, ends_only=True)
     verify_time = time.perf_counter() - t_v
     node_guess = None
+    plan_states = ls_sim.boundary_states  # the LS plan's states at the boundaries of plan_segments
     if options.coarse_mesh is not None:
-        if path_constraints:
-            raise RefineInputError("refine: coarse_mesh cannot be combined with path constraints")
-        kept = [e for w, e in zip(waypoints, original_ends, strict=True) if w.kind == "described"]
-        plan_segments, cuts = coarse_plan(original, kept, options.coarse_mesh)
-        # described points sit on cuts; other points (inserted by the segmenter) move to the
-        # nearest cut at or before them
-        waypoints = [
-            _at(w, int(np.searchsorted(cuts, e, side="right")) - 1)
-            for w, e in zip(waypoints, original_ends, strict=True)
-        ]
-        node_guess = ls_sim.boundary_states[cuts]
+        plan_segments, waypoints, node_guess, path_constraints = _coarse_request(
+            original, waypoints, plan_states, options.coarse_mesh, path_constraints
+        )
+        plan_states = node_guess
     structure = build_structure(system, plan_segments, waypoints, options, path_constraints)
     constrained = [g.waypoint for g in structure.goals]
     if goals is None:
@@ -616,6 +781,14 @@ def refine_once(
 
     def result(status: str, message: str, **kw) -> RefineResult:
         segs = kw.pop("segments", original)
+        pre: CoarseStart | None = kw.pop("coarse_start", None)
+        if pre is not None:
+            message += (
+                f" (initial guess: the refinement on {pre.pieces} coarse pieces, IPOPT "
+                f"{pre.status} in {pre.iterations} iterations"
+                + ("" if pre.inputs is not None else "; the LS plan instead")
+                + ")"
+            )
         kept_time = 0.0
         if "simulation" not in kw:  # the kept LS plan: its checked, sampled re-simulation
             t_k = time.perf_counter()
@@ -657,6 +830,9 @@ def refine_once(
             total_time=float(sum(sg.duration for sg in segs)),
             minimum_time=timed(segs),
             minimum_time_before=timed(original),
+            coarse_start_pieces=pre.pieces if pre is not None else 0,
+            coarse_start_iterations=pre.iterations if pre is not None else 0,
+            coarse_start_status=pre.status if pre is not None else "",
             **sizes,
         )
 
@@ -681,11 +857,8 @@ def refine_once(
     warm_inputs = [np.tile(np.asarray(s.u, dtype=float), (N, 1)) for s in plan_segments]
     if node_guess is None:
         warm_states = nlp.rollout(x0, warm_inputs, durations)
-    else:  # the LS plan's states at the coarse boundaries, linear in between (multiple shooting)
-        frac = np.arange(N)[:, None] / N
-        inner = [a + frac * (b - a) for a, b in zip(node_guess[:-1], node_guess[1:], strict=True)]
-        warm_states = np.vstack([*inner, node_guess[-1:]])
-        warm_states[0] = x0
+    else:
+        warm_states = _node_states(node_guess, N, x0)
     z_warm = nlp.pack(warm_inputs, warm_states, durations)
     z0 = initial_guess(
         nlp,
@@ -698,6 +871,23 @@ def refine_once(
         options.noise_scale,
         seed,
     )
+    coarse: CoarseStart | None = None
+    if initial == "warm" and options.coarse_start is not None:
+        coarse = coarse_start(
+            system,
+            plan_segments,
+            waypoints,
+            plan_states,
+            x0,
+            goal_states,
+            options,
+            path_constraints,
+        )
+    if coarse is not None:
+        build_time += coarse.build_time
+        if coarse.inputs is not None:
+            fine = resample_inputs(coarse.segments, plan_segments, N)
+            z0 = nlp.pack(fine, nlp.rollout(x0, fine, durations), durations)
     selection = nlp.select_pieces(warm_states)
     w_e, w_r, w_s = objective_weights(options)
     p = nlp.parameters(x0, goal_states, durations, z_warm, w_e, w_r, selection, w_s)
@@ -713,11 +903,12 @@ def refine_once(
     sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg)
     solved = {
         "ipopt_status": sol.ipopt_status,
-        "iterations": sol.iterations,
+        "iterations": sol.iterations + (coarse.iterations if coarse else 0),
         "objective": sol.objective,
-        "solve_time": sol.solve_time,
+        "solve_time": sol.solve_time + (coarse.solve_time if coarse else 0.0),
         "relaxed_goal_components": relaxed,
         "path_min_warm": path_min,
+        "coarse_start": coarse,
     }
     if not np.all(np.isfinite(sol.z)):
         return result(
