@@ -69,8 +69,15 @@ VARIANTS = (
     "refine_time",
     "peer",
 )
-SAME_TIME_RTOL = 1e-9
-"""Plans whose total times agree to this (relatively) share the reference (and get a gap)."""
+SAME_TIME_RTOL = 1e-6
+"""Plans whose total times agree to this (relatively) share the reference (and get a gap).
+
+Compaction merges consecutive intervals of one direction, ``(u_a, T_a)`` and ``(c u_a, T_b)``,
+into ``(u_a, T_a + c T_b)``: the same path, its time moved by ``(c - 1) T_b`` (measured up to
+4.4e-8 of the total on the kinematic-car references). A driftless plan's effort at total time
+``T (1 + eps)`` is that of its time scaling at ``T`` divided by ``1 + eps``, so a gap between
+plans whose times differ by ``eps`` is off by about ``eps``: 1e-6 is far below the 2 % target,
+and plans of really another time (the step-rule and one-pass LS plans) differ by far more."""
 TIME_INTERVALS = 1
 """Intervals per segment of the time objective (each interval is run rest to rest: one per LS
 segment keeps the stops of the LS plan)."""
@@ -354,7 +361,9 @@ def _reference(k, starts, system, x0, goal, ropts, opts, bounds=()) -> VariantRe
     mesh = [
         sample_on_mesh(s, opts.reference_intervals, opts.reference_min_per_visit) for s in starts
     ]
-    dense = ropts.replace(intervals_per_segment=1)
+    # the reference is the multistart of its own starts only (no coarse pre-solve of the warm
+    # ones: that is the refinement under test)
+    dense = ropts.replace(intervals_per_segment=1, coarse_start=None)
     best = None
     iterations = 0
     guesses = [(m, "warm", 0) for m in mesh]

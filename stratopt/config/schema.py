@@ -73,6 +73,8 @@ default tolerance, so dropping one moves the end point by less than that at unit
 MAX_LIFT_DURATION = 100.0
 """Longest lift (seconds): as long as the longest LS segment (planning.ls.MAX_SEGMENT_DURATION)."""
 DEFAULT_INTERVALS_PER_SEGMENT = 2
+DEFAULT_COARSE_START = 16
+"""Pieces of the coarse pre-solve of a warm effort refinement (stratopt.refine.options)."""
 
 _NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 _IDENTIFIER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -411,6 +413,8 @@ class RefineOptions(StrictModel):
     """With durations: free, keep the time of every described point (default: true for effort and smooth, false for time and closeness)."""
     coarse_mesh: Annotated[int, Field(strict=True, ge=1)] | None = None
     """Compaction of long plans: re-cut the LS plan into about this many pieces (every stratum switch and waypoint kept, average inputs, the LS states at the cuts as the start of the node states) and refine that instead."""
+    coarse_start: Annotated[int, Field(strict=True, ge=1)] | None = DEFAULT_COARSE_START
+    """Objective effort from the warm start: first solve the refinement on the LS plan re-cut into about this many pieces (each running the plan's average input, a low-pass of the LS plan), then the full NLP from that solution; only when the plan has at least 4 segments per piece (null: never). The LS plan's own bracket motions lead IPOPT into worse local optima of the effort."""
     compact: StrictBool | None = None
     """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT

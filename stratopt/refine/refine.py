@@ -479,10 +479,14 @@ def coarse_start(
     stratum switch and waypoint kept, each piece running the plan's average input ``sum u_k T_k /
     sum T_k``, a low-pass of the LS plan that drops its bracket motions), the node states start at
     the plan's ``states`` at the cuts (linear in between), and the same objective and constraints
-    are solved with ``COARSE_START_INTERVALS`` intervals per piece, fixed durations and an RK4
-    step ``COARSE_START_STEP_FACTOR`` times ``options.max_step`` (a guess needs no more). The
-    fine NLP then starts from this solution's inputs sampled on its own mesh
-    (:func:`resample_inputs`); nothing here is re-simulated.
+    are solved with ``COARSE_START_INTERVALS`` intervals per piece, fixed durations, an RK4
+    step ``COARSE_START_STEP_FACTOR`` times ``options.max_step`` (a guess needs no more) and
+    IPOPT's default barrier settings (the averaged plan is no near-optimal point to keep; with the
+    warm-start settings 47 instead of 48 of the 50 seeded kinematic-car goals came within 2 % of
+    the reference). The fine NLP then starts from this solution's inputs sampled on its own mesh
+    (:func:`resample_inputs`, node states rolled out under the fine NLP's RK4) with the warm-start
+    settings; its reference ``z_warm`` (the regularisation term) stays the LS plan, so the NLP
+    solved is the one the cold starts solve. Nothing here is re-simulated.
 
     Returns None (no pre-solve) unless ``options.coarse_start_applies``: objective ``effort`` and
     at least ``COARSE_START_MIN_RATIO`` plan segments per coarse piece.
@@ -499,6 +503,7 @@ def coarse_start(
         max_step=options.max_step * COARSE_START_STEP_FACTOR,
         durations="fixed",
         coarse_mesh=None,
+        warm_barrier=False,
     )
     structure = build_structure(system, segments, moved, copts, coarse_paths)
     nlp, cached = get_nlp(system, structure, copts)

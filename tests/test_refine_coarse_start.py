@@ -1,0 +1,115 @@
+"""The coarse start of a warm effort refinement (``RefinementOptions.coarse_start``).
+
+The LS plan of a kinematic-car goal (about 100 segments of bracket motions) is a poor guess for
+the effort: IPOPT from it ends in worse local optima. The coarse start solves the refinement on
+the LS plan low-passed onto about 16 pieces first; the warm refinement must then be within 2 %
+of a multistart on the same NLP, where the plain LS guess is not. Every claim about a plan is
+checked by the independent re-simulation (SciPy DOP853).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from stratopt.compare.runner import sample_goals, state_bound_constraints
+from stratopt.config import load_run
+from stratopt.config.schema import DEFAULT_COARSE_START, RefineOptions
+from stratopt.pipeline import build_planner, build_system
+from stratopt.plan import PlanWaypoint, Segment
+from stratopt.refine import PathConstraint, RefineInputError, RefinementOptions, effort, refine
+from stratopt.refine.options import COARSE_START_MIN_RATIO
+from stratopt.refine.options import DEFAULT_COARSE_START as OPTIONS_COARSE_START
+from stratopt.refine.refine import coarse_path_constraints, resample_inputs
+from tests.conftest import CONFIGS
+
+GAP = 0.02
+"""The comparison's target: effort within 2 % of the best optimum found."""
+CAR_GOALS = (15, 18)
+"""Seeded goals of configs/compare/kinematic_car.yaml where IPOPT from the LS plan itself ends in
+a worse local optimum (measured: +58 % and +23 % over the dense reference)."""
+TARGET = 1e-9
+
+
+@pytest.fixture(scope="module")
+def car():
+    """The car comparison's system, options and the iterated LS plans of ``CAR_GOALS``."""
+    run = load_run(CONFIGS / "compare" / "kinematic_car.yaml")
+    system, _ = build_system(run.problem)
+    setup = build_planner(run, system)
+    goals = sample_goals(run, system, setup.bottom)
+    x0 = np.asarray(run.start, dtype=float)
+    options = RefinementOptions(
+        intervals_per_segment=run.refine.intervals_per_segment, objective="effort"
+    )
+    bounds = state_bound_constraints(system, dict(run.compare.state_bounds))
+    plans = {}
+    for k in CAR_GOALS:
+        res = setup.planner.solve(x0, goals[k], setup.executor, 1e-9, run.planner.max_iterations)
+        plans[k] = (goals[k], list(res.segments))
+    return system, x0, options, bounds, plans
+
+
+def _refine(car, k, options, initial="warm", seed=0):
+    system, x0, _, bounds, plans = car
+    goal, plan = plans[k]
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    res = refine(
+        plan, system, x0, wps, options, initial=initial, seed=seed, path_constraints=bounds
+    )
+    assert res.success and res.residual_after <= TARGET, res.message
+    return res
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", CAR_GOALS)
+def test_warm_effort_refinement_is_near_a_multistart_optimum(car, k):
+    _, _, options, _, plans = car
+    best = min(
+        effort(_refine(car, k, options, initial, seed).segments)
+        for initial, seed in (("zeros", 0), ("noise", k), ("noise", k + 1))
+    )
+    warm = _refine(car, k, options)
+    assert warm.coarse_start_pieces > 0 and warm.coarse_start_status == "Solve_Succeeded"
+    assert warm.iterations >= warm.coarse_start_iterations > 0
+    assert "coarse pieces" in warm.message
+    assert effort(warm.segments) <= best * (1 + GAP)
+    assert effort(warm.segments) <= effort(plans[k][1])  # never worse than the LS plan
+    # the plain LS guess (no coarse start) lands in a worse optimum on these goals
+    plain = _refine(car, k, options.replace(coarse_start=None))
+    assert plain.coarse_start_pieces == 0
+    assert effort(plain.segments) > best * (1 + GAP)
+
+
+def test_coarse_start_runs_only_where_it_coarsens():
+    options = RefinementOptions(objective="effort", coarse_start=4)
+    assert options.coarse_start_applies(4 * COARSE_START_MIN_RATIO, 4)
+    assert not options.coarse_start_applies(4 * COARSE_START_MIN_RATIO - 1, 4)
+    assert not options.replace(objective="closeness").coarse_start_applies(100, 4)
+    assert not options.replace(coarse_start=None).coarse_start_applies(100, 4)
+    for bad in (0, True, 2.5):
+        with pytest.raises(RefineInputError, match="coarse_start"):
+            RefinementOptions(coarse_start=bad)
+    assert RefineOptions().coarse_start == DEFAULT_COARSE_START == OPTIONS_COARSE_START
+
+
+def test_resample_inputs_takes_the_input_at_each_interval_midpoint():
+    source = [Segment("S", 1.0, (1.0, 0.0)), Segment("S", 2.0, (2.0, 0.0))]
+    target = [Segment("S", 0.5, (9.0, 9.0)), Segment("S", 2.5, (9.0, 9.0))]
+    out = resample_inputs(source, target, 2)
+    # midpoints 0.125, 0.375 | 1.125, 2.375 (the second target segment starts at 0.5)
+    assert [row[0] for row in out[0]] == [1.0, 1.0]
+    assert [row[0] for row in out[1]] == [2.0, 2.0]
+    out = resample_inputs(source, target, 5)  # midpoints 0.75 (source 0) and 1.25 (source 1)
+    assert [row[0] for row in out[1]] == [1.0, 2.0, 2.0, 2.0, 2.0]
+
+
+def test_path_constraints_move_onto_the_coarse_pieces():
+    x = sp.Symbol("x")
+    every = PathConstraint("all", (x,))
+    some = PathConstraint("some", (x,), frozenset({1, 4}))
+    cuts = [0, 3, 5, 8]  # pieces [0, 3), [3, 5), [5, 8)
+    out = coarse_path_constraints([every, some], cuts)
+    assert out[0].segments is None
+    assert out[1].segments == frozenset({0, 1})
