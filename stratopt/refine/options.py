@@ -166,7 +166,8 @@ class RefinementOptions:
         boundaries (:func:`stratopt.refine.refine.coarse_plan`, keeping every stratum switch and
         waypoint), each running the plan's average input, and start the node states at the plan's
         re-simulated states at the cuts; then refine with ``intervals_per_segment`` intervals per
-        piece. None refines the plan as it is.
+        piece. None refines the plan as it is. Path constraints move onto the pieces
+        (:func:`stratopt.refine.refine.coarse_path_constraints`).
     limits : Limits or None
         The problem's input limits (:class:`stratopt.timing.Limits`; a mapping ``{"velocity":
         {input: bound}, "acceleration": {input: bound}}`` is turned into one); required by the

@@ -10,6 +10,9 @@ Steps of :func:`refine`:
 4. the initial guess: ``warm`` (``z_warm``), or a cold start on the same NLP: ``zeros``
    (``z = 0``), ``linear`` (states interpolated linearly in time from ``x0`` through the goals,
    inputs 0), ``noise`` (``z ~ N(0, sigma^2)``, seeded); free durations start at the LS durations;
+   a warm start of objective ``effort`` on a long plan is first solved on the plan's coarse,
+   low-passed version (:func:`coarse_start`, ``options.coarse_start``) and the NLP starts from
+   that solution's inputs instead;
 5. IPOPT;
 6. the refined plan is re-simulated by :class:`~stratopt.simulate.HybridSimulator` (SciPy DOP853,
    rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4) on ``verify_system`` (default
