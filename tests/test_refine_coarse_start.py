@@ -86,6 +86,8 @@ def test_coarse_start_runs_only_where_it_coarsens():
     options = RefinementOptions(objective="effort", coarse_start=4)
     assert options.coarse_start_applies(4 * COARSE_START_MIN_RATIO, 4)
     assert not options.coarse_start_applies(4 * COARSE_START_MIN_RATIO - 1, 4)
+    assert not options.coarse_start_applies(5 * COARSE_START_MIN_RATIO - 1, 5)  # 5 pieces cut
+    assert not options.coarse_start_applies(4 * COARSE_START_MIN_RATIO - 1)  # before cutting
     assert not options.replace(objective="closeness").coarse_start_applies(100, 4)
     assert not options.replace(coarse_start=None).coarse_start_applies(100, 4)
     for bad in (0, True, 2.5):

@@ -363,15 +363,15 @@ class RefinementOptions:
             return self.objective in ("effort", "smooth")
         return self.hold_time
 
-    def coarse_start_applies(self, n_segments: int, n_pieces: int) -> bool:
+    def coarse_start_applies(self, n_segments: int, n_pieces: int | None = None) -> bool:
         """Whether a warm start of a plan of ``n_segments`` segments is first solved on its coarse
         plan of ``n_pieces`` pieces (``coarse_start``): objective ``effort`` and at least
-        ``COARSE_START_MIN_RATIO`` segments per piece."""
-        return (
-            self.objective == "effort"
-            and self.coarse_start is not None
-            and n_segments >= COARSE_START_MIN_RATIO * n_pieces
-        )
+        ``COARSE_START_MIN_RATIO`` segments per piece, counting at least ``coarse_start`` pieces
+        (``n_pieces=None``: the test before the coarse plan is cut)."""
+        if self.objective != "effort" or self.coarse_start is None:
+            return False
+        pieces = max(self.coarse_start, n_pieces or 0)
+        return n_segments >= COARSE_START_MIN_RATIO * pieces
 
     @property
     def compacts(self) -> bool:

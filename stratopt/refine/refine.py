@@ -494,7 +494,7 @@ def coarse_start(
     Returns None (no pre-solve) unless ``options.coarse_start_applies``: objective ``effort`` and
     at least ``COARSE_START_MIN_RATIO`` plan segments per coarse piece.
     """
-    if options.coarse_start is None:
+    if not options.coarse_start_applies(len(plan)):
         return None
     segments, moved, node_guess, coarse_paths = _coarse_request(
         plan, waypoints, states, options.coarse_start, path_constraints
