@@ -21,7 +21,7 @@ from stratopt.plan import PlanWaypoint, Segment
 from stratopt.refine import PathConstraint, RefineInputError, RefinementOptions, effort, refine
 from stratopt.refine.options import COARSE_START_MIN_RATIO
 from stratopt.refine.options import DEFAULT_COARSE_START as OPTIONS_COARSE_START
-from stratopt.refine.refine import coarse_path_constraints, resample_inputs
+from stratopt.refine.refine import LOW_PASS_STATUS, coarse_path_constraints, resample_inputs
 from tests.conftest import CONFIGS
 
 GAP = 0.02
@@ -79,6 +79,38 @@ def test_warm_effort_refinement_is_near_a_multistart_optimum(car, k):
     # the plain LS guess (no coarse start) lands in a worse optimum on these goals
     plain = _refine(car, k, options.replace(coarse_start=None))
     assert plain.coarse_start_pieces == 0
+    assert effort(plain.segments) > best * (1 + GAP)
+
+
+@pytest.mark.parametrize("k", [39])
+def test_short_plan_starts_from_the_low_passed_plan(k):
+    """A unicycle plan of 20 segments is too short for the coarse solve: its warm guess is the LS
+    plan averaged over 5 pieces, which reaches the multistart optimum where the LS plan does not
+    (seeded goal 39 of configs/compare/unicycle.yaml: +14 % from the LS plan)."""
+    run = load_run(CONFIGS / "compare" / "unicycle.yaml")
+    system, _ = build_system(run.problem)
+    setup = build_planner(run, system)
+    goal = sample_goals(run, system, setup.bottom)[k]
+    x0 = np.asarray(run.start, dtype=float)
+    plan = list(setup.planner.solve(x0, goal, setup.executor, 1e-9, 20).segments)
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    options = RefinementOptions(intervals_per_segment=4, objective="effort")
+
+    def solved(opts, initial="warm", seed=0):
+        res = refine(plan, system, x0, wps, opts, initial=initial, seed=seed)
+        assert res.success and res.residual_after <= TARGET, res.message
+        return res
+
+    best = min(
+        effort(solved(options, initial, seed).segments)
+        for initial, seed in (("zeros", 0), ("linear", 0), ("noise", k))
+    )
+    warm = solved(options)
+    assert warm.coarse_start_status == LOW_PASS_STATUS and warm.coarse_start_iterations == 0
+    assert warm.coarse_start_pieces == len(plan) // COARSE_START_MIN_RATIO
+    assert "averaged over" in warm.message
+    assert effort(warm.segments) <= best * (1 + GAP)
+    plain = solved(options.replace(coarse_start=None))
     assert effort(plain.segments) > best * (1 + GAP)
 
 

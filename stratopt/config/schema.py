@@ -414,7 +414,7 @@ class RefineOptions(StrictModel):
     coarse_mesh: Annotated[int, Field(strict=True, ge=1)] | None = None
     """Compaction of long plans: re-cut the LS plan into about this many pieces (every stratum switch and waypoint kept, average inputs, the LS states at the cuts as the start of the node states) and refine that instead."""
     coarse_start: Annotated[int, Field(strict=True, ge=1)] | None = DEFAULT_COARSE_START
-    """Objective effort from the warm start: first solve the refinement on the LS plan re-cut into about this many pieces (each running the plan's average input, a low-pass of the LS plan), then the full NLP from that solution; only when the plan has at least 4 segments per piece (null: never). The LS plan's own bracket motions lead IPOPT into worse local optima of the effort."""
+    """Objective effort from the warm start: first solve the refinement on the LS plan re-cut into about this many pieces (each running the plan's average input, a low-pass of the LS plan), then the full NLP from that solution; only when the plan has at least 4 segments per piece; a shorter plan of a system without contacts or path constraints starts from the LS plan averaged over a quarter as many pieces as it has segments (null: neither). The LS plan's own bracket motions lead IPOPT into worse local optima of the effort."""
     compact: StrictBool | None = None
     """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
     intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT

@@ -196,7 +196,9 @@ class RefinementOptions:
         at the cuts; ``COARSE_START_INTERVALS`` intervals per piece, an RK4 step
         ``COARSE_START_STEP_FACTOR`` times ``max_step``) and start the NLP from that solution's
         inputs. Only where the plan has at least ``COARSE_START_MIN_RATIO`` segments per coarse
-        piece; None never. The LS plan's bracket motions steer IPOPT into worse local optima of
+        piece; a shorter plan without contact or path rows starts from the LS plan averaged over
+        ``K // COARSE_START_MIN_RATIO`` pieces, not solved
+        (:func:`stratopt.refine.refine.low_pass_start`); None never. The LS plan's bracket motions steer IPOPT into worse local optima of
         the effort (measured on 50 seeded kinematic-car goals: within 2 % of a dense multistart
         optimum on 39 from the LS plan, on 48 from the coarse start); its averaged inputs do not.
     warm_barrier : bool

@@ -12,7 +12,8 @@ Steps of :func:`refine`:
    inputs 0), ``noise`` (``z ~ N(0, sigma^2)``, seeded); free durations start at the LS durations;
    a warm start of objective ``effort`` on a long plan is first solved on the plan's coarse,
    low-passed version (:func:`coarse_start`, ``options.coarse_start``) and the NLP starts from
-   that solution's inputs instead;
+   that solution's inputs instead; a shorter plan without contact or path rows starts from the
+   low-passed plan itself (:func:`low_pass_start`);
 5. IPOPT;
 6. the refined plan is re-simulated by :class:`~stratopt.simulate.HybridSimulator` (SciPy DOP853,
    rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4) on ``verify_system`` (default
@@ -48,6 +49,7 @@ from stratopt.plan import Segment
 from stratopt.refine.nlp import ShootingNLP, get_nlp
 from stratopt.refine.options import (
     COARSE_START_INTERVALS,
+    COARSE_START_MIN_RATIO,
     COARSE_START_STEP_FACTOR,
     COMPACT_DURATION_FLOOR,
     CONTACT_CHECK_TOLERANCE,
@@ -464,6 +466,57 @@ class CoarseStart:
     build_time: float
     segments: list[Segment] | None = None
     inputs: list[np.ndarray] | None = None
+    times: np.ndarray | None = None
+    """:func:`low_pass_start` only: the times of the cuts and the LS plan's ``states`` there."""
+    states: np.ndarray | None = None
+
+
+LOW_PASS_STATUS = "not solved (low-pass guess)"
+"""``coarse_start_status`` of a :func:`low_pass_start`."""
+
+
+def low_pass_start(
+    plan: Sequence[Segment],
+    waypoints: Sequence[WaypointLike],
+    states: np.ndarray,
+    options: RefinementOptions,
+) -> CoarseStart | None:
+    """The low-passed LS plan as the initial guess of a plan too short for :func:`coarse_start`.
+
+    The plan is re-cut into ``P = min(coarse_start, floor(K / COARSE_START_MIN_RATIO))`` pieces
+    (:func:`coarse_plan`, each running the plan's average input); the guess has those inputs on
+    the NLP's mesh and node states interpolated linearly in time between the LS plan's
+    ``states`` at the cuts. Not solved: where a coarse NLP would cost as much as the NLP itself.
+    Used only for objective ``effort`` without contact or path rows (averaging the inputs
+    flattens the lifts that contact rows ask for: on the 50 seeded hexapod goals the low-passed
+    guess took 25 IPOPT iterations against 12 from the LS plan). Measured on the 50 seeded
+    unicycle goals: 8.5 iterations against 10 from the LS plan, and goal 39 within 0.7 % of the
+    reference instead of +14 %. None when ``P < 1`` or the objective is not ``effort``.
+    """
+    if options.objective != "effort" or options.coarse_start is None:
+        return None
+    pieces = min(options.coarse_start, int(len(plan) // COARSE_START_MIN_RATIO))
+    if pieces < 1:
+        return None
+    ends = [int(w.segment_end) for w in waypoints if w.kind == "described"]
+    segments, cuts = coarse_plan(plan, ends, pieces)
+    times = np.concatenate([[0.0], np.cumsum([s.duration for s in plan])])[cuts]
+    return CoarseStart(
+        len(segments),
+        LOW_PASS_STATUS,
+        0,
+        0.0,
+        0.0,
+        segments=segments,
+        times=times,
+        states=states[cuts],
+    )
+
+
+def _interpolate(times: np.ndarray, states: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``states`` (one row per entry of the increasing ``times``) interpolated linearly at ``at``
+    (zero-length stretches keep their last state)."""
+    return np.column_stack([np.interp(at, times, states[:, i]) for i in range(states.shape[1])])
 
 
 def coarse_start(
@@ -790,7 +843,9 @@ def refine_once(
     def result(status: str, message: str, **kw) -> RefineResult:
         segs = kw.pop("segments", original)
         pre: CoarseStart | None = kw.pop("coarse_start", None)
-        if pre is not None:
+        if pre is not None and pre.states is not None:
+            message += f" (initial guess: the LS plan averaged over {pre.pieces} pieces)"
+        elif pre is not None:
             message += (
                 f" (initial guess: the refinement on {pre.pieces} coarse pieces, IPOPT "
                 f"{pre.status} in {pre.iterations} iterations"
@@ -891,9 +946,17 @@ def refine_once(
             options,
             path_constraints,
         )
+        if coarse is None and not structure.rows and not structure.path_rows:
+            coarse = low_pass_start(plan_segments, waypoints, plan_states, options)
     if coarse is not None:
         build_time += coarse.build_time
-        if coarse.inputs is not None:
+        if coarse.states is not None:  # the low-passed plan itself (no pre-solve)
+            fine = resample_inputs(coarse.segments, plan_segments, N)
+            node_times = np.concatenate([[0.0], np.cumsum(np.repeat(durations / N, N))])
+            states = _interpolate(coarse.times, coarse.states, node_times)
+            states[0] = x0
+            z0 = nlp.pack(fine, states, durations)
+        elif coarse.inputs is not None:
             fine = resample_inputs(coarse.segments, plan_segments, N)
             z0 = nlp.pack(fine, nlp.rollout(x0, fine, durations), durations)
     selection = nlp.select_pieces(warm_states)
