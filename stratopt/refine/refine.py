@@ -490,8 +490,8 @@ def low_pass_start(
     Used only for objective ``effort`` without contact or path rows (averaging the inputs
     flattens the lifts that contact rows ask for: on the 50 seeded hexapod goals the low-passed
     guess took 25 IPOPT iterations against 12 from the LS plan). Measured on the 50 seeded
-    unicycle goals: 8.5 iterations against 10 from the LS plan, and goal 39 within 0.7 % of the
-    reference instead of +14 %. None when ``P < 1`` or the objective is not ``effort``.
+    unicycle goals: a median of 9 iterations against 10 from the LS plan, and goal 39 at +0.3 %
+    of the reference instead of +14 %. None when ``P < 1`` or the objective is not ``effort``.
     """
     if options.objective != "effort" or options.coarse_start is None:
         return None
