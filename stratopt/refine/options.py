@@ -200,7 +200,8 @@ class RefinementOptions:
         ``K // COARSE_START_MIN_RATIO`` pieces, not solved
         (:func:`stratopt.refine.refine.low_pass_start`); None never. The LS plan's bracket motions steer IPOPT into worse local optima of
         the effort (measured on 50 seeded kinematic-car goals: within 2 % of a dense multistart
-        optimum on 39 from the LS plan, on 48 from the coarse start); its averaged inputs do not.
+        optimum on 39 from the LS plan, on 48 from the coarse start; on 20 goals of another seed
+        15 and 16); its averaged inputs do not.
     warm_barrier : bool
         For ``initial="warm"``, IPOPT's warm-start barrier settings (``mu_init`` =
         WARM_BARRIER_MU_INIT, bound and slack push/frac = WARM_BARRIER_PUSH) in a solver of their
