@@ -214,10 +214,11 @@ class RefineResult:
             "total_time": self.total_time,
             "minimum_time": self.minimum_time,
             "minimum_time_before": self.minimum_time_before,
-            "coarse_start_pieces": self.coarse_start_pieces,
-            "coarse_start_iterations": self.coarse_start_iterations,
-            "coarse_start_status": self.coarse_start_status,
         }
+        if self.coarse_start_pieces:  # recorded where one ran (a plan without one reads as before)
+            out["coarse_start_pieces"] = self.coarse_start_pieces
+            out["coarse_start_iterations"] = self.coarse_start_iterations
+            out["coarse_start_status"] = self.coarse_start_status
         if not include_times:
             for key in WALL_CLOCK_KEYS:
                 del out[key]
