@@ -18,8 +18,8 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 ``stratopt.cli``           the ``stratopt`` command
 
 Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs``, ``stratopt.cache``,
-``stratopt._dop853`` (SciPy's DOP853 without the rest of ``scipy.integrate``) and
-``stratopt.forked`` (figures drawn in a forked worker); they import nothing above ``systems``.
+the loader of SciPy's DOP853 without the rest of ``scipy.integrate`` (``stratopt._dop853``) and
+the forked figure worker (``stratopt.forked``); they import nothing above ``systems``.
 
 The Python API (:mod:`stratopt.api`, docs/python_api.md)::
 
