@@ -1,5 +1,5 @@
 """``python -m stratopt`` runs the command line."""
 
-from stratopt.cli import main
+from stratopt.cli import run
 
-main()
+run()

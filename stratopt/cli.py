@@ -1561,3 +1561,48 @@ def main() -> None:
     except BaseException as exc:  # noqa: BLE001 - last line of defence
         err_console.print(f"error: {exc}", markup=False)
         sys.exit(EXIT_INTERNAL)
+
+
+LATE_STOP_MESSAGE = (
+    b"stopped (SIGTERM) while exiting: the command had finished, its outputs are complete\n"
+)
+
+
+def run() -> None:
+    """The ``stratopt`` program (console script and ``python -m stratopt``): :func:`main`, then
+    the exit handlers, then the end of the process without the interpreter's teardown.
+
+    The command's stop handlers (:func:`_stop_signals`) end with the command. The interpreter's
+    teardown that would follow (hundreds of modules collected: a few tenths of a second) restores
+    the default action of SIGTERM early, so a SIGTERM in it killed the process by the signal, with
+    no exit code and no message, although the outputs were complete. Here the exit handlers
+    (``atexit``: process pools, finalizers) run with a SIGTERM handler that ends the process at
+    once with exit code 143 and one line, the standard streams are flushed, and the process ends
+    with the command's exit code (``os._exit``). Only the program does this: :func:`main` called
+    in another process (tests, notebooks) leaves that process's handlers and exit alone.
+    """
+    import atexit
+    import signal
+    import threading
+
+    code: int = EXIT_OK
+    try:
+        main()
+    except SystemExit as exc:
+        if exc.code is None or isinstance(exc.code, int):
+            code = int(exc.code or 0)
+        else:  # a message, as the interpreter prints it
+            sys.stderr.write(f"{exc.code}\n")
+            code = EXIT_INTERNAL
+    if threading.current_thread() is threading.main_thread():
+
+        def late_stop(_signum, _frame) -> None:
+            os.write(2, LATE_STOP_MESSAGE)
+            os._exit(EXIT_TERMINATED)
+
+        signal.signal(signal.SIGTERM, late_stop)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe or stream
+            stream.flush()
+    os._exit(code)

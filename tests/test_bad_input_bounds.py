@@ -21,6 +21,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+import stratopt
 from stratopt.cli import app
 from stratopt.errors import (
     EXIT_BAD_INPUT,
@@ -588,3 +589,30 @@ def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatc
         time.sleep(0.5)  # no second chance: the stop must have ended plan() already
         pytest.fail("the stop was swallowed")
     assert stop.value.exit_code == EXIT_TERMINATED
+
+
+def test_a_sigterm_while_the_program_exits_ends_it_with_143_and_one_line():
+    """After the command: the exit handlers run with a SIGTERM handler of the program's own (the
+    interpreter's teardown, which met SIGTERM with its default action, is skipped)."""
+    code = (
+        "import atexit, os, signal, sys\n"
+        "from stratopt.cli import run\n"
+        "atexit.register(lambda: os.kill(os.getpid(), signal.SIGTERM))\n"
+        "sys.argv = ['stratopt', '--version']\n"
+        "run()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == EXIT_TERMINATED, proc.stderr
+    assert proc.stdout.strip() == f"stratopt {stratopt.__version__}"
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "stopped (SIGTERM) while exiting: the command had finished, its outputs are complete"
+    ]
+
+
+def test_the_program_exits_with_the_commands_code():
+    for args, expected in ((["--version"], 0), (["solve", "no-such-config.yaml", "-q"], 2)):
+        proc = subprocess.run(
+            [sys.executable, "-m", "stratopt", *args], cwd=ROOT, capture_output=True, timeout=120
+        )
+        assert proc.returncode == expected, proc.stderr
