@@ -520,6 +520,40 @@ def _interpolate(times: np.ndarray, states: np.ndarray, at: np.ndarray) -> np.nd
     return np.column_stack([np.interp(at, times, states[:, i]) for i in range(states.shape[1])])
 
 
+def _node_times(durations: np.ndarray, intervals: int) -> np.ndarray:
+    """Times of the multiple-shooting nodes: 0, then the end of every interval (``intervals``
+    equal intervals per segment)."""
+    return np.concatenate(
+        [[0.0], np.cumsum(np.repeat(np.asarray(durations) / intervals, intervals))]
+    )
+
+
+def coarse_guess(
+    nlp: ShootingNLP,
+    coarse: CoarseStart,
+    plan: Sequence[Segment],
+    durations: np.ndarray,
+    intervals: int,
+    x0: np.ndarray,
+) -> np.ndarray | None:
+    """The fine NLP's initial guess from a :func:`coarse_start` or :func:`low_pass_start`.
+
+    The coarse inputs sampled on the fine mesh (:func:`resample_inputs`), with node states
+    interpolated in time between the LS plan's states at the cuts (low-pass) or rolled out under
+    the fine NLP's RK4 (coarse solution). None when the coarse solve failed (the LS plan stays
+    the guess).
+    """
+    if coarse.states is None and coarse.inputs is None:
+        return None
+    fine = resample_inputs(coarse.segments, plan, intervals)
+    if coarse.states is not None:  # the low-passed plan itself (no pre-solve)
+        states = _interpolate(coarse.times, coarse.states, _node_times(durations, intervals))
+        states[0] = x0
+    else:
+        states = nlp.rollout(x0, fine, durations)
+    return nlp.pack(fine, states, durations)
+
+
 def coarse_start(
     system: StratifiedSystem,
     plan: Sequence[Segment],
@@ -614,13 +648,11 @@ def initial_guess(
     if kind == "zeros":
         return nlp.pack(zero_inputs, np.zeros((K * N + 1, nlp.n)), durations)
     if kind == "linear":
-        t_nodes = np.concatenate([[0.0], np.cumsum(np.repeat(np.asarray(durations) / N, N))])
+        t_nodes = _node_times(durations, N)
         t_knots = np.concatenate([[0.0], t_nodes[list(goal_nodes)]])
         x_knots = np.vstack([x0, *goals])
         order = np.argsort(t_knots, kind="stable")
-        states = np.column_stack(
-            [np.interp(t_nodes, t_knots[order], x_knots[order, i]) for i in range(nlp.n)]
-        )
+        states = _interpolate(t_knots[order], x_knots[order], t_nodes)
         return nlp.pack(zero_inputs, states, durations)
     if kind == "noise":
         rng = np.random.default_rng(seed)
@@ -951,15 +983,9 @@ def refine_once(
             coarse = low_pass_start(plan_segments, waypoints, plan_states, options)
     if coarse is not None:
         build_time += coarse.build_time
-        if coarse.states is not None:  # the low-passed plan itself (no pre-solve)
-            fine = resample_inputs(coarse.segments, plan_segments, N)
-            node_times = np.concatenate([[0.0], np.cumsum(np.repeat(durations / N, N))])
-            states = _interpolate(coarse.times, coarse.states, node_times)
-            states[0] = x0
-            z0 = nlp.pack(fine, states, durations)
-        elif coarse.inputs is not None:
-            fine = resample_inputs(coarse.segments, plan_segments, N)
-            z0 = nlp.pack(fine, nlp.rollout(x0, fine, durations), durations)
+        guess = coarse_guess(nlp, coarse, plan_segments, durations, N, x0)
+        if guess is not None:
+            z0 = guess
     selection = nlp.select_pieces(warm_states)
     w_e, w_r, w_s = objective_weights(options)
     p = nlp.parameters(x0, goal_states, durations, z_warm, w_e, w_r, selection, w_s)
