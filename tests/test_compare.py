@@ -12,6 +12,7 @@ from stratopt.compare.runner import (
     COLD_STARTS,
     VARIANTS,
     _start_order,
+    _timed_starts,
     run_comparison,
     state_bound_constraints,
 )
@@ -47,6 +48,7 @@ def test_small_comparison(tmp_path, config):
     for v in ("refine_warm", *(f"cold_{c}" for c in COLD_STARTS)):
         assert all(r.wall_time > ls[r.goal] for r in cmp.of(v))
     assert any("both from the goal" in t for t in targets(cmp))
+    assert any("Goal by goal against `cold_" in t for t in targets(cmp))  # the paired view
     # the reference is exact and at the warm start's total time; the gaps are measured
     for ref, w in zip(cmp.of("reference"), warm, strict=True):
         assert ref.success and ref.error <= 1e-9
@@ -68,6 +70,35 @@ def test_start_order_rotates():
     orders = [_start_order(k) for k in range(1 + len(COLD_STARTS))]
     assert all(sorted(o) == sorted(["warm", *COLD_STARTS]) for o in orders)
     assert len({o[0] for o in orders}) == len(orders)  # each start runs first once
+
+
+def test_timing_repeats_keep_the_first_result_and_the_fastest_run():
+    """compare.timing_repeats: every start runs R times (rotated order, a fresh solver cache
+    each), reports its first run's plan and its fastest wall time, and names a repeat that
+    differs from the first run."""
+    from types import SimpleNamespace
+
+    from stratopt.plan import Segment
+
+    calls = []
+    walls = iter([0.5, 0.4, 0.3, 0.2, 0.1, 0.6, 0.7, 0.05])  # two runs of four starts
+
+    def solve(initial):
+        calls.append(initial)
+        its = 9 if (initial == "noise" and len(calls) > 4) else 5  # noise's repeat differs
+        seg = Segment("S", 1.0, (1.0,), "")
+        return SimpleNamespace(
+            wall_time=next(walls), iterations=its, segments=[seg], run=len(calls)
+        )
+
+    notes: list[str] = []
+    rows, fastest = _timed_starts(1, 2, solve, notes)
+    assert calls == _start_order(1) + _start_order(2)
+    assert all(rows[s].run <= 4 for s in rows)  # the first run's results are reported
+    first = dict(zip(_start_order(1), [0.5, 0.4, 0.3, 0.2], strict=True))
+    second = dict(zip(_start_order(2), [0.1, 0.6, 0.7, 0.05], strict=True))
+    assert fastest == {s: min(first[s], second[s]) for s in first}
+    assert len(notes) == 1 and "start noise" in notes[0] and "9 vs 5 iterations" in notes[0]
 
 
 def test_state_bounds_hold_in_the_refinement():

@@ -76,8 +76,9 @@ def test_warm_effort_refinement_is_near_a_multistart_optimum(car, k):
     assert "coarse pieces" in warm.message
     assert effort(warm.segments) <= best * (1 + GAP)
     assert effort(warm.segments) <= effort(plans[k][1])  # never worse than the LS plan
-    # the plain LS guess (no coarse start) lands in a worse optimum on these goals
-    plain = _refine(car, k, options.replace(coarse_start=None))
+    # the plain LS guess (no coarse start) with IPOPT's least-squares initial multipliers lands
+    # in a worse optimum on these goals
+    plain = _refine(car, k, options.replace(coarse_start=None, warm_multipliers=False))
     assert plain.coarse_start_pieces == 0
     assert effort(plain.segments) > best * (1 + GAP)
 
@@ -110,7 +111,8 @@ def test_short_plan_starts_from_the_low_passed_plan(k):
     assert warm.coarse_start_pieces == len(plan) // COARSE_START_MIN_RATIO
     assert "averaged over" in warm.message
     assert effort(warm.segments) <= best * (1 + GAP)
-    plain = solved(options.replace(coarse_start=None))
+    # the LS plan itself with IPOPT's least-squares initial multipliers does not
+    plain = solved(options.replace(coarse_start=None, warm_multipliers=False))
     assert effort(plain.segments) > best * (1 + GAP)
 
 

@@ -7,4 +7,4 @@ waypoints:
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
 gait: {lift_height: 0.05, lift_duration: 0.1, avoid_strata: [S0]}
 refine: {intervals_per_segment: 4, lift_clearance: 0.05}  # legs lifted as high as the LS gait lifts them
-compare: {goals: 50, seed: 3, radius: 0.2, initial_distance: 0.2, objective: effort}
+compare: {goals: 50, seed: 3, radius: 0.2, initial_distance: 0.2, objective: effort, timing_repeats: 3}

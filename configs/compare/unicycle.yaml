@@ -6,4 +6,4 @@ waypoints:
   - {x: 0, y: 0.5, th: 0}
 planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20}
 refine: {intervals_per_segment: 4}
-compare: {goals: 50, seed: 1, radius: 0.5, initial_distance: 0.25, objective: effort, peer: ocp_unicycle, peer_duration: 5.0}
+compare: {goals: 50, seed: 1, radius: 0.5, initial_distance: 0.25, objective: effort, peer: ocp_unicycle, peer_duration: 5.0, timing_repeats: 3}

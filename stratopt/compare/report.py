@@ -150,6 +150,24 @@ def reference_targets(cmp: Comparison) -> list[str]:
     return lines
 
 
+def paired_timing(cmp: Comparison, cold: str) -> str:
+    """Warm against cold start ``cold`` goal by goal: the goals where the warm start took fewer
+    (more) IPOPT iterations and less wall time, and the median of the per-goal wall-time ratio."""
+    colds = {r.goal: r for r in cmp.of(f"cold_{cold}")}
+    pairs = [(w, colds[w.goal]) for w in cmp.of("refine_warm") if w.goal in colds]
+    fewer = sum(w.iterations < c.iterations for w, c in pairs)
+    more = sum(w.iterations > c.iterations for w, c in pairs)
+    faster = sum(w.wall_time < c.wall_time for w, c in pairs)
+    ratio = float(np.median([w.wall_time / c.wall_time for w, c in pairs]))
+    mean_w = float(np.mean([w.iterations for w, _ in pairs]))
+    mean_c = float(np.mean([c.iterations for _, c in pairs]))
+    return (
+        f"Goal by goal against `cold_{cold}`: fewer IPOPT iterations on {fewer} goals, more on "
+        f"{more} (mean {mean_w:.1f} vs {mean_c:.1f}); less wall time on {faster}/{len(pairs)} "
+        f"goals, median ratio warm / cold {ratio:.3f}."
+    )
+
+
 def csv_text(cmp: Comparison) -> str:
     """One row per goal and variant (:data:`CSV_COLUMNS`)."""
 
@@ -208,11 +226,17 @@ def targets(cmp: Comparison) -> list[str]:
     walls = {c: float(np.median([r.wall_time for r in cmp.of(f"cold_{c}")])) for c in COLD_STARTS}
     fastest = min(walls, key=walls.get)
     med_wall = float(np.median([r.wall_time for r in warm]))
+    runs = (
+        f"; each the fastest of {cmp.timing_repeats} runs per goal"
+        if cmp.timing_repeats > 1
+        else ""
+    )
     lines.append(
         f"- Median wall time: warm {med_wall:.3f} s vs the fastest cold start ({fastest}) "
         f"{walls[fastest]:.3f} s, both from the goal (LS planning, NLP build, guess, IPOPT and "
-        f"re-simulation): **{'met' if med_wall <= walls[fastest] else 'NOT met'}**."
+        f"re-simulation{runs}): **{'met' if med_wall <= walls[fastest] else 'NOT met'}**."
     )
+    lines.append("  " + paired_timing(cmp, fastest))
     better, worse = 0, []
     for k, w in enumerate(warm):
         colds = [

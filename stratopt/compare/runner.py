@@ -16,6 +16,8 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
                     start, the goal: the LS planning of the plan that gives the NLP its structure
                     (and the warm start its guess), the NLP build (each start builds its own),
                     the guess, IPOPT and the re-simulation; their order rotates with the goal;
+                    with ``compare.timing_repeats`` R > 1 each start runs R times per goal and
+                    its wall time is its fastest run (:func:`_timed_starts`);
 ``reference``       the dense multistart reference optimum: the same stratum sequence (the visits
                     of the warm-start plan) and total time on a fine mesh of
                     ``reference_intervals`` piecewise-constant intervals spread over the visits by
@@ -36,6 +38,7 @@ at every shooting node, :func:`state_bound_constraints`) holds in every NLP of t
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -120,6 +123,8 @@ class Comparison:
     intervals_per_segment: int
     notes: list[str] = field(default_factory=list)
     reference_intervals: int = 0
+    timing_repeats: int = 1
+    """Runs per goal of each warm and cold start; their wall time is the fastest run."""
 
     def of(self, variant: str) -> list[VariantResult]:
         return [r for r in self.results if r.variant == variant]
@@ -316,17 +321,14 @@ def run_comparison(
         # the NLP its structure (and the warm start its guess), then its own refine call with
         # its own NLP build (the cache is emptied before each), guess, IPOPT and re-simulation;
         # the order rotates from goal to goal so that no start always runs first
-        rows = {}
-        for initial in _start_order(k):
-            clear_cache()
-            rows[initial] = refine(
-                base, system, x0, waypoints, ropts, initial=initial, seed=k, path_constraints=bounds
-            )
-        clear_cache()
+        solve = functools.partial(
+            refine, base, system, x0, waypoints, ropts, seed=k, path_constraints=bounds
+        )
+        rows, fastest = _timed_starts(k, opts.timing_repeats, solve, notes)
         warm = rows["warm"]
-        results.append(_refined("refine_warm", k, warm, ls_time))
+        results.append(_refined("refine_warm", k, warm, ls_time, fastest["warm"]))
         for c in COLD_STARTS:
-            results.append(_refined(f"cold_{c}", k, rows[c], ls_time))
+            results.append(_refined(f"cold_{c}", k, rows[c], ls_time, fastest[c]))
         if with_reference:
             starts = [base] + ([list(warm.segments)] if warm.success else [])
             results.append(_reference(k, starts, system, x0, goal, ropts, opts, bounds))
@@ -345,6 +347,7 @@ def run_comparison(
     )
     cmp.notes = notes
     cmp.reference_intervals = opts.reference_intervals if with_reference else 0
+    cmp.timing_repeats = opts.timing_repeats
     return cmp
 
 
@@ -353,6 +356,36 @@ def _start_order(k: int) -> list[str]:
     starts = ["warm", *COLD_STARTS]
     shift = k % len(starts)
     return starts[shift:] + starts[:shift]
+
+
+def _timed_starts(
+    k: int, repeats: int, solve: Callable[..., object], notes: list[str]
+) -> tuple[dict[str, object], dict[str, float]]:
+    """The warm and cold starts of goal ``k``, each run ``repeats`` times; the first run's result
+    of each start and its fastest wall time (``compare.timing_repeats``).
+
+    Run ``r`` takes the starts in the order of :func:`_start_order` ``(k + r)``, every run with
+    an empty solver cache (each builds its own NLP). The runs do the same deterministic work: a
+    repeat whose IPOPT iterations or plan differ from the first run's is named in ``notes``.
+    """
+    rows: dict[str, object] = {}
+    fastest: dict[str, float] = {}
+    for r in range(repeats):
+        for initial in _start_order(k + r):
+            clear_cache()
+            res = solve(initial=initial)
+            if initial not in rows:
+                rows[initial], fastest[initial] = res, res.wall_time
+                continue
+            fastest[initial] = min(fastest[initial], res.wall_time)
+            first = rows[initial]
+            if res.iterations != first.iterations or effort(res.segments) != effort(first.segments):
+                notes.append(
+                    f"Goal {k}, start {initial}: timing run {r + 1} differs from the first "
+                    f"({res.iterations} vs {first.iterations} iterations); the first is reported."
+                )
+    clear_cache()
+    return rows, fastest
 
 
 def _reference(k, starts, system, x0, goal, ropts, opts, bounds=()) -> VariantResult:
@@ -476,7 +509,11 @@ def _gaps(results: list[VariantResult]) -> None:
             r.gap = float(r.value / best.value - 1.0)
 
 
-def _refined(variant: str, k: int, res, extra_time: float) -> VariantResult:
+def _refined(
+    variant: str, k: int, res, extra_time: float, wall: float | None = None
+) -> VariantResult:
+    """A warm or cold start's row; ``wall`` (default ``res.wall_time``) is its refinement's wall
+    time, ``extra_time`` the LS planning before it."""
     err = res.residual_after if res.success else float("inf")
     err = float("inf") if err is None or not np.isfinite(err) else float(err)
     return VariantResult(
@@ -485,7 +522,7 @@ def _refined(variant: str, k: int, res, extra_time: float) -> VariantResult:
         bool(res.success) and err <= SUCCESS_ERROR,
         err,
         res.iterations,
-        res.wall_time + extra_time,
+        (res.wall_time if wall is None else wall) + extra_time,
         effort(res.segments) if res.success else float("nan"),
         _switches(res.segments),
         res.objective if res.success else None,

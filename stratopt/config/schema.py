@@ -75,6 +75,8 @@ MAX_LIFT_DURATION = 100.0
 DEFAULT_INTERVALS_PER_SEGMENT = 2
 DEFAULT_COARSE_START = 16
 """Pieces of the coarse pre-solve of a warm effort refinement (stratopt.refine.options)."""
+MAX_TIMING_REPEATS = 20
+"""Most runs of one start per goal in ``compare.timing_repeats`` (each run is a whole refinement)."""
 
 _NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 _IDENTIFIER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -524,6 +526,8 @@ class CompareOptions(StrictModel):
     """Seeded random (noise) starts of the reference, besides its two structured starts (the LS plan and the refined plan, each sampled on the reference mesh)."""
     reference: StrictBool = True
     """Compute the dense multistart reference and the optimality gaps."""
+    timing_repeats: Annotated[int, Field(strict=True, ge=1, le=MAX_TIMING_REPEATS)] = 1
+    """Runs of each warm and cold start per goal; a start's wall time is its fastest run (every run does the same deterministic work, so the minimum measures that work without the machine's scheduling noise; the plans of the repeats are checked to be the same)."""
     time_objective: StrictBool = True
     """Also run objective time (where the problem has limits) against the TOPPRA retiming of the LS plan."""
     peer: Literal["none", "flatsys_car", "ocp_unicycle"] = "none"

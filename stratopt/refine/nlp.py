@@ -69,6 +69,7 @@ from stratopt.refine.options import (
     TIME_SPEED_FLOOR,
     WARM_BARRIER_MU_INIT,
     WARM_BARRIER_PUSH,
+    WARM_MULTIPLIER_INIT_MAX,
     RefinementOptions,
 )
 from stratopt.refine.problem import ShootingStructure
@@ -326,6 +327,9 @@ class ShootingNLP:
             ipopt["ipopt.mu_init"] = WARM_BARRIER_MU_INIT
             for name in ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac"):
                 ipopt[f"ipopt.{name}"] = WARM_BARRIER_PUSH
+        if options.warm_multipliers:
+            # a warm start from the LS plan (refine()): zero initial constraint multipliers
+            ipopt["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
         if graph == "blocks":
             z, p, objective, g, effort = self._graph_blocks()
             ipopt["jac_g"] = self._jac_g

@@ -47,6 +47,9 @@ WARM_BARRIER_MU_INIT = 1e-8
 """IPOPT ``mu_init`` for a warm start (the LS plan is close: start near the central path's end)."""
 WARM_BARRIER_PUSH = 1e-8
 """IPOPT bound and slack push/frac for a warm start (keep the guess instead of pushing it inward)."""
+WARM_MULTIPLIER_INIT_MAX = 0.0
+"""IPOPT ``constr_mult_init_max`` of a warm start from the LS plan (``warm_multipliers``): IPOPT
+discards least-squares constraint multipliers larger than this and starts from zero ones."""
 DEFAULT_COARSE_START = 16
 """Pieces of the coarse pre-solve of a warm effort refinement (``coarse_start``)."""
 COARSE_START_INTERVALS = 8
@@ -207,6 +210,20 @@ class RefinementOptions:
         WARM_BARRIER_MU_INIT, bound and slack push/frac = WARM_BARRIER_PUSH) in a solver of their
         own; cold starts always use IPOPT's defaults. Measured on 6 hexapod goals: warm 5 -> 4
         iterations, cold starts unchanged.
+    warm_multipliers : bool
+        For ``initial="warm"`` from the LS plan itself or its low-passed version (not from a
+        :func:`~stratopt.refine.refine.coarse_start` solution), IPOPT's constraint multipliers
+        start at zero (``constr_mult_init_max`` = WARM_MULTIPLIER_INIT_MAX) instead of IPOPT's
+        least-squares estimate. The LS plan meets every constraint but is far from stationary
+        (its effort is about three times the optimum's), where least-squares multipliers are
+        fitted to a gradient they cannot balance and put indefinite curvature into the first
+        Hessians (inertia corrections up to 1 against effort curvatures of ``2 dt``); with zero
+        multipliers the first step is the SQP step of the convex effort from a feasible point.
+        Measured on the 47 converged LS plans of the 50 seeded hexapod goals (objective effort):
+        IPOPT iterations median 12 -> 9, mean 11.7 -> 9.6, 90th percentile 14 -> 12.4, the same
+        optima; unicycle (50 goals) mean 10.3 -> 9.6; the cold starts gain nothing (linear 14.5
+        -> 15.0 mean, zeros unchanged) and a coarse solution's near-stationary point keeps the
+        least-squares estimate (on the car, zero multipliers there lost an optimum).
     residual_tolerance : float
         A refinement succeeds when the independent re-simulation meets every constrained point to
         this (Euclidean) tolerance and the hybrid checks pass.
@@ -244,6 +261,7 @@ class RefinementOptions:
     constraint_tolerance: float = DEFAULT_CONSTRAINT_TOLERANCE
     coarse_start: int | None = DEFAULT_COARSE_START
     warm_barrier: bool = True
+    warm_multipliers: bool = True
     free_contact_rows: bool = True
     relax_dependent_goals: bool = False
     mumps_pivot_order: int | None = None
@@ -273,7 +291,12 @@ class RefinementOptions:
         ):
             if not _finite(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a finite number >= 0")
-        for name in ("warm_barrier", "free_contact_rows", "relax_dependent_goals"):
+        for name in (
+            "warm_barrier",
+            "warm_multipliers",
+            "free_contact_rows",
+            "relax_dependent_goals",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "true or false")
         order = self.mumps_pivot_order
@@ -395,6 +418,7 @@ class RefinementOptions:
             self.tolerance,
             self.constraint_tolerance,
             self.warm_barrier,
+            self.warm_multipliers,
             self.free_contact_rows,
             self.mumps_pivot_order,
             self.objective,

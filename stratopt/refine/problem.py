@@ -176,7 +176,16 @@ def _preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> 
     """True when RK4 on ``stratum`` keeps ``phi_contact`` constant exactly.
 
     That holds when the level is affine in the state and ``dphi . f(x, u)`` vanishes identically.
+    A symbolic fact of the model: memoised on the system (table ``exact_levels``, saved with the
+    model cache), so that a refinement does not repeat SymPy's differentiation per call.
     """
+    return system.memoised(
+        "exact_levels", (stratum, contact), lambda: _level_rate_vanishes(system, stratum, contact)
+    )
+
+
+def _level_rate_vanishes(system: StratifiedSystem, stratum: str, contact: str) -> bool:
+    """:func:`_preserved_exactly` computed: an affine level whose rate along ``stratum`` is 0."""
     level = system.substituted(system.contacts[contact].level)
     x = sp.Matrix(system.states)
     grad = sp.Matrix([level]).jacobian(x)

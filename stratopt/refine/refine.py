@@ -14,7 +14,9 @@ Steps of :func:`refine`:
    low-passed version (:func:`coarse_start`, ``options.coarse_start``) and the NLP starts from
    that solution's inputs instead; a shorter plan without contact or path rows starts from the
    low-passed plan itself (:func:`low_pass_start`);
-5. IPOPT;
+5. IPOPT (a warm start gets warm-start barrier settings, and an effort warm start from the LS
+   plan or its low-pass zero initial multipliers: ``RefinementOptions.warm_barrier`` and
+   ``warm_multipliers``);
 6. the refined plan is re-simulated by :class:`~stratopt.simulate.HybridSimulator` (SciPy DOP853,
    rtol 1e-12, NumPy model, independent of the NLP's CasADi RK4) on ``verify_system`` (default
    ``system``; a manipulation model passes its domain-aware check system); success means IPOPT
@@ -572,7 +574,7 @@ def coarse_start(
     the plan's ``states`` at the cuts (linear in between), and the same objective and constraints
     are solved with ``COARSE_START_INTERVALS`` intervals per piece, fixed durations, an RK4
     step ``COARSE_START_STEP_FACTOR`` times ``options.max_step`` (a guess needs no more) and
-    IPOPT's default barrier settings (the averaged plan is no near-optimal point to keep; with the
+    IPOPT's default barrier and multiplier settings (the averaged plan is no near-optimal point to keep; with the
     warm-start settings 47 instead of 48 of the 50 seeded kinematic-car goals came within 2 % of
     the reference). The fine NLP then starts from this solution's inputs sampled on its own mesh
     (:func:`resample_inputs`, node states rolled out under the fine NLP's RK4) with the warm-start
@@ -595,6 +597,7 @@ def coarse_start(
         durations="fixed",
         coarse_mesh=None,
         warm_barrier=False,
+        warm_multipliers=False,
     )
     structure = build_structure(system, segments, moved, copts, coarse_paths)
     nlp, cached = get_nlp(system, structure, copts)
@@ -853,21 +856,12 @@ def refine_once(
         for i, g in enumerate(goal_states):
             if g.shape != (system.n,) or not np.all(np.isfinite(g)):
                 raise RefineInputError(f"refine: goals[{i}] must be {system.n} finite values")
-    # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults.
-    # The time objective's warm start sits on its rows (s_i = b_i): IPOPT's default barrier there
-    # (measured on the unicycle: restoration failed with the warm-start settings)
-    solver_options = options.replace(
-        warm_barrier=options.warm_barrier and initial == "warm" and options.objective != "time"
-    )
-    nlp, cached = get_nlp(system, structure, solver_options)
-    build_time = 0.0 if cached else nlp.build_time
     durations = np.array([s.duration for s in plan_segments])
     labels = [s.label for s in plan_segments]
-    sizes = {
-        "n_variables": nlp.n_variables,
-        "n_constraints": nlp.n_constraints,
-        "path_rows": len(structure.path_rows),
-    }
+    # the NLP is built after the goal check and the coarse start (its IPOPT settings depend on
+    # the guess); results returned before that report no NLP
+    cached, build_time = False, 0.0
+    sizes = {"n_variables": 0, "n_constraints": 0, "path_rows": len(structure.path_rows)}
 
     before = _residuals(
         ls_sim.boundary_states, [original_ends[i] for i in constrained], goal_states
@@ -949,6 +943,37 @@ def refine_once(
                     ipopt_status="Infeasible_Goal",
                 )
 
+    coarse: CoarseStart | None = None
+    if initial == "warm" and options.coarse_start is not None:
+        coarse = coarse_start(
+            system,
+            plan_segments,
+            waypoints,
+            plan_states,
+            x0,
+            goal_states,
+            options,
+            path_constraints,
+        )
+        if coarse is None and not structure.rows and not structure.path_rows:
+            coarse = low_pass_start(plan_segments, waypoints, plan_states, options)
+    solved_guess = coarse is not None and coarse.inputs is not None
+    # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults.
+    # The time objective's warm start sits on its rows (s_i = b_i): IPOPT's default barrier there
+    # (measured on the unicycle: restoration failed with the warm-start settings). Zero initial
+    # multipliers serve an effort warm start from the LS plan or its low-pass, not from a coarse
+    # solution (RefinementOptions.warm_multipliers)
+    solver_options = options.replace(
+        warm_barrier=options.warm_barrier and initial == "warm" and options.objective != "time",
+        warm_multipliers=options.warm_multipliers
+        and initial == "warm"
+        and options.objective == "effort"
+        and not solved_guess,
+    )
+    nlp, cached = get_nlp(system, structure, solver_options)
+    build_time = 0.0 if cached else nlp.build_time
+    sizes.update(n_variables=nlp.n_variables, n_constraints=nlp.n_constraints)
+
     N = options.intervals_per_segment
     warm_inputs = [np.tile(np.asarray(s.u, dtype=float), (N, 1)) for s in plan_segments]
     if node_guess is None:
@@ -967,20 +992,6 @@ def refine_once(
         options.noise_scale,
         seed,
     )
-    coarse: CoarseStart | None = None
-    if initial == "warm" and options.coarse_start is not None:
-        coarse = coarse_start(
-            system,
-            plan_segments,
-            waypoints,
-            plan_states,
-            x0,
-            goal_states,
-            options,
-            path_constraints,
-        )
-        if coarse is None and not structure.rows and not structure.path_rows:
-            coarse = low_pass_start(plan_segments, waypoints, plan_states, options)
     if coarse is not None:
         build_time += coarse.build_time
         guess = coarse_guess(nlp, coarse, plan_segments, durations, N, x0)

@@ -49,6 +49,7 @@ SYMBOLIC_MEMOS = (
     "closure_system",
     "assumption1",
     "descriptions",
+    "exact_levels",
 )
 """Memo tables of a :class:`StratifiedSystem` saved by :meth:`StratifiedSystem.symbolic_state`."""
 T = TypeVar("T")
