@@ -144,8 +144,8 @@ def reference_targets(cmp: Comparison) -> list[str]:
             f"- Objective `time`: TOPPRA duration of the time-refined plan over the TOPPRA "
             f"retiming of the LS plan: median {np.median(ratios):.3f}, best {min(ratios):.3f}, "
             f"worst {max(ratios):.3f}; no longer on {len(timed) - len(longer)}/{len(timed)} goals: "
-            f"**{'met' if not longer else 'NOT met'}** ({kept} goals kept the LS plan because "
-            "the time NLP did not converge or its plan was not exact)."
+            f"**{'met' if not longer else 'NOT met'}** ({kept} goal{'' if kept == 1 else 's'} kept "
+            "the LS plan because the time NLP did not converge or its plan was not exact)."
         )
     return lines
 
