@@ -74,6 +74,7 @@ def test_warm_effort_refinement_is_near_a_multistart_optimum(car, k):
     assert warm.coarse_start_pieces > 0 and warm.coarse_start_status == "Solve_Succeeded"
     assert warm.iterations >= warm.coarse_start_iterations > 0
     assert "coarse pieces" in warm.message
+    assert "the better of 2 starts" in warm.message  # least-squares and zero multipliers
     assert effort(warm.segments) <= best * (1 + GAP)
     assert effort(warm.segments) <= effort(plans[k][1])  # never worse than the LS plan
     # the plain LS guess (no coarse start) with IPOPT's least-squares initial multipliers lands
@@ -149,3 +150,35 @@ def test_path_constraints_move_onto_the_coarse_pieces():
     out = coarse_path_constraints([every, some], cuts)
     assert out[0].segments is None
     assert out[1].segments == frozenset({0, 1})
+
+
+@pytest.mark.parametrize("k", [16])
+def test_the_coarse_start_keeps_the_better_of_two_multiplier_starts(k):
+    """The coarse NLP is solved from IPOPT's least-squares and from zero initial multipliers and
+    the lower objective is kept: on seeded car goal 16 of another seed (7) the least-squares
+    start alone ends +65 % above the all-zero cold start's optimum; the pair comes within 2 %."""
+    import dataclasses
+
+    run = load_run(CONFIGS / "compare" / "kinematic_car.yaml")
+    run = dataclasses.replace(run, compare=run.compare.model_copy(update={"seed": 7}))
+    system, _ = build_system(run.problem)
+    setup = build_planner(run, system)
+    goal = sample_goals(run, system, setup.bottom)[k]
+    x0 = np.asarray(run.start, dtype=float)
+    plan = list(setup.planner.solve(x0, goal, setup.executor, 1e-9, 20).segments)
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    bounds = state_bound_constraints(system, dict(run.compare.state_bounds))
+    options = RefinementOptions(intervals_per_segment=4, objective="effort")
+
+    def solved(opts, initial="warm"):
+        res = refine(plan, system, x0, wps, opts, initial=initial, path_constraints=bounds)
+        assert res.success and res.residual_after <= TARGET, res.message
+        return res
+
+    best = effort(solved(options, "zeros").segments)
+    pair = solved(options)
+    assert "the better of 2 starts" in pair.message
+    assert effort(pair.segments) <= best * (1 + GAP)
+    single = solved(options.replace(warm_multipliers=False))
+    assert "better of" not in single.message
+    assert effort(single.segments) > best * (1 + GAP)

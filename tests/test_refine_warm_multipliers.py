@@ -62,18 +62,15 @@ def test_zero_multipliers_reach_the_same_optima_in_fewer_iterations(hexapod):
 
 
 def test_zero_multipliers_serve_the_effort_warm_start_only(hexapod):
-    """Cold starts and the closeness objective keep IPOPT's least-squares estimate: their solver
-    is the one built with ``warm_multipliers`` off (the second call finds it in the cache)."""
+    """Cold starts and the closeness objective keep IPOPT's least-squares estimate: the flag
+    changes nothing there (same iterations, same plan); one NLP serves both settings."""
     system, x0, options, cases = hexapod
     goal, plan = cases[0]
     wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
     clear_cache()
     for initial, opts in (("linear", options), ("warm", options.replace(objective="closeness"))):
-        first = refine(plan, system, x0, wps, opts, initial=initial)
-        second = refine(
-            plan, system, x0, wps, opts.replace(warm_multipliers=False), initial=initial
-        )
-        assert not first.cached and second.cached
-        assert first.iterations == second.iterations
-    warm = refine(plan, system, x0, wps, options)  # the effort warm start: a solver of its own
-    assert not warm.cached
+        on = refine(plan, system, x0, wps, opts, initial=initial)
+        off = refine(plan, system, x0, wps, opts.replace(warm_multipliers=False), initial=initial)
+        assert off.cached  # the flag is not part of the NLP
+        assert on.iterations == off.iterations
+        assert [s.u for s in on.segments] == [s.u for s in off.segments]

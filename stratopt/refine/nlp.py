@@ -208,6 +208,9 @@ class ShootingNLP:
         Only the structural options are used here; numbers come with each call.
     graph : {"blocks", "sx"} or None
         How the graph is built (module docstring); None means :data:`GRAPH`.
+    zero_multipliers : bool
+        The IPOPT instance built with the NLP (the other one is created on its first
+        :meth:`solve`): zero or least-squares initial multipliers.
     """
 
     def __init__(
@@ -216,6 +219,7 @@ class ShootingNLP:
         structure: ShootingStructure,
         options: RefinementOptions,
         graph: str | None = None,
+        zero_multipliers: bool = False,
     ):
         t0 = time.perf_counter()
         graph = GRAPH if graph is None else graph
@@ -327,9 +331,6 @@ class ShootingNLP:
             ipopt["ipopt.mu_init"] = WARM_BARRIER_MU_INIT
             for name in ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac"):
                 ipopt[f"ipopt.{name}"] = WARM_BARRIER_PUSH
-        if options.warm_multipliers:
-            # a warm start from the LS plan (refine()): zero initial constraint multipliers
-            ipopt["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
         if graph == "blocks":
             z, p, objective, g, effort = self._graph_blocks()
             ipopt["jac_g"] = self._jac_g
@@ -339,8 +340,26 @@ class ShootingNLP:
         if g.shape[0] != self.n_constraints:  # the row layout above and the graph must agree
             raise AssertionError(f"g has {g.shape[0]} rows, expected {self.n_constraints}")
         self.effort_function = ca.Function("effort", [z, p], [effort])
-        self.solver = ca.nlpsol("refine", "ipopt", {"x": z, "p": p, "f": objective, "g": g}, ipopt)
+        self._problem = {"x": z, "p": p, "f": objective, "g": g}
+        self._ipopt = ipopt
+        self._solvers: dict[bool, ca.Function] = {}
+        self._ipopt_instance(zero_multipliers)  # the one the first solve needs, built here
         self.build_time = time.perf_counter() - t0
+
+    @property
+    def solver(self) -> ca.Function:
+        """The IPOPT instance with IPOPT's least-squares initial multipliers."""
+        return self._ipopt_instance(False)
+
+    def _ipopt_instance(self, zero_multipliers: bool) -> ca.Function:
+        """The IPOPT instance on this NLP's graph with least-squares or zero initial
+        multipliers, created on first use (both share the graph and derivative functions)."""
+        if zero_multipliers not in self._solvers:
+            options = dict(self._ipopt)
+            if zero_multipliers:
+                options["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
+            self._solvers[zero_multipliers] = ca.nlpsol("refine", "ipopt", self._problem, options)
+        return self._solvers[zero_multipliers]
 
     # -------------------------------------------------------------------- the graphs
     def _time_row_layout(self) -> list[tuple[int, int]]:
@@ -932,11 +951,19 @@ class ShootingNLP:
         ubx: np.ndarray,
         lbg: np.ndarray,
         ubg: np.ndarray,
+        zero_multipliers: bool = False,
     ) -> NLPSolution:
-        """One IPOPT call; never raises for a solver failure."""
+        """One IPOPT call; never raises for a solver failure.
+
+        ``zero_multipliers``: the constraint multipliers start at zero instead of IPOPT's
+        least-squares estimate (``constr_mult_init_max`` = WARM_MULTIPLIER_INIT_MAX; see
+        ``RefinementOptions.warm_multipliers``). That IPOPT instance shares this NLP's graph and
+        derivative functions and is created on its first use (within ``solve_time``).
+        """
         t0 = time.perf_counter()
+        solver = self._ipopt_instance(zero_multipliers)
         try:
-            sol = self.solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             raise_requested_stop()  # CasADi turns a stop during IPOPT into a failed solve
         except RuntimeError as exc:  # evaluation errors (NaN in the model) end here
             return NLPSolution(
@@ -948,7 +975,7 @@ class ShootingNLP:
                 time.perf_counter() - t0,
             )
         elapsed = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         return NLPSolution(
             np.asarray(sol["x"], dtype=float).ravel(),
@@ -997,14 +1024,20 @@ _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ShootingNLP]] = 
 
 
 def get_nlp(
-    system: StratifiedSystem, structure: ShootingStructure, options: RefinementOptions
+    system: StratifiedSystem,
+    structure: ShootingStructure,
+    options: RefinementOptions,
+    zero_multipliers: bool = False,
 ) -> tuple[ShootingNLP, bool]:
-    """The built NLP for ``structure`` (cached per system); returns it and whether it was cached."""
+    """The built NLP for ``structure`` (cached per system); returns it and whether it was cached.
+
+    ``zero_multipliers`` names the IPOPT instance a new NLP builds first (:class:`ShootingNLP`).
+    """
     per_system = _CACHE.setdefault(system, {})
     key = structure.key(options)
     if key in per_system:
         return per_system[key], True
-    nlp = ShootingNLP(system, structure, options)
+    nlp = ShootingNLP(system, structure, options, zero_multipliers=zero_multipliers)
     per_system[key] = nlp
     return nlp, False
 

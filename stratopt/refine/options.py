@@ -223,7 +223,11 @@ class RefinementOptions:
         IPOPT iterations median 12 -> 9, mean 11.7 -> 9.6, 90th percentile 14 -> 12.4, the same
         optima; unicycle (50 goals) mean 10.3 -> 9.6; the cold starts gain nothing (linear 14.5
         -> 15.0 mean, zeros unchanged) and a coarse solution's near-stationary point keeps the
-        least-squares estimate (on the car, zero multipliers there lost an optimum).
+        least-squares estimate. The coarse NLP of :func:`~stratopt.refine.refine.coarse_start`
+        is solved from both (two basins of a cheap NLP) and keeps the lower objective: on 18
+        converged car goals of ``compare.seed: 7`` 17 instead of 13 came within 2 % of the best
+        known optimum (median wall time 0.61 against 0.56 s), on the committed seed 43 instead
+        of 42 of 44 within 2 % of the dense reference. Off: IPOPT's estimate everywhere.
     residual_tolerance : float
         A refinement succeeds when the independent re-simulation meets every constrained point to
         this (Euclidean) tolerance and the hybrid checks pass.
@@ -418,7 +422,6 @@ class RefinementOptions:
             self.tolerance,
             self.constraint_tolerance,
             self.warm_barrier,
-            self.warm_multipliers,
             self.free_contact_rows,
             self.mumps_pivot_order,
             self.objective,

@@ -465,8 +465,11 @@ class CoarseStart:
     pieces: int
     status: str
     iterations: int
+    """IPOPT iterations of every coarse solve."""
     solve_time: float
     build_time: float
+    starts: int = 1
+    """Coarse solves run (least-squares and zero initial multipliers: 2); the best is kept."""
     segments: list[Segment] | None = None
     inputs: list[np.ndarray] | None = None
     times: np.ndarray | None = None
@@ -597,7 +600,6 @@ def coarse_start(
         durations="fixed",
         coarse_mesh=None,
         warm_barrier=False,
-        warm_multipliers=False,
     )
     structure = build_structure(system, segments, moved, copts, coarse_paths)
     nlp, cached = get_nlp(system, structure, copts)
@@ -614,8 +616,21 @@ def coarse_start(
     if copts.relax_dependent_goals:
         dependent = nlp.dependent_goal_rows(z_warm, p)
         lbg[dependent], ubg[dependent] = -np.inf, np.inf
-    sol = nlp.solve(z_warm, p, lbx, ubx, lbg, ubg)
-    out = CoarseStart(len(segments), sol.ipopt_status, sol.iterations, sol.solve_time, build_time)
+    # IPOPT's least-squares initial multipliers, and (warm_multipliers) zero ones: two basins of
+    # one cheap NLP; the lower converged objective is kept (the earlier one on a tie)
+    runs = [nlp.solve(z_warm, p, lbx, ubx, lbg, ubg)]
+    if options.warm_multipliers:
+        runs.append(nlp.solve(z_warm, p, lbx, ubx, lbg, ubg, zero_multipliers=True))
+    converged = [r for r in runs if r.ipopt_success and np.all(np.isfinite(r.z))]
+    sol = min(converged, key=lambda r: r.objective) if converged else runs[0]
+    out = CoarseStart(
+        len(segments),
+        sol.ipopt_status,
+        sum(r.iterations for r in runs),
+        sum(r.solve_time for r in runs),
+        build_time,
+        starts=len(runs),
+    )
     if sol.ipopt_success and np.all(np.isfinite(sol.z)):
         out.segments = nlp.segments(sol.z, durations, [s.label for s in segments])
         out.inputs = nlp.unpack(sol.z, durations)[0]
@@ -876,6 +891,7 @@ def refine_once(
             message += (
                 f" (initial guess: the refinement on {pre.pieces} coarse pieces, IPOPT "
                 f"{pre.status} in {pre.iterations} iterations"
+                + (f", the better of {pre.starts} starts" if pre.starts > 1 else "")
                 + ("" if pre.inputs is not None else "; the LS plan instead")
                 + ")"
             )
@@ -960,17 +976,19 @@ def refine_once(
     solved_guess = coarse is not None and coarse.inputs is not None
     # IPOPT's warm-start barrier settings serve the warm start only; cold starts get the defaults.
     # The time objective's warm start sits on its rows (s_i = b_i): IPOPT's default barrier there
-    # (measured on the unicycle: restoration failed with the warm-start settings). Zero initial
-    # multipliers serve an effort warm start from the LS plan or its low-pass, not from a coarse
-    # solution (RefinementOptions.warm_multipliers)
+    # (measured on the unicycle: restoration failed with the warm-start settings)
     solver_options = options.replace(
-        warm_barrier=options.warm_barrier and initial == "warm" and options.objective != "time",
-        warm_multipliers=options.warm_multipliers
+        warm_barrier=options.warm_barrier and initial == "warm" and options.objective != "time"
+    )
+    # zero initial multipliers serve an effort warm start from the LS plan or its low-pass, not
+    # from a coarse solution (RefinementOptions.warm_multipliers)
+    zero_multipliers = (
+        options.warm_multipliers
         and initial == "warm"
         and options.objective == "effort"
-        and not solved_guess,
+        and not solved_guess
     )
-    nlp, cached = get_nlp(system, structure, solver_options)
+    nlp, cached = get_nlp(system, structure, solver_options, zero_multipliers)
     build_time = 0.0 if cached else nlp.build_time
     sizes.update(n_variables=nlp.n_variables, n_constraints=nlp.n_constraints)
 
@@ -1009,7 +1027,7 @@ def refine_once(
     path_min = None
     if structure.path_rows:
         path_min = float(np.min(nlp.path_values(warm_states) - nlp.path_lower))
-    sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg)
+    sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg, zero_multipliers=zero_multipliers)
     solved = {
         "ipopt_status": sol.ipopt_status,
         "iterations": sol.iterations + (coarse.iterations if coarse else 0),
