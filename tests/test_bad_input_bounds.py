@@ -566,11 +566,10 @@ def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatc
     from stratopt.errors import Interrupted
     from stratopt.refine import nlp
 
-    built = nlp.ShootingNLP.__init__
+    instance = nlp.ShootingNLP._ipopt_instance
 
-    def build_with_a_swallowing_solver(self, *args, **kwargs):
-        built(self, *args, **kwargs)
-        solve = self.solver
+    def a_swallowing_solver(self, zero_multipliers):
+        solve = instance(self, zero_multipliers)
 
         def swallowing(**kw):
             try:
@@ -580,9 +579,10 @@ def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatc
                 pass  # what CasADi does with it
             return solve(**kw)
 
-        self.solver = swallowing
+        swallowing.stats = solve.stats
+        return swallowing
 
-    monkeypatch.setattr(nlp.ShootingNLP, "__init__", build_with_a_swallowing_solver)
+    monkeypatch.setattr(nlp.ShootingNLP, "_ipopt_instance", a_swallowing_solver)
     planner = Planner(load_run(CONFIGS / "unicycle.yaml"), refine={"enabled": True})
     with pytest.raises(Interrupted) as stop, _stop_signals(None):
         planner.plan()
