@@ -591,6 +591,52 @@ def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatc
     assert stop.value.exit_code == EXIT_TERMINATED
 
 
+@pytest.mark.parametrize("where", ["solve", "build"])
+def test_stop_that_casadi_turns_into_its_own_error_still_ends_the_command(monkeypatch, where):
+    """CasADi may also turn the stop into a RuntimeError of its own, during an IPOPT solve (the
+    refinement would report a failed solve and go on) or while an NLP is built. The recorded stop
+    is raised again in both places. The stand-in receives the signal, swallows the stop and
+    raises a RuntimeError, as CasADi does."""
+    import os
+
+    from stratopt.api import Planner, load_run
+    from stratopt.cli import _stop_signals
+    from stratopt.errors import Interrupted
+    from stratopt.refine import nlp
+
+    def casadi_error() -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler raises here
+        except Interrupted:
+            pass  # CasADi catches it ...
+        raise RuntimeError("Error in Function::call: KeyboardInterrupt")  # ... and throws
+
+    if where == "solve":
+
+        def failing_instance(self, zero_multipliers):
+            def fail(**kw):
+                casadi_error()
+
+            return fail
+
+        monkeypatch.setattr(nlp.ShootingNLP, "_ipopt_instance", failing_instance)
+    else:
+        built = nlp.ShootingNLP.__init__
+
+        def failing_build(self, *args, **kwargs):
+            built(self, *args, **kwargs)
+            casadi_error()
+
+        monkeypatch.setattr(nlp.ShootingNLP, "__init__", failing_build)
+    planner = Planner(load_run(CONFIGS / "unicycle.yaml"), refine={"enabled": True})
+    with pytest.raises(Interrupted) as stop, _stop_signals(None):
+        planner.plan()
+        time.sleep(0.5)
+        pytest.fail("the stop was swallowed")
+    assert stop.value.exit_code == EXIT_TERMINATED
+
+
 def test_a_sigterm_while_the_program_exits_ends_it_with_143_and_one_line():
     """After the command: the exit handlers run with a SIGTERM handler of the program's own (the
     interpreter's teardown, which met SIGTERM with its default action, is skipped)."""

@@ -800,7 +800,8 @@ class ShootingNLP:
         it depends on the continuity and contact rows of the nodes in ``(a, b]`` with ``X_a``
         held fixed. (Small dense blocks instead of the whole NLP.)
         """
-        jac_g = self.solver.get_function("nlp_jac_g")  # the Jacobian IPOPT uses
+        # the Jacobian IPOPT uses (both IPOPT instances share it: take one already built)
+        jac_g = next(iter(self._solvers.values())).get_function("nlp_jac_g")
         J = ca.DM(jac_g(x=z, p=p)["jac_g_x"]).sparse().tocsr()
         mask = np.zeros(self.n_constraints, dtype=bool)
         goal_rows = np.flatnonzero(self.kinds == "goal")
@@ -966,6 +967,7 @@ class ShootingNLP:
             sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             raise_requested_stop()  # CasADi turns a stop during IPOPT into a failed solve
         except RuntimeError as exc:  # evaluation errors (NaN in the model) end here
+            raise_requested_stop()  # ... and a stop CasADi turned into its own error
             return NLPSolution(
                 np.asarray(z0, dtype=float),
                 f"Error: {exc}".splitlines()[0],
@@ -1037,7 +1039,10 @@ def get_nlp(
     key = structure.key(options)
     if key in per_system:
         return per_system[key], True
-    nlp = ShootingNLP(system, structure, options, zero_multipliers=zero_multipliers)
+    try:
+        nlp = ShootingNLP(system, structure, options, zero_multipliers=zero_multipliers)
+    finally:  # a stop that CasADi swallowed or turned into its own error during the build
+        raise_requested_stop()
     per_system[key] = nlp
     return nlp, False
 

@@ -577,9 +577,12 @@ def coarse_start(
     the plan's ``states`` at the cuts (linear in between), and the same objective and constraints
     are solved with ``COARSE_START_INTERVALS`` intervals per piece, fixed durations, an RK4
     step ``COARSE_START_STEP_FACTOR`` times ``options.max_step`` (a guess needs no more) and
-    IPOPT's default barrier and multiplier settings (the averaged plan is no near-optimal point to keep; with the
+    IPOPT's default barrier settings (the averaged plan is no near-optimal point to keep; with the
     warm-start settings 47 instead of 48 of the 50 seeded kinematic-car goals came within 2 % of
-    the reference). The fine NLP then starts from this solution's inputs sampled on its own mesh
+    the reference). It is solved from IPOPT's least-squares initial multipliers and, with
+    ``options.warm_multipliers``, again from zero ones; the lower converged objective is kept
+    (the two end in different basins: on 18 car goals of another seed 17 instead of 13 came
+    within 2 % of the best optimum found). The fine NLP then starts from this solution's inputs sampled on its own mesh
     (:func:`resample_inputs`, node states rolled out under the fine NLP's RK4) with the warm-start
     settings; its reference ``z_warm`` (the regularisation term) stays the LS plan, so the NLP
     solved is the one the cold starts solve. Nothing here is re-simulated.
