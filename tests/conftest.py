@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import os
 import subprocess
@@ -115,3 +116,46 @@ def write_run(tmp_path: Path, problem: str, start, waypoints, **sections) -> Pat
     path = tmp_path / "run.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
+
+
+@dataclasses.dataclass
+class SeededComparison:
+    """A comparison config's run, system, planner setup, start and seeded goals (the goals
+    ``stratopt compare`` solves), for tests of the refinement on those goals."""
+
+    run: object
+    system: object
+    setup: object
+    x0: object
+    goals: list
+
+    def ls_plan(self, k: int) -> tuple[object, list, list]:
+        """Goal ``k``'s iterated LS result, its plan and its one described waypoint (the warm
+        start ``stratopt compare`` refines where LS converged)."""
+        from stratopt.plan import PlanWaypoint
+
+        goal = self.goals[k]
+        planner = self.run.planner
+        res = self.setup.planner.solve(
+            self.x0, goal, self.setup.executor, planner.tolerance, planner.max_iterations
+        )
+        plan = list(res.segments)
+        return res, plan, [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+
+
+def seeded_comparison(config: str, seed: int | None = None) -> SeededComparison:
+    """:class:`SeededComparison` of ``configs/compare/<config>.yaml`` (``seed`` overrides
+    ``compare.seed``)."""
+    import numpy as np
+
+    from stratopt.compare.runner import sample_goals
+    from stratopt.config import load_run
+    from stratopt.pipeline import build_planner, build_system
+
+    run = load_run(CONFIGS / "compare" / f"{config}.yaml")
+    if seed is not None:
+        run = dataclasses.replace(run, compare=run.compare.model_copy(update={"seed": seed}))
+    system, _ = build_system(run.problem)
+    setup = build_planner(run, system)
+    goals = sample_goals(run, system, setup.bottom)
+    return SeededComparison(run, system, setup, np.asarray(run.start, dtype=float), goals)

@@ -9,20 +9,17 @@ checked by the independent re-simulation (SciPy DOP853).
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import sympy as sp
 
-from stratopt.compare.runner import sample_goals, state_bound_constraints
-from stratopt.config import load_run
+from stratopt.compare.runner import state_bound_constraints
 from stratopt.config.schema import DEFAULT_COARSE_START, RefineOptions
-from stratopt.pipeline import build_planner, build_system
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.refine import PathConstraint, RefineInputError, RefinementOptions, effort, refine
 from stratopt.refine.options import COARSE_START_MIN_RATIO
 from stratopt.refine.options import DEFAULT_COARSE_START as OPTIONS_COARSE_START
 from stratopt.refine.refine import LOW_PASS_STATUS, coarse_path_constraints, resample_inputs
-from tests.conftest import CONFIGS
+from tests.conftest import seeded_comparison
 
 GAP = 0.02
 """The comparison's target: effort within 2 % of the best optimum found."""
@@ -35,20 +32,13 @@ TARGET = 1e-9
 @pytest.fixture(scope="module")
 def car():
     """The car comparison's system, options and the iterated LS plans of ``CAR_GOALS``."""
-    run = load_run(CONFIGS / "compare" / "kinematic_car.yaml")
-    system, _ = build_system(run.problem)
-    setup = build_planner(run, system)
-    goals = sample_goals(run, system, setup.bottom)
-    x0 = np.asarray(run.start, dtype=float)
+    case = seeded_comparison("kinematic_car")
     options = RefinementOptions(
-        intervals_per_segment=run.refine.intervals_per_segment, objective="effort"
+        intervals_per_segment=case.run.refine.intervals_per_segment, objective="effort"
     )
-    bounds = state_bound_constraints(system, dict(run.compare.state_bounds))
-    plans = {}
-    for k in CAR_GOALS:
-        res = setup.planner.solve(x0, goals[k], setup.executor, 1e-9, run.planner.max_iterations)
-        plans[k] = (goals[k], list(res.segments))
-    return system, x0, options, bounds, plans
+    bounds = state_bound_constraints(case.system, dict(case.run.compare.state_bounds))
+    plans = {k: (case.goals[k], case.ls_plan(k)[1]) for k in CAR_GOALS}
+    return case.system, case.x0, options, bounds, plans
 
 
 def _refine(car, k, options, initial="warm", seed=0):
@@ -89,13 +79,9 @@ def test_short_plan_starts_from_the_low_passed_plan(k):
     """A unicycle plan of 20 segments is too short for the coarse solve: its warm guess is the LS
     plan averaged over 5 pieces, which reaches the multistart optimum where the LS plan does not
     (seeded goal 39 of configs/compare/unicycle.yaml: +14 % from the LS plan)."""
-    run = load_run(CONFIGS / "compare" / "unicycle.yaml")
-    system, _ = build_system(run.problem)
-    setup = build_planner(run, system)
-    goal = sample_goals(run, system, setup.bottom)[k]
-    x0 = np.asarray(run.start, dtype=float)
-    plan = list(setup.planner.solve(x0, goal, setup.executor, 1e-9, 20).segments)
-    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    case = seeded_comparison("unicycle")
+    system, x0 = case.system, case.x0
+    _, plan, wps = case.ls_plan(k)
     options = RefinementOptions(intervals_per_segment=4, objective="effort")
 
     def solved(opts, initial="warm", seed=0):
@@ -157,17 +143,10 @@ def test_the_coarse_start_keeps_the_better_of_two_multiplier_starts(k):
     """The coarse NLP is solved from IPOPT's least-squares and from zero initial multipliers and
     the lower objective is kept: on seeded car goal 16 of another seed (7) the least-squares
     start alone ends +65 % above the all-zero cold start's optimum; the pair comes within 2 %."""
-    import dataclasses
-
-    run = load_run(CONFIGS / "compare" / "kinematic_car.yaml")
-    run = dataclasses.replace(run, compare=run.compare.model_copy(update={"seed": 7}))
-    system, _ = build_system(run.problem)
-    setup = build_planner(run, system)
-    goal = sample_goals(run, system, setup.bottom)[k]
-    x0 = np.asarray(run.start, dtype=float)
-    plan = list(setup.planner.solve(x0, goal, setup.executor, 1e-9, 20).segments)
-    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
-    bounds = state_bound_constraints(system, dict(run.compare.state_bounds))
+    case = seeded_comparison("kinematic_car", seed=7)
+    system, x0 = case.system, case.x0
+    _, plan, wps = case.ls_plan(k)
+    bounds = state_bound_constraints(system, dict(case.run.compare.state_bounds))
     options = RefinementOptions(intervals_per_segment=4, objective="effort")
 
     def solved(opts, initial="warm"):

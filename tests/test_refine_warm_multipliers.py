@@ -13,12 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stratopt.compare.runner import sample_goals
-from stratopt.config import load_run
-from stratopt.pipeline import build_planner, build_system, lift_clearance
-from stratopt.plan import PlanWaypoint
+from stratopt.pipeline import lift_clearance
 from stratopt.refine import RefinementOptions, clear_cache, effort, refine
-from tests.conftest import CONFIGS
+from tests.conftest import seeded_comparison
 
 GOALS = 8
 """Seeded hexapod goals of configs/compare/hexapod.yaml compared."""
@@ -27,29 +24,25 @@ SAME_OPTIMUM_RTOL = 1e-6
 
 @pytest.fixture(scope="module")
 def hexapod():
-    run = load_run(CONFIGS / "compare" / "hexapod.yaml")
-    system, _ = build_system(run.problem)
-    setup = build_planner(run, system)
-    x0 = np.asarray(run.start, dtype=float)
+    case = seeded_comparison("hexapod")
     options = RefinementOptions(
-        intervals_per_segment=run.refine.intervals_per_segment,
+        intervals_per_segment=case.run.refine.intervals_per_segment,
         objective="effort",
-        lift_clearance=lift_clearance(run, system, "effort"),
+        lift_clearance=lift_clearance(case.run, case.system, "effort"),
     )
     cases = []
-    for goal in sample_goals(run, system, setup.bottom)[:GOALS]:
-        res = setup.planner.solve(x0, goal, setup.executor, 1e-9, run.planner.max_iterations)
+    for k in range(GOALS):
+        res, plan, wps = case.ls_plan(k)
         if res.success:
-            cases.append((goal, list(res.segments)))
-    return system, x0, options, cases
+            cases.append((plan, wps))
+    return case.system, case.x0, options, cases
 
 
 def test_zero_multipliers_reach_the_same_optima_in_fewer_iterations(hexapod):
     system, x0, options, cases = hexapod
     assert len(cases) >= GOALS - 1
     iterations = {True: [], False: []}
-    for goal, plan in cases:
-        wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    for plan, wps in cases:
         out = {}
         for zero in (True, False):
             res = refine(plan, system, x0, wps, options.replace(warm_multipliers=zero))
@@ -65,8 +58,7 @@ def test_zero_multipliers_serve_the_effort_warm_start_only(hexapod):
     """Cold starts and the closeness objective keep IPOPT's least-squares estimate: the flag
     changes nothing there (same iterations, same plan); one NLP serves both settings."""
     system, x0, options, cases = hexapod
-    goal, plan = cases[0]
-    wps = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
+    plan, wps = cases[0]
     clear_cache()
     for initial, opts in (("linear", options), ("warm", options.replace(objective="closeness"))):
         on = refine(plan, system, x0, wps, opts, initial=initial)

@@ -49,7 +49,14 @@ import sympy as sp
 from stratopt.errors import ModelError
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.planning.segmenter import StepRule, follow_path
-from stratopt.refine import PathConstraint, RefinementOptions, clear_cache, effort, refine
+from stratopt.refine import (
+    PathConstraint,
+    RefinementOptions,
+    RefineResult,
+    clear_cache,
+    effort,
+    refine,
+)
 from stratopt.simulate import HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import Limits, retime
@@ -359,8 +366,8 @@ def _start_order(k: int) -> list[str]:
 
 
 def _timed_starts(
-    k: int, repeats: int, solve: Callable[..., object], notes: list[str]
-) -> tuple[dict[str, object], dict[str, float]]:
+    k: int, repeats: int, solve: Callable[..., RefineResult], notes: list[str]
+) -> tuple[dict[str, RefineResult], dict[str, float]]:
     """The warm and cold starts of goal ``k``, each run ``repeats`` times; the first run's result
     of each start and its fastest wall time (``compare.timing_repeats``).
 
@@ -368,7 +375,7 @@ def _timed_starts(
     an empty solver cache (each builds its own NLP). The runs do the same deterministic work: a
     repeat whose IPOPT iterations or plan differ from the first run's is named in ``notes``.
     """
-    rows: dict[str, object] = {}
+    rows: dict[str, RefineResult] = {}
     fastest: dict[str, float] = {}
     for r in range(repeats):
         for initial in _start_order(k + r):
@@ -510,10 +517,10 @@ def _gaps(results: list[VariantResult]) -> None:
 
 
 def _refined(
-    variant: str, k: int, res, extra_time: float, wall: float | None = None
+    variant: str, k: int, res: RefineResult, extra_time: float, wall: float
 ) -> VariantResult:
-    """A warm or cold start's row; ``wall`` (default ``res.wall_time``) is its refinement's wall
-    time, ``extra_time`` the LS planning before it."""
+    """A warm or cold start's row: ``wall`` is its refinement's wall time (the fastest run),
+    ``extra_time`` the LS planning before it."""
     err = res.residual_after if res.success else float("inf")
     err = float("inf") if err is None or not np.isfinite(err) else float(err)
     return VariantResult(
@@ -522,7 +529,7 @@ def _refined(
         bool(res.success) and err <= SUCCESS_ERROR,
         err,
         res.iterations,
-        (res.wall_time if wall is None else wall) + extra_time,
+        wall + extra_time,
         effort(res.segments) if res.success else float("nan"),
         _switches(res.segments),
         res.objective if res.success else None,

@@ -201,8 +201,8 @@ class RefinementOptions:
         inputs. Only where the plan has at least ``COARSE_START_MIN_RATIO`` segments per coarse
         piece; a shorter plan without contact or path rows starts from the LS plan averaged over
         ``K // COARSE_START_MIN_RATIO`` pieces, not solved
-        (:func:`stratopt.refine.refine.low_pass_start`); None never. The LS plan's bracket motions steer IPOPT into worse local optima of
-        the effort (measured on 50 seeded kinematic-car goals: within 2 % of a dense multistart
+        (:func:`stratopt.refine.refine.low_pass_start`); None never. The LS plan's bracket
+        motions steer IPOPT into worse local optima of the effort (measured on 50 seeded kinematic-car goals: within 2 % of a dense multistart
         optimum on 39 from the LS plan, on 48 from the coarse start; on 20 goals of another seed
         15 and 16); its averaged inputs do not.
     warm_barrier : bool

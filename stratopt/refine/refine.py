@@ -495,7 +495,8 @@ def low_pass_start(
     ``states`` at the cuts. Not solved: where a coarse NLP would cost as much as the NLP itself.
     Used only for objective ``effort`` without contact or path rows (averaging the inputs
     flattens the lifts that contact rows ask for: on the 50 seeded hexapod goals the low-passed
-    guess took 25 IPOPT iterations against 12 from the LS plan). Measured on the 50 seeded
+    guess took 25 IPOPT iterations against 12 from the LS plan, both with least-squares initial
+    multipliers). Measured on the 50 seeded
     unicycle goals: a median of 9 iterations against 10 from the LS plan, and goal 39 at +0.3 %
     of the reference instead of +14 %. None when ``P < 1`` or the objective is not ``effort``.
     """
@@ -582,10 +583,11 @@ def coarse_start(
     the reference). It is solved from IPOPT's least-squares initial multipliers and, with
     ``options.warm_multipliers``, again from zero ones; the lower converged objective is kept
     (the two end in different basins: on 18 car goals of another seed 17 instead of 13 came
-    within 2 % of the best optimum found). The fine NLP then starts from this solution's inputs sampled on its own mesh
-    (:func:`resample_inputs`, node states rolled out under the fine NLP's RK4) with the warm-start
-    settings; its reference ``z_warm`` (the regularisation term) stays the LS plan, so the NLP
-    solved is the one the cold starts solve. Nothing here is re-simulated.
+    within 2 % of the best optimum found). The fine NLP then starts from this solution's inputs
+    sampled on its own mesh (:func:`resample_inputs`, node states rolled out under the fine NLP's
+    RK4) with the warm-start settings; its reference ``z_warm`` (the regularisation term) stays
+    the LS plan, so the NLP solved is the one the cold starts solve. Nothing here is
+    re-simulated.
 
     Returns None (no pre-solve) unless ``options.coarse_start_applies``: objective ``effort`` and
     at least ``COARSE_START_MIN_RATIO`` plan segments per coarse piece.
@@ -634,7 +636,7 @@ def coarse_start(
         build_time,
         starts=len(runs),
     )
-    if sol.ipopt_success and np.all(np.isfinite(sol.z)):
+    if converged:
         out.segments = nlp.segments(sol.z, durations, [s.label for s in segments])
         out.inputs = nlp.unpack(sol.z, durations)[0]
     return out
@@ -876,8 +878,8 @@ def refine_once(
                 raise RefineInputError(f"refine: goals[{i}] must be {system.n} finite values")
     durations = np.array([s.duration for s in plan_segments])
     labels = [s.label for s in plan_segments]
-    # the NLP is built after the goal check and the coarse start (its IPOPT settings depend on
-    # the guess); results returned before that report no NLP
+    # the NLP is built after the goal check and the coarse start (the IPOPT instance it builds
+    # first depends on the guess); results returned before that report no NLP
     cached, build_time = False, 0.0
     sizes = {"n_variables": 0, "n_constraints": 0, "path_rows": len(structure.path_rows)}
 
