@@ -18,8 +18,10 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 ``stratopt.cli``           the ``stratopt`` command
 
 Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs``, ``stratopt.cache``,
-the loader of SciPy's DOP853 without the rest of ``scipy.integrate`` (``stratopt._dop853``) and
-the forked figure worker (``stratopt.forked``); they import nothing above ``systems``.
+the loader of SciPy's DOP853 without the rest of ``scipy.integrate`` (``stratopt._dop853``), the
+forked figure worker (``stratopt.forked``), the bundled examples found by name
+(``stratopt.examples``) and the cooperative stops (``stratopt.stopping``); they import nothing
+above ``systems``.
 
 The Python API (:mod:`stratopt.api`, docs/python_api.md)::
 
@@ -29,10 +31,25 @@ The Python API (:mod:`stratopt.api`, docs/python_api.md)::
     print(plan.status, plan.errors, plan.simulate().gap)
     plan.save("/tmp/unicycle")
 
-The names are imported on first use, so ``import stratopt`` (and the command line) stays light.
+The names are imported on first use, so ``import stratopt`` (and the command line) stays light;
+type checkers see them through the ``TYPE_CHECKING`` imports below (the package ships
+``py.typed``).
 """
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load on first use
+    from stratopt.api import (
+        Planner,
+        PlanResult,
+        Problem,
+        SampledTrajectory,
+        SimulationCheck,
+        load_problem,
+        load_run,
+        problem_from_dict,
+        problem_from_sympy,
+    )
 
 __version__ = "0.1.0"
 

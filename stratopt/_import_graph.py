@@ -41,10 +41,21 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 """Packages of each layer, bottom to top: a package imports only from its own layer or below."""
 
-BESIDE: tuple[str, ...] = ("__init__", "errors", "io", "inputs", "cache", "_dop853", "forked")
+BESIDE: tuple[str, ...] = (
+    "__init__",
+    "errors",
+    "io",
+    "inputs",
+    "cache",
+    "_dop853",
+    "forked",
+    "examples",
+    "stopping",
+)
 """Packages beside the layers: the package root (its version and this list), exception types,
 atomic writes, bounded reading of input files, the disk cache, SciPy's DOP853 loaded without
-the rest of ``scipy.integrate``, and output work in a forked worker process."""
+the rest of ``scipy.integrate``, output work in a forked worker process, the bundled examples
+found by name, and the cooperative stops (deadline and SIGTERM at check points)."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)

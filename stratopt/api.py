@@ -48,6 +48,7 @@ from stratopt.config.schema import (
     TimingOptions,
 )
 from stratopt.errors import StratoptError
+from stratopt.examples import resolve as resolve_example
 from stratopt.expr import ExpressionError
 from stratopt.pipeline import (
     RESIMULATION_AGREEMENT,
@@ -99,7 +100,9 @@ def load_problem(
     Parameters
     ----------
     source : str, path-like or mapping
-        The problem file, or a mapping with the file's keys (``states``, ``inputs``, ``dynamics``
+        The problem file, the name of a bundled problem (``"hexapod"``, ``"unicycle"``: the
+        files of ``problems/``, shipped with the package; a file of that path wins), or a
+        mapping with the file's keys (``states``, ``inputs``, ``dynamics``
         or ``strata``/``contacts``, ``parameters``, ``limits``...). Expressions are strings parsed
         by stratopt's safe parser (never ``eval``).
     parameters : mapping of str to float, optional
@@ -120,7 +123,7 @@ def load_problem(
     if isinstance(source, Mapping):
         problem = problem_from_dict(source)
     elif isinstance(source, (str, os.PathLike)):
-        problem = _load_problem_file(source)
+        problem = _load_problem_file(resolve_example(source, "problems"))
     else:
         raise StratoptError(
             f"load_problem: expected a path or a mapping, got {type(source).__name__}"
@@ -155,7 +158,9 @@ def load_run(path: str | os.PathLike[str]) -> RunSpec:
     Parameters
     ----------
     path : str or path-like
-        The YAML file.
+        The YAML file, or the name of a bundled run (``"hexapod_constant"``,
+        ``"compare/unicycle"``: the files of ``configs/``, shipped with the package; a file of
+        that path wins).
 
     Returns
     -------
@@ -168,7 +173,7 @@ def load_run(path: str | os.PathLike[str]) -> RunSpec:
     StratoptError
         A :class:`stratopt.config.ConfigError` naming the file, line and field.
     """
-    return _load_run_file(Path(path))
+    return _load_run_file(resolve_example(path, "configs"))
 
 
 @dataclasses.dataclass(frozen=True)

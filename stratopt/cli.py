@@ -16,10 +16,9 @@ stderr and ends with the exit code of the README (0-7, 130, 143). Progress bars 
 only when it is a terminal and neither ``--quiet`` nor ``--json`` is given.
 """
 
-from __future__ import annotations
-
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -274,7 +273,8 @@ def _stopped_note() -> str:
 
 
 IMPORT_POLL_INTERVAL = 0.05
-"""Seconds between checks whether an import that held back a stop has finished."""
+"""Seconds between polls while a requested stop waits for stratopt's code (an import, a library
+call in progress; :func:`_stop_signals`)."""
 
 
 def _inside_import(frame) -> bool:
@@ -293,54 +293,53 @@ def _inside_import(frame) -> bool:
 @contextlib.contextmanager
 def _stop_signals(max_time: float | None) -> Iterator[None]:
     """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
-    with exit code 143), and with ``--max-time`` a SIGALRM after ``max_time`` seconds stops it
-    with exit code 7. The first stop cancels the alarm and restores the default action of SIGTERM,
-    so that cleanup (temporary directories, child processes) runs once and a second SIGTERM ends
-    the process at once; the previous handlers are restored afterwards. Python runs the handlers
-    between bytecodes, so a stop waits for a running C call (an IPOPT solve) to return, and a
-    stop that arrives during an import is held back until the import is done (polled every
-    :data:`IMPORT_POLL_INTERVAL` seconds with the real-time timer). Signals are only handled in
-    the main thread (elsewhere this does nothing)."""
+    with exit code 143), and ``--max-time`` stops it after ``max_time`` seconds with exit code 7.
+
+    Both are cooperative (:mod:`stratopt.stopping`): the deadline is set for the check points
+    of stratopt's loops and for IPOPT's own ``max_wall_time``; a signal (SIGTERM, or the SIGALRM
+    set at the deadline as a backstop for code without check points) only *requests* the stop,
+    and its handler raises it only where it interrupted stratopt's own code, outside an import.
+    Elsewhere (CasADi, SciPy, an import) it polls again every :data:`IMPORT_POLL_INTERVAL`
+    seconds with the real-time timer until a check point or stratopt's code takes the stop. The
+    first stop restores the default action of SIGTERM, so that a second SIGTERM ends the process
+    at once, and cancels the alarm; the previous handlers are restored afterwards. Signals are
+    only handled in the main thread (elsewhere this sets the deadline only)."""
     import signal
     import threading
 
-    from stratopt.errors import clear_requested_stop, request_stop
+    from stratopt import stopping
 
+    stopping.reset()
+    stopping.set_deadline(max_time)
     if threading.current_thread() is not threading.main_thread():
-        yield
+        try:
+            yield
+        finally:
+            stopping.reset()
         return
-
-    held: list[Interrupted] = []
 
     def disarm() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
         signal.setitimer(signal.ITIMER_REAL, 0)
 
-    def stop(frame, exc: Interrupted) -> None:
-        if _inside_import(frame):
-            if not held:
-                held.append(exc)
+    def on_stop(frame) -> None:
+        if not stopping.stop_requested():  # taken by a check point already
+            disarm()
+            return
+        if _inside_import(frame) or not stopping.in_own_code(frame):
             signal.setitimer(signal.ITIMER_REAL, IMPORT_POLL_INTERVAL)
             return
         disarm()
-        stop_now = held[0] if held else exc
-        request_stop(stop_now)  # raised again where a C library swallowed it
-        raise stop_now
+        stopping.check_stop()
 
     def on_term(signum, frame) -> None:
-        stop(frame, Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
+        stopping.request_stop(Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
+        on_stop(frame)
 
     def on_alarm(signum, frame) -> None:
-        if held:  # a held-back stop: try again now
-            stop(frame, held[0])
-            return
-        stop(
-            frame,
-            Interrupted(
-                f"time limit of {max_time:g} s exceeded (--max-time)",
-                EXIT_TIME_LIMIT,
-            ),
-        )
+        if max_time is not None:
+            stopping.request_stop(stopping.time_limit_stop(max_time))
+        on_stop(frame)
 
     old_term = signal.signal(signal.SIGTERM, on_term)
     old_alarm = signal.signal(signal.SIGALRM, on_alarm)
@@ -352,7 +351,7 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old_alarm)
         signal.signal(signal.SIGTERM, old_term)
-        clear_requested_stop()
+        stopping.reset()
 
 
 def _emit(inv: Invocation, code: int, error: str | None) -> None:
@@ -376,6 +375,7 @@ def _guard(fn):
     """Run a command body: every exception becomes one line on stderr and an exit code; in --json
     mode the outcome is one JSON object on stdout."""
 
+    @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         global _current
         inv = Invocation(
@@ -421,9 +421,6 @@ def _guard(fn):
         if code != EXIT_OK:
             raise typer.Exit(code)
 
-    wrapper.__name__ = fn.__name__
-    wrapper.__doc__ = fn.__doc__
-    wrapper.__wrapped__ = fn
     return wrapper
 
 
@@ -464,7 +461,7 @@ def _config_error_type():
     return ConfigError
 
 
-def _parse_point(text: str | None, names: tuple[str, ...]) -> np.ndarray:
+def _parse_point(text: str | None, names: tuple[str, ...]) -> "np.ndarray":
     import numpy as np
 
     from stratopt.expr import ExpressionError, parse_constant
@@ -495,7 +492,12 @@ def _described_errors(plan) -> list[float]:
 )
 @_guard
 def solve(
-    configs: Annotated[list[Path], typer.Argument(help="Run config YAML file(s) (see configs/).")],
+    configs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Run config YAML file(s), or bundled run names (hexapod_constant; see configs/)."
+        ),
+    ],
     output: Annotated[
         Path | None,
         typer.Option(
@@ -551,12 +553,14 @@ def solve(
     """
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
+    from stratopt.examples import resolve
     from stratopt.io import check_output_claim, protect_inputs, write_text_atomic
     from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
 
     inv = current()
+    configs = [resolve(c, "configs") for c in configs]
     if output is not None and len(configs) > 1:
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     if outputs not in OUTPUT_LEVELS:
@@ -721,7 +725,10 @@ def _print_outcome(outcome, out_dir: Path) -> None:
 )
 @_guard
 def check(
-    problem: Annotated[Path, typer.Argument(help="Problem YAML (see problems/).")],
+    problem: Annotated[
+        Path,
+        typer.Argument(help="Problem YAML, or a bundled problem name (hexapod; see problems/)."),
+    ],
     order: Annotated[int, typer.Option("--order", "-k", help="Largest bracket order.")] = 3,
     at: Annotated[
         str | None, typer.Option("--at", help="Point, e.g. 'th=0.3,x=1' (other states 0).")
@@ -738,11 +745,13 @@ def check(
     from stratopt.cache import persist_model
     from stratopt.config import load_problem
     from stratopt.config.schema import MAX_ORDER, MIN_ORDER
+    from stratopt.examples import resolve
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
     from stratopt.systems.analysis import describe_bottom, describe_strata
     from stratopt.systems.strata import cached_system_from_spec
 
     inv = current()
+    problem = resolve(problem, "problems")
     if not MIN_ORDER <= order <= MAX_ORDER:
         raise LimitError(
             f"--order must be in {MIN_ORDER}..{MAX_ORDER} (as planner.order), got {order}: the "
@@ -1373,7 +1382,12 @@ def animate(
 @app.command(epilog="Example: stratopt compare configs/compare/unicycle.yaml --goals 5 -o /tmp/cmp")
 @_guard
 def compare(
-    config: Annotated[Path, typer.Argument(help="Run config with a compare: section.")],
+    config: Annotated[
+        Path,
+        typer.Argument(
+            help="Run config with a compare: section, or a bundled name (compare/unicycle)."
+        ),
+    ],
     output: Annotated[
         Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
     ] = None,
@@ -1392,6 +1406,7 @@ def compare(
     from stratopt.compare.report import plot, write_report
     from stratopt.compare.runner import run_comparison
     from stratopt.config import load_run
+    from stratopt.examples import resolve
     from stratopt.io import (
         atomic_directory,
         check_output_claim,
@@ -1403,6 +1418,7 @@ def compare(
     from stratopt.report.progress import STEP_SETUP, step_done, step_started
 
     inv = current()
+    config = resolve(config, "configs")
     run = load_run(config)
     if goals is not None:
         if goals < 1:
@@ -1452,7 +1468,9 @@ def compare(
 )
 @_guard
 def sweep(
-    sweep_file: Annotated[Path, typer.Argument(help="Sweep YAML (see configs/sweeps/).")],
+    sweep_file: Annotated[
+        Path, typer.Argument(help="Sweep YAML, or a bundled name (sweeps/unicycle_order_goals).")
+    ],
     scheduler: Annotated[
         str | None,
         typer.Option(help="Dask scheduler address (tcp://host:8786); local processes if absent."),
@@ -1469,10 +1487,12 @@ def sweep(
     Finished cases are skipped; every case is written atomically; one merged table.md and
     table.csv.
     """
+    from stratopt.examples import resolve
     from stratopt.sweep import run_sweep
     from stratopt.sweep.spec import MAX_SWEEP_WORKERS
 
     inv = current()
+    sweep_file = resolve(sweep_file, "configs")
     if workers is not None and not 1 <= workers <= MAX_SWEEP_WORKERS:
         raise StratoptError(f"--workers must be in 1..{MAX_SWEEP_WORKERS}, got {workers}")
     if output is not None:

@@ -68,7 +68,8 @@ class LimitError(StratoptError):
 
 
 class Interrupted(BaseException):
-    """A stop request delivered by a signal (SIGTERM) or the ``--max-time`` alarm.
+    """A stop request delivered by a signal (SIGTERM) or the ``--max-time`` deadline, raised at
+    a check point of :mod:`stratopt.stopping` (never inside a library's code).
 
     Derives from :class:`BaseException`, like :class:`KeyboardInterrupt`, so that no ``except
     Exception`` on the way up (a sweep case, a fallback) swallows it; the CLI turns it into its
@@ -78,28 +79,3 @@ class Interrupted(BaseException):
     def __init__(self, message: str, exit_code: int) -> None:
         super().__init__(message)
         self.exit_code = exit_code
-
-
-_requested_stop: list[Interrupted] = []
-
-
-def request_stop(stop: Interrupted) -> None:
-    """Record a stop that a signal handler raises (see :func:`raise_requested_stop`)."""
-    _requested_stop[:] = [stop]
-
-
-def clear_requested_stop() -> None:
-    """Forget the recorded stop (the command that received it has ended)."""
-    _requested_stop.clear()
-
-
-def raise_requested_stop() -> None:
-    """Raise the recorded stop again, if any.
-
-    A C library that polls for signals while it runs (CasADi during an IPOPT solve) turns the
-    exception of a signal handler into its own failure status and returns normally: the stop is
-    swallowed and the command would go on. Callers of such libraries call this right after the
-    call returns, so that the stop still ends the command.
-    """
-    if _requested_stop:
-        raise _requested_stop[0]

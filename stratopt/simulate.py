@@ -29,6 +29,7 @@ import numpy as np
 from stratopt._dop853 import DOP853, DenseOutput, select_initial_step
 from stratopt.errors import NumericalError, StratoptError
 from stratopt.plan import Segment
+from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
 
 RESIMULATION_RTOL = 1e-12
@@ -165,6 +166,7 @@ def dop853_samples(
     out = np.empty((t_eval.size, y0.size))
     done = 0
     while solver.status == "running":
+        check_stop()
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
@@ -206,6 +208,7 @@ def dop853_end(
     """
     solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
     while solver.status == "running":
+        check_stop()
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")

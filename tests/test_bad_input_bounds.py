@@ -509,11 +509,15 @@ def test_stop_during_an_import_is_held_back(tmp_path, monkeypatch):
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     sys.modules.pop(module.stem, None)
+    from stratopt.stopping import check_stop
+
     with pytest.raises(Interrupted) as stop, _stop_signals(None):
         import stratopt_slow_import_probe
 
         assert stratopt_slow_import_probe.COMPLETE
-        time.sleep(5.0)  # the held-back stop is delivered here
+        for _ in range(100):  # the held-back stop is taken at the next check point
+            time.sleep(0.05)
+            check_stop()
     assert stop.value.exit_code == EXIT_TERMINATED
     assert sys.modules[module.stem].COMPLETE
     sys.modules.pop(module.stem, None)
@@ -574,9 +578,9 @@ def test_stop_swallowed_by_casadi_during_ipopt_still_ends_the_command(monkeypatc
         def swallowing(**kw):
             try:
                 os.kill(os.getpid(), signal.SIGTERM)
-                time.sleep(1.0)  # the handler raises here
+                time.sleep(1.0)  # the handler records the stop (it raises only in stratopt)
             except Interrupted:
-                pass  # what CasADi does with it
+                pass  # what CasADi did with a stop raised into it
             return solve(**kw)
 
         swallowing.stats = solve.stats
@@ -607,9 +611,9 @@ def test_stop_that_casadi_turns_into_its_own_error_still_ends_the_command(monkey
     def casadi_error() -> None:
         try:
             os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(1.0)  # the handler raises here
+            time.sleep(1.0)  # the handler records the stop (it raises only in stratopt)
         except Interrupted:
-            pass  # CasADi catches it ...
+            pass  # CasADi caught a stop raised into it ...
         raise RuntimeError("Error in Function::call: KeyboardInterrupt")  # ... and throws
 
     if where == "solve":
@@ -662,3 +666,74 @@ def test_the_program_exits_with_the_commands_code():
             [sys.executable, "-m", "stratopt", *args], cwd=ROOT, capture_output=True, timeout=120
         )
         assert proc.returncode == expected, proc.stderr
+
+
+def test_a_stop_is_raised_only_in_stratopt_code_and_at_check_points():
+    """The cooperative contract of :mod:`stratopt.stopping`: a requested stop is raised by the
+    first check point, once; a signal that interrupts foreign code (here this test's own frame
+    and a SciPy call) only records it; stratopt's frames count as its own."""
+    import inspect
+
+    from stratopt import stopping
+    from stratopt.errors import Interrupted
+
+    stopping.reset()
+    try:
+        assert not stopping.in_own_code(inspect.currentframe())
+        assert stopping.in_own_code(_own_frame())
+        stopping.request_stop(Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
+        stopping.request_stop(Interrupted("second", EXIT_TIME_LIMIT))  # the first one wins
+        assert stopping.stop_requested()
+        with pytest.raises(Interrupted) as stop:
+            stopping.check_stop()
+        assert stop.value.exit_code == EXIT_TERMINATED
+        stopping.check_stop()  # delivered once: cleanup passes check points freely
+        assert not stopping.stop_requested()
+        stopping.reset()
+        stopping.set_deadline(0.0)
+        assert stopping.remaining_time() == 0.0
+        with pytest.raises(Interrupted) as late:
+            stopping.check_stop()
+        assert late.value.exit_code == EXIT_TIME_LIMIT and "--max-time" in str(late.value)
+    finally:
+        stopping.reset()
+    assert stopping.remaining_time() is None
+
+
+def _own_frame():
+    """A frame of stratopt's code (the example resolver's, caught while it runs)."""
+    from stratopt import examples
+
+    frames = []
+    original = examples.examples_root
+
+    def spy():
+        frames.append(sys._getframe(1))
+        return original()
+
+    examples.examples_root = spy
+    try:
+        examples.example_names("problems")
+    finally:
+        examples.examples_root = original
+    return frames[0]
+
+
+@pytest.mark.parametrize("config", ["hexapod_constant_refined.yaml", "stair_climb.yaml"])
+def test_max_time_bounds_ipopt_and_the_loops(tmp_path, config):
+    """With a deadline, each IPOPT solve gets max_wall_time (the time left) and the loops of
+    planning, refinement and relocation have check points: a refined solve and a finger
+    relocation stopped at 0.3 s end with exit 7 and one line, nothing written."""
+    out = tmp_path / "out"
+    err = expect(
+        EXIT_TIME_LIMIT,
+        "solve",
+        CONFIGS / config,
+        "-o",
+        out,
+        "--max-time",
+        "0.3",
+        fragments=("--max-time",),
+    )
+    assert "Traceback" not in err
+    assert not out.exists()

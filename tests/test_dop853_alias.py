@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import subprocess
 import sys
 
@@ -40,8 +41,22 @@ def test_every_step_equals_the_public_solver_bit_for_bit(seed: int) -> None:
         assert np.array_equal(ours.dense_output()(grid), public.dense_output()(grid))
     assert ours.status == public.status == "finished"
     f0 = _rhs(0.0, y0)
-    args = (_rhs, 0.0, y0, t1, np.inf, f0, 1, 7, 1e-12, 1e-12)
-    assert _dop853.select_initial_step(*args) == public_select_initial_step(*args)
+    arguments = {
+        "fun": _rhs,
+        "t0": 0.0,
+        "y0": y0,
+        "t_bound": t1,
+        "max_step": np.inf,
+        "f0": f0,
+        "direction": 1,
+        "order": 7,
+        "rtol": 1e-12,
+        "atol": 1e-12,
+    }
+    # SciPy 1.13 added t_bound and max_step; the allowed older releases take neither
+    taken = inspect.signature(public_select_initial_step).parameters
+    args = {k: v for k, v in arguments.items() if k in taken}
+    assert _dop853.select_initial_step(**args) == public_select_initial_step(**args)
 
 
 def test_a_resimulated_plan_equals_solve_ivp_bit_for_bit() -> None:

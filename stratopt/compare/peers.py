@@ -62,6 +62,11 @@ class PeerResult:
         )
 
 
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # noqa: NPY201 - NumPy 1.26
+"""The trapezoidal rule (NumPy 2 names it ``trapezoid``; NumPy 1.26, which the bounds allow,
+``trapz``)."""
+
+
 def _import_control():
     try:
         import control
@@ -141,7 +146,7 @@ def car_flatsys(x0: np.ndarray, goal: np.ndarray, l: float, T: float) -> PeerRes
 
     sol = solve_ivp(rhs, (0, T), x0, method="DOP853", rtol=PEER_RTOL, atol=PEER_RTOL)
     err = float(np.linalg.norm(sol.y[:, -1] - goal))
-    effort = float(np.trapezoid(np.sum(us**2, axis=0), ts))
+    effort = float(_trapezoid(np.sum(us**2, axis=0), ts))
     return PeerResult(
         "flatsys.point_to_point",
         bool(sol.success) and err <= SUCCESS_ERROR,
@@ -208,7 +213,7 @@ def unicycle_ocp(x0: np.ndarray, goal: np.ndarray, T: float, seed: int = 0) -> P
     )
     x = sol.y[:, -1]
     err = float(np.linalg.norm(x - goal))
-    effort = float(np.trapezoid(np.sum(us**2, axis=0), timepts))
+    effort = float(_trapezoid(np.sum(us**2, axis=0), timepts))
     nit = getattr(res, "nit", None)
     return PeerResult(
         "optimal.solve_ocp",

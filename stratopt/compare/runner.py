@@ -58,6 +58,7 @@ from stratopt.refine import (
     refine,
 )
 from stratopt.simulate import HybridSimulator
+from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing import Limits, retime
 
@@ -296,6 +297,7 @@ def run_comparison(
         return x
 
     for k, goal in enumerate(goals):
+        check_stop()
         t = time.perf_counter()
         res = planner.solve(x0, goal, executor, tol, 1)
         results.append(measure("ls_paper", k, res.segments or [], time.perf_counter() - t, 1, goal))
@@ -409,6 +411,7 @@ def _reference(k, starts, system, x0, goal, ropts, opts, bounds=()) -> VariantRe
     guesses = [(m, "warm", 0) for m in mesh]
     guesses += [(mesh[0], "noise", 1000 * k + i) for i in range(opts.reference_starts)]
     for segments, initial, seed in guesses:
+        check_stop()
         wps = [PlanWaypoint(list(goal), None, "described", 0, len(segments))]
         res = refine(
             segments, system, x0, wps, dense, initial=initial, seed=seed, path_constraints=bounds

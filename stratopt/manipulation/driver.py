@@ -25,6 +25,7 @@ from scipy.optimize import brentq
 from stratopt.errors import ModelError, StratoptError
 from stratopt.manipulation.contract import RelocationModel
 from stratopt.plan import Segment
+from stratopt.stopping import check_stop
 from stratopt.systems.flow import StratumFlow
 
 GUARD_SAMPLES = 48
@@ -237,6 +238,7 @@ class RelocationDriver:
             self.start = steps.start()
             k = 0
             while True:
+                check_stop()
                 todo = steps.todo()
                 if todo and k == steps.max_loops:
                     break

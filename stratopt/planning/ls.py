@@ -39,6 +39,7 @@ from stratopt.lie import (
 from stratopt.lie.formal_ode import FormalODESolution
 from stratopt.lie.synthesis import reducer_from_kernel
 from stratopt.plan import Segment
+from stratopt.stopping import check_stop
 from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
 DIVERGENCE_FACTOR = 1e3
@@ -227,6 +228,7 @@ class LafferriereSussmann:
         status = "max_iterations"
         reason = ""
         for it in range(max_iterations):
+            check_stop()
             if errors[-1] <= tolerance:
                 status = "converged"
                 break

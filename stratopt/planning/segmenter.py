@@ -31,6 +31,7 @@ import numpy as np
 
 from stratopt.plan import Segment
 from stratopt.planning.ls import LSResult
+from stratopt.stopping import check_stop
 
 MIN_DISTANCE_FRACTION = 8.0
 """Default floor of the step-length rule: ``D_min = D_1 / MIN_DISTANCE_FRACTION``.
@@ -248,6 +249,7 @@ def follow_path(
         subgoals.append((goal, "described"))
         queue = list(subgoals)
         while queue:
+            check_stop()
             sub, kind = queue.pop(0)
             plan_from = x if rule.distance_correction else planned_from
             res = solve(plan_from, sub)

@@ -62,7 +62,6 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from stratopt.errors import raise_requested_stop
 from stratopt.plan import Segment
 from stratopt.refine.options import (
     DEPENDENT_ROW_RTOL,
@@ -73,6 +72,7 @@ from stratopt.refine.options import (
     RefinementOptions,
 )
 from stratopt.refine.problem import ShootingStructure
+from stratopt.stopping import check_stop, remaining_time
 from stratopt.systems.compile import BufferedFunction, to_casadi
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.profiles import rest_to_rest_terms
@@ -81,6 +81,8 @@ GRAPHS = ("blocks", "sx")
 """The builders of the NLP graph (see the module docstring)."""
 GRAPH = "blocks"
 """The builder :class:`ShootingNLP` uses unless told otherwise."""
+MIN_WALL_TIME = 1e-3
+"""Smallest ``max_wall_time`` given to IPOPT (it must be positive) when a deadline is close."""
 MAP_PARALLELIZATION = "serial"
 """How a mapped block function evaluates its instances (``Function.map``): one after another."""
 
@@ -360,6 +362,16 @@ class ShootingNLP:
                 options["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
             self._solvers[zero_multipliers] = ca.nlpsol("refine", "ipopt", self._problem, options)
         return self._solvers[zero_multipliers]
+
+    def _deadline_instance(self, zero_multipliers: bool, remaining: float) -> ca.Function:
+        """A new IPOPT instance like :meth:`_ipopt_instance` whose ``max_wall_time`` is the
+        time left before the command's deadline (:mod:`stratopt.stopping`); not kept, since the
+        limit is fixed when an instance is created."""
+        options = dict(self._ipopt)
+        if zero_multipliers:
+            options["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
+        options["ipopt.max_wall_time"] = max(remaining, MIN_WALL_TIME)
+        return ca.nlpsol("refine", "ipopt", self._problem, options)
 
     # -------------------------------------------------------------------- the graphs
     def _time_row_layout(self) -> list[tuple[int, int]]:
@@ -961,13 +973,18 @@ class ShootingNLP:
         ``RefinementOptions.warm_multipliers``). That IPOPT instance shares this NLP's graph and
         derivative functions and is created on its first use (within ``solve_time``).
         """
+        check_stop()
         t0 = time.perf_counter()
-        solver = self._ipopt_instance(zero_multipliers)
+        remaining = remaining_time()
+        if remaining is None:
+            solver = self._ipopt_instance(zero_multipliers)
+        else:  # a time limit: IPOPT's own wall-time limit ends the solve at the deadline
+            solver = self._deadline_instance(zero_multipliers, remaining)
         try:
             sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            raise_requested_stop()  # CasADi turns a stop during IPOPT into a failed solve
+            check_stop()  # the deadline passed (IPOPT stopped at max_wall_time), or a SIGTERM
         except RuntimeError as exc:  # evaluation errors (NaN in the model) end here
-            raise_requested_stop()  # ... and a stop CasADi turned into its own error
+            check_stop()
             return NLPSolution(
                 np.asarray(z0, dtype=float),
                 f"Error: {exc}".splitlines()[0],
@@ -1039,10 +1056,11 @@ def get_nlp(
     key = structure.key(options)
     if key in per_system:
         return per_system[key], True
+    check_stop()
     try:
         nlp = ShootingNLP(system, structure, options, zero_multipliers=zero_multipliers)
-    finally:  # a stop that CasADi swallowed or turned into its own error during the build
-        raise_requested_stop()
+    finally:  # a stop requested while CasADi built the graph wins over the build's own error
+        check_stop()
     per_system[key] = nlp
     return nlp, False
 

@@ -287,7 +287,8 @@ def _write_gif(
             np.asarray(render(f).quantize(palette=palette, dither=Image.Dither.NONE))
             for f in range(frames)
         ]
-        _save_gif(tmp, indexed, palette.getpalette(), fps)
+        # older Pillow releases pad the palette to 256 colours; the frames use the first ones
+        _save_gif(tmp, indexed, palette.getpalette()[: 3 * PALETTE_COLORS], fps)
         os.chmod(tmp, published_mode())
         os.replace(tmp, path)
     except BaseException:

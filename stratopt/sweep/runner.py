@@ -39,6 +39,7 @@ from stratopt.errors import (
     StratoptError,
 )
 from stratopt.io import atomic_directory, claim_directory, dumps_json, write_text_atomic
+from stratopt.stopping import check_stop
 from stratopt.sweep.case import (
     THREAD_VARIABLES,
     WORKER_MODULES,
@@ -428,6 +429,7 @@ def _execute_claimed(
     recorder = _Recorder(spec, out, progress)
     tasks: list[CaseTask] = []
     for case in spec.cases:
+        check_stop()
         directory = recorder.case_dir(case)
         row = _finished_row(directory, case)
         if row is not None:

@@ -48,6 +48,7 @@ import numpy as np
 
 from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation
+from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import RetimingBackend, ToppraBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
@@ -475,6 +476,7 @@ def retime(
 
     results = []
     for p in problems:
+        check_stop()
         if not p.moving:
             results.append(None)
             continue
