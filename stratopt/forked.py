@@ -14,8 +14,10 @@ The contract, for a safe child:
    ends with ``os._exit``: it never returns into the parent's stack (no ``finally`` of the parent,
    no atexit handler, no cleanup of the staging directory runs twice).
 2. Signals: the child restores the default actions of SIGINT, SIGTERM, SIGHUP and SIGALRM (the
-   parent's stop handlers belong to the parent), and asks the kernel to kill it when the parent
-   dies (``PR_SET_PDEATHSIG``), so a killed solve leaves no orphan writing files.
+   parent's stop handlers belong to the parent), forgets the parent's deadline and stop request
+   (:func:`stratopt.stopping.reset`: the parent stops and kills it, the child never raises a
+   stop of its own), and asks the kernel to kill it when the parent dies
+   (``PR_SET_PDEATHSIG``), so a killed solve leaves no orphan writing files.
 3. An exception in the child is reported to the parent through a pipe (its exit code, type and
    message), and :meth:`ForkedWork.wait` raises :class:`ForkedWorkError` with them; a child
    killed by a signal is reported as such (an internal error).
@@ -38,6 +40,7 @@ import threading
 from collections.abc import Callable
 from types import TracebackType
 
+from stratopt import stopping
 from stratopt.errors import EXIT_INTERNAL, StratoptError
 
 SERIAL_ENV = "STRATOPT_SERIAL"
@@ -113,6 +116,7 @@ class ForkedWork:
                 os.close(read)
                 for name in CHILD_RESET_SIGNALS:
                     signal.signal(getattr(signal, name), signal.SIG_DFL)
+                stopping.reset()
                 _die_with_parent(parent)
                 work()
                 status = 0

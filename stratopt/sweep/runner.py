@@ -24,7 +24,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +92,8 @@ _DASK_KEY_PREFIX = "stratopt-sweep"
 SWEEP_ENTRIES = ("cases", "table.md", "table.csv")
 WORKER_STOP_TIMEOUT = 2.0
 """Seconds a terminated worker is given to exit before it is killed."""
+STOP_POLL_SECONDS = 0.25
+"""Seconds between check points while the sweep waits for its cases (``--max-time``, SIGTERM)."""
 
 #: ``progress(done, total, row)``: called after each case finished in this run; ``done`` counts
 #: the skipped cases too.
@@ -259,6 +261,36 @@ def _harvest(futures: dict[Any, CaseTask], recorder: _Recorder, done: set[str]) 
                 done.add(task.case.case_id)
 
 
+def _completed_with_check_points(futures: dict[Future[CaseResult], CaseTask]) -> Iterator[Future]:
+    """The futures as they finish (in case order within one poll), with a check point of
+    :mod:`stratopt.stopping` every :data:`STOP_POLL_SECONDS` while none finishes, so that
+    ``--max-time`` and SIGTERM stop a sweep that waits for long cases."""
+    order = {future: k for k, future in enumerate(futures)}
+    pending = set(futures)
+    while pending:
+        check_stop()
+        finished, pending = wait(pending, timeout=STOP_POLL_SECONDS, return_when=FIRST_COMPLETED)
+        yield from sorted(finished, key=order.__getitem__)
+
+
+def _dask_completed_with_check_points(futures: dict[Any, CaseTask]) -> Iterator[Any]:
+    """:func:`_completed_with_check_points` for Dask futures (``distributed.wait``)."""
+    import asyncio
+
+    from distributed import wait as dask_wait
+
+    order = {future: k for k, future in enumerate(futures)}
+    pending = list(futures)
+    while pending:
+        check_stop()
+        # distributed raises asyncio's TimeoutError (the builtin one from Python 3.11)
+        with contextlib.suppress(TimeoutError, asyncio.TimeoutError):
+            dask_wait(pending, timeout=STOP_POLL_SECONDS, return_when="FIRST_COMPLETED")
+        finished = [f for f in pending if f.done()]
+        pending = [f for f in pending if not f.done()]
+        yield from sorted(finished, key=order.__getitem__)
+
+
 def _pool_context() -> multiprocessing.context.BaseContext:
     if START_METHOD not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context(FALLBACK_START_METHOD)
@@ -327,7 +359,7 @@ def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str |
     ):
         futures: dict[Future[CaseResult], CaseTask] = {pool.submit(run_case, t): t for t in tasks}
         try:
-            for future in as_completed(futures):
+            for future in _completed_with_check_points(futures):
                 task = futures[future]
                 try:
                     result = future.result()
@@ -353,7 +385,6 @@ def _run_dask(tasks: list[CaseTask], recorder: _Recorder, scheduler: str) -> str
     """Run on a Dask distributed cluster (``distributed.Client(scheduler)``)."""
     try:
         from distributed import Client
-        from distributed import as_completed as dask_completed
     except ImportError:
         raise StratoptError(
             "--scheduler needs Dask distributed: pip install dask distributed"
@@ -375,7 +406,7 @@ def _run_dask(tasks: list[CaseTask], recorder: _Recorder, scheduler: str) -> str
             for t in tasks
         }
         try:
-            for future in dask_completed(list(futures)):
+            for future in _dask_completed_with_check_points(futures):
                 task = futures[future]
                 try:
                     result = future.result()
