@@ -79,7 +79,7 @@ def example_path(name: str, kind: ExampleKind) -> Path:
     """
     root = examples_root()
     stem = name.removesuffix(EXAMPLE_SUFFIX)
-    if root is not None and _NAME.fullmatch(stem) and ".." not in stem.split("/"):
+    if root is not None and _NAME.fullmatch(stem):  # no part starts with ".": no ".."
         path = root / kind / f"{stem}{EXAMPLE_SUFFIX}"
         if path.is_file():
             return path

@@ -701,29 +701,51 @@ def test_a_stop_is_raised_only_in_stratopt_code_and_at_check_points():
 
 
 def _own_frame():
-    """A frame of stratopt's code (the example resolver's, caught while it runs)."""
-    from stratopt import examples
+    """A stand-in for a frame running stratopt's code (``in_own_code`` reads its file name)."""
+    import types
 
-    frames = []
-    original = examples.examples_root
+    from stratopt import stopping
 
-    def spy():
-        frames.append(sys._getframe(1))
-        return original()
+    return types.SimpleNamespace(f_code=stopping.check_stop.__code__)
 
-    examples.examples_root = spy
+
+def test_every_ipopt_solve_under_a_deadline_gets_the_time_left(monkeypatch):
+    """With a deadline, the refinement's IPOPT instances are created with ``max_wall_time`` no
+    larger than the time left (IPOPT ends its solve at the deadline itself); without one, none
+    has it."""
+    from stratopt import stopping
+    from stratopt.api import Planner, load_run
+    from stratopt.refine import nlp
+
+    created: list[dict] = []
+    nlpsol = nlp.ca.nlpsol
+
+    def recording(name, plugin, problem, options):
+        created.append(dict(options))
+        return nlpsol(name, plugin, problem, options)
+
+    monkeypatch.setattr(nlp.ca, "nlpsol", recording)
+    nlp.clear_cache()
+    planner = Planner(load_run(CONFIGS / "unicycle.yaml"), refine={"enabled": True})
+    limit = 600.0
+    stopping.reset()
+    stopping.set_deadline(limit)
     try:
-        examples.example_names("problems")
+        planner.plan()
     finally:
-        examples.examples_root = original
-    return frames[0]
+        stopping.reset()
+    timed = [o["ipopt.max_wall_time"] for o in created if "ipopt.max_wall_time" in o]
+    assert timed, created
+    assert all(0 < t <= limit for t in timed)
+    created.clear()
+    planner.plan()
+    assert all("ipopt.max_wall_time" not in o for o in created)
 
 
 @pytest.mark.parametrize("config", ["hexapod_constant_refined.yaml", "stair_climb.yaml"])
-def test_max_time_bounds_ipopt_and_the_loops(tmp_path, config):
-    """With a deadline, each IPOPT solve gets max_wall_time (the time left) and the loops of
-    planning, refinement and relocation have check points: a refined solve and a finger
-    relocation stopped at 0.3 s end with exit 7 and one line, nothing written."""
+def test_max_time_stops_refinement_and_relocation(tmp_path, config):
+    """The loops of planning, refinement and relocation have check points: a refined solve and a
+    finger relocation stopped at 0.3 s end with exit 7 and one line, nothing written."""
     out = tmp_path / "out"
     err = expect(
         EXIT_TIME_LIMIT,

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -193,7 +192,6 @@ def test_one_real_run_of_every_command(tmp_path):
 
 
 def test_the_console_script_is_installed():
-    """The README's commands call ``stratopt``; the environment that runs the tests has it."""
-    assert Path(console_script()[0]).name == "stratopt" or shutil.which("stratopt"), (
-        "no stratopt console script beside the interpreter"
-    )
+    """The README's commands call ``stratopt``: the environment that runs the tests has the
+    console script beside its interpreter (the smoke tests above then run it, not ``-m``)."""
+    assert Path(sys.executable).with_name("stratopt").is_file()

@@ -357,9 +357,7 @@ class ShootingNLP:
         """The IPOPT instance on this NLP's graph with least-squares or zero initial
         multipliers, created on first use (both share the graph and derivative functions)."""
         if zero_multipliers not in self._solvers:
-            options = dict(self._ipopt)
-            if zero_multipliers:
-                options["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
+            options = self._ipopt_options(zero_multipliers)
             self._solvers[zero_multipliers] = ca.nlpsol("refine", "ipopt", self._problem, options)
         return self._solvers[zero_multipliers]
 
@@ -367,11 +365,16 @@ class ShootingNLP:
         """A new IPOPT instance like :meth:`_ipopt_instance` whose ``max_wall_time`` is the
         time left before the command's deadline (:mod:`stratopt.stopping`); not kept, since the
         limit is fixed when an instance is created."""
+        options = self._ipopt_options(zero_multipliers)
+        options["ipopt.max_wall_time"] = max(remaining, MIN_WALL_TIME)
+        return ca.nlpsol("refine", "ipopt", self._problem, options)
+
+    def _ipopt_options(self, zero_multipliers: bool) -> dict:
+        """IPOPT's options for this NLP, with zero initial multipliers if asked."""
         options = dict(self._ipopt)
         if zero_multipliers:
             options["ipopt.constr_mult_init_max"] = WARM_MULTIPLIER_INIT_MAX
-        options["ipopt.max_wall_time"] = max(remaining, MIN_WALL_TIME)
-        return ca.nlpsol("refine", "ipopt", self._problem, options)
+        return options
 
     # -------------------------------------------------------------------- the graphs
     def _time_row_layout(self) -> list[tuple[int, int]]:

@@ -261,34 +261,32 @@ def _harvest(futures: dict[Any, CaseTask], recorder: _Recorder, done: set[str]) 
                 done.add(task.case.case_id)
 
 
-def _completed_with_check_points(futures: dict[Future[CaseResult], CaseTask]) -> Iterator[Future]:
-    """The futures as they finish (in case order within one poll), with a check point of
-    :mod:`stratopt.stopping` every :data:`STOP_POLL_SECONDS` while none finishes, so that
-    ``--max-time`` and SIGTERM stop a sweep that waits for long cases."""
-    order = {future: k for k, future in enumerate(futures)}
-    pending = set(futures)
+def _finished_with_check_points(futures: dict[Any, CaseTask], wait_some) -> Iterator[Any]:
+    """The futures as they finish (in case order among those found finished together), with a
+    check point of :mod:`stratopt.stopping` between calls of ``wait_some(pending)``, which
+    returns when one finished or after about :data:`STOP_POLL_SECONDS`: ``--max-time`` and
+    SIGTERM stop a sweep that waits for long cases."""
+    pending = list(futures)
     while pending:
         check_stop()
-        finished, pending = wait(pending, timeout=STOP_POLL_SECONDS, return_when=FIRST_COMPLETED)
-        yield from sorted(finished, key=order.__getitem__)
+        wait_some(pending)
+        finished = [f for f in pending if f.done()]  # one look: done() may change meanwhile
+        pending = [f for f in pending if f not in finished]
+        yield from finished
 
 
-def _dask_completed_with_check_points(futures: dict[Any, CaseTask]) -> Iterator[Any]:
-    """:func:`_completed_with_check_points` for Dask futures (``distributed.wait``)."""
+def _wait_local(pending: list[Future]) -> None:
+    wait(pending, timeout=STOP_POLL_SECONDS, return_when=FIRST_COMPLETED)
+
+
+def _wait_dask(pending: list[Any]) -> None:
     import asyncio
 
     from distributed import wait as dask_wait
 
-    order = {future: k for k, future in enumerate(futures)}
-    pending = list(futures)
-    while pending:
-        check_stop()
-        # distributed raises asyncio's TimeoutError (the builtin one from Python 3.11)
-        with contextlib.suppress(TimeoutError, asyncio.TimeoutError):
-            dask_wait(pending, timeout=STOP_POLL_SECONDS, return_when="FIRST_COMPLETED")
-        finished = [f for f in pending if f.done()]
-        pending = [f for f in pending if not f.done()]
-        yield from sorted(finished, key=order.__getitem__)
+    # distributed raises asyncio's TimeoutError (the builtin one from Python 3.11)
+    with contextlib.suppress(TimeoutError, asyncio.TimeoutError):
+        dask_wait(pending, timeout=STOP_POLL_SECONDS, return_when="FIRST_COMPLETED")
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
@@ -359,7 +357,7 @@ def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str |
     ):
         futures: dict[Future[CaseResult], CaseTask] = {pool.submit(run_case, t): t for t in tasks}
         try:
-            for future in _completed_with_check_points(futures):
+            for future in _finished_with_check_points(futures, _wait_local):
                 task = futures[future]
                 try:
                     result = future.result()
@@ -406,7 +404,7 @@ def _run_dask(tasks: list[CaseTask], recorder: _Recorder, scheduler: str) -> str
             for t in tasks
         }
         try:
-            for future in _dask_completed_with_check_points(futures):
+            for future in _finished_with_check_points(futures, _wait_dask):
                 task = futures[future]
                 try:
                     result = future.result()
