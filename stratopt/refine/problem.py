@@ -172,7 +172,7 @@ class ShootingStructure:
         )
 
 
-def _preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> bool:
+def preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> bool:
     """True when RK4 on ``stratum`` keeps ``phi_contact`` constant exactly.
 
     That holds when the level is affine in the state and ``dphi . f(x, u)`` vanishes identically.
@@ -185,7 +185,7 @@ def _preserved_exactly(system: StratifiedSystem, stratum: str, contact: str) -> 
 
 
 def _level_rate_vanishes(system: StratifiedSystem, stratum: str, contact: str) -> bool:
-    """:func:`_preserved_exactly` computed: an affine level whose rate along ``stratum`` is 0."""
+    """:func:`preserved_exactly` computed: an affine level whose rate along ``stratum`` is 0."""
     level = system.substituted(system.contacts[contact].level)
     x = sp.Matrix(system.states)
     grad = sp.Matrix([level]).jacobian(x)
@@ -195,7 +195,7 @@ def _level_rate_vanishes(system: StratifiedSystem, stratum: str, contact: str) -
     return rate == 0
 
 
-def _fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float] | None:
+def fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float] | None:
     """``(i, v)`` when ``phi_contact = 0`` means exactly ``x_i = v``; else None."""
     level = sp.expand(system.substituted(system.contacts[contact].level))
     present = [i for i, s in enumerate(system.states) if level.has(s)]
@@ -350,7 +350,7 @@ def build_structure(
     C = [system.strata[s].contacts for s in strata]
     active = {s: tuple(system.strata[s].active_inputs()) for s in set(strata)}
     preserved = {
-        (s, c): _preserved_exactly(system, s, c)
+        (s, c): preserved_exactly(system, s, c)
         for s in set(strata)
         for c in system.strata[s].contacts
     }
@@ -391,7 +391,7 @@ def build_structure(
         node = int(waypoints[i].segment_end) * N
         fixed = []
         for c in sorted(enforced_at.get(node, ())):
-            fc = _fixed_component(system, c)
+            fc = fixed_component(system, c)
             if fc is not None:
                 fixed.append((fc[0], c, fc[1]))
         dropped = {f[0] for f in fixed}
