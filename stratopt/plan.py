@@ -5,7 +5,9 @@ timing, manipulation, the pipeline and the CLI read and write plans through it.
 
 ``plan.json`` (DESIGN.md) holds, at least: ``schema_version``; ``problem`` (the problem file, relative
 to the plan's directory); ``state_names``; ``input_names``; ``x0``; ``segments`` in time order, each
-``{stratum, duration, u, label}`` with ``u`` the constant physical inputs in ``input_names`` order;
+``{stratum, duration, u, label}`` with ``u`` the constant physical inputs in ``input_names`` order
+(a *ramp* segment of a timed motion adds ``u_end``: the inputs then run linearly in time from ``u``
+at its start to ``u_end`` at its end, schema version 3);
 ``waypoints`` (desired states, times, kind and the index of the segment after which each is
 reached); ``reached`` (the simulated state at each waypoint) and ``errors``. Simulating the segments
 with the problem's dynamics from ``x0`` reproduces ``reached``.
@@ -20,13 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from stratopt.errors import StratoptError
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
 from stratopt.io import complete_interrupted_commit
 
-SCHEMA_VERSION = 2
-READABLE_VERSIONS = (1, 2)
-"""Schema versions :meth:`Plan.from_dict` reads (1: no recorded model)."""
+SCHEMA_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+"""Schema versions :meth:`Plan.from_dict` reads (1: no recorded model; 2: no ramp segments)."""
 HASH_PREFIX = "sha256:"
 """Prefix of :func:`record_hash` (the algorithm)."""
 MAX_PLAN_SEGMENTS = 100_000
@@ -41,12 +45,64 @@ MAX_PLAN_INPUT = 1e6
 
 @dataclass(frozen=True)
 class Segment:
-    """Constant physical inputs ``u`` on ``stratum`` for ``duration``."""
+    """Physical inputs on ``stratum`` for ``duration``: constant ``u``, or a ramp.
+
+    A ramp (``u_end`` given) runs the inputs linearly in time,
+    ``u(tau) = u + (u_end - u) tau / duration`` for ``0 <= tau <= duration``: a constant input
+    acceleration ``(u_end - u) / duration``. Timed motions (a retiming, the minimum-time motion)
+    are sequences of ramps, which is how the inputs stay continuous across segments.
+    """
 
     stratum: str
     duration: float
     u: tuple[float, ...]
     label: str = ""
+    u_end: tuple[float, ...] | None = None
+
+    @property
+    def is_ramp(self) -> bool:
+        """True when the inputs change linearly over the segment (``u_end`` given)."""
+        return self.u_end is not None
+
+    @property
+    def final_inputs(self) -> tuple[float, ...]:
+        """The inputs at the end of the segment (``u_end`` of a ramp, else ``u``)."""
+        return self.u if self.u_end is None else self.u_end
+
+    @property
+    def input_rate(self) -> np.ndarray:
+        """``du/dt`` on the segment: ``(u_end - u) / duration`` for a ramp, else 0."""
+        u = np.asarray(self.u, dtype=float)
+        if self.u_end is None or self.duration <= 0:
+            return np.zeros_like(u)
+        return (np.asarray(self.u_end, dtype=float) - u) / self.duration
+
+    def inputs_at(self, tau: np.ndarray | float) -> np.ndarray:
+        """``u(tau)`` at local times ``tau`` (rows, one per time; ``(m,)`` for a scalar)."""
+        u = np.asarray(self.u, dtype=float)
+        t = np.asarray(tau, dtype=float)
+        if self.u_end is None or self.duration <= 0:
+            return np.broadcast_to(u, (*t.shape, u.size)).copy()
+        return u + np.multiply.outer(t, self.input_rate)
+
+    def input_effort(self) -> float:
+        """``int_0^T |u(tau)|^2 dtau`` (exact for a ramp: Simpson's rule on a quadratic)."""
+        u0 = np.asarray(self.u, dtype=float)
+        u1 = np.asarray(self.final_inputs, dtype=float)
+        mid = 0.5 * (u0 + u1)
+        return float(self.duration * (u0 @ u0 + 4.0 * (mid @ mid) + u1 @ u1) / 6.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{stratum, duration, u, label}`` and ``u_end`` for a ramp (plan.json's entry)."""
+        out: dict[str, Any] = {
+            "stratum": self.stratum,
+            "duration": self.duration,
+            "u": list(self.u),
+            "label": self.label,
+        }
+        if self.u_end is not None:
+            out["u_end"] = list(self.u_end)
+        return out
 
 
 @dataclass
@@ -102,10 +158,7 @@ class Plan:
             "state_names": self.state_names,
             "input_names": self.input_names,
             "x0": self.x0,
-            "segments": [
-                {"stratum": s.stratum, "duration": s.duration, "u": list(s.u), "label": s.label}
-                for s in self.segments
-            ],
+            "segments": [s.to_dict() for s in self.segments],
             "waypoints": [
                 {
                     "state": w.state,
@@ -176,7 +229,19 @@ class Plan:
             if not isinstance(stratum, str):
                 raise StratoptError(f"{source}: {where}.stratum: expected a stratum name")
             label = seg.get("label", "")
-            segments.append(Segment(stratum, duration, tuple(u), str(label)))
+            u_end = None
+            if "u_end" in seg:
+                if version < 3:
+                    raise StratoptError(
+                        f"{source}: {where}.u_end: ramp segments need schema_version 3"
+                    )
+                u_end = check.vector(seg["u_end"], f"{where}.u_end", m)
+                if any(abs(v) > MAX_PLAN_INPUT for v in u_end):
+                    raise StratoptError(
+                        f"{source}: {where}.u_end: an input exceeds {MAX_PLAN_INPUT:g} in magnitude"
+                    )
+                u_end = tuple(u_end)
+            segments.append(Segment(stratum, duration, tuple(u), str(label), u_end))
         x0 = check.vector(check.get(root, "x0", ""), "x0", n)
         raw_waypoints = check.sequence(check.get(root, "waypoints", ""), "waypoints")
         waypoints = []

@@ -37,6 +37,10 @@ RESIMULATION_ATOL = 1e-12
 CHECK_TOLERANCE = 1e-7
 """Tolerance on level functions in the hybrid checks."""
 SAMPLES_PER_SEGMENT = 8
+MAX_STEPS_PER_INTEGRATION = 200_000
+"""Most DOP853 steps one segment's integration may take: a plan segment of the committed results
+takes at most a few hundred; an iterate whose solution blows up or turns stiff would otherwise
+step (and grow its dense output) without end. More is a :class:`NumericalError`."""
 MAX_SAMPLES = 10_000_000
 """Most samples :func:`sample_plan` returns (rate times duration): 10^7 rows of states is
 hundreds of MB; a larger request is an error, not a hang."""
@@ -165,8 +169,10 @@ def dop853_samples(
     solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
     out = np.empty((t_eval.size, y0.size))
     done = 0
+    taken = 0
     while solver.status == "running":
         check_stop()
+        taken = _count_step(taken, context, t0, t1, solver.t)
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
@@ -207,12 +213,48 @@ def dop853_end(
         When the integrator fails; the message starts with ``context``.
     """
     solver = _solver(rhs, t0, y0, t1, rtol, atol, runner)
+    taken = 0
     while solver.status == "running":
         check_stop()
+        taken = _count_step(taken, context, t0, t1, solver.t)
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
     return solver.y_old + (solver.y - solver.y_old)
+
+
+def _count_step(taken: int, context: str, t0: float, t1: float, t: float) -> int:
+    """``taken + 1``, or a :class:`NumericalError` past :data:`MAX_STEPS_PER_INTEGRATION`."""
+    if taken >= MAX_STEPS_PER_INTEGRATION:
+        raise NumericalError(
+            f"{context}: more than {MAX_STEPS_PER_INTEGRATION} integrator steps between t = "
+            f"{t0:.6g} and {t1:.6g} s (reached {t:.6g} s): the solution is stiff or diverging"
+        )
+    return taken + 1
+
+
+def segment_rhs(
+    rhs: Callable[..., list], segment: Segment
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``f(tau, x) = f_S(x, u(tau))`` of one segment, ``tau`` its local time.
+
+    ``rhs`` is the stratum's ``f_S(*x, *u)`` (:attr:`StratifiedSystem.dynamics_numpy`); ``u(tau)``
+    is the segment's constant input, or its ramp ``u + tau du/dt`` (:class:`Segment`).
+    """
+    if segment.is_ramp and segment.duration > 0:
+        u0 = np.asarray(segment.u, dtype=float)
+        rate = segment.input_rate
+
+        def ramp(tau: float, y: np.ndarray) -> np.ndarray:
+            return np.asarray(rhs(*y.tolist(), *(u0 + tau * rate).tolist()), dtype=float).ravel()
+
+        return ramp
+    inputs = np.asarray(segment.u, dtype=float).tolist()
+
+    def constant(_tau: float, y: np.ndarray) -> np.ndarray:
+        return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
+
+    return constant
 
 
 def _solver(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float, runner):
@@ -375,12 +417,7 @@ class HybridSimulator:
         for i, seg in enumerate(segments):
             if seg.stratum not in self._rhs:
                 raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
-            rhs = self._rhs[seg.stratum]
-            inputs = np.asarray(seg.u, dtype=float).tolist()
-
-            def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
-                return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
-
+            f = segment_rhs(self._rhs[seg.stratum], seg)
             context = f"segment {i}: integrator failed"
             if ends_only:
                 if seg.duration > 0:
@@ -528,11 +565,18 @@ class SampledTrajectory:
         The states at ``t`` of the independent re-simulation (DOP853, rtol, atol 1e-12; its dense
         output, :func:`sample_plan`).
     inputs : ndarray (S, m)
-        The constant inputs of the segment in force at ``t`` (the segment starting at ``t`` at a
-        switch; the last segment's at the end).
+        The inputs ``u(t)`` of the segment in force at ``t`` (the segment starting at ``t`` at a
+        switch; the last segment's at the end): constant, or its ramp (:class:`Segment`).
     segment : ndarray (S,) of int
         Index of that segment; ``stratum`` names its stratum.
     state_names, input_names : list of str
+    input_rates : ndarray (S, m)
+        ``du/dt`` of that segment (0 on a constant-input segment; its ramp's slope otherwise).
+    state_rates : ndarray (S, n)
+        ``x' = f_S(x, u)`` at the sample.
+    state_accelerations : ndarray (S, n)
+        ``x'' = (d f_S / d x) f_S + f_S(x, du/dt)`` at the sample
+        (:attr:`StratifiedSystem.accelerations_numpy`).
     """
 
     t: np.ndarray
@@ -543,30 +587,67 @@ class SampledTrajectory:
     state_names: list[str]
     input_names: list[str]
     rate: float = math.nan
+    input_rates: np.ndarray | None = None
+    state_rates: np.ndarray | None = None
+    state_accelerations: np.ndarray | None = None
+
+    @property
+    def duration(self) -> float:
+        """The last sample's time (the sampled plan's duration)."""
+        return float(self.t[-1]) if self.t.size else 0.0
+
+    def columns(self) -> list[tuple[str, np.ndarray]]:
+        """``(name, values)`` of every numeric column after ``t, segment, stratum``: the states,
+        the inputs, then (when sampled) ``<input>_dot``, ``<state>_dot`` and ``<state>_ddot``."""
+        out = [(name, self.states[:, i]) for i, name in enumerate(self.state_names)]
+        out += [(name, self.inputs[:, j]) for j, name in enumerate(self.input_names)]
+        derived = (
+            (self.input_rates, self.input_names, "_dot"),
+            (self.state_rates, self.state_names, "_dot"),
+            (self.state_accelerations, self.state_names, "_ddot"),
+        )
+        for values, names, suffix in derived:
+            if values is not None:
+                out += [(f"{name}{suffix}", values[:, i]) for i, name in enumerate(names)]
+        return out
 
     def to_csv(self) -> str:
-        """Columns ``t, segment, stratum, <states>, <inputs>`` as in trajectory.csv."""
+        """Columns ``t, segment, stratum`` and :meth:`columns` (states, inputs, derivatives)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "segment", "stratum", *self.state_names, *self.input_names])
+        columns = self.columns()
+        w.writerow(["t", "segment", "stratum", *(name for name, _ in columns)])
+        table = np.column_stack([values for _, values in columns]) if columns else None
         for k in range(self.t.size):
             w.writerow(
                 [
                     repr(float(self.t[k])),
                     int(self.segment[k]),
                     self.stratum[k],
-                    *(f"{v:.12g}" for v in self.states[k]),
-                    *(f"{v:.12g}" for v in self.inputs[k]),
+                    *(f"{v:.12g}" for v in (table[k] if table is not None else ())),
                 ]
             )
         return buf.getvalue()
 
+    def _derived(self) -> dict[str, np.ndarray]:
+        return {
+            key: np.asarray(value, dtype=float)
+            for key, value in (
+                ("input_rates", self.input_rates),
+                ("state_rates", self.state_rates),
+                ("state_accelerations", self.state_accelerations),
+            )
+            if value is not None
+        }
+
     def to_dict(self) -> dict[str, object]:
         """JSON data: ``rate``, ``state_names``, ``input_names`` and, one entry per sample,
-        ``t``, ``segment``, ``stratum``, ``states`` (rows in ``state_names`` order) and
-        ``inputs`` (rows in ``input_names`` order); floats as their shortest round-trip text."""
+        ``t``, ``segment``, ``stratum``, ``states`` (rows in ``state_names`` order),
+        ``inputs`` (rows in ``input_names`` order) and, when sampled, ``input_rates``,
+        ``state_rates``, ``state_accelerations``; floats as their shortest round-trip text."""
         return {
             "rate": float(self.rate),
+            "duration": self.duration,
             "state_names": list(self.state_names),
             "input_names": list(self.input_names),
             "t": [float(v) for v in self.t],
@@ -574,12 +655,14 @@ class SampledTrajectory:
             "stratum": list(self.stratum),
             "states": self.states.tolist(),
             "inputs": self.inputs.tolist(),
+            **{key: value.tolist() for key, value in self._derived().items()},
         }
 
     def to_npz(self) -> bytes:
         """A NumPy ``.npz`` archive (``np.load`` with ``allow_pickle=False`` reads it): arrays
         ``t``, ``states``, ``inputs``, ``segment``, ``stratum``, ``state_names``, ``input_names``
-        (Unicode string arrays) and ``rate``; the same trajectory gives the same bytes."""
+        (Unicode string arrays), ``rate`` and the derivatives when sampled (``input_rates``,
+        ``state_rates``, ``state_accelerations``); the same trajectory gives the same bytes."""
         arrays = {
             "t": np.asarray(self.t, dtype=float),
             "states": np.asarray(self.states, dtype=float),
@@ -589,6 +672,7 @@ class SampledTrajectory:
             "state_names": np.asarray(self.state_names, dtype=str),
             "input_names": np.asarray(self.input_names, dtype=str),
             "rate": np.asarray(float(self.rate)),
+            **self._derived(),
         }
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as archive:
@@ -692,12 +776,7 @@ def sample_plan(
         rows = np.flatnonzero(owner == i)
         x_start = np.asarray(simulation.boundary_states[int(i)], dtype=float)
         local = grid[rows] - ends[int(i)]
-        rhs = rhs_of[seg.stratum]
-        inputs = list(seg.u)
-
-        def f(_t: float, y: np.ndarray, rhs=rhs, inputs=inputs) -> np.ndarray:
-            return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
-
+        f = segment_rhs(rhs_of[seg.stratum], seg)
         if simulation.flows:
             states[rows] = simulation.states_at(int(i), local)
         elif seg.duration > 0 and local[-1] > 0:
@@ -713,13 +792,33 @@ def sample_plan(
             )
         else:
             states[rows] = x_start
+    inputs = np.empty((grid.size, len(input_names)))
+    input_rates = np.zeros_like(inputs)
+    for i in np.unique(owner):
+        seg = segments[int(i)]
+        rows = np.flatnonzero(owner == i)
+        inputs[rows] = seg.inputs_at(grid[rows] - ends[int(i)])
+        input_rates[rows] = seg.input_rate
+    state_rates = np.empty_like(states)
+    state_accelerations = np.empty_like(states)
+    accel_of = system.accelerations_numpy
+    for name in dict.fromkeys(segments[int(i)].stratum for i in np.unique(owner)):
+        rows = np.flatnonzero([segments[int(i)].stratum == name for i in owner])
+        x_cols, u_cols, du_cols = states[rows].T, inputs[rows].T, input_rates[rows].T
+        for k, v in enumerate(rhs_of[name](*x_cols, *u_cols)):
+            state_rates[rows, k] = v  # broadcasts a rate that does not depend on the samples
+        for k, v in enumerate(accel_of[name](*x_cols, *u_cols, *du_cols)):
+            state_accelerations[rows, k] = v
     return SampledTrajectory(
         t=grid,
         states=states,
-        inputs=np.array([segments[int(i)].u for i in owner], dtype=float),
+        inputs=inputs,
         segment=owner.astype(int),
         stratum=[segments[int(i)].stratum for i in owner],
         state_names=list(state_names),
         input_names=list(input_names),
         rate=float(rate),
+        input_rates=input_rates,
+        state_rates=state_rates,
+        state_accelerations=state_accelerations,
     )

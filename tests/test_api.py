@@ -281,7 +281,14 @@ def test_sample_at_a_rate_lies_on_the_resimulated_plan(unicycle) -> None:
         np.testing.assert_allclose(traj.states[k], ref, atol=1e-9)
         np.testing.assert_array_equal(traj.inputs[k], seg.u)
         assert traj.stratum[k] == seg.stratum
+        # the derivatives of the unicycle, x' = (cos th v, sin th v, w), x'' = (-sin th w v, ...)
+        th = traj.states[k, 2]
+        np.testing.assert_allclose(traj.state_rates[k], [np.cos(th) * v, np.sin(th) * v, w])
+        accel = [-np.sin(th) * w * v, np.cos(th) * w * v, 0.0]
+        np.testing.assert_allclose(traj.state_accelerations[k], accel, atol=1e-14)
+        np.testing.assert_array_equal(traj.input_rates[k], [0.0, 0.0])
     rows = traj.to_csv().splitlines()
-    assert rows[0] == "t,segment,stratum,x,y,th,v,w" and len(rows) == n + 1
+    derivatives = "v_dot,w_dot,x_dot,y_dot,th_dot,x_ddot,y_ddot,th_ddot"
+    assert rows[0] == f"t,segment,stratum,x,y,th,v,w,{derivatives}" and len(rows) == n + 1
     with pytest.raises(StratoptError, match="rate must be a finite number > 0"):
         plan.sample(0.0)

@@ -64,7 +64,7 @@ def hexapod_l03(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_plan_records_the_overridden_model(hexapod_l03: Path) -> None:
     data = json.loads(hexapod_l03.read_text(encoding="utf-8"))
-    assert data["schema_version"] == SCHEMA_VERSION == 2
+    assert data["schema_version"] == SCHEMA_VERSION == 3
     assert data["problem_parameters"] == {"l": OVERRIDDEN_ARM}
     model = data["model"]
     assert model["parameters"] == [["l", OVERRIDDEN_ARM]]

@@ -377,6 +377,25 @@ class StratifiedSystem:
             }
         )
 
+    @cached_property
+    def accelerations_numpy(self) -> dict[str, Callable[..., list]]:
+        """Per stratum ``a_S(*x, *u, *du) -> [x''_1, ..., x''_n]`` in NumPy.
+
+        Along ``x' = f_S(x, u)`` with ``f_S`` linear in ``u`` (driftless),
+        ``x'' = (d f_S / d x)(x, u) f_S(x, u) + f_S(x, du/dt)``; compiled per stratum on first use
+        (:meth:`dynamics_numpy`'s compiler), for the state accelerations of a sampled motion.
+        """
+        rates = [sp.Dummy(f"d{u}") for u in self.inputs]
+        args = [*self.states, *self.inputs, *rates]
+
+        def build(st: Stratum) -> Callable[..., list]:
+            f = sp.Matrix(self.substituted(st.dynamics))
+            along = f.jacobian(sp.Matrix(self.states)) * f
+            push = f.subs(dict(zip(self.inputs, rates, strict=True)), simultaneous=True)
+            return to_numpy(list(along + push), args)
+
+        return OnDemand({name: (lambda st=st: build(st)) for name, st in self.strata.items()})
+
     def levels(self, x: np.ndarray) -> dict[str, float]:
         """``{contact: phi_c(x)}``."""
         if not self.contacts:

@@ -1,0 +1,468 @@
+"""The minimum-time motion by multiple shooting, solved by IPOPT (CasADi).
+
+Discretisation of :class:`~stratopt.motion.problem.MotionProblem`: phase ``p`` has ``N_p``
+intervals of equal length ``h_p = T_p / N_p`` (``N_p`` even, :func:`intervals_for`), nodes
+numbered globally ``i = 0..I``. Decision variables: the node states ``X_i``, the node inputs
+``U_i`` (the motion's input is linear in time between nodes, so ``u`` is continuous by
+construction) and the durations ``T_p``.
+
+NLP::
+
+    min   sum_p T_p  +  w_s sum_i |U_{i+1} - U_i|^2
+    s.t.  X_{i+1} = Psi^{M_p}_{S_p}(X_i, U_i, U_{i+1}, h_p)        (continuity; X_0 = x0)
+          -amax_j h_p <= U_{i+1,j} - U_{i,j} <= amax_j h_p          (acting inputs j of S_p)
+          -vmax_j <= U_{i,j} <= vmax_j;  U_{i,j} = 0 where input j does not act, and U_0 = U_I = 0
+          X[goal node][c] = g[c];  contact rows;  phi_c(X_mid) >= h (clearance)
+          T_p >= T_min
+
+``Psi^M`` is ``M`` classical RK4 steps of ``x' = f_S(x, u(tau))`` with the input linear in
+``tau`` across the interval (stage inputs at ``tau``, ``tau + h/2``, ``tau + h``). Since the
+velocity bound holds at the nodes and ``u`` is linear between them, it holds everywhere; the
+acceleration bound is exact (``u'`` is constant on an interval). ``w_s`` is a small
+regularisation (:data:`SMOOTH_WEIGHT`): without it the minimum-time problem is singular where the
+limits are not active and IPOPT wanders.
+
+The warm start comes from the plan: node states on the plan's own re-simulated path (uniform in
+plan time within a phase), each phase's duration the plan's rest-to-rest minimum time, the inputs
+the plan's scaled to that duration. After IPOPT the motion is re-simulated independently
+(:func:`~stratopt.motion.result.check_motion`); when the end points miss the tolerance because
+RK4's error is too large, the substeps are doubled and the NLP solved again from the solution.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from stratopt.motion.problem import MotionProblem
+from stratopt.motion.result import (
+    STATUS_CONVERGED,
+    STATUS_FAILED,
+    MotionResult,
+    check_motion,
+)
+from stratopt.plan import Segment
+from stratopt.simulate import HybridSimulator
+from stratopt.stopping import check_stop, remaining_time
+from stratopt.systems.compile import to_casadi
+from stratopt.timing.profiles import rest_to_rest_terms
+
+MIN_INTERVALS = 4
+"""Fewest intervals of a phase."""
+MAX_INTERVALS = 16
+"""Most intervals of a phase."""
+INTERVALS_PER_SEGMENT = 2
+"""Intervals per plan segment of a phase, between :data:`MIN_INTERVALS` and :data:`MAX_INTERVALS`."""
+MAX_STEP = 1e-2
+"""Longest RK4 substep (seconds) at the warm start's durations."""
+MAX_SUBSTEPS = 256
+SMOOTH_WEIGHT = 1e-6
+"""Weight ``w_s`` of the input changes next to the total time (seconds)."""
+MIN_PHASE_DURATION = 1e-6
+"""Lower bound of every phase's duration (seconds)."""
+MAX_PHASE_DURATION = 1e4
+"""Upper bound of every phase's duration (seconds): a plan file's segment limit."""
+RESIDUAL_TOLERANCE = 1e-9
+MAX_REFINEMENTS = 3
+"""Times the substeps are doubled when the re-simulated end points miss the tolerance."""
+IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class MotionOptions:
+    """Settings of :func:`solve_motion`.
+
+    Attributes
+    ----------
+    intervals : int or None
+        ``N_p`` for every phase (even); None chooses per phase (:func:`intervals_for`).
+    max_step : float
+        Longest RK4 substep at the warm start's durations.
+    smooth_weight : float
+        ``w_s``.
+    residual_tolerance : float
+        Largest re-simulated end-point error accepted.
+    tolerance, max_iterations, max_wall_time
+        IPOPT's ``tol``, ``max_iter`` and ``max_wall_time``.
+    """
+
+    intervals: int | None = None
+    max_step: float = MAX_STEP
+    smooth_weight: float = SMOOTH_WEIGHT
+    residual_tolerance: float = RESIDUAL_TOLERANCE
+    tolerance: float = 1e-10
+    max_iterations: int = 3000
+    max_wall_time: float = 600.0
+    expand: bool = False
+    lift_clearance: bool = True
+
+
+def intervals_for(segment_count: int) -> int:
+    """``N_p``: :data:`INTERVALS_PER_SEGMENT` per plan segment, clipped, rounded up to even."""
+    n = min(max(INTERVALS_PER_SEGMENT * segment_count, MIN_INTERVALS), MAX_INTERVALS)
+    return n + (n % 2)
+
+
+def _dynamics(problem: MotionProblem, stratum: str) -> ca.Function:
+    """``f_S(x, u)`` with all ``m`` inputs (those not acting have no effect)."""
+    system = problem.system
+    x = ca.SX.sym("x", system.n)
+    u = ca.SX.sym("u", len(system.inputs))
+    symbols = {s: x[i] for i, s in enumerate(system.states)}
+    symbols.update({s: u[j] for j, s in enumerate(system.inputs)})
+    f = system.substituted(system.strata[stratum].dynamics)
+    return ca.Function(
+        "f", [x, u], [ca.vertcat(*[to_casadi(f[i], symbols) for i in range(system.n)])]
+    )
+
+
+def ramp_rk4(f: ca.Function, substeps: int) -> ca.Function:
+    """``Psi(x, u_a, u_b, h)``: ``substeps`` RK4 steps of ``x' = f(x, u_a + (u_b - u_a) tau / h)``."""
+    n, m = f.size1_in(0), f.size1_in(1)
+    x, ua, ub, h = ca.SX.sym("x", n), ca.SX.sym("ua", m), ca.SX.sym("ub", m), ca.SX.sym("h")
+    dt = h / substeps
+    y = x
+    for k in range(substeps):
+        s0, s1 = k / substeps, (k + 0.5) / substeps
+        s2 = (k + 1) / substeps
+        u0, u1, u2 = ua + (ub - ua) * s0, ua + (ub - ua) * s1, ua + (ub - ua) * s2
+        k1 = f(y, u0)
+        k2 = f(y + dt / 2 * k1, u1)
+        k3 = f(y + dt / 2 * k2, u1)
+        k4 = f(y + dt * k3, u2)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"Psi_{substeps}", [x, ua, ub, h], [y])
+
+
+class _Layout:
+    """Node numbering of a discretised problem."""
+
+    def __init__(self, problem: MotionProblem, intervals: list[int]):
+        self.N = intervals
+        self.start = np.concatenate([[0], np.cumsum(intervals)]).astype(int)
+        self.I = int(self.start[-1])
+        self.phase_of = np.repeat(np.arange(len(intervals)), intervals)
+        n, m = problem.system.n, len(problem.system.inputs)
+        self.n, self.m = n, m
+        self.nx = n * (self.I + 1)
+        self.nu = m * (self.I + 1)
+        self.n_variables = self.nx + self.nu + len(intervals)
+
+    def unpack(self, z: np.ndarray):
+        X = z[: self.nx].reshape(self.I + 1, self.n)
+        U = z[self.nx : self.nx + self.nu].reshape(self.I + 1, self.m)
+        return X, U, z[self.nx + self.nu :]
+
+
+def _forced_zero(problem: MotionProblem, layout: _Layout) -> np.ndarray:
+    """(I+1, m) mask of node inputs fixed to 0 (not acting, or at a switch or an end)."""
+    zero = np.zeros((layout.I + 1, layout.m), dtype=bool)
+    for p, ph in enumerate(problem.phases):
+        inactive = np.array([j not in ph.active for j in range(layout.m)])
+        a, b = layout.start[p], layout.start[p + 1]
+        zero[a : b + 1] |= inactive
+        zero[a] |= problem.inactive_at_switch(p)
+    zero[layout.I] |= problem.inactive_at_switch(problem.n_phases)
+    return zero
+
+
+def _warm_start(problem: MotionProblem, layout: _Layout, zero: np.ndarray) -> np.ndarray:
+    """``z`` from the plan (module docstring)."""
+    segs = problem.segments
+    sim = HybridSimulator(problem.system).run(problem.x0, segs, check=False, samples_per_segment=2)
+    plan_ends = np.asarray(sim.times, dtype=float)
+    X = np.empty((layout.I + 1, layout.n))
+    U = np.zeros((layout.I + 1, layout.m))
+    T = np.empty(problem.n_phases)
+    for p, ph in enumerate(problem.phases):
+        T[p] = max(_rest_to_rest(problem, segs[ph.first : ph.last]), MIN_PHASE_DURATION)
+        scale = ph.plan_duration / T[p] if T[p] > 0 else 0.0
+        N, a = layout.N[p], layout.start[p]
+        times = np.linspace(plan_ends[ph.first], plan_ends[ph.last], N + 1)
+        for j, t in enumerate(times):
+            k = int(np.clip(np.searchsorted(plan_ends, t, side="right") - 1, ph.first, ph.last - 1))
+            X[a + j] = sim.states_at(k, np.array([t - plan_ends[k]]))[0]
+            U[a + j] = np.asarray(segs[k].u, dtype=float) * scale
+    U = np.clip(U, -problem.vmax, problem.vmax)
+    U[zero] = 0.0
+    X[0] = problem.x0
+    return np.concatenate([X.ravel(), U.ravel(), T])
+
+
+def _rest_to_rest(problem: MotionProblem, segments) -> float:
+    """The rest-to-rest minimum time of plan segments under the limits (closed form)."""
+    vinv = np.where(np.isfinite(problem.vmax), 1.0 / problem.vmax, 0.0)
+    ainv = np.where(np.isfinite(problem.amax), 1.0 / problem.amax, 0.0)
+    total = 0.0
+    for s in segments:
+        w = np.abs(np.asarray(s.u, dtype=float)) * s.duration
+        b, a = rest_to_rest_terms(float(np.max(w * vinv)), float(np.max(w * ainv)))
+        total += float(b + a)
+    return total
+
+
+class MotionNLP:
+    """The NLP of the module docstring for fixed intervals and substeps, built once."""
+
+    def __init__(
+        self,
+        problem: MotionProblem,
+        intervals: list[int],
+        substeps: list[int],
+        options: MotionOptions,
+    ):
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.layout = L = _Layout(problem, intervals)
+        self.substeps = substeps
+        system = problem.system
+        n, m, I = L.n, L.m, L.I
+        z = ca.MX.sym("z", L.n_variables)
+        X = ca.reshape(z[: L.nx], n, I + 1)
+        U = ca.reshape(z[L.nx : L.nx + L.nu], m, I + 1)
+        T = z[L.nx + L.nu :]
+        share = ca.DM(  # h_i = T_{p(i)} / N_{p(i)}
+            ca.Sparsity.triplet(I, len(L.N), list(range(I)), L.phase_of.tolist()),
+            (1.0 / np.array(L.N, dtype=float)[L.phase_of]).tolist(),
+        )
+        h = ca.reshape(ca.mtimes(share, T), 1, I)
+        g, lbg, ubg = [], [], []
+
+        def rows(expr, lo, hi):
+            expr = ca.vec(expr)
+            g.append(expr)
+            lbg.append(np.broadcast_to(lo, (expr.shape[0],)).astype(float))
+            ubg.append(np.broadcast_to(hi, (expr.shape[0],)).astype(float))
+
+        # continuity, one mapped call per (stratum, substeps)
+        groups: dict[tuple[str, int], list[int]] = {}
+        for p, ph in enumerate(problem.phases):
+            groups.setdefault((ph.stratum, substeps[p]), []).extend(
+                range(L.start[p], L.start[p + 1])
+            )
+        fs = {s: _dynamics(problem, s) for s in {ph.stratum for ph in problem.phases}}
+        for (s, M), members in groups.items():
+            idx = np.array(members)
+            psi = ramp_rk4(fs[s], M).map(idx.size)
+            nxt = psi(
+                X[:, idx.tolist()], U[:, idx.tolist()], U[:, (idx + 1).tolist()], h[:, idx.tolist()]
+            )
+            rows(X[:, (idx + 1).tolist()] - nxt, 0.0, 0.0)
+        # accelerations
+        D = U[:, 1:] - U[:, :-1]
+        for j in range(m):
+            if not math.isfinite(problem.amax[j]):
+                continue
+            acting = [i for i in range(I) if j in problem.phases[L.phase_of[i]].active]
+            if acting:
+                dj, hj = D[j, acting], h[0, acting] * problem.amax[j]
+                rows(hj - dj, 0.0, np.inf)
+                rows(hj + dj, 0.0, np.inf)
+        # goals
+        for goal in problem.goals:
+            node = int(L.start[goal.phase + 1])
+            rows(X[list(goal.components), node] - ca.DM(goal.values), 0.0, 0.0)
+        # contacts
+        contacts = list(system.contacts)
+        if contacts:
+            xs = ca.SX.sym("x", n)
+            symbols = {s: xs[i] for i, s in enumerate(system.states)}
+            level = {
+                c: ca.Function(
+                    f"phi_{k}",
+                    [xs],
+                    [to_casadi(system.substituted(system.contacts[c].level), symbols)],
+                )
+                for k, c in enumerate(contacts)
+            }
+            made_next = {
+                (r.phase - 1, r.contact) for r in problem.contact_rows if r.kind == "event"
+            }
+            for r in problem.contact_rows:
+                a, N = int(L.start[r.phase]), L.N[r.phase]
+                if r.kind == "event":
+                    nodes = [a]
+                elif r.kind == "held":
+                    nodes = list(range(a + 1, a + N + 1))
+                else:
+                    last = N if (r.phase, r.contact) not in made_next else N - 1
+                    nodes = list(range(a + 1, a + last + 1))
+                if not nodes:
+                    continue
+                values = level[r.contact].map(len(nodes))(X[:, nodes])
+                lo = 0.0
+                rows(values, lo, 0.0 if r.kind != "free" else np.inf)
+            for c in problem.clearances if options.lift_clearance else ():
+                node = int(L.start[c.phase]) + L.N[c.phase] // 2
+                rows(level[c.contact](X[:, node]), c.height, np.inf)
+        objective = ca.sum1(T) + options.smooth_weight * ca.sumsqr(D)
+        self.g = ca.vertcat(*g)
+        self.lbg = np.concatenate(lbg)
+        self.ubg = np.concatenate(ubg)
+        ipopt = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.linear_solver": "mumps",
+            "ipopt.tol": options.tolerance,
+            "ipopt.constr_viol_tol": 1e-12,
+            "ipopt.max_iter": options.max_iterations,
+            "error_on_fail": False,
+            "expand": options.expand,
+        }
+        remaining = remaining_time()
+        wall = options.max_wall_time if remaining is None else min(remaining, options.max_wall_time)
+        ipopt["ipopt.max_wall_time"] = max(wall, 1e-3)
+        self.solver = ca.nlpsol("motion", "ipopt", {"x": z, "f": objective, "g": self.g}, ipopt)
+        zero = _forced_zero(problem, L)
+        lbx = np.full(L.n_variables, -np.inf)
+        ubx = np.full(L.n_variables, np.inf)
+        lbx[:n], ubx[:n] = problem.x0, problem.x0
+        lu = np.tile(-problem.vmax, (I + 1, 1))
+        uu = np.tile(problem.vmax, (I + 1, 1))
+        lu[zero], uu[zero] = 0.0, 0.0
+        lbx[L.nx : L.nx + L.nu], ubx[L.nx : L.nx + L.nu] = lu.ravel(), uu.ravel()
+        lbx[L.nx + L.nu :], ubx[L.nx + L.nu :] = MIN_PHASE_DURATION, MAX_PHASE_DURATION
+        self.lbx, self.ubx, self.zero = lbx, ubx, zero
+        self.n_constraints = int(self.g.shape[0])
+        self.build_time = time.perf_counter() - t0
+
+    def solve(self, z0: np.ndarray) -> tuple[np.ndarray, str, int, float]:
+        """One IPOPT call from ``z0``: ``(z, status, iterations, seconds)``."""
+        check_stop()
+        t0 = time.perf_counter()
+        z0 = np.clip(z0, self.lbx, self.ubx)
+        try:
+            sol = self.solver(x0=z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        except RuntimeError as exc:
+            check_stop()
+            return z0, f"Error: {exc}".splitlines()[0], 0, time.perf_counter() - t0
+        check_stop()
+        stats = self.solver.stats()
+        z = np.asarray(sol["x"], dtype=float).ravel()
+        z[self.layout.nx : self.layout.nx + self.layout.nu][self.zero.ravel()] = 0.0
+        return (
+            z,
+            str(stats.get("return_status", "unknown")),
+            int(stats.get("iter_count", 0)),
+            time.perf_counter() - t0,
+        )
+
+    def segments(self, z: np.ndarray) -> list[Segment]:
+        """The motion of ``z``: one ramp segment per interval."""
+        L = self.layout
+        X, U, T = L.unpack(z)
+        out = []
+        for i in range(L.I):
+            p = int(L.phase_of[i])
+            ph = self.problem.phases[p]
+            out.append(
+                Segment(
+                    ph.stratum,
+                    float(T[p] / L.N[p]),
+                    tuple(float(v) for v in U[i]),
+                    f"motion phase {p}",
+                    tuple(float(v) for v in U[i + 1]),
+                )
+            )
+        return out
+
+
+def _substeps(durations: np.ndarray, intervals: list[int], max_step: float) -> list[int]:
+    out = []
+    for T, N in zip(durations, intervals, strict=True):
+        need = max(1, math.ceil(float(T) / (N * max_step) - 1e-12))
+        out.append(int(min(1 << math.ceil(math.log2(need)), MAX_SUBSTEPS)))
+    return out
+
+
+def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -> MotionResult:
+    """The minimum-time motion of ``problem`` (module docstring); never raises for a solver failure.
+
+    Returns
+    -------
+    MotionResult
+        ``converged`` when IPOPT converged, the re-simulated end points are within
+        ``options.residual_tolerance`` and the independent check finds no violation.
+    """
+    options = options or MotionOptions()
+    t0 = time.perf_counter()
+    counts = [ph.last - ph.first for ph in problem.phases]
+    intervals = [
+        options.intervals + options.intervals % 2 if options.intervals else intervals_for(c)
+        for c in counts
+    ]
+    layout = _Layout(problem, intervals)
+    zero = _forced_zero(problem, layout)
+    z = _warm_start(problem, layout, zero)
+    plan_durations = np.array([ph.plan_duration for ph in problem.phases])
+    substeps = _substeps(
+        np.minimum(layout.unpack(z)[2], plan_durations), intervals, options.max_step
+    )
+    iterations, solve_time, build_time = 0, 0.0, 0.0
+    result: MotionResult | None = None
+    for _round in range(MAX_REFINEMENTS + 1):
+        nlp = MotionNLP(problem, intervals, substeps, options)
+        build_time += nlp.build_time
+        z, status, its, seconds = nlp.solve(z)
+        iterations += its
+        solve_time += seconds
+        segments = nlp.segments(z)
+        T = layout.unpack(z)[2]
+        info = {
+            "intervals": int(layout.I),
+            "substeps_max": int(max(substeps)),
+            "variables": int(layout.n_variables),
+            "constraints": int(nlp.n_constraints),
+            "rounds": _round + 1,
+        }
+        common = {
+            "segments": segments,
+            "segments_per_phase": list(intervals),
+            "duration": float(np.sum(T)),
+            "phase_durations": [float(v) for v in T],
+            "ipopt_status": status,
+            "iterations": iterations,
+            "solve_time": solve_time,
+            "build_time": build_time,
+            "method": "shooting",
+            "info": info,
+        }
+        if status not in IPOPT_SUCCESS or not np.all(np.isfinite(z)):
+            result = MotionResult(
+                STATUS_FAILED,
+                f"IPOPT did not converge ({status}, {iterations} iterations)",
+                **common,
+            )
+            break
+        check = check_motion(problem, segments, intervals)
+        refinable = _round < MAX_REFINEMENTS and max(substeps) < MAX_SUBSTEPS
+        if check.residual > options.residual_tolerance and refinable:
+            substeps = [min(2 * s, MAX_SUBSTEPS) for s in substeps]
+            continue
+        problems = list(check.violations)
+        if check.residual > options.residual_tolerance:
+            problems.insert(
+                0,
+                f"re-simulated end-point error {check.residual:.3g} exceeds "
+                f"{options.residual_tolerance:g}",
+            )
+        if problems:
+            result = MotionResult(STATUS_FAILED, "; ".join(problems), check=check, **common)
+        else:
+            result = MotionResult(
+                STATUS_CONVERGED,
+                f"IPOPT {status} in {iterations} iterations; minimum time {np.sum(T):.6g} s, "
+                f"re-simulated end-point error {check.residual:.3g}",
+                check=check,
+                **common,
+            )
+        break
+    if result is None:  # unreachable: the last round always sets it
+        raise RuntimeError("solve_motion: no round produced a result")
+    result.wall_time = time.perf_counter() - t0
+    return result
