@@ -34,12 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from stratopt.config.constraints import build_constraints, build_cost_terms, check_run_points
 from stratopt.config.model_record import DICT_SOURCE, problem_from_dict, problem_from_sympy
 from stratopt.config.problem import ProblemSpec
 from stratopt.config.problem import load_problem as _load_problem_file
 from stratopt.config.run import RunSpec, WaypointSpec
 from stratopt.config.run import load_run as _load_run_file
 from stratopt.config.schema import (
+    ConstraintsOptions,
     GaitOptions,
     OutputOptions,
     PlannerOptions,
@@ -55,13 +57,14 @@ from stratopt.pipeline import (
     CompiledModel,
     SolveOutcome,
     compile_run,
+    executed_samples,
     finish_solve,
     problem_limits,
     solve_run,
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory, sample_plan
+from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory
 
 __all__ = [
     "PlanResult",
@@ -88,6 +91,7 @@ _SECTIONS: dict[str, type] = {
     "gait": GaitOptions,
     "refine": RefineOptions,
     "timing": TimingOptions,
+    "constraints": ConstraintsOptions,
 }
 
 
@@ -315,8 +319,24 @@ class PlanResult:
 
     @property
     def duration(self) -> float:
-        """Total duration :math:`\\sum_i \\tau_i` of the segments (before any retiming)."""
+        """How long the executed motion takes, in seconds: the retimed duration when the plan
+        was retimed (:meth:`retime`, ``timing.mode time_optimal`` or ``duration``), else
+        :math:`\\sum_i \\tau_i` of :attr:`segments` (a minimum-time motion's segments are
+        already timed). :attr:`planned_duration` is the plan's own."""
+        return self.outcome.duration
+
+    @property
+    def planned_duration(self) -> float:
+        """:math:`\\sum_i \\tau_i` of :attr:`segments`, before any TOPPRA retiming."""
         return self.plan.duration
+
+    @property
+    def motion(self):
+        """The minimum-time motion (:class:`stratopt.motion.MotionResult`: ``duration``,
+        ``check``, ``summary()``) when the run timed one (``timing.mode time_optimal`` or
+        ``duration`` with limits, or ``refine.objective time``), else None. On success its
+        ramp segments are :attr:`segments`."""
+        return self.outcome.motion
 
     @property
     def state_names(self) -> list[str]:
@@ -336,6 +356,15 @@ class PlanResult:
         """The retiming under the problem's limits (:class:`stratopt.timing.RetimingResult`), or
         None (no limits declared, or ``timing.mode computed``)."""
         return self.outcome.retiming
+
+    @property
+    def constraints(self):
+        """The dense check of the run's constraints and cost terms on the independent
+        re-simulation (:class:`stratopt.refine.constraints.ConstraintCheck`: ``violated``,
+        ``counts`` per constraint, ``minimum`` of each ``g``, ``costs``), or None when the run
+        has neither. At least 50 samples per segment; the plan's :attr:`message` names every
+        violated constraint."""
+        return self.outcome.constraints
 
     def simulate(self, tolerance: float = RESIMULATION_AGREEMENT) -> SimulationCheck:
         """Re-simulate the plan independently (SciPy DOP853, rtol 1e-12) with the hybrid checks.
@@ -370,12 +399,14 @@ class PlanResult:
         )
 
     def sample(self, rate: float) -> SampledTrajectory:
-        """Sample the plan at ``rate`` Hz: times ``k / rate`` from 0 to the plan's duration.
+        """Sample the executed motion at ``rate`` Hz: times ``k / rate`` from 0 to :attr:`duration`.
 
-        Each sample is the state of the plan's independent re-simulation (SciPy DOP853,
-        rtol = atol = 1e-12) at its time, from the re-simulation's dense output (no new
-        integration), so the samples lie on the re-simulated trajectory; time stamps strictly
-        increase and the plan's end is the last sample.
+        The executed motion is the plan itself, or, when it was retimed (:meth:`retime`), the
+        retimed motion (TOPPRA's profiles as ramp segments). Each sample is the state of an
+        independent re-simulation (SciPy DOP853, rtol = atol = 1e-12) at its time, from its dense
+        output, with the inputs, their rates and the state rates and accelerations
+        (:class:`~stratopt.simulate.SampledTrajectory`); time stamps strictly increase and the
+        motion's end is the last sample.
 
         Parameters
         ----------
@@ -386,14 +417,7 @@ class PlanResult:
         -------
         SampledTrajectory
         """
-        return sample_plan(  # it checks rate
-            self._planner.system,
-            self.plan.segments,
-            self.outcome.simulation,
-            self.plan.state_names,
-            self.plan.input_names,
-            rate,
-        )
+        return executed_samples(self.outcome, rate)  # it checks rate
 
     def refine(self, **options: Any) -> PlanResult:
         """Refine this plan with CasADi/IPOPT on its own stratum sequence (warm start: the plan).
@@ -405,51 +429,86 @@ class PlanResult:
 
         Parameters
         ----------
+        constraints : mapping, optional
+            Fields of the config's ``constraints:`` section replacing the run's
+            (``{"state_bounds": {"phi": [-1.2, 1.2]}, "path": [{"name": "pole", "expr":
+            "(x-1)**2 + (y-0.5)**2 - 0.3**2"}]}``): enforced at every node of the NLP, checked
+            densely on the re-simulation (:attr:`constraints`).
         **options
             Fields of the config's ``refine:`` section (``intervals_per_segment=2``,
-            ``residual_tolerance=...``); the others keep the run's values.
+            ``objective="effort"``, ``cost=[{"expr": "phi**2", "weight": 0.1}]``); the others
+            keep the run's values.
 
         Returns
         -------
         PlanResult
             A new result; this one is unchanged. Its :attr:`status` is ``refine_failed`` when
             IPOPT failed (the LS plan is kept).
+
+        Raises
+        ------
+        StratoptError
+            Invalid options; a start or goal that violates a constraint
+            (:class:`stratopt.refine.constraints.ConstraintError`).
         """
         t0 = time.perf_counter()
-        section = _section(self._run, "refine", {"enabled": True, **options})
-        run = dataclasses.replace(self._run, refine=section)
+        run = self._run
+        if "constraints" in options:
+            update = options.pop("constraints")
+            if not isinstance(update, Mapping):
+                raise StratoptError(
+                    f"refine: constraints= must be a mapping of fields, got {type(update).__name__}"
+                )
+            run = dataclasses.replace(run, constraints=_section(run, "constraints", update))
+        section = _section(run, "refine", {"enabled": True, **options})
+        run = dataclasses.replace(run, refine=section)
         o = self.outcome
         timings = {k: v for k, v in o.timings.items() if k in ("setup", "planning")}
         model = self._planner.model
+        check_run_points(run, model.system, np.asarray(run.start, dtype=float))
         outcome = finish_solve(run, model, o.path, list(o.elements), list(model.warnings), timings)
         outcome.allow_violations = o.allow_violations
         return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
 
-    def retime(self, mode: str = "time_optimal", duration: float | None = None) -> PlanResult:
-        """Retime the plan under the problem's actuator limits (TOPPRA), the path unchanged.
+    def retime(
+        self,
+        mode: str = "time_optimal",
+        duration: float | None = None,
+        motion: str = "continuous",
+    ) -> PlanResult:
+        """Time the plan under the problem's actuator limits.
 
-        What ``stratopt retime`` does: every segment is run rest to rest along the same path
-        :math:`x(s)`; ``time_optimal`` is the fastest timing with
-        :math:`|u_j| \\le v_j^{\\max}`, :math:`|\\dot u_j| \\le a_j^{\\max}`; ``duration``
-        stretches it to ``duration`` seconds in all; ``prescribed`` checks the plan's own timing.
+        ``time_optimal`` is the fastest timing with :math:`|u_j| \\le v_j^{\\max}`,
+        :math:`|\\dot u_j| \\le a_j^{\\max}`; ``duration`` stretches it to ``duration`` seconds
+        in all (``t -> k t``, the limits still hold); ``prescribed`` checks the plan's own timing.
+        With ``motion="continuous"`` (the default) the timed motion is the minimum-time motion
+        with continuous inputs (:mod:`stratopt.motion`): through the described points on the
+        plan's stratum sequence, at rest only at the two ends and where an input must vanish
+        at a switch; its ramps become the new result's :attr:`segments`. With
+        ``motion="segments"`` it is TOPPRA on the plan's own path (what ``stratopt retime``
+        does), every segment run rest to rest: :attr:`segments` stay, :attr:`timing` is the
+        retiming and :attr:`duration`, :meth:`sample` and :meth:`save` use the retimed motion.
 
         Parameters
         ----------
         mode : {"time_optimal", "duration", "prescribed"}
         duration : float, optional
             Total duration in seconds, for (and only for) ``mode="duration"``.
+        motion : {"continuous", "segments"}
 
         Returns
         -------
         PlanResult
-            The same plan with its :attr:`timing` replaced; :meth:`save` writes its
-            timed_trajectory.csv, timing.json and timing.png.
+            A new result; this one is unchanged.
 
         Raises
         ------
         StratoptError
-            Unknown mode, a duration given or missing, or a problem without ``limits:``.
+            Unknown mode or motion, a duration given or missing, a problem without ``limits:``,
+            a duration below the minimum time, or TOPPRA asked to retime a timed motion.
         """
+        if motion not in ("continuous", "segments"):
+            raise StratoptError(f"retime: motion {motion!r}: expected 'continuous' or 'segments'")
         from stratopt.timing import MODES
         from stratopt.timing import retime as retime_segments
 
@@ -468,6 +527,25 @@ class PlanResult:
                 f"input); retiming needs actuator limits"
             )
         t0 = time.perf_counter()
+        if motion == "continuous" and mode != "prescribed":
+            update = {"mode": mode, "duration": duration, "motion": "continuous"}
+            run = dataclasses.replace(
+                self._run, timing=_section(self._run, "timing", {**update, "per_waypoint": False})
+            )
+            o = self.outcome
+            timings = {k: v for k, v in o.timings.items() if k in ("setup", "planning")}
+            model = self._planner.model
+            outcome = finish_solve(
+                run, model, o.path, list(o.elements), list(model.warnings), timings
+            )
+            outcome.allow_violations = o.allow_violations
+            return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
+        if any(s.is_ramp for s in self.plan.segments):
+            raise StratoptError(
+                "retime: this plan is already a timed motion (ramp segments); TOPPRA retimes a "
+                "plan of constant-input segments (retime the result of plan(), or use "
+                "motion='continuous')"
+            )
         result = retime_segments(
             self.plan.segments,
             self._planner.system,
@@ -582,9 +660,13 @@ class Planner:
         on the same bottom stratum (the planner is built on it).
     name : str, optional
         Name of the plans (default: the run's, or the problem's).
-    planner, segmenter, gait, refine, timing : mapping, optional
+    planner, segmenter, gait, refine, timing, constraints : mapping, optional
         Fields replacing those of the run's sections (the keys of the YAML reference), e.g.
-        ``timing={"mode": "computed"}``, ``planner={"tolerance": 1e-6}``.
+        ``timing={"mode": "computed"}``, ``planner={"tolerance": 1e-6}``,
+        ``constraints={"state_bounds": {"phi": [-1.2, 1.2]}}`` (state and input bounds, path
+        constraints ``g(x) >= 0``: enforced by the refinement at every node, checked densely on
+        the re-simulation of every plan), ``refine={"cost": [{"expr": "phi**2", "weight":
+        0.1}]}`` (extra cost terms).
 
     Attributes
     ----------
@@ -633,6 +715,8 @@ class Planner:
                 )
             updates[key] = _section(run, key, update)
         run = dataclasses.replace(run, **updates)
+        build_constraints(run.constraints, run.problem)  # names and expressions, before any plan
+        build_cost_terms(run.refine.cost, run.problem)
         if start is not None:
             x0 = _state(run, start, np.asarray(run.start, dtype=float), "start")
             run = dataclasses.replace(run, start=tuple(float(v) for v in x0))

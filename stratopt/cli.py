@@ -59,6 +59,13 @@ class LimitsViolatedError(StratoptError):
     exit_code = EXIT_CHECK_FAILED
 
 
+class ConstraintsViolatedError(StratoptError):
+    """A solve's re-simulation violates the run's constraints (state or input bounds, path
+    constraints) at some dense sample: never silent, exit code 5."""
+
+    exit_code = EXIT_CHECK_FAILED
+
+
 RESIMULATION_TOLERANCE = 1e-9
 RETIME_PATH_TOLERANCE = 1e-6
 """Largest state difference at the segment ends between a retimed trajectory and the plan."""
@@ -617,6 +624,7 @@ def solve(
         )
     outcomes = []
     violating: list[str] = []
+    constrained: list[str] = []  # runs whose re-simulation violates their constraints
     with inv.progress() as progress:
         for run in runs:
             out_dir = _solve_directory(run, output)
@@ -636,6 +644,9 @@ def solve(
                     inv.warn(verdict.message)
                 if verdict.fails:
                     violating.append(outcome.plan.name)
+                if outcome.constraints is not None and outcome.constraints.violated:
+                    inv.warn(f"{outcome.plan.name}: {outcome.constraints.message()}")
+                    constrained.append(outcome.plan.name)
     if summary is not None and outcomes:
         write_text_atomic(summary, summary_table(outcomes))
         inv.output(summary)
@@ -647,6 +658,12 @@ def solve(
         raise typer.Exit(EXIT_NOT_CONVERGED)
     if relocation_refine_failed or any(o.plan.status == "refine_failed" for o in outcomes):
         raise typer.Exit(EXIT_REFINE_FAILED)
+    if constrained:
+        raise ConstraintsViolatedError(
+            f"{len(constrained)} run(s) violate their constraints on the dense re-simulation "
+            f"({', '.join(constrained)}); the plans are written, the violations are in plan.json "
+            f"(info.constraints) and in --json under summary.runs[].constraints"
+        )
     if violating:
         raise LimitsViolatedError(
             f"{len(violating)} run(s) violate their actuator limits ({', '.join(violating)}); "
@@ -680,12 +697,15 @@ def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
         "mean_error": float(np.mean(described)) if described else 0.0,
         "segments": len(plan.segments),
         "switches": plan.info.get("switches", 0),
-        "duration": plan.duration,
+        "duration": outcome.duration,
+        "planned_duration": plan.duration,
         "resimulation_gap": plan.info.get("resimulation_gap"),
         "timings": dict(outcome.timings),
         "warnings": list(outcome.warnings),
         "limits": outcome.limits_verdict().to_dict(),
     }
+    if outcome.constraints is not None:
+        record["constraints"] = outcome.constraints.to_dict()
     if outcome.retiming is not None:
         record["retiming"] = {
             "mode": outcome.retiming.mode,
@@ -713,8 +733,13 @@ def _print_outcome(outcome, out_dir: Path) -> None:
     console.print(table)
     console.print(plan.message, markup=False)
     console.print(
-        f"{len(plan.segments)} segments, duration {plan.duration:.6g}, "
-        f"re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
+        f"{len(plan.segments)} segments, duration {outcome.duration:.6g} s"
+        + (
+            f" (retimed; planned {plan.duration:.6g} s)"
+            if outcome.duration != plan.duration
+            else ""
+        )
+        + f", re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
         markup=False,
     )
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from stratopt.cache import persist_model
+from stratopt.config.constraints import check_run_points, dense_check, run_constraints
 from stratopt.config.model_record import model_record
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError, NumericalError
@@ -28,7 +29,8 @@ from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
 from stratopt.planning.segmenter import PathResult, StepRule, follow_path, scale_times
-from stratopt.refine import RefinementOptions, RefineResult, refine
+from stratopt.refine import RefinementOptions, RefineResult
+from stratopt.refine.constraints import ConstraintCheck, refine_within
 from stratopt.report.progress import (
     STEP_ITERATIONS,
     STEP_REFINEMENT,
@@ -79,6 +81,9 @@ class SolveOutcome:
     short_segments: int = 0
     """Segments of the final plan shorter than ``gait.min_segment_duration`` (time scaling can
     shorten letters the gait kept; reported as a warning)."""
+    constraints: ConstraintCheck | None = None
+    """The dense check of the run's ``constraints:`` and ``refine.cost`` on the re-simulation
+    (None when the run has neither); a violation makes ``solve`` exit with code 5."""
 
     @property
     def success(self) -> bool:
@@ -350,6 +355,7 @@ def solve_run(
                 f"{run.path}{line}: waypoints[{k}]: the point lies on stratum {b}, but the path "
                 f"is planned on the bottom stratum {bottom} of the start"
             )
+    check_run_points(run, system, x0)  # a start or goal outside the constraints: no plan
     opts = run.planner
     elements = [planner.basis[i].name for i in planner.elements_at(x0)]
     timings["setup"] = time.perf_counter() - t0
@@ -481,6 +487,11 @@ def finish_solve(
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
     if gap > RESIMULATION_AGREEMENT:
         message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
+    constraint_check = dense_check(  # the user's constraints, densely on the re-simulation
+        run, system, segments, sim, x0, refinement is not None and refinement.success
+    )
+    if constraint_check is not None and constraint_check.violated:
+        message += f"; {constraint_check.message()}"
     if run.problem_path is None:  # a problem built in memory (stratopt.load_problem of a dict)
         problem_rel = IN_MEMORY_PROBLEM
     elif output_dir is None:
@@ -521,6 +532,11 @@ def finish_solve(
                 if refinement is not None
                 else {}
             ),
+            **(
+                {"constraints": finite_or_none(constraint_check.to_dict())}
+                if constraint_check is not None
+                else {}
+            ),
         },
     )
     return SolveOutcome(
@@ -539,6 +555,7 @@ def finish_solve(
         samples_per_segment=run.timing.samples_per_segment,
         allow_violations=run.timing.allow_violations,
         short_segments=len(short),
+        constraints=constraint_check,
     )
 
 
@@ -574,6 +591,8 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) 
         )
     if opts.objective == "time":  # minimum time under the problem's limits
         fields["limits"] = problem_limits(run)
+    constraints, fields["cost"] = run_constraints(run)
+    fields["input_bounds"] = constraints.input_limits(system.input_names) or None
     options = RefinementOptions(**fields)
     if run.timing.mode == "prescribed" and (
         (opts.durations == "free" and not options.holds_time) or opts.objective == "time"
@@ -584,12 +603,13 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) 
             f"and objective closeness, effort or smooth with timing.mode prescribed"
         )
     t0 = time.perf_counter()
-    result = refine(
+    result = refine_within(  # refine() with the run's constraints, tightened between nodes
         segments,
         system,
         x0,
         waypoints,
         options,
+        constraints,
         initial=opts.initial,
         seed=opts.seed,
     )

@@ -44,8 +44,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import sympy as sp
 
+from stratopt.config.schema import ConstraintsOptions
 from stratopt.errors import ModelError
 from stratopt.plan import PlanWaypoint, Segment
 from stratopt.planning.segmenter import StepRule, follow_path
@@ -57,6 +57,7 @@ from stratopt.refine import (
     effort,
     refine,
 )
+from stratopt.refine.constraints import Bound, ConstraintSet
 from stratopt.simulate import HybridSimulator
 from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
@@ -162,7 +163,21 @@ def state_bound_constraints(
 ) -> tuple[PathConstraint, ...]:
     """``|x_i| <= b_i`` as two path constraints per state, ``b_i - x_i >= 0`` and ``b_i + x_i >=
     0``, at every shooting node (between nodes too when ``x_i'`` is an input, as the car's
-    steering ``phi' = u2``: ``x_i`` is then linear on each interval).
+    steering ``phi' = u2``: ``x_i`` is then linear on each interval): the rows of
+    ``constraints: {state_bounds: {x_i: b_i}}`` (:meth:`ConstraintSet.path_constraints
+    <stratopt.refine.constraints.ConstraintSet.path_constraints>`), of which
+    ``compare.state_bounds`` is the symmetric shorthand.
+
+    Raises
+    ------
+    ModelError
+        A bound names no state of the system.
+    """
+    return symmetric_bounds(system, bounds).path_constraints(system)
+
+
+def symmetric_bounds(system: StratifiedSystem, bounds: dict[str, float]) -> ConstraintSet:
+    """``compare.state_bounds`` (``|x_i| <= b_i``) as a :class:`ConstraintSet` of state bounds.
 
     Raises
     ------
@@ -170,18 +185,22 @@ def state_bound_constraints(
         A bound names no state of the system.
     """
     names = list(system.state_names)
-    out: list[PathConstraint] = []
-    for name, b in bounds.items():
+    for name in bounds:
         if name not in names:
             raise ModelError(
                 f"compare.state_bounds: {name!r} is not a state of {system.name} "
                 f"(states: {', '.join(names)})"
             )
-        x = system.states[names.index(name)]
-        b = sp.Float(float(b))
-        out.append(PathConstraint(f"{name} <= {float(b):g}", (b - x,)))
-        out.append(PathConstraint(f"{name} >= {-float(b):g}", (b + x,)))
-    return tuple(out)
+    return ConstraintSet(tuple(Bound(n, -float(b), float(b)) for n, b in bounds.items()))
+
+
+def comparison_constraints(run, system: StratifiedSystem) -> ConstraintSet:
+    """What every NLP of a comparison imposes: the run's ``constraints:`` with
+    ``compare.state_bounds`` added (a bound there replaces the same state's in ``constraints:``)."""
+    from stratopt.config.constraints import build_constraints
+
+    own = build_constraints(getattr(run, "constraints", None) or ConstraintsOptions(), run.problem)
+    return own.merged(symmetric_bounds(system, dict(run.compare.state_bounds)))
 
 
 def sample_on_mesh(segments: list[Segment], intervals: int, min_per_visit: int) -> list[Segment]:
@@ -229,12 +248,14 @@ def run_comparison(
     tol = run.planner.tolerance
     # the run's refine: section gives the mesh and the physical requirements (a lift clearance,
     # as solve chooses it: without one, effort flattens every lift to micrometres above ground)
+    constraints = comparison_constraints(run, system)
     ropts = RefinementOptions(
         intervals_per_segment=run.refine.intervals_per_segment,
         objective=opts.objective,
         regularisation=opts.regularisation,
         lift_clearance=lift_clearance(run, system, opts.objective),
         input_bound=run.refine.input_bound,
+        input_bounds=constraints.input_limits(system.input_names) or None,
     )
     limits: Limits | None = problem_limits(run)
     topts = None
@@ -247,7 +268,7 @@ def run_comparison(
             limits=limits,
         )
     value_of = effort
-    bounds = state_bound_constraints(system, dict(opts.state_bounds))
+    bounds = constraints.path_constraints(system)
     goals = sample_goals(run, system, bottom)
     results: list[VariantResult] = []
     notes: list[str] = []
@@ -263,7 +284,10 @@ def run_comparison(
         notes.append(
             "State bounds in every NLP (warm and cold starts, reference, time rows), at every "
             "shooting node: "
-            + ", ".join(f"|{n}| <= {b:g}" for n, b in opts.state_bounds.items())
+            + ", ".join(
+                [b.describe() for b in constraints.state_bounds]
+                + [f"{p.name}: {p.text} >= {p.margin:g}" for p in constraints.path]
+            )
             + "."
         )
     if opts.time_objective and limits is None:

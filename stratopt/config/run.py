@@ -12,10 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stratopt.config.constraints import build_constraints, build_cost_terms
 from stratopt.config.errors import ConfigError
 from stratopt.config.problem import ProblemSpec, load_problem
 from stratopt.config.schema import (
     CompareOptions,
+    ConstraintsOptions,
     GaitOptions,
     OutputOptions,
     PlannerOptions,
@@ -67,8 +69,9 @@ class RunSpec:
         Start state in state order.
     waypoints : tuple of WaypointSpec
         At least one.
-    planner, segmenter, gait, refine, timing, output
-        Frozen pydantic option models.
+    planner, segmenter, gait, refine, timing, output, constraints
+        Frozen pydantic option models (``constraints``: state and input bounds, path
+        constraints; parsed against the problem by :mod:`stratopt.config.constraints`).
     """
 
     name: str
@@ -86,6 +89,7 @@ class RunSpec:
     refine: RefineOptions = RefineOptions()
     compare: CompareOptions = CompareOptions()
     description: str | None = None
+    constraints: ConstraintsOptions = ConstraintsOptions()
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -265,6 +269,9 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     problem, parameters = _overrides(doc, problem)
 
     model = doc.validate(RunModel, context={"parameters": parameters})
+    # names and expressions of constraints: and refine.cost, with file, line and field
+    build_constraints(model.constraints, problem, doc.location)
+    build_cost_terms(model.refine.cost, problem, doc.location)
     names = problem.state_names
     start = _start(doc, model.start, names, parameters)
     waypoints = _waypoints(doc, model.waypoints, start, names, parameters)
@@ -294,6 +301,7 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
         refine=model.refine,
         compare=model.compare,
         description=model.description,
+        constraints=model.constraints,
     )
 
 

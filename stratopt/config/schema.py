@@ -42,9 +42,12 @@ __all__ = [
     "DEFAULT_ORDER",
     "DEFAULT_TOLERANCE",
     "MAX_ORDER",
+    "ConstraintsOptions",
     "ContactModel",
+    "CostTermOptions",
     "GaitOptions",
     "OutputOptions",
+    "PathConstraintOptions",
     "PlannerOptions",
     "ProblemModel",
     "RefineOptions",
@@ -444,6 +447,8 @@ class RefineOptions(StrictModel):
     """Initial guess: warm (the LS plan), or a cold start: zeros, linear (states interpolated), noise (seeded)."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     """Seed of the noise initial guess."""
+    cost: list[CostTermOptions] = Field(default_factory=list)
+    """Extra cost terms added to the objective: [{expr: 'phi**2', weight: 0.1}], each weight times the integral of expr over the motion (at the nodes by the trapezoid rule)."""
     mumps_pivot_order: Annotated[int, Field(strict=True, ge=0, le=7)] | None = None
     """IPOPT's mumps_pivot_order (0 AMD, 2 AMF, 3 SCOTCH, 4 PORD, 5 METIS, 6 QAMD, 7 automatic); by default chosen by the NLP's size (stratopt.refine.options.MUMPS_AMD_MIN_VARIABLES)."""
 
@@ -453,6 +458,90 @@ class RefineOptions(StrictModel):
         if isinstance(data, dict) and data and "enabled" not in data:
             return {**data, "enabled": True}
         return data
+
+
+def _bound(value: Any, info: ValidationInfo) -> Any:
+    """A bound ``b`` (shorthand for ``[-b, b]``, b > 0) or ``[lo, hi]`` with ``lo < hi``, either
+    side ``null`` for none; numbers may be constant expressions. Returns ``(lo, hi)`` with None
+    for a missing side."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2:
+            raise PydanticCustomError(
+                "bound",
+                "expected [lo, hi] (two values, null for no bound), got {count} values",
+                {"count": len(value)},
+            )
+        lo, hi = (None if v is None else _constant(v, info) for v in value)
+        if lo is None and hi is None:
+            raise PydanticCustomError("bound", "[null, null] bounds nothing", {})
+        if lo is not None and hi is not None and not lo < hi:
+            raise PydanticCustomError(
+                "bound", "expected lo < hi, got [{lo}, {hi}]", {"lo": f"{lo:g}", "hi": f"{hi:g}"}
+            )
+        return (lo, hi)
+    b = _constant(value, info)
+    if not b > 0:
+        raise PydanticCustomError(
+            "bound", "a single bound b means [-b, b] and must be > 0, got {b}", {"b": f"{b:g}"}
+        )
+    return (-b, b)
+
+
+BoundPair = Annotated[tuple[float | None, float | None], BeforeValidator(_bound)]
+
+
+def _pieces(value: Any) -> Any:
+    """An expression, or a non-empty list of them (the constraint is their maximum)."""
+    if isinstance(value, list):
+        if not value:
+            raise PydanticCustomError("pieces", "expected an expression or a non-empty list", {})
+        return [_scalar(v) for v in value]
+    return _scalar(value)
+
+
+class PathConstraintOptions(StrictModel):
+    """A path constraint ``g(x) >= 0`` over the states and parameters (an obstacle, a limit)."""
+
+    name: StrictStr | None = None
+    """Name shown in messages and reports (default path[i])."""
+    expr: Annotated[Any, BeforeValidator(_pieces)]
+    """g(x): an expression of the states and parameters that must stay >= 0 along the whole motion, e.g. '(x-1)**2 + (y-0.5)**2 - 0.3**2' (outside a circle); a list of expressions means their maximum >= 0 (outside a convex polygon: one piece per side)."""
+    margin: NonNegativeFloat = 0.0
+    """The refinement imposes g >= margin at its nodes (a safety distance in the units of g); the dense check tests g >= 0."""
+
+
+class ConstraintsOptions(StrictModel):
+    """The user's constraints on the motion: enforced by the refinement at every shooting node
+    and checked densely on the independent re-simulation (50 samples per segment; a violation
+    makes ``solve`` exit with code 5)."""
+
+    state_bounds: dict[Identifier, BoundPair] = Field(default_factory=dict)
+    """Per state, [lo, hi] (null for no bound on one side) or b for [-b, b], e.g. {phi: [-1.2, 1.2]}."""
+    input_bounds: dict[Identifier, BoundPair] = Field(default_factory=dict)
+    """Per input, [lo, hi] or b for [-b, b] on the plan's inputs (bounds of the NLP's input variables), e.g. {v: [-1, 1]}."""
+    path: list[PathConstraintOptions] = Field(default_factory=list)
+    """Path constraints g(x) >= 0 (obstacles, limits): [{name: pole, expr: '(x-1)**2 + (y-0.5)**2 - 0.3**2'}]."""
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> ConstraintsOptions:
+        names = [p.name for p in self.path if p.name is not None]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(
+                f"path constraint names must be unique; repeated: {', '.join(repeated)}"
+            )
+        return self
+
+
+class CostTermOptions(StrictModel):
+    """An extra cost term ``weight * integral of expr(x, u) dt`` added to the refinement's objective."""
+
+    name: StrictStr | None = None
+    """Name shown in reports (default cost[i])."""
+    expr: ScalarValue
+    """The integrand, an expression of the states, inputs and parameters, e.g. 'phi**2'."""
+    weight: NonNegativeFloat = 1.0
+    """Its weight in the objective."""
 
 
 class TimingOptions(StrictModel):
@@ -535,7 +624,7 @@ class CompareOptions(StrictModel):
     peer_duration: PositiveFloat = 5.0
     """Duration of the peer's trajectories."""
     state_bounds: dict[Identifier, PositiveFloat] = Field(default_factory=dict)
-    """Bounds |x_i| <= b_i on states, imposed at every shooting node of every NLP of the comparison (warm and cold starts, reference, time rows), e.g. {phi: 1.2} for the car's steering: without it the effort optimum runs into tan(phi) = inf at phi = pi/2, where turning costs no effort."""
+    """Bounds |x_i| <= b_i on states, imposed at every shooting node of every NLP of the comparison (warm and cold starts, reference, time rows), e.g. {phi: 1.2} for the car's steering: without it the effort optimum runs into tan(phi) = inf at phi = pi/2, where turning costs no effort. The same as constraints.state_bounds {phi: 1.2} (which the comparison imposes too, with the rest of constraints:)."""
 
 
 class RunModel(StrictModel):
@@ -567,3 +656,5 @@ class RunModel(StrictModel):
     """Timing of the plan (time scaling, TOPPRA retiming)."""
     output: OutputOptions = Field(default_factory=OutputOptions)
     """Where the results go."""
+    constraints: ConstraintsOptions = Field(default_factory=ConstraintsOptions)
+    """State bounds, input bounds and path constraints g(x) >= 0: enforced by the refinement at every node, checked densely on the re-simulation (exit 5 on a violation)."""

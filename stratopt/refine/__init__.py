@@ -11,7 +11,12 @@ is documented in :mod:`stratopt.refine.nlp`, its constraints in :mod:`stratopt.r
 """
 
 from stratopt.refine.nlp import ShootingNLP, clear_cache, get_nlp, rk4_interval
-from stratopt.refine.options import INITIAL_GUESSES, RefineInputError, RefinementOptions
+from stratopt.refine.options import (
+    INITIAL_GUESSES,
+    CostTerm,
+    RefineInputError,
+    RefinementOptions,
+)
 from stratopt.refine.problem import PathConstraint, PathRow, ShootingStructure, build_structure
 from stratopt.refine.refine import (
     WALL_CLOCK_KEYS,
@@ -24,6 +29,7 @@ from stratopt.refine.refine import (
 __all__ = [
     "INITIAL_GUESSES",
     "WALL_CLOCK_KEYS",
+    "CostTerm",
     "PathConstraint",
     "PathRow",
     "RefineInputError",

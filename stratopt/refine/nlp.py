@@ -14,12 +14,14 @@ Parameters ``p``
 NLP::
 
     min_z   w_e * sum_{k,j} |U_{k,j}|^2 (T_k / N)  +  w_r * ||z - z_ref||^2
+            + sum_c w_c sum_i dt_i (c(X_i, U_i) + c(X_{i+1}, U_i)) / 2     (cost terms, optional)
     s.t.    X_{kN+j+1} = Phi_{S_k}^{M_k}(X_{kN+j}, U_{k,j}, T_k / N)   (continuity, X_0 = x0)
             X_{e_i N}[c_i] = g_i[c_i]                                   (end points)
             phi_c(X_node) = 0                       (contact events / held contacts)
             phi_c(X_node) >= 0  or  >= clearance    (free contacts; air-phase midpoints)
             sum_k sigma_{r,k} q_{c,k}(X_node) >= lower_c   (path rows r of constraint c)
             -u_max <= U <= u_max                    (optional)
+            lo_j <= U_{k,i,j} <= hi_j               (optional input bounds, per input)
             lo T_k^warm <= T_k <= hi T_k^warm       (free durations only)
 
 ``Phi^M(x, u, dt)`` is M classical RK4 steps of ``h = dt / M`` of the stratum's driftless
@@ -230,6 +232,9 @@ class ShootingNLP:
         self.system = system
         self.structure = structure
         self.graph = graph
+        self.cost_terms = tuple(options.cost)
+        self.input_bounds_at: tuple[np.ndarray, np.ndarray] | None = None
+        """``(lbx, ubx)`` of the last :meth:`bounds` call with input bounds (else None)."""
         n, N, K = system.n, structure.intervals, structure.n_segments
         self.n = n
         # ---------------------------------------------------------------- layout of z
@@ -411,11 +416,63 @@ class ShootingNLP:
         z_ref = p[self._ref_start : self._ref_start + self.n_variables]
         w_e, w_r, w_s = p[-3], p[-2], p[-1]
         f = w_e * effort + w_r * ca.sumsqr(z - z_ref)
+        if self.cost_terms:
+            f = f + self._extra_cost(z, p)
         if self.structure.objective == "smooth":
             f = f + w_s * self._changes(z)
         if self.timed:
             f = f + ca.sum1(z[self.s_index.tolist()]) + ca.sum1(z[self.a_index.tolist()])
         return f
+
+    def _extra_cost(self, z, p):
+        """``sum_c w_c sum_i dt_i (c(X_i, U_i) + c(X_{i+1}, U_i)) / 2``: the cost terms
+        (``RefinementOptions.cost``) by the trapezoid rule on every interval, ``X_0 = x0``.
+
+        One SX function per stratum of ``(X_i, U_i, X_{i+1}, T_k)``, mapped over the stratum's
+        intervals (inputs that do not act there are 0).
+        """
+        st, n, N, n_z = self.structure, self.n, self.structure.intervals, self.n_variables
+        m = len(self.system.inputs)
+        x, y, u_full = ca.SX.sym("x", n), ca.SX.sym("y", n), ca.SX.sym("u", m)
+        args = {s: x[i] for i, s in enumerate(self.system.states)}
+        args.update({s: u_full[j] for j, s in enumerate(self.system.inputs)})
+        at_y = {s: y[i] for i, s in enumerate(self.system.states)}
+        at_y.update({s: u_full[j] for j, s in enumerate(self.system.inputs)})
+        c_x = c_y = ca.SX(0)
+        for term in self.cost_terms:
+            expr = self.system.substituted(term.expr)
+            c_x = c_x + float(term.weight) * to_casadi(expr, args)
+            c_y = c_y + float(term.weight) * to_casadi(expr, at_y)
+        node_index = self.x_index.copy()
+        node_index[0] = n_z + np.arange(n)  # w = (z, p): node 0 is x0 = p[:n]
+        w = ca.vertcat(z, p)
+        total = ca.MX(0) if isinstance(z, ca.MX) else ca.SX(0)
+        members: dict[str, list[int]] = {}
+        for k, s in enumerate(st.strata):
+            members.setdefault(s, []).extend(range(k * N, (k + 1) * N))
+        for s, intervals in members.items():
+            act = list(st.active[s])
+            u = ca.SX.sym("ua", len(act))
+            full = ca.SX.zeros(m)
+            for a, j in enumerate(act):
+                full[j] = u[a]
+            T = ca.SX.sym("T")
+            value = ca.substitute(T / N * (c_x + c_y) / 2, u_full, full)
+            f = ca.Function(f"cost_{list(members).index(s)}", [ca.vertcat(x, u, y, T)], [value])
+            i = np.array(intervals)
+            k, j = i // N, i % N
+            u_index = np.array([self.u_index[a][b] for a, b in zip(k, j, strict=True)])
+            t_col = self.t_index[k] if self.t_index is not None else n_z + self._duration_start + k
+            index = np.hstack(
+                [
+                    node_index[i],
+                    u_index.reshape(i.size, len(act)),
+                    node_index[i + 1],
+                    t_col[:, None],
+                ]
+            )
+            total = total + ca.sum2(_mapped(f, i.size)(_columns(w, index)))
+        return total
 
     def _changes(self, z):
         """``sum_i |U_{i+1} - U_i|^2`` over consecutive intervals (absent inputs are 0)."""
@@ -854,6 +911,17 @@ class ShootingNLP:
             for idx in self.u_index:
                 lbx[idx.ravel()] = -options.input_bound
                 ubx[idx.ravel()] = options.input_bound
+        self.input_bounds_at = None
+        if options.input_bound is not None or options.input_bounds:
+            self.input_bounds_at = (lbx, ubx)  # named in the message of a failed solve
+        if options.input_bounds:  # per input lo_j <= U_{k,i,j} <= hi_j where input j acts
+            names = list(self.system.input_names)
+            for k, s in enumerate(self.structure.strata):
+                for a, j in enumerate(self.structure.active[s]):
+                    lo, hi = options.input_bounds.get(names[j], (-np.inf, np.inf))
+                    col = self.u_index[k][:, a]
+                    lbx[col] = np.maximum(lbx[col], lo)
+                    ubx[col] = np.minimum(ubx[col], hi)
         if self.t_index is not None:
             lo, hi = options.duration_bounds
             lbx[self.t_index] = lo * np.asarray(durations)

@@ -16,6 +16,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Literal
 
+import sympy as sp
+
 from stratopt.errors import StratoptError
 from stratopt.timing.errors import LimitsError
 from stratopt.timing.limits import Limits
@@ -114,6 +116,23 @@ COMPACT_DURATION_FLOOR = 1e-12
 then checks that the plan is still exact)."""
 
 
+@dataclass(frozen=True)
+class CostTerm:
+    """``weight * ∫ expr(x, u) dt`` added to the refinement's objective.
+
+    At the nodes the NLP integrates it by the trapezoid rule on every interval ``i`` with its
+    constant input ``U_i``: ``weight * sum_i dt_i (c(X_i, U_i) + c(X_{i+1}, U_i)) / 2``
+    (:mod:`stratopt.refine.nlp`); :func:`stratopt.refine.constraints.check_constraints`
+    integrates it densely on the re-simulation. ``expr`` is a SymPy expression of the states,
+    inputs and parameters (parsed by :mod:`stratopt.expr`), ``text`` as written.
+    """
+
+    name: str
+    expr: sp.Expr
+    weight: float = 1.0
+    text: str = ""
+
+
 class RefineInputError(StratoptError):
     """A refinement request is malformed (wrong lengths, unknown strata, bad options).
 
@@ -144,6 +163,11 @@ class RefinementOptions:
         If set, ``phi_c >= lift_clearance`` at the middle node of every air phase of contact c.
     input_bound : float or None
         If set, ``|u_j| <= input_bound`` for every acting input.
+    input_bounds : mapping of str to (float, float) or None
+        Per input name, ``lo_j <= u_j <= hi_j`` on every interval where input j acts (``-inf``
+        or ``inf`` for one side); with ``input_bound`` both hold.
+    cost : tuple of CostTerm
+        Extra terms ``w ∫ c(x, u) dt`` added to the objective (:class:`CostTerm`).
     objective : {"closeness", "effort", "time", "smooth"}
         What the NLP minimises (:data:`OBJECTIVES`). ``effort_weight`` and ``warm_weight`` apply to
         ``closeness`` only; ``regularisation`` to the other three; ``smooth_weight`` to ``smooth``.
@@ -248,6 +272,8 @@ class RefinementOptions:
     endpoints: Literal["described", "final"] = "described"
     lift_clearance: float | None = None
     input_bound: float | None = None
+    input_bounds: Mapping[str, tuple[float, float]] | None = None
+    cost: tuple[CostTerm, ...] = ()
     effort_weight: float = DEFAULT_EFFORT_WEIGHT
     warm_weight: float = DEFAULT_WARM_WEIGHT
     objective: Objective = "closeness"
@@ -349,6 +375,35 @@ class RefinementOptions:
             not _finite(self.input_bound) or self.input_bound <= 0
         ):
             raise bad("input_bound", "None or a finite number > 0")
+        if self.input_bounds is not None:
+            self._check_input_bounds()
+        object.__setattr__(self, "cost", tuple(self.cost))
+        for term in self.cost:
+            if not isinstance(term, CostTerm) or not _finite(term.weight) or term.weight < 0:
+                raise bad("cost", "a sequence of CostTerm with finite weights >= 0")
+
+    def _check_input_bounds(self) -> None:
+        """``input_bounds`` as a dict ``{name: (lo, hi)}`` with ``lo < hi``, not both infinite
+        on the same side."""
+        if not isinstance(self.input_bounds, Mapping):
+            raise RefineInputError(
+                f"refine options: input_bounds = {self.input_bounds!r}; expected None or a "
+                "mapping of input names to (lo, hi)"
+            )
+        out = {}
+        for name, pair in self.input_bounds.items():
+            try:
+                lo, hi = (float(v) for v in pair)
+            except (TypeError, ValueError):
+                raise RefineInputError(
+                    f"refine options: input_bounds[{name!r}] = {pair!r}; expected (lo, hi)"
+                ) from None
+            if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf or lo >= hi:
+                raise RefineInputError(
+                    f"refine options: input_bounds[{name!r}] = ({lo:g}, {hi:g}); expected lo < hi"
+                )
+            out[str(name)] = (lo, hi)
+        object.__setattr__(self, "input_bounds", out)
 
     def pivot_order(self, n_variables: int) -> int | None:
         """The ``mumps_pivot_order`` passed to IPOPT for an NLP of ``n_variables`` (None: IPOPT's
@@ -427,6 +482,7 @@ class RefinementOptions:
             self.objective,
             self.holds_time,
             tuple(tuple(sorted(bounds.items())) for bounds in self.time_limits()[1:]),
+            tuple((term.expr, float(term.weight)) for term in self.cost),
         )
 
     def replace(self, **changes) -> RefinementOptions:

@@ -176,6 +176,9 @@ class RefineResult:
     """IPOPT iterations of that pre-solve (included in ``iterations``)."""
     coarse_start_status: str = ""
     """IPOPT's status of that pre-solve ("" when none ran)."""
+    constraint_margins: dict[str, float] = field(default_factory=dict)
+    """Per user constraint, how far its node bound was raised because the dense check found it
+    violated between nodes (:func:`stratopt.refine.constraints.refine_within`; empty: never)."""
 
     def summary(self, include_times: bool = True) -> dict:
         """JSON-ready summary (everything but the segments).
@@ -221,6 +224,8 @@ class RefineResult:
             out["coarse_start_pieces"] = self.coarse_start_pieces
             out["coarse_start_iterations"] = self.coarse_start_iterations
             out["coarse_start_status"] = self.coarse_start_status
+        if self.constraint_margins:  # recorded where a tightening ran
+            out["constraint_margins"] = dict(self.constraint_margins)
         if not include_times:
             for key in WALL_CLOCK_KEYS:
                 del out[key]
@@ -702,6 +707,44 @@ def objective_weights(options: RefinementOptions) -> tuple[float, float, float]:
     return 0.0, options.regularisation, 0.0
 
 
+PATH_ROW_TOLERANCE = 1e-9
+"""A path row below ``lower - PATH_ROW_TOLERANCE`` at IPOPT's last iterate is named in the
+message of a failed solve (the constraints that could not be met)."""
+
+
+def _violated_rows(nlp: ShootingNLP, z: np.ndarray, durations: np.ndarray) -> str:
+    """``"; path constraints violated at its last iterate: pole (3 nodes, worst -0.02)"``, or
+    "" when every path row holds (or the iterate is not finite)."""
+    if not np.all(np.isfinite(z)):
+        return ""
+    out = ""
+    if nlp.structure.path_rows:
+        _, states, _ = nlp.unpack(z, durations)
+        slack = nlp.path_values(states) - nlp.path_lower
+        worst: dict[str, list[float]] = {}
+        for row, value in zip(nlp.structure.path_rows, slack, strict=True):
+            if value < -PATH_ROW_TOLERANCE:
+                name = nlp.structure.path_constraints[row.constraint].name
+                worst.setdefault(name, []).append(float(value))
+        if worst:
+            parts = [f"{name} ({len(v)} nodes, worst {min(v):.3g})" for name, v in worst.items()]
+            out += "; path constraints violated at its last iterate: " + ", ".join(parts)
+    if nlp.input_bounds_at is not None:
+        lbx, ubx = nlp.input_bounds_at
+        names = list(nlp.system.input_names)
+        active: dict[str, int] = {}
+        for k, s in enumerate(nlp.structure.strata):
+            for a, j in enumerate(nlp.structure.active[s]):
+                col = nlp.u_index[k][:, a]
+                at = np.isfinite(lbx[col]) & (z[col] <= lbx[col] + PATH_ROW_TOLERANCE)
+                at |= np.isfinite(ubx[col]) & (z[col] >= ubx[col] - PATH_ROW_TOLERANCE)
+                active[names[j]] = active.get(names[j], 0) + int(np.count_nonzero(at))
+        parts = [f"{name} ({count} intervals)" for name, count in active.items() if count]
+        if parts:
+            out += "; input bounds active at its last iterate: " + ", ".join(parts)
+    return out
+
+
 def _residuals(boundary: np.ndarray, nodes: Sequence[int], goals: Sequence[np.ndarray]):
     return [float(np.linalg.norm(boundary[i] - g)) for i, g in zip(nodes, goals, strict=True)]
 
@@ -1055,8 +1098,8 @@ def refine_once(
         # the iterate is not a plan; re-simulating a diverged iterate can take very long (stiff)
         return result(
             STATUS_FAILED,
-            f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations); "
-            "LS plan kept",
+            f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations)"
+            f"{_violated_rows(nlp, sol.z, durations)}; LS plan kept",
             refined_segments=refined,
             residual_after=float("nan"),
             residuals_after=[float("nan")] * len(before),
