@@ -38,6 +38,7 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         f"- independent re-simulation (DOP853, rtol 1e-12) vs planner: max gap "
         f"{plan.info.get('resimulation_gap', float('nan')):.3g}",
         *_limits_line(outcome),
+        *_constraints_line(outcome),
         "",
         "| # | kind | error | LS iterations | error per iteration |",
         "|---|---|---|---|---|",
@@ -88,6 +89,17 @@ def _limits_line(outcome) -> list[str]:
     if verdict.verdict == "holds":
         return ["- actuator limits: every limit holds (section Timing under actuator limits)"]
     return [f"- actuator limits: **violated**: {verdict.message}"]
+
+
+def _constraints_line(outcome) -> list[str]:
+    """The dense check of the run's constraints (and its cost terms), when it has any."""
+    check = getattr(outcome, "constraints", None)
+    if check is None:
+        return []
+    head = "**violated**: " if check.violated else ""
+    costs = "".join(f"; cost {name} = {value:.6g}" for name, value in check.costs.items())
+    lows = ", ".join(f"min {name}: {value:.3g}" for name, value in check.minimum.items())
+    return [f"- constraints: {head}{check.message()}" + (f" ({lows})" if lows else "") + costs]
 
 
 def _cached_symbolic_sections(outcome, build) -> list[str]:
