@@ -10,6 +10,7 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 ``stratopt.simulate``      hybrid re-simulation of plans
 ``stratopt.planning``      Lafferriere-Sussmann planners (backward and forward), gaits, segmenter
 ``stratopt.refine``        CasADi refinement (with ``stratopt.timing``, TOPPRA retiming)
+``stratopt.motion``        the minimum-time motion with continuous inputs (CasADi/IPOPT)
 ``stratopt.manipulation``  multi-surface strata and the finger-relocation algorithm; reads no file
 ``stratopt.config``        YAML schemas and loaders with file/line in every error
 ``stratopt.report``        plots, animations, tables, report.md/html

@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("plan",),
     ("simulate",),
     ("planning",),
-    ("refine", "timing"),
+    ("refine", "timing", "motion"),
     ("manipulation",),
     ("config",),
     ("report",),

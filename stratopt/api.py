@@ -57,13 +57,14 @@ from stratopt.pipeline import (
     CompiledModel,
     SolveOutcome,
     compile_run,
+    executed_samples,
     finish_solve,
     problem_limits,
     solve_run,
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory, sample_plan
+from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory
 
 __all__ = [
     "PlanResult",
@@ -318,8 +319,24 @@ class PlanResult:
 
     @property
     def duration(self) -> float:
-        """Total duration :math:`\\sum_i \\tau_i` of the segments (before any retiming)."""
+        """How long the executed motion takes, in seconds: the retimed duration when the plan
+        was retimed (:meth:`retime`, ``timing.mode time_optimal`` or ``duration``), else
+        :math:`\\sum_i \\tau_i` of :attr:`segments` (a minimum-time motion's segments are
+        already timed). :attr:`planned_duration` is the plan's own."""
+        return self.outcome.duration
+
+    @property
+    def planned_duration(self) -> float:
+        """:math:`\\sum_i \\tau_i` of :attr:`segments`, before any TOPPRA retiming."""
         return self.plan.duration
+
+    @property
+    def motion(self):
+        """The minimum-time motion (:class:`stratopt.motion.MotionResult`: ``duration``,
+        ``check``, ``summary()``) when the run timed one (``timing.mode time_optimal`` or
+        ``duration`` with limits, or ``refine.objective time``), else None. On success its
+        ramp segments are :attr:`segments`."""
+        return self.outcome.motion
 
     @property
     def state_names(self) -> list[str]:
@@ -382,12 +399,14 @@ class PlanResult:
         )
 
     def sample(self, rate: float) -> SampledTrajectory:
-        """Sample the plan at ``rate`` Hz: times ``k / rate`` from 0 to the plan's duration.
+        """Sample the executed motion at ``rate`` Hz: times ``k / rate`` from 0 to :attr:`duration`.
 
-        Each sample is the state of the plan's independent re-simulation (SciPy DOP853,
-        rtol = atol = 1e-12) at its time, from the re-simulation's dense output (no new
-        integration), so the samples lie on the re-simulated trajectory; time stamps strictly
-        increase and the plan's end is the last sample.
+        The executed motion is the plan itself, or, when it was retimed (:meth:`retime`), the
+        retimed motion (TOPPRA's profiles as ramp segments). Each sample is the state of an
+        independent re-simulation (SciPy DOP853, rtol = atol = 1e-12) at its time, from its dense
+        output, with the inputs, their rates and the state rates and accelerations
+        (:class:`~stratopt.simulate.SampledTrajectory`); time stamps strictly increase and the
+        motion's end is the last sample.
 
         Parameters
         ----------
@@ -398,14 +417,7 @@ class PlanResult:
         -------
         SampledTrajectory
         """
-        return sample_plan(  # it checks rate
-            self._planner.system,
-            self.plan.segments,
-            self.outcome.simulation,
-            self.plan.state_names,
-            self.plan.input_names,
-            rate,
-        )
+        return executed_samples(self.outcome, rate)  # it checks rate
 
     def refine(self, **options: Any) -> PlanResult:
         """Refine this plan with CasADi/IPOPT on its own stratum sequence (warm start: the plan).
@@ -458,31 +470,45 @@ class PlanResult:
         outcome.allow_violations = o.allow_violations
         return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
 
-    def retime(self, mode: str = "time_optimal", duration: float | None = None) -> PlanResult:
-        """Retime the plan under the problem's actuator limits (TOPPRA), the path unchanged.
+    def retime(
+        self,
+        mode: str = "time_optimal",
+        duration: float | None = None,
+        motion: str = "continuous",
+    ) -> PlanResult:
+        """Time the plan under the problem's actuator limits.
 
-        What ``stratopt retime`` does: every segment is run rest to rest along the same path
-        :math:`x(s)`; ``time_optimal`` is the fastest timing with
-        :math:`|u_j| \\le v_j^{\\max}`, :math:`|\\dot u_j| \\le a_j^{\\max}`; ``duration``
-        stretches it to ``duration`` seconds in all; ``prescribed`` checks the plan's own timing.
+        ``time_optimal`` is the fastest timing with :math:`|u_j| \\le v_j^{\\max}`,
+        :math:`|\\dot u_j| \\le a_j^{\\max}`; ``duration`` stretches it to ``duration`` seconds
+        in all (``t -> k t``, the limits still hold); ``prescribed`` checks the plan's own timing.
+        With ``motion="continuous"`` (the default) the timed motion is the minimum-time motion
+        with continuous inputs (:mod:`stratopt.motion`): through the described points on the
+        plan's stratum sequence, at rest only at the two ends and where an input must vanish
+        at a switch; its ramps become the new result's :attr:`segments`. With
+        ``motion="segments"`` it is TOPPRA on the plan's own path (what ``stratopt retime``
+        does), every segment run rest to rest: :attr:`segments` stay, :attr:`timing` is the
+        retiming and :attr:`duration`, :meth:`sample` and :meth:`save` use the retimed motion.
 
         Parameters
         ----------
         mode : {"time_optimal", "duration", "prescribed"}
         duration : float, optional
             Total duration in seconds, for (and only for) ``mode="duration"``.
+        motion : {"continuous", "segments"}
 
         Returns
         -------
         PlanResult
-            The same plan with its :attr:`timing` replaced; :meth:`save` writes its
-            timed_trajectory.csv, timing.json and timing.png.
+            A new result; this one is unchanged.
 
         Raises
         ------
         StratoptError
-            Unknown mode, a duration given or missing, or a problem without ``limits:``.
+            Unknown mode or motion, a duration given or missing, a problem without ``limits:``,
+            a duration below the minimum time, or TOPPRA asked to retime a timed motion.
         """
+        if motion not in ("continuous", "segments"):
+            raise StratoptError(f"retime: motion {motion!r}: expected 'continuous' or 'segments'")
         from stratopt.timing import MODES
         from stratopt.timing import retime as retime_segments
 
@@ -501,6 +527,25 @@ class PlanResult:
                 f"input); retiming needs actuator limits"
             )
         t0 = time.perf_counter()
+        if motion == "continuous" and mode != "prescribed":
+            update = {"mode": mode, "duration": duration, "motion": "continuous"}
+            run = dataclasses.replace(
+                self._run, timing=_section(self._run, "timing", {**update, "per_waypoint": False})
+            )
+            o = self.outcome
+            timings = {k: v for k, v in o.timings.items() if k in ("setup", "planning")}
+            model = self._planner.model
+            outcome = finish_solve(
+                run, model, o.path, list(o.elements), list(model.warnings), timings
+            )
+            outcome.allow_violations = o.allow_violations
+            return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
+        if any(s.is_ramp for s in self.plan.segments):
+            raise StratoptError(
+                "retime: this plan is already a timed motion (ramp segments); TOPPRA retimes a "
+                "plan of constant-input segments (retime the result of plan(), or use "
+                "motion='continuous')"
+            )
         result = retime_segments(
             self.plan.segments,
             self._planner.system,
@@ -622,7 +667,6 @@ class Planner:
         constraints ``g(x) >= 0``: enforced by the refinement at every node, checked densely on
         the re-simulation of every plan), ``refine={"cost": [{"expr": "phi**2", "weight":
         0.1}]}`` (extra cost terms).
-
 
     Attributes
     ----------

@@ -697,7 +697,8 @@ def _solve_record(run, outcome, out_dir: Path) -> dict[str, Any]:
         "mean_error": float(np.mean(described)) if described else 0.0,
         "segments": len(plan.segments),
         "switches": plan.info.get("switches", 0),
-        "duration": plan.duration,
+        "duration": outcome.duration,
+        "planned_duration": plan.duration,
         "resimulation_gap": plan.info.get("resimulation_gap"),
         "timings": dict(outcome.timings),
         "warnings": list(outcome.warnings),
@@ -732,8 +733,13 @@ def _print_outcome(outcome, out_dir: Path) -> None:
     console.print(table)
     console.print(plan.message, markup=False)
     console.print(
-        f"{len(plan.segments)} segments, duration {plan.duration:.6g}, "
-        f"re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
+        f"{len(plan.segments)} segments, duration {outcome.duration:.6g} s"
+        + (
+            f" (retimed; planned {plan.duration:.6g} s)"
+            if outcome.duration != plan.duration
+            else ""
+        )
+        + f", re-simulation gap {plan.info['resimulation_gap']:.2e}; wrote {out_dir}",
         markup=False,
     )
 

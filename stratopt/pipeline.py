@@ -25,6 +25,7 @@ from stratopt.config.model_record import model_record
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError, NumericalError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
+from stratopt.motion import MotionResult, motion_problem, solve_motion
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
@@ -42,7 +43,7 @@ from stratopt.report.progress import (
 )
 from stratopt.simulate import HybridSimulation, HybridSimulator, sample_plan
 from stratopt.systems.strata import StratifiedSystem, cached_system_from_spec
-from stratopt.timing import Limits, RetimingResult, retime
+from stratopt.timing import InfeasibleDurationError, Limits, RetimingResult, retime
 
 SAMPLES_PER_RETIMED_SEGMENT = TIMED_SAMPLES_PER_SEGMENT
 """Samples per segment of timed_trajectory.csv when no run config says (``timing.samples_per_segment``)."""
@@ -78,6 +79,9 @@ class SolveOutcome:
     """Samples per segment asked for the timed output (``timing.samples_per_segment``)."""
     allow_violations: bool = False
     """The run accepts a timing that violates the problem's limits (``timing.allow_violations``)."""
+    motion: MotionResult | None = None
+    """The minimum-time motion (``timing.motion: continuous`` or ``refine.objective: time``); on
+    success its ramps are the plan's segments and there is no TOPPRA ``retiming``."""
     short_segments: int = 0
     """Segments of the final plan shorter than ``gait.min_segment_duration`` (time scaling can
     shorten letters the gait kept; reported as a warning)."""
@@ -88,6 +92,21 @@ class SolveOutcome:
     @property
     def success(self) -> bool:
         return self.plan.status == "converged"
+
+    @property
+    def motion_limits(self) -> Limits | None:
+        """The limits the minimum-time motion was solved under (None without a motion)."""
+        if self.motion is None or "limits" not in self.motion.info:
+            return None
+        return Limits.from_mapping(self.motion.info["limits"])
+
+    @property
+    def duration(self) -> float:
+        """How long the executed motion takes (:func:`executed_motion`): the TOPPRA retiming's
+        total when the plan was retimed (modes time_optimal, duration), else the plan's own."""
+        if self.retiming is not None and self.retiming.mode != "prescribed":
+            return self.retiming.total_duration
+        return self.plan.duration
 
     def limits_verdict(self, allow: bool = False) -> LimitsVerdict:
         """Whether the plan's timing holds the problem's limits (:class:`LimitsVerdict`);
@@ -158,6 +177,24 @@ def limits_verdict(outcome: SolveOutcome, allow: bool = False) -> LimitsVerdict:
     name = outcome.plan.name
     timing = outcome.retiming
     accepted = allow or outcome.allow_violations
+    motion = outcome.motion
+    if timing is None and motion is not None and motion.success and motion.check is not None:
+        excess = {
+            "velocity": motion.check.velocity_utilisation - 1.0,
+            "acceleration": motion.check.acceleration_utilisation - 1.0,
+        }
+        bad = {k: v for k, v in excess.items() if v > LIMIT_RTOL}
+        if not bad:
+            return LimitsVerdict(
+                VERDICT_HOLDS, accepted, f"{name}: the minimum-time motion holds every limit", {}
+            )
+        return LimitsVerdict(
+            VERDICT_VIOLATED,
+            accepted,
+            f"{name}: the minimum-time motion exceeds the "
+            + ", ".join(f"{k} limits by {100 * v:.3g} %" for k, v in bad.items()),
+            {k: float(v) for k, v in bad.items()},
+        )
     if timing is None:
         return LimitsVerdict(
             VERDICT_NOT_CHECKED,
@@ -428,7 +465,8 @@ def finish_solve(
         for p in path.points
     ]
     refinement = None
-    if run.refine.enabled:
+    wants_motion = uses_motion(run)
+    if run.refine.enabled and not (wants_motion and run.refine.objective == "time"):
         step_started(progress, STEP_REFINEMENT)
         refinement = _refine(run, system, segments, x0, waypoints, timings, warnings)
         step_done(progress, STEP_REFINEMENT)
@@ -437,16 +475,31 @@ def finish_solve(
             for w, end in zip(waypoints, refinement.segment_ends, strict=True):
                 w.segment_end = end  # refinement splits and may compact the segments
 
+    motion = None
+    if wants_motion:
+        step_started(progress, STEP_RETIMING)
+        motion, motion_sim = _motion(run, system, segments, x0, waypoints, timings)
+        step_done(progress, STEP_RETIMING)
+        if motion.success:
+            segments = list(motion_sim[0])
+            waypoints = motion_sim[1]
+        else:
+            warnings.append(
+                f"the minimum-time motion failed ({motion.message}); the plan's own path is "
+                "retimed instead, at rest at every segment end (timing.motion: segments)"
+            )
     t2 = time.perf_counter()
     step_started(progress, STEP_RESIMULATION)
-    if refinement is not None and refinement.simulation is not None:
+    if motion is not None and motion.success:
+        sim = motion_sim[2]  # the motion's independent re-simulation (check_motion)
+    elif refinement is not None and refinement.simulation is not None:
         # refine() re-simulated exactly these segments on this system (DOP853, no verify_system)
         sim = refinement.simulation
     else:
         sim = HybridSimulator(system).run(x0, segments)
     step_done(progress, STEP_RESIMULATION)
     timings["resimulation"] = time.perf_counter() - t2
-    if refinement is not None and refinement.success:
+    if (refinement is not None and refinement.success) or (motion is not None and motion.success):
         reached = [sim.boundary_states[w.segment_end] for w in waypoints]
         gap = 0.0  # the refined plan's reached points are the independent re-simulation's
     else:
@@ -479,9 +532,22 @@ def finish_solve(
         else:
             status = "refine_failed"
             message += f"; refinement failed, LS plan kept: {refinement.message}"
-    step_started(progress, STEP_RETIMING)
-    timing = _retime(run, system, segments, waypoints, x0, timings)
-    step_done(progress, STEP_RETIMING)
+    if motion is not None and motion.success:
+        timing = None  # the motion is timed: nothing to retime
+        described = [e for w, e in zip(waypoints, errors, strict=True) if w.kind == "described"]
+        worst = max(described, default=0.0)
+        if status != "refine_failed":
+            status = "converged" if worst <= motion.info["residual_tolerance"] else "partial"
+        message += (
+            f"; minimum-time motion ({motion.method}, continuous inputs): "
+            f"{motion.duration:.6g} s, max error at the described points {worst:.3g}"
+        )
+        if run.timing.mode == "duration":
+            message += f", stretched to {run.timing.duration:.6g} s"
+    else:
+        step_started(progress, STEP_RETIMING)
+        timing = _retime(run, system, segments, waypoints, x0, timings)
+        step_done(progress, STEP_RETIMING)
     if sim.violations:
         status = "invalid"
         message += f"; hybrid checks failed: {'; '.join(sim.violations[:3])}"
@@ -528,6 +594,11 @@ def finish_solve(
             "switches": _count_switches(segments),
             **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
             **(
+                {"motion": finite_or_none(motion.summary(include_times=False))}
+                if motion is not None
+                else {}
+            ),
+            **(
                 {"refine": finite_or_none(refinement.summary(include_times=False))}
                 if refinement is not None
                 else {}
@@ -555,6 +626,7 @@ def finish_solve(
         samples_per_segment=run.timing.samples_per_segment,
         allow_violations=run.timing.allow_violations,
         short_segments=len(short),
+        motion=motion,
         constraints=constraint_check,
     )
 
@@ -617,6 +689,88 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) 
     return result
 
 
+DURATION_RTOL = 1e-12
+"""Relative slack below the minimum time that mode duration still accepts (rounding)."""
+
+
+def uses_motion(run) -> bool:
+    """Whether the run's timed output is the minimum-time motion (:mod:`stratopt.motion`).
+
+    It is for modes ``time_optimal`` and ``duration`` (one total duration) with
+    ``timing.motion: continuous`` (the default), and for ``refine.objective: time``, on a problem
+    with limits; ``per_waypoint`` durations and ``timing.motion: segments`` use TOPPRA on the
+    plan's path.
+    """
+    timing = run.timing
+    if problem_limits(run) is None or timing.mode == "prescribed":
+        return False
+    if run.refine.enabled and run.refine.objective == "time":
+        return True
+    return (
+        timing.mode in ("time_optimal", "duration")
+        and timing.motion == "continuous"
+        and not timing.per_waypoint
+    )
+
+
+def stretched(segments: list[Segment], factor: float) -> list[Segment]:
+    """The motion run ``factor >= 1`` times slower (``t -> factor t``): durations times
+    ``factor``, inputs divided by it; the path is unchanged and the limits still hold (speeds
+    scale by ``1 / factor``, accelerations by ``1 / factor^2``)."""
+    return [
+        Segment(
+            s.stratum,
+            s.duration * factor,
+            tuple(v / factor for v in s.u),
+            s.label,
+            None if s.u_end is None else tuple(v / factor for v in s.u_end),
+        )
+        for s in segments
+    ]
+
+
+def _motion(run, system, segments, x0, waypoints, timings):
+    """The minimum-time motion of the plan: ``(result, (segments, waypoints, simulation))``.
+
+    On success the motion's ramps (stretched to ``timing.duration`` in mode duration) replace
+    the plan's segments, the waypoints are the described points at their phase ends, and the
+    simulation is the motion's independent re-simulation.
+
+    Raises
+    ------
+    InfeasibleDurationError
+        Mode duration with a duration below the motion's minimum time.
+    """
+    t0 = time.perf_counter()
+    limits = problem_limits(run)
+    problem = motion_problem(system, segments, x0, waypoints, limits)
+    result = solve_motion(problem)
+    result.info["limits"] = limits.to_dict()
+    timings["motion"] = time.perf_counter() - t0
+    if not result.success:
+        return result, None
+    new_segments = list(result.segments)
+    sim = result.check.simulation
+    if run.timing.mode == "duration":
+        target = float(run.timing.duration)
+        if target < result.duration * (1 - DURATION_RTOL):
+            raise InfeasibleDurationError(
+                f"{run.path}: timing.duration = {target:g} s is below the minimum time "
+                f"{result.duration:.6g} s of the motion under the limits of {run.problem.path}",
+                target,
+                result.duration,
+            )
+        new_segments = stretched(new_segments, target / result.duration)
+        sim = HybridSimulator(system).run(x0, new_segments)
+    ends = np.cumsum(result.segments_per_phase)
+    described = [w for w in waypoints if w.kind == "described"]
+    new_waypoints = [
+        PlanWaypoint(list(w.state), w.t, w.kind, w.described_index, int(ends[goal.phase]))
+        for w, goal in zip(described, problem.goals, strict=True)
+    ]
+    return result, (new_segments, new_waypoints, sim)
+
+
 def problem_limits(run) -> Limits | None:
     """The problem's actuator limits (``limits:`` section), or None when it declares none."""
     data = run.problem.limits
@@ -669,8 +823,9 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
 
     Columns ``t, segment, stratum, <states>, <inputs>``, one row per instant (times strictly
     increase, :func:`stratopt.timing.trajectory.one_row_per_instant`): at a switch the row is that
-    of the segment starting there, whose constant inputs hold from that instant on (the states are
-    continuous); the last row is the end of the last segment, with its inputs.
+    of the segment starting there, whose inputs hold from that instant on (constant, or its ramp
+    at that time; the states are continuous); the last row is the end of the last segment, with
+    its inputs.
     """
     from stratopt.timing.trajectory import format_time, one_row_per_instant
 
@@ -694,9 +849,19 @@ def trajectory_csv(outcome: SolveOutcome) -> str:
     t = np.concatenate(times) if times else np.zeros(0)
     x = np.vstack(states) if states else np.zeros((0, len(plan.state_names)))
     seg = np.concatenate(owners) if owners else np.zeros(0, dtype=int)
+    starts = np.asarray(outcome.simulation.times, dtype=float)
     for r in one_row_per_instant(t):
         s = plan.segments[int(seg[r])]
-        w.writerow([format_time(t[r]), int(seg[r]), s.stratum, *(f"{v:.12g}" for v in x[r]), *s.u])
+        u = s.inputs_at(t[r] - starts[int(seg[r])]) if s.is_ramp else s.u
+        w.writerow(
+            [
+                format_time(t[r]),
+                int(seg[r]),
+                s.stratum,
+                *(f"{v:.12g}" for v in x[r]),
+                *(f"{float(v):.12g}" if s.is_ramp else v for v in u),
+            ]
+        )
     return buf.getvalue()
 
 
@@ -756,22 +921,22 @@ def write_outputs(
         if outcome.retiming is not None
         else None
     )
+    timed_motion = outcome.motion is not None and outcome.motion.success
+    if timed_motion:
+        traj = motion_samples(outcome)
+        timing_text = dumps_json(finite_or_none(outcome.motion.summary(include_times=False)))
     sampled_text = None
     if rate is not None:
-        sampled_text = sample_plan(
-            outcome.system,
-            plan.segments,
-            outcome.simulation,
-            plan.state_names,
-            plan.input_names,
-            rate,
-        ).to_csv()
+        sampled_text = executed_samples(outcome, rate).to_csv()
 
     def write_plan(tmp: Path, timing: bool) -> None:
         write_text_atomic(tmp / "plan.json", plan_text)
         write_text_atomic(tmp / "trajectory.csv", csv_text)
         if sampled_text is not None:
             write_text_atomic(tmp / SAMPLED_TRAJECTORY_FILE, sampled_text)
+        if timed_motion:
+            write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
+            write_text_atomic(tmp / "timing.json", timing_text)
         if timing and outcome.retiming is not None:
             if outcome.retiming.mode != "prescribed":  # as _write_retiming
                 write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
@@ -787,6 +952,7 @@ def write_outputs(
     from stratopt.report.summary import run_report
     from stratopt.timing.plots import plot_limits
 
+    motion_limits = outcome.motion_limits
     with atomic_directory(directory) as tmp:
         write_plan(tmp, timing=False)  # _write_retiming writes the timing files
         pts = outcome.path.points
@@ -796,6 +962,8 @@ def write_outputs(
             """timing.png and path.png, drawn in a worker process beside the rest (forked)."""
             if outcome.retiming is not None:
                 plot_limits(tmp / "timing.png", traj, outcome.retiming.limits, plan.name)
+            elif timed_motion:
+                plot_limits(tmp / "timing.png", traj, motion_limits, plan.name)
             plot_path(
                 tmp / "path.png",
                 outcome.simulation.samples,
@@ -809,7 +977,7 @@ def write_outputs(
             )
 
         figures = ["path.png", *(["gait.png"] if outcome.system.contacts else [])]
-        if outcome.retiming is not None:
+        if outcome.retiming is not None or timed_motion:
             figures.append("timing.png")
         with ForkedWork(draw_beside, "timing.png and path.png"):
             if outcome.system.contacts:
@@ -825,6 +993,8 @@ def write_outputs(
             extra = ""
             if outcome.retiming is not None:
                 extra = _write_retiming(outcome, tmp, traj, timing_text, draw=False)
+            elif timed_motion:
+                extra = motion_section(outcome, motion_limits, traj)
             if outcome.drawing is not None and outputs == OUTPUT_ALL:
                 from stratopt.report.animate import animate_outcome
 
@@ -834,6 +1004,74 @@ def write_outputs(
         # after the worker: the HTML report embeds the figures
         write_html_report(tmp / "report.md")
     return directory
+
+
+MOTION_SAMPLE_RATE = 100.0
+"""Samples per second of a minimum-time motion's timed_trajectory.csv and timing.png (fewer when
+the file would pass :data:`MAX_CSV_ROWS` rows)."""
+
+
+def executed_motion(outcome: SolveOutcome) -> tuple[list[Segment], HybridSimulation]:
+    """What the robot executes: ``(segments, their re-simulation)``.
+
+    The plan itself when it is a timed motion (the minimum-time motion's ramps) or when it was
+    not retimed (or only checked, mode prescribed); otherwise the TOPPRA retiming of its path as
+    ramp segments (:meth:`RetimingResult.executed_segments`), re-simulated independently here.
+    """
+    timing = outcome.retiming
+    if timing is None or timing.mode == "prescribed":
+        return list(outcome.plan.segments), outcome.simulation
+    segments = timing.executed_segments()
+    sim = HybridSimulator(outcome.system).run(outcome.plan.x0, segments, check=False)
+    return segments, sim
+
+
+def executed_samples(outcome: SolveOutcome, rate: float):
+    """The executed motion (:func:`executed_motion`) sampled at ``rate`` Hz
+    (:func:`stratopt.simulate.sample_plan`: states, inputs and their derivatives)."""
+    segments, sim = executed_motion(outcome)
+    plan = outcome.plan
+    return sample_plan(outcome.system, segments, sim, plan.state_names, plan.input_names, rate)
+
+
+def motion_samples(outcome: SolveOutcome):
+    """The minimum-time motion sampled for timed_trajectory.csv and timing.png, as a
+    :class:`~stratopt.timing.trajectory.TimedTrajectory` (:data:`MOTION_SAMPLE_RATE`)."""
+    from stratopt.timing.trajectory import from_samples
+
+    duration = max(outcome.plan.duration, 1e-300)
+    rate = min(MOTION_SAMPLE_RATE, (MAX_CSV_ROWS - 1) / duration)
+    samples = executed_samples(outcome, rate)
+    return from_samples(
+        samples, [s.stratum for s in outcome.plan.segments], outcome.simulation.boundary_states
+    )
+
+
+def motion_section(outcome: SolveOutcome, limits: Limits, traj) -> str:
+    """The report's section on the minimum-time motion."""
+    motion = outcome.motion
+    use = traj.utilisation(limits)
+    lines = [
+        "",
+        "## Timed motion (minimum time under actuator limits)",
+        "",
+        f"Mode `{outcome.plan.info.get('timing', '')}`, timing.motion `continuous`: "
+        f"{motion.message}.",
+        "",
+        f"- duration {outcome.plan.duration:.6g} s ({motion.duration:.6g} s at minimum time), "
+        f"{len(motion.phase_durations)} phases, {len(outcome.plan.segments)} ramp segments "
+        "(inputs linear in time, continuous; at rest only at the two ends and where an input "
+        "must vanish at a switch)",
+        f"- NLP: {motion.info.get('variables')} variables, {motion.info.get('constraints')} "
+        f"constraints, {motion.iterations} IPOPT iterations (the wall times are in "
+        "`stratopt solve --summary`)",
+        "- utilisation at 100 Hz samples: "
+        + ", ".join(f"{k} {v:.4f}" for k, v in sorted(use.items())),
+        "",
+        "![limits](timing.png)",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def path_gap(outcome: SolveOutcome, traj) -> float:

@@ -41,6 +41,9 @@ MAX_STEPS_PER_INTEGRATION = 200_000
 """Most DOP853 steps one segment's integration may take: a plan segment of the committed results
 takes at most a few hundred; an iterate whose solution blows up or turns stiff would otherwise
 step (and grow its dense output) without end. More is a :class:`NumericalError`."""
+END_MERGE_TOLERANCE = 1e-9
+"""A plan's end at most this many seconds after the last grid time ``k / rate`` replaces that
+sample instead of following it (two samples 4e-16 s apart are one instant to a follower)."""
 MAX_SAMPLES = 10_000_000
 """Most samples :func:`sample_plan` returns (rate times duration): 10^7 rows of states is
 hundreds of MB; a larger request is an error, not a hang."""
@@ -766,7 +769,9 @@ def sample_plan(
         )
     grid = np.arange(count) / float(rate)  # k / rate
     grid = grid[grid < total]
-    if grid.size == 0 or total - grid[-1] > 0.0:
+    if grid.size and total - grid[-1] <= END_MERGE_TOLERANCE:
+        grid[-1] = total  # the end a rounding error past a grid time: it replaces that sample
+    elif grid.size == 0 or total - grid[-1] > 0.0:
         grid = np.append(grid, total)
     owner = np.clip(np.searchsorted(ends, grid, side="right") - 1, 0, len(segments) - 1)
     states = np.empty((grid.size, len(state_names)))

@@ -140,11 +140,23 @@ def test_solve_run_without_a_directory() -> None:
 
 def test_retime_and_its_validation(unicycle) -> None:
     plan = unicycle.plan([0.0, 1.0, 0.0])
-    fast = plan.retime("time_optimal")
+    fast = plan.retime("time_optimal", motion="segments")
     assert fast.timing.success and fast.timing.total_duration > 0
     assert fast.plan.segments == plan.plan.segments  # the path is unchanged
-    slow = plan.retime("duration", duration=2 * fast.timing.total_duration)
+    assert fast.duration == fast.timing.total_duration and fast.planned_duration == plan.duration
+    samples = fast.sample(50.0)  # the executed (retimed) motion, not the unit-speed plan
+    assert samples.t[-1] == pytest.approx(fast.duration, rel=1e-12)
+    slow = plan.retime("duration", duration=2 * fast.timing.total_duration, motion="segments")
     assert slow.timing.total_duration == pytest.approx(2 * fast.timing.total_duration, rel=1e-9)
+    best = plan.retime()  # the default: the minimum-time motion, continuous inputs
+    assert best.motion.success and best.timing is None
+    assert all(s.is_ramp for s in best.segments) and best.duration < fast.duration
+    stretched = plan.retime("duration", duration=2 * best.duration)
+    assert stretched.duration == pytest.approx(2 * best.duration, rel=1e-12)
+    with pytest.raises(StratoptError, match="already a timed motion"):
+        best.retime(motion="segments")
+    with pytest.raises(StratoptError, match="below the minimum time"):
+        plan.retime("duration", duration=0.5 * best.duration)
     with pytest.raises(StratoptError, match="needs duration"):
         plan.retime("duration")
     with pytest.raises(StratoptError, match="expected one of"):

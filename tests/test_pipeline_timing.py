@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from stratopt.config import load_run
 from stratopt.errors import StratoptError
-from stratopt.pipeline import path_gap, solve_run, write_outputs
+from stratopt.pipeline import motion_samples, path_gap, solve_run, write_outputs
+from stratopt.timing import retime
 
 from .conftest import CONFIGS, write_run
 
@@ -16,10 +19,13 @@ PATH_TOLERANCE = 1e-9
 
 
 @pytest.mark.parametrize("config", ["hexapod_constant_timed", "unicycle_timed"])
-def test_timed_configs_keep_path_and_limits(tmp_path, config):
+def test_timed_configs_keep_path_and_limits_with_toppra(tmp_path, config):
+    """timing.motion: segments: TOPPRA on the plan's own path, every segment rest to rest."""
     run = load_run(CONFIGS / f"{config}.yaml")
+    run = dataclasses.replace(run, timing=run.timing.model_copy(update={"motion": "segments"}))
     out = solve_run(run, tmp_path / "o")
     timing = out.retiming
+    assert out.motion is None
     assert timing is not None and timing.status == "success", timing.message
     traj = timing.sample(n_per_segment=20, x0=np.array(out.plan.x0))
     violation = traj.max_relative_violation(timing.limits)
@@ -29,8 +35,35 @@ def test_timed_configs_keep_path_and_limits(tmp_path, config):
         assert timing.total_duration == pytest.approx(run.timing.duration, rel=1e-12)
     else:
         assert timing.total_duration >= timing.minimum_duration * (1 - 1e-12)
+    assert out.duration == timing.total_duration > out.plan.duration
     write_outputs(out, tmp_path / "o")
     for name in ("timed_trajectory.csv", "timing.png", "timing.json"):
+        assert (tmp_path / "o" / name).exists()
+
+
+@pytest.mark.parametrize("config", ["hexapod_constant_timed", "unicycle_timed"])
+def test_timed_configs_get_the_minimum_time_motion(tmp_path, config):
+    """The default timed path: the minimum-time motion, exact, within the limits, faster than
+    TOPPRA on the plan's path, its inputs continuous and at rest at both ends."""
+    run = load_run(CONFIGS / f"{config}.yaml")
+    out = solve_run(run, tmp_path / "o")
+    motion = out.motion
+    assert motion is not None and motion.success, motion.message
+    assert out.retiming is None and out.limits_verdict().verdict == "holds"
+    assert all(s.is_ramp for s in out.plan.segments)
+    described = [e for w, e in zip(out.plan.waypoints, out.plan.errors, strict=True)]
+    assert max(described) <= 1e-9
+    assert out.duration == pytest.approx(motion.duration, rel=1e-12)
+    segments = out.plan.segments
+    assert max(abs(v) for v in segments[0].u + segments[-1].final_inputs) == 0.0
+    for a, b in zip(segments, segments[1:], strict=False):
+        assert a.final_inputs == b.u  # continuous inputs: shared node values
+    traj = motion_samples(out)
+    assert max(traj.max_relative_violation(out.motion_limits).values()) <= LIMIT_SLACK
+    toppra = retime(out.path.segments, out.system, out.motion_limits, "time_optimal")
+    assert out.duration < toppra.total_duration
+    write_outputs(out, tmp_path / "o", rate=50.0)
+    for name in ("timed_trajectory.csv", "timing.png", "timing.json", "sampled_trajectory.csv"):
         assert (tmp_path / "o" / name).exists()
 
 
@@ -59,7 +92,7 @@ def test_samples_per_segment_sets_the_timed_csv_density(tmp_path):
             "unicycle",
             [0, 0, 0],
             [[0, 0.5, 0]],
-            timing={"mode": "time_optimal", "samples_per_segment": samples},
+            timing={"mode": "time_optimal", "samples_per_segment": samples, "motion": "segments"},
         )
         out = solve_run(load_run(cfg), tmp_path / f"o{samples}")
         write_outputs(out, tmp_path / f"o{samples}")

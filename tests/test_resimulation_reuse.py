@@ -9,6 +9,8 @@ refinement's LS-plan re-simulation with a fresh one.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.integrate import DOP853
@@ -219,7 +221,9 @@ def test_pipeline_timed_samples_reuse_the_plan_simulation(tmp_path):
     """The timed trajectory of a solve (time-optimal unicycle, TOPPRA profiles) is the
     re-simulation at the retimed arc: on the plan's re-simulated boundary states, and within the
     accuracy of integrating the retimed inputs again (across the profiles' kinks)."""
-    out = solve_run(load_run(CONFIGS / "unicycle_timed.yaml"), tmp_path)
+    run = load_run(CONFIGS / "unicycle_timed.yaml")
+    run = dataclasses.replace(run, timing=run.timing.model_copy(update={"motion": "segments"}))
+    out = solve_run(run, tmp_path)
     reused = retimed_samples(out)
     integrated = out.retiming.sample(
         n_per_segment=out.samples_per_segment, x0=np.array(out.plan.x0)

@@ -264,7 +264,7 @@ def test_time_optimal_figure_has_no_impulse(tmp_path):
     """A retimed (rest to rest) trajectory has no velocity jump, so nothing is marked."""
     from stratopt.timing.plots import limit_rows
 
-    cfg = _unicycle_run(tmp_path, "time_optimal")
+    cfg = _unicycle_run(tmp_path, "time_optimal", motion="segments")
     out = solve_run(load_run(cfg), tmp_path / "o")
     assert out.limits_verdict().verdict == "holds"
     traj = retimed_samples(out)

@@ -43,7 +43,19 @@ def test_solve_rate_writes_a_sampled_trajectory_with_the_plan(tmp_path: Path) ->
     rows = list(csv.DictReader(io.StringIO((sampled / "sampled_trajectory.csv").read_text())))
     data = json.loads((sampled / "plan.json").read_text())
     header = list(rows[0])
-    assert header == ["t", "segment", "stratum", *data["state_names"], *data["input_names"]]
+    derivatives = [
+        *(f"{u}_dot" for u in data["input_names"]),
+        *(f"{x}_dot" for x in data["state_names"]),
+        *(f"{x}_ddot" for x in data["state_names"]),
+    ]
+    assert header == [
+        "t",
+        "segment",
+        "stratum",
+        *data["state_names"],
+        *data["input_names"],
+        *derivatives,
+    ]
     t = np.array([float(r["t"]) for r in rows])
     assert t[0] == 0.0 and np.all(np.diff(t) > 0)
     assert t[-1] == pytest.approx(data["duration"], abs=1e-12)

@@ -549,10 +549,12 @@ class TimingOptions(StrictModel):
 
     ``computed``: the durations LS computed (unit inputs). ``prescribed``: the paper's time
     scaling to the waypoints' ``t`` (checked against the problem's ``limits`` when it declares
-    them). ``time_optimal``: the fastest motion on the same path under the limits (TOPPRA, rest at
-    every segment end). ``duration``: that motion stretched exactly to ``duration`` seconds in all,
-    or, with ``per_waypoint: true``, to the waypoints' ``t``; a duration below the minimum is an
-    error naming the minimum.
+    them). ``time_optimal``: the fastest motion under the limits: by default (``motion:
+    continuous``) the minimum-time motion through the described points on the plan's stratum
+    sequence with continuous inputs, at rest only where it must be; with ``motion: segments``
+    TOPPRA on the plan's own path, at rest at every segment end. ``duration``: that motion
+    stretched exactly to ``duration`` seconds in all, or, with ``per_waypoint: true`` (TOPPRA
+    only), to the waypoints' ``t``; a duration below the minimum is an error naming the minimum.
     """
 
     mode: Literal["computed", "prescribed", "time_optimal", "duration"] = "computed"
@@ -564,6 +566,8 @@ class TimingOptions(StrictModel):
     samples_per_segment: Annotated[int, Field(strict=True, ge=2)] = TIMED_SAMPLES_PER_SEGMENT
     """Samples per plan segment in timed_trajectory.csv (at least 2; fewer when the file would
     pass 6000 rows)."""
+    motion: Literal["continuous", "segments"] = "continuous"
+    """Modes time_optimal and duration: ``continuous`` is the minimum-time motion with continuous inputs (stratopt.motion: at rest only at the two ends and where an input must vanish at a switch; the plan's stratum sequence and described points, its path free); ``segments`` is TOPPRA on the plan's own path, every segment rest to rest (also the fallback, with a warning, when the continuous motion fails, and what per_waypoint uses)."""
     allow_violations: StrictBool = False
     """Accept a timing that violates the problem's limits (mode prescribed with acceleration limits always does: its speed jumps at every segment end): solve still prints the violation, and exits 0 instead of 5."""
 
@@ -654,7 +658,7 @@ class RunModel(StrictModel):
     """Options of stratopt compare."""
     timing: TimingOptions = Field(default_factory=TimingOptions)
     """Timing of the plan (time scaling, TOPPRA retiming)."""
-    output: OutputOptions = Field(default_factory=OutputOptions)
-    """Where the results go."""
     constraints: ConstraintsOptions = Field(default_factory=ConstraintsOptions)
     """State bounds, input bounds and path constraints g(x) >= 0: enforced by the refinement at every node, checked densely on the re-simulation (exit 5 on a violation)."""
+    output: OutputOptions = Field(default_factory=OutputOptions)
+    """Where the results go."""

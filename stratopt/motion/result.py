@@ -22,6 +22,8 @@ STATUS_CONVERGED = "converged"
 STATUS_FAILED = "failed"
 LIMIT_RTOL = 1e-6
 """Relative slack on the limits in :func:`check_motion` (IPOPT meets bounds to its tolerance)."""
+WALL_CLOCK_KEYS = ("solve_time", "build_time", "wall_time")
+"""Summary fields that are wall-clock measurements (they differ between identical runs)."""
 REST_TOLERANCE = 1e-9
 """Largest input at the two ends (and jump between segments) that counts as zero."""
 
@@ -148,8 +150,10 @@ class MotionResult:
     def success(self) -> bool:
         return self.status == STATUS_CONVERGED
 
-    def summary(self) -> dict:
-        """JSON data of the result (no segments)."""
+    def summary(self, include_times: bool = True) -> dict:
+        """JSON data of the result (no segments); without the wall-clock fields
+        (:data:`WALL_CLOCK_KEYS`) unless ``include_times``, so that files written from it are the
+        same bytes for the same motion."""
         out = {
             "status": self.status,
             "message": self.message,
@@ -164,6 +168,9 @@ class MotionResult:
             "wall_time": self.wall_time,
             **self.info,
         }
+        if not include_times:
+            for key in WALL_CLOCK_KEYS:
+                out.pop(key, None)
         if self.check is not None:
             out.update(
                 residual=self.check.residual,

@@ -419,6 +419,7 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
             "variables": int(layout.n_variables),
             "constraints": int(nlp.n_constraints),
             "rounds": _round + 1,
+            "residual_tolerance": options.residual_tolerance,
         }
         common = {
             "segments": segments,

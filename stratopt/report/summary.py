@@ -33,7 +33,9 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         f"- bottom stratum: `{outcome.bottom}`; generators: "
         + ", ".join(f"`{i + 1} = {g}`" for i, g in enumerate(outcome.generator_names)),
         f"- extended system at the start (P. Hall elements): {', '.join(outcome.elements)}",
-        f"- segments: {len(plan.segments)}, total duration {plan.duration:.6g}, "
+        f"- segments: {len(plan.segments)}, total duration {outcome.duration:.6g} s"
+        + (f" (retimed; planned {plan.duration:.6g} s)" if outcome.duration != plan.duration else "")
+        + ", "
         f"stratum switches {plan.info.get('switches', 0)}",
         f"- independent re-simulation (DOP853, rtol 1e-12) vs planner: max gap "
         f"{plan.info.get('resimulation_gap', float('nan')):.3g}",

@@ -250,6 +250,38 @@ class RetimingResult:
             for p in self.problems
         ]
 
+    def executed_segments(self) -> list[Segment]:
+        """The retimed motion as ramp segments, one per profile piece.
+
+        On piece ``k`` of segment ``i`` the input is ``u_hat_i sigma'(t)`` with
+        ``sigma'(t) = v_k + a_k (t - t_k)`` linear in time (:class:`PathProfile`), so the piece
+        is exactly the ramp from ``u_hat_i v_k`` to ``u_hat_i (v_k + a_k dt_k)``; a segment at
+        rest for a time is one constant zero segment, one passed in zero time is left out. These
+        are what a robot executes: what ``PlanResult.sample`` and ``solve --rate`` sample.
+        """
+        out: list[Segment] = []
+        for p, prof in zip(self.problems, self.profiles, strict=True):
+            seg = p.segment
+            direction = np.asarray(p.direction, dtype=float)
+            if prof.accel.size == 0:
+                continue
+            for k in range(prof.accel.size):
+                dt = float(prof.times[k + 1] - prof.times[k])
+                if dt <= 0:
+                    continue
+                v0 = float(prof.speed0[k])
+                v1 = v0 + float(prof.accel[k]) * dt
+                out.append(
+                    Segment(
+                        seg.stratum,
+                        dt,
+                        tuple(float(c) for c in direction * v0),
+                        seg.label,
+                        tuple(float(c) for c in direction * v1),
+                    )
+                )
+        return out
+
     def table_markdown(self, max_rows: int | None = None) -> str:
         """The timing table (per segment: duration, active limit, back end) as Markdown."""
         lines = [

@@ -140,6 +140,25 @@ class TimedTrajectory:
         return buf.getvalue()
 
 
+def from_samples(samples, strata: Sequence[str], boundary_states: np.ndarray) -> TimedTrajectory:
+    """A :class:`TimedTrajectory` of uniform samples of a timed motion
+    (:class:`stratopt.simulate.SampledTrajectory` with its derivatives), so that the limit checks
+    and the figure of a retiming apply to it; ``strata`` are the motion's segments' strata."""
+    return TimedTrajectory(
+        t=np.asarray(samples.t, dtype=float),
+        segment=np.asarray(samples.segment, dtype=int),
+        strata=list(strata),
+        u=np.asarray(samples.inputs, dtype=float),
+        du=np.asarray(samples.input_rates, dtype=float),
+        x=np.asarray(samples.states, dtype=float),
+        xdot=np.asarray(samples.state_rates, dtype=float),
+        xddot=np.asarray(samples.state_accelerations, dtype=float),
+        boundary_states=np.asarray(boundary_states, dtype=float),
+        input_names=tuple(samples.input_names),
+        state_names=tuple(samples.state_names),
+    )
+
+
 def _jumps(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(k, change)``: the jumps of the sampled velocity, ``change = v[k] - v[k - 1]`` with rest
     before the first sample (``k = 0``) and after the last (``k = N``); see :func:`velocity_jumps`."""
