@@ -30,6 +30,10 @@ GAP_TARGET = 0.02
 """Target: optimality gap of the warm-started refinement against the dense reference ..."""
 GAP_SHARE = 0.9
 """... on at least this fraction of the goals."""
+MOTION_GAP_TARGET = 0.05
+"""Target: the minimum-time motion within this of the dense reference (``motion_reference``) ..."""
+MOTION_GAP_SHARE = 0.9
+"""... on at least this fraction of the goals."""
 EFFORT_SLACK = 1e-9
 """Relative slack of "refined effort no worse than ls_iterated's" (rounding of the effort sums)."""
 CSV_NAME = "results.csv"
@@ -146,6 +150,62 @@ def reference_targets(cmp: Comparison) -> list[str]:
             f"worst {max(ratios):.3f}; no longer on {len(timed) - len(longer)}/{len(timed)} goals: "
             f"**{'met' if not longer else 'NOT met'}** ({kept} goal{'' if kept == 1 else 's'} kept "
             "the LS plan because the time NLP did not converge or its plan was not exact)."
+        )
+    lines += motion_targets(cmp)
+    return lines
+
+
+def motion_targets(cmp: Comparison) -> list[str]:
+    """The minimum-time motion (``motion``) against its dense reference and against
+    ``ls_toppra``: convergence, the gap ``motion / motion_reference - 1`` (a goal where either
+    failed counts as missed) and "never slower than the TOPPRA retiming of the LS plan"."""
+    motion = cmp.of("motion")
+    if not motion:
+        return []
+    n = len(motion)
+    refs = {r.goal: r for r in cmp.of("motion_reference")}
+    toppra = {r.goal: r for r in cmp.of("ls_toppra")}
+    ok = sum(r.success for r in motion)
+    lines = [
+        f"- Minimum-time motion (`motion`, multiple shooting at its default options) converged "
+        f"on {ok}/{n} goals; its dense collocation reference (`motion_reference`) on "
+        f"{sum(r.success for r in refs.values())}/{n}. The reference is validated by an "
+        "independent formulation (tests/test_motion_reference.py: the collocation at two "
+        "densities and the shooting at 64 intervals per phase agree to 1e-3 relative on seeded "
+        "unicycle, kinematic-car and hexapod goals)."
+    ]
+    gaps = [r.gap for r in motion if r.gap is not None]
+    if gaps:
+        within = sum(g <= MOTION_GAP_TARGET for g in gaps)
+        lines.append(
+            f"- Gap `motion / motion_reference - 1`: median {100 * np.median(gaps):.2f} %, worst "
+            f"{100 * max(gaps):.2f} %, best {100 * min(gaps):.2f} %; within "
+            f"{100 * MOTION_GAP_TARGET:.0f} % on {within}/{n} goals; target at least "
+            f"{100 * MOTION_GAP_SHARE:.0f} %: "
+            f"**{'met' if within >= MOTION_GAP_SHARE * n else 'NOT met'}**."
+        )
+    pairs = [(r, toppra[r.goal]) for r in motion if r.goal in toppra]
+    if pairs:
+        ratios = [m.total_time / t.total_time for m, t in pairs if m.success]
+        slower = [m.goal for m, t in pairs if m.success and m.total_time > t.total_time]
+        failed = [m.goal for m, _ in pairs if not m.success]
+        text = (
+            f"- `motion` over `ls_toppra` (TOPPRA retiming of the same LS plan): median "
+            f"{np.median(ratios):.3f}, worst {max(ratios):.3f}; "
+            if ratios
+            else "- `motion` over `ls_toppra`: no converged motion; "
+        )
+        lines.append(
+            text
+            + f"no slower on {len(ratios) - len(slower)}/{len(pairs)} goals"
+            + (f" (failed on goals {', '.join(map(str, failed[:10]))})" if failed else "")
+            + f": **{'met' if not slower and not failed else 'NOT met'}**."
+        )
+    outside = [r.goal for r in motion if "outside the comparison's state bounds" in r.status]
+    if outside:
+        lines.append(
+            f"- The motion problem has no state bounds: `motion` leaves the comparison's state "
+            f"bounds on {len(outside)}/{n} goals (goals {', '.join(map(str, outside[:10]))})."
         )
     return lines
 
@@ -312,7 +372,16 @@ def write_report(cmp: Comparison, directory: Path) -> str:
         )
         + "`ls_toppra` and "
         "`refine_time` are total times: the TOPPRA time-optimal retiming of the LS plan and of the "
-        "plan refined for objective `time`. Choosing the stratum sequence, the gait, is what the "
+        "plan refined for objective `time`. "
+        + (
+            "`motion` is the minimum-time motion of the LS plan (multiple shooting, inputs "
+            "continuous and piecewise linear, at rest only at the two ends and where an input "
+            "stops acting; its total time), `motion_reference` the same problem by a dense "
+            "Hermite-Simpson collocation (gap = motion / motion_reference - 1). "
+            if cmp.of("motion")
+            else ""
+        )
+        + "Choosing the stratum sequence, the gait, is what the "
         "symbolic planner adds; the peers have none.",
         "",
         *table(cmp),

@@ -29,6 +29,14 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
                     (problems with limits, ``time_objective``) the TOPPRA time-optimal retiming of
                     the LS plan, and of the plan refined for objective ``time`` (one interval per
                     segment), both retimed by :func:`stratopt.timing.retime`;
+``motion``, ``motion_reference``
+                    (problems with limits, ``time_objective``) the minimum-time motion of the LS
+                    plan (:func:`stratopt.motion.solve_motion` at its default options: the tool's
+                    time objective, at rest only at the two ends and where an input stops acting)
+                    and the dense collocation reference of the same motion problem
+                    (:func:`stratopt.motion.reference.solve_reference`, warm started from the
+                    motion and from the plan); ``motion``'s gap is ``motion / motion_reference -
+                    1`` (:func:`_motion_rows`);
 ``peer``            a third-party planner (python-control) where the problem fits one.
 
 The stratum sequence of the cold starts is the warm start's: choosing it (the gait) is what the
@@ -79,6 +87,8 @@ VARIANTS = (
     "reference",
     "ls_toppra",
     "refine_time",
+    "motion",
+    "motion_reference",
     "peer",
 )
 SAME_TIME_RTOL = 1e-6
@@ -90,6 +100,11 @@ into ``(u_a, T_a + c T_b)``: the same path, its time moved by ``(c - 1) T_b`` (m
 ``T (1 + eps)`` is that of its time scaling at ``T`` divided by ``1 + eps``, so a gap between
 plans whose times differ by ``eps`` is off by about ``eps``: 1e-6 is far below the 2 % target,
 and plans of really another time (the step-rule and one-pass LS plans) differ by far more."""
+REFERENCE_ITERATIONS = 1000
+"""IPOPT iterations of each start of ``motion_reference`` (a start that needs more has left the
+shooting's basin; the other start still runs)."""
+BOUND_SLACK = 1e-9
+"""A motion's state excess over a comparison's state bound below this is not named."""
 TIME_INTERVALS = 1
 """Intervals per segment of the time objective (each interval is run rest to rest: one per LS
 segment keeps the stops of the LS plan)."""
@@ -369,6 +384,7 @@ def run_comparison(
         if topts is not None:
             results += _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds)
             clear_cache()
+            results += _motion_rows(k, base, system, x0, goal, limits, ls_time, constraints)
         if opts.peer != "none":
             results.append(_peer(opts, k, x0, goal, system))
         if progress:
@@ -526,6 +542,116 @@ def _time_rows(k, base, system, x0, goal, topts, limits, ls_time, bounds=()) -> 
     return rows
 
 
+def _motion_rows(
+    k: int,
+    base: list[Segment],
+    system: StratifiedSystem,
+    x0: np.ndarray,
+    goal: np.ndarray,
+    limits: Limits,
+    ls_time: float,
+    constraints: ConstraintSet,
+) -> list[VariantResult]:
+    """``motion`` and ``motion_reference`` of goal ``k`` (module docstring).
+
+    Both solve the motion problem of the LS plan ``base`` (:func:`stratopt.motion.motion_problem`:
+    its stratum sequence, the goal as the described point, the problem's input limits). A row
+    succeeds when its solver reports ``converged`` (IPOPT converged, no violation in the
+    independent re-simulation) and the re-simulated end point is within :data:`SUCCESS_ERROR`.
+    ``value`` and ``total_time`` are the motion's duration; ``motion``'s gap is
+    ``T_motion / T_reference - 1`` where both succeed. The motion problem has no state bounds:
+    the re-simulated samples are measured against the comparison's state bounds
+    (:func:`_bound_excess`) and an excess is named in the row's status.
+    """
+    from stratopt.errors import NumericalError
+    from stratopt.motion import MotionInputError, MotionResult, motion_problem, solve_motion
+    from stratopt.motion.reference import ReferenceOptions, solve_reference
+    from stratopt.motion.result import STATUS_FAILED
+
+    wps = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
+    t = time.perf_counter()
+    try:
+        problem = motion_problem(system, base, x0, wps, limits)
+    except MotionInputError as exc:
+        setup = time.perf_counter() - t
+        return [
+            VariantResult(
+                v,
+                k,
+                False,
+                float("inf"),
+                None,
+                ls_time + setup,
+                float("nan"),
+                0,
+                status=f"no motion problem: {exc}",
+            )
+            for v in ("motion", "motion_reference")
+        ]
+    setup = time.perf_counter() - t
+    try:
+        motion = solve_motion(problem)
+    except NumericalError as exc:  # its re-simulation diverged (the integrator's step budget)
+        motion = MotionResult(
+            STATUS_FAILED, f"re-simulation failed: {exc}", [], [], float("nan"), []
+        )
+        motion.wall_time = time.perf_counter() - t - setup
+    reference = solve_reference(
+        problem,
+        ReferenceOptions(max_iterations=REFERENCE_ITERATIONS),
+        motion=motion if motion.segments else None,
+    )
+    rows = []
+    for variant, res, extra in (
+        ("motion", motion, ls_time + setup),
+        ("motion_reference", reference, 0.0),
+    ):
+        check = res.check
+        err = float(check.residual) if check is not None else float("inf")
+        status = res.message
+        excess = _bound_excess(system, constraints, check)
+        if excess:
+            status = f"{status}; outside the comparison's state bounds: {excess}"
+        rows.append(
+            VariantResult(
+                variant,
+                k,
+                bool(res.success and err <= SUCCESS_ERROR),
+                err,
+                res.iterations,
+                extra + res.wall_time,
+                effort(res.segments) if res.segments else float("nan"),
+                _switches(res.segments),
+                res.duration,
+                status,
+                res.solve_time,
+                total_time=float(res.duration),
+                segments=len(res.segments),
+                value=float(res.duration),
+            )
+        )
+    if rows[0].success and rows[1].success and rows[1].value > 0:
+        rows[0].gap = float(rows[0].value / rows[1].value - 1.0)
+        rows[1].gap = 0.0
+    return rows
+
+
+def _bound_excess(system: StratifiedSystem, constraints: ConstraintSet, check) -> str:
+    """The largest excess of each state bound on a motion's re-simulated samples ("" when none
+    is exceeded or there is nothing to measure)."""
+    if check is None or not constraints.state_bounds or not check.simulation.samples:
+        return ""
+    names = list(system.state_names)
+    xs = np.concatenate([x for _, x in check.simulation.samples])
+    out = []
+    for b in constraints.state_bounds:
+        v = xs[:, names.index(b.name)]
+        excess = float(max(np.max(b.lower - v), np.max(v - b.upper)))
+        if excess > BOUND_SLACK:
+            out.append(f"{b.describe()} by {excess:.3g}")
+    return ", ".join(out)
+
+
 def _gaps(results: list[VariantResult]) -> None:
     """``gap = value / reference - 1`` for the rows of a goal at the reference's total time.
 
@@ -537,6 +663,8 @@ def _gaps(results: list[VariantResult]) -> None:
         best = ref.get(r.goal)
         if best is None or r.variant.startswith("peer") or not np.isfinite(r.value):
             continue
+        if r.variant.startswith("motion"):
+            continue  # minimum time: its own reference (_motion_rows)
         if abs(r.total_time - best.total_time) > SAME_TIME_RTOL * best.total_time:
             continue
         if best.value > 0:
