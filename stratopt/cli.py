@@ -537,10 +537,22 @@ def solve(
         float | None,
         typer.Option(
             "--rate",
-            help="Also write sampled_trajectory.csv: the plan sampled every 1/HZ s (strictly "
-            "increasing times, the last one the plan's end), with the plan files.",
+            help="Also write sampled_trajectory.csv: the executed motion (the timed motion when "
+            "the run times one) sampled every 1/HZ s (strictly increasing times, the last one "
+            "its end; states, inputs and their derivatives), with the plan files.",
             metavar="HZ",
             callback=_finite_positive,
+        ),
+    ] = None,
+    export: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--export",
+            help="With --rate, also write the samples as npz (sampled_trajectory.npz), json "
+            "(sampled_trajectory.json), ros (joint_trajectory.yaml: a ROS 2 JointTrajectory, with "
+            "each leg's angle and lift for a problem whose drawing: has leg groups) or ros-json "
+            "(joint_trajectory.json); repeat for several.",
+            metavar="FORMAT",
         ),
     ] = None,
     force: ForceOption = False,
@@ -572,6 +584,16 @@ def solve(
         raise StratoptError("--output takes one config; without it each run writes results/<name>")
     if outputs not in OUTPUT_LEVELS:
         raise StratoptError(f"--outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
+    exports = list(export or ())
+    from stratopt.pipeline import EXPORT_FORMATS
+
+    unknown = sorted(set(exports) - set(EXPORT_FORMATS))
+    if unknown:
+        raise StratoptError(
+            f"--export {', '.join(unknown)}: expected one of {', '.join(EXPORT_FORMATS)}"
+        )
+    if exports and rate is None:
+        raise StratoptError("--export needs --rate HZ (the samples it writes)")
     relocation = [c for c in configs if is_relocation_run(c)]
     if relocation and rate is not None:
         raise StratoptError(
@@ -631,7 +653,7 @@ def solve(
             outcome = solve_run(run, out_dir, progress=progress)
             outcome.allow_violations |= allow_violations
             step_started(progress, "writing outputs")
-            write_outputs(outcome, out_dir, outputs, rate=rate)
+            write_outputs(outcome, out_dir, outputs, rate=rate, exports=exports)
             step_done(progress, "writing outputs")
             outcomes.append(outcome)
             inv.output(out_dir)

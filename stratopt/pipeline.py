@@ -24,7 +24,13 @@ from stratopt.config.constraints import check_run_points, dense_check, run_const
 from stratopt.config.model_record import model_record
 from stratopt.config.schema import TIMED_SAMPLES_PER_SEGMENT
 from stratopt.errors import ModelError, NumericalError
-from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
+from stratopt.io import (
+    atomic_directory,
+    dumps_json,
+    finite_or_none,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from stratopt.motion import MotionResult, motion_problem, solve_motion
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
@@ -743,7 +749,16 @@ def _motion(run, system, segments, x0, waypoints, timings):
     """
     t0 = time.perf_counter()
     limits = problem_limits(run)
-    problem = motion_problem(system, segments, x0, waypoints, limits)
+    constraints, _cost = run_constraints(run)
+    problem = motion_problem(
+        system,
+        segments,
+        x0,
+        waypoints,
+        limits,
+        path_constraints=constraints.path_constraints(system),
+        input_bounds=constraints.input_limits(system.input_names) or None,
+    )
     result = solve_motion(problem)
     result.info["limits"] = limits.to_dict()
     timings["motion"] = time.perf_counter() - t0
@@ -875,7 +890,18 @@ the figures and the report; ``all`` those and animation.gif (when the problem ha
 
 
 SAMPLED_TRAJECTORY_FILE = "sampled_trajectory.csv"
-"""The plan sampled at a fixed rate (``solve --rate HZ``, :func:`stratopt.simulate.sample_plan`)."""
+"""The executed motion sampled at a fixed rate (``solve --rate HZ``, :func:`executed_samples`)."""
+EXPORT_FILES = {
+    "npz": "sampled_trajectory.npz",
+    "json": "sampled_trajectory.json",
+    "ros": "joint_trajectory.yaml",
+    "ros-json": "joint_trajectory.json",
+}
+"""The files of ``solve --rate HZ --export FORMAT`` beside :data:`SAMPLED_TRAJECTORY_FILE`: the
+same samples as a NumPy archive or JSON, and as a ROS 2 ``trajectory_msgs/JointTrajectory``
+(YAML or JSON; the states and, for a problem with leg groups in its ``drawing:``, every leg's
+angle and lift; :mod:`stratopt.report.joint_trajectory`)."""
+EXPORT_FORMATS = tuple(EXPORT_FILES)
 
 
 def write_outputs(
@@ -884,6 +910,7 @@ def write_outputs(
     outputs: str = OUTPUT_ALL,
     *,
     rate: float | None = None,
+    exports: tuple[str, ...] | list[str] = (),
 ) -> Path:
     """Write the outputs of a solve into ``directory``, the plan first, each set atomically.
 
@@ -895,12 +922,14 @@ def write_outputs(
     stratified problems), timing.png, report.md, report.html and, for ``all`` when the problem has
     a ``drawing:`` section, animation.gif. With ``rate`` (Hz), the plan files include
     :data:`SAMPLED_TRAJECTORY_FILE`, the plan sampled at times ``k / rate``
-    (:func:`stratopt.simulate.sample_plan`).
+    (:func:`stratopt.simulate.sample_plan`) of the executed motion (:func:`executed_motion`),
+    and the files of ``exports`` (:data:`EXPORT_FILES`) of the same samples.
 
     Raises
     ------
     StratoptError
-        ``outputs`` is not one of :data:`OUTPUT_LEVELS`, or ``rate`` is not a finite number > 0.
+        ``outputs`` is not one of :data:`OUTPUT_LEVELS`, ``rate`` is not a finite number > 0, or
+        ``exports`` names an unknown format or is given without ``rate``.
     """
     from stratopt.errors import StratoptError
 
@@ -925,15 +954,30 @@ def write_outputs(
     if timed_motion:
         traj = motion_samples(outcome)
         timing_text = dumps_json(finite_or_none(outcome.motion.summary(include_times=False)))
+    unknown = sorted(set(exports) - set(EXPORT_FORMATS))
+    if unknown:
+        raise StratoptError(
+            f"export {', '.join(unknown)}: expected one of {', '.join(EXPORT_FORMATS)}"
+        )
+    if exports and rate is None:
+        raise StratoptError("an export needs a sampling rate (solve --rate HZ, save(rate=...))")
     sampled_text = None
+    export_data: dict[str, bytes | str] = {}
     if rate is not None:
-        sampled_text = executed_samples(outcome, rate).to_csv()
+        samples = executed_samples(outcome, rate)
+        sampled_text = samples.to_csv()
+        export_data = _exports(outcome, samples, exports)
 
     def write_plan(tmp: Path, timing: bool) -> None:
         write_text_atomic(tmp / "plan.json", plan_text)
         write_text_atomic(tmp / "trajectory.csv", csv_text)
         if sampled_text is not None:
             write_text_atomic(tmp / SAMPLED_TRAJECTORY_FILE, sampled_text)
+        for name, data in export_data.items():
+            if isinstance(data, bytes):
+                write_bytes_atomic(tmp / name, data)
+            else:
+                write_text_atomic(tmp / name, data)
         if timed_motion:
             write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
             write_text_atomic(tmp / "timing.json", timing_text)
@@ -1072,6 +1116,23 @@ def motion_section(outcome: SolveOutcome, limits: Limits, traj) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _exports(outcome: SolveOutcome, samples, exports) -> dict[str, bytes | str]:
+    """The contents of the export files (:data:`EXPORT_FILES`) of ``samples``."""
+    from stratopt.report.joint_trajectory import export_joint_trajectory, joint_trajectory_text
+
+    out: dict[str, bytes | str] = {}
+    for fmt in dict.fromkeys(exports):
+        name = EXPORT_FILES[fmt]
+        if fmt == "npz":
+            out[name] = samples.to_npz()
+        elif fmt == "json":
+            out[name] = dumps_json(samples.to_dict())
+        else:
+            data = export_joint_trajectory(samples, outcome.system, outcome.drawing)
+            out[name] = joint_trajectory_text(data, "json" if fmt == "ros-json" else "yaml")
+    return out
 
 
 def path_gap(outcome: SolveOutcome, traj) -> float:

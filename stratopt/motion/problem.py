@@ -34,7 +34,12 @@ import numpy as np
 
 from stratopt.errors import StratoptError
 from stratopt.plan import Segment
-from stratopt.refine.problem import WaypointLike, fixed_component, preserved_exactly
+from stratopt.refine.problem import (
+    PathConstraint,
+    WaypointLike,
+    fixed_component,
+    preserved_exactly,
+)
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.limits import Limits
 
@@ -113,6 +118,12 @@ class MotionProblem:
         Per input bounds on ``|u_j|`` and ``|u_j'|``; ``inf`` where unbounded.
     segments : tuple of Segment
         The plan the problem comes from (the warm start).
+    path_constraints : tuple of PathConstraint
+        The user's state bounds and obstacles, ``max_k q_k(x) >= lower`` along the whole motion
+        (:class:`stratopt.refine.problem.PathConstraint`; its ``segments`` are ignored).
+    input_lower, input_upper : ndarray (m,)
+        The user's input bounds ``lo_j <= u_j <= hi_j`` (``-inf``/``inf`` where none), within
+        the velocity limits.
     """
 
     system: StratifiedSystem
@@ -124,6 +135,18 @@ class MotionProblem:
     vmax: np.ndarray
     amax: np.ndarray
     segments: tuple[Segment, ...]
+    path_constraints: tuple[PathConstraint, ...] = ()
+    input_lower: np.ndarray | None = None
+    input_upper: np.ndarray | None = None
+
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` per input: the velocity limits intersected with the user's bounds."""
+        lo, hi = -self.vmax, self.vmax.copy()
+        if self.input_lower is not None:
+            lo = np.maximum(lo, self.input_lower)
+        if self.input_upper is not None:
+            hi = np.minimum(hi, self.input_upper)
+        return lo, hi
 
     @property
     def n_phases(self) -> int:
@@ -194,6 +217,8 @@ def motion_problem(
     waypoints: Sequence[WaypointLike],
     limits: Limits,
     boundary_states: np.ndarray | None = None,
+    path_constraints: Sequence[PathConstraint] = (),
+    input_bounds: dict[str, tuple[float, float]] | None = None,
 ) -> MotionProblem:
     """The :class:`MotionProblem` of a plan (module docstring).
 
@@ -209,6 +234,10 @@ def motion_problem(
     boundary_states : ndarray (len(segments) + 1, n), optional
         The plan's re-simulated states at its segment boundaries (for the clearance heights);
         simulated here when not given.
+    path_constraints : sequence of PathConstraint, optional
+        State bounds and obstacles held along the motion.
+    input_bounds : mapping input name -> (lo, hi), optional
+        Bounds on the inputs besides the velocity limits; ``lo <= 0 <= hi`` (the motion rests).
 
     Raises
     ------
@@ -256,6 +285,18 @@ def motion_problem(
         comps = tuple(j for j in range(n) if j not in fixed)
         goals.append(MotionGoal(i, p, comps, tuple(float(w.state[j]) for j in comps)))
     clearances = _clearances(system, phases, C, boundary_states)
+    m = len(system.inputs)
+    lower, upper = np.full(m, -np.inf), np.full(m, np.inf)
+    for name, (lo, hi) in (input_bounds or {}).items():
+        if name not in system.input_names:
+            raise MotionInputError(f"motion: input bound on {name!r}, which is not an input")
+        if not lo <= 0.0 <= hi:
+            raise MotionInputError(
+                f"motion: the input bound {lo:g} <= {name} <= {hi:g} excludes 0: the motion "
+                "starts and ends at rest"
+            )
+        j = list(system.input_names).index(name)
+        lower[j], upper[j] = float(lo), float(hi)
     return MotionProblem(
         system=system,
         x0=x0,
@@ -266,6 +307,9 @@ def motion_problem(
         vmax=vmax,
         amax=amax,
         segments=tuple(segments),
+        path_constraints=tuple(path_constraints),
+        input_lower=lower,
+        input_upper=upper,
     )
 
 

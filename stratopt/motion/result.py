@@ -25,6 +25,8 @@ LIMIT_RTOL = 1e-6
 WALL_CLOCK_KEYS = ("solve_time", "build_time", "wall_time")
 """Summary fields that are wall-clock measurements (they differ between identical runs)."""
 REST_TOLERANCE = 1e-9
+PATH_TOLERANCE = 1e-9
+"""A path constraint below its lower bound by more than this on a dense sample is violated."""
 """Largest input at the two ends (and jump between segments) that counts as zero."""
 
 
@@ -48,6 +50,10 @@ class MotionCheck:
     velocity_utilisation: float
     acceleration_utilisation: float
     simulation: HybridSimulation
+    path_minimum: dict[str, float] = field(default_factory=dict)
+    """Per path constraint (by name), ``min (max_k q_k(x) - lower)`` over the dense samples."""
+    path_excess: dict[int, float] = field(default_factory=dict)
+    """Per violated path constraint (by index), how far below its lower bound it goes."""
 
     @property
     def residual(self) -> float:
@@ -64,7 +70,7 @@ def check_motion(
     problem: MotionProblem,
     segments: Sequence[Segment],
     segments_per_phase: Sequence[int],
-    samples_per_segment: int = 4,
+    samples_per_segment: int = 8,
 ) -> MotionCheck:
     """Re-simulate a motion and measure it against ``problem`` (module docstring).
 
@@ -79,6 +85,18 @@ def check_motion(
         x = sim.boundary_states[node]
         residuals.append(float(np.linalg.norm(x[list(goal.components)] - np.array(goal.values))))
     violations = list(sim.violations)
+    path_minimum, path_excess = {}, {}
+    if problem.path_constraints:
+        states = np.vstack([xs for _, xs in sim.samples])
+        for ci, c in enumerate(problem.path_constraints):
+            value = _path_values(problem, c, states)
+            worst = float(np.min(value)) if value.size else 0.0
+            path_minimum[c.name] = worst
+            if worst < -PATH_TOLERANCE:
+                path_excess[ci] = -worst
+                violations.append(
+                    f"path constraint {c.name} violated between nodes (by {-worst:.3g})"
+                )
     u0 = np.array([s.u for s in segments], dtype=float)
     u1 = np.array([s.final_inputs for s in segments], dtype=float)
     if np.max(np.abs(u0[0])) > REST_TOLERANCE or np.max(np.abs(u1[-1])) > REST_TOLERANCE:
@@ -95,7 +113,20 @@ def check_motion(
         violations.append(f"an input exceeds its velocity limit ({v_use:.6g} of it)")
     if a_use > 1 + LIMIT_RTOL:
         violations.append(f"an input exceeds its acceleration limit ({a_use:.6g} of it)")
-    return MotionCheck(residuals, violations, v_use, a_use, sim)
+    return MotionCheck(residuals, violations, v_use, a_use, sim, path_minimum, path_excess)
+
+
+def _path_values(problem: MotionProblem, constraint, states: np.ndarray) -> np.ndarray:
+    """``max_k q_k(x) - lower`` at the sample ``states`` (rows)."""
+    from stratopt.systems.compile import to_numpy
+
+    system = problem.system
+    pieces = [system.substituted(q) for q in constraint.pieces]
+    f = to_numpy(pieces, list(system.states))
+    values = np.array(
+        [np.broadcast_to(np.asarray(v, dtype=float), states.shape[:1]) for v in f(*states.T)]
+    )
+    return np.max(values, axis=0) - float(constraint.lower)
 
 
 def _utilisation(values: np.ndarray, bound: np.ndarray) -> float:

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from stratopt.errors import StratoptError
 from stratopt.motion.problem import MotionProblem
 from stratopt.motion.result import (
     STATUS_CONVERGED,
@@ -70,6 +71,10 @@ RESIDUAL_TOLERANCE = 1e-9
 MAX_REFINEMENTS = 3
 """Times the substeps are doubled when the re-simulated end points miss the tolerance."""
 IPOPT_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+MAX_TIGHTENINGS = 3
+"""Times a path constraint violated between nodes is raised and the NLP solved again."""
+TIGHTENING_FACTOR = 2.0
+"""A constraint violated by ``v`` between nodes is raised by this factor times ``v``."""
 
 
 @dataclass(frozen=True)
@@ -187,7 +192,8 @@ def _warm_start(problem: MotionProblem, layout: _Layout, zero: np.ndarray) -> np
             k = int(np.clip(np.searchsorted(plan_ends, t, side="right") - 1, ph.first, ph.last - 1))
             X[a + j] = sim.states_at(k, np.array([t - plan_ends[k]]))[0]
             U[a + j] = np.asarray(segs[k].u, dtype=float) * scale
-    U = np.clip(U, -problem.vmax, problem.vmax)
+    lo, hi = problem.input_bounds()
+    U = np.clip(U, lo, hi)
     U[zero] = 0.0
     X[0] = problem.x0
     return np.concatenate([X.ravel(), U.ravel(), T])
@@ -214,6 +220,8 @@ class MotionNLP:
         intervals: list[int],
         substeps: list[int],
         options: MotionOptions,
+        warm: np.ndarray | None = None,
+        raised: dict[int, float] | None = None,
     ):
         t0 = time.perf_counter()
         self.problem = problem
@@ -299,6 +307,26 @@ class MotionNLP:
             for c in problem.clearances if options.lift_clearance else ():
                 node = int(L.start[c.phase]) + L.N[c.phase] // 2
                 rows(level[c.contact](X[:, node]), c.height, np.inf)
+        # the user's path constraints at every node after the start, the piece of each row the
+        # one largest at the warm start (as in the refinement), raised where the dense check
+        # found them violated between nodes
+        xs = ca.SX.sym("x", n)
+        symbols = {s: xs[i] for i, s in enumerate(system.states)}
+        X_warm = L.unpack(warm)[0] if warm is not None else None
+        for ci, c in enumerate(problem.path_constraints):
+            pieces = [
+                ca.Function(f"q_{ci}_{k}", [xs], [to_casadi(system.substituted(q), symbols)])
+                for k, q in enumerate(c.pieces)
+            ]
+            lower = float(c.lower) + float((raised or {}).get(ci, 0.0))
+            chosen = np.zeros(I, dtype=int)
+            if len(pieces) > 1 and X_warm is not None:
+                values = np.array([np.asarray(q.map(I)(X_warm[1:].T)).ravel() for q in pieces])
+                chosen = np.argmax(values, axis=0)
+            for k, q in enumerate(pieces):
+                nodes = (np.flatnonzero(chosen == k) + 1).tolist()
+                if nodes:
+                    rows(q.map(len(nodes))(X[:, nodes]), lower, np.inf)
         objective = ca.sum1(T) + options.smooth_weight * ca.sumsqr(D)
         self.g = ca.vertcat(*g)
         self.lbg = np.concatenate(lbg)
@@ -322,8 +350,9 @@ class MotionNLP:
         lbx = np.full(L.n_variables, -np.inf)
         ubx = np.full(L.n_variables, np.inf)
         lbx[:n], ubx[:n] = problem.x0, problem.x0
-        lu = np.tile(-problem.vmax, (I + 1, 1))
-        uu = np.tile(problem.vmax, (I + 1, 1))
+        lo, hi = problem.input_bounds()
+        lu = np.tile(lo, (I + 1, 1))
+        uu = np.tile(hi, (I + 1, 1))
         lu[zero], uu[zero] = 0.0, 0.0
         lbx[L.nx : L.nx + L.nu], ubx[L.nx : L.nx + L.nu] = lu.ravel(), uu.ravel()
         lbx[L.nx + L.nu :], ubx[L.nx + L.nu :] = MIN_PHASE_DURATION, MAX_PHASE_DURATION
@@ -405,8 +434,10 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
     )
     iterations, solve_time, build_time = 0, 0.0, 0.0
     result: MotionResult | None = None
-    for _round in range(MAX_REFINEMENTS + 1):
-        nlp = MotionNLP(problem, intervals, substeps, options)
+    raised: dict[int, float] = {}
+    tightenings = 0
+    for _round in range(MAX_REFINEMENTS + MAX_TIGHTENINGS + 1):
+        nlp = MotionNLP(problem, intervals, substeps, options, warm=z, raised=raised)
         build_time += nlp.build_time
         z, status, its, seconds = nlp.solve(z)
         iterations += its
@@ -440,10 +471,24 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
                 **common,
             )
             break
-        check = check_motion(problem, segments, intervals)
+        try:
+            check = check_motion(problem, segments, intervals)
+        except StratoptError as exc:  # an iterate whose re-simulation fails (blows up, stiff)
+            result = MotionResult(
+                STATUS_FAILED,
+                f"IPOPT ended with {status}; re-simulating its motion failed ({exc})",
+                **common,
+            )
+            break
         refinable = _round < MAX_REFINEMENTS and max(substeps) < MAX_SUBSTEPS
         if check.residual > options.residual_tolerance and refinable:
             substeps = [min(2 * s, MAX_SUBSTEPS) for s in substeps]
+            continue
+        if check.path_excess and tightenings < MAX_TIGHTENINGS:
+            for ci, excess in check.path_excess.items():  # violated between nodes: raise it
+                raised[ci] = raised.get(ci, 0.0) + TIGHTENING_FACTOR * excess
+            tightenings += 1
+            info["tightened"] = dict(raised)
             continue
         problems = list(check.violations)
         if check.residual > options.residual_tolerance:

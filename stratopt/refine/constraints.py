@@ -416,7 +416,7 @@ def check_constraints(
                 Violation(name, k, float(starts[k] + tau[b]), float(values[b])) for b in bad
             ]
         if seg.duration > 0:
-            u = [np.full(tau.shape, float(v)) for v in seg.u]
+            u = list(seg.inputs_at(tau).T)  # constant, or a ramp's values at tau
             for c, f in zip(cost, cost_functions, strict=True):
                 integrand = np.broadcast_to(np.asarray(f(*columns, *u)[0], dtype=float), tau.shape)
                 costs[c.name] += float(c.weight) * _trapezoid(integrand, tau)
@@ -425,8 +425,8 @@ def check_constraints(
         label = Bound(name, lo, hi).describe()
         counts[label], minimum[label], found[label] = 0, math.inf, []
         for k, seg in enumerate(segments):
-            u = float(seg.u[j])
-            slack = min(u - lo, hi - u)
+            ends = (float(seg.u[j]), float(seg.final_inputs[j]))  # a ramp's extremes
+            slack = min(min(u - lo, hi - u) for u in ends)
             minimum[label] = min(minimum[label], slack)
             if slack < -CHECK_TOLERANCE:
                 counts[label] += 1

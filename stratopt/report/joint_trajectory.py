@@ -640,10 +640,19 @@ def save_joint_trajectory(path: str | Path, data: Mapping[str, Any]) -> Path:
             f"save_joint_trajectory: {path.name}: the suffix must be one of "
             f"{', '.join(YAML_SUFFIXES + JSON_SUFFIXES)}"
         )
-    check_joint_trajectory(data)
-    text = _yaml_text(data) if suffix in YAML_SUFFIXES else dumps_json(_plain(data))
-    write_text_atomic(path, text)
+    write_text_atomic(
+        path, joint_trajectory_text(data, "yaml" if suffix in YAML_SUFFIXES else "json")
+    )
     return path
+
+
+def joint_trajectory_text(data: Mapping[str, Any], fmt: str) -> str:
+    """The text :func:`save_joint_trajectory` writes, ``fmt`` ``"yaml"`` or ``"json"``, after
+    :func:`check_joint_trajectory`."""
+    if fmt not in ("yaml", "json"):
+        raise StratoptError(f"joint trajectory format {fmt!r}: expected 'yaml' or 'json'")
+    check_joint_trajectory(data)
+    return _yaml_text(data) if fmt == "yaml" else dumps_json(_plain(data))
 
 
 def _plain(data: Any) -> Any:
