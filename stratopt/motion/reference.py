@@ -521,14 +521,17 @@ def solve_reference(
         if start == "motion":
             if motion is None or not motion.segments:
                 continue
-            z0 = _from_motion(
-                problem,
-                nlp.mesh,
-                motion.segments,
-                motion.segments_per_phase,
-                motion.phase_durations,
-                motion.check,
-            )
+            try:
+                z0 = _from_motion(
+                    problem,
+                    nlp.mesh,
+                    motion.segments,
+                    motion.segments_per_phase,
+                    motion.phase_durations,
+                    motion.check,
+                )
+            except NumericalError:  # a failed motion whose re-simulation diverges: no start
+                continue
         elif start == "plan":
             L = nlp.mesh.inputs
             X, U, T = L.unpack(_warm_start(problem, L, nlp.zero))
