@@ -570,6 +570,9 @@ def finish_solve(
         problem_rel = str(Path(run.problem_path).resolve())
     else:
         problem_rel = os.path.relpath(run.problem_path, Path(output_dir).resolve())
+    points = path.points  # one per waypoint of the plan: a timed motion keeps the described
+    if motion is not None and motion.success:
+        points = [p for p in path.points if p.kind == "described"]
     plan = Plan(
         name=run.name,
         problem=problem_rel,
@@ -592,10 +595,10 @@ def finish_solve(
             "step_rule": rule.step_rule,
             "distance_correction": rule.distance_correction,
             "timing": run.timing.mode,
-            "iterations": [len(p.iteration_errors) - 1 for p in path.points],
-            "iteration_errors": [p.iteration_errors for p in path.points],
-            "critical_distance": [p.critical_distance for p in path.points],
-            "rule_branch": [p.rule_branch for p in path.points],
+            "iterations": [len(p.iteration_errors) - 1 for p in points],
+            "iteration_errors": [p.iteration_errors for p in points],
+            "critical_distance": [p.critical_distance for p in points],
+            "rule_branch": [p.rule_branch for p in points],
             "resimulation_gap": gap,
             "switches": _count_switches(segments),
             **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
@@ -1008,13 +1011,19 @@ def write_outputs(
                 plot_limits(tmp / "timing.png", traj, outcome.retiming.limits, plan.name)
             elif timed_motion:
                 plot_limits(tmp / "timing.png", traj, motion_limits, plan.name)
+            if timed_motion:  # the motion's points are the described ones, reached by it
+                desired = [w.state for w in plan.waypoints]
+                reached, kinds = plan.reached, [w.kind for w in plan.waypoints]
+            else:
+                desired, reached = [p.desired for p in pts], [p.reached for p in pts]
+                kinds = [p.kind for p in pts]
             plot_path(
                 tmp / "path.png",
                 outcome.simulation.samples,
                 np.array(plan.x0),
-                [p.desired for p in pts],
-                [p.reached for p in pts],
-                [p.kind for p in pts],
+                desired,
+                reached,
+                kinds,
                 axes,
                 plan.state_names,
                 f"{plan.name}: {plan.status}",
