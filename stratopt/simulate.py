@@ -37,6 +37,10 @@ RESIMULATION_ATOL = 1e-12
 CHECK_TOLERANCE = 1e-7
 """Tolerance on level functions in the hybrid checks."""
 SAMPLES_PER_SEGMENT = 8
+MAX_STEPS_PER_SIMULATION = 1_000_000
+"""Most DOP853 steps of one simulation of a plan (all its segments; one runner): the longest
+committed plan, trailer_far's 5350 segments, takes 11,656 (measured); each step keeps a dense
+output of about a kilobyte, so this bounds the memory too (about 1 GB)."""
 MAX_STEPS_PER_INTEGRATION = 200_000
 """Most DOP853 steps one segment's integration may take: a plan segment of the committed results
 takes at most a few hundred; an iterate whose solution blows up or turns stiff would otherwise
@@ -119,10 +123,25 @@ class Dop853Runner:
     simulation.
     """
 
-    def __init__(self, rtol: float, atol: float) -> None:
+    def __init__(
+        self, rtol: float, atol: float, step_budget: int = MAX_STEPS_PER_SIMULATION
+    ) -> None:
         self.rtol = rtol
         self.atol = atol
         self._solver: _RestartableDOP853 | None = None
+        self.steps = 0
+        """Steps taken by all the integrations of this runner."""
+        self.step_budget = step_budget
+        """Most steps all of them may take (a :class:`NumericalError` beyond)."""
+
+    def count_step(self, context: str) -> None:
+        """Count one step; past :attr:`step_budget` a :class:`NumericalError`."""
+        self.steps += 1
+        if self.steps > self.step_budget:
+            raise NumericalError(
+                f"{context}: more than {self.step_budget} integrator steps in one simulation "
+                "(the plan's solution is stiff or diverging somewhere)"
+            )
 
     def start(
         self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray, t1: float
@@ -176,6 +195,8 @@ def dop853_samples(
     while solver.status == "running":
         check_stop()
         taken = _count_step(taken, context, t0, t1, solver.t)
+        if runner is not None:
+            runner.count_step(context)
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")
@@ -220,6 +241,8 @@ def dop853_end(
     while solver.status == "running":
         check_stop()
         taken = _count_step(taken, context, t0, t1, solver.t)
+        if runner is not None:
+            runner.count_step(context)
         message = solver.step()
         if solver.status == "failed":
             raise NumericalError(f"{context}: {message}")

@@ -1,7 +1,7 @@
 """The minimum-time motion by multiple shooting, solved by IPOPT (CasADi).
 
 Discretisation of :class:`~stratopt.motion.problem.MotionProblem`: phase ``p`` has ``N_p``
-intervals of equal length ``h_p = T_p / N_p`` (``N_p`` even, :func:`intervals_for`), nodes
+intervals of equal length ``h_p = T_p / N_p`` (``N_p`` a multiple of 4, :func:`intervals_for`), nodes
 numbered globally ``i = 0..I``. Decision variables: the node states ``X_i``, the node inputs
 ``U_i`` (the motion's input is linear in time between nodes, so ``u`` is continuous by
 construction) and the durations ``T_p``.
@@ -63,6 +63,20 @@ MAX_STEP = 1e-2
 MAX_SUBSTEPS = 256
 SMOOTH_WEIGHT = 1e-6
 """Weight ``w_s`` of the input changes next to the total time (seconds)."""
+TIME_SCALES = (1.0, 0.5, 0.3, 0.2)
+"""The multistart's warm-start durations, as multiples of the plan's rest-to-rest minimum time
+(the motion's optimum is 0.26 to 0.37 of it on the 50 unicycle comparison goals)."""
+MULTISTART_INTERVALS = 64
+"""A problem whose default discretisation has at most this many intervals is multistarted."""
+FINE_FACTOR = 4
+"""The multistart's second discretisation: this many times the default intervals per phase."""
+MAX_FINE_INTERVALS = 64
+"""Most intervals per phase of the fine discretisation."""
+QUARTERS = 4
+"""Intervals per phase come in multiples of this: a lift phase of the optimal motion accelerates
+and decelerates at the limit in each half (up to the clearance at the middle and back down), so
+its switching times sit at the quarter points (with multiples of 2 the hexapod's motion was
+6.07 % above the reference on every goal measured, with 4 it met it)."""
 MIN_PHASE_DURATION = 1e-6
 """Lower bound of every phase's duration (seconds)."""
 MAX_PHASE_DURATION = 1e4
@@ -84,7 +98,8 @@ class MotionOptions:
     Attributes
     ----------
     intervals : int or None
-        ``N_p`` for every phase (even); None chooses per phase (:func:`intervals_for`).
+        ``N_p`` for every phase (rounded up to a multiple of 4); None chooses per phase
+        (:func:`intervals_for`).
     max_step : float
         Longest RK4 substep at the warm start's durations.
     smooth_weight : float
@@ -93,6 +108,12 @@ class MotionOptions:
         Largest re-simulated end-point error accepted.
     tolerance, max_iterations, max_wall_time
         IPOPT's ``tol``, ``max_iter`` and ``max_wall_time``.
+    expand : bool
+        CasADi's ``expand`` of the NLP into SX (faster iterations, a much slower build: off).
+    lift_clearance : bool
+        Impose the clearance rows (the problem's legs lifted as high as the plan lifts them).
+    multistart, multistart_intervals, time_scales, fine_factor
+        The multistart of :func:`solve_motion`.
     """
 
     intervals: int | None = None
@@ -104,12 +125,17 @@ class MotionOptions:
     max_wall_time: float = 600.0
     expand: bool = False
     lift_clearance: bool = True
+    multistart: bool = True
+    multistart_intervals: int = MULTISTART_INTERVALS
+    time_scales: tuple[float, ...] = TIME_SCALES
+    fine_factor: int = FINE_FACTOR
 
 
 def intervals_for(segment_count: int) -> int:
-    """``N_p``: :data:`INTERVALS_PER_SEGMENT` per plan segment, clipped, rounded up to even."""
+    """``N_p``: :data:`INTERVALS_PER_SEGMENT` per plan segment, clipped, rounded up to a multiple
+    of :data:`QUARTERS`."""
     n = min(max(INTERVALS_PER_SEGMENT * segment_count, MIN_INTERVALS), MAX_INTERVALS)
-    return n + (n % 2)
+    return n + (-n) % QUARTERS
 
 
 def _dynamics(problem: MotionProblem, stratum: str) -> ca.Function:
@@ -175,8 +201,11 @@ def _forced_zero(problem: MotionProblem, layout: _Layout) -> np.ndarray:
     return zero
 
 
-def _warm_start(problem: MotionProblem, layout: _Layout, zero: np.ndarray) -> np.ndarray:
-    """``z`` from the plan (module docstring)."""
+def _warm_start(
+    problem: MotionProblem, layout: _Layout, zero: np.ndarray, scale: float = 1.0
+) -> np.ndarray:
+    """``z`` from the plan (module docstring), each phase's duration ``scale`` times the plan's
+    rest-to-rest minimum time (the inputs scaled to it, within their bounds)."""
     segs = problem.segments
     sim = HybridSimulator(problem.system).run(problem.x0, segs, check=False, samples_per_segment=2)
     plan_ends = np.asarray(sim.times, dtype=float)
@@ -184,7 +213,7 @@ def _warm_start(problem: MotionProblem, layout: _Layout, zero: np.ndarray) -> np
     U = np.zeros((layout.I + 1, layout.m))
     T = np.empty(problem.n_phases)
     for p, ph in enumerate(problem.phases):
-        T[p] = max(_rest_to_rest(problem, segs[ph.first : ph.last]), MIN_PHASE_DURATION)
+        T[p] = max(scale * _rest_to_rest(problem, segs[ph.first : ph.last]), MIN_PHASE_DURATION)
         scale = ph.plan_duration / T[p] if T[p] > 0 else 0.0
         N, a = layout.N[p], layout.start[p]
         times = np.linspace(plan_ends[ph.first], plan_ends[ph.last], N + 1)
@@ -412,36 +441,92 @@ def _substeps(durations: np.ndarray, intervals: list[int], max_step: float) -> l
 def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -> MotionResult:
     """The minimum-time motion of ``problem`` (module docstring); never raises for a solver failure.
 
+    The first start is the plan at the default intervals (:func:`intervals_for`) and durations
+    (the rest-to-rest minimum time). The problem is not convex, and IPOPT from one start can end
+    in a longer local optimum (a parking manoeuvre with another order of moves); so a problem
+    whose default discretisation has at most ``options.multistart_intervals`` intervals is also
+    solved from the plan with the durations scaled by ``options.time_scales`` and with
+    ``options.fine_factor`` times the intervals (one NLP built per discretisation, solved from
+    each start), and the shortest verified motion is returned.
+
     Returns
     -------
     MotionResult
         ``converged`` when IPOPT converged, the re-simulated end points are within
-        ``options.residual_tolerance`` and the independent check finds no violation.
+        ``options.residual_tolerance`` and the independent check finds no violation;
+        ``info["starts"]`` lists every start's ``(intervals per phase, time scale, duration or
+        status)``.
     """
     options = options or MotionOptions()
     t0 = time.perf_counter()
     counts = [ph.last - ph.first for ph in problem.phases]
-    intervals = [
-        options.intervals + options.intervals % 2 if options.intervals else intervals_for(c)
-        for c in counts
-    ]
+    if options.intervals:
+        base = [options.intervals + (-options.intervals) % QUARTERS for _ in counts]
+    else:
+        base = [intervals_for(c) for c in counts]
+    grids = [base]
+    scales: tuple[float, ...] = (1.0,)
+    if options.multistart and sum(base) <= options.multistart_intervals:
+        scales = tuple(options.time_scales)
+        fine = [min(options.fine_factor * n, MAX_FINE_INTERVALS) for n in base]
+        if fine != base:
+            grids.append(fine)
+    best: MotionResult | None = None
+    first: MotionResult | None = None
+    starts = []
+    totals = {"iterations": 0, "solve_time": 0.0, "build_time": 0.0}
+    for intervals in grids:
+        cache: dict[tuple, MotionNLP] = {}
+        for scale in scales:
+            result = _solve_start(problem, intervals, scale, options, cache, totals)
+            first = first or result
+            starts.append(
+                (max(intervals), scale, result.duration if result.success else result.status)
+            )
+            if result.success and (best is None or result.duration < best.duration):
+                best = result
+    result = best or first
+    if result is None:  # unreachable: there is always one start
+        raise RuntimeError("solve_motion: no start was solved")
+    result.info["starts"] = starts
+    result.iterations = totals["iterations"]
+    result.solve_time = totals["solve_time"]
+    result.build_time = totals["build_time"]
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def _solve_start(
+    problem: MotionProblem,
+    intervals: list[int],
+    scale: float,
+    options: MotionOptions,
+    cache: dict[tuple, MotionNLP],
+    totals: dict[str, float],
+) -> MotionResult:
+    """One start: the plan's warm start with durations scaled by ``scale``, solved, re-simulated,
+    with the substeps doubled while RK4 misses the tolerance and path constraints raised while
+    they are violated between nodes. NLPs are kept in ``cache`` by their structure."""
     layout = _Layout(problem, intervals)
     zero = _forced_zero(problem, layout)
-    z = _warm_start(problem, layout, zero)
+    z = _warm_start(problem, layout, zero, scale)
     plan_durations = np.array([ph.plan_duration for ph in problem.phases])
     substeps = _substeps(
-        np.minimum(layout.unpack(z)[2], plan_durations), intervals, options.max_step
+        np.minimum(layout.unpack(z)[2] / scale, plan_durations), intervals, options.max_step
     )
-    iterations, solve_time, build_time = 0, 0.0, 0.0
-    result: MotionResult | None = None
+    iterations = 0
     raised: dict[int, float] = {}
     tightenings = 0
     for _round in range(MAX_REFINEMENTS + MAX_TIGHTENINGS + 1):
-        nlp = MotionNLP(problem, intervals, substeps, options, warm=z, raised=raised)
-        build_time += nlp.build_time
+        key = (tuple(substeps), tuple(sorted(raised.items())))
+        if key not in cache:
+            cache[key] = MotionNLP(problem, intervals, substeps, options, warm=z, raised=raised)
+            totals["build_time"] += cache[key].build_time
+        nlp = cache[key]
         z, status, its, seconds = nlp.solve(z)
         iterations += its
-        solve_time += seconds
+        totals["iterations"] += its
+        totals["solve_time"] += seconds
         segments = nlp.segments(z)
         T = layout.unpack(z)[2]
         info = {
@@ -450,6 +535,7 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
             "variables": int(layout.n_variables),
             "constraints": int(nlp.n_constraints),
             "rounds": _round + 1,
+            "time_scale": scale,
             "residual_tolerance": options.residual_tolerance,
         }
         common = {
@@ -459,27 +545,23 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
             "phase_durations": [float(v) for v in T],
             "ipopt_status": status,
             "iterations": iterations,
-            "solve_time": solve_time,
-            "build_time": build_time,
             "method": "shooting",
             "info": info,
         }
         if status not in IPOPT_SUCCESS or not np.all(np.isfinite(z)):
-            result = MotionResult(
+            return MotionResult(
                 STATUS_FAILED,
                 f"IPOPT did not converge ({status}, {iterations} iterations)",
                 **common,
             )
-            break
         try:
             check = check_motion(problem, segments, intervals)
         except StratoptError as exc:  # an iterate whose re-simulation fails (blows up, stiff)
-            result = MotionResult(
+            return MotionResult(
                 STATUS_FAILED,
                 f"IPOPT ended with {status}; re-simulating its motion failed ({exc})",
                 **common,
             )
-            break
         refinable = _round < MAX_REFINEMENTS and max(substeps) < MAX_SUBSTEPS
         if check.residual > options.residual_tolerance and refinable:
             substeps = [min(2 * s, MAX_SUBSTEPS) for s in substeps]
@@ -488,8 +570,9 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
             for ci, excess in check.path_excess.items():  # violated between nodes: raise it
                 raised[ci] = raised.get(ci, 0.0) + TIGHTENING_FACTOR * excess
             tightenings += 1
-            info["tightened"] = dict(raised)
             continue
+        if raised:
+            info["tightened"] = dict(raised)
         problems = list(check.violations)
         if check.residual > options.residual_tolerance:
             problems.insert(
@@ -498,17 +581,12 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
                 f"{options.residual_tolerance:g}",
             )
         if problems:
-            result = MotionResult(STATUS_FAILED, "; ".join(problems), check=check, **common)
-        else:
-            result = MotionResult(
-                STATUS_CONVERGED,
-                f"IPOPT {status} in {iterations} iterations; minimum time {np.sum(T):.6g} s, "
-                f"re-simulated end-point error {check.residual:.3g}",
-                check=check,
-                **common,
-            )
-        break
-    if result is None:  # unreachable: the last round always sets it
-        raise RuntimeError("solve_motion: no round produced a result")
-    result.wall_time = time.perf_counter() - t0
-    return result
+            return MotionResult(STATUS_FAILED, "; ".join(problems), check=check, **common)
+        return MotionResult(
+            STATUS_CONVERGED,
+            f"IPOPT {status} in {iterations} iterations; minimum time {np.sum(T):.6g} s, "
+            f"re-simulated end-point error {check.residual:.3g}",
+            check=check,
+            **common,
+        )
+    raise RuntimeError("solve_motion: no round produced a result")  # the last round returns
