@@ -199,3 +199,18 @@ def test_an_export_without_a_rate_is_refused(tmp_path):
     )
     assert done.returncode != 0 and "--export needs --rate" in done.stdout + done.stderr
     assert "Traceback" not in done.stderr and not (tmp_path / "o").exists()
+
+
+def test_a_timed_motion_is_not_retimed_or_refined_as_a_plan():
+    """TOPPRA and the refinement take constant-input segments; a motion's ramps are refused."""
+    from stratopt.refine import refine
+    from stratopt.refine.options import RefineInputError
+    from stratopt.timing import TimingError
+
+    planner = _planner("unicycle")
+    timed = planner.plan(_goal("unicycle", 14)).retime()
+    assert timed.motion.success
+    with pytest.raises(TimingError, match="already a timed motion"):
+        retime(timed.segments, planner.system, Limits({"v": 0.5, "w": 1.0}), "time_optimal")
+    with pytest.raises(RefineInputError, match="is a ramp"):
+        refine(timed.segments, planner.system, timed.x0, timed.plan.waypoints)

@@ -262,6 +262,11 @@ def validate_request(
             )
         if not np.all(np.isfinite(np.asarray(seg.u, dtype=float))):
             raise RefineInputError(f"refine: segments[{k}].u contains NaN or infinite values")
+        if seg.is_ramp:
+            raise RefineInputError(
+                f"refine: segments[{k}] is a ramp (a timed motion); the refinement takes a plan "
+                "of constant-input segments"
+            )
     described = [w for w in waypoints if w.kind == "described"]
     if not described:
         raise RefineInputError("refine: no described waypoint to meet")

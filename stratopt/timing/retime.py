@@ -449,6 +449,12 @@ def retime(
     """
     if mode not in MODES:
         raise TimingError(f"timing mode {mode!r}: expected one of {', '.join(MODES)}")
+    ramps = [i for i, s in enumerate(segments) if s.is_ramp]
+    if ramps:
+        raise TimingError(
+            f"segment {ramps[0]} is a ramp: the plan is already a timed motion (the minimum-time "
+            "motion, or an executed retiming); retiming runs on a plan of constant-input segments"
+        )
     if mode != "duration" and (duration is not None or waypoint_durations is not None):
         raise TimingError(f"mode {mode!r} takes no duration; use mode 'duration'")
     if mode == "duration" and (duration is None) == (waypoint_durations is None):
