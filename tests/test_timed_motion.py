@@ -214,3 +214,22 @@ def test_a_timed_motion_is_not_retimed_or_refined_as_a_plan():
         retime(timed.segments, planner.system, Limits({"v": 0.5, "w": 1.0}), "time_optimal")
     with pytest.raises(RefineInputError, match="is a ramp"):
         refine(timed.segments, planner.system, timed.x0, timed.plan.waypoints)
+
+
+def test_the_time_objective_is_the_minimum_time_motion_on_the_hexapod():
+    """``refine: {objective: time}`` at the default options converges on the hexapod: it is the
+    minimum-time motion (its ramps the plan), not the rest-to-rest refinement that ended in
+    Maximum_Iterations_Exceeded at intervals_per_segment 2."""
+    problem = stratopt.load_problem(PROBLEMS / "hexapod.yaml")
+    planner = stratopt.Planner(
+        problem,
+        start=CASES["hexapod"][0],
+        planner={"order": 2, "tolerance": 1e-9},
+        gait={"lift_height": 0.05, "lift_duration": 0.1, "avoid_strata": ["S0"]},
+        refine={"objective": "time"},
+    )
+    plan = planner.plan(_goal("hexapod", 33))
+    assert plan.status == "converged", plan.message
+    assert plan.motion is not None and plan.motion.success and plan.timing is None
+    assert all(s.is_ramp for s in plan.segments) and plan.max_error <= EXACT
+    assert "refine" not in plan.plan.info  # the motion is the time objective's solution
