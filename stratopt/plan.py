@@ -26,7 +26,7 @@ import numpy as np
 
 from stratopt.errors import StratoptError
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
-from stratopt.io import complete_interrupted_commit
+from stratopt.io import check_readable
 
 SCHEMA_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
@@ -41,6 +41,11 @@ MAX_PLAN_SEGMENT_DURATION = 1e4
 re-simulation."""
 MAX_PLAN_INPUT = 1e6
 """Largest input magnitude of a plan file (the committed plans stay under 6)."""
+MAX_PLAN_INPUT_INTEGRAL = 1e4
+"""Largest ``sum_k T_k max_j |u_kj|`` of a plan file (``u_end`` included): how far its inputs
+drive the states, which bounds the re-simulation's work before it starts (DOP853 at rtol 1e-12
+takes steps of a few hundredths of that measure). The committed plans stay under 673
+(trailer_far); a segment of 1e4 s at inputs 1e6 would integrate for minutes."""
 
 
 @dataclass(frozen=True)
@@ -242,6 +247,16 @@ class Plan:
                     )
                 u_end = tuple(u_end)
             segments.append(Segment(stratum, duration, tuple(u), str(label), u_end))
+        integral = math.fsum(
+            seg.duration * max((abs(v) for v in (*seg.u, *(seg.u_end or ()))), default=0.0)
+            for seg in segments
+        )
+        if integral > MAX_PLAN_INPUT_INTEGRAL:
+            raise StratoptError(
+                f"{source}: segments: the input integral sum_k T_k max_j |u_kj| = {integral:.3g} "
+                f"exceeds the limit of {MAX_PLAN_INPUT_INTEGRAL:g} (the committed plans stay "
+                "under 673); its re-simulation would take unbounded work"
+            )
         x0 = check.vector(check.get(root, "x0", ""), "x0", n)
         raw_waypoints = check.sequence(check.get(root, "waypoints", ""), "waypoints")
         waypoints = []
@@ -294,11 +309,12 @@ class Plan:
     @classmethod
     def load(cls, path: Path) -> Plan:
         """Read and check a plan.json (at most :data:`stratopt.inputs.MAX_JSON_BYTES`; JSON's
-        ``NaN`` and ``Infinity`` are refused). A results directory that holds the journal of an
-        interrupted commit is completed first (:func:`stratopt.io.complete_interrupted_commit`),
-        so the plan read is never one of a half-installed set."""
+        ``NaN`` and ``Infinity`` are refused). Reading changes nothing: a plan that the journal
+        of an unfinished commit in its folder replaces or removes is refused, naming the way out
+        (:func:`stratopt.io.check_readable`); only a command that writes the folder completes
+        the commit, so the plan read is never one of a half-installed set."""
         path = Path(path)
-        complete_interrupted_commit(path.parent)
+        check_readable(path)
         try:
             text = read_input_text(path, MAX_JSON_BYTES, "plan file (plan.json)")
         except InputFileError as exc:
