@@ -110,7 +110,8 @@ ForceOption = Annotated[
     typer.Option(
         "--force",
         help="Write into a non-empty output directory that holds no stratopt results (no "
-        ".stratopt-results marker); its other files are kept.",
+        ".stratopt-results marker; its other files are kept), or over a regular file stratopt did "
+        "not write (never over an input of the run, a folder, a symlink or a device).",
     ),
 ]
 MaxTimeOption = Annotated[
@@ -573,7 +574,12 @@ def solve(
     from stratopt.config import load_run
     from stratopt.config.kind import is_relocation_run
     from stratopt.examples import resolve
-    from stratopt.io import check_output_claim, protect_inputs, write_text_atomic
+    from stratopt.io import (
+        check_file_claim,
+        check_output_claim,
+        protect_inputs,
+        write_guarded_text,
+    )
     from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
@@ -607,10 +613,13 @@ def solve(
         )
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     protect_inputs(*configs, *(r.problem_path for r in runs))
+    names = _solve_output_names(outputs)
     for run in runs:  # refused before any run, not after the solve
-        check_output_claim(_solve_directory(run, output))
+        check_output_claim(_solve_directory(run, output), names=names)
     if output is not None:
-        check_output_claim(output)
+        check_output_claim(output, names=names)
+    if summary is not None:  # never an input, a device or a file stratopt did not write
+        check_file_claim(summary)
     _check_outputs(
         [_solve_directory(run, output) for run in runs],
         [Path(output)] if output is not None else [],
@@ -670,7 +679,7 @@ def solve(
                     inv.warn(f"{outcome.plan.name}: {outcome.constraints.message()}")
                     constrained.append(outcome.plan.name)
     if summary is not None and outcomes:
-        write_text_atomic(summary, summary_table(outcomes))
+        write_guarded_text(summary, summary_table(outcomes))
         inv.output(summary)
         inv.say(f"wrote {summary}", markup=False)
     inv.summary["runs"] = records
@@ -693,6 +702,37 @@ def solve(
             f"--allow-violations to accept the timing, or use timing.mode time_optimal or "
             f"duration to meet the limits"
         )
+
+
+SOLVE_PLAN_NAMES = (
+    "plan.json",
+    "trajectory.csv",
+    "sampled_trajectory.csv",
+    "sampled_trajectory.npz",
+    "sampled_trajectory.json",
+    "joint_trajectory.yaml",
+    "joint_trajectory.json",
+    "timed_trajectory.csv",
+    "timing.json",
+)
+"""Files a solve may write with --outputs plan (checked before the run: a same-named file that
+stratopt did not write is refused without --force)."""
+SOLVE_REPORT_NAMES = ("path.png", "gait.png", "timing.png", "report.md", "report.html")
+"""Files a solve may add with --outputs report."""
+SOLVE_ALL_NAMES = ("animation.gif",)
+"""Files a solve may add with --outputs all."""
+
+
+def _solve_output_names(outputs: str) -> tuple[str, ...]:
+    """The files a solve may write at the ``--outputs`` level (a superset: checked up front)."""
+    from stratopt.pipeline import OUTPUT_ALL, OUTPUT_PLAN
+
+    names = SOLVE_PLAN_NAMES
+    if outputs != OUTPUT_PLAN:
+        names += SOLVE_REPORT_NAMES
+    if outputs == OUTPUT_ALL:
+        names += SOLVE_ALL_NAMES
+    return names
 
 
 def _solve_directory(run, output: Path | None) -> Path:
@@ -1366,6 +1406,7 @@ def animate(
     fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 10,
     frames: Annotated[int, typer.Option("--frames", help="Number of frames.")] = 80,
     problem: ProblemOption = None,
+    force: ForceOption = False,
     quiet: QuietOption = False,
     json_output: JsonOption = False,
 ) -> None:
@@ -1374,6 +1415,7 @@ def animate(
     The robot is drawn from above when its problem has a drawing: section (legs on the ground
     solid, lifted dashed); otherwise the reference point moves along its path.
     """
+    from stratopt.io import check_file_claim, guarded_file, protect_inputs
     from stratopt.report.animate import MAX_FPS, MAX_FRAMES, animate_run
     from stratopt.report.progress import step_done, step_started
     from stratopt.simulate import HybridSimulator
@@ -1386,15 +1428,20 @@ def animate(
     target = Path(output) if output else plan_file.parent / "animation.gif"
     if target.suffix.lower() != ".gif":
         raise StratoptError(f"--output {target}: expected a .gif file")
-    plan, _, spec, system, model = _load_plan_and_system(plan_file, problem)
+    protect_inputs(plan_file, *([problem] if problem is not None else []))
+    check_file_claim(target)  # before the work; again when the file is moved into place
+    plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
+    if problem_path is not None:
+        protect_inputs(problem_path)
+        check_file_claim(target)
     if not plan.segments:
         raise StratoptError(f"{plan_file}: the plan has no segments to animate")
     _check_outputs([target.parent])
-    with inv.progress() as progress:
+    with inv.progress() as progress, guarded_file(target) as staged:
         step_started(progress, "animation")
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
         info = animate_run(
-            target,
+            staged,
             sim.times,
             sim.samples,
             [s.stratum for s in plan.segments],
@@ -1407,6 +1454,7 @@ def animate(
             fps=fps,
         )
         step_done(progress, "animation")
+    info = dataclasses.replace(info, path=target)
     inv.output(info.path)
     inv.summary.update(
         {

@@ -26,7 +26,7 @@ import numpy as np
 
 from stratopt.errors import StratoptError
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
-from stratopt.io import complete_interrupted_commit
+from stratopt.io import check_readable
 
 SCHEMA_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
@@ -309,11 +309,12 @@ class Plan:
     @classmethod
     def load(cls, path: Path) -> Plan:
         """Read and check a plan.json (at most :data:`stratopt.inputs.MAX_JSON_BYTES`; JSON's
-        ``NaN`` and ``Infinity`` are refused). A results directory that holds the journal of an
-        interrupted commit is completed first (:func:`stratopt.io.complete_interrupted_commit`),
-        so the plan read is never one of a half-installed set."""
+        ``NaN`` and ``Infinity`` are refused). Reading changes nothing: a plan that the journal
+        of an unfinished commit in its folder replaces or removes is refused, naming the way out
+        (:func:`stratopt.io.check_readable`); only a command that writes the folder completes
+        the commit, so the plan read is never one of a half-installed set."""
         path = Path(path)
-        complete_interrupted_commit(path.parent)
+        check_readable(path)
         try:
             text = read_input_text(path, MAX_JSON_BYTES, "plan file (plan.json)")
         except InputFileError as exc:

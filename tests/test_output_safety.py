@@ -343,17 +343,21 @@ def test_a_write_killed_at_any_stage_leaves_old_or_new_and_recovers(tmp_path, fa
 
 
 @pytest.mark.parametrize("fault", ["journal", "install-2", "installed", "removed"])
-def test_a_reader_completes_an_interrupted_commit_before_reading(tmp_path, fault):
-    """Between a commit's journal and its deletion the directory mixes old and new files; a
-    reader (here :meth:`stratopt.plan.Plan.load`, what simulate, retime and animate use) rolls
-    the commit forward first, so the plan it reads belongs to the complete new set."""
+def test_a_reader_refuses_an_interrupted_commit_and_the_next_writer_completes_it(tmp_path, fault):
+    """Between a commit's journal and its deletion the directory mixes old and new files. A
+    reader (here :meth:`stratopt.plan.Plan.load`, what simulate, retime and animate use) changes
+    nothing (issue 26, item 5: reading commands never rename or delete): it refuses the plan the
+    journal replaces, naming the way out; the next writer of the folder completes the commit."""
     target = tmp_path / "out"
     write_set(target, "old")
     (target / "user.txt").write_text("user file\n")
     assert killed_write(target, "new", fault) == -signal.SIGKILL
     assert (target / JOURNAL_NAME).is_file()
-    with pytest.raises(StratoptError, match="invalid JSON"):  # the fake plan is text, not JSON
+    before = sorted(p.name for p in target.iterdir())
+    with pytest.raises(StratoptError, match="unfinished stratopt commit"):
         Plan.load(target / "plan.json")
+    assert (target / JOURNAL_NAME).is_file() and sorted(p.name for p in target.iterdir()) == before
+    assert complete_interrupted_commit(target) is True  # what every writer of the folder does
     assert not (target / JOURNAL_NAME).exists()
     assert result_set(target) == "new" and not (target / "old-only.txt").exists()
     assert (target / "user.txt").read_text() == "user file\n" and leftovers(target) == []
