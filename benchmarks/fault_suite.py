@@ -17,9 +17,9 @@ whose *new* result set differs (the same config with another goal), and kills it
 then runs the command again. Columns of the table: ``after kill`` is what the target holds right
 after the kill (``old``, ``new``, ``plan``: the new plan files alone, which a solve commits
 before its figures and report, ``journal``: a committed journal that the next run completes,
-``absent`` for a target that did not exist, anything else is a failure), ``after a read`` what
-it holds after ``stratopt simulate`` read its plan, for a journal (the reader completes the commit
-first, so it must be a complete set), ``next run`` what it
+``absent`` for a target that did not exist, anything else is a failure), ``after a read``, for a
+journal, what ``stratopt simulate`` of its plan did (it must be ``refused``: exit 2 and the
+folder unchanged, since a reader never completes a commit), ``next run`` what it
 holds after the next run (must be ``new``), ``leftovers`` the staging, trash and journal files
 left beside or in the target after the next run (must be 0), ``user files`` whether the user's
 files were intact after the kill and after the next run. A retime group does the same for
@@ -188,10 +188,12 @@ def kill_case(
     after = classify(target, sets, volatile)
     read = "-"
     if after == "journal" and "plan.json" in sets["new"]:
-        # a reader of the plan completes the interrupted commit before it reads (a retime into
-        # another directory writes no plan there: no stratopt command reads that set)
+        # a reader changes nothing (issue 26): simulate refuses a plan an unfinished commit
+        # replaces (exit 2) and leaves the folder as the kill left it, for the next writer
+        before = digest(target)
         code = run(stratopt("simulate", str(target / "plan.json")), env)
-        read = classify(target, sets, volatile) if code == 0 else f"exit {code}"
+        unchanged = digest(target) == before
+        read = "refused" if code == 2 and unchanged else f"exit {code}, changed: {not unchanged}"
     fresh = group.startswith("fresh")  # no user files: the target did not exist
     intact = fresh or users_intact(target)
     t0 = time.perf_counter()
@@ -202,7 +204,7 @@ def kill_case(
     intact = intact and (fresh or users_intact(target))
     if expect_input is not None:
         intact = intact and expect_input[0].read_bytes() == expect_input[1]
-    read_ok = read == "-" or read in COMPLETE
+    read_ok = read in ("-", "refused")
     ok = after in allowed and read_ok and nxt == "new" and left == 0 and intact
     return Case(group, signal.Signals(signum).name, when, after, read, nxt, left, intact, ok)
 
