@@ -18,8 +18,9 @@ then runs the command again. Columns of the table: ``after kill`` is what the ta
 after the kill (``old``, ``new``, ``plan``: the new plan files alone, which a solve commits
 before its figures and report, ``journal``: a committed journal that the next run completes,
 ``absent`` for a target that did not exist, anything else is a failure), ``after a read``, for a
-journal, what ``stratopt simulate`` of its plan did (it must be ``refused``: exit 2 and the
-folder unchanged, since a reader never completes a commit), ``next run`` what it
+journal, what ``stratopt simulate`` of its plan did (``refused``: exit 2, for a plan the journal
+replaces, or ``read``: exit 0, for one it does not; the folder unchanged either way, since a
+reader never completes a commit), ``next run`` what it
 holds after the next run (must be ``new``), ``leftovers`` the staging, trash and journal files
 left beside or in the target after the next run (must be 0), ``user files`` whether the user's
 files were intact after the kill and after the next run. A retime group does the same for
@@ -193,7 +194,10 @@ def kill_case(
         before = digest(target)
         code = run(stratopt("simulate", str(target / "plan.json")), env)
         unchanged = digest(target) == before
-        read = "refused" if code == 2 and unchanged else f"exit {code}, changed: {not unchanged}"
+        # exit 2 when the journal replaces the plan; exit 0 when it does not (a retime into the
+        # plan's folder installs the timing files only): either way nothing changed
+        ok_read = code in (0, 2) and unchanged
+        read = ("refused" if code == 2 else "read") if ok_read else f"exit {code}, changed"
     fresh = group.startswith("fresh")  # no user files: the target did not exist
     intact = fresh or users_intact(target)
     t0 = time.perf_counter()
@@ -204,7 +208,7 @@ def kill_case(
     intact = intact and (fresh or users_intact(target))
     if expect_input is not None:
         intact = intact and expect_input[0].read_bytes() == expect_input[1]
-    read_ok = read in ("-", "refused")
+    read_ok = read in ("-", "refused", "read")
     ok = after in allowed and read_ok and nxt == "new" and left == 0 and intact
     return Case(group, signal.Signals(signum).name, when, after, read, nxt, left, intact, ok)
 

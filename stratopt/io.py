@@ -951,12 +951,22 @@ def check_output_claim(
     try:
         _lock(fd, target)
         journal = _read_journal(real)
+        pending: set[str] = set()
         if journal is not None:
             _verify_journal(real, journal)
+            # a verified journal's entries are stratopt's: the new one already installed, or
+            # the old one it replaces (this command's writer completes the commit first)
+            for item in journal["install"]:
+                dst = real / item["name"]
+                if os.path.lexists(dst) and digest(dst) in (item["sha256"], item["replaces"]):
+                    pending.add(item["name"])
+            for name, recorded in journal["remove"].items():  # stale own entries it removes
+                if os.path.lexists(real / name) and digest(real / name) == recorded:
+                    pending.add(name)
         cache: dict[str, Any] = {}
         present = [n for n in dict.fromkeys(names) if _plain_name(n) and os.path.lexists(real / n)]
         for name in present:
-            owned = {name} if _owned(real, name, marker, cache) else set()
+            owned = {name} if name in pending or _owned(real, name, marker, cache) else set()
             _refuse_foreign(target, real, [name], owned, force, _foreign_reason(marker, name))
     finally:
         os.close(fd)  # releases the probe lock

@@ -428,3 +428,43 @@ def test_without_file_attributes_the_folder_records_the_single_file(tmp_path, mo
     assert target.read_text() == "the user's edit\n"
     with pytest.raises(OutputRefusedError, match="no stratopt results"):
         io.check_output_claim(tmp_path)
+
+
+@pytest.mark.parametrize("stage", ["install-1", "installed"])
+def test_the_next_solve_completes_a_run_killed_while_installing(tmp_path, stage):
+    """A solve killed between the renames of its commit (the fault suite's install-1 and
+    installed cases, user files beside the results) leaves a journal; a read changes nothing and
+    the next solve completes the commit: the entries the journal installs are stratopt's, not
+    foreign files of the same name."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    assert cli("solve", CONFIG, "-o", out, "-q").exit_code == EXIT_OK
+    (out / "thesis.tex").write_bytes(THESIS)
+    (out / "sub").mkdir()
+    (out / "sub" / "notes.txt").write_bytes(NOTES)
+    other = tmp_path / "new.yaml"
+    other.write_text(
+        CONFIG.read_text()
+        .replace("{x: 0, y: 1, th: 0}", "{x: 0.1, y: 1, th: 0}")
+        .replace("../problems/unicycle.yaml", str(PROBLEM))
+    )
+    env = {**os.environ, "STRATOPT_FAULT_INJECT": stage}
+    killed = subprocess.run(
+        [sys.executable, "-m", "stratopt", "solve", str(other), "-o", str(out), "-q"],
+        env=env,
+        capture_output=True,
+        timeout=300,
+        check=False,
+    )
+    assert killed.returncode != 0 and (out / JOURNAL_NAME).exists()
+    before = {p.name: digest(p) for p in out.iterdir()}
+    assert cli("simulate", out / "plan.json").exit_code == EXIT_BAD_INPUT
+    assert {p.name: digest(p) for p in out.iterdir()} == before  # the reader changed nothing
+    again = cli("solve", other, "-o", out, "-q")
+    assert again.exit_code == EXIT_OK, again.output
+    assert not (out / JOURNAL_NAME).exists()
+    assert (out / "thesis.tex").read_bytes() == THESIS
+    assert (out / "sub" / "notes.txt").read_bytes() == NOTES
+    assert Plan.load(out / "plan.json").waypoints[-1].state[0] == pytest.approx(0.1)
