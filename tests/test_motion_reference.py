@@ -15,10 +15,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stratopt.compare.runner import sample_goals
+from stratopt.compare.runner import comparison_constraints, sample_goals
 from stratopt.config import load_run
 from stratopt.motion import MotionOptions, motion_problem, solve_motion
-from stratopt.motion.reference import ReferenceOptions, solve_reference
+from stratopt.motion.reference import STARTS, ReferenceOptions, solve_reference
+from stratopt.motion.result import check_motion
 from stratopt.pipeline import build_planner, build_system, problem_limits
 from stratopt.plan import PlanWaypoint
 
@@ -32,23 +33,17 @@ RESIDUAL = 1e-9
 RADIUS = 0.15
 """Half width of the seeded goals around the config's first waypoint."""
 
-# (config, seed, shooting N = collocation N on the same mesh, denser collocation N)
-CAR_UNBOUNDED = (
-    "the motion problem has no state bounds: the car's minimum time turns the steering angle "
-    "towards pi/2 (tan(phi) unbounded), and the shooting ends in Restoration_Failed or a motion "
-    "whose re-simulation diverges (5 of 5 seeded goals at radius 0.1); with |phi| <= 1.2 at the "
-    "nodes it converged on 9 of the first 10 comparison goals"
-)
+PATH_TOLERANCE = 1e-9
+"""A path constraint's dense minimum (``g - lower``) may go this far below 0."""
+DENSE_SAMPLES = 50
+"""Samples per segment of the dense re-simulation the path constraints are measured on."""
+
+# (config, seed, shooting N = collocation N on the same mesh, denser collocation N); the car's
+# comparison config bounds its steering angle, |phi| <= 1.2 (without it the minimum time turns
+# phi towards pi/2, where tan(phi) is unbounded, and the shooting fails)
 CASES = [
     pytest.param("unicycle", 11, 64, 128, id="unicycle"),
-    pytest.param(
-        "kinematic_car",
-        12,
-        32,
-        64,
-        id="kinematic_car",
-        marks=pytest.mark.xfail(run=False, reason=CAR_UNBOUNDED),
-    ),
+    pytest.param("kinematic_car", 12, 64, 128, id="kinematic_car"),
     pytest.param("hexapod", 13, 16, 32, id="hexapod"),
 ]
 
@@ -66,26 +61,45 @@ def _problem(config: str, seed: int):
     )
     plan = list(res.segments)
     waypoints = [PlanWaypoint(list(goal), None, "described", 0, len(plan))]
-    return motion_problem(system, plan, x0, waypoints, problem_limits(run))
+    constraints = comparison_constraints(run, system)
+    return motion_problem(
+        system,
+        plan,
+        x0,
+        waypoints,
+        problem_limits(run),
+        path_constraints=constraints.path_constraints(system),
+        input_bounds=constraints.input_limits(system.input_names) or None,
+    )
 
 
 @pytest.mark.parametrize(("config", "seed", "same", "dense"), CASES)
 def test_reference_agrees_with_shooting(config, seed, same, dense):
     problem = _problem(config, seed)
-    shooting = solve_motion(problem, MotionOptions(intervals=same))
+    shooting = solve_motion(problem, MotionOptions(intervals=same, multistart=False))
     assert shooting.success, shooting.message
     # the same input mesh: two integrators, one optimum
     on_mesh = solve_reference(problem, ReferenceOptions(intervals=same), motion=shooting)
     assert on_mesh.success, on_mesh.message
     assert on_mesh.method == "collocation"
     assert on_mesh.segments_per_phase == shooting.segments_per_phase
-    assert on_mesh.duration == pytest.approx(shooting.duration, rel=SAME_MESH_RTOL)
+    if problem.path_constraints:
+        # the shooting holds them at its nodes, raised where violated in between; the
+        # collocation at its nodes and midpoints, raised less: shorter, by little
+        assert on_mesh.duration <= shooting.duration * (1 + SAME_MESH_RTOL)
+        assert on_mesh.duration == pytest.approx(shooting.duration, rel=DENSE_RTOL)
+    else:
+        assert on_mesh.duration == pytest.approx(shooting.duration, rel=SAME_MESH_RTOL)
     # a denser mesh (warm started from the plan as well): shorter or equal, within 1e-3
     finer = solve_reference(problem, ReferenceOptions(intervals=dense), motion=shooting)
     assert finer.success, finer.message
     assert finer.duration <= shooting.duration * (1 + SAME_MESH_RTOL)
     assert finer.duration == pytest.approx(on_mesh.duration, rel=DENSE_RTOL)
-    assert set(finer.info["starts"]) == {"motion", "plan"}
+    assert set(finer.info["starts"]) == set(STARTS)
+    # warm started from the motion itself (its inputs exact on the finer mesh): never longer
+    assert finer.info["motion_exact"]
+    warm = finer.info["starts"]["motion_warm"]
+    assert warm["duration"] <= shooting.duration * (1 + SAME_MESH_RTOL)
     # the reference is a motion of the model: exact end points, limits, rests, continuity
     for res in (on_mesh, finer):
         check = res.check
@@ -95,3 +109,12 @@ def test_reference_agrees_with_shooting(config, seed, same, dense):
         assert check.acceleration_utilisation <= 1 + 1e-6
         first, last = res.segments[0], res.segments[-1]
         assert np.all(np.asarray(first.u) == 0) and np.all(np.asarray(last.final_inputs) == 0)
+        # the user's constraints (the car's |phi| <= 1.2), on a denser re-simulation
+        dense_check = check_motion(
+            problem, res.segments, res.segments_per_phase, samples_per_segment=DENSE_SAMPLES
+        )
+        assert not dense_check.violations
+        assert set(dense_check.path_minimum) == {c.name for c in problem.path_constraints}
+        assert all(v >= -PATH_TOLERANCE for v in dense_check.path_minimum.values())
+    if config == "kinematic_car":
+        assert set(check.path_minimum) == {"phi <= 1.2", "phi >= -1.2"}

@@ -204,8 +204,8 @@ def motion_targets(cmp: Comparison) -> list[str]:
     outside = [r.goal for r in motion if "outside the comparison's state bounds" in r.status]
     if outside:
         lines.append(
-            f"- The motion problem has no state bounds: `motion` leaves the comparison's state "
-            f"bounds on {len(outside)}/{n} goals (goals {', '.join(map(str, outside[:10]))})."
+            f"- `motion` leaves the comparison's state bounds on {len(outside)}/{n} goals "
+            f"(goals {', '.join(map(str, outside[:10]))})."
         )
     return lines
 
@@ -377,7 +377,8 @@ def write_report(cmp: Comparison, directory: Path) -> str:
             "`motion` is the minimum-time motion of the LS plan (multiple shooting, inputs "
             "continuous and piecewise linear, at rest only at the two ends and where an input "
             "stops acting; its total time), `motion_reference` the same problem by a dense "
-            "Hermite-Simpson collocation (gap = motion / motion_reference - 1). "
+            "Hermite-Simpson collocation (gap = motion / motion_reference - 1); both hold the "
+            "comparison's state bounds, where it has any. "
             if cmp.of("motion")
             else ""
         )

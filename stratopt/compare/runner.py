@@ -35,8 +35,9 @@ Variants, per goal (all in one process, all re-simulated with the independent DO
                     time objective, at rest only at the two ends and where an input stops acting)
                     and the dense collocation reference of the same motion problem
                     (:func:`stratopt.motion.reference.solve_reference`, warm started from the
-                    motion and from the plan); ``motion``'s gap is ``motion / motion_reference -
-                    1`` (:func:`_motion_rows`);
+                    motion, cold and in IPOPT's warm-start mode, and from the plan); both hold
+                    the comparison's constraints; ``motion``'s gap is ``motion /
+                    motion_reference - 1`` (:func:`_motion_rows`);
 ``peer``            a third-party planner (python-control) where the problem fits one.
 
 The stratum sequence of the cold starts is the warm start's: choosing it (the gait) is what the
@@ -559,9 +560,10 @@ def _motion_rows(
     succeeds when its solver reports ``converged`` (IPOPT converged, no violation in the
     independent re-simulation) and the re-simulated end point is within :data:`SUCCESS_ERROR`.
     ``value`` and ``total_time`` are the motion's duration; ``motion``'s gap is
-    ``T_motion / T_reference - 1`` where both succeed. The motion problem has no state bounds:
-    the re-simulated samples are measured against the comparison's state bounds
-    (:func:`_bound_excess`) and an excess is named in the row's status.
+    ``T_motion / T_reference - 1`` where both succeed. The motion problem holds the comparison's
+    constraints (``constraints``: its state bounds and path constraints at every node, its input
+    bounds), as both solvers check densely; the re-simulated samples are also measured against
+    the state bounds here (:func:`_bound_excess`) and an excess is named in the row's status.
     """
     from stratopt.errors import NumericalError
     from stratopt.motion import MotionInputError, MotionResult, motion_problem, solve_motion
@@ -571,7 +573,15 @@ def _motion_rows(
     wps = [PlanWaypoint(list(goal), None, "described", 0, len(base))]
     t = time.perf_counter()
     try:
-        problem = motion_problem(system, base, x0, wps, limits)
+        problem = motion_problem(
+            system,
+            base,
+            x0,
+            wps,
+            limits,
+            path_constraints=constraints.path_constraints(system),
+            input_bounds=constraints.input_limits(system.input_names) or None,
+        )
     except MotionInputError as exc:
         setup = time.perf_counter() - t
         return [

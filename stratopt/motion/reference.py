@@ -22,7 +22,8 @@ dynamics at the midpoint; fourth order in ``k_p``). NLP::
 
     min   sum_p T_p  +  w_s sum_i |U_{i+1} - U_i|^2
     s.t.  the collocation conditions;  X_0 = x0
-          -vmax_j <= U_{i,j} <= vmax_j     (the velocity bound at every point: u is linear)
+          lo_j <= U_{i,j} <= hi_j          (the velocity limit and the user's input bound,
+                                            problem.input_bounds(); at every point: u is linear)
           |U_{i+1,j} - U_{i,j}| <= amax_j h_p  (the acceleration bound, exact per input interval)
           U_{i,j} = 0 where input j does not act, at a switch where it does not act on one side,
           and at the two ends (the rests of the motion model, nowhere else)
@@ -31,13 +32,28 @@ dynamics at the midpoint; fourth order in ``k_p``). NLP::
           phi_c >= 0 at every node and midpoint of the phase (free: but the last node when the
           contact is made at the next switch, which its event fixes)
           clearance phi_c(X at the phase's middle in time) >= h
+          path constraints q_c(X) >= lower_c at every node after the start and every midpoint
+          (the piece of a ``max_k q_k`` the largest at the start solved from, as the shooting
+          chooses it; raised at the points of an input interval where the dense check,
+          CHECK_SAMPLES per interval, finds it violated in between; unraised again when K is
+          doubled)
           T_min <= T_p <= T_max
 
-The warm starts: the shooting solution (:func:`~stratopt.motion.shooting.solve_motion`, computed
-here when not given), its piecewise-linear inputs evaluated on the dense input mesh and its
-states on the independent re-simulation, and the plan itself (the shooting's warm start on the
-dense mesh, states interpolated linearly between input nodes). Each is solved by IPOPT; the
-shortest that converges and passes :func:`~stratopt.motion.result.check_motion` is kept.
+The warm starts (:data:`STARTS`): the shooting solution
+(:func:`~stratopt.motion.shooting.solve_motion`, computed here when not given), its
+piecewise-linear inputs evaluated on the dense input mesh and its states on the independent
+re-simulation, solved twice: ``motion`` by IPOPT from its default barrier (``mu_init`` 0.1,
+which moves the iterate away from the start and can end in another local optimum, longer or
+shorter), and ``motion_warm`` by IPOPT's warm-start mode (the start kept as the initial point,
+bounds pushed by only :data:`WARM_BOUND_PUSH`, barrier from :data:`WARM_MU_INIT`). When the dense
+mesh refines the shooting's (``N_p`` a multiple of the shooting's, as with :data:`DENSITY` 8 on
+the default and the 4x grids) the motion's inputs are exactly representable and its states meet
+the collocation conditions up to their discretisation error, so ``motion_warm`` starts from a
+dense-feasible point and descends from it: the reference is never longer than the motion it
+starts from, up to IPOPT's tolerance and the collocation error. Third, ``plan``: the plan
+itself (the shooting's warm start on the dense mesh, states interpolated linearly between input
+nodes). The shortest start that converges and passes
+:func:`~stratopt.motion.result.check_motion` is kept.
 
 The motion is one ramp segment per input interval, re-simulated by DOP853. Collocation meets the
 dynamics only to its discretisation error: when the re-simulated end points miss
@@ -52,25 +68,29 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from stratopt.errors import NumericalError
+from stratopt.errors import StratoptError
 from stratopt.motion.problem import MotionProblem
 from stratopt.motion.result import (
+    PATH_TOLERANCE,
     STATUS_CONVERGED,
     STATUS_FAILED,
     MotionCheck,
     MotionResult,
+    _path_values,
     check_motion,
 )
 from stratopt.motion.shooting import (
     IPOPT_SUCCESS,
     MAX_PHASE_DURATION,
+    MAX_TIGHTENINGS,
     MIN_PHASE_DURATION,
     SMOOTH_WEIGHT,
+    TIGHTENING_FACTOR,
     MotionOptions,
     _dynamics,
     _forced_zero,
@@ -90,12 +110,24 @@ SUBSTEPS = 1
 """Collocation intervals ``K`` per input interval at the first solve."""
 MAX_SUBSTEPS = 16
 """Largest ``K``."""
-MAX_REFINEMENTS = 3
+MAX_REFINEMENTS = 4
 """Times ``K`` is doubled when the re-simulated end points miss the tolerance."""
 RESIDUAL_TOLERANCE = 1e-9
 """Largest re-simulated end-point error of a converged reference."""
-STARTS = ("motion", "plan")
+STARTS = ("motion", "motion_warm", "plan")
 """The warm starts tried (module docstring)."""
+WARM_STARTS = frozenset({"motion_warm"})
+"""Starts solved in IPOPT's warm-start mode."""
+WARM_MU_INIT = 1e-8
+"""Initial barrier parameter of a warm-started solve (IPOPT's default 0.1 leaves the start)."""
+WARM_BOUND_PUSH = 1e-10
+"""IPOPT's ``warm_start_bound_push``, ``_bound_frac``, ``_slack_bound_push``,
+``_slack_bound_frac`` and ``_mult_bound_push`` of a warm-started solve: a start on its bounds (a
+bang-bang input at its limit) moves by at most this."""
+CHECK_SAMPLES = 50
+"""Samples per segment of the reference's re-simulation, on which the path constraints are
+measured (and raised where violated): at 8 (:func:`check_motion`'s default) the car's
+``phi >= -1.2`` was met there and missed by 6.9e-8 between them."""
 LABEL = "motion reference phase"
 """Label of the reference's ramp segments."""
 
@@ -278,10 +310,48 @@ class CollocationNLP:
         # contacts
         if system.contacts:
             self._contact_rows(problem, X, Xm, rows, options)
+        # the user's path constraints at every node after the start and every midpoint
+        weights = self._path_rows(problem, X, Xm, rows, lbg)
         objective = ca.sum1(T) + options.smooth_weight * ca.sumsqr(D)
         self.g = ca.vertcat(*g)
         self.lbg = np.concatenate(lbg)
         self.ubg = np.concatenate(ubg)
+        self.options = options
+        self.p = ca.vertcat(*weights) if weights else None
+        args = [z] + ([self.p] if self.p is not None else [])
+        nlp_function = ca.Function("nlp", args, [objective, self.g])
+        if options.expand:  # expanded once, shared by the cold and the warm-started solver
+            nlp_function = nlp_function.expand()
+        xs = ca.SX.sym("z", M.n_variables) if options.expand else ca.MX.sym("z", M.n_variables)
+        sym = ca.SX.sym if options.expand else ca.MX.sym
+        ps = sym("p", self.p.shape[0]) if self.p is not None else None
+        f_expr, g_expr = nlp_function(*([xs] + ([ps] if ps is not None else [])))
+        self._nlp = {"x": xs, "f": f_expr, "g": g_expr}
+        if ps is not None:
+            self._nlp["p"] = ps
+        self._solvers: dict[bool, ca.Function] = {}
+        self._solver(warm=False)
+        zero = _forced_zero(problem, L)
+        lbx = np.full(M.n_variables, -np.inf)
+        ubx = np.full(M.n_variables, np.inf)
+        lbx[:n], ubx[:n] = problem.x0, problem.x0
+        lo, hi = problem.input_bounds()
+        lu = np.tile(lo, (L.I + 1, 1))
+        uu = np.tile(hi, (L.I + 1, 1))
+        lu[zero], uu[zero] = 0.0, 0.0
+        lbx[b:c], ubx[b:c] = lu.ravel(), uu.ravel()
+        lbx[c:], ubx[c:] = MIN_PHASE_DURATION, MAX_PHASE_DURATION
+        self.lbx, self.ubx, self.zero = lbx, ubx, zero
+        self.n_constraints = int(self.g.shape[0])
+        self.build_time = time.perf_counter() - t0
+
+    def _solver(self, warm: bool) -> ca.Function:
+        """IPOPT on the NLP: cold (its default barrier) or in its warm-start mode (module
+        docstring), built on first use."""
+        if warm in self._solvers:
+            return self._solvers[warm]
+        t0 = time.perf_counter()
+        options = self.options
         remaining = remaining_time()
         wall = options.max_wall_time if remaining is None else min(remaining, options.max_wall_time)
         ipopt = {
@@ -294,21 +364,73 @@ class CollocationNLP:
             "ipopt.max_iter": options.max_iterations,
             "ipopt.max_wall_time": max(wall, 1e-3),
             "error_on_fail": False,
-            "expand": options.expand,
         }
-        self.solver = ca.nlpsol("reference", "ipopt", {"x": z, "f": objective, "g": self.g}, ipopt)
-        zero = _forced_zero(problem, L)
-        lbx = np.full(M.n_variables, -np.inf)
-        ubx = np.full(M.n_variables, np.inf)
-        lbx[:n], ubx[:n] = problem.x0, problem.x0
-        lu = np.tile(-problem.vmax, (L.I + 1, 1))
-        uu = np.tile(problem.vmax, (L.I + 1, 1))
-        lu[zero], uu[zero] = 0.0, 0.0
-        lbx[b:c], ubx[b:c] = lu.ravel(), uu.ravel()
-        lbx[c:], ubx[c:] = MIN_PHASE_DURATION, MAX_PHASE_DURATION
-        self.lbx, self.ubx, self.zero = lbx, ubx, zero
-        self.n_constraints = int(self.g.shape[0])
-        self.build_time = time.perf_counter() - t0
+        if warm:
+            ipopt["ipopt.warm_start_init_point"] = "yes"
+            ipopt["ipopt.mu_init"] = WARM_MU_INIT
+            for key in (
+                "bound_push",
+                "bound_frac",
+                "slack_bound_push",
+                "slack_bound_frac",
+                "mult_bound_push",
+            ):
+                ipopt[f"ipopt.warm_start_{key}"] = WARM_BOUND_PUSH
+        name = "reference_warm" if warm else "reference"
+        self._solvers[warm] = ca.nlpsol(name, "ipopt", self._nlp, ipopt)
+        if hasattr(self, "build_time"):
+            self.build_time += time.perf_counter() - t0
+        return self._solvers[warm]
+
+    def _path_rows(self, problem, X, Xm, rows, lbg) -> list:
+        """Rows ``sum_k w_k q_k(x) >= lower`` of every path constraint at the nodes ``X_1..X_F``
+        and the midpoints, one row per point; ``w`` (parameters, one-hot per point) picks the
+        piece of a constraint of several pieces (:meth:`pieces_at`). Returns the parameters."""
+        system, M = problem.system, self.mesh
+        xs = ca.SX.sym("x", M.n)
+        symbols = {s: xs[i] for i, s in enumerate(system.states)}
+        points = ca.horzcat(X[:, 1:], Xm)
+        count = 2 * M.F
+        self.path_pieces: list[list[ca.Function]] = []
+        self.path_slices: dict[int, slice] = {}
+        self.path_weights: dict[int, slice] = {}
+        weights = []
+        offset = 0
+        for ci, c in enumerate(problem.path_constraints):
+            pieces = [
+                ca.Function(f"q_{ci}_{k}", [xs], [to_casadi(system.substituted(q), symbols)])
+                for k, q in enumerate(c.pieces)
+            ]
+            self.path_pieces.append(pieces)
+            values = [q.map(count)(points) for q in pieces]
+            if len(pieces) == 1:
+                expr = values[0]
+            else:
+                w = ca.MX.sym(f"w_{ci}", len(pieces), count)
+                self.path_weights[ci] = slice(offset, offset + len(pieces) * count)
+                offset += len(pieces) * count
+                weights.append(ca.vec(w))
+                expr = sum(w[k, :] * values[k] for k in range(len(pieces)))
+            first = int(sum(v.size for v in lbg))
+            rows(expr, float(c.lower), np.inf)
+            self.path_slices[ci] = slice(first, first + count)
+        return weights
+
+    def pieces_at(self, z: np.ndarray) -> np.ndarray | None:
+        """The parameters choosing, at every node and midpoint, the piece of each path constraint
+        that is the largest at ``z`` (the start solved from); None without such constraints."""
+        if self.p is None:
+            return None
+        X, Xm, _, _ = self.mesh.unpack(z)
+        points = np.vstack([X[1:], Xm]).T
+        out = np.zeros(self.p.shape[0])
+        for ci, where in self.path_weights.items():
+            pieces = self.path_pieces[ci]
+            values = np.array([np.asarray(q.map(points.shape[1])(points)).ravel() for q in pieces])
+            onehot = np.zeros_like(values)
+            onehot[np.argmax(values, axis=0), np.arange(values.shape[1])] = 1.0
+            out[where] = onehot.ravel(order="F")  # ca.vec stacks the columns
+        return out
 
     def _contact_rows(self, problem, X, Xm, rows, options) -> None:
         """Events, held and free rows at nodes and midpoints, clearances (module docstring)."""
@@ -340,18 +462,37 @@ class CollocationNLP:
             )
             rows(level[c.contact](X[:, node]), c.height, np.inf)
 
-    def solve(self, z0: np.ndarray) -> tuple[np.ndarray, str, int, float]:
-        """One IPOPT call from ``z0``: ``(z, status, iterations, seconds)``."""
+    def solve(
+        self,
+        z0: np.ndarray,
+        weights: np.ndarray | None = None,
+        raised: dict[int, np.ndarray] | None = None,
+        warm: bool = False,
+    ) -> tuple[np.ndarray, str, int, float]:
+        """One IPOPT call from ``z0``: ``(z, status, iterations, seconds)``.
+
+        ``weights`` are the path constraints' pieces (:meth:`pieces_at` of ``z0`` when None),
+        ``raised`` raises constraint ``ci``'s lower bound by ``raised[ci]`` (per row: the nodes
+        ``X_1..X_F``, then the midpoints), ``warm`` solves in
+        IPOPT's warm-start mode.
+        """
         check_stop()
+        solver = self._solver(warm)
         t0 = time.perf_counter()
         z0 = np.clip(z0, self.lbx, self.ubx)
+        lbg = self.lbg.copy()
+        for ci, amount in (raised or {}).items():
+            lbg[self.path_slices[ci]] += amount
+        args = {"x0": z0, "lbx": self.lbx, "ubx": self.ubx, "lbg": lbg, "ubg": self.ubg}
+        if self.p is not None:
+            args["p"] = self.pieces_at(z0) if weights is None else weights
         try:
-            sol = self.solver(x0=z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            sol = solver(**args)
         except RuntimeError as exc:
             check_stop()
             return z0, f"Error: {exc}".splitlines()[0], 0, time.perf_counter() - t0
         check_stop()
-        stats = self.solver.stats()
+        stats = solver.stats()
         z = np.asarray(sol["x"], dtype=float).ravel()
         M = self.mesh
         lo = M.nxf + M.nxm
@@ -455,6 +596,10 @@ class _Attempt:
     segments: list[Segment]
     durations: list[float]
     check: MotionCheck | None = None
+    raised: dict[int, np.ndarray] = field(default_factory=dict)
+    substeps: int = 1
+    sizes: tuple[int, int] = (0, 0)
+    """``(variables, constraints)`` of its NLP."""
 
     @property
     def duration(self) -> float:
@@ -463,6 +608,11 @@ class _Attempt:
     @property
     def solved(self) -> bool:
         return self.status in IPOPT_SUCCESS and bool(np.all(np.isfinite(self.z)))
+
+    @property
+    def clean(self) -> bool:
+        """Solved and re-simulated with no violation (the end-point residual aside)."""
+        return self.solved and self.check is not None and not self.check.violations
 
     def ok(self, tolerance: float) -> bool:
         return (
@@ -476,12 +626,80 @@ class _Attempt:
 def _checked(
     problem: MotionProblem, segments: list[Segment], intervals: list[int], status: str
 ) -> tuple[MotionCheck | None, str]:
-    """:func:`check_motion` of a solved attempt and its status; a re-simulation that fails (a
-    diverging motion: the integrator's step budget) makes the attempt unsolved."""
+    """:func:`check_motion` of a solved attempt (:data:`CHECK_SAMPLES` per segment) and its
+    status; a re-simulation that fails (a diverging motion: the integrator's step budget) makes
+    the attempt unsolved."""
     try:
-        return check_motion(problem, segments, intervals), status
-    except NumericalError as exc:
+        return check_motion(problem, segments, intervals, CHECK_SAMPLES), status
+    except StratoptError as exc:
         return None, f"re-simulation failed: {exc}"
+
+
+def _local_excess(problem: MotionProblem, mesh: _Mesh, check: MotionCheck) -> dict[int, np.ndarray]:
+    """Per violated path constraint, its excess below its lower bound on each input interval
+    (segment) of the dense re-simulation, spread to the rows of the points of that interval
+    (its collocation nodes, both ends included, and midpoints): ``(2F,)`` per constraint."""
+    out = {}
+    K, F = mesh.K, mesh.F
+    for ci in check.path_excess:
+        c = problem.path_constraints[ci]
+        need = np.zeros(2 * F)
+        for i, (_, xs) in enumerate(check.simulation.samples):
+            worst = float(np.min(_path_values(problem, c, xs))) if len(xs) else 0.0
+            if worst >= -PATH_TOLERANCE:
+                continue
+            ks = np.arange(i * K, (i + 1) * K)  # its collocation intervals
+            nodes = np.unique(np.concatenate([ks, ks + 1])) - 1  # rows of X_1..X_F
+            rows = np.concatenate([nodes[nodes >= 0], F + ks])
+            need[rows] = np.maximum(need[rows], -worst)
+        out[ci] = need
+    return out
+
+
+def _attempt(
+    problem: MotionProblem,
+    nlp: CollocationNLP,
+    intervals: list[int],
+    start: str,
+    z0: np.ndarray,
+    warm: bool,
+) -> _Attempt:
+    """Solve ``nlp`` from ``z0`` (the path constraints' pieces chosen at ``z0``) and check the
+    motion; while a path constraint is violated between the points it is imposed at, raise it at
+    the points of the input intervals where it is violated (:func:`_local_excess`) by
+    :data:`~stratopt.motion.shooting.TIGHTENING_FACTOR` times the excess there and solve again
+    (warm started from the last solution), up to
+    :data:`~stratopt.motion.shooting.MAX_TIGHTENINGS` times. Raising only where violated keeps
+    the rest of the path at the user's bound."""
+    raised: dict[int, np.ndarray] = {}
+    weights = nlp.pieces_at(np.clip(z0, nlp.lbx, nlp.ubx))
+    iterations, seconds = 0, 0.0
+    for tightening in range(MAX_TIGHTENINGS + 1):
+        z, status, its, secs = nlp.solve(z0, weights, raised, warm=warm)
+        iterations += its
+        seconds += secs
+        segments = nlp.segments(z)
+        out = _Attempt(
+            start,
+            z,
+            status,
+            iterations,
+            seconds,
+            segments,
+            nlp.durations(z),
+            raised=dict(raised),
+            substeps=nlp.mesh.K,
+            sizes=(int(nlp.mesh.n_variables), int(nlp.n_constraints)),
+        )
+        if not out.solved:
+            return out
+        out.check, out.status = _checked(problem, segments, intervals, status)
+        if out.check is None or not out.check.path_excess or tightening == MAX_TIGHTENINGS:
+            return out
+        for ci, need in _local_excess(problem, nlp.mesh, out.check).items():
+            raised[ci] = raised.get(ci, np.zeros_like(need)) + TIGHTENING_FACTOR * need
+        z0, warm = z, True
+    return out
 
 
 def solve_reference(
@@ -497,60 +715,74 @@ def solve_reference(
     options : ReferenceOptions, optional
     motion : MotionResult, optional
         The shooting solution to warm start from (``solve_motion(problem)`` when not given and
-        ``"motion"`` is among the starts).
+        ``"motion"`` or ``"motion_warm"`` is among the starts).
 
     Returns
     -------
     MotionResult
         ``method="collocation"``; ``converged`` when IPOPT converged from some start, the
         re-simulated end points are within ``options.residual_tolerance`` and
-        :func:`check_motion` finds no violation. ``info`` holds the mesh (``intervals``,
-        ``collocation_intervals``, ``substeps``), the sizes, the start kept and every start's
-        outcome (``starts``). Never raises for a solver failure.
+        :func:`check_motion` finds no violation (path constraints included, densely). ``info``
+        holds the mesh (``intervals``, ``collocation_intervals``, ``substeps``), the sizes, the
+        start kept, every start's outcome (``starts``), the path constraints raised
+        (``tightened``, when any) and, with a motion to start from, whether the dense mesh
+        refines the motion's (``motion_exact``). Never raises for a solver failure.
     """
     options = options or ReferenceOptions()
     t0 = time.perf_counter()
     intervals = reference_intervals(problem, options)
-    if "motion" in options.starts and motion is None:
+    from_motion = [s for s in options.starts if s in ("motion", "motion_warm")]
+    if from_motion and motion is None:
         motion = solve_motion(problem, MotionOptions(max_wall_time=options.max_wall_time))
     K = max(1, int(options.substeps))
     nlp = CollocationNLP(problem, intervals, K, options)
-    build_time, solve_time, iterations = nlp.build_time, 0.0, 0
+    nlps = [nlp]
+    solve_time, iterations = 0.0, 0
     attempts: list[_Attempt] = []
+    z_motion: np.ndarray | None = None
+    motion_exact = None
+    if from_motion and motion is not None and motion.segments:
+        motion_exact = all(
+            n % s == 0 for n, s in zip(intervals, motion.segments_per_phase, strict=True)
+        )
+        try:
+            z_motion = _from_motion(
+                problem,
+                nlp.mesh,
+                motion.segments,
+                motion.segments_per_phase,
+                motion.phase_durations,
+                motion.check,
+            )
+        except StratoptError:  # a failed motion whose re-simulation diverges: no start
+            z_motion = None
     for start in options.starts:
-        if start == "motion":
-            if motion is None or not motion.segments:
+        if start in ("motion", "motion_warm"):
+            if z_motion is None:
                 continue
-            try:
-                z0 = _from_motion(
-                    problem,
-                    nlp.mesh,
-                    motion.segments,
-                    motion.segments_per_phase,
-                    motion.phase_durations,
-                    motion.check,
-                )
-            except NumericalError:  # a failed motion whose re-simulation diverges: no start
-                continue
+            z0 = z_motion
         elif start == "plan":
             L = nlp.mesh.inputs
             X, U, T = L.unpack(_warm_start(problem, L, nlp.zero))
             z0 = _from_nodes(nlp.mesh, X, U, T)
         else:
             raise ValueError(f"solve_reference: unknown start {start!r} (one of {STARTS})")
-        z, status, its, seconds = nlp.solve(z0)
-        iterations += its
-        solve_time += seconds
-        segments = nlp.segments(z)
-        attempt = _Attempt(start, z, status, its, seconds, segments, nlp.durations(z))
-        if attempt.solved:
-            attempt.check, attempt.status = _checked(problem, segments, intervals, status)
+        attempt = _attempt(problem, nlp, intervals, start, z0, start in WARM_STARTS)
+        iterations += attempt.iterations
+        solve_time += attempt.seconds
         attempts.append(attempt)
+    # the shortest start without a violation, its residual aside (the finer collocation below
+    # brings that down), else the shortest acceptable one, else any solved one
     solved = [a for a in attempts if a.solved]
     best = min(
         solved,
-        key=lambda a: (not a.ok(options.residual_tolerance), a.duration),
+        key=lambda a: (not a.clean, a.duration),
         default=attempts[0] if attempts else None,
+    )
+    fallback = min(
+        (a for a in solved if a.ok(options.residual_tolerance)),
+        key=lambda a: a.duration,
+        default=None,
     )
     rounds = 1
     while (
@@ -564,25 +796,25 @@ def solve_reference(
         K *= 2
         rounds += 1
         nlp = CollocationNLP(problem, intervals, K, options)
-        build_time += nlp.build_time
+        nlps.append(nlp)
         z0 = _from_motion(problem, nlp.mesh, best.segments, intervals, best.durations, best.check)
-        z, status, its, seconds = nlp.solve(z0)
-        iterations += its
-        solve_time += seconds
-        segments = nlp.segments(z)
-        again = _Attempt(best.start, z, status, its, seconds, segments, nlp.durations(z))
-        if not again.solved:
-            break
-        again.check, again.status = _checked(problem, segments, intervals, status)
-        if not again.solved:
+        # the same input mesh, integrated more finely: continue from the solution found; the
+        # path constraints start unraised (the finer points hold them more closely in between)
+        again = _attempt(problem, nlp, intervals, best.start, z0, True)
+        iterations += again.iterations
+        solve_time += again.seconds
+        if not again.clean:
             break
         best = again
+    if fallback is not None and best is not None and not best.ok(options.residual_tolerance):
+        best = fallback  # refining the shortest start did not meet the tolerance
+    build_time = sum(n.build_time for n in nlps)  # the warm-started solvers built on first use
     info = {
         "intervals": int(sum(intervals)),
-        "collocation_intervals": int(sum(intervals)) * K,
-        "substeps": K,
-        "variables": int(nlp.mesh.n_variables),
-        "constraints": int(nlp.n_constraints),
+        "collocation_intervals": int(sum(intervals)) * (best.substeps if best else K),
+        "substeps": best.substeps if best else K,
+        "variables": best.sizes[0] if best else int(nlp.mesh.n_variables),
+        "constraints": best.sizes[1] if best else int(nlp.n_constraints),
         "rounds": rounds,
         "start": best.start if best is not None else None,
         "starts": {
@@ -595,6 +827,12 @@ def solve_reference(
             for a in attempts
         },
     }
+    if motion_exact is not None:
+        info["motion_exact"] = motion_exact
+    if best is not None and best.raised:
+        info["tightened"] = {  # the largest raise of each constraint
+            problem.path_constraints[ci].name: float(np.max(v)) for ci, v in best.raised.items()
+        }
     if best is None:
         return MotionResult(
             STATUS_FAILED,
@@ -633,7 +871,8 @@ def solve_reference(
             problems.insert(
                 0,
                 f"re-simulated end-point error {residual:.3g} exceeds "
-                f"{options.residual_tolerance:g} (collocation intervals per input interval {K})",
+                f"{options.residual_tolerance:g} (collocation intervals per input interval "
+                f"{best.substeps})",
             )
         if problems:
             result = MotionResult(STATUS_FAILED, "; ".join(problems), **common)
