@@ -21,8 +21,8 @@ stratopt._import_graph`` prints the import graph and fails on an upward arrow or
 Beside the layers: ``stratopt.errors``, ``stratopt.io``, ``stratopt.inputs``, ``stratopt.cache``,
 the loader of SciPy's DOP853 without the rest of ``scipy.integrate`` (``stratopt._dop853``), the
 forked figure worker (``stratopt.forked``), the bundled examples found by name
-(``stratopt.examples``) and the cooperative stops (``stratopt.stopping``); they import nothing
-above ``systems``.
+(``stratopt.examples``), the cooperative stops (``stratopt.stopping``) and the resource budget
+(``stratopt.budget``); they import nothing above ``systems``.
 
 The Python API (:mod:`stratopt.api`, docs/python_api.md)::
 

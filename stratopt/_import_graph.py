@@ -51,11 +51,13 @@ BESIDE: tuple[str, ...] = (
     "forked",
     "examples",
     "stopping",
+    "budget",
 )
 """Packages beside the layers: the package root (its version and this list), exception types,
 atomic writes, bounded reading of input files, the disk cache, SciPy's DOP853 loaded without
 the rest of ``scipy.integrate``, output work in a forked worker process, the bundled examples
-found by name, and the cooperative stops (deadline and SIGTERM at check points)."""
+found by name, the cooperative stops (deadline and SIGTERM at check points), and the resource
+budget (the limits of every input that scales the work)."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""
 EXCLUDED = ("_import_graph",)

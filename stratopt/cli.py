@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.console import Console
 
+from stratopt.budget import MAX_COMPARE_GOALS
 from stratopt.errors import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
@@ -1518,6 +1519,8 @@ def compare(
     if goals is not None:
         if goals < 1:
             raise StratoptError(f"--goals must be >= 1, got {goals}")
+        if MAX_COMPARE_GOALS.exceeded(goals):
+            raise StratoptError(f"--goals {goals} {MAX_COMPARE_GOALS.message()}")
         run = dataclasses.replace(run, compare=run.compare.model_copy(update={"goals": goals}))
     out_dir = Path(output) if output else Path("results") / "compare" / run.name
     protect_inputs(config, run.problem_path)

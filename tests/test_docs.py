@@ -83,7 +83,9 @@ def test_reference_rows_carry_types_defaults_and_constraints() -> None:
     rows = {r.name: r for r in reference.model_rows(schema.PlannerOptions)}
     assert rows["order"].default == f"`{schema.DEFAULT_ORDER}`"
     assert rows["order"].constraint == f">= 1, <= {schema.MAX_ORDER}"
-    assert rows["tolerance"].type == "number" and rows["tolerance"].constraint == "> 0"
+    assert rows["tolerance"].type == "number"
+    assert rows["tolerance"].constraint == "> 0, >= 1e-15 (MIN_TOLERANCE)"  # stratopt.budget
+    assert rows["max_iterations"].constraint == ">= 1, <= 1000 (MAX_ITERATIONS)"
     assert rows["elements"].type == "list of Hall element or null"
     refine = {r.name: r for r in reference.model_rows(schema.RefineOptions)}
     assert refine["duration_bounds"].type == "[number >= 0, number > 0]"

@@ -32,6 +32,7 @@ from typing import Any
 import sympy
 from pydantic import Field, StrictStr
 
+from stratopt import budget
 from stratopt.config.errors import ConfigError
 from stratopt.config.schema import Identifier, ScalarValue, StrictModel
 from stratopt.config.yaml_positions import PathKey, PositionedDocument
@@ -301,6 +302,13 @@ def build_drawing(
         parse((*pose_path, key), getattr(model.pose, key), with_states, f"pose {key}")
         for key in ("x", "y", "heading")
     )
+    points = len(model.body) + sum(len(group.legs) for group in model.leg_groups)
+    if budget.MAX_DRAWING_POINTS.exceeded(points):
+        where = (SECTION, "body") if len(model.body) >= points / 2 else (SECTION, "leg_groups")
+        raise doc.error(
+            where,
+            "body vertices and legs: " + budget.MAX_DRAWING_POINTS.message(points, "points"),
+        )
     if model.body and len(model.body) < MIN_BODY_VERTICES:
         raise doc.error(
             (SECTION, "body"),

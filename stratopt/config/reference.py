@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import annotated_types
-from pydantic import BaseModel, BeforeValidator
+from pydantic import AfterValidator, BaseModel, BeforeValidator
 from pydantic.fields import FieldInfo
 
 from stratopt.config import schema
@@ -224,6 +224,11 @@ def _constraint_text(metadata: Iterable[Any]) -> list[str]:
             parts.append(f"at least {item.min_length} item{'s' if item.min_length > 1 else ''}")
         elif isinstance(item, annotated_types.MaxLen):
             parts.append(f"at most {item.max_length} items")
+        elif isinstance(item, (AfterValidator, BeforeValidator)) and hasattr(item.func, "limit"):
+            limit = item.func.limit  # a stratopt.budget limit (stratopt.config.schema.within)
+            side = ">=" if limit.is_floor else ("at most" if item.func.what else "<=")
+            unit = f" {item.func.what}" if item.func.what else ""
+            parts.append(f"{side} {limit.default:g}{unit} ({limit.name})")
     return parts
 
 

@@ -12,6 +12,7 @@ enumerate; :func:`load_run` loads a run of either (the one kind dispatch of a ru
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 import sympy as sp
 from pydantic import BaseModel
 
+from stratopt import budget
 from stratopt.config.errors import ConfigError
 from stratopt.config.kind import DEFAULT_MANIPULATION_KIND, MANIPULATION_KEY
 from stratopt.config.problem import _check_names, _parameters
@@ -224,6 +226,23 @@ def _problem(doc: PositionedDocument) -> ManipulationModel | RegraspModel:
     return _surfaces_problem(doc, Path(doc.file))
 
 
+def _check_strata_count(doc: PositionedDocument, man: Any, fingers: int, surfaces: int) -> None:
+    """Refuse a model whose strata (every finger in the air or on one surface, at least
+    ``min_contacts`` down) would be more than :data:`stratopt.budget.MAX_STRATA`, before they
+    are generated; the error points at the terrain profile or the surfaces."""
+    count = sum(
+        math.comb(fingers, down) * surfaces**down
+        for down in range(max(man.min_contacts, 0), fingers + 1)
+    )
+    if budget.MAX_STRATA.exceeded(count):
+        where = (MANIPULATION_KEY, "terrain", "profile") if man.terrain else (MANIPULATION_KEY,)
+        raise doc.error(
+            where,
+            f"{fingers} fingers on {surfaces} surfaces: "
+            + budget.MAX_STRATA.message(count, "strata"),
+        )
+
+
 def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
     """Model A from a validated :class:`SurfacesProblemModel`."""
     spec = doc.validate(SurfacesProblemModel)
@@ -300,6 +319,8 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
             _expr(doc, d, (*spth, "domain", i), tip_syms) for i, d in enumerate(sd.domain)
         )
         surfaces.append(Surface(name, level, domain, sd.label or name, doc.line(spth)))
+
+    _check_strata_count(doc, man, len(fingers), len(surfaces))
 
     for name, od in man.obstacles.items():
         op = (*mp, "obstacles", name)

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, Field, StrictStr, create_model
 from pydantic_core import PydanticCustomError
 
+from stratopt import budget
 from stratopt.config.kind import DEFAULT_MANIPULATION_KIND
 from stratopt.config.reference import numpy_attributes
 from stratopt.config.schema import (
@@ -27,6 +28,7 @@ from stratopt.config.schema import (
     ScalarValue,
     StrictModel,
     TimingOptions,
+    within,
 )
 from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import LIMIT_KINDS
@@ -35,6 +37,14 @@ from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS, STRING_OPTIONS
 from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
 
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
+OPTION_LIMITS: dict[str, budget.Limit] = {
+    "palm_order": budget.MAX_PALM_ORDER,
+    "corner_probes": budget.MAX_CORNER_PROBES,
+    "scan_points": budget.MAX_SCAN_POINTS,
+    "max_loops": budget.MAX_RELOCATION_LOOPS,
+    "tolerance": budget.MIN_TOLERANCE,
+}
+"""The budget's limit of each relocation option that scales the planner's work."""
 PalmRole = Literal["travel", "height"]
 """Roles of a palm variable: moving along the terrain, or up and down."""
 
@@ -103,7 +113,10 @@ class TerrainModel(StrictModel):
     (``1, 2, ...``), a vertical one a riser, the material below every surface an obstacle
     (:func:`stratopt.manipulation.model.terrain_from_profile`)."""
 
-    profile: list[tuple[ScalarValue, ScalarValue]] = Field(min_length=2)
+    profile: Annotated[
+        list[tuple[ScalarValue, ScalarValue]],
+        within(budget.MAX_TERRAIN_VERTICES, "vertices"),
+    ] = Field(min_length=2)
     """The vertices `[X, Z]` (numbers or expressions of the parameters), X non-decreasing."""
     labels: list[StrictStr] = Field(default_factory=list)
     """Names shown in reports, one per surface (default: `surface 1`, ...)."""
@@ -144,9 +157,9 @@ class SurfacesProblemModel(StrictModel):
     """One-line description shown in reports."""
     parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
     """Named constants (numbers or expressions of earlier parameters)."""
-    states: list[Identifier] = Field(min_length=1)
+    states: Annotated[list[Identifier], within(budget.MAX_STATES, "states")] = Field(min_length=1)
     """State names, in the order of every state vector."""
-    inputs: list[Identifier] = Field(min_length=1)
+    inputs: Annotated[list[Identifier], within(budget.MAX_INPUTS, "inputs")] = Field(min_length=1)
     """Input names, in the order of every input vector."""
     dynamics: dict[Identifier, ScalarValue]
     """The free kinematics (every finger in the air): the rate of each state, linear in the inputs."""
@@ -234,6 +247,8 @@ def options_model() -> type[BaseModel]:
             kind = NonNegativeInt
         else:
             kind = NonNegativeFloat
+        if name in OPTION_LIMITS:
+            kind = Annotated[kind, within(OPTION_LIMITS[name])]
         defaults = ", ".join(
             f"{m} `{t[name]}`" if name in t else f"not used by {m}" for m, t in tables.items()
         )

@@ -7,15 +7,21 @@ options of each stage of the pipeline.
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from stratopt import budget
 from stratopt.config.constraints import build_constraints, build_cost_terms
 from stratopt.config.errors import ConfigError
 from stratopt.config.problem import ProblemSpec, load_problem
 from stratopt.config.schema import (
+    DEFAULT_MIN_DISTANCE_FRACTION,
     CompareOptions,
     ConstraintsOptions,
     GaitOptions,
@@ -244,6 +250,52 @@ def _overrides(
     return updated, dict(updated.parameters)
 
 
+def _check_step_rule_floor(
+    doc: PositionedDocument,
+    model: RunModel,
+    start: tuple[float, ...],
+    waypoints: Sequence[WaypointSpec],
+) -> None:
+    """Refuse a step-length rule whose floor of D would insert more than
+    :data:`stratopt.budget.MAX_STEP_RULE_POINTS` points on the path.
+
+    The rule keeps consecutive points at most D apart and D never falls below its floor
+    (``min_distance``, by default ``initial_distance / 8``), so the path length (start through the
+    described points, Euclidean in the states) over the floor bounds the points it inserts; the
+    step-rule variant of ``stratopt compare`` (``compare.initial_distance``) is bounded on the
+    path to the first waypoint plus the goals' perturbation (``radius`` in every state).
+    """
+    limit = budget.MAX_STEP_RULE_POINTS
+    points = [np.asarray(start, dtype=float), *(np.asarray(w.state, float) for w in waypoints)]
+    length = float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False)))
+    seg = model.segmenter
+    checks = []
+    if seg.initial_distance is not None or seg.min_distance is not None:
+        floor = seg.min_distance
+        key = "min_distance"
+        if floor is None:
+            floor, key = seg.initial_distance / DEFAULT_MIN_DISTANCE_FRACTION, "initial_distance"
+        checks.append((("segmenter", key), floor, length, f"segmenter.{key}"))
+    cmp = model.compare
+    reach = float(np.linalg.norm(points[1] - points[0])) + cmp.radius * math.sqrt(len(start))
+    checks.append(
+        (
+            ("compare", "initial_distance"),
+            cmp.initial_distance / DEFAULT_MIN_DISTANCE_FRACTION,
+            reach,
+            "compare.initial_distance",
+        )
+    )
+    for where, floor, span, name in checks:
+        if span > 0 and limit.exceeded(span / floor):
+            raise doc.error(
+                where,
+                f"the step-length rule's floor of D ({floor:.3g}, from {name}) over a path of "
+                f"length {span:.3g} would insert up to {span / floor:.3g} points, above "
+                f"{limit.describe()}: D's floor must be at least {span / limit.value:.3g}",
+            )
+
+
 def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     """Validate a loaded run document, load its problem and build the :class:`RunSpec`.
 
@@ -275,6 +327,7 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
     names = problem.state_names
     start = _start(doc, model.start, names, parameters)
     waypoints = _waypoints(doc, model.waypoints, start, names, parameters)
+    _check_step_rule_floor(doc, model, start, waypoints)
     needs_times = model.timing.mode == "prescribed" or model.timing.per_waypoint
     if needs_times:
         what = "prescribed" if model.timing.mode == "prescribed" else "duration (per_waypoint)"

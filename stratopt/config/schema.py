@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -29,6 +30,8 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from stratopt import budget
+from stratopt.budget import Limit
 from stratopt.expr import ALLOWED_FUNCTIONS, CONSTANTS, ExpressionError, parse_constant
 
 __all__ = [
@@ -56,6 +59,7 @@ __all__ = [
     "StratumModel",
     "TimingOptions",
     "is_identifier",
+    "within",
 ]
 
 MIN_ORDER = 1
@@ -195,6 +199,54 @@ def _element(value: Any) -> Any:
     return "".join(tokens)
 
 
+class _Within:
+    """The check of one :class:`~stratopt.budget.Limit` on a number or a collection's length
+    (the callable of :func:`within`; ``limit`` is read by the YAML reference)."""
+
+    def __init__(self, limit: Limit, what: str) -> None:
+        self.limit = limit
+        self.what = what
+
+    def __call__(self, value: Any) -> Any:
+        if value is None:
+            return value
+        counted = isinstance(value, (list, tuple, dict))
+        if self.what and not counted:
+            return value  # not a collection: the field's own type check reports it
+        size = len(value) if counted else value
+        try:
+            exceeded = self.limit.exceeded(size)
+        except budget.BudgetError as exc:
+            raise PydanticCustomError("budget", "{text}", {"text": str(exc)}) from None
+        if exceeded:  # a number is shown by the error's "(got ...)", a collection is counted
+            text = self.limit.message(size, self.what) if counted else self.limit.message()
+            raise PydanticCustomError("budget", "{text}", {"text": text})
+        return value
+
+
+def within(limit: Limit, what: str = "") -> AfterValidator | BeforeValidator:
+    """The validator that refuses a value (or a collection of more items) beyond ``limit``.
+
+    Parameters
+    ----------
+    limit : Limit
+        A limit of :mod:`stratopt.budget`; its value in force is read at validation time, so
+        ``STRATOPT_<NAME>`` applies.
+    what : str
+        What is counted, for a collection (``"states"``): the message reads "20 states is above
+        the budget MAX_STATES = 16 (...)".
+
+    Returns
+    -------
+    AfterValidator or BeforeValidator
+        For an ``Annotated`` field type: a collection is counted before its items are validated
+        (4096 strata would take seconds to validate only to be refused), a number after it.
+    """
+    if what:
+        return BeforeValidator(_Within(limit, what))
+    return AfterValidator(_Within(limit, what))
+
+
 Identifier = Annotated[str, BeforeValidator(_identifier)]
 RunName = Annotated[str, BeforeValidator(_run_name)]
 #: A number or an expression string, kept as written (evaluated when the spec is built).
@@ -285,13 +337,15 @@ class ProblemModel(StrictModel):
     """One-line description shown by check and in reports."""
     parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
     """Named constants (numbers or expressions of earlier parameters); a run config can override them."""
-    states: list[Identifier] = Field(min_length=1)
+    states: Annotated[list[Identifier], within(budget.MAX_STATES, "states")] = Field(min_length=1)
     """State names, in the order of every state vector."""
-    inputs: list[Identifier] = Field(min_length=1)
+    inputs: Annotated[list[Identifier], within(budget.MAX_INPUTS, "inputs")] = Field(min_length=1)
     """Input names (the physical controls), in the order of every input vector."""
     contacts: dict[Identifier, ContactModel] = Field(default_factory=dict)
     """Contacts by name, each with its level function (see contacts: below)."""
-    strata: dict[Identifier, StratumModel] | None = None
+    strata: (
+        Annotated[dict[Identifier, StratumModel], within(budget.MAX_STRATA, "strata")] | None
+    ) = None
     """Stratified problem: strata by name with their contacts and dynamics (see strata: below); give either strata or dynamics."""
     dynamics: dict[str, ScalarValue] | None = None
     """Smooth problem: the rate of each state (one stratum S0, no contacts); give either dynamics or strata."""
@@ -324,9 +378,11 @@ class PlannerOptions(StrictModel):
 
     order: Annotated[int, Field(strict=True, ge=MIN_ORDER, le=MAX_ORDER)] = DEFAULT_ORDER
     """Nilpotency order k of the truncation (the largest bracket degree LS uses)."""
-    tolerance: PositiveFloat = DEFAULT_TOLERANCE
+    tolerance: Annotated[PositiveFloat, within(budget.MIN_TOLERANCE)] = DEFAULT_TOLERANCE
     """LS stops when the end-point error (Euclidean) is below it."""
-    max_iterations: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_MAX_ITERATIONS
+    max_iterations: Annotated[int, Field(strict=True, ge=1), within(budget.MAX_ITERATIONS)] = (
+        DEFAULT_MAX_ITERATIONS
+    )
     """Passes of LS from the reached point (1: one pass, as in the paper)."""
     elements: tuple[HallElement, ...] | None = None
     """Hall elements (e.g. '[1,2]', generators numbered from 1) forced into the extended system; by default brackets are added in basis order until the fields span."""
@@ -364,7 +420,9 @@ class SegmenterOptions(StrictModel):
     """Plan every sub-segment from the point actually reached, not from the previous described point (off: errors accumulate, the paper's Fig. 4)."""
     bisection: StrictBool = True
     """Split a sub-segment whose LS iteration fails at its midpoint and retry (stratopt's addition; off reproduces the paper)."""
-    max_insertions: Annotated[int, Field(strict=True, ge=0)] = DEFAULT_MAX_INSERTIONS
+    max_insertions: Annotated[int, Field(strict=True, ge=0), within(budget.MAX_INSERTIONS)] = (
+        DEFAULT_MAX_INSERTIONS
+    )
     """Largest number of points bisection may insert on the whole path."""
 
     @model_validator(mode="after")
@@ -415,13 +473,19 @@ class RefineOptions(StrictModel):
     """Objective smooth: weight of sum |U_{i+1} - U_i|^2 against the effort."""
     hold_time: StrictBool | None = None
     """With durations: free, keep the time of every described point (default: true for effort and smooth, false for time and closeness)."""
-    coarse_mesh: Annotated[int, Field(strict=True, ge=1)] | None = None
+    coarse_mesh: Annotated[int, Field(strict=True, ge=1), within(budget.MAX_COARSE_MESH)] | None = (
+        None
+    )
     """Compaction of long plans: re-cut the LS plan into about this many pieces (every stratum switch and waypoint kept, average inputs, the LS states at the cuts as the start of the node states) and refine that instead."""
-    coarse_start: Annotated[int, Field(strict=True, ge=1)] | None = DEFAULT_COARSE_START
+    coarse_start: (
+        Annotated[int, Field(strict=True, ge=1), within(budget.MAX_COARSE_MESH)] | None
+    ) = DEFAULT_COARSE_START
     """Objective effort from the warm start: first solve the refinement on the LS plan re-cut into about this many pieces (each running the plan's average input, a low-pass of the LS plan), then the full NLP from that solution; only when the plan has at least 4 segments per piece; a shorter plan of a system without contacts or path constraints starts from the LS plan averaged over a quarter as many pieces as it has segments (null: neither). The LS plan's own bracket motions lead IPOPT into worse local optima of the effort."""
     compact: StrictBool | None = None
     """Drop zero-length intervals and merge consecutive intervals of one stratum with one input direction after refinement (default: true except for closeness)."""
-    intervals_per_segment: Annotated[int, Field(strict=True, ge=1)] = DEFAULT_INTERVALS_PER_SEGMENT
+    intervals_per_segment: Annotated[
+        int, Field(strict=True, ge=1), within(budget.MAX_INTERVALS_PER_SEGMENT)
+    ] = DEFAULT_INTERVALS_PER_SEGMENT
     """Intervals of constant inputs each plan segment is split into."""
     max_step: PositiveFloat = 1e-2
     """Largest RK4 step of the multiple-shooting integrator."""
@@ -599,7 +663,7 @@ class CompareOptions(StrictModel):
     gap; ``time_objective`` adds minimum time against the TOPPRA retiming of the LS plan.
     """
 
-    goals: Annotated[int, Field(strict=True, ge=1)] = 50
+    goals: Annotated[int, Field(strict=True, ge=1), within(budget.MAX_COMPARE_GOALS)] = 50
     """Number of seeded goals."""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     """Seed of the goal generator."""
@@ -611,11 +675,17 @@ class CompareOptions(StrictModel):
     """Objective of the NLP of the warm and cold starts and of the reference: effort (integral of |u|^2 at the LS plan's total time), closeness or smooth (see refine.objective)."""
     regularisation: NonNegativeFloat = 1e-8
     """Weight of the squared distance to the LS plan in the effort and smooth objectives (only picks one of equal optima)."""
-    reference_intervals: Annotated[int, Field(strict=True, ge=1)] = 200
+    reference_intervals: Annotated[
+        int, Field(strict=True, ge=1), within(budget.MAX_REFERENCE_INTERVALS)
+    ] = 200
     """Intervals of the dense reference (spread over the stratum visits by duration, at least reference_min_per_visit each)."""
-    reference_min_per_visit: Annotated[int, Field(strict=True, ge=1)] = 2
+    reference_min_per_visit: Annotated[
+        int, Field(strict=True, ge=1), within(budget.MAX_INTERVALS_PER_SEGMENT)
+    ] = 2
     """Fewest intervals of the reference on one stratum visit."""
-    reference_starts: Annotated[int, Field(strict=True, ge=0)] = 4
+    reference_starts: Annotated[
+        int, Field(strict=True, ge=0), within(budget.MAX_REFERENCE_STARTS)
+    ] = 4
     """Seeded random (noise) starts of the reference, besides its two structured starts (the LS plan and the refined plan, each sampled on the reference mesh)."""
     reference: StrictBool = True
     """Compute the dense multistart reference and the optimality gaps."""
@@ -644,7 +714,7 @@ class RunModel(StrictModel):
     """Overrides of the problem's parameters (parameters defined from them are re-evaluated)."""
     start: Any = Field(...)
     """The start state: a mapping of every state to a number, or a list in state order."""
-    waypoints: list[Any] = Field(min_length=1)
+    waypoints: Annotated[list[Any], within(budget.MAX_WAYPOINTS, "waypoints")] = Field(min_length=1)
     """Described points in order: a mapping of some states (the others keep the previous point's values) and an optional t (desired time, increasing), or a list of every state."""
     planner: PlannerOptions = Field(default_factory=PlannerOptions)
     """Options of the LS planner."""

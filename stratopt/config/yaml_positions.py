@@ -315,6 +315,13 @@ def _check_flow_depth(text: str, file: str) -> None:
             depth = max(0, depth - 1)
 
 
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader where PyYAML has it: it composes a 1 MiB file (the largest read,
+``MAX_YAML_BYTES``) about 5 times faster than the pure-Python one (a 600 kB problem of 4096
+strata: 1.0 s instead of 4.8 s), which keeps the refusal of a large file within the budget's
+10 s; the same safe constructors and resolvers either way."""
+
+
 def _yaml_hint(problem: str) -> str:
     if "\\t" in problem or "\t" in problem:
         return " (use spaces for indentation, not tabs)"
@@ -323,6 +330,63 @@ def _yaml_hint(problem: str) -> str:
     if "flow" in problem or "expected ',' or ']'" in problem or "expected ',' or '}'" in problem:
         return " (check for an unclosed bracket or a missing comma)"
     return ""
+
+
+class _SyntaxError(Exception):
+    """The fast loader found invalid YAML (it is parsed again for the message)."""
+
+
+def _compose(
+    text: str, file: str, loader_class: type[yaml.SafeLoader]
+) -> tuple[Any, dict[PathKey, NodeInfo]]:
+    """Compose ``text`` with ``loader_class`` into plain data and the positions of its entries.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_yaml`.
+    _SyntaxError
+        Invalid YAML found by a loader other than :class:`yaml.SafeLoader`.
+    """
+    loader = loader_class(text)
+    try:
+        try:
+            root = loader.get_single_node()
+        except RecursionError:
+            if loader_class is not yaml.SafeLoader:
+                raise _SyntaxError from None
+            mark = loader.get_mark()
+            raise ConfigError(
+                "YAML is nested too deeply (the parser's recursion limit)",
+                file=file,
+                line=mark.line + 1,
+                column=mark.column + 1,
+            ) from None
+        if root is None:
+            raise ConfigError("file is empty; expected a YAML mapping", file=file, line=1)
+        converter = _Converter(loader, file)
+        converter.positions[()] = NodeInfo(
+            Mark.from_yaml(root.start_mark), Mark.from_yaml(root.start_mark)
+        )
+        data = converter.convert(root, ())
+    except yaml.YAMLError as exc:
+        if loader_class is not yaml.SafeLoader:
+            raise _SyntaxError from None
+        if not isinstance(exc, yaml.MarkedYAMLError):
+            raise ConfigError(f"invalid YAML: {exc}", file=file) from None
+        mark = exc.problem_mark or exc.context_mark
+        problem = exc.problem or "invalid YAML"
+        reason = f"invalid YAML: {problem}"
+        if exc.context:
+            context_line = f" line {exc.context_mark.line + 1}" if exc.context_mark else ""
+            reason += f" ({exc.context}{context_line})"
+        reason += _yaml_hint(problem)
+        line = mark.line + 1 if mark is not None else None
+        column = mark.column + 1 if mark is not None else None
+        raise ConfigError(reason, file=file, line=line, column=column) from None
+    finally:
+        loader.dispose()
+    return data, converter.positions
 
 
 def load_yaml(path: str | Path, *, display_name: str | None = None) -> PositionedDocument:
@@ -352,40 +416,10 @@ def load_yaml(path: str | Path, *, display_name: str | None = None) -> Positione
     except InputFileError as exc:
         raise ConfigError(exc.reason, file=file) from None
     _check_flow_depth(text, file)
-    loader = yaml.SafeLoader(text)
     try:
-        try:
-            root = loader.get_single_node()
-        except RecursionError:
-            mark = loader.get_mark()
-            raise ConfigError(
-                "YAML is nested too deeply (the parser's recursion limit)",
-                file=file,
-                line=mark.line + 1,
-                column=mark.column + 1,
-            ) from None
-        if root is None:
-            raise ConfigError("file is empty; expected a YAML mapping", file=file, line=1)
-        converter = _Converter(loader, file)
-        converter.positions[()] = NodeInfo(
-            Mark.from_yaml(root.start_mark), Mark.from_yaml(root.start_mark)
-        )
-        data = converter.convert(root, ())
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        problem = exc.problem or "invalid YAML"
-        reason = f"invalid YAML: {problem}"
-        if exc.context:
-            context_line = f" line {exc.context_mark.line + 1}" if exc.context_mark else ""
-            reason += f" ({exc.context}{context_line})"
-        reason += _yaml_hint(problem)
-        line = mark.line + 1 if mark is not None else None
-        column = mark.column + 1 if mark is not None else None
-        raise ConfigError(reason, file=file, line=line, column=column) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"invalid YAML: {exc}", file=file) from None
-    finally:
-        loader.dispose()
+        data, positions = _compose(text, file, _LOADER)
+    except _SyntaxError:  # parse it again for the pure-Python parser's message and hints
+        data, positions = _compose(text, file, yaml.SafeLoader)
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise ConfigError(
@@ -393,4 +427,4 @@ def load_yaml(path: str | Path, *, display_name: str | None = None) -> Positione
             file=file,
             line=1,
         )
-    return PositionedDocument(file, data, converter.positions)
+    return PositionedDocument(file, data, positions)

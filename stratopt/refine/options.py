@@ -18,6 +18,7 @@ from typing import Literal
 
 import sympy as sp
 
+from stratopt import budget
 from stratopt.errors import StratoptError
 from stratopt.timing.errors import LimitsError
 from stratopt.timing.limits import Limits
@@ -353,6 +354,14 @@ class RefinementOptions:
             or self.coarse_start < 1
         ):
             raise bad("coarse_start", "None or an integer >= 1")
+        for name, limit in (
+            ("intervals_per_segment", budget.MAX_INTERVALS_PER_SEGMENT),
+            ("coarse_mesh", budget.MAX_COARSE_MESH),
+            ("coarse_start", budget.MAX_COARSE_MESH),
+        ):
+            value = getattr(self, name)
+            if value is not None and limit.exceeded(value):
+                raise bad(name, f"an integer that {limit.message()}")
         if self.objective == "time" and not self.time_limits()[0]:
             raise bad(
                 "limits",
