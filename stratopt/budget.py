@@ -51,6 +51,7 @@ __all__ = [
     "MAX_SCAN_POINTS",
     "MAX_STATES",
     "MAX_STEP_RULE_POINTS",
+    "MAX_GENERATED_STRATA",
     "MAX_STRATA",
     "MAX_TERRAIN_VERTICES",
     "MAX_WAYPOINTS",
@@ -237,6 +238,14 @@ MAX_TERRAIN_VERTICES = Limit(
     "vertices of a terrain.profile; its surfaces multiply the strata (fingers x surfaces), "
     "which MAX_STRATA bounds in turn",
     "committed profiles have at most 6 vertices (a 5000-vertex profile used 4 GiB)",
+)
+MAX_GENERATED_STRATA = Limit(
+    "MAX_GENERATED_STRATA",
+    256,
+    "strata a finger-relocation model generates (every finger in the air or on one surface): "
+    "they are built on demand, only those a plan visits are compiled",
+    "committed relocation problems generate at most 35 (stair_ramp: 2 fingers on 5 surfaces); "
+    "the relocation suite's terrains up to 7 surfaces (63)",
 )
 MAX_STRATA = Limit(
     "MAX_STRATA",

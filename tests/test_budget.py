@@ -130,9 +130,9 @@ CASES = [
         ["MAX_TERRAIN_VERTICES"],
     ),
     (
-        "terrain_profile_16_vertices_strata",
-        lambda t: ["solve", _terrain(t, 16)],
-        ["MAX_STRATA"],
+        "terrain_profile_20_vertices_strata",
+        lambda t: ["solve", _terrain(t, 20)],
+        ["MAX_GENERATED_STRATA"],
     ),
     (
         "compare_reference_intervals_1e9",

@@ -228,18 +228,18 @@ def _problem(doc: PositionedDocument) -> ManipulationModel | RegraspModel:
 
 def _check_strata_count(doc: PositionedDocument, man: Any, fingers: int, surfaces: int) -> None:
     """Refuse a model whose strata (every finger in the air or on one surface, at least
-    ``min_contacts`` down) would be more than :data:`stratopt.budget.MAX_STRATA`, before they
+    ``min_contacts`` down) would be more than :data:`stratopt.budget.MAX_GENERATED_STRATA`, before they
     are generated; the error points at the terrain profile or the surfaces."""
     count = sum(
         math.comb(fingers, down) * surfaces**down
         for down in range(max(man.min_contacts, 0), fingers + 1)
     )
-    if budget.MAX_STRATA.exceeded(count):
+    if budget.MAX_GENERATED_STRATA.exceeded(count):
         where = (MANIPULATION_KEY, "terrain", "profile") if man.terrain else (MANIPULATION_KEY,)
         raise doc.error(
             where,
             f"{fingers} fingers on {surfaces} surfaces: "
-            + budget.MAX_STRATA.message(count, "strata"),
+            + budget.MAX_GENERATED_STRATA.message(count, "strata"),
         )
 
 

@@ -278,14 +278,15 @@ def _check_step_rule_floor(
         checks.append((("segmenter", key), floor, length, f"segmenter.{key}"))
     cmp = model.compare
     reach = float(np.linalg.norm(points[1] - points[0])) + cmp.radius * math.sqrt(len(start))
-    checks.append(
-        (
-            ("compare", "initial_distance"),
-            cmp.initial_distance / DEFAULT_MIN_DISTANCE_FRACTION,
-            reach,
-            "compare.initial_distance",
+    if "compare" in doc.data:  # only a run that declares a comparison runs its step rule
+        checks.append(
+            (
+                ("compare", "initial_distance"),
+                cmp.initial_distance / DEFAULT_MIN_DISTANCE_FRACTION,
+                reach,
+                "compare.initial_distance",
+            )
         )
-    )
     for where, floor, span, name in checks:
         if span > 0 and limit.exceeded(span / floor):
             raise doc.error(
