@@ -31,7 +31,7 @@ from stratopt.io import (
     write_bytes_atomic,
     write_text_atomic,
 )
-from stratopt.motion import MotionResult, motion_problem, solve_motion
+from stratopt.motion import MotionOptions, MotionResult, motion_problem, solve_motion
 from stratopt.plan import Plan, PlanWaypoint, Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import LafferriereSussmann
@@ -762,7 +762,7 @@ def _motion(run, system, segments, x0, waypoints, timings):
         path_constraints=constraints.path_constraints(system),
         input_bounds=constraints.input_limits(system.input_names) or None,
     )
-    result = solve_motion(problem)
+    result = solve_motion(problem, MotionOptions(lift_clearance=run.timing.lift_clearance))
     result.info["limits"] = limits.to_dict()
     timings["motion"] = time.perf_counter() - t0
     if not result.success:

@@ -632,6 +632,8 @@ class TimingOptions(StrictModel):
     pass 6000 rows)."""
     motion: Literal["continuous", "segments"] = "continuous"
     """Modes time_optimal and duration: ``continuous`` is the minimum-time motion with continuous inputs (stratopt.motion: at rest only at the two ends and where an input must vanish at a switch; the plan's stratum sequence and described points, its path free); ``segments`` is TOPPRA on the plan's own path, every segment rest to rest (also the fallback, with a warning, when the continuous motion fails, and what per_waypoint uses)."""
+    lift_clearance: StrictBool = True
+    """The minimum-time motion lifts every contact as high as the plan lifts it in each air phase (the gait's lift_height, at the middle of the phase); false lets it graze the surface (phi >= 0 only), which is faster (the hexapod_constant_timed motion: 30.4 s with, 16.2 s without)."""
     allow_violations: StrictBool = False
     """Accept a timing that violates the problem's limits (mode prescribed with acceleration limits always does: its speed jumps at every segment end): solve still prints the violation, and exits 0 instead of 5."""
 

@@ -68,6 +68,9 @@ TIME_SCALES = (1.0, 0.5, 0.3, 0.2)
 (the motion's optimum is 0.26 to 0.37 of it on the 50 unicycle comparison goals)."""
 MULTISTART_INTERVALS = 64
 """A problem whose default discretisation has at most this many intervals is multistarted."""
+MULTISTART_SECONDS = 20.0
+"""No further start begins once the solve has taken this long (wall time): the 8 starts of a
+unicycle goal take 1 to 2 s, trailer_far_compact's first start alone 35 s."""
 FINE_FACTOR = 4
 """The multistart's second discretisation: this many times the default intervals per phase."""
 MAX_FINE_INTERVALS = 64
@@ -112,7 +115,7 @@ class MotionOptions:
         CasADi's ``expand`` of the NLP into SX (faster iterations, a much slower build: off).
     lift_clearance : bool
         Impose the clearance rows (the problem's legs lifted as high as the plan lifts them).
-    multistart, multistart_intervals, time_scales, fine_factor
+    multistart, multistart_intervals, multistart_seconds, time_scales, fine_factor
         The multistart of :func:`solve_motion`.
     """
 
@@ -127,6 +130,7 @@ class MotionOptions:
     lift_clearance: bool = True
     multistart: bool = True
     multistart_intervals: int = MULTISTART_INTERVALS
+    multistart_seconds: float = MULTISTART_SECONDS
     time_scales: tuple[float, ...] = TIME_SCALES
     fine_factor: int = FINE_FACTOR
 
@@ -447,7 +451,8 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
     whose default discretisation has at most ``options.multistart_intervals`` intervals is also
     solved from the plan with the durations scaled by ``options.time_scales`` and with
     ``options.fine_factor`` times the intervals (one NLP built per discretisation, solved from
-    each start), and the shortest verified motion is returned.
+    each start), and the shortest verified motion is returned; no further start begins after
+    ``options.multistart_seconds``.
 
     Returns
     -------
@@ -475,9 +480,13 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
     first: MotionResult | None = None
     starts = []
     totals = {"iterations": 0, "solve_time": 0.0, "build_time": 0.0}
-    for intervals in grids:
+    for g, intervals in enumerate(grids):
         cache: dict[tuple, MotionNLP] = {}
-        for scale in scales:
+        for s, scale in enumerate(scales):
+            extra = g > 0 or s > 0
+            if extra and time.perf_counter() - t0 > options.multistart_seconds:
+                starts.append((max(intervals), scale, "skipped: multistart time used up"))
+                continue
             result = _solve_start(problem, intervals, scale, options, cache, totals)
             first = first or result
             starts.append(
