@@ -37,6 +37,7 @@ from stratopt.plan import Segment
 from stratopt.refine.problem import (
     PathConstraint,
     WaypointLike,
+    air_runs,
     fixed_component,
     preserved_exactly,
 )
@@ -321,18 +322,8 @@ def _clearances(
 ) -> list[Clearance]:
     """One :class:`Clearance` per air run of a contact the plan lifts (module docstring)."""
     out = []
-    P = len(phases)
     for c in system.contacts:
-        p = 0
-        while p < P:
-            if c in C[p]:
-                p += 1
-                continue
-            start = p
-            while p < P and c not in C[p]:
-                p += 1
-            if start == 0 or p == P:
-                continue  # not between two holds
+        for start, p in air_runs(C, c):
             a, b = phases[start].first, phases[p - 1].last
             height = max(system.levels(x)[c] for x in boundary_states[a : b + 1])
             if height > CLEARANCE_MIN:

@@ -462,24 +462,32 @@ def _time_bounds(
     )
 
 
+def air_runs(C: Sequence[frozenset[str]], contact: str) -> list[tuple[int, int]]:
+    """``[start, end)`` of every air run of ``contact`` in the contact sets ``C`` (per segment or
+    phase): a maximal run where it is free, between two where it holds (not at either end)."""
+    runs = []
+    K = len(C)
+    k = 0
+    while k < K:
+        if contact in C[k]:
+            k += 1
+            continue
+        start = k
+        while k < K and contact not in C[k]:
+            k += 1
+        if start > 0 and k < K:
+            runs.append((start, k))
+    return runs
+
+
 def _mark_clearance(
     rows: list[LevelRow], C: list[frozenset[str]], system: StratifiedSystem, N: int
 ) -> list[LevelRow]:
     """Flag the free row at the middle node of every air phase (c free between two holds)."""
-    K = len(C)
     index = {(r.node, r.contact): i for i, r in enumerate(rows) if r.kind == "free"}
     out = list(rows)
     for c in system.contacts:
-        k = 0
-        while k < K:
-            if c in C[k]:
-                k += 1
-                continue
-            start = k
-            while k < K and c not in C[k]:
-                k += 1
-            if start == 0 or k == K:
-                continue
+        for start, k in air_runs(C, c):
             nodes = [n for n in range(start * N + 1, k * N) if (n, c) in index]
             if nodes:
                 i = index[(nodes[len(nodes) // 2], c)]
