@@ -23,6 +23,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -231,6 +232,21 @@ def _stdout_to_stderr(active: bool) -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Python warnings raised while a command runs (stratopt's own, a library's) print as one
+    line ``warning: <message> (<Category>)`` on stderr, without the source file and line of
+    the code that raised them (a site-packages path tells a user nothing)."""
+
+    def show(message, category, _filename, _lineno, _file=None, _line=None) -> None:
+        text = str(message).strip().splitlines()[0] if str(message).strip() else ""
+        err_console.print(f"warning: {text} ({category.__name__})", markup=False, soft_wrap=True)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
+@contextlib.contextmanager
 def _no_cache(active: bool) -> Iterator[None]:
     """With --no-cache: ``STRATOPT_NO_CACHE=1`` while the command runs (the processes it starts
     inherit it), the previous value restored afterwards."""
@@ -398,6 +414,7 @@ def _guard(fn):
             _stdout_to_stderr(inv.json),
             _no_cache(bool(kwargs.get("no_cache", False))),
             _output_policy(inv.command, bool(kwargs.get("force", False))),
+            _one_line_warnings(),
         ):
             try:
                 with _stop_signals(kwargs.get("max_time")):

@@ -421,3 +421,35 @@ def test_solve_with_a_hostile_model_entry_succeeds(cache_dir, tmp_path, hostile)
     assert proc.returncode == 0, proc.stderr
     assert "not a regular file" in proc.stderr
     assert stat.S_ISREG(os.lstat(entry).st_mode), "the entry was not rebuilt"
+
+
+def test_a_cache_warning_is_one_line_without_a_source_path(tmp_path):
+    """The CLI prints Python warnings as ``warning: ... (Category)``: no site-packages or
+    stratopt source path and line (issue 26, item 9)."""
+    import subprocess
+    import sys
+
+    root = tmp_path / "shared"
+    root.mkdir()
+    root.chmod(0o777)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "stratopt",
+            "solve",
+            str(CONFIGS / "unicycle.yaml"),
+            "-o",
+            str(tmp_path / "out"),
+            "-q",
+        ],
+        env={**os.environ, "STRATOPT_CACHE_DIR": str(root)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert any(line.startswith("warning: ") and "(CacheWarning)" in line for line in lines)
+    assert not any(".py:" in line or "warnings.warn" in line for line in lines), lines
