@@ -126,7 +126,7 @@ def load_problem(
     """
     if isinstance(source, Mapping):
         problem = problem_from_dict(source)
-    elif isinstance(source, (str, os.PathLike)):
+    elif isinstance(source, (str, os.PathLike)) and not isinstance(source, bytes):
         problem = _load_problem_file(resolve_example(source, "problems"))
     else:
         raise StratoptError(
@@ -177,6 +177,10 @@ def load_run(path: str | os.PathLike[str]) -> RunSpec:
     StratoptError
         A :class:`stratopt.config.ConfigError` naming the file, line and field.
     """
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise StratoptError(
+            f"load_run: path must be a file path (str or os.PathLike), got {type(path).__name__}"
+        )
     return _load_run_file(resolve_example(path, "configs"))
 
 

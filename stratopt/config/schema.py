@@ -254,6 +254,8 @@ ScalarValue = Annotated[Any, BeforeValidator(_scalar)]
 #: A float that may be written as a constant expression.
 ConstFloat = Annotated[float, BeforeValidator(_constant)]
 PositiveFloat = Annotated[float, BeforeValidator(_constant), Field(gt=0.0)]
+MIN_RK4_STEP = 1e-9
+"""Smallest ``refine.max_step`` (seconds): 1e-300 overflowed the substep count (exit 1)."""
 NonNegativeFloat = Annotated[float, BeforeValidator(_constant), Field(ge=0.0)]
 HallElement = Annotated[str, BeforeValidator(_element)]
 
@@ -487,8 +489,8 @@ class RefineOptions(StrictModel):
         int, Field(strict=True, ge=1), within(budget.MAX_INTERVALS_PER_SEGMENT)
     ] = DEFAULT_INTERVALS_PER_SEGMENT
     """Intervals of constant inputs each plan segment is split into."""
-    max_step: PositiveFloat = 1e-2
-    """Largest RK4 step of the multiple-shooting integrator."""
+    max_step: Annotated[PositiveFloat, Field(ge=MIN_RK4_STEP)] = 1e-2
+    """Largest RK4 step of the multiple-shooting integrator (at least 1e-9 s: the substeps are capped by max_substeps anyway, so a smaller step only hides that cap)."""
     durations: Literal["fixed", "free"] = "fixed"
     """fixed: the LS durations; free: durations are decision variables within duration_bounds."""
     duration_bounds: tuple[NonNegativeFloat, PositiveFloat] = (0.5, 2.0)

@@ -348,7 +348,18 @@ def _compose(
     _SyntaxError
         Invalid YAML found by a loader other than :class:`yaml.SafeLoader`.
     """
-    loader = loader_class(text)
+    try:
+        loader = loader_class(text)  # the pure-Python reader checks the characters here
+    except yaml.YAMLError as exc:
+        if loader_class is not yaml.SafeLoader:
+            raise _SyntaxError from None
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        position = getattr(exc, "position", None)
+        line = mark.line + 1 if mark is not None else None
+        if line is None and isinstance(position, int):
+            line = text.count("\n", 0, position) + 1
+        reason = getattr(exc, "reason", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"invalid YAML: {reason}", file=file, line=line) from None
     try:
         try:
             root = loader.get_single_node()

@@ -226,7 +226,8 @@ def substeps_for(
     out = []
     for k, T in enumerate(durations):
         longest = T * hi if caps is None else min(T * hi, caps[k])
-        need = max(1, int(np.ceil(longest / (n * options.max_step) - 1e-12)))
+        ratio = longest / (n * options.max_step)  # may be huge (a max_step of 1e-300)
+        need = int(min(max(1.0, np.ceil(ratio - 1e-12)), options.max_substeps))
         m = 1 << int(np.ceil(np.log2(need)))
         out.append(int(min(max(m, options.min_substeps), options.max_substeps)))
     return tuple(out)

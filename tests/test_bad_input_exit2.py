@@ -1,0 +1,56 @@
+"""Bad inputs that ended in exit 1 (an internal error) or a TypeError end in exit 2 or the
+project's own error, naming the argument (issue 26, item 8)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import stratopt
+from stratopt.errors import StratoptError
+
+from .conftest import CONFIGS, PROBLEMS
+
+
+def _solve(tmp_path: Path, text: str) -> subprocess.CompletedProcess:
+    cfg = tmp_path / "run.yaml"
+    cfg.write_bytes(text.encode("utf-8"))
+    return subprocess.run(
+        [sys.executable, "-m", "stratopt", "solve", str(cfg), "-o", str(tmp_path / "o"), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+def _unicycle_config() -> str:
+    return (
+        (CONFIGS / "unicycle.yaml")
+        .read_text()
+        .replace("../problems/unicycle.yaml", str(PROBLEMS / "unicycle.yaml"))
+    )
+
+
+def test_a_nul_byte_in_yaml_is_exit_2_with_its_line(tmp_path):
+    text = _unicycle_config().replace("name: unicycle", "name: uni\0cycle", 1)
+    done = _solve(tmp_path, text)
+    assert done.returncode == 2, done.stderr
+    assert "run.yaml:" in done.stderr and "invalid YAML" in done.stderr
+    assert "internal error" not in done.stderr and not (tmp_path / "o").exists()
+
+
+def test_a_tiny_rk4_step_is_refused_with_its_bound(tmp_path):
+    done = _solve(tmp_path, _unicycle_config() + "refine: {max_step: 1.0e-300}\n")
+    assert done.returncode == 2, done.stderr
+    assert "refine.max_step" in done.stderr and "0.000000001" in done.stderr
+
+
+@pytest.mark.parametrize("value", [None, 3, b"configs/unicycle.yaml"])
+@pytest.mark.parametrize("loader", ["load_run", "load_problem", "Planner"])
+def test_the_api_names_a_wrong_argument_type(loader, value):
+    with pytest.raises(StratoptError, match=type(value).__name__):
+        getattr(stratopt, loader)(value)
