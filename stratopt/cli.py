@@ -471,6 +471,17 @@ def _finite_positive(value: float | None) -> float | None:
     return value
 
 
+MAX_DURATION_OPTION = 1e7
+"""Largest ``retime --duration`` in seconds (116 days; 1e300 printed a nan difference)."""
+
+
+def _duration(value: float | None) -> float | None:
+    """Option callback: a duration in ``(0, MAX_DURATION_OPTION]`` seconds."""
+    if _finite_positive(value) is not None and value > MAX_DURATION_OPTION:
+        raise typer.BadParameter(f"must be at most {MAX_DURATION_OPTION:g} s, got {value:g}")
+    return value
+
+
 def _check_outputs(*groups: list[Path]) -> None:
     """Check every output directory before any work starts
     (:func:`stratopt.inputs.check_writable_location`: writable, not full, path not too long)."""
@@ -1288,7 +1299,7 @@ def retime(
     duration: Annotated[
         float | None,
         typer.Option(
-            "--duration", help="Total duration in s (mode duration).", callback=_finite_positive
+            "--duration", help="Total duration in s (mode duration).", callback=_duration
         ),
     ] = None,
     output: Annotated[

@@ -54,3 +54,47 @@ def test_a_tiny_rk4_step_is_refused_with_its_bound(tmp_path):
 def test_the_api_names_a_wrong_argument_type(loader, value):
     with pytest.raises(StratoptError, match=type(value).__name__):
         getattr(stratopt, loader)(value)
+
+
+@pytest.mark.parametrize("value", ["true", "1.0e-300", "1.0e+300"])
+def test_an_absurd_limit_is_refused_with_its_bound(tmp_path, value):
+    """Limits ``true``, ``1e-300`` and ``1e300`` were accepted (retimed to 8e300 s)."""
+    problem = tmp_path / "p.yaml"
+    problem.write_text(
+        (PROBLEMS / "unicycle.yaml")
+        .read_text()
+        .replace("velocity: {v: 0.5, w: 1.0}", f"velocity: {{v: {value}, w: 1.0}}")
+    )
+    text = (
+        (CONFIGS / "unicycle_timed.yaml")
+        .read_text()
+        .replace("../problems/unicycle.yaml", str(problem))
+    )
+    done = _solve(tmp_path, text)
+    assert done.returncode == 2, done.stderr
+    assert "limits.velocity.v" in done.stderr and "internal error" not in done.stderr
+
+
+def test_a_retime_duration_of_1e300_is_refused(tmp_path):
+    plan = Path(__file__).resolve().parents[1] / "results" / "unicycle" / "plan.json"
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "stratopt",
+            "retime",
+            str(plan),
+            "--mode",
+            "duration",
+            "--duration",
+            "1e300",
+            "-o",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 2 and "at most 1e+07 s" in done.stderr
+    assert not (tmp_path / "o").exists()

@@ -22,12 +22,16 @@ from typing import Any
 from stratopt.timing.errors import LimitsError
 
 LIMIT_KINDS = ("velocity", "acceleration", "state_velocity", "state_acceleration")
+LIMIT_RANGE = (1e-6, 1e6)
+"""The range of an actuator limit in SI units (the committed problems use 0.5 to 4)."""
 """The sections of a limits mapping (and of the ``limits:`` block of a problem file)."""
 
 
 def _checked(kind: str, values: Mapping[str, Any] | None, source: str) -> dict[str, float]:
     out: dict[str, float] = {}
     for name, value in (values or {}).items():
+        if isinstance(value, bool):
+            raise LimitsError(f"{source}.{kind}.{name} = {value!r}: expected a number")
         try:
             v = float(value)
         except (TypeError, ValueError) as exc:
@@ -36,6 +40,12 @@ def _checked(kind: str, values: Mapping[str, Any] | None, source: str) -> dict[s
             raise LimitsError(
                 f"{source}.{kind}.{name} = {value!r}: a limit must be positive and finite "
                 f"(leave a name out to leave it unbounded)"
+            )
+        if not LIMIT_RANGE[0] <= v <= LIMIT_RANGE[1]:
+            raise LimitsError(
+                f"{source}.{kind}.{name} = {value!r}: outside [{LIMIT_RANGE[0]:g}, "
+                f"{LIMIT_RANGE[1]:g}] (a bound of 1e-300 would retime to 1e300 s; leave a name "
+                "out to leave it unbounded)"
             )
         out[str(name)] = v
     return out
