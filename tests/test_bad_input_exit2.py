@@ -98,3 +98,19 @@ def test_a_retime_duration_of_1e300_is_refused(tmp_path):
     )
     assert done.returncode == 2 and "at most 1e+07 s" in done.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_nul_byte_in_the_problem_path_is_exit_2(tmp_path):
+    text = _unicycle_config().replace(str(PROBLEMS / "unicycle.yaml"), "p\\0.yaml")
+    done = _solve(
+        tmp_path, text.replace("problem: ", 'problem: "', 1).replace("p\\0.yaml", 'p\\0.yaml"', 1)
+    )
+    assert done.returncode == 2, done.stderr
+    assert "problem: a file path cannot contain a NUL character" in done.stderr
+
+
+def test_prescribed_times_of_1e_300_are_refused_with_the_bound(tmp_path):
+    text = _unicycle_config().replace("{x: 0, y: 1, th: 0}", "{x: 0, y: 1, th: 0, t: 1.0e-300}")
+    done = _solve(tmp_path, text + "timing: {mode: prescribed}\n")
+    assert done.returncode == 2, done.stderr
+    assert "waypoints[0].t" in done.stderr and "1e-06 s" in done.stderr

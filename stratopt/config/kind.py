@@ -35,6 +35,6 @@ def is_manipulation_problem(path: str | Path) -> bool:
 def is_relocation_run(path: str | Path) -> bool:
     """True when a run config names a manipulation problem (a finger-relocation run)."""
     data = _peek(Path(path))
-    if not data or not isinstance(data.get("problem"), str):
-        return False
+    if not data or not isinstance(data.get("problem"), str) or "\x00" in data["problem"]:
+        return False  # not a path: the run's own loader says so, naming the line
     return is_manipulation_problem(Path(path).parent / data["problem"])

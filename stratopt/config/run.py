@@ -115,6 +115,11 @@ class RunSpec:
         return tuple(w.t for w in self.waypoints)
 
 
+MIN_WAYPOINT_INTERVAL = 1e-6
+"""Shortest time in seconds between two prescribed waypoint times (and from 0 to the first):
+prescribed times of 1e-300 s scaled the inputs by 1e300 (the integrator failed, exit 1)."""
+
+
 def _number(
     doc: PositionedDocument, path: PathKey, raw: Any, parameters: dict[str, float]
 ) -> float:
@@ -211,6 +216,13 @@ def _waypoints(
             tpath = (*path, _TIME_KEY)
             if t <= 0.0:
                 raise doc.error(tpath, f"time must be > 0, got {t:g}")
+            gap = t - (last_time[0] if last_time is not None else 0.0)
+            if 0.0 < gap < MIN_WAYPOINT_INTERVAL:
+                raise doc.error(
+                    tpath,
+                    f"time {t:g} s is less than {MIN_WAYPOINT_INTERVAL:g} s after the previous "
+                    "point (prescribed speeds of 1e300 overflow the integrator)",
+                )
             if last_time is not None and t <= last_time[0]:
                 raise doc.error(
                     tpath,
@@ -315,6 +327,8 @@ def build_run(doc: PositionedDocument, path: Path) -> RunSpec:
         )
     if not isinstance(ref, str) or not ref.strip():
         raise doc.error(("problem",), "expected the path of a problem file")
+    if "\x00" in ref:
+        raise doc.error(("problem",), "a file path cannot contain a NUL character")
     problem_path = Path(os.path.normpath(path.parent / ref))
     if not problem_path.exists():
         raise doc.error(("problem",), f"problem file not found: {problem_path}")
