@@ -114,3 +114,15 @@ def test_prescribed_times_of_1e_300_are_refused_with_the_bound(tmp_path):
     done = _solve(tmp_path, text + "timing: {mode: prescribed}\n")
     assert done.returncode == 2, done.stderr
     assert "waypoints[0].t" in done.stderr and "1e-06 s" in done.stderr
+
+
+def test_a_planner_element_outside_the_basis_is_exit_2(tmp_path):
+    """``planner.elements`` naming a bracket the basis of that order lacks exited 3 (not
+    controllable); it is bad input."""
+    text = _unicycle_config().replace(
+        "planner: {order: 3, tolerance: 1.0e-9, max_iterations: 20}",
+        'planner: {order: 2, tolerance: 1.0e-9, max_iterations: 20, elements: ["[1,[1,2]]"]}',
+    )
+    done = _solve(tmp_path, text)
+    assert done.returncode == 2, done.stderr
+    assert "planner.elements" in done.stderr and "not an element of the Hall basis" in done.stderr

@@ -28,7 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
-from stratopt.errors import NotControllableError, NumericalError
+from stratopt.errors import ModelError, NotControllableError, NumericalError
 from stratopt.lie import (
     FormalODE,
     TensorAlgebra,
@@ -144,13 +144,10 @@ class LafferriereSussmann:
         if elements is not None:
             try:
                 self._fixed = [self.basis.index_of_name(e) for e in elements]
-            except ValueError as exc:
-                raise NotControllableError(
+            except ValueError as exc:  # a name outside the basis is bad input (exit 2)
+                raise ModelError(
                     f"planner.elements: {exc}; the basis of order {order} has "
-                    f"{', '.join(self.basis.names())}",
-                    0,
-                    0,
-                    [],
+                    f"{', '.join(self.basis.names())}"
                 ) from exc
         self.system.bracket_fields(order)
         self._reduce = (
