@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stratopt.errors import StratoptError
+from stratopt.expr import MAX_NUMBER_MAGNITUDE
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
 from stratopt.io import check_readable
 
@@ -41,6 +42,9 @@ MAX_PLAN_SEGMENT_DURATION = 1e4
 re-simulation."""
 MAX_PLAN_INPUT = 1e6
 """Largest input magnitude of a plan file (the committed plans stay under 6)."""
+MAX_PLAN_STATE = MAX_NUMBER_MAGNITUDE
+"""Largest state magnitude of a plan's ``x0`` (as for every number of a config: a start of 1e308
+was retimed with "every limit holds")."""
 MAX_PLAN_INPUT_INTEGRAL = 1e4
 """Largest ``sum_k T_k max_j |u_kj|`` of a plan file (``u_end`` included): how far its inputs
 drive the states, which bounds the re-simulation's work before it starts (DOP853 at rtol 1e-12
@@ -258,6 +262,11 @@ class Plan:
                 "under 673); its re-simulation would take unbounded work"
             )
         x0 = check.vector(check.get(root, "x0", ""), "x0", n)
+        if any(abs(v) > MAX_PLAN_STATE for v in x0):
+            raise StratoptError(
+                f"{source}: x0: a state exceeds {MAX_PLAN_STATE:g} in magnitude (the bound of "
+                "every number a config may hold)"
+            )
         raw_waypoints = check.sequence(check.get(root, "waypoints", ""), "waypoints")
         waypoints = []
         for i, raw in enumerate(raw_waypoints):

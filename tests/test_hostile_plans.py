@@ -76,3 +76,22 @@ def test_the_committed_plans_are_within_the_input_integral():
         )
         worst = max(worst, total)
     assert 0 < worst <= MAX_PLAN_INPUT_INTEGRAL / 10
+
+
+def test_a_start_of_1e308_is_refused(tmp_path):
+    """``x0: [1e308, 0, 0]`` was retimed with "every limit holds" (issue 26, item 9)."""
+    folder = tmp_path / "u"
+    shutil.copytree(ROOT / "results" / "unicycle", folder)
+    plan = folder / "plan.json"
+    data = json.loads(plan.read_text(encoding="utf-8"))
+    data["x0"] = [1e308, 0.0, 0.0]
+    plan.write_text(json.dumps(data), encoding="utf-8")
+    for args in (["simulate", str(plan)], ["retime", str(plan), "-o", str(tmp_path / "o")]):
+        done = subprocess.run(
+            [sys.executable, "-m", "stratopt", *args],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+        assert done.returncode == 2 and "x0: a state exceeds 1e+100" in done.stderr
