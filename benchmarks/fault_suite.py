@@ -26,6 +26,9 @@ left beside or in the target after the next run (must be 0), ``user files`` whet
 files were intact after the kill and after the next run. A retime group does the same for
 ``stratopt retime PLAN -o DIR`` and for ``retime R/plan.json -o R`` (the plan must survive). The
 exit status is 1 when any case fails.
+
+The sweep SIGINT group (Ctrl-C of ``stratopt sweep`` at 20 seeded times in [0.3, 1.5] s: exit
+codes, tracebacks, ``$TMPDIR`` leftovers) is ``benchmarks/sweep_sigint.py``.
 """
 
 from __future__ import annotations

@@ -315,8 +315,16 @@ def _inside_import(frame) -> bool:
     return False
 
 
+COOPERATIVE_SIGINT_COMMANDS = frozenset({"sweep"})
+"""Commands whose SIGINT is a cooperative stop like SIGTERM (:func:`_stop_signals`): a sweep
+starts a fork server and workers and imports the pipeline on demand, and a KeyboardInterrupt
+raised inside an import or the pool's machinery left a half-imported NumPy ("cannot load module
+more than once per process", exit 1) or the pool's tracebacks."""
+SIGINT_MESSAGE = "interrupted (SIGINT)"
+
+
 @contextlib.contextmanager
-def _stop_signals(max_time: float | None) -> Iterator[None]:
+def _stop_signals(max_time: float | None, *, sigint: bool = False) -> Iterator[None]:
     """While a command runs: SIGTERM stops it like SIGINT (:class:`~stratopt.errors.Interrupted`
     with exit code 143), and ``--max-time`` stops it after ``max_time`` seconds with exit code 7.
 
@@ -328,7 +336,10 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
     seconds with the real-time timer until a check point or stratopt's code takes the stop. The
     first stop restores the default action of SIGTERM, so that a second SIGTERM ends the process
     at once, and cancels the alarm; the previous handlers are restored afterwards. Signals are
-    only handled in the main thread (elsewhere this sets the deadline only)."""
+    only handled in the main thread (elsewhere this sets the deadline only).
+
+    With ``sigint`` (:data:`COOPERATIVE_SIGINT_COMMANDS`), SIGINT is such a stop too (exit code
+    130); once a stop is taken, a second SIGINT raises ``KeyboardInterrupt`` as usual."""
     import signal
     import threading
 
@@ -345,6 +356,8 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
 
     def disarm() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
+        if sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.setitimer(signal.ITIMER_REAL, 0)
 
     def on_stop(frame) -> None:
@@ -361,6 +374,10 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
         stopping.request_stop(Interrupted("terminated (SIGTERM)", EXIT_TERMINATED))
         on_stop(frame)
 
+    def on_int(signum, frame) -> None:
+        stopping.request_stop(Interrupted(SIGINT_MESSAGE, EXIT_INTERRUPTED))
+        on_stop(frame)
+
     def on_alarm(signum, frame) -> None:
         if max_time is not None:
             stopping.request_stop(stopping.time_limit_stop(max_time))
@@ -368,12 +385,15 @@ def _stop_signals(max_time: float | None) -> Iterator[None]:
 
     old_term = signal.signal(signal.SIGTERM, on_term)
     old_alarm = signal.signal(signal.SIGALRM, on_alarm)
+    old_int = signal.signal(signal.SIGINT, on_int) if sigint else None
     if max_time is not None:
         signal.setitimer(signal.ITIMER_REAL, max_time)
     try:
         yield
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGALRM, old_alarm)
         signal.signal(signal.SIGTERM, old_term)
         stopping.reset()
@@ -417,7 +437,9 @@ def _guard(fn):
             _one_line_warnings(),
         ):
             try:
-                with _stop_signals(kwargs.get("max_time")):
+                with _stop_signals(
+                    kwargs.get("max_time"), sigint=inv.command in COOPERATIVE_SIGINT_COMMANDS
+                ):
                     fn(*args, **kwargs)
             except typer.Exit as exc:
                 code = exc.exit_code
@@ -428,7 +450,7 @@ def _guard(fn):
             except Interrupted as exc:
                 code, error = exc.exit_code, f"{exc}; {_stopped_note()}"
             except KeyboardInterrupt:
-                code, error = EXIT_INTERRUPTED, f"interrupted (SIGINT); {_stopped_note()}"
+                code, error = EXIT_INTERRUPTED, f"{SIGINT_MESSAGE}; {_stopped_note()}"
             except OSError as exc:  # the file system refused (full, read-only, name too long)
                 name = str(exc.filename or "")
                 where = (
@@ -1704,6 +1726,9 @@ def main() -> None:
             _current.command = next((a for a in sys.argv[1:] if not a.startswith("-")), "stratopt")
             _emit(_current, code, "usage error (see stderr)")
         raise
+    except KeyboardInterrupt:  # a SIGINT outside a command's own handling (its last lines)
+        err_console.print(f"error: {SIGINT_MESSAGE}", markup=False)
+        sys.exit(EXIT_INTERRUPTED)
     except BaseException as exc:  # noqa: BLE001 - last line of defence
         err_console.print(f"error: {exc}", markup=False)
         sys.exit(EXIT_INTERNAL)
@@ -1711,6 +1736,9 @@ def main() -> None:
 
 LATE_STOP_MESSAGE = (
     b"stopped (SIGTERM) while exiting: the command had finished, its outputs are complete\n"
+)
+LATE_INTERRUPT_MESSAGE = (
+    b"stopped (SIGINT) while exiting: the command had finished, its outputs are complete\n"
 )
 
 
@@ -1723,9 +1751,13 @@ def run() -> None:
     the default action of SIGTERM early, so a SIGTERM in it killed the process by the signal, with
     no exit code and no message, although the outputs were complete. Here the exit handlers
     (``atexit``: process pools, finalizers) run with a SIGTERM handler that ends the process at
-    once with exit code 143 and one line, the standard streams are flushed, and the process ends
-    with the command's exit code (``os._exit``). Only the program does this: :func:`main` called
-    in another process (tests, notebooks) leaves that process's handlers and exit alone.
+    once with exit code 143 and one line (and a SIGINT handler that does the same with exit code
+    130: a KeyboardInterrupt raised in an exit handler printed its traceback), the standard
+    streams are flushed, and the process ends with the command's exit code (``os._exit``). If
+    the exit handlers are interrupted, the process's temporary folders may remain: the next
+    sweep removes those of its own (:mod:`stratopt.sweep.tempdirs`). Only the program does this:
+    :func:`main` called in another process (tests, notebooks) leaves that process's handlers and
+    exit alone.
     """
     import atexit
     import signal
@@ -1746,7 +1778,12 @@ def run() -> None:
             os.write(2, LATE_STOP_MESSAGE)
             os._exit(EXIT_TERMINATED)
 
+        def late_interrupt(_signum, _frame) -> None:
+            os.write(2, LATE_INTERRUPT_MESSAGE)
+            os._exit(EXIT_INTERRUPTED)
+
         signal.signal(signal.SIGTERM, late_stop)
+        signal.signal(signal.SIGINT, late_interrupt)
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(OSError, ValueError):  # a closed pipe or stream

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
+import signal
 import tempfile
 import threading
 import time
@@ -32,6 +33,7 @@ from stratopt.errors import (
     StratoptError,
 )
 from stratopt.sweep.spec import SweepCase, build_case_run
+from stratopt.sweep.tempdirs import CASE_KIND, owned_prefix
 
 __all__ = [
     "CONVERGED",
@@ -102,7 +104,10 @@ def start_worker(parent_watch: Any) -> None:
     daemon thread blocks on it and, at EOF (the sweep process exited or was killed, SIGKILL
     included), ends this worker at once (:func:`os._exit`), whatever case it runs. Workers are
     forked by a fork server, so the death of the sweep process is not a parent death for them.
+    SIGINT is ignored: Ctrl-C reaches the whole process group, and the sweep process alone
+    handles it (it terminates its workers).
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         with contextlib.suppress(EOFError, OSError):
@@ -205,6 +210,10 @@ class CaseTask:
         Positions of the base config's entries.
     case_dir : str
         Absolute final directory of the case (plan.json's problem path is relative to it).
+    temp_root : str or None
+        Folder in which the worker writes the case's files before it returns them (the local
+        sweep's own ``stratopt-sweep-<pid>-*`` folder, removed by the sweep process whatever
+        happens to the worker); ``None``: the worker's temporary folder.
     """
 
     case: SweepCase
@@ -212,6 +221,7 @@ class CaseTask:
     base_path: str
     base_positions: dict[PathKey, NodeInfo] = field(repr=False)
     case_dir: str
+    temp_root: str | None = None
 
 
 @dataclass
@@ -274,7 +284,7 @@ def run_case(task: CaseTask) -> CaseResult:
     try:
         run = build_case_run(Path(task.sweep_path), Path(task.base_path), task.base_positions, case)
         outcome = solve_run(run, Path(task.case_dir))
-        with tempfile.TemporaryDirectory(prefix="stratopt-case-") as tmp:
+        with tempfile.TemporaryDirectory(prefix=owned_prefix(CASE_KIND), dir=task.temp_root) as tmp:
             out = Path(tmp) / "case"
             write_outputs(outcome, out)
             files = _collect(out)

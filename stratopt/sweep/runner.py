@@ -16,6 +16,7 @@ every finished result. A case is skipped on a re-run when its directory holds ``
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -54,6 +55,7 @@ from stratopt.sweep.case import (
 )
 from stratopt.sweep.spec import SweepCase, SweepSpec, load_sweep
 from stratopt.sweep.table import sort_rows, table_csv, table_markdown
+from stratopt.sweep.tempdirs import remove_stale, sweep_temp_root, use_owned_multiprocessing_dir
 
 __all__ = [
     "CASES_DIRECTORY",
@@ -85,8 +87,9 @@ STATUS_INTERRUPTED = "interrupted"
 #: there is no fork server.
 START_METHOD = "forkserver"
 FALLBACK_START_METHOD = "spawn"
-#: Modules the fork server imports before it forks workers.
-PRELOAD_MODULES = ("stratopt.sweep.case", *WORKER_MODULES)
+#: Modules the fork server imports before it forks workers (the first one ignores SIGINT there
+#: and quiets the fork server's tracebacks: :mod:`stratopt.sweep._forkserver`).
+PRELOAD_MODULES = ("stratopt.sweep._forkserver", "stratopt.sweep.case", *WORKER_MODULES)
 _DASK_KEY_PREFIX = "stratopt-sweep"
 #: What a sweep writes in its output directory (listed in its ``.stratopt-results`` marker).
 SWEEP_ENTRIES = ("cases", "table.md", "table.csv")
@@ -237,8 +240,12 @@ class _Recorder:
 
 @contextlib.contextmanager
 def _thread_environment() -> Iterator[None]:
-    """Set the single-thread variables (where unset) while worker processes are started."""
-    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    """Set the single-thread variables (where unset) while worker processes are started; restore
+    them, and :data:`stratopt.forked.SERIAL_ENV`, afterwards (a later solve in this process
+    forks its figure work again)."""
+    from stratopt.forked import SERIAL_ENV
+
+    saved = {name: os.environ.get(name) for name in (*THREAD_VARIABLES, SERIAL_ENV)}
     single_threaded()
     try:
         yield
@@ -335,47 +342,83 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
                 process.kill()
 
 
-def _run_pool(tasks: list[CaseTask], recorder: _Recorder, workers: int) -> str | None:
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Block SIGINT in the main thread while the pool starts its processes, then deliver it.
+
+    The fork server and the workers are started while this holds, and they keep the blocked
+    signal (a signal mask survives ``fork`` and ``exec``): Ctrl-C, which reaches the whole
+    process group, never interrupts them in their start-up (an import half done, a pickled
+    process object half read) and never prints their tracebacks. A SIGINT that arrives meanwhile
+    stays pending and is delivered to this process when the block ends, in this function: the
+    caller's ``except`` stops the pool. Elsewhere than the main thread, or without
+    ``pthread_sigmask``, it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "pthread_sigmask"
+    ):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _run_pool(
+    tasks: list[CaseTask], recorder: _Recorder, workers: int, temp_root: Path
+) -> str | None:
     """Run on a local process pool; returns a message when the pool broke.
 
     Every worker holds the read end of a pipe whose only writer is this process and ends itself
     when it reads EOF (:func:`stratopt.sweep.case.start_worker`): killed with SIGKILL or SIGTERM,
     the sweep leaves no worker (and so no fork server) behind. SIGTERM and Ctrl-C first record
-    the cases that finished, then terminate the workers.
+    the cases that finished, then terminate the workers. The workers ignore SIGINT (Ctrl-C
+    reaches the whole process group; this process stops them) and are started with it blocked
+    (:func:`_sigint_held`); they write in ``temp_root``, which the caller removes.
     """
+    use_owned_multiprocessing_dir()
     context = _pool_context()
     done: set[str] = set()
+    tasks = [dataclasses.replace(t, temp_root=str(temp_root)) for t in tasks]
+    futures: dict[Future[CaseResult], CaseTask] = {}
     watch_read, watch_write = context.Pipe(duplex=False)
     with (
         contextlib.closing(watch_write),
         contextlib.closing(watch_read),
         _sigterm_raises(),
         _thread_environment(),
-        ProcessPoolExecutor(
-            workers, mp_context=context, initializer=start_worker, initargs=(watch_read,)
-        ) as pool,
     ):
-        futures: dict[Future[CaseResult], CaseTask] = {pool.submit(run_case, t): t for t in tasks}
-        try:
-            for future in _finished_with_check_points(futures, _wait_local):
-                task = futures[future]
-                try:
-                    result = future.result()
-                except BrokenProcessPool as exc:
-                    _harvest(futures, recorder, done)
-                    return f"a worker process died ({exc})"
-                except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
-                    result = CaseResult(error_row(task.case, exc))
-                done.add(task.case.case_id)
-                recorder.record(task.case, result)
-        except BaseException:
-            # no future.cancel(): Python 3.11's pool then fails on the cancelled futures when it
-            # finds the terminated workers (InvalidStateError in its thread); the terminated
-            # workers run nothing more, and the pool marks every pending case broken
-            _harvest(futures, recorder, done)
-            _stop_workers(pool)
-            pool.shutdown(wait=False)
-            raise
+        with _sigint_held():
+            pool = ProcessPoolExecutor(
+                workers, mp_context=context, initializer=start_worker, initargs=(watch_read,)
+            )
+        with pool:
+            try:
+                with _sigint_held():
+                    for task in tasks:
+                        futures[pool.submit(run_case, task)] = task
+                for future in _finished_with_check_points(futures, _wait_local):
+                    task = futures[future]
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool as exc:
+                        _harvest(futures, recorder, done)
+                        return f"a worker process died ({exc})"
+                    except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+                        result = CaseResult(error_row(task.case, exc))
+                    done.add(task.case.case_id)
+                    recorder.record(task.case, result)
+            except BaseException:
+                # no future.cancel(): Python 3.11's pool then fails on the cancelled futures when
+                # it finds the terminated workers (InvalidStateError in its thread); the
+                # terminated workers run nothing more, and the pool marks every pending case
+                # broken
+                _stop_workers(pool)
+                _harvest(futures, recorder, done)
+                pool.shutdown(wait=False)
+                raise
     return None
 
 
@@ -456,6 +499,8 @@ def _execute_claimed(
 ) -> SweepResult:
     """The body of :func:`execute_sweep` once ``out`` is claimed."""
     recorder = _Recorder(spec, out, progress)
+    if scheduler is None:
+        remove_stale()  # the temporary folders of local sweeps that were killed
     tasks: list[CaseTask] = []
     for case in spec.cases:
         check_stop()
@@ -486,7 +531,8 @@ def _execute_claimed(
     elif tasks:
         count = workers or spec.workers or os.cpu_count() or 1
         count = max(1, min(count, len(tasks)))
-        broken = _run_pool(tasks, recorder, count)
+        with sweep_temp_root() as temp_root:
+            broken = _run_pool(tasks, recorder, count, temp_root)
         where = f"{count} local worker process(es)"
     else:
         where = "nothing to run"

@@ -1,0 +1,121 @@
+"""Ctrl-C of ``stratopt sweep``: one line, exit 130, no traceback, no temporary folder left
+(issue 26, item 7).
+
+The SIGINT goes to the whole process group, as Ctrl-C in a terminal sends it (the sweep, its fork
+server, its workers), or to the sweep process alone; ``benchmarks/sweep_sigint.py`` runs 20 seeded
+times, these tests a few. Every run has a private ``$TMPDIR`` whose entries are its leftovers.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from benchmarks.sweep_sigint import EARLIEST, EXIT_INTERRUPTED, LATEST, TRACEBACK, run_case
+from stratopt.sweep import run_sweep
+from stratopt.sweep.tempdirs import (
+    CASE_KIND,
+    MULTIPROCESSING_KIND,
+    STALE_AGE,
+    SWEEP_KIND,
+    owned_prefix,
+    remove_stale,
+)
+from tests.conftest import CONFIGS
+
+SEED = 2026
+TIMES = 3
+"""Seeded SIGINT times per target, in the fault suite's interval."""
+_times = random.Random(SEED)
+CASES = [
+    (round(_times.uniform(EARLIEST, LATEST), 3), target)
+    for target in ("group", "process")
+    for _ in range(TIMES)
+]
+SHORT_TMP = Path("/tmp")
+OLD = 2 * STALE_AGE
+"""Age in seconds of a planted stale folder."""
+
+
+@pytest.mark.parametrize(("when", "target"), CASES, ids=[f"{t}-{w}" for w, t in CASES])
+def test_sigint_one_line_exit_130_no_traceback_no_leftovers(
+    tmp_path: Path, when: float, target: str
+) -> None:
+    # a short $TMPDIR: the fork server's socket is then in the sweep's stratopt-mp-<pid>-* folder
+    work = Path(tempfile.mkdtemp(prefix="sigint-", dir=SHORT_TMP if SHORT_TMP.is_dir() else None))
+    try:
+        case = run_case(when, target, work, os.environ.get("STRATOPT_CACHE_DIR"))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    assert case.sent, "the sweep ended before its SIGINT"
+    assert case.exit_code == EXIT_INTERRUPTED, case.stderr
+    assert case.lines == 1, case.stderr
+    assert case.first_line.startswith("error: interrupted (SIGINT)"), case.stderr
+    assert TRACEBACK not in case.stderr
+    assert case.leftovers == []
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def _plant(directory: Path, name: str, age: float) -> Path:
+    path = directory / name
+    (path / "case").mkdir(parents=True)
+    (path / "case" / "plan.json").write_text("{}", encoding="utf-8")
+    stamp = time.time() - age
+    os.utime(path, (stamp, stamp))
+    return path
+
+
+def test_remove_stale_takes_only_old_folders_of_dead_owners(tmp_path: Path) -> None:
+    dead = _dead_pid()
+    stale = [
+        _plant(tmp_path, f"stratopt-{kind}-{dead}-abc", OLD)
+        for kind in (SWEEP_KIND, CASE_KIND, MULTIPROCESSING_KIND)
+    ]
+    young = _plant(tmp_path, f"stratopt-{SWEEP_KIND}-{dead}-young", 0.0)
+    alive = _plant(tmp_path, owned_prefix(SWEEP_KIND) + "live", OLD)
+    foreign = _plant(tmp_path, "pymp-unrelated", OLD)
+    other = _plant(tmp_path, f"stratopt-other-{dead}-x", OLD)
+    target = _plant(tmp_path, "target", OLD)
+    link = tmp_path / f"stratopt-{SWEEP_KIND}-{dead}-link"
+    link.symlink_to(target, target_is_directory=True)
+    removed = remove_stale(tmp_path)
+    assert sorted(removed) == sorted(p.name for p in stale)
+    assert not any(p.exists() for p in stale)
+    for kept in (young, alive, foreign, other, target):
+        assert (kept / "case" / "plan.json").is_file()
+    assert link.is_symlink()
+
+
+def test_sweep_removes_stale_folders_and_leaves_none_of_its_own(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    private = tmp_path / "tmp"
+    private.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
+    stale = _plant(private, f"stratopt-{SWEEP_KIND}-{_dead_pid()}-old", OLD)
+    sweep = tmp_path / "one.yaml"
+    sweep.write_text(
+        f"name: one\nbase: {CONFIGS / 'unicycle.yaml'}\noutput: {tmp_path / 'out'}\n"
+        "parameters:\n  planner.order: [2]\n",
+        encoding="utf-8",
+    )
+    result = run_sweep(sweep, workers=1)
+    assert result.ran == 1
+    assert not stale.exists()
+    # the process's multiprocessing folder lives as long as the process (its fork server): ours,
+    # or multiprocessing's own in a deep $TMPDIR
+    process_wide = (f"stratopt-{MULTIPROCESSING_KIND}-", "pymp-")
+    assert [p.name for p in private.iterdir() if not p.name.startswith(process_wide)] == []
