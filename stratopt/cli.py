@@ -1320,9 +1320,7 @@ def retime(
     ] = "time_optimal",
     duration: Annotated[
         float | None,
-        typer.Option(
-            "--duration", help="Total duration in s (mode duration).", callback=_duration
-        ),
+        typer.Option("--duration", help="Total duration in s (mode duration).", callback=_duration),
     ] = None,
     output: Annotated[
         Path | None,
