@@ -34,7 +34,11 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         + ", ".join(f"`{i + 1} = {g}`" for i, g in enumerate(outcome.generator_names)),
         f"- extended system at the start (P. Hall elements): {', '.join(outcome.elements)}",
         f"- segments: {len(plan.segments)}, total duration {outcome.duration:.6g} s"
-        + (f" (retimed; planned {plan.duration:.6g} s)" if outcome.duration != plan.duration else "")
+        + (
+            f" (retimed; planned {plan.duration:.6g} s)"
+            if outcome.duration != plan.duration
+            else ""
+        )
         + ", "
         f"stratum switches {plan.info.get('switches', 0)}",
         f"- independent re-simulation (DOP853, rtol 1e-12) vs planner: max gap "
