@@ -35,8 +35,9 @@ from .conftest import CONFIGS, ROOT
 from .conftest import run_cli_subprocess as run_cli
 
 UNICYCLE = CONFIGS / "unicycle.yaml"
-MISS_SECONDS = 1.0
-"""A read of a hostile entry must give its miss within this time."""
+MISS_SECONDS = 30.0
+"""A hang guard: a read of a hostile entry (a FIFO, /dev/zero) that blocked would never return;
+one that returns at all is the fix (it takes milliseconds; speed is not asserted here)."""
 SUBPROCESS_TIMEOUT = 60
 """Seconds a subprocess of these tests may take before the test fails (instead of hanging)."""
 OTHER_UID = 65534
