@@ -642,15 +642,9 @@ def solve(
     if outputs not in OUTPUT_LEVELS:
         raise StratoptError(f"--outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
     exports = list(export or ())
-    from stratopt.pipeline import EXPORT_FORMATS
+    from stratopt.pipeline import check_exports
 
-    unknown = sorted(set(exports) - set(EXPORT_FORMATS))
-    if unknown:
-        raise StratoptError(
-            f"--export {', '.join(unknown)}: expected one of {', '.join(EXPORT_FORMATS)}"
-        )
-    if exports and rate is None:
-        raise StratoptError("--export needs --rate HZ (the samples it writes)")
+    check_exports(exports, rate, "--export", "--rate HZ")
     relocation = [c for c in configs if is_relocation_run(c)]
     if relocation and rate is not None:
         raise StratoptError(

@@ -957,13 +957,7 @@ def write_outputs(
     if timed_motion:
         traj = motion_samples(outcome)
         timing_text = dumps_json(finite_or_none(outcome.motion.summary(include_times=False)))
-    unknown = sorted(set(exports) - set(EXPORT_FORMATS))
-    if unknown:
-        raise StratoptError(
-            f"export {', '.join(unknown)}: expected one of {', '.join(EXPORT_FORMATS)}"
-        )
-    if exports and rate is None:
-        raise StratoptError("an export needs a sampling rate (solve --rate HZ, save(rate=...))")
+    check_exports(exports, rate)
     sampled_text = None
     export_data: dict[str, bytes | str] = {}
     if rate is not None:
@@ -1125,6 +1119,22 @@ def motion_section(outcome: SolveOutcome, limits: Limits, traj) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def check_exports(
+    exports, rate: float | None, option: str = "export", rate_option: str = "rate="
+) -> None:
+    """Refuse an unknown export format, or an export without a sampling rate (named as the
+    caller's ``option`` and ``rate_option``: ``--export`` and ``--rate HZ`` for the CLI)."""
+    from stratopt.errors import StratoptError
+
+    unknown = sorted(set(exports) - set(EXPORT_FORMATS))
+    if unknown:
+        raise StratoptError(
+            f"{option} {', '.join(unknown)}: expected one of {', '.join(EXPORT_FORMATS)}"
+        )
+    if exports and rate is None:
+        raise StratoptError(f"{option} needs {rate_option} (the samples it writes)")
 
 
 def _exports(outcome: SolveOutcome, samples, exports) -> dict[str, bytes | str]:
