@@ -1185,6 +1185,32 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
     return plan, info.problem_path, spec, system, info
 
 
+def _check_plan_reproduces(plan_file: Path, plan, system, where: str) -> None:
+    """Refuse (exit 5) a plan whose reached states its model does not reproduce, as
+    ``simulate`` does: the end states of an independent re-simulation (DOP853, no samples)
+    against the plan's ``reached``, within :data:`RESIMULATION_TOLERANCE`. ``retime`` and
+    ``animate`` call it before they use the plan (an edited, re-hashed model passed them)."""
+    import numpy as np
+
+    from stratopt.errors import PlanCheckError
+    from stratopt.simulate import HybridSimulator
+
+    sim = HybridSimulator(system).run(plan.x0, plan.segments, check=False, ends_only=True)
+    gap = max(
+        (
+            float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.array(r))))
+            for w, r in zip(plan.waypoints, plan.reached, strict=True)
+        ),
+        default=0.0,
+    )
+    if gap > RESIMULATION_TOLERANCE:
+        raise PlanCheckError(
+            f"{plan_file}: the plan's reached states are not what {where} gives (largest gap "
+            f"{gap:.3g} > {RESIMULATION_TOLERANCE:g}): the plan or its model was edited; "
+            f"`stratopt simulate {plan_file}` shows where"
+        )
+
+
 def _manipulation_check(problem_path: Path, plan):
     """The finger-relocation checks of a plan (no slip, obstacle clearance, limits, force closure
     where held), re-simulated from the plan file alone with the problem's own model."""
@@ -1371,6 +1397,7 @@ def retime(
             f"needs actuator limits"
         )
     limits = Limits.from_mapping(spec.limits, source=f"{model.where}: limits")
+    _check_plan_reproduces(plan_file, plan, system, model.where)
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
     # kept when -o is the plan's own directory
     protect_inputs(plan_file, *([problem_path] if problem_path is not None else []))
@@ -1479,6 +1506,7 @@ def animate(
         check_file_claim(target)
     if not plan.segments:
         raise StratoptError(f"{plan_file}: the plan has no segments to animate")
+    _check_plan_reproduces(plan_file, plan, system, model.where)
     _check_outputs([target.parent])
     with inv.progress() as progress, guarded_file(target) as staged:
         step_started(progress, "animation")

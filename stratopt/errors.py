@@ -53,6 +53,13 @@ class NotControllableError(StratoptError):
         self.missing = missing
 
 
+class PlanCheckError(StratoptError):
+    """A plan that its own model does not reproduce (its reached states differ from the
+    re-simulation: the plan or its model was edited); exit 5, as ``simulate``'s check."""
+
+    exit_code = EXIT_CHECK_FAILED
+
+
 class NumericalError(StratoptError):
     """A NaN or infinite value appeared, or an integrator failed."""
 

@@ -91,3 +91,32 @@ def test_a_start_of_1e308_is_refused(tmp_path):
             check=False,
         )
         assert done.returncode == 2 and "x0: a state exceeds 1e+100" in done.stderr
+
+
+def test_an_edited_rehashed_model_is_refused_by_retime_and_animate_as_by_simulate(tmp_path):
+    """A plan whose recorded model was edited and re-hashed (``th: 2*w``) failed simulate's
+    check (exit 5) but was retimed and animated (issue 26, item 9): all three refuse it now."""
+    from stratopt.plan import record_hash
+
+    folder = tmp_path / "u"
+    shutil.copytree(ROOT / "results" / "unicycle", folder)
+    plan = folder / "plan.json"
+    data = json.loads(plan.read_text(encoding="utf-8"))
+    for stratum in data["model"]["strata"]:
+        stratum["dynamics"]["th"] = "2*w"
+    data["model_hash"] = record_hash(data["model"])
+    plan.write_text(json.dumps(data), encoding="utf-8")
+    for args in (
+        ["simulate", str(plan)],
+        ["retime", str(plan), "-o", str(tmp_path / "r")],
+        ["animate", str(plan), "-o", str(tmp_path / "a.gif"), "--frames", "4"],
+    ):
+        done = subprocess.run(
+            [sys.executable, "-m", "stratopt", *args],
+            capture_output=True,
+            text=True,
+            timeout=HANG_GUARD_SECONDS,
+            check=False,
+        )
+        assert done.returncode == 5, (args, done.stderr)
+    assert not (tmp_path / "r").exists() and not (tmp_path / "a.gif").exists()
