@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -484,11 +484,10 @@ def finish_solve(
     motion = None
     if wants_motion:
         step_started(progress, STEP_RETIMING)
-        motion, motion_sim = _motion(run, system, segments, x0, waypoints, timings)
+        motion, timed = _motion(run, system, segments, x0, waypoints, timings)
         step_done(progress, STEP_RETIMING)
         if motion.success:
-            segments = list(motion_sim[0])
-            waypoints = motion_sim[1]
+            segments, waypoints = list(timed.segments), timed.waypoints
         else:
             warnings.append(
                 f"the minimum-time motion failed ({motion.message}); the plan's own path is "
@@ -497,7 +496,7 @@ def finish_solve(
     t2 = time.perf_counter()
     step_started(progress, STEP_RESIMULATION)
     if motion is not None and motion.success:
-        sim = motion_sim[2]  # the motion's independent re-simulation (check_motion)
+        sim = timed.simulation  # the motion's independent re-simulation (check_motion)
     elif refinement is not None and refinement.simulation is not None:
         # refine() re-simulated exactly these segments on this system (DOP853, no verify_system)
         sim = refinement.simulation
@@ -738,8 +737,17 @@ def stretched(segments: list[Segment], factor: float) -> list[Segment]:
     ]
 
 
+class TimedPlan(NamedTuple):
+    """A successful motion as the plan: its ramps, the described points at their phase ends, and
+    its independent re-simulation."""
+
+    segments: list[Segment]
+    waypoints: list[PlanWaypoint]
+    simulation: HybridSimulation
+
+
 def _motion(run, system, segments, x0, waypoints, timings):
-    """The minimum-time motion of the plan: ``(result, (segments, waypoints, simulation))``.
+    """The minimum-time motion of the plan: ``(result, TimedPlan or None)``.
 
     On success the motion's ramps (stretched to ``timing.duration`` in mode duration) replace
     the plan's segments, the waypoints are the described points at their phase ends, and the
@@ -786,7 +794,7 @@ def _motion(run, system, segments, x0, waypoints, timings):
         PlanWaypoint(list(w.state), w.t, w.kind, w.described_index, int(ends[goal.phase]))
         for w, goal in zip(described, problem.goals, strict=True)
     ]
-    return result, (new_segments, new_waypoints, sim)
+    return result, TimedPlan(new_segments, new_waypoints, sim)
 
 
 def problem_limits(run) -> Limits | None:
