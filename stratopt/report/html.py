@@ -3,6 +3,11 @@
 Markdown is converted with markdown-it-py (CommonMark plus tables); every image whose file lies in
 the run directory (``path.png``, ``gait.png``, ``animation.gif``, ...) is embedded as a ``data:`` URI,
 so the HTML file can be moved or mailed alone. The file is written atomically.
+
+Equations: a ```` ```math ```` block (LaTeX, as :mod:`stratopt.report.model` prints it from
+SymPy) becomes presentation MathML (latex2mathml), which browsers typeset natively: nothing is
+loaded from the network; a ```` ```text ```` block, the same equations in plain text, is folded
+under it. Nothing the page references lies outside the file.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from markdown_it import MarkdownIt
+from markdown_it.renderer import RendererHTML
 
 from stratopt.io import write_text_atomic
 
@@ -37,7 +43,16 @@ th { background: #f2f2f2; }
 code, pre { font-family: ui-monospace, monospace; font-size: 0.88rem; }
 pre { background: #f7f7f7; padding: 0.6rem; overflow-x: auto; }
 img { max-width: 100%; }
+math { font-family: "STIX Two Math", "Cambria Math", "Latin Modern Math", "DejaVu Math TeX Gyre",
+       math; }
+mtd[columnalign="left"] { text-align: left; }
+mtd[columnalign="right"] { text-align: right; }
+math[display="block"] { display: block; overflow-x: auto; padding: 0.4rem 0; font-size: 1.05rem; }
+details.plain > summary { color: #666; font-size: 0.85rem; cursor: pointer; }
+td { overflow-wrap: anywhere; }
 """
+MATH_FENCE = "math"
+TEXT_FENCE = "text"
 
 
 def _data_uri(path: Path) -> str | None:
@@ -45,6 +60,32 @@ def _data_uri(path: Path) -> str | None:
     if mime is None or not path.is_file() or path.stat().st_size > MAX_EMBEDDED_BYTES:
         return None
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def latex_to_mathml(tex: str, display: str = "block") -> str:
+    """Presentation MathML of LaTeX ``tex`` (``display`` ``block`` or ``inline``).
+
+    A formula latex2mathml cannot read is shown as its LaTeX source in a ``<pre>`` block (the
+    page still opens; the source is what the Markdown says)."""
+    from latex2mathml.converter import convert
+
+    try:
+        return convert(tex.strip(), display=display)
+    except Exception:  # noqa: BLE001 - any parse failure of the converter shows the source
+        return f"<pre>{html.escape(tex)}</pre>"
+
+
+def _fence(self, tokens, idx, options, env) -> str:
+    token = tokens[idx]
+    info = token.info.strip()
+    if info == MATH_FENCE:
+        return f'<div class="equation">{latex_to_mathml(token.content)}</div>\n'
+    if info == TEXT_FENCE:
+        return (
+            '<details class="plain"><summary>as plain text</summary>'
+            f"<pre><code>{html.escape(token.content)}</code></pre></details>\n"
+        )
+    return RendererHTML.fence(self, tokens, idx, options, env)
 
 
 def markdown_to_html(text: str, directory: Path | None = None, title: str = "report") -> str:
@@ -60,6 +101,7 @@ def markdown_to_html(text: str, directory: Path | None = None, title: str = "rep
         The page title.
     """
     md = MarkdownIt("commonmark", {"html": False}).enable("table")
+    md.add_render_rule("fence", _fence)
     tokens = md.parse(text)
     for token in tokens:
         for child in token.children or ():

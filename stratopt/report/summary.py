@@ -24,6 +24,7 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
         formal_ode_markdown,
         gait_markdown,
         model_markdown,
+        objective_markdown,
     )
 
     plan = outcome.plan
@@ -75,6 +76,7 @@ def run_report(outcome, figures: Sequence[str] | None = None) -> str:
             *formal_ode_markdown(outcome),
         ],
     )
+    lines += objective_markdown(plan)
     if outcome.system.contacts:
         lines += gait_markdown(plan, contacts_of)
     if outcome.retiming is None:
