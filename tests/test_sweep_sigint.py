@@ -119,3 +119,44 @@ def test_sweep_removes_stale_folders_and_leaves_none_of_its_own(
     # or multiprocessing's own in a deep $TMPDIR
     process_wide = (f"stratopt-{MULTIPROCESSING_KIND}-", "pymp-")
     assert [p.name for p in private.iterdir() if not p.name.startswith(process_wide)] == []
+
+
+def _sleep_briefly(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+SLOW_CLEANUP = 0.2
+"""Seconds a semaphore's finaliser takes outside the main thread in the test below."""
+
+
+def test_stopped_pool_is_left_with_its_manager_thread_ended(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """After a stop, no pool thread outlives the sweep's handling of it: the program ends with
+    ``os._exit``, and a manager thread still finalising the pool's queues then left the resource
+    tracker to report a leaked semaphore (the CI failure of session 10: 1 Ctrl-C in 40). The
+    finalisers are slowed outside the main thread, which makes the race certain."""
+    import threading
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import synchronize
+
+    from stratopt.sweep.runner import _pool_context, _shut_down_stopped, _stop_workers
+
+    cleanup = synchronize.SemLock._cleanup
+
+    def slow_cleanup(name: str) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            time.sleep(SLOW_CLEANUP)
+        cleanup(name)
+
+    monkeypatch.setattr(synchronize.SemLock, "_cleanup", staticmethod(slow_cleanup))
+    pool = ProcessPoolExecutor(1, mp_context=_pool_context())
+    future = pool.submit(_sleep_briefly, 30.0)
+    time.sleep(0.5)  # the worker runs the task
+    manager = pool._executor_manager_thread
+    assert manager is not None and manager.is_alive()
+    _stop_workers(pool)
+    _shut_down_stopped(pool)
+    assert not manager.is_alive()
+    assert future.done()

@@ -342,6 +342,23 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
                 process.kill()
 
 
+def _shut_down_stopped(pool: ProcessPoolExecutor) -> None:
+    """Shut down a pool whose workers :func:`_stop_workers` ended, and wait for its manager thread.
+
+    ``shutdown(wait=False)``: waiting in ``shutdown`` could block on the call queue's feeder (its
+    readers are gone). The manager thread then drops the last references to the pool's queues,
+    whose finalisers unlink their named semaphores; the program ends with ``os._exit``
+    (:func:`stratopt.cli.run`), which does not wait for that thread as the interpreter's teardown
+    would, so a finaliser cut between ``sem_unlink`` and its message to the resource tracker made
+    the tracker print "leaked semaphore" warnings after the one-line message (1 Ctrl-C in 40 at
+    0.9 s). The thread is joined here, for at most :data:`WORKER_STOP_TIMEOUT` seconds.
+    """
+    manager = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False)
+    if isinstance(manager, threading.Thread) and manager is not threading.current_thread():
+        manager.join(WORKER_STOP_TIMEOUT)
+
+
 @contextlib.contextmanager
 def _sigint_held() -> Iterator[None]:
     """Block SIGINT in the main thread while the pool starts its processes, then deliver it.
@@ -417,7 +434,7 @@ def _run_pool(
                 # broken
                 _stop_workers(pool)
                 _harvest(futures, recorder, done)
-                pool.shutdown(wait=False)
+                _shut_down_stopped(pool)
                 raise
     return None
 
