@@ -504,6 +504,17 @@ def _duration(value: float | None) -> float | None:
     return value
 
 
+def _output_path(text: str) -> Path:
+    """Option parser of every output path (``-o``, ``--summary``): an empty or blank name is a
+    usage error (exit 2) instead of the current directory that ``Path("")`` means (``-o ''``
+    wrote into the folder the command ran in; ``-o .`` still names it on purpose)."""
+    if not text.strip():
+        raise typer.BadParameter(
+            "an empty path names no file or folder (pass . to mean the current folder)"
+        )
+    return Path(text)
+
+
 def _check_outputs(*groups: list[Path]) -> None:
     """Check every output directory before any work starts
     (:func:`stratopt.inputs.check_writable_location`: writable, not full, path not too long)."""
@@ -560,12 +571,21 @@ def solve(
     output: Annotated[
         Path | None,
         typer.Option(
-            "--output", "-o", help="Output directory (default results/<name>; one config)."
+            "--output",
+            "-o",
+            help="Output directory (default results/<name>; one config).",
+            parser=_output_path,
+            metavar="<path>",
         ),
     ] = None,
     summary: Annotated[
         Path | None,
-        typer.Option("--summary", help="Also write a markdown table of all runs to this file."),
+        typer.Option(
+            "--summary",
+            help="Also write a markdown table of all runs to this file.",
+            parser=_output_path,
+            metavar="<path>",
+        ),
     ] = None,
     allow_violations: Annotated[
         bool,
@@ -1185,6 +1205,19 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
     return plan, info.problem_path, spec, system, info
 
 
+def _simulate_plan(plan_file: Path, plan, system, where: str, **options):
+    """``HybridSimulator(system).run(plan.x0, plan.segments, **options)``, a model that cannot
+    be evaluated where the plan goes (``th: w/x`` at ``x = 0``) named with the plan file and the
+    model used (exit 2, as the same dynamics in a problem file)."""
+    from stratopt.errors import ModelError
+    from stratopt.simulate import HybridSimulator
+
+    try:
+        return HybridSimulator(system).run(plan.x0, plan.segments, **options)
+    except ModelError as exc:
+        raise ModelError(f"{plan_file}: {where}: {exc}") from None
+
+
 def _check_plan_reproduces(plan_file: Path, plan, system, where: str) -> None:
     """Refuse (exit 5) a plan whose reached states its model does not reproduce, as
     ``simulate`` does: the end states of an independent re-simulation (DOP853, no samples)
@@ -1193,9 +1226,8 @@ def _check_plan_reproduces(plan_file: Path, plan, system, where: str) -> None:
     import numpy as np
 
     from stratopt.errors import PlanCheckError
-    from stratopt.simulate import HybridSimulator
 
-    sim = HybridSimulator(system).run(plan.x0, plan.segments, check=False, ends_only=True)
+    sim = _simulate_plan(plan_file, plan, system, where, check=False, ends_only=True)
     gap = max(
         (
             float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.array(r))))
@@ -1259,13 +1291,12 @@ def simulate(
     import numpy as np
 
     from stratopt.report.progress import STEP_RESIMULATION, step_done, step_started
-    from stratopt.simulate import HybridSimulator
 
     inv = current()
     plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
     with inv.progress() as progress:
         step_started(progress, STEP_RESIMULATION)
-        sim = HybridSimulator(system).run(plan.x0, plan.segments)
+        sim = _simulate_plan(plan_file, plan, system, model.where)
         manipulation = _manipulation_check(problem_path, plan) if spec is None else None
         step_done(progress, STEP_RESIMULATION)
     gaps = [
@@ -1344,7 +1375,13 @@ def retime(
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Output directory (default results/<name>_<mode>)."),
+        typer.Option(
+            "--output",
+            "-o",
+            help="Output directory (default results/<name>_<mode>).",
+            parser=_output_path,
+            metavar="<path>",
+        ),
     ] = None,
     problem: ProblemOption = None,
     force: ForceOption = False,
@@ -1471,7 +1508,13 @@ def animate(
     plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="GIF file (default animation.gif next to the plan)."),
+        typer.Option(
+            "--output",
+            "-o",
+            help="GIF file (default animation.gif next to the plan).",
+            parser=_output_path,
+            metavar="<path>",
+        ),
     ] = None,
     fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 10,
     frames: Annotated[int, typer.Option("--frames", help="Number of frames.")] = 80,
@@ -1555,7 +1598,14 @@ def compare(
         ),
     ],
     output: Annotated[
-        Path | None, typer.Option("--output", "-o", help="Default results/compare/<name>.")
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="Default results/compare/<name>.",
+            parser=_output_path,
+            metavar="<path>",
+        ),
     ] = None,
     goals: Annotated[int | None, typer.Option(help="Override compare.goals.")] = None,
     force: ForceOption = False,
@@ -1644,7 +1694,12 @@ def sweep(
         typer.Option(help="Dask scheduler address (tcp://host:8786); local processes if absent."),
     ] = None,
     workers: Annotated[int | None, typer.Option(help="Local worker processes.")] = None,
-    output: Annotated[Path | None, typer.Option("--output", "-o", help="Output directory.")] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output", "-o", help="Output directory.", parser=_output_path, metavar="<path>"
+        ),
+    ] = None,
     force: ForceOption = False,
     max_time: MaxTimeOption = None,
     quiet: QuietOption = False,

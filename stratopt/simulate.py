@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from stratopt._dop853 import DOP853, DenseOutput, select_initial_step
-from stratopt.errors import NumericalError, StratoptError
+from stratopt.errors import ModelError, NumericalError, StratoptError
 from stratopt.plan import Segment
 from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
@@ -259,6 +259,32 @@ def _count_step(taken: int, context: str, t0: float, t1: float, t: float) -> int
     return taken + 1
 
 
+class SingularDynamicsError(ModelError):
+    """The dynamics of a stratum cannot be evaluated at a state (a division by zero, an
+    overflow, a math domain error): a model singular where its plan goes (exit 2).
+
+    Attributes
+    ----------
+    state : numpy.ndarray
+        The state at which the evaluation failed.
+    reason : str
+        The arithmetic error's own words (``float division by zero``).
+    """
+
+    def __init__(self, state: np.ndarray, reason: str) -> None:
+        super().__init__(f"the dynamics cannot be evaluated at x = {state.tolist()}: {reason}")
+        self.state = np.array(state, dtype=float)
+        self.reason = reason
+
+
+KEPT_SINGULAR_STATES = 1
+"""States kept by :func:`segment_rhs` at which a rate was not finite (the first names the
+point)."""
+_EVALUATION_ERRORS = (ArithmeticError, ValueError)
+"""What a lambdified rate raises at a singular point: ``ZeroDivisionError`` (``w/x`` at
+``x = 0``), ``OverflowError``, a math domain ``ValueError``."""
+
+
 def segment_rhs(
     rhs: Callable[..., list], segment: Segment
 ) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -266,20 +292,40 @@ def segment_rhs(
 
     ``rhs`` is the stratum's ``f_S(*x, *u)`` (:attr:`StratifiedSystem.dynamics_numpy`); ``u(tau)``
     is the segment's constant input, or its ramp ``u + tau du/dt`` (:class:`Segment`).
+
+    An evaluation that raises (``w/x`` at ``x = 0``: a division by zero) raises
+    :class:`SingularDynamicsError` with the state. One that returns a value that is not finite
+    (``log(x)`` at ``x = 0``) is returned as it is, so that the integrator can reject the step
+    and retry a shorter one, and its state is kept in the function's ``singular_states`` list
+    (the first :data:`KEPT_SINGULAR_STATES`): when the integration then fails,
+    :meth:`HybridSimulator.run` names that point.
     """
+    singular: list[np.ndarray] = []
+
+    def evaluate(y: np.ndarray, inputs: list[float]) -> np.ndarray:
+        try:
+            values = rhs(*y.tolist(), *inputs)
+        except _EVALUATION_ERRORS as exc:
+            raise SingularDynamicsError(y, str(exc) or type(exc).__name__) from None
+        if not math.isfinite(sum(values)) and len(singular) < KEPT_SINGULAR_STATES:
+            singular.append(np.array(y, dtype=float))
+        return np.asarray(values, dtype=float).ravel()
+
     if segment.is_ramp and segment.duration > 0:
         u0 = np.asarray(segment.u, dtype=float)
         rate = segment.input_rate
 
         def ramp(tau: float, y: np.ndarray) -> np.ndarray:
-            return np.asarray(rhs(*y.tolist(), *(u0 + tau * rate).tolist()), dtype=float).ravel()
+            return evaluate(y, (u0 + tau * rate).tolist())
 
+        ramp.singular_states = singular  # type: ignore[attr-defined]
         return ramp
     inputs = np.asarray(segment.u, dtype=float).tolist()
 
     def constant(_tau: float, y: np.ndarray) -> np.ndarray:
-        return np.asarray(rhs(*y.tolist(), *inputs), dtype=float).ravel()
+        return evaluate(y, inputs)
 
+    constant.singular_states = singular  # type: ignore[attr-defined]
     return constant
 
 
@@ -402,6 +448,19 @@ class HybridSimulator:
                 out[k] = v  # broadcasts a level that does not depend on the states
         return out
 
+    def _singular(self, index: int, segment: Segment, state: np.ndarray, reason: str) -> ModelError:
+        """The error of a segment whose dynamics cannot be evaluated at ``state`` (exit 2, the
+        point named, as a problem file's singular start)."""
+        point = ", ".join(
+            f"{name} = {value:.6g}"
+            for name, value in zip(self.system.state_names, state, strict=False)
+        )
+        return ModelError(
+            f"segment {index} (stratum {segment.stratum}): the dynamics cannot be evaluated at "
+            f"{point} ({reason}: they are singular there, e.g. a division by a state that is 0 "
+            "or the log of one); rewrite the dynamics or choose another start"
+        )
+
     def run(
         self,
         x0: Sequence[float],
@@ -421,8 +480,15 @@ class HybridSimulator:
         states are kept (the same values bit for bit, :func:`dop853_end`): no samples, no dense
         output, no checks (``check`` must be False).
 
+        NumPy's floating-point warnings are silenced during the integration: a rate that is not
+        finite is the integrator's to reject, and when it makes the integration fail the error
+        names the point.
+
         Raises
         ------
+        ModelError
+            The dynamics cannot be evaluated where a segment goes (a division by zero; a rate
+            that is not finite where the integration failed): the segment, stratum and point.
         NumericalError
             An unknown stratum, an integrator failure or a non-finite state.
         ValueError
@@ -430,6 +496,19 @@ class HybridSimulator:
         """
         if ends_only and check:
             raise ValueError("run: ends_only keeps no samples to check; pass check=False")
+        with np.errstate(all="ignore"):
+            return self._run(x0, segments, check, samples_per_segment, tol, ends_only)
+
+    def _run(
+        self,
+        x0: Sequence[float],
+        segments: Sequence[Segment],
+        check: bool,
+        samples_per_segment: int,
+        tol: float,
+        ends_only: bool,
+    ) -> HybridSimulation:
+        """:meth:`run`'s integration and checks."""
         x = np.asarray(x0, dtype=float).copy()
         n = x.size
         states = [x.copy()]
@@ -445,48 +524,59 @@ class HybridSimulator:
                 raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
             f = segment_rhs(self._rhs[seg.stratum], seg)
             context = f"segment {i}: integrator failed"
-            if ends_only:
-                if seg.duration > 0:
-                    x = dop853_end(
+            try:
+                if ends_only:
+                    if seg.duration > 0:
+                        x = dop853_end(
+                            f,
+                            0.0,
+                            seg.duration,
+                            x,
+                            rtol=RESIMULATION_RTOL,
+                            atol=RESIMULATION_ATOL,
+                            context=context,
+                            runner=runner,
+                        )
+                elif seg.duration > 0:
+                    t_eval = uniform_times(float(seg.duration), unit)
+                    steps: list[tuple[float, DenseOutput]] = []
+                    start = x
+                    ys = dop853_samples(
                         f,
                         0.0,
                         seg.duration,
                         x,
+                        t_eval,
                         rtol=RESIMULATION_RTOL,
                         atol=RESIMULATION_ATOL,
                         context=context,
+                        steps=steps,
                         runner=runner,
                     )
-            elif seg.duration > 0:
-                t_eval = uniform_times(float(seg.duration), unit)
-                steps: list[tuple[float, DenseOutput]] = []
-                start = x
-                ys = dop853_samples(
-                    f,
-                    0.0,
-                    seg.duration,
-                    x,
-                    t_eval,
-                    rtol=RESIMULATION_RTOL,
-                    atol=RESIMULATION_ATOL,
-                    context=context,
-                    steps=steps,
-                    runner=runner,
-                )
-                x = ys[-1].copy()
-                samples.append((t + t_eval, ys))
-                flows.append(
-                    SegmentFlow(
-                        start,
-                        float(seg.duration),
-                        np.array([e for e, _ in steps]),
-                        tuple(d for _, d in steps),
+                    x = ys[-1].copy()
+                    samples.append((t + t_eval, ys))
+                    flows.append(
+                        SegmentFlow(
+                            start,
+                            float(seg.duration),
+                            np.array([e for e, _ in steps]),
+                            tuple(d for _, d in steps),
+                        )
                     )
-                )
-            else:
-                samples.append((np.array([t]), x.reshape(1, n)))
-                flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
+                else:
+                    samples.append((np.array([t]), x.reshape(1, n)))
+                    flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
+            except SingularDynamicsError as exc:
+                raise self._singular(i, seg, exc.state, exc.reason) from None
+            except NumericalError:
+                if f.singular_states:  # type: ignore[attr-defined]
+                    state = f.singular_states[0]  # type: ignore[attr-defined]
+                    raise self._singular(i, seg, state, "a rate is not finite") from None
+                raise
             if not np.all(np.isfinite(x)):
+                if f.singular_states:  # type: ignore[attr-defined]
+                    state = f.singular_states[0]  # type: ignore[attr-defined]
+                    raise self._singular(i, seg, state, "a rate is not finite")
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
             t += seg.duration
             states.append(x.copy())

@@ -17,6 +17,7 @@ SciPy DOP853 (rtol 1e-12), not from the peer's own report.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -225,3 +226,91 @@ def unicycle_ocp(x0: np.ndarray, goal: np.ndarray, T: float, seed: int = 0) -> P
         nit,
         str(res.message),
     )
+
+
+PEER_CHECK_POINTS = 8
+"""Seeded random (state, input) points at which :func:`check_peer_model` compares the problem's
+rates with the peer's model."""
+PEER_CHECK_SEED = 0
+PEER_CHECK_SPAN = 1.0
+"""The points are uniform in ``[-PEER_CHECK_SPAN, PEER_CHECK_SPAN]`` per state and input (the
+car's steering angle stays away from the ``tan`` pole at pi/2)."""
+PEER_MODEL_TOLERANCE = 1e-9
+"""Largest relative gap ``|f - f_peer| / max(1, |f_peer|)`` of two rates that are the same model."""
+PEER_MODELS = {
+    "flatsys_car": "the kinematic car (states x, y, phi, th; inputs v, u2: x' = v cos th, "
+    "y' = v sin th, phi' = u2, th' = v tan(phi) / l, one parameter l)",
+    "ocp_unicycle": "the unicycle (states x, y, th; inputs v, w: x' = v cos th, y' = v sin th, "
+    "th' = w)",
+}
+"""What each peer solves: its model in words (the refusal's text)."""
+
+
+def check_peer_model(peer: str, system, source: str) -> None:
+    """Refuse a peer whose model is not the problem's: the peer would solve another system.
+
+    The problem must have one stratum with the peer's numbers of states and inputs (and, for
+    the car, a parameter, its ``l``), and its rates ``f(x, u)`` must equal the peer's
+    (``car_rhs``, ``unicycle_rhs``) at :data:`PEER_CHECK_POINTS` seeded points, within
+    :data:`PEER_MODEL_TOLERANCE` relative to ``max(1, |f_peer|)``.
+
+    Parameters
+    ----------
+    peer : str
+        ``compare.peer`` (``none`` passes).
+    system : StratifiedSystem
+        The problem's system.
+    source : str
+        Prefix of the message (the config and field, ``c.yaml: compare.peer``).
+
+    Raises
+    ------
+    StratoptError
+        Naming ``source``, the peer's model and what differs (exit 2).
+    """
+    from stratopt.errors import StratoptError
+
+    if peer == "none":
+        return
+    wanted = PEER_MODELS[peer]
+    states = 4 if peer == "flatsys_car" else 3
+
+    def refuse(reason: str) -> StratoptError:
+        return StratoptError(f"{source}: {peer} solves {wanted}; {reason}")
+
+    if len(system.strata) != 1:
+        raise refuse(f"the problem has {len(system.strata)} strata")
+    if len(system.state_names) != states or len(system.input_names) != 2:
+        raise refuse(
+            f"the problem has {len(system.state_names)} states and {len(system.input_names)} inputs"
+        )
+    if peer == "flatsys_car":
+        if not system.parameters:
+            raise refuse("the problem declares no parameter l")
+        length = float(next(iter(system.parameters.values())))
+        if not (math.isfinite(length) and length != 0):
+            raise refuse(f"its parameter l = {length:g} is not a nonzero finite length")
+        model = car_rhs(length)
+    else:
+        model = unicycle_rhs
+    rhs = next(iter(system.dynamics_numpy.values()))
+    rng = np.random.default_rng(PEER_CHECK_SEED)
+    for _ in range(PEER_CHECK_POINTS):
+        x = rng.uniform(-PEER_CHECK_SPAN, PEER_CHECK_SPAN, states)
+        u = rng.uniform(-PEER_CHECK_SPAN, PEER_CHECK_SPAN, 2)
+        expected = np.asarray(model(0.0, x, u), dtype=float)
+        try:
+            with np.errstate(all="ignore"):
+                got = np.asarray(rhs(*x.tolist(), *u.tolist()), dtype=float).ravel()
+        except (ArithmeticError, ValueError):  # singular at the point: not the peer's model
+            got = np.full(states, math.nan)
+        gap = np.abs(got - expected) / np.maximum(1.0, np.abs(expected))
+        if not np.all(gap <= PEER_MODEL_TOLERANCE):
+            point = ", ".join(
+                f"{n} = {v:.3g}"
+                for n, v in zip((*system.state_names, *system.input_names), (*x, *u), strict=True)
+            )
+            raise refuse(
+                f"the problem's rates differ from it at {point} (f = {np.round(got, 6).tolist()}, "
+                f"the peer's {np.round(expected, 6).tolist()})"
+            )

@@ -253,8 +253,15 @@ def run_comparison(
     system: StratifiedSystem,
     progress: Callable[[int, int], None] | None = None,
 ) -> Comparison:
-    """Solve every seeded goal with every variant (module docstring)."""
+    """Solve every seeded goal with every variant (module docstring).
+
+    A ``compare.peer`` whose model is not the problem's is refused before any work
+    (:func:`stratopt.compare.peers.check_peer_model`, exit 2).
+    """
+    from stratopt.compare.peers import check_peer_model
+
     opts = run.compare
+    check_peer_model(opts.peer, system, f"{run.path}: compare.peer")
     x0 = np.asarray(run.start, dtype=float)
     from stratopt.pipeline import build_planner, lift_clearance, problem_limits
 
