@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -22,7 +23,13 @@ from markdown_it.renderer import RendererHTML
 
 from stratopt.io import write_text_atomic
 
-__all__ = ["figure_section", "markdown_to_html", "write_html_report"]
+__all__ = [
+    "figure_section",
+    "latex_to_mathml",
+    "markdown_to_html",
+    "remote_references",
+    "write_html_report",
+]
 
 MIME_TYPES = {
     ".png": "image/png",
@@ -60,6 +67,35 @@ def _data_uri(path: Path) -> str | None:
     if mime is None or not path.is_file() or path.stat().st_size > MAX_EMBEDDED_BYTES:
         return None
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+_REMOTE = r"(?:[a-zA-Z][a-zA-Z0-9+.-]*:)?//[^\s\"'<>()]+"
+_LOADS = (
+    # src=, srcset=, data= (object), poster=, action=, and href= of <link> (stylesheets, icons)
+    re.compile(
+        r"<(?!a[\s>])[a-zA-Z][^>]*?\s(?:src|srcset|data|poster|href|action)\s*=\s*[\"']?\s*"
+        r"(" + _REMOTE + r")",
+        re.S,
+    ),
+    re.compile(r"@import\s+(?:url\()?\s*[\"']?\s*(" + _REMOTE + r")"),
+    re.compile(r"url\(\s*[\"']?\s*(" + _REMOTE + r")"),
+)
+_SCRIPT = re.compile(r"<script\b[^>]*>(.*?)</script>", re.S | re.I)
+_NETWORK_API = re.compile(
+    r"\b(?:fetch|XMLHttpRequest|importScripts|WebSocket|EventSource|sendBeacon)\b"
+)
+
+
+def remote_references(text: str) -> list[str]:
+    """What an HTML or CSS text would load from another host: URLs with a host (``https://``,
+    ``http://``, ``//host``) in ``src``, ``srcset``, ``data``, ``poster``, ``action`` or the
+    ``href`` of any element but ``<a>`` (a link the reader may follow is not a load), in
+    ``@import`` and ``url()``, and any use of a script's network API (``fetch``,
+    ``XMLHttpRequest``, ...). An empty list: the page works offline."""
+    found = [m.group(1) for pattern in _LOADS for m in pattern.finditer(text)]
+    for script in _SCRIPT.finditer(text):
+        found += [m.group(0) for m in _NETWORK_API.finditer(script.group(1))]
+    return found
 
 
 def latex_to_mathml(tex: str, display: str = "block") -> str:
