@@ -105,6 +105,10 @@ class NLPSolution:
     iterations: int
     objective: float
     solve_time: float
+    ipopt_wall_time: float = 0.0
+    """IPOPT's own wall time of the call (``nlpsol`` statistic ``t_wall_total``)."""
+    ipopt_proc_time: float = 0.0
+    """IPOPT's own process (CPU) time of the call (``t_proc_total``)."""
 
 
 def stratum_rhs(system: StratifiedSystem, stratum: str) -> ca.Function:
@@ -322,6 +326,7 @@ class ShootingNLP:
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
+            "record_time": True,  # t_wall_total, t_proc_total in stats() (IPOPT's own time)
             "ipopt.linear_solver": "mumps",
             "ipopt.tol": options.tolerance,
             "ipopt.constr_viol_tol": options.constraint_tolerance,
@@ -1074,6 +1079,8 @@ class ShootingNLP:
             int(stats.get("iter_count", 0)),
             float(sol["f"]),
             elapsed,
+            float(stats.get("t_wall_total", 0.0)),
+            float(stats.get("t_proc_total", 0.0)),
         )
 
 

@@ -75,7 +75,14 @@ STATUS_CONVERGED = "converged"
 STATUS_FAILED = "failed"
 
 
-WALL_CLOCK_KEYS = ("wall_time", "build_time", "solve_time", "verify_time")
+WALL_CLOCK_KEYS = (
+    "wall_time",
+    "build_time",
+    "solve_time",
+    "verify_time",
+    "ipopt_wall_time",
+    "ipopt_proc_time",
+)
 """Summary fields that are wall-clock measurements (they differ between identical runs)."""
 
 
@@ -169,6 +176,11 @@ class RefineResult:
     the limits (``sum_i tau(w_i)``, what TOPPRA retiming gives); ``minimum_time_before`` the
     same for the LS plan."""
     minimum_time_before: float | None = None
+    ipopt_wall_time: float = 0.0
+    """IPOPT's own wall time (``nlpsol`` statistic ``t_wall_total``) of every solve of the call,
+    the coarse start's included; ``solve_time`` adds CasADi's call overhead around it."""
+    ipopt_proc_time: float = 0.0
+    """IPOPT's own process time (``t_proc_total``) of the same solves."""
     coarse_start_pieces: int = 0
     """Pieces of the coarse pre-solve that gave the initial guess (0: none ran,
     :func:`coarse_start`)."""
@@ -219,6 +231,8 @@ class RefineResult:
             "total_time": self.total_time,
             "minimum_time": self.minimum_time,
             "minimum_time_before": self.minimum_time_before,
+            "ipopt_wall_time": self.ipopt_wall_time,
+            "ipopt_proc_time": self.ipopt_proc_time,
         }
         if self.coarse_start_pieces:  # recorded where one ran (a plan without one reads as before)
             out["coarse_start_pieces"] = self.coarse_start_pieces
@@ -474,6 +488,10 @@ class CoarseStart:
     solve_time: float
     build_time: float
     starts: int = 1
+    ipopt_wall_time: float = 0.0
+    """IPOPT's own wall time of the coarse solves (``t_wall_total``)."""
+    ipopt_proc_time: float = 0.0
+    """IPOPT's own process time of the coarse solves (``t_proc_total``)."""
     """Coarse solves run (least-squares and zero initial multipliers: 2); the best is kept."""
     segments: list[Segment] | None = None
     inputs: list[np.ndarray] | None = None
@@ -640,6 +658,8 @@ def coarse_start(
         sum(r.solve_time for r in runs),
         build_time,
         starts=len(runs),
+        ipopt_wall_time=sum(r.ipopt_wall_time for r in runs),
+        ipopt_proc_time=sum(r.ipopt_proc_time for r in runs),
     )
     if converged:
         out.segments = nlp.segments(sol.z, durations, [s.label for s in segments])
@@ -962,6 +982,8 @@ def refine_once(
             wall_time=time.perf_counter() - t_start,
             build_time=build_time,
             solve_time=kw.pop("solve_time", 0.0),
+            ipopt_wall_time=kw.pop("ipopt_wall_time", 0.0),
+            ipopt_proc_time=kw.pop("ipopt_proc_time", 0.0),
             verify_time=kw.pop("verify_time", verify_time) + kept_time,
             cached=cached,
             residual_before=max(before),
@@ -1081,6 +1103,8 @@ def refine_once(
         "iterations": sol.iterations + (coarse.iterations if coarse else 0),
         "objective": sol.objective,
         "solve_time": sol.solve_time + (coarse.solve_time if coarse else 0.0),
+        "ipopt_wall_time": sol.ipopt_wall_time + (coarse.ipopt_wall_time if coarse else 0.0),
+        "ipopt_proc_time": sol.ipopt_proc_time + (coarse.ipopt_proc_time if coarse else 0.0),
         "relaxed_goal_components": relaxed,
         "path_min_warm": path_min,
         "coarse_start": coarse,
