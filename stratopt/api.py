@@ -242,6 +242,7 @@ class PlanResult:
         self.wall_time = float(wall_time)
         self._planner = planner
         self._run = run
+        self._timeline = None
 
     def __repr__(self) -> str:
         return (
@@ -369,6 +370,115 @@ class PlanResult:
         has neither. At least 50 samples per segment; the plan's :attr:`message` names every
         violated constraint."""
         return self.outcome.constraints
+
+    # -- the plan as a function of time (issue 29) -------------------------------------------
+
+    @property
+    def timeline(self):
+        """The plan's motion on its own clock (:class:`stratopt.report.timeline.Timeline`),
+        from the independent re-simulation of its segments (its DOP853 dense output)."""
+        if self._timeline is None:
+            from stratopt.report.timeline import Timeline
+
+            sim = self.outcome.simulation
+            if len(sim.flows) != len(self.plan.segments):  # a simulation of other segments
+                sim = self._planner.simulator.run(self.plan.x0, self.plan.segments, check=False)
+            self._timeline = Timeline(self.plan.segments, sim)
+        return self._timeline
+
+    def at(self, t):
+        """The state and the inputs at time(s) ``t``, seconds from the start (vectorised).
+
+        Segment :math:`i` is in force on :math:`t_i \\le t < t_{i+1}` (the end time: the last
+        segment); :math:`x(t)` is the independent re-simulation of the segments from :attr:`x0`
+        (SciPy DOP853, rtol = atol = 1e-12, its dense output), :math:`u(t)` the segment's inputs,
+        ramps (``u_end``) included. The clock is the plan's own (:attr:`planned_duration`).
+
+        Parameters
+        ----------
+        t : float or array-like
+            Times in :math:`[0, T]`.
+
+        Returns
+        -------
+        stratopt.report.timeline.PlanState
+            ``t``, ``x`` (``(n,)`` or ``(K, n)``), ``u``, ``segment`` and ``stratum``.
+
+        Raises
+        ------
+        StratoptError
+            A time that is not finite or lies outside :math:`[0, T]`.
+        """
+        return self.timeline.at(t)
+
+    def __len__(self) -> int:
+        """The number of segments."""
+        return len(self.plan.segments)
+
+    def __iter__(self):
+        """The segments in time order."""
+        return iter(self.plan.segments)
+
+    def __getitem__(self, key):
+        """``plan[i]``: segment ``i`` as a :class:`stratopt.report.timeline.PlanPiece` (its
+        ``segment``, ``t0``, ``t1``, ``x0``, ``at(t)``); ``plan[a:b]``: segments ``a .. b-1``."""
+        return self.timeline.piece(key)
+
+    def plot_path(self, axes: tuple[int, int] | tuple[str, str] = (0, 1)):
+        """The path in two coordinates (indices or state names) with the described, reached and
+        inserted points: a :class:`matplotlib.figure.Figure` (not shown, not saved)."""
+        from stratopt.report.plots import path_figure
+
+        i, j = (self._state_index(a) for a in axes)
+        tl = self.timeline
+        samples = _timeline_samples(tl)
+        return path_figure(
+            samples,
+            self.x0,
+            list(self.goals),
+            list(self.states),
+            [w.kind for w in self.waypoints],
+            (i, j),
+            self.state_names,
+            self.plan.name,
+        )
+
+    def plot_states(self):
+        """Every state against time, the switches marked: a matplotlib Figure."""
+        from stratopt.report.plots import states_figure
+
+        tl = self.timeline
+        return states_figure(_timeline_samples(tl), tl.times, self.state_names, self.plan.name)
+
+    def plot_inputs(self):
+        """Every input against time (steps and ramps as executed): a matplotlib Figure."""
+        from stratopt.report.plots import inputs_figure
+
+        tl = self.timeline
+        return inputs_figure(tl.times, tl.segments, self.input_names, self.plan.name)
+
+    def plot_strata(self):
+        """The strata timeline (one row per stratum; for contacts, the gait): a Figure."""
+        from stratopt.report.plots import strata_figure
+
+        tl = self.timeline
+        return strata_figure(tl.times, [s.stratum for s in tl.segments], self.plan.name)
+
+    def plot_errors(self):
+        """The error at every waypoint (log scale), described and inserted: a Figure."""
+        from stratopt.report.plots import errors_figure
+
+        return errors_figure(self.errors, [w.kind for w in self.waypoints], self.plan.name)
+
+    def _state_index(self, axis: int | str) -> int:
+        names = self.state_names
+        if isinstance(axis, str):
+            if axis not in names:
+                raise StratoptError(f"unknown state {axis!r}; the states are {', '.join(names)}")
+            return names.index(axis)
+        if isinstance(axis, bool) or not isinstance(axis, int) or not 0 <= axis < len(names):
+            raise StratoptError(f"state index {axis!r}: expected 0 .. {len(names) - 1}")
+        return axis
 
     def simulate(self, tolerance: float = RESIMULATION_AGREEMENT) -> SimulationCheck:
         """Re-simulate the plan independently (SciPy DOP853, rtol 1e-12) with the hybrid checks.
@@ -608,6 +718,19 @@ class PlanResult:
         with output_policy(force=force, command=API_WRITER, inputs=inputs):
             check_output_claim(target)
             return write_outputs(outcome, target, outputs, rate=rate)
+
+
+PLOT_SAMPLES_PER_SEGMENT = 20
+"""Times per segment of the figures of :class:`PlanResult` (the dense output between them)."""
+
+
+def _timeline_samples(timeline) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(t, x)`` per segment, :data:`PLOT_SAMPLES_PER_SEGMENT` times each."""
+    out = []
+    for i, seg in enumerate(timeline.segments):
+        tau = np.linspace(0.0, seg.duration, PLOT_SAMPLES_PER_SEGMENT)
+        out.append((timeline.times[i] + tau, timeline.simulation.flows[i](tau)))
+    return out
 
 
 def _positive(name: str, value: Any) -> None:

@@ -2,7 +2,10 @@
 
 * :func:`plot_path`: the reference point's path in two chosen coordinates, with the described points
   ("o"), the reached points ("+") and the inserted points ("*"), as in the paper's Figs. 2-5;
-* :func:`plot_gait`: which contacts hold over time (one row per contact), the gait diagram.
+* :func:`plot_gait`: which contacts hold over time (one row per contact), the gait diagram;
+* the ``*_figure`` functions return the :class:`~matplotlib.figure.Figure` instead of writing a
+  file (the ``PlanResult.plot_*`` methods of the API): path, states, inputs (steps and ramps as
+  executed), strata timeline, errors at the waypoints.
 """
 
 from __future__ import annotations
@@ -37,7 +40,22 @@ def plot_path(
     state_names: Sequence[str],
     title: str,
 ) -> None:
-    """Save the path figure to ``path`` (PNG)."""
+    """Save the path figure (:func:`path_figure`) to ``path`` (PNG)."""
+    path_figure(samples, x0, desired, reached, kinds, axes, state_names, title).savefig(path)
+
+
+def path_figure(
+    samples: Sequence[tuple[np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    desired: Sequence[np.ndarray],
+    reached: Sequence[np.ndarray],
+    kinds: Sequence[str],
+    axes: tuple[int, int],
+    state_names: Sequence[str],
+    title: str,
+) -> Figure:
+    """The path in coordinates ``axes`` with the described ("o"), reached ("+") and inserted
+    ("*") points; ``samples`` are ``(t, x)`` arrays per segment."""
     i, j = axes
     fig = Figure(figsize=PATH_FIGURE_SIZE, dpi=DPI)
     FigureCanvasAgg(fig)
@@ -80,7 +98,7 @@ def plot_path(
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.subplots_adjust(**PATH_MARGINS)
-    fig.savefig(path)
+    return fig
 
 
 def contact_spans(times: np.ndarray, held: Sequence[bool]) -> list[tuple[float, float]]:
@@ -130,3 +148,106 @@ def plot_gait(
     ax.set_xlim(0, times[-1] if len(times) else 1)
     fig.tight_layout()
     fig.savefig(path)
+
+
+TIME_FIGURE_SIZE = (9.0, 4.0)
+"""Inches: the figures against time."""
+
+
+def _figure(size: tuple[float, float] = TIME_FIGURE_SIZE) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _switches(ax, times: np.ndarray) -> None:
+    """Light vertical lines at the segment boundaries (at most a few hundred)."""
+    for t in np.unique(times)[1:-1]:
+        ax.axvline(t, color="0.85", lw=0.4, zorder=0)
+
+
+def states_figure(
+    samples: Sequence[tuple[np.ndarray, np.ndarray]],
+    times: np.ndarray,
+    state_names: Sequence[str],
+    title: str,
+) -> Figure:
+    """Each state against time, from ``(t, x)`` samples per segment."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    if samples:
+        t = np.concatenate([s[0] for s in samples])
+        x = np.concatenate([s[1] for s in samples])
+        for k, name in enumerate(state_names):
+            ax.plot(t, x[:, k], lw=1.0, label=name)
+    _switches(ax, times)
+    ax.set_xlabel("t [s]")
+    ax.set_title(title + ": states")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8, ncol=max(1, len(state_names) // 4))
+    fig.tight_layout()
+    return fig
+
+
+def input_polyline(times: np.ndarray, segments: Sequence, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, u_k)`` vertices of input ``k`` as executed: two per segment, ``u`` at its start and
+    ``u_end`` (or ``u``) at its end, so steps and ramps are drawn exactly."""
+    t = np.repeat(np.asarray(times, dtype=float), 2)[1:-1]
+    u = np.empty(2 * len(segments))
+    u[0::2] = [s.u[k] for s in segments]
+    u[1::2] = [s.final_inputs[k] for s in segments]
+    return t, u
+
+
+def inputs_figure(
+    times: np.ndarray, segments: Sequence, input_names: Sequence[str], title: str
+) -> Figure:
+    """Each input against time, steps and ramps as executed (:func:`input_polyline`)."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    for k, name in enumerate(input_names):
+        ax.plot(*input_polyline(times, segments, k), lw=1.0, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_title(title + ": inputs")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8, ncol=max(1, len(input_names) // 4))
+    fig.tight_layout()
+    return fig
+
+
+def strata_figure(times: np.ndarray, strata: Sequence[str], title: str) -> Figure:
+    """One row per stratum, a bar where the plan is on it (first-visited order)."""
+    names = list(dict.fromkeys(strata))
+    fig = _figure((GAIT_FIGURE_WIDTH, GAIT_EXTRA_HEIGHT + GAIT_ROW_HEIGHT * max(1, len(names))))
+    ax = fig.add_subplot()
+    for row, name in enumerate(names):
+        spans = contact_spans(np.asarray(times), [s == name for s in strata])
+        ax.broken_barh(spans, (row - 0.35, 0.7), color=f"C{row % 10}")
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names)
+    ax.set_xlabel("t [s]")
+    ax.set_xlim(0, times[-1] if len(times) else 1)
+    ax.set_title(title + ": strata")
+    fig.tight_layout()
+    return fig
+
+
+def errors_figure(errors: Sequence[float], kinds: Sequence[str], title: str) -> Figure:
+    """The error at each waypoint on a log scale (a zero error drawn at the axis' floor)."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    e = np.asarray(errors, dtype=float)
+    floor = np.finfo(float).tiny
+    k = np.arange(1, e.size + 1)
+    for kind, marker in (("described", "o"), ("inserted", "*")):
+        sel = np.array([w == kind for w in kinds], dtype=bool)
+        if sel.any():
+            ax.semilogy(k[sel], np.maximum(e[sel], floor), marker, ls="none", label=kind)
+    ax.set_xlabel("waypoint")
+    ax.set_ylabel("|x(t_k) - x*_k|")
+    ax.set_title(title + ": errors")
+    ax.grid(True, alpha=0.3, which="both")
+    if e.size:
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return fig
