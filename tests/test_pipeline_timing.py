@@ -98,5 +98,13 @@ def test_samples_per_segment_sets_the_timed_csv_density(tmp_path):
         write_outputs(out, tmp_path / f"o{samples}")
         csv_text = (tmp_path / f"o{samples}" / "timed_trajectory.csv").read_text()
         rows[samples] = len(csv_text.strip().splitlines()) - 1
-        assert rows[samples] >= samples * len(out.plan.segments)
-    assert rows[5] - rows[2] == 3 * len(out.plan.segments)  # the breakpoints are the same
+        # per segment of positive duration: the samples uniform times and the profile's
+        # breakpoints, each instant once; consecutive segments share their boundary instant
+        expected = 1
+        for prof in out.retiming.profiles:
+            if prof.duration > 0:
+                uniform = np.linspace(0.0, prof.duration, samples)
+                expected += len(np.unique(np.concatenate([uniform, prof.times]))) - 1
+        assert rows[samples] == expected
+        moving = sum(1 for p in out.retiming.profiles if p.duration > 0)
+        assert rows[samples] >= (samples - 1) * moving + 1

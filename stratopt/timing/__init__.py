@@ -4,8 +4,9 @@ Every segment of a driftless plan is a straight line in input-integral space, ru
 :func:`retime` finds its time law under :class:`Limits` (``time_optimal``, ``duration``,
 ``prescribed``), :meth:`RetimingResult.sample` gives time-stamped inputs and integrated states, and
 :func:`compare_uniform_scaling` compares against scaling the plan's own timing. The back end is
-swappable (:class:`RetimingBackend`); :class:`ToppraBackend` is the default, with
-:class:`ClosedFormBackend` as its documented fallback.
+swappable (:class:`RetimingBackend`): :class:`ClosedFormBackend`, the exact solution of every
+segment's constant-bound problem, is the default; :class:`ToppraBackend` solves the same problem
+with TOPPRA (the closed form its documented fallback).
 """
 
 from stratopt.timing.backends import (
@@ -14,7 +15,12 @@ from stratopt.timing.backends import (
     RetimingBackend,
     ToppraBackend,
 )
-from stratopt.timing.compare import ScalingComparison, compare_uniform_scaling
+from stratopt.timing.compare import (
+    BackendAgreement,
+    ScalingComparison,
+    backend_agreement,
+    compare_uniform_scaling,
+)
 from stratopt.timing.errors import (
     InfeasibleDurationError,
     LimitsError,
@@ -31,6 +37,7 @@ from stratopt.timing.trajectory import TimedTrajectory
 __all__ = [
     "MERGE_DIRECTION_TOLERANCE",
     "MODES",
+    "BackendAgreement",
     "BackendResult",
     "ClosedFormBackend",
     "InfeasibleDurationError",
@@ -47,6 +54,7 @@ __all__ = [
     "TimingError",
     "ToppraBackend",
     "UnboundedSegmentError",
+    "backend_agreement",
     "compare_uniform_scaling",
     "line_problems",
     "merge_collinear",

@@ -123,3 +123,71 @@ def compare_uniform_scaling(
         retiming_seconds=elapsed,
         fallbacks=len(result.fallbacks),
     )
+
+
+@dataclass(frozen=True)
+class BackendAgreement:
+    """Per-segment durations of two retiming back ends on the same plan (:func:`backend_agreement`).
+
+    Attributes
+    ----------
+    segments, moving : int
+        Segments of the plan, and those that move (``L > 0``).
+    max_excess, min_excess : float
+        ``max_i`` and ``min_i`` of ``T_other,i / T_reference,i - 1`` over the moving segments (0
+        when none moves).
+    fallbacks : int
+        Segments the other back end did not solve itself (``"fallback"`` in its name).
+    reference_seconds, other_seconds : float
+        Wall time of each back end over the plan.
+    """
+
+    segments: int
+    moving: int
+    max_excess: float
+    min_excess: float
+    fallbacks: int
+    reference_seconds: float
+    other_seconds: float
+
+
+def backend_agreement(
+    segments: Sequence[Segment],
+    system: StratifiedSystem,
+    limits: Limits,
+    reference: RetimingBackend,
+    other: RetimingBackend,
+    x0: Sequence[float] | None = None,
+) -> BackendAgreement:
+    """Time-optimal duration of every moving segment by ``reference`` and by ``other``.
+
+    Both solve the same :class:`~stratopt.timing.geometry.LineProblem` per segment (distance
+    ``L`` under ``sigma' <= V``, ``|sigma''| <= A``); the excess of ``other`` over ``reference``
+    is ``T_other / T_reference - 1`` (for TOPPRA against the exact closed form, its grid's
+    discretisation error: non-negative up to TOPPRA's repair tolerance).
+    """
+    from stratopt.timing.geometry import line_problems
+
+    problems = [p for p in line_problems(segments, system, limits, x0) if p.moving and p.bounds]
+    excess: list[float] = []
+    fallbacks = 0
+    seconds = [0.0, 0.0]
+    for p in problems:
+        t0 = time.perf_counter()
+        ref = reference.time_optimal(p)
+        t1 = time.perf_counter()
+        res = other.time_optimal(p)
+        t2 = time.perf_counter()
+        seconds[0] += t1 - t0
+        seconds[1] += t2 - t1
+        fallbacks += "fallback" in res.backend
+        excess.append(res.profile.duration / ref.profile.duration - 1.0)
+    return BackendAgreement(
+        len(segments),
+        len(problems),
+        max(excess, default=0.0),
+        min(excess, default=0.0),
+        fallbacks,
+        seconds[0],
+        seconds[1],
+    )

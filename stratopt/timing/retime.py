@@ -17,7 +17,9 @@ does not merge.)
 Modes
 -----
 ``time_optimal``
-    Per segment, the fastest rest-to-rest profile (TOPPRA, or the closed form as fallback).
+    Per segment, the fastest rest-to-rest profile: the exact closed form (bang-bang or
+    trapezoid) by default, since every segment's bounds are constant along it; TOPPRA (with the
+    closed form as its fallback) when asked for with ``backend=ToppraBackend()``.
 ``duration``
     A desired total ``D`` (or per-waypoint durations): exact time stretching of the time-optimal
     profile by one common factor ``k = D / T_min >= 1`` (``t -> k t`` scales path velocities by
@@ -50,7 +52,7 @@ from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation
 from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
-from stratopt.timing.backends import RetimingBackend, ToppraBackend
+from stratopt.timing.backends import ClosedFormBackend, RetimingBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
 from stratopt.timing.geometry import LineProblem, line_problems
 from stratopt.timing.limits import Limits
@@ -429,7 +431,11 @@ def retime(
         ``waypoints[k].segment_end``) take ``duration`` seconds, each group stretched by its own
         factor; segments after the last group stay time-optimal.
     backend : RetimingBackend, optional
-        Default :class:`ToppraBackend` (with the closed-form fallback).
+        Default :class:`ClosedFormBackend`: every segment's :class:`LineProblem` has constant
+        bounds ``V`` and ``A`` along it, for which the bang-bang / trapezoid profile is the exact
+        minimum (TOPPRA's grid solution of the same problem is within its discretisation,
+        ``1e-7`` to ``3e-5`` relative, above it on the committed plans; ``tests/test_timing*``
+        compare the two). :class:`ToppraBackend` solves the same problem numerically.
     x0 : sequence of float, optional
         Start state: needed for state limits whose rate depends on the state, and kept for
         :meth:`RetimingResult.sample`.
@@ -459,7 +465,7 @@ def retime(
         raise TimingError(f"mode {mode!r} takes no duration; use mode 'duration'")
     if mode == "duration" and (duration is None) == (waypoint_durations is None):
         raise TimingError("mode 'duration' needs exactly one of duration= or waypoint_durations=")
-    backend = backend or ToppraBackend()
+    backend = backend or ClosedFormBackend()
     problems = line_problems(segments, system, limits, x0)
     n = len(problems)
     t_star: list[float | None] = [
