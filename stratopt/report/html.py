@@ -60,6 +60,8 @@ td { overflow-wrap: anywhere; }
 """
 MATH_FENCE = "math"
 TEXT_FENCE = "text"
+FIGURES_HEADING = "<h2>Figures</h2>"
+"""The static figures' section, which the interactive figures precede."""
 
 
 def _data_uri(path: Path) -> str | None:
@@ -124,7 +126,9 @@ def _fence(self, tokens, idx, options, env) -> str:
     return RendererHTML.fence(self, tokens, idx, options, env)
 
 
-def markdown_to_html(text: str, directory: Path | None = None, title: str = "report") -> str:
+def markdown_to_html(
+    text: str, directory: Path | None = None, title: str = "report", interactive: str = ""
+) -> str:
     """A standalone HTML page of Markdown ``text``.
 
     Parameters
@@ -135,6 +139,9 @@ def markdown_to_html(text: str, directory: Path | None = None, title: str = "rep
         Where relative image paths are resolved; images found there are embedded.
     title : str
         The page title.
+    interactive : str
+        HTML of the interactive figures (:func:`stratopt.report.interactive.interactive_section`),
+        placed before the ``Figures`` section (the static images), or at the end.
     """
     md = MarkdownIt("commonmark", {"html": False}).enable("table")
     md.add_render_rule("fence", _fence)
@@ -150,9 +157,21 @@ def markdown_to_html(text: str, directory: Path | None = None, title: str = "rep
             if uri is not None:
                 child.attrSet("src", uri)
     body = md.renderer.render(tokens, md.options, {})
+    style = STYLE
+    if interactive:
+        from stratopt.report.interactive import STYLE as INTERACTIVE_STYLE
+
+        style += INTERACTIVE_STYLE
+        marker = FIGURES_HEADING
+        body = (
+            body.replace(marker, interactive + "\n" + marker, 1)
+            if marker in body
+            else body + interactive + "\n"
+        )
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        f"<title>{html.escape(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<title>{html.escape(title)}</title>\n<style>{style}</style>\n</head>\n<body>\n"
         f"{body}</body>\n</html>\n"
     )
 
@@ -172,12 +191,20 @@ def figure_section(directory: Path, figures: Sequence[tuple[str, str]]) -> str:
 
 
 def write_html_report(markdown_path: Path, html_path: Path | None = None) -> Path:
-    """Convert ``report.md`` (images resolved next to it) into ``report.html``, atomically."""
+    """Convert ``report.md`` (images resolved next to it) into ``report.html``, atomically, with
+    the interactive figures of the run when ``plan.json`` and ``trajectory.csv`` lie beside it
+    (:mod:`stratopt.report.interactive`)."""
+    from stratopt.report.interactive import interactive_section
+
     markdown_path = Path(markdown_path)
     target = Path(html_path) if html_path is not None else markdown_path.with_suffix(".html")
     text = markdown_path.read_text(encoding="utf-8")
     first = text.lstrip().splitlines()[0] if text.strip() else "report"
-    write_text_atomic(
-        target, markdown_to_html(text, markdown_path.parent, first.lstrip("# ").strip())
+    page = markdown_to_html(
+        text,
+        markdown_path.parent,
+        first.lstrip("# ").strip(),
+        interactive_section(markdown_path.parent),
     )
+    write_text_atomic(target, page)
     return target
