@@ -85,7 +85,7 @@ def models_page() -> str:
     stratum's dynamics, the generators and brackets LS uses as vector fields, the formal ODE in
     backward P. Hall coordinates and the objective (the sections of ``report.md``)."""
     from stratopt.config import load_run
-    from stratopt.pipeline import solve_run
+    from stratopt.pipeline import compile_run
     from stratopt.report.model import (
         brackets_markdown,
         formal_ode_markdown,
@@ -105,7 +105,7 @@ def models_page() -> str:
     ]
     for run_name, title in MODEL_PAGES.items():
         run = load_run(ROOT / "configs" / f"{run_name}.yaml")
-        outcome = solve_run(run, None)  # a few seconds: the model comes from the disk cache
+        outcome = _model_outcome(run, compile_run(run))  # the model from the disk cache
         lines += [f"## {title}", "", f"Run `configs/{run_name}.yaml`.", ""]
         sections = [
             *model_markdown(outcome.system),
@@ -121,6 +121,22 @@ def models_page() -> str:
             elif line == "```":
                 plain = False
     return "\n".join(lines) + "\n"
+
+
+def _model_outcome(run, model):
+    """What the report's mathematics sections read, without planning: the system, the bottom
+    stratum of the start, the P. Hall elements of the extended system there, the order."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    planner = model.setup.planner
+    x0 = np.asarray(run.start, dtype=float)
+    elements = [planner.basis[i].name for i in planner.elements_at(x0)]
+    plan = SimpleNamespace(info={"order": run.planner.order}, waypoints=[], segments=[])
+    return SimpleNamespace(
+        system=model.system, bottom=model.setup.bottom, elements=elements, plan=plan
+    )
 
 
 def mathml(tex: str, display: str) -> str:
