@@ -196,7 +196,7 @@ def test_collision_handled_by_alternation(run):
     assert res2.success, res2.message
     alt = [d for d in res2.decisions if d.kind == "collision_alternate"]
     assert alt and alt[0].finger == "1" and alt[0].data["other"] == "2"
-    check = check_plan(run.model, run.start, res2.segments)
+    check = check_plan(run.truth, run.true_start, res2.segments)
     assert check.ok, check.violations[:3]
     assert (
         min(

@@ -46,7 +46,7 @@ def collision():
     """(run, result, check) of configs/regrasp_collision.yaml (planned here only: no figures)."""
     run = load_regrasp_run(ROOT / "configs" / "regrasp_collision.yaml")
     res = plan_relocation(run)
-    return run, res, check_plan(run.model, run.start, res.segments)
+    return run, res, check_plan(run.truth, run.true_start, res.segments)
 
 
 def test_palm_planner_reaches_sideways_pose(demo):
@@ -102,7 +102,7 @@ def test_plan_claiming_held_without_force_closure_is_rejected(demo):
     k = next(i for i, s in enumerate(res.segments) if s.stratum == "S12_12")
     bad = [*res.segments[: k + 1]]
     bad[-1] = Segment(bad[-1].stratum, bad[-1].duration, bad[-1].u, "held: grasp")
-    chk = check_plan(run.model, run.start, bad)
+    chk = check_plan(run.truth, run.true_start, bad)
     assert not chk.ok and any("held but force_closure_margin" in v for v in chk.violations)
 
 
@@ -110,7 +110,7 @@ def test_demo_ends_on_faces_2_and_4_in_force_closure(demo):
     run, res, _ = demo
     assert res.success, res.message
     assert res.final_assignment == {"1": "4", "2": "2"}
-    assert run.model.grasp_margin(res.final, res.final_assignment) > 0.4
+    assert run.truth.grasp_margin(res.final, res.final_assignment) > 0.4
     assert res.bottom_sequence == ["S12_13", "S12_12", "S12_42"]
     kinds = [d.kind for d in res.decisions]
     assert "force_closure_repair" in kinds and "obstacle_go_around" in kinds
@@ -118,7 +118,7 @@ def test_demo_ends_on_faces_2_and_4_in_force_closure(demo):
 
 def test_estimates_close_to_truth(demo):
     run, res, _ = demo
-    g = run.model.geometry
+    g = run.truth.geometry
     for a, e in res.estimates["faces"].items():
         assert abs(e["offset"] - g.polygon.offset(a)) < ESTIMATE_TOLERANCE
     corners = res.estimates["corners"]
@@ -257,7 +257,7 @@ def test_pose_estimate_exact_points_and_unobservable():
 
 def test_demo_estimates_pose_and_forces(demo):
     run, res, chk = demo
-    truth = pose_truth(run.model, res.final)
+    truth = pose_truth(run.truth, res.final)
     pose = PoseEstimate(**res.estimates["pose_estimate"])
     errors = pose_errors(pose, truth)
     assert pose.unobservable == []
@@ -266,10 +266,10 @@ def test_demo_estimates_pose_and_forces(demo):
     F = chk.forces
     assert F["samples"] > 0 and F["infeasible"] == 0
     assert 0 < F["max_utilisation"] < 1
-    assert F["min_normal_force"] >= run.model.load.min_normal_force - 1e-9
+    assert F["min_normal_force"] >= run.truth.load.min_normal_force - 1e-9
     fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
-    poly = run.model.geometry.polygon
-    check = force_normal_check(F["face_forces"], fitted, run.model.geometry.mu, poly)
+    poly = run.truth.geometry.polygon
+    check = force_normal_check(F["face_forces"], fitted, run.truth.geometry.mu, poly)
     assert set(check) == set(poly.faces)
     assert all(r["consistent_fitted"] and r["consistent_true"] for r in check.values())
 
@@ -355,7 +355,7 @@ def test_simultaneous_relocation(simultaneous):
 
 def test_auto_prefers_simultaneous_when_both_fingers_relocate(simultaneous):
     run0, _, _ = simultaneous
-    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.truth)
     run.options.collision_strategy = "auto"
     res = plan_relocation(run)
     assert res.success, res.message
@@ -370,7 +370,7 @@ def test_auto_falls_back_to_alternate(simultaneous, monkeypatch):
 
     monkeypatch.setattr(rp.RegraspSteps, "_simultaneous", blocked)
     run0, _, _ = simultaneous
-    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.model)
+    run = load_regrasp_run(ROOT / "configs" / "regrasp_simultaneous.yaml", model=run0.truth)
     run.options.collision_strategy = "auto"
     res = plan_relocation(run)
     assert res.success, res.message
@@ -388,8 +388,8 @@ def test_sequence_of_relocations(tmp_path):
     assert [d.finger for d in relocated] == ["2", "2"]
     assert res.final_assignment == {"1": "1", "2": "3"}
     assert res.bottom_sequence == ["S12_11", "S12_12", "S12_13"]
-    assert run.model.grasp_margin(res.final, res.final_assignment) > 0.4
-    chk = check_plan(run.model, run.start, res.segments)
+    assert run.truth.grasp_margin(res.final, res.final_assignment) > 0.4
+    chk = check_plan(run.truth, run.true_start, res.segments)
     assert chk.ok, chk.violations
     assert chk.min_transfer_clearance > 0 and chk.worst_limit[1] >= 0
 

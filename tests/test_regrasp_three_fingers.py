@@ -103,7 +103,7 @@ def test_two_fingers_hold_in_force_closure_while_the_third_relocates(tmp_path, n
     assert res.final_assignment == dict(sorted(goal.items()))
     relocated = [d for d in res.decisions if d.kind == "relocated"]
     assert [d.finger for d in relocated] == ["3"] * corners
-    chk = check_plan(run.model, run.start, res.segments)
+    chk = check_plan(run.truth, run.true_start, res.segments)
     assert chk.ok, chk.violations
     assert chk.forces["infeasible"] == 0 and chk.forces["samples"] > 0
     assert _closure_everywhere(run.model, res.segments, chk) > 0
@@ -206,7 +206,7 @@ def test_step4_loop_moves_the_object_towards_the_palm_when_a_probe_is_out_of_rea
     rescan = res.decisions[k + 3]
     assert rescan.kind == "scan" and rescan.data["corner"] == "51"
     assert "bisection" in res.estimates["corners"]["51"]  # probed after the move
-    chk = check_plan(loaded.model, loaded.start, res.segments)
+    chk = check_plan(loaded.truth, loaded.true_start, res.segments)
     assert chk.ok, chk.violations
     assert _closure_everywhere(loaded.model, res.segments, chk) > 0
 
@@ -221,6 +221,6 @@ def test_step5_alternate_moves_the_blocking_finger_of_three(tmp_path):
     assert res.success, res.message
     alternate = next(d for d in res.decisions if d.kind == "collision_alternate")
     assert alternate.finger == "1" and "finger 3" in alternate.message
-    chk = check_plan(run.model, run.start, res.segments)
+    chk = check_plan(run.truth, run.true_start, res.segments)
     assert chk.ok, chk.violations
     assert chk.worst_limit[1] >= 0

@@ -53,7 +53,7 @@ def _variant(tmp_path, params=None, start=None, options=None, manipulation=None,
 def _solve(path: Path):
     run = load_relocation_run(path)
     res = RelocationDriver(run.model, run).plan()
-    return run, res, check_plan(run.model, run.start, res.segments)
+    return run, res, check_plan(run.truth, run.true_start, res.segments)
 
 
 # ---------------------------------------------------------------------- 1. geometry

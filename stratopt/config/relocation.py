@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,7 @@ from stratopt.manipulation.regrasp import (
 )
 from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS
 from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
+from stratopt.manipulation.world import SensingOptions
 from stratopt.timing import Limits, LimitsError
 
 STAIR_KIND = DEFAULT_MANIPULATION_KIND
@@ -74,6 +75,13 @@ LIFT_CLEARANCE_MESSAGE = (
 )
 START_FACE_TOLERANCE = 1e-9
 """Level tolerance of the start contacts of a regrasp run."""
+WORLD_KEY = "world"
+"""The problem's section of the true geometry (default: the declared geometry, the prior)."""
+WORLD_GEOMETRY_KEYS = {
+    STAIR_KIND: ("terrain", "surfaces", "obstacles"),
+    REGRASP_KIND: ("vertices",),
+}
+"""The keys of ``manipulation:`` a ``world:`` section may replace, by model kind."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +123,22 @@ class RelocationRun:
     final_palm_goal: np.ndarray | None = None
     object_twist: tuple[float, float, float, float] | None = None
     belief: Polygon | None = None
+    world_model: ManipulationModel | RegraspModel | None = None
+    """The true geometry (the problem's ``world:``; None: the prior, ``model``)."""
+    world_start: np.ndarray | None = None
+    """The true start state (None: ``start``; model B: the fingers on the true object)."""
+    sensing: SensingOptions = field(default_factory=SensingOptions)
+    """The touch sensor's noise (the problem's ``sensing:``)."""
+
+    @property
+    def truth(self) -> ManipulationModel | RegraspModel:
+        """The true geometry: ``world_model``, else the prior ``model``."""
+        return self.world_model if self.world_model is not None else self.model
+
+    @property
+    def true_start(self) -> np.ndarray:
+        """The true start state: ``world_start``, else ``start``."""
+        return self.start if self.world_start is None else self.world_start
 
 
 # ---------------------------------------------------------------------- helpers
@@ -423,6 +447,105 @@ def _regrasp_problem(doc: PositionedDocument, path: Path) -> RegraspModel:
     )
 
 
+# ---------------------------------------------------------------------- the world
+def _world_document(doc: PositionedDocument) -> PositionedDocument | None:
+    """The problem document with its ``world:`` section applied (parameters and geometry keys
+    replaced; positions of the replaced entries from the world section), None without one."""
+    data = doc.data if isinstance(doc.data, dict) else {}
+    world = data.get(WORLD_KEY)
+    if world is None:
+        return None
+    kind = _kind(data)
+    allowed = WORLD_GEOMETRY_KEYS.get(kind, ())
+    merged = {k: v for k, v in data.items() if k != WORLD_KEY}
+    positions = dict(doc.positions)
+    merged["parameters"] = dict(merged.get("parameters") or {})
+    for k, v in (world.get("parameters") or {}).items():
+        if k not in merged["parameters"]:
+            raise doc.error(
+                (WORLD_KEY, "parameters", k),
+                f"unknown parameter {k!r}: the world changes the values of the problem's "
+                f"parameters {sorted(merged['parameters'])}",
+            )
+        merged["parameters"][k] = v
+        _move_positions(positions, (WORLD_KEY, "parameters", k), ("parameters", k))
+    man = dict(merged.get(MANIPULATION_KEY) or {})
+    for k, v in (world.get(MANIPULATION_KEY) or {}).items():
+        if k not in allowed:
+            raise doc.error(
+                (WORLD_KEY, MANIPULATION_KEY, k),
+                f"a world replaces only the geometry keys {list(allowed)} of a {kind} model",
+            )
+        man[k] = v
+        _move_positions(positions, (WORLD_KEY, MANIPULATION_KEY, k), (MANIPULATION_KEY, k))
+    merged[MANIPULATION_KEY] = man
+    return PositionedDocument(doc.file, merged, positions)
+
+
+def _move_positions(positions: dict, source: tuple, target: tuple) -> None:
+    """Positions under ``source`` also recorded under ``target`` (errors of a replaced entry
+    name the world's line)."""
+    n = len(source)
+    for key in [k for k in positions if k[:n] == source]:
+        positions[target + key[n:]] = positions[key]
+
+
+def _world(doc: PositionedDocument | None, model, x0: np.ndarray, start_faces=None):
+    """``(world model, world start, sensing)`` of a problem document (module docstring).
+
+    The world must have the prior's fingers and as many surfaces or faces (named alike). For
+    model B an ``object_offset`` moves the true object from the run's start pose and the start
+    tips with it: each finger touches the true object at its start contact point's projection
+    onto its true face.
+    """
+    if doc is None:
+        return None, None, SensingOptions()
+    spec = doc.validate(
+        RegraspProblemModel if isinstance(model, RegraspModel) else SurfacesProblemModel
+    )
+    sensing = SensingOptions(float(spec.sensing.noise), int(spec.sensing.seed))
+    wdoc = _world_document(doc)
+    if wdoc is None:
+        return None, None, sensing
+    world = _problem(wdoc)
+    if tuple(world.surface_names) != tuple(model.surface_names):
+        raise doc.error(
+            (WORLD_KEY,),
+            f"the world has surfaces or faces {list(world.surface_names)}, the problem "
+            f"{list(model.surface_names)}: a world changes positions and sizes, not the count",
+        )
+    start = np.asarray(x0, dtype=float).copy()
+    if isinstance(model, RegraspModel):
+        off = spec.world.object_offset
+        i = model.state_index("x_o")
+        q = {f: model.contact_point(start, f) for f in model.finger_names}
+        if off is not None:
+            start[i : i + 3] += (off.x_o, off.y_o, off.th_o)
+        poly = world.geometry.polygon
+        for f, a in (start_faces or {}).items():
+            qa = q[f] - (poly.normal(a) @ q[f] - poly.offset(a)) * poly.normal(a)
+            j = world.state_index(f"x_{f}")
+            start[j : j + 2] = world.to_palm(start, qa)
+            if not world.on_face(start, f, a, tol=START_FACE_TOLERANCE):
+                raise doc.error(
+                    (WORLD_KEY,),
+                    f"finger {f}'s start contact does not lie on a valid point of the world's "
+                    f"face {a} (within corner_margin of a corner)",
+                )
+    elif spec.world.object_offset is not None:
+        raise doc.error((WORLD_KEY, "object_offset"), "object_offset applies to regrasp models")
+    else:
+        held = world.assignment_of(world.check_system.bottom_stratum(start))
+        if len(held) != len(world.finger_names):
+            raise doc.error(
+                (WORLD_KEY,),
+                f"at the run's start the fingers {sorted(set(world.finger_names) - set(held))} "
+                f"do not stand on a surface of the world (the start tips are measured, not "
+                f"believed)",
+            )
+    return world, start, sensing
+
+
 # ---------------------------------------------------------------------- runs
 def _open(path: str | Path, kind: type | None, model=None):
     """A run file read once and its problem read once: ``(path, doc, spec, problem document,
@@ -462,6 +585,7 @@ def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -
     for i, f in enumerate(order):
         if f not in spec.goal:
             raise doc.error(("relocation_order", i), f"finger {f!r} has no goal surface")
+    world, world_start, sensing = _world(problem, model, x0)
     return RelocationRun(
         spec.name or path.stem,
         model,
@@ -473,6 +597,9 @@ def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem),
         direction=float(spec.direction),
+        world_model=world,
+        world_start=world_start,
+        sensing=sensing,
     )
 
 
@@ -528,6 +655,17 @@ def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> R
     tw = spec.object_twist
     twist = None if tw is None else (tw.v_x, tw.v_y, tw.omega, tw.duration)
     belief = _belief(doc, spec.belief, model.geometry.polygon)
+    world, world_start, sensing = _world(problem, model, x0, start_faces)
+    planner = model
+    if spec.belief is not None:  # the run's belief is the prior, the problem's object the world
+        if world is not None:
+            raise doc.error(
+                ("belief",),
+                "give the true object as the problem's world: or the believed one as the run's "
+                "belief:, not both",
+            )
+        world, world_start = model, x0
+        planner = replace(model, geometry=replace(model.geometry, polygon=belief), name=model.name)
     for f in fingers:
         if not model.on_face(x0, f, start_faces[f], tol=START_FACE_TOLERANCE):
             raise doc.error(
@@ -538,7 +676,7 @@ def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> R
             )
     return RelocationRun(
         spec.name or path.stem,
-        model,
+        planner,
         Path(problem.file),
         x0,
         goal,
@@ -551,6 +689,9 @@ def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> R
         final_palm_goal=palm_pose("final_palm_goal", spec.final_palm_goal),
         object_twist=twist,
         belief=belief,
+        world_model=world,
+        world_start=world_start,
+        sensing=sensing,
     )
 
 

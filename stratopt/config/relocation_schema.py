@@ -60,6 +60,40 @@ Label = Annotated[str, BeforeValidator(_label)]
 """A finger, surface or face name (``"1"`` or ``1``)."""
 
 
+# -- world and sensor (both models) -------------------------------------------------------------
+class SensingModel(StrictModel):
+    """The simulated touch sensor."""
+
+    noise: NonNegativeFloat = 0.0
+    """Standard deviation of each coordinate of a sensed contact point (model units; 0: exact)."""
+    seed: NonNegativeInt = 0
+    """Seed of the noise generator (a run is reproducible)."""
+
+
+class ObjectOffsetModel(StrictModel):
+    """Displacement of the true object from the pose the run's start gives it (model B)."""
+
+    x_o: ConstFloat = 0.0
+    """Along the palm's x axis."""
+    y_o: ConstFloat = 0.0
+    """Along the palm's y axis."""
+    th_o: ConstFloat = 0.0
+    """Rotation (rad)."""
+
+
+class WorldModel(StrictModel):
+    """The true geometry when it differs from the problem's (the planner's prior): the same keys
+    as the problem, each replacing the prior's; only the touch sensor and the plan's checks read
+    it."""
+
+    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    """Parameter values of the world (the others are the prior's)."""
+    manipulation: dict[StrictStr, Any] = Field(default_factory=dict)
+    """Geometry keys of the `manipulation:` section replaced in the world: `terrain`, `surfaces`, `obstacles` (model A) or `vertices` (model B)."""
+    object_offset: ObjectOffsetModel | None = None
+    """Model B: the true object's displacement from its pose in the run's start."""
+
+
 # -- model A: multi-surface problems ------------------------------------------------------------
 class TipModel(StrictModel):
     """World position of a finger tip as expressions of the states and parameters."""
@@ -167,6 +201,10 @@ class SurfacesProblemModel(StrictModel):
     """Actuator limits for timing (see limits: above)."""
     manipulation: SurfacesSection
     """Fingers, surfaces, obstacles and limits (see below)."""
+    world: WorldModel | None = None
+    """The true terrain when it differs from the declared one (default: the declared one)."""
+    sensing: SensingModel = Field(default_factory=SensingModel)
+    """The touch sensor's noise."""
 
 
 # -- model B: regrasp problems ------------------------------------------------------------------
@@ -218,6 +256,10 @@ class RegraspProblemModel(StrictModel):
     """Actuator limits for timing (see limits: above)."""
     manipulation: RegraspSection
     """The model's section (see below)."""
+    world: WorldModel | None = None
+    """The true object when it differs from the declared one (default: the declared one)."""
+    sensing: SensingModel = Field(default_factory=SensingModel)
+    """The touch sensor's noise."""
 
 
 # -- runs ---------------------------------------------------------------------------------------
@@ -347,7 +389,10 @@ __all__ = [
     "FingerModel",
     "LimitModel",
     "LoadModel",
+    "ObjectOffsetModel",
     "ObjectTwistModel",
+    "SensingModel",
+    "WorldModel",
     "ObstacleModel",
     "RegraspProblemModel",
     "RegraspRunModel",

@@ -8,9 +8,13 @@ limit), ``palm(k)`` (step 1), ``scan(k, todo)`` (step 2), ``relocate(k, todo[0])
 and 5); ``finish()`` when converged, ``conclude()`` and the decision ``stop`` (step 6).
 
 A step that cannot continue raises :class:`RelocationError` (its ``status`` is the result's).
-A segment appended by :meth:`RelocationDriver.run` is integrated by the stratum's RK4 flow on the
-planning system; :meth:`RelocationDriver.guard` stops a segment where a free tip touches the
-material (Brent's method on the clearance); planned motions are checked on samples.
+The driver keeps the world and the belief apart (:mod:`~stratopt.manipulation.world`): a segment
+appended by :meth:`RelocationDriver.run` is executed on the world by the touch sensor, and the
+planner's state ``x`` follows it on the planning system (the stratum's RK4 flow) with the measured
+states (proprioception) taken from the sensor; the states the robot cannot measure (the object
+pose of model B) stay the planner's estimate. :meth:`RelocationDriver.guard` stops a segment
+where a free tip touches the true material (the sensor's guarded motion); planned motions are
+checked on samples of the planner's model.
 """
 
 from __future__ import annotations
@@ -20,10 +24,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, StratoptError
 from stratopt.manipulation.contract import RelocationModel
+from stratopt.manipulation.world import SensingOptions, TouchSensor, World
 from stratopt.plan import Segment
 from stratopt.stopping import check_stop
 from stratopt.systems.flow import StratumFlow
@@ -134,12 +138,22 @@ class RelocationDriver:
     (start, goal, relocation order, options and the model-specific settings)."""
 
     def __init__(
-        self, model: RelocationModel, run: Any, progress: ProgressCallback | None = None
+        self,
+        model: RelocationModel,
+        run: Any,
+        progress: ProgressCallback | None = None,
+        world: World | None = None,
     ) -> None:
         self.model, self.task, self.progress = model, run, progress
         self.system = model.system
         self.m = len(model.inputs)
         self.x = np.asarray(run.start, dtype=float).copy()
+        if world is None:
+            world = make_world(run)
+        self._world = world
+        self.sensor = TouchSensor(world)
+        """The planner's only access to the world (:class:`~stratopt.manipulation.world.TouchSensor`)."""
+        self.x[self.sensor.known] = self.sensor.proprioception()
         self.segments: list[Segment] = []
         self.decisions: list[Decision] = []
         self.contacts: list[ContactPoint] = []
@@ -161,9 +175,11 @@ class RelocationDriver:
         return self.system.stratum_flow(stratum)
 
     def run(self, segments: Sequence[Segment]) -> None:
-        """Append ``segments``, integrating each on its stratum."""
+        """Append ``segments``: each executed on the world by the sensor, the planner's state
+        integrated on its stratum with the measured states replaced by the sensor's."""
         for seg in segments:
             self.x = self.flow(seg.stratum)(self.x, np.array(seg.u), seg.duration)
+            self.x[self.sensor.known] = self.sensor.execute([seg])
             self.segments.append(seg)
 
     def record_contact(self, finger: str, kind: str, point, surface=None, **extra) -> None:
@@ -173,32 +189,13 @@ class RelocationDriver:
 
     # ------------------------------------------------------------------ guarded motion
     def guard(self, x: np.ndarray, seg: Segment) -> tuple[Segment, str | None]:
-        """Run ``seg`` from ``x`` as a guarded motion: it stops where a free tip touches the
-        material (the clearance crosses 0, bracketed on :data:`GUARD_SAMPLES` samples and found
-        by Brent's method). Returns the (possibly shortened) segment and the finger, or None."""
-        free = self.model.free_fingers(seg.stratum)
-        if not free or seg.duration == 0:
-            return seg, None
-        u, flow = np.array(seg.u), self.flow(seg.stratum)
-
-        def clearance(t: float, f: str) -> float:
-            return self.model.clearance(flow(x, u, t), f)
-
-        ts = np.linspace(0.0, seg.duration, GUARD_SAMPLES + 1)
-        for f in free:
-            vals = [clearance(t, f) for t in ts]
-            for k in range(1, len(ts)):
-                if vals[k] < -PENETRATION_TOLERANCE:
-                    t_hit = (
-                        ts[k - 1]
-                        if vals[k - 1] <= 0
-                        else brentq(
-                            lambda t, f=f: clearance(t, f), ts[k - 1], ts[k], xtol=ROOT_TOLERANCE
-                        )
-                    )
-                    label = seg.label + " (stopped at touch)"
-                    return Segment(seg.stratum, float(t_hit), seg.u, label), f
-        return seg, None
+        """Run ``seg`` from the current state as a guarded motion: it stops where a free tip
+        touches the true material (:meth:`TouchSensor.guard`). ``x`` must be the current state
+        (the world is where the executed segments took it). Returns the (possibly shortened)
+        segment and the finger, or None."""
+        if x is not self.x and not np.array_equal(x, self.x):
+            raise ModelError("a guarded motion starts where the fingers are (the current state)")
+        return self.sensor.guard(seg)
 
     def samples(self, x: np.ndarray, segments: Sequence[Segment]) -> list[tuple[str, np.ndarray]]:
         """``(stratum, state)`` at :data:`GUARD_SAMPLES` + 1 points of every segment."""
@@ -231,7 +228,7 @@ class RelocationDriver:
     # ------------------------------------------------------------------ the loop
     def plan(self) -> RelocationResult:
         """Steps 1-6 (module docstring)."""
-        steps, x0 = self.steps, self.x.copy()
+        steps = self.steps
         self.start: str | None = None
         status, message = "failed", f"loop limit reached (max_loops = {steps.max_loops})"
         try:
@@ -262,16 +259,21 @@ class RelocationDriver:
                 not bottoms or bottoms[-1] != seg.stratum
             ):
                 bottoms.append(seg.stratum)
+        with self._world.reading() as w:  # after planning: what the executed plan did
+            x0_world, final_world = w.x0.copy(), w.x.copy()
+        belief = (
+            {"belief_final": self.x.tolist()} if not np.array_equal(final_world, self.x) else {}
+        )
         return RelocationResult(
             status,
             message,
-            x0,
-            self.x.copy(),
+            x0_world,
+            final_world,
             list(self.segments),
             list(self.decisions),
             list(self.contacts),
             bottoms,
-            steps.estimates(),
+            {**steps.estimates(), **belief},
             steps.assignment(),
         )
 
@@ -364,6 +366,17 @@ def plan_relocation(run: Any, progress: ProgressCallback | None = None) -> Reloc
     return RelocationDriver(run.model, run, progress).plan()
 
 
+def make_world(run: Any) -> World:
+    """The world of a loaded run: its ``world_model`` (default: the planner's model, the prior)
+    at ``world_start`` (default: the run's start) with its ``sensing`` options."""
+    model = getattr(run, "world_model", None) or run.model
+    start = getattr(run, "world_start", None)
+    x0 = run.start if start is None else start
+    return World(
+        model, np.asarray(x0, dtype=float), getattr(run, "sensing", None) or SensingOptions()
+    )
+
+
 def start_stratum(model: RelocationModel, x: np.ndarray) -> str:
     """The bottom stratum of a start state (domain-aware contacts); every finger in contact."""
     try:
@@ -385,6 +398,7 @@ __all__ = [
     "RelocationError",
     "RelocationResult",
     "RelocationSteps",
+    "make_world",
     "plan_relocation",
     "start_stratum",
 ]

@@ -457,6 +457,9 @@ class RegraspModel(RelocationModel):
     finger_count: int = 2
 
     kind = REGRASP_KIND
+    world_states = OBJECT_STATES
+    """States the robot does not measure: the object's pose in the palm frame (the planner's
+    estimate; :mod:`~stratopt.manipulation.world`)."""
 
     def __post_init__(self) -> None:
         bad = [c for c in self.carrier_inputs if c not in CARRIER_INPUTS]

@@ -73,6 +73,9 @@ MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 GOAL_CANDIDATES = 41
 """Points per goal face in the early force-closure test of the goal faces."""
+TIE_DIGITS = 9
+"""Decimals to which two routes' scores are compared (a tie below rounding goes clockwise:
+the estimated pose carries rounding-level residues of the in-hand motions)."""
 MIN_MOTION = 1e-12
 """A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
@@ -226,43 +229,43 @@ class RegraspSteps(RelocationSteps):
         label: str,
         depth: float | None = None,
     ):
-        """Guarded approach from ``q_start`` along ``-n_est`` (the "sensor" is the true object),
-        at most ``depth`` (default ``standoff + probe_depth``).
+        """Guarded approach from ``q_start`` along ``-n_est`` (object frame of the estimate) for
+        at most ``depth`` (default ``standoff + probe_depth``): the touch sensor stops the tip at
+        the first touch of the true object (:meth:`TouchSensor.approach_depth`).
 
-        Returns ``("contact", q)`` (a valid contact: the finger is now on ``face``), ``("touch",
-        q)`` (touched the object where no valid contact exists) or ``("miss", q)``.
+        The touched face is the one whose estimated normal is nearest the sensed normal
+        (:meth:`_identify`). Returns ``("contact", q)`` (a valid contact on ``face``: the finger
+        is now on it), ``("touch", q)`` (touched the object where no valid contact exists: another
+        face, or within ``corner_margin`` of a corner) or ``("miss", q)``.
         """
-        g = self.geometry
         if depth is None:
             depth = self.opts.standoff + self.opts.probe_depth
-        # the true face along the ray q(t) = q_start - n_est t, t in [0, depth]
-        hit_t, hit_face = None, None
-        poly = g.polygon
-        for a in poly.faces:
-            n = poly.normal(a)
-            rate = float(n @ n_est)
-            if rate <= 1e-12:
-                continue
-            t = (float(n @ q_start) - poly.offset(a)) / rate
-            if 0 <= t <= depth:
-                q = q_start - n_est * t
-                s = float(poly.tangent(a) @ q) - poly.centre(a)
-                if abs(s) <= poly.half_length(a) + 1e-12 and (hit_t is None or t < hit_t):
-                    hit_t, hit_face = t, a
+        m = self.model
+        start = m.to_palm(self.x, q_start)
+        direction = -(rotation(m.object_pose(self.x)[1]) @ np.asarray(n_est, dtype=float))
+        hit_t = self.drv.sensor.approach_depth(start, direction, depth)
         h = -self.opts.grip_depth
         if hit_t is None:
             self._move(finger, q_start - n_est * depth, h, label + " (miss)")
             return "miss", self._q(finger)
         self._move(finger, q_start - n_est * hit_t, h, label)
+        touch = self.drv.sensor.touch(finger)
+        hit_face = self._identify(touch.normal)
         q = self._q(finger)
-        if hit_face == face and self.model.on_face(self.x, finger, face, tol=1e-9):
+        if hit_face == face and touch.valid:
             self.faces[finger] = face
             self.faces = dict(sorted(self.faces.items()))
-            self._sense(finger, face, q, "contact")
+            self._sense(finger, face, touch, "contact")
             self._dwell(self._grasp_label())
             return "contact", q
-        self._sense(finger, hit_face, q, "touch")
+        self._sense(finger, hit_face, touch, "touch")
         return "touch", q
+
+    def _identify(self, normal_palm: np.ndarray) -> str:
+        """The face whose estimated outward normal (object frame) is nearest the sensed normal
+        (palm frame, turned into the object frame of the estimate)."""
+        n = rotation(self.model.object_pose(self.x)[1]).T @ np.asarray(normal_palm, dtype=float)
+        return max(self.belief.faces, key=lambda a: float(self._estimated_normal(a) @ n))
 
     def _land(self, finger: str, face: str, q_start: np.ndarray, n: np.ndarray, label: str):
         """:meth:`_approach` that must end in a valid contact on ``face`` (the run stops
@@ -274,12 +277,15 @@ class RegraspSteps(RelocationSteps):
             )
         return q
 
-    def _sense(self, finger: str, face: str, q: np.ndarray, kind: str) -> None:
-        """Record a sensed contact: the tracked object-frame point and the palm-frame tip (finger
-        kinematics) with the pose epoch (the object's pose in the palm frame changes only by an
-        in-hand twist)."""
-        palm_point = self.model.tip(self.x, finger).tolist()
-        self.drv.record_contact(finger, kind, q, face, palm_point=palm_point, epoch=self.epoch)
+    def _sense(self, finger: str, face: str, touch, kind: str) -> None:
+        """Record a sensed contact (a :class:`~stratopt.manipulation.world.Touch`): the sensed
+        palm-frame point, the same point in the object frame of the estimate and the pose epoch
+        (the object's pose in the palm frame changes only by an in-hand twist)."""
+        palm_point = np.asarray(touch.point, dtype=float)
+        q = self.model.to_object(self.x, palm_point)
+        self.drv.record_contact(
+            finger, kind, q, face, palm_point=palm_point.tolist(), epoch=self.epoch
+        )
 
     def _face_contacts(self, face: str) -> list:
         """The object-frame points of the contacts sensed on ``face``."""
@@ -751,8 +757,8 @@ class RegraspSteps(RelocationSteps):
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         holders = self._holders(finger)
-        margin_true = self.model.grasp_margin(self.x, self.faces)
-        adjacent = any(self.belief.adjacent(self.faces[o], b) for o in holders) and margin_true <= 0
+        margin = self._estimated_margin()
+        adjacent = any(self.belief.adjacent(self.faces[o], b) for o in holders) and margin <= 0
         in_air = [o for o in self._others(finger) if o not in self.faces]
         self._decide(
             3,
@@ -762,15 +768,15 @@ class RegraspSteps(RelocationSteps):
             f"face {b} at {np.round(q, 5).tolist()} via {how}; "
             + (
                 f"fingers on adjacent faces {_and([*(self.faces[o] for o in holders), b])}: not "
-                f"a force-closure grasp (margin {np.degrees(margin_true):.2f} deg), the object "
+                f"a force-closure grasp (margin {np.degrees(margin):.2f} deg), the object "
                 "rests on the palm"
                 if adjacent
-                else f"force-closure margin {np.degrees(margin_true):.2f} deg"
+                else f"force-closure margin {np.degrees(margin):.2f} deg"
                 if holders
                 else f"finger{'s' if len(in_air) > 1 else ''} {_and(in_air)} still in the air"
             ),
             finger,
-            margin=margin_true,
+            margin=margin,
             adjacent=adjacent,
         )
 
@@ -1124,7 +1130,9 @@ class RegraspSteps(RelocationSteps):
             for m, path in paths.items()
             if len(path) == shortest
         }
-        m = max(scores, key=lambda k: scores[k])
+        m = max(
+            reversed(list(scores)), key=lambda k: round(scores[k], TIE_DIGITS)
+        )  # tie: clockwise
         path = paths[m]
         corners = [P.corner_name(u, v) for u, v in zip(path[:-1], path[1:], strict=True)]
         via = [k for k in paths if k != m][0]
@@ -1202,7 +1210,7 @@ class RegraspSteps(RelocationSteps):
 
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
-        margin = self.model.grasp_margin(self.x, self.faces)
+        margin = self._estimated_margin()
         if not self._firm():
             self._decide(
                 1,
@@ -1226,7 +1234,7 @@ class RegraspSteps(RelocationSteps):
             f"{what}: palm to {np.round(goal, 4).tolist()} by forward-Hall LS (order "
             f"{self.opts.palm_order}, Hall elements {res.elements}) in {len(res.segments)} "
             f"segments, error {err:.2e}; object held in force closure (margin "
-            f"{np.degrees(margin):.2f} deg)",
+            f"{np.degrees(margin):.2f} deg, estimated)",
             forward_coordinates=res.forward_coordinates,
             elements=res.elements,
             error=err,
@@ -1283,7 +1291,11 @@ class RegraspSteps(RelocationSteps):
         for n, v in zip(("v_x", "v_y", "omega"), (vx, vy, om), strict=True):
             u[m.input_index(n)] = v
         label = "held: twist" if self._estimated_margin() > 0 else "contact: twist"
+        held = sorted(self.faces)
+        before = np.array([m.tip(self.x, f) for f in held])
+        pose = self.model.object_pose(self.x)
         self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
+        self._follow(pose, before, np.array([m.tip(self.x, f) for f in held]))
         self.epoch += 1
         self._decide(
             1,
@@ -1292,15 +1304,30 @@ class RegraspSteps(RelocationSteps):
             f"points stay fixed in the object frame (no slip)",
         )
 
+    def _follow(self, pose, before: np.ndarray, after: np.ndarray) -> None:
+        """The estimated object pose after an in-hand motion: the rigid motion ``p -> R p + c``
+        that took the held tips from ``before`` to ``after`` (measured; no slip), applied to the
+        pose before it, ``o' = R o + c``, ``th' = th + angle(R)``. (The planning flow's
+        ``o' = (v_x, v_y)`` moves the estimate as the true object only when the estimate is
+        exact: the tips turn about the true origin.)"""
+        o, th = pose
+        d0, d1 = before[-1] - before[0], after[-1] - after[0]
+        phi = float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1))
+        R = rotation(phi)
+        c = after.mean(axis=0) - R @ before.mean(axis=0)
+        i = self.model.state_index("x_o")
+        self.x[i : i + 2] = R @ o + c
+        self.x[i + 2] = th + phi
+
     # --------------------------------------------------------------- the driver's hooks
     def start(self) -> str:
         for f in self.fingers:
-            self._sense(f, self.faces[f], self._q(f), "contact")
-        margin0 = self.model.grasp_margin(self.x, self.faces)
+            self._sense(f, self.faces[f], self.drv.sensor.touch(f), "contact")
+        margin0 = self._estimated_margin()
         self._decide(
             0,
             "start",
-            f"start on {self.stratum()}: force-closure margin "
+            f"start on {self.stratum()}: estimated force-closure margin "
             f"{np.degrees(margin0):.2f} deg (atan(mu) = "
             f"{np.degrees(np.arctan(self.geometry.mu)):.2f} deg)",
             margin=margin0,
@@ -1453,7 +1480,7 @@ class RegraspSteps(RelocationSteps):
             self._scan_new_face(finger, b, a)
 
     def finish(self) -> str:
-        margin = self.model.grasp_margin(self.x, self.faces)
+        margin = self._estimated_margin()
         if self.faces != dict(sorted(self.run.goal.items())):
             raise RelocationError(f"ended on {self.stratum()}, not on the goal faces")
         if margin <= 0:

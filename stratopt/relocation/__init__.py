@@ -102,7 +102,7 @@ def build_plan(run, res: RelocationResult, chk: PlanCheck, problem_rel: str, inf
         problem=problem_rel,
         state_names=run.model.state_names,
         input_names=run.model.input_names,
-        x0=run.start.tolist(),
+        x0=run.true_start.tolist(),
         segments=res.segments,
         waypoints=waypoints,
         reached=reached,
@@ -187,7 +187,7 @@ def run_relocation(
     res = RelocationDriver(model, run, progress).plan()
     step_done(progress, PROGRESS_STEP, len(res.decisions))
     step_started(progress, STEP_RESIMULATION)
-    chk = check_plan(model, run.start, res.segments)
+    chk = check_plan(run.truth, run.true_start, res.segments)  # the plan against the world
     step_done(progress, STEP_RESIMULATION)
     writer = _writer(model)
     out = Path(output) if output else Path("results") / run.name
@@ -196,7 +196,7 @@ def run_relocation(
         info = {"algorithm": writer.ALGORITHM, **writer.info(run, res, chk)}
         plan = build_plan(run, res, chk, problem_rel, info)
         # the run's refine: and timing: sections (issue 6, item 5)
-        post = postprocess_relocation(model, plan, chk, tmp, run.postprocess, progress)
+        post = postprocess_relocation(run.truth, plan, chk, tmp, run.postprocess, progress)
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         figures = writer.figures(tmp, run, res, chk)
         text = report(run, res, chk, writer) + post.report + figure_section(tmp, figures)

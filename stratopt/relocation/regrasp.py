@@ -71,7 +71,7 @@ def _shape(poly: Polygon) -> str:
 
 def plot_top_view(path: Path, run: RelocationRun, check: PlanCheck, title: str) -> None:
     """Palm-frame top view: the object at the start and the end, faces, tip paths, contacts."""
-    m = run.model
+    m = run.truth
     ys = all_samples(check.simulation)
     fig, ax = plt.subplots(figsize=(7, 6), dpi=FIGURE_DPI)
     for x, style, lab in (
@@ -128,7 +128,7 @@ def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
     Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
     object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
     """
-    m = run.model
+    m = run.truth
     ys = all_samples(check.simulation)
     idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
     world = []
@@ -185,7 +185,7 @@ def _pose(res: RelocationResult) -> PoseEstimate | None:
 
 def intro(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """The object, the belief and what the planner tracks and estimates."""
-    g = run.model.geometry
+    g = run.truth.geometry
     return [
         f"Object: {_shape(g.polygon)}; mu = {g.mu} (cone half angle "
         f"{np.degrees(np.arctan(g.mu)):.2f} deg); corner margin {g.corner_margin}; finger gap "
@@ -216,7 +216,7 @@ def check_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> li
         f"- min clearance during the relocation transfers: {chk.min_transfer_clearance:.5f}"
         + (
             f"; min height while over the object {over:.5f} (clearance "
-            f"{run.model.geometry.clearance})"
+            f"{run.truth.geometry.clearance})"
             if over is not None
             else ""
         ),
@@ -225,7 +225,7 @@ def check_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> li
 
 def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[str]:
     """Estimates against the true geometry, the pose, the forces and the normals."""
-    g = run.model.geometry
+    g = run.truth.geometry
     lines = [
         "## Estimates vs the true geometry (object frame)",
         "",
@@ -259,15 +259,15 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
 
 def info(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> dict:
     """Pose estimate vs truth and the force-based normal cross-check (plan.json and report)."""
-    truth = pose_truth(run.model, res.final)
-    g = run.model.geometry
+    truth = pose_truth(run.truth, res.final)
+    g = run.truth.geometry
     fitted = {a: e["normal"] for a, e in res.estimates["faces"].items()}
     pose = _pose(res)
     return {
         "pose_truth": truth,
         "pose_errors": pose_errors(pose, truth) if pose else None,
         "force_normals": force_normal_check(
-            chk.forces.get("face_forces", {}), fitted, run.model.geometry.mu, g.polygon
+            chk.forces.get("face_forces", {}), fitted, run.truth.geometry.mu, g.polygon
         ),
     }
 
@@ -296,7 +296,7 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
                 f"{_fmt(est['pose_errors'][n], '.3e')} |"
             )
         lines.append("")
-        truth, belief = run.model.geometry.polygon, run.belief
+        truth, belief = run.truth.geometry.polygon, run.belief
         errors = ", ".join(
             f"d_{a} {abs(belief.offset(a) - truth.offset(a)):.3f}" for a in truth.faces
         )
@@ -304,7 +304,7 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
             f"Planner belief before the scan: {_shape(belief)} (face offset errors {errors})."
         )
     F = chk.forces
-    fingers = run.model.finger_names
+    fingers = run.truth.finger_names
     ld = F.get("load", {})
     lines += [
         "",
@@ -380,7 +380,7 @@ def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck
     title = f"{run.name}: palm-frame top view (dots: lifted tip; o start, filled o end)"
     plot_top_view(tmp / "top_view.png", run, chk, title)
     title = f"{run.name}: strata sequence"
-    plot_strata_sequence(tmp / "strata.png", run.model, res.segments, title)
+    plot_strata_sequence(tmp / "strata.png", run.truth, res.segments, title)
     plot_margin(tmp / "margin.png", chk)
     animate(tmp / "regrasp.gif", run, chk)
     return [

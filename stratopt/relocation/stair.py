@@ -27,7 +27,7 @@ def _true_edge(run: RelocationRun, surface: str, near: float) -> float | None:
     """The bound of the surface's own domain nearest ``near``: the root ``X`` of each domain
     inequality ``d(X, Z) = a X + b >= 0`` that bounds ``X`` (``a != 0``, at ``Z = 0``); None when
     the domain has none."""
-    m = run.model
+    m = run.truth
     roots = []
     for d in m.surface(surface).domain:
         d = sp.sympify(d).subs(m.parameters)
@@ -39,7 +39,7 @@ def _true_edge(run: RelocationRun, surface: str, near: float) -> float | None:
 
 def _true_normal(run: RelocationRun, surface: str) -> np.ndarray:
     """Unit gradient of the surface's level in ``(X, Z)`` (the upward normal of a plane)."""
-    level = run.model.surface(surface).level.subs(run.model.parameters)
+    level = run.truth.surface(surface).level.subs(run.truth.parameters)
     g = np.array([float(sp.diff(level, v).subs({TIP_X: 0, TIP_Z: 0})) for v in (TIP_X, TIP_Z)])
     return g / np.linalg.norm(g)
 
@@ -69,10 +69,10 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
         "|---|---|---|---|---|",
     ]
     for s, e in est.items():
-        true_h = run.model.surface_height(s)  # None for a slope
+        true_h = run.truth.surface_height(s)  # None for a slope
         if e["height"] is not None and true_h is not None:
             lines.append(
-                f"| height of surface {s} ({run.model.surface(s).label}) | {e['height']:.9f} | "
+                f"| height of surface {s} ({run.truth.surface(s).label}) | {e['height']:.9f} | "
                 f"{true_h:.9f} | {abs(e['height'] - true_h):.2e} | {e['points']} contact points "
                 f"(spread {e['spread']:.1e}) |"
             )
@@ -106,8 +106,8 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
 def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
     """side_view.png and strata.png."""
     overstep = next((d.data.get("overstep") for d in res.decisions if "overstep" in d.data), None)
-    title = f"{run.model.description or run.model.name} (side view, re-simulated)"
-    plot_side_view(tmp / "side_view.png", run.model, chk.simulation, overstep, title)
+    title = f"{run.truth.description or run.truth.name} (side view, re-simulated)"
+    plot_side_view(tmp / "side_view.png", run.truth, chk.simulation, overstep, title)
     title = "Strata sequence (cf. Fig. 6)"
-    plot_strata_sequence(tmp / "strata.png", run.model, res.segments, title)
+    plot_strata_sequence(tmp / "strata.png", run.truth, res.segments, title)
     return [("side_view.png", "side view"), ("strata.png", "strata sequence")]
