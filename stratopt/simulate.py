@@ -364,10 +364,17 @@ class SegmentFlow:
     duration: float
     ends: np.ndarray
     steps: tuple[DenseOutput, ...]
+    polynomial: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    """The compiled integrator's continuous extension of every step, ``(t_old, h, y_old, F)``
+    (:func:`stratopt._dop853_compiled.interpolate`), instead of ``steps``."""
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """States ``(len(tau), n)`` at the local times ``tau``."""
         tau = np.minimum(np.maximum(np.asarray(tau, dtype=float).reshape(-1), 0.0), self.duration)
+        if self.polynomial is not None:
+            from stratopt._dop853_compiled import interpolate
+
+            return interpolate(self.polynomial, self.ends, tau)
         if len(self.steps) == 1:
             return self.steps[0](tau).T
         out = np.empty((tau.size, self.start.size))
@@ -428,10 +435,29 @@ class HybridSimulation:
         return self.flows[segment](tau)
 
 
-class HybridSimulator:
-    """Independent simulator of a :class:`StratifiedSystem`'s plans."""
+INTEGRATORS = ("compiled", "scipy")
+"""The verification integrators: DOP853 with compiled steps (:mod:`stratopt._dop853_compiled`,
+the default; SciPy's DOP853 where a model has no CasADi form or the compiled integration stops)
+and SciPy's DOP853 itself (the reference)."""
 
-    def __init__(self, system: StratifiedSystem):
+
+class HybridSimulator:
+    """Independent simulator of a :class:`StratifiedSystem`'s plans.
+
+    Parameters
+    ----------
+    system : StratifiedSystem
+    integrator : {"compiled", "scipy"}
+        DOP853 with compiled steps (the default: the same method, tableau, initial step and
+        controller as SciPy's, boundary states within about 1e-15 of SciPy's on the committed
+        plans, several times faster), or SciPy's DOP853 stepped from Python. Either way
+        rtol = atol = 1e-12, and neither shares the planner's RK4 or its code generator.
+    """
+
+    def __init__(self, system: StratifiedSystem, integrator: str = "compiled"):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator {integrator!r}: expected one of {', '.join(INTEGRATORS)}")
+        self.integrator = integrator
         self.system = system
         self._rhs = system.dynamics_numpy
         self._contact_names = list(system.contacts)
@@ -509,6 +535,17 @@ class HybridSimulator:
         ends_only: bool,
     ) -> HybridSimulation:
         """:meth:`run`'s integration and checks."""
+        if self.integrator == "compiled":
+            from stratopt._dop853_compiled import CompiledStepError, compiled_for
+
+            compiled = compiled_for(self.system, RESIMULATION_RTOL, RESIMULATION_ATOL)
+            if compiled is not None:
+                try:
+                    return self._run_compiled(
+                        compiled, x0, segments, check, samples_per_segment, tol, ends_only
+                    )
+                except CompiledStepError:
+                    pass  # SciPy's DOP853 integrates the plan, and names what fails
         x = np.asarray(x0, dtype=float).copy()
         n = x.size
         states = [x.copy()]
@@ -578,6 +615,64 @@ class HybridSimulator:
                     state = f.singular_states[0]  # type: ignore[attr-defined]
                     raise self._singular(i, seg, state, "a rate is not finite")
                 raise NumericalError(f"segment {i}: non-finite state {x.tolist()}")
+            t += seg.duration
+            states.append(x.copy())
+            times.append(t)
+        boundary = np.array(states)
+        violations = self._checks(segments, boundary, samples, tol) if check else []
+        return HybridSimulation(boundary, np.array(times), samples, violations, flows)
+
+    def _run_compiled(
+        self,
+        compiled,
+        x0: Sequence[float],
+        segments: Sequence[Segment],
+        check: bool,
+        samples_per_segment: int,
+        tol: float,
+        ends_only: bool,
+    ) -> HybridSimulation:
+        """:meth:`_run` with :class:`stratopt._dop853_compiled.CompiledDop853`: the same
+        segments, samples, dense output and checks; raises ``CompiledStepError`` where SciPy's
+        DOP853 should take over (it then reports the failure as :meth:`_run` does)."""
+        from stratopt._dop853_compiled import CompiledStepError
+
+        x = np.asarray(x0, dtype=float).copy()
+        n = x.size
+        m = len(self.system.inputs)
+        states = [x.copy()]
+        times = [0.0]
+        samples: list[tuple[np.ndarray, np.ndarray]] = []
+        flows: list[SegmentFlow] = []
+        t = 0.0
+        count = max(2, samples_per_segment)
+        unit = np.arange(count, dtype=float)
+        zero = np.zeros(m)
+        for i, seg in enumerate(segments):
+            check_stop()
+            if seg.stratum not in self._rhs:
+                raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
+            u0 = np.asarray(seg.u, dtype=float)
+            rate = seg.input_rate if seg.is_ramp and seg.duration > 0 else zero
+            if ends_only:
+                if seg.duration > 0:
+                    x, _, _ = compiled.integrate(
+                        seg.stratum, x, seg.duration, u0, rate, None, MAX_STEPS_PER_INTEGRATION
+                    )
+            elif seg.duration > 0:
+                t_eval = uniform_times(float(seg.duration), unit)
+                start = x
+                _, ys, (ends, poly) = compiled.integrate(
+                    seg.stratum, x, seg.duration, u0, rate, t_eval, MAX_STEPS_PER_INTEGRATION
+                )
+                x = ys[-1].copy()
+                samples.append((t + t_eval, ys))
+                flows.append(SegmentFlow(start, float(seg.duration), ends, (), poly))
+            else:
+                samples.append((np.array([t]), x.reshape(1, n)))
+                flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
+            if not np.all(np.isfinite(x)):
+                raise CompiledStepError(f"segment {i}: non-finite state")
             t += seg.duration
             states.append(x.copy())
             times.append(t)
@@ -939,4 +1034,54 @@ def sample_plan(
         input_rates=input_rates,
         state_rates=state_rates,
         state_accelerations=state_accelerations,
+    )
+
+
+@dataclass(frozen=True)
+class IntegratorAgreement:
+    """The verification integrator against SciPy's DOP853 on one plan (:func:`integrator_agreement`).
+
+    Attributes
+    ----------
+    max_relative : float
+        ``max_k |x_k - x_k^ref|_inf / max(1, |x_k^ref|_inf)`` over the boundary states.
+    max_absolute : float
+        ``max_k |x_k - x_k^ref|_inf``.
+    seconds, reference_seconds : float
+        Wall time of the checked simulation (samples, dense output and hybrid checks) with the
+        verification integrator and with SciPy's DOP853.
+    integrator : str
+        ``compiled``, or ``scipy`` where the model has no compiled form.
+    """
+
+    max_relative: float
+    max_absolute: float
+    seconds: float
+    reference_seconds: float
+    integrator: str
+
+
+def integrator_agreement(
+    system: StratifiedSystem, x0: Sequence[float], segments: Sequence[Segment]
+) -> IntegratorAgreement:
+    """Simulate ``segments`` with the default verification integrator and with SciPy's DOP853
+    (both rtol = atol = 1e-12, samples and checks) and compare the boundary states."""
+    import time
+
+    from stratopt._dop853_compiled import compiled_for
+
+    t0 = time.perf_counter()
+    ref = HybridSimulator(system, integrator="scipy").run(x0, segments)
+    t1 = time.perf_counter()
+    got = HybridSimulator(system).run(x0, segments)
+    t2 = time.perf_counter()
+    diff = np.abs(got.boundary_states - ref.boundary_states).max(axis=1)
+    scale = np.maximum(1.0, np.abs(ref.boundary_states).max(axis=1))
+    compiled = compiled_for(system, RESIMULATION_RTOL, RESIMULATION_ATOL) is not None
+    return IntegratorAgreement(
+        float(np.max(diff / scale)) if diff.size else 0.0,
+        float(np.max(diff)) if diff.size else 0.0,
+        t2 - t1,
+        t1 - t0,
+        "compiled" if compiled else "scipy",
     )

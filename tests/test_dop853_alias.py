@@ -64,7 +64,9 @@ def test_a_resimulated_plan_equals_solve_ivp_bit_for_bit() -> None:
 
     planner = stratopt.Planner("configs/unicycle.yaml")
     plan = planner.plan()
-    sim = HybridSimulator(planner.system).run(plan.x0, plan.segments, check=False, ends_only=True)
+    sim = HybridSimulator(planner.system, integrator="scipy").run(
+        plan.x0, plan.segments, check=False, ends_only=True
+    )
     x = np.array(plan.x0, dtype=float)
     rhs_of = planner.system.dynamics_numpy
     for k, seg in enumerate(plan.segments):

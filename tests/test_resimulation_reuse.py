@@ -117,7 +117,7 @@ def test_dense_output_equals_a_new_integration_at_any_time(hexapod):
     """flows[i](tau) is what dop853_samples returns at tau (the steps do not depend on the
     sample times), the samples at the sample times and the boundary states at the ends."""
     x0, segs = SEGMENTS["hexapod"]
-    sim = HybridSimulator(hexapod).run(x0, segs)
+    sim = HybridSimulator(hexapod, integrator="scipy").run(x0, segs)
     rng = np.random.default_rng(3)
     kw = {"rtol": RESIMULATION_RTOL, "atol": RESIMULATION_ATOL, "context": "test"}
     for i, seg in enumerate(segs):
@@ -282,7 +282,7 @@ def test_rate_samples_come_from_the_dense_output(hexapod):
     whole segment at the sample times, and within SAMPLE_AGREEMENT of integrating each segment
     only up to its last sample (what it does for a simulation of the end states only)."""
     x0, segs = SEGMENTS["hexapod"]
-    simulator = HybridSimulator(hexapod)
+    simulator = HybridSimulator(hexapod, integrator="scipy")  # bit for bit dop853_samples
     sim = simulator.run(x0, segs)
     names, inputs = hexapod.state_names, hexapod.input_names
     traj = sample_plan(hexapod, segs, sim, names, inputs, 25.0)

@@ -1,0 +1,358 @@
+"""DOP853 with each step compiled: the verification integrator of :class:`HybridSimulator`.
+
+The method is SciPy's DOP853 (Dormand-Prince 8(5,3), Hairer, Norsett and Wanner, *Solving
+Ordinary Differential Equations I*, section II.10), with SciPy's tableau read from SciPy's own
+``dop853_coefficients`` module (:mod:`stratopt._dop853`), SciPy's initial step
+(``select_initial_step``) and SciPy's dense-output class; only where the arithmetic runs differs.
+SciPy evaluates the twelve stages of a step one Python call of the right-hand side at a time, with
+NumPy on arrays of a few entries, and the Python overhead is most of the cost (about 100
+microseconds a step, of which the right-hand side is about 15 %). Here one CasADi function per
+stratum computes a whole step from ``(y, f(y), t, h, u0, du/dt)``:
+
+* the stages ``K_s = f(t + c_s h, y + h sum_j a_sj K_j)``, ``s = 1..11`` (``K_0 = f(y)``, first
+  same as last), the 8th-order solution ``y_new = y + h sum_s b_s K_s`` and ``K_12 = f(y_new)``;
+* the error norm of the step, ``|h| e5^2 / sqrt(n (e5^2 + 0.01 e3^2))`` with ``e_k`` the RMS norms
+  of ``sum_s E_k,s K_s`` scaled by ``atol + rtol max(|y|, |y_new|)`` (Hairer's combination of the
+  5th- and 3rd-order estimates);
+* when samples are asked for, the three extra stages and the seven coefficient rows ``F`` of the
+  7th-degree continuous extension, given to SciPy's ``Dop853DenseOutput``.
+
+The step-size controller runs in Python on floats and is the standard one: accept when the error
+norm is below 1 and grow ``h`` by ``min(10, 0.9 err^(-1/8))`` (at most 1 after a rejection), else
+shrink it by ``max(0.2, 0.9 err^(-1/8))``; steps are clipped to the segment's end. The right-hand
+side is the stratum's dynamics from the model's SymPy expressions through ``sympy.lambdify`` with
+CasADi's functions: neither the planner's RK4 nor its CasADi code generator
+(:func:`stratopt.systems.compile.to_casadi`). A model that ``lambdify`` cannot write for CasADi
+(``Piecewise``) has no compiled stepper and the simulation runs SciPy's DOP853.
+
+The same method, tableau, tolerances and controller as SciPy's give the same steps up to the
+rounding of the stage sums: on the committed plans the boundary states agree with SciPy's DOP853
+to about 1e-15 relative (:func:`stratopt.simulate.integrator_agreement`,
+``benchmarks/check_committed_plans.py --integrator``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import weakref
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from stratopt._dop853 import DOP853
+from stratopt.systems.strata import StratifiedSystem
+
+SAFETY = 0.9
+"""Step-size controller: safety factor on the optimal step."""
+MIN_FACTOR = 0.2
+"""Smallest factor by which a rejected step shrinks."""
+MAX_FACTOR = 10.0
+"""Largest factor by which an accepted step grows."""
+ERROR_EXPONENT = -1.0 / 8.0
+"""``-1 / (q + 1)`` with ``q = 7`` the order of DOP853's error estimator."""
+ORDER = 8
+"""Order of the method (SciPy's ``select_initial_step`` needs the error estimator's order 7)."""
+ERROR_ESTIMATOR_ORDER = 7
+INITIAL_NORM_FLOOR = 1e-5
+"""Initial step: below this scaled norm of the state or the rate, the trial step is 1e-6."""
+INITIAL_TRIAL_STEP = 1e-6
+INITIAL_STEP_FRACTION = 0.01
+"""Initial step: the trial step is this fraction of ``|y0| / |f0|`` (scaled norms)."""
+INITIAL_FLAT = 1e-15
+"""Initial step: rates and their change below this mean a flat start (step max(1e-6, h0/1000))."""
+THIRD_ORDER_WEIGHT = 0.01
+"""Weight of the 3rd-order estimate in the combined error norm."""
+MIN_STEP_ULPS = 10
+"""A step shorter than this many ulps of ``t`` fails (the step size became too small)."""
+_TABLEAU = sys.modules[DOP853.__module__.rsplit(".", 1)[0] + ".dop853_coefficients"]
+
+
+class CompiledStepError(RuntimeError):
+    """The compiled integration cannot go on (a non-finite value, a step too small, too many
+    steps): the caller integrates the plan with SciPy's DOP853 instead, which reports it."""
+
+
+def _lambdified_rhs(system: StratifiedSystem, stratum: str) -> Callable | None:
+    """``(x SX, u SX) -> SX`` of the stratum's dynamics through ``sympy.lambdify`` with CasADi's
+    functions, or None when the expressions use something CasADi has no function for."""
+    dyn = [system.substituted(e) for e in system.strata[stratum].dynamics]
+    if any(e.has(sp.Piecewise) for e in dyn):
+        return None
+    symbols = list(system.states) + list(system.inputs)
+    try:
+        fn = sp.lambdify(symbols, dyn, modules=[ca])
+        x = ca.SX.sym("x", system.n)
+        u = ca.SX.sym("u", len(system.inputs))
+        out = fn(*[x[i] for i in range(system.n)], *[u[j] for j in range(u.numel())])
+        ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in out])
+    except (TypeError, NameError, AttributeError, NotImplementedError, RuntimeError):
+        return None
+
+    def rhs(xs: ca.SX, us: ca.SX) -> ca.SX:
+        vals = fn(*[xs[i] for i in range(system.n)], *[us[j] for j in range(us.numel())])
+        return ca.vertcat(*[v if isinstance(v, ca.SX) else ca.SX(float(v)) for v in vals])
+
+    return rhs
+
+
+class _Buffered:
+    """A CasADi function of one dense vector to one dense vector, evaluated through
+    :meth:`casadi.Function.buffer` on this object's own arrays: ``arg`` is read, ``res`` written
+    (no conversion, no copy; copy what must survive the next call)."""
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self.arg = np.zeros(function.nnz_in(0))
+        self.res = np.zeros(function.nnz_out(0))
+        self._buffer, self._evaluate = function.buffer()
+        self._buffer.set_arg(0, memoryview(self.arg))
+        self._buffer.set_res(0, memoryview(self.res))
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        self.arg[:] = v
+        self._evaluate()
+        return self.res
+
+
+class StratumStepper:
+    """The compiled DOP853 step of one stratum (module docstring).
+
+    ``step(v)`` and ``dense(v)`` take ``v = (y, f0, t, h, u0, rate)`` (n, n, 1, 1, m, m) and
+    return ``(y_new, f_new, err)`` and ``(y_new, f_new, err, F)`` (F row-major, 7 x n).
+    """
+
+    def __init__(self, rhs: Callable, n: int, m: int, rtol: float, atol: float) -> None:
+        self.n, self.m = n, m
+        v = ca.SX.sym("v", 2 * n + 2 + 2 * m)
+        y, f0 = v[0:n], v[n : 2 * n]
+        t, h = v[2 * n], v[2 * n + 1]
+        u0, rate = v[2 * n + 2 : 2 * n + 2 + m], v[2 * n + 2 + m :]
+        A, B, C = _TABLEAU.A, _TABLEAU.B, _TABLEAU.C
+        stages = _TABLEAU.N_STAGES
+
+        def f(tau, x):
+            return rhs(x, u0 + tau * rate)
+
+        K = [f0]
+        for s in range(1, stages):
+            dy = sum((A[s, j] * K[j] for j in range(s) if A[s, j] != 0.0), ca.SX.zeros(n))
+            K.append(f(t + C[s] * h, y + dy * h))
+        y_new = y + h * sum((B[j] * K[j] for j in range(stages) if B[j] != 0.0), ca.SX.zeros(n))
+        f_new = f(t + h, y_new)
+        K.append(f_new)
+        scale = atol + ca.fmax(ca.fabs(y), ca.fabs(y_new)) * rtol
+        e5 = sum(_TABLEAU.E5[j] * K[j] for j in range(len(K)) if _TABLEAU.E5[j] != 0.0)
+        e3 = sum(_TABLEAU.E3[j] * K[j] for j in range(len(K)) if _TABLEAU.E3[j] != 0.0)
+        e5n = ca.sumsqr(e5 / scale)
+        e3n = ca.sumsqr(e3 / scale)
+        denom = e5n + THIRD_ORDER_WEIGHT * e3n
+        err = ca.if_else(denom > 0, ca.fabs(h) * e5n / ca.sqrt(denom * n), 0.0)
+        self.step = _Buffered(ca.Function("dop853_step", [v], [ca.vertcat(y_new, f_new, err)]))
+        # the continuous extension: three more stages and the coefficient rows F
+        for s in range(stages + 1, _TABLEAU.N_STAGES_EXTENDED):
+            dy = sum((A[s, j] * K[j] for j in range(s) if A[s, j] != 0.0), ca.SX.zeros(n))
+            K.append(f(t + C[s] * h, y + dy * h))
+        delta = y_new - y
+        rows = [delta, h * f0 - delta, 2 * delta - h * (f_new + f0)]
+        D = _TABLEAU.D
+        for r in range(D.shape[0]):
+            rows.append(h * sum(D[r, j] * K[j] for j in range(len(K)) if D[r, j] != 0.0))
+        self.dense = _Buffered(
+            ca.Function("dop853_dense", [v], [ca.vertcat(y_new, f_new, err, *rows)])
+        )
+        # the initial step (Hairer et al., section II.4, as SciPy's select_initial_step): with
+        # the RMS norms d0 = |y0 / sc|, d1 = |f0 / sc|, sc = atol + rtol |y0|, a trial step
+        # h0 = 0.01 d0 / d1 (1e-6 when either is below 1e-5), at most the interval L = h;
+        # d2 = |(f(y0 + h0 f0) - f0) / sc| / h0; h1 = (0.01 / max(d1, d2))^(1/8) (or
+        # max(1e-6, 1e-3 h0) when both are below 1e-15); the step is min(100 h0, h1, L)
+        f_start = f(t, y)
+        sc = atol + ca.fabs(y) * rtol
+        root_n = math.sqrt(n)
+        d0 = ca.norm_2(y / sc) / root_n
+        d1 = ca.norm_2(f_start / sc) / root_n
+        h0 = ca.if_else(
+            ca.logic_or(d0 < INITIAL_NORM_FLOOR, d1 < INITIAL_NORM_FLOOR),
+            INITIAL_TRIAL_STEP,
+            INITIAL_STEP_FRACTION * d0 / d1,
+        )
+        h0 = ca.fmin(h0, h)
+        f1 = f(t + h0, y + h0 * f_start)
+        d2 = ca.norm_2((f1 - f_start) / sc) / root_n / h0
+        h1 = ca.if_else(
+            ca.logic_and(d1 <= INITIAL_FLAT, d2 <= INITIAL_FLAT),
+            ca.fmax(INITIAL_TRIAL_STEP, h0 * 1e-3),
+            (INITIAL_STEP_FRACTION / ca.fmax(d1, d2)) ** (1.0 / (ERROR_ESTIMATOR_ORDER + 1)),
+        )
+        h_init = ca.fmin(ca.fmin(100 * h0, h1), h)
+        self.start = _Buffered(ca.Function("dop853_start", [v], [ca.vertcat(f_start, h_init)]))
+
+
+class CompiledDop853:
+    """DOP853 integrations of a system's strata with compiled steps (module docstring).
+
+    Parameters
+    ----------
+    system : StratifiedSystem
+    rtol, atol : float
+
+    Raises
+    ------
+    ValueError
+        A stratum whose dynamics ``lambdify`` cannot write for CasADi (:func:`compiled_for`
+        returns None instead).
+    """
+
+    def __init__(self, system: StratifiedSystem, rtol: float, atol: float) -> None:
+        self.n, self.m = system.n, len(system.inputs)
+        self.rtol, self.atol = float(rtol), float(atol)
+        self._steppers: dict[str, StratumStepper] = {}
+        for name in system.strata:
+            rhs = _lambdified_rhs(system, name)
+            if rhs is None:
+                raise ValueError(f"stratum {name}: no CasADi form of its dynamics")
+            self._steppers[name] = StratumStepper(rhs, self.n, self.m, self.rtol, self.atol)
+
+    def integrate(
+        self,
+        stratum: str,
+        y0: np.ndarray,
+        duration: float,
+        u0: np.ndarray,
+        rate: np.ndarray,
+        t_eval: np.ndarray | None,
+        max_steps: int,
+    ) -> tuple[np.ndarray, np.ndarray | None, list | None]:
+        """``y' = f_S(y, u0 + tau rate)`` from ``y(0) = y0`` to ``tau = duration > 0``.
+
+        Returns the end state, the states at ``t_eval`` (sorted in ``[0, duration]``; None when
+        ``t_eval`` is None) and, with ``t_eval``, ``(ends, poly)``: every step's ``t_new`` and
+        its continuous extension for :func:`interpolate`.
+
+        Raises
+        ------
+        CompiledStepError
+            A non-finite value, a step below :data:`MIN_STEP_ULPS` ulps, more than
+            ``max_steps`` steps.
+        """
+        st = self._steppers[stratum]
+        n, m = self.n, self.m
+        dense = t_eval is not None
+        fn = st.dense if dense else st.step
+        v = np.empty(2 * n + 2 + 2 * m)
+        v[:n] = y0
+        v[n : 2 * n] = 0.0
+        v[2 * n] = 0.0
+        v[2 * n + 1] = duration
+        v[2 * n + 2 : 2 * n + 2 + m] = u0
+        v[2 * n + 2 + m :] = rate
+        r = st.start(v)
+        f, h_abs = r[:n].copy(), float(r[n])
+        a, r, evaluate = fn.arg, fn.res, fn._evaluate
+        a[2 * n + 2 :] = v[2 * n + 2 :]
+        if not (np.all(np.isfinite(f)) and math.isfinite(h_abs) and h_abs > 0.0):
+            raise CompiledStepError("non-finite rate or initial step")
+        y = np.array(y0, dtype=float)
+        t, t_bound = 0.0, float(duration)
+        t_olds: list[float] = []
+        hs: list[float] = []
+        y_olds: list[np.ndarray] = []
+        Fs: list[np.ndarray] = []
+        taken = 0
+        y_old = y
+        while t < t_bound:
+            taken += 1
+            if taken > max_steps:
+                raise CompiledStepError("too many steps")
+            min_step = MIN_STEP_ULPS * abs(math.nextafter(t, math.inf) - t)
+            if h_abs < min_step:
+                h_abs = min_step
+            rejected = False
+            while True:
+                if h_abs < min_step:
+                    raise CompiledStepError("step size too small")
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
+                h = t_new - t
+                h_abs = abs(h)
+                a[:n] = y
+                a[n : 2 * n] = f
+                a[2 * n] = t
+                a[2 * n + 1] = h
+                evaluate()
+                err = float(r[2 * n])
+                if not math.isfinite(err):
+                    raise CompiledStepError("non-finite error estimate")
+                if err < 1.0:
+                    factor = (
+                        MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ERROR_EXPONENT)
+                    )
+                    if rejected:
+                        factor = min(1.0, factor)
+                    h_abs *= factor
+                    break
+                h_abs *= max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)
+                rejected = True
+            if dense:
+                t_olds.append(t)
+                hs.append(h)
+                y_olds.append(y)
+                Fs.append(r[2 * n + 1 :].reshape(-1, n).copy())
+            y_old = y
+            y, f, t = r[:n].copy(), r[n : 2 * n].copy(), t_new
+        # the end sample is the last step's interpolant at s = 1: y_old + (y_new - y_old)
+        end = y_old + (y - y_old)
+        if not np.all(np.isfinite(end)):
+            raise CompiledStepError("non-finite state")
+        if not dense:
+            return end, None, None
+        poly = (np.array(t_olds), np.array(hs), np.array(y_olds), np.array(Fs))
+        ends = poly[0] + poly[1]
+        ends[-1] = t_bound
+        return end, interpolate(poly, ends, t_eval), (ends, poly)
+
+
+def interpolate(
+    poly: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ends: np.ndarray,
+    tau: np.ndarray,
+) -> np.ndarray:
+    """States ``(len(tau), n)`` of DOP853's continuous extension at the times ``tau``.
+
+    ``poly = (t_old, h, y_old, F)`` of every step (``F`` of shape (steps, 7, n)); ``tau`` is
+    evaluated on the first step that reaches it (``tau <= t_new``, clipped to the last), with
+    ``s = (tau - t_old) / h`` and the nested form ``y_old + s (F_0 + (1 - s) (F_1 + s (F_2 +
+    ...)))``: per sample the operations of SciPy's ``Dop853DenseOutput``, in its order.
+    """
+    t_old, h, y_old, F = poly
+    owner = np.minimum(np.searchsorted(ends, tau, side="left"), t_old.size - 1)
+    x = ((tau - t_old[owner]) / h[owner])[:, None]
+    rows = F[owner]
+    y = np.zeros((tau.size, y_old.shape[1]))
+    for i in range(rows.shape[1] - 1, -1, -1):
+        y += rows[:, i]
+        if (rows.shape[1] - 1 - i) % 2 == 0:
+            y *= x
+        else:
+            y *= 1 - x
+    y += y_old[owner]
+    return y
+
+
+_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict] = weakref.WeakKeyDictionary()
+
+
+def compiled_for(system: StratifiedSystem, rtol: float, atol: float) -> CompiledDop853 | None:
+    """The compiled integrator of ``system`` (built once per system and tolerances), or None
+    when a stratum's dynamics have no CasADi form."""
+    per_system = _CACHE.setdefault(system, {})
+    key = (float(rtol), float(atol))
+    if key not in per_system:
+        try:
+            per_system[key] = CompiledDop853(system, rtol, atol)
+        except ValueError:
+            per_system[key] = None
+    return per_system[key]
