@@ -272,12 +272,15 @@ class ShootingNLP:
         self._selection_start = self._ref_start + self.n_variables
         self._held_start = self._selection_start + self.n_selection
         # ---------------------------------------------------------------- small SX functions
-        rhs = {s: stratum_rhs(system, s) for s in dict.fromkeys(structure.strata)}
+        phis = _PHI_CACHE.setdefault(system, {})
         self._phis: dict[tuple[str, int], ca.Function] = {}
         for k, s in enumerate(structure.strata):
             key = (s, structure.substeps[k])
-            if key not in self._phis:
-                self._phis[key] = rk4_interval(system, s, key[1], rhs[s])
+            if key not in phis:
+                if (s, 0) not in phis:  # M = 0: the stratum's right-hand side itself
+                    phis[(s, 0)] = stratum_rhs(system, s)
+                phis[key] = rk4_interval(system, s, key[1], phis[(s, 0)])
+            self._phis[key] = phis[key]
         xs = ca.SX.sym("x", n)
         smap = {s: xs[i] for i, s in enumerate(system.states)}
         self._levels = {
@@ -704,6 +707,37 @@ class ShootingNLP:
             row = start
         return blocks
 
+    def _block_functions(self, b: _Block, intervals: int) -> tuple:
+        """``(F, jac, (jr, jc), hess or None, (hr, hc))`` of a block: its SX function, the
+        function of its values and Jacobian nonzeros ``dF/dv`` (at the triplets ``jr, jc``) and
+        of the nonzeros of the upper triangle of ``d^2 (lam^T F) / dv^2`` (None when zero).
+
+        A continuity block depends only on its stratum, substeps, ``N`` and whether durations
+        are free (its name and sizes): its functions are built once per system and reused by
+        every NLP of that system (:data:`_BLOCK_CACHE`), the same functions, so the same
+        numbers; the other blocks are small and built per NLP.
+        """
+        key = None
+        if b.name.startswith("continuity_"):
+            key = (b.name, intervals, b.v.numel(), b.q.numel())
+            cached = _BLOCK_CACHE.setdefault(self.system, {}).get(key)
+            if cached is not None:
+                return cached
+        F = ca.Function(b.name, [b.v, b.q], [b.r])
+        J = ca.jacobian(b.r, b.v)
+        jr, jc = (np.array(a, dtype=int) for a in J.sparsity().get_triplet())
+        jac = ca.Function(f"{b.name}_jac", [b.v, b.q], [b.r, _nonzeros(J)])
+        lam = ca.SX.sym("lam", b.r.numel())
+        H = ca.triu(ca.hessian(ca.dot(lam, b.r), b.v)[0])
+        hess, hr, hc = None, np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        if H.nnz():
+            hr, hc = (np.array(a, dtype=int) for a in H.sparsity().get_triplet())
+            hess = ca.Function(f"{b.name}_hess", [b.v, b.q, lam], [_nonzeros(H)])
+        out = (F, jac, (jr, jc), hess, (hr, hc))
+        if key is not None:
+            _BLOCK_CACHE[self.system][key] = out
+        return out
+
     def _graph_blocks(self) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX, ca.MX]:
         """``(z, p, f, g, effort)`` in MX from the mapped blocks; sets ``_jac_g`` and ``_hess_lag``.
 
@@ -733,11 +767,9 @@ class ShootingNLP:
             t = np.arange(b.count)[:, None]
             order[b.rows.ravel()] = done_rows + np.arange(b.rows.size)
             done_rows += b.rows.size
-            values.append(ca.vec(_mapped(ca.Function(b.name, [b.v, b.q], [b.r]), b.count)(V, Q)))
+            F, jac, (jr, jc), hess, (hr, hc) = self._block_functions(b, N)
+            values.append(ca.vec(_mapped(F, b.count)(V, Q)))
             # Jacobian: dF/dv of every instance
-            J = ca.jacobian(b.r, b.v)
-            jr, jc = (np.array(a, dtype=int) for a in J.sparsity().get_triplet())
-            jac = ca.Function(f"{b.name}_jac", [b.v, b.q], [b.r, _nonzeros(J)])
             R, JNZ = _mapped(jac, b.count)(V, Q)
             jac_values.append(ca.vec(R))
             jac_nz.append(ca.vec(JNZ))
@@ -747,12 +779,8 @@ class ShootingNLP:
             jac_entries.append((rows[keep], cols[keep], position[keep]))
             done_jac += b.count * jr.size
             # Hessian of lam^T F (upper triangle in v)
-            lam = ca.SX.sym("lam", b.r.numel())
-            H = ca.triu(ca.hessian(ca.dot(lam, b.r), b.v)[0])
-            if H.nnz() == 0:
+            if hess is None:
                 continue
-            hr, hc = (np.array(a, dtype=int) for a in H.sparsity().get_triplet())
-            hess = ca.Function(f"{b.name}_hess", [b.v, b.q, lam], [_nonzeros(H)])
             hess_nz.append(ca.vec(_mapped(hess, b.count)(V, Q, _columns(lam_g, b.rows))))
             a, c = b.v_index[:, hr], b.v_index[:, hc]
             keep = (a < n_z) & (c < n_z)
@@ -1118,6 +1146,14 @@ def _columns(v: ca.MX, index: np.ndarray) -> ca.MX:
 _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ShootingNLP]] = (
     weakref.WeakKeyDictionary()
 )
+_BLOCK_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, tuple]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Per system, the functions of its continuity blocks (:meth:`ShootingNLP._block_functions`)."""
+_PHI_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ca.Function]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Per system, the RK4 interval functions ``Phi^M`` of each ``(stratum, M)``."""
 
 
 def get_nlp(
@@ -1144,5 +1180,7 @@ def get_nlp(
 
 
 def clear_cache() -> None:
-    """Forget every built solver."""
+    """Forget every built solver (and the block functions they share)."""
     _CACHE.clear()
+    _BLOCK_CACHE.clear()
+    _PHI_CACHE.clear()
