@@ -44,6 +44,7 @@ __all__ = [
     "MAX_INSERTIONS",
     "MAX_INTERVALS_PER_SEGMENT",
     "MAX_ITERATIONS",
+    "MAX_NLP_ITERATIONS",
     "MAX_PALM_ORDER",
     "MAX_REFERENCE_INTERVALS",
     "MAX_REFERENCE_STARTS",
@@ -194,6 +195,14 @@ MAX_ITERATIONS = Limit(
     "passes of LS from the reached point (planner.max_iterations); each pass is one LS solve",
     "committed configs use at most 1000; unicycle at 1000 passes with tolerance 1e-15: "
     "5.4 s, 148 MB",
+)
+MAX_NLP_ITERATIONS = Limit(
+    "MAX_NLP_ITERATIONS",
+    10_000,
+    "IPOPT iterations of one refinement (refine.max_iterations), each a factorisation of the "
+    "NLP's KKT matrix; IPOPT's own default is 3000",
+    "committed configs use at most 1000 (trailer_far_compact); 10**400 reached CasADi as an "
+    "argument it cannot convert (exit 1)",
 )
 MIN_TOLERANCE = Limit(
     "MIN_TOLERANCE",

@@ -300,11 +300,13 @@ def _check_step_rule_floor(
             )
         )
     for where, floor, span, name in checks:
-        if span > 0 and limit.exceeded(span / floor):
+        # a floor that underflows to 0 (initial_distance 5e-324 over 8) allows any number
+        ratio = span / floor if floor > 0 else math.inf
+        if span > 0 and limit.exceeded(ratio):
             raise doc.error(
                 where,
                 f"the step-length rule's floor of D ({floor:.3g}, from {name}) over a path of "
-                f"length {span:.3g} would insert up to {span / floor:.3g} points, above "
+                f"length {span:.3g} would insert up to {ratio:.3g} points, above "
                 f"{limit.describe()}: D's floor must be at least {span / limit.value:.3g}",
             )
 

@@ -507,7 +507,9 @@ class RefineOptions(StrictModel):
     """Weight of the distance to the LS plan ||z - z_warm||^2 in the objective."""
     residual_tolerance: PositiveFloat = 1e-9
     """Largest end-point error of the independent re-simulation for a successful refinement."""
-    max_iterations: Annotated[int, Field(strict=True, ge=1)] = 500
+    max_iterations: Annotated[int, Field(strict=True, ge=1), within(budget.MAX_NLP_ITERATIONS)] = (
+        500
+    )
     """IPOPT iteration limit."""
     initial: Literal["warm", "zeros", "linear", "noise"] = "warm"
     """Initial guess: warm (the LS plan), or a cold start: zeros, linear (states interpolated), noise (seeded)."""
