@@ -79,16 +79,16 @@ def check_integrator(files: list[Path]) -> None:
 
     print(
         "| plan | segments | max rel. difference to DOP853 | DOP853 [ms] | verification "
-        "integrator [ms] | integrator |"
+        "integrator [ms] | its build [ms] | integrator |"
     )
-    print("|---|---:|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---:|---|")
     for f in files:
         plan, system = load(f)
         a = integrator_agreement(system, plan.x0, plan.segments)
         print(
             f"| {f.parent.relative_to(ROOT / 'results')} | {len(plan.segments)} | "
             f"{a.max_relative:.2e} | {1e3 * a.reference_seconds:.1f} | "
-            f"{1e3 * a.seconds:.1f} | {a.integrator} |"
+            f"{1e3 * a.seconds:.1f} | {1e3 * a.build_seconds:.1f} | {a.integrator} |"
         )
 
 

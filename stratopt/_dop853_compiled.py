@@ -198,22 +198,33 @@ class CompiledDop853:
     system : StratifiedSystem
     rtol, atol : float
 
-    Raises
-    ------
-    ValueError
-        A stratum whose dynamics ``lambdify`` cannot write for CasADi (:func:`compiled_for`
-        returns None instead).
+    Each stratum's step is built on its first use (:meth:`stepper`).
     """
 
     def __init__(self, system: StratifiedSystem, rtol: float, atol: float) -> None:
+        self.system = system
         self.n, self.m = system.n, len(system.inputs)
         self.rtol, self.atol = float(rtol), float(atol)
-        self._steppers: dict[str, StratumStepper] = {}
-        for name in system.strata:
-            rhs = _lambdified_rhs(system, name)
-            if rhs is None:
-                raise ValueError(f"stratum {name}: no CasADi form of its dynamics")
-            self._steppers[name] = StratumStepper(rhs, self.n, self.m, self.rtol, self.atol)
+        self._steppers: dict[str, StratumStepper | None] = {}
+
+    def stepper(self, stratum: str) -> StratumStepper:
+        """The compiled step of ``stratum``, built on its first use (a plan visits a few of a
+        model's strata: a manipulation model has dozens).
+
+        Raises
+        ------
+        CompiledStepError
+            The stratum's dynamics have no CasADi form.
+        """
+        if stratum not in self._steppers:
+            rhs = _lambdified_rhs(self.system, stratum)
+            self._steppers[stratum] = (
+                None if rhs is None else StratumStepper(rhs, self.n, self.m, self.rtol, self.atol)
+            )
+        st = self._steppers[stratum]
+        if st is None:
+            raise CompiledStepError(f"stratum {stratum}: no CasADi form of its dynamics")
+        return st
 
     def integrate(
         self,
@@ -237,7 +248,7 @@ class CompiledDop853:
             A non-finite value, a step below :data:`MIN_STEP_ULPS` ulps, more than
             ``max_steps`` steps.
         """
-        st = self._steppers[stratum]
+        st = self.stepper(stratum)
         n, m = self.n, self.m
         dense = t_eval is not None
         fn = st.dense if dense else st.step
@@ -346,13 +357,15 @@ _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict] = weakref.WeakKeyDicti
 
 
 def compiled_for(system: StratifiedSystem, rtol: float, atol: float) -> CompiledDop853 | None:
-    """The compiled integrator of ``system`` (built once per system and tolerances), or None
-    when a stratum's dynamics have no CasADi form."""
+    """The compiled integrator of ``system`` (one per system and tolerances, its strata's steps
+    built as they are used), or None when the first stratum's dynamics have no CasADi form."""
     per_system = _CACHE.setdefault(system, {})
     key = (float(rtol), float(atol))
     if key not in per_system:
+        compiled = CompiledDop853(system, rtol, atol)
         try:
-            per_system[key] = CompiledDop853(system, rtol, atol)
-        except ValueError:
-            per_system[key] = None
+            compiled.stepper(next(iter(system.strata)))
+        except CompiledStepError:
+            compiled = None
+        per_system[key] = compiled
     return per_system[key]

@@ -1049,7 +1049,10 @@ class IntegratorAgreement:
         ``max_k |x_k - x_k^ref|_inf``.
     seconds, reference_seconds : float
         Wall time of the checked simulation (samples, dense output and hybrid checks) with the
-        verification integrator and with SciPy's DOP853.
+        verification integrator (its steps already built) and with SciPy's DOP853.
+    build_seconds : float
+        Wall time of the first simulation with the verification integrator less ``seconds``:
+        building the compiled steps of the strata the plan visits (0 when already built).
     integrator : str
         ``compiled``, or ``scipy`` where the model has no compiled form.
     """
@@ -1059,6 +1062,7 @@ class IntegratorAgreement:
     seconds: float
     reference_seconds: float
     integrator: str
+    build_seconds: float = 0.0
 
 
 def integrator_agreement(
@@ -1074,6 +1078,9 @@ def integrator_agreement(
     ref = HybridSimulator(system, integrator="scipy").run(x0, segments)
     t1 = time.perf_counter()
     got = HybridSimulator(system).run(x0, segments)
+    first = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    got = HybridSimulator(system).run(x0, segments)
     t2 = time.perf_counter()
     diff = np.abs(got.boundary_states - ref.boundary_states).max(axis=1)
     scale = np.maximum(1.0, np.abs(ref.boundary_states).max(axis=1))
@@ -1084,4 +1091,5 @@ def integrator_agreement(
         t2 - t1,
         t1 - t0,
         "compiled" if compiled else "scipy",
+        max(0.0, first - (t2 - t1)),
     )
