@@ -45,12 +45,17 @@ math { font-family: "STIX Two Math", "Cambria Math", "Latin Modern Math",
 math[display="block"] { display: block; overflow-x: auto; margin: 0.6em 0; font-size: 1.08em; }
 mtd[columnalign="left"] { text-align: left; }
 mtd[columnalign="right"] { text-align: right; }
+.wy-nav-content { max-width: 1000px; }
 .wy-table-responsive { overflow: visible; }
 .wy-table-responsive table td, .wy-table-responsive table th,
-.rst-content table.docutils td, .rst-content table.docutils th {
-  white-space: normal; overflow-wrap: anywhere; }
+.rst-content table.docutils td, .rst-content table.docutils th { white-space: normal; }
+.wy-table-responsive table td, .rst-content table.docutils td { overflow-wrap: break-word; }
+.wy-table-responsive table td:last-child, .rst-content table.docutils td:last-child {
+  overflow-wrap: anywhere; }
+.wy-table-responsive table th, .rst-content table.docutils th { word-break: keep-all; }
 .rst-content table.docutils, .wy-table-responsive table { table-layout: auto; width: 100%; }
 .rst-content code { overflow-wrap: anywhere; }
+.rst-content td:first-child code { white-space: nowrap; overflow-wrap: normal; }
 """
 MODEL_PAGES = {"hexapod_constant": "Hexapod (the paper's section 4)", "unicycle": "Unicycle"}
 """Runs whose model, brackets, formal ODE and objective ``models.md`` shows (from SymPy)."""

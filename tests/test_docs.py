@@ -25,6 +25,7 @@ from stratopt.config import reference, schema
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 TUTORIAL = DOCS / "tutorial.md"
+SCREENSHOTS = DOCS / "screenshots"  # tools/browser_check.py writes them
 _BLOCK = re.compile(r"(?:<!-- (?P<tag>[^>]*?) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
 
 
@@ -220,7 +221,9 @@ def test_hooks_serve_results_and_linked_files_without_copies() -> None:
     linked = [p.as_posix() for p in hooks.linked_repository_files()]
     assert "problems/hexapod.yaml" in linked and "configs/hexapod_constant.yaml" in linked
     assert not any(p.startswith("docs/") or p.endswith(".md") for p in linked)
-    assert not list(DOCS.rglob("*.png")) and not list(DOCS.rglob("*.gif"))  # nothing duplicated
+    # nothing duplicated from results/; docs/screenshots holds the browser check's own pictures
+    copies = [p for p in [*DOCS.rglob("*.png"), *DOCS.rglob("*.gif")] if p.parent != SCREENSHOTS]
+    assert not copies
     shown = "![a](results/hexapod_constant/path.png)"
     others = hooks.other_figures(shown)
     assert "results/hexapod_constant/path.png" not in others
