@@ -123,7 +123,7 @@ MaxTimeOption = Annotated[
         metavar="SECONDS",
         help="Stop after this many seconds of wall time (exit code 7); runs that finished keep "
         "their outputs, the interrupted one writes nothing.",
-        callback=lambda value: _finite_positive(value),
+        callback=lambda value: _max_time(value),
     ),
 ]
 JsonOption = Annotated[
@@ -495,6 +495,17 @@ def _finite_positive(value: float | None) -> float | None:
 
 MAX_DURATION_OPTION = 1e7
 """Largest ``retime --duration`` in seconds (116 days; 1e300 printed a nan difference)."""
+
+
+MAX_TIME_OPTION = 1e7
+"""Largest ``--max-time`` in seconds (116 days; 1e300 overflowed the interval timer: exit 1)."""
+
+
+def _max_time(value: float | None) -> float | None:
+    """Option callback: a time limit in ``(0, MAX_TIME_OPTION]`` seconds."""
+    if _finite_positive(value) is not None and value > MAX_TIME_OPTION:
+        raise typer.BadParameter(f"must be at most {MAX_TIME_OPTION:g} s, got {value:g}")
+    return value
 
 
 def _duration(value: float | None) -> float | None:
@@ -1146,6 +1157,10 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
         else Path(os.path.normpath(plan_file.parent / plan.problem))
     )
     recorded = plan.model is not None
+    from stratopt.relocation.record import is_relocation_record
+
+    if recorded and problem is None and is_relocation_record(plan.model):
+        return _relocation_plan_model(plan_file, plan, named)
     if problem is not None or not recorded:
         problem_path = problem or named
         if problem_path is None:
@@ -1202,20 +1217,74 @@ def _load_plan_and_system(plan_file: Path, problem: Path | None):
                 f"{plan_file}: segments[{i}].stratum: unknown stratum {seg.stratum!r}; "
                 f"{where} has {', '.join(system.strata)}"
             )
+    if spec is not None and plan.segments:
+        _check_fields_at_start(plan_file, plan, system, where)
     return plan, info.problem_path, spec, system, info
+
+
+def _check_fields_at_start(plan_file: Path, plan, system, where: str) -> None:
+    """The input fields of the plan's first stratum at its ``x0``, checked as ``check`` and
+    ``solve`` check a problem file's at the start (finite, at most
+    :data:`stratopt.systems.driftless.MAX_FIELD_MAGNITUDE`): a recorded model with ``l: 1e308``
+    is refused naming the fields and the point (exit 2) instead of failing in the integrator."""
+    import numpy as np
+
+    from stratopt.errors import ModelError
+
+    stratum = system.stratum_system(plan.segments[0].stratum)
+    try:
+        stratum.evaluate_fields(np.asarray(plan.x0, dtype=float), 1, range(len(system.input_names)))
+    except ModelError as exc:
+        raise ModelError(f"{plan_file}: {where}: {exc}") from None
+
+
+def _relocation_plan_model(plan_file: Path, plan, named: Path | None):
+    """:func:`_load_plan_and_system` for a relocation plan with its recorded model: the world's
+    model rebuilt from the record (its check system), compared with the problem file the plan
+    names when it still exists (a note when it changed: not used)."""
+    from stratopt.config import ConfigError
+    from stratopt.relocation.record import file_record_hash, truth_from_record
+
+    inv = current()
+    truth = truth_from_record(plan.model, f"{plan_file}: model")
+    info = _PlanModel("recorded", None, plan.model_hash)
+    info.relocation = truth  # type: ignore[attr-defined]
+    if named is not None and named.exists():
+        try:
+            file_hash = file_record_hash(named, plan.model)
+        except (ConfigError, StratoptError) as exc:
+            info.changed = True
+            info.notes.append(f"{named}: no longer loads ({exc}); using the plan's recorded model")
+        else:
+            info.compare_with_file(
+                file_hash,
+                f"{named} changed since {plan_file} was written (model hash {file_hash} in the "
+                f"file, {plan.model_hash} in the plan); using the plan's recorded model (pass "
+                f"--problem {named} to use the file)",
+            )
+    elif named is not None:
+        info.notes.append(f"{named} not found; using the plan's recorded model")
+    for note in info.notes:
+        inv.warn(note)
+    return plan, None, None, truth.check_system, info
 
 
 def _simulate_plan(plan_file: Path, plan, system, where: str, **options):
     """``HybridSimulator(system).run(plan.x0, plan.segments, **options)``, a model that cannot
     be evaluated where the plan goes (``th: w/x`` at ``x = 0``) named with the plan file and the
     model used (exit 2, as the same dynamics in a problem file)."""
-    from stratopt.errors import ModelError
+    from stratopt.errors import ModelError, NumericalError
     from stratopt.simulate import HybridSimulator
 
     try:
         return HybridSimulator(system).run(plan.x0, plan.segments, **options)
     except ModelError as exc:
         raise ModelError(f"{plan_file}: {where}: {exc}") from None
+    except NumericalError as exc:  # the plan's inputs drive its model where DOP853 cannot follow
+        raise ModelError(
+            f"{plan_file}: {where}: the plan cannot be re-simulated ({exc}): its inputs or its "
+            "model drive the states beyond what the integrator can follow"
+        ) from None
 
 
 def _check_plan_reproduces(plan_file: Path, plan, system, where: str) -> None:
@@ -1243,15 +1312,17 @@ def _check_plan_reproduces(plan_file: Path, plan, system, where: str) -> None:
         )
 
 
-def _manipulation_check(problem_path: Path, plan):
+def _manipulation_check(problem_path: Path | None, plan, model=None):
     """The finger-relocation checks of a plan (no slip, obstacle clearance, limits, force closure
-    where held), re-simulated from the plan file alone with the problem's own model."""
+    where held), re-simulated from the plan file alone with ``model`` (the recorded world) or
+    the problem's own model."""
     import numpy as np
 
     from stratopt.config.relocation import load_manipulation_problem
     from stratopt.manipulation.check import check_plan
 
-    model = load_manipulation_problem(problem_path)
+    if model is None:
+        model = load_manipulation_problem(problem_path)
     return check_plan(model, np.array(plan.x0, dtype=float), list(plan.segments))
 
 
@@ -1297,7 +1368,11 @@ def simulate(
     with inv.progress() as progress:
         step_started(progress, STEP_RESIMULATION)
         sim = _simulate_plan(plan_file, plan, system, model.where)
-        manipulation = _manipulation_check(problem_path, plan) if spec is None else None
+        manipulation = (
+            _manipulation_check(problem_path, plan, getattr(model, "relocation", None))
+            if spec is None
+            else None
+        )
         step_done(progress, STEP_RESIMULATION)
     gaps = [
         float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.array(r))))

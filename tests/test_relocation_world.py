@@ -105,3 +105,98 @@ def test_world_section_is_the_truth_and_the_problem_the_prior(tmp_path):
     # the fingers touch the true object at the start
     for f, a in run.start_faces.items():
         assert run.truth.on_face(run.true_start, f, a, tol=1e-9)
+
+
+# ---------------------------------------------------------------------- item 2: line fits
+PENTAGON_R = 0.07
+PENTAGON_THETA = -0.4
+NORMAL_TOLERANCE_DEG = 2.0
+
+
+def _pentagon_run(tmp_path: Path, *, world: dict | None = None, sensing: dict | None = None):
+    """The regular pentagon of circumradius 0.07 at th_o = -0.4 (issue 28: face 4 came out 54
+    degrees off), fingers at the midpoints of faces 1 and 3, goal faces 2 and 4."""
+    from stratopt.manipulation.regrasp import Polygon, rotation
+
+    verts = [
+        (float(PENTAGON_R * np.cos(a)), float(PENTAGON_R * np.sin(a)))
+        for a in 2 * np.pi * np.arange(5) / 5 + np.pi / 5
+    ]
+    poly = Polygon(tuple(verts))
+    centre = np.array([0.1, 0.0])
+    start = {"x_p": 0.0, "y_p": 0.0, "th_p": 0.0, "x_o": 0.1, "y_o": 0.0, "th_o": PENTAGON_THETA}
+    for f, a in (("1", "1"), ("2", "3")):
+        mid = poly.point(a, poly.centre(a))
+        p = centre + rotation(PENTAGON_THETA) @ mid
+        start.update({f"x_{f}": float(p[0]), f"y_{f}": float(p[1]), f"h_{f}": -0.01})
+    problem = {
+        "name": "pentagon",
+        "parameters": {
+            "mu": 0.5,
+            "clearance": 0.02,
+            "corner_margin": 0.006,
+            "finger_gap": 0.03,
+            "reach": 0.25,
+        },
+        "manipulation": {"kind": "regrasp", "vertices": [list(v) for v in verts]},
+    }
+    if world:
+        problem["world"] = world
+    if sensing:
+        problem["sensing"] = sensing
+    (tmp_path / "pentagon_problem.yaml").write_text(yaml.safe_dump(problem))
+    run = {
+        "name": "pentagon",
+        "problem": "pentagon_problem.yaml",
+        "start": start,
+        "start_faces": {"1": "1", "2": "3"},
+        "goal": {"1": "2", "2": "4"},
+        "options": {"scan_spacing": 0.006, "scan_points": 1, "collision_strategy": "auto"},
+    }
+    path = tmp_path / "pentagon.yaml"
+    path.write_text(yaml.safe_dump(run))
+    return load_run(path)
+
+
+def _normal_errors(run, res) -> dict[str, float]:
+    """Angle (deg) between each fitted face normal and the true one, both in the true object frame
+    (the fits are in the estimated frame: turned by the estimate's orientation error)."""
+    from stratopt.manipulation.regrasp import rotation
+
+    i = run.model.state_index("th_o")
+    est = np.array(res.estimates.get("belief_final", res.final))[i]
+    err = est - res.final[i]
+    out = {}
+    for a, e in res.estimates["faces"].items():
+        n = rotation(err) @ np.array(e["normal"])
+        true = run.truth.geometry.polygon.normal(a)
+        out[a] = float(np.degrees(np.arccos(np.clip(n @ true, -1.0, 1.0))))
+    return out
+
+
+@pytest.mark.parametrize(
+    "world, sensing",
+    [(None, None), ({"object_offset": {"x_o": 0.005, "th_o": 0.12}}, {"noise": 5e-4, "seed": 1})],
+    ids=["exact", "moved_and_noisy"],
+)
+def test_rotated_pentagon_converges_with_normals_within_two_degrees(tmp_path, world, sensing):
+    run = _pentagon_run(tmp_path, world=world, sensing=sensing)
+    res = RelocationDriver(run.model, run).plan()
+    assert res.success, res.message
+    assert check_plan(run.truth, run.true_start, res.segments).ok
+    errors = _normal_errors(run, res)
+    assert errors and max(errors.values()) < NORMAL_TOLERANCE_DEG, errors
+    for e in res.estimates["faces"].values():
+        assert e["baseline"] >= 0.004
+
+
+def test_a_line_is_not_fitted_from_points_closer_than_the_baseline(tmp_path):
+    from stratopt.manipulation.regrasp_steps import MIN_LINE_BASELINE, RegraspSteps
+
+    run = _pentagon_run(tmp_path)
+    drv = RelocationDriver(run.model, run)
+    steps: RegraspSteps = drv.steps
+    steps.start()
+    q = np.array(drv.contacts[0].point)
+    drv.record_contact("1", "contact", q + 0.4 * MIN_LINE_BASELINE * np.array([0.0, 1.0]), "1")
+    assert steps._fit("1") is None and "1" not in steps.face_est

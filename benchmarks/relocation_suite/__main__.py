@@ -51,8 +51,9 @@ if str(ROOT) not in sys.path:  # `python benchmarks/relocation_suite` as well as
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.relocation_suite.cases import Case  # noqa: E402
+from benchmarks.relocation_suite.world import MODES, apply_mode  # noqa: E402
 from stratopt.errors import StratoptError  # noqa: E402
-from stratopt.io import atomic_directory, write_text_atomic  # noqa: E402
+from stratopt.io import write_text_atomic  # noqa: E402
 from stratopt.report.progress import STEP_RESIMULATION  # noqa: E402
 
 TARGET_SOLVED = 0.9
@@ -189,10 +190,19 @@ def run_case(case: Case, model: str, scratch: Path, time_limit: float) -> Row:
     return row
 
 
-def table(rows: list[Row], seed: int, time_limit: float) -> str:
+def table(rows: list[Row], seed: int, time_limit: float, mode: str = "prior") -> str:
     """table.md: the counts of the module docstring, by model and over all."""
     lines = [
-        "# Relocation geometry suite",
+        f"# Relocation geometry suite (world mode: {mode})",
+        "",
+        f"World mode `{mode}` (`--world {mode}`; benchmarks/relocation_suite/world.py): "
+        + {
+            "prior": "the world is the prior, no touch noise.",
+            "world": "the world differs from the prior (stair up to 2 cm higher or lower and "
+            "3 cm shifted; object rotated up to 10 degrees and shifted up to 1 cm).",
+            "noisy": "the world differs from the prior as in `world`, plus 0.5 mm touch noise.",
+        }[mode]
+        + " Every written plan is checked against the world by `stratopt simulate`.",
         "",
         f"Seed {seed}; per-case time bound {time_limit:g} s; solve time: model setup, planning "
         "and re-simulation check; with outputs: plus figures and report. Regenerate: "
@@ -236,8 +246,9 @@ def table(rows: list[Row], seed: int, time_limit: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(rows: list[Row], out: Path, seed: int, time_limit: float) -> None:
-    """table.md and cases.csv, atomically."""
+def write(rows: list[Row], out: Path, seed: int, time_limit: float, mode: str = "prior") -> None:
+    """table.md and cases.csv (``table_<mode>.md``, ``cases_<mode>.csv`` for the world modes
+    other than ``prior``), each written atomically."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=CSV_FIELDS)
     w.writeheader()
@@ -245,9 +256,10 @@ def write(rows: list[Row], out: Path, seed: int, time_limit: float) -> None:
         w.writerow(
             {k: f"{getattr(r, k):.3f}" if k.endswith("_s") else getattr(r, k) for k in CSV_FIELDS}
         )
-    with atomic_directory(out) as tmp:
-        write_text_atomic(tmp / "table.md", table(rows, seed, time_limit))
-        write_text_atomic(tmp / "cases.csv", buf.getvalue())
+    suffix = "" if mode == "prior" else f"_{mode}"
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / f"table{suffix}.md", table(rows, seed, time_limit, mode))
+    write_text_atomic(out / f"cases{suffix}.csv", buf.getvalue())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -256,13 +268,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--side", type=int, default=DEFAULT_COUNT, help="side-view cases")
     ap.add_argument("--top", type=int, default=DEFAULT_COUNT, help="top-view cases (top.py)")
     ap.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT)
-    ap.add_argument("-o", "--output", type=Path, default=ROOT / "results" / "relocation_suite")
+    ap.add_argument("-o", "--output", type=Path, default=None)
+    ap.add_argument(
+        "--world",
+        choices=MODES,
+        default="prior",
+        help="prior: world = prior, no noise; world: a world that differs from the prior; noisy: "
+        "that plus 0.5 mm touch noise (benchmarks/relocation_suite/world.py)",
+    )
     args = ap.parse_args(argv)
+    if args.output is None:
+        args.output = ROOT / "results" / "relocation_suite"
     counts = {"side": args.side, "top": args.top}
     rows: list[Row] = []
     with tempfile.TemporaryDirectory(prefix="relocation_suite_") as scratch:
         for model, gen in generators():
-            for case in gen.generate_cases(args.seed, counts[model]):
+            for i, case in enumerate(gen.generate_cases(args.seed, counts[model])):
+                case = apply_mode(case, args.world, args.seed, i)
                 row = run_case(case, model, Path(scratch), args.time_limit)
                 rows.append(row)
                 print(
@@ -278,8 +300,8 @@ def main(argv: list[str] | None = None) -> int:
                     ),
                     flush=True,
                 )
-    write(rows, args.output, args.seed, args.time_limit)
-    print(table(rows, args.seed, args.time_limit))
+    write(rows, args.output, args.seed, args.time_limit, args.world)
+    print(table(rows, args.seed, args.time_limit, args.world))
     feas = [r for r in rows if r.feasible]
     solved = sum(r.outcome == "solved" for r in feas)
     bad = any(r.outcome == "crash" for r in rows) or any(

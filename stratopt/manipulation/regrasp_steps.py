@@ -37,7 +37,13 @@ from stratopt.manipulation.driver import (
     RelocationError,
     RelocationSteps,
 )
-from stratopt.manipulation.estimate import MIN_LINE_POINTS, PoseEstimate, estimate_pose, fit_line
+from stratopt.manipulation.estimate import (
+    CONTACT_SIGMA,
+    MIN_LINE_POINTS,
+    PoseEstimate,
+    estimate_pose,
+    fit_line,
+)
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     Polygon,
@@ -76,6 +82,20 @@ GOAL_CANDIDATES = 41
 TIE_DIGITS = 9
 """Decimals to which two routes' scores are compared (a tie below rounding goes clockwise:
 the estimated pose carries rounding-level residues of the in-hand motions)."""
+MIN_LINE_BASELINE = 0.004
+"""A face's line is fitted only from contacts at least this far apart along it (model units);
+closer contacts (two touches of one point) leave the normal undetermined: the planner senses
+again."""
+NORMAL_SIGMA_LIMIT = float(np.radians(1.0))
+"""Step 4: the largest standard deviation of a scanned face's normal angle a relocation may rely
+on (the next motion's direction is turned from it); above it the finger senses more points."""
+MAX_EXTRA_POINTS = 6
+"""Extra scan points per face that step 4 may add to bring the normal's uncertainty down."""
+MARGIN_SIGMAS = 3.0
+"""Standard deviations of the estimated force-closure margin kept before a grasp counts as held."""
+REANCHOR_TOLERANCE = 1e-9
+"""The estimated frame is turned onto the fitted faces when they disagree with the prior's
+normals by more than this angle (rad)."""
 MIN_MOTION = 1e-12
 """A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
@@ -138,6 +158,12 @@ class FaceEstimate:
     offset: float
     points: int
     residual: float
+    baseline: float = 0.0
+    """Spread of the points along the line (at least :data:`MIN_LINE_BASELINE`)."""
+    normal_sigma: float = 0.0
+    """Standard deviation of the normal's angle (rad): ``sigma_p / sqrt(sum_i (s_i - s_bar)^2)``
+    with ``s_i`` the points' coordinates along the line and ``sigma_p`` the sensor's noise (at
+    least :data:`~stratopt.manipulation.estimate.CONTACT_SIGMA`)."""
 
 
 # ---------------------------------------------------------------------- hooks
@@ -201,9 +227,31 @@ class RegraspSteps(RelocationSteps):
         self._run([Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label)])
 
     def _grasp_label(self) -> str:
-        if self._estimated_margin() > 0:
+        """``held`` when the estimated margin exceeds its uncertainty (:meth:`_margin_doubt`),
+        else the object rests on the palm (the plan's check verifies a ``held`` label)."""
+        if self._estimated_margin() > self._margin_doubt():
             return "held: grasp in force closure"
         return "contact: object rests on the palm"
+
+    def _margin_doubt(self) -> float:
+        """:data:`MARGIN_SIGMAS` standard deviations of the estimated force-closure margin of the
+        fingers in contact: the fitted normals' angle deviations (a face not fitted: the
+        estimate's orientation, as uncertain as the least certain fit) and the sensed points'
+        noise over the fingers' smallest distance."""
+        held = sorted(self.faces)
+        if len(held) < 2:
+            return 0.0
+        fitted = [e.normal_sigma for e in self.face_est.values()]
+        worst = max(fitted, default=0.0)
+        var = sum(
+            (self.face_est[self.faces[f]].normal_sigma if self.faces[f] in self.face_est else worst)
+            ** 2
+            for f in held
+        )
+        qs = [self._q(f) for f in held]
+        d = min(np.linalg.norm(a - b) for i, a in enumerate(qs) for b in qs[i + 1 :])
+        var += (max(self.drv.sensor.noise, 0.0) / max(float(d), self._gap)) ** 2
+        return MARGIN_SIGMAS * float(np.sqrt(var))
 
     def _estimated_normal(self, face: str) -> np.ndarray:
         est = self.face_est.get(face)
@@ -291,12 +339,59 @@ class RegraspSteps(RelocationSteps):
         """The object-frame points of the contacts sensed on ``face``."""
         return [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
 
-    def _fit(self, face: str) -> None:
+    def _fit(self, face: str) -> np.ndarray | None:
+        """Fit face ``face``'s line to its sensed contacts (total least squares) when they span
+        at least :data:`MIN_LINE_BASELINE` (else the face keeps its previous estimate), then turn
+        the estimated object frame onto the fitted faces (:meth:`_reanchor`); returns that
+        rotation of object-frame points, or None."""
         pts = np.array(self._face_contacts(face))
         if len(pts) < MIN_LINE_POINTS:
-            return
-        n, off, res = fit_line(pts, self.belief.normal(face))
-        self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res)
+            return None
+        n, off, res = fit_line(pts, self._estimated_normal(face))
+        s = pts @ _turn(n)
+        baseline = float(s.max() - s.min())
+        if baseline < MIN_LINE_BASELINE:
+            return None
+        sigma_p = max(self.drv.sensor.noise, CONTACT_SIGMA)
+        sigma = sigma_p / float(np.sqrt(np.sum((s - s.mean()) ** 2)))
+        self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res, baseline, sigma)
+        return self._reanchor()
+
+    def _reanchor(self) -> np.ndarray | None:
+        """Turn the estimated object frame by ``eps``, the mean angle from the prior's normals to
+        the fitted ones (weights ``1 / sigma^2`` of the fits), so that the prior's faces line up
+        with the sensed ones: the estimated ``th_o`` gains ``eps`` and every object-frame datum
+        (contacts, fitted lines, corners) is turned by ``-eps`` (the palm-frame data stay).
+        Returns the rotation ``R(-eps)`` applied, or None when ``|eps|`` is below
+        :data:`REANCHOR_TOLERANCE`."""
+        num = 0.0 + 0.0j
+        for a, e in self.face_est.items():
+            p, n = self.belief.normal(a), np.array(e.normal)
+            phi = float(np.arctan2(p[0] * n[1] - p[1] * n[0], p @ n))
+            num += np.exp(1j * phi) / max(e.normal_sigma, CONTACT_SIGMA) ** 2
+        eps = float(np.angle(num)) if abs(num) > 0 else 0.0
+        if abs(eps) <= REANCHOR_TOLERANCE:
+            return None
+        Rm = rotation(-eps)
+        for c in self.contacts:
+            if c.palm_point is not None:  # this model's contacts (object frame)
+                c.point = (Rm @ np.array(c.point)).tolist()
+        for e in self.face_est.values():
+            e.normal = (Rm @ np.array(e.normal)).tolist()
+        for c in self.corners.values():
+            for key in ("estimate", "bisection"):
+                if key in c:
+                    c[key] = (Rm @ np.array(c[key])).tolist()
+        self.x[self.model.state_index("th_o")] += eps
+        self._decide(
+            4,
+            "reanchor",
+            f"the fitted faces {sorted(self.face_est)} are turned by {np.degrees(eps):.3f} deg "
+            f"from the prior's normals: the estimated object orientation th_o is corrected by "
+            f"that angle",
+            eps=eps,
+        )
+        return Rm
 
     def _corner_from_lines(self, name: str) -> np.ndarray | None:
         a, b = self.belief.corner_faces(name)
@@ -381,7 +476,13 @@ class RegraspSteps(RelocationSteps):
                 break
             placed += 1
             s_last = s
+        q_last, th0 = self._q(finger), self._th()
         self._fit(face)
+        self._sense_more(finger, face, -sigma, q_home, step)
+        turn = rotation(th0 - self._th())  # the estimated frame turned by the fits
+        q_home = turn @ q_home
+        s_home = float(t @ q_home)
+        s_last = float(t @ (turn @ q_last)) if placed else s_home
         cname = P.corner_name(face, towards)
         lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
         probes: list = []
@@ -453,6 +554,63 @@ class RegraspSteps(RelocationSteps):
             probes=probes,
             margin=self._estimated_margin(),
         )
+
+    def _th(self) -> float:
+        """The estimated object orientation."""
+        return float(self.x[self.model.state_index("th_o")])
+
+    def _sense_more(
+        self, finger: str, face: str, away: float, q_home: np.ndarray, step: int
+    ) -> int:
+        """Step 4 within a scan: while face ``face``'s fitted normal is missing or its standard
+        deviation exceeds :data:`NORMAL_SIGMA_LIMIT` (the relocation across its corner turns
+        from it), gait to further points on it every ``scan_spacing`` from the grasp point
+        ``q_home``, direction ``away`` (from the corner) first, then the other way, at most
+        :data:`MAX_EXTRA_POINTS`, within the believed face (``corner_margin`` from its ends).
+        Returns the points added."""
+        P, added = self.belief, 0
+        lo, hi = P.interval(face)
+        margin = self.geometry.corner_margin + self.opts.scan_spacing / 2
+        th0 = self._th()
+        steps = [(away, k) for k in range(1, MAX_EXTRA_POINTS + 1)]
+        steps += [(-away, k) for k in range(1, MAX_EXTRA_POINTS + 1)]
+        side_done: set[float] = set()
+        for direction, k in steps:
+            e = self.face_est.get(face)
+            if added >= MAX_EXTRA_POINTS or (
+                e is not None and e.normal_sigma <= NORMAL_SIGMA_LIMIT
+            ):
+                break
+            if direction in side_done:
+                continue
+            home = rotation(th0 - self._th()) @ q_home  # in the frame as turned by the fits
+            s = float(P.tangent(face) @ home) + direction * k * self.opts.scan_spacing
+            if not lo + margin <= s <= hi - margin:
+                side_done.add(direction)  # the face ends this way: the other way from home
+                continue
+            why = (
+                f"no line yet (contacts closer than the minimum baseline {MIN_LINE_BASELINE})"
+                if e is None
+                else f"normal uncertainty {np.degrees(e.normal_sigma):.3f} deg > "
+                f"{np.degrees(NORMAL_SIGMA_LIMIT):.3f} deg"
+            )
+            try:
+                outcome = self._gait_to(finger, face, s, f"scan {face}: sense more")
+            except MotionBlockedError as exc:
+                outcome = f"not moved ({exc})"
+            self._decide(
+                4,
+                "sense_more",
+                f"face {face}: {why}: finger {finger} senses again at s = {s:.4f} ({outcome})",
+                finger,
+                face=face,
+            )
+            if outcome != "contact":
+                side_done.add(direction)
+                continue
+            added += 1
+            self._fit(face)
+        return added
 
     def _return(self, finger: str, face: str, s_home: float) -> None:
         """The gait back to the grasp point ``s_home`` on ``face`` after a scan."""
@@ -1173,7 +1331,10 @@ class RegraspSteps(RelocationSteps):
                 break
             if outcome != "contact":
                 break
-        self._return(finger, face, s_home)
+        th0 = self._th()
+        self._fit(face)
+        self._sense_more(finger, face, into, q_home, 4)
+        self._return(finger, face, float(t @ (rotation(th0 - self._th()) @ q_home)))
         self._fit(face)
         for cname in self.belief.corners:  # from the lines where both faces are fitted
             if cname in self.corners or self._corner_from_lines(cname) is not None:
@@ -1246,7 +1407,8 @@ class RegraspSteps(RelocationSteps):
         (the object may be moved: by the carrier or in the hand)."""
         return (
             len(self.faces) == len(self.fingers)
-            and self._estimated_margin() >= self.opts.min_force_closure_margin
+            and self._estimated_margin() - self._margin_doubt()
+            >= self.opts.min_force_closure_margin
         )
 
     def _palm_planner(self) -> PalmPlanner:

@@ -31,6 +31,7 @@ from stratopt.manipulation.figures import strata_runs
 from stratopt.manipulation.regrasp import REGRASP_KIND
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
+from stratopt.relocation.record import run_record
 from stratopt.report.html import figure_section, write_html_report
 from stratopt.report.progress import (
     STEP_RESIMULATION,
@@ -110,6 +111,7 @@ def build_plan(run, res: RelocationResult, chk: PlanCheck, problem_rel: str, inf
         status=res.status,
         message=res.message,
         info={"check": check_info(chk), **res.to_dict(), **info},
+        model=run_record(run),
     )
 
 
