@@ -44,6 +44,12 @@ from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
 DIVERGENCE_FACTOR = 1e3
 """An iteration whose error exceeds this multiple of the initial error stops the iteration."""
+WANDERING_ITERATIONS = 4
+"""Iterations in a row whose error stays above the initial error that stop the iteration as
+diverged: LS converges locally, and an iteration that wanders away from the goal runs ever longer
+words (the car at order 6: 16 more iterations of about 2000 s of flows each, all discarded, before
+the limit). The committed plans' converged points recover after at most 3 such iterations
+(trailer_far's first point)."""
 MAX_SEGMENT_DURATION = 100.0
 """Longest generator flow (seconds at unit input) one LS step may run. The bundled plans' longest
 segment is 3.5 s; a word letter of 1e12 s (a waypoint at x = 1e12) or 8e4 s (the pseudo-inverse
@@ -224,6 +230,7 @@ class LafferriereSussmann:
         states = [x.copy()]
         status = "max_iterations"
         reason = ""
+        above = 0  # iterations in a row with an error above the initial one
         for it in range(max_iterations):
             check_stop()
             if errors[-1] <= tolerance:
@@ -264,6 +271,14 @@ class LafferriereSussmann:
                 progress(it + 1, errors[-1])
             if errors[-1] > DIVERGENCE_FACTOR * max(errors[0], tolerance):
                 status = "diverged"
+                break
+            above = above + 1 if errors[-1] > errors[0] else 0
+            if above >= WANDERING_ITERATIONS and errors[-1] > tolerance:
+                status = "diverged"
+                reason = (
+                    f"the error stayed above the initial {errors[0]:.3g} for {above} LS "
+                    f"iterations in a row; "
+                )
                 break
         else:
             if errors[-1] <= tolerance:
