@@ -120,23 +120,23 @@ class LineProblem:
         cands = [b for b in self.bounds if b.is_velocity == velocity]
         return min(cands, key=lambda b: b.path_bound) if cands else None
 
-    @property
+    @cached_property
     def velocity_bound(self) -> PathBound | None:
         """The velocity limit that gives ``V`` (None when no velocity limit acts)."""
         return self._tightest(True)
 
-    @property
+    @cached_property
     def acceleration_bound(self) -> PathBound | None:
         """The acceleration limit that gives ``A`` (None when none acts)."""
         return self._tightest(False)
 
-    @property
+    @cached_property
     def vmax(self) -> float:
         """``V = min_k vmax_k / c_k`` (inf when unbounded)."""
         b = self.velocity_bound
         return math.inf if b is None else b.path_bound
 
-    @property
+    @cached_property
     def amax(self) -> float:
         """``A = min_k amax_k / c_k`` (inf when unbounded)."""
         b = self.acceleration_bound

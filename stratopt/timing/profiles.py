@@ -38,6 +38,11 @@ SHAPE_REST = "rest"
 """Nothing moves (``u = 0`` or zero duration): the segment passes through in zero time, or dwells."""
 
 
+FEW_PIECES = 8
+"""Profiles with at most this many pieces have their peaks computed on floats (closed-form
+profiles have 1 to 3 pieces, TOPPRA's merged ones a handful)."""
+
+
 @dataclass(frozen=True)
 class PathProfile:
     """A piecewise-constant-acceleration time law ``sigma(t)`` on ``[0, duration]``.
@@ -105,6 +110,14 @@ class PathProfile:
         v0, a0 = float(self.speed0[0]), float(self.accel[0])
         return v0, v0 + a0 * (float(self.times[1]) - float(self.times[0]))
 
+    def _few_piece_speeds(self) -> tuple[list[float], list[float]]:
+        """``speeds_at_breakpoints`` as lists of floats (the same arithmetic per piece, without
+        NumPy's per-call cost: a closed-form profile has at most three pieces)."""
+        v0 = self.speed0.tolist()
+        a = self.accel.tolist()
+        t = self.times.tolist()
+        return v0, [v + ak * (t1 - t0) for v, ak, t0, t1 in zip(v0, a, t[:-1], t[1:], strict=True)]
+
     @property
     def peak_speed(self) -> float:
         if not self.pieces:
@@ -112,6 +125,9 @@ class PathProfile:
         if self.pieces == 1:
             v0, v1 = self._one_piece_speeds()
             return max(abs(v0), abs(v1))
+        if self.pieces <= FEW_PIECES:
+            start, end = self._few_piece_speeds()
+            return max(max(abs(v) for v in start), max(abs(v) for v in end))
         start, end = self.speeds_at_breakpoints
         return float(max(np.max(np.abs(start)), np.max(np.abs(end))))
 
@@ -119,6 +135,8 @@ class PathProfile:
     def peak_accel(self) -> float:
         if self.pieces == 1:
             return abs(float(self.accel[0]))
+        if 1 < self.pieces <= FEW_PIECES:
+            return max(abs(a) for a in self.accel.tolist())
         return float(np.max(np.abs(self.accel))) if self.pieces else 0.0
 
     @property
@@ -130,6 +148,13 @@ class PathProfile:
         if self.pieces == 1:
             v0, v1 = self._one_piece_speeds()
             return abs(v0) > 0.0 or abs(v1) > 1e-12 * scale
+        if self.pieces <= FEW_PIECES:
+            start, end = self._few_piece_speeds()
+            return (
+                abs(start[0]) > 0.0
+                or abs(end[-1]) > 1e-12 * scale
+                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True)) > 1e-12 * scale
+            )
         start, end = self.speeds_at_breakpoints
         inner = np.abs(start[1:] - end[:-1])
         return bool(
@@ -218,8 +243,12 @@ def minimum_time(length: float, vmax: float, amax: float) -> float:
     :func:`rest_to_rest_terms` with ``b = length / vmax``, ``a = length / amax``)."""
     if length <= 0:
         return 0.0
-    s, q = rest_to_rest_terms(length / vmax, length / amax)
-    return float(s + q)
+    # rest_to_rest_terms on floats (the same operations, without NumPy's per-call cost)
+    b, a = length / vmax, length / amax
+    if b * b < a:  # triangle: s* = q* = sqrt(a)
+        root = math.sqrt(a)
+        return root + root
+    return b + (a / b if b > 0 else 0.0)
 
 
 def profile_shape(length: float, vmax: float, amax: float) -> str:
