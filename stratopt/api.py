@@ -415,6 +415,10 @@ class PlanResult:
         """The number of segments."""
         return len(self.plan.segments)
 
+    def __bool__(self) -> bool:
+        """Always true, as before results had a length: test :attr:`success`, not the result."""
+        return True
+
     def __iter__(self):
         """The segments in time order."""
         return iter(self.plan.segments)
