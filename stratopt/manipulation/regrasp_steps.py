@@ -93,9 +93,9 @@ MAX_EXTRA_POINTS = 6
 """Extra scan points per face that step 4 may add to bring the normal's uncertainty down."""
 MARGIN_SIGMAS = 3.0
 """Standard deviations of the estimated force-closure margin kept before a grasp counts as held."""
-REANCHOR_TOLERANCE = 1e-9
+REANCHOR_SIGMAS = 3.0
 """The estimated frame is turned onto the fitted faces when they disagree with the prior's
-normals by more than this angle (rad)."""
+normals by more than this many standard deviations of the fits' mean angle."""
 MIN_MOTION = 1e-12
 """A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
@@ -362,15 +362,16 @@ class RegraspSteps(RelocationSteps):
         the fitted ones (weights ``1 / sigma^2`` of the fits), so that the prior's faces line up
         with the sensed ones: the estimated ``th_o`` gains ``eps`` and every object-frame datum
         (contacts, fitted lines, corners) is turned by ``-eps`` (the palm-frame data stay).
-        Returns the rotation ``R(-eps)`` applied, or None when ``|eps|`` is below
-        :data:`REANCHOR_TOLERANCE`."""
-        num = 0.0 + 0.0j
+        Returns the rotation ``R(-eps)`` applied, or None when ``|eps|`` is within
+        :data:`REANCHOR_SIGMAS` standard deviations ``(sum 1 / sigma^2)^(-1/2)`` of the fits."""
+        num, weight = 0.0 + 0.0j, 0.0
         for a, e in self.face_est.items():
             p, n = self.belief.normal(a), np.array(e.normal)
             phi = float(np.arctan2(p[0] * n[1] - p[1] * n[0], p @ n))
-            num += np.exp(1j * phi) / max(e.normal_sigma, CONTACT_SIGMA) ** 2
+            w = 1.0 / max(e.normal_sigma, CONTACT_SIGMA) ** 2
+            num, weight = num + w * np.exp(1j * phi), weight + w
         eps = float(np.angle(num)) if abs(num) > 0 else 0.0
-        if abs(eps) <= REANCHOR_TOLERANCE:
+        if weight == 0.0 or abs(eps) <= REANCHOR_SIGMAS / np.sqrt(weight):
             return None
         Rm = rotation(-eps)
         for c in self.contacts:
