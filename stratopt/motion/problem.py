@@ -263,7 +263,13 @@ def motion_problem(
     if boundary_states is None:
         from stratopt.simulate import HybridSimulator
 
-        boundary_states = HybridSimulator(system).run(x0, segments, check=False).boundary_states
+        # SciPy's DOP853 (the reference integrator): the warm start of the motion's NLP, whose
+        # IPOPT path amplifies rounding-level changes of these states
+        boundary_states = (
+            HybridSimulator(system, integrator="scipy")
+            .run(x0, segments, check=False)
+            .boundary_states
+        )
     ends = {ph.last: p for p, ph in enumerate(phases)}
     C = [system.strata[ph.stratum].contacts for ph in phases]
     rows: list[ContactRow] = []

@@ -211,7 +211,11 @@ def _warm_start(
     """``z`` from the plan (module docstring), each phase's duration ``scale`` times the plan's
     rest-to-rest minimum time (the inputs scaled to it, within their bounds)."""
     segs = problem.segments
-    sim = HybridSimulator(problem.system).run(problem.x0, segs, check=False, samples_per_segment=2)
+    # SciPy's DOP853 (the reference integrator): IPOPT's path from this start amplifies
+    # rounding-level changes of the states (the committed motions were solved from it)
+    sim = HybridSimulator(problem.system, integrator="scipy").run(
+        problem.x0, segs, check=False, samples_per_segment=2
+    )
     plan_ends = np.asarray(sim.times, dtype=float)
     X = np.empty((layout.I + 1, layout.n))
     U = np.zeros((layout.I + 1, layout.m))
