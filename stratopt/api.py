@@ -484,24 +484,32 @@ class PlanResult:
             raise StratoptError(f"state index {axis!r}: expected 0 .. {len(names) - 1}")
         return axis
 
-    def simulate(self, tolerance: float = RESIMULATION_AGREEMENT) -> SimulationCheck:
-        """Re-simulate the plan independently (SciPy DOP853, rtol 1e-12) with the hybrid checks.
+    def simulate(
+        self, tolerance: float = RESIMULATION_AGREEMENT, *, fresh: bool = False
+    ) -> SimulationCheck:
+        """Re-simulate the plan independently (DOP853, rtol 1e-12) with the hybrid checks.
 
         What ``stratopt simulate`` does: the segments are integrated from :attr:`x0` with the
         problem's dynamics (not the planner's compiled flows) and the states at the segment ends
-        compared with the plan's reached states.
+        compared with the plan's reached states. Every plan was re-simulated so when it was made
+        (:class:`~stratopt.simulate.HybridSimulator`, checks included): that simulation of these
+        segments is reused, one verification per plan; ``fresh=True`` integrates them again.
 
         Parameters
         ----------
         tolerance : float, optional
             Largest gap accepted by :attr:`SimulationCheck.ok` (default 1e-9).
+        fresh : bool, optional
+            Integrate again instead of reusing the plan's own re-simulation.
 
         Returns
         -------
         SimulationCheck
         """
         _positive("tolerance", tolerance)
-        sim = self._planner.simulator.run(self.plan.x0, self.plan.segments)
+        sim = self.outcome.simulation
+        if fresh or not _simulates(sim, self.plan):
+            sim = self._planner.simulator.run(self.plan.x0, self.plan.segments)
         gaps = [
             float(np.max(np.abs(sim.boundary_states[w.segment_end] - np.asarray(r))))
             for w, r in zip(self.plan.waypoints, self.plan.reached, strict=True)
@@ -735,6 +743,20 @@ def _timeline_samples(timeline) -> list[tuple[np.ndarray, np.ndarray]]:
         tau = np.linspace(0.0, seg.duration, PLOT_SAMPLES_PER_SEGMENT)
         out.append((timeline.times[i] + tau, timeline.simulation.flows[i](tau)))
     return out
+
+
+def _simulates(sim: HybridSimulation | None, plan) -> bool:
+    """``sim`` is a checked re-simulation (samples, dense output) of ``plan``'s segments from its
+    start: the one :func:`stratopt.pipeline.finish_solve` made of the plan it returned."""
+    if sim is None or len(sim.boundary_states) != len(plan.segments) + 1:
+        return False
+    if len(sim.flows) != len(plan.segments) or len(sim.samples) != len(plan.segments):
+        return False  # an end-states-only simulation
+    times = np.concatenate([[0.0], np.cumsum([s.duration for s in plan.segments])])
+    return bool(
+        np.array_equal(sim.boundary_states[0], np.asarray(plan.x0, dtype=float))
+        and np.allclose(sim.times, times, rtol=0.0, atol=1e-12 * max(1.0, float(times[-1])))
+    )
 
 
 def _positive(name: str, value: Any) -> None:
