@@ -592,7 +592,15 @@ class PlanResult:
         timings = {k: v for k, v in o.timings.items() if k in ("setup", "planning")}
         model = self._planner.model
         check_run_points(run, model.system, np.asarray(run.start, dtype=float))
-        outcome = finish_solve(run, model, o.path, list(o.elements), list(model.warnings), timings)
+        outcome = finish_solve(
+            run,
+            model,
+            o.path,
+            list(o.elements),
+            list(model.warnings),
+            timings,
+            previous=(list(o.plan.segments), o.simulation),
+        )
         outcome.allow_violations = o.allow_violations
         return PlanResult(outcome, self._planner, run, time.perf_counter() - t0)
 

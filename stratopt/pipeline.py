@@ -445,10 +445,13 @@ def finish_solve(
     output_dir: Path | None = None,
     *,
     progress: Callable[[str, int, int], None] | None = None,
+    previous: tuple[list[Segment], HybridSimulation] | None = None,
 ) -> SolveOutcome:
     """Everything after the LS path of :func:`solve_run`: time scaling, refinement, independent
     re-simulation, retiming and the :class:`Plan` (what ``PlanResult.refine`` reruns on the same
-    path with other options)."""
+    path with other options). ``previous``: segments and their independent re-simulation made
+    before (a plan of the same path); when they are the segments refined here, the refinement
+    reuses that simulation of the LS plan instead of integrating it again."""
     system = model.system
     bottom, generators = model.setup.bottom, model.setup.generators
     x0 = np.asarray(run.start, dtype=float)
@@ -474,7 +477,10 @@ def finish_solve(
     wants_motion = uses_motion(run)
     if run.refine.enabled and not (wants_motion and run.refine.objective == "time"):
         step_started(progress, STEP_REFINEMENT)
-        refinement = _refine(run, system, segments, x0, waypoints, timings, warnings)
+        ls_simulation = None
+        if previous is not None and list(previous[0]) == list(segments):
+            ls_simulation = previous[1]
+        refinement = _refine(run, system, segments, x0, waypoints, timings, warnings, ls_simulation)
         step_done(progress, STEP_REFINEMENT)
         if refinement.success:
             segments = refinement.segments
@@ -653,7 +659,9 @@ def lift_clearance(run, system: StratifiedSystem, objective: str) -> float | Non
     return float(run.gait.lift_height) if system.contacts else run.refine.lift_clearance
 
 
-def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) -> RefineResult:
+def _refine(
+    run, system, segments, x0, waypoints, timings, warnings: list[str], ls_simulation=None
+) -> RefineResult:
     """CasADi refinement of the LS plan on its own stratum sequence (warm start: the LS plan).
 
     The lift clearance is :func:`lift_clearance`'s; a default chosen there is reported in
@@ -692,6 +700,7 @@ def _refine(run, system, segments, x0, waypoints, timings, warnings: list[str]) 
         constraints,
         initial=opts.initial,
         seed=opts.seed,
+        ls_simulation=ls_simulation,
     )
     timings["refinement"] = time.perf_counter() - t0
     return result

@@ -31,3 +31,17 @@ def test_simulate_reuses_the_plans_resimulation_and_equals_a_fresh_one():
         check.simulation.boundary_states, again.simulation.boundary_states
     )
     assert check.ok and again.ok
+
+
+def test_refine_reusing_the_plans_simulation_equals_a_refined_solve():
+    """plan.refine() starts from the plan's own re-simulation of the LS plan (residual_before,
+    the node guesses); the refined plan is that of a solve with refinement on, bit for bit."""
+    goal = [0.1, 0.7, -0.2]
+    plan = stratopt.Planner("configs/unicycle.yaml").plan(goal)
+    refined = plan.refine(objective="effort")
+    direct = stratopt.Planner(
+        "configs/unicycle.yaml", refine={"enabled": True, "objective": "effort"}
+    ).plan(goal)
+    assert refined.success and direct.success
+    assert refined.segments == direct.segments
+    assert refined.outcome.refinement.residual_before == direct.outcome.refinement.residual_before

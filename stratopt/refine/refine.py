@@ -852,6 +852,7 @@ def refine_once(
     goals: Sequence[Sequence[float]] | None = None,
     path_constraints: Sequence[PathConstraint] = (),
     verify_system: StratifiedSystem | None = None,
+    ls_simulation: HybridSimulation | None = None,
 ) -> RefineResult:
     """Refine an LS plan so that it meets its described points exactly, same stratum sequence.
 
@@ -878,6 +879,13 @@ def refine_once(
     verify_system : StratifiedSystem, optional
         The system of the independent re-simulation (same states, inputs and strata as
         ``system``; default ``system``).
+    ls_simulation : HybridSimulation, optional
+        The independent re-simulation of ``plan_segments`` from ``x0`` on the verification
+        system, already made (the plan's own, :func:`stratopt.pipeline.finish_solve`): its
+        boundary states replace the LS plan's end-state integration (the same values bit for
+        bit: an end state is the dense output's sample at the segment's end), and when it is a
+        checked one (samples, flows) it is the kept LS plan's simulation of a failed refinement.
+        Ignored unless it has one boundary state per segment end and starts at ``x0``.
 
     Returns
     -------
@@ -917,7 +925,13 @@ def refine_once(
     original, original_ends = plan_segments, [int(w.segment_end) for w in waypoints]
     # the LS plan's end states (residual_before, coarse_mesh node guess); its samples and hybrid
     # checks only when it is kept (a failed refinement, fallback_simulation below)
-    ls_sim = simulator.run(x0, original, check=False, ends_only=True)
+    reuse = (
+        ls_simulation is not None
+        and len(ls_simulation.boundary_states) == len(original) + 1
+        and np.array_equal(ls_simulation.boundary_states[0], x0)
+    )
+    checked_ls = reuse and len(ls_simulation.flows) == len(original)
+    ls_sim = ls_simulation if reuse else simulator.run(x0, original, check=False, ends_only=True)
     verify_time = time.perf_counter() - t_v
     node_guess = None
     plan_states = ls_sim.boundary_states  # the LS plan's states at the boundaries of plan_segments
@@ -966,7 +980,12 @@ def refine_once(
         kept_time = 0.0
         if "simulation" not in kw:  # the kept LS plan: its checked, sampled re-simulation
             t_k = time.perf_counter()
-            kw["simulation"] = simulator.run(x0, original) if segs is original else None
+            if segs is not original:
+                kw["simulation"] = None
+            elif checked_ls:
+                kw["simulation"] = ls_simulation
+            else:
+                kw["simulation"] = simulator.run(x0, original)
             kept_time = time.perf_counter() - t_k
         return RefineResult(
             status=status,
