@@ -41,7 +41,9 @@ with the end-point error. ``peer effort / stratopt effort - 1`` compares the obj
 
 The machine (CPU, cores), the versions and the load average (before and after) are printed. On a
 machine shared with other work the wall times move with its load; medians over the goals are
-printed with the worst goal.
+printed with the worst goal, and the CPU times of this process (``time.process_time``) beside
+the wall times, with the ratio of the cycle's CPU time to IPOPT's own (``t_proc_total``): they
+move much less with the load.
 """
 
 from __future__ import annotations
@@ -231,6 +233,7 @@ def run_case(name: str, n_goals: int, peer_n: int) -> dict:
     rows = []
     for k, goal in enumerate(goals):
         row: dict[str, float | bool | int | str] = {"goal": k}
+        cpu = time.process_time()
         t = time.perf_counter()
         plan = planner.plan(goal)
         row["plan"] = time.perf_counter() - t
@@ -243,10 +246,13 @@ def run_case(name: str, n_goals: int, peer_n: int) -> dict:
         row["simulate"] = time.perf_counter() - t
         row["gap"] = check.gap
         row["sim_ok"] = check.ok
-        t = time.perf_counter()
+        cpu_plan = time.process_time() - cpu
+        t, c = time.perf_counter(), time.process_time()
         plain = plan.retime(mode="time_optimal", motion="segments")
         row["retime_plain"] = time.perf_counter() - t
+        cpu_plain = time.process_time() - c
         row["plain_timed_ok"] = plain.timing is not None and plain.timing.success
+        c = time.process_time()
         t = time.perf_counter()
         refined = plan.refine(objective="effort")
         row["refine"] = time.perf_counter() - t
@@ -265,14 +271,19 @@ def run_case(name: str, n_goals: int, peer_n: int) -> dict:
         row["retime"] = time.perf_counter() - t
         row["timed_ok"] = timed.timing is not None and timed.timing.success
         row["duration"] = timed.duration
+        row["cycle_cpu"] = cpu_plan + time.process_time() - c
+        row["ratio_cpu"] = row["cycle_cpu"] / row["ipopt_cpu"] if row["ipopt_cpu"] > 0 else np.nan
+        row["plain_cycle_cpu"] = cpu_plan + cpu_plain
         row["cycle"] = row["plan"] + row["simulate"] + row["refine"] + row["retime"]
         row["plain_cycle"] = row["plan"] + row["simulate"] + row["retime_plain"]
         row["ratio"] = row["cycle"] / row["ipopt"] if row["ipopt"] > 0 else float("nan")
         if peer is not None:
+            c = time.process_time()
             res = peer.solve(planner.start, np.asarray(goal, dtype=float), plan.planned_duration)
             t = time.perf_counter()
             sim = verifier.run(planner.start, res["segments"])
             row["peer_verify"] = time.perf_counter() - t
+            row["peer_cycle_cpu"] = time.process_time() - c
             row["peer_solve"] = res["solve"]
             row["peer_ipopt"] = res["ipopt"]
             err = float(np.linalg.norm(sim.final - np.asarray(goal, dtype=float)))
@@ -313,7 +324,9 @@ PHASES = [
     ("  of which re-simulations in refine", "verify"),
     ("retime (segments, rest to rest)", "retime"),
     ("**cycle** (plan+simulate+refine+retime)", "cycle"),
+    ("cycle, CPU time of this process", "cycle_cpu"),
     ("plain cycle (plan+simulate+retime of LS)", "plain_cycle"),
+    ("plain cycle, CPU time", "plain_cycle_cpu"),
 ]
 
 
@@ -342,6 +355,11 @@ def print_report(results: list[dict], load_before: str, load_after: str) -> None
         f"**{_median(r['rows'], 'ratio'):.2f}** ({_worst(r['rows'], 'ratio'):.2f})" for r in results
     ]
     print("| cycle / IPOPT's own time | " + " | ".join(cells) + " |")
+    cells = [
+        f"**{_median(r['rows'], 'ratio_cpu'):.2f}** ({_worst(r['rows'], 'ratio_cpu'):.2f})"
+        for r in results
+    ]
+    print("| cycle CPU / IPOPT's own CPU | " + " | ".join(cells) + " |")
     ratio_of_medians = [
         f"{_median(r['rows'], 'cycle') / _median(r['rows'], 'ipopt'):.2f}" for r in results
     ]
@@ -372,7 +390,9 @@ def print_report(results: list[dict], load_before: str, load_after: str) -> None
             ("  of which IPOPT's own (t_wall_total)", "peer_ipopt"),
             ("peer verification (same re-simulation)", "peer_verify"),
             ("**peer solve + verify**", "peer_cycle"),
+            ("peer solve + verify, CPU time", "peer_cycle_cpu"),
             ("stratopt effort cycle", "cycle"),
+            ("stratopt effort cycle, CPU time", "cycle_cpu"),
         ]:
             cells = [
                 f"{MS * _median(r['rows'], key):.1f} ({MS * _worst(r['rows'], key):.1f})"
@@ -383,6 +403,11 @@ def print_report(results: list[dict], load_before: str, load_after: str) -> None
             f"{_median(r['rows'], 'cycle') / _median(r['rows'], 'peer_cycle'):.2f}" for r in peers
         ]
         print("| stratopt cycle / peer (medians) | " + " | ".join(cells) + " |")
+        cells = [
+            f"{_median(r['rows'], 'cycle_cpu') / _median(r['rows'], 'peer_cycle_cpu'):.2f}"
+            for r in peers
+        ]
+        print("| stratopt cycle / peer, CPU (medians) | " + " | ".join(cells) + " |")
         cells = [
             f"{sum(1 for x in r['rows'] if x['peer_ok'] and x['peer_error'] <= 1e-6)}/"
             f"{len(r['rows'])}"
