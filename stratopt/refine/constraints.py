@@ -39,7 +39,8 @@ Every violating sample is counted per constraint; nothing is dropped.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+import weakref
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -387,35 +388,48 @@ def check_constraints(
     states = [*system.states]
     rows = [(n, (g,)) for n, _k, g in constraints.state_constraints(system)]
     rows += [(p.name, p.pieces) for p in constraints.path]
-    functions = [to_numpy([system.substituted(q) for q in pieces], states) for _n, pieces in rows]
-    cost_functions = [
-        to_numpy([system.substituted(c.expr)], [*states, *system.inputs]) for c in cost
-    ]
+    functions = [_numpy_function(system, pieces, states) for _n, pieces in rows]
+    cost_functions = [_numpy_function(system, (c.expr,), (*states, *system.inputs)) for c in cost]
     counts = {name: 0 for name, _ in rows}
     minimum = {name: math.inf for name, _ in rows}
     found: dict[str, list[Violation]] = {name: [] for name, _ in rows}
     costs = {c.name: 0.0 for c in cost}
-    total = 0
     starts = np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
+    # every segment's samples at once: the constraint functions evaluated in one call
+    taus, blocks = [], []
     for k, seg in enumerate(segments):
         if seg.duration > 0:
             tau = np.linspace(0.0, float(seg.duration), samples_per_segment)
         else:
             tau = np.zeros(1)
-        xs = simulation.states_at(k, tau)
-        total += tau.size
+        taus.append(tau)
+        blocks.append(simulation.states_at(k, tau))
+    sizes = np.array([t.size for t in taus], dtype=int)
+    total = int(sizes.sum())
+    owner = np.repeat(np.arange(len(segments)), sizes)
+    if total:
+        tau_all = np.concatenate(taus)
+        xs = np.vstack(blocks)
         columns = [xs[:, i] for i in range(system.n)]
         for (name, _), f in zip(rows, functions, strict=True):
             values = np.max(
-                np.array([np.broadcast_to(v, tau.shape) for v in f(*columns)], dtype=float), axis=0
+                np.array([np.broadcast_to(v, (total,)) for v in f(*columns)], dtype=float), axis=0
             )
-            minimum[name] = min(minimum[name], float(np.min(values)))
+            minimum[name] = float(np.min(values))
             bad = np.flatnonzero(values < -CHECK_TOLERANCE)
-            counts[name] += int(bad.size)
-            found[name] += [
-                Violation(name, k, float(starts[k] + tau[b]), float(values[b])) for b in bad
+            counts[name] = int(bad.size)
+            found[name] = [
+                Violation(
+                    name, int(owner[b]), float(starts[owner[b]] + tau_all[b]), float(values[b])
+                )
+                for b in bad
             ]
-        if seg.duration > 0:
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    for k, seg in enumerate(segments):
+        if seg.duration > 0 and cost:
+            tau = taus[k]
+            part = slice(int(offsets[k]), int(offsets[k + 1]))
+            columns = [xs[part, i] for i in range(system.n)]
             u = list(seg.inputs_at(tau).T)  # constant, or a ramp's values at tau
             for c, f in zip(cost, cost_functions, strict=True):
                 integrand = np.broadcast_to(np.asarray(f(*columns, *u)[0], dtype=float), tau.shape)
@@ -445,6 +459,21 @@ def check_constraints(
         enforced,
         constraints,
     )
+
+
+_FUNCTIONS: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, Callable]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Per system, the NumPy functions of the checked expressions (lambdified once, not per check)."""
+
+
+def _numpy_function(system: StratifiedSystem, exprs: Sequence, symbols: Sequence) -> Callable:
+    """:func:`to_numpy` of ``exprs`` (parameters substituted) in ``symbols``, memoised per system."""
+    key = (tuple(exprs), tuple(symbols))
+    per_system = _FUNCTIONS.setdefault(system, {})
+    if key not in per_system:
+        per_system[key] = to_numpy([system.substituted(e) for e in exprs], list(symbols))
+    return per_system[key]
 
 
 def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:

@@ -876,10 +876,7 @@ class ShootingNLP:
         ``states`` are the node states (KN+1 x n) of the warm start.
         """
         out = []
-        for row in self.structure.path_rows:
-            values = np.asarray(
-                self.piece_functions[row.constraint](states[row.node]), dtype=float
-            ).ravel()
+        for values in self._row_pieces(states):
             hot = np.zeros(values.size)
             hot[int(np.argmax(values))] = 1.0
             out.append(hot)
@@ -887,12 +884,23 @@ class ShootingNLP:
 
     def path_values(self, states: np.ndarray) -> np.ndarray:
         """``max_k q_k(X_node)`` per path row at the node ``states`` (the constraint's value)."""
-        return np.array(
-            [
-                float(np.max(np.asarray(self.piece_functions[r.constraint](states[r.node]))))
-                for r in self.structure.path_rows
-            ]
-        )
+        return np.array([float(np.max(values)) for values in self._row_pieces(states)])
+
+    def _row_pieces(self, states: np.ndarray) -> list[np.ndarray]:
+        """Per path row, the values of its constraint's pieces at its node's state: each
+        constraint's piece function evaluated once on the states of all its rows (``map``)."""
+        rows = self.structure.path_rows
+        out: list[np.ndarray] = [np.zeros(0)] * len(rows)
+        by_constraint: dict[int, list[int]] = {}
+        for r, row in enumerate(rows):
+            by_constraint.setdefault(row.constraint, []).append(r)
+        for c, members in by_constraint.items():
+            nodes = [rows[r].node for r in members]
+            f = self.piece_functions[c]
+            values = np.asarray(f.map(len(members))(np.asarray(states)[nodes].T), dtype=float)
+            for j, r in enumerate(members):
+                out[r] = values[:, j].ravel()
+        return out
 
     def dependent_goal_rows(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Mask of the goal rows linearly dependent on the earlier equality rows at ``z``.
