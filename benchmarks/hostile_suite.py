@@ -1299,9 +1299,15 @@ def output_cases() -> list[Case]:
             )
         )
     # the default outputs (results/<name>) in a folder whose results is a user's file or link
-    for label, setup in (
-        ("a file", lambda d: (d / "results").write_text("mine\n", encoding="utf-8")),
-        ("a symlink to the sentinel", _replace_with_symlink("results", "{d}/sentinel")),
+    # (a symlinked results folder is a user's choice: results/hostile is made in its target,
+    # nothing else there changes)
+    for label, setup, writes in (
+        ("a file", lambda d: (d / "results").write_text("mine\n", encoding="utf-8"), ()),
+        (
+            "a symlink to the sentinel",
+            _replace_with_symlink("results", "{d}/sentinel"),
+            ("sentinel/hostile",),
+        ),
     ):
         out.append(
             Case(
@@ -1309,7 +1315,7 @@ def output_cases() -> list[Case]:
                 "output",
                 ["solve", "run.yaml", "--outputs", "plan", "-q"],
                 setup=setup,
-                writes=(),
+                writes=writes,
             )
         )
     return out
@@ -1416,6 +1422,11 @@ def cache_cases() -> list[Case]:
     )
     for label, setup in forgeries:
         for argv, writes in commands:
+            keep: tuple[str, ...] = ()
+            if label == "root -> the sentinel" and "cache" in writes:
+                # the user pointed the cache at their folder: stratopt may add its entries
+                # there, never change the folder's own files
+                writes, keep = (*writes, "sentinel"), tuple(SENTINEL)
             out.append(
                 Case(
                     f"cache/{label} [{' '.join(argv[:2])}]",
@@ -1423,6 +1434,7 @@ def cache_cases() -> list[Case]:
                     list(argv),
                     setup=setup,
                     writes=tuple(writes),
+                    keep=keep,
                     own_cache=True,
                 )
             )
@@ -2250,6 +2262,7 @@ def run_suite(
         PYTHONDONTWRITEBYTECODE="1",
         MPLBACKEND="Agg",
         TMPDIR=str(root / "tmp"),
+        XDG_CACHE_HOME=str(root / "xdg-cache"),  # a blank STRATOPT_CACHE_DIR: the default
         COLUMNS="200",
     )
     (root / "tmp").mkdir()

@@ -16,8 +16,8 @@ operator's setting, not the config's: a config file cannot raise its own budget.
 (precision floors, the planner's own order) are constants.
 
 Limits stated elsewhere, next to the code they protect: input files (``stratopt.inputs``:
-``MAX_YAML_BYTES``, ``MAX_JSON_BYTES``, ``MAX_PATH_LENGTH``), YAML structure
-(``stratopt.config.yaml_positions``: ``MAX_NODES``, ``MAX_DEPTH``), expressions
+``MAX_YAML_BYTES``, ``MAX_JSON_BYTES``, ``MAX_PATH_LENGTH``), YAML nesting
+(``stratopt.config.yaml_positions.MAX_DEPTH``), expressions
 (``stratopt.expr``), brackets (``stratopt.systems.fields``: ``MAX_BRACKET_NODES``,
 ``MAX_BRACKET_WORK``), the planner's order (``stratopt.config.schema.MAX_ORDER``), plan files
 (``stratopt.plan``), re-simulation steps (``stratopt.simulate``) and sweeps
@@ -36,6 +36,7 @@ from stratopt.errors import StratoptError
 
 __all__ = [
     "LIMITS",
+    "MAX_BRACKET_DERIVATIVES",
     "MAX_COARSE_MESH",
     "MAX_COMPARE_GOALS",
     "MAX_CORNER_PROBES",
@@ -46,6 +47,7 @@ __all__ = [
     "MAX_ITERATIONS",
     "MAX_NLP_ITERATIONS",
     "MAX_PALM_ORDER",
+    "MAX_PARAMETERS",
     "MAX_REFERENCE_INTERVALS",
     "MAX_REFERENCE_STARTS",
     "MAX_RELOCATION_LOOPS",
@@ -56,6 +58,7 @@ __all__ = [
     "MAX_STRATA",
     "MAX_TERRAIN_VERTICES",
     "MAX_WAYPOINTS",
+    "MAX_YAML_NODES",
     "MIN_TOLERANCE",
     "BudgetError",
     "Limit",
@@ -278,6 +281,25 @@ MAX_INPUTS = Limit(
     "committed problems declare at most 6 inputs; check of 16 states x 6 inputs: 9.7 s, "
     "124 MB (16 x 8: 14.3 s; 60 x 60 ran past 90 s)",
 )
+MAX_BRACKET_DERIVATIVES = Limit(
+    "MAX_BRACKET_DERIVATIVES",
+    40_000,
+    "symbolic derivatives of the bracket fields of one stratum: brackets of the P. Hall basis "
+    "up to the order used (the nilpotency test of check and solve goes one order higher) "
+    "times states^2 (each bracket differentiates two fields of n components by n states); "
+    "the combined bound on model size and order that MAX_STATES and MAX_INPUTS leave open",
+    "committed configs need at most 6885 (tetrapod, 9 states, 85 brackets); check of tetrapod "
+    "(-k 3: 400 brackets x 81 = 32,400): 5.0 s; check of 16 states x 6 inputs (102,400): "
+    "5 to 10 s on a loaded machine (26 s profiled); 60 x 60 ran past 90 s",
+)
+MAX_PARAMETERS = Limit(
+    "MAX_PARAMETERS",
+    256,
+    "named parameters of a problem or of a run's overrides: every expression of the model is "
+    "parsed and substituted against all of them",
+    "committed problems declare at most 9 (stair_ramp); check of 5000 parameters took "
+    "123 s to refuse an unknown name",
+)
 MAX_WAYPOINTS = Limit(
     "MAX_WAYPOINTS",
     1024,
@@ -310,6 +332,15 @@ MAX_COMPARE_GOALS = Limit(
     "goals of stratopt compare (compare.goals, --goals), as many as a sweep's cases "
     "(stratopt.sweep.spec.MAX_SWEEP_CASES)",
     "committed comparisons use 50 (about 6 s a goal: use --max-time); --goals 1e9 used 3.3 GB",
+)
+
+MAX_YAML_NODES = Limit(
+    "MAX_YAML_NODES",
+    20_000,
+    "nodes (scalars, lists, mappings, aliases expanded) of one YAML document: the reader "
+    "builds and converts a Python object per node",
+    "the largest committed file has 335 nodes (problems/tetrapod.yaml); 20,000 waypoints "
+    "(80,000 nodes, 0.5 MB) took 14.6 s to be refused on a loaded machine",
 )
 
 LIMITS: dict[str, Limit] = {

@@ -163,9 +163,10 @@ class CacheWarning(UserWarning):
 
 
 def cache_dir() -> Path:
-    """The cache directory: ``$STRATOPT_CACHE_DIR``, else the platform's user cache dir."""
+    """The cache directory: ``$STRATOPT_CACHE_DIR``, else the platform's user cache dir (a blank
+    value, like an empty one, is unset: a tab made a folder named by it in the current one)."""
     env = os.environ.get(CACHE_DIR_ENV)
-    if env:
+    if env and env.strip():
         return Path(env).expanduser()
     if sys.platform == "win32":
         base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")

@@ -1233,7 +1233,7 @@ def _check_fields_at_start(plan_file: Path, plan, system, where: str) -> None:
 
     stratum = system.stratum_system(plan.segments[0].stratum)
     try:
-        stratum.evaluate_fields(np.asarray(plan.x0, dtype=float), 1, range(len(system.input_names)))
+        stratum.evaluate_fields(np.asarray(plan.x0, dtype=float), 1, range(stratum.m))
     except ModelError as exc:
         raise ModelError(f"{plan_file}: {where}: {exc}") from None
 

@@ -82,6 +82,9 @@ MIN_PREFIX = 2
 IMAGINARY_TOLERANCE = 1e-12
 #: Largest magnitude of a number in a (non-constant) expression: fields and their brackets
 #: multiply such numbers, and the rank tests square them (1e308 overflows).
+SHOWN_NAMES = 40
+"""Allowed names listed in an unknown-name message (a model of 5000 parameters printed them
+all)."""
 MAX_NUMBER_MAGNITUDE = 1e100
 #: Largest number of bits of an exact integer built by ``**`` of two numbers.
 MAX_INTEGER_BITS = 4096
@@ -278,7 +281,9 @@ class _Builder:
         suggestion = _suggest(ident, allowed)
         if suggestion is not None:
             message += f" (did you mean {suggestion!r}?)"
-        shown = ", ".join(allowed) if allowed else "(none)"
+        shown = ", ".join(allowed[:SHOWN_NAMES]) if allowed else "(none)"
+        if len(allowed) > SHOWN_NAMES:
+            shown += f", ... ({len(allowed) - SHOWN_NAMES} more)"
         return f"{message}; allowed names: {shown}"
 
     def unary(self, node: ast.UnaryOp, depth: int) -> sympy.Expr:

@@ -176,9 +176,19 @@ CASES = [
         ["MAX_STATES", "MAX_INPUTS"],
     ),
     (
-        "check_4096_strata",
+        "check_4096_strata",  # about 12 YAML nodes a stratum: the reader's node budget first
         lambda t: ["check", _many_strata(t, 12)],
+        ["MAX_YAML_NODES"],
+    ),
+    (
+        "check_64_strata",
+        lambda t: ["check", _many_strata(t, 6)],
         ["MAX_STRATA"],
+    ),
+    (
+        "check_16_states_6_inputs_order_3",  # the combined budget of brackets x states^2
+        lambda t: ["check", _big_model(t, 16, 6)],
+        ["MAX_BRACKET_DERIVATIVES"],
     ),
     (
         "waypoints_2000",

@@ -55,9 +55,30 @@ def test_a_recorded_model_singular_on_the_plan_is_bad_input(tmp_path, rate, comm
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr and "internal error" not in done.stderr
     assert str(plan) in done.stderr
-    assert "segment 0 (stratum S0)" in done.stderr
     assert "x = 0, y = 0, th = 0" in done.stderr  # the point, as a problem file's check names it
     assert not out.exists()
+
+
+def test_dynamics_singular_along_a_segment_name_the_segment_and_the_point(tmp_path):
+    """Finite at the start, singular where the segment goes (``log(x)`` once x < 0): the
+    re-simulation names the segment, its stratum and the state (ModelError, exit 2)."""
+    from stratopt.errors import ModelError
+    from stratopt.pipeline import load_system
+    from stratopt.plan import Segment
+    from stratopt.simulate import HybridSimulator
+
+    problem = tmp_path / "p.yaml"
+    problem.write_text(
+        "name: crossing\nstates: [x, y]\ninputs: [v, w]\ndynamics: {x: v, y: w*log(x)}\n",
+        encoding="utf-8",
+    )
+    system, _ = load_system(problem)
+    segments = [Segment("S0", 0.5, (-1.0, 0.0)), Segment("S0", 2.0, (-1.0, 1.0))]
+    with pytest.raises(ModelError) as raised:
+        HybridSimulator(system).run([1.0, 0.0], segments)
+    message = str(raised.value)
+    assert "segment 1 (stratum S0)" in message
+    assert "the dynamics cannot be evaluated at x = " in message
 
 
 def test_the_same_dynamics_in_a_problem_file_name_the_point(tmp_path):

@@ -86,7 +86,9 @@ class WorldModel(StrictModel):
     as the problem, each replacing the prior's; only the touch sensor and the plan's checks read
     it."""
 
-    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    parameters: Annotated[
+        dict[Identifier, ScalarValue], within(budget.MAX_PARAMETERS, "parameters")
+    ] = Field(default_factory=dict)
     """Parameter values of the world (the others are the prior's)."""
     manipulation: dict[StrictStr, Any] = Field(default_factory=dict)
     """Geometry keys of the `manipulation:` section replaced in the world: `terrain`, `surfaces`, `obstacles` (model A) or `vertices` (model B)."""
@@ -189,7 +191,9 @@ class SurfacesProblemModel(StrictModel):
     """Name of the problem (default: the file name)."""
     description: StrictStr = ""
     """One-line description shown in reports."""
-    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    parameters: Annotated[
+        dict[Identifier, ScalarValue], within(budget.MAX_PARAMETERS, "parameters")
+    ] = Field(default_factory=dict)
     """Named constants (numbers or expressions of earlier parameters)."""
     states: Annotated[list[Identifier], within(budget.MAX_STATES, "states")] = Field(min_length=1)
     """State names, in the order of every state vector."""
@@ -250,7 +254,9 @@ class RegraspProblemModel(StrictModel):
     """Name of the problem (default: the file name)."""
     description: StrictStr = ""
     """One-line description shown in reports."""
-    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    parameters: Annotated[
+        dict[Identifier, ScalarValue], within(budget.MAX_PARAMETERS, "parameters")
+    ] = Field(default_factory=dict)
     """Half sides, friction coefficient, clearance over the object, corner margin, finger gap, reach."""
     limits: dict[str, Any] = Field(default_factory=dict)
     """Actuator limits for timing (see limits: above)."""

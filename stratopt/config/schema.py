@@ -337,7 +337,9 @@ class ProblemModel(StrictModel):
     """Name of the problem (letters, digits, _ and -)."""
     description: StrictStr | None = None
     """One-line description shown by check and in reports."""
-    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    parameters: Annotated[
+        dict[Identifier, ScalarValue], within(budget.MAX_PARAMETERS, "parameters")
+    ] = Field(default_factory=dict)
     """Named constants (numbers or expressions of earlier parameters); a run config can override them."""
     states: Annotated[list[Identifier], within(budget.MAX_STATES, "states")] = Field(min_length=1)
     """State names, in the order of every state vector."""
@@ -716,7 +718,9 @@ class RunModel(StrictModel):
     """One-line description shown in the report."""
     problem: StrictStr
     """The problem file, a path relative to this config file."""
-    parameters: dict[Identifier, ScalarValue] = Field(default_factory=dict)
+    parameters: Annotated[
+        dict[Identifier, ScalarValue], within(budget.MAX_PARAMETERS, "parameters")
+    ] = Field(default_factory=dict)
     """Overrides of the problem's parameters (parameters defined from them are re-evaluated)."""
     start: Any = Field(...)
     """The start state: a mapping of every state to a number, or a list in state order."""

@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from stratopt import budget
 from stratopt.config.errors import ConfigError, ErrorDetail
 from stratopt.expr import SourceLocation
 from stratopt.inputs import MAX_YAML_BYTES, InputFileError, read_input_text
@@ -32,8 +33,11 @@ __all__ = [
     "load_yaml",
 ]
 
-#: Largest number of nodes built from one document (guards against alias bombs).
-MAX_NODES = 200_000
+MAX_NODES = budget.MAX_YAML_NODES
+"""Largest number of nodes built from one document (:data:`stratopt.budget.MAX_YAML_NODES`):
+counted on the parser's events before the node tree is composed, and again while converting
+(aliases expand there: the guard against alias bombs)."""
+_NODE_EVENTS = (yaml.ScalarEvent, yaml.AliasEvent, yaml.CollectionStartEvent)
 MAX_DEPTH = 64
 """Deepest nesting of mappings and sequences (the bundled files nest at most 5 deep)."""
 _QUOTED_STYLES = frozenset({"'", '"'})
@@ -219,8 +223,10 @@ class _Converter:
 
     def convert(self, node: yaml.Node, path: PathKey) -> Any:
         self.count += 1
-        if self.count > MAX_NODES:
-            raise self.fail(node.start_mark, path, f"document has more than {MAX_NODES} nodes")
+        if MAX_NODES.exceeded(self.count):
+            raise self.fail(
+                node.start_mark, path, f"document has more nodes than {MAX_NODES.describe()}"
+            )
         if len(path) > MAX_DEPTH:
             raise self.fail(node.start_mark, path, f"document is nested more than {MAX_DEPTH} deep")
         if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
@@ -336,6 +342,30 @@ class _SyntaxError(Exception):
     """The fast loader found invalid YAML (it is parsed again for the message)."""
 
 
+def _count_nodes(text: str, file: str, loader_class: type[yaml.SafeLoader]) -> None:
+    """Refuse a document of more than :data:`MAX_NODES` nodes before its tree is built.
+
+    Composing is the expensive step (about 7 us a node with libyaml, 250,000 nodes in a 1 MiB
+    file took 3.5 s; the events alone 0.5 s), so the parser's events are counted first (a
+    scalar, an alias or the start of a collection is one node) and the scan stops at the limit.
+    Invalid YAML is left to the composer, which reports it with its position.
+    """
+    scanner = loader_class(text)
+    count = 0
+    try:
+        while scanner.check_event():
+            if isinstance(scanner.get_event(), _NODE_EVENTS):
+                count += 1
+                if MAX_NODES.exceeded(count):
+                    raise ConfigError(
+                        f"document has more nodes than {MAX_NODES.describe()}", file=file
+                    )
+    except (yaml.YAMLError, RecursionError):
+        return
+    finally:
+        scanner.dispose()
+
+
 def _compose(
     text: str, file: str, loader_class: type[yaml.SafeLoader]
 ) -> tuple[Any, dict[PathKey, NodeInfo]]:
@@ -361,6 +391,7 @@ def _compose(
         reason = getattr(exc, "reason", None) or str(exc).splitlines()[0]
         raise ConfigError(f"invalid YAML: {reason}", file=file, line=line) from None
     try:
+        _count_nodes(text, file, loader_class)
         try:
             root = loader.get_single_node()
         except RecursionError:

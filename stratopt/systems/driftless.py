@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from stratopt import budget
 from stratopt.cache import note_build
 from stratopt.errors import LimitError, ModelError, NotControllableError
 from stratopt.lie import FormalODE, HallBasis
@@ -39,6 +40,28 @@ MAX_FIELD_MAGNITUDE = 1e150
 """Largest component of a field value the rank tests accept: the singular value decomposition
 squares its entries, so larger ones overflow (``1e308*w``); such values, and non-finite ones (a
 division by a state that is 0 there), are refused with the fields and the point named."""
+
+
+def hall_brackets(m: int, order: int) -> int:
+    """Number of brackets (elements of degree 2 to ``order``) of the P. Hall basis on ``m``
+    generators: Witt's formula ``(1/k) sum_{d | k} mu(d) m^(k/d)`` summed over the degrees,
+    computed without building the basis."""
+
+    def mobius(d: int) -> int:
+        result, q, f = 1, d, 2
+        while f * f <= q:
+            if q % f == 0:
+                q //= f
+                if q % f == 0:
+                    return 0
+                result = -result
+            f += 1
+        return -result if q > 1 else result
+
+    total = 0
+    for k in range(2, order + 1):
+        total += sum(mobius(d) * m ** (k // d) for d in range(1, k + 1) if k % d == 0) // k
+    return total
 
 
 @dataclass(frozen=True)
@@ -176,6 +199,7 @@ class DriftlessSystem:
         fields computed for one order serve every lower order.
         """
         if order not in self._bases:
+            self.check_bracket_budget(order)
             note_build("hall_basis")
             self._bases[order] = HallBasis(self.m, order)
         return self._bases[order]
@@ -187,6 +211,32 @@ class DriftlessSystem:
             note_build("formal_ode")
             self._odes[key] = FormalODE(self.hall_basis(order), kind)
         return self._odes[key]
+
+    def check_bracket_budget(self, order: int) -> None:
+        """Refuse, before the basis is built, a bracket computation beyond
+        :data:`stratopt.budget.MAX_BRACKET_DERIVATIVES`.
+
+        Each bracket ``[F_l, F_r] = DF_r F_l - DF_l F_r`` of the basis differentiates two fields
+        of ``n`` components by ``n`` states; the work is counted as ``b n^2`` with ``b`` the
+        brackets (elements of degree >= 2) of the P. Hall basis up to ``order`` on ``m``
+        inputs, ``b = sum_{k=2}^{order} (1/k) sum_{d | k} mu(d) m^(k/d)`` (Witt's formula,
+        :func:`hall_brackets`), so neither the basis nor a bracket is built first.
+
+        Raises
+        ------
+        LimitError
+            Naming the model, the order, the counts and the budget (exit 2).
+        """
+        brackets = hall_brackets(self.m, order)
+        work = brackets * self.n * self.n
+        limit = budget.MAX_BRACKET_DERIVATIVES
+        if limit.exceeded(work):
+            raise LimitError(
+                f"{self.name}: the P. Hall basis up to order {order} on {self.m} inputs has "
+                f"{brackets} brackets, each differentiating fields of {self.n} components by "
+                f"{self.n} states: {work} derivatives (brackets x states^2) is above "
+                f"{limit.describe()}; use a lower order or a smaller model"
+            )
 
     def bracket_fields(self, order: int) -> list[sp.Matrix]:
         """Real vector fields of every P. Hall element up to degree ``order``.
