@@ -3,10 +3,11 @@ differs from the prior and with touch noise.
 
 * ``prior``: the case as generated (the world is the prior; model B cases keep their
   ``belief:``, the planner's prior of a true object scaled by 0.97 to 1.03);
-* ``world``: model A: every terrain vertex from the first riser's top on moved by
-  ``dz`` uniform in :data:`STAIR_RISE` (clipped so the first rise stays within the generator's
-  rise range: the case stays feasible by construction) and every vertex from the first riser on
-  by ``dx`` uniform in :data:`STAIR_SHIFT`; model B: the prior object is the case's belief, the
+* ``world``: model A: every terrain vertex past the first rise or drop (a riser or a ramp) moved
+  by ``dz`` uniform in :data:`STAIR_RISE` (clipped so that the rise stays within the generator's
+  rise range: the case stays feasible by construction; a ramp also lengthened by ``dz / slope``,
+  so that its slope is kept) and every vertex from the first rise on by ``dx`` uniform in
+  :data:`STAIR_SHIFT`; model B: the prior object is the case's belief, the
   world the true object displaced by ``object_offset`` (rotation uniform in
   :data:`OBJECT_TURN`, a shift of length uniform in :data:`OBJECT_SHIFT` in a uniform
   direction);
@@ -71,15 +72,17 @@ def apply_mode(case: Case, mode: str, seed: int, index: int) -> Case:
         }
     else:
         profile = [list(map(float, v)) for v in man["terrain"]["profile"]]
-        k = next((i for i in range(len(profile) - 1) if profile[i + 1][0] == profile[i][0]), 1)
+        k = next((i for i in range(len(profile) - 1) if profile[i + 1][1] != profile[i][1]), 1)
         rise = profile[k + 1][1] - profile[k][1] if k + 1 < len(profile) else 0.0
+        length = profile[k + 1][0] - profile[k][0] if k + 1 < len(profile) else 0.0
         dz = float(rng.uniform(*STAIR_RISE))
         if rise:
             lo, hi = RISE_RANGE if rise > 0 else (-RISE_RANGE[1], -RISE_RANGE[0])
             dz = float(np.clip(rise + dz, lo, hi) - rise)
         dx = float(rng.uniform(*STAIR_SHIFT))
+        ramp = dz * length / rise if rise and length else 0.0  # a ramp keeps its slope
         moved = [
-            [x + (dx if i >= k else 0.0), z + (dz if i > k else 0.0)]
+            [x + (dx if i >= k else 0.0) + (ramp if i > k else 0.0), z + (dz if i > k else 0.0)]
             for i, (x, z) in enumerate(profile)
         ]
         world = {"manipulation": {"terrain": {**man["terrain"], "profile": moved}}}

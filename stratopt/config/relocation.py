@@ -336,6 +336,14 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
         except ModelError as exc:
             raise doc.error(tp, str(exc)) from None
         surfaces, obstacles = list(derived[0]), list(derived[1])
+        numeric = {sp_[k]: v for k, v in params.items()}
+        profile = tuple(
+            (float(sp.sympify(x).subs(numeric)), float(sp.sympify(z).subs(numeric)))
+            for x, z in vertices
+        )
+    else:
+        profile = None
+    derived_count = len(obstacles)
     for name, sd in man.surfaces.items():
         spth = (*mp, "surfaces", name)
         level = _expr(doc, sd.level, (*spth, "level"), tip_syms)
@@ -383,6 +391,9 @@ def _surfaces_problem(doc: PositionedDocument, path: Path) -> ManipulationModel:
         min_contacts=man.min_contacts,
         source=str(path),
         description=spec.description,
+        profile=profile if not man.surfaces else None,
+        profile_labels=tuple(man.terrain.labels) if man.terrain is not None else (),
+        declared_obstacles=tuple(obstacles[derived_count:]),
     )
 
 

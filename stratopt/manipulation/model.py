@@ -14,7 +14,7 @@ levels (:func:`~stratopt.manipulation.contract.domain_aware_level`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from itertools import combinations, product
 
@@ -184,7 +184,30 @@ class ManipulationModel(RelocationModel):
     min_contacts: int = 1
     source: str | None = None
     description: str = ""
+    profile: tuple[tuple[float, float], ...] | None = None
+    """The terrain profile's vertices (numbers) when the surfaces come from ``terrain:`` alone:
+    the planner's belief moves them (:meth:`with_profile`)."""
+    profile_labels: tuple[str, ...] = ()
+    declared_obstacles: tuple[Obstacle, ...] = ()
+    """The obstacles declared besides the profile's (kept by :meth:`with_profile`)."""
     _strata_cache: dict = field(default_factory=dict, repr=False)
+
+    def with_profile(self, vertices) -> ManipulationModel:
+        """The model with its terrain profile's vertices replaced (:func:`terrain_from_profile`;
+        the fingers, limits and dynamics kept): the planner's belief of a terrain."""
+        if self.profile is None:
+            raise ModelError(f"{self.source or self.name}: the surfaces are not a terrain profile")
+        verts = tuple((float(x), float(z)) for x, z in vertices)
+        surfaces, obstacles = terrain_from_profile(
+            [(sp.Float(x), sp.Float(z)) for x, z in verts], self.parameters, self.profile_labels
+        )
+        return replace(
+            self,
+            surfaces=surfaces,
+            obstacles=tuple(obstacles) + tuple(self.declared_obstacles),
+            profile=verts,
+            _strata_cache={},
+        )
 
     def __post_init__(self) -> None:
         where = f"{self.source or self.name}: "

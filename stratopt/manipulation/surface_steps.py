@@ -89,6 +89,17 @@ MAX_HEIGHT_CHANGE = 0.5
 """Largest body height change searched for a target point."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
+LANDING_SEARCH = 0.05
+"""How far below the believed surface a guarded landing goes on before it counts as no contact
+(the world may lie lower than the prior: the touch sensor stops the tip at the true surface)."""
+BELIEF_TOLERANCE = 1e-9
+"""A sensed point this far from the believed terrain moves the belief."""
+DOMAIN_EXTENSION = 1e-3
+"""How far past a contact sensed beyond a surface's believed end the surface is then believed to
+go on (the true end is found by the next touch of its riser)."""
+SURFACE_NORMAL_COSINE = float(np.cos(np.radians(60.0)))
+"""A touch whose sensed normal has an upward component above this is a touch of a surface (not
+of a riser or an obstacle's side)."""
 UP = np.array([0.0, 1.0])
 """Orientation of a fitted surface normal (upward in the side view)."""
 
@@ -201,14 +212,116 @@ class SurfaceSteps(RelocationSteps):
         """Record a contact made by ``finger`` on ``surface``; mark the contact event in the plan
         by a zero-duration segment on the bottom stratum reached (so that the re-simulation checks
         the switch)."""
+        touch = self.drv.sensor.touch(finger)
+        self._believe_surface(surface, touch.point, finger)
         bottom = self.model.check_system.bottom_stratum(self.x)
         if self.segments and self.segments[-1].stratum != bottom:
             self.segments.append(
                 Segment(bottom, 0.0, (0.0,) * len(self.system.inputs), f"contact f{finger}")
             )
         p = self.model.tip(self.x, finger)
-        self.drv.record_contact(finger, "surface", p, surface)
+        self.drv.record_contact(finger, "surface", touch.point, surface)
         self.last_valid[surface] = float(p[0])
+
+    # ================================================================== the belief
+    def _believe(self, vertices, message: str, finger: str | None = None, **data) -> None:
+        """Replace the believed terrain profile by ``vertices`` (the planner's model, its
+        planning system and every planner built on it), with a decision saying why."""
+        model = self.model.with_profile(vertices)
+        self.model = self.drv.model = model
+        self.system = self.drv.system = model.system
+        for cache in (self._bottom_cache, self._palm_cache, self._ls_cache, self._tip_rate_cache):
+            cache.clear()
+        self._decide(2, "belief", message, finger, profile=[list(v) for v in model.profile], **data)
+
+    def _pieces(self) -> list[int]:
+        """Profile segment index of each surface, in order (non-vertical segments)."""
+        P = self.model.profile
+        return [k for k in range(len(P) - 1) if P[k + 1][0] > P[k][0]]
+
+    def _believe_surface(self, surface: str, point, finger: str) -> None:
+        """A contact sensed on ``surface`` at ``point``: when the believed line misses it, move
+        the surface's two vertices vertically by the mean offset of its sensed contacts from the
+        believed line (the prior's slope kept; a vertex shared at a joint moves the neighbour's
+        end with it); a contact past the surface's believed end first extends it
+        (:meth:`_extend_surface`)."""
+        if self.model.profile is None:
+            return
+        if self.model.domain_margin(surface, point) < -BELIEF_TOLERANCE:
+            self._extend_surface(surface, point, finger)
+        z = self.model.surface_z(surface, point[0])
+        if z is None or abs(point[1] - z) <= BELIEF_TOLERANCE:
+            return
+        pieces = self._pieces()
+        k = pieces[self.model.surface_names.index(surface)]
+        P = [list(v) for v in self.model.profile]
+        pts = [c.point for c in self.contacts if c.kind == "surface" and c.surface == surface]
+        pts.append(list(point))
+        dz = float(np.mean([p[1] - self.model.surface_z(surface, p[0]) for p in pts]))
+        moved = [k, k + 1]  # a joint vertex moves the neighbour's end too (its touch corrects it)
+        for j in moved:
+            P[j][1] += dz
+        self._believe(
+            P,
+            f"finger {finger} touched surface {surface} at X = {point[0]:.4f}, Z = "
+            f"{point[1]:.4f}, {dz:+.4f} from the believed terrain: its vertices {moved} move by "
+            f"{dz:+.4f}",
+            finger,
+            surface=surface,
+            dz=dz,
+        )
+
+    def _extend_surface(self, surface: str, point, finger: str) -> None:
+        """A contact on ``surface`` outside its believed domain: the surface goes on at least to
+        the contact, so the riser at that end of it moves to :data:`DOMAIN_EXTENSION` past it."""
+        k = self._pieces()[self.model.surface_names.index(surface)]
+        P = [list(v) for v in self.model.profile]
+        end = k + 1 if point[0] > P[k + 1][0] else k
+        X = float(point[0]) + (DOMAIN_EXTENSION if end == k + 1 else -DOMAIN_EXTENSION)
+        riser = [j for j in (end - 1, end + 1) if 0 <= j < len(P) and P[j][0] == P[end][0]]
+        for j in (end, *riser):
+            P[j][0] = X
+        self._believe(
+            P,
+            f"finger {finger} stands on surface {surface} at X = {point[0]:.4f}, past its "
+            f"believed end: the surface is believed to go on to X = {X:.4f}",
+            finger,
+            surface=surface,
+        )
+
+    def _believe_riser(self, hit, finger: str, top=None) -> None:
+        """A riser touched at ``hit`` (its top edge sensed at ``top``, if given): the believed
+        riser nearest it (vertical profile segment) moves to ``X = hit_X`` and its upper vertex,
+        with the surface beginning there, to ``Z = top_Z``."""
+        if self.model.profile is None:
+            return
+        P = [list(v) for v in self.model.profile]
+        risers = [k for k in range(len(P) - 1) if P[k + 1][0] == P[k][0]]
+        if not risers:
+            return
+        k = min(risers, key=lambda j: abs(P[j][0] - hit[0]))
+        dx = float(hit[0]) - P[k][0]
+        moves: list[str] = []
+        if abs(dx) > BELIEF_TOLERANCE:
+            P[k][0] = P[k + 1][0] = float(hit[0])
+            moves.append(f"X {dx:+.4f}")
+        if top is not None:
+            j = k if P[k][1] > P[k + 1][1] else k + 1
+            dz = float(top[1]) - P[j][1]
+            if abs(dz) > BELIEF_TOLERANCE:
+                other = j - 1 if j == k else j + 1  # the surface's far vertex
+                P[j][1] += dz
+                if 0 <= other < len(P) and P[other][0] != P[j][0]:
+                    P[other][1] += dz
+                moves.append(f"Z {dz:+.4f}")
+        if moves:
+            self._believe(
+                P,
+                f"finger {finger} touched a riser at X = {hit[0]:.4f}"
+                + (f" (top edge Z = {top[1]:.4f})" if top is not None else "")
+                + f": the believed riser moves by {', '.join(moves)}",
+                finger,
+            )
 
     # ================================================================== geometry helpers
     def _limit_kind(self, name: str) -> str:
@@ -304,7 +417,14 @@ class SurfaceSteps(RelocationSteps):
         """The scan point at ``X`` on the estimated line of the finger's surface, through its
         tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a horizontal surface)."""
         tip = self.model.tip(self.x, finger)
-        est = self.surface_estimates()[self.assignment()[finger]]
+        here = self.assignment()
+        if finger not in here:
+            raise RelocationError(
+                f"finger {finger} stands at X = {tip[0]:.4f}, Z = {tip[1]:.4f}, on no surface of "
+                "the believed terrain (the sensed terrain differs from the prior where the "
+                "belief update does not reach: a joint without a riser)"
+            )
+        est = self.surface_estimates()[here[finger]]
         m = est.slope or 0.0
         return float(X), float(tip[1] + m * (X - tip[0]))
 
@@ -512,7 +632,7 @@ class SurfaceSteps(RelocationSteps):
             stratum,
             finger,
             UP,
-            lambda p: self.model.point_clearance((p[0] + self.dir * PROBE_DEPTH, p[1])),
+            lambda p: self.drv.sensor.clearance_at((p[0] + self.dir * PROBE_DEPTH, p[1])),
             PROBE_LABEL,
         )
 
@@ -592,6 +712,7 @@ class SurfaceSteps(RelocationSteps):
         self._run([slide])
         top = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "obstacle_top", top)
+        self._believe_riser(hit, finger, top)
         beyond = (top[0] + self.dir * PROBE_DEPTH, top[1])
         top_surface = next(
             (
@@ -647,7 +768,7 @@ class SurfaceSteps(RelocationSteps):
             stratum,
             finger,
             (self.dir, 0.0),
-            lambda p: self.model.point_clearance((p[0], p[1] - depth)),
+            lambda p: self.drv.sensor.clearance_at((p[0], p[1] - depth)),
             "probe: move over the obstacle",
         )
         if self.drv.guard(self.x, over)[1] is not None:
@@ -783,6 +904,7 @@ class SurfaceSteps(RelocationSteps):
         self._run([short])
         touch = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "obstacle_hit", touch)
+        self._believe_riser(touch, finger)
         bracket = (self.last_valid[surface], float(X))
         self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(touch[0]), bracket)
         self.next_surface[surface] = lower
@@ -951,11 +1073,26 @@ class SurfaceSteps(RelocationSteps):
     def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
         """Lower the finger onto ``surface`` (:meth:`_landing`), guarded; record the contact."""
         seg = self._landing(stratum, finger, surface, label)
-        t = seg.duration
+        # guarded: the touch sensor stops the tip at the true surface when it is higher than
+        # believed; when the tip reaches the believed surface untouched, it goes on down (guarded)
+        # at most LANDING_SEARCH
         short, hit = self.drv.guard(self.x, seg)
-        if hit is not None and short.duration < t - 1e-9:
+        if hit is not None and hit != finger:
+            raise RelocationError(f"finger {hit} touched the terrain while {finger} was landing")
+        self._run([short])
+        if hit is None and not self.drv.sensor.touching(finger, LIMIT_TOLERANCE):
+            search = Segment(stratum, LANDING_SEARCH, seg.u, label + " (searching)")
+            deeper, hit = self.drv.guard(self.x, search)
+            if hit != finger:
+                raise RelocationError(
+                    f"finger {finger} found no contact within {LANDING_SEARCH} below the "
+                    f"believed surface {surface} (LANDING_SEARCH)"
+                )
+            self._run([deeper])
+        touch = self.drv.sensor.touch(finger)
+        if float(touch.normal[1]) < SURFACE_NORMAL_COSINE:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
-        self._run([seg])
+        self._believe_surface(surface, touch.point, finger)  # before the domain test
         if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
             raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
         self._record_contact(finger, surface)
