@@ -181,6 +181,36 @@ CASES = [
         ["MAX_YAML_NODES"],
     ),
     (
+        "refine_max_iterations_10_400",  # reached CasADi as an argument it cannot convert
+        lambda t: ["solve", _unicycle(t, refine={"enabled": True, "max_iterations": 10**400})],
+        ["MAX_NLP_ITERATIONS"],
+    ),
+    (
+        "check_300_parameters",  # 5000 took 123 s to refuse an unknown name
+        lambda t: [
+            "check",
+            _dump(
+                t / "p.yaml",
+                {
+                    "name": "params",
+                    "states": ["x", "y"],
+                    "inputs": ["v", "w"],
+                    "parameters": {f"p{i}": 1.0 for i in range(300)},
+                    "dynamics": {"x": "v", "y": "w"},
+                },
+            ),
+        ],
+        ["MAX_PARAMETERS"],
+    ),
+    (
+        "waypoints_20000",  # 80,000 YAML nodes: 14.6 s to build before the count refused them
+        lambda t: [
+            "solve",
+            _unicycle(t, waypoints=[[0, k * 1e-5, 0] for k in range(20_000)]),
+        ],
+        ["MAX_YAML_NODES"],
+    ),
+    (
         "check_64_strata",
         lambda t: ["check", _many_strata(t, 6)],
         ["MAX_STRATA"],
