@@ -251,6 +251,8 @@ class RelocationDriver:
                 k += 1
         except RelocationError as exc:
             status, message = exc.status, str(exc)
+        except ModelError as exc:  # the belief left the generated strata: the planner stops
+            status, message = "failed", f"the planner's model: {exc}"
         steps.conclude()
         self.decide(6, "stop", f"{status}: {message}")
         bottoms = [self.start] if self.start else []

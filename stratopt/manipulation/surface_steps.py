@@ -258,7 +258,17 @@ class SurfaceSteps(RelocationSteps):
         pts = [c.point for c in self.contacts if c.kind == "surface" and c.surface == surface]
         pts.append(list(point))
         dz = float(np.mean([p[1] - self.model.surface_z(surface, p[0]) for p in pts]))
-        moved = [k, k + 1]  # a joint vertex moves the neighbour's end too (its touch corrects it)
+        # a vertex shared at a joint moves the neighbour's end too, unless a finger stands on it
+        held = set(self._held_surfaces()) - {surface}
+        shared = {
+            j
+            for i, a in zip(pieces, self.model.surface_names, strict=True)
+            if a in held
+            for j in (i, i + 1)
+        }
+        moved = [j for j in (k, k + 1) if j not in shared]
+        if not moved:
+            return
         for j in moved:
             P[j][1] += dz
         self._believe(
@@ -270,6 +280,25 @@ class SurfaceSteps(RelocationSteps):
             surface=surface,
             dz=dz,
         )
+
+    def _held_surfaces(self) -> list[str]:
+        """The surfaces the fingers stand on now (believed terrain; none where it fails)."""
+        try:
+            return list(self.assignment().values())
+        except ModelError:
+            return []
+
+    def _surface_of(self, finger: str) -> str:
+        """The surface ``finger`` stands on (believed terrain), or a stop naming it."""
+        here = self.assignment()
+        if finger not in here:
+            tip = self.model.tip(self.x, finger)
+            raise RelocationError(
+                f"finger {finger} stands at X = {tip[0]:.4f}, Z = {tip[1]:.4f}, on no surface of "
+                "the believed terrain (the sensed terrain differs from the prior where the "
+                "belief update does not reach: a joint without a riser)"
+            )
+        return here[finger]
 
     def _extend_surface(self, surface: str, point, finger: str) -> None:
         """A contact on ``surface`` outside its believed domain: the surface goes on at least to
@@ -417,14 +446,7 @@ class SurfaceSteps(RelocationSteps):
         """The scan point at ``X`` on the estimated line of the finger's surface, through its
         tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a horizontal surface)."""
         tip = self.model.tip(self.x, finger)
-        here = self.assignment()
-        if finger not in here:
-            raise RelocationError(
-                f"finger {finger} stands at X = {tip[0]:.4f}, Z = {tip[1]:.4f}, on no surface of "
-                "the believed terrain (the sensed terrain differs from the prior where the "
-                "belief update does not reach: a joint without a riser)"
-            )
-        est = self.surface_estimates()[here[finger]]
+        est = self.surface_estimates()[self._surface_of(finger)]
         m = est.slope or 0.0
         return float(X), float(tip[1] + m * (X - tip[0]))
 
@@ -951,7 +973,7 @@ class SurfaceSteps(RelocationSteps):
             self.model.finger_names, key=lambda f: -self.dir * self.model.tip(self.x, f)[0]
         )
         for finger in order:
-            surface = self.assignment()[finger]
+            surface = self._surface_of(finger)
             visited = []
             for _ in range(self.opt.scan_points):
                 X = self.model.tip(self.x, finger)[0] + self.dir * self.opt.scan_spacing
@@ -993,7 +1015,7 @@ class SurfaceSteps(RelocationSteps):
     def _reachable(self, finger: str, X: float) -> float:
         """The point nearest ``X`` between the finger's tip and ``X`` that its own surface's
         gait may reach (:meth:`_scan_blocked` is None; bisection to :data:`TARGET_STEP`)."""
-        surface = self.assignment()[finger]
+        surface = self._surface_of(finger)
         if self._scan_blocked(finger, surface, X) is None:
             return X
         lo, hi = float(self.model.tip(self.x, finger)[0]), X
@@ -1605,7 +1627,7 @@ class SurfaceSteps(RelocationSteps):
         """The surface ``finger`` climbs to next: the one the probe found beginning at the end of
         its current surface, else its goal surface if already estimated; None when not known yet
         (step 4: not enough information)."""
-        here = self.assignment()[finger]
+        here = self._surface_of(finger)
         nxt = self.next_surface.get(here)
         if nxt is not None:
             return nxt
@@ -1628,7 +1650,7 @@ class SurfaceSteps(RelocationSteps):
                 4,
                 "need_information",
                 f"finger {finger}: no surface to climb to has been sensed yet (the scans did not "
-                f"reach the end of surface {self.assignment()[finger]}): move the body (step 1) "
+                f"reach the end of surface {self._surface_of(finger)}): move the body (step 1) "
                 "and scan again",
                 finger,
             )
