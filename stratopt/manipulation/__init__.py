@@ -36,7 +36,8 @@ from stratopt.manipulation.model import (
     Surface,
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
-from stratopt.manipulation.surface_steps import SurfaceEstimate
+from stratopt.manipulation.regrasp_steps import RegraspSteps  # registers model B's hooks
+from stratopt.manipulation.surface_steps import SurfaceEstimate, SurfaceSteps
 
 __all__ = [
     "ContactPoint",
@@ -52,8 +53,10 @@ __all__ = [
     "RelocationOptions",
     "RelocationResult",
     "RelocationSteps",
+    "RegraspSteps",
     "Surface",
     "SurfaceEstimate",
+    "SurfaceSteps",
     "contact_label",
     "display_label",
     "stratum_label",

@@ -366,9 +366,10 @@ class RelocationModel(ABC):
         return {}
 
     # ------------------------------------------------------------------ 14-15. driver, checks
-    @abstractmethod
     def relocation_steps(self, driver: RelocationDriver) -> RelocationSteps:
-        """The model's hooks of the driver for one run."""
+        """The model's hooks of the driver for one run: the class registered for its kind
+        (:func:`register_steps`)."""
+        return steps_for(self, driver)
 
     check_samples: int = 40
     """Samples per segment of the re-simulation checks."""
@@ -380,6 +381,33 @@ class RelocationModel(ABC):
     def check_extras(self, segments: Sequence[Segment], simulation: Any) -> dict:
         """The model's extra results of a re-simulated plan (none here)."""
         return {}
+
+
+STEPS: dict[str, type] = {}
+"""The driver's hooks class of each model kind (:func:`register_steps`; the one registry of the
+kinds: ``surfaces`` and ``regrasp`` register when :mod:`stratopt.manipulation` is imported)."""
+
+
+def register_steps(kind: str):
+    """Class decorator: the hooks class of the models of ``kind`` (:data:`STEPS`)."""
+
+    def register(cls: type) -> type:
+        STEPS[kind] = cls
+        return cls
+
+    return register
+
+
+def steps_for(model: RelocationModel, driver: RelocationDriver) -> RelocationSteps:
+    """The registered hooks of ``model``'s kind for ``driver`` (item 14)."""
+    try:
+        cls = STEPS[model.kind]
+    except KeyError:
+        raise ModelError(
+            f"no relocation hooks are registered for the model kind {model.kind!r} "
+            f"(registered: {sorted(STEPS)})"
+        ) from None
+    return cls(driver)
 
 
 def free_segments(model: RelocationModel, segments: Sequence[Segment], finger: str) -> frozenset:
@@ -398,5 +426,7 @@ __all__ = [
     "display_label",
     "domain_aware_level",
     "free_segments",
+    "register_steps",
+    "steps_for",
     "stratum_label",
 ]

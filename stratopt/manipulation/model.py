@@ -415,12 +415,6 @@ class ManipulationModel(RelocationModel):
         """The transfer over the obstacle (a lift starts on a surface: clearance 0 there)."""
         return label in ("relocation: reach", "relocation (direct)")
 
-    def relocation_steps(self, driver):
-        """The section-5 hooks of a multi-surface model (:class:`~stratopt.manipulation.surface_steps.SurfaceSteps`)."""
-        from stratopt.manipulation.surface_steps import SurfaceSteps
-
-        return SurfaceSteps(driver)
-
     def point_clearance(self, point: Sequence[float]) -> float:
         """Signed clearance of a point to the obstacles.
 

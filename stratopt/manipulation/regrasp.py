@@ -744,12 +744,6 @@ class RegraspModel(RelocationModel):
             )
         return {"forces": forces, "min_over_height": min_over, "violations": violations}
 
-    def relocation_steps(self, driver):
-        """Model B's hooks (:class:`~stratopt.manipulation.regrasp_steps.RegraspSteps`)."""
-        from stratopt.manipulation.regrasp_steps import RegraspSteps
-
-        return RegraspSteps(driver)
-
     def grasp_margin(self, x: np.ndarray, assignment: Mapping[str, str]) -> float:
         """Force-closure margin of the fingers in contact (:func:`grasp_closure_margin`, true
         normals; ``-pi`` with fewer than two contacts)."""

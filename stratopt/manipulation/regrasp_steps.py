@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stratopt.errors import ModelError
-from stratopt.manipulation.contract import stratum_label
+from stratopt.manipulation.contract import register_steps, stratum_label
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -46,6 +46,7 @@ from stratopt.manipulation.estimate import (
 )
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
+    REGRASP_KIND,
     Polygon,
     best_face_closure,
     finger_inputs,
@@ -167,6 +168,7 @@ class FaceEstimate:
 
 
 # ---------------------------------------------------------------------- hooks
+@register_steps(REGRASP_KIND)
 class RegraspSteps(RelocationSteps):
     """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 

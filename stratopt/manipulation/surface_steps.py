@@ -35,7 +35,7 @@ import sympy as sp
 from scipy.optimize import brentq
 
 from stratopt.errors import ModelError, NotControllableError
-from stratopt.manipulation.contract import display_label
+from stratopt.manipulation.contract import display_label, register_steps
 from stratopt.manipulation.driver import (
     LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
@@ -169,6 +169,7 @@ class _WordExecutor:
         return Execution(segs, x)
 
 
+@register_steps("surfaces")
 class SurfaceSteps(RelocationSteps):
     """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
