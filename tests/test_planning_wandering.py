@@ -14,7 +14,12 @@ from types import SimpleNamespace
 import numpy as np
 
 from stratopt.plan import Segment
-from stratopt.planning.ls import WANDERING_ITERATIONS, LafferriereSussmann, LSStep
+from stratopt.planning.ls import (
+    DIVERGENCE_FACTOR,
+    WANDERING_ITERATIONS,
+    LafferriereSussmann,
+    LSStep,
+)
 
 
 def _solve(distances: list[float], max_iterations: int = 20):
@@ -62,3 +67,15 @@ def test_errors_below_the_initial_one_never_stop():
     distances = [1.0, 0.9, 0.95, 0.92, 0.97, 0.9, 0.99, 0.93, 0.91]
     res, steps = _solve(distances, max_iterations=8)
     assert res.status == "max_iterations" and steps == 8
+
+
+def test_an_error_grown_past_the_divergence_factor_stops_at_once():
+    distances = [1.0, 1.5 * DIVERGENCE_FACTOR, 1e-3, 1e-12]
+    res, steps = _solve(distances)
+    assert res.status == "diverged" and steps == 1
+
+
+def test_growth_below_the_divergence_factor_can_still_converge():
+    distances = [1.0, 0.5 * DIVERGENCE_FACTOR, 1e-3, 1e-12]
+    res, steps = _solve(distances)
+    assert res.status == "converged" and steps == 3

@@ -42,8 +42,11 @@ from stratopt.plan import Segment
 from stratopt.stopping import check_stop
 from stratopt.systems.driftless import DriftlessSystem, numerical_rank
 
-DIVERGENCE_FACTOR = 1e3
-"""An iteration whose error exceeds this multiple of the initial error stops the iteration."""
+DIVERGENCE_FACTOR = 20.0
+"""An iteration whose error exceeds this multiple of the initial error stops the iteration (as
+diverged). The committed plans' points grow at most 2.1 times their initial error before they
+converge (trailer_far's first point); the car at order 6 ran a word of 1760 s of flows after an
+iteration that had grown the error 30 times (it was 1e3)."""
 WANDERING_ITERATIONS = 4
 """Iterations in a row whose error stays above the initial error that stop the iteration as
 diverged: LS converges locally, and an iteration that wanders away from the goal runs ever longer
