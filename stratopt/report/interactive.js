@@ -174,9 +174,14 @@
   (function () {
     var i = D.axes[0], j = D.axes[1], xs = col(i), ys = col(j);
     var wpx = D.wp.state.map(function (s) { return s[i]; }), wpy = D.wp.state.map(function (s) { return s[j]; });
-    var rx = range(xs.concat(wpx)), ry = range(ys.concat(wpy));
+    var rx = range(xs.concat(wpx)), ry = range(ys.concat(wpy)), height = 420;
+    if (i !== j) { // equal scales on both axes: widen the range that is short for its side
+      var perX = (rx[1] - rx[0]) / (W - M.l - M.r), perY = (ry[1] - ry[0]) / (height - M.t - M.b);
+      var grow = function (r, per) { var mid = (r[0] + r[1]) / 2, half = per / 2; return [mid - half, mid + half]; };
+      if (perX > perY) { ry = grow(ry, perX * (height - M.t - M.b)); } else { rx = grow(rx, perY * (W - M.l - M.r)); }
+    }
     figure("so-path", {
-      title: "path", xlabel: D.states[i] + " (vertical: " + D.states[j] + ")", zoomY: true, height: 420,
+      title: "path", xlabel: D.states[i] + " (vertical: " + D.states[j] + ", same scale)", zoomY: true, height: height,
       domain: [rx[0], rx[1], ry[0], ry[1]],
       draw: function (g, X, Y) {
         var start = 0;
