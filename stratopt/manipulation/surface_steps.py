@@ -214,7 +214,9 @@ class SurfaceSteps(RelocationSteps):
         by a zero-duration segment on the bottom stratum reached (so that the re-simulation checks
         the switch)."""
         touch = self.drv.sensor.touch(finger)
-        self._believe_surface(surface, touch.point, finger)
+        # the belief is moved to where the tip stands (measured, touching); the sensed point,
+        # with the sensor's noise, is the contact the estimates use
+        self._believe_surface(surface, self.model.tip(self.x, finger), finger)
         bottom = self.model.check_system.bottom_stratum(self.x)
         if self.segments and self.segments[-1].stratum != bottom:
             self.segments.append(
@@ -241,9 +243,9 @@ class SurfaceSteps(RelocationSteps):
         return [k for k in range(len(P) - 1) if P[k + 1][0] > P[k][0]]
 
     def _believe_surface(self, surface: str, point, finger: str) -> None:
-        """A contact sensed on ``surface`` at ``point``: when the believed line misses it, move
-        the surface's two vertices vertically by the mean offset of its sensed contacts from the
-        believed line (the prior's slope kept; a vertex shared at a joint moves the neighbour's
+        """A contact made on ``surface`` with the tip at ``point`` (measured: the tip stands
+        there, touching): when the believed line misses it, move the surface's two vertices
+        vertically by the offset (the prior's slope kept; a vertex shared at a joint moves the neighbour's
         end with it); a contact past the surface's believed end first extends it
         (:meth:`_extend_surface`)."""
         if self.model.profile is None:
@@ -256,9 +258,7 @@ class SurfaceSteps(RelocationSteps):
         pieces = self._pieces()
         k = pieces[self.model.surface_names.index(surface)]
         P = [list(v) for v in self.model.profile]
-        pts = [c.point for c in self.contacts if c.kind == "surface" and c.surface == surface]
-        pts.append(list(point))
-        dz = float(np.mean([p[1] - self.model.surface_z(surface, p[0]) for p in pts]))
+        dz = float(point[1] - z)
         # a vertex shared at a joint moves the neighbour's end too, unless a finger stands on it
         held = set(self._held_surfaces()) - {surface}
         shared = {
@@ -444,11 +444,13 @@ class SurfaceSteps(RelocationSteps):
         return out
 
     def _scan_point(self, finger: str, X: float) -> tuple[float, float]:
-        """The scan point at ``X`` on the estimated line of the finger's surface, through its
-        tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a horizontal surface)."""
+        """The scan point at ``X`` on the believed line of the finger's surface (else its
+        estimated line), through its tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a
+        horizontal surface)."""
         tip = self.model.tip(self.x, finger)
-        est = self.surface_estimates()[self._surface_of(finger)]
-        m = est.slope or 0.0
+        surface = self._surface_of(finger)
+        line = self.model.surface_line(surface)  # the believed terrain: the gait stays on it
+        m = line[0] if line is not None else (self.surface_estimates()[surface].slope or 0.0)
         return float(X), float(tip[1] + m * (X - tip[0]))
 
     # ================================================================== step 1
@@ -1115,7 +1117,7 @@ class SurfaceSteps(RelocationSteps):
         touch = self.drv.sensor.touch(finger)
         if float(touch.normal[1]) < SURFACE_NORMAL_COSINE:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
-        self._believe_surface(surface, touch.point, finger)  # before the domain test
+        self._believe_surface(surface, self.model.tip(self.x, finger), finger)  # the tip touches
         if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
             raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
         self._record_contact(finger, surface)
