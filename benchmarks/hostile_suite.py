@@ -2136,9 +2136,20 @@ class Zygote:
             stdout=subprocess.PIPE,
             text=True,
         )
-        ready = self.proc.stdout.readline() if self.proc.stdout else ""
+        try:
+            ready = self.proc.stdout.readline() if self.proc.stdout else ""
+        except BaseException:  # interrupted while it imports
+            self.kill()
+            raise
         if ready.strip() != "ready":
+            self.kill()
             raise RuntimeError("the zygote did not start")
+
+    def kill(self) -> None:
+        """End the zygote at once (an interrupted suite)."""
+        with contextlib.suppress(OSError):
+            self.proc.kill()
+        self.proc.wait(timeout=30)
 
     def execute(
         self, argv: list[str], cwd: Path, env: dict[str, str], out_path: Path
@@ -2256,6 +2267,24 @@ def run_suite(
     that imported stratopt once (:func:`zygote_main`); without it, a new ``python -m stratopt``
     process (the interpreter's start and the imports in every case: about 1 s more each)."""
     root = Path(tempfile.mkdtemp(prefix="stratopt-hostile-"))
+    try:
+        report = _run_in(root, cases, workers, progress, fork)
+    except BaseException:  # interrupted: no leftovers
+        _remove(root)
+        raise
+    if not keep and not report.failed:
+        _remove(root)
+    return report
+
+
+def _run_in(
+    root: Path,
+    cases: list[Case],
+    workers: int,
+    progress: Callable[[int, int, Outcome], None] | None,
+    fork: bool,
+) -> Report:
+    """:func:`run_suite` in its folder ``root``."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("STRATOPT_")}
     env.update(
         STRATOPT_CACHE_DIR=str(root / "cache"),
@@ -2274,27 +2303,31 @@ def run_suite(
     template = build_template(root, env)
     template_state = snapshot(template, lambda rel: False)
     outside_state = snapshot(outside, lambda rel: False)
-    zygotes = [Zygote(env) for _ in range(workers)] if fork else None
-    runner = Runner(root, template, env, zygotes)
+    zygotes: list[Zygote] = []
     outcomes: list[Outcome] = []
+    pool = ThreadPoolExecutor(max_workers=workers)
     try:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            for i, outcome in enumerate(pool.map(runner.run, cases)):
-                outcomes.append(outcome)
-                if progress is not None:
-                    progress(i + 1, len(cases), outcome)
-    finally:
-        for z in zygotes or ():
-            z.close()
+        for _ in range(workers if fork else 0):
+            zygotes.append(Zygote(env))
+        runner = Runner(root, template, env, zygotes or None)
+        for i, outcome in enumerate(pool.map(runner.run, cases)):
+            outcomes.append(outcome)
+            if progress is not None:
+                progress(i + 1, len(cases), outcome)
+    except BaseException:  # Ctrl-C or SIGTERM: no new case, the running ones end
+        pool.shutdown(wait=True, cancel_futures=True)
+        for z in zygotes:
+            z.kill()
+        raise
+    pool.shutdown(wait=True)
+    for z in zygotes:
+        z.close()
     outside_touched = _diff(outside_state, snapshot(outside, lambda rel: False))
     outside_touched += [
         f"template/{k}" for k in _diff(template_state, snapshot(template, lambda rel: False))
     ]
-    markers = sorted(os.listdir(runner.markers))
-    report = Report(outcomes, outside_touched, markers, time.perf_counter() - start)
-    if not keep and not report.failed:
-        _remove(root)
-    return report
+    markers = sorted(os.listdir(root / "markers"))
+    return Report(outcomes, outside_touched, markers, time.perf_counter() - start)
 
 
 def sample(cases: list[Case], count: int, seed: int) -> list[Case]:
@@ -2350,7 +2383,15 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
 
-    report = run_suite(cases, args.workers, progress, keep=args.keep, fork=not args.exec)
+    def terminate(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        report = run_suite(cases, args.workers, progress, keep=args.keep, fork=not args.exec)
+    except KeyboardInterrupt:
+        print("stopped: the case folders were removed", file=sys.stderr)
+        return 130
     print()
     print(report.table())
     if report.outside_touched:
