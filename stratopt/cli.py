@@ -1503,12 +1503,15 @@ def retime(
     if mode != "duration" and duration is not None:
         raise StratoptError(f"--duration applies only to --mode duration, not {mode!r}")
     plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
-    if spec is None or not spec.limits:
+    # a relocation plan with its recorded model: the recorded problem's limits
+    recorded = (plan.model or {}).get("problem") if hasattr(model, "relocation") else None
+    limit_data = spec.limits if spec is not None else (recorded or {}).get("limits")
+    if not limit_data:
         raise StratoptError(
             f"{model.where}: no 'limits:' section (velocity/acceleration per input); retiming "
             f"needs actuator limits"
         )
-    limits = Limits.from_mapping(spec.limits, source=f"{model.where}: limits")
+    limits = Limits.from_mapping(limit_data, source=f"{model.where}: limits")
     _check_plan_reproduces(plan_file, plan, system, model.where)
     out_dir = Path(output) if output else Path("results") / f"{plan.name}_{mode}"
     # kept when -o is the plan's own directory

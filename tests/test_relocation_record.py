@@ -61,3 +61,13 @@ def test_a_moved_results_folder_still_simulates(solved, tmp_path):
     assert summary["model"]["source"] == "recorded"
     assert summary["manipulation_check"]["ok"] is True
     assert "not found" in res.stderr
+
+
+def test_retime_works_from_the_record_of_a_moved_plan(solved, tmp_path):
+    moved = tmp_path / "moved"
+    shutil.copytree(solved / "out", moved)
+    res = invoke_cli(
+        "retime", str(moved / "plan.json"), "--mode", "time_optimal", "-o", str(tmp_path / "t")
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert (tmp_path / "t" / "timed_trajectory.csv").exists()
