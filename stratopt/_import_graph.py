@@ -48,6 +48,7 @@ BESIDE: tuple[str, ...] = (
     "inputs",
     "cache",
     "_dop853",
+    "_dop853_compiled",
     "forked",
     "examples",
     "stopping",
@@ -55,7 +56,8 @@ BESIDE: tuple[str, ...] = (
 )
 """Packages beside the layers: the package root (its version and this list), exception types,
 atomic writes, bounded reading of input files, the disk cache, SciPy's DOP853 loaded without
-the rest of ``scipy.integrate``, output work in a forked worker process, the bundled examples
+the rest of ``scipy.integrate`` and the same method with compiled steps (the verification
+integrator), output work in a forked worker process, the bundled examples
 found by name, the cooperative stops (deadline and SIGTERM at check points), and the resource
 budget (the limits of every input that scales the work)."""
 BESIDE_CEILING = "systems"
