@@ -49,7 +49,13 @@ from stratopt.report.progress import (
 )
 from stratopt.simulate import HybridSimulation, HybridSimulator, sample_plan
 from stratopt.systems.strata import StratifiedSystem, cached_system_from_spec
-from stratopt.timing import InfeasibleDurationError, Limits, RetimingResult, retime
+from stratopt.timing import (
+    InfeasibleDurationError,
+    Limits,
+    RetimingResult,
+    retime,
+    retiming_backend,
+)
 
 SAMPLES_PER_RETIMED_SEGMENT = TIMED_SAMPLES_PER_SEGMENT
 """Samples per segment of timed_trajectory.csv when no run config says (``timing.samples_per_segment``)."""
@@ -815,7 +821,7 @@ def problem_limits(run) -> Limits | None:
 
 
 def _retime(run, system, segments, waypoints, x0, timings) -> RetimingResult | None:
-    """Retiming under the problem's limits (TOPPRA), per the run's ``timing`` options."""
+    """Retiming under the problem's limits, per the run's ``timing`` options (its ``backend``)."""
     mode = run.timing.mode
     limits = problem_limits(run)
     if mode in ("time_optimal", "duration") and limits is None:
@@ -842,6 +848,7 @@ def _retime(run, system, segments, waypoints, x0, timings) -> RetimingResult | N
         duration=run.timing.duration if waypoint_durations is None else None,
         waypoint_durations=waypoint_durations,
         x0=x0,
+        backend=retiming_backend(run.timing.backend),
     )
     timings["retiming"] = time.perf_counter() - t0
     return result

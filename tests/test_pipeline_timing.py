@@ -11,6 +11,7 @@ from stratopt.config import load_run
 from stratopt.errors import StratoptError
 from stratopt.pipeline import motion_samples, path_gap, solve_run, write_outputs
 from stratopt.timing import retime
+from stratopt.timing.retime import BACKEND_NONE
 
 from .conftest import CONFIGS, write_run
 
@@ -18,15 +19,19 @@ LIMIT_SLACK = 1e-6
 PATH_TOLERANCE = 1e-9
 
 
+@pytest.mark.parametrize("backend", ["closed_form", "toppra"])
 @pytest.mark.parametrize("config", ["hexapod_constant_timed", "unicycle_timed"])
-def test_timed_configs_keep_path_and_limits_with_toppra(tmp_path, config):
-    """timing.motion: segments: TOPPRA on the plan's own path, every segment rest to rest."""
+def test_timed_configs_keep_path_and_limits_on_the_plans_path(tmp_path, config, backend):
+    """timing.motion: segments: the plan's own path retimed, every segment rest to rest, by the
+    closed form (the default) or by TOPPRA (timing.backend: toppra)."""
     run = load_run(CONFIGS / f"{config}.yaml")
-    run = dataclasses.replace(run, timing=run.timing.model_copy(update={"motion": "segments"}))
+    update = {"motion": "segments", "backend": backend}
+    run = dataclasses.replace(run, timing=run.timing.model_copy(update=update))
     out = solve_run(run, tmp_path / "o")
     timing = out.retiming
     assert out.motion is None
     assert timing is not None and timing.status == "success", timing.message
+    assert set(timing.backend_used) - {BACKEND_NONE} == {backend}
     traj = timing.sample(n_per_segment=20, x0=np.array(out.plan.x0))
     violation = traj.max_relative_violation(timing.limits)
     assert max(violation.values()) <= LIMIT_SLACK
@@ -108,3 +113,33 @@ def test_samples_per_segment_sets_the_timed_csv_density(tmp_path):
         assert rows[samples] == expected
         moving = sum(1 for p in out.retiming.profiles if p.duration > 0)
         assert rows[samples] >= (samples - 1) * moving + 1
+
+
+def test_toppra_backend_from_the_config_agrees_with_the_closed_form(tmp_path):
+    """timing.backend: toppra retimes the same path as the closed form, each segment at most
+    TOPPRA_MAX_EXCESS longer (TOPPRA's grid) and never shorter than the exact minimum."""
+    from stratopt.timing.backends import TOPPRA_MAX_EXCESS
+
+    run = load_run(CONFIGS / "unicycle_timed.yaml")
+    durations = {}
+    for backend in ("closed_form", "toppra"):
+        update = {"motion": "segments", "backend": backend}
+        timed = dataclasses.replace(run, timing=run.timing.model_copy(update=update))
+        timing = solve_run(timed, tmp_path / backend).retiming
+        durations[backend] = np.array([r.duration for r in timing.rows])
+    exact, toppra = durations["closed_form"], durations["toppra"]
+    assert toppra.shape == exact.shape
+    assert np.all(toppra >= exact * (1 - 1e-12))
+    assert np.all(toppra <= exact * (1 + TOPPRA_MAX_EXCESS))
+
+
+def test_unknown_timing_backend_is_bad_input(tmp_path):
+    path = write_run(
+        tmp_path,
+        "unicycle",
+        (0, 0, 0),
+        [(0, 1, 0)],
+        timing={"mode": "time_optimal", "backend": "spline"},
+    )
+    with pytest.raises(StratoptError, match="backend"):
+        load_run(path)

@@ -622,7 +622,7 @@ class TimingOptions(StrictModel):
     them). ``time_optimal``: the fastest motion under the limits: by default (``motion:
     continuous``) the minimum-time motion through the described points on the plan's stratum
     sequence with continuous inputs, at rest only where it must be; with ``motion: segments``
-    TOPPRA on the plan's own path, at rest at every segment end. ``duration``: that motion
+    the plan's own path retimed (``backend``: the exact closed form or TOPPRA), at rest at every segment end. ``duration``: that motion
     stretched exactly to ``duration`` seconds in all, or, with ``per_waypoint: true`` (TOPPRA
     only), to the waypoints' ``t``; a duration below the minimum is an error naming the minimum.
     """
@@ -638,6 +638,8 @@ class TimingOptions(StrictModel):
     pass 6000 rows)."""
     motion: Literal["continuous", "segments"] = "continuous"
     """Modes time_optimal and duration: ``continuous`` is the minimum-time motion with continuous inputs (stratopt.motion: at rest only at the two ends and where an input must vanish at a switch; the plan's stratum sequence and described points, its path free); ``segments`` is TOPPRA on the plan's own path, every segment rest to rest (also the fallback, with a warning, when the continuous motion fails, and what per_waypoint uses)."""
+    backend: Literal["closed_form", "toppra"] = "closed_form"
+    """How the plan's path is retimed (``motion: segments``, ``prescribed`` and the fallback): ``closed_form``, the exact minimum time of each segment under its constant bounds (a segment of a driftless plan is a straight line in input space, so its bounds are constant along it), or ``toppra``, the same problem solved numerically by TOPPRA (1e-7 to 3e-5 slower per segment on the committed plans, from its grid)."""
     lift_clearance: StrictBool = True
     """The minimum-time motion lifts every contact as high as the plan lifts it in each air phase (the gait's lift_height, at the middle of the phase); false lets it graze the surface (phi >= 0 only), which is faster (the hexapod_constant_timed motion: 30.4 s with, 16.2 s without)."""
     allow_violations: StrictBool = False

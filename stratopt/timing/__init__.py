@@ -14,6 +14,7 @@ from stratopt.timing.backends import (
     ClosedFormBackend,
     RetimingBackend,
     ToppraBackend,
+    retiming_backend,
 )
 from stratopt.timing.compare import (
     BackendAgreement,
@@ -58,6 +59,7 @@ __all__ = [
     "compare_uniform_scaling",
     "line_problems",
     "merge_collinear",
+    "retiming_backend",
     "minimum_time",
     "retime",
     "time_optimal_profile",

@@ -241,3 +241,15 @@ class ToppraBackend(RetimingBackend):
             return None
         sd = np.asarray(sd, dtype=float)
         return np.maximum(sd, 0.0) * L / tau
+
+
+def retiming_backend(name: str) -> RetimingBackend:
+    """The back end of a config's ``timing.backend`` (:data:`BACKEND_CLOSED_FORM` or
+    :data:`BACKEND_TOPPRA`)."""
+    if name == BACKEND_CLOSED_FORM:
+        return ClosedFormBackend()
+    if name == BACKEND_TOPPRA:
+        return ToppraBackend()
+    raise ValueError(
+        f"unknown retiming back end {name!r}: use {BACKEND_CLOSED_FORM!r} or {BACKEND_TOPPRA!r}"
+    )
