@@ -35,9 +35,12 @@ from typing import Any
 import numpy as np
 
 from stratopt.config.constraints import build_constraints, build_cost_terms, check_run_points
+from stratopt.config.kind import is_relocation_run
 from stratopt.config.model_record import DICT_SOURCE, problem_from_dict, problem_from_sympy
 from stratopt.config.problem import ProblemSpec
 from stratopt.config.problem import load_problem as _load_problem_file
+from stratopt.config.relocation import RelocationRun
+from stratopt.config.relocation import load_run as _load_relocation_run
 from stratopt.config.run import RunSpec, WaypointSpec
 from stratopt.config.run import load_run as _load_run_file
 from stratopt.config.schema import (
@@ -156,7 +159,7 @@ def _with_parameters(problem: ProblemSpec, parameters: Mapping[str, float]) -> P
         raise StratoptError(f"cannot re-evaluate the problem's parameters: {exc}") from None
 
 
-def load_run(path: str | os.PathLike[str]) -> RunSpec:
+def load_run(path: str | os.PathLike[str]) -> RunSpec | RelocationRun:
     """Load and check a run config (``configs/*.yaml``) and the problem it names.
 
     Parameters
@@ -168,9 +171,14 @@ def load_run(path: str | os.PathLike[str]) -> RunSpec:
 
     Returns
     -------
-    RunSpec
-        The run: problem (with the config's ``parameters:`` overrides), start, waypoints and the
-        options of every stage; :class:`Planner` takes it.
+    RunSpec or RelocationRun
+        A stratified run (:class:`~stratopt.config.run.RunSpec`): problem (with the config's
+        ``parameters:`` overrides), start, waypoints and the options of every stage;
+        :class:`Planner` takes it. A finger-relocation run (its problem has a ``manipulation:``
+        section, e.g. ``"stair_climb"``, ``"regrasp"``):
+        :class:`~stratopt.config.relocation.RelocationRun`, the model, start, goal, options and
+        the ``refine:``/``timing:`` post-processing, as ``stratopt solve`` plans it
+        (:func:`stratopt.relocation.run_relocation`); :class:`Planner` refuses it.
 
     Raises
     ------
@@ -181,7 +189,10 @@ def load_run(path: str | os.PathLike[str]) -> RunSpec:
         raise StratoptError(
             f"load_run: path must be a file path (str or os.PathLike), got {type(path).__name__}"
         )
-    return _load_run_file(resolve_example(path, "configs"))
+    resolved = resolve_example(path, "configs")
+    if is_relocation_run(resolved):
+        return _load_relocation_run(resolved)
+    return _load_run_file(resolved)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -857,6 +868,12 @@ class Planner:
             run = _run_of_problem(source, name)
         elif isinstance(source, RunSpec):
             run = source if name is None else dataclasses.replace(source, name=name)
+        elif isinstance(source, RelocationRun):
+            raise StratoptError(
+                f"Planner: {source.name!r} is a finger-relocation run (its problem has a "
+                f"manipulation: section); plan it with `stratopt solve` or "
+                f"stratopt.relocation.run_relocation"
+            )
         else:
             raise StratoptError(
                 f"Planner: expected a run (load_run), a problem (load_problem) or a path, got "

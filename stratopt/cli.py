@@ -662,7 +662,7 @@ def solve(
         protect_inputs,
         write_guarded_text,
     )
-    from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, solve_run, write_outputs
+    from stratopt.pipeline import OUTPUT_LEVELS, solve_run, write_outputs
     from stratopt.report.progress import step_done, step_started
     from stratopt.report.summary import summary_table
 
@@ -681,11 +681,6 @@ def solve(
         raise StratoptError(
             f"--rate applies to stratified runs; the finger-relocation run(s) "
             f"{', '.join(map(str, relocation))} write their own trajectories"
-        )
-    if relocation and outputs != OUTPUT_ALL:
-        raise StratoptError(
-            f"--outputs {outputs} applies to stratified runs; the finger-relocation run(s) "
-            f"{', '.join(map(str, relocation))} write all their outputs"
         )
     runs = [load_run(c) for c in configs if c not in relocation]  # validated before any run
     protect_inputs(*configs, *(r.problem_path for r in runs))
@@ -709,7 +704,7 @@ def solve(
         from stratopt.relocation import run_relocation
 
         with inv.progress() as progress:
-            rel = run_relocation(cfg, Path(output) if output else None, progress)
+            rel = run_relocation(cfg, Path(output) if output else None, progress, outputs)
         failed |= not rel.success
         relocation_refine_failed |= rel.refine_failed
         relocation_not_controllable |= rel.result.status == "not_controllable"
@@ -902,7 +897,8 @@ def check(
 ) -> None:
     """Print the model, brackets, ranks, Theorem 1 and Assumption 1.
 
-    Writes no files but the disk cache of the model's symbolic work.
+    For a finger-relocation problem (a manipulation: section): its states, inputs, fingers,
+    surfaces, generated strata and limits. Writes no files but the disk cache of the model's symbolic work.
     The exit code is 3 when the system is not controllable.
     """
     from stratopt.cache import persist_model
@@ -920,6 +916,16 @@ def check(
             f"--order must be in {MIN_ORDER}..{MAX_ORDER} (as planner.order), got {order}: the "
             f"P. Hall basis grows exponentially with the order"
         )
+    from stratopt.config.kind import is_manipulation_problem
+
+    if is_manipulation_problem(problem):
+        if at is not None:
+            raise StratoptError(
+                f"--at applies to stratified problems; {problem} is a finger-relocation problem "
+                f"(manipulation: section)"
+            )
+        _check_relocation(problem)
+        return
     spec = load_problem(problem)
     if spec.limits:
         from stratopt.timing.limits import Limits
@@ -942,6 +948,55 @@ def check(
             # what was built (brackets, zero tests, closures, compiled functions) is kept, also
             # when the system is not controllable
             persist_model(system)
+
+
+def _check_relocation(problem: Path) -> None:
+    """``stratopt check`` of a finger-relocation problem: load it with the manipulation loader
+    (:func:`stratopt.config.relocation.load_manipulation_problem`, errors exit 2) and print (and
+    record for --json) its states, inputs, fingers, surfaces (model B: the object's faces), the
+    generated strata (every finger free or on one surface, at least ``min_contacts`` down) and
+    the limits (model A: the ``limits:`` entries, each ``g(x) >= 0``; model B: finger gap and
+    reach)."""
+    from stratopt.config.relocation import load_manipulation_problem
+    from stratopt.manipulation.regrasp import RegraspModel
+
+    inv = current()
+    model = load_manipulation_problem(problem)
+    strata = list(model.generated_strata)
+    if isinstance(model, RegraspModel):
+        geometry = model.geometry
+        limits = {
+            "no_collision": f"min_(i<j) |p_i - p_j| - {geometry.finger_gap:g}",
+            **{f"reach_{f}": f"{geometry.reach:g} - |p_{f}|" for f in model.finger_names},
+        }
+    else:
+        limits = {lim.name: str(lim.expr) for lim in model.limits}
+    surfaces = {s: model.surface_label(s) for s in model.surface_names}
+    inv.summary.update(
+        {
+            "problem": str(problem),
+            "name": model.name,
+            "kind": model.kind,
+            "states": list(model.state_names),
+            "inputs": list(model.input_names),
+            "fingers": list(model.finger_names),
+            "surfaces": surfaces,
+            "strata": strata,
+            "limits": limits,
+        }
+    )
+    out = inv.say
+    out(f"[bold]{model.name}[/bold]  ({problem}): finger relocation, model kind {model.kind}")
+    out(f"states: {', '.join(model.state_names)}   inputs: {', '.join(model.input_names)}")
+    out(f"fingers: {', '.join(model.finger_names)}", markup=False)
+    out(
+        "surfaces: " + ", ".join(f"{s} ({label})" for s, label in surfaces.items()),
+        markup=False,
+    )
+    out(f"generated strata ({len(strata)}): {', '.join(strata)}", markup=False)
+    out("limits (each >= 0):" if limits else "limits: none", markup=False)
+    for name, text in limits.items():
+        out(f"  {name}: {text}", markup=False)
 
 
 def _print_check(problem, system, warnings, x0, bottom, order, strata_text, bottom_text) -> None:

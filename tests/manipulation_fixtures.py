@@ -77,13 +77,15 @@ def solve_demo(config: Path, directory: Path) -> SolvedDemo:
     calls: list[tuple[str, int, int]] = []
     real = relocation.run_relocation
 
-    def keep(cfg: Path, output: Path | None = None, progress: Any = None) -> Any:
+    def keep(
+        cfg: Path, output: Path | None = None, progress: Any = None, outputs: str = "all"
+    ) -> Any:
         def record(step: str, done: int, total: int) -> None:
             calls.append((step, done, total))
             if progress is not None:
                 progress(step, done, total)
 
-        outcomes.append(real(cfg, output, record))
+        outcomes.append(real(cfg, output, record, outputs))
         return outcomes[-1]
 
     patch = pytest.MonkeyPatch()

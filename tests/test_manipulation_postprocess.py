@@ -317,7 +317,7 @@ def test_failed_relocation_refinement_exits_6(monkeypatch, tmp_path):
     check = SimpleNamespace(ok=True, message="re-simulation ok")
     (tmp_path / "report.md").write_text("# stair_climb\n\nrefinement failed\n")
     outcome = RelocationOutcome(None, result, check, tmp_path, refine_failed=True)
-    monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None, progress=None: outcome)
+    monkeypatch.setattr(relocation, "run_relocation", lambda cfg, out=None, *args: outcome)
     res = CliRunner().invoke(app, ["solve", str(CONFIG), "--json"])
     assert res.exit_code == 6, res.output
     record = json.loads(res.stdout.strip().splitlines()[-1])["summary"]["runs"][0]

@@ -23,12 +23,14 @@ from typing import Any
 import numpy as np
 
 from stratopt.config.relocation import RelocationRun, load_run
+from stratopt.errors import StratoptError
 from stratopt.io import atomic_directory, dumps_json, finite_or_none, write_text_atomic
 from stratopt.manipulation.check import PlanCheck, check_plan
 from stratopt.manipulation.contract import display_label
 from stratopt.manipulation.driver import PROGRESS_STEP, RelocationDriver, RelocationResult
 from stratopt.manipulation.figures import strata_runs
 from stratopt.manipulation.regrasp import REGRASP_KIND
+from stratopt.pipeline import OUTPUT_ALL, OUTPUT_LEVELS, OUTPUT_PLAN
 from stratopt.plan import Plan, PlanWaypoint
 from stratopt.relocation.postprocess import STATUS_REFINE_FAILED, postprocess_relocation
 from stratopt.relocation.record import run_record
@@ -40,6 +42,11 @@ from stratopt.report.progress import (
     step_done,
     step_started,
 )
+
+PLAN_FILES = ("plan.json", "refinement.json", "timing.json", "timed_trajectory.csv")
+"""What ``solve --outputs plan`` writes of a relocation: plan.json and, when the run refines or
+retimes, the post-processing data (:func:`~stratopt.relocation.postprocess.postprocess_relocation`
+without timing.png)."""
 
 WAYPOINT_KINDS = ("palm", "manipulate", "relocated", "stop")
 """Decisions whose states are the plan's waypoints."""
@@ -176,11 +183,20 @@ def report(run, res: RelocationResult, chk: PlanCheck, writer: ModuleType) -> st
 
 
 def run_relocation(
-    config: Path, output: Path | None = None, progress: ProgressCallback | None = None
+    config: Path,
+    output: Path | None = None,
+    progress: ProgressCallback | None = None,
+    outputs: str = OUTPUT_ALL,
 ) -> RelocationOutcome:
     """Plan, re-simulate and write the finger-relocation run ``config`` into ``output``
     (default ``results/<name>``; module docstring). ``progress(step, done, total)`` is told
-    about each stage (:mod:`stratopt.report.progress`)."""
+    about each stage (:mod:`stratopt.report.progress`). ``outputs`` is ``solve --outputs``
+    (:data:`stratopt.pipeline.OUTPUT_LEVELS`): ``plan`` writes the plan files only
+    (:data:`PLAN_FILES` that the run produces), ``report`` and ``all`` write everything (a
+    relocation has no animation)."""
+    if outputs not in OUTPUT_LEVELS:
+        raise StratoptError(f"outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
+    everything = outputs != OUTPUT_PLAN
     step_started(progress, STEP_SETUP)
     run = load_run(Path(config))
     model = run.model
@@ -198,8 +214,12 @@ def run_relocation(
         info = {"algorithm": writer.ALGORITHM, **writer.info(run, res, chk)}
         plan = build_plan(run, res, chk, problem_rel, info)
         # the run's refine: and timing: sections (issue 6, item 5)
-        post = postprocess_relocation(run.truth, plan, chk, tmp, run.postprocess, progress)
+        post = postprocess_relocation(
+            run.truth, plan, chk, tmp, run.postprocess, progress, figures=everything
+        )
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
+        if not everything:
+            return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
         figures = writer.figures(tmp, run, res, chk)
         text = report(run, res, chk, writer) + post.report + figure_section(tmp, figures)
         write_text_atomic(tmp / "report.md", text)
@@ -207,4 +227,11 @@ def run_relocation(
     return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
 
 
-__all__ = ["RelocationOutcome", "build_plan", "check_info", "report", "run_relocation"]
+__all__ = [
+    "PLAN_FILES",
+    "RelocationOutcome",
+    "build_plan",
+    "check_info",
+    "report",
+    "run_relocation",
+]

@@ -236,6 +236,7 @@ def postprocess_relocation(
     directory: Path,
     config: PostprocessConfig | None,
     progress: ProgressCallback | None = None,
+    figures: bool = True,
 ) -> PostprocessResult:
     """Refine and retime a relocation ``plan`` as its run asks; update it; write files.
 
@@ -254,6 +255,8 @@ def postprocess_relocation(
         The loaded run's ``postprocess`` (None: nothing is asked).
     progress : ``progress(step, done, total)``, optional
         Told about the refinement and the retiming (:mod:`stratopt.report.progress`).
+    figures : bool, optional
+        Draw timing.png (False: ``solve --outputs plan``, the data files only).
     """
     if config is None:
         config = PostprocessConfig(RefineOptions(), TimingOptions(), None)
@@ -345,9 +348,10 @@ def postprocess_relocation(
         write_text_atomic(directory / "timing.json", dumps_json(summary))
         if timing.mode != "prescribed":
             write_text_atomic(directory / "timed_trajectory.csv", traj.to_csv())
-        from stratopt.timing.plots import plot_limits
+        if figures:  # not with solve --outputs plan
+            from stratopt.timing.plots import plot_limits
 
-        plot_limits(directory / "timing.png", traj, timing.limits, plan.name)
+            plot_limits(directory / "timing.png", traj, timing.limits, plan.name)
         sections.append(_timing_section(timing, out.timing_checks, lines, model.system, x0))
     out.report = "\n".join(sections)
     return out
