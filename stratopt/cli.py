@@ -916,8 +916,15 @@ def check(
             f"--order must be in {MIN_ORDER}..{MAX_ORDER} (as planner.order), got {order}: the "
             f"P. Hall basis grows exponentially with the order"
         )
-    from stratopt.config.kind import is_manipulation_problem
+    from stratopt.config.kind import is_manipulation_problem, run_config_problem
 
+    named = run_config_problem(problem)
+    if named is not None:
+        shown = named[:SHOWN_PATH_LENGTH]
+        raise StratoptError(
+            f"{problem} is a run config (problem: {shown}); stratopt check takes a problem file: "
+            f"stratopt check {Path(problem).parent / shown}"
+        )
     if is_manipulation_problem(problem):
         if at is not None:
             raise StratoptError(

@@ -137,3 +137,14 @@ def test_solve_outputs_plan_keeps_the_postprocessing_data(tmp_path):
     assert _files(out) == {"plan.json", "refinement.json", "timing.json", "timed_trajectory.csv"}
     plan = json.loads((out / "plan.json").read_text())
     assert "retiming" in plan["info"] and "refine" in plan["info"]
+
+
+@pytest.mark.parametrize("config", ["unicycle", "stair_climb"])
+def test_check_of_a_run_config_names_its_problem_file(config):
+    """``check`` takes a problem file; given a run config it says so and names the problem."""
+    path = ROOT / "configs" / f"{config}.yaml"
+    res = invoke_cli("check", str(path))
+    out = res.stdout + res.stderr
+    assert res.returncode == EXIT_BAD_INPUT
+    assert "is a run config" in out and f"problems/{config}.yaml" in out
+    assert "unknown key" not in out and "Traceback" not in out

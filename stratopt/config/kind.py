@@ -32,6 +32,15 @@ def is_manipulation_problem(path: str | Path) -> bool:
     return bool(data) and MANIPULATION_KEY in data
 
 
+def run_config_problem(path: str | Path) -> str | None:
+    """The ``problem:`` a run config names, when ``path`` is a run config rather than a problem
+    file (it has a ``problem:`` key and no ``states:``); else ``None``."""
+    data = _peek(Path(path))
+    if not data or "states" in data or not isinstance(data.get("problem"), str):
+        return None
+    return data["problem"]
+
+
 def is_relocation_run(path: str | Path) -> bool:
     """True when a run config names a manipulation problem (a finger-relocation run)."""
     data = _peek(Path(path))
