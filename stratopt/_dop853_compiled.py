@@ -75,6 +75,12 @@ class CompiledStepError(RuntimeError):
     steps): the caller integrates the plan with SciPy's DOP853 instead, which reports it."""
 
 
+CASADI_NAMES = {"abs": ca.fabs, "Abs": ca.fabs}
+"""Names SymPy's printer writes that CasADi's module lacks: ``Abs`` is printed as Python's
+``abs``, which CasADi 3.8's SX supports but 3.6.1 (the lowest CasADi allowed) does not: it raised
+``TypeError`` and the model fell back to SciPy's DOP853)."""
+
+
 def _lambdified_rhs(system: StratifiedSystem, stratum: str) -> Callable | None:
     """``(x SX, u SX) -> SX`` of the stratum's dynamics through ``sympy.lambdify`` with CasADi's
     functions, or None when the expressions use something CasADi has no function for."""
@@ -83,7 +89,7 @@ def _lambdified_rhs(system: StratifiedSystem, stratum: str) -> Callable | None:
         return None
     symbols = list(system.states) + list(system.inputs)
     try:
-        fn = sp.lambdify(symbols, dyn, modules=[ca])
+        fn = sp.lambdify(symbols, dyn, modules=[CASADI_NAMES, ca])
         x = ca.SX.sym("x", system.n)
         u = ca.SX.sym("u", len(system.inputs))
         out = fn(*[x[i] for i in range(system.n)], *[u[j] for j in range(u.numel())])
