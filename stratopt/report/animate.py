@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib import rcParams
 from matplotlib.backends.backend_agg import FigureCanvasAgg, get_hinting_flag
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
@@ -136,6 +137,8 @@ class _Stamp:
     def __init__(self, text, renderer) -> None:
         self.prop = text.get_fontproperties()
         self.renderer = renderer
+        # the face matplotlib's Agg renderer uses, stretched as it stretches it for hinting
+        self.hinting_factor = float(rcParams["text.hinting_factor"] or 1)
         self.font = get_font(findfont(self.prop))
         self.color = np.array(to_rgb(text.get_color()))
         self.left, self.top = text.get_transform().transform(text.get_position())
@@ -155,6 +158,18 @@ class _Stamp:
             self.rise[key] = max(h, self.lp_height) - max(d, self.lp_descent)
         return self.rise[key]
 
+    def _advance(self, ch: str) -> float:
+        """Hinted advance of ``ch`` in pixels, from the glyph's own metrics.
+
+        FreeType's ``horiAdvance`` is in 1/64 pixel of a face stretched ``hinting_factor`` times
+        horizontally (matplotlib <= 3.10; 3.11 dropped the stretch). The pen positions
+        ``FT2Font.set_text`` returns are not used: matplotlib 3.9 returns them in memory it has
+        already released, so they are sometimes garbage (measured: the advance of ``"s"`` read
+        ``9e-309`` in one process of three, and the stamped line came out 4.8 px short).
+        """
+        glyph = self.font.load_char(ord(ch), flags=get_hinting_flag())
+        return glyph.horiAdvance / (SUBPIXELS * self.hinting_factor)
+
     def _glyph(self, ch: str) -> tuple[np.ndarray, float, float, float]:
         """Bitmap of ``" " + ch + " "``, rows below the baseline, pen of ``ch`` in the bitmap and
         the advance of ``ch`` (pixels)."""
@@ -162,13 +177,16 @@ class _Stamp:
             font = self.font
             font.clear()
             font.set_size(self.prop.get_size_in_points(), self.renderer.dpi)
-            pens = font.set_text(f" {ch} ", 0.0, flags=get_hinting_flag())
+            lead, advance = self._advance(" "), self._advance(ch)
+            font.clear()
+            font.set_size(self.prop.get_size_in_points(), self.renderer.dpi)
+            font.set_text(f" {ch} ", 0.0, flags=get_hinting_flag())
             font.draw_glyphs_to_bitmap(antialiased=True)
             self.glyphs[ch] = (
                 font.get_image().copy(),
                 font.get_descent() / SUBPIXELS,
-                pens[1][0] / SUBPIXELS,
-                (pens[2][0] - pens[1][0]) / SUBPIXELS,
+                lead,
+                advance,
             )
         return self.glyphs[ch]
 
