@@ -104,12 +104,21 @@ def _random_point(nlp, seed: int = 0):
     K = nlp.structure.n_segments
     durations = rng.uniform(*DURATION_RANGE, K)
     held = len(nlp.structure.held)
-    start = nlp.n_parameters - 3 - held - nlp.n_selection - nlp.n_variables - K
+    start = nlp.n_parameters - 3 - K - held - nlp.n_selection - nlp.n_variables - K
     p[start : start + K] = durations
+    # the substep branch of every segment (parametric substeps), as parameters() packs it
+    p[nlp.n_parameters - 3 - K : nlp.n_parameters - 3] = _branches(nlp)
     if nlp.t_index is not None:
         z[nlp.t_index] = rng.uniform(*DURATION_RANGE, K)
     p[-3:] = (0.7, 1.3, 0.0)  # w_e, w_r, w_s
     return z, p, durations
+
+
+def _branches(nlp) -> list[float]:
+    """The branch entries of p: each segment's substeps as an index into the NLP's levels."""
+    if not nlp.parametric:
+        return [0.0] * nlp.structure.n_segments
+    return [float(nlp.levels.index(M)) for M in nlp.structure.substeps]
 
 
 def _reference(system, structure, nlp):
@@ -144,8 +153,8 @@ def _reference(system, structure, nlp):
         states[0] = p[:n]
         goals = p[n : n + G * n].reshape(G, n)
         z_ref = p[n + G * n + K : n + G * n + K + nlp.n_variables]
-        # p = (x0, goals, T, z_ref, sigma, held times, w_e, w_r, w_s)
-        sigma = p[n + G * n + K + nlp.n_variables : len(p) - 3 - len(structure.held)]
+        # p = (x0, goals, T, z_ref, sigma, held times, substep branches, w_e, w_r, w_s)
+        sigma = p[n + G * n + K + nlp.n_variables : len(p) - 3 - K - len(structure.held)]
         w_e, w_r = p[-3], p[-2]
         g, kinds, effort = [], [], 0.0
         for k, s in enumerate(structure.strata):

@@ -55,6 +55,7 @@ How the graph is built (``graph="blocks"``, the default)
 
 from __future__ import annotations
 
+import copy
 import time
 import weakref
 from collections.abc import Sequence
@@ -73,7 +74,7 @@ from stratopt.refine.options import (
     WARM_MULTIPLIER_INIT_MAX,
     RefinementOptions,
 )
-from stratopt.refine.problem import ShootingStructure
+from stratopt.refine.problem import ShootingStructure, substep_levels
 from stratopt.stopping import check_stop, remaining_time
 from stratopt.systems.compile import BufferedFunction, to_casadi
 from stratopt.systems.strata import StratifiedSystem
@@ -85,6 +86,11 @@ GRAPH = "blocks"
 """The builder :class:`ShootingNLP` uses unless told otherwise."""
 MIN_WALL_TIME = 1e-3
 """Smallest ``max_wall_time`` given to IPOPT (it must be positive) when a deadline is close."""
+PARAMETRIC_SUBSTEPS = True
+"""Whether :class:`ShootingNLP` (``blocks`` graph) takes each segment's RK4 substeps as a
+parameter: the NLP of a stratum sequence then serves every plan on it whatever substeps its
+durations ask for (:func:`get_nlp`), built once and re-solved for new goals, starts and
+durations."""
 MAP_PARALLELIZATION = "serial"
 """How a mapped block function evaluates its instances (``Function.map``): one after another."""
 
@@ -190,6 +196,13 @@ class _Block:
         ``q_t = p[q_index[t]]``.
     rows : (count, len(r)) int array
         The rows of g that ``r_t`` gives.
+    branches : tuple of SX
+        A switched block (the continuity rows of one stratum, parametric substeps): the rows
+        ``r`` of every substep level; instance t evaluates branch ``p[branch_index[t]]``
+        (``Function.conditional``: only that branch runs). Empty for an ordinary block.
+    levels : tuple of int
+        The substep level of each branch.
+    branch_index : (count, 1) int array or None
     """
 
     name: str
@@ -199,6 +212,9 @@ class _Block:
     v_index: np.ndarray
     q_index: np.ndarray
     rows: np.ndarray
+    branches: tuple = ()
+    levels: tuple[int, ...] = ()
+    branch_index: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -219,6 +235,11 @@ class ShootingNLP:
     zero_multipliers : bool
         The IPOPT instance built with the NLP (the other one is created on its first
         :meth:`solve`): zero or least-squares initial multipliers.
+    parametric_substeps : bool or None
+        With the ``blocks`` graph, whether each segment's RK4 substeps are a parameter (one
+        switched continuity block per stratum) instead of part of the graph (one block per
+        stratum and substeps); None means :data:`PARAMETRIC_SUBSTEPS`. Both give the same rows,
+        derivatives and IPOPT iterates.
     """
 
     def __init__(
@@ -228,6 +249,7 @@ class ShootingNLP:
         options: RefinementOptions,
         graph: str | None = None,
         zero_multipliers: bool = False,
+        parametric_substeps: bool | None = None,
     ):
         t0 = time.perf_counter()
         graph = GRAPH if graph is None else graph
@@ -236,6 +258,18 @@ class ShootingNLP:
         self.system = system
         self.structure = structure
         self.graph = graph
+        if parametric_substeps is None:
+            parametric_substeps = PARAMETRIC_SUBSTEPS
+        self.parametric = graph == "blocks" and parametric_substeps
+        """Whether each segment's RK4 substeps are a parameter (the ``blocks`` graph): the NLP
+        then serves every structure of its key (:meth:`ShootingStructure.key`), bound to one by
+        :meth:`bound`."""
+        self.levels = (
+            substep_levels(structure.substeps, options)
+            if self.parametric
+            else tuple(sorted(set(structure.substeps)))
+        )
+        self._level_index = {m: i for i, m in enumerate(self.levels)}
         self.cost_terms = tuple(options.cost)
         self.input_bounds_at: tuple[np.ndarray, np.ndarray] | None = None
         """``(lbx, ubx)`` of the last :meth:`bounds` call with input bounds (else None)."""
@@ -264,18 +298,24 @@ class ShootingNLP:
         H = len(structure.held)
         self.piece_counts = [len(c.pieces) for c in structure.path_constraints]
         self.n_selection = sum(self.piece_counts[r.constraint] for r in structure.path_rows)
-        self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + H + N_WEIGHTS
+        self.n_parameters = n + G * n + K + self.n_variables + self.n_selection + H + K + N_WEIGHTS
         # ---------------------------------------------------------------- layout of p
         self._goal_start = n
         self._duration_start = n + G * n
         self._ref_start = self._duration_start + K
         self._selection_start = self._ref_start + self.n_variables
         self._held_start = self._selection_start + self.n_selection
+        self._branch_start = self._held_start + H
         # ---------------------------------------------------------------- small SX functions
         phis = _PHI_CACHE.setdefault(system, {})
         self._phis: dict[tuple[str, int], ca.Function] = {}
-        for k, s in enumerate(structure.strata):
-            key = (s, structure.substeps[k])
+        wanted = (
+            [(s, M) for s in dict.fromkeys(structure.strata) for M in self.levels]
+            if self.parametric
+            else list(zip(structure.strata, structure.substeps, strict=True))
+        )
+        for key in wanted:
+            s = key[0]
             if key not in phis:
                 if (s, 0) not in phis:  # M = 0: the stratum's right-hand side itself
                     phis[(s, 0)] = stratum_rhs(system, s)
@@ -360,6 +400,25 @@ class ShootingNLP:
         self._solvers: dict[bool, ca.Function] = {}
         self._ipopt_instance(zero_multipliers)  # the one the first solve needs, built here
         self.build_time = time.perf_counter() - t0
+
+    def bound(self, structure: ShootingStructure) -> ShootingNLP:
+        """This NLP for ``structure``, a structure of the same key whose segments may take other
+        RK4 substeps (parametric substeps): a shallow copy sharing the graph and the IPOPT
+        instances, whose :attr:`structure` (substeps, the parameters :meth:`parameters` packs,
+        the steps of :meth:`rollout`) is ``structure``; this NLP itself when they agree."""
+        if structure.substeps == self.structure.substeps:
+            return self
+        if not self.parametric:
+            raise ValueError("bound(): the substeps of an 'sx' NLP are fixed")
+        missing = sorted(set(structure.substeps) - set(self.levels))
+        if missing or len(structure.substeps) != self.structure.n_segments:
+            raise ValueError(
+                f"bound(): substeps {structure.substeps} do not fit levels {self.levels}"
+            )
+        other = copy.copy(self)
+        other.structure = structure
+        other.input_bounds_at = None
+        return other
 
     @property
     def solver(self) -> ca.Function:
@@ -558,10 +617,15 @@ class ShootingNLP:
         none = ca.SX(0, 1)
         blocks: list[_Block] = []
         # continuity: X_{i+1} - Phi(X_i, U_i, T_k / N) for the intervals i = kN + j of a group
-        intervals: dict[tuple[str, int], list[int]] = {key: [] for key in self._phis}
+        if self.parametric:  # one switched block per stratum: the substeps are parameters
+            groups: dict[tuple[str, int], list[int]] = {
+                (s, 0): [] for s in dict.fromkeys(st.strata)
+            }
+        else:
+            groups = {key: [] for key in self._phis}
         for k, s in enumerate(st.strata):
-            intervals[(s, st.substeps[k])] += range(k * N, (k + 1) * N)
-        for (s, M), members in intervals.items():
+            groups[(s, 0 if self.parametric else st.substeps[k])] += range(k * N, (k + 1) * N)
+        for (s, M), members in groups.items():
             i = np.array(members)
             k, j = i // N, i % N
             m = len(st.active[s])
@@ -575,6 +639,23 @@ class ShootingNLP:
             else:
                 v, q = ca.vertcat(x, u, x_next), T
                 q_index = (self._duration_start + k)[:, None]
+            if self.parametric:
+                branches = tuple(x_next - self._phis[(s, L)](x, u, T / N) for L in self.levels)
+                blocks.append(
+                    _Block(
+                        f"continuity_{s}",
+                        v,
+                        q,
+                        branches[-1],
+                        np.hstack(v_index),
+                        q_index,
+                        i[:, None] * n + np.arange(n),
+                        branches,
+                        self.levels,
+                        (self._branch_start + k)[:, None],
+                    )
+                )
+                continue
             blocks.append(
                 _Block(
                     f"continuity_{s}_{M}",
@@ -719,10 +800,14 @@ class ShootingNLP:
         """
         key = None
         if b.name.startswith("continuity_"):
-            key = (b.name, intervals, b.v.numel(), b.q.numel())
+            key = (b.name, b.levels, intervals, b.v.numel(), b.q.numel())
             cached = _BLOCK_CACHE.setdefault(self.system, {}).get(key)
             if cached is not None:
                 return cached
+        if b.branches:
+            out = _switched_functions(b)
+            _BLOCK_CACHE[self.system][key] = out
+            return out
         F = ca.Function(b.name, [b.v, b.q], [b.r])
         J = ca.jacobian(b.r, b.v)
         jr, jc = (np.array(a, dtype=int) for a in J.sparsity().get_triplet())
@@ -768,9 +853,11 @@ class ShootingNLP:
             order[b.rows.ravel()] = done_rows + np.arange(b.rows.size)
             done_rows += b.rows.size
             F, jac, (jr, jc), hess, (hr, hc) = self._block_functions(b, N)
-            values.append(ca.vec(_mapped(F, b.count)(V, Q)))
+            # a switched block's first argument: each instance's branch (substep level)
+            args = (V, Q) if b.branch_index is None else (_columns(p, b.branch_index), V, Q)
+            values.append(ca.vec(_mapped(F, b.count)(*args)))
             # Jacobian: dF/dv of every instance
-            R, JNZ = _mapped(jac, b.count)(V, Q)
+            R, JNZ = _mapped(jac, b.count)(*args)
             jac_values.append(ca.vec(R))
             jac_nz.append(ca.vec(JNZ))
             rows, cols = b.rows[:, jr], b.v_index[:, jc]
@@ -781,7 +868,7 @@ class ShootingNLP:
             # Hessian of lam^T F (upper triangle in v)
             if hess is None:
                 continue
-            hess_nz.append(ca.vec(_mapped(hess, b.count)(V, Q, _columns(lam_g, b.rows))))
+            hess_nz.append(ca.vec(_mapped(hess, b.count)(*args, _columns(lam_g, b.rows))))
             a, c = b.v_index[:, hr], b.v_index[:, hc]
             keep = (a < n_z) & (c < n_z)
             position = done_hess + t * hr.size + np.arange(hr.size)
@@ -858,6 +945,11 @@ class ShootingNLP:
             selection = np.zeros(0)
         T = np.asarray(durations, dtype=float)
         held = [float(np.sum(T[a:b])) for a, b in self.structure.held]
+        branch = (
+            [float(self._level_index[M]) for M in self.structure.substeps]
+            if self.parametric
+            else [0.0] * self.structure.n_segments
+        )
         return np.concatenate(
             [
                 np.asarray(x0, dtype=float),
@@ -866,6 +958,7 @@ class ShootingNLP:
                 np.asarray(z_ref, dtype=float),
                 np.asarray(selection, dtype=float),
                 held,
+                branch,
                 [float(effort_weight), float(warm_weight), float(smooth_weight)],
             ]
         )
@@ -1120,6 +1213,38 @@ class ShootingNLP:
         )
 
 
+def _switched_functions(b: _Block) -> tuple:
+    """:meth:`ShootingNLP._block_functions` of a switched block: per branch (substep level) the
+    rows, Jacobian and Hessian as for an ordinary block, the Jacobians (Hessians) projected on
+    the union of the branches' patterns (entries a branch lacks are structural zeros), then one
+    ``Function.conditional`` of each kind whose first input selects the branch."""
+    lam = ca.SX.sym("lam", b.r.numel())
+    Js = [ca.jacobian(r, b.v) for r in b.branches]
+    Hs = [ca.triu(ca.hessian(ca.dot(lam, r), b.v)[0]) for r in b.branches]
+    j_pattern, h_pattern = Js[0].sparsity(), Hs[0].sparsity()
+    for J, H in zip(Js[1:], Hs[1:], strict=True):
+        j_pattern, h_pattern = j_pattern.unite(J.sparsity()), h_pattern.unite(H.sparsity())
+    jr, jc = (np.array(a, dtype=int) for a in j_pattern.get_triplet())
+    hr, hc = (np.array(a, dtype=int) for a in h_pattern.get_triplet())
+    Fs, jacs, hesses = [], [], []
+    for L, r, J, H in zip(b.levels, b.branches, Js, Hs, strict=True):
+        Fs.append(ca.Function(f"{b.name}_{L}", [b.v, b.q], [r]))
+        jacs.append(
+            ca.Function(f"{b.name}_{L}_jac", [b.v, b.q], [r, _nonzeros(ca.project(J, j_pattern))])
+        )
+        hesses.append(
+            ca.Function(
+                f"{b.name}_{L}_hess", [b.v, b.q, lam], [_nonzeros(ca.project(H, h_pattern))]
+            )
+        )
+    F = ca.Function.conditional(b.name, Fs, Fs[-1])
+    jac = ca.Function.conditional(f"{b.name}_jac", jacs, jacs[-1])
+    hess = None
+    if h_pattern.nnz():
+        hess = ca.Function.conditional(f"{b.name}_hess", hesses, hesses[-1])
+    return F, jac, (jr, jc), hess, (hr, hc)
+
+
 def _mapped(f: ca.Function, count: int) -> ca.Function:
     """``f`` evaluated on ``count`` columns at once."""
     return f.map(count, MAP_PARALLELIZATION)
@@ -1175,9 +1300,9 @@ def get_nlp(
     ``zero_multipliers`` names the IPOPT instance a new NLP builds first (:class:`ShootingNLP`).
     """
     per_system = _CACHE.setdefault(system, {})
-    key = structure.key(options)
+    key = structure.key(options, parametric_substeps=GRAPH == "blocks" and PARAMETRIC_SUBSTEPS)
     if key in per_system:
-        return per_system[key], True
+        return per_system[key].bound(structure), True
     check_stop()
     try:
         nlp = ShootingNLP(system, structure, options, zero_multipliers=zero_multipliers)

@@ -154,11 +154,17 @@ class ShootingStructure:
     def n_nodes(self) -> int:
         return self.n_segments * self.intervals + 1
 
-    def key(self, options: RefinementOptions) -> tuple:
-        """Cache key of the built solver."""
+    def key(self, options: RefinementOptions, parametric_substeps: bool = False) -> tuple:
+        """Cache key of the built solver.
+
+        With ``parametric_substeps`` (an NLP whose RK4 substeps are parameters: the ``blocks``
+        graph of :class:`stratopt.refine.nlp.ShootingNLP`) the key holds the substep levels the
+        NLP can select (:func:`substep_levels`) instead of each segment's substeps, so plans of
+        one stratum sequence whose durations ask for other substeps share one NLP.
+        """
         return (
             self.strata,
-            self.substeps,
+            substep_levels(self.substeps, options) if parametric_substeps else self.substeps,
             self.intervals,
             self.goals,
             self.rows,
@@ -231,6 +237,19 @@ def substeps_for(
         m = 1 << int(np.ceil(np.log2(need)))
         out.append(int(min(max(m, options.min_substeps), options.max_substeps)))
     return tuple(out)
+
+
+def substep_levels(substeps: Sequence[int], options: RefinementOptions) -> tuple[int, ...]:
+    """The substep counts an NLP with parametric substeps selects from: every value
+    :func:`substeps_for` can return (``2^j`` clipped to ``[min_substeps, max_substeps]``) up to
+    the largest of ``substeps``, in increasing order (each of ``substeps`` is among them)."""
+    top = max(substeps, default=options.min_substeps)
+    levels = {int(min(max(1 << j, options.min_substeps), options.max_substeps)) for j in range(64)}
+    out = tuple(sorted(v for v in levels if v <= top))
+    missing = sorted(set(substeps) - set(out))
+    if missing:
+        raise ValueError(f"substeps {missing} are not levels of substeps_for ({out})")
+    return out
 
 
 def validate_request(
