@@ -1,6 +1,6 @@
-"""No import loop between the modules of stratopt/manipulation/ (issue 28, item 5): every import
-statement counted, those inside functions too, except the ``if TYPE_CHECKING:`` blocks (which do
-not run)."""
+"""No import loop between the modules of stratopt/manipulation/ and its subpackages (the kit;
+issue 28, item 5): every import statement counted, those inside functions too, except the
+``if TYPE_CHECKING:`` blocks (which do not run)."""
 
 from __future__ import annotations
 
@@ -17,13 +17,31 @@ def _imports(tree: ast.AST) -> set[str]:
         if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
             continue
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(PREFIX):
-            out.add(node.module[len(PREFIX) :].split(".")[0])
+            out.add(node.module[len(PREFIX) :])
         out |= _imports(node)
     return out
 
 
+def _name(path: Path) -> str:
+    """``kit.motion`` for kit/motion.py, ``kit`` for kit/__init__.py (dotted, below the package)."""
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _graph() -> dict[str, set[str]]:
+    return {
+        _name(p): _imports(ast.parse(p.read_text())) - {_name(p)} for p in PACKAGE.rglob("*.py")
+    }
+
+
+def test_the_kit_is_in_the_graph():
+    graph = _graph()
+    assert {"kit.motion", "kit.sensing", "kit.strategies"} <= set(graph)
+    assert "kit.sensing" in graph["surface_steps"] and "kit.sensing" in graph["regrasp_steps"]
+
+
 def test_no_import_loop_inside_manipulation():
-    graph = {p.stem: _imports(ast.parse(p.read_text())) - {p.stem} for p in PACKAGE.glob("*.py")}
+    graph = _graph()
     state: dict[str, int] = {}
     loops: list[list[str]] = []
 

@@ -37,13 +37,16 @@ from stratopt.manipulation.driver import (
     RelocationError,
     RelocationSteps,
 )
-from stratopt.manipulation.estimate import (
-    CONTACT_SIGMA,
-    MIN_LINE_POINTS,
-    PoseEstimate,
-    estimate_pose,
-    fit_line,
+from stratopt.manipulation.estimate import CONTACT_SIGMA, PoseEstimate, estimate_pose
+from stratopt.manipulation.kit.motion import contact_event, palm_step, straight_segment
+from stratopt.manipulation.kit.sensing import (
+    MIN_LINE_BASELINE,
+    Bracket,
+    fit_contacts,
+    line_crossing,
 )
+from stratopt.manipulation.kit.sensing import turn as _turn
+from stratopt.manipulation.kit.strategies import NoStrategyError, first_free, first_working
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     REGRASP_KIND,
@@ -83,10 +86,6 @@ GOAL_CANDIDATES = 41
 TIE_DIGITS = 9
 """Decimals to which two routes' scores are compared (a tie below rounding goes clockwise:
 the estimated pose carries rounding-level residues of the in-hand motions)."""
-MIN_LINE_BASELINE = 0.004
-"""A face's line is fitted only from contacts at least this far apart along it (model units);
-closer contacts (two touches of one point) leave the normal undetermined: the planner senses
-again."""
 NORMAL_SIGMA_LIMIT = float(np.radians(1.0))
 """Step 4: the largest standard deviation of a scanned face's normal angle a relocation may rely
 on (the next motion's direction is turned from it); above it the finger senses more points."""
@@ -101,9 +100,10 @@ MIN_MOTION = 1e-12
 """A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
 
-def _turn(n: np.ndarray) -> np.ndarray:
-    """``J n``: the plane vector ``n`` turned by +90 degrees (a face's tangent from its normal)."""
-    return np.array([-n[1], n[0]])
+def _tip_distance(d: np.ndarray) -> float:
+    """The distance a tip motion ``d = (dp, dh)`` covers at the speed: the larger of the palm-frame
+    displacement and the height change."""
+    return max(float(np.linalg.norm(d[:2])), abs(float(d[2])))
 
 
 def _fixed(value: float) -> str:
@@ -226,7 +226,7 @@ class RegraspSteps(RelocationSteps):
         self.faces.pop(finger, None)
 
     def _dwell(self, label: str) -> None:
-        self._run([Segment(self.stratum(), DWELL, tuple(0.0 for _ in self.model.inputs), label)])
+        contact_event(self, self.stratum(), label, DWELL)
 
     def _grasp_label(self) -> str:
         """``held`` when the estimated margin exceeds its uncertainty (:meth:`_margin_doubt`),
@@ -346,17 +346,20 @@ class RegraspSteps(RelocationSteps):
         at least :data:`MIN_LINE_BASELINE` (else the face keeps its previous estimate), then turn
         the estimated object frame onto the fitted faces (:meth:`_reanchor`); returns that
         rotation of object-frame points, or None."""
-        pts = np.array(self._face_contacts(face))
-        if len(pts) < MIN_LINE_POINTS:
+        fit = fit_contacts(
+            self._face_contacts(face), self._estimated_normal(face), self.drv.sensor.noise
+        )
+        if fit is None:
             return None
-        n, off, res = fit_line(pts, self._estimated_normal(face))
-        s = pts @ _turn(n)
-        baseline = float(s.max() - s.min())
-        if baseline < MIN_LINE_BASELINE:
-            return None
-        sigma_p = max(self.drv.sensor.noise, CONTACT_SIGMA)
-        sigma = sigma_p / float(np.sqrt(np.sum((s - s.mean()) ** 2)))
-        self.face_est[face] = FaceEstimate(face, n.tolist(), off, len(pts), res, baseline, sigma)
+        self.face_est[face] = FaceEstimate(
+            face,
+            fit.normal.tolist(),
+            fit.offset,
+            fit.points,
+            fit.residual,
+            fit.baseline,
+            fit.normal_sigma,
+        )
         return self._reanchor()
 
     def _reanchor(self) -> np.ndarray | None:
@@ -401,8 +404,7 @@ class RegraspSteps(RelocationSteps):
         if a not in self.face_est or b not in self.face_est:
             return None
         ea, eb = self.face_est[a], self.face_est[b]
-        M = np.array([ea.normal, eb.normal])
-        return np.linalg.solve(M, np.array([ea.offset, eb.offset]))
+        return line_crossing(ea.normal, ea.offset, eb.normal, eb.offset)
 
     def _corner_estimate(self, name: str) -> np.ndarray:
         q = self._corner_from_lines(name)
@@ -487,7 +489,7 @@ class RegraspSteps(RelocationSteps):
         s_home = float(t @ q_home)
         s_last = float(t @ (turn @ q_last)) if placed else s_home
         cname = P.corner_name(face, towards)
-        lo, hi = s_last, s_end + sigma * self.opts.probe_beyond
+        bracket = Bracket(s_last, s_end + sigma * self.opts.probe_beyond)
         probes: list = []
         blocked = None
 
@@ -497,22 +499,19 @@ class RegraspSteps(RelocationSteps):
 
         try:
             for _ in range(MAX_PROBE_EXTENSIONS):
-                if probe(hi) == "miss":
+                if probe(bracket.hi) == "miss":
                     break
-                lo, hi = hi, hi + sigma * self.opts.probe_beyond
+                bracket.lo, bracket.hi = bracket.hi, bracket.hi + sigma * self.opts.probe_beyond
             else:
                 raise RelocationError(f"corner {cname} not found past the believed face length")
-            for _ in range(self.opts.corner_probes):
-                mid = 0.5 * (lo + hi)
-                if probe(mid) == "miss":
-                    hi = mid
-                else:
-                    lo = mid
+            bracket.narrow(lambda mid: probe(mid) != "miss", iterations=self.opts.corner_probes)
         except MotionBlockedError as exc:
             blocked = str(exc)
             if exc.limit == "reach" and not any(o == "miss" for _, o in probes):
                 # step 4 may move the object towards the palm and scan again (:meth:`relocate`)
-                far = self.model.to_palm(self.x, P.point(face, hi) + n * self.opts.gait_lift)
+                far = self.model.to_palm(
+                    self.x, P.point(face, bracket.hi) + n * self.opts.gait_lift
+                )
                 self.unprobed[cname] = (finger, face, towards, far)
         if blocked is not None and not any(o == "miss" for _, o in probes):
             self._corner_not_probed(finger, face, cname, s_home, blocked, step)
@@ -522,11 +521,11 @@ class RegraspSteps(RelocationSteps):
             self._decide(
                 step,
                 "probe_stop",
-                f"corner {cname}: bisection stops at bracket {abs(hi - lo):.2e}: {blocked}",
+                f"corner {cname}: bisection stops at bracket {bracket.width:.2e}: {blocked}",
                 finger,
                 face=face,
             )
-        s_corner = 0.5 * (lo + hi)
+        s_corner = bracket.mid
         ne = self._estimated_normal(face)
         q_corner = ne * self._face_offset(face) + _turn(ne) * s_corner
         self.corners[cname] = {
@@ -535,8 +534,8 @@ class RegraspSteps(RelocationSteps):
             "palm": self.model.to_palm(self.x, q_corner).tolist(),
             "epoch": self.epoch,
             "method": f"bisection along face {face} ({len(probes)} probes, bracket "
-            f"{abs(hi - lo):.2e})",
-            "bracket": [min(lo, hi), max(lo, hi)],
+            f"{bracket.width:.2e})",
+            "bracket": sorted([bracket.lo, bracket.hi]),
         }
         self._return(finger, face, s_home)
         e = self.face_est.get(face)
@@ -544,7 +543,7 @@ class RegraspSteps(RelocationSteps):
             step,
             "scan",
             f"finger {finger} scanned face {face}: {placed} gait points, corner {cname} bisected "
-            f"by {len(probes)} probes (bracket {abs(hi - lo):.2e}); line "
+            f"by {len(probes)} probes (bracket {bracket.width:.2e}); line "
             + (
                 f"n = ({_fixed(e.normal[0])}, {_fixed(e.normal[1])}), offset {_fixed(e.offset)}"
                 if e
@@ -890,31 +889,35 @@ class RegraspSteps(RelocationSteps):
         kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
         first = self.opts.obstacle_strategy
         order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
-        for k in order:
-            reasons = self._path_problems(finger, routes[k], moving)
-            if not reasons:
-                self._decide(
-                    5,
-                    kinds[k],
-                    f"the direct relocation of finger {finger} {'; '.join(problems)}: "
-                    + (
-                        "it goes around the corner at the standoff distance"
-                        if k == "around"
-                        else f"it is lifted to h = {lift:.3f} (clearance "
-                        f"{self.geometry.clearance}) and passes over the object"
-                    ),
-                    finger,
-                    rejected=problems,
-                    route=[[*q.tolist(), hh] for q, hh in routes[k]],
-                )
-                return routes[k], f"relocation: {k}", standoff, n_b
-            self._decide(5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(reasons)}", finger)
-        raise RelocationError(
-            f"no route of finger {finger} onto face {b}: the direct motion {'; '.join(problems)} "
-            f"and neither going around corner {self.belief.corner_name(a, b)} nor lifting over "
-            f"the object "
-            f"is free"
+        try:
+            k, route = first_free(
+                [(k, routes[k]) for k in order],
+                lambda r: self._path_problems(finger, r, moving),
+                lambda k, why: self._decide(
+                    5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(why)}", finger
+                ),
+            )
+        except NoStrategyError:
+            raise RelocationError(
+                f"no route of finger {finger} onto face {b}: the direct motion "
+                f"{'; '.join(problems)} and neither going around corner "
+                f"{self.belief.corner_name(a, b)} nor lifting over the object is free"
+            ) from None
+        self._decide(
+            5,
+            kinds[k],
+            f"the direct relocation of finger {finger} {'; '.join(problems)}: "
+            + (
+                "it goes around the corner at the standoff distance"
+                if k == "around"
+                else f"it is lifted to h = {lift:.3f} (clearance "
+                f"{self.geometry.clearance}) and passes over the object"
+            ),
+            finger,
+            rejected=problems,
+            route=[[*q.tolist(), hh] for q, hh in route],
         )
+        return route, f"relocation: {k}", standoff, n_b
 
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         holders = self._holders(finger)
@@ -1013,18 +1016,19 @@ class RegraspSteps(RelocationSteps):
                 )
             return attempt(strategy)
         # auto: simultaneous when the blocking finger must relocate too, else alternate
-        attempts = [why_not] if why_not else []
         order = ["simultaneous", "alternate"] if why_not is None else ["alternate"]
-        for k in order:
-            try:
-                return attempt(k)
-            except RelocationError as exc:
-                attempts.append(str(exc))
-                self._decide(5, f"collision_{k}_failed", str(exc), finger)
-        raise RelocationError(
-            f"no step-5 strategy resolves the collision of finger {finger} with finger {other} "
-            f"({'; '.join(problems)}): " + "; ".join(attempts)
-        )
+        try:
+            return first_working(
+                order,
+                attempt,
+                lambda k, exc: self._decide(5, f"collision_{k}_failed", str(exc), finger),
+            )
+        except NoStrategyError as exc:
+            attempts = ([why_not] if why_not else []) + list(exc.reasons.values())
+            raise RelocationError(
+                f"no step-5 strategy resolves the collision of finger {finger} with finger "
+                f"{other} ({'; '.join(problems)}): " + "; ".join(attempts)
+            ) from None
 
     def _simultaneous_targets(
         self, first: str, second: str, a: dict[str, str], b: dict[str, str]
@@ -1184,23 +1188,25 @@ class RegraspSteps(RelocationSteps):
         why = self._path_blocked([{f: q for f, (q, _) in targets.items()}])
         if why:
             raise MotionBlockedError(f"{label}: {why[1]}", why[0])
-        starts = {f: (m.tip(self.x, f), m.height(self.x, f)) for f in targets}
-        ends = {f: (m.to_palm(self.x, q), h) for f, (q, h) in targets.items()}
-        dist = max(
-            max(float(np.linalg.norm(ends[f][0] - starts[f][0])), abs(ends[f][1] - starts[f][1]))
-            for f in targets
-        )
-        if dist <= MIN_MOTION:
+        # the tip coordinates (p_f, h_f), moved by the finger's own inputs (p_f' = u_f)
+        moves = {
+            f: np.array([*(m.to_palm(self.x, q) - m.tip(self.x, f)), h - m.height(self.x, f)])
+            for f, (q, h) in targets.items()
+        }
+        if max(_tip_distance(d) for d in moves.values()) <= MIN_MOTION:
             return
-        T = dist / self.opts.speed
-        u = np.zeros(len(m.inputs))
         for f in targets:
             if f in self.faces:
                 raise RelocationError(f"finger {f} is in contact; release it first")
-            rates = ((ends[f][0] - starts[f][0]) / T).tolist() + [(ends[f][1] - starts[f][1]) / T]
-            for name, r in zip(finger_inputs(f), rates, strict=True):
-                u[m.input_index(name)] = r
-        self._run([Segment(self.stratum(), T, tuple(map(float, u)), label)])
+
+        def tip_inputs(f: str, v: np.ndarray) -> dict[int, float]:
+            return {m.input_index(n): float(r) for n, r in zip(finger_inputs(f), v, strict=True)}
+
+        n_inputs, stratum = len(m.inputs), self.stratum()
+        seg = straight_segment(
+            stratum, n_inputs, moves, tip_inputs, label, self.opts.speed, _tip_distance
+        )
+        self._run([seg])
 
     def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
         """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
@@ -1374,36 +1380,43 @@ class RegraspSteps(RelocationSteps):
 
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
+        """The carrier to ``goal`` (:func:`~stratopt.manipulation.kit.motion.palm_step`), only
+        with the object held firmly (:meth:`_firm`)."""
         margin = self._estimated_margin()
-        if not self._firm():
-            self._decide(
-                1,
-                "palm_refused",
-                f"{what}: the grasp is not in force closure "
-                f"(margin {np.degrees(margin):.2f} deg); the carrier does not move",
-            )
-            return False
-        res = self._palm_planner().plan(self.x, goal, self.opts.tolerance)
-        if not res.success:
-            self._decide(
-                1, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
-            )
-            self.palm_result = res
-            return False
-        self._run([Segment(s.stratum, s.duration, s.u, "held: palm") for s in res.segments])
-        err = float(np.max(np.abs(res.final[:3] - goal)))
-        self._decide(
-            1,
-            "palm",
-            f"{what}: palm to {np.round(goal, 4).tolist()} by forward-Hall LS (order "
-            f"{self.opts.palm_order}, Hall elements {res.elements}) in {len(res.segments)} "
-            f"segments, error {err:.2e}; object held in force closure (margin "
-            f"{np.degrees(margin):.2f} deg, estimated)",
-            forward_coordinates=res.forward_coordinates,
-            elements=res.elements,
-            error=err,
+        refused = (
+            None
+            if self._firm()
+            else f"{what}: the grasp is not in force closure (margin {np.degrees(margin):.2f} "
+            "deg); the carrier does not move"
         )
-        return True
+
+        def describe(res, p0) -> tuple[str, dict]:
+            err = float(np.max(np.abs(res.final[:3] - goal)))
+            return (
+                f"{what}: palm to {np.round(goal, 4).tolist()} by forward-Hall LS (order "
+                f"{self.opts.palm_order}, Hall elements {res.elements}) in {len(res.segments)} "
+                f"segments, error {err:.2e}; object held in force closure (margin "
+                f"{np.degrees(margin):.2f} deg, estimated)",
+                {
+                    "forward_coordinates": res.forward_coordinates,
+                    "elements": res.elements,
+                    "error": err,
+                },
+            )
+
+        ok, res = palm_step(
+            self,
+            self._palm_planner(),
+            goal,
+            1,
+            self.opts.tolerance,
+            describe,
+            refused,
+            "held: palm",
+        )
+        if not ok:
+            self.palm_result = res
+        return ok
 
     def _firm(self) -> bool:
         """Every finger in contact and the estimated margin at least ``min_force_closure_margin``

@@ -47,7 +47,13 @@ from stratopt.manipulation.driver import (
     RelocationSteps,
     start_stratum,
 )
-from stratopt.manipulation.estimate import MIN_LINE_POINTS, fit_line
+from stratopt.manipulation.kit.motion import (
+    contact_event,
+    palm_step,
+    run_guarded,
+    straight_segment,
+)
+from stratopt.manipulation.kit.sensing import Bracket, fit_contacts, line_crossing
 from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.plan import Segment
@@ -81,6 +87,8 @@ ROUTE_PROBE = 1e-6
 JOINT_TOLERANCE = 1e-6
 """Largest distance of two surfaces' line crossing from both domain bounds for a joint without a
 riser (:meth:`SurfaceSteps._kink`)."""
+PALM_BISECTIONS = 50
+"""Bisections of the largest palm move keeping the limits (step 1)."""
 MARGIN_TOLERANCE = 1e-12
 """Tolerance of a margin kept from a limit by the palm moves of step 1."""
 HEIGHT_STEP = 0.01
@@ -135,7 +143,8 @@ class SurfaceEstimate:
     normal: tuple[float, float] | None = None
     """Upward unit normal of the line fitted to the contact points ``(X, Z)`` (total least squares:
     the singular vector of the smallest singular value of the centred points); None below
-    :data:`MIN_LINE_POINTS` contacts."""
+    two contacts or their minimum baseline
+    (:func:`~stratopt.manipulation.kit.sensing.fit_contacts`)."""
     line_residual: float | None = None
     """RMS distance of the contact points to the fitted line."""
     slope: float | None = None
@@ -217,11 +226,7 @@ class SurfaceSteps(RelocationSteps):
         # the belief is moved to where the tip stands (measured, touching); the sensed point,
         # with the sensor's noise, is the contact the estimates use
         self._believe_surface(surface, self.model.tip(self.x, finger), finger)
-        bottom = self.model.check_system.bottom_stratum(self.x)
-        if self.segments and self.segments[-1].stratum != bottom:
-            self.segments.append(
-                Segment(bottom, 0.0, (0.0,) * len(self.system.inputs), f"contact f{finger}")
-            )
+        contact_event(self, self.model.check_system.bottom_stratum(self.x), f"contact f{finger}")
         p = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "surface", touch.point, surface)
         self.last_valid[surface] = float(p[0])
@@ -393,11 +398,15 @@ class SurfaceSteps(RelocationSteps):
         return u
 
     def _tip_segment(self, stratum: str, finger: str, target, label: str) -> Segment:
-        """The straight move of the free tip of ``finger`` to ``target`` at unit speed."""
+        """The straight move of the free tip of ``finger`` to ``target`` at unit speed
+        (:func:`~stratopt.manipulation.kit.motion.straight_segment`)."""
         d = np.asarray(target, dtype=float) - self.model.tip(self.x, finger)
-        length = float(np.linalg.norm(d))
-        u = self._tip_input(stratum, finger, d / length)
-        return Segment(stratum, length, tuple(float(v) for v in u), label)
+
+        def tip_inputs(f: str, v: np.ndarray) -> dict[int, float]:
+            J, idx = self._tip_fields(self.x, stratum, f)
+            return dict(zip(idx, np.linalg.solve(J, v), strict=True))
+
+        return straight_segment(stratum, len(self.system.inputs), {finger: d}, tip_inputs, label)
 
     def _goal_for_tip(self, x: np.ndarray, stratum: str, finger: str, target) -> np.ndarray:
         """State with the finger's tip at ``target`` (its own inputs only; exact for kinematics
@@ -422,9 +431,10 @@ class SurfaceSteps(RelocationSteps):
             zs = pts[:, 1]
             edge = self.edges.get((s, "end")) or self.edges.get((s, "start"))
             normal, residual, slope = None, None, None
-            if len(pts) >= MIN_LINE_POINTS and np.ptp(pts[:, 0]) > 0:
-                n, _, residual = fit_line(pts, UP)
-                normal = (float(n[0]), float(n[1]))
+            fit = fit_contacts(pts, UP, self.drv.sensor.noise)
+            if fit is not None:
+                residual = fit.residual
+                normal = (float(fit.normal[0]), float(fit.normal[1]))
                 slope = -normal[0] / normal[1]
             elif len(pts):
                 g = self.model.level_gradient(s, pts[-1])
@@ -495,39 +505,22 @@ class SurfaceSteps(RelocationSteps):
 
         if ok(limit):
             return limit
-        lo, hi = 0.0, limit
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-        return lo
+        return Bracket(0.0, limit).narrow(ok, iterations=PALM_BISECTIONS).lo
 
     def palm_move(self, palm_goal: np.ndarray, reason: str, step: int = 1) -> bool:
+        """The palm to ``palm_goal`` on the current bottom stratum
+        (:func:`~stratopt.manipulation.kit.motion.palm_step`)."""
         stratum = self.model.check_system.bottom_stratum(self.x)
-        planner = self._palm_planner(stratum)
-        p0 = self.x[planner.palm_indices].copy()
-        if np.allclose(p0, palm_goal, atol=1e-12):
-            self._decide(step, "palm_skip", f"palm already at {np.round(p0, 4).tolist()}")
-            return True
-        res = planner.plan(self.x, palm_goal, self.opt.tolerance)
-        if not res.success:
-            self._decide(
-                step, "palm_failed", res.message, reachable=res.reachable, missing=res.missing
+
+        def describe(res, p0) -> tuple[str, dict]:
+            return (
+                f"{reason}: palm {np.round(p0, 4).tolist()} -> {np.round(palm_goal, 4).tolist()} "
+                f"on {display_label(stratum)} ({res.message}; LARC ranks {res.ranks})",
+                {"forward_coordinates": res.forward_coordinates, "elements": res.elements},
             )
-            return False
-        viol = self.drv.violated_limits(self.x, res.segments)
-        if viol:
-            self._decide(step, "palm_failed", f"palm motion violates limits {viol}")
-            return False
-        self._run(res.segments)
-        self._decide(
-            step,
-            "palm",
-            f"{reason}: palm {np.round(p0, 4).tolist()} -> {np.round(palm_goal, 4).tolist()} on "
-            f"{display_label(stratum)} ({res.message}; LARC ranks {res.ranks})",
-            forward_coordinates=res.forward_coordinates,
-            elements=res.elements,
-        )
-        return True
+
+        planner = self._palm_planner(stratum)
+        return palm_step(self, planner, palm_goal, step, self.opt.tolerance, describe)[0]
 
     def step1(self) -> bool:
         """Palm forward as far as the reach limits allow; height back to nominal."""
@@ -609,8 +602,7 @@ class SurfaceSteps(RelocationSteps):
         tip = self.model.tip(self.x, finger)
         for target, what in (((tip[0], z), "lift"), ((X, z), "reach")):
             seg = self._tip_segment(stratum, finger, target, f"{label}: {what}")
-            short, hit = self.drv.guard(self.x, seg)
-            self._run([short])
+            hit = run_guarded(self, [seg])
             if hit is not None:
                 return hit
         return None
@@ -642,11 +634,9 @@ class SurfaceSteps(RelocationSteps):
         viol = self.drv.violated_limits(self.x, res.segments)
         if viol:
             raise RelocationError(f"step 2: gait of finger {finger} violates limits {viol}")
-        for seg in res.segments:
-            short, hit = self.drv.guard(self.x, seg)
-            self._run([short])
-            if hit is not None:
-                return hit
+        hit = run_guarded(self, res.segments)
+        if hit is not None:
+            return hit
         self._record_contact(finger, surface)
         return None
 
@@ -955,7 +945,15 @@ class SurfaceSteps(RelocationSteps):
         on ``surface`` and ``X``."""
         est = self.surface_estimates()
         a, b = est[surface], est[lower]
-        edge = (b.height - a.height + a.slope * a.at - b.slope * b.at) / (a.slope - b.slope)
+        # the lines Z = h + m (X - at) as (-m, 1) . (X, Z) = h - m at
+        edge = float(
+            line_crossing(
+                (-a.slope, 1.0),
+                a.height - a.slope * a.at,
+                (-b.slope, 1.0),
+                b.height - b.slope * b.at,
+            )[0]
+        )
         bracket = (self.last_valid[surface], float(X))
         self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(edge), bracket)
         self.next_surface[surface] = lower
@@ -1021,11 +1019,14 @@ class SurfaceSteps(RelocationSteps):
         surface = self._surface_of(finger)
         if self._scan_blocked(finger, surface, X) is None:
             return X
-        lo, hi = float(self.model.tip(self.x, finger)[0]), X
-        while abs(hi - lo) > TARGET_STEP / 2:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self._scan_blocked(finger, surface, mid) is None else (lo, mid)
-        return lo
+        lo = float(self.model.tip(self.x, finger)[0])
+        return (
+            Bracket(lo, X)
+            .narrow(
+                lambda mid: self._scan_blocked(finger, surface, mid) is None, width=TARGET_STEP / 2
+            )
+            .lo
+        )
 
     def _scan_blocked(self, finger: str, surface: str, X: float) -> str | None:
         edge = self.edges.get((surface, "end"))
@@ -1511,9 +1512,11 @@ class SurfaceSteps(RelocationSteps):
         lo, hi = h, h + PROBE_MAX_HEIGHT
         if self.model.point_clearance((X, hi)) < 0:
             return False
-        while hi - lo > ROUTE_PROBE:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self.model.point_clearance((X, mid)) < 0 else (lo, mid)
+        hi = (
+            Bracket(lo, hi)
+            .narrow(lambda mid: self.model.point_clearance((X, mid)) < 0, width=ROUTE_PROBE)
+            .hi
+        )
         blocking = self._climbable(finger, hi - h + self.opt.gait_lift)
         if blocking:
             raise RelocationError(
