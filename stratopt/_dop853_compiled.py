@@ -241,12 +241,15 @@ class CompiledDop853:
         rate: np.ndarray,
         t_eval: np.ndarray | None,
         max_steps: int,
+        samples: bool = True,
     ) -> tuple[np.ndarray, np.ndarray | None, list | None]:
         """``y' = f_S(y, u0 + tau rate)`` from ``y(0) = y0`` to ``tau = duration > 0``.
 
         Returns the end state, the states at ``t_eval`` (sorted in ``[0, duration]``; None when
         ``t_eval`` is None) and, with ``t_eval``, ``(ends, poly)``: every step's ``t_new`` and
-        its continuous extension for :func:`interpolate`.
+        its continuous extension for :func:`interpolate`. With ``samples`` False the states at
+        ``t_eval`` are not evaluated (None; the caller evaluates them later, e.g. for a whole
+        plan at once with :func:`interpolate_many`), the dense output is still kept.
 
         Raises
         ------
@@ -329,7 +332,7 @@ class CompiledDop853:
         poly = (np.array(t_olds), np.array(hs), np.array(y_olds), np.array(Fs))
         ends = poly[0] + poly[1]
         ends[-1] = t_bound
-        return end, interpolate(poly, ends, t_eval), (ends, poly)
+        return end, interpolate(poly, ends, t_eval) if samples else None, (ends, poly)
 
 
 def interpolate(
@@ -357,6 +360,41 @@ def interpolate(
             y *= 1 - x
     y += y_old[owner]
     return y
+
+
+def interpolate_many(
+    items: list[
+        tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]
+    ],
+) -> list[np.ndarray]:
+    """:func:`interpolate` of several integrations at once: ``items`` are ``(poly, ends, tau)``
+    per integration, the result the list of their states. Every sample is computed by the same
+    operations in the same order as :func:`interpolate` computes it (bit for bit the same
+    values), the arithmetic of all samples in one pass of NumPy operations."""
+    if not items:
+        return []
+    owners, offset = [], 0
+    for (t_old, _h, _y, _F), ends, tau in items:
+        owners.append(np.minimum(np.searchsorted(ends, tau, side="left"), t_old.size - 1) + offset)
+        offset += t_old.size
+    t_old = np.concatenate([it[0][0] for it in items])
+    h = np.concatenate([it[0][1] for it in items])
+    y_old = np.concatenate([it[0][2] for it in items])
+    F = np.concatenate([it[0][3] for it in items])
+    tau = np.concatenate([it[2] for it in items])
+    owner = np.concatenate(owners)
+    x = ((tau - t_old[owner]) / h[owner])[:, None]
+    rows = F[owner]
+    y = np.zeros((tau.size, y_old.shape[1]))
+    for i in range(rows.shape[1] - 1, -1, -1):
+        y += rows[:, i]
+        if (rows.shape[1] - 1 - i) % 2 == 0:
+            y *= x
+        else:
+            y *= 1 - x
+    y += y_old[owner]
+    cuts = np.cumsum([it[2].size for it in items])[:-1]
+    return np.split(y, cuts)
 
 
 _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict] = weakref.WeakKeyDictionary()

@@ -434,6 +434,36 @@ class HybridSimulation:
             raise NumericalError("states_at: this simulation kept the end states only")
         return self.flows[segment](tau)
 
+    def states_at_many(self, taus: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """``[states_at(k, taus[k]) for k in range(len(taus))]`` (the first ``len(taus)``
+        segments), the same values bit for bit; the compiled integrator's dense outputs are
+        evaluated in one pass (:func:`stratopt._dop853_compiled.interpolate_many`).
+
+        Raises
+        ------
+        NumericalError
+            A simulation of the end states only (no dense output kept).
+        """
+        if not self.flows:
+            raise NumericalError("states_at: this simulation kept the end states only")
+        from stratopt._dop853_compiled import interpolate_many
+
+        out: list[np.ndarray | None] = [None] * len(taus)
+        batch, where = [], []
+        for k, tau in enumerate(taus):
+            flow = self.flows[k]
+            if flow.polynomial is None:
+                out[k] = flow(tau)
+                continue
+            tau = np.minimum(
+                np.maximum(np.asarray(tau, dtype=float).reshape(-1), 0.0), flow.duration
+            )
+            batch.append((flow.polynomial, flow.ends, tau))
+            where.append(k)
+        for k, ys in zip(where, interpolate_many(batch), strict=True):
+            out[k] = ys
+        return out  # type: ignore[return-value]
+
 
 INTEGRATORS = ("compiled", "scipy")
 """The verification integrators: DOP853 with compiled steps (:mod:`stratopt._dop853_compiled`,
@@ -635,7 +665,7 @@ class HybridSimulator:
         """:meth:`_run` with :class:`stratopt._dop853_compiled.CompiledDop853`: the same
         segments, samples, dense output and checks; raises ``CompiledStepError`` where SciPy's
         DOP853 should take over (it then reports the failure as :meth:`_run` does)."""
-        from stratopt._dop853_compiled import CompiledStepError
+        from stratopt._dop853_compiled import CompiledStepError, interpolate_many
 
         x = np.asarray(x0, dtype=float).copy()
         n = x.size
@@ -644,38 +674,47 @@ class HybridSimulator:
         times = [0.0]
         samples: list[tuple[np.ndarray, np.ndarray]] = []
         flows: list[SegmentFlow] = []
+        dense: list[tuple[int, float, np.ndarray, tuple, np.ndarray]] = []
         t = 0.0
         count = max(2, samples_per_segment)
         unit = np.arange(count, dtype=float)
         zero = np.zeros(m)
+        strata = self._rhs
         for i, seg in enumerate(segments):
             check_stop()
-            if seg.stratum not in self._rhs:
+            if seg.stratum not in strata:
                 raise NumericalError(f"segment {i}: unknown stratum {seg.stratum!r}")
+            duration = seg.duration
             u0 = np.asarray(seg.u, dtype=float)
-            rate = seg.input_rate if seg.is_ramp and seg.duration > 0 else zero
+            rate = seg.input_rate if duration > 0 and seg.is_ramp else zero
             if ends_only:
-                if seg.duration > 0:
+                if duration > 0:
                     x, _, _ = compiled.integrate(
-                        seg.stratum, x, seg.duration, u0, rate, None, MAX_STEPS_PER_INTEGRATION
+                        seg.stratum, x, duration, u0, rate, None, MAX_STEPS_PER_INTEGRATION
                     )
-            elif seg.duration > 0:
-                t_eval = uniform_times(float(seg.duration), unit)
+            elif duration > 0:
+                # the samples of every segment are evaluated after the loop, at once: the end
+                # state is the last sample's value (the step's interpolant at s = 1, bit for bit)
+                t_eval = uniform_times(float(duration), unit)
                 start = x
-                _, ys, (ends, poly) = compiled.integrate(
-                    seg.stratum, x, seg.duration, u0, rate, t_eval, MAX_STEPS_PER_INTEGRATION
+                x, _, (ends, poly) = compiled.integrate(
+                    seg.stratum, x, duration, u0, rate, t_eval, MAX_STEPS_PER_INTEGRATION, False
                 )
-                x = ys[-1].copy()
-                samples.append((t + t_eval, ys))
-                flows.append(SegmentFlow(start, float(seg.duration), ends, (), poly))
+                dense.append((len(samples), t, t_eval, poly, ends))
+                samples.append((t_eval, x))  # filled in below
+                flows.append(SegmentFlow(start, float(duration), ends, (), poly))
             else:
                 samples.append((np.array([t]), x.reshape(1, n)))
                 flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
             if not np.all(np.isfinite(x)):
                 raise CompiledStepError(f"segment {i}: non-finite state")
-            t += seg.duration
+            t += duration
             states.append(x.copy())
             times.append(t)
+        if dense:
+            values = interpolate_many([(poly, ends, te) for _, _, te, poly, ends in dense])
+            for (k, t_start, t_eval, _, _), ys in zip(dense, values, strict=True):
+                samples[k] = (t_start + t_eval, ys)
         boundary = np.array(states)
         violations = self._checks(segments, boundary, samples, tol) if check else []
         return HybridSimulation(boundary, np.array(times), samples, violations, flows)

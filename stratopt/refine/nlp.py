@@ -987,10 +987,13 @@ class ShootingNLP:
         by_constraint: dict[int, list[int]] = {}
         for r, row in enumerate(rows):
             by_constraint.setdefault(row.constraint, []).append(r)
+        maps = self.__dict__.setdefault("_piece_maps", {})
         for c, members in by_constraint.items():
             nodes = [rows[r].node for r in members]
-            f = self.piece_functions[c]
-            values = np.asarray(f.map(len(members))(np.asarray(states)[nodes].T), dtype=float)
+            if (c, len(members)) not in maps:
+                maps[(c, len(members))] = self.piece_functions[c].map(len(members))
+            f = maps[(c, len(members))]
+            values = np.asarray(f(np.asarray(states)[nodes].T), dtype=float)
             for j, r in enumerate(members):
                 out[r] = values[:, j].ravel()
         return out
@@ -1135,19 +1138,19 @@ class ShootingNLP:
     ) -> np.ndarray:
         """Node states from ``x0`` under the NLP's own RK4 (the warm start's states)."""
         N = self.structure.intervals
-        out = [np.asarray(x0, dtype=float)]
-        x = out[0]
-        steps: dict[tuple[str, int], BufferedFunction] = {}
+        out = [np.asarray(x0, dtype=float)[None, :]]
+        x = out[0][0]
+        steps = _ROLLOUT_CACHE.setdefault(self.system, {})
         for k, s in enumerate(self.structure.strata):
-            key = (s, self.structure.substeps[k])
-            if key not in steps:
-                steps[key] = BufferedFunction(self._phis[key])
-            phi = steps[key]
+            key = (s, self.structure.substeps[k], N)
+            if key not in steps:  # the N intervals of a segment in one call, in order
+                steps[key] = BufferedFunction(self._phis[key[:2]].mapaccum(N))
             act = list(self.structure.active[s])
-            for j in range(N):
-                x = phi(x, np.asarray(inputs[k][j])[act], durations[k] / N)
-                out.append(x)
-        return np.array(out)
+            u = np.asarray(inputs[k], dtype=float)[:, act]
+            X = steps[key](x, u.T, np.full(N, durations[k] / N)).reshape(N, -1)
+            out.append(X)
+            x = X[-1]
+        return np.vstack(out)
 
     def segments(
         self, z: np.ndarray, durations: np.ndarray, labels: Sequence[str]
@@ -1282,6 +1285,10 @@ _CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ShootingNLP]] = 
 _BLOCK_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, tuple]] = (
     weakref.WeakKeyDictionary()
 )
+_ROLLOUT_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, BufferedFunction]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Per system, ``Phi^M`` accumulated over the N intervals of a segment (:meth:`rollout`)."""
 """Per system, the functions of its continuity blocks (:meth:`ShootingNLP._block_functions`)."""
 _PHI_CACHE: weakref.WeakKeyDictionary[StratifiedSystem, dict[tuple, ca.Function]] = (
     weakref.WeakKeyDictionary()
@@ -1317,3 +1324,4 @@ def clear_cache() -> None:
     _CACHE.clear()
     _BLOCK_CACHE.clear()
     _PHI_CACHE.clear()
+    _ROLLOUT_CACHE.clear()
