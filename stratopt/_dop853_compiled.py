@@ -274,14 +274,18 @@ class CompiledDop853:
         a[2 * n + 2 :] = v[2 * n + 2 :]
         if not (np.all(np.isfinite(f)) and math.isfinite(h_abs) and h_abs > 0.0):
             raise CompiledStepError("non-finite rate or initial step")
-        y = np.array(y0, dtype=float)
+        # the step's (y, f) stay in the argument buffer: an accepted step copies its (y_new,
+        # f_new) there in one assignment
+        a[:n] = y0
+        a[n : 2 * n] = f
+        n2 = 2 * n
         t, t_bound = 0.0, float(duration)
         t_olds: list[float] = []
         hs: list[float] = []
         y_olds: list[np.ndarray] = []
         Fs: list[np.ndarray] = []
         taken = 0
-        y_old = y
+        y_old = a[:n].copy()
         while t < t_bound:
             taken += 1
             if taken > max_steps:
@@ -298,12 +302,10 @@ class CompiledDop853:
                     t_new = t_bound
                 h = t_new - t
                 h_abs = abs(h)
-                a[:n] = y
-                a[n : 2 * n] = f
-                a[2 * n] = t
-                a[2 * n + 1] = h
+                a[n2] = t
+                a[n2 + 1] = h
                 evaluate()
-                err = float(r[2 * n])
+                err = float(r[n2])
                 if not math.isfinite(err):
                     raise CompiledStepError("non-finite error estimate")
                 if err < 1.0:
@@ -316,20 +318,27 @@ class CompiledDop853:
                     break
                 h_abs *= max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)
                 rejected = True
+            y_old = a[:n].copy()
             if dense:
                 t_olds.append(t)
                 hs.append(h)
-                y_olds.append(y)
-                Fs.append(r[2 * n + 1 :].reshape(-1, n).copy())
-            y_old = y
-            y, f, t = r[:n].copy(), r[n : 2 * n].copy(), t_new
+                y_olds.append(y_old)
+                Fs.append(r[n2 + 1 :].copy())
+            a[:n2] = r[:n2]
+            t = t_new
         # the end sample is the last step's interpolant at s = 1: y_old + (y_new - y_old)
+        y = a[:n]
         end = y_old + (y - y_old)
         if not np.all(np.isfinite(end)):
             raise CompiledStepError("non-finite state")
         if not dense:
             return end, None, None
-        poly = (np.array(t_olds), np.array(hs), np.array(y_olds), np.array(Fs))
+        poly = (
+            np.array(t_olds),
+            np.array(hs),
+            np.array(y_olds),
+            np.array(Fs).reshape(taken, -1, n),
+        )
         ends = poly[0] + poly[1]
         ends[-1] = t_bound
         return end, interpolate(poly, ends, t_eval) if samples else None, (ends, poly)
