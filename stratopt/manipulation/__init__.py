@@ -6,7 +6,11 @@
 * :mod:`~stratopt.manipulation.contract`: what a relocation model provides (with the driver's hooks);
 * :mod:`~stratopt.manipulation.driver`: the one driver of steps 1-6, every decision recorded;
 * :mod:`~stratopt.manipulation.surface_steps` and :mod:`~stratopt.manipulation.regrasp_steps`: the
-  hooks of model A (surfaces) and model B (regrasp);
+  hooks of model A (surfaces; parts ``surface_belief``, ``surface_route``, ``surface_probes``,
+  ``surface_heights``) and model B (regrasp; parts ``regrasp_belief``, ``regrasp_routes``,
+  ``regrasp_collision``);
+* :mod:`~stratopt.manipulation.kit`: the jobs both models' hooks share, written once (motion,
+  sensing, step-5 strategies);
 * :mod:`~stratopt.manipulation.check`: independent hybrid re-simulation and the manipulation checks;
 * :mod:`~stratopt.manipulation.estimate`: the line fit and the pose estimate;
 
@@ -37,7 +41,8 @@ from stratopt.manipulation.model import (
 )
 from stratopt.manipulation.palm import PalmPlanner, PalmResult
 from stratopt.manipulation.regrasp_steps import RegraspSteps  # registers model B's hooks
-from stratopt.manipulation.surface_steps import SurfaceEstimate, SurfaceSteps
+from stratopt.manipulation.surface_belief import SurfaceEstimate
+from stratopt.manipulation.surface_steps import SurfaceSteps
 
 __all__ = [
     "ContactPoint",

@@ -22,80 +22,50 @@ fingers, "the other finger" is every other finger (a step-5 strategy moves the n
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
-
 import numpy as np
 
-from stratopt.errors import ModelError
 from stratopt.manipulation.contract import register_steps, stratum_label
 from stratopt.manipulation.driver import (
-    LIMIT_TOLERANCE,
     NOT_CONTROLLABLE,
     REFUSED,
     RelocationDriver,
     RelocationError,
     RelocationSteps,
 )
-from stratopt.manipulation.estimate import CONTACT_SIGMA, PoseEstimate, estimate_pose
+from stratopt.manipulation.estimate import PoseEstimate
 from stratopt.manipulation.kit.motion import contact_event, palm_step, straight_segment
 from stratopt.manipulation.kit.sensing import (
     MIN_LINE_BASELINE,
     Bracket,
-    fit_contacts,
-    line_crossing,
 )
 from stratopt.manipulation.kit.sensing import turn as _turn
-from stratopt.manipulation.kit.strategies import NoStrategyError, first_free, first_working
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.regrasp import (
     REGRASP_KIND,
     Polygon,
-    best_face_closure,
     finger_inputs,
-    grasp_closure_margin,
     grasp_pairs,
     rotation,
 )
+from stratopt.manipulation.regrasp_belief import GOAL_CANDIDATES, FaceEstimate, ObjectBelief
+from stratopt.manipulation.regrasp_collision import COLLISION_STRATEGIES, FingerCollisions
+from stratopt.manipulation.regrasp_routes import OBSTACLE_STRATEGIES, ObjectRoutes, _and
 from stratopt.plan import Segment
 
 DWELL = 0.1
 """Duration of the zero-input segment that marks a contact made (a stratum switch)."""
-PATH_SAMPLES = 60
-"""Samples per straight motion when a path is checked against the object and the other finger."""
-REPAIR_CANDIDATES = 401
-"""Candidate contact points on a face when a force-closure target is repaired."""
-CLEARANCE_TOLERANCE = 1e-9
-"""A planned path point this far inside the object cuts it."""
-OBSTACLE_STRATEGIES = ("around", "over")
-COLLISION_STRATEGIES = ("alternate", "simultaneous", "auto")
-"""Step 5 (finger collision): the other finger gaits away on its own face first (alternate), both
-fingers relocate at once through ``S_0`` (simultaneous), or simultaneous when the blocking finger
-must be relocated too and alternate otherwise, each falling back to the other (auto)."""
 STRING_OPTIONS = {
     "obstacle_strategy": OBSTACLE_STRATEGIES,
     "collision_strategy": COLLISION_STRATEGIES,
 }
 """Options of model B (:data:`REGRASP_OPTIONS`) that take one of a fixed set of words."""
-MAX_SCHEDULE_DELAY = 3
-"""Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
-GOAL_CANDIDATES = 41
-"""Points per goal face in the early force-closure test of the goal faces."""
-TIE_DIGITS = 9
-"""Decimals to which two routes' scores are compared (a tie below rounding goes clockwise:
-the estimated pose carries rounding-level residues of the in-hand motions)."""
 NORMAL_SIGMA_LIMIT = float(np.radians(1.0))
 """Step 4: the largest standard deviation of a scanned face's normal angle a relocation may rely
 on (the next motion's direction is turned from it); above it the finger senses more points."""
 MAX_EXTRA_POINTS = 6
 """Extra scan points per face that step 4 may add to bring the normal's uncertainty down."""
-MARGIN_SIGMAS = 3.0
-"""Standard deviations of the estimated force-closure margin kept before a grasp counts as held."""
-REANCHOR_SIGMAS = 3.0
-"""The estimated frame is turned onto the fitted faces when they disagree with the prior's
-normals by more than this many standard deviations of the fits' mean angle."""
 MIN_MOTION = 1e-12
 """A planned free motion shorter than this is none (the flow leaves rounding-level residues)."""
 
@@ -110,12 +80,6 @@ def _fixed(value: float) -> str:
     """``value`` with 6 decimals, never ``-0.000000`` (a fitted normal's zero component is +-1e-17
     from one integrator to another)."""
     return f"{round(float(value), 6) + 0.0:.6f}"
-
-
-def _and(items) -> str:
-    """``"a"``, ``"a and b"``, ``"a, b and c"``."""
-    items = [str(i) for i in items]
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
 class MotionBlockedError(RelocationError):
@@ -150,26 +114,9 @@ REGRASP_OPTIONS: dict[str, float | int | str] = {
 """Model B's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
 
 
-@dataclass
-class FaceEstimate:
-    """Fitted line of a face (object frame): ``n . q = offset``, from ``points`` contacts."""
-
-    face: str
-    normal: list[float]
-    offset: float
-    points: int
-    residual: float
-    baseline: float = 0.0
-    """Spread of the points along the line (at least :data:`MIN_LINE_BASELINE`)."""
-    normal_sigma: float = 0.0
-    """Standard deviation of the normal's angle (rad): ``sigma_p / sqrt(sum_i (s_i - s_bar)^2)``
-    with ``s_i`` the points' coordinates along the line and ``sigma_p`` the sensor's noise (at
-    least :data:`~stratopt.manipulation.estimate.CONTACT_SIGMA`)."""
-
-
 # ---------------------------------------------------------------------- hooks
 @register_steps(REGRASP_KIND)
-class RegraspSteps(RelocationSteps):
+class RegraspSteps(FingerCollisions, ObjectRoutes, ObjectBelief, RelocationSteps):
     """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 
     def __init__(self, driver: RelocationDriver) -> None:
@@ -234,40 +181,6 @@ class RegraspSteps(RelocationSteps):
         if self._estimated_margin() > self._margin_doubt():
             return "held: grasp in force closure"
         return "contact: object rests on the palm"
-
-    def _margin_doubt(self) -> float:
-        """:data:`MARGIN_SIGMAS` standard deviations of the estimated force-closure margin of the
-        fingers in contact: the fitted normals' angle deviations (a face not fitted: the
-        estimate's orientation, as uncertain as the least certain fit) and the sensed points'
-        noise over the fingers' smallest distance."""
-        held = sorted(self.faces)
-        if len(held) < 2:
-            return 0.0
-        fitted = [e.normal_sigma for e in self.face_est.values()]
-        worst = max(fitted, default=0.0)
-        var = sum(
-            (self.face_est[self.faces[f]].normal_sigma if self.faces[f] in self.face_est else worst)
-            ** 2
-            for f in held
-        )
-        qs = [self._q(f) for f in held]
-        d = min(np.linalg.norm(a - b) for i, a in enumerate(qs) for b in qs[i + 1 :])
-        var += (max(self.drv.sensor.noise, 0.0) / max(float(d), self._gap)) ** 2
-        return MARGIN_SIGMAS * float(np.sqrt(var))
-
-    def _estimated_normal(self, face: str) -> np.ndarray:
-        est = self.face_est.get(face)
-        return np.array(est.normal) if est else self.belief.normal(face)
-
-    def _estimated_margin(self, faces: Mapping[str, str] | None = None, q=None) -> float:
-        """:func:`~stratopt.manipulation.regrasp.grasp_closure_margin` of the fingers of
-        ``faces`` (default: those in contact) at their points (``q`` overrides some) with the
-        estimated normals; ``-pi`` with fewer than two contacts."""
-        faces = dict(faces or self.faces)
-        held = sorted(faces)
-        qs = {**{f: self._q(f) for f in held}, **(q or {})}
-        ns = [-self._estimated_normal(faces[f]) for f in held]
-        return grasp_closure_margin([qs[f] for f in held], ns, self.geometry.mu)
 
     # --------------------------------------------------------------- sensing
     def _approach(
@@ -341,79 +254,6 @@ class RegraspSteps(RelocationSteps):
         """The object-frame points of the contacts sensed on ``face``."""
         return [c.point for c in self.contacts if c.surface == face and c.kind == "contact"]
 
-    def _fit(self, face: str) -> np.ndarray | None:
-        """Fit face ``face``'s line to its sensed contacts (total least squares) when they span
-        at least :data:`MIN_LINE_BASELINE` (else the face keeps its previous estimate), then turn
-        the estimated object frame onto the fitted faces (:meth:`_reanchor`); returns that
-        rotation of object-frame points, or None."""
-        fit = fit_contacts(
-            self._face_contacts(face), self._estimated_normal(face), self.drv.sensor.noise
-        )
-        if fit is None:
-            return None
-        self.face_est[face] = FaceEstimate(
-            face,
-            fit.normal.tolist(),
-            fit.offset,
-            fit.points,
-            fit.residual,
-            fit.baseline,
-            fit.normal_sigma,
-        )
-        return self._reanchor()
-
-    def _reanchor(self) -> np.ndarray | None:
-        """Turn the estimated object frame by ``eps``, the mean angle from the prior's normals to
-        the fitted ones (weights ``1 / sigma^2`` of the fits), so that the prior's faces line up
-        with the sensed ones: the estimated ``th_o`` gains ``eps`` and every object-frame datum
-        (contacts, fitted lines, corners) is turned by ``-eps`` (the palm-frame data stay).
-        Returns the rotation ``R(-eps)`` applied, or None when ``|eps|`` is within
-        :data:`REANCHOR_SIGMAS` standard deviations ``(sum 1 / sigma^2)^(-1/2)`` of the fits."""
-        num, weight = 0.0 + 0.0j, 0.0
-        for a, e in self.face_est.items():
-            p, n = self.belief.normal(a), np.array(e.normal)
-            phi = float(np.arctan2(p[0] * n[1] - p[1] * n[0], p @ n))
-            w = 1.0 / max(e.normal_sigma, CONTACT_SIGMA) ** 2
-            num, weight = num + w * np.exp(1j * phi), weight + w
-        eps = float(np.angle(num)) if abs(num) > 0 else 0.0
-        if weight == 0.0 or abs(eps) <= REANCHOR_SIGMAS / np.sqrt(weight):
-            return None
-        Rm = rotation(-eps)
-        for c in self.contacts:
-            if c.palm_point is not None:  # this model's contacts (object frame)
-                c.point = (Rm @ np.array(c.point)).tolist()
-        for e in self.face_est.values():
-            e.normal = (Rm @ np.array(e.normal)).tolist()
-        for c in self.corners.values():
-            for key in ("estimate", "bisection"):
-                if key in c:
-                    c[key] = (Rm @ np.array(c[key])).tolist()
-        self.x[self.model.state_index("th_o")] += eps
-        self._decide(
-            4,
-            "reanchor",
-            f"the fitted faces {sorted(self.face_est)} are turned by {np.degrees(eps):.3f} deg "
-            f"from the prior's normals: the estimated object orientation th_o is corrected by "
-            f"that angle",
-            eps=eps,
-        )
-        return Rm
-
-    def _corner_from_lines(self, name: str) -> np.ndarray | None:
-        a, b = self.belief.corner_faces(name)
-        if a not in self.face_est or b not in self.face_est:
-            return None
-        ea, eb = self.face_est[a], self.face_est[b]
-        return line_crossing(ea.normal, ea.offset, eb.normal, eb.offset)
-
-    def _corner_estimate(self, name: str) -> np.ndarray:
-        q = self._corner_from_lines(name)
-        if q is not None:
-            self.corners.setdefault(name, {})
-            self.corners[name].update({"estimate": q.tolist(), "method": "line intersection"})
-            return q
-        return np.array(self.corners[name]["estimate"])
-
     # --------------------------------------------------------------- step 2
     def _gait_to(self, finger: str, face: str, s: float, label: str) -> str:
         """Lift-and-place gait of ``finger`` on ``face`` to tangential coordinate ``s``."""
@@ -442,13 +282,6 @@ class RegraspSteps(RelocationSteps):
             raise RelocationError(
                 f"{exc}; finger {finger} is off its face: the run stops"
             ) from None
-
-    def _face_offset(self, face: str) -> float:
-        est = self.face_est.get(face)
-        if est:
-            return est.offset
-        n = self.belief.normal(face)
-        return float(np.mean([n @ np.array(p) for p in self._face_contacts(face)]))
 
     def _scan(self, finger: str, face: str, towards: str, step: int = 2) -> None:
         """Step 2 on ``face`` towards the corner with face ``towards``; back to the grasp point."""
@@ -557,10 +390,6 @@ class RegraspSteps(RelocationSteps):
             margin=self._estimated_margin(),
         )
 
-    def _th(self) -> float:
-        """The estimated object orientation."""
-        return float(self.x[self.model.state_index("th_o")])
-
     def _sense_more(
         self, finger: str, face: str, away: float, q_home: np.ndarray, step: int
     ) -> int:
@@ -646,279 +475,6 @@ class RegraspSteps(RelocationSteps):
         )
 
     # --------------------------------------------------------------- step 3 and 5
-    def _believed_polygon(self) -> Polygon:
-        """The planner's object: the prior's half-planes ``n_a . q <= d_a`` with ``d_a`` the fitted
-        offset of a scanned face; a face not scanned keeps its prior offset moved by the offset
-        error of the scanned face opposite it (parallel, when there is one: the prior's size error
-        is taken as symmetric), else the prior offset."""
-        P = self.belief
-        err = {a: self.face_est[a].offset - P.offset(a) for a in P.faces if a in self.face_est}
-        offsets = []
-        for a in P.faces:
-            if a in err:
-                offsets.append(self.face_est[a].offset)
-                continue
-            opposite = [err[b] for b in P.antiparallel(a) if b in err]
-            offsets.append(P.offset(a) + float(np.mean(opposite)) if opposite else P.offset(a))
-        try:
-            return Polygon.from_lines([P.normal(a) for a in P.faces], offsets)
-        except (ModelError, np.linalg.LinAlgError) as exc:
-            raise RelocationError(
-                f"the fitted face offsets {np.round(offsets, 5).tolist()} do not bound a convex "
-                f"polygon with the believed normals ({exc}): the belief is too far from the object"
-            ) from None
-
-    def _path_problems(
-        self, finger: str, path: list[tuple[np.ndarray, float]], moving: tuple[str, ...] = ()
-    ) -> list[str]:
-        """Check a polyline of (object-frame point, height) against the estimated object and the
-        other fingers at their current points (except those ``moving`` with it); returns the
-        reasons it fails (empty when it is fine)."""
-        believed = self._believed_polygon()
-        fixed = {f: self._q(f) for f in self._others(finger) if f not in moving}
-        gap = self._gap
-        out = []
-
-        def clear_at(q, h):
-            return max(believed.signed_distance(q), h)
-
-        for (qa, ha), (qb, hb) in zip(path[:-1], path[1:], strict=True):
-            # a segment that starts or ends at the object (a retraction, an approach) only must
-            # not penetrate deeper than its end at the object (a sensed contact lies inside the
-            # believed object by the estimate's error: fitted offsets on the believed normals);
-            # any other segment keeps half the standoff distance
-            end = min(clear_at(qa, ha), clear_at(qb, hb))
-            touching = end < self.opts.standoff / 2
-            need = (
-                min(-CLEARANCE_TOLERANCE, end - CLEARANCE_TOLERANCE)
-                if touching
-                else (self.opts.standoff / 2)
-            )
-            for s in np.linspace(0.0, 1.0, PATH_SAMPLES):
-                q = qa + s * (qb - qa)
-                h = ha + s * (hb - ha)
-                clear = clear_at(q, h)
-                if clear < need:
-                    out.append(f"cuts the object (clearance {clear:.4f} at {np.round(q, 4)})")
-                    break
-                near = [(f, float(np.linalg.norm(q - p))) for f, p in fixed.items()]
-                near = [(f, d) for f, d in near if d < gap]
-                if near:
-                    out += [
-                        f"collides with finger {f} (distance {d:.4f} < {gap:.4f})" for f, d in near
-                    ]
-                    break
-        return list(dict.fromkeys(out))
-
-    def _choose_target(self, finger: str, a: str, b: str) -> np.ndarray:
-        """Step 3 target on face b: ``target_margin`` past the corner, repaired for force closure
-        when the other finger is already on its goal face and the two faces admit force closure
-        (the final grasp must hold; an intermediate grasp may rest on the palm)."""
-        cname = self.belief.corner_name(a, b)
-        cands = self._targets_on(a, b)
-        naive = cands[0]
-        holders = self._holders(finger)
-        faces_after = {**self.faces, finger: b}
-        opposite = (
-            len(faces_after) == len(self.fingers)
-            and all(faces_after[o] == self.run.goal[o] for o in holders)
-            and self._can_close(faces_after.values())
-        )
-        margin = self._estimated_margin(faces_after, {finger: naive})
-        with_ = _and(f"finger {o} on face {faces_after[o]}" for o in holders)
-        self._decide(
-            3,
-            "target",
-            f"target on face {b}: {self.opts.target_margin} past the estimated corner {cname} "
-            f"at {np.round(naive, 5).tolist()} (object frame); estimated force-closure margin "
-            f"with {with_}: {np.degrees(margin):.2f} deg",
-            finger,
-            target=naive.tolist(),
-            margin=margin,
-        )
-        if not opposite or margin >= self.opts.min_force_closure_margin:
-            return naive
-        margins = [self._estimated_margin(faces_after, {finger: c}) for c in cands]
-        k = int(np.argmax(margins))
-        if margins[k] < self.opts.min_force_closure_margin:
-            raise RelocationError(
-                f"no point of face {b} gives a force-closure grasp with "
-                f"{_and(f'finger {o}' for o in holders)} "
-                f"(best {np.degrees(margins[k]):.2f} deg)"
-            )
-        self._decide(
-            3,
-            "force_closure_repair",
-            f"the target {np.round(naive, 4).tolist()} would lose force closure (margin "
-            f"{np.degrees(margin):.2f} deg < {np.degrees(self.opts.min_force_closure_margin):.2f}"
-            f"): repaired by choosing the point of face {b} with the largest margin, "
-            f"{np.round(cands[k], 5).tolist()} ({np.degrees(margins[k]):.2f} deg)",
-            finger,
-            rejected=naive.tolist(),
-            rejected_margin=margin,
-            target=cands[k].tolist(),
-            margin=margins[k],
-        )
-        return cands[k]
-
-    def _targets_on(self, a: str, b: str) -> list[np.ndarray]:
-        """:data:`REPAIR_CANDIDATES` targets on face b (estimated line), from ``target_margin``
-        past the estimated corner with face a to ``target_margin`` before b's believed end;
-        the first is the default target."""
-        corner = self._corner_estimate(self.belief.corner_name(a, b))
-        along = self._along(a, b)
-        length = 2 * self._believed_polygon().half_length(b)
-        tm = self.opts.target_margin
-        return [corner + along * tau for tau in np.linspace(tm, length - tm, REPAIR_CANDIDATES)]
-
-    def _blocker(self, finger: str, target: np.ndarray) -> str:
-        """The finger in contact nearest to ``target`` (the one a step-5 strategy moves)."""
-        return min(self._holders(finger), key=lambda f: float(np.linalg.norm(self._q(f) - target)))
-
-    def _alternate(self, finger: str, target: np.ndarray, problems: list[str]) -> None:
-        """Step 5 (collision): the blocking finger (:meth:`_blocker`) gaits away on its own face
-        first, until it keeps ``finger_gap + collision_margin`` from the target and from the
-        direct path to it, and from every other finger."""
-        other = self._blocker(finger, target)
-        face = self.faces[other]
-        t = self.belief.tangent(face)
-        gap = self._gap
-        q = self._q(other)
-        s0 = float(t @ q)
-        sign = -np.sign(float(t @ (target - q))) or 1.0
-        believed = self._believed_polygon()
-        centre = believed.centre(face)
-        L = believed.half_length(face) - self.geometry.corner_margin
-        # plan the gait points first (estimated face line), so that a failure leaves no motion
-        n_est = self._estimated_normal(face)
-        t_est = _turn(n_est)
-        off = self._face_offset(face)
-        q_finger = self._q(finger)
-        a = self.faces[finger]
-        chain = self.chains[finger]
-        b = chain[chain.index(a) + 1]
-        approach = target + self._side_normal(a, b) * self.opts.standoff
-
-        def blocks(q: np.ndarray) -> bool:
-            """``q`` is within ``gap`` of the target or of the direct path to its standoff."""
-            d = self._segment_min_distance(q_finger, approach, q, q)
-            return bool(np.linalg.norm(q - target) < gap or d < gap)
-
-        points, s = [], s0
-        q_s = self._q(other)
-        while blocks(q_s):
-            s += sign * self.opts.scan_spacing
-            if abs(s - centre) > L - self.opts.scan_spacing / 2:
-                raise RelocationError(
-                    f"alternate: finger {other} cannot move far enough along face {face} from "
-                    f"finger {finger}'s target (the face ends at |s| = {L:.4f}; the target needs "
-                    f"{gap:.4f} of clearance)"
-                )
-            q_s = n_est * off + t_est * s
-            for f in self._others(other):
-                d = float(np.linalg.norm(q_s - self._q(f)))
-                if d < gap:
-                    raise RelocationError(
-                        f"alternate: moving finger {other} away along face {face} brings it "
-                        f"within {d:.4f} < {gap:.4f} of finger {f}"
-                    )
-            points.append(s)
-        self._decide(
-            5,
-            "collision_alternate",
-            f"relocating finger {finger} {'; '.join(problems)}: finger {other} is moved away "
-            f"on face {face} first (alternation, {len(points)} gait step(s))",
-            other,
-            problems=problems,
-        )
-        for s in points:
-            if self._gait_to(other, face, s, f"alternate {face}") != "contact":
-                raise RelocationError(f"finger {other} lost its face during the alternation")
-
-    def _side_normal(self, a: str, b: str) -> np.ndarray:
-        """Estimated outward normal of face b: face a's fitted normal turned by the believed angle
-        from ``n_a`` to ``n_b`` (``c = n_a . n_b``, ``s = n_a x n_b``; adjacent faces)."""
-        n_a = self._estimated_normal(a)
-        pa, pb = self.belief.normal(a), self.belief.normal(b)
-        c = float(pa @ pb)
-        s = float(pa[0] * pb[1] - pa[1] * pb[0])
-        return np.array([c * n_a[0] - s * n_a[1], s * n_a[0] + c * n_a[1]])
-
-    def _along(self, a: str, b: str) -> np.ndarray:
-        """Unit direction along face b away from its corner with face a (estimated):
-        ``J n_b`` when b follows a counter-clockwise, ``-J n_b`` otherwise."""
-        n_b = self._side_normal(a, b)
-        t_b = _turn(n_b)
-        return t_b if b == self.belief.next_face(a) else -t_b
-
-    def _can_close(self, faces) -> bool:
-        """Fingers on ``faces`` may be in force closure: some pair of distinct faces has a pair of
-        points that is (:meth:`face_closure` > 0; for a rectangle with mu < 1: two opposite
-        faces)."""
-        return any(a != b and self.face_closure(a, b)[0] > 0 for a, b in grasp_pairs(list(faces)))
-
-    def _route(
-        self, finger: str, a: str, b: str, target: np.ndarray, moving: tuple[str, ...] = ()
-    ) -> tuple[list[tuple[np.ndarray, float]], str, np.ndarray, np.ndarray]:
-        """Step 3/5 route of ``finger`` from its point on face a to the standoff point of
-        ``target`` on face b: direct, or (when the direct motion cuts the estimated object) around
-        the corner or over the object (``obstacle_strategy`` first); decisions recorded.
-
-        Returns the polyline ``[(q, h), ...]``, its label, the standoff point and face b's normal.
-        """
-        n_a = self._estimated_normal(a)
-        n_b = self._side_normal(a, b)
-        standoff = target + n_b * self.opts.standoff
-        h = -self.opts.grip_depth
-        q0 = self._q(finger)
-        direct = [(q0, h), (standoff, h)]
-        problems = self._path_problems(finger, direct, moving)
-        if not problems:
-            return direct, "relocation (direct)", standoff, n_b
-        corner = self._corner_estimate(self.belief.corner_name(a, b))
-        lift = self.geometry.clearance + self.opts.lift_margin
-        routes = {
-            "around": [
-                (q0, h),
-                (q0 + n_a * self.opts.standoff, h),
-                (corner + (n_a + n_b) * self.opts.standoff, h),
-                (standoff, h),
-            ],
-            "over": [(q0, h), (q0, lift), (standoff, lift), (standoff, h)],
-        }
-        kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
-        first = self.opts.obstacle_strategy
-        order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
-        try:
-            k, route = first_free(
-                [(k, routes[k]) for k in order],
-                lambda r: self._path_problems(finger, r, moving),
-                lambda k, why: self._decide(
-                    5, f"{kinds[k]}_rejected", f"{k}: {'; '.join(why)}", finger
-                ),
-            )
-        except NoStrategyError:
-            raise RelocationError(
-                f"no route of finger {finger} onto face {b}: the direct motion "
-                f"{'; '.join(problems)} and neither going around corner "
-                f"{self.belief.corner_name(a, b)} nor lifting over the object is free"
-            ) from None
-        self._decide(
-            5,
-            kinds[k],
-            f"the direct relocation of finger {finger} {'; '.join(problems)}: "
-            + (
-                "it goes around the corner at the standoff distance"
-                if k == "around"
-                else f"it is lifted to h = {lift:.3f} (clearance "
-                f"{self.geometry.clearance}) and passes over the object"
-            ),
-            finger,
-            rejected=problems,
-            route=[[*q.tolist(), hh] for q, hh in route],
-        )
-        return route, f"relocation: {k}", standoff, n_b
-
     def _relocated(self, finger: str, a: str, b: str, q: np.ndarray, how: str) -> None:
         holders = self._holders(finger)
         margin = self._estimated_margin()
@@ -977,206 +533,6 @@ class RegraspSteps(RelocationSteps):
         return False
 
     # --------------------------------------------------------------- step 5: finger collision
-    def _pending(self, finger: str) -> str | None:
-        """The face ``finger`` relocates to next (adjacent to its face), or None."""
-        a, b = self.faces.get(finger), self.run.goal[finger]
-        if a is None or a == b:
-            return None
-        return b if self.belief.adjacent(a, b) else None
-
-    def _resolve_collision(self, finger: str, target: np.ndarray, problems: list[str]) -> bool:
-        """Step 5, finger collision, by ``collision_strategy`` (:data:`COLLISION_STRATEGIES`).
-
-        Returns True when a simultaneous relocation completed the relocation of both fingers,
-        False when the other finger was moved away (alternation) and ``finger`` is still to move.
-        Raises when no strategy works, naming what blocked each.
-        """
-        other = self._blocker(finger, target)
-        strategy = self.opts.collision_strategy
-
-        def attempt(k: str) -> bool:
-            if k == "simultaneous":
-                self._simultaneous(finger, other, problems)
-                return True
-            self._alternate(finger, target, problems)
-            return False
-
-        if strategy == "alternate":
-            return attempt(strategy)
-        why_not = (
-            None
-            if self._pending(other) is not None
-            else f"simultaneous: finger {other} has no relocation to an adjacent face (goal "
-            f"face {self.run.goal[other]}, now on {self.faces[other]})"
-        )
-        if strategy == "simultaneous":
-            if why_not:
-                raise RelocationError(
-                    f"relocating finger {finger} {'; '.join(problems)}; {why_not}"
-                )
-            return attempt(strategy)
-        # auto: simultaneous when the blocking finger must relocate too, else alternate
-        order = ["simultaneous", "alternate"] if why_not is None else ["alternate"]
-        try:
-            return first_working(
-                order,
-                attempt,
-                lambda k, exc: self._decide(5, f"collision_{k}_failed", str(exc), finger),
-            )
-        except NoStrategyError as exc:
-            attempts = ([why_not] if why_not else []) + list(exc.reasons.values())
-            raise RelocationError(
-                f"no step-5 strategy resolves the collision of finger {finger} with finger "
-                f"{other} ({'; '.join(problems)}): " + "; ".join(attempts)
-            ) from None
-
-    def _simultaneous_targets(
-        self, first: str, second: str, a: dict[str, str], b: dict[str, str]
-    ) -> tuple[dict[str, np.ndarray], float]:
-        """Targets of a simultaneous relocation: ``first`` ``target_margin`` past its corner,
-        ``second`` the point of its face that keeps the gap and, when the goal faces are opposite,
-        gives the largest estimated force-closure margin (otherwise the nearest to its corner)."""
-        gap = self._gap
-        fixed = [self._q(f) for f in self.fingers if f not in (first, second)]
-        t1 = self._targets_on(a[first], b[first])[0]
-        faces_after = {**self.faces, **b}
-        opposite = self._can_close(faces_after.values())
-        best, best_score = None, -np.inf
-        for k, c in enumerate(self._targets_on(a[second], b[second])):
-            if min(np.linalg.norm(c - p) for p in [t1, *fixed]) < gap:
-                continue
-            score = self._estimated_margin(faces_after, {first: t1, second: c}) if opposite else -k
-            if score > best_score:
-                best, best_score = c, score
-        if best is None:
-            raise RelocationError(
-                f"simultaneous: no point of face {b[second]} keeps finger {second} "
-                f"{gap:.4f} from finger {first}'s target on face {b[first]}"
-            )
-        margin = self._estimated_margin(faces_after, {first: t1, second: best})
-        if opposite and margin < self.opts.min_force_closure_margin:
-            raise RelocationError(
-                f"simultaneous: the best target pair on faces {b[first]}, {b[second]} has "
-                f"estimated margin {np.degrees(margin):.2f} deg < "
-                f"{np.degrees(self.opts.min_force_closure_margin):.2f}"
-            )
-        return {first: t1, second: best}, margin
-
-    @staticmethod
-    def _segment_min_distance(p0, p1, q0, q1) -> float:
-        """Smallest ``|p(s) - q(s)|`` for ``s`` in [0, 1] of two synchronous straight motions."""
-        r0, dr = (
-            np.asarray(p0) - np.asarray(q0),
-            (np.asarray(p1) - np.asarray(q1)) - (np.asarray(p0) - np.asarray(q0)),
-        )
-        den = float(dr @ dr)
-        s = 0.0 if den == 0.0 else float(np.clip(-(r0 @ dr) / den, 0.0, 1.0))
-        return float(np.linalg.norm(r0 + s * dr))
-
-    def _schedule(
-        self, routes: dict[str, list], order: tuple[str, str], approach: dict[str, np.ndarray]
-    ) -> tuple[list[dict[str, tuple[np.ndarray, float]]], int, float]:
-        """Synchronous legs of a simultaneous relocation keeping the fingers apart.
-
-        ``first`` lifts off alone, then ``second``; the remaining waypoints are run together leg by
-        leg (the shorter route waits at its end), ``second`` delayed by 0 to
-        :data:`MAX_SCHEDULE_DELAY` legs; then ``first`` approaches its target, then ``second``.
-        The distance of two synchronous straight motions is minimised exactly. Returns the legs
-        (each ``{finger: (q, h)}`` of the fingers that move), the delay and the minimum distance.
-        """
-        first, second = order
-        gap = self._gap
-        worst = np.inf
-        for delay in range(MAX_SCHEDULE_DELAY + 1):
-            r1 = routes[first][1:]
-            r2 = [routes[second][1]] * delay + routes[second][1:]
-            n = max(len(r1), len(r2))
-            r1 = r1 + [r1[-1]] * (n - len(r1))
-            r2 = r2 + [r2[-1]] * (n - len(r2))
-            legs = [{first: routes[first][1]}, {second: routes[second][1]}]
-            legs += [{first: r1[k], second: r2[k]} for k in range(1, n)]
-            legs += [
-                {first: (approach[first], -self.opts.grip_depth)},
-                {second: (approach[second], -self.opts.grip_depth)},
-            ]
-            pos = {first: routes[first][0][0], second: routes[second][0][0]}
-            dmin = np.inf
-            for leg in legs:
-                new = {f: leg[f][0] if f in leg else pos[f] for f in pos}
-                dmin = min(
-                    dmin,
-                    self._segment_min_distance(pos[first], new[first], pos[second], new[second]),
-                )
-                pos = new
-            worst = dmin if delay == 0 else worst
-            if dmin >= gap:
-                return legs, delay, dmin
-        raise RelocationError(
-            f"simultaneous: every schedule of fingers {first} and {second} (delays 0 to "
-            f"{MAX_SCHEDULE_DELAY}) brings them within {worst:.4f} < {gap:.4f}"
-        )
-
-    def _limit_problem(
-        self, starts: dict[str, np.ndarray], ends: dict[str, np.ndarray]
-    ) -> tuple[str, str] | None:
-        """``(limit, why)`` the synchronous straight motions of the tips from ``starts`` to ``ends`` (palm
-        frame, every finger) would break a limit, or None: the smallest distance of every pair of
-        tips over the motion (exact for straight synchronous motions) against ``finger_gap``, and
-        ``|p_i| <= reach`` at the ends (a disc is convex: the ends bound the segment)."""
-        g = self.geometry
-        d = min(
-            self._segment_min_distance(starts[i], ends[i], starts[j], ends[j])
-            for i, j in grasp_pairs(self.fingers)
-        )
-        if d < g.finger_gap - LIMIT_TOLERANCE:
-            return (
-                "finger_gap",
-                f"would bring the fingers {d:.4f} apart (finger_gap {g.finger_gap})",
-            )
-        for f in self.fingers:
-            r = float(np.linalg.norm(ends[f]))
-            if r > g.reach + LIMIT_TOLERANCE and r > float(np.linalg.norm(starts[f])):
-                return (
-                    "reach",
-                    f"would take finger {f} {r:.4f} from the palm origin (reach {g.reach})",
-                )
-        return None
-
-    def _safe_depth(self, finger: str, q: np.ndarray, n: np.ndarray, depth: float) -> float:
-        """How far (at most ``depth``) ``finger`` may go from the object-frame point ``q`` along
-        ``-n`` before it comes within ``finger_gap`` of the other finger (where it is): with
-        ``r = p(q) - p_other`` and the palm-frame direction ``N = R(th_o) n``, the first root of
-        ``|r - N t|^2 = gap^2``, ``t_1 = r.N - sqrt((r.N)^2 - |r|^2 + gap^2)``, when it lies in
-        ``[0, depth]`` (less :data:`LIMIT_TOLERANCE`); a guarded approach stops there. With
-        several other fingers: the smallest such depth."""
-        m = self.model
-        _, th = m.object_pose(self.x)
-        N = rotation(th) @ np.asarray(n, dtype=float)
-        gap = self.geometry.finger_gap
-        for other in self._others(finger):
-            r = m.to_palm(self.x, q) - m.tip(self.x, other)
-            if float(r @ r) < gap**2:
-                return 0.0
-            rn = float(r @ N)
-            disc = rn**2 - float(r @ r) + gap**2
-            t1 = rn - float(np.sqrt(disc)) if disc > 0.0 else -1.0
-            if t1 >= 0.0:
-                depth = min(depth, t1 - LIMIT_TOLERANCE)
-        return depth
-
-    def _path_blocked(self, legs: list[dict[str, np.ndarray]]) -> tuple[str, str] | None:
-        """:meth:`_limit_problem` of successive synchronous straight legs, each ``{finger:
-        object-frame point}`` (the object at rest; the other fingers where they are); nothing is
-        executed."""
-        pos = {f: self.model.tip(self.x, f) for f in self.fingers}  # every tip p_i (palm frame)
-        for leg in legs:
-            new = {**pos, **{f: self.model.to_palm(self.x, q) for f, q in leg.items()}}
-            why = self._limit_problem(pos, new)
-            if why:
-                return why
-            pos = new
-        return None
-
     def _move_both(self, targets: dict[str, tuple[np.ndarray, float]], label: str) -> None:
         """Synchronous straight motions of the free fingers in ``targets`` (object at rest) to
         their object-frame points and heights, at the speed of the farthest (the stratum's flow
@@ -1207,122 +563,6 @@ class RegraspSteps(RelocationSteps):
             stratum, n_inputs, moves, tip_inputs, label, self.opts.speed, _tip_distance
         )
         self._run([seg])
-
-    def _simultaneous(self, first: str, second: str, problems: list[str]) -> None:
-        """Step 5 (finger collision): relocate both fingers at once through ``S_0`` (no finger in
-        contact, the object resting on the palm), keeping ``finger_gap + collision_margin``.
-
-        Everything is planned (targets, routes, schedule) before any motion, so a failure leaves
-        the plan unchanged. Then both new faces are scanned (step 4).
-        """
-        a = {f: self.faces[f] for f in (first, second)}
-        b = {f: self.run.goal[f] for f in (first, second)}
-        for f in (first, second):
-            if not self.belief.adjacent(a[f], b[f]):
-                raise RelocationError(
-                    f"simultaneous: finger {f} relocates from face {a[f]} to the non-adjacent "
-                    f"face {b[f]}"
-                )
-        targets, margin = self._simultaneous_targets(first, second, a, b)
-        routes, hows, standoffs, normals = {}, {}, {}, {}
-        n_decisions = len(self.decisions)
-        try:
-            for f in (first, second):
-                routes[f], hows[f], standoffs[f], normals[f] = self._route(
-                    f, a[f], b[f], targets[f], moving=(first, second)
-                )
-            legs, delay, dmin = self._schedule(routes, (first, second), standoffs)
-        except RelocationError:
-            del self.decisions[n_decisions:]
-            raise
-        self._decide(
-            5,
-            "collision_simultaneous",
-            f"relocating finger {first} {'; '.join(problems)}: fingers {first} and {second} are "
-            f"relocated simultaneously (faces {a[first]} -> {b[first]} and {a[second]} -> "
-            f"{b[second]}) through S_0, the object resting on the palm; {len(legs)} legs, finger "
-            f"{second} delayed by {delay} leg(s), min finger distance {dmin:.4f} >= "
-            f"{self._gap:.4f}; estimated final "
-            f"margin {np.degrees(margin):.2f} deg",
-            first,
-            other=second,
-            problems=problems,
-            targets={f: t.tolist() for f, t in targets.items()},
-            routes={f: [[*q.tolist(), hh] for q, hh in r] for f, r in routes.items()},
-            delay=delay,
-            min_distance=dmin,
-        )
-        moves = legs[:-2]
-        for k, leg in enumerate(moves):
-            for f in leg:
-                self._release(f)
-            label = "relocation: simultaneous" + (": lift-off" if k < 2 else "")
-            self._move_both(leg, label)
-        points = {
-            f: self._land(f, b[f], standoffs[f], normals[f], "relocation: simultaneous approach")
-            for f in (first, second)
-        }
-        for f in (first, second):
-            self._relocated(f, a[f], b[f], points[f], f"simultaneous {hows[f]}")
-        for f in (first, second):
-            self._scan_new_face(f, b[f], a[f])
-
-    def _chain(self, finger: str) -> list[str]:
-        """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; otherwise the sequence of
-        relocations ``[a, m_1, ..., b]`` around the object, counter-clockwise or clockwise: the
-        one with fewer corners, and on a tie the one whose corners lie farther from the other
-        finger (the smallest distance of its believed corners; decision
-        ``relocation_sequence``)."""
-        P = self.belief
-        a, b = self.faces[finger], self.run.goal[finger]
-        if a == b:
-            return [a]
-        if P.adjacent(a, b):
-            return [a, b]
-        others = self._others(finger)
-        q_others = [self._q(f) for f in others]
-        paths = {}
-        for step in (P.next_face, P.previous_face):
-            path = [a]
-            while path[-1] != b:
-                path.append(step(path[-1]))
-            paths[path[1]] = path
-        shortest = min(len(p) for p in paths.values())
-        scores = {
-            m: min(
-                float(np.linalg.norm(P.corner(P.corner_name(u, v)) - q))
-                for u, v in zip(path[:-1], path[1:], strict=True)
-                for q in q_others
-            )
-            for m, path in paths.items()
-            if len(path) == shortest
-        }
-        m = max(
-            reversed(list(scores)), key=lambda k: round(scores[k], TIE_DIGITS)
-        )  # tie: clockwise
-        path = paths[m]
-        corners = [P.corner_name(u, v) for u, v in zip(path[:-1], path[1:], strict=True)]
-        via = [k for k in paths if k != m][0]
-        relation = "opposite" if P.antiparallel(a) == [b] else "not adjacent to"
-        self._decide(
-            5,
-            "relocation_sequence",
-            f"finger {finger}: goal face {b} is {relation} face {a} (no common corner): a "
-            f"sequence of relocations {' -> '.join(path)} across corners "
-            f"{', '.join(corners[:-1])} and {corners[-1]} (the corners of face"
-            f"{'s' if len(path) > 3 else ''} {', '.join(path[1:-1])} keep "
-            f"{scores[m]:.4f} from finger{'s' if len(others) > 1 else ''} {_and(others)}; via "
-            f"face {via}: "
-            + (
-                f"{min(scores.values()):.4f})"
-                if via in scores
-                else f"{len(paths[via]) - 1} corners)"
-            ),
-            finger,
-            sequence=path,
-            distances=scores,
-        )
-        return path
 
     def _scan_new_face(self, finger: str, face: str, came_from: str) -> None:
         """Step 4: a gait step into the new face and back, then the lines and corners."""
@@ -1361,22 +601,6 @@ class RegraspSteps(RelocationSteps):
             face=face,
             pose=pose.to_dict() if pose else None,
         )
-
-    def _estimate_pose(self) -> PoseEstimate | None:
-        """Step 4: object pose and half sides from the palm-frame contacts and bisected corners of
-        the current pose epoch (:func:`~stratopt.manipulation.regrasp_estimate.estimate_pose`)."""
-        pts: dict[str, list] = {}
-        for c in self.contacts:
-            if c.kind == "contact" and c.epoch == self.epoch:
-                pts.setdefault(c.surface, []).append(c.palm_point)
-        corners = {
-            n: (c["palm"], c["bracket"][1] - c["bracket"][0])
-            for n, c in self.corners.items()
-            if "palm" in c and c["epoch"] == self.epoch
-        }
-        _, th = self.model.object_pose(self.x)  # tracked: orients the fitted normals only
-        self.pose = estimate_pose(pts, corners, th, self.belief)
-        return self.pose
 
     # --------------------------------------------------------------- step 1
     def _palm(self, goal: np.ndarray, what: str) -> bool:
@@ -1482,21 +706,6 @@ class RegraspSteps(RelocationSteps):
             f"points stay fixed in the object frame (no slip)",
         )
 
-    def _follow(self, pose, before: np.ndarray, after: np.ndarray) -> None:
-        """The estimated object pose after an in-hand motion: the rigid motion ``p -> R p + c``
-        that took the held tips from ``before`` to ``after`` (measured; no slip), applied to the
-        pose before it, ``o' = R o + c``, ``th' = th + angle(R)``. (The planning flow's
-        ``o' = (v_x, v_y)`` moves the estimate as the true object only when the estimate is
-        exact: the tips turn about the true origin.)"""
-        o, th = pose
-        d0, d1 = before[-1] - before[0], after[-1] - after[0]
-        phi = float(np.arctan2(d0[0] * d1[1] - d0[1] * d1[0], d0 @ d1))
-        R = rotation(phi)
-        c = after.mean(axis=0) - R @ before.mean(axis=0)
-        i = self.model.state_index("x_o")
-        self.x[i : i + 2] = R @ o + c
-        self.x[i + 2] = th + phi
-
     # --------------------------------------------------------------- the driver's hooks
     def start(self) -> str:
         for f in self.fingers:
@@ -1512,17 +721,6 @@ class RegraspSteps(RelocationSteps):
         )
         self._refuse_early()
         return self.stratum()
-
-    def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
-        """The best force-closure margin of contacts on faces a and b (believed object) and the
-        best pair of points: :func:`~stratopt.manipulation.regrasp.best_face_closure` over
-        :data:`GOAL_CANDIDATES` points per face, at least ``corner_margin`` from the corners."""
-        key = (a, b)
-        if key not in self._closure:
-            self._closure[key] = best_face_closure(
-                self.belief, a, b, self.geometry.mu, self.geometry.corner_margin, GOAL_CANDIDATES
-            )
-        return self._closure[key]
 
     def _refuse_early(self) -> None:
         """Step 0, before any motion: refuse a goal whose faces admit no force-closure grasp or
@@ -1675,10 +873,3 @@ class RegraspSteps(RelocationSteps):
 
     def conclude(self) -> None:
         self._estimate_pose()
-
-    def estimates(self) -> dict:
-        return {
-            "pose_estimate": self.pose.to_dict() if self.pose else None,
-            "faces": {k: asdict(v) for k, v in self.face_est.items()},
-            "corners": self.corners,
-        }

@@ -1,0 +1,241 @@
+"""Model A's belief of the terrain (part of :class:`~stratopt.manipulation.surface_steps.SurfaceSteps`).
+
+The planner's model is the prior's terrain profile until a touch disagrees with it: a contact on a
+surface off its believed line moves the surface's vertices vertically (the prior's slope kept; a
+vertex shared with a surface a finger stands on stays), a contact past a surface's believed end
+extends it, a touched riser moves the riser (and its top vertex to the sensed top edge). Each
+change is a ``belief`` decision with the new profile. The estimates (:class:`SurfaceEstimate`) are
+the lines fitted to the sensed contacts (:func:`~stratopt.manipulation.kit.sensing.fit_contacts`)
+and the edges bracketed by the probes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from stratopt.errors import ModelError
+from stratopt.manipulation.driver import (
+    RelocationError,
+)
+from stratopt.manipulation.kit.sensing import fit_contacts
+
+BELIEF_TOLERANCE = 1e-9
+"""A sensed point this far from the believed terrain moves the belief."""
+
+DOMAIN_EXTENSION = 1e-3
+"""How far past a contact sensed beyond a surface's believed end the surface is then believed to
+go on (the true end is found by the next touch of its riser)."""
+
+UP = np.array([0.0, 1.0])
+"""Orientation of a fitted surface normal (upward in the side view)."""
+
+
+@dataclass
+class SurfaceEstimate:
+    """A surface estimated from its contact points: its line ``Z = height + slope (X - at)``
+    (the mean point and the line's slope), its spread and its estimated edge."""
+
+    surface: str
+    height: float | None
+    spread: float | None
+    points: int
+    edge: float | None = None
+    edge_bracket: tuple[float, float] | None = None
+    normal: tuple[float, float] | None = None
+    """Upward unit normal of the line fitted to the contact points ``(X, Z)`` (total least squares:
+    the singular vector of the smallest singular value of the centred points); None below
+    two contacts or their minimum baseline
+    (:func:`~stratopt.manipulation.kit.sensing.fit_contacts`)."""
+    line_residual: float | None = None
+    """RMS distance of the contact points to the fitted line."""
+    slope: float | None = None
+    """``dZ/dX`` of the estimated line: from :attr:`normal` (``-n_X / n_Z``), or with a single
+    contact from the normal sensed there (the contact's force direction; the declared level's
+    gradient stands in for the sensor, as the declared terrain does for every touch)."""
+    at: float | None = None
+    """Mean ``X`` of the contact points (the line passes through the mean point)."""
+
+    def z(self, X: float) -> float:
+        """Height of the estimated line at ``X``."""
+        return float(self.height + self.slope * (X - self.at))
+
+
+class TerrainBelief:
+    """The believed terrain and the surface estimates of model A's hooks.
+
+    A part of :class:`~stratopt.manipulation.surface_steps.SurfaceSteps`: its methods run on the hooks
+    object (the driver's state, the task, the options and the other parts through ``self``).
+    """
+
+    def _believe(self, vertices, message: str, finger: str | None = None, **data) -> None:
+        """Replace the believed terrain profile by ``vertices`` (the planner's model, its
+        planning system and every planner built on it), with a decision saying why."""
+        model = self.model.with_profile(vertices)
+        self.model = self.drv.model = model
+        self.system = self.drv.system = model.system
+        for cache in (self._bottom_cache, self._palm_cache, self._ls_cache, self._tip_rate_cache):
+            cache.clear()
+        self._decide(2, "belief", message, finger, profile=[list(v) for v in model.profile], **data)
+
+    def _pieces(self) -> list[int]:
+        """Profile segment index of each surface, in order (non-vertical segments)."""
+        P = self.model.profile
+        return [k for k in range(len(P) - 1) if P[k + 1][0] > P[k][0]]
+
+    def _believe_surface(self, surface: str, point, finger: str) -> None:
+        """A contact made on ``surface`` with the tip at ``point`` (measured: the tip stands
+        there, touching): when the believed line misses it, move the surface's two vertices
+        vertically by the offset (the prior's slope kept; a vertex shared at a joint moves the neighbour's
+        end with it); a contact past the surface's believed end first extends it
+        (:meth:`_extend_surface`)."""
+        if self.model.profile is None:
+            return
+        if self.model.domain_margin(surface, point) < -BELIEF_TOLERANCE:
+            self._extend_surface(surface, point, finger)
+        z = self.model.surface_z(surface, point[0])
+        if z is None or abs(point[1] - z) <= BELIEF_TOLERANCE:
+            return
+        pieces = self._pieces()
+        k = pieces[self.model.surface_names.index(surface)]
+        P = [list(v) for v in self.model.profile]
+        dz = float(point[1] - z)
+        # a vertex shared at a joint moves the neighbour's end too, unless a finger stands on it
+        held = set(self._held_surfaces()) - {surface}
+        shared = {
+            j
+            for i, a in zip(pieces, self.model.surface_names, strict=True)
+            if a in held
+            for j in (i, i + 1)
+        }
+        moved = [j for j in (k, k + 1) if j not in shared]
+        if not moved:
+            return
+        for j in moved:
+            P[j][1] += dz
+        self._believe(
+            P,
+            f"finger {finger} touched surface {surface} at X = {point[0]:.4f}, Z = "
+            f"{point[1]:.4f}, {dz:+.4f} from the believed terrain: its vertices {moved} move by "
+            f"{dz:+.4f}",
+            finger,
+            surface=surface,
+            dz=dz,
+        )
+
+    def _held_surfaces(self) -> list[str]:
+        """The surfaces the fingers stand on now (believed terrain; none where it fails)."""
+        try:
+            return list(self.assignment().values())
+        except ModelError:
+            return []
+
+    def _surface_of(self, finger: str) -> str:
+        """The surface ``finger`` stands on (believed terrain), or a stop naming it."""
+        here = self.assignment()
+        if finger not in here:
+            tip = self.model.tip(self.x, finger)
+            raise RelocationError(
+                f"finger {finger} stands at X = {tip[0]:.4f}, Z = {tip[1]:.4f}, on no surface of "
+                "the believed terrain (the sensed terrain differs from the prior where the "
+                "belief update does not reach: a joint without a riser)"
+            )
+        return here[finger]
+
+    def _extend_surface(self, surface: str, point, finger: str) -> None:
+        """A contact on ``surface`` outside its believed domain: the surface goes on at least to
+        the contact, so the riser at that end of it moves to :data:`DOMAIN_EXTENSION` past it."""
+        k = self._pieces()[self.model.surface_names.index(surface)]
+        P = [list(v) for v in self.model.profile]
+        end = k + 1 if point[0] > P[k + 1][0] else k
+        X = float(point[0]) + (DOMAIN_EXTENSION if end == k + 1 else -DOMAIN_EXTENSION)
+        riser = [j for j in (end - 1, end + 1) if 0 <= j < len(P) and P[j][0] == P[end][0]]
+        for j in (end, *riser):
+            P[j][0] = X
+        self._believe(
+            P,
+            f"finger {finger} stands on surface {surface} at X = {point[0]:.4f}, past its "
+            f"believed end: the surface is believed to go on to X = {X:.4f}",
+            finger,
+            surface=surface,
+        )
+
+    def _believe_riser(self, hit, finger: str, top=None) -> None:
+        """A riser touched at ``hit`` (its top edge sensed at ``top``, if given): the believed
+        riser nearest it (vertical profile segment) moves to ``X = hit_X`` and its upper vertex,
+        with the surface beginning there, to ``Z = top_Z``."""
+        if self.model.profile is None:
+            return
+        P = [list(v) for v in self.model.profile]
+        risers = [k for k in range(len(P) - 1) if P[k + 1][0] == P[k][0]]
+        if not risers:
+            return
+        k = min(risers, key=lambda j: abs(P[j][0] - hit[0]))
+        dx = float(hit[0]) - P[k][0]
+        moves: list[str] = []
+        if abs(dx) > BELIEF_TOLERANCE:
+            P[k][0] = P[k + 1][0] = float(hit[0])
+            moves.append(f"X {dx:+.4f}")
+        if top is not None:
+            j = k if P[k][1] > P[k + 1][1] else k + 1
+            dz = float(top[1]) - P[j][1]
+            if abs(dz) > BELIEF_TOLERANCE:
+                other = j - 1 if j == k else j + 1  # the surface's far vertex
+                P[j][1] += dz
+                if 0 <= other < len(P) and P[other][0] != P[j][0]:
+                    P[other][1] += dz
+                moves.append(f"Z {dz:+.4f}")
+        if moves:
+            self._believe(
+                P,
+                f"finger {finger} touched a riser at X = {hit[0]:.4f}"
+                + (f" (top edge Z = {top[1]:.4f})" if top is not None else "")
+                + f": the believed riser moves by {', '.join(moves)}",
+                finger,
+            )
+
+    def surface_estimates(self) -> dict[str, SurfaceEstimate]:
+        """Surface lines from the contact points (:class:`SurfaceEstimate`); edges from the
+        obstacle hits and joints; the plane normal from a total-least-squares line through the
+        contact points, or with one contact the normal sensed there."""
+        out = {}
+        for s in self.model.surface_names:
+            pts = np.array([c.point for c in self.contacts if c.surface == s]).reshape(-1, 2)
+            zs = pts[:, 1]
+            edge = self.edges.get((s, "end")) or self.edges.get((s, "start"))
+            normal, residual, slope = None, None, None
+            fit = fit_contacts(pts, UP, self.drv.sensor.noise)
+            if fit is not None:
+                residual = fit.residual
+                normal = (float(fit.normal[0]), float(fit.normal[1]))
+                slope = -normal[0] / normal[1]
+            elif len(pts):
+                g = self.model.level_gradient(s, pts[-1])
+                slope = float(-g[0] / g[1])
+            out[s] = SurfaceEstimate(
+                s,
+                float(np.mean(zs)) if len(zs) else None,
+                float(np.ptp(zs)) if len(zs) else None,
+                len(zs),
+                edge[0] if edge else None,
+                edge[1] if edge else None,
+                normal,
+                residual,
+                slope,
+                float(np.mean(pts[:, 0])) if len(pts) else None,
+            )
+        return out
+
+    def _scan_point(self, finger: str, X: float) -> tuple[float, float]:
+        """The scan point at ``X`` on the believed line of the finger's surface (else its
+        estimated line), through its tip: ``(X, Z_tip + m (X - X_tip))`` (``m`` = 0 on a
+        horizontal surface)."""
+        tip = self.model.tip(self.x, finger)
+        surface = self._surface_of(finger)
+        line = self.model.surface_line(surface)  # the believed terrain: the gait stays on it
+        m = line[0] if line is not None else (self.surface_estimates()[surface].slope or 0.0)
+        return float(X), float(tip[1] + m * (X - tip[0]))
+
+    def estimates(self) -> dict:
+        return {"estimates": {k: asdict(v) for k, v in self.surface_estimates().items()}}

@@ -1,0 +1,372 @@
+"""Model A's probes of step 2 (part of :class:`~stratopt.manipulation.surface_steps.SurfaceSteps`).
+
+A scan that touches a riser slides up its face to the top edge (Brent's method on the sensed
+clearance ahead), backs off ``edge_margin`` and lowers; a bump whose top is no surface is lifted
+over (step 5); a scan point past a surface's end (a step down, or a joint without a riser) is
+probed downward: lift, reach, lower onto the surface below, then back to the riser (a step down:
+the edge is the riser) or the crossing of the two estimated lines (a joint). A probe that breaks a
+length limit moves the body height first (step 5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.optimize import brentq
+
+from stratopt.manipulation.driver import (
+    LIMIT_TOLERANCE,
+    REFUSED,
+    ROOT_TOLERANCE,
+    RelocationError,
+)
+from stratopt.manipulation.kit.sensing import line_crossing
+from stratopt.manipulation.surface_belief import UP
+from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT
+from stratopt.plan import Segment
+
+PROBE_DEPTH = 1e-3
+"""Distance ahead of a tip at which the obstacle face is sensed while sliding along it."""
+
+PROBE_FIRST_HEIGHT = 0.05
+"""First bracket of the slide's duration (doubled until the top is passed)."""
+
+PROBE_LABEL = "probe: slide up the obstacle face"
+"""Label of the slide up a touched face."""
+
+
+class TerrainProbes:
+    """Step 2's probes of risers, bumps, step downs and joints (model A's hooks).
+
+    A part of :class:`~stratopt.manipulation.surface_steps.SurfaceSteps`: its methods run on the hooks
+    object (the driver's state, the task, the options and the other parts through ``self``).
+    """
+
+    def _slide_up(self, stratum: str, finger: str) -> Segment:
+        """The slide of the free ``finger`` up the touched face (tip velocity ``(0, 1)``) to the
+        height where the point :data:`PROBE_DEPTH` ahead is free (:meth:`_slide`)."""
+        return self._slide(
+            stratum,
+            finger,
+            UP,
+            lambda p: self.drv.sensor.clearance_at((p[0] + self.dir * PROBE_DEPTH, p[1])),
+            PROBE_LABEL,
+        )
+
+    def _slide(self, stratum: str, finger: str, velocity, sensed, label: str) -> Segment:
+        """The move of the free tip at unit ``velocity`` until ``sensed(tip)`` (negative at the
+        start) turns 0: the first bracket :data:`PROBE_FIRST_HEIGHT` doubled up to
+        :data:`PROBE_MAX_HEIGHT`, then Brent's method."""
+        u = self._tip_input(stratum, finger, velocity)
+        flow = self.drv.flow(stratum)
+        x0 = self.x.copy()
+
+        def ahead(t: float) -> float:
+            return sensed(self.model.tip(flow(x0, u, t), finger))
+
+        t_hi = PROBE_FIRST_HEIGHT
+        while ahead(t_hi) < 0 and t_hi < PROBE_MAX_HEIGHT:
+            t_hi *= 2
+        if ahead(t_hi) < 0:
+            raise RelocationError(
+                f"finger {finger}: the obstacle at X = {self.model.tip(x0, finger)[0]:.4f} "
+                f"extends more than {PROBE_MAX_HEIGHT} (a wall): not supported"
+            )
+        t_top = brentq(ahead, 0.0, t_hi, xtol=ROOT_TOLERANCE)
+        return Segment(stratum, float(t_top), tuple(float(v) for v in u), label)
+
+    def _raise_free(
+        self,
+        stratum: str,
+        finger: str,
+        viol: dict[str, float],
+        motion: Callable[[], Segment] | None = None,
+        what: str = "sliding up the obstacle face",
+    ) -> bool:
+        """Step 5 while probing: the probe ``motion`` (default: the slide up the face) breaks the
+        length limits ``viol``; raise the body on ``stratum`` (tip kept) by the largest shortfall
+        plus ``leg_margin`` (or half, or none) if every limit then holds (:meth:`_move_height`)."""
+        motion = motion or (lambda: self._slide_up(stratum, finger))
+        if {self._limit_kind(k) for k in viol} != {"length"}:
+            return False
+        shortfall = max(-v for v in viol.values())
+        extras = (self.opt.leg_margin, self.opt.leg_margin / 2, LIMIT_TOLERANCE)
+
+        return self._move_height(
+            finger,
+            [shortfall + e for e in extras],
+            lambda y: not self.drv.violated_limits(y, [self._from(y, motion)]),
+            lambda dc: (
+                f"finger {finger}: {what} violates {sorted(viol)}: raise the body by {dc:.4f} "
+                "first",
+                {"raise_by": dc},
+            ),
+            "probe: raise the body",
+            free=stratum,
+        )
+
+    def _probe_obstacle(self, finger: str, surface: str) -> None:
+        """Slide up along the touched face until the point ahead is free; back off; lower."""
+        stratum = self.segments[-1].stratum
+        hit = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_hit", hit)
+        slide = self._slide_up(stratum, finger)
+        viol = self.drv.violated_limits(self.x, [slide])
+        if viol:
+            if not self._raise_free(stratum, finger, viol):
+                self._decide(
+                    2,
+                    "probe_deferred",
+                    f"finger {finger} touched an obstacle face at X = {hit[0]:.4f}, Z = "
+                    f"{hit[1]:.4f}, but sliding up to its top breaks {sorted(viol)} at every body "
+                    "height the other fingers allow now: back off and probe it again in a later "
+                    "loop (step 4)",
+                    finger,
+                )
+                self._back_off(stratum, finger, surface, hit, "probe: back off from the face")
+                return
+            slide = self._slide_up(stratum, finger)
+        self._run([slide])
+        top = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_top", top)
+        self._believe_riser(hit, finger, top)
+        beyond = (top[0] + self.dir * PROBE_DEPTH, top[1])
+        top_surface = next(
+            (
+                s
+                for s in self.model.surface_names
+                if self.model.domain_margin(s, beyond) >= 0
+                and abs(self.model.surface_level(s, beyond)) < 1e-6
+            ),
+            None,
+        )
+        if top_surface is None and self.model.domain_margin(surface, beyond) >= 0:
+            self._cross_obstacle(stratum, finger, surface, hit, top)
+            return
+        bracket = (self.last_valid.get(surface, float(hit[0])), float(hit[0]))
+        self.edges[(surface, "end")] = (float(hit[0]), bracket)
+        if top_surface is not None:
+            self.edges[(top_surface, "start")] = (float(hit[0]), bracket)
+            self.next_surface[surface] = top_surface
+            self.drv.record_contact(finger, "surface", top, top_surface)
+        self._decide(
+            2,
+            "obstacle_found",
+            f"finger {finger} touched an obstacle face at X = {hit[0]:.4f}, Z = {hit[1]:.4f}; slid "
+            f"up to its top edge at Z = {top[1]:.4f}"
+            + (f" (surface {top_surface} begins there)" if top_surface else "")
+            + f"; the edge of surface {surface} lies in [{bracket[0]:.4f}, {bracket[1]:.4f}]",
+            finger,
+            edge=float(hit[0]),
+            top=float(top[1]),
+            top_surface=top_surface,
+        )
+        self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
+
+    def _cross_obstacle(self, stratum: str, finger: str, surface: str, hit, top) -> None:
+        """Step 5 for a bump (a touched obstacle whose top is not a surface; ``surface`` goes on):
+        lift the tip ``gait_lift`` over the top (:meth:`_raise_free` if needed), move on until
+        the point ``gait_lift +`` :data:`PROBE_DEPTH` below it is free (Brent), ``edge_margin``
+        further, and lower onto ``surface``. Raises when no body height allows the lift."""
+        z = float(top[1]) + self.opt.gait_lift
+        label = "probe: lift over the obstacle"
+        over_top = (float(top[0]) + self.dir * PROBE_DEPTH, z)
+        lift = lambda: self._tip_segment(stratum, finger, over_top, label)  # noqa: E731
+        viol = self.drv.violated_limits(self.x, [lift()])
+        if viol and not self._raise_free(stratum, finger, viol, lift, "lifting over the obstacle"):
+            raise RelocationError(
+                f"finger {finger}: the obstacle on surface {surface} at X = {hit[0]:.4f} (top "
+                f"Z = {top[1]:.4f}) cannot be lifted over: the lift breaks {sorted(viol)} at every "
+                "body height the other fingers allow"
+            )
+        self._run([lift()])
+        depth = self.opt.gait_lift + PROBE_DEPTH
+        over = self._slide(
+            stratum,
+            finger,
+            (self.dir, 0.0),
+            lambda p: self.drv.sensor.clearance_at((p[0], p[1] - depth)),
+            "probe: move over the obstacle",
+        )
+        if self.drv.guard(self.x, over)[1] is not None:
+            raise RelocationError(f"finger {finger} touched the obstacle moving over it")
+        self._run([over])
+        far = self.model.tip(self.x, finger)
+        self._decide(
+            5,
+            "obstacle_crossed",
+            f"finger {finger}: the obstacle touched at X = {hit[0]:.4f} has its top at Z = "
+            f"{top[1]:.4f}, which is not a surface, and surface {surface} goes on past it (an "
+            f"obstacle, not an edge): lifted over it, its far side at X = {far[0]:.4f}; lowered "
+            f"onto surface {surface} {self.opt.edge_margin} past it",
+            finger,
+            obstacle=[float(hit[0]), float(far[0]), float(top[1])],
+        )
+        self._back_off(stratum, finger, surface, far, "probe: past the obstacle", side=1.0)
+
+    def _back_off(
+        self, stratum: str, finger: str, surface: str, point, label: str, side: float = -1.0
+    ) -> None:
+        """Move the free tip ``edge_margin`` from ``point`` (against the travel direction with
+        ``side = -1``, along it with ``+1``; at its height) and lower it onto ``surface``."""
+        back = self._goal_for_tip(
+            self.x, stratum, finger, (point[0] + side * self.dir * self.opt.edge_margin, point[1])
+        )
+        self._ls_move(stratum, back, label)
+        self._land(stratum, finger, surface, "probe: lower back onto the surface")
+
+    def _drops_at(self, finger: str, surface: str, X: float) -> bool:
+        """True when the scan point at ``X`` (:meth:`_scan_point`) leaves ``surface``'s domain
+        and either is in the air (no material: not a riser up, which the gait touches; the
+        lowering would find no contact) or lies past a joint without a riser (:meth:`_kink`)
+        with the surface that holds ``X`` (the declared terrain stands in for the touch sensor,
+        as for every landing): the step down or joint is probed (:meth:`_probe_down`)."""
+        p = self._scan_point(finger, X)
+        if self.model.domain_margin(surface, p) >= 0:
+            return False
+        return self.model.point_clearance(p) > 0 or self._kink_ahead(surface, X) is not None
+
+    def _kink_ahead(self, surface: str, X: float) -> str | None:
+        """The surface whose domain holds ``X`` and which meets ``surface`` without a riser."""
+        return next(
+            (
+                b
+                for b in self.model.surface_names
+                if b != surface
+                and (z := self.model.surface_z(b, X)) is not None
+                and self.model.domain_margin(b, (X, z)) >= 0
+                and self._kink(surface, b)
+            ),
+            None,
+        )
+
+    def _surface_below(self, finger: str) -> str | None:
+        """The surface first met lowering the tip of ``finger`` vertically: the smallest positive
+        level among the surfaces whose domain holds the tip."""
+        p = self.model.tip(self.x, finger)
+        below = [
+            (self.model.surface_level(s, p), s)
+            for s in self.model.surface_names
+            if self.model.domain_margin(s, p) >= 0 and self.model.surface_level(s, p) > 0
+        ]
+        return min(below)[1] if below else None
+
+    def _probe_down(self, finger: str, surface: str, X: float) -> None:
+        """Step 2 at a step down or a joint without a riser (:meth:`_drops_at`): lift
+        ``gait_lift`` (at a joint, ``+ max_slope |X - X_tip|``: no slope on the route is
+        steeper), reach ``X``, lower onto the surface below (the body height moved first for a
+        length limit); at a joint the edge is where the two estimated lines cross
+        (:meth:`_joint`) and the finger stays there; at a step down lift, move back (guarded) to
+        the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
+        stratum = self._free_stratum(finger)
+        tip = self.model.tip(self.x, finger)
+        kink = self._kink_ahead(surface, X) is not None
+        z_lift = float(tip[1]) + self.opt.gait_lift
+        if kink:
+            z_lift += self.opt.max_slope * abs(X - float(tip[0]))
+        if not self._raise_for(finger, z_lift):  # the lift would shorten the leg past its limit
+            raise RelocationError(
+                f"finger {finger} cannot lift to Z = {z_lift:.4f} to reach past X = {X:.4f}: the "
+                "length limits hold at no body height the other fingers allow"
+            )
+        if self._lift_reach(stratum, finger, X, z_lift, "probe") is not None:
+            raise RelocationError(f"finger {finger} touched an obstacle reaching past the edge")
+        lower = self._surface_below(finger)
+        if lower is None:
+            raise RelocationError(
+                f"not supported: no surface below X = {X:.4f} past the end of surface {surface} "
+                "(a gap)",
+                REFUSED,
+            )
+        label = "probe: lower onto the surface below"
+
+        def short(y: np.ndarray) -> dict[str, float]:
+            seg = self._from(y, lambda: self._landing(stratum, finger, lower, label))
+            return self._short_limits(self.drv.samples(y, [seg])[-1][1], self.opt.leg_margin)
+
+        viol = short(self.x)
+        if viol:
+            need = max(self.opt.leg_margin - v for v in viol.values())
+            if not self._move_height(
+                finger,
+                [-need, need],
+                lambda y: not short(y),
+                lambda dc: (
+                    f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
+                    f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "
+                    "first",
+                    {"height_change": dc},
+                ),
+                "probe: move the body height",
+                free=stratum,
+            ):
+                raise RelocationError(
+                    f"finger {finger} cannot reach down past the end of surface {surface} at "
+                    f"X = {X:.4f}: lowering it breaks {sorted(viol)} at every body height the "
+                    "other fingers allow"
+                )
+        self._land(stratum, finger, lower, label)
+        if kink:
+            self._joint(finger, surface, lower, X)
+            return
+        low = self.model.tip(self.x, finger)
+        up = (low[0], low[1] + self.opt.gait_lift)
+        self._run([self._tip_segment(stratum, finger, up, "probe: lift")])
+        seg = self._tip_segment(
+            stratum, finger, (self.last_valid[surface], up[1]), "probe: back to the riser"
+        )
+        short, hit = self.drv.guard(self.x, seg)
+        if hit is None:
+            raise RelocationError(f"finger {finger}: no riser found behind X = {X:.4f}")
+        self._run([short])
+        touch = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_hit", touch)
+        self._believe_riser(touch, finger)
+        bracket = (self.last_valid[surface], float(X))
+        self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(touch[0]), bracket)
+        self.next_surface[surface] = lower
+        z_a, z_b = float(tip[1]), float(low[1])
+        self._decide(
+            2,
+            "step_down_found",
+            f"finger {finger}: no contact at X = {X:.4f} at the height of surface {surface} "
+            f"(Z = {z_a:.4f}): lowered onto surface {lower} at Z = {z_b:.4f} (a step down of "
+            f"{z_a - z_b:.4f}); moved back, touched the riser at X = {touch[0]:.4f} (the edge of "
+            f"surface {surface}); the finger stays on surface {lower} past the riser",
+            finger,
+            edge=float(touch[0]),
+            drop=z_a - z_b,
+            lower_surface=lower,
+        )
+        self._back_off(stratum, finger, lower, touch, "probe: past the riser", side=1.0)
+
+    def _joint(self, finger: str, surface: str, lower: str, X: float) -> None:
+        """The joint of ``surface`` and the next surface ``lower`` (no riser), where ``finger``
+        has just landed at ``X``: the edge of both is the crossing of their estimated lines
+        ``Z = h_a + m_a (X - X_a) = h_b + m_b (X - X_b)``, bracketed by the last valid contact
+        on ``surface`` and ``X``."""
+        est = self.surface_estimates()
+        a, b = est[surface], est[lower]
+        # the lines Z = h + m (X - at) as (-m, 1) . (X, Z) = h - m at
+        edge = float(
+            line_crossing(
+                (-a.slope, 1.0),
+                a.height - a.slope * a.at,
+                (-b.slope, 1.0),
+                b.height - b.slope * b.at,
+            )[0]
+        )
+        bracket = (self.last_valid[surface], float(X))
+        self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(edge), bracket)
+        self.next_surface[surface] = lower
+        self._decide(
+            2,
+            "joint_found",
+            f"finger {finger}: surface {surface} (slope {a.slope:+.4f}) ends at X = {X:.4f}: "
+            f"lowered onto surface {lower} (slope {b.slope:+.4f}); the estimated lines cross at "
+            f"X = {edge:.4f} (the edge, no riser); the finger stays on surface {lower}",
+            finger,
+            edge=float(edge),
+            lower_surface=lower,
+        )
