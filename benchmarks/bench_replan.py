@@ -29,6 +29,12 @@ directions, :func:`stratopt.compare.runner.sample_goals`). Per goal and phase (m
     plan + simulate + refine + retime: what a replanning controller pays per goal for an
     effort-refined, timed and independently verified plan; ``plain cycle`` is plan + simulate +
     retime of the LS plan. ``cycle / ipopt`` is the ratio the issue's targets bound.
+``time-refined`` (the first ``--time-goals`` goals, default 3: a solve takes seconds)
+    :meth:`PlanResult.refine` with ``objective="time"``: the minimum-time motion with continuous
+    inputs (:mod:`stratopt.motion`, its multistart, NLP builds, IPOPT solves and independent
+    re-simulation ``check_motion``; the motion is timed, so nothing is retimed). Its cycle is
+    plan + simulate + that call, its IPOPT time the ``t_wall_total`` (``t_proc_total``) of every
+    solve of the motion (``MotionResult.ipopt_wall_time``, ``ipopt_proc_time``).
 
 A cold-started CasADi ``Opti`` multiple-shooting peer, written here independently of stratopt
 (N = ``--peer-n`` intervals of constant inputs, one RK4 step each, ``min sum |u|^2 dt`` at the LS
@@ -69,6 +75,8 @@ from stratopt.plan import Segment  # noqa: E402
 from stratopt.simulate import HybridSimulator  # noqa: E402
 
 DEFAULT_GOALS = 20
+DEFAULT_TIME_GOALS = 3
+"""Goals of the time-refined row (the minimum-time motion takes 1-30 s per goal)."""
 PACKAGES = ("stratopt", "numpy", "scipy", "casadi", "toppra", "sympy")
 VERIFY_TOLERANCE = 1e-9
 """Largest accepted gap of a re-simulation and end-point error of a converged plan."""
@@ -211,7 +219,7 @@ def _refinement(result) -> object:
     return result.outcome.refinement
 
 
-def run_case(name: str, n_goals: int, peer_n: int) -> dict:
+def run_case(name: str, n_goals: int, peer_n: int, time_goals: int = 0) -> dict:
     case = CASES[name]
     run = stratopt.load_run(ROOT / case["config"])
     options: dict = {"refine": {"enabled": False}}  # plan() is the LS plan; refine() refines it
@@ -291,6 +299,21 @@ def run_case(name: str, n_goals: int, peer_n: int) -> dict:
             row["peer_ok"] = bool(res["ok"])
             row["peer_effort_gap"] = res["effort"] / r.effort - 1.0 if row["refined"] else np.nan
             row["peer_cycle"] = row["peer_solve"] + row["peer_verify"]
+        if k < time_goals:
+            c = time.process_time()
+            t = time.perf_counter()
+            motion_result = plan.refine(objective="time")
+            row["time_refine"] = time.perf_counter() - t
+            row["time_cycle_cpu"] = cpu_plan + time.process_time() - c
+            motion = motion_result.outcome.motion
+            row["time_ok"] = bool(motion is not None and motion.success and motion_result.success)
+            row["time_ipopt"] = motion.ipopt_wall_time if motion is not None else np.nan
+            row["time_ipopt_cpu"] = motion.ipopt_proc_time if motion is not None else np.nan
+            row["time_build"] = motion.build_time if motion is not None else np.nan
+            row["time_duration"] = motion_result.duration
+            row["time_cycle"] = row["plan"] + row["simulate"] + row["time_refine"]
+            row["time_ratio"] = row["time_cycle"] / row["time_ipopt"]
+            row["time_ratio_cpu"] = row["time_cycle_cpu"] / row["time_ipopt_cpu"]
         rows.append(row)
     return {
         "case": name,
@@ -426,6 +449,46 @@ def print_report(results: list[dict], load_before: str, load_after: str) -> None
         print("| peer effort / stratopt effort - 1 | " + " | ".join(cells) + " |")
         builds = [f"{r['peer_build']:.2f} s" for r in peers]
         print("| peer built (once) | " + " | ".join(builds) + " |")
+    timed = [r for r in results if any("time_refine" in x for x in r["rows"])]
+    if timed:
+        counts = ", ".join(
+            f"{r['case']} {sum(1 for x in r['rows'] if 'time_refine' in x)}" for r in timed
+        )
+        print()
+        print(
+            f"time-refined: refine(objective='time'), the minimum-time motion (goals: {counts}), "
+            "milliseconds"
+        )
+        print()
+        print("| | " + " | ".join(r["case"] for r in timed) + " |")
+        print("|---|" + "---:|" * len(timed))
+        for label, key in [
+            ("refine(objective='time')", "time_refine"),
+            ("  of which IPOPT's own (t_wall_total)", "time_ipopt"),
+            ("  of which IPOPT's own CPU (t_proc_total)", "time_ipopt_cpu"),
+            ("  of which NLPs built", "time_build"),
+            ("**time-refined cycle** (plan+simulate+motion)", "time_cycle"),
+            ("time-refined cycle, CPU time", "time_cycle_cpu"),
+        ]:
+            cells = [
+                f"{MS * _median(r['rows'], key):.1f} ({MS * _worst(r['rows'], key):.1f})"
+                for r in timed
+            ]
+            print(f"| {label} | " + " | ".join(cells) + " |")
+        for label, key in [
+            ("time-refined cycle / IPOPT's own time", "time_ratio"),
+            ("time-refined cycle CPU / IPOPT's own CPU", "time_ratio_cpu"),
+        ]:
+            cells = [f"{_median(r['rows'], key):.2f} ({_worst(r['rows'], key):.2f})" for r in timed]
+            print(f"| {label} | " + " | ".join(cells) + " |")
+        cells = [
+            f"{sum(1 for x in r['rows'] if x.get('time_ok'))}/"
+            f"{sum(1 for x in r['rows'] if 'time_refine' in x)}"
+            for r in timed
+        ]
+        print("| converged, re-simulated within tolerance | " + " | ".join(cells) + " |")
+        cells = [f"{_median(r['rows'], 'time_duration'):.3f} s" for r in timed]
+        print("| minimum time (median) | " + " | ".join(cells) + " |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -433,10 +496,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goals", type=int, default=DEFAULT_GOALS)
     parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
     parser.add_argument("--peer-n", type=int, default=PEER_INTERVALS)
+    parser.add_argument(
+        "--time-goals",
+        type=int,
+        default=DEFAULT_TIME_GOALS,
+        help="goals of the time-refined row (0: none)",
+    )
     parser.add_argument("--json", type=Path, default=None, help="write every goal's numbers")
     args = parser.parse_args(argv)
     load_before = load_average()
-    results = [run_case(name, args.goals, args.peer_n) for name in args.cases]
+    results = [run_case(name, args.goals, args.peer_n, args.time_goals) for name in args.cases]
     load_after = load_average()
     print_report(results, load_before, load_after)
     if args.json is not None:

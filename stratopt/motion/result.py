@@ -174,6 +174,11 @@ class MotionResult:
     build_time: float = 0.0
     wall_time: float = 0.0
     check: MotionCheck | None = None
+    ipopt_wall_time: float = 0.0
+    """IPOPT's own wall time of every solve of the motion (``t_wall_total``; 0 when the method
+    does not record it). Not in :meth:`summary` (a wall-clock number)."""
+    ipopt_proc_time: float = 0.0
+    """The same for IPOPT's own process time (``t_proc_total``)."""
     method: str = "shooting"
     info: dict = field(default_factory=dict)
 

@@ -372,6 +372,7 @@ class MotionNLP:
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
+            "record_time": True,  # t_wall_total, t_proc_total: IPOPT's own time (last_ipopt)
             "ipopt.linear_solver": "mumps",
             "ipopt.tol": options.tolerance,
             "ipopt.constr_viol_tol": 1e-12,
@@ -395,6 +396,9 @@ class MotionNLP:
         lbx[L.nx + L.nu :], ubx[L.nx + L.nu :] = MIN_PHASE_DURATION, MAX_PHASE_DURATION
         self.lbx, self.ubx, self.zero = lbx, ubx, zero
         self.n_constraints = int(self.g.shape[0])
+        self.last_ipopt = (0.0, 0.0)
+        """IPOPT's own wall and process time of the last :meth:`solve` (``t_wall_total``,
+        ``t_proc_total``)."""
         self.build_time = time.perf_counter() - t0
 
     def solve(self, z0: np.ndarray) -> tuple[np.ndarray, str, int, float]:
@@ -409,6 +413,10 @@ class MotionNLP:
             return z0, f"Error: {exc}".splitlines()[0], 0, time.perf_counter() - t0
         check_stop()
         stats = self.solver.stats()
+        self.last_ipopt = (
+            float(stats.get("t_wall_total", 0.0)),
+            float(stats.get("t_proc_total", 0.0)),
+        )
         z = np.asarray(sol["x"], dtype=float).ravel()
         z[self.layout.nx : self.layout.nx + self.layout.nu][self.zero.ravel()] = 0.0
         return (
@@ -483,7 +491,13 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
     best: MotionResult | None = None
     first: MotionResult | None = None
     starts = []
-    totals = {"iterations": 0, "solve_time": 0.0, "build_time": 0.0}
+    totals = {
+        "iterations": 0,
+        "solve_time": 0.0,
+        "build_time": 0.0,
+        "ipopt_wall_time": 0.0,
+        "ipopt_proc_time": 0.0,
+    }
     for g, intervals in enumerate(grids):
         cache: dict[tuple, MotionNLP] = {}
         for s, scale in enumerate(scales):
@@ -505,6 +519,8 @@ def solve_motion(problem: MotionProblem, options: MotionOptions | None = None) -
     result.iterations = totals["iterations"]
     result.solve_time = totals["solve_time"]
     result.build_time = totals["build_time"]
+    result.ipopt_wall_time = totals["ipopt_wall_time"]
+    result.ipopt_proc_time = totals["ipopt_proc_time"]
     result.wall_time = time.perf_counter() - t0
     return result
 
@@ -540,6 +556,8 @@ def _solve_start(
         iterations += its
         totals["iterations"] += its
         totals["solve_time"] += seconds
+        totals["ipopt_wall_time"] += nlp.last_ipopt[0]
+        totals["ipopt_proc_time"] += nlp.last_ipopt[1]
         segments = nlp.segments(z)
         T = layout.unpack(z)[2]
         info = {
