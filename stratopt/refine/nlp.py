@@ -1158,8 +1158,10 @@ class ShootingNLP:
         """The refined plan: one :class:`Segment` per shooting interval."""
         inputs, _, T = self.unpack(z, durations)
         N = self.structure.intervals
+        rows = np.concatenate(inputs).tolist() if inputs else []  # Python floats, row by row
+        dt = (np.asarray(T, dtype=float) / N).tolist()
         return [
-            Segment(s, float(T[k] / N), tuple(float(v) for v in inputs[k][j]), labels[k])
+            Segment(s, dt[k], tuple(rows[k * N + j]), labels[k])
             for k, s in enumerate(self.structure.strata)
             for j in range(N)
         ]

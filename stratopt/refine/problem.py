@@ -239,13 +239,24 @@ def substeps_for(
     return tuple(out)
 
 
+LEVEL_CAP_BASE = 4
+"""The substep levels of an NLP with parametric substeps reach the smallest power of this base
+that is at least the plan's largest substeps (:func:`substep_levels`): plans whose largest
+substeps differ a little share one NLP, and a system builds its switched blocks for a few caps."""
+
+
 def substep_levels(substeps: Sequence[int], options: RefinementOptions) -> tuple[int, ...]:
     """The substep counts an NLP with parametric substeps selects from: every value
     :func:`substeps_for` can return (``2^j`` clipped to ``[min_substeps, max_substeps]``) up to
-    the largest of ``substeps``, in increasing order (each of ``substeps`` is among them)."""
+    a cap, in increasing order: the cap is the smallest power of :data:`LEVEL_CAP_BASE` at least
+    the largest of ``substeps`` (at most ``max_substeps``), so each of ``substeps`` is a level."""
     top = max(substeps, default=options.min_substeps)
+    cap = 1
+    while cap < top:
+        cap *= LEVEL_CAP_BASE
+    cap = min(cap, options.max_substeps)
     levels = {int(min(max(1 << j, options.min_substeps), options.max_substeps)) for j in range(64)}
-    out = tuple(sorted(v for v in levels if v <= top))
+    out = tuple(sorted(v for v in levels if v <= max(cap, top)))
     missing = sorted(set(substeps) - set(out))
     if missing:
         raise ValueError(f"substeps {missing} are not levels of substeps_for ({out})")

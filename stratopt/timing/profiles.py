@@ -163,6 +163,27 @@ class PathProfile:
             or (inner.size and np.max(inner) > 1e-12 * scale)
         )
 
+    def peak_speed_and_jumps(self) -> tuple[float, bool]:
+        """``(peak_speed, jumps)`` from one evaluation of the breakpoint speeds (the same values
+        as the two properties, which each evaluate them; retiming reads both of every profile)."""
+        if not self.pieces:
+            return 0.0, False
+        if self.pieces == 1:
+            v0, v1 = self._one_piece_speeds()
+            peak = max(abs(v0), abs(v1))
+            scale = max(peak, 1.0)
+            return peak, abs(v0) > 0.0 or abs(v1) > 1e-12 * scale
+        if self.pieces <= FEW_PIECES:
+            start, end = self._few_piece_speeds()
+            peak = max(max(abs(v) for v in start), max(abs(v) for v in end))
+            scale = max(peak, 1.0)
+            return peak, (
+                abs(start[0]) > 0.0
+                or abs(end[-1]) > 1e-12 * scale
+                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True)) > 1e-12 * scale
+            )
+        return self.peak_speed, self.jumps
+
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``sigma(t), sigma'(t), sigma''(t)``; at a breakpoint, the piece that starts there."""
         t = np.asarray(t, dtype=float)

@@ -361,8 +361,10 @@ def _utilisation(
         if not p.bounds:
             continue
         # each profile's peaks once (not once per bound: thousands of segments, several bounds)
-        peak_speed = f.peak_speed
-        jumps = any(not b.is_velocity for b in p.bounds) and f.jumps
+        if any(not b.is_velocity for b in p.bounds):
+            peak_speed, jumps = f.peak_speed_and_jumps()
+        else:
+            peak_speed, jumps = f.peak_speed, False
         peak_accel = f.peak_accel if not jumps else math.inf
         for b in p.bounds:
             if b.is_velocity:
