@@ -194,6 +194,21 @@ class StratumStepper:
         )
         h_init = ca.fmin(ca.fmin(100 * h0, h1), h)
         self.start = _Buffered(ca.Function("dop853_start", [v], [ca.vertcat(f_start, h_init)]))
+        # the start and the first trial step in one call: at t = 0 the first trial step is
+        # h_init itself (h_init <= the interval, so no clipping), from (y0, f(y0)); the same
+        # expressions as start() then step() / dense() at (y0, f_start, 0, h_init)
+        first = ca.vertcat(y, f_start, ca.SX(0.0), h_init, u0, rate)
+        for name in ("step", "dense"):
+            fn = getattr(self, name).function
+            setattr(
+                self,
+                f"first_{name}",
+                _Buffered(
+                    ca.Function(
+                        f"dop853_first_{name}", [v], [ca.vertcat(f_start, h_init, fn(first))]
+                    )
+                ),
+            )
 
 
 class CompiledDop853:
@@ -261,15 +276,17 @@ class CompiledDop853:
         n, m = self.n, self.m
         dense = t_eval is not None
         fn = st.dense if dense else st.step
-        v = np.empty(2 * n + 2 + 2 * m)
+        first = st.first_dense if dense else st.first_step
+        v = first.arg
         v[:n] = y0
         v[n : 2 * n] = 0.0
         v[2 * n] = 0.0
         v[2 * n + 1] = duration
         v[2 * n + 2 : 2 * n + 2 + m] = u0
         v[2 * n + 2 + m :] = rate
-        r = st.start(v)
-        f, h_abs = r[:n].copy(), float(r[n])
+        first._evaluate()  # (f(y0), h_init) and the first trial step
+        f, h_abs = first.res[:n].copy(), float(first.res[n])
+        pending = first.res[n + 1 :]  # the step at (y0, f(y0), 0, h_init), unless clipped
         a, r, evaluate = fn.arg, fn.res, fn._evaluate
         a[2 * n + 2 :] = v[2 * n + 2 :]
         if not (np.all(np.isfinite(f)) and math.isfinite(h_abs) and h_abs > 0.0):
@@ -304,7 +321,11 @@ class CompiledDop853:
                 h_abs = abs(h)
                 a[n2] = t
                 a[n2 + 1] = h
-                evaluate()
+                if pending is not None and t == 0.0 and h == float(first.res[n]):
+                    r[:] = pending  # the first trial step, computed with the start
+                else:
+                    evaluate()
+                pending = None
                 err = float(r[n2])
                 if not math.isfinite(err):
                     raise CompiledStepError("non-finite error estimate")
