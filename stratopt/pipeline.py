@@ -571,7 +571,13 @@ def finish_solve(
     if gap > RESIMULATION_AGREEMENT:
         message += f"; WARNING: re-simulation differs from the planner by {gap:.3g}"
     constraint_check = dense_check(  # the user's constraints, densely on the re-simulation
-        run, system, segments, sim, x0, refinement is not None and refinement.success
+        run,
+        system,
+        segments,
+        sim,
+        x0,
+        refinement is not None and refinement.success,
+        refinement_failed=refinement is not None and not refinement.success,
     )
     if constraint_check is not None and constraint_check.violated:
         message += f"; {constraint_check.message()}"

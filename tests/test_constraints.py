@@ -272,6 +272,9 @@ def test_an_infeasible_nlp_names_the_constraint_and_stops():
     assert refined.status == "refine_failed"
     assert "moat" in refined.outcome.refinement.message
     assert refined.constraints.violated  # the LS plan kept is checked and reported
+    # the message says the refinement ran and failed, not that the plan was never refined
+    assert "did not converge from this plan" in refined.constraints.message()
+    assert "an unrefined plan" not in refined.constraints.message()
 
 
 # --------------------------------------------------------------------------- YAML errors

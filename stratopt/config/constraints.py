@@ -181,13 +181,17 @@ def check_run_points(run, system, x0: Sequence[float]) -> None:
     check_start_and_goals(system, constraints, x0, goals)
 
 
-def dense_check(run, system, segments, simulation, x0, enforced: bool) -> ConstraintCheck | None:
+def dense_check(
+    run, system, segments, simulation, x0, enforced: bool, *, refinement_failed: bool = False
+) -> ConstraintCheck | None:
     """The dense check of a run's constraints and cost terms on the re-simulation of its final
     ``segments`` (:func:`stratopt.refine.constraints.check_constraints`); None when the run has
-    neither."""
+    neither. ``refinement_failed``: a refinement ran and did not converge (said in the message)."""
     constraints, cost = run_constraints(run)
     if constraints.empty and not cost:
         return None
-    return check_constraints(
+    check = check_constraints(
         system, segments, simulation, constraints, cost, x0=x0, enforced=enforced
     )
+    check.refinement_failed = refinement_failed and not enforced
+    return check

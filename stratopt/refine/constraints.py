@@ -296,6 +296,8 @@ class ConstraintCheck:
     costs: dict[str, float] = field(default_factory=dict)
     enforced: bool = False
     constraints: ConstraintSet | None = None
+    refinement_failed: bool = False
+    """A refinement was run to enforce them and did not converge (the plan is its warm start)."""
 
     @property
     def violated(self) -> bool:
@@ -320,12 +322,19 @@ class ConstraintCheck:
             for name, count in self.counts.items()
             if count
         ]
-        note = (
-            ""
-            if self.enforced
-            else " (an unrefined plan: the constraints are enforced only by a converged "
-            "refinement, refine: {enabled: true})"
-        )
+        if self.enforced:
+            note = ""
+        elif self.refinement_failed:
+            note = (
+                " (the refinement that enforces them did not converge from this plan, its warm "
+                "start: intermediate waypoints or segmenter: {step_rule: true} keep the warm "
+                "start closer to the constraints)"
+            )
+        else:
+            note = (
+                " (an unrefined plan: the constraints are enforced only by a converged "
+                "refinement, refine: {enabled: true})"
+            )
         return (
             f"constraints violated on the re-simulation ({self.samples} dense samples, "
             f"{self.samples_per_segment} per segment): {'; '.join(parts)}{note}"
