@@ -35,6 +35,7 @@ struggles):
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -201,8 +202,24 @@ def _level_rate_vanishes(system: StratifiedSystem, stratum: str, contact: str) -
     return rate == 0
 
 
+_FIXED_COMPONENTS: weakref.WeakKeyDictionary[StratifiedSystem, dict[str, tuple | None]] = (
+    weakref.WeakKeyDictionary()
+)
+"""Per system, :func:`fixed_component` of each contact (a symbolic fact: SymPy once per contact,
+not per refinement)."""
+
+
 def fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float] | None:
-    """``(i, v)`` when ``phi_contact = 0`` means exactly ``x_i = v``; else None."""
+    """``(i, v)`` when ``phi_contact = 0`` means exactly ``x_i = v``; else None (memoised per
+    system)."""
+    per_system = _FIXED_COMPONENTS.setdefault(system, {})
+    if contact not in per_system:
+        per_system[contact] = _fixed_component(system, contact)
+    return per_system[contact]
+
+
+def _fixed_component(system: StratifiedSystem, contact: str) -> tuple[int, float] | None:
+    """:func:`fixed_component` computed."""
     level = sp.expand(system.substituted(system.contacts[contact].level))
     present = [i for i, s in enumerate(system.states) if level.has(s)]
     if len(present) != 1:
@@ -263,6 +280,22 @@ def substep_levels(substeps: Sequence[int], options: RefinementOptions) -> tuple
     return out
 
 
+def _segments_valid(system: StratifiedSystem, segments: Sequence[Segment]) -> bool:
+    """Whether every segment passes :func:`validate_request`'s per-segment checks (known
+    stratum, ``m`` finite inputs, a finite duration >= 0, no ramp), checked at once."""
+    m = len(system.inputs)
+    if any(
+        seg.stratum not in system.strata or seg.u_end is not None or len(seg.u) != m
+        for seg in segments
+    ):
+        return False
+    durations = np.array([seg.duration for seg in segments], dtype=float)
+    inputs = np.array([seg.u for seg in segments], dtype=float)
+    return bool(
+        np.all(np.isfinite(durations)) and np.all(durations >= 0) and np.all(np.isfinite(inputs))
+    )
+
+
 def validate_request(
     system: StratifiedSystem,
     segments: Sequence[Segment],
@@ -277,7 +310,9 @@ def validate_request(
         raise RefineInputError(f"refine: x0 has {len(x0)} values, expected {n} (states)")
     if not np.all(np.isfinite(np.asarray(x0, dtype=float))):
         raise RefineInputError("refine: x0 contains NaN or infinite values")
-    for k, seg in enumerate(segments):
+    # the per-segment checks below only name what fails
+    checked = () if _segments_valid(system, segments) else segments
+    for k, seg in enumerate(checked):
         if seg.stratum not in system.strata:
             raise RefineInputError(
                 f"refine: segments[{k}].stratum {seg.stratum!r} is not a stratum of "
