@@ -9,7 +9,8 @@ Decision variables ``z`` (segment by segment, then the durations when they are f
 Parameters ``p``
     ``x0``; the goals ``g_i`` (full states); the fixed durations ``T_k``; the reference
     ``z_ref`` (the warm start); the piece selection ``sigma`` of the path rows (one-hot per row,
-    chosen at the warm start); the weights ``w_e``, ``w_r``.
+    chosen at the warm start); the held times; each segment's RK4 substeps ``M_k`` (as the index
+    of its level, below); the weights ``w_e``, ``w_r``, ``w_s``.
 
 NLP::
 
@@ -27,8 +28,16 @@ NLP::
 ``Phi^M(x, u, dt)`` is M classical RK4 steps of ``h = dt / M`` of the stratum's driftless
 dynamics ``f_S(x, u)``, built as CasADi SX from the same SymPy model the planner uses
 (:func:`stratopt.systems.compile.to_casadi`). IPOPT (MUMPS) solves it through ``nlpsol``; the
-goals, ``x0``, durations, reference and weights are parameters, so one solver serves every request
-with the same structure (:func:`get_nlp` caches it per system).
+goals, ``x0``, durations, reference, weights and substeps are parameters, so one solver serves
+every request on the same stratum sequence (and rows): :func:`get_nlp` builds it once per system
+and key and re-solves it for new goals, starts and durations (issue 27, "build once, solve
+many"). The substeps ``M_k`` follow the durations (:func:`stratopt.refine.problem.substeps_for`),
+so they are parameters too: the continuity rows of a stratum are one switched block
+(``Function.conditional``) whose branch ``l`` is ``Phi^{L_l}`` for the levels ``L_l = 1, 2, 4,
+..`` up to a cap (:func:`stratopt.refine.problem.substep_levels`); instance ``t`` evaluates only
+the branch of its segment's ``M_k``, with the branch's own SX derivatives (patterns united over
+the branches). The rows, derivatives and IPOPT iterates are those of the NLP with the substeps
+in the graph, bit for bit (``parametric_substeps=False`` builds that one; tests compare them).
 
 How the graph is built (``graph="blocks"``, the default)
     The rows of g fall into *blocks*, each computed by one small SX function of a few local
