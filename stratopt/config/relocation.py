@@ -60,8 +60,7 @@ from stratopt.manipulation.regrasp import (
     RegraspLoad,
     RegraspModel,
 )
-from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS
-from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
+from stratopt.manipulation.tasks import ModelOptions, RegraspOptions, SurfaceOptions
 from stratopt.manipulation.world import SensingOptions
 from stratopt.timing import Limits, LimitsError
 
@@ -177,14 +176,14 @@ def _state_vector(
     return np.array([_constant(doc, raw[n], (key, n)) for n in names])
 
 
-def _options(doc: PositionedDocument, spec: BaseModel, defaults, kind: str) -> RelocationOptions:
-    """The run's ``options:`` over the model's defaults; an option the model does not use is
-    refused (file, line and field named)."""
+def _options(doc: PositionedDocument, spec: BaseModel, options: type[ModelOptions]) -> ModelOptions:
+    """The run's ``options:`` over the model's defaults (its typed options); an option the model
+    does not use is refused (file, line and field named)."""
     given = spec.model_dump(exclude_none=True)
     try:
-        return RelocationOptions.for_model(defaults, given, kind)
+        return options.given(given)
     except ModelError as exc:
-        unused = next(k for k in given if k not in defaults)
+        unused = next(k for k in given if k not in options.defaults())
         raise doc.error(("options", unused), str(exc)) from None
 
 
@@ -604,7 +603,7 @@ def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -
         x0,
         dict(spec.goal),
         order,
-        _options(doc, spec.options, SURFACE_OPTIONS, STAIR_KIND),
+        _options(doc, spec.options, SurfaceOptions),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem),
         direction=float(spec.direction),
@@ -692,7 +691,7 @@ def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> R
         x0,
         goal,
         order,
-        _options(doc, spec.options, REGRASP_OPTIONS, REGRASP_KIND),
+        _options(doc, spec.options, RegraspOptions),
         path,
         _postprocess_config(doc, spec.refine, spec.timing, problem),
         start_faces=start_faces,

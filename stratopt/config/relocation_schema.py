@@ -33,8 +33,7 @@ from stratopt.config.schema import (
 from stratopt.manipulation.contract import RelocationOptions
 from stratopt.manipulation.model import LIMIT_KINDS
 from stratopt.manipulation.regrasp import CARRIER_INPUTS, FINGER_COUNTS, REGRASP_KIND, RegraspLoad
-from stratopt.manipulation.regrasp_steps import REGRASP_OPTIONS, STRING_OPTIONS
-from stratopt.manipulation.surface_steps import SURFACE_OPTIONS
+from stratopt.manipulation.tasks import REGRASP_OPTIONS, STRING_OPTIONS, SURFACE_OPTIONS
 
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
 OPTION_LIMITS: dict[str, budget.Limit] = {
@@ -275,7 +274,7 @@ def options_model() -> type[BaseModel]:
     ``Attributes``): every option of any model's table of defaults (``SURFACE_OPTIONS``,
     ``REGRASP_OPTIONS``, named in the description), typed by its default: a float a
     non-negative number or constant expression (``speed`` positive), an int a non-negative
-    integer, a str one of :data:`~stratopt.manipulation.regrasp_steps.STRING_OPTIONS`. Every
+    integer, a str one of :data:`~stratopt.manipulation.tasks.STRING_OPTIONS`. Every
     field defaults to null, the model's own default; the loader refuses an option the run's
     model does not use."""
     attributes = numpy_attributes(RelocationOptions.__doc__)

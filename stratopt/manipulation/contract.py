@@ -61,10 +61,13 @@ provides, with exactly these signatures:
     re-simulated plan (``{}``; a ``violations`` list joins the check's) for
     :func:`~stratopt.manipulation.check.check_plan`.
 16. **Kind**: ``kind``, the problem file's ``manipulation.kind`` (the report's writer).
-17. **Options**: the hooks' table of defaults at the model's scale (model A
-    :data:`~stratopt.manipulation.surface_steps.SURFACE_OPTIONS`, model B
-    :data:`~stratopt.manipulation.regrasp_steps.REGRASP_OPTIONS`); a run's ``options:`` are one
-    :class:`RelocationOptions` made by :meth:`RelocationOptions.for_model` from it.
+17. **Task and options**: the typed task the model's hooks read (registered with the hooks,
+    :func:`register_steps`; :func:`task_for`) and its options at the model's scale (model A
+    :class:`~stratopt.manipulation.tasks.SurfaceTask` and
+    :class:`~stratopt.manipulation.tasks.SurfaceOptions`, model B
+    :class:`~stratopt.manipulation.tasks.RegraspTask` and
+    :class:`~stratopt.manipulation.tasks.RegraspOptions`; every option documented once, in
+    :class:`RelocationOptions`).
 
 :meth:`RelocationModel.free_fingers` follows from 5.
 """
@@ -74,7 +77,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from functools import cached_property
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -129,10 +131,11 @@ def domain_aware_level(level: sp.Expr, domain: Sequence[sp.Expr]) -> sp.Expr:
     return sp.Piecewise((level, inside), (outside, True))
 
 
-class RelocationOptions(SimpleNamespace):
-    """Options of a run's hooks, one type for every model (lengths in the model's units, angles
-    in radians): the options of the model's table of defaults (item 17 of the module docstring),
-    attributes of this object; an option the model does not use is not one of them.
+class RelocationOptions:
+    """Options of a run's hooks, documented once for every model (lengths in the model's units,
+    angles in radians): each model's options are a dataclass of the attributes it uses with their
+    defaults (item 17 of the module docstring, :mod:`stratopt.manipulation.tasks`); an option the
+    model does not use is not one of them.
 
     Attributes
     ----------
@@ -186,25 +189,6 @@ class RelocationOptions(SimpleNamespace):
     tolerance : float
         LS tolerance (of the palm planner).
     """
-
-    @classmethod
-    def for_model(
-        cls, defaults: Mapping[str, Any], given: Mapping[str, Any], kind: str
-    ) -> RelocationOptions:
-        """The options of a model of ``kind``: ``given`` over the model's ``defaults``.
-
-        Raises
-        ------
-        ModelError
-            An option the model does not use (not in ``defaults``), named in the message.
-        """
-        for name in given:
-            if name not in defaults:
-                raise ModelError(
-                    f"option {name!r} is not used by a {kind} model; its options are "
-                    f"{sorted(defaults)}"
-                )
-        return cls(**{**defaults, **given})
 
 
 class RelocationModel(ABC):
@@ -386,16 +370,30 @@ class RelocationModel(ABC):
 STEPS: dict[str, type] = {}
 """The driver's hooks class of each model kind (:func:`register_steps`; the one registry of the
 kinds: ``surfaces`` and ``regrasp`` register when :mod:`stratopt.manipulation` is imported)."""
+TASKS: dict[str, type] = {}
+"""The typed task of each model kind that registered one (:func:`task_for`)."""
 
 
-def register_steps(kind: str):
-    """Class decorator: the hooks class of the models of ``kind`` (:data:`STEPS`)."""
+def register_steps(kind: str, task: type | None = None):
+    """Class decorator: the hooks class of the models of ``kind`` (:data:`STEPS`) and the typed
+    task they read (:data:`TASKS`; None: the run as given)."""
 
     def register(cls: type) -> type:
         STEPS[kind] = cls
+        if task is not None:
+            TASKS[kind] = task
         return cls
 
     return register
+
+
+def task_for(model: RelocationModel, run: Any) -> Any:
+    """The typed task of ``model``'s kind for a loaded ``run`` (its ``from_run``), or ``run`` itself
+    when it is one already or the kind registered no task type."""
+    cls = TASKS.get(model.kind)
+    if cls is None or isinstance(run, cls):
+        return run
+    return cls.from_run(run)
 
 
 def steps_for(model: RelocationModel, driver: RelocationDriver) -> RelocationSteps:
@@ -429,4 +427,5 @@ __all__ = [
     "register_steps",
     "steps_for",
     "stratum_label",
+    "task_for",
 ]

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from stratopt.errors import ModelError, StratoptError
-from stratopt.manipulation.contract import RelocationModel
+from stratopt.manipulation.contract import RelocationModel, task_for
 from stratopt.manipulation.world import SensingOptions, TouchSensor, World
 from stratopt.plan import Segment
 from stratopt.stopping import check_stop
@@ -144,7 +144,9 @@ class RelocationDriver:
         progress: ProgressCallback | None = None,
         world: World | None = None,
     ) -> None:
-        self.model, self.task, self.progress = model, run, progress
+        self.model, self.progress = model, progress
+        self.task = task_for(model, run)
+        """The model's typed task (:func:`~stratopt.manipulation.contract.task_for`)."""
         self.system = model.system
         self.m = len(model.inputs)
         self.x = np.asarray(run.start, dtype=float).copy()

@@ -23,11 +23,6 @@ from stratopt.manipulation.regrasp import (
     rotation,
 )
 
-COLLISION_STRATEGIES = ("alternate", "simultaneous", "auto")
-"""Step 5 (finger collision): the other finger gaits away on its own face first (alternate), both
-fingers relocate at once through ``S_0`` (simultaneous), or simultaneous when the blocking finger
-must be relocated too and alternate otherwise, each falling back to the other (auto)."""
-
 MAX_SCHEDULE_DELAY = 3
 """Legs by which the second finger's route may be delayed in a simultaneous relocation."""
 

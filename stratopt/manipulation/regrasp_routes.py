@@ -17,6 +17,7 @@ from stratopt.manipulation.driver import (
     RelocationError,
 )
 from stratopt.manipulation.kit.strategies import NoStrategyError, first_free
+from stratopt.manipulation.tasks import OBSTACLE_STRATEGIES
 
 PATH_SAMPLES = 60
 """Samples per straight motion when a path is checked against the object and the other finger."""
@@ -26,9 +27,6 @@ REPAIR_CANDIDATES = 401
 
 CLEARANCE_TOLERANCE = 1e-9
 """A planned path point this far inside the object cuts it."""
-
-OBSTACLE_STRATEGIES = ("around", "over")
-
 TIE_DIGITS = 9
 """Decimals to which two routes' scores are compared (a tie below rounding goes clockwise:
 the estimated pose carries rounding-level residues of the in-hand motions)."""

@@ -48,17 +48,13 @@ from stratopt.manipulation.regrasp import (
     rotation,
 )
 from stratopt.manipulation.regrasp_belief import GOAL_CANDIDATES, FaceEstimate, ObjectBelief
-from stratopt.manipulation.regrasp_collision import COLLISION_STRATEGIES, FingerCollisions
-from stratopt.manipulation.regrasp_routes import OBSTACLE_STRATEGIES, ObjectRoutes, _and
+from stratopt.manipulation.regrasp_collision import FingerCollisions
+from stratopt.manipulation.regrasp_routes import ObjectRoutes, _and
+from stratopt.manipulation.tasks import RegraspOptions, RegraspTask
 from stratopt.plan import Segment
 
 DWELL = 0.1
 """Duration of the zero-input segment that marks a contact made (a stratum switch)."""
-STRING_OPTIONS = {
-    "obstacle_strategy": OBSTACLE_STRATEGIES,
-    "collision_strategy": COLLISION_STRATEGIES,
-}
-"""Options of model B (:data:`REGRASP_OPTIONS`) that take one of a fixed set of words."""
 MAX_PROBE_EXTENSIONS = 5
 """How often the first corner probe is moved further out when it still touches the face."""
 NORMAL_SIGMA_LIMIT = float(np.radians(1.0))
@@ -91,38 +87,15 @@ class MotionBlockedError(RelocationError):
         self.limit = limit
 
 
-REGRASP_OPTIONS: dict[str, float | int | str] = {
-    "grip_depth": 0.01,
-    "gait_lift": 0.01,
-    "standoff": 0.012,
-    "probe_depth": 0.01,
-    "scan_spacing": 0.012,
-    "scan_points": 2,
-    "corner_probes": 8,
-    "probe_beyond": 0.015,
-    "target_margin": 0.014,
-    "collision_margin": 0.005,
-    "lift_margin": 0.01,
-    "min_force_closure_margin": 0.05,
-    "obstacle_strategy": "around",
-    "collision_strategy": "alternate",
-    "speed": 0.05,
-    "max_loops": 16,
-    "palm_order": 2,
-    "tolerance": 1e-9,
-}
-"""Model B's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
-
-
 # ---------------------------------------------------------------------- hooks
-@register_steps(REGRASP_KIND)
+@register_steps(REGRASP_KIND, task=RegraspTask)
 class RegraspSteps(FingerCollisions, ObjectRoutes, ObjectBelief, RelocationSteps):
     """Model B's hooks of the driver (module docstring) on a :class:`RegraspModel`."""
 
     def __init__(self, driver: RelocationDriver) -> None:
         super().__init__(driver)
-        self.run = self.task
-        self.opts = self.run.options
+        self.run: RegraspTask = self.task
+        self.opts: RegraspOptions = self.run.options
         self.geometry = self.model.geometry
         self.belief: Polygon = self.run.belief
         """The believed object (the planner's prior; faces named as the true object's)."""

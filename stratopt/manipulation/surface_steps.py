@@ -53,6 +53,7 @@ from stratopt.manipulation.surface_belief import UP, TerrainBelief
 from stratopt.manipulation.surface_heights import BodyHeights
 from stratopt.manipulation.surface_probes import TerrainProbes
 from stratopt.manipulation.surface_route import TARGET_STEP, RouteChecks
+from stratopt.manipulation.tasks import SurfaceOptions, SurfaceTask
 from stratopt.plan import Segment
 from stratopt.planning.gait import GaitExecutor, GaitOptions
 from stratopt.planning.ls import Execution, LafferriereSussmann, Word
@@ -81,23 +82,6 @@ SURFACE_NORMAL_COSINE = float(np.cos(np.radians(60.0)))
 of a riser or an obstacle's side)."""
 
 
-SURFACE_OPTIONS: dict[str, float | int] = {
-    "clearance": 0.05,
-    "gait_lift": 0.04,
-    "edge_margin": 0.08,
-    "reach_margin": 0.05,
-    "leg_margin": 0.02,
-    "nominal_leg": 0.40,
-    "scan_spacing": 0.15,
-    "scan_points": 3,
-    "max_loops": 4,
-    "palm_order": 2,
-    "tolerance": 1e-10,
-    "max_slope": 0.3,
-}
-"""Model A's options and their defaults (:class:`~stratopt.manipulation.contract.RelocationOptions`)."""
-
-
 class _WordExecutor:
     """Runs a word of one stratum's own fields (letters = its active inputs) on that stratum."""
 
@@ -117,7 +101,7 @@ class _WordExecutor:
         return Execution(segs, x)
 
 
-@register_steps("surfaces")
+@register_steps("surfaces", task=SurfaceTask)
 class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, RelocationSteps):
     """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
@@ -125,7 +109,8 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
         super().__init__(driver)
         model = self.model
         self.system = model.system
-        self.opt = self.task.options
+        self.task: SurfaceTask
+        self.opt: SurfaceOptions = self.task.options
         self.dir = float(self.task.direction)
         for role in ("travel", "height"):
             if role not in model.palm_roles:
