@@ -170,6 +170,8 @@ class Invocation:
     outputs: list[str] = dataclasses.field(default_factory=list)
     summary: dict[str, Any] = dataclasses.field(default_factory=dict)
     emitted: bool = False
+    reported: bool = False
+    """The command's error line is on stderr."""
 
     def output(self, path: Path | str) -> None:
         """Record a file or directory the command wrote."""
@@ -464,6 +466,7 @@ def _guard(fn):
                 code, error = EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
         if error is not None:
             err_console.print(f"error: {error}", markup=False, soft_wrap=True)
+            inv.reported = True
         if inv.json:
             _emit(inv, code, error)
         if code != EXIT_OK:
@@ -1928,6 +1931,18 @@ def cache_(
         inv.say(line, markup=False)
 
 
+def _interrupted_in_parser(exc: BaseException) -> bool:
+    """Whether ``exc`` (a ``SystemExit``) comes from a ``KeyboardInterrupt`` that typer caught."""
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        if isinstance(link, KeyboardInterrupt):
+            return True
+        seen.add(id(link))
+        link = link.__cause__ or link.__context__
+    return False
+
+
 def main() -> None:
     """Console entry point (also callable more than once in one process: each call starts afresh)."""
     global _current
@@ -1936,6 +1951,12 @@ def main() -> None:
         app()
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else EXIT_INTERNAL if exc.code else EXIT_OK
+        if code == EXIT_INTERRUPTED and not _current.reported and _interrupted_in_parser(exc):
+            # typer turns a KeyboardInterrupt raised outside a command's own handling (while it
+            # parses the command line, or in a command's set-up and tear-down) into a silent
+            # exit 130: say it, as every other interruption is said
+            err_console.print(f"error: {SIGINT_MESSAGE}; {_stopped_note()}", markup=False)
+            _current.reported = True
         if code == EXIT_BAD_INPUT and "--json" in sys.argv[1:] and not _current.emitted:
             # a usage error (unknown option, missing argument) found before the command ran
             _current.command = next((a for a in sys.argv[1:] if not a.startswith("-")), "stratopt")
