@@ -160,3 +160,76 @@ def test_stopped_pool_is_left_with_its_manager_thread_ended(
     _shut_down_stopped(pool)
     assert not manager.is_alive()
     assert future.done()
+
+
+# --------------------------------------------------------------------------- a deep $TMPDIR
+DEEP_NAME_LENGTH = 120
+"""Characters of a temporary folder too deep for the fork server's socket (107 bytes)."""
+
+
+def _deep_folder(base: Path) -> Path:
+    deep = base / ("d" * (DEEP_NAME_LENGTH - len(str(base)) - 1))
+    deep.mkdir()
+    return deep
+
+
+def test_a_deep_tmpdir_puts_the_socket_folder_in_a_short_system_folder(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``$TMPDIR`` too deep for a Unix socket: the multiprocessing folder goes to the first short
+    system folder; a stale one of a dead sweep there is removed, a live one's is not."""
+    from stratopt.sweep import tempdirs
+
+    short = Path(tempfile.mkdtemp(prefix="s-", dir=SHORT_TMP))
+    try:
+        deep = _deep_folder(short)
+        monkeypatch.setattr(tempfile, "tempdir", str(deep))
+        monkeypatch.setattr(tempdirs, "SHORT_TEMP_DIRS", (str(short / "missing"), str(short)))
+        assert tempdirs.socket_folder_parent() == str(short)
+        dead = _plant(short, f"stratopt-{MULTIPROCESSING_KIND}-{_dead_pid()}-old", OLD)
+        alive = _plant(short, f"stratopt-{MULTIPROCESSING_KIND}-{os.getpid()}-old", OLD)
+        other_kind = _plant(short, f"stratopt-{SWEEP_KIND}-{_dead_pid()}-old", OLD)
+        assert tempdirs.remove_stale() == [dead.name]
+        assert alive.exists() and other_kind.exists()  # only mp folders in a system folder
+    finally:
+        shutil.rmtree(short, ignore_errors=True)
+
+
+def test_a_tmpdir_too_deep_everywhere_is_refused_with_the_limit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from stratopt.errors import StratoptError
+    from stratopt.sweep import tempdirs
+
+    monkeypatch.setattr(tempfile, "tempdir", str(_deep_folder(tmp_path)))
+    monkeypatch.setattr(tempdirs, "SHORT_TEMP_DIRS", ())
+    with pytest.raises(StratoptError, match=r"too deep.*107 bytes.*set TMPDIR"):
+        tempdirs.socket_folder_parent()
+
+
+def test_a_sweep_in_a_deep_tmpdir_runs_and_leaves_nothing(tmp_path: Path) -> None:
+    """The CLI in a fresh process (its fork server starts there) with ``$TMPDIR`` 120
+    characters deep: exit 0 (was "AF_UNIX path too long" on Python 3.10-3.12)."""
+    deep = _deep_folder(Path(tempfile.mkdtemp(prefix="deep-", dir=SHORT_TMP)))
+    try:
+        sweep = tmp_path / "one.yaml"
+        sweep.write_text(
+            f"name: one\nbase: {CONFIGS / 'unicycle.yaml'}\noutput: {tmp_path / 'out'}\n"
+            "parameters:\n  planner.order: [2]\n",
+            encoding="utf-8",
+        )
+        env = dict(os.environ, TMPDIR=str(deep))
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "stratopt", "sweep", str(sweep), "--workers", "1", "-q"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        _, stderr = proc.communicate(timeout=300)
+        assert proc.returncode == 0, stderr
+        assert list(deep.iterdir()) == []
+        # its socket folder was in /tmp, and went with the process
+        assert list(SHORT_TMP.glob(f"stratopt-{MULTIPROCESSING_KIND}-{proc.pid}-*")) == []
+    finally:
+        shutil.rmtree(deep.parent, ignore_errors=True)

@@ -10,7 +10,8 @@ names carry the id of the process that owns them (``stratopt-<kind>-<pid>-<rando
 * ``stratopt-mp-<pid>-*``: the folder of :mod:`multiprocessing` (the fork server's socket), which
   would otherwise be an anonymous ``pymp-*`` folder; it lives as long as the process (the fork
   server serves every sweep of the process) and is removed by multiprocessing's own exit
-  finaliser.
+  finaliser. Where ``$TMPDIR`` is too deep for the socket's path (107 bytes), it is made in a
+  short system folder (``/tmp``, ``/var/tmp``) instead.
 
 A process killed with SIGKILL removes nothing; the next sweep removes such stale folders
 (:func:`remove_stale`): a real folder (not a symbolic link) with one of these names, owned by
@@ -36,6 +37,7 @@ __all__ = [
     "SWEEP_KIND",
     "owned_prefix",
     "remove_stale",
+    "socket_folder_parent",
     "sweep_temp_root",
     "use_owned_multiprocessing_dir",
 ]
@@ -49,7 +51,7 @@ MULTIPROCESSING_KIND = "mp"
 STALE_AGE = 600.0
 """Seconds since its last change after which a folder of a dead owner is removed."""
 _OWNED_NAME = re.compile(
-    rf"^stratopt-(?:{SWEEP_KIND}|{CASE_KIND}|{MULTIPROCESSING_KIND})-(?P<pid>\d+)-"
+    rf"^stratopt-(?P<kind>{SWEEP_KIND}|{CASE_KIND}|{MULTIPROCESSING_KIND})-(?P<pid>\d+)-"
 )
 _MULTIPROCESSING_TEMPDIR_KEY = "tempdir"
 """Key of multiprocessing's folder in the process's ``_config`` (see ``util.get_temp_dir``)."""
@@ -59,6 +61,9 @@ MAX_SOCKET_PATH = 107
 """Longest path of a Unix socket (``sun_path`` holds 108 bytes with its final NUL)."""
 LISTENER_NAME_LENGTH = len("/listener-") + 8
 """Length the fork server's socket adds to multiprocessing's folder (``/listener-XXXXXXXX``)."""
+SHORT_TEMP_DIRS = ("/tmp", "/var/tmp")
+"""Short system folders for the fork server's socket when ``$TMPDIR`` is too deep for one (the
+fallback CPython 3.13 took for the same limit; 3.10-3.12 fail with "AF_UNIX path too long")."""
 
 
 def owned_prefix(kind: str) -> str:
@@ -82,7 +87,9 @@ def _pid_alive(pid: int) -> bool:
 def remove_stale(
     directory: Path | None = None, *, age: float = STALE_AGE, now: float | None = None
 ) -> list[str]:
-    """Remove the folders left by killed sweeps in ``directory`` (default: ``$TMPDIR``).
+    """Remove the folders left by killed sweeps in ``directory`` (default: ``$TMPDIR``, and the
+    short system folders where a sweep puts its multiprocessing folder when ``$TMPDIR`` is too
+    deep for its socket: :func:`socket_folder_parent`).
 
     Parameters
     ----------
@@ -97,12 +104,24 @@ def remove_stale(
     -------
     list of str
         The names of the folders removed. A folder is removed only if its name is one of a
-        sweep's (``stratopt-<kind>-<pid>-*``), it is a real folder owned by this user, it was not
-        changed for ``age`` seconds and no process ``pid`` is alive. Errors are ignored: the
-        cleaning never stops a sweep.
+        sweep's (``stratopt-<kind>-<pid>-*``; in a short system folder, ``stratopt-mp-<pid>-*``
+        only), it is a real folder owned by this user, it was not changed for ``age`` seconds and
+        no process ``pid`` is alive. Errors are ignored: the cleaning never stops a sweep.
     """
-    root = Path(directory if directory is not None else tempfile.gettempdir())
     now = time.time() if now is None else now
+    if directory is not None:
+        return _remove_stale_in(Path(directory), age, now, kinds=None)
+    base = tempfile.gettempdir()
+    removed = _remove_stale_in(Path(base), age, now, kinds=None)
+    if not _socket_fits(base):
+        for folder in SHORT_TEMP_DIRS:
+            if os.path.isdir(folder):
+                removed += _remove_stale_in(Path(folder), age, now, kinds={MULTIPROCESSING_KIND})
+    return removed
+
+
+def _remove_stale_in(root: Path, age: float, now: float, kinds: set[str] | None) -> list[str]:
+    """:func:`remove_stale` in one folder, for the folder kinds ``kinds`` (None: every kind)."""
     uid = os.getuid() if hasattr(os, "getuid") else None
     removed: list[str] = []
     try:
@@ -111,7 +130,7 @@ def remove_stale(
         return removed
     for entry in entries:
         match = _OWNED_NAME.match(entry.name)
-        if match is None:
+        if match is None or (kinds is not None and match["kind"] not in kinds):
             continue
         try:
             info = entry.stat(follow_symlinks=False)
@@ -137,14 +156,46 @@ def sweep_temp_root() -> Iterator[Path]:
         shutil.rmtree(path, ignore_errors=True)
 
 
+def _socket_fits(folder: str) -> bool:
+    """Whether the fork server's socket in a new ``stratopt-mp-<pid>-*`` folder of ``folder``
+    fits a Unix socket's path (:data:`MAX_SOCKET_PATH`; the random part is 8 characters)."""
+    name = owned_prefix(MULTIPROCESSING_KIND) + "x" * 8
+    return len(os.fsencode(os.path.join(folder, name))) + LISTENER_NAME_LENGTH <= MAX_SOCKET_PATH
+
+
+def socket_folder_parent() -> str:
+    """Where the sweep's multiprocessing folder goes: ``$TMPDIR``, or where its fork server's
+    socket would not fit there, the first writable folder of :data:`SHORT_TEMP_DIRS`.
+
+    Raises
+    ------
+    stratopt.errors.StratoptError
+        Neither fits (the message names ``$TMPDIR``, its length and the limit).
+    """
+    from stratopt.errors import StratoptError
+
+    base = tempfile.gettempdir()
+    if _socket_fits(base):
+        return base
+    for folder in SHORT_TEMP_DIRS:
+        if os.path.isdir(folder) and os.access(folder, os.W_OK | os.X_OK) and _socket_fits(folder):
+            return folder
+    raise StratoptError(
+        f"the temporary folder {base} ($TMPDIR, {len(os.fsencode(base))} bytes) is too deep for "
+        f"the sweep's worker socket (a Unix socket path holds {MAX_SOCKET_PATH} bytes), and none "
+        f"of {', '.join(SHORT_TEMP_DIRS)} is writable: set TMPDIR to a shorter folder"
+    )
+
+
 def use_owned_multiprocessing_dir() -> Path | None:
     """Have :mod:`multiprocessing` use a ``stratopt-mp-<pid>-*`` folder instead of ``pymp-*``.
 
-    Only where this process has no multiprocessing folder yet, and where the fork server's socket
-    in it is short enough for a Unix socket (:data:`MAX_SOCKET_PATH`; in a deep ``$TMPDIR``
-    multiprocessing's shorter ``pymp-*`` name is left to it); the folder is removed at exit by a
-    finaliser of the same priority as multiprocessing's own. Returns the folder in use (``None``
-    where multiprocessing does not expose it or makes its own).
+    Only where this process has no multiprocessing folder yet. The folder is made in
+    ``$TMPDIR``, or where the fork server's socket would not fit there (:data:`MAX_SOCKET_PATH`),
+    in a short system folder (:func:`socket_folder_parent`); it is removed at exit by a finaliser
+    of the same priority as multiprocessing's own, and a killed sweep's is removed by the next
+    (:func:`remove_stale` looks in both). Returns the folder in use (``None`` where
+    multiprocessing does not expose it).
     """
     from multiprocessing import process, util
 
@@ -154,10 +205,7 @@ def use_owned_multiprocessing_dir() -> Path | None:
     current = config.get(_MULTIPROCESSING_TEMPDIR_KEY)
     if current is not None:
         return Path(current)
-    path = tempfile.mkdtemp(prefix=owned_prefix(MULTIPROCESSING_KIND))
-    if len(os.fsencode(path)) + LISTENER_NAME_LENGTH > MAX_SOCKET_PATH:
-        os.rmdir(path)
-        return None
+    path = tempfile.mkdtemp(prefix=owned_prefix(MULTIPROCESSING_KIND), dir=socket_folder_parent())
     util.Finalize(
         None,
         shutil.rmtree,
