@@ -67,7 +67,12 @@ from stratopt.pipeline import (
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory
+from stratopt.simulate import (
+    DeferredDenseSimulation,
+    HybridSimulation,
+    HybridSimulator,
+    SampledTrajectory,
+)
 
 __all__ = [
     "PlanResult",
@@ -769,8 +774,10 @@ def _simulates(sim: HybridSimulation | None, plan) -> bool:
     start: the one :func:`stratopt.pipeline.finish_solve` made of the plan it returned."""
     if sim is None or len(sim.boundary_states) != len(plan.segments) + 1:
         return False
-    if len(sim.flows) != len(plan.segments) or len(sim.samples) != len(plan.segments):
-        return False  # an end-states-only simulation
+    if not isinstance(sim, DeferredDenseSimulation) and (
+        len(sim.flows) != len(plan.segments) or len(sim.samples) != len(plan.segments)
+    ):
+        return False  # an end-states-only simulation (a deferred one is checked: dense on use)
     times = np.concatenate([[0.0], np.cumsum([s.duration for s in plan.segments])])
     return bool(
         np.array_equal(sim.boundary_states[0], np.asarray(plan.x0, dtype=float))

@@ -513,7 +513,7 @@ def finish_solve(
         # refine() re-simulated exactly these segments on this system (DOP853, no verify_system)
         sim = refinement.simulation
     else:
-        sim = HybridSimulator(system).run(x0, segments)
+        sim = HybridSimulator(system).run_deferred(x0, segments)  # dense part on first use
     step_done(progress, STEP_RESIMULATION)
     timings["resimulation"] = time.perf_counter() - t2
     if (refinement is not None and refinement.success) or (motion is not None and motion.success):

@@ -465,6 +465,66 @@ class HybridSimulation:
         return out  # type: ignore[return-value]
 
 
+class DeferredDenseSimulation(HybridSimulation):
+    """A checked re-simulation of a plan whose model has no contacts, the dense part deferred.
+
+    The boundary states and times are those of the end-state integration (the same values bit
+    for bit as the dense one's: an end state is the dense output's sample at the segment end);
+    a model without contacts has no hybrid check, so ``violations`` is empty. ``samples`` and
+    ``flows`` are integrated on first use (:meth:`HybridSimulator.run` with the same arguments),
+    so a caller that reads only the boundary states (the refinement's residual check, a
+    replanning loop) does not pay for the dense output. Pickled as the full
+    :class:`HybridSimulation`.
+    """
+
+    def __init__(
+        self,
+        ends: HybridSimulation,
+        simulator: HybridSimulator,
+        x0: np.ndarray,
+        segments: Sequence[Segment],
+        samples_per_segment: int,
+        tol: float,
+    ) -> None:
+        self.boundary_states = ends.boundary_states
+        self.times = ends.times
+        self.violations = []
+        self._pending = (
+            simulator,
+            np.array(x0, dtype=float),
+            list(segments),
+            samples_per_segment,
+            tol,
+        )
+        self._dense: HybridSimulation | None = None
+
+    def _full(self) -> HybridSimulation:
+        if self._dense is None:
+            simulator, x0, segments, count, tol = self._pending
+            self._dense = simulator.run(x0, segments, samples_per_segment=count, tol=tol)
+        return self._dense
+
+    @property
+    def samples(self) -> list[tuple[np.ndarray, np.ndarray]]:  # type: ignore[override]
+        return self._full().samples
+
+    @property
+    def flows(self) -> list[SegmentFlow]:  # type: ignore[override]
+        return self._full().flows
+
+    @property
+    def dense_done(self) -> bool:
+        """Whether the dense part has been integrated."""
+        return self._dense is not None
+
+    def __reduce__(self):
+        full = self._full()
+        return (
+            HybridSimulation,
+            (full.boundary_states, full.times, full.samples, full.violations, full.flows),
+        )
+
+
 INTEGRATORS = ("compiled", "scipy")
 """The verification integrators: DOP853 with compiled steps (:mod:`stratopt._dop853_compiled`,
 the default; SciPy's DOP853 where a model has no CasADi form or the compiled integration stops)
@@ -554,6 +614,23 @@ class HybridSimulator:
             raise ValueError("run: ends_only keeps no samples to check; pass check=False")
         with np.errstate(all="ignore"):
             return self._run(x0, segments, check, samples_per_segment, tol, ends_only)
+
+    def run_deferred(
+        self,
+        x0: Sequence[float],
+        segments: Sequence[Segment],
+        *,
+        samples_per_segment: int = SAMPLES_PER_SEGMENT,
+        tol: float = CHECK_TOLERANCE,
+    ) -> HybridSimulation:
+        """:meth:`run` with ``check=True``, its dense part deferred when the model has no
+        contacts (:class:`DeferredDenseSimulation`: the end states now, the samples and dense
+        output on first use; the same values); the full :meth:`run` otherwise (the hybrid checks
+        need the samples)."""
+        if self._contact_names:
+            return self.run(x0, segments, samples_per_segment=samples_per_segment, tol=tol)
+        ends = self.run(x0, segments, check=False, ends_only=True)
+        return DeferredDenseSimulation(ends, self, x0, segments, samples_per_segment, tol)
 
     def _run(
         self,

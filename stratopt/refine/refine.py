@@ -66,7 +66,7 @@ from stratopt.refine.problem import (
     validate_path_constraints,
     validate_request,
 )
-from stratopt.simulate import HybridSimulation, HybridSimulator
+from stratopt.simulate import DeferredDenseSimulation, HybridSimulation, HybridSimulator
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.merge import MERGE_DIRECTION_TOLERANCE
 from stratopt.timing.profiles import rest_to_rest_terms
@@ -930,7 +930,10 @@ def refine_once(
         and len(ls_simulation.boundary_states) == len(original) + 1
         and np.array_equal(ls_simulation.boundary_states[0], x0)
     )
-    checked_ls = reuse and len(ls_simulation.flows) == len(original)
+    checked_ls = reuse and (
+        isinstance(ls_simulation, DeferredDenseSimulation)  # checked; dense part on first use
+        or len(ls_simulation.flows) == len(original)
+    )
     ls_sim = ls_simulation if reuse else simulator.run(x0, original, check=False, ends_only=True)
     verify_time = time.perf_counter() - t_v
     node_guess = None
@@ -1159,11 +1162,13 @@ def refine_once(
             compacted_from = len(full_plan)
     t_v = time.perf_counter()
     try:
-        sim = simulator.run(x0, refined)
+        # checked, independent re-simulation; without contacts (no hybrid check) its samples
+        # and dense output are integrated when first read (DeferredDenseSimulation)
+        sim = simulator.run_deferred(x0, refined)
         if compacted_from and _misses(sim, N_ends, constrained, goal_states, options):
             # compaction moved an end point beyond the tolerance: the full refined plan instead
             refined, N_ends, compacted_from = full_plan, full_ends, 0
-            sim = simulator.run(x0, refined)
+            sim = simulator.run_deferred(x0, refined)
     except (StratoptError, ValueError, OverflowError) as exc:
         return result(
             STATUS_FAILED,
