@@ -1199,6 +1199,19 @@ def _file_model(path: Path, overrides: dict[str, float]):
     return spec.with_parameters(overrides) if overrides else spec
 
 
+PLAN_FILE_NAME = "plan.json"
+"""The plan file a run folder holds (what simulate, retime and animate read from a folder)."""
+
+
+def _plan_path(plan_file: Path) -> Path:
+    """``plan_file``, or where it is a folder holding a ``plan.json``, that file (a run folder
+    written by ``solve`` given as it is; a folder without one is refused by the plan reader)."""
+    inside = plan_file / PLAN_FILE_NAME
+    if plan_file.is_dir() and inside.is_file():
+        return inside
+    return plan_file
+
+
 def _load_plan_and_system(plan_file: Path, problem: Path | None):
     """The plan, the problem file used (None: the recorded model), the problem spec (None for
     manipulation problems), the system and the :class:`_PlanModel` saying which model it is.
@@ -1391,6 +1404,9 @@ def _manipulation_check(problem_path: Path | None, plan, model=None):
     return check_plan(model, np.array(plan.x0, dtype=float), list(plan.segments))
 
 
+PlanFileArgument = Annotated[
+    Path, typer.Argument(help="A plan.json written by solve, or the folder it is in.")
+]
 ProblemOption = Annotated[
     Path | None,
     typer.Option(
@@ -1406,7 +1422,7 @@ ProblemOption = Annotated[
 @app.command(epilog="Example: stratopt simulate results/unicycle/plan.json --json")
 @_guard
 def simulate(
-    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    plan_file: PlanFileArgument,
     problem: ProblemOption = None,
     tolerance: Annotated[
         float,
@@ -1429,6 +1445,7 @@ def simulate(
     from stratopt.report.progress import STEP_RESIMULATION, step_done, step_started
 
     inv = current()
+    plan_file = _plan_path(plan_file)
     plan, problem_path, spec, system, model = _load_plan_and_system(plan_file, problem)
     with inv.progress() as progress:
         step_started(progress, STEP_RESIMULATION)
@@ -1500,7 +1517,7 @@ class _RetimedPlan:
 )
 @_guard
 def retime(
-    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    plan_file: PlanFileArgument,
     mode: Annotated[
         str,
         typer.Option(
@@ -1561,6 +1578,7 @@ def retime(
     from stratopt.timing import retime as retime_segments
 
     inv = current()
+    plan_file = _plan_path(plan_file)
     if mode not in MODES:
         raise StratoptError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
     if mode == "duration" and duration is None:
@@ -1648,7 +1666,7 @@ def retime(
 )
 @_guard
 def animate(
-    plan_file: Annotated[Path, typer.Argument(help="A plan.json written by solve.")],
+    plan_file: PlanFileArgument,
     output: Annotated[
         Path | None,
         typer.Option(
@@ -1677,6 +1695,7 @@ def animate(
     from stratopt.simulate import HybridSimulator
 
     inv = current()
+    plan_file = _plan_path(plan_file)
     if not (1 <= fps <= MAX_FPS):
         raise StratoptError(f"--fps must be in 1..{MAX_FPS}, got {fps}")
     if not (1 <= frames <= MAX_FRAMES):

@@ -33,6 +33,15 @@ def test_solve_simulate_roundtrip(tmp_path):
     assert "end-point error" in sim.stdout
     err = float(sim.stdout.split("end-point error ")[1].split(";")[0])
     assert err < 1e-9
+    # the run folder as it is: its plan.json is read (simulate, retime, animate)
+    by_folder = run_cli("simulate", str(out))
+    assert by_folder.returncode == 0, by_folder.stderr
+    assert by_folder.stdout == sim.stdout
+    gif = tmp_path / "uni.gif"
+    animated = run_cli("animate", str(out), "-o", str(gif), "--frames", "4")
+    assert animated.returncode == 0 and gif.is_file(), animated.stderr
+    # a folder without a plan.json is refused with the plan reader's message
+    assert_clean_error(run_cli("simulate", str(tmp_path)), 2, "is a directory")
 
 
 def test_check_hexapod_prints_ranks_and_brackets():
