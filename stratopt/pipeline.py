@@ -513,7 +513,11 @@ def finish_solve(
         # refine() re-simulated exactly these segments on this system (DOP853, no verify_system)
         sim = refinement.simulation
     else:
-        sim = HybridSimulator(system).run_deferred(x0, segments)  # dense part on first use
+        # the dense part on first use, unless the dense check of constraints or costs reads it
+        c = run.constraints
+        dense_next = bool(c.state_bounds or c.input_bounds or c.path or run.refine.cost)
+        simulator = HybridSimulator(system)
+        sim = (simulator.run if dense_next else simulator.run_deferred)(x0, segments)
     step_done(progress, STEP_RESIMULATION)
     timings["resimulation"] = time.perf_counter() - t2
     if (refinement is not None and refinement.success) or (motion is not None and motion.success):

@@ -1161,14 +1161,16 @@ def refine_once(
             refined, N_ends = compacted, [mapping[e] for e in N_ends]
             compacted_from = len(full_plan)
     t_v = time.perf_counter()
+    # checked, independent re-simulation; without contacts (no hybrid check) and path rows (whose
+    # dense check reads the samples next) its samples and dense output are integrated when first
+    # read (DeferredDenseSimulation)
+    run_sim = simulator.run if path_constraints else simulator.run_deferred
     try:
-        # checked, independent re-simulation; without contacts (no hybrid check) its samples
-        # and dense output are integrated when first read (DeferredDenseSimulation)
-        sim = simulator.run_deferred(x0, refined)
+        sim = run_sim(x0, refined)
         if compacted_from and _misses(sim, N_ends, constrained, goal_states, options):
             # compaction moved an end point beyond the tolerance: the full refined plan instead
             refined, N_ends, compacted_from = full_plan, full_ends, 0
-            sim = simulator.run_deferred(x0, refined)
+            sim = run_sim(x0, refined)
     except (StratoptError, ValueError, OverflowError) as exc:
         return result(
             STATUS_FAILED,
