@@ -696,6 +696,7 @@ class PlanResult:
                 "plan of constant-input segments (retime the result of plan(), or use "
                 "motion='continuous')"
             )
+        own = self.outcome.simulation  # the plan's re-simulation: state-rate samples from it
         result = retime_segments(
             self.plan.segments,
             self._planner.system,
@@ -703,6 +704,7 @@ class PlanResult:
             mode,
             duration=duration,
             x0=self.x0,
+            simulation=own if _simulates(own, self.plan) else None,
         )
         from stratopt.io import finite_or_none
 

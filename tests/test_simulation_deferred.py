@@ -79,3 +79,27 @@ def test_a_model_with_contacts_is_simulated_in_full():
     sim = HybridSimulator(system).run_deferred(np.zeros(system.n), segments)
     assert not isinstance(sim, DeferredDenseSimulation)
     assert len(sim.flows) == 1 and len(sim.samples) == 1
+
+
+def test_retiming_samples_state_rates_from_the_plan_simulation(unicycle):
+    """A state limit whose rate depends on the state (x' = cos(th) v): the retiming samples it
+    from the plan's own re-simulation when given, with the same result as a new re-simulation."""
+    from stratopt.timing import Limits, retime
+    from stratopt.timing.geometry import line_problems
+
+    limits = Limits(
+        velocity={"v": 1.0, "w": 2.0}, acceleration={"v": 2.0, "w": 4.0}, state_velocity={"x": 0.6}
+    )
+    own = HybridSimulator(unicycle).run_deferred(X0, SEGMENTS)
+    fresh = line_problems(SEGMENTS, unicycle, limits, X0)
+    reused = line_problems(SEGMENTS, unicycle, limits, X0, own)
+    assert own.dense_done  # the state-rate samples came from its dense output
+    assert [p.bounds for p in reused] == [p.bounds for p in fresh]
+    a = retime(SEGMENTS, unicycle, limits, x0=X0)
+    b = retime(SEGMENTS, unicycle, limits, x0=X0, simulation=own)
+    assert a.summary() == b.summary()
+    # a simulation of other segments is not used
+    other = HybridSimulator(unicycle).run(X0, SEGMENTS[:2])
+    assert [p.bounds for p in line_problems(SEGMENTS, unicycle, limits, X0, other)] == [
+        p.bounds for p in fresh
+    ]

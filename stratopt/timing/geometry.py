@@ -38,7 +38,7 @@ import numpy as np
 import sympy as sp
 
 from stratopt.plan import Segment
-from stratopt.simulate import HybridSimulator
+from stratopt.simulate import HybridSimulation, HybridSimulator, uniform_times
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.errors import LimitsError
 from stratopt.timing.limits import Limits
@@ -167,16 +167,36 @@ def _rate_rows(
     return out
 
 
+def _covers(
+    simulation: HybridSimulation | None, segments: Sequence[Segment], x0: Sequence[float]
+) -> bool:
+    """Whether ``simulation`` is a re-simulation with dense output of ``segments`` from ``x0``
+    (one flow per segment of its duration, starting at ``x0``)."""
+    if simulation is None or len(simulation.boundary_states) != len(segments) + 1:
+        return False
+    if not np.array_equal(simulation.boundary_states[0], np.asarray(x0, dtype=float)):
+        return False
+    flows = simulation.flows
+    return len(flows) == len(segments) and all(
+        f.duration == float(s.duration) for f, s in zip(flows, segments, strict=True)
+    )
+
+
 def line_problems(
     segments: Sequence[Segment],
     system: StratifiedSystem,
     limits: Limits,
     x0: Sequence[float] | None = None,
+    simulation: HybridSimulation | None = None,
 ) -> list[LineProblem]:
     """Build the :class:`LineProblem` of every segment (module docstring for the math).
 
     ``x0`` is needed only when a state limit acts on a state whose rate depends on the state; the
     original plan is then re-simulated (:class:`HybridSimulator`) to sample ``G_i(x) u_hat``.
+    ``simulation``, the plan's own independent re-simulation of exactly these segments from
+    ``x0`` (with its dense output), gives those samples instead (the same values bit for bit:
+    the dense output at a segment's uniform times is what a re-simulation with that many samples
+    per segment records), so the plan is not integrated again.
     """
     limits.check_names(system.input_names, system.state_names)
     m = len(system.inputs)
@@ -190,10 +210,18 @@ def line_problems(
                 f"{limits.source}: a state limit acts on a state whose rate depends on the state "
                 f"({', '.join(state_names)}); pass the start state x0 to sample it along the plan"
             )
-        sim = HybridSimulator(system).run(
-            x0, segments, check=False, samples_per_segment=STATE_RATE_SAMPLES
-        )
-        samples = [ys for _, ys in sim.samples]
+        if _covers(simulation, segments, x0):
+            unit = np.arange(STATE_RATE_SAMPLES, dtype=float)
+            taus = [
+                uniform_times(float(s.duration), unit) if s.duration > 0 else np.zeros(1)
+                for s in segments
+            ]
+            samples = simulation.states_at_many(taus)
+        else:
+            sim = HybridSimulator(system).run(
+                x0, segments, check=False, samples_per_segment=STATE_RATE_SAMPLES
+            )
+            samples = [ys for _, ys in sim.samples]
     inputs = system.input_names
     out: list[LineProblem] = []
     for i, seg in enumerate(segments):

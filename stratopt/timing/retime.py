@@ -416,6 +416,7 @@ def retime(
     waypoint_durations: Sequence[tuple[int, float]] | None = None,
     backend: RetimingBackend | None = None,
     x0: Sequence[float] | None = None,
+    simulation: HybridSimulation | None = None,
 ) -> RetimingResult:
     """Retime a plan's segments under ``limits`` (module docstring for the modes and the math).
 
@@ -441,6 +442,10 @@ def retime(
     x0 : sequence of float, optional
         Start state: needed for state limits whose rate depends on the state, and kept for
         :meth:`RetimingResult.sample`.
+    simulation : HybridSimulation, optional
+        The plan's own independent re-simulation of these segments from ``x0`` (dense output):
+        the states such limits are sampled at come from it instead of a new re-simulation
+        (:func:`~stratopt.timing.geometry.line_problems`; the same values).
 
     Returns
     -------
@@ -468,7 +473,7 @@ def retime(
     if mode == "duration" and (duration is None) == (waypoint_durations is None):
         raise TimingError("mode 'duration' needs exactly one of duration= or waypoint_durations=")
     backend = backend or ClosedFormBackend()
-    problems = line_problems(segments, system, limits, x0)
+    problems = line_problems(segments, system, limits, x0, simulation)
     n = len(problems)
     t_star: list[float | None] = [
         None
