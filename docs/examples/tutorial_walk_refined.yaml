@@ -1,5 +1,5 @@
 # The same walk with one LS pass per point (the paper's method), CasADi refinement to meet the
-# points exactly, and the fastest motion under the walker's actuator limits (TOPPRA).
+# points exactly, and the minimum-time motion under the walker's actuator limits.
 name: tutorial_walk_refined
 problem: tutorial_walker.yaml
 start: {x: 0, y: 0, th: 0, a1: 0, a2: 0, h1: 0, h2: 0}
