@@ -1690,6 +1690,7 @@ def animate(
     solid, lifted dashed); otherwise the reference point moves along its path.
     """
     from stratopt.io import check_file_claim, guarded_file, protect_inputs
+    from stratopt.relocation.animation import animate_relocation
     from stratopt.report.animate import MAX_FPS, MAX_FRAMES, animate_run
     from stratopt.report.progress import step_done, step_started
     from stratopt.simulate import HybridSimulator
@@ -1716,18 +1717,31 @@ def animate(
     with inv.progress() as progress, guarded_file(target) as staged:
         step_started(progress, "animation")
         sim = HybridSimulator(system).run(plan.x0, plan.segments)
-        info = animate_run(
-            staged,
-            sim.times,
-            sim.samples,
-            [s.stratum for s in plan.segments],
-            {n: st.contacts for n, st in system.strata.items()},
-            plan.state_names,
-            f"{plan.name}: {plan.status}",
-            drawing=None if spec is None else spec.drawing,
-            parameters=system.parameters,
-            frames=frames,
-            fps=fps,
+        truth = getattr(model, "relocation", None)  # a relocation plan's world model
+        info = (
+            animate_relocation(
+                staged,
+                truth,
+                sim,
+                [s.stratum for s in plan.segments],
+                f"{plan.name}: {plan.status}",
+                frames=frames,
+                fps=fps,
+            )
+            if truth is not None
+            else animate_run(
+                staged,
+                sim.times,
+                sim.samples,
+                [s.stratum for s in plan.segments],
+                {n: st.contacts for n, st in system.strata.items()},
+                plan.state_names,
+                f"{plan.name}: {plan.status}",
+                drawing=None if spec is None else spec.drawing,
+                parameters=system.parameters,
+                frames=frames,
+                fps=fps,
+            )
         )
         step_done(progress, "animation")
     info = dataclasses.replace(info, path=target)

@@ -192,8 +192,8 @@ def run_relocation(
     (default ``results/<name>``; module docstring). ``progress(step, done, total)`` is told
     about each stage (:mod:`stratopt.report.progress`). ``outputs`` is ``solve --outputs``
     (:data:`stratopt.pipeline.OUTPUT_LEVELS`): ``plan`` writes the plan files only
-    (:data:`PLAN_FILES` that the run produces), ``report`` and ``all`` write everything (a
-    relocation has no animation)."""
+    (:data:`PLAN_FILES` that the run produces), ``report`` everything but the animation (a GIF
+    of the side or top view: :mod:`stratopt.relocation.animation`), ``all`` everything."""
     if outputs not in OUTPUT_LEVELS:
         raise StratoptError(f"outputs {outputs!r}: expected one of {', '.join(OUTPUT_LEVELS)}")
     everything = outputs != OUTPUT_PLAN
@@ -220,7 +220,7 @@ def run_relocation(
         write_text_atomic(tmp / "plan.json", dumps_json(plan.to_dict()))
         if not everything:
             return RelocationOutcome(run, res, chk, out, post.status == STATUS_REFINE_FAILED)
-        figures = writer.figures(tmp, run, res, chk)
+        figures = writer.figures(tmp, run, res, chk, animation=outputs == OUTPUT_ALL)
         text = report(run, res, chk, writer) + post.report + figure_section(tmp, figures)
         write_text_atomic(tmp / "report.md", text)
         write_html_report(tmp / "report.md")

@@ -16,9 +16,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Polygon as MplPolygon
 
 from stratopt.config.relocation import RelocationRun
 from stratopt.manipulation.check import PlanCheck
@@ -31,20 +28,15 @@ from stratopt.manipulation.estimate import (
     pose_truth,
 )
 from stratopt.manipulation.figures import all_samples, plot_strata_sequence
-from stratopt.manipulation.regrasp import Polygon, rotation
+from stratopt.manipulation.regrasp import Polygon
+from stratopt.relocation.animation import TOP_VIEW_FINGER_COLOURS, animate_relocation
 from stratopt.relocation.postprocess import format_value as _fmt
-from stratopt.report.animate import write_animation
 
 FIGURE_DPI = 130
-FINGER_COLOURS = ("tab:blue", "tab:red", "tab:green")
-"""Colours of fingers 1, 2, 3 in the figures."""
+FINGER_COLOURS = TOP_VIEW_FINGER_COLOURS
+"""Colours of fingers 1, 2, 3 in the figures (those of the animation)."""
 GIF_FRAMES = 120
 GIF_FPS = 12
-GIF_DPI = 90
-GIF_MARGIN = 0.08
-"""World-frame margin around the object's and the palm's path in the animation."""
-GIF_AXIS = 0.04
-"""Length of the palm frame's axes drawn in the animation."""
 TITLE = "regrasp across an edge (RELOCATION.md model B, paper section 5)"
 ALGORITHM = "finger relocation, regrasp across an edge (paper section 5, steps 1-6)"
 
@@ -120,62 +112,6 @@ def plot_margin(path: Path, check: PlanCheck) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def animate(path: Path, run: RelocationRun, check: PlanCheck) -> None:
-    """GIF of the world-frame top view: carrier palm frame, object, faces and fingers.
-
-    Drawn by :func:`stratopt.report.animate.write_animation`: the axes once, then per frame the
-    object outline and fill, the palm frame's axes, the tips (hollow: lifted) and the title.
-    """
-    m = run.truth
-    ys = all_samples(check.simulation)
-    idx = np.linspace(0, len(ys) - 1, GIF_FRAMES).astype(int)
-    world = []
-    for k in idx:
-        x = ys[k]
-        R = rotation(x[2])
-        p = x[:2]
-        world.append(
-            (
-                p,
-                R,
-                np.array([p + R @ c for c in _outline(m, x)]),
-                {f: p + R @ m.tip(x, f) for f in m.finger_names},
-                {f: m.height(x, f) > 0 for f in m.finger_names},
-            )
-        )
-    allpts = np.vstack([w[2] for w in world] + [w[0][None] for w in world])
-    lo, hi = allpts.min(axis=0) - GIF_MARGIN, allpts.max(axis=0) + GIF_MARGIN
-    fig = Figure(figsize=(6, 6), dpi=GIF_DPI)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    (outline,) = ax.plot([], [], "-k", lw=1.5)
-    fill = ax.add_patch(MplPolygon(np.zeros((4, 2)), closed=True, color="0.85"))
-    frame_axes = [ax.plot([], [], "-", color="tab:gray", lw=1.2)[0] for _ in range(2)]
-    (palm,) = ax.plot([], [], "s", color="tab:gray", ms=5)
-    colours = {f: FINGER_COLOURS[k % len(FINGER_COLOURS)] for k, f in enumerate(m.finger_names)}
-    tips = {f: ax.plot([], [], "o", color=colours[f], ms=8)[0] for f in m.finger_names}
-    title = ax.set_title("", fontsize=9)
-    fig.tight_layout()
-
-    def draw(j: int) -> None:
-        p, R, rect, tip, lifted = world[j]
-        outline.set_data(rect[:, 0], rect[:, 1])
-        fill.set_xy(rect)
-        for line, e in zip(frame_axes, (R @ [GIF_AXIS, 0], R @ [0, GIF_AXIS]), strict=True):
-            line.set_data([p[0], p[0] + e[0]], [p[1], p[1] + e[1]])
-        palm.set_data([p[0]], [p[1]])
-        for f in tips:
-            tips[f].set_data([tip[f][0]], [tip[f][1]])
-            tips[f].set_markerfacecolor("white" if lifted[f] else colours[f])
-        title.set_text(f"regrasp (world top view), frame {j + 1}/{len(world)}")
-
-    artists = [fill, outline, *frame_axes, palm, *tips.values(), title]
-    write_animation(path, fig, draw, artists, len(world), GIF_FPS)
 
 
 def _pose(res: RelocationResult) -> PoseEstimate | None:
@@ -371,9 +307,11 @@ def _estimate_lines(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -
     return lines
 
 
-def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
-    """top_view.png, strata.png, margin.png and regrasp.gif (the top view alone when the run
-    was refused before any motion)."""
+def figures(
+    tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck, *, animation: bool = True
+) -> list:
+    """top_view.png, strata.png, margin.png and, with ``animation``, regrasp.gif (the top view
+    alone when the run was refused before any motion)."""
     if not res.segments:
         plot_top_view(tmp / "top_view.png", run, chk, f"{run.name}: the start (no motion)")
         return [("top_view.png", "palm-frame top view at the start (no motion planned)")]
@@ -382,10 +320,19 @@ def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck
     title = f"{run.name}: strata sequence"
     plot_strata_sequence(tmp / "strata.png", run.truth, res.segments, title)
     plot_margin(tmp / "margin.png", chk)
-    animate(tmp / "regrasp.gif", run, chk)
-    return [
+    if animation:
+        animate_relocation(
+            tmp / "regrasp.gif",
+            run.truth,
+            chk.simulation,
+            [seg.stratum for seg in res.segments],
+            f"{run.name} (world top view)",
+            frames=GIF_FRAMES,
+            fps=GIF_FPS,
+        )
+    written = [
         ("top_view.png", "palm-frame top view"),
         ("strata.png", "strata sequence"),
         ("margin.png", "force-closure margin"),
-        ("regrasp.gif", "animation (world frame)"),
     ]
+    return [*written, ("regrasp.gif", "animation (world frame)")] if animation else written

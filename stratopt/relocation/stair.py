@@ -18,6 +18,7 @@ from stratopt.manipulation.check import PlanCheck
 from stratopt.manipulation.driver import RelocationResult
 from stratopt.manipulation.figures import plot_side_view, plot_strata_sequence
 from stratopt.manipulation.model import TIP_X, TIP_Z
+from stratopt.relocation.animation import animate_relocation
 
 TITLE = "finger relocation (paper section 5)"
 ALGORITHM = "finger relocation (paper section 5, steps 1-6)"
@@ -103,11 +104,27 @@ def sections(run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list[
     return lines
 
 
-def figures(tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck) -> list:
-    """side_view.png and strata.png."""
+def figures(
+    tmp: Path, run: RelocationRun, res: RelocationResult, chk: PlanCheck, *, animation: bool = True
+) -> list:
+    """side_view.png, strata.png and, with ``animation``, animation.gif (the side view in
+    motion)."""
     overstep = next((d.data.get("overstep") for d in res.decisions if "overstep" in d.data), None)
     title = f"{run.truth.description or run.truth.name} (side view, re-simulated)"
     plot_side_view(tmp / "side_view.png", run.truth, chk.simulation, overstep, title)
     title = "Strata sequence (cf. Fig. 6)"
     plot_strata_sequence(tmp / "strata.png", run.truth, res.segments, title)
-    return [("side_view.png", "side view"), ("strata.png", "strata sequence")]
+    if not (res.segments and animation):
+        return [("side_view.png", "side view"), ("strata.png", "strata sequence")]
+    animate_relocation(
+        tmp / "animation.gif",
+        run.truth,
+        chk.simulation,
+        [seg.stratum for seg in res.segments],
+        run.name,
+    )
+    return [
+        ("side_view.png", "side view"),
+        ("strata.png", "strata sequence"),
+        ("animation.gif", "animation (side view)"),
+    ]
