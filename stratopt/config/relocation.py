@@ -584,6 +584,10 @@ def load_relocation_run(path: str | Path) -> RelocationRun:
 
 def _relocation_run(path: Path, doc: PositionedDocument, spec, problem, model) -> RelocationRun:
     x0 = _state_vector(doc, spec.start, "start", [str(s) for s in model.states])
+    try:  # a start tip within START_SNAP_TOLERANCE of its surface is moved onto it
+        x0 = model.snap_start(x0)
+    except ModelError as exc:
+        raise doc.error(("start",), str(exc)) from None
     for f, s in spec.goal.items():
         if f not in model.finger_names:
             raise doc.error(("goal", f), f"unknown finger; fingers are {list(model.finger_names)}")

@@ -79,6 +79,13 @@ class Limit:
 
 
 LIMIT_KINDS = ("reach", "length", "collision", "other")
+START_SNAP_TOLERANCE = 1e-3
+"""Largest distance of a start tip from its surface that is snapped onto it (model units: 1 mm
+for the metre-scale stairs); farther, the run is refused naming it."""
+SNAP_LEVEL_TOLERANCE = 1e-12
+"""Level of a snapped tip (the contact levels' tolerance is 1e-9)."""
+SNAP_NEWTON_STEPS = 8
+"""Newton steps of the snap of a start tip."""
 
 
 def terrain_from_profile(
@@ -507,6 +514,65 @@ class ManipulationModel(RelocationModel):
     def level_gradient(self, surface: str, point: Sequence[float]) -> np.ndarray:
         """``grad lambda_a = (d lambda_a / dX, d lambda_a / dZ)`` at ``point``."""
         return self._gradient_fns[surface](float(point[0]), float(point[1]))
+
+    def snap_start(self, x: np.ndarray, tolerance: float = START_SNAP_TOLERANCE) -> np.ndarray:
+        """The start state ``x`` with each tip moved onto its surface: the surface whose domain
+        holds the tip and whose distance ``|lambda| / |grad lambda|`` is smallest, at most
+        ``tolerance``; the tip's own states (those of its ``X, Z`` that are not palm states) move
+        by the least-norm Newton steps ``dq = -lambda J^T g / |J^T g|^2`` (``J = d tip / dq``,
+        ``g = grad lambda``) until the level is within :data:`SNAP_LEVEL_TOLERANCE`.
+
+        Raises
+        ------
+        ModelError
+            A tip farther than ``tolerance`` from every surface (the distance, the nearest
+            surface and the tolerance named).
+        """
+        y = np.asarray(x, dtype=float).copy()
+        for f in self.fingers:
+            p = self.tip(y, f.name)
+            near = [
+                (
+                    abs(self.surface_level(a, p))
+                    / float(np.linalg.norm(self.level_gradient(a, p))),
+                    a,
+                )
+                for a in self.surface_names
+                if self.domain_margin(a, p) >= 0
+            ]
+            if not near:
+                raise ModelError(
+                    f"finger {f.name}'s start tip {np.round(p, 6).tolist()} lies over no surface"
+                )
+            dist, a = min(near)
+            if dist > tolerance:
+                raise ModelError(
+                    f"finger {f.name}'s start tip {np.round(p, 6).tolist()} is {dist:.3g} from the "
+                    f"nearest surface {a}, more than START_SNAP_TOLERANCE = {tolerance} (every finger "
+                    "starts on a surface; a tip within it is moved onto it)"
+                )
+            own = [i for i, q in enumerate(self.states) if q in self._own_states(f)]
+            J = self._tip_jacobian(f.name)
+            for _ in range(SNAP_NEWTON_STEPS):
+                p = self.tip(y, f.name)
+                level = self.surface_level(a, p)
+                if abs(level) <= SNAP_LEVEL_TOLERANCE:
+                    break
+                r = np.asarray(J(*y), dtype=float).reshape(2, len(self.states))[:, own].T @ (
+                    self.level_gradient(a, p)
+                )
+                y[own] -= level * r / float(r @ r)
+        return y
+
+    def _own_states(self, finger: Finger) -> set[sp.Symbol]:
+        """The states a finger's tip depends on that are not palm states (its own joints)."""
+        used = set().union(*(sp.sympify(e).free_symbols for e in finger.tip))
+        return {q for q in self.states if q in used and q not in set(self.palm)}
+
+    def _tip_jacobian(self, finger: str):
+        f = self.finger(finger)
+        J = sp.Matrix(list(f.tip)).jacobian(sp.Matrix(self.states)).subs(self.parameters)
+        return sp.lambdify(list(self.states), J, modules="numpy")
 
     def parameter(self, name: str) -> float:
         for sym, v in self.parameters.items():

@@ -19,7 +19,7 @@ from stratopt.errors import ModelError
 from stratopt.manipulation.driver import (
     RelocationError,
 )
-from stratopt.manipulation.kit.sensing import fit_contacts
+from stratopt.manipulation.kit.sensing import fit_contacts, line_crossing
 
 BELIEF_TOLERANCE = 1e-9
 """A sensed point this far from the believed terrain moves the belief."""
@@ -28,6 +28,12 @@ DOMAIN_EXTENSION = 1e-3
 """How far past a contact sensed beyond a surface's believed end the surface is then believed to
 go on (the true end is found by the next touch of its riser)."""
 
+SURFACE_NORMAL_COSINE = float(np.cos(np.radians(60.0)))
+"""A touch whose sensed normal has an upward component above this is a touch of a surface (not
+of a riser or an obstacle's side)."""
+JOINT_MARGIN = 1e-6
+"""A joint slid along a held surface (:meth:`TerrainBelief._slide_joint`) stays this far from the
+neighbouring vertices, the standing fingers and the touched point."""
 UP = np.array([0.0, 1.0])
 """Orientation of a fitted surface normal (upward in the side view)."""
 
@@ -87,12 +93,15 @@ class TerrainBelief:
     def _believe_surface(self, surface: str, point, finger: str) -> None:
         """A contact made on ``surface`` with the tip at ``point`` (measured: the tip stands
         there, touching): when the believed line misses it, move the surface's two vertices
-        vertically by the offset (the prior's slope kept; a vertex shared at a joint moves the neighbour's
-        end with it); a contact past the surface's believed end first extends it
+        vertically by the offset (the prior's slope kept; a vertex shared at a joint moves the
+        neighbour's end with it, and a joint without a riser with a surface a finger stands on
+        slides along that surface's line, :meth:`_slide_joint`); a contact past the surface's believed end first extends it
         (:meth:`_extend_surface`)."""
         if self.model.profile is None:
             return
-        if self.model.domain_margin(surface, point) < -BELIEF_TOLERANCE:
+        if self.model.domain_margin(surface, point) < -BELIEF_TOLERANCE and not self._at_joint(
+            surface, point
+        ):
             self._extend_surface(surface, point, finger)
         z = self.model.surface_z(surface, point[0])
         if z is None or abs(point[1] - z) <= BELIEF_TOLERANCE:
@@ -109,20 +118,85 @@ class TerrainBelief:
             if a in held
             for j in (i, i + 1)
         }
-        moved = [j for j in (k, k + 1) if j not in shared]
-        if not moved:
+        # a joint without a riser slides along the neighbour's line (both slopes kept); a vertex
+        # at a riser or the profile's end moves vertically, unless a finger stands on its
+        # neighbour
+        slid = {j: q for j in (k, k + 1) if (q := self._slide_joint(P, k, j, point, finger))}
+        ends = sorted(slid[j][0] if j in slid else P[j][0] for j in (k, k + 1))
+        if not ends[0] <= float(point[0]) <= ends[1]:
+            slid = {}  # the touched point off the slid surface: the joints stay
+        moved = [j for j in (k, k + 1) if j not in shared and j not in slid]
+        if not moved and not slid:
             return
         for j in moved:
             P[j][1] += dz
+        for j, q in slid.items():
+            P[j] = list(q)
         self._believe(
             P,
             f"finger {finger} touched surface {surface} at X = {point[0]:.4f}, Z = "
             f"{point[1]:.4f}, {dz:+.4f} from the believed terrain: its vertices {moved} move by "
-            f"{dz:+.4f}",
+            f"{dz:+.4f}"
+            + "".join(
+                f"; the joint vertex {j} slides along the surface a finger stands on to X = "
+                f"{q[0]:.4f}, Z = {q[1]:.4f}"
+                for j, q in slid.items()
+            ),
             finger,
             surface=surface,
             dz=dz,
         )
+
+    def _slide_joint(
+        self, P: list[list[float]], k: int, j: int, point, finger: str
+    ) -> tuple[float, float] | None:
+        """The new place of vertex ``j`` of surface piece ``k`` (``P[k]`` to ``P[k + 1]``) where it
+        is a joint without a riser with the neighbouring surface: the crossing of the
+        neighbour's line with surface ``k``'s line moved through the touched ``point`` (its slope
+        kept), so that both lines keep their slopes and only the joint moves, along the
+        neighbour (whose line holds where a finger stands on it). None at a riser or the
+        profile's end, where the lines are parallel, or where the joint would pass a neighbouring
+        vertex or leave a standing finger off its surface."""
+        o = j - 1 if j == k else j + 1  # the held neighbour's other vertex
+        if not 0 <= o < len(P) or P[o][0] == P[j][0]:
+            return None
+        (x0, z0), (x1, z1) = P[k], P[k + 1]
+        m = (z1 - z0) / (x1 - x0)
+        mn = (P[j][1] - P[o][1]) / (P[j][0] - P[o][0])
+        if abs(m - mn) <= BELIEF_TOLERANCE:
+            return None
+        q = line_crossing((-m, 1.0), point[1] - m * point[0], (-mn, 1.0), P[o][1] - mn * P[o][0])
+        X, far = float(q[0]), P[k + 1 if j == k else k][0]
+        lo, hi = sorted((P[o][0], far))
+        if not lo + JOINT_MARGIN < X < hi - JOINT_MARGIN:
+            return None
+        held = sorted((X, P[o][0]))
+        others = [f for f in self.model.finger_names if f != finger]  # finger: on the surface
+        tips = [float(self.model.tip(self.x, f)[0]) for f in others]
+        standing = [t for t in tips if min(P[o][0], P[j][0]) <= t <= max(P[o][0], P[j][0])]
+        if any(not held[0] + JOINT_MARGIN <= t <= held[1] - JOINT_MARGIN for t in standing):
+            return None
+        return X, float(q[1])
+
+    def _joined(self, surface: str) -> str | None:
+        """The surface after ``surface`` in the direction of travel when they meet without a
+        riser (a joint of the believed profile), else None."""
+        if self.model.profile is None:
+            return None
+        pieces, names = self._pieces(), self.model.surface_names
+        i = names.index(surface)
+        j = i + (1 if self.dir > 0 else -1)
+        if not 0 <= j < len(pieces) or abs(pieces[j] - pieces[i]) != 1:
+            return None
+        return names[j]
+
+    def _at_joint(self, surface: str, point) -> bool:
+        """``point`` lies past the end of ``surface`` where it meets a neighbour without a riser
+        (that joint moves, :meth:`_slide_joint`; the surface is not extended past it)."""
+        k = self._pieces()[self.model.surface_names.index(surface)]
+        P = self.model.profile
+        end, o = (k + 1, k + 2) if point[0] > P[k + 1][0] else (k, k - 1)
+        return 0 <= o < len(P) and P[o][0] != P[end][0]
 
     def _held_surfaces(self) -> list[str]:
         """The surfaces the fingers stand on now (believed terrain; none where it fails)."""

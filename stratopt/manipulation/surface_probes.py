@@ -22,10 +22,12 @@ from stratopt.manipulation.driver import (
     RelocationError,
 )
 from stratopt.manipulation.kit.sensing import line_crossing
-from stratopt.manipulation.surface_belief import UP
+from stratopt.manipulation.surface_belief import SURFACE_NORMAL_COSINE, UP
 from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT
 from stratopt.plan import Segment
 
+JOINT_ON_SURFACE = 1e-9
+"""Level tolerance of a finger on the next surface after its line moved through the tip."""
 PROBE_DEPTH = 1e-3
 """Distance ahead of a tip at which the obstacle face is sensed while sliding along it."""
 
@@ -107,9 +109,13 @@ class TerrainProbes:
         )
 
     def _probe_obstacle(self, finger: str, surface: str) -> None:
-        """Slide up along the touched face until the point ahead is free; back off; lower."""
+        """Slide up along the touched face until the point ahead is free; back off; lower. A touch
+        whose sensed normal is a surface's (not a riser's) where ``surface`` meets the next one
+        without a riser is the next surface met earlier than believed (:meth:`_joint_met`)."""
         stratum = self.segments[-1].stratum
         hit = self.model.tip(self.x, finger)
+        if self._joint_met(finger, surface, hit):
+            return
         self.drv.record_contact(finger, "obstacle_hit", hit)
         slide = self._slide_up(stratum, finger)
         viol = self.drv.violated_limits(self.x, [slide])
@@ -163,6 +169,23 @@ class TerrainProbes:
             top_surface=top_surface,
         )
         self._back_off(stratum, finger, surface, top, "probe: back off from the edge")
+
+    def _joint_met(self, finger: str, surface: str, hit) -> bool:
+        """A guarded motion of ``finger`` on ``surface`` stopped at ``hit`` where the sensed normal
+        is a surface's (upward component at least :data:`SURFACE_NORMAL_COSINE`) and ``surface``
+        meets the next surface without a riser (:meth:`_joined`): the finger touched that
+        surface before its believed joint. The belief takes its line through the touched point
+        (its slope kept; the joint slides along ``surface``), the contact is recorded and the
+        edge is the crossing of the two estimated lines (:meth:`_joint`). False otherwise."""
+        nxt = self._joined(surface)
+        if nxt is None or float(self.drv.sensor.touch(finger).normal[1]) < SURFACE_NORMAL_COSINE:
+            return False
+        self._believe_surface(nxt, hit, finger)
+        if not self.model.on_surface(self.x, finger, nxt, JOINT_ON_SURFACE):
+            return False
+        self._record_contact(finger, nxt)
+        self._joint(finger, surface, nxt, float(hit[0]))
+        return True
 
     def _cross_obstacle(self, stratum: str, finger: str, surface: str, hit, top) -> None:
         """Step 5 for a bump (a touched obstacle whose top is not a surface; ``surface`` goes on):
@@ -357,7 +380,7 @@ class TerrainProbes:
                 b.height - b.slope * b.at,
             )[0]
         )
-        bracket = (self.last_valid[surface], float(X))
+        bracket = (self.last_valid.get(surface, float(X)), float(X))
         self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(edge), bracket)
         self.next_surface[surface] = lower
         self._decide(

@@ -49,7 +49,12 @@ from stratopt.manipulation.kit.motion import (
 )
 from stratopt.manipulation.kit.sensing import Bracket
 from stratopt.manipulation.palm import PalmPlanner
-from stratopt.manipulation.surface_belief import UP, TerrainBelief
+from stratopt.manipulation.surface_belief import (
+    JOINT_MARGIN,
+    SURFACE_NORMAL_COSINE,
+    UP,
+    TerrainBelief,
+)
 from stratopt.manipulation.surface_heights import BodyHeights
 from stratopt.manipulation.surface_probes import TerrainProbes
 from stratopt.manipulation.surface_route import TARGET_STEP, RouteChecks
@@ -68,6 +73,10 @@ MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
+SURFACE_MATCH_DEGREES = 2.0
+"""Largest angle between the sensed normal of a contact and the believed surface's normal; a
+larger one is a touch of another surface than believed (a joint elsewhere): the run stops (at
+the end of a surface's domain, a joint or a riser's foot, the sensed normal may be either)."""
 PALM_BISECTIONS = 50
 """Bisections of the largest palm move keeping the limits (step 1)."""
 MARGIN_TOLERANCE = 1e-12
@@ -77,9 +86,6 @@ ALTERNATION_LIMIT = 3
 LANDING_SEARCH = 0.05
 """How far below the believed surface a guarded landing goes on before it counts as no contact
 (the world may lie lower than the prior: the touch sensor stops the tip at the true surface)."""
-SURFACE_NORMAL_COSINE = float(np.cos(np.radians(60.0)))
-"""A touch whose sensed normal has an upward component above this is a touch of a surface (not
-of a riser or an obstacle's side)."""
 
 
 class _WordExecutor:
@@ -145,17 +151,52 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
     def _record_contact(self, finger: str, surface: str) -> None:
         """Record a contact made by ``finger`` on ``surface``; mark the contact event in the plan
         by a zero-duration segment on the bottom stratum reached (so that the re-simulation checks
-        the switch)."""
+        the switch). A finger the touch sensor finds off the material is no contact: the run
+        stops there (the belief has a surface where the world has none) rather than plan on it."""
+        tip = self.model.tip(self.x, finger)
+        if not self.drv.sensor.touching(finger, LIMIT_TOLERANCE):
+            raise RelocationError(
+                f"finger {finger} at X = {tip[0]:.4f}, Z = {tip[1]:.4f} touches nothing where the "
+                f"believed surface {surface} is (the sensed terrain differs from the belief there)"
+            )
         touch = self.drv.sensor.touch(finger)
+        self._check_normal(finger, surface, touch)
         # the belief is moved to where the tip stands (measured, touching); the sensed point,
         # with the sensor's noise, is the contact the estimates use
         self._believe_surface(surface, self.model.tip(self.x, finger), finger)
-        contact_event(self, self.model.check_system.bottom_stratum(self.x), f"contact f{finger}")
+        bottom = self.model.check_system.bottom_stratum(self.x)
+        if self.model.assignment_of(bottom).get(finger) != surface:
+            raise RelocationError(
+                f"finger {finger} touched surface {surface} at X = {tip[0]:.4f}, Z = {tip[1]:.4f}, "
+                f"where the believed terrain puts it on {display_label(bottom)}: at the believed "
+                "end of the surface, which the world's does not confirm"
+            )
+        contact_event(self, bottom, f"contact f{finger}")
         p = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "surface", touch.point, surface)
         self.last_valid[surface] = float(p[0])
 
-    # ================================================================== the belief
+    def _check_normal(self, finger: str, surface: str, touch) -> None:
+        """The touch of ``finger`` is one of the believed ``surface``: its sensed normal within
+        :data:`SURFACE_MATCH_DEGREES` of the surface's, else the run stops (another surface
+        than believed is touched: a joint elsewhere)."""
+        tip = self.model.tip(self.x, finger)
+        g = np.asarray(self.model.level_gradient(surface, tip), dtype=float)
+        turn = float(np.degrees(np.arccos(np.clip(g @ touch.normal / np.linalg.norm(g), -1, 1))))
+        # at the believed joint itself (on the surface's line, at its domain's end) the sensed
+        # normal may be either surface's
+        z = self.model.surface_z(surface, tip[0])
+        at_end = abs(self.model.domain_margin(surface, tip)) <= JOINT_MARGIN and (
+            z is not None and abs(tip[1] - z) <= JOINT_MARGIN
+        )
+        if turn > SURFACE_MATCH_DEGREES and not at_end:
+            raise RelocationError(
+                f"finger {finger} at X = {tip[0]:.4f}, Z = {tip[1]:.4f} touches a surface whose "
+                f"sensed normal is {turn:.1f} deg from the believed surface {surface}'s (more than "
+                f"SURFACE_MATCH_DEGREES = {SURFACE_MATCH_DEGREES}): the world's joint is not where "
+                "the belief has it"
+            )
+
     # ================================================================== geometry helpers
     def _limit_kind(self, name: str) -> str:
         return next(lim.kind for lim in self.model.limits if lim.name == name)
@@ -546,6 +587,7 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
         touch = self.drv.sensor.touch(finger)
         if float(touch.normal[1]) < SURFACE_NORMAL_COSINE:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
+        self._check_normal(finger, surface, touch)
         self._believe_surface(surface, self.model.tip(self.x, finger), finger)  # the tip touches
         if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
             raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
@@ -751,9 +793,9 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
         """14d. The fingers not on their goal surfaces, the one furthest behind on the sensed
         route first (a finger climbs one surface at a time and never leaves the others more than
         one surface behind), in relocation order among equals."""
-        here = self.assignment()
         todo = super().todo()
-        return sorted(todo, key=lambda f: (self._rank(here[f]), todo.index(f)))
+        # a finger the belief has on no surface stops the run with the reason (_surface_of)
+        return sorted(todo, key=lambda f: (self._rank(self._surface_of(f)), todo.index(f)))
 
     def next_target(self, finger: str) -> str | None:
         """The surface ``finger`` climbs to next: the one the probe found beginning at the end of
