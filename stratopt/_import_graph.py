@@ -52,13 +52,15 @@ BESIDE: tuple[str, ...] = (
     "forked",
     "examples",
     "stopping",
+    "startup_signals",
     "budget",
 )
 """Packages beside the layers: the package root (its version and this list), exception types,
 atomic writes, bounded reading of input files, the disk cache, SciPy's DOP853 loaded without
 the rest of ``scipy.integrate`` and the same method with compiled steps (the verification
 integrator), output work in a forked worker process, the bundled examples
-found by name, the cooperative stops (deadline and SIGTERM at check points), and the resource
+found by name, the cooperative stops (deadline and SIGTERM at check points), the signals while
+the program starts, and the resource
 budget (the limits of every input that scales the work)."""
 BESIDE_CEILING = "systems"
 """The highest layer a package of :data:`BESIDE` may import from."""

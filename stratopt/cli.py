@@ -425,6 +425,9 @@ def _guard(fn):
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         global _current
+        from stratopt import startup_signals
+
+        startup_signals.release()  # the command's own handlers take over (_stop_signals)
         inv = Invocation(
             fn.__name__.rstrip("_"),
             json=bool(kwargs.get("json_output", False)),

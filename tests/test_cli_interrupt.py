@@ -65,3 +65,45 @@ def _assert_one_interrupt_line(stderr: str) -> None:
     errors = [line for line in lines if line.startswith("error:")]
     assert len(errors) == 1 and errors[0].startswith("error: interrupted (SIGINT)"), lines
     assert all(line.startswith(("error:", "warning:")) for line in lines), lines
+
+
+# --------------------------------------------------------------------------- while starting
+@pytest.mark.parametrize(
+    ("name", "code", "line"),
+    [
+        ("SIGINT", EXIT_INTERRUPTED, "error: interrupted (SIGINT) while starting"),
+        ("SIGTERM", 143, "error: terminated (SIGTERM) while starting"),
+    ],
+)
+def test_a_signal_while_starting_ends_with_one_line_and_its_code(name, code, line):
+    """Held as ``python -m stratopt`` holds them until a command starts (a SIGTERM had its
+    default action there: return code -15 and no line)."""
+    import subprocess
+
+    script = (
+        "import os, signal, time\n"
+        "from stratopt import startup_signals\n"
+        "startup_signals.hold()\n"
+        f"os.kill(os.getpid(), signal.{name})\n"
+        "time.sleep(10)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == code, proc.stderr
+    assert proc.stderr.strip().splitlines() == [f"{line}; nothing was written"]
+
+
+def test_a_command_puts_the_handlers_back() -> None:
+    """``release`` (a command's first step) restores what ``hold`` replaced."""
+    import signal
+
+    from stratopt import startup_signals
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    startup_signals.hold()
+    try:
+        assert all(signal.getsignal(sig) is not h for sig, h in before.items())
+    finally:
+        startup_signals.release()
+    assert {sig: signal.getsignal(sig) for sig in before} == before

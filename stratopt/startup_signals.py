@@ -1,0 +1,62 @@
+"""SIGINT and SIGTERM while the program starts: one line, the signal's exit code, nothing written.
+
+Between the interpreter's start and a command's own stop handlers
+(:func:`stratopt.cli._stop_signals`) lie the imports of the command line (typer, rich, click:
+0.3-0.5 s with the oldest releases the bounds allow) and typer's parsing of the arguments (typer
+0.29 imports pydantic lazily there). In that window
+
+* a SIGINT raised ``KeyboardInterrupt`` inside the import machinery (a traceback), or inside
+  typer, which turns it into a silent exit 130 (no line at all);
+* a SIGTERM had its default action: the process died of the signal (return code -15), without a
+  line.
+
+:func:`hold` (``stratopt.__main__``, before it imports the command line) makes both end the
+process at once with one line and exit code 130 or 143: nothing has been written yet.
+:func:`release` (the first thing a command does, :func:`stratopt.cli._guard`) puts the previous
+handlers back, so the command's own handlers, and everything after them, work as before.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from types import FrameType
+
+from stratopt.errors import EXIT_INTERRUPTED, EXIT_TERMINATED
+
+__all__ = ["hold", "release"]
+
+STARTING_LINES = {
+    signal.SIGINT: b"error: interrupted (SIGINT) while starting; nothing was written\n",
+    signal.SIGTERM: b"error: terminated (SIGTERM) while starting; nothing was written\n",
+}
+"""The one line each signal ends the starting program with."""
+STARTING_EXIT_CODES = {signal.SIGINT: EXIT_INTERRUPTED, signal.SIGTERM: EXIT_TERMINATED}
+
+_previous: dict[int, object] = {}
+
+
+def _end_while_starting(signum: int, _frame: FrameType | None) -> None:
+    os.write(2, STARTING_LINES[signal.Signals(signum)])
+    os._exit(STARTING_EXIT_CODES[signal.Signals(signum)])
+
+
+def hold() -> None:
+    """Until :func:`release`, SIGINT and SIGTERM end the process with one line (main thread
+    only; elsewhere nothing is changed)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in STARTING_LINES:
+        previous = signal.signal(sig, _end_while_starting)
+        _previous.setdefault(sig, previous)
+
+
+def release() -> None:
+    """Put back the handlers :func:`hold` replaced, where they are still its own."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig, previous in list(_previous.items()):
+        if signal.getsignal(sig) is _end_while_starting:
+            signal.signal(sig, previous)
+        del _previous[sig]
