@@ -379,6 +379,20 @@ def interpolate(
     """
     t_old, h, y_old, F = poly
     owner = np.minimum(np.searchsorted(ends, tau, side="left"), t_old.size - 1)
+    return _evaluate(t_old, h, y_old, F, owner, tau)
+
+
+def _evaluate(
+    t_old: np.ndarray,
+    h: np.ndarray,
+    y_old: np.ndarray,
+    F: np.ndarray,
+    owner: np.ndarray,
+    tau: np.ndarray,
+) -> np.ndarray:
+    """The dense-output polynomial of step ``owner[j]`` at ``tau[j]``, for every ``j``: with
+    ``s = (tau - t_old) / h``, ``y_old + s (F_0 + (1 - s) (F_1 + s (F_2 + ...)))``, evaluated
+    innermost first (the operations of SciPy's ``Dop853DenseOutput``, in its order)."""
     x = ((tau - t_old[owner]) / h[owner])[:, None]
     rows = F[owner]
     y = np.zeros((tau.size, y_old.shape[1]))
@@ -412,17 +426,7 @@ def interpolate_many(
     y_old = np.concatenate([it[0][2] for it in items])
     F = np.concatenate([it[0][3] for it in items])
     tau = np.concatenate([it[2] for it in items])
-    owner = np.concatenate(owners)
-    x = ((tau - t_old[owner]) / h[owner])[:, None]
-    rows = F[owner]
-    y = np.zeros((tau.size, y_old.shape[1]))
-    for i in range(rows.shape[1] - 1, -1, -1):
-        y += rows[:, i]
-        if (rows.shape[1] - 1 - i) % 2 == 0:
-            y *= x
-        else:
-            y *= 1 - x
-    y += y_old[owner]
+    y = _evaluate(t_old, h, y_old, F, np.concatenate(owners), tau)
     cuts = np.cumsum([it[2].size for it in items])[:-1]
     return np.split(y, cuts)
 

@@ -421,6 +421,12 @@ class HybridSimulation:
     def ok(self) -> bool:
         return not self.violations
 
+    def _dense_flows(self) -> list[SegmentFlow]:
+        """The per-segment dense outputs; a simulation of the end states only has none."""
+        if not self.flows:
+            raise NumericalError("this simulation kept the end states only (no dense output)")
+        return self.flows
+
     def states_at(self, segment: int, tau: np.ndarray) -> np.ndarray:
         """States ``(len(tau), n)`` of segment ``segment`` at the local times ``tau`` (from its
         start; clipped to ``[0, T]``), from the integrator's dense output (:class:`SegmentFlow`).
@@ -430,9 +436,7 @@ class HybridSimulation:
         NumericalError
             A simulation of the end states only (no dense output kept).
         """
-        if not self.flows:
-            raise NumericalError("states_at: this simulation kept the end states only")
-        return self.flows[segment](tau)
+        return self._dense_flows()[segment](tau)
 
     def states_at_many(self, taus: Sequence[np.ndarray]) -> list[np.ndarray]:
         """``[states_at(k, taus[k]) for k in range(len(taus))]`` (the first ``len(taus)``
@@ -444,14 +448,13 @@ class HybridSimulation:
         NumericalError
             A simulation of the end states only (no dense output kept).
         """
-        if not self.flows:
-            raise NumericalError("states_at: this simulation kept the end states only")
+        flows = self._dense_flows()
         from stratopt._dop853_compiled import interpolate_many
 
         out: list[np.ndarray | None] = [None] * len(taus)
         batch, where = [], []
         for k, tau in enumerate(taus):
-            flow = self.flows[k]
+            flow = flows[k]
             if flow.polynomial is None:
                 out[k] = flow(tau)
                 continue
