@@ -18,7 +18,7 @@ import sympy as sp
 from stratopt import budget
 from stratopt.cache import note_build
 from stratopt.errors import LimitError, ModelError, NotControllableError
-from stratopt.lie import FormalODE, HallBasis
+from stratopt.lie import FormalODE, HallBasis, witt_dimension
 from stratopt.systems.compile import casadi_function
 from stratopt.systems.fields import (
     MAX_BRACKET_NODES,
@@ -44,24 +44,11 @@ division by a state that is 0 there), are refused with the fields and the point 
 
 def hall_brackets(m: int, order: int) -> int:
     """Number of brackets (elements of degree 2 to ``order``) of the P. Hall basis on ``m``
-    generators: Witt's formula ``(1/k) sum_{d | k} mu(d) m^(k/d)`` summed over the degrees,
-    computed without building the basis."""
-
-    def mobius(d: int) -> int:
-        result, q, f = 1, d, 2
-        while f * f <= q:
-            if q % f == 0:
-                q //= f
-                if q % f == 0:
-                    return 0
-                result = -result
-            f += 1
-        return -result if q > 1 else result
-
-    total = 0
-    for k in range(2, order + 1):
-        total += sum(mobius(d) * m ** (k // d) for d in range(1, k + 1) if k % d == 0) // k
-    return total
+    generators: the Witt dimensions of degrees 2 to ``order``
+    (:func:`stratopt.lie.witt_dimension`), computed without building the basis."""
+    if m < 1:
+        return 0
+    return sum(witt_dimension(m, k) for k in range(2, order + 1))
 
 
 @dataclass(frozen=True)
