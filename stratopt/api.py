@@ -67,12 +67,7 @@ from stratopt.pipeline import (
     write_outputs,
 )
 from stratopt.plan import Segment
-from stratopt.simulate import (
-    DeferredDenseSimulation,
-    HybridSimulation,
-    HybridSimulator,
-    SampledTrajectory,
-)
+from stratopt.simulate import HybridSimulation, HybridSimulator, SampledTrajectory
 
 __all__ = [
     "PlanResult",
@@ -776,10 +771,8 @@ def _simulates(sim: HybridSimulation | None, plan) -> bool:
     start: the one :func:`stratopt.pipeline.finish_solve` made of the plan it returned."""
     if sim is None or len(sim.boundary_states) != len(plan.segments) + 1:
         return False
-    if not isinstance(sim, DeferredDenseSimulation) and (
-        len(sim.flows) != len(plan.segments) or len(sim.samples) != len(plan.segments)
-    ):
-        return False  # an end-states-only simulation (a deferred one is checked: dense on use)
+    if not sim.has_dense_output(len(plan.segments)):
+        return False  # an end-states-only simulation
     times = np.concatenate([[0.0], np.cumsum([s.duration for s in plan.segments])])
     return bool(
         np.array_equal(sim.boundary_states[0], np.asarray(plan.x0, dtype=float))

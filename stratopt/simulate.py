@@ -421,6 +421,11 @@ class HybridSimulation:
     def ok(self) -> bool:
         return not self.violations
 
+    def has_dense_output(self, segments: int) -> bool:
+        """Whether the dense output (samples and flows) of all ``segments`` is kept (an
+        end-states-only simulation has none)."""
+        return len(self.flows) == segments and len(self.samples) == segments
+
     def _dense_flows(self) -> list[SegmentFlow]:
         """The per-segment dense outputs; a simulation of the end states only has none."""
         if not self.flows:
@@ -514,6 +519,10 @@ class DeferredDenseSimulation(HybridSimulation):
     @property
     def flows(self) -> list[SegmentFlow]:  # type: ignore[override]
         return self._full().flows
+
+    def has_dense_output(self, segments: int) -> bool:
+        """Always (it is integrated on first use), without integrating it now."""
+        return len(self._pending[2]) == segments
 
     @property
     def dense_done(self) -> bool:
