@@ -57,7 +57,9 @@ def test_deferred_equals_the_full_run(unicycle):
     assert not deferred.dense_done  # the end states and checks did not need the dense part
     assert deferred.has_dense_output(len(SEGMENTS)) and full.has_dense_output(len(SEGMENTS))
     assert not deferred.dense_done  # saying it has one does not integrate it
-    assert not simulator.run(X0, SEGMENTS, ends_only=True).has_dense_output(len(SEGMENTS))
+    assert not simulator.run(X0, SEGMENTS, check=False, ends_only=True).has_dense_output(
+        len(SEGMENTS)
+    )
     assert len(deferred.samples) == len(full.samples)
     assert deferred.dense_done
     for (ta, xa), (tb, xb) in zip(deferred.samples, full.samples, strict=True):
