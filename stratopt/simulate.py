@@ -421,6 +421,22 @@ class HybridSimulation:
     def ok(self) -> bool:
         return not self.violations
 
+    def uniform_states(
+        self, durations: tuple[float, ...], count: int
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """``(taus, states)`` per segment: ``count`` uniform local times on ``[0, T_k]`` (one,
+        0, on a zero-length segment) and the states there from the dense output
+        (:meth:`states_at_many`). Kept for the next call with the same arguments: the checks of
+        one plan (the refinement's own, then the run's report) interpolate it once."""
+        key = (count, tuple(durations))
+        kept = self.__dict__.get("_uniform_states")
+        if kept is None or kept[0] != key:
+            unit = np.arange(count, dtype=float)
+            taus = [uniform_times(T, unit) if T > 0 else np.zeros(1) for T in durations]
+            kept = (key, (taus, self.states_at_many(taus)))
+            self.__dict__["_uniform_states"] = kept
+        return kept[1]
+
     def has_dense_output(self, segments: int) -> bool:
         """Whether the dense output (samples and flows) of all ``segments`` is kept (an
         end-states-only simulation has none)."""

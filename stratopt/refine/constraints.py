@@ -405,7 +405,8 @@ def check_constraints(
     costs = {c.name: 0.0 for c in cost}
     starts = np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
     # every segment's samples at once: the constraint functions evaluated in one call
-    taus, blocks = _dense_states(simulation, segments, samples_per_segment)
+    durations = tuple(float(seg.duration) for seg in segments)
+    taus, blocks = simulation.uniform_states(durations, samples_per_segment)
     sizes = np.array([t.size for t in taus], dtype=int)
     total = int(sizes.sum())
     owner = np.repeat(np.arange(len(segments)), sizes)
@@ -476,36 +477,6 @@ def _numpy_function(system: StratifiedSystem, exprs: Sequence, symbols: Sequence
     if key not in per_system:
         per_system[key] = to_numpy([system.substituted(e) for e in exprs], list(symbols))
     return per_system[key]
-
-
-DENSE_STATES_ATTRIBUTE = "_dense_states"
-"""Attribute of a :class:`HybridSimulation` that keeps the dense samples :func:`check_constraints`
-evaluated on it (per samples per segment and segment durations): the checks of one plan (the
-refinement's own, then the run's report) interpolate its dense output once."""
-
-
-def _dense_states(
-    simulation: HybridSimulation, segments: Sequence[Segment], count: int
-) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """``(taus, states)`` per segment: ``count`` uniform local times (one, 0, on a zero-length
-    segment) and the re-simulated states there, from the simulation's dense output; kept on the
-    simulation for the next check of the same segments."""
-    durations = tuple(float(seg.duration) for seg in segments)
-    kept = simulation.__dict__.setdefault(DENSE_STATES_ATTRIBUTE, {})
-    key = (count, durations)
-    if key not in kept:
-        taus = [_linspace(T, count) if T > 0 else np.zeros(1) for T in durations]
-        kept.clear()  # a simulation is of one plan: one set of samples kept
-        kept[key] = (taus, simulation.states_at_many(taus))
-    return kept[key]
-
-
-def _linspace(stop: float, count: int) -> np.ndarray:
-    """``np.linspace(0, stop, count)``, the same values (NumPy computes it as ``arange(count) *
-    (stop / (count - 1))`` with the last entry ``stop``), without its per-call overhead."""
-    out = np.arange(count, dtype=float) * (stop / (count - 1))
-    out[-1] = stop
-    return out
 
 
 def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:
