@@ -1202,14 +1202,12 @@ def _file_model(path: Path, overrides: dict[str, float]):
     return spec.with_parameters(overrides) if overrides else spec
 
 
-PLAN_FILE_NAME = "plan.json"
-"""The plan file a run folder holds (what simulate, retime and animate read from a folder)."""
-
-
 def _plan_path(plan_file: Path) -> Path:
     """``plan_file``, or where it is a folder holding a ``plan.json``, that file (a run folder
     written by ``solve`` given as it is; a folder without one is refused by the plan reader)."""
-    inside = plan_file / PLAN_FILE_NAME
+    from stratopt.plan import PLAN_FILE
+
+    inside = plan_file / PLAN_FILE
     if plan_file.is_dir() and inside.is_file():
         return inside
     return plan_file

@@ -29,6 +29,9 @@ from stratopt.expr import MAX_NUMBER_MAGNITUDE
 from stratopt.inputs import MAX_JSON_BYTES, InputFileError, read_input_text
 from stratopt.io import check_readable
 
+PLAN_FILE = "plan.json"
+"""The name of a plan file in a run folder (``solve`` writes it; ``simulate``, ``retime`` and
+``animate`` read it from a folder)."""
 SCHEMA_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 """Schema versions :meth:`Plan.from_dict` reads (1: no recorded model; 2: no ramp segments)."""

@@ -22,13 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from stratopt.plan import PLAN_FILE
+
 __all__ = ["MAX_SAMPLES", "figure_data", "interactive_section"]
 
 MAX_SAMPLES = 6000
 """Samples of the trajectory kept in the page (every k-th, the last one always)."""
 SIGNIFICANT_DIGITS = 10
 """Digits of the numbers written into the page (far below the plot's resolution)."""
-PLAN_FILE = "plan.json"
 TRAJECTORY_FILE = "trajectory.csv"
 STYLE = """
 .so-figures h3 { margin-bottom: 0.2rem; }

@@ -40,6 +40,7 @@ from stratopt.errors import (
     StratoptError,
 )
 from stratopt.io import atomic_directory, claim_directory, dumps_json, write_text_atomic
+from stratopt.plan import PLAN_FILE
 from stratopt.stopping import check_stop
 from stratopt.sweep.case import (
     THREAD_VARIABLES,
@@ -74,7 +75,6 @@ __all__ = [
 ]
 
 CASES_DIRECTORY = "cases"
-PLAN_FILE = "plan.json"
 ROW_FILE = "row.json"
 CONFIG_FILE = "config.yaml"
 TABLE_MARKDOWN = "table.md"
