@@ -302,7 +302,7 @@ belief: {A: 0.05, B: 0.06}
 options: {scan_spacing: 0.01, scan_points: 1, corner_probes: 6}
 """
 BLOCKED_PROBLEM = """name: regrasp_blocked
-parameters: {A: 0.05, B: 0.02, mu: 0.5, clearance: 0.02, corner_margin: 0.008,
+parameters: {A: 0.05, B: 0.02, mu: 3.0, clearance: 0.02, corner_margin: 0.008,
              finger_gap: 0.088, reach: 0.2}
 manipulation: {kind: regrasp, carrier_inputs: [v, w]}
 """
@@ -318,7 +318,10 @@ options: {scan_spacing: 0.004, scan_points: 1, corner_probes: 6, obstacle_strate
           collision_strategy: STRATEGY}
 """
 """Face 1 is 0.04 long and the gap 0.088: finger 1 cannot make room for finger 2's target on face
-2 (alternate), and no point of face 4 keeps the gap from that target (simultaneous)."""
+2 (alternate), and no point of face 4 keeps the gap from that target (simultaneous). With mu = 3
+the goal faces 2 and 4 (0.04 apart) admit a force-closure pair 0.088 apart (offset 0.078 along
+them: 63 deg from the normals < atan(3) = 71.6 deg); with mu = 0.5 they do not (issue 28: refused
+before any motion, :func:`test_goal_closing_only_closer_than_the_gap_is_refused`)."""
 
 
 def _write_run(tmp_path, problem: str, run: str):
@@ -414,6 +417,17 @@ def test_no_collision_strategy_works(tmp_path, strategy, expected):
     assert "relocated" not in [d.kind for d in res.decisions]
 
 
+def test_goal_closing_only_closer_than_the_gap_is_refused(tmp_path):
+    """The blocked case with mu = 0.5: the goal faces close a grasp only straight across (0.04
+    apart), closer than finger_gap 0.088: refused before any motion, naming the gap."""
+    problem = BLOCKED_PROBLEM.replace("mu: 3.0", "mu: 0.5")
+    text = BLOCKED_RUN.replace("STRATEGY", "auto")
+    res = plan_relocation(load_regrasp_run(_write_run(tmp_path, problem, text)))
+    assert res.status == "refused" and res.segments == []
+    assert "no force closure at the goal keeping finger_gap" in res.message
+    assert "finger_gap 0.088" in res.message
+
+
 def test_adjacent_goal_is_refused_before_the_simultaneous_branch(tmp_path):
     """Finger 1 staying on face 1 and finger 2 going to face 2 (the former test of the
     simultaneous branch's "finger 1 has no relocation") is a goal on adjacent faces of a
@@ -421,7 +435,8 @@ def test_adjacent_goal_is_refused_before_the_simultaneous_branch(tmp_path):
     text = BLOCKED_RUN.replace("STRATEGY", "simultaneous").replace(
         'goal: {"1": "4", "2": "2"}', 'goal: {"1": "1", "2": "2"}'
     )
-    res = plan_relocation(load_regrasp_run(_write_run(tmp_path, BLOCKED_PROBLEM, text)))
+    problem = BLOCKED_PROBLEM.replace("mu: 3.0", "mu: 0.5")  # atan(3) > 45 deg: corners close
+    res = plan_relocation(load_regrasp_run(_write_run(tmp_path, problem, text)))
     assert res.status == "refused" and "adjacent faces 1 and 2" in res.message
     assert res.segments == [] and res.decisions[1].kind == "refused"
 

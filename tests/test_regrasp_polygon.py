@@ -152,12 +152,13 @@ def _solve_case(tmp_path: Path, case):
 @pytest.mark.xdist_group(REGRASP_GROUP)
 @pytest.mark.parametrize("faces", [5, 6])
 def test_generated_polygon_solves_and_resimulates_clean(tmp_path, faces):
-    """The first feasible seeded pentagon and hexagon of the suite's generator (seed 1)."""
-    from benchmarks.relocation_suite.top import generate_cases
+    """The first feasible seeded pentagon and hexagon of the suite's generator (seed 1; the
+    two-finger stream, as drawn before the thin and passing kinds were added)."""
+    from benchmarks.relocation_suite.top import draw_kind
 
     case = next(
         c
-        for c in generate_cases(1, 12)
+        for c in draw_kind("two", 1, 9)
         if c.feasible and len(c.problem["manipulation"]["vertices"]) == faces
     )
     rel = _solve_case(tmp_path, case)
@@ -168,9 +169,9 @@ def test_generated_polygon_solves_and_resimulates_clean(tmp_path, faces):
 
 @pytest.mark.xdist_group(REGRASP_GROUP)
 def test_generated_adjacent_goal_is_refused(tmp_path):
-    from benchmarks.relocation_suite.top import generate_cases
+    from benchmarks.relocation_suite.top import draw_kind
 
-    case = next(c for c in generate_cases(1, 12) if not c.feasible)
+    case = next(c for c in draw_kind("two", 1, 9) if not c.feasible)
     rel = _solve_case(tmp_path, case)
     assert rel.result.status == "refused" and not rel.result.segments
 

@@ -68,6 +68,7 @@ REASONS = (
     ("out of reach of every posture", "out of reach of every posture"),
     ("same height", "flat joint"),
     ("not controllable", "not controllable"),
+    ("keeping finger_gap", "no force closure keeping finger_gap"),
     ("force closure", "no force closure"),
     ("not supported", "not supported (other)"),
 )

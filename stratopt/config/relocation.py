@@ -73,7 +73,8 @@ LIFT_CLEARANCE_MESSAGE = (
     "obstacle clearance of every free tip is imposed instead"
 )
 START_FACE_TOLERANCE = 1e-9
-"""Level tolerance of the start contacts of a regrasp run."""
+"""Level tolerance of the start contacts of a regrasp run once snapped onto their faces (a tip
+within ``START_SNAP_TOLERANCE`` of its start face is moved onto it, farther is refused)."""
 WORLD_KEY = "world"
 """The problem's section of the true geometry (default: the declared geometry, the prior)."""
 WORLD_GEOMETRY_KEYS = {
@@ -669,6 +670,10 @@ def _regrasp_run(path: Path, doc: PositionedDocument, spec, problem, model) -> R
     tw = spec.object_twist
     twist = None if tw is None else (tw.v_x, tw.v_y, tw.omega, tw.duration)
     belief = _belief(doc, spec.belief, model.geometry.polygon)
+    try:  # a start tip within START_SNAP_TOLERANCE of its start face is moved onto it
+        x0 = model.snap_start(x0, start_faces)
+    except ModelError as exc:
+        raise doc.error(("start",), str(exc)) from None
     world, world_start, sensing = _world(problem, model, x0, start_faces)
     planner = model
     if spec.belief is not None:  # the run's belief is the prior, the problem's object the world

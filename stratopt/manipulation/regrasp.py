@@ -46,7 +46,7 @@ from stratopt.manipulation.forces import (
     min_norm_contact_forces,
     palm_friction_wrench,
 )
-from stratopt.manipulation.model import CLEARANCE_PREFIX
+from stratopt.manipulation.model import CLEARANCE_PREFIX, START_SNAP_TOLERANCE
 from stratopt.plan import Segment
 from stratopt.refine import PathConstraint
 from stratopt.simulate import HybridSimulation
@@ -361,15 +361,29 @@ def grasp_closure_margin(
 
 
 def best_face_closure(
-    polygon: Polygon, a: str, b: str, mu: float, corner_margin: float, count: int
+    polygon: Polygon,
+    a: str,
+    b: str,
+    mu: float,
+    corner_margin: float,
+    count: int,
+    min_distance: float = 0.0,
 ) -> tuple[float, list[np.ndarray]]:
     """The best two-finger grasp on faces a and b: the largest :func:`force_closure_margin` over
-    ``count`` points per face at least ``corner_margin`` from its corners, and that pair of points
-    (object frame)."""
+    ``count`` points per face at least ``corner_margin`` from its corners and, with
+    ``min_distance`` (the finger gap), at least that far apart, ``|q_1 - q_2| >= min_distance``;
+    and that pair of points (object frame; ``(-pi, [])`` when no pair keeps the distance).
+
+    On a thin object (two long faces closer than the finger gap) the best pair without the
+    distance lies straight across; with it the points are offset along the faces, by at least
+    ``sqrt(gap^2 - w^2)`` for faces ``w`` apart, which turns the segment from the normals.
+    """
     n1, n2 = -polygon.normal(a), -polygon.normal(b)
     best, pair = -float(np.pi), []
     for q1 in polygon.face_points(a, corner_margin, count):
         for q2 in polygon.face_points(b, corner_margin, count):
+            if min_distance > 0.0 and float(np.linalg.norm(q1 - q2)) < min_distance:
+                continue
             m = force_closure_margin(q1, n1, q2, n2, mu)
             if m > best:
                 best, pair = m, [q1, q2]
@@ -677,6 +691,41 @@ class RegraspModel(RelocationModel):
         return self.to_object(x, self.tip(x, finger))
 
     on_face = on_surface
+
+    def snap_start(
+        self,
+        x: np.ndarray,
+        start_faces: Mapping[str, str],
+        tolerance: float = START_SNAP_TOLERANCE,
+    ) -> np.ndarray:
+        """The start state ``x`` with each tip moved onto its start face (the tolerance shared
+        with model A, :data:`~stratopt.manipulation.model.START_SNAP_TOLERANCE`).
+
+        Finger i on face a is ``|phi_{i,a}|`` from the face's line (``phi = (R n_a) . r_i -
+        d_a`` is the signed distance: ``n_a`` is a unit vector); within ``tolerance`` its tip
+        moves along the face's normal onto the line, ``p_i <- p_i - phi R(th_o) n_a`` (then
+        ``phi = 0`` up to rounding; the tangential coordinate and the height are kept).
+
+        Raises
+        ------
+        ModelError
+            A tip farther than ``tolerance`` from its start face's line (the finger, the
+            distance, the face and the tolerance named).
+        """
+        y = np.asarray(x, dtype=float).copy()
+        R = rotation(self.object_pose(y)[1])
+        for f, a in start_faces.items():
+            level = self.face_level(y, f, a)
+            if abs(level) > tolerance:
+                raise ModelError(
+                    f"finger {f}'s start tip {np.round(self.tip(y, f), 6).tolist()} is "
+                    f"{abs(level):.3g} from its start face {a}, more than START_SNAP_TOLERANCE = "
+                    f"{tolerance} (every finger starts on its start face; a tip within it is "
+                    "moved onto it)"
+                )
+            i = self.state_index(finger_states(f)[0])
+            y[i : i + 2] -= level * (R @ self.geometry.polygon.normal(a))
+        return y
 
     def model_checks(self, x: np.ndarray, assignment: Mapping[str, str]) -> dict[str, float]:
         """``force_closure_margin`` (:meth:`grasp_margin`) where two or more fingers are in

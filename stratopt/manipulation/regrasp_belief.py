@@ -227,14 +227,23 @@ class ObjectBelief:
         faces)."""
         return any(a != b and self.face_closure(a, b)[0] > 0 for a, b in grasp_pairs(list(faces)))
 
-    def face_closure(self, a: str, b: str) -> tuple[float, list[np.ndarray]]:
+    def face_closure(
+        self, a: str, b: str, min_distance: float = 0.0
+    ) -> tuple[float, list[np.ndarray]]:
         """The best force-closure margin of contacts on faces a and b (believed object) and the
         best pair of points: :func:`~stratopt.manipulation.regrasp.best_face_closure` over
-        :data:`GOAL_CANDIDATES` points per face, at least ``corner_margin`` from the corners."""
-        key = (a, b)
+        :data:`GOAL_CANDIDATES` points per face, at least ``corner_margin`` from the corners and
+        at least ``min_distance`` apart (the finger gap: two fingers cannot stand closer)."""
+        key = (a, b, min_distance)
         if key not in self._closure:
             self._closure[key] = best_face_closure(
-                self.belief, a, b, self.geometry.mu, self.geometry.corner_margin, GOAL_CANDIDATES
+                self.belief,
+                a,
+                b,
+                self.geometry.mu,
+                self.geometry.corner_margin,
+                GOAL_CANDIDATES,
+                min_distance,
             )
         return self._closure[key]
 

@@ -113,22 +113,36 @@ class ObjectRoutes:
             target=naive.tolist(),
             margin=margin,
         )
-        if not opposite or margin >= self.opts.min_force_closure_margin:
+        need = self.opts.min_force_closure_margin
+        if not opposite or margin >= need:
             return naive
         margins = [self._estimated_margin(faces_after, {finger: c}) for c in cands]
+        n_b = self._side_normal(a, b)
+        keeps = [self._keeps_gap(finger, c, n_b) for c in cands]
+        kept = [k for k, ok in enumerate(keeps) if ok and margins[k] >= need]
         k = int(np.argmax(margins))
-        if margins[k] < self.opts.min_force_closure_margin:
+        if margins[k] < need:
             raise RelocationError(
                 f"no point of face {b} gives a force-closure grasp with "
                 f"{_and(f'finger {o}' for o in holders)} "
                 f"(best {np.degrees(margins[k]):.2f} deg)"
             )
+        how = "the largest margin"
+        if kept:  # among the closure points those the other fingers need not make room for
+            k = max(kept, key=lambda j: margins[j])
+            if not keeps[int(np.argmax(margins))]:
+                best = float(np.max(margins))
+                how = (
+                    f"the largest margin keeping finger_gap + collision_margin {self._gap:.4f} "
+                    f"from {_and(f'finger {o}' for o in self._others(finger))} (the best-margin "
+                    f"point, {np.degrees(best):.2f} deg, lies closer)"
+                )
         self._decide(
             3,
             "force_closure_repair",
             f"the target {np.round(naive, 4).tolist()} would lose force closure (margin "
-            f"{np.degrees(margin):.2f} deg < {np.degrees(self.opts.min_force_closure_margin):.2f}"
-            f"): repaired by choosing the point of face {b} with the largest margin, "
+            f"{np.degrees(margin):.2f} deg < {np.degrees(need):.2f}"
+            f"): repaired by choosing the point of face {b} with {how}, "
             f"{np.round(cands[k], 5).tolist()} ({np.degrees(margins[k]):.2f} deg)",
             finger,
             rejected=naive.tolist(),
@@ -137,6 +151,16 @@ class ObjectRoutes:
             margin=margins[k],
         )
         return cands[k]
+
+    def _keeps_gap(self, finger: str, target: np.ndarray, n_b: np.ndarray) -> bool:
+        """The target and its standoff point ``target + standoff n_b`` keep ``finger_gap +
+        collision_margin`` from every other finger where it stands (no step-5 collision
+        strategy needed to land there)."""
+        standoff = target + n_b * self.opts.standoff
+        return all(
+            min(np.linalg.norm(target - q), np.linalg.norm(standoff - q)) >= self._gap
+            for q in (self._q(o) for o in self._others(finger))
+        )
 
     def _targets_on(self, a: str, b: str) -> list[np.ndarray]:
         """:data:`REPAIR_CANDIDATES` targets on face b (estimated line), from ``target_margin``
@@ -177,9 +201,14 @@ class ObjectRoutes:
             ],
             "over": [(q0, h), (q0, lift), (standoff, lift), (standoff, h)],
         }
-        kinds = {"around": "obstacle_go_around", "over": "obstacle_lift_over"}
+        routes["pass"] = self._passing_route(finger, a, b, target)
+        kinds = {
+            "around": "obstacle_go_around",
+            "over": "obstacle_lift_over",
+            "pass": "obstacle_pass_finger",
+        }
         first = self.opts.obstacle_strategy
-        order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first]
+        order = [first] + [k for k in OBSTACLE_STRATEGIES if k != first] + ["pass"]
         try:
             k, route = first_free(
                 [(k, routes[k]) for k in order],
@@ -192,7 +221,8 @@ class ObjectRoutes:
             raise RelocationError(
                 f"no route of finger {finger} onto face {b}: the direct motion "
                 f"{'; '.join(problems)} and neither going around corner "
-                f"{self.belief.corner_name(a, b)} nor lifting over the object is free"
+                f"{self.belief.corner_name(a, b)} nor lifting over the object nor passing the "
+                f"other fingers at {self._pass_offset():.4f} from the faces is free"
             ) from None
         self._decide(
             5,
@@ -203,12 +233,57 @@ class ObjectRoutes:
                 if k == "around"
                 else f"it is lifted to h = {lift:.3f} (clearance "
                 f"{self.geometry.clearance}) and passes over the object"
+                if k == "over"
+                else f"it passes {_and(f'finger {o}' for o in self._passed(finger, a, b))} on the "
+                f"outside, {self._pass_offset():.4f} from faces {a} and {b} (finger_gap + "
+                f"collision_margin {self._gap:.4f} from a finger standing on them), around "
+                f"corner {self.belief.corner_name(a, b)}"
             ),
             finger,
             rejected=problems,
             route=[[*q.tolist(), hh] for q, hh in route],
         )
         return route, f"relocation: {k}", standoff, n_b
+
+    def _passed(self, finger: str, a: str, b: str) -> list[str]:
+        """The fingers a passing route from face a to face b passes: those holding the object on
+        face a or b (else every finger holding it)."""
+        holders = self._holders(finger)
+        return [o for o in holders if self.faces[o] in (a, b)] or holders
+
+    def _pass_offset(self) -> float:
+        """``D = max(standoff, finger_gap + collision_margin + standoff / 2)``: the distance from
+        the faces at which a passing route runs (a finger standing on a face is at least ``D -
+        standoff / 2`` beyond the gap from it)."""
+        return max(self.opts.standoff, self._gap + self.opts.standoff / 2)
+
+    def _passing_route(
+        self, finger: str, a: str, b: str, target: np.ndarray
+    ) -> list[tuple[np.ndarray, float]]:
+        """Step 5: a route from face a to face b that passes the fingers holding the object on
+        the outside, the lowered tip ``D`` (:meth:`_pass_offset`) from the faces.
+
+        With ``n_a, n_b`` the estimated normals and ``c`` the estimated corner, the polyline
+        runs ``q_0 -> q_0 + D n_a -> c + D (n_a + n_b) / (1 + n_a . n_b) -> target + D n_b ->
+        target + standoff n_b``: out from face a, along it at distance D (every point of face a
+        is at least D away, so a finger on it keeps the gap), round the corner at distance D from
+        both lines (the point on the bisector), along face b at distance D and in to the
+        standoff point. It is checked like any other route (:meth:`_path_problems`: the object
+        and the gap to every finger on every leg)."""
+        n_a = self._estimated_normal(a)
+        n_b = self._side_normal(a, b)
+        D = self._pass_offset()
+        h = -self.opts.grip_depth
+        q0 = self._q(finger)
+        corner = self._corner_estimate(self.belief.corner_name(a, b))
+        bisector = (n_a + n_b) / (1.0 + float(n_a @ n_b))
+        return [
+            (q0, h),
+            (q0 + n_a * D, h),
+            (corner + bisector * D, h),
+            (target + n_b * D, h),
+            (target + n_b * self.opts.standoff, h),
+        ]
 
     def _chain(self, finger: str) -> list[str]:
         """Faces ``finger`` visits: ``[a, b]`` for adjacent faces; otherwise the sequence of

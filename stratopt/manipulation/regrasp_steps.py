@@ -112,7 +112,7 @@ class RegraspSteps(FingerCollisions, ObjectRoutes, ObjectBelief, RelocationSteps
         self.retried: set[str] = set()
         self.epoch = 0
         self.pose: PoseEstimate | None = None
-        self._closure: dict[tuple[str, str], tuple[float, list[np.ndarray]]] = {}
+        self._closure: dict[tuple[str, str, float], tuple[float, list[np.ndarray]]] = {}
 
     # --------------------------------------------------------------- bookkeeping
     def stratum(self) -> str:
@@ -495,8 +495,21 @@ class RegraspSteps(FingerCollisions, ObjectRoutes, ObjectBelief, RelocationSteps
         h = -self.opts.grip_depth
         direct = [(self._q(finger), h), (standoff, h)]
         problems = [p for p in self._path_problems(finger, direct) if "collides" in p]
-        if problems and self._resolve_collision(finger, target, problems):
-            return True
+        if problems:
+            try:
+                if self._resolve_collision(finger, target, problems):
+                    return True
+            except RelocationError as exc:  # the fingers in the way stay: pass them (step 5)
+                if self._path_problems(finger, self._passing_route(finger, a, b, target)):
+                    raise
+                self._decide(
+                    5,
+                    "collision_pass",
+                    f"{exc}; finger {finger} passes the fingers in the way instead, "
+                    f"{self._pass_offset():.4f} from the faces",
+                    finger,
+                    problems=problems,
+                )
         path, how, standoff, n_b = self._route(finger, a, b, target)
         self._release(finger)
         for k, (q, hh) in enumerate(path[1:]):
@@ -719,6 +732,20 @@ class RegraspSteps(FingerCollisions, ObjectRoutes, ObjectBelief, RelocationSteps
                 f"min_force_closure_margin {np.degrees(need):.2f} deg)"
             )
             self._decide(0, "refused", msg, goal=dict(goal), best_margin=best)
+            raise RelocationError(msg, REFUSED)
+        gap = self.geometry.finger_gap
+        kept = max(self.face_closure(a, b, gap)[0] for a, b in pairs if a != b)
+        if kept < need:
+            a, b = max(((a, b) for a, b in pairs if a != b), key=lambda p: self.face_closure(*p)[0])
+            msg = (
+                f"refused before any motion: no force closure at the goal keeping finger_gap: "
+                f"on faces {_and(gf)} the force-closure grasps (best estimated margin "
+                f"{np.degrees(best):.2f} deg, faces {a} and {b}) put the fingers closer than "
+                f"finger_gap {gap}; every pair of contact points at least finger_gap apart has "
+                f"margin below min_force_closure_margin {np.degrees(need):.2f} deg (best "
+                + (f"{np.degrees(kept):.2f} deg)" if kept > -np.pi else "none: too close)")
+            )
+            self._decide(0, "refused", msg, goal=dict(goal), best_margin=kept)
             raise RelocationError(msg, REFUSED)
         reach = self.geometry.reach
         for f in self.fingers if self.run.object_twist is None else ():  # a twist moves the object
