@@ -701,9 +701,7 @@ class PlanResult:
             x0=self.x0,
             simulation=own if _simulates(own, self.plan) else None,
         )
-        from stratopt.io import finite_or_none
-
-        info = {**self.plan.info, "retiming": finite_or_none(result.summary())}
+        info = {**self.plan.info, "retiming": result.summary()}
         plan = dataclasses.replace(self.plan, info=info)
         outcome = dataclasses.replace(self.outcome, plan=plan, retiming=result)
         return PlanResult(outcome, self._planner, self._run, time.perf_counter() - t0)

@@ -622,7 +622,7 @@ def finish_solve(
             "rule_branch": [p.rule_branch for p in points],
             "resimulation_gap": gap,
             "switches": _count_switches(segments),
-            **({"retiming": finite_or_none(timing.summary())} if timing is not None else {}),
+            **({"retiming": timing.summary()} if timing is not None else {}),
             **(
                 {"motion": finite_or_none(motion.summary(include_times=False))}
                 if motion is not None
@@ -982,11 +982,7 @@ def write_outputs(
         outcome.retiming.mode != "prescribed" or outputs != OUTPUT_PLAN
     )
     traj = retimed_samples(outcome) if needs_samples else None
-    timing_text = (
-        dumps_json(finite_or_none(outcome.retiming.summary()))
-        if outcome.retiming is not None
-        else None
-    )
+    timing_text = dumps_json(outcome.retiming.summary()) if outcome.retiming is not None else None
     timed_motion = outcome.motion is not None and outcome.motion.success
     if timed_motion:
         traj = motion_samples(outcome)
@@ -1251,7 +1247,7 @@ def _write_retiming(
         # in prescribed mode the timing is the plan's own (trajectory.csv); only the check is new
         write_text_atomic(tmp / "timed_trajectory.csv", traj.to_csv())
     if timing_text is None:
-        timing_text = dumps_json(finite_or_none(timing.summary()))
+        timing_text = dumps_json(timing.summary())
     write_text_atomic(tmp / "timing.json", timing_text)
     if draw:
         plot_limits(tmp / "timing.png", traj, timing.limits, plan.name)

@@ -11,7 +11,7 @@ from stratopt.config import load_run
 from stratopt.errors import StratoptError
 from stratopt.pipeline import motion_samples, path_gap, solve_run, write_outputs
 from stratopt.timing import retime
-from stratopt.timing.retime import BACKEND_NONE
+from stratopt.timing.backends import BACKEND_NONE
 
 from .conftest import CONFIGS, write_run
 

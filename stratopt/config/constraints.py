@@ -13,6 +13,7 @@ API).
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 import sympy
@@ -153,13 +154,34 @@ def build_cost_terms(
     return tuple(out)
 
 
+RUN_CONSTRAINTS_CACHE = 16
+"""How many runs' built constraints :func:`run_constraints` keeps (a planner re-asks for the
+same run's several times per goal)."""
+_built: OrderedDict[tuple, tuple[tuple, tuple]] = OrderedDict()
+
+
 def run_constraints(run) -> tuple[ConstraintSet, tuple[CostTerm, ...]]:
     """The constraint set and the cost terms of a loaded run (:class:`~stratopt.config.RunSpec`:
-    its ``constraints`` section and ``refine.cost``)."""
-    return (
+    its ``constraints`` section and ``refine.cost``).
+
+    Built once per (constraints section, cost terms, problem), all immutable (frozen models; the
+    cost terms keyed one by one, since their list is not): the cache holds them, so an entry's
+    identity key cannot be reused by other objects while it is kept.
+    """
+    sources = (run.constraints, tuple(run.refine.cost), run.problem)
+    key = (id(sources[0]), tuple(map(id, sources[1])), id(sources[2]))
+    hit = _built.get(key)
+    if hit is not None:
+        _built.move_to_end(key)
+        return hit[1]
+    built = (
         build_constraints(run.constraints, run.problem),
         build_cost_terms(run.refine.cost, run.problem),
     )
+    _built[key] = (sources, built)
+    while len(_built) > RUN_CONSTRAINTS_CACHE:
+        _built.popitem(last=False)
+    return built
 
 
 def check_run_points(run, system, x0: Sequence[float]) -> None:

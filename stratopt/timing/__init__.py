@@ -28,11 +28,11 @@ from stratopt.timing.errors import (
     TimingError,
     UnboundedSegmentError,
 )
-from stratopt.timing.geometry import LineProblem, PathBound, line_problems
+from stratopt.timing.geometry import LineProblem, LineProblems, PathBound, line_problems
 from stratopt.timing.limits import Limits
 from stratopt.timing.merge import MERGE_DIRECTION_TOLERANCE, merge_collinear
-from stratopt.timing.profiles import PathProfile, minimum_time, time_optimal_profile
-from stratopt.timing.retime import MODES, RetimingResult, SegmentTiming, retime
+from stratopt.timing.profiles import PathProfile, ProfileTable, minimum_time, time_optimal_profile
+from stratopt.timing.retime import MODES, RetimingResult, SegmentTiming, TimingRows, retime
 from stratopt.timing.trajectory import TimedTrajectory
 
 __all__ = [
@@ -44,14 +44,17 @@ __all__ = [
     "InfeasibleDurationError",
     "LimitsError",
     "LineProblem",
+    "LineProblems",
     "Limits",
     "PathBound",
     "PathProfile",
+    "ProfileTable",
     "RetimingBackend",
     "RetimingResult",
     "ScalingComparison",
     "SegmentTiming",
     "TimedTrajectory",
+    "TimingRows",
     "TimingError",
     "ToppraBackend",
     "UnboundedSegmentError",

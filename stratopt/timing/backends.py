@@ -38,8 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stratopt.timing.geometry import LineProblem
-from stratopt.timing.profiles import PathProfile, minimum_time, time_optimal_profile
+from stratopt.stopping import check_stop
+from stratopt.timing.geometry import LineProblem, LineProblems
+from stratopt.timing.profiles import PathProfile, ProfileTable, minimum_time, time_optimal_profile
 
 TOPPRA_GRIDPOINTS = 100
 """Intervals of TOPPRA's uniform grid on ``s in [0, 1]``."""
@@ -63,6 +64,8 @@ TOPPRA_MAX_EXCESS = 1e-2
 
 BACKEND_CLOSED_FORM = "closed_form"
 BACKEND_TOPPRA = "toppra"
+BACKEND_NONE = "none (rest)"
+"""The back end named for a segment that does not move (nothing to time)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,27 @@ class RetimingBackend(abc.ABC):
     def time_optimal(self, problem: LineProblem) -> BackendResult:
         """The time-optimal rest-to-rest profile of ``problem`` (``problem.length > 0``)."""
 
+    def time_optimal_all(self, problems: LineProblems) -> tuple[ProfileTable, list[str]]:
+        """The time-optimal profile of every segment of a plan and who made it.
+
+        Each moving segment is :meth:`time_optimal` in turn (a stop request is honoured between
+        segments); a segment that does not move is at rest in zero time, named
+        :data:`BACKEND_NONE`. The caller has checked that every moving segment is bounded.
+        A back end that can solve all segments at once overrides this step only.
+        """
+        profiles: list[PathProfile] = []
+        names: list[str] = []
+        for i, moving in enumerate(problems.moving.tolist()):
+            check_stop()
+            if not moving:
+                profiles.append(PathProfile.rest())
+                names.append(BACKEND_NONE)
+                continue
+            res = self.time_optimal(problems[i])
+            profiles.append(res.profile)
+            names.append(res.backend)
+        return ProfileTable.from_profiles(profiles), names
+
     def describe(self) -> str:
         return self.name
 
@@ -96,6 +120,13 @@ class ClosedFormBackend(RetimingBackend):
         return BackendResult(
             time_optimal_profile(problem.length, problem.vmax, problem.amax), self.name
         )
+
+    def time_optimal_all(self, problems: LineProblems) -> tuple[ProfileTable, list[str]]:
+        """Every segment's closed form at once, on the arrays of ``problems``
+        (:meth:`ProfileTable.closed_form`: the same profiles as :meth:`time_optimal`)."""
+        table = ProfileTable.closed_form(problems.lengths, problems.vmax, problems.amax)
+        names = [self.name if m else BACKEND_NONE for m in problems.moving.tolist()]
+        return table, names
 
 
 class ToppraBackend(RetimingBackend):

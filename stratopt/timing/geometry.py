@@ -45,6 +45,8 @@ from stratopt.timing.limits import Limits
 
 STATE_RATE_SAMPLES = 33
 """Points per segment at which a state-dependent rate coefficient ``|G_i(x) u_hat|`` is sampled."""
+VELOCITY_KINDS = ("velocity", "state_velocity")
+"""The limit kinds that bound the path speed ``sigma'`` (the others bound ``|sigma''|``)."""
 CONSTANT_RATE_RTOL = 1e-12
 """Relative spread below which a sampled rate coefficient counts as constant along the segment."""
 
@@ -80,7 +82,7 @@ class PathBound:
 
     @property
     def is_velocity(self) -> bool:
-        return self.kind in ("velocity", "state_velocity")
+        return self.kind in VELOCITY_KINDS
 
 
 @dataclass(frozen=True)
@@ -182,13 +184,156 @@ def _covers(
     )
 
 
+class LineProblems(Sequence[LineProblem]):
+    """The :class:`LineProblem` of every segment of a plan, held as arrays.
+
+    For ``S`` segments and the ``K`` declared limits (in the order: input velocity limits,
+    input acceleration limits, then per bounded state its velocity and acceleration limit):
+
+    Attributes
+    ----------
+    segments : tuple of Segment
+    lengths : ndarray (S,)
+        ``L_i = |u_i| T_i`` (0 for rest and zero-length segments).
+    speeds : ndarray (S,)
+        ``|u_i|``, the plan's constant path speed.
+    directions : ndarray (S, m)
+        ``u_hat_i`` (zeros when ``L_i = 0``).
+    kinds, names : tuple of str (K,)
+        Each limit's kind (``"velocity"``, ``"acceleration"``, ``"state_velocity"``,
+        ``"state_acceleration"``) and the input or state it bounds.
+    limit_values : ndarray (K,)
+        The declared bounds.
+    coefficients : ndarray (S, K)
+        ``c_{ik}`` of limit ``k`` on segment ``i`` (:class:`PathBound`); 0 where it does not act.
+
+    Indexing gives the segment's :class:`LineProblem` (built when first asked for): the
+    per-segment back ends and the reports read those, the closed form reads the arrays.
+    """
+
+    def __init__(
+        self,
+        segments: Sequence[Segment],
+        lengths: np.ndarray,
+        speeds: np.ndarray,
+        directions: np.ndarray,
+        kinds: Sequence[str],
+        names: Sequence[str],
+        limit_values: np.ndarray,
+        coefficients: np.ndarray,
+    ) -> None:
+        self.segments = tuple(segments)
+        self.lengths = lengths
+        self.speeds = speeds
+        self.directions = directions
+        self.kinds = tuple(kinds)
+        self.names = tuple(names)
+        self.limit_values = limit_values
+        self.coefficients = coefficients
+        self._built: list[LineProblem | None] = [None] * len(self.segments)
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = range(len(self))[index]
+        problem = self._built[i]
+        if problem is None:
+            row = self.coefficients[i]
+            bounds = tuple(
+                PathBound(self.kinds[k], self.names[k], float(row[k]), float(self.limit_values[k]))
+                for k in np.flatnonzero(row > 0.0)
+            )
+            problem = LineProblem(
+                i, self.segments[i], float(self.lengths[i]), self.directions[i], bounds
+            )
+            problem.__dict__["planned_speed"] = float(self.speeds[i])
+            self._built[i] = problem
+        return problem
+
+    @cached_property
+    def labels(self) -> tuple[str, ...]:
+        """``"kind name"`` of each limit (:attr:`PathBound.label`)."""
+        return tuple(f"{k} {n}" for k, n in zip(self.kinds, self.names, strict=True))
+
+    @cached_property
+    def velocity_columns(self) -> np.ndarray:
+        """Which limits bound the path speed (the others its acceleration), ``(K,)`` bool."""
+        return np.array([k in VELOCITY_KINDS for k in self.kinds], dtype=bool)
+
+    @cached_property
+    def moving(self) -> np.ndarray:
+        """``L_i > 0``, ``(S,)`` bool."""
+        return self.lengths > 0.0
+
+    @cached_property
+    def path_bounds(self) -> np.ndarray:
+        """``bound_k / c_{ik}`` where limit k acts on segment i, ``inf`` elsewhere, ``(S, K)``."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.coefficients > 0.0, self.limit_values / self.coefficients, np.inf)
+
+    def _tightest(self, velocity: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Per segment, the smallest path bound of the velocity (or acceleration) limits and the
+        column that gives it (-1 when none acts); ties go to the first, as in
+        :attr:`LineProblem.velocity_bound`."""
+        columns = np.flatnonzero(self.velocity_columns == velocity)
+        s = len(self)
+        if columns.size == 0:
+            return np.full(s, np.inf), np.full(s, -1)
+        bounds = self.path_bounds[:, columns]
+        best = np.argmin(bounds, axis=1)
+        value = bounds[np.arange(s), best]
+        return value, np.where(np.isfinite(value), columns[best], -1)
+
+    @cached_property
+    def vmax(self) -> np.ndarray:
+        """``V_i`` (:attr:`LineProblem.vmax`), ``(S,)``."""
+        return self._tightest(True)[0]
+
+    @cached_property
+    def amax(self) -> np.ndarray:
+        """``A_i`` (:attr:`LineProblem.amax`), ``(S,)``."""
+        return self._tightest(False)[0]
+
+    @cached_property
+    def velocity_column(self) -> np.ndarray:
+        """The limit giving ``V_i`` (:attr:`LineProblem.velocity_bound`), -1 for none, ``(S,)``."""
+        return self._tightest(True)[1]
+
+    @cached_property
+    def acceleration_column(self) -> np.ndarray:
+        """The limit giving ``A_i`` (:attr:`LineProblem.acceleration_bound`), -1 for none."""
+        return self._tightest(False)[1]
+
+    @cached_property
+    def bounded(self) -> np.ndarray:
+        """Whether some limit acts on segment i, ``(S,)`` bool."""
+        return np.any(self.coefficients > 0.0, axis=1)
+
+
+def _input_matrix(segments: Sequence[Segment], system: StratifiedSystem) -> np.ndarray:
+    """The plan's inputs as an ``(S, m)`` array, after checking every segment's stratum and
+    input count (the error names the first bad segment)."""
+    m = len(system.inputs)
+    for i, seg in enumerate(segments):
+        if seg.stratum not in system.strata:
+            raise LimitsError(f"segment {i}: unknown stratum {seg.stratum!r}")
+        if len(seg.u) != m:
+            raise LimitsError(f"segment {i}: u has {len(seg.u)} values, expected {m}")
+    if not segments:
+        return np.zeros((0, m))
+    return np.array([seg.u for seg in segments], dtype=float).reshape(len(segments), m)
+
+
 def line_problems(
     segments: Sequence[Segment],
     system: StratifiedSystem,
     limits: Limits,
     x0: Sequence[float] | None = None,
     simulation: HybridSimulation | None = None,
-) -> list[LineProblem]:
+) -> LineProblems:
     """Build the :class:`LineProblem` of every segment (module docstring for the math).
 
     ``x0`` is needed only when a state limit acts on a state whose rate depends on the state; the
@@ -197,9 +342,12 @@ def line_problems(
     ``x0`` (with its dense output), gives those samples instead (the same values bit for bit:
     the dense output at a segment's uniform times is what a re-simulation with that many samples
     per segment records), so the plan is not integrated again.
+
+    The coefficients of all segments are computed at once (:class:`LineProblems`): the input
+    limits' ``|u_hat_j|`` as one array, a constant state-rate row ``G_i`` as one product per
+    stratum; only a state-dependent row is sampled segment by segment.
     """
     limits.check_names(system.input_names, system.state_names)
-    m = len(system.inputs)
     state_names = sorted(set(limits.state_velocity) | set(limits.state_acceleration))
     rows = {s: _rate_rows(system, s, state_names) for s in system.strata} if state_names else {}
     needs_states = any(callable(r) for per in rows.values() for r in per.values())
@@ -222,49 +370,64 @@ def line_problems(
                 x0, segments, check=False, samples_per_segment=STATE_RATE_SAMPLES
             )
             samples = [ys for _, ys in sim.samples]
+    u = _input_matrix(segments, system)
+    durations = np.array([float(seg.duration) for seg in segments], dtype=float)
+    speeds = np.sqrt(np.einsum("ij,ij->i", u, u))
+    lengths = speeds * durations
+    moving = lengths > 0.0
+    lengths = np.where(moving, lengths, 0.0)
+    directions = np.zeros_like(u)
+    directions[moving] = u[moving] / speeds[moving, None]
     inputs = system.input_names
-    out: list[LineProblem] = []
-    for i, seg in enumerate(segments):
-        if seg.stratum not in system.strata:
-            raise LimitsError(f"segment {i}: unknown stratum {seg.stratum!r}")
-        u = np.asarray(seg.u, dtype=float)
-        if u.shape != (m,):
-            raise LimitsError(f"segment {i}: u has {u.size} values, expected {m}")
-        speed = float(np.linalg.norm(u))
-        length = speed * float(seg.duration)
-        if not (length > 0.0):
-            out.append(LineProblem(i, seg, 0.0, np.zeros(m), ()))
-            continue
-        direction = u / speed
-        bounds: list[PathBound] = []
-        for kind in ("velocity", "acceleration"):
-            for name, bound in getattr(limits, kind).items():
-                c = abs(float(direction[inputs.index(name)]))
-                if c > 0.0:
-                    bounds.append(PathBound(kind, name, c, bound))
-        for name in state_names:
-            row = rows[seg.stratum][name]
-            if callable(row):
-                values = np.array([row(x) @ direction for x in samples[i]])
-                c = float(np.max(np.abs(values)))
-                constant = float(np.ptp(values)) <= CONSTANT_RATE_RTOL * max(1.0, c)
-            else:
-                c = abs(float(row @ direction))
-                constant = True
-            if not c > 0.0:
+    kinds: list[str] = []
+    names: list[str] = []
+    values: list[float] = []
+    columns: list[np.ndarray] = []
+    for kind in ("velocity", "acceleration"):
+        for name, bound in getattr(limits, kind).items():
+            kinds.append(kind)
+            names.append(name)
+            values.append(float(bound))
+            columns.append(np.abs(directions[:, inputs.index(name)]))
+    strata = np.array([seg.stratum for seg in segments], dtype=object)
+    for name in state_names:
+        c = np.zeros(len(segments))
+        constant = np.ones(len(segments), dtype=bool)
+        for stratum, per in rows.items():
+            row = per[name]
+            where = np.flatnonzero((strata == stratum) & moving)
+            if where.size == 0:
                 continue
-            if name in limits.state_velocity:
-                bounds.append(PathBound("state_velocity", name, c, limits.state_velocity[name]))
-            if name in limits.state_acceleration:
-                if not constant:
-                    raise LimitsError(
-                        f"{limits.source}.state_acceleration.{name}: on segment {i} "
-                        f"({seg.stratum}) the rate of {name} is not a constant combination of "
-                        f"the inputs, so its acceleration is not linear in the path acceleration; "
-                        f"bound the inputs that drive {name} instead"
-                    )
-                bounds.append(
-                    PathBound("state_acceleration", name, c, limits.state_acceleration[name])
+            if callable(row):
+                for i in where:
+                    rates = np.array([row(x) @ directions[i] for x in samples[i]])
+                    c[i] = float(np.max(np.abs(rates)))
+                    constant[i] = float(np.ptp(rates)) <= CONSTANT_RATE_RTOL * max(1.0, c[i])
+            else:
+                c[where] = np.abs(directions[where] @ row)
+        if name in limits.state_velocity:
+            kinds.append("state_velocity")
+            names.append(name)
+            values.append(float(limits.state_velocity[name]))
+            columns.append(c)
+        if name in limits.state_acceleration:
+            bad = np.flatnonzero((c > 0.0) & ~constant)
+            if bad.size:
+                i = int(bad[0])
+                raise LimitsError(
+                    f"{limits.source}.state_acceleration.{name}: on segment {i} "
+                    f"({segments[i].stratum}) the rate of {name} is not a constant combination "
+                    f"of the inputs, so its acceleration is not linear in the path acceleration; "
+                    f"bound the inputs that drive {name} instead"
                 )
-        out.append(LineProblem(i, seg, length, direction, tuple(bounds)))
-    return out
+            kinds.append("state_acceleration")
+            names.append(name)
+            values.append(float(limits.state_acceleration[name]))
+            columns.append(c)
+    coefficients = (
+        np.column_stack(columns) if columns else np.zeros((len(segments), 0), dtype=float)
+    )
+    coefficients = np.where(moving[:, None], coefficients, 0.0)
+    return LineProblems(
+        segments, lengths, speeds, directions, kinds, names, np.array(values), coefficients
+    )

@@ -26,6 +26,7 @@ Time stretching by ``k >= 1`` (``t -> k t``) keeps the path and scales ``sigma'`
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,8 @@ SHAPE_REST = "rest"
 """Nothing moves (``u = 0`` or zero duration): the segment passes through in zero time, or dwells."""
 
 
+JUMP_RTOL = 1e-12
+"""A speed change at a breakpoint above this fraction of ``max(peak speed, 1)`` is a jump."""
 FEW_PIECES = 8
 """Profiles with at most this many pieces have their peaks computed on floats (closed-form
 profiles have 1 to 3 pieces, TOPPRA's merged ones a handful)."""
@@ -147,20 +150,21 @@ class PathProfile:
         scale = max(self.peak_speed, 1.0)
         if self.pieces == 1:
             v0, v1 = self._one_piece_speeds()
-            return abs(v0) > 0.0 or abs(v1) > 1e-12 * scale
+            return abs(v0) > 0.0 or abs(v1) > JUMP_RTOL * scale
         if self.pieces <= FEW_PIECES:
             start, end = self._few_piece_speeds()
             return (
                 abs(start[0]) > 0.0
-                or abs(end[-1]) > 1e-12 * scale
-                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True)) > 1e-12 * scale
+                or abs(end[-1]) > JUMP_RTOL * scale
+                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True))
+                > JUMP_RTOL * scale
             )
         start, end = self.speeds_at_breakpoints
         inner = np.abs(start[1:] - end[:-1])
         return bool(
             abs(start[0]) > 0.0
-            or abs(end[-1]) > 1e-12 * scale
-            or (inner.size and np.max(inner) > 1e-12 * scale)
+            or abs(end[-1]) > JUMP_RTOL * scale
+            or (inner.size and np.max(inner) > JUMP_RTOL * scale)
         )
 
     def peak_speed_and_jumps(self) -> tuple[float, bool]:
@@ -172,15 +176,16 @@ class PathProfile:
             v0, v1 = self._one_piece_speeds()
             peak = max(abs(v0), abs(v1))
             scale = max(peak, 1.0)
-            return peak, abs(v0) > 0.0 or abs(v1) > 1e-12 * scale
+            return peak, abs(v0) > 0.0 or abs(v1) > JUMP_RTOL * scale
         if self.pieces <= FEW_PIECES:
             start, end = self._few_piece_speeds()
             peak = max(max(abs(v) for v in start), max(abs(v) for v in end))
             scale = max(peak, 1.0)
             return peak, (
                 abs(start[0]) > 0.0
-                or abs(end[-1]) > 1e-12 * scale
-                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True)) > 1e-12 * scale
+                or abs(end[-1]) > JUMP_RTOL * scale
+                or max(abs(a - b) for a, b in zip(start[1:], end[:-1], strict=True))
+                > JUMP_RTOL * scale
             )
         return self.peak_speed, self.jumps
 
@@ -318,3 +323,173 @@ def time_optimal_profile(length: float, vmax: float, amax: float) -> PathProfile
         np.array([0.0, vmax, vmax]),
         np.array([amax, 0.0, -amax]),
     )
+
+
+def minimum_times(lengths: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> np.ndarray:
+    """:func:`minimum_time` of many segments at once (the same operations, elementwise)."""
+    lengths = np.asarray(lengths, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b = lengths / vmax
+        a = lengths / amax
+        root = np.sqrt(a)
+        cruise = np.where(b > 0, a / np.where(b > 0, b, 1.0), 0.0)
+        out = np.where(b * b < a, root + root, b + cruise)
+    return np.where(lengths > 0, out, 0.0)
+
+
+SHAPES = (SHAPE_REST, SHAPE_CRUISE, SHAPE_TRIANGLE, SHAPE_TRAPEZOID)
+"""The shapes in the order of the codes :func:`profile_shapes` returns."""
+
+
+def profile_shapes(lengths: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> np.ndarray:
+    """:func:`profile_shape` of many segments as codes into :data:`SHAPES`."""
+    lengths = np.asarray(lengths, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        triangle = np.isinf(vmax) | (lengths <= vmax**2 / amax)
+    codes = np.where(triangle, 2, 3)
+    codes = np.where(np.isinf(amax), 1, codes)
+    return np.where(lengths > 0, codes, 0)
+
+
+class ProfileTable(Sequence[PathProfile]):
+    """The :class:`PathProfile` of every segment of a plan, held as padded arrays.
+
+    Profile ``i`` has ``pieces[i]`` pieces: ``times[i, :pieces[i] + 1]`` and
+    ``sigma0[i, :pieces[i]]``, ``speed0``, ``accel`` likewise (the padding is 0). The
+    quantities retiming needs of every profile (durations, peaks, whether the speed jumps, time
+    stretching) are computed on the arrays at once, with the operations :class:`PathProfile` uses
+    for one profile; indexing gives profile ``i`` as a :class:`PathProfile`.
+    """
+
+    def __init__(
+        self,
+        times: np.ndarray,
+        sigma0: np.ndarray,
+        speed0: np.ndarray,
+        accel: np.ndarray,
+        pieces: np.ndarray,
+        objects: Sequence[PathProfile] | None = None,
+    ) -> None:
+        self.times, self.sigma0, self.speed0, self.accel = times, sigma0, speed0, accel
+        self.pieces = np.asarray(pieces, dtype=int)
+        self._objects: list[PathProfile | None] = (
+            list(objects) if objects is not None else [None] * len(self.pieces)
+        )
+
+    @classmethod
+    def from_profiles(cls, profiles: Sequence[PathProfile]) -> ProfileTable:
+        """The table of given profiles (indexing returns the same objects)."""
+        s = len(profiles)
+        width = max((f.pieces for f in profiles), default=0)
+        times = np.zeros((s, width + 1))
+        sigma0, speed0, accel = np.zeros((s, width)), np.zeros((s, width)), np.zeros((s, width))
+        pieces = np.zeros(s, dtype=int)
+        for i, f in enumerate(profiles):
+            k = f.pieces
+            pieces[i] = k
+            times[i, : k + 1] = f.times
+            sigma0[i, :k], speed0[i, :k], accel[i, :k] = f.sigma0, f.speed0, f.accel
+        return cls(times, sigma0, speed0, accel, pieces, profiles)
+
+    @classmethod
+    def closed_form(cls, lengths: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> ProfileTable:
+        """:func:`time_optimal_profile` of every segment (rest where ``length <= 0``).
+
+        Raises
+        ------
+        ValueError
+            A moving segment with both bounds infinite (the callers name the segment first).
+        """
+        lengths = np.asarray(lengths, dtype=float)
+        vmax, amax = np.asarray(vmax, dtype=float), np.asarray(amax, dtype=float)
+        s = lengths.size
+        if np.any((lengths > 0) & np.isinf(vmax) & np.isinf(amax)):
+            raise ValueError("a moving segment needs a finite velocity or acceleration bound")
+        shape = profile_shapes(lengths, vmax, amax)
+        times, sigma0 = np.zeros((s, 4)), np.zeros((s, 3))
+        speed0, accel = np.zeros((s, 3)), np.zeros((s, 3))
+        pieces = np.array([0, 1, 2, 3])[shape]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = shape == 1  # cruise at V, velocity jumps at both ends
+            times[c, 1] = lengths[c] / vmax[c]
+            speed0[c, 0] = vmax[c]
+            t = shape == 2  # triangle: accelerate at A to sqrt(L A), decelerate at A
+            t1 = np.sqrt(lengths[t] / amax[t])
+            times[t, 1], times[t, 2] = t1, 2.0 * t1
+            sigma0[t, 1] = 0.5 * lengths[t]
+            speed0[t, 1] = amax[t] * t1
+            accel[t, 0], accel[t, 1] = amax[t], -amax[t]
+            z = shape == 3  # trapezoid: accelerate, cruise at V, decelerate
+            ta = vmax[z] / amax[z]
+            da = 0.5 * vmax[z] * ta
+            tc = (lengths[z] - 2.0 * da) / vmax[z]
+            times[z, 1], times[z, 2], times[z, 3] = ta, ta + tc, 2.0 * ta + tc
+            sigma0[z, 1], sigma0[z, 2] = da, lengths[z] - da
+            speed0[z, 1], speed0[z, 2] = vmax[z], vmax[z]
+            accel[z, 0], accel[z, 2] = amax[z], -amax[z]
+        return cls(times, sigma0, speed0, accel, pieces)
+
+    def __len__(self) -> int:
+        return int(self.pieces.size)
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = range(len(self))[index]
+        profile = self._objects[i]
+        if profile is None:
+            k = int(self.pieces[i])
+            profile = PathProfile(
+                self.times[i, : k + 1].copy(),
+                self.sigma0[i, :k].copy(),
+                self.speed0[i, :k].copy(),
+                self.accel[i, :k].copy(),
+            )
+            self._objects[i] = profile
+        return profile
+
+    @property
+    def durations(self) -> np.ndarray:
+        """``times[i, pieces[i]]`` of every profile, ``(S,)``."""
+        return self.times[np.arange(len(self)), self.pieces]
+
+    def stretched(self, factors: np.ndarray) -> ProfileTable:
+        """Profile ``i`` run ``factors[i]`` times slower (:meth:`PathProfile.stretched`); a factor
+        of 1 keeps the profile."""
+        k = np.asarray(factors, dtype=float)
+        if np.all(k == 1.0):
+            return self
+        same = k == 1.0
+        objects = [f if keep else None for f, keep in zip(self._objects, same, strict=True)]
+        return ProfileTable(
+            self.times * k[:, None],
+            self.sigma0.copy(),
+            self.speed0 / k[:, None],
+            self.accel / (k**2)[:, None],
+            self.pieces,
+            objects,
+        )
+
+    def peaks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(peak_speed, peak_accel, jumps)`` of every profile (:meth:`PathProfile.peak_speed_and_jumps`
+        and :attr:`PathProfile.peak_accel`, the same arithmetic)."""
+        s = len(self)
+        width = self.accel.shape[1]
+        if width == 0:
+            z = np.zeros(s)
+            return z, z.copy(), np.zeros(s, dtype=bool)
+        valid = np.arange(width)[None, :] < self.pieces[:, None]
+        start = self.speed0
+        end = self.speed0 + self.accel * np.diff(self.times, axis=1)
+        peak = np.max(np.where(valid, np.maximum(np.abs(start), np.abs(end)), 0.0), axis=1)
+        peak_accel = np.max(np.where(valid, np.abs(self.accel), 0.0), axis=1)
+        scale = JUMP_RTOL * np.maximum(peak, 1.0)
+        last = np.maximum(self.pieces - 1, 0)
+        rows = np.arange(s)
+        inner = np.where(valid[:, 1:], np.abs(start[:, 1:] - end[:, :-1]), 0.0)
+        jumps = (
+            (np.abs(start[:, 0]) > 0.0)
+            | (np.abs(end[rows, last]) > scale)
+            | (np.max(inner, axis=1, initial=0.0) > scale)
+        )
+        return peak, peak_accel, jumps & (self.pieces > 0)

@@ -48,22 +48,24 @@ from typing import Literal
 
 import numpy as np
 
+from stratopt.io import finite_or_none
 from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation
-from stratopt.stopping import check_stop
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import ClosedFormBackend, RetimingBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
-from stratopt.timing.geometry import LineProblem, line_problems
+from stratopt.timing.geometry import LineProblem, LineProblems, line_problems
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import (
     SHAPE_CRUISE,
     SHAPE_REST,
     SHAPE_TRAPEZOID,
     SHAPE_TRIANGLE,
+    SHAPES,
     PathProfile,
-    minimum_time,
-    profile_shape,
+    ProfileTable,
+    minimum_times,
+    profile_shapes,
 )
 from stratopt.timing.trajectory import TimedTrajectory, sample_trajectory
 
@@ -75,7 +77,6 @@ DURATION_RTOL = 1e-12
 """A desired duration this close (relatively) below the minimum counts as the minimum."""
 LIMIT_RTOL = 1e-9
 """Relative excess over a limit that counts as a violation in the reported status."""
-BACKEND_NONE = "none (rest)"
 BACKEND_PRESCRIBED = "plan (prescribed)"
 
 
@@ -117,6 +118,79 @@ class SegmentTiming:
     backend: str
 
 
+class TimingRows(Sequence[SegmentTiming]):
+    """The timing table of a plan as columns; indexing gives a segment's :class:`SegmentTiming`.
+
+    ``minimum_durations`` holds NaN where :attr:`SegmentTiming.minimum_duration` is None.
+    """
+
+    def __init__(
+        self,
+        problems: LineProblems,
+        durations: np.ndarray,
+        minimum_durations: np.ndarray,
+        shapes: Sequence[str],
+        active_limits: Sequence[tuple[str, ...]],
+        stretch: np.ndarray,
+        backends: Sequence[str],
+    ) -> None:
+        self.problems = problems
+        self.durations = durations
+        self.minimum_durations = minimum_durations
+        self.shapes = list(shapes)
+        self.active_limits = list(active_limits)
+        self.stretch = stretch
+        self.backends = list(backends)
+
+    def __len__(self) -> int:
+        return len(self.problems)
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = range(len(self))[index]
+        seg = self.problems.segments[i]
+        minimum = float(self.minimum_durations[i])
+        return SegmentTiming(
+            i,
+            seg.stratum,
+            seg.label,
+            float(self.problems.lengths[i]),
+            seg.duration,
+            float(self.durations[i]),
+            None if math.isnan(minimum) else minimum,
+            self.shapes[i],
+            self.active_limits[i],
+            float(self.stretch[i]),
+            self.backends[i],
+        )
+
+    def entries(self) -> list[dict]:
+        """Per segment ``index, duration, minimum_duration, shape, active_limits, backend``
+        (the ``segments`` of :meth:`RetimingResult.summary`)."""
+        minima = [None if math.isnan(v) else v for v in self.minimum_durations.tolist()]
+        return [
+            {
+                "index": i,
+                "duration": d,
+                "minimum_duration": t,
+                "shape": shape,
+                "active_limits": list(active),
+                "backend": backend,
+            }
+            for i, (d, t, shape, active, backend) in enumerate(
+                zip(
+                    self.durations.tolist(),
+                    minima,
+                    self.shapes,
+                    self.active_limits,
+                    self.backends,
+                    strict=True,
+                )
+            )
+        ]
+
+
 @dataclass
 class RetimingResult:
     """Result of :func:`retime` (``status`` and ``message`` in the manner of ``solve_ivp``).
@@ -126,11 +200,14 @@ class RetimingResult:
     status : {"success", "violates_limits"}
     message : str
     mode : str
-    problems : list of LineProblem
-        Per segment: arc length, direction and the limits acting on it.
-    profiles : list of PathProfile
-        Per segment: the time law ``sigma(t)`` on ``[0, duration]``.
-    rows : list of SegmentTiming
+    problems : LineProblems
+        Per segment (a sequence of :class:`LineProblem`): arc length, direction and the limits
+        acting on it.
+    profiles : ProfileTable
+        Per segment (a sequence of :class:`PathProfile`): the time law ``sigma(t)`` on
+        ``[0, duration]``.
+    rows : TimingRows
+        Per segment (a sequence of :class:`SegmentTiming`): the timing table.
     utilisation : dict
         ``max_t |q| / bound`` per declared limit (``"velocity u1"``), from the profiles.
     violations : dict
@@ -142,9 +219,9 @@ class RetimingResult:
     status: str
     message: str
     mode: str
-    problems: list[LineProblem]
-    profiles: list[PathProfile]
-    rows: list[SegmentTiming]
+    problems: LineProblems
+    profiles: ProfileTable
+    rows: TimingRows
     utilisation: dict[str, float]
     violations: dict[str, float]
     minimum_duration: float | None
@@ -159,7 +236,7 @@ class RetimingResult:
 
     @property
     def segments(self) -> list[Segment]:
-        return [p.segment for p in self.problems]
+        return list(self.problems.segments)
 
     @property
     def segments_profiles(self) -> list[tuple[Segment, np.ndarray, PathProfile]]:
@@ -170,7 +247,7 @@ class RetimingResult:
 
     @property
     def durations(self) -> np.ndarray:
-        return np.array([f.duration for f in self.profiles])
+        return self.profiles.durations
 
     @property
     def total_duration(self) -> float:
@@ -178,7 +255,7 @@ class RetimingResult:
 
     @property
     def planned_duration(self) -> float:
-        return float(sum(p.segment.duration for p in self.problems))
+        return float(sum(s.duration for s in self.problems.segments))
 
     @property
     def boundary_times(self) -> np.ndarray:
@@ -187,12 +264,12 @@ class RetimingResult:
 
     @property
     def backend_used(self) -> list[str]:
-        return [r.backend for r in self.rows]
+        return list(self.rows.backends)
 
     @property
     def fallbacks(self) -> list[int]:
         """Indices of the segments whose TOPPRA solve fell back to another back end."""
-        return [r.index for r in self.rows if "fallback" in r.backend]
+        return [i for i, name in enumerate(self.rows.backends) if "fallback" in name]
 
     def sample(
         self,
@@ -302,7 +379,8 @@ class RetimingResult:
         return "\n".join(lines)
 
     def summary(self) -> dict:
-        """JSON-ready summary (for plan.json ``info`` or a timing.json)."""
+        """JSON-ready summary (for plan.json ``info`` or a timing.json): every number finite,
+        an unbounded utilisation or violation (``inf``) given as None."""
         return {
             "mode": self.mode,
             "status": self.status,
@@ -311,21 +389,11 @@ class RetimingResult:
             "total_duration": self.total_duration,
             "minimum_duration": self.minimum_duration,
             "planned_duration": self.planned_duration,
-            "limits": self.limits.to_dict(),
-            "utilisation": self.utilisation,
-            "violations": {k: (None if math.isinf(v) else v) for k, v in self.violations.items()},
+            "limits": finite_or_none(self.limits.to_dict()),
+            "utilisation": finite_or_none(self.utilisation),
+            "violations": finite_or_none(self.violations),
             "fallbacks": self.fallbacks,
-            "segments": [
-                {
-                    "index": r.index,
-                    "duration": r.duration,
-                    "minimum_duration": r.minimum_duration,
-                    "shape": r.shape,
-                    "active_limits": list(r.active_limits),
-                    "backend": r.backend,
-                }
-                for r in self.rows
-            ],
+            "segments": self.rows.entries(),
         }
 
 
@@ -338,42 +406,56 @@ def _unbounded(problem: LineProblem, system: StratifiedSystem) -> UnboundedSegme
     )
 
 
-def _active(problem: LineProblem, shape: str) -> tuple[str, ...]:
-    vb, ab = problem.velocity_bound, problem.acceleration_bound
-    if shape == SHAPE_TRIANGLE and ab is not None:
-        return (ab.label,)
-    if shape == SHAPE_TRAPEZOID and ab is not None and vb is not None:
-        return (ab.label, vb.label)
-    if shape == SHAPE_CRUISE and vb is not None:
-        return (vb.label,)
-    return ()
+def _active(problems: LineProblems, shapes: np.ndarray, factors: np.ndarray) -> list[tuple]:
+    """Per segment, the limits its time-optimal profile reaches: the acceleration limit on a
+    triangle, both on a trapezoid, the velocity limit on a cruise; none when stretched."""
+    labels = problems.labels
+    out: list[tuple[str, ...]] = []
+    for shape, v, a, k in zip(
+        shapes.tolist(),
+        problems.velocity_column.tolist(),
+        problems.acceleration_column.tolist(),
+        factors.tolist(),
+        strict=True,
+    ):
+        if k != 1.0:
+            out.append(())
+        elif SHAPES[shape] == SHAPE_TRIANGLE and a >= 0:
+            out.append((labels[a],))
+        elif SHAPES[shape] == SHAPE_TRAPEZOID and a >= 0 and v >= 0:
+            out.append((labels[a], labels[v]))
+        elif SHAPES[shape] == SHAPE_CRUISE and v >= 0:
+            out.append((labels[v],))
+        else:
+            out.append(())
+    return out
 
 
 def _utilisation(
-    problems: Sequence[LineProblem], profiles: Sequence[PathProfile], limits: Limits
+    problems: LineProblems, profiles: ProfileTable, limits: Limits
 ) -> dict[str, float]:
-    """``max |q| / bound`` per declared limit from the profiles' peak speed and acceleration."""
+    """``max |q| / bound`` per declared limit from the profiles' peak speed and acceleration.
+
+    On segment i, limit k with coefficient ``c_ik > 0`` reaches ``c_ik max|sigma'| / bound_k``
+    (velocity kinds) or ``c_ik max|sigma''| / bound_k`` (acceleration kinds; ``inf`` when the
+    speed jumps, a Dirac in the acceleration).
+    """
     out: dict[str, float] = {}
     for kind in ("velocity", "acceleration", "state_velocity", "state_acceleration"):
         for name in getattr(limits, kind):
             out[f"{kind} {name}"] = 0.0
-    for p, f in zip(problems, profiles, strict=True):
-        if not p.bounds:
-            continue
-        # each profile's peaks once (not once per bound: thousands of segments, several bounds)
-        if any(not b.is_velocity for b in p.bounds):
-            peak_speed, jumps = f.peak_speed_and_jumps()
-        else:
-            peak_speed, jumps = f.peak_speed, False
-        peak_accel = f.peak_accel if not jumps else math.inf
-        for b in p.bounds:
-            if b.is_velocity:
-                value = b.coefficient * peak_speed / b.bound
-            elif jumps:
-                value = math.inf
-            else:
-                value = b.coefficient * peak_accel / b.bound
-            out[b.label] = max(out[b.label], value)
+    if not problems.labels or len(problems) == 0:
+        return out
+    peak_speed, peak_accel, jumps = profiles.peaks()
+    c = problems.coefficients
+    velocity = problems.velocity_columns
+    peak = np.where(velocity[None, :], peak_speed[:, None], peak_accel[:, None])
+    with np.errstate(invalid="ignore"):
+        values = c * peak / problems.limit_values[None, :]
+    values = np.where(~velocity[None, :] & jumps[:, None], np.inf, values)
+    values = np.where(c > 0.0, values, 0.0)
+    for label, top in zip(problems.labels, np.max(values, axis=0).tolist(), strict=True):
+        out[label] = max(out[label], top)
     return out
 
 
@@ -475,67 +557,56 @@ def retime(
     backend = backend or ClosedFormBackend()
     problems = line_problems(segments, system, limits, x0, simulation)
     n = len(problems)
-    t_star: list[float | None] = [
-        None
-        if p.moving and not p.bounds
-        else minimum_time(p.length, p.vmax, p.amax)
-        if p.moving
-        else 0.0
-        for p in problems
-    ]
-    minimum_total = None if any(t is None for t in t_star) else float(sum(t_star))
+    moving = problems.moving
+    unbounded = moving & ~problems.bounded
+    t_star = minimum_times(problems.lengths, problems.vmax, problems.amax)
+    t_star = np.where(unbounded, np.nan, t_star)
+    minimum_total = None if unbounded.any() else float(sum(t_star.tolist()))
 
     if mode == "prescribed":
-        profiles = [
-            PathProfile(
-                np.array([0.0, p.segment.duration]),
-                np.zeros(1),
-                np.array([p.planned_speed]),
-                np.zeros(1),
-            )
-            if p.moving
-            else PathProfile.rest(p.segment.duration)
-            for p in problems
-        ]
-        util = _utilisation(problems, profiles, limits)
-        rows = []
-        for p, f, ts in zip(problems, profiles, t_star, strict=True):
-            reached = tuple(
-                b.label
-                for b in p.bounds
-                if not b.is_velocity
-                or b.coefficient * p.planned_speed >= b.bound * (1 - LIMIT_RTOL)
-            )
-            rows.append(
-                SegmentTiming(
-                    p.index,
-                    p.segment.stratum,
-                    p.segment.label,
-                    p.length,
-                    p.segment.duration,
-                    f.duration,
-                    ts,
-                    SHAPE_CRUISE if p.moving else SHAPE_REST,
-                    reached,
-                    (f.duration / ts) if ts else 1.0,
-                    BACKEND_PRESCRIBED,
+        profiles = ProfileTable.from_profiles(
+            [
+                PathProfile(
+                    np.array([0.0, seg.duration]),
+                    np.zeros(1),
+                    np.array([speed]),
+                    np.zeros(1),
                 )
-            )
+                if m
+                else PathProfile.rest(seg.duration)
+                for seg, speed, m in zip(
+                    problems.segments, problems.speeds.tolist(), moving.tolist(), strict=True
+                )
+            ]
+        )
+        util = _utilisation(problems, profiles, limits)
+        reached = (~problems.velocity_columns[None, :]) | (
+            problems.coefficients * problems.speeds[:, None]
+            >= problems.limit_values[None, :] * (1 - LIMIT_RTOL)
+        )
+        reached &= problems.coefficients > 0.0
+        labels = problems.labels
+        durations = profiles.durations
+        with np.errstate(divide="ignore", invalid="ignore"):
+            stretch = np.where(t_star > 0, durations / t_star, 1.0)
+        rows = TimingRows(
+            problems,
+            durations,
+            t_star,
+            [SHAPE_CRUISE if m else SHAPE_REST for m in moving.tolist()],
+            [tuple(labels[k] for k in np.flatnonzero(row)) for row in reached],
+            stretch,
+            [BACKEND_PRESCRIBED] * n,
+        )
         return _finish(
             mode, problems, profiles, rows, util, minimum_total, limits, "plan", system, x0
         )
 
-    results = []
-    for p in problems:
-        check_stop()
-        if not p.moving:
-            results.append(None)
-            continue
-        if not p.bounds:
-            raise _unbounded(p, system)
-        results.append(backend.time_optimal(p))
-    base = [r.profile if r is not None else PathProfile.rest() for r in results]
-    minimum_total = float(sum(f.duration for f in base))
+    if unbounded.any():
+        raise _unbounded(problems[int(np.flatnonzero(unbounded)[0])], system)
+    base, names = backend.time_optimal_all(problems)
+    base_durations = base.durations
+    minimum_total = float(sum(base_durations.tolist()))
     factors = np.ones(n)
     if mode == "duration":
         if duration is not None:
@@ -545,7 +616,7 @@ def retime(
         for start, end, wanted, k in groups:
             if k >= 0:
                 _check_duration(wanted, f"waypoint_durations[{k}]")
-            t_min = float(sum(f.duration for f in base[start:end]))
+            t_min = float(sum(base_durations[start:end].tolist()))
             where = "the plan" if k < 0 else f"waypoint {k} (segments {start}..{end - 1})"
             if wanted < t_min * (1.0 - DURATION_RTOL):
                 raise InfeasibleDurationError(
@@ -563,26 +634,18 @@ def retime(
                     )
                 continue
             factors[start:end] = max(1.0, wanted / t_min)
-    profiles = [f.stretched(k) if k != 1.0 else f for f, k in zip(base, factors, strict=True)]
+    profiles = base.stretched(factors)
     util = _utilisation(problems, profiles, limits)
-    rows = []
-    for p, r, f, k, ts in zip(problems, results, profiles, factors, t_star, strict=True):
-        shape = profile_shape(p.length, p.vmax, p.amax) if p.moving else SHAPE_REST
-        rows.append(
-            SegmentTiming(
-                p.index,
-                p.segment.stratum,
-                p.segment.label,
-                p.length,
-                p.segment.duration,
-                f.duration,
-                ts,
-                shape,
-                _active(p, shape) if k == 1.0 else (),
-                float(k),
-                r.backend if r is not None else BACKEND_NONE,
-            )
-        )
+    shapes = profile_shapes(problems.lengths, problems.vmax, problems.amax)
+    rows = TimingRows(
+        problems,
+        profiles.durations,
+        t_star,
+        [SHAPES[c] for c in shapes.tolist()],
+        _active(problems, shapes, factors),
+        factors,
+        names,
+    )
     return _finish(
         mode, problems, profiles, rows, util, minimum_total, limits, backend.describe(), system, x0
     )
@@ -590,9 +653,9 @@ def retime(
 
 def _finish(
     mode: str,
-    problems: list[LineProblem],
-    profiles: list[PathProfile],
-    rows: list[SegmentTiming],
+    problems: LineProblems,
+    profiles: ProfileTable,
+    rows: TimingRows,
     util: dict[str, float],
     minimum_total: float | None,
     limits: Limits,
@@ -602,9 +665,9 @@ def _finish(
 ) -> RetimingResult:
     violations = {k: max(0.0, v - 1.0) for k, v in util.items()}
     bad = {k: v for k, v in violations.items() if v > LIMIT_RTOL}
-    total = float(sum(f.duration for f in profiles))
-    planned = float(sum(p.segment.duration for p in problems))
-    moving = sum(1 for p in problems if p.moving)
+    total = float(sum(profiles.durations.tolist()))
+    planned = float(sum(s.duration for s in problems.segments))
+    moving = int(np.count_nonzero(problems.moving))
     head = (
         f"{mode} timing of {len(problems)} segments ({moving} moving, "
         f"{len(problems) - moving} rest or zero-length): {total:.6g} s (plan {planned:.6g} s"
@@ -612,7 +675,7 @@ def _finish(
     if minimum_total is not None:
         head += f", time-optimal {minimum_total:.6g} s"
     head += ")"
-    fallbacks = [r.index for r in rows if "fallback" in r.backend]
+    fallbacks = [i for i, name in enumerate(rows.backends) if "fallback" in name]
     if fallbacks:
         shown = ", ".join(map(str, fallbacks[:10])) + (" ..." if len(fallbacks) > 10 else "")
         head += f"; {len(fallbacks)} segment(s) fell back to the closed form: {shown}"
