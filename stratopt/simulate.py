@@ -431,8 +431,7 @@ class HybridSimulation:
         key = (count, tuple(durations))
         kept = self.__dict__.get("_uniform_states")
         if kept is None or kept[0] != key:
-            unit = np.arange(count, dtype=float)
-            taus = [uniform_times(T, unit) if T > 0 else np.zeros(1) for T in durations]
+            taus = uniform_times_many(durations, count)
             kept = (key, (taus, self.states_at_many(taus)))
             self.__dict__["_uniform_states"] = kept
         return kept[1]
@@ -889,6 +888,28 @@ class HybridSimulator:
             for c in sorted(new)
             if abs(values[c]) > tol
         ]
+
+
+def uniform_times_many(durations: Sequence[float], count: int) -> list[np.ndarray]:
+    """:func:`uniform_times` of every duration with ``unit = arange(count)`` (``[0.0]`` for a
+    duration that is not positive), the products of all segments in one array operation: the
+    same values bit for bit."""
+    T = np.asarray(durations, dtype=float).reshape(-1)
+    unit = np.arange(count, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = T / (count - 1)
+    grid = unit[None, :] * step[:, None]
+    grid += 0.0
+    grid[:, -1] = T
+    out: list[np.ndarray] = []
+    for k, (duration, h) in enumerate(zip(T.tolist(), step.tolist(), strict=True)):
+        if not duration > 0:
+            out.append(np.zeros(1))
+        elif h == 0.0:
+            out.append(np.linspace(0.0, duration, count))
+        else:
+            out.append(grid[k])
+    return out
 
 
 def uniform_times(duration: float, unit: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from stratopt.simulate import (
     dop853_samples,
     sample_plan,
     uniform_times,
+    uniform_times_many,
 )
 from stratopt.timing import TimingError, retime
 from stratopt.timing.trajectory import _local_times
@@ -140,6 +141,18 @@ def testuniform_times_are_linspace_bit_for_bit():
     durations = [*rng.uniform(0.0, 5.0, 2000), *(10.0 ** rng.uniform(-300, 300, 2000)), 5e-324]
     for d in durations:
         np.testing.assert_array_equal(uniform_times(float(d), unit), np.linspace(0.0, d, 8))
+
+
+@pytest.mark.parametrize("count", [2, 8, 50])
+def test_uniform_times_of_a_whole_plan_equal_each_segments(count):
+    """``uniform_times_many`` (one array product for every segment) against ``linspace``."""
+    rng = np.random.default_rng([5, count])
+    durations = [*rng.uniform(0.0, 5.0, 500), *(10.0 ** rng.uniform(-300, 300, 500)), 5e-324]
+    durations += [0.0, -1.0]
+    many = uniform_times_many(durations, count)
+    for d, got in zip(durations, many, strict=True):
+        expected = np.linspace(0.0, d, count) if d > 0 else np.zeros(1)
+        np.testing.assert_array_equal(got, expected)
 
 
 def _reference_checks(system, x0, segs, sim, tol):
