@@ -973,38 +973,47 @@ class ShootingNLP:
         )
 
     def select_pieces(self, states: np.ndarray) -> np.ndarray:
-        """One-hot ``sigma``: per path row, the piece that is largest at the node ``states``.
+        """One-hot ``sigma``: per path row, the piece that is largest at the node ``states``
+        (the first of equal ones), rows in order, each row's pieces in order.
 
         ``states`` are the node states (KN+1 x n) of the warm start.
         """
-        out = []
-        for values in self._row_pieces(states):
-            hot = np.zeros(values.size)
-            hot[int(np.argmax(values))] = 1.0
-            out.append(hot)
-        return np.concatenate(out) if out else np.zeros(0)
+        rows = self.structure.path_rows
+        if not rows:
+            return np.zeros(0)
+        sizes = np.array([self.piece_functions[row.constraint].size1_out(0) for row in rows])
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        out = np.zeros(int(sizes.sum()))
+        for members, values in self._constraint_pieces(states):
+            out[offsets[members] + np.argmax(values, axis=0)] = 1.0
+        return out
 
     def path_values(self, states: np.ndarray) -> np.ndarray:
         """``max_k q_k(X_node)`` per path row at the node ``states`` (the constraint's value)."""
-        return np.array([float(np.max(values)) for values in self._row_pieces(states)])
+        out = np.zeros(len(self.structure.path_rows))
+        for members, values in self._constraint_pieces(states):
+            out[members] = np.max(values, axis=0)
+        return out
 
-    def _row_pieces(self, states: np.ndarray) -> list[np.ndarray]:
-        """Per path row, the values of its constraint's pieces at its node's state: each
-        constraint's piece function evaluated once on the states of all its rows (``map``)."""
+    def _constraint_pieces(self, states: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per path constraint ``c``: its rows (indices into the path rows) and the values of its
+        pieces at their nodes' states, ``(pieces, rows)``; each constraint's piece function
+        evaluated once on the states of all its rows (``map``)."""
         rows = self.structure.path_rows
-        out: list[np.ndarray] = [np.zeros(0)] * len(rows)
-        by_constraint: dict[int, list[int]] = {}
-        for r, row in enumerate(rows):
-            by_constraint.setdefault(row.constraint, []).append(r)
+        if not rows:
+            return []
+        constraint = np.array([row.constraint for row in rows], dtype=int)
+        node = np.array([row.node for row in rows], dtype=int)
         maps = self.__dict__.setdefault("_piece_maps", {})
-        for c, members in by_constraint.items():
-            nodes = [rows[r].node for r in members]
-            if (c, len(members)) not in maps:
-                maps[(c, len(members))] = self.piece_functions[c].map(len(members))
-            f = maps[(c, len(members))]
-            values = np.asarray(f(np.asarray(states)[nodes].T), dtype=float)
-            for j, r in enumerate(members):
-                out[r] = values[:, j].ravel()
+        states = np.asarray(states)
+        out = []
+        for c in dict.fromkeys(constraint.tolist()):
+            members = np.flatnonzero(constraint == c)
+            if (c, members.size) not in maps:
+                maps[(c, members.size)] = self.piece_functions[c].map(int(members.size))
+            f = maps[(c, members.size)]
+            values = np.asarray(f(states[node[members]].T), dtype=float)
+            out.append((members, values.reshape(-1, members.size)))
         return out
 
     def dependent_goal_rows(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
