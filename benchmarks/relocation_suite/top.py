@@ -62,13 +62,17 @@ by the generator), so the expected outcome is the early refusal (``no force clos
 keeping finger_gap``).
 
 **A finger passing a holding finger** (issue 28, item 4): the :data:`PASSING_SHARE` cases after the
-thin ones come from ``default_rng([seed, 5])``: the object, friction and belief as for two fingers
-(4 to 6 vertices); fingers 1 and 2 on two non-adjacent faces ``a, b`` at their midpoints (force
+thin ones come from ``default_rng([seed, 5])``: the object drawn as for two fingers with
+:data:`PASSING_VERTICES` vertices, size in :data:`PASSING_SIZE_RANGE` and aspect in
+:data:`PASSING_ASPECT_RANGE` (its faces must take two fingers side by side), its origin at
+:data:`PASSING_CENTRE`, friction and belief as for two fingers; fingers 1 and 2 on two non-adjacent faces ``a, b`` at their midpoints (force
 closure with margin at least :data:`CLOSURE_MARGIN`), finger 3 at the midpoint of a third face
 ``c``, its goal a free face ``g`` two corners away ``c -> m -> g`` whose middle face ``m`` is ``a``
-or ``b`` and no farther the other way round (the planner's sequence of relocations goes through
-``m``, or through the other held face at the same count), ``m`` long enough to land on beside its
-finger (half length at least ``target_margin + finger_gap +`` :data:`GAP_SLACK`). From its landing
+or ``b``, the other way round from ``c`` to ``g`` taking more corners or as many through the
+other held face (so the planner's sequence of relocations passes a holding finger either way);
+each held face it may land on long enough to take finger 3 beside its finger (half length at
+least ``target_margin + finger_gap + collision_margin +`` :data:`PASS_SLACK`), finger 3's start
+and its landing on ``g`` that far from both holders. From its landing
 point on ``m`` finger 3 must pass the finger standing at m's midpoint to reach ``g``: the direct
 route, going around the corner at the standoff and lifting over the object all come within the
 gap of it (a gap is planar), the route that passes it at ``finger_gap + collision_margin`` from
@@ -453,7 +457,9 @@ def _passing_case(rng: np.random.Generator, index: int) -> Case | None:
             back = path(c, g, poly.previous_face if step == poly.next_face else poly.next_face)
             if len(back) < 3 or (len(back) == 3 and (back[1] not in held)):
                 continue  # the other way round is shorter, or as short without passing
-            if any(poly.half_length(f) < room for f in ([m] + back[1:-1])[:2] if f in held):
+            if any(
+                poly.half_length(f) < room for f in [m, *back[1:-1]] if len(back) == 3 or f == m
+            ):
                 continue
             land = _landing(poly, m, g)
             if min(np.linalg.norm(land - q) for q in held.values()) < keep:
