@@ -394,15 +394,22 @@ def _evaluate(
     ``s = (tau - t_old) / h``, ``y_old + s (F_0 + (1 - s) (F_1 + s (F_2 + ...)))``, evaluated
     innermost first (the operations of SciPy's ``Dop853DenseOutput``, in its order)."""
     x = ((tau - t_old[owner]) / h[owner])[:, None]
-    rows = F[owner]
-    y = np.zeros((tau.size, y_old.shape[1]))
-    for i in range(rows.shape[1] - 1, -1, -1):
-        y += rows[:, i]
-        if (rows.shape[1] - 1 - i) % 2 == 0:
+    one_minus_x = 1 - x
+    k = F.shape[1]
+    # coefficient by coefficient into one buffer (gathering F[owner] whole, a (samples, k, n)
+    # temporary, took twice as long); the first term is F_{k-1} itself (0 + F_{k-1} exactly)
+    y = np.take(F[:, k - 1], owner, axis=0)
+    y *= x
+    term = np.empty_like(y)
+    for i in range(k - 2, -1, -1):
+        np.take(F[:, i], owner, axis=0, out=term)
+        y += term
+        if (k - 1 - i) % 2 == 0:
             y *= x
         else:
-            y *= 1 - x
-    y += y_old[owner]
+            y *= one_minus_x
+    np.take(y_old, owner, axis=0, out=term)
+    y += term
     return y
 
 
