@@ -182,11 +182,20 @@ class StratifiedSystem:
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return tuple(str(s) for s in self.states)
+        return self._names("_state_names", self.states)
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        return tuple(str(u) for u in self.inputs)
+        return self._names("_input_names", self.inputs)
+
+    def _names(self, slot: str, symbols: tuple) -> tuple[str, ...]:
+        """``str`` of each symbol, printed once per tuple of symbols (SymPy's printer costs
+        microseconds a name, and planning asks for the names on every segment)."""
+        kept = self.__dict__.get(slot)
+        if kept is None or kept[0] is not symbols:
+            kept = (symbols, tuple(str(s) for s in symbols))
+            self.__dict__[slot] = kept
+        return kept[1]
 
     @property
     def n(self) -> int:
