@@ -159,6 +159,8 @@ class RelocationOptions:
     max_slope : float
         Steepest surface ``|dZ/dX|`` a finger may stand on (model A): the friction coefficient
         assumed, since a vertical contact force stays in the friction cone iff ``|slope| <= mu``.
+    leg_clearance : float
+        Distance kept between a leg (body point to tip, model A) and the believed material.
     grip_depth : float
         Height of a lowered tip below the object's top (``h_i = -grip_depth``).
     standoff : float

@@ -86,6 +86,13 @@ SNAP_LEVEL_TOLERANCE = 1e-12
 """Level of a snapped tip (the contact levels' tolerance is 1e-9)."""
 SNAP_NEWTON_STEPS = 8
 """Newton steps of the snap of a start tip."""
+LEG_SAMPLES = 64
+"""Points of a leg tested against an obstacle that is not bounded by straight lines (a straight
+obstacle's leg clearance is exact, :meth:`ManipulationModel.leg_clearances`)."""
+LEG_CHECK_TOLERANCE = 1e-9
+"""A leg clearance below minus this is a leg through the material (a violation of the check)."""
+LEG_PREFIX = "leg"
+"""Start of the check's message for a leg through the material."""
 
 
 def terrain_from_profile(
@@ -514,6 +521,115 @@ class ManipulationModel(RelocationModel):
     def level_gradient(self, surface: str, point: Sequence[float]) -> np.ndarray:
         """``grad lambda_a = (d lambda_a / dX, d lambda_a / dZ)`` at ``point``."""
         return self._gradient_fns[surface](float(point[0]), float(point[1]))
+
+    # ------------------------------------------------------------------ legs
+    @property
+    def has_legs(self) -> bool:
+        """The model has legs: segments from the body point to each tip, the body point
+        ``(travel, height)`` of the palm roles (the side view's body ``(b, c)``)."""
+        return "travel" in self.palm_roles and "height" in self.palm_roles
+
+    def body_point(self, x: np.ndarray) -> np.ndarray:
+        """The body point ``(x[travel], x[height])`` where every leg starts."""
+        x = np.asarray(x, dtype=float)
+        return np.array(
+            [
+                x[self.state_index(self.palm_roles["travel"])],
+                x[self.state_index(self.palm_roles["height"])],
+            ]
+        )
+
+    @cached_property
+    def _obstacle_lines(self) -> list[np.ndarray | None]:
+        """Per obstacle, the rows ``(a_k, b_k, c_k)`` of its normalised pieces
+        ``o^_k = a_k X + b_k Z + c_k`` when every piece is straight, else None."""
+        out: list[np.ndarray | None] = []
+        for pieces in self._obstacle_pieces:
+            rows = []
+            for e in pieces:
+                a, b = sp.diff(e, TIP_X), sp.diff(e, TIP_Z)
+                if a.free_symbols or b.free_symbols:
+                    rows = None
+                    break
+                c = e.subs({TIP_X: 0, TIP_Z: 0})
+                rows.append((float(a), float(b), float(c)))
+            out.append(None if rows is None else np.array(rows))
+        return out
+
+    def segment_clearances(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Signed clearance of the segments ``start[j] -> end[j]`` (arrays ``(N, 2)``) to each
+        obstacle, shape ``(N, obstacles)``: ``min_t max_k (-o^_k(p(t)))``, ``p(t) = start +
+        t (end - start)``, ``t in [0, 1]`` (negative: the segment passes through the material,
+        minus the deepest penetration). For a straight obstacle ``-o^_k(p(t))`` is affine in
+        ``t``, so the maximum over ``k`` is convex and piecewise linear: its minimum lies at
+        ``t = 0``, ``t = 1`` or where two pieces cross, and these candidates give it exactly. Any
+        other obstacle is sampled at :data:`LEG_SAMPLES` + 1 points."""
+        A, B = np.atleast_2d(np.asarray(start, float)), np.atleast_2d(np.asarray(end, float))
+        out = np.full((len(A), len(self.obstacles)), np.inf)
+        for k, rows in enumerate(self._obstacle_lines):
+            if rows is None:
+                t = np.linspace(0.0, 1.0, LEG_SAMPLES + 1)
+                P = A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]
+                pieces = self._obstacle_grid_fns[k]
+                vals = np.max(
+                    [np.broadcast_to(-fn(P[..., 0], P[..., 1]), P.shape[:2]) for fn in pieces],
+                    axis=0,
+                )
+                out[:, k] = vals.min(axis=1)
+                continue
+            qa = -(A @ rows[:, :2].T + rows[:, 2])  # (N, K): -o^_k at the start
+            qb = -(B @ rows[:, :2].T + rows[:, 2])
+            ts = [np.zeros(len(A)), np.ones(len(A))]
+            K = rows.shape[0]
+            for i in range(K):
+                for j in range(i + 1, K):
+                    den = (qb[:, i] - qa[:, i]) - (qb[:, j] - qa[:, j])
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        t = np.where(den != 0, (qa[:, j] - qa[:, i]) / den, 0.0)
+                    ts.append(np.clip(np.nan_to_num(t), 0.0, 1.0))
+            vals = [np.max(qa + t[:, None] * (qb - qa), axis=1) for t in ts]
+            out[:, k] = np.min(vals, axis=0)
+        return out
+
+    def leg_clearances(self, states: np.ndarray, per_obstacle: bool = False) -> np.ndarray:
+        """Clearance of every leg (body point to tip) at each state (rows of ``states``) to the
+        material: shape ``(N, fingers)``, or ``(N, fingers, obstacles)`` with ``per_obstacle``
+        (:meth:`segment_clearances`); ``+inf`` without legs (:attr:`has_legs`) or obstacles. A
+        tip standing on a surface has clearance 0 there, so a leg's is at most 0 then."""
+        X = np.atleast_2d(np.asarray(states, dtype=float))
+        out = np.full((len(X), len(self.fingers), max(len(self.obstacles), 1)), np.inf)
+        if self.has_legs and self.obstacles:
+            body = np.array([self.body_point(x) for x in X])
+            tips = np.array([self.tips(x) for x in X])
+            for i in range(len(self.fingers)):
+                out[:, i, :] = self.segment_clearances(body, tips[:, i, :])
+        return out if per_obstacle else out.min(axis=2)
+
+    def check_extras(self, segments: Sequence[Segment], simulation) -> dict:
+        """The legs against the material on every sample of the re-simulation: a leg whose
+        clearance (:meth:`leg_clearances`) is below ``-LEG_CHECK_TOLERANCE`` is a violation
+        (the first sample of each segment and finger named); ``min_leg_clearance`` the smallest
+        value."""
+        if not self.has_legs or not self.obstacles:
+            return {}
+        violations: list[str] = []
+        worst = float("inf")
+        for i, (seg, (_, ys)) in enumerate(zip(segments, simulation.samples, strict=True)):
+            ys = np.asarray(ys, dtype=float)
+            if not len(ys):
+                continue
+            c = self.leg_clearances(ys)
+            worst = min(worst, float(c.min()))
+            for j, f in enumerate(self.finger_names):
+                if c[:, j].min() < -LEG_CHECK_TOLERANCE:
+                    violations.append(
+                        f"segment {i} ({seg.stratum}, {seg.label}): {LEG_PREFIX} of finger {f} "
+                        f"passes through the material (leg clearance {c[:, j].min():.3g})"
+                    )
+        return {
+            "min_leg_clearance": worst if np.isfinite(worst) else None,
+            "violations": violations,
+        }
 
     def snap_start(self, x: np.ndarray, tolerance: float = START_SNAP_TOLERANCE) -> np.ndarray:
         """The start state ``x`` with each tip moved onto its surface: the surface whose domain

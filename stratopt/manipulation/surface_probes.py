@@ -21,8 +21,9 @@ from stratopt.manipulation.driver import (
     ROOT_TOLERANCE,
     RelocationError,
 )
-from stratopt.manipulation.kit.sensing import line_crossing
+from stratopt.manipulation.kit.sensing import Bracket, line_crossing
 from stratopt.manipulation.surface_belief import SURFACE_NORMAL_COSINE, UP
+from stratopt.manipulation.surface_legs import LEG_SEARCH_LENGTH, LEG_SEARCH_STEP
 from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT
 from stratopt.plan import Segment
 
@@ -34,6 +35,8 @@ PROBE_DEPTH = 1e-3
 PROBE_FIRST_HEIGHT = 0.05
 """First bracket of the slide's duration (doubled until the top is passed)."""
 
+END_BISECTION_WIDTH = 1e-12
+"""Width to which the believed end of a surface is bisected (:meth:`TerrainProbes._believed_end`)."""
 PROBE_LABEL = "probe: slide up the obstacle face"
 """Label of the slide up a touched face."""
 
@@ -229,12 +232,21 @@ class TerrainProbes:
         self._back_off(stratum, finger, surface, far, "probe: past the obstacle", side=1.0)
 
     def _back_off(
-        self, stratum: str, finger: str, surface: str, point, label: str, side: float = -1.0
+        self,
+        stratum: str,
+        finger: str,
+        surface: str,
+        point,
+        label: str,
+        side: float = -1.0,
+        distance: float | None = None,
     ) -> None:
-        """Move the free tip ``edge_margin`` from ``point`` (against the travel direction with
-        ``side = -1``, along it with ``+1``; at its height) and lower it onto ``surface``."""
+        """Move the free tip ``distance`` (default ``edge_margin``) from ``point`` (against the
+        travel direction with ``side = -1``, along it with ``+1``; at its height) and lower it
+        onto ``surface``."""
+        d = self.opt.edge_margin if distance is None else distance
         back = self._goal_for_tip(
-            self.x, stratum, finger, (point[0] + side * self.dir * self.opt.edge_margin, point[1])
+            self.x, stratum, finger, (point[0] + side * self.dir * d, point[1])
         )
         self._ls_move(stratum, back, label)
         self._land(stratum, finger, surface, "probe: lower back onto the surface")
@@ -285,6 +297,20 @@ class TerrainProbes:
         stratum = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
         kink = self._kink_ahead(surface, X) is not None
+        if not kink:
+            landing = self._leg_clear_landing(finger, stratum, surface, X)
+            if landing is None:
+                self._decide(
+                    2,
+                    "probe_deferred",
+                    f"finger {finger}: no point past X = {X:.4f} (the end of surface {surface}) "
+                    f"within its reach keeps its leg {self.opt.leg_clearance} clear of the "
+                    "believed edge at the current body position: the other fingers and the body "
+                    "move first, the step down is probed in a later loop (step 4)",
+                    finger,
+                )
+                return
+            X = landing
         z_lift = float(tip[1]) + self.opt.gait_lift
         if kink:
             z_lift += self.opt.max_slope * abs(X - float(tip[0]))
@@ -335,6 +361,11 @@ class TerrainProbes:
             return
         low = self.model.tip(self.x, finger)
         up = (low[0], low[1] + self.opt.gait_lift)
+        riser = self._believed_end(surface, self.last_valid[surface], X)
+        at_riser = self._goal_for_tip(self.x, stratum, finger, (riser, up[1]))
+        if not self._legs_clear(at_riser):
+            self._edge_from_belief(stratum, finger, surface, lower, X, riser, tip, low)
+            return
         self._run([self._tip_segment(stratum, finger, up, "probe: lift")])
         seg = self._tip_segment(
             stratum, finger, (self.last_valid[surface], up[1]), "probe: back to the riser"
@@ -362,7 +393,91 @@ class TerrainProbes:
             drop=z_a - z_b,
             lower_surface=lower,
         )
-        self._back_off(stratum, finger, lower, touch, "probe: past the riser", side=1.0)
+        self._back_off(
+            stratum,
+            finger,
+            lower,
+            touch,
+            "probe: past the riser",
+            side=1.0,
+            distance=self._leg_clear_distance(finger, stratum, lower, touch, 1.0),
+        )
+
+    def _believed_end(self, surface: str, lo: float, hi: float) -> float:
+        """Where ``surface`` ends between ``lo`` (in its domain) and ``hi`` (past it) on the
+        believed terrain: bisection of its domain margin along its line to
+        :data:`END_BISECTION_WIDTH`."""
+
+        def inside(X: float) -> bool:
+            z = self.model.surface_z(surface, X)
+            return z is not None and self.model.domain_margin(surface, (X, z)) >= 0
+
+        return float(Bracket(lo, hi).narrow(inside, width=END_BISECTION_WIDTH).mid)
+
+    def _edge_from_belief(
+        self, stratum: str, finger: str, surface: str, lower: str, X: float, riser: float, tip, low
+    ) -> None:
+        """A step down whose riser ``finger`` cannot touch from the lower surface (standing there,
+        its leg would pass through the step: the body is behind the riser): the edge is the
+        believed end ``riser`` of ``surface`` (inside the sensed bracket: the last contact on
+        ``surface`` and the point ``X`` where it was missed); the finger stays on ``lower`` where
+        it landed when that is at least ``edge_margin`` and leg-clear past the edge, else it
+        moves there (:meth:`_back_off` from the edge)."""
+        bracket = (self.last_valid[surface], float(X))
+        self.edges[(surface, "end")] = self.edges[(lower, "start")] = (float(riser), bracket)
+        self.next_surface[surface] = lower
+        z_a, z_b = float(tip[1]), float(low[1])
+        self._decide(
+            2,
+            "step_down_found",
+            f"finger {finger}: no contact at X = {X:.4f} at the height of surface {surface} "
+            f"(Z = {z_a:.4f}): lowered onto surface {lower} at Z = {z_b:.4f} (a step down of "
+            f"{z_a - z_b:.4f}); the riser is not touched (standing at its foot, the leg would "
+            f"pass through the step with the body behind it): the edge of surface {surface} is "
+            f"its believed end X = {riser:.4f}, in the sensed bracket [{bracket[0]:.4f}, "
+            f"{bracket[1]:.4f}]; the finger stays on surface {lower} past it",
+            finger,
+            edge=float(riser),
+            drop=z_a - z_b,
+            lower_surface=lower,
+        )
+        d = self._leg_clear_distance(finger, stratum, lower, (riser, z_b), 1.0)
+        if self.dir * (float(low[0]) - riser) >= d - LIMIT_TOLERANCE:
+            return
+        up = (float(low[0]), z_b + self.opt.gait_lift)
+        self._run([self._tip_segment(stratum, finger, up, "probe: lift")])
+        self._back_off(stratum, finger, lower, (riser, up[1]), "probe: past the edge", 1.0, d)
+
+    def _leg_clear_landing(self, finger: str, stratum: str, surface: str, X: float) -> float | None:
+        """The first ``X' >= X`` (in the direction of travel, every
+        :data:`~stratopt.manipulation.surface_legs.LEG_SEARCH_STEP` up to
+        :data:`~stratopt.manipulation.surface_legs.LEG_SEARCH_LENGTH`) past the end of
+        ``surface`` where ``finger`` standing on the believed surface below is leg-clear
+        (:meth:`_legs_clear`) with the reach and collision limits kept (a length limit is met by
+        moving the body height first); ``X`` itself without legs or without a believed surface
+        below, None when no such point exists."""
+        if not self.model.has_legs:
+            return X
+        tip = self.model.tip(self.x, finger)
+        for i in range(int(LEG_SEARCH_LENGTH / LEG_SEARCH_STEP) + 1):
+            Xi = X + self.dir * i * LEG_SEARCH_STEP
+            below = [
+                (z, s)
+                for s in self.model.surface_names
+                if s != surface
+                and (z := self.model.surface_z(s, Xi)) is not None
+                and z < float(tip[1])
+                and self.model.domain_margin(s, (Xi, z)) >= 0
+            ]
+            if not below:
+                return X if i == 0 else None
+            y = self._goal_for_tip(self.x, stratum, finger, (Xi, max(below)[0]))
+            vals = self.model.limit_values(y)
+            if any(v < 0 and self._limit_kind(k) != "length" for k, v in vals.items()):
+                return None
+            if self._legs_clear(y):
+                return Xi
+        return None
 
     def _joint(self, finger: str, surface: str, lower: str, X: float) -> None:
         """The joint of ``surface`` and the next surface ``lower`` (no riser), where ``finger``

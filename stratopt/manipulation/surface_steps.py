@@ -56,6 +56,7 @@ from stratopt.manipulation.surface_belief import (
     TerrainBelief,
 )
 from stratopt.manipulation.surface_heights import BodyHeights
+from stratopt.manipulation.surface_legs import LegChecks
 from stratopt.manipulation.surface_probes import TerrainProbes
 from stratopt.manipulation.surface_route import TARGET_STEP, RouteChecks
 from stratopt.manipulation.tasks import SurfaceOptions, SurfaceTask
@@ -81,6 +82,11 @@ PALM_BISECTIONS = 50
 """Bisections of the largest palm move keeping the limits (step 1)."""
 MARGIN_TOLERANCE = 1e-12
 """Tolerance of a margin kept from a limit by the palm moves of step 1."""
+SCAN_END_MARGIN = 0.01
+"""A scan point closer than this inside the believed end of its surface moves on by it, past the
+end (a tip on the believed joint of two surfaces stands on either; past it, the end is probed)."""
+LEGS = "legs"
+"""Failing kind of a target point where a leg would pass through (or too near) the material."""
 ALTERNATION_LIMIT = 3
 """Alternating moves of another finger allowed for one relocation."""
 LANDING_SEARCH = 0.05
@@ -108,7 +114,9 @@ class _WordExecutor:
 
 
 @register_steps("surfaces", task=SurfaceTask)
-class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, RelocationSteps):
+class SurfaceSteps(
+    BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, LegChecks, RelocationSteps
+):
     """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
     def __init__(self, driver: RelocationDriver) -> None:
@@ -145,6 +153,14 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
             raise RelocationError(
                 f"the planned motion {labels} would violate the limits "
                 f"{ {k: round(v, 6) for k, v in viol.items()} }; stopped before writing it"
+            )
+        cut = self._legs_cut(self.x, segments)
+        if cut:
+            labels = sorted({s.label for s in segments})
+            raise RelocationError(
+                f"the planned motion {labels} would put the legs of fingers {sorted(cut)} "
+                f"through the believed material (leg clearance "
+                f"{ {k: round(v, 6) for k, v in cut.items()} }); stopped before writing it"
             )
         self.drv.run(segments)
 
@@ -199,7 +215,8 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
 
     # ================================================================== geometry helpers
     def _limit_kind(self, name: str) -> str:
-        return next(lim.kind for lim in self.model.limits if lim.name == name)
+        """The kind of limit ``name``; a failing kind that is no limit (:data:`LEGS`) itself."""
+        return next((lim.kind for lim in self.model.limits if lim.name == name), name)
 
     def _from(self, y: np.ndarray, make: Callable[[], Segment]) -> Segment:
         """The motion ``make()`` plans from the current state, planned from ``y`` instead."""
@@ -293,7 +310,10 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
         base = self.model.limit_values(self.x)
 
         def ok(t: float) -> bool:
-            vals = self.model.limit_values(self._palm_line(role, sign * t))
+            y = self._palm_line(role, sign * t)
+            if not self._legs_clear(y, self.x):
+                return False
+            vals = self.model.limit_values(y)
             return all(
                 v >= min(margin, base[k]) - MARGIN_TOLERANCE
                 for k, v in vals.items()
@@ -447,6 +467,10 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
             visited = []
             for _ in range(self.opt.scan_points):
                 X = self.model.tip(self.x, finger)[0] + self.dir * self.opt.scan_spacing
+                end = self.model.domain_margin(surface, self._scan_point(finger, X))
+                if 0.0 <= end < SCAN_END_MARGIN:
+                    # not onto the believed end itself (where two surfaces meet): past it
+                    X += self.dir * SCAN_END_MARGIN
                 reason = self._scan_blocked(finger, surface, X)
                 if reason:
                     self._decide(
@@ -514,6 +538,24 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
         }
         if bad:
             return f"is outside the reach or collision limits {sorted(bad)}"
+        # a scan point in the believed material or behind it (the lifted path crosses it) is a
+        # touch to come (the guarded gait stops at the face; the legs are checked there, as
+        # every motion run), one past the surface's end a probe to come (it places the finger
+        # itself): the legs there do not block it
+        p = np.array(self._scan_point(finger, X))
+        lift = np.array([0.0, self.opt.gait_lift])
+        tip = self.model.tip(self.x, finger)
+        path = self.model.segment_clearances((tip + lift)[None], (p + lift)[None])
+        ahead = (
+            self.model.point_clearance(p) < -PENETRATION_TOLERANCE
+            or self.model.domain_margin(surface, p) < 0
+            or (path.size > 0 and float(path.min()) < -PENETRATION_TOLERANCE)
+        )
+        if not ahead and not self._legs_clear(y, self.x):
+            return (
+                f"would bring the leg of finger {finger} within leg_clearance "
+                f"{self.opt.leg_clearance} of the believed material"
+            )
         return None
 
     # ================================================================== steps 3 and 5
@@ -616,6 +658,8 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
             y = self._goal_for_tip(x, common, finger, (X, Z))
             vals = self.model.limit_values(y)
             bad = {k: v for k, v in vals.items() if v < self.opt.leg_margin - 1e-12}
+            if not bad and not self._legs_clear(y, x):
+                bad = {LEGS: float(np.min(self._leg_values(y)))}
             if not bad:
                 return X, Z, None
             if not failing:
@@ -681,11 +725,12 @@ class SurfaceSteps(BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, Reloc
                 and self._height_for_target(finger, surface, common, failing)
             ):
                 continue
-            if "reach" in kinds and attempt < ALTERNATION_LIMIT:
+            if kinds & {"reach", LEGS} and attempt < ALTERNATION_LIMIT:
                 self._decide(
                     5,
                     "move_palm_first",
-                    f"target out of reach ({sorted(failing)}): move the palm first",
+                    f"target out of reach or no target keeps the legs clear of the material "
+                    f"({sorted(failing)}): move the palm first",
                     finger,
                 )
                 if not self.step1():

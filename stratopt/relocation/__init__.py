@@ -90,9 +90,11 @@ def check_info(chk: PlanCheck) -> dict[str, Any]:
     if chk.margins:
         # no held sample (a plan that fails before any grasp): null, not infinity
         out["min_held_force_closure_margin"] = finite_or_none(chk.min_held_margin)
-    if chk.extras:
+    if "forces" in chk.extras:
         out["min_over_height"] = chk.min_over_height
         out["forces"] = {k: v for k, v in chk.forces.items() if k != "face_forces"}
+    if "min_leg_clearance" in chk.extras:  # model A: legs (body to tip) against the material
+        out["min_leg_clearance"] = chk.extras["min_leg_clearance"]
     return out
 
 
