@@ -27,21 +27,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import stratopt  # noqa: E402
+from benchmarks.bench_replan import cpu_model  # noqa: E402
 
 DEFAULT_CONFIG = "configs/kinematic_car.yaml"
 DEFAULT_ORDERS = (3, 4, 5, 6)
 DEFAULT_REPEATS = 3
 PACKAGES = ("stratopt", "numpy", "scipy", "casadi", "sympy")
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def measure(config: str, order: int, repeats: int) -> dict:

@@ -103,14 +103,19 @@ def systems():
     return {name: _system(name) for name in ("unicycle", "hexapod")}
 
 
+def _drawn(systems, case: str, seed: int, stream: int):
+    """``(system, limits, segments, x0, line problems)`` of a seeded random plan of ``case``."""
+    problem, limits = CASES[case]
+    system = systems[problem]
+    segments = _plan(system, np.random.default_rng([seed, stream]))
+    x0 = np.zeros(system.n)
+    return system, limits, segments, x0, line_problems(segments, system, limits, x0)
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("seed", SEEDS)
 def test_line_problems_equal_the_per_segment_bounds(systems, case, seed):
-    problem, limits = CASES[case]
-    system = systems[problem]
-    segments = _plan(system, np.random.default_rng([seed, 1]))
-    x0 = np.zeros(system.n)
-    batch = line_problems(segments, system, limits, x0)
+    system, limits, segments, x0, batch = _drawn(systems, case, seed, 1)
     assert len(batch) == len(segments)
     inputs = system.input_names
     for i, seg in enumerate(segments):
@@ -147,11 +152,7 @@ def test_line_problems_equal_the_per_segment_bounds(systems, case, seed):
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("seed", SEEDS)
 def test_closed_form_of_all_segments_equals_one_by_one(systems, case, seed):
-    problem, limits = CASES[case]
-    system = systems[problem]
-    segments = _plan(system, np.random.default_rng([seed, 2]))
-    x0 = np.zeros(system.n)
-    batch = line_problems(segments, system, limits, x0)
+    system, limits, segments, x0, batch = _drawn(systems, case, seed, 2)
     table, names = ClosedFormBackend().time_optimal_all(batch)
     for i in range(len(batch)):
         expected = time_optimal_profile(batch.lengths[i], batch.vmax[i], batch.amax[i])

@@ -41,6 +41,7 @@ from stratopt.plan import Segment
 from stratopt.simulate import HybridSimulation, HybridSimulator, uniform_times
 from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.errors import LimitsError
+from stratopt.timing.lazy import BuiltOnRead
 from stratopt.timing.limits import Limits
 
 STATE_RATE_SAMPLES = 33
@@ -184,7 +185,7 @@ def _covers(
     )
 
 
-class LineProblems(Sequence[LineProblem]):
+class LineProblems(BuiltOnRead[LineProblem]):
     """The :class:`LineProblem` of every segment of a plan, held as arrays.
 
     For ``S`` segments and the ``K`` declared limits (in the order: input velocity limits,
@@ -230,27 +231,18 @@ class LineProblems(Sequence[LineProblem]):
         self.names = tuple(names)
         self.limit_values = limit_values
         self.coefficients = coefficients
-        self._built: list[LineProblem | None] = [None] * len(self.segments)
+        super().__init__(len(self.segments))
 
-    def __len__(self) -> int:
-        return len(self.segments)
-
-    def __getitem__(self, index):  # type: ignore[override]
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = range(len(self))[index]
-        problem = self._built[i]
-        if problem is None:
-            row = self.coefficients[i]
-            bounds = tuple(
-                PathBound(self.kinds[k], self.names[k], float(row[k]), float(self.limit_values[k]))
-                for k in np.flatnonzero(row > 0.0)
-            )
-            problem = LineProblem(
-                i, self.segments[i], float(self.lengths[i]), self.directions[i], bounds
-            )
-            problem.__dict__["planned_speed"] = float(self.speeds[i])
-            self._built[i] = problem
+    def _build(self, i: int) -> LineProblem:
+        row = self.coefficients[i]
+        bounds = tuple(
+            PathBound(self.kinds[k], self.names[k], float(row[k]), float(self.limit_values[k]))
+            for k in np.flatnonzero(row > 0.0)
+        )
+        problem = LineProblem(
+            i, self.segments[i], float(self.lengths[i]), self.directions[i], bounds
+        )
+        problem.__dict__["planned_speed"] = float(self.speeds[i])
         return problem
 
     @cached_property

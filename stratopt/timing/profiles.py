@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stratopt.timing.lazy import BuiltOnRead
+
 SHAPE_TRIANGLE = "triangle"
 SHAPE_TRAPEZOID = "trapezoid"
 SHAPE_CRUISE = "cruise"
@@ -351,7 +353,7 @@ def profile_shapes(lengths: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> n
     return np.where(lengths > 0, codes, 0)
 
 
-class ProfileTable(Sequence[PathProfile]):
+class ProfileTable(BuiltOnRead[PathProfile]):
     """The :class:`PathProfile` of every segment of a plan, held as padded arrays.
 
     Profile ``i`` has ``pieces[i]`` pieces: ``times[i, :pieces[i] + 1]`` and
@@ -372,9 +374,7 @@ class ProfileTable(Sequence[PathProfile]):
     ) -> None:
         self.times, self.sigma0, self.speed0, self.accel = times, sigma0, speed0, accel
         self.pieces = np.asarray(pieces, dtype=int)
-        self._objects: list[PathProfile | None] = (
-            list(objects) if objects is not None else [None] * len(self.pieces)
-        )
+        super().__init__(len(self.pieces), objects)
 
     @classmethod
     def from_profiles(cls, profiles: Sequence[PathProfile]) -> ProfileTable:
@@ -429,24 +429,14 @@ class ProfileTable(Sequence[PathProfile]):
             accel[z, 0], accel[z, 2] = amax[z], -amax[z]
         return cls(times, sigma0, speed0, accel, pieces)
 
-    def __len__(self) -> int:
-        return int(self.pieces.size)
-
-    def __getitem__(self, index):  # type: ignore[override]
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = range(len(self))[index]
-        profile = self._objects[i]
-        if profile is None:
-            k = int(self.pieces[i])
-            profile = PathProfile(
-                self.times[i, : k + 1].copy(),
-                self.sigma0[i, :k].copy(),
-                self.speed0[i, :k].copy(),
-                self.accel[i, :k].copy(),
-            )
-            self._objects[i] = profile
-        return profile
+    def _build(self, i: int) -> PathProfile:
+        k = int(self.pieces[i])
+        return PathProfile(
+            self.times[i, : k + 1].copy(),
+            self.sigma0[i, :k].copy(),
+            self.speed0[i, :k].copy(),
+            self.accel[i, :k].copy(),
+        )
 
     @property
     def durations(self) -> np.ndarray:
@@ -460,7 +450,7 @@ class ProfileTable(Sequence[PathProfile]):
         if np.all(k == 1.0):
             return self
         same = k == 1.0
-        objects = [f if keep else None for f, keep in zip(self._objects, same, strict=True)]
+        objects = [f if keep else None for f, keep in zip(self._items, same, strict=True)]
         return ProfileTable(
             self.times * k[:, None],
             self.sigma0.copy(),

@@ -55,6 +55,7 @@ from stratopt.systems.strata import StratifiedSystem
 from stratopt.timing.backends import ClosedFormBackend, RetimingBackend
 from stratopt.timing.errors import InfeasibleDurationError, TimingError, UnboundedSegmentError
 from stratopt.timing.geometry import LineProblem, LineProblems, line_problems
+from stratopt.timing.lazy import BuiltOnRead
 from stratopt.timing.limits import Limits
 from stratopt.timing.profiles import (
     SHAPE_CRUISE,
@@ -118,7 +119,7 @@ class SegmentTiming:
     backend: str
 
 
-class TimingRows(Sequence[SegmentTiming]):
+class TimingRows(BuiltOnRead[SegmentTiming]):
     """The timing table of a plan as columns; indexing gives a segment's :class:`SegmentTiming`.
 
     ``minimum_durations`` holds NaN where :attr:`SegmentTiming.minimum_duration` is None.
@@ -141,14 +142,9 @@ class TimingRows(Sequence[SegmentTiming]):
         self.active_limits = list(active_limits)
         self.stretch = stretch
         self.backends = list(backends)
+        super().__init__(len(problems))
 
-    def __len__(self) -> int:
-        return len(self.problems)
-
-    def __getitem__(self, index):  # type: ignore[override]
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = range(len(self))[index]
+    def _build(self, i: int) -> SegmentTiming:
         seg = self.problems.segments[i]
         minimum = float(self.minimum_durations[i])
         return SegmentTiming(
