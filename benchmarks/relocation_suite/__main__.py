@@ -64,6 +64,7 @@ DEFAULT_COUNT = 24
 """Cases per generator."""
 REASONS = (
     ("steeper than max_slope", "too steep"),
+    ("wider than any stride", "gap wider than any stride"),
     ("no straight surface", "no straight surface (gap)"),
     ("out of reach of every posture", "out of reach of every posture"),
     ("same height", "flat joint"),

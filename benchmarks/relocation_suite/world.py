@@ -5,7 +5,8 @@ differs from the prior and with touch noise.
   ``belief:``, the planner's prior of a true object scaled by 0.97 to 1.03);
 * ``world``: model A: every terrain vertex past the first rise or drop (a riser or a ramp) moved
   by ``dz`` uniform in :data:`STAIR_RISE` (clipped so that the rise stays within the generator's
-  rise range: the case stays feasible by construction; a ramp also lengthened by ``dz / slope``,
+  rise range: the case stays feasible by construction; a deeper first drop, a gap's trench or a
+  deep ramp down, is not clipped; a ramp also lengthened by ``dz / slope``,
   so that its slope is kept) and every vertex from the first rise on by ``dx`` uniform in
   :data:`STAIR_SHIFT`; model B: the prior object is the case's belief, the
   world the true object displaced by ``object_offset`` (rotation uniform in
@@ -76,7 +77,7 @@ def apply_mode(case: Case, mode: str, seed: int, index: int) -> Case:
         rise = profile[k + 1][1] - profile[k][1] if k + 1 < len(profile) else 0.0
         length = profile[k + 1][0] - profile[k][0] if k + 1 < len(profile) else 0.0
         dz = float(rng.uniform(*STAIR_RISE))
-        if rise:
+        if rise and abs(rise) <= RISE_RANGE[1]:  # a deeper drop (a gap, a deep ramp) as drawn
             lo, hi = RISE_RANGE if rise > 0 else (-RISE_RANGE[1], -RISE_RANGE[0])
             dz = float(np.clip(rise + dz, lo, hi) - rise)
         dx = float(rng.uniform(*STAIR_SHIFT))

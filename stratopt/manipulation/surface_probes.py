@@ -21,10 +21,11 @@ from stratopt.manipulation.driver import (
     ROOT_TOLERANCE,
     RelocationError,
 )
+from stratopt.manipulation.kit.motion import run_guarded
 from stratopt.manipulation.kit.sensing import Bracket, line_crossing
 from stratopt.manipulation.surface_belief import SURFACE_NORMAL_COSINE, UP
 from stratopt.manipulation.surface_legs import LEG_SEARCH_LENGTH, LEG_SEARCH_STEP
-from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT
+from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT, ROUTE_LENGTH
 from stratopt.plan import Segment
 
 JOINT_ON_SURFACE = 1e-9
@@ -35,6 +36,11 @@ PROBE_DEPTH = 1e-3
 PROBE_FIRST_HEIGHT = 0.05
 """First bracket of the slide's duration (doubled until the top is passed)."""
 
+GAP_PROBE_BEYOND = 0.05
+"""How far past the believed far edge of a gap the move across it goes (guarded: the far face
+stops it)."""
+MIN_MOVE = 1e-12
+"""A tip move shorter than this is not planned (a zero-duration segment has no inputs)."""
 END_BISECTION_WIDTH = 1e-12
 """Width to which the believed end of a surface is bisected (:meth:`TerrainProbes._believed_end`)."""
 PROBE_LABEL = "probe: slide up the obstacle face"
@@ -296,6 +302,8 @@ class TerrainProbes:
         the riser (the edge), stand ``edge_margin`` past it on the lower surface."""
         stratum = self._free_stratum(finger)
         tip = self.model.tip(self.x, finger)
+        # the tip stands on the surface: a valid contact there (the start's, or a landing's)
+        self.last_valid.setdefault(surface, float(tip[0]))
         kink = self._kink_ahead(surface, X) is not None
         if not kink:
             landing = self._leg_clear_landing(finger, stratum, surface, X)
@@ -402,6 +410,143 @@ class TerrainProbes:
             side=1.0,
             distance=self._leg_clear_distance(finger, stratum, lower, touch, 1.0),
         )
+
+    def _gap_ahead(self, finger: str, surface: str, X: float) -> str | None:
+        """The surface beyond a gap past the end of ``surface`` at ``X`` (believed terrain): the
+        highest surface below the tip there is a gap's floor (:meth:`_is_gap`: out of reach
+        below) and the next surface in the direction of travel is higher than it; None
+        otherwise."""
+        if self.model.profile is None:
+            return None
+        tip = self.model.tip(self.x, finger)
+        below = [
+            (z, s)
+            for s in self.model.surface_names
+            if s != surface
+            and (z := self.model.surface_z(s, X)) is not None
+            and z < float(tip[1])
+            and self.model.domain_margin(s, (X, z)) >= 0
+        ]
+        if not below:
+            return None
+        z_floor, floor = max(below)
+        names = self.model.surface_names
+        j = names.index(floor) + (1 if self.dir > 0 else -1)
+        if not 0 <= j < len(names):
+            return None
+        far = names[j]
+        if not self._is_gap(finger, float(tip[1]), z_floor):
+            return None
+        start = self._believed_end(floor, X, X + self.dir * ROUTE_LENGTH)
+        z_far = self.model.surface_z(far, start + self.dir * GAP_PROBE_BEYOND)
+        return far if z_far is not None and z_far > z_floor else None
+
+    def _probe_gap(self, finger: str, surface: str, X: float, far: str) -> None:
+        """Step 2 at a gap (:meth:`_gap_ahead`): never stepped into. Lift ``gait_lift``, move
+        across at that height (guarded, the reach limits kept) until the far riser's face is
+        touched, slide up to its top edge (the far surface begins there: the next surface of
+        ``surface``), move back at the top's height and lower onto ``surface`` where the finger
+        stood. The edge of ``surface`` is its believed end (in the bracket of its last contact
+        and ``X``). No face within reach: the probe is deferred (step 4)."""
+        stratum = self._free_stratum(finger)
+        tip = self.model.tip(self.x, finger)
+        self.last_valid.setdefault(surface, float(tip[0]))
+        z = float(tip[1]) + self.opt.gait_lift
+        if not self._raise_for(finger, z):
+            raise RelocationError(f"finger {finger} cannot lift to Z = {z:.4f} over the gap")
+        if self._guarded_moves(stratum, finger, [(float(tip[0]), z)], "probe: lift") is not None:
+            raise RelocationError(f"finger {finger} touched the terrain lifting over the gap")
+        floor_end = self._believed_end(surface, self.last_valid[surface], X)
+        start = self._believed_end(
+            self._surface_below_at(surface, X), X, X + self.dir * ROUTE_LENGTH
+        )
+        goal = start + self.dir * GAP_PROBE_BEYOND
+
+        def within(frac: float) -> bool:
+            end = tip[0] + frac * (goal - tip[0])
+            seg = self._tip_segment(stratum, finger, (end, z), "probe: across the gap")
+            return not self.drv.violated_limits(self.x, [seg])
+
+        frac = 1.0 if within(1.0) else Bracket(0.0, 1.0).narrow(within, iterations=30).lo
+        end = float(tip[0] + frac * (goal - tip[0]))
+        seg = self._tip_segment(stratum, finger, (end, z), "probe: across the gap")
+        short, hit = self.drv.guard(self.x, seg)
+        self._run([short])
+        if hit is None:
+            self._decide(
+                2,
+                "probe_deferred",
+                f"finger {finger}: moving across the gap past X = {X:.4f} it touched no far face "
+                f"within its reach (to X = {end:.4f}): back onto surface {surface}; the body moves "
+                "first, the gap is probed in a later loop (step 4)",
+                finger,
+            )
+            self._return_over(stratum, finger, surface, tip, z)
+            return
+        hit_p = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_hit", hit_p)
+        slide = self._slide_up(stratum, finger)
+        viol = self.drv.violated_limits(self.x, [slide])
+        if viol:
+            if not self._raise_free(stratum, finger, viol):
+                raise RelocationError(
+                    f"finger {finger}: sliding up the far face of the gap at X = {hit_p[0]:.4f} "
+                    f"breaks {sorted(viol)} at every body height the other fingers allow"
+                )
+            slide = self._slide_up(stratum, finger)
+        self._run([slide])
+        top = self.model.tip(self.x, finger)
+        self.drv.record_contact(finger, "obstacle_top", top)
+        self._believe_riser(hit_p, finger, top)
+        self.edges[(surface, "end")] = (floor_end, (self.last_valid[surface], float(X)))
+        self.edges[(far, "start")] = (float(hit_p[0]), (floor_end, float(hit_p[0])))
+        self.next_surface[surface] = far
+        self.drv.record_contact(finger, "surface", top, far)
+        self._decide(
+            2,
+            "gap_found",
+            f"finger {finger}: no surface within reach below X = {X:.4f} past the end of surface "
+            f"{surface} (a gap, never stepped into: its edge at the believed end X = "
+            f"{floor_end:.4f}); moved across at Z = {z:.4f}, touched the far face at X = "
+            f"{hit_p[0]:.4f}, slid up to its top edge Z = {top[1]:.4f}: surface {far} begins "
+            f"there, {abs(hit_p[0] - floor_end):.4f} across; back onto surface {surface}",
+            finger,
+            edge=floor_end,
+            far_edge=float(hit_p[0]),
+            top=float(top[1]),
+            far_surface=far,
+        )
+        self._return_over(stratum, finger, surface, tip, max(z, float(top[1])))
+
+    def _surface_below_at(self, surface: str, X: float) -> str:
+        """The highest believed surface other than ``surface`` whose domain holds ``X``."""
+        return max(
+            (z, s)
+            for s in self.model.surface_names
+            if s != surface
+            and (z := self.model.surface_z(s, X)) is not None
+            and self.model.domain_margin(s, (X, z)) >= 0
+        )[1]
+
+    def _return_over(self, stratum: str, finger: str, surface: str, tip, z: float) -> None:
+        """Move the free tip back at height ``z`` over ``tip`` (where it stood on ``surface``)
+        and lower it onto ``surface`` (guarded)."""
+        here = float(self.model.tip(self.x, finger)[0])
+        points = [(here, z), (float(tip[0]), z)]
+        if self._guarded_moves(stratum, finger, points, "probe: back over the surface"):
+            raise RelocationError(f"finger {finger} touched the terrain moving back from the gap")
+        self._land(stratum, finger, surface, "probe: lower back onto the surface")
+
+    def _guarded_moves(self, stratum: str, finger: str, points, label: str) -> str | None:
+        """Move the free tip straight to each of ``points`` in turn (a move shorter than
+        :data:`MIN_MOVE` skipped), guarded: the touching finger, or None."""
+        for p in points:
+            if np.linalg.norm(np.asarray(p) - self.model.tip(self.x, finger)) < MIN_MOVE:
+                continue
+            hit = run_guarded(self, [self._tip_segment(stratum, finger, p, label)])
+            if hit is not None:
+                return hit
+        return None
 
     def _believed_end(self, surface: str, lo: float, hi: float) -> float:
         """Where ``surface`` ends between ``lo`` (in its domain) and ``hi`` (past it) on the

@@ -156,7 +156,7 @@ class RouteChecks:
         rise or a drop no body height makes reachable (:meth:`_climbable`; status :data:`REFUSED`)."""
         self._palm_controllable()
         for finger in self.order:
-            route = self.route(finger)
+            route = self._skip_gaps(finger, self.route(finger))
             for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
                 if self._kink(a, b):
                     # no riser: the probe lifts by gait_lift + max_slope scan_spacing (a slope)
@@ -193,6 +193,83 @@ class RouteChecks:
                         f"{blocking} at every body height within +-{MAX_HEIGHT_CHANGE}",
                         REFUSED,
                     )
+
+    def _is_gap(self, finger: str, here: float, below: float) -> bool:
+        """A surface at height ``below`` met after one at ``here`` is a gap's floor: lower, and
+        out of reach of every posture from the surface before it (:meth:`_climbable`)."""
+        return below < here and bool(self._climbable(finger, below - here))
+
+    def _skip_gaps(
+        self, finger: str, route: list[tuple[str, float, float]]
+    ) -> list[tuple[str, float, float]]:
+        """The route with every gap left out: a surface lower than both its neighbours and out
+        of reach below the one before it (:meth:`_is_gap`), which the fingers step over from the
+        surface before to the one after. A gap wider than a stride is refused (status
+        :data:`REFUSED`): its width (where the far surface is met minus where the floor is) plus
+        ``edge_margin`` on either side must lie within the spread of the two fingers' reach
+        (:meth:`max_stride`)."""
+        out = list(route[:1])
+        i = 1
+        while i < len(route):
+            (_, ha, _), (b, hb, Xb) = out[-1], route[i]
+            if i + 1 < len(route) and hb < route[i + 1][1] and self._is_gap(finger, ha, hb):
+                c, _, Xc = route[i + 1]
+                width = abs(Xc - Xb)
+                stride = self.max_stride(finger)
+                if width + 2 * self.opt.edge_margin > stride + LIMIT_TOLERANCE:
+                    raise RelocationError(
+                        f"not supported: a gap {width:.4f} wide at X = {Xb:.4f} (surface {b}, "
+                        f"Z = {hb:.4f}, out of reach below) on finger {finger}'s route is wider "
+                        f"than any stride: width + 2 edge_margin = "
+                        f"{width + 2 * self.opt.edge_margin:.4f} > {stride:.4f}, the spread of "
+                        "the fingers' reach (reach_margin kept)",
+                        REFUSED,
+                    )
+                i += 1
+                continue
+            out.append(route[i])
+            i += 1
+        return out
+
+    def _reach_offsets(self, finger: str) -> tuple[float, float]:
+        """The tip of ``finger`` along ``X`` relative to the body point: the smallest and the
+        largest offset within its reach limits with ``reach_margin`` (from the start posture,
+        its own inputs, every :data:`TARGET_STEP`)."""
+        common = self._free_stratum(finger)
+        tip = self.model.tip(self.x, finger)
+        b = float(self.model.body_point(self.x)[0]) if self.model.has_legs else 0.0
+        out = []
+        for sign in (-1.0, 1.0):
+            d = 0.0
+            for _ in range(int(ROUTE_LENGTH / TARGET_STEP)):
+                y = self._goal_for_tip(
+                    self.x, common, finger, (tip[0] + sign * (d + TARGET_STEP), tip[1])
+                )
+                vals = self.model.limit_values(y)
+                if any(
+                    v < self.opt.reach_margin - LIMIT_TOLERANCE
+                    for k, v in vals.items()
+                    if self._limit_kind(k) == "reach"
+                ):
+                    break
+                d += TARGET_STEP
+            out.append(float(tip[0]) + sign * d - b)
+        return out[0], out[1]
+
+    def max_stride(self, finger: str) -> float:
+        """The widest span from another finger's tip to ``finger``'s in the direction of travel
+        that the reach limits allow (:meth:`_reach_offsets`): ``finger`` at its farthest offset
+        ahead, the other at its farthest behind."""
+        lo, hi = self._reach_offsets(finger)
+        ahead = hi if self.dir > 0 else -lo
+        others = [f for f in self.model.finger_names if f != finger]
+        if not others:
+            return float("inf")
+        behind = []
+        for f in others:
+            lo_f, hi_f = self._reach_offsets(f)
+            behind.append(-lo_f if self.dir > 0 else hi_f)
+        return float(ahead + max(behind))
 
     def _palm_controllable(self) -> None:
         """Step 1 must be possible: the palm system of the start stratum satisfies the LARC (at

@@ -478,7 +478,11 @@ class SurfaceSteps(
                     )
                     break
                 if self._drops_at(finger, surface, X):
-                    self._probe_down(finger, surface, X)
+                    far = self._gap_ahead(finger, surface, X)
+                    if far is not None:
+                        self._probe_gap(finger, surface, X, far)
+                    else:
+                        self._probe_down(finger, surface, X)
                     break
                 hit = self.gait(finger, X)
                 if hit is not None:
@@ -538,6 +542,17 @@ class SurfaceSteps(
         }
         if bad:
             return f"is outside the reach or collision limits {sorted(bad)}"
+        # down a slope the leg lengthens with every scan point: stop before its length limit
+        # (step 1 of the next loop brings the body back to nominal_leg above the lowest contact)
+        long = {
+            k: v
+            for k, v in self.model.limit_values(y).items()
+            if self._limit_kind(k) == "length"
+            and v < self.opt.leg_margin - LIMIT_TOLERANCE
+            and v < base[k] - LIMIT_TOLERANCE
+        }
+        if long and self.model.domain_margin(surface, self._scan_point(finger, X)) >= 0:
+            return f"would break the length limits {sorted(long)} (with leg_margin)"
         # a scan point in the believed material or behind it (the lifted path crosses it) is a
         # touch to come (the guarded gait stops at the face; the legs are checked there, as
         # every motion run), one past the surface's end a probe to come (it places the finger
