@@ -55,6 +55,16 @@ WARM_MULTIPLIER_INIT_MAX = 0.0
 discards least-squares constraint multipliers larger than this and starts from zero ones."""
 DEFAULT_COARSE_START = 16
 """Pieces of the coarse pre-solve of a warm effort refinement (``coarse_start``)."""
+PATH_CONTINUATION_FRACTIONS = (1.0, 0.5, 0.25, 0.0)
+"""Stages of the continuation a failed solve falls back to when its warm start breaks path rows
+(:func:`stratopt.refine.refine._path_continuation`): each broken row's lower bound is moved this
+fraction of the way to the warm start's value (1: the warm start meets it; the last, 0, is the
+true bound), every stage solved from the previous one's iterate."""
+INPUT_BOUND_SLOWDOWN_PAD = 1e-6
+"""Relative extra slow-down of a warm-start segment put within the input bounds
+(:func:`stratopt.refine.refine.within_input_bounds`), so IPOPT starts inside them."""
+PATH_CONTINUATION_PAD = 1e-6
+"""Room below the warm start's value a relaxed row's bound gets (IPOPT starts inside the rows)."""
 COARSE_START_INTERVALS = 8
 """Intervals per coarse piece in that pre-solve."""
 COARSE_START_STEP_FACTOR = 10.0

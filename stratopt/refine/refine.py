@@ -48,7 +48,7 @@ import numpy as np
 
 from stratopt.errors import StratoptError
 from stratopt.plan import Segment
-from stratopt.refine.nlp import ShootingNLP, get_nlp
+from stratopt.refine.nlp import NLPSolution, ShootingNLP, get_nlp
 from stratopt.refine.options import (
     COARSE_START_INTERVALS,
     COARSE_START_MIN_RATIO,
@@ -56,6 +56,9 @@ from stratopt.refine.options import (
     COMPACT_DURATION_FLOOR,
     CONTACT_CHECK_TOLERANCE,
     INITIAL_GUESSES,
+    INPUT_BOUND_SLOWDOWN_PAD,
+    PATH_CONTINUATION_FRACTIONS,
+    PATH_CONTINUATION_PAD,
     RefineInputError,
     RefinementOptions,
 )
@@ -840,6 +843,103 @@ def _at(w: WaypointLike, end: int) -> _Waypoint:
     return _Waypoint(w.state, w.kind, max(int(end), 1))
 
 
+def within_input_bounds(
+    segments: Sequence[Segment], system: StratifiedSystem, options: RefinementOptions
+) -> tuple[list[Segment], int]:
+    """The plan run slower where its inputs exceed the refinement's input bounds.
+
+    A driftless segment ``(u, T)`` and ``(u / k, k T)`` follow the same path to the same end state
+    (``x' = G(x) u``: the arc ``|u| t`` is the same), so a segment whose acting input ``u_j``
+    exceeds its bound (``options.input_bound``, or ``options.input_bounds``' upper bound for
+    ``u_j > 0``, lower bound for ``u_j < 0``) is slowed by the smallest ``k >= 1`` that puts
+    every acting input within its bounds. Bounds that exclude 0 are not reached by slowing down
+    and are left to the NLP. Returns the segments and how many were slowed.
+    """
+    if options.input_bound is None and not options.input_bounds:
+        return list(segments), 0
+    names = list(system.input_names)
+    upper = np.full(len(names), np.inf)
+    lower = np.full(len(names), -np.inf)
+    if options.input_bound is not None:
+        upper[:], lower[:] = options.input_bound, -options.input_bound
+    for name, (lo, hi) in (options.input_bounds or {}).items():
+        j = names.index(name)
+        upper[j], lower[j] = min(upper[j], hi), max(lower[j], lo)
+    around_zero = (lower <= 0.0) & (upper >= 0.0)
+    out: list[Segment] = []
+    slowed = 0
+    for seg in segments:
+        u = np.asarray(seg.u, dtype=float)
+        act = system.strata[seg.stratum].active_inputs()
+        k = 1.0
+        for j in act:
+            if not around_zero[j]:
+                continue
+            if u[j] > upper[j] > 0.0:
+                k = max(k, u[j] / upper[j])
+            elif u[j] < lower[j] < 0.0:
+                k = max(k, u[j] / lower[j])
+        if k > 1.0 and not seg.is_ramp:
+            k *= 1.0 + INPUT_BOUND_SLOWDOWN_PAD
+            out.append(
+                dataclasses.replace(
+                    seg, duration=seg.duration * k, u=tuple(float(v) for v in u / k)
+                )
+            )
+            slowed += 1
+        else:
+            out.append(seg)
+    return out, slowed
+
+
+def _path_continuation(
+    nlp: ShootingNLP,
+    z0: np.ndarray,
+    p: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    lbg: np.ndarray,
+    ubg: np.ndarray,
+    warm_states: np.ndarray,
+    direct: NLPSolution,
+) -> tuple[list[NLPSolution], NLPSolution]:
+    """Continuation on the path rows a warm start breaks: solve with their lower bounds moved
+    toward the warm start, then back to the true bounds, each solve from the last iterate.
+
+    Row ``r`` with lower bound ``l_r`` and warm-start value ``v_r < l_r`` gets the bound
+    ``l_r + f (v_r - l_r) - PATH_CONTINUATION_PAD`` for the fractions ``f`` of
+    :data:`PATH_CONTINUATION_FRACTIONS` (1: the warm start meets it, the last 0: the true bound);
+    rows the warm start meets keep theirs. Every stage starts from the previous stage's iterate,
+    which breaks the next stage's rows by at most a fraction step of the warm start's violation
+    (a phase-1 path from the warm start into the feasible set, the effort objective kept). A
+    stage that does not converge ends the continuation; its iterate is the result (a failure
+    like the direct solve's).
+
+    Returns
+    -------
+    earlier : list of NLPSolution
+        The direct solve and the relaxed stages before the last solve.
+    last : NLPSolution
+        The last solve (the true bounds when every stage converged).
+    """
+    path = nlp.kinds == "path"
+    lower = nlp.path_lower
+    gap = np.minimum(nlp.path_values(warm_states) - lower, 0.0)
+    earlier = [direct]
+    z = z0
+    last = direct
+    for fraction in PATH_CONTINUATION_FRACTIONS:
+        stage = lbg.copy()
+        relax = fraction * gap - (PATH_CONTINUATION_PAD if fraction > 0 else 0.0)
+        stage[path] = lower + np.where(gap < 0.0, relax, 0.0)
+        last = nlp.solve(z, p, lbx, ubx, stage, ubg)
+        if not last.ipopt_success or fraction == 0.0:
+            break
+        earlier.append(last)
+        z = last.z
+    return earlier, last
+
+
 def refine_once(
     plan_segments: Sequence[Segment],
     system: StratifiedSystem,
@@ -938,9 +1038,12 @@ def refine_once(
     verify_time = time.perf_counter() - t_v
     node_guess = None
     plan_states = ls_sim.boundary_states  # the LS plan's states at the boundaries of plan_segments
+    # a warm start beyond the input bounds is slowed down onto them: the same path, so the same
+    # boundary states (the NLP's fixed durations are then long enough for bounded inputs)
+    plan_segments, slowed = within_input_bounds(plan_segments, system, options)
     if options.coarse_mesh is not None:
         plan_segments, waypoints, node_guess, path_constraints = _coarse_request(
-            original, waypoints, plan_states, options.coarse_mesh, path_constraints
+            plan_segments, waypoints, plan_states, options.coarse_mesh, path_constraints
         )
         plan_states = node_guess
     structure = build_structure(system, plan_segments, waypoints, options, path_constraints)
@@ -1120,17 +1223,35 @@ def refine_once(
     if structure.path_rows:
         path_min = float(np.min(nlp.path_values(warm_states) - nlp.path_lower))
     sol = nlp.solve(z0, p, lbx, ubx, lbg, ubg, zero_multipliers=zero_multipliers)
+    earlier: list[NLPSolution] = []  # solves before the one whose iterate is kept
+    if not sol.ipopt_success and path_min is not None and path_min < 0.0:
+        # the warm start breaks path rows and the direct solve failed: continuation on them
+        earlier, sol = _path_continuation(nlp, z0, p, lbx, ubx, lbg, ubg, warm_states, sol)
     solved = {
         "ipopt_status": sol.ipopt_status,
-        "iterations": sol.iterations + (coarse.iterations if coarse else 0),
+        "iterations": sum(s.iterations for s in (*earlier, sol))
+        + (coarse.iterations if coarse else 0),
         "objective": sol.objective,
-        "solve_time": sol.solve_time + (coarse.solve_time if coarse else 0.0),
-        "ipopt_wall_time": sol.ipopt_wall_time + (coarse.ipopt_wall_time if coarse else 0.0),
-        "ipopt_proc_time": sol.ipopt_proc_time + (coarse.ipopt_proc_time if coarse else 0.0),
+        "solve_time": sum(s.solve_time for s in (*earlier, sol))
+        + (coarse.solve_time if coarse else 0.0),
+        "ipopt_wall_time": sum(s.ipopt_wall_time for s in (*earlier, sol))
+        + (coarse.ipopt_wall_time if coarse else 0.0),
+        "ipopt_proc_time": sum(s.ipopt_proc_time for s in (*earlier, sol))
+        + (coarse.ipopt_proc_time if coarse else 0.0),
         "relaxed_goal_components": relaxed,
         "path_min_warm": path_min,
         "coarse_start": coarse,
     }
+    continued = (
+        f" (the direct solve ended with {earlier[0].ipopt_status}; then continuation on the "
+        f"path rows the warm start broke, {len(earlier) - 1} relaxed solve(s) before this one)"
+        if earlier
+        else ""
+    ) + (
+        f"; {slowed} warm-start segment(s) slowed down onto the input bounds (the same path)"
+        if slowed
+        else ""
+    )
     if not np.all(np.isfinite(sol.z)):
         return result(
             STATUS_FAILED,
@@ -1145,7 +1266,7 @@ def refine_once(
         return result(
             STATUS_FAILED,
             f"IPOPT did not converge ({sol.ipopt_status}, {sol.iterations} iterations)"
-            f"{_violated_rows(nlp, sol.z, durations)}; LS plan kept",
+            f"{continued}{_violated_rows(nlp, sol.z, durations)}; LS plan kept",
             refined_segments=refined,
             residual_after=float("nan"),
             residuals_after=[float("nan")] * len(before),
@@ -1204,8 +1325,8 @@ def refine_once(
         return result(STATUS_FAILED, "; ".join(problems) + "; LS plan kept", **solved, **checks)
     return result(
         STATUS_CONVERGED,
-        f"IPOPT {sol.ipopt_status} in {sol.iterations} iterations; re-simulated end-point error "
-        f"{max(before):.3g} -> {max(after):.3g}",
+        f"IPOPT {sol.ipopt_status} in {sol.iterations} iterations{continued}; re-simulated "
+        f"end-point error {max(before):.3g} -> {max(after):.3g}",
         segments=refined,
         simulation=sim,
         **solved,
