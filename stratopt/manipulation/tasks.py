@@ -83,7 +83,7 @@ class SurfaceOptions(ModelOptions):
     palm_order: int = 2
     tolerance: float = 1e-10
     max_slope: float = 0.3
-    leg_clearance: float = 0.03
+    leg_clearance: float = 0.05
 
 
 @dataclass
