@@ -42,19 +42,20 @@ such case is feasible (no refusals are drawn with three fingers).
 **Thin objects** (issue 28, item 4): the :data:`THIN_SHARE` cases after the three-finger ones come
 from ``default_rng([seed, 4])``: a thin plate, the rectangle ``(+-R, +-w / 2)`` of width ``w``
 uniform in :data:`THIN_WIDTH_RANGE` (around the finger gap) and aspect ``w / 2R`` uniform in
-:data:`THIN_ASPECT_RANGE` (faces 1 and 3 the short ends ``x = +-R``, 2 and 4 the long sides
-``y = +-w / 2``), each vertex coordinate moved by up to :data:`THIN_JITTER` ``w / 2`` (a draw
-that is not strictly convex or whose ends are shorter than :data:`THIN_MIN_END` is drawn again). Half of them move the fingers from the ends to the long
-sides (finger 1 from end 1 onto side 2 or 4, finger 2 from end 3 onto the other side), half from
-the sides to the ends (the start tips at the pair of points of the two sides, every
-``corner_margin`` from the corners, of largest force-closure margin among those at least
-``finger_gap + collision_margin +`` :data:`THIN_GAP_SLACK` apart). **Feasible by construction**:
-the start grasp is in force closure with margin at least :data:`CLOSURE_MARGIN`; finger 1 lands
-``target_margin`` past the corner it crosses (the planner's default target), at least ``finger_gap
-+ collision_margin +`` :data:`THIN_GAP_SLACK` from finger 2, and some point of finger 2's goal face
-(``corner_margin`` from its corners) lies that far from finger 1's landing point and closes the
-grasp with margin at least :data:`THIN_CLOSURE_MARGIN` (on a plate thinner than the gap the points
-are offset along the faces: the best-margin point straight across is too close). A fraction
+:data:`THIN_ASPECT_RANGE` (faces 1 and 3 the short ends ``x = +-R``, 2 and 4 the long sides ``y =
++-w / 2``), each vertex coordinate moved by up to :data:`THIN_JITTER` ``w / 2`` (a draw that is not
+strictly convex or whose ends are shorter than :data:`THIN_MIN_END` is drawn again). Half of them
+move the fingers from the ends to the long sides (finger 1 from end 1 onto side 2 or 4, finger 2
+from end 3 onto the other side), half from the sides to the ends (the start tips at the pair of
+points of the two sides, every ``corner_margin +`` :data:`THIN_START_INSET` from the corners, of
+largest force-closure margin among those at least ``finger_gap + collision_margin +``
+:data:`THIN_GAP_SLACK` apart). **Feasible by construction**: the start grasp is in force closure
+with margin at least :data:`CLOSURE_MARGIN`; finger 1 lands ``target_margin`` past the corner it
+crosses (the planner's default target), at least ``finger_gap + collision_margin +``
+:data:`THIN_GAP_SLACK` from finger 2, and some point of finger 2's goal face (``corner_margin``
+from its corners) lies that far from finger 1's landing point and closes the grasp with margin at
+least :data:`THIN_CLOSURE_MARGIN` (on a plate thinner than the gap the points are offset along the
+faces: the best-margin point straight across is too close). A fraction
 :data:`THIN_INFEASIBLE_FRACTION` instead draws a plate of width (``2 a R``) uniform in
 :data:`THIN_INFEASIBLE_WIDTH`, fingers from the ends to the two long sides: every pair of points of
 the sides at least ``finger_gap`` apart (the planner's hard limit) is out of force closure (checked
@@ -65,17 +66,17 @@ keeping finger_gap``).
 thin ones come from ``default_rng([seed, 5])``: the object drawn as for two fingers with
 :data:`PASSING_VERTICES` vertices, size in :data:`PASSING_SIZE_RANGE` and aspect in
 :data:`PASSING_ASPECT_RANGE` (its faces must take two fingers side by side), its origin at
-:data:`PASSING_CENTRE`, friction and belief as for two fingers; fingers 1 and 2 on two non-adjacent faces ``a, b`` at their midpoints (force
-closure with margin at least :data:`CLOSURE_MARGIN`), finger 3 at the midpoint of a third face
-``c``, its goal a free face ``g`` two corners away ``c -> m -> g`` whose middle face ``m`` is ``a``
-or ``b``, the other way round from ``c`` to ``g`` taking more corners or as many through the
-other held face (so the planner's sequence of relocations passes a holding finger either way);
-each held face it may land on long enough to take finger 3 beside its finger (half length at
-least ``target_margin + finger_gap + collision_margin +`` :data:`PASS_SLACK`), finger 3's start
-and its landing on ``g`` that far from both holders. From its landing
-point on ``m`` finger 3 must pass the finger standing at m's midpoint to reach ``g``: the direct
-route, going around the corner at the standoff and lifting over the object all come within the
-gap of it (a gap is planar), the route that passes it at ``finger_gap + collision_margin`` from
+:data:`PASSING_CENTRE`, friction and belief as for two fingers; fingers 1 and 2 on two non-adjacent
+faces ``a, b`` at their midpoints (force closure with margin at least :data:`CLOSURE_MARGIN`),
+finger 3 at the midpoint of a third face ``c``, its goal a free face ``g`` two corners away ``c ->
+m -> g`` whose middle face ``m`` is ``a`` or ``b``, the other way round from ``c`` to ``g`` taking
+more corners or as many through the other held face (so the planner's sequence of relocations
+passes a holding finger either way); each held face it may land on long enough to take finger 3
+beside its finger (half length at least ``target_margin + finger_gap + collision_margin +``
+:data:`PASS_SLACK`), finger 3's start and its landing on ``g`` that far from both holders. From its
+landing point on ``m`` finger 3 must pass the finger standing at m's midpoint to reach ``g``: the
+direct route, going around the corner at the standoff and lifting over the object all come within
+the gap of it (a gap is planar), the route that passes it at ``finger_gap + collision_margin`` from
 the faces is free. Feasible by construction: fingers 1 and 2 hold in force closure throughout.
 
 Each kind draws from its own stream, so the cases of the other kinds are the draws they were
@@ -162,6 +163,9 @@ THIN_ASPECT_RANGE = (0.2, 0.4)
 """Width over length of a thin plate."""
 THIN_GAP_SLACK = 0.0025
 """Extra distance kept between the two fingers of a thin plate's grasps."""
+THIN_START_INSET = 0.01
+"""A start point on a long side keeps ``corner_margin`` plus this from the corners (it stays a
+valid contact when the world mode scales and moves the object)."""
 THIN_CLOSURE_MARGIN = 0.1
 """Force-closure margin (rad) of a thin plate's final grasp keeping the gap."""
 THIN_JITTER = 0.1
@@ -384,7 +388,9 @@ def _thin_case(rng: np.random.Generator, index: int, infeasible: bool) -> Case |
         faces, goal, points = {"1": "1", "2": "3"}, {"1": g1, "2": g2}, {}
         start = [_midpoint(poly, "1"), _midpoint(poly, "3")]
     else:
-        start_margin, start = best_face_closure(poly, "2", "4", mu, cm, CLOSURE_SAMPLES, keep)
+        start_margin, start = best_face_closure(
+            poly, "2", "4", mu, cm + THIN_START_INSET, CLOSURE_SAMPLES, keep
+        )
         if start_margin < CLOSURE_MARGIN:
             return None
         ends_goal = ("1", "3") if g1 == "2" else ("3", "1")
