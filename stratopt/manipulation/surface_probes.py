@@ -23,7 +23,7 @@ from stratopt.manipulation.driver import (
 )
 from stratopt.manipulation.kit.motion import run_guarded
 from stratopt.manipulation.kit.sensing import Bracket, line_crossing
-from stratopt.manipulation.surface_belief import SURFACE_NORMAL_COSINE, UP
+from stratopt.manipulation.surface_belief import DOMAIN_EXTENSION, SURFACE_NORMAL_COSINE, UP
 from stratopt.manipulation.surface_legs import LEG_SEARCH_LENGTH, LEG_SEARCH_STEP
 from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT, ROUTE_LENGTH
 from stratopt.plan import Segment
@@ -410,6 +410,28 @@ class TerrainProbes:
             side=1.0,
             distance=self._leg_clear_distance(finger, stratum, lower, touch, 1.0),
         )
+
+    def _step_down_early(self, finger: str, surface: str) -> None:
+        """A gait on ``surface`` that ends touching nothing (the world's step down comes before
+        the believed one): the believed riser moves to :data:`DOMAIN_EXTENSION` before the tip
+        (the nearest the true edge can be: the corner a leg must clear), and the step down is
+        probed from there (:meth:`_probe_down`); a probe deferred for the legs brings the
+        finger back onto ``surface`` at its last contact."""
+        tip = self.model.tip(self.x, finger)
+        X = float(tip[0])
+        self._decide(
+            2,
+            "step_down_early",
+            f"finger {finger}: no contact at X = {X:.4f} where the believed surface {surface} "
+            "goes on: the step down comes earlier; the riser is believed just before the tip",
+            finger,
+        )
+        self._believe_riser((X - self.dir * DOMAIN_EXTENSION, float(tip[1])), finger)
+        self._probe_down(finger, surface, X)
+        if not self.drv.sensor.touching(finger, LIMIT_TOLERANCE):
+            back = (self.last_valid.get(surface, X - self.dir * self.opt.edge_margin), tip[1])
+            z = float(self.model.tip(self.x, finger)[1]) + self.opt.gait_lift
+            self._return_over(self._free_stratum(finger), finger, surface, back, z)
 
     def _gap_ahead(self, finger: str, surface: str, X: float) -> str | None:
         """The surface beyond a gap past the end of ``surface`` at ``X`` (believed terrain): the

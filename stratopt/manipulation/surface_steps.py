@@ -454,6 +454,9 @@ class SurfaceSteps(
         hit = run_guarded(self, res.segments)
         if hit is not None:
             return hit
+        if not self.drv.sensor.touching(finger, LIMIT_TOLERANCE):
+            self._step_down_early(finger, surface)
+            return None
         self._record_contact(finger, surface)
         return None
 
