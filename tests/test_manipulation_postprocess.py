@@ -187,13 +187,14 @@ def test_infeasible_refinement_fails_and_keeps_the_relocation_plan(stair, tmp_pa
     run, result, check = stair
     plan = _fresh_plan(stair)
     original = list(plan.segments)
-    # inputs bounded far below the plan's speeds with the durations fixed: no end point reachable
+    # IPOPT stopped after one iteration, far from converged (inputs bounded far below the plan's
+    # speeds: the warm start is first slowed onto the bound, about 1000 times longer)
     post = postprocess_relocation(
         run.model,
         plan,
         check,
         tmp_path,
-        _config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 15}),
+        _config({"enabled": True, **FAST, "input_bound": 1e-3, "max_iterations": 1}),
     )
     assert post.status == STATUS_REFINE_FAILED == plan.status
     assert plan.segments == original
