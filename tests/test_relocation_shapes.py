@@ -97,9 +97,10 @@ def test_committed_step_down_keeps_its_legs_out_of_the_step():
 
 
 # ---------------------------------------------------------------------- shapes
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, 3])
 def test_narrow_tread_is_climbed_one_finger_at_a_time(tmp_path, seed):
-    """A tread shallower than both fingers need (< 0.46): solved, the plan passes the
+    """A tread shallower than both fingers need (< 0.46; seed 0: two steps down, seed 3: two
+    steps up, 0.22 deep, where the leading finger strides on first): solved, the plan passes the
     independent check, and the two fingers never stand on the tread together."""
     case = _shape(seed, "narrow")
     assert case.feasible

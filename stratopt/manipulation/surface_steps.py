@@ -724,6 +724,23 @@ class SurfaceSteps(
                 need = edge + self.dir * (self.opt.edge_margin + self.opt.scan_spacing)
                 X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
                 X_o = self._reachable(other, X_o)
+                on = self._surface_of(other)
+                onward = self.next_surface.get(on)
+                if abs(X_o - tip_o[0]) < TARGET_STEP and on == surface and onward is not None:
+                    self._decide(
+                        5,
+                        "stride",
+                        f"surface {surface} is too short for fingers {finger} and {other} "
+                        f"together ({sorted(failing)}) and finger {other} cannot move ahead on it: "
+                        f"finger {other} moves on to surface {onward} first (a stride: one finger "
+                        "on the tread at a time)",
+                        finger,
+                        other=other,
+                        onward=onward,
+                    )
+                    if not self._relocate(other, onward):
+                        return False
+                    continue
                 if abs(X_o - tip_o[0]) < TARGET_STEP:
                     self._decide(
                         5,
