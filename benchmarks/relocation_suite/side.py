@@ -273,9 +273,11 @@ def _case(
     ramps = [ramp_rng.uniform() < RAMP_SHARE for _ in range(steps)]
     slopes = [float(ramp_rng.uniform(*RANGES["ramp_slope"])) for _ in range(steps)]
     if kind == "too_high":
-        rises[int(rng.integers(steps))] = u("too_high")
+        j = int(rng.integers(steps))
+        rises[j], ramps[j] = u("too_high"), False  # a riser (a ramp of that rise is walked)
     elif kind == "too_deep":
-        rises[int(rng.integers(steps))] = -u("too_deep")
+        j = int(rng.integers(steps))
+        rises[j], ramps[j] = -u("too_deep"), False
     elif kind == "slope":
         ramps[0], slopes[0] = True, float(ramp_rng.uniform(*RANGES["too_steep"]))
     elif kind == "wide_gap":  # drawn by _shape_case; the draws above keep the stream's order

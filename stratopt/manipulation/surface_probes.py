@@ -23,7 +23,12 @@ from stratopt.manipulation.driver import (
 )
 from stratopt.manipulation.kit.motion import run_guarded
 from stratopt.manipulation.kit.sensing import Bracket, line_crossing
-from stratopt.manipulation.surface_belief import DOMAIN_EXTENSION, SURFACE_NORMAL_COSINE, UP
+from stratopt.manipulation.surface_belief import (
+    DOMAIN_EXTENSION,
+    JOINT_MARGIN,
+    SURFACE_NORMAL_COSINE,
+    UP,
+)
 from stratopt.manipulation.surface_legs import LEG_SEARCH_LENGTH, LEG_SEARCH_STEP
 from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT, ROUTE_LENGTH
 from stratopt.plan import Segment
@@ -39,6 +44,8 @@ PROBE_FIRST_HEIGHT = 0.05
 GAP_PROBE_BEYOND = 0.05
 """How far past the believed far edge of a gap the move across it goes (guarded: the far face
 stops it)."""
+JOINT_LATER_MARGIN = 0.01
+"""How far past a touch of the surface before a joint the joint is then believed to be."""
 MIN_MOVE = 1e-12
 """A tip move shorter than this is not planned (a zero-duration segment has no inputs)."""
 END_BISECTION_WIDTH = 1e-12
@@ -363,7 +370,9 @@ class TerrainProbes:
                     f"X = {X:.4f}: lowering it breaks {sorted(viol)} at every body height the "
                     "other fingers allow"
                 )
-        self._land(stratum, finger, lower, label)
+        if self._land(stratum, finger, lower, label, surface if kink else None) is not None:
+            self._joint_later(finger, surface, lower)
+            return
         if kink:
             self._joint(finger, surface, lower, X)
             return
@@ -409,6 +418,52 @@ class TerrainProbes:
             "probe: past the riser",
             side=1.0,
             distance=self._leg_clear_distance(finger, stratum, lower, touch, 1.0),
+        )
+
+    def _joint_later(self, finger: str, surface: str, lower: str) -> None:
+        """A landing past the believed joint of ``surface`` and ``lower`` (no riser) touched
+        ``surface`` itself (:meth:`_on_previous`): the joint comes later. The joint vertex moves
+        along ``surface``'s line to :data:`JOINT_LATER_MARGIN` past the touch, and ``lower``'s
+        line with it (its slope kept): its other vertex slides along the next surface's line where
+        they meet without a riser, else keeps its ``X``. The contact is recorded on ``surface``;
+        the joint is probed again by a later scan."""
+        tip = self.model.tip(self.x, finger)
+        pieces, names = self._pieces(), self.model.surface_names
+        k = pieces[names.index(lower)]
+        P = [list(v) for v in self.model.profile]
+        j, o = (k, k + 1) if self.dir > 0 else (k + 1, k)
+        m = (P[k + 1][1] - P[k][1]) / (P[k + 1][0] - P[k][0])
+        Xj = float(tip[0]) + self.dir * JOINT_LATER_MARGIN
+        J = [Xj, float(self.model.surface_z(surface, Xj))]
+        far = o + (o - j)  # the next vertex past lower's other end
+        if 0 <= far < len(P) and P[far][0] != P[o][0]:
+            mn = (P[far][1] - P[o][1]) / (P[far][0] - P[o][0])
+            q = line_crossing((-m, 1.0), J[1] - m * J[0], (-mn, 1.0), P[o][1] - mn * P[o][0])
+            O = [float(q[0]), float(q[1])] if abs(m - mn) > 1e-12 else P[o]
+        else:
+            O = [P[o][0], J[1] + m * (P[o][0] - J[0])]
+        if not (self.dir * (O[0] - J[0]) > JOINT_MARGIN):
+            raise RelocationError(
+                f"finger {finger} touched surface {surface} at X = {tip[0]:.4f}, past the "
+                f"believed joint with surface {lower}, further than surface {lower} reaches"
+            )
+        P[j], P[o] = J, O
+        self._believe(
+            P,
+            f"finger {finger} landed past the believed joint of surfaces {surface} and {lower} "
+            f"at X = {tip[0]:.4f} and touched surface {surface} itself (its normal and line): "
+            f"the joint comes later, at X = {J[0]:.4f} on surface {surface}'s line; surface "
+            f"{lower}'s line moves with it (its slope kept)",
+            finger,
+            surface=lower,
+        )
+        self._record_contact(finger, surface)
+        self._decide(
+            2,
+            "joint_later",
+            f"finger {finger}: surface {surface} goes on past X = {tip[0]:.4f}; the joint is "
+            "probed again by the next scan",
+            finger,
         )
 
     def _step_down_early(self, finger: str, surface: str) -> None:

@@ -82,6 +82,9 @@ PALM_BISECTIONS = 50
 """Bisections of the largest palm move keeping the limits (step 1)."""
 MARGIN_TOLERANCE = 1e-12
 """Tolerance of a margin kept from a limit by the palm moves of step 1."""
+PREVIOUS_LINE = 1e-3
+"""Largest distance of a landing's touch from the line of the surface the finger came from for
+the touch to be that surface's (:meth:`SurfaceSteps._on_previous`)."""
 SCAN_END_MARGIN = 0.01
 """A scan point closer than this inside the believed end of its surface moves on by it, past the
 end (a tip on the believed joint of two surfaces stands on either; past it, the end is probed)."""
@@ -625,7 +628,9 @@ class SurfaceSteps(
             t += self.model.surface_level(surface, p) / self.model.level_gradient(surface, p)[1]
         return Segment(stratum, float(t), tuple(float(v) for v in u), label)
 
-    def _land(self, stratum: str, finger: str, surface: str, label: str) -> None:
+    def _land(
+        self, stratum: str, finger: str, surface: str, label: str, previous: str | None = None
+    ) -> str | None:
         """Lower the finger onto ``surface`` (:meth:`_landing`), guarded; record the contact."""
         seg = self._landing(stratum, finger, surface, label)
         # guarded: the touch sensor stops the tip at the true surface when it is higher than
@@ -647,11 +652,25 @@ class SurfaceSteps(
         touch = self.drv.sensor.touch(finger)
         if float(touch.normal[1]) < SURFACE_NORMAL_COSINE:
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
+        if previous is not None and self._on_previous(finger, previous, touch):
+            return previous
         self._check_normal(finger, surface, touch)
         self._believe_surface(surface, self.model.tip(self.x, finger), finger)  # the tip touches
         if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
             raise RelocationError(f"finger {finger} landed outside the domain of surface {surface}")
         self._record_contact(finger, surface)
+        return None
+
+    def _on_previous(self, finger: str, previous: str, touch) -> bool:
+        """The touch of a landing meant for the next surface is one of ``previous`` (the surface
+        the finger came from): its sensed normal within :data:`SURFACE_MATCH_DEGREES` of
+        ``previous``'s and the tip on ``previous``'s line (within :data:`PREVIOUS_LINE`)."""
+        tip = self.model.tip(self.x, finger)
+        g = np.asarray(self.model.level_gradient(previous, tip), dtype=float)
+        cos = float(g @ touch.normal / np.linalg.norm(g))
+        turn = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+        near = abs(self.model.surface_level(previous, tip)) <= PREVIOUS_LINE
+        return turn <= SURFACE_MATCH_DEGREES and near
 
     def _target_point(self, finger: str, surface: str, common: str, x: np.ndarray | None = None):
         """First point of ``surface`` (past its estimated start edge, ``edge_margin`` before its
