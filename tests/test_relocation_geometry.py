@@ -342,7 +342,7 @@ def test_surface_out_of_reach_of_every_posture_is_refused(tmp_path):
 
 # ---------------------------------------------------------------------- 7. the generated suite
 def test_suite_cases_are_seeded_and_follow_the_rule():
-    from benchmarks.relocation_suite.side import RANGES, generate_cases
+    from benchmarks.relocation_suite.side import RANGES, SHAPE_KINDS, generate_cases
 
     a, b = generate_cases(3, 10), generate_cases(3, 10)
     assert [c.problem for c in a] == [c.problem for c in b]
@@ -350,7 +350,8 @@ def test_suite_cases_are_seeded_and_follow_the_rule():
     for c in a:
         prof = c.problem["manipulation"]["terrain"]["profile"]
         rises = [q[1] - p[1] for p, q in zip(prof, prof[1:], strict=False) if q[0] == p[0]]
-        if c.feasible:
+        shape = c.reason.split(":")[0] in SHAPE_KINDS  # the shapes have their own ranges
+        if c.feasible and not shape:
             assert all(
                 RANGES["rise"][0] - 1e-9 <= abs(r) <= RANGES["rise"][1] + 1e-9 for r in rises
             )
