@@ -289,7 +289,7 @@ class CompiledDop853:
         pending = first.res[n + 1 :]  # the step at (y0, f(y0), 0, h_init), unless clipped
         a, r, evaluate = fn.arg, fn.res, fn._evaluate
         a[2 * n + 2 :] = v[2 * n + 2 :]
-        if not (np.all(np.isfinite(f)) and math.isfinite(h_abs) and h_abs > 0.0):
+        if not (np.isfinite(f).all() and math.isfinite(h_abs) and h_abs > 0.0):
             raise CompiledStepError("non-finite rate or initial step")
         # the step's (y, f) stay in the argument buffer: an accepted step copies its (y_new,
         # f_new) there in one assignment
@@ -350,7 +350,7 @@ class CompiledDop853:
         # the end sample is the last step's interpolant at s = 1: y_old + (y_new - y_old)
         y = a[:n]
         end = y_old + (y - y_old)
-        if not np.all(np.isfinite(end)):
+        if not np.isfinite(end).all():
             raise CompiledStepError("non-finite state")
         if not dense:
             return end, None, None

@@ -744,7 +744,7 @@ class HybridSimulator:
                     state = f.singular_states[0]  # type: ignore[attr-defined]
                     raise self._singular(i, seg, state, "a rate is not finite") from None
                 raise
-            if not np.all(np.isfinite(x)):
+            if not np.isfinite(x).all():
                 if f.singular_states:  # type: ignore[attr-defined]
                     state = f.singular_states[0]  # type: ignore[attr-defined]
                     raise self._singular(i, seg, state, "a rate is not finite")
@@ -810,7 +810,7 @@ class HybridSimulator:
             else:
                 samples.append((np.array([t]), x.reshape(1, n)))
                 flows.append(SegmentFlow(x.copy(), 0.0, np.zeros(0), ()))
-            if not np.all(np.isfinite(x)):
+            if not np.isfinite(x).all():
                 raise CompiledStepError(f"segment {i}: non-finite state")
             t += duration
             states.append(x.copy())

@@ -40,6 +40,7 @@ as the plan's re-simulation.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -296,6 +297,12 @@ def at_minimum_time(
     return out
 
 
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a vector (``sqrt(v . v)``, its own formula for 1-D input, so the
+    same value bit for bit) without its per-call dispatch (compaction reads two per segment)."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def compact(
     segments: Sequence[Segment],
     cuts: Sequence[int],
@@ -325,7 +332,7 @@ def compact(
     open_run = False  # the last output segment may absorb the next one
     for k, seg in enumerate(segments):
         u = np.asarray(seg.u, dtype=float)
-        norm = float(np.linalg.norm(u))
+        norm = _norm(u)
         if seg.duration < floor:
             mapping.append(len(out))
             if (k + 1) in keep:
@@ -337,7 +344,7 @@ def compact(
             and out
             and seg.stratum == out[-1].stratum
             and ((not moving and direction is None) or (moving and direction is not None))
-            and (not moving or float(np.linalg.norm(u / norm - direction)) <= direction_tolerance)
+            and (not moving or _norm(u / norm - direction) <= direction_tolerance)
         ):
             last = out[-1]
             extra = seg.duration if not moving else norm / speed * seg.duration
