@@ -10,6 +10,7 @@ length limit moves the body height first (step 5).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -496,14 +497,7 @@ class TerrainProbes:
         if self.model.profile is None:
             return None
         tip = self.model.tip(self.x, finger)
-        below = [
-            (z, s)
-            for s in self.model.surface_names
-            if s != surface
-            and (z := self.model.surface_z(s, X)) is not None
-            and z < float(tip[1])
-            and self.model.domain_margin(s, (X, z)) >= 0
-        ]
+        below = self._surfaces_under(surface, X, float(tip[1]))
         if not below:
             return None
         z_floor, floor = max(below)
@@ -595,15 +589,23 @@ class TerrainProbes:
         )
         self._return_over(stratum, finger, surface, tip, max(z, float(top[1])))
 
+    def _surfaces_under(
+        self, surface: str, X: float, below: float = math.inf
+    ) -> list[tuple[float, str]]:
+        """``(z, name)`` of every believed surface other than ``surface`` whose domain holds the
+        point ``(X, z)`` of its line at ``X``, with ``z < below``."""
+        out = []
+        for s in self.model.surface_names:
+            if s == surface:
+                continue
+            z = self.model.surface_z(s, X)
+            if z is not None and z < below and self.model.domain_margin(s, (X, z)) >= 0:
+                out.append((z, s))
+        return out
+
     def _surface_below_at(self, surface: str, X: float) -> str:
         """The highest believed surface other than ``surface`` whose domain holds ``X``."""
-        return max(
-            (z, s)
-            for s in self.model.surface_names
-            if s != surface
-            and (z := self.model.surface_z(s, X)) is not None
-            and self.model.domain_margin(s, (X, z)) >= 0
-        )[1]
+        return max(self._surfaces_under(surface, X))[1]
 
     def _return_over(self, stratum: str, finger: str, surface: str, tip, z: float) -> None:
         """Move the free tip back at height ``z`` over ``tip`` (where it stood on ``surface``)
@@ -683,14 +685,7 @@ class TerrainProbes:
         tip = self.model.tip(self.x, finger)
         for i in range(int(LEG_SEARCH_LENGTH / LEG_SEARCH_STEP) + 1):
             Xi = X + self.dir * i * LEG_SEARCH_STEP
-            below = [
-                (z, s)
-                for s in self.model.surface_names
-                if s != surface
-                and (z := self.model.surface_z(s, Xi)) is not None
-                and z < float(tip[1])
-                and self.model.domain_margin(s, (Xi, z)) >= 0
-            ]
+            below = self._surfaces_under(surface, Xi, float(tip[1]))
             if not below:
                 return X if i == 0 else None
             y = self._goal_for_tip(self.x, stratum, finger, (Xi, max(below)[0]))
