@@ -30,6 +30,7 @@ act on it. Rest segments (``u = 0``) and zero-length segments (``T = 0``) have `
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -152,10 +153,26 @@ class LineProblem:
         return float(np.linalg.norm(self.segment.u))
 
 
+_RATE_ROWS: weakref.WeakKeyDictionary[StratifiedSystem, dict] = weakref.WeakKeyDictionary()
+"""Per system and ``(stratum, names)``: the rows of :func:`_build_rate_rows` (a Jacobian and
+lambdified functions, built once, not on every retiming)."""
+
+
 def _rate_rows(
     system: StratifiedSystem, stratum: str, names: Sequence[str]
 ) -> dict[str, np.ndarray | Callable[..., np.ndarray]]:
     """Per state: the constant row ``G_i`` (array) or a NumPy function ``x -> G_i(x)``."""
+    per_system = _RATE_ROWS.setdefault(system, {})
+    key = (stratum, tuple(names))
+    if key not in per_system:
+        per_system[key] = _build_rate_rows(system, stratum, names)
+    return per_system[key]
+
+
+def _build_rate_rows(
+    system: StratifiedSystem, stratum: str, names: Sequence[str]
+) -> dict[str, np.ndarray | Callable[..., np.ndarray]]:
+    """:func:`_rate_rows` built: ``G = d f_S / d u`` by SymPy, each row constant or lambdified."""
     dyn = system.substituted(system.strata[stratum].dynamics)
     G = sp.Matrix(dyn).jacobian(sp.Matrix(system.inputs))
     index = {s: i for i, s in enumerate(system.state_names)}
@@ -280,24 +297,32 @@ class LineProblems(BuiltOnRead[LineProblem]):
         return value, np.where(np.isfinite(value), columns[best], -1)
 
     @cached_property
+    def _velocity_tightest(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._tightest(True)
+
+    @cached_property
+    def _acceleration_tightest(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._tightest(False)
+
+    @property
     def vmax(self) -> np.ndarray:
         """``V_i`` (:attr:`LineProblem.vmax`), ``(S,)``."""
-        return self._tightest(True)[0]
+        return self._velocity_tightest[0]
 
-    @cached_property
+    @property
     def amax(self) -> np.ndarray:
         """``A_i`` (:attr:`LineProblem.amax`), ``(S,)``."""
-        return self._tightest(False)[0]
+        return self._acceleration_tightest[0]
 
-    @cached_property
+    @property
     def velocity_column(self) -> np.ndarray:
         """The limit giving ``V_i`` (:attr:`LineProblem.velocity_bound`), -1 for none, ``(S,)``."""
-        return self._tightest(True)[1]
+        return self._velocity_tightest[1]
 
-    @cached_property
+    @property
     def acceleration_column(self) -> np.ndarray:
         """The limit giving ``A_i`` (:attr:`LineProblem.acceleration_bound`), -1 for none."""
-        return self._tightest(False)[1]
+        return self._acceleration_tightest[1]
 
     @cached_property
     def bounded(self) -> np.ndarray:
