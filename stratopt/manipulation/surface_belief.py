@@ -19,7 +19,7 @@ from stratopt.errors import ModelError
 from stratopt.manipulation.driver import (
     RelocationError,
 )
-from stratopt.manipulation.kit.sensing import fit_contacts, line_crossing
+from stratopt.manipulation.kit.sensing import MIN_LINE_BASELINE, fit_contacts, line_crossing
 
 BELIEF_TOLERANCE = 1e-9
 """A sensed point this far from the believed terrain moves the belief."""
@@ -28,6 +28,13 @@ DOMAIN_EXTENSION = 1e-3
 """How far past a contact sensed beyond a surface's believed end the surface is then believed to
 go on (the true end is found by the next touch of its riser)."""
 
+SCAN_END_MARGIN = 0.01
+"""A scan point closer than this inside the believed end of its surface moves on by it, past the
+end (a tip on the believed joint of two surfaces stands on either; past it, the end is probed)."""
+SURFACE_MATCH_DEGREES = 2.0
+"""Largest angle between the sensed normal of a contact and the believed surface's normal; a
+larger one is a touch of another surface than believed (a joint elsewhere): the run stops (at
+the end of a surface's domain, a joint or a riser's foot, the sensed normal may be either)."""
 SURFACE_NORMAL_COSINE = float(np.cos(np.radians(60.0)))
 """A touch whose sensed normal has an upward component above this is a touch of a surface (not
 of a riser or an obstacle's side)."""
@@ -106,6 +113,8 @@ class TerrainBelief:
         z = self.model.surface_z(surface, point[0])
         if z is None or abs(point[1] - z) <= BELIEF_TOLERANCE:
             return
+        if self._pivot_surface(surface, point, finger):
+            return
         pieces = self._pieces()
         k = pieces[self.model.surface_names.index(surface)]
         P = [list(v) for v in self.model.profile]
@@ -146,6 +155,120 @@ class TerrainBelief:
             surface=surface,
             dz=dz,
         )
+
+    def _pivot_surface(self, surface: str, point, finger: str) -> bool:
+        """A touch of ``surface`` at ``point`` off its believed line while another finger stands
+        on it (its tip on the line, touching), at least :data:`MIN_LINE_BASELINE` away along
+        ``X``: the line turns about that tip to pass through ``point`` (two measured points of
+        one line: its slope is the world's, where keeping the prior's would lift the standing
+        finger off the belief). Each end vertex then moves onto the new line: at a riser or the
+        profile's end vertically, at a joint without a riser to the crossing with the
+        neighbour's line (the neighbour kept). False (nothing changed) when no finger stands on
+        the surface, the crossing leaves the neighbour's piece, or a standing finger would leave
+        its surface."""
+        anchors = [
+            self.model.tip(self.x, f)
+            for f, a in self._assignment_or_empty().items()
+            if a == surface and f != finger
+        ]
+        anchors = [q for q in anchors if abs(float(q[0]) - float(point[0])) >= MIN_LINE_BASELINE]
+        if not anchors:
+            return False
+        q = max(anchors, key=lambda a: abs(float(a[0]) - float(point[0])))
+        m = float(point[1] - q[1]) / float(point[0] - q[0])
+        h = float(q[1]) - m * float(q[0])
+        k = self._pieces()[self.model.surface_names.index(surface)]
+        P = [list(v) for v in self.model.profile]
+        for j in (k, k + 1):
+            o = j - 1 if j == k else j + 1
+            if not 0 <= o < len(P) or P[o][0] == P[j][0]:
+                P[j][1] = h + m * P[j][0]
+                continue
+            mn = (P[j][1] - P[o][1]) / (P[j][0] - P[o][0])
+            if abs(m - mn) <= BELIEF_TOLERANCE:
+                return False
+            X, Z = line_crossing((-m, 1.0), h, (-mn, 1.0), P[o][1] - mn * P[o][0])
+            lo, hi = sorted((P[o][0], P[k + 1 if j == k else k][0]))
+            if not lo + JOINT_MARGIN < X < hi - JOINT_MARGIN:
+                return False
+            P[j] = [float(X), float(Z)]
+        before = self._assignment_or_empty()
+        trial = self.model.with_profile(P)
+        tips = {f: self.model.tip(self.x, f) for f in before}
+        if any(
+            trial.domain_margin(a, tips[f]) < -BELIEF_TOLERANCE
+            or abs(trial.surface_level(a, tips[f])) > BELIEF_TOLERANCE
+            for f, a in before.items()
+            if f != finger and a in trial.surface_names
+        ):
+            return False
+        self._believe(
+            P,
+            f"finger {finger} touched surface {surface} at X = {point[0]:.4f}, Z = "
+            f"{point[1]:.4f}, off the believed line, where another finger stands on it at "
+            f"X = {q[0]:.4f}, Z = {q[1]:.4f}: the line turns through both (slope {m:+.4f}); its "
+            "ends move onto it (a joint without a riser along the neighbour's line)",
+            finger,
+            surface=surface,
+            slope=m,
+        )
+        return True
+
+    def _joint_earlier(self, finger: str, surface: str, touch) -> str | None:
+        """A scan's touch on ``surface`` whose sensed normal is, within
+        :data:`SURFACE_MATCH_DEGREES`, that of the next
+        surface ``b`` joined to it without a riser (:meth:`_joined`): the tip stands on ``b``
+        and the joint comes earlier. ``b``'s line moves through the tip (its slope kept; its far
+        vertex vertically), the joint to where it crosses ``surface``'s line. Returns ``b``, or
+        None (no such neighbour, another finger stands on ``b``, the crossing is not behind the
+        tip, or a standing finger would leave its surface)."""
+        b = self._joined(surface)
+        if b is None or self._normal_turn(finger, b, touch) > SURFACE_MATCH_DEGREES:
+            return None
+        here = self._assignment_or_empty()
+        if any(a == b for f, a in here.items() if f != finger):
+            return None
+        tip = self.model.tip(self.x, finger)
+        names, pieces = self.model.surface_names, self._pieces()
+        k, kb = pieces[names.index(surface)], pieces[names.index(b)]
+        shared, far = (k + 1, kb + 1) if kb > k else (k, kb)
+        P = [list(v) for v in self.model.profile]
+        (x0, z0), (x1, z1) = P[k], P[k + 1]
+        m = (z1 - z0) / (x1 - x0)
+        mb = (P[far][1] - P[shared][1]) / (P[far][0] - P[shared][0])
+        hb = float(tip[1]) - mb * float(tip[0])
+        if abs(m - mb) <= BELIEF_TOLERANCE:
+            return None
+        X, Z = line_crossing((-m, 1.0), z0 - m * x0, (-mb, 1.0), hb)
+        other = P[k if shared == k + 1 else k + 1][0]
+        if not min(other, float(tip[0])) + JOINT_MARGIN < X < max(other, float(tip[0])):
+            return None
+        P[shared] = [float(X), float(Z)]
+        P[far][1] = hb + mb * P[far][0]
+        trial = self.model.with_profile(P)
+        if any(
+            trial.domain_margin(a, self.model.tip(self.x, f)) < -BELIEF_TOLERANCE
+            for f, a in here.items()
+            if f != finger
+        ):
+            return None
+        self._believe(
+            P,
+            f"finger {finger} touched surface {b} at X = {tip[0]:.4f}, Z = {tip[1]:.4f} (its "
+            f"sensed normal is {b}'s, not {surface}'s): the joint of {surface} and {b} comes "
+            f"earlier, at X = {X:.4f}, Z = {Z:.4f}; surface {b}'s line moves through the tip",
+            finger,
+            surface=b,
+            joint=[float(X), float(Z)],
+        )
+        return b
+
+    def _assignment_or_empty(self) -> dict[str, str]:
+        """The fingers' surfaces now (believed terrain; empty where it fails)."""
+        try:
+            return self.assignment()
+        except ModelError:
+            return {}
 
     def _slide_joint(
         self, P: list[list[float]], k: int, j: int, point, finger: str
@@ -200,10 +323,7 @@ class TerrainBelief:
 
     def _held_surfaces(self) -> list[str]:
         """The surfaces the fingers stand on now (believed terrain; none where it fails)."""
-        try:
-            return list(self.assignment().values())
-        except ModelError:
-            return []
+        return list(self._assignment_or_empty().values())
 
     def _surface_of(self, finger: str) -> str:
         """The surface ``finger`` stands on (believed terrain), or a stop naming it."""

@@ -109,19 +109,23 @@ class BodyHeights:
 
     def _height_for_target(
         self, finger: str, surface: str, common: str, failing: dict[str, float]
-    ) -> bool:
+    ) -> tuple[bool, set[str]]:
         """Step 5 for a length limit at the target: raise or lower the body (every finger in
         contact) by the smallest ``dc`` on a grid of :data:`HEIGHT_STEP` (``|dc| <=``
         :data:`MAX_HEIGHT_CHANGE`) after which every limit of the fingers in contact holds
-        with ``leg_margin`` and a target point of ``surface`` exists; True when the body moved."""
+        with ``leg_margin`` and a target point of ``surface`` exists. Returns whether the body
+        moved, and the kinds that failed the target at the heights tried (a leg through the
+        material there asks for the palm to move first)."""
         steps = np.arange(HEIGHT_STEP, MAX_HEIGHT_CHANGE + HEIGHT_STEP / 2, HEIGHT_STEP)
-        found: dict[float, float] = {}
+        found: dict[str, float] = {}
+        blocked: set[str] = set()
 
         def target_exists(y: np.ndarray) -> bool:
             if self._short_limits(y, self.opt.leg_margin, LIMIT_KINDS):
                 return False
-            X, _, _ = self._target_point(finger, surface, common, y)
+            X, _, bad = self._target_point(finger, surface, common, y)
             found["X"] = X
+            blocked.update(self._limit_kind(k) for k in bad or {})
             return X is not None
 
         if self._move_height(
@@ -137,12 +141,13 @@ class BodyHeights:
             ),
             "move the body height for the target",
         ):
-            return True
+            return True, blocked
         self._decide(
             5,
             "height_impossible",
             f"no body height within +-{MAX_HEIGHT_CHANGE} gives a target point of surface "
-            f"{surface} keeping the length limits {sorted(failing)}",
+            f"{surface} keeping the length limits {sorted(failing)}"
+            + (f" (failing there: {sorted(blocked)})" if blocked else ""),
             finger,
         )
-        return False
+        return False, blocked

@@ -27,6 +27,7 @@ from stratopt.manipulation.kit.sensing import Bracket, line_crossing
 from stratopt.manipulation.surface_belief import (
     DOMAIN_EXTENSION,
     JOINT_MARGIN,
+    SCAN_END_MARGIN,
     SURFACE_NORMAL_COSINE,
     UP,
 )
@@ -265,6 +266,19 @@ class TerrainProbes:
         self._ls_move(stratum, back, label)
         self._land(stratum, finger, surface, "probe: lower back onto the surface")
 
+    def _feels_end(self, finger: str, surface: str) -> bool:
+        """The end of ``surface`` is felt before ``finger`` lowers past it
+        (:mod:`~stratopt.manipulation.surface_edges`): the model has legs, the end is neither
+        sensed nor felt yet and the finger stands on ``surface`` (a finger already past the true end, whose gait
+        touched nothing, is past any corner it could cut)."""
+        return (
+            self.model.has_legs
+            and (surface, "end") not in self.edges
+            and surface not in self.felt_ends
+            and self.drv.sensor.touching(finger, LIMIT_TOLERANCE)
+            and self._surface_of(finger) == surface
+        )
+
     def _drops_at(self, finger: str, surface: str, X: float) -> bool:
         """True when the scan point at ``X`` (:meth:`_scan_point`) leaves ``surface``'s domain
         and either is in the air (no material: not a riser up, which the gait touches; the
@@ -313,9 +327,18 @@ class TerrainProbes:
         # the tip stands on the surface: a valid contact there (the start's, or a landing's)
         self.last_valid.setdefault(surface, float(tip[0]))
         kink = self._kink_ahead(surface, X) is not None
+        felt = not kink and self._feels_end(finger, surface)
+        if felt and self._feel_end(stratum, finger, surface) is None:
+            return
+        end = self.felt_ends.get(surface)
+        if end is not None and self.dir * (X - end) < SCAN_END_MARGIN:  # later than believed
+            X = end + self.dir * SCAN_END_MARGIN
         if not kink:
             landing = self._leg_clear_landing(finger, stratum, surface, X)
             if landing is None:
+                if felt:  # the tip hovers over the end it felt: back to where it stood
+                    z = float(self.model.tip(self.x, finger)[1])
+                    self._return_over(stratum, finger, surface, tip, z)
                 self._decide(
                     2,
                     "probe_deferred",
@@ -346,9 +369,12 @@ class TerrainProbes:
             )
         label = "probe: lower onto the surface below"
 
-        def short(y: np.ndarray) -> dict[str, float]:
+        def landed(y: np.ndarray) -> np.ndarray:
             seg = self._from(y, lambda: self._landing(stratum, finger, lower, label))
-            return self._short_limits(self.drv.samples(y, [seg])[-1][1], self.opt.leg_margin)
+            return self.drv.samples(y, [seg])[-1][1]
+
+        def short(y: np.ndarray) -> dict[str, float]:
+            return self._short_limits(landed(y), self.opt.leg_margin)
 
         viol = short(self.x)
         if viol:
@@ -356,7 +382,7 @@ class TerrainProbes:
             if not self._move_height(
                 finger,
                 [-need, need],
-                lambda y: not short(y),
+                lambda y: not short(y) and self._legs_clear(landed(y)),
                 lambda dc: (
                     f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
                     f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "
@@ -692,9 +718,26 @@ class TerrainProbes:
             vals = self.model.limit_values(y)
             if any(v < 0 and self._limit_kind(k) != "length" for k, v in vals.items()):
                 return None
-            if self._legs_clear(y):
+            if any(self._legs_clear(z) for z in self._landing_heights(stratum, finger, y)):
                 return Xi
         return None
+
+    def _landing_heights(self, stratum: str, finger: str, y: np.ndarray) -> list[np.ndarray]:
+        """The landing posture ``y`` (the tip of ``finger`` on the surface below), or, where it
+        breaks a length limit, ``y`` with the body height moved as the probe then moves it (by
+        the largest shortfall to ``leg_margin``, down then up; the tip kept): the postures the
+        landing may end in, for its leg check."""
+        short = self._short_limits(y, self.opt.leg_margin)
+        if not short:
+            return [y]
+        tip = self.model.tip(y, finger)
+        need = max(self.opt.leg_margin - v for v in short.values())
+        out = []
+        for dc in (-need, need):
+            z = self._goal_for_tip(self._palm_line("height", dc, y, stratum), stratum, finger, tip)
+            if not self._short_limits(z, self.opt.leg_margin):
+                out.append(z)
+        return out
 
     def _joint(self, finger: str, surface: str, lower: str, X: float) -> None:
         """The joint of ``surface`` and the next surface ``lower`` (no riser), where ``finger``

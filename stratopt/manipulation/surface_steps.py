@@ -51,10 +51,13 @@ from stratopt.manipulation.kit.sensing import Bracket
 from stratopt.manipulation.palm import PalmPlanner
 from stratopt.manipulation.surface_belief import (
     JOINT_MARGIN,
+    SCAN_END_MARGIN,
+    SURFACE_MATCH_DEGREES,
     SURFACE_NORMAL_COSINE,
     UP,
     TerrainBelief,
 )
+from stratopt.manipulation.surface_edges import EdgeFeel
 from stratopt.manipulation.surface_heights import BodyHeights
 from stratopt.manipulation.surface_legs import LegChecks
 from stratopt.manipulation.surface_probes import TerrainProbes
@@ -74,10 +77,6 @@ MAX_PALM_TRAVEL = 10.0
 """Longest palm advance step 1 considers (model units)."""
 NILPOTENCY_PROBE = 3
 """Largest step of nilpotency looked for when choosing the LS order on a common stratum."""
-SURFACE_MATCH_DEGREES = 2.0
-"""Largest angle between the sensed normal of a contact and the believed surface's normal; a
-larger one is a touch of another surface than believed (a joint elsewhere): the run stops (at
-the end of a surface's domain, a joint or a riser's foot, the sensed normal may be either)."""
 PALM_BISECTIONS = 50
 """Bisections of the largest palm move keeping the limits (step 1)."""
 MARGIN_TOLERANCE = 1e-12
@@ -85,9 +84,6 @@ MARGIN_TOLERANCE = 1e-12
 PREVIOUS_LINE = 1e-3
 """Largest distance of a landing's touch from the line of the surface the finger came from for
 the touch to be that surface's (:meth:`SurfaceSteps._on_previous`)."""
-SCAN_END_MARGIN = 0.01
-"""A scan point closer than this inside the believed end of its surface moves on by it, past the
-end (a tip on the believed joint of two surfaces stands on either; past it, the end is probed)."""
 LEGS = "legs"
 """Failing kind of a target point where a leg would pass through (or too near) the material."""
 ALTERNATION_LIMIT = 3
@@ -118,7 +114,13 @@ class _WordExecutor:
 
 @register_steps("surfaces", task=SurfaceTask)
 class SurfaceSteps(
-    BodyHeights, TerrainProbes, RouteChecks, TerrainBelief, LegChecks, RelocationSteps
+    BodyHeights,
+    TerrainProbes,
+    EdgeFeel,
+    RouteChecks,
+    TerrainBelief,
+    LegChecks,
+    RelocationSteps,
 ):
     """The section-5 hooks of a :class:`ManipulationModel` (module docstring) for the driver."""
 
@@ -146,6 +148,8 @@ class SurfaceSteps(
         # surface -> the surface found beginning at its end edge (step 2's probe): the route
         self.next_surface: dict[str, str] = {}
         self.last_valid: dict[str, float] = {}
+        # surface -> its end felt from above before the step down past it is probed
+        self.felt_ends: dict[str, float] = {}
 
     def _run(self, segments: Sequence[Segment]) -> None:
         """Append ``segments`` after checking them as planned (step 5): a motion that would break
@@ -193,15 +197,24 @@ class SurfaceSteps(
         contact_event(self, bottom, f"contact f{finger}")
         p = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "surface", touch.point, surface)
-        self.last_valid[surface] = float(p[0])
+        # the farthest contact in the direction of travel bounds the surface's end from below
+        kept = self.last_valid.get(surface)
+        if kept is None or self.dir * (float(p[0]) - kept) > 0:
+            self.last_valid[surface] = float(p[0])
+
+    def _normal_turn(self, finger: str, surface: str, touch) -> float:
+        """Angle (degrees) between the sensed normal of ``touch`` and the believed ``surface``'s
+        at the tip of ``finger``."""
+        tip = self.model.tip(self.x, finger)
+        g = np.asarray(self.model.level_gradient(surface, tip), dtype=float)
+        return float(np.degrees(np.arccos(np.clip(g @ touch.normal / np.linalg.norm(g), -1, 1))))
 
     def _check_normal(self, finger: str, surface: str, touch) -> None:
         """The touch of ``finger`` is one of the believed ``surface``: its sensed normal within
         :data:`SURFACE_MATCH_DEGREES` of the surface's, else the run stops (another surface
         than believed is touched: a joint elsewhere)."""
         tip = self.model.tip(self.x, finger)
-        g = np.asarray(self.model.level_gradient(surface, tip), dtype=float)
-        turn = float(np.degrees(np.arccos(np.clip(g @ touch.normal / np.linalg.norm(g), -1, 1))))
+        turn = self._normal_turn(finger, surface, touch)
         # at the believed joint itself (on the surface's line, at its domain's end) the sensed
         # normal may be either surface's
         z = self.model.surface_z(surface, tip[0])
@@ -443,7 +456,7 @@ class SurfaceSteps(
             z = max(float(self.model.tip(self.x, finger)[1]), point[1]) + self.opt.gait_lift
             hit = self._lift_reach(free, finger, point[0], z, "scan")
             if hit is None:
-                self._land(free, finger, surface, "scan: lower")
+                self._land(free, finger, surface, "scan: lower", onward=True)
             return hit
         goal = self._goal_for_tip(self.x, free, finger, point)
         ls = self._gait_planner(bottom, finger)
@@ -495,6 +508,8 @@ class SurfaceSteps(
                     self._probe_obstacle(finger, surface)
                     break
                 visited.append(round(float(X), 6))
+                if self._surface_of(finger) != surface:  # past a joint that came earlier
+                    break
             if visited:
                 self._decide(
                     2,
@@ -629,9 +644,17 @@ class SurfaceSteps(
         return Segment(stratum, float(t), tuple(float(v) for v in u), label)
 
     def _land(
-        self, stratum: str, finger: str, surface: str, label: str, previous: str | None = None
+        self,
+        stratum: str,
+        finger: str,
+        surface: str,
+        label: str,
+        previous: str | None = None,
+        onward: bool = False,
     ) -> str | None:
-        """Lower the finger onto ``surface`` (:meth:`_landing`), guarded; record the contact."""
+        """Lower the finger onto ``surface`` (:meth:`_landing`), guarded; record the contact.
+        With ``onward`` (a scan's step) a touch of the next surface past a joint without a riser
+        is that surface's: the joint comes earlier (:meth:`_joint_earlier`)."""
         seg = self._landing(stratum, finger, surface, label)
         # guarded: the touch sensor stops the tip at the true surface when it is higher than
         # believed; when the tip reaches the believed surface untouched, it goes on down (guarded)
@@ -654,6 +677,8 @@ class SurfaceSteps(
             raise RelocationError(f"finger {finger} hit an obstacle while landing on {surface}")
         if previous is not None and self._on_previous(finger, previous, touch):
             return previous
+        if onward and self._normal_turn(finger, surface, touch) > SURFACE_MATCH_DEGREES:
+            surface = self._joint_earlier(finger, surface, touch) or surface
         self._check_normal(finger, surface, touch)
         self._believe_surface(surface, self.model.tip(self.x, finger), finger)  # the tip touches
         if self.model.domain_margin(surface, self.model.tip(self.x, finger)) < 0:
@@ -773,12 +798,11 @@ class SurfaceSteps(
                 if self.gait(other, X_o) is not None:
                     raise RelocationError(f"finger {other} hit an obstacle while making room")
                 continue
-            if (
-                kinds <= {"length"}
-                and attempt < ALTERNATION_LIMIT
-                and self._height_for_target(finger, surface, common, failing)
-            ):
-                continue
+            if kinds <= {"length"} and attempt < ALTERNATION_LIMIT:
+                moved, blocked = self._height_for_target(finger, surface, common, failing)
+                if moved:
+                    continue
+                kinds |= blocked  # a leg failing at every height: the palm moves first
             if kinds & {"reach", LEGS} and attempt < ALTERNATION_LIMIT:
                 self._decide(
                     5,

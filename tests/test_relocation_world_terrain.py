@@ -1,0 +1,87 @@
+"""Model A where the world's terrain differs from the prior (issue 28, items 2 and 4): the end of
+a surface felt from above before a step down, a ramp's line turned through two standing points,
+a joint that comes earlier than believed, the palm moved first when a leg blocks the target at
+every body height; on generated worlds and on the suite's world-mode cases that failed before."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from benchmarks.relocation_suite.side import generate_cases
+from benchmarks.relocation_suite.world import apply_mode
+from stratopt.config.relocation import load_relocation_run
+from stratopt.manipulation.check import check_plan
+from stratopt.manipulation.driver import RelocationDriver
+from stratopt.manipulation.model import LEG_CHECK_TOLERANCE
+
+SEED = 0
+"""The suite's seed whose world-mode cases are re-solved here."""
+
+
+def _solve(tmp_path: Path, problem: dict, run: dict):
+    (tmp_path / "problem.yaml").write_text(yaml.safe_dump(problem, sort_keys=False))
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({**run, "problem": "problem.yaml"}))
+    loaded = load_relocation_run(tmp_path / "run.yaml")
+    res = RelocationDriver(loaded.model, loaded).plan()
+    return res, check_plan(loaded.truth, loaded.true_start, res.segments)
+
+
+def _suite_world_case(index: int):
+    case = generate_cases(SEED, index + 1)[index]
+    return apply_mode(case, "world", SEED, index)
+
+
+def _step_down(edge: float, drop: float) -> list[list[float]]:
+    return [[0.0, 0.0], [edge, 0.0], [edge, -drop], [edge + 2.0, -drop]]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path, seed):
+    """A step down whose true edge lies 1-3 cm past the believed one (and 0-2 cm shallower or
+    deeper): the leading finger feels the end from above before it lowers past it. The felt
+    end is the world's edge to 1e-9, the plan converges and passes the independent check
+    against the world with every leg out of the material (before the feel, the landing chosen
+    against the believed corner cut the true one, suite case side-027)."""
+    rng = np.random.default_rng([seed, 28, 1])
+    base = generate_cases(SEED, 28)[27]  # a two-finger side-view case: its run and limits
+    problem, run = yaml.safe_load(yaml.safe_dump(base.problem)), dict(base.run)
+    edge, drop = float(rng.uniform(1.0, 1.25)), float(rng.uniform(0.06, 0.2))
+    true_edge = edge + float(rng.uniform(0.01, 0.03))
+    true_drop = drop + float(rng.uniform(-0.02, 0.02))
+    problem["manipulation"]["terrain"] = {"profile": _step_down(edge, drop)}
+    problem["world"] = {"manipulation": {"terrain": {"profile": _step_down(true_edge, true_drop)}}}
+    run["goal"] = {"1": "2", "2": "2"}
+    res, chk = _solve(tmp_path, problem, run)
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    assert chk.extras["min_leg_clearance"] >= -LEG_CHECK_TOLERANCE
+    felt = [d for d in res.decisions if d.kind == "end_felt"]
+    assert felt, res.kinds()
+    assert felt[0].data["edge"] == pytest.approx(true_edge, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("index", "what"),
+    [
+        (27, "end_felt"),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
+        (23, "move_palm_first"),  # a leg through the step at every body height: palm first
+        (32, "end_felt"),  # a landing deferred after the feel: the tip lands back, later past
+        (38, "the line turns through both"),  # a ramp's line through two standing points
+        (16, "comes earlier"),  # the ramp's top joint comes earlier than believed
+    ],
+)
+def test_suite_world_cases_that_stopped_before_solve(tmp_path, index, what):
+    """The world-mode cases of the 40-case side-view suite that stopped or failed `simulate`
+    at the end of session 13: each converges, passes the independent check against the world,
+    and took the decision that mended it."""
+    case = _suite_world_case(index)
+    assert case.feasible
+    res, chk = _solve(tmp_path, case.problem, case.run)
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    said = [d.kind for d in res.decisions] + [d.message for d in res.decisions]
+    assert any(what == s or what in s for s in said), what
