@@ -70,7 +70,7 @@ def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path
         (27, "end_felt"),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
         (23, "move_palm_first"),  # a leg through the step at every body height: palm first
         (32, "end_felt"),  # a landing deferred after the feel: the tip lands back, later past
-        (38, "the line turns through both"),  # a ramp's line through two standing points
+        (38, "the line turns through both"),  # a ramp's line through two measured points
         (16, "comes earlier"),  # the ramp's top joint comes earlier than believed
     ],
 )

@@ -157,20 +157,21 @@ class TerrainBelief:
         )
 
     def _pivot_surface(self, surface: str, point, finger: str) -> bool:
-        """A touch of ``surface`` at ``point`` off its believed line while another finger stands
-        on it (its tip on the line, touching), at least :data:`MIN_LINE_BASELINE` away along
-        ``X``: the line turns about that tip to pass through ``point`` (two measured points of
-        one line: its slope is the world's, where keeping the prior's would lift the standing
-        finger off the belief). Each end vertex then moves onto the new line: at a riser or the
-        profile's end vertically, at a joint without a riser to the crossing with the
-        neighbour's line (the neighbour kept). False (nothing changed) when no finger stands on
-        the surface, the crossing leaves the neighbour's piece, or a standing finger would leave
+        """A touch of ``surface`` at ``point`` off its believed line where the surface has a
+        measured point at least :data:`MIN_LINE_BASELINE` away along ``X`` (another finger
+        standing on it, or an earlier contact's tip, :attr:`touched`): the line turns about the
+        farthest such point to pass through ``point`` (two measured points of one line: its
+        slope is the world's, where keeping the prior's would lift a standing finger off the
+        belief or miss the next touch). Each end vertex then moves onto the new line: at a riser
+        or the profile's end vertically, at a joint without a riser to the crossing with the
+        neighbour's line (the neighbour kept). False (nothing changed) without such a point,
+        when the crossing leaves the neighbour's piece, or when a standing finger would leave
         its surface."""
         anchors = [
             self.model.tip(self.x, f)
             for f, a in self._assignment_or_empty().items()
             if a == surface and f != finger
-        ]
+        ] + [np.asarray(q, dtype=float) for q in self.touched.get(surface, [])]
         anchors = [q for q in anchors if abs(float(q[0]) - float(point[0])) >= MIN_LINE_BASELINE]
         if not anchors:
             return False
@@ -205,8 +206,8 @@ class TerrainBelief:
         self._believe(
             P,
             f"finger {finger} touched surface {surface} at X = {point[0]:.4f}, Z = "
-            f"{point[1]:.4f}, off the believed line, where another finger stands on it at "
-            f"X = {q[0]:.4f}, Z = {q[1]:.4f}: the line turns through both (slope {m:+.4f}); its "
+            f"{point[1]:.4f}, off the believed line, which was measured at X = {q[0]:.4f}, "
+            f"Z = {q[1]:.4f}: the line turns through both (slope {m:+.4f}); its "
             "ends move onto it (a joint without a riser along the neighbour's line)",
             finger,
             surface=surface,
@@ -252,6 +253,9 @@ class TerrainBelief:
             if f != finger
         ):
             return None
+        # the joint is the edge of both surfaces (bracketed by the tip), the route goes on to b
+        self.edges[(surface, "end")] = self.edges[(b, "start")] = (float(X), (float(X), tip[0]))
+        self.next_surface[surface] = b
         self._believe(
             P,
             f"finger {finger} touched surface {b} at X = {tip[0]:.4f}, Z = {tip[1]:.4f} (its "

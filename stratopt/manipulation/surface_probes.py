@@ -269,8 +269,8 @@ class TerrainProbes:
     def _feels_end(self, finger: str, surface: str) -> bool:
         """The end of ``surface`` is felt before ``finger`` lowers past it
         (:mod:`~stratopt.manipulation.surface_edges`): the model has legs, the end is neither
-        sensed nor felt yet and the finger stands on ``surface`` (a finger already past the true end, whose gait
-        touched nothing, is past any corner it could cut)."""
+        sensed nor felt yet and the finger stands on ``surface`` (a finger already past the true
+        end, whose gait touched nothing, is past any corner it could cut)."""
         return (
             self.model.has_legs
             and (surface, "end") not in self.edges
@@ -382,7 +382,8 @@ class TerrainProbes:
             if not self._move_height(
                 finger,
                 [-need, need],
-                lambda y: not short(y) and self._legs_clear(landed(y)),
+                # past a riser the leg is checked where the landing ends (the corner it passes)
+                lambda y: not short(y) and (kink or self._legs_clear(landed(y), self.x)),
                 lambda dc: (
                     f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
                     f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "

@@ -150,6 +150,8 @@ class SurfaceSteps(
         self.last_valid: dict[str, float] = {}
         # surface -> its end felt from above before the step down past it is probed
         self.felt_ends: dict[str, float] = {}
+        # surface -> the tip at each contact recorded on it (measured: the tip stood there)
+        self.touched: dict[str, list[tuple[float, float]]] = {}
 
     def _run(self, segments: Sequence[Segment]) -> None:
         """Append ``segments`` after checking them as planned (step 5): a motion that would break
@@ -197,6 +199,7 @@ class SurfaceSteps(
         contact_event(self, bottom, f"contact f{finger}")
         p = self.model.tip(self.x, finger)
         self.drv.record_contact(finger, "surface", touch.point, surface)
+        self.touched.setdefault(surface, []).append((float(p[0]), float(p[1])))
         # the farthest contact in the direction of travel bounds the surface's end from below
         kept = self.last_valid.get(surface)
         if kept is None or self.dir * (float(p[0]) - kept) > 0:
