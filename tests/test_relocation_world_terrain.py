@@ -18,9 +18,6 @@ from stratopt.manipulation.check import check_plan
 from stratopt.manipulation.driver import RelocationDriver
 from stratopt.manipulation.model import LEG_CHECK_TOLERANCE
 
-SEED = 0
-"""The suite's seed whose world-mode cases are re-solved here."""
-
 
 def _solve(tmp_path: Path, problem: dict, run: dict):
     (tmp_path / "problem.yaml").write_text(yaml.safe_dump(problem, sort_keys=False))
@@ -30,9 +27,9 @@ def _solve(tmp_path: Path, problem: dict, run: dict):
     return res, check_plan(loaded.truth, loaded.true_start, res.segments)
 
 
-def _suite_world_case(index: int):
-    case = generate_cases(SEED, index + 1)[index]
-    return apply_mode(case, "world", SEED, index)
+def _suite_world_case(seed: int, index: int):
+    case = generate_cases(seed, index + 1)[index]
+    return apply_mode(case, "world", seed, index)
 
 
 def _step_down(edge: float, drop: float) -> list[list[float]]:
@@ -47,7 +44,7 @@ def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path
     against the world with every leg out of the material (before the feel, the landing chosen
     against the believed corner cut the true one, suite case side-027)."""
     rng = np.random.default_rng([seed, 28, 1])
-    base = generate_cases(SEED, 28)[27]  # a two-finger side-view case: its run and limits
+    base = generate_cases(0, 28)[27]  # a two-finger side-view case: its run and limits
     problem, run = yaml.safe_load(yaml.safe_dump(base.problem)), dict(base.run)
     edge, drop = float(rng.uniform(1.0, 1.25)), float(rng.uniform(0.06, 0.2))
     true_edge = edge + float(rng.uniform(0.01, 0.03))
@@ -65,20 +62,24 @@ def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("index", "what"),
+    ("seed", "index", "what"),
     [
-        (27, "end_felt"),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
-        (23, "move_palm_first"),  # a leg through the step at every body height: palm first
-        (32, "end_felt"),  # a landing deferred after the feel: the tip lands back, later past
-        (38, "the line turns through both"),  # a ramp's line through two measured points
-        (16, "comes earlier"),  # the ramp's top joint comes earlier than believed
+        (0, 27, "end_felt"),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
+        (0, 23, "move_palm_first"),  # a leg through the step at every body height: palm first
+        (0, 32, "end_felt"),  # a landing deferred after the feel: the tip lands back, later past
+        (0, 38, "the line turns through both"),  # a ramp's line through two measured points
+        (0, 16, "comes earlier"),  # the ramp's top joint comes earlier than believed
+        (1, 1, "the line turns through both"),  # a ramp steeper than believed: its joint later
+        (1, 3, "comes earlier"),  # the joint met earlier is the edge the next target needs
+        (1, 26, "joint_found"),  # a joint: no leg check at the landing height (riser only)
     ],
 )
-def test_suite_world_cases_that_stopped_before_solve(tmp_path, index, what):
-    """The world-mode cases of the 40-case side-view suite that stopped or failed `simulate`
-    at the end of session 13: each converges, passes the independent check against the world,
-    and took the decision that mended it."""
-    case = _suite_world_case(index)
+def test_suite_world_cases_that_stopped_before_solve(tmp_path, seed, index, what):
+    """World-mode cases of the 40-case side-view suite (seeds 0 and 1) that stopped or failed
+    `simulate` on the way to the belief and probe changes of session 14 (1-26 only under a
+    too-wide leg check of the landing): each converges, passes the independent check against the
+    world, and took the decision that mended it."""
+    case = _suite_world_case(seed, index)
     assert case.feasible
     res, chk = _solve(tmp_path, case.problem, case.run)
     assert res.success, res.message
