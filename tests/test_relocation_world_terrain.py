@@ -27,9 +27,9 @@ def _solve(tmp_path: Path, problem: dict, run: dict):
     return res, check_plan(loaded.truth, loaded.true_start, res.segments)
 
 
-def _suite_world_case(seed: int, index: int):
+def _suite_case(seed: int, index: int, mode: str):
     case = generate_cases(seed, index + 1)[index]
-    return apply_mode(case, "world", seed, index)
+    return apply_mode(case, mode, seed, index)
 
 
 def _step_down(edge: float, drop: float) -> list[list[float]]:
@@ -62,24 +62,50 @@ def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("seed", "index", "what"),
+    ("seed", "index", "mode", "what"),
     [
-        (0, 27, "end_felt"),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
-        (0, 23, "move_palm_first"),  # a leg through the step at every body height: palm first
-        (0, 32, "end_felt"),  # a landing deferred after the feel: the tip lands back, later past
-        (0, 38, "the line turns through both"),  # a ramp's line through two measured points
-        (0, 16, "comes earlier"),  # the ramp's top joint comes earlier than believed
-        (1, 1, "the line turns through both"),  # a ramp steeper than believed: its joint later
-        (1, 3, "comes earlier"),  # the joint met earlier is the edge the next target needs
-        (1, 26, "joint_found"),  # a joint: no leg check at the landing height (riser only)
+        (
+            0,
+            27,
+            "world",
+            "end_felt",
+        ),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
+        (
+            0,
+            23,
+            "world",
+            "move_palm_first",
+        ),  # a leg through the step at every body height: palm first
+        (
+            0,
+            32,
+            "world",
+            "end_felt",
+        ),  # a landing deferred after the feel: the tip lands back, later past
+        (
+            0,
+            38,
+            "world",
+            "the line turns through both",
+        ),  # a ramp's line through two measured points
+        (0, 16, "world", "comes earlier"),  # the ramp's top joint comes earlier than believed
+        (
+            1,
+            1,
+            "world",
+            "the line turns through both",
+        ),  # a ramp steeper than believed: its joint later
+        (1, 3, "world", "comes earlier"),  # the joint met earlier is the edge the next target needs
+        (1, 26, "world", "joint_found"),  # a joint: no leg check at the landing height (riser only)
+        (0, 37, "prior", "end_felt"),  # drops in a row: a felt corner needs no prior's margin
     ],
 )
-def test_suite_world_cases_that_stopped_before_solve(tmp_path, seed, index, what):
-    """World-mode cases of the 40-case side-view suite (seeds 0 and 1) that stopped or failed
-    `simulate` on the way to the belief and probe changes of session 14 (1-26 only under a
-    too-wide leg check of the landing): each converges, passes the independent check against the
-    world, and took the decision that mended it."""
-    case = _suite_world_case(seed, index)
+def test_suite_cases_that_stopped_before_solve(tmp_path, seed, index, mode, what):
+    """Cases of the 40-case side-view suite (seeds 0 and 1; world mode unless said) that stopped
+    or failed `simulate` on the way to the belief and probe changes of session 14 (1-26 and the
+    prior-mode 0-37 only under a too-strict leg check of the landing): each converges, passes the
+    independent check against the world, and took the decision that mended it."""
+    case = _suite_case(seed, index, mode)
     assert case.feasible
     res, chk = _solve(tmp_path, case.problem, case.run)
     assert res.success, res.message

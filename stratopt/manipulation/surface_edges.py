@@ -17,9 +17,11 @@ believed line, in the direction of travel, feeling the material :data:`EDGE_FEEL
 ahead). Over the surface that point is inside the material (clearance ``<= 0``); past the end it
 is in the air. The end is the first sign change, sampled every :data:`EDGE_FEEL_STEP` and found
 by Brent's method, so for a vertical riser ``e`` exactly. The believed riser moves there (and the
-surface's last valid point with it), and the landing past it keeps ``leg_clearance`` from the
-true corner. A felt end is felt once (``felt_ends``): a landing deferred for the legs (the body
-must move on first) lands past it in a later loop.
+surface's last valid point with it), and the landing past it keeps
+:data:`FELT_CORNER_CLEARANCE` from the true corner (the corner is measured; the larger
+``leg_clearance`` is the margin for a corner known only from the prior). A felt end is felt once
+(``felt_ends``): a landing deferred for the legs (the body must move on first) lands past it in
+a later loop.
 
 The tip never goes below the surface while it feels, so the feel itself keeps every leg above
 the corner. A surface that goes on past the finger's reach (a limit, or a leg that would come
@@ -48,6 +50,10 @@ EDGE_FEEL_STEP = 5e-3
 """Sampling step of the feel along the surface (its length; the tip moves at unit speed)."""
 EDGE_FEEL_LENGTH = 1.5
 """Longest feel (the finger's reach ends it sooner on every model of the suite)."""
+FELT_CORNER_CLEARANCE = 5e-3
+"""Clearance a leg keeps from the material at a landing past a felt end (the corner is measured,
+so ``leg_clearance``, the margin for a corner off its prior, is not needed there; this one covers
+a riser that is not quite vertical below the felt corner)."""
 FEEL_LABEL = "probe: feel for the end of the surface"
 """Label of the feel's motion."""
 
@@ -59,6 +65,11 @@ class EdgeFeel:
     hooks object (the driver's state, the task, the options and the other parts through
     ``self``).
     """
+
+    def _corner_clearance(self, surface: str) -> float | None:
+        """The clearance a landing past the end of ``surface`` keeps for its legs:
+        :data:`FELT_CORNER_CLEARANCE` when the end is felt, else None (``leg_clearance``)."""
+        return FELT_CORNER_CLEARANCE if surface in self.felt_ends else None
 
     def _feel_end(self, stratum: str, finger: str, surface: str) -> float | None:
         """Feel for the end of ``surface``, on which the free (lifted in ``stratum``) ``finger``
@@ -131,4 +142,4 @@ class EdgeFeel:
         return X_end
 
 
-__all__ = ["EDGE_FEEL_DEPTH", "EDGE_FEEL_STEP", "EDGE_HOVER", "EdgeFeel"]
+__all__ = ["EDGE_FEEL_DEPTH", "EDGE_FEEL_STEP", "EDGE_HOVER", "FELT_CORNER_CLEARANCE", "EdgeFeel"]

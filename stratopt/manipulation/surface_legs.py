@@ -35,18 +35,19 @@ class LegChecks:
     ``self``).
     """
 
-    def _leg_values(self, y: np.ndarray) -> np.ndarray:
+    def _leg_values(self, y: np.ndarray, clearance: float | None = None) -> np.ndarray:
         """``(fingers, obstacles)``: each leg's clearance to each obstacle at state ``y``
-        (believed terrain) minus the clearance it must keep: ``leg_clearance``, or for an
-        obstacle its tip is nearer than that the tip's own clearance to it, at most 0 (the leg
-        may end on the material it stands on, or go as deep as a tip planned into it to be
-        stopped by the touch, no deeper)."""
+        (believed terrain) minus the clearance it must keep: ``clearance`` (default
+        ``leg_clearance``), or for an obstacle its tip is nearer than that the tip's own
+        clearance to it, at most 0 (the leg may end on the material it stands on, or go as deep
+        as a tip planned into it to be stopped by the touch, no deeper)."""
+        keep = self.opt.leg_clearance if clearance is None else clearance
         y = np.asarray(y, dtype=float)[None, :]
         legs = self.model.leg_clearances(y, per_obstacle=True)[0]
         tips = self.model.tips(y[0])
         tip = self.model.segment_clearances(tips, tips)
-        near = tip <= self.opt.leg_clearance
-        return legs - np.where(near, np.minimum(tip, 0.0), self.opt.leg_clearance)
+        near = tip <= keep
+        return legs - np.where(near, np.minimum(tip, 0.0), keep)
 
     def _body_ahead(self, y: np.ndarray) -> float:
         """How far the body point lies ahead of the leading tip (in the direction of travel):
@@ -54,19 +55,21 @@ class LegChecks:
         lead = float(np.max(self.dir * self.model.tips(y)[:, 0]))
         return float(self.dir * self.model.body_point(y)[0] - lead)
 
-    def _legs_clear(self, y: np.ndarray, x0: np.ndarray | None = None) -> bool:
+    def _legs_clear(
+        self, y: np.ndarray, x0: np.ndarray | None = None, clearance: float | None = None
+    ) -> bool:
         """``y`` is leg-clear (module docstring): every leg keeps its clearance
-        (:meth:`_leg_values` >= 0), or does not come closer than at ``x0`` (the posture moved
-        from) where it was closer, and the body is not ahead of the leading tip (or not further
-        than at ``x0``)."""
+        (:meth:`_leg_values` >= 0, with ``clearance`` for ``leg_clearance`` if given), or does
+        not come closer than at ``x0`` (the posture moved from) where it was closer, and the
+        body is not ahead of the leading tip (or not further than at ``x0``)."""
         if not self.model.has_legs or not self.model.obstacles:
             return True
         need = np.zeros((len(self.model.fingers), len(self.model.obstacles)))
         ahead = 0.0
         if x0 is not None:
-            need = np.minimum(need, self._leg_values(x0))
+            need = np.minimum(need, self._leg_values(x0, clearance))
             ahead = max(ahead, self._body_ahead(x0))
-        if np.any(self._leg_values(y) < need - PENETRATION_TOLERANCE):
+        if np.any(self._leg_values(y, clearance) < need - PENETRATION_TOLERANCE):
             return False
         return self._body_ahead(y) <= ahead + PENETRATION_TOLERANCE
 

@@ -383,7 +383,12 @@ class TerrainProbes:
                 finger,
                 [-need, need],
                 # past a riser the leg is checked where the landing ends (the corner it passes)
-                lambda y: not short(y) and (kink or self._legs_clear(landed(y), self.x)),
+                lambda y: (
+                    not short(y)
+                    and (
+                        kink or self._legs_clear(landed(y), self.x, self._corner_clearance(surface))
+                    )
+                ),
                 lambda dc: (
                     f"finger {finger}: lowering onto the surface below X = {X:.4f} violates "
                     f"{sorted(viol)}: {'raise' if dc > 0 else 'lower'} the body by {abs(dc):.4f} "
@@ -719,7 +724,10 @@ class TerrainProbes:
             vals = self.model.limit_values(y)
             if any(v < 0 and self._limit_kind(k) != "length" for k, v in vals.items()):
                 return None
-            if any(self._legs_clear(z) for z in self._landing_heights(stratum, finger, y)):
+            keep = self._corner_clearance(surface)
+            if any(
+                self._legs_clear(z, None, keep) for z in self._landing_heights(stratum, finger, y)
+            ):
                 return Xi
         return None
 
