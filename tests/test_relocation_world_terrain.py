@@ -61,45 +61,30 @@ def test_a_step_down_later_than_believed_is_felt_and_its_corner_cleared(tmp_path
     assert felt[0].data["edge"] == pytest.approx(true_edge, abs=1e-9)
 
 
-@pytest.mark.parametrize(
-    ("seed", "index", "mode", "what"),
-    [
-        (
-            0,
-            27,
-            "world",
-            "end_felt",
-        ),  # a leg cut the true corner of a narrow tread's step down by 4.2 mm
-        (
-            0,
-            23,
-            "world",
-            "move_palm_first",
-        ),  # a leg through the step at every body height: palm first
-        (
-            0,
-            32,
-            "world",
-            "end_felt",
-        ),  # a landing deferred after the feel: the tip lands back, later past
-        (
-            0,
-            38,
-            "world",
-            "the line turns through both",
-        ),  # a ramp's line through two measured points
-        (0, 16, "world", "comes earlier"),  # the ramp's top joint comes earlier than believed
-        (
-            1,
-            1,
-            "world",
-            "the line turns through both",
-        ),  # a ramp steeper than believed: its joint later
-        (1, 3, "world", "comes earlier"),  # the joint met earlier is the edge the next target needs
-        (1, 26, "world", "joint_found"),  # a joint: no leg check at the landing height (riser only)
-        (0, 37, "prior", "end_felt"),  # drops in a row: a felt corner needs no prior's margin
-    ],
-)
+MENDED = [
+    # a leg cut the true corner of a narrow tread's step down by 4.2 mm
+    (0, 27, "world", "end_felt"),
+    # a leg through the step at every body height: the palm moves first
+    (0, 23, "world", "move_palm_first"),
+    # a landing deferred after the feel: the tip lands back, later past the end
+    (0, 32, "world", "end_felt"),
+    # a ramp's line turned through two measured points
+    (0, 38, "world", "the line turns through both"),
+    # the ramp's top joint comes earlier than believed
+    (0, 16, "world", "comes earlier"),
+    # a ramp steeper than believed: its joint later
+    (1, 1, "world", "the line turns through both"),
+    # the joint met earlier is the edge the next target needs
+    (1, 3, "world", "comes earlier"),
+    # a joint: no leg check at the landing's body height (past a riser only)
+    (1, 26, "world", "joint_found"),
+    # drops in a row: a felt corner needs no prior's margin
+    (0, 37, "prior", "end_felt"),
+]
+"""``(seed, index, mode, what)``: suite cases mended in session 14 and the decision that did it."""
+
+
+@pytest.mark.parametrize(("seed", "index", "mode", "what"), MENDED)
 def test_suite_cases_that_stopped_before_solve(tmp_path, seed, index, mode, what):
     """Cases of the 40-case side-view suite (seeds 0 and 1; world mode unless said) that stopped
     or failed `simulate` on the way to the belief and probe changes of session 14 (1-26 and the
