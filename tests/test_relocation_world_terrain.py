@@ -80,6 +80,8 @@ MENDED = [
     (1, 26, "world", "joint_found"),
     # drops in a row: a felt corner needs no prior's margin
     (0, 37, "prior", "end_felt"),
+    # the finger ahead moved leg_margin further; a palm move no longer uses up an alternation
+    (0, 11, "prior", "collision_alternate"),
 ]
 """``(seed, index, mode, what)``: suite cases mended in session 14 and the decision that did it."""
 
@@ -88,8 +90,9 @@ MENDED = [
 def test_suite_cases_that_stopped_before_solve(tmp_path, seed, index, mode, what):
     """Cases of the 40-case side-view suite (seeds 0 and 1; world mode unless said) that stopped
     or failed `simulate` on the way to the belief and probe changes of session 14 (1-26 and the
-    prior-mode 0-37 only under a too-strict leg check of the landing): each converges, passes the
-    independent check against the world, and took the decision that mended it."""
+    prior-mode 0-37 only under a too-strict leg check of the landing, 0-11 after a change of
+    path): each converges, passes the independent check against the world, and took the decision
+    that mended it."""
     case = _suite_case(seed, index, mode)
     assert case.feasible
     res, chk = _solve(tmp_path, case.problem, case.run)

@@ -87,7 +87,10 @@ the touch to be that surface's (:meth:`SurfaceSteps._on_previous`)."""
 LEGS = "legs"
 """Failing kind of a target point where a leg would pass through (or too near) the material."""
 ALTERNATION_LIMIT = 3
-"""Alternating moves of another finger allowed for one relocation."""
+"""Times each step-5 strategy (another finger moved ahead, the body height changed, the palm
+moved first) may be used for one relocation."""
+STEP5_STRATEGIES = ("alternate", "height", "palm")
+"""The step-5 strategies of a relocation (:meth:`SurfaceSteps._relocate`)."""
 LANDING_SEARCH = 0.05
 """How far below the believed surface a guarded landing goes on before it counts as no contact
 (the world may lie lower than the prior: the touch sensor stops the tip at the true surface)."""
@@ -742,8 +745,16 @@ class SurfaceSteps(
         return None, None, failing
 
     def _relocate(self, finger: str, surface: str) -> bool:
-        """Steps 3 and 5 for one finger; True when it stands on ``surface``."""
-        for attempt in range(ALTERNATION_LIMIT + 1):
+        """Steps 3 and 5 for one finger; True when it stands on ``surface``. Each step-5
+        strategy (:data:`STEP5_STRATEGIES`) is used at most :data:`ALTERNATION_LIMIT` times, so
+        a palm move does not use up the alternations of another finger."""
+        used = dict.fromkeys(STEP5_STRATEGIES, 0)
+
+        def allowed(strategy: str) -> bool:
+            used[strategy] += 1
+            return used[strategy] <= ALTERNATION_LIMIT
+
+        for _ in range(len(STEP5_STRATEGIES) * ALTERNATION_LIMIT + 1):
             here = self.assignment()
             bottom = self.model.stratum_name(here)
             common = self.model.stratum_name({f: a for f, a in here.items() if f != finger})
@@ -754,7 +765,7 @@ class SurfaceSteps(
             kinds = {
                 self._limit_kind(k) if k in self.model.limit_values(self.x) else k for k in failing
             }
-            if "collision" in kinds and attempt < ALTERNATION_LIMIT:
+            if "collision" in kinds and allowed("alternate"):
                 other = self._blocking_finger(finger)
                 self._decide(
                     5,
@@ -768,7 +779,11 @@ class SurfaceSteps(
                 tip_o = self.model.tip(self.x, other)
                 start = self.edges.get((surface, "start"))
                 edge = start[0] if start else tip_o[0]
-                need = edge + self.dir * (self.opt.edge_margin + self.opt.scan_spacing)
+                # the target stands edge_margin past the edge; the finger ahead a scan spacing
+                # further and leg_margin more, the margin the target's collision limit keeps
+                need = edge + self.dir * (
+                    self.opt.edge_margin + self.opt.scan_spacing + self.opt.leg_margin
+                )
                 X_o = tip_o[0] + self.dir * max(self.opt.scan_spacing, self.dir * (need - tip_o[0]))
                 X_o = self._reachable(other, X_o)
                 on = self._surface_of(other)
@@ -789,6 +804,11 @@ class SurfaceSteps(
                         return False
                     continue
                 if abs(X_o - tip_o[0]) < TARGET_STEP:
+                    if not allowed("palm"):
+                        self._decide(
+                            3, "relocation_failed", f"no valid target point: {failing}", finger
+                        )
+                        return False
                     self._decide(
                         5,
                         "move_palm_first",
@@ -801,12 +821,12 @@ class SurfaceSteps(
                 if self.gait(other, X_o) is not None:
                     raise RelocationError(f"finger {other} hit an obstacle while making room")
                 continue
-            if kinds <= {"length"} and attempt < ALTERNATION_LIMIT:
+            if kinds <= {"length"} and allowed("height"):
                 moved, blocked = self._height_for_target(finger, surface, common, failing)
                 if moved:
                     continue
                 kinds |= blocked  # a leg failing at every height: the palm moves first
-            if kinds & {"reach", LEGS} and attempt < ALTERNATION_LIMIT:
+            if kinds & {"reach", LEGS} and allowed("palm"):
                 self._decide(
                     5,
                     "move_palm_first",
@@ -817,6 +837,9 @@ class SurfaceSteps(
                 if not self.step1():
                     return False
                 continue
+            self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
+            return False
+        else:  # not reached: each round ends in a target, a failure or one more strategy used
             self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
             return False
         self._decide(
