@@ -27,8 +27,8 @@ The tip never goes below the surface while it feels, so the feel itself keeps ev
 the corner. A surface that goes on past the finger's reach (a limit, or a leg that would come
 closer to the material than the run allows) is believed to go on to the farthest point felt; the
 tip lands there and the probe waits until the body has moved (step 4). A feel stopped by a touch
-(the surface rising under the hovering tip) ends without an edge; the probe goes on against the
-belief.
+(the surface rising under the hovering tip) records that contact (the belief follows it) and
+defers the probe the same way.
 """
 
 from __future__ import annotations
@@ -73,9 +73,10 @@ class EdgeFeel:
 
     def _feel_end(self, stratum: str, finger: str, surface: str) -> float | None:
         """Feel for the end of ``surface``, on which the free (lifted in ``stratum``) ``finger``
-        stands (module docstring). Returns the end's ``X`` (the tip hovering above it), or None:
-        the surface goes on past the finger's reach (the tip landed at the farthest point felt,
-        the probe deferred) or the feel was stopped by a touch."""
+        stands (module docstring). Returns the end's ``X`` (the tip hovering above it), or None
+        with the probe deferred and the tip standing on the surface again: the surface goes on
+        past the finger's reach (the tip landed at the farthest point felt) or the feel was
+        stopped by a touch (that contact recorded)."""
         tip = np.asarray(self.model.tip(self.x, finger), dtype=float)
         # the believed line through the tip (the scan's: :meth:`_scan_point`)
         slope = self._scan_point(finger, float(tip[0]) + 1.0)[1] - float(tip[1])
@@ -110,10 +111,20 @@ class EdgeFeel:
                 t_ok = t
         duration = t_ok if t_end is None else t_end
         seg = Segment(stratum, float(duration), tuple(float(v) for v in u), FEEL_LABEL)
-        if duration > 0.0 and run_guarded(self, [seg]) is not None:
-            return None  # the surface rose under the tip: no end felt (module docstring)
+        touched = duration > 0.0 and run_guarded(self, [seg]) is not None
         here = self.model.tip(self.x, finger)
-        z = float(here[1]) - EDGE_HOVER
+        z = float(here[1]) - (0.0 if touched else EDGE_HOVER)
+        if touched:  # the surface rose under the tip: that contact, no end felt
+            self._land(stratum, finger, surface, FEEL_LABEL + " (touched)")
+            self._decide(
+                2,
+                "probe_deferred",
+                f"finger {finger} touched surface {surface} at X = {here[0]:.4f} while feeling "
+                "for its end (the surface rises under the tip): the end is felt again in a "
+                "later loop (step 4)",
+                finger,
+            )
+            return None
         if t_end is None:
             self._extend_surface(surface, (float(here[0]), z), finger)
             self._land(stratum, finger, surface, FEEL_LABEL + " (lower back)")
