@@ -100,3 +100,19 @@ def test_suite_cases_that_stopped_before_solve(tmp_path, seed, index, mode, what
     assert chk.ok, chk.violations[:3]
     said = [d.kind for d in res.decisions] + [d.message for d in res.decisions]
     assert any(what == s or what in s for s in said), what
+
+
+def test_an_iteration_that_changes_nothing_stops_with_its_deferral(tmp_path):
+    """Suite case side-029 of seed 1 (infeasible: a 0.379 step down to a tread the belief takes
+    for a gap whose far face is 1 cm out of reach): an iteration that ends with the state and
+    the belief as it began (hook 14k) stops the run then, naming the deferral, instead of
+    repeating itself up to ``max_loops``."""
+    case = _suite_case(1, 29, "prior")
+    assert not case.feasible
+    res, chk = _solve(tmp_path, case.problem, case.run)
+    assert res.status == "failed"
+    assert "no progress in iteration" in res.message
+    assert "touched no far face within its reach" in res.message
+    loops = sum(d.kind == "loop" for d in res.decisions)
+    assert loops < case.run["options"]["max_loops"]
+    assert chk.ok, chk.violations[:3]  # what was planned before the stop is still valid

@@ -54,7 +54,10 @@ provides, with exactly these signatures:
     h. ``relocate(k, finger)``: how a free finger moves to the target surface, with the step-5
        strategies (obstacle, collision) (step 3); the one hook without a default;
     i. ``finish()``: the final palm motion and checks when converged (step 6);
-    j. ``conclude()`` and ``estimates()``: the final estimates, JSON-ready, for plan.json.
+    j. ``conclude()`` and ``estimates()``: the final estimates, JSON-ready, for plan.json;
+    k. ``progress_key()``: what an iteration must change to make progress (the state and the
+       belief); an iteration that ends with the key it began with stops the run with the reason
+       it deferred (``None``, the default: not checked).
 15. **Checks of the re-simulation**: ``check_samples`` (samples per segment),
     ``transfer_segment(label)``, True for the segments of a relocation transfer whose clearance
     is reported, and ``check_extras(segments, simulation)``, the model's extra results of the

@@ -51,6 +51,11 @@ ProgressCallback = Callable[[str, int, int], None]
 """``progress(step, done, total)`` (the protocol of :mod:`stratopt.report.progress`)."""
 
 
+NO_PROGRESS_REASONS = ("probe_deferred", "need_information", "scan_stop")
+"""Decision kinds that say why an iteration made no progress, the most telling first (the stop
+names the last decision of the first kind present)."""
+
+
 class RelocationError(StratoptError):
     """A step of the relocation cannot continue (the message says which and why).
 
@@ -247,9 +252,12 @@ class RelocationDriver:
                 if not todo:
                     status, message = "converged", steps.finish()
                     break
+                before, first = steps.progress_key(), len(self.decisions)
                 steps.palm(k)
                 steps.scan(k, todo)
                 steps.relocate(k, todo[0])
+                if before is not None and steps.progress_key() == before:
+                    raise RelocationError(self._no_progress(k, first))
                 k += 1
         except RelocationError as exc:
             status, message = exc.status, str(exc)
@@ -279,6 +287,17 @@ class RelocationDriver:
             bottoms,
             {**steps.estimates(), **belief},
             steps.assignment(),
+        )
+
+    def _no_progress(self, k: int, first: int) -> str:
+        """The stop of iteration ``k`` that ended where it began (hook 14k), with the last
+        deferral among its decisions (from index ``first``)."""
+        said = {d.kind: d.message for d in self.decisions[first:]}  # the last of each kind
+        deferred = [said[kind] for kind in NO_PROGRESS_REASONS if kind in said]
+        why = f"; it deferred: {deferred[0]}" if deferred else ""
+        return (
+            f"no progress in iteration {k + 1}: the state and the belief are as it began, so "
+            f"the next iteration would repeat it{why}"
         )
 
 
@@ -363,6 +382,10 @@ class RelocationSteps:
     def estimates(self) -> dict[str, Any]:
         """14j. The model's estimates by name, JSON-ready (``RelocationResult.estimates``)."""
         return {}
+
+    def progress_key(self) -> object | None:
+        """14k. What an iteration must change to make progress (None: not checked)."""
+        return None
 
 
 def plan_relocation(run: Any, progress: ProgressCallback | None = None) -> RelocationResult:

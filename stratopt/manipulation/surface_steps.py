@@ -156,6 +156,17 @@ class SurfaceSteps(
         # surface -> the tip at each contact recorded on it (measured: the tip stood there)
         self.touched: dict[str, list[tuple[float, float]]] = {}
 
+    def progress_key(self) -> tuple:
+        """Hook 14k: the state, the believed terrain and what step 2 has sensed of it (edges,
+        felt ends, the route); contacts that leave all of them as they were are no progress."""
+        return (
+            np.round(self.x, 12).tobytes(),
+            self.model.profile,
+            tuple(sorted(self.edges.items())),
+            tuple(sorted(self.felt_ends.items())),
+            tuple(sorted(self.next_surface.items())),
+        )
+
     def _run(self, segments: Sequence[Segment]) -> None:
         """Append ``segments`` after checking them as planned (step 5): a motion that would break
         a limit is never written; the run stops with the reason instead."""
