@@ -82,10 +82,13 @@ class TerrainBelief:
     object (the driver's state, the task, the options and the other parts through ``self``).
     """
 
-    def _believe(self, vertices, message: str, finger: str | None = None, **data) -> None:
+    def _believe(
+        self, vertices, message: str, finger: str | None = None, model=None, **data
+    ) -> None:
         """Replace the believed terrain profile by ``vertices`` (the planner's model, its
-        planning system and every planner built on it), with a decision saying why."""
-        model = self.model.with_profile(vertices)
+        planning system and every planner built on it; ``model``: that model, already built),
+        with a decision saying why."""
+        model = model or self.model.with_profile(vertices)
         self.model = self.drv.model = model
         self.system = self.drv.system = model.system
         for cache in (self._bottom_cache, self._palm_cache, self._ls_cache, self._tip_rate_cache):
@@ -193,15 +196,8 @@ class TerrainBelief:
             if not lo + JOINT_MARGIN < X < hi - JOINT_MARGIN:
                 return False
             P[j] = [float(X), float(Z)]
-        before = self._assignment_or_empty()
-        trial = self.model.with_profile(P)
-        tips = {f: self.model.tip(self.x, f) for f in before}
-        if any(
-            trial.domain_margin(a, tips[f]) < -BELIEF_TOLERANCE
-            or abs(trial.surface_level(a, tips[f])) > BELIEF_TOLERANCE
-            for f, a in before.items()
-            if f != finger and a in trial.surface_names
-        ):
+        trial = self._keeping_standing(P, finger, on_line=True)
+        if trial is None:
             return False
         self._believe(
             P,
@@ -210,6 +206,7 @@ class TerrainBelief:
             f"Z = {q[1]:.4f}: the line turns through both (slope {m:+.4f}); its "
             "ends move onto it (a joint without a riser along the neighbour's line)",
             finger,
+            trial,
             surface=surface,
             slope=m,
         )
@@ -246,12 +243,8 @@ class TerrainBelief:
             return None
         P[shared] = [float(X), float(Z)]
         P[far][1] = hb + mb * P[far][0]
-        trial = self.model.with_profile(P)
-        if any(
-            trial.domain_margin(a, self.model.tip(self.x, f)) < -BELIEF_TOLERANCE
-            for f, a in here.items()
-            if f != finger
-        ):
+        trial = self._keeping_standing(P, finger, on_line=False)
+        if trial is None:
             return None
         # the joint is the edge of both surfaces (bracketed by the tip), the route goes on to b
         self.edges[(surface, "end")] = self.edges[(b, "start")] = (float(X), (float(X), tip[0]))
@@ -262,10 +255,25 @@ class TerrainBelief:
             f"sensed normal is {b}'s, not {surface}'s): the joint of {surface} and {b} comes "
             f"earlier, at X = {X:.4f}, Z = {Z:.4f}; surface {b}'s line moves through the tip",
             finger,
+            trial,
             surface=b,
             joint=[float(X), float(Z)],
         )
         return b
+
+    def _keeping_standing(self, vertices, finger: str, on_line: bool):
+        """The model with the profile ``vertices`` if every finger but ``finger`` stays in the
+        domain of the surface it stands on (with ``on_line``, also on its line), else None."""
+        trial = self.model.with_profile(vertices)
+        for f, a in self._assignment_or_empty().items():
+            if f == finger or a not in trial.surface_names:
+                continue
+            tip = self.model.tip(self.x, f)
+            if trial.domain_margin(a, tip) < -BELIEF_TOLERANCE or (
+                on_line and abs(trial.surface_level(a, tip)) > BELIEF_TOLERANCE
+            ):
+                return None
+        return trial
 
     def _assignment_or_empty(self) -> dict[str, str]:
         """The fingers' surfaces now (believed terrain; empty where it fails)."""

@@ -708,11 +708,8 @@ class SurfaceSteps(
         the finger came from): its sensed normal within :data:`SURFACE_MATCH_DEGREES` of
         ``previous``'s and the tip on ``previous``'s line (within :data:`PREVIOUS_LINE`)."""
         tip = self.model.tip(self.x, finger)
-        g = np.asarray(self.model.level_gradient(previous, tip), dtype=float)
-        cos = float(g @ touch.normal / np.linalg.norm(g))
-        turn = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
         near = abs(self.model.surface_level(previous, tip)) <= PREVIOUS_LINE
-        return turn <= SURFACE_MATCH_DEGREES and near
+        return self._normal_turn(finger, previous, touch) <= SURFACE_MATCH_DEGREES and near
 
     def _target_point(self, finger: str, surface: str, common: str, x: np.ndarray | None = None):
         """First point of ``surface`` (past its estimated start edge, ``edge_margin`` before its
