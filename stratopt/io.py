@@ -344,7 +344,7 @@ def _file_digest(path: Path) -> str:
             h.update(chunk)
         return h.hexdigest()
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def _tree_digest(path: Path, depth: int, budget: list[int]) -> str:
@@ -425,7 +425,7 @@ def _read_internal(path: Path) -> bytes | None:
             raise ValueError(f"larger than {MAX_MARKER_BYTES} bytes")
         return os.read(fd, MAX_MARKER_BYTES + 1)
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def _fsync_dir(path: Path) -> None:
@@ -434,7 +434,7 @@ def _fsync_dir(path: Path) -> None:
         with contextlib.suppress(OSError):  # some file systems cannot fsync a directory
             os.fsync(fd)
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def read_marker(directory: Path) -> dict[str, Any] | None:
@@ -522,12 +522,49 @@ def _marker_text(hashes: dict[str, str | None], command: str, *, results: bool =
     return dumps_json(data)
 
 
+_held_locks: set[int] = set()
+"""Descriptors on which this process holds an output lock (:func:`_flock`)."""
+
+
+def _flock(fd: int) -> None:
+    """Exclusive non-blocking :func:`fcntl.flock` on ``fd``, recorded in :data:`_held_locks`;
+    BlockingIOError when another open file description holds it."""
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    _held_locks.add(fd)
+
+
+def _close(fd: int) -> None:
+    """Close ``fd`` (releasing an output lock held on it: :func:`_flock`)."""
+    _held_locks.discard(fd)
+    os.close(fd)
+
+
+def _drop_inherited_locks() -> None:
+    """In a forked child: close the child's copies of the parent's lock descriptors.
+
+    A :func:`fcntl.flock` lock belongs to an open file description, which ``fork`` shares: a
+    child that kept its copy (a figure worker of :mod:`stratopt.forked`) would hold the results
+    directory locked after its parent was killed, until the kernel's death signal reached the
+    child too, so the user's next run could find the directory locked by a dead run. Closing
+    the copy does not release the parent's lock (the parent's descriptor still holds it), and
+    the child never needs it: it writes into the staging directory by path.
+    """
+    for fd in tuple(_held_locks):
+        with contextlib.suppress(OSError):
+            _close(fd)
+    _held_locks.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_inherited_locks)
+
+
 def _lock(fd: int, path: Path) -> None:
     """Exclusive non-blocking :func:`fcntl.flock` on ``fd`` (a directory), or OutputLockedError."""
     if fcntl is None:  # pragma: no cover - not on POSIX
         return
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        _flock(fd)
     except BlockingIOError:
         raise OutputLockedError(
             f"{path}: another stratopt run is writing this directory (it is locked); nothing was "
@@ -563,13 +600,13 @@ def _make_stage(base: Path, prefix: str) -> tuple[Path, int]:
             continue
         try:
             if fcntl is not None:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                _flock(fd)
             if os.lstat(path).st_ino == os.fstat(fd).st_ino:
                 os.chmod(path, published_mode(directory=True))
                 return path, fd
         except (BlockingIOError, FileNotFoundError):
             pass
-        os.close(fd)
+        _close(fd)
     raise OutputLockedError(
         f"{base}: no staging directory could be created ({STAGE_ATTEMPTS} tries)"
     )
@@ -584,12 +621,12 @@ def _remove_if_unlocked(path: Path) -> None:
     try:
         if fcntl is not None:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                _flock(fd)
             except BlockingIOError:
                 return  # a live run's staging directory
         shutil.rmtree(path, ignore_errors=True)
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def _remove_leftovers(parent: Path, name: str, real: Path | None, keep: Path | None) -> int:
@@ -833,7 +870,7 @@ def complete_interrupted_commit(directory: Path | str) -> bool:
                 f"{JOURNAL_NAME}"
             ) from None
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def check_readable(path: Path | str) -> None:
@@ -969,7 +1006,7 @@ def check_output_claim(
             owned = {name} if name in pending or _owned(real, name, marker, cache) else set()
             _refuse_foreign(target, real, [name], owned, force, _foreign_reason(marker, name))
     finally:
-        os.close(fd)  # releases the probe lock
+        _close(fd)  # releases the probe lock
 
 
 def _protected_names(real: Path, inputs: Iterable[str]) -> set[str]:
@@ -1064,7 +1101,7 @@ def _write_new(target: Path, command: str) -> Iterator[Path]:
             _fsync_dir(parent)
             _fault("renamed")
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def _recover(fd: int, target: Path, real: Path) -> bool:
@@ -1118,8 +1155,8 @@ def _write_existing(
             _roll_forward(real, journal, verify=False)
     finally:
         if stage_fd is not None:
-            os.close(stage_fd)
-        os.close(fd)
+            _close(stage_fd)
+        _close(fd)
 
 
 def _same_device_writable(parent: Path, real: Path) -> bool:
@@ -1244,7 +1281,7 @@ def claim_directory(
             with contextlib.suppress(OSError):
                 write_text_atomic(real / MARKER_NAME, _marker_text({**kept, **final}, command))
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 # --- single files: --summary FILE, animate -o FILE ---------------------------------------------
@@ -1419,10 +1456,10 @@ def guarded_file(
                 )
                 _fsync_dir(real)
         finally:
-            os.close(fd)
+            _close(fd)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-        os.close(stage_fd)
+        _close(stage_fd)
 
 
 def write_guarded_text(path: Path | str, text: str) -> Path:

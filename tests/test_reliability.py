@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -63,15 +65,73 @@ def test_killed_run_leaves_previous_results_intact(tmp_path, delay, solved_once)
     time.sleep(delay)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
-    after = {p.name: p.read_bytes() for p in out.iterdir()}
+    from stratopt.io import (
+        INTERNAL_PREFIX,
+        JOURNAL_NAME,
+        MARKER_NAME,
+        atomic_directory,
+        complete_interrupted_commit,
+        write_text_atomic,
+    )
+
+    if (out / JOURNAL_NAME).exists():
+        # killed between the first and the last rename: the next writer rolls the commit forward
+        assert complete_interrupted_commit(out)
+    machinery = sorted(
+        p.name
+        for p in out.iterdir()
+        if p.name.startswith(INTERNAL_PREFIX) and p.name != MARKER_NAME
+    )
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.name not in machinery}
     # the directory is the old one, or the new plan committed first (the plan files alone, the
     # old figures gone with that commit), or, had the run finished, an identical new one: never a
     # mix of two runs, and the marker lists exactly the files present
-    marker = json.loads(after[".stratopt-results"])
+    marker = json.loads(after[MARKER_NAME])
     assert sorted(marker["files"]) == sorted(name for name in after if not name.startswith("."))
     assert after.keys() == before.keys() or set(marker["files"]) <= PLAN_FILES
     assert after["plan.json"] == before["plan.json"]
     assert after["trajectory.csv"] == before["trajectory.csv"]
+    # a kill after the commit, before its cleanup, can leave a staging or trash folder (never a
+    # user-visible name); the next write into the folder removes it
+    with atomic_directory(out) as tmp:
+        write_text_atomic(tmp / "report.md", "next run\n")
+    assert not [p.name for p in out.iterdir() if p.name in machinery]
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_a_forked_child_does_not_keep_a_killed_runs_lock(tmp_path):
+    """A child forked while a write holds the output lock does not hold it (``flock`` locks
+    follow the open file description, which ``fork`` shares): once the writer is killed, the
+    next run can write the folder at once, even while the orphan lives on."""
+    from stratopt.io import atomic_directory, write_text_atomic
+
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        write_text_atomic(tmp / "report.md", "first\n")
+    code = (
+        "import os, sys, time\n"
+        "from stratopt.io import atomic_directory\n"
+        f"with atomic_directory({str(out)!r}) as tmp:\n"
+        "    pid = os.fork()\n"
+        "    if pid == 0:\n"
+        "        time.sleep(60)\n"
+        "        os._exit(0)\n"
+        "    print(pid, flush=True)\n"
+        "    time.sleep(60)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE)
+    orphan = int(proc.stdout.readline())
+    try:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        os.kill(orphan, 0)  # the orphan is alive
+        with atomic_directory(out) as tmp:
+            write_text_atomic(tmp / "report.md", "second\n")
+        assert (out / "report.md").read_text() == "second\n"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(orphan, signal.SIGKILL)
+        proc.stdout.close()
 
 
 def test_outputs_get_the_umask_mode_not_tempfile_privacy(tmp_path):
