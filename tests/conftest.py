@@ -88,6 +88,30 @@ def run_cli(
     return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
+SLOW_LIST = Path(__file__).with_name("slow_tests.txt")
+"""Tests measured to take long (tools/slow_tests.py writes it): marked ``slow`` below."""
+
+
+def slow_tests() -> set[str]:
+    """Node ids (``tests/f.py::test_x[params]``) listed in :data:`SLOW_LIST`."""
+    rows = (ln.split(None, 1) for ln in SLOW_LIST.read_text().splitlines() if ln[:1] != "#")
+    return {row[1].strip() for row in rows if len(row) == 2}
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Mark the tests of :data:`SLOW_LIST` ``slow`` (the CI's run at the lowest releases
+    deselects them; the README's full run keeps them)."""
+    listed = slow_tests()
+    for item in items:
+        node = item.nodeid
+        if "[" not in node:
+            node = node.split("@", 1)[0]
+        elif not node.endswith("]"):
+            node = node[: node.rindex("]") + 1]
+        if node in listed:
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _private_stratopt_cache(tmp_path_factory):
     """Every test (and every process it starts) uses a private stratopt cache, never the user's."""
