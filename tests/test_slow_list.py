@@ -9,7 +9,7 @@ from .conftest import ROOT, slow_tests
 
 sys.path.insert(0, str(ROOT / "tools"))
 
-from slow_tests import function_of, node_id_of  # noqa: E402
+from slow_tests import function_of, node_id_of
 
 
 def test_every_listed_test_function_exists():

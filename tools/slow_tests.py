@@ -69,7 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     found = slow_tests(args.durations.read_text().splitlines(), args.threshold)
     if not found:
-        print(f"{args.durations}: no duration lines at or above {args.threshold} s", file=sys.stderr)
+        print(
+            f"{args.durations}: no duration lines at or above {args.threshold} s", file=sys.stderr
+        )
         return 1
     rows = sorted(found.items(), key=lambda item: (-item[1], item[0]))
     text = HEADER.format(threshold=args.threshold)
