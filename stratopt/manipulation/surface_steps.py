@@ -752,6 +752,11 @@ class SurfaceSteps(
             X += self.dir * TARGET_STEP
         return None, None, failing
 
+    def _no_target(self, finger: str, failing: dict[str, float]) -> bool:
+        """Step 3 found no target point and no step-5 strategy is left: record it; False."""
+        self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
+        return False
+
     def _relocate(self, finger: str, surface: str) -> bool:
         """Steps 3 and 5 for one finger; True when it stands on ``surface``. Each step-5
         strategy (:data:`STEP5_STRATEGIES`) is used at most :data:`ALTERNATION_LIMIT` times, so
@@ -813,10 +818,7 @@ class SurfaceSteps(
                     continue
                 if abs(X_o - tip_o[0]) < TARGET_STEP:
                     if not allowed("palm"):
-                        self._decide(
-                            3, "relocation_failed", f"no valid target point: {failing}", finger
-                        )
-                        return False
+                        return self._no_target(finger, failing)
                     self._decide(
                         5,
                         "move_palm_first",
@@ -845,11 +847,9 @@ class SurfaceSteps(
                 if not self.step1():
                     return False
                 continue
-            self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
-            return False
+            return self._no_target(finger, failing)
         else:  # not reached: each round ends in a target, a failure or one more strategy used
-            self._decide(3, "relocation_failed", f"no valid target point: {failing}", finger)
-            return False
+            return self._no_target(finger, failing)
         self._decide(
             3,
             "target",
