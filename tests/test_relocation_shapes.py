@@ -137,6 +137,23 @@ def test_gap_wider_than_a_stride_is_refused_with_the_reason(tmp_path):
     assert "wider than any stride" in res.message
 
 
+@pytest.mark.parametrize("far_rise", [0.0, -0.06, 0.03], ids=["level", "lower", "below_the_lift"])
+def test_gap_whose_far_side_the_probe_cannot_touch_is_refused_before_motion(tmp_path, far_rise):
+    """A gap narrower than a stride whose far side is level with the near side, lower, or
+    higher by less than gait_lift (0.04): the probe crosses at the near side + gait_lift and
+    finds the far side by touching its face, so it would never sense it. Refused before any
+    motion, naming the gap and the heights (before: a level far side was refused as two
+    surfaces "meeting at the same height", a lower one stopped after moving)."""
+    case = _shape(0, "gap")
+    profile = case.problem["manipulation"]["terrain"]["profile"]
+    for vertex in profile[-2:]:
+        vertex[1] = far_rise
+    _, res, _ = _solve_case(tmp_path, case)
+    assert res.status == "refused" and not res.segments, res.message
+    assert "the gap at X = " in res.message and "never sensed" in res.message
+    assert f"Z = {far_rise:.4f}" in res.message
+
+
 @pytest.mark.parametrize("kind", ["ramp_down", "drops"])
 def test_deep_ramp_down_and_drops_in_a_row_solve(tmp_path, kind):
     """A ramp down deeper than a step down may be, and two or three drops in a row: solved, the

@@ -103,16 +103,38 @@ def test_suite_cases_that_stopped_before_solve(tmp_path, seed, index, mode, what
 
 
 def test_an_iteration_that_changes_nothing_stops_with_its_deferral(tmp_path):
-    """Suite case side-029 of seed 1 (infeasible: a 0.379 step down to a tread the belief takes
-    for a gap whose far face is 1 cm out of reach): an iteration that ends with the state and
-    the belief as it began (hook 14k) stops the run then, naming the deferral, instead of
-    repeating itself up to ``max_loops``."""
-    case = _suite_case(1, 29, "prior")
-    assert not case.feasible
-    res, chk = _solve(tmp_path, case.problem, case.run)
-    assert res.status == "failed"
+    """A gap whose far side the prior puts 0.10 above the near side and the world only 0.02
+    (below the probe's crossing height, the near side + gait_lift 0.04): the probe crosses and
+    touches no far face, and defers to a later loop. The iteration ends with the state and the
+    belief as it began (hook 14k), so the run stops then, naming the deferral, instead of
+    repeating itself up to ``max_loops``. (Seed 1's suite case side-029 showed it first; it is
+    refused before any motion now: test_relocation_shapes.py, far sides the probe cannot
+    touch.)"""
+    case = next(c for c in generate_cases(0, 20) if c.reason.startswith("gap:"))
+    problem = yaml.safe_load(yaml.safe_dump(case.problem))
+    profile = problem["manipulation"]["terrain"]["profile"]
+    for vertex in profile[-2:]:
+        vertex[1] = 0.10
+    world = yaml.safe_load(yaml.safe_dump(profile))
+    for vertex in world[-2:]:
+        vertex[1] = 0.02
+    problem["world"] = {"manipulation": {"terrain": {"profile": world}}}
+    res, chk = _solve(tmp_path, problem, case.run)
+    assert res.status == "failed", res.message
     assert "no progress in iteration" in res.message
     assert "touched no far face within its reach" in res.message
     loops = sum(d.kind == "loop" for d in res.decisions)
     assert loops < case.run["options"]["max_loops"]
-    assert chk.ok, chk.violations[:3]  # what was planned before the stop is still valid
+    assert res.segments  # it moved before the stop, and what it planned is still valid
+    assert chk.ok, chk.violations[:3]
+
+
+def test_suite_case_side_029_of_seed_1_is_refused_before_any_motion(tmp_path):
+    """Seed 1's side-029 (infeasible: a 0.379 step down, out of reach of every posture): the
+    belief takes the drop for a gap whose far side lies below the probe's crossing height, and
+    the run is refused at step 0, before any motion (it stopped after 7 iterations before)."""
+    case = _suite_case(1, 29, "prior")
+    assert not case.feasible
+    res, _ = _solve(tmp_path, case.problem, case.run)
+    assert res.status == "refused" and not res.segments, res.message
+    assert "never sensed" in res.message
