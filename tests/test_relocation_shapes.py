@@ -138,20 +138,27 @@ def test_gap_wider_than_a_stride_is_refused_with_the_reason(tmp_path):
 
 
 @pytest.mark.parametrize("far_rise", [0.0, -0.06, 0.03], ids=["level", "lower", "below_the_lift"])
-def test_gap_whose_far_side_the_probe_cannot_touch_is_refused_before_motion(tmp_path, far_rise):
+def test_gap_whose_far_side_lies_below_the_crossing_is_found_by_lowering_onto_it(
+    tmp_path, far_rise
+):
     """A gap narrower than a stride whose far side is level with the near side, lower, or
     higher by less than gait_lift (0.04): the probe crosses at the near side + gait_lift and
-    finds the far side by touching its face, so it would never sense it. Refused before any
-    motion, naming the gap and the heights (before: a level far side was refused as two
-    surfaces "meeting at the same height", a lower one stopped after moving)."""
+    touches no face, so it lowers onto the far side and feels back from above for its start
+    edge. Solved, never a finger on the gap's floor, the far edge measured to 1e-6, the plan
+    passes the independent check (before: a level far side was refused as two surfaces
+    "meeting at the same height", a lower one stopped after moving)."""
     case = _shape(0, "gap")
     profile = case.problem["manipulation"]["terrain"]["profile"]
     for vertex in profile[-2:]:
         vertex[1] = far_rise
-    _, res, _ = _solve_case(tmp_path, case)
-    assert res.status == "refused" and not res.segments, res.message
-    assert "the gap at X = " in res.message and "never sensed" in res.message
-    assert f"Z = {far_rise:.4f}" in res.message
+    run, res, chk = _solve_case(tmp_path, case)
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    found = [d for d in res.decisions if d.kind == "gap_found"]
+    assert found and all("touching nothing" in d.message for d in found)
+    assert all(abs(d.data["far_edge"] - profile[-2][0]) <= 1e-6 for d in found)
+    floor = "2"
+    assert all(floor not in run.model.assignment_of(s.stratum).values() for s in res.segments)
 
 
 @pytest.mark.parametrize("kind", ["ramp_down", "drops"])

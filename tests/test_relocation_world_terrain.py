@@ -107,9 +107,8 @@ def test_an_iteration_that_changes_nothing_stops_with_its_deferral(tmp_path):
     (below the probe's crossing height, the near side + gait_lift 0.04): the probe crosses and
     touches no far face, and defers to a later loop. The iteration ends with the state and the
     belief as it began (hook 14k), so the run stops then, naming the deferral, instead of
-    repeating itself up to ``max_loops``. (Seed 1's suite case side-029 showed it first; it is
-    refused before any motion now: test_relocation_shapes.py, far sides the probe cannot
-    touch.)"""
+    repeating itself up to ``max_loops``. (A far side that the prior, too, puts below the
+    crossing height is lowered onto: test_relocation_shapes.py.)"""
     case = next(c for c in generate_cases(0, 20) if c.reason.startswith("gap:"))
     problem = yaml.safe_load(yaml.safe_dump(case.problem))
     profile = problem["manipulation"]["terrain"]["profile"]
@@ -129,12 +128,16 @@ def test_an_iteration_that_changes_nothing_stops_with_its_deferral(tmp_path):
     assert chk.ok, chk.violations[:3]
 
 
-def test_suite_case_side_029_of_seed_1_is_refused_before_any_motion(tmp_path):
+def test_suite_case_side_029_of_seed_1_stops_with_no_progress(tmp_path):
     """Seed 1's side-029 (infeasible: a 0.379 step down, out of reach of every posture): the
-    belief takes the drop for a gap whose far side lies below the probe's crossing height, and
-    the run is refused at step 0, before any motion (it stopped after 7 iterations before)."""
+    belief takes the drop to a 0.55-wide tread followed by a step up for a gap whose far face
+    lies 1 cm out of reach; the probe across it touches nothing and defers, and the iteration
+    that changes nothing stops the run (hook 14k) with what it planned still valid."""
     case = _suite_case(1, 29, "prior")
     assert not case.feasible
-    res, _ = _solve(tmp_path, case.problem, case.run)
-    assert res.status == "refused" and not res.segments, res.message
-    assert "never sensed" in res.message
+    res, chk = _solve(tmp_path, case.problem, case.run)
+    assert res.status == "failed"
+    assert "no progress in iteration" in res.message
+    assert "touched no far face within its reach" in res.message
+    assert sum(d.kind == "loop" for d in res.decisions) < case.run["options"]["max_loops"]
+    assert chk.ok, chk.violations[:3]

@@ -77,41 +77,7 @@ class EdgeFeel:
         with the probe deferred and the tip standing on the surface again: the surface goes on
         past the finger's reach (the tip landed at the farthest point felt) or the feel was
         stopped by a touch (that contact recorded)."""
-        tip = np.asarray(self.model.tip(self.x, finger), dtype=float)
-        # the believed line through the tip (the scan's: :meth:`_scan_point`)
-        slope = self._scan_point(finger, float(tip[0]) + 1.0)[1] - float(tip[1])
-        self._run(
-            [self._tip_segment(stratum, finger, tip + (0.0, EDGE_HOVER), FEEL_LABEL + " (lift)")]
-        )
-        velocity = np.array([self.dir, self.dir * slope]) / np.hypot(1.0, slope)
-        u = self._tip_input(stratum, finger, velocity)
-        flow, x0 = self.drv.flow(stratum), self.x.copy()
-
-        def below(t: float) -> float:
-            p = self.model.tip(flow(x0, u, t), finger)
-            return self.drv.sensor.clearance_at((p[0], p[1] - EDGE_FEEL_DEPTH))
-
-        def within(t: float) -> bool:
-            y = flow(x0, u, t)
-            limits = self.model.limit_values(y).values()
-            return all(v >= -LIMIT_TOLERANCE for v in limits) and self._legs_clear(y, x0)
-
-        t_end, t_ok = None, 0.0
-        if below(0.0) > 0.0:
-            t_end = 0.0
-        for k in range(1, int(EDGE_FEEL_LENGTH / EDGE_FEEL_STEP) + 1):
-            if t_end is not None:
-                break
-            t = k * EDGE_FEEL_STEP
-            if not within(t):
-                break
-            if below(t) > 0.0:
-                t_end = float(brentq(below, t_ok, t, xtol=ROOT_TOLERANCE))
-            else:
-                t_ok = t
-        duration = t_ok if t_end is None else t_end
-        seg = Segment(stratum, float(duration), tuple(float(v) for v in u), FEEL_LABEL)
-        touched = duration > 0.0 and run_guarded(self, [seg]) is not None
+        t_end, touched = self._feel_edge(stratum, finger, self.dir)
         here = self.model.tip(self.x, finger)
         z = float(here[1]) - (0.0 if touched else EDGE_HOVER)
         if touched:  # the surface rose under the tip: that contact, no end felt
@@ -151,6 +117,51 @@ class EdgeFeel:
             edge=X_end,
         )
         return X_end
+
+    def _feel_edge(self, stratum: str, finger: str, direction: float) -> tuple[float | None, bool]:
+        """The feel's motion (module docstring): the free ``finger``, standing on a surface,
+        rises :data:`EDGE_HOVER` and moves along the surface's believed line in the direction
+        ``direction`` (``+1`` or ``-1`` in ``X``) until the material :data:`EDGE_FEEL_DEPTH`
+        below it ends, within its limits and with its legs clear. Returns ``(t, touched)``: the
+        time at which the edge was found (the tip hovering above it) or None (the tip at the
+        farthest point felt, hovering), and whether a touch stopped the motion first (the tip
+        touching)."""
+        tip = np.asarray(self.model.tip(self.x, finger), dtype=float)
+        # the believed line through the tip (the scan's: :meth:`_scan_point`)
+        slope = self._scan_point(finger, float(tip[0]) + 1.0)[1] - float(tip[1])
+        self._run(
+            [self._tip_segment(stratum, finger, tip + (0.0, EDGE_HOVER), FEEL_LABEL + " (lift)")]
+        )
+        velocity = np.array([direction, direction * slope]) / np.hypot(1.0, slope)
+        u = self._tip_input(stratum, finger, velocity)
+        flow, x0 = self.drv.flow(stratum), self.x.copy()
+
+        def below(t: float) -> float:
+            p = self.model.tip(flow(x0, u, t), finger)
+            return self.drv.sensor.clearance_at((p[0], p[1] - EDGE_FEEL_DEPTH))
+
+        def within(t: float) -> bool:
+            y = flow(x0, u, t)
+            limits = self.model.limit_values(y).values()
+            return all(v >= -LIMIT_TOLERANCE for v in limits) and self._legs_clear(y, x0)
+
+        t_end, t_ok = None, 0.0
+        if below(0.0) > 0.0:
+            t_end = 0.0
+        for k in range(1, int(EDGE_FEEL_LENGTH / EDGE_FEEL_STEP) + 1):
+            if t_end is not None:
+                break
+            t = k * EDGE_FEEL_STEP
+            if not within(t):
+                break
+            if below(t) > 0.0:
+                t_end = float(brentq(below, t_ok, t, xtol=ROOT_TOLERANCE))
+            else:
+                t_ok = t
+        duration = t_ok if t_end is None else t_end
+        seg = Segment(stratum, float(duration), tuple(float(v) for v in u), FEEL_LABEL)
+        touched = duration > 0.0 and run_guarded(self, [seg]) is not None
+        return t_end, touched
 
 
 __all__ = ["EDGE_FEEL_DEPTH", "EDGE_FEEL_STEP", "EDGE_HOVER", "FELT_CORNER_CLEARANCE", "EdgeFeel"]

@@ -31,6 +31,7 @@ from stratopt.manipulation.surface_belief import (
     SURFACE_NORMAL_COSINE,
     UP,
 )
+from stratopt.manipulation.surface_edges import EDGE_HOVER
 from stratopt.manipulation.surface_legs import LEG_SEARCH_LENGTH, LEG_SEARCH_STEP
 from stratopt.manipulation.surface_route import PROBE_MAX_HEIGHT, ROUTE_LENGTH
 from stratopt.plan import Segment
@@ -575,6 +576,9 @@ class TerrainProbes:
         seg = self._tip_segment(stratum, finger, (end, z), "probe: across the gap")
         short, hit = self.drv.guard(self.x, seg)
         self._run([short])
+        if hit is None and self._far_side_below(far, end, z):
+            self._probe_gap_below(stratum, finger, surface, X, far, tip, z, floor_end)
+            return
         if hit is None:
             self._decide(
                 2,
@@ -620,6 +624,74 @@ class TerrainProbes:
             far_surface=far,
         )
         self._return_over(stratum, finger, surface, tip, max(z, float(top[1])))
+
+    def _far_side_below(self, far: str, X: float, z: float) -> bool:
+        """The believed far surface of a gap holds ``X`` and lies below the crossing height ``z``
+        there (a far side level with the near one, lower, or higher by less than ``gait_lift``:
+        no face to touch on the way across)."""
+        z_far = self.model.surface_z(far, X)
+        return z_far is not None and z_far < z and self.model.domain_margin(far, (X, z_far)) >= 0
+
+    def _probe_gap_below(
+        self, stratum: str, finger: str, surface: str, X: float, far: str, tip, z: float, edge
+    ) -> None:
+        """Step 2 at a gap whose far side lies below the crossing height (:meth:`_probe_gap`
+        crossed to the far side touching nothing): lower onto the far surface where the crossing
+        ended (guarded; not when the lowered leg would come within ``leg_clearance`` of the
+        material or a length limit would break: the probe is deferred), feel back from above
+        for its start (:meth:`_feel_edge` towards the gap: the far edge of the gap, measured),
+        then move back at the crossing height and lower onto ``surface`` where the finger
+        stood. ``edge`` is the believed end of ``surface`` (the gap's near edge)."""
+        label = "probe: lower onto the far side of the gap"
+        landed = self.drv.samples(self.x, [self._landing(stratum, finger, far, label)])[-1][1]
+        short = self._short_limits(landed, self.opt.leg_margin)
+        if short or not self._legs_clear(landed, self.x):
+            why = (
+                f"breaks {sorted(short)}"
+                if short
+                else f"brings its leg within leg_clearance {self.opt.leg_clearance} of the material"
+            )
+            self._return_over(stratum, finger, surface, tip, z)
+            self._decide(
+                2,
+                "probe_deferred",
+                f"finger {finger}: lowering onto surface {far} across the gap past X = {X:.4f} "
+                f"{why} at the current body position: back onto surface {surface}; the body "
+                "moves first, the gap is probed in a later loop (step 4)",
+                finger,
+            )
+            return
+        self._land(stratum, finger, far, label)
+        down = self.model.tip(self.x, finger)
+        t_edge, touched = self._feel_edge(stratum, finger, -self.dir)
+        here = self.model.tip(self.x, finger)
+        if touched or t_edge is None:
+            raise RelocationError(
+                f"finger {finger}: feeling back along surface {far} from X = {down[0]:.4f} for "
+                "the far edge of the gap, "
+                + ("a touch stopped the tip" if touched else "the surface went on to its reach")
+            )
+        X_far, z_far = float(here[0]), float(here[1]) - EDGE_HOVER
+        self._believe_riser((X_far, z_far), finger, (X_far, z_far))
+        self.edges[(surface, "end")] = (edge, (self.last_valid[surface], float(X)))
+        self.edges[(far, "start")] = (X_far, (edge, X_far))
+        self.next_surface[surface] = far
+        self._decide(
+            2,
+            "gap_found",
+            f"finger {finger}: no surface within reach below X = {X:.4f} past the end of surface "
+            f"{surface} (a gap, never stepped into: its edge at the believed end X = "
+            f"{edge:.4f}); moved across at Z = {z:.4f} touching nothing (the far side lies "
+            f"below), lowered onto surface {far} at X = {down[0]:.4f}, Z = {down[1]:.4f}, and "
+            f"felt back from above for its start: surface {far} begins at X = {X_far:.4f}, "
+            f"{abs(X_far - edge):.4f} across; back onto surface {surface}",
+            finger,
+            edge=edge,
+            far_edge=X_far,
+            top=z_far,
+            far_surface=far,
+        )
+        self._return_over(stratum, finger, surface, tip, z)
 
     def _surfaces_under(
         self, surface: str, X: float, below: float = math.inf

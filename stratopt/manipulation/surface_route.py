@@ -156,8 +156,11 @@ class RouteChecks:
         rise or a drop no body height makes reachable (:meth:`_climbable`; status :data:`REFUSED`)."""
         self._palm_controllable()
         for finger in self.order:
-            route = self._skip_gaps(finger, self.route(finger))
+            full = self.route(finger)
+            route = self._skip_gaps(finger, full)
+            position = {name: k for k, (name, _, _) in enumerate(full)}
             for (a, ha, _), (b, hb, X) in zip(route, route[1:], strict=False):
+                across = position[b] - position[a] > 1  # a gap between them, stepped over
                 if self._kink(a, b):
                     # no riser: the probe lifts by gait_lift + max_slope scan_spacing (a slope)
                     lift = self.opt.gait_lift + self.opt.max_slope * self.opt.scan_spacing
@@ -171,7 +174,7 @@ class RouteChecks:
                             REFUSED,
                         )
                     continue
-                if hb == ha:
+                if hb == ha and not across:
                     raise RelocationError(
                         f"not supported: surfaces {a} and {b} meet at the same height "
                         f"(Z = {ha:.4f}, X = {X:.4f}) on finger {finger}'s route: no riser to "
@@ -204,29 +207,16 @@ class RouteChecks:
     ) -> list[tuple[str, float, float]]:
         """The route with every gap left out: a surface lower than both its neighbours and out
         of reach below the one before it (:meth:`_is_gap`), which the fingers step over from the
-        surface before to the one after. A gap is refused (status :data:`REFUSED`) when its far
-        surface is not above the near one by more than ``gait_lift`` (the probe across a gap
-        touches the far face at that height: :meth:`SurfaceProbes._probe_gap`), and when it is
-        wider than a stride: its width (where the far surface is met minus where the floor is) plus
+        surface before to the one after. A gap wider than a stride is refused (status
+        :data:`REFUSED`): its width (where the far surface is met minus where the floor is) plus
         ``edge_margin`` on either side must lie within the spread of the two fingers' reach
         (:meth:`max_stride`)."""
         out = list(route[:1])
         i = 1
         while i < len(route):
-            (a, ha, _), (b, hb, Xb) = out[-1], route[i]
+            (_, ha, _), (b, hb, Xb) = out[-1], route[i]
             if i + 1 < len(route) and hb < route[i + 1][1] and self._is_gap(finger, ha, hb):
-                c, hc, Xc = route[i + 1]
-                probe = ha + self.opt.gait_lift
-                if hc <= probe + LIMIT_TOLERANCE:
-                    raise RelocationError(
-                        f"not supported: the gap at X = {Xb:.4f} (surface {b}, Z = {hb:.4f}, out "
-                        f"of reach below) on finger {finger}'s route has its far side (surface "
-                        f"{c}, Z = {hc:.4f}) not above the height the probe crosses at (surface "
-                        f"{a}'s Z = {ha:.4f} + gait_lift {self.opt.gait_lift}): the probe finds "
-                        "the far side of a gap by touching its face, so a far side level with or "
-                        "below that height is never sensed",
-                        REFUSED,
-                    )
+                _, _, Xc = route[i + 1]
                 width = abs(Xc - Xb)
                 stride = self.max_stride(finger)
                 if width + 2 * self.opt.edge_margin > stride + LIMIT_TOLERANCE:

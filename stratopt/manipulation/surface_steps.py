@@ -877,7 +877,8 @@ class SurfaceSteps(
             )
 
         direct, clear, viol = move((X, Z), "relocation (direct)")
-        if clear >= -PENETRATION_TOLERANCE and not viol:
+        from_above = self._lands_from_above(finger, surface, direct)
+        if clear >= -PENETRATION_TOLERANCE and not viol and from_above:
             self._decide(
                 3, "direct", f"direct relocation is free (min clearance {clear:.4f})", finger
             )
@@ -888,8 +889,18 @@ class SurfaceSteps(
                 5,
                 "obstacle_smaller_steps",
                 f"the direct relocation (LS on {display_label(common)}, {len(direct)} segment(s)) "
-                f"cuts the obstacle (min clearance {clear:.4f} < 0)"
-                + (f" and violates {sorted(viol)}" if viol else "")
+                + "; ".join(
+                    why
+                    for why, bad in (
+                        (
+                            f"cuts the obstacle (min clearance {clear:.4f} < 0)",
+                            clear < -PENETRATION_TOLERANCE,
+                        ),
+                        (f"violates {sorted(viol)}", bool(viol)),
+                        ("meets the target from below the surface", not from_above),
+                    )
+                    if bad
+                )
                 + f": smaller steps: lift to Z = {z_over:.4f} (height to overstep + clearance "
                 f"{self.opt.clearance}), reach X = {X:.4f}, lower",
                 finger,
@@ -913,6 +924,18 @@ class SurfaceSteps(
             finger,
         )
         return True
+
+    def _lands_from_above(self, finger: str, surface: str, direct: list[Segment]) -> bool:
+        """The direct relocation ``direct`` ends in a lowering onto ``surface`` from above it:
+        its last segment (the tip's vertical motion, replaced by the guarded landing) starts with
+        the tip on or above the surface's line. Not so for a plan of one segment (a target at
+        the tip's own height, across a gap to a level far side: no vertical motion to replace),
+        nor for a path that dips below the target's line (into a gap) and would meet the target
+        from below."""
+        if len(direct) < 2:
+            return False
+        y = self.drv.samples(self.x, direct[:-1])[-1][1]
+        return self.model.surface_level(surface, self.model.tip(y, finger)) >= 0.0
 
     def _blocking_finger(self, finger: str) -> str:
         tip = self.model.tip(self.x, finger)
