@@ -161,6 +161,41 @@ def test_gap_whose_far_side_lies_below_the_crossing_is_found_by_lowering_onto_it
     assert all(floor not in run.model.assignment_of(s.stratum).values() for s in res.segments)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_generated_gaps_with_a_low_far_side_in_a_shifted_world(tmp_path, seed):
+    """Seeded gaps (width 0.12-0.28, far side -0.08 to +0.02 from the near side, so the probe
+    never touches a far face) in a world whose far side lies up to 1 cm higher or lower and whose
+    far edge up to 2 cm later than the prior's: solved, the far edge felt where the world has it
+    (1e-6), never a finger on the floor, the plan passes the independent check against the
+    world."""
+    rng = np.random.default_rng([seed, 15, 2])
+    case = _shape(0, "gap")
+    problem = yaml.safe_load(yaml.safe_dump(case.problem))
+    prior = problem["manipulation"]["terrain"]["profile"]
+    near_edge = prior[1][0]
+    width, far = float(rng.uniform(0.12, 0.28)), float(rng.uniform(-0.08, 0.02))
+    true_far = far + float(rng.uniform(-0.01, 0.01))
+    true_width = width + float(rng.uniform(0.0, 0.02))
+
+    def terrain(w: float, z: float) -> list[list[float]]:
+        edge = near_edge + w
+        return [p[:] for p in prior[:3]] + [[edge, prior[3][1]], [edge, z], [edge + 1.0, z]]
+
+    problem["manipulation"]["terrain"]["profile"] = terrain(width, far)
+    problem["world"] = {"manipulation": {"terrain": {"profile": terrain(true_width, true_far)}}}
+    (tmp_path / "problem.yaml").write_text(yaml.safe_dump(problem, sort_keys=False))
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({**case.run, "problem": "problem.yaml"}))
+    run = load_relocation_run(tmp_path / "run.yaml")
+    res = RelocationDriver(run.model, run).plan()
+    chk = check_plan(run.truth, run.true_start, res.segments)
+    assert res.success, res.message
+    assert chk.ok, chk.violations[:3]
+    found = [d for d in res.decisions if d.kind == "gap_found"]
+    assert found, res.kinds()
+    assert all(abs(d.data["far_edge"] - (near_edge + true_width)) <= 1e-6 for d in found)
+    assert all("2" not in run.model.assignment_of(s.stratum).values() for s in res.segments)
+
+
 @pytest.mark.parametrize("kind", ["ramp_down", "drops"])
 def test_deep_ramp_down_and_drops_in_a_row_solve(tmp_path, kind):
     """A ramp down deeper than a step down may be, and two or three drops in a row: solved, the
