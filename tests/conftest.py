@@ -100,9 +100,10 @@ def slow_tests() -> set[str]:
 
 def pytest_collection_modifyitems(config, items) -> None:
     """Mark the tests of :data:`SLOW_LIST` ``slow`` (the CI's run at the lowest releases
-    deselects them; the README's full run keeps them), and run the slow tests first: with two
-    workers, a long test handed out last would leave one worker idle until it ends (the order
-    is the same on every worker, as pytest-xdist requires; no test depends on another's)."""
+    deselects them; the README's full run keeps them). The order stays the collection's: with
+    the slow tests first, the two workers ran the tests that start processes of their own
+    (solves, sweeps, forked figure workers) at the same time, and a CI run of the whole suite
+    took 703 s against 550 s."""
     listed = slow_tests()
     for item in items:
         node = item.nodeid
@@ -112,7 +113,6 @@ def pytest_collection_modifyitems(config, items) -> None:
             node = node[: node.rindex("]") + 1]
         if node in listed:
             item.add_marker(pytest.mark.slow)
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture(autouse=True, scope="session")
