@@ -100,10 +100,10 @@ def slow_tests() -> set[str]:
 
 def pytest_collection_modifyitems(config, items) -> None:
     """Mark the tests of :data:`SLOW_LIST` ``slow`` (the CI's run at the lowest releases
-    deselects them; the README's full run keeps them). The order stays the collection's: with
-    the slow tests first, the two workers ran the tests that start processes of their own
-    (solves, sweeps, forked figure workers) at the same time, and a CI run of the whole suite
-    took 703 s against 550 s."""
+    deselects them; the README's full run keeps them). The order stays the collection's: the
+    slow tests sorted first gave no clear gain (the whole suite, one run each: 600 s against
+    686 s in the working venv, 703 s against 550 s in the CI preview, where the two workers
+    then run the tests that start processes of their own at the same time)."""
     listed = slow_tests()
     for item in items:
         node = item.nodeid
