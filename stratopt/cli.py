@@ -345,7 +345,7 @@ def _stop_signals(max_time: float | None, *, sigint: bool = False) -> Iterator[N
     import signal
     import threading
 
-    from stratopt import stopping
+    from stratopt import startup_signals, stopping
 
     stopping.reset()
     stopping.set_deadline(max_time)
@@ -385,9 +385,16 @@ def _stop_signals(max_time: float | None, *, sigint: bool = False) -> Iterator[N
             stopping.request_stop(stopping.time_limit_stop(max_time))
         on_stop(frame)
 
-    old_term = signal.signal(signal.SIGTERM, on_term)
+    # the command's handlers replace the start-up ones (stratopt.startup_signals) directly, and
+    # restore, at the end, what those replaced; then a SIGINT the command does not handle gets
+    # its previous disposition back
+    old_term = startup_signals.original(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, on_term)
     old_alarm = signal.signal(signal.SIGALRM, on_alarm)
-    old_int = signal.signal(signal.SIGINT, on_int) if sigint else None
+    old_int = startup_signals.original(signal.SIGINT) if sigint else None
+    if sigint:
+        signal.signal(signal.SIGINT, on_int)
+    startup_signals.release()
     if max_time is not None:
         signal.setitimer(signal.ITIMER_REAL, max_time)
     try:
@@ -425,9 +432,6 @@ def _guard(fn):
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         global _current
-        from stratopt import startup_signals
-
-        startup_signals.release()  # the command's own handlers take over (_stop_signals)
         inv = Invocation(
             fn.__name__.rstrip("_"),
             json=bool(kwargs.get("json_output", False)),

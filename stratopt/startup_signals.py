@@ -12,8 +12,12 @@ Between the interpreter's start and a command's own stop handlers
 
 :func:`hold` (``stratopt.__main__``, before it imports the command line) makes both end the
 process at once with one line and exit code 130 or 143: nothing has been written yet.
-:func:`release` (the first thing a command does, :func:`stratopt.cli._guard`) puts the previous
-handlers back, so the command's own handlers, and everything after them, work as before.
+:func:`release` puts the previous handlers back where they are still :func:`hold`'s. A command
+(:func:`stratopt.cli._stop_signals`) first installs its own handlers over hold's, then releases:
+no moment lies between the two in which a signal gets the previous disposition. That matters
+where the program was started with SIGINT ignored (a background job of a non-interactive shell
+inherits ``SIG_IGN``): a SIGINT between a release and the command's handler was lost, and a
+sweep interrupted 0.42 s after its start ran to the end with exit code 0.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from types import FrameType
 
 from stratopt.errors import EXIT_INTERRUPTED, EXIT_TERMINATED
 
-__all__ = ["hold", "release"]
+__all__ = ["hold", "original", "release"]
 
 STARTING_LINES = {
     signal.SIGINT: b"error: interrupted (SIGINT) while starting; nothing was written\n",
@@ -50,6 +54,12 @@ def hold() -> None:
     for sig in STARTING_LINES:
         previous = signal.signal(sig, _end_while_starting)
         _previous.setdefault(sig, previous)
+
+
+def original(sig: int) -> object:
+    """The handler of ``sig`` that :func:`hold` replaced (the current one when it holds none):
+    what a command's own handler restores when it ends."""
+    return _previous.get(sig, signal.getsignal(sig))
 
 
 def release() -> None:

@@ -107,3 +107,36 @@ def test_a_command_puts_the_handlers_back() -> None:
     finally:
         startup_signals.release()
     assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
+@pytest.mark.parametrize("sigint", [True, False], ids=["cooperative", "default"])
+def test_a_command_takes_the_signals_over_from_hold_with_no_gap(sigint) -> None:
+    """Started with SIGINT ignored (a background job of a shell inherits SIG_IGN): the command's
+    handlers replace hold's directly, so SIGINT is never SIG_IGN between the two (a SIGINT sent
+    to a sweep there was lost, and the sweep ran to the end with exit code 0); a command that
+    does not handle SIGINT gets the inherited disposition back, and the end restores it."""
+    import signal
+
+    from stratopt import startup_signals
+    from stratopt.cli import _stop_signals
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        startup_signals.hold()
+        held = signal.getsignal(signal.SIGINT)
+        assert held is not signal.SIG_IGN
+        with _stop_signals(None, sigint=sigint):
+            inside = signal.getsignal(signal.SIGINT)
+            term = signal.getsignal(signal.SIGTERM)
+        assert term is not held and callable(term)
+        if sigint:
+            assert inside is not held and inside is not signal.SIG_IGN and callable(inside)
+        else:
+            assert inside is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is before[signal.SIGTERM]
+    finally:
+        startup_signals.release()
+        for sig, handler in before.items():
+            signal.signal(sig, handler)

@@ -112,11 +112,10 @@ def test_a_forked_child_does_not_keep_a_killed_runs_lock(tmp_path):
         "import os, sys, time\n"
         "from stratopt.io import atomic_directory\n"
         f"with atomic_directory({str(out)!r}) as tmp:\n"
-        "    pid = os.fork()\n"
-        "    if pid == 0:\n"
+        "    if os.fork() == 0:  # the child says it runs: its fork handlers have run\n"
+        "        print(os.getpid(), flush=True)\n"
         "        time.sleep(60)\n"
         "        os._exit(0)\n"
-        "    print(pid, flush=True)\n"
         "    time.sleep(60)\n"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE)
