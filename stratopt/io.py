@@ -549,9 +549,9 @@ def _drop_inherited_locks() -> None:
     the copy does not release the parent's lock (the parent's descriptor still holds it), and
     the child never needs it: it writes into the staging directory by path.
     """
-    for fd in tuple(_held_locks):
+    for fd in _held_locks:
         with contextlib.suppress(OSError):
-            _close(fd)
+            os.close(fd)
     _held_locks.clear()
 
 

@@ -104,14 +104,13 @@ def pytest_collection_modifyitems(config, items) -> None:
     slow tests sorted first gave no clear gain (the whole suite, one run each: 600 s against
     686 s in the working venv, 703 s against 550 s in the CI preview, where the two workers
     then run the tests that start processes of their own at the same time)."""
+    if str(ROOT / "tools") not in sys.path:
+        sys.path.insert(0, str(ROOT / "tools"))
+    from slow_tests import node_id_of
+
     listed = slow_tests()
     for item in items:
-        node = item.nodeid
-        if "[" not in node:
-            node = node.split("@", 1)[0]
-        elif not node.endswith("]"):
-            node = node[: node.rindex("]") + 1]
-        if node in listed:
+        if node_id_of(item.nodeid) in listed:
             item.add_marker(pytest.mark.slow)
 
 
